@@ -1,0 +1,300 @@
+//! Message layouts. Each topic carries a `#[repr(C)]` user header and a dynamically sized
+//! byte slice (pixels, vectors) loaned from the publisher and written in place.
+//!
+//! Enumerations travel as plain `u32` fields: a value read from shared memory is data from
+//! outside, so it is checked ([`FrameHeader::pixel_format`], [`FrameHeader::attribute`])
+//! instead of being trusted as a Rust enum.
+
+use iceoryx2::prelude::ZeroCopySend;
+use std::fmt;
+
+/// Marks "no ground-truth class" in [`FrameHeader::class_id`].
+pub const NO_CLASS: u32 = u32::MAX;
+
+/// Layout of the pixel bytes that follow a [`FrameHeader`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum PixelFormat {
+    /// 3 bytes per pixel, R G B, rows top to bottom, no padding.
+    Rgb8 = 1,
+    /// 1 byte per pixel.
+    Gray8 = 2,
+}
+
+impl PixelFormat {
+    pub fn bytes_per_pixel(self) -> usize {
+        match self {
+            PixelFormat::Rgb8 => 3,
+            PixelFormat::Gray8 => 1,
+        }
+    }
+
+    /// Payload size in bytes of a `width` × `height` image.
+    pub fn frame_bytes(self, width: u32, height: u32) -> usize {
+        width as usize * height as usize * self.bytes_per_pixel()
+    }
+}
+
+/// Which attribute image of a frame a message carries (DESIGN.md §1, item 3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u32)]
+pub enum Attribute {
+    Rgb = 0,
+    Canny = 1,
+    Depth = 2,
+    Segment = 3,
+}
+
+impl Attribute {
+    pub fn name(self) -> &'static str {
+        match self {
+            Attribute::Rgb => "rgb",
+            Attribute::Canny => "canny",
+            Attribute::Depth => "depth",
+            Attribute::Segment => "segment",
+        }
+    }
+}
+
+/// A header field that holds a value outside its enumeration.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("frame {frame_id}: field `{field}` has unknown value {value}")]
+pub struct BadField {
+    pub frame_id: u64,
+    pub field: &'static str,
+    pub value: u32,
+}
+
+/// Header of every image topic (`frame/rgb`, `frame/canny`, ...). The payload is
+/// `width × height × bytes_per_pixel` bytes.
+#[repr(C)]
+#[derive(ZeroCopySend, Default, Debug, Clone, Copy, PartialEq)]
+pub struct FrameHeader {
+    /// Id given by the source, increasing by one per published frame; every message derived
+    /// from the frame carries it, so stages can be joined and gaps counted.
+    pub frame_id: u64,
+    /// Capture time, ns since the Unix epoch (for a replay: when the source published it).
+    pub stamp_ns: u64,
+    /// Index of the frame in its dataset (file order), for finding it again on disk.
+    pub dataset_index: u64,
+    /// WGS84 degrees; NaN when unknown.
+    pub latitude: f64,
+    /// WGS84 degrees; NaN when unknown.
+    pub longitude: f64,
+    /// Distance travelled since the start of the traversal, metres; NaN when unknown.
+    pub odometry_m: f64,
+    /// Ground-truth place class, or [`NO_CLASS`].
+    pub class_id: u32,
+    pub width: u32,
+    pub height: u32,
+    /// A [`PixelFormat`] as `u32`.
+    pub pixel_format: u32,
+    /// An [`Attribute`] as `u32`.
+    pub attribute: u32,
+    pub _reserved: u32,
+}
+
+impl FrameHeader {
+    pub fn pixel_format(&self) -> Result<PixelFormat, BadField> {
+        match self.pixel_format {
+            1 => Ok(PixelFormat::Rgb8),
+            2 => Ok(PixelFormat::Gray8),
+            value => Err(self.bad("pixel_format", value)),
+        }
+    }
+
+    pub fn attribute(&self) -> Result<Attribute, BadField> {
+        match self.attribute {
+            0 => Ok(Attribute::Rgb),
+            1 => Ok(Attribute::Canny),
+            2 => Ok(Attribute::Depth),
+            3 => Ok(Attribute::Segment),
+            value => Err(self.bad("attribute", value)),
+        }
+    }
+
+    /// The ground-truth class, if the source knows it.
+    pub fn class(&self) -> Option<u32> {
+        (self.class_id != NO_CLASS).then_some(self.class_id)
+    }
+
+    /// Payload size the header announces, in bytes.
+    pub fn payload_bytes(&self) -> Result<usize, BadField> {
+        Ok(self.pixel_format()?.frame_bytes(self.width, self.height))
+    }
+
+    /// The header of an image derived from this frame (same id, stamp, position and class).
+    pub fn derived(&self, attribute: Attribute, format: PixelFormat) -> Self {
+        Self {
+            attribute: attribute as u32,
+            pixel_format: format as u32,
+            ..*self
+        }
+    }
+
+    fn bad(&self, field: &'static str, value: u32) -> BadField {
+        BadField {
+            frame_id: self.frame_id,
+            field,
+            value,
+        }
+    }
+}
+
+/// Life-cycle state carried in [`StatsMessage::state`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum ServiceState {
+    /// Ports created, waiting for or processing input.
+    Ready = 1,
+    /// A finite input (a replay) is complete; the service is about to exit.
+    Finished = 2,
+    /// Stopping on request (SIGINT/SIGTERM).
+    Stopping = 3,
+}
+
+impl ServiceState {
+    pub fn from_u32(v: u32) -> Option<Self> {
+        match v {
+            1 => Some(Self::Ready),
+            2 => Some(Self::Finished),
+            3 => Some(Self::Stopping),
+            _ => None,
+        }
+    }
+}
+
+/// Bytes of a service name in [`StatsMessage`].
+pub const SERVICE_NAME_BYTES: usize = 32;
+
+/// Published by every service on the `stats` topic once a second, and at once when it becomes
+/// ready, finishes or stops. Counters are totals since the process started.
+#[repr(C)]
+#[derive(ZeroCopySend, Default, Debug, Clone, Copy)]
+pub struct StatsMessage {
+    /// Service name, UTF-8, zero padded.
+    pub service: [u8; SERVICE_NAME_BYTES],
+    /// Instance number of a scaled-out service (0 for a single instance).
+    pub instance: u32,
+    pub pid: u32,
+    /// A [`ServiceState`] as `u32`.
+    pub state: u32,
+    /// Frames published by this service (its outputs).
+    pub published: u64,
+    /// Inputs processed.
+    pub processed: u64,
+    /// Inputs lost before this service could process them (gaps in frame ids).
+    pub dropped: u64,
+    /// Inputs read but unusable (a corrupt file, a bad header), each also logged.
+    pub skipped: u64,
+    /// Inputs received but not yet processed when the message was made.
+    pub queue_depth: u32,
+    pub _pad: u32,
+    /// Processing time percentiles over the last reporting window, µs (0 when nothing ran).
+    pub window_p50_us: f32,
+    pub window_p99_us: f32,
+    /// Processing time percentiles since start, µs.
+    pub total_p50_us: f32,
+    pub total_p99_us: f32,
+    /// Frames per second over the last window.
+    pub window_rate_hz: f32,
+    pub _pad2: u32,
+    /// Progress of a finite job (a replay): done and total; total 0 when unknown or infinite.
+    pub progress_done: u64,
+    pub progress_total: u64,
+    /// Id of the last frame processed or published; `u64::MAX` when none yet.
+    pub last_frame_id: u64,
+    /// When the message was made, ns since the Unix epoch.
+    pub stamp_ns: u64,
+}
+
+impl StatsMessage {
+    /// The service name, or `"?"` if the bytes are not UTF-8.
+    pub fn service_name(&self) -> &str {
+        let end = self
+            .service
+            .iter()
+            .position(|&b| b == 0)
+            .unwrap_or(SERVICE_NAME_BYTES);
+        std::str::from_utf8(&self.service[..end]).unwrap_or("?")
+    }
+
+    pub fn set_service_name(&mut self, name: &str) {
+        self.service = [0; SERVICE_NAME_BYTES];
+        let bytes = name.as_bytes();
+        let mut n = bytes.len().min(SERVICE_NAME_BYTES);
+        while !name.is_char_boundary(n) {
+            n -= 1;
+        }
+        self.service[..n].copy_from_slice(&bytes[..n]);
+    }
+
+    pub fn state(&self) -> Option<ServiceState> {
+        ServiceState::from_u32(self.state)
+    }
+}
+
+impl fmt::Display for StatsMessage {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{}#{}: {} processed, {} published, {} dropped, {} skipped, {:.1}/s, p50 {:.0} µs, p99 {:.0} µs, queue {}",
+            self.service_name(),
+            self.instance,
+            self.processed,
+            self.published,
+            self.dropped,
+            self.skipped,
+            self.window_rate_hz,
+            self.window_p50_us,
+            self.window_p99_us,
+            self.queue_depth
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_enum_values_are_errors_not_panics() {
+        let h = FrameHeader {
+            frame_id: 7,
+            pixel_format: 99,
+            attribute: 42,
+            ..Default::default()
+        };
+        assert_eq!(h.pixel_format().unwrap_err().field, "pixel_format");
+        assert_eq!(h.attribute().unwrap_err().value, 42);
+        assert!(h.payload_bytes().is_err());
+    }
+
+    #[test]
+    fn derived_headers_keep_id_stamp_and_class() {
+        let rgb = FrameHeader {
+            frame_id: 3,
+            stamp_ns: 123,
+            class_id: 5,
+            width: 64,
+            height: 32,
+            pixel_format: PixelFormat::Rgb8 as u32,
+            attribute: Attribute::Rgb as u32,
+            ..Default::default()
+        };
+        let canny = rgb.derived(Attribute::Canny, PixelFormat::Gray8);
+        assert_eq!((canny.frame_id, canny.stamp_ns, canny.class()), (3, 123, Some(5)));
+        assert_eq!(canny.attribute(), Ok(Attribute::Canny));
+        assert_eq!(canny.payload_bytes(), Ok(64 * 32));
+        assert_eq!(rgb.payload_bytes(), Ok(64 * 32 * 3));
+    }
+
+    #[test]
+    fn service_names_round_trip_and_truncate_on_char_boundaries() {
+        let mut s = StatsMessage::default();
+        s.set_service_name("canny");
+        assert_eq!(s.service_name(), "canny");
+        s.set_service_name(&"é".repeat(20)); // 40 bytes
+        assert_eq!(s.service_name(), "é".repeat(16));
+    }
+}

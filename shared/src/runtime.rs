@@ -1,0 +1,308 @@
+//! The service runtime every gcnloc process uses: one iceoryx2 node with the pipeline's
+//! configuration, clean stop on SIGINT/SIGTERM, and the once-a-second `stats` message.
+
+use crate::messages::{ServiceState, StatsMessage};
+use crate::stats::Histogram;
+use crate::time::now_ns;
+use crate::topics::{Namespace, Topic};
+use crate::transport::{
+    iceoryx_config, Backpressure, FrameInput, FrameOutput, TransportError, Wake, STATS_LIMITS,
+};
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Once;
+use std::time::{Duration, Instant};
+
+static TERMINATE: AtomicBool = AtomicBool::new(false);
+static INSTALL: Once = Once::new();
+
+extern "C" fn on_signal(_: libc::c_int) {
+    TERMINATE.store(true, Ordering::SeqCst);
+}
+
+/// Installs the SIGINT/SIGTERM handler (once per process). After it, the first such signal
+/// sets [`termination_requested`] instead of killing the process, so a service can finish
+/// the frame in hand, publish its last stats and release its shared memory.
+pub fn install_signal_handler() {
+    INSTALL.call_once(|| {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        unsafe {
+            let mut sa: libc::sigaction = std::mem::zeroed();
+            sa.sa_sigaction = on_signal as *const () as usize;
+            libc::sigemptyset(&mut sa.sa_mask);
+            // No SA_RESTART: a blocking wait returns early so the loop sees the request.
+            sa.sa_flags = 0;
+            libc::sigaction(libc::SIGINT, &sa, std::ptr::null_mut());
+            libc::sigaction(libc::SIGTERM, &sa, std::ptr::null_mut());
+        }
+    });
+}
+
+/// True once SIGINT or SIGTERM has been received (after [`install_signal_handler`]).
+pub fn termination_requested() -> bool {
+    TERMINATE.load(Ordering::SeqCst)
+}
+
+/// Creates an iceoryx2 node for the pipeline `ns`. Creating it removes the resources of
+/// dead nodes of the same pipeline.
+pub fn create_node(name: &str, ns: &Namespace) -> Result<Node<ipc::Service>, TransportError> {
+    // iceoryx2 logs every missing config file at Info; the config is set in code.
+    set_log_level(LogLevel::Warn);
+    let node_err = |reason: String| TransportError::Node {
+        node: name.to_string(),
+        reason,
+    };
+    let node_name = NodeName::new(name).map_err(|e| node_err(format!("{e:?}")))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&iceoryx_config(ns))
+        // We handle the signals ourselves (see install_signal_handler).
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| node_err(format!("{e:?}")))
+}
+
+fn stats_factory(
+    node: &Node<ipc::Service>,
+    ns: &Namespace,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        ipc::Service,
+        StatsMessage,
+        (),
+    >,
+    TransportError,
+> {
+    let name = ns.service_name(Topic::Stats);
+    let topic_err = |reason: String| TransportError::Topic {
+        topic: name.clone(),
+        reason,
+    };
+    let sn = ServiceName::new(&name).map_err(|e| topic_err(format!("{e:?}")))?;
+    let l = STATS_LIMITS;
+    node.service_builder(&sn)
+        .publish_subscribe::<StatsMessage>()
+        .max_publishers(l.max_publishers)
+        .max_subscribers(l.max_subscribers)
+        .max_nodes(l.max_nodes)
+        .subscriber_max_buffer_size(l.subscriber_buffer)
+        .subscriber_max_borrowed_samples(l.subscriber_max_borrowed)
+        .history_size(l.history)
+        .enable_safe_overflow(l.safe_overflow)
+        .open_or_create()
+        .map_err(|e| topic_err(format!("{e:?}")))
+}
+
+/// Reads the `stats` topic (the launcher, `gcnloc` tools, tests).
+pub struct StatsReader {
+    subscriber: Subscriber<ipc::Service, StatsMessage, ()>,
+    topic: String,
+}
+
+impl StatsReader {
+    pub fn open(node: &Node<ipc::Service>, ns: &Namespace) -> Result<Self, TransportError> {
+        let topic = ns.service_name(Topic::Stats);
+        let subscriber = stats_factory(node, ns)?
+            .subscriber_builder()
+            .buffer_size(STATS_LIMITS.subscriber_buffer)
+            .create()
+            .map_err(|e| TransportError::Port {
+                port: "subscriber",
+                topic: topic.clone(),
+                reason: format!("{e:?}"),
+            })?;
+        Ok(Self { subscriber, topic })
+    }
+
+    /// Every stats message waiting now.
+    pub fn drain(&self) -> Result<Vec<StatsMessage>, TransportError> {
+        let mut out = Vec::new();
+        loop {
+            match self.subscriber.receive() {
+                Ok(Some(s)) => out.push(*s.payload()),
+                Ok(None) => return Ok(out),
+                Err(e) => {
+                    return Err(TransportError::Receive {
+                        topic: self.topic.clone(),
+                        reason: format!("{e:?}"),
+                    })
+                }
+            }
+        }
+    }
+}
+
+/// How often a service reports on the `stats` topic.
+pub const STATS_PERIOD: Duration = Duration::from_secs(1);
+
+/// What a service binary holds for its whole life: the node, its identity, its stats.
+pub struct ServiceRuntime {
+    node: Node<ipc::Service>,
+    ns: Namespace,
+    wake: Wake,
+    stats: Publisher<ipc::Service, StatsMessage, ()>,
+    msg: StatsMessage,
+    window: Histogram,
+    total: Histogram,
+    window_start: Instant,
+    window_processed: u64,
+    own_dropped: u64,
+}
+
+impl ServiceRuntime {
+    /// Installs the signal handler, creates the node `<service>-<instance>` (cleaning up dead
+    /// nodes of the pipeline) and the stats publisher.
+    pub fn start(service: &str, instance: u32, ns: &Namespace) -> Result<Self, TransportError> {
+        install_signal_handler();
+        let node = create_node(&format!("{service}-{instance}"), ns)?;
+        let stats = stats_factory(&node, ns)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| TransportError::Port {
+                port: "publisher",
+                topic: ns.service_name(Topic::Stats),
+                reason: format!("{e:?}"),
+            })?;
+        let mut msg = StatsMessage::default();
+        msg.set_service_name(service);
+        msg.instance = instance;
+        msg.pid = std::process::id();
+        msg.last_frame_id = u64::MAX;
+        Ok(Self {
+            node,
+            ns: ns.clone(),
+            wake: Wake::from_env(),
+            stats,
+            msg,
+            window: Histogram::default(),
+            total: Histogram::default(),
+            window_start: Instant::now(),
+            window_processed: 0,
+            own_dropped: 0,
+        })
+    }
+
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    pub fn namespace(&self) -> &Namespace {
+        &self.ns
+    }
+
+    pub fn frame_output(
+        &self,
+        topic: Topic,
+        frame_bytes: usize,
+        backpressure: Backpressure,
+    ) -> Result<FrameOutput, TransportError> {
+        FrameOutput::open(
+            &self.node,
+            &self.ns,
+            topic,
+            frame_bytes,
+            backpressure,
+            self.wake,
+        )
+    }
+
+    pub fn frame_input(&self, topic: Topic) -> Result<FrameInput, TransportError> {
+        FrameInput::open(&self.node, &self.ns, topic, self.wake)
+    }
+
+    /// False once a stop was requested.
+    pub fn keep_running(&self) -> bool {
+        !termination_requested()
+    }
+
+    /// The longest a loop should block before it checks for a stop request and reports.
+    pub fn poll_interval(&self) -> Duration {
+        Duration::from_millis(100)
+    }
+
+    /// Records one processed input that started at `started`.
+    pub fn processed(&mut self, started: Instant, frame_id: u64) {
+        let d = started.elapsed();
+        self.window.record(d);
+        self.total.record(d);
+        self.msg.processed += 1;
+        self.window_processed += 1;
+        self.msg.last_frame_id = frame_id;
+    }
+
+    /// Records one published output.
+    pub fn published(&mut self, frame_id: u64) {
+        self.msg.published += 1;
+        self.msg.last_frame_id = frame_id;
+    }
+
+    /// Records an input that was read but unusable (the caller logs why).
+    pub fn skipped(&mut self) {
+        self.msg.skipped += 1;
+    }
+
+    /// Records inputs lost outside any [`FrameInput`] (e.g. a live source that fell behind).
+    pub fn dropped(&mut self, n: u64) {
+        self.own_dropped += n;
+    }
+
+    /// Progress of a finite job; `total` 0 when unknown or endless.
+    pub fn set_progress(&mut self, done: u64, total: u64) {
+        self.msg.progress_done = done;
+        self.msg.progress_total = total;
+    }
+
+    /// Says the service is ready (ports open): the launcher waits for this.
+    pub fn ready(&mut self) -> Result<(), TransportError> {
+        self.report(ServiceState::Ready, &[])
+    }
+
+    /// Publishes the stats message if a period has passed since the last one.
+    pub fn tick(&mut self, inputs: &[&FrameInput]) -> Result<(), TransportError> {
+        if self.window_start.elapsed() >= STATS_PERIOD {
+            self.report(ServiceState::Ready, inputs)?;
+        }
+        Ok(())
+    }
+
+    /// Publishes the last stats message: `Finished` (input complete) or `Stopping`.
+    pub fn finish(
+        &mut self,
+        state: ServiceState,
+        inputs: &[&FrameInput],
+    ) -> Result<(), TransportError> {
+        self.report(state, inputs)
+    }
+
+    /// The stats message as it would be published now.
+    pub fn snapshot(&self) -> StatsMessage {
+        self.msg
+    }
+
+    fn report(&mut self, state: ServiceState, inputs: &[&FrameInput]) -> Result<(), TransportError> {
+        let m = &mut self.msg;
+        m.state = state as u32;
+        // Gaps counted by the inputs, plus what the service counted itself.
+        m.dropped = self.own_dropped + inputs.iter().map(|i| i.dropped()).sum::<u64>();
+        m.queue_depth = inputs.iter().map(|i| i.queue_depth()).sum();
+        let secs = self.window_start.elapsed().as_secs_f64().max(1e-9);
+        m.window_rate_hz = (self.window_processed as f64 / secs) as f32;
+        m.window_p50_us = self.window.quantile_us(0.5) as f32;
+        m.window_p99_us = self.window.quantile_us(0.99) as f32;
+        m.total_p50_us = self.total.quantile_us(0.5) as f32;
+        m.total_p99_us = self.total.quantile_us(0.99) as f32;
+        m.stamp_ns = now_ns();
+        self.stats
+            .send_copy(*m)
+            .map_err(|e| TransportError::Send {
+                topic: self.ns.service_name(Topic::Stats),
+                reason: format!("{e:?}"),
+            })?;
+        self.window.clear();
+        self.window_processed = 0;
+        self.window_start = Instant::now();
+        Ok(())
+    }
+}

@@ -1,0 +1,106 @@
+//! Every topic name of the pipeline, in one place, under a configurable namespace.
+//!
+//! A topic's iceoryx2 service name is `<namespace>/<topic>`, e.g. `gcnloc/frame/rgb`.
+//! Two pipelines with different namespaces never see each other's samples: they share no
+//! service name, and their shared-memory files carry different prefixes
+//! (see [`crate::transport::iceoryx_config`]).
+
+use std::fmt;
+
+/// The namespace every topic name of one pipeline starts with (default `gcnloc`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Namespace(String);
+
+/// A namespace that cannot be used in service and file names.
+#[derive(Debug, thiserror::Error)]
+#[error("invalid namespace {0:?}: use 1 to 32 characters of a-z, A-Z, 0-9, '_' or '-'")]
+pub struct InvalidNamespace(pub String);
+
+impl Namespace {
+    pub const DEFAULT: &'static str = "gcnloc";
+
+    pub fn new(name: &str) -> Result<Self, InvalidNamespace> {
+        let ok = !name.is_empty()
+            && name.len() <= 32
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        if ok {
+            Ok(Self(name.to_string()))
+        } else {
+            Err(InvalidNamespace(name.to_string()))
+        }
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// The full iceoryx2 service name of `topic` in this namespace.
+    pub fn service_name(&self, topic: Topic) -> String {
+        format!("{}/{}", self.0, topic.name())
+    }
+}
+
+impl Default for Namespace {
+    fn default() -> Self {
+        Self(Self::DEFAULT.to_string())
+    }
+}
+
+impl fmt::Display for Namespace {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// The topics of the pipeline (DESIGN.md §2). The payload of each is documented in
+/// docs/protocol.md.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Topic {
+    /// RGB camera frames from the source.
+    FrameRgb,
+    /// Canny edge images (one grey channel) from the canny service.
+    FrameCanny,
+    /// Depth images from the depth service.
+    FrameDepth,
+    /// Cityscapes-coloured segmentation images from the segment service.
+    FrameSegment,
+    /// Once-a-second statistics of every service, and their ready/finished signals.
+    Stats,
+    /// Topic used only by `gcnloc bench ipc`.
+    Bench(u8),
+}
+
+impl Topic {
+    pub fn name(self) -> String {
+        match self {
+            Topic::FrameRgb => "frame/rgb".into(),
+            Topic::FrameCanny => "frame/canny".into(),
+            Topic::FrameDepth => "frame/depth".into(),
+            Topic::FrameSegment => "frame/segment".into(),
+            Topic::Stats => "stats".into(),
+            Topic::Bench(hop) => format!("bench/hop{hop}"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn service_names_carry_the_namespace() {
+        let ns = Namespace::new("robot_7").unwrap();
+        assert_eq!(ns.service_name(Topic::FrameRgb), "robot_7/frame/rgb");
+        assert_eq!(ns.service_name(Topic::Stats), "robot_7/stats");
+        assert_eq!(Namespace::default().service_name(Topic::FrameCanny), "gcnloc/frame/canny");
+    }
+
+    #[test]
+    fn bad_namespaces_are_refused() {
+        for bad in ["", "a/b", "with space", &"x".repeat(33)] {
+            assert!(Namespace::new(bad).is_err(), "{bad:?} accepted");
+        }
+    }
+}

@@ -1,0 +1,618 @@
+//! Zero-copy frame transport over iceoryx2: topics with explicit limits, publishers that
+//! loan a sample and let the caller write pixels in place, subscribers that wake with a short
+//! spin before parking on an event.
+//!
+//! # Waking up
+//! A subscriber parked on an iceoryx2 event costs nothing while idle but pays the kernel's
+//! wake-up (36–51 µs per hop measured on this machine type); a spinning one answers in a few
+//! µs but burns a core. [`Wake::Hybrid`] gets both: the publisher *announces* a frame on the
+//! event when it loans the sample, before it writes the pixels; the subscriber wakes during
+//! the write and spins for at most `spin` until the sample arrives, then parks again. When
+//! the write is shorter than the wake-up, the send → receive latency is the spinning one.
+//! A second notification after `send()` wakes a subscriber whose spin ran out first.
+
+use crate::messages::FrameHeader;
+use crate::topics::{Namespace, Topic};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::BackpressureAction;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::sample_mut_uninit::SampleMutUninit;
+use std::cell::Cell;
+use std::collections::VecDeque;
+use std::fmt::Debug;
+use std::mem::MaybeUninit;
+use std::str::FromStr;
+use std::time::{Duration, Instant};
+
+/// An iceoryx2 operation that failed, naming the topic it failed on.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    #[error("cannot create the iceoryx2 node `{node}`: {reason}")]
+    Node { node: String, reason: String },
+    #[error("cannot open or create topic `{topic}`: {reason}")]
+    Topic { topic: String, reason: String },
+    #[error("cannot create a {port} on topic `{topic}`: {reason}")]
+    Port {
+        port: &'static str,
+        topic: String,
+        reason: String,
+    },
+    #[error("cannot loan a {bytes}-byte sample on topic `{topic}`: {reason}")]
+    Loan {
+        topic: String,
+        bytes: usize,
+        reason: String,
+    },
+    #[error("cannot send on topic `{topic}`: {reason}")]
+    Send { topic: String, reason: String },
+    #[error("cannot receive on topic `{topic}`: {reason}")]
+    Receive { topic: String, reason: String },
+}
+
+fn reason(e: impl Debug) -> String {
+    format!("{e:?}")
+}
+
+/// The iceoryx2 configuration of one pipeline, set in code (never looked up from the working
+/// directory, where a stray `config/iceoryx2.toml` would silently change the file prefix).
+/// Shared-memory files are prefixed `gcnloc_<namespace>_`, so the files of one pipeline can
+/// be found, counted and cleaned apart from any other.
+pub fn iceoryx_config(ns: &Namespace) -> Config {
+    let mut config = Config::default();
+    let prefix = file_prefix(ns);
+    // A namespace is checked to be [A-Za-z0-9_-]{1,32}, which is a valid file name.
+    if let Ok(p) = FileName::new(prefix.as_bytes()) {
+        config.global.prefix = p;
+    }
+    // Every process of a pipeline removes what dead processes left behind when it starts.
+    config.global.node.cleanup_dead_nodes_on_creation = true;
+    config
+}
+
+/// The prefix of every shared-memory file of the pipeline `ns` (in /dev/shm and the iceoryx2
+/// directory under /tmp).
+pub fn file_prefix(ns: &Namespace) -> String {
+    format!("gcnloc_{}_", ns.as_str())
+}
+
+/// The limits of one topic's iceoryx2 service. Every process that opens the topic must agree
+/// on them, so they are constants here and nowhere else.
+#[derive(Debug, Clone, Copy)]
+pub struct TopicLimits {
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    pub max_nodes: usize,
+    pub subscriber_buffer: usize,
+    pub subscriber_max_borrowed: usize,
+    pub history: usize,
+    pub safe_overflow: bool,
+}
+
+/// Limits of the image topics (`frame/*`).
+pub const FRAME_LIMITS: TopicLimits = TopicLimits {
+    // Scaled-out instances of one filter all publish the same topic, and a restarted process
+    // can open its port before the dead one's is cleaned up.
+    max_publishers: 8,
+    // Readers of frame/rgb: canny, depth, segment (several instances), teacher, the
+    // launcher's monitor, and a user's tool.
+    max_subscribers: 8,
+    max_nodes: 32,
+    // A reader two frames behind is either holding the source back (offline replay) or
+    // losing frames (live): a deeper queue would only add latency.
+    subscriber_buffer: 2,
+    // The frame being processed plus one drained from the buffer, so the queue can be counted.
+    subscriber_max_borrowed: 2,
+    // A late or restarted reader starts with the next frame: old frames are stale, and a
+    // replay of them would hide the frames it really lost.
+    history: 0,
+    // Overflow is decided per publisher (block for an offline replay, discard and count for a
+    // live camera), which iceoryx2 allows only with safe overflow off.
+    safe_overflow: false,
+};
+
+/// Limits of the `stats` topic.
+pub const STATS_LIMITS: TopicLimits = TopicLimits {
+    // One publisher per service process.
+    max_publishers: 64,
+    // The launcher and a monitoring tool or two.
+    max_subscribers: 4,
+    max_nodes: 72,
+    // The launcher polls ten times a second; 64 services report once a second.
+    subscriber_buffer: 64,
+    subscriber_max_borrowed: 4,
+    history: 0,
+    // Statistics must never block a service: when a reader falls behind, the oldest go.
+    safe_overflow: true,
+};
+
+/// How a publisher treats a reader whose buffer is full.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backpressure {
+    /// Wait until the reader has room: nothing is lost, the slowest reader sets the pace
+    /// (offline replays, map building).
+    Block,
+    /// Give the reader nothing this time: the reader counts the gap in frame ids as dropped
+    /// (a live camera that must not wait).
+    Discard,
+}
+
+/// How a subscriber waits for the next sample (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// Park on the event until notified.
+    Park,
+    /// Poll without sleeping: lowest latency, one core busy all the time.
+    Spin,
+    /// Publisher announces at loan; subscriber spins at most `spin` after a wake-up, then parks.
+    Hybrid { spin: Duration },
+}
+
+impl Wake {
+    pub const DEFAULT: Wake = Wake::Hybrid {
+        spin: Duration::from_millis(2),
+    };
+
+    /// The wake mode from `GCNLOC_WAKE` (`park`, `spin`, `hybrid` or `hybrid:<µs>`), else the
+    /// default. Invalid values fall back to the default with a warning on stderr.
+    pub fn from_env() -> Wake {
+        match std::env::var("GCNLOC_WAKE") {
+            Ok(v) => v.parse().unwrap_or_else(|e| {
+                eprintln!("GCNLOC_WAKE: {e}; using {:?}", Wake::DEFAULT);
+                Wake::DEFAULT
+            }),
+            Err(_) => Wake::DEFAULT,
+        }
+    }
+
+    fn announces(self) -> bool {
+        matches!(self, Wake::Hybrid { .. })
+    }
+}
+
+impl FromStr for Wake {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "park" => Ok(Wake::Park),
+            "spin" => Ok(Wake::Spin),
+            "hybrid" => Ok(Wake::DEFAULT),
+            _ => match s.strip_prefix("hybrid:").map(str::parse::<u64>) {
+                Some(Ok(us)) => Ok(Wake::Hybrid {
+                    spin: Duration::from_micros(us),
+                }),
+                _ => Err(format!(
+                    "unknown wake mode {s:?} (use park, spin, hybrid or hybrid:<µs>)"
+                )),
+            },
+        }
+    }
+}
+
+type FramePublisher = Publisher<ipc::Service, [u8], FrameHeader>;
+type FrameSubscriber = Subscriber<ipc::Service, [u8], FrameHeader>;
+type FrameSample = Sample<ipc::Service, [u8], FrameHeader>;
+
+fn service_name(ns: &Namespace, topic: Topic) -> Result<(String, ServiceName), TransportError> {
+    let name = ns.service_name(topic);
+    let sn = ServiceName::new(&name).map_err(|e| TransportError::Topic {
+        topic: name.clone(),
+        reason: reason(e),
+    })?;
+    Ok((name, sn))
+}
+
+fn frame_ports(
+    node: &Node<ipc::Service>,
+    ns: &Namespace,
+    topic: Topic,
+) -> Result<
+    (
+        String,
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+            ipc::Service,
+            [u8],
+            FrameHeader,
+        >,
+        iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+    ),
+    TransportError,
+> {
+    let (name, sn) = service_name(ns, topic)?;
+    let l = FRAME_LIMITS;
+    let data = node
+        .service_builder(&sn)
+        .publish_subscribe::<[u8]>()
+        .user_header::<FrameHeader>()
+        .max_publishers(l.max_publishers)
+        .max_subscribers(l.max_subscribers)
+        .max_nodes(l.max_nodes)
+        .subscriber_max_buffer_size(l.subscriber_buffer)
+        .subscriber_max_borrowed_samples(l.subscriber_max_borrowed)
+        .history_size(l.history)
+        .enable_safe_overflow(l.safe_overflow)
+        .open_or_create()
+        .map_err(|e| TransportError::Topic {
+            topic: name.clone(),
+            reason: reason(e),
+        })?;
+    let event = node
+        .service_builder(&sn)
+        .event()
+        .max_notifiers(l.max_publishers)
+        .max_listeners(l.max_subscribers)
+        .max_nodes(l.max_nodes)
+        .open_or_create()
+        .map_err(|e| TransportError::Topic {
+            topic: format!("{name} (event)"),
+            reason: reason(e),
+        })?;
+    Ok((name, data, event))
+}
+
+/// Publishes image frames on one topic.
+pub struct FrameOutput {
+    topic: String,
+    publisher: FramePublisher,
+    notifier: Notifier<ipc::Service>,
+    wake: Wake,
+    published: Cell<u64>,
+}
+
+impl FrameOutput {
+    /// Opens (or creates) `topic` and a publisher on it. `frame_bytes` is the expected payload
+    /// size; larger frames still work (the segment grows by powers of two).
+    pub fn open(
+        node: &Node<ipc::Service>,
+        ns: &Namespace,
+        topic: Topic,
+        frame_bytes: usize,
+        backpressure: Backpressure,
+        wake: Wake,
+    ) -> Result<Self, TransportError> {
+        let (name, data, event) = frame_ports(node, ns, topic)?;
+        let port_err = |port, e| TransportError::Port {
+            port,
+            topic: name.clone(),
+            reason: reason(e),
+        };
+        let builder = data
+            .publisher_builder()
+            .initial_max_slice_len(frame_bytes.max(1))
+            // Frame sizes are known only at run time (a dataset's first image); grow on demand.
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            // One frame being written, one more so a filter can start the next before the
+            // previous is sent.
+            .max_loaned_samples(2);
+        let publisher = match backpressure {
+            Backpressure::Discard => builder
+                .backpressure_strategy(BackpressureStrategy::DiscardData)
+                .create(),
+            Backpressure::Block => builder
+                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                // While a reader is full, keep retrying but let a stop request through, and
+                // stop burning the core after the first millisecond.
+                .set_backpressure_handler(|info: &iceoryx2::port::BackpressureInfo| {
+                    if crate::runtime::termination_requested() {
+                        return BackpressureAction::DiscardData;
+                    }
+                    if info.elapsed_time > Duration::from_millis(1) {
+                        std::thread::sleep(Duration::from_micros(100));
+                    }
+                    BackpressureAction::Retry
+                })
+                .create(),
+        }
+        .map_err(|e| port_err("publisher", reason(e)))?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(|e| port_err("notifier", reason(e)))?;
+        Ok(Self {
+            topic: name,
+            publisher,
+            notifier,
+            wake,
+            published: Cell::new(0),
+        })
+    }
+
+    /// Loans a sample of `header.payload_bytes()` bytes to be written in place, and announces
+    /// it to parked readers (in [`Wake::Hybrid`]).
+    pub fn loan(&self, header: FrameHeader) -> Result<FrameLoan<'_>, TransportError> {
+        let bytes = header.payload_bytes().map_err(|e| TransportError::Loan {
+            topic: self.topic.clone(),
+            bytes: 0,
+            reason: e.to_string(),
+        })?;
+        self.loan_bytes(header, bytes)
+    }
+
+    /// Loans a sample of `bytes` bytes (for payloads that are not images).
+    pub fn loan_bytes(
+        &self,
+        header: FrameHeader,
+        bytes: usize,
+    ) -> Result<FrameLoan<'_>, TransportError> {
+        let mut sample =
+            self.publisher
+                .loan_slice_uninit(bytes)
+                .map_err(|e| TransportError::Loan {
+                    topic: self.topic.clone(),
+                    bytes,
+                    reason: reason(e),
+                })?;
+        *sample.user_header_mut() = header;
+        if self.wake.announces() {
+            // A failed wake-up only costs latency: the notification after send follows.
+            let _ = self.notifier.notify();
+        }
+        Ok(FrameLoan {
+            sample,
+            output: self,
+        })
+    }
+
+    /// Frames sent so far.
+    pub fn published(&self) -> u64 {
+        self.published.get()
+    }
+
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+}
+
+/// A loaned sample: write the pixels with [`FrameLoan::pixels_mut`], then [`FrameLoan::send`].
+/// Dropping it without sending returns the memory to the publisher.
+pub struct FrameLoan<'a> {
+    sample: SampleMutUninit<ipc::Service, [MaybeUninit<u8>], FrameHeader>,
+    output: &'a FrameOutput,
+}
+
+impl FrameLoan<'_> {
+    pub fn header_mut(&mut self) -> &mut FrameHeader {
+        self.sample.user_header_mut()
+    }
+
+    /// The payload bytes, in shared memory.
+    pub fn pixels_mut(&mut self) -> &mut [u8] {
+        let p = self.sample.payload_mut();
+        // SAFETY: `u8` has no invalid bit patterns and the bytes are mapped shared memory
+        // (zero-filled by the kernel or written before), so viewing them as `u8` is sound;
+        // `send` hands them over as they are.
+        unsafe { std::slice::from_raw_parts_mut(p.as_mut_ptr().cast::<u8>(), p.len()) }
+    }
+
+    /// Sends the sample to every reader and wakes parked readers. Returns how many readers got
+    /// it.
+    pub fn send(self) -> Result<usize, TransportError> {
+        // SAFETY: see `pixels_mut`: every byte is initialised memory.
+        let sample = unsafe { self.sample.assume_init() };
+        let n = sample.send().map_err(|e| TransportError::Send {
+            topic: self.output.topic.clone(),
+            reason: reason(e),
+        })?;
+        self.output.published.set(self.output.published.get() + 1);
+        if self.output.wake != Wake::Spin {
+            let _ = self.output.notifier.notify();
+        }
+        Ok(n)
+    }
+}
+
+/// A received frame, still in shared memory.
+pub struct Frame {
+    sample: FrameSample,
+}
+
+/// A received frame whose payload does not match its header.
+#[derive(Debug, thiserror::Error)]
+pub enum BadFrame {
+    #[error(transparent)]
+    Field(#[from] crate::messages::BadField),
+    #[error("frame {frame_id}: header says {expected} bytes ({width}x{height}), payload has {actual}")]
+    Size {
+        frame_id: u64,
+        width: u32,
+        height: u32,
+        expected: usize,
+        actual: usize,
+    },
+}
+
+impl Frame {
+    pub fn header(&self) -> &FrameHeader {
+        self.sample.user_header()
+    }
+
+    /// The pixel bytes, checked against the header's size and format.
+    pub fn pixels(&self) -> Result<&[u8], BadFrame> {
+        let h = self.header();
+        let expected = h.payload_bytes()?;
+        let data = self.sample.payload();
+        if data.len() != expected {
+            return Err(BadFrame::Size {
+                frame_id: h.frame_id,
+                width: h.width,
+                height: h.height,
+                expected,
+                actual: data.len(),
+            });
+        }
+        Ok(data)
+    }
+
+    /// The raw payload bytes, unchecked.
+    pub fn payload(&self) -> &[u8] {
+        self.sample.payload()
+    }
+}
+
+/// Reads image frames from one topic, counting the frames it never saw.
+pub struct FrameInput {
+    topic: String,
+    subscriber: FrameSubscriber,
+    listener: Listener<ipc::Service>,
+    wake: Wake,
+    spin_until: Option<Instant>,
+    pending: VecDeque<FrameSample>,
+    max_pending: usize,
+    last_id: Option<u64>,
+    dropped: u64,
+    received: u64,
+}
+
+impl FrameInput {
+    pub fn open(
+        node: &Node<ipc::Service>,
+        ns: &Namespace,
+        topic: Topic,
+        wake: Wake,
+    ) -> Result<Self, TransportError> {
+        let (name, data, event) = frame_ports(node, ns, topic)?;
+        let port_err = |port, e| TransportError::Port {
+            port,
+            topic: name.clone(),
+            reason: e,
+        };
+        let subscriber = data
+            .subscriber_builder()
+            .buffer_size(FRAME_LIMITS.subscriber_buffer)
+            .create()
+            .map_err(|e| port_err("subscriber", reason(e)))?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(|e| port_err("listener", reason(e)))?;
+        Ok(Self {
+            topic: name,
+            subscriber,
+            listener,
+            wake,
+            spin_until: None,
+            pending: VecDeque::new(),
+            // One borrowed sample is the one the caller holds.
+            max_pending: FRAME_LIMITS.subscriber_max_borrowed - 1,
+            last_id: None,
+            dropped: 0,
+            received: 0,
+        })
+    }
+
+    /// Moves every sample waiting in the transport into the local queue (as far as the borrow
+    /// limit allows), counting gaps in frame ids.
+    fn drain(&mut self) -> Result<(), TransportError> {
+        while self.pending.len() < self.max_pending {
+            match self.subscriber.receive() {
+                Ok(Some(s)) => {
+                    let id = s.user_header().frame_id;
+                    match self.last_id {
+                        // A gap: the publisher sent frames this reader never got.
+                        Some(last) if id > last + 1 => self.dropped += id - last - 1,
+                        // Ids went back: the source restarted; nothing was lost.
+                        _ => {}
+                    }
+                    self.last_id = Some(id);
+                    self.received += 1;
+                    self.pending.push_back(s);
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    return Err(TransportError::Receive {
+                        topic: self.topic.clone(),
+                        reason: reason(e),
+                    })
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn pop(&mut self) -> Result<Option<Frame>, TransportError> {
+        if self.pending.is_empty() {
+            self.drain()?;
+        }
+        Ok(self.pending.pop_front().map(|sample| Frame { sample }))
+    }
+
+    /// The next frame, waiting at most `timeout` for it (see [`Wake`]).
+    pub fn next(&mut self, timeout: Duration) -> Result<Option<Frame>, TransportError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(f) = self.pop()? {
+                if let Wake::Hybrid { spin } = self.wake {
+                    // Frames often come in bursts: stay awake a little for the next one.
+                    self.spin_until = Some(Instant::now() + spin);
+                }
+                return Ok(Some(f));
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(None);
+            }
+            match self.wake {
+                Wake::Spin => std::hint::spin_loop(),
+                Wake::Hybrid { .. } if self.spin_until.is_some_and(|t| now < t) => {
+                    std::hint::spin_loop()
+                }
+                Wake::Park | Wake::Hybrid { .. } => {
+                    self.spin_until = None;
+                    // Wakes on a notification (possibly an old one: then we loop and park again)
+                    // or at the deadline.
+                    let woke = self
+                        .listener
+                        .timed_wait(|_| {}, deadline - now)
+                        .map_err(|e| TransportError::Receive {
+                            topic: self.topic.clone(),
+                            reason: reason(e),
+                        })?;
+                    if let (Wake::Hybrid { spin }, true) = (self.wake, woke > 0) {
+                        self.spin_until = Some(Instant::now() + spin);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Frames received but not yet handed out, plus one if more wait in the transport.
+    pub fn queue_depth(&self) -> u32 {
+        let more = self.subscriber.has_samples().unwrap_or(false) as usize;
+        (self.pending.len() + more) as u32
+    }
+
+    /// Frames the publisher sent that this reader never got (gaps in frame ids).
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    pub fn received(&self) -> u64 {
+        self.received
+    }
+
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wake_modes_parse() {
+        assert_eq!("park".parse::<Wake>(), Ok(Wake::Park));
+        assert_eq!("spin".parse::<Wake>(), Ok(Wake::Spin));
+        assert_eq!("hybrid".parse::<Wake>(), Ok(Wake::DEFAULT));
+        assert_eq!(
+            "hybrid:500".parse::<Wake>(),
+            Ok(Wake::Hybrid {
+                spin: Duration::from_micros(500)
+            })
+        );
+        assert!("hybrid:x".parse::<Wake>().unwrap_err().contains("hybrid:x"));
+    }
+}
