@@ -23,6 +23,7 @@
 pub mod dataset;
 pub mod messages;
 pub mod runtime;
+pub mod service;
 pub mod stats;
 pub mod time;
 pub mod topics;

@@ -8,12 +8,14 @@
 //! µs but burns a core. [`Wake::Hybrid`] gets both: the publisher *announces* a frame on the
 //! event when it loans the sample, before it writes the pixels; the subscriber wakes during
 //! the write and spins for at most `spin` until the sample arrives, then parks again. When
-//! the write is shorter than the wake-up, the send → receive latency is the spinning one.
-//! A second notification after `send()` wakes a subscriber whose spin ran out first.
+//! the write takes longer than the wake-up, the send → receive latency is the spinning one.
+//! A second notification after `send()` wakes a subscriber whose spin ran out first. A
+//! subscriber spins only when it has seen more announcements than sends, so stale
+//! notifications of frames it already has never make it spin; while idle it is parked.
 
 use crate::messages::FrameHeader;
 use crate::topics::{Namespace, Topic};
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -192,6 +194,11 @@ impl FromStr for Wake {
     }
 }
 
+/// Event id of "a frame is being written" (sent at loan, in [`Wake::Hybrid`]).
+const ANNOUNCE: EventId = EventId::new(1);
+/// Event id of "a frame was sent".
+const SENT: EventId = EventId::new(2);
+
 type FramePublisher = Publisher<ipc::Service, [u8], FrameHeader>;
 type FrameSubscriber = Subscriber<ipc::Service, [u8], FrameHeader>;
 type FrameSample = Sample<ipc::Service, [u8], FrameHeader>;
@@ -242,6 +249,7 @@ fn frame_ports(
     let event = node
         .service_builder(&sn)
         .event()
+        .event_id_max_value(SENT.as_value())
         .max_notifiers(l.max_publishers)
         .max_listeners(l.max_subscribers)
         .max_nodes(l.max_nodes)
@@ -348,7 +356,7 @@ impl FrameOutput {
         *sample.user_header_mut() = header;
         if self.wake.announces() {
             // A failed wake-up only costs latency: the notification after send follows.
-            let _ = self.notifier.notify();
+            let _ = self.notifier.notify_with_custom_event_id(ANNOUNCE);
         }
         Ok(FrameLoan {
             sample,
@@ -398,7 +406,7 @@ impl FrameLoan<'_> {
         })?;
         self.output.published.set(self.output.published.get() + 1);
         if self.output.wake != Wake::Spin {
-            let _ = self.output.notifier.notify();
+            let _ = self.output.notifier.notify_with_custom_event_id(SENT);
         }
         Ok(n)
     }
@@ -544,10 +552,7 @@ impl FrameInput {
         let deadline = Instant::now() + timeout;
         loop {
             if let Some(f) = self.pop()? {
-                if let Wake::Hybrid { spin } = self.wake {
-                    // Frames often come in bursts: stay awake a little for the next one.
-                    self.spin_until = Some(Instant::now() + spin);
-                }
+                self.spin_until = None;
                 return Ok(Some(f));
             }
             let now = Instant::now();
@@ -561,16 +566,28 @@ impl FrameInput {
                 }
                 Wake::Park | Wake::Hybrid { .. } => {
                     self.spin_until = None;
-                    // Wakes on a notification (possibly an old one: then we loop and park again)
-                    // or at the deadline.
-                    let woke = self
-                        .listener
-                        .timed_wait(|_| {}, deadline - now)
-                        .map_err(|e| TransportError::Receive {
-                            topic: self.topic.clone(),
-                            reason: reason(e),
-                        })?;
-                    if let (Wake::Hybrid { spin }, true) = (self.wake, woke > 0) {
+                    let (mut announced, mut sent) = (0, 0);
+                    let waited = self.listener.timed_wait(
+                        |a| match a.id {
+                            ANNOUNCE => announced += a.count,
+                            _ => sent += a.count,
+                        },
+                        deadline - now,
+                    );
+                    match waited {
+                        Ok(_) => {}
+                        // A signal (a stop request): return, so the caller's loop sees it.
+                        Err(ListenerWaitError::InterruptSignal) => return Ok(None),
+                        Err(e) => {
+                            return Err(TransportError::Receive {
+                                topic: self.topic.clone(),
+                                reason: reason(e),
+                            })
+                        }
+                    }
+                    // More announcements than sends: a frame is being written right now, so
+                    // spin for it. An announce/send pair is a frame already here (or taken).
+                    if let (Wake::Hybrid { spin }, true) = (self.wake, announced > sent) {
                         self.spin_until = Some(Instant::now() + spin);
                     }
                 }

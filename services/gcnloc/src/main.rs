@@ -1,1 +1,111 @@
-fn main() {}
+//! The `gcnloc` command: the launcher and the benchmarks.
+
+mod bench_ipc;
+mod launcher;
+mod monitor;
+mod pipeline;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// gcnloc: visual self-localization on a known route, as a pipeline of processes that pass
+/// frames through shared memory (iceoryx2).
+#[derive(Parser, Debug)]
+#[command(version, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Start every service of a pipeline file and supervise them until the source's replay
+    /// has finished or Ctrl-C.
+    ///
+    /// The services are started readers first, then the source; each must report ready
+    /// within --ready-timeout. While running it shows a progress bar for the replay and a
+    /// line per service (rate, p50/p99 processing time, drops, queue, restarts). A service
+    /// that crashes is restarted with backoff (0.2 s doubling to 5 s) and the shared memory
+    /// of the dead process is removed; a service that rejects its input (exit code 2) stops
+    /// the run. At the end it prints a table per service and, for every output topic, how
+    /// many of the source's frames arrived and which were lost.
+    Run {
+        /// The pipeline file (TOML): `namespace`, and one [[service]] table per service
+        /// with `name`, `args` and optional `instances`. See pipelines/backbone.toml.
+        pipeline: PathBuf,
+        /// Folder of the service binaries (default: the folder of this gcnloc binary).
+        #[arg(long)]
+        bin_dir: Option<PathBuf>,
+        /// Seconds a service may take to report ready.
+        #[arg(long, default_value_t = 30)]
+        ready_timeout: u64,
+        /// Also write the final summary as JSON to this file.
+        #[arg(long)]
+        summary_json: Option<PathBuf>,
+    },
+    /// Benchmarks (run by hand; see docs/performance.md).
+    Bench {
+        #[command(subcommand)]
+        which: BenchCmd,
+    },
+    /// Internal: one process of `gcnloc bench ipc`.
+    #[command(hide = true)]
+    BenchIpcPeer(bench_ipc::PeerArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchCmd {
+    /// One-way latency of 1080×800×3-byte frames through one hop and through a chain of three
+    /// processes (p50/p99/max per hop), throughput, and a memcpy of the same frame.
+    Ipc(bench_ipc::BenchArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Cmd::Run {
+            pipeline,
+            bin_dir,
+            ready_timeout,
+            summary_json,
+        } => {
+            let pipeline = match pipeline::Pipeline::load(&pipeline) {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("gcnloc run: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            let opts = launcher::RunOptions {
+                bin_dir: bin_dir.unwrap_or_else(launcher::default_bin_dir),
+                ready_timeout: Duration::from_secs(ready_timeout),
+                summary_json,
+            };
+            match launcher::run(&pipeline, &opts) {
+                Ok(_) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("gcnloc run: {e}");
+                    ExitCode::from(e.exit_code())
+                }
+            }
+        }
+        Cmd::Bench {
+            which: BenchCmd::Ipc(args),
+        } => match bench_ipc::run(&args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("gcnloc bench ipc: {e}");
+                ExitCode::FAILURE
+            }
+        },
+        Cmd::BenchIpcPeer(args) => match bench_ipc::peer(&args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("gcnloc bench-ipc-peer: {e}");
+                ExitCode::FAILURE
+            }
+        },
+    }
+}

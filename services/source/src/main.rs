@@ -1,1 +1,157 @@
-fn main() {}
+//! gcnloc-source: replays a dataset folder as a live camera on `frame/rgb`.
+
+use clap::Parser;
+use gcnloc_shared::dataset::{self, FrameRecord, PendingImage};
+use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState, NO_CLASS};
+use gcnloc_shared::runtime::ServiceRuntime;
+use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
+use gcnloc_shared::time::now_ns;
+use gcnloc_shared::topics::Topic;
+use gcnloc_shared::transport::{Backpressure, FrameOutput};
+use gcnloc_source::{period, Pacer, Replay};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// Publishes the frames of a dataset on `<namespace>/frame/rgb` (RGB8), in order, with frame
+/// id, capture stamp and what the dataset knows of each frame. A frame that cannot be read
+/// is skipped, logged and counted; the replay goes on.
+#[derive(Parser, Debug)]
+#[command(version)]
+struct Args {
+    #[command(flatten)]
+    service: ServiceArgs,
+    /// The dataset: `nordland:<season folder>`, `folder:<folder of images>`, or a folder
+    /// whose layout is detected.
+    #[arg(long)]
+    dataset: String,
+    /// Frames per second, like a camera. Without it, frames go out as fast as the slowest
+    /// reader takes them.
+    #[arg(long)]
+    rate: Option<f64>,
+    /// When a reader is full: `block` (wait; nothing is lost) or `discard` (the reader misses
+    /// the frame and counts it). Default: `discard` with --rate, `block` without.
+    #[arg(long, value_parser = parse_backpressure)]
+    backpressure: Option<Backpressure>,
+    /// First frame to replay (position in the dataset's order, from 0).
+    #[arg(long, default_value_t = 0)]
+    start: usize,
+    /// Stop before this frame (exclusive). Default: the last frame.
+    #[arg(long)]
+    end: Option<usize>,
+    /// Start again from --start after the last frame, until stopped.
+    #[arg(long = "loop")]
+    looping: bool,
+}
+
+fn main() -> ExitCode {
+    exit_with("gcnloc-source", run(Args::parse()))
+}
+
+fn run(args: Args) -> Result<(), Failure> {
+    if let Some(r) = args.rate {
+        if !(r.is_finite() && r > 0.0) {
+            return Err(Failure::bad_input(format!("--rate must be a positive number, not {r}")));
+        }
+    }
+    let data = dataset::open(&args.dataset).map_err(Failure::bad_input)?;
+    let frames = data.frames();
+    let replay =
+        Replay::new(frames.len(), args.start, args.end, args.looping).map_err(Failure::bad_input)?;
+    let backpressure = args.backpressure.unwrap_or(match args.rate {
+        Some(_) => Backpressure::Discard,
+        None => Backpressure::Block,
+    });
+    let mut rt = ServiceRuntime::start("source", args.service.instance, &args.service.namespace)?;
+    let first = PendingImage::open(&frames[args.start].path).map(|i| i.rgb_bytes());
+    let output = rt.frame_output(Topic::FrameRgb, first.unwrap_or(1080 * 800 * 3), backpressure)?;
+    eprintln!(
+        "gcnloc-source: {} ({} frames), {}",
+        data.describe(),
+        frames.len(),
+        match args.rate {
+            Some(r) => format!("{r} frames/s, {backpressure:?}"),
+            None => "as fast as readers allow".into(),
+        }
+    );
+    rt.ready()?;
+
+    let total = replay.total().unwrap_or(0);
+    let mut pacer = Pacer::new(period(args.rate));
+    let mut done = 0;
+    for index in replay.indices() {
+        if !sleep_until_due(&mut pacer, &rt) {
+            break;
+        }
+        let started = Instant::now();
+        let frame_id = output.published();
+        match publish(&output, &frames[index], frame_id) {
+            Ok(()) => {
+                pacer.sent(Instant::now());
+                rt.processed(started, frame_id);
+                rt.published(frame_id);
+            }
+            Err(e) => {
+                eprintln!("gcnloc-source: skipping frame {index}: {e}");
+                rt.skipped();
+            }
+        }
+        done += 1;
+        rt.set_progress(done, total);
+        rt.tick(&[])?;
+    }
+    let state = if rt.keep_running() {
+        ServiceState::Finished
+    } else {
+        ServiceState::Stopping
+    };
+    if pacer.late() > 0 {
+        eprintln!(
+            "gcnloc-source: {} frames were late by more than a period (reading them was slower than the rate)",
+            pacer.late()
+        );
+    }
+    rt.finish(state, &[])?;
+    Ok(())
+}
+
+/// Waits for the pacer, in slices short enough to notice a stop request. False when stopping.
+fn sleep_until_due(pacer: &mut Pacer, rt: &ServiceRuntime) -> bool {
+    loop {
+        if !rt.keep_running() {
+            return false;
+        }
+        let wait = pacer.wait(Instant::now());
+        if wait.is_zero() {
+            return true;
+        }
+        std::thread::sleep(wait.min(Duration::from_millis(50)));
+    }
+}
+
+/// Reads one frame straight into a loaned sample and sends it.
+fn publish(
+    output: &FrameOutput,
+    record: &FrameRecord,
+    frame_id: u64,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let image = PendingImage::open(&record.path)?;
+    let header = FrameHeader {
+        frame_id,
+        stamp_ns: now_ns(),
+        dataset_index: record.index,
+        latitude: record.latitude,
+        longitude: record.longitude,
+        odometry_m: record.odometry_m,
+        class_id: record.class_id.unwrap_or(NO_CLASS),
+        width: image.width,
+        height: image.height,
+        pixel_format: PixelFormat::Rgb8 as u32,
+        attribute: Attribute::Rgb as u32,
+        _reserved: 0,
+    };
+    let mut loan = output.loan(header)?;
+    // On a decode error the loan is dropped unsent: readers never see a half-written frame.
+    image.decode_rgb_into(loan.pixels_mut())?;
+    loan.send()?;
+    Ok(())
+}

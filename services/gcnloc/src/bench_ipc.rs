@@ -1,0 +1,361 @@
+//! `gcnloc bench ipc`: one-way latency and throughput of camera-sized frames over iceoryx2,
+//! between real processes, compared with a memcpy of the same frame.
+//!
+//! Method: this process publishes `--frames` frames (after `--warmup` frames that are not
+//! counted) at `--rate`, writing every byte of each frame in shared memory, and stamps each
+//! frame just before `send()`. Readers are separate processes (`gcnloc bench-ipc-peer`):
+//! a sink computes `receive time − stamp` per frame; in the chain, a relay copies each frame
+//! into a new sample on the next topic (what a filter does) and re-stamps it. Each reader also
+//! reports the CPU time it used, to show what the wake-up strategy costs while idle.
+//! Throughput is measured with `--rate 0`-style back-to-back publishing (blocking
+//! backpressure, nothing lost).
+
+use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
+use gcnloc_shared::runtime::create_node;
+use gcnloc_shared::stats::Histogram;
+use gcnloc_shared::time::now_ns;
+use gcnloc_shared::topics::{Namespace, Topic};
+use gcnloc_shared::transport::{Backpressure, FrameInput, FrameOutput, Wake};
+use serde::{Deserialize, Serialize};
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// Frames measured per run (after the warm-up).
+    #[arg(long, default_value_t = 1000)]
+    frames: u64,
+    /// Frames sent first and not measured.
+    #[arg(long, default_value_t = 50)]
+    warmup: u64,
+    /// Frames per second for the latency runs (a camera's rate: readers are idle in between).
+    #[arg(long, default_value_t = 100.0)]
+    rate: f64,
+    #[arg(long, default_value_t = 1080)]
+    width: u32,
+    #[arg(long, default_value_t = 800)]
+    height: u32,
+    /// Wake-up strategies to measure, comma separated: park, hybrid (or hybrid:<µs>), spin.
+    #[arg(long, default_value = "park,hybrid,spin")]
+    wake: String,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct PeerArgs {
+    #[arg(long)]
+    namespace: String,
+    /// Topic number to read (bench/hop<N>).
+    #[arg(long)]
+    input: u8,
+    /// Topic number to relay to; without it the peer is a sink.
+    #[arg(long)]
+    output: Option<u8>,
+    /// Frames to receive before reporting (warm-up included).
+    #[arg(long)]
+    frames: u64,
+    #[arg(long)]
+    warmup: u64,
+    #[arg(long)]
+    wake: String,
+}
+
+/// What a peer reports on its stdout, as one JSON line.
+#[derive(Debug, Serialize, Deserialize)]
+struct PeerReport {
+    received: u64,
+    hop: Stat,
+    /// From the first publisher's send to this receive (chain sink only).
+    end_to_end: Stat,
+    cpu_s: f64,
+    wall_s: f64,
+    /// Measured frames per second between first and last measured frame.
+    fps: f64,
+}
+
+#[derive(Debug, Serialize, Deserialize, Clone, Copy)]
+struct Stat {
+    p50_us: f64,
+    p99_us: f64,
+    max_us: f64,
+}
+
+impl Stat {
+    fn of(h: &Histogram) -> Self {
+        Self {
+            p50_us: h.quantile_us(0.5),
+            p99_us: h.quantile_us(0.99),
+            max_us: h.max_ns() as f64 / 1000.0,
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct HopResult {
+    wake: String,
+    path: &'static str,
+    p50_us: f64,
+    p99_us: f64,
+    max_us: f64,
+    /// CPU used by the reading process over the run, % of one core.
+    reader_cpu_percent: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Output {
+    frame_bytes: usize,
+    frames: u64,
+    rate_hz: f64,
+    /// Wake mode of the headline `p50_us`/`p99_us`/`max_us` (one hop).
+    wake: String,
+    p50_us: f64,
+    p99_us: f64,
+    max_us: f64,
+    memcpy_us: f64,
+    hops: Vec<HopResult>,
+    throughput_one_hop_fps: f64,
+    throughput_chain_fps: f64,
+    machine: String,
+}
+
+type BoxError = Box<dyn std::error::Error>;
+
+fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage fills the struct we pass.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) };
+    let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 / 1e6;
+    t(u.ru_utime) + t(u.ru_stime)
+}
+
+/// A reader process of the bench.
+pub fn peer(args: &PeerArgs) -> Result<(), BoxError> {
+    let ns = Namespace::new(&args.namespace)?;
+    let wake: Wake = args.wake.parse()?;
+    let node = create_node("bench-peer", &ns)?;
+    let mut input = FrameInput::open(&node, &ns, Topic::Bench(args.input), wake)?;
+    let output = match args.output {
+        Some(t) => Some(FrameOutput::open(&node, &ns, Topic::Bench(t), 1, Backpressure::Block, wake)?),
+        None => None,
+    };
+    println!("ready");
+    let (cpu0, wall0) = (cpu_seconds(), Instant::now());
+    let (mut hop, mut e2e) = (Histogram::default(), Histogram::default());
+    let mut received = 0;
+    let (mut first, mut last) = (None, Instant::now());
+    let mut idle_since = Instant::now();
+    while received < args.frames && idle_since.elapsed() < Duration::from_secs(10) {
+        let Some(frame) = input.next(Duration::from_millis(100))? else { continue };
+        let now = now_ns();
+        idle_since = Instant::now();
+        let h = *frame.header();
+        received += 1;
+        if received > args.warmup {
+            hop.record_ns(now.saturating_sub(h.stamp_ns));
+            e2e.record_ns(now.saturating_sub(h.dataset_index));
+            first.get_or_insert_with(Instant::now);
+            last = Instant::now();
+        }
+        if let Some(out) = &output {
+            let mut loan = out.loan_bytes(h, frame.payload().len())?;
+            loan.pixels_mut().copy_from_slice(frame.payload());
+            drop(frame);
+            loan.header_mut().stamp_ns = now_ns();
+            loan.send()?;
+        }
+    }
+    let measured = received.saturating_sub(args.warmup + 1) as f64;
+    let report = PeerReport {
+        received,
+        hop: Stat::of(&hop),
+        end_to_end: Stat::of(&e2e),
+        cpu_s: cpu_seconds() - cpu0,
+        wall_s: wall0.elapsed().as_secs_f64(),
+        fps: first.map_or(0.0, |f| measured / last.duration_since(f).as_secs_f64().max(1e-9)),
+    };
+    println!("{}", serde_json::to_string(&report)?);
+    Ok(())
+}
+
+struct Peer {
+    child: Child,
+    lines: std::io::Lines<BufReader<std::process::ChildStdout>>,
+}
+
+impl Peer {
+    fn spawn(ns: &str, input: u8, output: Option<u8>, total: u64, warmup: u64, wake: &str) -> Result<Self, BoxError> {
+        let mut cmd = Command::new(std::env::current_exe()?);
+        cmd.arg("bench-ipc-peer")
+            .args(["--namespace", ns, "--input", &input.to_string()])
+            .args(["--frames", &total.to_string(), "--warmup", &warmup.to_string(), "--wake", wake])
+            .stdout(Stdio::piped());
+        if let Some(o) = output {
+            cmd.args(["--output", &o.to_string()]);
+        }
+        let mut child = cmd.spawn()?;
+        let stdout = child.stdout.take().ok_or("peer has no stdout")?;
+        let mut lines = BufReader::new(stdout).lines();
+        match lines.next() {
+            Some(Ok(l)) if l == "ready" => Ok(Self { child, lines }),
+            other => Err(format!("bench peer did not start: {other:?}").into()),
+        }
+    }
+
+    fn report(mut self) -> Result<PeerReport, BoxError> {
+        let line = self.lines.next().ok_or("bench peer ended without a report")??;
+        let _ = self.child.wait();
+        Ok(serde_json::from_str(&line)?)
+    }
+}
+
+/// Publishes `total` frames on bench/hop1 at `rate` (0 = back to back).
+fn publish(node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>, ns: &Namespace, a: &BenchArgs, wake: Wake, rate: f64, total: u64) -> Result<(), BoxError> {
+    let out = FrameOutput::open(node, ns, Topic::Bench(1), a.width as usize * a.height as usize * 3, Backpressure::Block, wake)?;
+    let header = FrameHeader {
+        width: a.width,
+        height: a.height,
+        pixel_format: PixelFormat::Rgb8 as u32,
+        attribute: Attribute::Rgb as u32,
+        ..Default::default()
+    };
+    let period = (rate > 0.0).then(|| Duration::from_secs_f64(1.0 / rate));
+    let start = Instant::now();
+    for i in 0..total {
+        if let Some(p) = period {
+            let due = start + p * i as u32;
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
+        let mut loan = out.loan(FrameHeader { frame_id: i, ..header })?;
+        loan.pixels_mut().fill(i as u8);
+        let t = now_ns();
+        let h = loan.header_mut();
+        h.stamp_ns = t;
+        h.dataset_index = t; // origin stamp, carried through the chain
+        loan.send()?;
+    }
+    Ok(())
+}
+
+fn memcpy_us(bytes: usize) -> f64 {
+    let src = vec![7u8; bytes];
+    let mut dst = vec![0u8; bytes];
+    let mut h = Histogram::default();
+    for i in 0..200 {
+        let t = Instant::now();
+        dst.copy_from_slice(&src);
+        std::hint::black_box(&mut dst);
+        if i >= 20 {
+            h.record(t.elapsed());
+        }
+    }
+    h.quantile_us(0.5)
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    format!("{cpu}, {cores} cores")
+}
+
+pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
+    if !(a.rate > 0.0) || a.frames == 0 || a.width == 0 || a.height == 0 {
+        return Err("--rate, --frames, --width and --height must be positive".into());
+    }
+    let frame_bytes = a.width as usize * a.height as usize * 3;
+    let total = a.frames + a.warmup;
+    let modes: Vec<(String, Wake)> = a
+        .wake
+        .split(',')
+        .map(|m| m.trim().parse::<Wake>().map(|w| (m.trim().to_string(), w)))
+        .collect::<Result<_, _>>()?;
+    let mut hops = Vec::new();
+    let mut run_no = 0;
+    let mut next_ns = || {
+        run_no += 1;
+        Namespace::new(&format!("bench{}r{run_no}", std::process::id()))
+    };
+    for (name, wake) in &modes {
+        if !a.json {
+            eprintln!("bench ipc: {name}: one hop, {total} frames at {} Hz ...", a.rate);
+        }
+        let ns = next_ns()?;
+        let node = create_node("bench", &ns)?;
+        let sink = Peer::spawn(ns.as_str(), 1, None, total, a.warmup, name)?;
+        publish(&node, &ns, a, *wake, a.rate, total)?;
+        let r = sink.report()?;
+        hops.push(HopResult { wake: name.clone(), path: "one-hop", p50_us: r.hop.p50_us, p99_us: r.hop.p99_us, max_us: r.hop.max_us, reader_cpu_percent: 100.0 * r.cpu_s / r.wall_s });
+
+        if !a.json {
+            eprintln!("bench ipc: {name}: chain of three processes ...");
+        }
+        let ns = next_ns()?;
+        let node = create_node("bench", &ns)?;
+        let sink = Peer::spawn(ns.as_str(), 2, None, total, a.warmup, name)?;
+        let relay = Peer::spawn(ns.as_str(), 1, Some(2), total, a.warmup, name)?;
+        publish(&node, &ns, a, *wake, a.rate, total)?;
+        let (rr, rs) = (relay.report()?, sink.report()?);
+        for (path, s, cpu) in [
+            ("chain-hop1", rr.hop, 100.0 * rr.cpu_s / rr.wall_s),
+            ("chain-hop2", rs.hop, 100.0 * rs.cpu_s / rs.wall_s),
+            ("chain-end-to-end", rs.end_to_end, f64::NAN),
+        ] {
+            hops.push(HopResult { wake: name.clone(), path, p50_us: s.p50_us, p99_us: s.p99_us, max_us: s.max_us, reader_cpu_percent: cpu });
+        }
+    }
+    // Throughput: back to back, blocking backpressure, default wake mode.
+    let wake = Wake::DEFAULT;
+    let ns = next_ns()?;
+    let node = create_node("bench", &ns)?;
+    let sink = Peer::spawn(ns.as_str(), 1, None, total, a.warmup, "hybrid")?;
+    publish(&node, &ns, a, wake, 0.0, total)?;
+    let one_hop_fps = sink.report()?.fps;
+    let ns = next_ns()?;
+    let node = create_node("bench", &ns)?;
+    let sink = Peer::spawn(ns.as_str(), 2, None, total, a.warmup, "hybrid")?;
+    let relay = Peer::spawn(ns.as_str(), 1, Some(2), total, a.warmup, "hybrid")?;
+    publish(&node, &ns, a, wake, 0.0, total)?;
+    let _ = relay.report()?;
+    let chain_fps = sink.report()?.fps;
+
+    let headline = hops
+        .iter()
+        .find(|h| h.path == "one-hop" && h.wake.starts_with("hybrid"))
+        .or_else(|| hops.iter().find(|h| h.path == "one-hop"))
+        .ok_or("no one-hop result")?;
+    let out = Output {
+        frame_bytes,
+        frames: a.frames,
+        rate_hz: a.rate,
+        wake: headline.wake.clone(),
+        p50_us: headline.p50_us,
+        p99_us: headline.p99_us,
+        max_us: headline.max_us,
+        memcpy_us: memcpy_us(frame_bytes),
+        throughput_one_hop_fps: one_hop_fps,
+        throughput_chain_fps: chain_fps,
+        machine: machine(),
+        hops,
+    };
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(());
+    }
+    println!("frame {} bytes ({}x{}x3), {} frames at {} Hz, {}", out.frame_bytes, a.width, a.height, a.frames, a.rate, out.machine);
+    println!("{:<8} {:<18} {:>9} {:>9} {:>9} {:>11}", "wake", "path", "p50 µs", "p99 µs", "max µs", "reader cpu");
+    for h in &out.hops {
+        let cpu = if h.reader_cpu_percent.is_nan() { "-".to_string() } else { format!("{:.1} %", h.reader_cpu_percent) };
+        println!("{:<8} {:<18} {:>9.1} {:>9.1} {:>9.1} {:>11}", h.wake, h.path, h.p50_us, h.p99_us, h.max_us, cpu);
+    }
+    println!("throughput (back to back, hybrid): one hop {:.0} frames/s, chain {:.0} frames/s", out.throughput_one_hop_fps, out.throughput_chain_fps);
+    println!("memcpy of one frame: {:.1} µs (p50)", out.memcpy_us);
+    Ok(())
+}

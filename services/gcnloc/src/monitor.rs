@@ -1,0 +1,159 @@
+//! The launcher's monitor: one thread per output topic reads every frame header and records
+//! which frame ids arrived, so frames lost anywhere (a crashed service, a full reader) are
+//! counted exactly, not inferred from the services' own reports.
+
+use gcnloc_shared::runtime::create_node;
+use gcnloc_shared::topics::{Namespace, Topic};
+use gcnloc_shared::transport::{FrameInput, Wake};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// Which frame ids arrived on a topic.
+#[derive(Debug, Clone)]
+pub struct Tally {
+    seen: Vec<u64>,
+    pub received: u64,
+    pub duplicates: u64,
+    pub last_id: Option<u64>,
+    pub last_change: Instant,
+}
+
+impl Tally {
+    fn new() -> Self {
+        Self {
+            seen: Vec::new(),
+            received: 0,
+            duplicates: 0,
+            last_id: None,
+            last_change: Instant::now(),
+        }
+    }
+
+    pub fn record(&mut self, id: u64) {
+        let (word, bit) = ((id / 64) as usize, id % 64);
+        if word >= self.seen.len() {
+            self.seen.resize(word + 1, 0);
+        }
+        if self.seen[word] & (1 << bit) != 0 {
+            self.duplicates += 1;
+        } else {
+            self.seen[word] |= 1 << bit;
+            self.received += 1;
+        }
+        self.last_id = Some(id);
+        self.last_change = Instant::now();
+    }
+
+    pub fn contains(&self, id: u64) -> bool {
+        self.seen
+            .get((id / 64) as usize)
+            .is_some_and(|w| w & (1 << (id % 64)) != 0)
+    }
+
+    /// The ids in `0..expected` that never arrived, as inclusive ranges.
+    pub fn missing(&self, expected: u64) -> Vec<(u64, u64)> {
+        let mut out: Vec<(u64, u64)> = Vec::new();
+        for id in 0..expected {
+            if !self.contains(id) {
+                match out.last_mut() {
+                    Some((_, end)) if *end + 1 == id => *end = id,
+                    _ => out.push((id, id)),
+                }
+            }
+        }
+        out
+    }
+}
+
+/// A running monitor thread for one topic.
+pub struct Monitor {
+    pub topic: Topic,
+    pub tally: Arc<Mutex<Tally>>,
+    handle: Option<JoinHandle<()>>,
+    stop: Arc<AtomicBool>,
+}
+
+impl Monitor {
+    /// Starts the thread and returns once it is subscribed (or failed to).
+    pub fn start(ns: &Namespace, topic: Topic) -> Result<Self, String> {
+        let tally = Arc::new(Mutex::new(Tally::new()));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (ready_tx, ready_rx) = mpsc::channel();
+        let handle = {
+            let (ns, tally, stop) = (ns.clone(), tally.clone(), stop.clone());
+            std::thread::spawn(move || {
+                let node_name = format!("monitor-{}", topic.name().replace('/', "-"));
+                let opened = create_node(&node_name, &ns)
+                    .and_then(|node| Ok((FrameInput::open(&node, &ns, topic, Wake::Park)?, node)));
+                let (mut input, _node) = match opened {
+                    Ok(v) => {
+                        let _ = ready_tx.send(Ok(()));
+                        v
+                    }
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(e.to_string()));
+                        return;
+                    }
+                };
+                while !stop.load(Ordering::Relaxed) {
+                    match input.next(Duration::from_millis(50)) {
+                        Ok(Some(frame)) => {
+                            let id = frame.header().frame_id;
+                            if let Ok(mut t) = tally.lock() {
+                                t.record(id);
+                            }
+                        }
+                        Ok(None) => {}
+                        Err(e) => {
+                            eprintln!("gcnloc run: monitor of {}: {e}", topic.name());
+                            std::thread::sleep(Duration::from_millis(50));
+                        }
+                    }
+                }
+            })
+        };
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(Self {
+                topic,
+                tally,
+                handle: Some(handle),
+                stop,
+            }),
+            Ok(Err(e)) => Err(e),
+            Err(_) => Err(format!("monitor of {} died at start", topic.name())),
+        }
+    }
+
+    pub fn snapshot(&self) -> Tally {
+        self.tally.lock().map(|t| t.clone()).unwrap_or_else(|p| p.into_inner().clone())
+    }
+}
+
+impl Drop for Monitor {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn missing_ids_come_as_ranges() {
+        let mut t = Tally::new();
+        for id in [0, 1, 2, 5, 6, 9, 9] {
+            t.record(id);
+        }
+        assert_eq!(t.received, 6);
+        assert_eq!(t.duplicates, 1);
+        assert_eq!(t.missing(12), [(3, 4), (7, 8), (10, 11)]);
+        assert_eq!(t.missing(3), []);
+    }
+}

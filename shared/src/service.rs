@@ -1,0 +1,69 @@
+//! What every service binary has in common: its command-line options for the pipeline, and
+//! how its `main` turns a failure into a message and an exit code.
+
+use crate::topics::Namespace;
+use crate::transport::Backpressure;
+use std::process::ExitCode;
+
+/// Options every service takes (the launcher passes them from the pipeline file).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServiceArgs {
+    /// Namespace of the pipeline: every topic name starts with it, so two pipelines with
+    /// different namespaces run side by side without seeing each other.
+    #[arg(long, default_value = Namespace::DEFAULT, value_parser = parse_namespace)]
+    pub namespace: Namespace,
+    /// Instance number, for a service scaled out to several processes.
+    #[arg(long, default_value_t = 0)]
+    pub instance: u32,
+}
+
+fn parse_namespace(s: &str) -> Result<Namespace, String> {
+    Namespace::new(s).map_err(|e| e.to_string())
+}
+
+/// Parses `block` or `discard` (see [`Backpressure`]).
+pub fn parse_backpressure(s: &str) -> Result<Backpressure, String> {
+    match s {
+        "block" => Ok(Backpressure::Block),
+        "discard" => Ok(Backpressure::Discard),
+        _ => Err(format!("unknown backpressure {s:?} (use block or discard)")),
+    }
+}
+
+/// Why a service stopped with an error.
+#[derive(Debug)]
+pub enum Failure {
+    /// Its input or options are wrong (a missing dataset, a bad model file): restarting it
+    /// would fail the same way, so the launcher does not.
+    BadInput(Box<dyn std::error::Error + Send + Sync>),
+    /// Anything else (shared memory, the OS): the launcher restarts the service.
+    Fatal(Box<dyn std::error::Error + Send + Sync>),
+}
+
+impl Failure {
+    pub fn bad_input(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
+        Failure::BadInput(e.into())
+    }
+}
+
+impl<E: std::error::Error + Send + Sync + 'static> From<E> for Failure {
+    fn from(e: E) -> Self {
+        Failure::Fatal(Box::new(e))
+    }
+}
+
+/// Runs a service's `run` and maps its result to an exit code: 0, [`crate::EXIT_BAD_INPUT`]
+/// for bad input, 1 for anything else; the error is printed as `<binary>: <message>`.
+pub fn exit_with(binary: &str, result: Result<(), Failure>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::BadInput(e)) => {
+            eprintln!("{binary}: {e}");
+            ExitCode::from(crate::EXIT_BAD_INPUT as u8)
+        }
+        Err(Failure::Fatal(e)) => {
+            eprintln!("{binary}: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
