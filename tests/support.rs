@@ -1,0 +1,166 @@
+//! Helpers for the multi-process tests: where the binaries are, unique namespaces, the
+//! pipeline's files in /dev/shm, and children that are killed when a test fails.
+
+use gcnloc_shared::messages::StatsMessage;
+use gcnloc_shared::runtime::{create_node, StatsReader};
+use gcnloc_shared::topics::Namespace;
+use gcnloc_shared::transport::file_prefix;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// A workspace binary (`gcnloc`, `gcnloc-source`, ...), built by `cargo build --workspace`
+/// into the same target folder as this test.
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test> → target/<profile>/<name>
+    let dir = exe.parent().and_then(Path::parent).expect("target folder");
+    let path = dir.join(name);
+    assert!(
+        path.is_file(),
+        "{} is missing: run `cargo build --workspace` before the tests (scripts/test.sh does)",
+        path.display()
+    );
+    path
+}
+
+/// The repository root.
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The bundled Nordland season folder.
+pub fn nordland(season: &str) -> PathBuf {
+    repo().join("data/nordland").join(season)
+}
+
+/// A namespace no other test (or test run) uses.
+pub fn unique_namespace(tag: &str) -> Namespace {
+    let n = format!("t{}{}", std::process::id(), tag);
+    Namespace::new(&n).expect("valid test namespace")
+}
+
+/// A fresh temporary folder for one test.
+pub fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("gcnloc-test-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("create temp dir");
+    d
+}
+
+/// Names of the pipeline's files in /dev/shm.
+pub fn shm_files(ns: &Namespace) -> Vec<String> {
+    let prefix = file_prefix(ns);
+    let mut v: Vec<String> = std::fs::read_dir("/dev/shm")
+        .map(|rd| {
+            rd.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(&prefix))
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+/// iceoryx2 keeps one management segment per prefix for as long as the machine runs; it
+/// belongs to no process.
+pub fn is_global_management(name: &str) -> bool {
+    name.ends_with(".global_mgmt")
+}
+
+/// A child process that is killed when dropped (a failing test leaves nothing running).
+pub struct Proc(pub Option<Child>);
+
+impl Proc {
+    pub fn spawn(cmd: &mut Command) -> Self {
+        let child = cmd
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn child process");
+        Self(Some(child))
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.0.as_ref().map_or(0, |c| c.id())
+    }
+
+    /// Waits for the process to exit (killing it after `timeout`) and returns its output.
+    pub fn finish(mut self, timeout: Duration) -> Output {
+        let mut child = self.0.take().expect("child");
+        let deadline = Instant::now() + timeout;
+        while child.try_wait().expect("try_wait").is_none() {
+            if Instant::now() > deadline {
+                let _ = child.kill();
+                let out = child.wait_with_output().expect("output");
+                panic!(
+                    "process did not exit within {timeout:?}; stderr:\n{}",
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        child.wait_with_output().expect("output")
+    }
+
+    /// Sends SIGTERM and waits for the exit.
+    pub fn terminate(self, timeout: Duration) -> Output {
+        // SAFETY: kill(2) on our own child.
+        unsafe {
+            libc::kill(self.pid() as libc::pid_t, libc::SIGTERM);
+        }
+        self.finish(timeout)
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Reads the stats topic of a pipeline from the test process.
+pub struct StatsWatch {
+    reader: StatsReader,
+    _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+}
+
+impl StatsWatch {
+    pub fn open(ns: &Namespace) -> Self {
+        let node = create_node("test-stats", ns).expect("node");
+        let reader = StatsReader::open(&node, ns).expect("stats reader");
+        Self {
+            reader,
+            _node: node,
+        }
+    }
+
+    /// Waits until a stats message satisfies `pred` and returns it.
+    pub fn wait_for(
+        &self,
+        what: &str,
+        timeout: Duration,
+        pred: impl Fn(&StatsMessage) -> bool,
+    ) -> StatsMessage {
+        let deadline = Instant::now() + timeout;
+        loop {
+            for m in self.reader.drain().expect("stats") {
+                if pred(&m) {
+                    return m;
+                }
+            }
+            assert!(Instant::now() < deadline, "timed out waiting for {what}");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// Output as text, for assertions and failure messages.
+pub fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}

@@ -186,6 +186,8 @@ pub struct TopicSummary {
     /// Frames the source published (ids 0..expected).
     pub expected: u64,
     pub received: u64,
+    /// Frames that arrived more than once (would mean two sources on one topic).
+    pub duplicates: u64,
     pub lost: u64,
     /// Inclusive ranges of the ids that never arrived.
     pub lost_ids: Vec<(u64, u64)>,
@@ -616,6 +618,7 @@ impl Ctx<'_> {
                     topic: m.topic.name(),
                     expected,
                     received: t.received,
+                    duplicates: t.duplicates,
                     lost: lost_ids.iter().map(|(a, b)| b - a + 1).sum(),
                     lost_ids,
                 }

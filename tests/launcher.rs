@@ -1,0 +1,241 @@
+//! `gcnloc run` with real processes: a killed service is restarted and its losses reported,
+//! two namespaces stay apart, and bad input gives messages that name the file.
+
+use gcnloc_tests::*;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+fn write_pipeline(dir: &Path, ns: &str, source_args: &[&str]) -> PathBuf {
+    let args: Vec<String> = source_args.iter().map(|a| format!("{a:?}")).collect();
+    let text = format!(
+        "namespace = {ns:?}\n\n[[service]]\nname = \"canny\"\n\n[[service]]\nname = \"source\"\nargs = [{}]\n",
+        args.join(", ")
+    );
+    let path = dir.join("pipeline.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn gcnloc_run(pipeline: &Path, summary: &Path) -> Proc {
+    Proc::spawn(Command::new(bin("gcnloc")).args([
+        "run",
+        pipeline.to_str().unwrap(),
+        "--summary-json",
+        summary.to_str().unwrap(),
+    ]))
+}
+
+fn read_summary(path: &Path) -> Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+fn service<'a>(summary: &'a Value, name: &str) -> &'a Value {
+    summary["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["service"] == name)
+        .unwrap_or_else(|| panic!("no {name} in {summary}"))
+}
+
+fn topic<'a>(summary: &'a Value, name: &str) -> &'a Value {
+    summary["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["topic"] == name)
+        .unwrap_or_else(|| panic!("no {name} in {summary}"))
+}
+
+#[test]
+fn a_killed_canny_is_restarted_and_the_lost_frames_are_counted() {
+    let ns = unique_namespace("kill");
+    let dir = temp_dir("kill");
+    let frames = 240;
+    // Blocking backpressure: while canny is dead its full buffer stalls the source until the
+    // launcher removes the dead process's resources.
+    let pipeline = write_pipeline(
+        &dir,
+        ns.as_str(),
+        &[
+            "--dataset",
+            &format!("nordland:{}", nordland("summer").display()),
+            "--rate",
+            "40",
+            "--backpressure",
+            "block",
+            "--end",
+            &frames.to_string(),
+        ],
+    );
+    let summary_path = dir.join("summary.json");
+    let watch = StatsWatch::open(&ns);
+    let run = gcnloc_run(&pipeline, &summary_path);
+
+    let first = watch.wait_for("canny to process 40 frames", Duration::from_secs(30), |m| {
+        m.service_name() == "canny" && m.processed >= 40
+    });
+    let before = shm_files(&ns);
+    // SAFETY: kill(2) with SIGKILL on the canny process of our own pipeline.
+    assert_eq!(unsafe { libc::kill(first.pid as libc::pid_t, libc::SIGKILL) }, 0);
+    let restarted = watch.wait_for("a restarted canny processing frames", Duration::from_secs(30), |m| {
+        m.service_name() == "canny" && m.pid != first.pid && m.processed >= 20
+    });
+    let during = shm_files(&ns);
+    drop(watch);
+
+    let out = run.finish(Duration::from_secs(90));
+    let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
+    assert!(out.status.success(), "gcnloc run failed:\n{stderr}");
+    assert!(
+        stderr.contains(&format!("canny#0 (pid {}) was killed by signal 9", first.pid)),
+        "the crash is reported:\n{stderr}"
+    );
+    assert!(stderr.contains("restarting canny#0"), "{stderr}");
+
+    let s = read_summary(&summary_path);
+    let canny = service(&s, "canny");
+    assert_eq!(canny["restarts"], 1);
+    assert_eq!(canny["pids"].as_array().unwrap().len(), 2);
+    assert_eq!(canny["pids"][1], restarted.pid);
+    let t = topic(&s, "frame/canny");
+    let (expected, received, lost) = (
+        t["expected"].as_u64().unwrap(),
+        t["received"].as_u64().unwrap(),
+        t["lost"].as_u64().unwrap(),
+    );
+    assert_eq!(expected, frames, "the source published every frame");
+    assert!(lost > 0, "frames published while canny was down are lost: {t}");
+    assert_eq!(received + lost, expected, "every frame is either received or counted lost: {t}");
+    assert!(received > 60 + 20, "the stream went on after the restart: {t}");
+    assert!(stdout.contains("frame/canny"), "final table lists the topic:\n{stdout}");
+
+    // The dead process's shared memory was removed: the restarted pipeline holds as many
+    // files as before the kill, and some of the old ones are gone (the new process has new
+    // ones); after the run only iceoryx2's per-prefix management segment is left.
+    assert_eq!(during.len(), before.len(), "before {before:#?}\nduring {during:#?}");
+    assert!(before.iter().any(|f| !during.contains(f)), "no file of the dead canny was removed");
+    let left: Vec<String> = shm_files(&ns).into_iter().filter(|f| !is_global_management(f)).collect();
+    assert!(left.is_empty(), "files left in /dev/shm: {left:#?}");
+}
+
+#[test]
+fn two_pipelines_with_different_namespaces_do_not_see_each_other() {
+    let frames = 60;
+    let runs: Vec<(PathBuf, Proc)> = ["summer", "winter"]
+        .iter()
+        .map(|season| {
+            let ns = unique_namespace(&format!("two{season}"));
+            let dir = temp_dir(&format!("two-{season}"));
+            let pipeline = write_pipeline(
+                &dir,
+                ns.as_str(),
+                &[
+                    "--dataset",
+                    &format!("nordland:{}", nordland(season).display()),
+                    "--rate",
+                    "60",
+                    "--backpressure",
+                    "block",
+                    "--end",
+                    &frames.to_string(),
+                ],
+            );
+            let summary = dir.join("summary.json");
+            let run = gcnloc_run(&pipeline, &summary);
+            (summary, run)
+        })
+        .collect();
+    for (summary, run) in runs {
+        let out = run.finish(Duration::from_secs(90));
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        let s = read_summary(&summary);
+        let t = topic(&s, "frame/canny");
+        // Had the pipelines shared topics, each monitor would count the other's frames too.
+        assert_eq!(t["received"], frames, "{t}");
+        assert_eq!(t["duplicates"], 0, "{t}");
+        assert_eq!(t["lost"], 0, "{t}");
+        assert_eq!(service(&s, "canny")["processed"], frames);
+        assert_eq!(service(&s, "source")["published"], frames);
+    }
+}
+
+#[test]
+fn a_corrupt_png_in_the_middle_is_skipped_counted_and_named() {
+    let ns = unique_namespace("corrupt");
+    let dir = temp_dir("corrupt");
+    let data = dir.join("frames");
+    std::fs::create_dir_all(&data).unwrap();
+    let mut files: Vec<PathBuf> = std::fs::read_dir(nordland("winter"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    for f in &files[..30] {
+        std::fs::copy(f, data.join(f.file_name().unwrap())).unwrap();
+    }
+    // One file cut short after a valid PNG header, one that is not a PNG at all.
+    let truncated = data.join(files[10].file_name().unwrap());
+    let bytes = std::fs::read(&truncated).unwrap();
+    std::fs::write(&truncated, &bytes[..bytes.len() / 3]).unwrap();
+    let garbage = data.join(files[20].file_name().unwrap());
+    std::fs::write(&garbage, b"this is not an image").unwrap();
+
+    let pipeline = write_pipeline(&dir, ns.as_str(), &["--dataset", &format!("nordland:{}", data.display())]);
+    let summary_path = dir.join("summary.json");
+    let out = gcnloc_run(&pipeline, &summary_path).finish(Duration::from_secs(60));
+    let stderr = text(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    for bad in [&truncated, &garbage] {
+        assert!(stderr.contains(bad.to_str().unwrap()), "{} not named:\n{stderr}", bad.display());
+    }
+    let s = read_summary(&summary_path);
+    let source = service(&s, "source");
+    assert_eq!(source["skipped"], 2, "{source}");
+    assert_eq!(source["published"], 28, "{source}");
+    assert_eq!(topic(&s, "frame/canny")["received"], 28);
+}
+
+#[test]
+fn bad_pipeline_files_and_datasets_give_messages_that_name_the_file() {
+    let dir = temp_dir("badfiles");
+    let cases: [(&str, String, Vec<&str>); 4] = [
+        (
+            "unknown.toml",
+            "[[service]]\nname = \"sorce\"\nargs = []\n".into(),
+            vec!["unknown service \"sorce\"", "canny"],
+        ),
+        (
+            "syntax.toml",
+            "[[service]\nname = \"source\"\n".into(),
+            vec!["is not valid", "line 2"],
+        ),
+        (
+            "missing-data.toml",
+            "[[service]]\nname = \"source\"\nargs = [\"--dataset\", \"nordland:/no/such/folder\"]\n".into(),
+            vec!["source#0 refused its input", "/no/such/folder", "does not exist"],
+        ),
+        (
+            "missing-file.toml",
+            String::new(),
+            vec!["cannot read pipeline file"],
+        ),
+    ];
+    for (name, content, expect) in cases {
+        let path = dir.join(name);
+        if !content.is_empty() {
+            std::fs::write(&path, format!("namespace = \"t{}bad\"\n{content}", std::process::id())).unwrap();
+        }
+        let out = Proc::spawn(Command::new(bin("gcnloc")).args(["run", path.to_str().unwrap()]))
+            .finish(Duration::from_secs(60));
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(path.to_str().unwrap()) || name == "missing-data.toml", "{name} not named: {err}");
+        for e in expect {
+            assert!(err.contains(e), "{name}: expected {e:?} in:\n{err}");
+        }
+    }
+}
