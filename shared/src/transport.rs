@@ -19,6 +19,7 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::port::BackpressureAction;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
@@ -194,11 +195,16 @@ impl FromStr for Wake {
     }
 }
 
+/// How long a blocking publisher lets a new reader attach (once per new reader).
+const READER_ATTACH_GRACE: Duration = Duration::from_millis(50);
+
 /// Event id of "a frame is being written" (sent at loan, in [`Wake::Hybrid`]).
 const ANNOUNCE: EventId = EventId::new(1);
 /// Event id of "a frame was sent".
 const SENT: EventId = EventId::new(2);
 
+type FramePorts =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], FrameHeader>;
 type FramePublisher = Publisher<ipc::Service, [u8], FrameHeader>;
 type FrameSubscriber = Subscriber<ipc::Service, [u8], FrameHeader>;
 type FrameSample = Sample<ipc::Service, [u8], FrameHeader>;
@@ -264,7 +270,10 @@ fn frame_ports(
 /// Publishes image frames on one topic.
 pub struct FrameOutput {
     topic: String,
+    data: FramePorts,
     publisher: FramePublisher,
+    backpressure: Backpressure,
+    known_readers: Cell<usize>,
     notifier: Notifier<ipc::Service>,
     wake: Wake,
     published: Cell<u64>,
@@ -321,7 +330,10 @@ impl FrameOutput {
             .map_err(|e| port_err("notifier", reason(e)))?;
         Ok(Self {
             topic: name,
+            data,
             publisher,
+            backpressure,
+            known_readers: Cell::new(0),
             notifier,
             wake,
             published: Cell::new(0),
@@ -345,6 +357,9 @@ impl FrameOutput {
         header: FrameHeader,
         bytes: usize,
     ) -> Result<FrameLoan<'_>, TransportError> {
+        if self.backpressure == Backpressure::Block {
+            self.connect_new_readers();
+        }
         let mut sample =
             self.publisher
                 .loan_slice_uninit(bytes)
@@ -362,6 +377,21 @@ impl FrameOutput {
             sample,
             output: self,
         })
+    }
+
+    /// Makes sure a reader that joined since the last frame is attached before it is sent a
+    /// frame. iceoryx2 0.10 delivers into a new connection before the reader has attached to
+    /// it, and once that buffer is full a *blocking* send drops the sample for the unattached
+    /// reader instead of waiting (measured: a parked canny lost frames 2–8 of a fast replay).
+    /// A reader attaches on its next receive, so: connect, wake it, give it time to receive.
+    fn connect_new_readers(&self) {
+        let readers = self.data.dynamic_config().number_of_subscribers();
+        if readers > self.known_readers.get() {
+            let _ = self.publisher.update_connections();
+            let _ = self.notifier.notify_with_custom_event_id(SENT);
+            std::thread::sleep(READER_ATTACH_GRACE);
+        }
+        self.known_readers.set(readers);
     }
 
     /// Frames sent so far.

@@ -324,6 +324,14 @@ impl Ctx<'_> {
         if since.elapsed() > DRAIN_MAX {
             return true;
         }
+        // The source's last message (Finished) gives the exact count; it was sent before the
+        // process exited but may be read a moment after the exit was seen.
+        let counted = self.instances.iter().filter(|i| i.kind.is_source).all(|i| {
+            i.current().and_then(|s| s.state()) == Some(ServiceState::Finished)
+        });
+        if !counted && since.elapsed() < DRAIN_QUIET {
+            return false;
+        }
         let expected = self.source_published();
         monitors.iter().all(|m| {
             let t = m.snapshot();
