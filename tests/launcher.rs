@@ -80,10 +80,15 @@ fn a_killed_canny_is_restarted_and_the_lost_frames_are_counted() {
     });
     let before = shm_files(&ns);
     // SAFETY: kill(2) with SIGKILL on the canny process of our own pipeline.
-    assert_eq!(unsafe { libc::kill(first.pid as libc::pid_t, libc::SIGKILL) }, 0);
-    let restarted = watch.wait_for("a restarted canny processing frames", Duration::from_secs(30), |m| {
-        m.service_name() == "canny" && m.pid != first.pid && m.processed >= 20
-    });
+    assert_eq!(
+        unsafe { libc::kill(first.pid as libc::pid_t, libc::SIGKILL) },
+        0
+    );
+    let restarted = watch.wait_for(
+        "a restarted canny processing frames",
+        Duration::from_secs(30),
+        |m| m.service_name() == "canny" && m.pid != first.pid && m.processed >= 20,
+    );
     let during = shm_files(&ns);
     drop(watch);
 
@@ -91,7 +96,10 @@ fn a_killed_canny_is_restarted_and_the_lost_frames_are_counted() {
     let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
     assert!(out.status.success(), "gcnloc run failed:\n{stderr}");
     assert!(
-        stderr.contains(&format!("canny#0 (pid {}) was killed by signal 9", first.pid)),
+        stderr.contains(&format!(
+            "canny#0 (pid {}) was killed by signal 9",
+            first.pid
+        )),
         "the crash is reported:\n{stderr}"
     );
     assert!(stderr.contains("restarting canny#0"), "{stderr}");
@@ -108,17 +116,40 @@ fn a_killed_canny_is_restarted_and_the_lost_frames_are_counted() {
         t["lost"].as_u64().unwrap(),
     );
     assert_eq!(expected, frames, "the source published every frame");
-    assert!(lost > 0, "frames published while canny was down are lost: {t}");
-    assert_eq!(received + lost, expected, "every frame is either received or counted lost: {t}");
-    assert!(received > 60 + 20, "the stream went on after the restart: {t}");
-    assert!(stdout.contains("frame/canny"), "final table lists the topic:\n{stdout}");
+    assert!(
+        lost > 0,
+        "frames published while canny was down are lost: {t}"
+    );
+    assert_eq!(
+        received + lost,
+        expected,
+        "every frame is either received or counted lost: {t}"
+    );
+    assert!(
+        received > 60 + 20,
+        "the stream went on after the restart: {t}"
+    );
+    assert!(
+        stdout.contains("frame/canny"),
+        "final table lists the topic:\n{stdout}"
+    );
 
     // The dead process's shared memory was removed: the restarted pipeline holds as many
     // files as before the kill, and some of the old ones are gone (the new process has new
     // ones); after the run only iceoryx2's per-prefix management segment is left.
-    assert_eq!(during.len(), before.len(), "before {before:#?}\nduring {during:#?}");
-    assert!(before.iter().any(|f| !during.contains(f)), "no file of the dead canny was removed");
-    let left: Vec<String> = shm_files(&ns).into_iter().filter(|f| !is_global_management(f)).collect();
+    assert_eq!(
+        during.len(),
+        before.len(),
+        "before {before:#?}\nduring {during:#?}"
+    );
+    assert!(
+        before.iter().any(|f| !during.contains(f)),
+        "no file of the dead canny was removed"
+    );
+    let left: Vec<String> = shm_files(&ns)
+        .into_iter()
+        .filter(|f| !is_global_management(f))
+        .collect();
     assert!(left.is_empty(), "files left in /dev/shm: {left:#?}");
 }
 
@@ -184,13 +215,21 @@ fn a_corrupt_png_in_the_middle_is_skipped_counted_and_named() {
     let garbage = data.join(files[20].file_name().unwrap());
     std::fs::write(&garbage, b"this is not an image").unwrap();
 
-    let pipeline = write_pipeline(&dir, ns.as_str(), &["--dataset", &format!("nordland:{}", data.display())]);
+    let pipeline = write_pipeline(
+        &dir,
+        ns.as_str(),
+        &["--dataset", &format!("nordland:{}", data.display())],
+    );
     let summary_path = dir.join("summary.json");
     let out = gcnloc_run(&pipeline, &summary_path).finish(Duration::from_secs(60));
     let stderr = text(&out.stderr);
     assert!(out.status.success(), "{stderr}");
     for bad in [&truncated, &garbage] {
-        assert!(stderr.contains(bad.to_str().unwrap()), "{} not named:\n{stderr}", bad.display());
+        assert!(
+            stderr.contains(bad.to_str().unwrap()),
+            "{} not named:\n{stderr}",
+            bad.display()
+        );
     }
     let s = read_summary(&summary_path);
     let source = service(&s, "source");
@@ -227,13 +266,20 @@ fn bad_pipeline_files_and_datasets_give_messages_that_name_the_file() {
     for (name, content, expect) in cases {
         let path = dir.join(name);
         if !content.is_empty() {
-            std::fs::write(&path, format!("namespace = \"t{}bad\"\n{content}", std::process::id())).unwrap();
+            std::fs::write(
+                &path,
+                format!("namespace = \"t{}bad\"\n{content}", std::process::id()),
+            )
+            .unwrap();
         }
         let out = Proc::spawn(Command::new(bin("gcnloc")).args(["run", path.to_str().unwrap()]))
             .finish(Duration::from_secs(60));
         let err = text(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{name}: {err}");
-        assert!(err.contains(path.to_str().unwrap()) || name == "missing-data.toml", "{name} not named: {err}");
+        assert!(
+            err.contains(path.to_str().unwrap()) || name == "missing-data.toml",
+            "{name} not named: {err}"
+        );
         for e in expect {
             assert!(err.contains(e), "{name}: expected {e:?} in:\n{err}");
         }

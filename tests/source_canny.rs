@@ -82,20 +82,40 @@ fn canny_images_equal_opencv_canny_and_carry_ids_and_stamps() {
         assert_eq!(h.dataset_index, 100 + i as u64);
         assert_eq!(h.attribute(), Ok(Attribute::Canny));
         assert_eq!(h.pixel_format(), Ok(PixelFormat::Gray8));
-        let rgb = rgb_headers.get(&h.frame_id).expect("rgb frame of the same id");
-        assert_eq!(h.stamp_ns, rgb.stamp_ns, "stamp carried for frame {}", h.frame_id);
+        let rgb = rgb_headers
+            .get(&h.frame_id)
+            .expect("rgb frame of the same id");
+        assert_eq!(
+            h.stamp_ns, rgb.stamp_ns,
+            "stamp carried for frame {}",
+            h.frame_id
+        );
         assert!(h.stamp_ns > 0);
         assert_eq!((h.width, h.height), (rgb.width, rgb.height));
         let expected = opencv_canny(&files[h.dataset_index as usize]);
         assert_eq!(pixels.len(), expected.len());
-        assert!(pixels == &expected, "frame {} differs from OpenCV's Canny", h.frame_id);
+        assert!(
+            pixels == &expected,
+            "frame {} differs from OpenCV's Canny",
+            h.frame_id
+        );
     }
     // The frames are not all empty: the comparison means something.
-    let edge_pixels: usize = edges.iter().map(|(_, p)| p.iter().filter(|&&v| v == 255).count()).sum();
-    assert!(edge_pixels > 1000, "only {edge_pixels} edge pixels in {frames} frames");
+    let edge_pixels: usize = edges
+        .iter()
+        .map(|(_, p)| p.iter().filter(|&&v| v == 255).count())
+        .sum();
+    assert!(
+        edge_pixels > 1000,
+        "only {edge_pixels} edge pixels in {frames} frames"
+    );
     assert_eq!(rgb_in.dropped() + canny_in.dropped(), 0);
     let out = canny.terminate(Duration::from_secs(10));
-    assert!(out.status.success(), "canny did not stop cleanly: {}", text(&out.stderr));
+    assert!(
+        out.status.success(),
+        "canny did not stop cleanly: {}",
+        text(&out.stderr)
+    );
 }
 
 #[test]
@@ -110,5 +130,8 @@ fn a_missing_dataset_folder_is_a_clear_error() {
     .finish(Duration::from_secs(20));
     assert_eq!(out.status.code(), Some(2));
     let err = text(&out.stderr);
-    assert!(err.contains("/no/such/dataset/summer") && err.contains("does not exist"), "{err}");
+    assert!(
+        err.contains("/no/such/dataset/summer") && err.contains("does not exist"),
+        "{err}"
+    );
 }

@@ -59,7 +59,9 @@ pub enum DatasetError {
     },
     #[error("dataset folder {path} holds no {what}")]
     Empty { path: PathBuf, what: &'static str },
-    #[error("unknown dataset kind {kind:?} in spec {spec:?} (use nordland:<folder> or folder:<folder>)")]
+    #[error(
+        "unknown dataset kind {kind:?} in spec {spec:?} (use nordland:<folder> or folder:<folder>)"
+    )]
     UnknownKind { kind: String, spec: String },
 }
 
@@ -169,7 +171,10 @@ fn is_image(p: &Path) -> bool {
 
 impl ImageFolder {
     pub fn open(folder: &Path) -> Result<Self, DatasetError> {
-        let mut paths: Vec<PathBuf> = list_dir(folder)?.into_iter().filter(|p| is_image(p)).collect();
+        let mut paths: Vec<PathBuf> = list_dir(folder)?
+            .into_iter()
+            .filter(|p| is_image(p))
+            .collect();
         if paths.is_empty() {
             return Err(DatasetError::Empty {
                 path: folder.to_path_buf(),
@@ -206,11 +211,14 @@ pub struct ImageError {
     pub reason: String,
 }
 
+/// Decodes the pixels into a buffer of the right size.
+type Decode = Box<dyn FnOnce(&mut [u8]) -> Result<(), String>>;
+
 /// An image file whose header has been read: its size is known, its pixels not yet decoded.
 /// Decoding goes straight into a caller's buffer (for the source: shared memory).
 pub struct PendingImage {
     path: PathBuf,
-    decoder: Box<dyn FnOnce(&mut [u8]) -> Result<(), String>>,
+    decoder: Decode,
     pub width: u32,
     pub height: u32,
 }
@@ -299,7 +307,9 @@ mod tests {
     fn nordland_frames_are_ordered_by_file_number() {
         let d = temp_dir("order");
         for n in [1000, 20, 300] {
-            write_png(&d.join(format!("images-{n:05}.png")), 4, 2, |_, _| [1, 2, 3]);
+            write_png(&d.join(format!("images-{n:05}.png")), 4, 2, |_, _| {
+                [1, 2, 3]
+            });
         }
         std::fs::write(d.join("notes.txt"), "not a frame").unwrap();
         let ds = open(&format!("nordland:{}", d.display())).unwrap();
@@ -311,7 +321,10 @@ mod tests {
         assert_eq!(numbers, [20, 300, 1000]);
         assert_eq!(ds.frames()[2].index, 2);
         // A bare path with the Nordland layout is detected as Nordland.
-        assert!(open(d.to_str().unwrap()).unwrap().describe().starts_with("nordland:"));
+        assert!(open(d.to_str().unwrap())
+            .unwrap()
+            .describe()
+            .starts_with("nordland:"));
     }
 
     #[test]

@@ -258,6 +258,15 @@ mod tests {
     use super::*;
 
     #[test]
+    fn header_layout_is_the_documented_one() {
+        // docs/protocol.md documents these sizes; a change breaks every reader in the field.
+        assert_eq!(std::mem::size_of::<FrameHeader>(), 72);
+        assert_eq!(std::mem::align_of::<FrameHeader>(), 8);
+        assert_eq!(std::mem::offset_of!(FrameHeader, class_id), 48);
+        assert_eq!(std::mem::size_of::<StatsMessage>() % 8, 0);
+    }
+
+    #[test]
     fn unknown_enum_values_are_errors_not_panics() {
         let h = FrameHeader {
             frame_id: 7,
@@ -283,7 +292,10 @@ mod tests {
             ..Default::default()
         };
         let canny = rgb.derived(Attribute::Canny, PixelFormat::Gray8);
-        assert_eq!((canny.frame_id, canny.stamp_ns, canny.class()), (3, 123, Some(5)));
+        assert_eq!(
+            (canny.frame_id, canny.stamp_ns, canny.class()),
+            (3, 123, Some(5))
+        );
         assert_eq!(canny.attribute(), Ok(Attribute::Canny));
         assert_eq!(canny.payload_bytes(), Ok(64 * 32));
         assert_eq!(rgb.payload_bytes(), Ok(64 * 32 * 3));

@@ -68,11 +68,7 @@ fn stats_factory(
     node: &Node<ipc::Service>,
     ns: &Namespace,
 ) -> Result<
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-        ipc::Service,
-        StatsMessage,
-        (),
-    >,
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, StatsMessage, ()>,
     TransportError,
 > {
     let name = ns.service_name(Topic::Stats);
@@ -281,7 +277,11 @@ impl ServiceRuntime {
         self.msg
     }
 
-    fn report(&mut self, state: ServiceState, inputs: &[&FrameInput]) -> Result<(), TransportError> {
+    fn report(
+        &mut self,
+        state: ServiceState,
+        inputs: &[&FrameInput],
+    ) -> Result<(), TransportError> {
         let m = &mut self.msg;
         m.state = state as u32;
         // Gaps counted by the inputs, plus what the service counted itself.
@@ -294,12 +294,10 @@ impl ServiceRuntime {
         m.total_p50_us = self.total.quantile_us(0.5) as f32;
         m.total_p99_us = self.total.quantile_us(0.99) as f32;
         m.stamp_ns = now_ns();
-        self.stats
-            .send_copy(*m)
-            .map_err(|e| TransportError::Send {
-                topic: self.ns.service_name(Topic::Stats),
-                reason: format!("{e:?}"),
-            })?;
+        self.stats.send_copy(*m).map_err(|e| TransportError::Send {
+            topic: self.ns.service_name(Topic::Stats),
+            reason: format!("{e:?}"),
+        })?;
         self.window.clear();
         self.window_processed = 0;
         self.window_start = Instant::now();

@@ -94,7 +94,10 @@ mod tests {
         let ns = Namespace::new("robot_7").unwrap();
         assert_eq!(ns.service_name(Topic::FrameRgb), "robot_7/frame/rgb");
         assert_eq!(ns.service_name(Topic::Stats), "robot_7/stats");
-        assert_eq!(Namespace::default().service_name(Topic::FrameCanny), "gcnloc/frame/canny");
+        assert_eq!(
+            Namespace::default().service_name(Topic::FrameCanny),
+            "gcnloc/frame/canny"
+        );
     }
 
     #[test]

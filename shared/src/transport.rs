@@ -203,8 +203,12 @@ const ANNOUNCE: EventId = EventId::new(1);
 /// Event id of "a frame was sent".
 const SENT: EventId = EventId::new(2);
 
-type FramePorts =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], FrameHeader>;
+type FramePorts = iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+    ipc::Service,
+    [u8],
+    FrameHeader,
+>;
+type EventPorts = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 type FramePublisher = Publisher<ipc::Service, [u8], FrameHeader>;
 type FrameSubscriber = Subscriber<ipc::Service, [u8], FrameHeader>;
 type FrameSample = Sample<ipc::Service, [u8], FrameHeader>;
@@ -222,18 +226,7 @@ fn frame_ports(
     node: &Node<ipc::Service>,
     ns: &Namespace,
     topic: Topic,
-) -> Result<
-    (
-        String,
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-            ipc::Service,
-            [u8],
-            FrameHeader,
-        >,
-        iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
-    ),
-    TransportError,
-> {
+) -> Result<(String, FramePorts, EventPorts), TransportError> {
     let (name, sn) = service_name(ns, topic)?;
     let l = FRAME_LIMITS;
     let data = node
@@ -452,7 +445,9 @@ pub struct Frame {
 pub enum BadFrame {
     #[error(transparent)]
     Field(#[from] crate::messages::BadField),
-    #[error("frame {frame_id}: header says {expected} bytes ({width}x{height}), payload has {actual}")]
+    #[error(
+        "frame {frame_id}: header says {expected} bytes ({width}x{height}), payload has {actual}"
+    )]
     Size {
         frame_id: u64,
         width: u32,
@@ -502,6 +497,7 @@ pub struct FrameInput {
     last_id: Option<u64>,
     dropped: u64,
     received: u64,
+    spun: u64,
 }
 
 impl FrameInput {
@@ -538,6 +534,7 @@ impl FrameInput {
             last_id: None,
             dropped: 0,
             received: 0,
+            spun: 0,
         })
     }
 
@@ -592,7 +589,9 @@ impl FrameInput {
             match self.wake {
                 Wake::Spin => std::hint::spin_loop(),
                 Wake::Hybrid { .. } if self.spin_until.is_some_and(|t| now < t) => {
-                    std::hint::spin_loop()
+                    // The kernel tends to wake us on the publisher's core: yield, so that
+                    // the publisher can finish the frame we are waiting for.
+                    std::thread::yield_now()
                 }
                 Wake::Park | Wake::Hybrid { .. } => {
                     self.spin_until = None;
@@ -619,6 +618,7 @@ impl FrameInput {
                     // spin for it. An announce/send pair is a frame already here (or taken).
                     if let (Wake::Hybrid { spin }, true) = (self.wake, announced > sent) {
                         self.spin_until = Some(Instant::now() + spin);
+                        self.spun += 1;
                     }
                 }
             }
@@ -638,6 +638,11 @@ impl FrameInput {
 
     pub fn received(&self) -> u64 {
         self.received
+    }
+
+    /// Wake-ups on an announcement, after which the reader spun for the frame.
+    pub fn spin_wakeups(&self) -> u64 {
+        self.spun
     }
 
     pub fn topic(&self) -> &str {

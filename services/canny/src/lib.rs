@@ -16,8 +16,8 @@
 //! ```
 
 use opencv::core::{Mat, CV_8UC1};
-use opencv::prelude::*;
 use opencv::imgproc;
+use opencv::prelude::*;
 
 /// Canny settings (see OpenCV's `cv::Canny`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -143,14 +143,21 @@ mod tests {
     fn wrong_sizes_are_errors() {
         let mut f = CannyFilter::new(CannyParams::default());
         let e = f.apply(&[0; 10], 2, 2, &mut [0; 4]).unwrap_err();
-        assert!(e.to_string().contains("RGB input has 10 bytes, expected 12"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("RGB input has 10 bytes, expected 12"),
+            "{e}"
+        );
         let e = f.apply(&[0; 12], 2, 2, &mut [0; 5]).unwrap_err();
         assert!(e.to_string().contains("edge output"), "{e}");
         let mut f = CannyFilter::new(CannyParams {
             aperture: 4,
             ..Default::default()
         });
-        assert!(matches!(f.apply(&[0; 12], 2, 2, &mut [0; 4]), Err(CannyError::Aperture(4))));
+        assert!(matches!(
+            f.apply(&[0; 12], 2, 2, &mut [0; 4]),
+            Err(CannyError::Aperture(4))
+        ));
     }
 
     #[test]
@@ -158,7 +165,8 @@ mod tests {
         let (w, h) = (32usize, 32usize);
         let mut f = CannyFilter::new(CannyParams::default());
         let mut edges = vec![7u8; w * h];
-        f.apply(&vec![90; w * h * 3], w as u32, h as u32, &mut edges).unwrap();
+        f.apply(&vec![90; w * h * 3], w as u32, h as u32, &mut edges)
+            .unwrap();
         assert!(edges.iter().all(|&e| e == 0));
         let mut rgb = vec![0u8; w * h * 3];
         for y in 8..24 {
@@ -176,7 +184,10 @@ mod tests {
         for (x, y) in on {
             let near = |v: usize| (7..=8).contains(&v) || (23..=24).contains(&v);
             let inside = |v: usize| (7..=24).contains(&v);
-            assert!((near(x) && inside(y)) || (near(y) && inside(x)), "edge at {x},{y}");
+            assert!(
+                (near(x) && inside(y)) || (near(y) && inside(x)),
+                "edge at {x},{y}"
+            );
         }
     }
 }

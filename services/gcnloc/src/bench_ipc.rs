@@ -74,6 +74,8 @@ struct PeerReport {
     wall_s: f64,
     /// Measured frames per second between first and last measured frame.
     fps: f64,
+    /// Frames picked up by spinning after an announcement (hybrid), warm-up included.
+    spin_wakeups: u64,
 }
 
 #[derive(Debug, Serialize, Deserialize, Clone, Copy)]
@@ -102,6 +104,8 @@ struct HopResult {
     max_us: f64,
     /// CPU used by the reading process over the run, % of one core.
     reader_cpu_percent: f64,
+    /// Share of frames the reader spun for after an announcement (hybrid only).
+    spin_share: f64,
 }
 
 #[derive(Debug, Serialize)]
@@ -138,7 +142,14 @@ pub fn peer(args: &PeerArgs) -> Result<(), BoxError> {
     let node = create_node("bench-peer", &ns)?;
     let mut input = FrameInput::open(&node, &ns, Topic::Bench(args.input), wake)?;
     let output = match args.output {
-        Some(t) => Some(FrameOutput::open(&node, &ns, Topic::Bench(t), 1, Backpressure::Block, wake)?),
+        Some(t) => Some(FrameOutput::open(
+            &node,
+            &ns,
+            Topic::Bench(t),
+            1,
+            Backpressure::Block,
+            wake,
+        )?),
         None => None,
     };
     println!("ready");
@@ -148,7 +159,9 @@ pub fn peer(args: &PeerArgs) -> Result<(), BoxError> {
     let (mut first, mut last) = (None, Instant::now());
     let mut idle_since = Instant::now();
     while received < args.frames && idle_since.elapsed() < Duration::from_secs(10) {
-        let Some(frame) = input.next(Duration::from_millis(100))? else { continue };
+        let Some(frame) = input.next(Duration::from_millis(100))? else {
+            continue;
+        };
         let now = now_ns();
         idle_since = Instant::now();
         let h = *frame.header();
@@ -174,7 +187,10 @@ pub fn peer(args: &PeerArgs) -> Result<(), BoxError> {
         end_to_end: Stat::of(&e2e),
         cpu_s: cpu_seconds() - cpu0,
         wall_s: wall0.elapsed().as_secs_f64(),
-        fps: first.map_or(0.0, |f| measured / last.duration_since(f).as_secs_f64().max(1e-9)),
+        fps: first.map_or(0.0, |f| {
+            measured / last.duration_since(f).as_secs_f64().max(1e-9)
+        }),
+        spin_wakeups: input.spin_wakeups(),
     };
     println!("{}", serde_json::to_string(&report)?);
     Ok(())
@@ -186,11 +202,25 @@ struct Peer {
 }
 
 impl Peer {
-    fn spawn(ns: &str, input: u8, output: Option<u8>, total: u64, warmup: u64, wake: &str) -> Result<Self, BoxError> {
+    fn spawn(
+        ns: &str,
+        input: u8,
+        output: Option<u8>,
+        total: u64,
+        warmup: u64,
+        wake: &str,
+    ) -> Result<Self, BoxError> {
         let mut cmd = Command::new(std::env::current_exe()?);
         cmd.arg("bench-ipc-peer")
             .args(["--namespace", ns, "--input", &input.to_string()])
-            .args(["--frames", &total.to_string(), "--warmup", &warmup.to_string(), "--wake", wake])
+            .args([
+                "--frames",
+                &total.to_string(),
+                "--warmup",
+                &warmup.to_string(),
+                "--wake",
+                wake,
+            ])
             .stdout(Stdio::piped());
         if let Some(o) = output {
             cmd.args(["--output", &o.to_string()]);
@@ -205,15 +235,34 @@ impl Peer {
     }
 
     fn report(mut self) -> Result<PeerReport, BoxError> {
-        let line = self.lines.next().ok_or("bench peer ended without a report")??;
+        let line = self
+            .lines
+            .next()
+            .ok_or("bench peer ended without a report")??;
         let _ = self.child.wait();
         Ok(serde_json::from_str(&line)?)
     }
 }
 
 /// Publishes `total` frames on bench/hop1 at `rate` (0 = back to back).
-fn publish(node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>, ns: &Namespace, a: &BenchArgs, wake: Wake, rate: f64, total: u64) -> Result<(), BoxError> {
-    let out = FrameOutput::open(node, ns, Topic::Bench(1), a.width as usize * a.height as usize * 3, Backpressure::Block, wake)?;
+/// Returns the publisher's loan-to-send time (writing the frame), p50 in µs.
+fn publish(
+    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    ns: &Namespace,
+    a: &BenchArgs,
+    wake: Wake,
+    rate: f64,
+    total: u64,
+) -> Result<f64, BoxError> {
+    let mut write = Histogram::default();
+    let out = FrameOutput::open(
+        node,
+        ns,
+        Topic::Bench(1),
+        a.width as usize * a.height as usize * 3,
+        Backpressure::Block,
+        wake,
+    )?;
     let header = FrameHeader {
         width: a.width,
         height: a.height,
@@ -231,15 +280,22 @@ fn publish(node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>, ns: &Na
                 std::thread::sleep(due - now);
             }
         }
-        let mut loan = out.loan(FrameHeader { frame_id: i, ..header })?;
+        let loaned = Instant::now();
+        let mut loan = out.loan(FrameHeader {
+            frame_id: i,
+            ..header
+        })?;
         loan.pixels_mut().fill(i as u8);
+        if i >= a.warmup {
+            write.record(loaned.elapsed());
+        }
         let t = now_ns();
         let h = loan.header_mut();
         h.stamp_ns = t;
         h.dataset_index = t; // origin stamp, carried through the chain
         loan.send()?;
     }
-    Ok(())
+    Ok(write.quantile_us(0.5))
 }
 
 fn memcpy_us(bytes: usize) -> f64 {
@@ -260,14 +316,18 @@ fn memcpy_us(bytes: usize) -> f64 {
 fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_else(|| "unknown CPU".into());
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
     format!("{cpu}, {cores} cores")
 }
 
 pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
-    if !(a.rate > 0.0) || a.frames == 0 || a.width == 0 || a.height == 0 {
+    if a.rate.is_nan() || a.rate <= 0.0 || a.frames == 0 || a.width == 0 || a.height == 0 {
         return Err("--rate, --frames, --width and --height must be positive".into());
     }
     let frame_bytes = a.width as usize * a.height as usize * 3;
@@ -285,14 +345,28 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     };
     for (name, wake) in &modes {
         if !a.json {
-            eprintln!("bench ipc: {name}: one hop, {total} frames at {} Hz ...", a.rate);
+            eprintln!(
+                "bench ipc: {name}: one hop, {total} frames at {} Hz ...",
+                a.rate
+            );
         }
         let ns = next_ns()?;
         let node = create_node("bench", &ns)?;
         let sink = Peer::spawn(ns.as_str(), 1, None, total, a.warmup, name)?;
-        publish(&node, &ns, a, *wake, a.rate, total)?;
+        let write_us = publish(&node, &ns, a, *wake, a.rate, total)?;
+        if !a.json {
+            eprintln!("bench ipc: {name}: publisher wrote each frame in {write_us:.0} µs (p50, loan to send)");
+        }
         let r = sink.report()?;
-        hops.push(HopResult { wake: name.clone(), path: "one-hop", p50_us: r.hop.p50_us, p99_us: r.hop.p99_us, max_us: r.hop.max_us, reader_cpu_percent: 100.0 * r.cpu_s / r.wall_s });
+        hops.push(HopResult {
+            wake: name.clone(),
+            path: "one-hop",
+            p50_us: r.hop.p50_us,
+            p99_us: r.hop.p99_us,
+            max_us: r.hop.max_us,
+            reader_cpu_percent: 100.0 * r.cpu_s / r.wall_s,
+            spin_share: r.spin_wakeups as f64 / r.received.max(1) as f64,
+        });
 
         if !a.json {
             eprintln!("bench ipc: {name}: chain of three processes ...");
@@ -303,12 +377,31 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         let relay = Peer::spawn(ns.as_str(), 1, Some(2), total, a.warmup, name)?;
         publish(&node, &ns, a, *wake, a.rate, total)?;
         let (rr, rs) = (relay.report()?, sink.report()?);
-        for (path, s, cpu) in [
-            ("chain-hop1", rr.hop, 100.0 * rr.cpu_s / rr.wall_s),
-            ("chain-hop2", rs.hop, 100.0 * rs.cpu_s / rs.wall_s),
-            ("chain-end-to-end", rs.end_to_end, f64::NAN),
+        let share = |r: &PeerReport| r.spin_wakeups as f64 / r.received.max(1) as f64;
+        for (path, s, cpu, spin_share) in [
+            (
+                "chain-hop1",
+                rr.hop,
+                100.0 * rr.cpu_s / rr.wall_s,
+                share(&rr),
+            ),
+            (
+                "chain-hop2",
+                rs.hop,
+                100.0 * rs.cpu_s / rs.wall_s,
+                share(&rs),
+            ),
+            ("chain-end-to-end", rs.end_to_end, f64::NAN, f64::NAN),
         ] {
-            hops.push(HopResult { wake: name.clone(), path, p50_us: s.p50_us, p99_us: s.p99_us, max_us: s.max_us, reader_cpu_percent: cpu });
+            hops.push(HopResult {
+                wake: name.clone(),
+                path,
+                p50_us: s.p50_us,
+                p99_us: s.p99_us,
+                max_us: s.max_us,
+                reader_cpu_percent: cpu,
+                spin_share,
+            });
         }
     }
     // Throughput: back to back, blocking backpressure, default wake mode.
@@ -349,13 +442,37 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
-    println!("frame {} bytes ({}x{}x3), {} frames at {} Hz, {}", out.frame_bytes, a.width, a.height, a.frames, a.rate, out.machine);
-    println!("{:<8} {:<18} {:>9} {:>9} {:>9} {:>11}", "wake", "path", "p50 µs", "p99 µs", "max µs", "reader cpu");
+    println!(
+        "frame {} bytes ({}x{}x3), {} frames at {} Hz, {}",
+        out.frame_bytes, a.width, a.height, a.frames, a.rate, out.machine
+    );
+    println!(
+        "{:<12} {:<18} {:>9} {:>9} {:>9} {:>11} {:>11}",
+        "wake", "path", "p50 µs", "p99 µs", "max µs", "reader cpu", "spun for"
+    );
+    let pct = |v: f64| {
+        if v.is_nan() {
+            "-".to_string()
+        } else {
+            format!("{v:.1} %")
+        }
+    };
     for h in &out.hops {
-        let cpu = if h.reader_cpu_percent.is_nan() { "-".to_string() } else { format!("{:.1} %", h.reader_cpu_percent) };
-        println!("{:<8} {:<18} {:>9.1} {:>9.1} {:>9.1} {:>11}", h.wake, h.path, h.p50_us, h.p99_us, h.max_us, cpu);
+        println!(
+            "{:<12} {:<18} {:>9.1} {:>9.1} {:>9.1} {:>11} {:>11}",
+            h.wake,
+            h.path,
+            h.p50_us,
+            h.p99_us,
+            h.max_us,
+            pct(h.reader_cpu_percent),
+            pct(100.0 * h.spin_share)
+        );
     }
-    println!("throughput (back to back, hybrid): one hop {:.0} frames/s, chain {:.0} frames/s", out.throughput_one_hop_fps, out.throughput_chain_fps);
+    println!(
+        "throughput (back to back, hybrid): one hop {:.0} frames/s, chain {:.0} frames/s",
+        out.throughput_one_hop_fps, out.throughput_chain_fps
+    );
     println!("memcpy of one frame: {:.1} µs (p50)", out.memcpy_us);
     Ok(())
 }

@@ -5,7 +5,9 @@
 use crate::monitor::Monitor;
 use crate::pipeline::{Kind, Pipeline};
 use gcnloc_shared::messages::{ServiceState, StatsMessage};
-use gcnloc_shared::runtime::{create_node, install_signal_handler, termination_requested, StatsReader};
+use gcnloc_shared::runtime::{
+    create_node, install_signal_handler, termination_requested, StatsReader,
+};
 use gcnloc_shared::EXIT_BAD_INPUT;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::Serialize;
@@ -42,11 +44,19 @@ pub enum RunError {
     #[error("{0}")]
     Transport(#[from] gcnloc_shared::transport::TransportError),
     #[error("{label} did not become ready within {secs} s{log}")]
-    NotReady { label: String, secs: u64, log: String },
+    NotReady {
+        label: String,
+        secs: u64,
+        log: String,
+    },
     #[error("{label} refused its input: {message}")]
     BadInput { label: String, message: String },
     #[error("{label} crashed {times} times in a row; giving up{log}")]
-    GaveUp { label: String, times: u32, log: String },
+    GaveUp {
+        label: String,
+        times: u32,
+        log: String,
+    },
     #[error("cannot write summary {path}: {source}")]
     Summary {
         path: PathBuf,
@@ -152,7 +162,11 @@ impl Instance {
 
     /// Sum of a counter over every incarnation.
     fn total(&self, f: impl Fn(&StatsMessage) -> u64) -> u64 {
-        self.incarnations.iter().filter_map(|i| i.last.as_ref()).map(f).sum()
+        self.incarnations
+            .iter()
+            .filter_map(|i| i.last.as_ref())
+            .map(f)
+            .sum()
     }
 }
 
@@ -298,7 +312,8 @@ impl Ctx<'_> {
         let mut drain_since: Option<Instant> = None;
         loop {
             if termination_requested() {
-                self.console.line("gcnloc run: stop requested, stopping all services");
+                self.console
+                    .line("gcnloc run: stop requested, stopping all services");
                 return Ok(false);
             }
             self.collect_stats();
@@ -326,9 +341,11 @@ impl Ctx<'_> {
         }
         // The source's last message (Finished) gives the exact count; it was sent before the
         // process exited but may be read a moment after the exit was seen.
-        let counted = self.instances.iter().filter(|i| i.kind.is_source).all(|i| {
-            i.current().and_then(|s| s.state()) == Some(ServiceState::Finished)
-        });
+        let counted = self
+            .instances
+            .iter()
+            .filter(|i| i.kind.is_source)
+            .all(|i| i.current().and_then(|s| s.state()) == Some(ServiceState::Finished));
         if !counted && since.elapsed() < DRAIN_QUIET {
             return false;
         }
@@ -377,13 +394,20 @@ impl Ctx<'_> {
             source,
         })?;
         for stream in [
-            child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
-            child.stderr.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+            child
+                .stdout
+                .take()
+                .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+            child
+                .stderr
+                .take()
+                .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
         ]
         .into_iter()
         .flatten()
         {
-            let (log, console, label) = (inst.log.clone(), self.console.clone(), inst.label.clone());
+            let (log, console, label) =
+                (inst.log.clone(), self.console.clone(), inst.label.clone());
             std::thread::spawn(move || {
                 for line in BufReader::new(stream).lines().map_while(Result::ok) {
                     console.line(&format!("[{label}] {line}"));
@@ -432,9 +456,10 @@ impl Ctx<'_> {
         loop {
             self.collect_stats();
             self.supervise()?;
-            if group.iter().all(|&i| {
-                matches!(self.instances[i].phase, Phase::Ready | Phase::Finished)
-            }) {
+            if group
+                .iter()
+                .all(|&i| matches!(self.instances[i].phase, Phase::Ready | Phase::Finished))
+            {
                 return Ok(());
             }
             if termination_requested() {
@@ -461,9 +486,11 @@ impl Ctx<'_> {
     fn collect_stats(&mut self) {
         let Ok(msgs) = self.stats.drain() else { return };
         for m in msgs {
-            let Some(inst) = self.instances.iter_mut().find(|i| {
-                i.kind.name == m.service_name() && i.instance == m.instance
-            }) else {
+            let Some(inst) = self
+                .instances
+                .iter_mut()
+                .find(|i| i.kind.name == m.service_name() && i.instance == m.instance)
+            else {
                 continue;
             };
             let is_current = inst.incarnations.last().is_some_and(|c| c.pid == m.pid);
@@ -485,12 +512,15 @@ impl Ctx<'_> {
             if let Phase::Backoff(at) = inst.phase {
                 if now >= at {
                     inst.restarts += 1;
-                    self.console.line(&format!("gcnloc run: restarting {}", inst.label));
+                    self.console
+                        .line(&format!("gcnloc run: restarting {}", inst.label));
                     self.spawn(idx)?;
                 }
                 continue;
             }
-            let Some(child) = inst.child.as_mut() else { continue };
+            let Some(child) = inst.child.as_mut() else {
+                continue;
+            };
             let status = match child.try_wait() {
                 Ok(Some(s)) => s,
                 _ => continue,
@@ -667,7 +697,15 @@ fn describe_exit(status: ExitStatus) -> String {
 fn print_summary(s: &Summary) {
     println!(
         "\n{:<12} {:>8} {:>9} {:>10} {:>10} {:>8} {:>8} {:>9} {:>9}",
-        "service", "pid", "restarts", "processed", "published", "dropped", "skipped", "p50 µs", "p99 µs"
+        "service",
+        "pid",
+        "restarts",
+        "processed",
+        "published",
+        "dropped",
+        "skipped",
+        "p50 µs",
+        "p99 µs"
     );
     for v in &s.services {
         println!(
@@ -684,13 +722,22 @@ fn print_summary(s: &Summary) {
         );
     }
     if !s.topics.is_empty() {
-        println!("\n{:<16} {:>9} {:>9} {:>6}  lost ids", "topic", "expected", "received", "lost");
+        println!(
+            "\n{:<16} {:>9} {:>9} {:>6}  lost ids",
+            "topic", "expected", "received", "lost"
+        );
         for t in &s.topics {
             let ids: Vec<String> = t
                 .lost_ids
                 .iter()
                 .take(8)
-                .map(|(a, b)| if a == b { a.to_string() } else { format!("{a}-{b}") })
+                .map(|(a, b)| {
+                    if a == b {
+                        a.to_string()
+                    } else {
+                        format!("{a}-{b}")
+                    }
+                })
                 .collect();
             let more = if t.lost_ids.len() > 8 { ", ..." } else { "" };
             println!(

@@ -128,7 +128,10 @@ impl Monitor {
     }
 
     pub fn snapshot(&self) -> Tally {
-        self.tally.lock().map(|t| t.clone()).unwrap_or_else(|p| p.into_inner().clone())
+        self.tally
+            .lock()
+            .map(|t| t.clone())
+            .unwrap_or_else(|p| p.into_inner().clone())
     }
 }
 

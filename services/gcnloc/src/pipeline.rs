@@ -139,7 +139,10 @@ impl Pipeline {
                 known: KINDS.iter().map(|k| k.name).collect::<Vec<_>>().join(", "),
             })?;
             if entry.instances == 0 {
-                return Err(invalid(format!("service {:?} has instances = 0", entry.name)));
+                return Err(invalid(format!(
+                    "service {:?} has instances = 0",
+                    entry.name
+                )));
             }
             if let Some(a) = entry
                 .args
@@ -161,7 +164,9 @@ impl Pipeline {
             return Err(invalid("no [[service]] entries".into()));
         }
         if !services.iter().any(|s| s.kind.is_source) {
-            return Err(invalid("no source service: nothing would feed the pipeline".into()));
+            return Err(invalid(
+                "no source service: nothing would feed the pipeline".into(),
+            ));
         }
         let workdir = path
             .parent()
@@ -200,14 +205,20 @@ mod tests {
         assert_eq!(p.namespace.as_str(), "ns1");
         assert_eq!(p.workdir, Path::new("pipes"));
         assert_eq!(p.services[0].args, ["--dataset", "x"]);
-        assert_eq!((p.services[1].kind.name, p.services[1].instances), ("canny", 2));
+        assert_eq!(
+            (p.services[1].kind.name, p.services[1].instances),
+            ("canny", 2)
+        );
     }
 
     #[test]
     fn errors_name_the_file_and_the_problem() {
         let e = parse("[[service]]\nname = \"sorce\"\n").unwrap_err();
         let msg = e.to_string();
-        assert!(msg.contains("pipes/p.toml") && msg.contains("\"sorce\"") && msg.contains("canny"), "{msg}");
+        assert!(
+            msg.contains("pipes/p.toml") && msg.contains("\"sorce\"") && msg.contains("canny"),
+            "{msg}"
+        );
         let e = parse("[[service]\nname = 1").unwrap_err();
         assert!(matches!(e, PipelineError::Syntax { .. }), "{e}");
         assert!(e.to_string().contains("line 1"), "{e}");
@@ -217,7 +228,8 @@ mod tests {
         assert!(e.to_string().contains("no source"), "{e}");
         let e = parse("namespace = \"a b\"\n[[service]]\nname = \"source\"").unwrap_err();
         assert!(e.to_string().contains("invalid namespace"), "{e}");
-        let e = parse("[[service]]\nname = \"source\"\nargs = [\"--namespace\", \"x\"]").unwrap_err();
+        let e =
+            parse("[[service]]\nname = \"source\"\nargs = [\"--namespace\", \"x\"]").unwrap_err();
         assert!(e.to_string().contains("set by the launcher"), "{e}");
     }
 }

@@ -31,7 +31,12 @@ pub enum RangeError {
 
 impl Replay {
     /// Frames `start..end` (end exclusive, clamped to `len`; `None` = to the last frame).
-    pub fn new(len: usize, start: usize, end: Option<usize>, looping: bool) -> Result<Self, RangeError> {
+    pub fn new(
+        len: usize,
+        start: usize,
+        end: Option<usize>,
+        looping: bool,
+    ) -> Result<Self, RangeError> {
         if start >= len {
             return Err(RangeError::StartPastEnd { start, len });
         }
@@ -39,7 +44,11 @@ impl Replay {
         if end <= start {
             return Err(RangeError::Empty { start, end });
         }
-        Ok(Self { start, end, looping })
+        Ok(Self {
+            start,
+            end,
+            looping,
+        })
     }
 
     /// Dataset indices in replay order (endless when looping).
@@ -60,7 +69,9 @@ impl Replay {
 
 /// The frame period at `rate_hz`, or `None` (as fast as the readers allow).
 pub fn period(rate_hz: Option<f64>) -> Option<Duration> {
-    rate_hz.filter(|r| *r > 0.0).map(|r| Duration::from_secs_f64(1.0 / r))
+    rate_hz
+        .filter(|r| *r > 0.0)
+        .map(|r| Duration::from_secs_f64(1.0 / r))
 }
 
 /// Keeps a fixed frame rate: frame k is due at `start + k × period`. A frame that comes late
@@ -119,9 +130,16 @@ mod tests {
             Replay::new(5, 5, None, false),
             Err(RangeError::StartPastEnd { start: 5, len: 5 })
         );
-        assert_eq!(Replay::new(5, 3, Some(3), false), Err(RangeError::Empty { start: 3, end: 3 }));
+        assert_eq!(
+            Replay::new(5, 3, Some(3), false),
+            Err(RangeError::Empty { start: 3, end: 3 })
+        );
         assert_eq!(Replay::new(5, 3, Some(99), false).unwrap().total(), Some(2));
-        let looped: Vec<usize> = Replay::new(5, 3, None, true).unwrap().indices().take(5).collect();
+        let looped: Vec<usize> = Replay::new(5, 3, None, true)
+            .unwrap()
+            .indices()
+            .take(5)
+            .collect();
         assert_eq!(looped, [3, 4, 3, 4, 3]);
     }
 
@@ -132,7 +150,10 @@ mod tests {
         let mut pacer = Pacer::new(Some(p));
         assert_eq!(pacer.wait(t0), Duration::ZERO);
         pacer.sent(t0);
-        assert_eq!(pacer.wait(t0 + Duration::from_millis(30)), Duration::from_millis(70));
+        assert_eq!(
+            pacer.wait(t0 + Duration::from_millis(30)),
+            Duration::from_millis(70)
+        );
         pacer.sent(t0 + p);
         // The third frame was due at 200 ms but is sent at 500 ms: the next is due at 600.
         pacer.sent(t0 + Duration::from_millis(500));

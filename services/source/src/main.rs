@@ -50,20 +50,26 @@ fn main() -> ExitCode {
 fn run(args: Args) -> Result<(), Failure> {
     if let Some(r) = args.rate {
         if !(r.is_finite() && r > 0.0) {
-            return Err(Failure::bad_input(format!("--rate must be a positive number, not {r}")));
+            return Err(Failure::bad_input(format!(
+                "--rate must be a positive number, not {r}"
+            )));
         }
     }
     let data = dataset::open(&args.dataset).map_err(Failure::bad_input)?;
     let frames = data.frames();
-    let replay =
-        Replay::new(frames.len(), args.start, args.end, args.looping).map_err(Failure::bad_input)?;
+    let replay = Replay::new(frames.len(), args.start, args.end, args.looping)
+        .map_err(Failure::bad_input)?;
     let backpressure = args.backpressure.unwrap_or(match args.rate {
         Some(_) => Backpressure::Discard,
         None => Backpressure::Block,
     });
     let mut rt = ServiceRuntime::start("source", args.service.instance, &args.service.namespace)?;
     let first = PendingImage::open(&frames[args.start].path).map(|i| i.rgb_bytes());
-    let output = rt.frame_output(Topic::FrameRgb, first.unwrap_or(1080 * 800 * 3), backpressure)?;
+    let output = rt.frame_output(
+        Topic::FrameRgb,
+        first.unwrap_or(1080 * 800 * 3),
+        backpressure,
+    )?;
     eprintln!(
         "gcnloc-source: {} ({} frames), {}",
         data.describe(),
