@@ -77,16 +77,11 @@ fn stats_factory(
         reason,
     };
     let sn = ServiceName::new(&name).map_err(|e| topic_err(format!("{e:?}")))?;
-    let l = STATS_LIMITS;
-    node.service_builder(&sn)
-        .publish_subscribe::<StatsMessage>()
-        .max_publishers(l.max_publishers)
-        .max_subscribers(l.max_subscribers)
-        .max_nodes(l.max_nodes)
-        .subscriber_max_buffer_size(l.subscriber_buffer)
-        .subscriber_max_borrowed_samples(l.subscriber_max_borrowed)
-        .history_size(l.history)
-        .enable_safe_overflow(l.safe_overflow)
+    STATS_LIMITS
+        .apply(
+            node.service_builder(&sn)
+                .publish_subscribe::<StatsMessage>(),
+        )
         .open_or_create()
         .map_err(|e| topic_err(format!("{e:?}")))
 }

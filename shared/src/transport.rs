@@ -24,6 +24,7 @@ use iceoryx2::port::BackpressureAction;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
+use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
 use std::cell::Cell;
 use std::collections::VecDeque;
 use std::fmt::Debug;
@@ -93,6 +94,26 @@ pub struct TopicLimits {
     pub subscriber_max_borrowed: usize,
     pub history: usize,
     pub safe_overflow: bool,
+}
+
+impl TopicLimits {
+    /// Sets these limits on a publish-subscribe service builder.
+    pub fn apply<P, H>(
+        &self,
+        b: PubSubBuilder<P, H, ipc::Service>,
+    ) -> PubSubBuilder<P, H, ipc::Service>
+    where
+        P: Debug + iceoryx2::prelude::IceoryxSend + ?Sized,
+        H: Debug + ZeroCopySend,
+    {
+        b.max_publishers(self.max_publishers)
+            .max_subscribers(self.max_subscribers)
+            .max_nodes(self.max_nodes)
+            .subscriber_max_buffer_size(self.subscriber_buffer)
+            .subscriber_max_borrowed_samples(self.subscriber_max_borrowed)
+            .history_size(self.history)
+            .enable_safe_overflow(self.safe_overflow)
+    }
 }
 
 /// Limits of the image topics (`frame/*`).
@@ -229,17 +250,12 @@ fn frame_ports(
 ) -> Result<(String, FramePorts, EventPorts), TransportError> {
     let (name, sn) = service_name(ns, topic)?;
     let l = FRAME_LIMITS;
-    let data = node
-        .service_builder(&sn)
-        .publish_subscribe::<[u8]>()
-        .user_header::<FrameHeader>()
-        .max_publishers(l.max_publishers)
-        .max_subscribers(l.max_subscribers)
-        .max_nodes(l.max_nodes)
-        .subscriber_max_buffer_size(l.subscriber_buffer)
-        .subscriber_max_borrowed_samples(l.subscriber_max_borrowed)
-        .history_size(l.history)
-        .enable_safe_overflow(l.safe_overflow)
+    let data = l
+        .apply(
+            node.service_builder(&sn)
+                .publish_subscribe::<[u8]>()
+                .user_header::<FrameHeader>(),
+        )
         .open_or_create()
         .map_err(|e| TransportError::Topic {
             topic: name.clone(),
