@@ -32,22 +32,22 @@ fn read_summary(path: &Path) -> Value {
     serde_json::from_str(&text).unwrap()
 }
 
-fn service<'a>(summary: &'a Value, name: &str) -> &'a Value {
-    summary["services"]
+/// The entry of `summary[list]` whose `key` is `name` (a service or a topic).
+fn entry<'a>(summary: &'a Value, list: &str, key: &str, name: &str) -> &'a Value {
+    summary[list]
         .as_array()
         .unwrap()
         .iter()
-        .find(|s| s["service"] == name)
+        .find(|s| s[key] == name)
         .unwrap_or_else(|| panic!("no {name} in {summary}"))
 }
 
+fn service<'a>(summary: &'a Value, name: &str) -> &'a Value {
+    entry(summary, "services", "service", name)
+}
+
 fn topic<'a>(summary: &'a Value, name: &str) -> &'a Value {
-    summary["topics"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["topic"] == name)
-        .unwrap_or_else(|| panic!("no {name} in {summary}"))
+    entry(summary, "topics", "topic", name)
 }
 
 #[test]
