@@ -21,8 +21,11 @@
 //! ```
 
 pub mod dataset;
+pub mod geo;
 pub mod messages;
+pub mod places;
 pub mod runtime;
+pub mod sequences;
 pub mod service;
 pub mod stats;
 pub mod time;

@@ -1,0 +1,143 @@
+//! View sequences: the W frames a multi-view method sees (DESIGN.md §1.2).
+//!
+//! From every start frame, the next frame is the first one more than `spacing_m` further
+//! along the travelled distance (or simply the next frame, for [`Stepping::Consecutive`]);
+//! W frames make a sequence. A sequence whose frames do not all share the start frame's
+//! place is dropped, and so is one that runs off the end of the traversal. Single-view
+//! methods are scored on the first frame of each sequence.
+//!
+//! ```
+//! use gcnloc_shared::dataset::Stepping;
+//! use gcnloc_shared::places::ClassKey;
+//! use gcnloc_shared::sequences::view_sequences;
+//! let odometry = [0.0, 1.0, 2.5, 3.0, 5.0, 6.0];
+//! let keys = [ClassKey::Run(0); 6];
+//! let s = view_sequences(&odometry, &keys, Stepping::Distance { spacing_m: 2.0 }, 3);
+//! // From frame 0: 2.5 m is the first > 2 m on (frame 2), then 5.0 (frame 4).
+//! assert_eq!(s.sequences[0].frames, [0, 2, 4]);
+//! // From frame 1: 3.0 − 1.0 = 2.0 is not > 2, so 1 → 4, and nothing lies past 7 m.
+//! assert_eq!((s.sequences.len(), s.incomplete), (1, 5));
+//! ```
+
+use crate::dataset::Stepping;
+use crate::places::ClassKey;
+
+/// Frames per sequence (the paper's W).
+pub const WINDOW: usize = 10;
+/// Metres between the frames of a sequence.
+pub const SPACING_M: f64 = 2.0;
+
+/// W frames of one place.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewSequence {
+    /// Indices into the traversal's frames, in order; the first is the start frame.
+    pub frames: Vec<usize>,
+    /// The place of every frame in it.
+    pub key: ClassKey,
+}
+
+/// The sequences of a traversal, and how many starts gave none.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Sequences {
+    pub sequences: Vec<ViewSequence>,
+    /// Starts whose sequence crossed a class boundary.
+    pub crossing: usize,
+    /// Starts too close to the end of the traversal for W frames.
+    pub incomplete: usize,
+}
+
+/// The view sequence from every start frame. `odometry_m[i]` and `keys[i]` describe frame
+/// i (odometry non-decreasing; only read for [`Stepping::Distance`]); `window` ≥ 1.
+pub fn view_sequences(
+    odometry_m: &[f64],
+    keys: &[ClassKey],
+    stepping: Stepping,
+    window: usize,
+) -> Sequences {
+    let n = keys.len();
+    let next = next_frames(odometry_m, n, stepping);
+    let mut out = Sequences::default();
+    for start in 0..n {
+        let mut frames = Vec::with_capacity(window);
+        frames.push(start);
+        let mut crossed = false;
+        while frames.len() < window {
+            let Some(j) = next[*frames.last().unwrap()] else {
+                break;
+            };
+            crossed |= keys[j] != keys[start];
+            frames.push(j);
+        }
+        if frames.len() < window {
+            out.incomplete += 1;
+        } else if crossed {
+            out.crossing += 1;
+        } else {
+            out.sequences.push(ViewSequence {
+                frames,
+                key: keys[start],
+            });
+        }
+    }
+    out
+}
+
+/// For each frame, the frame a sequence steps to from it.
+fn next_frames(odometry_m: &[f64], n: usize, stepping: Stepping) -> Vec<Option<usize>> {
+    match stepping {
+        Stepping::Consecutive => (0..n).map(|i| (i + 1 < n).then_some(i + 1)).collect(),
+        Stepping::Distance { spacing_m } => {
+            // Odometry never decreases, so the answer moves forward with i: two pointers.
+            let mut out = vec![None; n];
+            let mut j = 0;
+            for (i, slot) in out.iter_mut().enumerate() {
+                j = j.max(i + 1);
+                while j < n && !(odometry_m[j] - odometry_m[i] > spacing_m) {
+                    j += 1;
+                }
+                if j < n {
+                    *slot = Some(j);
+                }
+            }
+            out
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ClassKey::Run;
+
+    #[test]
+    fn distance_stepping_worked_out_on_paper() {
+        // 8 frames: a stop at 4 m (frames 3, 4, 5), class boundary before frame 6.
+        let odo = [0.0, 1.5, 2.1, 4.0, 4.0, 4.0, 6.5, 9.0];
+        let keys = [Run(0), Run(0), Run(0), Run(0), Run(0), Run(0), Run(1), Run(1)];
+        let s = view_sequences(&odo, &keys, Stepping::Distance { spacing_m: 2.0 }, 3);
+        // 0 → 2 (2.1) → 6 (6.5 > 4.1): crosses into run 1.
+        // 1 → 3 (4.0 > 3.5) → 6: crosses. 2 → 3 → 6: crosses.
+        // 3 → 6 → 7 and 4, 5 likewise: cross. 6 → 7 → none, 7 → none: incomplete.
+        assert_eq!(s.sequences, []);
+        assert_eq!((s.crossing, s.incomplete), (6, 2));
+        let s = view_sequences(&odo, &keys, Stepping::Distance { spacing_m: 1.0 }, 3);
+        // 0 → 1 (1.5) → 3 (4.0 > 2.5); 1 → 2? 2.1 − 1.5 = 0.6, no: 1 → 3 → 6 crosses.
+        assert_eq!(s.sequences[0].frames, [0, 1, 3]);
+        assert_eq!(s.sequences.len(), 1);
+        assert_eq!(s.crossing, 5); // starts 1..5 all reach run 1
+        assert_eq!(s.incomplete, 2);
+    }
+
+    #[test]
+    fn consecutive_stepping_and_boundaries() {
+        let keys = [Run(0), Run(0), Run(0), Run(0), Run(1), Run(1), Run(1)];
+        let s = view_sequences(&[], &keys, Stepping::Consecutive, 3);
+        let starts: Vec<usize> = s.sequences.iter().map(|q| q.frames[0]).collect();
+        assert_eq!(starts, [0, 1, 4]);
+        assert_eq!(s.sequences[2].frames, [4, 5, 6]);
+        assert_eq!(s.sequences[2].key, Run(1));
+        assert_eq!((s.crossing, s.incomplete), (2, 2));
+        // W = 1: every frame is its own sequence.
+        assert_eq!(view_sequences(&[], &keys, Stepping::Consecutive, 1).sequences.len(), 7);
+    }
+}
