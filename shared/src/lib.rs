@@ -31,6 +31,7 @@ pub mod stats;
 pub mod time;
 pub mod topics;
 pub mod transport;
+pub mod traversal;
 
 /// Exit code of a service whose input or arguments are wrong (missing dataset, bad option):
 /// the launcher does not restart such a service, it reports the message and stops.

@@ -132,9 +132,13 @@ pub fn class_keys(
         )));
     }
     if settings.run_length == 0 {
-        return Err(PlaceError::Settings("the run length must be at least 1 frame".into()));
+        return Err(PlaceError::Settings(
+            "the run length must be at least 1 frame".into(),
+        ));
     }
-    let scheme = settings.scheme.unwrap_or_else(|| Scheme::for_frames(frames));
+    let scheme = settings
+        .scheme
+        .unwrap_or_else(|| Scheme::for_frames(frames));
     let missing = |f: &FrameRecord, what| PlaceError::Missing {
         index: f.index,
         path: f.path.display().to_string(),
@@ -208,9 +212,8 @@ impl PlaceClasses {
             }
             *c += 1;
         }
-        let (kept, too_small): (Vec<ClassKey>, Vec<ClassKey>) = order
-            .into_iter()
-            .partition(|k| counts[k] >= min_map_images);
+        let (kept, too_small): (Vec<ClassKey>, Vec<ClassKey>) =
+            order.into_iter().partition(|k| counts[k] >= min_map_images);
         let mut out = Self {
             classes: Vec::new(),
             index: HashMap::new(),
@@ -311,13 +314,29 @@ mod tests {
 
     #[test]
     fn grid_cells_follow_the_degrees() {
-        let frames = [at(51.7505, -1.2595), at(51.7509, -1.2591), at(51.751, -1.2595)];
+        let frames = [
+            at(51.7505, -1.2595),
+            at(51.7509, -1.2591),
+            at(51.751, -1.2595),
+        ];
         let (scheme, keys) = class_keys(&frames, &ClassSettings::default()).unwrap();
         assert_eq!(scheme, Scheme::Grid);
-        assert_eq!(keys[0], ClassKey::Cell { lat: 51750, lon: -1260 });
+        assert_eq!(
+            keys[0],
+            ClassKey::Cell {
+                lat: 51750,
+                lon: -1260
+            }
+        );
         assert_eq!(keys[1], keys[0]);
         // Exactly on the boundary: the next cell up.
-        assert_eq!(keys[2], ClassKey::Cell { lat: 51751, lon: -1260 });
+        assert_eq!(
+            keys[2],
+            ClassKey::Cell {
+                lat: 51751,
+                lon: -1260
+            }
+        );
         let coarse = ClassSettings {
             cell_deg: 0.01,
             ..Default::default()
@@ -333,13 +352,19 @@ mod tests {
             .collect();
         let (scheme, keys) = class_keys(&frames, &ClassSettings::default()).unwrap();
         assert_eq!(scheme, Scheme::Runs);
-        assert_eq!((keys[19], keys[20], keys[44]), (ClassKey::Run(0), ClassKey::Run(1), ClassKey::Run(2)));
+        assert_eq!(
+            (keys[19], keys[20], keys[44]),
+            (ClassKey::Run(0), ClassKey::Run(1), ClassKey::Run(2))
+        );
         let grid = ClassSettings {
             scheme: Some(Scheme::Grid),
             ..Default::default()
         };
         let e = class_keys(&frames, &grid).unwrap_err();
-        assert!(e.to_string().contains("0.png") && e.to_string().contains("position"), "{e}");
+        assert!(
+            e.to_string().contains("0.png") && e.to_string().contains("position"),
+            "{e}"
+        );
         let zero = ClassSettings {
             run_length: 0,
             ..Default::default()

@@ -92,7 +92,12 @@ fn next_frames(odometry_m: &[f64], n: usize, stepping: Stepping) -> Vec<Option<u
             let mut j = 0;
             for (i, slot) in out.iter_mut().enumerate() {
                 j = j.max(i + 1);
-                while j < n && !(odometry_m[j] - odometry_m[i] > spacing_m) {
+                // NaN odometry never counts as far enough.
+                while j < n {
+                    let far_enough = odometry_m[j] - odometry_m[i] > spacing_m;
+                    if far_enough {
+                        break;
+                    }
                     j += 1;
                 }
                 if j < n {
@@ -113,7 +118,16 @@ mod tests {
     fn distance_stepping_worked_out_on_paper() {
         // 8 frames: a stop at 4 m (frames 3, 4, 5), class boundary before frame 6.
         let odo = [0.0, 1.5, 2.1, 4.0, 4.0, 4.0, 6.5, 9.0];
-        let keys = [Run(0), Run(0), Run(0), Run(0), Run(0), Run(0), Run(1), Run(1)];
+        let keys = [
+            Run(0),
+            Run(0),
+            Run(0),
+            Run(0),
+            Run(0),
+            Run(0),
+            Run(1),
+            Run(1),
+        ];
         let s = view_sequences(&odo, &keys, Stepping::Distance { spacing_m: 2.0 }, 3);
         // 0 → 2 (2.1) → 6 (6.5 > 4.1): crosses into run 1.
         // 1 → 3 (4.0 > 3.5) → 6: crosses. 2 → 3 → 6: crosses.
@@ -138,6 +152,11 @@ mod tests {
         assert_eq!(s.sequences[2].key, Run(1));
         assert_eq!((s.crossing, s.incomplete), (2, 2));
         // W = 1: every frame is its own sequence.
-        assert_eq!(view_sequences(&[], &keys, Stepping::Consecutive, 1).sequences.len(), 7);
+        assert_eq!(
+            view_sequences(&[], &keys, Stepping::Consecutive, 1)
+                .sequences
+                .len(),
+            7
+        );
     }
 }

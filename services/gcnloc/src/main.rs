@@ -1,6 +1,7 @@
 //! The `gcnloc` command: the launcher and the benchmarks.
 
 mod bench_ipc;
+mod dataset_info;
 mod launcher;
 mod monitor;
 mod pipeline;
@@ -45,6 +46,11 @@ enum Cmd {
         #[arg(long)]
         summary_json: Option<PathBuf>,
     },
+    /// Look at a dataset: frames, skips, distance, place classes and view sequences.
+    Dataset {
+        #[command(subcommand)]
+        which: DatasetCmd,
+    },
     /// Benchmarks (run by hand; see docs/performance.md).
     Bench {
         #[command(subcommand)]
@@ -53,6 +59,14 @@ enum Cmd {
     /// Internal: one process of `gcnloc bench ipc`.
     #[command(hide = true)]
     BenchIpcPeer(bench_ipc::PeerArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum DatasetCmd {
+    /// Print the number of usable and skipped frames, the time span, the travelled distance,
+    /// the place classes (with map images per class) and the view sequences for the chosen
+    /// settings. Skipped frames are listed on stderr with their reasons. See docs/datasets.md.
+    Info(dataset_info::InfoArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -91,6 +105,25 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Cmd::Dataset {
+            which: DatasetCmd::Info(args),
+        } => match dataset_info::info(&args) {
+            Ok(info) => {
+                if args.json {
+                    println!(
+                        "{}",
+                        serde_json::to_string_pretty(&info).expect("plain data")
+                    );
+                } else {
+                    print!("{}", dataset_info::render(&info));
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("gcnloc dataset info: {e}");
+                ExitCode::from(2)
+            }
+        },
         Cmd::Bench {
             which: BenchCmd::Ipc(args),
         } => match bench_ipc::run(&args) {

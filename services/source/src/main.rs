@@ -1,29 +1,37 @@
 //! gcnloc-source: replays a dataset folder as a live camera on `frame/rgb`.
 
 use clap::Parser;
-use gcnloc_shared::dataset::{self, FrameRecord, PendingImage};
+use gcnloc_shared::dataset::{FrameReader, FrameRecord};
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState, NO_CLASS};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Backpressure, FrameOutput};
+use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
 use gcnloc_source::{period, Pacer, Replay};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 /// Publishes the frames of a dataset on `<namespace>/frame/rgb` (RGB8), in order, with frame
-/// id, capture stamp and what the dataset knows of each frame. A frame that cannot be read
-/// is skipped, logged and counted; the replay goes on.
+/// id, capture stamp, position, odometry and ground-truth place class (when known). A frame
+/// that cannot be read is skipped, logged and counted; the replay goes on.
 #[derive(Parser, Debug)]
 #[command(version)]
 struct Args {
     #[command(flatten)]
     service: ServiceArgs,
-    /// The dataset: `nordland:<season folder>`, `folder:<folder of images>`, or a folder
-    /// whose layout is detected.
+    /// The dataset: `nordland:<folder>[,spacing_m=<m>]`, `robotcar:<session>[,<class list>]`,
+    /// `folder:<folder>[,<poses.csv>]`, or a folder whose layout is detected.
     #[arg(long)]
     dataset: String,
+    /// The map traversal whose place classes the ground truth uses (the dataset a map
+    /// bundle was built from). Without it the dataset is its own map. Frames in places the
+    /// map lacks go out with no class.
+    #[arg(long)]
+    map: Option<String>,
+    #[command(flatten)]
+    ground_truth: GroundTruthArgs,
     /// Frames per second, like a camera. Without it, frames go out as fast as the slowest
     /// reader takes them.
     #[arg(long)]
@@ -55,8 +63,21 @@ fn run(args: Args) -> Result<(), Failure> {
             )));
         }
     }
-    let data = dataset::open(&args.dataset).map_err(Failure::bad_input)?;
-    let frames = data.frames();
+    let settings = args.ground_truth.class_settings();
+    let data = Traversal::open(&args.dataset, &settings).map_err(Failure::bad_input)?;
+    let classes = match &args.map {
+        Some(spec) => Traversal::open(spec, &settings)
+            .map_err(Failure::bad_input)?
+            .own_classes(args.ground_truth.min_map_images),
+        None => data.own_classes(args.ground_truth.min_map_images),
+    };
+    let class_ids: Vec<u32> = data
+        .keys
+        .iter()
+        .map(|k| classes.id(k).unwrap_or(NO_CLASS))
+        .collect();
+    let reader = data.reader();
+    let frames = reader.frames();
     let replay = Replay::new(frames.len(), args.start, args.end, args.looping)
         .map_err(Failure::bad_input)?;
     let backpressure = args.backpressure.unwrap_or(match args.rate {
@@ -64,16 +85,18 @@ fn run(args: Args) -> Result<(), Failure> {
         None => Backpressure::Block,
     });
     let mut rt = ServiceRuntime::start("source", args.service.instance, &args.service.namespace)?;
-    let first = PendingImage::open(&frames[args.start].path).map(|i| i.rgb_bytes());
+    let first = reader.image(&frames[args.start]).map(|i| i.rgb_bytes());
     let output = rt.frame_output(
         Topic::FrameRgb,
         first.unwrap_or(1080 * 800 * 3),
         backpressure,
     )?;
+    report_skipped(reader);
     eprintln!(
-        "gcnloc-source: {} ({} frames), {}",
-        data.describe(),
+        "gcnloc-source: {} ({} frames, {} place classes), {}",
+        reader.describe(),
         frames.len(),
+        classes.len(),
         match args.rate {
             Some(r) => format!("{r} frames/s, {backpressure:?}"),
             None => "as fast as readers allow".into(),
@@ -90,7 +113,7 @@ fn run(args: Args) -> Result<(), Failure> {
         }
         let started = Instant::now();
         let frame_id = output.published();
-        match publish(&output, &frames[index], frame_id) {
+        match publish(&output, reader, &frames[index], class_ids[index], frame_id) {
             Ok(()) => {
                 pacer.sent(Instant::now());
                 rt.processed(started, frame_id);
@@ -134,21 +157,36 @@ fn sleep_until_due(pacer: &mut Pacer, rt: &ServiceRuntime) -> bool {
     }
 }
 
+/// The dataset's own skips (frames its index names but that cannot be used), once at start.
+fn report_skipped(reader: &dyn FrameReader) {
+    let skipped = reader.skipped();
+    if let Some(first) = skipped.first() {
+        eprintln!(
+            "gcnloc-source: {} frames of the dataset left out (first: {}: {}); `gcnloc dataset info` lists them",
+            skipped.len(),
+            first.what,
+            first.reason
+        );
+    }
+}
+
 /// Reads one frame straight into a loaned sample and sends it.
 fn publish(
     output: &FrameOutput,
+    reader: &dyn FrameReader,
     record: &FrameRecord,
+    class_id: u32,
     frame_id: u64,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let image = PendingImage::open(&record.path)?;
+    let image = reader.image(record)?;
     let header = FrameHeader {
         frame_id,
         stamp_ns: now_ns(),
         dataset_index: record.index,
-        latitude: record.latitude,
-        longitude: record.longitude,
+        latitude: record.position.map_or(f64::NAN, |p| p.latitude),
+        longitude: record.position.map_or(f64::NAN, |p| p.longitude),
         odometry_m: record.odometry_m,
-        class_id: record.class_id.unwrap_or(NO_CLASS),
+        class_id,
         width: image.width,
         height: image.height,
         pixel_format: PixelFormat::Rgb8 as u32,

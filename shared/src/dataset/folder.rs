@@ -1,7 +1,9 @@
 //! A plain folder of images (a user's own robot), in file-name order, with an optional CSV
 //! of positions: `name,latitude,longitude` per line (a header line is allowed).
 
-use super::{list_dir, odometry_from_positions, renumber, DatasetError, FrameReader, FrameRecord, Skipped};
+use super::{
+    list_dir, odometry_from_positions, renumber, DatasetError, FrameReader, FrameRecord, Skipped,
+};
 use crate::geo::LatLon;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -98,7 +100,11 @@ fn parse_poses(path: &Path, text: &str) -> Result<HashMap<String, LatLon>, Datas
             continue;
         }
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        if n == 0 && fields.get(1).is_some_and(|f| f.eq_ignore_ascii_case("latitude")) {
+        if n == 0
+            && fields
+                .get(1)
+                .is_some_and(|f| f.eq_ignore_ascii_case("latitude"))
+        {
             continue;
         }
         let [name, lat, lon] = fields[..] else {
@@ -141,7 +147,6 @@ impl FrameReader for ImageFolder {
 mod tests {
     use super::super::open;
     use super::super::tests::{temp_dir, write_png};
-    use super::*;
 
     #[test]
     fn poses_give_positions_and_odometry_and_gaps_are_skipped() {
@@ -163,12 +168,18 @@ mod tests {
             .collect();
         assert_eq!(names, ["a.png", "b.png", "c.jpg"]);
         let odo: Vec<f64> = ds.frames().iter().map(|f| f.odometry_m).collect();
-        assert!((odo[1] - 111.26).abs() < 0.01 && (odo[2] - 180.32).abs() < 0.01, "{odo:?}");
+        assert!(
+            (odo[1] - 111.26).abs() < 0.01 && (odo[2] - 180.32).abs() < 0.01,
+            "{odo:?}"
+        );
         assert_eq!(ds.frames()[2].index, 2);
         let skipped: Vec<_> = ds.skipped().iter().map(|s| s.what.clone()).collect();
         assert_eq!(skipped.len(), 2);
         assert!(skipped[0].ends_with("d.png") && skipped[1].ends_with("z.png"));
-        assert!(matches!(ds.stepping(2.0), super::super::Stepping::Distance { .. }));
+        assert!(matches!(
+            ds.stepping(2.0),
+            super::super::Stepping::Distance { .. }
+        ));
     }
 
     #[test]
@@ -182,7 +193,9 @@ mod tests {
             ("a.png,151.75,-1.2\n", "not a WGS84"),
         ] {
             std::fs::write(d.join("p.csv"), text).unwrap();
-            let e = open(&format!("folder:{},p.csv", d.display())).err().unwrap();
+            let e = open(&format!("folder:{},p.csv", d.display()))
+                .err()
+                .unwrap();
             assert!(e.to_string().contains(want), "{text:?}: {e}");
             assert!(e.to_string().contains("p.csv"), "{e}");
         }

@@ -175,7 +175,11 @@ pub fn demosaic_gbrg(mosaic: &[u8], width: u32, height: u32) -> opencv::Result<V
 
 fn copy_crop(rgb: &[u8], full_w: u32, crop: Crop, width: u32, height: u32, out: &mut [u8]) {
     let row_out = width as usize * 3;
-    for (y, dst) in out.chunks_exact_mut(row_out).enumerate().take(height as usize) {
+    for (y, dst) in out
+        .chunks_exact_mut(row_out)
+        .enumerate()
+        .take(height as usize)
+    {
         let start = ((y + crop.top as usize) * full_w as usize + crop.left as usize) * 3;
         dst.copy_from_slice(&rgb[start..start + row_out]);
     }

@@ -119,7 +119,9 @@ pub enum DatasetError {
     },
     #[error("dataset folder {path} holds no {what}")]
     Empty { path: PathBuf, what: &'static str },
-    #[error("unknown dataset kind {kind:?} in spec {spec:?} (use nordland:, robotcar: or folder:)")]
+    #[error(
+        "unknown dataset kind {kind:?} in spec {spec:?} (use nordland:, robotcar: or folder:)"
+    )]
     UnknownKind { kind: String, spec: String },
     #[error("dataset spec {spec:?}: {reason}")]
     BadOption { spec: String, reason: String },
@@ -171,7 +173,11 @@ pub fn open(spec: &str) -> Result<Box<dyn FrameReader>, DatasetError> {
                                 bad(format!("spacing_m must be a positive number, not {v:?}"))
                             })?;
                     }
-                    _ => return Err(bad(format!("unknown Nordland option {o:?} (spacing_m=<metres>)"))),
+                    _ => {
+                        return Err(bad(format!(
+                            "unknown Nordland option {o:?} (spacing_m=<metres>)"
+                        )))
+                    }
                 }
             }
             Ok(Box::new(Nordland::open(path, spacing_m)?))
@@ -190,7 +196,9 @@ pub fn open(spec: &str) -> Result<Box<dyn FrameReader>, DatasetError> {
         }),
         None => {
             if !options.is_empty() {
-                return Err(bad("options need a kind (nordland:, robotcar:, folder:)".into()));
+                return Err(bad(
+                    "options need a kind (nordland:, robotcar:, folder:)".into()
+                ));
             }
             if RobotCar::looks_like(path) {
                 return Ok(Box::new(RobotCar::open(path, None)?));
@@ -208,7 +216,10 @@ fn single_option<'a>(options: &[&'a str]) -> Result<Option<&'a str>, String> {
     match options {
         [] => Ok(None),
         [one] => Ok(Some(one)),
-        more => Err(format!("one extra file expected, found {}: {more:?}", more.len())),
+        more => Err(format!(
+            "one extra file expected, found {}: {more:?}",
+            more.len()
+        )),
     }
 }
 

@@ -90,7 +90,9 @@ mod tests {
     fn frames_are_ordered_by_file_number_and_aligned_by_it() {
         let d = temp_dir("order");
         for n in [1000, 20, 300] {
-            write_png(&d.join(format!("images-{n:05}.png")), 4, 2, |_, _| [1, 2, 3]);
+            write_png(&d.join(format!("images-{n:05}.png")), 4, 2, |_, _| {
+                [1, 2, 3]
+            });
         }
         std::fs::write(d.join("notes.txt"), "not a frame").unwrap();
         let ds = open(&format!("nordland:{}", d.display())).unwrap();

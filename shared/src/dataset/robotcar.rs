@@ -5,8 +5,8 @@
 //! per line) selects the frames and gives their place classes.
 
 use super::{
-    check_folder, odometry_from_positions, renumber, Crop, DatasetError, FrameReader,
-    FrameRecord, ImageError, PendingImage, Skipped,
+    check_folder, odometry_from_positions, renumber, Crop, DatasetError, FrameReader, FrameRecord,
+    ImageError, PendingImage, Skipped,
 };
 use crate::geo::LatLon;
 use std::collections::HashMap;
@@ -43,7 +43,10 @@ impl std::fmt::Display for NoPosition {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             NoPosition::Outside { first_us, last_us } => {
-                write!(f, "no INS coverage (ins.csv covers {first_us}..{last_us} µs)")
+                write!(
+                    f,
+                    "no INS coverage (ins.csv covers {first_us}..{last_us} µs)"
+                )
             }
             NoPosition::Gap {
                 before_us,
@@ -122,7 +125,11 @@ pub fn parse_ins(path: &Path, text: &str) -> Result<InsTrack, DatasetError> {
             .position(|h| *h == name)
             .ok_or_else(|| malformed(1, format!("no {name:?} column in the header {header:?}")))
     };
-    let (t_col, lat_col, lon_col) = (column("timestamp")?, column("latitude")?, column("longitude")?);
+    let (t_col, lat_col, lon_col) = (
+        column("timestamp")?,
+        column("latitude")?,
+        column("longitude")?,
+    );
     let needed = t_col.max(lat_col).max(lon_col) + 1;
     let ends_mid_line = !text.is_empty() && !text.ends_with('\n');
     let n_lines = text.lines().count();
@@ -147,13 +154,16 @@ pub fn parse_ins(path: &Path, text: &str) -> Result<InsTrack, DatasetError> {
                 format!("{} fields, the header has {}", fields.len(), header.len()),
             ));
         }
-        let stamp: u64 = fields[t_col]
-            .parse()
-            .map_err(|_| malformed(line_no, format!("timestamp {:?} is not an integer (µs)", fields[t_col])))?;
+        let stamp: u64 = fields[t_col].parse().map_err(|_| {
+            malformed(
+                line_no,
+                format!("timestamp {:?} is not an integer (µs)", fields[t_col]),
+            )
+        })?;
         let number = |col: usize, what: &str| {
-            fields[col]
-                .parse::<f64>()
-                .map_err(|_| malformed(line_no, format!("{what} {:?} is not a number", fields[col])))
+            fields[col].parse::<f64>().map_err(|_| {
+                malformed(line_no, format!("{what} {:?} is not a number", fields[col]))
+            })
         };
         let p = LatLon::new(number(lat_col, "latitude")?, number(lon_col, "longitude")?);
         if !p.is_valid() {
@@ -406,10 +416,22 @@ mod tests {
         let cases = [
             (String::new(), "line 1"),
             ("timestamp,latitude\n1,2\n".to_string(), "\"longitude\""),
-            (format!("{HEADER}\n{}\n1000,INS,51.7\n", row(1, 51.7, -1.2)), "line 3"),
-            (format!("{HEADER}\n{}\n{}\n", row(5, 51.7, -1.2), row(5, 51.7, -1.2)), "not after"),
-            (format!("{HEADER}\n{}\n", row(5, 951.7, -1.2)), "not a WGS84"),
-            (format!("{HEADER}\nabc,x,51.7,-1.2,0,0,0,0,0,0,0,0,0,0,0\n"), "not an integer"),
+            (
+                format!("{HEADER}\n{}\n1000,INS,51.7\n", row(1, 51.7, -1.2)),
+                "line 3",
+            ),
+            (
+                format!("{HEADER}\n{}\n{}\n", row(5, 51.7, -1.2), row(5, 51.7, -1.2)),
+                "not after",
+            ),
+            (
+                format!("{HEADER}\n{}\n", row(5, 951.7, -1.2)),
+                "not a WGS84",
+            ),
+            (
+                format!("{HEADER}\nabc,x,51.7,-1.2,0,0,0,0,0,0,0,0,0,0,0\n"),
+                "not an integer",
+            ),
             (format!("{HEADER}\n"), "no INS rows"),
         ];
         for (text, want) in cases {
@@ -417,7 +439,11 @@ mod tests {
             assert!(e.contains(want) && e.contains("ins.csv"), "{text:?}: {e}");
         }
         // A file cut mid-row keeps the rows before it and says which line was left out.
-        let cut = format!("{HEADER}\n{}\n{}\n1000300,INS_SOL", row(1_000_100, 51.7, -1.2), row(1_000_200, 51.7, -1.2));
+        let cut = format!(
+            "{HEADER}\n{}\n{}\n1000300,INS_SOL",
+            row(1_000_100, 51.7, -1.2),
+            row(1_000_200, 51.7, -1.2)
+        );
         let ins = parse_ins(p, &cut).unwrap();
         assert_eq!((ins.len(), ins.truncated_line), (2, Some(4)));
     }
@@ -425,14 +451,22 @@ mod tests {
     #[test]
     fn stereo_timestamps_and_class_lists_parse_and_name_bad_lines() {
         let p = Path::new("stereo.timestamps");
-        assert_eq!(parse_stereo_timestamps(p, "10 1\n20 1\n\n30 2\n").unwrap(), [10, 20, 30]);
-        let e = parse_stereo_timestamps(p, "10 1\n9 1\n").unwrap_err().to_string();
+        assert_eq!(
+            parse_stereo_timestamps(p, "10 1\n20 1\n\n30 2\n").unwrap(),
+            [10, 20, 30]
+        );
+        let e = parse_stereo_timestamps(p, "10 1\n9 1\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("line 2") && e.contains("not after"), "{e}");
-        let e = parse_stereo_timestamps(p, "10 1\nten 1\n").unwrap_err().to_string();
+        let e = parse_stereo_timestamps(p, "10 1\nten 1\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("line 2"), "{e}");
 
         let l = Path::new("classes.txt");
-        let c = parse_class_list(l, "1418381798076682.png 0\nsub/1418381798139156.png 12\n").unwrap();
+        let c =
+            parse_class_list(l, "1418381798076682.png 0\nsub/1418381798139156.png 12\n").unwrap();
         assert_eq!(c[&1418381798076682], 0);
         assert_eq!(c[&1418381798139156], 12);
         for (text, want) in [
@@ -443,7 +477,10 @@ mod tests {
             ("abc.png 1\n", "<stamp>.png"),
         ] {
             let e = parse_class_list(l, text).unwrap_err().to_string();
-            assert!(e.contains(want) && e.contains("classes.txt"), "{text:?}: {e}");
+            assert!(
+                e.contains(want) && e.contains("classes.txt"),
+                "{text:?}: {e}"
+            );
         }
     }
 }
