@@ -343,3 +343,36 @@ fn dataset_info_of_the_bundled_nordland_seasons() {
         assert_eq!(v["distance_m"], 99_800.0);
     }
 }
+
+#[test]
+fn the_source_labels_a_query_season_with_the_maps_classes() {
+    let ns = unique_namespace("nq");
+    let node = create_node("test-reader", &ns).unwrap();
+    let mut input = FrameInput::open(&node, &ns, Topic::FrameRgb, Wake::Park).unwrap();
+    let source = Proc::spawn(Command::new(bin("gcnloc-source")).args([
+        "--namespace",
+        ns.as_str(),
+        "--dataset",
+        &format!("nordland:{}", nordland("winter").display()),
+        "--map",
+        &format!("nordland:{}", nordland("summer").display()),
+        "--end",
+        "45",
+    ]));
+    let mut classes = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while classes.len() < 45 && Instant::now() < deadline {
+        if let Some(f) = input.next(Duration::from_millis(5)).unwrap() {
+            classes.push(f.header().class_id);
+        }
+    }
+    let out = source.finish(Duration::from_secs(30));
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    // Frames 0, 1 are route positions 18, 19: run 0, dropped from the map (2 images).
+    // Frames 2..21 are run 1, the map's first class (id 0); 22..41 run 2 (id 1); then id 2.
+    let mut want = vec![NO_CLASS; 2];
+    want.extend([0; 20]);
+    want.extend([1; 20]);
+    want.extend([2; 3]);
+    assert_eq!(classes, want);
+}
