@@ -23,6 +23,7 @@
 pub mod dataset;
 pub mod geo;
 pub mod messages;
+pub mod model;
 pub mod places;
 pub mod runtime;
 pub mod sequences;

@@ -19,13 +19,15 @@ pub enum PixelFormat {
     Rgb8 = 1,
     /// 1 byte per pixel.
     Gray8 = 2,
+    /// 1 byte per pixel: a semantic class id (Cityscapes: 0..18, 19 = unlabelled).
+    ClassId8 = 3,
 }
 
 impl PixelFormat {
     pub fn bytes_per_pixel(self) -> usize {
         match self {
             PixelFormat::Rgb8 => 3,
-            PixelFormat::Gray8 => 1,
+            PixelFormat::Gray8 | PixelFormat::ClassId8 => 1,
         }
     }
 
@@ -91,7 +93,10 @@ pub struct FrameHeader {
     pub pixel_format: u32,
     /// An [`Attribute`] as `u32`.
     pub attribute: u32,
-    pub _reserved: u32,
+    /// Frame ids from this publisher step by this much: N for each of N instances of a
+    /// scaled-out stage (instance i publishes ids i, i+N, …), 1 otherwise (0 reads as 1).
+    /// Readers use it to count gaps per publisher. Set by [`crate::transport::FrameOutput`].
+    pub id_stride: u32,
 }
 
 impl FrameHeader {
@@ -99,6 +104,7 @@ impl FrameHeader {
         match self.pixel_format {
             1 => Ok(PixelFormat::Rgb8),
             2 => Ok(PixelFormat::Gray8),
+            3 => Ok(PixelFormat::ClassId8),
             value => Err(self.bad("pixel_format", value)),
         }
     }

@@ -12,9 +12,31 @@ pub struct ServiceArgs {
     /// different namespaces run side by side without seeing each other.
     #[arg(long, default_value = Namespace::DEFAULT, value_parser = parse_namespace)]
     pub namespace: Namespace,
-    /// Instance number, for a service scaled out to several processes.
+    /// Instance number, for a service scaled out to several processes: instance i of N
+    /// takes the frames whose id mod N is i.
     #[arg(long, default_value_t = 0)]
     pub instance: u32,
+    /// Number of instances of this service (the pipeline file's `instances`).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub instances: u32,
+}
+
+impl ServiceArgs {
+    /// Whether this instance processes frame `frame_id` (ids mod N).
+    pub fn takes(&self, frame_id: u64) -> bool {
+        frame_id % self.instances as u64 == self.instance as u64
+    }
+
+    /// An instance number that exists.
+    pub fn check(&self) -> Result<(), Failure> {
+        if self.instance >= self.instances {
+            return Err(Failure::bad_input(format!(
+                "--instance {} must be below --instances {}",
+                self.instance, self.instances
+            )));
+        }
+        Ok(())
+    }
 }
 
 fn parse_namespace(s: &str) -> Result<Namespace, String> {

@@ -66,6 +66,8 @@ pub enum Topic {
     FrameDepth,
     /// Cityscapes-coloured segmentation images from the segment service.
     FrameSegment,
+    /// The class ids behind `FrameSegment` (one byte per pixel), from the segment service.
+    FrameSegmentIds,
     /// Once-a-second statistics of every service, and their ready/finished signals.
     Stats,
     /// Topic used only by `gcnloc bench ipc`.
@@ -79,6 +81,7 @@ impl Topic {
             Topic::FrameCanny => "frame/canny".into(),
             Topic::FrameDepth => "frame/depth".into(),
             Topic::FrameSegment => "frame/segment".into(),
+            Topic::FrameSegmentIds => "frame/segment-ids".into(),
             Topic::Stats => "stats".into(),
             Topic::Bench(hop) => format!("bench/hop{hop}"),
         }

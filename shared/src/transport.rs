@@ -15,6 +15,7 @@
 
 use crate::messages::FrameHeader;
 use crate::topics::{Namespace, Topic};
+use iceoryx2::identifiers::UniquePublisherId;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -286,6 +287,7 @@ pub struct FrameOutput {
     notifier: Notifier<ipc::Service>,
     wake: Wake,
     published: Cell<u64>,
+    id_stride: u32,
 }
 
 impl FrameOutput {
@@ -346,7 +348,15 @@ impl FrameOutput {
             notifier,
             wake,
             published: Cell::new(0),
+            id_stride: 1,
         })
+    }
+
+    /// For instance i of a stage scaled out to `instances` processes: the frame ids it sends
+    /// step by `instances`, which every header says (readers count gaps per publisher).
+    pub fn with_id_stride(mut self, instances: u32) -> Self {
+        self.id_stride = instances.max(1);
+        self
     }
 
     /// Loans a sample of `header.payload_bytes()` bytes to be written in place, and announces
@@ -377,7 +387,10 @@ impl FrameOutput {
                     bytes,
                     reason: reason(e),
                 })?;
-        *sample.user_header_mut() = header;
+        *sample.user_header_mut() = FrameHeader {
+            id_stride: self.id_stride,
+            ..header
+        };
         if self.wake.announces() {
             // A failed wake-up only costs latency: the notification after send follows.
             let _ = self.notifier.notify_with_custom_event_id(ANNOUNCE);
@@ -501,6 +514,28 @@ impl Frame {
     }
 }
 
+/// Frames a publisher sent between its last frame and `id` that never arrived, given the
+/// publisher's id stride; records `id` as its last.
+fn gap<O: PartialEq>(last_ids: &mut Vec<(O, u64)>, origin: O, id: u64, stride: u32) -> u64 {
+    let stride = stride.max(1) as u64;
+    match last_ids.iter_mut().find(|(o, _)| *o == origin) {
+        Some((_, last)) => {
+            // Ids that went back mean the source restarted: nothing was lost.
+            let lost = if id > *last + stride {
+                (id - *last) / stride - 1
+            } else {
+                0
+            };
+            *last = id;
+            lost
+        }
+        None => {
+            last_ids.push((origin, id));
+            0
+        }
+    }
+}
+
 /// Reads image frames from one topic, counting the frames it never saw.
 pub struct FrameInput {
     topic: String,
@@ -510,7 +545,8 @@ pub struct FrameInput {
     spin_until: Option<Instant>,
     pending: VecDeque<FrameSample>,
     max_pending: usize,
-    last_id: Option<u64>,
+    /// The last frame id from each publisher (a scaled-out stage has several).
+    last_ids: Vec<(UniquePublisherId, u64)>,
     dropped: u64,
     received: u64,
     spun: u64,
@@ -547,7 +583,7 @@ impl FrameInput {
             pending: VecDeque::new(),
             // One borrowed sample is the one the caller holds.
             max_pending: FRAME_LIMITS.subscriber_max_borrowed - 1,
-            last_id: None,
+            last_ids: Vec::new(),
             dropped: 0,
             received: 0,
             spun: 0,
@@ -560,14 +596,8 @@ impl FrameInput {
         while self.pending.len() < self.max_pending {
             match self.subscriber.receive() {
                 Ok(Some(s)) => {
-                    let id = s.user_header().frame_id;
-                    match self.last_id {
-                        // A gap: the publisher sent frames this reader never got.
-                        Some(last) if id > last + 1 => self.dropped += id - last - 1,
-                        // Ids went back: the source restarted; nothing was lost.
-                        _ => {}
-                    }
-                    self.last_id = Some(id);
+                    let h = s.user_header();
+                    self.dropped += gap(&mut self.last_ids, s.origin(), h.frame_id, h.id_stride);
                     self.received += 1;
                     self.pending.push_back(s);
                 }
@@ -669,6 +699,24 @@ impl FrameInput {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn gaps_are_counted_per_publisher_with_its_stride() {
+        let mut last = Vec::new();
+        // One publisher, every id: 0, 1, then 4 (2 and 3 lost).
+        assert_eq!(gap(&mut last, 'a', 0, 1), 0);
+        assert_eq!(gap(&mut last, 'a', 1, 0), 0);
+        assert_eq!(gap(&mut last, 'a', 4, 1), 2);
+        // Two instances of stride 2, interleaved and out of order: nothing lost...
+        let mut last = Vec::new();
+        for (o, id) in [('x', 0), ('y', 1), ('y', 3), ('x', 2), ('x', 4), ('y', 5)] {
+            assert_eq!(gap(&mut last, o, id, 2), 0, "{o} {id}");
+        }
+        // ...until instance y skips 7: 9 follows 5.
+        assert_eq!(gap(&mut last, 'y', 9, 2), 1);
+        // A restart (ids go back) loses nothing.
+        assert_eq!(gap(&mut last, 'x', 0, 2), 0);
+    }
 
     #[test]
     fn wake_modes_parse() {

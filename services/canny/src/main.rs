@@ -52,15 +52,21 @@ fn run(args: Args) -> Result<(), Failure> {
             params.aperture
         )));
     }
+    args.service.check()?;
     let mut rt = ServiceRuntime::start("canny", args.service.instance, &args.service.namespace)?;
     let mut input = rt.frame_input(Topic::FrameRgb)?;
-    let output = rt.frame_output(Topic::FrameCanny, 1080 * 800, args.backpressure)?;
+    let output = rt
+        .frame_output(Topic::FrameCanny, 1080 * 800, args.backpressure)?
+        .with_id_stride(args.service.instances);
     let mut filter = CannyFilter::new(params);
     rt.ready()?;
     while rt.keep_running() {
         if let Some(frame) = input.next(rt.poll_interval())? {
             let started = Instant::now();
             let id = frame.header().frame_id;
+            if !args.service.takes(id) {
+                continue; // another instance's frame
+            }
             match edges(&frame, &output, &mut filter) {
                 Ok(()) => {
                     rt.processed(started, id);

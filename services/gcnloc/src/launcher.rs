@@ -126,6 +126,8 @@ struct Incarnation {
 struct Instance {
     kind: &'static Kind,
     instance: u32,
+    /// How many instances the service has.
+    of: u32,
     label: String,
     args: Vec<String>,
     child: Option<Child>,
@@ -226,6 +228,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
             instances.push(Instance {
                 kind: spec.kind,
                 instance: i,
+                of: spec.instances,
                 label: format!("{}#{i}", spec.kind.name),
                 args: spec.args.clone(),
                 child: None,
@@ -376,6 +379,8 @@ impl Ctx<'_> {
             .arg(&ns)
             .arg("--instance")
             .arg(inst.instance.to_string())
+            .arg("--instances")
+            .arg(inst.of.to_string())
             .current_dir(&self.pipeline.workdir)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())

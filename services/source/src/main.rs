@@ -56,6 +56,11 @@ fn main() -> ExitCode {
 }
 
 fn run(args: Args) -> Result<(), Failure> {
+    if args.service.instances != 1 {
+        return Err(Failure::bad_input(
+            "the source runs as one instance (it numbers the frames)",
+        ));
+    }
     if let Some(r) = args.rate {
         if !(r.is_finite() && r > 0.0) {
             return Err(Failure::bad_input(format!(
@@ -191,7 +196,7 @@ fn publish(
         height: image.height,
         pixel_format: PixelFormat::Rgb8 as u32,
         attribute: Attribute::Rgb as u32,
-        _reserved: 0,
+        id_stride: 1,
     };
     let mut loan = output.loan(header)?;
     // On a decode error the loan is dropped unsent: readers never see a half-written frame.

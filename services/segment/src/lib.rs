@@ -1,0 +1,386 @@
+//! Semantic segmentation of street scenes: ESPNet trained on Cityscapes
+//! (`models/espnet_cityscapes.onnx`, docs/models.md), run through OpenCV's dnn module.
+//!
+//! Shapes: an RGB8 frame `h × w × 3` is resized to the working size `H × W` (multiples of
+//! 8), turned into the input tensor `[1, 3, H, W]` (BGR, `((v − mean) / std) / 255`, exactly
+//! as the model was trained), and the `logits` output `[1, 20, H, W]` becomes class ids
+//! `H × W` by argmax. [`render`] scales the ids back to the frame's size (nearest neighbour,
+//! so every pixel is a real class) and colours them with the Cityscapes palette: that colour
+//! image is the attribute image the teacher sees.
+//!
+//! ```no_run
+//! use gcnloc_segment::{render, Segmenter, WorkSize};
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let mut seg = Segmenter::load(None, WorkSize::new(256, 128)?)?;
+//! let (w, h) = (1080, 800);
+//! let rgb = vec![128u8; w * h * 3];
+//! let ids = seg.class_ids(&rgb, w as u32, h as u32)?.to_vec();
+//! let mut colour = vec![0u8; w * h * 3];
+//! let mut ids_full = vec![0u8; w * h];
+//! render(&ids, seg.work_size(), w as u32, h as u32, Some(&mut colour), Some(&mut ids_full));
+//! # Ok(()) }
+//! ```
+
+use gcnloc_shared::model::{self, tensor_shape, tensor_values, ModelError, OnnxNet};
+use opencv::core::{Mat, Size};
+use opencv::imgproc;
+use opencv::prelude::*;
+use std::path::Path;
+
+/// The model file in `models/`.
+pub const MODEL_FILE: &str = "espnet_cityscapes.onnx";
+/// Classes: 19 Cityscapes classes and 19 = unlabelled.
+pub const CLASSES: usize = 20;
+
+/// Cityscapes colours (RGB) of class ids 0..19 (19, unlabelled, is black).
+pub const PALETTE: [[u8; 3]; CLASSES] = [
+    [128, 64, 128],  // road
+    [244, 35, 232],  // sidewalk
+    [70, 70, 70],    // building
+    [102, 102, 156], // wall
+    [190, 153, 153], // fence
+    [153, 153, 153], // pole
+    [250, 170, 30],  // traffic light
+    [220, 220, 0],   // traffic sign
+    [107, 142, 35],  // vegetation
+    [152, 251, 152], // terrain
+    [70, 130, 180],  // sky
+    [220, 20, 60],   // person
+    [255, 0, 0],     // rider
+    [0, 0, 142],     // car
+    [0, 0, 70],      // truck
+    [0, 60, 100],    // bus
+    [0, 80, 100],    // train
+    [0, 0, 230],     // motorcycle
+    [119, 11, 32],   // bicycle
+    [0, 0, 0],       // unlabelled
+];
+
+/// Training-set statistics, in B, G, R order, as published with the model
+/// (docs/models.md); parsed to the same f32 values the reference tensors were made with.
+#[allow(clippy::excessive_precision)]
+const MEAN_BGR: [f32; 3] = [72.3923111, 82.90893555, 73.15840149];
+#[allow(clippy::excessive_precision)]
+const STD_BGR: [f32; 3] = [45.3192215, 46.15289307, 44.91483307];
+
+/// The size the model runs at: width and height, multiples of 8.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WorkSize {
+    pub width: u32,
+    pub height: u32,
+}
+
+impl WorkSize {
+    pub fn new(width: u32, height: u32) -> Result<Self, SegmentError> {
+        if width == 0 || height == 0 || width % 8 != 0 || height % 8 != 0 {
+            return Err(SegmentError::WorkSize(format!("{width}x{height}")));
+        }
+        Ok(Self { width, height })
+    }
+
+    /// Parses `WxH`, e.g. `512x256`.
+    pub fn parse(s: &str) -> Result<Self, SegmentError> {
+        let bad = || SegmentError::WorkSize(s.to_string());
+        let (w, h) = s.split_once('x').ok_or_else(bad)?;
+        Self::new(w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?)
+    }
+}
+
+impl std::fmt::Display for WorkSize {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}x{}", self.width, self.height)
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SegmentError {
+    #[error("working size {0:?}: width and height must be positive multiples of 8, as WxH")]
+    WorkSize(String),
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error("the model gave logits of shape {0:?}, expected [1, 20, H, W]")]
+    Shape(Vec<i32>),
+    #[error("RGB input has {actual} bytes, expected {expected} for {width}x{height}")]
+    Input {
+        width: u32,
+        height: u32,
+        expected: usize,
+        actual: usize,
+    },
+    #[error("OpenCV: {0}")]
+    OpenCv(#[from] opencv::Error),
+}
+
+/// The ESPNet network.
+pub struct SegmentModel {
+    net: OnnxNet,
+}
+
+impl SegmentModel {
+    /// Loads `path`, or `models/espnet_cityscapes.onnx` (see [`model::locate`]).
+    pub fn load(path: Option<&Path>) -> Result<Self, SegmentError> {
+        let path = model::locate(path, MODEL_FILE)?;
+        Ok(Self {
+            net: OnnxNet::load(&path, &["logits"])?,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        self.net.path()
+    }
+
+    /// Class ids (`h × w`) of a preprocessed input tensor `[1, 3, h, w]`.
+    pub fn class_ids_of_tensor(
+        &mut self,
+        tensor: &[f32],
+        width: u32,
+        height: u32,
+    ) -> Result<Vec<u8>, SegmentError> {
+        let outs = self.net.run(tensor, &[1, 3, height as i32, width as i32])?;
+        let logits = &outs[0];
+        let shape = tensor_shape(logits);
+        if shape != [1, CLASSES as i32, height as i32, width as i32] {
+            return Err(SegmentError::Shape(shape));
+        }
+        Ok(argmax(
+            tensor_values(logits)?,
+            width as usize * height as usize,
+        ))
+    }
+}
+
+/// Argmax over the class planes of `[20, n]` logits (ties: the lower id).
+fn argmax(logits: &[f32], n: usize) -> Vec<u8> {
+    let mut best = logits[..n].to_vec();
+    let mut ids = vec![0u8; n];
+    for c in 1..CLASSES {
+        let plane = &logits[c * n..(c + 1) * n];
+        for ((b, id), &v) in best.iter_mut().zip(ids.iter_mut()).zip(plane) {
+            if v > *b {
+                *b = v;
+                *id = c as u8;
+            }
+        }
+    }
+    ids
+}
+
+/// Resizes an RGB8 frame to `work` and writes the model's input tensor `[1, 3, H, W]` into
+/// `tensor` (BGR planes, `((v − mean) / std) / 255`). Downscaling averages pixel areas
+/// (anti-aliased, like the reference's PIL resize); upscaling is bilinear.
+pub fn preprocess(
+    rgb: &[u8],
+    width: u32,
+    height: u32,
+    work: WorkSize,
+    resized: &mut Mat,
+    tensor: &mut Vec<f32>,
+) -> Result<(), SegmentError> {
+    let expected = width as usize * height as usize * 3;
+    if rgb.len() != expected || width == 0 || height == 0 {
+        return Err(SegmentError::Input {
+            width,
+            height,
+            expected,
+            actual: rgb.len(),
+        });
+    }
+    let (w, h) = (work.width as usize, work.height as usize);
+    let src = Mat::new_rows_cols_with_data(height as i32, width as i32 * 3, rgb)?;
+    let src = src.reshape(3, height as i32)?;
+    let shrink = w < width as usize || h < height as usize;
+    let interpolation = if shrink {
+        imgproc::INTER_AREA
+    } else {
+        imgproc::INTER_LINEAR
+    };
+    imgproc::resize(
+        &src,
+        resized,
+        Size::new(w as i32, h as i32),
+        0.0,
+        0.0,
+        interpolation,
+    )?;
+    let px = resized.data_bytes()?;
+    tensor.clear();
+    tensor.resize(3 * w * h, 0.0);
+    let (b, rest) = tensor.split_at_mut(w * h);
+    let (g, r) = rest.split_at_mut(w * h);
+    for (i, p) in px.chunks_exact(3).enumerate() {
+        // Input pixels are R G B; the planes are B G R.
+        b[i] = (p[2] as f32 - MEAN_BGR[0]) / STD_BGR[0] / 255.0;
+        g[i] = (p[1] as f32 - MEAN_BGR[1]) / STD_BGR[1] / 255.0;
+        r[i] = (p[0] as f32 - MEAN_BGR[2]) / STD_BGR[2] / 255.0;
+    }
+    Ok(())
+}
+
+/// Segmentation of frames at one working size, with its buffers reused frame to frame.
+pub struct Segmenter {
+    model: SegmentModel,
+    work: WorkSize,
+    resized: Mat,
+    tensor: Vec<f32>,
+    ids: Vec<u8>,
+}
+
+impl Segmenter {
+    pub fn new(model: SegmentModel, work: WorkSize) -> Self {
+        Self {
+            model,
+            work,
+            resized: Mat::default(),
+            tensor: Vec::new(),
+            ids: Vec::new(),
+        }
+    }
+
+    /// Loads the model (see [`SegmentModel::load`]).
+    pub fn load(path: Option<&Path>, work: WorkSize) -> Result<Self, SegmentError> {
+        Ok(Self::new(SegmentModel::load(path)?, work))
+    }
+
+    pub fn work_size(&self) -> WorkSize {
+        self.work
+    }
+
+    pub fn model_path(&self) -> &Path {
+        self.model.path()
+    }
+
+    /// Class ids at the working size (`H × W`) of an RGB8 frame (`height × width × 3`).
+    pub fn class_ids(
+        &mut self,
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+    ) -> Result<&[u8], SegmentError> {
+        preprocess(
+            rgb,
+            width,
+            height,
+            self.work,
+            &mut self.resized,
+            &mut self.tensor,
+        )?;
+        self.ids =
+            self.model
+                .class_ids_of_tensor(&self.tensor, self.work.width, self.work.height)?;
+        Ok(&self.ids)
+    }
+}
+
+/// Scales class ids from the working size to `out_w × out_h` (nearest neighbour) and writes
+/// the Cityscapes colour image (`out_w × out_h × 3`, RGB) and/or the ids (`out_w × out_h`).
+/// Ids outside 0..19 (none come from the model) are drawn as unlabelled.
+pub fn render(
+    ids: &[u8],
+    work: WorkSize,
+    out_w: u32,
+    out_h: u32,
+    mut colour: Option<&mut [u8]>,
+    mut ids_out: Option<&mut [u8]>,
+) {
+    let (ww, wh) = (work.width as usize, work.height as usize);
+    let (ow, oh) = (out_w as usize, out_h as usize);
+    // Source column of each output column: the pixel whose centre is nearest.
+    let xs: Vec<usize> = (0..ow)
+        .map(|x| ((2 * x + 1) * ww / (2 * ow)).min(ww - 1))
+        .collect();
+    for y in 0..oh {
+        let sy = ((2 * y + 1) * wh / (2 * oh)).min(wh - 1);
+        let row = &ids[sy * ww..(sy + 1) * ww];
+        if let Some(c) = colour.as_deref_mut() {
+            for (x, px) in c[y * ow * 3..(y + 1) * ow * 3]
+                .chunks_exact_mut(3)
+                .enumerate()
+            {
+                let id = (row[xs[x]] as usize).min(CLASSES - 1);
+                px.copy_from_slice(&PALETTE[id]);
+            }
+        }
+        if let Some(o) = ids_out.as_deref_mut() {
+            for (x, v) in o[y * ow..(y + 1) * ow].iter_mut().enumerate() {
+                *v = row[xs[x]].min(CLASSES as u8 - 1);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn work_sizes_must_be_multiples_of_8() {
+        assert_eq!(
+            WorkSize::parse("512x256").unwrap(),
+            WorkSize::new(512, 256).unwrap()
+        );
+        for bad in ["512x250", "0x8", "512", "ax8", "-8x8"] {
+            assert!(WorkSize::parse(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn argmax_takes_the_largest_logit_and_the_lower_id_on_ties() {
+        let n = 3;
+        let mut logits = vec![0.0f32; CLASSES * n];
+        logits[5 * n] = 2.0; // pixel 0: class 5
+        logits[19 * n + 1] = 1.0; // pixel 1: class 19
+        logits[2 * n + 2] = 1.0; // pixel 2: a tie between 2 and 7
+        logits[7 * n + 2] = 1.0;
+        assert_eq!(argmax(&logits, n), [5, 19, 2]);
+    }
+
+    #[test]
+    fn rendering_upscales_by_nearest_neighbour_in_palette_colours() {
+        let work = WorkSize::new(8, 8).unwrap();
+        // Left half class 0 (road), right half class 10 (sky).
+        let ids: Vec<u8> = (0..64).map(|i| if i % 8 < 4 { 0 } else { 10 }).collect();
+        let (w, h) = (20u32, 10u32);
+        let mut colour = vec![0u8; (w * h * 3) as usize];
+        let mut out = vec![0u8; (w * h) as usize];
+        render(&ids, work, w, h, Some(&mut colour), Some(&mut out));
+        assert_eq!(
+            &out[..20],
+            &[0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 10, 10, 10, 10, 10, 10, 10, 10, 10, 10]
+        );
+        assert_eq!(&colour[..3], &PALETTE[0]);
+        assert_eq!(&colour[(19 * 3)..(20 * 3)], &PALETTE[10]);
+        assert!(colour
+            .chunks_exact(3)
+            .all(|p| PALETTE.iter().any(|c| c == p)));
+    }
+
+    #[test]
+    fn preprocessing_is_bgr_planes_normalised_twice() {
+        let (w, h) = (8u32, 8u32);
+        let rgb: Vec<u8> = (0..w * h).flat_map(|_| [200u8, 100, 50]).collect();
+        let mut resized = Mat::default();
+        let mut t = Vec::new();
+        preprocess(
+            &rgb,
+            w,
+            h,
+            WorkSize::new(8, 8).unwrap(),
+            &mut resized,
+            &mut t,
+        )
+        .unwrap();
+        let n = 64;
+        assert!((t[0] - (50.0 - 72.392) / 45.319 / 255.0).abs() < 1e-6);
+        assert!((t[n] - (100.0 - 82.909) / 46.153 / 255.0).abs() < 1e-6);
+        assert!((t[2 * n + 5] - (200.0 - 73.158) / 44.915 / 255.0).abs() < 1e-6);
+        let e = preprocess(
+            &rgb[1..],
+            w,
+            h,
+            WorkSize::new(8, 8).unwrap(),
+            &mut resized,
+            &mut t,
+        );
+        assert!(e.is_err());
+    }
+}
