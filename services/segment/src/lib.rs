@@ -72,7 +72,7 @@ pub struct WorkSize {
 
 impl WorkSize {
     pub fn new(width: u32, height: u32) -> Result<Self, SegmentError> {
-        if width == 0 || height == 0 || width % 8 != 0 || height % 8 != 0 {
+        if width == 0 || height == 0 || !width.is_multiple_of(8) || !height.is_multiple_of(8) {
             return Err(SegmentError::WorkSize(format!("{width}x{height}")));
         }
         Ok(Self { width, height })

@@ -1,6 +1,8 @@
 //! ESPNet through OpenCV dnn against the reference outputs of models/PROVENANCE.md
 //! (tests/fixtures/cityscapes, made by scripts/make-reference-fixtures.py).
 
+#![allow(clippy::excessive_precision)] // the published statistics, digit for digit
+
 use gcnloc_segment::{render, SegmentModel, Segmenter, WorkSize};
 use std::path::PathBuf;
 
