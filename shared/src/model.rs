@@ -149,6 +149,58 @@ impl OnnxNet {
     }
 }
 
+/// An RGB8 buffer that does not match its size.
+#[derive(Debug, thiserror::Error)]
+pub enum ImageInputError {
+    #[error("RGB input has {actual} bytes, expected {expected} for {width}x{height}")]
+    Size {
+        width: u32,
+        height: u32,
+        expected: usize,
+        actual: usize,
+    },
+    #[error("OpenCV: {0}")]
+    OpenCv(#[from] opencv::Error),
+}
+
+/// Resizes an RGB8 frame (`height × width × 3`) to `out_w × out_h` into `resized` (CV_8UC3).
+/// Downscaling averages pixel areas (anti-aliased, like the PIL resize the reference
+/// inputs were made with); upscaling is bilinear.
+pub fn resize_rgb(
+    rgb: &[u8],
+    width: u32,
+    height: u32,
+    out_w: u32,
+    out_h: u32,
+    resized: &mut Mat,
+) -> Result<(), ImageInputError> {
+    let expected = width as usize * height as usize * 3;
+    if rgb.len() != expected || width == 0 || height == 0 {
+        return Err(ImageInputError::Size {
+            width,
+            height,
+            expected,
+            actual: rgb.len(),
+        });
+    }
+    let src = Mat::new_rows_cols_with_data(height as i32, width as i32 * 3, rgb)?;
+    let src = src.reshape(3, height as i32)?;
+    let interpolation = if out_w < width || out_h < height {
+        opencv::imgproc::INTER_AREA
+    } else {
+        opencv::imgproc::INTER_LINEAR
+    };
+    opencv::imgproc::resize(
+        &src,
+        resized,
+        opencv::core::Size::new(out_w as i32, out_h as i32),
+        0.0,
+        0.0,
+        interpolation,
+    )?;
+    Ok(())
+}
+
 /// The values of a float tensor output (continuous, any number of dimensions).
 pub fn tensor_values(m: &Mat) -> opencv::Result<&[f32]> {
     let n = m.total();

@@ -22,8 +22,7 @@
 //! ```
 
 use gcnloc_shared::model::{self, tensor_shape, tensor_values, ModelError, OnnxNet};
-use opencv::core::{Mat, Size};
-use opencv::imgproc;
+use opencv::core::Mat;
 use opencv::prelude::*;
 use std::path::Path;
 
@@ -100,13 +99,8 @@ pub enum SegmentError {
     Model(#[from] ModelError),
     #[error("the model gave logits of shape {0:?}, expected [1, 20, H, W]")]
     Shape(Vec<i32>),
-    #[error("RGB input has {actual} bytes, expected {expected} for {width}x{height}")]
-    Input {
-        width: u32,
-        height: u32,
-        expected: usize,
-        actual: usize,
-    },
+    #[error(transparent)]
+    Input(#[from] model::ImageInputError),
     #[error("OpenCV: {0}")]
     OpenCv(#[from] opencv::Error),
 }
@@ -165,9 +159,8 @@ fn argmax(logits: &[f32], n: usize) -> Vec<u8> {
     ids
 }
 
-/// Resizes an RGB8 frame to `work` and writes the model's input tensor `[1, 3, H, W]` into
-/// `tensor` (BGR planes, `((v − mean) / std) / 255`). Downscaling averages pixel areas
-/// (anti-aliased, like the reference's PIL resize); upscaling is bilinear.
+/// Resizes an RGB8 frame to `work` ([`model::resize_rgb`]) and writes the model's input
+/// tensor `[1, 3, H, W]` into `tensor` (BGR planes, `((v − mean) / std) / 255`).
 pub fn preprocess(
     rgb: &[u8],
     width: u32,
@@ -176,37 +169,13 @@ pub fn preprocess(
     resized: &mut Mat,
     tensor: &mut Vec<f32>,
 ) -> Result<(), SegmentError> {
-    let expected = width as usize * height as usize * 3;
-    if rgb.len() != expected || width == 0 || height == 0 {
-        return Err(SegmentError::Input {
-            width,
-            height,
-            expected,
-            actual: rgb.len(),
-        });
-    }
-    let (w, h) = (work.width as usize, work.height as usize);
-    let src = Mat::new_rows_cols_with_data(height as i32, width as i32 * 3, rgb)?;
-    let src = src.reshape(3, height as i32)?;
-    let shrink = w < width as usize || h < height as usize;
-    let interpolation = if shrink {
-        imgproc::INTER_AREA
-    } else {
-        imgproc::INTER_LINEAR
-    };
-    imgproc::resize(
-        &src,
-        resized,
-        Size::new(w as i32, h as i32),
-        0.0,
-        0.0,
-        interpolation,
-    )?;
+    model::resize_rgb(rgb, width, height, work.width, work.height, resized)?;
+    let n = work.width as usize * work.height as usize;
     let px = resized.data_bytes()?;
     tensor.clear();
-    tensor.resize(3 * w * h, 0.0);
-    let (b, rest) = tensor.split_at_mut(w * h);
-    let (g, r) = rest.split_at_mut(w * h);
+    tensor.resize(3 * n, 0.0);
+    let (b, rest) = tensor.split_at_mut(n);
+    let (g, r) = rest.split_at_mut(n);
     for (i, p) in px.chunks_exact(3).enumerate() {
         // Input pixels are R G B; the planes are B G R.
         b[i] = (p[2] as f32 - MEAN_BGR[0]) / STD_BGR[0] / 255.0;

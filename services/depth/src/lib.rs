@@ -1,0 +1,244 @@
+//! Monocular depth: mobile PyDNet (`models/pydnet_v1_448x640.onnx`, docs/models.md) run
+//! through OpenCV's dnn module, turned into an 8-bit depth image.
+//!
+//! Shapes: an RGB8 frame `h × w × 3` is resized to the model's fixed 640×448, scaled to
+//! [0, 1] into the NHWC tensor `[1, 448, 640, 3]`; the output `out0` `[1, 448, 640, 1]` is a
+//! relative depth (larger = farther, not metres). [`to_depth_u8`] maps it to 0..255 between
+//! two percentiles (the model emits isolated outliers, which min/max would let squash
+//! everything else), and the 8-bit image is resized back to the frame's size (bilinear).
+//! 255 is far, 0 is near.
+//!
+//! ```no_run
+//! use gcnloc_depth::MonoDepth;
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let mut depth = MonoDepth::load(None, Default::default())?;
+//! let (w, h) = (1080, 800);
+//! let rgb = vec![128u8; w * h * 3];
+//! let mut out = vec![0u8; w * h];
+//! depth.depth_image(&rgb, w as u32, h as u32, &mut out)?;
+//! # Ok(()) }
+//! ```
+
+use gcnloc_shared::model::{self, tensor_shape, tensor_values, ModelError, OnnxNet};
+use opencv::core::{Mat, Size};
+use opencv::imgproc;
+use opencv::prelude::*;
+use std::path::Path;
+
+/// The model file in `models/`.
+pub const MODEL_FILE: &str = "pydnet_v1_448x640.onnx";
+/// The model's fixed input size.
+pub const INPUT_W: u32 = 640;
+pub const INPUT_H: u32 = 448;
+const OUTPUT: &str = "out0";
+
+#[derive(Debug, thiserror::Error)]
+pub enum DepthError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Input(#[from] model::ImageInputError),
+    #[error("the model gave `out0` of shape {0:?}, expected [1, 448, 640, 1]")]
+    Shape(Vec<i32>),
+    #[error("percentiles must satisfy 0 <= low < high <= 100, not {0} and {1}")]
+    Percentiles(f32, f32),
+    #[error("depth output has {actual} bytes, expected {expected}")]
+    Output { expected: usize, actual: usize },
+    #[error("OpenCV: {0}")]
+    OpenCv(#[from] opencv::Error),
+}
+
+/// The PyDNet network.
+pub struct DepthModel {
+    net: OnnxNet,
+}
+
+impl DepthModel {
+    /// Loads `path`, or `models/pydnet_v1_448x640.onnx` (see [`model::locate`]).
+    pub fn load(path: Option<&Path>) -> Result<Self, DepthError> {
+        let path = model::locate(path, MODEL_FILE)?;
+        Ok(Self {
+            net: OnnxNet::load(&path, &[OUTPUT])?,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        self.net.path()
+    }
+
+    /// Relative depth (`448 × 640`, row-major) of an input tensor `[1, 448, 640, 3]`.
+    pub fn depth_of_tensor(&mut self, tensor: &[f32]) -> Result<Vec<f32>, DepthError> {
+        let outs = self
+            .net
+            .run(tensor, &[1, INPUT_H as i32, INPUT_W as i32, 3])?;
+        let shape = tensor_shape(&outs[0]);
+        let n = (INPUT_W * INPUT_H) as usize;
+        let plausible = shape.iter().product::<i32>() as usize == n
+            && shape.contains(&(INPUT_H as i32))
+            && shape.contains(&(INPUT_W as i32));
+        if !plausible {
+            return Err(DepthError::Shape(shape));
+        }
+        Ok(tensor_values(&outs[0])?.to_vec())
+    }
+}
+
+/// Resizes an RGB8 frame to 640×448 and writes the NHWC tensor (RGB, v / 255).
+pub fn preprocess(
+    rgb: &[u8],
+    width: u32,
+    height: u32,
+    resized: &mut Mat,
+    tensor: &mut Vec<f32>,
+) -> Result<(), DepthError> {
+    model::resize_rgb(rgb, width, height, INPUT_W, INPUT_H, resized)?;
+    tensor.clear();
+    tensor.extend(resized.data_bytes()?.iter().map(|&v| v as f32 / 255.0));
+    Ok(())
+}
+
+/// The percentiles that become 0 and 255.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Percentiles {
+    pub low: f32,
+    pub high: f32,
+}
+
+impl Default for Percentiles {
+    /// 2 % and 98 %: wide enough for the scene, past the outliers.
+    fn default() -> Self {
+        Self {
+            low: 2.0,
+            high: 98.0,
+        }
+    }
+}
+
+impl Percentiles {
+    pub fn check(self) -> Result<Self, DepthError> {
+        if (0.0..100.0).contains(&self.low) && self.low < self.high && self.high <= 100.0 {
+            Ok(self)
+        } else {
+            Err(DepthError::Percentiles(self.low, self.high))
+        }
+    }
+}
+
+/// The value below which `pct` percent of `values` lie (nearest rank), NaN ignored;
+/// `scratch` is reused.
+fn percentile(values: &[f32], pct: f32, scratch: &mut Vec<f32>) -> f32 {
+    scratch.clear();
+    scratch.extend(values.iter().copied().filter(|v| v.is_finite()));
+    if scratch.is_empty() {
+        return 0.0;
+    }
+    let k = ((pct / 100.0) * (scratch.len() - 1) as f32).round() as usize;
+    *scratch.select_nth_unstable_by(k, |a, b| a.total_cmp(b)).1
+}
+
+/// Maps depth values to 0..255 linearly between the `pct` percentiles (clamped outside).
+/// A constant image maps to 0 everywhere.
+pub fn to_depth_u8(depth: &[f32], pct: Percentiles, out: &mut [u8], scratch: &mut Vec<f32>) {
+    let lo = percentile(depth, pct.low, scratch);
+    let hi = percentile(depth, pct.high, scratch);
+    let scale = if hi > lo { 255.0 / (hi - lo) } else { 0.0 };
+    for (o, &v) in out.iter_mut().zip(depth) {
+        let x = if v.is_finite() { (v - lo) * scale } else { 0.0 };
+        *o = x.clamp(0.0, 255.0).round() as u8;
+    }
+}
+
+/// Frame to 8-bit depth image, with its buffers reused frame to frame.
+pub struct MonoDepth {
+    model: DepthModel,
+    pct: Percentiles,
+    resized: Mat,
+    tensor: Vec<f32>,
+    scratch: Vec<f32>,
+    small: Vec<u8>,
+}
+
+impl MonoDepth {
+    pub fn new(model: DepthModel, pct: Percentiles) -> Result<Self, DepthError> {
+        Ok(Self {
+            model,
+            pct: pct.check()?,
+            resized: Mat::default(),
+            tensor: Vec::new(),
+            scratch: Vec::new(),
+            small: vec![0; (INPUT_W * INPUT_H) as usize],
+        })
+    }
+
+    pub fn load(path: Option<&Path>, pct: Percentiles) -> Result<Self, DepthError> {
+        Self::new(DepthModel::load(path)?, pct)
+    }
+
+    pub fn model_path(&self) -> &Path {
+        self.model.path()
+    }
+
+    /// The 8-bit depth image of an RGB8 frame, at the frame's size, into `out`
+    /// (`width × height` bytes).
+    pub fn depth_image(
+        &mut self,
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+        out: &mut [u8],
+    ) -> Result<(), DepthError> {
+        let expected = width as usize * height as usize;
+        if out.len() != expected {
+            return Err(DepthError::Output {
+                expected,
+                actual: out.len(),
+            });
+        }
+        preprocess(rgb, width, height, &mut self.resized, &mut self.tensor)?;
+        let depth = self.model.depth_of_tensor(&self.tensor)?;
+        to_depth_u8(&depth, self.pct, &mut self.small, &mut self.scratch);
+        let src = Mat::new_rows_cols_with_data(INPUT_H as i32, INPUT_W as i32, &self.small)?;
+        let mut dst = Mat::new_rows_cols_with_data_mut(height as i32, width as i32, out)?;
+        imgproc::resize(
+            &src,
+            &mut dst,
+            Size::new(width as i32, height as i32),
+            0.0,
+            0.0,
+            imgproc::INTER_LINEAR,
+        )?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_ignore_outliers_and_constant_images_are_zero() {
+        let mut depth: Vec<f32> = (0..1000).map(|i| i as f32 / 1000.0).collect();
+        depth[10] = 1e9; // an isolated outlier
+        depth[20] = f32::NAN;
+        let mut out = vec![0u8; depth.len()];
+        let mut scratch = Vec::new();
+        to_depth_u8(&depth, Percentiles::default(), &mut out, &mut scratch);
+        assert_eq!(out[10], 255);
+        assert_eq!(out[20], 0);
+        // The middle of the range lands near the middle of 0..255, not squashed near 0 as
+        // min/max normalisation with the outlier would give.
+        assert!((out[500] as i32 - 128).abs() <= 3, "{}", out[500]);
+        assert_eq!(out[0], 0);
+        assert_eq!(out[999], 255);
+        let flat = vec![0.7f32; 50];
+        let mut out = vec![9u8; 50];
+        to_depth_u8(&flat, Percentiles::default(), &mut out, &mut scratch);
+        assert!(out.iter().all(|&v| v == 0));
+        assert!(Percentiles {
+            low: 50.0,
+            high: 10.0
+        }
+        .check()
+        .is_err());
+    }
+}
