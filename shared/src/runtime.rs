@@ -2,11 +2,13 @@
 //! configuration, clean stop on SIGINT/SIGTERM, and the once-a-second `stats` message.
 
 use crate::messages::{ServiceState, StatsMessage};
+use crate::service::ServiceArgs;
 use crate::stats::Histogram;
 use crate::time::now_ns;
 use crate::topics::{Namespace, Topic};
 use crate::transport::{
-    iceoryx_config, Backpressure, FrameInput, FrameOutput, TransportError, Wake, STATS_LIMITS,
+    iceoryx_config, Backpressure, Frame, FrameInput, FrameOutput, TransportError, Wake,
+    STATS_LIMITS,
 };
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -298,4 +300,41 @@ impl ServiceRuntime {
         self.window_start = Instant::now();
         Ok(())
     }
+}
+
+/// The life of a filter service once its ports are open: says it is ready, then hands every
+/// frame of `input` that this instance takes (frame id mod N, see [`ServiceArgs::takes`]) to
+/// `process`, which publishes its outputs. A frame `process` rejects is logged with the
+/// reason and counted as skipped; the loop goes on until a stop request.
+pub fn run_filter<F>(
+    rt: &mut ServiceRuntime,
+    input: &mut FrameInput,
+    share: &ServiceArgs,
+    binary: &str,
+    mut process: F,
+) -> Result<(), TransportError>
+where
+    F: FnMut(&Frame) -> Result<(), Box<dyn std::error::Error>>,
+{
+    rt.ready()?;
+    while rt.keep_running() {
+        if let Some(frame) = input.next(rt.poll_interval())? {
+            let id = frame.header().frame_id;
+            if share.takes(id) {
+                let started = Instant::now();
+                match process(&frame) {
+                    Ok(()) => {
+                        rt.processed(started, id);
+                        rt.published(id);
+                    }
+                    Err(e) => {
+                        eprintln!("{binary}: skipping frame {id}: {e}");
+                        rt.skipped();
+                    }
+                }
+            }
+        }
+        rt.tick(&[input])?;
+    }
+    rt.finish(ServiceState::Stopping, &[input])
 }

@@ -474,6 +474,12 @@ pub struct Frame {
 pub enum BadFrame {
     #[error(transparent)]
     Field(#[from] crate::messages::BadField),
+    #[error("frame {frame_id}: carries {found:?} pixels, expected {expected:?}")]
+    Format {
+        frame_id: u64,
+        found: crate::messages::PixelFormat,
+        expected: crate::messages::PixelFormat,
+    },
     #[error(
         "frame {frame_id}: header says {expected} bytes ({width}x{height}), payload has {actual}"
     )]
@@ -489,6 +495,19 @@ pub enum BadFrame {
 impl Frame {
     pub fn header(&self) -> &FrameHeader {
         self.sample.user_header()
+    }
+
+    /// The pixel bytes, if the frame has `format` (and its size matches).
+    pub fn pixels_as(&self, format: crate::messages::PixelFormat) -> Result<&[u8], BadFrame> {
+        let found = self.header().pixel_format()?;
+        if found != format {
+            return Err(BadFrame::Format {
+                frame_id: self.header().frame_id,
+                found,
+                expected: format,
+            });
+        }
+        self.pixels()
     }
 
     /// The pixel bytes, checked against the header's size and format.

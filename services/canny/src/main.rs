@@ -2,13 +2,12 @@
 
 use clap::Parser;
 use gcnloc_canny::{CannyFilter, CannyParams};
-use gcnloc_shared::messages::{Attribute, PixelFormat, ServiceState};
-use gcnloc_shared::runtime::ServiceRuntime;
+use gcnloc_shared::messages::{Attribute, PixelFormat};
+use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
 use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput};
 use std::process::ExitCode;
-use std::time::Instant;
 
 /// Reads RGB frames from `<namespace>/frame/rgb`, publishes their Canny edge images (one byte
 /// per pixel, 0 or 255) on `<namespace>/frame/canny` with the same frame id and stamp.
@@ -59,28 +58,13 @@ fn run(args: Args) -> Result<(), Failure> {
         .frame_output(Topic::FrameCanny, 1080 * 800, args.backpressure)?
         .with_id_stride(args.service.instances);
     let mut filter = CannyFilter::new(params);
-    rt.ready()?;
-    while rt.keep_running() {
-        if let Some(frame) = input.next(rt.poll_interval())? {
-            let started = Instant::now();
-            let id = frame.header().frame_id;
-            if !args.service.takes(id) {
-                continue; // another instance's frame
-            }
-            match edges(&frame, &output, &mut filter) {
-                Ok(()) => {
-                    rt.processed(started, id);
-                    rt.published(id);
-                }
-                Err(e) => {
-                    eprintln!("gcnloc-canny: skipping frame {id}: {e}");
-                    rt.skipped();
-                }
-            }
-        }
-        rt.tick(&[&input])?;
-    }
-    rt.finish(ServiceState::Stopping, &[&input])?;
+    run_filter(
+        &mut rt,
+        &mut input,
+        &args.service,
+        "gcnloc-canny",
+        |frame| edges(frame, &output, &mut filter),
+    )?;
     Ok(())
 }
 
@@ -90,10 +74,7 @@ fn edges(
     filter: &mut CannyFilter,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let h = frame.header();
-    if h.pixel_format()? != PixelFormat::Rgb8 {
-        return Err(format!("frame/rgb carries {:?}, not Rgb8", h.pixel_format()?).into());
-    }
-    let rgb = frame.pixels()?;
+    let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
     let mut loan = output.loan(h.derived(Attribute::Canny, PixelFormat::Gray8))?;
     filter.apply(rgb, h.width, h.height, loan.pixels_mut())?;
     loan.send()?;

@@ -313,7 +313,7 @@ fn memcpy_us(bytes: usize) -> f64 {
     h.quantile_us(0.5)
 }
 
-fn machine() -> String {
+pub(crate) fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {

@@ -1,5 +1,6 @@
 //! The `gcnloc` command: the launcher and the benchmarks.
 
+mod bench_filters;
 mod bench_ipc;
 mod dataset_info;
 mod launcher;
@@ -74,6 +75,10 @@ enum BenchCmd {
     /// One-way latency of 1080×800×3-byte frames through one hop and through a chain of three
     /// processes (p50/p99/max per hop), throughput, and a memcpy of the same frame.
     Ipc(bench_ipc::BenchArgs),
+    /// Per-frame cost of the attribute filters (Canny, segmentation at each working size,
+    /// depth) on 1080×800 frames in process, and frames/s between real processes with 1 and
+    /// N instances of each service.
+    Filters(bench_filters::BenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -130,6 +135,15 @@ fn main() -> ExitCode {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("gcnloc bench ipc: {e}");
+                ExitCode::FAILURE
+            }
+        },
+        Cmd::Bench {
+            which: BenchCmd::Filters(args),
+        } => match bench_filters::run(&args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("gcnloc bench filters: {e}");
                 ExitCode::FAILURE
             }
         },

@@ -45,6 +45,18 @@ pub const KINDS: &[Kind] = &[
         outputs: &[Topic::FrameCanny],
         is_source: false,
     },
+    Kind {
+        name: "segment",
+        binary: "gcnloc-segment",
+        outputs: &[Topic::FrameSegment, Topic::FrameSegmentIds],
+        is_source: false,
+    },
+    Kind {
+        name: "depth",
+        binary: "gcnloc-depth",
+        outputs: &[Topic::FrameDepth],
+        is_source: false,
+    },
 ];
 
 pub fn kind(name: &str) -> Option<&'static Kind> {

@@ -1,0 +1,80 @@
+//! gcnloc-depth: `frame/rgb` → `frame/depth`, monocular PyDNet through OpenCV dnn.
+
+use clap::Parser;
+use gcnloc_depth::{MonoDepth, Percentiles};
+use gcnloc_shared::messages::{Attribute, PixelFormat};
+use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
+use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
+use gcnloc_shared::topics::Topic;
+use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Reads RGB frames from `<namespace>/frame/rgb`, estimates their depth with PyDNet (at its
+/// fixed 640×448) and publishes an 8-bit depth image at the frame's size on `frame/depth`
+/// (Gray8, 0 near .. 255 far, stretched between two percentiles), with the frame's id and
+/// stamp. Scaled out to N instances, instance i takes the frames whose id mod N is i.
+#[derive(Parser, Debug)]
+#[command(version)]
+struct Args {
+    #[command(flatten)]
+    service: ServiceArgs,
+    /// The PyDNet ONNX file (default: pydnet_v1_448x640.onnx from the models folder).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Depth percentile that becomes 0.
+    #[arg(long, default_value_t = Percentiles::default().low)]
+    low_percentile: f32,
+    /// Depth percentile that becomes 255.
+    #[arg(long, default_value_t = Percentiles::default().high)]
+    high_percentile: f32,
+    /// OpenCV threads for the model (0: OpenCV's default, all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: i32,
+    /// When a reader is full: `block` (wait, lose nothing) or `discard`.
+    #[arg(long, default_value = "block", value_parser = parse_backpressure)]
+    backpressure: Backpressure,
+}
+
+fn main() -> ExitCode {
+    exit_with("gcnloc-depth", run(Args::parse()))
+}
+
+fn run(args: Args) -> Result<(), Failure> {
+    args.service.check()?;
+    if args.threads > 0 {
+        opencv::core::set_num_threads(args.threads)?;
+    }
+    let pct = Percentiles {
+        low: args.low_percentile,
+        high: args.high_percentile,
+    };
+    let mut depth = MonoDepth::load(args.model.as_deref(), pct).map_err(Failure::bad_input)?;
+    let mut rt = ServiceRuntime::start("depth", args.service.instance, &args.service.namespace)?;
+    let mut input = rt.frame_input(Topic::FrameRgb)?;
+    let output = rt
+        .frame_output(Topic::FrameDepth, 1080 * 800, args.backpressure)?
+        .with_id_stride(args.service.instances);
+    eprintln!("gcnloc-depth: {}", depth.model_path().display());
+    run_filter(
+        &mut rt,
+        &mut input,
+        &args.service,
+        "gcnloc-depth",
+        |frame| estimate(frame, &mut depth, &output),
+    )?;
+    Ok(())
+}
+
+fn estimate(
+    frame: &Frame,
+    depth: &mut MonoDepth,
+    output: &FrameOutput,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let h = frame.header();
+    let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
+    let mut loan = output.loan(h.derived(Attribute::Depth, PixelFormat::Gray8))?;
+    depth.depth_image(rgb, h.width, h.height, loan.pixels_mut())?;
+    loan.send()?;
+    Ok(())
+}

@@ -1,0 +1,104 @@
+//! gcnloc-segment: `frame/rgb` → `frame/segment` (Cityscapes colours) and
+//! `frame/segment-ids` (class ids), ESPNet through OpenCV dnn.
+
+use clap::Parser;
+use gcnloc_segment::{render, Segmenter, WorkSize};
+use gcnloc_shared::messages::{Attribute, PixelFormat};
+use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
+use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
+use gcnloc_shared::topics::Topic;
+use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Reads RGB frames from `<namespace>/frame/rgb`, segments them with ESPNet (Cityscapes) at
+/// the working size, and publishes, at the frame's size and with its id and stamp, the
+/// Cityscapes colour image on `frame/segment` (what the teacher sees) and the class ids
+/// (0..18, 19 = unlabelled) on `frame/segment-ids`. Scaled out to N instances, instance i
+/// takes the frames whose id mod N is i.
+#[derive(Parser, Debug)]
+#[command(version)]
+struct Args {
+    #[command(flatten)]
+    service: ServiceArgs,
+    /// The ESPNet ONNX file (default: espnet_cityscapes.onnx from the models folder).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Working size WxH, multiples of 8. Cost grows with the pixel count; see
+    /// docs/performance.md for what each size costs and why this is the default.
+    #[arg(long, default_value = DEFAULT_SIZE, value_parser = parse_size)]
+    size: WorkSize,
+    /// OpenCV threads for the model (0: OpenCV's default, all cores). With several
+    /// instances on one machine, 1 each avoids oversubscription.
+    #[arg(long, default_value_t = 0)]
+    threads: i32,
+    /// When a reader is full: `block` (wait, lose nothing) or `discard` (skip that reader,
+    /// which counts the gap).
+    #[arg(long, default_value = "block", value_parser = parse_backpressure)]
+    backpressure: Backpressure,
+}
+
+const DEFAULT_SIZE: &str = "512x256";
+
+fn parse_size(s: &str) -> Result<WorkSize, String> {
+    WorkSize::parse(s).map_err(|e| e.to_string())
+}
+
+fn main() -> ExitCode {
+    exit_with("gcnloc-segment", run(Args::parse()))
+}
+
+fn run(args: Args) -> Result<(), Failure> {
+    args.service.check()?;
+    if args.threads > 0 {
+        opencv::core::set_num_threads(args.threads)?;
+    }
+    let mut seg = Segmenter::load(args.model.as_deref(), args.size).map_err(Failure::bad_input)?;
+    let mut rt = ServiceRuntime::start("segment", args.service.instance, &args.service.namespace)?;
+    let mut input = rt.frame_input(Topic::FrameRgb)?;
+    let stride = args.service.instances;
+    let colour = rt
+        .frame_output(Topic::FrameSegment, 1080 * 800 * 3, args.backpressure)?
+        .with_id_stride(stride);
+    let ids = rt
+        .frame_output(Topic::FrameSegmentIds, 1080 * 800, args.backpressure)?
+        .with_id_stride(stride);
+    eprintln!(
+        "gcnloc-segment: {} at {}",
+        seg.model_path().display(),
+        seg.work_size()
+    );
+    run_filter(
+        &mut rt,
+        &mut input,
+        &args.service,
+        "gcnloc-segment",
+        |frame| segment(frame, &mut seg, &colour, &ids),
+    )?;
+    Ok(())
+}
+
+fn segment(
+    frame: &Frame,
+    seg: &mut Segmenter,
+    colour: &FrameOutput,
+    ids: &FrameOutput,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let h = frame.header();
+    let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
+    let work = seg.work_size();
+    let class_ids = seg.class_ids(rgb, h.width, h.height)?;
+    let mut c = colour.loan(h.derived(Attribute::Segment, PixelFormat::Rgb8))?;
+    let mut i = ids.loan(h.derived(Attribute::Segment, PixelFormat::ClassId8))?;
+    render(
+        class_ids,
+        work,
+        h.width,
+        h.height,
+        Some(c.pixels_mut()),
+        Some(i.pixels_mut()),
+    );
+    c.send()?;
+    i.send()?;
+    Ok(())
+}
