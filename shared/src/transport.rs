@@ -217,8 +217,10 @@ impl FromStr for Wake {
     }
 }
 
-/// How long a blocking publisher lets a new reader attach (once per new reader).
-const READER_ATTACH_GRACE: Duration = Duration::from_millis(50);
+/// How long a blocking publisher lets a new reader attach (once per new reader). 50 ms was
+/// too short on a loaded 2-core machine (a depth service busy with its model start lost its
+/// first frames in a test run); the cost is paid once per reader.
+const READER_ATTACH_GRACE: Duration = Duration::from_millis(200);
 
 /// Event id of "a frame is being written" (sent at loan, in [`Wake::Hybrid`]).
 const ANNOUNCE: EventId = EventId::new(1);

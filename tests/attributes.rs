@@ -1,0 +1,287 @@
+//! The attribute services alone between real processes: this test publishes frames on
+//! `frame/rgb` and reads what `gcnloc-segment` and `gcnloc-depth` make of them.
+
+use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
+use gcnloc_shared::runtime::create_node;
+use gcnloc_shared::topics::{Namespace, Topic};
+use gcnloc_shared::transport::{Backpressure, Frame, FrameInput, FrameOutput, Wake};
+use gcnloc_tests::*;
+use std::collections::BTreeSet;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// Cityscapes colours of ids 0..19 (from models/PROVENANCE.md, written out here again).
+const PALETTE: [[u8; 3]; 20] = [
+    [128, 64, 128],
+    [244, 35, 232],
+    [70, 70, 70],
+    [102, 102, 156],
+    [190, 153, 153],
+    [153, 153, 153],
+    [250, 170, 30],
+    [220, 220, 0],
+    [107, 142, 35],
+    [152, 251, 152],
+    [70, 130, 180],
+    [220, 20, 60],
+    [255, 0, 0],
+    [0, 0, 142],
+    [0, 0, 70],
+    [0, 60, 100],
+    [0, 80, 100],
+    [0, 0, 230],
+    [119, 11, 32],
+    [0, 0, 0],
+];
+
+const W: u32 = 540;
+const H: u32 = 400;
+
+/// The Cityscapes street image, resized to 540×400 by the image crate.
+fn street() -> Vec<u8> {
+    let path = repo().join("tests/fixtures/cityscapes/frankfurt_000000_000294_leftImg8bit.png");
+    image::open(path)
+        .unwrap()
+        .resize_exact(W, H, image::imageops::FilterType::Triangle)
+        .to_rgb8()
+        .into_raw()
+}
+
+fn header(id: u64, format: PixelFormat) -> FrameHeader {
+    FrameHeader {
+        frame_id: id,
+        stamp_ns: 1_000_000 + id * 7,
+        dataset_index: 100 + id,
+        latitude: 51.75,
+        longitude: -1.26,
+        odometry_m: id as f64 * 2.0,
+        class_id: 3,
+        width: W,
+        height: H,
+        pixel_format: format as u32,
+        attribute: Attribute::Rgb as u32,
+        id_stride: 1,
+    }
+}
+
+/// Starts `n` instances of a service and waits until all are ready.
+fn start(ns: &Namespace, binary: &str, service: &str, n: u32, extra: &[&str]) -> Vec<Proc> {
+    let watch = StatsWatch::open(ns);
+    let procs: Vec<Proc> = (0..n)
+        .map(|i| {
+            Proc::spawn(
+                Command::new(bin(binary))
+                    .args(["--namespace", ns.as_str()])
+                    .args(["--instance", &i.to_string(), "--instances", &n.to_string()])
+                    .args(extra),
+            )
+        })
+        .collect();
+    let mut ready = BTreeSet::new();
+    while ready.len() < n as usize {
+        let m = watch.wait_for("ready", Duration::from_secs(60), |m| {
+            m.service_name() == service
+        });
+        ready.insert(m.instance);
+    }
+    procs
+}
+
+/// Reads frames from `inputs` until `n` have arrived on each (or a minute has passed).
+fn collect(inputs: &mut [FrameInput], n: usize) -> Vec<Vec<(FrameHeader, Vec<u8>)>> {
+    let mut got: Vec<Vec<(FrameHeader, Vec<u8>)>> = inputs.iter().map(|_| Vec::new()).collect();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while got.iter().any(|g| g.len() < n) && Instant::now() < deadline {
+        for (input, g) in inputs.iter_mut().zip(&mut got) {
+            if let Some(f) = input.next(Duration::from_millis(5)).unwrap() {
+                let f: Frame = f;
+                g.push((*f.header(), f.payload().to_vec()));
+            }
+        }
+    }
+    got
+}
+
+/// Publishes `frames` on `frame/rgb` from a thread of its own (blocking backpressure): the
+/// service may wait for this test to read its outputs before it takes the next frame.
+fn feed(ns: &Namespace, frames: Vec<(FrameHeader, Vec<u8>)>) -> std::thread::JoinHandle<()> {
+    let ns = ns.clone();
+    std::thread::spawn(move || {
+        let node = create_node("test-feeder", &ns).unwrap();
+        let out = FrameOutput::open(
+            &node,
+            &ns,
+            Topic::FrameRgb,
+            1,
+            Backpressure::Block,
+            Wake::Park,
+        )
+        .unwrap();
+        for (h, pixels) in frames {
+            let mut loan = out.loan_bytes(h, pixels.len()).unwrap();
+            loan.pixels_mut().copy_from_slice(&pixels);
+            loan.send().unwrap();
+        }
+    })
+}
+
+fn carried(a: &FrameHeader, b: &FrameHeader) {
+    assert_eq!(
+        (a.frame_id, a.stamp_ns, a.dataset_index, a.class_id),
+        (b.frame_id, b.stamp_ns, b.dataset_index, b.class_id)
+    );
+    assert_eq!(
+        (a.latitude, a.longitude, a.odometry_m),
+        (b.latitude, b.longitude, b.odometry_m)
+    );
+    assert_eq!((a.width, a.height), (b.width, b.height));
+}
+
+#[test]
+fn segment_carries_the_frame_and_draws_only_palette_colours() {
+    let ns = unique_namespace("seg");
+    let procs = start(&ns, "gcnloc-segment", "segment", 1, &[]);
+    let node = create_node("test", &ns).unwrap();
+    let mut inputs = [
+        FrameInput::open(&node, &ns, Topic::FrameSegment, Wake::Park).unwrap(),
+        FrameInput::open(&node, &ns, Topic::FrameSegmentIds, Wake::Park).unwrap(),
+    ];
+    let rgb = street();
+    let watch = StatsWatch::open(&ns);
+    let mut frames: Vec<_> = (0..5)
+        .map(|id| (header(id, PixelFormat::Rgb8), rgb.clone()))
+        .collect();
+    // A grey frame where RGB is expected: skipped, counted, logged.
+    frames[3] = (
+        header(3, PixelFormat::Gray8),
+        rgb[..(W * H) as usize].to_vec(),
+    );
+    let feeder = feed(&ns, frames);
+    let got = collect(&mut inputs, 4);
+    feeder.join().unwrap();
+    let (colour, ids) = (&got[0], &got[1]);
+    assert_eq!(colour.len(), 4, "colour frames");
+    assert_eq!(ids.len(), 4, "id frames");
+    let sent: Vec<u64> = colour.iter().map(|(h, _)| h.frame_id).collect();
+    assert_eq!(sent, [0, 1, 2, 4]);
+    for ((ch, cpx), (ih, ipx)) in colour.iter().zip(ids) {
+        let want = header(ch.frame_id, PixelFormat::Rgb8);
+        carried(ch, &want);
+        carried(ih, &want);
+        assert_eq!(ch.pixel_format(), Ok(PixelFormat::Rgb8));
+        assert_eq!(ih.pixel_format(), Ok(PixelFormat::ClassId8));
+        assert_eq!(ch.attribute(), Ok(Attribute::Segment));
+        assert_eq!(cpx.len(), (W * H * 3) as usize);
+        assert_eq!(ipx.len(), (W * H) as usize);
+        for (px, &id) in cpx.chunks_exact(3).zip(ipx) {
+            assert!(id < 20, "class id {id}");
+            assert_eq!(px, PALETTE[id as usize], "colour of class {id}");
+        }
+        // A street: road (0), building (2), vegetation (8) and sky (10) cover real areas.
+        for class in [0u8, 2, 8, 10] {
+            let n = ipx.iter().filter(|&&c| c == class).count();
+            assert!(n > (W * H / 100) as usize, "class {class}: {n} pixels");
+        }
+    }
+    let m = watch.wait_for("skip counted", Duration::from_secs(5), |m| {
+        m.service_name() == "segment" && m.skipped == 1 && m.processed == 4
+    });
+    assert_eq!(m.dropped, 0);
+    let out = procs
+        .into_iter()
+        .next()
+        .unwrap()
+        .terminate(Duration::from_secs(10));
+    let log = text(&out.stderr);
+    assert!(
+        log.contains("skipping frame 3") && log.contains("Gray8"),
+        "{log}"
+    );
+}
+
+#[test]
+fn two_segment_instances_deliver_every_frame_once() {
+    let ns = unique_namespace("seg2");
+    let procs = start(
+        &ns,
+        "gcnloc-segment",
+        "segment",
+        2,
+        &["--threads", "1", "--size", "256x128"],
+    );
+    let node = create_node("test", &ns).unwrap();
+    let mut inputs = [FrameInput::open(&node, &ns, Topic::FrameSegmentIds, Wake::Park).unwrap()];
+    let rgb = street();
+    let frames = 12u64;
+    let feeder = feed(
+        &ns,
+        (0..frames)
+            .map(|id| (header(id, PixelFormat::Rgb8), rgb.clone()))
+            .collect(),
+    );
+    let got = collect(&mut inputs, frames as usize);
+    feeder.join().unwrap();
+    let mut ids: Vec<u64> = got[0].iter().map(|(h, _)| h.frame_id).collect();
+    // A frame delivered twice would come after the others: give it time to.
+    while let Some(f) = inputs[0].next(Duration::from_millis(1500)).unwrap() {
+        ids.push(f.header().frame_id);
+    }
+    assert_eq!(ids.len(), frames as usize, "no frame twice: {ids:?}");
+    assert_eq!(
+        ids.iter().copied().collect::<BTreeSet<_>>(),
+        (0..frames).collect()
+    );
+    // Each instance's stream steps by 2: the reader counts no gap.
+    assert!(got[0].iter().all(|(h, _)| h.id_stride == 2));
+    assert_eq!(got[0].len(), frames as usize);
+    assert_eq!(inputs[0].dropped(), 0);
+    drop(procs);
+}
+
+#[test]
+fn depth_gives_a_grey_image_of_the_frames_size() {
+    let ns = unique_namespace("dep");
+    let procs = start(&ns, "gcnloc-depth", "depth", 1, &[]);
+    let node = create_node("test", &ns).unwrap();
+    let mut inputs = [FrameInput::open(&node, &ns, Topic::FrameDepth, Wake::Park).unwrap()];
+    let rgb = street();
+    let feeder = feed(
+        &ns,
+        (0..2)
+            .map(|id| (header(id, PixelFormat::Rgb8), rgb.clone()))
+            .collect(),
+    );
+    let got = collect(&mut inputs, 2);
+    feeder.join().unwrap();
+    assert_eq!(got[0].len(), 2);
+    for (h, px) in &got[0] {
+        carried(h, &header(h.frame_id, PixelFormat::Rgb8));
+        assert_eq!(h.pixel_format(), Ok(PixelFormat::Gray8));
+        assert_eq!(h.attribute(), Ok(Attribute::Depth));
+        assert_eq!(px.len(), (W * H) as usize);
+        // Stretched between percentiles: most of the range is used.
+        let (lo, hi) = (px.iter().min().unwrap(), px.iter().max().unwrap());
+        assert!(*lo < 20 && *hi > 235, "range {lo}..{hi}");
+    }
+    drop(procs);
+}
+
+#[test]
+fn missing_or_corrupt_models_fail_at_start_naming_the_file() {
+    let dir = temp_dir("models");
+    let corrupt = dir.join("corrupt.onnx");
+    std::fs::write(&corrupt, b"\x08\x07garbage that is not a model").unwrap();
+    let missing = dir.join("missing.onnx");
+    for binary in ["gcnloc-segment", "gcnloc-depth"] {
+        for model in [&missing, &corrupt] {
+            let out = Command::new(bin(binary))
+                .args(["--namespace", unique_namespace("bad").as_str()])
+                .args(["--model", model.to_str().unwrap()])
+                .output()
+                .unwrap();
+            assert_eq!(out.status.code(), Some(2), "{binary} {}", model.display());
+            let e = text(&out.stderr);
+            assert!(e.contains(model.to_str().unwrap()), "{binary}: {e}");
+        }
+    }
+}
