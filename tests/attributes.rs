@@ -102,27 +102,54 @@ fn collect(inputs: &mut [FrameInput], n: usize) -> Vec<Vec<(FrameHeader, Vec<u8>
     got
 }
 
-/// Publishes `frames` on `frame/rgb` from a thread of its own (blocking backpressure): the
-/// service may wait for this test to read its outputs before it takes the next frame.
-fn feed(ns: &Namespace, frames: Vec<(FrameHeader, Vec<u8>)>) -> std::thread::JoinHandle<()> {
-    let ns = ns.clone();
-    std::thread::spawn(move || {
-        let node = create_node("test-feeder", &ns).unwrap();
-        let out = FrameOutput::open(
-            &node,
-            &ns,
-            Topic::FrameRgb,
-            1,
-            Backpressure::Block,
-            Wake::Park,
-        )
-        .unwrap();
-        for (h, pixels) in frames {
-            let mut loan = out.loan_bytes(h, pixels.len()).unwrap();
-            loan.pixels_mut().copy_from_slice(&pixels);
-            loan.send().unwrap();
-        }
-    })
+/// A publisher of test frames on its own thread (blocking backpressure: the service may
+/// wait for this test to read its outputs before it takes the next frame). It is opened
+/// before the service starts, as the launcher starts readers before the source, with its
+/// segment sized for the frames, and it lives until [`Feeder::finish`]: iceoryx2 loses a
+/// sample whose publisher grew its segment and went away before the reader mapped it.
+struct Feeder {
+    frames: std::sync::mpsc::Sender<Vec<(FrameHeader, Vec<u8>)>>,
+    thread: std::thread::JoinHandle<()>,
+}
+
+impl Feeder {
+    fn open(ns: &Namespace, topic: Topic, frame_bytes: usize) -> Self {
+        let ns = ns.clone();
+        let (opened_tx, opened) = std::sync::mpsc::channel();
+        let (frames, frames_rx) = std::sync::mpsc::channel::<Vec<(FrameHeader, Vec<u8>)>>();
+        let thread = std::thread::spawn(move || {
+            let node = create_node("test-feeder", &ns).unwrap();
+            let out = FrameOutput::open(
+                &node,
+                &ns,
+                topic,
+                frame_bytes,
+                Backpressure::Block,
+                Wake::Park,
+            )
+            .unwrap();
+            opened_tx.send(()).unwrap();
+            while let Ok(batch) = frames_rx.recv() {
+                for (h, pixels) in batch {
+                    let mut loan = out.loan_bytes(h, pixels.len()).unwrap();
+                    loan.pixels_mut().copy_from_slice(&pixels);
+                    loan.send().unwrap();
+                }
+            }
+        });
+        opened.recv().unwrap();
+        Self { frames, thread }
+    }
+
+    fn feed(&self, frames: Vec<(FrameHeader, Vec<u8>)>) {
+        self.frames.send(frames).unwrap();
+    }
+
+    /// Closes the publisher (after the test has read what it needs).
+    fn finish(self) {
+        drop(self.frames);
+        self.thread.join().unwrap();
+    }
 }
 
 fn carried(a: &FrameHeader, b: &FrameHeader) {
@@ -140,6 +167,7 @@ fn carried(a: &FrameHeader, b: &FrameHeader) {
 #[test]
 fn segment_carries_the_frame_and_draws_only_palette_colours() {
     let ns = unique_namespace("seg");
+    let feeder = Feeder::open(&ns, Topic::FrameRgb, (W * H * 3) as usize);
     let procs = start(&ns, "gcnloc-segment", "segment", 1, &[]);
     let node = create_node("test", &ns).unwrap();
     let mut inputs = [
@@ -156,9 +184,9 @@ fn segment_carries_the_frame_and_draws_only_palette_colours() {
         header(3, PixelFormat::Gray8),
         rgb[..(W * H) as usize].to_vec(),
     );
-    let feeder = feed(&ns, frames);
+    feeder.feed(frames);
     let got = collect(&mut inputs, 4);
-    feeder.join().unwrap();
+    feeder.finish();
     let (colour, ids) = (&got[0], &got[1]);
     assert_eq!(colour.len(), 4, "colour frames");
     assert_eq!(ids.len(), 4, "id frames");
@@ -202,6 +230,7 @@ fn segment_carries_the_frame_and_draws_only_palette_colours() {
 #[test]
 fn two_segment_instances_deliver_every_frame_once() {
     let ns = unique_namespace("seg2");
+    let feeder = Feeder::open(&ns, Topic::FrameRgb, (W * H * 3) as usize);
     let procs = start(
         &ns,
         "gcnloc-segment",
@@ -213,19 +242,18 @@ fn two_segment_instances_deliver_every_frame_once() {
     let mut inputs = [FrameInput::open(&node, &ns, Topic::FrameSegmentIds, Wake::Park).unwrap()];
     let rgb = street();
     let frames = 12u64;
-    let feeder = feed(
-        &ns,
+    feeder.feed(
         (0..frames)
             .map(|id| (header(id, PixelFormat::Rgb8), rgb.clone()))
             .collect(),
     );
     let got = collect(&mut inputs, frames as usize);
-    feeder.join().unwrap();
     let mut ids: Vec<u64> = got[0].iter().map(|(h, _)| h.frame_id).collect();
     // A frame delivered twice would come after the others: give it time to.
     while let Some(f) = inputs[0].next(Duration::from_millis(1500)).unwrap() {
         ids.push(f.header().frame_id);
     }
+    feeder.finish();
     assert_eq!(ids.len(), frames as usize, "no frame twice: {ids:?}");
     assert_eq!(
         ids.iter().copied().collect::<BTreeSet<_>>(),
@@ -241,18 +269,18 @@ fn two_segment_instances_deliver_every_frame_once() {
 #[test]
 fn depth_gives_a_grey_image_of_the_frames_size() {
     let ns = unique_namespace("dep");
+    let feeder = Feeder::open(&ns, Topic::FrameRgb, (W * H * 3) as usize);
     let procs = start(&ns, "gcnloc-depth", "depth", 1, &[]);
     let node = create_node("test", &ns).unwrap();
     let mut inputs = [FrameInput::open(&node, &ns, Topic::FrameDepth, Wake::Park).unwrap()];
     let rgb = street();
-    let feeder = feed(
-        &ns,
+    feeder.feed(
         (0..2)
             .map(|id| (header(id, PixelFormat::Rgb8), rgb.clone()))
             .collect(),
     );
     let got = collect(&mut inputs, 2);
-    feeder.join().unwrap();
+    feeder.finish();
     assert_eq!(got[0].len(), 2);
     for (h, px) in &got[0] {
         carried(h, &header(h.frame_id, PixelFormat::Rgb8));
@@ -284,4 +312,72 @@ fn missing_or_corrupt_models_fail_at_start_naming_the_file() {
             assert!(e.contains(model.to_str().unwrap()), "{binary}: {e}");
         }
     }
+}
+
+/// A textured stereo pair, 640×320: the right image is the left shifted by 32 px in the left
+/// half (near) and by 8 px in the right half (far).
+fn stereo_pair() -> (Vec<u8>, Vec<u8>) {
+    let (w, h) = (640usize, 320usize);
+    let tex =
+        |x: usize, y: usize| ((((x / 3) * 7919 + (y / 3) * 104_729) % 251) as u8).wrapping_mul(37);
+    let mut left = vec![0u8; w * h * 3];
+    let mut right = vec![0u8; w * h * 3];
+    for y in 0..h {
+        for x in 0..w {
+            let d = if x < w / 2 { 32 } else { 8 };
+            left[(y * w + x) * 3..][..3].fill(tex(x + 100, y));
+            right[(y * w + x) * 3..][..3].fill(tex(x + d + 100, y));
+        }
+    }
+    (left, right)
+}
+
+#[test]
+fn stereo_depth_pairs_frames_by_id_and_sees_near_and_far() {
+    let ns = unique_namespace("ste");
+    let (left_feeder, right_feeder) = (
+        Feeder::open(&ns, Topic::FrameStereoLeft, 640 * 320 * 3),
+        Feeder::open(&ns, Topic::FrameStereoRight, 640 * 320 * 3),
+    );
+    let procs = start(&ns, "gcnloc-depth", "depth", 1, &["--stereo"]);
+    let node = create_node("test", &ns).unwrap();
+    let mut inputs = [FrameInput::open(&node, &ns, Topic::FrameDepth, Wake::Park).unwrap()];
+    let watch = StatsWatch::open(&ns);
+    let (left, right) = stereo_pair();
+    let hd = |id| FrameHeader {
+        width: 640,
+        height: 320,
+        ..header(id, PixelFormat::Rgb8)
+    };
+    // Frame 1's right image never comes: it is skipped, frames 0 and 2 are paired.
+    left_feeder.feed((0..3).map(|id| (hd(id), left.clone())).collect());
+    right_feeder.feed([0, 2].map(|id| (hd(id), right.clone())).to_vec());
+    let got = collect(&mut inputs, 2);
+    left_feeder.finish();
+    right_feeder.finish();
+    let ids: Vec<u64> = got[0].iter().map(|(h, _)| h.frame_id).collect();
+    if ids != [0, 2] {
+        let out = procs
+            .into_iter()
+            .next()
+            .unwrap()
+            .terminate(Duration::from_secs(10));
+        panic!("depth frames {ids:?}; stderr: {}", text(&out.stderr));
+    }
+    for (h, px) in &got[0] {
+        carried(h, &hd(h.frame_id));
+        assert_eq!(h.attribute(), Ok(Attribute::Depth));
+        let mean = |x0: usize, x1: usize| {
+            let sum: f64 = (80..240)
+                .flat_map(|y| (x0..x1).map(move |x| px[y * 640 + x] as f64))
+                .sum();
+            sum / (160 * (x1 - x0)) as f64
+        };
+        let (near, far) = (mean(200, 300), mean(400, 560));
+        assert!(near + 100.0 < far, "near {near}, far {far}");
+    }
+    watch.wait_for("the unpaired frame counted", Duration::from_secs(5), |m| {
+        m.service_name() == "depth" && m.skipped == 1
+    });
+    drop(procs);
 }

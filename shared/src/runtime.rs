@@ -338,3 +338,68 @@ where
     }
     rt.finish(ServiceState::Stopping, &[input])
 }
+
+/// [`run_filter`] for a filter of two images per frame (a stereo pair): frames of `first` and
+/// `second` are matched by frame id (both come in id order from one publisher); a frame
+/// whose partner never comes is logged and counted as skipped.
+pub fn run_pair_filter<F>(
+    rt: &mut ServiceRuntime,
+    first: &mut FrameInput,
+    second: &mut FrameInput,
+    share: &ServiceArgs,
+    binary: &str,
+    mut process: F,
+) -> Result<(), TransportError>
+where
+    F: FnMut(&Frame, &Frame) -> Result<(), Box<dyn std::error::Error>>,
+{
+    rt.ready()?;
+    let half = rt.poll_interval() / 2;
+    let (mut a, mut b): (Option<Frame>, Option<Frame>) = (None, None);
+    while rt.keep_running() {
+        if a.is_none() {
+            a = first.next(half)?;
+        }
+        if b.is_none() {
+            b = second.next(half)?;
+        }
+        if let (Some(fa), Some(fb)) = (&a, &b) {
+            let (ia, ib) = (fa.header().frame_id, fb.header().frame_id);
+            if ia == ib {
+                if share.takes(ia) {
+                    let started = Instant::now();
+                    match process(fa, fb) {
+                        Ok(()) => {
+                            rt.processed(started, ia);
+                            rt.published(ia);
+                        }
+                        Err(e) => {
+                            eprintln!("{binary}: skipping frame {ia}: {e}");
+                            rt.skipped();
+                        }
+                    }
+                }
+                (a, b) = (None, None);
+            } else {
+                let (lonely, topic) = if ia < ib {
+                    (ia, first.topic().to_string())
+                } else {
+                    (ib, second.topic().to_string())
+                };
+                if share.takes(lonely) {
+                    eprintln!(
+                        "{binary}: skipping frame {lonely}: it came on {topic} without its pair"
+                    );
+                    rt.skipped();
+                }
+                if ia < ib {
+                    a = None;
+                } else {
+                    b = None;
+                }
+            }
+        }
+        rt.tick(&[first, second])?;
+    }
+    rt.finish(ServiceState::Stopping, &[first, second])
+}

@@ -64,6 +64,10 @@ pub enum Topic {
     FrameCanny,
     /// Depth images from the depth service.
     FrameDepth,
+    /// The left and right images of a stereo camera (RobotCar's wide pair), from the source
+    /// with `--stereo`, for stereo depth.
+    FrameStereoLeft,
+    FrameStereoRight,
     /// Cityscapes-coloured segmentation images from the segment service.
     FrameSegment,
     /// The class ids behind `FrameSegment` (one byte per pixel), from the segment service.
@@ -80,6 +84,8 @@ impl Topic {
             Topic::FrameRgb => "frame/rgb".into(),
             Topic::FrameCanny => "frame/canny".into(),
             Topic::FrameDepth => "frame/depth".into(),
+            Topic::FrameStereoLeft => "frame/stereo-left".into(),
+            Topic::FrameStereoRight => "frame/stereo-right".into(),
             Topic::FrameSegment => "frame/segment".into(),
             Topic::FrameSegmentIds => "frame/segment-ids".into(),
             Topic::Stats => "stats".into(),

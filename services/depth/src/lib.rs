@@ -42,6 +42,8 @@ pub enum DepthError {
     Shape(Vec<i32>),
     #[error("percentiles must satisfy 0 <= low < high <= 100, not {0} and {1}")]
     Percentiles(f32, f32),
+    #[error("stereo: {0}")]
+    Stereo(String),
     #[error("depth output has {actual} bytes, expected {expected}")]
     Output { expected: usize, actual: usize },
     #[error("OpenCV: {0}")]
@@ -211,6 +213,151 @@ impl MonoDepth {
     }
 }
 
+/// Stereo block matching settings (OpenCV's semi-global matcher).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StereoSettings {
+    /// Disparity search range at the matching resolution, pixels (a multiple of 16).
+    pub num_disparities: i32,
+    /// Matching block size, pixels (odd).
+    pub block_size: i32,
+    /// Matching resolution relative to the frame (0.5: half width and height, 4× cheaper).
+    pub scale: f64,
+}
+
+impl Default for StereoSettings {
+    fn default() -> Self {
+        Self {
+            num_disparities: 64,
+            block_size: 5,
+            scale: 0.5,
+        }
+    }
+}
+
+/// Depth from a rectified stereo pair: disparity by semi-global block matching, then
+/// 1 / disparity mapped to 0 (near) .. 255 (far) between the same percentiles as the
+/// monocular model. Pixels without a match (disparity ≤ 0: no texture, occlusions, sky) are
+/// drawn 255, far.
+pub struct StereoDepth {
+    sgbm: opencv::core::Ptr<opencv::calib3d::StereoSGBM>,
+    settings: StereoSettings,
+    pct: Percentiles,
+    scratch: Vec<f32>,
+}
+
+impl StereoDepth {
+    pub fn new(settings: StereoSettings, pct: Percentiles) -> Result<Self, DepthError> {
+        let bad = |what: String| DepthError::Stereo(what);
+        if settings.num_disparities <= 0 || settings.num_disparities % 16 != 0 {
+            return Err(bad(format!(
+                "disparities {} is not a positive multiple of 16",
+                settings.num_disparities
+            )));
+        }
+        if settings.block_size < 1 || settings.block_size % 2 == 0 {
+            return Err(bad(format!(
+                "block size {} is not odd",
+                settings.block_size
+            )));
+        }
+        if !(settings.scale > 0.0 && settings.scale <= 1.0) {
+            return Err(bad(format!("scale {} is not in (0, 1]", settings.scale)));
+        }
+        let b = settings.block_size;
+        // The usual smoothness penalties for 3 channels: 8·3·b² and 32·3·b².
+        let sgbm = opencv::calib3d::StereoSGBM::create(
+            0,
+            settings.num_disparities,
+            b,
+            8 * 3 * b * b,
+            32 * 3 * b * b,
+            1,
+            63,
+            10,
+            100,
+            2,
+            opencv::calib3d::StereoSGBM_MODE_SGBM_3WAY,
+        )?;
+        Ok(Self {
+            sgbm,
+            settings,
+            pct: pct.check()?,
+            scratch: Vec::new(),
+        })
+    }
+
+    /// Disparity of the left image, pixels at the frame's resolution, row-major
+    /// (`height × width`); NaN where there is no match.
+    pub fn disparity(
+        &mut self,
+        left: &[u8],
+        right: &[u8],
+        width: u32,
+        height: u32,
+    ) -> Result<Vec<f32>, DepthError> {
+        use opencv::calib3d::StereoMatcherTrait;
+        let sw = ((width as f64 * self.settings.scale).round() as u32).max(1);
+        let sh = ((height as f64 * self.settings.scale).round() as u32).max(1);
+        let (mut l, mut r) = (Mat::default(), Mat::default());
+        model::resize_rgb(left, width, height, sw, sh, &mut l)?;
+        model::resize_rgb(right, width, height, sw, sh, &mut r)?;
+        let mut disp16 = Mat::default();
+        self.sgbm.compute(&l, &r, &mut disp16)?;
+        // Fixed point with 4 fractional bits, at the matching resolution.
+        let mut small = Mat::default();
+        disp16.convert_to(
+            &mut small,
+            opencv::core::CV_32F,
+            1.0 / 16.0 / self.settings.scale,
+            0.0,
+        )?;
+        let mut full = Mat::default();
+        imgproc::resize(
+            &small,
+            &mut full,
+            Size::new(width as i32, height as i32),
+            0.0,
+            0.0,
+            imgproc::INTER_NEAREST,
+        )?;
+        Ok(full
+            .data_typed::<f32>()?
+            .iter()
+            .map(|&d| if d > 0.0 { d } else { f32::NAN })
+            .collect())
+    }
+
+    /// The 8-bit depth image of a stereo pair into `out` (`width × height` bytes).
+    pub fn depth_image(
+        &mut self,
+        left: &[u8],
+        right: &[u8],
+        width: u32,
+        height: u32,
+        out: &mut [u8],
+    ) -> Result<(), DepthError> {
+        let expected = width as usize * height as usize;
+        if out.len() != expected {
+            return Err(DepthError::Output {
+                expected,
+                actual: out.len(),
+            });
+        }
+        let inverse: Vec<f32> = self
+            .disparity(left, right, width, height)?
+            .into_iter()
+            .map(|d| 1.0 / d)
+            .collect();
+        to_depth_u8(&inverse, self.pct, out, &mut self.scratch);
+        for (o, v) in out.iter_mut().zip(&inverse) {
+            if !v.is_finite() {
+                *o = 255;
+            }
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -240,5 +387,65 @@ mod tests {
         }
         .check()
         .is_err());
+    }
+
+    /// A textured pair: the right image is the left shifted by `near` pixels in the left
+    /// half of the frame and by `far` pixels in the right half (two planes).
+    fn pair(w: usize, h: usize, near: usize, far: usize) -> (Vec<u8>, Vec<u8>) {
+        // Deterministic noise texture in 3×3 blocks, so it survives matching at half size.
+        let tex = |x: usize, y: usize| -> u8 {
+            let v = ((x / 3) * 7919 + (y / 3) * 104_729) % 251;
+            (v as u8).wrapping_mul(37)
+        };
+        let mut left = vec![0u8; w * h * 3];
+        let mut right = vec![0u8; w * h * 3];
+        for y in 0..h {
+            for x in 0..w {
+                left[(y * w + x) * 3..][..3].fill(tex(x + 200, y));
+                // A point at left column x + d appears at right column x.
+                let d = if x < w / 2 { near } else { far };
+                right[(y * w + x) * 3..][..3].fill(tex(x + d + 200, y));
+            }
+        }
+        (left, right)
+    }
+
+    #[test]
+    fn stereo_finds_the_shift_and_near_is_darker_than_far() {
+        // SGBM leaves the leftmost num_disparities columns (at its resolution) unmatched:
+        // the regions below keep clear of them.
+        let (w, h) = (640usize, 160usize);
+        let (left, right) = pair(w, h, 24, 8);
+        let mut s = StereoDepth::new(StereoSettings::default(), Percentiles::default()).unwrap();
+        let disp = s.disparity(&left, &right, w as u32, h as u32).unwrap();
+        let disp = &disp;
+        let median_in = |x0: usize, x1: usize| {
+            let mut v: Vec<f32> = (h / 4..3 * h / 4)
+                .flat_map(|y| (x0..x1).map(move |x| disp[y * w + x]))
+                .filter(|d| d.is_finite())
+                .collect();
+            v.sort_by(f32::total_cmp);
+            v[v.len() / 2]
+        };
+        let (near, far) = (median_in(200, 300), median_in(400, 560));
+        assert!((near - 24.0).abs() <= 2.0, "near disparity {near}");
+        assert!((far - 8.0).abs() <= 2.0, "far disparity {far}");
+        let mut out = vec![0u8; w * h];
+        s.depth_image(&left, &right, w as u32, h as u32, &mut out)
+            .unwrap();
+        let out = &out;
+        let mean = |x0: usize, x1: usize| {
+            let sum: f64 = (h / 4..3 * h / 4)
+                .flat_map(|y| (x0..x1).map(move |x| out[y * w + x] as f64))
+                .sum();
+            sum / ((h / 2) * (x1 - x0)) as f64
+        };
+        let (near, far) = (mean(200, 300), mean(400, 560));
+        assert!(near + 100.0 < far, "near {near}, far {far}");
+        let bad = StereoSettings {
+            num_disparities: 20,
+            ..Default::default()
+        };
+        assert!(StereoDepth::new(bad, Percentiles::default()).is_err());
     }
 }

@@ -1,9 +1,9 @@
 //! gcnloc-depth: `frame/rgb` → `frame/depth`, monocular PyDNet through OpenCV dnn.
 
 use clap::Parser;
-use gcnloc_depth::{MonoDepth, Percentiles};
+use gcnloc_depth::{MonoDepth, Percentiles, StereoDepth, StereoSettings};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
-use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
+use gcnloc_shared::runtime::{run_filter, run_pair_filter, ServiceRuntime};
 use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput};
@@ -13,7 +13,9 @@ use std::process::ExitCode;
 /// Reads RGB frames from `<namespace>/frame/rgb`, estimates their depth with PyDNet (at its
 /// fixed 640×448) and publishes an 8-bit depth image at the frame's size on `frame/depth`
 /// (Gray8, 0 near .. 255 far, stretched between two percentiles), with the frame's id and
-/// stamp. Scaled out to N instances, instance i takes the frames whose id mod N is i.
+/// stamp. With --stereo, depth comes instead from the stereo pair on `frame/stereo-left` and
+/// `frame/stereo-right` (OpenCV's semi-global block matching; the pair must be rectified).
+/// Scaled out to N instances, instance i takes the frames whose id mod N is i.
 #[derive(Parser, Debug)]
 #[command(version)]
 struct Args {
@@ -28,6 +30,18 @@ struct Args {
     /// Depth percentile that becomes 255.
     #[arg(long, default_value_t = Percentiles::default().high)]
     high_percentile: f32,
+    /// Depth from the stereo pair (`gcnloc-source --stereo`) instead of the monocular model.
+    #[arg(long)]
+    stereo: bool,
+    /// Stereo: disparity search range at the matching resolution (a multiple of 16).
+    #[arg(long, default_value_t = StereoSettings::default().num_disparities)]
+    disparities: i32,
+    /// Stereo: matching block size (odd).
+    #[arg(long, default_value_t = StereoSettings::default().block_size)]
+    block_size: i32,
+    /// Stereo: matching resolution relative to the frame (0.5 = half width and height).
+    #[arg(long, default_value_t = StereoSettings::default().scale)]
+    stereo_scale: f64,
     /// OpenCV threads for the model (0: OpenCV's default, all cores).
     #[arg(long, default_value_t = 0)]
     threads: i32,
@@ -49,6 +63,9 @@ fn run(args: Args) -> Result<(), Failure> {
         low: args.low_percentile,
         high: args.high_percentile,
     };
+    if args.stereo {
+        return run_stereo(&args, pct);
+    }
     let mut depth = MonoDepth::load(args.model.as_deref(), pct).map_err(Failure::bad_input)?;
     let mut rt = ServiceRuntime::start("depth", args.service.instance, &args.service.namespace)?;
     let mut input = rt.frame_input(Topic::FrameRgb)?;
@@ -76,5 +93,43 @@ fn estimate(
     let mut loan = output.loan(h.derived(Attribute::Depth, PixelFormat::Gray8))?;
     depth.depth_image(rgb, h.width, h.height, loan.pixels_mut())?;
     loan.send()?;
+    Ok(())
+}
+
+fn run_stereo(args: &Args, pct: Percentiles) -> Result<(), Failure> {
+    let settings = StereoSettings {
+        num_disparities: args.disparities,
+        block_size: args.block_size,
+        scale: args.stereo_scale,
+    };
+    let mut stereo = StereoDepth::new(settings, pct).map_err(Failure::bad_input)?;
+    let mut rt = ServiceRuntime::start("depth", args.service.instance, &args.service.namespace)?;
+    let mut left = rt.frame_input(Topic::FrameStereoLeft)?;
+    let mut right = rt.frame_input(Topic::FrameStereoRight)?;
+    let output = rt
+        .frame_output(Topic::FrameDepth, 1080 * 800, args.backpressure)?
+        .with_id_stride(args.service.instances);
+    eprintln!("gcnloc-depth: stereo, {settings:?}");
+    run_pair_filter(
+        &mut rt,
+        &mut left,
+        &mut right,
+        &args.service,
+        "gcnloc-depth",
+        |l, r| {
+            let h = l.header();
+            let (lp, rp) = (
+                l.pixels_as(PixelFormat::Rgb8)?,
+                r.pixels_as(PixelFormat::Rgb8)?,
+            );
+            if (r.header().width, r.header().height) != (h.width, h.height) {
+                return Err("the stereo images differ in size".into());
+            }
+            let mut loan = output.loan(h.derived(Attribute::Depth, PixelFormat::Gray8))?;
+            stereo.depth_image(lp, rp, h.width, h.height, loan.pixels_mut())?;
+            loan.send()?;
+            Ok(())
+        },
+    )?;
     Ok(())
 }

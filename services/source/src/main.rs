@@ -1,7 +1,7 @@
 //! gcnloc-source: replays a dataset folder as a live camera on `frame/rgb`.
 
 use clap::Parser;
-use gcnloc_shared::dataset::{FrameReader, FrameRecord};
+use gcnloc_shared::dataset::{FrameReader, FrameRecord, ImageError, PendingImage};
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState, NO_CLASS};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
@@ -49,6 +49,11 @@ struct Args {
     /// Start again from --start after the last frame, until stopped.
     #[arg(long = "loop")]
     looping: bool,
+    /// Also publish each frame's stereo pair on `frame/stereo-left` and `frame/stereo-right`
+    /// (datasets that have one: RobotCar's wide left/right cameras), for `gcnloc-depth
+    /// --stereo`. Same frame id and stamp as the frame.
+    #[arg(long)]
+    stereo: bool,
 }
 
 fn main() -> ExitCode {
@@ -89,13 +94,26 @@ fn run(args: Args) -> Result<(), Failure> {
         Some(_) => Backpressure::Discard,
         None => Backpressure::Block,
     });
+    if args.stereo && reader.stereo_images(&frames[args.start]).is_none() {
+        return Err(Failure::bad_input(format!(
+            "--stereo: {} has no stereo pairs (RobotCar sessions with stereo/left and stereo/right do)",
+            reader.describe()
+        )));
+    }
     let mut rt = ServiceRuntime::start("source", args.service.instance, &args.service.namespace)?;
-    let first = reader.image(&frames[args.start]).map(|i| i.rgb_bytes());
-    let output = rt.frame_output(
-        Topic::FrameRgb,
-        first.unwrap_or(1080 * 800 * 3),
-        backpressure,
-    )?;
+    let bytes = reader
+        .image(&frames[args.start])
+        .map_or(1080 * 800 * 3, |i| i.rgb_bytes());
+    let outputs = Outputs {
+        rgb: rt.frame_output(Topic::FrameRgb, bytes, backpressure)?,
+        stereo: match args.stereo {
+            true => Some((
+                rt.frame_output(Topic::FrameStereoLeft, bytes, backpressure)?,
+                rt.frame_output(Topic::FrameStereoRight, bytes, backpressure)?,
+            )),
+            false => None,
+        },
+    };
     report_skipped(reader);
     eprintln!(
         "gcnloc-source: {} ({} frames, {} place classes), {}",
@@ -117,8 +135,8 @@ fn run(args: Args) -> Result<(), Failure> {
             break;
         }
         let started = Instant::now();
-        let frame_id = output.published();
-        match publish(&output, reader, &frames[index], class_ids[index], frame_id) {
+        let frame_id = outputs.rgb.published();
+        match publish(&outputs, reader, &frames[index], class_ids[index], frame_id) {
             Ok(()) => {
                 pacer.sent(Instant::now());
                 rt.processed(started, frame_id);
@@ -175,9 +193,16 @@ fn report_skipped(reader: &dyn FrameReader) {
     }
 }
 
-/// Reads one frame straight into a loaned sample and sends it.
+/// Where a frame goes: `frame/rgb`, and with `--stereo` the stereo pair's topics.
+struct Outputs {
+    rgb: FrameOutput,
+    stereo: Option<(FrameOutput, FrameOutput)>,
+}
+
+/// Reads one frame (and its stereo pair) straight into loaned samples and sends them. A
+/// stereo pair that cannot be read is logged; the frame itself still goes out.
 fn publish(
-    output: &FrameOutput,
+    outputs: &Outputs,
     reader: &dyn FrameReader,
     record: &FrameRecord,
     class_id: u32,
@@ -198,7 +223,39 @@ fn publish(
         attribute: Attribute::Rgb as u32,
         id_stride: 1,
     };
-    let mut loan = output.loan(header)?;
+    send(&outputs.rgb, image, header)?;
+    if let Some((left_out, right_out)) = &outputs.stereo {
+        let pair = reader.stereo_images(record).unwrap_or_else(|| {
+            Err(ImageError {
+                path: record.path.clone(),
+                reason: "no stereo pair".into(),
+            })
+        });
+        match pair {
+            Ok((left, right)) => {
+                send(left_out, left, header)?;
+                send(right_out, right, header)?;
+            }
+            Err(e) => eprintln!(
+                "gcnloc-source: frame {} goes out without its stereo pair: {e}",
+                record.index
+            ),
+        }
+    }
+    Ok(())
+}
+
+/// Decodes `image` into a loaned sample with `header` (its size set from the image).
+fn send(
+    output: &FrameOutput,
+    image: PendingImage,
+    header: FrameHeader,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let mut loan = output.loan(FrameHeader {
+        width: image.width,
+        height: image.height,
+        ..header
+    })?;
     // On a decode error the loan is dropped unsent: readers never see a half-written frame.
     image.decode_rgb_into(loan.pixels_mut())?;
     loan.send()?;

@@ -95,6 +95,14 @@ pub trait FrameReader: Send {
     fn image(&self, record: &FrameRecord) -> Result<PendingImage, ImageError> {
         PendingImage::open(&record.path)
     }
+    /// The (left, right) images of a stereo camera taken with `record`, when the dataset has
+    /// them (RobotCar); `None` otherwise.
+    fn stereo_images(
+        &self,
+        _record: &FrameRecord,
+    ) -> Option<Result<(PendingImage, PendingImage), ImageError>> {
+        None
+    }
     /// How view sequences step through this dataset by default.
     fn stepping(&self, spacing_m: f64) -> Stepping {
         if self.frames().iter().all(|f| f.odometry_m.is_finite()) {

@@ -379,6 +379,19 @@ impl FrameReader for RobotCar {
     fn image(&self, record: &FrameRecord) -> Result<PendingImage, ImageError> {
         PendingImage::open_bayer_gbrg(&record.path, Crop::ROBOTCAR)
     }
+    /// `stereo/left/<stamp>.png` and `stereo/right/<stamp>.png` (the wide pair), demosaiced
+    /// and cropped like the centre image. They are raw camera images, not rectified.
+    fn stereo_images(
+        &self,
+        record: &FrameRecord,
+    ) -> Option<Result<(PendingImage, PendingImage), ImageError>> {
+        let name = record.path.file_name()?;
+        let stereo = self.folder.join("stereo");
+        let open = |side: &str| {
+            PendingImage::open_bayer_gbrg(&stereo.join(side).join(name), Crop::ROBOTCAR)
+        };
+        Some(open("left").and_then(|l| Ok((l, open("right")?))))
+    }
 }
 
 #[cfg(test)]
