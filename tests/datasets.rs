@@ -376,3 +376,77 @@ fn the_source_labels_a_query_season_with_the_maps_classes() {
     want.extend([2; 3]);
     assert_eq!(classes, want);
 }
+
+#[test]
+fn the_source_publishes_robotcars_stereo_pair_with_the_frame() {
+    let dir = robotcar_session("stereo");
+    for side in ["left", "right"] {
+        let d = dir.join("stereo").join(side);
+        std::fs::create_dir_all(&d).unwrap();
+        for j in 0..3 {
+            let name = format!("{}.png", frame_stamp(j));
+            std::fs::copy(dir.join("stereo/centre").join(&name), d.join(&name)).unwrap();
+        }
+    }
+    let ns = unique_namespace("rcs");
+    let node = create_node("test-reader", &ns).unwrap();
+    let mut inputs: Vec<FrameInput> = [
+        Topic::FrameRgb,
+        Topic::FrameStereoLeft,
+        Topic::FrameStereoRight,
+    ]
+    .into_iter()
+    .map(|t| FrameInput::open(&node, &ns, t, Wake::Park).unwrap())
+    .collect();
+    let source = Proc::spawn(Command::new(bin("gcnloc-source")).args([
+        "--namespace",
+        ns.as_str(),
+        "--dataset",
+        &format!("robotcar:{}", dir.display()),
+        "--stereo",
+        "--end",
+        "3",
+    ]));
+    // Per topic: (frame id, width, height, pixels).
+    type Got = Vec<(u64, u32, u32, Vec<u8>)>;
+    let mut got: Vec<Got> = vec![Vec::new(); 3];
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while got.iter().any(|g| g.len() < 3) && Instant::now() < deadline {
+        for (input, g) in inputs.iter_mut().zip(&mut got) {
+            if let Some(f) = input.next(Duration::from_millis(5)).unwrap() {
+                let h = f.header();
+                g.push((h.frame_id, h.width, h.height, f.pixels().unwrap().to_vec()));
+            }
+        }
+    }
+    let out = source.finish(Duration::from_secs(30));
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    for g in &got {
+        let ids: Vec<u64> = g.iter().map(|f| f.0).collect();
+        assert_eq!(ids, [0, 1, 2]);
+        assert!(g.iter().all(|f| (f.1, f.2) == (1080, 800)));
+    }
+    // The fixture's left and right images are copies of the centre one.
+    for j in 0..3 {
+        assert!(
+            got[1][j].3 == got[0][j].3 && got[2][j].3 == got[0][j].3,
+            "frame {j}"
+        );
+    }
+    // A dataset without stereo pairs refuses --stereo at start.
+    let out = Command::new(bin("gcnloc-source"))
+        .args(["--namespace", unique_namespace("rcs2").as_str()])
+        .args([
+            "--dataset",
+            &format!("nordland:{}", nordland("summer").display()),
+            "--stereo",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("no stereo pairs"),
+        "{}",
+        text(&out.stderr)
+    );
+}

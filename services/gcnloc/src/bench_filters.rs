@@ -4,14 +4,15 @@
 //! Method. The input is a real street image (the Cityscapes frame of tests/fixtures, or
 //! `--image`) resized to 1080×800. *In process*: the library call each service makes per
 //! frame (Canny; segmentation at each working size, with the rendering at 1080×800; depth,
-//! with its normalisation and resize back), `--frames` times after one warm-up call; the
-//! median is reported. *Pipeline*: N instances of the service binary are started, this
+//! with its normalisation and resize back; stereo depth by block matching at half size, on
+//! the frame and a shifted copy), `--frames` times after one warm-up call; the median is
+//! reported. *Pipeline*: N instances of the service binary are started, this
 //! process publishes frames on `frame/rgb` back to back (blocking: nothing is lost) from one
 //! thread and counts the service's outputs on another; frames/s is measured from the N-th
 //! output (each instance's first frame warms it up) to the last.
 
 use gcnloc_canny::{CannyFilter, CannyParams};
-use gcnloc_depth::MonoDepth;
+use gcnloc_depth::{MonoDepth, StereoDepth, StereoSettings};
 use gcnloc_segment::{render, Segmenter, WorkSize};
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState, StatsMessage};
 use gcnloc_shared::model::resize_rgb;
@@ -166,6 +167,27 @@ fn in_process(a: &BenchArgs, rgb: &[u8], sizes: &[WorkSize]) -> Result<Vec<Row>,
         ms,
         a.frames,
     ));
+
+    say("stereo depth in process");
+    // Cost only: the frame and a copy shifted by 8 px stand in for a rectified pair.
+    let shifted: Vec<u8> = (0..(W * H) as usize)
+        .flat_map(|i| {
+            let (x, y) = (i % W as usize, i / W as usize);
+            let sx = (x + 8).min(W as usize - 1);
+            rgb[(y * W as usize + sx) * 3..][..3].to_vec()
+        })
+        .collect();
+    let settings = StereoSettings::default();
+    let mut stereo = StereoDepth::new(settings, Default::default())?;
+    let ms = time_ms(a.frames, || {
+        Ok(stereo.depth_image(rgb, &shifted, W, H, &mut out)?)
+    })?;
+    let size = format!(
+        "{}x{}",
+        (W as f64 * settings.scale) as u32,
+        (H as f64 * settings.scale) as u32
+    );
+    rows.push(row("depth-stereo", size, "in-process", 1, ms, a.frames));
     Ok(rows)
 }
 
@@ -377,12 +399,12 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             path.display()
         );
         println!(
-            "{:<8} {:<9} {:<10} {:>9} {:>12} {:>8}",
+            "{:<12} {:<9} {:<10} {:>9} {:>12} {:>8}",
             "service", "size", "mode", "instances", "ms/frame", "fps"
         );
         for r in &rows {
             println!(
-                "{:<8} {:<9} {:<10} {:>9} {:>12.1} {:>8.1}",
+                "{:<12} {:<9} {:<10} {:>9} {:>12.1} {:>8.1}",
                 r.service, r.size, r.mode, r.instances, r.ms_per_frame, r.fps
             );
         }
