@@ -427,9 +427,9 @@ fn the_source_publishes_robotcars_stereo_pair_with_the_frame() {
         assert!(g.iter().all(|f| (f.1, f.2) == (1080, 800)));
     }
     // The fixture's left and right images are copies of the centre one.
-    for j in 0..3 {
+    for (j, centre) in got[0].iter().enumerate() {
         assert!(
-            got[1][j].3 == got[0][j].3 && got[2][j].3 == got[0][j].3,
+            got[1][j].3 == centre.3 && got[2][j].3 == centre.3,
             "frame {j}"
         );
     }
