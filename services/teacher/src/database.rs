@@ -1,0 +1,331 @@
+//! The map database of one attribute: the descriptor of every map image, with its class,
+//! and class-specific nearest-neighbour distances for queries.
+//!
+//! For a query q, `d_c = min_{x in class c} ‖q − x‖`, for all C classes at once. The squared
+//! distances come from one matrix product, `‖q‖² + ‖x‖² − 2 q·x` (the map is a D × N
+//! matrix, a query a column; a batch of queries a D × M matrix), so a large map answers in
+//! one pass over its memory. Map images can be left out of a query (the map's own teacher
+//! vectors, "left out" mode): the image itself, or a window of the traversal around it.
+//!
+//! ```
+//! use gcnloc_teacher::database::{Exclude, MapDatabase};
+//! // Four 2-D map images: two in class 0, two in class 1.
+//! let db = MapDatabase::new(2, vec![0.0, 0.0, 1.0, 0.0, 5.0, 5.0, 6.0, 5.0], vec![0, 0, 1, 1], 2).unwrap();
+//! let d = db.class_distances(&[1.0, 0.0], Exclude::None).unwrap();
+//! assert_eq!(d[0], 0.0);                         // image 1 is the query itself
+//! assert!((d[1] - 41f32.sqrt()).abs() < 1e-5);   // nearest of class 1: (5, 5)
+//! let d = db.class_distances(&[1.0, 0.0], Exclude::Range(1..2)).unwrap();
+//! assert_eq!(d[0], 1.0);                         // left out: image 0 is the nearest
+//! ```
+
+use nalgebra::{DMatrix, DVector};
+use std::ops::Range;
+
+/// Map images a query must not see.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Exclude {
+    None,
+    /// Map images with these indices (the traversal order), e.g. the query's own image, or
+    /// its view-sequence window.
+    Range(Range<usize>),
+}
+
+impl Exclude {
+    fn contains(&self, i: usize) -> bool {
+        match self {
+            Exclude::None => false,
+            Exclude::Range(r) => r.contains(&i),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum DatabaseError {
+    #[error("a query of {got} values for a database of {expected}-dimensional descriptors")]
+    QueryLength { expected: usize, got: usize },
+    #[error("{values} descriptor values are not {images} images × {dim} dimensions")]
+    Shape {
+        values: usize,
+        images: usize,
+        dim: usize,
+    },
+    #[error("map image {image} has class {class}, but there are {classes} classes")]
+    Class {
+        image: usize,
+        class: u32,
+        classes: usize,
+    },
+    #[error("descriptor of map image {0} is not finite")]
+    NotFinite(usize),
+}
+
+/// Descriptors of the map images of one attribute, with their classes.
+#[derive(Debug, Clone)]
+pub struct MapDatabase {
+    dim: usize,
+    /// D × N: map image j is column j.
+    map: DMatrix<f32>,
+    sq_norms: Vec<f32>,
+    classes: Vec<u32>,
+    class_count: usize,
+}
+
+impl MapDatabase {
+    /// `descriptors`: N × D values, image after image (row-major); `classes[j]` < `class_count`.
+    pub fn new(
+        dim: usize,
+        descriptors: Vec<f32>,
+        classes: Vec<u32>,
+        class_count: usize,
+    ) -> Result<Self, DatabaseError> {
+        let images = classes.len();
+        if dim == 0 || descriptors.len() != images * dim {
+            return Err(DatabaseError::Shape {
+                values: descriptors.len(),
+                images,
+                dim,
+            });
+        }
+        if let Some((image, &class)) = classes
+            .iter()
+            .enumerate()
+            .find(|(_, &c)| c as usize >= class_count)
+        {
+            return Err(DatabaseError::Class {
+                image,
+                class,
+                classes: class_count,
+            });
+        }
+        // Row-major N × D is column-major D × N: each image a column, no copy.
+        let map = DMatrix::from_vec(dim, images, descriptors);
+        let mut sq_norms = Vec::with_capacity(images);
+        for (j, col) in map.column_iter().enumerate() {
+            let n = col.norm_squared();
+            if !n.is_finite() {
+                return Err(DatabaseError::NotFinite(j));
+            }
+            sq_norms.push(n);
+        }
+        Ok(Self {
+            dim,
+            map,
+            sq_norms,
+            classes,
+            class_count,
+        })
+    }
+
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    pub fn len(&self) -> usize {
+        self.classes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.classes.is_empty()
+    }
+
+    pub fn class_count(&self) -> usize {
+        self.class_count
+    }
+
+    /// The descriptor of map image `j`.
+    pub fn descriptor(&self, j: usize) -> &[f32] {
+        let start = j * self.dim;
+        &self.map.as_slice()[start..start + self.dim]
+    }
+
+    fn check(&self, query: &[f32]) -> Result<(), DatabaseError> {
+        if query.len() != self.dim {
+            return Err(DatabaseError::QueryLength {
+                expected: self.dim,
+                got: query.len(),
+            });
+        }
+        Ok(())
+    }
+
+    /// d_c for one query (length C). A class with no visible image gets +∞.
+    pub fn class_distances(
+        &self,
+        query: &[f32],
+        exclude: Exclude,
+    ) -> Result<Vec<f32>, DatabaseError> {
+        self.check(query)?;
+        let q = DVector::from_column_slice(query);
+        let dots = self.map.tr_mul(&q);
+        Ok(self.min_per_class(q.norm_squared(), dots.as_slice(), &exclude))
+    }
+
+    /// d_c for M queries at once (`queries`: M × D values, row-major), with one exclusion per
+    /// query; returns M × C values.
+    pub fn class_distances_batch(
+        &self,
+        queries: &[f32],
+        excludes: &[Exclude],
+    ) -> Result<Vec<f32>, DatabaseError> {
+        let m = excludes.len();
+        if queries.len() != m * self.dim {
+            return Err(DatabaseError::QueryLength {
+                expected: m * self.dim,
+                got: queries.len(),
+            });
+        }
+        let q = DMatrix::from_column_slice(self.dim, m, queries);
+        // N × M: column i holds the dot products of query i with every map image.
+        let dots = self.map.tr_mul(&q);
+        let mut out = Vec::with_capacity(m * self.class_count);
+        for (i, exclude) in excludes.iter().enumerate() {
+            let qn = q.column(i).norm_squared();
+            out.extend(self.min_per_class(qn, dots.column(i).as_slice(), exclude));
+        }
+        Ok(out)
+    }
+
+    fn min_per_class(&self, q_sq: f32, dots: &[f32], exclude: &Exclude) -> Vec<f32> {
+        let mut best = vec![f32::INFINITY; self.class_count];
+        for (j, (&dot, (&x_sq, &c))) in dots
+            .iter()
+            .zip(self.sq_norms.iter().zip(&self.classes))
+            .enumerate()
+        {
+            if exclude.contains(j) {
+                continue;
+            }
+            // Rounding can make a zero distance slightly negative.
+            let d2 = (q_sq + x_sq - 2.0 * dot).max(0.0);
+            let b = &mut best[c as usize];
+            if d2 < *b {
+                *b = d2;
+            }
+        }
+        best.iter_mut().for_each(|d| *d = d.sqrt());
+        best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small deterministic generator (xorshift), so the tests need no crate.
+    fn random(n: usize, seed: u64) -> Vec<f32> {
+        let mut s = seed.max(1);
+        (0..n)
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                (s % 10_000) as f32 / 5_000.0 - 1.0
+            })
+            .collect()
+    }
+
+    fn naive(
+        db_values: &[f32],
+        classes: &[u32],
+        c: usize,
+        dim: usize,
+        q: &[f32],
+        skip: &Exclude,
+    ) -> Vec<f32> {
+        let mut best = vec![f32::INFINITY; c];
+        for (j, x) in db_values.chunks_exact(dim).enumerate() {
+            if skip.contains(j) {
+                continue;
+            }
+            let d: f32 = x
+                .iter()
+                .zip(q)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f32>()
+                .sqrt();
+            let k = classes[j] as usize;
+            best[k] = best[k].min(d);
+        }
+        best
+    }
+
+    #[test]
+    fn matrix_products_equal_the_naive_loop() {
+        let (n, dim, c, m) = (300, 64, 7, 5);
+        let values = random(n * dim, 1);
+        let classes: Vec<u32> = (0..n).map(|j| (j * 7 / n) as u32).collect();
+        let db = MapDatabase::new(dim, values.clone(), classes.clone(), c).unwrap();
+        let queries = random(m * dim, 2);
+        let excludes: Vec<Exclude> = (0..m)
+            .map(|i| {
+                if i % 2 == 0 {
+                    Exclude::None
+                } else {
+                    Exclude::Range(i * 40..i * 40 + 30)
+                }
+            })
+            .collect();
+        let batch = db.class_distances_batch(&queries, &excludes).unwrap();
+        for i in 0..m {
+            let q = &queries[i * dim..(i + 1) * dim];
+            let want = naive(&values, &classes, c, dim, q, &excludes[i]);
+            let one = db.class_distances(q, excludes[i].clone()).unwrap();
+            for k in 0..c {
+                let rel = |x: f32| (x - want[k]).abs() / want[k].max(1e-6);
+                assert!(
+                    rel(one[k]) < 1e-4,
+                    "query {i} class {k}: {} vs {}",
+                    one[k],
+                    want[k]
+                );
+                assert!(rel(batch[i * c + k]) < 1e-4);
+            }
+        }
+    }
+
+    #[test]
+    fn a_map_image_is_at_distance_zero_unless_left_out() {
+        let dim = 16;
+        let values = random(40 * dim, 3);
+        let classes: Vec<u32> = (0..40).map(|j| j / 10).collect();
+        let db = MapDatabase::new(dim, values, classes, 4).unwrap();
+        let q = db.descriptor(13).to_vec();
+        let kept = db.class_distances(&q, Exclude::None).unwrap();
+        assert_eq!(kept[1], 0.0);
+        let out = db.class_distances(&q, Exclude::Range(13..14)).unwrap();
+        assert!(out[1] > 0.0);
+        // The whole class left out: no image of it is visible.
+        let out = db.class_distances(&q, Exclude::Range(10..20)).unwrap();
+        assert_eq!(out[1], f32::INFINITY);
+        assert_eq!(crate::ranking::ranks(&out)[1], 3);
+    }
+
+    #[test]
+    fn bad_shapes_and_queries_are_refused() {
+        assert!(matches!(
+            MapDatabase::new(3, vec![0.0; 7], vec![0, 0], 1),
+            Err(DatabaseError::Shape { .. })
+        ));
+        assert!(matches!(
+            MapDatabase::new(1, vec![0.0, 1.0], vec![0, 5], 2),
+            Err(DatabaseError::Class {
+                image: 1,
+                class: 5,
+                ..
+            })
+        ));
+        assert_eq!(
+            MapDatabase::new(1, vec![0.0, f32::NAN], vec![0, 0], 1).unwrap_err(),
+            DatabaseError::NotFinite(1)
+        );
+        let db = MapDatabase::new(2, vec![0.0; 4], vec![0, 0], 1).unwrap();
+        assert_eq!(
+            db.class_distances(&[1.0, 2.0, 3.0], Exclude::None)
+                .unwrap_err(),
+            DatabaseError::QueryLength {
+                expected: 2,
+                got: 3
+            }
+        );
+    }
+}

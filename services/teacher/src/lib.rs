@@ -1,0 +1,100 @@
+//! The teacher (DESIGN.md §1.4): a global descriptor per attribute image, a map database per
+//! attribute, class-specific nearest-neighbour distances, and the reciprocal-rank vectors
+//! handed to the student.
+//!
+//! A teacher is anything that implements [`Teacher`]; [`create`] builds one from its name
+//! (the `--teacher` option). Adding one is a new module with an `impl Teacher` and one line
+//! in [`create`].
+//!
+//! ```
+//! use gcnloc_teacher::{create, database::{Exclude, MapDatabase}, ranking::reciprocal_ranks};
+//! let mut t = create("thumbnail").unwrap();
+//! let (w, h) = (128u32, 64u32);
+//! let image = |shift: usize| -> Vec<u8> {
+//!     (0..(w * h) as usize).flat_map(|i| [((i % w as usize + shift) * 2 % 256) as u8; 3]).collect()
+//! };
+//! // A two-image map, one image per class; the query is the first image again.
+//! let mut descriptors = vec![0f32; 2 * t.dim()];
+//! let dim = t.dim();
+//! t.describe(&image(0), w, h, &mut descriptors[..dim]).unwrap();
+//! t.describe(&image(40), w, h, &mut descriptors[dim..]).unwrap();
+//! let db = MapDatabase::new(t.dim(), descriptors.clone(), vec![0, 1], 2).unwrap();
+//! let d = db.class_distances(&descriptors[..dim], Exclude::None).unwrap();
+//! assert_eq!(reciprocal_ranks(&d), [1.0, 0.5]);
+//! ```
+
+pub mod database;
+pub mod ranking;
+pub mod thumbnail;
+
+/// Why a teacher cannot describe an image.
+#[derive(Debug, thiserror::Error)]
+pub enum TeacherError {
+    #[error("unknown teacher {0:?} (available: {TEACHERS})")]
+    Unknown(String),
+    #[error("image of {actual} bytes, expected {expected} for {width}x{height} RGB")]
+    Image {
+        width: u32,
+        height: u32,
+        expected: usize,
+        actual: usize,
+    },
+    #[error("descriptor buffer of {actual} values, the teacher gives {expected}")]
+    Output { expected: usize, actual: usize },
+    #[error("OpenCV: {0}")]
+    OpenCv(#[from] opencv::Error),
+}
+
+/// The teachers [`create`] knows.
+pub const TEACHERS: &str = "thumbnail";
+
+/// An image → global descriptor function, compared by L2.
+pub trait Teacher: Send {
+    /// The name and the settings that identify it (stored with a map: a database is only
+    /// valid for the teacher that built it).
+    fn id(&self) -> String;
+    /// Descriptor length D.
+    fn dim(&self) -> usize;
+    /// The descriptor of an RGB8 image (`height × width × 3`; grey attribute images as R=G=B)
+    /// into `out` (D values).
+    fn describe(
+        &mut self,
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+        out: &mut [f32],
+    ) -> Result<(), TeacherError>;
+}
+
+/// The teacher named `spec` (see [`TEACHERS`]).
+pub fn create(spec: &str) -> Result<Box<dyn Teacher>, TeacherError> {
+    match spec {
+        "thumbnail" => Ok(Box::new(thumbnail::Thumbnail::default())),
+        other => Err(TeacherError::Unknown(other.to_string())),
+    }
+}
+
+pub(crate) fn check_sizes(
+    rgb: &[u8],
+    width: u32,
+    height: u32,
+    out: &[f32],
+    dim: usize,
+) -> Result<(), TeacherError> {
+    let expected = width as usize * height as usize * 3;
+    if rgb.len() != expected || width == 0 || height == 0 {
+        return Err(TeacherError::Image {
+            width,
+            height,
+            expected,
+            actual: rgb.len(),
+        });
+    }
+    if out.len() != dim {
+        return Err(TeacherError::Output {
+            expected: dim,
+            actual: out.len(),
+        });
+    }
+    Ok(())
+}
