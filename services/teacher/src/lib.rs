@@ -24,6 +24,7 @@
 //! ```
 
 pub mod database;
+pub mod hog;
 pub mod ranking;
 pub mod thumbnail;
 
@@ -46,7 +47,7 @@ pub enum TeacherError {
 }
 
 /// The teachers [`create`] knows.
-pub const TEACHERS: &str = "thumbnail";
+pub const TEACHERS: &str = "hog, thumbnail";
 
 /// An image → global descriptor function, compared by L2.
 pub trait Teacher: Send {
@@ -69,6 +70,7 @@ pub trait Teacher: Send {
 /// The teacher named `spec` (see [`TEACHERS`]).
 pub fn create(spec: &str) -> Result<Box<dyn Teacher>, TeacherError> {
     match spec {
+        "hog" => Ok(Box::new(hog::Hog::new()?)),
         "thumbnail" => Ok(Box::new(thumbnail::Thumbnail::default())),
         other => Err(TeacherError::Unknown(other.to_string())),
     }

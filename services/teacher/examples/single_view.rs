@@ -1,0 +1,96 @@
+//! Single-view teacher accuracy on a (map, query) pair, by the protocol of DESIGN.md §1: the
+//! place classes of the pair, the first frame of every query view sequence, top-1 and
+//! recall@5 of the class-specific nearest neighbour. A measurement aid until `gcnloc eval`.
+//!
+//! `cargo run --release -p gcnloc-teacher --example single_view -- <map spec> <query spec> [teacher…]`
+
+use gcnloc_shared::dataset::decode_all;
+use gcnloc_shared::places::Label;
+use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_teacher::database::{Exclude, MapDatabase};
+use gcnloc_teacher::ranking::ranks;
+use std::time::Instant;
+
+fn describe_all(
+    t: &mut dyn gcnloc_teacher::Teacher,
+    data: &Traversal,
+    which: &[usize],
+) -> Vec<f32> {
+    let mut out = vec![0f32; which.len() * t.dim()];
+    for (k, &i) in which.iter().enumerate() {
+        let (w, h, px) = decode_all(data.reader().image(&data.frames()[i]).unwrap()).unwrap();
+        let dim = t.dim();
+        t.describe(&px, w, h, &mut out[k * dim..(k + 1) * dim])
+            .unwrap();
+    }
+    out
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let (map_spec, query_spec) = (&args[0], &args[1]);
+    let teachers: Vec<&str> = if args.len() > 2 {
+        args[2..].iter().map(|s| s.as_str()).collect()
+    } else {
+        vec!["hog", "thumbnail"]
+    };
+    let gt = GroundTruthArgs::default();
+    let map = Traversal::open(map_spec, &gt.class_settings()).unwrap();
+    let query = Traversal::open(query_spec, &gt.class_settings()).unwrap();
+    let classes = map.classes_for_query(&query, gt.min_map_images).unwrap();
+    let map_idx: Vec<usize> = (0..map.frames().len())
+        .filter(|&i| matches!(classes.label(&map.keys[i]), Label::Class(_)))
+        .collect();
+    let map_classes: Vec<u32> = map_idx
+        .iter()
+        .map(|&i| classes.id(&map.keys[i]).unwrap())
+        .collect();
+    let seqs = query.sequences(gt.window, gt.spacing_m);
+    let scored: Vec<(usize, Option<u32>)> = seqs
+        .sequences
+        .iter()
+        .filter_map(|s| match classes.label(&s.key) {
+            Label::Class(c) => Some((s.frames[0], Some(c))),
+            Label::QueryOnly => Some((s.frames[0], None)),
+            _ => None,
+        })
+        .collect();
+    println!(
+        "{} classes, {} map images, {} query sequences",
+        classes.len(),
+        map_idx.len(),
+        scored.len()
+    );
+    for name in teachers {
+        let mut t = gcnloc_teacher::create(name).unwrap();
+        let t0 = Instant::now();
+        let db = MapDatabase::new(
+            t.dim(),
+            describe_all(t.as_mut(), &map, &map_idx),
+            map_classes.clone(),
+            classes.len(),
+        )
+        .unwrap();
+        let qi: Vec<usize> = scored.iter().map(|(i, _)| *i).collect();
+        let q = describe_all(t.as_mut(), &query, &qi);
+        let d = db
+            .class_distances_batch(&q, &vec![Exclude::None; qi.len()])
+            .unwrap();
+        let (mut top1, mut top5) = (0, 0);
+        for (k, (_, truth)) in scored.iter().enumerate() {
+            let r = ranks(&d[k * classes.len()..(k + 1) * classes.len()]);
+            if let Some(c) = truth {
+                top1 += (r[*c as usize] == 0) as usize;
+                top5 += (r[*c as usize] < 5) as usize;
+            }
+        }
+        let n = scored.len() as f64;
+        println!(
+            "{name:<10} dim {:>5}  top-1 {:.3}  recall@5 {:.3}  ({:.1} s)",
+            t.dim(),
+            top1 as f64 / n,
+            top5 as f64 / n,
+            t0.elapsed().as_secs_f64()
+        );
+    }
+}
