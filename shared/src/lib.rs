@@ -20,6 +20,7 @@
 //! # Ok(()) }
 //! ```
 
+pub mod bundle;
 pub mod dataset;
 pub mod geo;
 pub mod messages;
