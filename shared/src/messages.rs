@@ -48,6 +48,18 @@ pub enum Attribute {
 }
 
 impl Attribute {
+    pub const ALL: [Attribute; 4] = [
+        Attribute::Rgb,
+        Attribute::Canny,
+        Attribute::Depth,
+        Attribute::Segment,
+    ];
+
+    /// The attribute called `name` (`rgb`, `canny`, `depth`, `segment`).
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|a| a.name() == name)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Attribute::Rgb => "rgb",

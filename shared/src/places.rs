@@ -33,7 +33,9 @@ pub const RUN_LENGTH: usize = 20;
 pub const MIN_MAP_IMAGES: usize = 5;
 
 /// Where a frame's place comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
 pub enum ClassKey {
     /// A grid cell: `floor(latitude / cell)`, `floor(longitude / cell)`.
     Cell { lat: i64, lon: i64 },

@@ -2,6 +2,7 @@
 
 mod bench_filters;
 mod bench_ipc;
+mod build_map;
 mod dataset_info;
 mod launcher;
 mod monitor;
@@ -52,6 +53,9 @@ enum Cmd {
         #[command(subcommand)]
         which: DatasetCmd,
     },
+    /// Describe every frame of a map traversal with the teacher, for each attribute, and
+    /// write the map bundle (classes, one database per attribute) with a progress bar.
+    BuildMap(build_map::BuildMapArgs),
     /// Benchmarks (run by hand; see docs/performance.md).
     Bench {
         #[command(subcommand)]
@@ -126,6 +130,13 @@ fn main() -> ExitCode {
             }
             Err(e) => {
                 eprintln!("gcnloc dataset info: {e}");
+                ExitCode::from(2)
+            }
+        },
+        Cmd::BuildMap(args) => match build_map::run(&args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("gcnloc build-map: {e}");
                 ExitCode::from(2)
             }
         },

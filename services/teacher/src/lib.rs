@@ -25,6 +25,7 @@
 
 pub mod database;
 pub mod hog;
+pub mod map;
 pub mod ranking;
 pub mod thumbnail;
 
@@ -74,6 +75,12 @@ pub fn create(spec: &str) -> Result<Box<dyn Teacher>, TeacherError> {
         "thumbnail" => Ok(Box::new(thumbnail::Thumbnail::default())),
         other => Err(TeacherError::Unknown(other.to_string())),
     }
+}
+
+/// A one-channel attribute image (Canny, depth) as RGB8 with R = G = B, the form every
+/// teacher takes.
+pub fn grey_to_rgb(grey: &[u8]) -> Vec<u8> {
+    grey.iter().flat_map(|&v| [v, v, v]).collect()
 }
 
 pub(crate) fn check_sizes(

@@ -1,0 +1,260 @@
+//! `gcnloc build-map`: describes every map frame with the teacher, for each attribute, and
+//! writes the map bundle.
+//!
+//! The attribute images are made in process by the same library code the services run
+//! (Canny, segmentation rendered in Cityscapes colours at the frame's size, depth), so a
+//! map built here matches what the live pipeline publishes. Frames are shared between
+//! worker threads (frame k to worker k mod N), each with its own teacher and models.
+
+use gcnloc_canny::{CannyFilter, CannyParams};
+use gcnloc_depth::MonoDepth;
+use gcnloc_segment::{render, Segmenter, WorkSize};
+use gcnloc_shared::dataset::decode_all;
+use gcnloc_shared::messages::Attribute;
+use gcnloc_shared::places::Label;
+use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_teacher::map::{AttributeDescriptors, MapBundle, MapClass, MapFrame};
+use gcnloc_teacher::{create, grey_to_rgb, Teacher};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
+#[derive(clap::Args, Debug)]
+pub struct BuildMapArgs {
+    /// The map traversal (a dataset spec, see `gcnloc dataset info --help`).
+    pub dataset: String,
+    /// The teacher: hog or thumbnail.
+    #[arg(long, default_value = "hog")]
+    pub teacher: String,
+    /// Attribute images to describe, comma separated: rgb, canny, segment, depth.
+    #[arg(long, default_value = "rgb,canny,segment")]
+    pub attributes: String,
+    /// Where to write the bundle.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Working size of the segmentation (as `gcnloc-segment --size`).
+    #[arg(long, default_value = "512x256")]
+    pub segment_size: String,
+    /// Worker threads (each with its own models; OpenCV then uses one thread each).
+    #[arg(long, default_value_t = 2)]
+    pub workers: usize,
+    #[command(flatten)]
+    pub ground_truth: GroundTruthArgs,
+}
+
+/// Makes the attribute images of a frame, with the services' library code.
+pub struct AttributeMaker {
+    canny: CannyFilter,
+    segment: Option<Segmenter>,
+    depth: Option<MonoDepth>,
+}
+
+impl AttributeMaker {
+    pub fn new(attributes: &[Attribute], segment_size: WorkSize) -> Result<Self, BoxError> {
+        Ok(Self {
+            canny: CannyFilter::new(CannyParams::default()),
+            segment: match attributes.contains(&Attribute::Segment) {
+                true => Some(Segmenter::load(None, segment_size)?),
+                false => None,
+            },
+            depth: match attributes.contains(&Attribute::Depth) {
+                true => Some(MonoDepth::load(None, Default::default())?),
+                false => None,
+            },
+        })
+    }
+
+    /// The attribute image of an RGB8 frame, as RGB8 (grey images with R = G = B).
+    pub fn image(
+        &mut self,
+        attribute: Attribute,
+        rgb: &[u8],
+        w: u32,
+        h: u32,
+    ) -> Result<Vec<u8>, BoxError> {
+        let n = w as usize * h as usize;
+        Ok(match attribute {
+            Attribute::Rgb => rgb.to_vec(),
+            Attribute::Canny => {
+                let mut edges = vec![0u8; n];
+                self.canny.apply(rgb, w, h, &mut edges)?;
+                grey_to_rgb(&edges)
+            }
+            Attribute::Segment => {
+                let seg = self.segment.as_mut().ok_or("segmentation not loaded")?;
+                let work = seg.work_size();
+                let ids = seg.class_ids(rgb, w, h)?;
+                let mut colour = vec![0u8; n * 3];
+                render(ids, work, w, h, Some(&mut colour), None);
+                colour
+            }
+            Attribute::Depth => {
+                let mut depth = vec![0u8; n];
+                self.depth
+                    .as_mut()
+                    .ok_or("depth not loaded")?
+                    .depth_image(rgb, w, h, &mut depth)?;
+                grey_to_rgb(&depth)
+            }
+        })
+    }
+}
+
+pub fn parse_attributes(s: &str) -> Result<Vec<Attribute>, String> {
+    let list: Vec<Attribute> = s
+        .split(',')
+        .map(|a| {
+            Attribute::parse(a.trim())
+                .ok_or_else(|| format!("unknown attribute {a:?} (rgb, canny, segment, depth)"))
+        })
+        .collect::<Result<_, _>>()?;
+    if list.is_empty() {
+        return Err("no attributes".into());
+    }
+    Ok(list)
+}
+
+/// One worker: describes frames `positions` (indices into the traversal) for every attribute.
+fn work(
+    spec: String,
+    gt: GroundTruthArgs,
+    teacher: String,
+    attributes: Vec<Attribute>,
+    size: WorkSize,
+    positions: Vec<usize>,
+    done: Arc<AtomicUsize>,
+) -> Result<Vec<(usize, Vec<Vec<f32>>)>, BoxError> {
+    let data = Traversal::open(&spec, &gt.class_settings())?;
+    let mut t: Box<dyn Teacher> = create(&teacher)?;
+    let mut maker = AttributeMaker::new(&attributes, size)?;
+    let mut out = Vec::with_capacity(positions.len());
+    for k in positions {
+        let record = &data.frames()[k];
+        let (w, h, rgb) = decode_all(data.reader().image(record)?)?;
+        let mut per_attr = Vec::with_capacity(attributes.len());
+        for &a in &attributes {
+            let img = maker.image(a, &rgb, w, h)?;
+            let mut d = vec![0f32; t.dim()];
+            t.describe(&img, w, h, &mut d)?;
+            per_attr.push(d);
+        }
+        out.push((k, per_attr));
+        done.fetch_add(1, Ordering::Relaxed);
+    }
+    Ok(out)
+}
+
+pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
+    let attributes = parse_attributes(&a.attributes)?;
+    let size = WorkSize::parse(&a.segment_size)?;
+    let probe = create(&a.teacher)?;
+    let gt = a.ground_truth.clone();
+    let map = Traversal::open(&a.dataset, &gt.class_settings())?;
+    let classes = map.own_classes(gt.min_map_images);
+    let frames: Vec<usize> = (0..map.frames().len())
+        .filter(|&k| matches!(classes.label(&map.keys[k]), Label::Class(_)))
+        .collect();
+    if frames.is_empty() {
+        return Err(format!(
+            "{}: no frame is in a class with {} or more map images",
+            a.dataset, gt.min_map_images
+        )
+        .into());
+    }
+    let workers = a.workers.clamp(1, 16);
+    if workers > 1 {
+        opencv::core::set_num_threads(1)?;
+    }
+    eprintln!(
+        "build-map: {} — {} frames in {} classes, teacher {}, attributes {}, {workers} workers",
+        map.reader().describe(),
+        frames.len(),
+        classes.len(),
+        probe.id(),
+        a.attributes
+    );
+    let done = Arc::new(AtomicUsize::new(0));
+    let handles: Vec<_> = (0..workers)
+        .map(|w| {
+            let positions: Vec<usize> = frames.iter().copied().skip(w).step_by(workers).collect();
+            let (spec, gt, teacher, attrs, done) = (
+                a.dataset.clone(),
+                gt.clone(),
+                a.teacher.clone(),
+                attributes.clone(),
+                done.clone(),
+            );
+            std::thread::spawn(move || work(spec, gt, teacher, attrs, size, positions, done))
+        })
+        .collect();
+    let bar = ProgressBar::new(frames.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} frames, {per_sec}, eta {eta}",
+        )
+        .expect("template"),
+    );
+    let started = Instant::now();
+    while handles.iter().any(|h| !h.is_finished()) {
+        bar.set_position(done.load(Ordering::Relaxed) as u64);
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    bar.finish_and_clear();
+    let mut results = Vec::with_capacity(frames.len());
+    for h in handles {
+        results.extend(h.join().map_err(|_| "a build-map worker panicked")??);
+    }
+    results.sort_by_key(|(k, _)| *k);
+    let dim = probe.dim();
+    let attrs = attributes
+        .iter()
+        .enumerate()
+        .map(|(i, attr)| AttributeDescriptors {
+            attribute: attr.name().to_string(),
+            dim,
+            descriptors: results
+                .iter()
+                .flat_map(|(_, d)| d[i].iter().copied())
+                .collect(),
+        })
+        .collect();
+    let bundle = MapBundle {
+        dataset: map.reader().describe(),
+        teacher: probe.id(),
+        class_settings: format!(
+            "{:?} cell {}° runs {} min {}",
+            map.scheme, gt.cell_deg, gt.run_length, gt.min_map_images
+        ),
+        classes: classes
+            .classes()
+            .iter()
+            .map(|c| MapClass {
+                key: c.key,
+                map_images: c.map_images,
+            })
+            .collect(),
+        frames: results
+            .iter()
+            .map(|(k, _)| MapFrame {
+                dataset_index: map.frames()[*k].index,
+                class: classes.id(&map.keys[*k]).expect("kept frames have a class"),
+            })
+            .collect(),
+        attributes: attrs,
+        student: None,
+    };
+    bundle.write(&a.out)?;
+    eprintln!(
+        "build-map: wrote {} ({} frames × {} attributes × {dim} values) in {:.1} s; map id {:08x}",
+        a.out.display(),
+        bundle.frames.len(),
+        attributes.len(),
+        started.elapsed().as_secs_f64(),
+        bundle.map_id()
+    );
+    Ok(())
+}
