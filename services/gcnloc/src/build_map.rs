@@ -118,6 +118,9 @@ pub fn parse_attributes(s: &str) -> Result<Vec<Attribute>, String> {
     Ok(list)
 }
 
+/// A frame's position in the traversal and its descriptor for each attribute.
+type Described = (usize, Vec<Vec<f32>>);
+
 /// One worker: describes frames `positions` (indices into the traversal) for every attribute.
 fn work(
     spec: String,
@@ -127,7 +130,7 @@ fn work(
     size: WorkSize,
     positions: Vec<usize>,
     done: Arc<AtomicUsize>,
-) -> Result<Vec<(usize, Vec<Vec<f32>>)>, BoxError> {
+) -> Result<Vec<Described>, BoxError> {
     let data = Traversal::open(&spec, &gt.class_settings())?;
     let mut t: Box<dyn Teacher> = create(&teacher)?;
     let mut maker = AttributeMaker::new(&attributes, size)?;
