@@ -4,7 +4,7 @@
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
 use gcnloc_shared::runtime::create_node;
 use gcnloc_shared::topics::{Namespace, Topic};
-use gcnloc_shared::transport::{Backpressure, Frame, FrameInput, FrameOutput, Wake};
+use gcnloc_shared::transport::{Frame, FrameInput, Wake};
 use gcnloc_tests::*;
 use std::collections::BTreeSet;
 use std::process::Command;
@@ -61,6 +61,8 @@ fn header(id: u64, format: PixelFormat) -> FrameHeader {
         pixel_format: format as u32,
         attribute: Attribute::Rgb as u32,
         id_stride: 1,
+        producer_id: 0,
+        _pad: 0,
     }
 }
 
@@ -100,56 +102,6 @@ fn collect(inputs: &mut [FrameInput], n: usize) -> Vec<Vec<(FrameHeader, Vec<u8>
         }
     }
     got
-}
-
-/// A publisher of test frames on its own thread (blocking backpressure: the service may
-/// wait for this test to read its outputs before it takes the next frame). It is opened
-/// before the service starts, as the launcher starts readers before the source, with its
-/// segment sized for the frames, and it lives until [`Feeder::finish`]: iceoryx2 loses a
-/// sample whose publisher grew its segment and went away before the reader mapped it.
-struct Feeder {
-    frames: std::sync::mpsc::Sender<Vec<(FrameHeader, Vec<u8>)>>,
-    thread: std::thread::JoinHandle<()>,
-}
-
-impl Feeder {
-    fn open(ns: &Namespace, topic: Topic, frame_bytes: usize) -> Self {
-        let ns = ns.clone();
-        let (opened_tx, opened) = std::sync::mpsc::channel();
-        let (frames, frames_rx) = std::sync::mpsc::channel::<Vec<(FrameHeader, Vec<u8>)>>();
-        let thread = std::thread::spawn(move || {
-            let node = create_node("test-feeder", &ns).unwrap();
-            let out = FrameOutput::open(
-                &node,
-                &ns,
-                topic,
-                frame_bytes,
-                Backpressure::Block,
-                Wake::Park,
-            )
-            .unwrap();
-            opened_tx.send(()).unwrap();
-            while let Ok(batch) = frames_rx.recv() {
-                for (h, pixels) in batch {
-                    let mut loan = out.loan_bytes(h, pixels.len()).unwrap();
-                    loan.pixels_mut().copy_from_slice(&pixels);
-                    loan.send().unwrap();
-                }
-            }
-        });
-        opened.recv().unwrap();
-        Self { frames, thread }
-    }
-
-    fn feed(&self, frames: Vec<(FrameHeader, Vec<u8>)>) {
-        self.frames.send(frames).unwrap();
-    }
-
-    /// Closes the publisher (after the test has read what it needs).
-    fn finish(self) {
-        drop(self.frames);
-        self.thread.join().unwrap();
-    }
 }
 
 fn carried(a: &FrameHeader, b: &FrameHeader) {

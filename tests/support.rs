@@ -1,10 +1,10 @@
 //! Helpers for the multi-process tests: where the binaries are, unique namespaces, the
 //! pipeline's files in /dev/shm, and children that are killed when a test fails.
 
-use gcnloc_shared::messages::StatsMessage;
+use gcnloc_shared::messages::{FrameHeader, StatsMessage};
 use gcnloc_shared::runtime::{create_node, StatsReader};
-use gcnloc_shared::topics::Namespace;
-use gcnloc_shared::transport::file_prefix;
+use gcnloc_shared::topics::{Namespace, Topic};
+use gcnloc_shared::transport::{file_prefix, Backpressure, FrameOutput, Wake};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -163,4 +163,54 @@ impl StatsWatch {
 /// Output as text, for assertions and failure messages.
 pub fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
+}
+
+/// A publisher of test frames on its own thread (blocking backpressure: the service may
+/// wait for this test to read its outputs before it takes the next frame). It is opened
+/// before the service starts, as the launcher starts readers before the source, with its
+/// segment sized for the frames, and it lives until [`Feeder::finish`]: iceoryx2 loses a
+/// sample whose publisher grew its segment and went away before the reader mapped it.
+pub struct Feeder {
+    frames: std::sync::mpsc::Sender<Vec<(FrameHeader, Vec<u8>)>>,
+    thread: std::thread::JoinHandle<()>,
+}
+
+impl Feeder {
+    pub fn open(ns: &Namespace, topic: Topic, frame_bytes: usize) -> Self {
+        let ns = ns.clone();
+        let (opened_tx, opened) = std::sync::mpsc::channel();
+        let (frames, frames_rx) = std::sync::mpsc::channel::<Vec<(FrameHeader, Vec<u8>)>>();
+        let thread = std::thread::spawn(move || {
+            let node = create_node("test-feeder", &ns).unwrap();
+            let out = FrameOutput::open(
+                &node,
+                &ns,
+                topic,
+                frame_bytes,
+                Backpressure::Block,
+                Wake::Park,
+            )
+            .unwrap();
+            opened_tx.send(()).unwrap();
+            while let Ok(batch) = frames_rx.recv() {
+                for (h, pixels) in batch {
+                    let mut loan = out.loan_bytes(h, pixels.len()).unwrap();
+                    loan.pixels_mut().copy_from_slice(&pixels);
+                    loan.send().unwrap();
+                }
+            }
+        });
+        opened.recv().unwrap();
+        Self { frames, thread }
+    }
+
+    pub fn feed(&self, frames: Vec<(FrameHeader, Vec<u8>)>) {
+        self.frames.send(frames).unwrap();
+    }
+
+    /// Closes the publisher (after the test has read what it needs).
+    pub fn finish(self) {
+        drop(self.frames);
+        self.thread.join().unwrap();
+    }
 }

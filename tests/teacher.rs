@@ -10,8 +10,8 @@ use std::process::Command;
 
 /// The first 60 summer frames, in a Nordland folder of their own (routes 18..77: runs 0..3,
 /// run 0 has 2 frames and is dropped, runs 1 and 2 have 20, run 3 has 18).
-fn small_season() -> std::path::PathBuf {
-    let dir = temp_dir("season");
+fn small_season(tag: &str) -> std::path::PathBuf {
+    let dir = temp_dir(&format!("season-{tag}"));
     let mut files: Vec<_> = std::fs::read_dir(nordland("summer"))
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -25,7 +25,7 @@ fn small_season() -> std::path::PathBuf {
 
 #[test]
 fn build_map_writes_a_bundle_whose_map_images_rank_their_own_class_first() {
-    let season = small_season();
+    let season = small_season("t1");
     let out = temp_dir("bundle").join("map.gcnloc");
     for teacher in ["thumbnail", "hog"] {
         let run = Command::new(bin("gcnloc"))
@@ -73,7 +73,7 @@ fn build_map_writes_a_bundle_whose_map_images_rank_their_own_class_first() {
 
 #[test]
 fn build_map_refuses_unknown_teachers_and_attributes() {
-    let season = small_season();
+    let season = small_season("t2");
     for (flag, value, want) in [
         ("--teacher", "netvlad2", "netvlad2"),
         ("--attributes", "rgb,colour", "colour"),
@@ -92,4 +92,210 @@ fn build_map_refuses_unknown_teachers_and_attributes() {
         assert_eq!(run.status.code(), Some(2));
         assert!(text(&run.stderr).contains(want), "{}", text(&run.stderr));
     }
+}
+
+/// Frames 100..106 of the winter season, as RGB, with their Canny images (the canny
+/// service's library, as the canny service would publish them).
+fn winter_frames() -> Vec<(u32, u32, Vec<u8>, Vec<u8>)> {
+    let mut files: Vec<_> = std::fs::read_dir(nordland("winter"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    let mut canny = gcnloc_canny::CannyFilter::new(Default::default());
+    files[100..106]
+        .iter()
+        .map(|f| {
+            let (w, h, rgb) = gcnloc_shared::dataset::read_rgb(f).unwrap();
+            let mut edges = vec![0u8; (w * h) as usize];
+            canny.apply(&rgb, w, h, &mut edges).unwrap();
+            (w, h, rgb, edges)
+        })
+        .collect()
+}
+
+#[test]
+fn the_teacher_service_publishes_what_the_library_computes_bit_for_bit() {
+    use gcnloc_shared::messages::{FrameHeader, PixelFormat};
+    use gcnloc_shared::runtime::create_node;
+    use gcnloc_shared::topics::Topic;
+    use gcnloc_shared::transport::{FrameInput, Wake};
+    use gcnloc_teacher::ranking::reciprocal_ranks;
+    use std::time::{Duration, Instant};
+
+    let season = small_season("t3");
+    let map = temp_dir("svc").join("map.gcnloc");
+    let run = Command::new(bin("gcnloc"))
+        .args(["build-map", &format!("nordland:{}", season.display())])
+        .args([
+            "--teacher",
+            "hog",
+            "--attributes",
+            "rgb,canny",
+            "--out",
+            map.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let bundle = MapBundle::read(&map).unwrap();
+
+    let frames = winter_frames();
+    let (w, h) = (frames[0].0, frames[0].1);
+    let ns = unique_namespace("tsv");
+    let rgb_feed = Feeder::open(&ns, Topic::FrameRgb, (w * h * 3) as usize);
+    let canny_feed = Feeder::open(&ns, Topic::FrameCanny, (w * h) as usize);
+    let watch = StatsWatch::open(&ns);
+    let teacher = Proc::spawn(Command::new(bin("gcnloc-teacher")).args([
+        "--namespace",
+        ns.as_str(),
+        "--map",
+        map.to_str().unwrap(),
+    ]));
+    watch.wait_for("teacher ready", Duration::from_secs(30), |m| {
+        m.service_name() == "teacher"
+    });
+    let node = create_node("test", &ns).unwrap();
+    let mut outs = [
+        FrameInput::open(&node, &ns, Topic::Rank(Attribute::Rgb), Wake::Park).unwrap(),
+        FrameInput::open(&node, &ns, Topic::Rank(Attribute::Canny), Wake::Park).unwrap(),
+    ];
+    let header = |id: u64, format: PixelFormat, attribute: Attribute| FrameHeader {
+        frame_id: id,
+        stamp_ns: 5000 + id,
+        width: w,
+        height: h,
+        pixel_format: format as u32,
+        attribute: attribute as u32,
+        class_id: 7,
+        ..Default::default()
+    };
+    rgb_feed.feed(
+        frames
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                (
+                    header(i as u64, PixelFormat::Rgb8, Attribute::Rgb),
+                    f.2.clone(),
+                )
+            })
+            .collect(),
+    );
+    canny_feed.feed(
+        frames
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                (
+                    header(i as u64, PixelFormat::Gray8, Attribute::Canny),
+                    f.3.clone(),
+                )
+            })
+            .collect(),
+    );
+    let mut got: Vec<Vec<(FrameHeader, Vec<f32>)>> = vec![Vec::new(), Vec::new()];
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while got.iter().any(|g| g.len() < frames.len()) && Instant::now() < deadline {
+        for (input, g) in outs.iter_mut().zip(&mut got) {
+            if let Some(f) = input.next(Duration::from_millis(5)).unwrap() {
+                let v = f
+                    .pixels()
+                    .unwrap()
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .collect();
+                g.push((*f.header(), v));
+            }
+        }
+    }
+    rgb_feed.finish();
+    canny_feed.finish();
+    drop(teacher);
+
+    // The same in process: the teacher library and the bundle's databases.
+    let mut t = gcnloc_teacher::create("hog").unwrap();
+    for (lane, attribute) in [Attribute::Rgb, Attribute::Canny].into_iter().enumerate() {
+        let db = bundle.database(attribute).unwrap();
+        assert_eq!(got[lane].len(), frames.len(), "{attribute:?} vectors");
+        for (hd, v) in &got[lane] {
+            let f = &frames[hd.frame_id as usize];
+            let image = match attribute {
+                Attribute::Rgb => f.2.clone(),
+                _ => gcnloc_teacher::grey_to_rgb(&f.3),
+            };
+            let mut d = vec![0f32; t.dim()];
+            t.describe(&image, w, h, &mut d).unwrap();
+            let want = reciprocal_ranks(&db.class_distances(&d, Exclude::None).unwrap());
+            assert_eq!(v.len(), bundle.classes.len());
+            assert!(
+                v.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{attribute:?} frame {}",
+                hd.frame_id
+            );
+            assert_eq!(
+                (hd.stamp_ns, hd.class_id, hd.producer_id),
+                (5000 + hd.frame_id, 7, bundle.map_id())
+            );
+            assert_eq!(
+                (hd.width, hd.height, hd.pixel_format()),
+                (3, 1, Ok(PixelFormat::F32))
+            );
+        }
+    }
+}
+
+#[test]
+fn the_teacher_refuses_a_bundle_of_another_teacher_or_without_the_attribute() {
+    let season = small_season("t4");
+    let map = temp_dir("refuse").join("map.gcnloc");
+    let run = Command::new(bin("gcnloc"))
+        .args(["build-map", &format!("nordland:{}", season.display())])
+        .args([
+            "--teacher",
+            "thumbnail",
+            "--attributes",
+            "rgb",
+            "--out",
+            map.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let out = Command::new(bin("gcnloc-teacher"))
+        .args([
+            "--namespace",
+            unique_namespace("ref").as_str(),
+            "--map",
+            map.to_str().unwrap(),
+            "--attributes",
+            "rgb,segment",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("segment"),
+        "{}",
+        text(&out.stderr)
+    );
+    // Another teacher's bundle: the id in the file no longer matches.
+    let mut b = MapBundle::read(&map).unwrap();
+    b.teacher = "thumbnail:32x16,patch=4".into();
+    b.write(&map).unwrap();
+    let out = Command::new(bin("gcnloc-teacher"))
+        .args([
+            "--namespace",
+            unique_namespace("ref2").as_str(),
+            "--map",
+            map.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("rebuild the map"),
+        "{}",
+        text(&out.stderr)
+    );
 }

@@ -21,6 +21,9 @@ pub enum PixelFormat {
     Gray8 = 2,
     /// 1 byte per pixel: a semantic class id (Cityscapes: 0..18, 19 = unlabelled).
     ClassId8 = 3,
+    /// 4 bytes per value, little-endian f32: a vector of `width` values (height 1), e.g. a
+    /// teacher's rank vector.
+    F32 = 4,
 }
 
 impl PixelFormat {
@@ -28,6 +31,7 @@ impl PixelFormat {
         match self {
             PixelFormat::Rgb8 => 3,
             PixelFormat::Gray8 | PixelFormat::ClassId8 => 1,
+            PixelFormat::F32 => 4,
         }
     }
 
@@ -109,6 +113,10 @@ pub struct FrameHeader {
     /// scaled-out stage (instance i publishes ids i, i+N, …), 1 otherwise (0 reads as 1).
     /// Readers use it to count gaps per publisher. Set by [`crate::transport::FrameOutput`].
     pub id_stride: u32,
+    /// Who made the payload, where it matters: for rank vectors, the map bundle's id (which
+    /// covers the teacher that built it); 0 otherwise.
+    pub producer_id: u32,
+    pub _pad: u32,
 }
 
 impl FrameHeader {
@@ -117,6 +125,7 @@ impl FrameHeader {
             1 => Ok(PixelFormat::Rgb8),
             2 => Ok(PixelFormat::Gray8),
             3 => Ok(PixelFormat::ClassId8),
+            4 => Ok(PixelFormat::F32),
             value => Err(self.bad("pixel_format", value)),
         }
     }
@@ -278,7 +287,7 @@ mod tests {
     #[test]
     fn header_layout_is_the_documented_one() {
         // docs/protocol.md documents these sizes; a change breaks every reader in the field.
-        assert_eq!(std::mem::size_of::<FrameHeader>(), 72);
+        assert_eq!(std::mem::size_of::<FrameHeader>(), 80);
         assert_eq!(std::mem::align_of::<FrameHeader>(), 8);
         assert_eq!(std::mem::offset_of!(FrameHeader, class_id), 48);
         assert_eq!(std::mem::size_of::<StatsMessage>() % 8, 0);

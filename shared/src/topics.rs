@@ -72,6 +72,8 @@ pub enum Topic {
     FrameSegment,
     /// The class ids behind `FrameSegment` (one byte per pixel), from the segment service.
     FrameSegmentIds,
+    /// A teacher's node-feature vectors for one attribute (`rank/rgb`, `rank/canny`, ...).
+    Rank(crate::messages::Attribute),
     /// Once-a-second statistics of every service, and their ready/finished signals.
     Stats,
     /// Topic used only by `gcnloc bench ipc`.
@@ -88,6 +90,7 @@ impl Topic {
             Topic::FrameStereoRight => "frame/stereo-right".into(),
             Topic::FrameSegment => "frame/segment".into(),
             Topic::FrameSegmentIds => "frame/segment-ids".into(),
+            Topic::Rank(a) => format!("rank/{}", a.name()),
             Topic::Stats => "stats".into(),
             Topic::Bench(hop) => format!("bench/hop{hop}"),
         }

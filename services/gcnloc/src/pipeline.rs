@@ -57,6 +57,14 @@ pub const KINDS: &[Kind] = &[
         outputs: &[Topic::FrameDepth],
         is_source: false,
     },
+    Kind {
+        name: "teacher",
+        binary: "gcnloc-teacher",
+        // Which rank/<attribute> topics exist depends on the map bundle, so the monitor
+        // does not count them (yet).
+        outputs: &[],
+        is_source: false,
+    },
 ];
 
 pub fn kind(name: &str) -> Option<&'static Kind> {

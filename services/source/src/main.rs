@@ -222,6 +222,8 @@ fn publish(
         pixel_format: PixelFormat::Rgb8 as u32,
         attribute: Attribute::Rgb as u32,
         id_stride: 1,
+        producer_id: 0,
+        _pad: 0,
     };
     send(&outputs.rgb, image, header)?;
     if let Some((left_out, right_out)) = &outputs.stereo {
