@@ -73,7 +73,7 @@ struct Row {
     frames: usize,
 }
 
-fn find_image(given: Option<&Path>) -> Result<PathBuf, BoxError> {
+pub(crate) fn find_image(given: Option<&Path>) -> Result<PathBuf, BoxError> {
     if let Some(p) = given {
         return Ok(p.to_path_buf());
     }

@@ -2,6 +2,7 @@
 
 mod bench_filters;
 mod bench_ipc;
+mod bench_teacher;
 mod build_map;
 mod dataset_info;
 mod launcher;
@@ -83,6 +84,9 @@ enum BenchCmd {
     /// depth) on 1080×800 frames in process, and frames/s between real processes with 1 and
     /// N instances of each service.
     Filters(bench_filters::BenchArgs),
+    /// Descriptor time per image for each teacher, and ranking time per query against maps of
+    /// 1k, 10k and 50k images.
+    Teacher(bench_teacher::BenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -155,6 +159,15 @@ fn main() -> ExitCode {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("gcnloc bench filters: {e}");
+                ExitCode::FAILURE
+            }
+        },
+        Cmd::Bench {
+            which: BenchCmd::Teacher(args),
+        } => match bench_teacher::run(&args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("gcnloc bench teacher: {e}");
                 ExitCode::FAILURE
             }
         },

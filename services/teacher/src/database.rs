@@ -21,6 +21,15 @@
 use nalgebra::{DMatrix, DVector};
 use std::ops::Range;
 
+/// How the map's own teacher vectors are made (see [`MapDatabase::self_distances`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SelfFeatures {
+    /// The image stays in the database (the authors' code).
+    Kept,
+    /// The image and its neighbours within `window` positions are left out.
+    LeftOut { window: usize },
+}
+
 /// Map images a query must not see.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Exclude {
@@ -185,6 +194,23 @@ impl MapDatabase {
         Ok(out)
     }
 
+    /// The class distances of map image `j` itself, for the student's training graphs
+    /// (DESIGN.md §1.6): [`SelfFeatures::Kept`] queries it as it is (the authors' code: it
+    /// finds itself, distance 0 to its own class); [`SelfFeatures::LeftOut`] without image j
+    /// and the map images up to `window` positions before and after it in the traversal (its
+    /// view-sequence neighbours), as a query from another traversal would see the map.
+    pub fn self_distances(&self, j: usize, mode: SelfFeatures) -> Vec<f32> {
+        let exclude = match mode {
+            SelfFeatures::Kept => Exclude::None,
+            SelfFeatures::LeftOut { window } => {
+                Exclude::Range(j.saturating_sub(window)..(j + window + 1).min(self.len()))
+            }
+        };
+        let q = self.map.column(j);
+        let dots = self.map.tr_mul(&q);
+        self.min_per_class(self.sq_norms[j], dots.as_slice(), &exclude)
+    }
+
     fn min_per_class(&self, q_sq: f32, dots: &[f32], exclude: &Exclude) -> Vec<f32> {
         let mut best = vec![f32::INFINITY; self.class_count];
         for (j, (&dot, (&x_sq, &c))) in dots
@@ -298,6 +324,35 @@ mod tests {
         let out = db.class_distances(&q, Exclude::Range(10..20)).unwrap();
         assert_eq!(out[1], f32::INFINITY);
         assert_eq!(crate::ranking::ranks(&out)[1], 3);
+    }
+
+    #[test]
+    fn self_features_kept_and_left_out() {
+        let dim = 8;
+        let values = random(30 * dim, 4);
+        let classes: Vec<u32> = (0..30).map(|j| j / 10).collect();
+        let db = MapDatabase::new(dim, values, classes, 3).unwrap();
+        let kept = db.self_distances(12, SelfFeatures::Kept);
+        assert_eq!(
+            kept,
+            db.class_distances(db.descriptor(12), Exclude::None)
+                .unwrap()
+        );
+        assert_eq!(kept[1], 0.0);
+        let out = db.self_distances(12, SelfFeatures::LeftOut { window: 2 });
+        assert_eq!(
+            out,
+            db.class_distances(db.descriptor(12), Exclude::Range(10..15))
+                .unwrap()
+        );
+        assert!(out[1] > 0.0);
+        // At the ends the window is cut, not wrapped.
+        let first = db.self_distances(0, SelfFeatures::LeftOut { window: 3 });
+        assert_eq!(
+            first,
+            db.class_distances(db.descriptor(0), Exclude::Range(0..4))
+                .unwrap()
+        );
     }
 
     #[test]

@@ -1,0 +1,172 @@
+//! `gcnloc bench teacher`: what describing an image costs per teacher, and what ranking a
+//! query against a map costs as the map grows.
+//!
+//! Method. Describe: each teacher on the 1080×800 street frame (the Cityscapes fixture
+//! resized, or `--image`), `--frames` calls after one warm-up, median. Rank: a map of N
+//! random descriptors (uniform in [−1, 1), of each teacher's real dimension and of
+//! `--small-dim`, the size a PCA would reduce them to) in C = `--classes` classes; one query
+//! at a time, class distances for all C classes (matrix-vector product, then the per-class
+//! minimum), median over `--queries` queries. One thread: nalgebra's product does not
+//! spawn threads.
+
+use gcnloc_shared::model::resize_rgb;
+use gcnloc_teacher::create;
+use gcnloc_teacher::database::{Exclude, MapDatabase};
+use opencv::core::Mat;
+use opencv::prelude::*;
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+type BoxError = Box<dyn std::error::Error>;
+
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// Images described per teacher (after the warm-up).
+    #[arg(long, default_value_t = 20)]
+    frames: usize,
+    /// Teachers to time, comma separated.
+    #[arg(long, default_value = "hog,thumbnail")]
+    teachers: String,
+    /// Map sizes (images) of the ranking runs, comma separated.
+    #[arg(long, default_value = "1000,10000,50000")]
+    map_images: String,
+    /// Place classes of the ranking runs (the paper's RobotCar maps have 82–86).
+    #[arg(long, default_value_t = 86)]
+    classes: usize,
+    /// A reduced descriptor size to rank at too (0: none).
+    #[arg(long, default_value_t = 256)]
+    small_dim: usize,
+    /// Queries timed per ranking run.
+    #[arg(long, default_value_t = 50)]
+    queries: usize,
+    /// The image to describe (default: the Cityscapes frame in tests/fixtures).
+    #[arg(long)]
+    image: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Serialize)]
+struct Describe {
+    teacher: String,
+    dim: usize,
+    ms_per_image: f64,
+}
+
+#[derive(Serialize)]
+struct Rank {
+    map_images: usize,
+    dim: usize,
+    classes: usize,
+    us_per_query: f64,
+}
+
+#[derive(Serialize)]
+struct Report {
+    machine: String,
+    describe: Vec<Describe>,
+    rank: Vec<Rank>,
+}
+
+fn random(n: usize, seed: u64) -> Vec<f32> {
+    let mut s = seed.max(1);
+    (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+        })
+        .collect()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
+    let path = crate::bench_filters::find_image(a.image.as_deref())?;
+    let (w, h, px) = gcnloc_shared::dataset::read_rgb(&path)?;
+    let mut resized = Mat::default();
+    resize_rgb(&px, w, h, 1080, 800, &mut resized)?;
+    let rgb = resized.data_bytes()?.to_vec();
+    let mut describe = Vec::new();
+    let mut dims = Vec::new();
+    for name in a.teachers.split(',').map(str::trim) {
+        let mut t = create(name)?;
+        let mut out = vec![0f32; t.dim()];
+        t.describe(&rgb, 1080, 800, &mut out)?;
+        let times = (0..a.frames.max(1))
+            .map(|_| {
+                let s = Instant::now();
+                t.describe(&rgb, 1080, 800, &mut out)
+                    .map(|_| s.elapsed().as_secs_f64() * 1e3)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        dims.push(t.dim());
+        describe.push(Describe {
+            teacher: t.id(),
+            dim: t.dim(),
+            ms_per_image: median(times),
+        });
+    }
+    if a.small_dim > 0 {
+        dims.push(a.small_dim);
+    }
+    dims.sort_unstable();
+    dims.dedup();
+    let sizes: Vec<usize> = a
+        .map_images
+        .split(',')
+        .map(|s| s.trim().parse::<usize>().ok().filter(|&n| n > 0))
+        .collect::<Option<_>>()
+        .ok_or("--map-images: positive numbers, comma separated")?;
+    let mut rank = Vec::new();
+    for &dim in &dims {
+        for &n in &sizes {
+            if !a.json {
+                eprintln!("bench teacher: ranking against {n} images of {dim} values ...");
+            }
+            let classes: Vec<u32> = (0..n).map(|j| (j * a.classes / n) as u32).collect();
+            let db = MapDatabase::new(dim, random(n * dim, 7), classes, a.classes)?;
+            let queries = random(a.queries.max(1) * dim, 11);
+            let mut times = Vec::new();
+            for q in queries.chunks_exact(dim) {
+                let s = Instant::now();
+                std::hint::black_box(db.class_distances(q, Exclude::None)?);
+                times.push(s.elapsed().as_secs_f64() * 1e6);
+            }
+            rank.push(Rank {
+                map_images: n,
+                dim,
+                classes: a.classes,
+                us_per_query: median(times),
+            });
+        }
+    }
+    let report = Report {
+        machine: crate::bench_ipc::machine(),
+        describe,
+        rank,
+    };
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("machine: {}", report.machine);
+        for d in &report.describe {
+            println!(
+                "describe  {:<45} dim {:>5}  {:>8.2} ms/image",
+                d.teacher, d.dim, d.ms_per_image
+            );
+        }
+        for r in &report.rank {
+            println!(
+                "rank      {:>6} images x {:>5} dims, {} classes  {:>10.1} µs/query",
+                r.map_images, r.dim, r.classes, r.us_per_query
+            );
+        }
+    }
+    Ok(())
+}
