@@ -60,13 +60,14 @@ pub fn view_sequences(
     for start in 0..n {
         let mut frames = Vec::with_capacity(window);
         frames.push(start);
-        let mut crossed = false;
+        let (mut crossed, mut current) = (false, start);
         while frames.len() < window {
-            let Some(j) = next[*frames.last().unwrap()] else {
+            let Some(j) = next[current] else {
                 break;
             };
             crossed |= keys[j] != keys[start];
             frames.push(j);
+            current = j;
         }
         if frames.len() < window {
             out.incomplete += 1;
