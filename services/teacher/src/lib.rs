@@ -28,6 +28,7 @@ pub mod hog;
 pub mod map;
 pub mod ranking;
 pub mod thumbnail;
+pub mod vlad;
 
 /// Why a teacher cannot describe an image.
 #[derive(Debug, thiserror::Error)]
