@@ -299,3 +299,158 @@ fn the_teacher_refuses_a_bundle_of_another_teacher_or_without_the_attribute() {
         text(&out.stderr)
     );
 }
+
+/// Protocol-buffer encoding, just enough to write an ONNX model by hand.
+mod pb {
+    pub fn varint(mut v: u64, out: &mut Vec<u8>) {
+        while v >= 0x80 {
+            out.push(v as u8 | 0x80);
+            v >>= 7;
+        }
+        out.push(v as u8);
+    }
+    pub fn int(field: u64, v: u64, out: &mut Vec<u8>) {
+        varint(field << 3, out);
+        varint(v, out);
+    }
+    pub fn bytes(field: u64, b: &[u8], out: &mut Vec<u8>) {
+        varint(field << 3 | 2, out);
+        varint(b.len() as u64, out);
+        out.extend_from_slice(b);
+    }
+    /// ValueInfoProto: a float tensor of shape `dims`.
+    pub fn value_info(name: &str, dims: &[u64]) -> Vec<u8> {
+        let mut shape = Vec::new();
+        for &d in dims {
+            let mut dim = Vec::new();
+            int(1, d, &mut dim);
+            bytes(1, &dim, &mut shape);
+        }
+        let mut tensor = Vec::new();
+        int(1, 1, &mut tensor); // FLOAT
+        bytes(2, &shape, &mut tensor);
+        let mut ty = Vec::new();
+        bytes(1, &tensor, &mut ty);
+        let mut vi = Vec::new();
+        bytes(1, name.as_bytes(), &mut vi);
+        bytes(2, &ty, &mut vi);
+        vi
+    }
+    pub fn node(op: &str, input: &str, output: &str, attribute: Option<(&str, u64)>) -> Vec<u8> {
+        let mut n = Vec::new();
+        bytes(1, input.as_bytes(), &mut n);
+        bytes(2, output.as_bytes(), &mut n);
+        bytes(3, output.as_bytes(), &mut n);
+        bytes(4, op.as_bytes(), &mut n);
+        if let Some((name, i)) = attribute {
+            let mut a = Vec::new();
+            bytes(1, name.as_bytes(), &mut a);
+            int(3, i, &mut a);
+            int(20, 2, &mut a); // INT
+            bytes(5, &a, &mut n);
+        }
+        n
+    }
+}
+
+/// An ONNX model, written here: image [1, 3, 32, 64] → GlobalAveragePool → Flatten → [1, 3],
+/// the mean of each channel.
+fn tiny_onnx(path: &std::path::Path) {
+    let mut graph = Vec::new();
+    pb::bytes(
+        1,
+        &pb::node("GlobalAveragePool", "image", "pooled", None),
+        &mut graph,
+    );
+    pb::bytes(
+        1,
+        &pb::node("Flatten", "pooled", "vector", Some(("axis", 1))),
+        &mut graph,
+    );
+    pb::bytes(2, b"tiny", &mut graph);
+    pb::bytes(11, &pb::value_info("image", &[1, 3, 32, 64]), &mut graph);
+    pb::bytes(12, &pb::value_info("vector", &[1, 3]), &mut graph);
+    let mut model = Vec::new();
+    pb::int(1, 7, &mut model);
+    pb::bytes(2, b"gcnloc-tests", &mut model);
+    pb::bytes(7, &graph, &mut model);
+    let mut opset = Vec::new();
+    pb::int(2, 13, &mut opset);
+    pb::bytes(8, &opset, &mut model);
+    std::fs::write(path, model).unwrap();
+}
+
+#[test]
+fn an_onnx_teacher_written_by_the_test_describes_builds_a_map_and_serves() {
+    let dir = temp_dir("onnx");
+    let model = dir.join("tiny.onnx");
+    tiny_onnx(&model);
+    let spec = format!("onnx:{},size=64x32", model.display());
+    let mut t = gcnloc_teacher::create(&spec).unwrap();
+    assert_eq!(t.dim(), 3);
+    assert!(
+        t.id().contains("tiny.onnx") && t.id().contains("crc="),
+        "{}",
+        t.id()
+    );
+    // At the model's own size the resize is the identity: the descriptor is each channel's
+    // mean of v / 255.
+    let (w, h) = (64u32, 32u32);
+    let rgb: Vec<u8> = (0..(w * h) as usize)
+        .flat_map(|i| [(i % 200) as u8, 100, (i % 7) as u8 * 30])
+        .collect();
+    let mut d = vec![0f32; 3];
+    t.describe(&rgb, w, h, &mut d).unwrap();
+    for c in 0..3 {
+        let mean = rgb
+            .iter()
+            .skip(c)
+            .step_by(3)
+            .map(|&v| v as f64 / 255.0)
+            .sum::<f64>()
+            / (w * h) as f64;
+        assert!(
+            (d[c] as f64 - mean).abs() < 1e-5,
+            "channel {c}: {} vs {mean}",
+            d[c]
+        );
+    }
+    // The same teacher builds a map and serves it.
+    let season = small_season("onnx");
+    let map = dir.join("map.gcnloc");
+    let run = Command::new(bin("gcnloc"))
+        .args([
+            "build-map",
+            &format!("nordland:{}", season.display()),
+            "--teacher",
+            &spec,
+            "--attributes",
+            "rgb",
+        ])
+        .args(["--out", map.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let bundle = MapBundle::read(&map).unwrap();
+    assert_eq!(bundle.attributes[0].dim, 3);
+    let ns = unique_namespace("onx");
+    let watch = StatsWatch::open(&ns);
+    let svc = Proc::spawn(Command::new(bin("gcnloc-teacher")).args([
+        "--namespace",
+        ns.as_str(),
+        "--map",
+        map.to_str().unwrap(),
+        "--teacher",
+        &spec,
+    ]));
+    watch.wait_for(
+        "onnx teacher ready",
+        std::time::Duration::from_secs(30),
+        |m| m.service_name() == "teacher",
+    );
+    drop(svc);
+    // A broken model file is refused, naming it.
+    std::fs::write(&model, b"\x0a\x03not a model").unwrap();
+    let e = gcnloc_teacher::create(&spec).err().unwrap().to_string();
+    assert!(e.contains("tiny.onnx"), "{e}");
+}

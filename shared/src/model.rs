@@ -75,7 +75,8 @@ pub struct OnnxNet {
 }
 
 impl OnnxNet {
-    /// Loads `path` and checks that the network has every output in `outputs`.
+    /// Loads `path` and checks that the network has every output in `outputs` (none given:
+    /// the network's own outputs).
     pub fn load(path: &Path, outputs: &[&str]) -> Result<Self, ModelError> {
         if !path.is_file() {
             return Err(ModelError::Missing(path.to_path_buf()));
@@ -112,10 +113,15 @@ impl OnnxNet {
                 found,
             });
         }
+        let outputs = if outputs.is_empty() {
+            Vector::from_iter(found.iter().map(String::as_str))
+        } else {
+            Vector::from_iter(outputs.iter().copied())
+        };
         Ok(Self {
             net,
             path: path.to_path_buf(),
-            outputs: Vector::from_iter(outputs.iter().copied()),
+            outputs,
         })
     }
 

@@ -26,6 +26,7 @@
 pub mod database;
 pub mod hog;
 pub mod map;
+pub mod onnx;
 pub mod ranking;
 pub mod thumbnail;
 pub mod vlad;
@@ -44,12 +45,15 @@ pub enum TeacherError {
     },
     #[error("descriptor buffer of {actual} values, the teacher gives {expected}")]
     Output { expected: usize, actual: usize },
+    #[error("teacher {0}")]
+    Spec(String),
     #[error("OpenCV: {0}")]
     OpenCv(#[from] opencv::Error),
 }
 
 /// The teachers [`create`] knows.
-pub const TEACHERS: &str = "hog, thumbnail";
+pub const TEACHERS: &str =
+    "hog, thumbnail, onnx:<file>[,size=WxH][,scale=s][,mean=r/g/b][,bgr][,l2]";
 
 /// An image → global descriptor function, compared by L2.
 pub trait Teacher: Send {
@@ -74,7 +78,10 @@ pub fn create(spec: &str) -> Result<Box<dyn Teacher>, TeacherError> {
     match spec {
         "hog" => Ok(Box::new(hog::Hog::new()?)),
         "thumbnail" => Ok(Box::new(thumbnail::Thumbnail::default())),
-        other => Err(TeacherError::Unknown(other.to_string())),
+        other => match other.strip_prefix("onnx:") {
+            Some(rest) => Ok(Box::new(onnx::OnnxTeacher::open(rest)?)),
+            None => Err(TeacherError::Unknown(other.to_string())),
+        },
     }
 }
 

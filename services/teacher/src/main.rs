@@ -29,6 +29,10 @@ struct Args {
     /// The map bundle (`gcnloc build-map`).
     #[arg(long)]
     map: PathBuf,
+    /// The teacher, as given to `gcnloc build-map` (default: the bundle's, by name; an
+    /// `onnx:` teacher needs its file here). It must be the one that built the map.
+    #[arg(long)]
+    teacher: Option<String>,
     /// Attributes to rank, comma separated (default: every attribute of the bundle).
     #[arg(long)]
     attributes: Option<String>,
@@ -59,7 +63,10 @@ struct Lane {
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
     let bundle = MapBundle::read(&args.map).map_err(Failure::bad_input)?;
-    let name = bundle.teacher.split(':').next().unwrap_or_default();
+    let name = match &args.teacher {
+        Some(spec) => spec.as_str(),
+        None => bundle.teacher.split(':').next().unwrap_or_default(),
+    };
     let mut teacher = create(name).map_err(Failure::bad_input)?;
     if teacher.id() != bundle.teacher {
         return Err(Failure::bad_input(format!(
