@@ -401,7 +401,7 @@ fn an_onnx_teacher_written_by_the_test_describes_builds_a_map_and_serves() {
         .collect();
     let mut d = vec![0f32; 3];
     t.describe(&rgb, w, h, &mut d).unwrap();
-    for c in 0..3 {
+    for (c, &got) in d.iter().enumerate() {
         let mean = rgb
             .iter()
             .skip(c)
@@ -410,9 +410,8 @@ fn an_onnx_teacher_written_by_the_test_describes_builds_a_map_and_serves() {
             .sum::<f64>()
             / (w * h) as f64;
         assert!(
-            (d[c] as f64 - mean).abs() < 1e-5,
-            "channel {c}: {} vs {mean}",
-            d[c]
+            (got as f64 - mean).abs() < 1e-5,
+            "channel {c}: {got} vs {mean}"
         );
     }
     // The same teacher builds a map and serves it.

@@ -117,9 +117,9 @@ impl OnnxTeacher {
         self.tensor.resize(3 * n, 0.0);
         let px = self.resized.data_bytes()?;
         for (i, p) in px.chunks_exact(3).enumerate() {
-            for c in 0..3 {
+            for (c, (&v, m)) in p.iter().zip(self.mean).enumerate() {
                 let plane = if self.bgr { 2 - c } else { c };
-                self.tensor[plane * n + i] = (p[c] as f32 - self.mean[c]) * self.scale;
+                self.tensor[plane * n + i] = (v as f32 - m) * self.scale;
             }
         }
         let outs = self
