@@ -62,7 +62,7 @@ fn header(id: u64, format: PixelFormat) -> FrameHeader {
         attribute: Attribute::Rgb as u32,
         id_stride: 1,
         producer_id: 0,
-        _pad: 0,
+        feature: 0,
     }
 }
 

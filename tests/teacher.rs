@@ -453,3 +453,100 @@ fn an_onnx_teacher_written_by_the_test_describes_builds_a_map_and_serves() {
     let e = gcnloc_teacher::create(&spec).err().unwrap().to_string();
     assert!(e.contains("tiny.onnx"), "{e}");
 }
+
+/// The first 60 winter frames, as their own Nordland folder (aligned with `small_season`).
+fn small_winter(tag: &str) -> std::path::PathBuf {
+    let dir = temp_dir(&format!("winter-{tag}"));
+    let mut files: Vec<_> = std::fs::read_dir(nordland("winter"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    for f in &files[..60] {
+        std::fs::copy(f, dir.join(f.file_name().unwrap())).unwrap();
+    }
+    dir
+}
+
+#[test]
+fn gcnloc_run_swaps_teachers_and_reports_their_live_accuracy() {
+    let summer = small_season("run");
+    let winter = small_winter("run");
+    let dir = temp_dir("run");
+    for teacher in ["thumbnail", "hog"] {
+        let map = dir.join(format!("{teacher}.gcnloc"));
+        let run = Command::new(bin("gcnloc"))
+            .args([
+                "build-map",
+                &format!("nordland:{}", summer.display()),
+                "--teacher",
+                teacher,
+                "--attributes",
+                "rgb",
+            ])
+            .args(["--out", map.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{}", text(&run.stderr));
+        let ns = unique_namespace(&format!("run{}", &teacher[..3]));
+        let pipeline = dir.join(format!("{teacher}.toml"));
+        std::fs::write(
+            &pipeline,
+            format!(
+                "namespace = {:?}\n\n[[service]]\nname = \"teacher\"\nargs = [\"--map\", {:?}]\n\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {:?}]\n",
+                ns.as_str(),
+                map.to_str().unwrap(),
+                format!("nordland:{}", winter.display()),
+                format!("nordland:{}", summer.display()),
+            ),
+        )
+        .unwrap();
+        let summary = dir.join(format!("{teacher}.json"));
+        let out = Proc::spawn(Command::new(bin("gcnloc")).args([
+            "run",
+            pipeline.to_str().unwrap(),
+            "--summary-json",
+            summary.to_str().unwrap(),
+        ]))
+        .finish(std::time::Duration::from_secs(120));
+        assert!(out.status.success(), "{teacher}: {}", text(&out.stderr));
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+        let topics = v["topics"].as_array().unwrap();
+        // Only the map's attribute is in the table: rank/canny etc. were never published.
+        assert_eq!(topics.len(), 1, "{v}");
+        let rgb = &topics[0];
+        assert_eq!(rgb["topic"], "rank/rgb");
+        assert_eq!(
+            (rgb["received"].as_u64(), rgb["lost"].as_u64()),
+            (Some(60), Some(0))
+        );
+
+        // The live accuracy is the library's on the same frames: 58 of the 60 winter frames
+        // are in the map's classes (the first two are in the dropped run).
+        let bundle = MapBundle::read(&map).unwrap();
+        let db = bundle.database(Attribute::Rgb).unwrap();
+        let mut t = gcnloc_teacher::create(teacher).unwrap();
+        let mut files: Vec<_> = std::fs::read_dir(&winter)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        files.sort();
+        let mut correct = 0;
+        for (k, f) in files.iter().enumerate().skip(2) {
+            let (w, h, px) = gcnloc_shared::dataset::read_rgb(f).unwrap();
+            let mut d = vec![0f32; t.dim()];
+            t.describe(&px, w, h, &mut d).unwrap();
+            let r = ranks(&db.class_distances(&d, Exclude::None).unwrap());
+            // Route positions 20.. : class (route / 20) − 1.
+            let truth = (k + 18) / 20 - 1;
+            correct += (r[truth] == 0) as usize;
+        }
+        assert_eq!(rgb["scored"].as_u64(), Some(58));
+        let top1 = rgb["top1"].as_f64().unwrap();
+        assert!(
+            (top1 - correct as f64 / 58.0).abs() < 1e-9,
+            "{teacher}: live {top1}, library {correct}/58"
+        );
+    }
+}

@@ -116,7 +116,49 @@ pub struct FrameHeader {
     /// Who made the payload, where it matters: for rank vectors, the map bundle's id (which
     /// covers the teacher that built it); 0 otherwise.
     pub producer_id: u32,
-    pub _pad: u32,
+    /// For F32 vectors from a teacher: what the values are — 1 raw descriptor, 2 class
+    /// distances, 3 ranks, 4 reciprocal ranks (see [`VectorKind`]); 0 otherwise.
+    pub feature: u32,
+}
+
+/// What the values of an F32 rank vector are ([`FrameHeader::feature`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum VectorKind {
+    Raw = 1,
+    Distance = 2,
+    Rank = 3,
+    ReciprocalRank = 4,
+}
+
+impl VectorKind {
+    pub fn from_u32(v: u32) -> Option<Self> {
+        match v {
+            1 => Some(Self::Raw),
+            2 => Some(Self::Distance),
+            3 => Some(Self::Rank),
+            4 => Some(Self::ReciprocalRank),
+            _ => None,
+        }
+    }
+
+    /// The class a vector of this kind predicts (its best entry), if it ranks classes.
+    pub fn predicted_class(self, values: &[f32]) -> Option<u32> {
+        let best = |better: fn(f32, f32) -> bool| {
+            let mut idx: Option<usize> = None;
+            for (i, &v) in values.iter().enumerate() {
+                if v.is_finite() && idx.is_none_or(|b| better(v, values[b])) {
+                    idx = Some(i);
+                }
+            }
+            idx.map(|i| i as u32)
+        };
+        match self {
+            Self::Raw => None,
+            Self::Distance | Self::Rank => best(|a, b| a < b),
+            Self::ReciprocalRank => best(|a, b| a > b),
+        }
+    }
 }
 
 impl FrameHeader {
@@ -282,6 +324,21 @@ impl fmt::Display for StatsMessage {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
+    #[test]
+    fn vectors_predict_their_best_class() {
+        let rr = [0.25, 1.0, 0.5, f32::NAN];
+        assert_eq!(VectorKind::ReciprocalRank.predicted_class(&rr), Some(1));
+        assert_eq!(
+            VectorKind::Distance.predicted_class(&[3.0, f32::INFINITY, 0.5]),
+            Some(2)
+        );
+        assert_eq!(VectorKind::Rank.predicted_class(&[2.0, 0.0, 1.0]), Some(1));
+        assert_eq!(VectorKind::Raw.predicted_class(&rr), None);
+        assert_eq!(VectorKind::from_u32(4), Some(VectorKind::ReciprocalRank));
+        assert_eq!(VectorKind::from_u32(9), None);
+    }
     use super::*;
 
     #[test]

@@ -8,6 +8,7 @@ use gcnloc_shared::messages::{ServiceState, StatsMessage};
 use gcnloc_shared::runtime::{
     create_node, install_signal_handler, termination_requested, StatsReader,
 };
+use gcnloc_shared::topics::Topic;
 use gcnloc_shared::EXIT_BAD_INPUT;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::Serialize;
@@ -207,6 +208,10 @@ pub struct TopicSummary {
     pub lost: u64,
     /// Inclusive ranges of the ids that never arrived.
     pub lost_ids: Vec<(u64, u64)>,
+    /// Rank topics: vectors of frames with a ground-truth class, and the share of them whose
+    /// best class is the true one (single-view top-1).
+    pub scored: u64,
+    pub top1: Option<f64>,
 }
 
 /// Runs `pipeline` to its end. Returns the summary (also printed).
@@ -248,7 +253,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     let stats = StatsReader::open(&node, ns)?;
     let mut monitors = Vec::new();
     for spec in pipeline.services.iter().filter(|s| !s.kind.is_source) {
-        for &topic in spec.kind.outputs {
+        for &topic in spec.kind.outputs.iter().chain(spec.kind.optional_outputs) {
             monitors.push(Monitor::start(ns, topic).map_err(RunError::Monitor)?);
         }
     }
@@ -652,19 +657,32 @@ impl Ctx<'_> {
                 p99_us: i.current().map_or(0.0, |s| s.total_p99_us),
             })
             .collect();
+        let optional: Vec<Topic> = self
+            .pipeline
+            .services
+            .iter()
+            .flat_map(|s| s.kind.optional_outputs.iter().copied())
+            .collect();
         let topics = monitors
             .iter()
-            .map(|m| {
+            .filter_map(|m| {
                 let t = m.snapshot();
+                // A topic that depends on the service's configuration and carried nothing
+                // was not published at all: leave it out rather than call it lost.
+                if t.received == 0 && optional.contains(&m.topic) {
+                    return None;
+                }
                 let lost_ids = t.missing(expected);
-                TopicSummary {
+                Some(TopicSummary {
                     topic: m.topic.name(),
                     expected,
                     received: t.received,
                     duplicates: t.duplicates,
                     lost: lost_ids.iter().map(|(a, b)| b - a + 1).sum(),
                     lost_ids,
-                }
+                    scored: t.scored,
+                    top1: (t.scored > 0).then(|| t.correct as f64 / t.scored as f64),
+                })
             })
             .collect();
         Summary {
@@ -728,8 +746,8 @@ fn print_summary(s: &Summary) {
     }
     if !s.topics.is_empty() {
         println!(
-            "\n{:<16} {:>9} {:>9} {:>6}  lost ids",
-            "topic", "expected", "received", "lost"
+            "\n{:<18} {:>9} {:>9} {:>6} {:>7}  lost ids",
+            "topic", "expected", "received", "lost", "top-1"
         );
         for t in &s.topics {
             let ids: Vec<String> = t
@@ -745,12 +763,14 @@ fn print_summary(s: &Summary) {
                 })
                 .collect();
             let more = if t.lost_ids.len() > 8 { ", ..." } else { "" };
+            let top1 = t.top1.map_or("-".to_string(), |a| format!("{a:.3}"));
             println!(
-                "{:<16} {:>9} {:>9} {:>6}  {}{more}",
+                "{:<18} {:>9} {:>9} {:>6} {:>7}  {}{more}",
                 t.topic,
                 t.expected,
                 t.received,
                 t.lost,
+                top1,
                 ids.join(", ")
             );
         }

@@ -2,9 +2,10 @@
 //! which frame ids arrived, so frames lost anywhere (a crashed service, a full reader) are
 //! counted exactly, not inferred from the services' own reports.
 
+use gcnloc_shared::messages::{PixelFormat, VectorKind};
 use gcnloc_shared::runtime::create_node;
 use gcnloc_shared::topics::{Namespace, Topic};
-use gcnloc_shared::transport::{FrameInput, Wake};
+use gcnloc_shared::transport::{Frame, FrameInput, Wake};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
@@ -19,6 +20,10 @@ pub struct Tally {
     pub duplicates: u64,
     pub last_id: Option<u64>,
     pub last_change: Instant,
+    /// Rank vectors of frames with a ground-truth class, and how many of them put that
+    /// class first (a teacher's single-view accuracy, live).
+    pub scored: u64,
+    pub correct: u64,
 }
 
 impl Tally {
@@ -29,7 +34,15 @@ impl Tally {
             duplicates: 0,
             last_id: None,
             last_change: Instant::now(),
+            scored: 0,
+            correct: 0,
         }
+    }
+
+    /// Scores a rank vector whose best class is `predicted` against the truth.
+    pub fn score(&mut self, predicted: u32, truth: u32) {
+        self.scored += 1;
+        self.correct += (predicted == truth) as u64;
     }
 
     pub fn record(&mut self, id: u64) {
@@ -68,6 +81,23 @@ impl Tally {
     }
 }
 
+/// For a rank vector of a frame with a ground-truth class: (predicted class, true class).
+fn prediction(frame: &Frame) -> Option<(u32, u32)> {
+    let h = frame.header();
+    let truth = h.class()?;
+    if h.pixel_format().ok()? != PixelFormat::F32 {
+        return None;
+    }
+    let values: Vec<f32> = frame
+        .pixels()
+        .ok()?
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    let predicted = VectorKind::from_u32(h.feature)?.predicted_class(&values)?;
+    Some((predicted, truth))
+}
+
 /// A running monitor thread for one topic.
 pub struct Monitor {
     pub topic: Topic,
@@ -102,8 +132,12 @@ impl Monitor {
                     match input.next(Duration::from_millis(50)) {
                         Ok(Some(frame)) => {
                             let id = frame.header().frame_id;
+                            let scored = prediction(&frame);
                             if let Ok(mut t) = tally.lock() {
                                 t.record(id);
+                                if let Some((predicted, truth)) = scored {
+                                    t.score(predicted, truth);
+                                }
                             }
                         }
                         Ok(None) => {}

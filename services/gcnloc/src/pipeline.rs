@@ -16,6 +16,7 @@
 //! Services run in the pipeline file's folder, so relative paths in `args` are relative to
 //! the file, wherever `gcnloc run` is started from.
 
+use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::topics::{Namespace, Topic};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -27,6 +28,9 @@ pub struct Kind {
     pub binary: &'static str,
     /// Topics it publishes, which the launcher's monitor counts frame by frame.
     pub outputs: &'static [Topic],
+    /// Topics it may publish, depending on its configuration (a teacher publishes the
+    /// attributes of its map): counted when they carry frames, left out when they carry none.
+    pub optional_outputs: &'static [Topic],
     /// A source ends the pipeline when its replay is complete.
     pub is_source: bool,
 }
@@ -37,32 +41,40 @@ pub const KINDS: &[Kind] = &[
         name: "source",
         binary: "gcnloc-source",
         outputs: &[Topic::FrameRgb],
+        optional_outputs: &[],
         is_source: true,
     },
     Kind {
         name: "canny",
         binary: "gcnloc-canny",
         outputs: &[Topic::FrameCanny],
+        optional_outputs: &[],
         is_source: false,
     },
     Kind {
         name: "segment",
         binary: "gcnloc-segment",
         outputs: &[Topic::FrameSegment, Topic::FrameSegmentIds],
+        optional_outputs: &[],
         is_source: false,
     },
     Kind {
         name: "depth",
         binary: "gcnloc-depth",
         outputs: &[Topic::FrameDepth],
+        optional_outputs: &[],
         is_source: false,
     },
     Kind {
         name: "teacher",
         binary: "gcnloc-teacher",
-        // Which rank/<attribute> topics exist depends on the map bundle, so the monitor
-        // does not count them (yet).
         outputs: &[],
+        optional_outputs: &[
+            Topic::Rank(Attribute::Rgb),
+            Topic::Rank(Attribute::Canny),
+            Topic::Rank(Attribute::Segment),
+            Topic::Rank(Attribute::Depth),
+        ],
         is_source: false,
     },
 ];

@@ -223,7 +223,7 @@ fn publish(
         attribute: Attribute::Rgb as u32,
         id_stride: 1,
         producer_id: 0,
-        _pad: 0,
+        feature: 0,
     };
     send(&outputs.rgb, image, header)?;
     if let Some((left_out, right_out)) = &outputs.stereo {

@@ -206,6 +206,7 @@ fn rank(
     header.width = v.len() as u32;
     header.height = 1;
     header.producer_id = map_id;
+    header.feature = feature.vector_kind() as u32;
     let mut loan = lane.output.loan(header)?;
     for (dst, x) in loan.pixels_mut().chunks_exact_mut(4).zip(&v) {
         dst.copy_from_slice(&x.to_le_bytes());

@@ -36,6 +36,17 @@ impl NodeFeature {
         }
     }
 
+    /// How the kind travels in a rank message's header.
+    pub fn vector_kind(self) -> gcnloc_shared::messages::VectorKind {
+        use gcnloc_shared::messages::VectorKind;
+        match self {
+            NodeFeature::Raw => VectorKind::Raw,
+            NodeFeature::Distance => VectorKind::Distance,
+            NodeFeature::Rank => VectorKind::Rank,
+            NodeFeature::ReciprocalRank => VectorKind::ReciprocalRank,
+        }
+    }
+
     pub fn parse(s: &str) -> Option<Self> {
         [Self::Raw, Self::Distance, Self::Rank, Self::ReciprocalRank]
             .into_iter()
