@@ -339,7 +339,6 @@ mod tests {
         assert_eq!(VectorKind::from_u32(4), Some(VectorKind::ReciprocalRank));
         assert_eq!(VectorKind::from_u32(9), None);
     }
-    use super::*;
 
     #[test]
     fn header_layout_is_the_documented_one() {
