@@ -7,7 +7,6 @@
 
 use crate::{Teacher, TeacherError};
 use opencv::core::{Mat, Point, Size, Vector};
-use opencv::imgproc;
 use opencv::objdetect::{HOGDescriptor, HOGDescriptor_HistogramNormType};
 use opencv::prelude::*;
 
@@ -66,22 +65,13 @@ impl Teacher for Hog {
         out: &mut [f32],
     ) -> Result<(), TeacherError> {
         crate::check_sizes(rgb, width, height, out, self.dim)?;
-        let src = Mat::new_rows_cols_with_data(height as i32, width as i32 * 3, rgb)?;
-        let src = src.reshape(3, height as i32)?;
-        imgproc::cvt_color(&src, &mut self.grey, imgproc::COLOR_RGB2GRAY, 0)?;
-        let shrink = width as i32 > WIDTH || height as i32 > HEIGHT;
-        let interpolation = if shrink {
-            imgproc::INTER_AREA
-        } else {
-            imgproc::INTER_LINEAR
-        };
-        imgproc::resize(
-            &self.grey,
+        crate::grey_resized(
+            rgb,
+            width,
+            height,
+            (WIDTH, HEIGHT),
+            &mut self.grey,
             &mut self.small,
-            Size::new(WIDTH, HEIGHT),
-            0.0,
-            0.0,
-            interpolation,
         )?;
         self.hog.compute(
             &self.small,

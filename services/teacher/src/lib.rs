@@ -91,6 +91,37 @@ pub fn grey_to_rgb(grey: &[u8]) -> Vec<u8> {
     grey.iter().flat_map(|&v| [v, v, v]).collect()
 }
 
+/// An RGB8 image as grey, resized to `out_w × out_h` (area averaging when shrinking,
+/// bilinear when growing) into `small`; `grey` is a reused buffer.
+pub(crate) fn grey_resized(
+    rgb: &[u8],
+    width: u32,
+    height: u32,
+    (out_w, out_h): (i32, i32),
+    grey: &mut opencv::core::Mat,
+    small: &mut opencv::core::Mat,
+) -> Result<(), TeacherError> {
+    use opencv::imgproc;
+    use opencv::prelude::*;
+    let src = opencv::core::Mat::new_rows_cols_with_data(height as i32, width as i32 * 3, rgb)?;
+    let src = src.reshape(3, height as i32)?;
+    imgproc::cvt_color(&src, grey, imgproc::COLOR_RGB2GRAY, 0)?;
+    let interpolation = if width as i32 > out_w || height as i32 > out_h {
+        imgproc::INTER_AREA
+    } else {
+        imgproc::INTER_LINEAR
+    };
+    imgproc::resize(
+        &*grey,
+        small,
+        opencv::core::Size::new(out_w, out_h),
+        0.0,
+        0.0,
+        interpolation,
+    )?;
+    Ok(())
+}
+
 pub(crate) fn check_sizes(
     rgb: &[u8],
     width: u32,

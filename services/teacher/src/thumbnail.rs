@@ -6,8 +6,7 @@
 //! patch (a tunnel, a night sky) becomes zeros, never NaN.
 
 use crate::{Teacher, TeacherError};
-use opencv::core::{Mat, Size};
-use opencv::imgproc;
+use opencv::core::Mat;
 use opencv::prelude::*;
 
 pub const WIDTH: usize = 64;
@@ -37,17 +36,8 @@ impl Teacher for Thumbnail {
         out: &mut [f32],
     ) -> Result<(), TeacherError> {
         crate::check_sizes(rgb, width, height, out, self.dim())?;
-        let src = Mat::new_rows_cols_with_data(height as i32, width as i32 * 3, rgb)?;
-        let src = src.reshape(3, height as i32)?;
-        imgproc::cvt_color(&src, &mut self.grey, imgproc::COLOR_RGB2GRAY, 0)?;
-        imgproc::resize(
-            &self.grey,
-            &mut self.small,
-            Size::new(WIDTH as i32, HEIGHT as i32),
-            0.0,
-            0.0,
-            imgproc::INTER_AREA,
-        )?;
+        let size = (WIDTH as i32, HEIGHT as i32);
+        crate::grey_resized(rgb, width, height, size, &mut self.grey, &mut self.small)?;
         let px = self.small.data_bytes()?;
         patch_normalise(px, out);
         Ok(())
