@@ -23,24 +23,23 @@ fn small_season(tag: &str) -> std::path::PathBuf {
     dir
 }
 
+/// `gcnloc build-map` of a Nordland folder, which must succeed.
+fn build_map(season: &std::path::Path, teacher: &str, attributes: &str, out: &std::path::Path) {
+    let run = Command::new(bin("gcnloc"))
+        .args(["build-map", &format!("nordland:{}", season.display())])
+        .args(["--teacher", teacher, "--attributes", attributes])
+        .args(["--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{teacher}: {}", text(&run.stderr));
+}
+
 #[test]
 fn build_map_writes_a_bundle_whose_map_images_rank_their_own_class_first() {
     let season = small_season("t1");
     let out = temp_dir("bundle").join("map.gcnloc");
     for teacher in ["thumbnail", "hog"] {
-        let run = Command::new(bin("gcnloc"))
-            .args(["build-map", &format!("nordland:{}", season.display())])
-            .args([
-                "--teacher",
-                teacher,
-                "--attributes",
-                "rgb,canny",
-                "--out",
-                out.to_str().unwrap(),
-            ])
-            .output()
-            .unwrap();
-        assert!(run.status.success(), "{}", text(&run.stderr));
+        build_map(&season, teacher, "rgb,canny", &out);
         let bundle = MapBundle::read(&out).unwrap();
         assert!(bundle.teacher.starts_with(teacher));
         assert_eq!(bundle.classes.len(), 3);
@@ -125,19 +124,7 @@ fn the_teacher_service_publishes_what_the_library_computes_bit_for_bit() {
 
     let season = small_season("t3");
     let map = temp_dir("svc").join("map.gcnloc");
-    let run = Command::new(bin("gcnloc"))
-        .args(["build-map", &format!("nordland:{}", season.display())])
-        .args([
-            "--teacher",
-            "hog",
-            "--attributes",
-            "rgb,canny",
-            "--out",
-            map.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", text(&run.stderr));
+    build_map(&season, "hog", "rgb,canny", &map);
     let bundle = MapBundle::read(&map).unwrap();
 
     let frames = winter_frames();
@@ -249,19 +236,7 @@ fn the_teacher_service_publishes_what_the_library_computes_bit_for_bit() {
 fn the_teacher_refuses_a_bundle_of_another_teacher_or_without_the_attribute() {
     let season = small_season("t4");
     let map = temp_dir("refuse").join("map.gcnloc");
-    let run = Command::new(bin("gcnloc"))
-        .args(["build-map", &format!("nordland:{}", season.display())])
-        .args([
-            "--teacher",
-            "thumbnail",
-            "--attributes",
-            "rgb",
-            "--out",
-            map.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", text(&run.stderr));
+    build_map(&season, "thumbnail", "rgb", &map);
     let out = Command::new(bin("gcnloc-teacher"))
         .args([
             "--namespace",
@@ -417,19 +392,7 @@ fn an_onnx_teacher_written_by_the_test_describes_builds_a_map_and_serves() {
     // The same teacher builds a map and serves it.
     let season = small_season("onnx");
     let map = dir.join("map.gcnloc");
-    let run = Command::new(bin("gcnloc"))
-        .args([
-            "build-map",
-            &format!("nordland:{}", season.display()),
-            "--teacher",
-            &spec,
-            "--attributes",
-            "rgb",
-        ])
-        .args(["--out", map.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", text(&run.stderr));
+    build_map(&season, &spec, "rgb", &map);
     let bundle = MapBundle::read(&map).unwrap();
     assert_eq!(bundle.attributes[0].dim, 3);
     let ns = unique_namespace("onx");
@@ -475,19 +438,7 @@ fn gcnloc_run_swaps_teachers_and_reports_their_live_accuracy() {
     let dir = temp_dir("run");
     for teacher in ["thumbnail", "hog"] {
         let map = dir.join(format!("{teacher}.gcnloc"));
-        let run = Command::new(bin("gcnloc"))
-            .args([
-                "build-map",
-                &format!("nordland:{}", summer.display()),
-                "--teacher",
-                teacher,
-                "--attributes",
-                "rgb",
-            ])
-            .args(["--out", map.to_str().unwrap()])
-            .output()
-            .unwrap();
-        assert!(run.status.success(), "{}", text(&run.stderr));
+        build_map(&summer, teacher, "rgb", &map);
         let ns = unique_namespace(&format!("run{}", &teacher[..3]));
         let pipeline = dir.join(format!("{teacher}.toml"));
         std::fs::write(
