@@ -501,3 +501,64 @@ fn gcnloc_run_swaps_teachers_and_reports_their_live_accuracy() {
         );
     }
 }
+
+#[test]
+fn netvlad_is_fitted_on_the_map_and_served_from_the_bundle() {
+    let season = small_season("netvlad");
+    let map = temp_dir("netvlad").join("map.gcnloc");
+    let spec = "netvlad:k=4,size=256x128";
+    build_map(&season, spec, "rgb", &map);
+    let bundle = MapBundle::read(&map).unwrap();
+    assert_eq!(bundle.teacher, spec);
+    let rgb = &bundle.attributes[0];
+    assert_eq!(rgb.dim, 4 * 256);
+    assert_eq!(rgb.teacher_state.len(), 1 + 4 * 256, "α and the centres");
+    // Every descriptor is L2-normalised, and each map image finds its own class first.
+    let db = bundle.database(Attribute::Rgb).unwrap();
+    for (j, f) in bundle.frames.iter().enumerate() {
+        let v = db.descriptor(j);
+        let n: f32 = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+        assert!((n - 1.0).abs() < 1e-4, "frame {j}: norm {n}");
+        let d = db.class_distances(v, Exclude::None).unwrap();
+        assert_eq!(ranks(&d)[f.class as usize], 0);
+    }
+    // The state restores a teacher that describes the map's frames as the map has them.
+    let mut t = gcnloc_teacher::create(spec).unwrap();
+    t.restore(&rgb.teacher_state).unwrap();
+    let mut files: Vec<_> = std::fs::read_dir(&season)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    let (w, h, px) = gcnloc_shared::dataset::read_rgb(&files[2]).unwrap();
+    let mut d = vec![0f32; t.dim()];
+    t.describe(&px, w, h, &mut d).unwrap();
+    assert!(
+        d.iter()
+            .zip(db.descriptor(0))
+            .all(|(a, b)| (a - b).abs() < 1e-6),
+        "frame 2 is map image 0"
+    );
+    // Not fitted: a clear error, not a descriptor.
+    let mut unfitted = gcnloc_teacher::create(spec).unwrap();
+    let e = unfitted
+        .describe(&px, w, h, &mut d)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not fitted"), "{e}");
+    // The service takes it.
+    let ns = unique_namespace("nvl");
+    let watch = StatsWatch::open(&ns);
+    let svc = Proc::spawn(Command::new(bin("gcnloc-teacher")).args([
+        "--namespace",
+        ns.as_str(),
+        "--map",
+        map.to_str().unwrap(),
+    ]));
+    watch.wait_for(
+        "netvlad teacher ready",
+        std::time::Duration::from_secs(30),
+        |m| m.service_name() == "teacher",
+    );
+    drop(svc);
+}

@@ -27,7 +27,8 @@ type BoxError = Box<dyn std::error::Error + Send + Sync>;
 pub struct BuildMapArgs {
     /// The map traversal (a dataset spec, see `gcnloc dataset info --help`).
     pub dataset: String,
-    /// The teacher: hog or thumbnail.
+    /// The teacher: hog, thumbnail, netvlad[:k=K,size=WxH] or onnx:<file>[,options]
+    /// (docs/teachers.md). A teacher that learns (netvlad) is fitted on the map first.
     #[arg(long, default_value = "hog")]
     pub teacher: String,
     /// Attribute images to describe, comma separated: rgb, canny, segment, depth.
@@ -121,25 +122,47 @@ pub fn parse_attributes(s: &str) -> Result<Vec<Attribute>, String> {
 /// A frame's position in the traversal and its descriptor for each attribute.
 type Described = (usize, Vec<Vec<f32>>);
 
-/// One worker: describes frames `positions` (indices into the traversal) for every attribute.
-fn work(
+/// What every worker needs to describe its share of the map.
+#[derive(Clone)]
+struct Job {
     spec: String,
     gt: GroundTruthArgs,
     teacher: String,
     attributes: Vec<Attribute>,
+    /// The teacher's state per attribute (empty for training-free teachers).
+    states: Vec<Vec<f32>>,
     size: WorkSize,
+}
+
+/// One worker: describes frames `positions` (indices into the traversal) for every attribute.
+fn work(
+    job: Job,
     positions: Vec<usize>,
     done: Arc<AtomicUsize>,
 ) -> Result<Vec<Described>, BoxError> {
+    let Job {
+        spec,
+        gt,
+        teacher,
+        attributes,
+        states,
+        size,
+    } = job;
     let data = Traversal::open(&spec, &gt.class_settings())?;
-    let mut t: Box<dyn Teacher> = create(&teacher)?;
+    // One teacher per attribute: a fitted teacher learned each attribute's map separately.
+    let mut teachers: Vec<Box<dyn Teacher>> = Vec::new();
+    for state in &states {
+        let mut t = create(&teacher)?;
+        t.restore(state)?;
+        teachers.push(t);
+    }
     let mut maker = AttributeMaker::new(&attributes, size)?;
     let mut out = Vec::with_capacity(positions.len());
     for k in positions {
         let record = &data.frames()[k];
         let (w, h, rgb) = decode_all(data.reader().image(record)?)?;
         let mut per_attr = Vec::with_capacity(attributes.len());
-        for &a in &attributes {
+        for (&a, t) in attributes.iter().zip(&mut teachers) {
             let img = maker.image(a, &rgb, w, h)?;
             let mut d = vec![0f32; t.dim()];
             t.describe(&img, w, h, &mut d)?;
@@ -149,6 +172,42 @@ fn work(
         done.fetch_add(1, Ordering::Relaxed);
     }
     Ok(out)
+}
+
+/// Map images a fitted teacher learns from, per attribute (evenly spread over the map).
+const FIT_IMAGES: usize = 64;
+
+/// Fits the teacher on each attribute's map images if it learns (NetVLAD); the states, one
+/// per attribute (empty for training-free teachers).
+fn fit(
+    map: &Traversal,
+    frames: &[usize],
+    teacher: &str,
+    attributes: &[Attribute],
+    size: WorkSize,
+) -> Result<Vec<Vec<f32>>, BoxError> {
+    if !create(teacher)?.needs_fit() {
+        return Ok(vec![Vec::new(); attributes.len()]);
+    }
+    let step = frames.len().div_ceil(FIT_IMAGES).max(1);
+    let picked: Vec<usize> = frames.iter().copied().step_by(step).collect();
+    eprintln!(
+        "build-map: fitting {teacher} on {} map images per attribute ...",
+        picked.len()
+    );
+    let mut maker = AttributeMaker::new(attributes, size)?;
+    let mut states = Vec::new();
+    for &attr in attributes {
+        let mut images = Vec::new();
+        for &k in &picked {
+            let (w, h, rgb) = decode_all(map.reader().image(&map.frames()[k])?)?;
+            images.push((maker.image(attr, &rgb, w, h)?, w, h));
+        }
+        let mut t = create(teacher)?;
+        t.fit(&images)?;
+        states.push(t.state());
+    }
+    Ok(states)
 }
 
 pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
@@ -180,18 +239,21 @@ pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
         probe.id(),
         a.attributes
     );
+    let states = fit(&map, &frames, &a.teacher, &attributes, size)?;
+    let job = Job {
+        spec: a.dataset.clone(),
+        gt: gt.clone(),
+        teacher: a.teacher.clone(),
+        attributes: attributes.clone(),
+        states: states.clone(),
+        size,
+    };
     let done = Arc::new(AtomicUsize::new(0));
     let handles: Vec<_> = (0..workers)
         .map(|w| {
             let positions: Vec<usize> = frames.iter().copied().skip(w).step_by(workers).collect();
-            let (spec, gt, teacher, attrs, done) = (
-                a.dataset.clone(),
-                gt.clone(),
-                a.teacher.clone(),
-                attributes.clone(),
-                done.clone(),
-            );
-            std::thread::spawn(move || work(spec, gt, teacher, attrs, size, positions, done))
+            let (job, done) = (job.clone(), done.clone());
+            std::thread::spawn(move || work(job, positions, done))
         })
         .collect();
     let bar = ProgressBar::new(frames.len() as u64);
@@ -223,6 +285,7 @@ pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
                 .iter()
                 .flat_map(|(_, d)| d[i].iter().copied())
                 .collect(),
+            teacher_state: states[i].clone(),
         })
         .collect();
     let bundle = MapBundle {

@@ -26,6 +26,7 @@
 pub mod database;
 pub mod hog;
 pub mod map;
+pub mod netvlad;
 pub mod onnx;
 pub mod ranking;
 pub mod thumbnail;
@@ -71,6 +72,22 @@ pub trait Teacher: Send {
         height: u32,
         out: &mut [f32],
     ) -> Result<(), TeacherError>;
+    /// Whether the teacher learns from the map before it describes (NetVLAD's centres).
+    fn needs_fit(&self) -> bool {
+        false
+    }
+    /// Learns from attribute images of the map (RGB8: pixels, width, height).
+    fn fit(&mut self, _images: &[(Vec<u8>, u32, u32)]) -> Result<(), TeacherError> {
+        Ok(())
+    }
+    /// What it learned, stored with the map per attribute; empty for training-free teachers.
+    fn state(&self) -> Vec<f32> {
+        Vec::new()
+    }
+    /// Takes back what [`Teacher::state`] gave.
+    fn restore(&mut self, _state: &[f32]) -> Result<(), TeacherError> {
+        Ok(())
+    }
 }
 
 /// The teacher named `spec` (see [`TEACHERS`]).
@@ -78,10 +95,16 @@ pub fn create(spec: &str) -> Result<Box<dyn Teacher>, TeacherError> {
     match spec {
         "hog" => Ok(Box::new(hog::Hog::new()?)),
         "thumbnail" => Ok(Box::new(thumbnail::Thumbnail::default())),
-        other => match other.strip_prefix("onnx:") {
-            Some(rest) => Ok(Box::new(onnx::OnnxTeacher::open(rest)?)),
-            None => Err(TeacherError::Unknown(other.to_string())),
-        },
+        "netvlad" => Ok(Box::new(netvlad::NetVlad::open("")?)),
+        other => {
+            if let Some(rest) = other.strip_prefix("onnx:") {
+                Ok(Box::new(onnx::OnnxTeacher::open(rest)?))
+            } else if let Some(rest) = other.strip_prefix("netvlad:") {
+                Ok(Box::new(netvlad::NetVlad::open(rest)?))
+            } else {
+                Err(TeacherError::Unknown(other.to_string()))
+            }
+        }
     }
 }
 

@@ -55,6 +55,8 @@ fn main() -> ExitCode {
 /// What the service holds per attribute.
 struct Lane {
     attribute: Attribute,
+    /// The teacher with what it learned from this attribute's map images.
+    teacher: Box<dyn Teacher>,
     db: MapDatabase,
     input: FrameInput,
     output: FrameOutput,
@@ -63,11 +65,14 @@ struct Lane {
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
     let bundle = MapBundle::read(&args.map).map_err(Failure::bad_input)?;
+    // The bundle's id is itself a spec for teachers whose settings are options (netvlad);
+    // otherwise the teacher is found by its name.
     let name = match &args.teacher {
         Some(spec) => spec.as_str(),
+        None if create(&bundle.teacher).is_ok() => bundle.teacher.as_str(),
         None => bundle.teacher.split(':').next().unwrap_or_default(),
     };
-    let mut teacher = create(name).map_err(Failure::bad_input)?;
+    let teacher = create(name).map_err(Failure::bad_input)?;
     if teacher.id() != bundle.teacher {
         return Err(Failure::bad_input(format!(
             "{} was built by teacher {:?}; this gcnloc's {name} is {:?}: rebuild the map",
@@ -95,6 +100,14 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut lanes = Vec::new();
     for attribute in wanted {
         let db = bundle.database(attribute).map_err(Failure::bad_input)?;
+        let mut lane_teacher = create(name).map_err(Failure::bad_input)?;
+        let state = bundle
+            .attributes
+            .iter()
+            .find(|a| a.attribute == attribute.name())
+            .map(|a| a.teacher_state.as_slice())
+            .unwrap_or_default();
+        lane_teacher.restore(state).map_err(Failure::bad_input)?;
         if db.dim() != teacher.dim() {
             return Err(Failure::bad_input(format!(
                 "{}: {} descriptors have {} values, the teacher gives {}",
@@ -117,6 +130,7 @@ fn run(args: Args) -> Result<(), Failure> {
         };
         lanes.push(Lane {
             attribute,
+            teacher: lane_teacher,
             input: rt.frame_input(topic)?,
             output: rt
                 .frame_output(Topic::Rank(attribute), len * 4, args.backpressure)?
@@ -151,14 +165,7 @@ fn run(args: Args) -> Result<(), Failure> {
                 continue;
             }
             let started = Instant::now();
-            match rank(
-                &frame,
-                lane,
-                teacher.as_mut(),
-                &mut descriptor,
-                args.feature,
-                map_id,
-            ) {
+            match rank(&frame, lane, &mut descriptor, args.feature, map_id) {
                 Ok(()) => {
                     rt.processed(started, id);
                     rt.published(id);
@@ -182,8 +189,7 @@ fn run(args: Args) -> Result<(), Failure> {
 
 fn rank(
     frame: &Frame,
-    lane: &Lane,
-    teacher: &mut dyn Teacher,
+    lane: &mut Lane,
     descriptor: &mut [f32],
     feature: NodeFeature,
     map_id: u32,
@@ -199,7 +205,7 @@ fn rank(
         }
         other => return Err(format!("{other:?} pixels, expected Rgb8 or Gray8").into()),
     };
-    teacher.describe(rgb, h.width, h.height, descriptor)?;
+    lane.teacher.describe(rgb, h.width, h.height, descriptor)?;
     let d = lane.db.class_distances(descriptor, Exclude::None)?;
     let v = node_feature(feature, descriptor, &d);
     let mut header = h.derived(lane.attribute, PixelFormat::F32);

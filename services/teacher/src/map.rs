@@ -23,6 +23,9 @@ pub struct AttributeDescriptors {
     pub dim: usize,
     /// frames × dim values, row-major.
     pub descriptors: Vec<f32>,
+    /// What the teacher learned from this attribute's map images ([`crate::Teacher::state`];
+    /// empty for training-free teachers).
+    pub teacher_state: Vec<f32>,
 }
 
 /// One map image: where it is in the dataset, and its class.
@@ -166,6 +169,7 @@ mod tests {
                 attribute: "rgb".into(),
                 dim: 2,
                 descriptors: vec![1.0, 2.0, 3.0, 4.0],
+                teacher_state: vec![],
             }],
             student: None,
         }

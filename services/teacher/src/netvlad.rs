@@ -1,0 +1,179 @@
+//! The `netvlad` teacher: a NetVLAD layer ([`crate::vlad`]) over the local features of a
+//! pretrained street-scene CNN — the `features` output (`[1, 256, H/8, W/8]`) of
+//! `models/espnet_cityscapes.onnx` — with its centres from k-means on the map's features,
+//! as the NetVLAD paper initialises them (there are no trained NetVLAD weights here).
+//!
+//! Spec: `netvlad[:k=<K>,size=<W>x<H>]` (defaults K = 16, 256×128; see docs/results.md for
+//! why). Descriptor: K × 256 values. It must be fitted on the map ([`Teacher::fit`]) before
+//! it describes; the centres and α travel in the map bundle ([`Teacher::state`]).
+
+use crate::vlad::{l2_normalise_rows, Vlad};
+use crate::{Teacher, TeacherError};
+use gcnloc_segment::{preprocess, WorkSize};
+use gcnloc_shared::model::{locate, tensor_shape, tensor_values, OnnxNet};
+use opencv::core::Mat;
+
+const CHANNELS: usize = 256;
+/// Local features kept per image for k-means (every n-th location).
+const SAMPLE_STEP: usize = 8;
+
+pub struct NetVlad {
+    net: OnnxNet,
+    size: WorkSize,
+    k: usize,
+    vlad: Option<Vlad>,
+    resized: Mat,
+    tensor: Vec<f32>,
+}
+
+impl NetVlad {
+    /// Parses `k=<K>,size=<W>x<H>` (both optional) and loads the network.
+    pub fn open(options: &str) -> Result<Self, TeacherError> {
+        let bad = |why: String| TeacherError::Spec(format!("netvlad:{options}: {why}"));
+        let (mut k, mut size) = (
+            16usize,
+            WorkSize {
+                width: 256,
+                height: 128,
+            },
+        );
+        for o in options.split(',').filter(|o| !o.is_empty()) {
+            match o.split_once('=') {
+                Some(("k", v)) => {
+                    k = v
+                        .parse()
+                        .ok()
+                        .filter(|&k| k >= 2)
+                        .ok_or_else(|| bad(format!("k {v:?} is not a number ≥ 2")))?
+                }
+                Some(("size", v)) => size = WorkSize::parse(v).map_err(|e| bad(e.to_string()))?,
+                _ => return Err(bad(format!("unknown option {o:?} (k=, size=)"))),
+            }
+        }
+        let path = locate(None, gcnloc_segment::MODEL_FILE).map_err(|e| bad(e.to_string()))?;
+        let net = OnnxNet::load(&path, &["features"]).map_err(|e| bad(e.to_string()))?;
+        Ok(Self {
+            net,
+            size,
+            k,
+            vlad: None,
+            resized: Mat::default(),
+            tensor: Vec::new(),
+        })
+    }
+
+    /// The local features of an image: one L2-normalised row of 256 values per location.
+    fn locals(&mut self, rgb: &[u8], width: u32, height: u32) -> Result<Vec<f32>, TeacherError> {
+        let spec = |e: String| TeacherError::Spec(format!("netvlad: {e}"));
+        preprocess(
+            rgb,
+            width,
+            height,
+            self.size,
+            &mut self.resized,
+            &mut self.tensor,
+        )
+        .map_err(|e| spec(e.to_string()))?;
+        let outs = self
+            .net
+            .run(
+                &self.tensor,
+                &[1, 3, self.size.height as i32, self.size.width as i32],
+            )
+            .map_err(|e| spec(e.to_string()))?;
+        let shape = tensor_shape(&outs[0]);
+        if shape.len() != 4 || shape[1] as usize != CHANNELS {
+            return Err(spec(format!(
+                "features of shape {shape:?}, expected [1, 256, h, w]"
+            )));
+        }
+        let m = (shape[2] * shape[3]) as usize;
+        let v = tensor_values(&outs[0])?;
+        let mut rows = vec![0f32; m * CHANNELS];
+        for c in 0..CHANNELS {
+            for (loc, x) in v[c * m..(c + 1) * m].iter().enumerate() {
+                rows[loc * CHANNELS + c] = *x;
+            }
+        }
+        l2_normalise_rows(&mut rows, CHANNELS);
+        Ok(rows)
+    }
+}
+
+impl Teacher for NetVlad {
+    fn id(&self) -> String {
+        format!("netvlad:k={},size={}", self.k, self.size)
+    }
+
+    fn dim(&self) -> usize {
+        self.k * CHANNELS
+    }
+
+    fn needs_fit(&self) -> bool {
+        true
+    }
+
+    fn fit(&mut self, images: &[(Vec<u8>, u32, u32)]) -> Result<(), TeacherError> {
+        let mut sample = Vec::new();
+        for (rgb, w, h) in images {
+            let l = self.locals(rgb, *w, *h)?;
+            sample.extend(l.chunks_exact(CHANNELS).step_by(SAMPLE_STEP).flatten());
+        }
+        if sample.len() / CHANNELS < self.k {
+            return Err(TeacherError::Spec(format!(
+                "netvlad: {} local features from {} images are too few for k = {}",
+                sample.len() / CHANNELS,
+                images.len(),
+                self.k
+            )));
+        }
+        self.vlad = Some(Vlad::fit(&sample, CHANNELS, self.k, 1, 10));
+        Ok(())
+    }
+
+    /// α, then the K × 256 centres.
+    fn state(&self) -> Vec<f32> {
+        self.vlad
+            .as_ref()
+            .map(|v| {
+                std::iter::once(v.alpha)
+                    .chain(v.centres.iter().copied())
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    fn restore(&mut self, state: &[f32]) -> Result<(), TeacherError> {
+        if state.len() != 1 + self.k * CHANNELS {
+            return Err(TeacherError::Spec(format!(
+                "netvlad: a state of {} values, expected {} (α and {} × 256 centres)",
+                state.len(),
+                1 + self.k * CHANNELS,
+                self.k
+            )));
+        }
+        self.vlad = Some(Vlad {
+            k: self.k,
+            d: CHANNELS,
+            alpha: state[0],
+            centres: state[1..].to_vec(),
+        });
+        Ok(())
+    }
+
+    fn describe(
+        &mut self,
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+        out: &mut [f32],
+    ) -> Result<(), TeacherError> {
+        crate::check_sizes(rgb, width, height, out, self.dim())?;
+        let locals = self.locals(rgb, width, height)?;
+        let vlad = self.vlad.as_ref().ok_or_else(|| {
+            TeacherError::Spec("netvlad: not fitted on a map (build the map with it)".into())
+        })?;
+        vlad.encode(&locals, out);
+        Ok(())
+    }
+}
