@@ -436,11 +436,11 @@ fn gcnloc_run_swaps_teachers_and_reports_their_live_accuracy() {
     let summer = small_season("run");
     let winter = small_winter("run");
     let dir = temp_dir("run");
-    for teacher in ["thumbnail", "hog"] {
-        let map = dir.join(format!("{teacher}.gcnloc"));
+    for teacher in ["thumbnail", "hog", "netvlad:k=4"] {
+        let map = dir.join(format!("{}.gcnloc", &teacher[..3]));
         build_map(&summer, teacher, "rgb", &map);
         let ns = unique_namespace(&format!("run{}", &teacher[..3]));
-        let pipeline = dir.join(format!("{teacher}.toml"));
+        let pipeline = dir.join(format!("{}.toml", &teacher[..3]));
         std::fs::write(
             &pipeline,
             format!(
@@ -452,7 +452,7 @@ fn gcnloc_run_swaps_teachers_and_reports_their_live_accuracy() {
             ),
         )
         .unwrap();
-        let summary = dir.join(format!("{teacher}.json"));
+        let summary = dir.join(format!("{}.json", &teacher[..3]));
         let out = Proc::spawn(Command::new(bin("gcnloc")).args([
             "run",
             pipeline.to_str().unwrap(),
@@ -478,6 +478,7 @@ fn gcnloc_run_swaps_teachers_and_reports_their_live_accuracy() {
         let bundle = MapBundle::read(&map).unwrap();
         let db = bundle.database(Attribute::Rgb).unwrap();
         let mut t = gcnloc_teacher::create(teacher).unwrap();
+        t.restore(&bundle.attributes[0].teacher_state).unwrap();
         let mut files: Vec<_> = std::fs::read_dir(&winter)
             .unwrap()
             .map(|e| e.unwrap().path())

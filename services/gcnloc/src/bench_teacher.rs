@@ -26,7 +26,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 20)]
     frames: usize,
     /// Teachers to time, comma separated.
-    #[arg(long, default_value = "hog,thumbnail")]
+    #[arg(long, default_value = "hog,thumbnail,netvlad")]
     teachers: String,
     /// Map sizes (images) of the ranking runs, comma separated.
     #[arg(long, default_value = "1000,10000,50000")]
@@ -96,6 +96,10 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     let mut dims = Vec::new();
     for name in a.teachers.split(',').map(str::trim) {
         let mut t = create(name)?;
+        if t.needs_fit() {
+            // A learning teacher is fitted on the bench image itself: enough to time it.
+            t.fit(&[(rgb.clone(), 1080, 800)])?;
+        }
         let mut out = vec![0f32; t.dim()];
         t.describe(&rgb, 1080, 800, &mut out)?;
         let times = (0..a.frames.max(1))
