@@ -8,11 +8,10 @@ use gcnloc_teacher::ranking::ranks;
 use gcnloc_tests::*;
 use std::process::Command;
 
-/// The first 60 summer frames, in a Nordland folder of their own (routes 18..77: runs 0..3,
-/// run 0 has 2 frames and is dropped, runs 1 and 2 have 20, run 3 has 18).
-fn small_season(tag: &str) -> std::path::PathBuf {
-    let dir = temp_dir(&format!("season-{tag}"));
-    let mut files: Vec<_> = std::fs::read_dir(nordland("summer"))
+/// The first 60 frames of a bundled season, in a Nordland folder of their own.
+fn first_60(season: &str, tag: &str) -> std::path::PathBuf {
+    let dir = temp_dir(&format!("{season}-{tag}"));
+    let mut files: Vec<_> = std::fs::read_dir(nordland(season))
         .unwrap()
         .map(|e| e.unwrap().path())
         .collect();
@@ -21,6 +20,12 @@ fn small_season(tag: &str) -> std::path::PathBuf {
         std::fs::copy(f, dir.join(f.file_name().unwrap())).unwrap();
     }
     dir
+}
+
+/// The first 60 summer frames (routes 18..77: runs 0..3, run 0 has 2 frames and is
+/// dropped, runs 1 and 2 have 20, run 3 has 18).
+fn small_season(tag: &str) -> std::path::PathBuf {
+    first_60("summer", tag)
 }
 
 /// `gcnloc build-map` of a Nordland folder, which must succeed.
@@ -417,18 +422,9 @@ fn an_onnx_teacher_written_by_the_test_describes_builds_a_map_and_serves() {
     assert!(e.contains("tiny.onnx"), "{e}");
 }
 
-/// The first 60 winter frames, as their own Nordland folder (aligned with `small_season`).
+/// The first 60 winter frames (aligned with `small_season`).
 fn small_winter(tag: &str) -> std::path::PathBuf {
-    let dir = temp_dir(&format!("winter-{tag}"));
-    let mut files: Vec<_> = std::fs::read_dir(nordland("winter"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
-    files.sort();
-    for f in &files[..60] {
-        std::fs::copy(f, dir.join(f.file_name().unwrap())).unwrap();
-    }
-    dir
+    first_60("winter", tag)
 }
 
 #[test]

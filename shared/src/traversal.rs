@@ -175,3 +175,45 @@ impl Traversal {
         view_sequences(&odometry, &self.keys, self.stepping(spacing_m), window)
     }
 }
+
+/// What a (map, query) pair is scored on (DESIGN.md §1): the pair's classes, the map frames
+/// that belong to one of them, and the first frame of every query view sequence that is
+/// scored — with its class, or `None` for a query-only place (always an error).
+pub struct PairProtocol {
+    pub classes: PlaceClasses,
+    /// (map frame index, class id).
+    pub map_frames: Vec<(usize, u32)>,
+    /// (query frame index of a sequence start, true class).
+    pub queries: Vec<(usize, Option<u32>)>,
+}
+
+impl PairProtocol {
+    pub fn new(
+        map: &Traversal,
+        query: &Traversal,
+        gt: &GroundTruthArgs,
+    ) -> Result<Self, TraversalError> {
+        let classes = map.classes_for_query(query, gt.min_map_images)?;
+        let map_frames = map
+            .keys
+            .iter()
+            .enumerate()
+            .filter_map(|(i, k)| classes.id(k).map(|c| (i, c)))
+            .collect();
+        let queries = query
+            .sequences(gt.window, gt.spacing_m)
+            .sequences
+            .iter()
+            .filter_map(|s| match classes.label(&s.key) {
+                Label::Class(c) => Some((s.frames[0], Some(c))),
+                Label::QueryOnly => Some((s.frames[0], None)),
+                Label::TooFewMapImages | Label::MapOnly => None,
+            })
+            .collect();
+        Ok(Self {
+            classes,
+            map_frames,
+            queries,
+        })
+    }
+}

@@ -99,6 +99,18 @@ pub fn preprocess(
     Ok(())
 }
 
+/// An output buffer of `width × height` bytes, or the error that says it is not.
+fn check_output(out: &[u8], width: u32, height: u32) -> Result<(), DepthError> {
+    let expected = width as usize * height as usize;
+    if out.len() != expected {
+        return Err(DepthError::Output {
+            expected,
+            actual: out.len(),
+        });
+    }
+    Ok(())
+}
+
 /// The percentiles that become 0 and 255.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Percentiles {
@@ -189,13 +201,7 @@ impl MonoDepth {
         height: u32,
         out: &mut [u8],
     ) -> Result<(), DepthError> {
-        let expected = width as usize * height as usize;
-        if out.len() != expected {
-            return Err(DepthError::Output {
-                expected,
-                actual: out.len(),
-            });
-        }
+        check_output(out, width, height)?;
         preprocess(rgb, width, height, &mut self.resized, &mut self.tensor)?;
         let depth = self.model.depth_of_tensor(&self.tensor)?;
         to_depth_u8(&depth, self.pct, &mut self.small, &mut self.scratch);
@@ -336,13 +342,7 @@ impl StereoDepth {
         height: u32,
         out: &mut [u8],
     ) -> Result<(), DepthError> {
-        let expected = width as usize * height as usize;
-        if out.len() != expected {
-            return Err(DepthError::Output {
-                expected,
-                actual: out.len(),
-            });
-        }
+        check_output(out, width, height)?;
         let inverse: Vec<f32> = self
             .disparity(left, right, width, height)?
             .into_iter()

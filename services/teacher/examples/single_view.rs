@@ -5,8 +5,7 @@
 //! `cargo run --release -p gcnloc-teacher --example single_view -- <map spec> <query spec> [teacher…]`
 
 use gcnloc_shared::dataset::decode_all;
-use gcnloc_shared::places::Label;
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_shared::traversal::{GroundTruthArgs, PairProtocol, Traversal};
 use gcnloc_teacher::database::{Exclude, MapDatabase};
 use gcnloc_teacher::ranking::ranks;
 use std::time::Instant;
@@ -37,24 +36,11 @@ fn main() {
     let gt = GroundTruthArgs::default();
     let map = Traversal::open(map_spec, &gt.class_settings()).unwrap();
     let query = Traversal::open(query_spec, &gt.class_settings()).unwrap();
-    let classes = map.classes_for_query(&query, gt.min_map_images).unwrap();
-    let map_idx: Vec<usize> = (0..map.frames().len())
-        .filter(|&i| matches!(classes.label(&map.keys[i]), Label::Class(_)))
-        .collect();
-    let map_classes: Vec<u32> = map_idx
-        .iter()
-        .map(|&i| classes.id(&map.keys[i]).unwrap())
-        .collect();
-    let seqs = query.sequences(gt.window, gt.spacing_m);
-    let scored: Vec<(usize, Option<u32>)> = seqs
-        .sequences
-        .iter()
-        .filter_map(|s| match classes.label(&s.key) {
-            Label::Class(c) => Some((s.frames[0], Some(c))),
-            Label::QueryOnly => Some((s.frames[0], None)),
-            _ => None,
-        })
-        .collect();
+    let pair = PairProtocol::new(&map, &query, &gt).unwrap();
+    let classes = &pair.classes;
+    let map_idx: Vec<usize> = pair.map_frames.iter().map(|(i, _)| *i).collect();
+    let map_classes: Vec<u32> = pair.map_frames.iter().map(|(_, c)| *c).collect();
+    let scored = &pair.queries;
     println!(
         "{} classes, {} map images, {} query sequences",
         classes.len(),

@@ -7,8 +7,7 @@
 use gcnloc_segment::{preprocess, WorkSize};
 use gcnloc_shared::dataset::decode_all;
 use gcnloc_shared::model::{locate, tensor_shape, tensor_values, OnnxNet};
-use gcnloc_shared::places::Label;
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_shared::traversal::{GroundTruthArgs, PairProtocol, Traversal};
 use gcnloc_teacher::database::{Exclude, MapDatabase};
 use gcnloc_teacher::ranking::ranks;
 use gcnloc_teacher::vlad::{l2_normalise_rows, Vlad};
@@ -62,24 +61,11 @@ fn main() {
     let gt = GroundTruthArgs::default();
     let map = Traversal::open(&args[0], &gt.class_settings()).unwrap();
     let query = Traversal::open(&args[1], &gt.class_settings()).unwrap();
-    let classes = map.classes_for_query(&query, gt.min_map_images).unwrap();
-    let map_idx: Vec<usize> = (0..map.frames().len())
-        .filter(|&i| matches!(classes.label(&map.keys[i]), Label::Class(_)))
-        .collect();
-    let map_cls: Vec<u32> = map_idx
-        .iter()
-        .map(|&i| classes.id(&map.keys[i]).unwrap())
-        .collect();
-    let seqs = query.sequences(gt.window, gt.spacing_m);
-    let (q_idx, truth): (Vec<usize>, Vec<Option<u32>>) = seqs
-        .sequences
-        .iter()
-        .filter_map(|s| match classes.label(&s.key) {
-            Label::Class(c) => Some((s.frames[0], Some(c))),
-            Label::QueryOnly => Some((s.frames[0], None)),
-            _ => None,
-        })
-        .unzip();
+    let pair = PairProtocol::new(&map, &query, &gt).unwrap();
+    let classes = &pair.classes;
+    let map_idx: Vec<usize> = pair.map_frames.iter().map(|(i, _)| *i).collect();
+    let map_cls: Vec<u32> = pair.map_frames.iter().map(|(_, c)| *c).collect();
+    let (q_idx, truth): (Vec<usize>, Vec<Option<u32>>) = pair.queries.iter().copied().unzip();
     let mut net = OnnxNet::load(
         &locate(None, "espnet_cityscapes.onnx").unwrap(),
         &["features"],
