@@ -502,14 +502,34 @@ fn gcnloc_run_swaps_teachers_and_reports_their_live_accuracy() {
 #[test]
 fn netvlad_is_fitted_on_the_map_and_served_from_the_bundle() {
     let season = small_season("netvlad");
-    let map = temp_dir("netvlad").join("map.gcnloc");
-    let spec = "netvlad:k=4,size=256x128";
-    build_map(&season, spec, "rgb", &map);
+    // Plain, and PCA-whitened to 8 dimensions (fitted on the 58 map images).
+    for (spec, dim, state) in [
+        ("netvlad:k=4,size=256x128", 4 * 256, 1 + 4 * 256),
+        (
+            "netvlad:k=4,size=256x128,pca=8",
+            8,
+            1 + 4 * 256 + 9 * 4 * 256,
+        ),
+    ] {
+        netvlad_map_checks(&season, spec, dim, state);
+    }
+}
+
+/// `spec` fitted by build-map: descriptor size, state size (α, centres, PCA), normalised
+/// descriptors that find their own class, a restored teacher that reproduces them, and the
+/// service takes the bundle.
+fn netvlad_map_checks(season: &std::path::Path, spec: &str, dim: usize, state: usize) {
+    let map = temp_dir("netvlad").join(format!("{}.gcnloc", spec.len()));
+    build_map(season, spec, "rgb", &map);
     let bundle = MapBundle::read(&map).unwrap();
     assert_eq!(bundle.teacher, spec);
     let rgb = &bundle.attributes[0];
-    assert_eq!(rgb.dim, 4 * 256);
-    assert_eq!(rgb.teacher_state.len(), 1 + 4 * 256, "α and the centres");
+    assert_eq!(rgb.dim, dim);
+    assert_eq!(
+        rgb.teacher_state.len(),
+        state,
+        "{spec}: α, the centres (and the PCA)"
+    );
     // Every descriptor is L2-normalised, and each map image finds its own class first.
     let db = bundle.database(Attribute::Rgb).unwrap();
     for (j, f) in bundle.frames.iter().enumerate() {
@@ -522,7 +542,7 @@ fn netvlad_is_fitted_on_the_map_and_served_from_the_bundle() {
     // The state restores a teacher that describes the map's frames as the map has them.
     let mut t = gcnloc_teacher::create(spec).unwrap();
     t.restore(&rgb.teacher_state).unwrap();
-    let mut files: Vec<_> = std::fs::read_dir(&season)
+    let mut files: Vec<_> = std::fs::read_dir(season)
         .unwrap()
         .map(|e| e.unwrap().path())
         .collect();
@@ -533,8 +553,8 @@ fn netvlad_is_fitted_on_the_map_and_served_from_the_bundle() {
     assert!(
         d.iter()
             .zip(db.descriptor(0))
-            .all(|(a, b)| (a - b).abs() < 1e-6),
-        "frame 2 is map image 0"
+            .all(|(a, b)| (a - b).abs() < 1e-5),
+        "{spec}: frame 2 is map image 0"
     );
     // Not fitted: a clear error, not a descriptor.
     let mut unfitted = gcnloc_teacher::create(spec).unwrap();

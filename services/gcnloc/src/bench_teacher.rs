@@ -34,9 +34,13 @@ pub struct BenchArgs {
     /// Place classes of the ranking runs (the paper's RobotCar maps have 82–86).
     #[arg(long, default_value_t = 86)]
     classes: usize,
-    /// A reduced descriptor size to rank at too (0: none).
-    #[arg(long, default_value_t = 256)]
-    small_dim: usize,
+    /// Reduced descriptor sizes to rank at too (what `netvlad:pca=D` gives), comma
+    /// separated; empty for none.
+    #[arg(long, default_value = "64,256")]
+    small_dims: String,
+    /// Queries answered together in the batched runs (one pass over the map for all).
+    #[arg(long, default_value_t = 16)]
+    batch: usize,
     /// Queries timed per ranking run.
     #[arg(long, default_value_t = 50)]
     queries: usize,
@@ -60,6 +64,9 @@ struct Rank {
     dim: usize,
     classes: usize,
     us_per_query: f64,
+    /// Per query, when `batch` queries share one pass over the map.
+    batched_us_per_query: f64,
+    batch: usize,
 }
 
 #[derive(Serialize)]
@@ -81,6 +88,15 @@ fn random(n: usize, seed: u64) -> Vec<f32> {
         .collect()
 }
 
+/// `rgb` (rows of `width` RGB pixels) shifted cyclically right by `by` pixels.
+fn shifted(rgb: &[u8], width: u32, by: usize) -> Vec<u8> {
+    let row = width as usize * 3;
+    let by = (by % width as usize) * 3;
+    rgb.chunks_exact(row)
+        .flat_map(|r| r[row - by..].iter().chain(&r[..row - by]).copied())
+        .collect()
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -97,8 +113,12 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     for name in a.teachers.split(',').map(str::trim) {
         let mut t = create(name)?;
         if t.needs_fit() {
-            // A learning teacher is fitted on the bench image itself: enough to time it.
-            t.fit(&[(rgb.clone(), 1080, 800)])?;
+            // A learning teacher is fitted on the bench image itself, shifted sideways by a
+            // few pixels per copy (a PCA needs more images than dimensions): enough to time it.
+            let images: Vec<_> = (0..t.fit_images().max(1))
+                .map(|i| (shifted(&rgb, 1080, i * 5), 1080, 800))
+                .collect();
+            t.fit(&images)?;
         }
         let mut out = vec![0f32; t.dim()];
         t.describe(&rgb, 1080, 800, &mut out)?;
@@ -116,8 +136,18 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             ms_per_image: median(times),
         });
     }
-    if a.small_dim > 0 {
-        dims.push(a.small_dim);
+    for d in a
+        .small_dims
+        .split(',')
+        .map(str::trim)
+        .filter(|d| !d.is_empty())
+    {
+        dims.push(
+            d.parse::<usize>()
+                .ok()
+                .filter(|&d| d > 0)
+                .ok_or_else(|| format!("--small-dims: {d:?} is not a positive number"))?,
+        );
     }
     dims.sort_unstable();
     dims.dedup();
@@ -142,11 +172,22 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
                 std::hint::black_box(db.class_distances(q, Exclude::None)?);
                 times.push(s.elapsed().as_secs_f64() * 1e6);
             }
+            let batch = a.batch.max(1);
+            let excludes = vec![Exclude::None; batch];
+            let mut batched = Vec::new();
+            for _ in 0..(a.queries / batch).max(3) {
+                let qs = random(batch * dim, 13 + batched.len() as u64);
+                let s = Instant::now();
+                std::hint::black_box(db.class_distances_batch(&qs, &excludes)?);
+                batched.push(s.elapsed().as_secs_f64() * 1e6 / batch as f64);
+            }
             rank.push(Rank {
                 map_images: n,
                 dim,
                 classes: a.classes,
                 us_per_query: median(times),
+                batched_us_per_query: median(batched),
+                batch,
             });
         }
     }
@@ -167,8 +208,8 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         }
         for r in &report.rank {
             println!(
-                "rank      {:>6} images x {:>5} dims, {} classes  {:>10.1} µs/query",
-                r.map_images, r.dim, r.classes, r.us_per_query
+                "rank      {:>6} images x {:>5} dims, {} classes  {:>10.1} µs/query  {:>10.1} µs/query in batches of {}",
+                r.map_images, r.dim, r.classes, r.us_per_query, r.batched_us_per_query, r.batch
             );
         }
     }

@@ -174,9 +174,6 @@ fn work(
     Ok(out)
 }
 
-/// Map images a fitted teacher learns from, per attribute (evenly spread over the map).
-const FIT_IMAGES: usize = 64;
-
 /// Fits the teacher on each attribute's map images if it learns (NetVLAD); the states, one
 /// per attribute (empty for training-free teachers).
 fn fit(
@@ -186,10 +183,11 @@ fn fit(
     attributes: &[Attribute],
     size: WorkSize,
 ) -> Result<Vec<Vec<f32>>, BoxError> {
-    if !create(teacher)?.needs_fit() {
+    let probe = create(teacher)?;
+    if !probe.needs_fit() {
         return Ok(vec![Vec::new(); attributes.len()]);
     }
-    let step = frames.len().div_ceil(FIT_IMAGES).max(1);
+    let step = frames.len().div_ceil(probe.fit_images().max(1)).max(1);
     let picked: Vec<usize> = frames.iter().copied().step_by(step).collect();
     eprintln!(
         "build-map: fitting {teacher} on {} map images per attribute ...",

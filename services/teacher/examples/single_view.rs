@@ -50,6 +50,17 @@ fn main() {
     for name in teachers {
         let mut t = gcnloc_teacher::create(name).unwrap();
         let t0 = Instant::now();
+        if t.needs_fit() {
+            // As build-map does: evenly spread map images.
+            let step = map_idx.len().div_ceil(t.fit_images().max(1)).max(1);
+            let images: Vec<_> = map_idx
+                .iter()
+                .step_by(step)
+                .map(|&i| decode_all(map.reader().image(&map.frames()[i]).unwrap()).unwrap())
+                .map(|(w, h, px)| (px, w, h))
+                .collect();
+            t.fit(&images).unwrap();
+        }
         let db = MapDatabase::new(
             t.dim(),
             describe_all(t.as_mut(), &map, &map_idx),

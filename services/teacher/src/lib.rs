@@ -28,6 +28,7 @@ pub mod hog;
 pub mod map;
 pub mod netvlad;
 pub mod onnx;
+pub mod pca;
 pub mod ranking;
 pub mod thumbnail;
 pub mod vlad;
@@ -54,7 +55,7 @@ pub enum TeacherError {
 
 /// The teachers [`create`] knows.
 pub const TEACHERS: &str =
-    "hog, thumbnail, onnx:<file>[,size=WxH][,scale=s][,mean=r/g/b][,bgr][,l2]";
+    "hog, thumbnail, netvlad[:k=K,size=WxH,pca=D], onnx:<file>[,size=WxH][,scale=s][,mean=r/g/b][,bgr][,l2]";
 
 /// An image → global descriptor function, compared by L2.
 pub trait Teacher: Send {
@@ -75,6 +76,10 @@ pub trait Teacher: Send {
     /// Whether the teacher learns from the map before it describes (NetVLAD's centres).
     fn needs_fit(&self) -> bool {
         false
+    }
+    /// How many map images (evenly spread) [`Teacher::fit`] wants per attribute.
+    fn fit_images(&self) -> usize {
+        0
     }
     /// Learns from attribute images of the map (RGB8: pixels, width, height).
     fn fit(&mut self, _images: &[(Vec<u8>, u32, u32)]) -> Result<(), TeacherError> {

@@ -3,10 +3,12 @@
 //! `models/espnet_cityscapes.onnx` — with its centres from k-means on the map's features,
 //! as the NetVLAD paper initialises them (there are no trained NetVLAD weights here).
 //!
-//! Spec: `netvlad[:k=<K>,size=<W>x<H>]` (defaults K = 16, 256×128; see docs/results.md for
-//! why). Descriptor: K × 256 values. It must be fitted on the map ([`Teacher::fit`]) before
-//! it describes; the centres and α travel in the map bundle ([`Teacher::state`]).
+//! Spec: `netvlad[:k=<K>,size=<W>x<H>,pca=<D>]` (defaults K = 16, 256×128, no PCA; see
+//! docs/results.md for why). Descriptor: K × 256 values, or D after PCA-whitening
+//! ([`crate::pca`]) fitted on the map. It must be fitted on the map ([`Teacher::fit`]) before
+//! it describes; the centres, α and the whitening travel in the map bundle ([`Teacher::state`]).
 
+use crate::pca::Whitening;
 use crate::vlad::{l2_normalise_rows, Vlad};
 use crate::{Teacher, TeacherError};
 use gcnloc_segment::{preprocess, WorkSize};
@@ -16,20 +18,27 @@ use opencv::core::Mat;
 const CHANNELS: usize = 256;
 /// Local features kept per image for k-means (every n-th location).
 const SAMPLE_STEP: usize = 8;
+/// Map images k-means learns from (evenly spread over the map).
+const FIT_IMAGES: usize = 64;
 
 pub struct NetVlad {
     net: OnnxNet,
     size: WorkSize,
     k: usize,
+    /// PCA-whitening to this many dimensions (0: none).
+    pca: usize,
     vlad: Option<Vlad>,
+    whitening: Option<Whitening>,
+    vlad_buf: Vec<f32>,
     resized: Mat,
     tensor: Vec<f32>,
 }
 
 impl NetVlad {
-    /// Parses `k=<K>,size=<W>x<H>` (both optional) and loads the network.
+    /// Parses `k=<K>,size=<W>x<H>,pca=<D>` (all optional) and loads the network.
     pub fn open(options: &str) -> Result<Self, TeacherError> {
         let bad = |why: String| TeacherError::Spec(format!("netvlad:{options}: {why}"));
+        let mut pca = 0usize;
         let (mut k, mut size) = (
             16usize,
             WorkSize {
@@ -47,8 +56,21 @@ impl NetVlad {
                         .ok_or_else(|| bad(format!("k {v:?} is not a number ≥ 2")))?
                 }
                 Some(("size", v)) => size = WorkSize::parse(v).map_err(|e| bad(e.to_string()))?,
-                _ => return Err(bad(format!("unknown option {o:?} (k=, size=)"))),
+                Some(("pca", v)) => {
+                    pca = v
+                        .parse()
+                        .ok()
+                        .filter(|&d| d >= 1)
+                        .ok_or_else(|| bad(format!("pca {v:?} is not a number ≥ 1")))?
+                }
+                _ => return Err(bad(format!("unknown option {o:?} (k=, size=, pca=)"))),
             }
+        }
+        if pca > k * CHANNELS {
+            return Err(bad(format!(
+                "pca {pca} is more than the {} values of the VLAD vector",
+                k * CHANNELS
+            )));
         }
         let path = locate(None, gcnloc_segment::MODEL_FILE).map_err(|e| bad(e.to_string()))?;
         let net = OnnxNet::load(&path, &["features"]).map_err(|e| bad(e.to_string()))?;
@@ -56,7 +78,10 @@ impl NetVlad {
             net,
             size,
             k,
+            pca,
             vlad: None,
+            whitening: None,
+            vlad_buf: Vec::new(),
             resized: Mat::default(),
             tensor: Vec::new(),
         })
@@ -102,22 +127,40 @@ impl NetVlad {
 
 impl Teacher for NetVlad {
     fn id(&self) -> String {
-        format!("netvlad:k={},size={}", self.k, self.size)
+        let pca = if self.pca > 0 {
+            format!(",pca={}", self.pca)
+        } else {
+            String::new()
+        };
+        format!("netvlad:k={},size={}{pca}", self.k, self.size)
     }
 
     fn dim(&self) -> usize {
-        self.k * CHANNELS
+        if self.pca > 0 {
+            self.pca
+        } else {
+            self.k * CHANNELS
+        }
     }
 
     fn needs_fit(&self) -> bool {
         true
     }
 
+    /// k-means needs few images; a PCA to D dimensions needs more than D.
+    fn fit_images(&self) -> usize {
+        FIT_IMAGES.max(2 * self.pca + 1)
+    }
+
     fn fit(&mut self, images: &[(Vec<u8>, u32, u32)]) -> Result<(), TeacherError> {
         let mut sample = Vec::new();
+        let mut all_locals = Vec::new();
         for (rgb, w, h) in images {
             let l = self.locals(rgb, *w, *h)?;
             sample.extend(l.chunks_exact(CHANNELS).step_by(SAMPLE_STEP).flatten());
+            if self.pca > 0 {
+                all_locals.push(l);
+            }
         }
         if sample.len() / CHANNELS < self.k {
             return Err(TeacherError::Spec(format!(
@@ -127,37 +170,68 @@ impl Teacher for NetVlad {
                 self.k
             )));
         }
-        self.vlad = Some(Vlad::fit(&sample, CHANNELS, self.k, 1, 10));
+        let vlad = Vlad::fit(&sample, CHANNELS, self.k, 1, 10);
+        if self.pca > 0 {
+            let raw = self.k * CHANNELS;
+            let mut vectors = vec![0f32; all_locals.len() * raw];
+            for (l, out) in all_locals.iter().zip(vectors.chunks_exact_mut(raw)) {
+                vlad.encode(l, out);
+            }
+            self.whitening = Some(
+                Whitening::fit(&vectors, raw, self.pca)
+                    .map_err(|e| TeacherError::Spec(format!("netvlad: {e}")))?,
+            );
+        }
+        self.vlad = Some(vlad);
         Ok(())
     }
 
-    /// α, then the K × 256 centres.
+    /// α, the K × 256 centres, then the whitening (mean and D axes) if there is one.
     fn state(&self) -> Vec<f32> {
-        self.vlad
-            .as_ref()
-            .map(|v| {
-                std::iter::once(v.alpha)
-                    .chain(v.centres.iter().copied())
-                    .collect()
-            })
-            .unwrap_or_default()
+        let Some(v) = self.vlad.as_ref() else {
+            return Vec::new();
+        };
+        let mut state: Vec<f32> = std::iter::once(v.alpha)
+            .chain(v.centres.iter().copied())
+            .collect();
+        if let Some(w) = &self.whitening {
+            state.extend(w.state());
+        }
+        state
     }
 
     fn restore(&mut self, state: &[f32]) -> Result<(), TeacherError> {
-        if state.len() != 1 + self.k * CHANNELS {
+        let raw = self.k * CHANNELS;
+        let pca_values = if self.pca > 0 {
+            raw * (self.pca + 1)
+        } else {
+            0
+        };
+        if state.len() != 1 + raw + pca_values {
             return Err(TeacherError::Spec(format!(
-                "netvlad: a state of {} values, expected {} (α and {} × 256 centres)",
+                "netvlad: a state of {} values, expected {} (α, {} × 256 centres{})",
                 state.len(),
-                1 + self.k * CHANNELS,
-                self.k
+                1 + raw + pca_values,
+                self.k,
+                if self.pca > 0 {
+                    ", PCA mean and axes"
+                } else {
+                    ""
+                }
             )));
         }
         self.vlad = Some(Vlad {
             k: self.k,
             d: CHANNELS,
             alpha: state[0],
-            centres: state[1..].to_vec(),
+            centres: state[1..1 + raw].to_vec(),
         });
+        if self.pca > 0 {
+            self.whitening = Some(
+                Whitening::restore(&state[1 + raw..], raw, self.pca)
+                    .map_err(|e| TeacherError::Spec(format!("netvlad: {e}")))?,
+            );
+        }
         Ok(())
     }
 
@@ -173,7 +247,14 @@ impl Teacher for NetVlad {
         let vlad = self.vlad.as_ref().ok_or_else(|| {
             TeacherError::Spec("netvlad: not fitted on a map (build the map with it)".into())
         })?;
-        vlad.encode(&locals, out);
+        match &self.whitening {
+            None => vlad.encode(&locals, out),
+            Some(w) => {
+                self.vlad_buf.resize(self.k * CHANNELS, 0.0);
+                vlad.encode(&locals, &mut self.vlad_buf);
+                w.project(&self.vlad_buf, out);
+            }
+        }
         Ok(())
     }
 }
