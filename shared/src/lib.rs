@@ -23,6 +23,7 @@
 pub mod bundle;
 pub mod dataset;
 pub mod geo;
+pub mod graph;
 pub mod messages;
 pub mod model;
 pub mod places;

@@ -1,0 +1,490 @@
+//! The student network (DESIGN.md §1.6), forward and backward by hand.
+//!
+//! Two graph-convolution layers `h_v' = ReLU(W · Σ_{u ∈ N(v) ∪ {v}} h_u [+ b])`, a mean
+//! readout over each graph's nodes, and a fully connected layer (with bias) to C logits;
+//! softmax cross-entropy. The authors' code's variant — neighbours without the node itself,
+//! biases in the graph layers — is [`Config::self_loops`] = false, [`Config::bias`] = true.
+//!
+//! A batch of graphs is one block-diagonal adjacency over all their nodes ([`Batch`]): each
+//! layer is one sparse aggregation (a sum of neighbour columns) plus one dense matrix
+//! product over the whole batch. Activations are stored feature × node (column-major: a
+//! node's features are contiguous), so a layer is `Z = W · S` with S the aggregated input.
+//!
+//! Generic over the float type: the gradient check runs in f64, training and inference in f32.
+
+use gcnloc_shared::graph::SceneGraph;
+use nalgebra::{DMatrix, DVector, RealField};
+use serde::{Deserialize, Serialize};
+
+/// The architecture.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Config {
+    /// Node feature size (C for rank vectors, D for raw descriptors).
+    pub input: usize,
+    /// Width of both graph layers (paper: 256).
+    pub hidden: usize,
+    /// Output classes C.
+    pub classes: usize,
+    /// Sum over the node itself too (the paper's equation); false: neighbours only (the
+    /// authors' code).
+    pub self_loops: bool,
+    /// Biases in the graph layers (the authors' code); the output layer always has one.
+    pub bias: bool,
+}
+
+/// The weights. `w1`: hidden × input, `w2`: hidden × hidden, `wf`: classes × hidden.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params<T: RealField + Copy> {
+    pub w1: DMatrix<T>,
+    pub b1: DVector<T>,
+    pub w2: DMatrix<T>,
+    pub b2: DVector<T>,
+    pub wf: DMatrix<T>,
+    pub bf: DVector<T>,
+}
+
+/// A small deterministic generator (xorshift64*).
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Self(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    /// Uniform in [0, 1).
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    /// Uniform in 0..n.
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+}
+
+fn c<T: RealField + Copy>(v: f64) -> T {
+    nalgebra::convert(v)
+}
+
+impl<T: RealField + Copy> Params<T> {
+    /// Glorot-uniform weights, zero biases, from `seed`.
+    pub fn init(cfg: &Config, seed: u64) -> Self {
+        let mut rng = Rng::new(seed);
+        let mut glorot = |rows: usize, cols: usize| {
+            let a = (6.0 / (rows + cols) as f64).sqrt();
+            DMatrix::from_fn(rows, cols, |_, _| c::<T>((rng.unit() * 2.0 - 1.0) * a))
+        };
+        let w1 = glorot(cfg.hidden, cfg.input);
+        let w2 = glorot(cfg.hidden, cfg.hidden);
+        let wf = glorot(cfg.classes, cfg.hidden);
+        Self {
+            w1,
+            b1: DVector::zeros(cfg.hidden),
+            w2,
+            b2: DVector::zeros(cfg.hidden),
+            wf,
+            bf: DVector::zeros(cfg.classes),
+        }
+    }
+
+    pub fn zeros_like(&self) -> Self {
+        let z = |m: &DMatrix<T>| DMatrix::zeros(m.nrows(), m.ncols());
+        Self {
+            w1: z(&self.w1),
+            b1: DVector::zeros(self.b1.len()),
+            w2: z(&self.w2),
+            b2: DVector::zeros(self.b2.len()),
+            wf: z(&self.wf),
+            bf: DVector::zeros(self.bf.len()),
+        }
+    }
+
+    /// Every parameter array, in a fixed order (w1, b1, w2, b2, wf, bf).
+    pub fn slices(&self) -> [&[T]; 6] {
+        [
+            self.w1.as_slice(),
+            self.b1.as_slice(),
+            self.w2.as_slice(),
+            self.b2.as_slice(),
+            self.wf.as_slice(),
+            self.bf.as_slice(),
+        ]
+    }
+
+    pub fn slices_mut(&mut self) -> [&mut [T]; 6] {
+        [
+            self.w1.as_mut_slice(),
+            self.b1.as_mut_slice(),
+            self.w2.as_mut_slice(),
+            self.b2.as_mut_slice(),
+            self.wf.as_mut_slice(),
+            self.bf.as_mut_slice(),
+        ]
+    }
+
+    /// `self += other` (summing the gradients of sub-batches).
+    pub fn add(&mut self, other: &Self) {
+        for (a, b) in self.slices_mut().into_iter().zip(other.slices()) {
+            a.iter_mut().zip(b).for_each(|(x, y)| *x += *y);
+        }
+    }
+}
+
+/// Graphs stacked into one block-diagonal batch.
+#[derive(Debug, Clone)]
+pub struct Batch<T: RealField + Copy> {
+    /// input × nodes: column v is node v's features.
+    pub x: DMatrix<T>,
+    /// CSR adjacency: the nodes summed into node v are `neighbours[offsets[v]..offsets[v+1]]`
+    /// (itself included when the config has self-loops). Symmetric.
+    offsets: Vec<usize>,
+    neighbours: Vec<u32>,
+    /// Node range of graph b: `starts[b]..starts[b + 1]`.
+    starts: Vec<usize>,
+    pub labels: Vec<Option<u32>>,
+}
+
+impl<T: RealField + Copy> Batch<T> {
+    /// Stacks `graphs` (all of feature size `input`; the caller validated them).
+    pub fn new(graphs: &[&SceneGraph], self_loops: bool) -> Self {
+        let total: usize = graphs.iter().map(|g| g.nodes).sum();
+        let input = graphs.first().map_or(0, |g| g.dim);
+        let mut x = DMatrix::zeros(input, total);
+        let mut lists: Vec<Vec<u32>> = vec![Vec::new(); total];
+        let mut starts = Vec::with_capacity(graphs.len() + 1);
+        let mut base = 0usize;
+        for g in graphs {
+            assert_eq!(g.dim, input, "every graph of a batch has the same feature size");
+            starts.push(base);
+            for v in 0..g.nodes {
+                for (dst, src) in x
+                    .column_mut(base + v)
+                    .iter_mut()
+                    .zip(&g.features[v * g.dim..(v + 1) * g.dim])
+                {
+                    *dst = c(*src as f64);
+                }
+                if self_loops {
+                    lists[base + v].push((base + v) as u32);
+                }
+            }
+            for &(a, b) in &g.edges {
+                let (a, b) = (base + a as usize, base + b as usize);
+                lists[a].push(b as u32);
+                lists[b].push(a as u32);
+            }
+            base += g.nodes;
+        }
+        starts.push(base);
+        let mut offsets = Vec::with_capacity(total + 1);
+        let mut neighbours = Vec::new();
+        offsets.push(0);
+        for mut l in lists {
+            l.sort_unstable();
+            neighbours.extend(l);
+            offsets.push(neighbours.len());
+        }
+        Self {
+            x,
+            offsets,
+            neighbours,
+            starts,
+            labels: graphs.iter().map(|g| g.label).collect(),
+        }
+    }
+
+    pub fn graphs(&self) -> usize {
+        self.starts.len() - 1
+    }
+
+    pub fn nodes(&self) -> usize {
+        self.x.ncols()
+    }
+
+    /// `out[:, v] = Σ_{u ∈ N(v)} h[:, u]` (the adjacency is symmetric, so this is also its
+    /// transpose, as the backward pass needs).
+    fn aggregate(&self, h: &DMatrix<T>, out: &mut DMatrix<T>) {
+        let rows = h.nrows();
+        let src = h.as_slice();
+        let dst = out.as_mut_slice();
+        for v in 0..self.nodes() {
+            let o = &mut dst[v * rows..(v + 1) * rows];
+            o.fill(T::zero());
+            for &u in &self.neighbours[self.offsets[v]..self.offsets[v + 1]] {
+                let s = &src[u as usize * rows..(u as usize + 1) * rows];
+                o.iter_mut().zip(s).for_each(|(a, b)| *a += *b);
+            }
+        }
+    }
+}
+
+/// What the forward pass keeps for the backward pass.
+struct Cache<T: RealField + Copy> {
+    s0: DMatrix<T>,
+    z1: DMatrix<T>,
+    s1: DMatrix<T>,
+    z2: DMatrix<T>,
+    /// hidden × graphs: the mean readout.
+    g: DMatrix<T>,
+    /// classes × graphs.
+    logits: DMatrix<T>,
+}
+
+fn relu<T: RealField + Copy>(z: &DMatrix<T>) -> DMatrix<T> {
+    z.map(|v| if v > T::zero() { v } else { T::zero() })
+}
+
+fn add_bias<T: RealField + Copy>(z: &mut DMatrix<T>, b: &DVector<T>) {
+    for mut col in z.column_iter_mut() {
+        col += b;
+    }
+}
+
+fn forward<T: RealField + Copy>(p: &Params<T>, cfg: &Config, batch: &Batch<T>) -> Cache<T> {
+    let n = batch.nodes();
+    let mut s0 = DMatrix::zeros(cfg.input, n);
+    batch.aggregate(&batch.x, &mut s0);
+    let mut z1 = &p.w1 * &s0;
+    if cfg.bias {
+        add_bias(&mut z1, &p.b1);
+    }
+    let h1 = relu(&z1);
+    let mut s1 = DMatrix::zeros(cfg.hidden, n);
+    batch.aggregate(&h1, &mut s1);
+    let mut z2 = &p.w2 * &s1;
+    if cfg.bias {
+        add_bias(&mut z2, &p.b2);
+    }
+    let mut g = DMatrix::zeros(cfg.hidden, batch.graphs());
+    for b in 0..batch.graphs() {
+        let (lo, hi) = (batch.starts[b], batch.starts[b + 1]);
+        let inv = T::one() / c::<T>((hi - lo) as f64);
+        let mut col = g.column_mut(b);
+        for v in lo..hi {
+            for (o, z) in col.iter_mut().zip(z2.column(v).iter()) {
+                if *z > T::zero() {
+                    *o += *z * inv;
+                }
+            }
+        }
+    }
+    let mut logits = &p.wf * &g;
+    add_bias(&mut logits, &p.bf);
+    Cache {
+        s0,
+        z1,
+        s1,
+        z2,
+        g,
+        logits,
+    }
+}
+
+/// Softmax of each column of `logits`.
+fn softmax<T: RealField + Copy>(logits: &DMatrix<T>) -> DMatrix<T> {
+    let mut p = logits.clone();
+    for mut col in p.column_iter_mut() {
+        let max = col.iter().copied().fold(col[0], |a, b| a.max(b));
+        col.apply(|v| *v = (*v - max).exp());
+        let s = col.sum();
+        col /= s;
+    }
+    p
+}
+
+/// The class probabilities of every graph of the batch (classes × graphs).
+pub fn predict<T: RealField + Copy>(p: &Params<T>, cfg: &Config, batch: &Batch<T>) -> DMatrix<T> {
+    softmax(&forward(p, cfg, batch).logits)
+}
+
+/// Mean cross-entropy over the batch's labelled graphs and its gradient, scaled by `weight`
+/// (a sub-batch's share of the whole batch). Also returns how many graphs the arg-max got
+/// right. Graphs without a label do not count.
+pub fn loss_and_gradient<T: RealField + Copy>(
+    p: &Params<T>,
+    cfg: &Config,
+    batch: &Batch<T>,
+    weight: T,
+) -> (T, Params<T>, usize) {
+    let cache = forward(p, cfg, batch);
+    let probs = softmax(&cache.logits);
+    let labelled = batch.labels.iter().filter(|l| l.is_some()).count().max(1);
+    let scale = weight / c::<T>(labelled as f64);
+    // dL/dlogits = (softmax − one-hot) · scale for labelled graphs, 0 for the others.
+    let mut dlogits = probs.clone();
+    let mut loss = T::zero();
+    let mut correct = 0;
+    for (b, label) in batch.labels.iter().enumerate() {
+        let mut col = dlogits.column_mut(b);
+        match label {
+            Some(y) => {
+                let y = *y as usize;
+                loss -= probs[(y, b)].max(c(1e-30)).ln() * scale;
+                let best = (0..cfg.classes)
+                    .max_by(|&i, &j| probs[(i, b)].partial_cmp(&probs[(j, b)]).unwrap())
+                    .unwrap_or(0);
+                correct += (best == y) as usize;
+                col[y] -= T::one();
+                col *= scale;
+            }
+            None => col.fill(T::zero()),
+        }
+    }
+    let mut grad = p.zeros_like();
+    grad.wf = &dlogits * cache.g.transpose();
+    grad.bf = dlogits.column_sum();
+    let dg = p.wf.tr_mul(&dlogits);
+    // Readout and ReLU: each node of graph b gets dg[:, b] / n_b where z2 > 0.
+    let mut dz2 = DMatrix::zeros(cfg.hidden, batch.nodes());
+    for b in 0..batch.graphs() {
+        let (lo, hi) = (batch.starts[b], batch.starts[b + 1]);
+        let inv = T::one() / c::<T>((hi - lo) as f64);
+        for v in lo..hi {
+            for ((d, z), g) in dz2
+                .column_mut(v)
+                .iter_mut()
+                .zip(cache.z2.column(v).iter())
+                .zip(dg.column(b).iter())
+            {
+                if *z > T::zero() {
+                    *d = *g * inv;
+                }
+            }
+        }
+    }
+    grad.w2 = &dz2 * cache.s1.transpose();
+    if cfg.bias {
+        grad.b2 = dz2.column_sum();
+    }
+    let ds1 = p.w2.tr_mul(&dz2);
+    let mut dh1 = DMatrix::zeros(cfg.hidden, batch.nodes());
+    batch.aggregate(&ds1, &mut dh1);
+    let dz1 = dh1.zip_map(&cache.z1, |d, z| if z > T::zero() { d } else { T::zero() });
+    grad.w1 = &dz1 * cache.s0.transpose();
+    if cfg.bias {
+        grad.b1 = dz1.column_sum();
+    }
+    (loss, grad, correct)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_graph(rng: &mut Rng, nodes: usize, dim: usize, classes: usize) -> SceneGraph {
+        let mut edges = Vec::new();
+        for a in 0..nodes {
+            for b in a + 1..nodes {
+                if rng.unit() < 0.4 {
+                    edges.push((a as u32, b as u32));
+                }
+            }
+        }
+        SceneGraph {
+            nodes,
+            dim,
+            features: (0..nodes * dim).map(|_| rng.unit() as f32).collect(),
+            edges,
+            label: Some(rng.below(classes) as u32),
+        }
+    }
+
+    /// Every weight and bias against central differences, in f64, for both variants.
+    #[test]
+    fn gradients_match_finite_differences() {
+        for (self_loops, bias) in [(true, false), (false, true), (true, true)] {
+            let cfg = Config {
+                input: 5,
+                hidden: 6,
+                classes: 4,
+                self_loops,
+                bias,
+            };
+            let mut rng = Rng::new(3);
+            let graphs: Vec<SceneGraph> = [3, 5, 2]
+                .iter()
+                .map(|&n| random_graph(&mut rng, n, cfg.input, cfg.classes))
+                .collect();
+            let refs: Vec<&SceneGraph> = graphs.iter().collect();
+            let batch = Batch::<f64>::new(&refs, self_loops);
+            let mut p = Params::<f64>::init(&cfg, 11);
+            // Non-zero biases, so their gradients are exercised away from zero too.
+            for v in p.b1.iter_mut().chain(p.b2.iter_mut()).chain(p.bf.iter_mut()) {
+                *v = rng.unit() * 0.2 - 0.1;
+            }
+            let (_, grad, _) = loss_and_gradient(&p, &cfg, &batch, 1.0);
+            let eps = 1e-6;
+            let mut checked = 0;
+            for k in 0..6 {
+                if !bias && (k == 1 || k == 3) {
+                    assert!(grad.slices()[k].iter().all(|g| *g == 0.0), "unused bias");
+                    continue;
+                }
+                for i in 0..p.slices()[k].len() {
+                    let orig = p.slices()[k][i];
+                    p.slices_mut()[k][i] = orig + eps;
+                    let up = loss_and_gradient(&p, &cfg, &batch, 1.0).0;
+                    p.slices_mut()[k][i] = orig - eps;
+                    let down = loss_and_gradient(&p, &cfg, &batch, 1.0).0;
+                    p.slices_mut()[k][i] = orig;
+                    let numeric = (up - down) / (2.0 * eps);
+                    let analytic = grad.slices()[k][i];
+                    let rel = (numeric - analytic).abs() / (numeric.abs() + analytic.abs()).max(1e-7);
+                    assert!(
+                        rel < 1e-3 || (numeric - analytic).abs() < 1e-9,
+                        "param {k}[{i}] (self_loops {self_loops}, bias {bias}): analytic {analytic}, numeric {numeric}"
+                    );
+                    checked += 1;
+                }
+            }
+            let expected = 6 * 5 + 6 * 6 + 4 * 6 + 4 + if bias { 12 } else { 0 };
+            assert_eq!(checked, expected);
+        }
+    }
+
+    #[test]
+    fn batching_equals_one_graph_at_a_time() {
+        let cfg = Config {
+            input: 4,
+            hidden: 8,
+            classes: 3,
+            self_loops: true,
+            bias: false,
+        };
+        let mut rng = Rng::new(5);
+        let graphs: Vec<SceneGraph> = (0..4)
+            .map(|i| random_graph(&mut rng, 2 + i, cfg.input, cfg.classes))
+            .collect();
+        let p = Params::<f64>::init(&cfg, 1);
+        let all = predict(&p, &cfg, &Batch::new(&graphs.iter().collect::<Vec<_>>(), true));
+        for (b, g) in graphs.iter().enumerate() {
+            let one = predict(&p, &cfg, &Batch::new(&[g], true));
+            for k in 0..cfg.classes {
+                assert!((one[(k, 0)] - all[(k, b)]).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn aggregation_by_hand() {
+        // Path 0 – 1 – 2, features 1, 10, 100: with self-loops 11, 111, 110; without 10, 101, 10.
+        let g = SceneGraph {
+            nodes: 3,
+            dim: 1,
+            features: vec![1.0, 10.0, 100.0],
+            edges: vec![(0, 1), (1, 2)],
+            label: None,
+        };
+        for (loops, want) in [(true, [11.0, 111.0, 110.0]), (false, [10.0, 101.0, 10.0])] {
+            let b = Batch::<f64>::new(&[&g], loops);
+            let mut out = DMatrix::zeros(1, 3);
+            b.aggregate(&b.x, &mut out);
+            assert_eq!(out.as_slice(), want);
+        }
+    }
+}

@@ -1,0 +1,189 @@
+//! A trained student as it travels in the map bundle: the architecture, the graphs it was
+//! trained on (kind, attributes, window, node feature, self-feature mode), its weights and
+//! its training figures.
+
+use crate::model::{predict, Batch, Config, Params};
+use crate::train::EpochReport;
+use gcnloc_shared::bundle::{self, BundleError};
+use gcnloc_shared::graph::{GraphKind, SceneGraph};
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// The graphs a student reads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraphSpec {
+    pub kind: GraphKind,
+    /// The attribute of each node slot of a frame, RGB first (MVIL: K of them).
+    pub attributes: Vec<String>,
+    /// W frames (MVIL); 1 for SVSL.
+    pub window: usize,
+    /// Metres between the frames of a sequence (datasets with odometry).
+    pub spacing_m: f64,
+    /// The teacher's node feature: rr, rank, dist or raw.
+    pub feature: String,
+    /// How the map's own teacher vectors were made for training: "kept" or "out".
+    pub self_features: String,
+}
+
+impl GraphSpec {
+    /// Nodes per graph.
+    pub fn nodes(&self) -> usize {
+        match self.kind {
+            GraphKind::Mvil => self.window * self.attributes.len(),
+            GraphKind::Svsl | GraphKind::SvslNoEdges => 4,
+        }
+    }
+
+    /// The edges of every graph of this spec.
+    pub fn edges(&self) -> Vec<(u32, u32)> {
+        match self.kind {
+            GraphKind::Mvil => gcnloc_shared::graph::mvil_edges(self.window, self.attributes.len()),
+            GraphKind::Svsl => gcnloc_shared::graph::svsl_edges(true),
+            GraphKind::SvslNoEdges => gcnloc_shared::graph::svsl_edges(false),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Student {
+    pub config: Config,
+    pub graph: GraphSpec,
+    /// w1, b1, w2, b2, wf, bf (column-major).
+    pub weights: Vec<Vec<f32>>,
+    pub epochs: Vec<EpochReport>,
+    /// Top-1 on the held-out map sequences, when some were held out.
+    pub validation_accuracy: Option<f32>,
+    /// Training graphs.
+    pub trained_graphs: usize,
+}
+
+/// One graph's answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    pub class: u32,
+    pub probability: f32,
+    /// The five most probable classes (fewer when C < 5), most probable first.
+    pub top5: Vec<(u32, f32)>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum StudentError {
+    #[error(transparent)]
+    Bundle(#[from] BundleError),
+    #[error("student: {0}")]
+    Invalid(String),
+}
+
+impl Student {
+    pub fn new(
+        config: Config,
+        graph: GraphSpec,
+        params: &Params<f32>,
+        epochs: Vec<EpochReport>,
+        validation_accuracy: Option<f32>,
+        trained_graphs: usize,
+    ) -> Self {
+        Self {
+            config,
+            graph,
+            weights: params.slices().iter().map(|s| s.to_vec()).collect(),
+            epochs,
+            validation_accuracy,
+            trained_graphs,
+        }
+    }
+
+    /// The weights, after checking their shapes against the config.
+    pub fn params(&self) -> Result<Params<f32>, StudentError> {
+        let c = &self.config;
+        let shapes = [
+            (c.hidden, c.input),
+            (c.hidden, 1),
+            (c.hidden, c.hidden),
+            (c.hidden, 1),
+            (c.classes, c.hidden),
+            (c.classes, 1),
+        ];
+        if self.weights.len() != 6 {
+            return Err(StudentError::Invalid(format!(
+                "{} weight arrays, expected 6",
+                self.weights.len()
+            )));
+        }
+        for (k, ((r, cols), w)) in shapes.iter().zip(&self.weights).enumerate() {
+            if w.len() != r * cols || w.iter().any(|v| !v.is_finite()) {
+                return Err(StudentError::Invalid(format!(
+                    "weight array {k} holds {} values, expected {r} × {cols} finite ones",
+                    w.len()
+                )));
+            }
+        }
+        let m = |k: usize| DMatrix::from_column_slice(shapes[k].0, shapes[k].1, &self.weights[k]);
+        let v = |k: usize| DVector::from_column_slice(&self.weights[k]);
+        Ok(Params {
+            w1: m(0),
+            b1: v(1),
+            w2: m(2),
+            b2: v(3),
+            wf: m(4),
+            bf: v(5),
+        })
+    }
+
+    pub fn to_bytes(&self) -> Result<Vec<u8>, StudentError> {
+        Ok(bundle::encode(self)?)
+    }
+
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, StudentError> {
+        let s: Student = bundle::decode(bytes)?;
+        s.params()?;
+        Ok(s)
+    }
+}
+
+/// A student ready to answer: its weights unpacked once.
+pub struct Classifier {
+    pub student: Student,
+    params: Params<f32>,
+}
+
+impl Classifier {
+    pub fn new(student: Student) -> Result<Self, StudentError> {
+        let params = student.params()?;
+        Ok(Self { student, params })
+    }
+
+    pub fn classes(&self) -> usize {
+        self.student.config.classes
+    }
+
+    /// Predictions for `graphs` (validated, of the student's feature size), in one batch.
+    pub fn classify(&self, graphs: &[&SceneGraph]) -> Result<Vec<Prediction>, StudentError> {
+        if graphs.is_empty() {
+            return Ok(Vec::new());
+        }
+        if let Some(g) = graphs.iter().find(|g| g.dim != self.student.config.input) {
+            return Err(StudentError::Invalid(format!(
+                "a graph of {}-value node features for a student of {}",
+                g.dim, self.student.config.input
+            )));
+        }
+        let cfg = &self.student.config;
+        let probs = predict(&self.params, cfg, &Batch::<f32>::new(graphs, cfg.self_loops));
+        Ok(probs
+            .column_iter()
+            .map(|col| {
+                let mut order: Vec<usize> = (0..col.len()).collect();
+                // Most probable first; equal probabilities by class id.
+                order.sort_by(|&a, &b| col[b].total_cmp(&col[a]).then(a.cmp(&b)));
+                let top5: Vec<(u32, f32)> =
+                    order.iter().take(5).map(|&k| (k as u32, col[k])).collect();
+                Prediction {
+                    class: top5[0].0,
+                    probability: top5[0].1,
+                    top5,
+                }
+            })
+            .collect())
+    }
+}

@@ -1,0 +1,275 @@
+//! Scene graphs (DESIGN.md §1.5): the student's input. Nodes carry the teacher's vectors
+//! (N × F values); edges are undirected, each stored once as `(a, b)` with `a < b`.
+//!
+//! - **MVIL** (multi-view, image level): W RGB nodes (nodes 0..W, in frame order) with time
+//!   edges between consecutive frames; the K − 1 attribute nodes of frame t are nodes
+//!   `W + t·(K−1) + a`, each joined to its RGB node.
+//! - **SVSL** (single view, sub-image level): the whole image (node 0) and the CENTER, RIGHT
+//!   and LEFT boxes (nodes 1–3), star edges from node 0; or no edges (the ablation).
+//!
+//! ```
+//! use gcnloc_shared::graph::{mvil_edges, svsl_edges};
+//! // W = 2 frames, K = 2 (RGB + Canny): RGB nodes 0, 1; Canny nodes 2, 3.
+//! assert_eq!(mvil_edges(2, 2), [(0, 1), (0, 2), (1, 3)]);
+//! assert_eq!(svsl_edges(true), [(0, 1), (0, 2), (0, 3)]);
+//! ```
+
+use serde::{Deserialize, Serialize};
+
+/// Which graphs a student is trained on and served.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum GraphKind {
+    /// W frames × K attributes.
+    Mvil,
+    /// Whole image and three boxes, star edges.
+    Svsl,
+    /// The same four nodes, no edges (the paper's Fig. I ablation).
+    SvslNoEdges,
+}
+
+impl GraphKind {
+    pub const ALL: [GraphKind; 3] = [GraphKind::Mvil, GraphKind::Svsl, GraphKind::SvslNoEdges];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GraphKind::Mvil => "mvil",
+            GraphKind::Svsl => "svsl",
+            GraphKind::SvslNoEdges => "svsl-noedges",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == s)
+    }
+
+    /// The wire code (graph messages carry it).
+    pub fn code(self) -> u32 {
+        match self {
+            GraphKind::Mvil => 1,
+            GraphKind::Svsl => 2,
+            GraphKind::SvslNoEdges => 3,
+        }
+    }
+
+    pub fn from_code(c: u32) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.code() == c)
+    }
+}
+
+/// The SVSL boxes on the paper's 1080 × 800 image, `[x0, y0, x1, y1]`: whole, CENTER, RIGHT,
+/// LEFT (DESIGN.md §1.5). [`svsl_box`] scales them to another image size.
+pub const SVSL_BOXES: [[u32; 4]; 4] = [
+    [0, 0, 1080, 800],
+    [270, 200, 810, 600],
+    [780, 0, 1080, 800],
+    [0, 0, 300, 800],
+];
+
+/// Box `i` of [`SVSL_BOXES`] scaled to a `width × height` image: `(x, y, w, h)`, at least
+/// one pixel each way, inside the image.
+pub fn svsl_box(i: usize, width: u32, height: u32) -> (u32, u32, u32, u32) {
+    let [x0, y0, x1, y1] = SVSL_BOXES[i];
+    let sx = |v: u32| ((v as u64 * width as u64 + 540) / 1080) as u32;
+    let sy = |v: u32| ((v as u64 * height as u64 + 400) / 800) as u32;
+    let (x, y) = (sx(x0).min(width - 1), sy(y0).min(height - 1));
+    let (w, h) = (
+        (sx(x1).min(width) - x).max(1),
+        (sy(y1).min(height) - y).max(1),
+    );
+    (x, y, w, h)
+}
+
+/// The edges of an MVIL graph of `window` frames and `k` attributes per frame (RGB first).
+pub fn mvil_edges(window: usize, k: usize) -> Vec<(u32, u32)> {
+    let mut e: Vec<(u32, u32)> = (1..window).map(|t| (t as u32 - 1, t as u32)).collect();
+    for t in 0..window {
+        for a in 0..k.saturating_sub(1) {
+            e.push((t as u32, (window + t * (k - 1) + a) as u32));
+        }
+    }
+    e.sort_unstable();
+    e
+}
+
+/// The edges of an SVSL graph: a star from the whole-image node, or none.
+pub fn svsl_edges(star: bool) -> Vec<(u32, u32)> {
+    if star {
+        vec![(0, 1), (0, 2), (0, 3)]
+    } else {
+        Vec::new()
+    }
+}
+
+/// One graph: `nodes × dim` features (node after node) and its undirected edges.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneGraph {
+    pub nodes: usize,
+    pub dim: usize,
+    pub features: Vec<f32>,
+    pub edges: Vec<(u32, u32)>,
+    /// The ground-truth class, when known.
+    pub label: Option<u32>,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GraphError {
+    #[error("{values} feature values are not {nodes} nodes × {dim}")]
+    Shape {
+        values: usize,
+        nodes: usize,
+        dim: usize,
+    },
+    #[error("edge ({0}, {1}) is not between two different nodes below {2}, smaller first")]
+    Edge(u32, u32, usize),
+    #[error("edge ({0}, {1}) is listed twice")]
+    Duplicate(u32, u32),
+    #[error("a node feature is not finite")]
+    NotFinite,
+}
+
+impl SceneGraph {
+    /// Checks the parts agree (a graph from shared memory is data from outside).
+    pub fn validate(&self) -> Result<(), GraphError> {
+        if self.nodes == 0 || self.dim == 0 || self.features.len() != self.nodes * self.dim {
+            return Err(GraphError::Shape {
+                values: self.features.len(),
+                nodes: self.nodes,
+                dim: self.dim,
+            });
+        }
+        let mut seen = std::collections::HashSet::new();
+        for &(a, b) in &self.edges {
+            if a >= b || b as usize >= self.nodes {
+                return Err(GraphError::Edge(a, b, self.nodes));
+            }
+            if !seen.insert((a, b)) {
+                return Err(GraphError::Duplicate(a, b));
+            }
+        }
+        if self.features.iter().any(|v| !v.is_finite()) {
+            return Err(GraphError::NotFinite);
+        }
+        Ok(())
+    }
+
+    /// The graph as bytes for the `graph` topic: features (f32) then edges (u32 pairs),
+    /// little-endian; the counts travel in the message header.
+    pub fn to_bytes(&self, out: &mut Vec<u8>) {
+        out.clear();
+        for v in &self.features {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        for (a, b) in &self.edges {
+            out.extend_from_slice(&a.to_le_bytes());
+            out.extend_from_slice(&b.to_le_bytes());
+        }
+    }
+
+    /// Bytes of a graph of these counts.
+    pub fn byte_len(nodes: usize, dim: usize, edges: usize) -> usize {
+        4 * nodes * dim + 8 * edges
+    }
+
+    /// Reads [`SceneGraph::to_bytes`] back and validates it.
+    pub fn from_bytes(
+        bytes: &[u8],
+        nodes: usize,
+        dim: usize,
+        edges: usize,
+        label: Option<u32>,
+    ) -> Result<Self, GraphError> {
+        if bytes.len() != Self::byte_len(nodes, dim, edges) {
+            return Err(GraphError::Shape {
+                values: bytes.len() / 4,
+                nodes,
+                dim,
+            });
+        }
+        let word = |i: usize| [bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]];
+        let features = (0..nodes * dim)
+            .map(|i| f32::from_le_bytes(word(4 * i)))
+            .collect();
+        let base = 4 * nodes * dim;
+        let edges = (0..edges)
+            .map(|e| {
+                (
+                    u32::from_le_bytes(word(base + 8 * e)),
+                    u32::from_le_bytes(word(base + 8 * e + 4)),
+                )
+            })
+            .collect();
+        let g = Self {
+            nodes,
+            dim,
+            features,
+            edges,
+            label,
+        };
+        g.validate()?;
+        Ok(g)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mvil_w3_k3_by_hand() {
+        // RGB 0,1,2; frame 0's attributes 3,4; frame 1's 5,6; frame 2's 7,8.
+        assert_eq!(
+            mvil_edges(3, 3),
+            [
+                (0, 1),
+                (0, 3),
+                (0, 4),
+                (1, 2),
+                (1, 5),
+                (1, 6),
+                (2, 7),
+                (2, 8)
+            ]
+        );
+        assert_eq!(mvil_edges(10, 3).len(), 9 + 20);
+        assert_eq!(mvil_edges(1, 1), []);
+    }
+
+    #[test]
+    fn svsl_boxes_scale_to_the_image() {
+        assert_eq!(svsl_box(0, 1080, 800), (0, 0, 1080, 800));
+        assert_eq!(svsl_box(1, 1080, 800), (270, 200, 540, 400));
+        assert_eq!(svsl_box(2, 1080, 800), (780, 0, 300, 800));
+        assert_eq!(svsl_box(3, 1080, 800), (0, 0, 300, 800));
+        // 64 × 32 (Nordland): 270·64/1080 = 16, 200·32/800 = 8, 810·64/1080 = 48, 600·32/800 = 24.
+        assert_eq!(svsl_box(1, 64, 32), (16, 8, 32, 16));
+        // 780·64/1080 = 46.2 → 46; 300·64/1080 = 17.8 → 18.
+        assert_eq!(svsl_box(2, 64, 32), (46, 0, 18, 32));
+        assert_eq!(svsl_box(3, 64, 32), (0, 0, 18, 32));
+    }
+
+    #[test]
+    fn bytes_round_trip_and_bad_graphs_are_refused() {
+        let g = SceneGraph {
+            nodes: 3,
+            dim: 2,
+            features: vec![0.5, 1.0, 0.25, 0.0, 1.0, 0.125],
+            edges: vec![(0, 1), (1, 2)],
+            label: Some(4),
+        };
+        let mut b = Vec::new();
+        g.to_bytes(&mut b);
+        assert_eq!(b.len(), SceneGraph::byte_len(3, 2, 2));
+        assert_eq!(SceneGraph::from_bytes(&b, 3, 2, 2, Some(4)).unwrap(), g);
+        assert!(SceneGraph::from_bytes(&b, 3, 2, 1, None).is_err());
+        let mut bad = g.clone();
+        bad.edges = vec![(1, 0)];
+        assert_eq!(bad.validate(), Err(GraphError::Edge(1, 0, 3)));
+        bad.edges = vec![(0, 3)];
+        assert!(bad.validate().is_err());
+        bad.edges = vec![(0, 1), (0, 1)];
+        assert_eq!(bad.validate(), Err(GraphError::Duplicate(0, 1)));
+        bad.edges.clear();
+        bad.features[2] = f32::NAN;
+        assert_eq!(bad.validate(), Err(GraphError::NotFinite));
+    }
+}
