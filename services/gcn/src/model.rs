@@ -338,7 +338,7 @@ pub fn loss_and_gradient<T: RealField + Copy>(
     let mut grad = p.zeros_like();
     grad.wf = &dlogits * cache.g.transpose();
     grad.bf = dlogits.column_sum();
-    let dg = p.wf.tr_mul(&dlogits);
+    let dg = p.wf.transpose() * &dlogits;
     // Readout and ReLU: each node of graph b gets dg[:, b] / n_b where z2 > 0.
     let mut dz2 = DMatrix::zeros(cfg.hidden, batch.nodes());
     for b in 0..batch.graphs() {
@@ -361,7 +361,7 @@ pub fn loss_and_gradient<T: RealField + Copy>(
     if cfg.bias {
         grad.b2 = dz2.column_sum();
     }
-    let ds1 = p.w2.tr_mul(&dz2);
+    let ds1 = p.w2.transpose() * &dz2;
     let mut dh1 = DMatrix::zeros(cfg.hidden, batch.nodes());
     batch.aggregate(&ds1, &mut dh1);
     let dz1 = dh1.zip_map(&cache.z1, |d, z| if z > T::zero() { d } else { T::zero() });

@@ -1,6 +1,7 @@
 //! The `gcnloc` command: the launcher and the benchmarks.
 
 mod bench_filters;
+mod bench_gcn;
 mod bench_ipc;
 mod bench_teacher;
 mod build_map;
@@ -87,6 +88,9 @@ enum BenchCmd {
     /// Descriptor time per image for each teacher, and ranking time per query against maps of
     /// 1k, 10k and 50k images.
     Teacher(bench_teacher::BenchArgs),
+    /// The student's inference time per graph (MVIL 30 nodes and SVSL, one at a time and
+    /// batched) and its training time for 31,835 graphs × 5 epochs on 1 and N threads.
+    Gcn(bench_gcn::BenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -168,6 +172,15 @@ fn main() -> ExitCode {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("gcnloc bench teacher: {e}");
+                ExitCode::FAILURE
+            }
+        },
+        Cmd::Bench {
+            which: BenchCmd::Gcn(args),
+        } => match bench_gcn::run(&args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("gcnloc bench gcn: {e}");
                 ExitCode::FAILURE
             }
         },

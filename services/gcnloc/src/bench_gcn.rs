@@ -1,0 +1,194 @@
+//! `gcnloc bench gcn`: the student's inference time per graph (MVIL W = 10, K = 3: 30 nodes;
+//! SVSL: 4 nodes), one graph at a time and in batches, and the training time of the paper's
+//! training-set size (31,835 graphs × 5 epochs) on 1 and on N threads. Features are random
+//! reciprocal-rank vectors of the right shape (values 1/(rank+1) of a random permutation),
+//! labels random: the cost does not depend on the values.
+
+use gcnloc_gcn::model::{predict, Batch, Config, Params, Rng};
+use gcnloc_gcn::train::{train, Progress, TrainOptions};
+use gcnloc_shared::graph::{mvil_edges, svsl_edges, SceneGraph};
+use serde::Serialize;
+use std::time::Instant;
+
+type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// Place classes C (the paper's RobotCar maps have 82–86).
+    #[arg(long, default_value_t = 86)]
+    classes: usize,
+    /// Training graphs (the paper's training set: 31,835).
+    #[arg(long, default_value_t = 31_835)]
+    train_graphs: usize,
+    #[arg(long, default_value_t = 5)]
+    epochs: usize,
+    /// Threads of the parallel training run (the other run uses 1).
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Graphs per batch in the batched inference run.
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
+    /// Graphs timed one at a time (after a warm-up).
+    #[arg(long, default_value_t = 2000)]
+    graphs: usize,
+    /// Skip the training runs (they take a while).
+    #[arg(long)]
+    no_train: bool,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Serialize)]
+struct Report {
+    machine: String,
+    classes: usize,
+    hidden: usize,
+    /// MVIL, 30 nodes, one graph per call, one thread: median.
+    infer_us_per_graph: f64,
+    /// MVIL, 30 nodes, `batch` graphs per call: median per graph.
+    infer_batched_us_per_graph: f64,
+    batch: usize,
+    svsl_infer_us_per_graph: f64,
+    svsl_infer_batched_us_per_graph: f64,
+    /// Training on `threads` threads.
+    train_s: f64,
+    /// Training on one thread.
+    train_s_one_thread: f64,
+    train_graphs: usize,
+    epochs: usize,
+    threads: usize,
+}
+
+fn rr_vector(rng: &mut Rng, c: usize) -> Vec<f32> {
+    let mut ranks: Vec<usize> = (0..c).collect();
+    for i in (1..c).rev() {
+        ranks.swap(i, rng.below(i + 1));
+    }
+    ranks.iter().map(|&r| 1.0 / (r as f32 + 1.0)).collect()
+}
+
+fn random_graph(rng: &mut Rng, nodes: usize, edges: &[(u32, u32)], c: usize) -> SceneGraph {
+    SceneGraph {
+        nodes,
+        dim: c,
+        features: (0..nodes).flat_map(|_| rr_vector(rng, c)).collect(),
+        edges: edges.to_vec(),
+        label: Some(rng.below(c) as u32),
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// (one at a time, batched) µs per graph.
+fn time_inference(
+    p: &Params<f32>,
+    cfg: &Config,
+    graphs: &[SceneGraph],
+    batch: usize,
+) -> (f64, f64) {
+    let mut one = Vec::with_capacity(graphs.len());
+    for (i, g) in graphs.iter().enumerate() {
+        let s = Instant::now();
+        std::hint::black_box(predict(p, cfg, &Batch::<f32>::new(&[g], cfg.self_loops)));
+        if i >= 50 {
+            one.push(s.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    let mut batched = Vec::new();
+    for chunk in graphs.chunks_exact(batch.max(1)) {
+        let refs: Vec<&SceneGraph> = chunk.iter().collect();
+        let s = Instant::now();
+        std::hint::black_box(predict(p, cfg, &Batch::<f32>::new(&refs, cfg.self_loops)));
+        batched.push(s.elapsed().as_secs_f64() * 1e6 / chunk.len() as f64);
+    }
+    (median(one), median(batched))
+}
+
+fn time_training(cfg: &Config, set: &[SceneGraph], epochs: usize, threads: usize, quiet: bool) -> f64 {
+    let opts = TrainOptions {
+        epochs,
+        threads,
+        ..TrainOptions::default()
+    };
+    let s = Instant::now();
+    train(cfg, set, &opts, &mut |p| {
+        if let (Progress::Epoch(r), false) = (p, quiet) {
+            eprintln!(
+                "bench gcn: {threads} thread(s), epoch {} of {epochs}: {:.1} s",
+                r.epoch, r.seconds
+            );
+        }
+    });
+    s.elapsed().as_secs_f64()
+}
+
+pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
+    if a.classes < 2 || a.graphs < 100 || a.batch == 0 {
+        return Err("--classes ≥ 2, --graphs ≥ 100 and --batch ≥ 1, please".into());
+    }
+    let cfg = Config {
+        input: a.classes,
+        hidden: 256,
+        classes: a.classes,
+        self_loops: true,
+        bias: false,
+    };
+    let p = Params::<f32>::init(&cfg, 1);
+    let mut rng = Rng::new(7);
+    let mvil = mvil_edges(10, 3);
+    let graphs: Vec<SceneGraph> = (0..a.graphs)
+        .map(|_| random_graph(&mut rng, 30, &mvil, a.classes))
+        .collect();
+    let (one, batched) = time_inference(&p, &cfg, &graphs, a.batch);
+    let svsl = svsl_edges(true);
+    let small: Vec<SceneGraph> = (0..a.graphs)
+        .map(|_| random_graph(&mut rng, 4, &svsl, a.classes))
+        .collect();
+    let (svsl_one, svsl_batched) = time_inference(&p, &cfg, &small, a.batch);
+    let (mut train_s, mut train_one) = (f64::NAN, f64::NAN);
+    if !a.no_train {
+        let set: Vec<SceneGraph> = (0..a.train_graphs)
+            .map(|_| random_graph(&mut rng, 30, &mvil, a.classes))
+            .collect();
+        train_s = time_training(&cfg, &set, a.epochs, a.threads, a.json);
+        train_one = time_training(&cfg, &set, a.epochs, 1, a.json);
+    }
+    let report = Report {
+        machine: crate::bench_ipc::machine(),
+        classes: a.classes,
+        hidden: cfg.hidden,
+        infer_us_per_graph: one,
+        infer_batched_us_per_graph: batched,
+        batch: a.batch,
+        svsl_infer_us_per_graph: svsl_one,
+        svsl_infer_batched_us_per_graph: svsl_batched,
+        train_s,
+        train_s_one_thread: train_one,
+        train_graphs: a.train_graphs,
+        epochs: a.epochs,
+        threads: a.threads,
+    };
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("machine: {}", report.machine);
+        println!(
+            "infer MVIL 30 nodes, C = {}: {:.1} µs/graph one at a time, {:.1} µs/graph in batches of {}",
+            a.classes, one, batched, a.batch
+        );
+        println!(
+            "infer SVSL 4 nodes:          {:.1} µs/graph one at a time, {:.1} µs/graph in batches of {}",
+            svsl_one, svsl_batched, a.batch
+        );
+        if !a.no_train {
+            println!(
+                "train {} graphs × {} epochs: {:.1} s on {} threads, {:.1} s on 1",
+                a.train_graphs, a.epochs, train_s, a.threads, train_one
+            );
+        }
+    }
+    Ok(())
+}
