@@ -119,22 +119,40 @@ pub fn parse_attributes(s: &str) -> Result<Vec<Attribute>, String> {
     Ok(list)
 }
 
-/// A frame's position in the traversal and its descriptor for each attribute.
-type Described = (usize, Vec<Vec<f32>>);
+/// What a teacher looks at: a whole attribute image, or one of the SVSL boxes of the RGB
+/// image (DESIGN.md §1.5; 1 CENTER, 2 RIGHT, 3 LEFT).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum View {
+    Whole(Attribute),
+    RgbBox(usize),
+}
 
-/// What every worker needs to describe its share of the map.
+impl View {
+    /// The attribute whose teacher (and database) serves this view.
+    pub fn attribute(self) -> Attribute {
+        match self {
+            View::Whole(a) => a,
+            View::RgbBox(_) => Attribute::Rgb,
+        }
+    }
+}
+
+/// A frame's position in the traversal and its descriptor for each view.
+pub type Described = (usize, Vec<Vec<f32>>);
+
+/// What every worker needs to describe its share of the frames.
 #[derive(Clone)]
 struct Job {
     spec: String,
     gt: GroundTruthArgs,
     teacher: String,
-    attributes: Vec<Attribute>,
-    /// The teacher's state per attribute (empty for training-free teachers).
+    views: Vec<View>,
+    /// The teacher's state per view (empty for training-free teachers).
     states: Vec<Vec<f32>>,
     size: WorkSize,
 }
 
-/// One worker: describes frames `positions` (indices into the traversal) for every attribute.
+/// One worker: describes frames `positions` (indices into the traversal) for every view.
 fn work(
     job: Job,
     positions: Vec<usize>,
@@ -144,34 +162,101 @@ fn work(
         spec,
         gt,
         teacher,
-        attributes,
+        views,
         states,
         size,
     } = job;
     let data = Traversal::open(&spec, &gt.class_settings())?;
-    // One teacher per attribute: a fitted teacher learned each attribute's map separately.
+    // One teacher per view: a fitted teacher learned each attribute's map separately.
     let mut teachers: Vec<Box<dyn Teacher>> = Vec::new();
     for state in &states {
-        let mut t = create(&teacher)?;
+        // A spec (build-map) or a bundle's teacher id (the offline paths).
+        let mut t = gcnloc_teacher::create_from_id(&teacher)?;
         t.restore(state)?;
         teachers.push(t);
     }
+    let attributes: Vec<Attribute> = views.iter().map(|v| v.attribute()).collect();
     let mut maker = AttributeMaker::new(&attributes, size)?;
     let mut out = Vec::with_capacity(positions.len());
     for k in positions {
         let record = &data.frames()[k];
         let (w, h, rgb) = decode_all(data.reader().image(record)?)?;
-        let mut per_attr = Vec::with_capacity(attributes.len());
-        for (&a, t) in attributes.iter().zip(&mut teachers) {
-            let img = maker.image(a, &rgb, w, h)?;
+        let mut per_view = Vec::with_capacity(views.len());
+        for (&v, t) in views.iter().zip(&mut teachers) {
             let mut d = vec![0f32; t.dim()];
-            t.describe(&img, w, h, &mut d)?;
-            per_attr.push(d);
+            match v {
+                View::Whole(a) => {
+                    let img = maker.image(a, &rgb, w, h)?;
+                    t.describe(&img, w, h, &mut d)?;
+                }
+                View::RgbBox(i) => {
+                    let (bx, by, bw, bh) = gcnloc_shared::graph::svsl_box(i, w, h);
+                    let img = gcnloc_teacher::crop_rgb(&rgb, w, (bx, by, bw, bh));
+                    t.describe(&img, bw, bh, &mut d)?;
+                }
+            }
+            per_view.push(d);
         }
-        out.push((k, per_attr));
+        out.push((k, per_view));
         done.fetch_add(1, Ordering::Relaxed);
     }
     Ok(out)
+}
+
+/// Describes frames `frames` (indices into the traversal `spec`) for every view, on
+/// `workers` threads, with a progress bar labelled `what`; results in `frames` order.
+#[allow(clippy::too_many_arguments)]
+pub fn describe(
+    spec: &str,
+    gt: &GroundTruthArgs,
+    teacher: &str,
+    views: &[View],
+    states: &[Vec<f32>],
+    size: WorkSize,
+    frames: &[usize],
+    workers: usize,
+    what: &str,
+) -> Result<Vec<Described>, BoxError> {
+    let workers = workers.clamp(1, 16);
+    if workers > 1 {
+        opencv::core::set_num_threads(1)?;
+    }
+    let job = Job {
+        spec: spec.to_string(),
+        gt: gt.clone(),
+        teacher: teacher.to_string(),
+        views: views.to_vec(),
+        states: states.to_vec(),
+        size,
+    };
+    let done = Arc::new(AtomicUsize::new(0));
+    let handles: Vec<_> = (0..workers)
+        .map(|w| {
+            let positions: Vec<usize> = frames.iter().copied().skip(w).step_by(workers).collect();
+            let (job, done) = (job.clone(), done.clone());
+            std::thread::spawn(move || work(job, positions, done))
+        })
+        .collect();
+    let bar = ProgressBar::new(frames.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{elapsed_precise}} [{{bar:40}}] {{pos}}/{{len}} {what}, {{per_sec}}, eta {{eta}}"
+        ))
+        .expect("template"),
+    );
+    while handles.iter().any(|h| !h.is_finished()) {
+        bar.set_position(done.load(Ordering::Relaxed) as u64);
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    bar.finish_and_clear();
+    let mut results = Vec::with_capacity(frames.len());
+    for h in handles {
+        results.extend(h.join().map_err(|_| "a describing worker panicked")??);
+    }
+    let order: std::collections::HashMap<usize, usize> =
+        frames.iter().enumerate().map(|(i, &k)| (k, i)).collect();
+    results.sort_by_key(|(k, _)| order[k]);
+    Ok(results)
 }
 
 /// Fits the teacher on each attribute's map images if it learns (NetVLAD); the states, one
@@ -226,9 +311,6 @@ pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
         .into());
     }
     let workers = a.workers.clamp(1, 16);
-    if workers > 1 {
-        opencv::core::set_num_threads(1)?;
-    }
     eprintln!(
         "build-map: {} — {} frames in {} classes, teacher {}, attributes {}, {workers} workers",
         map.reader().describe(),
@@ -238,40 +320,19 @@ pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
         a.attributes
     );
     let states = fit(&map, &frames, &a.teacher, &attributes, size)?;
-    let job = Job {
-        spec: a.dataset.clone(),
-        gt: gt.clone(),
-        teacher: a.teacher.clone(),
-        attributes: attributes.clone(),
-        states: states.clone(),
-        size,
-    };
-    let done = Arc::new(AtomicUsize::new(0));
-    let handles: Vec<_> = (0..workers)
-        .map(|w| {
-            let positions: Vec<usize> = frames.iter().copied().skip(w).step_by(workers).collect();
-            let (job, done) = (job.clone(), done.clone());
-            std::thread::spawn(move || work(job, positions, done))
-        })
-        .collect();
-    let bar = ProgressBar::new(frames.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} frames, {per_sec}, eta {eta}",
-        )
-        .expect("template"),
-    );
     let started = Instant::now();
-    while handles.iter().any(|h| !h.is_finished()) {
-        bar.set_position(done.load(Ordering::Relaxed) as u64);
-        std::thread::sleep(Duration::from_millis(200));
-    }
-    bar.finish_and_clear();
-    let mut results = Vec::with_capacity(frames.len());
-    for h in handles {
-        results.extend(h.join().map_err(|_| "a build-map worker panicked")??);
-    }
-    results.sort_by_key(|(k, _)| *k);
+    let views: Vec<View> = attributes.iter().map(|&a| View::Whole(a)).collect();
+    let results = describe(
+        &a.dataset,
+        &gt,
+        &a.teacher,
+        &views,
+        &states,
+        size,
+        &frames,
+        workers,
+        "frames",
+    )?;
     let dim = probe.dim();
     let attrs = attributes
         .iter()

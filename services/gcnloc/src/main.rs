@@ -8,7 +8,9 @@ mod build_map;
 mod dataset_info;
 mod launcher;
 mod monitor;
+mod offline;
 mod pipeline;
+mod train_cmd;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -58,6 +60,11 @@ enum Cmd {
     /// Describe every frame of a map traversal with the teacher, for each attribute, and
     /// write the map bundle (classes, one database per attribute) with a progress bar.
     BuildMap(build_map::BuildMapArgs),
+    /// Train the student GCN on the map's own scene graphs (the teacher's vectors of the map
+    /// images, view sequences of the map traversal), with a progress bar, a validation
+    /// share, and write it into the map bundle. With --query, also score it beside the
+    /// teacher (single view and vote) on a query traversal.
+    Train(train_cmd::TrainArgs),
     /// Benchmarks (run by hand; see docs/performance.md).
     Bench {
         #[command(subcommand)]
@@ -139,6 +146,13 @@ fn main() -> ExitCode {
             Err(e) => {
                 eprintln!("gcnloc dataset info: {e}");
                 ExitCode::from(2)
+            }
+        },
+        Cmd::Train(args) => match train_cmd::run(&args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("gcnloc train: {e}");
+                ExitCode::FAILURE
             }
         },
         Cmd::BuildMap(args) => match build_map::run(&args) {

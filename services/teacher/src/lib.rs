@@ -113,10 +113,40 @@ pub fn create(spec: &str) -> Result<Box<dyn Teacher>, TeacherError> {
     }
 }
 
+/// The teacher that a map bundle's teacher id names. The id is itself a spec for teachers
+/// whose settings are options (netvlad); otherwise the teacher is found by its name and its
+/// id must be the bundle's (a map built by differently-configured code is refused).
+pub fn create_from_id(id: &str) -> Result<Box<dyn Teacher>, TeacherError> {
+    if let Ok(t) = create(id) {
+        return Ok(t);
+    }
+    let name = id.split(':').next().unwrap_or_default();
+    let t = create(name)?;
+    if t.id() != id {
+        return Err(TeacherError::Spec(format!(
+            "the map was built by teacher {id:?}; this gcnloc's {name} is {:?}: rebuild the map",
+            t.id()
+        )));
+    }
+    Ok(t)
+}
+
 /// A one-channel attribute image (Canny, depth) as RGB8 with R = G = B, the form every
 /// teacher takes.
 pub fn grey_to_rgb(grey: &[u8]) -> Vec<u8> {
     grey.iter().flat_map(|&v| [v, v, v]).collect()
+}
+
+/// The `(x, y, w, h)` box of an RGB8 image `width` pixels wide, as its own RGB8 image (the
+/// box must lie inside the image).
+pub fn crop_rgb(rgb: &[u8], width: u32, (x, y, w, h): (u32, u32, u32, u32)) -> Vec<u8> {
+    let row = width as usize * 3;
+    (y as usize..(y + h) as usize)
+        .flat_map(|r| {
+            let start = r * row + x as usize * 3;
+            rgb[start..start + w as usize * 3].iter().copied()
+        })
+        .collect()
 }
 
 /// An RGB8 image as grey, resized to `out_w × out_h` (area averaging when shrinking,

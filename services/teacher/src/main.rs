@@ -10,7 +10,7 @@ use gcnloc_shared::transport::{Backpressure, Frame, FrameInput, FrameOutput};
 use gcnloc_teacher::database::{Exclude, MapDatabase};
 use gcnloc_teacher::map::MapBundle;
 use gcnloc_teacher::ranking::{node_feature, NodeFeature};
-use gcnloc_teacher::{create, grey_to_rgb, Teacher};
+use gcnloc_teacher::{create, create_from_id, grey_to_rgb, Teacher};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -65,17 +65,14 @@ struct Lane {
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
     let bundle = MapBundle::read(&args.map).map_err(Failure::bad_input)?;
-    // The bundle's id is itself a spec for teachers whose settings are options (netvlad);
-    // otherwise the teacher is found by its name.
-    let name = match &args.teacher {
-        Some(spec) => spec.as_str(),
-        None if create(&bundle.teacher).is_ok() => bundle.teacher.as_str(),
-        None => bundle.teacher.split(':').next().unwrap_or_default(),
+    let teacher = match &args.teacher {
+        Some(spec) => create(spec).map_err(Failure::bad_input)?,
+        None => create_from_id(&bundle.teacher)
+            .map_err(|e| Failure::bad_input(format!("{}: {e}", args.map.display())))?,
     };
-    let teacher = create(name).map_err(Failure::bad_input)?;
     if teacher.id() != bundle.teacher {
         return Err(Failure::bad_input(format!(
-            "{} was built by teacher {:?}; this gcnloc's {name} is {:?}: rebuild the map",
+            "{} was built by teacher {:?}; --teacher gives {:?}: rebuild the map",
             args.map.display(),
             bundle.teacher,
             teacher.id()
@@ -100,7 +97,11 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut lanes = Vec::new();
     for attribute in wanted {
         let db = bundle.database(attribute).map_err(Failure::bad_input)?;
-        let mut lane_teacher = create(name).map_err(Failure::bad_input)?;
+        let mut lane_teacher = match &args.teacher {
+            Some(spec) => create(spec),
+            None => create_from_id(&bundle.teacher),
+        }
+        .map_err(Failure::bad_input)?;
         let state = bundle
             .attributes
             .iter()

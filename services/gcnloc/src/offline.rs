@@ -1,0 +1,283 @@
+//! The offline path (train, eval): the same teacher vectors and scene graphs the live
+//! pipeline makes, computed in process from a map bundle and a dataset.
+//!
+//! - Map side: each map image's teacher vector comes from its bundle database with the
+//!   image kept or left out ([`SelfFeatures`]); MVIL training graphs are the map's view
+//!   sequences, SVSL training graphs one per map image (its boxes described from the image).
+//! - Query side: every frame of the query traversal is described (attribute images made by
+//!   the services' code), ranked against the bundle's databases, and the scored view
+//!   sequences of the pair protocol become graphs.
+
+use crate::build_map::{describe, View};
+use gcnloc_gcn::student::GraphSpec;
+use gcnloc_graph::{mvil_from_vectors, svsl_from_vectors};
+use gcnloc_segment::WorkSize;
+use gcnloc_shared::graph::{GraphKind, SceneGraph};
+use gcnloc_shared::messages::Attribute;
+use gcnloc_shared::traversal::{GroundTruthArgs, PairProtocol, Traversal};
+use gcnloc_teacher::database::{Exclude, MapDatabase, SelfFeatures};
+use gcnloc_teacher::map::MapBundle;
+use gcnloc_teacher::ranking::{node_feature, NodeFeature};
+use std::collections::HashMap;
+
+type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
+/// Per frame, per node slot: the teacher's vector.
+pub type Vectors = Vec<Vec<Vec<f32>>>;
+
+/// The node slots of a frame for a graph spec: MVIL, its attributes; SVSL, the whole RGB
+/// image then its three boxes.
+pub fn views(spec: &GraphSpec) -> Result<Vec<View>, BoxError> {
+    Ok(match spec.kind {
+        GraphKind::Mvil => spec
+            .attributes
+            .iter()
+            .map(|a| {
+                Attribute::parse(a)
+                    .map(View::Whole)
+                    .ok_or_else(|| format!("unknown attribute {a:?}"))
+            })
+            .collect::<Result<_, _>>()?,
+        GraphKind::Svsl | GraphKind::SvslNoEdges => vec![
+            View::Whole(Attribute::Rgb),
+            View::RgbBox(1),
+            View::RgbBox(2),
+            View::RgbBox(3),
+        ],
+    })
+}
+
+/// The bundle position of every map frame, by dataset index.
+fn positions(bundle: &MapBundle) -> HashMap<u64, usize> {
+    bundle
+        .frames
+        .iter()
+        .enumerate()
+        .map(|(p, f)| (f.dataset_index, p))
+        .collect()
+}
+
+pub fn parse_feature(s: &str) -> Result<NodeFeature, BoxError> {
+    NodeFeature::parse(s).ok_or_else(|| format!("unknown node feature {s:?} (raw, dist, rank, rr)").into())
+}
+
+pub fn self_mode(s: &str, window: usize) -> Result<SelfFeatures, BoxError> {
+    match s {
+        "kept" => Ok(SelfFeatures::Kept),
+        "out" => Ok(SelfFeatures::LeftOut { window }),
+        other => Err(format!("unknown self-feature mode {other:?} (kept, out)").into()),
+    }
+}
+
+/// The databases of the views' attributes.
+fn databases(bundle: &MapBundle, views: &[View]) -> Result<Vec<MapDatabase>, BoxError> {
+    views
+        .iter()
+        .map(|v| Ok(bundle.database(v.attribute())?))
+        .collect()
+}
+
+/// The teacher states of the views (a box is described by the RGB teacher).
+fn states(bundle: &MapBundle, views: &[View]) -> Result<Vec<Vec<f32>>, BoxError> {
+    views
+        .iter()
+        .map(|v| {
+            bundle
+                .attributes
+                .iter()
+                .find(|a| a.attribute == v.attribute().name())
+                .map(|a| a.teacher_state.clone())
+                .ok_or_else(|| format!("the map has no {} database", v.attribute().name()).into())
+        })
+        .collect()
+}
+
+/// The training graphs of the map traversal `map` (the dataset the bundle was built from).
+pub fn map_graphs(
+    bundle: &MapBundle,
+    map: &Traversal,
+    map_spec: &str,
+    gt: &GroundTruthArgs,
+    spec: &GraphSpec,
+    workers: usize,
+) -> Result<Vec<SceneGraph>, BoxError> {
+    let views = views(spec)?;
+    let dbs = databases(bundle, &views)?;
+    let feature = parse_feature(&spec.feature)?;
+    let mode = self_mode(&spec.self_features, spec.window)?;
+    let exclude = |j: usize| match mode {
+        SelfFeatures::Kept => Exclude::None,
+        SelfFeatures::LeftOut { window } => {
+            Exclude::Range(j.saturating_sub(window)..(j + window + 1).min(bundle.frames.len()))
+        }
+    };
+    let pos = positions(bundle);
+    // Whole-image views straight from the databases; boxes need the images.
+    let box_slots: Vec<usize> = (0..views.len())
+        .filter(|&i| matches!(views[i], View::RgbBox(_)))
+        .collect();
+    let mut boxes: HashMap<usize, Vec<Vec<f32>>> = HashMap::new();
+    if !box_slots.is_empty() {
+        let frames: Vec<usize> = (0..map.frames().len())
+            .filter(|&k| pos.contains_key(&map.frames()[k].index))
+            .collect();
+        let box_views: Vec<View> = box_slots.iter().map(|&i| views[i]).collect();
+        let st = states(bundle, &box_views)?;
+        for (k, d) in describe(
+            map_spec,
+            gt,
+            &bundle.teacher,
+            &box_views,
+            &st,
+            WorkSize::parse("512x256")?,
+            &frames,
+            workers,
+            "map frames (SVSL boxes)",
+        )? {
+            boxes.insert(pos[&map.frames()[k].index], d);
+        }
+    }
+    let vector = |j: usize, slot: usize| -> Result<Vec<f32>, BoxError> {
+        let db = &dbs[slot];
+        let desc: Vec<f32> = match views[slot] {
+            View::Whole(_) => db.descriptor(j).to_vec(),
+            View::RgbBox(_) => {
+                let b = box_slots.iter().position(|&s| s == slot).expect("a box slot");
+                boxes[&j][b].clone()
+            }
+        };
+        let d = match (views[slot], mode) {
+            (View::Whole(_), m) => db.self_distances(j, m),
+            (View::RgbBox(_), _) => db.class_distances(&desc, exclude(j))?,
+        };
+        Ok(node_feature(feature, &desc, &d))
+    };
+    let label = |j: usize| Some(bundle.frames[j].class);
+    let mut graphs = Vec::new();
+    match spec.kind {
+        GraphKind::Mvil => {
+            let seqs = map.sequences(spec.window, spec.spacing_m);
+            for s in &seqs.sequences {
+                let js: Option<Vec<usize>> = s
+                    .frames
+                    .iter()
+                    .map(|&k| pos.get(&map.frames()[k].index).copied())
+                    .collect();
+                let Some(js) = js else { continue };
+                let vecs: Vectors = js
+                    .iter()
+                    .map(|&j| (0..views.len()).map(|slot| vector(j, slot)).collect())
+                    .collect::<Result<_, _>>()?;
+                graphs.push(mvil_from_vectors(&vecs, label(js[0])));
+            }
+        }
+        GraphKind::Svsl | GraphKind::SvslNoEdges => {
+            for j in 0..bundle.frames.len() {
+                let v: Vec<Vec<f32>> = (0..4).map(|slot| vector(j, slot)).collect::<Result<_, _>>()?;
+                graphs.push(svsl_from_vectors(
+                    [&v[0], &v[1], &v[2], &v[3]],
+                    spec.kind == GraphKind::Svsl,
+                    label(j),
+                ));
+            }
+        }
+    }
+    Ok(graphs)
+}
+
+/// A query traversal described against a map: the vectors of every frame of a scored
+/// sequence, and the scored sequences with their truth in the map's class ids.
+pub struct QuerySet {
+    /// Query frame index → its vectors per view.
+    pub vectors: HashMap<usize, Vec<Vec<f32>>>,
+    /// Class distances of the RGB view per query frame (for the teacher's own baselines).
+    pub rgb_distances: HashMap<usize, Vec<f32>>,
+    /// (frames of the sequence, truth as a map class id; None for a query-only place).
+    pub sequences: Vec<(Vec<usize>, Option<u32>)>,
+    pub classes: usize,
+}
+
+/// Describes the query traversal for `views` and makes its scored sequences.
+#[allow(clippy::too_many_arguments)]
+pub fn query_set(
+    bundle: &MapBundle,
+    map: &Traversal,
+    query: &Traversal,
+    query_spec: &str,
+    gt: &GroundTruthArgs,
+    views: &[View],
+    feature: NodeFeature,
+    workers: usize,
+) -> Result<QuerySet, BoxError> {
+    let pair = PairProtocol::new(map, query, gt)?;
+    let by_key: HashMap<_, u32> = bundle
+        .classes
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (c.key, i as u32))
+        .collect();
+    let seqs = query.sequences(gt.window, gt.spacing_m);
+    let scored_starts: HashMap<usize, ()> = pair.queries.iter().map(|(i, _)| (*i, ())).collect();
+    let sequences: Vec<(Vec<usize>, Option<u32>)> = seqs
+        .sequences
+        .iter()
+        .filter(|s| scored_starts.contains_key(&s.frames[0]))
+        .map(|s| (s.frames.clone(), by_key.get(&s.key).copied()))
+        .collect();
+    let mut frames: Vec<usize> = sequences.iter().flat_map(|(f, _)| f.clone()).collect();
+    frames.sort_unstable();
+    frames.dedup();
+    let dbs = databases(bundle, views)?;
+    let st = states(bundle, views)?;
+    let described = describe(
+        query_spec,
+        gt,
+        &bundle.teacher,
+        views,
+        &st,
+        WorkSize::parse("512x256")?,
+        &frames,
+        workers,
+        "query frames",
+    )?;
+    let mut vectors = HashMap::new();
+    let mut rgb_distances = HashMap::new();
+    for (k, descs) in described {
+        let mut per_view = Vec::with_capacity(views.len());
+        for (slot, d) in descs.iter().enumerate() {
+            let dist = dbs[slot].class_distances(d, Exclude::None)?;
+            if slot == 0 {
+                rgb_distances.insert(k, dist.clone());
+            }
+            per_view.push(node_feature(feature, d, &dist));
+        }
+        vectors.insert(k, per_view);
+    }
+    Ok(QuerySet {
+        vectors,
+        rgb_distances,
+        sequences,
+        classes: bundle.classes.len(),
+    })
+}
+
+impl QuerySet {
+    /// The graph of scored sequence `i` for `spec`.
+    pub fn graph(&self, i: usize, spec: &GraphSpec) -> SceneGraph {
+        let (frames, truth) = &self.sequences[i];
+        match spec.kind {
+            GraphKind::Mvil => {
+                let vecs: Vectors = frames.iter().map(|k| self.vectors[k].clone()).collect();
+                mvil_from_vectors(&vecs, *truth)
+            }
+            GraphKind::Svsl | GraphKind::SvslNoEdges => {
+                let v = &self.vectors[&frames[0]];
+                svsl_from_vectors(
+                    [&v[0], &v[1], &v[2], &v[3]],
+                    spec.kind == GraphKind::Svsl,
+                    *truth,
+                )
+            }
+        }
+    }
+}

@@ -1,0 +1,318 @@
+//! `gcnloc train`: trains the student on the map's own scene graphs and writes it into the
+//! map bundle; optionally scores it on a query traversal beside the teacher.
+
+use crate::offline::{self, QuerySet};
+use gcnloc_gcn::model::Config;
+use gcnloc_gcn::student::{Classifier, GraphSpec, Student};
+use gcnloc_gcn::train::{train, Progress, TrainOptions};
+use gcnloc_shared::graph::{GraphKind, SceneGraph};
+use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_teacher::map::MapBundle;
+use gcnloc_teacher::ranking::reciprocal_ranks;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::time::Instant;
+
+type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct TrainArgs {
+    /// The map traversal the bundle was built from (its dataset spec).
+    pub dataset: String,
+    /// The map bundle (from `gcnloc build-map`); the student is written into it.
+    #[arg(long)]
+    pub map: PathBuf,
+    /// Write the bundle with the student here instead of over --map.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Graph kind: mvil (W frames × K attributes), svsl (whole image and three boxes, star
+    /// edges), svsl-noedges.
+    #[arg(long, default_value = "mvil")]
+    pub kind: String,
+    /// MVIL node attributes, RGB first, comma separated (default: all of the bundle's).
+    #[arg(long)]
+    pub attributes: Option<String>,
+    /// Node feature: rr (reciprocal ranks), rank, dist, raw (the descriptor).
+    #[arg(long, default_value = "rr")]
+    pub feature: String,
+    /// The map's own teacher vectors: kept (each image still in the database, the
+    /// authors' code) or out (the image and its W neighbours left out). See docs/results.md.
+    #[arg(long, default_value = "kept")]
+    pub self_features: String,
+    #[arg(long, default_value_t = 5)]
+    pub epochs: usize,
+    #[arg(long, default_value_t = 32)]
+    pub batch: usize,
+    #[arg(long, default_value_t = 1e-3)]
+    pub learning_rate: f32,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Threads computing each batch's gradient.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Width of the two graph layers.
+    #[arg(long, default_value_t = 256)]
+    pub hidden: usize,
+    /// Sum over neighbours only, without the node itself (the authors' code).
+    #[arg(long)]
+    pub no_self_loops: bool,
+    /// Biases in the graph layers (the authors' code).
+    #[arg(long)]
+    pub bias: bool,
+    /// Share of each class's map sequences held out for validation (the last ones of the
+    /// class along the route).
+    #[arg(long, default_value_t = 0.1)]
+    pub validation: f64,
+    /// Also score the student, the teacher and the teacher's vote on this query traversal.
+    #[arg(long)]
+    pub query: Option<String>,
+    /// Threads describing images (SVSL boxes, query frames).
+    #[arg(long, default_value_t = 2)]
+    pub workers: usize,
+    #[command(flatten)]
+    pub ground_truth: GroundTruthArgs,
+}
+
+/// Top-1, recall@5 and count of predictions against truths.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct Score {
+    pub top1: f64,
+    pub recall5: f64,
+    pub n: usize,
+}
+
+/// Scores `ranked` (per sequence: class ids, best first) against `truth`.
+pub fn score(ranked: &[Vec<u32>], truth: &[Option<u32>]) -> Score {
+    let (mut t1, mut t5) = (0, 0);
+    for (r, t) in ranked.iter().zip(truth) {
+        if let Some(t) = t {
+            t1 += (r.first() == Some(t)) as usize;
+            t5 += r.iter().take(5).any(|c| c == t) as usize;
+        }
+    }
+    let n = ranked.len().max(1) as f64;
+    Score {
+        top1: t1 as f64 / n,
+        recall5: t5 as f64 / n,
+        n: ranked.len(),
+    }
+}
+
+/// Class ids by decreasing value of `v` (ties by id).
+pub fn order_desc(v: &[f32]) -> Vec<u32> {
+    let mut o: Vec<u32> = (0..v.len() as u32).collect();
+    o.sort_by(|&a, &b| v[b as usize].total_cmp(&v[a as usize]).then(a.cmp(&b)));
+    o
+}
+
+/// The student's ranked classes for graphs.
+pub fn student_ranked(c: &Classifier, graphs: &[SceneGraph]) -> Result<Vec<Vec<u32>>, BoxError> {
+    let mut out = Vec::with_capacity(graphs.len());
+    for chunk in graphs.chunks(256) {
+        let refs: Vec<&SceneGraph> = chunk.iter().collect();
+        for p in c.classify(&refs)? {
+            out.push(p.top5.iter().map(|(k, _)| *k).collect());
+        }
+    }
+    Ok(out)
+}
+
+/// The teacher's single-view ranking (RGB, first frame) and its vote over the W RGB frames.
+pub fn teacher_ranked(q: &QuerySet) -> (Vec<Vec<u32>>, Vec<Vec<u32>>) {
+    let mut nn = Vec::new();
+    let mut vote = Vec::new();
+    for (frames, _) in &q.sequences {
+        let d = &q.rgb_distances[&frames[0]];
+        nn.push(order_desc(&reciprocal_ranks(d)));
+        let mut sum = vec![0f32; q.classes];
+        for k in frames {
+            for (s, r) in sum.iter_mut().zip(reciprocal_ranks(&q.rgb_distances[k])) {
+                *s += r;
+            }
+        }
+        vote.push(order_desc(&sum));
+    }
+    (nn, vote)
+}
+
+/// Splits graphs into (train, validation): the last `share` of each class's graphs (in
+/// route order) are held out, when a class has at least two.
+fn split(graphs: Vec<SceneGraph>, share: f64) -> (Vec<SceneGraph>, Vec<SceneGraph>) {
+    let mut per_class: std::collections::BTreeMap<Option<u32>, usize> = Default::default();
+    for g in &graphs {
+        *per_class.entry(g.label).or_default() += 1;
+    }
+    let mut seen: std::collections::BTreeMap<Option<u32>, usize> = Default::default();
+    let (mut tr, mut va) = (Vec::new(), Vec::new());
+    for g in graphs {
+        let n = per_class[&g.label];
+        let hold = if n >= 2 {
+            ((n as f64 * share).ceil() as usize).min(n - 1)
+        } else {
+            0
+        };
+        let i = seen.entry(g.label).or_default();
+        *i += 1;
+        if *i > n - hold {
+            va.push(g);
+        } else {
+            tr.push(g);
+        }
+    }
+    (tr, va)
+}
+
+pub fn graph_spec(a: &TrainArgs, bundle: &MapBundle) -> Result<GraphSpec, BoxError> {
+    let kind = GraphKind::parse(&a.kind)
+        .ok_or_else(|| format!("--kind {:?}: mvil, svsl or svsl-noedges", a.kind))?;
+    let attributes: Vec<String> = match &a.attributes {
+        Some(s) => s.split(',').map(|x| x.trim().to_string()).collect(),
+        None => {
+            let mut names: Vec<String> =
+                bundle.attribute_names().iter().map(|s| s.to_string()).collect();
+            names.sort_by_key(|n| n != "rgb");
+            names
+        }
+    };
+    if attributes.first().map(String::as_str) != Some("rgb") {
+        return Err(format!("--attributes must start with rgb (got {attributes:?})").into());
+    }
+    for n in &attributes {
+        if !bundle.attribute_names().contains(&n.as_str()) {
+            return Err(format!(
+                "{}: the map has no {n} database (it has {})",
+                a.map.display(),
+                bundle.attribute_names().join(", ")
+            )
+            .into());
+        }
+    }
+    offline::parse_feature(&a.feature)?;
+    offline::self_mode(&a.self_features, 0)?;
+    Ok(GraphSpec {
+        kind,
+        attributes: match kind {
+            GraphKind::Mvil => attributes,
+            _ => vec!["rgb".into()],
+        },
+        window: match kind {
+            GraphKind::Mvil => a.ground_truth.window,
+            _ => 1,
+        },
+        spacing_m: a.ground_truth.spacing_m,
+        feature: a.feature.clone(),
+        self_features: a.self_features.clone(),
+    })
+}
+
+/// Trains as `a` says; returns the student (also written into the bundle) and, with
+/// --query, the (student, teacher-nn, teacher-vote) scores.
+pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
+    let mut bundle = MapBundle::read(&a.map)?;
+    let gt = a.ground_truth.clone();
+    let spec = graph_spec(a, &bundle)?;
+    let map = Traversal::open(&a.dataset, &gt.class_settings())?;
+    let started = Instant::now();
+    let graphs = offline::map_graphs(&bundle, &map, &a.dataset, &gt, &spec, a.workers)?;
+    if graphs.is_empty() {
+        return Err(format!(
+            "{}: no training graph (no {} sequence of {} frames inside a class)",
+            a.dataset,
+            spec.kind.name(),
+            spec.window
+        )
+        .into());
+    }
+    let dim = graphs[0].dim;
+    let (train_set, validation) = split(graphs, a.validation.clamp(0.0, 0.9));
+    eprintln!(
+        "train: {} {} graphs of {} nodes ({} attributes, feature {}, self-features {}), {} held out; {} classes",
+        train_set.len(),
+        spec.kind.name(),
+        spec.nodes(),
+        spec.attributes.join("+"),
+        spec.feature,
+        spec.self_features,
+        validation.len(),
+        bundle.classes.len()
+    );
+    let cfg = Config {
+        input: dim,
+        hidden: a.hidden.max(1),
+        classes: bundle.classes.len(),
+        self_loops: !a.no_self_loops,
+        bias: a.bias,
+    };
+    let opts = TrainOptions {
+        epochs: a.epochs,
+        batch: a.batch.max(1),
+        learning_rate: a.learning_rate,
+        seed: a.seed,
+        threads: a.threads.max(1),
+    };
+    let batches = train_set.len().div_ceil(opts.batch) as u64;
+    let bar = ProgressBar::new(batches * opts.epochs as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] epoch {msg}").expect("template"),
+    );
+    let (params, epochs) = train(&cfg, &train_set, &opts, &mut |p| match p {
+        Progress::Batch { epoch, .. } => {
+            bar.inc(1);
+            bar.set_message(format!("{epoch}/{}", opts.epochs));
+        }
+        Progress::Epoch(r) => bar.println(format!(
+            "train: epoch {}/{}: loss {:.4}, train accuracy {:.3} ({:.1} s)",
+            r.epoch, opts.epochs, r.loss, r.train_accuracy, r.seconds
+        )),
+    });
+    bar.finish_and_clear();
+    let trained = Student::new(cfg, spec.clone(), &params, epochs, None, train_set.len());
+    let classifier = Classifier::new(trained)?;
+    let validation_accuracy = if validation.is_empty() {
+        None
+    } else {
+        let ranked = student_ranked(&classifier, &validation)?;
+        let truth: Vec<Option<u32>> = validation.iter().map(|g| g.label).collect();
+        Some(score(&ranked, &truth).top1 as f32)
+    };
+    if let Some(v) = validation_accuracy {
+        eprintln!(
+            "train: validation accuracy {v:.3} on {} held-out map graphs",
+            validation.len()
+        );
+    }
+    let mut student = classifier.student;
+    student.validation_accuracy = validation_accuracy;
+    bundle.student = Some(student.to_bytes()?);
+    let out = a.out.clone().unwrap_or_else(|| a.map.clone());
+    bundle.write(&out)?;
+    eprintln!(
+        "train: wrote the student into {} ({:.1} s)",
+        out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    if let Some(q) = &a.query {
+        let query = Traversal::open(q, &gt.class_settings())?;
+        let views = offline::views(&spec)?;
+        let feature = offline::parse_feature(&spec.feature)?;
+        let set = offline::query_set(&bundle, &map, &query, q, &gt, &views, feature, a.workers)?;
+        let classifier = Classifier::new(student)?;
+        let graphs: Vec<SceneGraph> = (0..set.sequences.len())
+            .map(|i| set.graph(i, &spec))
+            .collect();
+        let truth: Vec<Option<u32>> = set.sequences.iter().map(|(_, t)| *t).collect();
+        let s = score(&student_ranked(&classifier, &graphs)?, &truth);
+        let (nn, vote) = teacher_ranked(&set);
+        let (nn, vote) = (score(&nn, &truth), score(&vote, &truth));
+        println!("{} → {}: {} query sequences", a.dataset, q, s.n);
+        println!("{:<28} {:>6} {:>9}", "method", "top-1", "recall@5");
+        for (name, sc) in [
+            (format!("gcn-{}", spec.kind.name()), s),
+            (format!("teacher-nn/{}", bundle.teacher), nn),
+            (format!("teacher-vote/{}", bundle.teacher), vote),
+        ] {
+            println!("{:<28} {:>6.3} {:>9.3}", name, sc.top1, sc.recall5);
+        }
+    }
+    Ok(())
+}
