@@ -210,6 +210,177 @@ impl SceneGraph {
     }
 }
 
+/// Little-endian reader over a byte slice (message payloads are data from outside).
+struct Reader<'a>(&'a [u8]);
+
+impl Reader<'_> {
+    fn take<const N: usize>(&mut self) -> [u8; N] {
+        let (head, rest) = self.0.split_at(N);
+        self.0 = rest;
+        head.try_into().expect("N bytes")
+    }
+    fn u32(&mut self) -> u32 {
+        u32::from_le_bytes(self.take())
+    }
+    fn u64(&mut self) -> u64 {
+        u64::from_le_bytes(self.take())
+    }
+    fn f32(&mut self) -> f32 {
+        f32::from_le_bytes(self.take())
+    }
+}
+
+/// The payload of a `graph` message: a fixed prefix, then the graph
+/// ([`SceneGraph::to_bytes`]). The message header's `frame_id` numbers the graphs of a
+/// publisher (0, 1, 2 …, so lost graphs are counted), `stamp_ns` is the capture stamp of the
+/// last frame, `class_id` the graph's label, `producer_id` the map's id, `feature` the
+/// node-feature kind.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraphMessage {
+    pub kind: GraphKind,
+    pub first_frame_id: u64,
+    pub last_frame_id: u64,
+    /// When the graph service had the last frame's last vector (ns since the epoch).
+    pub joined_ns: u64,
+    /// When it published the graph.
+    pub published_ns: u64,
+    pub graph: SceneGraph,
+}
+
+impl GraphMessage {
+    /// Bytes before the graph: kind, nodes, dim, edges (u32), four u64 stamps and ids.
+    pub const PREFIX: usize = 16 + 32;
+
+    pub fn byte_len(&self) -> usize {
+        Self::PREFIX + SceneGraph::byte_len(self.graph.nodes, self.graph.dim, self.graph.edges.len())
+    }
+
+    pub fn write(&self, out: &mut Vec<u8>) {
+        let mut body = Vec::new();
+        self.graph.to_bytes(&mut body);
+        out.clear();
+        for v in [
+            self.kind.code(),
+            self.graph.nodes as u32,
+            self.graph.dim as u32,
+            self.graph.edges.len() as u32,
+        ] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        for v in [
+            self.first_frame_id,
+            self.last_frame_id,
+            self.joined_ns,
+            self.published_ns,
+        ] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out.extend_from_slice(&body);
+    }
+
+    /// Reads and validates a payload; `label` comes from the message header.
+    pub fn read(bytes: &[u8], label: Option<u32>) -> Result<Self, String> {
+        if bytes.len() < Self::PREFIX {
+            return Err(format!(
+                "a graph payload of {} bytes, shorter than its {}-byte prefix",
+                bytes.len(),
+                Self::PREFIX
+            ));
+        }
+        let mut r = Reader(bytes);
+        let code = r.u32();
+        let kind = GraphKind::from_code(code).ok_or_else(|| format!("unknown graph kind {code}"))?;
+        let (nodes, dim, edges) = (r.u32() as usize, r.u32() as usize, r.u32() as usize);
+        let (first_frame_id, last_frame_id, joined_ns, published_ns) = (r.u64(), r.u64(), r.u64(), r.u64());
+        // Sizes from outside: check before allocating.
+        if nodes.saturating_mul(dim) > 1 << 24 || edges > 1 << 20 {
+            return Err(format!("a graph of {nodes} nodes × {dim}, {edges} edges is too large"));
+        }
+        let graph = SceneGraph::from_bytes(r.0, nodes, dim, edges, label).map_err(|e| e.to_string())?;
+        Ok(Self {
+            kind,
+            first_frame_id,
+            last_frame_id,
+            joined_ns,
+            published_ns,
+            graph,
+        })
+    }
+}
+
+/// The payload of a `localization` message: the student's answer for one graph and the
+/// stamps of its way through the pipeline. The header's `frame_id` is the graph's number,
+/// `stamp_ns` the capture stamp, `class_id` the truth when known, `producer_id` the model's id.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Localization {
+    pub last_frame_id: u64,
+    pub class: u32,
+    pub probability: f32,
+    /// Up to five (class, probability), most probable first.
+    pub top5: Vec<(u32, f32)>,
+    /// Capture of the last frame, its vectors joined, graph published, graph received by
+    /// the gcn service, result published (ns since the epoch).
+    pub stamps_ns: [u64; 5],
+}
+
+impl Localization {
+    pub const BYTES: usize = 8 + 4 + 4 + 4 + 5 * 8 + 5 * 8;
+
+    pub fn write(&self, out: &mut Vec<u8>) {
+        out.clear();
+        out.extend_from_slice(&self.last_frame_id.to_le_bytes());
+        out.extend_from_slice(&self.class.to_le_bytes());
+        out.extend_from_slice(&self.probability.to_le_bytes());
+        let n = self.top5.len().min(5);
+        out.extend_from_slice(&(n as u32).to_le_bytes());
+        for i in 0..5 {
+            let (c, p) = self.top5.get(i).copied().unwrap_or((u32::MAX, 0.0));
+            out.extend_from_slice(&c.to_le_bytes());
+            out.extend_from_slice(&p.to_le_bytes());
+        }
+        for s in self.stamps_ns {
+            out.extend_from_slice(&s.to_le_bytes());
+        }
+    }
+
+    pub fn read(bytes: &[u8]) -> Result<Self, String> {
+        if bytes.len() != Self::BYTES {
+            return Err(format!(
+                "a localization payload of {} bytes, expected {}",
+                bytes.len(),
+                Self::BYTES
+            ));
+        }
+        let mut r = Reader(bytes);
+        let last_frame_id = r.u64();
+        let class = r.u32();
+        let probability = r.f32();
+        let n = (r.u32() as usize).min(5);
+        let all: Vec<(u32, f32)> = (0..5).map(|_| (r.u32(), r.f32())).collect();
+        let mut stamps_ns = [0u64; 5];
+        for s in &mut stamps_ns {
+            *s = r.u64();
+        }
+        Ok(Self {
+            last_frame_id,
+            class,
+            probability,
+            top5: all[..n].to_vec(),
+            stamps_ns,
+        })
+    }
+
+    /// Milliseconds from capture to each later stamp.
+    pub fn latencies_ms(&self) -> [f64; 4] {
+        let c = self.stamps_ns[0];
+        let mut out = [0.0; 4];
+        for (o, s) in out.iter_mut().zip(&self.stamps_ns[1..]) {
+            *o = s.saturating_sub(c) as f64 / 1e6;
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -245,6 +416,44 @@ mod tests {
         // 780·64/1080 = 46.2 → 46; 300·64/1080 = 17.8 → 18.
         assert_eq!(svsl_box(2, 64, 32), (46, 0, 18, 32));
         assert_eq!(svsl_box(3, 64, 32), (0, 0, 18, 32));
+    }
+
+    #[test]
+    fn messages_round_trip() {
+        let g = SceneGraph {
+            nodes: 2,
+            dim: 3,
+            features: vec![1.0, 0.5, 0.25, 0.5, 1.0, 0.125],
+            edges: vec![(0, 1)],
+            label: Some(1),
+        };
+        let m = GraphMessage {
+            kind: GraphKind::Mvil,
+            first_frame_id: 4,
+            last_frame_id: 13,
+            joined_ns: 77,
+            published_ns: 78,
+            graph: g,
+        };
+        let mut b = Vec::new();
+        m.write(&mut b);
+        assert_eq!(b.len(), m.byte_len());
+        assert_eq!(GraphMessage::read(&b, Some(1)).unwrap(), m);
+        assert!(GraphMessage::read(&b[..20], None).is_err());
+        b[0] = 9;
+        assert!(GraphMessage::read(&b, None).unwrap_err().contains("kind 9"));
+        let l = Localization {
+            last_frame_id: 13,
+            class: 2,
+            probability: 0.75,
+            top5: vec![(2, 0.75), (0, 0.25)],
+            stamps_ns: [1_000_000, 2_000_000, 2_500_000, 3_000_000, 4_000_000],
+        };
+        l.write(&mut b);
+        assert_eq!(b.len(), Localization::BYTES);
+        assert_eq!(Localization::read(&b).unwrap(), l);
+        assert_eq!(l.latencies_ms(), [1.0, 1.5, 2.0, 3.0]);
+        assert!(Localization::read(&b[1..]).is_err());
     }
 
     #[test]

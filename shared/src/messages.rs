@@ -24,13 +24,16 @@ pub enum PixelFormat {
     /// 4 bytes per value, little-endian f32: a vector of `width` values (height 1), e.g. a
     /// teacher's rank vector.
     F32 = 4,
+    /// Opaque bytes whose layout the topic defines (`graph`, `localization`): `width` bytes,
+    /// height 1.
+    Bytes = 5,
 }
 
 impl PixelFormat {
     pub fn bytes_per_pixel(self) -> usize {
         match self {
             PixelFormat::Rgb8 => 3,
-            PixelFormat::Gray8 | PixelFormat::ClassId8 => 1,
+            PixelFormat::Gray8 | PixelFormat::ClassId8 | PixelFormat::Bytes => 1,
             PixelFormat::F32 => 4,
         }
     }
@@ -168,6 +171,7 @@ impl FrameHeader {
             2 => Ok(PixelFormat::Gray8),
             3 => Ok(PixelFormat::ClassId8),
             4 => Ok(PixelFormat::F32),
+            5 => Ok(PixelFormat::Bytes),
             value => Err(self.bad("pixel_format", value)),
         }
     }

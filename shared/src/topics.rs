@@ -74,6 +74,10 @@ pub enum Topic {
     FrameSegmentIds,
     /// A teacher's node-feature vectors for one attribute (`rank/rgb`, `rank/canny`, ...).
     Rank(crate::messages::Attribute),
+    /// Scene graphs (`gcnloc-graph` → `gcnloc-gcn`; layout in [`crate::graph::GraphMessage`]).
+    Graph,
+    /// The student's answer per graph ([`crate::graph::Localization`]).
+    Localization,
     /// Once-a-second statistics of every service, and their ready/finished signals.
     Stats,
     /// Topic used only by `gcnloc bench ipc`.
@@ -91,6 +95,8 @@ impl Topic {
             Topic::FrameSegment => "frame/segment".into(),
             Topic::FrameSegmentIds => "frame/segment-ids".into(),
             Topic::Rank(a) => format!("rank/{}", a.name()),
+            Topic::Graph => "graph".into(),
+            Topic::Localization => "localization".into(),
             Topic::Stats => "stats".into(),
             Topic::Bench(hop) => format!("bench/hop{hop}"),
         }

@@ -535,25 +535,53 @@ impl Frame {
     }
 }
 
-/// Frames a publisher sent between its last frame and `id` that never arrived, given the
-/// publisher's id stride; records `id` as its last.
-fn gap<O: PartialEq>(last_ids: &mut Vec<(O, u64)>, origin: O, id: u64, stride: u32) -> u64 {
+/// What a reader knows of one publisher's ids.
+#[derive(Debug, Default)]
+struct Seen {
+    last: u64,
+    /// Ids skipped over recently, counted as lost until they arrive late (a stage fed by
+    /// several instances can publish frames out of order).
+    missing: std::collections::BTreeSet<u64>,
+}
+
+/// Skipped ids remembered per publisher for late arrivals.
+const LATE_WINDOW: usize = 1024;
+
+/// The change in the count of frames a publisher sent that never arrived, given the
+/// publisher's id stride: positive for ids skipped over, −1 for a skipped id that arrives
+/// late. Ids that go back to one never skipped mean the publisher restarted: nothing lost.
+fn gap<O: PartialEq>(seen: &mut Vec<(O, Seen)>, origin: O, id: u64, stride: u32) -> i64 {
     let stride = stride.max(1) as u64;
-    match last_ids.iter_mut().find(|(o, _)| *o == origin) {
-        Some((_, last)) => {
-            // Ids that went back mean the source restarted: nothing was lost.
-            let lost = if id > *last + stride {
-                (id - *last) / stride - 1
-            } else {
-                0
-            };
-            *last = id;
-            lost
+    let Some((_, s)) = seen.iter_mut().find(|(o, _)| *o == origin) else {
+        seen.push((
+            origin,
+            Seen {
+                last: id,
+                ..Seen::default()
+            },
+        ));
+        return 0;
+    };
+    if id > s.last {
+        let lost = (id - s.last) / stride - 1;
+        let mut skipped = s.last + stride;
+        while skipped < id && s.missing.len() < LATE_WINDOW {
+            s.missing.insert(skipped);
+            skipped += stride;
         }
-        None => {
-            last_ids.push((origin, id));
-            0
+        while s.missing.len() >= LATE_WINDOW {
+            s.missing.pop_first();
         }
+        s.last = id;
+        lost as i64
+    } else if s.missing.remove(&id) {
+        -1
+    } else {
+        if id < s.last {
+            s.last = id;
+            s.missing.clear();
+        }
+        0
     }
 }
 
@@ -567,7 +595,7 @@ pub struct FrameInput {
     pending: VecDeque<FrameSample>,
     max_pending: usize,
     /// The last frame id from each publisher (a scaled-out stage has several).
-    last_ids: Vec<(UniquePublisherId, u64)>,
+    last_ids: Vec<(UniquePublisherId, Seen)>,
     dropped: u64,
     received: u64,
     spun: u64,
@@ -618,7 +646,8 @@ impl FrameInput {
             match self.subscriber.receive() {
                 Ok(Some(s)) => {
                     let h = s.user_header();
-                    self.dropped += gap(&mut self.last_ids, s.origin(), h.frame_id, h.id_stride);
+                    let delta = gap(&mut self.last_ids, s.origin(), h.frame_id, h.id_stride);
+                    self.dropped = self.dropped.saturating_add_signed(delta);
                     self.received += 1;
                     self.pending.push_back(s);
                 }
@@ -737,6 +766,17 @@ mod tests {
         assert_eq!(gap(&mut last, 'y', 9, 2), 1);
         // A restart (ids go back) loses nothing.
         assert_eq!(gap(&mut last, 'x', 0, 2), 0);
+        // One publisher out of order (two instances behind it): 0, 2, 1, 4, 3 — the late
+        // ids take back the loss counted when they were skipped.
+        let mut last = Vec::new();
+        let deltas: Vec<i64> = [0, 2, 1, 4, 3, 5]
+            .iter()
+            .map(|&id| gap(&mut last, 'z', id, 1))
+            .collect();
+        assert_eq!(deltas, [0, 1, -1, 1, -1, 0]);
+        // A skipped id that never comes stays lost; a repeat of a seen id changes nothing.
+        assert_eq!(gap(&mut last, 'z', 7, 1), 1);
+        assert_eq!(gap(&mut last, 'z', 7, 1), 0);
     }
 
     #[test]

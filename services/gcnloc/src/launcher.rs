@@ -357,13 +357,26 @@ impl Ctx<'_> {
         if !counted && since.elapsed() < DRAIN_QUIET {
             return false;
         }
-        let expected = self.source_published();
         monitors.iter().all(|m| {
+            let expected = self.expected(m.topic);
             let t = m.snapshot();
             let complete = expected == 0 || t.contains(expected - 1);
             let quiet = t.last_change.elapsed() > DRAIN_QUIET && since.elapsed() > DRAIN_QUIET;
             complete || quiet
         })
+    }
+
+    /// Messages a topic should carry: the source's frames, or for a topic that numbers its
+    /// own messages (graphs) what its producer says it published.
+    fn expected(&self, topic: Topic) -> u64 {
+        if !crate::pipeline::numbers_own_messages(topic) {
+            return self.source_published();
+        }
+        self.instances
+            .iter()
+            .filter(|i| i.kind.outputs.contains(&topic))
+            .map(|i| i.total(|s| s.published))
+            .sum()
     }
 
     fn source_published(&self) -> u64 {
@@ -640,7 +653,6 @@ impl Ctx<'_> {
     }
 
     fn summary(&self, monitors: &[Monitor], finished: bool) -> Summary {
-        let expected = self.source_published();
         let services = self
             .instances
             .iter()
@@ -672,6 +684,7 @@ impl Ctx<'_> {
                 if t.received == 0 && optional.contains(&m.topic) {
                     return None;
                 }
+                let expected = self.expected(m.topic);
                 let lost_ids = t.missing(expected);
                 Some(TopicSummary {
                     topic: m.topic.name(),

@@ -81,10 +81,16 @@ impl Tally {
     }
 }
 
-/// For a rank vector of a frame with a ground-truth class: (predicted class, true class).
+/// For a rank vector or a localization of a frame with a ground-truth class: (predicted
+/// class, true class).
 fn prediction(frame: &Frame) -> Option<(u32, u32)> {
     let h = frame.header();
     let truth = h.class()?;
+    if h.pixel_format().ok()? == PixelFormat::Bytes {
+        // A localization: the student's answer.
+        let loc = gcnloc_shared::graph::Localization::read(frame.pixels().ok()?).ok()?;
+        return Some((loc.class, truth));
+    }
     if h.pixel_format().ok()? != PixelFormat::F32 {
         return None;
     }

@@ -64,8 +64,9 @@ pub fn parse_feature(s: &str) -> Result<NodeFeature, BoxError> {
 pub fn self_mode(s: &str, window: usize) -> Result<SelfFeatures, BoxError> {
     match s {
         "kept" => Ok(SelfFeatures::Kept),
-        "out" => Ok(SelfFeatures::LeftOut { window }),
-        other => Err(format!("unknown self-feature mode {other:?} (kept, out)").into()),
+        "out" => Ok(SelfFeatures::LeftOut { window: 0 }),
+        "out-window" => Ok(SelfFeatures::LeftOut { window }),
+        other => Err(format!("unknown self-feature mode {other:?} (kept, out, out-window)").into()),
     }
 }
 

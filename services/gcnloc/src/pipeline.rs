@@ -77,7 +77,27 @@ pub const KINDS: &[Kind] = &[
         ],
         is_source: false,
     },
+    Kind {
+        name: "graph",
+        binary: "gcnloc-graph",
+        outputs: &[Topic::Graph],
+        optional_outputs: &[],
+        is_source: false,
+    },
+    Kind {
+        name: "gcn",
+        binary: "gcnloc-gcn",
+        outputs: &[Topic::Localization],
+        optional_outputs: &[],
+        is_source: false,
+    },
 ];
+
+/// Topics whose message ids number their own messages (graphs), not the source's frames:
+/// the launcher counts them against what their producer published.
+pub fn numbers_own_messages(topic: Topic) -> bool {
+    matches!(topic, Topic::Graph | Topic::Localization)
+}
 
 pub fn kind(name: &str) -> Option<&'static Kind> {
     KINDS.iter().find(|k| k.name == name)

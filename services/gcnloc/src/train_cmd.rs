@@ -36,7 +36,8 @@ pub struct TrainArgs {
     #[arg(long, default_value = "rr")]
     pub feature: String,
     /// The map's own teacher vectors: kept (each image still in the database, the
-    /// authors' code) or out (the image and its W neighbours left out). See docs/results.md.
+    /// authors' code), out (the image left out) or out-window (the image and the W map
+    /// images before and after it left out). See docs/results.md.
     #[arg(long, default_value = "kept")]
     pub self_features: String,
     #[arg(long, default_value_t = 5)]

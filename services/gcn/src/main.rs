@@ -1,0 +1,165 @@
+//! gcnloc-gcn: `graph` → `localization`.
+
+use clap::Parser;
+use gcnloc_gcn::student::{Classifier, Student};
+use gcnloc_shared::graph::{GraphMessage, Localization};
+use gcnloc_shared::messages::{FrameHeader, PixelFormat};
+use gcnloc_shared::runtime::ServiceRuntime;
+use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
+use gcnloc_shared::time::now_ns;
+use gcnloc_shared::topics::Topic;
+use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput};
+use gcnloc_teacher::map::MapBundle;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+/// Classifies every scene graph on `graph` with the student of the map bundle and publishes
+/// on `localization`: the predicted place class, its probability, the five most probable
+/// classes, the model's id, and the stamps of the graph's way through the pipeline (capture,
+/// vectors joined, graph published, graph received here, result published). A graph from
+/// another map, or whose node vectors do not fit the student (another class count), is
+/// refused with a message naming both, and counted as skipped.
+#[derive(Parser, Debug)]
+#[command(version)]
+struct Args {
+    #[command(flatten)]
+    service: ServiceArgs,
+    /// The map bundle with the trained student (`gcnloc train`).
+    #[arg(long)]
+    map: PathBuf,
+    /// When a reader is full: `block` or `discard`.
+    #[arg(long, default_value = "block", value_parser = parse_backpressure)]
+    backpressure: Backpressure,
+}
+
+fn main() -> ExitCode {
+    exit_with("gcnloc-gcn", run(Args::parse()))
+}
+
+struct Model {
+    classifier: Classifier,
+    map_id: u32,
+    model_id: u32,
+    map: String,
+}
+
+fn classify(frame: &Frame, m: &Model, received_ns: u64) -> Result<Localization, String> {
+    let h = frame.header();
+    if h.producer_id != m.map_id {
+        return Err(format!(
+            "its vectors come from map {:08x}, the student belongs to map {:08x} ({})",
+            h.producer_id, m.map_id, m.map
+        ));
+    }
+    let px = frame.pixels_as(PixelFormat::Bytes).map_err(|e| e.to_string())?;
+    let msg = GraphMessage::read(px, h.class())?;
+    let want = &m.classifier.student.graph;
+    if msg.kind != want.kind || msg.graph.nodes != want.nodes() {
+        return Err(format!(
+            "a {} graph of {} nodes; the student reads {} graphs of {}",
+            msg.kind.name(),
+            msg.graph.nodes,
+            want.kind.name(),
+            want.nodes()
+        ));
+    }
+    if msg.graph.dim != m.classifier.student.config.input {
+        return Err(format!(
+            "{}-value node vectors (a map of {} classes?); the student of {} takes {} ({} classes)",
+            msg.graph.dim,
+            msg.graph.dim,
+            m.map,
+            m.classifier.student.config.input,
+            m.classifier.classes()
+        ));
+    }
+    let p = m
+        .classifier
+        .classify(&[&msg.graph])
+        .map_err(|e| e.to_string())?
+        .remove(0);
+    Ok(Localization {
+        last_frame_id: msg.last_frame_id,
+        class: p.class,
+        probability: p.probability,
+        top5: p.top5,
+        stamps_ns: [h.stamp_ns, msg.joined_ns, msg.published_ns, received_ns, 0],
+    })
+}
+
+fn run(args: Args) -> Result<(), Failure> {
+    args.service.check()?;
+    let bundle = MapBundle::read(&args.map).map_err(Failure::bad_input)?;
+    let bytes = bundle.student.as_ref().ok_or_else(|| {
+        Failure::bad_input(format!(
+            "{}: no trained student in the bundle (run gcnloc train)",
+            args.map.display()
+        ))
+    })?;
+    let student = Student::from_bytes(bytes)
+        .map_err(|e| Failure::bad_input(format!("{}: {e}", args.map.display())))?;
+    if student.config.classes != bundle.classes.len() {
+        return Err(Failure::bad_input(format!(
+            "{}: the student answers {} classes, the map has {}: retrain it",
+            args.map.display(),
+            student.config.classes,
+            bundle.classes.len()
+        )));
+    }
+    let model = Model {
+        model_id: crc32fast::hash(bytes),
+        map_id: bundle.map_id(),
+        map: args.map.display().to_string(),
+        classifier: Classifier::new(student).map_err(Failure::bad_input)?,
+    };
+    let mut rt = ServiceRuntime::start("gcn", args.service.instance, &args.service.namespace)?;
+    let mut input = rt.frame_input(Topic::Graph)?;
+    let output: FrameOutput =
+        rt.frame_output(Topic::Localization, Localization::BYTES, args.backpressure)?;
+    let spec = &model.classifier.student.graph;
+    eprintln!(
+        "gcnloc-gcn: {} (map {:08x}), student {:08x}: {} graphs of {} nodes ({}), {} classes",
+        model.map,
+        model.map_id,
+        model.model_id,
+        spec.kind.name(),
+        spec.nodes(),
+        spec.attributes.join("+"),
+        model.classifier.classes()
+    );
+    rt.ready()?;
+    let mut buf = Vec::with_capacity(Localization::BYTES);
+    while rt.keep_running() {
+        if let Some(frame) = input.next(rt.poll_interval())? {
+            let received = now_ns();
+            let started = Instant::now();
+            let h: FrameHeader = *frame.header();
+            match classify(&frame, &model, received) {
+                Ok(mut loc) => {
+                    loc.stamps_ns[4] = now_ns();
+                    loc.write(&mut buf);
+                    let header = FrameHeader {
+                        width: buf.len() as u32,
+                        height: 1,
+                        pixel_format: PixelFormat::Bytes as u32,
+                        producer_id: model.model_id,
+                        ..h
+                    };
+                    let mut loan = output.loan(header)?;
+                    loan.pixels_mut().copy_from_slice(&buf);
+                    loan.send()?;
+                    rt.processed(started, h.frame_id);
+                    rt.published(h.frame_id);
+                }
+                Err(e) => {
+                    eprintln!("gcnloc-gcn: refusing graph {}: {e}", h.frame_id);
+                    rt.skipped();
+                }
+            }
+        }
+        rt.tick(&[&input])?;
+    }
+    rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &[&input])?;
+    Ok(())
+}

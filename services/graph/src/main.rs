@@ -1,0 +1,226 @@
+//! gcnloc-graph: `rank/<attr>` → `graph`.
+
+use clap::Parser;
+use gcnloc_gcn::student::{GraphSpec, Student};
+use gcnloc_graph::{Assembled, Assembler, RankVector};
+use gcnloc_shared::graph::{GraphKind, GraphMessage, SceneGraph};
+use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, VectorKind, NO_CLASS};
+use gcnloc_shared::runtime::ServiceRuntime;
+use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
+use gcnloc_shared::time::now_ns;
+use gcnloc_shared::topics::Topic;
+use gcnloc_shared::transport::{Backpressure, Frame, FrameInput, FrameOutput};
+use gcnloc_teacher::map::MapBundle;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// Joins the teacher's vectors of each frame (`rank/<attr>` for every attribute of the
+/// graph) by frame id, keeps the sliding window of view sequences, and publishes an MVIL
+/// scene graph on `graph` for every view sequence of W frames as soon as its last frame is
+/// complete: W RGB nodes with time edges, each joined to its attribute nodes. A frame whose
+/// attributes do not all arrive within --timeout-ms is dropped and counted; a sequence that
+/// crosses a class boundary (when the source knows the classes) is dropped and counted.
+/// With --map, the graph settings are the trained student's (kind, attributes, W, spacing).
+#[derive(Parser, Debug)]
+#[command(version)]
+struct Args {
+    #[command(flatten)]
+    service: ServiceArgs,
+    /// A map bundle with a trained student: its graph settings are used.
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// Without --map: node attributes, RGB first.
+    #[arg(long, default_value = "rgb,canny,segment")]
+    attributes: String,
+    /// Without --map: frames per sequence (W).
+    #[arg(long, default_value_t = gcnloc_shared::sequences::WINDOW)]
+    window: usize,
+    /// Without --map: metres between the frames of a sequence (datasets with odometry).
+    #[arg(long, default_value_t = gcnloc_shared::sequences::SPACING_M)]
+    spacing_m: f64,
+    /// Without --map: values per node vector (the map's class count for rank vectors).
+    #[arg(long)]
+    dim: Option<usize>,
+    /// A frame still missing an attribute this long after its first vector is dropped.
+    #[arg(long, default_value_t = 2000)]
+    timeout_ms: u64,
+    /// When a reader is full: `block` or `discard`.
+    #[arg(long, default_value = "block", value_parser = parse_backpressure)]
+    backpressure: Backpressure,
+}
+
+fn main() -> ExitCode {
+    exit_with("gcnloc-graph", run(Args::parse()))
+}
+
+/// The graph settings and the node-vector size.
+fn settings(args: &Args) -> Result<(GraphSpec, usize), Failure> {
+    if let Some(path) = &args.map {
+        let bundle = MapBundle::read(path).map_err(Failure::bad_input)?;
+        let bytes = bundle.student.as_ref().ok_or_else(|| {
+            Failure::bad_input(format!(
+                "{}: no trained student in the bundle (run gcnloc train)",
+                path.display()
+            ))
+        })?;
+        let student = Student::from_bytes(bytes)
+            .map_err(|e| Failure::bad_input(format!("{}: {e}", path.display())))?;
+        return Ok((student.graph.clone(), student.config.input));
+    }
+    let dim = args
+        .dim
+        .ok_or_else(|| Failure::bad_input("give --map (a bundle with a student) or --dim"))?;
+    Ok((
+        GraphSpec {
+            kind: GraphKind::Mvil,
+            attributes: args.attributes.split(',').map(|a| a.trim().to_string()).collect(),
+            window: args.window,
+            spacing_m: args.spacing_m,
+            feature: "rr".into(),
+            self_features: "kept".into(),
+        },
+        dim,
+    ))
+}
+
+/// A rank message as the assembler takes it.
+fn rank_vector(frame: &Frame, dim: usize) -> Result<(RankVector, u32, u32), String> {
+    let h = frame.header();
+    let px = frame.pixels_as(PixelFormat::F32).map_err(|e| e.to_string())?;
+    if px.len() != dim * 4 {
+        return Err(format!("{} values, the graph takes {dim}", px.len() / 4));
+    }
+    let attribute = h.attribute().map_err(|e| e.to_string())?;
+    let values = px
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    Ok((
+        RankVector {
+            frame_id: h.frame_id,
+            stamp_ns: h.stamp_ns,
+            odometry_m: h.odometry_m,
+            class: h.class(),
+            attribute,
+            values,
+        },
+        h.producer_id,
+        h.feature,
+    ))
+}
+
+fn run(args: Args) -> Result<(), Failure> {
+    args.service.check()?;
+    let (spec, dim) = settings(&args)?;
+    if spec.kind != GraphKind::Mvil {
+        return Err(Failure::bad_input(format!(
+            "live {} graphs need the teacher's vectors of the image boxes, which the teacher \
+             service does not publish yet: only mvil runs live (svsl is offline, gcnloc eval)",
+            spec.kind.name()
+        )));
+    }
+    let attributes: Vec<Attribute> = spec
+        .attributes
+        .iter()
+        .map(|a| {
+            Attribute::parse(a).ok_or_else(|| Failure::bad_input(format!("unknown attribute {a:?}")))
+        })
+        .collect::<Result<_, _>>()?;
+    if attributes.first() != Some(&Attribute::Rgb) {
+        return Err(Failure::bad_input("the graph's attributes must start with rgb"));
+    }
+    let edges = spec.edges().len();
+    let bytes = GraphMessage::PREFIX + SceneGraph::byte_len(spec.nodes(), dim, edges);
+    let mut rt = ServiceRuntime::start("graph", args.service.instance, &args.service.namespace)?;
+    let mut inputs: Vec<FrameInput> = attributes
+        .iter()
+        .map(|&a| rt.frame_input(Topic::Rank(a)))
+        .collect::<Result<_, _>>()?;
+    let output: FrameOutput = rt.frame_output(Topic::Graph, bytes, args.backpressure)?;
+    let mut assembler = Assembler::new(
+        attributes.clone(),
+        spec.window,
+        spec.spacing_m,
+        args.timeout_ms.saturating_mul(1_000_000),
+    );
+    eprintln!(
+        "gcnloc-graph: mvil, W = {}, attributes {}, {dim}-value nodes, timeout {} ms",
+        spec.window,
+        spec.attributes.join(","),
+        args.timeout_ms
+    );
+    rt.ready()?;
+    let mut next_graph = 0u64;
+    let (mut map_id, mut feature) = (0u32, VectorKind::ReciprocalRank as u32);
+    let mut buf = Vec::new();
+    let slice = Duration::from_millis(2);
+    while rt.keep_running() {
+        let mut ready: Vec<Assembled> = Vec::new();
+        for input in &mut inputs {
+            let Some(frame) = input.next(slice)? else {
+                continue;
+            };
+            match rank_vector(&frame, dim) {
+                Ok((v, producer, kind)) => {
+                    (map_id, feature) = (producer, kind);
+                    ready.extend(assembler.push(v, now_ns()));
+                }
+                Err(e) => {
+                    eprintln!(
+                        "gcnloc-graph: skipping a {} vector of frame {}: {e}",
+                        input.topic(),
+                        frame.header().frame_id
+                    );
+                    rt.skipped();
+                }
+            }
+        }
+        ready.extend(assembler.expire(now_ns()));
+        for a in ready {
+            let started = Instant::now();
+            let msg = GraphMessage {
+                kind: GraphKind::Mvil,
+                first_frame_id: a.first_frame_id,
+                last_frame_id: a.last_frame_id,
+                joined_ns: a.joined_ns,
+                published_ns: now_ns(),
+                graph: a.graph,
+            };
+            msg.write(&mut buf);
+            let header = FrameHeader {
+                frame_id: next_graph,
+                stamp_ns: a.stamp_ns,
+                dataset_index: 0,
+                latitude: f64::NAN,
+                longitude: f64::NAN,
+                odometry_m: f64::NAN,
+                class_id: msg.graph.label.unwrap_or(NO_CLASS),
+                width: buf.len() as u32,
+                height: 1,
+                pixel_format: PixelFormat::Bytes as u32,
+                attribute: Attribute::Rgb as u32,
+                id_stride: 1,
+                producer_id: map_id,
+                feature,
+            };
+            let mut loan = output.loan(header)?;
+            loan.pixels_mut().copy_from_slice(&buf);
+            loan.send()?;
+            rt.processed(started, next_graph);
+            rt.published(next_graph);
+            next_graph += 1;
+        }
+        let refs: Vec<&FrameInput> = inputs.iter().collect();
+        rt.tick(&refs)?;
+    }
+    let c = assembler.counts;
+    eprintln!(
+        "gcnloc-graph: {} vectors ({} refused), {} frames joined, {} dropped incomplete, \
+         {} graphs, {} sequences dropped at class boundaries",
+        c.vectors, c.vectors_refused, c.frames_joined, c.frames_dropped, c.graphs, c.crossing
+    );
+    let refs: Vec<&FrameInput> = inputs.iter().collect();
+    rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &refs)?;
+    Ok(())
+}
