@@ -214,3 +214,17 @@ impl Feeder {
         self.thread.join().unwrap();
     }
 }
+
+/// The first 60 frames of a bundled season, in a Nordland folder of their own.
+pub fn first_60(season: &str, tag: &str) -> std::path::PathBuf {
+    let dir = temp_dir(&format!("{season}-{tag}"));
+    let mut files: Vec<_> = std::fs::read_dir(nordland(season))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    for f in &files[..60] {
+        std::fs::copy(f, dir.join(f.file_name().unwrap())).unwrap();
+    }
+    dir
+}

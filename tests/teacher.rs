@@ -8,20 +8,6 @@ use gcnloc_teacher::ranking::ranks;
 use gcnloc_tests::*;
 use std::process::Command;
 
-/// The first 60 frames of a bundled season, in a Nordland folder of their own.
-fn first_60(season: &str, tag: &str) -> std::path::PathBuf {
-    let dir = temp_dir(&format!("{season}-{tag}"));
-    let mut files: Vec<_> = std::fs::read_dir(nordland(season))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
-    files.sort();
-    for f in &files[..60] {
-        std::fs::copy(f, dir.join(f.file_name().unwrap())).unwrap();
-    }
-    dir
-}
-
 /// The first 60 summer frames (routes 18..77: runs 0..3, run 0 has 2 frames and is
 /// dropped, runs 1 and 2 have 20, run 3 has 18).
 fn small_season(tag: &str) -> std::path::PathBuf {

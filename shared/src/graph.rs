@@ -252,7 +252,8 @@ impl GraphMessage {
     pub const PREFIX: usize = 16 + 32;
 
     pub fn byte_len(&self) -> usize {
-        Self::PREFIX + SceneGraph::byte_len(self.graph.nodes, self.graph.dim, self.graph.edges.len())
+        Self::PREFIX
+            + SceneGraph::byte_len(self.graph.nodes, self.graph.dim, self.graph.edges.len())
     }
 
     pub fn write(&self, out: &mut Vec<u8>) {
@@ -289,14 +290,19 @@ impl GraphMessage {
         }
         let mut r = Reader(bytes);
         let code = r.u32();
-        let kind = GraphKind::from_code(code).ok_or_else(|| format!("unknown graph kind {code}"))?;
+        let kind =
+            GraphKind::from_code(code).ok_or_else(|| format!("unknown graph kind {code}"))?;
         let (nodes, dim, edges) = (r.u32() as usize, r.u32() as usize, r.u32() as usize);
-        let (first_frame_id, last_frame_id, joined_ns, published_ns) = (r.u64(), r.u64(), r.u64(), r.u64());
+        let (first_frame_id, last_frame_id, joined_ns, published_ns) =
+            (r.u64(), r.u64(), r.u64(), r.u64());
         // Sizes from outside: check before allocating.
         if nodes.saturating_mul(dim) > 1 << 24 || edges > 1 << 20 {
-            return Err(format!("a graph of {nodes} nodes × {dim}, {edges} edges is too large"));
+            return Err(format!(
+                "a graph of {nodes} nodes × {dim}, {edges} edges is too large"
+            ));
         }
-        let graph = SceneGraph::from_bytes(r.0, nodes, dim, edges, label).map_err(|e| e.to_string())?;
+        let graph =
+            SceneGraph::from_bytes(r.0, nodes, dim, edges, label).map_err(|e| e.to_string())?;
         Ok(Self {
             kind,
             first_frame_id,

@@ -52,7 +52,9 @@ fn classify(frame: &Frame, m: &Model, received_ns: u64) -> Result<Localization, 
             h.producer_id, m.map_id, m.map
         ));
     }
-    let px = frame.pixels_as(PixelFormat::Bytes).map_err(|e| e.to_string())?;
+    let px = frame
+        .pixels_as(PixelFormat::Bytes)
+        .map_err(|e| e.to_string())?;
     let msg = GraphMessage::read(px, h.class())?;
     let want = &m.classifier.student.graph;
     if msg.kind != want.kind || msg.graph.nodes != want.nodes() {

@@ -159,7 +159,10 @@ impl<T: RealField + Copy> Batch<T> {
         let mut starts = Vec::with_capacity(graphs.len() + 1);
         let mut base = 0usize;
         for g in graphs {
-            assert_eq!(g.dim, input, "every graph of a batch has the same feature size");
+            assert_eq!(
+                g.dim, input,
+                "every graph of a batch has the same feature size"
+            );
             starts.push(base);
             for v in 0..g.nodes {
                 for (dst, src) in x
@@ -414,7 +417,11 @@ mod tests {
             let batch = Batch::<f64>::new(&refs, self_loops);
             let mut p = Params::<f64>::init(&cfg, 11);
             // Non-zero biases, so their gradients are exercised away from zero too.
-            for v in p.b1.iter_mut().chain(p.b2.iter_mut()).chain(p.bf.iter_mut()) {
+            for v in
+                p.b1.iter_mut()
+                    .chain(p.b2.iter_mut())
+                    .chain(p.bf.iter_mut())
+            {
                 *v = rng.unit() * 0.2 - 0.1;
             }
             let (_, grad, _) = loss_and_gradient(&p, &cfg, &batch, 1.0);
@@ -434,7 +441,8 @@ mod tests {
                     p.slices_mut()[k][i] = orig;
                     let numeric = (up - down) / (2.0 * eps);
                     let analytic = grad.slices()[k][i];
-                    let rel = (numeric - analytic).abs() / (numeric.abs() + analytic.abs()).max(1e-7);
+                    let rel =
+                        (numeric - analytic).abs() / (numeric.abs() + analytic.abs()).max(1e-7);
                     assert!(
                         rel < 1e-3 || (numeric - analytic).abs() < 1e-9,
                         "param {k}[{i}] (self_loops {self_loops}, bias {bias}): analytic {analytic}, numeric {numeric}"
@@ -461,7 +469,11 @@ mod tests {
             .map(|i| random_graph(&mut rng, 2 + i, cfg.input, cfg.classes))
             .collect();
         let p = Params::<f64>::init(&cfg, 1);
-        let all = predict(&p, &cfg, &Batch::new(&graphs.iter().collect::<Vec<_>>(), true));
+        let all = predict(
+            &p,
+            &cfg,
+            &Batch::new(&graphs.iter().collect::<Vec<_>>(), true),
+        );
         for (b, g) in graphs.iter().enumerate() {
             let one = predict(&p, &cfg, &Batch::new(&[g], true));
             for k in 0..cfg.classes {

@@ -169,7 +169,11 @@ impl Classifier {
             )));
         }
         let cfg = &self.student.config;
-        let probs = predict(&self.params, cfg, &Batch::<f32>::new(graphs, cfg.self_loops));
+        let probs = predict(
+            &self.params,
+            cfg,
+            &Batch::<f32>::new(graphs, cfg.self_loops),
+        );
         Ok(probs
             .column_iter()
             .map(|col| {

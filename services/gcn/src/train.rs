@@ -208,7 +208,10 @@ mod tests {
             threads: 2,
         };
         let (p, reports) = train(&cfg, &set, &opts, &mut |_| {});
-        assert!(reports.last().unwrap().loss < reports[0].loss / 10.0, "{reports:?}");
+        assert!(
+            reports.last().unwrap().loss < reports[0].loss / 10.0,
+            "{reports:?}"
+        );
         let refs: Vec<&SceneGraph> = set.iter().collect();
         let probs = predict(&p, &cfg, &Batch::<f32>::new(&refs, true));
         for (b, g) in set.iter().enumerate() {

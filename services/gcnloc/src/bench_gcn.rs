@@ -107,7 +107,13 @@ fn time_inference(
     (median(one), median(batched))
 }
 
-fn time_training(cfg: &Config, set: &[SceneGraph], epochs: usize, threads: usize, quiet: bool) -> f64 {
+fn time_training(
+    cfg: &Config,
+    set: &[SceneGraph],
+    epochs: usize,
+    threads: usize,
+    quiet: bool,
+) -> f64 {
     let opts = TrainOptions {
         epochs,
         threads,

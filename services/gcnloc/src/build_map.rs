@@ -323,15 +323,7 @@ pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
     let started = Instant::now();
     let views: Vec<View> = attributes.iter().map(|&a| View::Whole(a)).collect();
     let results = describe(
-        &a.dataset,
-        &gt,
-        &a.teacher,
-        &views,
-        &states,
-        size,
-        &frames,
-        workers,
-        "frames",
+        &a.dataset, &gt, &a.teacher, &views, &states, size, &frames, workers, "frames",
     )?;
     let dim = probe.dim();
     let attrs = attributes

@@ -58,7 +58,8 @@ fn positions(bundle: &MapBundle) -> HashMap<u64, usize> {
 }
 
 pub fn parse_feature(s: &str) -> Result<NodeFeature, BoxError> {
-    NodeFeature::parse(s).ok_or_else(|| format!("unknown node feature {s:?} (raw, dist, rank, rr)").into())
+    NodeFeature::parse(s)
+        .ok_or_else(|| format!("unknown node feature {s:?} (raw, dist, rank, rr)").into())
 }
 
 pub fn self_mode(s: &str, window: usize) -> Result<SelfFeatures, BoxError> {
@@ -143,7 +144,10 @@ pub fn map_graphs(
         let desc: Vec<f32> = match views[slot] {
             View::Whole(_) => db.descriptor(j).to_vec(),
             View::RgbBox(_) => {
-                let b = box_slots.iter().position(|&s| s == slot).expect("a box slot");
+                let b = box_slots
+                    .iter()
+                    .position(|&s| s == slot)
+                    .expect("a box slot");
                 boxes[&j][b].clone()
             }
         };
@@ -174,7 +178,9 @@ pub fn map_graphs(
         }
         GraphKind::Svsl | GraphKind::SvslNoEdges => {
             for j in 0..bundle.frames.len() {
-                let v: Vec<Vec<f32>> = (0..4).map(|slot| vector(j, slot)).collect::<Result<_, _>>()?;
+                let v: Vec<Vec<f32>> = (0..4)
+                    .map(|slot| vector(j, slot))
+                    .collect::<Result<_, _>>()?;
                 graphs.push(svsl_from_vectors(
                     [&v[0], &v[1], &v[2], &v[3]],
                     spec.kind == GraphKind::Svsl,

@@ -67,6 +67,10 @@ pub struct TrainArgs {
     /// Also score the student, the teacher and the teacher's vote on this query traversal.
     #[arg(long)]
     pub query: Option<String>,
+    /// With --query: write the student's prediction for every query sequence here (JSON:
+    /// last frame index, predicted class, probability, truth).
+    #[arg(long)]
+    pub predictions: Option<PathBuf>,
     /// Threads describing images (SVSL boxes, query frames).
     #[arg(long, default_value_t = 2)]
     pub workers: usize,
@@ -136,6 +140,28 @@ pub fn teacher_ranked(q: &QuerySet) -> (Vec<Vec<u32>>, Vec<Vec<u32>>) {
     (nn, vote)
 }
 
+/// One graph at a time, as the live gcn service classifies.
+fn write_predictions(
+    path: &std::path::Path,
+    c: &Classifier,
+    graphs: &[SceneGraph],
+    set: &QuerySet,
+) -> Result<(), BoxError> {
+    let mut rows = Vec::with_capacity(graphs.len());
+    for (g, (frames, truth)) in graphs.iter().zip(&set.sequences) {
+        let p = c.classify(&[g])?.remove(0);
+        rows.push(serde_json::json!({
+            "last_frame": frames[frames.len() - 1],
+            "class": p.class,
+            "probability": p.probability,
+            "truth": truth,
+        }));
+    }
+    std::fs::write(path, serde_json::to_string_pretty(&rows)?)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(())
+}
+
 /// Splits graphs into (train, validation): the last `share` of each class's graphs (in
 /// route order) are held out, when a class has at least two.
 fn split(graphs: Vec<SceneGraph>, share: f64) -> (Vec<SceneGraph>, Vec<SceneGraph>) {
@@ -169,8 +195,11 @@ pub fn graph_spec(a: &TrainArgs, bundle: &MapBundle) -> Result<GraphSpec, BoxErr
     let attributes: Vec<String> = match &a.attributes {
         Some(s) => s.split(',').map(|x| x.trim().to_string()).collect(),
         None => {
-            let mut names: Vec<String> =
-                bundle.attribute_names().iter().map(|s| s.to_string()).collect();
+            let mut names: Vec<String> = bundle
+                .attribute_names()
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
             names.sort_by_key(|n| n != "rgb");
             names
         }
@@ -302,6 +331,9 @@ pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
             .map(|i| set.graph(i, &spec))
             .collect();
         let truth: Vec<Option<u32>> = set.sequences.iter().map(|(_, t)| *t).collect();
+        if let Some(path) = &a.predictions {
+            write_predictions(path, &classifier, &graphs, &set)?;
+        }
         let s = score(&student_ranked(&classifier, &graphs)?, &truth);
         let (nn, vote) = teacher_ranked(&set);
         let (nn, vote) = (score(&nn, &truth), score(&vote, &truth));

@@ -361,7 +361,10 @@ mod tests {
             out.extend(a.push(v(id as u64, Attribute::Rgb, class, f64::NAN), 0));
         }
         // Starts 0..=3 complete; starts 1 and 2 cross from class 0 into 1.
-        assert_eq!(out.iter().map(|g| g.first_frame_id).collect::<Vec<_>>(), [0, 3]);
+        assert_eq!(
+            out.iter().map(|g| g.first_frame_id).collect::<Vec<_>>(),
+            [0, 3]
+        );
         assert_eq!(a.counts.crossing, 2);
     }
 
@@ -394,8 +397,8 @@ mod tests {
         // Odometry 0, 1, 2.5, 3.5, 5, 6: from 0 the chain is 0 → 2 (2.5) → 4 (5.0).
         let odo = [0.0, 1.0, 2.5, 3.5, 5.0, 6.0];
         let mut out = Vec::new();
-        for id in 0..6 {
-            out.extend(a.push(v(id as u64, Attribute::Rgb, 0, odo[id]), 0));
+        for (id, &o) in odo.iter().enumerate() {
+            out.extend(a.push(v(id as u64, Attribute::Rgb, 0, o), 0));
         }
         let chains: Vec<(u64, u64)> = out
             .iter()

@@ -74,7 +74,11 @@ fn settings(args: &Args) -> Result<(GraphSpec, usize), Failure> {
     Ok((
         GraphSpec {
             kind: GraphKind::Mvil,
-            attributes: args.attributes.split(',').map(|a| a.trim().to_string()).collect(),
+            attributes: args
+                .attributes
+                .split(',')
+                .map(|a| a.trim().to_string())
+                .collect(),
             window: args.window,
             spacing_m: args.spacing_m,
             feature: "rr".into(),
@@ -87,7 +91,9 @@ fn settings(args: &Args) -> Result<(GraphSpec, usize), Failure> {
 /// A rank message as the assembler takes it.
 fn rank_vector(frame: &Frame, dim: usize) -> Result<(RankVector, u32, u32), String> {
     let h = frame.header();
-    let px = frame.pixels_as(PixelFormat::F32).map_err(|e| e.to_string())?;
+    let px = frame
+        .pixels_as(PixelFormat::F32)
+        .map_err(|e| e.to_string())?;
     if px.len() != dim * 4 {
         return Err(format!("{} values, the graph takes {dim}", px.len() / 4));
     }
@@ -124,11 +130,14 @@ fn run(args: Args) -> Result<(), Failure> {
         .attributes
         .iter()
         .map(|a| {
-            Attribute::parse(a).ok_or_else(|| Failure::bad_input(format!("unknown attribute {a:?}")))
+            Attribute::parse(a)
+                .ok_or_else(|| Failure::bad_input(format!("unknown attribute {a:?}")))
         })
         .collect::<Result<_, _>>()?;
     if attributes.first() != Some(&Attribute::Rgb) {
-        return Err(Failure::bad_input("the graph's attributes must start with rgb"));
+        return Err(Failure::bad_input(
+            "the graph's attributes must start with rgb",
+        ));
     }
     let edges = spec.edges().len();
     let bytes = GraphMessage::PREFIX + SceneGraph::byte_len(spec.nodes(), dim, edges);

@@ -1,0 +1,255 @@
+//! The student end to end: build-map + train on 60 summer frames, then the whole pipeline
+//! (source, canny, segment, teacher, graph, gcn as processes) on 60 winter frames, against
+//! the offline path; the bundle's student round trip; a bundle the gcn service must refuse.
+
+use gcnloc_gcn::model::{Config, Params};
+use gcnloc_gcn::student::{Classifier, GraphSpec, Student};
+use gcnloc_shared::graph::{GraphKind, Localization, SceneGraph};
+use gcnloc_shared::runtime::create_node;
+use gcnloc_shared::topics::Topic;
+use gcnloc_shared::transport::{FrameInput, Wake};
+use gcnloc_teacher::map::MapBundle;
+use gcnloc_tests::*;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+fn gcnloc(args: &[&str]) -> std::process::Output {
+    let out = Command::new(bin("gcnloc")).args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "gcnloc {args:?}: {}",
+        text(&out.stderr)
+    );
+    out
+}
+
+/// A summer-60 map with a student trained on it, and the winter-60 folder; the offline
+/// predictions for winter are written to `predictions`.
+fn trained_map(tag: &str, predictions: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    let summer = first_60("summer", tag);
+    let winter = first_60("winter", tag);
+    let map = temp_dir(tag).join("map.gcnloc");
+    let s = format!("nordland:{}", summer.display());
+    let w = format!("nordland:{}", winter.display());
+    gcnloc(&["build-map", &s, "--out", map.to_str().unwrap()]);
+    let out = gcnloc(&[
+        "train",
+        &s,
+        "--map",
+        map.to_str().unwrap(),
+        "--query",
+        &w,
+        "--predictions",
+        predictions.to_str().unwrap(),
+    ]);
+    let printed = text(&out.stdout);
+    assert!(
+        printed.contains("gcn-mvil") && printed.contains("teacher-vote/"),
+        "{printed}"
+    );
+    (summer, winter, map)
+}
+
+#[test]
+fn live_pipeline_and_offline_path_give_the_same_predictions() {
+    let dir = temp_dir("student-live");
+    let predictions = dir.join("offline.json");
+    let (summer, winter, map) = trained_map("student-live", &predictions);
+    let bundle = MapBundle::read(&map).unwrap();
+    let student = Student::from_bytes(bundle.student.as_ref().unwrap()).unwrap();
+    assert_eq!(student.config.classes, 3);
+    assert_eq!(student.graph.nodes(), 30);
+    assert_eq!(student.epochs.len(), 5);
+
+    let ns = unique_namespace("student");
+    let pipeline = dir.join("localize.toml");
+    let m = map.to_str().unwrap();
+    std::fs::write(
+        &pipeline,
+        format!(
+            "namespace = {:?}\n\
+             [[service]]\nname = \"canny\"\n\
+             [[service]]\nname = \"segment\"\nargs = [\"--threads\", \"2\"]\n\
+             [[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}]\n\
+             [[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n\
+             [[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n\
+             [[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {:?}]\n",
+            ns.as_str(),
+            format!("nordland:{}", winter.display()),
+            format!("nordland:{}", summer.display()),
+        ),
+    )
+    .unwrap();
+    // The test reads `localization` itself, subscribed before the launcher starts anything.
+    let stop = Arc::new(AtomicBool::new(false));
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let reader = {
+        let (ns, stop) = (ns.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let node = create_node("test-localization", &ns).unwrap();
+            let mut input = FrameInput::open(&node, &ns, Topic::Localization, Wake::Park).unwrap();
+            ready_tx.send(()).unwrap();
+            let mut got: HashMap<u64, Localization> = HashMap::new();
+            while !stop.load(Ordering::Relaxed) {
+                if let Some(f) = input.next(Duration::from_millis(50)).unwrap() {
+                    let loc = Localization::read(f.payload()).unwrap();
+                    assert!(
+                        got.insert(loc.last_frame_id, loc).is_none(),
+                        "one per graph"
+                    );
+                }
+            }
+            got
+        })
+    };
+    ready_rx.recv().unwrap();
+    let summary = dir.join("summary.json");
+    let out = Proc::spawn(Command::new(bin("gcnloc")).args([
+        "run",
+        pipeline.to_str().unwrap(),
+        "--summary-json",
+        summary.to_str().unwrap(),
+    ]))
+    .finish(Duration::from_secs(180));
+    std::thread::sleep(Duration::from_millis(200));
+    stop.store(true, Ordering::Relaxed);
+    let live = reader.join().unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+
+    let offline: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&predictions).unwrap()).unwrap();
+    let rows = offline.as_array().unwrap();
+    // 60 winter frames: runs of 18 (frames 2..19), 20, 20 → 9 + 11 + 11 sequences of W = 10.
+    assert_eq!(rows.len(), 31);
+    let mut correct = 0;
+    for r in rows {
+        let last = r["last_frame"].as_u64().unwrap();
+        let loc = live
+            .get(&last)
+            .unwrap_or_else(|| panic!("no live localization ending at frame {last}"));
+        assert_eq!(
+            loc.class as u64,
+            r["class"].as_u64().unwrap(),
+            "frame {last}"
+        );
+        let p = r["probability"].as_f64().unwrap();
+        assert!(
+            (loc.probability as f64 - p).abs() < 1e-6,
+            "frame {last}: live {} offline {p}",
+            loc.probability
+        );
+        // Stamps in pipeline order.
+        assert!(
+            loc.stamps_ns.windows(2).all(|s| s[0] <= s[1]),
+            "{:?}",
+            loc.stamps_ns
+        );
+        correct += (r["truth"].as_u64() == Some(loc.class as u64)) as usize;
+    }
+    // The launcher's live accuracy is the same: the two sequences starting in the dropped
+    // first run (no class) are published but not scored.
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let loc = v["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["topic"] == "localization")
+        .unwrap_or_else(|| panic!("no localization row: {v}"));
+    assert_eq!(loc["scored"].as_u64(), Some(31), "{loc}");
+    assert_eq!(loc["lost"].as_u64(), Some(0), "{loc}");
+    let top1 = loc["top1"].as_f64().unwrap();
+    assert!(
+        (top1 - correct as f64 / 31.0).abs() < 1e-9,
+        "{top1} vs {correct}/31"
+    );
+
+    // Save → load of the bundle: bit-identical predictions.
+    let copy = dir.join("copy.gcnloc");
+    bundle.write(&copy).unwrap();
+    let again = MapBundle::read(&copy).unwrap();
+    let a = Classifier::new(student).unwrap();
+    let b = Classifier::new(Student::from_bytes(again.student.as_ref().unwrap()).unwrap()).unwrap();
+    let graphs: Vec<SceneGraph> = (0..8)
+        .map(|i| SceneGraph {
+            nodes: 30,
+            dim: 3,
+            features: (0..90)
+                .map(|k| 1.0 / ((k * 7 + i) % 3 + 1) as f32)
+                .collect(),
+            edges: a.student.graph.edges(),
+            label: None,
+        })
+        .collect();
+    let refs: Vec<&SceneGraph> = graphs.iter().collect();
+    let (pa, pb) = (a.classify(&refs).unwrap(), b.classify(&refs).unwrap());
+    for (x, y) in pa.iter().zip(&pb) {
+        assert_eq!(x.class, y.class);
+        assert_eq!(x.probability.to_bits(), y.probability.to_bits());
+    }
+}
+
+#[test]
+fn gcn_service_refuses_a_student_of_another_class_count() {
+    let summer = first_60("summer", "student-bad");
+    let map = temp_dir("student-bad").join("map.gcnloc");
+    gcnloc(&[
+        "build-map",
+        &format!("nordland:{}", summer.display()),
+        "--attributes",
+        "rgb",
+        "--out",
+        map.to_str().unwrap(),
+    ]);
+    let mut bundle = MapBundle::read(&map).unwrap();
+    assert_eq!(bundle.classes.len(), 3);
+    // No student yet: refused.
+    let ns = unique_namespace("gcnbad");
+    let run = |m: &Path| {
+        Command::new(bin("gcnloc-gcn"))
+            .args(["--namespace", ns.as_str(), "--map", m.to_str().unwrap()])
+            .output()
+            .unwrap()
+    };
+    let out = run(&map);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("no trained student"),
+        "{}",
+        text(&out.stderr)
+    );
+    // A student of 5 classes in a bundle of 3.
+    let cfg = Config {
+        input: 5,
+        hidden: 4,
+        classes: 5,
+        self_loops: true,
+        bias: false,
+    };
+    let spec = GraphSpec {
+        kind: GraphKind::Mvil,
+        attributes: vec!["rgb".into()],
+        window: 10,
+        spacing_m: 2.0,
+        feature: "rr".into(),
+        self_features: "kept".into(),
+    };
+    let student = Student::new(cfg, spec, &Params::init(&cfg, 1), vec![], None, 0);
+    bundle.student = Some(student.to_bytes().unwrap());
+    bundle.write(&map).unwrap();
+    let out = run(&map);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    let e = text(&out.stderr);
+    assert!(e.contains("answers 5 classes, the map has 3"), "{e}");
+    assert!(e.contains(map.to_str().unwrap()), "{e}");
+    // A corrupt student is refused too, naming the file.
+    bundle.student = Some(vec![1, 2, 3]);
+    bundle.write(&map).unwrap();
+    let out = run(&map);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(text(&out.stderr).contains(map.to_str().unwrap()));
+}
