@@ -238,6 +238,26 @@ struct Cache<T: RealField + Copy> {
     logits: DMatrix<T>,
 }
 
+/// `a · b`: through [`crate::kernel`] for f32 products it takes, nalgebra otherwise.
+fn matmul<T: RealField + Copy>(a: &DMatrix<T>, b: &DMatrix<T>) -> DMatrix<T> {
+    use std::any::Any;
+    let (m, k, n) = (a.nrows(), a.ncols(), b.ncols());
+    if crate::kernel::applies(m) {
+        if let (Some(a32), Some(b32)) = (
+            (a as &dyn Any).downcast_ref::<DMatrix<f32>>(),
+            (b as &dyn Any).downcast_ref::<DMatrix<f32>>(),
+        ) {
+            let mut c = DMatrix::<T>::zeros(m, n);
+            let c32 = (&mut c as &mut dyn Any)
+                .downcast_mut::<DMatrix<f32>>()
+                .expect("T is f32");
+            crate::kernel::gemm(m, k, n, a32.as_slice(), b32.as_slice(), c32.as_mut_slice());
+            return c;
+        }
+    }
+    a * b
+}
+
 fn relu<T: RealField + Copy>(z: &DMatrix<T>) -> DMatrix<T> {
     z.map(|v| if v > T::zero() { v } else { T::zero() })
 }
@@ -252,27 +272,28 @@ fn forward<T: RealField + Copy>(p: &Params<T>, cfg: &Config, batch: &Batch<T>) -
     let n = batch.nodes();
     let mut s0 = DMatrix::zeros(cfg.input, n);
     batch.aggregate(&batch.x, &mut s0);
-    let mut z1 = &p.w1 * &s0;
+    let mut z1 = matmul(&p.w1, &s0);
     if cfg.bias {
         add_bias(&mut z1, &p.b1);
     }
     let h1 = relu(&z1);
     let mut s1 = DMatrix::zeros(cfg.hidden, n);
     batch.aggregate(&h1, &mut s1);
-    let mut z2 = &p.w2 * &s1;
+    let mut z2 = matmul(&p.w2, &s1);
     if cfg.bias {
         add_bias(&mut z2, &p.b2);
     }
     let mut g = DMatrix::zeros(cfg.hidden, batch.graphs());
+    let h = cfg.hidden;
+    let (zs, gs) = (z2.as_slice(), g.as_mut_slice());
     for b in 0..batch.graphs() {
         let (lo, hi) = (batch.starts[b], batch.starts[b + 1]);
         let inv = T::one() / c::<T>((hi - lo) as f64);
-        let mut col = g.column_mut(b);
+        let gc = &mut gs[b * h..(b + 1) * h];
         for v in lo..hi {
-            for (o, z) in col.iter_mut().zip(z2.column(v).iter()) {
-                if *z > T::zero() {
-                    *o += *z * inv;
-                }
+            for (o, z) in gc.iter_mut().zip(&zs[v * h..(v + 1) * h]) {
+                // ReLU then the mean: max(z, 0) / n.
+                *o += z.max(T::zero()) * inv;
             }
         }
     }
@@ -344,31 +365,30 @@ pub fn loss_and_gradient<T: RealField + Copy>(
     let dg = p.wf.transpose() * &dlogits;
     // Readout and ReLU: each node of graph b gets dg[:, b] / n_b where z2 > 0.
     let mut dz2 = DMatrix::zeros(cfg.hidden, batch.nodes());
+    let h = cfg.hidden;
+    let (zs, dgs, ds) = (cache.z2.as_slice(), dg.as_slice(), dz2.as_mut_slice());
     for b in 0..batch.graphs() {
         let (lo, hi) = (batch.starts[b], batch.starts[b + 1]);
         let inv = T::one() / c::<T>((hi - lo) as f64);
+        let dgc = &dgs[b * h..(b + 1) * h];
         for v in lo..hi {
-            for ((d, z), g) in dz2
-                .column_mut(v)
-                .iter_mut()
-                .zip(cache.z2.column(v).iter())
-                .zip(dg.column(b).iter())
-            {
+            let range = v * h..(v + 1) * h;
+            for ((d, z), g) in ds[range.clone()].iter_mut().zip(&zs[range]).zip(dgc) {
                 if *z > T::zero() {
                     *d = *g * inv;
                 }
             }
         }
     }
-    grad.w2 = &dz2 * cache.s1.transpose();
+    grad.w2 = matmul(&dz2, &cache.s1.transpose());
     if cfg.bias {
         grad.b2 = dz2.column_sum();
     }
-    let ds1 = p.w2.transpose() * &dz2;
+    let ds1 = matmul(&p.w2.transpose(), &dz2);
     let mut dh1 = DMatrix::zeros(cfg.hidden, batch.nodes());
     batch.aggregate(&ds1, &mut dh1);
     let dz1 = dh1.zip_map(&cache.z1, |d, z| if z > T::zero() { d } else { T::zero() });
-    grad.w1 = &dz1 * cache.s0.transpose();
+    grad.w1 = matmul(&dz1, &cache.s0.transpose());
     if cfg.bias {
         grad.b1 = dz1.column_sum();
     }

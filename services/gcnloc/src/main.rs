@@ -100,7 +100,20 @@ enum BenchCmd {
     Gcn(bench_gcn::BenchArgs),
 }
 
+/// Keeps large buffers (the student's per-batch activations, about 1 MB each) in the heap
+/// instead of a fresh mmap per allocation: measured, page faults and page zeroing took
+/// 15 % of training time without this.
+fn keep_large_allocations_in_the_heap() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator thresholds; called before any thread starts.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 256 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 512 << 20);
+    }
+}
+
 fn main() -> ExitCode {
+    keep_large_allocations_in_the_heap();
     let cli = Cli::parse();
     match cli.command {
         Cmd::Run {
