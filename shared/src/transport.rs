@@ -549,7 +549,7 @@ const LATE_WINDOW: usize = 1024;
 
 /// The change in the count of frames a publisher sent that never arrived, given the
 /// publisher's id stride: positive for ids skipped over, −1 for a skipped id that arrives
-/// late. Ids that go back to one never skipped mean the publisher restarted: nothing lost.
+/// late. Ids far behind the last one mean the publisher restarted: nothing lost.
 fn gap<O: PartialEq>(seen: &mut Vec<(O, Seen)>, origin: O, id: u64, stride: u32) -> i64 {
     let stride = stride.max(1) as u64;
     let Some((_, s)) = seen.iter_mut().find(|(o, _)| *o == origin) else {
@@ -577,7 +577,9 @@ fn gap<O: PartialEq>(seen: &mut Vec<(O, Seen)>, origin: O, id: u64, stride: u32)
     } else if s.missing.remove(&id) {
         -1
     } else {
-        if id < s.last {
+        // Far behind: the publisher started again from its first ids. Near: a late id from
+        // before this reader's first one, or a repeat.
+        if s.last - id > LATE_WINDOW as u64 * stride {
             s.last = id;
             s.missing.clear();
         }
@@ -777,6 +779,17 @@ mod tests {
         // A skipped id that never comes stays lost; a repeat of a seen id changes nothing.
         assert_eq!(gap(&mut last, 'z', 7, 1), 1);
         assert_eq!(gap(&mut last, 'z', 7, 1), 0);
+        // The first ids out of order (1 before 0): 0 is late, not a restart, so 2 loses nothing.
+        let mut last = Vec::new();
+        let deltas: Vec<i64> = [1, 0, 2, 3]
+            .iter()
+            .map(|&id| gap(&mut last, 'w', id, 1))
+            .collect();
+        assert_eq!(deltas, [0, 0, 0, 0]);
+        // A restart from far behind.
+        assert_eq!(gap(&mut last, 'w', 5000, 1), 4996);
+        assert_eq!(gap(&mut last, 'w', 0, 1), 0);
+        assert_eq!(gap(&mut last, 'w', 1, 1), 0);
     }
 
     #[test]

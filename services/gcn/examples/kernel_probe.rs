@@ -15,11 +15,17 @@ fn main() {
         std::hint::black_box(&c);
     }
     let us = t.elapsed().as_secs_f64() * 1e6 / reps as f64;
-    println!("kernel 256x256x30: {us:.1} µs, {:.1} GMAC/s", (m * k * n) as f64 / us / 1e3);
+    println!(
+        "kernel 256x256x30: {us:.1} µs, {:.1} GMAC/s",
+        (m * k * n) as f64 / us / 1e3
+    );
     let t = Instant::now();
     for _ in 0..reps {
         std::hint::black_box(&a * &b);
     }
     let us = t.elapsed().as_secs_f64() * 1e6 / reps as f64;
-    println!("nalgebra 256x256x30: {us:.1} µs, {:.1} GMAC/s", (m * k * n) as f64 / us / 1e3);
+    println!(
+        "nalgebra 256x256x30: {us:.1} µs, {:.1} GMAC/s",
+        (m * k * n) as f64 / us / 1e3
+    );
 }

@@ -32,7 +32,10 @@ pub fn applies(m: usize) -> bool {
 /// `c = a · b` with `a` m × k, `b` k × n, `c` m × n, all column-major. The caller checked
 /// [`applies`]`(m)`; the slices must have exactly those sizes.
 pub fn gemm(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
-    assert!(a.len() == m * k && b.len() == k * n && c.len() == m * n, "gemm shapes");
+    assert!(
+        a.len() == m * k && b.len() == k * n && c.len() == m * n,
+        "gemm shapes"
+    );
     assert!(applies(m), "gemm without AVX-512 or with m = {m}");
     #[cfg(target_arch = "x86_64")]
     // SAFETY: `applies` checked that the CPU has AVX-512F; the shapes were checked above
@@ -103,13 +106,18 @@ mod tests {
             return;
         }
         for (m, k, n) in [(32, 1, 1), (64, 86, 30), (256, 256, 13), (32, 7, 6)] {
-            let a = DMatrix::<f32>::from_fn(m, k, |i, j| ((i * 31 + j * 17) % 23) as f32 / 11.0 - 1.0);
-            let b = DMatrix::<f32>::from_fn(k, n, |i, j| ((i * 7 + j * 13) % 19) as f32 / 9.0 - 1.0);
+            let a =
+                DMatrix::<f32>::from_fn(m, k, |i, j| ((i * 31 + j * 17) % 23) as f32 / 11.0 - 1.0);
+            let b =
+                DMatrix::<f32>::from_fn(k, n, |i, j| ((i * 7 + j * 13) % 19) as f32 / 9.0 - 1.0);
             let want = &a * &b;
             let mut c = vec![0f32; m * n];
             gemm(m, k, n, a.as_slice(), b.as_slice(), &mut c);
             for (x, y) in c.iter().zip(want.as_slice()) {
-                assert!((x - y).abs() <= 1e-4 * (1.0 + y.abs()), "{m}x{k}x{n}: {x} vs {y}");
+                assert!(
+                    (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
+                    "{m}x{k}x{n}: {x} vs {y}"
+                );
             }
         }
     }

@@ -132,6 +132,8 @@ fn run(args: Args) -> Result<(), Failure> {
     );
     rt.ready()?;
     let mut buf = Vec::with_capacity(Localization::BYTES);
+    // Capture → joined, → graph published, → received here, → result, per graph (ms).
+    let mut latencies: Vec<[f64; 4]> = Vec::new();
     while rt.keep_running() {
         if let Some(frame) = input.next(rt.poll_interval())? {
             let received = now_ns();
@@ -140,6 +142,7 @@ fn run(args: Args) -> Result<(), Failure> {
             match classify(&frame, &model, received) {
                 Ok(mut loc) => {
                     loc.stamps_ns[4] = now_ns();
+                    latencies.push(loc.latencies_ms());
                     loc.write(&mut buf);
                     let header = FrameHeader {
                         width: buf.len() as u32,
@@ -163,5 +166,21 @@ fn run(args: Args) -> Result<(), Failure> {
         rt.tick(&[&input])?;
     }
     rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &[&input])?;
+    if !latencies.is_empty() {
+        let median = |i: usize| {
+            let mut v: Vec<f64> = latencies.iter().map(|l| l[i]).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        eprintln!(
+            "gcnloc-gcn: {} graphs; median ms after capture: vectors joined {:.1}, graph \
+             published {:.1}, received {:.1}, result {:.1}",
+            latencies.len(),
+            median(0),
+            median(1),
+            median(2),
+            median(3)
+        );
+    }
     Ok(())
 }
