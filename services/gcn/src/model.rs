@@ -374,9 +374,8 @@ pub fn loss_and_gradient<T: RealField + Copy>(
         for v in lo..hi {
             let range = v * h..(v + 1) * h;
             for ((d, z), g) in ds[range.clone()].iter_mut().zip(&zs[range]).zip(dgc) {
-                if *z > T::zero() {
-                    *d = *g * inv;
-                }
+                // A select, not a conditional store, so that it vectorises.
+                *d = if *z > T::zero() { *g * inv } else { T::zero() };
             }
         }
     }
