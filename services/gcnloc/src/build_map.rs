@@ -294,6 +294,23 @@ fn fit(
 }
 
 pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
+    let started = Instant::now();
+    let bundle = build_bundle(a)?;
+    bundle.write(&a.out)?;
+    eprintln!(
+        "build-map: wrote {} ({} frames × {} attributes × {} values) in {:.1} s; map id {:08x}",
+        a.out.display(),
+        bundle.frames.len(),
+        bundle.attributes.len(),
+        bundle.attributes.first().map_or(0, |x| x.dim),
+        started.elapsed().as_secs_f64(),
+        bundle.map_id()
+    );
+    Ok(())
+}
+
+/// The map bundle `a` describes (without a student), made in process.
+pub fn build_bundle(a: &BuildMapArgs) -> Result<MapBundle, BoxError> {
     let attributes = parse_attributes(&a.attributes)?;
     let size = WorkSize::parse(&a.segment_size)?;
     let probe = create(&a.teacher)?;
@@ -320,7 +337,6 @@ pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
         a.attributes
     );
     let states = fit(&map, &frames, &a.teacher, &attributes, size)?;
-    let started = Instant::now();
     let views: Vec<View> = attributes.iter().map(|&a| View::Whole(a)).collect();
     let results = describe(
         &a.dataset, &gt, &a.teacher, &views, &states, size, &frames, workers, "frames",
@@ -364,14 +380,5 @@ pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
         attributes: attrs,
         student: None,
     };
-    bundle.write(&a.out)?;
-    eprintln!(
-        "build-map: wrote {} ({} frames × {} attributes × {dim} values) in {:.1} s; map id {:08x}",
-        a.out.display(),
-        bundle.frames.len(),
-        attributes.len(),
-        started.elapsed().as_secs_f64(),
-        bundle.map_id()
-    );
-    Ok(())
+    Ok(bundle)
 }

@@ -6,6 +6,7 @@ mod bench_ipc;
 mod bench_teacher;
 mod build_map;
 mod dataset_info;
+mod eval;
 mod launcher;
 mod monitor;
 mod offline;
@@ -65,6 +66,12 @@ enum Cmd {
     /// share, and write it into the map bundle. With --query, also score it beside the
     /// teacher (single view and vote) on a query traversal.
     Train(train_cmd::TrainArgs),
+    /// Every method on the same query sequences of a (map, query) pair — or of every
+    /// ordered pair of --seasons: the teacher single view (teacher-nn) and its vote over the
+    /// W frames (teacher-vote), SeqSLAM on thumbnails (seqslam) and on the teacher's
+    /// distances (seqslam/<teacher>), and students on SVSL and MVIL graphs with K = 2, 3, 4,
+    /// with the node-feature and self-feature ablations. Prints a table; --json writes it.
+    Eval(eval::EvalArgs),
     /// Benchmarks (run by hand; see docs/performance.md).
     Bench {
         #[command(subcommand)]
@@ -159,6 +166,13 @@ fn main() -> ExitCode {
             Err(e) => {
                 eprintln!("gcnloc dataset info: {e}");
                 ExitCode::from(2)
+            }
+        },
+        Cmd::Eval(args) => match eval::run(&args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("gcnloc eval: {e}");
+                ExitCode::FAILURE
             }
         },
         Cmd::Train(args) => match train_cmd::run(&args) {

@@ -192,30 +192,24 @@ pub fn map_graphs(
     Ok(graphs)
 }
 
-/// A query traversal described against a map: the vectors of every frame of a scored
+/// A query traversal described for some views: the descriptors of every frame of a scored
 /// sequence, and the scored sequences with their truth in the map's class ids.
-pub struct QuerySet {
-    /// Query frame index → its vectors per view.
-    pub vectors: HashMap<usize, Vec<Vec<f32>>>,
-    /// Class distances of the RGB view per query frame (for the teacher's own baselines).
-    pub rgb_distances: HashMap<usize, Vec<f32>>,
+pub struct QueryDescriptors {
+    pub views: Vec<View>,
+    /// Query frame index → its descriptor per view.
+    pub descriptors: HashMap<usize, Vec<Vec<f32>>>,
     /// (frames of the sequence, truth as a map class id; None for a query-only place).
     pub sequences: Vec<(Vec<usize>, Option<u32>)>,
-    pub classes: usize,
 }
 
-/// Describes the query traversal for `views` and makes its scored sequences.
-#[allow(clippy::too_many_arguments)]
-pub fn query_set(
+/// The scored view sequences of `query` against the map of `bundle` (the pair protocol of
+/// DESIGN.md §1), with their truth in the bundle's class ids.
+pub fn scored_sequences(
     bundle: &MapBundle,
     map: &Traversal,
     query: &Traversal,
-    query_spec: &str,
     gt: &GroundTruthArgs,
-    views: &[View],
-    feature: NodeFeature,
-    workers: usize,
-) -> Result<QuerySet, BoxError> {
+) -> Result<Vec<(Vec<usize>, Option<u32>)>, BoxError> {
     let pair = PairProtocol::new(map, query, gt)?;
     let by_key: HashMap<_, u32> = bundle
         .classes
@@ -223,18 +217,33 @@ pub fn query_set(
         .enumerate()
         .map(|(i, c)| (c.key, i as u32))
         .collect();
-    let seqs = query.sequences(gt.window, gt.spacing_m);
-    let scored_starts: HashMap<usize, ()> = pair.queries.iter().map(|(i, _)| (*i, ())).collect();
-    let sequences: Vec<(Vec<usize>, Option<u32>)> = seqs
+    let scored_starts: std::collections::HashSet<usize> =
+        pair.queries.iter().map(|(i, _)| *i).collect();
+    Ok(query
+        .sequences(gt.window, gt.spacing_m)
         .sequences
         .iter()
-        .filter(|s| scored_starts.contains_key(&s.frames[0]))
+        .filter(|s| scored_starts.contains(&s.frames[0]))
         .map(|s| (s.frames.clone(), by_key.get(&s.key).copied()))
-        .collect();
+        .collect())
+}
+
+/// Describes every frame of the scored sequences of `query` for `views` with the bundle's
+/// teacher.
+#[allow(clippy::too_many_arguments)]
+pub fn describe_query(
+    bundle: &MapBundle,
+    map: &Traversal,
+    query: &Traversal,
+    query_spec: &str,
+    gt: &GroundTruthArgs,
+    views: &[View],
+    workers: usize,
+) -> Result<QueryDescriptors, BoxError> {
+    let sequences = scored_sequences(bundle, map, query, gt)?;
     let mut frames: Vec<usize> = sequences.iter().flat_map(|(f, _)| f.clone()).collect();
     frames.sort_unstable();
     frames.dedup();
-    let dbs = databases(bundle, views)?;
     let st = states(bundle, views)?;
     let described = describe(
         query_spec,
@@ -247,25 +256,65 @@ pub fn query_set(
         workers,
         "query frames",
     )?;
-    let mut vectors = HashMap::new();
-    let mut rgb_distances = HashMap::new();
-    for (k, descs) in described {
-        let mut per_view = Vec::with_capacity(views.len());
-        for (slot, d) in descs.iter().enumerate() {
-            let dist = dbs[slot].class_distances(d, Exclude::None)?;
-            if slot == 0 {
-                rgb_distances.insert(k, dist.clone());
-            }
-            per_view.push(node_feature(feature, d, &dist));
-        }
-        vectors.insert(k, per_view);
-    }
-    Ok(QuerySet {
-        vectors,
-        rgb_distances,
+    Ok(QueryDescriptors {
+        views: views.to_vec(),
+        descriptors: described.into_iter().collect(),
         sequences,
-        classes: bundle.classes.len(),
     })
+}
+
+impl QueryDescriptors {
+    /// The node vectors for `views` (a subset of the described views; the first must be
+    /// the whole RGB image) ranked against the bundle's databases.
+    pub fn vectors(
+        &self,
+        bundle: &MapBundle,
+        views: &[View],
+        feature: NodeFeature,
+    ) -> Result<QuerySet, BoxError> {
+        let slots: Vec<usize> = views
+            .iter()
+            .map(|v| {
+                self.views
+                    .iter()
+                    .position(|w| w == v)
+                    .ok_or_else(|| format!("the query was not described for {v:?}"))
+            })
+            .collect::<Result<_, _>>()?;
+        let dbs = databases(bundle, views)?;
+        let mut vectors = HashMap::new();
+        let mut rgb_distances = HashMap::new();
+        for (&k, descs) in &self.descriptors {
+            let mut per_view = Vec::with_capacity(views.len());
+            for (i, &slot) in slots.iter().enumerate() {
+                let d = &descs[slot];
+                let dist = dbs[i].class_distances(d, Exclude::None)?;
+                if i == 0 {
+                    rgb_distances.insert(k, dist.clone());
+                }
+                per_view.push(node_feature(feature, d, &dist));
+            }
+            vectors.insert(k, per_view);
+        }
+        Ok(QuerySet {
+            vectors,
+            rgb_distances,
+            sequences: self.sequences.clone(),
+            classes: bundle.classes.len(),
+        })
+    }
+}
+
+/// A query traversal ranked against a map: the vectors of every frame of a scored
+/// sequence, and the scored sequences with their truth in the map's class ids.
+pub struct QuerySet {
+    /// Query frame index → its vectors per view.
+    pub vectors: HashMap<usize, Vec<Vec<f32>>>,
+    /// Class distances of the RGB view per query frame (for the teacher's own baselines).
+    pub rgb_distances: HashMap<usize, Vec<f32>>,
+    /// (frames of the sequence, truth as a map class id; None for a query-only place).
+    pub sequences: Vec<(Vec<usize>, Option<u32>)>,
+    pub classes: usize,
 }
 
 impl QuerySet {

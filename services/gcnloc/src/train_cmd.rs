@@ -237,51 +237,67 @@ pub fn graph_spec(a: &TrainArgs, bundle: &MapBundle) -> Result<GraphSpec, BoxErr
 
 /// Trains as `a` says; returns the student (also written into the bundle) and, with
 /// --query, the (student, teacher-nn, teacher-vote) scores.
-pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
-    let mut bundle = MapBundle::read(&a.map)?;
-    let gt = a.ground_truth.clone();
-    let spec = graph_spec(a, &bundle)?;
-    let map = Traversal::open(&a.dataset, &gt.class_settings())?;
-    let started = Instant::now();
-    let graphs = offline::map_graphs(&bundle, &map, &a.dataset, &gt, &spec, a.workers)?;
+/// How to train, beyond the graphs.
+#[derive(Debug, Clone, Copy)]
+pub struct Fit {
+    pub options: TrainOptions,
+    pub hidden: usize,
+    pub self_loops: bool,
+    pub bias: bool,
+    /// Share of each class's graphs held out.
+    pub validation: f64,
+    /// Show a progress bar and a line per epoch.
+    pub verbose: bool,
+}
+
+/// Trains a student on the map's own graphs of `spec` (validation share held out).
+pub fn fit_student(
+    bundle: &MapBundle,
+    map: &Traversal,
+    map_spec: &str,
+    gt: &GroundTruthArgs,
+    spec: &GraphSpec,
+    fit: &Fit,
+    workers: usize,
+) -> Result<Student, BoxError> {
+    let graphs = offline::map_graphs(bundle, map, map_spec, gt, spec, workers)?;
     if graphs.is_empty() {
         return Err(format!(
-            "{}: no training graph (no {} sequence of {} frames inside a class)",
-            a.dataset,
+            "{map_spec}: no training graph (no {} sequence of {} frames inside a class)",
             spec.kind.name(),
             spec.window
         )
         .into());
     }
     let dim = graphs[0].dim;
-    let (train_set, validation) = split(graphs, a.validation.clamp(0.0, 0.9));
-    eprintln!(
-        "train: {} {} graphs of {} nodes ({} attributes, feature {}, self-features {}), {} held out; {} classes",
-        train_set.len(),
-        spec.kind.name(),
-        spec.nodes(),
-        spec.attributes.join("+"),
-        spec.feature,
-        spec.self_features,
-        validation.len(),
-        bundle.classes.len()
-    );
+    let (train_set, validation) = split(graphs, fit.validation.clamp(0.0, 0.9));
+    if fit.verbose {
+        eprintln!(
+            "train: {} {} graphs of {} nodes ({} attributes, feature {}, self-features {}), {} held out; {} classes",
+            train_set.len(),
+            spec.kind.name(),
+            spec.nodes(),
+            spec.attributes.join("+"),
+            spec.feature,
+            spec.self_features,
+            validation.len(),
+            bundle.classes.len()
+        );
+    }
     let cfg = Config {
         input: dim,
-        hidden: a.hidden.max(1),
+        hidden: fit.hidden.max(1),
         classes: bundle.classes.len(),
-        self_loops: !a.no_self_loops,
-        bias: a.bias,
+        self_loops: fit.self_loops,
+        bias: fit.bias,
     };
-    let opts = TrainOptions {
-        epochs: a.epochs,
-        batch: a.batch.max(1),
-        learning_rate: a.learning_rate,
-        seed: a.seed,
-        threads: a.threads.max(1),
+    let opts = fit.options;
+    let batches = train_set.len().div_ceil(opts.batch.max(1)) as u64;
+    let bar = if fit.verbose {
+        ProgressBar::new(batches * opts.epochs as u64)
+    } else {
+        ProgressBar::hidden()
     };
-    let batches = train_set.len().div_ceil(opts.batch) as u64;
-    let bar = ProgressBar::new(batches * opts.epochs as u64);
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:40}] epoch {msg}").expect("template"),
     );
@@ -290,10 +306,11 @@ pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
             bar.inc(1);
             bar.set_message(format!("{epoch}/{}", opts.epochs));
         }
-        Progress::Epoch(r) => bar.println(format!(
+        Progress::Epoch(r) if fit.verbose => bar.println(format!(
             "train: epoch {}/{}: loss {:.4}, train accuracy {:.3} ({:.1} s)",
             r.epoch, opts.epochs, r.loss, r.train_accuracy, r.seconds
         )),
+        Progress::Epoch(_) => {}
     });
     bar.finish_and_clear();
     let trained = Student::new(cfg, spec.clone(), &params, epochs, None, train_set.len());
@@ -305,7 +322,7 @@ pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
         let truth: Vec<Option<u32>> = validation.iter().map(|g| g.label).collect();
         Some(score(&ranked, &truth).top1 as f32)
     };
-    if let Some(v) = validation_accuracy {
+    if let (Some(v), true) = (validation_accuracy, fit.verbose) {
         eprintln!(
             "train: validation accuracy {v:.3} on {} held-out map graphs",
             validation.len()
@@ -313,6 +330,30 @@ pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
     }
     let mut student = classifier.student;
     student.validation_accuracy = validation_accuracy;
+    Ok(student)
+}
+
+pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
+    let mut bundle = MapBundle::read(&a.map)?;
+    let gt = a.ground_truth.clone();
+    let spec = graph_spec(a, &bundle)?;
+    let map = Traversal::open(&a.dataset, &gt.class_settings())?;
+    let started = Instant::now();
+    let fit = Fit {
+        options: TrainOptions {
+            epochs: a.epochs,
+            batch: a.batch.max(1),
+            learning_rate: a.learning_rate,
+            seed: a.seed,
+            threads: a.threads.max(1),
+        },
+        hidden: a.hidden,
+        self_loops: !a.no_self_loops,
+        bias: a.bias,
+        validation: a.validation,
+        verbose: true,
+    };
+    let student = fit_student(&bundle, &map, &a.dataset, &gt, &spec, &fit, a.workers)?;
     bundle.student = Some(student.to_bytes()?);
     let out = a.out.clone().unwrap_or_else(|| a.map.clone());
     bundle.write(&out)?;
@@ -325,7 +366,8 @@ pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
         let query = Traversal::open(q, &gt.class_settings())?;
         let views = offline::views(&spec)?;
         let feature = offline::parse_feature(&spec.feature)?;
-        let set = offline::query_set(&bundle, &map, &query, q, &gt, &views, feature, a.workers)?;
+        let set = offline::describe_query(&bundle, &map, &query, q, &gt, &views, a.workers)?
+            .vectors(&bundle, &views, feature)?;
         let classifier = Classifier::new(student)?;
         let graphs: Vec<SceneGraph> = (0..set.sequences.len())
             .map(|i| set.graph(i, &spec))

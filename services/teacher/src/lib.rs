@@ -30,6 +30,7 @@ pub mod netvlad;
 pub mod onnx;
 pub mod pca;
 pub mod ranking;
+pub mod seqslam;
 pub mod thumbnail;
 pub mod vlad;
 

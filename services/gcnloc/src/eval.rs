@@ -1,0 +1,416 @@
+//! `gcnloc eval`: every method on exactly the same query sequences of a (map, query) pair
+//! (DESIGN.md §1): the teacher single view and its vote, SeqSLAM on thumbnails and on the
+//! teacher's distances, and students on each graph kind, with the node-feature and
+//! self-feature ablations. Several seasons give every ordered pair.
+
+use crate::build_map::{build_bundle, describe, BuildMapArgs, View};
+use crate::offline::{self, QueryDescriptors};
+use crate::train_cmd::{fit_student, score, student_ranked, teacher_ranked, Fit};
+use gcnloc_gcn::student::{Classifier, GraphSpec};
+use gcnloc_gcn::train::TrainOptions;
+use gcnloc_shared::graph::{GraphKind, SceneGraph};
+use gcnloc_shared::messages::Attribute;
+use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_teacher::map::MapBundle;
+use gcnloc_teacher::ranking::NodeFeature;
+use gcnloc_teacher::seqslam::{best_starts, difference_matrix, enhance, ranked_classes, SeqSlam};
+use serde::Serialize;
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
+#[derive(clap::Args, Debug)]
+pub struct EvalArgs {
+    /// The map season (a dataset spec).
+    #[arg(long)]
+    pub dataset: Option<String>,
+    /// The query season.
+    #[arg(long)]
+    pub query: Option<String>,
+    /// Instead of --dataset/--query: several seasons, comma separated; every ordered pair
+    /// (map, query) of them is evaluated.
+    #[arg(long)]
+    pub seasons: Option<String>,
+    /// Teachers, comma separated (each builds its own map).
+    #[arg(long, default_value = "hog")]
+    pub teachers: String,
+    /// Leave out depth (and so gcn-mvil-k4): depth is the slowest attribute to compute.
+    #[arg(long)]
+    pub no_depth: bool,
+    /// Leave out the ablation rows (+feat=…, +self=…).
+    #[arg(long)]
+    pub no_ablations: bool,
+    /// Student training: epochs and seed (the rest as `gcnloc train`'s defaults).
+    #[arg(long, default_value_t = 5)]
+    pub epochs: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Threads for training and for describing images.
+    #[arg(long, default_value_t = 2)]
+    pub workers: usize,
+    /// Write the results as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub ground_truth: GroundTruthArgs,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    pub method: String,
+    pub teacher: String,
+    pub map: String,
+    pub query: String,
+    pub top1: f64,
+    pub recall5: f64,
+    pub n: usize,
+    /// Inference per query sequence, from its frames' descriptors (describing the images is
+    /// common to all methods and not counted).
+    pub ms_per_query: f64,
+}
+
+#[derive(Serialize)]
+struct Report {
+    protocol: serde_json::Value,
+    results: Vec<Row>,
+}
+
+/// The student variants: (method name, graph spec).
+fn variants(no_depth: bool, ablations: bool, gt: &GroundTruthArgs) -> Vec<(String, GraphSpec)> {
+    let mvil = |attrs: &[&str], feature: &str, selfs: &str| GraphSpec {
+        kind: GraphKind::Mvil,
+        attributes: attrs.iter().map(|s| s.to_string()).collect(),
+        window: gt.window,
+        spacing_m: gt.spacing_m,
+        feature: feature.into(),
+        self_features: selfs.into(),
+    };
+    let svsl = |kind: GraphKind| GraphSpec {
+        kind,
+        attributes: vec!["rgb".into()],
+        window: 1,
+        spacing_m: gt.spacing_m,
+        feature: "rr".into(),
+        self_features: "kept".into(),
+    };
+    let k3 = ["rgb", "canny", "segment"];
+    let mut v = vec![
+        ("gcn-svsl".to_string(), svsl(GraphKind::Svsl)),
+        ("gcn-svsl-noedges".to_string(), svsl(GraphKind::SvslNoEdges)),
+        (
+            "gcn-mvil-k2".to_string(),
+            mvil(&["rgb", "canny"], "rr", "kept"),
+        ),
+        ("gcn-mvil-k3".to_string(), mvil(&k3, "rr", "kept")),
+    ];
+    if !no_depth {
+        v.push((
+            "gcn-mvil-k4".into(),
+            mvil(&["rgb", "canny", "segment", "depth"], "rr", "kept"),
+        ));
+    }
+    if ablations {
+        for f in ["raw", "dist", "rank"] {
+            v.push((format!("gcn-mvil-k3+feat={f}"), mvil(&k3, f, "kept")));
+        }
+        v.push(("gcn-mvil-k3+self=out".into(), mvil(&k3, "rr", "out")));
+    }
+    v
+}
+
+/// Traversal positions of the bundle's frames, in bundle order.
+fn map_positions(bundle: &MapBundle, map: &Traversal) -> Vec<usize> {
+    let at: HashMap<u64, usize> = map
+        .frames()
+        .iter()
+        .enumerate()
+        .map(|(k, f)| (f.index, k))
+        .collect();
+    bundle.frames.iter().map(|f| at[&f.dataset_index]).collect()
+}
+
+/// SeqSLAM over an n × m difference matrix whose columns are `columns`' query frames.
+fn seqslam_ranked(
+    d: &[f32],
+    n: usize,
+    columns: &[usize],
+    sequences: &[(Vec<usize>, Option<u32>)],
+    map_classes: &[u32],
+    classes: usize,
+) -> Vec<Vec<u32>> {
+    let s = SeqSlam::default();
+    let m = columns.len();
+    let e = enhance(d, n, m, s.contrast_window);
+    let col: HashMap<usize, usize> = columns.iter().enumerate().map(|(j, &k)| (k, j)).collect();
+    sequences
+        .iter()
+        .map(|(frames, _)| {
+            let cols: Vec<usize> = frames.iter().map(|k| col[k]).collect();
+            ranked_classes(&best_starts(&s, &e, n, m, &cols), map_classes, classes)
+        })
+        .collect()
+}
+
+/// One (map, query) pair, every teacher and method.
+fn evaluate_pair(a: &EvalArgs, map_spec: &str, query_spec: &str) -> Result<Vec<Row>, BoxError> {
+    let gt = &a.ground_truth;
+    let map = Traversal::open(map_spec, &gt.class_settings())?;
+    let query = Traversal::open(query_spec, &gt.class_settings())?;
+    let mut rows = Vec::new();
+    let row =
+        |method: &str, teacher: &str, ranked: &[Vec<u32>], truth: &[Option<u32>], secs: f64| {
+            let s = score(ranked, truth);
+            Row {
+                method: method.into(),
+                teacher: teacher.into(),
+                map: map_spec.into(),
+                query: query_spec.into(),
+                top1: s.top1,
+                recall5: s.recall5,
+                n: s.n,
+                ms_per_query: secs * 1e3 / s.n.max(1) as f64,
+            }
+        };
+    let mut seqslam_done = false;
+    for teacher in a.teachers.split(',').map(str::trim) {
+        let mut attributes = vec![Attribute::Rgb, Attribute::Canny, Attribute::Segment];
+        if !a.no_depth {
+            attributes.push(Attribute::Depth);
+        }
+        eprintln!("eval: {map_spec} → {query_spec}, teacher {teacher}: building the map ...");
+        let bundle = build_bundle(&BuildMapArgs {
+            dataset: map_spec.into(),
+            teacher: teacher.into(),
+            attributes: attributes
+                .iter()
+                .map(|x| x.name())
+                .collect::<Vec<_>>()
+                .join(","),
+            out: PathBuf::new(),
+            segment_size: "512x256".into(),
+            workers: a.workers,
+            ground_truth: gt.clone(),
+        })?;
+        let tid = bundle
+            .teacher
+            .split(':')
+            .next()
+            .unwrap_or(teacher)
+            .to_string();
+        let mut views: Vec<View> = attributes.iter().map(|&x| View::Whole(x)).collect();
+        views.extend([View::RgbBox(1), View::RgbBox(2), View::RgbBox(3)]);
+        eprintln!("eval: describing the query frames ...");
+        let qd: QueryDescriptors =
+            offline::describe_query(&bundle, &map, &query, query_spec, gt, &views, a.workers)?;
+        let truth: Vec<Option<u32>> = qd.sequences.iter().map(|(_, t)| *t).collect();
+
+        // The teacher alone.
+        let t0 = Instant::now();
+        let rgb = qd.vectors(
+            &bundle,
+            &[View::Whole(Attribute::Rgb)],
+            NodeFeature::ReciprocalRank,
+        )?;
+        let (nn, vote) = teacher_ranked(&rgb);
+        let secs = t0.elapsed().as_secs_f64();
+        rows.push(row(&format!("teacher-nn/{tid}"), &tid, &nn, &truth, secs));
+        rows.push(row(
+            &format!("teacher-vote/{tid}"),
+            &tid,
+            &vote,
+            &truth,
+            secs,
+        ));
+
+        // SeqSLAM over the teacher's distances (RGB descriptors, L2).
+        let positions = map_positions(&bundle, &map);
+        let mut columns: Vec<usize> = qd.descriptors.keys().copied().collect();
+        columns.sort_unstable();
+        let map_classes: Vec<u32> = bundle.frames.iter().map(|f| f.class).collect();
+        let db = bundle.database(Attribute::Rgb)?;
+        let t0 = Instant::now();
+        let (n, m) = (bundle.frames.len(), columns.len());
+        let mut d = vec![0f32; n * m];
+        for (j, k) in columns.iter().enumerate() {
+            let q = &qd.descriptors[k][0];
+            for i in 0..n {
+                let x = db.descriptor(i);
+                d[i * m + j] = x
+                    .iter()
+                    .zip(q)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f32>()
+                    .sqrt();
+            }
+        }
+        let ranked = seqslam_ranked(
+            &d,
+            n,
+            &columns,
+            &qd.sequences,
+            &map_classes,
+            bundle.classes.len(),
+        );
+        rows.push(row(
+            &format!("seqslam/{tid}"),
+            &tid,
+            &ranked,
+            &truth,
+            t0.elapsed().as_secs_f64(),
+        ));
+
+        // SeqSLAM proper: thumbnails (once per pair).
+        if !seqslam_done {
+            seqslam_done = true;
+            let rgb_only = [View::Whole(Attribute::Rgb)];
+            let thumbs = |spec: &str, frames: &[usize]| -> Result<Vec<f32>, BoxError> {
+                Ok(describe(
+                    spec,
+                    gt,
+                    "thumbnail",
+                    &rgb_only,
+                    &[Vec::new()],
+                    gcnloc_segment::WorkSize {
+                        width: 512,
+                        height: 256,
+                    },
+                    frames,
+                    a.workers,
+                    "thumbnails",
+                )?
+                .into_iter()
+                .flat_map(|(_, d)| d.into_iter().next().expect("one view"))
+                .collect())
+            };
+            let map_t = thumbs(map_spec, &positions)?;
+            let query_t = thumbs(query_spec, &columns)?;
+            let t0 = Instant::now();
+            let dim = gcnloc_teacher::thumbnail::WIDTH * gcnloc_teacher::thumbnail::HEIGHT;
+            let d = difference_matrix(&map_t, &query_t, dim);
+            let ranked = seqslam_ranked(
+                &d,
+                n,
+                &columns,
+                &qd.sequences,
+                &map_classes,
+                bundle.classes.len(),
+            );
+            rows.push(row(
+                "seqslam",
+                "thumbnail",
+                &ranked,
+                &truth,
+                t0.elapsed().as_secs_f64(),
+            ));
+        }
+
+        // The students.
+        for (name, spec) in variants(a.no_depth, !a.no_ablations, gt) {
+            eprintln!("eval: training {name} ...");
+            let fit = Fit {
+                options: TrainOptions {
+                    epochs: a.epochs,
+                    seed: a.seed,
+                    threads: a.workers.max(1),
+                    ..TrainOptions::default()
+                },
+                hidden: 256,
+                self_loops: true,
+                bias: false,
+                validation: 0.0,
+                verbose: false,
+            };
+            let student = fit_student(&bundle, &map, map_spec, gt, &spec, &fit, a.workers)?;
+            let c = Classifier::new(student)?;
+            let feature = offline::parse_feature(&spec.feature)?;
+            let set = qd.vectors(&bundle, &offline::views(&spec)?, feature)?;
+            let t0 = Instant::now();
+            let graphs: Vec<SceneGraph> = (0..set.sequences.len())
+                .map(|i| set.graph(i, &spec))
+                .collect();
+            let ranked = student_ranked(&c, &graphs)?;
+            rows.push(row(
+                &name,
+                &tid,
+                &ranked,
+                &truth,
+                t0.elapsed().as_secs_f64(),
+            ));
+        }
+    }
+    Ok(rows)
+}
+
+fn print_table(rows: &[Row]) {
+    println!(
+        "{:<26} {:<10} {:>6} {:>9} {:>5} {:>11}",
+        "method", "teacher", "top-1", "recall@5", "n", "ms/query"
+    );
+    let mut last = None;
+    for r in rows {
+        let pair = (r.map.as_str(), r.query.as_str());
+        if last != Some(pair) {
+            println!("-- map {} → query {}", r.map, r.query);
+            last = Some(pair);
+        }
+        println!(
+            "{:<26} {:<10} {:>6.3} {:>9.3} {:>5} {:>11.3}",
+            r.method, r.teacher, r.top1, r.recall5, r.n, r.ms_per_query
+        );
+    }
+}
+
+pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
+    let pairs: Vec<(String, String)> = match (&a.seasons, &a.dataset, &a.query) {
+        (Some(list), None, None) => {
+            let s: Vec<String> = list.split(',').map(|x| x.trim().to_string()).collect();
+            if s.len() < 2 {
+                return Err("--seasons needs at least two datasets".into());
+            }
+            s.iter()
+                .flat_map(|m| {
+                    s.iter()
+                        .filter(move |q| *q != m)
+                        .map(move |q| (m.clone(), q.clone()))
+                })
+                .collect()
+        }
+        (None, Some(m), Some(q)) => vec![(m.clone(), q.clone())],
+        _ => return Err("give --dataset and --query, or --seasons (not both)".into()),
+    };
+    let started = Instant::now();
+    let mut rows = Vec::new();
+    for (m, q) in &pairs {
+        rows.extend(evaluate_pair(a, m, q)?);
+    }
+    print_table(&rows);
+    eprintln!(
+        "eval: {} rows in {:.1} s",
+        rows.len(),
+        started.elapsed().as_secs_f64()
+    );
+    if let Some(path) = &a.json {
+        let gt = &a.ground_truth;
+        let report = Report {
+            protocol: serde_json::json!({
+                "pairs": pairs,
+                "classes": format!("{:?}", gt.class_settings()),
+                "window": gt.window,
+                "spacing_m": gt.spacing_m,
+                "min_map_images": gt.min_map_images,
+                "single_view_scored_on": "the first frame of each sequence",
+                "epochs": a.epochs,
+                "seed": a.seed,
+                "teachers": a.teachers,
+                "machine": crate::bench_ipc::machine(),
+            }),
+            results: rows,
+        };
+        std::fs::write(path, serde_json::to_string_pretty(&report)?)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        eprintln!("eval: wrote {}", path.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,189 @@
+//! SeqSLAM (Milford & Wyeth), with OpenSeqSLAM's published defaults: images as 64 × 32 grey
+//! thumbnails, patch-normalised in 8 × 8 patches (the [`crate::thumbnail`] descriptor), the
+//! difference matrix of mean absolute differences, local contrast enhancement along the map
+//! over a window of 10 images, and a search for the straight trajectory of ds = 10 query
+//! frames through the map with velocities 0.8 to 1.2 map images per query frame (steps of
+//! 0.1).
+//!
+//! The same search runs over any map × query difference matrix, e.g. a teacher's L2
+//! distances (`seqslam/<teacher>` in the evaluation).
+//!
+//! ```
+//! use gcnloc_teacher::seqslam::{best_starts, SeqSlam};
+//! // A map of 6 "images" and a query that is map images 2, 3, 4: distance 0 on the diagonal.
+//! let (n, m) = (6, 3);
+//! let d: Vec<f32> = (0..n * m).map(|x| { let (i, j) = (x / m, x % m);
+//!     if i == j + 2 { 0.0 } else { 1.0 } }).collect();
+//! let s = SeqSlam { ds: 3, contrast_window: 0, ..SeqSlam::default() };
+//! let starts = best_starts(&s, &d, n, m, &[0, 1, 2]);
+//! assert_eq!(starts[2], 0.0);                 // the trajectory from map image 2 fits
+//! assert!(starts.iter().enumerate().all(|(i, v)| i == 2 || *v > 0.0));
+//! ```
+
+/// The search settings (OpenSeqSLAM's defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeqSlam {
+    /// Query frames per trajectory.
+    pub ds: usize,
+    pub v_min: f32,
+    pub v_max: f32,
+    pub v_step: f32,
+    /// Map images of the local contrast enhancement window (0: none).
+    pub contrast_window: usize,
+}
+
+impl Default for SeqSlam {
+    fn default() -> Self {
+        Self {
+            ds: 10,
+            v_min: 0.8,
+            v_max: 1.2,
+            v_step: 0.1,
+            contrast_window: 10,
+        }
+    }
+}
+
+impl SeqSlam {
+    pub fn velocities(&self) -> Vec<f32> {
+        let steps = ((self.v_max - self.v_min) / self.v_step).round().max(0.0) as usize;
+        (0..=steps)
+            .map(|i| self.v_min + i as f32 * self.v_step)
+            .collect()
+    }
+}
+
+/// `D[i·m + j]`: mean absolute difference between map descriptor i and query descriptor j
+/// (both `dim` values, row-major lists).
+pub fn difference_matrix(map: &[f32], query: &[f32], dim: usize) -> Vec<f32> {
+    let (n, m) = (map.len() / dim, query.len() / dim);
+    let mut d = vec![0f32; n * m];
+    for (i, a) in map.chunks_exact(dim).enumerate() {
+        for (j, b) in query.chunks_exact(dim).enumerate() {
+            d[i * m + j] = a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / dim as f32;
+        }
+    }
+    d
+}
+
+/// Local contrast enhancement (OpenSeqSLAM): each entry `D[i][j]` becomes
+/// `(D[i][j] − μ) / σ` with μ, σ over map images `i − w/2 .. i + w/2` of query column j.
+/// A window of zero spread leaves zeros.
+pub fn enhance(d: &[f32], n: usize, m: usize, window: usize) -> Vec<f32> {
+    if window == 0 {
+        return d.to_vec();
+    }
+    let mut out = vec![0f32; n * m];
+    for i in 0..n {
+        let (a, b) = (i.saturating_sub(window / 2), (i + window / 2 + 1).min(n));
+        let count = (b - a) as f32;
+        for j in 0..m {
+            let mean = (a..b).map(|r| d[r * m + j]).sum::<f32>() / count;
+            let var = (a..b).map(|r| (d[r * m + j] - mean).powi(2)).sum::<f32>() / count;
+            let sd = var.sqrt();
+            out[i * m + j] = if sd > 1e-12 {
+                (d[i * m + j] - mean) / sd
+            } else {
+                0.0
+            };
+        }
+    }
+    out
+}
+
+/// For every map start image s: the lowest score over the velocities of the trajectory
+/// `s + round(v·k)`, k = 0..ds, through query columns `columns` (the ds query frames, in
+/// order): the sum of `D[s + round(v·k)][columns[k]]`. A trajectory that leaves the map
+/// scores +∞. `d` is n × m, row-major, already enhanced.
+pub fn best_starts(s: &SeqSlam, d: &[f32], n: usize, m: usize, columns: &[usize]) -> Vec<f32> {
+    let ds = s.ds.min(columns.len());
+    let velocities = s.velocities();
+    (0..n)
+        .map(|start| {
+            velocities
+                .iter()
+                .map(|v| {
+                    let mut score = 0f32;
+                    for (k, &col) in columns.iter().take(ds).enumerate() {
+                        let i = start + (v * k as f32).round() as usize;
+                        if i >= n || col >= m {
+                            return f32::INFINITY;
+                        }
+                        score += d[i * m + col];
+                    }
+                    score
+                })
+                .fold(f32::INFINITY, f32::min)
+        })
+        .collect()
+}
+
+/// Classes by their best trajectory (lowest score of a start in the class), best first;
+/// ties by class id.
+pub fn ranked_classes(starts: &[f32], map_classes: &[u32], classes: usize) -> Vec<u32> {
+    let mut best = vec![f32::INFINITY; classes];
+    for (s, &c) in starts.iter().zip(map_classes) {
+        let b = &mut best[c as usize];
+        *b = b.min(*s);
+    }
+    let mut order: Vec<u32> = (0..classes as u32).collect();
+    order.sort_by(|&a, &b| {
+        best[a as usize]
+            .total_cmp(&best[b as usize])
+            .then(a.cmp(&b))
+    });
+    order
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn finds_a_known_alignment_at_another_speed() {
+        // Map images are points 0, 1, 2 … on a line; the query drives at 0.8 map images per
+        // frame from map image 20: query frame k sits at 20 + 0.8·k.
+        let (n, m) = (60usize, 10usize);
+        let d: Vec<f32> = (0..n * m)
+            .map(|x| {
+                let (i, j) = (x / m, x % m);
+                (i as f32 - (20.0 + 0.8 * j as f32)).abs()
+            })
+            .collect();
+        let s = SeqSlam::default();
+        let e = enhance(&d, n, m, s.contrast_window);
+        let starts = best_starts(&s, &e, n, m, &(0..m).collect::<Vec<_>>());
+        let best = (0..n)
+            .min_by(|&a, &b| starts[a].total_cmp(&starts[b]))
+            .unwrap();
+        assert_eq!(best, 20);
+        // Classes of 10 map images: the start is in class 2.
+        let classes: Vec<u32> = (0..n as u32).map(|i| i / 10).collect();
+        assert_eq!(ranked_classes(&starts, &classes, 6)[0], 2);
+    }
+
+    #[test]
+    fn enhancement_by_hand() {
+        // One query column, map values 0, 2, 4, window 2 (one each side):
+        // i = 0: window {0, 2}: mean 1, sd 1 → −1; i = 1: {0, 2, 4}: mean 2, sd √(8/3) → 0;
+        // i = 2: {2, 4}: mean 3, sd 1 → 1.
+        let e = enhance(&[0.0, 2.0, 4.0], 3, 1, 2);
+        assert!((e[0] + 1.0).abs() < 1e-6 && e[1].abs() < 1e-6 && (e[2] - 1.0).abs() < 1e-6);
+        assert_eq!(SeqSlam::default().velocities().len(), 5);
+    }
+
+    #[test]
+    fn trajectories_leaving_the_map_never_win() {
+        let d = vec![0.0; 5 * 3];
+        let s = SeqSlam {
+            ds: 3,
+            contrast_window: 0,
+            ..SeqSlam::default()
+        };
+        let starts = best_starts(&s, &d, 5, 3, &[0, 1, 2]);
+        // Starts 0..=2 fit (v = 1: 2 + 2 = 4 < 5); 3 fits at v = 0.8 (3 + round(1.6) = 5 no;
+        // round(0.8) = 1, 3 + 1 = 4, 3 + 2 = 5 → leaves); 4 leaves.
+        assert_eq!(starts[..3], [0.0, 0.0, 0.0]);
+        assert!(starts[3].is_infinite() && starts[4].is_infinite());
+    }
+}
