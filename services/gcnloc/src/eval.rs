@@ -136,7 +136,7 @@ fn seqslam_ranked(
     d: &[f32],
     n: usize,
     columns: &[usize],
-    sequences: &[(Vec<usize>, Option<u32>)],
+    sequences: &[offline::Scored],
     map_classes: &[u32],
     classes: usize,
 ) -> Vec<Vec<u32>> {

@@ -25,6 +25,10 @@ type BoxError = Box<dyn std::error::Error + Send + Sync>;
 /// Per frame, per node slot: the teacher's vector.
 pub type Vectors = Vec<Vec<Vec<f32>>>;
 
+/// A scored query sequence: its frames (traversal indices, in order) and its truth as a
+/// map class id (None for a query-only place, always wrong).
+pub type Scored = (Vec<usize>, Option<u32>);
+
 /// The node slots of a frame for a graph spec: MVIL, its attributes; SVSL, the whole RGB
 /// image then its three boxes.
 pub fn views(spec: &GraphSpec) -> Result<Vec<View>, BoxError> {
@@ -199,7 +203,7 @@ pub struct QueryDescriptors {
     /// Query frame index → its descriptor per view.
     pub descriptors: HashMap<usize, Vec<Vec<f32>>>,
     /// (frames of the sequence, truth as a map class id; None for a query-only place).
-    pub sequences: Vec<(Vec<usize>, Option<u32>)>,
+    pub sequences: Vec<Scored>,
 }
 
 /// The scored view sequences of `query` against the map of `bundle` (the pair protocol of
@@ -209,7 +213,7 @@ pub fn scored_sequences(
     map: &Traversal,
     query: &Traversal,
     gt: &GroundTruthArgs,
-) -> Result<Vec<(Vec<usize>, Option<u32>)>, BoxError> {
+) -> Result<Vec<Scored>, BoxError> {
     let pair = PairProtocol::new(map, query, gt)?;
     let by_key: HashMap<_, u32> = bundle
         .classes
@@ -313,7 +317,7 @@ pub struct QuerySet {
     /// Class distances of the RGB view per query frame (for the teacher's own baselines).
     pub rgb_distances: HashMap<usize, Vec<f32>>,
     /// (frames of the sequence, truth as a map class id; None for a query-only place).
-    pub sequences: Vec<(Vec<usize>, Option<u32>)>,
+    pub sequences: Vec<Scored>,
     pub classes: usize,
 }
 
