@@ -49,7 +49,45 @@ fn eval_reports_every_method_on_the_same_sequences_reproducibly() {
     let summer = first_60("summer", "eval");
     let winter = first_60("winter", "eval");
     let dir = temp_dir("eval");
-    let a = eval(&summer, &winter, &dir.join("a.json"), &[]);
+    let plots = dir.join("plots");
+    let a = eval(
+        &summer,
+        &winter,
+        &dir.join("a.json"),
+        &["--plots", plots.to_str().unwrap()],
+    );
+    // The plots: written, PNG of the plot size, SVG non-empty.
+    let per_class = format!(
+        "per_class_{}_{}",
+        summer.file_name().unwrap().to_str().unwrap(),
+        winter.file_name().unwrap().to_str().unwrap()
+    );
+    for stem in ["fig_h", "fig_i", "ablation_features", per_class.as_str()] {
+        let png = plots.join(format!("{stem}.png"));
+        let img = image::open(&png).unwrap_or_else(|e| panic!("{}: {e}", png.display()));
+        assert_eq!(
+            (img.width(), img.height()),
+            (1200, 600),
+            "{}",
+            png.display()
+        );
+        // Not a blank canvas: bars in several colours.
+        let rgb = img.to_rgb8();
+        let mut colours: Vec<[u8; 3]> = rgb.pixels().map(|p| p.0).collect();
+        colours.sort_unstable();
+        colours.dedup();
+        assert!(
+            colours.len() > 5,
+            "{}: {} colours",
+            png.display(),
+            colours.len()
+        );
+        let svg = std::fs::read_to_string(plots.join(format!("{stem}.svg"))).unwrap();
+        assert!(
+            svg.starts_with("<svg") && svg.contains("<rect"),
+            "{stem}.svg"
+        );
+    }
     let rows = a["results"].as_array().unwrap();
     let names: Vec<&str> = rows.iter().map(|r| r["method"].as_str().unwrap()).collect();
     for m in METHODS.iter().filter(|m| !m.is_empty()) {

@@ -53,6 +53,11 @@ pub struct EvalArgs {
     /// Write the results as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Write the plots (PNG and SVG) into this folder: fig_h (top-1 per season pair and
+    /// method), fig_i (SVSL with and without edges), ablation_features (node features),
+    /// per_class_<map>_<query> (top-1 per place class along the route).
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
     #[command(flatten)]
     pub ground_truth: GroundTruthArgs,
 }
@@ -153,15 +158,48 @@ fn seqslam_ranked(
         .collect()
 }
 
+/// Per query sequence of one method: (truth, predicted class).
+pub struct Detail {
+    pub method: String,
+    pub map: String,
+    pub query: String,
+    pub answers: Vec<(Option<u32>, u32)>,
+    pub classes: usize,
+}
+
+/// Methods whose per-class accuracy is plotted along the route.
+const STRIP: [&str; 4] = ["teacher-nn/", "teacher-vote/", "seqslam", "gcn-mvil-k3"];
+
 /// One (map, query) pair, every teacher and method.
-fn evaluate_pair(a: &EvalArgs, map_spec: &str, query_spec: &str) -> Result<Vec<Row>, BoxError> {
+fn evaluate_pair(
+    a: &EvalArgs,
+    map_spec: &str,
+    query_spec: &str,
+    details: &mut Vec<Detail>,
+) -> Result<Vec<Row>, BoxError> {
     let gt = &a.ground_truth;
     let map = Traversal::open(map_spec, &gt.class_settings())?;
     let query = Traversal::open(query_spec, &gt.class_settings())?;
     let mut rows = Vec::new();
-    let row =
+    let mut row =
         |method: &str, teacher: &str, ranked: &[Vec<u32>], truth: &[Option<u32>], secs: f64| {
             let s = score(ranked, truth);
+            if STRIP
+                .iter()
+                .any(|m| method == *m || (m.ends_with('/') && method.starts_with(m)))
+            {
+                details.push(Detail {
+                    method: method.into(),
+                    map: map_spec.into(),
+                    query: query_spec.into(),
+                    answers: truth
+                        .iter()
+                        .zip(ranked)
+                        .map(|(t, r)| (*t, r.first().copied().unwrap_or(u32::MAX)))
+                        .collect(),
+                    classes: ranked.first().map_or(0, |r| r.len()),
+                });
+            }
             Row {
                 method: method.into(),
                 teacher: teacher.into(),
@@ -382,10 +420,14 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
     };
     let started = Instant::now();
     let mut rows = Vec::new();
+    let mut details = Vec::new();
     for (m, q) in &pairs {
-        rows.extend(evaluate_pair(a, m, q)?);
+        rows.extend(evaluate_pair(a, m, q, &mut details)?);
     }
     print_table(&rows);
+    if let Some(dir) = &a.plots {
+        write_plots(dir, &rows, &details)?;
+    }
     eprintln!(
         "eval: {} rows in {:.1} s",
         rows.len(),
@@ -412,5 +454,122 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
             .map_err(|e| format!("{}: {e}", path.display()))?;
         eprintln!("eval: wrote {}", path.display());
     }
+    Ok(())
+}
+
+/// A short name of a season for plots: the last folder of its spec.
+fn short(spec: &str) -> String {
+    let path = spec.split_once(':').map_or(spec, |(_, p)| p);
+    let path = path.split(',').next().unwrap_or(path);
+    let name = std::path::Path::new(path)
+        .file_name()
+        .map_or_else(|| path.to_string(), |f| f.to_string_lossy().into_owned());
+    // Safe in a file name (a dot would be taken for an extension).
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect()
+}
+
+fn write_plots(dir: &std::path::Path, rows: &[Row], details: &[Detail]) -> Result<(), BoxError> {
+    use crate::plots::{bar_chart, Bars};
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut pairs: Vec<(String, String)> = Vec::new();
+    for r in rows {
+        let p = (r.map.clone(), r.query.clone());
+        if !pairs.contains(&p) {
+            pairs.push(p);
+        }
+    }
+    let groups: Vec<String> = pairs
+        .iter()
+        .map(|(m, q)| format!("{} → {}", short(m), short(q)))
+        .collect();
+    let top1 = |method: &str| -> Vec<f64> {
+        pairs
+            .iter()
+            .map(|(m, q)| {
+                rows.iter()
+                    .find(|r| &r.map == m && &r.query == q && r.method == method)
+                    .map_or(0.0, |r| r.top1)
+            })
+            .collect()
+    };
+    let mut methods: Vec<String> = Vec::new();
+    for r in rows {
+        if !methods.contains(&r.method) {
+            methods.push(r.method.clone());
+        }
+    }
+    let chart = |file: &str, title: &str, keep: &dyn Fn(&str) -> bool| -> Result<(), BoxError> {
+        bar_chart(
+            &dir.join(file),
+            &Bars {
+                title: title.into(),
+                y_label: "top-1 accuracy".into(),
+                groups: groups.clone(),
+                series: methods
+                    .iter()
+                    .filter(|m| keep(m))
+                    .map(|m| (m.clone(), top1(m)))
+                    .collect(),
+            },
+        )
+    };
+    chart("fig_h", "Top-1 per season pair (map → query)", &|m| {
+        !m.contains('+') && m != "gcn-svsl-noedges"
+    })?;
+    chart("fig_i", "SVSL graphs with and without edges", &|m| {
+        m.starts_with("gcn-svsl")
+    })?;
+    chart(
+        "ablation_features",
+        "Node features of the student (MVIL, K = 3)",
+        &|m| m == "gcn-mvil-k3" || m.starts_with("gcn-mvil-k3+feat="),
+    )?;
+    for (m, q) in &pairs {
+        let ds: Vec<&Detail> = details
+            .iter()
+            .filter(|d| &d.map == m && &d.query == q)
+            .collect();
+        let classes = ds.iter().map(|d| d.classes).max().unwrap_or(0);
+        let series = ds
+            .iter()
+            .map(|d| {
+                let mut hit = vec![(0usize, 0usize); classes];
+                for (t, p) in &d.answers {
+                    if let Some(t) = t {
+                        let h = &mut hit[*t as usize];
+                        h.1 += 1;
+                        h.0 += (p == t) as usize;
+                    }
+                }
+                let acc = hit
+                    .iter()
+                    .map(|(c, n)| if *n > 0 { *c as f64 / *n as f64 } else { 0.0 })
+                    .collect();
+                (d.method.clone(), acc)
+            })
+            .collect();
+        bar_chart(
+            &dir.join(format!("per_class_{}_{}", short(m), short(q))),
+            &Bars {
+                title: format!(
+                    "Top-1 per place class along the route, {} → {}",
+                    short(m),
+                    short(q)
+                ),
+                y_label: "top-1 accuracy".into(),
+                groups: (0..classes).map(|c| c.to_string()).collect(),
+                series,
+            },
+        )?;
+    }
+    eprintln!("eval: plots in {}", dir.display());
     Ok(())
 }

@@ -11,6 +11,7 @@ mod launcher;
 mod monitor;
 mod offline;
 mod pipeline;
+mod plots;
 mod train_cmd;
 
 use clap::{Parser, Subcommand};
