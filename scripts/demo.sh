@@ -3,35 +3,42 @@
 #   1. installs the system packages (scripts/setup.sh) and builds in release mode;
 #   2. builds the map of the bundled Nordland *summer* frames with the teacher (HOG on RGB,
 #      Canny and segmentation images) — gcnloc build-map;
-#   3. trains the student GCN on the map's own scene graphs and scores it offline on the
-#      *winter* frames beside the teacher (single view and its vote) — gcnloc train;
+#   3. trains the student GCN on the map's own scene graphs — gcnloc train;
 #   4. runs the whole multi-process pipeline (source, canny, segment ×2, teacher, graph,
-#      gcn) on the winter frames — gcnloc run pipelines/localize.toml — with live progress,
-#      and ends with the live accuracy table (teacher per attribute, student).
+#      gcn) on the winter frames — gcnloc run pipelines/localize.toml — with live progress
+#      and the live accuracy table (teacher per attribute, student);
+#   5. evaluates every method on the same winter sequences offline — gcnloc eval: the
+#      teacher (single view and its vote), SeqSLAM (thumbnails, and over the teacher's
+#      distances) and students on SVSL and MVIL graphs — ending with the accuracy table and
+#      the plots it wrote (maps/plots).
 # Extra arguments go to `gcnloc run`. Takes a few minutes on a 2-core machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 step() { printf '\n== %s\n' "$*"; }
 
-step "1/4 system packages and release build"
+step "1/5 system packages and release build"
 scripts/setup.sh
 cargo build --release --workspace --locked
 bin=target/release
 
 mkdir -p maps
-step "2/4 map of the summer frames (teacher: hog; attributes rgb, canny, segment)"
+step "2/5 map of the summer frames (teacher: hog; attributes rgb, canny, segment)"
 "$bin/gcnloc" build-map nordland:data/nordland/summer --out maps/summer.gcnloc
 
-step "3/4 training the student on the summer map, scored offline on the winter frames"
-"$bin/gcnloc" train nordland:data/nordland/summer --map maps/summer.gcnloc \
-    --query nordland:data/nordland/winter | tee maps/offline-scores.txt
+step "3/5 training the student on the summer map"
+"$bin/gcnloc" train nordland:data/nordland/summer --map maps/summer.gcnloc
 
-step "4/4 the live pipeline on the winter frames (pipelines/localize.toml)"
+step "4/5 the live pipeline on the winter frames (pipelines/localize.toml)"
 "$bin/gcnloc" run pipelines/localize.toml --summary-json maps/live-summary.json "$@"
+echo "(rank/<attr> top-1: the teacher on single frames of that attribute;"
+echo " localization top-1: the student on the W = 10-frame view sequences)"
+
+step "5/5 every method on the same winter sequences (student vs teacher vs SeqSLAM)"
+"$bin/gcnloc" eval --dataset nordland:data/nordland/summer --query nordland:data/nordland/winter \
+    --no-depth --no-ablations --json maps/eval.json --plots maps/plots | tee maps/eval.txt
 
 step "done"
-echo "offline scores (student vs teacher):  maps/offline-scores.txt"
-echo "live run summary (every topic, top-1): maps/live-summary.json"
-echo "In the live table, rank/<attr> top-1 is the teacher on single frames of that attribute;"
-echo "localization top-1 is the student on the W = 10-frame view sequences."
+echo "accuracy table:   maps/eval.txt (JSON: maps/eval.json)"
+echo "plots:            $(ls maps/plots/*.png | tr '\n' ' ')"
+echo "live run summary: maps/live-summary.json"
