@@ -84,76 +84,12 @@ fn live_pipeline_and_offline_path_give_the_same_predictions() {
         ),
     )
     .unwrap();
-    // The test reads `localization` itself, subscribed before the launcher starts anything.
-    let stop = Arc::new(AtomicBool::new(false));
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-    let reader = {
-        let (ns, stop) = (ns.clone(), stop.clone());
-        std::thread::spawn(move || {
-            let node = create_node("test-localization", &ns).unwrap();
-            let mut input = FrameInput::open(&node, &ns, Topic::Localization, Wake::Park).unwrap();
-            ready_tx.send(()).unwrap();
-            let mut got: HashMap<u64, Localization> = HashMap::new();
-            while !stop.load(Ordering::Relaxed) {
-                if let Some(f) = input.next(Duration::from_millis(50)).unwrap() {
-                    let loc = Localization::read(f.payload()).unwrap();
-                    assert!(
-                        got.insert(loc.last_frame_id, loc).is_none(),
-                        "one per graph"
-                    );
-                }
-            }
-            got
-        })
-    };
-    ready_rx.recv().unwrap();
-    let summary = dir.join("summary.json");
-    let out = Proc::spawn(Command::new(bin("gcnloc")).args([
-        "run",
-        pipeline.to_str().unwrap(),
-        "--summary-json",
-        summary.to_str().unwrap(),
-    ]))
-    .finish(Duration::from_secs(180));
-    std::thread::sleep(Duration::from_millis(200));
-    stop.store(true, Ordering::Relaxed);
-    let live = reader.join().unwrap();
-    assert!(out.status.success(), "{}", text(&out.stderr));
-
-    let offline: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&predictions).unwrap()).unwrap();
-    let rows = offline.as_array().unwrap();
+    let (live, v) = run_collecting(&ns, &pipeline, &dir.join("summary.json"));
     // 60 winter frames: runs of 18 (frames 2..19), 20, 20 → 9 + 11 + 11 sequences of W = 10.
-    assert_eq!(rows.len(), 31);
-    let mut correct = 0;
-    for r in rows {
-        let last = r["last_frame"].as_u64().unwrap();
-        let loc = live
-            .get(&last)
-            .unwrap_or_else(|| panic!("no live localization ending at frame {last}"));
-        assert_eq!(
-            loc.class as u64,
-            r["class"].as_u64().unwrap(),
-            "frame {last}"
-        );
-        let p = r["probability"].as_f64().unwrap();
-        assert!(
-            (loc.probability as f64 - p).abs() < 1e-6,
-            "frame {last}: live {} offline {p}",
-            loc.probability
-        );
-        // Stamps in pipeline order.
-        assert!(
-            loc.stamps_ns.windows(2).all(|s| s[0] <= s[1]),
-            "{:?}",
-            loc.stamps_ns
-        );
-        correct += (r["truth"].as_u64() == Some(loc.class as u64)) as usize;
-    }
+    let (correct, n) = compare(&predictions, &live);
+    assert_eq!(n, 31);
     // The launcher's live accuracy is the same: the two sequences starting in the dropped
     // first run (no class) are published but not scored.
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
     let loc = v["topics"]
         .as_array()
         .unwrap()
@@ -191,6 +127,137 @@ fn live_pipeline_and_offline_path_give_the_same_predictions() {
         assert_eq!(x.class, y.class);
         assert_eq!(x.probability.to_bits(), y.probability.to_bits());
     }
+}
+
+/// Runs `pipeline` under the launcher while the test reads `localization` itself
+/// (subscribed before anything starts); returns the localizations by last frame id and the
+/// launcher's summary.
+fn run_collecting(
+    ns: &gcnloc_shared::topics::Namespace,
+    pipeline: &Path,
+    summary: &Path,
+) -> (HashMap<u64, Localization>, serde_json::Value) {
+    let stop = Arc::new(AtomicBool::new(false));
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let reader = {
+        let (ns, stop) = (ns.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let node = create_node("test-localization", &ns).unwrap();
+            let mut input = FrameInput::open(&node, &ns, Topic::Localization, Wake::Park).unwrap();
+            ready_tx.send(()).unwrap();
+            let mut got: HashMap<u64, Localization> = HashMap::new();
+            while !stop.load(Ordering::Relaxed) {
+                if let Some(f) = input.next(Duration::from_millis(50)).unwrap() {
+                    let loc = Localization::read(f.payload()).unwrap();
+                    assert!(
+                        got.insert(loc.last_frame_id, loc).is_none(),
+                        "one per graph"
+                    );
+                }
+            }
+            got
+        })
+    };
+    ready_rx.recv().unwrap();
+    let out = Proc::spawn(Command::new(bin("gcnloc")).args([
+        "run",
+        pipeline.to_str().unwrap(),
+        "--summary-json",
+        summary.to_str().unwrap(),
+    ]))
+    .finish(Duration::from_secs(180));
+    std::thread::sleep(Duration::from_millis(200));
+    stop.store(true, Ordering::Relaxed);
+    let live = reader.join().unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v = serde_json::from_str(&std::fs::read_to_string(summary).unwrap()).unwrap();
+    (live, v)
+}
+
+/// Every offline prediction (`gcnloc train --predictions`) has a live localization at its
+/// frame with the same class and probability; returns how many were right.
+fn compare(offline: &Path, live: &HashMap<u64, Localization>) -> (usize, usize) {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(offline).unwrap()).unwrap();
+    let rows = v.as_array().unwrap();
+    let mut correct = 0;
+    for r in rows {
+        let last = r["last_frame"].as_u64().unwrap();
+        let loc = live
+            .get(&last)
+            .unwrap_or_else(|| panic!("no live localization at frame {last}"));
+        assert_eq!(
+            loc.class as u64,
+            r["class"].as_u64().unwrap(),
+            "frame {last}"
+        );
+        let p = r["probability"].as_f64().unwrap();
+        assert!(
+            (loc.probability as f64 - p).abs() < 1e-6,
+            "frame {last}: live {} offline {p}",
+            loc.probability
+        );
+        assert!(
+            loc.stamps_ns.windows(2).all(|s| s[0] <= s[1]),
+            "{:?}",
+            loc.stamps_ns
+        );
+        correct += (r["truth"].as_u64() == Some(loc.class as u64)) as usize;
+    }
+    (correct, rows.len())
+}
+
+#[test]
+fn live_svsl_graphs_equal_the_offline_ones() {
+    let dir = temp_dir("student-svsl");
+    let summer = first_60("summer", "student-svsl");
+    let winter = first_60("winter", "student-svsl");
+    let map = dir.join("map.gcnloc");
+    let (s, w) = (
+        format!("nordland:{}", summer.display()),
+        format!("nordland:{}", winter.display()),
+    );
+    gcnloc(&[
+        "build-map",
+        &s,
+        "--attributes",
+        "rgb",
+        "--out",
+        map.to_str().unwrap(),
+    ]);
+    let predictions = dir.join("offline.json");
+    gcnloc(&[
+        "train",
+        &s,
+        "--map",
+        map.to_str().unwrap(),
+        "--kind",
+        "svsl",
+        "--query",
+        &w,
+        "--predictions",
+        predictions.to_str().unwrap(),
+    ]);
+    let ns = unique_namespace("svsl");
+    let m = map.to_str().unwrap();
+    let pipeline = dir.join("svsl.toml");
+    std::fs::write(
+        &pipeline,
+        format!(
+            "namespace = {:?}\n\
+             [[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}, \"--boxes\"]\n\
+             [[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n\
+             [[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n\
+             [[service]]\nname = \"source\"\nargs = [\"--dataset\", {w:?}, \"--map\", {s:?}]\n",
+            ns.as_str()
+        ),
+    )
+    .unwrap();
+    let (live, summary) = run_collecting(&ns, &pipeline, &dir.join("summary.json"));
+    // One SVSL graph per frame, all 60.
+    assert_eq!(live.len(), 60, "{summary}");
+    let (_, n) = compare(&predictions, &live);
+    assert_eq!(n, 31);
 }
 
 #[test]

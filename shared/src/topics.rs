@@ -74,6 +74,9 @@ pub enum Topic {
     FrameSegmentIds,
     /// A teacher's node-feature vectors for one attribute (`rank/rgb`, `rank/canny`, ...).
     Rank(crate::messages::Attribute),
+    /// The teacher's vectors of the SVSL boxes of the RGB image (1 CENTER, 2 RIGHT,
+    /// 3 LEFT; `gcnloc-teacher --boxes`): `rank/rgb-center`, `rank/rgb-right`, `rank/rgb-left`.
+    RankBox(u8),
     /// Scene graphs (`gcnloc-graph` → `gcnloc-gcn`; layout in [`crate::graph::GraphMessage`]).
     Graph,
     /// The student's answer per graph ([`crate::graph::Localization`]).
@@ -95,6 +98,15 @@ impl Topic {
             Topic::FrameSegment => "frame/segment".into(),
             Topic::FrameSegmentIds => "frame/segment-ids".into(),
             Topic::Rank(a) => format!("rank/{}", a.name()),
+            Topic::RankBox(b) => format!(
+                "rank/rgb-{}",
+                match b {
+                    1 => "center",
+                    2 => "right",
+                    3 => "left",
+                    _ => "box",
+                }
+            ),
             Topic::Graph => "graph".into(),
             Topic::Localization => "localization".into(),
             Topic::Stats => "stats".into(),

@@ -140,18 +140,25 @@ pub fn teacher_ranked(q: &QuerySet) -> (Vec<Vec<u32>>, Vec<Vec<u32>>) {
     (nn, vote)
 }
 
-/// One graph at a time, as the live gcn service classifies.
+/// One graph at a time, as the live gcn service classifies. `last_frame` is the frame the
+/// live graph service would make the graph at: the sequence's last (MVIL) or the single
+/// frame (SVSL: the sequence's first, where single-view methods are scored).
 fn write_predictions(
     path: &std::path::Path,
     c: &Classifier,
     graphs: &[SceneGraph],
     set: &QuerySet,
+    kind: GraphKind,
 ) -> Result<(), BoxError> {
     let mut rows = Vec::with_capacity(graphs.len());
     for (g, (frames, truth)) in graphs.iter().zip(&set.sequences) {
         let p = c.classify(&[g])?.remove(0);
+        let frame = match kind {
+            GraphKind::Mvil => frames[frames.len() - 1],
+            _ => frames[0],
+        };
         rows.push(serde_json::json!({
-            "last_frame": frames[frames.len() - 1],
+            "last_frame": frame,
             "class": p.class,
             "probability": p.probability,
             "truth": truth,
@@ -374,7 +381,7 @@ pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
             .collect();
         let truth: Vec<Option<u32>> = set.sequences.iter().map(|(_, t)| *t).collect();
         if let Some(path) = &a.predictions {
-            write_predictions(path, &classifier, &graphs, &set)?;
+            write_predictions(path, &classifier, &graphs, &set, spec.kind)?;
         }
         let s = score(&student_ranked(&classifier, &graphs)?, &truth);
         let (nn, vote) = teacher_ranked(&set);

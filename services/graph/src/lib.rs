@@ -25,7 +25,7 @@
 //! assert_eq!((out[0].graph.nodes, out[0].graph.edges.clone()), (2, vec![(0, 1)]));
 //! ```
 
-use gcnloc_shared::graph::{mvil_edges, SceneGraph};
+use gcnloc_shared::graph::{mvil_edges, GraphKind, SceneGraph};
 use gcnloc_shared::messages::Attribute;
 use std::collections::{BTreeMap, VecDeque};
 
@@ -88,6 +88,7 @@ pub struct AssemblyCounts {
 }
 
 pub struct Assembler {
+    kind: GraphKind,
     attributes: Vec<Attribute>,
     window: usize,
     spacing_m: f64,
@@ -106,9 +107,22 @@ pub struct Assembler {
 const HISTORY: usize = 4096;
 
 impl Assembler {
+    /// SVSL graphs, one per frame: slot 0 the whole RGB image, slots 1–3 the CENTER, RIGHT
+    /// and LEFT boxes (given to [`Assembler::push_slot`]); star edges or none.
+    pub fn svsl(star: bool, timeout_ns: u64) -> Self {
+        let mut a = Self::new(vec![Attribute::Rgb; 4], 1, 0.0, timeout_ns);
+        a.kind = if star {
+            GraphKind::Svsl
+        } else {
+            GraphKind::SvslNoEdges
+        };
+        a
+    }
+
     /// `attributes`: the node slots of a frame, RGB first; `window` ≥ 1.
     pub fn new(attributes: Vec<Attribute>, window: usize, spacing_m: f64, timeout_ns: u64) -> Self {
         Self {
+            kind: GraphKind::Mvil,
             attributes,
             window: window.max(1),
             spacing_m,
@@ -126,10 +140,17 @@ impl Assembler {
         self.released_up_to.is_some_and(|r| id <= r)
     }
 
-    /// Takes one vector received at `now_ns`; returns the graphs it completes.
+    /// Takes one vector received at `now_ns`, in the slot of its attribute; returns the
+    /// graphs it completes.
     pub fn push(&mut self, v: RankVector, now_ns: u64) -> Vec<Assembled> {
-        self.counts.vectors += 1;
         let slot = self.attributes.iter().position(|a| *a == v.attribute);
+        self.push_slot(slot, v, now_ns)
+    }
+
+    /// Takes one vector for node slot `slot` (None: not one of this graph's).
+    pub fn push_slot(&mut self, slot: Option<usize>, v: RankVector, now_ns: u64) -> Vec<Assembled> {
+        self.counts.vectors += 1;
+        let slot = slot.filter(|&s| s < self.attributes.len());
         let dim_ok = self.dim.is_none_or(|d| d == v.values.len()) && !v.values.is_empty();
         let Some(slot) = slot.filter(|_| dim_ok && !self.too_old(v.frame_id)) else {
             self.counts.vectors_refused += 1;
@@ -196,6 +217,23 @@ impl Assembler {
 
     /// The graphs whose W-th frame is the newest released frame.
     fn sequences_ending_now(&mut self, out: &mut Vec<Assembled>) {
+        if self.kind != GraphKind::Mvil {
+            let f = self.history.back().expect("just released");
+            let v: Vec<&[f32]> = f.vectors.iter().map(|v| v.as_slice()).collect();
+            out.push(Assembled {
+                graph: svsl_from_vectors(
+                    [v[0], v[1], v[2], v[3]],
+                    self.kind == GraphKind::Svsl,
+                    f.class,
+                ),
+                first_frame_id: f.id,
+                last_frame_id: f.id,
+                stamp_ns: f.stamp_ns,
+                joined_ns: f.joined_ns,
+            });
+            self.counts.graphs += 1;
+            return;
+        }
         let n = self.history.len();
         let w = self.window;
         if n < w {
@@ -422,6 +460,32 @@ mod tests {
         a.push(v(0, Attribute::Rgb, 0, f64::NAN), 0);
         assert_eq!(a.counts.vectors_refused, 3);
         assert_eq!(a.counts.graphs, 1);
+    }
+
+    #[test]
+    fn svsl_graphs_one_per_frame() {
+        let mut a = Assembler::svsl(true, SEC);
+        let mut out = Vec::new();
+        for slot in 0..4 {
+            let mut x = v(5, Attribute::Rgb, 2, f64::NAN);
+            x.values[1] = slot as f32;
+            out.extend(a.push_slot(Some(slot), x, 0));
+        }
+        assert_eq!(out.len(), 1);
+        let g = &out[0].graph;
+        assert_eq!((g.nodes, g.label), (4, Some(2)));
+        assert_eq!(g.edges, [(0, 1), (0, 2), (0, 3)]);
+        let second: Vec<f32> = g.features.chunks(2).map(|c| c[1]).collect();
+        assert_eq!(second, [0.0, 1.0, 2.0, 3.0], "slot order");
+        let mut b = Assembler::svsl(false, SEC);
+        for slot in 0..4 {
+            out = b.push_slot(Some(slot), v(1, Attribute::Rgb, 0, f64::NAN), 0);
+        }
+        assert!(out[0].graph.edges.is_empty());
+        assert!(b
+            .push_slot(Some(4), v(2, Attribute::Rgb, 0, 0.0), 0)
+            .is_empty());
+        assert_eq!(b.counts.vectors_refused, 1);
     }
 
     #[test]

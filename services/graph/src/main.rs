@@ -18,7 +18,9 @@ use std::time::{Duration, Instant};
 /// Joins the teacher's vectors of each frame (`rank/<attr>` for every attribute of the
 /// graph) by frame id, keeps the sliding window of view sequences, and publishes an MVIL
 /// scene graph on `graph` for every view sequence of W frames as soon as its last frame is
-/// complete: W RGB nodes with time edges, each joined to its attribute nodes. A frame whose
+/// complete: W RGB nodes with time edges, each joined to its attribute nodes. For a student
+/// of SVSL graphs: one graph per frame from `rank/rgb` and the box topics `rank/rgb-center`,
+/// `-right`, `-left` (the teacher with --boxes). A frame whose
 /// attributes do not all arrive within --timeout-ms is dropped and counted; a sequence that
 /// crosses a class boundary (when the source knows the classes) is dropped and counted.
 /// With --map, the graph settings are the trained student's (kind, attributes, W, spacing).
@@ -119,13 +121,6 @@ fn rank_vector(frame: &Frame, dim: usize) -> Result<(RankVector, u32, u32), Stri
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
     let (spec, dim) = settings(&args)?;
-    if spec.kind != GraphKind::Mvil {
-        return Err(Failure::bad_input(format!(
-            "live {} graphs need the teacher's vectors of the image boxes, which the teacher \
-             service does not publish yet: only mvil runs live (svsl is offline, gcnloc eval)",
-            spec.kind.name()
-        )));
-    }
     let attributes: Vec<Attribute> = spec
         .attributes
         .iter()
@@ -142,21 +137,37 @@ fn run(args: Args) -> Result<(), Failure> {
     let edges = spec.edges().len();
     let bytes = GraphMessage::PREFIX + SceneGraph::byte_len(spec.nodes(), dim, edges);
     let mut rt = ServiceRuntime::start("graph", args.service.instance, &args.service.namespace)?;
-    let mut inputs: Vec<FrameInput> = attributes
+    // One input per node slot of a frame.
+    let topics: Vec<Topic> = match spec.kind {
+        GraphKind::Mvil => attributes.iter().map(|&a| Topic::Rank(a)).collect(),
+        GraphKind::Svsl | GraphKind::SvslNoEdges => vec![
+            Topic::Rank(Attribute::Rgb),
+            Topic::RankBox(1),
+            Topic::RankBox(2),
+            Topic::RankBox(3),
+        ],
+    };
+    let mut inputs: Vec<FrameInput> = topics
         .iter()
-        .map(|&a| rt.frame_input(Topic::Rank(a)))
+        .map(|&t| rt.frame_input(t))
         .collect::<Result<_, _>>()?;
     let output: FrameOutput = rt.frame_output(Topic::Graph, bytes, args.backpressure)?;
-    let mut assembler = Assembler::new(
-        attributes.clone(),
-        spec.window,
-        spec.spacing_m,
-        args.timeout_ms.saturating_mul(1_000_000),
-    );
+    let timeout_ns = args.timeout_ms.saturating_mul(1_000_000);
+    let mut assembler = match spec.kind {
+        GraphKind::Mvil => {
+            Assembler::new(attributes.clone(), spec.window, spec.spacing_m, timeout_ns)
+        }
+        kind => Assembler::svsl(kind == GraphKind::Svsl, timeout_ns),
+    };
     eprintln!(
-        "gcnloc-graph: mvil, W = {}, attributes {}, {dim}-value nodes, timeout {} ms",
+        "gcnloc-graph: {}, W = {}, inputs {}, {dim}-value nodes, timeout {} ms",
+        spec.kind.name(),
         spec.window,
-        spec.attributes.join(","),
+        topics
+            .iter()
+            .map(|t| t.name())
+            .collect::<Vec<_>>()
+            .join(","),
         args.timeout_ms
     );
     rt.ready()?;
@@ -166,14 +177,14 @@ fn run(args: Args) -> Result<(), Failure> {
     let slice = Duration::from_millis(2);
     while rt.keep_running() {
         let mut ready: Vec<Assembled> = Vec::new();
-        for input in &mut inputs {
+        for (slot, input) in inputs.iter_mut().enumerate() {
             let Some(frame) = input.next(slice)? else {
                 continue;
             };
             match rank_vector(&frame, dim) {
                 Ok((v, producer, kind)) => {
                     (map_id, feature) = (producer, kind);
-                    ready.extend(assembler.push(v, now_ns()));
+                    ready.extend(assembler.push_slot(Some(slot), v, now_ns()));
                 }
                 Err(e) => {
                     eprintln!(
@@ -189,7 +200,7 @@ fn run(args: Args) -> Result<(), Failure> {
         for a in ready {
             let started = Instant::now();
             let msg = GraphMessage {
-                kind: GraphKind::Mvil,
+                kind: spec.kind,
                 first_frame_id: a.first_frame_id,
                 last_frame_id: a.last_frame_id,
                 joined_ns: a.joined_ns,

@@ -39,6 +39,11 @@ struct Args {
     /// The vector published: rr (reciprocal ranks, the paper's), rank, dist or raw.
     #[arg(long, default_value = "rr", value_parser = parse_feature)]
     feature: NodeFeature,
+    /// Also rank the CENTER, RIGHT and LEFT boxes of each RGB frame (DESIGN.md §1.5) against
+    /// the RGB map, on `rank/rgb-center`, `rank/rgb-right`, `rank/rgb-left`: the nodes of
+    /// SVSL graphs.
+    #[arg(long)]
+    boxes: bool,
     /// When a reader is full: `block` or `discard`.
     #[arg(long, default_value = "block", value_parser = parse_backpressure)]
     backpressure: Backpressure,
@@ -60,6 +65,8 @@ struct Lane {
     db: MapDatabase,
     input: FrameInput,
     output: FrameOutput,
+    /// With --boxes, on the RGB lane: the outputs of boxes 1, 2, 3.
+    boxes: Vec<FrameOutput>,
 }
 
 fn run(args: Args) -> Result<(), Failure> {
@@ -129,6 +136,17 @@ fn run(args: Args) -> Result<(), Failure> {
         } else {
             db.class_count()
         };
+        let boxes = if args.boxes && attribute == Attribute::Rgb {
+            (1..=3u8)
+                .map(|b| {
+                    Ok(rt
+                        .frame_output(Topic::RankBox(b), len * 4, args.backpressure)?
+                        .with_id_stride(args.service.instances))
+                })
+                .collect::<Result<Vec<_>, Failure>>()?
+        } else {
+            Vec::new()
+        };
         lanes.push(Lane {
             attribute,
             teacher: lane_teacher,
@@ -136,6 +154,7 @@ fn run(args: Args) -> Result<(), Failure> {
             output: rt
                 .frame_output(Topic::Rank(attribute), len * 4, args.backpressure)?
                 .with_id_stride(args.service.instances),
+            boxes,
             db,
         });
     }
@@ -214,8 +233,24 @@ fn rank(
     header.height = 1;
     header.producer_id = map_id;
     header.feature = feature.vector_kind() as u32;
-    let mut loan = lane.output.loan(header)?;
-    for (dst, x) in loan.pixels_mut().chunks_exact_mut(4).zip(&v) {
+    publish(&lane.output, header, &v)?;
+    for (i, out) in lane.boxes.iter().enumerate() {
+        let (x, y, w, bh) = gcnloc_shared::graph::svsl_box(i + 1, h.width, h.height);
+        let crop = gcnloc_teacher::crop_rgb(rgb, h.width, (x, y, w, bh));
+        lane.teacher.describe(&crop, w, bh, descriptor)?;
+        let d = lane.db.class_distances(descriptor, Exclude::None)?;
+        publish(out, header, &node_feature(feature, descriptor, &d))?;
+    }
+    Ok(())
+}
+
+fn publish(
+    output: &FrameOutput,
+    header: gcnloc_shared::messages::FrameHeader,
+    v: &[f32],
+) -> Result<(), Box<dyn std::error::Error>> {
+    let mut loan = output.loan(header)?;
+    for (dst, x) in loan.pixels_mut().chunks_exact_mut(4).zip(v) {
         dst.copy_from_slice(&x.to_le_bytes());
     }
     loan.send()?;
