@@ -86,7 +86,8 @@ pub(crate) fn find_image(given: Option<&Path>) -> Result<PathBuf, BoxError> {
         .ok_or_else(|| format!("{FIXTURE} not found above {}: give --image", exe.display()).into())
 }
 
-fn median_ms(mut v: Vec<f64>) -> f64 {
+/// The median of a non-empty list (the benches' summary of repeated timings).
+pub(crate) fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
@@ -100,7 +101,7 @@ fn time_ms(frames: usize, mut f: impl FnMut() -> Result<(), BoxError>) -> Result
         f()?;
         times.push(t.elapsed().as_secs_f64() * 1e3);
     }
-    Ok(median_ms(times))
+    Ok(median(times))
 }
 
 fn row(

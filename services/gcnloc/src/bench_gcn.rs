@@ -4,6 +4,7 @@
 //! reciprocal-rank vectors of the right shape (values 1/(rank+1) of a random permutation),
 //! labels random: the cost does not depend on the values.
 
+use crate::bench_filters::median;
 use gcnloc_gcn::model::{predict, Batch, Config, Params, Rng};
 use gcnloc_gcn::train::{train, Progress, TrainOptions};
 use gcnloc_shared::graph::{mvil_edges, svsl_edges, SceneGraph};
@@ -75,11 +76,6 @@ fn random_graph(rng: &mut Rng, nodes: usize, edges: &[(u32, u32)], c: usize) -> 
         edges: edges.to_vec(),
         label: Some(rng.below(c) as u32),
     }
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 /// (one at a time, batched) µs per graph.

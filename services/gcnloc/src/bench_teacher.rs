@@ -9,6 +9,7 @@
 //! minimum), median over `--queries` queries. One thread: nalgebra's product does not
 //! spawn threads.
 
+use crate::bench_filters::median;
 use gcnloc_shared::model::resize_rgb;
 use gcnloc_teacher::create;
 use gcnloc_teacher::database::{Exclude, MapDatabase};
@@ -95,11 +96,6 @@ fn shifted(rgb: &[u8], width: u32, by: usize) -> Vec<u8> {
     rgb.chunks_exact(row)
         .flat_map(|r| r[row - by..].iter().chain(&r[..row - by]).copied())
         .collect()
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
