@@ -98,9 +98,16 @@ where
         ),
     );
     chart
-        .draw_series(bars.groups.iter().enumerate().map(|(g, label)| {
-            Text::new(label.clone(), (g as f64 + 0.5, -0.06), label_style.clone())
-        }))
+        // At most about 30 labels, so that they do not overlap.
+        .draw_series(
+            bars.groups
+                .iter()
+                .enumerate()
+                .step_by(groups.div_ceil(30))
+                .map(|(g, label)| {
+                    Text::new(label.clone(), (g as f64 + 0.5, -0.06), label_style.clone())
+                }),
+        )
         .map_err(e)?;
     chart
         .configure_series_labels()
