@@ -326,7 +326,7 @@ impl Ctx<'_> {
             }
             self.collect_stats();
             self.supervise()?;
-            self.show(&mut last_plain);
+            self.show(monitors, &mut last_plain);
             let sources_done = self
                 .instances
                 .iter()
@@ -590,12 +590,30 @@ impl Ctx<'_> {
         Ok(())
     }
 
-    /// Live progress: bars on a terminal, a plain line per service every 2 s otherwise.
-    fn show(&self, last_plain: &mut Instant) {
+    /// Live progress: bars on a terminal, a plain line per service every 2 s otherwise. The
+    /// source's line also carries the live top-1 of every scored topic (the teacher's
+    /// `rank/*`, the student's `localization`) when the ground truth is known.
+    fn show(&self, monitors: &[Monitor], last_plain: &mut Instant) {
         let plain = self.console.bars.is_none() && last_plain.elapsed() >= Duration::from_secs(2);
+        let accuracy: Vec<String> = monitors
+            .iter()
+            .filter_map(|m| {
+                let t = m.snapshot();
+                (t.scored > 0).then(|| {
+                    format!(
+                        "{} {:.3}",
+                        m.topic.name(),
+                        t.correct as f64 / t.scored as f64
+                    )
+                })
+            })
+            .collect();
         for inst in &self.instances {
             let Some(s) = inst.current() else { continue };
-            let line = status_line(inst, s);
+            let mut line = status_line(inst, s);
+            if inst.kind.is_source && !accuracy.is_empty() {
+                line.push_str(&format!("; live top-1: {}", accuracy.join(", ")));
+            }
             if let Some(bar) = &inst.bar {
                 if inst.kind.is_source && s.progress_total > 0 {
                     bar.set_length(s.progress_total);
