@@ -274,6 +274,27 @@ fn gcn_service_refuses_a_student_of_another_class_count() {
     ]);
     let mut bundle = MapBundle::read(&map).unwrap();
     assert_eq!(bundle.classes.len(), 3);
+    // Training on a dataset that is not the map's: a clear error naming both.
+    let part = temp_dir("student-bad-part");
+    let mut files: Vec<_> = std::fs::read_dir(&summer)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    for f in &files[..30] {
+        std::fs::copy(f, part.join(f.file_name().unwrap())).unwrap();
+    }
+    let out = Command::new(bin("gcnloc"))
+        .args(["train", &format!("nordland:{}", part.display())])
+        .args(["--map", map.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let e = text(&out.stderr);
+    assert!(
+        e.contains("has no frame") && e.contains(part.to_str().unwrap()),
+        "{e}"
+    );
     // No student yet: refused.
     let ns = unique_namespace("gcnbad");
     let run = |m: &Path| {

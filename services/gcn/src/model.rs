@@ -350,7 +350,11 @@ pub fn loss_and_gradient<T: RealField + Copy>(
                 let y = *y as usize;
                 loss -= probs[(y, b)].max(c(1e-30)).ln() * scale;
                 let best = (0..cfg.classes)
-                    .max_by(|&i, &j| probs[(i, b)].partial_cmp(&probs[(j, b)]).unwrap())
+                    .max_by(|&i, &j| {
+                        probs[(i, b)]
+                            .partial_cmp(&probs[(j, b)])
+                            .unwrap_or(std::cmp::Ordering::Equal)
+                    })
                     .unwrap_or(0);
                 correct += (best == y) as usize;
                 col[y] -= T::one();

@@ -118,6 +118,19 @@ pub fn map_graphs(
         }
     };
     let pos = positions(bundle);
+    let in_map: std::collections::HashSet<u64> = map.frames().iter().map(|f| f.index).collect();
+    if let Some(f) = bundle
+        .frames
+        .iter()
+        .find(|f| !in_map.contains(&f.dataset_index))
+    {
+        return Err(format!(
+            "{map_spec}: has no frame {} of the map bundle (built from {}): give the dataset \
+             the map was built from",
+            f.dataset_index, bundle.dataset
+        )
+        .into());
+    }
     // Whole-image views straight from the databases; boxes need the images.
     let box_slots: Vec<usize> = (0..views.len())
         .filter(|&i| matches!(views[i], View::RgbBox(_)))
