@@ -317,6 +317,7 @@ fn gcn_service_refuses_a_student_of_another_class_count() {
         classes: 5,
         self_loops: true,
         bias: false,
+        normalise: false,
     };
     let spec = GraphSpec {
         kind: GraphKind::Mvil,

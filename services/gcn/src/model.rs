@@ -30,6 +30,9 @@ pub struct Config {
     pub self_loops: bool,
     /// Biases in the graph layers (the authors' code); the output layer always has one.
     pub bias: bool,
+    /// Standardise each node's input vector (mean 0, standard deviation 1) before the first
+    /// layer — an input-feature normalisation tried against the raw reciprocal ranks.
+    pub normalise: bool,
 }
 
 /// The weights. `w1`: hidden × input, `w2`: hidden × hidden, `wf`: classes × hidden.
@@ -268,10 +271,30 @@ fn add_bias<T: RealField + Copy>(z: &mut DMatrix<T>, b: &DVector<T>) {
     }
 }
 
+/// Each column shifted to mean 0 and scaled to standard deviation 1 (a constant column
+/// becomes zeros).
+fn standardised<T: RealField + Copy>(x: &DMatrix<T>) -> DMatrix<T> {
+    let mut out = x.clone();
+    let d = c::<T>(x.nrows().max(1) as f64);
+    for mut col in out.column_iter_mut() {
+        let mean = col.sum() / d;
+        col.apply(|v| *v -= mean);
+        let sd = (col.norm_squared() / d).sqrt();
+        if sd > c(1e-12) {
+            col /= sd;
+        }
+    }
+    out
+}
+
 fn forward<T: RealField + Copy>(p: &Params<T>, cfg: &Config, batch: &Batch<T>) -> Cache<T> {
     let n = batch.nodes();
     let mut s0 = DMatrix::zeros(cfg.input, n);
-    batch.aggregate(&batch.x, &mut s0);
+    if cfg.normalise {
+        batch.aggregate(&standardised(&batch.x), &mut s0);
+    } else {
+        batch.aggregate(&batch.x, &mut s0);
+    }
     let mut z1 = matmul(&p.w1, &s0);
     if cfg.bias {
         add_bias(&mut z1, &p.b1);
@@ -423,13 +446,18 @@ mod tests {
     /// Every weight and bias against central differences, in f64, for both variants.
     #[test]
     fn gradients_match_finite_differences() {
-        for (self_loops, bias) in [(true, false), (false, true), (true, true)] {
+        for (self_loops, bias, normalise) in [
+            (true, false, false),
+            (false, true, false),
+            (true, true, true),
+        ] {
             let cfg = Config {
                 input: 5,
                 hidden: 6,
                 classes: 4,
                 self_loops,
                 bias,
+                normalise,
             };
             let mut rng = Rng::new(3);
             let graphs: Vec<SceneGraph> = [3, 5, 2]
@@ -486,6 +514,7 @@ mod tests {
             classes: 3,
             self_loops: true,
             bias: false,
+            normalise: false,
         };
         let mut rng = Rng::new(5);
         let graphs: Vec<SceneGraph> = (0..4)

@@ -198,6 +198,7 @@ mod tests {
             classes: 4,
             self_loops: true,
             bias: false,
+            normalise: false,
         };
         let set = tiny_set();
         let opts = TrainOptions {
@@ -230,6 +231,7 @@ mod tests {
             classes: 4,
             self_loops: false,
             bias: true,
+            normalise: false,
         };
         let set = tiny_set();
         let opts = TrainOptions {

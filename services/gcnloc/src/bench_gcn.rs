@@ -137,6 +137,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         classes: a.classes,
         self_loops: true,
         bias: false,
+        normalise: false,
     };
     let p = Params::<f32>::init(&cfg, 1);
     let mut rng = Rng::new(7);

@@ -357,6 +357,7 @@ fn evaluate_pair(
                 hidden: 256,
                 self_loops: true,
                 bias: false,
+                normalise: false,
                 validation: 0.0,
                 verbose: false,
             };

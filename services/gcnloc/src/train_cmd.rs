@@ -60,6 +60,9 @@ pub struct TrainArgs {
     /// Biases in the graph layers (the authors' code).
     #[arg(long)]
     pub bias: bool,
+    /// Standardise each node vector (mean 0, sd 1) before the first layer.
+    #[arg(long)]
+    pub normalise: bool,
     /// Share of each class's map sequences held out for validation (the last ones of the
     /// class along the route).
     #[arg(long, default_value_t = 0.1)]
@@ -251,6 +254,7 @@ pub struct Fit {
     pub hidden: usize,
     pub self_loops: bool,
     pub bias: bool,
+    pub normalise: bool,
     /// Share of each class's graphs held out.
     pub validation: f64,
     /// Show a progress bar and a line per epoch.
@@ -297,6 +301,7 @@ pub fn fit_student(
         classes: bundle.classes.len(),
         self_loops: fit.self_loops,
         bias: fit.bias,
+        normalise: fit.normalise,
     };
     let opts = fit.options;
     let batches = train_set.len().div_ceil(opts.batch.max(1)) as u64;
@@ -357,6 +362,7 @@ pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
         hidden: a.hidden,
         self_loops: !a.no_self_loops,
         bias: a.bias,
+        normalise: a.normalise,
         validation: a.validation,
         verbose: true,
     };
