@@ -38,7 +38,7 @@ pub struct BuildMapArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Working size of the segmentation (as `gcnloc-segment --size`).
-    #[arg(long, default_value = "512x256")]
+    #[arg(long, default_value = gcnloc_segment::DEFAULT_SIZE)]
     pub segment_size: String,
     /// Worker threads (each with its own models; OpenCV then uses one thread each).
     #[arg(long, default_value_t = 2)]

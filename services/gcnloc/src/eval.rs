@@ -8,6 +8,7 @@ use crate::offline::{self, QueryDescriptors};
 use crate::train_cmd::{fit_student, score, student_ranked, teacher_ranked, Fit};
 use gcnloc_gcn::student::{Classifier, GraphSpec};
 use gcnloc_gcn::train::TrainOptions;
+use gcnloc_segment::WorkSize;
 use gcnloc_shared::graph::{GraphKind, SceneGraph};
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
@@ -227,7 +228,7 @@ fn evaluate_pair(
                 .collect::<Vec<_>>()
                 .join(","),
             out: PathBuf::new(),
-            segment_size: "512x256".into(),
+            segment_size: gcnloc_segment::DEFAULT_SIZE.into(),
             workers: a.workers,
             ground_truth: gt.clone(),
         })?;
@@ -310,10 +311,7 @@ fn evaluate_pair(
                     "thumbnail",
                     &rgb_only,
                     &[Vec::new()],
-                    gcnloc_segment::WorkSize {
-                        width: 512,
-                        height: 256,
-                    },
+                    WorkSize::parse(gcnloc_segment::DEFAULT_SIZE)?,
                     frames,
                     a.workers,
                     "thumbnails",

@@ -28,6 +28,10 @@ use std::path::Path;
 
 /// The model file in `models/`.
 pub const MODEL_FILE: &str = "espnet_cityscapes.onnx";
+/// The working size every tool uses unless told otherwise (chosen by measurement, see
+/// docs/performance.md): the service, build-map and the offline paths must agree, or a
+/// map's segmentation descriptors would not match the live ones.
+pub const DEFAULT_SIZE: &str = "512x256";
 /// Classes: 19 Cityscapes classes and 19 = unlabelled.
 pub const CLASSES: usize = 20;
 

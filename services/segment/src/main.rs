@@ -2,7 +2,7 @@
 //! `frame/segment-ids` (class ids), ESPNet through OpenCV dnn.
 
 use clap::Parser;
-use gcnloc_segment::{render, Segmenter, WorkSize};
+use gcnloc_segment::{render, Segmenter, WorkSize, DEFAULT_SIZE};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
 use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
@@ -37,8 +37,6 @@ struct Args {
     #[arg(long, default_value = "block", value_parser = parse_backpressure)]
     backpressure: Backpressure,
 }
-
-const DEFAULT_SIZE: &str = "512x256";
 
 fn parse_size(s: &str) -> Result<WorkSize, String> {
     WorkSize::parse(s).map_err(|e| e.to_string())
