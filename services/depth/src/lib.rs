@@ -192,6 +192,10 @@ impl MonoDepth {
         self.model.path()
     }
 
+    pub fn percentiles(&self) -> Percentiles {
+        self.pct
+    }
+
     /// The 8-bit depth image of an RGB8 frame, at the frame's size, into `out`
     /// (`width × height` bytes).
     pub fn depth_image(

@@ -13,6 +13,7 @@
 //! assert!((probs.column(0).sum() - 1.0).abs() < 1e-5);
 //! ```
 
+pub mod aligned;
 pub mod kernel;
 pub mod model;
 pub mod student;

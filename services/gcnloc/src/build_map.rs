@@ -6,6 +6,7 @@
 //! map built here matches what the live pipeline publishes. Frames are shared between
 //! worker threads (frame k to worker k mod N), each with its own teacher and models.
 
+use crate::augment::Augment;
 use gcnloc_canny::{CannyFilter, CannyParams};
 use gcnloc_depth::MonoDepth;
 use gcnloc_segment::{render, Segmenter, WorkSize};
@@ -66,6 +67,32 @@ impl AttributeMaker {
                 true => Some(MonoDepth::load(None, Default::default())?),
                 false => None,
             },
+        })
+    }
+
+    /// What besides the frame changes `attribute`'s image (the descriptor cache's key): the
+    /// Canny settings; the segmentation's working size and model file; the depth model file
+    /// and its percentiles.
+    pub fn settings(&self, attribute: Attribute) -> Result<String, BoxError> {
+        Ok(match attribute {
+            Attribute::Rgb => String::new(),
+            Attribute::Canny => format!("{:?}", self.canny.params()),
+            Attribute::Segment => {
+                let s = self.segment.as_ref().ok_or("segmentation not loaded")?;
+                format!(
+                    "{:?} {}",
+                    s.work_size(),
+                    crate::cache::file_hash(s.model_path())?
+                )
+            }
+            Attribute::Depth => {
+                let d = self.depth.as_ref().ok_or("depth not loaded")?;
+                format!(
+                    "{:?} {}",
+                    d.percentiles(),
+                    crate::cache::file_hash(d.model_path())?
+                )
+            }
         })
     }
 
@@ -150,6 +177,8 @@ struct Job {
     /// The teacher's state per view (empty for training-free teachers).
     states: Vec<Vec<f32>>,
     size: WorkSize,
+    /// A change applied to every frame before its attribute images are made.
+    augment: Option<Augment>,
 }
 
 /// One worker: describes frames `positions` (indices into the traversal) for every view.
@@ -165,6 +194,7 @@ fn work(
         views,
         states,
         size,
+        augment,
     } = job;
     let data = Traversal::open(&spec, &gt.class_settings())?;
     // One teacher per view: a fitted teacher learned each attribute's map separately.
@@ -177,12 +207,58 @@ fn work(
     }
     let attributes: Vec<Attribute> = views.iter().map(|v| v.attribute()).collect();
     let mut maker = AttributeMaker::new(&attributes, size)?;
+    let cache = crate::cache::get();
+    // Per view, what besides the frame goes into its cache key.
+    let view_keys: Vec<String> = match cache {
+        Some(_) => views
+            .iter()
+            .zip(&teachers)
+            .zip(&states)
+            .map(|((&v, t), state)| {
+                let state: Vec<u8> = state.iter().flat_map(|x| x.to_le_bytes()).collect();
+                Ok(format!(
+                    "{v:?}|{}|{}|{}|{}",
+                    t.id(),
+                    crate::cache::Key::of(&[&state]).hex(),
+                    maker.settings(v.attribute())?,
+                    augment.map_or("", |a| a.name())
+                ))
+            })
+            .collect::<Result<_, BoxError>>()?,
+        None => Vec::new(),
+    };
     let mut out = Vec::with_capacity(positions.len());
     for k in positions {
         let record = &data.frames()[k];
-        let (w, h, rgb) = decode_all(data.reader().image(record)?)?;
+        let (w, h, mut rgb) = decode_all(data.reader().image(record)?)?;
+        let keys: Vec<crate::cache::Key> = view_keys
+            .iter()
+            .map(|vk| {
+                crate::cache::Key::of(&[&w.to_le_bytes(), &h.to_le_bytes(), &rgb, vk.as_bytes()])
+            })
+            .collect();
+        let cached: Vec<Option<Vec<f32>>> = match cache {
+            Some(c) => keys
+                .iter()
+                .zip(&teachers)
+                .map(|(key, t)| c.get(key, t.dim()))
+                .collect(),
+            None => vec![None; views.len()],
+        };
+        if cached.iter().all(Option::is_some) {
+            out.push((k, cached.into_iter().flatten().collect()));
+            done.fetch_add(1, Ordering::Relaxed);
+            continue;
+        }
+        if let Some(a) = augment {
+            rgb = a.apply(&rgb, w, h, k as u64);
+        }
         let mut per_view = Vec::with_capacity(views.len());
-        for (&v, t) in views.iter().zip(&mut teachers) {
+        for (i, (&v, t)) in views.iter().zip(&mut teachers).enumerate() {
+            if let Some(d) = &cached[i] {
+                per_view.push(d.clone());
+                continue;
+            }
             let mut d = vec![0f32; t.dim()];
             match v {
                 View::Whole(a) => {
@@ -195,6 +271,9 @@ fn work(
                     t.describe(&img, bw, bh, &mut d)?;
                 }
             }
+            if let (Some(c), Some(key)) = (cache, keys.get(i)) {
+                c.put(key, &d);
+            }
             per_view.push(d);
         }
         out.push((k, per_view));
@@ -204,7 +283,8 @@ fn work(
 }
 
 /// Describes frames `frames` (indices into the traversal `spec`) for every view, on
-/// `workers` threads, with a progress bar labelled `what`; results in `frames` order.
+/// `workers` threads, with a progress bar labelled `what`; results in `frames` order. With
+/// `augment`, each frame is changed first (the default student's training images).
 #[allow(clippy::too_many_arguments)]
 pub fn describe(
     spec: &str,
@@ -213,6 +293,7 @@ pub fn describe(
     views: &[View],
     states: &[Vec<f32>],
     size: WorkSize,
+    augment: Option<Augment>,
     frames: &[usize],
     workers: usize,
     what: &str,
@@ -228,6 +309,7 @@ pub fn describe(
         views: views.to_vec(),
         states: states.to_vec(),
         size,
+        augment,
     };
     let done = Arc::new(AtomicUsize::new(0));
     let handles: Vec<_> = (0..workers)
@@ -339,7 +421,7 @@ pub fn build_bundle(a: &BuildMapArgs) -> Result<MapBundle, BoxError> {
     let states = fit(&map, &frames, &a.teacher, &attributes, size)?;
     let views: Vec<View> = attributes.iter().map(|&a| View::Whole(a)).collect();
     let results = describe(
-        &a.dataset, &gt, &a.teacher, &views, &states, size, &frames, workers, "frames",
+        &a.dataset, &gt, &a.teacher, &views, &states, size, None, &frames, workers, "frames",
     )?;
     let dim = probe.dim();
     let attrs = attributes

@@ -4,8 +4,10 @@
 //! self-feature ablations. Several seasons give every ordered pair.
 
 use crate::build_map::{build_bundle, describe, BuildMapArgs, View};
+use crate::default_student::{self, StudentArgs};
 use crate::offline::{self, QueryDescriptors};
 use crate::train_cmd::{fit_student, score, student_ranked, teacher_ranked, Fit};
+use gcnloc_gcn::aligned::Aligner;
 use gcnloc_gcn::student::{Classifier, GraphSpec};
 use gcnloc_gcn::train::TrainOptions;
 use gcnloc_segment::WorkSize;
@@ -54,6 +56,15 @@ pub struct EvalArgs {
     /// Write the results as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Keep the teacher's descriptor of every (frame, view) here and reuse it: a second
+    /// eval, and every pair and row, describes each frame once. Keyed by the frame's pixels
+    /// and every setting that changes a descriptor; a damaged or foreign entry is
+    /// recomputed. Default: $XDG_CACHE_HOME/gcnloc/descriptors (else ~/.cache/…).
+    #[arg(long, conflicts_with = "no_cache")]
+    pub cache: Option<PathBuf>,
+    /// Describe everything afresh, reading and writing no cache.
+    #[arg(long)]
+    pub no_cache: bool,
     /// Write the plots (PNG and SVG) into this folder: fig_h (top-1 per season pair and
     /// method), fig_i (SVSL with and without edges), ablation_features (node features),
     /// per_class_<map>_<query> (top-1 per place class along the route).
@@ -61,6 +72,8 @@ pub struct EvalArgs {
     pub plots: Option<PathBuf>,
     #[command(flatten)]
     pub ground_truth: GroundTruthArgs,
+    #[command(flatten)]
+    pub student: StudentArgs,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -81,6 +94,40 @@ pub struct Row {
 struct Report {
     protocol: serde_json::Value,
     results: Vec<Row>,
+    /// Wall time per stage, summed over the pairs, in the order first met.
+    stages_s: Vec<(String, f64)>,
+    total_s: f64,
+}
+
+/// Wall time per stage of the eval.
+#[derive(Default)]
+struct Stages(Vec<(String, f64)>);
+
+impl Stages {
+    /// Runs `f`, adding its wall time to `stage`.
+    fn time<T>(&mut self, stage: &str, f: impl FnOnce() -> T) -> T {
+        let t0 = Instant::now();
+        let out = f();
+        self.add(stage, t0.elapsed().as_secs_f64());
+        out
+    }
+
+    fn add(&mut self, stage: &str, s: f64) {
+        match self.0.iter_mut().find(|(n, _)| n == stage) {
+            Some((_, total)) => *total += s,
+            None => self.0.push((stage.to_string(), s)),
+        }
+    }
+
+    fn print(&self, total: f64) {
+        eprintln!("eval: wall time by stage");
+        for (name, s) in &self.0 {
+            eprintln!("  {name:<28} {s:>8.1} s");
+        }
+        let rest = total - self.0.iter().map(|(_, s)| s).sum::<f64>();
+        eprintln!("  {:<28} {:>8.1} s", "other", rest.max(0.0));
+        eprintln!("  {:<28} {total:>8.1} s", "total");
+    }
 }
 
 /// The student variants: (method name, graph spec).
@@ -177,6 +224,7 @@ fn evaluate_pair(
     map_spec: &str,
     query_spec: &str,
     details: &mut Vec<Detail>,
+    stages: &mut Stages,
 ) -> Result<Vec<Row>, BoxError> {
     let gt = &a.ground_truth;
     let map = Traversal::open(map_spec, &gt.class_settings())?;
@@ -219,7 +267,7 @@ fn evaluate_pair(
             attributes.push(Attribute::Depth);
         }
         eprintln!("eval: {map_spec} → {query_spec}, teacher {teacher}: building the map ...");
-        let bundle = build_bundle(&BuildMapArgs {
+        let bundle = stages.time("describe map", || build_bundle(&BuildMapArgs {
             dataset: map_spec.into(),
             teacher: teacher.into(),
             attributes: attributes
@@ -231,7 +279,7 @@ fn evaluate_pair(
             segment_size: gcnloc_segment::DEFAULT_SIZE.into(),
             workers: a.workers,
             ground_truth: gt.clone(),
-        })?;
+        }))?;
         let tid = bundle
             .teacher
             .split(':')
@@ -241,18 +289,21 @@ fn evaluate_pair(
         let mut views: Vec<View> = attributes.iter().map(|&x| View::Whole(x)).collect();
         views.extend([View::RgbBox(1), View::RgbBox(2), View::RgbBox(3)]);
         eprintln!("eval: describing the query frames ...");
-        let qd: QueryDescriptors =
-            offline::describe_query(&bundle, &map, &query, query_spec, gt, &views, a.workers)?;
+        let qd: QueryDescriptors = stages.time("describe query", || {
+            offline::describe_query(&bundle, &map, &query, query_spec, gt, &views, a.workers)
+        })?;
         let truth: Vec<Option<u32>> = qd.sequences.iter().map(|(_, t)| *t).collect();
 
         // The teacher alone.
         let t0 = Instant::now();
-        let rgb = qd.vectors(
-            &bundle,
-            &[View::Whole(Attribute::Rgb)],
-            NodeFeature::ReciprocalRank,
-        )?;
-        let (nn, vote) = teacher_ranked(&rgb);
+        let rgb = stages.time("rank (class vectors)", || {
+            qd.vectors(
+                &bundle,
+                &[View::Whole(Attribute::Rgb)],
+                NodeFeature::ReciprocalRank,
+            )
+        })?;
+        let (nn, vote) = stages.time("score", || teacher_ranked(&rgb));
         let secs = t0.elapsed().as_secs_f64();
         rows.push(row(&format!("teacher-nn/{tid}"), &tid, &nn, &truth, secs));
         rows.push(row(
@@ -271,6 +322,7 @@ fn evaluate_pair(
         let db = bundle.database(Attribute::Rgb)?;
         let t0 = Instant::now();
         let (n, m) = (bundle.frames.len(), columns.len());
+        let seqslam_started = Instant::now();
         let mut d = vec![0f32; n * m];
         for (j, k) in columns.iter().enumerate() {
             let q = &qd.descriptors[k][0];
@@ -292,6 +344,7 @@ fn evaluate_pair(
             &map_classes,
             bundle.classes.len(),
         );
+        stages.add("seqslam", seqslam_started.elapsed().as_secs_f64());
         rows.push(row(
             &format!("seqslam/{tid}"),
             &tid,
@@ -312,6 +365,7 @@ fn evaluate_pair(
                     &rgb_only,
                     &[Vec::new()],
                     WorkSize::parse(gcnloc_segment::DEFAULT_SIZE)?,
+                    None,
                     frames,
                     a.workers,
                     "thumbnails",
@@ -320,8 +374,8 @@ fn evaluate_pair(
                 .flat_map(|(_, d)| d.into_iter().next().expect("one view"))
                 .collect())
             };
-            let map_t = thumbs(map_spec, &positions)?;
-            let query_t = thumbs(query_spec, &columns)?;
+            let map_t = stages.time("describe (thumbnails)", || thumbs(map_spec, &positions))?;
+            let query_t = stages.time("describe (thumbnails)", || thumbs(query_spec, &columns))?;
             let t0 = Instant::now();
             let dim = gcnloc_teacher::thumbnail::WIDTH * gcnloc_teacher::thumbnail::HEIGHT;
             let d = difference_matrix(&map_t, &query_t, dim);
@@ -333,6 +387,7 @@ fn evaluate_pair(
                 &map_classes,
                 bundle.classes.len(),
             );
+            stages.add("seqslam", t0.elapsed().as_secs_f64());
             rows.push(row(
                 "seqslam",
                 "thumbnail",
@@ -341,6 +396,47 @@ fn evaluate_pair(
                 t0.elapsed().as_secs_f64(),
             ));
         }
+
+        // The unlearned aligned sum of image-level reciprocal ranks, and the default
+        // student, which starts from it.
+        let spec = a.student.spec(gt)?;
+        let nodes = stages.time("rank (image lists)", || {
+            default_student::query_nodes(&bundle, &qd, &spec)
+        })?;
+        let sequences = default_student::query_sequences(&qd, &nodes);
+        let aligned = |student| -> Result<(Vec<Vec<u32>>, f64), BoxError> {
+            let c = Aligner::new(
+                student,
+                default_student::map_classes(&bundle),
+                bundle.classes.len(),
+            )?;
+            let t0 = Instant::now();
+            let ranked = sequences
+                .iter()
+                .map(|q| Ok(c.classify(q)?.top5.iter().map(|(k, _)| *k).collect()))
+                .collect::<Result<Vec<Vec<u32>>, BoxError>>()?;
+            Ok((ranked, t0.elapsed().as_secs_f64()))
+        };
+        let (ranked, secs) = stages.time("score", || aligned(spec.aligned_sum()))?;
+        rows.push(row(&format!("aligned-rr/{tid}"), &tid, &ranked, &truth, secs));
+        eprintln!("eval: training student ...");
+        let set = stages.time("student training set", || {
+            default_student::training_set(
+                &bundle, &map, map_spec, gt, &spec, &a.student, a.workers,
+            )
+        })?;
+        let student = stages.time("train student", || {
+            gcnloc_gcn::aligned::train_aligned(
+                &spec,
+                default_student::map_classes(&bundle),
+                bundle.classes.len(),
+                &set,
+                &a.student.training(a.seed),
+                |_| {},
+            )
+        })?;
+        let (ranked, secs) = stages.time("score", || aligned(student))?;
+        rows.push(row("student", &tid, &ranked, &truth, secs));
 
         // The students.
         for (name, spec) in variants(a.no_depth, !a.no_ablations, gt) {
@@ -359,15 +455,20 @@ fn evaluate_pair(
                 validation: 0.0,
                 verbose: false,
             };
-            let student = fit_student(&bundle, &map, map_spec, gt, &spec, &fit, a.workers)?;
+            let student = stages.time(&format!("train {name}"), || {
+                fit_student(&bundle, &map, map_spec, gt, &spec, &fit, a.workers)
+            })?;
             let c = Classifier::new(student)?;
             let feature = offline::parse_feature(&spec.feature)?;
-            let set = qd.vectors(&bundle, &offline::views(&spec)?, feature)?;
+            let set = stages.time("rank (class vectors)", || {
+                qd.vectors(&bundle, &offline::views(&spec)?, feature)
+            })?;
             let t0 = Instant::now();
             let graphs: Vec<SceneGraph> = (0..set.sequences.len())
                 .map(|i| set.graph(i, &spec))
                 .collect();
             let ranked = student_ranked(&c, &graphs)?;
+            stages.add("score", t0.elapsed().as_secs_f64());
             rows.push(row(
                 &name,
                 &tid,
@@ -418,20 +519,36 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
         _ => return Err("give --dataset and --query, or --seasons (not both)".into()),
     };
     let started = Instant::now();
+    let dir = match (&a.cache, a.no_cache) {
+        (_, true) => None,
+        (Some(d), false) => Some(d.clone()),
+        (None, false) => {
+            let d = crate::cache::default_dir();
+            if d.is_none() {
+                eprintln!("eval: no $XDG_CACHE_HOME or $HOME: describing without a cache");
+            }
+            d
+        }
+    };
+    if let Some(d) = dir {
+        crate::cache::configure(Some(crate::cache::DescriptorCache::open(&d)?));
+    }
     let mut rows = Vec::new();
     let mut details = Vec::new();
+    let mut stages = Stages::default();
     for (m, q) in &pairs {
-        rows.extend(evaluate_pair(a, m, q, &mut details)?);
+        rows.extend(evaluate_pair(a, m, q, &mut details, &mut stages)?);
     }
     print_table(&rows);
     if let Some(dir) = &a.plots {
-        write_plots(dir, &rows, &details)?;
+        stages.time("plots", || write_plots(dir, &rows, &details))?;
     }
-    eprintln!(
-        "eval: {} rows in {:.1} s",
-        rows.len(),
-        started.elapsed().as_secs_f64()
-    );
+    let total_s = started.elapsed().as_secs_f64();
+    stages.print(total_s);
+    if let Some(c) = crate::cache::get() {
+        eprintln!("eval: cache: {}", c.summary());
+    }
+    eprintln!("eval: {} rows in {total_s:.1} s", rows.len());
     if let Some(path) = &a.json {
         let gt = &a.ground_truth;
         let report = Report {
@@ -445,9 +562,13 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
                 "epochs": a.epochs,
                 "seed": a.seed,
                 "teachers": a.teachers,
+                "cache": crate::cache::get().map(|c| c.summary()),
+                "student": format!("{:?}", a.student),
                 "machine": crate::bench_ipc::machine(),
             }),
             results: rows,
+            stages_s: stages.0,
+            total_s,
         };
         std::fs::write(path, serde_json::to_string_pretty(&report)?)
             .map_err(|e| format!("{}: {e}", path.display()))?;

@@ -84,7 +84,7 @@ fn databases(bundle: &MapBundle, views: &[View]) -> Result<Vec<MapDatabase>, Box
 }
 
 /// The teacher states of the views (a box is described by the RGB teacher).
-fn states(bundle: &MapBundle, views: &[View]) -> Result<Vec<Vec<f32>>, BoxError> {
+pub fn states(bundle: &MapBundle, views: &[View]) -> Result<Vec<Vec<f32>>, BoxError> {
     views
         .iter()
         .map(|v| {
@@ -149,6 +149,7 @@ pub fn map_graphs(
             &box_views,
             &st,
             WorkSize::parse(gcnloc_segment::DEFAULT_SIZE)?,
+            None,
             &frames,
             workers,
             "map frames (SVSL boxes)",
@@ -269,6 +270,7 @@ pub fn describe_query(
         views,
         &st,
         WorkSize::parse(gcnloc_segment::DEFAULT_SIZE)?,
+        None,
         &frames,
         workers,
         "query frames",

@@ -194,6 +194,57 @@ impl MapDatabase {
         Ok(out)
     }
 
+    /// The distance from one query to every map image (length N, map order), `+∞` for a
+    /// left-out image: the teacher's image-level output, before ranking.
+    pub fn image_distances(
+        &self,
+        query: &[f32],
+        exclude: &Exclude,
+    ) -> Result<Vec<f32>, DatabaseError> {
+        self.check(query)?;
+        let q = DVector::from_column_slice(query);
+        let dots = self.map.tr_mul(&q);
+        Ok(self.all_distances(q.norm_squared(), dots.as_slice(), exclude))
+    }
+
+    /// [`Self::image_distances`] for M queries at once (`queries`: M × D values, row-major,
+    /// no exclusion); returns M × N values.
+    pub fn image_distances_batch(&self, queries: &[f32]) -> Result<Vec<f32>, DatabaseError> {
+        if queries.len() % self.dim != 0 {
+            return Err(DatabaseError::QueryLength {
+                expected: self.dim * (queries.len() / self.dim + 1),
+                got: queries.len(),
+            });
+        }
+        let m = queries.len() / self.dim;
+        let q = DMatrix::from_column_slice(self.dim, m, queries);
+        let dots = self.map.tr_mul(&q);
+        let mut out = Vec::with_capacity(m * self.len());
+        for i in 0..m {
+            let qn = q.column(i).norm_squared();
+            out.extend(self.all_distances(qn, dots.column(i).as_slice(), &Exclude::None));
+        }
+        Ok(out)
+    }
+
+    /// [`Self::image_distances`] of map image `j` itself (the map's own training vectors).
+    pub fn self_image_distances(&self, j: usize, exclude: &Exclude) -> Vec<f32> {
+        let dots = self.map.tr_mul(&self.map.column(j));
+        self.all_distances(self.sq_norms[j], dots.as_slice(), exclude)
+    }
+
+    fn all_distances(&self, q_sq: f32, dots: &[f32], exclude: &Exclude) -> Vec<f32> {
+        dots.iter()
+            .zip(&self.sq_norms)
+            .enumerate()
+            .map(|(j, (&dot, &x_sq))| match exclude.contains(j) {
+                true => f32::INFINITY,
+                // Rounding can make a zero distance slightly negative.
+                false => (q_sq + x_sq - 2.0 * dot).max(0.0).sqrt(),
+            })
+            .collect()
+    }
+
     /// The class distances of map image `j` itself, for the student's training graphs
     /// (DESIGN.md §1.6): [`SelfFeatures::Kept`] queries it as it is (the authors' code: it
     /// finds itself, distance 0 to its own class); [`SelfFeatures::LeftOut`] without image j
@@ -273,6 +324,32 @@ mod tests {
             best[k] = best[k].min(d);
         }
         best
+    }
+
+    #[test]
+    fn image_distances_are_the_plain_l2_distances() {
+        let (n, dim) = (40, 16);
+        let values = random(n * dim, 5);
+        let db = MapDatabase::new(dim, values.clone(), vec![0; n], 1).unwrap();
+        let q = random(dim, 6);
+        let d = db.image_distances(&q, &Exclude::Range(3..5)).unwrap();
+        for (j, x) in values.chunks_exact(dim).enumerate() {
+            let want: f32 = x.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum::<f32>().sqrt();
+            match j {
+                3 | 4 => assert_eq!(d[j], f32::INFINITY),
+                _ => assert!((d[j] - want).abs() < 1e-4, "image {j}: {} vs {want}", d[j]),
+            }
+        }
+        let batch = db.image_distances_batch(&[q.clone(), q.clone()].concat()).unwrap();
+        let plain = db.image_distances(&q, &Exclude::None).unwrap();
+        assert_eq!(batch.len(), 2 * n);
+        for (a, b) in batch[n..].iter().zip(&plain) {
+            assert!((a - b).abs() < 1e-4);
+        }
+        let own = db.self_image_distances(7, &Exclude::None);
+        assert!(own[7].abs() < 1e-3);
+        assert_eq!(db.image_distances(&q[1..], &Exclude::None).unwrap_err(),
+            DatabaseError::QueryLength { expected: dim, got: dim - 1 });
     }
 
     #[test]

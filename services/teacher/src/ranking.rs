@@ -87,6 +87,31 @@ pub fn node_feature(kind: NodeFeature, descriptor: &[f32], distances: &[f32]) ->
     }
 }
 
+/// The `k` nearest map images of one query, nearest first (ties by image id, NaN never):
+/// the image-level teacher output the default student reads. Its reciprocal rank is
+/// `1 / (position + 1)`. Images at `+∞` (left out) are not listed.
+///
+/// ```
+/// use gcnloc_teacher::ranking::nearest_images;
+/// assert_eq!(nearest_images(&[0.3, 0.1, f32::INFINITY, 0.1, 0.9], 3), [1, 3, 0]);
+/// ```
+pub fn nearest_images(distances: &[f32], k: usize) -> Vec<u32> {
+    let mut order: Vec<u32> = (0..distances.len() as u32)
+        .filter(|&j| distances[j as usize].is_finite())
+        .collect();
+    let by = |a: &u32, b: &u32| {
+        distances[*a as usize]
+            .total_cmp(&distances[*b as usize])
+            .then(a.cmp(b))
+    };
+    if order.len() > k {
+        order.select_nth_unstable_by(k, by);
+        order.truncate(k);
+    }
+    order.sort_by(by);
+    order
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,651 @@
+//! The default student (row `student` of `gcnloc eval`): a learned alignment of image-level
+//! reciprocal ranks along the map.
+//!
+//! Input, one view sequence of W frames × K attribute images: for each node (t, k) the
+//! teacher's `top_k` nearest map images, nearest first
+//! (`gcnloc_teacher::ranking::nearest_images`). Map images are in route order, so a query
+//! whose first frame lies at map image m should find its frame t near map image m + t — the
+//! ordered edges t → t + 1 of the sequence graph become a shift along the map. Every
+//! alignment m is scored:
+//!
+//! ```text
+//! s(m) = Σ_{t,k} Σ_{δ=−D..D} Σ_b w[t,k,δ,b] · φ_b(p_{t,k}(m + t + δ))
+//! ```
+//!
+//! where p_{t,k}(j) is the position of map image j in node (t, k)'s list (not listed: φ = 0)
+//! and φ(p) = (1/(p+1), 1/√(p+1), 1 − p/top_k) are three ways of weighing a rank. The class
+//! logits are z_c = α · max_{m in class c} s(m) (the best alignment inside the class) and the
+//! probabilities softmax(z). With w = 1 on (δ = 0, b = reciprocal rank, k = RGB) and 0
+//! elsewhere, s(m) is the unlearned aligned sum of reciprocal ranks (the `aligned-rr`
+//! baseline, [`AlignedSpec::aligned_sum`]); training starts there and an L2 penalty pulls it
+//! back there, so the student learns what to change rather than everything.
+//!
+//! Shapes: a sequence is W·K lists (node t·K + k), each at most `top_k` map image ids < N;
+//! the map is N images with a class id each, C classes; `weights` is W × K × (2D+1) × 3.
+//!
+//! ```
+//! use gcnloc_gcn::aligned::{AlignedSpec, Aligner, RankedSequence};
+//! let spec = AlignedSpec { attributes: vec!["rgb".into()], window: 2, spacing_m: 0.0, top_k: 2, reach: 0 };
+//! // Six map images in route order, classes 0 0 1 1 2 2.
+//! let a = Aligner::new(spec.aligned_sum(), vec![0, 0, 1, 1, 2, 2], 3).unwrap();
+//! // Frame 0 looks most like image 2, frame 1 like image 3: the alignment m = 2, class 1.
+//! let q = RankedSequence { nodes: vec![vec![2, 5], vec![3, 0]], label: None };
+//! assert_eq!(a.classify(&q).unwrap().class, 1);
+//! ```
+
+use crate::model::Rng;
+use crate::student::Prediction;
+use crate::train::EpochReport;
+use gcnloc_shared::bundle::{self, BundleError};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// The rank weighings φ_b.
+pub const BASES: usize = 3;
+
+/// φ(p) for a map image at position p (0 = nearest) of a `top_k` list.
+fn basis(p: usize, top_k: usize) -> [f32; BASES] {
+    let q = p as f32 + 1.0;
+    [1.0 / q, 1.0 / q.sqrt(), 1.0 - p as f32 / top_k.max(1) as f32]
+}
+
+/// What the student reads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AlignedSpec {
+    /// The attribute of each node slot of a frame, RGB first (K of them).
+    pub attributes: Vec<String>,
+    /// W frames.
+    pub window: usize,
+    /// Metres between the frames of a sequence (datasets with odometry).
+    pub spacing_m: f64,
+    /// Nearest map images per node.
+    pub top_k: usize,
+    /// D: how far (in map images) a frame's match may sit from the alignment.
+    pub reach: usize,
+}
+
+impl AlignedSpec {
+    pub fn nodes(&self) -> usize {
+        self.window * self.attributes.len()
+    }
+
+    fn offsets(&self) -> usize {
+        2 * self.reach + 1
+    }
+
+    fn weight_count(&self) -> usize {
+        self.nodes() * self.offsets() * BASES
+    }
+
+    fn index(&self, node: usize, offset: usize, b: usize) -> usize {
+        (node * self.offsets() + offset) * BASES + b
+    }
+
+    /// The unlearned aligned sum of the RGB nodes' reciprocal ranks (`aligned-rr`), which is
+    /// also where training starts.
+    pub fn aligned_sum(&self) -> AlignedStudent {
+        let mut weights = vec![0f32; self.weight_count()];
+        let k = self.attributes.len();
+        for t in 0..self.window {
+            weights[self.index(t * k, self.reach, 0)] = 1.0;
+        }
+        AlignedStudent {
+            spec: self.clone(),
+            weights,
+            log_scale: 0.0,
+            epochs: Vec::new(),
+            trained_sequences: 0,
+        }
+    }
+}
+
+/// One view sequence as the student reads it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RankedSequence {
+    /// W·K lists of map image ids, nearest first; node t·K + k is frame t, slot k.
+    pub nodes: Vec<Vec<u32>>,
+    pub label: Option<u32>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AlignedStudent {
+    pub spec: AlignedSpec,
+    /// W × K × (2D+1) × 3, see the module doc.
+    pub weights: Vec<f32>,
+    /// ln α.
+    pub log_scale: f32,
+    pub epochs: Vec<EpochReport>,
+    pub trained_sequences: usize,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum AlignedError {
+    #[error(transparent)]
+    Bundle(#[from] BundleError),
+    #[error("aligned student: {0}")]
+    Invalid(String),
+}
+
+impl AlignedStudent {
+    pub fn to_bytes(&self) -> Result<Vec<u8>, AlignedError> {
+        Ok(bundle::encode(self)?)
+    }
+
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, AlignedError> {
+        let s: AlignedStudent = bundle::decode(bytes)?;
+        s.check()?;
+        Ok(s)
+    }
+
+    fn check(&self) -> Result<(), AlignedError> {
+        let spec = &self.spec;
+        if spec.window == 0 || spec.attributes.is_empty() || spec.top_k == 0 {
+            return Err(AlignedError::Invalid(format!(
+                "window {}, {} attributes, top_k {}: each must be at least 1",
+                spec.window,
+                spec.attributes.len(),
+                spec.top_k
+            )));
+        }
+        if self.weights.len() != spec.weight_count()
+            || self.weights.iter().any(|w| !w.is_finite())
+            || !self.log_scale.is_finite()
+        {
+            return Err(AlignedError::Invalid(format!(
+                "{} weights, expected {} finite ones",
+                self.weights.len(),
+                spec.weight_count()
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// A student bound to its map: ready to answer.
+pub struct Aligner {
+    pub student: AlignedStudent,
+    /// Class of each map image, route order.
+    map_classes: Vec<u32>,
+    classes: usize,
+}
+
+/// Per class: the best alignment's score and where it is.
+struct Best {
+    score: Vec<f32>,
+    at: Vec<usize>,
+}
+
+impl Aligner {
+    pub fn new(
+        student: AlignedStudent,
+        map_classes: Vec<u32>,
+        classes: usize,
+    ) -> Result<Self, AlignedError> {
+        student.check()?;
+        if let Some(c) = map_classes.iter().find(|&&c| c as usize >= classes) {
+            return Err(AlignedError::Invalid(format!(
+                "a map image of class {c}, but the map has {classes} classes"
+            )));
+        }
+        Ok(Self {
+            student,
+            map_classes,
+            classes,
+        })
+    }
+
+    pub fn classes(&self) -> usize {
+        self.classes
+    }
+
+    fn validate(&self, q: &RankedSequence) -> Result<(), AlignedError> {
+        let spec = &self.student.spec;
+        if q.nodes.len() != spec.nodes() {
+            return Err(AlignedError::Invalid(format!(
+                "a sequence of {} nodes for a student of {} (W {} × K {})",
+                q.nodes.len(),
+                spec.nodes(),
+                spec.window,
+                spec.attributes.len()
+            )));
+        }
+        let n = self.map_classes.len();
+        if let Some(j) = q.nodes.iter().flatten().find(|&&j| j as usize >= n) {
+            return Err(AlignedError::Invalid(format!(
+                "map image {j} in a node list, the map has {n}"
+            )));
+        }
+        Ok(())
+    }
+
+    /// s(m) for every map image m, then the best alignment per class.
+    fn best(&self, weights: &[f32], q: &RankedSequence, s: &mut Vec<f32>) -> Best {
+        let spec = &self.student.spec;
+        let (k, d, n) = (spec.attributes.len(), spec.reach as isize, self.map_classes.len());
+        s.clear();
+        s.resize(n, 0.0);
+        for (node, list) in q.nodes.iter().enumerate() {
+            let t = (node / k) as isize;
+            for (p, &j) in list.iter().take(spec.top_k).enumerate() {
+                let phi = basis(p, spec.top_k);
+                for o in 0..spec.offsets() {
+                    let m = j as isize - t - (o as isize - d);
+                    if m < 0 || m >= n as isize {
+                        continue;
+                    }
+                    let w = &weights[spec.index(node, o, 0)..][..BASES];
+                    s[m as usize] += w[0] * phi[0] + w[1] * phi[1] + w[2] * phi[2];
+                }
+            }
+        }
+        let mut best = Best {
+            score: vec![f32::NEG_INFINITY; self.classes],
+            at: vec![0; self.classes],
+        };
+        for (m, (&v, &c)) in s.iter().zip(&self.map_classes).enumerate() {
+            let c = c as usize;
+            if v > best.score[c] {
+                best.score[c] = v;
+                best.at[c] = m;
+            }
+        }
+        best
+    }
+
+    /// Softmax of α · best scores (a class without map images gets probability 0).
+    fn probabilities(&self, log_scale: f32, best: &Best) -> Vec<f32> {
+        let a = log_scale.exp();
+        let top = best
+            .score
+            .iter()
+            .copied()
+            .fold(f32::NEG_INFINITY, f32::max);
+        let mut p: Vec<f32> = best
+            .score
+            .iter()
+            .map(|&v| match v.is_finite() {
+                true => (a * (v - top)).exp(),
+                false => 0.0,
+            })
+            .collect();
+        let sum: f32 = p.iter().sum::<f32>().max(f32::MIN_POSITIVE);
+        p.iter_mut().for_each(|x| *x /= sum);
+        p
+    }
+
+    /// The class probabilities of one sequence (length C).
+    pub fn probabilities_of(&self, q: &RankedSequence) -> Result<Vec<f32>, AlignedError> {
+        self.validate(q)?;
+        let best = self.best(&self.student.weights, q, &mut Vec::new());
+        Ok(self.probabilities(self.student.log_scale, &best))
+    }
+
+    pub fn classify(&self, q: &RankedSequence) -> Result<Prediction, AlignedError> {
+        let p = self.probabilities_of(q)?;
+        let mut order: Vec<usize> = (0..p.len()).collect();
+        order.sort_by(|&a, &b| p[b].total_cmp(&p[a]).then(a.cmp(&b)));
+        let top5: Vec<(u32, f32)> = order.iter().take(5).map(|&c| (c as u32, p[c])).collect();
+        Ok(Prediction {
+            class: top5[0].0,
+            probability: top5[0].1,
+            top5,
+        })
+    }
+
+    /// Cross-entropy of one labelled sequence; adds its gradient (weights, then ln α) into
+    /// `grad`. Returns (loss, whether the arg-max was right).
+    fn loss_and_gradient(
+        &self,
+        params: &[f32],
+        q: &RankedSequence,
+        label: u32,
+        scratch: &mut Scratch,
+        grad: &mut [f32],
+    ) -> (f32, bool) {
+        let spec = &self.student.spec;
+        let (weights, log_scale) = params.split_at(params.len() - 1);
+        let log_scale = log_scale[0];
+        let best = self.best(weights, q, &mut scratch.s);
+        let p = self.probabilities(log_scale, &best);
+        let y = label as usize;
+        let loss = -p[y].max(1e-12).ln();
+        let right = (0..p.len()).all(|c| c == y || p[c] < p[y]);
+        // Where each listed map image sits in each node's list.
+        let n = self.map_classes.len();
+        scratch.position.resize(q.nodes.len() * n, u32::MAX);
+        for (node, list) in q.nodes.iter().enumerate() {
+            for (pos, &j) in list.iter().take(spec.top_k).enumerate() {
+                scratch.position[node * n + j as usize] = pos as u32;
+            }
+        }
+        let a = log_scale.exp();
+        let (k, d) = (spec.attributes.len(), spec.reach as isize);
+        let mut g_log_scale = 0.0;
+        for c in 0..self.classes {
+            if !best.score[c].is_finite() {
+                continue;
+            }
+            let dz = p[c] - (c == y) as u32 as f32;
+            if dz.abs() < 1e-7 {
+                continue;
+            }
+            // z_c = α · best_c, measured from the top score (which cancels in softmax).
+            g_log_scale += dz * a * best.score[c];
+            let m = best.at[c] as isize;
+            for node in 0..q.nodes.len() {
+                let t = (node / k) as isize;
+                for o in 0..spec.offsets() {
+                    let j = m + t + (o as isize - d);
+                    if j < 0 || j >= n as isize {
+                        continue;
+                    }
+                    let pos = scratch.position[node * n + j as usize];
+                    if pos == u32::MAX {
+                        continue;
+                    }
+                    let phi = basis(pos as usize, spec.top_k);
+                    let at = spec.index(node, o, 0);
+                    for b in 0..BASES {
+                        grad[at + b] += a * dz * phi[b];
+                    }
+                }
+            }
+        }
+        *grad.last_mut().expect("ln α") += g_log_scale;
+        for (node, list) in q.nodes.iter().enumerate() {
+            for &j in list.iter().take(spec.top_k) {
+                scratch.position[node * n + j as usize] = u32::MAX;
+            }
+        }
+        (loss, right)
+    }
+}
+
+#[derive(Default)]
+struct Scratch {
+    s: Vec<f32>,
+    position: Vec<u32>,
+}
+
+/// How the student is trained.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlignedTraining {
+    pub epochs: usize,
+    pub batch: usize,
+    pub learning_rate: f32,
+    /// λ of λ · ‖w − w₀‖² (w₀: the aligned sum), per batch.
+    pub pull: f32,
+    pub seed: u64,
+}
+
+impl Default for AlignedTraining {
+    fn default() -> Self {
+        Self {
+            epochs: 10,
+            batch: 32,
+            learning_rate: 0.01,
+            pull: 1e-3,
+            seed: 1,
+        }
+    }
+}
+
+/// The map's training sequences: for every map image, several versions of its K node lists
+/// (as the map image itself, augmented images of it, …); each training sequence draws one
+/// version per frame at random, so the student sees sequences that do not all look like the
+/// map.
+pub struct TrainingSet {
+    /// [map image][version][slot]: a node list.
+    pub versions: Vec<Vec<Vec<Vec<u32>>>>,
+    /// (map images of the sequence in order, its class).
+    pub sequences: Vec<(Vec<usize>, u32)>,
+}
+
+impl TrainingSet {
+    fn draw(&self, i: usize, rng: &mut Rng) -> (RankedSequence, u32) {
+        let (frames, label) = &self.sequences[i];
+        let mut nodes = Vec::new();
+        for &j in frames {
+            let v = &self.versions[j];
+            nodes.extend(v[rng.below(v.len())].iter().cloned());
+        }
+        (
+            RankedSequence {
+                nodes,
+                label: Some(*label),
+            },
+            *label,
+        )
+    }
+}
+
+/// Trains from the aligned sum on `set`; `progress` sees each epoch.
+pub fn train_aligned(
+    spec: &AlignedSpec,
+    map_classes: Vec<u32>,
+    classes: usize,
+    set: &TrainingSet,
+    opts: &AlignedTraining,
+    mut progress: impl FnMut(&EpochReport),
+) -> Result<AlignedStudent, AlignedError> {
+    if set.sequences.is_empty() {
+        return Err(AlignedError::Invalid("no training sequences".into()));
+    }
+    if let Some((f, _)) = set.sequences.iter().find(|(f, _)| f.len() != spec.window) {
+        return Err(AlignedError::Invalid(format!(
+            "a training sequence of {} frames for a window of {}",
+            f.len(),
+            spec.window
+        )));
+    }
+    let start = spec.aligned_sum();
+    let w0 = start.weights.clone();
+    let mut aligner = Aligner::new(start, map_classes, classes)?;
+    let mut params: Vec<f32> = w0.iter().copied().chain([0.0]).collect();
+    let (mut m, mut v) = (vec![0f32; params.len()], vec![0f32; params.len()]);
+    let mut t = 0i32;
+    let mut rng = Rng::new(opts.seed);
+    let mut scratch = Scratch::default();
+    let mut order: Vec<usize> = (0..set.sequences.len()).collect();
+    let mut epochs = Vec::new();
+    for epoch in 0..opts.epochs {
+        let began = Instant::now();
+        for i in (1..order.len()).rev() {
+            order.swap(i, rng.below(i + 1));
+        }
+        let (mut loss_sum, mut right, mut batches) = (0f32, 0usize, 0usize);
+        for chunk in order.chunks(opts.batch.max(1)) {
+            let mut grad = vec![0f32; params.len()];
+            let mut loss = 0f32;
+            for &i in chunk {
+                let (q, label) = set.draw(i, &mut rng);
+                let (l, r) = aligner.loss_and_gradient(&params, &q, label, &mut scratch, &mut grad);
+                loss += l;
+                right += r as usize;
+            }
+            let scale = 1.0 / chunk.len() as f32;
+            grad.iter_mut().for_each(|g| *g *= scale);
+            for (i, (g, w)) in grad.iter_mut().zip(&w0).enumerate() {
+                *g += 2.0 * opts.pull * (params[i] - w);
+            }
+            loss_sum += loss * scale;
+            batches += 1;
+            // Adam.
+            let (b1, b2, eps) = (0.9f32, 0.999f32, 1e-8f32);
+            t += 1;
+            let (c1, c2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
+            for i in 0..params.len() {
+                m[i] = b1 * m[i] + (1.0 - b1) * grad[i];
+                v[i] = b2 * v[i] + (1.0 - b2) * grad[i] * grad[i];
+                params[i] -= opts.learning_rate * (m[i] / c1) / ((v[i] / c2).sqrt() + eps);
+            }
+        }
+        let report = EpochReport {
+            epoch: epoch + 1,
+            loss: loss_sum / batches.max(1) as f32,
+            train_accuracy: right as f32 / order.len() as f32,
+            seconds: began.elapsed().as_secs_f64(),
+        };
+        progress(&report);
+        epochs.push(report);
+    }
+    let (weights, log_scale) = params.split_at(params.len() - 1);
+    aligner.student.weights = weights.to_vec();
+    aligner.student.log_scale = log_scale[0];
+    aligner.student.epochs = epochs;
+    aligner.student.trained_sequences = set.sequences.len();
+    aligner.student.check()?;
+    Ok(aligner.student)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(k: usize, reach: usize) -> AlignedSpec {
+        AlignedSpec {
+            attributes: (0..k).map(|i| format!("a{i}")).collect(),
+            window: 3,
+            spacing_m: 0.0,
+            top_k: 4,
+            reach,
+        }
+    }
+
+    /// A sequence whose frame t sees image `start + t` first, then distractors.
+    fn sequence(start: u32, k: usize, n: u32) -> RankedSequence {
+        let mut nodes = Vec::new();
+        for t in 0..3 {
+            for slot in 0..k as u32 {
+                let j = start + t;
+                nodes.push(vec![j, (j + 7 + slot) % n, (j + 13) % n]);
+            }
+        }
+        RankedSequence { nodes, label: None }
+    }
+
+    #[test]
+    fn the_aligned_sum_scores_worked_out_on_paper() {
+        // 8 images, classes 0 0 0 0 1 1 1 1; RGB only, no reach.
+        let s = spec(1, 0);
+        let a = Aligner::new(s.aligned_sum(), vec![0, 0, 0, 0, 1, 1, 1, 1], 2).unwrap();
+        // Frame 0 lists [4, 0], frame 1 [1, 5], frame 2 [6, 2].
+        let q = RankedSequence {
+            nodes: vec![vec![4, 0], vec![1, 5], vec![6, 2]],
+            label: None,
+        };
+        let best = a.best(&a.student.weights, &q, &mut Vec::new());
+        // s(4) = 1 (frame 0 at 4) + ½ (frame 1 sees 5) + 1 (frame 2 sees 6) = 2.5.
+        // s(0) = ½ + 1 + ½ = 2.
+        assert_eq!(best.score, [2.0, 2.5]);
+        assert_eq!(best.at, [0, 4]);
+        assert_eq!(a.classify(&q).unwrap().class, 1);
+    }
+
+    #[test]
+    fn bad_sequences_are_refused_by_name() {
+        let a = Aligner::new(spec(1, 1).aligned_sum(), vec![0; 5], 1).unwrap();
+        let e = a
+            .classify(&RankedSequence {
+                nodes: vec![vec![0]; 2],
+                label: None,
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains("2 nodes"), "{e}");
+        let e = a
+            .classify(&RankedSequence {
+                nodes: vec![vec![9]; 3],
+                label: None,
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains("map image 9"), "{e}");
+        assert!(Aligner::new(spec(1, 1).aligned_sum(), vec![3], 2).is_err());
+    }
+
+    #[test]
+    fn the_gradient_matches_finite_differences() {
+        let s = spec(2, 1);
+        let n = 20u32;
+        let classes: Vec<u32> = (0..n).map(|j| j / 5).collect();
+        let mut student = s.aligned_sum();
+        let mut rng = Rng::new(3);
+        for w in &mut student.weights {
+            *w += rng.unit() as f32 * 0.5;
+        }
+        student.log_scale = 0.3;
+        let a = Aligner::new(student.clone(), classes, 4).unwrap();
+        let q = sequence(6, 2, n);
+        let params: Vec<f32> = student
+            .weights
+            .iter()
+            .copied()
+            .chain([student.log_scale])
+            .collect();
+        let mut grad = vec![0f32; params.len()];
+        let mut scratch = Scratch::default();
+        a.loss_and_gradient(&params, &q, 3, &mut scratch, &mut grad);
+        let loss = |p: &[f32]| {
+            let mut g = vec![0f32; p.len()];
+            a.loss_and_gradient(p, &q, 3, &mut Scratch::default(), &mut g).0 as f64
+        };
+        let h = 1e-2f32;
+        let mut checked = 0;
+        for i in 0..params.len() {
+            let (mut up, mut down) = (params.clone(), params.clone());
+            up[i] += h;
+            down[i] -= h;
+            let numeric = (loss(&up) - loss(&down)) / (2.0 * h as f64);
+            assert!(
+                (numeric - grad[i] as f64).abs() < 2e-3 + 0.02 * numeric.abs(),
+                "parameter {i}: numeric {numeric}, analytic {}",
+                grad[i]
+            );
+            checked += (grad[i] != 0.0) as usize;
+        }
+        assert!(checked > 10, "only {checked} non-zero gradients were checked");
+    }
+
+    #[test]
+    fn training_learns_an_attribute_the_sum_ignores() {
+        // Slot 0 (the sum's) points at a wrong place; slot 1 at the right one: training must
+        // learn to trust slot 1, which the aligned sum cannot.
+        let s = spec(2, 0);
+        let n = 40usize;
+        let classes: Vec<u32> = (0..n as u32).map(|j| j / 5).collect();
+        let mut versions = Vec::new();
+        for j in 0..n {
+            let wrong = ((j + 17) % n) as u32;
+            versions.push(vec![vec![vec![wrong], vec![j as u32]]]);
+        }
+        let sequences: Vec<(Vec<usize>, u32)> = (0..n - 3)
+            .filter(|&j| classes[j] == classes[j + 2])
+            .map(|j| ((j..j + 3).collect(), classes[j]))
+            .collect();
+        let set = TrainingSet {
+            versions,
+            sequences,
+        };
+        let opts = AlignedTraining {
+            epochs: 30,
+            pull: 0.0,
+            ..Default::default()
+        };
+        let before = Aligner::new(s.aligned_sum(), classes.clone(), 8).unwrap();
+        let student = train_aligned(&s, classes.clone(), 8, &set, &opts, |_| {}).unwrap();
+        let after = Aligner::new(student, classes, 8).unwrap();
+        let accuracy = |a: &Aligner| {
+            let mut rng = Rng::new(1);
+            (0..set.sequences.len())
+                .filter(|&i| {
+                    let (q, y) = set.draw(i, &mut rng);
+                    a.classify(&q).unwrap().class == y
+                })
+                .count() as f64
+                / set.sequences.len() as f64
+        };
+        assert!(accuracy(&before) < 0.2, "the sum: {}", accuracy(&before));
+        assert!(accuracy(&after) > 0.9, "trained: {}", accuracy(&after));
+        let bytes = after.student.to_bytes().unwrap();
+        assert_eq!(AlignedStudent::from_bytes(&bytes).unwrap(), after.student);
+    }
+}

@@ -1,0 +1,314 @@
+//! The default student offline (`gcnloc eval` row `student`, and `aligned-rr/<teacher>`):
+//! image-level node lists of the query sequences, the map's training set, and training.
+//!
+//! Each node of a sequence is the teacher's `top_k` nearest map images for one attribute
+//! image of one frame ([`gcnloc_gcn::aligned`]). The map's training sequences draw, per
+//! frame, one of several versions of its node lists: the map image as it is (`kept`: it finds
+//! itself first), left out of its own ranking (`out`), or changed ([`Augment`]) and ranked
+//! against the unchanged map — the last look most like a query from another traversal.
+
+use crate::augment::Augment;
+use crate::build_map::{describe, View};
+use crate::offline::{self, QueryDescriptors};
+use gcnloc_gcn::aligned::{
+    train_aligned, AlignedSpec, AlignedStudent, AlignedTraining, RankedSequence, TrainingSet,
+};
+use gcnloc_segment::WorkSize;
+use gcnloc_shared::messages::Attribute;
+use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_teacher::database::{Exclude, MapDatabase};
+use gcnloc_teacher::map::MapBundle;
+use gcnloc_teacher::ranking::nearest_images;
+use std::collections::HashMap;
+
+type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
+/// The default student's settings (shared by `gcnloc train` and `gcnloc eval`).
+#[derive(clap::Args, Debug, Clone)]
+pub struct StudentArgs {
+    /// The default student's node attributes, RGB first, comma separated.
+    #[arg(long, default_value = "rgb,canny")]
+    pub student_attributes: String,
+    /// Nearest map images per node.
+    #[arg(long, default_value_t = 64)]
+    pub top_k: usize,
+    /// How far (in map images) a frame's match may sit from the sequence's alignment.
+    #[arg(long, default_value_t = 1)]
+    pub reach: usize,
+    /// Versions of each map image's node lists that training sequences draw from: kept,
+    /// out, and the changes dark, bright, flat, noise, shift.
+    #[arg(long, default_value = "kept,dark,bright,flat,noise,shift")]
+    pub versions: String,
+    #[arg(long, default_value_t = 10)]
+    pub student_epochs: usize,
+    #[arg(long, default_value_t = 0.01)]
+    pub student_learning_rate: f32,
+    /// Pull of the weights back to the aligned sum (λ of λ‖w − w₀‖²).
+    #[arg(long, default_value_t = 1e-3)]
+    pub pull: f32,
+}
+
+/// One version of the map's node lists.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Version {
+    Kept,
+    Out,
+    Changed(Augment),
+}
+
+fn parse_versions(s: &str) -> Result<Vec<Version>, BoxError> {
+    s.split(',')
+        .map(|v| match v.trim() {
+            "kept" => Ok(Version::Kept),
+            "out" => Ok(Version::Out),
+            other => Augment::parse(other).map(Version::Changed).ok_or_else(|| {
+                format!(
+                    "unknown version {other:?} (kept, out, dark, bright, flat, noise, shift)"
+                )
+                .into()
+            }),
+        })
+        .collect()
+}
+
+impl StudentArgs {
+    pub fn spec(&self, gt: &GroundTruthArgs) -> Result<AlignedSpec, BoxError> {
+        let attributes: Vec<String> = self
+            .student_attributes
+            .split(',')
+            .map(|a| a.trim().to_string())
+            .collect();
+        if attributes.first().map(String::as_str) != Some("rgb") {
+            return Err(format!(
+                "--student-attributes {:?}: the first must be rgb",
+                self.student_attributes
+            )
+            .into());
+        }
+        for a in &attributes {
+            Attribute::parse(a).ok_or_else(|| format!("unknown attribute {a:?}"))?;
+        }
+        if self.top_k == 0 {
+            return Err("--top-k must be at least 1".into());
+        }
+        Ok(AlignedSpec {
+            attributes,
+            window: gt.window,
+            spacing_m: gt.spacing_m,
+            top_k: self.top_k,
+            reach: self.reach,
+        })
+    }
+
+    pub fn training(&self, seed: u64) -> AlignedTraining {
+        AlignedTraining {
+            epochs: self.student_epochs,
+            learning_rate: self.student_learning_rate,
+            pull: self.pull,
+            seed,
+            ..AlignedTraining::default()
+        }
+    }
+}
+
+fn views(spec: &AlignedSpec) -> Vec<View> {
+    spec.attributes
+        .iter()
+        .map(|a| View::Whole(Attribute::parse(a).expect("checked by StudentArgs::spec")))
+        .collect()
+}
+
+/// The class of every map image, bundle order.
+pub fn map_classes(bundle: &MapBundle) -> Vec<u32> {
+    bundle.frames.iter().map(|f| f.class).collect()
+}
+
+/// Node lists of many descriptors (M × D, row-major) against one database.
+fn nearest_batch(db: &MapDatabase, descriptors: &[f32], top_k: usize) -> Result<Vec<Vec<u32>>, BoxError> {
+    let mut out = Vec::new();
+    // 256 queries at a time: one matrix product each, N × 256 distances in memory.
+    for chunk in descriptors.chunks(256 * db.dim()) {
+        let d = db.image_distances_batch(chunk)?;
+        out.extend(d.chunks_exact(db.len()).map(|row| nearest_images(row, top_k)));
+    }
+    Ok(out)
+}
+
+/// Query frame → its node lists, one per slot of `spec`.
+pub fn query_nodes(
+    bundle: &MapBundle,
+    qd: &QueryDescriptors,
+    spec: &AlignedSpec,
+) -> Result<HashMap<usize, Vec<Vec<u32>>>, BoxError> {
+    let mut frames: Vec<usize> = qd.descriptors.keys().copied().collect();
+    frames.sort_unstable();
+    let mut out: HashMap<usize, Vec<Vec<u32>>> = frames.iter().map(|&k| (k, Vec::new())).collect();
+    for v in views(spec) {
+        let slot = qd
+            .views
+            .iter()
+            .position(|w| *w == v)
+            .ok_or_else(|| format!("the query was not described for {v:?}"))?;
+        let db = bundle.database(v.attribute())?;
+        let flat: Vec<f32> = frames
+            .iter()
+            .flat_map(|k| qd.descriptors[k][slot].iter().copied())
+            .collect();
+        for (k, list) in frames.iter().zip(nearest_batch(&db, &flat, spec.top_k)?) {
+            out.get_mut(k).expect("every frame").push(list);
+        }
+    }
+    Ok(out)
+}
+
+/// The scored query sequences as the student reads them.
+pub fn query_sequences(
+    qd: &QueryDescriptors,
+    nodes: &HashMap<usize, Vec<Vec<u32>>>,
+) -> Vec<RankedSequence> {
+    qd.sequences
+        .iter()
+        .map(|(frames, truth)| RankedSequence {
+            nodes: frames.iter().flat_map(|k| nodes[k].iter().cloned()).collect(),
+            label: *truth,
+        })
+        .collect()
+}
+
+/// The map's training set for `spec` (the map traversal `map` is the bundle's dataset).
+pub fn training_set(
+    bundle: &MapBundle,
+    map: &Traversal,
+    map_spec: &str,
+    gt: &GroundTruthArgs,
+    spec: &AlignedSpec,
+    args: &StudentArgs,
+    workers: usize,
+) -> Result<TrainingSet, BoxError> {
+    let versions = parse_versions(&args.versions)?;
+    let views = views(spec);
+    let dbs: Vec<MapDatabase> = views
+        .iter()
+        .map(|v| Ok(bundle.database(v.attribute())?))
+        .collect::<Result<_, BoxError>>()?;
+    let n = bundle.frames.len();
+    let at: HashMap<u64, usize> = map
+        .frames()
+        .iter()
+        .enumerate()
+        .map(|(k, f)| (f.index, k))
+        .collect();
+    let positions: Vec<usize> = bundle
+        .frames
+        .iter()
+        .map(|f| {
+            at.get(&f.dataset_index).copied().ok_or_else(|| {
+                format!(
+                    "{map_spec}: has no frame {} of the map bundle (built from {})",
+                    f.dataset_index, bundle.dataset
+                )
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    // [map image][version][slot]
+    let mut lists: Vec<Vec<Vec<Vec<u32>>>> = vec![Vec::with_capacity(versions.len()); n];
+    let states = offline::states(bundle, &views)?;
+    for version in &versions {
+        let mut per_slot: Vec<Vec<Vec<u32>>> = Vec::with_capacity(views.len());
+        for db in &dbs {
+            per_slot.push(match version {
+                Version::Kept | Version::Out => (0..n)
+                    .map(|j| {
+                        let ex = match version {
+                            Version::Out => Exclude::Range(j..j + 1),
+                            _ => Exclude::None,
+                        };
+                        nearest_images(&db.self_image_distances(j, &ex), spec.top_k)
+                    })
+                    .collect(),
+                Version::Changed(_) => Vec::new(),
+            });
+        }
+        if let Version::Changed(a) = version {
+            let described = describe(
+                map_spec,
+                gt,
+                &bundle.teacher,
+                &views,
+                &states,
+                WorkSize::parse(gcnloc_segment::DEFAULT_SIZE)?,
+                Some(*a),
+                &positions,
+                workers,
+                &format!("map frames ({})", a.name()),
+            )?;
+            for (slot, db) in dbs.iter().enumerate() {
+                let flat: Vec<f32> = described
+                    .iter()
+                    .flat_map(|(_, d)| d[slot].iter().copied())
+                    .collect();
+                per_slot[slot] = nearest_batch(db, &flat, spec.top_k)?;
+            }
+        }
+        for (j, l) in lists.iter_mut().enumerate() {
+            l.push(per_slot.iter().map(|s| s[j].clone()).collect());
+        }
+    }
+    let bundle_at: HashMap<u64, usize> = bundle
+        .frames
+        .iter()
+        .enumerate()
+        .map(|(j, f)| (f.dataset_index, j))
+        .collect();
+    let sequences = map
+        .sequences(spec.window, spec.spacing_m)
+        .sequences
+        .iter()
+        .filter_map(|s| {
+            let js: Option<Vec<usize>> = s
+                .frames
+                .iter()
+                .map(|&k| bundle_at.get(&map.frames()[k].index).copied())
+                .collect();
+            js.map(|js| {
+                let label = bundle.frames[js[0]].class;
+                (js, label)
+            })
+        })
+        .collect();
+    Ok(TrainingSet {
+        versions: lists,
+        sequences,
+    })
+}
+
+/// Trains the default student on the map (printing a line per epoch when `verbose`).
+#[allow(clippy::too_many_arguments)]
+pub fn fit(
+    bundle: &MapBundle,
+    map: &Traversal,
+    map_spec: &str,
+    gt: &GroundTruthArgs,
+    args: &StudentArgs,
+    seed: u64,
+    workers: usize,
+    verbose: bool,
+) -> Result<AlignedStudent, BoxError> {
+    let spec = args.spec(gt)?;
+    let set = training_set(bundle, map, map_spec, gt, &spec, args, workers)?;
+    Ok(train_aligned(
+        &spec,
+        map_classes(bundle),
+        bundle.classes.len(),
+        &set,
+        &args.training(seed),
+        |e| {
+            if verbose {
+                eprintln!(
+                    "student: epoch {} loss {:.4} train top-1 {:.3} ({:.1} s)",
+                    e.epoch, e.loss, e.train_accuracy, e.seconds
+                );
+            }
+        },
+    )?)
+}
