@@ -6,11 +6,13 @@ use gcnloc_teacher::Teacher;
 use gcnloc_tests::*;
 use std::process::Command;
 
-const METHODS: [&str; 14] = [
+const METHODS: [&str; 16] = [
     "teacher-nn/hog",
     "teacher-vote/hog",
     "seqslam/hog",
     "seqslam",
+    "aligned-rr/hog",
+    "student",
     "gcn-svsl",
     "gcn-svsl-noedges",
     "gcn-mvil-k2",
@@ -37,6 +39,12 @@ fn eval(
         ])
         .args(["--query", &format!("nordland:{}", winter.display())])
         .args(["--seed", "3", "--json", out.to_str().unwrap()])
+        // Each test keeps its own cache, or none, never the user's.
+        .args(if extra.iter().any(|a| a.starts_with("--cache")) {
+            &[][..]
+        } else {
+            &["--no-cache"][..]
+        })
         .args(extra)
         .output()
         .unwrap();
@@ -93,7 +101,7 @@ fn eval_reports_every_method_on_the_same_sequences_reproducibly() {
     for m in METHODS.iter().filter(|m| !m.is_empty()) {
         assert!(names.contains(m), "no {m} row in {names:?}");
     }
-    assert_eq!(rows.len(), 13, "{names:?}");
+    assert_eq!(rows.len(), 15, "{names:?}");
     // Every method on the same 31 sequences (9 + 11 + 11 of W = 10 in the three classes).
     for r in rows {
         assert_eq!(r["n"].as_u64(), Some(31), "{r}");
@@ -129,10 +137,103 @@ fn eval_reports_every_method_on_the_same_sequences_reproducibly() {
             .collect()
     };
     let (a, b) = (acc(&a), acc(&b));
-    assert_eq!(b.len(), 8, "{b:?}");
+    assert_eq!(b.len(), 10, "{b:?}");
+    // The wall time by stage, in the JSON too.
+    let stages = a_stages(&dir.join("a.json"));
+    for s in ["describe map", "describe query", "seqslam", "train student", "score"] {
+        assert!(stages.iter().any(|(n, _)| n == s), "no stage {s}: {stages:?}");
+    }
     for row in &b {
         assert!(a.contains(row), "{row:?} differs from the first run: {a:?}");
     }
+}
+
+fn a_stages(json: &std::path::Path) -> Vec<(String, f64)> {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+    v["stages_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (p[0].as_str().unwrap().to_string(), p[1].as_f64().unwrap()))
+        .collect()
+}
+
+/// (hits, misses, bad) of an eval's cache, from its JSON.
+fn cache_counts(v: &serde_json::Value) -> (u64, u64, u64) {
+    let c = &v["protocol"]["cache"];
+    let n = |k: &str| c[k].as_u64().unwrap_or_else(|| panic!("no cache.{k} in {c}"));
+    (n("hits"), n("misses"), n("bad"))
+}
+
+fn top1s(v: &serde_json::Value) -> Vec<(String, f64)> {
+    v["results"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| (r["method"].as_str().unwrap().to_string(), r["top1"].as_f64().unwrap()))
+        .collect()
+}
+
+#[test]
+fn the_eval_cache_is_reused_and_a_damaged_or_changed_entry_is_recomputed() {
+    let summer = first_60("summer", "eval-cache");
+    let winter = first_60("winter", "eval-cache");
+    let dir = temp_dir("eval-cache");
+    let cache = dir.join("cache");
+    let flag = format!("--cache={}", cache.display());
+    let fast = ["--no-depth", "--no-ablations", flag.as_str()];
+    // Empty cache: everything is described and stored.
+    let first = eval(&summer, &winter, &dir.join("1.json"), &fast);
+    let (hits, misses, bad) = cache_counts(&first);
+    assert!(misses > 0 && bad == 0, "{hits} {misses} {bad}");
+    // Again: every descriptor comes from the cache, the numbers are the same.
+    let second = eval(&summer, &winter, &dir.join("2.json"), &fast);
+    assert_eq!(cache_counts(&second), (hits + misses, 0, 0));
+    assert_eq!(top1s(&first), top1s(&second));
+    // Damage one entry (a flipped bit) and put a foreign file under another's name: both are
+    // found bad, recomputed, and the numbers stay the same.
+    let mut entries: Vec<std::path::PathBuf> = Vec::new();
+    for sub in std::fs::read_dir(&cache).unwrap() {
+        for e in std::fs::read_dir(sub.unwrap().path()).unwrap() {
+            entries.push(e.unwrap().path());
+        }
+    }
+    entries.sort();
+    // One file per descriptor (fewer if two frames are pixel for pixel the same).
+    assert!(entries.len() as u64 <= misses && entries.len() > 2);
+    let mut bytes = std::fs::read(&entries[0]).unwrap();
+    bytes[40] ^= 0x10;
+    std::fs::write(&entries[0], &bytes).unwrap();
+    std::fs::copy(&entries[2], &entries[1]).unwrap();
+    let third = eval(&summer, &winter, &dir.join("3.json"), &fast);
+    assert_eq!(cache_counts(&third), (hits + misses - 2, 0, 2));
+    assert_eq!(top1s(&first), top1s(&third));
+    // A changed frame misses: its descriptors (every view of that frame) are made anew, the
+    // others are reused.
+    let mut frames: Vec<std::path::PathBuf> = std::fs::read_dir(&winter)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    frames.sort();
+    // Frame 30: inside a scored sequence (frames 0 and 1 are in no class).
+    let frame = frames[30].clone();
+    let (w, h, mut px) = gcnloc_shared::dataset::read_rgb(&frame).unwrap();
+    px.iter_mut().for_each(|p| *p = p.saturating_add(9));
+    image::RgbImage::from_raw(w, h, px).unwrap().save(&frame).unwrap();
+    let fourth = eval(&summer, &winter, &dir.join("4.json"), &fast);
+    let (h4, m4, b4) = cache_counts(&fourth);
+    assert!(m4 > 0 && m4 < 10, "a changed frame: {m4} misses");
+    assert_eq!((h4 + m4, b4), (hits + misses, 0));
+    // Another teacher: its descriptors are not the cached ones.
+    let other = eval(
+        &summer,
+        &winter,
+        &dir.join("5.json"),
+        &[&fast[..], &["--teachers", "thumbnail"]].concat(),
+    );
+    let (_, m5, _) = cache_counts(&other);
+    assert!(m5 > 100, "another teacher: {m5} misses");
 }
 
 /// SeqSLAM's difference matrix, enhancement and trajectory search on the bundled frames,

@@ -1,9 +1,10 @@
-//! The student end to end: build-map + train on 60 summer frames, then the whole pipeline
-//! (source, canny, segment, teacher, graph, gcn as processes) on 60 winter frames, against
-//! the offline path; the bundle's student round trip; a bundle the gcn service must refuse.
+//! The students end to end: build-map + train on 60 summer frames (the default student, and
+//! the paper's GCN with --paper), then the whole pipeline (source, canny, segment, teacher,
+//! graph, gcn as processes) on 60 winter frames, against the offline path; the bundle's
+//! student round trip; a bundle the gcn service must refuse.
 
 use gcnloc_gcn::model::{Config, Params};
-use gcnloc_gcn::student::{Classifier, GraphSpec, Student};
+use gcnloc_gcn::student::{Classifier, GraphSpec, StoredStudent, Student};
 use gcnloc_shared::graph::{GraphKind, Localization, SceneGraph};
 use gcnloc_shared::runtime::create_node;
 use gcnloc_shared::topics::Topic;
@@ -27,16 +28,21 @@ fn gcnloc(args: &[&str]) -> std::process::Output {
     out
 }
 
-/// A summer-60 map with a student trained on it, and the winter-60 folder; the offline
-/// predictions for winter are written to `predictions`.
-fn trained_map(tag: &str, predictions: &Path) -> (PathBuf, PathBuf, PathBuf) {
+/// A summer-60 map with a student trained on it (`extra`: train options), and the winter-60
+/// folder; the offline predictions for winter are written to `predictions`; returns what
+/// train printed too.
+fn trained_map(
+    tag: &str,
+    predictions: &Path,
+    extra: &[&str],
+) -> (PathBuf, PathBuf, PathBuf, String) {
     let summer = first_60("summer", tag);
     let winter = first_60("winter", tag);
     let map = temp_dir(tag).join("map.gcnloc");
     let s = format!("nordland:{}", summer.display());
     let w = format!("nordland:{}", winter.display());
     gcnloc(&["build-map", &s, "--out", map.to_str().unwrap()]);
-    let out = gcnloc(&[
+    let mut args = vec![
         "train",
         &s,
         "--map",
@@ -45,51 +51,38 @@ fn trained_map(tag: &str, predictions: &Path) -> (PathBuf, PathBuf, PathBuf) {
         &w,
         "--predictions",
         predictions.to_str().unwrap(),
-    ]);
-    let printed = text(&out.stdout);
-    assert!(
-        printed.contains("gcn-mvil") && printed.contains("teacher-vote/"),
-        "{printed}"
-    );
-    (summer, winter, map)
+    ];
+    args.extend(extra);
+    let out = gcnloc(&args);
+    (summer, winter, map, text(&out.stdout))
 }
 
-#[test]
-fn live_pipeline_and_offline_path_give_the_same_predictions() {
-    let dir = temp_dir("student-live");
-    let predictions = dir.join("offline.json");
-    let (summer, winter, map) = trained_map("student-live", &predictions);
-    let bundle = MapBundle::read(&map).unwrap();
-    let student = Student::from_bytes(bundle.student.as_ref().unwrap()).unwrap();
-    assert_eq!(student.config.classes, 3);
-    assert_eq!(student.graph.nodes(), 30);
-    assert_eq!(student.epochs.len(), 5);
-
-    let ns = unique_namespace("student");
+/// The localize pipeline of the tests: canny, segment, teacher, graph, gcn and the source
+/// replaying winter against the summer map.
+fn localize_pipeline(dir: &Path, ns: &str, map: &Path, summer: &Path, winter: &Path) -> PathBuf {
     let pipeline = dir.join("localize.toml");
     let m = map.to_str().unwrap();
     std::fs::write(
         &pipeline,
         format!(
-            "namespace = {:?}\n\
+            "namespace = {ns:?}\n\
              [[service]]\nname = \"canny\"\n\
              [[service]]\nname = \"segment\"\nargs = [\"--threads\", \"2\"]\n\
              [[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}]\n\
              [[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n\
              [[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n\
              [[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {:?}]\n",
-            ns.as_str(),
             format!("nordland:{}", winter.display()),
             format!("nordland:{}", summer.display()),
         ),
     )
     .unwrap();
-    let (live, v) = run_collecting(&ns, &pipeline, &dir.join("summary.json"));
-    // 60 winter frames: runs of 18 (frames 2..19), 20, 20 → 9 + 11 + 11 sequences of W = 10.
-    let (correct, n) = compare(&predictions, &live);
-    assert_eq!(n, 31);
-    // The launcher's live accuracy is the same: the two sequences starting in the dropped
-    // first run (no class) are published but not scored.
+    pipeline
+}
+
+/// The launcher's `localization` row: every scored sequence arrived and its live top-1 is
+/// `correct` of 31.
+fn check_live_row(v: &serde_json::Value, correct: usize) {
     let loc = v["topics"]
         .as_array()
         .unwrap()
@@ -103,13 +96,86 @@ fn live_pipeline_and_offline_path_give_the_same_predictions() {
         (top1 - correct as f64 / 31.0).abs() < 1e-9,
         "{top1} vs {correct}/31"
     );
+}
+
+#[test]
+fn live_default_student_equals_the_offline_student_row() {
+    let dir = temp_dir("student-default");
+    let predictions = dir.join("offline.json");
+    let (summer, winter, map, printed) = trained_map("student-default", &predictions, &[]);
+    let bundle = MapBundle::read(&map).unwrap();
+    let stored = StoredStudent::from_bytes(bundle.student.as_ref().unwrap()).unwrap();
+    let StoredStudent::Aligned(student) = stored else {
+        panic!("the default student is not the aligned one: {stored:?}")
+    };
+    assert_eq!(student.spec.attributes, ["rgb", "canny"]);
+    assert_eq!(bundle.student_images, student.spec.top_k);
+    assert!(student.trained_sequences > 0 && !student.epochs.is_empty());
+    // What train printed as the student's top-1 is what the predictions file says.
+    let line = printed
+        .lines()
+        .find(|l| l.starts_with("student "))
+        .unwrap_or_else(|| panic!("{printed}"));
+    let printed_top1: f64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
+    assert!(printed.contains("aligned-rr/"), "{printed}");
+
+    let ns = unique_namespace("student-default");
+    let pipeline = localize_pipeline(&dir, ns.as_str(), &map, &summer, &winter);
+    let (live, v) = run_collecting(&ns, &pipeline, &dir.join("summary.json"));
+    let (correct, n) = compare(&predictions, &live);
+    assert_eq!(n, 31);
+    assert!(
+        (printed_top1 - correct as f64 / 31.0).abs() < 0.0006,
+        "train printed {printed_top1}, live {correct}/31"
+    );
+    check_live_row(&v, correct);
+    // The teacher published the node lists, the graph service read them.
+    let images = v["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["topic"] == "images/rgb")
+        .unwrap_or_else(|| panic!("no images/rgb row: {v}"));
+    assert_eq!(images["lost"].as_u64(), Some(0), "{images}");
+}
+
+#[test]
+fn live_pipeline_and_offline_path_give_the_same_predictions() {
+    let dir = temp_dir("student-live");
+    let predictions = dir.join("offline.json");
+    let (summer, winter, map, printed) =
+        trained_map("student-live", &predictions, &["--paper"]);
+    assert!(
+        printed.contains("gcn-mvil") && printed.contains("teacher-vote/"),
+        "{printed}"
+    );
+    let bundle = MapBundle::read(&map).unwrap();
+    assert_eq!(bundle.student_images, 0);
+    let gcn = |b: &MapBundle| match StoredStudent::from_bytes(b.student.as_ref().unwrap()).unwrap() {
+        StoredStudent::Gcn(s) => s,
+        other => panic!("--paper wrote {other:?}"),
+    };
+    let student = gcn(&bundle);
+    assert_eq!(student.config.classes, 3);
+    assert_eq!(student.graph.nodes(), 30);
+    assert_eq!(student.epochs.len(), 5);
+
+    let ns = unique_namespace("student");
+    let pipeline = localize_pipeline(&dir, ns.as_str(), &map, &summer, &winter);
+    let (live, v) = run_collecting(&ns, &pipeline, &dir.join("summary.json"));
+    // 60 winter frames: runs of 18 (frames 2..19), 20, 20 → 9 + 11 + 11 sequences of W = 10.
+    let (correct, n) = compare(&predictions, &live);
+    assert_eq!(n, 31);
+    // The launcher's live accuracy is the same: the two sequences starting in the dropped
+    // first run (no class) are published but not scored.
+    check_live_row(&v, correct);
 
     // Save → load of the bundle: bit-identical predictions.
     let copy = dir.join("copy.gcnloc");
     bundle.write(&copy).unwrap();
     let again = MapBundle::read(&copy).unwrap();
     let a = Classifier::new(student).unwrap();
-    let b = Classifier::new(Student::from_bytes(again.student.as_ref().unwrap()).unwrap()).unwrap();
+    let b = Classifier::new(gcn(&again)).unwrap();
     let graphs: Vec<SceneGraph> = (0..8)
         .map(|i| SceneGraph {
             nodes: 30,
@@ -231,6 +297,7 @@ fn live_svsl_graphs_equal_the_offline_ones() {
         &s,
         "--map",
         map.to_str().unwrap(),
+        "--paper",
         "--kind",
         "svsl",
         "--query",
@@ -286,6 +353,7 @@ fn gcn_service_refuses_a_student_of_another_class_count() {
     }
     let out = Command::new(bin("gcnloc"))
         .args(["train", &format!("nordland:{}", part.display())])
+        .args(["--student-attributes", "rgb"])
         .args(["--map", map.to_str().unwrap()])
         .output()
         .unwrap();
@@ -328,7 +396,7 @@ fn gcn_service_refuses_a_student_of_another_class_count() {
         self_features: "kept".into(),
     };
     let student = Student::new(cfg, spec, &Params::init(&cfg, 1), vec![], None, 0);
-    bundle.student = Some(student.to_bytes().unwrap());
+    bundle.student = Some(StoredStudent::Gcn(student).to_bytes().unwrap());
     bundle.write(&map).unwrap();
     let out = run(&map);
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));

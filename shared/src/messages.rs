@@ -132,6 +132,10 @@ pub enum VectorKind {
     Distance = 2,
     Rank = 3,
     ReciprocalRank = 4,
+    /// The nearest map images, nearest first: each value a map image's position in the
+    /// bundle (a whole number below 2²⁴, exact in f32); −1 pads a list shorter than the
+    /// message (`images/<attribute>`, the default student's input).
+    NearestImages = 5,
 }
 
 impl VectorKind {
@@ -141,6 +145,7 @@ impl VectorKind {
             2 => Some(Self::Distance),
             3 => Some(Self::Rank),
             4 => Some(Self::ReciprocalRank),
+            5 => Some(Self::NearestImages),
             _ => None,
         }
     }
@@ -157,7 +162,8 @@ impl VectorKind {
             idx.map(|i| i as u32)
         };
         match self {
-            Self::Raw => None,
+            // Map images, not classes: the class needs the map.
+            Self::Raw | Self::NearestImages => None,
             Self::Distance | Self::Rank => best(|a, b| a < b),
             Self::ReciprocalRank => best(|a, b| a > b),
         }

@@ -77,6 +77,9 @@ pub enum Topic {
     /// The teacher's vectors of the SVSL boxes of the RGB image (1 CENTER, 2 RIGHT,
     /// 3 LEFT; `gcnloc-teacher --boxes`): `rank/rgb-center`, `rank/rgb-right`, `rank/rgb-left`.
     RankBox(u8),
+    /// The teacher's nearest map images for one attribute (`images/rgb`, …; `gcnloc-teacher
+    /// --images K`): the default student's node lists.
+    Images(crate::messages::Attribute),
     /// Scene graphs (`gcnloc-graph` → `gcnloc-gcn`; layout in [`crate::graph::GraphMessage`]).
     Graph,
     /// The student's answer per graph ([`crate::graph::Localization`]).
@@ -107,6 +110,7 @@ impl Topic {
                     _ => "box",
                 }
             ),
+            Topic::Images(a) => format!("images/{}", a.name()),
             Topic::Graph => "graph".into(),
             Topic::Localization => "localization".into(),
             Topic::Stats => "stats".into(),

@@ -36,7 +36,7 @@
 use crate::model::Rng;
 use crate::student::Prediction;
 use crate::train::EpochReport;
-use gcnloc_shared::bundle::{self, BundleError};
+use gcnloc_shared::bundle::BundleError;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -126,18 +126,53 @@ pub enum AlignedError {
     Invalid(String),
 }
 
+impl RankedSequence {
+    /// The sequence an MVIL scene graph of node lists carries (the live `graph` topic): its
+    /// node order is RGB nodes t = 0..W first, then each frame's K − 1 other slots
+    /// (`gcnloc_shared::graph`); each value a map image id, −1 padding.
+    pub fn from_mvil_graph(
+        g: &gcnloc_shared::graph::SceneGraph,
+        window: usize,
+        slots: usize,
+    ) -> Result<Self, AlignedError> {
+        if g.nodes != window * slots {
+            return Err(AlignedError::Invalid(format!(
+                "a graph of {} nodes for W {window} × K {slots}",
+                g.nodes
+            )));
+        }
+        let list = |node: usize| -> Result<Vec<u32>, AlignedError> {
+            let mut out = Vec::with_capacity(g.dim);
+            for &v in &g.features[node * g.dim..(node + 1) * g.dim] {
+                if v == -1.0 {
+                    continue;
+                }
+                if !(v >= 0.0 && v < 16_777_216.0 && v.fract() == 0.0) {
+                    return Err(AlignedError::Invalid(format!(
+                        "node {node} holds {v}, not a map image id"
+                    )));
+                }
+                out.push(v as u32);
+            }
+            Ok(out)
+        };
+        let mut nodes = Vec::with_capacity(g.nodes);
+        for t in 0..window {
+            nodes.push(list(t)?);
+            for k in 1..slots {
+                nodes.push(list(window + t * (slots - 1) + (k - 1))?);
+            }
+        }
+        Ok(Self {
+            nodes,
+            label: g.label,
+        })
+    }
+}
+
 impl AlignedStudent {
-    pub fn to_bytes(&self) -> Result<Vec<u8>, AlignedError> {
-        Ok(bundle::encode(self)?)
-    }
-
-    pub fn from_bytes(bytes: &[u8]) -> Result<Self, AlignedError> {
-        let s: AlignedStudent = bundle::decode(bytes)?;
-        s.check()?;
-        Ok(s)
-    }
-
-    fn check(&self) -> Result<(), AlignedError> {
+    /// Refuses weights of the wrong count or not finite, and an empty spec.
+    pub fn check(&self) -> Result<(), AlignedError> {
         let spec = &self.spec;
         if spec.window == 0 || spec.attributes.is_empty() || spec.top_k == 0 {
             return Err(AlignedError::Invalid(format!(
@@ -645,7 +680,8 @@ mod tests {
         };
         assert!(accuracy(&before) < 0.2, "the sum: {}", accuracy(&before));
         assert!(accuracy(&after) > 0.9, "trained: {}", accuracy(&after));
-        let bytes = after.student.to_bytes().unwrap();
-        assert_eq!(AlignedStudent::from_bytes(&bytes).unwrap(), after.student);
+        let stored = crate::student::StoredStudent::Aligned(after.student.clone());
+        let back = crate::student::StoredStudent::from_bytes(&stored.to_bytes().unwrap());
+        assert_eq!(back.unwrap(), stored);
     }
 }

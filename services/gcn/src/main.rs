@@ -1,7 +1,9 @@
 //! gcnloc-gcn: `graph` → `localization`.
 
 use clap::Parser;
-use gcnloc_gcn::student::{Classifier, Student};
+use gcnloc_gcn::aligned::{Aligner, RankedSequence};
+use gcnloc_gcn::student::{Classifier, Prediction, StoredStudent};
+use gcnloc_shared::graph::GraphKind;
 use gcnloc_shared::graph::{GraphMessage, Localization};
 use gcnloc_shared::messages::{FrameHeader, PixelFormat};
 use gcnloc_shared::runtime::ServiceRuntime;
@@ -37,8 +39,56 @@ fn main() -> ExitCode {
     exit_with("gcnloc-gcn", run(Args::parse()))
 }
 
+/// The bundle's student, ready to answer.
+enum Answerer {
+    /// The default student: node lists of map images, aligned along the map.
+    Aligned(Aligner),
+    /// The paper's GCN over class reciprocal-rank vectors.
+    Gcn(Classifier),
+}
+
+impl Answerer {
+    /// (graph kind, nodes, values per node) of the graphs it reads.
+    fn reads(&self) -> (GraphKind, usize, usize) {
+        match self {
+            Answerer::Aligned(a) => (GraphKind::Mvil, a.student.spec.nodes(), a.student.spec.top_k),
+            Answerer::Gcn(c) => (
+                c.student.graph.kind,
+                c.student.graph.nodes(),
+                c.student.config.input,
+            ),
+        }
+    }
+
+    fn attributes(&self) -> &[String] {
+        match self {
+            Answerer::Aligned(a) => &a.student.spec.attributes,
+            Answerer::Gcn(c) => &c.student.graph.attributes,
+        }
+    }
+
+    fn classes(&self) -> usize {
+        match self {
+            Answerer::Aligned(a) => a.classes(),
+            Answerer::Gcn(c) => c.classes(),
+        }
+    }
+
+    fn answer(&self, g: &gcnloc_shared::graph::SceneGraph) -> Result<Prediction, String> {
+        match self {
+            Answerer::Aligned(a) => {
+                let spec = &a.student.spec;
+                let q = RankedSequence::from_mvil_graph(g, spec.window, spec.attributes.len())
+                    .map_err(|e| e.to_string())?;
+                a.classify(&q).map_err(|e| e.to_string())
+            }
+            Answerer::Gcn(c) => Ok(c.classify(&[g]).map_err(|e| e.to_string())?.remove(0)),
+        }
+    }
+}
+
 struct Model {
-    classifier: Classifier,
+    answerer: Answerer,
     map_id: u32,
     model_id: u32,
     map: String,
@@ -56,31 +106,24 @@ fn classify(frame: &Frame, m: &Model, received_ns: u64) -> Result<Localization, 
         .pixels_as(PixelFormat::Bytes)
         .map_err(|e| e.to_string())?;
     let msg = GraphMessage::read(px, h.class())?;
-    let want = &m.classifier.student.graph;
-    if msg.kind != want.kind || msg.graph.nodes != want.nodes() {
+    let (kind, nodes, dim) = m.answerer.reads();
+    if msg.kind != kind || msg.graph.nodes != nodes {
         return Err(format!(
-            "a {} graph of {} nodes; the student reads {} graphs of {}",
+            "a {} graph of {} nodes; the student reads {} graphs of {nodes}",
             msg.kind.name(),
             msg.graph.nodes,
-            want.kind.name(),
-            want.nodes()
+            kind.name(),
         ));
     }
-    if msg.graph.dim != m.classifier.student.config.input {
+    if msg.graph.dim != dim {
         return Err(format!(
-            "{}-value node vectors (a map of {} classes?); the student of {} takes {} ({} classes)",
-            msg.graph.dim,
+            "{}-value node vectors; the student of {} takes {dim} ({} classes)",
             msg.graph.dim,
             m.map,
-            m.classifier.student.config.input,
-            m.classifier.classes()
+            m.answerer.classes()
         ));
     }
-    let p = m
-        .classifier
-        .classify(&[&msg.graph])
-        .map_err(|e| e.to_string())?
-        .remove(0);
+    let p = m.answerer.answer(&msg.graph)?;
     Ok(Localization {
         last_frame_id: msg.last_frame_id,
         class: p.class,
@@ -99,36 +142,50 @@ fn run(args: Args) -> Result<(), Failure> {
             args.map.display()
         ))
     })?;
-    let student = Student::from_bytes(bytes)
-        .map_err(|e| Failure::bad_input(format!("{}: {e}", args.map.display())))?;
-    if student.config.classes != bundle.classes.len() {
-        return Err(Failure::bad_input(format!(
-            "{}: the student answers {} classes, the map has {}: retrain it",
-            args.map.display(),
-            student.config.classes,
-            bundle.classes.len()
-        )));
-    }
+    let bad = |e: &dyn std::fmt::Display| Failure::bad_input(format!("{}: {e}", args.map.display()));
+    let answerer = match StoredStudent::from_bytes(bytes).map_err(|e| bad(&e))? {
+        StoredStudent::Aligned(a) => Answerer::Aligned(
+            Aligner::new(
+                a,
+                bundle.frames.iter().map(|f| f.class).collect(),
+                bundle.classes.len(),
+            )
+            .map_err(|e| bad(&e))?,
+        ),
+        StoredStudent::Gcn(student) => {
+            if student.config.classes != bundle.classes.len() {
+                return Err(bad(&format!(
+                    "the student answers {} classes, the map has {}: retrain it",
+                    student.config.classes,
+                    bundle.classes.len()
+                )));
+            }
+            Answerer::Gcn(Classifier::new(student).map_err(|e| bad(&e))?)
+        }
+    };
     let model = Model {
         model_id: crc32fast::hash(bytes),
         map_id: bundle.map_id(),
         map: args.map.display().to_string(),
-        classifier: Classifier::new(student).map_err(Failure::bad_input)?,
+        answerer,
     };
     let mut rt = ServiceRuntime::start("gcn", args.service.instance, &args.service.namespace)?;
     let mut input = rt.frame_input(Topic::Graph)?;
     let output: FrameOutput =
         rt.frame_output(Topic::Localization, Localization::BYTES, args.backpressure)?;
-    let spec = &model.classifier.student.graph;
+    let (kind, nodes, _) = model.answerer.reads();
     eprintln!(
-        "gcnloc-gcn: {} (map {:08x}), student {:08x}: {} graphs of {} nodes ({}), {} classes",
+        "gcnloc-gcn: {} (map {:08x}), {} student {:08x}: {} graphs of {nodes} nodes ({}), {} classes",
         model.map,
         model.map_id,
+        match model.answerer {
+            Answerer::Aligned(_) => "default (aligned)",
+            Answerer::Gcn(_) => "paper's GCN",
+        },
         model.model_id,
-        spec.kind.name(),
-        spec.nodes(),
-        spec.attributes.join("+"),
-        model.classifier.classes()
+        kind.name(),
+        model.answerer.attributes().join("+"),
+        model.answerer.classes()
     );
     rt.ready()?;
     let mut buf = Vec::with_capacity(Localization::BYTES);

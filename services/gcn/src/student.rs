@@ -2,6 +2,7 @@
 //! trained on (kind, attributes, window, node feature, self-feature mode), its weights and
 //! its training figures.
 
+use crate::aligned::AlignedStudent;
 use crate::model::{predict, Batch, Config, Params};
 use crate::train::EpochReport;
 use gcnloc_shared::bundle::{self, BundleError};
@@ -130,13 +131,33 @@ impl Student {
         })
     }
 
+}
+
+/// The student a map bundle carries: the default one (a learned alignment of image-level
+/// ranks, [`crate::aligned`]) or the paper's GCN (`gcnloc train --paper`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum StoredStudent {
+    Aligned(AlignedStudent),
+    Gcn(Student),
+}
+
+impl StoredStudent {
     pub fn to_bytes(&self) -> Result<Vec<u8>, StudentError> {
         Ok(bundle::encode(self)?)
     }
 
+    /// Decodes and checks the student of a bundle.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, StudentError> {
-        let s: Student = bundle::decode(bytes)?;
-        s.params()?;
+        let s: StoredStudent = bundle::decode(bytes)?;
+        match &s {
+            StoredStudent::Aligned(a) => {
+                a.check()
+                    .map_err(|e| StudentError::Invalid(e.to_string()))?;
+            }
+            StoredStudent::Gcn(g) => {
+                g.params()?;
+            }
+        }
         Ok(s)
     }
 }

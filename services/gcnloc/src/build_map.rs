@@ -461,6 +461,7 @@ pub fn build_bundle(a: &BuildMapArgs) -> Result<MapBundle, BoxError> {
             .collect(),
         attributes: attrs,
         student: None,
+        student_images: 0,
     };
     Ok(bundle)
 }

@@ -124,6 +124,16 @@ impl DescriptorCache {
         }
     }
 
+    /// The counts and the folder, for a JSON report.
+    pub fn report(&self) -> serde_json::Value {
+        serde_json::json!({
+            "dir": self.dir.display().to_string(),
+            "hits": self.counts.hits.load(Ordering::Relaxed),
+            "misses": self.counts.misses.load(Ordering::Relaxed),
+            "bad": self.counts.bad.load(Ordering::Relaxed),
+        })
+    }
+
     pub fn summary(&self) -> String {
         format!(
             "{} hits, {} misses, {} bad entries recomputed ({})",

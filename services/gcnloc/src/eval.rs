@@ -562,7 +562,7 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
                 "epochs": a.epochs,
                 "seed": a.seed,
                 "teachers": a.teachers,
-                "cache": crate::cache::get().map(|c| c.summary()),
+                "cache": crate::cache::get().map(|c| c.report()),
                 "student": format!("{:?}", a.student),
                 "machine": crate::bench_ipc::machine(),
             }),

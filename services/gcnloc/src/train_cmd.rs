@@ -1,9 +1,13 @@
-//! `gcnloc train`: trains the student on the map's own scene graphs and writes it into the
-//! map bundle; optionally scores it on a query traversal beside the teacher.
+//! `gcnloc train`: trains the student on the map and writes it into the map bundle;
+//! optionally scores it on a query traversal beside the teacher. The default student is the
+//! learned alignment of image-level ranks ([`crate::default_student`]); `--paper` trains the
+//! paper's GCN on the map's own scene graphs instead.
 
+use crate::default_student::{self, StudentArgs};
 use crate::offline::{self, QuerySet};
+use gcnloc_gcn::aligned::Aligner;
 use gcnloc_gcn::model::Config;
-use gcnloc_gcn::student::{Classifier, GraphSpec, Student};
+use gcnloc_gcn::student::{Classifier, GraphSpec, Prediction, StoredStudent, Student};
 use gcnloc_gcn::train::{train, Progress, TrainOptions};
 use gcnloc_shared::graph::{GraphKind, SceneGraph};
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
@@ -25,6 +29,12 @@ pub struct TrainArgs {
     /// Write the bundle with the student here instead of over --map.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Train the paper's student (a GCN over class reciprocal-rank vectors) instead of the
+    /// default one. The options from --kind to --validation are the paper's student's.
+    #[arg(long)]
+    pub paper: bool,
+    #[command(flatten)]
+    pub student: StudentArgs,
     /// Graph kind: mvil (W frames × K attributes), svsl (whole image and three boxes, star
     /// edges), svsl-noedges.
     #[arg(long, default_value = "mvil")]
@@ -160,16 +170,9 @@ fn write_predictions(
             GraphKind::Mvil => frames[frames.len() - 1],
             _ => frames[0],
         };
-        rows.push(serde_json::json!({
-            "last_frame": frame,
-            "class": p.class,
-            "probability": p.probability,
-            "truth": truth,
-        }));
+        rows.push((frame, p, *truth));
     }
-    std::fs::write(path, serde_json::to_string_pretty(&rows)?)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    Ok(())
+    write_answers(path, &rows)
 }
 
 /// Splits graphs into (train, validation): the last `share` of each class's graphs (in
@@ -345,7 +348,130 @@ pub fn fit_student(
     Ok(student)
 }
 
+/// Writes one row per query sequence (JSON: last frame index, predicted class, probability,
+/// truth) — what the live gcn service answers for the graph that ends at that frame.
+fn write_answers(
+    path: &std::path::Path,
+    answers: &[(usize, Prediction, Option<u32>)],
+) -> Result<(), BoxError> {
+    let rows: Vec<serde_json::Value> = answers
+        .iter()
+        .map(|(frame, p, truth)| {
+            serde_json::json!({
+                "last_frame": frame,
+                "class": p.class,
+                "probability": p.probability,
+                "truth": truth,
+            })
+        })
+        .collect();
+    std::fs::write(path, serde_json::to_string_pretty(&rows)?)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(())
+}
+
 pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
+    match a.paper {
+        true => run_paper(a),
+        false => run_default(a),
+    }
+}
+
+/// The default student: trained, written, and scored on --query beside the unlearned
+/// aligned sum and the teacher.
+fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
+    let mut bundle = MapBundle::read(&a.map)?;
+    let gt = a.ground_truth.clone();
+    let map = Traversal::open(&a.dataset, &gt.class_settings())?;
+    let spec = a.student.spec(&gt)?;
+    for name in &spec.attributes {
+        if !bundle.attribute_names().contains(&name.as_str()) {
+            return Err(format!(
+                "{}: the map has no {name} database (it has {}); give --student-attributes",
+                a.map.display(),
+                bundle.attribute_names().join(", ")
+            )
+            .into());
+        }
+    }
+    let started = Instant::now();
+    eprintln!(
+        "train: the default student ({} × W {}, {} nearest map images per node, versions {})",
+        spec.attributes.join("+"),
+        spec.window,
+        spec.top_k,
+        a.student.versions
+    );
+    let student = default_student::fit(
+        &bundle, &map, &a.dataset, &gt, &a.student, a.seed, a.workers, true,
+    )?;
+    bundle.student = Some(StoredStudent::Aligned(student.clone()).to_bytes()?);
+    bundle.student_images = spec.top_k;
+    let out = a.out.clone().unwrap_or_else(|| a.map.clone());
+    bundle.write(&out)?;
+    eprintln!(
+        "train: wrote the student into {} ({:.1} s)",
+        out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    let Some(q) = &a.query else { return Ok(()) };
+    let query = Traversal::open(q, &gt.class_settings())?;
+    let mut views: Vec<crate::build_map::View> = spec
+        .attributes
+        .iter()
+        .filter_map(|n| gcnloc_shared::messages::Attribute::parse(n))
+        .map(crate::build_map::View::Whole)
+        .collect();
+    views.dedup();
+    let qd = offline::describe_query(&bundle, &map, &query, q, &gt, &views, a.workers)?;
+    let nodes = default_student::query_nodes(&bundle, &qd, &spec)?;
+    let sequences = default_student::query_sequences(&qd, &nodes);
+    let truth: Vec<Option<u32>> = qd.sequences.iter().map(|(_, t)| *t).collect();
+    let classes = default_student::map_classes(&bundle);
+    let answer = |s| -> Result<Vec<Prediction>, BoxError> {
+        let c = Aligner::new(s, classes.clone(), bundle.classes.len())?;
+        sequences
+            .iter()
+            .map(|q| Ok(c.classify(q)?))
+            .collect::<Result<_, BoxError>>()
+    };
+    let trained = answer(student)?;
+    let summed = answer(spec.aligned_sum())?;
+    if let Some(path) = &a.predictions {
+        let rows: Vec<(usize, Prediction, Option<u32>)> = qd
+            .sequences
+            .iter()
+            .zip(&trained)
+            .map(|((frames, t), p)| (frames[frames.len() - 1], p.clone(), *t))
+            .collect();
+        write_answers(path, &rows)?;
+    }
+    let ranked = |ps: &[Prediction]| -> Vec<Vec<u32>> {
+        ps.iter()
+            .map(|p| p.top5.iter().map(|(k, _)| *k).collect())
+            .collect()
+    };
+    let rgb = qd.vectors(
+        &bundle,
+        &[crate::build_map::View::Whole(gcnloc_shared::messages::Attribute::Rgb)],
+        gcnloc_teacher::ranking::NodeFeature::ReciprocalRank,
+    )?;
+    let (nn, vote) = teacher_ranked(&rgb);
+    println!("{} → {}: {} query sequences", a.dataset, q, truth.len());
+    println!("{:<28} {:>6} {:>9}", "method", "top-1", "recall@5");
+    for (name, sc) in [
+        ("student".to_string(), score(&ranked(&trained), &truth)),
+        (format!("aligned-rr/{}", bundle.teacher), score(&ranked(&summed), &truth)),
+        (format!("teacher-nn/{}", bundle.teacher), score(&nn, &truth)),
+        (format!("teacher-vote/{}", bundle.teacher), score(&vote, &truth)),
+    ] {
+        println!("{:<28} {:>6.3} {:>9.3}", name, sc.top1, sc.recall5);
+    }
+    Ok(())
+}
+
+/// The paper's student (`--paper`).
+fn run_paper(a: &TrainArgs) -> Result<(), BoxError> {
     let mut bundle = MapBundle::read(&a.map)?;
     let gt = a.ground_truth.clone();
     let spec = graph_spec(a, &bundle)?;
@@ -367,7 +493,8 @@ pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
         verbose: true,
     };
     let student = fit_student(&bundle, &map, &a.dataset, &gt, &spec, &fit, a.workers)?;
-    bundle.student = Some(student.to_bytes()?);
+    bundle.student = Some(StoredStudent::Gcn(student.clone()).to_bytes()?);
+    bundle.student_images = 0;
     let out = a.out.clone().unwrap_or_else(|| a.map.clone());
     bundle.write(&out)?;
     eprintln!(

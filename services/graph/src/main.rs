@@ -1,7 +1,7 @@
 //! gcnloc-graph: `rank/<attr>` → `graph`.
 
 use clap::Parser;
-use gcnloc_gcn::student::{GraphSpec, Student};
+use gcnloc_gcn::student::{GraphSpec, StoredStudent};
 use gcnloc_graph::{Assembled, Assembler, RankVector};
 use gcnloc_shared::graph::{GraphKind, GraphMessage, SceneGraph};
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, VectorKind, NO_CLASS};
@@ -23,7 +23,9 @@ use std::time::{Duration, Instant};
 /// `-right`, `-left` (the teacher with --boxes). A frame whose
 /// attributes do not all arrive within --timeout-ms is dropped and counted; a sequence that
 /// crosses a class boundary (when the source knows the classes) is dropped and counted.
-/// With --map, the graph settings are the trained student's (kind, attributes, W, spacing).
+/// With --map, the graph settings are the trained student's (kind, attributes, W, spacing):
+/// for the default student, the node lists of `images/<attr>` (the teacher's nearest map
+/// images) instead of the class vectors of `rank/<attr>`.
 #[derive(Parser, Debug)]
 #[command(version)]
 struct Args {
@@ -56,8 +58,9 @@ fn main() -> ExitCode {
     exit_with("gcnloc-graph", run(Args::parse()))
 }
 
-/// The graph settings and the node-vector size.
-fn settings(args: &Args) -> Result<(GraphSpec, usize), Failure> {
+/// The graph settings, the node-vector size, and whether the nodes are the teacher's nearest
+/// map images (`images/<attr>`) rather than its class vectors (`rank/<attr>`).
+fn settings(args: &Args) -> Result<(GraphSpec, usize, bool), Failure> {
     if let Some(path) = &args.map {
         let bundle = MapBundle::read(path).map_err(Failure::bad_input)?;
         let bytes = bundle.student.as_ref().ok_or_else(|| {
@@ -66,9 +69,23 @@ fn settings(args: &Args) -> Result<(GraphSpec, usize), Failure> {
                 path.display()
             ))
         })?;
-        let student = Student::from_bytes(bytes)
+        let student = StoredStudent::from_bytes(bytes)
             .map_err(|e| Failure::bad_input(format!("{}: {e}", path.display())))?;
-        return Ok((student.graph.clone(), student.config.input));
+        return Ok(match student {
+            StoredStudent::Gcn(s) => (s.graph.clone(), s.config.input, false),
+            StoredStudent::Aligned(a) => (
+                GraphSpec {
+                    kind: GraphKind::Mvil,
+                    attributes: a.spec.attributes.clone(),
+                    window: a.spec.window,
+                    spacing_m: a.spec.spacing_m,
+                    feature: "images".into(),
+                    self_features: "versions".into(),
+                },
+                a.spec.top_k,
+                true,
+            ),
+        });
     }
     let dim = args
         .dim
@@ -87,6 +104,7 @@ fn settings(args: &Args) -> Result<(GraphSpec, usize), Failure> {
             self_features: "kept".into(),
         },
         dim,
+        false,
     ))
 }
 
@@ -120,7 +138,7 @@ fn rank_vector(frame: &Frame, dim: usize) -> Result<(RankVector, u32, u32), Stri
 
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
-    let (spec, dim) = settings(&args)?;
+    let (spec, dim, images) = settings(&args)?;
     let attributes: Vec<Attribute> = spec
         .attributes
         .iter()
@@ -139,6 +157,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut rt = ServiceRuntime::start("graph", args.service.instance, &args.service.namespace)?;
     // One input per node slot of a frame.
     let topics: Vec<Topic> = match spec.kind {
+        GraphKind::Mvil if images => attributes.iter().map(|&a| Topic::Images(a)).collect(),
         GraphKind::Mvil => attributes.iter().map(|&a| Topic::Rank(a)).collect(),
         GraphKind::Svsl | GraphKind::SvslNoEdges => vec![
             Topic::Rank(Attribute::Rgb),

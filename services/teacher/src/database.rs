@@ -207,6 +207,19 @@ impl MapDatabase {
         Ok(self.all_distances(q.norm_squared(), dots.as_slice(), exclude))
     }
 
+    /// d_c from one query's image distances (length N, from [`Self::image_distances`]): the
+    /// class distances without a second pass over the map.
+    pub fn class_distances_of_images(&self, image_distances: &[f32]) -> Vec<f32> {
+        let mut best = vec![f32::INFINITY; self.class_count];
+        for (&d, &c) in image_distances.iter().zip(&self.classes) {
+            let b = &mut best[c as usize];
+            if d < *b {
+                *b = d;
+            }
+        }
+        best
+    }
+
     /// [`Self::image_distances`] for M queries at once (`queries`: M × D values, row-major,
     /// no exclusion); returns M × N values.
     pub fn image_distances_batch(&self, queries: &[f32]) -> Result<Vec<f32>, DatabaseError> {
@@ -344,6 +357,12 @@ mod tests {
         let plain = db.image_distances(&q, &Exclude::None).unwrap();
         assert_eq!(batch.len(), 2 * n);
         for (a, b) in batch[n..].iter().zip(&plain) {
+            assert!((a - b).abs() < 1e-4);
+        }
+        let classes: Vec<u32> = (0..n as u32).map(|j| j % 3).collect();
+        let db3 = MapDatabase::new(dim, values.clone(), classes, 3).unwrap();
+        let from_images = db3.class_distances_of_images(&db3.image_distances(&q, &Exclude::None).unwrap());
+        for (a, b) in from_images.iter().zip(db3.class_distances(&q, Exclude::None).unwrap()) {
             assert!((a - b).abs() < 1e-4);
         }
         let own = db.self_image_distances(7, &Exclude::None);

@@ -9,7 +9,8 @@ use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Backpressure, Frame, FrameInput, FrameOutput};
 use gcnloc_teacher::database::{Exclude, MapDatabase};
 use gcnloc_teacher::map::MapBundle;
-use gcnloc_teacher::ranking::{node_feature, NodeFeature};
+use gcnloc_shared::messages::VectorKind;
+use gcnloc_teacher::ranking::{nearest_images, node_feature, NodeFeature};
 use gcnloc_teacher::{create, create_from_id, grey_to_rgb, Teacher};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -44,6 +45,11 @@ struct Args {
     /// SVSL graphs.
     #[arg(long)]
     boxes: bool,
+    /// Also publish each attribute image's K nearest map images on `images/<attribute>`
+    /// (the default student's input). Default: as many as the bundle's student reads (none
+    /// for the paper's GCN or no student); 0 turns it off.
+    #[arg(long)]
+    images: Option<usize>,
     /// When a reader is full: `block` or `discard`.
     #[arg(long, default_value = "block", value_parser = parse_backpressure)]
     backpressure: Backpressure,
@@ -67,6 +73,8 @@ struct Lane {
     output: FrameOutput,
     /// With --boxes, on the RGB lane: the outputs of boxes 1, 2, 3.
     boxes: Vec<FrameOutput>,
+    /// With --images K: the output of the K nearest map images.
+    images: Option<(FrameOutput, usize)>,
 }
 
 fn run(args: Args) -> Result<(), Failure> {
@@ -100,6 +108,7 @@ fn run(args: Args) -> Result<(), Failure> {
             .collect(),
     };
     let map_id = bundle.map_id();
+    let images = args.images.unwrap_or(bundle.student_images);
     let mut rt = ServiceRuntime::start("teacher", args.service.instance, &args.service.namespace)?;
     let mut lanes = Vec::new();
     for attribute in wanted {
@@ -147,8 +156,17 @@ fn run(args: Args) -> Result<(), Failure> {
         } else {
             Vec::new()
         };
+        let images = match images {
+            0 => None,
+            k => Some((
+                rt.frame_output(Topic::Images(attribute), k * 4, args.backpressure)?
+                    .with_id_stride(args.service.instances),
+                k,
+            )),
+        };
         lanes.push(Lane {
             attribute,
+            images,
             teacher: lane_teacher,
             input: rt.frame_input(topic)?,
             output: rt
@@ -226,12 +244,27 @@ fn rank(
         other => return Err(format!("{other:?} pixels, expected Rgb8 or Gray8").into()),
     };
     lane.teacher.describe(rgb, h.width, h.height, descriptor)?;
-    let d = lane.db.class_distances(descriptor, Exclude::None)?;
-    let v = node_feature(feature, descriptor, &d);
     let mut header = h.derived(lane.attribute, PixelFormat::F32);
-    header.width = v.len() as u32;
     header.height = 1;
     header.producer_id = map_id;
+    let d = match &lane.images {
+        Some((out, k)) => {
+            let all = lane.db.image_distances(descriptor, &Exclude::None)?;
+            let mut ids: Vec<f32> = nearest_images(&all, *k)
+                .into_iter()
+                .map(|j| j as f32)
+                .collect();
+            ids.resize(*k, -1.0);
+            let mut h = header;
+            h.width = *k as u32;
+            h.feature = VectorKind::NearestImages as u32;
+            publish(out, h, &ids)?;
+            lane.db.class_distances_of_images(&all)
+        }
+        None => lane.db.class_distances(descriptor, Exclude::None)?,
+    };
+    let v = node_feature(feature, descriptor, &d);
+    header.width = v.len() as u32;
     header.feature = feature.vector_kind() as u32;
     publish(&lane.output, header, &v)?;
     for (i, out) in lane.boxes.iter().enumerate() {

@@ -46,8 +46,12 @@ pub struct MapBundle {
     pub classes: Vec<MapClass>,
     pub frames: Vec<MapFrame>,
     pub attributes: Vec<AttributeDescriptors>,
-    /// The trained student, when there is one (the GCN issue).
+    /// The trained student, when there is one (`gcnloc_gcn::student::StoredStudent`).
     pub student: Option<Vec<u8>>,
+    /// How many nearest map images the student reads per attribute image: the teacher
+    /// service publishes that many on `images/<attribute>` (0: the student reads class
+    /// vectors only). Written with the student by `gcnloc train`.
+    pub student_images: usize,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -172,6 +176,7 @@ mod tests {
                 teacher_state: vec![],
             }],
             student: None,
+            student_images: 0,
         }
     }
 
