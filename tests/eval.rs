@@ -140,8 +140,17 @@ fn eval_reports_every_method_on_the_same_sequences_reproducibly() {
     assert_eq!(b.len(), 10, "{b:?}");
     // The wall time by stage, in the JSON too.
     let stages = a_stages(&dir.join("a.json"));
-    for s in ["describe map", "describe query", "seqslam", "train student", "score"] {
-        assert!(stages.iter().any(|(n, _)| n == s), "no stage {s}: {stages:?}");
+    for s in [
+        "describe map",
+        "describe query",
+        "seqslam",
+        "train student",
+        "score",
+    ] {
+        assert!(
+            stages.iter().any(|(n, _)| n == s),
+            "no stage {s}: {stages:?}"
+        );
     }
     for row in &b {
         assert!(a.contains(row), "{row:?} differs from the first run: {a:?}");
@@ -162,7 +171,10 @@ fn a_stages(json: &std::path::Path) -> Vec<(String, f64)> {
 /// (hits, misses, bad) of an eval's cache, from its JSON.
 fn cache_counts(v: &serde_json::Value) -> (u64, u64, u64) {
     let c = &v["protocol"]["cache"];
-    let n = |k: &str| c[k].as_u64().unwrap_or_else(|| panic!("no cache.{k} in {c}"));
+    let n = |k: &str| {
+        c[k].as_u64()
+            .unwrap_or_else(|| panic!("no cache.{k} in {c}"))
+    };
     (n("hits"), n("misses"), n("bad"))
 }
 
@@ -171,7 +183,12 @@ fn top1s(v: &serde_json::Value) -> Vec<(String, f64)> {
         .as_array()
         .unwrap()
         .iter()
-        .map(|r| (r["method"].as_str().unwrap().to_string(), r["top1"].as_f64().unwrap()))
+        .map(|r| {
+            (
+                r["method"].as_str().unwrap().to_string(),
+                r["top1"].as_f64().unwrap(),
+            )
+        })
         .collect()
 }
 
@@ -220,7 +237,10 @@ fn the_eval_cache_is_reused_and_a_damaged_or_changed_entry_is_recomputed() {
     let frame = frames[30].clone();
     let (w, h, mut px) = gcnloc_shared::dataset::read_rgb(&frame).unwrap();
     px.iter_mut().for_each(|p| *p = p.saturating_add(9));
-    image::RgbImage::from_raw(w, h, px).unwrap().save(&frame).unwrap();
+    image::RgbImage::from_raw(w, h, px)
+        .unwrap()
+        .save(&frame)
+        .unwrap();
     let fourth = eval(&summer, &winter, &dir.join("4.json"), &fast);
     let (h4, m4, b4) = cache_counts(&fourth);
     assert!(m4 > 0 && m4 < 10, "a changed frame: {m4} misses");

@@ -51,6 +51,7 @@ fn trained_map(
         &w,
         "--predictions",
         predictions.to_str().unwrap(),
+        "--no-cache",
     ];
     args.extend(extra);
     let out = gcnloc(&args);
@@ -143,15 +144,15 @@ fn live_default_student_equals_the_offline_student_row() {
 fn live_pipeline_and_offline_path_give_the_same_predictions() {
     let dir = temp_dir("student-live");
     let predictions = dir.join("offline.json");
-    let (summer, winter, map, printed) =
-        trained_map("student-live", &predictions, &["--paper"]);
+    let (summer, winter, map, printed) = trained_map("student-live", &predictions, &["--paper"]);
     assert!(
         printed.contains("gcn-mvil") && printed.contains("teacher-vote/"),
         "{printed}"
     );
     let bundle = MapBundle::read(&map).unwrap();
     assert_eq!(bundle.student_images, 0);
-    let gcn = |b: &MapBundle| match StoredStudent::from_bytes(b.student.as_ref().unwrap()).unwrap() {
+    let gcn = |b: &MapBundle| match StoredStudent::from_bytes(b.student.as_ref().unwrap()).unwrap()
+    {
         StoredStudent::Gcn(s) => s,
         other => panic!("--paper wrote {other:?}"),
     };
@@ -298,6 +299,7 @@ fn live_svsl_graphs_equal_the_offline_ones() {
         "--map",
         map.to_str().unwrap(),
         "--paper",
+        "--no-cache",
         "--kind",
         "svsl",
         "--query",
@@ -353,7 +355,7 @@ fn gcn_service_refuses_a_student_of_another_class_count() {
     }
     let out = Command::new(bin("gcnloc"))
         .args(["train", &format!("nordland:{}", part.display())])
-        .args(["--student-attributes", "rgb"])
+        .args(["--student-attributes", "rgb", "--no-cache"])
         .args(["--map", map.to_str().unwrap()])
         .output()
         .unwrap();

@@ -46,7 +46,11 @@ pub const BASES: usize = 3;
 /// φ(p) for a map image at position p (0 = nearest) of a `top_k` list.
 fn basis(p: usize, top_k: usize) -> [f32; BASES] {
     let q = p as f32 + 1.0;
-    [1.0 / q, 1.0 / q.sqrt(), 1.0 - p as f32 / top_k.max(1) as f32]
+    [
+        1.0 / q,
+        1.0 / q.sqrt(),
+        1.0 - p as f32 / top_k.max(1) as f32,
+    ]
 }
 
 /// What the student reads.
@@ -256,7 +260,11 @@ impl Aligner {
     /// s(m) for every map image m, then the best alignment per class.
     fn best(&self, weights: &[f32], q: &RankedSequence, s: &mut Vec<f32>) -> Best {
         let spec = &self.student.spec;
-        let (k, d, n) = (spec.attributes.len(), spec.reach as isize, self.map_classes.len());
+        let (k, d, n) = (
+            spec.attributes.len(),
+            spec.reach as isize,
+            self.map_classes.len(),
+        );
         s.clear();
         s.resize(n, 0.0);
         for (node, list) in q.nodes.iter().enumerate() {
@@ -290,11 +298,7 @@ impl Aligner {
     /// Softmax of α · best scores (a class without map images gets probability 0).
     fn probabilities(&self, log_scale: f32, best: &Best) -> Vec<f32> {
         let a = log_scale.exp();
-        let top = best
-            .score
-            .iter()
-            .copied()
-            .fold(f32::NEG_INFINITY, f32::max);
+        let top = best.score.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let mut p: Vec<f32> = best
             .score
             .iter()
@@ -621,7 +625,8 @@ mod tests {
         a.loss_and_gradient(&params, &q, 3, &mut scratch, &mut grad);
         let loss = |p: &[f32]| {
             let mut g = vec![0f32; p.len()];
-            a.loss_and_gradient(p, &q, 3, &mut Scratch::default(), &mut g).0 as f64
+            a.loss_and_gradient(p, &q, 3, &mut Scratch::default(), &mut g)
+                .0 as f64
         };
         let h = 1e-2f32;
         let mut checked = 0;
@@ -637,7 +642,10 @@ mod tests {
             );
             checked += (grad[i] != 0.0) as usize;
         }
-        assert!(checked > 10, "only {checked} non-zero gradients were checked");
+        assert!(
+            checked > 10,
+            "only {checked} non-zero gradients were checked"
+        );
     }
 
     #[test]

@@ -51,7 +51,11 @@ impl Answerer {
     /// (graph kind, nodes, values per node) of the graphs it reads.
     fn reads(&self) -> (GraphKind, usize, usize) {
         match self {
-            Answerer::Aligned(a) => (GraphKind::Mvil, a.student.spec.nodes(), a.student.spec.top_k),
+            Answerer::Aligned(a) => (
+                GraphKind::Mvil,
+                a.student.spec.nodes(),
+                a.student.spec.top_k,
+            ),
             Answerer::Gcn(c) => (
                 c.student.graph.kind,
                 c.student.graph.nodes(),
@@ -142,7 +146,8 @@ fn run(args: Args) -> Result<(), Failure> {
             args.map.display()
         ))
     })?;
-    let bad = |e: &dyn std::fmt::Display| Failure::bad_input(format!("{}: {e}", args.map.display()));
+    let bad =
+        |e: &dyn std::fmt::Display| Failure::bad_input(format!("{}: {e}", args.map.display()));
     let answerer = match StoredStudent::from_bytes(bytes).map_err(|e| bad(&e))? {
         StoredStudent::Aligned(a) => Answerer::Aligned(
             Aligner::new(

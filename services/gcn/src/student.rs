@@ -130,7 +130,6 @@ impl Student {
             bf: v(5),
         })
     }
-
 }
 
 /// The student a map bundle carries: the default one (a learned alignment of image-level

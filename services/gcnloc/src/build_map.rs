@@ -221,7 +221,7 @@ fn work(
                     t.id(),
                     crate::cache::Key::of(&[&state]).hex(),
                     maker.settings(v.attribute())?,
-                    augment.map_or("", |a| a.name())
+                    augment.map_or(String::new(), |a| a.name())
                 ))
             })
             .collect::<Result<_, BoxError>>()?,

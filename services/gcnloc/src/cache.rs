@@ -177,6 +177,39 @@ fn decode(bytes: &[u8], key: &Key, dim: usize) -> Option<Vec<f32>> {
     d.iter().all(|v| v.is_finite()).then_some(d)
 }
 
+/// The cache options of the commands that describe frames (eval, train).
+#[derive(clap::Args, Debug, Clone)]
+pub struct CacheArgs {
+    /// Keep the teacher's descriptor of every (frame, view) here and reuse it: a second
+    /// run, and every pair and row of one, describes each frame once. Keyed by the frame's
+    /// pixels and every setting that changes a descriptor; a damaged or foreign entry is
+    /// recomputed. Default: $XDG_CACHE_HOME/gcnloc/descriptors (else ~/.cache/…).
+    #[arg(long, conflicts_with = "no_cache")]
+    pub cache: Option<PathBuf>,
+    /// Describe everything afresh, reading and writing no cache.
+    #[arg(long)]
+    pub no_cache: bool,
+}
+
+impl CacheArgs {
+    /// Sets this process's cache as the options say.
+    pub fn configure(&self) -> Result<(), String> {
+        let dir = match (&self.cache, self.no_cache) {
+            (_, true) => None,
+            (Some(d), false) => Some(d.clone()),
+            (None, false) => {
+                let d = default_dir();
+                if d.is_none() {
+                    eprintln!("no $XDG_CACHE_HOME or $HOME: describing without a cache");
+                }
+                d
+            }
+        };
+        configure(dir.map(|d| DescriptorCache::open(&d)).transpose()?);
+        Ok(())
+    }
+}
+
 static CACHE: OnceLock<Option<DescriptorCache>> = OnceLock::new();
 
 /// Sets this process's cache (once; later calls are ignored).

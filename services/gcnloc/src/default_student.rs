@@ -16,7 +16,7 @@ use gcnloc_gcn::aligned::{
 use gcnloc_segment::WorkSize;
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
-use gcnloc_teacher::database::{Exclude, MapDatabase};
+use gcnloc_teacher::database::MapDatabase;
 use gcnloc_teacher::map::MapBundle;
 use gcnloc_teacher::ranking::nearest_images;
 use std::collections::HashMap;
@@ -32,12 +32,16 @@ pub struct StudentArgs {
     /// Nearest map images per node.
     #[arg(long, default_value_t = 64)]
     pub top_k: usize,
-    /// How far (in map images) a frame's match may sit from the sequence's alignment.
-    #[arg(long, default_value_t = 1)]
+    /// How far (in map images) a frame's match may sit from the sequence's alignment: 0
+    /// where query and map frames are spaced alike (Nordland; docs/results.md measures 1
+    /// and 3 as worse there), more where speeds differ.
+    #[arg(long, default_value_t = 0)]
     pub reach: usize,
-    /// Versions of each map image's node lists that training sequences draw from: kept,
-    /// out, and the changes dark, bright, flat, noise, shift.
-    #[arg(long, default_value = "kept,dark,bright,flat,noise,shift")]
+    /// Versions of each map image's node lists that training sequences draw from: kept
+    /// (the image as it is), out (left out of its own ranking), and changed copies ranked
+    /// against the unchanged map: dark, bright, flat, noise, shift, or mix<N> (a random
+    /// chain of changes per frame, the N-th draw).
+    #[arg(long, default_value = "kept,mix1,mix2,mix3")]
     pub versions: String,
     #[arg(long, default_value_t = 10)]
     pub student_epochs: usize,
@@ -63,7 +67,7 @@ fn parse_versions(s: &str) -> Result<Vec<Version>, BoxError> {
             "out" => Ok(Version::Out),
             other => Augment::parse(other).map(Version::Changed).ok_or_else(|| {
                 format!(
-                    "unknown version {other:?} (kept, out, dark, bright, flat, noise, shift)"
+                    "unknown version {other:?} (kept, out, dark, bright, flat, noise, shift, mix<N>)"
                 )
                 .into()
             }),
@@ -124,12 +128,19 @@ pub fn map_classes(bundle: &MapBundle) -> Vec<u32> {
 }
 
 /// Node lists of many descriptors (M × D, row-major) against one database.
-fn nearest_batch(db: &MapDatabase, descriptors: &[f32], top_k: usize) -> Result<Vec<Vec<u32>>, BoxError> {
+fn nearest_batch(
+    db: &MapDatabase,
+    descriptors: &[f32],
+    top_k: usize,
+) -> Result<Vec<Vec<u32>>, BoxError> {
     let mut out = Vec::new();
     // 256 queries at a time: one matrix product each, N × 256 distances in memory.
     for chunk in descriptors.chunks(256 * db.dim()) {
         let d = db.image_distances_batch(chunk)?;
-        out.extend(d.chunks_exact(db.len()).map(|row| nearest_images(row, top_k)));
+        out.extend(
+            d.chunks_exact(db.len())
+                .map(|row| nearest_images(row, top_k)),
+        );
     }
     Ok(out)
 }
@@ -169,7 +180,10 @@ pub fn query_sequences(
     qd.sequences
         .iter()
         .map(|(frames, truth)| RankedSequence {
-            nodes: frames.iter().flat_map(|k| nodes[k].iter().cloned()).collect(),
+            nodes: frames
+                .iter()
+                .flat_map(|k| nodes[k].iter().cloned())
+                .collect(),
             label: *truth,
         })
         .collect()
@@ -217,15 +231,24 @@ pub fn training_set(
         let mut per_slot: Vec<Vec<Vec<u32>>> = Vec::with_capacity(views.len());
         for db in &dbs {
             per_slot.push(match version {
-                Version::Kept | Version::Out => (0..n)
-                    .map(|j| {
-                        let ex = match version {
-                            Version::Out => Exclude::Range(j..j + 1),
-                            _ => Exclude::None,
-                        };
-                        nearest_images(&db.self_image_distances(j, &ex), spec.top_k)
-                    })
-                    .collect(),
+                Version::Kept | Version::Out => {
+                    let mut lists = Vec::with_capacity(n);
+                    for start in (0..n).step_by(256) {
+                        let end = (start + 256).min(n);
+                        let own: Vec<f32> = (start..end)
+                            .flat_map(|j| db.descriptor(j).iter().copied())
+                            .collect();
+                        let d = db.image_distances_batch(&own)?;
+                        for (i, row) in d.chunks_exact(n).enumerate() {
+                            let mut row = row.to_vec();
+                            if *version == Version::Out {
+                                row[start + i] = f32::INFINITY;
+                            }
+                            lists.push(nearest_images(&row, spec.top_k));
+                        }
+                    }
+                    lists
+                }
                 Version::Changed(_) => Vec::new(),
             });
         }

@@ -56,15 +56,8 @@ pub struct EvalArgs {
     /// Write the results as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
-    /// Keep the teacher's descriptor of every (frame, view) here and reuse it: a second
-    /// eval, and every pair and row, describes each frame once. Keyed by the frame's pixels
-    /// and every setting that changes a descriptor; a damaged or foreign entry is
-    /// recomputed. Default: $XDG_CACHE_HOME/gcnloc/descriptors (else ~/.cache/…).
-    #[arg(long, conflicts_with = "no_cache")]
-    pub cache: Option<PathBuf>,
-    /// Describe everything afresh, reading and writing no cache.
-    #[arg(long)]
-    pub no_cache: bool,
+    #[command(flatten)]
+    pub cache: crate::cache::CacheArgs,
     /// Write the plots (PNG and SVG) into this folder: fig_h (top-1 per season pair and
     /// method), fig_i (SVSL with and without edges), ablation_features (node features),
     /// per_class_<map>_<query> (top-1 per place class along the route).
@@ -267,19 +260,21 @@ fn evaluate_pair(
             attributes.push(Attribute::Depth);
         }
         eprintln!("eval: {map_spec} → {query_spec}, teacher {teacher}: building the map ...");
-        let bundle = stages.time("describe map", || build_bundle(&BuildMapArgs {
-            dataset: map_spec.into(),
-            teacher: teacher.into(),
-            attributes: attributes
-                .iter()
-                .map(|x| x.name())
-                .collect::<Vec<_>>()
-                .join(","),
-            out: PathBuf::new(),
-            segment_size: gcnloc_segment::DEFAULT_SIZE.into(),
-            workers: a.workers,
-            ground_truth: gt.clone(),
-        }))?;
+        let bundle = stages.time("describe map", || {
+            build_bundle(&BuildMapArgs {
+                dataset: map_spec.into(),
+                teacher: teacher.into(),
+                attributes: attributes
+                    .iter()
+                    .map(|x| x.name())
+                    .collect::<Vec<_>>()
+                    .join(","),
+                out: PathBuf::new(),
+                segment_size: gcnloc_segment::DEFAULT_SIZE.into(),
+                workers: a.workers,
+                ground_truth: gt.clone(),
+            })
+        })?;
         let tid = bundle
             .teacher
             .split(':')
@@ -418,12 +413,16 @@ fn evaluate_pair(
             Ok((ranked, t0.elapsed().as_secs_f64()))
         };
         let (ranked, secs) = stages.time("score", || aligned(spec.aligned_sum()))?;
-        rows.push(row(&format!("aligned-rr/{tid}"), &tid, &ranked, &truth, secs));
+        rows.push(row(
+            &format!("aligned-rr/{tid}"),
+            &tid,
+            &ranked,
+            &truth,
+            secs,
+        ));
         eprintln!("eval: training student ...");
         let set = stages.time("student training set", || {
-            default_student::training_set(
-                &bundle, &map, map_spec, gt, &spec, &a.student, a.workers,
-            )
+            default_student::training_set(&bundle, &map, map_spec, gt, &spec, &a.student, a.workers)
         })?;
         let student = stages.time("train student", || {
             gcnloc_gcn::aligned::train_aligned(
@@ -481,11 +480,13 @@ fn evaluate_pair(
     Ok(rows)
 }
 
-fn print_table(rows: &[Row]) {
-    println!(
-        "{:<26} {:<10} {:>6} {:>9} {:>5} {:>11}",
-        "method", "teacher", "top-1", "recall@5", "n", "ms/query"
-    );
+fn print_table(rows: &[Row], heading: bool) {
+    if heading {
+        println!(
+            "{:<26} {:<10} {:>6} {:>9} {:>5} {:>11}",
+            "method", "teacher", "top-1", "recall@5", "n", "ms/query"
+        );
+    }
     let mut last = None;
     for r in rows {
         let pair = (r.map.as_str(), r.query.as_str());
@@ -519,27 +520,16 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
         _ => return Err("give --dataset and --query, or --seasons (not both)".into()),
     };
     let started = Instant::now();
-    let dir = match (&a.cache, a.no_cache) {
-        (_, true) => None,
-        (Some(d), false) => Some(d.clone()),
-        (None, false) => {
-            let d = crate::cache::default_dir();
-            if d.is_none() {
-                eprintln!("eval: no $XDG_CACHE_HOME or $HOME: describing without a cache");
-            }
-            d
-        }
-    };
-    if let Some(d) = dir {
-        crate::cache::configure(Some(crate::cache::DescriptorCache::open(&d)?));
-    }
+    a.cache.configure()?;
     let mut rows = Vec::new();
     let mut details = Vec::new();
     let mut stages = Stages::default();
-    for (m, q) in &pairs {
-        rows.extend(evaluate_pair(a, m, q, &mut details, &mut stages)?);
+    for (i, (m, q)) in pairs.iter().enumerate() {
+        let pair = evaluate_pair(a, m, q, &mut details, &mut stages)?;
+        // Each pair's table as soon as it is done: a long eval shows its results as it goes.
+        print_table(&pair, i == 0);
+        rows.extend(pair);
     }
-    print_table(&rows);
     if let Some(dir) = &a.plots {
         stages.time("plots", || write_plots(dir, &rows, &details))?;
     }

@@ -1,10 +1,10 @@
 //! The `gcnloc` command: the launcher and the benchmarks.
 
+mod augment;
 mod bench_filters;
 mod bench_gcn;
 mod bench_ipc;
 mod bench_teacher;
-mod augment;
 mod build_map;
 mod cache;
 mod dataset_info;

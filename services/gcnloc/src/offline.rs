@@ -157,6 +157,14 @@ pub fn map_graphs(
             boxes.insert(pos[&map.frames()[k].index], d);
         }
     }
+    // Each whole view's class distances of every map image at once.
+    let whole: Vec<Option<Vec<f32>>> = (0..views.len())
+        .map(|slot| match views[slot] {
+            View::Whole(_) => Some(dbs[slot].self_distances_all(mode)),
+            View::RgbBox(_) => None,
+        })
+        .collect();
+    let classes = bundle.classes.len();
     let vector = |j: usize, slot: usize| -> Result<Vec<f32>, BoxError> {
         let db = &dbs[slot];
         let desc: Vec<f32> = match views[slot] {
@@ -170,7 +178,9 @@ pub fn map_graphs(
             }
         };
         let d = match (views[slot], mode) {
-            (View::Whole(_), m) => db.self_distances(j, m),
+            (View::Whole(_), _) => {
+                whole[slot].as_ref().expect("a whole view")[j * classes..(j + 1) * classes].to_vec()
+            }
             (View::RgbBox(_), _) => db.class_distances(&desc, exclude(j))?,
         };
         Ok(node_feature(feature, &desc, &d))
@@ -301,19 +311,33 @@ impl QueryDescriptors {
             })
             .collect::<Result<_, _>>()?;
         let dbs = databases(bundle, views)?;
-        let mut vectors = HashMap::new();
+        let mut frames: Vec<usize> = self.descriptors.keys().copied().collect();
+        frames.sort_unstable();
+        let mut vectors: HashMap<usize, Vec<Vec<f32>>> = frames
+            .iter()
+            .map(|&k| (k, Vec::with_capacity(views.len())))
+            .collect();
         let mut rgb_distances = HashMap::new();
-        for (&k, descs) in &self.descriptors {
-            let mut per_view = Vec::with_capacity(views.len());
-            for (i, &slot) in slots.iter().enumerate() {
-                let d = &descs[slot];
-                let dist = dbs[i].class_distances(d, Exclude::None)?;
-                if i == 0 {
-                    rgb_distances.insert(k, dist.clone());
+        let classes = bundle.classes.len();
+        for (i, &slot) in slots.iter().enumerate() {
+            // 256 frames per matrix product.
+            for chunk in frames.chunks(256) {
+                let flat: Vec<f32> = chunk
+                    .iter()
+                    .flat_map(|k| self.descriptors[k][slot].iter().copied())
+                    .collect();
+                let all = dbs[i].class_distances_batch(&flat, &vec![Exclude::None; chunk.len()])?;
+                for (k, dist) in chunk.iter().zip(all.chunks_exact(classes)) {
+                    if i == 0 {
+                        rgb_distances.insert(*k, dist.to_vec());
+                    }
+                    let d = &self.descriptors[k][slot];
+                    vectors
+                        .get_mut(k)
+                        .expect("every frame")
+                        .push(node_feature(feature, d, dist));
                 }
-                per_view.push(node_feature(feature, d, &dist));
             }
-            vectors.insert(k, per_view);
         }
         Ok(QuerySet {
             vectors,

@@ -35,6 +35,8 @@ pub struct TrainArgs {
     pub paper: bool,
     #[command(flatten)]
     pub student: StudentArgs,
+    #[command(flatten)]
+    pub cache: crate::cache::CacheArgs,
     /// Graph kind: mvil (W frames × K attributes), svsl (whole image and three boxes, star
     /// edges), svsl-noedges.
     #[arg(long, default_value = "mvil")]
@@ -371,10 +373,15 @@ fn write_answers(
 }
 
 pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
-    match a.paper {
+    a.cache.configure()?;
+    let done = match a.paper {
         true => run_paper(a),
         false => run_default(a),
+    };
+    if let Some(c) = crate::cache::get() {
+        eprintln!("train: cache: {}", c.summary());
     }
+    done
 }
 
 /// The default student: trained, written, and scored on --query beside the unlearned
@@ -453,7 +460,9 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
     };
     let rgb = qd.vectors(
         &bundle,
-        &[crate::build_map::View::Whole(gcnloc_shared::messages::Attribute::Rgb)],
+        &[crate::build_map::View::Whole(
+            gcnloc_shared::messages::Attribute::Rgb,
+        )],
         gcnloc_teacher::ranking::NodeFeature::ReciprocalRank,
     )?;
     let (nn, vote) = teacher_ranked(&rgb);
@@ -461,9 +470,15 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
     println!("{:<28} {:>6} {:>9}", "method", "top-1", "recall@5");
     for (name, sc) in [
         ("student".to_string(), score(&ranked(&trained), &truth)),
-        (format!("aligned-rr/{}", bundle.teacher), score(&ranked(&summed), &truth)),
+        (
+            format!("aligned-rr/{}", bundle.teacher),
+            score(&ranked(&summed), &truth),
+        ),
         (format!("teacher-nn/{}", bundle.teacher), score(&nn, &truth)),
-        (format!("teacher-vote/{}", bundle.teacher), score(&vote, &truth)),
+        (
+            format!("teacher-vote/{}", bundle.teacher),
+            score(&vote, &truth),
+        ),
     ] {
         println!("{:<28} {:>6.3} {:>9.3}", name, sc.top1, sc.recall5);
     }

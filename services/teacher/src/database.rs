@@ -240,12 +240,6 @@ impl MapDatabase {
         Ok(out)
     }
 
-    /// [`Self::image_distances`] of map image `j` itself (the map's own training vectors).
-    pub fn self_image_distances(&self, j: usize, exclude: &Exclude) -> Vec<f32> {
-        let dots = self.map.tr_mul(&self.map.column(j));
-        self.all_distances(self.sq_norms[j], dots.as_slice(), exclude)
-    }
-
     fn all_distances(&self, q_sq: f32, dots: &[f32], exclude: &Exclude) -> Vec<f32> {
         dots.iter()
             .zip(&self.sq_norms)
@@ -273,6 +267,33 @@ impl MapDatabase {
         let q = self.map.column(j);
         let dots = self.map.tr_mul(&q);
         self.min_per_class(self.sq_norms[j], dots.as_slice(), &exclude)
+    }
+
+    /// [`Self::self_distances`] of every map image, in map order (N × C values, row-major):
+    /// one matrix product per block of images instead of one pass over the map per image.
+    pub fn self_distances_all(&self, mode: SelfFeatures) -> Vec<f32> {
+        let n = self.len();
+        let mut out = Vec::with_capacity(n * self.class_count);
+        let block = 256;
+        for start in (0..n).step_by(block) {
+            let end = (start + block).min(n);
+            let cols = self.map.columns(start, end - start);
+            let dots = self.map.tr_mul(&cols);
+            for (i, j) in (start..end).enumerate() {
+                let exclude = match mode {
+                    SelfFeatures::Kept => Exclude::None,
+                    SelfFeatures::LeftOut { window } => {
+                        Exclude::Range(j.saturating_sub(window)..(j + window + 1).min(n))
+                    }
+                };
+                out.extend(self.min_per_class(
+                    self.sq_norms[j],
+                    dots.column(i).as_slice(),
+                    &exclude,
+                ));
+            }
+        }
+        out
     }
 
     fn min_per_class(&self, q_sq: f32, dots: &[f32], exclude: &Exclude) -> Vec<f32> {
@@ -347,13 +368,20 @@ mod tests {
         let q = random(dim, 6);
         let d = db.image_distances(&q, &Exclude::Range(3..5)).unwrap();
         for (j, x) in values.chunks_exact(dim).enumerate() {
-            let want: f32 = x.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum::<f32>().sqrt();
+            let want: f32 = x
+                .iter()
+                .zip(&q)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f32>()
+                .sqrt();
             match j {
                 3 | 4 => assert_eq!(d[j], f32::INFINITY),
                 _ => assert!((d[j] - want).abs() < 1e-4, "image {j}: {} vs {want}", d[j]),
             }
         }
-        let batch = db.image_distances_batch(&[q.clone(), q.clone()].concat()).unwrap();
+        let batch = db
+            .image_distances_batch(&[q.clone(), q.clone()].concat())
+            .unwrap();
         let plain = db.image_distances(&q, &Exclude::None).unwrap();
         assert_eq!(batch.len(), 2 * n);
         for (a, b) in batch[n..].iter().zip(&plain) {
@@ -361,14 +389,34 @@ mod tests {
         }
         let classes: Vec<u32> = (0..n as u32).map(|j| j % 3).collect();
         let db3 = MapDatabase::new(dim, values.clone(), classes, 3).unwrap();
-        let from_images = db3.class_distances_of_images(&db3.image_distances(&q, &Exclude::None).unwrap());
-        for (a, b) in from_images.iter().zip(db3.class_distances(&q, Exclude::None).unwrap()) {
+        let from_images =
+            db3.class_distances_of_images(&db3.image_distances(&q, &Exclude::None).unwrap());
+        for (a, b) in from_images
+            .iter()
+            .zip(db3.class_distances(&q, Exclude::None).unwrap())
+        {
             assert!((a - b).abs() < 1e-4);
         }
-        let own = db.self_image_distances(7, &Exclude::None);
+        for mode in [SelfFeatures::Kept, SelfFeatures::LeftOut { window: 2 }] {
+            let all = db3.self_distances_all(mode);
+            for j in [0, 7, n - 1] {
+                let one = db3.self_distances(j, mode);
+                for (a, b) in all[j * 3..(j + 1) * 3].iter().zip(&one) {
+                    assert!((a - b).abs() < 1e-3, "image {j} {mode:?}: {a} vs {b}");
+                }
+            }
+        }
+        let own = db
+            .image_distances(db.descriptor(7), &Exclude::None)
+            .unwrap();
         assert!(own[7].abs() < 1e-3);
-        assert_eq!(db.image_distances(&q[1..], &Exclude::None).unwrap_err(),
-            DatabaseError::QueryLength { expected: dim, got: dim - 1 });
+        assert_eq!(
+            db.image_distances(&q[1..], &Exclude::None).unwrap_err(),
+            DatabaseError::QueryLength {
+                expected: dim,
+                got: dim - 1
+            }
+        );
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! vectors on `rank/<attribute>`.
 
 use clap::Parser;
+use gcnloc_shared::messages::VectorKind;
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
@@ -9,7 +10,6 @@ use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Backpressure, Frame, FrameInput, FrameOutput};
 use gcnloc_teacher::database::{Exclude, MapDatabase};
 use gcnloc_teacher::map::MapBundle;
-use gcnloc_shared::messages::VectorKind;
 use gcnloc_teacher::ranking::{nearest_images, node_feature, NodeFeature};
 use gcnloc_teacher::{create, create_from_id, grey_to_rgb, Teacher};
 use std::path::PathBuf;
