@@ -440,6 +440,7 @@ pub fn build_bundle(a: &BuildMapArgs) -> Result<MapBundle, BoxError> {
     let bundle = MapBundle {
         dataset: map.reader().describe(),
         teacher: probe.id(),
+        segment_size: format!("{}x{}", size.width, size.height),
         class_settings: format!(
             "{:?} cell {}° runs {} min {}",
             map.scheme, gt.cell_deg, gt.run_length, gt.min_map_images

@@ -13,7 +13,6 @@ use crate::offline::{self, QueryDescriptors};
 use gcnloc_gcn::aligned::{
     train_aligned, AlignedSpec, AlignedStudent, AlignedTraining, RankedSequence, TrainingSet,
 };
-use gcnloc_segment::WorkSize;
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
 use gcnloc_teacher::database::MapDatabase;
@@ -259,7 +258,7 @@ pub fn training_set(
                 &bundle.teacher,
                 &views,
                 &states,
-                WorkSize::parse(gcnloc_segment::DEFAULT_SIZE)?,
+                offline::segment_size(bundle)?,
                 Some(*a),
                 &positions,
                 workers,

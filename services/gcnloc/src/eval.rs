@@ -10,7 +10,6 @@ use crate::train_cmd::{fit_student, score, student_ranked, teacher_ranked, Fit};
 use gcnloc_gcn::aligned::Aligner;
 use gcnloc_gcn::student::{Classifier, GraphSpec};
 use gcnloc_gcn::train::TrainOptions;
-use gcnloc_segment::WorkSize;
 use gcnloc_shared::graph::{GraphKind, SceneGraph};
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
@@ -50,6 +49,9 @@ pub struct EvalArgs {
     pub epochs: usize,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Working size of the segmentation, map and query alike (as `gcnloc-segment --size`).
+    #[arg(long, default_value = gcnloc_segment::DEFAULT_SIZE)]
+    pub segment_size: String,
     /// Threads for training and for describing images.
     #[arg(long, default_value_t = 2)]
     pub workers: usize,
@@ -209,7 +211,14 @@ pub struct Detail {
 }
 
 /// Methods whose per-class accuracy is plotted along the route.
-const STRIP: [&str; 4] = ["teacher-nn/", "teacher-vote/", "seqslam", "gcn-mvil-k3"];
+const STRIP: [&str; 6] = [
+    "teacher-nn/",
+    "teacher-vote/",
+    "seqslam",
+    "aligned-rr/",
+    "student",
+    "gcn-mvil-k3",
+];
 
 /// One (map, query) pair, every teacher and method.
 fn evaluate_pair(
@@ -270,7 +279,7 @@ fn evaluate_pair(
                     .collect::<Vec<_>>()
                     .join(","),
                 out: PathBuf::new(),
-                segment_size: gcnloc_segment::DEFAULT_SIZE.into(),
+                segment_size: a.segment_size.clone(),
                 workers: a.workers,
                 ground_truth: gt.clone(),
             })
@@ -318,17 +327,18 @@ fn evaluate_pair(
         let t0 = Instant::now();
         let (n, m) = (bundle.frames.len(), columns.len());
         let seqslam_started = Instant::now();
+        // n × m: map image i against query frame j; 256 query frames per matrix product.
         let mut d = vec![0f32; n * m];
-        for (j, k) in columns.iter().enumerate() {
-            let q = &qd.descriptors[k][0];
-            for i in 0..n {
-                let x = db.descriptor(i);
-                d[i * m + j] = x
-                    .iter()
-                    .zip(q)
-                    .map(|(a, b)| (a - b) * (a - b))
-                    .sum::<f32>()
-                    .sqrt();
+        for (c, chunk) in columns.chunks(256).enumerate() {
+            let flat: Vec<f32> = chunk
+                .iter()
+                .flat_map(|k| qd.descriptors[k][0].iter().copied())
+                .collect();
+            for (jj, row) in db.image_distances_batch(&flat)?.chunks_exact(n).enumerate() {
+                let j = c * 256 + jj;
+                for (i, &v) in row.iter().enumerate() {
+                    d[i * m + j] = v;
+                }
             }
         }
         let ranked = seqslam_ranked(
@@ -359,7 +369,7 @@ fn evaluate_pair(
                     "thumbnail",
                     &rgb_only,
                     &[Vec::new()],
-                    WorkSize::parse(gcnloc_segment::DEFAULT_SIZE)?,
+                    offline::segment_size(&bundle)?,
                     None,
                     frames,
                     a.workers,
@@ -552,6 +562,7 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
                 "epochs": a.epochs,
                 "seed": a.seed,
                 "teachers": a.teachers,
+                "segment_size": a.segment_size,
                 "cache": crate::cache::get().map(|c| c.report()),
                 "student": format!("{:?}", a.student),
                 "machine": crate::bench_ipc::machine(),

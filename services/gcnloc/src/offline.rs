@@ -61,6 +61,12 @@ fn positions(bundle: &MapBundle) -> HashMap<u64, usize> {
         .collect()
 }
 
+/// The segmentation working size the bundle's map was made at.
+pub fn segment_size(bundle: &MapBundle) -> Result<WorkSize, BoxError> {
+    WorkSize::parse(&bundle.segment_size)
+        .map_err(|e| format!("the map's segment size {:?}: {e}", bundle.segment_size).into())
+}
+
 pub fn parse_feature(s: &str) -> Result<NodeFeature, BoxError> {
     NodeFeature::parse(s)
         .ok_or_else(|| format!("unknown node feature {s:?} (raw, dist, rank, rr)").into())
@@ -148,7 +154,7 @@ pub fn map_graphs(
             &bundle.teacher,
             &box_views,
             &st,
-            WorkSize::parse(gcnloc_segment::DEFAULT_SIZE)?,
+            segment_size(bundle)?,
             None,
             &frames,
             workers,
@@ -165,6 +171,21 @@ pub fn map_graphs(
         })
         .collect();
     let classes = bundle.classes.len();
+    // Each box view's class distances of every map image's box, 256 images per product.
+    let mut box_distances: HashMap<usize, Vec<f32>> = HashMap::new();
+    for (b, &slot) in box_slots.iter().enumerate() {
+        let n = bundle.frames.len();
+        let mut all = Vec::with_capacity(n * classes);
+        for start in (0..n).step_by(256) {
+            let end = (start + 256).min(n);
+            let flat: Vec<f32> = (start..end)
+                .flat_map(|j| boxes[&j][b].iter().copied())
+                .collect();
+            let ex: Vec<Exclude> = (start..end).map(exclude).collect();
+            all.extend(dbs[slot].class_distances_batch(&flat, &ex)?);
+        }
+        box_distances.insert(slot, all);
+    }
     let vector = |j: usize, slot: usize| -> Result<Vec<f32>, BoxError> {
         let db = &dbs[slot];
         let desc: Vec<f32> = match views[slot] {
@@ -181,7 +202,7 @@ pub fn map_graphs(
             (View::Whole(_), _) => {
                 whole[slot].as_ref().expect("a whole view")[j * classes..(j + 1) * classes].to_vec()
             }
-            (View::RgbBox(_), _) => db.class_distances(&desc, exclude(j))?,
+            (View::RgbBox(_), _) => box_distances[&slot][j * classes..(j + 1) * classes].to_vec(),
         };
         Ok(node_feature(feature, &desc, &d))
     };
@@ -279,7 +300,7 @@ pub fn describe_query(
         &bundle.teacher,
         views,
         &st,
-        WorkSize::parse(gcnloc_segment::DEFAULT_SIZE)?,
+        segment_size(bundle)?,
         None,
         &frames,
         workers,

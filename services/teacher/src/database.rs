@@ -184,8 +184,7 @@ impl MapDatabase {
             });
         }
         let q = DMatrix::from_column_slice(self.dim, m, queries);
-        // N × M: column i holds the dot products of query i with every map image.
-        let dots = self.map.tr_mul(&q);
+        let dots = self.dots(&q);
         let mut out = Vec::with_capacity(m * self.class_count);
         for (i, exclude) in excludes.iter().enumerate() {
             let qn = q.column(i).norm_squared();
@@ -231,7 +230,7 @@ impl MapDatabase {
         }
         let m = queries.len() / self.dim;
         let q = DMatrix::from_column_slice(self.dim, m, queries);
-        let dots = self.map.tr_mul(&q);
+        let dots = self.dots(&q);
         let mut out = Vec::with_capacity(m * self.len());
         for i in 0..m {
             let qn = q.column(i).norm_squared();
@@ -277,8 +276,7 @@ impl MapDatabase {
         let block = 256;
         for start in (0..n).step_by(block) {
             let end = (start + block).min(n);
-            let cols = self.map.columns(start, end - start);
-            let dots = self.map.tr_mul(&cols);
+            let dots = self.dots(&self.map.columns(start, end - start).into_owned());
             for (i, j) in (start..end).enumerate() {
                 let exclude = match mode {
                     SelfFeatures::Kept => Exclude::None,
@@ -294,6 +292,13 @@ impl MapDatabase {
             }
         }
         out
+    }
+
+    /// N × M: column i holds the dot products of query column i with every map image. As
+    /// (qᵀ · map)ᵀ, a blocked matrix product: nalgebra's `tr_mul` of two matrices is a dot
+    /// product per entry, about 9× slower at 3780 × 1788 × 256 (measured on this VM).
+    fn dots(&self, q: &DMatrix<f32>) -> DMatrix<f32> {
+        (q.transpose() * &self.map).transpose()
     }
 
     fn min_per_class(&self, q_sq: f32, dots: &[f32], exclude: &Exclude) -> Vec<f32> {

@@ -43,6 +43,9 @@ pub struct MapBundle {
     pub teacher: String,
     /// How places were cut: scheme, cell size, run length, minimum map images.
     pub class_settings: String,
+    /// The working size (WxH) the map's segmentation images were made at; the offline
+    /// paths make the query's at the same size (the live segment service's `--size`).
+    pub segment_size: String,
     pub classes: Vec<MapClass>,
     pub frames: Vec<MapFrame>,
     pub attributes: Vec<AttributeDescriptors>,
@@ -155,6 +158,7 @@ mod tests {
             dataset: "nordland:x".into(),
             teacher: "hog".into(),
             class_settings: "runs".into(),
+            segment_size: "512x256".into(),
             classes: vec![MapClass {
                 key: ClassKey::Run(1),
                 map_images: 2,
