@@ -231,10 +231,17 @@ fn work(
     for k in positions {
         let record = &data.frames()[k];
         let (w, h, mut rgb) = decode_all(data.reader().image(record)?)?;
+        // A changed copy depends on the frame's position too (its seed): two frames with the
+        // same pixels (Nordland's black run-in) are changed differently.
+        let seed = match augment {
+            Some(_) => (k as u64).to_le_bytes(),
+            None => [0; 8],
+        };
         let keys: Vec<crate::cache::Key> = view_keys
             .iter()
             .map(|vk| {
-                crate::cache::Key::of(&[&w.to_le_bytes(), &h.to_le_bytes(), &rgb, vk.as_bytes()])
+                let size = [w.to_le_bytes(), h.to_le_bytes()].concat();
+                crate::cache::Key::of(&[&size, &rgb, vk.as_bytes(), &seed])
             })
             .collect();
         let cached: Vec<Option<Vec<f32>>> = match cache {

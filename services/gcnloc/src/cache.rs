@@ -5,7 +5,7 @@
 //!
 //! An entry's key is a 128-bit hash of everything that changes the descriptor: the frame's
 //! decoded pixels (so a changed file, or a changed crop, misses), the change applied to it
-//! (the default student's augmented map frames), the view (attribute or SVSL box), the
+//! and its seed (the default student's augmented map frames), the view (attribute or SVSL box), the
 //! teacher's full id and its fitted state, and the settings of the attribute's maker (Canny
 //! thresholds; the segmentation's working size and a hash of its model file; the depth
 //! model's hash and percentiles). The file is

@@ -327,18 +327,37 @@ fn evaluate_pair(
         let t0 = Instant::now();
         let (n, m) = (bundle.frames.len(), columns.len());
         let seqslam_started = Instant::now();
-        // n × m: map image i against query frame j; 256 query frames per matrix product.
-        let mut d = vec![0f32; n * m];
-        for (c, chunk) in columns.chunks(256).enumerate() {
-            let flat: Vec<f32> = chunk
-                .iter()
-                .flat_map(|k| qd.descriptors[k][0].iter().copied())
-                .collect();
-            for (jj, row) in db.image_distances_batch(&flat)?.chunks_exact(n).enumerate() {
-                let j = c * 256 + jj;
-                for (i, &v) in row.iter().enumerate() {
-                    d[i * m + j] = v;
+        // n × m: map image i against query frame j, by the difference itself summed in
+        // order (the sum ‖q‖² + ‖x‖² − 2 q·x, or even another summation order, moves this
+        // row by a point on the Nordland halves: the contrast enhancement magnifies the
+        // last bits where the local spread is near zero — docs/results.md). Two threads,
+        // one half of the query frames each.
+        let l2 = |q: &[f32], x: &[f32]| -> f32 {
+            x.iter()
+                .zip(q)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f32>()
+                .sqrt()
+        };
+        let mut by_query = vec![0f32; m * n];
+        let half = m.div_ceil(2);
+        let (first, second) = by_query.split_at_mut(half * n);
+        let fill = |cols: &[usize], out: &mut [f32]| {
+            for (k, row) in cols.iter().zip(out.chunks_exact_mut(n)) {
+                let q = &qd.descriptors[k][0];
+                for (i, v) in row.iter_mut().enumerate() {
+                    *v = l2(q, db.descriptor(i));
                 }
+            }
+        };
+        std::thread::scope(|s| {
+            s.spawn(|| fill(&columns[..half], first));
+            fill(&columns[half..], second);
+        });
+        let mut d = vec![0f32; n * m];
+        for (j, row) in by_query.chunks_exact(n).enumerate() {
+            for (i, &v) in row.iter().enumerate() {
+                d[i * m + j] = v;
             }
         }
         let ranked = seqslam_ranked(

@@ -18,8 +18,28 @@
 //! assert_eq!(d[0], 1.0);                         // left out: image 0 is the nearest
 //! ```
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 use std::ops::Range;
+
+/// `a · b` summed in 16 lanes, then the lanes in order: a fixed order (the same bits
+/// wherever it is called), which the compiler vectorises. Squared norms use it.
+pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+    const LANES: usize = 16;
+    let mut acc = [0f32; LANES];
+    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let tail: f32 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..LANES {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
+}
 
 /// How the map's own teacher vectors are made (see [`MapDatabase::self_distances`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -110,7 +130,7 @@ impl MapDatabase {
         let map = DMatrix::from_vec(dim, images, descriptors);
         let mut sq_norms = Vec::with_capacity(images);
         for (j, col) in map.column_iter().enumerate() {
-            let n = col.norm_squared();
+            let n = dot(col.as_slice(), col.as_slice());
             if !n.is_finite() {
                 return Err(DatabaseError::NotFinite(j));
             }
@@ -164,9 +184,8 @@ impl MapDatabase {
         exclude: Exclude,
     ) -> Result<Vec<f32>, DatabaseError> {
         self.check(query)?;
-        let q = DVector::from_column_slice(query);
-        let dots = self.map.tr_mul(&q);
-        Ok(self.min_per_class(q.norm_squared(), dots.as_slice(), &exclude))
+        let dots = self.dots(query);
+        Ok(self.min_per_class(dot(query, query), &dots, &exclude))
     }
 
     /// d_c for M queries at once (`queries`: M × D values, row-major), with one exclusion per
@@ -183,12 +202,11 @@ impl MapDatabase {
                 got: queries.len(),
             });
         }
-        let q = DMatrix::from_column_slice(self.dim, m, queries);
-        let dots = self.dots(&q);
+        let dots = self.dots(queries);
+        let n = self.len();
         let mut out = Vec::with_capacity(m * self.class_count);
-        for (i, exclude) in excludes.iter().enumerate() {
-            let qn = q.column(i).norm_squared();
-            out.extend(self.min_per_class(qn, dots.column(i).as_slice(), exclude));
+        for (i, (exclude, q)) in excludes.iter().zip(queries.chunks_exact(self.dim)).enumerate() {
+            out.extend(self.min_per_class(dot(q, q), &dots[i * n..][..n], exclude));
         }
         Ok(out)
     }
@@ -201,9 +219,8 @@ impl MapDatabase {
         exclude: &Exclude,
     ) -> Result<Vec<f32>, DatabaseError> {
         self.check(query)?;
-        let q = DVector::from_column_slice(query);
-        let dots = self.map.tr_mul(&q);
-        Ok(self.all_distances(q.norm_squared(), dots.as_slice(), exclude))
+        let dots = self.dots(query);
+        Ok(self.all_distances(dot(query, query), &dots, exclude))
     }
 
     /// d_c from one query's image distances (length N, from [`Self::image_distances`]): the
@@ -229,12 +246,11 @@ impl MapDatabase {
             });
         }
         let m = queries.len() / self.dim;
-        let q = DMatrix::from_column_slice(self.dim, m, queries);
-        let dots = self.dots(&q);
-        let mut out = Vec::with_capacity(m * self.len());
-        for i in 0..m {
-            let qn = q.column(i).norm_squared();
-            out.extend(self.all_distances(qn, dots.column(i).as_slice(), &Exclude::None));
+        let dots = self.dots(queries);
+        let n = self.len();
+        let mut out = Vec::with_capacity(m * n);
+        for (i, q) in queries.chunks_exact(self.dim).enumerate() {
+            out.extend(self.all_distances(dot(q, q), &dots[i * n..][..n], &Exclude::None));
         }
         Ok(out)
     }
@@ -263,9 +279,8 @@ impl MapDatabase {
                 Exclude::Range(j.saturating_sub(window)..(j + window + 1).min(self.len()))
             }
         };
-        let q = self.map.column(j);
-        let dots = self.map.tr_mul(&q);
-        self.min_per_class(self.sq_norms[j], dots.as_slice(), &exclude)
+        let dots = self.dots(self.descriptor(j));
+        self.min_per_class(self.sq_norms[j], &dots, &exclude)
     }
 
     /// [`Self::self_distances`] of every map image, in map order (N × C values, row-major):
@@ -276,7 +291,7 @@ impl MapDatabase {
         let block = 256;
         for start in (0..n).step_by(block) {
             let end = (start + block).min(n);
-            let dots = self.dots(&self.map.columns(start, end - start).into_owned());
+            let dots = self.dots(&self.map.as_slice()[start * self.dim..end * self.dim]);
             for (i, j) in (start..end).enumerate() {
                 let exclude = match mode {
                     SelfFeatures::Kept => Exclude::None,
@@ -284,21 +299,33 @@ impl MapDatabase {
                         Exclude::Range(j.saturating_sub(window)..(j + window + 1).min(n))
                     }
                 };
-                out.extend(self.min_per_class(
-                    self.sq_norms[j],
-                    dots.column(i).as_slice(),
-                    &exclude,
-                ));
+                out.extend(self.min_per_class(self.sq_norms[j], &dots[i * n..][..n], &exclude));
             }
         }
         out
     }
 
-    /// N × M: column i holds the dot products of query column i with every map image. As
-    /// (qᵀ · map)ᵀ, a blocked matrix product: nalgebra's `tr_mul` of two matrices is a dot
-    /// product per entry, about 9× slower at 3780 × 1788 × 256 (measured on this VM).
-    fn dots(&self, q: &DMatrix<f32>) -> DMatrix<f32> {
-        (q.transpose() * &self.map).transpose()
+    /// The dot products of M queries (`queries`: M × D, row-major) with every map image:
+    /// M × N values, query after query, from one blocked matrix product (qᵀ · map; nalgebra's
+    /// `tr_mul` of two matrices is a dot product per entry, about 9× slower at 3780 × 1788 ×
+    /// 256 on this VM). A block of fewer than 8 queries is padded with zero queries to 8:
+    /// nalgebra multiplies fewer than 6 rows another way, with other rounding, and then a
+    /// frame ranked alone (the live teacher) would not get the same bits as in a batch (the
+    /// offline paths) — a ranking could part on a near tie (test below).
+    fn dots(&self, queries: &[f32]) -> Vec<f32> {
+        let (n, m) = (self.len(), queries.len() / self.dim);
+        let mut q = DMatrix::<f32>::zeros(self.dim, m.max(8));
+        q.as_mut_slice()[..m * self.dim].copy_from_slice(&queries[..m * self.dim]);
+        // (M' × N), column-major.
+        let r = q.transpose() * &self.map;
+        let mut out = vec![0f32; m * n];
+        for j in 0..n {
+            let col = r.column(j);
+            for i in 0..m {
+                out[i * n + j] = col[i];
+            }
+        }
+        out
     }
 
     fn min_per_class(&self, q_sq: f32, dots: &[f32], exclude: &Exclude) -> Vec<f32> {
@@ -363,6 +390,21 @@ mod tests {
             best[k] = best[k].min(d);
         }
         best
+    }
+
+    #[test]
+    fn one_query_and_a_batch_give_bit_identical_distances() {
+        // The live teacher ranks one frame at a time, the offline paths 256 at a time: the
+        // same bits, or their rankings could part on near ties.
+        let (n, dim, m) = (700, 3780, 300);
+        let db = MapDatabase::new(dim, random(n * dim, 11), vec![0; n], 1).unwrap();
+        let queries = random(m * dim, 12);
+        let batch = db.image_distances_batch(&queries).unwrap();
+        for i in [0, 1, 255, 256, 299] {
+            let one = db.image_distances(&queries[i * dim..(i + 1) * dim], &Exclude::None).unwrap();
+            let same = one.iter().zip(&batch[i * n..(i + 1) * n]).all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "query {i}");
+        }
     }
 
     #[test]
