@@ -205,7 +205,11 @@ impl MapDatabase {
         let dots = self.dots(queries);
         let n = self.len();
         let mut out = Vec::with_capacity(m * self.class_count);
-        for (i, (exclude, q)) in excludes.iter().zip(queries.chunks_exact(self.dim)).enumerate() {
+        for (i, (exclude, q)) in excludes
+            .iter()
+            .zip(queries.chunks_exact(self.dim))
+            .enumerate()
+        {
             out.extend(self.min_per_class(dot(q, q), &dots[i * n..][..n], exclude));
         }
         Ok(out)
@@ -401,8 +405,13 @@ mod tests {
         let queries = random(m * dim, 12);
         let batch = db.image_distances_batch(&queries).unwrap();
         for i in [0, 1, 255, 256, 299] {
-            let one = db.image_distances(&queries[i * dim..(i + 1) * dim], &Exclude::None).unwrap();
-            let same = one.iter().zip(&batch[i * n..(i + 1) * n]).all(|(a, b)| a.to_bits() == b.to_bits());
+            let one = db
+                .image_distances(&queries[i * dim..(i + 1) * dim], &Exclude::None)
+                .unwrap();
+            let same = one
+                .iter()
+                .zip(&batch[i * n..(i + 1) * n])
+                .all(|(a, b)| a.to_bits() == b.to_bits());
             assert!(same, "query {i}");
         }
     }
