@@ -3,7 +3,7 @@
 #   1. installs the system packages (scripts/setup.sh) and builds in release mode;
 #   2. builds the map of the bundled Nordland *summer* frames with the teacher (HOG on RGB,
 #      Canny and segmentation images) — gcnloc build-map;
-#   3. trains the student GCN on the map's own scene graphs — gcnloc train;
+#   3. trains the default student on the map — gcnloc train;
 #   4. runs the whole multi-process pipeline (source, canny, segment ×2, teacher, graph,
 #      gcn) on the winter frames — gcnloc run pipelines/localize.toml — with live progress
 #      and the live accuracy table (teacher per attribute, student);

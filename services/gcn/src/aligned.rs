@@ -151,7 +151,7 @@ impl RankedSequence {
                 if v == -1.0 {
                     continue;
                 }
-                if !(v >= 0.0 && v < 16_777_216.0 && v.fract() == 0.0) {
+                if !((0.0..16_777_216.0).contains(&v) && v.fract() == 0.0) {
                     return Err(AlignedError::Invalid(format!(
                         "node {node} holds {v}, not a map image id"
                     )));
@@ -360,11 +360,11 @@ impl Aligner {
         let a = log_scale.exp();
         let (k, d) = (spec.attributes.len(), spec.reach as isize);
         let mut g_log_scale = 0.0;
-        for c in 0..self.classes {
+        for (c, &pc) in p.iter().enumerate() {
             if !best.score[c].is_finite() {
                 continue;
             }
-            let dz = p[c] - (c == y) as u32 as f32;
+            let dz = pc - (c == y) as u32 as f32;
             if dz.abs() < 1e-7 {
                 continue;
             }

@@ -43,8 +43,8 @@ fn main() -> ExitCode {
 enum Answerer {
     /// The default student: node lists of map images, aligned along the map.
     Aligned(Aligner),
-    /// The paper's GCN over class reciprocal-rank vectors.
-    Gcn(Classifier),
+    /// The paper's GCN over class reciprocal-rank vectors (boxed: one per process, large).
+    Gcn(Box<Classifier>),
 }
 
 impl Answerer {
@@ -165,7 +165,7 @@ fn run(args: Args) -> Result<(), Failure> {
                     bundle.classes.len()
                 )));
             }
-            Answerer::Gcn(Classifier::new(student).map_err(|e| bad(&e))?)
+            Answerer::Gcn(Box::new(Classifier::new(student).map_err(|e| bad(&e))?))
         }
     };
     let model = Model {

@@ -243,7 +243,7 @@ impl MapDatabase {
     /// [`Self::image_distances`] for M queries at once (`queries`: M × D values, row-major,
     /// no exclusion); returns M × N values.
     pub fn image_distances_batch(&self, queries: &[f32]) -> Result<Vec<f32>, DatabaseError> {
-        if queries.len() % self.dim != 0 {
+        if !queries.len().is_multiple_of(self.dim) {
             return Err(DatabaseError::QueryLength {
                 expected: self.dim * (queries.len() / self.dim + 1),
                 got: queries.len(),
