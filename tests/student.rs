@@ -130,6 +130,35 @@ fn live_default_student_equals_the_offline_student_row() {
         "train printed {printed_top1}, live {correct}/31"
     );
     check_live_row(&v, correct);
+    // And the `student` row of `gcnloc eval` on the same frames (its own training, the same
+    // defaults and seed) is that top-1 too.
+    let json = dir.join("eval.json");
+    gcnloc(&[
+        "eval",
+        "--dataset",
+        &format!("nordland:{}", summer.display()),
+        "--query",
+        &format!("nordland:{}", winter.display()),
+        "--no-depth",
+        "--no-ablations",
+        "--no-cache",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let e: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let row = e["results"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["method"] == "student")
+        .unwrap_or_else(|| panic!("no student row: {e}"));
+    assert_eq!(row["n"].as_u64(), Some(31), "{row}");
+    let eval_top1 = row["top1"].as_f64().unwrap();
+    assert!(
+        (eval_top1 - correct as f64 / 31.0).abs() < 1e-9,
+        "eval's student row {eval_top1}, live {correct}/31"
+    );
     // The teacher published the node lists, the graph service read them.
     let images = v["topics"]
         .as_array()
