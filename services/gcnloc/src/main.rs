@@ -65,16 +65,21 @@ enum Cmd {
     /// Describe every frame of a map traversal with the teacher, for each attribute, and
     /// write the map bundle (classes, one database per attribute) with a progress bar.
     BuildMap(build_map::BuildMapArgs),
-    /// Train the student GCN on the map's own scene graphs (the teacher's vectors of the map
-    /// images, view sequences of the map traversal), with a progress bar, a validation
-    /// share, and write it into the map bundle. With --query, also score it beside the
-    /// teacher (single view and vote) on a query traversal.
+    /// Train the student on the map and write it into the map bundle. By default the
+    /// default student: a learned alignment of the teacher's nearest map images along the
+    /// map, trained on the map's view sequences and changed copies of its frames
+    /// (docs/results.md). With --paper, the paper's GCN on the map's own scene graphs, with a
+    /// progress bar and a validation share. With --query, also score it beside the teacher
+    /// (single view and vote) on a query traversal.
     Train(train_cmd::TrainArgs),
     /// Every method on the same query sequences of a (map, query) pair — or of every
     /// ordered pair of --seasons: the teacher single view (teacher-nn) and its vote over the
     /// W frames (teacher-vote), SeqSLAM on thumbnails (seqslam) and on the teacher's
-    /// distances (seqslam/<teacher>), and students on SVSL and MVIL graphs with K = 2, 3, 4,
-    /// with the node-feature and self-feature ablations. Prints a table; --json writes it.
+    /// distances (seqslam/<teacher>), the aligned sum of image-level reciprocal ranks
+    /// (aligned-rr/<teacher>), the default student (student), and the paper's students on
+    /// SVSL and MVIL graphs with K = 2, 3, 4, with the node-feature and self-feature
+    /// ablations. Prints a table per pair and the wall time per stage; --json writes both.
+    /// Descriptors are cached (--cache, --no-cache).
     Eval(eval::EvalArgs),
     /// Benchmarks (run by hand; see docs/performance.md).
     Bench {
