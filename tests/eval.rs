@@ -123,20 +123,7 @@ fn eval_reports_every_method_on_the_same_sequences_reproducibly() {
         &dir.join("b.json"),
         &["--no-depth", "--no-ablations"],
     );
-    let acc = |v: &serde_json::Value| -> Vec<(String, f64)> {
-        v["results"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|r| {
-                (
-                    r["method"].as_str().unwrap().to_string(),
-                    r["top1"].as_f64().unwrap(),
-                )
-            })
-            .collect()
-    };
-    let (a, b) = (acc(&a), acc(&b));
+    let (a, b) = (top1s(&a), top1s(&b));
     assert_eq!(b.len(), 10, "{b:?}");
     // The wall time by stage, in the JSON too.
     let stages = a_stages(&dir.join("a.json"));

@@ -6,6 +6,10 @@
 //! Each change is deterministic (the noise is seeded by the frame's position), so a training
 //! run is reproducible.
 
+/// Goes into the descriptor cache's key of every changed frame: bump it when a change's
+/// parameters change, or old entries would be taken for new ones.
+pub const VERSION: u32 = 1;
+
 /// One change of a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Augment {
@@ -58,17 +62,7 @@ impl Augment {
 
     /// The changed copy of an RGB8 frame of `w` × `h` pixels; `seed` varies the noise.
     pub fn apply(self, rgb: &[u8], w: u32, h: u32, seed: u64) -> Vec<u8> {
-        let gamma = |g: f32, contrast: f32| -> Vec<u8> {
-            let lut: Vec<u8> = (0..256)
-                .map(|v| {
-                    let x = (v as f32 / 255.0).powf(g);
-                    (((x - 0.5) * contrast + 0.5) * 255.0)
-                        .round()
-                        .clamp(0.0, 255.0) as u8
-                })
-                .collect();
-            rgb.iter().map(|&v| lut[v as usize]).collect()
-        };
+        let gamma = |g: f32, contrast: f32| tone(rgb, g, contrast);
         match self {
             Augment::Mix(n) => mix(rgb, w as usize, h as usize, seed, n),
             Augment::Dark => gamma(2.0, 0.7),
@@ -123,6 +117,19 @@ fn add_noise(rgb: &[u8], sd: f32, uniform: &mut impl FnMut() -> f32) -> Vec<u8> 
         .collect()
 }
 
+/// Gamma `g`, then `contrast` around mid-grey, through a 256-entry table.
+fn tone(rgb: &[u8], g: f32, contrast: f32) -> Vec<u8> {
+    let lut: Vec<u8> = (0..256)
+        .map(|v| {
+            let x = (v as f32 / 255.0).powf(g);
+            (((x - 0.5) * contrast + 0.5) * 255.0)
+                .round()
+                .clamp(0.0, 255.0) as u8
+        })
+        .collect();
+    rgb.iter().map(|&v| lut[v as usize]).collect()
+}
+
 /// [`Augment::Mix`].
 fn mix(rgb: &[u8], w: usize, h: usize, seed: u64, n: u8) -> Vec<u8> {
     let mut s = (seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
@@ -136,15 +143,7 @@ fn mix(rgb: &[u8], w: usize, h: usize, seed: u64, n: u8) -> Vec<u8> {
     };
     let g = 0.5 + uniform() * 1.5;
     let contrast = 0.5 + uniform() * 0.6;
-    let lut: Vec<u8> = (0..256)
-        .map(|v| {
-            let x = (v as f32 / 255.0).powf(g);
-            (((x - 0.5) * contrast + 0.5) * 255.0)
-                .round()
-                .clamp(0.0, 255.0) as u8
-        })
-        .collect();
-    let mut img: Vec<u8> = rgb.iter().map(|&v| lut[v as usize]).collect();
+    let mut img = tone(rgb, g, contrast);
     let radius = (uniform() * 2.0) as usize;
     for _ in 0..radius {
         img = box_blur(&img, w, h, 1);

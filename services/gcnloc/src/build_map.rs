@@ -6,7 +6,7 @@
 //! map built here matches what the live pipeline publishes. Frames are shared between
 //! worker threads (frame k to worker k mod N), each with its own teacher and models.
 
-use crate::augment::Augment;
+use crate::augment::{Augment, VERSION};
 use gcnloc_canny::{CannyFilter, CannyParams};
 use gcnloc_depth::MonoDepth;
 use gcnloc_segment::{render, Segmenter, WorkSize};
@@ -234,8 +234,8 @@ fn work(
         // A changed copy depends on the frame's position too (its seed): two frames with the
         // same pixels (Nordland's black run-in) are changed differently.
         let seed = match augment {
-            Some(_) => (k as u64).to_le_bytes(),
-            None => [0; 8],
+            Some(_) => [(k as u64).to_le_bytes(), (VERSION as u64).to_le_bytes()].concat(),
+            None => Vec::new(),
         };
         let keys: Vec<crate::cache::Key> = view_keys
             .iter()

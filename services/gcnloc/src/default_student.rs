@@ -205,24 +205,7 @@ pub fn training_set(
         .map(|v| Ok(bundle.database(v.attribute())?))
         .collect::<Result<_, BoxError>>()?;
     let n = bundle.frames.len();
-    let at: HashMap<u64, usize> = map
-        .frames()
-        .iter()
-        .enumerate()
-        .map(|(k, f)| (f.index, k))
-        .collect();
-    let positions: Vec<usize> = bundle
-        .frames
-        .iter()
-        .map(|f| {
-            at.get(&f.dataset_index).copied().ok_or_else(|| {
-                format!(
-                    "{map_spec}: has no frame {} of the map bundle (built from {})",
-                    f.dataset_index, bundle.dataset
-                )
-            })
-        })
-        .collect::<Result<_, _>>()?;
+    let positions = offline::map_positions(bundle, map, map_spec)?;
     // [map image][version][slot]
     let mut lists: Vec<Vec<Vec<Vec<u32>>>> = vec![Vec::with_capacity(versions.len()); n];
     let states = offline::states(bundle, &views)?;

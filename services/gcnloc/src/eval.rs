@@ -13,7 +13,6 @@ use gcnloc_gcn::train::TrainOptions;
 use gcnloc_shared::graph::{GraphKind, SceneGraph};
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
-use gcnloc_teacher::map::MapBundle;
 use gcnloc_teacher::ranking::NodeFeature;
 use gcnloc_teacher::seqslam::{best_starts, difference_matrix, enhance, ranked_classes, SeqSlam};
 use serde::Serialize;
@@ -168,17 +167,6 @@ fn variants(no_depth: bool, ablations: bool, gt: &GroundTruthArgs) -> Vec<(Strin
     v
 }
 
-/// Traversal positions of the bundle's frames, in bundle order.
-fn map_positions(bundle: &MapBundle, map: &Traversal) -> Vec<usize> {
-    let at: HashMap<u64, usize> = map
-        .frames()
-        .iter()
-        .enumerate()
-        .map(|(k, f)| (f.index, k))
-        .collect();
-    bundle.frames.iter().map(|f| at[&f.dataset_index]).collect()
-}
-
 /// SeqSLAM over an n × m difference matrix whose columns are `columns`' query frames.
 fn seqslam_ranked(
     d: &[f32],
@@ -319,7 +307,7 @@ fn evaluate_pair(
         ));
 
         // SeqSLAM over the teacher's distances (RGB descriptors, L2).
-        let positions = map_positions(&bundle, &map);
+        let positions = offline::map_positions(&bundle, &map, map_spec)?;
         let mut columns: Vec<usize> = qd.descriptors.keys().copied().collect();
         columns.sort_unstable();
         let map_classes: Vec<u32> = bundle.frames.iter().map(|f| f.class).collect();

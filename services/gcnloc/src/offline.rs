@@ -61,6 +61,54 @@ fn positions(bundle: &MapBundle) -> HashMap<u64, usize> {
         .collect()
 }
 
+/// The traversal position of every map image of the bundle, in bundle order; an error
+/// naming both when `map` (the spec `map_spec`) is not the dataset the bundle was built from.
+pub fn map_positions(
+    bundle: &MapBundle,
+    map: &Traversal,
+    map_spec: &str,
+) -> Result<Vec<usize>, BoxError> {
+    let at: HashMap<u64, usize> = map
+        .frames()
+        .iter()
+        .enumerate()
+        .map(|(k, f)| (f.index, k))
+        .collect();
+    bundle
+        .frames
+        .iter()
+        .map(|f| {
+            at.get(&f.dataset_index).copied().ok_or_else(|| {
+                format!(
+                    "{map_spec}: has no frame {} of the map bundle (built from {})",
+                    f.dataset_index, bundle.dataset
+                )
+                .into()
+            })
+        })
+        .collect()
+}
+
+/// Refuses attribute names the bundle has no database for, naming the bundle (`path`).
+pub fn check_attributes(
+    bundle: &MapBundle,
+    names: &[String],
+    path: &std::path::Path,
+    hint: &str,
+) -> Result<(), BoxError> {
+    for n in names {
+        if !bundle.attribute_names().contains(&n.as_str()) {
+            return Err(format!(
+                "{}: the map has no {n} database (it has {}){hint}",
+                path.display(),
+                bundle.attribute_names().join(", ")
+            )
+            .into());
+        }
+    }
+    Ok(())
+}
+
 /// The segmentation working size the bundle's map was made at.
 pub fn segment_size(bundle: &MapBundle) -> Result<WorkSize, BoxError> {
     WorkSize::parse(&bundle.segment_size)

@@ -222,16 +222,7 @@ pub fn graph_spec(a: &TrainArgs, bundle: &MapBundle) -> Result<GraphSpec, BoxErr
     if attributes.first().map(String::as_str) != Some("rgb") {
         return Err(format!("--attributes must start with rgb (got {attributes:?})").into());
     }
-    for n in &attributes {
-        if !bundle.attribute_names().contains(&n.as_str()) {
-            return Err(format!(
-                "{}: the map has no {n} database (it has {})",
-                a.map.display(),
-                bundle.attribute_names().join(", ")
-            )
-            .into());
-        }
-    }
+    offline::check_attributes(bundle, &attributes, &a.map, "")?;
     offline::parse_feature(&a.feature)?;
     offline::self_mode(&a.self_features, 0)?;
     Ok(GraphSpec {
@@ -391,16 +382,12 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
     let gt = a.ground_truth.clone();
     let map = Traversal::open(&a.dataset, &gt.class_settings())?;
     let spec = a.student.spec(&gt)?;
-    for name in &spec.attributes {
-        if !bundle.attribute_names().contains(&name.as_str()) {
-            return Err(format!(
-                "{}: the map has no {name} database (it has {}); give --student-attributes",
-                a.map.display(),
-                bundle.attribute_names().join(", ")
-            )
-            .into());
-        }
-    }
+    offline::check_attributes(
+        &bundle,
+        &spec.attributes,
+        &a.map,
+        "; give --student-attributes",
+    )?;
     let started = Instant::now();
     eprintln!(
         "train: the default student ({} × W {}, {} nearest map images per node, versions {})",
