@@ -145,6 +145,15 @@ impl StoredStudent {
         Ok(bundle::encode(self)?)
     }
 
+    /// How many nearest map images it reads per attribute image: what the teacher must
+    /// publish on `images/<attr>` (`MapBundle::student_images`); 0 for the paper's GCN.
+    pub fn images_per_node(&self) -> usize {
+        match self {
+            StoredStudent::Aligned(a) => a.spec.top_k,
+            StoredStudent::Gcn(_) => 0,
+        }
+    }
+
     /// Decodes and checks the student of a bundle.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, StudentError> {
         let s: StoredStudent = bundle::decode(bytes)?;

@@ -375,6 +375,26 @@ pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
     done
 }
 
+/// Writes `student` into the bundle (with what the teacher must publish for it) at --out,
+/// else over --map.
+fn store(
+    a: &TrainArgs,
+    bundle: &mut MapBundle,
+    student: &StoredStudent,
+    started: Instant,
+) -> Result<(), BoxError> {
+    bundle.student = Some(student.to_bytes()?);
+    bundle.student_images = student.images_per_node();
+    let out = a.out.clone().unwrap_or_else(|| a.map.clone());
+    bundle.write(&out)?;
+    eprintln!(
+        "train: wrote the student into {} ({:.1} s)",
+        out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
 /// The default student: trained, written, and scored on --query beside the unlearned
 /// aligned sum and the teacher.
 fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
@@ -399,15 +419,12 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
     let student = default_student::fit(
         &bundle, &map, &a.dataset, &gt, &a.student, a.seed, a.workers, true,
     )?;
-    bundle.student = Some(StoredStudent::Aligned(student.clone()).to_bytes()?);
-    bundle.student_images = spec.top_k;
-    let out = a.out.clone().unwrap_or_else(|| a.map.clone());
-    bundle.write(&out)?;
-    eprintln!(
-        "train: wrote the student into {} ({:.1} s)",
-        out.display(),
-        started.elapsed().as_secs_f64()
-    );
+    store(
+        a,
+        &mut bundle,
+        &StoredStudent::Aligned(student.clone()),
+        started,
+    )?;
     let Some(q) = &a.query else { return Ok(()) };
     let query = Traversal::open(q, &gt.class_settings())?;
     let mut views: Vec<crate::build_map::View> = spec
@@ -495,15 +512,12 @@ fn run_paper(a: &TrainArgs) -> Result<(), BoxError> {
         verbose: true,
     };
     let student = fit_student(&bundle, &map, &a.dataset, &gt, &spec, &fit, a.workers)?;
-    bundle.student = Some(StoredStudent::Gcn(student.clone()).to_bytes()?);
-    bundle.student_images = 0;
-    let out = a.out.clone().unwrap_or_else(|| a.map.clone());
-    bundle.write(&out)?;
-    eprintln!(
-        "train: wrote the student into {} ({:.1} s)",
-        out.display(),
-        started.elapsed().as_secs_f64()
-    );
+    store(
+        a,
+        &mut bundle,
+        &StoredStudent::Gcn(student.clone()),
+        started,
+    )?;
     if let Some(q) = &a.query {
         let query = Traversal::open(q, &gt.class_settings())?;
         let views = offline::views(&spec)?;
