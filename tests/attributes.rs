@@ -63,6 +63,7 @@ fn header(id: u64, format: PixelFormat) -> FrameHeader {
         id_stride: 1,
         producer_id: 0,
         feature: 0,
+        publisher_pid: 0,
     }
 }
 

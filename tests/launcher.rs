@@ -94,7 +94,11 @@ fn a_killed_canny_is_restarted_and_the_lost_frames_are_counted() {
 
     let out = run.finish(Duration::from_secs(90));
     let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
-    assert!(out.status.success(), "gcnloc run failed:\n{stderr}");
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "a finished run with a restart and lost frames is degraded:\n{stderr}"
+    );
     assert!(
         stderr.contains(&format!(
             "canny#0 (pid {}) was killed by signal 9",
@@ -136,7 +140,7 @@ fn a_killed_canny_is_restarted_and_the_lost_frames_are_counted() {
 
     // The dead process's shared memory was removed: the restarted pipeline holds as many
     // files as before the kill, and some of the old ones are gone (the new process has new
-    // ones); after the run only iceoryx2's per-prefix management segment is left.
+    // ones); after the run nothing is left, not even iceoryx2's management file.
     assert_eq!(
         during.len(),
         before.len(),
@@ -146,11 +150,9 @@ fn a_killed_canny_is_restarted_and_the_lost_frames_are_counted() {
         before.iter().any(|f| !during.contains(f)),
         "no file of the dead canny was removed"
     );
-    let left: Vec<String> = shm_files(&ns)
-        .into_iter()
-        .filter(|f| !is_global_management(f))
-        .collect();
+    let left = shm_files(&ns);
     assert!(left.is_empty(), "files left in /dev/shm: {left:#?}");
+    assert_eq!(s["outcome"], "degraded");
 }
 
 #[test]

@@ -63,10 +63,21 @@ pub fn shm_files(ns: &Namespace) -> Vec<String> {
     v
 }
 
-/// iceoryx2 keeps one management segment per prefix for as long as the machine runs; it
-/// belongs to no process.
-pub fn is_global_management(name: &str) -> bool {
-    name.ends_with(".global_mgmt")
+/// Asserts that the pipeline left nothing in /dev/shm (its last process removes even
+/// iceoryx2's management file).
+pub fn assert_no_shm_left(ns: &Namespace) {
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        let left = shm_files(ns);
+        if left.is_empty() {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "files left in /dev/shm: {left:#?}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }
 
 /// A child process that is killed when dropped (a failing test leaves nothing running).
@@ -127,7 +138,15 @@ impl Drop for Proc {
 /// Reads the stats topic of a pipeline from the test process.
 pub struct StatsWatch {
     reader: StatsReader,
-    _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    node: Option<iceoryx2::node::Node<iceoryx2::service::ipc::Service>>,
+    ns: Namespace,
+}
+
+impl Drop for StatsWatch {
+    fn drop(&mut self) {
+        drop(self.node.take());
+        gcnloc_shared::runtime::release_namespace(&self.ns);
+    }
 }
 
 impl StatsWatch {
@@ -136,7 +155,8 @@ impl StatsWatch {
         let reader = StatsReader::open(&node, ns).expect("stats reader");
         Self {
             reader,
-            _node: node,
+            node: Some(node),
+            ns: ns.clone(),
         }
     }
 
@@ -199,6 +219,9 @@ impl Feeder {
                     loan.send().unwrap();
                 }
             }
+            drop(out);
+            drop(node);
+            gcnloc_shared::runtime::release_namespace(&ns);
         });
         opened.recv().unwrap();
         Self { frames, thread }

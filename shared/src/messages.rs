@@ -122,6 +122,10 @@ pub struct FrameHeader {
     /// For F32 vectors from a teacher: what the values are — 1 raw descriptor, 2 class
     /// distances, 3 ranks, 4 reciprocal ranks (see [`VectorKind`]); 0 otherwise.
     pub feature: u32,
+    /// The process id of the publisher, so a reader (the launcher) can tell the messages of
+    /// a restarted process from those of the one before it. Set by
+    /// [`crate::transport::FrameOutput`].
+    pub publisher_pid: u32,
 }
 
 /// What the values of an F32 rank vector are ([`FrameHeader::feature`]).

@@ -77,6 +77,7 @@ impl<E: std::error::Error + Send + Sync + 'static> From<E> for Failure {
 /// Runs a service's `run` and maps its result to an exit code: 0, [`crate::EXIT_BAD_INPUT`]
 /// for bad input, 1 for anything else; the error is printed as `<binary>: <message>`.
 pub fn exit_with(binary: &str, result: Result<(), Failure>) -> ExitCode {
+    crate::runtime::release_service_namespace();
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure::BadInput(e)) => {
@@ -85,6 +86,16 @@ pub fn exit_with(binary: &str, result: Result<(), Failure>) -> ExitCode {
         }
         Err(Failure::Fatal(e)) => {
             eprintln!("{binary}: {e}");
+            let over = e
+                .downcast_ref::<crate::transport::TransportError>()
+                .is_some_and(|t| t.is_over_a_limit());
+            if over {
+                eprintln!(
+                    "{binary}: the topic's limits are in shared/src/transport.rs (FRAME_LIMITS); \
+                     run fewer instances"
+                );
+                return ExitCode::from(crate::EXIT_BAD_INPUT as u8);
+            }
             ExitCode::FAILURE
         }
     }

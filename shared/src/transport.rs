@@ -58,6 +58,19 @@ pub enum TransportError {
     Receive { topic: String, reason: String },
 }
 
+impl TransportError {
+    /// A topic already has as many readers, writers or processes as its limits allow: a
+    /// configuration error (too many instances), which a restart cannot mend.
+    pub fn is_over_a_limit(&self) -> bool {
+        match self {
+            TransportError::Topic { reason, .. } | TransportError::Port { reason, .. } => {
+                reason.contains("ExceedsMaxSupported") || reason.contains("ExceedsMaxNumberOf")
+            }
+            _ => false,
+        }
+    }
+}
+
 fn reason(e: impl Debug) -> String {
     format!("{e:?}")
 }
@@ -389,8 +402,14 @@ impl FrameOutput {
                     bytes,
                     reason: reason(e),
                 })?;
+        // A loaned sample is uninitialised memory (a reused one holds an old frame): zero it,
+        // so that the bytes a writer leaves alone are defined (about 0.1 ms per 2.6 MB frame).
+        for b in sample.payload_mut() {
+            b.write(0);
+        }
         *sample.user_header_mut() = FrameHeader {
             id_stride: self.id_stride,
+            publisher_pid: std::process::id(),
             ..header
         };
         if self.wake.announces() {
@@ -440,19 +459,17 @@ impl FrameLoan<'_> {
         self.sample.user_header_mut()
     }
 
-    /// The payload bytes, in shared memory.
+    /// The payload bytes, in shared memory (zeroed when loaned).
     pub fn pixels_mut(&mut self) -> &mut [u8] {
         let p = self.sample.payload_mut();
-        // SAFETY: `u8` has no invalid bit patterns and the bytes are mapped shared memory
-        // (zero-filled by the kernel or written before), so viewing them as `u8` is sound;
-        // `send` hands them over as they are.
+        // SAFETY: `loan_bytes` wrote every byte (zeros), so they are initialised `u8`s.
         unsafe { std::slice::from_raw_parts_mut(p.as_mut_ptr().cast::<u8>(), p.len()) }
     }
 
     /// Sends the sample to every reader and wakes parked readers. Returns how many readers got
     /// it.
     pub fn send(self) -> Result<usize, TransportError> {
-        // SAFETY: see `pixels_mut`: every byte is initialised memory.
+        // SAFETY: every byte was written when the sample was loaned (see `loan_bytes`).
         let sample = unsafe { self.sample.assume_init() };
         let n = sample.send().map_err(|e| TransportError::Send {
             topic: self.output.topic.clone(),

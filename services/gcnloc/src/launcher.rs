@@ -3,10 +3,11 @@
 //! processes, and stops everything on Ctrl-C or when the source has finished.
 
 use crate::monitor::Monitor;
-use crate::pipeline::{Kind, Pipeline};
+use crate::pipeline::{counting, Counting, Kind, Pipeline, KINDS};
 use gcnloc_shared::messages::{ServiceState, StatsMessage};
 use gcnloc_shared::runtime::{
-    create_node, install_signal_handler, termination_requested, StatsReader,
+    alive_nodes, create_node, install_signal_handler, release_namespace, termination_requested,
+    termination_signal, StatsReader,
 };
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::EXIT_BAD_INPUT;
@@ -29,6 +30,36 @@ pub struct RunOptions {
     pub ready_timeout: Duration,
     /// Write the final summary here as JSON.
     pub summary_json: Option<PathBuf>,
+    /// A running service that reports nothing for this long while the services reading its
+    /// outputs are fine is stalled (`None`: never checked).
+    pub stall_after: Option<Duration>,
+    /// What to do with a stalled service.
+    pub on_stall: OnStall,
+}
+
+/// What the launcher does with a stalled service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum OnStall {
+    /// Say so, kill it and start it again (counted as a stall and a restart).
+    Restart,
+    /// Only say so (the run may then wait for it forever).
+    Report,
+}
+
+/// Exit code of a run that completed but not exactly: frames lost or duplicated, or
+/// services restarted or stalled on the way.
+pub const EXIT_DEGRADED: u8 = 3;
+
+/// How a run ended, for its exit code.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// The replay finished, every frame arrived once everywhere, nothing was restarted.
+    Exact,
+    /// The replay finished with losses, duplicates, restarts or stalls (the reasons say).
+    Degraded,
+    /// Stopped by a signal before the end of the replay.
+    Stopped,
 }
 
 /// Why a run failed.
@@ -50,8 +81,13 @@ pub enum RunError {
         secs: u64,
         log: String,
     },
-    #[error("{label} refused its input: {message}")]
+    #[error("{label} refused its input:\n  {message}")]
     BadInput { label: String, message: String },
+    #[error(
+        "namespace {namespace:?} is in use by {who} (another `gcnloc run` of it?); stop that \
+         one or pick another with --namespace"
+    )]
+    NamespaceInUse { namespace: String, who: String },
     #[error("{label} crashed {times} times in a row; giving up{log}")]
     GaveUp {
         label: String,
@@ -71,7 +107,7 @@ impl RunError {
     /// Exit code of `gcnloc run` for this error.
     pub fn exit_code(&self) -> u8 {
         match self {
-            RunError::BadInput { .. } => EXIT_BAD_INPUT as u8,
+            RunError::BadInput { .. } | RunError::NamespaceInUse { .. } => EXIT_BAD_INPUT as u8,
             _ => 1,
         }
     }
@@ -117,10 +153,26 @@ enum Phase {
     Stopped,
 }
 
-/// One incarnation of a process: its pid and the last stats it published.
+/// One incarnation of a process: its pid, the last stats it published, and when it was last
+/// heard of.
 struct Incarnation {
     pid: u32,
     last: Option<StatsMessage>,
+    last_heard: Instant,
+    /// For a source: the id of its first frame (a restarted source goes on numbering).
+    first_id: u64,
+    /// Already reported as stalled.
+    stalled: bool,
+}
+
+impl Incarnation {
+    /// Its own counters are final: its last report says it finished or stopped.
+    fn reported_to_the_end(&self) -> bool {
+        matches!(
+            self.last.as_ref().and_then(|s| s.state()),
+            Some(ServiceState::Finished | ServiceState::Stopping)
+        )
+    }
 }
 
 /// One instance of a service and its history of processes.
@@ -132,11 +184,16 @@ struct Instance {
     label: String,
     args: Vec<String>,
     child: Option<Child>,
+    /// The threads that copy the current process's stdout and stderr (joined at its exit, so
+    /// its last words are in `log`).
+    readers: Vec<std::thread::JoinHandle<()>>,
     started: Instant,
     phase: Phase,
     crashes_in_a_row: u32,
     restarts: u32,
+    stalls: u32,
     incarnations: Vec<Incarnation>,
+    /// The current process's last lines of output.
     log: Arc<Mutex<VecDeque<String>>>,
     bar: Option<ProgressBar>,
 }
@@ -146,30 +203,27 @@ impl Instance {
         self.incarnations.last().and_then(|i| i.last.as_ref())
     }
 
+    fn log_lines(&self) -> Vec<String> {
+        self.log
+            .lock()
+            .map(|l| Vec::from(l.clone()))
+            .unwrap_or_default()
+    }
+
     fn log_tail(&self) -> String {
-        let log = self.log.lock().map(|l| l.clone()).unwrap_or_default();
+        let log = self.log_lines();
         if log.is_empty() {
             String::new()
         } else {
-            format!("; its last output:\n  {}", Vec::from(log).join("\n  "))
+            format!("; its last output:\n  {}", log.join("\n  "))
         }
     }
 
-    fn last_error_line(&self) -> String {
-        self.log
-            .lock()
-            .ok()
-            .and_then(|l| l.back().cloned())
-            .unwrap_or_else(|| "(no message)".into())
-    }
-
-    /// Sum of a counter over every incarnation.
-    fn total(&self, f: impl Fn(&StatsMessage) -> u64) -> u64 {
-        self.incarnations
-            .iter()
-            .filter_map(|i| i.last.as_ref())
-            .map(f)
-            .sum()
+    /// Waits for the output of the process that just exited to be read to its end.
+    fn join_readers(&mut self) {
+        for r in self.readers.drain(..) {
+            let _ = r.join();
+        }
     }
 }
 
@@ -179,8 +233,22 @@ pub struct Summary {
     pub pipeline: String,
     pub namespace: String,
     pub finished: bool,
+    pub outcome: Outcome,
+    /// Why the run is degraded (empty when exact).
+    pub degraded: Vec<String>,
     pub services: Vec<ServiceSummary>,
     pub topics: Vec<TopicSummary>,
+}
+
+impl Summary {
+    /// The exit code of `gcnloc run` for this run (README: 0, 3, 130/143).
+    pub fn exit_code(&self) -> u8 {
+        match self.outcome {
+            Outcome::Exact => 0,
+            Outcome::Degraded => EXIT_DEGRADED,
+            Outcome::Stopped => termination_signal().map_or(130, |s| 128 + s as u8),
+        }
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -189,10 +257,15 @@ pub struct ServiceSummary {
     pub instance: u32,
     pub pids: Vec<u32>,
     pub restarts: u32,
+    /// Times it was found stalled (no report while its readers were fine).
+    pub stalls: u32,
     pub processed: u64,
     pub published: u64,
     pub dropped: u64,
     pub skipped: u64,
+    /// Processes whose counters came from what the launcher's monitor received from them
+    /// (they died before their last report), not from their own reports.
+    pub counted_by_launcher: u32,
     pub p50_us: f32,
     pub p99_us: f32,
 }
@@ -200,13 +273,14 @@ pub struct ServiceSummary {
 #[derive(Debug, Serialize)]
 pub struct TopicSummary {
     pub topic: String,
-    /// Frames the source published (ids 0..expected).
+    /// Messages the topic should carry: the source's frames (ids 0..expected), what the
+    /// producer published (graph), or one per graph (localization).
     pub expected: u64,
     pub received: u64,
-    /// Frames that arrived more than once (would mean two sources on one topic).
+    /// Messages that arrived more than once (a replayed frame, two producers).
     pub duplicates: u64,
     pub lost: u64,
-    /// Inclusive ranges of the ids that never arrived.
+    /// Inclusive ranges of the ids that never arrived (where the ids are known).
     pub lost_ids: Vec<(u64, u64)>,
     /// Rank topics: vectors of frames with a ground-truth class, and the share of them whose
     /// best class is the true one (single-view top-1).
@@ -237,10 +311,12 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
                 label: format!("{}#{i}", spec.kind.name),
                 args: spec.args.clone(),
                 child: None,
+                readers: Vec::new(),
                 started: Instant::now(),
                 phase: Phase::Starting,
                 crashes_in_a_row: 0,
                 restarts: 0,
+                stalls: 0,
                 incarnations: Vec::new(),
                 log: Arc::new(Mutex::new(VecDeque::new())),
                 bar: None,
@@ -248,13 +324,16 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
         }
     }
 
+    refuse_a_namespace_in_use(ns)?;
     // The launcher's own node: creating it removes what dead processes of this pipeline left.
     let node = create_node("launcher", ns)?;
     let stats = StatsReader::open(&node, ns)?;
     let mut monitors = Vec::new();
-    for spec in pipeline.services.iter().filter(|s| !s.kind.is_source) {
+    for spec in &pipeline.services {
         for &topic in spec.kind.outputs.iter().chain(spec.kind.optional_outputs) {
-            monitors.push(Monitor::start(ns, topic).map_err(RunError::Monitor)?);
+            if !monitors.iter().any(|m: &Monitor| m.topic == topic) {
+                monitors.push(Monitor::start(ns, topic).map_err(RunError::Monitor)?);
+            }
         }
     }
 
@@ -277,6 +356,8 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     let finished = result?;
     let summary = ctx.summary(&monitors, finished);
     drop(monitors);
+    drop(ctx);
+    release_namespace(ns);
     print_summary(&summary);
     if let Some(path) = &opts.summary_json {
         let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
@@ -286,6 +367,31 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
         })?;
     }
     Ok(summary)
+}
+
+/// Another launcher, or services of a pipeline, alive in `ns`: two runs in one namespace
+/// would read each other's frames. Other nodes (a user's tool, a test's reader) are fine.
+fn refuse_a_namespace_in_use(ns: &gcnloc_shared::topics::Namespace) -> Result<(), RunError> {
+    let ours = |name: &str| {
+        name == "launcher"
+            || name.starts_with("monitor-")
+            || KINDS.iter().any(|k| {
+                name.strip_prefix(k.name)
+                    .is_some_and(|r| r.starts_with('-'))
+            })
+    };
+    let busy: Vec<String> = alive_nodes(ns)?
+        .into_iter()
+        .filter(|n| ours(&n.name))
+        .map(|n| format!("{} (pid {})", n.name, n.pid))
+        .collect();
+    if busy.is_empty() {
+        return Ok(());
+    }
+    Err(RunError::NamespaceInUse {
+        namespace: ns.as_str().to_string(),
+        who: busy.join(", "),
+    })
 }
 
 struct Ctx<'a> {
@@ -305,10 +411,15 @@ impl Ctx<'_> {
         let (sources, others): (Vec<usize>, Vec<usize>) =
             (0..self.instances.len()).partition(|&i| self.instances[i].kind.is_source);
         for group in [others, sources] {
-            for &i in &group {
-                self.spawn(i)?;
+            if termination_requested() {
+                self.console
+                    .line("gcnloc run: stop requested during start-up, stopping");
+                return Ok(false);
             }
-            self.wait_ready(&group)?;
+            for &i in &group {
+                self.spawn(i, monitors)?;
+            }
+            self.wait_ready(&group, monitors)?;
         }
         self.console.line(&format!(
             "gcnloc run: {} services ready in namespace {:?}",
@@ -325,7 +436,8 @@ impl Ctx<'_> {
                 return Ok(false);
             }
             self.collect_stats();
-            self.supervise()?;
+            self.supervise(monitors)?;
+            self.find_stalls();
             self.show(monitors, &mut last_plain);
             let sources_done = self
                 .instances
@@ -357,38 +469,110 @@ impl Ctx<'_> {
         if !counted && since.elapsed() < DRAIN_QUIET {
             return false;
         }
+        let frames = self.source_frames(monitors);
         monitors.iter().all(|m| {
-            let expected = self.expected(m.topic);
             let t = m.snapshot();
-            let complete = expected == 0 || t.contains(expected - 1);
+            let complete = match counting(m.topic) {
+                Counting::Frames => frames == 0 || t.contains(frames - 1),
+                Counting::Producer | Counting::Answers(_) => false,
+            };
             let quiet = t.last_change.elapsed() > DRAIN_QUIET && since.elapsed() > DRAIN_QUIET;
             complete || quiet
         })
     }
 
-    /// Messages a topic should carry: the source's frames, or for a topic that numbers its
-    /// own messages (graphs) what its producer says it published.
-    fn expected(&self, topic: Topic) -> u64 {
-        if !crate::pipeline::numbers_own_messages(topic) {
-            return self.source_published();
-        }
-        self.instances
+    /// Frames the source published (ids 0..n): the newest id any reader saw, or what the
+    /// source's last process says it published after its first id, whichever is more.
+    fn source_frames(&self, monitors: &[Monitor]) -> u64 {
+        let seen = monitors
             .iter()
-            .filter(|i| i.kind.outputs.contains(&topic))
-            .map(|i| i.total(|s| s.published))
-            .sum()
-    }
-
-    fn source_published(&self) -> u64 {
-        self.instances
+            .filter(|m| m.topic == Topic::FrameRgb)
+            .filter_map(|m| m.snapshot().newest)
+            .map(|(id, _)| id + 1)
+            .max()
+            .unwrap_or(0);
+        let reported = self
+            .instances
             .iter()
             .filter(|i| i.kind.is_source)
-            .map(|i| i.current().map_or(0, |s| s.published))
-            .sum()
+            .flat_map(|i| &i.incarnations)
+            .filter_map(|c| c.last.as_ref().map(|s| c.first_id + s.published))
+            .max()
+            .unwrap_or(0);
+        seen.max(reported)
     }
 
-    fn spawn(&mut self, idx: usize) -> Result<(), RunError> {
+    /// (processed, published) of an instance over all its processes: each process's own final
+    /// report, or for one that died before it, the messages the monitor got from it on the
+    /// topics that count its work (each one input processed). Also how many were counted so.
+    fn counters(&self, inst: &Instance, monitors: &[Monitor]) -> (u64, u64, u32) {
+        let (mut processed, mut published, mut by_launcher) = (0, 0, 0);
+        for inc in &inst.incarnations {
+            if inc.reported_to_the_end() {
+                let s = inc
+                    .last
+                    .as_ref()
+                    .map_or((0, 0), |s| (s.processed, s.published));
+                processed += s.0;
+                published += s.1;
+            } else {
+                let n: u64 = monitors
+                    .iter()
+                    .filter(|m| inst.kind.counted_on.contains(&m.topic))
+                    .map(|m| m.snapshot().from_pid(inc.pid))
+                    .sum();
+                processed += n;
+                published += n;
+                by_launcher += 1;
+            }
+        }
+        (processed, published, by_launcher)
+    }
+
+    /// Messages a topic should carry (see [`TopicSummary::expected`]) and the ids that never
+    /// arrived, where they are known.
+    fn expected(
+        &self,
+        topic: Topic,
+        tally: &crate::monitor::Tally,
+        monitors: &[Monitor],
+    ) -> (u64, Vec<(u64, u64)>) {
+        match counting(topic) {
+            Counting::Frames => {
+                let n = self.source_frames(monitors);
+                (n, tally.missing(n))
+            }
+            Counting::Producer => {
+                let n = self
+                    .instances
+                    .iter()
+                    .filter(|i| i.kind.outputs.contains(&topic))
+                    .map(|i| self.counters(i, monitors).1)
+                    .sum::<u64>();
+                (n.max(tally.received), Vec::new())
+            }
+            Counting::Answers(asked) => match monitors.iter().find(|m| m.topic == asked) {
+                Some(m) => {
+                    let asked = m.snapshot();
+                    (asked.received, tally.missing_of(&asked))
+                }
+                None => (tally.received, Vec::new()),
+            },
+        }
+    }
+
+    fn spawn(&mut self, idx: usize, monitors: &[Monitor]) -> Result<(), RunError> {
         let ns = self.pipeline.namespace.as_str().to_string();
+        // A restarted source goes on after the newest frame the pipeline saw, with the next id.
+        let resume = match self.instances[idx].kind.is_source
+            && !self.instances[idx].incarnations.is_empty()
+        {
+            true => monitors
+                .iter()
+                .find(|m| m.topic == Topic::FrameRgb)
+                .and_then(|m| m.snapshot().newest),
+            false => None,
+        };
         let inst = &mut self.instances[idx];
         let binary = self.opts.bin_dir.join(inst.kind.binary);
         let mut cmd = Command::new(&binary);
@@ -398,8 +582,18 @@ impl Ctx<'_> {
             .arg("--instance")
             .arg(inst.instance.to_string())
             .arg("--instances")
-            .arg(inst.of.to_string())
-            .current_dir(&self.pipeline.workdir)
+            .arg(inst.of.to_string());
+        let first_id = match resume {
+            Some((id, dataset_index)) => {
+                cmd.arg("--first-id")
+                    .arg((id + 1).to_string())
+                    .arg("--resume-after")
+                    .arg(dataset_index.to_string());
+                id + 1
+            }
+            None => 0,
+        };
+        cmd.current_dir(&self.pipeline.workdir)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
@@ -416,6 +610,9 @@ impl Ctx<'_> {
             binary: binary.clone(),
             source,
         })?;
+        if let Ok(mut l) = inst.log.lock() {
+            l.clear();
+        }
         for stream in [
             child
                 .stdout
@@ -431,21 +628,32 @@ impl Ctx<'_> {
         {
             let (log, console, label) =
                 (inst.log.clone(), self.console.clone(), inst.label.clone());
-            std::thread::spawn(move || {
-                for line in BufReader::new(stream).lines().map_while(Result::ok) {
-                    console.line(&format!("[{label}] {line}"));
-                    if let Ok(mut l) = log.lock() {
-                        if l.len() == LOG_LINES_KEPT {
-                            l.pop_front();
+            let reader = std::thread::Builder::new()
+                .name(format!("{label} output"))
+                .spawn(move || {
+                    for line in BufReader::new(stream).lines().map_while(Result::ok) {
+                        console.line(&format!("[{label}] {line}"));
+                        if let Ok(mut l) = log.lock() {
+                            if l.len() == LOG_LINES_KEPT {
+                                l.pop_front();
+                            }
+                            l.push_back(line);
                         }
-                        l.push_back(line);
                     }
-                }
-            });
+                })
+                .map_err(|source| RunError::Spawn {
+                    label: inst.label.clone(),
+                    binary: binary.clone(),
+                    source,
+                })?;
+            inst.readers.push(reader);
         }
         inst.incarnations.push(Incarnation {
             pid: child.id(),
             last: None,
+            last_heard: Instant::now(),
+            first_id,
+            stalled: false,
         });
         inst.child = Some(child);
         inst.started = Instant::now();
@@ -474,11 +682,11 @@ impl Ctx<'_> {
     }
 
     /// Waits until every instance in `group` published its first stats message.
-    fn wait_ready(&mut self, group: &[usize]) -> Result<(), RunError> {
+    fn wait_ready(&mut self, group: &[usize], monitors: &[Monitor]) -> Result<(), RunError> {
         let deadline = Instant::now() + self.opts.ready_timeout;
         loop {
             self.collect_stats();
-            self.supervise()?;
+            self.supervise(monitors)?;
             if group
                 .iter()
                 .all(|&i| matches!(self.instances[i].phase, Phase::Ready | Phase::Finished))
@@ -519,6 +727,7 @@ impl Ctx<'_> {
             let is_current = inst.incarnations.last().is_some_and(|c| c.pid == m.pid);
             if let Some(inc) = inst.incarnations.iter_mut().find(|c| c.pid == m.pid) {
                 inc.last = Some(m);
+                inc.last_heard = Instant::now();
             }
             if is_current && inst.phase == Phase::Starting {
                 inst.phase = Phase::Ready;
@@ -526,9 +735,65 @@ impl Ctx<'_> {
         }
     }
 
+    /// A running service that has reported nothing for `stall_after`, while every service
+    /// that reads its outputs still reports (so it is not merely held back by a full reader
+    /// downstream), is stalled: said, counted, and (by default) killed to be restarted.
+    fn find_stalls(&mut self) {
+        let Some(limit) = self.opts.stall_after else {
+            return;
+        };
+        let silent: Vec<bool> = self
+            .instances
+            .iter()
+            .map(|i| {
+                i.phase == Phase::Ready
+                    && i.child.is_some()
+                    && i.incarnations
+                        .last()
+                        .is_some_and(|c| c.last_heard.elapsed() > limit)
+            })
+            .collect();
+        for idx in 0..self.instances.len() {
+            if !silent[idx] {
+                continue;
+            }
+            let name = self.instances[idx].kind.name;
+            let held_back = self
+                .instances
+                .iter()
+                .zip(&silent)
+                .any(|(r, &s)| s && r.kind.reads.contains(&name));
+            let inst = &mut self.instances[idx];
+            let Some(inc) = inst.incarnations.last_mut() else {
+                continue;
+            };
+            if held_back || inc.stalled {
+                continue;
+            }
+            inc.stalled = true;
+            inst.stalls += 1;
+            let what = format!(
+                "gcnloc run: {} (pid {}) is stalled: no report for {:.0} s while its readers are fine",
+                inst.label,
+                inc.pid,
+                inc.last_heard.elapsed().as_secs_f64()
+            );
+            match self.opts.on_stall {
+                OnStall::Restart => {
+                    self.console
+                        .line(&format!("{what}; killing it to restart it"));
+                    if let Some(child) = inst.child.as_mut() {
+                        let _ = child.kill();
+                    }
+                }
+                OnStall::Report => self.console.line(&what),
+            }
+        }
+    }
+
     /// Reaps exited children: a finished source is done, bad input fails the run, anything
     /// else is a crash to be restarted with backoff.
-    fn supervise(&mut self) -> Result<(), RunError> {
+    fn supervise(&mut self, monitors: &[Monitor]) -> Result<(), RunError> {
         let now = Instant::now();
         for idx in 0..self.instances.len() {
             let inst = &mut self.instances[idx];
@@ -537,7 +802,7 @@ impl Ctx<'_> {
                     inst.restarts += 1;
                     self.console
                         .line(&format!("gcnloc run: restarting {}", inst.label));
-                    self.spawn(idx)?;
+                    self.spawn(idx, monitors)?;
                 }
                 continue;
             }
@@ -549,6 +814,7 @@ impl Ctx<'_> {
                 _ => continue,
             };
             inst.child = None;
+            inst.join_readers();
             // Release what the dead process held in shared memory, so a publisher blocked on
             // its full buffer goes on and its files leave /dev/shm.
             let _ = self.node.try_cleanup_dead_nodes();
@@ -558,11 +824,14 @@ impl Ctx<'_> {
                 continue;
             }
             if status.code() == Some(EXIT_BAD_INPUT) {
-                // Let the reader threads deliver its last words first.
-                std::thread::sleep(Duration::from_millis(100));
+                let lines = inst.log_lines();
                 return Err(RunError::BadInput {
                     label: inst.label.clone(),
-                    message: inst.last_error_line(),
+                    message: if lines.is_empty() {
+                        "(no message)".into()
+                    } else {
+                        lines.join("\n  ")
+                    },
                 });
             }
             if inst.started.elapsed() > HEALTHY_AFTER {
@@ -660,6 +929,7 @@ impl Ctx<'_> {
                         }
                     }
                 }
+                inst.join_readers();
             }
             if inst.phase != Phase::Finished {
                 inst.phase = Phase::Stopped;
@@ -671,20 +941,32 @@ impl Ctx<'_> {
     }
 
     fn summary(&self, monitors: &[Monitor], finished: bool) -> Summary {
-        let services = self
+        let services: Vec<ServiceSummary> = self
             .instances
             .iter()
-            .map(|i| ServiceSummary {
-                service: i.kind.name.to_string(),
-                instance: i.instance,
-                pids: i.incarnations.iter().map(|c| c.pid).collect(),
-                restarts: i.restarts,
-                processed: i.total(|s| s.processed),
-                published: i.total(|s| s.published),
-                dropped: i.total(|s| s.dropped),
-                skipped: i.total(|s| s.skipped),
-                p50_us: i.current().map_or(0.0, |s| s.total_p50_us),
-                p99_us: i.current().map_or(0.0, |s| s.total_p99_us),
+            .map(|i| {
+                let (processed, published, counted_by_launcher) = self.counters(i, monitors);
+                let last = |f: fn(&StatsMessage) -> u64| -> u64 {
+                    i.incarnations
+                        .iter()
+                        .filter_map(|c| c.last.as_ref())
+                        .map(f)
+                        .sum()
+                };
+                ServiceSummary {
+                    service: i.kind.name.to_string(),
+                    instance: i.instance,
+                    pids: i.incarnations.iter().map(|c| c.pid).collect(),
+                    restarts: i.restarts,
+                    stalls: i.stalls,
+                    processed,
+                    published,
+                    dropped: last(|s| s.dropped),
+                    skipped: last(|s| s.skipped),
+                    counted_by_launcher,
+                    p50_us: i.current().map_or(0.0, |s| s.total_p50_us),
+                    p99_us: i.current().map_or(0.0, |s| s.total_p99_us),
+                }
             })
             .collect();
         let optional: Vec<Topic> = self
@@ -693,7 +975,7 @@ impl Ctx<'_> {
             .iter()
             .flat_map(|s| s.kind.optional_outputs.iter().copied())
             .collect();
-        let topics = monitors
+        let topics: Vec<TopicSummary> = monitors
             .iter()
             .filter_map(|m| {
                 let t = m.snapshot();
@@ -702,24 +984,57 @@ impl Ctx<'_> {
                 if t.received == 0 && optional.contains(&m.topic) {
                     return None;
                 }
-                let expected = self.expected(m.topic);
-                let lost_ids = t.missing(expected);
+                let (expected, lost_ids) = self.expected(m.topic, &t, monitors);
+                let lost = match lost_ids.is_empty() {
+                    true => expected.saturating_sub(t.received),
+                    false => lost_ids.iter().map(|(a, b)| b - a + 1).sum(),
+                };
                 Some(TopicSummary {
                     topic: m.topic.name(),
                     expected,
                     received: t.received,
                     duplicates: t.duplicates,
-                    lost: lost_ids.iter().map(|(a, b)| b - a + 1).sum(),
+                    lost,
                     lost_ids,
                     scored: t.scored,
                     top1: (t.scored > 0).then(|| t.correct as f64 / t.scored as f64),
                 })
             })
             .collect();
+        let mut degraded = Vec::new();
+        for t in &topics {
+            if t.lost > 0 {
+                degraded.push(format!("{} lost {} of {}", t.topic, t.lost, t.expected));
+            }
+            if t.duplicates > 0 {
+                degraded.push(format!("{} had {} duplicates", t.topic, t.duplicates));
+            }
+        }
+        for s in &services {
+            if s.restarts > 0 {
+                degraded.push(format!(
+                    "{}#{} restarted {} times",
+                    s.service, s.instance, s.restarts
+                ));
+            }
+            if s.stalls > 0 {
+                degraded.push(format!(
+                    "{}#{} stalled {} times",
+                    s.service, s.instance, s.stalls
+                ));
+            }
+        }
+        let outcome = match (finished, degraded.is_empty()) {
+            (false, _) => Outcome::Stopped,
+            (true, true) => Outcome::Exact,
+            (true, false) => Outcome::Degraded,
+        };
         Summary {
             pipeline: self.pipeline.path.display().to_string(),
             namespace: self.pipeline.namespace.as_str().to_string(),
             finished,
+            outcome,
+            degraded,
             services,
             topics,
         }
@@ -727,16 +1042,32 @@ impl Ctx<'_> {
 }
 
 fn status_line(inst: &Instance, s: &StatsMessage) -> String {
+    let quiet = inst
+        .incarnations
+        .last()
+        .map_or(Duration::ZERO, |c| c.last_heard.elapsed());
     let state = match (inst.phase, s.state()) {
-        (Phase::Backoff(_), _) => "restarting",
-        (Phase::Starting, _) => "starting",
-        (_, Some(ServiceState::Finished)) | (Phase::Finished, _) => "finished",
-        _ => "running",
+        (Phase::Backoff(_), _) => "restarting".to_string(),
+        (Phase::Starting, _) => "starting".to_string(),
+        (_, Some(ServiceState::Finished)) | (Phase::Finished, _) => "finished".to_string(),
+        // A report is due every second: say how long this one has been silent rather than
+        // repeat its last rate.
+        _ if quiet > Duration::from_secs(3) => {
+            format!("no report for {:.0} s", quiet.as_secs_f64())
+        }
+        _ => "running".to_string(),
+    };
+    let total = |f: fn(&StatsMessage) -> u64| -> u64 {
+        inst.incarnations
+            .iter()
+            .filter_map(|c| c.last.as_ref())
+            .map(f)
+            .sum()
     };
     format!(
         "{state}: {} done, {:.1}/s, p50 {:.0} µs, p99 {:.0} µs, dropped {}, skipped {}, queue {}, restarts {}",
         s.processed, s.window_rate_hz, s.window_p50_us, s.window_p99_us,
-        inst.total(|m| m.dropped), inst.total(|m| m.skipped), s.queue_depth, inst.restarts
+        total(|m| m.dropped), total(|m| m.skipped), s.queue_depth, inst.restarts
     )
 }
 
@@ -750,10 +1081,11 @@ fn describe_exit(status: ExitStatus) -> String {
 
 fn print_summary(s: &Summary) {
     println!(
-        "\n{:<12} {:>8} {:>9} {:>10} {:>10} {:>8} {:>8} {:>9} {:>9}",
+        "\n{:<12} {:>8} {:>9} {:>7} {:>10} {:>10} {:>8} {:>8} {:>9} {:>9}",
         "service",
         "pid",
         "restarts",
+        "stalls",
         "processed",
         "published",
         "dropped",
@@ -762,11 +1094,19 @@ fn print_summary(s: &Summary) {
         "p99 µs"
     );
     for v in &s.services {
+        let counted = match v.counted_by_launcher {
+            0 => String::new(),
+            n => format!(
+                "  ({n} process{} counted by the launcher)",
+                if n > 1 { "es" } else { "" }
+            ),
+        };
         println!(
-            "{:<12} {:>8} {:>9} {:>10} {:>10} {:>8} {:>8} {:>9.0} {:>9.0}",
+            "{:<12} {:>8} {:>9} {:>7} {:>10} {:>10} {:>8} {:>8} {:>9.0} {:>9.0}{counted}",
             format!("{}#{}", v.service, v.instance),
             v.pids.last().copied().unwrap_or(0),
             v.restarts,
+            v.stalls,
             v.processed,
             v.published,
             v.dropped,
@@ -777,8 +1117,8 @@ fn print_summary(s: &Summary) {
     }
     if !s.topics.is_empty() {
         println!(
-            "\n{:<18} {:>9} {:>9} {:>6} {:>7}  lost ids",
-            "topic", "expected", "received", "lost", "top-1"
+            "\n{:<18} {:>9} {:>9} {:>6} {:>5} {:>7}  lost ids",
+            "topic", "expected", "received", "lost", "dup", "top-1"
         );
         for t in &s.topics {
             let ids: Vec<String> = t
@@ -796,24 +1136,27 @@ fn print_summary(s: &Summary) {
             let more = if t.lost_ids.len() > 8 { ", ..." } else { "" };
             let top1 = t.top1.map_or("-".to_string(), |a| format!("{a:.3}"));
             println!(
-                "{:<18} {:>9} {:>9} {:>6} {:>7}  {}{more}",
+                "{:<18} {:>9} {:>9} {:>6} {:>5} {:>7}  {}{more}",
                 t.topic,
                 t.expected,
                 t.received,
                 t.lost,
+                t.duplicates,
                 top1,
                 ids.join(", ")
             );
         }
     }
-    println!(
-        "\n{}",
-        if s.finished {
-            "replay finished"
-        } else {
-            "stopped before the end of the replay"
+    match s.outcome {
+        Outcome::Exact => {
+            println!("\nreplay finished: every frame arrived once, nothing restarted")
         }
-    );
+        Outcome::Degraded => println!(
+            "\nreplay finished, degraded: {} (exit code {EXIT_DEGRADED})",
+            s.degraded.join("; ")
+        ),
+        Outcome::Stopped => println!("\nstopped before the end of the replay"),
+    }
 }
 
 /// The folder of the running `gcnloc` binary, where cargo puts the service binaries too.

@@ -40,9 +40,19 @@ enum Cmd {
     /// within --ready-timeout. While running it shows a progress bar for the replay and a
     /// line per service (rate, p50/p99 processing time, drops, queue, restarts). A service
     /// that crashes is restarted with backoff (0.2 s doubling to 5 s) and the shared memory
-    /// of the dead process is removed; a service that rejects its input (exit code 2) stops
-    /// the run. At the end it prints a table per service and, for every output topic, how
-    /// many of the source's frames arrived and which were lost.
+    /// of the dead process is removed (a restarted source goes on after the last frame the
+    /// pipeline saw); a service that rejects its input or configuration (exit code 2) stops
+    /// the run and is not restarted. A service that reports nothing for --stall-after seconds
+    /// while the services reading it are fine is stalled: it is said, and killed to be
+    /// restarted (--on-stall). At the end it prints a table per service and, for every topic,
+    /// how many messages arrived, which were lost and how many came twice.
+    ///
+    /// Exit codes: 0 the replay finished and every frame arrived exactly once, nothing was
+    /// restarted; 1 the run failed (a service kept crashing, did not become ready); 2 bad
+    /// input (the pipeline file, a service's options or data, a namespace in use); 3 the
+    /// replay finished but degraded (frames lost or duplicated, services restarted or
+    /// stalled: the last line says which); 130 / 143 stopped by SIGINT / SIGTERM.
+    #[command(verbatim_doc_comment)]
     Run {
         /// The pipeline file (TOML): `namespace`, and one [[service]] table per service
         /// with `name`, `args` and optional `instances`. See pipelines/backbone.toml.
@@ -56,6 +66,16 @@ enum Cmd {
         /// Also write the final summary as JSON to this file.
         #[arg(long)]
         summary_json: Option<PathBuf>,
+        /// Run under this namespace instead of the pipeline file's.
+        #[arg(long, value_parser = parse_namespace)]
+        namespace: Option<gcnloc_shared::topics::Namespace>,
+        /// Seconds without a report after which a running service whose readers are fine is
+        /// stalled; 0 turns the check off.
+        #[arg(long, default_value_t = 10.0)]
+        stall_after: f64,
+        /// What to do with a stalled service.
+        #[arg(long, value_enum, default_value_t = launcher::OnStall::Restart)]
+        on_stall: launcher::OnStall,
     },
     /// Look at a dataset: frames, skips, distance, place classes and view sequences.
     Dataset {
@@ -128,6 +148,10 @@ fn keep_large_allocations_in_the_heap() {
     }
 }
 
+fn parse_namespace(s: &str) -> Result<gcnloc_shared::topics::Namespace, String> {
+    gcnloc_shared::topics::Namespace::new(s).map_err(|e| e.to_string())
+}
+
 fn main() -> ExitCode {
     keep_large_allocations_in_the_heap();
     let cli = Cli::parse();
@@ -137,21 +161,33 @@ fn main() -> ExitCode {
             bin_dir,
             ready_timeout,
             summary_json,
+            namespace,
+            stall_after,
+            on_stall,
         } => {
-            let pipeline = match pipeline::Pipeline::load(&pipeline) {
+            let mut pipeline = match pipeline::Pipeline::load(&pipeline) {
                 Ok(p) => p,
                 Err(e) => {
                     eprintln!("gcnloc run: {e}");
                     return ExitCode::from(2);
                 }
             };
+            if let Some(ns) = namespace {
+                pipeline.namespace = ns;
+            }
+            if !(stall_after.is_finite() && stall_after >= 0.0) {
+                eprintln!("gcnloc run: --stall-after must be 0 or a positive number of seconds, not {stall_after}");
+                return ExitCode::from(2);
+            }
             let opts = launcher::RunOptions {
                 bin_dir: bin_dir.unwrap_or_else(launcher::default_bin_dir),
                 ready_timeout: Duration::from_secs(ready_timeout),
                 summary_json,
+                stall_after: (stall_after > 0.0).then(|| Duration::from_secs_f64(stall_after)),
+                on_stall,
             };
             match launcher::run(&pipeline, &opts) {
-                Ok(_) => ExitCode::SUCCESS,
+                Ok(summary) => ExitCode::from(summary.exit_code()),
                 Err(e) => {
                     eprintln!("gcnloc run: {e}");
                     ExitCode::from(e.exit_code())

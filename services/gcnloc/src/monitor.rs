@@ -24,6 +24,12 @@ pub struct Tally {
     /// class first (a teacher's single-view accuracy, live).
     pub scored: u64,
     pub correct: u64,
+    /// Messages per publishing process (header `publisher_pid`), so the counters of a process
+    /// that died without its last report come from what arrived from it.
+    pub per_pid: Vec<(u32, u64)>,
+    /// The highest id seen and the dataset index its message carried (where a restarted
+    /// source goes on from).
+    pub newest: Option<(u64, u64)>,
 }
 
 impl Tally {
@@ -36,7 +42,47 @@ impl Tally {
             last_change: Instant::now(),
             scored: 0,
             correct: 0,
+            per_pid: Vec::new(),
+            newest: None,
         }
+    }
+
+    /// Messages that arrived from process `pid`.
+    pub fn from_pid(&self, pid: u32) -> u64 {
+        self.per_pid
+            .iter()
+            .find(|(p, _)| *p == pid)
+            .map_or(0, |(_, n)| *n)
+    }
+
+    /// Records one message: its id, publisher and dataset index.
+    pub fn record_message(&mut self, id: u64, pid: u32, dataset_index: u64) {
+        self.record(id);
+        match self.per_pid.iter_mut().find(|(p, _)| *p == pid) {
+            Some((_, n)) => *n += 1,
+            None => self.per_pid.push((pid, 1)),
+        }
+        if self.newest.is_none_or(|(newest, _)| id > newest) {
+            self.newest = Some((id, dataset_index));
+        }
+    }
+
+    /// Ids seen in `other` that never arrived here, as inclusive ranges (a reply topic
+    /// counted against the topic it answers: a localization for every graph).
+    pub fn missing_of(&self, other: &Tally) -> Vec<(u64, u64)> {
+        let mut out: Vec<(u64, u64)> = Vec::new();
+        for (w, &word) in other.seen.iter().enumerate() {
+            let mut absent = word & !self.seen.get(w).copied().unwrap_or(0);
+            while absent != 0 {
+                let id = w as u64 * 64 + absent.trailing_zeros() as u64;
+                absent &= absent - 1;
+                match out.last_mut() {
+                    Some((_, end)) if *end + 1 == id => *end = id,
+                    _ => out.push((id, id)),
+                }
+            }
+        }
+        out
     }
 
     /// Scores a rank vector whose best class is `predicted` against the truth.
@@ -137,10 +183,10 @@ impl Monitor {
                 while !stop.load(Ordering::Relaxed) {
                     match input.next(Duration::from_millis(50)) {
                         Ok(Some(frame)) => {
-                            let id = frame.header().frame_id;
+                            let h = *frame.header();
                             let scored = prediction(&frame);
                             if let Ok(mut t) = tally.lock() {
-                                t.record(id);
+                                t.record_message(h.frame_id, h.publisher_pid, h.dataset_index);
                                 if let Some((predicted, truth)) = scored {
                                     t.score(predicted, truth);
                                 }
@@ -198,5 +244,22 @@ mod tests {
         assert_eq!(t.duplicates, 1);
         assert_eq!(t.missing(12), [(3, 4), (7, 8), (10, 11)]);
         assert_eq!(t.missing(3), []);
+    }
+
+    #[test]
+    fn a_reply_topic_is_counted_against_the_ids_it_answers() {
+        let (mut asked, mut answered) = (Tally::new(), Tally::new());
+        for (id, pid) in [(4, 10), (5, 10), (70, 11), (71, 11), (200, 11)] {
+            asked.record_message(id, pid, id + 1000);
+        }
+        for id in [4, 71] {
+            answered.record_message(id, 12, 0);
+        }
+        assert_eq!(answered.missing_of(&asked), [(5, 5), (70, 70), (200, 200)]);
+        assert_eq!(
+            (asked.from_pid(10), asked.from_pid(11), asked.from_pid(9)),
+            (2, 3, 0)
+        );
+        assert_eq!(asked.newest, Some((200, 1200)));
     }
 }

@@ -18,6 +18,7 @@
 
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::topics::{Namespace, Topic};
+use gcnloc_shared::transport::{FRAME_LIMITS, STATS_LIMITS};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -31,9 +32,22 @@ pub struct Kind {
     /// Topics it may publish, depending on its configuration (a teacher publishes the
     /// attributes of its map): counted when they carry frames, left out when they carry none.
     pub optional_outputs: &'static [Topic],
+    /// Topics on which each message is one input processed: the launcher counts the work of
+    /// a process that died before its last report from them.
+    pub counted_on: &'static [Topic],
+    /// The services whose outputs it may read (for the limits of each topic, and to tell a
+    /// stalled service from one held back by a full reader).
+    pub reads: &'static [&'static str],
     /// A source ends the pipeline when its replay is complete.
     pub is_source: bool,
 }
+
+const RANKS: &[Topic] = &[
+    Topic::Rank(Attribute::Rgb),
+    Topic::Rank(Attribute::Canny),
+    Topic::Rank(Attribute::Segment),
+    Topic::Rank(Attribute::Depth),
+];
 
 /// Every service `gcnloc run` can start.
 pub const KINDS: &[Kind] = &[
@@ -41,7 +55,9 @@ pub const KINDS: &[Kind] = &[
         name: "source",
         binary: "gcnloc-source",
         outputs: &[Topic::FrameRgb],
-        optional_outputs: &[],
+        optional_outputs: &[Topic::FrameStereoLeft, Topic::FrameStereoRight],
+        counted_on: &[Topic::FrameRgb],
+        reads: &[],
         is_source: true,
     },
     Kind {
@@ -49,6 +65,8 @@ pub const KINDS: &[Kind] = &[
         binary: "gcnloc-canny",
         outputs: &[Topic::FrameCanny],
         optional_outputs: &[],
+        counted_on: &[Topic::FrameCanny],
+        reads: &["source"],
         is_source: false,
     },
     Kind {
@@ -56,6 +74,8 @@ pub const KINDS: &[Kind] = &[
         binary: "gcnloc-segment",
         outputs: &[Topic::FrameSegment, Topic::FrameSegmentIds],
         optional_outputs: &[],
+        counted_on: &[Topic::FrameSegment],
+        reads: &["source"],
         is_source: false,
     },
     Kind {
@@ -63,6 +83,8 @@ pub const KINDS: &[Kind] = &[
         binary: "gcnloc-depth",
         outputs: &[Topic::FrameDepth],
         optional_outputs: &[],
+        counted_on: &[Topic::FrameDepth],
+        reads: &["source"],
         is_source: false,
     },
     Kind {
@@ -82,6 +104,8 @@ pub const KINDS: &[Kind] = &[
             Topic::Images(Attribute::Segment),
             Topic::Images(Attribute::Depth),
         ],
+        counted_on: RANKS,
+        reads: &["source", "canny", "segment", "depth"],
         is_source: false,
     },
     Kind {
@@ -89,6 +113,8 @@ pub const KINDS: &[Kind] = &[
         binary: "gcnloc-graph",
         outputs: &[Topic::Graph],
         optional_outputs: &[],
+        counted_on: &[Topic::Graph],
+        reads: &["teacher"],
         is_source: false,
     },
     Kind {
@@ -96,14 +122,30 @@ pub const KINDS: &[Kind] = &[
         binary: "gcnloc-gcn",
         outputs: &[Topic::Localization],
         optional_outputs: &[],
+        counted_on: &[Topic::Localization],
+        reads: &["graph"],
         is_source: false,
     },
 ];
 
-/// Topics whose message ids number their own messages (graphs), not the source's frames:
-/// the launcher counts them against what their producer published.
-pub fn numbers_own_messages(topic: Topic) -> bool {
-    matches!(topic, Topic::Graph | Topic::Localization)
+/// What the launcher counts a topic's messages against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Counting {
+    /// One message per frame of the source, ids 0..n (frames, rank vectors, image lists).
+    Frames,
+    /// What its producer published (graphs: one per frame that completes a view sequence,
+    /// known by that frame's id).
+    Producer,
+    /// One message per message of another topic, with the same id (a localization per graph).
+    Answers(Topic),
+}
+
+pub fn counting(topic: Topic) -> Counting {
+    match topic {
+        Topic::Graph => Counting::Producer,
+        Topic::Localization => Counting::Answers(Topic::Graph),
+        _ => Counting::Frames,
+    }
 }
 
 pub fn kind(name: &str) -> Option<&'static Kind> {
@@ -190,8 +232,8 @@ impl Pipeline {
         })?;
         let namespace = Namespace::new(file.namespace.as_deref().unwrap_or(Namespace::DEFAULT))
             .map_err(|e| invalid(e.to_string()))?;
-        let mut services = Vec::new();
-        for entry in file.service {
+        let mut services: Vec<ServiceSpec> = Vec::new();
+        for (n, entry) in file.service.into_iter().enumerate() {
             let kind = kind(&entry.name).ok_or_else(|| PipelineError::UnknownService {
                 path: path.to_path_buf(),
                 name: entry.name.clone(),
@@ -213,12 +255,22 @@ impl Pipeline {
                     entry.name
                 )));
             }
+            if let Some(first) = services.iter().position(|s| std::ptr::eq(s.kind, kind)) {
+                return Err(invalid(format!(
+                    "service {:?} appears twice ([[service]] entries {} and {}): one entry per \
+                     service, with `instances = N` for N processes",
+                    entry.name,
+                    first + 1,
+                    n + 1
+                )));
+            }
             services.push(ServiceSpec {
                 kind,
                 args: entry.args,
                 instances: entry.instances,
             });
         }
+        check_limits(&services).map_err(invalid)?;
         if services.is_empty() {
             return Err(invalid("no [[service]] entries".into()));
         }
@@ -239,6 +291,59 @@ impl Pipeline {
             services,
         })
     }
+}
+
+/// Processes a pipeline may have: one stats publisher each (and room for a restarted one
+/// while the dead one is cleaned up).
+pub const MAX_PROCESSES: u32 = STATS_LIMITS.max_publishers as u32 - 1;
+
+/// The instance counts fit what the topics allow, checked before anything starts: readers
+/// per topic (the launcher's monitor is one), writers per topic, processes in all.
+fn check_limits(services: &[ServiceSpec]) -> Result<(), String> {
+    let total: u32 = services.iter().map(|s| s.instances).sum();
+    if total > MAX_PROCESSES {
+        return Err(format!(
+            "{total} processes in all ({}); a pipeline runs at most {MAX_PROCESSES}",
+            services
+                .iter()
+                .map(|s| format!("{} × {}", s.kind.name, s.instances))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    let max_writers = FRAME_LIMITS.max_publishers as u32 - 1;
+    for producer in services {
+        if producer.instances > max_writers {
+            return Err(format!(
+                "service {:?} has instances = {}, but at most {max_writers} processes can write \
+                 one topic",
+                producer.kind.name, producer.instances
+            ));
+        }
+        let readers: Vec<&ServiceSpec> = services
+            .iter()
+            .filter(|s| s.kind.reads.contains(&producer.kind.name))
+            .collect();
+        let count = 1 + readers.iter().map(|s| s.instances).sum::<u32>();
+        if count as usize > FRAME_LIMITS.max_subscribers {
+            let topic = producer
+                .kind
+                .outputs
+                .first()
+                .map_or(String::new(), |t| t.name());
+            return Err(format!(
+                "{topic} would have {count} readers ({}, the launcher's monitor), more than the \
+                 {} a topic allows: lower `instances`",
+                readers
+                    .iter()
+                    .map(|s| format!("{} × {}", s.kind.name, s.instances))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                FRAME_LIMITS.max_subscribers
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -290,5 +395,38 @@ mod tests {
         let e =
             parse("[[service]]\nname = \"source\"\nargs = [\"--namespace\", \"x\"]").unwrap_err();
         assert!(e.to_string().contains("set by the launcher"), "{e}");
+        let e =
+            parse("[[service]]\nname = \"source\"\n[[service]]\nname = \"source\"").unwrap_err();
+        assert!(e.to_string().contains("appears twice"), "{e}");
+    }
+
+    #[test]
+    fn instance_counts_beyond_the_topics_limits_are_refused_with_the_limit() {
+        let with = |n: u32| {
+            parse(&format!(
+                "[[service]]\nname = \"source\"\n[[service]]\nname = \"canny\"\ninstances = {n}"
+            ))
+        };
+        assert!(with(7).is_ok());
+        let e = with(8).unwrap_err().to_string();
+        assert!(
+            e.contains("frame/rgb would have 9 readers (canny × 8"),
+            "{e}"
+        );
+        let e = with(10000).unwrap_err().to_string();
+        assert!(
+            e.contains("10001 processes in all") && e.contains("at most 63"),
+            "{e}"
+        );
+        let e = parse(
+            "[[service]]\nname = \"source\"\n[[service]]\nname = \"canny\"\ninstances = 4\n\
+             [[service]]\nname = \"segment\"\ninstances = 4",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("frame/rgb would have 9 readers") && e.contains("the 8 a topic allows"),
+            "{e}"
+        );
     }
 }

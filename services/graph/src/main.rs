@@ -190,7 +190,6 @@ fn run(args: Args) -> Result<(), Failure> {
         args.timeout_ms
     );
     rt.ready()?;
-    let mut next_graph = 0u64;
     let (mut map_id, mut feature) = (0u32, VectorKind::ReciprocalRank as u32);
     let mut buf = Vec::new();
     let slice = Duration::from_millis(2);
@@ -227,8 +226,11 @@ fn run(args: Args) -> Result<(), Failure> {
                 graph: a.graph,
             };
             msg.write(&mut buf);
+            // A graph is known by its newest frame (one graph per frame at most), so ids stay
+            // the same across a restart of this service and its readers can join on them.
+            let graph_id = a.last_frame_id;
             let header = FrameHeader {
-                frame_id: next_graph,
+                frame_id: graph_id,
                 stamp_ns: a.stamp_ns,
                 dataset_index: 0,
                 latitude: f64::NAN,
@@ -242,13 +244,13 @@ fn run(args: Args) -> Result<(), Failure> {
                 id_stride: 1,
                 producer_id: map_id,
                 feature,
+                publisher_pid: 0,
             };
             let mut loan = output.loan(header)?;
             loan.pixels_mut().copy_from_slice(&buf);
             loan.send()?;
-            rt.processed(started, next_graph);
-            rt.published(next_graph);
-            next_graph += 1;
+            rt.processed(started, graph_id);
+            rt.published(graph_id);
         }
         let refs: Vec<&FrameInput> = inputs.iter().collect();
         rt.tick(&refs)?;

@@ -61,6 +61,22 @@ impl Replay {
         }
     }
 
+    /// The rest of the replay after dataset index `index` was published (a restarted source
+    /// goes on from there): the indices still to come and how many of this pass were done.
+    /// An index outside the range starts from the beginning.
+    pub fn resume_after(self, index: usize) -> (Box<dyn Iterator<Item = usize>>, u64) {
+        if !(self.start..self.end).contains(&index) {
+            return (self.indices(), 0);
+        }
+        let done = (index + 1 - self.start) as u64;
+        let rest = index + 1..self.end;
+        if self.looping {
+            (Box::new(rest.chain((self.start..self.end).cycle())), done)
+        } else {
+            (Box::new(rest), done)
+        }
+    }
+
     /// Frames in one pass, or `None` when looping.
     pub fn total(&self) -> Option<u64> {
         (!self.looping).then_some((self.end - self.start) as u64)
@@ -123,6 +139,20 @@ impl Pacer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_resumed_replay_goes_on_after_the_last_published_frame() {
+        let r = Replay::new(10, 2, Some(6), false).unwrap();
+        let (rest, done) = r.resume_after(3);
+        assert_eq!((rest.collect::<Vec<_>>(), done), (vec![4, 5], 2));
+        let (rest, done) = r.resume_after(5);
+        assert_eq!((rest.count(), done), (0, 4));
+        let (rest, done) = r.resume_after(8);
+        assert_eq!((rest.collect::<Vec<_>>(), done), (vec![2, 3, 4, 5], 0));
+        let looped = Replay::new(10, 2, Some(5), true).unwrap();
+        let (rest, _) = looped.resume_after(3);
+        assert_eq!(rest.take(5).collect::<Vec<_>>(), [4, 2, 3, 4, 2]);
+    }
 
     #[test]
     fn ranges_are_checked() {

@@ -49,6 +49,14 @@ struct Args {
     /// Start again from --start after the last frame, until stopped.
     #[arg(long = "loop")]
     looping: bool,
+    /// Id of the first frame published (the launcher sets it when it restarts a source, so
+    /// the ids go on from the last frame the pipeline saw).
+    #[arg(long, default_value_t = 0)]
+    first_id: u64,
+    /// Go on after this dataset index (the last frame published before a restart) instead of
+    /// starting at --start.
+    #[arg(long)]
+    resume_after: Option<usize>,
     /// Also publish each frame's stereo pair on `frame/stereo-left` and `frame/stereo-right`
     /// (datasets that have one: RobotCar's wide left/right cameras), for `gcnloc-depth
     /// --stereo`. Same frame id and stamp as the frame.
@@ -129,13 +137,23 @@ fn run(args: Args) -> Result<(), Failure> {
 
     let total = replay.total().unwrap_or(0);
     let mut pacer = Pacer::new(period(args.rate));
-    let mut done = 0;
-    for index in replay.indices() {
+    let (indices, mut done) = match args.resume_after {
+        Some(after) => {
+            let (rest, done) = replay.resume_after(after);
+            eprintln!(
+                "gcnloc-source: resuming after dataset index {after} with frame id {}",
+                args.first_id
+            );
+            (rest, done)
+        }
+        None => (replay.indices(), 0),
+    };
+    for index in indices {
         if !sleep_until_due(&mut pacer, &rt) {
             break;
         }
         let started = Instant::now();
-        let frame_id = outputs.rgb.published();
+        let frame_id = args.first_id + outputs.rgb.published();
         match publish(&outputs, reader, &frames[index], class_ids[index], frame_id) {
             Ok(()) => {
                 pacer.sent(Instant::now());
@@ -224,6 +242,7 @@ fn publish(
         id_stride: 1,
         producer_id: 0,
         feature: 0,
+        publisher_pid: 0,
     };
     send(&outputs.rgb, image, header)?;
     if let Some((left_out, right_out)) = &outputs.stereo {
