@@ -354,7 +354,7 @@ impl FrameOutput {
             .notifier_builder()
             .create()
             .map_err(|e| port_err("notifier", reason(e)))?;
-        Ok(Self {
+        let output = Self {
             topic: name,
             data,
             publisher,
@@ -364,7 +364,14 @@ impl FrameOutput {
             wake,
             published: Cell::new(0),
             id_stride: 1,
-        })
+        };
+        // Readers already there are let attach now, before the service says it is ready,
+        // rather than on its first frame (where the wait made a live source's next frames
+        // overflow this service's input: frames 3–4 lost on every `--rate` run).
+        if backpressure == Backpressure::Block {
+            output.connect_new_readers();
+        }
+        Ok(output)
     }
 
     /// For instance i of a stage scaled out to `instances` processes: the frame ids it sends

@@ -407,10 +407,10 @@ impl Ctx<'_> {
     /// Starts everything and runs until the source finished (true) or a stop was requested
     /// (false).
     fn run_all(&mut self, monitors: &[Monitor]) -> Result<bool, RunError> {
-        // Readers first, so that no frame is published before they are subscribed.
-        let (sources, others): (Vec<usize>, Vec<usize>) =
-            (0..self.instances.len()).partition(|&i| self.instances[i].kind.is_source);
-        for group in [others, sources] {
+        // Readers before writers, stage by stage against the dataflow (gcn, graph, teacher,
+        // filters, source): every reader is subscribed before the service that feeds it opens
+        // its output, so no frame is published to a reader that is not there yet.
+        for group in self.start_order() {
             if termination_requested() {
                 self.console
                     .line("gcnloc run: stop requested during start-up, stopping");
@@ -452,6 +452,30 @@ impl Ctx<'_> {
             }
             std::thread::sleep(LOOP_PERIOD);
         }
+    }
+
+    /// The instances in groups to start one after the other: a service after every service
+    /// that reads its outputs.
+    fn start_order(&self) -> Vec<Vec<usize>> {
+        let kinds: Vec<&'static Kind> = self.pipeline.services.iter().map(|s| s.kind).collect();
+        fn depth(k: &Kind, kinds: &[&'static Kind], seen: usize) -> usize {
+            kinds
+                .iter()
+                .filter(|r| r.reads.contains(&k.name) && seen < kinds.len())
+                .map(|r| 1 + depth(r, kinds, seen + 1))
+                .max()
+                .unwrap_or(0)
+        }
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        for (i, inst) in self.instances.iter().enumerate() {
+            let d = depth(inst.kind, &kinds, 0);
+            if groups.len() <= d {
+                groups.resize(d + 1, Vec::new());
+            }
+            groups[d].push(i);
+        }
+        groups.retain(|g| !g.is_empty());
+        groups
     }
 
     /// True when every monitored topic has seen the source's last frame or stayed quiet.
