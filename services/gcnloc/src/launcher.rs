@@ -7,7 +7,7 @@ use crate::pipeline::{counting, Counting, Kind, Pipeline, KINDS};
 use gcnloc_shared::messages::{ServiceState, StatsMessage};
 use gcnloc_shared::runtime::{
     alive_nodes, create_node, install_signal_handler, release_namespace, termination_requested,
-    termination_signal, StatsReader,
+    termination_signal, StatsReader, STATS_PERIOD,
 };
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::EXIT_BAD_INPUT;
@@ -163,6 +163,8 @@ struct Incarnation {
     first_id: u64,
     /// Already reported as stalled.
     stalled: bool,
+    /// The last time its silence was excused (a reader of its outputs was not well).
+    excused: Instant,
 }
 
 impl Incarnation {
@@ -353,11 +355,11 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
             b.finish_and_clear();
         }
     }
-    let finished = result?;
-    let summary = ctx.summary(&monitors, finished);
+    let summary = result.map(|finished| ctx.summary(&monitors, finished));
     drop(monitors);
     drop(ctx);
     release_namespace(ns);
+    let summary = summary?;
     print_summary(&summary);
     if let Some(path) = &opts.summary_json {
         let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
@@ -678,6 +680,7 @@ impl Ctx<'_> {
             last_heard: Instant::now(),
             first_id,
             stalled: false,
+            excused: Instant::now(),
         });
         inst.child = Some(child);
         inst.started = Instant::now();
@@ -766,32 +769,48 @@ impl Ctx<'_> {
         let Some(limit) = self.opts.stall_after else {
             return;
         };
-        let silent: Vec<bool> = self
+        let now = Instant::now();
+        // How long each instance's current process has been silent (None: not running).
+        let silence: Vec<Option<Duration>> = self
             .instances
             .iter()
-            .map(|i| {
-                i.phase == Phase::Ready
-                    && i.child.is_some()
-                    && i.incarnations
-                        .last()
-                        .is_some_and(|c| c.last_heard.elapsed() > limit)
-            })
+            .map(
+                |i| match (i.phase, i.child.is_some(), i.incarnations.last()) {
+                    (Phase::Ready, true, Some(c)) => Some(now.duration_since(c.last_heard)),
+                    _ => None,
+                },
+            )
             .collect();
         for idx in 0..self.instances.len() {
-            if !silent[idx] {
-                continue;
-            }
             let name = self.instances[idx].kind.name;
-            let held_back = self
-                .instances
+            let readers: Vec<usize> = (0..self.instances.len())
+                .filter(|&r| self.instances[r].kind.reads.contains(&name))
+                .collect();
+            // A reader that is starting or restarting holds its writers back: their silence
+            // counts from when it is up again.
+            let restarting = readers
                 .iter()
-                .zip(&silent)
-                .any(|(r, &s)| s && r.kind.reads.contains(&name));
+                .any(|&r| matches!(self.instances[r].phase, Phase::Starting | Phase::Backoff(_)));
             let inst = &mut self.instances[idx];
             let Some(inc) = inst.incarnations.last_mut() else {
                 continue;
             };
-            if held_back || inc.stalled {
+            if restarting {
+                inc.excused = now;
+                continue;
+            }
+            let Some(quiet) = silence[idx].map(|s| s.min(now.duration_since(inc.excused))) else {
+                continue;
+            };
+            if quiet <= limit || inc.stalled {
+                continue;
+            }
+            // A reader silent since about when this one went quiet (reports come once a
+            // second) is what holds it back: a full reader blocks its writer.
+            let held_back = readers
+                .iter()
+                .any(|&r| silence[r].is_some_and(|s| s + STATS_PERIOD + STATS_PERIOD / 2 >= quiet));
+            if held_back {
                 continue;
             }
             inc.stalled = true;
@@ -800,7 +819,7 @@ impl Ctx<'_> {
                 "gcnloc run: {} (pid {}) is stalled: no report for {:.0} s while its readers are fine",
                 inst.label,
                 inc.pid,
-                inc.last_heard.elapsed().as_secs_f64()
+                quiet.as_secs_f64()
             );
             match self.opts.on_stall {
                 OnStall::Restart => {

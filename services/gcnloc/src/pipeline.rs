@@ -311,15 +311,7 @@ fn check_limits(services: &[ServiceSpec]) -> Result<(), String> {
                 .join(", ")
         ));
     }
-    let max_writers = FRAME_LIMITS.max_publishers as u32 - 1;
     for producer in services {
-        if producer.instances > max_writers {
-            return Err(format!(
-                "service {:?} has instances = {}, but at most {max_writers} processes can write \
-                 one topic",
-                producer.kind.name, producer.instances
-            ));
-        }
         let readers: Vec<&ServiceSpec> = services
             .iter()
             .filter(|s| s.kind.reads.contains(&producer.kind.name))
@@ -330,7 +322,9 @@ fn check_limits(services: &[ServiceSpec]) -> Result<(), String> {
                 .kind
                 .outputs
                 .first()
-                .map_or(String::new(), |t| t.name());
+                .map_or(format!("each output of {}", producer.kind.name), |t| {
+                    t.name()
+                });
             return Err(format!(
                 "{topic} would have {count} readers ({}, the launcher's monitor), more than the \
                  {} a topic allows: lower `instances`",
@@ -340,6 +334,16 @@ fn check_limits(services: &[ServiceSpec]) -> Result<(), String> {
                     .collect::<Vec<_>>()
                     .join(", "),
                 FRAME_LIMITS.max_subscribers
+            ));
+        }
+    }
+    let max_writers = FRAME_LIMITS.max_publishers as u32 - 1;
+    for producer in services {
+        if producer.instances > max_writers {
+            return Err(format!(
+                "service {:?} has instances = {}, but at most {max_writers} processes can write \
+                 one topic",
+                producer.kind.name, producer.instances
             ));
         }
     }

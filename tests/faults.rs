@@ -1,0 +1,622 @@
+//! `gcnloc run` under faults, with real processes and real signals: every number the launcher
+//! prints stays true through kill -9 of any service, a stalled service, two runs in one
+//! namespace, bad pipeline files and bad input, and its exit code says how the run ended
+//! (README: 0 exact, 1 failure, 2 bad input, 3 degraded, 130/143 signals). One test per case
+//! of issue 12.
+
+use gcnloc_shared::topics::Namespace;
+use gcnloc_tests::*;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+/// A pipeline file in `dir` from `(name, args, instances)` entries.
+fn pipeline(dir: &Path, ns: &Namespace, services: &[(&str, Vec<String>, u32)]) -> PathBuf {
+    let mut text = format!("namespace = {:?}\n", ns.as_str());
+    for (name, args, instances) in services {
+        let args: Vec<String> = args.iter().map(|a| format!("{a:?}")).collect();
+        text.push_str(&format!(
+            "\n[[service]]\nname = {name:?}\ninstances = {instances}\nargs = [{}]\n",
+            args.join(", ")
+        ));
+    }
+    let path = dir.join("pipeline.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn strings(args: &[&str]) -> Vec<String> {
+    args.iter().map(|s| s.to_string()).collect()
+}
+
+/// Source arguments: the bundled summer frames, `end` of them, at `rate` frames/s.
+fn source(end: usize, rate: u32, backpressure: &str) -> Vec<String> {
+    strings(&[
+        "--dataset",
+        &format!("nordland:{}", nordland("summer").display()),
+        "--rate",
+        &rate.to_string(),
+        "--backpressure",
+        backpressure,
+        "--end",
+        &end.to_string(),
+    ])
+}
+
+fn run(pipeline: &Path, extra: &[&str]) -> Proc {
+    let summary = pipeline.with_extension("json");
+    let _ = std::fs::remove_file(&summary);
+    Proc::spawn(
+        Command::new(bin("gcnloc"))
+            .args(["run", pipeline.to_str().unwrap(), "--summary-json"])
+            .arg(&summary)
+            .args(extra),
+    )
+}
+
+fn summary(pipeline: &Path) -> Value {
+    let path = pipeline.with_extension("json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+fn row<'a>(s: &'a Value, list: &str, key: &str, name: &str) -> &'a Value {
+    s[list]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r[key] == name)
+        .unwrap_or_else(|| panic!("no {name} in {s}"))
+}
+
+fn topic<'a>(s: &'a Value, name: &str) -> &'a Value {
+    row(s, "topics", "topic", name)
+}
+
+fn service<'a>(s: &'a Value, name: &str) -> &'a Value {
+    row(s, "services", "service", name)
+}
+
+fn u(v: &Value) -> u64 {
+    v.as_u64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+fn signal(pid: u32, sig: i32) {
+    // SAFETY: kill(2) on a process of this test's own pipeline.
+    assert_eq!(
+        unsafe { libc::kill(pid as libc::pid_t, sig) },
+        0,
+        "kill {pid}"
+    );
+}
+
+fn out_text(out: &Output) -> String {
+    format!(
+        "stdout:\n{}\nstderr:\n{}",
+        text(&out.stdout),
+        text(&out.stderr)
+    )
+}
+
+/// Case 1 and 3: a source killed with SIGKILL is restarted and goes on after the last frame
+/// the pipeline saw: no frame twice, every frame once, and the source's count is what was
+/// sent (the killed process's part counted by the launcher, not its last report).
+#[test]
+fn a_killed_source_resumes_where_it_stopped_and_nothing_is_counted_twice() {
+    let ns = unique_namespace("fsrc");
+    let dir = temp_dir("fsrc");
+    let frames = 150;
+    let p = pipeline(
+        &dir,
+        &ns,
+        &[
+            ("canny", vec![], 1),
+            ("source", source(frames, 40, "block"), 1),
+        ],
+    );
+    let watch = StatsWatch::open(&ns);
+    let launcher = run(&p, &[]);
+    let first = watch.wait_for(
+        "the source to publish 40 frames",
+        Duration::from_secs(60),
+        |m| m.service_name() == "source" && m.published >= 40,
+    );
+    signal(first.pid, libc::SIGKILL);
+    watch.wait_for("a restarted source", Duration::from_secs(30), |m| {
+        m.service_name() == "source" && m.pid != first.pid
+    });
+    drop(watch);
+    let out = launcher.finish(Duration::from_secs(120));
+    let all = out_text(&out);
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "a restart makes the run degraded:\n{all}"
+    );
+    assert!(all.contains("resuming after dataset index"), "{all}");
+    let s = summary(&p);
+    for name in ["frame/rgb", "frame/canny"] {
+        let t = topic(&s, name);
+        assert_eq!(u(&t["expected"]), frames as u64, "{name}: {t}");
+        assert_eq!(
+            u(&t["duplicates"]),
+            0,
+            "{name}: a frame replayed twice: {t}"
+        );
+        assert_eq!(
+            u(&t["received"]) + u(&t["lost"]),
+            frames as u64,
+            "{name}: {t}"
+        );
+    }
+    let src = service(&s, "source");
+    assert_eq!(u(&src["restarts"]), 1, "{src}");
+    assert_eq!(u(&src["counted_by_launcher"]), 1, "{src}");
+    assert_eq!(
+        u(&src["published"]),
+        u(&topic(&s, "frame/rgb")["received"]),
+        "the source's count is what arrived: {src}"
+    );
+    assert_no_shm_left(&ns);
+}
+
+/// Case 3 for a filter: the counters of a killed canny come from what the launcher received
+/// from it, so its row adds up to the topic's.
+#[test]
+fn a_killed_filters_counters_are_what_arrived_from_it() {
+    let ns = unique_namespace("fcan");
+    let dir = temp_dir("fcan");
+    let p = pipeline(
+        &dir,
+        &ns,
+        &[
+            ("canny", vec![], 1),
+            ("source", source(120, 40, "block"), 1),
+        ],
+    );
+    let watch = StatsWatch::open(&ns);
+    let launcher = run(&p, &[]);
+    let first = watch.wait_for("canny to process 30 frames", Duration::from_secs(60), |m| {
+        m.service_name() == "canny" && m.processed >= 30
+    });
+    // Let it go on for a moment after its report: its last report is then stale.
+    std::thread::sleep(Duration::from_millis(500));
+    signal(first.pid, libc::SIGKILL);
+    drop(watch);
+    let out = launcher.finish(Duration::from_secs(120));
+    assert_eq!(out.status.code(), Some(3), "{}", out_text(&out));
+    let s = summary(&p);
+    let canny = service(&s, "canny");
+    let t = topic(&s, "frame/canny");
+    assert_eq!(u(&canny["counted_by_launcher"]), 1, "{canny}");
+    assert_eq!(u(&canny["published"]), u(&t["received"]), "{canny}\n{t}");
+    assert!(
+        u(&canny["published"]) > u(&first.published.into()),
+        "{canny}"
+    );
+    assert_no_shm_left(&ns);
+}
+
+/// Case 2: a graph service killed with SIGKILL and restarted invents no losses: graphs are
+/// known by their newest frame, so the new process's ids never repeat the old one's, and
+/// every localization is counted against a graph that was seen.
+#[test]
+fn a_killed_graph_service_invents_no_lost_graphs() {
+    let tag = "fgraph";
+    let summer = first_60("summer", tag);
+    let winter = first_60("winter", tag);
+    let dir = temp_dir(tag);
+    let map = dir.join("map.gcnloc");
+    let s = format!("nordland:{}", summer.display());
+    let w = format!("nordland:{}", winter.display());
+    for args in [
+        vec![
+            "build-map",
+            &s,
+            "--attributes",
+            "rgb,canny",
+            "--out",
+            map.to_str().unwrap(),
+        ],
+        vec!["train", &s, "--map", map.to_str().unwrap(), "--no-cache"],
+    ] {
+        let out = Command::new(bin("gcnloc")).args(&args).output().unwrap();
+        assert!(out.status.success(), "{args:?}: {}", out_text(&out));
+    }
+    let ns = unique_namespace(tag);
+    let m = map.to_str().unwrap().to_string();
+    let p = pipeline(
+        &dir,
+        &ns,
+        &[
+            ("canny", vec![], 1),
+            ("teacher", strings(&["--map", &m]), 1),
+            ("graph", strings(&["--map", &m]), 1),
+            ("gcn", strings(&["--map", &m]), 1),
+            (
+                "source",
+                strings(&[
+                    "--dataset",
+                    &w,
+                    "--map",
+                    &s,
+                    "--rate",
+                    "8",
+                    "--backpressure",
+                    "block",
+                ]),
+                1,
+            ),
+        ],
+    );
+    let watch = StatsWatch::open(&ns);
+    let launcher = run(&p, &[]);
+    let first = watch.wait_for("graph to publish 10 graphs", Duration::from_secs(90), |m| {
+        m.service_name() == "graph" && m.published >= 10
+    });
+    signal(first.pid, libc::SIGKILL);
+    drop(watch);
+    let out = launcher.finish(Duration::from_secs(180));
+    let all = out_text(&out);
+    assert_eq!(out.status.code(), Some(3), "{all}");
+    let v = summary(&p);
+    let graph = topic(&v, "graph");
+    assert_eq!(u(&graph["duplicates"]), 0, "{graph}");
+    assert_eq!(
+        u(&graph["lost"]),
+        0,
+        "graphs that never existed are not lost: {graph}"
+    );
+    assert!(
+        u(&graph["received"]) > u(&first.published.into()),
+        "{graph}"
+    );
+    let loc = topic(&v, "localization");
+    assert_eq!(u(&loc["duplicates"]), 0, "{loc}");
+    assert_eq!(
+        u(&loc["expected"]),
+        u(&graph["received"]),
+        "one per graph seen: {loc}"
+    );
+    assert_eq!(
+        u(&loc["received"]) + u(&loc["lost"]),
+        u(&loc["expected"]),
+        "{loc}"
+    );
+    let row = service(&v, "graph");
+    assert_eq!(u(&row["restarts"]), 1, "{row}");
+    assert_no_shm_left(&ns);
+}
+
+/// Cases 4, 9 and 15: a second run of the same namespace is refused (exit 2, naming who
+/// holds it) while `--namespace` runs it beside the first; SIGTERM and SIGINT of the launcher
+/// exit 143 and 130.
+#[test]
+fn a_namespace_in_use_is_refused_and_signals_give_their_exit_codes() {
+    let ns = unique_namespace("fns");
+    let dir = temp_dir("fns");
+    let p = pipeline(
+        &dir,
+        &ns,
+        &[
+            ("canny", vec![], 1),
+            ("source", source(400, 20, "discard"), 1),
+        ],
+    );
+    let watch = StatsWatch::open(&ns);
+    let first = run(&p, &[]);
+    watch.wait_for("the first run's source", Duration::from_secs(60), |m| {
+        m.service_name() == "source" && m.published > 2
+    });
+    let second = Proc::spawn(Command::new(bin("gcnloc")).args(["run", p.to_str().unwrap()]))
+        .finish(Duration::from_secs(30));
+    let err = text(&second.stderr);
+    assert_eq!(second.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&format!("namespace {:?} is in use by", ns.as_str()))
+            && err.contains("launcher (pid")
+            && err.contains("--namespace"),
+        "{err}"
+    );
+    // The same file under another namespace runs beside it; SIGINT stops it with 130.
+    let other = unique_namespace("fns2");
+    let beside = Proc::spawn(Command::new(bin("gcnloc")).args([
+        "run",
+        p.to_str().unwrap(),
+        "--namespace",
+        other.as_str(),
+    ]));
+    let other_watch = StatsWatch::open(&other);
+    other_watch.wait_for(
+        "the second namespace's source",
+        Duration::from_secs(60),
+        |m| m.service_name() == "source" && m.published > 2,
+    );
+    drop(other_watch);
+    let pid = beside.pid();
+    signal(pid, libc::SIGINT);
+    let out = beside.finish(Duration::from_secs(30));
+    assert_eq!(out.status.code(), Some(130), "{}", out_text(&out));
+    assert!(
+        text(&out.stdout).contains("stopped before the end"),
+        "{}",
+        out_text(&out)
+    );
+    drop(watch);
+    let out = first.terminate(Duration::from_secs(30));
+    assert_eq!(out.status.code(), Some(143), "{}", out_text(&out));
+    assert_no_shm_left(&ns);
+    assert_no_shm_left(&other);
+}
+
+/// Case 9: a SIGINT while the readers are still starting stops the run before the source is
+/// started at all.
+#[test]
+fn a_sigint_during_start_up_starts_no_source() {
+    let ns = unique_namespace("fint");
+    let dir = temp_dir("fint");
+    // The segment service takes a while to load its model before it is ready.
+    let p = pipeline(
+        &dir,
+        &ns,
+        &[
+            ("segment", strings(&["--threads", "1"]), 1),
+            ("source", source(50, 20, "discard"), 1),
+        ],
+    );
+    let launcher = run(&p, &[]);
+    let pid = launcher.pid();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    // Wait for the segment process (a child of the launcher) to exist, then interrupt.
+    loop {
+        let children =
+            std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
+        if !children.trim().is_empty() {
+            break;
+        }
+        assert!(Instant::now() < deadline, "no service was started");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    signal(pid, libc::SIGINT);
+    let out = launcher.finish(Duration::from_secs(30));
+    let all = out_text(&out);
+    assert_eq!(out.status.code(), Some(130), "{all}");
+    assert!(
+        !all.contains("[source#0]"),
+        "the source was started:\n{all}"
+    );
+    assert_no_shm_left(&ns);
+}
+
+/// Cases 5 and 7: duplicate entries and instance counts beyond the topics' limits are
+/// refused at once (exit 2, nothing started), with the entries and the limit named.
+#[test]
+fn pipeline_files_beyond_the_limits_are_refused_before_anything_starts() {
+    let dir = temp_dir("flimits");
+    let ns = unique_namespace("flimits");
+    let src = source(10, 20, "discard");
+    let cases: Vec<(Vec<(&str, Vec<String>, u32)>, Vec<&str>)> = vec![
+        (
+            vec![
+                ("canny", vec![], 1),
+                ("canny", vec![], 1),
+                ("source", src.clone(), 1),
+            ],
+            vec![
+                "service \"canny\" appears twice",
+                "entries 1 and 2",
+                "instances = N",
+            ],
+        ),
+        (
+            vec![("source", src.clone(), 1), ("source", src.clone(), 1)],
+            vec!["service \"source\" appears twice"],
+        ),
+        (
+            vec![("canny", vec![], 10000), ("source", src.clone(), 1)],
+            vec!["10001 processes in all", "at most 63"],
+        ),
+        (
+            vec![("canny", vec![], 12), ("source", src.clone(), 1)],
+            vec!["frame/rgb would have 13 readers", "the 8 a topic allows"],
+        ),
+    ];
+    for (services, expect) in cases {
+        let p = pipeline(&dir, &ns, &services);
+        let started = Instant::now();
+        let out = run(&p, &[]).finish(Duration::from_secs(30));
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        for e in &expect {
+            assert!(err.contains(e), "expected {e:?} in:\n{err}");
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(5),
+            "refused only after {:?}",
+            started.elapsed()
+        );
+    }
+    assert!(
+        shm_files(&ns).is_empty(),
+        "something was started: {:?}",
+        shm_files(&ns)
+    );
+}
+
+/// Case 7: a configuration error a service meets at run time (one reader more than its
+/// topic allows, the extra one held by this test) exits 2 and is not restarted.
+#[test]
+fn a_service_over_a_topics_reader_limit_is_bad_input_not_a_crash() {
+    let ns = unique_namespace("fover");
+    let dir = temp_dir("fover");
+    // 7 canny instances and the launcher's monitor fill frame/rgb's 8 readers; this test
+    // holds one more.
+    let node = gcnloc_shared::runtime::create_node("test-extra-reader", &ns).unwrap();
+    let extra = gcnloc_shared::transport::FrameInput::open(
+        &node,
+        &ns,
+        gcnloc_shared::topics::Topic::FrameRgb,
+        gcnloc_shared::transport::Wake::Park,
+    )
+    .unwrap();
+    let p = pipeline(
+        &dir,
+        &ns,
+        &[
+            ("canny", vec![], 7),
+            ("source", source(10, 20, "discard"), 1),
+        ],
+    );
+    let out = run(&p, &[]).finish(Duration::from_secs(60));
+    let err = text(&out.stderr);
+    drop(extra);
+    drop(node);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("refused its input") && err.contains("ExceedsMaxSupportedSubscribers"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("restarting"),
+        "a configuration error was restarted:\n{err}"
+    );
+    gcnloc_shared::runtime::release_namespace(&ns);
+    assert_no_shm_left(&ns);
+}
+
+/// Case 6: a service stopped with SIGSTOP (its input fills, the source blocks behind it) is
+/// found stalled, killed and restarted; the run ends, and the table says so.
+#[test]
+fn a_stalled_service_is_reported_and_restarted() {
+    let ns = unique_namespace("fstall");
+    let dir = temp_dir("fstall");
+    let p = pipeline(
+        &dir,
+        &ns,
+        &[
+            ("canny", vec![], 1),
+            ("source", source(120, 40, "block"), 1),
+        ],
+    );
+    let watch = StatsWatch::open(&ns);
+    let launcher = run(&p, &["--stall-after", "2"]);
+    let first = watch.wait_for("canny to process 20 frames", Duration::from_secs(60), |m| {
+        m.service_name() == "canny" && m.processed >= 20
+    });
+    signal(first.pid, libc::SIGSTOP);
+    drop(watch);
+    let out = launcher.finish(Duration::from_secs(90));
+    let all = out_text(&out);
+    assert_eq!(out.status.code(), Some(3), "{all}");
+    assert!(
+        all.contains(&format!("canny#0 (pid {}) is stalled", first.pid)),
+        "{all}"
+    );
+    let s = summary(&p);
+    let canny = service(&s, "canny");
+    assert_eq!(
+        (u(&canny["stalls"]), u(&canny["restarts"])),
+        (1, 1),
+        "{canny}"
+    );
+    assert_eq!(
+        u(&service(&s, "source")["stalls"]),
+        0,
+        "the source was only held back:\n{all}"
+    );
+    assert_eq!(u(&topic(&s, "frame/rgb")["expected"]), 120);
+    assert!(s["degraded"].to_string().contains("canny#0 stalled"), "{s}");
+    assert_no_shm_left(&ns);
+}
+
+/// Case 8: the launcher shows a failed service's whole error, not its last line.
+#[test]
+fn a_failed_services_whole_error_is_shown() {
+    let ns = unique_namespace("ferr");
+    let dir = temp_dir("ferr");
+    let empty = dir.join("empty.onnx");
+    std::fs::write(&empty, b"").unwrap();
+    let cases: Vec<(Vec<(&str, Vec<String>, u32)>, Vec<String>)> = vec![
+        (
+            vec![
+                ("segment", strings(&["--model", empty.to_str().unwrap()]), 1),
+                ("source", source(10, 20, "discard"), 1),
+            ],
+            vec![
+                "segment#0 refused its input".into(),
+                empty.display().to_string(),
+            ],
+        ),
+        (
+            vec![
+                ("canny", strings(&["--bogus"]), 1),
+                ("source", source(10, 20, "discard"), 1),
+            ],
+            vec![
+                "canny#0 refused its input".into(),
+                "unexpected argument '--bogus'".into(),
+                "Usage:".into(),
+            ],
+        ),
+    ];
+    for (services, expect) in cases {
+        let p = pipeline(&dir, &ns, &services);
+        let out = run(&p, &[]).finish(Duration::from_secs(60));
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        let message = err
+            .split("gcnloc run: ")
+            .last()
+            .unwrap_or_default()
+            .to_string();
+        for e in &expect {
+            assert!(
+                message.contains(e.as_str()),
+                "expected {e:?} in the launcher's message:\n{message}"
+            );
+        }
+    }
+    assert_no_shm_left(&ns);
+}
+
+/// Case 10: a live replay (`--rate`, frames discarded when a reader is full) loses nothing
+/// at start-up: frames 3–4 used to be lost on frame/canny every time. Exact run: exit 0.
+#[test]
+fn a_rate_run_loses_no_frame_at_start_up() {
+    let ns = unique_namespace("frate");
+    let dir = temp_dir("frate");
+    let p = pipeline(
+        &dir,
+        &ns,
+        &[
+            ("canny", vec![], 1),
+            ("source", source(30, 20, "discard"), 1),
+        ],
+    );
+    let out = run(&p, &[]).finish(Duration::from_secs(60));
+    let all = out_text(&out);
+    assert_eq!(out.status.code(), Some(0), "{all}");
+    let s = summary(&p);
+    let t = topic(&s, "frame/canny");
+    assert_eq!((u(&t["expected"]), u(&t["lost"])), (30, 0), "{t}");
+    assert_eq!(s["outcome"], "exact");
+    assert!(
+        text(&out.stdout).contains("every frame arrived once"),
+        "{all}"
+    );
+    assert_no_shm_left(&ns);
+}
+
+/// Case 16: nothing git ignores is tracked (a demo run would leave the checkout dirty).
+#[test]
+fn no_ignored_file_is_tracked() {
+    let out = Command::new("git")
+        .args(["ls-files", "--cached", "--ignored", "--exclude-standard"])
+        .current_dir(repo())
+        .output()
+        .expect("git");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let tracked = text(&out.stdout);
+    assert!(tracked.trim().is_empty(), "tracked but ignored:\n{tracked}");
+}
