@@ -620,3 +620,133 @@ fn no_ignored_file_is_tracked() {
     let tracked = text(&out.stdout);
     assert!(tracked.trim().is_empty(), "tracked but ignored:\n{tracked}");
 }
+
+/// Case 12: `gcnloc train` refuses settings that would write a useless student (or be
+/// silently changed) with exit 2, before any work, naming the flag.
+#[test]
+fn train_refuses_useless_settings_before_any_work() {
+    let summer = format!("nordland:{}", nordland("summer").display());
+    let map = temp_dir("ftrain").join("never-written.gcnloc");
+    let cases: [(&[&str], &str); 9] = [
+        (&["--paper", "--epochs", "0"], "--epochs must be at least 1"),
+        (&["--paper", "--hidden", "0"], "--hidden must be at least 1"),
+        (
+            &["--paper", "--learning-rate=-1"],
+            "--learning-rate must be a positive number, not -1",
+        ),
+        (
+            &["--paper", "--learning-rate", "NaN"],
+            "--learning-rate must be a positive number, not NaN",
+        ),
+        (
+            &["--paper", "--validation", "2"],
+            "--validation is the share",
+        ),
+        (
+            &["--paper", "--validation=-0.1"],
+            "--validation is the share",
+        ),
+        (
+            &["--student-epochs", "0"],
+            "--student-epochs must be at least 1",
+        ),
+        (
+            &["--student-learning-rate", "inf"],
+            "--student-learning-rate must be a positive",
+        ),
+        (&["--top-k", "0"], "--top-k must be at least 1"),
+    ];
+    for (extra, expect) in cases {
+        let started = Instant::now();
+        let out = Command::new(bin("gcnloc"))
+            .args([
+                "train",
+                &summer,
+                "--map",
+                map.to_str().unwrap(),
+                "--no-cache",
+            ])
+            .args(extra)
+            .output()
+            .unwrap();
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{extra:?}: {err}");
+        assert!(
+            err.contains(expect),
+            "{extra:?}: expected {expect:?} in {err}"
+        );
+        assert!(
+            started.elapsed() < Duration::from_secs(5)
+                && !err.lines().any(|l| l.starts_with("train: ")),
+            "{extra:?}: refused only after some work: {err}"
+        );
+    }
+    assert!(!map.exists());
+}
+
+/// Case 11: `dataset info` and the source read the same screened frame list: a zero-byte
+/// PNG, a truncated one and one of another size are skipped, counted and named, and the
+/// source publishes none of them.
+#[test]
+fn bad_and_odd_sized_images_are_skipped_counted_and_named_everywhere() {
+    let ns = unique_namespace("fpng");
+    let dir = temp_dir("fpng");
+    let data = first_60("summer", "fpng");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&data)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    let (empty, cut, small) = (&files[5], &files[17], &files[30]);
+    std::fs::write(empty, b"").unwrap();
+    let bytes = std::fs::read(cut).unwrap();
+    std::fs::write(cut, &bytes[..bytes.len() - 100]).unwrap();
+    let img = image::open(small).unwrap();
+    img.resize_exact(64, 48, image::imageops::FilterType::Nearest)
+        .save(small)
+        .unwrap();
+
+    let spec = format!("nordland:{}", data.display());
+    let out = Command::new(bin("gcnloc"))
+        .args(["dataset", "info", &spec])
+        .output()
+        .unwrap();
+    let all = out_text(&out);
+    assert!(out.status.success(), "{all}");
+    assert!(all.contains("57 usable, 3 skipped"), "{all}");
+    for (f, why) in [
+        (empty, "empty file (0 bytes)"),
+        (cut, "cut short"),
+        (small, "64×48 pixels, but the dataset's first frame is"),
+    ] {
+        let line = all
+            .lines()
+            .find(|l| l.contains(f.to_str().unwrap()))
+            .unwrap_or_else(|| panic!("{} not named:\n{all}", f.display()));
+        assert!(line.contains(why), "{line}");
+    }
+
+    let p = pipeline(
+        &dir,
+        &ns,
+        &[
+            ("canny", vec![], 1),
+            ("source", strings(&["--dataset", &spec]), 1),
+        ],
+    );
+    let out = run(&p, &[]).finish(Duration::from_secs(60));
+    let all = out_text(&out);
+    assert_eq!(out.status.code(), Some(0), "{all}");
+    let s = summary(&p);
+    let src = service(&s, "source");
+    assert_eq!((u(&src["published"]), u(&src["skipped"])), (57, 3), "{src}");
+    assert_eq!(u(&topic(&s, "frame/canny")["received"]), 57);
+    for f in [empty, cut, small] {
+        assert!(
+            all.contains(f.to_str().unwrap()),
+            "{} not named:\n{all}",
+            f.display()
+        );
+    }
+    assert_no_shm_left(&ns);
+}

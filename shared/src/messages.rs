@@ -357,7 +357,8 @@ mod tests {
     #[test]
     fn header_layout_is_the_documented_one() {
         // docs/protocol.md documents these sizes; a change breaks every reader in the field.
-        assert_eq!(std::mem::size_of::<FrameHeader>(), 80);
+        assert_eq!(std::mem::size_of::<FrameHeader>(), 88);
+        assert_eq!(std::mem::offset_of!(FrameHeader, publisher_pid), 80);
         assert_eq!(std::mem::align_of::<FrameHeader>(), 8);
         assert_eq!(std::mem::offset_of!(FrameHeader, class_id), 48);
         assert_eq!(std::mem::size_of::<StatsMessage>() % 8, 0);

@@ -75,6 +75,29 @@ fn parse_versions(s: &str) -> Result<Vec<Version>, BoxError> {
 }
 
 impl StudentArgs {
+    /// Refuses settings that would train a useless student, before any work.
+    pub fn check(&self) -> Result<(), String> {
+        if self.student_epochs == 0 {
+            return Err("--student-epochs must be at least 1".into());
+        }
+        if !(self.student_learning_rate.is_finite() && self.student_learning_rate > 0.0) {
+            return Err(format!(
+                "--student-learning-rate must be a positive number, not {}",
+                self.student_learning_rate
+            ));
+        }
+        if !(self.pull.is_finite() && self.pull >= 0.0) {
+            return Err(format!(
+                "--pull must be 0 or a positive number, not {}",
+                self.pull
+            ));
+        }
+        if self.top_k == 0 {
+            return Err("--top-k must be at least 1".into());
+        }
+        Ok(())
+    }
+
     pub fn spec(&self, gt: &GroundTruthArgs) -> Result<AlignedSpec, BoxError> {
         let attributes: Vec<String> = self
             .student_attributes

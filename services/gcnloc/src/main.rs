@@ -220,6 +220,10 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Cmd::Train(args) if args.check().is_err() => {
+            eprintln!("gcnloc train: {}", args.check().err().unwrap_or_default());
+            ExitCode::from(2)
+        }
         Cmd::Train(args) => match train_cmd::run(&args) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {

@@ -277,7 +277,7 @@ pub fn fit_student(
         .into());
     }
     let dim = graphs[0].dim;
-    let (train_set, validation) = split(graphs, fit.validation.clamp(0.0, 0.9));
+    let (train_set, validation) = split(graphs, fit.validation);
     if fit.verbose {
         eprintln!(
             "train: {} {} graphs of {} nodes ({} attributes, feature {}, self-features {}), {} held out; {} classes",
@@ -361,6 +361,36 @@ fn write_answers(
     std::fs::write(path, serde_json::to_string_pretty(&rows)?)
         .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(())
+}
+
+impl TrainArgs {
+    /// Refuses settings that would train a useless student or are silently changed, before
+    /// any work (`gcnloc train` exits 2 on them).
+    pub fn check(&self) -> Result<(), String> {
+        let at_least_one = [
+            ("--epochs", self.epochs),
+            ("--hidden", self.hidden),
+            ("--batch", self.batch),
+            ("--threads", self.threads),
+            ("--workers", self.workers),
+        ];
+        if let Some((flag, _)) = at_least_one.iter().find(|(_, v)| *v == 0) {
+            return Err(format!("{flag} must be at least 1, not 0"));
+        }
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return Err(format!(
+                "--learning-rate must be a positive number, not {}",
+                self.learning_rate
+            ));
+        }
+        if !(self.validation.is_finite() && (0.0..1.0).contains(&self.validation)) {
+            return Err(format!(
+                "--validation is the share of graphs held out, in [0, 1), not {}",
+                self.validation
+            ));
+        }
+        self.student.check()
+    }
 }
 
 pub fn run(a: &TrainArgs) -> Result<(), BoxError> {

@@ -122,7 +122,7 @@ fn run(args: Args) -> Result<(), Failure> {
             false => None,
         },
     };
-    report_skipped(reader);
+    report_skipped(reader, &mut rt);
     eprintln!(
         "gcnloc-source: {} ({} frames, {} place classes), {}",
         reader.describe(),
@@ -198,16 +198,23 @@ fn sleep_until_due(pacer: &mut Pacer, rt: &ServiceRuntime) -> bool {
     }
 }
 
-/// The dataset's own skips (frames its index names but that cannot be used), once at start.
-fn report_skipped(reader: &dyn FrameReader) {
+/// The dataset's own skips (files that are not whole images or not the dataset's size,
+/// frames its index names but that cannot be used), named once at start and counted as
+/// skipped.
+fn report_skipped(reader: &dyn FrameReader, rt: &mut ServiceRuntime) {
+    const NAMED: usize = 20;
     let skipped = reader.skipped();
-    if let Some(first) = skipped.first() {
+    for s in skipped.iter().take(NAMED) {
+        eprintln!("gcnloc-source: skipping {}: {}", s.what, s.reason);
+    }
+    if skipped.len() > NAMED {
         eprintln!(
-            "gcnloc-source: {} frames of the dataset left out (first: {}: {}); `gcnloc dataset info` lists them",
-            skipped.len(),
-            first.what,
-            first.reason
+            "gcnloc-source: … and {} more left out; `gcnloc dataset info` lists them",
+            skipped.len() - NAMED
         );
+    }
+    for _ in skipped {
+        rt.skipped();
     }
 }
 

@@ -77,6 +77,13 @@ impl ImageFolder {
             renumber(&mut frames);
             odometry_from_positions(&mut frames);
         }
+        super::screen(&mut frames, &mut skipped);
+        if frames.is_empty() {
+            return Err(DatasetError::Empty {
+                path: folder.to_path_buf(),
+                what: "readable images",
+            });
+        }
         Ok(Self {
             folder: folder.to_path_buf(),
             poses,

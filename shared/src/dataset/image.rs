@@ -26,6 +26,47 @@ impl ImageError {
     }
 }
 
+/// Checks an image file without decoding its pixels: its header decodes, and a PNG ends with
+/// its `IEND` chunk, a JPEG with its end marker (a file cut short fails here). Returns its
+/// width and height.
+pub fn check_image_file(path: &Path) -> Result<(u32, u32), String> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut file = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    let len = file.metadata().map_err(|e| e.to_string())?.len();
+    if len == 0 {
+        return Err("empty file (0 bytes)".into());
+    }
+    let (width, height) = ImageReader::open(path)
+        .and_then(|r| r.with_guessed_format())
+        .map_err(|e| e.to_string())?
+        .into_dimensions()
+        .map_err(|e| e.to_string())?;
+    let mut head = [0u8; 8];
+    file.read_exact(&mut head).map_err(|e| e.to_string())?;
+    const PNG: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
+    const IEND: [u8; 12] = [0, 0, 0, 0, b'I', b'E', b'N', b'D', 0xae, 0x42, 0x60, 0x82];
+    let tail_must_be: Option<&[u8]> = if head == PNG {
+        Some(&IEND)
+    } else if head[..2] == [0xff, 0xd8] {
+        Some(&[0xff, 0xd9])
+    } else {
+        None
+    };
+    if let Some(end) = tail_must_be {
+        let mut tail = vec![0u8; end.len()];
+        let cut = len < end.len() as u64
+            || file.seek(SeekFrom::End(-(end.len() as i64))).is_err()
+            || file.read_exact(&mut tail).is_err()
+            || tail != end;
+        if cut {
+            return Err(format!(
+                "the file is cut short ({len} bytes, no end marker after the image data)"
+            ));
+        }
+    }
+    Ok((width, height))
+}
+
 /// Decodes the pixels into a buffer of the right size.
 type Decode = Box<dyn FnOnce(&mut [u8]) -> Result<(), String>>;
 

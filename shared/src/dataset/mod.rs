@@ -271,6 +271,38 @@ pub(crate) fn odometry_from_positions(frames: &mut [FrameRecord]) {
 }
 
 /// Numbers the usable frames 0.. in order.
+/// Leaves out the frames whose file is not a whole image ([`image::check_image_file`]) or is
+/// not the size of the first good frame, each with its reason in `skipped`, so that a reader
+/// (`dataset info`, the source, build-map) never counts or publishes them. Returns the size.
+pub(crate) fn screen(
+    frames: &mut Vec<FrameRecord>,
+    skipped: &mut Vec<Skipped>,
+) -> Option<(u32, u32)> {
+    let mut size: Option<(u32, u32)> = None;
+    frames.retain(|f| {
+        let why = match image::check_image_file(&f.path) {
+            Err(reason) => reason,
+            Ok(s) if size.is_none_or(|first| first == s) => {
+                size = Some(s);
+                return true;
+            }
+            Ok((w, h)) => {
+                let (fw, fh) = size.unwrap_or_default();
+                format!("{w}×{h} pixels, but the dataset's first frame is {fw}×{fh}")
+            }
+        };
+        skipped.push(Skipped {
+            what: f.path.display().to_string(),
+            reason: why,
+        });
+        false
+    });
+    for (i, f) in frames.iter_mut().enumerate() {
+        f.index = i as u64;
+    }
+    size
+}
+
 pub(crate) fn renumber(frames: &mut [FrameRecord]) {
     for (i, f) in frames.iter_mut().enumerate() {
         f.index = i as u64;

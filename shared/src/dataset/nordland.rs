@@ -12,6 +12,7 @@ pub const NORDLAND_SPACING_M: f64 = 20.0;
 pub struct Nordland {
     folder: PathBuf,
     frames: Vec<FrameRecord>,
+    skipped: Vec<Skipped>,
 }
 
 /// The file number of a Nordland frame name (`images-00180.png` → 180).
@@ -48,7 +49,7 @@ impl Nordland {
         // Frames along the route: the file numbers divided by their common step, so that
         // a folder of every 10th file still counts one frame per image.
         let step = numbered.iter().fold(0, |g, (n, _)| gcd(g, *n)).max(1);
-        let frames = numbered
+        let mut frames: Vec<FrameRecord> = numbered
             .into_iter()
             .enumerate()
             .map(|(i, (n, p))| FrameRecord {
@@ -57,9 +58,19 @@ impl Nordland {
                 ..FrameRecord::at(i, p)
             })
             .collect();
+        // Route indices stay the file numbers' (the same place in every season).
+        let mut skipped = Vec::new();
+        super::screen(&mut frames, &mut skipped);
+        if frames.is_empty() {
+            return Err(DatasetError::Empty {
+                path: folder.to_path_buf(),
+                what: "readable Nordland frames",
+            });
+        }
         Ok(Self {
             folder: folder.to_path_buf(),
             frames,
+            skipped,
         })
     }
 }
@@ -72,7 +83,7 @@ impl FrameReader for Nordland {
         &self.frames
     }
     fn skipped(&self) -> &[Skipped] {
-        &[]
+        &self.skipped
     }
     /// W consecutive frames (DESIGN.md §1.2): they are already far apart.
     fn stepping(&self, _spacing_m: f64) -> Stepping {

@@ -338,6 +338,7 @@ impl RobotCar {
                 reason: "listed but not in stereo.timestamps".into(),
             }));
         }
+        super::screen(&mut frames, &mut skipped);
         if frames.is_empty() {
             return Err(DatasetError::Invalid {
                 path: folder.to_path_buf(),
