@@ -750,3 +750,40 @@ fn bad_and_odd_sized_images_are_skipped_counted_and_named_everywhere() {
     }
     assert_no_shm_left(&ns);
 }
+
+/// Case 13: a bit-flipped copy of a bundled model (beside the SHA256SUMS it was copied with)
+/// is refused before it runs, naming the file and both sums; the launcher stops (exit 2).
+#[test]
+fn a_bit_flipped_model_is_refused_by_its_checksum() {
+    let ns = unique_namespace("fsha");
+    let dir = temp_dir("fsha");
+    let models = repo().join("models");
+    let copy = dir.join("models");
+    std::fs::create_dir_all(&copy).unwrap();
+    for f in ["pydnet_v1_448x640.onnx", "SHA256SUMS"] {
+        std::fs::copy(models.join(f), copy.join(f)).unwrap();
+    }
+    let model = copy.join("pydnet_v1_448x640.onnx");
+    let mut bytes = std::fs::read(&model).unwrap();
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 0x10;
+    std::fs::write(&model, &bytes).unwrap();
+    let p = pipeline(
+        &dir,
+        &ns,
+        &[
+            ("depth", strings(&["--model", model.to_str().unwrap()]), 1),
+            ("source", source(10, 20, "discard"), 1),
+        ],
+    );
+    let out = run(&p, &[]).finish(Duration::from_secs(60));
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("depth#0 refused its input")
+            && err.contains(model.to_str().unwrap())
+            && err.contains("expected 7f81a7b325dfa10ef95ffc6f39f375becb6129bfddb6110562f9e41446e2e85f"),
+        "{err}"
+    );
+    assert_no_shm_left(&ns);
+}

@@ -27,6 +27,54 @@ pub enum ModelError {
     },
     #[error("model {path}: {reason}")]
     Run { path: PathBuf, reason: String },
+    #[error(
+        "model {path} is not the file {sums} names: its SHA-256 is {found}, expected {expected} \
+         (a damaged copy? fetch it again, or use your own model from a folder without SHA256SUMS)"
+    )]
+    Checksum {
+        path: PathBuf,
+        sums: PathBuf,
+        expected: String,
+        found: String,
+    },
+}
+
+/// The file beside a model that lists the SHA-256 of the known models (`sha256sum` format).
+pub const CHECKSUMS: &str = "SHA256SUMS";
+
+/// Checks `path` against the SHA-256 its folder's [`CHECKSUMS`] file lists for its name. A
+/// model the file does not list (or a folder without one: a user's own model) is not
+/// checked; a listed model whose bytes differ is an error.
+pub fn verify_checksum(path: &Path) -> Result<(), ModelError> {
+    use sha2::{Digest, Sha256};
+    let sums = path.with_file_name(CHECKSUMS);
+    let Ok(text) = std::fs::read_to_string(&sums) else {
+        return Ok(());
+    };
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+    let Some(expected) = text.lines().find_map(|l| {
+        let (sum, file) = l.split_once(char::is_whitespace)?;
+        (file.trim_start().trim_start_matches('*') == name).then(|| sum.to_ascii_lowercase())
+    }) else {
+        return Ok(());
+    };
+    let bytes = std::fs::read(path).map_err(|e| ModelError::Load {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    let found: String = Sha256::digest(&bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    if found != expected {
+        return Err(ModelError::Checksum {
+            path: path.to_path_buf(),
+            sums,
+            expected,
+            found,
+        });
+    }
+    Ok(())
 }
 
 /// The folders searched for a model given by name.
@@ -81,6 +129,7 @@ impl OnnxNet {
         if !path.is_file() {
             return Err(ModelError::Missing(path.to_path_buf()));
         }
+        verify_checksum(path)?;
         let load_err = |e: opencv::Error| ModelError::Load {
             path: path.to_path_buf(),
             reason: e.message,
