@@ -7,4 +7,14 @@ cd "$(dirname "$0")/.."
 scripts/setup.sh
 # The multi-process tests run the service binaries from target/debug: build them first.
 cargo build --workspace --locked
+shm_before=$(ls /dev/shm | grep '^gcnloc_' | sort || true)
 cargo test --workspace --locked
+# The suite itself must leave nothing in /dev/shm: every pipeline's last process removes its
+# files, iceoryx2's management file included.
+shm_after=$(ls /dev/shm | grep '^gcnloc_' | sort || true)
+left=$(comm -13 <(echo "$shm_before") <(echo "$shm_after") | grep . || true)
+if [ -n "$left" ]; then
+    echo "scripts/test.sh: the tests left these files in /dev/shm:" >&2
+    echo "$left" >&2
+    exit 1
+fi

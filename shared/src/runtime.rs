@@ -73,6 +73,16 @@ pub fn release_namespace(ns: &Namespace) {
     }
 }
 
+/// Releases a namespace when dropped (see [`release_namespace`]): declare it before the
+/// nodes of a tool that makes its own pipelines (a bench), so it runs after they are gone.
+pub struct ReleaseOnDrop(pub Namespace);
+
+impl Drop for ReleaseOnDrop {
+    fn drop(&mut self) {
+        release_namespace(&self.0);
+    }
+}
+
 /// The namespace of this process's [`ServiceRuntime`], released when the service ends.
 static SERVICE_NAMESPACE: std::sync::OnceLock<Namespace> = std::sync::OnceLock::new();
 

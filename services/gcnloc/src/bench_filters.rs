@@ -16,7 +16,7 @@ use gcnloc_depth::{MonoDepth, StereoDepth, StereoSettings};
 use gcnloc_segment::{render, Segmenter, WorkSize};
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState, StatsMessage};
 use gcnloc_shared::model::resize_rgb;
-use gcnloc_shared::runtime::{create_node, StatsReader};
+use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
 use gcnloc_shared::topics::{Namespace, Topic};
 use gcnloc_shared::transport::{Backpressure, FrameInput, FrameOutput, Wake};
 use opencv::core::Mat;
@@ -239,6 +239,7 @@ fn pipeline(
     run_no: usize,
 ) -> Result<Row, BoxError> {
     let ns = Namespace::new(&format!("benchf{}r{run_no}", std::process::id()))?;
+    let _release = ReleaseOnDrop(ns.clone());
     let node = create_node("bench-filters", &ns)?;
     let stats = StatsReader::open(&node, &ns)?;
     let mut input = FrameInput::open(&node, &ns, output, Wake::DEFAULT)?;

@@ -11,7 +11,7 @@
 //! backpressure, nothing lost).
 
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
-use gcnloc_shared::runtime::create_node;
+use gcnloc_shared::runtime::{create_node, ReleaseOnDrop};
 use gcnloc_shared::stats::Histogram;
 use gcnloc_shared::time::now_ns;
 use gcnloc_shared::topics::{Namespace, Topic};
@@ -351,6 +351,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             );
         }
         let ns = next_ns()?;
+        let _release = ReleaseOnDrop(ns.clone());
         let node = create_node("bench", &ns)?;
         let sink = Peer::spawn(ns.as_str(), 1, None, total, a.warmup, name)?;
         let write_us = publish(&node, &ns, a, *wake, a.rate, total)?;
@@ -372,6 +373,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             eprintln!("bench ipc: {name}: chain of three processes ...");
         }
         let ns = next_ns()?;
+        let _release = ReleaseOnDrop(ns.clone());
         let node = create_node("bench", &ns)?;
         let sink = Peer::spawn(ns.as_str(), 2, None, total, a.warmup, name)?;
         let relay = Peer::spawn(ns.as_str(), 1, Some(2), total, a.warmup, name)?;
@@ -407,11 +409,13 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     // Throughput: back to back, blocking backpressure, default wake mode.
     let wake = Wake::DEFAULT;
     let ns = next_ns()?;
+    let _release = ReleaseOnDrop(ns.clone());
     let node = create_node("bench", &ns)?;
     let sink = Peer::spawn(ns.as_str(), 1, None, total, a.warmup, "hybrid")?;
     publish(&node, &ns, a, wake, 0.0, total)?;
     let one_hop_fps = sink.report()?.fps;
     let ns = next_ns()?;
+    let _release = ReleaseOnDrop(ns.clone());
     let node = create_node("bench", &ns)?;
     let sink = Peer::spawn(ns.as_str(), 2, None, total, a.warmup, "hybrid")?;
     let relay = Peer::spawn(ns.as_str(), 1, Some(2), total, a.warmup, "hybrid")?;
