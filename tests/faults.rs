@@ -782,7 +782,9 @@ fn a_bit_flipped_model_is_refused_by_its_checksum() {
     assert!(
         err.contains("depth#0 refused its input")
             && err.contains(model.to_str().unwrap())
-            && err.contains("expected 7f81a7b325dfa10ef95ffc6f39f375becb6129bfddb6110562f9e41446e2e85f"),
+            && err.contains(
+                "expected 7f81a7b325dfa10ef95ffc6f39f375becb6129bfddb6110562f9e41446e2e85f"
+            ),
         "{err}"
     );
     assert_no_shm_left(&ns);

@@ -42,14 +42,21 @@ fn build_map_writes_a_bundle_whose_map_images_rank_their_own_class_first() {
         assert_eq!(bundle.attribute_names(), ["rgb", "canny"]);
         for attribute in [Attribute::Rgb, Attribute::Canny] {
             let db = bundle.database(attribute).unwrap();
+            // Each map image with itself left out (against itself it is at distance 0 by
+            // construction): its neighbours along the route put its class first for more
+            // than 40 % of them, where chance is a third (3 classes).
+            let mut first = 0;
             for (j, f) in bundle.frames.iter().enumerate() {
-                let d = db.class_distances(db.descriptor(j), Exclude::None).unwrap();
-                assert_eq!(
-                    ranks(&d)[f.class as usize],
-                    0,
-                    "{teacher} {attribute:?} frame {j}"
-                );
+                let d = db
+                    .class_distances(db.descriptor(j), Exclude::Range(j..j + 1))
+                    .unwrap();
+                first += (ranks(&d)[f.class as usize] == 0) as usize;
             }
+            assert!(
+                first * 5 > bundle.frames.len() * 2,
+                "{teacher} {attribute:?}: own class first for only {first} of {}",
+                bundle.frames.len()
+            );
         }
     }
     // A damaged bundle is refused with the reason and the file.
@@ -446,10 +453,14 @@ fn gcnloc_run_swaps_teachers_and_reports_their_live_accuracy() {
         let v: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
         let topics = v["topics"].as_array().unwrap();
-        // Only the map's attribute is in the table: rank/canny etc. were never published.
-        assert_eq!(topics.len(), 1, "{v}");
+        // Of the teacher's topics only the map's attribute is in the table (rank/canny etc.
+        // were never published), beside the source's frame/rgb.
+        let names: Vec<&str> = topics
+            .iter()
+            .map(|t| t["topic"].as_str().unwrap())
+            .collect();
+        assert_eq!(names, ["rank/rgb", "frame/rgb"], "{v}");
         let rgb = &topics[0];
-        assert_eq!(rgb["topic"], "rank/rgb");
         assert_eq!(
             (rgb["received"].as_u64(), rgb["lost"].as_u64()),
             (Some(60), Some(0))
@@ -516,15 +527,22 @@ fn netvlad_map_checks(season: &std::path::Path, spec: &str, dim: usize, state: u
         state,
         "{spec}: α, the centres (and the PCA)"
     );
-    // Every descriptor is L2-normalised, and each map image finds its own class first.
+    // Every descriptor is L2-normalised, and each map image, itself left out, finds its own
+    // class first (more than half, where chance is a third: its neighbours along the route).
     let db = bundle.database(Attribute::Rgb).unwrap();
+    let mut first = 0;
     for (j, f) in bundle.frames.iter().enumerate() {
         let v = db.descriptor(j);
         let n: f32 = v.iter().map(|x| x * x).sum::<f32>().sqrt();
         assert!((n - 1.0).abs() < 1e-4, "frame {j}: norm {n}");
-        let d = db.class_distances(v, Exclude::None).unwrap();
-        assert_eq!(ranks(&d)[f.class as usize], 0);
+        let d = db.class_distances(v, Exclude::Range(j..j + 1)).unwrap();
+        first += (ranks(&d)[f.class as usize] == 0) as usize;
     }
+    assert!(
+        first * 2 > bundle.frames.len(),
+        "{spec}: own class first for only {first} of {}",
+        bundle.frames.len()
+    );
     // The state restores a teacher that describes the map's frames as the map has them.
     let mut t = gcnloc_teacher::create(spec).unwrap();
     t.restore(&rgb.teacher_state).unwrap();

@@ -51,7 +51,10 @@ pub fn verify_checksum(path: &Path) -> Result<(), ModelError> {
     let Ok(text) = std::fs::read_to_string(&sums) else {
         return Ok(());
     };
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or_default();
     let Some(expected) = text.lines().find_map(|l| {
         let (sum, file) = l.split_once(char::is_whitespace)?;
         (file.trim_start().trim_start_matches('*') == name).then(|| sum.to_ascii_lowercase())
