@@ -30,7 +30,14 @@ step "3/5 training the student on the summer map"
 "$bin/gcnloc" train nordland:data/nordland/summer --map maps/summer.gcnloc
 
 step "4/5 the live pipeline on the winter frames (pipelines/localize.toml)"
-"$bin/gcnloc" run pipelines/localize.toml --summary-json maps/live-summary.json "$@"
+# Exit code 3: the replay finished but not exactly (the last line says why); go on.
+rc=0
+"$bin/gcnloc" run pipelines/localize.toml --summary-json maps/live-summary.json "$@" || rc=$?
+if [ "$rc" -eq 3 ]; then
+    echo "(the live run was degraded: see its last line; the demo goes on)"
+elif [ "$rc" -ne 0 ]; then
+    exit "$rc"
+fi
 echo "(rank/<attr> top-1: the teacher on single frames of that attribute;"
 echo " localization top-1: the student on the W = 10-frame view sequences)"
 
