@@ -530,7 +530,8 @@ fn a_stalled_service_is_reported_and_restarted() {
     assert_no_shm_left(&ns);
 }
 
-/// Case 8: the launcher shows a failed service's whole error, not its last line.
+/// Case 8: the launcher shows a failed service's whole error, not its last line (an unknown
+/// argument is caught before anything starts, a bad model when the service loads it).
 #[test]
 fn a_failed_services_whole_error_is_shown() {
     let ns = unique_namespace("ferr");
@@ -554,7 +555,7 @@ fn a_failed_services_whole_error_is_shown() {
                 ("source", source(10, 20, "discard"), 1),
             ],
             vec![
-                "canny#0 refused its input".into(),
+                "the arguments of service \"canny\" are refused".into(),
                 "unexpected argument '--bogus'".into(),
                 "Usage:".into(),
             ],

@@ -88,6 +88,14 @@ pub enum RunError {
          one or pick another with --namespace"
     )]
     NamespaceInUse { namespace: String, who: String },
+    #[error(
+        "pipeline file {path}: the arguments of service {service:?} are refused:\n  {message}"
+    )]
+    BadArgs {
+        path: PathBuf,
+        service: String,
+        message: String,
+    },
     #[error("{label} crashed {times} times in a row; giving up{log}")]
     GaveUp {
         label: String,
@@ -107,7 +115,9 @@ impl RunError {
     /// Exit code of `gcnloc run` for this error.
     pub fn exit_code(&self) -> u8 {
         match self {
-            RunError::BadInput { .. } | RunError::NamespaceInUse { .. } => EXIT_BAD_INPUT as u8,
+            RunError::BadInput { .. }
+            | RunError::NamespaceInUse { .. }
+            | RunError::BadArgs { .. } => EXIT_BAD_INPUT as u8,
             _ => 1,
         }
     }
@@ -326,6 +336,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
         }
     }
 
+    check_service_args(pipeline, &opts.bin_dir)?;
     refuse_a_namespace_in_use(ns)?;
     // The launcher's own node: creating it removes what dead processes of this pipeline left.
     let node = create_node("launcher", ns)?;
@@ -369,6 +380,36 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
         })?;
     }
     Ok(summary)
+}
+
+/// Lets each service binary parse its arguments before anything starts (with `--help` last,
+/// which it answers only when every argument before it is one it knows): an unknown or
+/// malformed argument is refused at once, with the service's whole message.
+fn check_service_args(pipeline: &Pipeline, bin_dir: &Path) -> Result<(), RunError> {
+    for spec in &pipeline.services {
+        let binary = bin_dir.join(spec.kind.binary);
+        let out = Command::new(&binary)
+            .args(&spec.args)
+            .args(["--namespace", pipeline.namespace.as_str()])
+            .args(["--instances", &spec.instances.to_string(), "--help"])
+            .current_dir(&pipeline.workdir)
+            .stdin(Stdio::null())
+            .output()
+            .map_err(|source| RunError::Spawn {
+                label: spec.kind.name.to_string(),
+                binary: binary.clone(),
+                source,
+            })?;
+        if !out.status.success() {
+            let message = String::from_utf8_lossy(&out.stderr);
+            return Err(RunError::BadArgs {
+                path: pipeline.path.clone(),
+                service: spec.kind.name.to_string(),
+                message: message.trim_end().replace('\n', "\n  "),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Another launcher, or services of a pipeline, alive in `ns`: two runs in one namespace

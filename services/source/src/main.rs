@@ -204,8 +204,14 @@ fn sleep_until_due(pacer: &mut Pacer, rt: &ServiceRuntime) -> bool {
 fn report_skipped(reader: &dyn FrameReader, rt: &mut ServiceRuntime) {
     const NAMED: usize = 20;
     let skipped = reader.skipped();
+    if !skipped.is_empty() {
+        eprintln!(
+            "gcnloc-source: {} frames of the dataset left out:",
+            skipped.len()
+        );
+    }
     for s in skipped.iter().take(NAMED) {
-        eprintln!("gcnloc-source: skipping {}: {}", s.what, s.reason);
+        eprintln!("gcnloc-source:   {}: {}", s.what, s.reason);
     }
     if skipped.len() > NAMED {
         eprintln!(
