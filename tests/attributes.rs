@@ -2,7 +2,6 @@
 //! `frame/rgb` and reads what `gcnloc-segment` and `gcnloc-depth` make of them.
 
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
-use gcnloc_shared::runtime::create_node;
 use gcnloc_shared::topics::{Namespace, Topic};
 use gcnloc_shared::transport::{Frame, FrameInput, Wake};
 use gcnloc_tests::*;
@@ -122,7 +121,7 @@ fn segment_carries_the_frame_and_draws_only_palette_colours() {
     let ns = unique_namespace("seg");
     let feeder = Feeder::open(&ns, Topic::FrameRgb, (W * H * 3) as usize);
     let procs = start(&ns, "gcnloc-segment", "segment", 1, &[]);
-    let node = create_node("test", &ns).unwrap();
+    let node = test_node("test", &ns);
     let mut inputs = [
         FrameInput::open(&node, &ns, Topic::FrameSegment, Wake::Park).unwrap(),
         FrameInput::open(&node, &ns, Topic::FrameSegmentIds, Wake::Park).unwrap(),
@@ -191,7 +190,7 @@ fn two_segment_instances_deliver_every_frame_once() {
         2,
         &["--threads", "1", "--size", "256x128"],
     );
-    let node = create_node("test", &ns).unwrap();
+    let node = test_node("test", &ns);
     let mut inputs = [FrameInput::open(&node, &ns, Topic::FrameSegmentIds, Wake::Park).unwrap()];
     let rgb = street();
     let frames = 12u64;
@@ -224,7 +223,7 @@ fn depth_gives_a_grey_image_of_the_frames_size() {
     let ns = unique_namespace("dep");
     let feeder = Feeder::open(&ns, Topic::FrameRgb, (W * H * 3) as usize);
     let procs = start(&ns, "gcnloc-depth", "depth", 1, &[]);
-    let node = create_node("test", &ns).unwrap();
+    let node = test_node("test", &ns);
     let mut inputs = [FrameInput::open(&node, &ns, Topic::FrameDepth, Wake::Park).unwrap()];
     let rgb = street();
     feeder.feed(
@@ -293,7 +292,7 @@ fn stereo_depth_pairs_frames_by_id_and_sees_near_and_far() {
         Feeder::open(&ns, Topic::FrameStereoRight, 640 * 320 * 3),
     );
     let procs = start(&ns, "gcnloc-depth", "depth", 1, &["--stereo"]);
-    let node = create_node("test", &ns).unwrap();
+    let node = test_node("test", &ns);
     let mut inputs = [FrameInput::open(&node, &ns, Topic::FrameDepth, Wake::Park).unwrap()];
     let watch = StatsWatch::open(&ns);
     let (left, right) = stereo_pair();

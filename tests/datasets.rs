@@ -6,7 +6,6 @@
 //! comments, not taken from the code's output.
 
 use gcnloc_shared::messages::{PixelFormat, NO_CLASS};
-use gcnloc_shared::runtime::create_node;
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{FrameInput, Wake};
 use gcnloc_tests::*;
@@ -256,7 +255,7 @@ fn broken_session_files_are_clear_errors() {
 fn the_source_replays_robotcar_demosaiced_cropped_and_located() {
     let dir = robotcar_session("source");
     let ns = unique_namespace("rc");
-    let node = create_node("test-reader", &ns).unwrap();
+    let node = test_node("test-reader", &ns);
     let mut input = FrameInput::open(&node, &ns, Topic::FrameRgb, Wake::Park).unwrap();
     let source = Proc::spawn(Command::new(bin("gcnloc-source")).args([
         "--namespace",
@@ -347,7 +346,7 @@ fn dataset_info_of_the_bundled_nordland_seasons() {
 #[test]
 fn the_source_labels_a_query_season_with_the_maps_classes() {
     let ns = unique_namespace("nq");
-    let node = create_node("test-reader", &ns).unwrap();
+    let node = test_node("test-reader", &ns);
     let mut input = FrameInput::open(&node, &ns, Topic::FrameRgb, Wake::Park).unwrap();
     let source = Proc::spawn(Command::new(bin("gcnloc-source")).args([
         "--namespace",
@@ -389,7 +388,7 @@ fn the_source_publishes_robotcars_stereo_pair_with_the_frame() {
         }
     }
     let ns = unique_namespace("rcs");
-    let node = create_node("test-reader", &ns).unwrap();
+    let node = test_node("test-reader", &ns);
     let mut inputs: Vec<FrameInput> = [
         Topic::FrameRgb,
         Topic::FrameStereoLeft,

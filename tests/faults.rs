@@ -452,7 +452,7 @@ fn a_service_over_a_topics_reader_limit_is_bad_input_not_a_crash() {
     let dir = temp_dir("fover");
     // 7 canny instances and the launcher's monitor fill frame/rgb's 8 readers; this test
     // holds one more.
-    let node = gcnloc_shared::runtime::create_node("test-extra-reader", &ns).unwrap();
+    let node = test_node("test-extra-reader", &ns);
     let extra = gcnloc_shared::transport::FrameInput::open(
         &node,
         &ns,
@@ -481,7 +481,6 @@ fn a_service_over_a_topics_reader_limit_is_bad_input_not_a_crash() {
         !err.contains("restarting"),
         "a configuration error was restarted:\n{err}"
     );
-    gcnloc_shared::runtime::release_namespace(&ns);
     assert_no_shm_left(&ns);
 }
 

@@ -2,7 +2,6 @@
 //! the dataset frames, byte for byte, with frame ids and stamps carried.
 
 use gcnloc_shared::messages::{Attribute, PixelFormat};
-use gcnloc_shared::runtime::create_node;
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{FrameInput, Wake};
 use gcnloc_tests::*;
@@ -37,7 +36,7 @@ fn canny_images_equal_opencv_canny_and_carry_ids_and_stamps() {
     });
 
     // Subscribe to both topics before the source starts, so nothing is published unseen.
-    let node = create_node("test-reader", &ns).unwrap();
+    let node = test_node("test-reader", &ns);
     let mut rgb_in = FrameInput::open(&node, &ns, Topic::FrameRgb, Wake::Park).unwrap();
     let mut canny_in = FrameInput::open(&node, &ns, Topic::FrameCanny, Wake::Park).unwrap();
 

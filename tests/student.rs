@@ -6,7 +6,6 @@
 use gcnloc_gcn::model::{Config, Params};
 use gcnloc_gcn::student::{Classifier, GraphSpec, StoredStudent, Student};
 use gcnloc_shared::graph::{GraphKind, Localization, SceneGraph};
-use gcnloc_shared::runtime::create_node;
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{FrameInput, Wake};
 use gcnloc_teacher::map::MapBundle;
@@ -238,7 +237,7 @@ fn run_collecting(
     let reader = {
         let (ns, stop) = (ns.clone(), stop.clone());
         std::thread::spawn(move || {
-            let node = create_node("test-localization", &ns).unwrap();
+            let node = test_node("test-localization", &ns);
             let mut input = FrameInput::open(&node, &ns, Topic::Localization, Wake::Park).unwrap();
             ready_tx.send(()).unwrap();
             let mut got: HashMap<u64, Localization> = HashMap::new();

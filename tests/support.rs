@@ -135,15 +135,44 @@ impl Drop for Proc {
     }
 }
 
+/// The test's own node in a pipeline: when it goes, it releases the namespace if nothing
+/// else of the pipeline is alive (the test is then its last process).
+pub struct TestNode {
+    node: Option<iceoryx2::node::Node<iceoryx2::service::ipc::Service>>,
+    ns: Namespace,
+}
+
+impl std::ops::Deref for TestNode {
+    type Target = iceoryx2::node::Node<iceoryx2::service::ipc::Service>;
+    fn deref(&self) -> &Self::Target {
+        self.node.as_ref().expect("node")
+    }
+}
+
+impl Drop for TestNode {
+    fn drop(&mut self) {
+        drop(self.node.take());
+        gcnloc_shared::runtime::release_namespace(&self.ns);
+    }
+}
+
+pub fn test_node(name: &str, ns: &Namespace) -> TestNode {
+    TestNode {
+        node: Some(create_node(name, ns).expect("node")),
+        ns: ns.clone(),
+    }
+}
+
 /// Reads the stats topic of a pipeline from the test process.
 pub struct StatsWatch {
-    reader: StatsReader,
+    reader: Option<StatsReader>,
     node: Option<iceoryx2::node::Node<iceoryx2::service::ipc::Service>>,
     ns: Namespace,
 }
 
 impl Drop for StatsWatch {
     fn drop(&mut self) {
+        drop(self.reader.take());
         drop(self.node.take());
         gcnloc_shared::runtime::release_namespace(&self.ns);
     }
@@ -154,7 +183,7 @@ impl StatsWatch {
         let node = create_node("test-stats", ns).expect("node");
         let reader = StatsReader::open(&node, ns).expect("stats reader");
         Self {
-            reader,
+            reader: Some(reader),
             node: Some(node),
             ns: ns.clone(),
         }
@@ -169,7 +198,8 @@ impl StatsWatch {
     ) -> StatsMessage {
         let deadline = Instant::now() + timeout;
         loop {
-            for m in self.reader.drain().expect("stats") {
+            let reader = self.reader.as_ref().expect("stats reader");
+            for m in reader.drain().expect("stats") {
                 if pred(&m) {
                     return m;
                 }

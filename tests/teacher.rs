@@ -114,7 +114,6 @@ fn winter_frames() -> Vec<(u32, u32, Vec<u8>, Vec<u8>)> {
 #[test]
 fn the_teacher_service_publishes_what_the_library_computes_bit_for_bit() {
     use gcnloc_shared::messages::{FrameHeader, PixelFormat};
-    use gcnloc_shared::runtime::create_node;
     use gcnloc_shared::topics::Topic;
     use gcnloc_shared::transport::{FrameInput, Wake};
     use gcnloc_teacher::ranking::reciprocal_ranks;
@@ -140,7 +139,7 @@ fn the_teacher_service_publishes_what_the_library_computes_bit_for_bit() {
     watch.wait_for("teacher ready", Duration::from_secs(30), |m| {
         m.service_name() == "teacher"
     });
-    let node = create_node("test", &ns).unwrap();
+    let node = test_node("test", &ns);
     let mut outs = [
         FrameInput::open(&node, &ns, Topic::Rank(Attribute::Rgb), Wake::Park).unwrap(),
         FrameInput::open(&node, &ns, Topic::Rank(Attribute::Canny), Wake::Park).unwrap(),

@@ -59,6 +59,13 @@ pub fn termination_signal() -> Option<i32> {
 /// it is alive any more (it outlives every node otherwise, world-writable). The last process
 /// of a pipeline calls it as it ends: the launcher, or a service run on its own.
 pub fn release_namespace(ns: &Namespace) {
+    // What killed processes left behind goes first (as a new node would remove it).
+    let _ = Node::<ipc::Service>::list(&iceoryx_config(ns), |state| {
+        if let NodeState::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
     if !alive_nodes(ns).is_ok_and(|n| n.is_empty()) {
         return;
     }
