@@ -11,8 +11,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-/// A pipeline file in `dir` from `(name, args, instances)` entries.
-fn pipeline(dir: &Path, ns: &Namespace, services: &[(&str, Vec<String>, u32)]) -> PathBuf {
+/// One `[[service]]` entry: name, args, instances.
+type Entry<'a> = (&'a str, Vec<String>, u32);
+
+/// A pipeline file in `dir` from its entries.
+fn pipeline(dir: &Path, ns: &Namespace, services: &[Entry]) -> PathBuf {
     let mut text = format!("namespace = {:?}\n", ns.as_str());
     for (name, args, instances) in services {
         let args: Vec<String> = args.iter().map(|a| format!("{a:?}")).collect();
@@ -396,7 +399,7 @@ fn pipeline_files_beyond_the_limits_are_refused_before_anything_starts() {
     let dir = temp_dir("flimits");
     let ns = unique_namespace("flimits");
     let src = source(10, 20, "discard");
-    let cases: Vec<(Vec<(&str, Vec<String>, u32)>, Vec<&str>)> = vec![
+    let cases: Vec<(Vec<Entry>, Vec<&str>)> = vec![
         (
             vec![
                 ("canny", vec![], 1),
@@ -537,7 +540,7 @@ fn a_failed_services_whole_error_is_shown() {
     let dir = temp_dir("ferr");
     let empty = dir.join("empty.onnx");
     std::fs::write(&empty, b"").unwrap();
-    let cases: Vec<(Vec<(&str, Vec<String>, u32)>, Vec<String>)> = vec![
+    let cases: Vec<(Vec<Entry>, Vec<String>)> = vec![
         (
             vec![
                 ("segment", strings(&["--model", empty.to_str().unwrap()]), 1),

@@ -586,7 +586,7 @@ impl Ctx<'_> {
                 let n: u64 = monitors
                     .iter()
                     .filter(|m| inst.kind.counted_on.contains(&m.topic))
-                    .map(|m| m.snapshot().from_pid(inc.pid))
+                    .map(|m| m.snapshot().sent_by(inc.pid))
                     .sum();
                 processed += n;
                 published += n;

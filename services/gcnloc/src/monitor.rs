@@ -48,7 +48,7 @@ impl Tally {
     }
 
     /// Messages that arrived from process `pid`.
-    pub fn from_pid(&self, pid: u32) -> u64 {
+    pub fn sent_by(&self, pid: u32) -> u64 {
         self.per_pid
             .iter()
             .find(|(p, _)| *p == pid)
@@ -257,7 +257,7 @@ mod tests {
         }
         assert_eq!(answered.missing_of(&asked), [(5, 5), (70, 70), (200, 200)]);
         assert_eq!(
-            (asked.from_pid(10), asked.from_pid(11), asked.from_pid(9)),
+            (asked.sent_by(10), asked.sent_by(11), asked.sent_by(9)),
             (2, 3, 0)
         );
         assert_eq!(asked.newest, Some((200, 1200)));
