@@ -327,10 +327,15 @@ pub struct Localization {
     /// Capture of the last frame, its vectors joined, graph published, graph received by
     /// the gcn service, result published (ns since the epoch).
     pub stamps_ns: [u64; 5],
+    /// The student says "I don't know": its probability is below the threshold it chose on
+    /// the map (the place may not be in the map). `class` is still its best guess.
+    pub unknown: bool,
 }
 
 impl Localization {
-    pub const BYTES: usize = 8 + 4 + 4 + 4 + 5 * 8 + 5 * 8;
+    pub const BYTES: usize = 8 + 4 + 4 + 4 + 5 * 8 + 5 * 8 + 4;
+    /// Bit 0 of the flags word (bytes 100..104): [`Self::unknown`].
+    pub const UNKNOWN: u32 = 1;
 
     pub fn write(&self, out: &mut Vec<u8>) {
         out.clear();
@@ -347,6 +352,8 @@ impl Localization {
         for s in self.stamps_ns {
             out.extend_from_slice(&s.to_le_bytes());
         }
+        let flags = if self.unknown { Self::UNKNOWN } else { 0 };
+        out.extend_from_slice(&flags.to_le_bytes());
     }
 
     pub fn read(bytes: &[u8]) -> Result<Self, String> {
@@ -367,12 +374,14 @@ impl Localization {
         for s in &mut stamps_ns {
             *s = r.u64();
         }
+        let flags = r.u32();
         Ok(Self {
             last_frame_id,
             class,
             probability,
             top5: all[..n].to_vec(),
             stamps_ns,
+            unknown: flags & Self::UNKNOWN != 0,
         })
     }
 
@@ -454,10 +463,12 @@ mod tests {
             probability: 0.75,
             top5: vec![(2, 0.75), (0, 0.25)],
             stamps_ns: [1_000_000, 2_000_000, 2_500_000, 3_000_000, 4_000_000],
+            unknown: true,
         };
         l.write(&mut b);
         assert_eq!(b.len(), Localization::BYTES);
         assert_eq!(Localization::read(&b).unwrap(), l);
+        assert_eq!(&b[100..104], &[1, 0, 0, 0], "the unknown flag's place");
         assert_eq!(l.latencies_ms(), [1.0, 1.5, 2.0, 3.0]);
         assert!(Localization::read(&b[1..]).is_err());
     }

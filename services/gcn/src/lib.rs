@@ -14,6 +14,7 @@
 //! ```
 
 pub mod aligned;
+pub mod confidence;
 pub mod kernel;
 pub mod model;
 pub mod student;

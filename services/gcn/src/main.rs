@@ -78,15 +78,22 @@ impl Answerer {
         }
     }
 
-    fn answer(&self, g: &gcnloc_shared::graph::SceneGraph) -> Result<Prediction, String> {
+    /// The answer, and whether the student abstains from it ("I don't know": only a
+    /// calibrated student has a threshold).
+    fn answer(&self, g: &gcnloc_shared::graph::SceneGraph) -> Result<(Prediction, bool), String> {
         match self {
             Answerer::Aligned(a) => {
                 let spec = &a.student.spec;
                 let q = RankedSequence::from_mvil_graph(g, spec.window, spec.attributes.len())
                     .map_err(|e| e.to_string())?;
-                a.classify(&q).map_err(|e| e.to_string())
+                let p = a.classify(&q).map_err(|e| e.to_string())?;
+                let unknown = a.abstains(&p);
+                Ok((p, unknown))
             }
-            Answerer::Gcn(c) => Ok(c.classify(&[g]).map_err(|e| e.to_string())?.remove(0)),
+            Answerer::Gcn(c) => Ok((
+                c.classify(&[g]).map_err(|e| e.to_string())?.remove(0),
+                false,
+            )),
         }
     }
 }
@@ -127,8 +134,9 @@ fn classify(frame: &Frame, m: &Model, received_ns: u64) -> Result<Localization, 
             m.answerer.classes()
         ));
     }
-    let p = m.answerer.answer(&msg.graph)?;
+    let (p, unknown) = m.answerer.answer(&msg.graph)?;
     Ok(Localization {
+        unknown,
         last_frame_id: msg.last_frame_id,
         class: p.class,
         probability: p.probability,

@@ -11,7 +11,7 @@ use crate::augment::Augment;
 use crate::build_map::{describe, View};
 use crate::offline::{self, QueryDescriptors};
 use gcnloc_gcn::aligned::{
-    train_aligned, AlignedSpec, AlignedStudent, AlignedTraining, RankedSequence, TrainingSet,
+    train_aligned, AlignedSpec, Aligner, AlignedStudent, AlignedTraining, RankedSequence, TrainingSet,
 };
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
@@ -56,6 +56,9 @@ pub struct StudentArgs {
 enum Version {
     Kept,
     Out,
+    /// Ranked against the map without any image of its own class: a place the map lacks
+    /// (only for calibrating "I don't know"; its sequences have no true class).
+    ClassOut,
     Changed(Augment),
 }
 
@@ -221,7 +224,28 @@ pub fn training_set(
     args: &StudentArgs,
     workers: usize,
 ) -> Result<TrainingSet, BoxError> {
-    let versions = parse_versions(&args.versions)?;
+    training_set_of(
+        bundle,
+        map,
+        map_spec,
+        gt,
+        spec,
+        &parse_versions(&args.versions)?,
+        workers,
+    )
+}
+
+/// [`training_set`] of the given versions.
+fn training_set_of(
+    bundle: &MapBundle,
+    map: &Traversal,
+    map_spec: &str,
+    gt: &GroundTruthArgs,
+    spec: &AlignedSpec,
+    versions: &[Version],
+    workers: usize,
+) -> Result<TrainingSet, BoxError> {
+    let classes = map_classes(bundle);
     let views = views(spec);
     let dbs: Vec<MapDatabase> = views
         .iter()
@@ -232,11 +256,11 @@ pub fn training_set(
     // [map image][version][slot]
     let mut lists: Vec<Vec<Vec<Vec<u32>>>> = vec![Vec::with_capacity(versions.len()); n];
     let states = offline::states(bundle, &views)?;
-    for version in &versions {
+    for version in versions {
         let mut per_slot: Vec<Vec<Vec<u32>>> = Vec::with_capacity(views.len());
         for db in &dbs {
             per_slot.push(match version {
-                Version::Kept | Version::Out => {
+                Version::Kept | Version::Out | Version::ClassOut => {
                     let mut lists = Vec::with_capacity(n);
                     for start in (0..n).step_by(256) {
                         let end = (start + 256).min(n);
@@ -246,8 +270,17 @@ pub fn training_set(
                         let d = db.image_distances_batch(&own)?;
                         for (i, row) in d.chunks_exact(n).enumerate() {
                             let mut row = row.to_vec();
-                            if *version == Version::Out {
-                                row[start + i] = f32::INFINITY;
+                            match version {
+                                Version::Out => row[start + i] = f32::INFINITY,
+                                Version::ClassOut => {
+                                    let own = classes[start + i];
+                                    for (d, &c) in row.iter_mut().zip(&classes) {
+                                        if c == own {
+                                            *d = f32::INFINITY;
+                                        }
+                                    }
+                                }
+                                _ => {}
                             }
                             lists.push(nearest_images(&row, spec.top_k));
                         }
@@ -310,6 +343,92 @@ pub fn training_set(
     })
 }
 
+/// A method's "I don't know" on one pair, at the threshold it chose on the map alone.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Abstention {
+    pub threshold: f64,
+    /// Queries whose place is in the map (seen) / not (unseen), and the share of each it
+    /// abstained on.
+    pub seen: usize,
+    pub abstained_seen: f64,
+    pub unseen: usize,
+    pub abstained_unseen: f64,
+    /// Of the answers it did give: the share that were right.
+    pub precision_answered: f64,
+}
+
+impl Abstention {
+    /// One line for a table: the threshold, the share abstained on seen and unseen queries,
+    /// the precision of the answers given.
+    pub fn line(&self, method: &str) -> String {
+        format!(
+            "{method} abstains below {:.3}: on {:.1} % of {} seen and {:.1} % of {} unseen queries; {:.3} of its answers right",
+            self.threshold,
+            100.0 * self.abstained_seen,
+            self.seen,
+            100.0 * self.abstained_unseen,
+            self.unseen,
+            self.precision_answered
+        )
+    }
+
+    pub fn of(ranked: &[Vec<u32>], sure: &[f64], truth: &[Option<u32>], threshold: f64) -> Self {
+        let (mut seen, mut seen_out, mut unseen, mut unseen_out) = (0, 0, 0, 0);
+        let (mut answered, mut right) = (0, 0);
+        for ((r, &c), t) in ranked.iter().zip(sure).zip(truth) {
+            let out = c < threshold;
+            match t {
+                Some(_) => (seen, seen_out) = (seen + 1, seen_out + out as usize),
+                None => (unseen, unseen_out) = (unseen + 1, unseen_out + out as usize),
+            }
+            if !out {
+                answered += 1;
+                right += (t.is_some() && r.first() == t.as_ref()) as usize;
+            }
+        }
+        let share = |a: usize, b: usize| if b > 0 { a as f64 / b as f64 } else { f64::NAN };
+        Self {
+            threshold,
+            seen,
+            abstained_seen: share(seen_out, seen),
+            unseen,
+            abstained_unseen: share(unseen_out, unseen),
+            precision_answered: share(right, answered),
+        }
+    }
+}
+
+/// Calibrates `student` on held-out map sequences only (see
+/// [`gcnloc_gcn::aligned::Calibration`]): places it knows are the map's sequences with each
+/// frame left out of its own ranking, or changed by a random chain training never drew;
+/// places it does not know are the same sequences ranked against the map without their own
+/// class (leave-one-class-out), which it must abstain on.
+#[allow(clippy::too_many_arguments)]
+pub fn calibrate(
+    student: &mut AlignedStudent,
+    bundle: &MapBundle,
+    map: &Traversal,
+    map_spec: &str,
+    gt: &GroundTruthArgs,
+    args: &StudentArgs,
+    seed: u64,
+    workers: usize,
+) -> Result<(), BoxError> {
+    let used = parse_versions(&args.versions)?;
+    let fresh = (1..=u8::MAX)
+        .map(|n| Version::Changed(Augment::Mix(n)))
+        .find(|v| !used.contains(v))
+        .ok_or("no random chain of changes left for the calibration")?;
+    let spec = student.spec.clone();
+    let known = training_set_of(bundle, map, map_spec, gt, &spec, &[Version::Out, fresh], workers)?;
+    let unknown = training_set_of(bundle, map, map_spec, gt, &spec, &[Version::ClassOut], workers)?;
+    let aligner = Aligner::new(student.clone(), map_classes(bundle), bundle.classes.len())?;
+    let seed = seed ^ 0xCA11_B4A7E;
+    let unknown: Vec<RankedSequence> = unknown.drawn(1, seed).into_iter().map(|(q, _)| q).collect();
+    student.calibration = aligner.calibrate(&known.drawn(2, seed), &unknown)?;
+    Ok(())
+}
+
 /// Trains the default student on the map (printing a line per epoch when `verbose`).
 #[allow(clippy::too_many_arguments)]
 pub fn fit(
@@ -324,7 +443,7 @@ pub fn fit(
 ) -> Result<AlignedStudent, BoxError> {
     let spec = args.spec(gt)?;
     let set = training_set(bundle, map, map_spec, gt, &spec, args, workers)?;
-    Ok(train_aligned(
+    let mut student = train_aligned(
         &spec,
         map_classes(bundle),
         bundle.classes.len(),
@@ -338,5 +457,21 @@ pub fn fit(
                 );
             }
         },
-    )?)
+    )?;
+    calibrate(&mut student, bundle, map, map_spec, gt, args, seed, workers)?;
+    if verbose {
+        let c = &student.calibration;
+        eprintln!(
+            "student: calibrated on {} held-out map sequences: temperature {:.3}, ECE {:.3} → {:.3}; \
+             abstains below {:.3} (held-out precision {:.3}, {:.0} % of the known places answered right)",
+            c.held_out,
+            c.temperature,
+            c.ece_before,
+            c.ece_after,
+            c.abstain_below,
+            c.precision,
+            100.0 * c.answered
+        );
+    }
+    Ok(student)
 }

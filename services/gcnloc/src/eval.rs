@@ -6,7 +6,9 @@
 use crate::build_map::{build_bundle, describe, BuildMapArgs, View};
 use crate::default_student::{self, StudentArgs};
 use crate::offline::{self, QueryDescriptors};
-use crate::train_cmd::{fit_student, score, student_ranked, teacher_ranked, Fit};
+use crate::train_cmd::{
+    fit_student, score, student_ranked_with_confidence, teacher_confidences, teacher_ranked, Fit,
+};
 use gcnloc_gcn::aligned::Aligner;
 use gcnloc_gcn::student::{Classifier, GraphSpec};
 use gcnloc_gcn::train::TrainOptions;
@@ -16,6 +18,7 @@ use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
 use gcnloc_teacher::ranking::NodeFeature;
 use gcnloc_teacher::seqslam::{best_starts, difference_matrix, enhance, ranked_classes, SeqSlam};
 use serde::Serialize;
+use gcnloc_gcn::confidence::{assess, ratio_confidence, two_lowest, Answer};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -79,6 +82,17 @@ pub struct Row {
     pub top1: f64,
     pub recall5: f64,
     pub n: usize,
+    /// Average precision of its answers ranked by its confidence (gcnloc_gcn::confidence).
+    pub ap: f64,
+    /// The highest recall at 99 % and at 100 % precision.
+    pub recall_at_p99: f64,
+    pub recall_at_p100: f64,
+    /// Expected calibration error of its confidence (15 bins).
+    pub ece: f64,
+    /// For a method with an abstention threshold chosen on the map (the default student):
+    /// how often it says "I don't know", for queries of places in the map and not.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub abstention: Option<default_student::Abstention>,
     /// Inference per query sequence, from its frames' descriptors (describing the images is
     /// common to all methods and not counted).
     pub ms_per_query: f64,
@@ -168,6 +182,8 @@ fn variants(no_depth: bool, ablations: bool, gt: &GroundTruthArgs) -> Vec<(Strin
 }
 
 /// SeqSLAM over an n × m difference matrix whose columns are `columns`' query frames.
+/// Also the confidence of each answer: 1 − s₁/s₂ between the best trajectory score of the
+/// best and of the second class.
 fn seqslam_ranked(
     d: &[f32],
     n: usize,
@@ -175,7 +191,7 @@ fn seqslam_ranked(
     sequences: &[offline::Scored],
     map_classes: &[u32],
     classes: usize,
-) -> Vec<Vec<u32>> {
+) -> (Vec<Vec<u32>>, Vec<f64>) {
     let s = SeqSlam::default();
     let m = columns.len();
     let e = enhance(d, n, m, s.contrast_window);
@@ -184,17 +200,27 @@ fn seqslam_ranked(
         .iter()
         .map(|(frames, _)| {
             let cols: Vec<usize> = frames.iter().map(|k| col[k]).collect();
-            ranked_classes(&best_starts(&s, &e, n, m, &cols), map_classes, classes)
+            let starts = best_starts(&s, &e, n, m, &cols);
+            let mut best = vec![f32::INFINITY; classes];
+            for (v, &c) in starts.iter().zip(map_classes) {
+                best[c as usize] = best[c as usize].min(*v);
+            }
+            let (b1, b2) = two_lowest(&best);
+            (
+                ranked_classes(&starts, map_classes, classes),
+                ratio_confidence(b1, b2),
+            )
         })
-        .collect()
+        .unzip()
 }
 
-/// Per query sequence of one method: (truth, predicted class).
+/// Per query sequence of one method: (truth, predicted class), and its confidence.
 pub struct Detail {
     pub method: String,
     pub map: String,
     pub query: String,
     pub answers: Vec<(Option<u32>, u32)>,
+    pub confidence: gcnloc_gcn::confidence::Assessment,
     pub classes: usize,
 }
 
@@ -220,9 +246,23 @@ fn evaluate_pair(
     let map = Traversal::open(map_spec, &gt.class_settings())?;
     let query = Traversal::open(query_spec, &gt.class_settings())?;
     let mut rows = Vec::new();
-    let mut row =
-        |method: &str, teacher: &str, ranked: &[Vec<u32>], truth: &[Option<u32>], secs: f64| {
+    let mut row = |method: &str,
+                   teacher: &str,
+                   (ranked, sure): (&[Vec<u32>], &[f64]),
+                   truth: &[Option<u32>],
+                   secs: f64| {
             let s = score(ranked, truth);
+            let answers: Vec<Answer> = ranked
+                .iter()
+                .zip(sure)
+                .zip(truth)
+                .map(|((r, &confidence), t)| Answer {
+                    correct: t.is_some() && r.first() == t.as_ref(),
+                    confidence,
+                    seen: t.is_some(),
+                })
+                .collect();
+            let c = assess(&answers);
             if STRIP
                 .iter()
                 .any(|m| method == *m || (m.ends_with('/') && method.starts_with(m)))
@@ -236,6 +276,7 @@ fn evaluate_pair(
                         .zip(ranked)
                         .map(|(t, r)| (*t, r.first().copied().unwrap_or(u32::MAX)))
                         .collect(),
+                    confidence: c.clone(),
                     classes: ranked.first().map_or(0, |r| r.len()),
                 });
             }
@@ -247,6 +288,11 @@ fn evaluate_pair(
                 top1: s.top1,
                 recall5: s.recall5,
                 n: s.n,
+                ap: c.ap,
+                recall_at_p99: c.recall_at_p99,
+                recall_at_p100: c.recall_at_p100,
+                ece: c.ece,
+                abstention: None,
                 ms_per_query: secs * 1e3 / s.n.max(1) as f64,
             }
         };
@@ -295,13 +341,21 @@ fn evaluate_pair(
                 NodeFeature::ReciprocalRank,
             )
         })?;
-        let (nn, vote) = stages.time("score", || teacher_ranked(&rgb));
+        let ((nn, vote), (nn_sure, vote_sure)) = stages.time("score", || {
+            (teacher_ranked(&rgb), teacher_confidences(&rgb))
+        });
         let secs = t0.elapsed().as_secs_f64();
-        rows.push(row(&format!("teacher-nn/{tid}"), &tid, &nn, &truth, secs));
+        rows.push(row(
+            &format!("teacher-nn/{tid}"),
+            &tid,
+            (&nn, &nn_sure),
+            &truth,
+            secs,
+        ));
         rows.push(row(
             &format!("teacher-vote/{tid}"),
             &tid,
-            &vote,
+            (&vote, &vote_sure),
             &truth,
             secs,
         ));
@@ -360,7 +414,7 @@ fn evaluate_pair(
         rows.push(row(
             &format!("seqslam/{tid}"),
             &tid,
-            &ranked,
+            (&ranked.0, &ranked.1),
             &truth,
             t0.elapsed().as_secs_f64(),
         ));
@@ -403,7 +457,7 @@ fn evaluate_pair(
             rows.push(row(
                 "seqslam",
                 "thumbnail",
-                &ranked,
+                (&ranked.0, &ranked.1),
                 &truth,
                 t0.elapsed().as_secs_f64(),
             ));
@@ -416,24 +470,27 @@ fn evaluate_pair(
             default_student::query_nodes(&bundle, &qd, &spec)
         })?;
         let sequences = default_student::query_sequences(&qd, &nodes);
-        let aligned = |student| -> Result<(Vec<Vec<u32>>, f64), BoxError> {
+        type Ranked = (Vec<Vec<u32>>, Vec<f64>);
+        let aligned = |student| -> Result<(Ranked, f64), BoxError> {
             let c = Aligner::new(
                 student,
                 default_student::map_classes(&bundle),
                 bundle.classes.len(),
             )?;
             let t0 = Instant::now();
-            let ranked = sequences
-                .iter()
-                .map(|q| Ok(c.classify(q)?.top5.iter().map(|(k, _)| *k).collect()))
-                .collect::<Result<Vec<Vec<u32>>, BoxError>>()?;
-            Ok((ranked, t0.elapsed().as_secs_f64()))
+            let (mut ranked, mut sure) = (Vec::new(), Vec::new());
+            for q in &sequences {
+                let p = c.classify(q)?;
+                ranked.push(p.top5.iter().map(|(k, _)| *k).collect());
+                sure.push(p.probability as f64);
+            }
+            Ok(((ranked, sure), t0.elapsed().as_secs_f64()))
         };
         let (ranked, secs) = stages.time("score", || aligned(spec.aligned_sum()))?;
         rows.push(row(
             &format!("aligned-rr/{tid}"),
             &tid,
-            &ranked,
+            (&ranked.0, &ranked.1),
             &truth,
             secs,
         ));
@@ -441,7 +498,7 @@ fn evaluate_pair(
         let set = stages.time("student training set", || {
             default_student::training_set(&bundle, &map, map_spec, gt, &spec, &a.student, a.workers)
         })?;
-        let student = stages.time("train student", || {
+        let mut student = stages.time("train student", || {
             gcnloc_gcn::aligned::train_aligned(
                 &spec,
                 default_student::map_classes(&bundle),
@@ -451,8 +508,23 @@ fn evaluate_pair(
                 |_| {},
             )
         })?;
+        stages.time("calibrate student", || {
+            default_student::calibrate(
+                &mut student,
+                &bundle,
+                &map,
+                map_spec,
+                gt,
+                &a.student,
+                a.seed,
+                a.workers,
+            )
+        })?;
+        let abstain_below = student.calibration.abstain_below as f64;
         let (ranked, secs) = stages.time("score", || aligned(student))?;
-        rows.push(row("student", &tid, &ranked, &truth, secs));
+        let mut r = row("student", &tid, (&ranked.0, &ranked.1), &truth, secs);
+        r.abstention = Some(default_student::Abstention::of(&ranked.0, &ranked.1, &truth, abstain_below));
+        rows.push(r);
 
         // The students.
         for (name, spec) in variants(a.no_depth, !a.no_ablations, gt) {
@@ -483,12 +555,12 @@ fn evaluate_pair(
             let graphs: Vec<SceneGraph> = (0..set.sequences.len())
                 .map(|i| set.graph(i, &spec))
                 .collect();
-            let ranked = student_ranked(&c, &graphs)?;
+            let ranked = student_ranked_with_confidence(&c, &graphs)?;
             stages.add("score", t0.elapsed().as_secs_f64());
             rows.push(row(
                 &name,
                 &tid,
-                &ranked,
+                (&ranked.0, &ranked.1),
                 &truth,
                 t0.elapsed().as_secs_f64(),
             ));
@@ -500,8 +572,8 @@ fn evaluate_pair(
 fn print_table(rows: &[Row], heading: bool) {
     if heading {
         println!(
-            "{:<26} {:<10} {:>6} {:>9} {:>5} {:>11}",
-            "method", "teacher", "top-1", "recall@5", "n", "ms/query"
+            "{:<26} {:<10} {:>6} {:>9} {:>6} {:>7} {:>8} {:>6} {:>5} {:>11}",
+            "method", "teacher", "top-1", "recall@5", "AP", "R@P99", "R@P100", "ECE", "n", "ms/query"
         );
     }
     let mut last = None;
@@ -512,9 +584,21 @@ fn print_table(rows: &[Row], heading: bool) {
             last = Some(pair);
         }
         println!(
-            "{:<26} {:<10} {:>6.3} {:>9.3} {:>5} {:>11.3}",
-            r.method, r.teacher, r.top1, r.recall5, r.n, r.ms_per_query
+            "{:<26} {:<10} {:>6.3} {:>9.3} {:>6.3} {:>7.3} {:>8.3} {:>6.3} {:>5} {:>11.3}",
+            r.method,
+            r.teacher,
+            r.top1,
+            r.recall5,
+            r.ap,
+            r.recall_at_p99,
+            r.recall_at_p100,
+            r.ece,
+            r.n,
+            r.ms_per_query
         );
+        if let Some(x) = &r.abstention {
+            println!("  {}", x.line(&r.method));
+        }
     }
 }
 
@@ -605,7 +689,7 @@ fn short(spec: &str) -> String {
 }
 
 fn write_plots(dir: &std::path::Path, rows: &[Row], details: &[Detail]) -> Result<(), BoxError> {
-    use crate::plots::{bar_chart, Bars};
+    use crate::plots::{bar_chart, line_chart, Bars, Lines};
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut pairs: Vec<(String, String)> = Vec::new();
     for r in rows {
@@ -695,6 +779,52 @@ fn write_plots(dir: &std::path::Path, rows: &[Row], details: &[Detail]) -> Resul
                 y_label: "top-1 accuracy".into(),
                 groups: (0..classes).map(|c| c.to_string()).collect(),
                 series,
+            },
+        )?;
+    }
+    // Precision–recall of every method on one figure, and how its confidence compares with
+    // its accuracy (reliability), per pair.
+    for (m, q) in &pairs {
+        let ds: Vec<&Detail> = details
+            .iter()
+            .filter(|d| &d.map == m && &d.query == q)
+            .collect();
+        let name = |d: &Detail| format!("{} (AP {:.3})", d.method, d.confidence.ap);
+        line_chart(
+            &dir.join(format!("pr_{}_{}", short(m), short(q))),
+            &Lines {
+                title: format!("Precision–recall, {} → {}", short(m), short(q)),
+                x_label: "recall".into(),
+                y_label: "precision".into(),
+                series: ds
+                    .iter()
+                    .map(|d| {
+                        let pts = d.confidence.curve.iter().map(|&(_, r, p)| (r, p)).collect();
+                        (name(d), pts)
+                    })
+                    .collect(),
+                diagonal: false,
+            },
+        )?;
+        line_chart(
+            &dir.join(format!("reliability_{}_{}", short(m), short(q))),
+            &Lines {
+                title: format!("Reliability, {} → {}", short(m), short(q)),
+                x_label: "confidence".into(),
+                y_label: "accuracy".into(),
+                series: ds
+                    .iter()
+                    .map(|d| {
+                        let pts = d
+                            .confidence
+                            .reliability
+                            .iter()
+                            .map(|b| (b.confidence, b.accuracy))
+                            .collect();
+                        (format!("{} (ECE {:.3})", d.method, d.confidence.ece), pts)
+                    })
+                    .collect(),
+                diagonal: true,
             },
         )?;
     }

@@ -298,6 +298,12 @@ pub struct TopicSummary {
     /// best class is the true one (single-view top-1).
     pub scored: u64,
     pub top1: Option<f64>,
+    /// Localizations: how many the student abstained on ("I don't know"), and the share of
+    /// the scored answers it gave that were right.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub abstained: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub precision_answered: Option<f64>,
 }
 
 /// Runs `pipeline` to its end. Returns the summary (also printed).
@@ -1082,6 +1088,9 @@ impl Ctx<'_> {
                     lost_ids,
                     scored: t.scored,
                     top1: (t.scored > 0).then(|| t.correct as f64 / t.scored as f64),
+                    abstained: (m.topic == Topic::Localization).then_some(t.abstained),
+                    precision_answered: (t.answered_scored > 0)
+                        .then(|| t.answered_correct as f64 / t.answered_scored as f64),
                 })
             })
             .collect();
@@ -1228,6 +1237,17 @@ fn print_summary(s: &Summary) {
                 t.duplicates,
                 top1,
                 ids.join(", ")
+            );
+        }
+    }
+    for t in &s.topics {
+        if let Some(n) = t.abstained {
+            println!(
+                "{}: {} answers, {n} \"I don't know\"{}",
+                t.topic,
+                t.received.saturating_sub(n),
+                t.precision_answered
+                    .map_or(String::new(), |p| format!("; {p:.3} of the scored answers right"))
             );
         }
     }

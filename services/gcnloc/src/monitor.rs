@@ -24,6 +24,11 @@ pub struct Tally {
     /// class first (a teacher's single-view accuracy, live).
     pub scored: u64,
     pub correct: u64,
+    /// Localizations whose student said "I don't know", and of the scored ones it did
+    /// answer, how many were right.
+    pub abstained: u64,
+    pub answered_scored: u64,
+    pub answered_correct: u64,
     /// Messages per publishing process (header `publisher_pid`), so the counters of a process
     /// that died without its last report come from what arrived from it.
     pub per_pid: Vec<(u32, u64)>,
@@ -42,6 +47,9 @@ impl Tally {
             last_change: Instant::now(),
             scored: 0,
             correct: 0,
+            abstained: 0,
+            answered_scored: 0,
+            answered_correct: 0,
             per_pid: Vec::new(),
             newest: None,
         }
@@ -89,6 +97,15 @@ impl Tally {
     pub fn score(&mut self, predicted: u32, truth: u32) {
         self.scored += 1;
         self.correct += (predicted == truth) as u64;
+    }
+
+    /// Counts a localization's "I don't know", and scores the answers given.
+    pub fn answer(&mut self, unknown: bool, scored: Option<(u32, u32)>) {
+        self.abstained += unknown as u64;
+        if let (false, Some((predicted, truth))) = (unknown, scored) {
+            self.answered_scored += 1;
+            self.answered_correct += (predicted == truth) as u64;
+        }
     }
 
     pub fn record(&mut self, id: u64) {
@@ -150,6 +167,15 @@ fn prediction(frame: &Frame) -> Option<(u32, u32)> {
     Some((predicted, truth))
 }
 
+/// For a localization: whether the student abstained.
+fn abstains(frame: &Frame) -> Option<bool> {
+    if frame.header().pixel_format().ok()? != PixelFormat::Bytes {
+        return None;
+    }
+    let loc = gcnloc_shared::graph::Localization::read(frame.pixels().ok()?).ok()?;
+    Some(loc.unknown)
+}
+
 /// A running monitor thread for one topic.
 pub struct Monitor {
     pub topic: Topic,
@@ -189,6 +215,9 @@ impl Monitor {
                                 t.record_message(h.frame_id, h.publisher_pid, h.dataset_index);
                                 if let Some((predicted, truth)) = scored {
                                     t.score(predicted, truth);
+                                }
+                                if topic == Topic::Localization {
+                                    t.answer(abstains(&frame).unwrap_or(false), scored);
                                 }
                             }
                         }

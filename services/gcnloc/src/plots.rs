@@ -120,3 +120,80 @@ where
     root.present().map_err(e)?;
     Ok(())
 }
+
+/// A line chart on [0, 1] × [0, 1]: one polyline per series (PR curves, reliability
+/// diagrams), optionally with the diagonal y = x (a perfectly calibrated method).
+pub struct Lines {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<(String, Vec<(f64, f64)>)>,
+    pub diagonal: bool,
+}
+
+/// Writes `<stem>.png` and `<stem>.svg`.
+pub fn line_chart(stem: &Path, lines: &Lines) -> Result<(), BoxError> {
+    register_font();
+    let png = stem.with_extension("png");
+    let svg = stem.with_extension("svg");
+    let size = (800, 700);
+    draw_lines(BitMapBackend::new(&png, size).into_drawing_area(), lines)
+        .map_err(|e| format!("{}: {e}", png.display()))?;
+    draw_lines(SVGBackend::new(&svg, size).into_drawing_area(), lines)
+        .map_err(|e| format!("{}: {e}", svg.display()))?;
+    Ok(())
+}
+
+fn draw_lines<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, lines: &Lines) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(&lines.title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0f64..1.0, 0f64..1.02)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc(lines.x_label.as_str())
+        .y_desc(lines.y_label.as_str())
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(e)?;
+    if lines.diagonal {
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(0.0, 0.0), (1.0, 1.0)],
+                BLACK.mix(0.4),
+            )))
+            .map_err(e)?;
+    }
+    for (s, (name, points)) in lines.series.iter().enumerate() {
+        let color = Palette99::pick(s).to_rgba();
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                points
+                    .iter()
+                    .map(|&(x, y)| (x.clamp(0.0, 1.0), y.clamp(0.0, 1.0)))
+                    .collect::<Vec<_>>(),
+                color.stroke_width(2),
+            )))
+            .map_err(e)?
+            .label(name.as_str())
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 14, y)], color.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .position(SeriesLabelPosition::LowerLeft)
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}

@@ -137,6 +137,44 @@ pub fn student_ranked(c: &Classifier, graphs: &[SceneGraph]) -> Result<Vec<Vec<u
     Ok(out)
 }
 
+/// The student's ranked classes for graphs, and its probability of the first.
+pub fn student_ranked_with_confidence(
+    c: &Classifier,
+    graphs: &[SceneGraph],
+) -> Result<(Vec<Vec<u32>>, Vec<f64>), BoxError> {
+    let (mut ranked, mut sure) = (Vec::with_capacity(graphs.len()), Vec::new());
+    for chunk in graphs.chunks(256) {
+        let refs: Vec<&SceneGraph> = chunk.iter().collect();
+        for p in c.classify(&refs)? {
+            ranked.push(p.top5.iter().map(|(k, _)| *k).collect());
+            sure.push(p.probability as f64);
+        }
+    }
+    Ok((ranked, sure))
+}
+
+/// The confidences of [`teacher_ranked`]'s answers: for the single view, 1 − d₁/d₂ between
+/// its best and second class distances; for the vote, the winner's share of the summed
+/// reciprocal ranks.
+pub fn teacher_confidences(q: &QuerySet) -> (Vec<f64>, Vec<f64>) {
+    let mut nn = Vec::new();
+    let mut vote = Vec::new();
+    for (frames, _) in &q.sequences {
+        let (d1, d2) = gcnloc_gcn::confidence::two_lowest(&q.rgb_distances[&frames[0]]);
+        nn.push(gcnloc_gcn::confidence::ratio_confidence(d1, d2));
+        let mut sum = vec![0f64; q.classes];
+        for k in frames {
+            for (s, r) in sum.iter_mut().zip(reciprocal_ranks(&q.rgb_distances[k])) {
+                *s += r as f64;
+            }
+        }
+        let total: f64 = sum.iter().sum();
+        let top = sum.iter().copied().fold(0.0, f64::max);
+        vote.push(if total > 0.0 { top / total } else { 0.0 });
+    }
+    (nn, vote)
+}
+
 /// The teacher's single-view ranking (RGB, first frame) and its vote over the W RGB frames.
 pub fn teacher_ranked(q: &QuerySet) -> (Vec<Vec<u32>>, Vec<Vec<u32>>) {
     let mut nn = Vec::new();
@@ -476,6 +514,7 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
             .map(|q| Ok(c.classify(q)?))
             .collect::<Result<_, BoxError>>()
     };
+    let abstain_below = student.calibration.abstain_below as f64;
     let trained = answer(student)?;
     let summed = answer(spec.aligned_sum())?;
     if let Some(path) = &a.predictions {
@@ -516,6 +555,9 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
     ] {
         println!("{:<28} {:>6.3} {:>9.3}", name, sc.top1, sc.recall5);
     }
+    let sure: Vec<f64> = trained.iter().map(|p| p.probability as f64).collect();
+    let x = default_student::Abstention::of(&ranked(&trained), &sure, &truth, abstain_below);
+    println!("{}", x.line("student"));
     Ok(())
 }
 
