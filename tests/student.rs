@@ -129,6 +129,16 @@ fn live_default_student_equals_the_offline_student_row() {
         "train printed {printed_top1}, live {correct}/31"
     );
     check_live_row(&v, correct);
+    // The launcher's table counts every "I don't know" the student said (`compare` checked
+    // them against the offline answers frame by frame).
+    let unknown = live.values().filter(|l| l.unknown).count() as u64;
+    let loc = v["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["topic"] == "localization")
+        .unwrap();
+    assert_eq!(loc["abstained"].as_u64(), Some(unknown), "{loc}");
     // And the `student` row of `gcnloc eval` on the same frames (its own training, the same
     // defaults and seed) is that top-1 too.
     let json = dir.join("eval.json");
@@ -157,6 +167,19 @@ fn live_default_student_equals_the_offline_student_row() {
     assert!(
         (eval_top1 - correct as f64 / 31.0).abs() < 1e-9,
         "eval's student row {eval_top1}, live {correct}/31"
+    );
+    // Every row carries its confidence measures; the student its abstentions.
+    for r in e["results"].as_array().unwrap() {
+        for k in ["ap", "recall_at_p99", "recall_at_p100", "ece"] {
+            let x = r[k].as_f64().unwrap_or_else(|| panic!("{k} missing: {r}"));
+            assert!((0.0..=1.0).contains(&x), "{k} {x}: {r}");
+        }
+    }
+    let abstention = &row["abstention"];
+    assert_eq!(
+        (abstention["seen"].as_u64().unwrap() + abstention["unseen"].as_u64().unwrap()),
+        31,
+        "{row}"
     );
     // The teacher published the node lists, the graph service read them.
     let images = v["topics"]
@@ -296,6 +319,11 @@ fn compare(offline: &Path, live: &HashMap<u64, Localization>) -> (usize, usize) 
             loc.stamps_ns.windows(2).all(|s| s[0] <= s[1]),
             "{:?}",
             loc.stamps_ns
+        );
+        assert_eq!(
+            Some(loc.unknown),
+            r["unknown"].as_bool(),
+            "frame {last}: the live \"I don't know\" is the offline one"
         );
         correct += (r["truth"].as_u64() == Some(loc.class as u64)) as usize;
     }
@@ -439,4 +467,82 @@ fn gcn_service_refuses_a_student_of_another_class_count() {
     let out = run(&map);
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
     assert!(text(&out.stderr).contains(map.to_str().unwrap()));
+}
+
+/// Issue 15: a map with part of the route removed. The default student, calibrated on the
+/// map alone, says "I don't know" for the queries of the removed places far more often than
+/// for the others: at least 80 % of them, and at least twice its rate on places the map has
+/// (measured when this test was written: 100 % against 21 %).
+#[test]
+fn places_removed_from_the_map_are_answered_i_dont_know() {
+    let tag = "unseen";
+    let (map_dir, query_dir) = (
+        temp_dir(&format!("{tag}-map")),
+        temp_dir(&format!("{tag}-query")),
+    );
+    for (season, dir, keep) in [
+        (
+            "summer",
+            &map_dir,
+            (|i: usize| !(80..140).contains(&i)) as fn(usize) -> bool,
+        ),
+        ("winter", &query_dir, |_| true),
+    ] {
+        let mut files: Vec<_> = std::fs::read_dir(nordland(season))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        files.sort();
+        for (_, f) in files[..200].iter().enumerate().filter(|(i, _)| keep(*i)) {
+            std::fs::copy(f, dir.join(f.file_name().unwrap())).unwrap();
+        }
+    }
+    let map = temp_dir(tag).join("map.gcnloc");
+    let predictions = temp_dir(&format!("{tag}-out")).join("predictions.json");
+    let s = format!("nordland:{}", map_dir.display());
+    let w = format!("nordland:{}", query_dir.display());
+    gcnloc(&[
+        "build-map",
+        &s,
+        "--attributes",
+        "rgb,canny",
+        "--out",
+        map.to_str().unwrap(),
+    ]);
+    let out = gcnloc(&[
+        "train",
+        &s,
+        "--map",
+        map.to_str().unwrap(),
+        "--query",
+        &w,
+        "--predictions",
+        predictions.to_str().unwrap(),
+        "--no-cache",
+    ]);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&predictions).unwrap()).unwrap();
+    let (mut seen, mut seen_out, mut unseen, mut unseen_out) = (0, 0, 0, 0);
+    for r in v.as_array().unwrap() {
+        let out = r["unknown"].as_bool().unwrap() as usize;
+        if r["truth"].is_null() {
+            (unseen, unseen_out) = (unseen + 1, unseen_out + out);
+        } else {
+            (seen, seen_out) = (seen + 1, seen_out + out);
+        }
+    }
+    let printed = text(&out.stdout);
+    assert!(
+        unseen >= 10 && seen >= 30,
+        "{seen} seen, {unseen} unseen:\n{printed}"
+    );
+    let (rate_seen, rate_unseen) = (
+        seen_out as f64 / seen as f64,
+        unseen_out as f64 / unseen as f64,
+    );
+    assert!(
+        rate_unseen >= 0.8 && rate_unseen >= 2.0 * rate_seen,
+        "abstained on {unseen_out}/{unseen} unseen and {seen_out}/{seen} seen queries:\n{printed}"
+    );
+    assert!(printed.contains("student abstains below"), "{printed}");
 }

@@ -384,7 +384,9 @@ impl Aligner {
         unknown: &[RankedSequence],
     ) -> Result<Calibration, AlignedError> {
         if held_out.is_empty() {
-            return Err(AlignedError::Invalid("no held-out sequences to calibrate on".into()));
+            return Err(AlignedError::Invalid(
+                "no held-out sequences to calibrate on".into(),
+            ));
         }
         let mut scratch = Vec::new();
         let bests: Vec<(Best, u32)> = held_out

@@ -11,7 +11,8 @@ use crate::augment::Augment;
 use crate::build_map::{describe, View};
 use crate::offline::{self, QueryDescriptors};
 use gcnloc_gcn::aligned::{
-    train_aligned, AlignedSpec, Aligner, AlignedStudent, AlignedTraining, RankedSequence, TrainingSet,
+    train_aligned, AlignedSpec, AlignedStudent, AlignedTraining, Aligner, RankedSequence,
+    TrainingSet,
 };
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
@@ -420,8 +421,24 @@ pub fn calibrate(
         .find(|v| !used.contains(v))
         .ok_or("no random chain of changes left for the calibration")?;
     let spec = student.spec.clone();
-    let known = training_set_of(bundle, map, map_spec, gt, &spec, &[Version::Out, fresh], workers)?;
-    let unknown = training_set_of(bundle, map, map_spec, gt, &spec, &[Version::ClassOut], workers)?;
+    let known = training_set_of(
+        bundle,
+        map,
+        map_spec,
+        gt,
+        &spec,
+        &[Version::Out, fresh],
+        workers,
+    )?;
+    let unknown = training_set_of(
+        bundle,
+        map,
+        map_spec,
+        gt,
+        &spec,
+        &[Version::ClassOut],
+        workers,
+    )?;
     let aligner = Aligner::new(student.clone(), map_classes(bundle), bundle.classes.len())?;
     let seed = seed ^ 0xCA11_B4A7E;
     let unknown: Vec<RankedSequence> = unknown.drawn(1, seed).into_iter().map(|(q, _)| q).collect();

@@ -10,6 +10,7 @@ use crate::train_cmd::{
     fit_student, score, student_ranked_with_confidence, teacher_confidences, teacher_ranked, Fit,
 };
 use gcnloc_gcn::aligned::Aligner;
+use gcnloc_gcn::confidence::{assess, ratio_confidence, two_lowest, Answer};
 use gcnloc_gcn::student::{Classifier, GraphSpec};
 use gcnloc_gcn::train::TrainOptions;
 use gcnloc_shared::graph::{GraphKind, SceneGraph};
@@ -18,7 +19,6 @@ use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
 use gcnloc_teacher::ranking::NodeFeature;
 use gcnloc_teacher::seqslam::{best_starts, difference_matrix, enhance, ranked_classes, SeqSlam};
 use serde::Serialize;
-use gcnloc_gcn::confidence::{assess, ratio_confidence, two_lowest, Answer};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -251,51 +251,51 @@ fn evaluate_pair(
                    (ranked, sure): (&[Vec<u32>], &[f64]),
                    truth: &[Option<u32>],
                    secs: f64| {
-            let s = score(ranked, truth);
-            let answers: Vec<Answer> = ranked
-                .iter()
-                .zip(sure)
-                .zip(truth)
-                .map(|((r, &confidence), t)| Answer {
-                    correct: t.is_some() && r.first() == t.as_ref(),
-                    confidence,
-                    seen: t.is_some(),
-                })
-                .collect();
-            let c = assess(&answers);
-            if STRIP
-                .iter()
-                .any(|m| method == *m || (m.ends_with('/') && method.starts_with(m)))
-            {
-                details.push(Detail {
-                    method: method.into(),
-                    map: map_spec.into(),
-                    query: query_spec.into(),
-                    answers: truth
-                        .iter()
-                        .zip(ranked)
-                        .map(|(t, r)| (*t, r.first().copied().unwrap_or(u32::MAX)))
-                        .collect(),
-                    confidence: c.clone(),
-                    classes: ranked.first().map_or(0, |r| r.len()),
-                });
-            }
-            Row {
+        let s = score(ranked, truth);
+        let answers: Vec<Answer> = ranked
+            .iter()
+            .zip(sure)
+            .zip(truth)
+            .map(|((r, &confidence), t)| Answer {
+                correct: t.is_some() && r.first() == t.as_ref(),
+                confidence,
+                seen: t.is_some(),
+            })
+            .collect();
+        let c = assess(&answers);
+        if STRIP
+            .iter()
+            .any(|m| method == *m || (m.ends_with('/') && method.starts_with(m)))
+        {
+            details.push(Detail {
                 method: method.into(),
-                teacher: teacher.into(),
                 map: map_spec.into(),
                 query: query_spec.into(),
-                top1: s.top1,
-                recall5: s.recall5,
-                n: s.n,
-                ap: c.ap,
-                recall_at_p99: c.recall_at_p99,
-                recall_at_p100: c.recall_at_p100,
-                ece: c.ece,
-                abstention: None,
-                ms_per_query: secs * 1e3 / s.n.max(1) as f64,
-            }
-        };
+                answers: truth
+                    .iter()
+                    .zip(ranked)
+                    .map(|(t, r)| (*t, r.first().copied().unwrap_or(u32::MAX)))
+                    .collect(),
+                confidence: c.clone(),
+                classes: ranked.first().map_or(0, |r| r.len()),
+            });
+        }
+        Row {
+            method: method.into(),
+            teacher: teacher.into(),
+            map: map_spec.into(),
+            query: query_spec.into(),
+            top1: s.top1,
+            recall5: s.recall5,
+            n: s.n,
+            ap: c.ap,
+            recall_at_p99: c.recall_at_p99,
+            recall_at_p100: c.recall_at_p100,
+            ece: c.ece,
+            abstention: None,
+            ms_per_query: secs * 1e3 / s.n.max(1) as f64,
+        }
+    };
     let mut seqslam_done = false;
     for teacher in a.teachers.split(',').map(str::trim) {
         let mut attributes = vec![Attribute::Rgb, Attribute::Canny, Attribute::Segment];
@@ -523,7 +523,12 @@ fn evaluate_pair(
         let abstain_below = student.calibration.abstain_below as f64;
         let (ranked, secs) = stages.time("score", || aligned(student))?;
         let mut r = row("student", &tid, (&ranked.0, &ranked.1), &truth, secs);
-        r.abstention = Some(default_student::Abstention::of(&ranked.0, &ranked.1, &truth, abstain_below));
+        r.abstention = Some(default_student::Abstention::of(
+            &ranked.0,
+            &ranked.1,
+            &truth,
+            abstain_below,
+        ));
         rows.push(r);
 
         // The students.
@@ -573,7 +578,16 @@ fn print_table(rows: &[Row], heading: bool) {
     if heading {
         println!(
             "{:<26} {:<10} {:>6} {:>9} {:>6} {:>7} {:>8} {:>6} {:>5} {:>11}",
-            "method", "teacher", "top-1", "recall@5", "AP", "R@P99", "R@P100", "ECE", "n", "ms/query"
+            "method",
+            "teacher",
+            "top-1",
+            "recall@5",
+            "AP",
+            "R@P99",
+            "R@P100",
+            "ECE",
+            "n",
+            "ms/query"
         );
     }
     let mut last = None;

@@ -1246,8 +1246,9 @@ fn print_summary(s: &Summary) {
                 "{}: {} answers, {n} \"I don't know\"{}",
                 t.topic,
                 t.received.saturating_sub(n),
-                t.precision_answered
-                    .map_or(String::new(), |p| format!("; {p:.3} of the scored answers right"))
+                t.precision_answered.map_or(String::new(), |p| format!(
+                    "; {p:.3} of the scored answers right"
+                ))
             );
         }
     }

@@ -210,7 +210,7 @@ fn write_predictions(
             GraphKind::Mvil => frames[frames.len() - 1],
             _ => frames[0],
         };
-        rows.push((frame, p, *truth));
+        rows.push((frame, p, *truth, false));
     }
     write_answers(path, &rows)
 }
@@ -381,18 +381,19 @@ pub fn fit_student(
 
 /// Writes one row per query sequence (JSON: last frame index, predicted class, probability,
 /// truth) — what the live gcn service answers for the graph that ends at that frame.
-fn write_answers(
-    path: &std::path::Path,
-    answers: &[(usize, Prediction, Option<u32>)],
-) -> Result<(), BoxError> {
+/// (the frame the live pipeline answers at, the answer, the truth, "I don't know").
+type Answered = (usize, Prediction, Option<u32>, bool);
+
+fn write_answers(path: &std::path::Path, answers: &[Answered]) -> Result<(), BoxError> {
     let rows: Vec<serde_json::Value> = answers
         .iter()
-        .map(|(frame, p, truth)| {
+        .map(|(frame, p, truth, unknown)| {
             serde_json::json!({
                 "last_frame": frame,
                 "class": p.class,
                 "probability": p.probability,
                 "truth": truth,
+                "unknown": unknown,
             })
         })
         .collect();
@@ -518,11 +519,14 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
     let trained = answer(student)?;
     let summed = answer(spec.aligned_sum())?;
     if let Some(path) = &a.predictions {
-        let rows: Vec<(usize, Prediction, Option<u32>)> = qd
+        let rows: Vec<Answered> = qd
             .sequences
             .iter()
             .zip(&trained)
-            .map(|((frames, t), p)| (frames[frames.len() - 1], p.clone(), *t))
+            .map(|((frames, t), p)| {
+                let unknown = (p.probability as f64) < abstain_below;
+                (frames[frames.len() - 1], p.clone(), *t, unknown)
+            })
             .collect();
         write_answers(path, &rows)?;
     }
