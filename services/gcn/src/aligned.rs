@@ -468,8 +468,8 @@ impl Aligner {
         let chosen = after
             .curve
             .iter()
-            .filter(|&&(_, _, precision)| precision >= TARGET_PRECISION)
-            .last()
+            .rev()
+            .find(|&&(_, _, precision)| precision >= TARGET_PRECISION)
             .copied();
         let (abstain_below, precision, answered) = match chosen {
             Some((t, recall, precision)) => (t as f32, precision as f32, recall as f32),

@@ -114,7 +114,7 @@ pub fn assess(answers: &[Answer]) -> Assessment {
 /// A distance ratio as a confidence: 1 − best / second (0 when the two are as near, 1 when
 /// the best is at distance 0). For distances where lower is better.
 pub fn ratio_confidence(best: f32, second: f32) -> f64 {
-    if !(second.is_finite() && second > 0.0) || !best.is_finite() {
+    if !(second.is_finite() && second > 0.0 && best.is_finite()) {
         return 0.0;
     }
     (1.0 - best as f64 / second as f64).clamp(0.0, 1.0)

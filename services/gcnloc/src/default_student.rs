@@ -362,13 +362,15 @@ impl Abstention {
     /// One line for a table: the threshold, the share abstained on seen and unseen queries,
     /// the precision of the answers given.
     pub fn line(&self, method: &str) -> String {
+        let share = |x: f64, n: usize, what: &str| match n {
+            0 => format!("no {what} queries"),
+            _ => format!("{:.1} % of {n} {what} queries", 100.0 * x),
+        };
         format!(
-            "{method} abstains below {:.3}: on {:.1} % of {} seen and {:.1} % of {} unseen queries; {:.3} of its answers right",
+            "{method} abstains below {:.3}: on {} and {}; {:.3} of its answers right",
             self.threshold,
-            100.0 * self.abstained_seen,
-            self.seen,
-            100.0 * self.abstained_unseen,
-            self.unseen,
+            share(self.abstained_seen, self.seen, "seen"),
+            share(self.abstained_unseen, self.unseen, "unseen"),
             self.precision_answered
         )
     }

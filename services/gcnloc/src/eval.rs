@@ -224,10 +224,12 @@ pub struct Detail {
     pub classes: usize,
 }
 
-/// Methods whose per-class accuracy is plotted along the route.
-const STRIP: [&str; 6] = [
+/// Methods whose per-class accuracy is plotted along the route, and whose precision–recall
+/// and reliability are plotted.
+const STRIP: [&str; 7] = [
     "teacher-nn/",
     "teacher-vote/",
+    "seqslam/",
     "seqslam",
     "aligned-rr/",
     "student",
