@@ -88,7 +88,9 @@ enum Cmd {
     /// Train the student on the map and write it into the map bundle. By default the
     /// default student: a learned alignment of the teacher's nearest map images along the
     /// map, trained on the map's view sequences and changed copies of its frames
-    /// (docs/results.md). With --paper, the paper's GCN on the map's own scene graphs, with a
+    /// (docs/results.md), then calibrated on held-out map sequences (a temperature, and the
+    /// probability below which it says "I don't know", both stored in the bundle and used
+    /// live). With --paper, the paper's GCN on the map's own scene graphs, with a
     /// progress bar and a validation share. With --query, also score it beside the teacher
     /// (single view and vote) on a query traversal.
     Train(train_cmd::TrainArgs),
@@ -99,7 +101,11 @@ enum Cmd {
     /// (aligned-rr/<teacher>), the default student (student), and the paper's students on
     /// SVSL and MVIL graphs with K = 2, 3, 4, with the node-feature and self-feature
     /// ablations. Prints a table per pair and the wall time per stage; --json writes both.
-    /// Descriptors are cached (--cache, --no-cache).
+    /// Each row also says how far its answers can be trusted: AP, recall at 99 % and 100 %
+    /// precision and ECE of its confidence (docs/results.md), and for the default student how
+    /// often it says "I don't know" on places in the map and not; --plots adds the
+    /// precision–recall curves and reliability diagrams. Descriptors are cached (--cache,
+    /// --no-cache).
     Eval(eval::EvalArgs),
     /// Benchmarks (run by hand; see docs/performance.md).
     Bench {
