@@ -1,4 +1,4 @@
-//! Scene graphs (DESIGN.md §1.5): the student's input. Nodes carry the teacher's vectors
+//! Scene graphs (docs/method.md §5): the student's input. Nodes carry the teacher's vectors
 //! (N × F values); edges are undirected, each stored once as `(a, b)` with `a < b`.
 //!
 //! - **MVIL** (multi-view, image level): W RGB nodes (nodes 0..W, in frame order) with time
@@ -57,7 +57,7 @@ impl GraphKind {
 }
 
 /// The SVSL boxes on the paper's 1080 × 800 image, `[x0, y0, x1, y1]`: whole, CENTER, RIGHT,
-/// LEFT (DESIGN.md §1.5). [`svsl_box`] scales them to another image size.
+/// LEFT (docs/method.md §5). [`svsl_box`] scales them to another image size.
 pub const SVSL_BOXES: [[u32; 4]; 4] = [
     [0, 0, 1080, 800],
     [270, 200, 810, 600],

@@ -44,7 +44,7 @@ impl PixelFormat {
     }
 }
 
-/// Which attribute image of a frame a message carries (DESIGN.md §1, item 3).
+/// Which attribute image of a frame a message carries (docs/method.md §3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u32)]
 pub enum Attribute {

@@ -1,4 +1,4 @@
-//! Place classes: which part of the route a frame belongs to (DESIGN.md §1.1).
+//! Place classes: which part of the route a frame belongs to (docs/method.md §1).
 //!
 //! A frame's [`ClassKey`] comes from one of three schemes: the cell of a latitude/longitude
 //! grid (0.001° by default, the paper's RobotCar classes), a class-list file (the authors'

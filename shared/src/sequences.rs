@@ -1,4 +1,4 @@
-//! View sequences: the W frames a multi-view method sees (DESIGN.md §1.2).
+//! View sequences: the W frames a multi-view method sees (docs/method.md §2).
 //!
 //! From every start frame, the next frame is the first one more than `spacing_m` further
 //! along the travelled distance (or simply the next frame, for [`Stepping::Consecutive`]);

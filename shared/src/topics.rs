@@ -54,7 +54,7 @@ impl fmt::Display for Namespace {
     }
 }
 
-/// The topics of the pipeline (DESIGN.md §2). The payload of each is documented in
+/// The topics of the pipeline (docs/protocol.md). The payload of each is documented in
 /// docs/protocol.md.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Topic {

@@ -176,7 +176,7 @@ impl Traversal {
     }
 }
 
-/// What a (map, query) pair is scored on (DESIGN.md §1): the pair's classes, the map frames
+/// What a (map, query) pair is scored on (docs/method.md): the pair's classes, the map frames
 /// that belong to one of them, and the first frame of every query view sequence that is
 /// scored — with its class, or `None` for a query-only place (always an error).
 pub struct PairProtocol {

@@ -1,4 +1,4 @@
-//! The student (DESIGN.md §1.6): a two-layer graph convolutional network over scene graphs
+//! The student (docs/method.md §6): a two-layer graph convolutional network over scene graphs
 //! of teacher vectors, written by hand on nalgebra ([`model`]), trained with Adam
 //! ([`train`]), stored in the map bundle ([`student`]).
 //!

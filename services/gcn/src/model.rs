@@ -1,4 +1,4 @@
-//! The student network (DESIGN.md §1.6), forward and backward by hand.
+//! The student network (docs/method.md §6), forward and backward by hand.
 //!
 //! Two graph-convolution layers `h_v' = ReLU(W · Σ_{u ∈ N(v) ∪ {v}} h_u [+ b])`, a mean
 //! readout over each graph's nodes, and a fully connected layer (with bias) to C logits;

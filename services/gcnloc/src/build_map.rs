@@ -147,7 +147,7 @@ pub fn parse_attributes(s: &str) -> Result<Vec<Attribute>, String> {
 }
 
 /// What a teacher looks at: a whole attribute image, or one of the SVSL boxes of the RGB
-/// image (DESIGN.md §1.5; 1 CENTER, 2 RIGHT, 3 LEFT).
+/// image (docs/method.md §5; 1 CENTER, 2 RIGHT, 3 LEFT).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum View {
     Whole(Attribute),

@@ -1,5 +1,5 @@
 //! `gcnloc eval`: every method on exactly the same query sequences of a (map, query) pair
-//! (DESIGN.md §1): the teacher single view and its vote, SeqSLAM on thumbnails and on the
+//! (docs/method.md): the teacher single view and its vote, SeqSLAM on thumbnails and on the
 //! teacher's distances, and students on each graph kind, with the node-feature and
 //! self-feature ablations. Several seasons give every ordered pair.
 

@@ -300,7 +300,7 @@ pub struct QueryDescriptors {
 }
 
 /// The scored view sequences of `query` against the map of `bundle` (the pair protocol of
-/// DESIGN.md §1), with their truth in the bundle's class ids.
+/// docs/method.md), with their truth in the bundle's class ids.
 pub fn scored_sequences(
     bundle: &MapBundle,
     map: &Traversal,

@@ -1,4 +1,4 @@
-//! Scene-graph assembly (DESIGN.md §1.5, §2): the teacher publishes one vector per attribute
+//! Scene-graph assembly (docs/method.md §5, docs/protocol.md): the teacher publishes one vector per attribute
 //! image of a frame (`rank/<attr>`); [`Assembler`] joins them by frame id, keeps the recent
 //! frames, and makes an MVIL graph whenever a view sequence of W frames is complete.
 //!

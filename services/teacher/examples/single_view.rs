@@ -1,4 +1,4 @@
-//! Single-view teacher accuracy on a (map, query) pair, by the protocol of DESIGN.md §1: the
+//! Single-view teacher accuracy on a (map, query) pair, by the protocol of docs/method.md: the
 //! place classes of the pair, the first frame of every query view sequence, top-1 and
 //! recall@5 of the class-specific nearest neighbour. A measurement aid until `gcnloc eval`.
 //!

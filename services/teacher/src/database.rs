@@ -272,7 +272,7 @@ impl MapDatabase {
     }
 
     /// The class distances of map image `j` itself, for the student's training graphs
-    /// (DESIGN.md §1.6): [`SelfFeatures::Kept`] queries it as it is (the authors' code: it
+    /// (docs/method.md §6): [`SelfFeatures::Kept`] queries it as it is (the authors' code: it
     /// finds itself, distance 0 to its own class); [`SelfFeatures::LeftOut`] without image j
     /// and the map images up to `window` positions before and after it in the traversal (its
     /// view-sequence neighbours), as a query from another traversal would see the map.

@@ -1,4 +1,4 @@
-//! The teacher (DESIGN.md §1.4): a global descriptor per attribute image, a map database per
+//! The teacher (docs/method.md §4): a global descriptor per attribute image, a map database per
 //! attribute, class-specific nearest-neighbour distances, and the reciprocal-rank vectors
 //! handed to the student.
 //!

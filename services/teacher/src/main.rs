@@ -40,7 +40,7 @@ struct Args {
     /// The vector published: rr (reciprocal ranks, the paper's), rank, dist or raw.
     #[arg(long, default_value = "rr", value_parser = parse_feature)]
     feature: NodeFeature,
-    /// Also rank the CENTER, RIGHT and LEFT boxes of each RGB frame (DESIGN.md §1.5) against
+    /// Also rank the CENTER, RIGHT and LEFT boxes of each RGB frame (docs/method.md §5) against
     /// the RGB map, on `rank/rgb-center`, `rank/rgb-right`, `rank/rgb-left`: the nodes of
     /// SVSL graphs.
     #[arg(long)]

@@ -1,4 +1,4 @@
-//! From class distances to the teacher's node features (DESIGN.md §1.4).
+//! From class distances to the teacher's node features (docs/method.md §4).
 //!
 //! `d` (length C) holds, for each place class, the distance from a query to the nearest
 //! map image of that class. Ranks order the classes by distance: 0 is the nearest class,

@@ -85,7 +85,7 @@ impl FrameReader for Nordland {
     fn skipped(&self) -> &[Skipped] {
         &self.skipped
     }
-    /// W consecutive frames (DESIGN.md §1.2): they are already far apart.
+    /// W consecutive frames (docs/method.md §2): they are already far apart.
     fn stepping(&self, _spacing_m: f64) -> Stepping {
         Stepping::Consecutive
     }
