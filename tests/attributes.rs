@@ -63,6 +63,7 @@ fn header(id: u64, format: PixelFormat) -> FrameHeader {
         producer_id: 0,
         feature: 0,
         publisher_pid: 0,
+        flags: 0,
     }
 }
 

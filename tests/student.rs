@@ -129,6 +129,15 @@ fn live_default_student_equals_the_offline_student_row() {
         "train printed {printed_top1}, live {correct}/31"
     );
     check_live_row(&v, correct);
+    // Graph ids have gaps by design (a graph per frame that ends a sequence): the gcn
+    // service counts none of them as dropped.
+    let gcn = v["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["service"] == "gcn")
+        .unwrap();
+    assert_eq!(gcn["dropped"].as_u64(), Some(0), "{gcn}");
     // The launcher's table counts every "I don't know" the student said (`compare` checked
     // them against the offline answers frame by frame).
     let unknown = live.values().filter(|l| l.unknown).count() as u64;

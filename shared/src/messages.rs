@@ -126,6 +126,9 @@ pub struct FrameHeader {
     /// a restarted process from those of the one before it. Set by
     /// [`crate::transport::FrameOutput`].
     pub publisher_pid: u32,
+    /// Bit 0 ([`FrameHeader::SPARSE_IDS`]): this publisher's ids are not consecutive (a graph
+    /// is known by the frame that ends its sequence), so readers count no gaps in them.
+    pub flags: u32,
 }
 
 /// What the values of an F32 rank vector are ([`FrameHeader::feature`]).
@@ -175,6 +178,9 @@ impl VectorKind {
 }
 
 impl FrameHeader {
+    /// [`FrameHeader::flags`] bit: ids with gaps by design.
+    pub const SPARSE_IDS: u32 = 1;
+
     pub fn pixel_format(&self) -> Result<PixelFormat, BadField> {
         match self.pixel_format {
             1 => Ok(PixelFormat::Rgb8),
@@ -359,6 +365,7 @@ mod tests {
         // docs/protocol.md documents these sizes; a change breaks every reader in the field.
         assert_eq!(std::mem::size_of::<FrameHeader>(), 88);
         assert_eq!(std::mem::offset_of!(FrameHeader, publisher_pid), 80);
+        assert_eq!(std::mem::offset_of!(FrameHeader, flags), 84);
         assert_eq!(std::mem::align_of::<FrameHeader>(), 8);
         assert_eq!(std::mem::offset_of!(FrameHeader, class_id), 48);
         assert_eq!(std::mem::size_of::<StatsMessage>() % 8, 0);

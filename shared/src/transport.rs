@@ -303,6 +303,7 @@ pub struct FrameOutput {
     wake: Wake,
     published: Cell<u64>,
     id_stride: u32,
+    flags: u32,
 }
 
 impl FrameOutput {
@@ -364,6 +365,7 @@ impl FrameOutput {
             wake,
             published: Cell::new(0),
             id_stride: 1,
+            flags: 0,
         };
         // Readers already there are let attach now, before the service says it is ready,
         // rather than on its first frame (where the wait made a live source's next frames
@@ -378,6 +380,13 @@ impl FrameOutput {
     /// step by `instances`, which every header says (readers count gaps per publisher).
     pub fn with_id_stride(mut self, instances: u32) -> Self {
         self.id_stride = instances.max(1);
+        self
+    }
+
+    /// Its ids are not consecutive (graphs, known by their last frame): every header says
+    /// so, and readers count no gaps in them.
+    pub fn with_sparse_ids(mut self) -> Self {
+        self.flags |= FrameHeader::SPARSE_IDS;
         self
     }
 
@@ -417,6 +426,7 @@ impl FrameOutput {
         *sample.user_header_mut() = FrameHeader {
             id_stride: self.id_stride,
             publisher_pid: std::process::id(),
+            flags: header.flags | self.flags,
             ..header
         };
         if self.wake.announces() {
@@ -672,8 +682,10 @@ impl FrameInput {
             match self.subscriber.receive() {
                 Ok(Some(s)) => {
                     let h = s.user_header();
-                    let delta = gap(&mut self.last_ids, s.origin(), h.frame_id, h.id_stride);
-                    self.dropped = self.dropped.saturating_add_signed(delta);
+                    if h.flags & FrameHeader::SPARSE_IDS == 0 {
+                        let delta = gap(&mut self.last_ids, s.origin(), h.frame_id, h.id_stride);
+                        self.dropped = self.dropped.saturating_add_signed(delta);
+                    }
                     self.received += 1;
                     self.pending.push_back(s);
                 }

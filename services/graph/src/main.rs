@@ -170,7 +170,9 @@ fn run(args: Args) -> Result<(), Failure> {
         .iter()
         .map(|&t| rt.frame_input(t))
         .collect::<Result<_, _>>()?;
-    let output: FrameOutput = rt.frame_output(Topic::Graph, bytes, args.backpressure)?;
+    let output: FrameOutput = rt
+        .frame_output(Topic::Graph, bytes, args.backpressure)?
+        .with_sparse_ids();
     let timeout_ns = args.timeout_ms.saturating_mul(1_000_000);
     let mut assembler = match spec.kind {
         GraphKind::Mvil => {
@@ -245,6 +247,7 @@ fn run(args: Args) -> Result<(), Failure> {
                 producer_id: map_id,
                 feature,
                 publisher_pid: 0,
+                flags: 0,
             };
             let mut loan = output.loan(header)?;
             loan.pixels_mut().copy_from_slice(&buf);

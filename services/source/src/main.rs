@@ -256,6 +256,7 @@ fn publish(
         producer_id: 0,
         feature: 0,
         publisher_pid: 0,
+        flags: 0,
     };
     send(&outputs.rgb, image, header)?;
     if let Some((left_out, right_out)) = &outputs.stereo {
