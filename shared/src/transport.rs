@@ -292,6 +292,10 @@ fn frame_ports(
     Ok((name, data, event))
 }
 
+/// Pixels of the frame size an image output is first sized for (the paper's 1080 × 800
+/// RobotCar frames); a larger frame grows the segment on demand.
+pub const EXPECTED_FRAME_PIXELS: usize = 1080 * 800;
+
 /// Publishes image frames on one topic.
 pub struct FrameOutput {
     topic: String,

@@ -6,7 +6,7 @@ use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
 use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput};
+use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use std::process::ExitCode;
 
 /// Reads RGB frames from `<namespace>/frame/rgb`, publishes their Canny edge images (one byte
@@ -55,7 +55,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut rt = ServiceRuntime::start("canny", args.service.instance, &args.service.namespace)?;
     let mut input = rt.frame_input(Topic::FrameRgb)?;
     let output = rt
-        .frame_output(Topic::FrameCanny, 1080 * 800, args.backpressure)?
+        .frame_output(Topic::FrameCanny, EXPECTED_FRAME_PIXELS, args.backpressure)?
         .with_id_stride(args.service.instances);
     let mut filter = CannyFilter::new(params);
     run_filter(

@@ -6,7 +6,7 @@ use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, run_pair_filter, ServiceRuntime};
 use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput};
+use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -70,7 +70,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut rt = ServiceRuntime::start("depth", args.service.instance, &args.service.namespace)?;
     let mut input = rt.frame_input(Topic::FrameRgb)?;
     let output = rt
-        .frame_output(Topic::FrameDepth, 1080 * 800, args.backpressure)?
+        .frame_output(Topic::FrameDepth, EXPECTED_FRAME_PIXELS, args.backpressure)?
         .with_id_stride(args.service.instances);
     eprintln!("gcnloc-depth: {}", depth.model_path().display());
     run_filter(
@@ -107,7 +107,7 @@ fn run_stereo(args: &Args, pct: Percentiles) -> Result<(), Failure> {
     let mut left = rt.frame_input(Topic::FrameStereoLeft)?;
     let mut right = rt.frame_input(Topic::FrameStereoRight)?;
     let output = rt
-        .frame_output(Topic::FrameDepth, 1080 * 800, args.backpressure)?
+        .frame_output(Topic::FrameDepth, EXPECTED_FRAME_PIXELS, args.backpressure)?
         .with_id_stride(args.service.instances);
     eprintln!("gcnloc-depth: stereo, {settings:?}");
     run_pair_filter(

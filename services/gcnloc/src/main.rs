@@ -18,6 +18,7 @@ mod plots;
 mod train_cmd;
 
 use clap::{Parser, Subcommand};
+use gcnloc_shared::EXIT_BAD_INPUT;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -154,6 +155,18 @@ fn keep_large_allocations_in_the_heap() {
     }
 }
 
+/// The exit of a subcommand: 0, or its error printed as `gcnloc <name>: <error>` and `code`
+/// (2 where a failure means bad input, README).
+fn finish<E: std::fmt::Display>(name: &str, result: Result<(), E>, code: i32) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("gcnloc {name}: {e}");
+            ExitCode::from(code as u8)
+        }
+    }
+}
+
 fn parse_namespace(s: &str) -> Result<gcnloc_shared::topics::Namespace, String> {
     gcnloc_shared::topics::Namespace::new(s).map_err(|e| e.to_string())
 }
@@ -219,73 +232,22 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
-        Cmd::Eval(args) => match eval::run(&args) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("gcnloc eval: {e}");
-                ExitCode::FAILURE
-            }
-        },
-        Cmd::Train(args) if args.check().is_err() => {
-            eprintln!("gcnloc train: {}", args.check().err().unwrap_or_default());
-            ExitCode::from(2)
-        }
-        Cmd::Train(args) => match train_cmd::run(&args) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("gcnloc train: {e}");
-                ExitCode::FAILURE
-            }
-        },
-        Cmd::BuildMap(args) => match build_map::run(&args) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("gcnloc build-map: {e}");
-                ExitCode::from(2)
-            }
-        },
+        Cmd::Eval(args) => finish("eval", eval::run(&args), 1),
+        Cmd::Train(args) if args.check().is_err() => finish("train", args.check(), EXIT_BAD_INPUT),
+        Cmd::Train(args) => finish("train", train_cmd::run(&args), 1),
+        Cmd::BuildMap(args) => finish("build-map", build_map::run(&args), EXIT_BAD_INPUT),
         Cmd::Bench {
             which: BenchCmd::Ipc(args),
-        } => match bench_ipc::run(&args) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("gcnloc bench ipc: {e}");
-                ExitCode::FAILURE
-            }
-        },
+        } => finish("bench ipc", bench_ipc::run(&args), 1),
         Cmd::Bench {
             which: BenchCmd::Filters(args),
-        } => match bench_filters::run(&args) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("gcnloc bench filters: {e}");
-                ExitCode::FAILURE
-            }
-        },
+        } => finish("bench filters", bench_filters::run(&args), 1),
         Cmd::Bench {
             which: BenchCmd::Teacher(args),
-        } => match bench_teacher::run(&args) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("gcnloc bench teacher: {e}");
-                ExitCode::FAILURE
-            }
-        },
+        } => finish("bench teacher", bench_teacher::run(&args), 1),
         Cmd::Bench {
             which: BenchCmd::Gcn(args),
-        } => match bench_gcn::run(&args) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("gcnloc bench gcn: {e}");
-                ExitCode::FAILURE
-            }
-        },
-        Cmd::BenchIpcPeer(args) => match bench_ipc::peer(&args) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("gcnloc bench-ipc-peer: {e}");
-                ExitCode::FAILURE
-            }
-        },
+        } => finish("bench gcn", bench_gcn::run(&args), 1),
+        Cmd::BenchIpcPeer(args) => finish("bench-ipc-peer", bench_ipc::peer(&args), 1),
     }
 }

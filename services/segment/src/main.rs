@@ -7,7 +7,7 @@ use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
 use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput};
+use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -56,10 +56,18 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut input = rt.frame_input(Topic::FrameRgb)?;
     let stride = args.service.instances;
     let colour = rt
-        .frame_output(Topic::FrameSegment, 1080 * 800 * 3, args.backpressure)?
+        .frame_output(
+            Topic::FrameSegment,
+            EXPECTED_FRAME_PIXELS * 3,
+            args.backpressure,
+        )?
         .with_id_stride(stride);
     let ids = rt
-        .frame_output(Topic::FrameSegmentIds, 1080 * 800, args.backpressure)?
+        .frame_output(
+            Topic::FrameSegmentIds,
+            EXPECTED_FRAME_PIXELS,
+            args.backpressure,
+        )?
         .with_id_stride(stride);
     eprintln!(
         "gcnloc-segment: {} at {}",

@@ -7,7 +7,7 @@ use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{Backpressure, FrameOutput};
+use gcnloc_shared::transport::{Backpressure, FrameOutput, EXPECTED_FRAME_PIXELS};
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
 use gcnloc_source::{period, Pacer, Replay};
 use std::process::ExitCode;
@@ -111,7 +111,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut rt = ServiceRuntime::start("source", args.service.instance, &args.service.namespace)?;
     let bytes = reader
         .image(&frames[args.start])
-        .map_or(1080 * 800 * 3, |i| i.rgb_bytes());
+        .map_or(EXPECTED_FRAME_PIXELS * 3, |i| i.rgb_bytes());
     let outputs = Outputs {
         rgb: rt.frame_output(Topic::FrameRgb, bytes, backpressure)?,
         stereo: match args.stereo {
