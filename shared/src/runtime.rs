@@ -7,150 +7,19 @@ use crate::stats::Histogram;
 use crate::time::now_ns;
 use crate::topics::{Namespace, Topic};
 use crate::transport::{
-    iceoryx_config, Backpressure, Frame, FrameInput, FrameOutput, TransportError, Wake,
-    STATS_LIMITS,
+    Backpressure, Frame, FrameInput, FrameOutput, TransportError, Wake, STATS_LIMITS,
 };
-use iceoryx2::node::NodeView;
+// The signal flag and the pipeline's nodes live in modules of their own (transport and
+// service need them too); re-exported here, where services look for them.
+pub use crate::nodes::{
+    alive_nodes, create_node, release_namespace, release_service_namespace, AliveNode,
+    ReleaseOnDrop,
+};
+pub use crate::signals::{install_signal_handler, termination_requested, termination_signal};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
-use std::sync::Once;
 use std::time::{Duration, Instant};
-
-static TERMINATE: AtomicBool = AtomicBool::new(false);
-static SIGNAL: AtomicI32 = AtomicI32::new(0);
-static INSTALL: Once = Once::new();
-
-extern "C" fn on_signal(signal: libc::c_int) {
-    let _ = SIGNAL.compare_exchange(0, signal, Ordering::SeqCst, Ordering::SeqCst);
-    TERMINATE.store(true, Ordering::SeqCst);
-}
-
-/// Installs the SIGINT/SIGTERM handler (once per process). After it, the first such signal
-/// sets [`termination_requested`] instead of killing the process, so a service can finish
-/// the frame in hand, publish its last stats and release its shared memory.
-pub fn install_signal_handler() {
-    INSTALL.call_once(|| {
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-        unsafe {
-            let mut sa: libc::sigaction = std::mem::zeroed();
-            sa.sa_sigaction = on_signal as *const () as usize;
-            libc::sigemptyset(&mut sa.sa_mask);
-            // No SA_RESTART: a blocking wait returns early so the loop sees the request.
-            sa.sa_flags = 0;
-            libc::sigaction(libc::SIGINT, &sa, std::ptr::null_mut());
-            libc::sigaction(libc::SIGTERM, &sa, std::ptr::null_mut());
-        }
-    });
-}
-
-/// True once SIGINT or SIGTERM has been received (after [`install_signal_handler`]).
-pub fn termination_requested() -> bool {
-    TERMINATE.load(Ordering::SeqCst)
-}
-
-/// The first stop signal received (SIGINT or SIGTERM), if any.
-pub fn termination_signal() -> Option<i32> {
-    Some(SIGNAL.load(Ordering::SeqCst)).filter(|&s| s != 0)
-}
-
-/// Removes iceoryx2's management file of the pipeline `ns` from /dev/shm when no process of
-/// it is alive any more (it outlives every node otherwise, world-writable). The last process
-/// of a pipeline calls it as it ends: the launcher, or a service run on its own.
-pub fn release_namespace(ns: &Namespace) {
-    // What killed processes left behind goes first (as a new node would remove it).
-    let _ = Node::<ipc::Service>::list(&iceoryx_config(ns), |state| {
-        if let NodeState::Dead(view) = state {
-            let _ = view.try_remove_stale_resources();
-        }
-        CallbackProgression::Continue
-    });
-    if !alive_nodes(ns).is_ok_and(|n| n.is_empty()) {
-        return;
-    }
-    let prefix = crate::transport::file_prefix(ns);
-    if let Ok(rd) = std::fs::read_dir("/dev/shm") {
-        for e in rd.flatten() {
-            let name = e.file_name().to_string_lossy().into_owned();
-            if name.starts_with(&prefix) && name.ends_with(".global_mgmt") {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
-}
-
-/// Releases a namespace when dropped (see [`release_namespace`]): declare it before the
-/// nodes of a tool that makes its own pipelines (a bench), so it runs after they are gone.
-pub struct ReleaseOnDrop(pub Namespace);
-
-impl Drop for ReleaseOnDrop {
-    fn drop(&mut self) {
-        release_namespace(&self.0);
-    }
-}
-
-/// The namespace of this process's [`ServiceRuntime`], released when the service ends.
-static SERVICE_NAMESPACE: std::sync::OnceLock<Namespace> = std::sync::OnceLock::new();
-
-/// Releases the namespace this process's service ran in (see [`release_namespace`]); called
-/// by [`crate::service::exit_with`] once the runtime and its node are gone.
-pub fn release_service_namespace() {
-    if let Some(ns) = SERVICE_NAMESPACE.get() {
-        release_namespace(ns);
-    }
-}
-
-/// A live process's node in a pipeline's namespace.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct AliveNode {
-    pub name: String,
-    pub pid: u32,
-}
-
-/// The nodes of the pipeline `ns` whose processes are alive (dead ones are left out).
-pub fn alive_nodes(ns: &Namespace) -> Result<Vec<AliveNode>, TransportError> {
-    let mut out = Vec::new();
-    Node::<ipc::Service>::list(&iceoryx_config(ns), |state| {
-        if let NodeState::Alive(view) = state {
-            let name = view
-                .details()
-                .as_ref()
-                .map(|d| d.name().to_string())
-                .unwrap_or_default();
-            let pid = view
-                .id()
-                .pid::<ipc::Service>()
-                .map_or(0, |p| p.value() as u32);
-            out.push(AliveNode { name, pid });
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| TransportError::Node {
-        node: format!("(list of {})", ns.as_str()),
-        reason: format!("{e:?}"),
-    })?;
-    Ok(out)
-}
-
-/// Creates an iceoryx2 node for the pipeline `ns`. Creating it removes the resources of
-/// dead nodes of the same pipeline.
-pub fn create_node(name: &str, ns: &Namespace) -> Result<Node<ipc::Service>, TransportError> {
-    // iceoryx2 logs every missing config file at Info; the config is set in code.
-    set_log_level(LogLevel::Warn);
-    let node_err = |reason: String| TransportError::Node {
-        node: name.to_string(),
-        reason,
-    };
-    let node_name = NodeName::new(name).map_err(|e| node_err(format!("{e:?}")))?;
-    NodeBuilder::new()
-        .name(&node_name)
-        .config(&iceoryx_config(ns))
-        // We handle the signals ourselves (see install_signal_handler).
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| node_err(format!("{e:?}")))
-}
 
 fn stats_factory(
     node: &Node<ipc::Service>,
@@ -235,7 +104,7 @@ impl ServiceRuntime {
     /// nodes of the pipeline) and the stats publisher.
     pub fn start(service: &str, instance: u32, ns: &Namespace) -> Result<Self, TransportError> {
         install_signal_handler();
-        let _ = SERVICE_NAMESPACE.set(ns.clone());
+        crate::nodes::set_service_namespace(ns);
         let node = create_node(&format!("{service}-{instance}"), ns)?;
         let stats = stats_factory(&node, ns)?
             .publisher_builder()

@@ -77,7 +77,7 @@ impl<E: std::error::Error + Send + Sync + 'static> From<E> for Failure {
 /// Runs a service's `run` and maps its result to an exit code: 0, [`crate::EXIT_BAD_INPUT`]
 /// for bad input, 1 for anything else; the error is printed as `<binary>: <message>`.
 pub fn exit_with(binary: &str, result: Result<(), Failure>) -> ExitCode {
-    crate::runtime::release_service_namespace();
+    crate::nodes::release_service_namespace();
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure::BadInput(e)) => {

@@ -344,7 +344,7 @@ impl FrameOutput {
                 // While a reader is full, keep retrying but let a stop request through, and
                 // stop burning the core after the first millisecond.
                 .set_backpressure_handler(|info: &iceoryx2::port::BackpressureInfo| {
-                    if crate::runtime::termination_requested() {
+                    if crate::signals::termination_requested() {
                         return BackpressureAction::DiscardData;
                     }
                     if info.elapsed_time > Duration::from_millis(1) {
