@@ -4,6 +4,7 @@
 //! (README: 0 exact, 1 failure, 2 bad input, 3 degraded, 130/143 signals). One test per case
 //! of issue 12.
 
+use gcnloc_shared::messages::StatsMessage;
 use gcnloc_shared::topics::Namespace;
 use gcnloc_tests::*;
 use serde_json::Value;
@@ -102,29 +103,41 @@ fn out_text(out: &Output) -> String {
     )
 }
 
+/// A canny + source pipeline (`tag` names its namespace and folder) started under the
+/// launcher with `extra` options, once `who` has processed `at_least` frames: the namespace,
+/// the pipeline file, the launcher, the stats watch and `who`'s report then.
+fn canny_pipeline_running(
+    tag: &str,
+    source_args: Vec<String>,
+    extra: &[&str],
+    who: &str,
+    at_least: u64,
+) -> (Namespace, PathBuf, Proc, StatsWatch, StatsMessage) {
+    let ns = unique_namespace(tag);
+    let dir = temp_dir(tag);
+    let p = pipeline(
+        &dir,
+        &ns,
+        &[("canny", vec![], 1), ("source", source_args, 1)],
+    );
+    let watch = StatsWatch::open(&ns);
+    let launcher = run(&p, extra);
+    let report = watch.wait_for(
+        &format!("{who} to process {at_least} frames"),
+        Duration::from_secs(60),
+        |m| m.service_name() == who && m.processed >= at_least,
+    );
+    (ns, p, launcher, watch, report)
+}
+
 /// Case 1 and 3: a source killed with SIGKILL is restarted and goes on after the last frame
 /// the pipeline saw: no frame twice, every frame once, and the source's count is what was
 /// sent (the killed process's part counted by the launcher, not its last report).
 #[test]
 fn a_killed_source_resumes_where_it_stopped_and_nothing_is_counted_twice() {
-    let ns = unique_namespace("fsrc");
-    let dir = temp_dir("fsrc");
     let frames = 150;
-    let p = pipeline(
-        &dir,
-        &ns,
-        &[
-            ("canny", vec![], 1),
-            ("source", source(frames, 40, "block"), 1),
-        ],
-    );
-    let watch = StatsWatch::open(&ns);
-    let launcher = run(&p, &[]);
-    let first = watch.wait_for(
-        "the source to publish 40 frames",
-        Duration::from_secs(60),
-        |m| m.service_name() == "source" && m.published >= 40,
-    );
+    let (ns, p, launcher, watch, first) =
+        canny_pipeline_running("fsrc", source(frames, 40, "block"), &[], "source", 40);
     signal(first.pid, libc::SIGKILL);
     watch.wait_for("a restarted source", Duration::from_secs(30), |m| {
         m.service_name() == "source" && m.pid != first.pid
@@ -168,21 +181,8 @@ fn a_killed_source_resumes_where_it_stopped_and_nothing_is_counted_twice() {
 /// from it, so its row adds up to the topic's.
 #[test]
 fn a_killed_filters_counters_are_what_arrived_from_it() {
-    let ns = unique_namespace("fcan");
-    let dir = temp_dir("fcan");
-    let p = pipeline(
-        &dir,
-        &ns,
-        &[
-            ("canny", vec![], 1),
-            ("source", source(120, 40, "block"), 1),
-        ],
-    );
-    let watch = StatsWatch::open(&ns);
-    let launcher = run(&p, &[]);
-    let first = watch.wait_for("canny to process 30 frames", Duration::from_secs(60), |m| {
-        m.service_name() == "canny" && m.processed >= 30
-    });
+    let (ns, p, launcher, watch, first) =
+        canny_pipeline_running("fcan", source(120, 40, "block"), &[], "canny", 30);
     // Let it go on for a moment after its report: its last report is then stale.
     std::thread::sleep(Duration::from_millis(500));
     signal(first.pid, libc::SIGKILL);
@@ -213,22 +213,11 @@ fn a_killed_graph_service_invents_no_lost_graphs() {
     let map = dir.join("map.gcnloc");
     let s = format!("nordland:{}", summer.display());
     let w = format!("nordland:{}", winter.display());
-    for args in [
-        vec![
-            "build-map",
-            &s,
-            "--attributes",
-            "rgb,canny",
-            "--out",
-            map.to_str().unwrap(),
-        ],
-        vec!["train", &s, "--map", map.to_str().unwrap(), "--no-cache"],
-    ] {
-        let out = Command::new(bin("gcnloc")).args(&args).output().unwrap();
-        assert!(out.status.success(), "{args:?}: {}", out_text(&out));
-    }
+    let m = map.to_str().unwrap();
+    gcnloc(&["build-map", &s, "--attributes", "rgb,canny", "--out", m]);
+    gcnloc(&["train", &s, "--map", m, "--no-cache"]);
     let ns = unique_namespace(tag);
-    let m = map.to_str().unwrap().to_string();
+    let m = m.to_string();
     let p = pipeline(
         &dir,
         &ns,
@@ -297,21 +286,8 @@ fn a_killed_graph_service_invents_no_lost_graphs() {
 /// exit 143 and 130.
 #[test]
 fn a_namespace_in_use_is_refused_and_signals_give_their_exit_codes() {
-    let ns = unique_namespace("fns");
-    let dir = temp_dir("fns");
-    let p = pipeline(
-        &dir,
-        &ns,
-        &[
-            ("canny", vec![], 1),
-            ("source", source(400, 20, "discard"), 1),
-        ],
-    );
-    let watch = StatsWatch::open(&ns);
-    let first = run(&p, &[]);
-    watch.wait_for("the first run's source", Duration::from_secs(60), |m| {
-        m.service_name() == "source" && m.published > 2
-    });
+    let (ns, p, first, watch, _) =
+        canny_pipeline_running("fns", source(400, 20, "discard"), &[], "source", 3);
     let second = Proc::spawn(Command::new(bin("gcnloc")).args(["run", p.to_str().unwrap()]))
         .finish(Duration::from_secs(30));
     let err = text(&second.stderr);
@@ -491,21 +467,13 @@ fn a_service_over_a_topics_reader_limit_is_bad_input_not_a_crash() {
 /// found stalled, killed and restarted; the run ends, and the table says so.
 #[test]
 fn a_stalled_service_is_reported_and_restarted() {
-    let ns = unique_namespace("fstall");
-    let dir = temp_dir("fstall");
-    let p = pipeline(
-        &dir,
-        &ns,
-        &[
-            ("canny", vec![], 1),
-            ("source", source(120, 40, "block"), 1),
-        ],
+    let (ns, p, launcher, watch, first) = canny_pipeline_running(
+        "fstall",
+        source(120, 40, "block"),
+        &["--stall-after", "2"],
+        "canny",
+        20,
     );
-    let watch = StatsWatch::open(&ns);
-    let launcher = run(&p, &["--stall-after", "2"]);
-    let first = watch.wait_for("canny to process 20 frames", Duration::from_secs(60), |m| {
-        m.service_name() == "canny" && m.processed >= 20
-    });
     signal(first.pid, libc::SIGSTOP);
     drop(watch);
     let out = launcher.finish(Duration::from_secs(90));

@@ -17,14 +17,28 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-fn gcnloc(args: &[&str]) -> std::process::Output {
-    let out = Command::new(bin("gcnloc")).args(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "gcnloc {args:?}: {}",
-        text(&out.stderr)
-    );
-    out
+/// Builds the map of `summer` (`build_extra`: build-map options) and trains the student on
+/// it (`extra`: train options), scoring it on `winter`; the offline predictions go to
+/// `predictions`. Returns what train printed.
+fn build_and_train(
+    summer: &Path,
+    winter: &Path,
+    map: &Path,
+    predictions: &Path,
+    build_extra: &[&str],
+    extra: &[&str],
+) -> String {
+    let s = format!("nordland:{}", summer.display());
+    let w = format!("nordland:{}", winter.display());
+    let m = map.to_str().unwrap();
+    let mut build = vec!["build-map", &s, "--out", m];
+    build.extend(build_extra);
+    gcnloc(&build);
+    let p = predictions.to_str().unwrap();
+    let mut args = vec!["train", &s, "--map", m, "--query", &w, "--predictions", p];
+    args.push("--no-cache");
+    args.extend(extra);
+    text(&gcnloc(&args).stdout)
 }
 
 /// A summer-60 map with a student trained on it (`extra`: train options), and the winter-60
@@ -38,23 +52,8 @@ fn trained_map(
     let summer = first_60("summer", tag);
     let winter = first_60("winter", tag);
     let map = temp_dir(tag).join("map.gcnloc");
-    let s = format!("nordland:{}", summer.display());
-    let w = format!("nordland:{}", winter.display());
-    gcnloc(&["build-map", &s, "--out", map.to_str().unwrap()]);
-    let mut args = vec![
-        "train",
-        &s,
-        "--map",
-        map.to_str().unwrap(),
-        "--query",
-        &w,
-        "--predictions",
-        predictions.to_str().unwrap(),
-        "--no-cache",
-    ];
-    args.extend(extra);
-    let out = gcnloc(&args);
-    (summer, winter, map, text(&out.stdout))
+    let printed = build_and_train(&summer, &winter, &map, predictions, &[], extra);
+    (summer, winter, map, printed)
 }
 
 /// The localize pipeline of the tests: canny, segment, teacher, graph, gcn and the source
@@ -508,39 +507,27 @@ fn places_removed_from_the_map_are_answered_i_dont_know() {
     }
     let map = temp_dir(tag).join("map.gcnloc");
     let predictions = temp_dir(&format!("{tag}-out")).join("predictions.json");
-    let s = format!("nordland:{}", map_dir.display());
-    let w = format!("nordland:{}", query_dir.display());
-    gcnloc(&[
-        "build-map",
-        &s,
-        "--attributes",
-        "rgb,canny",
-        "--out",
-        map.to_str().unwrap(),
-    ]);
-    let out = gcnloc(&[
-        "train",
-        &s,
-        "--map",
-        map.to_str().unwrap(),
-        "--query",
-        &w,
-        "--predictions",
-        predictions.to_str().unwrap(),
-        "--no-cache",
-    ]);
+    let printed = build_and_train(
+        &map_dir,
+        &query_dir,
+        &map,
+        &predictions,
+        &["--attributes", "rgb,canny"],
+        &[],
+    );
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&predictions).unwrap()).unwrap();
     let (mut seen, mut seen_out, mut unseen, mut unseen_out) = (0, 0, 0, 0);
     for r in v.as_array().unwrap() {
-        let out = r["unknown"].as_bool().unwrap() as usize;
+        let out = r["unknown"]
+            .as_bool()
+            .expect("an unknown flag per prediction") as usize;
         if r["truth"].is_null() {
             (unseen, unseen_out) = (unseen + 1, unseen_out + out);
         } else {
             (seen, seen_out) = (seen + 1, seen_out + out);
         }
     }
-    let printed = text(&out.stdout);
     assert!(
         unseen >= 10 && seen >= 30,
         "{seen} seen, {unseen} unseen:\n{printed}"

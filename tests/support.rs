@@ -24,6 +24,20 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
+/// Runs `gcnloc args…` and asserts that it succeeded (its stderr in the failure message).
+pub fn gcnloc(args: &[&str]) -> Output {
+    let out = Command::new(bin("gcnloc"))
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run gcnloc {args:?}: {e}"));
+    assert!(
+        out.status.success(),
+        "gcnloc {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// The repository root.
 pub fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")

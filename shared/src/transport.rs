@@ -423,7 +423,8 @@ impl FrameOutput {
                     reason: reason(e),
                 })?;
         // A loaned sample is uninitialised memory (a reused one holds an old frame): zero it,
-        // so that the bytes a writer leaves alone are defined (about 0.1 ms per 2.6 MB frame).
+        // so that the bytes a writer leaves alone are defined (the zeroing loop alone, measured: 65 µs per 1080×800×3
+        // frame, release build, this 2-core VM).
         for b in sample.payload_mut() {
             b.write(0);
         }

@@ -608,6 +608,18 @@ pub struct TrainingSet {
 }
 
 impl TrainingSet {
+    /// The same sequences with only the versions in `range` of every map image.
+    pub fn with_versions(&self, range: std::ops::Range<usize>) -> TrainingSet {
+        TrainingSet {
+            versions: self
+                .versions
+                .iter()
+                .map(|v| v[range.clone()].to_vec())
+                .collect(),
+            sequences: self.sequences.clone(),
+        }
+    }
+
     /// Every sequence drawn `copies` times (each frame from a random version, seeded): the
     /// held-out sequences a calibration is fitted on.
     pub fn drawn(&self, copies: usize, seed: u64) -> Vec<(RankedSequence, u32)> {

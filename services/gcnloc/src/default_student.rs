@@ -422,29 +422,20 @@ pub fn calibrate(
         .map(|n| Version::Changed(Augment::Mix(n)))
         .find(|v| !used.contains(v))
         .ok_or("no random chain of changes left for the calibration")?;
+    // One pass over the map for the three versions; then the known places (versions 0, 1)
+    // and the unknown ones (version 2) apart.
     let spec = student.spec.clone();
-    let known = training_set_of(
-        bundle,
-        map,
-        map_spec,
-        gt,
-        &spec,
-        &[Version::Out, fresh],
-        workers,
-    )?;
-    let unknown = training_set_of(
-        bundle,
-        map,
-        map_spec,
-        gt,
-        &spec,
-        &[Version::ClassOut],
-        workers,
-    )?;
+    let all = [Version::Out, fresh, Version::ClassOut];
+    let set = training_set_of(bundle, map, map_spec, gt, &spec, &all, workers)?;
     let aligner = Aligner::new(student.clone(), map_classes(bundle), bundle.classes.len())?;
     let seed = seed ^ 0xCA11_B4A7E;
-    let unknown: Vec<RankedSequence> = unknown.drawn(1, seed).into_iter().map(|(q, _)| q).collect();
-    student.calibration = aligner.calibrate(&known.drawn(2, seed), &unknown)?;
+    let unknown: Vec<RankedSequence> = set
+        .with_versions(2..3)
+        .drawn(1, seed)
+        .into_iter()
+        .map(|(q, _)| q)
+        .collect();
+    student.calibration = aligner.calibrate(&set.with_versions(0..2).drawn(2, seed), &unknown)?;
     Ok(())
 }
 

@@ -805,44 +805,39 @@ fn write_plots(dir: &std::path::Path, rows: &[Row], details: &[Detail]) -> Resul
             .iter()
             .filter(|d| &d.map == m && &d.query == q)
             .collect();
-        let name = |d: &Detail| format!("{} (AP {:.3})", d.method, d.confidence.ap);
-        line_chart(
-            &dir.join(format!("pr_{}_{}", short(m), short(q))),
-            &Lines {
-                title: format!("Precision–recall, {} → {}", short(m), short(q)),
-                x_label: "recall".into(),
-                y_label: "precision".into(),
-                series: ds
-                    .iter()
-                    .map(|d| {
-                        let pts = d.confidence.curve.iter().map(|&(_, r, p)| (r, p)).collect();
-                        (name(d), pts)
-                    })
-                    .collect(),
-                diagonal: false,
-            },
-        )?;
-        line_chart(
-            &dir.join(format!("reliability_{}_{}", short(m), short(q))),
-            &Lines {
-                title: format!("Reliability, {} → {}", short(m), short(q)),
-                x_label: "confidence".into(),
-                y_label: "accuracy".into(),
-                series: ds
-                    .iter()
-                    .map(|d| {
-                        let pts = d
-                            .confidence
-                            .reliability
-                            .iter()
-                            .map(|b| (b.confidence, b.accuracy))
-                            .collect();
-                        (format!("{} (ECE {:.3})", d.method, d.confidence.ece), pts)
-                    })
-                    .collect(),
-                diagonal: true,
-            },
-        )?;
+        let pr = |d: &Detail| {
+            let pts = d.confidence.curve.iter().map(|&(_, r, p)| (r, p)).collect();
+            (format!("{} (AP {:.3})", d.method, d.confidence.ap), pts)
+        };
+        let reliability = |d: &Detail| {
+            let b = &d.confidence.reliability;
+            let pts = b.iter().map(|b| (b.confidence, b.accuracy)).collect();
+            (format!("{} (ECE {:.3})", d.method, d.confidence.ece), pts)
+        };
+        type Series<'a> = &'a dyn Fn(&Detail) -> (String, Vec<(f64, f64)>);
+        let charts: [(&str, &str, &str, &str, Series, bool); 2] = [
+            ("pr", "Precision–recall", "recall", "precision", &pr, false),
+            (
+                "reliability",
+                "Reliability",
+                "confidence",
+                "accuracy",
+                &reliability,
+                true,
+            ),
+        ];
+        for (file, title, x, y, series, diagonal) in charts {
+            line_chart(
+                &dir.join(format!("{file}_{}_{}", short(m), short(q))),
+                &Lines {
+                    title: format!("{title}, {} → {}", short(m), short(q)),
+                    x_label: x.into(),
+                    y_label: y.into(),
+                    series: ds.iter().map(|d| series(d)).collect(),
+                    diagonal,
+                },
+            )?;
+        }
     }
     eprintln!("eval: plots in {}", dir.display());
     Ok(())

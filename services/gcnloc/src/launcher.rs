@@ -231,6 +231,15 @@ impl Instance {
         }
     }
 
+    /// A counter summed over the last report of every process it has had.
+    fn reported(&self, f: fn(&StatsMessage) -> u64) -> u64 {
+        self.incarnations
+            .iter()
+            .filter_map(|c| c.last.as_ref())
+            .map(f)
+            .sum()
+    }
+
     /// Waits for the output of the process that just exited to be read to its end.
     fn join_readers(&mut self) {
         for r in self.readers.drain(..) {
@@ -1036,13 +1045,6 @@ impl Ctx<'_> {
             .iter()
             .map(|i| {
                 let (processed, published, counted_by_launcher) = self.counters(i, monitors);
-                let last = |f: fn(&StatsMessage) -> u64| -> u64 {
-                    i.incarnations
-                        .iter()
-                        .filter_map(|c| c.last.as_ref())
-                        .map(f)
-                        .sum()
-                };
                 ServiceSummary {
                     service: i.kind.name.to_string(),
                     instance: i.instance,
@@ -1051,8 +1053,8 @@ impl Ctx<'_> {
                     stalls: i.stalls,
                     processed,
                     published,
-                    dropped: last(|s| s.dropped),
-                    skipped: last(|s| s.skipped),
+                    dropped: i.reported(|s| s.dropped),
+                    skipped: i.reported(|s| s.skipped),
                     counted_by_launcher,
                     p50_us: i.current().map_or(0.0, |s| s.total_p50_us),
                     p99_us: i.current().map_or(0.0, |s| s.total_p99_us),
@@ -1150,17 +1152,10 @@ fn status_line(inst: &Instance, s: &StatsMessage) -> String {
         }
         _ => "running".to_string(),
     };
-    let total = |f: fn(&StatsMessage) -> u64| -> u64 {
-        inst.incarnations
-            .iter()
-            .filter_map(|c| c.last.as_ref())
-            .map(f)
-            .sum()
-    };
     format!(
         "{state}: {} done, {:.1}/s, p50 {:.0} µs, p99 {:.0} µs, dropped {}, skipped {}, queue {}, restarts {}",
         s.processed, s.window_rate_hz, s.window_p50_us, s.window_p99_us,
-        total(|m| m.dropped), total(|m| m.skipped), s.queue_depth, inst.restarts
+        inst.reported(|m| m.dropped), inst.reported(|m| m.skipped), s.queue_depth, inst.restarts
     )
 }
 

@@ -36,13 +36,15 @@ pub fn check_image_file(path: &Path) -> Result<(u32, u32), String> {
     if len == 0 {
         return Err("empty file (0 bytes)".into());
     }
-    let (width, height) = ImageReader::open(path)
-        .and_then(|r| r.with_guessed_format())
+    let mut head = [0u8; 8];
+    file.read_exact(&mut head).map_err(|e| e.to_string())?;
+    // The header from the same open file (one open per frame at start-up).
+    file.seek(SeekFrom::Start(0)).map_err(|e| e.to_string())?;
+    let (width, height) = ImageReader::new(std::io::BufReader::new(&mut file))
+        .with_guessed_format()
         .map_err(|e| e.to_string())?
         .into_dimensions()
         .map_err(|e| e.to_string())?;
-    let mut head = [0u8; 8];
-    file.read_exact(&mut head).map_err(|e| e.to_string())?;
     const PNG: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
     const IEND: [u8; 12] = [0, 0, 0, 0, b'I', b'E', b'N', b'D', 0xae, 0x42, 0x60, 0x82];
     let tail_must_be: Option<&[u8]> = if head == PNG {
