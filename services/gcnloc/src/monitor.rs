@@ -144,36 +144,52 @@ impl Tally {
     }
 }
 
-/// For a rank vector or a localization of a frame with a ground-truth class: (predicted
-/// class, true class).
-fn prediction(frame: &Frame) -> Option<(u32, u32)> {
-    let h = frame.header();
-    let truth = h.class()?;
-    if h.pixel_format().ok()? == PixelFormat::Bytes {
-        // A localization: the student's answer.
-        let loc = gcnloc_shared::graph::Localization::read(frame.pixels().ok()?).ok()?;
-        return Some((loc.class, truth));
-    }
-    if h.pixel_format().ok()? != PixelFormat::F32 {
-        return None;
-    }
-    let values: Vec<f32> = frame
-        .pixels()
-        .ok()?
-        .chunks_exact(4)
-        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        .collect();
-    let predicted = VectorKind::from_u32(h.feature)?.predicted_class(&values)?;
-    Some((predicted, truth))
+/// What a message answers, read once: for a rank vector or a localization of a frame with a
+/// ground-truth class, (predicted class, true class); for a localization, whether the
+/// student said "I don't know".
+struct Reading {
+    scored: Option<(u32, u32)>,
+    unknown: Option<bool>,
 }
 
-/// For a localization: whether the student abstained.
-fn abstains(frame: &Frame) -> Option<bool> {
-    if frame.header().pixel_format().ok()? != PixelFormat::Bytes {
-        return None;
+fn read_answer(frame: &Frame) -> Reading {
+    let h = frame.header();
+    let truth = h.class();
+    match h.pixel_format() {
+        Ok(PixelFormat::Bytes) => {
+            // A localization: the student's answer.
+            let loc = frame
+                .pixels()
+                .ok()
+                .and_then(|px| gcnloc_shared::graph::Localization::read(px).ok());
+            Reading {
+                scored: loc.as_ref().zip(truth).map(|(l, t)| (l.class, t)),
+                unknown: loc.map(|l| l.unknown),
+            }
+        }
+        Ok(PixelFormat::F32) => {
+            let scored = truth.and_then(|t| {
+                let values: Vec<f32> = frame
+                    .pixels()
+                    .ok()?
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .collect();
+                Some((
+                    VectorKind::from_u32(h.feature)?.predicted_class(&values)?,
+                    t,
+                ))
+            });
+            Reading {
+                scored,
+                unknown: None,
+            }
+        }
+        _ => Reading {
+            scored: None,
+            unknown: None,
+        },
     }
-    let loc = gcnloc_shared::graph::Localization::read(frame.pixels().ok()?).ok()?;
-    Some(loc.unknown)
 }
 
 /// A running monitor thread for one topic.
@@ -210,14 +226,14 @@ impl Monitor {
                     match input.next(Duration::from_millis(50)) {
                         Ok(Some(frame)) => {
                             let h = *frame.header();
-                            let scored = prediction(&frame);
+                            let r = read_answer(&frame);
                             if let Ok(mut t) = tally.lock() {
                                 t.record_message(h.frame_id, h.publisher_pid, h.dataset_index);
-                                if let Some((predicted, truth)) = scored {
+                                if let Some((predicted, truth)) = r.scored {
                                     t.score(predicted, truth);
                                 }
-                                if topic == Topic::Localization {
-                                    t.answer(abstains(&frame).unwrap_or(false), scored);
+                                if let Some(unknown) = r.unknown {
+                                    t.answer(unknown, r.scored);
                                 }
                             }
                         }
