@@ -19,9 +19,19 @@ pub struct ServiceArgs {
     /// Number of instances of this service (the pipeline file's `instances`).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub instances: u32,
+    /// When a reader of an output is full: `block` (wait, lose nothing; the default) or
+    /// `discard` (skip that reader, which counts the gap). The source's default is `discard`
+    /// when --rate paces it like a camera.
+    #[arg(long, value_parser = parse_backpressure)]
+    pub backpressure: Option<Backpressure>,
 }
 
 impl ServiceArgs {
+    /// The backpressure of this service's outputs (`block` unless --backpressure says).
+    pub fn backpressure(&self) -> Backpressure {
+        self.backpressure.unwrap_or(Backpressure::Block)
+    }
+
     /// Whether this instance processes frame `frame_id` (ids mod N).
     pub fn takes(&self, frame_id: u64) -> bool {
         frame_id % self.instances as u64 == self.instance as u64

@@ -4,9 +4,9 @@ use clap::Parser;
 use gcnloc_canny::{CannyFilter, CannyParams};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
-use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
+use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
+use gcnloc_shared::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use std::process::ExitCode;
 
 /// Reads RGB frames from `<namespace>/frame/rgb`, publishes their Canny edge images (one byte
@@ -28,10 +28,6 @@ struct Args {
     /// Use the L2 norm of the gradient instead of L1.
     #[arg(long)]
     l2_gradient: bool,
-    /// When a reader of frame/canny is full: `block` (wait, lose nothing) or `discard`
-    /// (skip that reader, which counts the gap).
-    #[arg(long, default_value = "block", value_parser = parse_backpressure)]
-    backpressure: Backpressure,
 }
 
 fn main() -> ExitCode {
@@ -55,7 +51,11 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut rt = ServiceRuntime::start("canny", args.service.instance, &args.service.namespace)?;
     let mut input = rt.frame_input(Topic::FrameRgb)?;
     let output = rt
-        .frame_output(Topic::FrameCanny, EXPECTED_FRAME_PIXELS, args.backpressure)?
+        .frame_output(
+            Topic::FrameCanny,
+            EXPECTED_FRAME_PIXELS,
+            args.service.backpressure(),
+        )?
         .with_id_stride(args.service.instances);
     let mut filter = CannyFilter::new(params);
     run_filter(

@@ -4,9 +4,9 @@ use clap::Parser;
 use gcnloc_depth::{MonoDepth, Percentiles, StereoDepth, StereoSettings};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, run_pair_filter, ServiceRuntime};
-use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
+use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
+use gcnloc_shared::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -45,9 +45,6 @@ struct Args {
     /// OpenCV threads for the model (0: OpenCV's default, all cores).
     #[arg(long, default_value_t = 0)]
     threads: i32,
-    /// When a reader is full: `block` (wait, lose nothing) or `discard`.
-    #[arg(long, default_value = "block", value_parser = parse_backpressure)]
-    backpressure: Backpressure,
 }
 
 fn main() -> ExitCode {
@@ -70,7 +67,11 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut rt = ServiceRuntime::start("depth", args.service.instance, &args.service.namespace)?;
     let mut input = rt.frame_input(Topic::FrameRgb)?;
     let output = rt
-        .frame_output(Topic::FrameDepth, EXPECTED_FRAME_PIXELS, args.backpressure)?
+        .frame_output(
+            Topic::FrameDepth,
+            EXPECTED_FRAME_PIXELS,
+            args.service.backpressure(),
+        )?
         .with_id_stride(args.service.instances);
     eprintln!("gcnloc-depth: {}", depth.model_path().display());
     run_filter(
@@ -107,7 +108,11 @@ fn run_stereo(args: &Args, pct: Percentiles) -> Result<(), Failure> {
     let mut left = rt.frame_input(Topic::FrameStereoLeft)?;
     let mut right = rt.frame_input(Topic::FrameStereoRight)?;
     let output = rt
-        .frame_output(Topic::FrameDepth, EXPECTED_FRAME_PIXELS, args.backpressure)?
+        .frame_output(
+            Topic::FrameDepth,
+            EXPECTED_FRAME_PIXELS,
+            args.service.backpressure(),
+        )?
         .with_id_stride(args.service.instances);
     eprintln!("gcnloc-depth: stereo, {settings:?}");
     run_pair_filter(

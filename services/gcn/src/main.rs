@@ -7,10 +7,10 @@ use gcnloc_shared::graph::GraphKind;
 use gcnloc_shared::graph::{GraphMessage, Localization};
 use gcnloc_shared::messages::{FrameHeader, PixelFormat};
 use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
+use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput};
+use gcnloc_shared::transport::{Frame, FrameOutput};
 use gcnloc_teacher::map::MapBundle;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -30,9 +30,6 @@ struct Args {
     /// The map bundle with the trained student (`gcnloc train`).
     #[arg(long)]
     map: PathBuf,
-    /// When a reader is full: `block` or `discard`.
-    #[arg(long, default_value = "block", value_parser = parse_backpressure)]
-    backpressure: Backpressure,
 }
 
 fn main() -> ExitCode {
@@ -184,8 +181,11 @@ fn run(args: Args) -> Result<(), Failure> {
     };
     let mut rt = ServiceRuntime::start("gcn", args.service.instance, &args.service.namespace)?;
     let mut input = rt.frame_input(Topic::Graph)?;
-    let output: FrameOutput =
-        rt.frame_output(Topic::Localization, Localization::BYTES, args.backpressure)?;
+    let output: FrameOutput = rt.frame_output(
+        Topic::Localization,
+        Localization::BYTES,
+        args.service.backpressure(),
+    )?;
     let (kind, nodes, _) = model.answerer.reads();
     eprintln!(
         "gcnloc-gcn: {} (map {:08x}), {} student {:08x}: {} graphs of {nodes} nodes ({}), {} classes",

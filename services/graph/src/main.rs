@@ -6,10 +6,10 @@ use gcnloc_graph::{Assembled, Assembler, RankVector};
 use gcnloc_shared::graph::{GraphKind, GraphMessage, SceneGraph};
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, VectorKind, NO_CLASS};
 use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
+use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{Backpressure, Frame, FrameInput, FrameOutput};
+use gcnloc_shared::transport::{Frame, FrameInput, FrameOutput};
 use gcnloc_teacher::map::MapBundle;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -49,9 +49,6 @@ struct Args {
     /// A frame still missing an attribute this long after its first vector is dropped.
     #[arg(long, default_value_t = 2000)]
     timeout_ms: u64,
-    /// When a reader is full: `block` or `discard`.
-    #[arg(long, default_value = "block", value_parser = parse_backpressure)]
-    backpressure: Backpressure,
 }
 
 fn main() -> ExitCode {
@@ -171,7 +168,7 @@ fn run(args: Args) -> Result<(), Failure> {
         .map(|&t| rt.frame_input(t))
         .collect::<Result<_, _>>()?;
     let output: FrameOutput = rt
-        .frame_output(Topic::Graph, bytes, args.backpressure)?
+        .frame_output(Topic::Graph, bytes, args.service.backpressure())?
         .with_sparse_ids();
     let timeout_ns = args.timeout_ms.saturating_mul(1_000_000);
     let mut assembler = match spec.kind {

@@ -5,9 +5,9 @@ use clap::Parser;
 use gcnloc_segment::{render, Segmenter, WorkSize, DEFAULT_SIZE};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
-use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
+use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{Backpressure, Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
+use gcnloc_shared::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -32,10 +32,6 @@ struct Args {
     /// instances on one machine, 1 each avoids oversubscription.
     #[arg(long, default_value_t = 0)]
     threads: i32,
-    /// When a reader is full: `block` (wait, lose nothing) or `discard` (skip that reader,
-    /// which counts the gap).
-    #[arg(long, default_value = "block", value_parser = parse_backpressure)]
-    backpressure: Backpressure,
 }
 
 fn parse_size(s: &str) -> Result<WorkSize, String> {
@@ -59,14 +55,14 @@ fn run(args: Args) -> Result<(), Failure> {
         .frame_output(
             Topic::FrameSegment,
             EXPECTED_FRAME_PIXELS * 3,
-            args.backpressure,
+            args.service.backpressure(),
         )?
         .with_id_stride(stride);
     let ids = rt
         .frame_output(
             Topic::FrameSegmentIds,
             EXPECTED_FRAME_PIXELS,
-            args.backpressure,
+            args.service.backpressure(),
         )?
         .with_id_stride(stride);
     eprintln!(

@@ -4,7 +4,7 @@ use clap::Parser;
 use gcnloc_shared::dataset::{FrameReader, FrameRecord, ImageError, PendingImage};
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState, NO_CLASS};
 use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
+use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Backpressure, FrameOutput, EXPECTED_FRAME_PIXELS};
@@ -36,10 +36,6 @@ struct Args {
     /// reader takes them.
     #[arg(long)]
     rate: Option<f64>,
-    /// When a reader is full: `block` (wait; nothing is lost) or `discard` (the reader misses
-    /// the frame and counts it). Default: `discard` with --rate, `block` without.
-    #[arg(long, value_parser = parse_backpressure)]
-    backpressure: Option<Backpressure>,
     /// First frame to replay (position in the dataset's order, from 0).
     #[arg(long, default_value_t = 0)]
     start: usize,
@@ -98,7 +94,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let frames = reader.frames();
     let replay = Replay::new(frames.len(), args.start, args.end, args.looping)
         .map_err(Failure::bad_input)?;
-    let backpressure = args.backpressure.unwrap_or(match args.rate {
+    let backpressure = args.service.backpressure.unwrap_or(match args.rate {
         Some(_) => Backpressure::Discard,
         None => Backpressure::Block,
     });

@@ -5,9 +5,9 @@ use clap::Parser;
 use gcnloc_shared::messages::VectorKind;
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{exit_with, parse_backpressure, Failure, ServiceArgs};
+use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{Backpressure, Frame, FrameInput, FrameOutput};
+use gcnloc_shared::transport::{Frame, FrameInput, FrameOutput};
 use gcnloc_teacher::database::{Exclude, MapDatabase};
 use gcnloc_teacher::map::MapBundle;
 use gcnloc_teacher::ranking::{nearest_images, node_feature, NodeFeature};
@@ -50,9 +50,6 @@ struct Args {
     /// for the paper's GCN or no student); 0 turns it off.
     #[arg(long)]
     images: Option<usize>,
-    /// When a reader is full: `block` or `discard`.
-    #[arg(long, default_value = "block", value_parser = parse_backpressure)]
-    backpressure: Backpressure,
 }
 
 fn parse_feature(s: &str) -> Result<NodeFeature, String> {
@@ -149,7 +146,7 @@ fn run(args: Args) -> Result<(), Failure> {
             (1..=3u8)
                 .map(|b| {
                     Ok(rt
-                        .frame_output(Topic::RankBox(b), len * 4, args.backpressure)?
+                        .frame_output(Topic::RankBox(b), len * 4, args.service.backpressure())?
                         .with_id_stride(args.service.instances))
                 })
                 .collect::<Result<Vec<_>, Failure>>()?
@@ -159,7 +156,7 @@ fn run(args: Args) -> Result<(), Failure> {
         let images = match images {
             0 => None,
             k => Some((
-                rt.frame_output(Topic::Images(attribute), k * 4, args.backpressure)?
+                rt.frame_output(Topic::Images(attribute), k * 4, args.service.backpressure())?
                     .with_id_stride(args.service.instances),
                 k,
             )),
@@ -170,7 +167,7 @@ fn run(args: Args) -> Result<(), Failure> {
             teacher: lane_teacher,
             input: rt.frame_input(topic)?,
             output: rt
-                .frame_output(Topic::Rank(attribute), len * 4, args.backpressure)?
+                .frame_output(Topic::Rank(attribute), len * 4, args.service.backpressure())?
                 .with_id_stride(args.service.instances),
             boxes,
             db,
