@@ -5,10 +5,11 @@
 
 use gcnloc_gcn::model::{Config, Params};
 use gcnloc_gcn::student::{Classifier, GraphSpec, StoredStudent, Student};
-use gcnloc_shared::graph::{GraphKind, Localization, SceneGraph};
+use gcnloc_shared::graph::{GraphKind, Localization, NodeFeature, SceneGraph, SelfFeatures};
+use gcnloc_shared::map::MapBundle;
+use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{FrameInput, Wake};
-use gcnloc_teacher::map::MapBundle;
 use gcnloc_tests::*;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -103,12 +104,13 @@ fn live_default_student_equals_the_offline_student_row() {
     let predictions = dir.join("offline.json");
     let (summer, winter, map, printed) = trained_map("student-default", &predictions, &[]);
     let bundle = MapBundle::read(&map).unwrap();
-    let stored = StoredStudent::from_bytes(bundle.student.as_ref().unwrap()).unwrap();
+    let bundled = bundle.student.as_ref().unwrap();
+    let stored = StoredStudent::from_bundled(bundled).unwrap();
     let StoredStudent::Aligned(student) = stored else {
         panic!("the default student is not the aligned one: {stored:?}")
     };
-    assert_eq!(student.spec.attributes, ["rgb", "canny"]);
-    assert_eq!(bundle.student_images, student.spec.top_k);
+    assert_eq!(student.spec.attributes, [Attribute::Rgb, Attribute::Canny]);
+    assert_eq!(bundled.images_per_node, student.spec.top_k);
     assert!(student.trained_sequences > 0 && !student.epochs.is_empty());
     // What train printed as the student's top-1 is what the predictions file says.
     let line = printed
@@ -209,12 +211,12 @@ fn live_pipeline_and_offline_path_give_the_same_predictions() {
         "{printed}"
     );
     let bundle = MapBundle::read(&map).unwrap();
-    assert_eq!(bundle.student_images, 0);
-    let gcn = |b: &MapBundle| match StoredStudent::from_bytes(b.student.as_ref().unwrap()).unwrap()
-    {
-        StoredStudent::Gcn(s) => s,
-        other => panic!("--paper wrote {other:?}"),
-    };
+    assert_eq!(bundle.student.as_ref().unwrap().images_per_node, 0);
+    let gcn =
+        |b: &MapBundle| match StoredStudent::from_bundled(b.student.as_ref().unwrap()).unwrap() {
+            StoredStudent::Gcn(s) => s,
+            other => panic!("--paper wrote {other:?}"),
+        };
     let student = gcn(&bundle);
     assert_eq!(student.config.classes, 3);
     assert_eq!(student.graph.nodes(), 30);
@@ -455,14 +457,14 @@ fn gcn_service_refuses_a_student_of_another_class_count() {
     };
     let spec = GraphSpec {
         kind: GraphKind::Mvil,
-        attributes: vec!["rgb".into()],
+        attributes: vec![Attribute::Rgb],
         window: 10,
         spacing_m: 2.0,
-        feature: "rr".into(),
-        self_features: "kept".into(),
+        feature: NodeFeature::ReciprocalRank,
+        self_features: SelfFeatures::Kept,
     };
     let student = Student::new(cfg, spec, &Params::init(&cfg, 1), vec![], None, 0);
-    bundle.student = Some(StoredStudent::Gcn(student).to_bytes().unwrap());
+    bundle.student = Some(StoredStudent::Gcn(student).to_bundled().unwrap());
     bundle.write(&map).unwrap();
     let out = run(&map);
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
@@ -470,7 +472,9 @@ fn gcn_service_refuses_a_student_of_another_class_count() {
     assert!(e.contains("answers 5 classes, the map has 3"), "{e}");
     assert!(e.contains(map.to_str().unwrap()), "{e}");
     // A corrupt student is refused too, naming the file.
-    bundle.student = Some(vec![1, 2, 3]);
+    if let Some(s) = bundle.student.as_mut() {
+        s.model = vec![1, 2, 3];
+    }
     bundle.write(&map).unwrap();
     let out = run(&map);
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));

@@ -1,9 +1,9 @@
 //! The teacher's offline path: `gcnloc build-map` on bundled Nordland frames, the bundle it
 //! writes, and the teacher's ranking of map images against that map.
 
+use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::Attribute;
-use gcnloc_teacher::database::Exclude;
-use gcnloc_teacher::map::MapBundle;
+use gcnloc_teacher::database::{Exclude, MapDatabase};
 use gcnloc_teacher::ranking::ranks;
 use gcnloc_tests::*;
 use std::process::Command;
@@ -41,7 +41,7 @@ fn build_map_writes_a_bundle_whose_map_images_rank_their_own_class_first() {
         );
         assert_eq!(bundle.attribute_names(), ["rgb", "canny"]);
         for attribute in [Attribute::Rgb, Attribute::Canny] {
-            let db = bundle.database(attribute).unwrap();
+            let db = MapDatabase::from_bundle(&bundle, attribute).unwrap();
             // Each map image with itself left out (against itself it is at distance 0 by
             // construction): its neighbours along the route put its class first for more
             // than 40 % of them, where chance is a third (3 classes).
@@ -200,7 +200,7 @@ fn the_teacher_service_publishes_what_the_library_computes_bit_for_bit() {
     // The same in process: the teacher library and the bundle's databases.
     let mut t = gcnloc_teacher::create("hog").unwrap();
     for (lane, attribute) in [Attribute::Rgb, Attribute::Canny].into_iter().enumerate() {
-        let db = bundle.database(attribute).unwrap();
+        let db = MapDatabase::from_bundle(&bundle, attribute).unwrap();
         assert_eq!(got[lane].len(), frames.len(), "{attribute:?} vectors");
         for (hd, v) in &got[lane] {
             let f = &frames[hd.frame_id as usize];
@@ -468,7 +468,7 @@ fn gcnloc_run_swaps_teachers_and_reports_their_live_accuracy() {
         // The live accuracy is the library's on the same frames: 58 of the 60 winter frames
         // are in the map's classes (the first two are in the dropped run).
         let bundle = MapBundle::read(&map).unwrap();
-        let db = bundle.database(Attribute::Rgb).unwrap();
+        let db = MapDatabase::from_bundle(&bundle, Attribute::Rgb).unwrap();
         let mut t = gcnloc_teacher::create(teacher).unwrap();
         t.restore(&bundle.attributes[0].teacher_state).unwrap();
         let mut files: Vec<_> = std::fs::read_dir(&winter)
@@ -528,7 +528,7 @@ fn netvlad_map_checks(season: &std::path::Path, spec: &str, dim: usize, state: u
     );
     // Every descriptor is L2-normalised, and each map image, itself left out, finds its own
     // class first (more than half, where chance is a third: its neighbours along the route).
-    let db = bundle.database(Attribute::Rgb).unwrap();
+    let db = MapDatabase::from_bundle(&bundle, Attribute::Rgb).unwrap();
     let mut first = 0;
     for (j, f) in bundle.frames.iter().enumerate() {
         let v = db.descriptor(j);

@@ -56,6 +56,104 @@ impl GraphKind {
     }
 }
 
+/// The teacher's node feature of a rank vector, and the graphs a student reads: which
+/// vector each node carries (the paper's ablation). The same codes travel in a rank
+/// message's header ([`crate::messages::FrameHeader::feature`]).
+pub use crate::messages::VectorKind as NodeFeature;
+
+/// How the map's own teacher vectors are made for training (docs/method.md §4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SelfFeatures {
+    /// The map image stays in the database it is ranked against (the authors' code).
+    Kept,
+    /// The map image itself is left out.
+    Out,
+    /// The image and its neighbours within the sequence window are left out.
+    OutWindow,
+    /// The default student's: each map sequence seen with itself left out, with a fresh
+    /// random change, and with its whole class left out (`gcnloc train`).
+    Versions,
+}
+
+impl SelfFeatures {
+    pub const ALL: [SelfFeatures; 4] = [Self::Kept, Self::Out, Self::OutWindow, Self::Versions];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Kept => "kept",
+            Self::Out => "out",
+            Self::OutWindow => "out-window",
+            Self::Versions => "versions",
+        }
+    }
+
+    /// Parses a name of [`SelfFeatures::name`], or says which names there are.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| {
+                format!("unknown self-feature mode {s:?} (kept, out, out-window, versions)")
+            })
+    }
+}
+
+/// The graphs a student reads: what the graph service builds for it and what training and
+/// evaluation build offline.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraphSpec {
+    pub kind: GraphKind,
+    /// The attribute of each node slot of a frame, RGB first (MVIL: K of them).
+    pub attributes: Vec<crate::messages::Attribute>,
+    /// W frames (MVIL); 1 for SVSL.
+    pub window: usize,
+    /// Metres between the frames of a sequence (datasets with odometry).
+    pub spacing_m: f64,
+    /// What each node carries: the teacher's class vector (rr, rank, dist), its raw
+    /// descriptor, or its nearest map images (the default student).
+    pub feature: NodeFeature,
+    /// How the map's own teacher vectors were made for training.
+    pub self_features: SelfFeatures,
+}
+
+impl GraphSpec {
+    /// The paper's MVIL graphs of `attributes` over the default window: reciprocal ranks,
+    /// the map images kept in their databases.
+    pub fn mvil(attributes: Vec<crate::messages::Attribute>) -> Self {
+        Self {
+            kind: GraphKind::Mvil,
+            attributes,
+            window: crate::sequences::WINDOW,
+            spacing_m: crate::sequences::SPACING_M,
+            feature: NodeFeature::ReciprocalRank,
+            self_features: SelfFeatures::Kept,
+        }
+    }
+
+    /// Nodes per graph.
+    pub fn nodes(&self) -> usize {
+        match self.kind {
+            GraphKind::Mvil => self.window * self.attributes.len(),
+            GraphKind::Svsl | GraphKind::SvslNoEdges => SVSL_BOXES.len(),
+        }
+    }
+
+    /// The edges of every graph of this spec.
+    pub fn edges(&self) -> Vec<(u32, u32)> {
+        match self.kind {
+            GraphKind::Mvil => mvil_edges(self.window, self.attributes.len()),
+            GraphKind::Svsl => svsl_edges(true),
+            GraphKind::SvslNoEdges => svsl_edges(false),
+        }
+    }
+
+    /// Whether the nodes are the teacher's nearest map images (`images/<attribute>`) rather
+    /// than its class vectors (`rank/<attribute>`).
+    pub fn reads_images(&self) -> bool {
+        self.feature == NodeFeature::NearestImages
+    }
+}
+
 /// The SVSL boxes on the paper's 1080 × 800 image, `[x0, y0, x1, y1]`: whole, CENTER, RIGHT,
 /// LEFT (docs/method.md §5). [`svsl_box`] scales them to another image size.
 pub const SVSL_BOXES: [[u32; 4]; 4] = [

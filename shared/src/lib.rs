@@ -20,10 +20,12 @@
 //! # Ok(()) }
 //! ```
 
+pub mod attributes;
 pub mod bundle;
 pub mod dataset;
 pub mod geo;
 pub mod graph;
+pub mod map;
 pub mod messages;
 pub mod model;
 pub mod nodes;

@@ -45,7 +45,8 @@ impl PixelFormat {
 }
 
 /// Which attribute image of a frame a message carries (docs/method.md §3).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 #[repr(u32)]
 pub enum Attribute {
     Rgb = 0,
@@ -74,6 +75,49 @@ impl Attribute {
             Attribute::Depth => "depth",
             Attribute::Segment => "segment",
         }
+    }
+
+    /// The paper's K = 3 attributes of a frame, RGB first: the default everywhere a list
+    /// of attributes is asked for.
+    pub const DEFAULT: [Attribute; 3] = [Attribute::Rgb, Attribute::Canny, Attribute::Segment];
+    /// [`Attribute::DEFAULT`] as a command line writes it.
+    pub const DEFAULT_LIST: &'static str = "rgb,canny,segment";
+
+    /// Parses a comma-separated list (`rgb,canny,segment`), naming an unknown entry.
+    pub fn parse_list(s: &str) -> Result<Vec<Attribute>, String> {
+        let list: Vec<Attribute> = s
+            .split(',')
+            .map(|a| {
+                Attribute::parse(a.trim())
+                    .ok_or_else(|| format!("unknown attribute {a:?} (rgb, canny, segment, depth)"))
+            })
+            .collect::<Result<_, _>>()?;
+        if list.is_empty() {
+            return Err("no attributes".into());
+        }
+        Ok(list)
+    }
+
+    /// Names joined by commas, as [`Attribute::parse_list`] reads them.
+    pub fn list_name(list: &[Attribute]) -> String {
+        list.iter().map(|a| a.name()).collect::<Vec<_>>().join(",")
+    }
+}
+
+/// A comma-separated list of attributes as options take it (`rgb,canny,segment`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AttributeList(pub Vec<Attribute>);
+
+impl std::str::FromStr for AttributeList {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Attribute::parse_list(s).map(AttributeList)
+    }
+}
+
+impl fmt::Display for AttributeList {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&Attribute::list_name(&self.0))
     }
 }
 
@@ -131,8 +175,9 @@ pub struct FrameHeader {
     pub flags: u32,
 }
 
-/// What the values of an F32 rank vector are ([`FrameHeader::feature`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// What the values of an F32 rank vector are ([`FrameHeader::feature`]); also the node
+/// feature of a student's graphs (`graph::NodeFeature`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[repr(u32)]
 pub enum VectorKind {
     Raw = 1,
@@ -146,6 +191,34 @@ pub enum VectorKind {
 }
 
 impl VectorKind {
+    pub const ALL: [VectorKind; 5] = [
+        Self::Raw,
+        Self::Distance,
+        Self::Rank,
+        Self::ReciprocalRank,
+        Self::NearestImages,
+    ];
+
+    /// The name options and files use: raw, dist, rank, rr, images.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Raw => "raw",
+            Self::Distance => "dist",
+            Self::Rank => "rank",
+            Self::ReciprocalRank => "rr",
+            Self::NearestImages => "images",
+        }
+    }
+
+    /// A teacher's node feature by name: rr (the paper's), rank, dist or raw.
+    pub fn parse_node_feature(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .filter(|k| *k != Self::NearestImages)
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("unknown node feature {s:?} (rr, rank, dist, raw)"))
+    }
+
     pub fn from_u32(v: u32) -> Option<Self> {
         match v {
             1 => Some(Self::Raw),

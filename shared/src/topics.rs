@@ -91,6 +91,17 @@ pub enum Topic {
 }
 
 impl Topic {
+    /// The topic that carries the images of `attribute` (`frame/<attribute>`).
+    pub fn frame(attribute: crate::messages::Attribute) -> Topic {
+        use crate::messages::Attribute;
+        match attribute {
+            Attribute::Rgb => Topic::FrameRgb,
+            Attribute::Canny => Topic::FrameCanny,
+            Attribute::Depth => Topic::FrameDepth,
+            Attribute::Segment => Topic::FrameSegment,
+        }
+    }
+
     pub fn name(self) -> String {
         match self {
             Topic::FrameRgb => "frame/rgb".into(),

@@ -19,30 +19,7 @@ use opencv::core::{Mat, CV_8UC1};
 use opencv::imgproc;
 use opencv::prelude::*;
 
-/// Canny settings (see OpenCV's `cv::Canny`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CannyParams {
-    /// Lower hysteresis threshold.
-    pub low: f64,
-    /// Upper hysteresis threshold.
-    pub high: f64,
-    /// Sobel aperture: 3, 5 or 7.
-    pub aperture: i32,
-    /// Use the L2 gradient norm instead of L1.
-    pub l2_gradient: bool,
-}
-
-impl Default for CannyParams {
-    /// The authors' settings: 100/200, aperture 3, L1.
-    fn default() -> Self {
-        Self {
-            low: 100.0,
-            high: 200.0,
-            aperture: 3,
-            l2_gradient: false,
-        }
-    }
-}
+pub use gcnloc_shared::attributes::CannyParams;
 
 /// Why a frame could not be filtered.
 #[derive(Debug, thiserror::Error)]

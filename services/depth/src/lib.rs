@@ -40,8 +40,8 @@ pub enum DepthError {
     Input(#[from] model::ImageInputError),
     #[error("the model gave `out0` of shape {0:?}, expected [1, 448, 640, 1]")]
     Shape(Vec<i32>),
-    #[error("percentiles must satisfy 0 <= low < high <= 100, not {0} and {1}")]
-    Percentiles(f32, f32),
+    #[error(transparent)]
+    Percentiles(#[from] gcnloc_shared::attributes::BadPercentiles),
     #[error("stereo: {0}")]
     Stereo(String),
     #[error("depth output has {actual} bytes, expected {expected}")]
@@ -111,32 +111,7 @@ fn check_output(out: &[u8], width: u32, height: u32) -> Result<(), DepthError> {
     Ok(())
 }
 
-/// The percentiles that become 0 and 255.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Percentiles {
-    pub low: f32,
-    pub high: f32,
-}
-
-impl Default for Percentiles {
-    /// 2 % and 98 %: wide enough for the scene, past the outliers.
-    fn default() -> Self {
-        Self {
-            low: 2.0,
-            high: 98.0,
-        }
-    }
-}
-
-impl Percentiles {
-    pub fn check(self) -> Result<Self, DepthError> {
-        if (0.0..100.0).contains(&self.low) && self.low < self.high && self.high <= 100.0 {
-            Ok(self)
-        } else {
-            Err(DepthError::Percentiles(self.low, self.high))
-        }
-    }
-}
+pub use gcnloc_shared::attributes::Percentiles;
 
 /// The value below which `pct` percent of `values` lie (nearest rank), NaN ignored;
 /// `scratch` is reused.

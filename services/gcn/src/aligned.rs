@@ -3,7 +3,7 @@
 //!
 //! Input, one view sequence of W frames × K attribute images: for each node (t, k) the
 //! teacher's `top_k` nearest map images, nearest first
-//! (`gcnloc_teacher::ranking::nearest_images`). Map images are in route order, so a query
+//! (gcnloc-teacher's `ranking::nearest_images`). Map images are in route order, so a query
 //! whose first frame lies at map image m should find its frame t near map image m + t — the
 //! ordered edges t → t + 1 of the sequence graph become a shift along the map. Every
 //! alignment m is scored:
@@ -25,7 +25,8 @@
 //!
 //! ```
 //! use gcnloc_gcn::aligned::{AlignedSpec, Aligner, RankedSequence};
-//! let spec = AlignedSpec { attributes: vec!["rgb".into()], window: 2, spacing_m: 0.0, top_k: 2, reach: 0 };
+//! use gcnloc_shared::messages::Attribute;
+//! let spec = AlignedSpec { attributes: vec![Attribute::Rgb], window: 2, spacing_m: 0.0, top_k: 2, reach: 0 };
 //! // Six map images in route order, classes 0 0 1 1 2 2.
 //! let a = Aligner::new(spec.aligned_sum(), vec![0, 0, 1, 1, 2, 2], 3).unwrap();
 //! // Frame 0 looks most like image 2, frame 1 like image 3: the alignment m = 2, class 1.
@@ -58,7 +59,7 @@ fn basis(p: usize, top_k: usize) -> [f32; BASES] {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AlignedSpec {
     /// The attribute of each node slot of a frame, RGB first (K of them).
-    pub attributes: Vec<String>,
+    pub attributes: Vec<gcnloc_shared::messages::Attribute>,
     /// W frames.
     pub window: usize,
     /// Metres between the frames of a sequence (datasets with odometry).
@@ -732,7 +733,7 @@ mod tests {
 
     fn spec(k: usize, reach: usize) -> AlignedSpec {
         AlignedSpec {
-            attributes: (0..k).map(|i| format!("a{i}")).collect(),
+            attributes: gcnloc_shared::messages::Attribute::ALL[..k].to_vec(),
             window: 3,
             spacing_m: 0.0,
             top_k: 4,

@@ -5,13 +5,14 @@ use gcnloc_gcn::aligned::{Aligner, RankedSequence};
 use gcnloc_gcn::student::{Classifier, Prediction, StoredStudent};
 use gcnloc_shared::graph::GraphKind;
 use gcnloc_shared::graph::{GraphMessage, Localization};
+use gcnloc_shared::map::MapBundle;
+use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::messages::{FrameHeader, PixelFormat};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Frame, FrameOutput};
-use gcnloc_teacher::map::MapBundle;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -61,7 +62,7 @@ impl Answerer {
         }
     }
 
-    fn attributes(&self) -> &[String] {
+    fn attributes(&self) -> &[Attribute] {
         match self {
             Answerer::Aligned(a) => &a.student.spec.attributes,
             Answerer::Gcn(c) => &c.student.graph.attributes,
@@ -145,22 +146,14 @@ fn classify(frame: &Frame, m: &Model, received_ns: u64) -> Result<Localization, 
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
     let bundle = MapBundle::read(&args.map).map_err(Failure::bad_input)?;
-    let bytes = bundle.student.as_ref().ok_or_else(|| {
-        Failure::bad_input(format!(
-            "{}: no trained student in the bundle (run gcnloc train)",
-            args.map.display()
-        ))
-    })?;
+    let bundled = bundle
+        .trained_student(&args.map)
+        .map_err(Failure::bad_input)?;
     let bad =
         |e: &dyn std::fmt::Display| Failure::bad_input(format!("{}: {e}", args.map.display()));
-    let answerer = match StoredStudent::from_bytes(bytes).map_err(|e| bad(&e))? {
+    let answerer = match StoredStudent::from_bundled(bundled).map_err(|e| bad(&e))? {
         StoredStudent::Aligned(a) => Answerer::Aligned(
-            Aligner::new(
-                a,
-                bundle.frames.iter().map(|f| f.class).collect(),
-                bundle.classes.len(),
-            )
-            .map_err(|e| bad(&e))?,
+            Aligner::new(a, bundle.frame_classes(), bundle.classes.len()).map_err(|e| bad(&e))?,
         ),
         StoredStudent::Gcn(student) => {
             if student.config.classes != bundle.classes.len() {
@@ -174,7 +167,7 @@ fn run(args: Args) -> Result<(), Failure> {
         }
     };
     let model = Model {
-        model_id: crc32fast::hash(bytes),
+        model_id: crc32fast::hash(&bundled.model),
         map_id: bundle.map_id(),
         map: args.map.display().to_string(),
         answerer,
@@ -197,7 +190,7 @@ fn run(args: Args) -> Result<(), Failure> {
         },
         model.model_id,
         kind.name(),
-        model.answerer.attributes().join("+"),
+        Attribute::list_name(model.answerer.attributes()),
         model.answerer.classes()
     );
     rt.ready()?;

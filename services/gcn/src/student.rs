@@ -6,44 +6,11 @@ use crate::aligned::AlignedStudent;
 use crate::model::{predict, Batch, Config, Params};
 use crate::train::EpochReport;
 use gcnloc_shared::bundle::{self, BundleError};
-use gcnloc_shared::graph::{GraphKind, SceneGraph};
+pub use gcnloc_shared::graph::GraphSpec;
+use gcnloc_shared::graph::{GraphKind, NodeFeature, SceneGraph, SelfFeatures};
+use gcnloc_shared::map::BundledStudent;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
-
-/// The graphs a student reads.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GraphSpec {
-    pub kind: GraphKind,
-    /// The attribute of each node slot of a frame, RGB first (MVIL: K of them).
-    pub attributes: Vec<String>,
-    /// W frames (MVIL); 1 for SVSL.
-    pub window: usize,
-    /// Metres between the frames of a sequence (datasets with odometry).
-    pub spacing_m: f64,
-    /// The teacher's node feature: rr, rank, dist or raw.
-    pub feature: String,
-    /// How the map's own teacher vectors were made for training: "kept" or "out".
-    pub self_features: String,
-}
-
-impl GraphSpec {
-    /// Nodes per graph.
-    pub fn nodes(&self) -> usize {
-        match self.kind {
-            GraphKind::Mvil => self.window * self.attributes.len(),
-            GraphKind::Svsl | GraphKind::SvslNoEdges => 4,
-        }
-    }
-
-    /// The edges of every graph of this spec.
-    pub fn edges(&self) -> Vec<(u32, u32)> {
-        match self.kind {
-            GraphKind::Mvil => gcnloc_shared::graph::mvil_edges(self.window, self.attributes.len()),
-            GraphKind::Svsl => gcnloc_shared::graph::svsl_edges(true),
-            GraphKind::SvslNoEdges => gcnloc_shared::graph::svsl_edges(false),
-        }
-    }
-}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Student {
@@ -151,6 +118,54 @@ impl StoredStudent {
         match self {
             StoredStudent::Aligned(a) => a.spec.top_k,
             StoredStudent::Gcn(_) => 0,
+        }
+    }
+
+    /// The graphs it reads.
+    pub fn graph(&self) -> GraphSpec {
+        match self {
+            StoredStudent::Aligned(a) => GraphSpec {
+                kind: GraphKind::Mvil,
+                attributes: a.spec.attributes.clone(),
+                window: a.spec.window,
+                spacing_m: a.spec.spacing_m,
+                feature: NodeFeature::NearestImages,
+                self_features: SelfFeatures::Versions,
+            },
+            StoredStudent::Gcn(g) => g.graph.clone(),
+        }
+    }
+
+    /// The student as a map bundle carries it.
+    pub fn to_bundled(&self) -> Result<BundledStudent, StudentError> {
+        Ok(BundledStudent {
+            graph: self.graph(),
+            images_per_node: self.images_per_node(),
+            node_values: self.node_values(),
+            model: self.to_bytes()?,
+        })
+    }
+
+    /// Decodes and checks the student of a bundle, and that what the bundle says of it in
+    /// the open (the graphs it reads, the images per node) is what it is.
+    pub fn from_bundled(b: &BundledStudent) -> Result<Self, StudentError> {
+        let s = Self::from_bytes(&b.model)?;
+        let said = (&b.graph, b.images_per_node, b.node_values);
+        if said != (&s.graph(), s.images_per_node(), s.node_values()) {
+            return Err(StudentError::Invalid(format!(
+                "the bundle says it reads {said:?} (graphs, images and values per node); the \
+                 model reads {:?}",
+                (s.graph(), s.images_per_node(), s.node_values())
+            )));
+        }
+        Ok(s)
+    }
+
+    /// Values per node vector of the graphs it reads.
+    pub fn node_values(&self) -> usize {
+        match self {
+            StoredStudent::Aligned(a) => a.spec.top_k,
+            StoredStudent::Gcn(g) => g.config.input,
         }
     }
 

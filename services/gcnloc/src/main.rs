@@ -1,21 +1,15 @@
-//! The `gcnloc` command: the launcher and the benchmarks.
+//! The `gcnloc` command: the launcher, the offline commands and the benchmarks.
+//!
+//! Its modules follow its jobs: `launcher` (`gcnloc run`: supervision, with the pipeline
+//! file, the monitor, the live display and the summary in modules of their own), `offline`
+//! (`build-map`, `train`, `eval`), `bench` (`gcnloc bench …`), `dataset_info` (`gcnloc
+//! dataset info`) and `host` (the machine, the binaries' folder), which the others share.
 
-mod augment;
-mod bench_filters;
-mod bench_gcn;
-mod bench_ipc;
-mod bench_teacher;
-mod build_map;
-mod cache;
+mod bench;
 mod dataset_info;
-mod default_student;
-mod eval;
+mod host;
 mod launcher;
-mod monitor;
 mod offline;
-mod pipeline;
-mod plots;
-mod train_cmd;
 
 use clap::{Parser, Subcommand};
 use gcnloc_shared::EXIT_BAD_INPUT;
@@ -85,7 +79,7 @@ enum Cmd {
     },
     /// Describe every frame of a map traversal with the teacher, for each attribute, and
     /// write the map bundle (classes, one database per attribute) with a progress bar.
-    BuildMap(build_map::BuildMapArgs),
+    BuildMap(offline::build_map::BuildMapArgs),
     /// Train the student on the map and write it into the map bundle. By default the
     /// default student: a learned alignment of the teacher's nearest map images along the
     /// map, trained on the map's view sequences and changed copies of its frames
@@ -94,7 +88,7 @@ enum Cmd {
     /// live). With --paper, the paper's GCN on the map's own scene graphs, with a
     /// progress bar and a validation share. With --query, also score it beside the teacher
     /// (single view and vote) on a query traversal.
-    Train(train_cmd::TrainArgs),
+    Train(offline::train::TrainArgs),
     /// Every method on the same query sequences of a (map, query) pair — or of every
     /// ordered pair of --seasons: the teacher single view (teacher-nn) and its vote over the
     /// W frames (teacher-vote), SeqSLAM on thumbnails (seqslam) and on the teacher's
@@ -107,7 +101,7 @@ enum Cmd {
     /// often it says "I don't know" on places in the map and not; --plots adds the
     /// precision–recall curves and reliability diagrams. Descriptors are cached (--cache,
     /// --no-cache).
-    Eval(eval::EvalArgs),
+    Eval(offline::eval::EvalArgs),
     /// Benchmarks (run by hand; see docs/performance.md).
     Bench {
         #[command(subcommand)]
@@ -115,7 +109,7 @@ enum Cmd {
     },
     /// Internal: one process of `gcnloc bench ipc`.
     #[command(hide = true)]
-    BenchIpcPeer(bench_ipc::PeerArgs),
+    BenchIpcPeer(bench::ipc::PeerArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -130,17 +124,17 @@ enum DatasetCmd {
 enum BenchCmd {
     /// One-way latency of 1080×800×3-byte frames through one hop and through a chain of three
     /// processes (p50/p99/max per hop), throughput, and a memcpy of the same frame.
-    Ipc(bench_ipc::BenchArgs),
+    Ipc(bench::ipc::BenchArgs),
     /// Per-frame cost of the attribute filters (Canny, segmentation at each working size,
     /// depth) on 1080×800 frames in process, and frames/s between real processes with 1 and
     /// N instances of each service.
-    Filters(bench_filters::BenchArgs),
+    Filters(bench::filters::BenchArgs),
     /// Descriptor time per image for each teacher, and ranking time per query against maps of
     /// 1k, 10k and 50k images.
-    Teacher(bench_teacher::BenchArgs),
+    Teacher(bench::teacher::BenchArgs),
     /// The student's inference time per graph (MVIL 30 nodes and SVSL, one at a time and
     /// batched) and its training time for 31,835 graphs × 5 epochs on 1 and N threads.
-    Gcn(bench_gcn::BenchArgs),
+    Gcn(bench::gcn::BenchArgs),
 }
 
 /// Keeps large buffers (the student's per-batch activations, about 1 MB each) in the heap
@@ -184,7 +178,7 @@ fn main() -> ExitCode {
             stall_after,
             on_stall,
         } => {
-            let mut pipeline = match pipeline::Pipeline::load(&pipeline) {
+            let mut pipeline = match launcher::pipeline::Pipeline::load(&pipeline) {
                 Ok(p) => p,
                 Err(e) => {
                     eprintln!("gcnloc run: {e}");
@@ -199,7 +193,7 @@ fn main() -> ExitCode {
                 return ExitCode::from(2);
             }
             let opts = launcher::RunOptions {
-                bin_dir: bin_dir.unwrap_or_else(launcher::default_bin_dir),
+                bin_dir: bin_dir.unwrap_or_else(host::bin_dir),
                 ready_timeout: Duration::from_secs(ready_timeout),
                 summary_json,
                 stall_after: (stall_after > 0.0).then(|| Duration::from_secs_f64(stall_after)),
@@ -232,22 +226,22 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
-        Cmd::Eval(args) => finish("eval", eval::run(&args), 1),
+        Cmd::Eval(args) => finish("eval", offline::eval::run(&args), 1),
         Cmd::Train(args) if args.check().is_err() => finish("train", args.check(), EXIT_BAD_INPUT),
-        Cmd::Train(args) => finish("train", train_cmd::run(&args), 1),
-        Cmd::BuildMap(args) => finish("build-map", build_map::run(&args), EXIT_BAD_INPUT),
+        Cmd::Train(args) => finish("train", offline::train::run(&args), 1),
+        Cmd::BuildMap(args) => finish("build-map", offline::build_map::run(&args), EXIT_BAD_INPUT),
         Cmd::Bench {
             which: BenchCmd::Ipc(args),
-        } => finish("bench ipc", bench_ipc::run(&args), 1),
+        } => finish("bench ipc", bench::ipc::run(&args), 1),
         Cmd::Bench {
             which: BenchCmd::Filters(args),
-        } => finish("bench filters", bench_filters::run(&args), 1),
+        } => finish("bench filters", bench::filters::run(&args), 1),
         Cmd::Bench {
             which: BenchCmd::Teacher(args),
-        } => finish("bench teacher", bench_teacher::run(&args), 1),
+        } => finish("bench teacher", bench::teacher::run(&args), 1),
         Cmd::Bench {
             which: BenchCmd::Gcn(args),
-        } => finish("bench gcn", bench_gcn::run(&args), 1),
-        Cmd::BenchIpcPeer(args) => finish("bench-ipc-peer", bench_ipc::peer(&args), 1),
+        } => finish("bench gcn", bench::gcn::run(&args), 1),
+        Cmd::BenchIpcPeer(args) => finish("bench-ipc-peer", bench::ipc::peer(&args), 1),
     }
 }

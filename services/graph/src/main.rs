@@ -1,16 +1,17 @@
 //! gcnloc-graph: `rank/<attr>` → `graph`.
 
 use clap::Parser;
-use gcnloc_gcn::student::{GraphSpec, StoredStudent};
 use gcnloc_graph::{Assembled, Assembler, RankVector};
-use gcnloc_shared::graph::{GraphKind, GraphMessage, SceneGraph};
-use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, VectorKind, NO_CLASS};
+use gcnloc_shared::graph::{GraphKind, GraphMessage, GraphSpec, SceneGraph};
+use gcnloc_shared::map::MapBundle;
+use gcnloc_shared::messages::{
+    Attribute, AttributeList, FrameHeader, PixelFormat, VectorKind, NO_CLASS,
+};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Frame, FrameInput, FrameOutput};
-use gcnloc_teacher::map::MapBundle;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -35,8 +36,8 @@ struct Args {
     #[arg(long)]
     map: Option<PathBuf>,
     /// Without --map: node attributes, RGB first.
-    #[arg(long, default_value = "rgb,canny,segment")]
-    attributes: String,
+    #[arg(long, default_value = Attribute::DEFAULT_LIST)]
+    attributes: AttributeList,
     /// Without --map: frames per sequence (W).
     #[arg(long, default_value_t = gcnloc_shared::sequences::WINDOW)]
     window: usize,
@@ -55,54 +56,23 @@ fn main() -> ExitCode {
     exit_with("gcnloc-graph", run(Args::parse()))
 }
 
-/// The graph settings, the node-vector size, and whether the nodes are the teacher's nearest
-/// map images (`images/<attr>`) rather than its class vectors (`rank/<attr>`).
-fn settings(args: &Args) -> Result<(GraphSpec, usize, bool), Failure> {
+/// The graph settings and the node-vector size: the bundle's student's with --map, else
+/// the paper's MVIL graphs of the options'.
+fn settings(args: &Args) -> Result<(GraphSpec, usize), Failure> {
     if let Some(path) = &args.map {
         let bundle = MapBundle::read(path).map_err(Failure::bad_input)?;
-        let bytes = bundle.student.as_ref().ok_or_else(|| {
-            Failure::bad_input(format!(
-                "{}: no trained student in the bundle (run gcnloc train)",
-                path.display()
-            ))
-        })?;
-        let student = StoredStudent::from_bytes(bytes)
-            .map_err(|e| Failure::bad_input(format!("{}: {e}", path.display())))?;
-        return Ok(match student {
-            StoredStudent::Gcn(s) => (s.graph.clone(), s.config.input, false),
-            StoredStudent::Aligned(a) => (
-                GraphSpec {
-                    kind: GraphKind::Mvil,
-                    attributes: a.spec.attributes.clone(),
-                    window: a.spec.window,
-                    spacing_m: a.spec.spacing_m,
-                    feature: "images".into(),
-                    self_features: "versions".into(),
-                },
-                a.spec.top_k,
-                true,
-            ),
-        });
+        let student = bundle.trained_student(path).map_err(Failure::bad_input)?;
+        return Ok((student.graph.clone(), student.node_values));
     }
     let dim = args
         .dim
         .ok_or_else(|| Failure::bad_input("give --map (a bundle with a student) or --dim"))?;
-    Ok((
-        GraphSpec {
-            kind: GraphKind::Mvil,
-            attributes: args
-                .attributes
-                .split(',')
-                .map(|a| a.trim().to_string())
-                .collect(),
-            window: args.window,
-            spacing_m: args.spacing_m,
-            feature: "rr".into(),
-            self_features: "kept".into(),
-        },
-        dim,
-        false,
-    ))
+    let spec = GraphSpec {
+        window: args.window,
+        spacing_m: args.spacing_m,
+        ..GraphSpec::mvil(args.attributes.0.clone())
+    };
+    Ok((spec, dim))
 }
 
 /// A rank message as the assembler takes it.
@@ -135,15 +105,8 @@ fn rank_vector(frame: &Frame, dim: usize) -> Result<(RankVector, u32, u32), Stri
 
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
-    let (spec, dim, images) = settings(&args)?;
-    let attributes: Vec<Attribute> = spec
-        .attributes
-        .iter()
-        .map(|a| {
-            Attribute::parse(a)
-                .ok_or_else(|| Failure::bad_input(format!("unknown attribute {a:?}")))
-        })
-        .collect::<Result<_, _>>()?;
+    let (spec, dim) = settings(&args)?;
+    let attributes = spec.attributes.clone();
     if attributes.first() != Some(&Attribute::Rgb) {
         return Err(Failure::bad_input(
             "the graph's attributes must start with rgb",
@@ -154,7 +117,9 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut rt = ServiceRuntime::start("graph", args.service.instance, &args.service.namespace)?;
     // One input per node slot of a frame.
     let topics: Vec<Topic> = match spec.kind {
-        GraphKind::Mvil if images => attributes.iter().map(|&a| Topic::Images(a)).collect(),
+        GraphKind::Mvil if spec.reads_images() => {
+            attributes.iter().map(|&a| Topic::Images(a)).collect()
+        }
         GraphKind::Mvil => attributes.iter().map(|&a| Topic::Rank(a)).collect(),
         GraphKind::Svsl | GraphKind::SvslNoEdges => vec![
             Topic::Rank(Attribute::Rgb),

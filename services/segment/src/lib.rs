@@ -30,8 +30,8 @@ use std::path::Path;
 pub const MODEL_FILE: &str = "espnet_cityscapes.onnx";
 /// The working size every tool uses unless told otherwise (chosen by measurement, see
 /// docs/performance.md): the service, build-map and the offline paths must agree, or a
-/// map's segmentation descriptors would not match the live ones.
-pub const DEFAULT_SIZE: &str = "512x256";
+/// map's segmentation descriptors would not match the live ones (the bundle records it).
+pub const DEFAULT_SIZE: &str = gcnloc_shared::attributes::DEFAULT_SEGMENT_SIZE;
 /// Classes: 19 Cityscapes classes and 19 = unlabelled.
 pub const CLASSES: usize = 20;
 

@@ -50,6 +50,19 @@ pub enum SelfFeatures {
     LeftOut { window: usize },
 }
 
+impl SelfFeatures {
+    /// What map image `j` of a map of `n` images must not see of the map when it is ranked
+    /// as a query itself.
+    pub fn exclusion(self, j: usize, n: usize) -> Exclude {
+        match self {
+            SelfFeatures::Kept => Exclude::None,
+            SelfFeatures::LeftOut { window } => {
+                Exclude::Range(j.saturating_sub(window)..(j + window + 1).min(n))
+            }
+        }
+    }
+}
+
 /// Map images a query must not see.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Exclude {
@@ -86,6 +99,9 @@ pub enum DatabaseError {
     },
     #[error("descriptor of map image {0} is not finite")]
     NotFinite(usize),
+    /// The bundle has no such attribute (the message names those it has).
+    #[error("{0}")]
+    Map(String),
 }
 
 /// Descriptors of the map images of one attribute, with their classes.
@@ -100,6 +116,22 @@ pub struct MapDatabase {
 }
 
 impl MapDatabase {
+    /// The database of one attribute of a map bundle.
+    pub fn from_bundle(
+        bundle: &gcnloc_shared::map::MapBundle,
+        attribute: gcnloc_shared::messages::Attribute,
+    ) -> Result<Self, DatabaseError> {
+        let a = bundle
+            .attribute(attribute)
+            .map_err(|e| DatabaseError::Map(e.to_string()))?;
+        Self::new(
+            a.dim,
+            a.descriptors.clone(),
+            bundle.frame_classes(),
+            bundle.classes.len(),
+        )
+    }
+
     /// `descriptors`: N × D values, image after image (row-major); `classes[j]` < `class_count`.
     pub fn new(
         dim: usize,
@@ -277,12 +309,7 @@ impl MapDatabase {
     /// and the map images up to `window` positions before and after it in the traversal (its
     /// view-sequence neighbours), as a query from another traversal would see the map.
     pub fn self_distances(&self, j: usize, mode: SelfFeatures) -> Vec<f32> {
-        let exclude = match mode {
-            SelfFeatures::Kept => Exclude::None,
-            SelfFeatures::LeftOut { window } => {
-                Exclude::Range(j.saturating_sub(window)..(j + window + 1).min(self.len()))
-            }
-        };
+        let exclude = mode.exclusion(j, self.len());
         let dots = self.dots(self.descriptor(j));
         self.min_per_class(self.sq_norms[j], &dots, &exclude)
     }
@@ -297,12 +324,7 @@ impl MapDatabase {
             let end = (start + block).min(n);
             let dots = self.dots(&self.map.as_slice()[start * self.dim..end * self.dim]);
             for (i, j) in (start..end).enumerate() {
-                let exclude = match mode {
-                    SelfFeatures::Kept => Exclude::None,
-                    SelfFeatures::LeftOut { window } => {
-                        Exclude::Range(j.saturating_sub(window)..(j + window + 1).min(n))
-                    }
-                };
+                let exclude = mode.exclusion(j, n);
                 out.extend(self.min_per_class(self.sq_norms[j], &dots[i * n..][..n], &exclude));
             }
         }

@@ -25,10 +25,10 @@
 
 pub mod database;
 pub mod hog;
-pub mod map;
 pub mod netvlad;
 pub mod onnx;
 pub mod pca;
+pub mod ranker;
 pub mod ranking;
 pub mod seqslam;
 pub mod thumbnail;

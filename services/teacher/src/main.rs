@@ -2,16 +2,15 @@
 //! vectors on `rank/<attribute>`.
 
 use clap::Parser;
-use gcnloc_shared::messages::VectorKind;
-use gcnloc_shared::messages::{Attribute, PixelFormat};
+use gcnloc_shared::graph::NodeFeature;
+use gcnloc_shared::map::MapBundle;
+use gcnloc_shared::messages::{Attribute, AttributeList, PixelFormat, VectorKind};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Frame, FrameInput, FrameOutput};
-use gcnloc_teacher::database::{Exclude, MapDatabase};
-use gcnloc_teacher::map::MapBundle;
-use gcnloc_teacher::ranking::{nearest_images, node_feature, NodeFeature};
-use gcnloc_teacher::{create, create_from_id, grey_to_rgb, Teacher};
+use gcnloc_teacher::ranker::{bundle_teacher, Ranker, RankerError, View};
+use gcnloc_teacher::{grey_to_rgb, Teacher};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -36,9 +35,9 @@ struct Args {
     teacher: Option<String>,
     /// Attributes to rank, comma separated (default: every attribute of the bundle).
     #[arg(long)]
-    attributes: Option<String>,
+    attributes: Option<AttributeList>,
     /// The vector published: rr (reciprocal ranks, the paper's), rank, dist or raw.
-    #[arg(long, default_value = "rr", value_parser = parse_feature)]
+    #[arg(long, default_value = "rr", value_parser = NodeFeature::parse_node_feature)]
     feature: NodeFeature,
     /// Also rank the CENTER, RIGHT and LEFT boxes of each RGB frame (docs/method.md §5) against
     /// the RGB map, on `rank/rgb-center`, `rank/rgb-right`, `rank/rgb-left`: the nodes of
@@ -52,10 +51,6 @@ struct Args {
     images: Option<usize>,
 }
 
-fn parse_feature(s: &str) -> Result<NodeFeature, String> {
-    NodeFeature::parse(s).ok_or_else(|| format!("unknown feature {s:?} (rr, rank, dist, raw)"))
-}
-
 fn main() -> ExitCode {
     exit_with("gcnloc-teacher", run(Args::parse()))
 }
@@ -65,11 +60,11 @@ struct Lane {
     attribute: Attribute,
     /// The teacher with what it learned from this attribute's map images.
     teacher: Box<dyn Teacher>,
-    db: MapDatabase,
+    ranker: Ranker,
     input: FrameInput,
     output: FrameOutput,
     /// With --boxes, on the RGB lane: the outputs of boxes 1, 2, 3.
-    boxes: Vec<FrameOutput>,
+    boxes: Vec<(View, FrameOutput)>,
     /// With --images K: the output of the K nearest map images.
     images: Option<(FrameOutput, usize)>,
 }
@@ -77,27 +72,9 @@ struct Lane {
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
     let bundle = MapBundle::read(&args.map).map_err(Failure::bad_input)?;
-    let teacher = match &args.teacher {
-        Some(spec) => create(spec).map_err(Failure::bad_input)?,
-        None => create_from_id(&bundle.teacher)
-            .map_err(|e| Failure::bad_input(format!("{}: {e}", args.map.display())))?,
-    };
-    if teacher.id() != bundle.teacher {
-        return Err(Failure::bad_input(format!(
-            "{} was built by teacher {:?}; --teacher gives {:?}: rebuild the map",
-            args.map.display(),
-            bundle.teacher,
-            teacher.id()
-        )));
-    }
+    let in_map = |e: RankerError| Failure::bad_input(format!("{}: {e}", args.map.display()));
     let wanted: Vec<Attribute> = match &args.attributes {
-        Some(list) => list
-            .split(',')
-            .map(|a| {
-                Attribute::parse(a.trim())
-                    .ok_or_else(|| Failure::bad_input(format!("unknown attribute {a:?}")))
-            })
-            .collect::<Result<_, _>>()?,
+        Some(list) => list.0.clone(),
         None => bundle
             .attribute_names()
             .iter()
@@ -105,72 +82,45 @@ fn run(args: Args) -> Result<(), Failure> {
             .collect(),
     };
     let map_id = bundle.map_id();
-    let images = args.images.unwrap_or(bundle.student_images);
+    let images = args
+        .images
+        .unwrap_or(bundle.student.as_ref().map_or(0, |s| s.images_per_node));
     let mut rt = ServiceRuntime::start("teacher", args.service.instance, &args.service.namespace)?;
+    let output = |topic: Topic, values: usize| -> Result<FrameOutput, Failure> {
+        Ok(rt
+            .frame_output(topic, values * 4, args.service.backpressure())?
+            .with_id_stride(args.service.instances))
+    };
     let mut lanes = Vec::new();
     for attribute in wanted {
-        let db = bundle.database(attribute).map_err(Failure::bad_input)?;
-        let mut lane_teacher = match &args.teacher {
-            Some(spec) => create(spec),
-            None => create_from_id(&bundle.teacher),
-        }
-        .map_err(Failure::bad_input)?;
-        let state = bundle
-            .attributes
-            .iter()
-            .find(|a| a.attribute == attribute.name())
-            .map(|a| a.teacher_state.as_slice())
-            .unwrap_or_default();
-        lane_teacher.restore(state).map_err(Failure::bad_input)?;
-        if db.dim() != teacher.dim() {
-            return Err(Failure::bad_input(format!(
-                "{}: {} descriptors have {} values, the teacher gives {}",
-                args.map.display(),
-                attribute.name(),
-                db.dim(),
-                teacher.dim()
-            )));
-        }
-        let topic = match attribute {
-            Attribute::Rgb => Topic::FrameRgb,
-            Attribute::Canny => Topic::FrameCanny,
-            Attribute::Depth => Topic::FrameDepth,
-            Attribute::Segment => Topic::FrameSegment,
-        };
-        let len = if args.feature == NodeFeature::Raw {
-            db.dim()
-        } else {
-            db.class_count()
-        };
-        let boxes = if args.boxes && attribute == Attribute::Rgb {
-            (1..=3u8)
-                .map(|b| {
-                    Ok(rt
-                        .frame_output(Topic::RankBox(b), len * 4, args.service.backpressure())?
-                        .with_id_stride(args.service.instances))
+        let teacher =
+            bundle_teacher(&bundle, attribute, args.teacher.as_deref()).map_err(in_map)?;
+        let ranker = Ranker::new(&bundle, attribute, args.feature).map_err(in_map)?;
+        let len = ranker.vector_len();
+        let boxes = match args.boxes && attribute == Attribute::Rgb {
+            true => View::svsl()[1..]
+                .iter()
+                .map(|&v| {
+                    let View::RgbBox(b) = v else {
+                        unreachable!("svsl views 1.. are boxes")
+                    };
+                    Ok((v, output(Topic::RankBox(b as u8), len)?))
                 })
-                .collect::<Result<Vec<_>, Failure>>()?
-        } else {
-            Vec::new()
+                .collect::<Result<Vec<_>, Failure>>()?,
+            false => Vec::new(),
         };
         let images = match images {
             0 => None,
-            k => Some((
-                rt.frame_output(Topic::Images(attribute), k * 4, args.service.backpressure())?
-                    .with_id_stride(args.service.instances),
-                k,
-            )),
+            k => Some((output(Topic::Images(attribute), k)?, k)),
         };
         lanes.push(Lane {
             attribute,
             images,
-            teacher: lane_teacher,
-            input: rt.frame_input(topic)?,
-            output: rt
-                .frame_output(Topic::Rank(attribute), len * 4, args.service.backpressure())?
-                .with_id_stride(args.service.instances),
+            teacher,
+            input: rt.frame_input(Topic::frame(attribute))?,
+            output: output(Topic::Rank(attribute), len)?,
             boxes,
-            db,
+            ranker,
         });
     }
     eprintln!(
@@ -187,7 +137,7 @@ fn run(args: Args) -> Result<(), Failure> {
             .join(", ")
     );
     rt.ready()?;
-    let mut descriptor = vec![0f32; teacher.dim()];
+    let mut descriptor = vec![0f32; lanes.first().map_or(0, |l| l.teacher.dim())];
     // Each input is polled in turn; a short wait each keeps every attribute moving.
     let slice = Duration::from_millis(5);
     while rt.keep_running() {
@@ -200,7 +150,7 @@ fn run(args: Args) -> Result<(), Failure> {
                 continue;
             }
             let started = Instant::now();
-            match rank(&frame, lane, &mut descriptor, args.feature, map_id) {
+            match rank(&frame, lane, &mut descriptor, map_id) {
                 Ok(()) => {
                     rt.processed(started, id);
                     rt.published(id);
@@ -222,11 +172,12 @@ fn run(args: Args) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Ranks one attribute image of a frame and publishes its vectors (and with --images its
+/// nearest map images, with --boxes those of its boxes).
 fn rank(
     frame: &Frame,
     lane: &mut Lane,
     descriptor: &mut [f32],
-    feature: NodeFeature,
     map_id: u32,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let h = frame.header();
@@ -240,40 +191,31 @@ fn rank(
         }
         other => return Err(format!("{other:?} pixels, expected Rgb8 or Gray8").into()),
     };
-    lane.teacher.describe(rgb, h.width, h.height, descriptor)?;
+    let whole = View::Whole(lane.attribute);
+    whole.describe(lane.teacher.as_mut(), rgb, h.width, h.height, descriptor)?;
     let mut header = h.derived(lane.attribute, PixelFormat::F32);
     header.height = 1;
     header.producer_id = map_id;
-    let d = match &lane.images {
+    let v = match &lane.images {
         Some((out, k)) => {
-            let all = lane.db.image_distances(descriptor, &Exclude::None)?;
-            let mut ids: Vec<f32> = nearest_images(&all, *k)
-                .into_iter()
-                .map(|j| j as f32)
-                .collect();
-            ids.resize(*k, -1.0);
+            let (ids, v) = lane.ranker.nearest(descriptor, *k)?;
             let mut h = header;
             h.width = *k as u32;
             h.feature = VectorKind::NearestImages as u32;
             publish(out, h, &ids)?;
-            lane.db.class_distances_of_images(&all)
+            v
         }
-        None => lane.db.class_distances(descriptor, Exclude::None)?,
+        None => lane.ranker.rank(descriptor)?,
     };
-    let v = node_feature(feature, descriptor, &d);
     header.width = v.len() as u32;
-    header.feature = feature.vector_kind() as u32;
+    header.feature = lane.ranker.feature() as u32;
     publish(&lane.output, header, &v)?;
-    for (i, out) in lane.boxes.iter().enumerate() {
-        let (x, y, w, bh) = gcnloc_shared::graph::svsl_box(i + 1, h.width, h.height);
-        let crop = gcnloc_teacher::crop_rgb(rgb, h.width, (x, y, w, bh));
-        lane.teacher.describe(&crop, w, bh, descriptor)?;
-        let d = lane.db.class_distances(descriptor, Exclude::None)?;
-        publish(out, header, &node_feature(feature, descriptor, &d))?;
+    for (view, out) in &lane.boxes {
+        view.describe(lane.teacher.as_mut(), rgb, h.width, h.height, descriptor)?;
+        publish(out, header, &lane.ranker.rank(descriptor)?)?;
     }
     Ok(())
 }
-
 fn publish(
     output: &FrameOutput,
     header: gcnloc_shared::messages::FrameHeader,

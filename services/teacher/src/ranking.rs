@@ -13,46 +13,7 @@
 //! assert_eq!(reciprocal_ranks(&d), [1.0 / 3.0, 1.0, 0.25, 0.5]);
 //! ```
 
-/// Which vector a teacher hands the student for one attribute image (the paper's ablation).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum NodeFeature {
-    /// The global descriptor itself (length D).
-    Raw,
-    /// The class distances d (length C).
-    Distance,
-    /// The ranks (length C, 0 = nearest).
-    Rank,
-    /// r_c = 1 / (rank_c + 1) (length C): the paper's choice.
-    ReciprocalRank,
-}
-
-impl NodeFeature {
-    pub fn name(self) -> &'static str {
-        match self {
-            NodeFeature::Raw => "raw",
-            NodeFeature::Distance => "dist",
-            NodeFeature::Rank => "rank",
-            NodeFeature::ReciprocalRank => "rr",
-        }
-    }
-
-    /// How the kind travels in a rank message's header.
-    pub fn vector_kind(self) -> gcnloc_shared::messages::VectorKind {
-        use gcnloc_shared::messages::VectorKind;
-        match self {
-            NodeFeature::Raw => VectorKind::Raw,
-            NodeFeature::Distance => VectorKind::Distance,
-            NodeFeature::Rank => VectorKind::Rank,
-            NodeFeature::ReciprocalRank => VectorKind::ReciprocalRank,
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<Self> {
-        [Self::Raw, Self::Distance, Self::Rank, Self::ReciprocalRank]
-            .into_iter()
-            .find(|f| f.name() == s)
-    }
-}
+use gcnloc_shared::graph::NodeFeature;
 
 /// The rank of every class (0 = nearest; ties by class id). NaN distances rank last.
 pub fn ranks(distances: &[f32]) -> Vec<u32> {
@@ -77,10 +38,13 @@ pub fn reciprocal_ranks(distances: &[f32]) -> Vec<f32> {
         .collect()
 }
 
-/// The node feature of one query: from its descriptor and its class distances.
+/// The node feature of one query: from its descriptor and its class distances. The nearest
+/// images are no function of the class distances ([`nearest_images`] makes them): asked
+/// for them, this gives the reciprocal ranks the teacher publishes beside them.
 pub fn node_feature(kind: NodeFeature, descriptor: &[f32], distances: &[f32]) -> Vec<f32> {
     match kind {
         NodeFeature::Raw => descriptor.to_vec(),
+        NodeFeature::NearestImages => reciprocal_ranks(distances),
         NodeFeature::Distance => distances.to_vec(),
         NodeFeature::Rank => ranks(distances).into_iter().map(|r| r as f32).collect(),
         NodeFeature::ReciprocalRank => reciprocal_ranks(distances),
@@ -144,8 +108,8 @@ mod tests {
             [0.5, 1.0]
         );
         for f in ["raw", "dist", "rank", "rr"] {
-            assert_eq!(NodeFeature::parse(f).unwrap().name(), f);
+            assert_eq!(NodeFeature::parse_node_feature(f).unwrap().name(), f);
         }
-        assert!(NodeFeature::parse("reciprocal").is_none());
+        assert!(NodeFeature::parse_node_feature("reciprocal").is_err());
     }
 }

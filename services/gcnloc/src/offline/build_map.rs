@@ -6,15 +6,19 @@
 //! map built here matches what the live pipeline publishes. Frames are shared between
 //! worker threads (frame k to worker k mod N), each with its own teacher and models.
 
-use crate::augment::{Augment, VERSION};
-use gcnloc_canny::{CannyFilter, CannyParams};
+use crate::offline::augment::{Augment, VERSION};
+use gcnloc_canny::CannyFilter;
 use gcnloc_depth::MonoDepth;
 use gcnloc_segment::{render, Segmenter, WorkSize};
+use gcnloc_shared::attributes::{
+    AttributeSettings, CannyParams, Percentiles, DEFAULT_SEGMENT_SIZE,
+};
 use gcnloc_shared::dataset::decode_all;
-use gcnloc_shared::messages::Attribute;
+use gcnloc_shared::map::{AttributeDescriptors, MapBundle, MapClass, MapFrame};
+use gcnloc_shared::messages::{Attribute, AttributeList};
 use gcnloc_shared::places::Label;
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
-use gcnloc_teacher::map::{AttributeDescriptors, MapBundle, MapClass, MapFrame};
+pub use gcnloc_teacher::ranker::View;
 use gcnloc_teacher::{create, grey_to_rgb, Teacher};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -33,18 +37,84 @@ pub struct BuildMapArgs {
     #[arg(long, default_value = "hog")]
     pub teacher: String,
     /// Attribute images to describe, comma separated: rgb, canny, segment, depth.
-    #[arg(long, default_value = "rgb,canny,segment")]
-    pub attributes: String,
+    #[arg(long, default_value = Attribute::DEFAULT_LIST)]
+    pub attributes: AttributeList,
     /// Where to write the bundle.
     #[arg(long)]
     pub out: PathBuf,
-    /// Working size of the segmentation (as `gcnloc-segment --size`).
-    #[arg(long, default_value = gcnloc_segment::DEFAULT_SIZE)]
-    pub segment_size: String,
+    #[command(flatten)]
+    pub attribute_options: AttributeOptions,
     /// Worker threads (each with its own models; OpenCV then uses one thread each).
     #[arg(long, default_value_t = 2)]
     pub workers: usize,
     #[command(flatten)]
+    pub ground_truth: GroundTruthArgs,
+}
+
+impl BuildMapArgs {
+    pub fn recipe(&self) -> Result<MapRecipe, BoxError> {
+        Ok(MapRecipe {
+            dataset: self.dataset.clone(),
+            teacher: self.teacher.clone(),
+            attributes: self.attributes.0.clone(),
+            settings: self.attribute_options.settings()?,
+            workers: self.workers,
+            ground_truth: self.ground_truth.clone(),
+        })
+    }
+}
+
+/// How the attribute images of a map are made (recorded in the bundle; the live filter
+/// services must be started with the same settings, which the launcher checks).
+#[derive(clap::Args, Debug, Clone)]
+pub struct AttributeOptions {
+    /// Working size of the segmentation (as `gcnloc-segment --size`).
+    #[arg(long, default_value = DEFAULT_SEGMENT_SIZE)]
+    pub segment_size: String,
+    /// Canny's lower hysteresis threshold (as `gcnloc-canny --low`).
+    #[arg(long, default_value_t = CannyParams::default().low)]
+    pub canny_low: f64,
+    /// Canny's upper hysteresis threshold (as `gcnloc-canny --high`).
+    #[arg(long, default_value_t = CannyParams::default().high)]
+    pub canny_high: f64,
+    /// The depth percentile that becomes 0 (as `gcnloc-depth --low-percentile`).
+    #[arg(long, default_value_t = Percentiles::default().low)]
+    pub depth_low_percentile: f32,
+    /// The depth percentile that becomes 255 (as `gcnloc-depth --high-percentile`).
+    #[arg(long, default_value_t = Percentiles::default().high)]
+    pub depth_high_percentile: f32,
+}
+
+impl AttributeOptions {
+    /// The settings, checked.
+    pub fn settings(&self) -> Result<AttributeSettings, BoxError> {
+        WorkSize::parse(&self.segment_size).map_err(|e| format!("--segment-size: {e}"))?;
+        let depth = Percentiles {
+            low: self.depth_low_percentile,
+            high: self.depth_high_percentile,
+        }
+        .check()?;
+        Ok(AttributeSettings {
+            canny: CannyParams {
+                low: self.canny_low,
+                high: self.canny_high,
+                ..CannyParams::default()
+            },
+            segment_size: self.segment_size.clone(),
+            depth,
+        })
+    }
+}
+
+/// What a map bundle is made from: the map traversal, the teacher, the attributes and how
+/// their images are made.
+#[derive(Debug, Clone)]
+pub struct MapRecipe {
+    pub dataset: String,
+    pub teacher: String,
+    pub attributes: Vec<Attribute>,
+    pub settings: AttributeSettings,
+    pub workers: usize,
     pub ground_truth: GroundTruthArgs,
 }
 
@@ -56,15 +126,19 @@ pub struct AttributeMaker {
 }
 
 impl AttributeMaker {
-    pub fn new(attributes: &[Attribute], segment_size: WorkSize) -> Result<Self, BoxError> {
+    /// A maker of `attributes` with `settings` (the map bundle's, for a query).
+    pub fn new(attributes: &[Attribute], settings: &AttributeSettings) -> Result<Self, BoxError> {
         Ok(Self {
-            canny: CannyFilter::new(CannyParams::default()),
+            canny: CannyFilter::new(settings.canny),
             segment: match attributes.contains(&Attribute::Segment) {
-                true => Some(Segmenter::load(None, segment_size)?),
+                true => Some(Segmenter::load(
+                    None,
+                    WorkSize::parse(&settings.segment_size)?,
+                )?),
                 false => None,
             },
             depth: match attributes.contains(&Attribute::Depth) {
-                true => Some(MonoDepth::load(None, Default::default())?),
+                true => Some(MonoDepth::load(None, settings.depth)?),
                 false => None,
             },
         })
@@ -82,7 +156,7 @@ impl AttributeMaker {
                 format!(
                     "{:?} {}",
                     s.work_size(),
-                    crate::cache::file_hash(s.model_path())?
+                    crate::offline::cache::file_hash(s.model_path())?
                 )
             }
             Attribute::Depth => {
@@ -90,7 +164,7 @@ impl AttributeMaker {
                 format!(
                     "{:?} {}",
                     d.percentiles(),
-                    crate::cache::file_hash(d.model_path())?
+                    crate::offline::cache::file_hash(d.model_path())?
                 )
             }
         })
@@ -132,38 +206,6 @@ impl AttributeMaker {
     }
 }
 
-pub fn parse_attributes(s: &str) -> Result<Vec<Attribute>, String> {
-    let list: Vec<Attribute> = s
-        .split(',')
-        .map(|a| {
-            Attribute::parse(a.trim())
-                .ok_or_else(|| format!("unknown attribute {a:?} (rgb, canny, segment, depth)"))
-        })
-        .collect::<Result<_, _>>()?;
-    if list.is_empty() {
-        return Err("no attributes".into());
-    }
-    Ok(list)
-}
-
-/// What a teacher looks at: a whole attribute image, or one of the SVSL boxes of the RGB
-/// image (docs/method.md §5; 1 CENTER, 2 RIGHT, 3 LEFT).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum View {
-    Whole(Attribute),
-    RgbBox(usize),
-}
-
-impl View {
-    /// The attribute whose teacher (and database) serves this view.
-    pub fn attribute(self) -> Attribute {
-        match self {
-            View::Whole(a) => a,
-            View::RgbBox(_) => Attribute::Rgb,
-        }
-    }
-}
-
 /// A frame's position in the traversal and its descriptor for each view.
 pub type Described = (usize, Vec<Vec<f32>>);
 
@@ -176,7 +218,7 @@ struct Job {
     views: Vec<View>,
     /// The teacher's state per view (empty for training-free teachers).
     states: Vec<Vec<f32>>,
-    size: WorkSize,
+    settings: AttributeSettings,
     /// A change applied to every frame before its attribute images are made.
     augment: Option<Augment>,
 }
@@ -193,7 +235,7 @@ fn work(
         teacher,
         views,
         states,
-        size,
+        settings,
         augment,
     } = job;
     let data = Traversal::open(&spec, &gt.class_settings())?;
@@ -206,8 +248,8 @@ fn work(
         teachers.push(t);
     }
     let attributes: Vec<Attribute> = views.iter().map(|v| v.attribute()).collect();
-    let mut maker = AttributeMaker::new(&attributes, size)?;
-    let cache = crate::cache::get();
+    let mut maker = AttributeMaker::new(&attributes, &settings)?;
+    let cache = crate::offline::cache::get();
     // Per view, what besides the frame goes into its cache key.
     let view_keys: Vec<String> = match cache {
         Some(_) => views
@@ -219,7 +261,7 @@ fn work(
                 Ok(format!(
                     "{v:?}|{}|{}|{}|{}",
                     t.id(),
-                    crate::cache::Key::of(&[&state]).hex(),
+                    crate::offline::cache::Key::of(&[&state]).hex(),
                     maker.settings(v.attribute())?,
                     augment.map_or(String::new(), |a| a.name())
                 ))
@@ -237,11 +279,11 @@ fn work(
             Some(_) => [(k as u64).to_le_bytes(), (VERSION as u64).to_le_bytes()].concat(),
             None => Vec::new(),
         };
-        let keys: Vec<crate::cache::Key> = view_keys
+        let keys: Vec<crate::offline::cache::Key> = view_keys
             .iter()
             .map(|vk| {
                 let size = [w.to_le_bytes(), h.to_le_bytes()].concat();
-                crate::cache::Key::of(&[&size, &rgb, vk.as_bytes(), &seed])
+                crate::offline::cache::Key::of(&[&size, &rgb, vk.as_bytes(), &seed])
             })
             .collect();
         let cached: Vec<Option<Vec<f32>>> = match cache {
@@ -267,17 +309,11 @@ fn work(
                 continue;
             }
             let mut d = vec![0f32; t.dim()];
-            match v {
-                View::Whole(a) => {
-                    let img = maker.image(a, &rgb, w, h)?;
-                    t.describe(&img, w, h, &mut d)?;
-                }
-                View::RgbBox(i) => {
-                    let (bx, by, bw, bh) = gcnloc_shared::graph::svsl_box(i, w, h);
-                    let img = gcnloc_teacher::crop_rgb(&rgb, w, (bx, by, bw, bh));
-                    t.describe(&img, bw, bh, &mut d)?;
-                }
-            }
+            let image = match v {
+                View::Whole(a) => maker.image(a, &rgb, w, h)?,
+                View::RgbBox(_) => rgb.clone(),
+            };
+            v.describe(t.as_mut(), &image, w, h, &mut d)?;
             if let (Some(c), Some(key)) = (cache, keys.get(i)) {
                 c.put(key, &d);
             }
@@ -299,7 +335,7 @@ pub fn describe(
     teacher: &str,
     views: &[View],
     states: &[Vec<f32>],
-    size: WorkSize,
+    settings: &AttributeSettings,
     augment: Option<Augment>,
     frames: &[usize],
     workers: usize,
@@ -315,7 +351,7 @@ pub fn describe(
         teacher: teacher.to_string(),
         views: views.to_vec(),
         states: states.to_vec(),
-        size,
+        settings: settings.clone(),
         augment,
     };
     let done = Arc::new(AtomicUsize::new(0));
@@ -355,7 +391,7 @@ fn fit(
     frames: &[usize],
     teacher: &str,
     attributes: &[Attribute],
-    size: WorkSize,
+    settings: &AttributeSettings,
 ) -> Result<Vec<Vec<f32>>, BoxError> {
     let probe = create(teacher)?;
     if !probe.needs_fit() {
@@ -367,7 +403,7 @@ fn fit(
         "build-map: fitting {teacher} on {} map images per attribute ...",
         picked.len()
     );
-    let mut maker = AttributeMaker::new(attributes, size)?;
+    let mut maker = AttributeMaker::new(attributes, settings)?;
     let mut states = Vec::new();
     for &attr in attributes {
         let mut images = Vec::new();
@@ -384,7 +420,7 @@ fn fit(
 
 pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
     let started = Instant::now();
-    let bundle = build_bundle(a)?;
+    let bundle = build_bundle(&a.recipe()?)?;
     bundle.write(&a.out)?;
     eprintln!(
         "build-map: wrote {} ({} frames × {} attributes × {} values) in {:.1} s; map id {:08x}",
@@ -398,10 +434,9 @@ pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
     Ok(())
 }
 
-/// The map bundle `a` describes (without a student), made in process.
-pub fn build_bundle(a: &BuildMapArgs) -> Result<MapBundle, BoxError> {
-    let attributes = parse_attributes(&a.attributes)?;
-    let size = WorkSize::parse(&a.segment_size)?;
+/// The map bundle of recipe `a` (without a student), made in process.
+pub fn build_bundle(a: &MapRecipe) -> Result<MapBundle, BoxError> {
+    let attributes = &a.attributes;
     let probe = create(&a.teacher)?;
     let gt = a.ground_truth.clone();
     let map = Traversal::open(&a.dataset, &gt.class_settings())?;
@@ -423,12 +458,21 @@ pub fn build_bundle(a: &BuildMapArgs) -> Result<MapBundle, BoxError> {
         frames.len(),
         classes.len(),
         probe.id(),
-        a.attributes
+        Attribute::list_name(attributes)
     );
-    let states = fit(&map, &frames, &a.teacher, &attributes, size)?;
+    let states = fit(&map, &frames, &a.teacher, attributes, &a.settings)?;
     let views: Vec<View> = attributes.iter().map(|&a| View::Whole(a)).collect();
     let results = describe(
-        &a.dataset, &gt, &a.teacher, &views, &states, size, None, &frames, workers, "frames",
+        &a.dataset,
+        &gt,
+        &a.teacher,
+        &views,
+        &states,
+        &a.settings,
+        None,
+        &frames,
+        workers,
+        "frames",
     )?;
     let dim = probe.dim();
     let attrs = attributes
@@ -447,7 +491,7 @@ pub fn build_bundle(a: &BuildMapArgs) -> Result<MapBundle, BoxError> {
     let bundle = MapBundle {
         dataset: map.reader().describe(),
         teacher: probe.id(),
-        segment_size: format!("{}x{}", size.width, size.height),
+        attribute_settings: a.settings.clone(),
         class_settings: format!(
             "{:?} cell {}° runs {} min {}",
             map.scheme, gt.cell_deg, gt.run_length, gt.min_map_images
@@ -469,7 +513,6 @@ pub fn build_bundle(a: &BuildMapArgs) -> Result<MapBundle, BoxError> {
             .collect(),
         attributes: attrs,
         student: None,
-        student_images: 0,
     };
     Ok(bundle)
 }

@@ -7,17 +7,17 @@
 //! itself first), left out of its own ranking (`out`), or changed ([`Augment`]) and ranked
 //! against the unchanged map — the last look most like a query from another traversal.
 
-use crate::augment::Augment;
-use crate::build_map::{describe, View};
-use crate::offline::{self, QueryDescriptors};
+use crate::offline::augment::Augment;
+use crate::offline::build_map::{describe, View};
+use crate::offline::query::{self, QueryDescriptors};
 use gcnloc_gcn::aligned::{
     train_aligned, AlignedSpec, AlignedStudent, AlignedTraining, Aligner, RankedSequence,
     TrainingSet,
 };
-use gcnloc_shared::messages::Attribute;
+use gcnloc_shared::map::MapBundle;
+use gcnloc_shared::messages::{Attribute, AttributeList};
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
 use gcnloc_teacher::database::MapDatabase;
-use gcnloc_teacher::map::MapBundle;
 use gcnloc_teacher::ranking::nearest_images;
 use std::collections::HashMap;
 
@@ -28,7 +28,7 @@ type BoxError = Box<dyn std::error::Error + Send + Sync>;
 pub struct StudentArgs {
     /// The default student's node attributes, RGB first, comma separated.
     #[arg(long, default_value = "rgb,canny")]
-    pub student_attributes: String,
+    pub student_attributes: AttributeList,
     /// Nearest map images per node.
     #[arg(long, default_value_t = 64)]
     pub top_k: usize,
@@ -103,20 +103,13 @@ impl StudentArgs {
     }
 
     pub fn spec(&self, gt: &GroundTruthArgs) -> Result<AlignedSpec, BoxError> {
-        let attributes: Vec<String> = self
-            .student_attributes
-            .split(',')
-            .map(|a| a.trim().to_string())
-            .collect();
-        if attributes.first().map(String::as_str) != Some("rgb") {
+        let attributes = self.student_attributes.0.clone();
+        if attributes.first() != Some(&Attribute::Rgb) {
             return Err(format!(
-                "--student-attributes {:?}: the first must be rgb",
+                "--student-attributes {}: the first must be rgb",
                 self.student_attributes
             )
             .into());
-        }
-        for a in &attributes {
-            Attribute::parse(a).ok_or_else(|| format!("unknown attribute {a:?}"))?;
         }
         if self.top_k == 0 {
             return Err("--top-k must be at least 1".into());
@@ -142,10 +135,7 @@ impl StudentArgs {
 }
 
 fn views(spec: &AlignedSpec) -> Vec<View> {
-    spec.attributes
-        .iter()
-        .map(|a| View::Whole(Attribute::parse(a).expect("checked by StudentArgs::spec")))
-        .collect()
+    spec.attributes.iter().map(|&a| View::Whole(a)).collect()
 }
 
 /// The class of every map image, bundle order.
@@ -186,7 +176,7 @@ pub fn query_nodes(
             .iter()
             .position(|w| *w == v)
             .ok_or_else(|| format!("the query was not described for {v:?}"))?;
-        let db = bundle.database(v.attribute())?;
+        let db = MapDatabase::from_bundle(bundle, v.attribute())?;
         let flat: Vec<f32> = frames
             .iter()
             .flat_map(|k| qd.descriptors[k][slot].iter().copied())
@@ -250,13 +240,13 @@ fn training_set_of(
     let views = views(spec);
     let dbs: Vec<MapDatabase> = views
         .iter()
-        .map(|v| Ok(bundle.database(v.attribute())?))
+        .map(|v| Ok(MapDatabase::from_bundle(bundle, v.attribute())?))
         .collect::<Result<_, BoxError>>()?;
     let n = bundle.frames.len();
-    let positions = offline::map_positions(bundle, map, map_spec)?;
+    let positions = query::map_positions(bundle, map, map_spec)?;
     // [map image][version][slot]
     let mut lists: Vec<Vec<Vec<Vec<u32>>>> = vec![Vec::with_capacity(versions.len()); n];
-    let states = offline::states(bundle, &views)?;
+    let states = query::states(bundle, &views)?;
     for version in versions {
         let mut per_slot: Vec<Vec<Vec<u32>>> = Vec::with_capacity(views.len());
         for db in &dbs {
@@ -298,7 +288,7 @@ fn training_set_of(
                 &bundle.teacher,
                 &views,
                 &states,
-                offline::segment_size(bundle)?,
+                &bundle.attribute_settings,
                 Some(*a),
                 &positions,
                 workers,

@@ -3,10 +3,10 @@
 //! teacher's distances, and students on each graph kind, with the node-feature and
 //! self-feature ablations. Several seasons give every ordered pair.
 
-use crate::build_map::{build_bundle, describe, BuildMapArgs, View};
-use crate::default_student::{self, StudentArgs};
-use crate::offline::{self, QueryDescriptors};
-use crate::train_cmd::{
+use crate::offline::build_map::{build_bundle, describe, MapRecipe, View};
+use crate::offline::default_student::{self, StudentArgs};
+use crate::offline::query::{self, QueryDescriptors};
+use crate::offline::train::{
     fit_student, score, student_ranked_with_confidence, teacher_confidences, teacher_ranked, Fit,
 };
 use gcnloc_gcn::aligned::Aligner;
@@ -14,9 +14,10 @@ use gcnloc_gcn::confidence::{assess, ratio_confidence, two_lowest, Answer};
 use gcnloc_gcn::student::{Classifier, GraphSpec};
 use gcnloc_gcn::train::TrainOptions;
 use gcnloc_shared::graph::{GraphKind, SceneGraph};
+use gcnloc_shared::graph::{NodeFeature, SelfFeatures};
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
-use gcnloc_teacher::ranking::NodeFeature;
+use gcnloc_teacher::database::MapDatabase;
 use gcnloc_teacher::seqslam::{best_starts, difference_matrix, enhance, ranked_classes, SeqSlam};
 use serde::Serialize;
 use std::collections::HashMap;
@@ -51,9 +52,9 @@ pub struct EvalArgs {
     pub epochs: usize,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Working size of the segmentation, map and query alike (as `gcnloc-segment --size`).
-    #[arg(long, default_value = gcnloc_segment::DEFAULT_SIZE)]
-    pub segment_size: String,
+    /// How the attribute images are made, map and query alike.
+    #[command(flatten)]
+    pub attribute_options: crate::offline::build_map::AttributeOptions,
     /// Threads for training and for describing images.
     #[arg(long, default_value_t = 2)]
     pub workers: usize,
@@ -61,7 +62,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub json: Option<PathBuf>,
     #[command(flatten)]
-    pub cache: crate::cache::CacheArgs,
+    pub cache: crate::offline::cache::CacheArgs,
     /// Write the plots (PNG and SVG) into this folder: fig_h (top-1 per season pair and
     /// method), fig_i (SVSL with and without edges), ablation_features (node features),
     /// per_class_<map>_<query> (top-1 per place class along the route).
@@ -140,43 +141,45 @@ impl Stages {
 
 /// The student variants: (method name, graph spec).
 fn variants(no_depth: bool, ablations: bool, gt: &GroundTruthArgs) -> Vec<(String, GraphSpec)> {
-    let mvil = |attrs: &[&str], feature: &str, selfs: &str| GraphSpec {
+    use Attribute::{Canny, Depth, Rgb, Segment};
+    let mvil = |attributes: &[Attribute], feature: NodeFeature, selfs: SelfFeatures| GraphSpec {
         kind: GraphKind::Mvil,
-        attributes: attrs.iter().map(|s| s.to_string()).collect(),
+        attributes: attributes.to_vec(),
         window: gt.window,
         spacing_m: gt.spacing_m,
-        feature: feature.into(),
-        self_features: selfs.into(),
+        feature,
+        self_features: selfs,
     };
     let svsl = |kind: GraphKind| GraphSpec {
         kind,
-        attributes: vec!["rgb".into()],
+        attributes: vec![Rgb],
         window: 1,
         spacing_m: gt.spacing_m,
-        feature: "rr".into(),
-        self_features: "kept".into(),
+        feature: NodeFeature::ReciprocalRank,
+        self_features: SelfFeatures::Kept,
     };
-    let k3 = ["rgb", "canny", "segment"];
+    let (rr, kept) = (NodeFeature::ReciprocalRank, SelfFeatures::Kept);
+    let k3 = Attribute::DEFAULT;
     let mut v = vec![
         ("gcn-svsl".to_string(), svsl(GraphKind::Svsl)),
         ("gcn-svsl-noedges".to_string(), svsl(GraphKind::SvslNoEdges)),
-        (
-            "gcn-mvil-k2".to_string(),
-            mvil(&["rgb", "canny"], "rr", "kept"),
-        ),
-        ("gcn-mvil-k3".to_string(), mvil(&k3, "rr", "kept")),
+        ("gcn-mvil-k2".to_string(), mvil(&[Rgb, Canny], rr, kept)),
+        ("gcn-mvil-k3".to_string(), mvil(&k3, rr, kept)),
     ];
     if !no_depth {
         v.push((
             "gcn-mvil-k4".into(),
-            mvil(&["rgb", "canny", "segment", "depth"], "rr", "kept"),
+            mvil(&[Rgb, Canny, Segment, Depth], rr, kept),
         ));
     }
     if ablations {
-        for f in ["raw", "dist", "rank"] {
-            v.push((format!("gcn-mvil-k3+feat={f}"), mvil(&k3, f, "kept")));
+        for f in [NodeFeature::Raw, NodeFeature::Distance, NodeFeature::Rank] {
+            v.push((format!("gcn-mvil-k3+feat={}", f.name()), mvil(&k3, f, kept)));
         }
-        v.push(("gcn-mvil-k3+self=out".into(), mvil(&k3, "rr", "out")));
+        v.push((
+            "gcn-mvil-k3+self=out".into(),
+            mvil(&k3, rr, SelfFeatures::Out),
+        ));
     }
     v
 }
@@ -188,7 +191,7 @@ fn seqslam_ranked(
     d: &[f32],
     n: usize,
     columns: &[usize],
-    sequences: &[offline::Scored],
+    sequences: &[query::Scored],
     map_classes: &[u32],
     classes: usize,
 ) -> (Vec<Vec<u32>>, Vec<f64>) {
@@ -306,16 +309,11 @@ fn evaluate_pair(
         }
         eprintln!("eval: {map_spec} → {query_spec}, teacher {teacher}: building the map ...");
         let bundle = stages.time("describe map", || {
-            build_bundle(&BuildMapArgs {
+            build_bundle(&MapRecipe {
                 dataset: map_spec.into(),
                 teacher: teacher.into(),
-                attributes: attributes
-                    .iter()
-                    .map(|x| x.name())
-                    .collect::<Vec<_>>()
-                    .join(","),
-                out: PathBuf::new(),
-                segment_size: a.segment_size.clone(),
+                attributes: attributes.clone(),
+                settings: a.attribute_options.settings()?,
                 workers: a.workers,
                 ground_truth: gt.clone(),
             })
@@ -330,7 +328,7 @@ fn evaluate_pair(
         views.extend([View::RgbBox(1), View::RgbBox(2), View::RgbBox(3)]);
         eprintln!("eval: describing the query frames ...");
         let qd: QueryDescriptors = stages.time("describe query", || {
-            offline::describe_query(&bundle, &map, &query, query_spec, gt, &views, a.workers)
+            query::describe_query(&bundle, &map, &query, query_spec, gt, &views, a.workers)
         })?;
         let truth: Vec<Option<u32>> = qd.sequences.iter().map(|(_, t)| *t).collect();
 
@@ -363,11 +361,11 @@ fn evaluate_pair(
         ));
 
         // SeqSLAM over the teacher's distances (RGB descriptors, L2).
-        let positions = offline::map_positions(&bundle, &map, map_spec)?;
+        let positions = query::map_positions(&bundle, &map, map_spec)?;
         let mut columns: Vec<usize> = qd.descriptors.keys().copied().collect();
         columns.sort_unstable();
         let map_classes: Vec<u32> = bundle.frames.iter().map(|f| f.class).collect();
-        let db = bundle.database(Attribute::Rgb)?;
+        let db = MapDatabase::from_bundle(&bundle, Attribute::Rgb)?;
         let t0 = Instant::now();
         let (n, m) = (bundle.frames.len(), columns.len());
         let seqslam_started = Instant::now();
@@ -432,7 +430,7 @@ fn evaluate_pair(
                     "thumbnail",
                     &rgb_only,
                     &[Vec::new()],
-                    offline::segment_size(&bundle)?,
+                    &bundle.attribute_settings,
                     None,
                     frames,
                     a.workers,
@@ -554,9 +552,8 @@ fn evaluate_pair(
                 fit_student(&bundle, &map, map_spec, gt, &spec, &fit, a.workers)
             })?;
             let c = Classifier::new(student)?;
-            let feature = offline::parse_feature(&spec.feature)?;
             let set = stages.time("rank (class vectors)", || {
-                qd.vectors(&bundle, &offline::views(&spec)?, feature)
+                qd.vectors(&bundle, &query::views(&spec), spec.feature)
             })?;
             let t0 = Instant::now();
             let graphs: Vec<SceneGraph> = (0..set.sequences.len())
@@ -652,7 +649,7 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
     }
     let total_s = started.elapsed().as_secs_f64();
     stages.print(total_s);
-    if let Some(c) = crate::cache::get() {
+    if let Some(c) = crate::offline::cache::get() {
         eprintln!("eval: cache: {}", c.summary());
     }
     eprintln!("eval: {} rows in {total_s:.1} s", rows.len());
@@ -669,10 +666,10 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
                 "epochs": a.epochs,
                 "seed": a.seed,
                 "teachers": a.teachers,
-                "segment_size": a.segment_size,
-                "cache": crate::cache::get().map(|c| c.report()),
+                "segment_size": a.attribute_options.segment_size,
+                "cache": crate::offline::cache::get().map(|c| c.report()),
                 "student": format!("{:?}", a.student),
-                "machine": crate::bench_ipc::machine(),
+                "machine": crate::host::machine(),
             }),
             results: rows,
             stages_s: stages.0,
@@ -705,7 +702,7 @@ fn short(spec: &str) -> String {
 }
 
 fn write_plots(dir: &std::path::Path, rows: &[Row], details: &[Detail]) -> Result<(), BoxError> {
-    use crate::plots::{bar_chart, line_chart, Bars, Lines};
+    use crate::offline::plots::{bar_chart, line_chart, Bars, Lines};
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut pairs: Vec<(String, String)> = Vec::new();
     for r in rows {

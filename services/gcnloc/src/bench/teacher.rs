@@ -9,7 +9,7 @@
 //! minimum), median over `--queries` queries. One thread: nalgebra's product does not
 //! spawn threads.
 
-use crate::bench_filters::median;
+use super::median;
 use gcnloc_shared::model::resize_rgb;
 use gcnloc_teacher::create;
 use gcnloc_teacher::database::{Exclude, MapDatabase};
@@ -99,7 +99,7 @@ fn shifted(rgb: &[u8], width: u32, by: usize) -> Vec<u8> {
 }
 
 pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
-    let path = crate::bench_filters::find_image(a.image.as_deref())?;
+    let path = super::find_image(a.image.as_deref())?;
     let (w, h, px) = gcnloc_shared::dataset::read_rgb(&path)?;
     let mut resized = Mat::default();
     resize_rgb(&px, w, h, 1080, 800, &mut resized)?;
@@ -188,7 +188,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         }
     }
     let report = Report {
-        machine: crate::bench_ipc::machine(),
+        machine: crate::host::machine(),
         describe,
         rank,
     };

@@ -4,7 +4,7 @@
 //! reciprocal-rank vectors of the right shape (values 1/(rank+1) of a random permutation),
 //! labels random: the cost does not depend on the values.
 
-use crate::bench_filters::median;
+use super::median;
 use gcnloc_gcn::model::{predict, Batch, Config, Params, Rng};
 use gcnloc_gcn::train::{train, Progress, TrainOptions};
 use gcnloc_shared::graph::{mvil_edges, svsl_edges, SceneGraph};
@@ -160,7 +160,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         train_one = time_training(&cfg, &set, a.epochs, 1, a.json);
     }
     let report = Report {
-        machine: crate::bench_ipc::machine(),
+        machine: crate::host::machine(),
         classes: a.classes,
         hidden: cfg.hidden,
         infer_us_per_graph: one,

@@ -313,19 +313,6 @@ fn memcpy_us(bytes: usize) -> f64 {
     h.quantile_us(0.5)
 }
 
-pub(crate) fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
-    format!("{cpu}, {cores} cores")
-}
-
 pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     if a.rate.is_nan() || a.rate <= 0.0 || a.frames == 0 || a.width == 0 || a.height == 0 {
         return Err("--rate, --frames, --width and --height must be positive".into());
@@ -439,7 +426,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         memcpy_us: memcpy_us(frame_bytes),
         throughput_one_hop_fps: one_hop_fps,
         throughput_chain_fps: chain_fps,
-        machine: machine(),
+        machine: crate::host::machine(),
         hops,
     };
     if a.json {

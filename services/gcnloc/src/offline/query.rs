@@ -8,16 +8,16 @@
 //!   the services' code), ranked against the bundle's databases, and the scored view
 //!   sequences of the pair protocol become graphs.
 
-use crate::build_map::{describe, View};
-use gcnloc_gcn::student::GraphSpec;
+use crate::offline::build_map::{describe, View};
 use gcnloc_graph::{mvil_from_vectors, svsl_from_vectors};
-use gcnloc_segment::WorkSize;
-use gcnloc_shared::graph::{GraphKind, SceneGraph};
+use gcnloc_shared::graph::{
+    GraphKind, GraphSpec, NodeFeature, SceneGraph, SelfFeatures as GraphSelfFeatures,
+};
+use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::traversal::{GroundTruthArgs, PairProtocol, Traversal};
-use gcnloc_teacher::database::{Exclude, MapDatabase, SelfFeatures};
-use gcnloc_teacher::map::MapBundle;
-use gcnloc_teacher::ranking::{node_feature, NodeFeature};
+use gcnloc_teacher::database::{Exclude, SelfFeatures};
+use gcnloc_teacher::ranker::Ranker;
 use std::collections::HashMap;
 
 type BoxError = Box<dyn std::error::Error + Send + Sync>;
@@ -31,24 +31,11 @@ pub type Scored = (Vec<usize>, Option<u32>);
 
 /// The node slots of a frame for a graph spec: MVIL, its attributes; SVSL, the whole RGB
 /// image then its three boxes.
-pub fn views(spec: &GraphSpec) -> Result<Vec<View>, BoxError> {
-    Ok(match spec.kind {
-        GraphKind::Mvil => spec
-            .attributes
-            .iter()
-            .map(|a| {
-                Attribute::parse(a)
-                    .map(View::Whole)
-                    .ok_or_else(|| format!("unknown attribute {a:?}"))
-            })
-            .collect::<Result<_, _>>()?,
-        GraphKind::Svsl | GraphKind::SvslNoEdges => vec![
-            View::Whole(Attribute::Rgb),
-            View::RgbBox(1),
-            View::RgbBox(2),
-            View::RgbBox(3),
-        ],
-    })
+pub fn views(spec: &GraphSpec) -> Vec<View> {
+    match spec.kind {
+        GraphKind::Mvil => spec.attributes.iter().map(|&a| View::Whole(a)).collect(),
+        GraphKind::Svsl | GraphKind::SvslNoEdges => View::svsl().to_vec(),
+    }
 }
 
 /// The bundle position of every map frame, by dataset index.
@@ -92,12 +79,12 @@ pub fn map_positions(
 /// Refuses attribute names the bundle has no database for, naming the bundle (`path`).
 pub fn check_attributes(
     bundle: &MapBundle,
-    names: &[String],
+    names: &[Attribute],
     path: &std::path::Path,
     hint: &str,
 ) -> Result<(), BoxError> {
-    for n in names {
-        if !bundle.attribute_names().contains(&n.as_str()) {
+    for n in names.iter().map(|a| a.name()) {
+        if !bundle.attribute_names().contains(&n) {
             return Err(format!(
                 "{}: the map has no {n} database (it has {}){hint}",
                 path.display(),
@@ -109,31 +96,28 @@ pub fn check_attributes(
     Ok(())
 }
 
-/// The segmentation working size the bundle's map was made at.
-pub fn segment_size(bundle: &MapBundle) -> Result<WorkSize, BoxError> {
-    WorkSize::parse(&bundle.segment_size)
-        .map_err(|e| format!("the map's segment size {:?}: {e}", bundle.segment_size).into())
-}
-
-pub fn parse_feature(s: &str) -> Result<NodeFeature, BoxError> {
-    NodeFeature::parse(s)
-        .ok_or_else(|| format!("unknown node feature {s:?} (raw, dist, rank, rr)").into())
-}
-
-pub fn self_mode(s: &str, window: usize) -> Result<SelfFeatures, BoxError> {
-    match s {
-        "kept" => Ok(SelfFeatures::Kept),
-        "out" => Ok(SelfFeatures::LeftOut { window: 0 }),
-        "out-window" => Ok(SelfFeatures::LeftOut { window }),
-        other => Err(format!("unknown self-feature mode {other:?} (kept, out, out-window)").into()),
+/// How a GCN's training graphs rank the map's own images (the default student's versions
+/// are made by its own training, not here).
+pub fn self_mode(mode: GraphSelfFeatures, window: usize) -> Result<SelfFeatures, BoxError> {
+    match mode {
+        GraphSelfFeatures::Kept => Ok(SelfFeatures::Kept),
+        GraphSelfFeatures::Out => Ok(SelfFeatures::LeftOut { window: 0 }),
+        GraphSelfFeatures::OutWindow => Ok(SelfFeatures::LeftOut { window }),
+        GraphSelfFeatures::Versions => {
+            Err("self-features \"versions\" are the default student's; the paper's GCN takes kept, out or out-window".into())
+        }
     }
 }
 
-/// The databases of the views' attributes.
-fn databases(bundle: &MapBundle, views: &[View]) -> Result<Vec<MapDatabase>, BoxError> {
+/// The rankers of the views' attributes.
+fn rankers(
+    bundle: &MapBundle,
+    views: &[View],
+    feature: NodeFeature,
+) -> Result<Vec<Ranker>, BoxError> {
     views
         .iter()
-        .map(|v| Ok(bundle.database(v.attribute())?))
+        .map(|v| Ok(Ranker::new(bundle, v.attribute(), feature)?))
         .collect()
 }
 
@@ -141,14 +125,7 @@ fn databases(bundle: &MapBundle, views: &[View]) -> Result<Vec<MapDatabase>, Box
 pub fn states(bundle: &MapBundle, views: &[View]) -> Result<Vec<Vec<f32>>, BoxError> {
     views
         .iter()
-        .map(|v| {
-            bundle
-                .attributes
-                .iter()
-                .find(|a| a.attribute == v.attribute().name())
-                .map(|a| a.teacher_state.clone())
-                .ok_or_else(|| format!("the map has no {} database", v.attribute().name()).into())
-        })
+        .map(|v| Ok(bundle.attribute(v.attribute())?.teacher_state.clone()))
         .collect()
 }
 
@@ -161,16 +138,10 @@ pub fn map_graphs(
     spec: &GraphSpec,
     workers: usize,
 ) -> Result<Vec<SceneGraph>, BoxError> {
-    let views = views(spec)?;
-    let dbs = databases(bundle, &views)?;
-    let feature = parse_feature(&spec.feature)?;
-    let mode = self_mode(&spec.self_features, spec.window)?;
-    let exclude = |j: usize| match mode {
-        SelfFeatures::Kept => Exclude::None,
-        SelfFeatures::LeftOut { window } => {
-            Exclude::Range(j.saturating_sub(window)..(j + window + 1).min(bundle.frames.len()))
-        }
-    };
+    let views = views(spec);
+    let rankers = rankers(bundle, &views, spec.feature)?;
+    let mode = self_mode(spec.self_features, spec.window)?;
+    let exclude = |j: usize| mode.exclusion(j, bundle.frames.len());
     let pos = positions(bundle);
     let in_map: std::collections::HashSet<u64> = map.frames().iter().map(|f| f.index).collect();
     if let Some(f) = bundle
@@ -202,7 +173,7 @@ pub fn map_graphs(
             &bundle.teacher,
             &box_views,
             &st,
-            segment_size(bundle)?,
+            &bundle.attribute_settings,
             None,
             &frames,
             workers,
@@ -214,7 +185,7 @@ pub fn map_graphs(
     // Each whole view's class distances of every map image at once.
     let whole: Vec<Option<Vec<f32>>> = (0..views.len())
         .map(|slot| match views[slot] {
-            View::Whole(_) => Some(dbs[slot].self_distances_all(mode)),
+            View::Whole(_) => Some(rankers[slot].db().self_distances_all(mode)),
             View::RgbBox(_) => None,
         })
         .collect();
@@ -230,14 +201,14 @@ pub fn map_graphs(
                 .flat_map(|j| boxes[&j][b].iter().copied())
                 .collect();
             let ex: Vec<Exclude> = (start..end).map(exclude).collect();
-            all.extend(dbs[slot].class_distances_batch(&flat, &ex)?);
+            all.extend(rankers[slot].db().class_distances_batch(&flat, &ex)?);
         }
         box_distances.insert(slot, all);
     }
     let vector = |j: usize, slot: usize| -> Result<Vec<f32>, BoxError> {
-        let db = &dbs[slot];
+        let ranker = &rankers[slot];
         let desc: Vec<f32> = match views[slot] {
-            View::Whole(_) => db.descriptor(j).to_vec(),
+            View::Whole(_) => ranker.db().descriptor(j).to_vec(),
             View::RgbBox(_) => {
                 let b = box_slots
                     .iter()
@@ -252,7 +223,7 @@ pub fn map_graphs(
             }
             (View::RgbBox(_), _) => box_distances[&slot][j * classes..(j + 1) * classes].to_vec(),
         };
-        Ok(node_feature(feature, &desc, &d))
+        Ok(ranker.vector(&desc, &d))
     };
     let label = |j: usize| Some(bundle.frames[j].class);
     let mut graphs = Vec::new();
@@ -348,7 +319,7 @@ pub fn describe_query(
         &bundle.teacher,
         views,
         &st,
-        segment_size(bundle)?,
+        &bundle.attribute_settings,
         None,
         &frames,
         workers,
@@ -379,7 +350,7 @@ impl QueryDescriptors {
                     .ok_or_else(|| format!("the query was not described for {v:?}"))
             })
             .collect::<Result<_, _>>()?;
-        let dbs = databases(bundle, views)?;
+        let rankers = rankers(bundle, views, feature)?;
         let mut frames: Vec<usize> = self.descriptors.keys().copied().collect();
         frames.sort_unstable();
         let mut vectors: HashMap<usize, Vec<Vec<f32>>> = frames
@@ -387,7 +358,6 @@ impl QueryDescriptors {
             .map(|&k| (k, Vec::with_capacity(views.len())))
             .collect();
         let mut rgb_distances = HashMap::new();
-        let classes = bundle.classes.len();
         for (i, &slot) in slots.iter().enumerate() {
             // 256 frames per matrix product.
             for chunk in frames.chunks(256) {
@@ -395,16 +365,12 @@ impl QueryDescriptors {
                     .iter()
                     .flat_map(|k| self.descriptors[k][slot].iter().copied())
                     .collect();
-                let all = dbs[i].class_distances_batch(&flat, &vec![Exclude::None; chunk.len()])?;
-                for (k, dist) in chunk.iter().zip(all.chunks_exact(classes)) {
+                let ranked = rankers[i].rank_batch(&flat, &vec![Exclude::None; chunk.len()])?;
+                for (k, (vector, dist)) in chunk.iter().zip(ranked) {
                     if i == 0 {
-                        rgb_distances.insert(*k, dist.to_vec());
+                        rgb_distances.insert(*k, dist);
                     }
-                    let d = &self.descriptors[k][slot];
-                    vectors
-                        .get_mut(k)
-                        .expect("every frame")
-                        .push(node_feature(feature, d, dist));
+                    vectors.get_mut(k).expect("every frame").push(vector);
                 }
             }
         }

@@ -11,6 +11,7 @@
 //! thread and counts the service's outputs on another; frames/s is measured from the N-th
 //! output (each instance's first frame warms it up) to the last.
 
+use super::{find_image, median};
 use gcnloc_canny::{CannyFilter, CannyParams};
 use gcnloc_depth::{MonoDepth, StereoDepth, StereoSettings};
 use gcnloc_segment::{render, Segmenter, WorkSize};
@@ -22,13 +23,12 @@ use gcnloc_shared::transport::{Backpressure, FrameInput, FrameOutput, Wake};
 use opencv::core::Mat;
 use opencv::prelude::*;
 use serde::Serialize;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 type BoxError = Box<dyn std::error::Error>;
 
-const FIXTURE: &str = "tests/fixtures/cityscapes/frankfurt_000000_000294_leftImg8bit.png";
 const W: u32 = 1080;
 const H: u32 = 800;
 
@@ -71,25 +71,6 @@ struct Row {
     ms_per_frame: f64,
     fps: f64,
     frames: usize,
-}
-
-pub(crate) fn find_image(given: Option<&Path>) -> Result<PathBuf, BoxError> {
-    if let Some(p) = given {
-        return Ok(p.to_path_buf());
-    }
-    let exe = std::env::current_exe()?;
-    exe.ancestors()
-        .skip(1)
-        .take(4)
-        .map(|d| d.join(FIXTURE))
-        .find(|p| p.is_file())
-        .ok_or_else(|| format!("{FIXTURE} not found above {}: give --image", exe.display()).into())
-}
-
-/// The median of a non-empty list (the benches' summary of repeated timings).
-pub(crate) fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 /// Calls `f` once to warm up, then `frames` times; the median in ms.
@@ -243,10 +224,7 @@ fn pipeline(
     let node = create_node("bench-filters", &ns)?;
     let stats = StatsReader::open(&node, &ns)?;
     let mut input = FrameInput::open(&node, &ns, output, Wake::DEFAULT)?;
-    let bin_dir = a
-        .bin_dir
-        .clone()
-        .unwrap_or_else(crate::launcher::default_bin_dir);
+    let bin_dir = a.bin_dir.clone().unwrap_or_else(crate::host::bin_dir);
     let mut children = Services(Vec::new());
     for i in 0..instances {
         let mut cmd = Command::new(bin_dir.join(format!("gcnloc-{service}")));
@@ -397,7 +375,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     } else {
         println!(
             "machine: {}; input {} resized to {W}x{H}",
-            crate::bench_ipc::machine(),
+            crate::host::machine(),
             path.display()
         );
         println!(

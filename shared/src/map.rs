@@ -1,11 +1,15 @@
 //! The map bundle: everything a localizer needs about one map traversal — its place
-//! classes, the teacher that described it, one database per attribute and (later) the
-//! trained student — in one versioned file (`gcnloc_shared::bundle`).
+//! classes, the teacher that described it and how its attribute images were made, one
+//! database of descriptors per attribute and (later) the trained student with the graphs it
+//! reads — in one versioned file ([`crate::bundle`]). It is the contract between build-map
+//! and train (which write it) and the teacher, graph and gcn services (which read it), so it
+//! lives here: each service depends on this crate only.
 
-use crate::database::{DatabaseError, MapDatabase};
-use gcnloc_shared::bundle::{self, BundleError};
-use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::places::ClassKey;
+use crate::attributes::AttributeSettings;
+use crate::bundle::{self, BundleError};
+use crate::graph::GraphSpec;
+use crate::messages::Attribute;
+use crate::places::ClassKey;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -23,8 +27,8 @@ pub struct AttributeDescriptors {
     pub dim: usize,
     /// frames × dim values, row-major.
     pub descriptors: Vec<f32>,
-    /// What the teacher learned from this attribute's map images ([`crate::Teacher::state`];
-    /// empty for training-free teachers).
+    /// What the teacher learned from this attribute's map images (`Teacher::state` of
+    /// gcnloc-teacher; empty for training-free teachers).
     pub teacher_state: Vec<f32>,
 }
 
@@ -43,18 +47,31 @@ pub struct MapBundle {
     pub teacher: String,
     /// How places were cut: scheme, cell size, run length, minimum map images.
     pub class_settings: String,
-    /// The working size (WxH) the map's segmentation images were made at; the offline
-    /// paths make the query's at the same size (the live segment service's `--size`).
-    pub segment_size: String,
+    /// How the map's attribute images were made; a query's must be made the same way (the
+    /// offline paths use these, the launcher checks the filter services' options).
+    pub attribute_settings: AttributeSettings,
     pub classes: Vec<MapClass>,
     pub frames: Vec<MapFrame>,
     pub attributes: Vec<AttributeDescriptors>,
-    /// The trained student, when there is one (`gcnloc_gcn::student::StoredStudent`).
-    pub student: Option<Vec<u8>>,
-    /// How many nearest map images the student reads per attribute image: the teacher
-    /// service publishes that many on `images/<attribute>` (0: the student reads class
-    /// vectors only). Written with the student by `gcnloc train`.
-    pub student_images: usize,
+    /// The trained student, when there is one (`gcnloc train`).
+    pub student: Option<BundledStudent>,
+}
+
+/// A trained student as the bundle carries it: what the graph and teacher services need to
+/// serve it in the open, the model itself encoded by its crate (gcnloc-gcn's
+/// `StoredStudent`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BundledStudent {
+    /// The graphs it reads (what gcnloc-graph builds).
+    pub graph: GraphSpec,
+    /// How many nearest map images it reads per attribute image: the teacher service
+    /// publishes that many on `images/<attribute>` (0: it reads class vectors).
+    pub images_per_node: usize,
+    /// Values per node vector of its graphs (the class count for rank vectors, the
+    /// descriptor's size for raw ones, the images per node for the default student).
+    pub node_values: usize,
+    /// The model (gcnloc-gcn's `StoredStudent`, framed by [`crate::bundle::encode`]).
+    pub model: Vec<u8>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -65,8 +82,8 @@ pub enum MapError {
     Invalid(String),
     #[error("map bundle has no {0} database (it has: {1})")]
     NoAttribute(&'static str, String),
-    #[error(transparent)]
-    Database(#[from] DatabaseError),
+    #[error("{0}: no trained student in the bundle (run gcnloc train)")]
+    NoStudent(String),
 }
 
 impl MapBundle {
@@ -131,21 +148,26 @@ impl MapBundle {
             .collect()
     }
 
-    /// The database of one attribute.
-    pub fn database(&self, attribute: Attribute) -> Result<MapDatabase, MapError> {
-        let a = self
-            .attributes
+    /// The descriptors of one attribute.
+    pub fn attribute(&self, attribute: Attribute) -> Result<&AttributeDescriptors, MapError> {
+        self.attributes
             .iter()
             .find(|a| a.attribute == attribute.name())
             .ok_or_else(|| {
                 MapError::NoAttribute(attribute.name(), self.attribute_names().join(", "))
-            })?;
-        Ok(MapDatabase::new(
-            a.dim,
-            a.descriptors.clone(),
-            self.frames.iter().map(|f| f.class).collect(),
-            self.classes.len(),
-        )?)
+            })
+    }
+
+    /// The class of every map image, in [`MapBundle::frames`] order.
+    pub fn frame_classes(&self) -> Vec<u32> {
+        self.frames.iter().map(|f| f.class).collect()
+    }
+
+    /// The trained student, or an error naming the bundle (`path`) that has none.
+    pub fn trained_student(&self, path: &Path) -> Result<&BundledStudent, MapError> {
+        self.student
+            .as_ref()
+            .ok_or_else(|| MapError::NoStudent(path.display().to_string()))
     }
 }
 
@@ -158,7 +180,7 @@ mod tests {
             dataset: "nordland:x".into(),
             teacher: "hog".into(),
             class_settings: "runs".into(),
-            segment_size: "512x256".into(),
+            attribute_settings: AttributeSettings::default(),
             classes: vec![MapClass {
                 key: ClassKey::Run(1),
                 map_images: 2,
@@ -180,7 +202,6 @@ mod tests {
                 teacher_state: vec![],
             }],
             student: None,
-            student_images: 0,
         }
     }
 
@@ -193,9 +214,9 @@ mod tests {
         let back = MapBundle::read(&p).unwrap();
         assert_eq!(back, small());
         assert_eq!(back.map_id(), small().map_id());
-        let db = back.database(Attribute::Rgb).unwrap();
-        assert_eq!((db.len(), db.dim()), (2, 2));
-        let e = back.database(Attribute::Canny).unwrap_err().to_string();
+        let rgb = back.attribute(Attribute::Rgb).unwrap();
+        assert_eq!((rgb.descriptors.len(), rgb.dim), (4, 2));
+        let e = back.attribute(Attribute::Canny).unwrap_err().to_string();
         assert!(e.contains("canny") && e.contains("rgb"), "{e}");
         let mut bad = small();
         bad.frames[1].class = 3;

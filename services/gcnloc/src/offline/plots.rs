@@ -9,7 +9,7 @@ use std::sync::Once;
 
 type BoxError = Box<dyn std::error::Error + Send + Sync>;
 
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSansMono.ttf");
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSansMono.ttf");
 
 fn register_font() {
     static ONCE: Once = Once::new();

@@ -1,17 +1,18 @@
 //! `gcnloc train`: trains the student on the map and writes it into the map bundle;
 //! optionally scores it on a query traversal beside the teacher. The default student is the
-//! learned alignment of image-level ranks ([`crate::default_student`]); `--paper` trains the
+//! learned alignment of image-level ranks ([`crate::offline::default_student`]); `--paper` trains the
 //! paper's GCN on the map's own scene graphs instead.
 
-use crate::default_student::{self, StudentArgs};
-use crate::offline::{self, QuerySet};
+use crate::offline::default_student::{self, StudentArgs};
+use crate::offline::query::{self, QuerySet};
 use gcnloc_gcn::aligned::Aligner;
 use gcnloc_gcn::model::Config;
 use gcnloc_gcn::student::{Classifier, GraphSpec, Prediction, StoredStudent, Student};
 use gcnloc_gcn::train::{train, Progress, TrainOptions};
-use gcnloc_shared::graph::{GraphKind, SceneGraph};
+use gcnloc_shared::graph::{GraphKind, NodeFeature, SceneGraph, SelfFeatures};
+use gcnloc_shared::map::MapBundle;
+use gcnloc_shared::messages::{Attribute, AttributeList};
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
-use gcnloc_teacher::map::MapBundle;
 use gcnloc_teacher::ranking::reciprocal_ranks;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -36,22 +37,22 @@ pub struct TrainArgs {
     #[command(flatten)]
     pub student: StudentArgs,
     #[command(flatten)]
-    pub cache: crate::cache::CacheArgs,
+    pub cache: crate::offline::cache::CacheArgs,
     /// Graph kind: mvil (W frames × K attributes), svsl (whole image and three boxes, star
     /// edges), svsl-noedges.
     #[arg(long, default_value = "mvil")]
     pub kind: String,
     /// MVIL node attributes, RGB first, comma separated (default: all of the bundle's).
     #[arg(long)]
-    pub attributes: Option<String>,
+    pub attributes: Option<AttributeList>,
     /// Node feature: rr (reciprocal ranks), rank, dist, raw (the descriptor).
-    #[arg(long, default_value = "rr")]
-    pub feature: String,
+    #[arg(long, default_value = "rr", value_parser = NodeFeature::parse_node_feature)]
+    pub feature: NodeFeature,
     /// The map's own teacher vectors: kept (each image still in the database, the
     /// authors' code), out (the image left out) or out-window (the image and the W map
     /// images before and after it left out). See docs/results.md.
-    #[arg(long, default_value = "kept")]
-    pub self_features: String,
+    #[arg(long, default_value = "kept", value_parser = SelfFeatures::parse)]
+    pub self_features: SelfFeatures,
     #[arg(long, default_value_t = 5)]
     pub epochs: usize,
     #[arg(long, default_value_t = 32)]
@@ -245,37 +246,40 @@ fn split(graphs: Vec<SceneGraph>, share: f64) -> (Vec<SceneGraph>, Vec<SceneGrap
 pub fn graph_spec(a: &TrainArgs, bundle: &MapBundle) -> Result<GraphSpec, BoxError> {
     let kind = GraphKind::parse(&a.kind)
         .ok_or_else(|| format!("--kind {:?}: mvil, svsl or svsl-noedges", a.kind))?;
-    let attributes: Vec<String> = match &a.attributes {
-        Some(s) => s.split(',').map(|x| x.trim().to_string()).collect(),
+    let attributes: Vec<Attribute> = match &a.attributes {
+        Some(list) => list.0.clone(),
         None => {
-            let mut names: Vec<String> = bundle
+            let mut names: Vec<Attribute> = bundle
                 .attribute_names()
                 .iter()
-                .map(|s| s.to_string())
+                .filter_map(|s| Attribute::parse(s))
                 .collect();
-            names.sort_by_key(|n| n != "rgb");
+            names.sort_by_key(|&n| n != Attribute::Rgb);
             names
         }
     };
-    if attributes.first().map(String::as_str) != Some("rgb") {
-        return Err(format!("--attributes must start with rgb (got {attributes:?})").into());
+    if attributes.first() != Some(&Attribute::Rgb) {
+        return Err(format!(
+            "--attributes must start with rgb (got {})",
+            Attribute::list_name(&attributes)
+        )
+        .into());
     }
-    offline::check_attributes(bundle, &attributes, &a.map, "")?;
-    offline::parse_feature(&a.feature)?;
-    offline::self_mode(&a.self_features, 0)?;
+    query::check_attributes(bundle, &attributes, &a.map, "")?;
+    query::self_mode(a.self_features, 0)?;
     Ok(GraphSpec {
         kind,
         attributes: match kind {
             GraphKind::Mvil => attributes,
-            _ => vec!["rgb".into()],
+            _ => vec![Attribute::Rgb],
         },
         window: match kind {
             GraphKind::Mvil => a.ground_truth.window,
             _ => 1,
         },
         spacing_m: a.ground_truth.spacing_m,
-        feature: a.feature.clone(),
-        self_features: a.self_features.clone(),
+        feature: a.feature,
+        self_features: a.self_features,
     })
 }
 
@@ -305,7 +309,7 @@ pub fn fit_student(
     fit: &Fit,
     workers: usize,
 ) -> Result<Student, BoxError> {
-    let graphs = offline::map_graphs(bundle, map, map_spec, gt, spec, workers)?;
+    let graphs = query::map_graphs(bundle, map, map_spec, gt, spec, workers)?;
     if graphs.is_empty() {
         return Err(format!(
             "{map_spec}: no training graph (no {} sequence of {} frames inside a class)",
@@ -322,9 +326,9 @@ pub fn fit_student(
             train_set.len(),
             spec.kind.name(),
             spec.nodes(),
-            spec.attributes.join("+"),
-            spec.feature,
-            spec.self_features,
+            Attribute::list_name(&spec.attributes),
+            spec.feature.name(),
+            spec.self_features.name(),
             validation.len(),
             bundle.classes.len()
         );
@@ -438,7 +442,7 @@ pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
         true => run_paper(a),
         false => run_default(a),
     };
-    if let Some(c) = crate::cache::get() {
+    if let Some(c) = crate::offline::cache::get() {
         eprintln!("train: cache: {}", c.summary());
     }
     done
@@ -452,8 +456,7 @@ fn store(
     student: &StoredStudent,
     started: Instant,
 ) -> Result<(), BoxError> {
-    bundle.student = Some(student.to_bytes()?);
-    bundle.student_images = student.images_per_node();
+    bundle.student = Some(student.to_bundled()?);
     let out = a.out.clone().unwrap_or_else(|| a.map.clone());
     bundle.write(&out)?;
     eprintln!(
@@ -471,7 +474,7 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
     let gt = a.ground_truth.clone();
     let map = Traversal::open(&a.dataset, &gt.class_settings())?;
     let spec = a.student.spec(&gt)?;
-    offline::check_attributes(
+    query::check_attributes(
         &bundle,
         &spec.attributes,
         &a.map,
@@ -480,7 +483,7 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
     let started = Instant::now();
     eprintln!(
         "train: the default student ({} × W {}, {} nearest map images per node, versions {})",
-        spec.attributes.join("+"),
+        Attribute::list_name(&spec.attributes),
         spec.window,
         spec.top_k,
         a.student.versions
@@ -496,14 +499,13 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
     )?;
     let Some(q) = &a.query else { return Ok(()) };
     let query = Traversal::open(q, &gt.class_settings())?;
-    let mut views: Vec<crate::build_map::View> = spec
+    let mut views: Vec<crate::offline::build_map::View> = spec
         .attributes
         .iter()
-        .filter_map(|n| gcnloc_shared::messages::Attribute::parse(n))
-        .map(crate::build_map::View::Whole)
+        .map(|&a| crate::offline::build_map::View::Whole(a))
         .collect();
     views.dedup();
-    let qd = offline::describe_query(&bundle, &map, &query, q, &gt, &views, a.workers)?;
+    let qd = query::describe_query(&bundle, &map, &query, q, &gt, &views, a.workers)?;
     let nodes = default_student::query_nodes(&bundle, &qd, &spec)?;
     let sequences = default_student::query_sequences(&qd, &nodes);
     let truth: Vec<Option<u32>> = qd.sequences.iter().map(|(_, t)| *t).collect();
@@ -537,10 +539,8 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
     };
     let rgb = qd.vectors(
         &bundle,
-        &[crate::build_map::View::Whole(
-            gcnloc_shared::messages::Attribute::Rgb,
-        )],
-        gcnloc_teacher::ranking::NodeFeature::ReciprocalRank,
+        &[crate::offline::build_map::View::Whole(Attribute::Rgb)],
+        NodeFeature::ReciprocalRank,
     )?;
     let (nn, vote) = teacher_ranked(&rgb);
     println!("{} → {}: {} query sequences", a.dataset, q, truth.len());
@@ -596,10 +596,9 @@ fn run_paper(a: &TrainArgs) -> Result<(), BoxError> {
     )?;
     if let Some(q) = &a.query {
         let query = Traversal::open(q, &gt.class_settings())?;
-        let views = offline::views(&spec)?;
-        let feature = offline::parse_feature(&spec.feature)?;
-        let set = offline::describe_query(&bundle, &map, &query, q, &gt, &views, a.workers)?
-            .vectors(&bundle, &views, feature)?;
+        let views = query::views(&spec);
+        let set = query::describe_query(&bundle, &map, &query, q, &gt, &views, a.workers)?
+            .vectors(&bundle, &views, spec.feature)?;
         let classifier = Classifier::new(student)?;
         let graphs: Vec<SceneGraph> = (0..set.sequences.len())
             .map(|i| set.graph(i, &spec))

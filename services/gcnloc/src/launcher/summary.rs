@@ -1,0 +1,261 @@
+//! What `gcnloc run` prints at the end, and writes as JSON with `--summary-json`: a row per
+//! service and, for every topic, what arrived, what was lost and what came twice.
+
+use super::*;
+
+/// What `gcnloc run` prints at the end, also written as JSON with `--summary-json`.
+#[derive(Debug, Serialize)]
+pub struct Summary {
+    pub pipeline: String,
+    pub namespace: String,
+    pub finished: bool,
+    pub outcome: Outcome,
+    /// Why the run is degraded (empty when exact).
+    pub degraded: Vec<String>,
+    pub services: Vec<ServiceSummary>,
+    pub topics: Vec<TopicSummary>,
+}
+
+impl Summary {
+    /// The exit code of `gcnloc run` for this run (README: 0, 3, 130/143).
+    pub fn exit_code(&self) -> u8 {
+        match self.outcome {
+            Outcome::Exact => 0,
+            Outcome::Degraded => EXIT_DEGRADED,
+            Outcome::Stopped => termination_signal().map_or(130, |s| 128 + s as u8),
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+pub struct ServiceSummary {
+    pub service: String,
+    pub instance: u32,
+    pub pids: Vec<u32>,
+    pub restarts: u32,
+    /// Times it was found stalled (no report while its readers were fine).
+    pub stalls: u32,
+    pub processed: u64,
+    pub published: u64,
+    pub dropped: u64,
+    pub skipped: u64,
+    /// Processes whose counters came from what the launcher's monitor received from them
+    /// (they died before their last report), not from their own reports.
+    pub counted_by_launcher: u32,
+    pub p50_us: f32,
+    pub p99_us: f32,
+}
+
+#[derive(Debug, Serialize)]
+pub struct TopicSummary {
+    pub topic: String,
+    /// Messages the topic should carry: the source's frames (ids 0..expected), what the
+    /// producer published (graph), or one per graph (localization).
+    pub expected: u64,
+    pub received: u64,
+    /// Messages that arrived more than once (a replayed frame, two producers).
+    pub duplicates: u64,
+    pub lost: u64,
+    /// Inclusive ranges of the ids that never arrived (where the ids are known).
+    pub lost_ids: Vec<(u64, u64)>,
+    /// Rank topics: vectors of frames with a ground-truth class, and the share of them whose
+    /// best class is the true one (single-view top-1).
+    pub scored: u64,
+    pub top1: Option<f64>,
+    /// Localizations: how many the student abstained on ("I don't know"), and the share of
+    /// the scored answers it gave that were right.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub abstained: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub precision_answered: Option<f64>,
+}
+
+impl Ctx<'_> {
+    pub(super) fn summary(&self, monitors: &[Monitor], finished: bool) -> Summary {
+        let services: Vec<ServiceSummary> = self
+            .instances
+            .iter()
+            .map(|i| {
+                let (processed, published, counted_by_launcher) = self.counters(i, monitors);
+                ServiceSummary {
+                    service: i.kind.name.to_string(),
+                    instance: i.instance,
+                    pids: i.incarnations.iter().map(|c| c.pid).collect(),
+                    restarts: i.restarts,
+                    stalls: i.stalls,
+                    processed,
+                    published,
+                    dropped: i.reported(|s| s.dropped),
+                    skipped: i.reported(|s| s.skipped),
+                    counted_by_launcher,
+                    p50_us: i.current().map_or(0.0, |s| s.total_p50_us),
+                    p99_us: i.current().map_or(0.0, |s| s.total_p99_us),
+                }
+            })
+            .collect();
+        let optional: Vec<Topic> = self
+            .pipeline
+            .services
+            .iter()
+            .flat_map(|s| s.kind.optional_outputs.iter().copied())
+            .collect();
+        let topics: Vec<TopicSummary> = monitors
+            .iter()
+            .filter_map(|m| {
+                let t = m.snapshot();
+                // A topic that depends on the service's configuration and carried nothing
+                // was not published at all: leave it out rather than call it lost.
+                if t.received == 0 && optional.contains(&m.topic) {
+                    return None;
+                }
+                let (expected, lost_ids) = self.expected(m.topic, &t, monitors);
+                let lost = match lost_ids.is_empty() {
+                    true => expected.saturating_sub(t.received),
+                    false => lost_ids.iter().map(|(a, b)| b - a + 1).sum(),
+                };
+                Some(TopicSummary {
+                    topic: m.topic.name(),
+                    expected,
+                    received: t.received,
+                    duplicates: t.duplicates,
+                    lost,
+                    lost_ids,
+                    scored: t.scored,
+                    top1: (t.scored > 0).then(|| t.correct as f64 / t.scored as f64),
+                    abstained: (m.topic == Topic::Localization).then_some(t.abstained),
+                    precision_answered: (t.answered_scored > 0)
+                        .then(|| t.answered_correct as f64 / t.answered_scored as f64),
+                })
+            })
+            .collect();
+        let mut degraded = Vec::new();
+        for t in &topics {
+            if t.lost > 0 {
+                degraded.push(format!("{} lost {} of {}", t.topic, t.lost, t.expected));
+            }
+            if t.duplicates > 0 {
+                degraded.push(format!("{} had {} duplicates", t.topic, t.duplicates));
+            }
+        }
+        for s in &services {
+            if s.restarts > 0 {
+                degraded.push(format!(
+                    "{}#{} restarted {} times",
+                    s.service, s.instance, s.restarts
+                ));
+            }
+            if s.stalls > 0 {
+                degraded.push(format!(
+                    "{}#{} stalled {} times",
+                    s.service, s.instance, s.stalls
+                ));
+            }
+        }
+        let outcome = match (finished, degraded.is_empty()) {
+            (false, _) => Outcome::Stopped,
+            (true, true) => Outcome::Exact,
+            (true, false) => Outcome::Degraded,
+        };
+        Summary {
+            pipeline: self.pipeline.path.display().to_string(),
+            namespace: self.pipeline.namespace.as_str().to_string(),
+            finished,
+            outcome,
+            degraded,
+            services,
+            topics,
+        }
+    }
+}
+
+pub(super) fn print_summary(s: &Summary) {
+    println!(
+        "\n{:<12} {:>8} {:>9} {:>7} {:>10} {:>10} {:>8} {:>8} {:>9} {:>9}",
+        "service",
+        "pid",
+        "restarts",
+        "stalls",
+        "processed",
+        "published",
+        "dropped",
+        "skipped",
+        "p50 µs",
+        "p99 µs"
+    );
+    for v in &s.services {
+        let counted = match v.counted_by_launcher {
+            0 => String::new(),
+            n => format!(
+                "  ({n} process{} counted by the launcher)",
+                if n > 1 { "es" } else { "" }
+            ),
+        };
+        println!(
+            "{:<12} {:>8} {:>9} {:>7} {:>10} {:>10} {:>8} {:>8} {:>9.0} {:>9.0}{counted}",
+            format!("{}#{}", v.service, v.instance),
+            v.pids.last().copied().unwrap_or(0),
+            v.restarts,
+            v.stalls,
+            v.processed,
+            v.published,
+            v.dropped,
+            v.skipped,
+            v.p50_us,
+            v.p99_us
+        );
+    }
+    if !s.topics.is_empty() {
+        println!(
+            "\n{:<18} {:>9} {:>9} {:>6} {:>5} {:>7}  lost ids",
+            "topic", "expected", "received", "lost", "dup", "top-1"
+        );
+        for t in &s.topics {
+            let ids: Vec<String> = t
+                .lost_ids
+                .iter()
+                .take(8)
+                .map(|(a, b)| {
+                    if a == b {
+                        a.to_string()
+                    } else {
+                        format!("{a}-{b}")
+                    }
+                })
+                .collect();
+            let more = if t.lost_ids.len() > 8 { ", ..." } else { "" };
+            let top1 = t.top1.map_or("-".to_string(), |a| format!("{a:.3}"));
+            println!(
+                "{:<18} {:>9} {:>9} {:>6} {:>5} {:>7}  {}{more}",
+                t.topic,
+                t.expected,
+                t.received,
+                t.lost,
+                t.duplicates,
+                top1,
+                ids.join(", ")
+            );
+        }
+    }
+    for t in &s.topics {
+        if let Some(n) = t.abstained {
+            println!(
+                "{}: {} answers, {n} \"I don't know\"{}",
+                t.topic,
+                t.received.saturating_sub(n),
+                t.precision_answered.map_or(String::new(), |p| format!(
+                    "; {p:.3} of the scored answers right"
+                ))
+            );
+        }
+    }
+    match s.outcome {
+        Outcome::Exact => {
+            println!("\nreplay finished: every frame arrived once, nothing restarted")
+        }
+        Outcome::Degraded => println!(
+            "\nreplay finished, degraded: {} (exit code {EXIT_DEGRADED})",
+            s.degraded.join("; ")
+        ),
+        Outcome::Stopped => println!("\nstopped before the end of the replay"),
+    }
+}
