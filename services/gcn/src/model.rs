@@ -10,6 +10,10 @@
 //! product over the whole batch. Activations are stored feature × node (column-major: a
 //! node's features are contiguous), so a layer is `Z = W · S` with S the aggregated input.
 //!
+//! Written as layers, each with its forward and backward pass: [`GraphConv`] (aggregate,
+//! multiply, bias), the ReLU and mean readout, and [`Linear`] (the output layer); `forward`
+//! and [`loss_and_gradient`] chain them, and the gradient check below tests the chain.
+//!
 //! Generic over the float type: the gradient check runs in f64, training and inference in f32.
 
 use gcnloc_shared::graph::SceneGraph;
@@ -35,15 +39,89 @@ pub struct Config {
     pub normalise: bool,
 }
 
-/// The weights. `w1`: hidden × input, `w2`: hidden × hidden, `wf`: classes × hidden.
+/// A graph-convolution layer: `Z = W · (A H) [+ b]`, A the batch's adjacency (with
+/// self-loops as the config says). `w`: out × in. The ReLU is the next stage's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraphConv<T: RealField + Copy> {
+    pub w: DMatrix<T>,
+    pub b: DVector<T>,
+}
+
+/// What a graph layer's forward pass keeps for its backward pass.
+struct ConvCache<T: RealField + Copy> {
+    /// The aggregated input `A H`.
+    s: DMatrix<T>,
+    /// The output before its ReLU.
+    z: DMatrix<T>,
+}
+
+impl<T: RealField + Copy> GraphConv<T> {
+    fn forward(&self, batch: &Batch<T>, h: &DMatrix<T>, bias: bool) -> ConvCache<T> {
+        let mut s = DMatrix::zeros(h.nrows(), batch.nodes());
+        batch.aggregate(h, &mut s);
+        let mut z = matmul(&self.w, &s);
+        if bias {
+            add_bias(&mut z, &self.b);
+        }
+        ConvCache { s, z }
+    }
+
+    /// From `dz` = dL/dZ: the layer's gradient and, with `input_grad`, dL/dH (A is
+    /// symmetric, so aggregating again is multiplying by Aᵀ).
+    fn backward(
+        &self,
+        batch: &Batch<T>,
+        cache: &ConvCache<T>,
+        dz: &DMatrix<T>,
+        bias: bool,
+        input_grad: bool,
+    ) -> (Self, Option<DMatrix<T>>) {
+        let w = matmul(dz, &cache.s.transpose());
+        let b = match bias {
+            true => dz.column_sum(),
+            false => DVector::zeros(self.b.len()),
+        };
+        let dh = input_grad.then(|| {
+            let ds = matmul(&self.w.transpose(), dz);
+            let mut dh = DMatrix::zeros(ds.nrows(), batch.nodes());
+            batch.aggregate(&ds, &mut dh);
+            dh
+        });
+        (Self { w, b }, dh)
+    }
+}
+
+/// A fully connected layer with bias: `Y = W X + b`. `w`: out × in.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Linear<T: RealField + Copy> {
+    pub w: DMatrix<T>,
+    pub b: DVector<T>,
+}
+
+impl<T: RealField + Copy> Linear<T> {
+    fn forward(&self, x: &DMatrix<T>) -> DMatrix<T> {
+        let mut y = &self.w * x;
+        add_bias(&mut y, &self.b);
+        y
+    }
+
+    /// From `dy` = dL/dY and the forward input `x`: the layer's gradient and dL/dX.
+    fn backward(&self, x: &DMatrix<T>, dy: &DMatrix<T>) -> (Self, DMatrix<T>) {
+        let grad = Self {
+            w: dy * x.transpose(),
+            b: dy.column_sum(),
+        };
+        (grad, self.w.transpose() * dy)
+    }
+}
+
+/// The weights: two graph layers (hidden × input, hidden × hidden) and the output layer
+/// (classes × hidden).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Params<T: RealField + Copy> {
-    pub w1: DMatrix<T>,
-    pub b1: DVector<T>,
-    pub w2: DMatrix<T>,
-    pub b2: DVector<T>,
-    pub wf: DMatrix<T>,
-    pub bf: DVector<T>,
+    pub conv1: GraphConv<T>,
+    pub conv2: GraphConv<T>,
+    pub out: Linear<T>,
 }
 
 /// A small deterministic generator (xorshift64*).
@@ -86,47 +164,49 @@ impl<T: RealField + Copy> Params<T> {
         let w2 = glorot(cfg.hidden, cfg.hidden);
         let wf = glorot(cfg.classes, cfg.hidden);
         Self {
-            w1,
-            b1: DVector::zeros(cfg.hidden),
-            w2,
-            b2: DVector::zeros(cfg.hidden),
-            wf,
-            bf: DVector::zeros(cfg.classes),
+            conv1: GraphConv {
+                w: w1,
+                b: DVector::zeros(cfg.hidden),
+            },
+            conv2: GraphConv {
+                w: w2,
+                b: DVector::zeros(cfg.hidden),
+            },
+            out: Linear {
+                w: wf,
+                b: DVector::zeros(cfg.classes),
+            },
         }
     }
 
+    /// The same shapes, all zeros (Adam's moments).
     pub fn zeros_like(&self) -> Self {
-        let z = |m: &DMatrix<T>| DMatrix::zeros(m.nrows(), m.ncols());
-        Self {
-            w1: z(&self.w1),
-            b1: DVector::zeros(self.b1.len()),
-            w2: z(&self.w2),
-            b2: DVector::zeros(self.b2.len()),
-            wf: z(&self.wf),
-            bf: DVector::zeros(self.bf.len()),
-        }
+        let mut z = self.clone();
+        z.slices_mut().into_iter().for_each(|s| s.fill(T::zero()));
+        z
     }
 
-    /// Every parameter array, in a fixed order (w1, b1, w2, b2, wf, bf).
+    /// Every parameter array, in a fixed order (w1, b1, w2, b2, wf, bf: how a stored
+    /// student lists them).
     pub fn slices(&self) -> [&[T]; 6] {
         [
-            self.w1.as_slice(),
-            self.b1.as_slice(),
-            self.w2.as_slice(),
-            self.b2.as_slice(),
-            self.wf.as_slice(),
-            self.bf.as_slice(),
+            self.conv1.w.as_slice(),
+            self.conv1.b.as_slice(),
+            self.conv2.w.as_slice(),
+            self.conv2.b.as_slice(),
+            self.out.w.as_slice(),
+            self.out.b.as_slice(),
         ]
     }
 
     pub fn slices_mut(&mut self) -> [&mut [T]; 6] {
         [
-            self.w1.as_mut_slice(),
-            self.b1.as_mut_slice(),
-            self.w2.as_mut_slice(),
-            self.b2.as_mut_slice(),
-            self.wf.as_mut_slice(),
-            self.bf.as_mut_slice(),
+            self.conv1.w.as_mut_slice(),
+            self.conv1.b.as_mut_slice(),
+            self.conv2.w.as_mut_slice(),
+            self.conv2.b.as_mut_slice(),
+            self.out.w.as_mut_slice(),
+            self.out.b.as_mut_slice(),
         ]
     }
 
@@ -231,10 +311,8 @@ impl<T: RealField + Copy> Batch<T> {
 
 /// What the forward pass keeps for the backward pass.
 struct Cache<T: RealField + Copy> {
-    s0: DMatrix<T>,
-    z1: DMatrix<T>,
-    s1: DMatrix<T>,
-    z2: DMatrix<T>,
+    conv1: ConvCache<T>,
+    conv2: ConvCache<T>,
     /// hidden × graphs: the mean readout.
     g: DMatrix<T>,
     /// classes × graphs.
@@ -287,28 +365,11 @@ fn standardised<T: RealField + Copy>(x: &DMatrix<T>) -> DMatrix<T> {
     out
 }
 
-fn forward<T: RealField + Copy>(p: &Params<T>, cfg: &Config, batch: &Batch<T>) -> Cache<T> {
-    let n = batch.nodes();
-    let mut s0 = DMatrix::zeros(cfg.input, n);
-    if cfg.normalise {
-        batch.aggregate(&standardised(&batch.x), &mut s0);
-    } else {
-        batch.aggregate(&batch.x, &mut s0);
-    }
-    let mut z1 = matmul(&p.w1, &s0);
-    if cfg.bias {
-        add_bias(&mut z1, &p.b1);
-    }
-    let h1 = relu(&z1);
-    let mut s1 = DMatrix::zeros(cfg.hidden, n);
-    batch.aggregate(&h1, &mut s1);
-    let mut z2 = matmul(&p.w2, &s1);
-    if cfg.bias {
-        add_bias(&mut z2, &p.b2);
-    }
-    let mut g = DMatrix::zeros(cfg.hidden, batch.graphs());
-    let h = cfg.hidden;
-    let (zs, gs) = (z2.as_slice(), g.as_mut_slice());
+/// The readout: ReLU, then the mean over each graph's nodes (hidden × graphs).
+fn mean_relu<T: RealField + Copy>(z: &DMatrix<T>, batch: &Batch<T>) -> DMatrix<T> {
+    let h = z.nrows();
+    let mut g = DMatrix::zeros(h, batch.graphs());
+    let (zs, gs) = (z.as_slice(), g.as_mut_slice());
     for b in 0..batch.graphs() {
         let (lo, hi) = (batch.starts[b], batch.starts[b + 1]);
         let inv = T::one() / c::<T>((hi - lo) as f64);
@@ -320,13 +381,50 @@ fn forward<T: RealField + Copy>(p: &Params<T>, cfg: &Config, batch: &Batch<T>) -
             }
         }
     }
-    let mut logits = &p.wf * &g;
-    add_bias(&mut logits, &p.bf);
+    g
+}
+
+/// The readout's backward pass: each node of graph b gets dg[:, b] / n_b where z > 0.
+fn mean_relu_backward<T: RealField + Copy>(
+    z: &DMatrix<T>,
+    dg: &DMatrix<T>,
+    batch: &Batch<T>,
+) -> DMatrix<T> {
+    let h = z.nrows();
+    let mut dz = DMatrix::zeros(h, batch.nodes());
+    let (zs, dgs, ds) = (z.as_slice(), dg.as_slice(), dz.as_mut_slice());
+    for b in 0..batch.graphs() {
+        let (lo, hi) = (batch.starts[b], batch.starts[b + 1]);
+        let inv = T::one() / c::<T>((hi - lo) as f64);
+        let dgc = &dgs[b * h..(b + 1) * h];
+        for v in lo..hi {
+            let range = v * h..(v + 1) * h;
+            for ((d, z), g) in ds[range.clone()].iter_mut().zip(&zs[range]).zip(dgc) {
+                // A select, not a conditional store, so that it vectorises.
+                *d = if *z > T::zero() { *g * inv } else { T::zero() };
+            }
+        }
+    }
+    dz
+}
+
+/// graph layer → ReLU → graph layer → ReLU and mean readout → output layer.
+fn forward<T: RealField + Copy>(p: &Params<T>, cfg: &Config, batch: &Batch<T>) -> Cache<T> {
+    let normalised;
+    let input = match cfg.normalise {
+        true => {
+            normalised = standardised(&batch.x);
+            &normalised
+        }
+        false => &batch.x,
+    };
+    let conv1 = p.conv1.forward(batch, input, cfg.bias);
+    let conv2 = p.conv2.forward(batch, &relu(&conv1.z), cfg.bias);
+    let g = mean_relu(&conv2.z, batch);
+    let logits = p.out.forward(&g);
     Cache {
-        s0,
-        z1,
-        s1,
-        z2,
+        conv1,
+        conv2,
         g,
         logits,
     }
@@ -386,38 +484,16 @@ pub fn loss_and_gradient<T: RealField + Copy>(
             None => col.fill(T::zero()),
         }
     }
-    let mut grad = p.zeros_like();
-    grad.wf = &dlogits * cache.g.transpose();
-    grad.bf = dlogits.column_sum();
-    let dg = p.wf.transpose() * &dlogits;
-    // Readout and ReLU: each node of graph b gets dg[:, b] / n_b where z2 > 0.
-    let mut dz2 = DMatrix::zeros(cfg.hidden, batch.nodes());
-    let h = cfg.hidden;
-    let (zs, dgs, ds) = (cache.z2.as_slice(), dg.as_slice(), dz2.as_mut_slice());
-    for b in 0..batch.graphs() {
-        let (lo, hi) = (batch.starts[b], batch.starts[b + 1]);
-        let inv = T::one() / c::<T>((hi - lo) as f64);
-        let dgc = &dgs[b * h..(b + 1) * h];
-        for v in lo..hi {
-            let range = v * h..(v + 1) * h;
-            for ((d, z), g) in ds[range.clone()].iter_mut().zip(&zs[range]).zip(dgc) {
-                // A select, not a conditional store, so that it vectorises.
-                *d = if *z > T::zero() { *g * inv } else { T::zero() };
-            }
-        }
-    }
-    grad.w2 = matmul(&dz2, &cache.s1.transpose());
-    if cfg.bias {
-        grad.b2 = dz2.column_sum();
-    }
-    let ds1 = matmul(&p.w2.transpose(), &dz2);
-    let mut dh1 = DMatrix::zeros(cfg.hidden, batch.nodes());
-    batch.aggregate(&ds1, &mut dh1);
-    let dz1 = dh1.zip_map(&cache.z1, |d, z| if z > T::zero() { d } else { T::zero() });
-    grad.w1 = matmul(&dz1, &cache.s0.transpose());
-    if cfg.bias {
-        grad.b1 = dz1.column_sum();
-    }
+    let (out, dg) = p.out.backward(&cache.g, &dlogits);
+    let dz2 = mean_relu_backward(&cache.conv2.z, &dg, batch);
+    let (conv2, dh1) = p.conv2.backward(batch, &cache.conv2, &dz2, cfg.bias, true);
+    let dh1 = dh1.expect("asked for the input gradient");
+    let dz1 = dh1.zip_map(
+        &cache.conv1.z,
+        |d, z| if z > T::zero() { d } else { T::zero() },
+    );
+    let (conv1, _) = p.conv1.backward(batch, &cache.conv1, &dz1, cfg.bias, false);
+    let grad = Params { conv1, conv2, out };
     (loss, grad, correct)
 }
 
@@ -468,10 +544,12 @@ mod tests {
             let batch = Batch::<f64>::new(&refs, self_loops);
             let mut p = Params::<f64>::init(&cfg, 11);
             // Non-zero biases, so their gradients are exercised away from zero too.
-            for v in
-                p.b1.iter_mut()
-                    .chain(p.b2.iter_mut())
-                    .chain(p.bf.iter_mut())
+            for v in p
+                .conv1
+                .b
+                .iter_mut()
+                .chain(p.conv2.b.iter_mut())
+                .chain(p.out.b.iter_mut())
             {
                 *v = rng.unit() * 0.2 - 0.1;
             }

@@ -3,7 +3,7 @@
 //! its training figures.
 
 use crate::aligned::AlignedStudent;
-use crate::model::{predict, Batch, Config, Params};
+use crate::model::{predict, Batch, Config, GraphConv, Linear, Params};
 use crate::train::EpochReport;
 use gcnloc_shared::bundle::{self, BundleError};
 pub use gcnloc_shared::graph::GraphSpec;
@@ -89,12 +89,9 @@ impl Student {
         let m = |k: usize| DMatrix::from_column_slice(shapes[k].0, shapes[k].1, &self.weights[k]);
         let v = |k: usize| DVector::from_column_slice(&self.weights[k]);
         Ok(Params {
-            w1: m(0),
-            b1: v(1),
-            w2: m(2),
-            b2: v(3),
-            wf: m(4),
-            bf: v(5),
+            conv1: GraphConv { w: m(0), b: v(1) },
+            conv2: GraphConv { w: m(2), b: v(3) },
+            out: Linear { w: m(4), b: v(5) },
         })
     }
 }
