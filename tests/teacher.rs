@@ -582,3 +582,56 @@ fn netvlad_map_checks(season: &std::path::Path, spec: &str, dim: usize, state: u
     );
     drop(svc);
 }
+
+/// Issue 13: the map records how its attribute images were made, and a pipeline whose
+/// filters would make the live ones otherwise is refused before anything starts, with both
+/// settings named (the teacher would otherwise compare edges of other thresholds, silently).
+#[test]
+fn a_pipeline_whose_filters_differ_from_the_maps_settings_is_refused_naming_both() {
+    let summer = small_season("settings");
+    let dir = temp_dir("settings");
+    let map = dir.join("m.gcnloc");
+    let run = Command::new(bin("gcnloc"))
+        .args(["build-map", &format!("nordland:{}", summer.display())])
+        .args(["--teacher", "thumbnail", "--attributes", "rgb,canny"])
+        .args(["--canny-high", "150", "--out", map.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let bundle = MapBundle::read(&map).unwrap();
+    assert_eq!(bundle.attribute_settings.canny.high, 150.0);
+    assert_eq!(bundle.attribute_settings.canny.low, 100.0);
+    let ns = unique_namespace("settings");
+    let pipeline = |canny_args: &str| {
+        let p = dir.join("p.toml");
+        std::fs::write(
+            &p,
+            format!(
+                "namespace = {:?}\n\n[[service]]\nname = \"canny\"\nargs = [{canny_args}]\n\n[[service]]\nname = \"teacher\"\nargs = [\"--map\", {:?}]\n\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}]\n",
+                ns.as_str(),
+                map.to_str().unwrap(),
+                format!("nordland:{}", summer.display()),
+            ),
+        )
+        .unwrap();
+        Proc::spawn(Command::new(bin("gcnloc")).args(["run", p.to_str().unwrap()]))
+            .finish(std::time::Duration::from_secs(60))
+    };
+    // canny at its defaults (100/200) against a map made at 100/150; then an explicit 120.
+    for args in ["", "\"--high\", \"150\", \"--low=120\""] {
+        let out = pipeline(args);
+        let e = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args}: {e}");
+        assert!(e.contains("Canny 100/150"), "{args}: {e}");
+        let live = if args.is_empty() {
+            "Canny 100/200"
+        } else {
+            "Canny 120/150"
+        };
+        assert!(e.contains(live) && e.contains("canny"), "{args}: {e}");
+        assert!(e.contains(map.to_str().unwrap()), "{args}: {e}");
+        // Refused before anything started (no replay of 60 frames happened).
+        assert!(!e.contains("replay finished"), "{e}");
+    }
+    assert_no_shm_left(&ns);
+}

@@ -5,6 +5,7 @@
 mod display;
 pub mod monitor;
 pub mod pipeline;
+mod settings;
 mod summary;
 
 use display::Console;
@@ -117,6 +118,8 @@ pub enum RunError {
     },
     #[error("{0}")]
     Monitor(String),
+    #[error("{0}")]
+    Settings(gcnloc_shared::attributes::SettingsMismatch),
 }
 
 impl RunError {
@@ -125,7 +128,8 @@ impl RunError {
         match self {
             RunError::BadInput { .. }
             | RunError::NamespaceInUse { .. }
-            | RunError::BadArgs { .. } => EXIT_BAD_INPUT as u8,
+            | RunError::BadArgs { .. }
+            | RunError::Settings(_) => EXIT_BAD_INPUT as u8,
             _ => 1,
         }
     }
@@ -276,6 +280,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     }
 
     check_service_args(pipeline, &opts.bin_dir)?;
+    settings::check_attribute_settings(pipeline)?;
     refuse_a_namespace_in_use(ns)?;
     // The launcher's own node: creating it removes what dead processes of this pipeline left.
     let node = create_node("launcher", ns)?;
