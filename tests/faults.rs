@@ -655,6 +655,64 @@ fn train_refuses_useless_settings_before_any_work() {
     assert!(!map.exists());
 }
 
+/// Issue 13: build-map, train and eval exit 2 on bad input (they exited 1), naming what is
+/// wrong: a dataset that is not there, a bundle of an older format version ("rebuild").
+#[test]
+fn offline_commands_exit_2_on_bad_input_and_name_it() {
+    let dir = temp_dir("offline-bad");
+    let missing = dir.join("no-such-season");
+    let spec = format!("nordland:{}", missing.display());
+    let summer = format!("nordland:{}", nordland("summer").display());
+    // A bundle of format version 3 (the magic, the version, an empty payload).
+    let old = dir.join("old.gcnloc");
+    let mut bytes = b"GCNLOCMB".to_vec();
+    bytes.extend_from_slice(&3u32.to_le_bytes());
+    bytes.extend_from_slice(&0u64.to_le_bytes());
+    bytes.extend_from_slice(&0u32.to_le_bytes());
+    std::fs::write(&old, bytes).unwrap();
+    let out_path = dir.join("m.gcnloc");
+    let cases: [(Vec<&str>, String); 4] = [
+        (
+            vec!["build-map", &spec, "--out", out_path.to_str().unwrap()],
+            missing.display().to_string(),
+        ),
+        (
+            vec!["eval", "--dataset", &spec, "--query", &summer, "--no-cache"],
+            missing.display().to_string(),
+        ),
+        (
+            vec![
+                "train",
+                &summer,
+                "--map",
+                old.to_str().unwrap(),
+                "--no-cache",
+            ],
+            "rebuild".to_string(),
+        ),
+        (
+            vec![
+                "train",
+                &summer,
+                "--map",
+                out_path.to_str().unwrap(),
+                "--no-cache",
+            ],
+            out_path.display().to_string(),
+        ),
+    ];
+    for (args, expect) in cases {
+        let out = Command::new(bin("gcnloc")).args(&args).output().unwrap();
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains(&expect),
+            "{args:?}: expected {expect:?} in {err}"
+        );
+    }
+    assert!(!out_path.exists());
+}
+
 /// Case 11: `dataset info` and the source read the same screened frame list: a zero-byte
 /// PNG, a truncated one and one of another size are skipped, counted and named, and the
 /// source publishes none of them.

@@ -42,6 +42,11 @@ impl GraphKind {
         Self::ALL.into_iter().find(|k| k.name() == s)
     }
 
+    /// [`GraphKind::parse`], with the names there are when `s` is none of them.
+    pub fn from_name(s: &str) -> Result<Self, String> {
+        Self::parse(s).ok_or_else(|| format!("unknown graph kind {s:?} (mvil, svsl, svsl-noedges)"))
+    }
+
     /// The wire code (graph messages carry it).
     pub fn code(self) -> u32 {
         match self {
@@ -163,6 +168,10 @@ pub const SVSL_BOXES: [[u32; 4]; 4] = [
     [0, 0, 300, 800],
 ];
 
+/// The boxes of [`SVSL_BOXES`] after the whole image: 1 CENTER, 2 RIGHT, 3 LEFT — the ids
+/// of the teacher's box views and of their topics (`Topic::RankBox`, `rank/rgb-center` …).
+pub const SVSL_BOX_IDS: [u8; 3] = [1, 2, 3];
+
 /// Box `i` of [`SVSL_BOXES`] scaled to a `width × height` image: `(x, y, w, h)`, at least
 /// one pixel each way, inside the image.
 pub fn svsl_box(i: usize, width: u32, height: u32) -> (u32, u32, u32, u32) {
@@ -223,6 +232,20 @@ pub enum GraphError {
     Duplicate(u32, u32),
     #[error("a node feature is not finite")]
     NotFinite,
+    #[error("a {what} payload of {actual} bytes, expected {expected}")]
+    Payload {
+        what: &'static str,
+        actual: usize,
+        expected: usize,
+    },
+    #[error("unknown graph kind {0}")]
+    Kind(u32),
+    #[error("a graph of {nodes} nodes × {dim}, {edges} edges is too large")]
+    TooLarge {
+        nodes: usize,
+        dim: usize,
+        edges: usize,
+    },
 }
 
 impl SceneGraph {
@@ -378,29 +401,25 @@ impl GraphMessage {
     }
 
     /// Reads and validates a payload; `label` comes from the message header.
-    pub fn read(bytes: &[u8], label: Option<u32>) -> Result<Self, String> {
+    pub fn read(bytes: &[u8], label: Option<u32>) -> Result<Self, GraphError> {
         if bytes.len() < Self::PREFIX {
-            return Err(format!(
-                "a graph payload of {} bytes, shorter than its {}-byte prefix",
-                bytes.len(),
-                Self::PREFIX
-            ));
+            return Err(GraphError::Payload {
+                what: "graph (at least its prefix)",
+                actual: bytes.len(),
+                expected: Self::PREFIX,
+            });
         }
         let mut r = Reader(bytes);
         let code = r.u32();
-        let kind =
-            GraphKind::from_code(code).ok_or_else(|| format!("unknown graph kind {code}"))?;
+        let kind = GraphKind::from_code(code).ok_or(GraphError::Kind(code))?;
         let (nodes, dim, edges) = (r.u32() as usize, r.u32() as usize, r.u32() as usize);
         let (first_frame_id, last_frame_id, joined_ns, published_ns) =
             (r.u64(), r.u64(), r.u64(), r.u64());
         // Sizes from outside: check before allocating.
         if nodes.saturating_mul(dim) > 1 << 24 || edges > 1 << 20 {
-            return Err(format!(
-                "a graph of {nodes} nodes × {dim}, {edges} edges is too large"
-            ));
+            return Err(GraphError::TooLarge { nodes, dim, edges });
         }
-        let graph =
-            SceneGraph::from_bytes(r.0, nodes, dim, edges, label).map_err(|e| e.to_string())?;
+        let graph = SceneGraph::from_bytes(r.0, nodes, dim, edges, label)?;
         Ok(Self {
             kind,
             first_frame_id,
@@ -454,13 +473,13 @@ impl Localization {
         out.extend_from_slice(&flags.to_le_bytes());
     }
 
-    pub fn read(bytes: &[u8]) -> Result<Self, String> {
+    pub fn read(bytes: &[u8]) -> Result<Self, GraphError> {
         if bytes.len() != Self::BYTES {
-            return Err(format!(
-                "a localization payload of {} bytes, expected {}",
-                bytes.len(),
-                Self::BYTES
-            ));
+            return Err(GraphError::Payload {
+                what: "localization",
+                actual: bytes.len(),
+                expected: Self::BYTES,
+            });
         }
         let mut r = Reader(bytes);
         let last_frame_id = r.u64();
@@ -554,7 +573,7 @@ mod tests {
         assert_eq!(GraphMessage::read(&b, Some(1)).unwrap(), m);
         assert!(GraphMessage::read(&b[..20], None).is_err());
         b[0] = 9;
-        assert!(GraphMessage::read(&b, None).unwrap_err().contains("kind 9"));
+        assert_eq!(GraphMessage::read(&b, None), Err(GraphError::Kind(9)));
         let l = Localization {
             last_frame_id: 13,
             class: 2,

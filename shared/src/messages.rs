@@ -294,6 +294,32 @@ impl FrameHeader {
         }
     }
 
+    /// This header over a payload of `len` bytes (a graph, a localization).
+    pub fn with_bytes(self, len: usize) -> Self {
+        Self {
+            width: len as u32,
+            height: 1,
+            pixel_format: PixelFormat::Bytes as u32,
+            ..self
+        }
+    }
+
+    /// The header of a message of `len` bytes that is not a camera frame (a graph): its id
+    /// and capture stamp, no position, no class.
+    pub fn bytes(frame_id: u64, stamp_ns: u64, len: usize) -> Self {
+        Self {
+            frame_id,
+            stamp_ns,
+            latitude: f64::NAN,
+            longitude: f64::NAN,
+            odometry_m: f64::NAN,
+            class_id: NO_CLASS,
+            id_stride: 1,
+            ..Self::default()
+        }
+        .with_bytes(len)
+    }
+
     fn bad(&self, field: &'static str, value: u32) -> BadField {
         BadField {
             frame_id: self.frame_id,

@@ -2,7 +2,7 @@
 //! configuration, clean stop on SIGINT/SIGTERM, and the once-a-second `stats` message.
 
 use crate::messages::{ServiceState, StatsMessage};
-use crate::service::ServiceArgs;
+use crate::service::{FrameError, ServiceArgs};
 use crate::stats::Histogram;
 use crate::time::now_ns;
 use crate::topics::{Namespace, Topic};
@@ -270,7 +270,7 @@ pub fn run_filter<F>(
     mut process: F,
 ) -> Result<(), TransportError>
 where
-    F: FnMut(&Frame) -> Result<(), Box<dyn std::error::Error>>,
+    F: FnMut(&Frame) -> Result<(), FrameError>,
 {
     rt.ready()?;
     while rt.keep_running() {
@@ -307,7 +307,7 @@ pub fn run_pair_filter<F>(
     mut process: F,
 ) -> Result<(), TransportError>
 where
-    F: FnMut(&Frame, &Frame) -> Result<(), Box<dyn std::error::Error>>,
+    F: FnMut(&Frame, &Frame) -> Result<(), FrameError>,
 {
     rt.ready()?;
     let half = rt.poll_interval() / 2;

@@ -62,6 +62,9 @@ pub fn parse_backpressure(s: &str) -> Result<Backpressure, String> {
     }
 }
 
+/// Why one input could not be used: the service logs it and counts the input as skipped.
+pub type FrameError = Box<dyn std::error::Error>;
+
 /// Why a service stopped with an error.
 #[derive(Debug)]
 pub enum Failure {
@@ -76,10 +79,17 @@ impl Failure {
     pub fn bad_input(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
         Failure::BadInput(e.into())
     }
+
+    /// A failure of the machine, not of the input (the launcher restarts the service).
+    pub fn fatal(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
+        Failure::Fatal(e.into())
+    }
 }
 
-impl<E: std::error::Error + Send + Sync + 'static> From<E> for Failure {
-    fn from(e: E) -> Self {
+/// A transport failure (shared memory, the OS) is worth a restart; one over a topic's limits
+/// is said as bad input by [`exit_with`].
+impl From<crate::transport::TransportError> for Failure {
+    fn from(e: crate::transport::TransportError) -> Self {
         Failure::Fatal(Box::new(e))
     }
 }

@@ -4,7 +4,7 @@ use clap::Parser;
 use gcnloc_canny::{CannyFilter, CannyParams};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
-use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
+use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use std::process::ExitCode;
@@ -68,11 +68,7 @@ fn run(args: Args) -> Result<(), Failure> {
     Ok(())
 }
 
-fn edges(
-    frame: &Frame,
-    output: &FrameOutput,
-    filter: &mut CannyFilter,
-) -> Result<(), Box<dyn std::error::Error>> {
+fn edges(frame: &Frame, output: &FrameOutput, filter: &mut CannyFilter) -> Result<(), FrameError> {
     let h = frame.header();
     let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
     let mut loan = output.loan(h.derived(Attribute::Canny, PixelFormat::Gray8))?;

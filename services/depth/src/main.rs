@@ -4,7 +4,7 @@ use clap::Parser;
 use gcnloc_depth::{MonoDepth, Percentiles, StereoDepth, StereoSettings};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, run_pair_filter, ServiceRuntime};
-use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
+use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use std::path::PathBuf;
@@ -54,7 +54,7 @@ fn main() -> ExitCode {
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
     if args.threads > 0 {
-        opencv::core::set_num_threads(args.threads)?;
+        opencv::core::set_num_threads(args.threads).map_err(Failure::fatal)?;
     }
     let pct = Percentiles {
         low: args.low_percentile,
@@ -66,13 +66,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut depth = MonoDepth::load(args.model.as_deref(), pct).map_err(Failure::bad_input)?;
     let mut rt = ServiceRuntime::start("depth", args.service.instance, &args.service.namespace)?;
     let mut input = rt.frame_input(Topic::FrameRgb)?;
-    let output = rt
-        .frame_output(
-            Topic::FrameDepth,
-            EXPECTED_FRAME_PIXELS,
-            args.service.backpressure(),
-        )?
-        .with_id_stride(args.service.instances);
+    let output = depth_output(&rt, &args)?;
     eprintln!("gcnloc-depth: {}", depth.model_path().display());
     run_filter(
         &mut rt,
@@ -84,17 +78,24 @@ fn run(args: Args) -> Result<(), Failure> {
     Ok(())
 }
 
-fn estimate(
-    frame: &Frame,
-    depth: &mut MonoDepth,
-    output: &FrameOutput,
-) -> Result<(), Box<dyn std::error::Error>> {
+fn estimate(frame: &Frame, depth: &mut MonoDepth, output: &FrameOutput) -> Result<(), FrameError> {
     let h = frame.header();
     let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
     let mut loan = output.loan(h.derived(Attribute::Depth, PixelFormat::Gray8))?;
     depth.depth_image(rgb, h.width, h.height, loan.pixels_mut())?;
     loan.send()?;
     Ok(())
+}
+
+/// `frame/depth`, this instance's share of the frames.
+fn depth_output(rt: &ServiceRuntime, args: &Args) -> Result<FrameOutput, Failure> {
+    Ok(rt
+        .frame_output(
+            Topic::FrameDepth,
+            EXPECTED_FRAME_PIXELS,
+            args.service.backpressure(),
+        )?
+        .with_id_stride(args.service.instances))
 }
 
 fn run_stereo(args: &Args, pct: Percentiles) -> Result<(), Failure> {
@@ -107,13 +108,7 @@ fn run_stereo(args: &Args, pct: Percentiles) -> Result<(), Failure> {
     let mut rt = ServiceRuntime::start("depth", args.service.instance, &args.service.namespace)?;
     let mut left = rt.frame_input(Topic::FrameStereoLeft)?;
     let mut right = rt.frame_input(Topic::FrameStereoRight)?;
-    let output = rt
-        .frame_output(
-            Topic::FrameDepth,
-            EXPECTED_FRAME_PIXELS,
-            args.service.backpressure(),
-        )?
-        .with_id_stride(args.service.instances);
+    let output = depth_output(&rt, args)?;
     eprintln!("gcnloc-depth: stereo, {settings:?}");
     run_pair_filter(
         &mut rt,

@@ -114,7 +114,7 @@ fn classify(frame: &Frame, m: &Model, received_ns: u64) -> Result<Localization, 
     let px = frame
         .pixels_as(PixelFormat::Bytes)
         .map_err(|e| e.to_string())?;
-    let msg = GraphMessage::read(px, h.class())?;
+    let msg = GraphMessage::read(px, h.class()).map_err(|e| e.to_string())?;
     let (kind, nodes, dim) = m.answerer.reads();
     if msg.kind != kind || msg.graph.nodes != nodes {
         return Err(format!(
@@ -208,11 +208,8 @@ fn run(args: Args) -> Result<(), Failure> {
                     latencies.push(loc.latencies_ms());
                     loc.write(&mut buf);
                     let header = FrameHeader {
-                        width: buf.len() as u32,
-                        height: 1,
-                        pixel_format: PixelFormat::Bytes as u32,
                         producer_id: model.model_id,
-                        ..h
+                        ..h.with_bytes(buf.len())
                     };
                     let mut loan = output.loan(header)?;
                     loan.pixels_mut().copy_from_slice(&buf);

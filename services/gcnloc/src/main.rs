@@ -7,6 +7,9 @@
 
 mod bench;
 mod dataset_info;
+
+/// The error of a command's work: anything that says what went wrong.
+pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
 mod host;
 mod launcher;
 mod offline;
@@ -161,6 +164,13 @@ fn finish<E: std::fmt::Display>(name: &str, result: Result<(), E>, code: i32) ->
     }
 }
 
+/// [`finish`] for an offline command: exit 2 when its input is wrong, 1 when it failed
+/// otherwise ([`offline::Failed`]).
+fn finish_offline(name: &str, result: Result<(), BoxError>) -> ExitCode {
+    let code = result.as_ref().err().map_or(0, offline::exit_code);
+    finish(name, result, code as i32)
+}
+
 fn parse_namespace(s: &str) -> Result<gcnloc_shared::topics::Namespace, String> {
     gcnloc_shared::topics::Namespace::new(s).map_err(|e| e.to_string())
 }
@@ -226,10 +236,10 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
-        Cmd::Eval(args) => finish("eval", offline::eval::run(&args), 1),
+        Cmd::Eval(args) => finish_offline("eval", offline::eval::run(&args)),
         Cmd::Train(args) if args.check().is_err() => finish("train", args.check(), EXIT_BAD_INPUT),
-        Cmd::Train(args) => finish("train", offline::train::run(&args), 1),
-        Cmd::BuildMap(args) => finish("build-map", offline::build_map::run(&args), EXIT_BAD_INPUT),
+        Cmd::Train(args) => finish_offline("train", offline::train::run(&args)),
+        Cmd::BuildMap(args) => finish_offline("build-map", offline::build_map::run(&args)),
         Cmd::Bench {
             which: BenchCmd::Ipc(args),
         } => finish("bench ipc", bench::ipc::run(&args), 1),

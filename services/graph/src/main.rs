@@ -2,7 +2,7 @@
 
 use clap::Parser;
 use gcnloc_graph::{Assembled, Assembler, RankVector};
-use gcnloc_shared::graph::{GraphKind, GraphMessage, GraphSpec, SceneGraph};
+use gcnloc_shared::graph::{GraphKind, GraphMessage, GraphSpec, SceneGraph, SVSL_BOX_IDS};
 use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::{
     Attribute, AttributeList, FrameHeader, PixelFormat, VectorKind, NO_CLASS,
@@ -121,12 +121,9 @@ fn run(args: Args) -> Result<(), Failure> {
             attributes.iter().map(|&a| Topic::Images(a)).collect()
         }
         GraphKind::Mvil => attributes.iter().map(|&a| Topic::Rank(a)).collect(),
-        GraphKind::Svsl | GraphKind::SvslNoEdges => vec![
-            Topic::Rank(Attribute::Rgb),
-            Topic::RankBox(1),
-            Topic::RankBox(2),
-            Topic::RankBox(3),
-        ],
+        GraphKind::Svsl | GraphKind::SvslNoEdges => std::iter::once(Topic::Rank(Attribute::Rgb))
+            .chain(SVSL_BOX_IDS.map(Topic::RankBox))
+            .collect(),
     };
     let mut inputs: Vec<FrameInput> = topics
         .iter()
@@ -194,22 +191,10 @@ fn run(args: Args) -> Result<(), Failure> {
             // the same across a restart of this service and its readers can join on them.
             let graph_id = a.last_frame_id;
             let header = FrameHeader {
-                frame_id: graph_id,
-                stamp_ns: a.stamp_ns,
-                dataset_index: 0,
-                latitude: f64::NAN,
-                longitude: f64::NAN,
-                odometry_m: f64::NAN,
                 class_id: msg.graph.label.unwrap_or(NO_CLASS),
-                width: buf.len() as u32,
-                height: 1,
-                pixel_format: PixelFormat::Bytes as u32,
-                attribute: Attribute::Rgb as u32,
-                id_stride: 1,
                 producer_id: map_id,
                 feature,
-                publisher_pid: 0,
-                flags: 0,
+                ..FrameHeader::bytes(graph_id, a.stamp_ns, buf.len())
             };
             let mut loan = output.loan(header)?;
             loan.pixels_mut().copy_from_slice(&buf);

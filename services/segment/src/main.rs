@@ -5,7 +5,7 @@ use clap::Parser;
 use gcnloc_segment::{render, Segmenter, WorkSize, DEFAULT_SIZE};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
-use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
+use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use std::path::PathBuf;
@@ -45,7 +45,7 @@ fn main() -> ExitCode {
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
     if args.threads > 0 {
-        opencv::core::set_num_threads(args.threads)?;
+        opencv::core::set_num_threads(args.threads).map_err(Failure::fatal)?;
     }
     let mut seg = Segmenter::load(args.model.as_deref(), args.size).map_err(Failure::bad_input)?;
     let mut rt = ServiceRuntime::start("segment", args.service.instance, &args.service.namespace)?;
@@ -85,7 +85,7 @@ fn segment(
     seg: &mut Segmenter,
     colour: &FrameOutput,
     ids: &FrameOutput,
-) -> Result<(), Box<dyn std::error::Error>> {
+) -> Result<(), FrameError> {
     let h = frame.header();
     let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
     let work = seg.work_size();

@@ -4,7 +4,7 @@ use clap::Parser;
 use gcnloc_shared::dataset::{FrameReader, FrameRecord, ImageError, PendingImage};
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState, NO_CLASS};
 use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
+use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
 use gcnloc_shared::time::now_ns;
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Backpressure, FrameOutput, EXPECTED_FRAME_PIXELS};
@@ -234,7 +234,7 @@ fn publish(
     record: &FrameRecord,
     class_id: u32,
     frame_id: u64,
-) -> Result<(), Box<dyn std::error::Error>> {
+) -> Result<(), FrameError> {
     let image = reader.image(record)?;
     let header = FrameHeader {
         frame_id,
@@ -277,11 +277,7 @@ fn publish(
 }
 
 /// Decodes `image` into a loaned sample with `header` (its size set from the image).
-fn send(
-    output: &FrameOutput,
-    image: PendingImage,
-    header: FrameHeader,
-) -> Result<(), Box<dyn std::error::Error>> {
+fn send(output: &FrameOutput, image: PendingImage, header: FrameHeader) -> Result<(), FrameError> {
     let mut loan = output.loan(FrameHeader {
         width: image.width,
         height: image.height,

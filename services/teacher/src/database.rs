@@ -379,19 +379,7 @@ impl MapDatabase {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A small deterministic generator (xorshift), so the tests need no crate.
-    fn random(n: usize, seed: u64) -> Vec<f32> {
-        let mut s = seed.max(1);
-        (0..n)
-            .map(|_| {
-                s ^= s << 13;
-                s ^= s >> 7;
-                s ^= s << 17;
-                (s % 10_000) as f32 / 5_000.0 - 1.0
-            })
-            .collect()
-    }
+    use gcnloc_shared::rng::Rng;
 
     fn naive(
         db_values: &[f32],
@@ -423,8 +411,8 @@ mod tests {
         // The live teacher ranks one frame at a time, the offline paths 256 at a time: the
         // same bits, or their rankings could part on near ties.
         let (n, dim, m) = (700, 3780, 300);
-        let db = MapDatabase::new(dim, random(n * dim, 11), vec![0; n], 1).unwrap();
-        let queries = random(m * dim, 12);
+        let db = MapDatabase::new(dim, Rng::new(11).grid(n * dim), vec![0; n], 1).unwrap();
+        let queries = Rng::new(12).grid(m * dim);
         let batch = db.image_distances_batch(&queries).unwrap();
         for i in [0, 1, 255, 256, 299] {
             let one = db
@@ -441,9 +429,9 @@ mod tests {
     #[test]
     fn image_distances_are_the_plain_l2_distances() {
         let (n, dim) = (40, 16);
-        let values = random(n * dim, 5);
+        let values = Rng::new(5).grid(n * dim);
         let db = MapDatabase::new(dim, values.clone(), vec![0; n], 1).unwrap();
-        let q = random(dim, 6);
+        let q = Rng::new(6).grid(dim);
         let d = db.image_distances(&q, &Exclude::Range(3..5)).unwrap();
         for (j, x) in values.chunks_exact(dim).enumerate() {
             let want: f32 = x
@@ -500,10 +488,10 @@ mod tests {
     #[test]
     fn matrix_products_equal_the_naive_loop() {
         let (n, dim, c, m) = (300, 64, 7, 5);
-        let values = random(n * dim, 1);
+        let values = Rng::new(1).grid(n * dim);
         let classes: Vec<u32> = (0..n).map(|j| (j * 7 / n) as u32).collect();
         let db = MapDatabase::new(dim, values.clone(), classes.clone(), c).unwrap();
-        let queries = random(m * dim, 2);
+        let queries = Rng::new(2).grid(m * dim);
         let excludes: Vec<Exclude> = (0..m)
             .map(|i| {
                 if i % 2 == 0 {
@@ -534,7 +522,7 @@ mod tests {
     #[test]
     fn a_map_image_is_at_distance_zero_unless_left_out() {
         let dim = 16;
-        let values = random(40 * dim, 3);
+        let values = Rng::new(3).grid(40 * dim);
         let classes: Vec<u32> = (0..40).map(|j| j / 10).collect();
         let db = MapDatabase::new(dim, values, classes, 4).unwrap();
         let q = db.descriptor(13).to_vec();
@@ -551,7 +539,7 @@ mod tests {
     #[test]
     fn self_features_kept_and_left_out() {
         let dim = 8;
-        let values = random(30 * dim, 4);
+        let values = Rng::new(4).grid(30 * dim);
         let classes: Vec<u32> = (0..30).map(|j| j / 10).collect();
         let db = MapDatabase::new(dim, values, classes, 3).unwrap();
         let kept = db.self_distances(12, SelfFeatures::Kept);

@@ -5,7 +5,7 @@
 //! 16 × 16 blocks with an 8-pixel stride, 8 × 8 cells, 9 orientation bins, L2-Hys block
 //! normalisation → 15 × 7 blocks × 4 cells × 9 bins = 3780 values.
 
-use crate::{Teacher, TeacherError};
+use crate::{RgbImage, Teacher, TeacherError};
 use opencv::core::{Mat, Point, Size, Vector};
 use opencv::objdetect::{HOGDescriptor, HOGDescriptor_HistogramNormType};
 use opencv::prelude::*;
@@ -57,14 +57,12 @@ impl Teacher for Hog {
         self.dim
     }
 
-    fn describe(
-        &mut self,
-        rgb: &[u8],
-        width: u32,
-        height: u32,
-        out: &mut [f32],
-    ) -> Result<(), TeacherError> {
-        crate::check_sizes(rgb, width, height, out, self.dim)?;
+    fn compute(&mut self, image: RgbImage<'_>, out: &mut [f32]) -> Result<(), TeacherError> {
+        let RgbImage {
+            pixels: rgb,
+            width,
+            height,
+        } = image;
         crate::grey_resized(
             rgb,
             width,

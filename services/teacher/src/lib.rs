@@ -58,6 +58,14 @@ pub enum TeacherError {
 pub const TEACHERS: &str =
     "hog, thumbnail, netvlad[:k=K,size=WxH,pca=D], onnx:<file>[,size=WxH][,scale=s][,mean=r/g/b][,bgr][,l2]";
 
+/// An RGB8 image a teacher describes: `height × width × 3` bytes, checked.
+#[derive(Debug, Clone, Copy)]
+pub struct RgbImage<'a> {
+    pub pixels: &'a [u8],
+    pub width: u32,
+    pub height: u32,
+}
+
 /// An image → global descriptor function, compared by L2.
 pub trait Teacher: Send {
     /// The name and the settings that identify it (stored with a map: a database is only
@@ -65,15 +73,26 @@ pub trait Teacher: Send {
     fn id(&self) -> String;
     /// Descriptor length D.
     fn dim(&self) -> usize;
+    /// The descriptor of `image` into `out`, whose sizes [`Teacher::describe`] has checked
+    /// (D values).
+    fn compute(&mut self, image: RgbImage<'_>, out: &mut [f32]) -> Result<(), TeacherError>;
     /// The descriptor of an RGB8 image (`height × width × 3`; grey attribute images as R=G=B)
-    /// into `out` (D values).
+    /// into `out` (D values): the sizes checked, then [`Teacher::compute`].
     fn describe(
         &mut self,
         rgb: &[u8],
         width: u32,
         height: u32,
         out: &mut [f32],
-    ) -> Result<(), TeacherError>;
+    ) -> Result<(), TeacherError> {
+        check_sizes(rgb, width, height, out, self.dim())?;
+        let image = RgbImage {
+            pixels: rgb,
+            width,
+            height,
+        };
+        self.compute(image, out)
+    }
     /// Whether the teacher learns from the map before it describes (NetVLAD's centres).
     fn needs_fit(&self) -> bool {
         false
@@ -181,7 +200,7 @@ pub(crate) fn grey_resized(
     Ok(())
 }
 
-pub(crate) fn check_sizes(
+fn check_sizes(
     rgb: &[u8],
     width: u32,
     height: u32,

@@ -2,11 +2,11 @@
 //! vectors on `rank/<attribute>`.
 
 use clap::Parser;
-use gcnloc_shared::graph::NodeFeature;
+use gcnloc_shared::graph::{NodeFeature, SVSL_BOX_IDS};
 use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::{Attribute, AttributeList, PixelFormat, VectorKind};
 use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
+use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Frame, FrameInput, FrameOutput};
 use gcnloc_teacher::ranker::{bundle_teacher, Ranker, RankerError, View};
@@ -98,14 +98,9 @@ fn run(args: Args) -> Result<(), Failure> {
         let ranker = Ranker::new(&bundle, attribute, args.feature).map_err(in_map)?;
         let len = ranker.vector_len();
         let boxes = match args.boxes && attribute == Attribute::Rgb {
-            true => View::svsl()[1..]
+            true => SVSL_BOX_IDS
                 .iter()
-                .map(|&v| {
-                    let View::RgbBox(b) = v else {
-                        unreachable!("svsl views 1.. are boxes")
-                    };
-                    Ok((v, output(Topic::RankBox(b as u8), len)?))
-                })
+                .map(|&b| Ok((View::RgbBox(b), output(Topic::RankBox(b), len)?)))
                 .collect::<Result<Vec<_>, Failure>>()?,
             false => Vec::new(),
         };
@@ -179,7 +174,7 @@ fn rank(
     lane: &mut Lane,
     descriptor: &mut [f32],
     map_id: u32,
-) -> Result<(), Box<dyn std::error::Error>> {
+) -> Result<(), FrameError> {
     let h = frame.header();
     let px = frame.pixels()?;
     let grey;
@@ -220,7 +215,7 @@ fn publish(
     output: &FrameOutput,
     header: gcnloc_shared::messages::FrameHeader,
     v: &[f32],
-) -> Result<(), Box<dyn std::error::Error>> {
+) -> Result<(), FrameError> {
     let mut loan = output.loan(header)?;
     for (dst, x) in loan.pixels_mut().chunks_exact_mut(4).zip(v) {
         dst.copy_from_slice(&x.to_le_bytes());

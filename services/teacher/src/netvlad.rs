@@ -10,7 +10,7 @@
 
 use crate::pca::Whitening;
 use crate::vlad::{l2_normalise_rows, Vlad};
-use crate::{Teacher, TeacherError};
+use crate::{RgbImage, Teacher, TeacherError};
 use gcnloc_segment::{preprocess, WorkSize};
 use gcnloc_shared::model::{locate, tensor_shape, tensor_values, OnnxNet};
 use opencv::core::Mat;
@@ -235,14 +235,12 @@ impl Teacher for NetVlad {
         Ok(())
     }
 
-    fn describe(
-        &mut self,
-        rgb: &[u8],
-        width: u32,
-        height: u32,
-        out: &mut [f32],
-    ) -> Result<(), TeacherError> {
-        crate::check_sizes(rgb, width, height, out, self.dim())?;
+    fn compute(&mut self, image: RgbImage<'_>, out: &mut [f32]) -> Result<(), TeacherError> {
+        let RgbImage {
+            pixels: rgb,
+            width,
+            height,
+        } = image;
         let locals = self.locals(rgb, width, height)?;
         let vlad = self.vlad.as_ref().ok_or_else(|| {
             TeacherError::Spec("netvlad: not fitted on a map (build the map with it)".into())

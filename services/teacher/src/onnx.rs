@@ -8,7 +8,7 @@
 //! length is found by running the model once at load. The id carries the file's CRC-32, so
 //! a map is tied to the exact model file that described it.
 
-use crate::{Teacher, TeacherError};
+use crate::{RgbImage, Teacher, TeacherError};
 use gcnloc_shared::model::{resize_rgb, tensor_values, OnnxNet};
 use opencv::core::Mat;
 use opencv::prelude::*;
@@ -162,14 +162,12 @@ impl Teacher for OnnxTeacher {
         self.dim
     }
 
-    fn describe(
-        &mut self,
-        rgb: &[u8],
-        width: u32,
-        height: u32,
-        out: &mut [f32],
-    ) -> Result<(), TeacherError> {
-        crate::check_sizes(rgb, width, height, out, self.dim)?;
+    fn compute(&mut self, image: RgbImage<'_>, out: &mut [f32]) -> Result<(), TeacherError> {
+        let RgbImage {
+            pixels: rgb,
+            width,
+            height,
+        } = image;
         let v = self.forward(rgb, width, height)?;
         if v.len() != self.dim {
             return Err(TeacherError::Output {

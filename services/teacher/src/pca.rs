@@ -124,24 +124,13 @@ impl Whitening {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn random(n: usize, seed: u64) -> Vec<f32> {
-        let mut s = seed | 1;
-        (0..n)
-            .map(|_| {
-                s ^= s << 13;
-                s ^= s >> 7;
-                s ^= s << 17;
-                (s % 10_000) as f32 / 5_000.0 - 1.0
-            })
-            .collect()
-    }
+    use gcnloc_shared::rng::Rng;
 
     #[test]
     fn whitened_map_has_unit_variance_and_uncorrelated_axes() {
         // 40 points in 10-D, with very different spreads per coordinate.
         let (n, r, d) = (40, 10, 4);
-        let mut x = random(n * r, 5);
+        let mut x = Rng::new(5).uniform(n * r);
         for row in x.chunks_exact_mut(r) {
             for (j, v) in row.iter_mut().enumerate() {
                 *v *= (j + 1) as f32;
@@ -180,7 +169,7 @@ mod tests {
 
     #[test]
     fn state_round_trips_and_bad_sizes_are_refused() {
-        let x = random(12 * 6, 2);
+        let x = Rng::new(2).uniform(12 * 6);
         let w = Whitening::fit(&x, 6, 3).unwrap();
         assert_eq!(Whitening::restore(&w.state(), 6, 3).unwrap(), w);
         assert!(Whitening::restore(&w.state(), 6, 2).is_err());

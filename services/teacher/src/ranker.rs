@@ -11,7 +11,7 @@
 use crate::database::{DatabaseError, Exclude, MapDatabase};
 use crate::ranking::{nearest_images, node_feature};
 use crate::{create, create_from_id, crop_rgb, Teacher, TeacherError};
-use gcnloc_shared::graph::{svsl_box, NodeFeature, SVSL_BOXES};
+use gcnloc_shared::graph::{svsl_box, NodeFeature, SVSL_BOXES, SVSL_BOX_IDS};
 use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::Attribute;
 
@@ -65,22 +65,23 @@ pub fn bundle_teacher(
     Ok(teacher)
 }
 
-/// What a teacher looks at: a whole attribute image, or SVSL box `i` (1 CENTER, 2 RIGHT,
-/// 3 LEFT; docs/method.md §5) of the RGB image.
+/// What a teacher looks at: a whole attribute image, or SVSL box `i` (one of
+/// [`SVSL_BOX_IDS`]: 1 CENTER, 2 RIGHT, 3 LEFT; docs/method.md §5) of the RGB image.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum View {
     Whole(Attribute),
-    RgbBox(usize),
+    RgbBox(u8),
 }
 
 impl View {
     /// The four node slots of an SVSL graph: the whole RGB image, then its boxes 1, 2, 3.
     pub fn svsl() -> [View; SVSL_BOXES.len()] {
+        let [a, b, c] = SVSL_BOX_IDS;
         [
             View::Whole(Attribute::Rgb),
-            View::RgbBox(1),
-            View::RgbBox(2),
-            View::RgbBox(3),
+            View::RgbBox(a),
+            View::RgbBox(b),
+            View::RgbBox(c),
         ]
     }
 
@@ -105,7 +106,7 @@ impl View {
         match self {
             View::Whole(_) => teacher.describe(image, width, height, out),
             View::RgbBox(i) => {
-                let (x, y, w, h) = svsl_box(i, width, height);
+                let (x, y, w, h) = svsl_box(i as usize, width, height);
                 let crop = crop_rgb(image, width, (x, y, w, h));
                 teacher.describe(&crop, w, h, out)
             }

@@ -5,7 +5,7 @@
 //! shifted to mean 0 and scaled to standard deviation 1 → 2048 values, row-major. A flat
 //! patch (a tunnel, a night sky) becomes zeros, never NaN.
 
-use crate::{Teacher, TeacherError};
+use crate::{RgbImage, Teacher, TeacherError};
 use opencv::core::Mat;
 use opencv::prelude::*;
 
@@ -28,14 +28,12 @@ impl Teacher for Thumbnail {
         WIDTH * HEIGHT
     }
 
-    fn describe(
-        &mut self,
-        rgb: &[u8],
-        width: u32,
-        height: u32,
-        out: &mut [f32],
-    ) -> Result<(), TeacherError> {
-        crate::check_sizes(rgb, width, height, out, self.dim())?;
+    fn compute(&mut self, image: RgbImage<'_>, out: &mut [f32]) -> Result<(), TeacherError> {
+        let RgbImage {
+            pixels: rgb,
+            width,
+            height,
+        } = image;
         let size = (WIDTH as i32, HEIGHT as i32);
         crate::grey_resized(rgb, width, height, size, &mut self.grey, &mut self.small)?;
         let px = self.small.data_bytes()?;

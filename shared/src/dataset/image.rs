@@ -133,12 +133,22 @@ impl PendingImage {
                 Ok(())
             }
         };
-        Ok(Self {
+        Ok(Self::pending(path, width, height, decode))
+    }
+
+    /// An image of `width × height` RGB pixels that `decode` writes when asked.
+    fn pending(
+        path: &Path,
+        width: u32,
+        height: u32,
+        decode: impl FnOnce(&mut [u8]) -> Result<(), String> + 'static,
+    ) -> Self {
+        Self {
             path: path.to_path_buf(),
             decoder: Box::new(decode),
             width,
             height,
-        })
+        }
     }
 
     /// Reads a raw Bayer image (8-bit, one channel, GBRG: the first row is G B G B…, the
@@ -169,12 +179,7 @@ impl PendingImage {
             copy_crop(&rgb, full_w, crop, width, height, out);
             Ok(())
         };
-        Ok(Self {
-            path: path.to_path_buf(),
-            decoder: Box::new(decode),
-            width,
-            height,
-        })
+        Ok(Self::pending(path, width, height, decode))
     }
 
     /// Bytes of the RGB8 image.

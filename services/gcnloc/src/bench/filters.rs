@@ -27,7 +27,7 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-type BoxError = Box<dyn std::error::Error>;
+use crate::BoxError;
 
 const W: u32 = 1080;
 const H: u32 = 800;

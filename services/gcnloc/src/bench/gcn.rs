@@ -11,7 +11,7 @@ use gcnloc_shared::graph::{mvil_edges, svsl_edges, SceneGraph};
 use serde::Serialize;
 use std::time::Instant;
 
-type BoxError = Box<dyn std::error::Error + Send + Sync>;
+use crate::BoxError;
 
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {

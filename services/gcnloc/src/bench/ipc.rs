@@ -125,7 +125,7 @@ struct Output {
     machine: String,
 }
 
-type BoxError = Box<dyn std::error::Error>;
+use crate::BoxError;
 
 fn cpu_seconds() -> f64 {
     // SAFETY: getrusage fills the struct we pass.

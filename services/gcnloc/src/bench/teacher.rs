@@ -11,6 +11,7 @@
 
 use super::median;
 use gcnloc_shared::model::resize_rgb;
+use gcnloc_shared::rng::Rng;
 use gcnloc_teacher::create;
 use gcnloc_teacher::database::{Exclude, MapDatabase};
 use opencv::core::Mat;
@@ -19,7 +20,7 @@ use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
 
-type BoxError = Box<dyn std::error::Error>;
+use crate::BoxError;
 
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
@@ -75,18 +76,6 @@ struct Report {
     machine: String,
     describe: Vec<Describe>,
     rank: Vec<Rank>,
-}
-
-fn random(n: usize, seed: u64) -> Vec<f32> {
-    let mut s = seed.max(1);
-    (0..n)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 40) as f32 / (1u64 << 23) as f32 - 1.0
-        })
-        .collect()
 }
 
 /// `rgb` (rows of `width` RGB pixels) shifted cyclically right by `by` pixels.
@@ -160,8 +149,8 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
                 eprintln!("bench teacher: ranking against {n} images of {dim} values ...");
             }
             let classes: Vec<u32> = (0..n).map(|j| (j * a.classes / n) as u32).collect();
-            let db = MapDatabase::new(dim, random(n * dim, 7), classes, a.classes)?;
-            let queries = random(a.queries.max(1) * dim, 11);
+            let db = MapDatabase::new(dim, Rng::new(7).uniform(n * dim), classes, a.classes)?;
+            let queries = Rng::new(11).uniform(a.queries.max(1) * dim);
             let mut times = Vec::new();
             for q in queries.chunks_exact(dim) {
                 let s = Instant::now();
@@ -172,7 +161,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             let excludes = vec![Exclude::None; batch];
             let mut batched = Vec::new();
             for _ in 0..(a.queries / batch).max(3) {
-                let qs = random(batch * dim, 13 + batched.len() as u64);
+                let qs = Rng::new(13 + batched.len() as u64).uniform(batch * dim);
                 let s = Instant::now();
                 std::hint::black_box(db.class_distances_batch(&qs, &excludes)?);
                 batched.push(s.elapsed().as_secs_f64() * 1e6 / batch as f64);

@@ -26,7 +26,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-type BoxError = Box<dyn std::error::Error + Send + Sync>;
+use crate::BoxError;
 
 #[derive(clap::Args, Debug)]
 pub struct BuildMapArgs {
@@ -45,7 +45,7 @@ pub struct BuildMapArgs {
     #[command(flatten)]
     pub attribute_options: AttributeOptions,
     /// Worker threads (each with its own models; OpenCV then uses one thread each).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = super::WORKERS)]
     pub workers: usize,
     #[command(flatten)]
     pub ground_truth: GroundTruthArgs,
@@ -376,7 +376,10 @@ pub fn describe(
     bar.finish_and_clear();
     let mut results = Vec::with_capacity(frames.len());
     for h in handles {
-        results.extend(h.join().map_err(|_| "a describing worker panicked")??);
+        results.extend(
+            h.join()
+                .map_err(|_| super::failed("a describing worker panicked"))??,
+        );
     }
     let order: std::collections::HashMap<usize, usize> =
         frames.iter().enumerate().map(|(i, &k)| (k, i)).collect();
@@ -421,7 +424,7 @@ fn fit(
 pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
     let started = Instant::now();
     let bundle = build_bundle(&a.recipe()?)?;
-    bundle.write(&a.out)?;
+    bundle.write(&a.out).map_err(super::failed)?;
     eprintln!(
         "build-map: wrote {} ({} frames × {} attributes × {} values) in {:.1} s; map id {:08x}",
         a.out.display(),

@@ -21,7 +21,7 @@ use gcnloc_teacher::database::MapDatabase;
 use gcnloc_teacher::ranking::nearest_images;
 use std::collections::HashMap;
 
-type BoxError = Box<dyn std::error::Error + Send + Sync>;
+use crate::BoxError;
 
 /// The default student's settings (shared by `gcnloc train` and `gcnloc eval`).
 #[derive(clap::Args, Debug, Clone)]
@@ -43,12 +43,12 @@ pub struct StudentArgs {
     /// chain of changes per frame, the N-th draw).
     #[arg(long, default_value = "kept,mix1,mix2,mix3")]
     pub versions: String,
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = AlignedTraining::default().epochs)]
     pub student_epochs: usize,
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = AlignedTraining::default().learning_rate)]
     pub student_learning_rate: f32,
     /// Pull of the weights back to the aligned sum (λ of λ‖w − w₀‖²).
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = AlignedTraining::default().pull)]
     pub pull: f32,
 }
 

@@ -24,7 +24,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::Instant;
 
-type BoxError = Box<dyn std::error::Error + Send + Sync>;
+use crate::BoxError;
 
 #[derive(clap::Args, Debug)]
 pub struct EvalArgs {
@@ -48,15 +48,15 @@ pub struct EvalArgs {
     #[arg(long)]
     pub no_ablations: bool,
     /// Student training: epochs and seed (the rest as `gcnloc train`'s defaults).
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = TrainOptions::default().epochs)]
     pub epochs: usize,
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = TrainOptions::default().seed)]
     pub seed: u64,
     /// How the attribute images are made, map and query alike.
     #[command(flatten)]
     pub attribute_options: crate::offline::build_map::AttributeOptions,
     /// Threads for training and for describing images.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = super::WORKERS)]
     pub workers: usize,
     /// Write the results as JSON here.
     #[arg(long)]
@@ -325,7 +325,7 @@ fn evaluate_pair(
             .unwrap_or(teacher)
             .to_string();
         let mut views: Vec<View> = attributes.iter().map(|&x| View::Whole(x)).collect();
-        views.extend([View::RgbBox(1), View::RgbBox(2), View::RgbBox(3)]);
+        views.extend(&View::svsl()[1..]);
         eprintln!("eval: describing the query frames ...");
         let qd: QueryDescriptors = stages.time("describe query", || {
             query::describe_query(&bundle, &map, &query, query_spec, gt, &views, a.workers)
@@ -402,22 +402,16 @@ fn evaluate_pair(
                 d[i * m + j] = v;
             }
         }
-        let ranked = seqslam_ranked(
-            &d,
-            n,
-            &columns,
-            &qd.sequences,
-            &map_classes,
-            bundle.classes.len(),
-        );
+        // SeqSLAM's answers from a difference matrix `d` (map × query columns).
+        let seqslam = |d: &[f32]| {
+            let classes = bundle.classes.len();
+            seqslam_ranked(d, n, &columns, &qd.sequences, &map_classes, classes)
+        };
+        let ranked = seqslam(&d);
         stages.add("seqslam", seqslam_started.elapsed().as_secs_f64());
-        rows.push(row(
-            &format!("seqslam/{tid}"),
-            &tid,
-            (&ranked.0, &ranked.1),
-            &truth,
-            t0.elapsed().as_secs_f64(),
-        ));
+        let secs = t0.elapsed().as_secs_f64();
+        let name = format!("seqslam/{tid}");
+        rows.push(row(&name, &tid, (&ranked.0, &ranked.1), &truth, secs));
 
         // SeqSLAM proper: thumbnails (once per pair).
         if !seqslam_done {
@@ -445,21 +439,15 @@ fn evaluate_pair(
             let t0 = Instant::now();
             let dim = gcnloc_teacher::thumbnail::WIDTH * gcnloc_teacher::thumbnail::HEIGHT;
             let d = difference_matrix(&map_t, &query_t, dim);
-            let ranked = seqslam_ranked(
-                &d,
-                n,
-                &columns,
-                &qd.sequences,
-                &map_classes,
-                bundle.classes.len(),
-            );
-            stages.add("seqslam", t0.elapsed().as_secs_f64());
+            let ranked = seqslam(&d);
+            let secs = t0.elapsed().as_secs_f64();
+            stages.add("seqslam", secs);
             rows.push(row(
                 "seqslam",
                 "thumbnail",
                 (&ranked.0, &ranked.1),
                 &truth,
-                t0.elapsed().as_secs_f64(),
+                secs,
             ));
         }
 
@@ -541,12 +529,8 @@ fn evaluate_pair(
                     threads: a.workers.max(1),
                     ..TrainOptions::default()
                 },
-                hidden: 256,
-                self_loops: true,
-                bias: false,
-                normalise: false,
                 validation: 0.0,
-                verbose: false,
+                ..Fit::default()
             };
             let student = stages.time(&format!("train {name}"), || {
                 fit_student(&bundle, &map, map_spec, gt, &spec, &fit, a.workers)
@@ -645,7 +629,9 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
         rows.extend(pair);
     }
     if let Some(dir) = &a.plots {
-        stages.time("plots", || write_plots(dir, &rows, &details))?;
+        stages.time("plots", || {
+            write_plots(dir, &rows, &details).map_err(super::failed)
+        })?;
     }
     let total_s = started.elapsed().as_secs_f64();
     stages.print(total_s);
@@ -676,7 +662,7 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
             total_s,
         };
         std::fs::write(path, serde_json::to_string_pretty(&report)?)
-            .map_err(|e| format!("{}: {e}", path.display()))?;
+            .map_err(|e| super::failed(format!("{}: {e}", path.display())))?;
         eprintln!("eval: wrote {}", path.display());
     }
     Ok(())

@@ -7,7 +7,7 @@ use plotters::prelude::*;
 use std::path::Path;
 use std::sync::Once;
 
-type BoxError = Box<dyn std::error::Error + Send + Sync>;
+use crate::BoxError;
 
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSansMono.ttf");
 

@@ -20,7 +20,7 @@ use gcnloc_teacher::database::{Exclude, SelfFeatures};
 use gcnloc_teacher::ranker::Ranker;
 use std::collections::HashMap;
 
-type BoxError = Box<dyn std::error::Error + Send + Sync>;
+use crate::BoxError;
 
 /// Per frame, per node slot: the teacher's vector.
 pub type Vectors = Vec<Vec<Vec<f32>>>;

@@ -18,7 +18,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::time::Instant;
 
-type BoxError = Box<dyn std::error::Error + Send + Sync>;
+use crate::BoxError;
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct TrainArgs {
@@ -40,8 +40,8 @@ pub struct TrainArgs {
     pub cache: crate::offline::cache::CacheArgs,
     /// Graph kind: mvil (W frames × K attributes), svsl (whole image and three boxes, star
     /// edges), svsl-noedges.
-    #[arg(long, default_value = "mvil")]
-    pub kind: String,
+    #[arg(long, default_value = "mvil", value_parser = GraphKind::from_name)]
+    pub kind: GraphKind,
     /// MVIL node attributes, RGB first, comma separated (default: all of the bundle's).
     #[arg(long)]
     pub attributes: Option<AttributeList>,
@@ -53,19 +53,19 @@ pub struct TrainArgs {
     /// images before and after it left out). See docs/results.md.
     #[arg(long, default_value = "kept", value_parser = SelfFeatures::parse)]
     pub self_features: SelfFeatures,
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = TrainOptions::default().epochs)]
     pub epochs: usize,
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = TrainOptions::default().batch)]
     pub batch: usize,
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = TrainOptions::default().learning_rate)]
     pub learning_rate: f32,
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = TrainOptions::default().seed)]
     pub seed: u64,
     /// Threads computing each batch's gradient.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = TrainOptions::default().threads)]
     pub threads: usize,
     /// Width of the two graph layers.
-    #[arg(long, default_value_t = 256)]
+    #[arg(long, default_value_t = Fit::default().hidden)]
     pub hidden: usize,
     /// Sum over neighbours only, without the node itself (the authors' code).
     #[arg(long)]
@@ -78,7 +78,7 @@ pub struct TrainArgs {
     pub normalise: bool,
     /// Share of each class's map sequences held out for validation (the last ones of the
     /// class along the route).
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = Fit::default().validation)]
     pub validation: f64,
     /// Also score the student, the teacher and the teacher's vote on this query traversal.
     #[arg(long)]
@@ -88,7 +88,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub predictions: Option<PathBuf>,
     /// Threads describing images (SVSL boxes, query frames).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = super::WORKERS)]
     pub workers: usize,
     #[command(flatten)]
     pub ground_truth: GroundTruthArgs,
@@ -244,8 +244,7 @@ fn split(graphs: Vec<SceneGraph>, share: f64) -> (Vec<SceneGraph>, Vec<SceneGrap
 }
 
 pub fn graph_spec(a: &TrainArgs, bundle: &MapBundle) -> Result<GraphSpec, BoxError> {
-    let kind = GraphKind::parse(&a.kind)
-        .ok_or_else(|| format!("--kind {:?}: mvil, svsl or svsl-noedges", a.kind))?;
+    let kind = a.kind;
     let attributes: Vec<Attribute> = match &a.attributes {
         Some(list) => list.0.clone(),
         None => {
@@ -283,8 +282,6 @@ pub fn graph_spec(a: &TrainArgs, bundle: &MapBundle) -> Result<GraphSpec, BoxErr
     })
 }
 
-/// Trains as `a` says; returns the student (also written into the bundle) and, with
-/// --query, the (student, teacher-nn, teacher-vote) scores.
 /// How to train, beyond the graphs.
 #[derive(Debug, Clone, Copy)]
 pub struct Fit {
@@ -297,6 +294,22 @@ pub struct Fit {
     pub validation: f64,
     /// Show a progress bar and a line per epoch.
     pub verbose: bool,
+}
+
+impl Default for Fit {
+    /// The paper's student: 256-wide layers, self-loops, no graph-layer biases, raw inputs,
+    /// a tenth of each class held out; quiet.
+    fn default() -> Self {
+        Self {
+            options: TrainOptions::default(),
+            hidden: 256,
+            self_loops: true,
+            bias: false,
+            normalise: false,
+            validation: 0.1,
+            verbose: false,
+        }
+    }
 }
 
 /// Trains a student on the map's own graphs of `spec` (validation share held out).
@@ -402,7 +415,7 @@ fn write_answers(path: &std::path::Path, answers: &[Answered]) -> Result<(), Box
         })
         .collect();
     std::fs::write(path, serde_json::to_string_pretty(&rows)?)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+        .map_err(|e| super::failed(format!("{}: {e}", path.display())))?;
     Ok(())
 }
 
@@ -458,7 +471,7 @@ fn store(
 ) -> Result<(), BoxError> {
     bundle.student = Some(student.to_bundled()?);
     let out = a.out.clone().unwrap_or_else(|| a.map.clone());
-    bundle.write(&out)?;
+    bundle.write(&out).map_err(super::failed)?;
     eprintln!(
         "train: wrote the student into {} ({:.1} s)",
         out.display(),
