@@ -58,33 +58,32 @@ pub fn view_sequences(
     let next = next_frames(odometry_m, n, stepping);
     let mut out = Sequences::default();
     for start in 0..n {
-        let mut frames = Vec::with_capacity(window);
-        frames.push(start);
-        let (mut crossed, mut current) = (false, start);
-        while frames.len() < window {
-            let Some(j) = next[current] else {
-                break;
-            };
-            crossed |= keys[j] != keys[start];
-            frames.push(j);
-            current = j;
-        }
-        if frames.len() < window {
-            out.incomplete += 1;
-        } else if crossed {
-            out.crossing += 1;
-        } else {
-            out.sequences.push(ViewSequence {
+        match sequence_from(&next, start, window) {
+            None => out.incomplete += 1,
+            Some(frames) if frames.iter().any(|&j| keys[j] != keys[start]) => out.crossing += 1,
+            Some(frames) => out.sequences.push(ViewSequence {
                 frames,
                 key: keys[start],
-            });
+            }),
         }
     }
     out
 }
 
-/// For each frame, the frame a sequence steps to from it.
-fn next_frames(odometry_m: &[f64], n: usize, stepping: Stepping) -> Vec<Option<usize>> {
+/// The `window` frames of the sequence from `start`, stepping along `next` ([`next_frames`]);
+/// None when it runs off the end. The live graph service steps the same way.
+pub fn sequence_from(next: &[Option<usize>], start: usize, window: usize) -> Option<Vec<usize>> {
+    let mut frames = Vec::with_capacity(window);
+    frames.push(start);
+    while frames.len() < window {
+        frames.push(next[*frames.last()?]?);
+    }
+    Some(frames)
+}
+
+/// For each of `n` frames, the frame a sequence steps to from it (odometry non-decreasing;
+/// only read for [`Stepping::Distance`]).
+pub fn next_frames(odometry_m: &[f64], n: usize, stepping: Stepping) -> Vec<Option<usize>> {
     match stepping {
         Stepping::Consecutive => (0..n).map(|i| (i + 1 < n).then_some(i + 1)).collect(),
         Stepping::Distance { spacing_m } => {

@@ -25,8 +25,10 @@
 //! assert_eq!((out[0].graph.nodes, out[0].graph.edges.clone()), (2, vec![(0, 1)]));
 //! ```
 
+use gcnloc_shared::dataset::Stepping;
 use gcnloc_shared::graph::{mvil_edges, GraphKind, SceneGraph};
 use gcnloc_shared::messages::Attribute;
+use gcnloc_shared::sequences::{next_frames, sequence_from};
 use std::collections::{BTreeMap, VecDeque};
 
 /// One teacher vector of one attribute image.
@@ -243,25 +245,16 @@ impl Assembler {
         let by_odometry = self.history.iter().all(|f| f.odometry_m.is_finite());
         let mut chains: Vec<Vec<usize>> = Vec::new();
         if by_odometry {
-            for start in 0..n {
-                let mut chain = vec![start];
-                let mut cur = start;
-                while chain.len() < w {
-                    let next = (cur + 1..n).find(|&j| {
-                        self.history[j].odometry_m - self.history[cur].odometry_m > self.spacing_m
-                    });
-                    match next {
-                        Some(j) => {
-                            chain.push(j);
-                            cur = j;
-                        }
-                        None => break,
-                    }
-                }
-                if chain.len() == w && chain[w - 1] == last {
-                    chains.push(chain);
-                }
-            }
+            let odometry: Vec<f64> = self.history.iter().map(|f| f.odometry_m).collect();
+            let stepping = Stepping::Distance {
+                spacing_m: self.spacing_m,
+            };
+            let next = next_frames(&odometry, n, stepping);
+            chains.extend(
+                (0..n)
+                    .filter_map(|start| sequence_from(&next, start, w))
+                    .filter(|chain| chain[w - 1] == last),
+            );
         } else {
             let start = n - w;
             let consecutive =

@@ -242,6 +242,23 @@ impl Segmenter {
                 .class_ids_of_tensor(&self.tensor, self.work.width, self.work.height)?;
         Ok(&self.ids)
     }
+
+    /// The segmentation of an RGB8 frame at the frame's size: the Cityscapes colour image
+    /// (`height × width × 3`) and/or the class ids (`height × width`) — what the segment
+    /// service publishes and build-map describes.
+    pub fn segment_into(
+        &mut self,
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+        colour: Option<&mut [u8]>,
+        ids: Option<&mut [u8]>,
+    ) -> Result<(), SegmentError> {
+        let work = self.work;
+        let class_ids = self.class_ids(rgb, width, height)?;
+        render(class_ids, work, width, height, colour, ids);
+        Ok(())
+    }
 }
 
 /// Scales class ids from the working size to `out_w × out_h` (nearest neighbour) and writes

@@ -2,7 +2,7 @@
 //! `frame/segment-ids` (class ids), ESPNet through OpenCV dnn.
 
 use clap::Parser;
-use gcnloc_segment::{render, Segmenter, WorkSize, DEFAULT_SIZE};
+use gcnloc_segment::{Segmenter, WorkSize, DEFAULT_SIZE};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
 use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
@@ -88,18 +88,10 @@ fn segment(
 ) -> Result<(), FrameError> {
     let h = frame.header();
     let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
-    let work = seg.work_size();
-    let class_ids = seg.class_ids(rgb, h.width, h.height)?;
     let mut c = colour.loan(h.derived(Attribute::Segment, PixelFormat::Rgb8))?;
     let mut i = ids.loan(h.derived(Attribute::Segment, PixelFormat::ClassId8))?;
-    render(
-        class_ids,
-        work,
-        h.width,
-        h.height,
-        Some(c.pixels_mut()),
-        Some(i.pixels_mut()),
-    );
+    let (c_px, i_px) = (Some(c.pixels_mut()), Some(i.pixels_mut()));
+    seg.segment_into(rgb, h.width, h.height, c_px, i_px)?;
     c.send()?;
     i.send()?;
     Ok(())

@@ -9,7 +9,7 @@
 use crate::offline::augment::{Augment, VERSION};
 use gcnloc_canny::CannyFilter;
 use gcnloc_depth::MonoDepth;
-use gcnloc_segment::{render, Segmenter, WorkSize};
+use gcnloc_segment::{Segmenter, WorkSize};
 use gcnloc_shared::attributes::{
     AttributeSettings, CannyParams, Percentiles, DEFAULT_SEGMENT_SIZE,
 };
@@ -188,10 +188,8 @@ impl AttributeMaker {
             }
             Attribute::Segment => {
                 let seg = self.segment.as_mut().ok_or("segmentation not loaded")?;
-                let work = seg.work_size();
-                let ids = seg.class_ids(rgb, w, h)?;
                 let mut colour = vec![0u8; n * 3];
-                render(ids, work, w, h, Some(&mut colour), None);
+                seg.segment_into(rgb, w, h, Some(&mut colour), None)?;
                 colour
             }
             Attribute::Depth => {
