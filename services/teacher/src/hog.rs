@@ -58,11 +58,7 @@ impl Teacher for Hog {
     }
 
     fn compute(&mut self, image: RgbImage<'_>, out: &mut [f32]) -> Result<(), TeacherError> {
-        let RgbImage {
-            pixels: rgb,
-            width,
-            height,
-        } = image;
+        let (rgb, width, height) = (image.pixels, image.width, image.height);
         crate::grey_resized(
             rgb,
             width,

@@ -236,11 +236,7 @@ impl Teacher for NetVlad {
     }
 
     fn compute(&mut self, image: RgbImage<'_>, out: &mut [f32]) -> Result<(), TeacherError> {
-        let RgbImage {
-            pixels: rgb,
-            width,
-            height,
-        } = image;
+        let (rgb, width, height) = (image.pixels, image.width, image.height);
         let locals = self.locals(rgb, width, height)?;
         let vlad = self.vlad.as_ref().ok_or_else(|| {
             TeacherError::Spec("netvlad: not fitted on a map (build the map with it)".into())

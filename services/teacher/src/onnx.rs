@@ -163,11 +163,7 @@ impl Teacher for OnnxTeacher {
     }
 
     fn compute(&mut self, image: RgbImage<'_>, out: &mut [f32]) -> Result<(), TeacherError> {
-        let RgbImage {
-            pixels: rgb,
-            width,
-            height,
-        } = image;
+        let (rgb, width, height) = (image.pixels, image.width, image.height);
         let v = self.forward(rgb, width, height)?;
         if v.len() != self.dim {
             return Err(TeacherError::Output {

@@ -29,11 +29,7 @@ impl Teacher for Thumbnail {
     }
 
     fn compute(&mut self, image: RgbImage<'_>, out: &mut [f32]) -> Result<(), TeacherError> {
-        let RgbImage {
-            pixels: rgb,
-            width,
-            height,
-        } = image;
+        let (rgb, width, height) = (image.pixels, image.width, image.height);
         let size = (WIDTH as i32, HEIGHT as i32);
         crate::grey_resized(rgb, width, height, size, &mut self.grey, &mut self.small)?;
         let px = self.small.data_bytes()?;

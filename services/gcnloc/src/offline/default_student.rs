@@ -9,14 +9,14 @@
 
 use crate::offline::augment::Augment;
 use crate::offline::build_map::{describe, View};
-use crate::offline::query::{self, QueryDescriptors};
+use crate::offline::query::{self, MapSide, QueryDescriptors};
 use gcnloc_gcn::aligned::{
     train_aligned, AlignedSpec, AlignedStudent, AlignedTraining, Aligner, RankedSequence,
     TrainingSet,
 };
 use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::{Attribute, AttributeList};
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_shared::traversal::GroundTruthArgs;
 use gcnloc_teacher::database::MapDatabase;
 use gcnloc_teacher::ranking::nearest_images;
 use std::collections::HashMap;
@@ -207,35 +207,26 @@ pub fn query_sequences(
 
 /// The map's training set for `spec` (the map traversal `map` is the bundle's dataset).
 pub fn training_set(
-    bundle: &MapBundle,
-    map: &Traversal,
-    map_spec: &str,
-    gt: &GroundTruthArgs,
+    side: &MapSide,
     spec: &AlignedSpec,
     args: &StudentArgs,
-    workers: usize,
 ) -> Result<TrainingSet, BoxError> {
-    training_set_of(
-        bundle,
-        map,
-        map_spec,
-        gt,
-        spec,
-        &parse_versions(&args.versions)?,
-        workers,
-    )
+    training_set_of(side, spec, &parse_versions(&args.versions)?)
 }
 
 /// [`training_set`] of the given versions.
 fn training_set_of(
-    bundle: &MapBundle,
-    map: &Traversal,
-    map_spec: &str,
-    gt: &GroundTruthArgs,
+    side: &MapSide,
     spec: &AlignedSpec,
     versions: &[Version],
-    workers: usize,
 ) -> Result<TrainingSet, BoxError> {
+    let MapSide {
+        bundle,
+        traversal: map,
+        spec: map_spec,
+        gt,
+        workers,
+    } = *side;
     let classes = map_classes(bundle);
     let views = views(spec);
     let dbs: Vec<MapDatabase> = views
@@ -396,17 +387,13 @@ impl Abstention {
 /// frame left out of its own ranking, or changed by a random chain training never drew;
 /// places it does not know are the same sequences ranked against the map without their own
 /// class (leave-one-class-out), which it must abstain on.
-#[allow(clippy::too_many_arguments)]
 pub fn calibrate(
     student: &mut AlignedStudent,
-    bundle: &MapBundle,
-    map: &Traversal,
-    map_spec: &str,
-    gt: &GroundTruthArgs,
+    side: &MapSide,
     args: &StudentArgs,
     seed: u64,
-    workers: usize,
 ) -> Result<(), BoxError> {
+    let bundle = side.bundle;
     let used = parse_versions(&args.versions)?;
     let fresh = (1..=u8::MAX)
         .map(|n| Version::Changed(Augment::Mix(n)))
@@ -416,7 +403,7 @@ pub fn calibrate(
     // and the unknown ones (version 2) apart.
     let spec = student.spec.clone();
     let all = [Version::Out, fresh, Version::ClassOut];
-    let set = training_set_of(bundle, map, map_spec, gt, &spec, &all, workers)?;
+    let set = training_set_of(side, &spec, &all)?;
     let aligner = Aligner::new(student.clone(), map_classes(bundle), bundle.classes.len())?;
     let seed = seed ^ 0xCA11_B4A7E;
     let unknown: Vec<RankedSequence> = set
@@ -430,19 +417,15 @@ pub fn calibrate(
 }
 
 /// Trains the default student on the map (printing a line per epoch when `verbose`).
-#[allow(clippy::too_many_arguments)]
 pub fn fit(
-    bundle: &MapBundle,
-    map: &Traversal,
-    map_spec: &str,
-    gt: &GroundTruthArgs,
+    side: &MapSide,
     args: &StudentArgs,
     seed: u64,
-    workers: usize,
     verbose: bool,
 ) -> Result<AlignedStudent, BoxError> {
-    let spec = args.spec(gt)?;
-    let set = training_set(bundle, map, map_spec, gt, &spec, args, workers)?;
+    let bundle = side.bundle;
+    let spec = args.spec(side.gt)?;
+    let set = training_set(side, &spec, args)?;
     let mut student = train_aligned(
         &spec,
         map_classes(bundle),
@@ -458,7 +441,7 @@ pub fn fit(
             }
         },
     )?;
-    calibrate(&mut student, bundle, map, map_spec, gt, args, seed, workers)?;
+    calibrate(&mut student, side, args, seed)?;
     if verbose {
         let c = &student.calibration;
         eprintln!(

@@ -5,7 +5,7 @@
 
 use crate::offline::build_map::{build_bundle, describe, MapRecipe, View};
 use crate::offline::default_student::{self, StudentArgs};
-use crate::offline::query::{self, QueryDescriptors};
+use crate::offline::query::{self, MapSide, QueryDescriptors};
 use crate::offline::train::{
     fit_student, score, student_ranked_with_confidence, teacher_confidences, teacher_ranked, Fit,
 };
@@ -318,6 +318,13 @@ fn evaluate_pair(
                 ground_truth: gt.clone(),
             })
         })?;
+        let side = MapSide {
+            bundle: &bundle,
+            traversal: &map,
+            spec: map_spec,
+            gt,
+            workers: a.workers,
+        };
         let tid = bundle
             .teacher
             .split(':')
@@ -484,7 +491,7 @@ fn evaluate_pair(
         ));
         eprintln!("eval: training student ...");
         let set = stages.time("student training set", || {
-            default_student::training_set(&bundle, &map, map_spec, gt, &spec, &a.student, a.workers)
+            default_student::training_set(&side, &spec, &a.student)
         })?;
         let mut student = stages.time("train student", || {
             gcnloc_gcn::aligned::train_aligned(
@@ -497,16 +504,7 @@ fn evaluate_pair(
             )
         })?;
         stages.time("calibrate student", || {
-            default_student::calibrate(
-                &mut student,
-                &bundle,
-                &map,
-                map_spec,
-                gt,
-                &a.student,
-                a.seed,
-                a.workers,
-            )
+            default_student::calibrate(&mut student, &side, &a.student, a.seed)
         })?;
         let abstain_below = student.calibration.abstain_below as f64;
         let (ranked, secs) = stages.time("score", || aligned(student))?;
@@ -532,9 +530,8 @@ fn evaluate_pair(
                 validation: 0.0,
                 ..Fit::default()
             };
-            let student = stages.time(&format!("train {name}"), || {
-                fit_student(&bundle, &map, map_spec, gt, &spec, &fit, a.workers)
-            })?;
+            let student =
+                stages.time(&format!("train {name}"), || fit_student(&side, &spec, &fit))?;
             let c = Classifier::new(student)?;
             let set = stages.time("rank (class vectors)", || {
                 qd.vectors(&bundle, &query::views(&spec), spec.feature)
@@ -743,11 +740,15 @@ fn write_plots(dir: &std::path::Path, rows: &[Row], details: &[Detail]) -> Resul
         "Node features of the student (MVIL, K = 3)",
         &|m| m == "gcn-mvil-k3" || m.starts_with("gcn-mvil-k3+feat="),
     )?;
-    for (m, q) in &pairs {
-        let ds: Vec<&Detail> = details
+    // The details of one (map, query) pair.
+    let of_pair = |m: &String, q: &String| -> Vec<&Detail> {
+        details
             .iter()
             .filter(|d| &d.map == m && &d.query == q)
-            .collect();
+            .collect()
+    };
+    for (m, q) in &pairs {
+        let ds = of_pair(m, q);
         let classes = ds.iter().map(|d| d.classes).max().unwrap_or(0);
         let series = ds
             .iter()
@@ -784,10 +785,7 @@ fn write_plots(dir: &std::path::Path, rows: &[Row], details: &[Detail]) -> Resul
     // Precision–recall of every method on one figure, and how its confidence compares with
     // its accuracy (reliability), per pair.
     for (m, q) in &pairs {
-        let ds: Vec<&Detail> = details
-            .iter()
-            .filter(|d| &d.map == m && &d.query == q)
-            .collect();
+        let ds = of_pair(m, q);
         let pr = |d: &Detail| {
             let pts = d.confidence.curve.iter().map(|&(_, r, p)| (r, p)).collect();
             (format!("{} (AP {:.3})", d.method, d.confidence.ap), pts)

@@ -129,15 +129,27 @@ pub fn states(bundle: &MapBundle, views: &[View]) -> Result<Vec<Vec<f32>>, BoxEr
         .collect()
 }
 
-/// The training graphs of the map traversal `map` (the dataset the bundle was built from).
-pub fn map_graphs(
-    bundle: &MapBundle,
-    map: &Traversal,
-    map_spec: &str,
-    gt: &GroundTruthArgs,
-    spec: &GraphSpec,
-    workers: usize,
-) -> Result<Vec<SceneGraph>, BoxError> {
+/// The map side of the offline path: the bundle, the traversal it was built from (`spec`
+/// names it in messages and lets each worker open its own reader), the ground truth, and
+/// how many workers describe images.
+#[derive(Clone, Copy)]
+pub struct MapSide<'a> {
+    pub bundle: &'a MapBundle,
+    pub traversal: &'a Traversal,
+    pub spec: &'a str,
+    pub gt: &'a GroundTruthArgs,
+    pub workers: usize,
+}
+
+/// The training graphs of the map for `spec`.
+pub fn map_graphs(side: &MapSide, spec: &GraphSpec) -> Result<Vec<SceneGraph>, BoxError> {
+    let MapSide {
+        bundle,
+        traversal: map,
+        spec: map_spec,
+        gt,
+        workers,
+    } = *side;
     let views = views(spec);
     let rankers = rankers(bundle, &views, spec.feature)?;
     let mode = self_mode(spec.self_features, spec.window)?;

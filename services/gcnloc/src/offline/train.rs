@@ -4,7 +4,7 @@
 //! paper's GCN on the map's own scene graphs instead.
 
 use crate::offline::default_student::{self, StudentArgs};
-use crate::offline::query::{self, QuerySet};
+use crate::offline::query::{self, MapSide, QuerySet};
 use gcnloc_gcn::aligned::Aligner;
 use gcnloc_gcn::model::Config;
 use gcnloc_gcn::student::{Classifier, GraphSpec, Prediction, StoredStudent, Student};
@@ -313,16 +313,9 @@ impl Default for Fit {
 }
 
 /// Trains a student on the map's own graphs of `spec` (validation share held out).
-pub fn fit_student(
-    bundle: &MapBundle,
-    map: &Traversal,
-    map_spec: &str,
-    gt: &GroundTruthArgs,
-    spec: &GraphSpec,
-    fit: &Fit,
-    workers: usize,
-) -> Result<Student, BoxError> {
-    let graphs = query::map_graphs(bundle, map, map_spec, gt, spec, workers)?;
+pub fn fit_student(side: &MapSide, spec: &GraphSpec, fit: &Fit) -> Result<Student, BoxError> {
+    let (bundle, map_spec) = (side.bundle, side.spec);
+    let graphs = query::map_graphs(side, spec)?;
     if graphs.is_empty() {
         return Err(format!(
             "{map_spec}: no training graph (no {} sequence of {} frames inside a class)",
@@ -501,9 +494,14 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
         spec.top_k,
         a.student.versions
     );
-    let student = default_student::fit(
-        &bundle, &map, &a.dataset, &gt, &a.student, a.seed, a.workers, true,
-    )?;
+    let side = MapSide {
+        bundle: &bundle,
+        traversal: &map,
+        spec: &a.dataset,
+        gt: &gt,
+        workers: a.workers,
+    };
+    let student = default_student::fit(&side, &a.student, a.seed, true)?;
     store(
         a,
         &mut bundle,
@@ -600,7 +598,14 @@ fn run_paper(a: &TrainArgs) -> Result<(), BoxError> {
         validation: a.validation,
         verbose: true,
     };
-    let student = fit_student(&bundle, &map, &a.dataset, &gt, &spec, &fit, a.workers)?;
+    let side = MapSide {
+        bundle: &bundle,
+        traversal: &map,
+        spec: &a.dataset,
+        gt: &gt,
+        workers: a.workers,
+    };
+    let student = fit_student(&side, &spec, &fit)?;
     store(
         a,
         &mut bundle,
