@@ -154,30 +154,20 @@ fn the_teacher_service_publishes_what_the_library_computes_bit_for_bit() {
         class_id: 7,
         ..Default::default()
     };
-    rgb_feed.feed(
+    // Every frame's image of one attribute, with its header.
+    type Pixels = fn(&(u32, u32, Vec<u8>, Vec<u8>)) -> Vec<u8>;
+    let images = |format: PixelFormat, attribute: Attribute, pixels: Pixels| {
+        let header = &header;
         frames
             .iter()
             .enumerate()
-            .map(|(i, f)| {
-                (
-                    header(i as u64, PixelFormat::Rgb8, Attribute::Rgb),
-                    f.2.clone(),
-                )
-            })
-            .collect(),
-    );
-    canny_feed.feed(
-        frames
-            .iter()
-            .enumerate()
-            .map(|(i, f)| {
-                (
-                    header(i as u64, PixelFormat::Gray8, Attribute::Canny),
-                    f.3.clone(),
-                )
-            })
-            .collect(),
-    );
+            .map(|(i, f)| (header(i as u64, format, attribute), pixels(f)))
+            .collect()
+    };
+    rgb_feed.feed(images(PixelFormat::Rgb8, Attribute::Rgb, |f| f.2.clone()));
+    canny_feed.feed(images(PixelFormat::Gray8, Attribute::Canny, |f| {
+        f.3.clone()
+    }));
     let mut got: Vec<Vec<(FrameHeader, Vec<f32>)>> = vec![Vec::new(), Vec::new()];
     let deadline = Instant::now() + Duration::from_secs(60);
     while got.iter().any(|g| g.len() < frames.len()) && Instant::now() < deadline {

@@ -220,13 +220,8 @@ fn training_set_of(
     spec: &AlignedSpec,
     versions: &[Version],
 ) -> Result<TrainingSet, BoxError> {
-    let MapSide {
-        bundle,
-        traversal: map,
-        spec: map_spec,
-        gt,
-        workers,
-    } = *side;
+    let (bundle, map, map_spec) = (side.bundle, side.traversal, side.spec);
+    let (gt, workers) = (side.gt, side.workers);
     let classes = map_classes(bundle);
     let views = views(spec);
     let dbs: Vec<MapDatabase> = views

@@ -143,13 +143,8 @@ pub struct MapSide<'a> {
 
 /// The training graphs of the map for `spec`.
 pub fn map_graphs(side: &MapSide, spec: &GraphSpec) -> Result<Vec<SceneGraph>, BoxError> {
-    let MapSide {
-        bundle,
-        traversal: map,
-        spec: map_spec,
-        gt,
-        workers,
-    } = *side;
+    let (bundle, map, map_spec) = (side.bundle, side.traversal, side.spec);
+    let (gt, workers) = (side.gt, side.workers);
     let views = views(spec);
     let rankers = rankers(bundle, &views, spec.feature)?;
     let mode = self_mode(spec.self_features, spec.window)?;

@@ -413,6 +413,22 @@ fn write_answers(path: &std::path::Path, answers: &[Answered]) -> Result<(), Box
 }
 
 impl TrainArgs {
+    /// The map side of training: `bundle` of the traversal `map` (the dataset argument).
+    fn map_side<'a>(
+        &'a self,
+        bundle: &'a MapBundle,
+        map: &'a Traversal,
+        gt: &'a GroundTruthArgs,
+    ) -> MapSide<'a> {
+        MapSide {
+            bundle,
+            traversal: map,
+            spec: &self.dataset,
+            gt,
+            workers: self.workers,
+        }
+    }
+
     /// Refuses settings that would train a useless student or are silently changed, before
     /// any work (`gcnloc train` exits 2 on them).
     pub fn check(&self) -> Result<(), String> {
@@ -494,13 +510,7 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
         spec.top_k,
         a.student.versions
     );
-    let side = MapSide {
-        bundle: &bundle,
-        traversal: &map,
-        spec: &a.dataset,
-        gt: &gt,
-        workers: a.workers,
-    };
+    let side = a.map_side(&bundle, &map, &gt);
     let student = default_student::fit(&side, &a.student, a.seed, true)?;
     store(
         a,
@@ -598,13 +608,7 @@ fn run_paper(a: &TrainArgs) -> Result<(), BoxError> {
         validation: a.validation,
         verbose: true,
     };
-    let side = MapSide {
-        bundle: &bundle,
-        traversal: &map,
-        spec: &a.dataset,
-        gt: &gt,
-        workers: a.workers,
-    };
+    let side = a.map_side(&bundle, &map, &gt);
     let student = fit_student(&side, &spec, &fit)?;
     store(
         a,
