@@ -225,6 +225,14 @@ impl StatsWatch {
 }
 
 /// Output as text, for assertions and failure messages.
+/// Asserts that a process exited 2 (bad input) saying `what`; returns its stderr.
+pub fn refused_with(out: &Output, what: &str) -> String {
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains(what), "expected {what:?} in: {err}");
+    err
+}
+
 pub fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }

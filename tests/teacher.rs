@@ -25,6 +25,63 @@ fn build_map(season: &std::path::Path, teacher: &str, attributes: &str, out: &st
     assert!(run.status.success(), "{teacher}: {}", text(&run.stderr));
 }
 
+/// `gcnloc map info --json` of a bundle.
+fn map_info(map: &std::path::Path) -> serde_json::Value {
+    let out = gcnloc(&["map", "info", map.to_str().unwrap(), "--json"]);
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Issue 14: `gcnloc map info` says what an outside client needs: the map id, the class count,
+/// the teacher and attributes, the settings, and every map frame with its file and class.
+#[test]
+fn map_info_lists_the_maps_frames_files_and_classes() {
+    let season = small_season("info");
+    let map = temp_dir("info").join("m.gcnloc");
+    build_map(&season, "thumbnail", "rgb,canny", &map);
+    let v = map_info(&map);
+    // Runs 1, 2, 3 of the first 60 frames (run 0 has 2 frames and is dropped).
+    assert_eq!(v["classes"], 3, "{v}");
+    let names: Vec<&str> = v["attributes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["attribute"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["rgb", "canny"]);
+    assert!(v["teacher"].as_str().unwrap().starts_with("thumbnail"));
+    assert_eq!(v["settings"]["canny"]["high"], 200.0);
+    assert_eq!(v["settings"]["segment_size"], "512x256");
+    assert!(v["student"].is_null());
+    assert_eq!(v["map_id"].as_str().unwrap().len(), 8);
+    // Every frame: the season's files 3..60 in order, 20 per class from route 20 on.
+    let mut files: Vec<_> = std::fs::read_dir(&season)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    let frames = v["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 58);
+    for (k, f) in frames.iter().enumerate() {
+        assert_eq!(
+            std::path::Path::new(f["path"].as_str().unwrap()),
+            files[k + 2],
+            "{f}"
+        );
+        assert_eq!(f["class"].as_u64(), Some(((k + 20) / 20 - 1) as u64), "{f}");
+    }
+    // The summary for people names the same id.
+    let out = gcnloc(&["map", "info", map.to_str().unwrap()]);
+    assert!(text(&out.stdout).contains(v["map_id"].as_str().unwrap()));
+    // Not a bundle: exit 2, naming the file.
+    let bad = temp_dir("info").join("bad.gcnloc");
+    std::fs::write(&bad, b"not a bundle").unwrap();
+    let out = Command::new(bin("gcnloc"))
+        .args(["map", "info", bad.to_str().unwrap()])
+        .output()
+        .unwrap();
+    refused_with(&out, "bad.gcnloc");
+}
+
 #[test]
 fn build_map_writes_a_bundle_whose_map_images_rank_their_own_class_first() {
     let season = small_season("t1");
@@ -188,6 +245,7 @@ fn the_teacher_service_publishes_what_the_library_computes_bit_for_bit() {
     drop(teacher);
 
     // The same in process: the teacher library and the bundle's databases.
+    let info = map_info(&map);
     let mut t = gcnloc_teacher::create("hog").unwrap();
     for (lane, attribute) in [Attribute::Rgb, Attribute::Canny].into_iter().enumerate() {
         let db = MapDatabase::from_bundle(&bundle, attribute).unwrap();
@@ -211,6 +269,9 @@ fn the_teacher_service_publishes_what_the_library_computes_bit_for_bit() {
                 (hd.stamp_ns, hd.class_id, hd.producer_id),
                 (5000 + hd.frame_id, 7, bundle.map_id())
             );
+            // What `gcnloc map info` tells an outside client to expect.
+            assert_eq!(info["map_id"], format!("{:08x}", hd.producer_id));
+            assert_eq!(info["classes"].as_u64(), Some(v.len() as u64));
             assert_eq!(
                 (hd.width, hd.height, hd.pixel_format()),
                 (3, 1, Ok(PixelFormat::F32))
@@ -235,12 +296,7 @@ fn the_teacher_refuses_a_bundle_of_another_teacher_or_without_the_attribute() {
         ])
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(
-        text(&out.stderr).contains("segment"),
-        "{}",
-        text(&out.stderr)
-    );
+    refused_with(&out, "segment");
     // Another teacher's bundle: the id in the file no longer matches.
     let mut b = MapBundle::read(&map).unwrap();
     b.teacher = "thumbnail:32x16,patch=4".into();
@@ -254,12 +310,7 @@ fn the_teacher_refuses_a_bundle_of_another_teacher_or_without_the_attribute() {
         ])
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(
-        text(&out.stderr).contains("rebuild the map"),
-        "{}",
-        text(&out.stderr)
-    );
+    refused_with(&out, "rebuild the map");
 }
 
 /// Protocol-buffer encoding, just enough to write an ONNX model by hand.

@@ -33,9 +33,11 @@ pub struct AttributeDescriptors {
 }
 
 /// One map image: where it is in the dataset, and its class.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MapFrame {
     pub dataset_index: u64,
+    /// The image file, as the dataset reader found it (an outside teacher describes it).
+    pub path: std::path::PathBuf,
     pub class: u32,
 }
 
@@ -188,10 +190,12 @@ mod tests {
             frames: vec![
                 MapFrame {
                     dataset_index: 0,
+                    path: "0.png".into(),
                     class: 0,
                 },
                 MapFrame {
                     dataset_index: 1,
+                    path: "1.png".into(),
                     class: 0,
                 },
             ],

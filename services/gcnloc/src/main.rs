@@ -12,6 +12,7 @@ mod dataset_info;
 pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
 mod host;
 mod launcher;
+mod map_info;
 mod offline;
 
 use clap::{Parser, Subcommand};
@@ -80,6 +81,12 @@ enum Cmd {
         #[command(subcommand)]
         which: DatasetCmd,
     },
+    /// Look at a map bundle: its id, classes, teacher, attributes and settings, student, and
+    /// every map frame with its file and class.
+    Map {
+        #[command(subcommand)]
+        which: MapCmd,
+    },
     /// Describe every frame of a map traversal with the teacher, for each attribute, and
     /// write the map bundle (classes, one database per attribute) with a progress bar.
     BuildMap(offline::build_map::BuildMapArgs),
@@ -121,6 +128,16 @@ enum DatasetCmd {
     /// the place classes (with map images per class) and the view sequences for the chosen
     /// settings. Skipped frames are listed on stderr with their reasons. See docs/datasets.md.
     Info(dataset_info::InfoArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum MapCmd {
+    /// Print what the bundle holds; with --json one object with `map_id` (the `producer_id`
+    /// its rank vectors carry, 8 hex digits), `classes` (the length of a rank vector),
+    /// `teacher`, `attributes`, `settings` (how the attribute images were made), `student`
+    /// and `frames` (every map frame: `dataset_index`, `path`, `class`). See
+    /// docs/protocol.md.
+    Info(map_info::MapInfoArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -236,6 +253,19 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Cmd::Map {
+            which: MapCmd::Info(args),
+        } => {
+            let shown = map_info::info(&args).map(|m| match args.json {
+                true => serde_json::to_string_pretty(&m).expect("plain data") + "\n",
+                false => map_info::render(&m),
+            });
+            finish(
+                "map info",
+                shown.map(|text| print!("{text}")),
+                EXIT_BAD_INPUT,
+            )
+        }
         Cmd::Eval(args) => finish_offline("eval", offline::eval::run(&args)),
         Cmd::Train(args) if args.check().is_err() => finish("train", args.check(), EXIT_BAD_INPUT),
         Cmd::Train(args) => finish_offline("train", offline::train::run(&args)),

@@ -509,6 +509,7 @@ pub fn build_bundle(a: &MapRecipe) -> Result<MapBundle, BoxError> {
             .iter()
             .map(|(k, _)| MapFrame {
                 dataset_index: map.frames()[*k].index,
+                path: map.frames()[*k].path.clone(),
                 class: classes.id(&map.keys[*k]).expect("kept frames have a class"),
             })
             .collect(),

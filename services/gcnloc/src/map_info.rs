@@ -1,0 +1,156 @@
+//! `gcnloc map info`: what a map bundle holds — its id (the `producer_id` its rank vectors
+//! carry), classes, teacher, attributes and how their images were made, the student, and
+//! every map frame with its file and class — for people, or as JSON for an outside client
+//! (docs/protocol.md).
+
+use crate::BoxError;
+use gcnloc_shared::attributes::AttributeSettings;
+use gcnloc_shared::graph::GraphSpec;
+use gcnloc_shared::map::MapBundle;
+use serde::Serialize;
+use std::path::PathBuf;
+
+#[derive(clap::Args, Debug)]
+pub struct MapInfoArgs {
+    /// The map bundle (`gcnloc build-map`).
+    pub bundle: PathBuf,
+    /// Print one JSON object instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Serialize, Debug)]
+pub struct AttributeInfo {
+    pub attribute: String,
+    /// Values per descriptor.
+    pub dim: usize,
+    /// Values of what the teacher learned from this attribute's map images (0: none).
+    pub teacher_state_values: usize,
+}
+
+#[derive(Serialize, Debug)]
+pub struct StudentInfo {
+    pub graph: GraphSpec,
+    pub images_per_node: usize,
+    pub node_values: usize,
+    pub model_bytes: usize,
+    /// CRC-32 of the model, the `producer_id` of the gcn service's localizations (8 hex
+    /// digits).
+    pub model_id: String,
+}
+
+#[derive(Serialize, Debug)]
+pub struct FrameInfo {
+    pub dataset_index: u64,
+    pub path: PathBuf,
+    pub class: u32,
+}
+
+#[derive(Serialize, Debug)]
+pub struct MapInfo {
+    pub file: PathBuf,
+    /// Bytes on disk.
+    pub bytes: u64,
+    pub format_version: u32,
+    /// The id every rank vector of this map carries in `producer_id` (8 hex digits).
+    pub map_id: String,
+    pub dataset: String,
+    pub teacher: String,
+    pub class_settings: String,
+    /// Place classes: the length of a class rank vector.
+    pub classes: usize,
+    pub attributes: Vec<AttributeInfo>,
+    /// How the attribute images were made.
+    pub settings: AttributeSettings,
+    pub student: Option<StudentInfo>,
+    pub frames: Vec<FrameInfo>,
+}
+
+pub fn info(a: &MapInfoArgs) -> Result<MapInfo, BoxError> {
+    let bundle = MapBundle::read(&a.bundle)?;
+    let bytes = std::fs::metadata(&a.bundle)
+        .map_err(|e| format!("{}: {e}", a.bundle.display()))?
+        .len();
+    Ok(MapInfo {
+        file: a.bundle.clone(),
+        bytes,
+        format_version: gcnloc_shared::bundle::FORMAT_VERSION,
+        map_id: format!("{:08x}", bundle.map_id()),
+        dataset: bundle.dataset.clone(),
+        teacher: bundle.teacher.clone(),
+        class_settings: bundle.class_settings.clone(),
+        classes: bundle.classes.len(),
+        attributes: bundle
+            .attributes
+            .iter()
+            .map(|x| AttributeInfo {
+                attribute: x.attribute.clone(),
+                dim: x.dim,
+                teacher_state_values: x.teacher_state.len(),
+            })
+            .collect(),
+        settings: bundle.attribute_settings.clone(),
+        student: bundle.student.as_ref().map(|s| StudentInfo {
+            graph: s.graph.clone(),
+            images_per_node: s.images_per_node,
+            node_values: s.node_values,
+            model_bytes: s.model.len(),
+            model_id: format!("{:08x}", crc32fast::hash(&s.model)),
+        }),
+        frames: bundle
+            .frames
+            .iter()
+            .map(|f| FrameInfo {
+                dataset_index: f.dataset_index,
+                path: f.path.clone(),
+                class: f.class,
+            })
+            .collect(),
+    })
+}
+
+/// The summary for people.
+pub fn render(m: &MapInfo) -> String {
+    let mut out = format!(
+        "{} ({} bytes, format {})\n  map id     {}\n  dataset    {}\n  teacher    {}\n  classes    {} ({})\n  frames     {}\n",
+        m.file.display(),
+        m.bytes,
+        m.format_version,
+        m.map_id,
+        m.dataset,
+        m.teacher,
+        m.classes,
+        m.class_settings,
+        m.frames.len()
+    );
+    for a in &m.attributes {
+        out += &format!(
+            "  attribute  {} ({} values per descriptor{})\n",
+            a.attribute,
+            a.dim,
+            match a.teacher_state_values {
+                0 => String::new(),
+                n => format!(", teacher state of {n} values"),
+            }
+        );
+    }
+    let s = &m.settings;
+    out += &format!(
+        "  made with  {}, segment size {}, {}\n",
+        s.canny, s.segment_size, s.depth
+    );
+    out += &match &m.student {
+        Some(st) => format!(
+            "  student    {} over {} (W {}, {} values per node, {} images per node), model {} ({} bytes)\n",
+            st.graph.kind.name(),
+            gcnloc_shared::messages::Attribute::list_name(&st.graph.attributes),
+            st.graph.window,
+            st.node_values,
+            st.images_per_node,
+            st.model_id,
+            st.model_bytes
+        ),
+        None => "  student    none (gcnloc train)\n".to_string(),
+    };
+    out
+}
