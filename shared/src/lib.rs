@@ -30,6 +30,7 @@ pub mod messages;
 pub mod model;
 pub mod nodes;
 pub mod places;
+pub mod protocol;
 pub mod rng;
 pub mod runtime;
 pub mod sequences;

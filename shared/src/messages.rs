@@ -30,6 +30,16 @@ pub enum PixelFormat {
 }
 
 impl PixelFormat {
+    pub fn name(self) -> &'static str {
+        match self {
+            PixelFormat::Rgb8 => "rgb8",
+            PixelFormat::Gray8 => "gray8",
+            PixelFormat::ClassId8 => "class-id8",
+            PixelFormat::F32 => "f32",
+            PixelFormat::Bytes => "bytes",
+        }
+    }
+
     pub fn bytes_per_pixel(self) -> usize {
         match self {
             PixelFormat::Rgb8 => 3,
@@ -342,6 +352,14 @@ pub enum ServiceState {
 }
 
 impl ServiceState {
+    pub fn name(self) -> &'static str {
+        match self {
+            ServiceState::Ready => "ready",
+            ServiceState::Finished => "finished",
+            ServiceState::Stopping => "stopping",
+        }
+    }
+
     pub fn from_u32(v: u32) -> Option<Self> {
         match v {
             1 => Some(Self::Ready),

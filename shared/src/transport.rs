@@ -236,9 +236,11 @@ impl FromStr for Wake {
 const READER_ATTACH_GRACE: Duration = Duration::from_millis(200);
 
 /// Event id of "a frame is being written" (sent at loan, in [`Wake::Hybrid`]).
-const ANNOUNCE: EventId = EventId::new(1);
+pub const EVENT_ANNOUNCE: usize = 1;
 /// Event id of "a frame was sent".
-const SENT: EventId = EventId::new(2);
+pub const EVENT_SENT: usize = 2;
+const ANNOUNCE: EventId = EventId::new(EVENT_ANNOUNCE);
+const SENT: EventId = EventId::new(EVENT_SENT);
 
 type FramePorts = iceoryx2::service::port_factory::publish_subscribe::PortFactory<
     ipc::Service,

@@ -81,6 +81,15 @@ enum Cmd {
         #[command(subcommand)]
         which: DatasetCmd,
     },
+    /// The message protocol, generated from the code: every topic's iceoryx2 service name,
+    /// type names, header and payload layouts (field, type, offset, size), limits, event ids
+    /// and the file prefix. docs/protocol.md says the same for people; docs/clients.md says
+    /// how to write a client from it.
+    Protocol {
+        /// One JSON object (the default is a summary).
+        #[arg(long)]
+        json: bool,
+    },
     /// Look at a map bundle: its id, classes, teacher, attributes and settings, student, and
     /// every map frame with its file and class.
     Map {
@@ -181,6 +190,37 @@ fn finish<E: std::fmt::Display>(name: &str, result: Result<(), E>, code: i32) ->
     }
 }
 
+/// `gcnloc protocol` for people: the topics and the layouts' sizes.
+fn protocol_summary(p: &gcnloc_shared::protocol::Protocol) -> String {
+    let mut out = format!(
+        "services {}, files {}*, nodes {}\n",
+        p.service_name, p.file_prefix, p.node_names
+    );
+    for l in [
+        &p.frame_header,
+        &p.stats_message,
+        &p.graph_prefix,
+        &p.localization,
+    ] {
+        out += &format!(
+            "{:<40} {:>4} bytes, {} fields\n",
+            l.type_name,
+            l.size,
+            l.fields.len()
+        );
+    }
+    for t in &p.topics {
+        out += &format!(
+            "{:<20} payload {}{}, header {}\n",
+            t.topic,
+            t.payload_type,
+            if t.payload_is_slice { " (slice)" } else { "" },
+            t.user_header_type.as_deref().unwrap_or("none")
+        );
+    }
+    out + "(gcnloc protocol --json for every field's offset, the limits and the event ids)\n"
+}
+
 /// [`finish`] for an offline command: exit 2 when its input is wrong, 1 when it failed
 /// otherwise ([`offline::Failed`]).
 fn finish_offline(name: &str, result: Result<(), BoxError>) -> ExitCode {
@@ -253,6 +293,14 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Cmd::Protocol { json } => {
+            let p = gcnloc_shared::protocol::protocol();
+            match json {
+                true => println!("{}", serde_json::to_string_pretty(&p).expect("plain data")),
+                false => print!("{}", protocol_summary(&p)),
+            }
+            ExitCode::SUCCESS
+        }
         Cmd::Map {
             which: MapCmd::Info(args),
         } => {

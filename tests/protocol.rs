@@ -1,0 +1,132 @@
+//! docs/protocol.md against `gcnloc protocol --json`, which is generated from the types the
+//! services use: a stranger who writes a client from the page gets the layouts, sizes, type
+//! names and limits the code has.
+
+use gcnloc_tests::*;
+use serde_json::Value;
+
+fn doc() -> String {
+    std::fs::read_to_string(repo().join("docs/protocol.md")).unwrap()
+}
+
+/// The text of the section whose heading contains `heading`, to the next heading.
+fn section<'a>(doc: &'a str, heading: &str) -> &'a str {
+    let start = doc
+        .find(heading)
+        .unwrap_or_else(|| panic!("no section {heading:?}"));
+    let rest = &doc[start + heading.len()..];
+    &rest[..rest.find("\n## ").unwrap_or(rest.len())]
+}
+
+/// The field names of a section's first table, in order (`a`, `b` in one row are two).
+fn table_fields(section: &str) -> Vec<String> {
+    section
+        .lines()
+        .skip_while(|l| !l.starts_with("| field |"))
+        .skip(2)
+        .take_while(|l| l.starts_with('|'))
+        .flat_map(|l| {
+            let first = l.split('|').nth(1).unwrap_or("");
+            first
+                .split(',')
+                .map(|f| f.trim().trim_matches('`').to_string())
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+fn names(layout: &Value) -> Vec<String> {
+    layout["fields"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["name"].as_str().unwrap().to_string())
+        .collect()
+}
+
+fn limits_line(l: &Value) -> String {
+    format!(
+        "{} publishers, {} subscribers, {} nodes, subscriber buffer {}, {} borrowed samples per reader, history {}",
+        l["max_publishers"],
+        l["max_subscribers"],
+        l["max_nodes"],
+        l["subscriber_max_buffer_size"],
+        l["subscriber_max_borrowed_samples"],
+        l["history_size"]
+    )
+}
+
+#[test]
+fn the_protocol_page_says_what_the_code_does() {
+    let out = gcnloc(&["protocol", "--json"]);
+    let p: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let doc = doc();
+    // Flatten the line breaks of the page's paragraphs for phrase checks.
+    let flat = doc.split_whitespace().collect::<Vec<_>>().join(" ");
+
+    let header = &p["frame_header"];
+    let frames = section(&doc, "## Image and vector topics: header `FrameHeader`");
+    assert!(
+        doc.contains(&format!("header `FrameHeader` ({} bytes", header["size"])),
+        "the FrameHeader size"
+    );
+    assert_eq!(table_fields(frames), names(header), "FrameHeader fields");
+
+    let stats = &p["stats_message"];
+    assert!(doc.contains(&format!("payload `StatsMessage` ({} bytes", stats["size"])));
+    let stats_section = section(&doc, "## `stats`");
+    assert_eq!(
+        table_fields(stats_section),
+        names(stats),
+        "StatsMessage fields"
+    );
+
+    assert!(
+        flat.contains(&format!("Payload, {} bytes", p["localization"]["size"])),
+        "the localization size"
+    );
+    assert!(
+        doc.contains(&format!(
+            "| {}.. | N × F f32 node features",
+            p["graph_prefix"]["size"]
+        )),
+        "the graph prefix size"
+    );
+
+    // Type names, prefix, limits.
+    for name in [&header["type_name"], &stats["type_name"]] {
+        assert!(doc.contains(name.as_str().unwrap()), "{name}");
+    }
+    let prefix = p["file_prefix"].as_str().unwrap();
+    assert_eq!(prefix, "gcnloc_<namespace>_");
+    assert!(doc.contains(prefix));
+    let topics = p["topics"].as_array().unwrap();
+    let rgb = topics.iter().find(|t| t["topic"] == "frame/rgb").unwrap();
+    let stats_topic = topics.iter().find(|t| t["topic"] == "stats").unwrap();
+    assert!(
+        flat.contains(&format!(
+            "Limits (`FRAME_LIMITS`): {}",
+            limits_line(&rgb["limits"])
+        )),
+        "frame limits: {}",
+        limits_line(&rgb["limits"])
+    );
+    assert!(
+        flat.contains(&format!(
+            "Limits (`STATS_LIMITS`): {}",
+            limits_line(&stats_topic["limits"])
+        )),
+        "stats limits: {}",
+        limits_line(&stats_topic["limits"])
+    );
+    // Every topic the code has is on the page.
+    for t in topics {
+        let name = t["topic"].as_str().unwrap();
+        assert!(
+            doc.contains(&format!("`{name}`"))
+                || name.starts_with("rank/")
+                || name.starts_with("images/"),
+            "{name}"
+        );
+    }
+}
