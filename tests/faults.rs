@@ -818,3 +818,70 @@ fn a_bit_flipped_model_is_refused_by_its_checksum() {
     );
     assert_no_shm_left(&ns);
 }
+
+/// Issue 14, point 6: the graph service takes only vectors of the feature its graphs are made
+/// of and of one map; others are refused, named and counted as skipped (they were joined).
+#[test]
+fn the_graph_service_refuses_vectors_of_another_feature_or_map() {
+    use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, VectorKind};
+    use gcnloc_shared::topics::Topic;
+    let ns = unique_namespace("gfeat");
+    let feed = Feeder::open(&ns, Topic::Rank(Attribute::Rgb), 3 * 4);
+    let watch = StatsWatch::open(&ns);
+    let graph = Proc::spawn(Command::new(bin("gcnloc-graph")).args([
+        "--namespace",
+        ns.as_str(),
+        "--attributes",
+        "rgb",
+        "--window",
+        "1",
+        "--dim",
+        "3",
+    ]));
+    watch.wait_for("graph ready", Duration::from_secs(30), |m| {
+        m.service_name() == "graph"
+    });
+    let vector = |id: u64, feature: VectorKind, map: u32| {
+        let h = FrameHeader {
+            frame_id: id,
+            width: 3,
+            height: 1,
+            pixel_format: PixelFormat::F32 as u32,
+            attribute: Attribute::Rgb as u32,
+            producer_id: map,
+            feature: feature as u32,
+            odometry_m: f64::NAN,
+            class_id: u32::MAX,
+            id_stride: 1,
+            ..Default::default()
+        };
+        let v: Vec<u8> = [1.0f32, 0.5, 0.25]
+            .iter()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
+        (h, v)
+    };
+    feed.feed(vec![
+        vector(0, VectorKind::ReciprocalRank, 0xAB),
+        vector(1, VectorKind::Rank, 0xAB),
+        vector(2, VectorKind::ReciprocalRank, 0xCD),
+        vector(3, VectorKind::ReciprocalRank, 0xAB),
+    ]);
+    let m = watch.wait_for("two skips", Duration::from_secs(30), |m| {
+        m.service_name() == "graph" && m.skipped >= 2 && m.published >= 2
+    });
+    assert_eq!((m.skipped, m.published), (2, 2));
+    feed.finish();
+    let out = graph.terminate(Duration::from_secs(10));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("feature 3 (rank); the graphs are made of feature 4 (rr)"),
+        "{err}"
+    );
+    assert!(
+        err.contains("map 000000cd, the graphs are of map 000000ab"),
+        "{err}"
+    );
+    drop(watch);
+    assert_no_shm_left(&ns);
+}

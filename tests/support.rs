@@ -224,7 +224,6 @@ impl StatsWatch {
     }
 }
 
-/// Output as text, for assertions and failure messages.
 /// Asserts that a process exited 2 (bad input) saying `what`; returns its stderr.
 pub fn refused_with(out: &Output, what: &str) -> String {
     let err = text(&out.stderr);
@@ -233,6 +232,7 @@ pub fn refused_with(out: &Output, what: &str) -> String {
     err
 }
 
+/// Output as text, for assertions and failure messages.
 pub fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }

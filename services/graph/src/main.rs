@@ -58,11 +58,15 @@ fn main() -> ExitCode {
 
 /// The graph settings and the node-vector size: the bundle's student's with --map, else
 /// the paper's MVIL graphs of the options'.
-fn settings(args: &Args) -> Result<(GraphSpec, usize), Failure> {
+fn settings(args: &Args) -> Result<(GraphSpec, usize, Option<u32>), Failure> {
     if let Some(path) = &args.map {
         let bundle = MapBundle::read(path).map_err(Failure::bad_input)?;
         let student = bundle.trained_student(path).map_err(Failure::bad_input)?;
-        return Ok((student.graph.clone(), student.node_values));
+        return Ok((
+            student.graph.clone(),
+            student.node_values,
+            Some(bundle.map_id()),
+        ));
     }
     let dim = args
         .dim
@@ -72,11 +76,18 @@ fn settings(args: &Args) -> Result<(GraphSpec, usize), Failure> {
         spacing_m: args.spacing_m,
         ..GraphSpec::mvil(args.attributes.0.clone())
     };
-    Ok((spec, dim))
+    Ok((spec, dim, None))
 }
 
-/// A rank message as the assembler takes it.
-fn rank_vector(frame: &Frame, dim: usize) -> Result<(RankVector, u32, u32), String> {
+/// What every vector must carry: the node feature the graphs are made of, and one map's id
+/// (the bundle's with --map; without it, the first vector's).
+struct Expected {
+    feature: VectorKind,
+    map_id: Option<u32>,
+}
+
+/// A rank message as the assembler takes it, once its size, feature and map are checked.
+fn rank_vector(frame: &Frame, dim: usize, expected: &mut Expected) -> Result<RankVector, String> {
     let h = frame.header();
     let px = frame
         .pixels_as(PixelFormat::F32)
@@ -84,28 +95,47 @@ fn rank_vector(frame: &Frame, dim: usize) -> Result<(RankVector, u32, u32), Stri
     if px.len() != dim * 4 {
         return Err(format!("{} values, the graph takes {dim}", px.len() / 4));
     }
+    if h.feature != expected.feature as u32 {
+        let given = VectorKind::from_u32(h.feature).map_or("unknown", |k| k.name());
+        return Err(format!(
+            "feature {} ({given}); the graphs are made of feature {} ({})",
+            h.feature,
+            expected.feature as u32,
+            expected.feature.name()
+        ));
+    }
+    match expected.map_id {
+        Some(id) if id != h.producer_id => {
+            return Err(format!(
+                "its vectors come from map {:08x}, the graphs are of map {id:08x}",
+                h.producer_id
+            ))
+        }
+        Some(_) => {}
+        None => expected.map_id = Some(h.producer_id),
+    }
     let attribute = h.attribute().map_err(|e| e.to_string())?;
     let values = px
         .chunks_exact(4)
         .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
         .collect();
-    Ok((
-        RankVector {
-            frame_id: h.frame_id,
-            stamp_ns: h.stamp_ns,
-            odometry_m: h.odometry_m,
-            class: h.class(),
-            attribute,
-            values,
-        },
-        h.producer_id,
-        h.feature,
-    ))
+    Ok(RankVector {
+        frame_id: h.frame_id,
+        stamp_ns: h.stamp_ns,
+        odometry_m: h.odometry_m,
+        class: h.class(),
+        attribute,
+        values,
+    })
 }
 
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
-    let (spec, dim) = settings(&args)?;
+    let (spec, dim, map_id) = settings(&args)?;
+    let mut expected = Expected {
+        feature: spec.feature,
+        map_id,
+    };
     let attributes = spec.attributes.clone();
     if attributes.first() != Some(&Attribute::Rgb) {
         return Err(Failure::bad_input(
@@ -151,7 +181,6 @@ fn run(args: Args) -> Result<(), Failure> {
         args.timeout_ms
     );
     rt.ready()?;
-    let (mut map_id, mut feature) = (0u32, VectorKind::ReciprocalRank as u32);
     let mut buf = Vec::new();
     let slice = Duration::from_millis(2);
     while rt.keep_running() {
@@ -160,11 +189,8 @@ fn run(args: Args) -> Result<(), Failure> {
             let Some(frame) = input.next(slice)? else {
                 continue;
             };
-            match rank_vector(&frame, dim) {
-                Ok((v, producer, kind)) => {
-                    (map_id, feature) = (producer, kind);
-                    ready.extend(assembler.push_slot(Some(slot), v, now_ns()));
-                }
+            match rank_vector(&frame, dim, &mut expected) {
+                Ok(v) => ready.extend(assembler.push_slot(Some(slot), v, now_ns())),
                 Err(e) => {
                     eprintln!(
                         "gcnloc-graph: skipping a {} vector of frame {}: {e}",
@@ -192,8 +218,8 @@ fn run(args: Args) -> Result<(), Failure> {
             let graph_id = a.last_frame_id;
             let header = FrameHeader {
                 class_id: msg.graph.label.unwrap_or(NO_CLASS),
-                producer_id: map_id,
-                feature,
+                producer_id: expected.map_id.unwrap_or(0),
+                feature: expected.feature as u32,
                 ..FrameHeader::bytes(graph_id, a.stamp_ns, buf.len())
             };
             let mut loan = output.loan(header)?;
