@@ -21,8 +21,10 @@ use std::time::{Duration, Instant};
 /// scene graph on `graph` for every view sequence of W frames as soon as its last frame is
 /// complete: W RGB nodes with time edges, each joined to its attribute nodes. For a student
 /// of SVSL graphs: one graph per frame from `rank/rgb` and the box topics `rank/rgb-center`,
-/// `-right`, `-left` (the teacher with --boxes). A frame whose
-/// attributes do not all arrive within --timeout-ms is dropped and counted; a sequence that
+/// `-right`, `-left` (the teacher with --boxes). A vector of another node feature than the
+/// graphs' (rr without --map) or of another map than the first vector's (the bundle's with
+/// --map) is refused, named and counted as skipped. A frame whose attributes do not all
+/// arrive within --timeout-ms is dropped and counted; a sequence that
 /// crosses a class boundary (when the source knows the classes) is dropped and counted.
 /// With --map, the graph settings are the trained student's (kind, attributes, W, spacing):
 /// for the default student, the node lists of `images/<attr>` (the teacher's nearest map
