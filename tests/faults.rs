@@ -885,3 +885,38 @@ fn the_graph_service_refuses_vectors_of_another_feature_or_map() {
     drop(watch);
     assert_no_shm_left(&ns);
 }
+
+/// Issue 14, point 6: a topic that another program created first with iceoryx2's default
+/// limits makes a gcnloc service exit 2 (bad input: a restart cannot mend it) with a message
+/// that says so, not 1.
+#[test]
+fn a_topic_created_elsewhere_with_other_limits_is_bad_input() {
+    use gcnloc_shared::messages::{Attribute, FrameHeader};
+    use gcnloc_shared::topics::Topic;
+    use iceoryx2::prelude::*;
+    let ns = unique_namespace("fforeign");
+    let node = test_node("foreign-client", &ns);
+    let name = ns.service_name(Topic::Rank(Attribute::Rgb));
+    let service = node
+        .service_builder(&ServiceName::new(&name).unwrap())
+        .publish_subscribe::<[u8]>()
+        .user_header::<FrameHeader>()
+        .create()
+        .unwrap();
+    let out = Command::new(bin("gcnloc-graph"))
+        .args([
+            "--namespace",
+            ns.as_str(),
+            "--attributes",
+            "rgb",
+            "--dim",
+            "3",
+        ])
+        .output()
+        .unwrap();
+    let err = refused_with(&out, "other types or limits than gcnloc's");
+    assert!(err.contains("rank/rgb"), "{err}");
+    drop(service);
+    drop(node);
+    assert_no_shm_left(&ns);
+}

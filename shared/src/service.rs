@@ -106,13 +106,19 @@ pub fn exit_with(binary: &str, result: Result<(), Failure>) -> ExitCode {
         }
         Err(Failure::Fatal(e)) => {
             eprintln!("{binary}: {e}");
-            let over = e
-                .downcast_ref::<crate::transport::TransportError>()
-                .is_some_and(|t| t.is_over_a_limit());
-            if over {
+            let transport = e.downcast_ref::<crate::transport::TransportError>();
+            if transport.is_some_and(|t| t.is_over_a_limit()) {
                 eprintln!(
                     "{binary}: the topic's limits are in shared/src/transport.rs (FRAME_LIMITS); \
                      run fewer instances"
+                );
+                return ExitCode::from(crate::EXIT_BAD_INPUT as u8);
+            }
+            if transport.is_some_and(|t| t.is_incompatible()) {
+                eprintln!(
+                    "{binary}: the topic exists with other types or limits than gcnloc's \
+                     (did another program create it first?); `gcnloc protocol --json` lists \
+                     what every topic must be opened with"
                 );
                 return ExitCode::from(crate::EXIT_BAD_INPUT as u8);
             }

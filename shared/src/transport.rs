@@ -69,6 +69,18 @@ impl TransportError {
             _ => false,
         }
     }
+
+    /// A topic exists with other types, limits or messaging pattern than gcnloc opens it with
+    /// (another program created it first): a configuration error, which a restart cannot
+    /// mend.
+    pub fn is_incompatible(&self) -> bool {
+        match self {
+            TransportError::Topic { reason, .. } => {
+                reason.contains("Incompatible") || reason.contains("DoesNotSupportRequested")
+            }
+            _ => false,
+        }
+    }
 }
 
 fn reason(e: impl Debug) -> String {
