@@ -676,3 +676,71 @@ fn a_pipeline_whose_filters_differ_from_the_maps_settings_is_refused_naming_both
     }
     assert_no_shm_left(&ns);
 }
+
+/// Issue 14, point 1: any program runs under the launcher as a pipeline entry with `command`,
+/// `inputs` and `outputs`. Here the program is gcnloc's own teacher binary started by path
+/// under another name, so it reports no stats under the entry's name: the launcher takes it
+/// as ready when its output has a publisher, counts it from what arrives, scores its
+/// `rank/rgb`, and does not find it stalled.
+#[test]
+fn an_outside_program_runs_under_the_launcher() {
+    let summer = small_season("outside");
+    let winter = small_winter("outside");
+    let dir = temp_dir("outside");
+    let map = dir.join("m.gcnloc");
+    build_map(&summer, "thumbnail", "rgb", &map);
+    let ns = unique_namespace("outside");
+    let pipeline = dir.join("p.toml");
+    std::fs::write(
+        &pipeline,
+        format!(
+            "namespace = {:?}\n\n[[service]]\nname = \"my-teacher\"\ncommand = [{:?}, \"--map\", {:?}]\ninputs = [\"frame/rgb\"]\noutputs = [\"rank/rgb\"]\n\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {:?}]\n",
+            ns.as_str(),
+            bin("gcnloc-teacher").to_str().unwrap(),
+            map.to_str().unwrap(),
+            format!("nordland:{}", winter.display()),
+            format!("nordland:{}", summer.display()),
+        ),
+    )
+    .unwrap();
+    let summary = dir.join("s.json");
+    let out = Proc::spawn(Command::new(bin("gcnloc")).args([
+        "run",
+        pipeline.to_str().unwrap(),
+        "--summary-json",
+        summary.to_str().unwrap(),
+        "--stall-after",
+        "2",
+    ]))
+    .finish(std::time::Duration::from_secs(120));
+    let err = text(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(!err.contains("stalled"), "{err}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let rank = v["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["topic"] == "rank/rgb")
+        .unwrap_or_else(|| panic!("no rank/rgb row: {v}"));
+    assert_eq!(
+        (
+            rank["received"].as_u64(),
+            rank["lost"].as_u64(),
+            rank["scored"].as_u64()
+        ),
+        (Some(60), Some(0), Some(58)),
+        "{v}"
+    );
+    assert!(rank["top1"].as_f64().is_some(), "{v}");
+    let row = v["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["service"] == "my-teacher")
+        .unwrap_or_else(|| panic!("no my-teacher row: {v}"));
+    // Counted from what arrived on its output: 60 vectors.
+    assert_eq!(row["published"].as_u64(), Some(60), "{v}");
+    assert_no_shm_left(&ns);
+}

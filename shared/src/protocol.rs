@@ -155,24 +155,6 @@ fn packed(type_name: &str, fields: &[(&'static str, &'static str, usize)]) -> La
     }
 }
 
-/// The topics a pipeline uses, in dataflow order.
-pub fn topics() -> Vec<Topic> {
-    let mut t = vec![
-        Topic::FrameRgb,
-        Topic::FrameStereoLeft,
-        Topic::FrameStereoRight,
-        Topic::FrameCanny,
-        Topic::FrameSegment,
-        Topic::FrameSegmentIds,
-        Topic::FrameDepth,
-    ];
-    t.extend(Attribute::ALL.map(Topic::Rank));
-    t.extend(crate::graph::SVSL_BOX_IDS.map(Topic::RankBox));
-    t.extend(Attribute::ALL.map(Topic::Images));
-    t.extend([Topic::Graph, Topic::Localization, Topic::Stats]);
-    t
-}
-
 fn payload_of(topic: Topic) -> &'static str {
     match topic {
         Topic::Rank(_) | Topic::RankBox(_) => "F32 class vector of the teacher (feature 1-4)",
@@ -240,7 +222,7 @@ pub fn protocol() -> Protocol {
     loc.push(("flags", "u32", 4));
     let localization = packed("localization payload", &loc);
     let frames = FRAME_LIMITS;
-    let topics = topics()
+    let topics = Topic::pipeline_topics()
         .into_iter()
         .map(|t| {
             let stats = t == Topic::Stats;

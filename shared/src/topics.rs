@@ -91,6 +91,32 @@ pub enum Topic {
 }
 
 impl Topic {
+    /// The topics a pipeline uses, in dataflow order.
+    pub fn pipeline_topics() -> Vec<Topic> {
+        use crate::messages::Attribute;
+        let mut t = vec![
+            Topic::FrameRgb,
+            Topic::FrameStereoLeft,
+            Topic::FrameStereoRight,
+            Topic::FrameCanny,
+            Topic::FrameSegment,
+            Topic::FrameSegmentIds,
+            Topic::FrameDepth,
+        ];
+        t.extend(Attribute::ALL.map(Topic::Rank));
+        t.extend(crate::graph::SVSL_BOX_IDS.map(Topic::RankBox));
+        t.extend(Attribute::ALL.map(Topic::Images));
+        t.extend([Topic::Graph, Topic::Localization, Topic::Stats]);
+        t
+    }
+
+    /// The pipeline topic called `name` (`frame/rgb`, `rank/canny`, …).
+    pub fn parse(name: &str) -> Option<Topic> {
+        Self::pipeline_topics()
+            .into_iter()
+            .find(|t| t.name() == name)
+    }
+
     /// The topic that carries the images of `attribute` (`frame/<attribute>`).
     pub fn frame(attribute: crate::messages::Attribute) -> Topic {
         use crate::messages::Attribute;

@@ -306,6 +306,18 @@ fn frame_ports(
     Ok((name, data, event))
 }
 
+/// How many publishers a frame topic has now (the launcher's readiness test for an outside
+/// program that sends no stats).
+pub fn frame_publishers(
+    node: &Node<ipc::Service>,
+    ns: &Namespace,
+    topic: Topic,
+) -> Result<usize, TransportError> {
+    use iceoryx2::service::port_factory::PortFactory as _;
+    let (_, data, _) = frame_ports(node, ns, topic)?;
+    Ok(data.dynamic_config().number_of_publishers())
+}
+
 /// Pixels of the frame size an image output is first sized for (the paper's 1080 × 800
 /// RobotCar frames); a larger frame grows the segment on demand.
 pub const EXPECTED_FRAME_PIXELS: usize = 1080 * 800;

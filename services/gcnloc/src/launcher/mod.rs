@@ -255,7 +255,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     let mut instances = Vec::new();
     for spec in &pipeline.services {
         let binary = opts.bin_dir.join(spec.kind.binary);
-        if !binary.is_file() {
+        if !spec.kind.is_outside() && !binary.is_file() {
             return Err(RunError::MissingBinary(binary));
         }
         for i in 0..spec.instances {
@@ -330,7 +330,8 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
 /// which it answers only when every argument before it is one it knows): an unknown or
 /// malformed argument is refused at once, with the service's whole message.
 fn check_service_args(pipeline: &Pipeline, bin_dir: &Path) -> Result<(), RunError> {
-    for spec in &pipeline.services {
+    // An outside program's arguments are its own business.
+    for spec in pipeline.services.iter().filter(|s| !s.kind.is_outside()) {
         let binary = bin_dir.join(spec.kind.binary);
         let out = Command::new(&binary)
             .args(&spec.args)
@@ -448,7 +449,7 @@ impl Ctx<'_> {
         fn depth(k: &Kind, kinds: &[&'static Kind], seen: usize) -> usize {
             kinds
                 .iter()
-                .filter(|r| r.reads.contains(&k.name) && seen < kinds.len())
+                .filter(|r| pipeline::reads(r, k) && seen < kinds.len())
                 .map(|r| 1 + depth(r, kinds, seen + 1))
                 .max()
                 .unwrap_or(0)
@@ -585,9 +586,17 @@ impl Ctx<'_> {
             false => None,
         };
         let inst = &mut self.instances[idx];
-        let binary = self.opts.bin_dir.join(inst.kind.binary);
+        let workdir = &self.pipeline.workdir;
+        let (binary, own_args): (PathBuf, &[String]) = match inst.kind.command.split_first() {
+            // A program given with a path runs from the pipeline file's folder, as its
+            // arguments do; a bare name is looked up on PATH.
+            Some((program, rest)) if program.contains('/') => (workdir.join(program), rest),
+            Some((program, rest)) => (PathBuf::from(program), rest),
+            None => (self.opts.bin_dir.join(inst.kind.binary), &[]),
+        };
         let mut cmd = Command::new(&binary);
-        cmd.args(&inst.args)
+        cmd.args(own_args)
+            .args(&inst.args)
             .arg("--namespace")
             .arg(&ns)
             .arg("--instance")
@@ -699,6 +708,7 @@ impl Ctx<'_> {
         loop {
             self.collect_stats();
             self.supervise(monitors)?;
+            self.ready_by_outputs(group);
             if group
                 .iter()
                 .all(|&i| matches!(self.instances[i].phase, Phase::Ready | Phase::Finished))
@@ -722,6 +732,24 @@ impl Ctx<'_> {
                 }
             }
             std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// An outside program that sends no stats is ready once every output it declared has a
+    /// publisher.
+    fn ready_by_outputs(&mut self, group: &[usize]) {
+        for &i in group {
+            let inst = &self.instances[i];
+            if !inst.kind.is_outside() || inst.phase != Phase::Starting || inst.child.is_none() {
+                continue;
+            }
+            let ns = &self.pipeline.namespace;
+            let published = inst.kind.outputs.iter().all(|&t| {
+                gcnloc_shared::transport::frame_publishers(&self.node, ns, t).is_ok_and(|n| n > 0)
+            });
+            if published {
+                self.instances[i].phase = Phase::Ready;
+            }
         }
     }
 
@@ -760,16 +788,20 @@ impl Ctx<'_> {
             .instances
             .iter()
             .map(
+                // A process that never reported (an outside program without stats) cannot be
+                // judged by its reports.
                 |i| match (i.phase, i.child.is_some(), i.incarnations.last()) {
-                    (Phase::Ready, true, Some(c)) => Some(now.duration_since(c.last_heard)),
+                    (Phase::Ready, true, Some(c)) if c.last.is_some() => {
+                        Some(now.duration_since(c.last_heard))
+                    }
                     _ => None,
                 },
             )
             .collect();
         for idx in 0..self.instances.len() {
-            let name = self.instances[idx].kind.name;
+            let producer = self.instances[idx].kind;
             let readers: Vec<usize> = (0..self.instances.len())
-                .filter(|&r| self.instances[r].kind.reads.contains(&name))
+                .filter(|&r| pipeline::reads(self.instances[r].kind, producer))
                 .collect();
             // A reader that is starting or restarting holds its writers back: their silence
             // counts from when it is up again.

@@ -11,7 +11,18 @@
 //! [[service]]
 //! name = "canny"
 //! instances = 1                 # optional: processes of this service, each `--instance i`
+//!
+//! [[service]]
+//! name = "my-teacher"           # an outside program: any unique name
+//! command = ["python3", "teachers/mine.py", "--map", "../maps/summer.gcnloc"]
+//! inputs = ["frame/rgb"]        # topics it cannot run without
+//! outputs = ["rank/rgb"]        # topics it publishes (counted, scored)
 //! ```
+//!
+//! The launcher appends `--namespace NS --instance I --instances N` to every command line. An
+//! outside program is ready when it sends a Ready stats message under its entry's name, or
+//! when each of its outputs has a publisher; without stats it is counted from what arrives
+//! on its outputs and never judged stalled.
 //!
 //! Services run in the pipeline file's folder, so relative paths in `args` are relative to
 //! the file, wherever `gcnloc run` is started from.
@@ -40,6 +51,18 @@ pub struct Kind {
     pub reads: &'static [&'static str],
     /// A source ends the pipeline when its replay is complete.
     pub is_source: bool,
+    /// Topics it cannot run without: a pipeline in which nobody produces one is refused.
+    pub inputs: &'static [Topic],
+    /// An outside program: its command line (program, then its own arguments), instead of
+    /// a gcnloc binary. Empty for gcnloc's services.
+    pub command: &'static [String],
+}
+
+impl Kind {
+    /// Whether this is an outside program (a pipeline entry with `command`).
+    pub fn is_outside(&self) -> bool {
+        !self.command.is_empty()
+    }
 }
 
 const RANKS: &[Topic] = &[
@@ -59,6 +82,8 @@ pub const KINDS: &[Kind] = &[
         counted_on: &[Topic::FrameRgb],
         reads: &[],
         is_source: true,
+        inputs: &[],
+        command: &[],
     },
     Kind {
         name: "canny",
@@ -68,6 +93,8 @@ pub const KINDS: &[Kind] = &[
         counted_on: &[Topic::FrameCanny],
         reads: &["source"],
         is_source: false,
+        inputs: &[Topic::FrameRgb],
+        command: &[],
     },
     Kind {
         name: "segment",
@@ -77,6 +104,8 @@ pub const KINDS: &[Kind] = &[
         counted_on: &[Topic::FrameSegment],
         reads: &["source"],
         is_source: false,
+        inputs: &[Topic::FrameRgb],
+        command: &[],
     },
     Kind {
         name: "depth",
@@ -86,6 +115,8 @@ pub const KINDS: &[Kind] = &[
         counted_on: &[Topic::FrameDepth],
         reads: &["source"],
         is_source: false,
+        inputs: &[],
+        command: &[],
     },
     Kind {
         name: "teacher",
@@ -107,6 +138,8 @@ pub const KINDS: &[Kind] = &[
         counted_on: RANKS,
         reads: &["source", "canny", "segment", "depth"],
         is_source: false,
+        inputs: &[],
+        command: &[],
     },
     Kind {
         name: "graph",
@@ -116,6 +149,8 @@ pub const KINDS: &[Kind] = &[
         counted_on: &[Topic::Graph],
         reads: &["teacher"],
         is_source: false,
+        inputs: &[],
+        command: &[],
     },
     Kind {
         name: "gcn",
@@ -125,6 +160,8 @@ pub const KINDS: &[Kind] = &[
         counted_on: &[Topic::Localization],
         reads: &["graph"],
         is_source: false,
+        inputs: &[Topic::Graph],
+        command: &[],
     },
 ];
 
@@ -168,6 +205,12 @@ struct ServiceEntry {
     args: Vec<String>,
     #[serde(default = "one")]
     instances: u32,
+    /// An outside program: its command line (with `outputs`, and `inputs` when it reads).
+    command: Option<Vec<String>>,
+    #[serde(default)]
+    inputs: Vec<String>,
+    #[serde(default)]
+    outputs: Vec<String>,
 }
 
 fn one() -> u32 {
@@ -234,11 +277,23 @@ impl Pipeline {
             .map_err(|e| invalid(e.to_string()))?;
         let mut services: Vec<ServiceSpec> = Vec::new();
         for (n, entry) in file.service.into_iter().enumerate() {
-            let kind = kind(&entry.name).ok_or_else(|| PipelineError::UnknownService {
-                path: path.to_path_buf(),
-                name: entry.name.clone(),
-                known: KINDS.iter().map(|k| k.name).collect::<Vec<_>>().join(", "),
-            })?;
+            let kind = match &entry.command {
+                Some(command) => outside(&entry, command).map_err(&invalid)?,
+                None => {
+                    if !entry.inputs.is_empty() || !entry.outputs.is_empty() {
+                        return Err(invalid(format!(
+                            "service {:?}: `inputs` and `outputs` are for a `command` entry; \
+                             gcnloc's services have theirs (docs/architecture.md)",
+                            entry.name
+                        )));
+                    }
+                    kind(&entry.name).ok_or_else(|| PipelineError::UnknownService {
+                        path: path.to_path_buf(),
+                        name: entry.name.clone(),
+                        known: KINDS.iter().map(|k| k.name).collect::<Vec<_>>().join(", "),
+                    })?
+                }
+            };
             if entry.instances == 0 {
                 return Err(invalid(format!(
                     "service {:?} has instances = 0",
@@ -255,7 +310,10 @@ impl Pipeline {
                     entry.name
                 )));
             }
-            if let Some(first) = services.iter().position(|s| std::ptr::eq(s.kind, kind)) {
+            if let Some(first) = services
+                .iter()
+                .position(|s| std::ptr::eq(s.kind, kind) || s.kind.name == kind.name)
+            {
                 return Err(invalid(format!(
                     "service {:?} appears twice ([[service]] entries {} and {}): one entry per \
                      service, with `instances = N` for N processes",
@@ -270,7 +328,8 @@ impl Pipeline {
                 instances: entry.instances,
             });
         }
-        check_limits(&services).map_err(invalid)?;
+        check_limits(&services).map_err(&invalid)?;
+        check_inputs(&services).map_err(&invalid)?;
         if services.is_empty() {
             return Err(invalid("no [[service]] entries".into()));
         }
@@ -291,6 +350,82 @@ impl Pipeline {
             services,
         })
     }
+}
+
+/// The kind of an outside program (a `command` entry). It lives as long as the process, like
+/// the built-in kinds: a pipeline is loaded once.
+fn outside(entry: &ServiceEntry, command: &[String]) -> Result<&'static Kind, String> {
+    let what = |e: String| format!("service {:?}: {e}", entry.name);
+    if command.is_empty() || command[0].is_empty() {
+        return Err(what(
+            "`command` is empty: give the program and its arguments".into(),
+        ));
+    }
+    if kind(&entry.name).is_some() {
+        return Err(what(
+            "is the name of one of gcnloc's services; give an outside program another name".into(),
+        ));
+    }
+    let topics = |list: &[String], field: &str| -> Result<Vec<Topic>, String> {
+        list.iter()
+            .map(|t| {
+                Topic::parse(t).ok_or_else(|| {
+                    what(format!(
+                        "{field} has {t:?}, not a topic (`gcnloc protocol` lists them)"
+                    ))
+                })
+            })
+            .collect()
+    };
+    let outputs = topics(&entry.outputs, "outputs")?;
+    if outputs.is_empty() {
+        return Err(what(
+            "an outside program declares its `outputs` (the topics it publishes)".into(),
+        ));
+    }
+    let inputs = topics(&entry.inputs, "inputs")?;
+    let leak = |v: Vec<Topic>| -> &'static [Topic] { Box::leak(v.into_boxed_slice()) };
+    let outputs = leak(outputs);
+    Ok(Box::leak(Box::new(Kind {
+        name: Box::leak(entry.name.clone().into_boxed_str()),
+        binary: "",
+        outputs,
+        optional_outputs: &[],
+        counted_on: outputs,
+        reads: &[],
+        is_source: false,
+        inputs: leak(inputs),
+        command: Box::leak(command.to_vec().into_boxed_slice()),
+    })))
+}
+
+/// Every input some entry cannot run without has a producer in the pipeline.
+fn check_inputs(services: &[ServiceSpec]) -> Result<(), String> {
+    for s in services {
+        for input in s.kind.inputs {
+            let produced = services
+                .iter()
+                .any(|p| p.kind.outputs.contains(input) || p.kind.optional_outputs.contains(input));
+            if !produced {
+                return Err(format!(
+                    "service {:?} reads {}, which no service of the pipeline produces",
+                    s.kind.name,
+                    input.name()
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Whether `reader` may read what `producer` publishes (for the limits of each topic, and
+/// to tell a stalled service from one held back by a full reader).
+pub fn reads(reader: &Kind, producer: &Kind) -> bool {
+    reader.reads.contains(&producer.name)
+        || reader
+            .inputs
+            .iter()
+            .any(|t| producer.outputs.contains(t) || producer.optional_outputs.contains(t))
 }
 
 /// Processes a pipeline may have: one stats publisher each (and room for a restarted one
@@ -314,7 +449,7 @@ fn check_limits(services: &[ServiceSpec]) -> Result<(), String> {
     for producer in services {
         let readers: Vec<&ServiceSpec> = services
             .iter()
-            .filter(|s| s.kind.reads.contains(&producer.kind.name))
+            .filter(|s| reads(s.kind, producer.kind))
             .collect();
         let count = 1 + readers.iter().map(|s| s.instances).sum::<u32>();
         if count as usize > FRAME_LIMITS.max_subscribers {
@@ -377,6 +512,41 @@ mod tests {
             (p.services[1].kind.name, p.services[1].instances),
             ("canny", 2)
         );
+    }
+
+    #[test]
+    fn outside_programs_declare_their_dataflow() {
+        let source = "[[service]]\nname = \"source\"\n";
+        let p = parse(&format!(
+            "{source}[[service]]\nname = \"mine\"\ncommand = [\"python3\", \"t.py\"]\n\
+             inputs = [\"frame/rgb\"]\noutputs = [\"rank/rgb\"]\n"
+        ))
+        .unwrap();
+        let k = p.services[1].kind;
+        assert!(k.is_outside() && k.command == ["python3", "t.py"]);
+        assert_eq!(
+            (k.inputs, k.outputs),
+            (&[Topic::FrameRgb][..], &[Topic::Rank(Attribute::Rgb)][..])
+        );
+        assert!(reads(k, p.services[0].kind));
+        for (entry, expect) in [
+            // Nobody produces frame/canny.
+            (
+                "name = \"mine\"\ncommand = [\"x\"]\ninputs = [\"frame/canny\"]\noutputs = [\"rank/rgb\"]",
+                "reads frame/canny, which no service of the pipeline produces",
+            ),
+            ("name = \"mine\"\ncommand = [\"x\"]", "declares its `outputs`"),
+            (
+                "name = \"mine\"\ncommand = [\"x\"]\noutputs = [\"rank/rbg\"]",
+                "\"rank/rbg\", not a topic",
+            ),
+            ("name = \"teacher\"\ncommand = [\"x\"]\noutputs = [\"rank/rgb\"]", "gcnloc's services"),
+            ("name = \"canny\"\noutputs = [\"rank/rgb\"]", "are for a `command` entry"),
+            ("name = \"mine\"\ncommand = []\noutputs = [\"rank/rgb\"]", "`command` is empty"),
+        ] {
+            let e = parse(&format!("{source}[[service]]\n{entry}\n")).unwrap_err().to_string();
+            assert!(e.contains(expect) && e.contains("pipes/p.toml"), "{entry}: {e}");
+        }
     }
 
     #[test]
