@@ -744,3 +744,96 @@ fn an_outside_program_runs_under_the_launcher() {
     assert_eq!(row["published"].as_u64(), Some(60), "{v}");
     assert_no_shm_left(&ns);
 }
+
+/// Issue 14, point 4: the Python client (clients/python, on the official iceoryx2 binding)
+/// runs an outside teacher written in Python under `gcnloc run`, with gcnloc's graph and
+/// student after it: its rank vectors are accepted (the map id from `gcnloc map info`), its
+/// live top-1 and the student's are in the final table. The Python environment is the one
+/// scripts/setup.sh makes (.venv).
+#[test]
+fn a_python_teacher_runs_under_the_launcher_with_the_student() {
+    let python = repo().join(".venv/bin/python");
+    assert!(
+        python.is_file(),
+        "{} is missing: run scripts/setup.sh (it makes the Python client's environment)",
+        python.display()
+    );
+    let summer = small_season("python");
+    let winter = small_winter("python");
+    let dir = temp_dir("python");
+    let map = dir.join("m.gcnloc");
+    build_map(&summer, "thumbnail", "rgb", &map);
+    let s = format!("nordland:{}", summer.display());
+    gcnloc(&[
+        "train",
+        &s,
+        "--map",
+        map.to_str().unwrap(),
+        "--paper",
+        "--no-cache",
+    ]);
+    let ns = unique_namespace("python");
+    let m = map.to_str().unwrap();
+    let script = repo().join("clients/python/examples/thumbnail_teacher.py");
+    let pipeline = dir.join("p.toml");
+    std::fs::write(
+        &pipeline,
+        format!(
+            "namespace = {:?}\n\n[[service]]\nname = \"py-teacher\"\ncommand = [{:?}, {:?}, \"--map\", {m:?}, \"--gcnloc\", {:?}]\ninputs = [\"frame/rgb\"]\noutputs = [\"rank/rgb\"]\n\n[[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n\n[[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {s:?}]\n",
+            ns.as_str(),
+            python.to_str().unwrap(),
+            script.to_str().unwrap(),
+            bin("gcnloc").to_str().unwrap(),
+            format!("nordland:{}", winter.display()),
+        ),
+    )
+    .unwrap();
+    let summary = dir.join("s.json");
+    let out = Proc::spawn(Command::new(bin("gcnloc")).args([
+        "run",
+        pipeline.to_str().unwrap(),
+        "--summary-json",
+        summary.to_str().unwrap(),
+    ]))
+    .finish(std::time::Duration::from_secs(180));
+    let err = text(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let topic = |name: &str| {
+        v["topics"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|t| t["topic"] == name)
+            .unwrap_or_else(|| panic!("no {name} row: {v}"))
+            .clone()
+    };
+    let rank = topic("rank/rgb");
+    assert_eq!(
+        (
+            rank["received"].as_u64(),
+            rank["lost"].as_u64(),
+            rank["scored"].as_u64()
+        ),
+        (Some(60), Some(0), Some(58)),
+        "{v}"
+    );
+    // The Python teacher's thumbnails place frames: well above chance (1 in 3 classes).
+    let teacher_top1 = rank["top1"].as_f64().unwrap();
+    assert!(teacher_top1 > 0.4, "{v}");
+    // The student answers every graph, none refused (same map id, same feature).
+    let graphs = topic("graph");
+    let answers = topic("localization");
+    assert!(graphs["received"].as_u64().unwrap() > 0, "{v}");
+    assert_eq!(answers["received"], graphs["received"], "{v}");
+    assert!(answers["top1"].as_f64().is_some(), "{v}");
+    let graph_row = v["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["service"] == "graph")
+        .unwrap();
+    assert_eq!(graph_row["skipped"].as_u64(), Some(0), "{v}");
+    assert_no_shm_left(&ns);
+}

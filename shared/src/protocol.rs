@@ -175,7 +175,7 @@ pub fn protocol() -> Protocol {
         flags: u32,
     ));
     let stats_message = layout::<StatsMessage>(fields!(StatsMessage;
-        service: [u8; 32], instance: u32, pid: u32, state: u32, published: u64,
+        service: [u8; 32], instance: u32, pid: u32, state: u32, _pad0: u32, published: u64,
         processed: u64, dropped: u64, skipped: u64, queue_depth: u32, _pad: u32,
         window_p50_us: f32, window_p99_us: f32, total_p50_us: f32, total_p99_us: f32,
         window_rate_hz: f32, _pad2: u32, progress_done: u64, progress_total: u64,

@@ -329,7 +329,6 @@ impl Pipeline {
             });
         }
         check_limits(&services).map_err(&invalid)?;
-        check_inputs(&services).map_err(&invalid)?;
         if services.is_empty() {
             return Err(invalid("no [[service]] entries".into()));
         }
@@ -338,6 +337,7 @@ impl Pipeline {
                 "no source service: nothing would feed the pipeline".into(),
             ));
         }
+        check_inputs(&services).map_err(&invalid)?;
         let workdir = path
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
