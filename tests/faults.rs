@@ -598,7 +598,7 @@ fn no_ignored_file_is_tracked() {
 fn train_refuses_useless_settings_before_any_work() {
     let summer = format!("nordland:{}", nordland("summer").display());
     let map = temp_dir("ftrain").join("never-written.gcnloc");
-    let cases: [(&[&str], &str); 9] = [
+    let cases: [(&[&str], &str); 11] = [
         (&["--paper", "--epochs", "0"], "--epochs must be at least 1"),
         (&["--paper", "--hidden", "0"], "--hidden must be at least 1"),
         (
@@ -626,6 +626,20 @@ fn train_refuses_useless_settings_before_any_work() {
             "--student-learning-rate must be a positive",
         ),
         (&["--top-k", "0"], "--top-k must be at least 1"),
+        (
+            &["--map-vectors", "v.json"],
+            "--map-vectors trains the paper's student (--paper)",
+        ),
+        (
+            &[
+                "--paper",
+                "--map-vectors",
+                "v.json",
+                "--query",
+                "nordland:x",
+            ],
+            "--query scores with gcnloc's teacher",
+        ),
     ];
     for (extra, expect) in cases {
         let started = Instant::now();

@@ -745,11 +745,12 @@ fn an_outside_program_runs_under_the_launcher() {
     assert_no_shm_left(&ns);
 }
 
-/// Issue 14, point 4: the Python client (clients/python, on the official iceoryx2 binding)
-/// runs an outside teacher written in Python under `gcnloc run`, with gcnloc's graph and
-/// student after it: its rank vectors are accepted (the map id from `gcnloc map info`), its
-/// live top-1 and the student's are in the final table. The Python environment is the one
-/// scripts/setup.sh makes (.venv).
+/// Issue 14, points 4 and 5: the Python client (clients/python, on the official iceoryx2
+/// binding) runs an outside teacher written in Python under `gcnloc run`, with gcnloc's graph
+/// and a student of its own after it (trained by `gcnloc train --paper --map-vectors` on the
+/// Python teacher's vectors of the map's frames): its rank vectors are accepted (the map id
+/// from `gcnloc map info`), its live top-1 and the student's are in the final table. The
+/// Python environment is the one scripts/setup.sh makes (.venv).
 #[test]
 fn a_python_teacher_runs_under_the_launcher_with_the_student() {
     let python = repo().join(".venv/bin/python");
@@ -764,17 +765,42 @@ fn a_python_teacher_runs_under_the_launcher_with_the_student() {
     let map = dir.join("m.gcnloc");
     build_map(&summer, "thumbnail", "rgb", &map);
     let s = format!("nordland:{}", summer.display());
-    gcnloc(&[
-        "train",
-        &s,
-        "--map",
-        map.to_str().unwrap(),
-        "--paper",
-        "--no-cache",
-    ]);
-    let ns = unique_namespace("python");
     let m = map.to_str().unwrap();
     let script = repo().join("clients/python/examples/thumbnail_teacher.py");
+    // The Python teacher's vectors of the map's frames, and the student trained on them.
+    let vectors = dir.join("map-vectors.json");
+    let out = Command::new(&python)
+        .arg(&script)
+        .args(["--map", m, "--gcnloc", bin("gcnloc").to_str().unwrap()])
+        .args(["--map-vectors", vectors.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let train = |extra: &[&str]| {
+        Command::new(bin("gcnloc"))
+            .args(["train", &s, "--map", m, "--paper", "--no-cache"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = train(&["--map-vectors", vectors.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("the map's vectors from"),
+        "{}",
+        text(&out.stderr)
+    );
+    // Vectors of another map are refused, naming both ids.
+    let wrong = dir.join("wrong.json");
+    let body = std::fs::read_to_string(&vectors).unwrap();
+    let id = map_info(&map)["map_id"].as_str().unwrap().to_string();
+    std::fs::write(&wrong, body.replacen(&id, "00000000", 1)).unwrap();
+    let err = refused_with(
+        &train(&["--map-vectors", wrong.to_str().unwrap()]),
+        "map 00000000",
+    );
+    assert!(err.contains(&id), "{err}");
+    let ns = unique_namespace("python");
     let pipeline = dir.join("p.toml");
     std::fs::write(
         &pipeline,

@@ -14,6 +14,10 @@ count and the map id), describes each map frame, then publishes for every RGB fr
 share (frame id mod N) the reciprocal ranks of the place classes by their nearest map frame
 on `rank/rgb` (feature 4, `producer_id` = the map id), with the frame's id, stamp and class:
 what gcnloc-graph and gcnloc-gcn take from gcnloc's own teacher.
+
+With `--map-vectors OUT` it writes instead, and exits, its vectors of the map's own frames
+(each frame ranked with itself left out of the map), the file `gcnloc train --paper
+--map-vectors OUT` trains a student for this teacher on.
 """
 
 import ctypes
@@ -57,6 +61,16 @@ def reciprocal_ranks(distances):
     return 1.0 / (ranks + 1.0)
 
 
+def class_vector(map_desc, frame_class, classes, query, leave_out=None):
+    """The reciprocal ranks of the classes by their nearest map frame to `query`."""
+    d = np.linalg.norm(map_desc - query, axis=1).astype(np.float32)
+    if leave_out is not None:
+        d[leave_out] = np.inf
+    per_class = np.full(classes, np.inf, dtype=np.float32)
+    np.minimum.at(per_class, frame_class, d)
+    return reciprocal_ranks(per_class)
+
+
 def main():
     args = gc.Args(sys.argv[1:])
     bundle = option(args.rest, "--map")
@@ -76,6 +90,15 @@ def main():
                          for f in info["frames"]])
     print(f"thumbnail_teacher.py: map {info['map_id']}, {len(map_desc)} frames, "
           f"{classes} classes", file=sys.stderr)
+    if "--map-vectors" in args.rest:
+        out_path = option(args.rest, "--map-vectors")
+        vectors = [class_vector(map_desc, frame_class, classes, q, leave_out=j).tolist()
+                   for j, q in enumerate(map_desc)]
+        with open(out_path, "w") as f:
+            json.dump({"map_id": info["map_id"], "feature": "rr",
+                       "attributes": {"rgb": vectors}}, f)
+        print(f"thumbnail_teacher.py: wrote {out_path}", file=sys.stderr)
+        return
 
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
@@ -97,10 +120,8 @@ def main():
                 else:
                     rgb = np.frombuffer(pixels, dtype=np.uint8).reshape(h.height, h.width, 3)
                     grey = np.asarray(Image.fromarray(rgb).convert("L"))
-                    d = np.linalg.norm(map_desc - thumbnail(grey), axis=1)
-                    per_class = np.full(classes, np.inf, dtype=np.float32)
-                    np.minimum.at(per_class, frame_class, d.astype(np.float32))
-                    v = reciprocal_ranks(per_class).astype("<f4")
+                    v = class_vector(map_desc, frame_class, classes,
+                                     thumbnail(grey)).astype("<f4")
                     out_h = gc.FrameHeader.from_buffer_copy(h)
                     out_h.width, out_h.height = classes, 1
                     out_h.pixel_format, out_h.attribute = gc.F32, gc.ATTRIBUTES["rgb"]

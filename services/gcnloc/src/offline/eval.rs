@@ -324,6 +324,7 @@ fn evaluate_pair(
             spec: map_spec,
             gt,
             workers: a.workers,
+            vectors: None,
         };
         let tid = bundle
             .teacher

@@ -9,6 +9,7 @@ pub mod build_map;
 pub mod cache;
 pub mod default_student;
 pub mod eval;
+pub mod map_vectors;
 pub mod plots;
 pub mod query;
 pub mod train;

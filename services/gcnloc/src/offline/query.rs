@@ -9,6 +9,7 @@
 //!   sequences of the pair protocol become graphs.
 
 use crate::offline::build_map::{describe, View};
+use crate::offline::map_vectors::MapVectors;
 use gcnloc_graph::{mvil_from_vectors, svsl_from_vectors};
 use gcnloc_shared::graph::{
     GraphKind, GraphSpec, NodeFeature, SceneGraph, SelfFeatures as GraphSelfFeatures,
@@ -139,10 +140,30 @@ pub struct MapSide<'a> {
     pub spec: &'a str,
     pub gt: &'a GroundTruthArgs,
     pub workers: usize,
+    /// An outside teacher's vectors of the map's frames, to train on instead of gcnloc's
+    /// teacher's (`gcnloc train --map-vectors`).
+    pub vectors: Option<&'a MapVectors>,
 }
 
 /// The training graphs of the map for `spec`.
 pub fn map_graphs(side: &MapSide, spec: &GraphSpec) -> Result<Vec<SceneGraph>, BoxError> {
+    if let Some(outside) = side.vectors {
+        if spec.kind != GraphKind::Mvil {
+            return Err("map vectors make MVIL graphs (--kind mvil)".into());
+        }
+        if spec.feature != outside.feature {
+            return Err(format!(
+                "the map vectors hold feature {}, the student is asked for {} (--feature)",
+                outside.feature.name(),
+                spec.feature.name()
+            )
+            .into());
+        }
+        let pos = positions(side.bundle);
+        return mvil_graphs(side, spec, &pos, |j, slot| {
+            outside.vector(spec.attributes[slot], j)
+        });
+    }
     let (bundle, map, map_spec) = (side.bundle, side.traversal, side.spec);
     let (gt, workers) = (side.gt, side.workers);
     let views = views(spec);
@@ -235,22 +256,7 @@ pub fn map_graphs(side: &MapSide, spec: &GraphSpec) -> Result<Vec<SceneGraph>, B
     let label = |j: usize| Some(bundle.frames[j].class);
     let mut graphs = Vec::new();
     match spec.kind {
-        GraphKind::Mvil => {
-            let seqs = map.sequences(spec.window, spec.spacing_m);
-            for s in &seqs.sequences {
-                let js: Option<Vec<usize>> = s
-                    .frames
-                    .iter()
-                    .map(|&k| pos.get(&map.frames()[k].index).copied())
-                    .collect();
-                let Some(js) = js else { continue };
-                let vecs: Vectors = js
-                    .iter()
-                    .map(|&j| (0..views.len()).map(|slot| vector(j, slot)).collect())
-                    .collect::<Result<_, _>>()?;
-                graphs.push(mvil_from_vectors(&vecs, label(js[0])));
-            }
-        }
+        GraphKind::Mvil => return mvil_graphs(side, spec, &pos, vector),
         GraphKind::Svsl | GraphKind::SvslNoEdges => {
             for j in 0..bundle.frames.len() {
                 let v: Vec<Vec<f32>> = (0..4)
@@ -263,6 +269,39 @@ pub fn map_graphs(side: &MapSide, spec: &GraphSpec) -> Result<Vec<SceneGraph>, B
                 ));
             }
         }
+    }
+    Ok(graphs)
+}
+
+/// The MVIL graphs of the map's view sequences, node slot `slot` of map image `j` being
+/// `vector(j, slot)`; labelled with their class.
+fn mvil_graphs(
+    side: &MapSide,
+    spec: &GraphSpec,
+    pos: &HashMap<u64, usize>,
+    vector: impl Fn(usize, usize) -> Result<Vec<f32>, BoxError>,
+) -> Result<Vec<SceneGraph>, BoxError> {
+    let map = side.traversal;
+    let mut graphs = Vec::new();
+    for s in &map.sequences(spec.window, spec.spacing_m).sequences {
+        let js: Option<Vec<usize>> = s
+            .frames
+            .iter()
+            .map(|&k| pos.get(&map.frames()[k].index).copied())
+            .collect();
+        let Some(js) = js else { continue };
+        let vecs: Vectors = js
+            .iter()
+            .map(|&j| {
+                (0..spec.attributes.len())
+                    .map(|slot| vector(j, slot))
+                    .collect()
+            })
+            .collect::<Result<_, _>>()?;
+        graphs.push(mvil_from_vectors(
+            &vecs,
+            Some(side.bundle.frames[js[0]].class),
+        ));
     }
     Ok(graphs)
 }

@@ -4,6 +4,7 @@
 //! paper's GCN on the map's own scene graphs instead.
 
 use crate::offline::default_student::{self, StudentArgs};
+use crate::offline::map_vectors::MapVectors;
 use crate::offline::query::{self, MapSide, QuerySet};
 use gcnloc_gcn::aligned::Aligner;
 use gcnloc_gcn::model::Config;
@@ -80,6 +81,11 @@ pub struct TrainArgs {
     /// class along the route).
     #[arg(long, default_value_t = Fit::default().validation)]
     pub validation: f64,
+    /// With --paper: train on an outside teacher's vectors of the map's frames (a JSON file:
+    /// map id, feature, one vector per map frame and attribute; docs/clients.md) instead of
+    /// gcnloc's teacher's, so that the outside teacher gets a student of its own.
+    #[arg(long)]
+    pub map_vectors: Option<PathBuf>,
     /// Also score the student, the teacher and the teacher's vote on this query traversal.
     #[arg(long)]
     pub query: Option<String>,
@@ -419,6 +425,7 @@ impl TrainArgs {
         bundle: &'a MapBundle,
         map: &'a Traversal,
         gt: &'a GroundTruthArgs,
+        vectors: Option<&'a MapVectors>,
     ) -> MapSide<'a> {
         MapSide {
             bundle,
@@ -426,12 +433,27 @@ impl TrainArgs {
             spec: &self.dataset,
             gt,
             workers: self.workers,
+            vectors,
         }
     }
 
     /// Refuses settings that would train a useless student or are silently changed, before
     /// any work (`gcnloc train` exits 2 on them).
     pub fn check(&self) -> Result<(), String> {
+        if self.map_vectors.is_some() && !self.paper {
+            return Err(
+                "--map-vectors trains the paper's student (--paper) on class vectors; the \
+                 default student reads the teacher's nearest map images"
+                    .into(),
+            );
+        }
+        if self.map_vectors.is_some() && self.query.is_some() {
+            return Err(
+                "--query scores with gcnloc's teacher, not the one that wrote --map-vectors: \
+                 score an outside teacher's student with gcnloc run"
+                    .into(),
+            );
+        }
         let at_least_one = [
             ("--epochs", self.epochs),
             ("--hidden", self.hidden),
@@ -510,7 +532,7 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
         spec.top_k,
         a.student.versions
     );
-    let side = a.map_side(&bundle, &map, &gt);
+    let side = a.map_side(&bundle, &map, &gt, None);
     let student = default_student::fit(&side, &a.student, a.seed, true)?;
     store(
         a,
@@ -608,7 +630,19 @@ fn run_paper(a: &TrainArgs) -> Result<(), BoxError> {
         validation: a.validation,
         verbose: true,
     };
-    let side = a.map_side(&bundle, &map, &gt);
+    let vectors = match &a.map_vectors {
+        Some(path) => {
+            let v = MapVectors::read(path, &bundle)?;
+            eprintln!(
+                "train: the map's vectors from {} (feature {})",
+                path.display(),
+                v.feature.name()
+            );
+            Some(v)
+        }
+        None => None,
+    };
+    let side = a.map_side(&bundle, &map, &gt, vectors.as_ref());
     let student = fit_student(&side, &spec, &fit)?;
     store(
         a,
