@@ -119,6 +119,12 @@ fn the_protocol_page_says_what_the_code_does() {
         "stats limits: {}",
         limits_line(&stats_topic["limits"])
     );
+    let e = &rgb["event"];
+    let events = format!(
+        "event ids up to {}, {} notifiers, {} listeners, {} nodes",
+        e["event_id_max_value"], e["max_notifiers"], e["max_listeners"], e["max_nodes"]
+    );
+    assert!(flat.contains(&events), "event limits: {events}");
     // Every topic the code has is on the page.
     for t in topics {
         let name = t["topic"].as_str().unwrap();
