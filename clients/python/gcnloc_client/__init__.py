@@ -27,9 +27,20 @@ READY, FINISHED, STOPPING = 1, 2, 3
 EXIT_BAD_INPUT = 2
 
 
-class FrameHeader(ctypes.Structure):
+class _Message(ctypes.Structure):
+    """A gcnloc message: iceoryx2 compares its type name (`gcnloc protocol --json`)."""
+
+    TYPE = ""
+
+    @classmethod
+    def type_name(cls):
+        return cls.TYPE
+
+
+class FrameHeader(_Message):
     """The user header of every frame, vector, graph and localization topic."""
 
+    TYPE = FRAME_HEADER_TYPE
     _fields_ = [
         ("frame_id", ctypes.c_uint64),
         ("stamp_ns", ctypes.c_uint64),
@@ -49,14 +60,11 @@ class FrameHeader(ctypes.Structure):
         ("flags", ctypes.c_uint32),
     ]
 
-    @staticmethod
-    def type_name():
-        return FRAME_HEADER_TYPE
 
-
-class StatsMessage(ctypes.Structure):
+class StatsMessage(_Message):
     """The payload of `stats`: a service's Ready/Finished/Stopping signal and counters."""
 
+    TYPE = STATS_TYPE
     _fields_ = [
         ("service", ctypes.c_uint8 * 32),
         ("instance", ctypes.c_uint32),
@@ -80,10 +88,6 @@ class StatsMessage(ctypes.Structure):
         ("last_frame_id", ctypes.c_uint64),
         ("stamp_ns", ctypes.c_uint64),
     ]
-
-    @staticmethod
-    def type_name():
-        return STATS_TYPE
 
 
 _CTYPE_NAMES = {
