@@ -224,6 +224,41 @@ impl StatsWatch {
     }
 }
 
+/// Writes `toml` to `dir/p.toml`, runs `gcnloc run` on it with `--summary-json` and `extra`,
+/// asserts that it succeeded, and returns the summary and the launcher's stderr.
+pub fn run_pipeline(dir: &Path, toml: &str, extra: &[&str]) -> (serde_json::Value, String) {
+    let (pipeline, summary) = (dir.join("p.toml"), dir.join("summary.json"));
+    std::fs::write(&pipeline, toml).unwrap();
+    let out = Proc::spawn(
+        Command::new(bin("gcnloc"))
+            .arg("run")
+            .arg(&pipeline)
+            .arg("--summary-json")
+            .arg(&summary)
+            .args(extra),
+    )
+    .finish(Duration::from_secs(180));
+    let err = text(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let v = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    (v, err)
+}
+
+/// The row of a summary's `list` (`topics`, `services`) whose `key` is `name`.
+pub fn summary_row<'a>(
+    v: &'a serde_json::Value,
+    list: &str,
+    key: &str,
+    name: &str,
+) -> &'a serde_json::Value {
+    v[list]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r[key] == name)
+        .unwrap_or_else(|| panic!("no {name} in {list}: {v}"))
+}
+
 /// Asserts that a process exited 2 (bad input) saying `what`; returns its stderr.
 pub fn refused_with(out: &Output, what: &str) -> String {
     let err = text(&out.stderr);

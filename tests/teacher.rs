@@ -677,6 +677,12 @@ fn a_pipeline_whose_filters_differ_from_the_maps_settings_is_refused_naming_both
     assert_no_shm_left(&ns);
 }
 
+/// The 60 winter frames' vectors all arrived, the 58 in the map's classes scored.
+fn assert_all_60_arrived_58_scored(rank: &serde_json::Value, summary: &serde_json::Value) {
+    let counts = ["received", "lost", "scored"].map(|k| rank[k].as_u64());
+    assert_eq!(counts, [Some(60), Some(0), Some(58)], "{summary}");
+}
+
 /// Issue 14, point 1: any program runs under the launcher as a pipeline entry with `command`,
 /// `inputs` and `outputs`. Here the program is gcnloc's own teacher binary started by path
 /// under another name, so it reports no stats under the entry's name: the launcher takes it
@@ -690,10 +696,9 @@ fn an_outside_program_runs_under_the_launcher() {
     let map = dir.join("m.gcnloc");
     build_map(&summer, "thumbnail", "rgb", &map);
     let ns = unique_namespace("outside");
-    let pipeline = dir.join("p.toml");
-    std::fs::write(
-        &pipeline,
-        format!(
+    let (v, err) = run_pipeline(
+        &dir,
+        &format!(
             "namespace = {:?}\n\n[[service]]\nname = \"my-teacher\"\ncommand = [{:?}, \"--map\", {:?}]\ninputs = [\"frame/rgb\"]\noutputs = [\"rank/rgb\"]\n\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {:?}]\n",
             ns.as_str(),
             bin("gcnloc-teacher").to_str().unwrap(),
@@ -701,45 +706,13 @@ fn an_outside_program_runs_under_the_launcher() {
             format!("nordland:{}", winter.display()),
             format!("nordland:{}", summer.display()),
         ),
-    )
-    .unwrap();
-    let summary = dir.join("s.json");
-    let out = Proc::spawn(Command::new(bin("gcnloc")).args([
-        "run",
-        pipeline.to_str().unwrap(),
-        "--summary-json",
-        summary.to_str().unwrap(),
-        "--stall-after",
-        "2",
-    ]))
-    .finish(std::time::Duration::from_secs(120));
-    let err = text(&out.stderr);
-    assert!(out.status.success(), "{err}");
-    assert!(!err.contains("stalled"), "{err}");
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
-    let rank = v["topics"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|t| t["topic"] == "rank/rgb")
-        .unwrap_or_else(|| panic!("no rank/rgb row: {v}"));
-    assert_eq!(
-        (
-            rank["received"].as_u64(),
-            rank["lost"].as_u64(),
-            rank["scored"].as_u64()
-        ),
-        (Some(60), Some(0), Some(58)),
-        "{v}"
+        &["--stall-after", "2"],
     );
+    assert!(!err.contains("stalled"), "{err}");
+    let rank = summary_row(&v, "topics", "topic", "rank/rgb");
+    assert_all_60_arrived_58_scored(rank, &v);
     assert!(rank["top1"].as_f64().is_some(), "{v}");
-    let row = v["services"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["service"] == "my-teacher")
-        .unwrap_or_else(|| panic!("no my-teacher row: {v}"));
+    let row = summary_row(&v, "services", "service", "my-teacher");
     // Counted from what arrived on its output: 60 vectors.
     assert_eq!(row["published"].as_u64(), Some(60), "{v}");
     assert_no_shm_left(&ns);
@@ -801,10 +774,9 @@ fn a_python_teacher_runs_under_the_launcher_with_the_student() {
     );
     assert!(err.contains(&id), "{err}");
     let ns = unique_namespace("python");
-    let pipeline = dir.join("p.toml");
-    std::fs::write(
-        &pipeline,
-        format!(
+    let (v, _) = run_pipeline(
+        &dir,
+        &format!(
             "namespace = {:?}\n\n[[service]]\nname = \"py-teacher\"\ncommand = [{:?}, {:?}, \"--map\", {m:?}, \"--gcnloc\", {:?}]\ninputs = [\"frame/rgb\"]\noutputs = [\"rank/rgb\"]\n\n[[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n\n[[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {s:?}]\n",
             ns.as_str(),
             python.to_str().unwrap(),
@@ -812,39 +784,11 @@ fn a_python_teacher_runs_under_the_launcher_with_the_student() {
             bin("gcnloc").to_str().unwrap(),
             format!("nordland:{}", winter.display()),
         ),
-    )
-    .unwrap();
-    let summary = dir.join("s.json");
-    let out = Proc::spawn(Command::new(bin("gcnloc")).args([
-        "run",
-        pipeline.to_str().unwrap(),
-        "--summary-json",
-        summary.to_str().unwrap(),
-    ]))
-    .finish(std::time::Duration::from_secs(180));
-    let err = text(&out.stderr);
-    assert!(out.status.success(), "{err}");
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
-    let topic = |name: &str| {
-        v["topics"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|t| t["topic"] == name)
-            .unwrap_or_else(|| panic!("no {name} row: {v}"))
-            .clone()
-    };
-    let rank = topic("rank/rgb");
-    assert_eq!(
-        (
-            rank["received"].as_u64(),
-            rank["lost"].as_u64(),
-            rank["scored"].as_u64()
-        ),
-        (Some(60), Some(0), Some(58)),
-        "{v}"
+        &[],
     );
+    let topic = |name: &str| summary_row(&v, "topics", "topic", name).clone();
+    let rank = topic("rank/rgb");
+    assert_all_60_arrived_58_scored(&rank, &v);
     // The Python teacher's thumbnails place frames: well above chance (1 in 3 classes).
     let teacher_top1 = rank["top1"].as_f64().unwrap();
     assert!(teacher_top1 > 0.4, "{v}");
@@ -854,12 +798,7 @@ fn a_python_teacher_runs_under_the_launcher_with_the_student() {
     assert!(graphs["received"].as_u64().unwrap() > 0, "{v}");
     assert_eq!(answers["received"], graphs["received"], "{v}");
     assert!(answers["top1"].as_f64().is_some(), "{v}");
-    let graph_row = v["services"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["service"] == "graph")
-        .unwrap();
+    let graph_row = summary_row(&v, "services", "service", "graph");
     assert_eq!(graph_row["skipped"].as_u64(), Some(0), "{v}");
     assert_no_shm_left(&ns);
 }

@@ -151,6 +151,18 @@ class Args:
         return frame_id % self.instances == self.instance
 
 
+def _with_limits(builder, limits):
+    """A publish-subscribe service builder with a topic's limits (`limits` in the JSON)."""
+    return (builder
+            .max_publishers(limits["max_publishers"])
+            .max_subscribers(limits["max_subscribers"])
+            .max_nodes(limits["max_nodes"])
+            .subscriber_max_buffer_size(limits["subscriber_max_buffer_size"])
+            .subscriber_max_borrowed_samples(limits["subscriber_max_borrowed_samples"])
+            .history_size(limits["history_size"])
+            .enable_safe_overflow(limits["enable_safe_overflow"]))
+
+
 class Pipeline:
     """The topics of one pipeline (namespace), opened as the gcnloc services open them."""
 
@@ -177,17 +189,9 @@ class Pipeline:
         t = self.topics[topic]
         limits, event = t["limits"], t["event"]
         name = self._service_name(topic)
-        data = (self.node.service_builder(name)
-                .publish_subscribe(iox2.Slice[ctypes.c_uint8])
-                .user_header(FrameHeader)
-                .max_publishers(limits["max_publishers"])
-                .max_subscribers(limits["max_subscribers"])
-                .max_nodes(limits["max_nodes"])
-                .subscriber_max_buffer_size(limits["subscriber_max_buffer_size"])
-                .subscriber_max_borrowed_samples(limits["subscriber_max_borrowed_samples"])
-                .history_size(limits["history_size"])
-                .enable_safe_overflow(limits["enable_safe_overflow"])
-                .open_or_create())
+        data = _with_limits(self.node.service_builder(name)
+                            .publish_subscribe(iox2.Slice[ctypes.c_uint8])
+                            .user_header(FrameHeader), limits).open_or_create()
         events = (self.node.service_builder(name).event()
                   .event_id_max_value(event["event_id_max_value"])
                   .max_notifiers(event["max_notifiers"])
@@ -205,16 +209,8 @@ class Pipeline:
     def _stats_publisher(self):
         if self.stats is None:
             limits = self.topics["stats"]["limits"]
-            service = (self.node.service_builder(self._service_name("stats"))
-                       .publish_subscribe(StatsMessage)
-                       .max_publishers(limits["max_publishers"])
-                       .max_subscribers(limits["max_subscribers"])
-                       .max_nodes(limits["max_nodes"])
-                       .subscriber_max_buffer_size(limits["subscriber_max_buffer_size"])
-                       .subscriber_max_borrowed_samples(limits["subscriber_max_borrowed_samples"])
-                       .history_size(limits["history_size"])
-                       .enable_safe_overflow(limits["enable_safe_overflow"])
-                       .open_or_create())
+            service = _with_limits(self.node.service_builder(self._service_name("stats"))
+                                   .publish_subscribe(StatsMessage), limits).open_or_create()
             self.stats = service.publisher_builder().create()
         return self.stats
 
