@@ -25,6 +25,22 @@ fn build_map(season: &std::path::Path, teacher: &str, attributes: &str, out: &st
     assert!(run.status.success(), "{teacher}: {}", text(&run.stderr));
 }
 
+/// The teacher service on `map` (with `extra` options) in a namespace of its own, once it
+/// has said it is ready, and the stats reader that saw it (dropped after the service).
+fn teacher_ready(tag: &str, map: &std::path::Path, extra: &[&str]) -> (Proc, StatsWatch) {
+    let ns = unique_namespace(tag);
+    let watch = StatsWatch::open(&ns);
+    let svc = Proc::spawn(
+        Command::new(bin("gcnloc-teacher"))
+            .args(["--namespace", ns.as_str(), "--map", map.to_str().unwrap()])
+            .args(extra),
+    );
+    watch.wait_for("teacher ready", std::time::Duration::from_secs(30), |m| {
+        m.service_name() == "teacher"
+    });
+    (svc, watch)
+}
+
 /// `gcnloc map info --json` of a bundle.
 fn map_info(map: &std::path::Path) -> serde_json::Value {
     let out = gcnloc(&["map", "info", map.to_str().unwrap(), "--json"]);
@@ -433,22 +449,7 @@ fn an_onnx_teacher_written_by_the_test_describes_builds_a_map_and_serves() {
     build_map(&season, &spec, "rgb", &map);
     let bundle = MapBundle::read(&map).unwrap();
     assert_eq!(bundle.attributes[0].dim, 3);
-    let ns = unique_namespace("onx");
-    let watch = StatsWatch::open(&ns);
-    let svc = Proc::spawn(Command::new(bin("gcnloc-teacher")).args([
-        "--namespace",
-        ns.as_str(),
-        "--map",
-        map.to_str().unwrap(),
-        "--teacher",
-        &spec,
-    ]));
-    watch.wait_for(
-        "onnx teacher ready",
-        std::time::Duration::from_secs(30),
-        |m| m.service_name() == "teacher",
-    );
-    drop(svc);
+    drop(teacher_ready("onx", &map, &["--teacher", &spec]));
     // A broken model file is refused, naming it.
     std::fs::write(&model, b"\x0a\x03not a model").unwrap();
     let e = gcnloc_teacher::create(&spec).err().unwrap().to_string();
@@ -608,20 +609,7 @@ fn netvlad_map_checks(season: &std::path::Path, spec: &str, dim: usize, state: u
         .to_string();
     assert!(e.contains("not fitted"), "{e}");
     // The service takes it.
-    let ns = unique_namespace("nvl");
-    let watch = StatsWatch::open(&ns);
-    let svc = Proc::spawn(Command::new(bin("gcnloc-teacher")).args([
-        "--namespace",
-        ns.as_str(),
-        "--map",
-        map.to_str().unwrap(),
-    ]));
-    watch.wait_for(
-        "netvlad teacher ready",
-        std::time::Duration::from_secs(30),
-        |m| m.service_name() == "teacher",
-    );
-    drop(svc);
+    drop(teacher_ready("nvl", &map, &[]));
 }
 
 /// Issue 13: the map records how its attribute images were made, and a pipeline whose
