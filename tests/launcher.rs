@@ -287,3 +287,64 @@ fn bad_pipeline_files_and_datasets_give_messages_that_name_the_file() {
         }
     }
 }
+
+/// Issue 18, point 1: `gcnloc record` writes a live run to MCAP, and the registry's `mcap`
+/// package (which gcnloc did not write) reads it back: every topic with the count of the
+/// run's table, every image decodable to its size, the schemas valid JSON schemas.
+#[test]
+fn a_run_recorded_to_mcap_reads_back_with_the_mcap_package() {
+    let python = repo().join(".venv/bin/python");
+    assert!(
+        python.is_file(),
+        "{} is missing: run scripts/setup.sh",
+        python.display()
+    );
+    let dir = temp_dir("record");
+    let ns = unique_namespace("record");
+    let file = dir.join("run.mcap");
+    let watch = StatsWatch::open(&ns);
+    let recorder = Proc::spawn(Command::new(bin("gcnloc")).args([
+        "record",
+        "--namespace",
+        ns.as_str(),
+        "--out",
+        file.to_str().unwrap(),
+    ]));
+    watch.wait_for("the recorder", Duration::from_secs(30), |m| {
+        m.service_name() == "record"
+    });
+    let (v, _) = run_pipeline(
+        &dir,
+        &format!(
+            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--end\", \"60\"]\n",
+            ns.as_str(),
+            format!("nordland:{}", nordland("winter").display())
+        ),
+        &[],
+    );
+    let out = recorder.terminate(Duration::from_secs(30));
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    drop(watch);
+    let read = Command::new(&python)
+        .arg(repo().join("tests/python/read_mcap.py"))
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(read.status.success(), "{}", text(&read.stderr));
+    let got: Value = serde_json::from_slice(&read.stdout).unwrap();
+    for topic in ["frame/rgb", "frame/canny"] {
+        let received = summary_row(&v, "topics", "topic", topic)["received"].clone();
+        assert_eq!(got["counts"][topic], received, "{topic}: {got}");
+        assert_eq!(got["summary_counts"][topic], received, "{topic}: {got}");
+    }
+    assert_eq!(
+        (got["images_ok"].as_u64(), got["images_bad"].as_u64()),
+        (Some(120), Some(0))
+    );
+    let raw = &got["schemas"]["foxglove.RawImage"];
+    assert_eq!(
+        (raw["encoding"].as_str(), raw["title"].as_str()),
+        (Some("jsonschema"), Some("foxglove.RawImage"))
+    );
+    assert_no_shm_left(&ns);
+}

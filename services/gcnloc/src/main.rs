@@ -14,6 +14,7 @@ mod host;
 mod launcher;
 mod map_info;
 mod offline;
+mod record;
 
 use clap::{Parser, Subcommand};
 use gcnloc_shared::EXIT_BAD_INPUT;
@@ -90,6 +91,11 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Record the topics of a running pipeline (namespace) into an MCAP file until SIGINT,
+    /// SIGTERM or --seconds: images as Foxglove RawImage, vectors, graphs and localizations
+    /// as JSON with JSON schemas, each with its gcnloc header; zstd chunks, streamed to disk,
+    /// summary and index written at the end. Exit 2 on a file it cannot create.
+    Record(record::RecordArgs),
     /// Look at a map bundle: its id, classes, teacher, attributes and settings, student, and
     /// every map frame with its file and class.
     Map {
@@ -293,6 +299,7 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Cmd::Record(args) => gcnloc_shared::service::exit_with("gcnloc record", record::run(&args)),
         Cmd::Protocol { json } => {
             let p = gcnloc_shared::protocol::protocol();
             match json {
