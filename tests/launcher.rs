@@ -288,17 +288,57 @@ fn bad_pipeline_files_and_datasets_give_messages_that_name_the_file() {
     }
 }
 
-/// Issue 18, point 1: `gcnloc record` writes a live run to MCAP, and the registry's `mcap`
-/// package (which gcnloc did not write) reads it back: every topic with the count of the
-/// run's table, every image decodable to its size, the schemas valid JSON schemas.
-#[test]
-fn a_run_recorded_to_mcap_reads_back_with_the_mcap_package() {
+/// What the registry's `mcap` package reads in an MCAP file (tests/python/read_mcap.py, in
+/// the environment scripts/setup.sh makes).
+fn read_mcap(file: &Path) -> Value {
     let python = repo().join(".venv/bin/python");
     assert!(
         python.is_file(),
         "{} is missing: run scripts/setup.sh",
         python.display()
     );
+    let read = Command::new(&python)
+        .arg(repo().join("tests/python/read_mcap.py"))
+        .arg(file)
+        .output()
+        .unwrap();
+    assert!(read.status.success(), "{}", text(&read.stderr));
+    serde_json::from_slice(&read.stdout).unwrap()
+}
+
+/// `gcnloc run --record FILE` records the whole run: the recorder starts before the source,
+/// is in the table, and the file has every frame the table counts.
+#[test]
+fn gcnloc_run_record_records_the_whole_run() {
+    let dir = temp_dir("run-record");
+    let ns = unique_namespace("runrec");
+    let file = dir.join("run.mcap");
+    let (v, _) = run_pipeline(
+        &dir,
+        &format!(
+            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--end\", \"40\"]\n",
+            ns.as_str(),
+            format!("nordland:{}", nordland("winter").display())
+        ),
+        &["--record", file.to_str().unwrap()],
+    );
+    let row = summary_row(&v, "services", "service", "record");
+    assert_eq!(row["restarts"], 0, "{v}");
+    let got = read_mcap(&file);
+    for topic in ["frame/rgb", "frame/canny"] {
+        let received = &summary_row(&v, "topics", "topic", topic)["received"];
+        assert_eq!(received, 40, "{v}");
+        assert_eq!(&got["counts"][topic], received, "{topic}: {got}");
+    }
+    assert_eq!(got["images_bad"], 0, "{got}");
+    assert_no_shm_left(&ns);
+}
+
+/// Issue 18, point 1: `gcnloc record` writes a live run to MCAP, and the registry's `mcap`
+/// package (which gcnloc did not write) reads it back: every topic with the count of the
+/// run's table, every image decodable to its size, the schemas valid JSON schemas.
+#[test]
+fn a_run_recorded_to_mcap_reads_back_with_the_mcap_package() {
     let dir = temp_dir("record");
     let ns = unique_namespace("record");
     let file = dir.join("run.mcap");
@@ -325,13 +365,7 @@ fn a_run_recorded_to_mcap_reads_back_with_the_mcap_package() {
     let out = recorder.terminate(Duration::from_secs(30));
     assert!(out.status.success(), "{}", text(&out.stderr));
     drop(watch);
-    let read = Command::new(&python)
-        .arg(repo().join("tests/python/read_mcap.py"))
-        .arg(&file)
-        .output()
-        .unwrap();
-    assert!(read.status.success(), "{}", text(&read.stderr));
-    let got: Value = serde_json::from_slice(&read.stdout).unwrap();
+    let got = read_mcap(&file);
     for topic in ["frame/rgb", "frame/canny"] {
         let received = summary_row(&v, "topics", "topic", topic)["received"].clone();
         assert_eq!(got["counts"][topic], received, "{topic}: {got}");

@@ -76,6 +76,10 @@ enum Cmd {
         /// What to do with a stalled service.
         #[arg(long, value_enum, default_value_t = launcher::OnStall::Restart)]
         on_stall: launcher::OnStall,
+        /// Also record every topic of the run into this MCAP file (`gcnloc record`, started
+        /// before the source; the file is complete when the run ends).
+        #[arg(long)]
+        record: Option<PathBuf>,
     },
     /// Look at a dataset: frames, skips, distance, place classes and view sequences.
     Dataset {
@@ -250,6 +254,7 @@ fn main() -> ExitCode {
             namespace,
             stall_after,
             on_stall,
+            record,
         } => {
             let mut pipeline = match launcher::pipeline::Pipeline::load(&pipeline) {
                 Ok(p) => p,
@@ -260,6 +265,12 @@ fn main() -> ExitCode {
             };
             if let Some(ns) = namespace {
                 pipeline.namespace = ns;
+            }
+            if let Some(file) = &record {
+                if let Err(e) = pipeline.record_to(file) {
+                    eprintln!("gcnloc run: {e}");
+                    return ExitCode::from(2);
+                }
             }
             if !(stall_after.is_finite() && stall_after >= 0.0) {
                 eprintln!("gcnloc run: --stall-after must be 0 or a positive number of seconds, not {stall_after}");

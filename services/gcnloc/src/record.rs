@@ -194,10 +194,15 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         .seconds
         .map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
     let mut sequence = 0u32;
-    while rt.keep_running() && until.is_none_or(|u| Instant::now() < u) {
+    // After a stop request, what still waits on the topics is written too: passes over the
+    // inputs go on until one finds them all empty.
+    let mut draining = false;
+    loop {
+        draining |= !rt.keep_running() || until.is_some_and(|u| Instant::now() >= u);
+        let wait = Duration::from_millis(if draining { 0 } else { 1 });
         let mut idle = true;
         for (topic, input, channel) in inputs.iter_mut() {
-            let Some(frame) = input.next(Duration::from_millis(1))? else {
+            let Some(frame) = input.next(wait)? else {
                 continue;
             };
             idle = false;
@@ -225,6 +230,9 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
                     rt.skipped();
                 }
             }
+        }
+        if draining && idle {
+            break;
         }
         if idle {
             std::thread::sleep(Duration::from_millis(1));

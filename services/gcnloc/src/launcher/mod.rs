@@ -334,6 +334,7 @@ fn check_service_args(pipeline: &Pipeline, bin_dir: &Path) -> Result<(), RunErro
     for spec in pipeline.services.iter().filter(|s| !s.kind.is_outside()) {
         let binary = bin_dir.join(spec.kind.binary);
         let out = Command::new(&binary)
+            .args(spec.kind.subcommand)
             .args(&spec.args)
             .args(["--namespace", pipeline.namespace.as_str()])
             .args(["--instances", &spec.instances.to_string(), "--help"])
@@ -363,7 +364,8 @@ fn refuse_a_namespace_in_use(ns: &gcnloc_shared::topics::Namespace) -> Result<()
     let ours = |name: &str| {
         name == "launcher"
             || name.starts_with("monitor-")
-            || KINDS.iter().any(|k| {
+            // A recorder is a reader like any tool: it may watch a run it did not start.
+            || KINDS.iter().filter(|k| k.name != "record").any(|k| {
                 name.strip_prefix(k.name)
                     .is_some_and(|r| r.starts_with('-'))
             })
@@ -595,7 +597,8 @@ impl Ctx<'_> {
             None => (self.opts.bin_dir.join(inst.kind.binary), &[]),
         };
         let mut cmd = Command::new(&binary);
-        cmd.args(own_args)
+        cmd.args(inst.kind.subcommand)
+            .args(own_args)
             .args(&inst.args)
             .arg("--namespace")
             .arg(&ns)

@@ -56,6 +56,8 @@ pub struct Kind {
     /// An outside program: its command line (program, then its own arguments), instead of
     /// a gcnloc binary. Empty for gcnloc's services.
     pub command: &'static [String],
+    /// Arguments of the binary before the entry's own (`gcnloc record`'s subcommand).
+    pub subcommand: &'static [&'static str],
 }
 
 impl Kind {
@@ -84,6 +86,7 @@ pub const KINDS: &[Kind] = &[
         is_source: true,
         inputs: &[],
         command: &[],
+        subcommand: &[],
     },
     Kind {
         name: "canny",
@@ -95,6 +98,7 @@ pub const KINDS: &[Kind] = &[
         is_source: false,
         inputs: &[Topic::FrameRgb],
         command: &[],
+        subcommand: &[],
     },
     Kind {
         name: "segment",
@@ -106,6 +110,7 @@ pub const KINDS: &[Kind] = &[
         is_source: false,
         inputs: &[Topic::FrameRgb],
         command: &[],
+        subcommand: &[],
     },
     Kind {
         name: "depth",
@@ -117,6 +122,7 @@ pub const KINDS: &[Kind] = &[
         is_source: false,
         inputs: &[],
         command: &[],
+        subcommand: &[],
     },
     Kind {
         name: "teacher",
@@ -140,6 +146,7 @@ pub const KINDS: &[Kind] = &[
         is_source: false,
         inputs: &[],
         command: &[],
+        subcommand: &[],
     },
     Kind {
         name: "graph",
@@ -151,6 +158,7 @@ pub const KINDS: &[Kind] = &[
         is_source: false,
         inputs: &[],
         command: &[],
+        subcommand: &[],
     },
     Kind {
         name: "gcn",
@@ -162,6 +170,22 @@ pub const KINDS: &[Kind] = &[
         is_source: false,
         inputs: &[Topic::Graph],
         command: &[],
+        subcommand: &[],
+    },
+    // `gcnloc record`: every topic into an MCAP file (`gcnloc run --record FILE` adds it).
+    Kind {
+        name: "record",
+        binary: "gcnloc",
+        outputs: &[],
+        optional_outputs: &[],
+        counted_on: &[],
+        reads: &[
+            "source", "canny", "segment", "depth", "teacher", "graph", "gcn",
+        ],
+        is_source: false,
+        inputs: &[],
+        command: &[],
+        subcommand: &["record"],
     },
 ];
 
@@ -256,6 +280,24 @@ pub enum PipelineError {
 }
 
 impl Pipeline {
+    /// Adds a `record` entry writing every topic to `file` (`gcnloc run --record`).
+    pub fn record_to(&mut self, file: &Path) -> Result<(), PipelineError> {
+        let kind = kind("record").expect("a known kind");
+        if self.services.iter().any(|s| std::ptr::eq(s.kind, kind)) {
+            return Err(PipelineError::Invalid {
+                path: self.path.clone(),
+                message: "--record and a record entry: give one of them".into(),
+            });
+        }
+        let out = std::path::absolute(file).unwrap_or_else(|_| file.to_path_buf());
+        self.services.push(ServiceSpec {
+            kind,
+            args: vec!["--out".into(), out.display().to_string()],
+            instances: 1,
+        });
+        Ok(())
+    }
+
     pub fn load(path: &Path) -> Result<Self, PipelineError> {
         let text = std::fs::read_to_string(path).map_err(|source| PipelineError::Read {
             path: path.to_path_buf(),
@@ -396,6 +438,7 @@ fn outside(entry: &ServiceEntry, command: &[String]) -> Result<&'static Kind, St
         is_source: false,
         inputs: leak(inputs),
         command: Box::leak(command.to_vec().into_boxed_slice()),
+        subcommand: &[],
     })))
 }
 
