@@ -382,3 +382,62 @@ fn a_run_recorded_to_mcap_reads_back_with_the_mcap_package() {
     );
     assert_no_shm_left(&ns);
 }
+
+/// Issue 18, point 2: a recording replays into any service. A live run (source, canny,
+/// teacher, graph, student) is recorded; then teacher, graph and student run against the
+/// recording's frame/rgb and frame/canny (a `replay` entry as the source): they give the same
+/// localizations as the live run, graph for graph.
+#[test]
+fn services_against_a_replayed_recording_answer_as_the_live_run() {
+    let dir = temp_dir("replay");
+    let summer = first_60("summer", "replay");
+    let winter = first_60("winter", "replay");
+    let (s, w) = (
+        format!("nordland:{}", summer.display()),
+        format!("nordland:{}", winter.display()),
+    );
+    let map = dir.join("m.gcnloc");
+    let m = map.to_str().unwrap();
+    gcnloc(&["build-map", &s, "--attributes", "rgb,canny", "--out", m]);
+    gcnloc(&["train", &s, "--map", m, "--no-cache"]);
+    let ns = unique_namespace("replay");
+    let services = format!(
+        "[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n"
+    );
+    let live = dir.join("live.mcap");
+    let (v1, _) = run_pipeline(
+        &dir,
+        &format!(
+            "namespace = {:?}\n{services}[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {w:?}, \"--map\", {s:?}]\n",
+            ns.as_str()
+        ),
+        &["--record", live.to_str().unwrap()],
+    );
+    let again = dir.join("again.mcap");
+    let (v2, _) = run_pipeline(
+        &dir,
+        &format!(
+            "namespace = {:?}\n{services}[[service]]\nname = \"replay\"\nargs = [{:?}, \"--topics\", \"frame/rgb,frame/canny\"]\n",
+            ns.as_str(),
+            live.to_str().unwrap()
+        ),
+        &["--record", again.to_str().unwrap()],
+    );
+    for v in [&v1, &v2] {
+        assert_eq!(
+            summary_row(v, "topics", "topic", "frame/rgb")["received"],
+            60,
+            "{v}"
+        );
+    }
+    let (a, b) = (read_mcap(&live), read_mcap(&again));
+    let answers = a["localizations"].as_array().unwrap();
+    assert!(!answers.is_empty(), "{a}");
+    assert_eq!(
+        summary_row(&v1, "topics", "topic", "localization")["received"],
+        answers.len(),
+        "{v1}"
+    );
+    assert_eq!(a["localizations"], b["localizations"]);
+    assert_no_shm_left(&ns);
+}

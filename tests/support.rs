@@ -239,7 +239,7 @@ pub fn run_pipeline(dir: &Path, toml: &str, extra: &[&str]) -> (serde_json::Valu
     )
     .finish(Duration::from_secs(180));
     let err = text(&out.stderr);
-    assert!(out.status.success(), "{err}");
+    assert!(out.status.success(), "{err}\n{}", text(&out.stdout));
     let v = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
     (v, err)
 }

@@ -1,5 +1,6 @@
 """Reads an MCAP file with the `mcap` package (not written by gcnloc) and prints, as JSON, the
-messages per topic, the schemas, and whether every image decodes to its size.
+messages per topic, the schemas, whether every image decodes to its size, and the
+localizations (last frame id, class, probability, unknown) in frame order.
 
 usage: read_mcap.py FILE
 """
@@ -13,6 +14,7 @@ from mcap.reader import make_reader
 
 counts = collections.Counter()
 images_ok, images_bad, schemas = 0, 0, {}
+localizations = []
 with open(sys.argv[1], "rb") as f:
     reader = make_reader(f)
     summary = reader.get_summary()
@@ -22,6 +24,9 @@ with open(sys.argv[1], "rb") as f:
         if schema.name not in schemas:
             schemas[schema.name] = {"encoding": schema.encoding,
                                     "title": json.loads(schema.data).get("title")}
+        if schema.name == "gcnloc.Localization":
+            localizations.append([body["last_frame_id"], body["class"], body["probability"],
+                                  body["unknown"]])
         if schema.name == "foxglove.RawImage":
             pixels = base64.b64decode(body["data"])
             good = len(pixels) == body["step"] * body["height"] and \
@@ -35,4 +40,5 @@ print(json.dumps({
     "schemas": schemas,
     "images_ok": images_ok,
     "images_bad": images_bad,
+    "localizations": sorted(localizations),
 }))

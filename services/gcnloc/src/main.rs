@@ -15,6 +15,7 @@ mod launcher;
 mod map_info;
 mod offline;
 mod record;
+mod replay;
 
 use clap::{Parser, Subcommand};
 use gcnloc_shared::EXIT_BAD_INPUT;
@@ -100,6 +101,11 @@ enum Cmd {
     /// as JSON with JSON schemas, each with its gcnloc header; zstd chunks, streamed to disk,
     /// summary and index written at the end. Exit 2 on a file it cannot create.
     Record(record::RecordArgs),
+    /// Publish a recording's messages (`gcnloc record`) back on their topics with their
+    /// headers, as fast as the readers take them or at --rate times the recorded pace, so a
+    /// service can run against a recording. As a pipeline entry (`name = "replay"`) it is the
+    /// source.
+    Replay(replay::ReplayArgs),
     /// Look at a map bundle: its id, classes, teacher, attributes and settings, student, and
     /// every map frame with its file and class.
     Map {
@@ -310,6 +316,7 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Cmd::Replay(args) => gcnloc_shared::service::exit_with("gcnloc replay", replay::run(&args)),
         Cmd::Record(args) => gcnloc_shared::service::exit_with("gcnloc record", record::run(&args)),
         Cmd::Protocol { json } => {
             let p = gcnloc_shared::protocol::protocol();

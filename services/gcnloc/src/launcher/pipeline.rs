@@ -74,6 +74,27 @@ const RANKS: &[Topic] = &[
     Topic::Rank(Attribute::Depth),
 ];
 
+/// What a replay may publish: any topic a recording holds.
+const REPLAYED: &[Topic] = &[
+    Topic::FrameRgb,
+    Topic::FrameStereoLeft,
+    Topic::FrameStereoRight,
+    Topic::FrameCanny,
+    Topic::FrameSegment,
+    Topic::FrameSegmentIds,
+    Topic::FrameDepth,
+    Topic::Rank(Attribute::Rgb),
+    Topic::Rank(Attribute::Canny),
+    Topic::Rank(Attribute::Segment),
+    Topic::Rank(Attribute::Depth),
+    Topic::Images(Attribute::Rgb),
+    Topic::Images(Attribute::Canny),
+    Topic::Images(Attribute::Segment),
+    Topic::Images(Attribute::Depth),
+    Topic::Graph,
+    Topic::Localization,
+];
+
 /// Every service `gcnloc run` can start.
 pub const KINDS: &[Kind] = &[
     Kind {
@@ -171,6 +192,19 @@ pub const KINDS: &[Kind] = &[
         inputs: &[Topic::Graph],
         command: &[],
         subcommand: &[],
+    },
+    // `gcnloc replay`: a recording as the pipeline's source (its args: the file, --topics).
+    Kind {
+        name: "replay",
+        binary: "gcnloc",
+        outputs: &[],
+        optional_outputs: REPLAYED,
+        counted_on: &[Topic::FrameRgb],
+        reads: &[],
+        is_source: true,
+        inputs: &[],
+        command: &[],
+        subcommand: &["replay"],
     },
     // `gcnloc record`: every topic into an MCAP file (`gcnloc run --record FILE` adds it).
     Kind {
@@ -379,6 +413,17 @@ impl Pipeline {
                 "no source service: nothing would feed the pipeline".into(),
             ));
         }
+        let sources: Vec<&str> = services
+            .iter()
+            .filter(|s| s.kind.is_source)
+            .map(|s| s.kind.name)
+            .collect();
+        if sources.len() > 1 {
+            return Err(invalid(format!(
+                "{} are both sources: a pipeline has one",
+                sources.join(" and ")
+            )));
+        }
         check_inputs(&services).map_err(&invalid)?;
         let workdir = path
             .parent()
@@ -465,6 +510,8 @@ fn check_inputs(services: &[ServiceSpec]) -> Result<(), String> {
 /// to tell a stalled service from one held back by a full reader).
 pub fn reads(reader: &Kind, producer: &Kind) -> bool {
     reader.reads.contains(&producer.name)
+        // A replay stands in for the source (and the stages it recorded).
+        || (producer.is_source && reader.reads.contains(&"source"))
         || reader
             .inputs
             .iter()

@@ -1,0 +1,215 @@
+//! `gcnloc replay`: the messages of an MCAP recording (`gcnloc record`) published back on
+//! their topics with their headers, in the order they were recorded, so any service can run
+//! against a recording: as fast as the readers take them (blocking), or at `--rate` times the
+//! recorded pace. Frame ids are kept; each topic now has one publisher (id stride 1).
+//! As a pipeline entry (`name = "replay"`) it is the pipeline's source: the run ends when the
+//! recording is replayed.
+
+use base64::Engine as _;
+use gcnloc_shared::graph::Localization;
+use gcnloc_shared::messages::{FrameHeader, ServiceState};
+use gcnloc_shared::runtime::ServiceRuntime;
+use gcnloc_shared::service::{Failure, ServiceArgs};
+use gcnloc_shared::topics::Topic;
+use gcnloc_shared::transport::{FrameOutput, EXPECTED_FRAME_PIXELS};
+use serde_json::Value;
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args, Debug)]
+pub struct ReplayArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+    /// The recording (`gcnloc record`).
+    pub file: PathBuf,
+    /// Topics to replay, comma separated (default: every topic of the recording).
+    #[arg(long)]
+    pub topics: Option<String>,
+    /// Replay at this many times the recorded pace (default: as fast as the readers take
+    /// the messages).
+    #[arg(long)]
+    pub rate: Option<f64>,
+}
+
+/// One recorded message, decoded: its topic, header and payload bytes.
+fn decode(topic: Topic, v: &Value) -> Result<(FrameHeader, Vec<u8>), String> {
+    let b64 = base64::engine::general_purpose::STANDARD;
+    let h = v
+        .get("gcnloc_header")
+        .or_else(|| v.get("header"))
+        .ok_or("no gcnloc header")?;
+    let u = |k: &str| {
+        h[k].as_u64()
+            .ok_or_else(|| format!("header field {k} missing"))
+    };
+    let f = |k: &str| h[k].as_f64().unwrap_or(f64::NAN);
+    let header = FrameHeader {
+        frame_id: u("frame_id")?,
+        stamp_ns: u("stamp_ns")?,
+        dataset_index: u("dataset_index")?,
+        latitude: f("latitude"),
+        longitude: f("longitude"),
+        odometry_m: f("odometry_m"),
+        class_id: u("class_id")? as u32,
+        width: u("width")? as u32,
+        height: u("height")? as u32,
+        pixel_format: u("pixel_format")? as u32,
+        attribute: u("attribute")? as u32,
+        id_stride: 1,
+        producer_id: u("producer_id")? as u32,
+        feature: u("feature")? as u32,
+        publisher_pid: 0,
+        flags: u("flags")? as u32,
+    };
+    let payload = match topic {
+        Topic::Rank(_) | Topic::RankBox(_) | Topic::Images(_) => v["values"]
+            .as_array()
+            .ok_or("no values")?
+            .iter()
+            .map(|x| {
+                x.as_f64()
+                    .map(|x| x as f32)
+                    .ok_or("a value is not a number")
+            })
+            .collect::<Result<Vec<f32>, _>>()?
+            .iter()
+            .flat_map(|x| x.to_le_bytes())
+            .collect(),
+        Topic::Localization => {
+            let top5 = v["top5"]
+                .as_array()
+                .ok_or("no top5")?
+                .iter()
+                .map(|p| Some((p[0].as_u64()? as u32, p[1].as_f64()? as f32)))
+                .collect::<Option<Vec<_>>>()
+                .ok_or("top5 entries are (class, probability)")?;
+            let stamps: Vec<u64> = v["stamps_ns"]
+                .as_array()
+                .ok_or("no stamps_ns")?
+                .iter()
+                .filter_map(|s| s.as_u64())
+                .collect();
+            let l = Localization {
+                last_frame_id: v["last_frame_id"].as_u64().ok_or("no last_frame_id")?,
+                class: v["class"].as_u64().ok_or("no class")? as u32,
+                probability: v["probability"].as_f64().ok_or("no probability")? as f32,
+                top5,
+                stamps_ns: stamps
+                    .try_into()
+                    .map_err(|_| "stamps_ns is not five stamps")?,
+                unknown: v["unknown"].as_bool().unwrap_or(false),
+            };
+            let mut out = Vec::new();
+            l.write(&mut out);
+            out
+        }
+        _ => {
+            let field = if v.get("data").is_some() {
+                "data"
+            } else {
+                "payload"
+            };
+            b64.decode(v[field].as_str().ok_or("no data")?)
+                .map_err(|e| e.to_string())?
+        }
+    };
+    Ok((header, payload))
+}
+
+pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
+    a.service.check()?;
+    if let Some(r) = a.rate {
+        if !(r.is_finite() && r > 0.0) {
+            return Err(Failure::bad_input(format!(
+                "--rate must be a positive number, not {r}"
+            )));
+        }
+    }
+    let bad = |e: &dyn std::fmt::Display| Failure::bad_input(format!("{}: {e}", a.file.display()));
+    let bytes = std::fs::read(&a.file).map_err(|e| bad(&e))?;
+    let wanted: Option<Vec<Topic>> = match &a.topics {
+        Some(list) => Some(
+            list.split(',')
+                .map(|t| {
+                    Topic::parse(t.trim()).ok_or_else(|| {
+                        Failure::bad_input(format!("--topics: {t:?} is not a topic"))
+                    })
+                })
+                .collect::<Result<_, _>>()?,
+        ),
+        None => None,
+    };
+    // Every message first (a recording too damaged to read is refused before anything is
+    // published), in the order they were written.
+    let mut messages: Vec<(Topic, u64, FrameHeader, Vec<u8>)> = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).map_err(|e| bad(&e))? {
+        let m = m.map_err(|e| bad(&e))?;
+        let Some(topic) = Topic::parse(&m.channel.topic) else {
+            continue;
+        };
+        if wanted.as_ref().is_some_and(|w| !w.contains(&topic)) {
+            continue;
+        }
+        let v: Value = serde_json::from_slice(&m.data).map_err(|e| bad(&e))?;
+        let (h, payload) =
+            decode(topic, &v).map_err(|e| bad(&format!("a {} message: {e}", topic.name())))?;
+        messages.push((topic, m.log_time, h, payload));
+    }
+    let frames = messages.iter().filter(|m| m.0 == Topic::FrameRgb).count() as u64;
+    let mut rt = ServiceRuntime::start("replay", a.service.instance, &a.service.namespace)?;
+    let mut outputs: HashMap<Topic, FrameOutput> = HashMap::new();
+    let mut topics: Vec<Topic> = messages.iter().map(|m| m.0).collect();
+    topics.sort_by_key(|t| t.name());
+    topics.dedup();
+    for t in topics {
+        let size = match t {
+            Topic::FrameRgb | Topic::FrameSegment => EXPECTED_FRAME_PIXELS * 3,
+            _ => EXPECTED_FRAME_PIXELS,
+        };
+        outputs.insert(t, rt.frame_output(t, size, a.service.backpressure())?);
+    }
+    eprintln!(
+        "gcnloc replay: {} messages on {} topics from {}{}",
+        messages.len(),
+        outputs.len(),
+        a.file.display(),
+        a.rate
+            .map_or(" as fast as the readers take them".into(), |r| format!(
+                " at {r}× the recorded pace"
+            ))
+    );
+    rt.ready()?;
+    let (start, first_log) = (Instant::now(), messages.first().map_or(0, |m| m.1));
+    let mut done = 0u64;
+    for (topic, log_time, header, payload) in &messages {
+        if !rt.keep_running() {
+            break;
+        }
+        if let Some(r) = a.rate {
+            let due = Duration::from_secs_f64(log_time.saturating_sub(first_log) as f64 / 1e9 / r);
+            if let Some(wait) = due.checked_sub(start.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        let started = Instant::now();
+        let output = &outputs[topic];
+        let mut loan = output.loan_bytes(*header, payload.len())?;
+        loan.pixels_mut().copy_from_slice(payload);
+        loan.send()?;
+        rt.processed(started, header.frame_id);
+        // The pipeline counts frames: the source's frames are the recording's frame/rgb.
+        if *topic == Topic::FrameRgb {
+            rt.published(header.frame_id);
+            done += 1;
+            rt.set_progress(done, frames);
+        }
+        rt.tick(&[])?;
+    }
+    let state = match rt.keep_running() {
+        true => ServiceState::Finished,
+        false => ServiceState::Stopping,
+    };
+    rt.finish(state, &[])?;
+    Ok(())
+}
