@@ -441,3 +441,69 @@ fn services_against_a_replayed_recording_answer_as_the_live_run() {
     assert_eq!(a["localizations"], b["localizations"]);
     assert_no_shm_left(&ns);
 }
+
+/// Issue 18, point 3: `gcnloc view` serves a running pipeline over Foxglove's WebSocket
+/// protocol. A client of that protocol written with the registry's `websockets` package (not
+/// by gcnloc) gets serverInfo and the advertised channels, subscribes, and receives every
+/// frame the run's table counts, each decodable.
+#[test]
+fn the_live_view_speaks_foxglove_websocket_to_an_outside_client() {
+    use std::io::BufRead;
+    let python = repo().join(".venv/bin/python");
+    assert!(
+        python.is_file(),
+        "{} is missing: run scripts/setup.sh",
+        python.display()
+    );
+    let dir = temp_dir("view");
+    let ns = unique_namespace("view");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let watch = StatsWatch::open(&ns);
+    let view = Proc::spawn(Command::new(bin("gcnloc")).args([
+        "view",
+        "--namespace",
+        ns.as_str(),
+        "--listen",
+        &format!("127.0.0.1:{port}"),
+    ]));
+    watch.wait_for("the view", Duration::from_secs(30), |m| {
+        m.service_name() == "view"
+    });
+    let mut client = Proc::spawn(
+        Command::new(&python)
+            .arg(repo().join("tests/python/foxglove_client.py"))
+            .args([&port.to_string(), "60", "60"]),
+    );
+    let err = client.0.as_mut().unwrap().stderr.take().unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(err).read_line(&mut line).unwrap();
+    assert_eq!(line.trim(), "subscribed");
+    let (v, _) = run_pipeline(
+        &dir,
+        &format!(
+            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--end\", \"60\"]\n",
+            ns.as_str(),
+            format!("nordland:{}", nordland("winter").display())
+        ),
+        &[],
+    );
+    let out = client.finish(Duration::from_secs(90));
+    assert!(out.status.success(), "{}", text(&out.stdout));
+    let got: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(got["server"], "gcnloc");
+    assert_eq!(got["subprotocol"], "foxglove.websocket.v1");
+    assert_eq!(got["op"], serde_json::json!(["serverInfo", "advertise"]));
+    for topic in ["frame/rgb", "frame/canny"] {
+        let received = &summary_row(&v, "topics", "topic", topic)["received"];
+        assert_eq!(&got["counts"][topic], received, "{topic}: {got}");
+    }
+    assert_eq!(got["bad"], 0, "{got}");
+    let out = view.terminate(Duration::from_secs(30));
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    drop(watch);
+    assert_no_shm_left(&ns);
+}

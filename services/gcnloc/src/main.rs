@@ -16,6 +16,7 @@ mod map_info;
 mod offline;
 mod record;
 mod replay;
+mod view;
 
 use clap::{Parser, Subcommand};
 use gcnloc_shared::EXIT_BAD_INPUT;
@@ -106,6 +107,11 @@ enum Cmd {
     /// service can run against a recording. As a pipeline entry (`name = "replay"`) it is the
     /// source.
     Replay(replay::ReplayArgs),
+    /// Show a running pipeline live in Foxglove: a WebSocket server of Foxglove's protocol
+    /// (foxglove.websocket.v1) with every topic as a channel — the frames and attribute images
+    /// as RawImage, the localizations (predicted place, probability, top five, truth) and
+    /// the teacher's vectors as JSON. See docs/clients.md.
+    View(view::ViewArgs),
     /// Look at a map bundle: its id, classes, teacher, attributes and settings, student, and
     /// every map frame with its file and class.
     Map {
@@ -316,6 +322,7 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Cmd::View(args) => gcnloc_shared::service::exit_with("gcnloc view", view::run(&args)),
         Cmd::Replay(args) => gcnloc_shared::service::exit_with("gcnloc replay", replay::run(&args)),
         Cmd::Record(args) => gcnloc_shared::service::exit_with("gcnloc record", record::run(&args)),
         Cmd::Protocol { json } => {

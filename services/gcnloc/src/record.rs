@@ -43,7 +43,7 @@ pub struct RecordArgs {
 }
 
 /// The JSON schema of a message kind.
-fn schema(kind: &str) -> Value {
+pub fn schema(kind: &str) -> Value {
     let header =
         json!({"type": "object", "description": "the gcnloc FrameHeader (docs/protocol.md)"});
     match kind {
@@ -80,7 +80,7 @@ fn schema(kind: &str) -> Value {
     }
 }
 
-fn schema_of(topic: Topic) -> &'static str {
+pub fn schema_of(topic: Topic) -> &'static str {
     match topic {
         Topic::Rank(_) | Topic::RankBox(_) | Topic::Images(_) => "gcnloc.Vector",
         Topic::Localization => "gcnloc.Localization",
@@ -102,7 +102,7 @@ fn header_json(h: &FrameHeader) -> Value {
 }
 
 /// One message as JSON, or why it cannot be recorded.
-fn message(topic: Topic, frame: &Frame) -> Result<Value, String> {
+pub fn message(topic: Topic, frame: &Frame) -> Result<Value, String> {
     let h = frame.header();
     let b64 = base64::engine::general_purpose::STANDARD;
     let px = frame.pixels().map_err(|e| e.to_string())?;

@@ -1,0 +1,217 @@
+//! `gcnloc view`: a running pipeline live in Foxglove, over Foxglove's WebSocket protocol
+//! (`foxglove.websocket.v1`). Every topic is a channel with the encodings of `gcnloc record`
+//! (frames as `foxglove.RawImage`, the attribute images among them; localizations with the
+//! predicted place, its probability, the top five and the truth in the header's `class_id`);
+//! Foxglove's Image panel shows the frames, a Plot of `localization.class` against
+//! `localization.header.frame_id` the trajectory of predictions along the route.
+//!
+//! Each client gets `serverInfo` and `advertise` when it connects and then the messages of
+//! the channels it subscribes to: binary frames of opcode 1, the subscription id (u32), the
+//! log time (u64, the capture stamp) and the JSON message.
+
+use crate::record::{message, schema, schema_of};
+use gcnloc_shared::runtime::ServiceRuntime;
+use gcnloc_shared::service::{Failure, ServiceArgs};
+use gcnloc_shared::topics::Topic;
+use gcnloc_shared::transport::FrameInput;
+use serde_json::{json, Value};
+use std::collections::HashMap;
+use std::net::{TcpListener, TcpStream};
+use std::sync::mpsc::{channel, Receiver, Sender};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tungstenite::handshake::server::{Request, Response};
+use tungstenite::Message;
+
+const SUBPROTOCOL: &str = "foxglove.websocket.v1";
+
+#[derive(clap::Args, Debug)]
+pub struct ViewArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+    /// Where Foxglove connects (`ws://ADDRESS` in its "Foxglove WebSocket" connection).
+    #[arg(long, default_value = "127.0.0.1:8765")]
+    pub listen: String,
+    /// Topics to show, comma separated (default: every topic of a pipeline but `stats`).
+    #[arg(long)]
+    pub topics: Option<String>,
+}
+
+/// A message for the clients: channel id, log time, JSON bytes.
+type Out = (u32, u64, Arc<Vec<u8>>);
+
+/// Serves one client until it goes: the handshake, the channel list, then its subscriptions.
+fn serve(stream: TcpStream, advertise: String, messages: Receiver<Out>) {
+    let chosen = |req: &Request, mut resp: Response| {
+        let offered = req
+            .headers()
+            .get("Sec-WebSocket-Protocol")
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("");
+        if offered.split(',').any(|p| p.trim() == SUBPROTOCOL) {
+            resp.headers_mut().insert(
+                "Sec-WebSocket-Protocol",
+                SUBPROTOCOL.parse().expect("a header value"),
+            );
+        }
+        Ok(resp)
+    };
+    let Ok(mut ws) = tungstenite::accept_hdr(stream, chosen) else {
+        return;
+    };
+    let info = json!({"op": "serverInfo", "name": "gcnloc", "capabilities": [],
+        "supportedEncodings": [], "metadata": {}, "sessionId": std::process::id().to_string()});
+    if ws.send(Message::text(info.to_string())).is_err()
+        || ws.send(Message::text(advertise)).is_err()
+    {
+        return;
+    }
+    let _ = ws
+        .get_ref()
+        .set_read_timeout(Some(Duration::from_millis(5)));
+    // channel id → subscription id
+    let mut subscribed: HashMap<u32, u32> = HashMap::new();
+    loop {
+        match ws.read() {
+            Ok(Message::Text(t)) => {
+                let Ok(v) = serde_json::from_str::<Value>(&t) else {
+                    continue;
+                };
+                match v["op"].as_str() {
+                    Some("subscribe") => {
+                        for s in v["subscriptions"].as_array().into_iter().flatten() {
+                            if let (Some(id), Some(ch)) =
+                                (s["id"].as_u64(), s["channelId"].as_u64())
+                            {
+                                subscribed.insert(ch as u32, id as u32);
+                            }
+                        }
+                    }
+                    Some("unsubscribe") => {
+                        let gone: Vec<u64> = v["subscriptionIds"]
+                            .as_array()
+                            .into_iter()
+                            .flatten()
+                            .filter_map(|x| x.as_u64())
+                            .collect();
+                        subscribed.retain(|_, s| !gone.contains(&(*s as u64)));
+                    }
+                    _ => {}
+                }
+            }
+            Ok(Message::Close(_)) => return,
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
+            Err(_) => return,
+        }
+        loop {
+            match messages.try_recv() {
+                Ok((ch, time, data)) => {
+                    let Some(&sub) = subscribed.get(&ch) else {
+                        continue;
+                    };
+                    let mut frame = Vec::with_capacity(13 + data.len());
+                    frame.push(1u8);
+                    frame.extend_from_slice(&sub.to_le_bytes());
+                    frame.extend_from_slice(&time.to_le_bytes());
+                    frame.extend_from_slice(&data);
+                    if ws.send(Message::binary(frame)).is_err() {
+                        return;
+                    }
+                }
+                Err(std::sync::mpsc::TryRecvError::Empty) => break,
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => return,
+            }
+        }
+    }
+}
+
+pub fn run(a: &ViewArgs) -> Result<(), Failure> {
+    a.service.check()?;
+    let topics: Vec<Topic> = match &a.topics {
+        Some(list) => list
+            .split(',')
+            .map(|t| {
+                Topic::parse(t.trim())
+                    .ok_or_else(|| Failure::bad_input(format!("--topics: {t:?} is not a topic")))
+            })
+            .collect::<Result<_, _>>()?,
+        None => Topic::pipeline_topics()
+            .into_iter()
+            .filter(|t| *t != Topic::Stats)
+            .collect(),
+    };
+    let listener = TcpListener::bind(&a.listen)
+        .map_err(|e| Failure::bad_input(format!("--listen {}: {e}", a.listen)))?;
+    listener.set_nonblocking(true).map_err(Failure::fatal)?;
+    let channels: Vec<Value> = topics
+        .iter()
+        .enumerate()
+        .map(|(i, &t)| {
+            let kind = schema_of(t);
+            json!({"id": i as u32 + 1, "topic": t.name(), "encoding": "json",
+                "schemaName": kind, "schema": schema(kind).to_string(),
+                "schemaEncoding": "jsonschema"})
+        })
+        .collect();
+    let advertise = json!({"op": "advertise", "channels": channels}).to_string();
+    let mut rt = ServiceRuntime::start("view", a.service.instance, &a.service.namespace)?;
+    let mut inputs: Vec<(u32, Topic, FrameInput)> = Vec::new();
+    for (i, &t) in topics.iter().enumerate() {
+        inputs.push((i as u32 + 1, t, rt.frame_input(t)?));
+    }
+    let clients: Arc<Mutex<Vec<Sender<Out>>>> = Arc::default();
+    eprintln!(
+        "gcnloc view: {} topics of namespace {} on ws://{} (Foxglove: open a Foxglove WebSocket connection to it)",
+        inputs.len(),
+        a.service.namespace.as_str(),
+        a.listen
+    );
+    rt.ready()?;
+    while rt.keep_running() {
+        if let Ok((stream, _)) = listener.accept() {
+            let _ = stream.set_nonblocking(false);
+            let (tx, rx) = channel();
+            if let Ok(mut c) = clients.lock() {
+                c.push(tx);
+            }
+            let advertise = advertise.clone();
+            std::thread::spawn(move || serve(stream, advertise, rx));
+        }
+        let mut idle = true;
+        for (id, topic, input) in inputs.iter_mut() {
+            let Some(frame) = input.next(Duration::from_millis(1))? else {
+                continue;
+            };
+            idle = false;
+            let started = std::time::Instant::now();
+            let h = *frame.header();
+            match message(*topic, &frame) {
+                Ok(v) => {
+                    let data = Arc::new(serde_json::to_vec(&v).expect("plain data"));
+                    if let Ok(mut c) = clients.lock() {
+                        c.retain(|tx| tx.send((*id, h.stamp_ns, data.clone())).is_ok());
+                    }
+                    rt.processed(started, h.frame_id);
+                }
+                Err(e) => {
+                    let t = topic.name();
+                    eprintln!("gcnloc view: skipping a {t} message {}: {e}", h.frame_id);
+                    rt.skipped();
+                }
+            }
+        }
+        if idle {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let refs: Vec<&FrameInput> = inputs.iter().map(|(_, _, i)| i).collect();
+        rt.tick(&refs)?;
+    }
+    let refs: Vec<&FrameInput> = inputs.iter().map(|(_, _, i)| i).collect();
+    rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &refs)?;
+    Ok(())
+}
