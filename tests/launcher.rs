@@ -288,6 +288,15 @@ fn bad_pipeline_files_and_datasets_give_messages_that_name_the_file() {
     }
 }
 
+/// A pipeline of canny and the source, replaying the first `frames` bundled winter frames.
+fn canny_pipeline(ns: &gcnloc_shared::topics::Namespace, frames: usize) -> String {
+    format!(
+        "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--end\", \"{frames}\"]\n",
+        ns.as_str(),
+        format!("nordland:{}", nordland("winter").display())
+    )
+}
+
 /// What the registry's `mcap` package reads in an MCAP file (tests/python/read_mcap.py, in
 /// the environment scripts/setup.sh makes).
 fn read_mcap(file: &Path) -> Value {
@@ -315,11 +324,7 @@ fn gcnloc_run_record_records_the_whole_run() {
     let file = dir.join("run.mcap");
     let (v, _) = run_pipeline(
         &dir,
-        &format!(
-            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--end\", \"40\"]\n",
-            ns.as_str(),
-            format!("nordland:{}", nordland("winter").display())
-        ),
+        &canny_pipeline(&ns, 40),
         &["--record", file.to_str().unwrap()],
     );
     let row = summary_row(&v, "services", "service", "record");
@@ -353,15 +358,7 @@ fn a_run_recorded_to_mcap_reads_back_with_the_mcap_package() {
     watch.wait_for("the recorder", Duration::from_secs(30), |m| {
         m.service_name() == "record"
     });
-    let (v, _) = run_pipeline(
-        &dir,
-        &format!(
-            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--end\", \"60\"]\n",
-            ns.as_str(),
-            format!("nordland:{}", nordland("winter").display())
-        ),
-        &[],
-    );
+    let (v, _) = run_pipeline(&dir, &canny_pipeline(&ns, 60), &[]);
     let out = recorder.terminate(Duration::from_secs(30));
     assert!(out.status.success(), "{}", text(&out.stderr));
     drop(watch);
@@ -482,15 +479,7 @@ fn the_live_view_speaks_foxglove_websocket_to_an_outside_client() {
     let mut line = String::new();
     std::io::BufReader::new(err).read_line(&mut line).unwrap();
     assert_eq!(line.trim(), "subscribed");
-    let (v, _) = run_pipeline(
-        &dir,
-        &format!(
-            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--end\", \"60\"]\n",
-            ns.as_str(),
-            format!("nordland:{}", nordland("winter").display())
-        ),
-        &[],
-    );
+    let (v, _) = run_pipeline(&dir, &canny_pipeline(&ns, 60), &[]);
     let out = client.finish(Duration::from_secs(90));
     assert!(out.status.success(), "{}", text(&out.stdout));
     let got: Value = serde_json::from_slice(&out.stdout).unwrap();

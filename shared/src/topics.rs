@@ -90,24 +90,44 @@ pub enum Topic {
     Bench(u8),
 }
 
+/// The topics a pipeline uses, in dataflow order; `stats` last.
+pub const PIPELINE_TOPICS: &[Topic] = {
+    use crate::messages::Attribute::{Canny, Depth, Rgb, Segment};
+    &[
+        Topic::FrameRgb,
+        Topic::FrameStereoLeft,
+        Topic::FrameStereoRight,
+        Topic::FrameCanny,
+        Topic::FrameSegment,
+        Topic::FrameSegmentIds,
+        Topic::FrameDepth,
+        Topic::Rank(Rgb),
+        Topic::Rank(Canny),
+        Topic::Rank(Depth),
+        Topic::Rank(Segment),
+        Topic::RankBox(1),
+        Topic::RankBox(2),
+        Topic::RankBox(3),
+        Topic::Images(Rgb),
+        Topic::Images(Canny),
+        Topic::Images(Depth),
+        Topic::Images(Segment),
+        Topic::Graph,
+        Topic::Localization,
+        Topic::Stats,
+    ]
+};
+
+/// The topics of frames and messages (every pipeline topic but `stats`).
+pub const MESSAGE_TOPICS: &[Topic] = match PIPELINE_TOPICS.split_last() {
+    Some((_, rest)) => rest,
+    None => &[],
+};
+
 impl Topic {
-    /// The topics a pipeline uses, in dataflow order.
+    /// The topics a pipeline uses, in dataflow order ([`PIPELINE_TOPICS`]).
     pub fn pipeline_topics() -> Vec<Topic> {
-        use crate::messages::Attribute;
-        let mut t = vec![
-            Topic::FrameRgb,
-            Topic::FrameStereoLeft,
-            Topic::FrameStereoRight,
-            Topic::FrameCanny,
-            Topic::FrameSegment,
-            Topic::FrameSegmentIds,
-            Topic::FrameDepth,
-        ];
-        t.extend(Attribute::ALL.map(Topic::Rank));
-        t.extend(crate::graph::SVSL_BOX_IDS.map(Topic::RankBox));
-        t.extend(Attribute::ALL.map(Topic::Images));
-        t.extend([Topic::Graph, Topic::Localization, Topic::Stats]);
-        t
+        PIPELINE_TOPICS.to_vec()
     }
 
     /// The pipeline topic called `name` (`frame/rgb`, `rank/canny`, …).

@@ -149,10 +149,7 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
                 })
             })
             .collect::<Result<_, _>>()?,
-        None => Topic::pipeline_topics()
-            .into_iter()
-            .filter(|t| *t != Topic::Stats)
-            .collect(),
+        None => gcnloc_shared::topics::MESSAGE_TOPICS.to_vec(),
     };
     let file = std::fs::File::create(&a.out)
         .map_err(|e| Failure::bad_input(format!("{}: {e}", a.out.display())))?;

@@ -140,10 +140,7 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
                     .ok_or_else(|| Failure::bad_input(format!("--topics: {t:?} is not a topic")))
             })
             .collect::<Result<_, _>>()?,
-        None => Topic::pipeline_topics()
-            .into_iter()
-            .filter(|t| *t != Topic::Stats)
-            .collect(),
+        None => gcnloc_shared::topics::MESSAGE_TOPICS.to_vec(),
     };
     let listener = TcpListener::bind(&a.listen)
         .map_err(|e| Failure::bad_input(format!("--listen {}: {e}", a.listen)))?;

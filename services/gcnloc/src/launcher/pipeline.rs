@@ -74,27 +74,6 @@ const RANKS: &[Topic] = &[
     Topic::Rank(Attribute::Depth),
 ];
 
-/// What a replay may publish: any topic a recording holds.
-const REPLAYED: &[Topic] = &[
-    Topic::FrameRgb,
-    Topic::FrameStereoLeft,
-    Topic::FrameStereoRight,
-    Topic::FrameCanny,
-    Topic::FrameSegment,
-    Topic::FrameSegmentIds,
-    Topic::FrameDepth,
-    Topic::Rank(Attribute::Rgb),
-    Topic::Rank(Attribute::Canny),
-    Topic::Rank(Attribute::Segment),
-    Topic::Rank(Attribute::Depth),
-    Topic::Images(Attribute::Rgb),
-    Topic::Images(Attribute::Canny),
-    Topic::Images(Attribute::Segment),
-    Topic::Images(Attribute::Depth),
-    Topic::Graph,
-    Topic::Localization,
-];
-
 /// Every service `gcnloc run` can start.
 pub const KINDS: &[Kind] = &[
     Kind {
@@ -198,7 +177,8 @@ pub const KINDS: &[Kind] = &[
         name: "replay",
         binary: "gcnloc",
         outputs: &[],
-        optional_outputs: REPLAYED,
+        // Any topic a recording holds.
+        optional_outputs: gcnloc_shared::topics::MESSAGE_TOPICS,
         counted_on: &[Topic::FrameRgb],
         reads: &[],
         is_source: true,
