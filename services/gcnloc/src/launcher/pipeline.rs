@@ -74,6 +74,21 @@ const RANKS: &[Topic] = &[
     Topic::Rank(Attribute::Depth),
 ];
 
+/// What a kind has unless it says otherwise: no topics, no readers, not a source, a gcnloc
+/// binary of its own.
+const SERVICE: Kind = Kind {
+    name: "",
+    binary: "",
+    outputs: &[],
+    optional_outputs: &[],
+    counted_on: &[],
+    reads: &[],
+    is_source: false,
+    inputs: &[],
+    command: &[],
+    subcommand: &[],
+};
+
 /// Every service `gcnloc run` can start.
 pub const KINDS: &[Kind] = &[
     Kind {
@@ -82,52 +97,38 @@ pub const KINDS: &[Kind] = &[
         outputs: &[Topic::FrameRgb],
         optional_outputs: &[Topic::FrameStereoLeft, Topic::FrameStereoRight],
         counted_on: &[Topic::FrameRgb],
-        reads: &[],
         is_source: true,
-        inputs: &[],
-        command: &[],
-        subcommand: &[],
+        ..SERVICE
     },
     Kind {
         name: "canny",
         binary: "gcnloc-canny",
         outputs: &[Topic::FrameCanny],
-        optional_outputs: &[],
         counted_on: &[Topic::FrameCanny],
         reads: &["source"],
-        is_source: false,
         inputs: &[Topic::FrameRgb],
-        command: &[],
-        subcommand: &[],
+        ..SERVICE
     },
     Kind {
         name: "segment",
         binary: "gcnloc-segment",
         outputs: &[Topic::FrameSegment, Topic::FrameSegmentIds],
-        optional_outputs: &[],
         counted_on: &[Topic::FrameSegment],
         reads: &["source"],
-        is_source: false,
         inputs: &[Topic::FrameRgb],
-        command: &[],
-        subcommand: &[],
+        ..SERVICE
     },
     Kind {
         name: "depth",
         binary: "gcnloc-depth",
         outputs: &[Topic::FrameDepth],
-        optional_outputs: &[],
         counted_on: &[Topic::FrameDepth],
         reads: &["source"],
-        is_source: false,
-        inputs: &[],
-        command: &[],
-        subcommand: &[],
+        ..SERVICE
     },
     Kind {
         name: "teacher",
         binary: "gcnloc-teacher",
-        outputs: &[],
         optional_outputs: &[
             Topic::Rank(Attribute::Rgb),
             Topic::Rank(Attribute::Canny),
@@ -143,63 +144,45 @@ pub const KINDS: &[Kind] = &[
         ],
         counted_on: RANKS,
         reads: &["source", "canny", "segment", "depth"],
-        is_source: false,
-        inputs: &[],
-        command: &[],
-        subcommand: &[],
+        ..SERVICE
     },
     Kind {
         name: "graph",
         binary: "gcnloc-graph",
         outputs: &[Topic::Graph],
-        optional_outputs: &[],
         counted_on: &[Topic::Graph],
         reads: &["teacher"],
-        is_source: false,
-        inputs: &[],
-        command: &[],
-        subcommand: &[],
+        ..SERVICE
     },
     Kind {
         name: "gcn",
         binary: "gcnloc-gcn",
         outputs: &[Topic::Localization],
-        optional_outputs: &[],
         counted_on: &[Topic::Localization],
         reads: &["graph"],
-        is_source: false,
         inputs: &[Topic::Graph],
-        command: &[],
-        subcommand: &[],
+        ..SERVICE
     },
     // `gcnloc replay`: a recording as the pipeline's source (its args: the file, --topics).
     Kind {
         name: "replay",
         binary: "gcnloc",
-        outputs: &[],
         // Any topic a recording holds.
         optional_outputs: gcnloc_shared::topics::MESSAGE_TOPICS,
         counted_on: &[Topic::FrameRgb],
-        reads: &[],
         is_source: true,
-        inputs: &[],
-        command: &[],
         subcommand: &["replay"],
+        ..SERVICE
     },
     // `gcnloc record`: every topic into an MCAP file (`gcnloc run --record FILE` adds it).
     Kind {
         name: "record",
         binary: "gcnloc",
-        outputs: &[],
-        optional_outputs: &[],
-        counted_on: &[],
         reads: &[
             "source", "canny", "segment", "depth", "teacher", "graph", "gcn",
         ],
-        is_source: false,
-        inputs: &[],
-        command: &[],
         subcommand: &["record"],
+        ..SERVICE
     },
 ];
 
