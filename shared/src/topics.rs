@@ -130,6 +130,16 @@ impl Topic {
         PIPELINE_TOPICS.to_vec()
     }
 
+    /// A comma-separated list of pipeline topics (an option's value), naming an unknown one.
+    pub fn parse_list(s: &str) -> Result<Vec<Topic>, String> {
+        s.split(',')
+            .map(|t| {
+                Topic::parse(t.trim())
+                    .ok_or_else(|| format!("{t:?} is not a topic (gcnloc protocol lists them)"))
+            })
+            .collect()
+    }
+
     /// The pipeline topic called `name` (`frame/rgb`, `rank/canny`, …).
     pub fn parse(name: &str) -> Option<Topic> {
         Self::pipeline_topics()

@@ -577,6 +577,15 @@ impl Frame {
         self.pixels()
     }
 
+    /// The values of an F32 vector (a rank vector, an image list), little endian.
+    pub fn f32_values(&self) -> Result<Vec<f32>, BadFrame> {
+        Ok(self
+            .pixels_as(crate::messages::PixelFormat::F32)?
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect())
+    }
+
     /// The pixel bytes, checked against the header's size and format.
     pub fn pixels(&self) -> Result<&[u8], BadFrame> {
         let h = self.header();

@@ -122,10 +122,7 @@ pub fn message(topic: Topic, frame: &Frame) -> Result<Value, String> {
             })
         }
         "gcnloc.Vector" => {
-            let values: Vec<f32> = px
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                .collect();
+            let values = frame.f32_values().map_err(|e| e.to_string())?;
             json!({"header": header_json(h), "values": values})
         }
         "gcnloc.Localization" => {
@@ -141,14 +138,9 @@ pub fn message(topic: Topic, frame: &Frame) -> Result<Value, String> {
 pub fn run(a: &RecordArgs) -> Result<(), Failure> {
     a.service.check()?;
     let topics: Vec<Topic> = match &a.topics {
-        Some(list) => list
-            .split(',')
-            .map(|t| {
-                Topic::parse(t.trim()).ok_or_else(|| {
-                    Failure::bad_input(format!("--topics: {t:?} is not a topic (gcnloc protocol)"))
-                })
-            })
-            .collect::<Result<_, _>>()?,
+        Some(list) => {
+            Topic::parse_list(list).map_err(|e| Failure::bad_input(format!("--topics: {e}")))?
+        }
         None => gcnloc_shared::topics::MESSAGE_TOPICS.to_vec(),
     };
     let file = std::fs::File::create(&a.out)

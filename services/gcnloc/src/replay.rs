@@ -98,7 +98,7 @@ fn decode(topic: Topic, v: &Value) -> Result<(FrameHeader, Vec<u8>), String> {
                 stamps_ns: stamps
                     .try_into()
                     .map_err(|_| "stamps_ns is not five stamps")?,
-                unknown: v["unknown"].as_bool().unwrap_or(false),
+                unknown: v["unknown"].as_bool().ok_or("no unknown flag")?,
             };
             let mut out = Vec::new();
             l.write(&mut out);
@@ -130,13 +130,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
     let bytes = std::fs::read(&a.file).map_err(|e| bad(&e))?;
     let wanted: Option<Vec<Topic>> = match &a.topics {
         Some(list) => Some(
-            list.split(',')
-                .map(|t| {
-                    Topic::parse(t.trim()).ok_or_else(|| {
-                        Failure::bad_input(format!("--topics: {t:?} is not a topic"))
-                    })
-                })
-                .collect::<Result<_, _>>()?,
+            Topic::parse_list(list).map_err(|e| Failure::bad_input(format!("--topics: {e}")))?,
         ),
         None => None,
     };

@@ -133,13 +133,9 @@ fn serve(stream: TcpStream, advertise: String, messages: Receiver<Out>) {
 pub fn run(a: &ViewArgs) -> Result<(), Failure> {
     a.service.check()?;
     let topics: Vec<Topic> = match &a.topics {
-        Some(list) => list
-            .split(',')
-            .map(|t| {
-                Topic::parse(t.trim())
-                    .ok_or_else(|| Failure::bad_input(format!("--topics: {t:?} is not a topic")))
-            })
-            .collect::<Result<_, _>>()?,
+        Some(list) => {
+            Topic::parse_list(list).map_err(|e| Failure::bad_input(format!("--topics: {e}")))?
+        }
         None => gcnloc_shared::topics::MESSAGE_TOPICS.to_vec(),
     };
     let listener = TcpListener::bind(&a.listen)
@@ -187,6 +183,12 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
             idle = false;
             let started = std::time::Instant::now();
             let h = *frame.header();
+            // Nobody connected: the frame is read (so the pipeline is never held back) but
+            // not converted.
+            if clients.lock().is_ok_and(|c| c.is_empty()) {
+                rt.processed(started, h.frame_id);
+                continue;
+            }
             match message(*topic, &frame) {
                 Ok(v) => {
                     let data = Arc::new(serde_json::to_vec(&v).expect("plain data"));

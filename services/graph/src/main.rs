@@ -4,9 +4,7 @@ use clap::Parser;
 use gcnloc_graph::{Assembled, Assembler, RankVector};
 use gcnloc_shared::graph::{GraphKind, GraphMessage, GraphSpec, SceneGraph, SVSL_BOX_IDS};
 use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::messages::{
-    Attribute, AttributeList, FrameHeader, PixelFormat, VectorKind, NO_CLASS,
-};
+use gcnloc_shared::messages::{Attribute, AttributeList, FrameHeader, VectorKind, NO_CLASS};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
@@ -91,11 +89,9 @@ struct Expected {
 /// A rank message as the assembler takes it, once its size, feature and map are checked.
 fn rank_vector(frame: &Frame, dim: usize, expected: &mut Expected) -> Result<RankVector, String> {
     let h = frame.header();
-    let px = frame
-        .pixels_as(PixelFormat::F32)
-        .map_err(|e| e.to_string())?;
-    if px.len() != dim * 4 {
-        return Err(format!("{} values, the graph takes {dim}", px.len() / 4));
+    let values = frame.f32_values().map_err(|e| e.to_string())?;
+    if values.len() != dim {
+        return Err(format!("{} values, the graph takes {dim}", values.len()));
     }
     if h.feature != expected.feature as u32 {
         let given = VectorKind::from_u32(h.feature).map_or("unknown", |k| k.name());
@@ -117,10 +113,6 @@ fn rank_vector(frame: &Frame, dim: usize, expected: &mut Expected) -> Result<Ran
         None => expected.map_id = Some(h.producer_id),
     }
     let attribute = h.attribute().map_err(|e| e.to_string())?;
-    let values = px
-        .chunks_exact(4)
-        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        .collect();
     Ok(RankVector {
         frame_id: h.frame_id,
         stamp_ns: h.stamp_ns,

@@ -169,12 +169,7 @@ fn read_answer(frame: &Frame) -> Reading {
         }
         Ok(PixelFormat::F32) => {
             let scored = truth.and_then(|t| {
-                let values: Vec<f32> = frame
-                    .pixels()
-                    .ok()?
-                    .chunks_exact(4)
-                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                    .collect();
+                let values = frame.f32_values().ok()?;
                 Some((
                     VectorKind::from_u32(h.feature)?.predicted_class(&values)?,
                     t,
