@@ -330,6 +330,68 @@ impl FrameHeader {
         .with_bytes(len)
     }
 
+    /// Bytes of [`FrameHeader::to_wire`]: the `#[repr(C)]` layout of docs/protocol.md.
+    pub const WIRE_BYTES: usize = std::mem::size_of::<Self>();
+
+    /// The header as bytes for a link between hosts (`gcnloc-bridge`): the shared-memory
+    /// layout, fields at their offsets, little-endian whatever the host.
+    pub fn to_wire(&self) -> [u8; Self::WIRE_BYTES] {
+        let mut b = [0u8; Self::WIRE_BYTES];
+        let mut at = 0;
+        let mut put = |bytes: &[u8]| {
+            b[at..at + bytes.len()].copy_from_slice(bytes);
+            at += bytes.len();
+        };
+        put(&self.frame_id.to_le_bytes());
+        put(&self.stamp_ns.to_le_bytes());
+        put(&self.dataset_index.to_le_bytes());
+        put(&self.latitude.to_le_bytes());
+        put(&self.longitude.to_le_bytes());
+        put(&self.odometry_m.to_le_bytes());
+        for v in [
+            self.class_id,
+            self.width,
+            self.height,
+            self.pixel_format,
+            self.attribute,
+            self.id_stride,
+            self.producer_id,
+            self.feature,
+            self.publisher_pid,
+            self.flags,
+        ] {
+            put(&v.to_le_bytes());
+        }
+        b
+    }
+
+    /// A header read back from [`FrameHeader::to_wire`] bytes (the first
+    /// [`FrameHeader::WIRE_BYTES`] of `bytes`), or `None` when there are fewer.
+    pub fn from_wire(bytes: &[u8]) -> Option<Self> {
+        let b = bytes.get(..Self::WIRE_BYTES)?;
+        let u64_at = |i: usize| u64::from_le_bytes(b[i..i + 8].try_into().expect("8 bytes"));
+        let f64_at = |i: usize| f64::from_bits(u64_at(i));
+        let u32_at = |i: usize| u32::from_le_bytes(b[i..i + 4].try_into().expect("4 bytes"));
+        Some(Self {
+            frame_id: u64_at(0),
+            stamp_ns: u64_at(8),
+            dataset_index: u64_at(16),
+            latitude: f64_at(24),
+            longitude: f64_at(32),
+            odometry_m: f64_at(40),
+            class_id: u32_at(48),
+            width: u32_at(52),
+            height: u32_at(56),
+            pixel_format: u32_at(60),
+            attribute: u32_at(64),
+            id_stride: u32_at(68),
+            producer_id: u32_at(72),
+            feature: u32_at(76),
+            publisher_pid: u32_at(80),
+            flags: u32_at(84),
+        })
+    }
+
     fn bad(&self, field: &'static str, value: u32) -> BadField {
         BadField {
             frame_id: self.frame_id,
@@ -465,6 +527,43 @@ impl fmt::Display for StatsMessage {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The wire bytes are the shared-memory layout: each field at its `offset_of!`, in
+    /// little-endian, and read back to the same header.
+    #[test]
+    fn a_header_crosses_the_wire_field_for_field() {
+        let h = FrameHeader {
+            frame_id: 0x0102_0304_0506_0708,
+            stamp_ns: 9,
+            dataset_index: 10,
+            latitude: 63.5,
+            longitude: f64::NAN,
+            odometry_m: -1.25,
+            class_id: NO_CLASS,
+            width: 1080,
+            height: 800,
+            pixel_format: 1,
+            attribute: 3,
+            id_stride: 2,
+            producer_id: 0xdead_beef,
+            feature: 4,
+            publisher_pid: 4242,
+            flags: 1,
+        };
+        let w = h.to_wire();
+        let at = |o: usize, n: usize| &w[o..o + n];
+        use std::mem::offset_of;
+        assert_eq!(at(offset_of!(FrameHeader, frame_id), 8), &h.frame_id.to_le_bytes());
+        assert_eq!(at(offset_of!(FrameHeader, odometry_m), 8), &h.odometry_m.to_le_bytes());
+        assert_eq!(at(offset_of!(FrameHeader, class_id), 4), &h.class_id.to_le_bytes());
+        assert_eq!(at(offset_of!(FrameHeader, id_stride), 4), &h.id_stride.to_le_bytes());
+        assert_eq!(at(offset_of!(FrameHeader, producer_id), 4), &h.producer_id.to_le_bytes());
+        assert_eq!(at(offset_of!(FrameHeader, flags), 4), &h.flags.to_le_bytes());
+        let back = FrameHeader::from_wire(&w).unwrap();
+        assert!(back.longitude.is_nan());
+        assert_eq!(FrameHeader { longitude: 0.0, ..back }, FrameHeader { longitude: 0.0, ..h });
+        assert_eq!(FrameHeader::from_wire(&w[..87]), None);
+    }
 
     #[test]
     fn vectors_predict_their_best_class() {

@@ -49,6 +49,15 @@ impl ServiceArgs {
     }
 }
 
+/// The topics an option `--topics a,b,…` names (`None` without the option), refused as bad
+/// input naming the unknown topic (`gcnloc record`, `replay`, `view`, `gcnloc-bridge`).
+pub fn topics_option(list: Option<&str>) -> Result<Option<Vec<crate::topics::Topic>>, Failure> {
+    list.map(|l| {
+        crate::topics::Topic::parse_list(l).map_err(|e| Failure::bad_input(format!("--topics: {e}")))
+    })
+    .transpose()
+}
+
 fn parse_namespace(s: &str) -> Result<Namespace, String> {
     Namespace::new(s).map_err(|e| e.to_string())
 }

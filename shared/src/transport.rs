@@ -322,6 +322,15 @@ pub fn frame_publishers(
 /// RobotCar frames); a larger frame grows the segment on demand.
 pub const EXPECTED_FRAME_PIXELS: usize = 1080 * 800;
 
+/// The payload size an output of `topic` is first sized for, when the frames are not known
+/// yet (a replay, a bridge): three bytes a pixel for colour images, one otherwise.
+pub fn expected_frame_bytes(topic: Topic) -> usize {
+    match topic {
+        Topic::FrameRgb | Topic::FrameSegment => EXPECTED_FRAME_PIXELS * 3,
+        _ => EXPECTED_FRAME_PIXELS,
+    }
+}
+
 /// Publishes image frames on one topic.
 pub struct FrameOutput {
     topic: String,

@@ -17,7 +17,7 @@ use base64::Engine as _;
 use gcnloc_shared::graph::Localization;
 use gcnloc_shared::messages::{FrameHeader, PixelFormat};
 use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{Failure, ServiceArgs};
+use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Frame, FrameInput};
@@ -137,12 +137,8 @@ pub fn message(topic: Topic, frame: &Frame) -> Result<Value, String> {
 
 pub fn run(a: &RecordArgs) -> Result<(), Failure> {
     a.service.check()?;
-    let topics: Vec<Topic> = match &a.topics {
-        Some(list) => {
-            Topic::parse_list(list).map_err(|e| Failure::bad_input(format!("--topics: {e}")))?
-        }
-        None => gcnloc_shared::topics::MESSAGE_TOPICS.to_vec(),
-    };
+    let topics: Vec<Topic> = topics_option(a.topics.as_deref())?
+        .unwrap_or_else(|| gcnloc_shared::topics::MESSAGE_TOPICS.to_vec());
     let file = std::fs::File::create(&a.out)
         .map_err(|e| Failure::bad_input(format!("{}: {e}", a.out.display())))?;
     let failed = |e: &dyn std::fmt::Display| Failure::fatal(format!("{}: {e}", a.out.display()));

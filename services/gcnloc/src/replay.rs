@@ -9,9 +9,9 @@ use base64::Engine as _;
 use gcnloc_shared::graph::Localization;
 use gcnloc_shared::messages::{FrameHeader, ServiceState};
 use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{Failure, ServiceArgs};
+use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{FrameOutput, EXPECTED_FRAME_PIXELS};
+use gcnloc_shared::transport::{expected_frame_bytes, FrameOutput};
 use serde_json::Value;
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -128,12 +128,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
     }
     let bad = |e: &dyn std::fmt::Display| Failure::bad_input(format!("{}: {e}", a.file.display()));
     let bytes = std::fs::read(&a.file).map_err(|e| bad(&e))?;
-    let wanted: Option<Vec<Topic>> = match &a.topics {
-        Some(list) => Some(
-            Topic::parse_list(list).map_err(|e| Failure::bad_input(format!("--topics: {e}")))?,
-        ),
-        None => None,
-    };
+    let wanted: Option<Vec<Topic>> = topics_option(a.topics.as_deref())?;
     // Every message first (a recording too damaged to read is refused before anything is
     // published), in the order they were written.
     let mut messages: Vec<(Topic, u64, FrameHeader, Vec<u8>)> = Vec::new();
@@ -157,11 +152,8 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
     topics.sort_by_key(|t| t.name());
     topics.dedup();
     for t in topics {
-        let size = match t {
-            Topic::FrameRgb | Topic::FrameSegment => EXPECTED_FRAME_PIXELS * 3,
-            _ => EXPECTED_FRAME_PIXELS,
-        };
-        outputs.insert(t, rt.frame_output(t, size, a.service.backpressure())?);
+        let output = rt.frame_output(t, expected_frame_bytes(t), a.service.backpressure())?;
+        outputs.insert(t, output);
     }
     eprintln!(
         "gcnloc replay: {} messages on {} topics from {}{}",

@@ -11,7 +11,7 @@
 
 use crate::record::{message, schema, schema_of};
 use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{Failure, ServiceArgs};
+use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::FrameInput;
 use serde_json::{json, Value};
@@ -132,12 +132,8 @@ fn serve(stream: TcpStream, advertise: String, messages: Receiver<Out>) {
 
 pub fn run(a: &ViewArgs) -> Result<(), Failure> {
     a.service.check()?;
-    let topics: Vec<Topic> = match &a.topics {
-        Some(list) => {
-            Topic::parse_list(list).map_err(|e| Failure::bad_input(format!("--topics: {e}")))?
-        }
-        None => gcnloc_shared::topics::MESSAGE_TOPICS.to_vec(),
-    };
+    let topics: Vec<Topic> = topics_option(a.topics.as_deref())?
+        .unwrap_or_else(|| gcnloc_shared::topics::MESSAGE_TOPICS.to_vec());
     let listener = TcpListener::bind(&a.listen)
         .map_err(|e| Failure::bad_input(format!("--listen {}: {e}", a.listen)))?;
     listener.set_nonblocking(true).map_err(Failure::fatal)?;

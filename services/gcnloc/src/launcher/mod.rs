@@ -496,7 +496,8 @@ impl Ctx<'_> {
     }
 
     /// Frames the source published (ids 0..n): the newest id any reader saw, or what the
-    /// source's last process says it published after its first id, whichever is more.
+    /// source's last process says it published after its first id (with, for a bridge in,
+    /// the far source's frames it knows were lost on the link), whichever is more.
     fn source_frames(&self, monitors: &[Monitor]) -> u64 {
         let seen = monitors
             .iter()
@@ -510,7 +511,8 @@ impl Ctx<'_> {
             .iter()
             .filter(|i| i.kind.is_source)
             .flat_map(|i| &i.incarnations)
-            .filter_map(|c| c.last.as_ref().map(|s| c.first_id + s.published))
+            // A bridge in counts as dropped the far source's frames that never arrived.
+            .filter_map(|c| c.last.as_ref().map(|s| c.first_id + s.published + s.dropped))
             .max()
             .unwrap_or(0);
         seen.max(reported)

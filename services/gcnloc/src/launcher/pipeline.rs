@@ -178,12 +178,34 @@ pub const KINDS: &[Kind] = &[
     Kind {
         name: "record",
         binary: "gcnloc",
-        reads: &[
-            "source", "canny", "segment", "depth", "teacher", "graph", "gcn",
-        ],
+        reads: EVERY_STAGE,
         subcommand: &["record"],
         ..SERVICE
     },
+    // `gcnloc-bridge in`: what a bridge out on another host forwards, as this pipeline's
+    // source (docs/deployment.md).
+    Kind {
+        name: "bridge-in",
+        binary: "gcnloc-bridge",
+        optional_outputs: gcnloc_shared::topics::MESSAGE_TOPICS,
+        counted_on: &[Topic::FrameRgb],
+        is_source: true,
+        subcommand: &["in"],
+        ..SERVICE
+    },
+    // `gcnloc-bridge out`: the chosen topics to a bridge in on another host.
+    Kind {
+        name: "bridge-out",
+        binary: "gcnloc-bridge",
+        reads: EVERY_STAGE,
+        subcommand: &["out"],
+        ..SERVICE
+    },
+];
+
+/// The services that may feed a reader of every topic (a recorder, a bridge out).
+const EVERY_STAGE: &[&str] = &[
+    "source", "canny", "segment", "depth", "teacher", "graph", "gcn",
 ];
 
 /// What the launcher counts a topic's messages against.
