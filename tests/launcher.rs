@@ -380,63 +380,160 @@ fn a_run_recorded_to_mcap_reads_back_with_the_mcap_package() {
     assert_no_shm_left(&ns);
 }
 
+/// A one-host run the replay and bridge tests compare with: a map of the first 60 bundled
+/// summer frames (rgb, canny) with its student, and a recording of a live run of the first 60
+/// winter frames (source, canny, teacher, graph, student). Made once per test binary.
+struct LiveRun {
+    summer: String,
+    winter: String,
+    /// The teacher, graph and student entries of a pipeline file.
+    services: String,
+    summary: Value,
+    recording: PathBuf,
+    read: Value,
+}
+
+fn live_run() -> &'static LiveRun {
+    static RUN: std::sync::OnceLock<LiveRun> = std::sync::OnceLock::new();
+    RUN.get_or_init(|| {
+        let dir = temp_dir("live");
+        let (summer, winter) = (first_60("summer", "live"), first_60("winter", "live"));
+        let (s, w) = (
+            format!("nordland:{}", summer.display()),
+            format!("nordland:{}", winter.display()),
+        );
+        let map = dir.join("m.gcnloc");
+        let m = map.to_str().unwrap();
+        gcnloc(&["build-map", &s, "--attributes", "rgb,canny", "--out", m]);
+        gcnloc(&["train", &s, "--map", m, "--no-cache"]);
+        let ns = unique_namespace("live");
+        let services = format!(
+            "[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n"
+        );
+        let recording = dir.join("live.mcap");
+        let (summary, _) = run_pipeline(
+            &dir,
+            &format!(
+                "namespace = {:?}\n{services}[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {w:?}, \"--map\", {s:?}]\n",
+                ns.as_str()
+            ),
+            &["--record", recording.to_str().unwrap()],
+        );
+        assert_eq!(summary["outcome"], "exact", "{summary}");
+        let read = read_mcap(&recording);
+        let answers = read["localizations"].as_array().unwrap();
+        assert!(!answers.is_empty(), "{read}");
+        assert_eq!(
+            summary_row(&summary, "topics", "topic", "localization")["received"],
+            answers.len(),
+            "{summary}"
+        );
+        assert_no_shm_left(&ns);
+        LiveRun {
+            summer: s,
+            winter: w,
+            services,
+            summary,
+            recording,
+            read,
+        }
+    })
+}
+
 /// Issue 18, point 2: a recording replays into any service. A live run (source, canny,
 /// teacher, graph, student) is recorded; then teacher, graph and student run against the
 /// recording's frame/rgb and frame/canny (a `replay` entry as the source): they give the same
 /// localizations as the live run, graph for graph.
 #[test]
 fn services_against_a_replayed_recording_answer_as_the_live_run() {
+    let live = live_run();
     let dir = temp_dir("replay");
-    let summer = first_60("summer", "replay");
-    let winter = first_60("winter", "replay");
-    let (s, w) = (
-        format!("nordland:{}", summer.display()),
-        format!("nordland:{}", winter.display()),
-    );
-    let map = dir.join("m.gcnloc");
-    let m = map.to_str().unwrap();
-    gcnloc(&["build-map", &s, "--attributes", "rgb,canny", "--out", m]);
-    gcnloc(&["train", &s, "--map", m, "--no-cache"]);
     let ns = unique_namespace("replay");
-    let services = format!(
-        "[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n"
-    );
-    let live = dir.join("live.mcap");
-    let (v1, _) = run_pipeline(
-        &dir,
-        &format!(
-            "namespace = {:?}\n{services}[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {w:?}, \"--map\", {s:?}]\n",
-            ns.as_str()
-        ),
-        &["--record", live.to_str().unwrap()],
-    );
     let again = dir.join("again.mcap");
-    let (v2, _) = run_pipeline(
+    let (v, _) = run_pipeline(
         &dir,
         &format!(
-            "namespace = {:?}\n{services}[[service]]\nname = \"replay\"\nargs = [{:?}, \"--topics\", \"frame/rgb,frame/canny\"]\n",
+            "namespace = {:?}\n{}[[service]]\nname = \"replay\"\nargs = [{:?}, \"--topics\", \"frame/rgb,frame/canny\"]\n",
             ns.as_str(),
-            live.to_str().unwrap()
+            live.services,
+            live.recording.to_str().unwrap()
         ),
         &["--record", again.to_str().unwrap()],
     );
-    for v in [&v1, &v2] {
+    for v in [&live.summary, &v] {
         assert_eq!(
             summary_row(v, "topics", "topic", "frame/rgb")["received"],
             60,
             "{v}"
         );
     }
-    let (a, b) = (read_mcap(&live), read_mcap(&again));
-    let answers = a["localizations"].as_array().unwrap();
-    assert!(!answers.is_empty(), "{a}");
     assert_eq!(
-        summary_row(&v1, "topics", "topic", "localization")["received"],
-        answers.len(),
-        "{v1}"
+        live.read["localizations"],
+        read_mcap(&again)["localizations"]
     );
-    assert_eq!(a["localizations"], b["localizations"]);
     assert_no_shm_left(&ns);
+}
+
+/// Issue 18, point 4: two hosts, here two launchers over loopback TCP. Host A (source, canny,
+/// bridge out) sends frame/rgb and frame/canny over Zenoh to host B (bridge in, teacher,
+/// graph, student). Both runs are exact; host B receives every frame with its header as the
+/// source made it (id, dataset index, class, position), its teacher scores what the one-host
+/// run's teacher scored, and its student gives the one-host run's localizations.
+#[test]
+fn two_hosts_over_a_zenoh_bridge_localize_as_one() {
+    let live = live_run();
+    let dir = temp_dir("bridge");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let (na, nb) = (unique_namespace("hosta"), unique_namespace("hostb"));
+    let (dir_a, dir_b) = (dir.join("a"), dir.join("b"));
+    for d in [&dir_a, &dir_b] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    let host_a = format!(
+        "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"bridge-out\"\nargs = [\"--listen\", \"tcp/127.0.0.1:{port}\", \"--topics\", \"frame/rgb,frame/canny\"]\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {:?}]\n",
+        na.as_str(),
+        live.winter,
+        live.summer
+    );
+    let host_b = format!(
+        "namespace = {:?}\n{}[[service]]\nname = \"bridge-in\"\nargs = [\"--connect\", \"tcp/127.0.0.1:{port}\"]\n",
+        nb.as_str(),
+        live.services
+    );
+    let far = dir.join("b.mcap");
+    let far_arg = far.to_str().unwrap().to_string();
+    // Host B first, as a user would start it; either order works (the bridge out waits).
+    let b = std::thread::spawn(move || run_pipeline(&dir_b, &host_b, &["--record", &far_arg]));
+    let (va, err_a) = run_pipeline(&dir_a, &host_a, &[]);
+    let (vb, err_b) = b.join().unwrap();
+    for (v, err) in [(&va, &err_a), (&vb, &err_b)] {
+        assert_eq!(v["outcome"], "exact", "{v}\n{err}");
+    }
+    assert!(err_a.contains("120 messages sent, all arrived"), "{err_a}");
+    for topic in ["frame/rgb", "frame/canny"] {
+        let row = summary_row(&vb, "topics", "topic", topic);
+        assert_eq!(
+            (&row["expected"], &row["received"], &row["lost"]),
+            (&60.into(), &60.into(), &0.into()),
+            "{vb}"
+        );
+    }
+    let got = read_mcap(&far);
+    assert_eq!(got["rgb_headers"], live.read["rgb_headers"]);
+    for topic in ["rank/rgb", "rank/canny"] {
+        assert_eq!(
+            summary_row(&vb, "topics", "topic", topic)["top1"],
+            summary_row(&live.summary, "topics", "topic", topic)["top1"],
+            "{topic}"
+        );
+    }
+    assert_eq!(got["localizations"], live.read["localizations"]);
+    assert_no_shm_left(&na);
+    assert_no_shm_left(&nb);
 }
 
 /// Issue 18, point 3: `gcnloc view` serves a running pipeline over Foxglove's WebSocket

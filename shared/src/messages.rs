@@ -553,15 +553,42 @@ mod tests {
         let w = h.to_wire();
         let at = |o: usize, n: usize| &w[o..o + n];
         use std::mem::offset_of;
-        assert_eq!(at(offset_of!(FrameHeader, frame_id), 8), &h.frame_id.to_le_bytes());
-        assert_eq!(at(offset_of!(FrameHeader, odometry_m), 8), &h.odometry_m.to_le_bytes());
-        assert_eq!(at(offset_of!(FrameHeader, class_id), 4), &h.class_id.to_le_bytes());
-        assert_eq!(at(offset_of!(FrameHeader, id_stride), 4), &h.id_stride.to_le_bytes());
-        assert_eq!(at(offset_of!(FrameHeader, producer_id), 4), &h.producer_id.to_le_bytes());
-        assert_eq!(at(offset_of!(FrameHeader, flags), 4), &h.flags.to_le_bytes());
+        assert_eq!(
+            at(offset_of!(FrameHeader, frame_id), 8),
+            &h.frame_id.to_le_bytes()
+        );
+        assert_eq!(
+            at(offset_of!(FrameHeader, odometry_m), 8),
+            &h.odometry_m.to_le_bytes()
+        );
+        assert_eq!(
+            at(offset_of!(FrameHeader, class_id), 4),
+            &h.class_id.to_le_bytes()
+        );
+        assert_eq!(
+            at(offset_of!(FrameHeader, id_stride), 4),
+            &h.id_stride.to_le_bytes()
+        );
+        assert_eq!(
+            at(offset_of!(FrameHeader, producer_id), 4),
+            &h.producer_id.to_le_bytes()
+        );
+        assert_eq!(
+            at(offset_of!(FrameHeader, flags), 4),
+            &h.flags.to_le_bytes()
+        );
         let back = FrameHeader::from_wire(&w).unwrap();
         assert!(back.longitude.is_nan());
-        assert_eq!(FrameHeader { longitude: 0.0, ..back }, FrameHeader { longitude: 0.0, ..h });
+        assert_eq!(
+            FrameHeader {
+                longitude: 0.0,
+                ..back
+            },
+            FrameHeader {
+                longitude: 0.0,
+                ..h
+            }
+        );
         assert_eq!(FrameHeader::from_wire(&w[..87]), None);
     }
 

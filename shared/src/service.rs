@@ -53,7 +53,8 @@ impl ServiceArgs {
 /// input naming the unknown topic (`gcnloc record`, `replay`, `view`, `gcnloc-bridge`).
 pub fn topics_option(list: Option<&str>) -> Result<Option<Vec<crate::topics::Topic>>, Failure> {
     list.map(|l| {
-        crate::topics::Topic::parse_list(l).map_err(|e| Failure::bad_input(format!("--topics: {e}")))
+        crate::topics::Topic::parse_list(l)
+            .map_err(|e| Failure::bad_input(format!("--topics: {e}")))
     })
     .transpose()
 }

@@ -808,6 +808,20 @@ impl FrameInput {
         }
     }
 
+    /// Connects to publishers that appeared since the last receive, taking nothing: a reader
+    /// that is not ready to process yet (a bridge waiting for its far side) stays attached,
+    /// so a blocking publisher waits for it. iceoryx2 0.10 otherwise attaches a reader only
+    /// when it receives, and drops what a full, unattached connection cannot take (measured:
+    /// a bridge out that waited got 2 of 120 frames).
+    pub fn attach(&self) -> Result<(), TransportError> {
+        self.subscriber
+            .update_connections()
+            .map_err(|e| TransportError::Receive {
+                topic: self.topic.clone(),
+                reason: reason(e),
+            })
+    }
+
     /// Frames received but not yet handed out, plus one if more wait in the transport.
     pub fn queue_depth(&self) -> u32 {
         let more = self.subscriber.has_samples().unwrap_or(false) as usize;

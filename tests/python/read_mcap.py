@@ -1,6 +1,7 @@
 """Reads an MCAP file with the `mcap` package (not written by gcnloc) and prints, as JSON, the
 messages per topic, the schemas, whether every image decodes to its size, and the
-localizations (last frame id, class, probability, unknown) in frame order.
+localizations (last frame id, class, probability, unknown) and the frame/rgb headers (frame id,
+dataset index, class, latitude) in frame order.
 
 usage: read_mcap.py FILE
 """
@@ -14,7 +15,7 @@ from mcap.reader import make_reader
 
 counts = collections.Counter()
 images_ok, images_bad, schemas = 0, 0, {}
-localizations = []
+localizations, rgb_headers = [], []
 with open(sys.argv[1], "rb") as f:
     reader = make_reader(f)
     summary = reader.get_summary()
@@ -31,6 +32,10 @@ with open(sys.argv[1], "rb") as f:
             pixels = base64.b64decode(body["data"])
             good = len(pixels) == body["step"] * body["height"] and \
                 body["gcnloc_header"]["frame_id"] >= 0
+            if channel.topic == "frame/rgb":
+                h = body["gcnloc_header"]
+                rgb_headers.append([h["frame_id"], h["dataset_index"], h["class_id"],
+                                    h["latitude"]])
             images_ok += good
             images_bad += not good
 print(json.dumps({
@@ -41,4 +46,5 @@ print(json.dumps({
     "images_ok": images_ok,
     "images_bad": images_bad,
     "localizations": sorted(localizations),
+    "rgb_headers": sorted(rgb_headers),
 }))

@@ -28,11 +28,16 @@ use serde_json::{json, Value};
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
 #[derive(Parser, Debug)]
-#[command(version, about = "A pipeline's topics between hosts over Zenoh (docs/deployment.md)")]
+#[command(
+    version,
+    about = "A pipeline's topics between hosts over Zenoh (docs/deployment.md)"
+)]
 struct Cli {
     #[command(subcommand)]
     mode: Mode,
@@ -73,8 +78,13 @@ struct OutArgs {
     /// Topics to forward, comma separated (default: every topic of a pipeline but `stats`).
     #[arg(long)]
     topics: Option<String>,
-    /// When stopped: how long to wait for the far side to say what arrived, seconds.
-    #[arg(long, default_value_t = 10.0)]
+    /// Messages on the link the far side has not published yet, at most: the far pipeline's
+    /// pace holds this one back, and little is in flight when it stops.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u64).range(1..))]
+    window: u64,
+    /// When stopping: how long the far side may take nothing before the bridge gives up on
+    /// it, and how long to wait for its answer of what arrived, seconds.
+    #[arg(long, default_value_t = 3.0)]
     end_timeout: f64,
 }
 
@@ -104,7 +114,9 @@ fn open_session(link: &LinkArgs) -> Result<zenoh::Session, Failure> {
     zenoh::key_expr::KeyExpr::try_from(format!("{}/x", link.key))
         .map_err(|e| bad(&format!("--key {:?}", link.key), &e))?;
     let mut config = match &link.zenoh_config {
-        Some(path) => zenoh::Config::from_file(path).map_err(|e| bad(&path.display().to_string(), &e))?,
+        Some(path) => {
+            zenoh::Config::from_file(path).map_err(|e| bad(&path.display().to_string(), &e))?
+        }
         None => zenoh::Config::default(),
     };
     let mut set = |key: &str, value: String, option: &str| {
@@ -200,7 +212,12 @@ impl Tally {
     fn missing_from(&self, arrived: &Tally) -> BTreeMap<String, u64> {
         self.messages
             .iter()
-            .map(|(t, &n)| (t.clone(), n.saturating_sub(*arrived.messages.get(t).unwrap_or(&0))))
+            .map(|(t, &n)| {
+                (
+                    t.clone(),
+                    n.saturating_sub(*arrived.messages.get(t).unwrap_or(&0)),
+                )
+            })
             .filter(|(_, n)| *n > 0)
             .collect()
     }
@@ -215,6 +232,19 @@ struct Forward {
     topic: Topic,
     input: FrameInput,
     publisher: zenoh::pubsub::Publisher<'static>,
+}
+
+/// How far the far side is: the messages a `bridge in` has published, as it acknowledges
+/// them on [`ack_key`].
+#[derive(Default)]
+struct Acks {
+    published: AtomicU64,
+}
+
+/// The key on which a `bridge in` acknowledges the messages it has published (a count, u64
+/// little-endian).
+fn ack_key(key: &str) -> String {
+    format!("{key}/bridge/ack")
 }
 
 fn run_out(a: &OutArgs) -> Result<(), Failure> {
@@ -232,7 +262,7 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
     for &topic in &topics {
         let publisher = session
             .declare_publisher(topic_key(&a.link.key, topic))
-            // A full link blocks the put (and so the pipeline) rather than dropping.
+            // A full link blocks the put rather than dropping.
             .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
             .map_err(zenoh_failure("publisher"))?;
@@ -242,13 +272,30 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
             publisher,
         });
     }
+    let acks = Arc::new(Acks::default());
+    let _ack_subscriber = session
+        .declare_subscriber(ack_key(&a.link.key))
+        .callback({
+            let acks = acks.clone();
+            move |sample| {
+                if let Ok(b) = <[u8; 8]>::try_from(&*sample.payload().to_bytes()) {
+                    acks.published
+                        .fetch_max(u64::from_le_bytes(b), Ordering::Relaxed);
+                }
+            }
+        })
+        .wait()
+        .map_err(zenoh_failure("subscriber"))?;
     eprintln!(
-        "gcnloc-bridge out: {} topics of namespace {} to Zenoh keys {}/<topic>",
+        "gcnloc-bridge out: {} topics of namespace {} to Zenoh keys {}/<topic>, at most {} \
+         unacknowledged",
         links.len(),
         a.service.namespace.as_str(),
-        a.link.key
+        a.link.key,
+        a.window
     );
     rt.ready()?;
+    let give_up_after = Duration::from_secs_f64(a.end_timeout);
     let mut sent = Tally::default();
     let (mut unsent, mut far_side, mut said_waiting) = (0u64, false, false);
     // After a stop request, what still waits on the topics is forwarded too: passes over the
@@ -262,19 +309,39 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
             far_side = far_side_listens(&links[0].publisher)?;
             if !far_side {
                 if !said_waiting {
-                    eprintln!("gcnloc-bridge out: waiting for a bridge in on {}/**", a.link.key);
+                    eprintln!(
+                        "gcnloc-bridge out: waiting for a bridge in on {}/**",
+                        a.link.key
+                    );
                     said_waiting = true;
                 }
-                std::thread::sleep(Duration::from_millis(10));
-                let refs: Vec<&FrameInput> = links.iter().map(|l| &l.input).collect();
-                rt.tick(&refs)?;
+                idle_while_waiting(&mut rt, &links, Duration::from_millis(10))?;
                 continue;
             }
             eprintln!("gcnloc-bridge out: a bridge in listens; forwarding");
         }
         let wait = Duration::from_millis(if draining { 0 } else { 1 });
         let mut idle = true;
-        for link in links.iter_mut() {
+        for i in 0..links.len() {
+            // At most `window` messages the far side has not published yet: the link holds
+            // no backlog, so the far pipeline's pace holds this one back, and a stop finds
+            // little in flight. A far side silent for --end-timeout while stopping is gone.
+            let mut last_progress = (acks.published.load(Ordering::Relaxed), Instant::now());
+            while far_side && sent.total() >= last_progress.0 + a.window {
+                idle_while_waiting(&mut rt, &links, Duration::from_micros(200))?;
+                let now = acks.published.load(Ordering::Relaxed);
+                if now != last_progress.0 {
+                    last_progress = (now, Instant::now());
+                } else if !rt.keep_running() && last_progress.1.elapsed() > give_up_after {
+                    eprintln!(
+                        "gcnloc-bridge out: the far side published nothing for {:?}; stopping \
+                         without it",
+                        give_up_after
+                    );
+                    far_side = false;
+                }
+            }
+            let link = &mut links[i];
             let Some(frame) = link.input.next(wait)? else {
                 continue;
             };
@@ -309,13 +376,29 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
         rt.tick(&refs)?;
     }
     if unsent > 0 {
-        eprintln!("gcnloc-bridge out: {unsent} messages not forwarded: no bridge in listened");
+        eprintln!("gcnloc-bridge out: {unsent} messages not forwarded: no bridge in took them");
     }
     if far_side {
         end_of_stream(&session, a, &sent);
     }
     let refs: Vec<&FrameInput> = links.iter().map(|l| &l.input).collect();
     rt.finish(ServiceState::Stopping, &refs)?;
+    Ok(())
+}
+
+/// A pause while the far side is not ready: the inputs stay attached (their publishers wait
+/// for them instead of dropping) and the stats go on.
+fn idle_while_waiting(
+    rt: &mut ServiceRuntime,
+    links: &[Forward],
+    pause: Duration,
+) -> Result<(), Failure> {
+    for link in links {
+        link.input.attach()?;
+    }
+    std::thread::sleep(pause);
+    let refs: Vec<&FrameInput> = links.iter().map(|l| &l.input).collect();
+    rt.tick(&refs)?;
     Ok(())
 }
 
@@ -408,15 +491,26 @@ struct Incoming {
     wanted: Option<Vec<Topic>>,
     outputs: Outputs,
     received: Tally,
+    /// Messages taken from the link, whatever became of them (acknowledged to the far side).
+    taken: u64,
 }
 
 impl Incoming {
     /// Publishes one message from the link here, or says why it cannot (and counts it
     /// skipped).
-    fn take(&mut self, rt: &mut ServiceRuntime, sample: zenoh::sample::Sample) -> Result<(), Failure> {
+    fn take(
+        &mut self,
+        rt: &mut ServiceRuntime,
+        sample: zenoh::sample::Sample,
+    ) -> Result<(), Failure> {
         let started = Instant::now();
         let key = sample.key_expr().as_str();
         let name = key.strip_prefix(&self.prefix).unwrap_or(key);
+        // What another bridge in on the same key acknowledges is not for this one.
+        if name.starts_with("bridge/") {
+            return Ok(());
+        }
+        self.taken += 1;
         let bytes = sample.payload().to_bytes();
         let message = Topic::parse(name)
             .ok_or_else(|| format!("{name:?} is not a topic"))
@@ -467,13 +561,21 @@ impl Incoming {
                 }
                 // Frames ids 0..far left the far source; those not published here were lost.
                 let far = sent.frames.unwrap_or(0);
-                let here = self.received.messages.get("frame/rgb").copied().unwrap_or(0);
+                let here = self
+                    .received
+                    .messages
+                    .get("frame/rgb")
+                    .copied()
+                    .unwrap_or(0);
                 rt.dropped(far.saturating_sub(here));
             }
             Err(e) => eprintln!("gcnloc-bridge in: an end of stream that does not parse: {e}"),
         }
         query
-            .reply(query.key_expr().clone(), self.received.to_json().to_string())
+            .reply(
+                query.key_expr().clone(),
+                self.received.to_json().to_string(),
+            )
             .wait()
             .map_err(zenoh_failure("reply"))
     }
@@ -487,6 +589,8 @@ fn run_in(a: &InArgs) -> Result<(), Failure> {
     // A short queue: a full one holds the link (and so the far pipeline) back.
     let subscriber = session
         .declare_subscriber(format!("{}/**", a.link.key))
+        // Not its own acknowledgements (they are under the key too).
+        .allowed_origin(zenoh::sample::Locality::Remote)
         .with(zenoh::handlers::FifoChannel::new(8))
         .wait()
         .map_err(zenoh_failure("subscriber"))?;
@@ -494,6 +598,11 @@ fn run_in(a: &InArgs) -> Result<(), Failure> {
         .declare_queryable(end_key(&a.link.key))
         .wait()
         .map_err(zenoh_failure("queryable"))?;
+    let acks = session
+        .declare_publisher(ack_key(&a.link.key))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .wait()
+        .map_err(zenoh_failure("publisher"))?;
     eprintln!(
         "gcnloc-bridge in: Zenoh keys {}/<topic> to namespace {}",
         a.link.key,
@@ -508,6 +617,7 @@ fn run_in(a: &InArgs) -> Result<(), Failure> {
             by_lane: HashMap::new(),
         },
         received: Tally::default(),
+        taken: 0,
     };
     let finished = loop {
         if !rt.keep_running() {
@@ -518,6 +628,9 @@ fn run_in(a: &InArgs) -> Result<(), Failure> {
             .map_err(zenoh_failure("receive"))?
         {
             incoming.take(&mut rt, sample)?;
+            acks.put(incoming.taken.to_le_bytes().to_vec())
+                .wait()
+                .map_err(zenoh_failure("put"))?;
         }
         // The end comes after the last message: everything sent before it is queued here.
         if let Some(query) = queryable.try_recv().map_err(zenoh_failure("query"))? {
@@ -535,4 +648,52 @@ fn run_in(a: &InArgs) -> Result<(), Failure> {
     };
     rt.finish(state, &[])?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_message_on_the_link_is_the_header_then_the_payload() {
+        let h = FrameHeader {
+            frame_id: 7,
+            id_stride: 2,
+            width: 3,
+            height: 1,
+            ..FrameHeader::default()
+        };
+        let bytes = encode(&h, &[1, 2, 3]);
+        assert_eq!(bytes.len(), FrameHeader::WIRE_BYTES + 3);
+        let (back, payload) = decode(&bytes).unwrap();
+        assert_eq!((back, payload), (h, &[1u8, 2, 3][..]));
+        let e = decode(&bytes[..10]).unwrap_err();
+        assert!(e.contains("10 bytes, shorter than a 88-byte header"), "{e}");
+    }
+
+    #[test]
+    fn what_never_arrived_is_counted_per_topic_and_frames_by_the_newest_id() {
+        let (mut sent, mut arrived) = (Tally::default(), Tally::default());
+        for id in 0..5 {
+            sent.count(Topic::FrameRgb, id);
+            sent.count(Topic::FrameCanny, id);
+            if id != 2 {
+                arrived.count(Topic::FrameRgb, id);
+            }
+            if id < 3 {
+                arrived.count(Topic::FrameCanny, id);
+            }
+        }
+        assert_eq!(sent.frames, Some(5));
+        assert_eq!(sent.total(), 10);
+        let missing = sent.missing_from(&arrived);
+        assert_eq!(
+            missing,
+            BTreeMap::from([("frame/canny".to_string(), 2), ("frame/rgb".to_string(), 1)])
+        );
+        assert!(arrived.missing_from(&sent).is_empty());
+        assert_eq!(Tally::from_json(&sent.to_json()).unwrap(), sent);
+        let e = Tally::from_json(&json!({"messages": {"frame/rgb": "x"}})).unwrap_err();
+        assert!(e.contains("frame/rgb: not a count"), "{e}");
+    }
 }

@@ -512,7 +512,11 @@ impl Ctx<'_> {
             .filter(|i| i.kind.is_source)
             .flat_map(|i| &i.incarnations)
             // A bridge in counts as dropped the far source's frames that never arrived.
-            .filter_map(|c| c.last.as_ref().map(|s| c.first_id + s.published + s.dropped))
+            .filter_map(|c| {
+                c.last
+                    .as_ref()
+                    .map(|s| c.first_id + s.published + s.dropped)
+            })
             .max()
             .unwrap_or(0);
         seen.max(reported)
@@ -580,7 +584,7 @@ impl Ctx<'_> {
     fn spawn(&mut self, idx: usize, monitors: &[Monitor]) -> Result<(), RunError> {
         let ns = self.pipeline.namespace.as_str().to_string();
         // A restarted source goes on after the newest frame the pipeline saw, with the next id.
-        let resume = match self.instances[idx].kind.is_source
+        let resume = match self.instances[idx].kind.resumes
             && !self.instances[idx].incarnations.is_empty()
         {
             true => monitors

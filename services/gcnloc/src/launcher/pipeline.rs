@@ -51,6 +51,10 @@ pub struct Kind {
     pub reads: &'static [&'static str],
     /// A source ends the pipeline when its replay is complete.
     pub is_source: bool,
+    /// A restarted process of it goes on after the newest frame the pipeline saw
+    /// (`--first-id`, `--resume-after`): the dataset source. A replay or a bridge in
+    /// publishes the ids it is given.
+    pub resumes: bool,
     /// Topics it cannot run without: a pipeline in which nobody produces one is refused.
     pub inputs: &'static [Topic],
     /// An outside program: its command line (program, then its own arguments), instead of
@@ -84,6 +88,7 @@ const SERVICE: Kind = Kind {
     counted_on: &[],
     reads: &[],
     is_source: false,
+    resumes: false,
     inputs: &[],
     command: &[],
     subcommand: &[],
@@ -98,6 +103,7 @@ pub const KINDS: &[Kind] = &[
         optional_outputs: &[Topic::FrameStereoLeft, Topic::FrameStereoRight],
         counted_on: &[Topic::FrameRgb],
         is_source: true,
+        resumes: true,
         ..SERVICE
     },
     Kind {
@@ -466,6 +472,7 @@ fn outside(entry: &ServiceEntry, command: &[String]) -> Result<&'static Kind, St
         counted_on: outputs,
         reads: &[],
         is_source: false,
+        resumes: false,
         inputs: leak(inputs),
         command: Box::leak(command.to_vec().into_boxed_slice()),
         subcommand: &[],
@@ -622,6 +629,34 @@ mod tests {
             let e = parse(&format!("{source}[[service]]\n{entry}\n")).unwrap_err().to_string();
             assert!(e.contains(expect) && e.contains("pipes/p.toml"), "{entry}: {e}");
         }
+    }
+
+    #[test]
+    fn a_bridge_in_is_the_pipelines_source_and_a_bridge_out_reads_every_stage() {
+        let p = parse(
+            "[[service]]\nname = \"bridge-in\"\nargs = [\"--connect\", \"tcp/h:7447\"]\n\
+             [[service]]\nname = \"teacher\"\n[[service]]\nname = \"graph\"\n\
+             [[service]]\nname = \"gcn\"\n",
+        )
+        .unwrap();
+        let bridge = p.services[0].kind;
+        assert!(bridge.is_source && !bridge.resumes);
+        assert_eq!(
+            (bridge.binary, bridge.subcommand),
+            ("gcnloc-bridge", &["in"][..])
+        );
+        assert!(
+            reads(p.services[1].kind, bridge),
+            "the teacher reads what it brings"
+        );
+        let e = parse("[[service]]\nname = \"source\"\n[[service]]\nname = \"bridge-in\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("source and bridge-in are both sources"), "{e}");
+        let p =
+            parse("[[service]]\nname = \"source\"\n[[service]]\nname = \"bridge-out\"\n").unwrap();
+        assert!(reads(p.services[1].kind, p.services[0].kind));
+        assert!(p.services[0].kind.resumes);
     }
 
     #[test]
