@@ -177,6 +177,83 @@ fn a_killed_source_resumes_where_it_stopped_and_nothing_is_counted_twice() {
     assert_no_shm_left(&ns);
 }
 
+/// Issue 18, point 4, under a fault: host B's bridge in is killed with SIGKILL mid-run (two
+/// launchers over loopback TCP). Host B's launcher restarts it; host A's bridge out finds the
+/// far side gone, waits for it and goes on. Host B still counts against host A's source:
+/// every frame is received or counted lost, none twice, and the run says degraded (exit 3);
+/// host A's own run is exact.
+#[test]
+fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_source() {
+    let frames = 120;
+    let (na, nb) = (unique_namespace("bra"), unique_namespace("brb"));
+    let dir = temp_dir("bridge-kill");
+    let (dir_a, dir_b) = (dir.join("a"), dir.join("b"));
+    for d in [&dir_a, &dir_b] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    let endpoint = format!("tcp/127.0.0.1:{}", free_tcp_port());
+    let pa = pipeline(
+        &dir_a,
+        &na,
+        &[
+            (
+                "bridge-out",
+                strings(&["--listen", &endpoint, "--topics", "frame/rgb"]),
+                1,
+            ),
+            ("source", source(frames, 40, "block"), 1),
+        ],
+    );
+    let pb = pipeline(
+        &dir_b,
+        &nb,
+        &[
+            ("canny", vec![], 1),
+            ("bridge-in", strings(&["--connect", &endpoint]), 1),
+        ],
+    );
+    let watch = StatsWatch::open(&nb);
+    let host_b = run(&pb, &[]);
+    let host_a = run(&pa, &[]);
+    watch.wait_for("host B's canny at frame 30", Duration::from_secs(60), |m| {
+        m.service_name() == "canny" && m.processed >= 30
+    });
+    let bridge = watch.wait_for("the bridge in", Duration::from_secs(10), |m| {
+        m.service_name() == "bridge-in"
+    });
+    signal(bridge.pid, libc::SIGKILL);
+    watch.wait_for("a restarted bridge in", Duration::from_secs(30), |m| {
+        m.service_name() == "bridge-in" && m.pid != bridge.pid
+    });
+    drop(watch);
+    let (out_a, out_b) = (
+        host_a.finish(Duration::from_secs(120)),
+        host_b.finish(Duration::from_secs(120)),
+    );
+    assert_eq!(out_a.status.code(), Some(0), "{}", out_text(&out_a));
+    assert!(
+        text(&out_a.stderr).contains("went away"),
+        "{}",
+        out_text(&out_a)
+    );
+    assert_eq!(out_b.status.code(), Some(3), "{}", out_text(&out_b));
+    let s = summary(&pb);
+    for name in ["frame/rgb", "frame/canny"] {
+        let t = topic(&s, name);
+        assert_eq!(u(&t["expected"]), frames as u64, "{name}: {t}");
+        assert_eq!(u(&t["duplicates"]), 0, "{name}: {t}");
+        assert_eq!(
+            u(&t["received"]) + u(&t["lost"]),
+            frames as u64,
+            "{name}: {t}"
+        );
+    }
+    assert_eq!(u(&service(&s, "bridge-in")["restarts"]), 1, "{s}");
+    assert_eq!(summary(&pa)["outcome"], "exact");
+    assert_no_shm_left(&na);
+    assert_no_shm_left(&nb);
+}
+
 /// Case 3 for a filter: the counters of a killed canny come from what the launcher received
 /// from it, so its row adds up to the topic's.
 #[test]

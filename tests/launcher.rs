@@ -483,11 +483,7 @@ fn services_against_a_replayed_recording_answer_as_the_live_run() {
 fn two_hosts_over_a_zenoh_bridge_localize_as_one() {
     let live = live_run();
     let dir = temp_dir("bridge");
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = free_tcp_port();
     let (na, nb) = (unique_namespace("hosta"), unique_namespace("hostb"));
     let (dir_a, dir_b) = (dir.join("a"), dir.join("b"));
     for d in [&dir_a, &dir_b] {
@@ -551,11 +547,7 @@ fn the_live_view_speaks_foxglove_websocket_to_an_outside_client() {
     );
     let dir = temp_dir("view");
     let ns = unique_namespace("view");
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = free_tcp_port();
     let watch = StatsWatch::open(&ns);
     let view = Proc::spawn(Command::new(bin("gcnloc")).args([
         "view",

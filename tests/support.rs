@@ -338,3 +338,12 @@ pub fn first_60(season: &str, tag: &str) -> std::path::PathBuf {
     }
     dir
 }
+
+/// A TCP port of 127.0.0.1 free a moment ago (for a bridge's endpoint).
+pub fn free_tcp_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}

@@ -3,20 +3,24 @@
 //!
 //! - `gcnloc-bridge out` reads the chosen topics of its namespace and puts every message on
 //!   the Zenoh key `<key>/<topic>` (`gcnloc/frame/rgb`): the 88 header bytes of
-//!   docs/protocol.md, then the payload. It forwards nothing until a `bridge in` subscribes
-//!   (nothing is sent into the void while the far side starts), and with Zenoh's blocking
-//!   congestion control a slow link holds the pipeline back instead of losing messages.
-//!   When it is stopped it forwards what still waits, then tells the far side what it sent
-//!   and waits (`--end-timeout`) for the answer of what arrived.
+//!   docs/protocol.md, then the payload, with its sequence number (u64 little-endian) as the
+//!   Zenoh attachment. It forwards nothing until a `bridge in` subscribes (nothing is sent
+//!   into the void while the far side starts), keeps at most `--window` messages the far side
+//!   has not taken (so a slow far pipeline holds this one back instead of filling buffers),
+//!   and when it is stopped it forwards what still waits, then asks the far side (a query on
+//!   `<key>/bridge/end` carrying what it sent) and says what the answer says arrived.
 //! - `gcnloc-bridge in` publishes what arrives on the same topics of its namespace, with the
 //!   headers as they were: frame ids, stamps, classes, and the id stride of each instance of
-//!   a scaled-out stage (one publisher per stage instance, so readers count gaps exactly). In
-//!   a pipeline it is the source: it ends, Finished, when the far side says it has sent
-//!   everything, and reports as dropped the frames that were sent and never arrived.
+//!   a scaled-out stage (one publisher per stage instance, so readers count gaps exactly). It
+//!   acknowledges on `<key>/bridge/ack` the sequence number after the last message it took.
+//!   In a pipeline it is the source: it ends, Finished, when the far side says it has sent
+//!   everything, and reports as dropped the far source's frames that never arrived (so the
+//!   launcher expects them and counts them lost).
 //!
 //! Both take Zenoh endpoints (`--listen tcp/0.0.0.0:7447` on one host, `--connect
 //! tcp/HOST:7447` on the other; either side may listen) or a Zenoh configuration file. With
 //! endpoints given, multicast scouting is off: the bridge talks to the hosts it is told.
+//! docs/deployment.md shows two hosts; docs/protocol.md has the link's keys and bytes.
 
 use clap::{Parser, Subcommand};
 use gcnloc_shared::messages::{FrameHeader, ServiceState};
@@ -234,11 +238,72 @@ struct Forward {
     publisher: zenoh::pubsub::Publisher<'static>,
 }
 
-/// How far the far side is: the messages a `bridge in` has published, as it acknowledges
-/// them on [`ack_key`].
+/// The messages a `bridge in` has taken, as it acknowledges them on [`ack_key`]: the
+/// sequence number after the last one it took.
 #[derive(Default)]
 struct Acks {
-    published: AtomicU64,
+    next: AtomicU64,
+}
+
+/// Flow control of a `bridge out`: at most `size` messages on the link that the far side has
+/// not taken, so the link holds no backlog, the far pipeline's pace holds this one back, and
+/// a stop finds little in flight.
+struct Window {
+    size: u64,
+    /// Sequence number of the next message (each message carries its own as attachment).
+    sent: u64,
+    /// Messages before this one went to a bridge in that went away: not waited for.
+    base: u64,
+    acks: Arc<Acks>,
+    /// While stopping: how long a far side that takes nothing is waited for.
+    give_up_after: Duration,
+    publisher: String,
+}
+
+impl Window {
+    fn in_flight(&self) -> u64 {
+        let taken = self.acks.next.load(Ordering::Relaxed).max(self.base);
+        self.sent.saturating_sub(taken)
+    }
+
+    /// Waits until one more message fits. False when the far side is gone: no subscriber
+    /// matches any more, or (while stopping) it took nothing for `give_up_after`.
+    fn wait_for_room(
+        &mut self,
+        rt: &mut ServiceRuntime,
+        links: &[Forward],
+        stopping: bool,
+    ) -> Result<bool, Failure> {
+        let mut progress = (self.in_flight(), Instant::now());
+        let mut checked = Instant::now();
+        while self.in_flight() >= self.size {
+            idle_while_waiting(rt, links, Duration::from_micros(200))?;
+            let now = self.in_flight();
+            if now != progress.0 {
+                progress = (now, Instant::now());
+            }
+            if checked.elapsed() > Duration::from_millis(100) {
+                checked = Instant::now();
+                if !far_side_listens(&links[0].publisher)? {
+                    eprintln!(
+                        "gcnloc-bridge out: the bridge in on {} went away; {} messages in \
+                         flight may be lost",
+                        self.publisher,
+                        self.in_flight()
+                    );
+                    return Ok(false);
+                }
+            }
+            if (stopping || !rt.keep_running()) && progress.1.elapsed() > self.give_up_after {
+                eprintln!(
+                    "gcnloc-bridge out: the far side took nothing for {:?}; stopping without it",
+                    self.give_up_after
+                );
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
 }
 
 /// The key on which a `bridge in` acknowledges the messages it has published (a count, u64
@@ -279,7 +344,7 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
             let acks = acks.clone();
             move |sample| {
                 if let Ok(b) = <[u8; 8]>::try_from(&*sample.payload().to_bytes()) {
-                    acks.published
+                    acks.next
                         .fetch_max(u64::from_le_bytes(b), Ordering::Relaxed);
                 }
             }
@@ -295,7 +360,14 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
         a.window
     );
     rt.ready()?;
-    let give_up_after = Duration::from_secs_f64(a.end_timeout);
+    let mut window = Window {
+        size: a.window,
+        sent: 0,
+        base: 0,
+        acks,
+        give_up_after: Duration::from_secs_f64(a.end_timeout),
+        publisher: links[0].publisher.key_expr().to_string(),
+    };
     let mut sent = Tally::default();
     let (mut unsent, mut far_side, mut said_waiting) = (0u64, false, false);
     // After a stop request, what still waits on the topics is forwarded too: passes over the
@@ -319,27 +391,18 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
                 continue;
             }
             eprintln!("gcnloc-bridge out: a bridge in listens; forwarding");
+            // What was in flight to a bridge in that went away is not waited for.
+            window.base = window.sent;
         }
         let wait = Duration::from_millis(if draining { 0 } else { 1 });
         let mut idle = true;
         for i in 0..links.len() {
-            // At most `window` messages the far side has not published yet: the link holds
-            // no backlog, so the far pipeline's pace holds this one back, and a stop finds
-            // little in flight. A far side silent for --end-timeout while stopping is gone.
-            let mut last_progress = (acks.published.load(Ordering::Relaxed), Instant::now());
-            while far_side && sent.total() >= last_progress.0 + a.window {
-                idle_while_waiting(&mut rt, &links, Duration::from_micros(200))?;
-                let now = acks.published.load(Ordering::Relaxed);
-                if now != last_progress.0 {
-                    last_progress = (now, Instant::now());
-                } else if !rt.keep_running() && last_progress.1.elapsed() > give_up_after {
-                    eprintln!(
-                        "gcnloc-bridge out: the far side published nothing for {:?}; stopping \
-                         without it",
-                        give_up_after
-                    );
-                    far_side = false;
-                }
+            if far_side {
+                far_side = window.wait_for_room(&mut rt, &links, draining)?;
+            }
+            // The bridge in went away: wait for it (the top of the loop) unless stopping.
+            if !far_side && !draining {
+                break;
             }
             let link = &mut links[i];
             let Some(frame) = link.input.next(wait)? else {
@@ -363,8 +426,10 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
             };
             link.publisher
                 .put(encode(&h, payload))
+                .attachment(window.sent.to_le_bytes().to_vec())
                 .wait()
                 .map_err(zenoh_failure("put"))?;
+            window.sent += 1;
             sent.count(link.topic, h.frame_id);
             rt.processed(started, h.frame_id);
             rt.published(h.frame_id);
@@ -491,8 +556,9 @@ struct Incoming {
     wanted: Option<Vec<Topic>>,
     outputs: Outputs,
     received: Tally,
-    /// Messages taken from the link, whatever became of them (acknowledged to the far side).
-    taken: u64,
+    /// The sequence number after the last message taken from the link, whatever became of
+    /// it (acknowledged to the far side).
+    next: u64,
 }
 
 impl Incoming {
@@ -510,7 +576,12 @@ impl Incoming {
         if name.starts_with("bridge/") {
             return Ok(());
         }
-        self.taken += 1;
+        if let Some(seq) = sample
+            .attachment()
+            .and_then(|a| <[u8; 8]>::try_from(&*a.to_bytes()).ok())
+        {
+            self.next = self.next.max(u64::from_le_bytes(seq) + 1);
+        }
         let bytes = sample.payload().to_bytes();
         let message = Topic::parse(name)
             .ok_or_else(|| format!("{name:?} is not a topic"))
@@ -617,7 +688,7 @@ fn run_in(a: &InArgs) -> Result<(), Failure> {
             by_lane: HashMap::new(),
         },
         received: Tally::default(),
-        taken: 0,
+        next: 0,
     };
     let finished = loop {
         if !rt.keep_running() {
@@ -628,7 +699,7 @@ fn run_in(a: &InArgs) -> Result<(), Failure> {
             .map_err(zenoh_failure("receive"))?
         {
             incoming.take(&mut rt, sample)?;
-            acks.put(incoming.taken.to_le_bytes().to_vec())
+            acks.put(incoming.next.to_le_bytes().to_vec())
                 .wait()
                 .map_err(zenoh_failure("put"))?;
         }

@@ -186,6 +186,9 @@ enum BenchCmd {
     /// The student's inference time per graph (MVIL 30 nodes and SVSL, one at a time and
     /// batched) and its training time for 31,835 graphs × 5 epochs on 1 and N threads.
     Gcn(bench::gcn::BenchArgs),
+    /// Latency and throughput of gcnloc-bridge between two namespaces over loopback TCP, for
+    /// 1080×800×3-byte frames and for rank vectors.
+    Bridge(bench::bridge::BenchArgs),
 }
 
 /// Keeps large buffers (the student's per-batch activations, about 1 MB each) in the heap
@@ -362,6 +365,9 @@ fn main() -> ExitCode {
         Cmd::Bench {
             which: BenchCmd::Gcn(args),
         } => finish("bench gcn", bench::gcn::run(&args), 1),
+        Cmd::Bench {
+            which: BenchCmd::Bridge(args),
+        } => finish("bench bridge", bench::bridge::run(&args), 1),
         Cmd::BenchIpcPeer(args) => finish("bench-ipc-peer", bench::ipc::peer(&args), 1),
     }
 }

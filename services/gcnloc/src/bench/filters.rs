@@ -11,11 +11,11 @@
 //! thread and counts the service's outputs on another; frames/s is measured from the N-th
 //! output (each instance's first frame warms it up) to the last.
 
-use super::{find_image, median};
+use super::{find_image, median, wait_ready, Services};
 use gcnloc_canny::{CannyFilter, CannyParams};
 use gcnloc_depth::{MonoDepth, StereoDepth, StereoSettings};
 use gcnloc_segment::{render, Segmenter, WorkSize};
-use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState, StatsMessage};
+use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
 use gcnloc_shared::model::resize_rgb;
 use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
 use gcnloc_shared::topics::{Namespace, Topic};
@@ -24,7 +24,7 @@ use opencv::core::Mat;
 use opencv::prelude::*;
 use serde::Serialize;
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::BoxError;
@@ -171,43 +171,6 @@ fn in_process(a: &BenchArgs, rgb: &[u8], sizes: &[WorkSize]) -> Result<Vec<Row>,
     );
     rows.push(row("depth-stereo", size, "in-process", 1, ms, a.frames));
     Ok(rows)
-}
-
-/// Kills the service processes of a run when dropped.
-struct Services(Vec<Child>);
-
-impl Drop for Services {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            // SAFETY: kill(2) on a child we started and have not reaped.
-            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
-        }
-        for c in &mut self.0 {
-            let _ = c.wait();
-        }
-    }
-}
-
-fn wait_ready(stats: &StatsReader, service: &str, n: usize) -> Result<(), BoxError> {
-    let deadline = Instant::now() + Duration::from_secs(60);
-    let mut ready = std::collections::HashSet::new();
-    while ready.len() < n {
-        if Instant::now() > deadline {
-            return Err(format!(
-                "{service}: only {} of {n} instances ready after 60 s",
-                ready.len()
-            )
-            .into());
-        }
-        for m in stats.drain()? {
-            let m: StatsMessage = m;
-            if m.service_name() == service && m.state == ServiceState::Ready as u32 {
-                ready.insert(m.instance);
-            }
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    Ok(())
 }
 
 fn pipeline(

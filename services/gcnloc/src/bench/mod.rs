@@ -1,12 +1,18 @@
-//! `gcnloc bench ipc|filters|teacher|gcn`: the measurements behind docs/performance.md, run
+//! `gcnloc bench ipc|filters|teacher|gcn|bridge`: the measurements behind docs/performance.md, run
 //! by hand (never timed asserts in tests).
 
+pub mod bridge;
 pub mod filters;
 pub mod gcn;
 pub mod ipc;
 pub mod teacher;
 
+use crate::BoxError;
+use gcnloc_shared::messages::{ServiceState, StatsMessage};
+use gcnloc_shared::runtime::StatsReader;
 use std::path::{Path, PathBuf};
+use std::process::Child;
+use std::time::{Duration, Instant};
 
 /// The bundled Cityscapes frame the benches use by default.
 const FIXTURE: &str = "tests/fixtures/cityscapes/frankfurt_000000_000294_leftImg8bit.png";
@@ -29,4 +35,42 @@ pub fn find_image(given: Option<&Path>) -> Result<PathBuf, String> {
 pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
+}
+
+/// Kills the service processes of a run when dropped.
+pub struct Services(pub Vec<Child>);
+
+impl Drop for Services {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            // SAFETY: kill(2) on a child we started and have not reaped.
+            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+        }
+        for c in &mut self.0 {
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Waits until `n` instances of `service` said Ready on `stats` (60 s at most).
+pub fn wait_ready(stats: &StatsReader, service: &str, n: usize) -> Result<(), BoxError> {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut ready = std::collections::HashSet::new();
+    while ready.len() < n {
+        if Instant::now() > deadline {
+            return Err(format!(
+                "{service}: only {} of {n} instances ready after 60 s",
+                ready.len()
+            )
+            .into());
+        }
+        for m in stats.drain()? {
+            let m: StatsMessage = m;
+            if m.service_name() == service && m.state == ServiceState::Ready as u32 {
+                ready.insert(m.instance);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(())
 }

@@ -659,6 +659,25 @@ mod tests {
         assert!(p.services[0].kind.resumes);
     }
 
+    /// The pipeline files we ship parse: the examples of the README and docs/deployment.md.
+    #[test]
+    fn every_shipped_pipeline_file_parses() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../pipelines");
+        let mut names = Vec::new();
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let p = Pipeline::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            assert!(
+                p.services.iter().any(|s| s.kind.is_source),
+                "{}",
+                path.display()
+            );
+            names.push(path.file_name().unwrap().to_string_lossy().into_owned());
+        }
+        names.sort();
+        assert!(names.contains(&"host-b.toml".to_string()), "{names:?}");
+    }
+
     #[test]
     fn errors_name_the_file_and_the_problem() {
         let e = parse("[[service]]\nname = \"sorce\"\n").unwrap_err();
