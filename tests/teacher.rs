@@ -121,7 +121,7 @@ fn build_map_writes_a_bundle_whose_map_images_rank_their_own_class_first() {
             let mut first = 0;
             for (j, f) in bundle.frames.iter().enumerate() {
                 let d = db
-                    .class_distances(db.descriptor(j), Exclude::Range(j..j + 1))
+                    .class_distances(&db.descriptor(j), Exclude::Range(j..j + 1))
                     .unwrap();
                 first += (ranks(&d)[f.class as usize] == 0) as usize;
             }
@@ -576,7 +576,7 @@ fn netvlad_map_checks(season: &std::path::Path, spec: &str, dim: usize, state: u
         let v = db.descriptor(j);
         let n: f32 = v.iter().map(|x| x * x).sum::<f32>().sqrt();
         assert!((n - 1.0).abs() < 1e-4, "frame {j}: norm {n}");
-        let d = db.class_distances(v, Exclude::Range(j..j + 1)).unwrap();
+        let d = db.class_distances(&v, Exclude::Range(j..j + 1)).unwrap();
         first += (ranks(&d)[f.class as usize] == 0) as usize;
     }
     assert!(
@@ -597,7 +597,7 @@ fn netvlad_map_checks(season: &std::path::Path, spec: &str, dim: usize, state: u
     t.describe(&px, w, h, &mut d).unwrap();
     assert!(
         d.iter()
-            .zip(db.descriptor(0))
+            .zip(db.descriptor(0).iter())
             .all(|(a, b)| (a - b).abs() < 1e-5),
         "{spec}: frame 2 is map image 0"
     );

@@ -20,13 +20,155 @@ pub struct MapClass {
     pub map_images: usize,
 }
 
+/// How a map's descriptors are stored (`gcnloc build-map --storage`; docs/performance.md has
+/// what each costs and saves).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Storage {
+    /// 4 bytes a value, as the teacher computed them.
+    #[default]
+    F32,
+    /// 1 byte a value and 4 a map image: `value ≈ q × scale`, `q` in −127..=127, with the
+    /// image's scale = its largest |value| / 127. Distances are then exact distances to the
+    /// stored (rounded) map descriptors; queries stay f32.
+    I8,
+}
+
+impl Storage {
+    pub fn name(self) -> &'static str {
+        match self {
+            Storage::F32 => "f32",
+            Storage::I8 => "i8",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "f32" => Ok(Storage::F32),
+            "i8" => Ok(Storage::I8),
+            other => Err(format!("unknown storage {other:?} (f32 or i8)")),
+        }
+    }
+}
+
+/// The descriptors of the map images of one attribute: frames × dim values, row-major, as
+/// stored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Descriptors {
+    F32(Vec<f32>),
+    /// See [`Storage::I8`]: `values[j·dim + i] × scales[j]` is value i of image j.
+    I8 {
+        values: Vec<i8>,
+        scales: Vec<f32>,
+    },
+}
+
+impl Descriptors {
+    /// `values` (images × `dim`, row-major) stored as `storage` says.
+    pub fn store(values: Vec<f32>, dim: usize, storage: Storage) -> Self {
+        match storage {
+            Storage::F32 => Descriptors::F32(values),
+            Storage::I8 => {
+                let mut q = Vec::with_capacity(values.len());
+                let mut scales = Vec::with_capacity(values.len() / dim.max(1));
+                for row in values.chunks(dim.max(1)) {
+                    let max = row.iter().fold(0f32, |m, v| m.max(v.abs()));
+                    let scale = if max > 0.0 && max.is_finite() {
+                        max / 127.0
+                    } else {
+                        1.0
+                    };
+                    q.extend(
+                        row.iter()
+                            .map(|v| (v / scale).round().clamp(-127.0, 127.0) as i8),
+                    );
+                    scales.push(scale);
+                }
+                Descriptors::I8 { values: q, scales }
+            }
+        }
+    }
+
+    pub fn storage(&self) -> Storage {
+        match self {
+            Descriptors::F32(_) => Storage::F32,
+            Descriptors::I8 { .. } => Storage::I8,
+        }
+    }
+
+    /// Values stored (images × dim).
+    pub fn len(&self) -> usize {
+        match self {
+            Descriptors::F32(v) => v.len(),
+            Descriptors::I8 { values, .. } => values.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Bytes of the stored values (and scales).
+    pub fn bytes(&self) -> usize {
+        match self {
+            Descriptors::F32(v) => v.len() * 4,
+            Descriptors::I8 { values, scales } => values.len() + scales.len() * 4,
+        }
+    }
+
+    /// Image `j`'s descriptor as f32 (`dim` values; the stored values for i8 storage).
+    pub fn image(&self, j: usize, dim: usize) -> std::borrow::Cow<'_, [f32]> {
+        match self {
+            Descriptors::F32(v) => std::borrow::Cow::Borrowed(&v[j * dim..(j + 1) * dim]),
+            Descriptors::I8 { values, scales } => std::borrow::Cow::Owned(
+                values[j * dim..(j + 1) * dim]
+                    .iter()
+                    .map(|&q| q as f32 * scales[j])
+                    .collect(),
+            ),
+        }
+    }
+
+    /// Feeds the stored bytes to a hasher, in large pieces (one call per value made the map
+    /// id of a 50,000-image map take seconds).
+    fn hash_into(&self, h: &mut crc32fast::Hasher) {
+        let mut buf = Vec::with_capacity(1 << 16);
+        let flush = |buf: &mut Vec<u8>, h: &mut crc32fast::Hasher| {
+            h.update(buf);
+            buf.clear();
+        };
+        match self {
+            Descriptors::F32(v) => {
+                for chunk in v.chunks(1 << 14) {
+                    chunk
+                        .iter()
+                        .for_each(|x| buf.extend_from_slice(&x.to_le_bytes()));
+                    flush(&mut buf, h);
+                }
+            }
+            Descriptors::I8 { values, scales } => {
+                h.update(b"i8");
+                for chunk in values.chunks(1 << 16) {
+                    buf.extend(chunk.iter().map(|&q| q as u8));
+                    flush(&mut buf, h);
+                }
+                for chunk in scales.chunks(1 << 14) {
+                    chunk
+                        .iter()
+                        .for_each(|x| buf.extend_from_slice(&x.to_le_bytes()));
+                    flush(&mut buf, h);
+                }
+            }
+        }
+    }
+}
+
 /// The descriptors of the map images for one attribute, in [`MapBundle::frames`] order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AttributeDescriptors {
     pub attribute: String,
     pub dim: usize,
-    /// frames × dim values, row-major.
-    pub descriptors: Vec<f32>,
+    /// frames × dim values, row-major, as stored.
+    pub descriptors: Descriptors,
     /// What the teacher learned from this attribute's map images (`Teacher::state` of
     /// gcnloc-teacher; empty for training-free teachers).
     pub teacher_state: Vec<f32>,
@@ -121,6 +263,16 @@ impl MapBundle {
                     a.dim
                 )));
             }
+            if let Descriptors::I8 { scales, .. } = &a.descriptors {
+                if scales.len() != self.frames.len() || scales.iter().any(|s| !s.is_finite()) {
+                    return Err(MapError::Invalid(format!(
+                        "{} has {} finite i8 scales, not one per frame ({})",
+                        a.attribute,
+                        scales.iter().filter(|s| s.is_finite()).count(),
+                        self.frames.len()
+                    )));
+                }
+            }
         }
         Ok(())
     }
@@ -136,9 +288,7 @@ impl MapBundle {
         }
         for a in &self.attributes {
             h.update(a.attribute.as_bytes());
-            for v in &a.descriptors {
-                h.update(&v.to_le_bytes());
-            }
+            a.descriptors.hash_into(&mut h);
         }
         h.finalize()
     }
@@ -202,7 +352,7 @@ mod tests {
             attributes: vec![AttributeDescriptors {
                 attribute: "rgb".into(),
                 dim: 2,
-                descriptors: vec![1.0, 2.0, 3.0, 4.0],
+                descriptors: Descriptors::F32(vec![1.0, 2.0, 3.0, 4.0]),
                 teacher_state: vec![],
             }],
             student: None,
@@ -226,10 +376,49 @@ mod tests {
         bad.frames[1].class = 3;
         assert!(bad.write(&p).is_err());
         let mut bad = small();
-        bad.attributes[0].descriptors.pop();
+        bad.attributes[0].descriptors = Descriptors::F32(vec![1.0, 2.0, 3.0]);
         assert!(bad.validate().is_err());
         let mut other = small();
-        other.attributes[0].descriptors[0] = 9.0;
+        other.attributes[0].descriptors = Descriptors::F32(vec![9.0, 2.0, 3.0, 4.0]);
         assert_ne!(other.map_id(), small().map_id());
+        // i8 storage: another map id, and one scale per frame or it is refused.
+        let mut q = small();
+        q.attributes[0].descriptors = Descriptors::store(vec![1.0, 2.0, 3.0, 4.0], 2, Storage::I8);
+        q.validate().unwrap();
+        assert_ne!(q.map_id(), small().map_id());
+        q.write(&p).unwrap();
+        assert_eq!(MapBundle::read(&p).unwrap(), q);
+        if let Descriptors::I8 { scales, .. } = &mut q.attributes[0].descriptors {
+            scales.pop();
+        }
+        let e = q.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("1 finite i8 scales, not one per frame (2)"),
+            "{e}"
+        );
+    }
+
+    /// i8 storage keeps each value within half a step (its image's largest |value| / 254)
+    /// and a zero image stays zero.
+    #[test]
+    fn i8_storage_rounds_each_value_to_its_images_scale() {
+        let dim = 5;
+        let values: Vec<f32> = (0..3 * dim)
+            .map(|i| ((i * 37 % 11) as f32 - 5.0) * 0.13)
+            .collect();
+        let mut values = values;
+        values[2 * dim..].iter_mut().for_each(|v| *v = 0.0);
+        let stored = Descriptors::store(values.clone(), dim, Storage::I8);
+        assert_eq!((stored.len(), stored.bytes()), (15, 15 + 3 * 4));
+        for j in 0..3 {
+            let row = &values[j * dim..(j + 1) * dim];
+            let max = row.iter().fold(0f32, |m, v| m.max(v.abs()));
+            for (a, b) in row.iter().zip(stored.image(j, dim).iter()) {
+                assert!((a - b).abs() <= max / 254.0 + 1e-7, "image {j}: {a} vs {b}");
+            }
+        }
+        assert!(stored.image(2, dim).iter().all(|&v| v == 0.0));
+        assert_eq!(Storage::parse("i8"), Ok(Storage::I8));
+        assert!(Storage::parse("f16").unwrap_err().contains("f32 or i8"));
     }
 }

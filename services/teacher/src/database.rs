@@ -18,7 +18,9 @@
 //! assert_eq!(d[0], 1.0);                         // left out: image 0 is the nearest
 //! ```
 
+pub use gcnloc_shared::map::{Descriptors, Storage};
 use nalgebra::DMatrix;
+use std::borrow::Cow;
 use std::ops::Range;
 
 /// `a · b` summed in 16 lanes, then the lanes in order: a fixed order (the same bits
@@ -104,12 +106,40 @@ pub enum DatabaseError {
     Map(String),
 }
 
+/// `q · x` for an f32 query and an i8 map image, in 16 lanes like [`dot`] (a fixed order:
+/// the same bits for a query alone and in a batch); times the image's scale afterwards.
+pub fn dot_i8(q: &[f32], x: &[i8]) -> f32 {
+    const LANES: usize = 16;
+    let mut acc = [0f32; LANES];
+    let (cq, cx) = (q.chunks_exact(LANES), x.chunks_exact(LANES));
+    let tail: f32 = cq
+        .remainder()
+        .iter()
+        .zip(cx.remainder())
+        .map(|(a, &b)| a * b as f32)
+        .sum();
+    for (a, b) in cq.zip(cx) {
+        for l in 0..LANES {
+            acc[l] += a[l] * b[l] as f32;
+        }
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
+/// The map descriptors as the database holds them (see [`Storage`]).
+#[derive(Debug, Clone)]
+enum Store {
+    /// D × N: map image j is column j.
+    F32(DMatrix<f32>),
+    /// N × D values, image after image, and one scale per image.
+    I8 { values: Vec<i8>, scales: Vec<f32> },
+}
+
 /// Descriptors of the map images of one attribute, with their classes.
 #[derive(Debug, Clone)]
 pub struct MapDatabase {
     dim: usize,
-    /// D × N: map image j is column j.
-    map: DMatrix<f32>,
+    map: Store,
     sq_norms: Vec<f32>,
     classes: Vec<u32>,
     class_count: usize,
@@ -124,7 +154,7 @@ impl MapDatabase {
         let a = bundle
             .attribute(attribute)
             .map_err(|e| DatabaseError::Map(e.to_string()))?;
-        Self::new(
+        Self::stored(
             a.dim,
             a.descriptors.clone(),
             bundle.frame_classes(),
@@ -136,6 +166,16 @@ impl MapDatabase {
     pub fn new(
         dim: usize,
         descriptors: Vec<f32>,
+        classes: Vec<u32>,
+        class_count: usize,
+    ) -> Result<Self, DatabaseError> {
+        Self::stored(dim, Descriptors::F32(descriptors), classes, class_count)
+    }
+
+    /// [`MapDatabase::new`] for descriptors in any [`Storage`].
+    pub fn stored(
+        dim: usize,
+        descriptors: Descriptors,
         classes: Vec<u32>,
         class_count: usize,
     ) -> Result<Self, DatabaseError> {
@@ -158,15 +198,39 @@ impl MapDatabase {
                 classes: class_count,
             });
         }
-        // Row-major N × D is column-major D × N: each image a column, no copy.
-        let map = DMatrix::from_vec(dim, images, descriptors);
-        let mut sq_norms = Vec::with_capacity(images);
-        for (j, col) in map.column_iter().enumerate() {
-            let n = dot(col.as_slice(), col.as_slice());
-            if !n.is_finite() {
-                return Err(DatabaseError::NotFinite(j));
+        let (map, sq_norms): (Store, Vec<f32>) = match descriptors {
+            Descriptors::F32(values) => {
+                // Row-major N × D is column-major D × N: each image a column, no copy.
+                let map = DMatrix::from_vec(dim, images, values);
+                let norms = map
+                    .column_iter()
+                    .map(|col| dot(col.as_slice(), col.as_slice()))
+                    .collect();
+                (Store::F32(map), norms)
             }
-            sq_norms.push(n);
+            Descriptors::I8 { values, scales } => {
+                if scales.len() != images {
+                    return Err(DatabaseError::Shape {
+                        values: scales.len(),
+                        images,
+                        dim: 1,
+                    });
+                }
+                // The squared norm of the stored (rounded) image, so that distances are
+                // distances to it.
+                let norms = values
+                    .chunks_exact(dim)
+                    .zip(&scales)
+                    .map(|(row, s)| {
+                        let q2: i64 = row.iter().map(|&v| (v as i64) * (v as i64)).sum();
+                        q2 as f32 * s * s
+                    })
+                    .collect();
+                (Store::I8 { values, scales }, norms)
+            }
+        };
+        if let Some(j) = sq_norms.iter().position(|n: &f32| !n.is_finite()) {
+            return Err(DatabaseError::NotFinite(j));
         }
         Ok(Self {
             dim,
@@ -193,10 +257,35 @@ impl MapDatabase {
         self.class_count
     }
 
-    /// The descriptor of map image `j`.
-    pub fn descriptor(&self, j: usize) -> &[f32] {
-        let start = j * self.dim;
-        &self.map.as_slice()[start..start + self.dim]
+    /// The descriptor of map image `j` (as stored: rounded for i8 storage).
+    pub fn descriptor(&self, j: usize) -> Cow<'_, [f32]> {
+        let (start, d) = (j * self.dim, self.dim);
+        match &self.map {
+            Store::F32(m) => Cow::Borrowed(&m.as_slice()[start..start + d]),
+            Store::I8 { values, scales } => Cow::Owned(
+                values[start..start + d]
+                    .iter()
+                    .map(|&q| q as f32 * scales[j])
+                    .collect(),
+            ),
+        }
+    }
+
+    /// How the descriptors are stored.
+    pub fn storage(&self) -> Storage {
+        match self.map {
+            Store::F32(_) => Storage::F32,
+            Store::I8 { .. } => Storage::I8,
+        }
+    }
+
+    /// Bytes of the stored descriptors, norms and classes: the database's memory.
+    pub fn bytes(&self) -> usize {
+        let values = match &self.map {
+            Store::F32(m) => m.len() * 4,
+            Store::I8 { values, scales } => values.len() + scales.len() * 4,
+        };
+        values + self.sq_norms.len() * 4 + self.classes.len() * 4
     }
 
     fn check(&self, query: &[f32]) -> Result<(), DatabaseError> {
@@ -310,7 +399,7 @@ impl MapDatabase {
     /// view-sequence neighbours), as a query from another traversal would see the map.
     pub fn self_distances(&self, j: usize, mode: SelfFeatures) -> Vec<f32> {
         let exclude = mode.exclusion(j, self.len());
-        let dots = self.dots(self.descriptor(j));
+        let dots = self.dots(&self.descriptor(j));
         self.min_per_class(self.sq_norms[j], &dots, &exclude)
     }
 
@@ -322,7 +411,10 @@ impl MapDatabase {
         let block = 256;
         for start in (0..n).step_by(block) {
             let end = (start + block).min(n);
-            let dots = self.dots(&self.map.as_slice()[start * self.dim..end * self.dim]);
+            let images: Vec<f32> = (start..end)
+                .flat_map(|j| self.descriptor(j).into_owned())
+                .collect();
+            let dots = self.dots(&images);
             for (i, j) in (start..end).enumerate() {
                 let exclude = mode.exclusion(j, n);
                 out.extend(self.min_per_class(self.sq_norms[j], &dots[i * n..][..n], &exclude));
@@ -340,10 +432,23 @@ impl MapDatabase {
     /// offline paths) — a ranking could part on a near tie (test below).
     fn dots(&self, queries: &[f32]) -> Vec<f32> {
         let (n, m) = (self.len(), queries.len() / self.dim);
+        let map = match &self.map {
+            Store::F32(map) => map,
+            Store::I8 { values, scales } => {
+                // One pass over the map for all M queries: each image's bytes read once.
+                let mut out = vec![0f32; m * n];
+                for (j, (x, s)) in values.chunks_exact(self.dim).zip(scales).enumerate() {
+                    for (i, q) in queries.chunks_exact(self.dim).enumerate() {
+                        out[i * n + j] = dot_i8(q, x) * s;
+                    }
+                }
+                return out;
+            }
+        };
         let mut q = DMatrix::<f32>::zeros(self.dim, m.max(8));
         q.as_mut_slice()[..m * self.dim].copy_from_slice(&queries[..m * self.dim]);
         // (M' × N), column-major.
-        let r = q.transpose() * &self.map;
+        let r = q.transpose() * map;
         let mut out = vec![0f32; m * n];
         for j in 0..n {
             let col = r.column(j);
@@ -404,6 +509,64 @@ mod tests {
             best[k] = best[k].min(d);
         }
         best
+    }
+
+    /// i8 storage: every image distance is within the rounding of that image of the f32
+    /// distance (|d(q, x) − d(q, x̂)| ≤ ‖x − x̂‖ ≤ √D · max|x| / 254), the class distances
+    /// follow, and a query alone and in a batch get the same bits.
+    #[test]
+    fn i8_storage_ranks_as_f32_within_each_images_rounding() {
+        let (n, dim, c) = (300, 256, 30);
+        let values = Rng::new(21).uniform(n * dim);
+        let classes: Vec<u32> = (0..n).map(|j| (j * c / n) as u32).collect();
+        let f32_db = MapDatabase::new(dim, values.clone(), classes.clone(), c).unwrap();
+        let stored = Descriptors::store(values.clone(), dim, Storage::I8);
+        let i8_db = MapDatabase::stored(dim, stored, classes, c).unwrap();
+        assert_eq!(i8_db.storage(), Storage::I8);
+        assert!(
+            i8_db.bytes() * 3 < f32_db.bytes(),
+            "{} vs {}",
+            i8_db.bytes(),
+            f32_db.bytes()
+        );
+        let queries = Rng::new(22).uniform(8 * dim);
+        let batch = i8_db.image_distances_batch(&queries).unwrap();
+        for (i, q) in queries.chunks_exact(dim).enumerate() {
+            let exact = f32_db.image_distances(q, &Exclude::None).unwrap();
+            let rounded = i8_db.image_distances(q, &Exclude::None).unwrap();
+            assert_eq!(
+                rounded,
+                batch[i * n..(i + 1) * n],
+                "query {i}: alone ≠ in a batch"
+            );
+            for j in 0..n {
+                let x = &values[j * dim..(j + 1) * dim];
+                let err: f32 = x
+                    .iter()
+                    .zip(i8_db.descriptor(j).iter())
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f32>()
+                    .sqrt();
+                let max = x.iter().fold(0f32, |m, v| m.max(v.abs()));
+                assert!(err <= (dim as f32).sqrt() * max / 254.0 + 1e-6);
+                assert!(
+                    (exact[j] - rounded[j]).abs() <= err + 1e-4,
+                    "query {i}, image {j}: {} vs {} (rounding {err})",
+                    exact[j],
+                    rounded[j]
+                );
+            }
+            let (ce, cr) = (
+                f32_db.class_distances_of_images(&exact),
+                i8_db.class_distances(q, Exclude::None).unwrap(),
+            );
+            for (a, b) in ce.iter().zip(&cr) {
+                assert!(
+                    (a - b).abs() <= 0.02 * a.max(1.0),
+                    "class distance {a} vs {b}"
+                );
+            }
+        }
     }
 
     #[test]
@@ -473,7 +636,7 @@ mod tests {
             }
         }
         let own = db
-            .image_distances(db.descriptor(7), &Exclude::None)
+            .image_distances(&db.descriptor(7), &Exclude::None)
             .unwrap();
         assert!(own[7].abs() < 1e-3);
         assert_eq!(
@@ -545,14 +708,14 @@ mod tests {
         let kept = db.self_distances(12, SelfFeatures::Kept);
         assert_eq!(
             kept,
-            db.class_distances(db.descriptor(12), Exclude::None)
+            db.class_distances(&db.descriptor(12), Exclude::None)
                 .unwrap()
         );
         assert_eq!(kept[1], 0.0);
         let out = db.self_distances(12, SelfFeatures::LeftOut { window: 2 });
         assert_eq!(
             out,
-            db.class_distances(db.descriptor(12), Exclude::Range(10..15))
+            db.class_distances(&db.descriptor(12), Exclude::Range(10..15))
                 .unwrap()
         );
         assert!(out[1] > 0.0);
@@ -560,7 +723,7 @@ mod tests {
         let first = db.self_distances(0, SelfFeatures::LeftOut { window: 3 });
         assert_eq!(
             first,
-            db.class_distances(db.descriptor(0), Exclude::Range(0..4))
+            db.class_distances(&db.descriptor(0), Exclude::Range(0..4))
                 .unwrap()
         );
     }

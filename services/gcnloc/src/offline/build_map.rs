@@ -14,7 +14,9 @@ use gcnloc_shared::attributes::{
     AttributeSettings, CannyParams, Percentiles, DEFAULT_SEGMENT_SIZE,
 };
 use gcnloc_shared::dataset::decode_all;
-use gcnloc_shared::map::{AttributeDescriptors, MapBundle, MapClass, MapFrame};
+use gcnloc_shared::map::{
+    AttributeDescriptors, Descriptors, MapBundle, MapClass, MapFrame, Storage,
+};
 use gcnloc_shared::messages::{Attribute, AttributeList};
 use gcnloc_shared::places::Label;
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
@@ -47,6 +49,10 @@ pub struct BuildMapArgs {
     /// Worker threads (each with its own models; OpenCV then uses one thread each).
     #[arg(long, default_value_t = super::WORKERS)]
     pub workers: usize,
+    /// How the descriptors are stored: f32, or i8 (a quarter of the memory and of the bytes a
+    /// query reads, the values rounded; docs/performance.md).
+    #[arg(long, default_value = "f32", value_parser = Storage::parse)]
+    pub storage: Storage,
     #[command(flatten)]
     pub ground_truth: GroundTruthArgs,
 }
@@ -59,6 +65,7 @@ impl BuildMapArgs {
             attributes: self.attributes.0.clone(),
             settings: self.attribute_options.settings()?,
             workers: self.workers,
+            storage: self.storage,
             ground_truth: self.ground_truth.clone(),
         })
     }
@@ -115,6 +122,7 @@ pub struct MapRecipe {
     pub attributes: Vec<Attribute>,
     pub settings: AttributeSettings,
     pub workers: usize,
+    pub storage: Storage,
     pub ground_truth: GroundTruthArgs,
 }
 
@@ -482,10 +490,14 @@ pub fn build_bundle(a: &MapRecipe) -> Result<MapBundle, BoxError> {
         .map(|(i, attr)| AttributeDescriptors {
             attribute: attr.name().to_string(),
             dim,
-            descriptors: results
-                .iter()
-                .flat_map(|(_, d)| d[i].iter().copied())
-                .collect(),
+            descriptors: Descriptors::store(
+                results
+                    .iter()
+                    .flat_map(|(_, d)| d[i].iter().copied())
+                    .collect(),
+                dim,
+                a.storage,
+            ),
             teacher_state: states[i].clone(),
         })
         .collect();

@@ -242,7 +242,7 @@ fn training_set_of(
                     for start in (0..n).step_by(256) {
                         let end = (start + 256).min(n);
                         let own: Vec<f32> = (start..end)
-                            .flat_map(|j| db.descriptor(j).iter().copied())
+                            .flat_map(|j| db.descriptor(j).into_owned())
                             .collect();
                         let d = db.image_distances_batch(&own)?;
                         for (i, row) in d.chunks_exact(n).enumerate() {

@@ -41,6 +41,9 @@ pub struct EvalArgs {
     /// Teachers, comma separated (each builds its own map).
     #[arg(long, default_value = "hog")]
     pub teachers: String,
+    /// How each map's descriptors are stored (see `gcnloc build-map --storage`).
+    #[arg(long, default_value = "f32", value_parser = gcnloc_shared::map::Storage::parse)]
+    pub storage: gcnloc_shared::map::Storage,
     /// Leave out depth (and so gcn-mvil-k4): depth is the slowest attribute to compute.
     #[arg(long)]
     pub no_depth: bool,
@@ -315,6 +318,7 @@ fn evaluate_pair(
                 attributes: attributes.clone(),
                 settings: a.attribute_options.settings()?,
                 workers: a.workers,
+                storage: a.storage,
                 ground_truth: gt.clone(),
             })
         })?;
@@ -396,7 +400,7 @@ fn evaluate_pair(
             for (k, row) in cols.iter().zip(out.chunks_exact_mut(n)) {
                 let q = &qd.descriptors[k][0];
                 for (i, v) in row.iter_mut().enumerate() {
-                    *v = l2(q, db.descriptor(i));
+                    *v = l2(q, &db.descriptor(i));
                 }
             }
         };
