@@ -28,6 +28,7 @@ pub mod hog;
 pub mod netvlad;
 pub mod onnx;
 pub mod pca;
+pub mod project;
 pub mod ranker;
 pub mod ranking;
 pub mod seqslam;
@@ -56,7 +57,7 @@ pub enum TeacherError {
 
 /// The teachers [`create`] knows.
 pub const TEACHERS: &str =
-    "hog, thumbnail, netvlad[:k=K,size=WxH,pca=D], onnx:<file>[,size=WxH][,scale=s][,mean=r/g/b][,bgr][,l2]";
+    "hog, thumbnail, netvlad[:k=K,size=WxH,pca=D], onnx:<file>[,size=WxH][,scale=s][,mean=r/g/b][,bgr][,l2], and any of them +pca=D (PCA-whitened to D values, fitted on the map)";
 
 /// An RGB8 image a teacher describes: `height × width × 3` bytes, checked.
 #[derive(Debug, Clone, Copy)]
@@ -117,6 +118,10 @@ pub trait Teacher: Send {
 
 /// The teacher named `spec` (see [`TEACHERS`]).
 pub fn create(spec: &str) -> Result<Box<dyn Teacher>, TeacherError> {
+    if let Some(split) = project::split(spec) {
+        let (inner, d) = split?;
+        return Ok(Box::new(project::Projected::new(create(inner)?, d)?));
+    }
     match spec {
         "hog" => Ok(Box::new(hog::Hog::new()?)),
         "thumbnail" => Ok(Box::new(thumbnail::Thumbnail::default())),
@@ -137,6 +142,10 @@ pub fn create(spec: &str) -> Result<Box<dyn Teacher>, TeacherError> {
 /// whose settings are options (netvlad); otherwise the teacher is found by its name and its
 /// id must be the bundle's (a map built by differently-configured code is refused).
 pub fn create_from_id(id: &str) -> Result<Box<dyn Teacher>, TeacherError> {
+    if let Some(split) = project::split(id) {
+        let (inner, d) = split?;
+        return Ok(Box::new(project::Projected::new(create_from_id(inner)?, d)?));
+    }
     if let Ok(t) = create(id) {
         return Ok(t);
     }
