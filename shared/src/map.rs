@@ -34,6 +34,9 @@ pub enum Storage {
 }
 
 impl Storage {
+    /// build-map's default (docs/results.md has the measurement behind it).
+    pub const DEFAULT: &'static str = "f32";
+
     pub fn name(self) -> &'static str {
         match self {
             Storage::F32 => "f32",

@@ -189,6 +189,9 @@ enum BenchCmd {
     /// Latency and throughput of gcnloc-bridge between two namespaces over loopback TCP, for
     /// 1080×800×3-byte frames and for rank vectors.
     Bridge(bench::bridge::BenchArgs),
+    /// The teacher at RobotCar scale on a synthetic map (default 50,000 images): ranking time
+    /// per query, the teacher's memory, the bundle's load time, build-map's rate, SeqSLAM.
+    Scale(bench::scale::BenchArgs),
 }
 
 /// Keeps large buffers (the student's per-batch activations, about 1 MB each) in the heap
@@ -368,6 +371,9 @@ fn main() -> ExitCode {
         Cmd::Bench {
             which: BenchCmd::Bridge(args),
         } => finish("bench bridge", bench::bridge::run(&args), 1),
+        Cmd::Bench {
+            which: BenchCmd::Scale(args),
+        } => finish("bench scale", bench::scale::run(&args), 1),
         Cmd::BenchIpcPeer(args) => finish("bench-ipc-peer", bench::ipc::peer(&args), 1),
     }
 }

@@ -55,6 +55,9 @@ pub enum TeacherError {
     OpenCv(#[from] opencv::Error),
 }
 
+/// build-map's and eval's default teacher (docs/teachers.md, docs/results.md).
+pub const DEFAULT_TEACHER: &str = "hog";
+
 /// The teachers [`create`] knows.
 pub const TEACHERS: &str =
     "hog, thumbnail, netvlad[:k=K,size=WxH,pca=D], onnx:<file>[,size=WxH][,scale=s][,mean=r/g/b][,bgr][,l2], and any of them +pca=D (PCA-whitened to D values, fitted on the map)";
@@ -144,7 +147,10 @@ pub fn create(spec: &str) -> Result<Box<dyn Teacher>, TeacherError> {
 pub fn create_from_id(id: &str) -> Result<Box<dyn Teacher>, TeacherError> {
     if let Some(split) = project::split(id) {
         let (inner, d) = split?;
-        return Ok(Box::new(project::Projected::new(create_from_id(inner)?, d)?));
+        return Ok(Box::new(project::Projected::new(
+            create_from_id(inner)?,
+            d,
+        )?));
     }
     if let Ok(t) = create(id) {
         return Ok(t);

@@ -69,9 +69,10 @@ impl Teacher for Projected {
     }
 
     fn compute(&mut self, image: RgbImage<'_>, out: &mut [f32]) -> Result<(), TeacherError> {
-        let w = self.whitening.as_ref().ok_or_else(|| {
-            TeacherError::Spec(format!("{}: not fitted on a map", self.id()))
-        })?;
+        let w = self
+            .whitening
+            .as_ref()
+            .ok_or_else(|| TeacherError::Spec(format!("{}: not fitted on a map", self.id())))?;
         self.inner
             .describe(image.pixels, image.width, image.height, &mut self.raw)?;
         w.project(&self.raw, out);
@@ -130,9 +131,8 @@ impl Teacher for Projected {
             )));
         }
         self.inner.restore(&rest[..len])?;
-        self.whitening = Some(
-            Whitening::restore(&rest[len..], self.inner.dim(), self.output).map_err(bad)?,
-        );
+        self.whitening =
+            Some(Whitening::restore(&rest[len..], self.inner.dim(), self.output).map_err(bad)?);
         Ok(())
     }
 }
@@ -156,18 +156,28 @@ mod tests {
     fn a_projected_teacher_fits_describes_and_restores_to_the_same_values() {
         let mut t = create("thumbnail+pca=6").unwrap();
         let imgs = images(t.fit_images().min(40));
-        assert!(t.describe(&imgs[0].0, 32, 16, &mut [0.0; 6]).is_err(), "not fitted yet");
+        assert!(
+            t.describe(&imgs[0].0, 32, 16, &mut [0.0; 6]).is_err(),
+            "not fitted yet"
+        );
         t.fit(&imgs).unwrap();
         let mut a = [0f32; 6];
         t.describe(&imgs[3].0, 32, 16, &mut a).unwrap();
-        assert!((a.iter().map(|v| v * v).sum::<f32>() - 1.0).abs() < 1e-4, "L2: {a:?}");
+        assert!(
+            (a.iter().map(|v| v * v).sum::<f32>() - 1.0).abs() < 1e-4,
+            "L2: {a:?}"
+        );
         let mut back = crate::create_from_id(&t.id()).unwrap();
         back.restore(&t.state()).unwrap();
         let mut b = [0f32; 6];
         back.describe(&imgs[3].0, 32, 16, &mut b).unwrap();
         assert_eq!(a, b);
         assert!(back.restore(&t.state()[..3]).is_err());
-        assert!(back.restore(&[]).unwrap_err().to_string().contains("rebuild"));
+        assert!(back
+            .restore(&[])
+            .unwrap_err()
+            .to_string()
+            .contains("rebuild"));
     }
 
     #[test]

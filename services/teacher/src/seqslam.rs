@@ -135,6 +135,70 @@ pub fn ranked_classes(starts: &[f32], map_classes: &[u32], classes: usize) -> Ve
     order
 }
 
+/// SeqSLAM on a live query stream, in memory that grows with the map, not with the map ×
+/// the queries: each query frame's difference column (n values) is computed and enhanced as
+/// it arrives (the enhancement is per query column, along the map), and only the last `ds`
+/// columns are kept. The answer for the sequence ending at a frame equals [`best_starts`]
+/// over the whole matrix (test below).
+pub struct Streaming {
+    settings: SeqSlam,
+    map: Vec<f32>,
+    dim: usize,
+    /// The last `ds` enhanced columns, oldest first.
+    columns: std::collections::VecDeque<Vec<f32>>,
+}
+
+impl Streaming {
+    /// `map`: the map descriptors (n × `dim`, row-major).
+    pub fn new(settings: SeqSlam, map: Vec<f32>, dim: usize) -> Self {
+        Self {
+            settings,
+            map,
+            dim,
+            columns: std::collections::VecDeque::new(),
+        }
+    }
+
+    /// Map images.
+    pub fn len(&self) -> usize {
+        self.map.len() / self.dim.max(1)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.map.is_empty()
+    }
+
+    /// Takes the next query frame's descriptor; once `ds` frames have come, the score of
+    /// every map start for the sequence of the last `ds` (see [`best_starts`]).
+    pub fn push(&mut self, query: &[f32]) -> Option<Vec<f32>> {
+        let n = self.len();
+        let column = difference_matrix(&self.map, query, self.dim);
+        self.columns
+            .push_back(enhance(&column, n, 1, self.settings.contrast_window));
+        if self.columns.len() > self.settings.ds {
+            self.columns.pop_front();
+        }
+        if self.columns.len() < self.settings.ds {
+            return None;
+        }
+        // The kept columns as an n × ds matrix, then the one search.
+        let ds = self.settings.ds;
+        let mut d = vec![0f32; n * ds];
+        for (j, c) in self.columns.iter().enumerate() {
+            for i in 0..n {
+                d[i * ds + j] = c[i];
+            }
+        }
+        Some(best_starts(
+            &self.settings,
+            &d,
+            n,
+            ds,
+            &(0..ds).collect::<Vec<_>>(),
+        ))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -160,6 +224,30 @@ mod tests {
         // Classes of 10 map images: the start is in class 2.
         let classes: Vec<u32> = (0..n as u32).map(|i| i / 10).collect();
         assert_eq!(ranked_classes(&starts, &classes, 6)[0], 2);
+    }
+
+    #[test]
+    fn the_stream_gives_the_whole_matrixs_answer_for_every_sequence() {
+        let (n, m, dim) = (80usize, 25usize, 6usize);
+        let map = gcnloc_shared::rng::Rng::new(3).uniform(n * dim);
+        let query = gcnloc_shared::rng::Rng::new(4).uniform(m * dim);
+        let s = SeqSlam::default();
+        let e = enhance(
+            &difference_matrix(&map, &query, dim),
+            n,
+            m,
+            s.contrast_window,
+        );
+        let mut stream = Streaming::new(s, map, dim);
+        for (j, q) in query.chunks_exact(dim).enumerate() {
+            let got = stream.push(q);
+            if j + 1 < s.ds {
+                assert!(got.is_none());
+                continue;
+            }
+            let cols: Vec<usize> = (j + 1 - s.ds..=j).collect();
+            assert_eq!(got.unwrap(), best_starts(&s, &e, n, m, &cols), "frame {j}");
+        }
     }
 
     #[test]

@@ -5,6 +5,7 @@ pub mod bridge;
 pub mod filters;
 pub mod gcn;
 pub mod ipc;
+pub mod scale;
 pub mod teacher;
 
 use crate::BoxError;
@@ -19,16 +20,21 @@ const FIXTURE: &str = "tests/fixtures/cityscapes/frankfurt_000000_000294_leftImg
 
 /// The bundled test image (`--image` overrides it), found above the running binary.
 pub fn find_image(given: Option<&Path>) -> Result<PathBuf, String> {
-    if let Some(p) = given {
-        return Ok(p.to_path_buf());
+    match given {
+        Some(p) => Ok(p.to_path_buf()),
+        None => find_above(FIXTURE),
     }
+}
+
+/// A path of the repository (`relative`), found above the running binary (target/<profile>/).
+pub fn find_above(relative: &str) -> Result<PathBuf, String> {
     let exe = std::env::current_exe().map_err(|e| format!("where is this binary? {e}"))?;
     exe.ancestors()
         .skip(1)
         .take(4)
-        .map(|d| d.join(FIXTURE))
-        .find(|p| p.is_file())
-        .ok_or_else(|| format!("{FIXTURE} not found above {}: give --image", exe.display()))
+        .map(|d| d.join(relative))
+        .find(|p| p.exists())
+        .ok_or_else(|| format!("{relative} not found above {}", exe.display()))
 }
 
 /// The median of a non-empty list (the benches' summary of repeated timings).

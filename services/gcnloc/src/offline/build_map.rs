@@ -36,7 +36,7 @@ pub struct BuildMapArgs {
     pub dataset: String,
     /// The teacher: hog, thumbnail, netvlad[:k=K,size=WxH] or onnx:<file>[,options]
     /// (docs/teachers.md). A teacher that learns (netvlad) is fitted on the map first.
-    #[arg(long, default_value = "hog")]
+    #[arg(long, default_value = gcnloc_teacher::DEFAULT_TEACHER)]
     pub teacher: String,
     /// Attribute images to describe, comma separated: rgb, canny, segment, depth.
     #[arg(long, default_value = Attribute::DEFAULT_LIST)]
@@ -51,7 +51,7 @@ pub struct BuildMapArgs {
     pub workers: usize,
     /// How the descriptors are stored: f32, or i8 (a quarter of the memory and of the bytes a
     /// query reads, the values rounded; docs/performance.md).
-    #[arg(long, default_value = "f32", value_parser = Storage::parse)]
+    #[arg(long, default_value = Storage::DEFAULT, value_parser = Storage::parse)]
     pub storage: Storage,
     #[command(flatten)]
     pub ground_truth: GroundTruthArgs,

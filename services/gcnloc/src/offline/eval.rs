@@ -39,10 +39,10 @@ pub struct EvalArgs {
     #[arg(long)]
     pub seasons: Option<String>,
     /// Teachers, comma separated (each builds its own map).
-    #[arg(long, default_value = "hog")]
+    #[arg(long, default_value = gcnloc_teacher::DEFAULT_TEACHER)]
     pub teachers: String,
     /// How each map's descriptors are stored (see `gcnloc build-map --storage`).
-    #[arg(long, default_value = "f32", value_parser = gcnloc_shared::map::Storage::parse)]
+    #[arg(long, default_value = gcnloc_shared::map::Storage::DEFAULT, value_parser = gcnloc_shared::map::Storage::parse)]
     pub storage: gcnloc_shared::map::Storage,
     /// Leave out depth (and so gcn-mvil-k4): depth is the slowest attribute to compute.
     #[arg(long)]
