@@ -186,20 +186,42 @@ fn winter_frames() -> Vec<(u32, u32, Vec<u8>, Vec<u8>)> {
 
 #[test]
 fn the_teacher_service_publishes_what_the_library_computes_bit_for_bit() {
+    service_matches_library("hog", "f32", "t3");
+}
+
+/// Issue 16: the same with the compact map — HOG PCA-whitened to 32 values fitted on the map
+/// (`+pca=32`) and stored as i8: the service restores the projection from the bundle and
+/// ranks against the stored values exactly as the library does.
+#[test]
+fn a_projected_i8_map_is_served_as_the_library_ranks_it() {
+    service_matches_library("hog+pca=32", "i8", "t3pca");
+}
+
+fn service_matches_library(teacher_spec: &str, storage: &str, tag: &str) {
     use gcnloc_shared::messages::{FrameHeader, PixelFormat};
     use gcnloc_shared::topics::Topic;
     use gcnloc_shared::transport::{FrameInput, Wake};
     use gcnloc_teacher::ranking::reciprocal_ranks;
     use std::time::{Duration, Instant};
 
-    let season = small_season("t3");
-    let map = temp_dir("svc").join("map.gcnloc");
-    build_map(&season, "hog", "rgb,canny", &map);
+    let season = small_season(tag);
+    let map = temp_dir(tag).join("map.gcnloc");
+    let run = Command::new(bin("gcnloc"))
+        .args(["build-map", &format!("nordland:{}", season.display())])
+        .args(["--teacher", teacher_spec, "--storage", storage])
+        .args(["--attributes", "rgb,canny", "--out", map.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{teacher_spec}: {}",
+        text(&run.stderr)
+    );
     let bundle = MapBundle::read(&map).unwrap();
 
     let frames = winter_frames();
     let (w, h) = (frames[0].0, frames[0].1);
-    let ns = unique_namespace("tsv");
+    let ns = unique_namespace(tag);
     let rgb_feed = Feeder::open(&ns, Topic::FrameRgb, (w * h * 3) as usize);
     let canny_feed = Feeder::open(&ns, Topic::FrameCanny, (w * h) as usize);
     let watch = StatsWatch::open(&ns);
@@ -262,8 +284,11 @@ fn the_teacher_service_publishes_what_the_library_computes_bit_for_bit() {
 
     // The same in process: the teacher library and the bundle's databases.
     let info = map_info(&map);
-    let mut t = gcnloc_teacher::create("hog").unwrap();
+    for a in info["attributes"].as_array().unwrap() {
+        assert_eq!(a["storage"], storage, "{info}");
+    }
     for (lane, attribute) in [Attribute::Rgb, Attribute::Canny].into_iter().enumerate() {
+        let mut t = gcnloc_teacher::ranker::bundle_teacher(&bundle, attribute, None).unwrap();
         let db = MapDatabase::from_bundle(&bundle, attribute).unwrap();
         assert_eq!(got[lane].len(), frames.len(), "{attribute:?} vectors");
         for (hd, v) in &got[lane] {

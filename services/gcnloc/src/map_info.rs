@@ -24,6 +24,10 @@ pub struct AttributeInfo {
     pub attribute: String,
     /// Values per descriptor.
     pub dim: usize,
+    /// How the descriptors are stored: f32 or i8 (`build-map --storage`).
+    pub storage: &'static str,
+    /// Bytes of the stored descriptors (the bulk of the teacher's memory).
+    pub descriptor_bytes: usize,
     /// Values of what the teacher learned from this attribute's map images (0: none).
     pub teacher_state_values: usize,
 }
@@ -86,6 +90,8 @@ pub fn info(a: &MapInfoArgs) -> Result<MapInfo, BoxError> {
             .map(|x| AttributeInfo {
                 attribute: x.attribute.clone(),
                 dim: x.dim,
+                storage: x.descriptors.storage().name(),
+                descriptor_bytes: x.descriptors.bytes(),
                 teacher_state_values: x.teacher_state.len(),
             })
             .collect(),
@@ -125,9 +131,11 @@ pub fn render(m: &MapInfo) -> String {
     );
     for a in &m.attributes {
         out += &format!(
-            "  attribute  {} ({} values per descriptor{})\n",
+            "  attribute  {} ({} values per descriptor, {}, {} bytes{})\n",
             a.attribute,
             a.dim,
+            a.storage,
+            a.descriptor_bytes,
             match a.teacher_state_values {
                 0 => String::new(),
                 n => format!(", teacher state of {n} values"),
