@@ -106,26 +106,6 @@ pub enum DatabaseError {
     Map(String),
 }
 
-/// `q · x` for an f32 query and an i8 map image, in 16 lanes like [`dot`] (a fixed order:
-/// the same bits for a query alone and in a batch); times the image's scale afterwards.
-pub fn dot_i8(q: &[f32], x: &[i8]) -> f32 {
-    const LANES: usize = 16;
-    let mut acc = [0f32; LANES];
-    let (cq, cx) = (q.chunks_exact(LANES), x.chunks_exact(LANES));
-    let tail: f32 = cq
-        .remainder()
-        .iter()
-        .zip(cx.remainder())
-        .map(|(a, &b)| a * b as f32)
-        .sum();
-    for (a, b) in cq.zip(cx) {
-        for l in 0..LANES {
-            acc[l] += a[l] * b[l] as f32;
-        }
-    }
-    acc.iter().sum::<f32>() + tail
-}
-
 /// The map descriptors as the database holds them (see [`Storage`]).
 #[derive(Debug, Clone)]
 enum Store {
@@ -435,11 +415,15 @@ impl MapDatabase {
         let map = match &self.map {
             Store::F32(map) => map,
             Store::I8 { values, scales } => {
-                // One pass over the map for all M queries: each image's bytes read once.
+                // One pass over the map for all M queries: each image's bytes read and
+                // converted once, then [`dot`] with each query (the same bits for a query
+                // alone and in a batch).
                 let mut out = vec![0f32; m * n];
+                let mut row = vec![0f32; self.dim];
                 for (j, (x, s)) in values.chunks_exact(self.dim).zip(scales).enumerate() {
+                    row.iter_mut().zip(x).for_each(|(r, &v)| *r = v as f32);
                     for (i, q) in queries.chunks_exact(self.dim).enumerate() {
-                        out[i * n + j] = dot_i8(q, x) * s;
+                        out[i * n + j] = dot(q, &row) * s;
                     }
                 }
                 return out;
