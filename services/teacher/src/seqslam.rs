@@ -135,6 +135,46 @@ pub fn ranked_classes(starts: &[f32], map_classes: &[u32], classes: usize) -> Ve
     order
 }
 
+/// SeqSLAM's search over query sequences (each a list of query frames, in order), in memory
+/// that grows with the map, not with the map × the queries: `column(k)` gives query frame
+/// k's difference column (n values, map order), which is enhanced (per column, as
+/// [`enhance`] does over a whole matrix) and kept only while the sequences, in order, still
+/// need it. `answer(i, starts)` gets sequence i's [`best_starts`]; they equal the whole
+/// matrix's, bit for bit (test below).
+pub fn search_sequences(
+    s: &SeqSlam,
+    n: usize,
+    sequences: &[&[usize]],
+    mut column: impl FnMut(usize) -> Vec<f32>,
+    mut answer: impl FnMut(usize, &[f32]),
+) {
+    let mut kept: std::collections::HashMap<usize, Vec<f32>> = Default::default();
+    for (i, frames) in sequences.iter().enumerate() {
+        kept.retain(|k, _| frames.contains(k));
+        for &k in frames.iter() {
+            kept.entry(k)
+                .or_insert_with(|| enhance(&column(k), n, 1, s.contrast_window));
+        }
+        answer(i, &search_columns(s, n, frames.iter().map(|k| &kept[k])));
+    }
+}
+
+/// [`best_starts`] over enhanced columns (n values each), in their order.
+fn search_columns<'a>(
+    s: &SeqSlam,
+    n: usize,
+    columns: impl ExactSizeIterator<Item = &'a Vec<f32>>,
+) -> Vec<f32> {
+    let l = columns.len();
+    let mut d = vec![0f32; n * l];
+    for (j, c) in columns.enumerate() {
+        for (r, v) in c.iter().enumerate() {
+            d[r * l + j] = *v;
+        }
+    }
+    best_starts(s, &d, n, l, &(0..l).collect::<Vec<_>>())
+}
+
 /// SeqSLAM on a live query stream, in memory that grows with the map, not with the map ×
 /// the queries: each query frame's difference column (n values) is computed and enhanced as
 /// it arrives (the enhancement is per query column, along the map), and only the last `ds`
@@ -181,21 +221,7 @@ impl Streaming {
         if self.columns.len() < self.settings.ds {
             return None;
         }
-        // The kept columns as an n × ds matrix, then the one search.
-        let ds = self.settings.ds;
-        let mut d = vec![0f32; n * ds];
-        for (j, c) in self.columns.iter().enumerate() {
-            for i in 0..n {
-                d[i * ds + j] = c[i];
-            }
-        }
-        Some(best_starts(
-            &self.settings,
-            &d,
-            n,
-            ds,
-            &(0..ds).collect::<Vec<_>>(),
-        ))
+        Some(search_columns(&self.settings, n, self.columns.iter()))
     }
 }
 
@@ -224,6 +250,48 @@ mod tests {
         // Classes of 10 map images: the start is in class 2.
         let classes: Vec<u32> = (0..n as u32).map(|i| i / 10).collect();
         assert_eq!(ranked_classes(&starts, &classes, 6)[0], 2);
+    }
+
+    #[test]
+    fn sequences_searched_column_by_column_answer_as_the_whole_matrix() {
+        let (n, m, dim) = (70usize, 30usize, 5usize);
+        let map = gcnloc_shared::rng::Rng::new(5).uniform(n * dim);
+        let query = gcnloc_shared::rng::Rng::new(6).uniform(m * dim);
+        let s = SeqSlam::default();
+        let e = enhance(
+            &difference_matrix(&map, &query, dim),
+            n,
+            m,
+            s.contrast_window,
+        );
+        // Overlapping windows, one with a gap, one shorter than ds.
+        let seqs: Vec<Vec<usize>> = vec![
+            (0..10).collect(),
+            (1..11).collect(),
+            vec![3, 4, 5, 7, 8, 9, 10, 11, 12, 13],
+            (20..30).collect(),
+            (25..30).collect(),
+        ];
+        let refs: Vec<&[usize]> = seqs.iter().map(|v| v.as_slice()).collect();
+        let mut made = 0;
+        let mut got = vec![Vec::new(); seqs.len()];
+        search_sequences(
+            &s,
+            n,
+            &refs,
+            |k| {
+                made += 1;
+                difference_matrix(&map, &query[k * dim..(k + 1) * dim], dim)
+            },
+            |i, starts| got[i] = starts.to_vec(),
+        );
+        for (i, frames) in seqs.iter().enumerate() {
+            assert_eq!(got[i], best_starts(&s, &e, n, m, frames), "sequence {i}");
+        }
+        assert!(
+            made < 50,
+            "{made} columns made for 45 frame uses: kept columns are reused"
+        );
     }
 
     #[test]

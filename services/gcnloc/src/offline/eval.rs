@@ -18,7 +18,7 @@ use gcnloc_shared::graph::{NodeFeature, SelfFeatures};
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
 use gcnloc_teacher::database::MapDatabase;
-use gcnloc_teacher::seqslam::{best_starts, difference_matrix, enhance, ranked_classes, SeqSlam};
+use gcnloc_teacher::seqslam::{difference_matrix, ranked_classes, search_sequences, SeqSlam};
 use serde::Serialize;
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -187,37 +187,42 @@ fn variants(no_depth: bool, ablations: bool, gt: &GroundTruthArgs) -> Vec<(Strin
     v
 }
 
-/// SeqSLAM over an n × m difference matrix whose columns are `columns`' query frames.
-/// Also the confidence of each answer: 1 − s₁/s₂ between the best trajectory score of the
-/// best and of the second class.
+/// SeqSLAM's answer for every query sequence, with its confidence (1 − s₁/s₂ between the
+/// best trajectory score of the best and of the second class). `column(k)` is query frame
+/// k's difference column against the n map images: columns are made as the sequences need
+/// them and dropped after (`seqslam::search_sequences`), so memory grows with the map, not
+/// with map × queries. Two threads, one half of the sequences each.
 fn seqslam_ranked(
-    d: &[f32],
     n: usize,
-    columns: &[usize],
     sequences: &[query::Scored],
+    column: impl Fn(usize) -> Vec<f32> + Sync,
     map_classes: &[u32],
     classes: usize,
 ) -> (Vec<Vec<u32>>, Vec<f64>) {
     let s = SeqSlam::default();
-    let m = columns.len();
-    let e = enhance(d, n, m, s.contrast_window);
-    let col: HashMap<usize, usize> = columns.iter().enumerate().map(|(j, &k)| (k, j)).collect();
-    sequences
-        .iter()
-        .map(|(frames, _)| {
-            let cols: Vec<usize> = frames.iter().map(|k| col[k]).collect();
-            let starts = best_starts(&s, &e, n, m, &cols);
+    let run = |part: &[query::Scored]| -> Vec<(Vec<u32>, f64)> {
+        let frames: Vec<&[usize]> = part.iter().map(|(f, _)| f.as_slice()).collect();
+        let mut out = Vec::with_capacity(part.len());
+        search_sequences(&s, n, &frames, &column, |_, starts| {
             let mut best = vec![f32::INFINITY; classes];
             for (v, &c) in starts.iter().zip(map_classes) {
                 best[c as usize] = best[c as usize].min(*v);
             }
             let (b1, b2) = two_lowest(&best);
-            (
-                ranked_classes(&starts, map_classes, classes),
+            out.push((
+                ranked_classes(starts, map_classes, classes),
                 ratio_confidence(b1, b2),
-            )
-        })
-        .unzip()
+            ));
+        });
+        out
+    };
+    let (first, second) = sequences.split_at(sequences.len().div_ceil(2));
+    let (a, b) = std::thread::scope(|scope| {
+        let a = scope.spawn(|| run(first));
+        let b = run(second);
+        (a.join().expect("the SeqSLAM thread panicked"), b)
+    });
+    a.into_iter().chain(b).unzip()
 }
 
 /// Per query sequence of one method: (truth, predicted class), and its confidence.
@@ -379,13 +384,13 @@ fn evaluate_pair(
         let map_classes: Vec<u32> = bundle.frames.iter().map(|f| f.class).collect();
         let db = MapDatabase::from_bundle(&bundle, Attribute::Rgb)?;
         let t0 = Instant::now();
-        let (n, m) = (bundle.frames.len(), columns.len());
+        let n = bundle.frames.len();
+        let classes = bundle.classes.len();
         let seqslam_started = Instant::now();
-        // n × m: map image i against query frame j, by the difference itself summed in
-        // order (the sum ‖q‖² + ‖x‖² − 2 q·x, or even another summation order, moves this
-        // row by a point on the Nordland halves: the contrast enhancement magnifies the
-        // last bits where the local spread is near zero — docs/results.md). Two threads,
-        // one half of the query frames each.
+        // Map image i against query frame k, by the difference itself summed in order (the
+        // sum ‖q‖² + ‖x‖² − 2 q·x, or even another summation order, moves this row by a
+        // point on the Nordland halves: the contrast enhancement magnifies the last bits
+        // where the local spread is near zero — docs/results.md).
         let l2 = |q: &[f32], x: &[f32]| -> f32 {
             x.iter()
                 .zip(q)
@@ -393,33 +398,12 @@ fn evaluate_pair(
                 .sum::<f32>()
                 .sqrt()
         };
-        let mut by_query = vec![0f32; m * n];
-        let half = m.div_ceil(2);
-        let (first, second) = by_query.split_at_mut(half * n);
-        let fill = |cols: &[usize], out: &mut [f32]| {
-            for (k, row) in cols.iter().zip(out.chunks_exact_mut(n)) {
-                let q = &qd.descriptors[k][0];
-                for (i, v) in row.iter_mut().enumerate() {
-                    *v = l2(q, &db.descriptor(i));
-                }
-            }
+        let map_rows: Vec<std::borrow::Cow<[f32]>> = (0..n).map(|i| db.descriptor(i)).collect();
+        let hog_column = |k: usize| -> Vec<f32> {
+            let q = &qd.descriptors[&k][0];
+            map_rows.iter().map(|x| l2(q, x)).collect()
         };
-        std::thread::scope(|s| {
-            s.spawn(|| fill(&columns[..half], first));
-            fill(&columns[half..], second);
-        });
-        let mut d = vec![0f32; n * m];
-        for (j, row) in by_query.chunks_exact(n).enumerate() {
-            for (i, &v) in row.iter().enumerate() {
-                d[i * m + j] = v;
-            }
-        }
-        // SeqSLAM's answers from a difference matrix `d` (map × query columns).
-        let seqslam = |d: &[f32]| {
-            let classes = bundle.classes.len();
-            seqslam_ranked(d, n, &columns, &qd.sequences, &map_classes, classes)
-        };
-        let ranked = seqslam(&d);
+        let ranked = seqslam_ranked(n, &qd.sequences, hog_column, &map_classes, classes);
         stages.add("seqslam", seqslam_started.elapsed().as_secs_f64());
         let secs = t0.elapsed().as_secs_f64();
         let name = format!("seqslam/{tid}");
@@ -450,8 +434,11 @@ fn evaluate_pair(
             let query_t = stages.time("describe (thumbnails)", || thumbs(query_spec, &columns))?;
             let t0 = Instant::now();
             let dim = gcnloc_teacher::thumbnail::WIDTH * gcnloc_teacher::thumbnail::HEIGHT;
-            let d = difference_matrix(&map_t, &query_t, dim);
-            let ranked = seqslam(&d);
+            let at: HashMap<usize, usize> =
+                columns.iter().enumerate().map(|(j, &k)| (k, j)).collect();
+            let thumb_column =
+                |k: usize| difference_matrix(&map_t, &query_t[at[&k] * dim..][..dim], dim);
+            let ranked = seqslam_ranked(n, &qd.sequences, thumb_column, &map_classes, classes);
             let secs = t0.elapsed().as_secs_f64();
             stages.add("seqslam", secs);
             rows.push(row(
