@@ -141,6 +141,45 @@ fn build_map_writes_a_bundle_whose_map_images_rank_their_own_class_first() {
     assert!(e.contains("map.gcnloc") && e.contains("damaged"), "{e}");
 }
 
+/// Issue 16, point 3: build-map keeps each descriptor in the cache as it makes it, so a
+/// second run (or one after an interruption) describes nothing it already described — with
+/// a fitted projection too, whose state is the same for the same map — and writes the same
+/// bundle.
+#[test]
+fn build_map_run_again_reuses_every_cached_descriptor() {
+    let season = small_season("resume");
+    let dir = temp_dir("resume");
+    let cache = dir.join("cache");
+    let build = |out: &std::path::Path| {
+        let run = Command::new(bin("gcnloc"))
+            .args(["build-map", &format!("nordland:{}", season.display())])
+            .args([
+                "--teacher",
+                "hog+pca=16",
+                "--storage",
+                "i8",
+                "--attributes",
+                "rgb,canny",
+            ])
+            .args([
+                "--cache",
+                cache.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{}", text(&run.stderr));
+        text(&run.stderr)
+    };
+    let (a, b) = (dir.join("a.gcnloc"), dir.join("b.gcnloc"));
+    let first = build(&a);
+    assert!(first.contains("0 hits, 116 misses"), "{first}");
+    let second = build(&b);
+    assert!(second.contains("116 hits, 0 misses"), "{second}");
+    assert_eq!(MapBundle::read(&a).unwrap(), MapBundle::read(&b).unwrap());
+}
+
 #[test]
 fn build_map_refuses_unknown_teachers_and_attributes() {
     let season = small_season("t2");

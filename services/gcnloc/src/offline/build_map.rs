@@ -53,6 +53,10 @@ pub struct BuildMapArgs {
     /// query reads, the values rounded; docs/performance.md).
     #[arg(long, default_value = Storage::DEFAULT, value_parser = Storage::parse)]
     pub storage: Storage,
+    /// The descriptor cache: a build-map that was interrupted, run again, describes only
+    /// the frames it had not reached.
+    #[command(flatten)]
+    pub cache: super::cache::CacheArgs,
     #[command(flatten)]
     pub ground_truth: GroundTruthArgs,
 }
@@ -429,7 +433,11 @@ fn fit(
 
 pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
     let started = Instant::now();
+    a.cache.configure()?;
     let bundle = build_bundle(&a.recipe()?)?;
+    if let Some(c) = super::cache::get() {
+        eprintln!("build-map: cache: {}", c.summary());
+    }
     bundle.write(&a.out).map_err(super::failed)?;
     eprintln!(
         "build-map: wrote {} ({} frames × {} attributes × {} values) in {:.1} s; map id {:08x}",

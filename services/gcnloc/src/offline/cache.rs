@@ -19,8 +19,9 @@
 //! length for the teacher or a bad CRC is counted as bad, recomputed and overwritten —
 //! never used.
 //!
-//! The cache is set once per process ([`configure`]); commands that do not set it (build-map,
-//! train) describe everything afresh.
+//! The cache is set once per process ([`configure`]) by eval, train and build-map (`--cache
+//! DIR`, `--no-cache`): a build-map run again after an interruption describes only the frames
+//! it had not reached.
 
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
