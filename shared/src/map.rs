@@ -33,9 +33,33 @@ pub enum Storage {
     I8,
 }
 
+/// Maps of this many images or more are large: build-map's default teacher projects them
+/// (`hog+pca=256`) and stores them as i8 — what ranks 50,000 images in 2 ms and holds them in
+/// a few tens of MB (docs/performance.md); smaller maps keep HOG's 3780 values as f32 (what
+/// the projection costs and gains at 1788 images: docs/results.md).
+pub const LARGE_MAP_IMAGES: usize = 10_000;
+
+/// `--storage auto|f32|i8` (`None`: auto, by the map's size, [`Storage::for_map`]).
+pub fn parse_storage_option(s: &str) -> Result<Option<Storage>, String> {
+    match s {
+        "auto" => Ok(None),
+        other => Storage::parse(other)
+            .map(Some)
+            .map_err(|e| format!("{e}, or auto")),
+    }
+}
+
 impl Storage {
-    /// build-map's default (docs/results.md has the measurement behind it).
-    pub const DEFAULT: &'static str = "f32";
+    /// build-map's default: by the map's size ([`LARGE_MAP_IMAGES`]).
+    pub const DEFAULT: &'static str = "auto";
+
+    /// The storage of a map of `images` images when none is asked for.
+    pub fn for_map(images: usize) -> Storage {
+        match images >= LARGE_MAP_IMAGES {
+            true => Storage::I8,
+            false => Storage::F32,
+        }
+    }
 
     pub fn name(self) -> &'static str {
         match self {

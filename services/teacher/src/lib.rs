@@ -55,8 +55,19 @@ pub enum TeacherError {
     OpenCv(#[from] opencv::Error),
 }
 
-/// build-map's and eval's default teacher (docs/teachers.md, docs/results.md).
-pub const DEFAULT_TEACHER: &str = "hog";
+/// build-map's and eval's default teacher: `auto`, by the map's size ([`for_map`]).
+pub const DEFAULT_TEACHER: &str = "auto";
+
+/// The teacher spec `spec` stands for on a map of `images` images: `auto` is `hog`, or
+/// `hog+pca=256` for a large map ([`gcnloc_shared::map::LARGE_MAP_IMAGES`]); any other spec
+/// is itself.
+pub fn for_map(spec: &str, images: usize) -> &str {
+    match spec {
+        "auto" if images >= gcnloc_shared::map::LARGE_MAP_IMAGES => "hog+pca=256",
+        "auto" => "hog",
+        other => other,
+    }
+}
 
 /// The teachers [`create`] knows.
 pub const TEACHERS: &str =

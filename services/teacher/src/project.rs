@@ -32,6 +32,16 @@ pub fn split(spec: &str) -> Option<Result<(&str, usize), TeacherError>> {
     )
 }
 
+/// A teacher id without its settings, but with its projection: `hog:128x64,…` is `hog`,
+/// `hog:128x64,…+pca=256` is `hog+pca=256` (the name of eval's rows).
+pub fn short_id(id: &str) -> String {
+    let name = id.split([':', '+']).next().unwrap_or(id);
+    match id.rsplit_once(PCA) {
+        Some((_, d)) => format!("{name}{PCA}{d}"),
+        None => name.to_string(),
+    }
+}
+
 /// A teacher followed by a PCA-whitening fitted on the map.
 pub struct Projected {
     inner: Box<dyn Teacher>,
@@ -139,6 +149,7 @@ impl Teacher for Projected {
 
 #[cfg(test)]
 mod tests {
+    use super::short_id;
     use crate::create;
 
     fn images(n: usize) -> Vec<(Vec<u8>, u32, u32)> {
@@ -178,6 +189,16 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("rebuild"));
+    }
+
+    #[test]
+    fn short_ids_keep_the_name_and_the_projection() {
+        assert_eq!(short_id("hog:128x64,block=16"), "hog");
+        assert_eq!(short_id("hog:128x64,block=16+pca=256"), "hog+pca=256");
+        assert_eq!(short_id("thumbnail"), "thumbnail");
+        assert_eq!(crate::for_map("auto", 9_999), "hog");
+        assert_eq!(crate::for_map("auto", 10_000), "hog+pca=256");
+        assert_eq!(crate::for_map("thumbnail", 50_000), "thumbnail");
     }
 
     #[test]

@@ -46,10 +46,10 @@ pub struct BenchArgs {
     /// Map images of the synthetic map.
     #[arg(long, default_value_t = 50_000)]
     map_frames: usize,
-    /// The teacher (default: build-map's).
+    /// The teacher (default: build-map's, `auto`: by the map's size).
     #[arg(long, default_value = gcnloc_teacher::DEFAULT_TEACHER)]
     teacher: String,
-    /// How the descriptors are stored (default: build-map's).
+    /// How the descriptors are stored (default: build-map's, `auto`: by the map's size).
     #[arg(long, default_value = Storage::DEFAULT)]
     storage: String,
     /// Frames per place class.
@@ -186,7 +186,7 @@ fn teacher_rss(bin_dir: &Path, bundle: &Path) -> Result<f64, BoxError> {
 }
 
 pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
-    let storage = Storage::parse(&a.storage)?;
+    gcnloc_shared::map::parse_storage_option(&a.storage)?;
     if a.map_frames < 2 * a.frames_per_class.max(1) || a.queries == 0 {
         return Err("--map-frames must hold two classes or more, --queries at least 1".into());
     }
@@ -331,7 +331,11 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         map_frames: a.map_frames,
         classes: bundle.classes.len(),
         teacher: bundle.teacher.clone(),
-        storage: storage.name(),
+        storage: bundle
+            .attribute(Attribute::Rgb)?
+            .descriptors
+            .storage()
+            .name(),
         dim,
         attributes: attributes.len(),
         rank_us_per_query: rank_us,

@@ -15,7 +15,7 @@ use gcnloc_shared::attributes::{
 };
 use gcnloc_shared::dataset::decode_all;
 use gcnloc_shared::map::{
-    AttributeDescriptors, Descriptors, MapBundle, MapClass, MapFrame, Storage,
+    parse_storage_option, AttributeDescriptors, Descriptors, MapBundle, MapClass, MapFrame, Storage,
 };
 use gcnloc_shared::messages::{Attribute, AttributeList};
 use gcnloc_shared::places::Label;
@@ -51,8 +51,8 @@ pub struct BuildMapArgs {
     pub workers: usize,
     /// How the descriptors are stored: f32, or i8 (a quarter of the memory and of the bytes a
     /// query reads, the values rounded; docs/performance.md).
-    #[arg(long, default_value = Storage::DEFAULT, value_parser = Storage::parse)]
-    pub storage: Storage,
+    #[arg(long, default_value = Storage::DEFAULT, value_parser = parse_storage_option)]
+    pub storage: Option<Storage>,
     /// The descriptor cache: a build-map that was interrupted, run again, describes only
     /// the frames it had not reached.
     #[command(flatten)]
@@ -126,7 +126,8 @@ pub struct MapRecipe {
     pub attributes: Vec<Attribute>,
     pub settings: AttributeSettings,
     pub workers: usize,
-    pub storage: Storage,
+    /// `None`: by the map's size (`Storage::for_map`).
+    pub storage: Option<Storage>,
     pub ground_truth: GroundTruthArgs,
 }
 
@@ -454,7 +455,10 @@ pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
 /// The map bundle of recipe `a` (without a student), made in process.
 pub fn build_bundle(a: &MapRecipe) -> Result<MapBundle, BoxError> {
     let attributes = &a.attributes;
-    let probe = create(&a.teacher)?;
+    // An unknown teacher is refused before the dataset is read.
+    if a.teacher != "auto" {
+        create(&a.teacher)?;
+    }
     let gt = a.ground_truth.clone();
     let map = Traversal::open(&a.dataset, &gt.class_settings())?;
     let classes = map.own_classes(gt.min_map_images);
@@ -468,21 +472,26 @@ pub fn build_bundle(a: &MapRecipe) -> Result<MapBundle, BoxError> {
         )
         .into());
     }
+    let teacher = gcnloc_teacher::for_map(&a.teacher, frames.len());
+    let storage = a.storage.unwrap_or(Storage::for_map(frames.len()));
+    let probe = create(teacher)?;
     let workers = a.workers.clamp(1, 16);
     eprintln!(
-        "build-map: {} — {} frames in {} classes, teacher {}, attributes {}, {workers} workers",
+        "build-map: {} — {} frames in {} classes, teacher {}, attributes {}, {} storage, \
+         {workers} workers",
         map.reader().describe(),
         frames.len(),
         classes.len(),
         probe.id(),
-        Attribute::list_name(attributes)
+        Attribute::list_name(attributes),
+        storage.name()
     );
-    let states = fit(&map, &frames, &a.teacher, attributes, &a.settings)?;
+    let states = fit(&map, &frames, teacher, attributes, &a.settings)?;
     let views: Vec<View> = attributes.iter().map(|&a| View::Whole(a)).collect();
     let results = describe(
         &a.dataset,
         &gt,
-        &a.teacher,
+        teacher,
         &views,
         &states,
         &a.settings,
@@ -504,7 +513,7 @@ pub fn build_bundle(a: &MapRecipe) -> Result<MapBundle, BoxError> {
                     .flat_map(|(_, d)| d[i].iter().copied())
                     .collect(),
                 dim,
-                a.storage,
+                storage,
             ),
             teacher_state: states[i].clone(),
         })

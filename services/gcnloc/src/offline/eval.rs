@@ -42,8 +42,8 @@ pub struct EvalArgs {
     #[arg(long, default_value = gcnloc_teacher::DEFAULT_TEACHER)]
     pub teachers: String,
     /// How each map's descriptors are stored (see `gcnloc build-map --storage`).
-    #[arg(long, default_value = gcnloc_shared::map::Storage::DEFAULT, value_parser = gcnloc_shared::map::Storage::parse)]
-    pub storage: gcnloc_shared::map::Storage,
+    #[arg(long, default_value = gcnloc_shared::map::Storage::DEFAULT, value_parser = gcnloc_shared::map::parse_storage_option)]
+    pub storage: Option<gcnloc_shared::map::Storage>,
     /// Leave out depth (and so gcn-mvil-k4): depth is the slowest attribute to compute.
     #[arg(long)]
     pub no_depth: bool,
@@ -335,12 +335,7 @@ fn evaluate_pair(
             workers: a.workers,
             vectors: None,
         };
-        let tid = bundle
-            .teacher
-            .split(':')
-            .next()
-            .unwrap_or(teacher)
-            .to_string();
+        let tid = gcnloc_teacher::project::short_id(&bundle.teacher);
         let mut views: Vec<View> = attributes.iter().map(|&x| View::Whole(x)).collect();
         views.extend(&View::svsl()[1..]);
         eprintln!("eval: describing the query frames ...");
