@@ -39,12 +39,17 @@ pub enum Storage {
 /// the projection costs and gains at 1788 images: docs/results.md).
 pub const LARGE_MAP_IMAGES: usize = 10_000;
 
-/// `--storage auto|f32|i8` (`None`: auto, by the map's size, [`Storage::for_map`]).
-pub fn parse_storage_option(s: &str) -> Result<Option<Storage>, String> {
+/// The value of `--storage auto|f32|i8`: `None` is auto, by the map's size
+/// ([`Storage::for_map`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StorageChoice(pub Option<Storage>);
+
+/// Parses `--storage auto|f32|i8`.
+pub fn parse_storage_option(s: &str) -> Result<StorageChoice, String> {
     match s {
-        "auto" => Ok(None),
+        "auto" => Ok(StorageChoice(None)),
         other => Storage::parse(other)
-            .map(Some)
+            .map(|s| StorageChoice(Some(s)))
             .map_err(|e| format!("{e}, or auto")),
     }
 }

@@ -60,20 +60,22 @@ pub fn node_feature(kind: NodeFeature, descriptor: &[f32], distances: &[f32]) ->
 /// assert_eq!(nearest_images(&[0.3, 0.1, f32::INFINITY, 0.1, 0.9], 3), [1, 3, 0]);
 /// ```
 pub fn nearest_images(distances: &[f32], k: usize) -> Vec<u32> {
-    let mut order: Vec<u32> = (0..distances.len() as u32)
-        .filter(|&j| distances[j as usize].is_finite())
-        .collect();
-    let by = |a: &u32, b: &u32| {
-        distances[*a as usize]
-            .total_cmp(&distances[*b as usize])
-            .then(a.cmp(b))
-    };
-    if order.len() > k {
-        order.select_nth_unstable_by(k, by);
-        order.truncate(k);
+    // One pass keeping the k best so far, sorted (nearest, then lowest index, first): an
+    // image is compared with the k-th best only, and inserted when it beats it.
+    let mut best: Vec<(f32, u32)> = Vec::with_capacity(k + 1);
+    if k == 0 {
+        return Vec::new();
     }
-    order.sort_by(by);
-    order
+    for (j, &d) in distances.iter().enumerate() {
+        if !d.is_finite() || (best.len() == k && d >= best[k - 1].0) {
+            continue;
+        }
+        // Equal distances keep index order: insert after those not farther.
+        let at = best.partition_point(|&(b, _)| b <= d);
+        best.insert(at, (d, j as u32));
+        best.truncate(k);
+    }
+    best.into_iter().map(|(_, j)| j).collect()
 }
 
 #[cfg(test)]

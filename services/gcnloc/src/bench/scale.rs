@@ -9,7 +9,8 @@
 //!    as the paper's RobotCar maps' 82–86).
 //! 2. **build-map**: the real `gcnloc build-map` on that folder with `--teacher`, `--storage`
 //!    and the attributes rgb and canny, timed end to end (listing, decoding, Canny, the
-//!    teacher's fit and every description, two workers): `build_map_frames_per_s`. The
+//!    teacher's fit and every description, two workers, no descriptor cache):
+//!    `build_map_frames_per_s`. The
 //!    segmentation is left out of it and timed apart (`segment_ms_per_frame`: ESPNet at the
 //!    default working size, in this process, one thread). K = 3 still: the bundle's
 //!    `segment` database is a copy of its canny one, so the teacher holds and ranks three
@@ -229,6 +230,8 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         .args(["--teacher", &a.teacher, "--storage", &a.storage])
         .args(["--attributes", "rgb,canny", "--classes", "runs"])
         .args(["--run-length", &a.frames_per_class.to_string()])
+        // Describe everything: a cached descriptor would not be a measurement.
+        .arg("--no-cache")
         .arg("--out")
         .arg(&bundle_path)
         .stdout(Stdio::null())

@@ -15,7 +15,8 @@ use gcnloc_shared::attributes::{
 };
 use gcnloc_shared::dataset::decode_all;
 use gcnloc_shared::map::{
-    parse_storage_option, AttributeDescriptors, Descriptors, MapBundle, MapClass, MapFrame, Storage,
+    parse_storage_option, AttributeDescriptors, Descriptors, MapBundle, MapClass, MapFrame,
+    Storage, StorageChoice,
 };
 use gcnloc_shared::messages::{Attribute, AttributeList};
 use gcnloc_shared::places::Label;
@@ -34,8 +35,9 @@ use crate::BoxError;
 pub struct BuildMapArgs {
     /// The map traversal (a dataset spec, see `gcnloc dataset info --help`).
     pub dataset: String,
-    /// The teacher: hog, thumbnail, netvlad[:k=K,size=WxH] or onnx:<file>[,options]
-    /// (docs/teachers.md). A teacher that learns (netvlad) is fitted on the map first.
+    /// The teacher: hog, thumbnail, netvlad[:k=K,size=WxH] or onnx:<file>[,options], any of
+    /// them +pca=D (docs/teachers.md), or auto: hog, and hog+pca=256 for a map of 10,000
+    /// images or more. A teacher that learns (netvlad, +pca) is fitted on the map first.
     #[arg(long, default_value = gcnloc_teacher::DEFAULT_TEACHER)]
     pub teacher: String,
     /// Attribute images to describe, comma separated: rgb, canny, segment, depth.
@@ -49,10 +51,11 @@ pub struct BuildMapArgs {
     /// Worker threads (each with its own models; OpenCV then uses one thread each).
     #[arg(long, default_value_t = super::WORKERS)]
     pub workers: usize,
-    /// How the descriptors are stored: f32, or i8 (a quarter of the memory and of the bytes a
-    /// query reads, the values rounded; docs/performance.md).
+    /// How the descriptors are stored: f32, i8 (a quarter of the memory and of the bytes a
+    /// query reads, the values rounded; docs/performance.md), or auto: i8 for a map of
+    /// 10,000 images or more, f32 below.
     #[arg(long, default_value = Storage::DEFAULT, value_parser = parse_storage_option)]
-    pub storage: Option<Storage>,
+    pub storage: StorageChoice,
     /// The descriptor cache: a build-map that was interrupted, run again, describes only
     /// the frames it had not reached.
     #[command(flatten)]
@@ -69,7 +72,7 @@ impl BuildMapArgs {
             attributes: self.attributes.0.clone(),
             settings: self.attribute_options.settings()?,
             workers: self.workers,
-            storage: self.storage,
+            storage: self.storage.0,
             ground_truth: self.ground_truth.clone(),
         })
     }

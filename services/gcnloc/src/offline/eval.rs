@@ -43,7 +43,7 @@ pub struct EvalArgs {
     pub teachers: String,
     /// How each map's descriptors are stored (see `gcnloc build-map --storage`).
     #[arg(long, default_value = gcnloc_shared::map::Storage::DEFAULT, value_parser = gcnloc_shared::map::parse_storage_option)]
-    pub storage: Option<gcnloc_shared::map::Storage>,
+    pub storage: gcnloc_shared::map::StorageChoice,
     /// Leave out depth (and so gcn-mvil-k4): depth is the slowest attribute to compute.
     #[arg(long)]
     pub no_depth: bool,
@@ -323,7 +323,7 @@ fn evaluate_pair(
                 attributes: attributes.clone(),
                 settings: a.attribute_options.settings()?,
                 workers: a.workers,
-                storage: a.storage,
+                storage: a.storage.0,
                 ground_truth: gt.clone(),
             })
         })?;
