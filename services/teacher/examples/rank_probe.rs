@@ -18,17 +18,19 @@ fn main() {
     let classes: Vec<u32> = (0..n).map(|j| (j * 100 / n) as u32).collect();
     let values = Rng::new(1).uniform(n * dim);
     for storage in [Storage::F32, Storage::I8] {
-        let db = MapDatabase::stored(
-            dim,
-            Descriptors::store(values.clone(), dim, storage),
-            classes.clone(),
-            100,
-        )
-        .unwrap();
+        let dbs: Vec<MapDatabase> = (0..3)
+            .map(|k| {
+                let v: Vec<f32> = values.iter().map(|x| x + k as f32 * 0.01).collect();
+                let stored = Descriptors::store(v, dim, storage);
+                MapDatabase::stored(dim, stored, classes.clone(), 100).unwrap()
+            })
+            .collect();
         let q = Rng::new(2).uniform(dim);
         let (mut t_img, mut t_near, mut t_class) = (0.0, 0.0, 0.0);
         let reps = 50;
-        for _ in 0..reps {
+        for r in 0..reps {
+            // Three maps in turn, as a frame's K attributes: each query finds its map cold.
+            let db = &dbs[r % 3];
             let s = Instant::now();
             let d = db.image_distances(&q, &Exclude::None).unwrap();
             t_img += s.elapsed().as_secs_f64();
