@@ -26,21 +26,7 @@ use std::ops::Range;
 /// `a · b` summed in 16 lanes, then the lanes in order: a fixed order (the same bits
 /// wherever it is called), which the compiler vectorises. Squared norms use it.
 pub fn dot(a: &[f32], b: &[f32]) -> f32 {
-    const LANES: usize = 16;
-    let mut acc = [0f32; LANES];
-    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
-    let tail: f32 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| x * y)
-        .sum();
-    for (x, y) in ca.zip(cb) {
-        for l in 0..LANES {
-            acc[l] += x[l] * y[l];
-        }
-    }
-    acc.iter().sum::<f32>() + tail
+    dot_lanes(a, b)
 }
 
 /// How the map's own teacher vectors are made (see [`MapDatabase::self_distances`]).
