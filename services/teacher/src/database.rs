@@ -114,6 +114,44 @@ fn dot_lanes<T: Copy + Into<f32>>(a: &[f32], b: &[T]) -> f32 {
     acc.iter().sum::<f32>() + tail
 }
 
+/// [`dot_lanes`] of one query with four rows at once, each row in its own 16 lanes and summed
+/// in the same order as alone (the same bits): the four rows' chains of additions overlap
+/// instead of waiting on each other.
+#[inline(always)]
+fn dot_lanes_x4<T: Copy + Into<f32>>(a: &[f32], r: [&[T]; 4]) -> [f32; 4] {
+    const L: usize = 16;
+    let (mut s0, mut s1, mut s2, mut s3) = ([0f32; L], [0f32; L], [0f32; L], [0f32; L]);
+    let full = a.len() / L;
+    for c in 0..full {
+        let x = &a[c * L..][..L];
+        let (y0, y1, y2, y3) = (
+            &r[0][c * L..][..L],
+            &r[1][c * L..][..L],
+            &r[2][c * L..][..L],
+            &r[3][c * L..][..L],
+        );
+        for l in 0..L {
+            s0[l] += x[l] * y0[l].into();
+            s1[l] += x[l] * y1[l].into();
+            s2[l] += x[l] * y2[l].into();
+            s3[l] += x[l] * y3[l].into();
+        }
+    }
+    let tail = |row: &[T]| -> f32 {
+        a[full * L..]
+            .iter()
+            .zip(&row[full * L..])
+            .map(|(x, &y)| x * y.into())
+            .sum()
+    };
+    [
+        s0.iter().sum::<f32>() + tail(r[0]),
+        s1.iter().sum::<f32>() + tail(r[1]),
+        s2.iter().sum::<f32>() + tail(r[2]),
+        s3.iter().sum::<f32>() + tail(r[3]),
+    ]
+}
+
 /// The dot products of M queries (`queries`, M × D) with every i8 map image (`values`,
 /// N × D, times its scale) into `out` (M × N): one pass over the map for all M queries, each
 /// image's bytes read and converted once, then [`dot_lanes`] with each query — the same bits for
@@ -151,9 +189,18 @@ unsafe fn i8_dots_avx2(v: &[i8], s: &[f32], q: &[f32], dim: usize, out: &mut [f3
 fn i8_dots_any(values: &[i8], scales: &[f32], queries: &[f32], dim: usize, out: &mut [f32]) {
     let n = scales.len();
     if queries.len() == dim {
-        // One query: the bytes straight into the product (the same values as converted).
-        for (j, (x, s)) in values.chunks_exact(dim).zip(scales).enumerate() {
-            out[j] = dot_lanes(queries, x) * s;
+        // One query: the bytes straight into the product (the same values as converted),
+        // four images at a time.
+        let quads = n / 4 * 4;
+        for j in (0..quads).step_by(4) {
+            let row = |k: usize| &values[(j + k) * dim..(j + k + 1) * dim];
+            let d = dot_lanes_x4(queries, [row(0), row(1), row(2), row(3)]);
+            for k in 0..4 {
+                out[j + k] = d[k] * scales[j + k];
+            }
+        }
+        for j in quads..n {
+            out[j] = dot_lanes(queries, &values[j * dim..(j + 1) * dim]) * scales[j];
         }
         return;
     }
@@ -562,6 +609,11 @@ mod tests {
             let want: f64 = q.iter().zip(&x).map(|(a, &b)| *a as f64 * b as f64).sum();
             let got = dot_lanes(&q, &x);
             assert_eq!(got.to_bits(), dot_lanes(&q, &xf).to_bits(), "{len}");
+            let four = dot_lanes_x4(&q, [&x[..], &x[..], &x[..], &x[..]]);
+            assert!(
+                four.iter().all(|v| v.to_bits() == got.to_bits()),
+                "{len}: {four:?}"
+            );
             let got = got as f64;
             assert!(
                 (got - want).abs() <= 1e-4 * (1.0 + want.abs()),
