@@ -152,6 +152,42 @@ fn dot_lanes_x4<T: Copy + Into<f32>>(a: &[f32], r: [&[T]; 4]) -> [f32; 4] {
     ]
 }
 
+/// `out[j] = √max(‖q‖² + ‖x_j‖² − 2 q·x_j, 0)`, compiled for AVX-512 and AVX2 as well as the
+/// baseline and chosen at run time (square roots are exact in each: the same bits).
+fn distances(q_sq: f32, dots: &[f32], sq_norms: &[f32], out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (checked just above).
+            return unsafe { distances_avx512(q_sq, dots, sq_norms, out) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { distances_avx2(q_sq, dots, sq_norms, out) };
+        }
+    }
+    distances_any(q_sq, dots, sq_norms, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn distances_avx512(q_sq: f32, dots: &[f32], sq_norms: &[f32], out: &mut [f32]) {
+    distances_any(q_sq, dots, sq_norms, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn distances_avx2(q_sq: f32, dots: &[f32], sq_norms: &[f32], out: &mut [f32]) {
+    distances_any(q_sq, dots, sq_norms, out)
+}
+
+#[inline(always)]
+fn distances_any(q_sq: f32, dots: &[f32], sq_norms: &[f32], out: &mut [f32]) {
+    for ((o, &dot), &x_sq) in out.iter_mut().zip(dots).zip(sq_norms) {
+        *o = (q_sq + x_sq - 2.0 * dot).max(0.0).sqrt();
+    }
+}
+
 /// The dot products of M queries (`queries`, M × D) with every i8 map image (`values`,
 /// N × D, times its scale) into `out` (M × N): one pass over the map for all M queries, each
 /// image's bytes read and converted once, then [`dot_lanes`] with each query — the same bits for
@@ -472,11 +508,8 @@ impl MapDatabase {
     fn all_distances(&self, q_sq: f32, dots: &[f32], exclude: &Exclude) -> Vec<f32> {
         // Rounding can make a zero distance slightly negative. One branch-free pass (it
         // vectorises), then the left-out images.
-        let mut out: Vec<f32> = dots
-            .iter()
-            .zip(&self.sq_norms)
-            .map(|(&dot, &x_sq)| (q_sq + x_sq - 2.0 * dot).max(0.0).sqrt())
-            .collect();
+        let mut out = vec![0f32; dots.len()];
+        distances(q_sq, dots, &self.sq_norms, &mut out);
         if let Exclude::Range(r) = exclude {
             let end = r.end.min(out.len());
             out[r.start.min(end)..end].fill(f32::INFINITY);
