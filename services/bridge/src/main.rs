@@ -552,8 +552,11 @@ impl Outputs {
 
 /// The state of a `bridge in`.
 struct Incoming {
-    prefix: String,
-    wanted: Option<Vec<Topic>>,
+    /// The Zenoh key of every pipeline topic, made once: the topic, when it is published here
+    /// (`--topics`), or `None` when it is left out.
+    keys: HashMap<String, Option<Topic>>,
+    /// `<key>/bridge/`: what another bridge in on the same key acknowledges.
+    control: String,
     outputs: Outputs,
     received: Tally,
     /// The sequence number after the last message taken from the link, whatever became of
@@ -571,9 +574,8 @@ impl Incoming {
     ) -> Result<(), Failure> {
         let started = Instant::now();
         let key = sample.key_expr().as_str();
-        let name = key.strip_prefix(&self.prefix).unwrap_or(key);
         // What another bridge in on the same key acknowledges is not for this one.
-        if name.starts_with("bridge/") {
+        if key.starts_with(&self.control) {
             return Ok(());
         }
         if let Some(seq) = sample
@@ -582,10 +584,14 @@ impl Incoming {
         {
             self.next = self.next.max(u64::from_le_bytes(seq) + 1);
         }
+        let topic = match self.keys.get(key) {
+            Some(Some(topic)) => Ok(*topic),
+            // A topic this bridge in does not publish (--topics).
+            Some(None) => return Ok(()),
+            None => Err(format!("{key:?} is not the key of a topic")),
+        };
         let bytes = sample.payload().to_bytes();
-        let message = Topic::parse(name)
-            .ok_or_else(|| format!("{name:?} is not a topic"))
-            .and_then(|topic| decode(&bytes).map(|(h, p)| (topic, h, p)));
+        let message = topic.and_then(|topic| decode(&bytes).map(|(h, p)| (topic, h, p)));
         let (topic, h, payload) = match message {
             Ok(m) => m,
             Err(e) => {
@@ -594,9 +600,6 @@ impl Incoming {
                 return Ok(());
             }
         };
-        if self.wanted.as_ref().is_some_and(|w| !w.contains(&topic)) {
-            return Ok(());
-        }
         self.outputs.publish(rt, topic, &h, payload)?;
         self.received.count(topic, h.frame_id);
         rt.processed(started, h.frame_id);
@@ -680,9 +683,16 @@ fn run_in(a: &InArgs) -> Result<(), Failure> {
         a.service.namespace.as_str()
     );
     rt.ready()?;
+    let keys = Topic::pipeline_topics()
+        .into_iter()
+        .map(|t| {
+            let published = wanted.as_ref().is_none_or(|w| w.contains(&t));
+            (topic_key(&a.link.key, t), published.then_some(t))
+        })
+        .collect();
     let mut incoming = Incoming {
-        prefix: format!("{}/", a.link.key),
-        wanted,
+        keys,
+        control: format!("{}/bridge/", a.link.key),
         outputs: Outputs {
             backpressure: a.service.backpressure(),
             by_lane: HashMap::new(),

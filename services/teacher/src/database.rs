@@ -384,15 +384,18 @@ impl MapDatabase {
 
     /// The descriptor of map image `j` (as stored: rounded for i8 storage).
     pub fn descriptor(&self, j: usize) -> Cow<'_, [f32]> {
-        let (start, d) = (j * self.dim, self.dim);
+        self.descriptors(j..j + 1)
+    }
+
+    /// The descriptors of map images `range`, one after the other (the stored slice for f32,
+    /// the stored values converted for i8).
+    pub fn descriptors(&self, range: Range<usize>) -> Cow<'_, [f32]> {
+        let values = range.start * self.dim..range.end * self.dim;
         match &self.map {
-            Store::F32(m) => Cow::Borrowed(&m.as_slice()[start..start + d]),
-            Store::I8 { values, scales } => Cow::Owned(
-                values[start..start + d]
-                    .iter()
-                    .map(|&q| q as f32 * scales[j])
-                    .collect(),
-            ),
+            Store::F32(m) => Cow::Borrowed(&m.as_slice()[values]),
+            Store::I8 { values: q, scales } => {
+                Cow::Owned(values.map(|i| q[i] as f32 * scales[i / self.dim]).collect())
+            }
         }
     }
 
@@ -536,10 +539,7 @@ impl MapDatabase {
         let block = 256;
         for start in (0..n).step_by(block) {
             let end = (start + block).min(n);
-            let images: Vec<f32> = (start..end)
-                .flat_map(|j| self.descriptor(j).into_owned())
-                .collect();
-            let dots = self.dots(&images);
+            let dots = self.dots(&self.descriptors(start..end));
             for (i, j) in (start..end).enumerate() {
                 let exclude = mode.exclusion(j, n);
                 out.extend(self.min_per_class(self.sq_norms[j], &dots[i * n..][..n], &exclude));
