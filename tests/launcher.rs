@@ -300,12 +300,7 @@ fn canny_pipeline(ns: &gcnloc_shared::topics::Namespace, frames: usize) -> Strin
 /// What the registry's `mcap` package reads in an MCAP file (tests/python/read_mcap.py, in
 /// the environment scripts/setup.sh makes).
 fn read_mcap(file: &Path) -> Value {
-    let python = repo().join(".venv/bin/python");
-    assert!(
-        python.is_file(),
-        "{} is missing: run scripts/setup.sh",
-        python.display()
-    );
+    let python = venv_python();
     let read = Command::new(&python)
         .arg(repo().join("tests/python/read_mcap.py"))
         .arg(file)
@@ -539,12 +534,7 @@ fn two_hosts_over_a_zenoh_bridge_localize_as_one() {
 #[test]
 fn the_live_view_speaks_foxglove_websocket_to_an_outside_client() {
     use std::io::BufRead;
-    let python = repo().join(".venv/bin/python");
-    assert!(
-        python.is_file(),
-        "{} is missing: run scripts/setup.sh",
-        python.display()
-    );
+    let python = venv_python();
     let dir = temp_dir("view");
     let ns = unique_namespace("view");
     let port = free_tcp_port();

@@ -347,3 +347,15 @@ pub fn free_tcp_port() -> u16 {
         .unwrap()
         .port()
 }
+
+/// The Python of the environment scripts/setup.sh makes (`.venv`: the registry's iceoryx2,
+/// mcap and websockets packages), which must be there.
+pub fn venv_python() -> PathBuf {
+    let python = repo().join(".venv/bin/python");
+    assert!(
+        python.is_file(),
+        "{} is missing: run scripts/setup.sh (it makes the Python environment of the tests)",
+        python.display()
+    );
+    python
+}

@@ -778,12 +778,7 @@ fn an_outside_program_runs_under_the_launcher() {
 /// Python environment is the one scripts/setup.sh makes (.venv).
 #[test]
 fn a_python_teacher_runs_under_the_launcher_with_the_student() {
-    let python = repo().join(".venv/bin/python");
-    assert!(
-        python.is_file(),
-        "{} is missing: run scripts/setup.sh (it makes the Python client's environment)",
-        python.display()
-    );
+    let python = venv_python();
     let summer = small_season("python");
     let winter = small_winter("python");
     let dir = temp_dir("python");

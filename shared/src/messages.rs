@@ -304,6 +304,18 @@ impl FrameHeader {
         }
     }
 
+    /// The header of a `width × height` RGB8 camera frame, id 0, nothing else known (the
+    /// benches' synthetic frames).
+    pub fn rgb_frame(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            pixel_format: PixelFormat::Rgb8 as u32,
+            attribute: Attribute::Rgb as u32,
+            ..Self::default()
+        }
+    }
+
     /// This header over a payload of `len` bytes (a graph, a localization).
     pub fn with_bytes(self, len: usize) -> Self {
         Self {

@@ -6,11 +6,15 @@ use gcnloc_teacher::database::{Descriptors, Exclude, MapDatabase, Storage};
 use gcnloc_teacher::ranking::nearest_images;
 use std::time::Instant;
 
-fn main() {
-    let args: Vec<usize> = std::env::args()
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = std::env::args()
         .skip(1)
-        .filter_map(|a| a.parse().ok())
-        .collect();
+        .map(|a| {
+            a.parse::<usize>().ok().filter(|&v| v > 0).ok_or_else(|| {
+                format!("{a:?} is not a positive number (usage: rank_probe [N] [D])")
+            })
+        })
+        .collect::<Result<Vec<usize>, _>>()?;
     let (n, dim) = (
         args.first().copied().unwrap_or(50_000),
         args.get(1).copied().unwrap_or(256),
@@ -18,13 +22,13 @@ fn main() {
     let classes: Vec<u32> = (0..n).map(|j| (j * 100 / n) as u32).collect();
     let values = Rng::new(1).uniform(n * dim);
     for storage in [Storage::F32, Storage::I8] {
-        let dbs: Vec<MapDatabase> = (0..3)
+        let dbs = (0..3)
             .map(|k| {
                 let v: Vec<f32> = values.iter().map(|x| x + k as f32 * 0.01).collect();
                 let stored = Descriptors::store(v, dim, storage);
-                MapDatabase::stored(dim, stored, classes.clone(), 100).unwrap()
+                MapDatabase::stored(dim, stored, classes.clone(), 100)
             })
-            .collect();
+            .collect::<Result<Vec<_>, _>>()?;
         let q = Rng::new(2).uniform(dim);
         let (mut t_img, mut t_near, mut t_class) = (0.0, 0.0, 0.0);
         let reps = 50;
@@ -32,7 +36,7 @@ fn main() {
             // Three maps in turn, as a frame's K attributes: each query finds its map cold.
             let db = &dbs[r % 3];
             let s = Instant::now();
-            let d = db.image_distances(&q, &Exclude::None).unwrap();
+            let d = db.image_distances(&q, &Exclude::None)?;
             t_img += s.elapsed().as_secs_f64();
             let s = Instant::now();
             std::hint::black_box(nearest_images(&d, 10));
@@ -49,4 +53,5 @@ fn main() {
             us(t_class)
         );
     }
+    Ok(())
 }

@@ -217,13 +217,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     if a.classes == 0 {
         return Err("--classes must be positive".into());
     }
-    let frame = FrameHeader {
-        width: a.width,
-        height: a.height,
-        pixel_format: PixelFormat::Rgb8 as u32,
-        attribute: Attribute::Rgb as u32,
-        ..FrameHeader::default()
-    };
+    let frame = FrameHeader::rgb_frame(a.width, a.height);
     let vector = FrameHeader {
         width: a.classes,
         height: 1,

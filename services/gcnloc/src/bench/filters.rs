@@ -15,7 +15,7 @@ use super::{find_image, median, wait_ready, Services};
 use gcnloc_canny::{CannyFilter, CannyParams};
 use gcnloc_depth::{MonoDepth, StereoDepth, StereoSettings};
 use gcnloc_segment::{render, Segmenter, WorkSize};
-use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
+use gcnloc_shared::messages::FrameHeader;
 use gcnloc_shared::model::resize_rgb;
 use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
 use gcnloc_shared::topics::{Namespace, Topic};
@@ -231,11 +231,7 @@ fn pipeline(
         for id in 0..total as u64 {
             let header = FrameHeader {
                 frame_id: id,
-                width: W,
-                height: H,
-                pixel_format: PixelFormat::Rgb8 as u32,
-                attribute: Attribute::Rgb as u32,
-                ..Default::default()
+                ..FrameHeader::rgb_frame(W, H)
             };
             let mut loan = out.loan(header).map_err(|e| e.to_string())?;
             loan.pixels_mut().copy_from_slice(&pixels);

@@ -10,7 +10,7 @@
 //! Throughput is measured with `--rate 0`-style back-to-back publishing (blocking
 //! backpressure, nothing lost).
 
-use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
+use gcnloc_shared::messages::FrameHeader;
 use gcnloc_shared::runtime::{create_node, ReleaseOnDrop};
 use gcnloc_shared::stats::Histogram;
 use gcnloc_shared::time::now_ns;
@@ -263,13 +263,7 @@ fn publish(
         Backpressure::Block,
         wake,
     )?;
-    let header = FrameHeader {
-        width: a.width,
-        height: a.height,
-        pixel_format: PixelFormat::Rgb8 as u32,
-        attribute: Attribute::Rgb as u32,
-        ..Default::default()
-    };
+    let header = FrameHeader::rgb_frame(a.width, a.height);
     let period = (rate > 0.0).then(|| Duration::from_secs_f64(1.0 / rate));
     let start = Instant::now();
     for i in 0..total {

@@ -393,10 +393,10 @@ fn evaluate_pair(
                 .sum::<f32>()
                 .sqrt()
         };
-        let map_rows: Vec<std::borrow::Cow<[f32]>> = (0..n).map(|i| db.descriptor(i)).collect();
+        let map_rows = db.descriptors(0..n);
         let hog_column = |k: usize| -> Vec<f32> {
             let q = &qd.descriptors[&k][0];
-            map_rows.iter().map(|x| l2(q, x)).collect()
+            map_rows.chunks_exact(db.dim()).map(|x| l2(q, x)).collect()
         };
         let ranked = seqslam_ranked(n, &qd.sequences, hog_column, &map_classes, classes);
         stages.add("seqslam", seqslam_started.elapsed().as_secs_f64());
