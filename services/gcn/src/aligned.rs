@@ -249,12 +249,27 @@ pub struct Aligner {
     /// Class of each map image, route order.
     map_classes: Vec<u32>,
     classes: usize,
+    /// The map as maximal runs of one class, in route order: (first image, end, class).
+    runs: Vec<(usize, usize, u32)>,
+    /// φ(p) for every position p < top_k.
+    phi: Vec<[f32; BASES]>,
+    /// What a map image at position p of node `node`'s list adds to s at offset o, for the
+    /// student's weights ([`Aligner::contributions`]).
+    table: Vec<f32>,
 }
 
-/// Per class: the best alignment's score and where it is.
+/// Per class: the best alignment's score and (when asked for: training needs it) where it
+/// is.
 struct Best {
     score: Vec<f32>,
     at: Vec<usize>,
+}
+
+/// Whether [`Aligner::best`] finds where each class's best alignment is, or only its score.
+#[derive(Clone, Copy, PartialEq)]
+enum Find {
+    Score,
+    ScoreAndPlace,
 }
 
 impl Aligner {
@@ -264,20 +279,57 @@ impl Aligner {
         classes: usize,
     ) -> Result<Self, AlignedError> {
         student.check()?;
+        if classes == 0 {
+            return Err(AlignedError::Invalid("a map of no classes".into()));
+        }
         if let Some(c) = map_classes.iter().find(|&&c| c as usize >= classes) {
             return Err(AlignedError::Invalid(format!(
                 "a map image of class {c}, but the map has {classes} classes"
             )));
         }
-        Ok(Self {
+        let mut runs: Vec<(usize, usize, u32)> = Vec::new();
+        for (m, &c) in map_classes.iter().enumerate() {
+            match runs.last_mut() {
+                Some(run) if run.2 == c => run.1 = m + 1,
+                _ => runs.push((m, m + 1, c)),
+            }
+        }
+        let top_k = student.spec.top_k;
+        let mut aligner = Self {
             student,
             map_classes,
             classes,
-        })
+            runs,
+            phi: (0..top_k).map(|p| basis(p, top_k)).collect(),
+            table: Vec::new(),
+        };
+        aligner.table = aligner.contributions(&aligner.student.weights);
+        Ok(aligner)
     }
 
     pub fn classes(&self) -> usize {
         self.classes
+    }
+
+    /// The student this answers with.
+    pub fn student(&self) -> &AlignedStudent {
+        &self.student
+    }
+
+    /// `w[node, o] · φ(p)` for every node, position p < top_k and offset o (node-major, then
+    /// p, then o): the weights of one scoring, worked out once.
+    fn contributions(&self, weights: &[f32]) -> Vec<f32> {
+        let spec = &self.student.spec;
+        let mut table = Vec::with_capacity(spec.nodes() * spec.top_k * spec.offsets());
+        for node in 0..spec.nodes() {
+            for phi in &self.phi {
+                for o in 0..spec.offsets() {
+                    let w = &weights[spec.index(node, o, 0)..][..BASES];
+                    table.push(w[0] * phi[0] + w[1] * phi[1] + w[2] * phi[2]);
+                }
+            }
+        }
+        table
     }
 
     fn validate(&self, q: &RankedSequence) -> Result<(), AlignedError> {
@@ -292,7 +344,10 @@ impl Aligner {
             )));
         }
         let n = self.map_classes.len();
-        if let Some(j) = q.nodes.iter().flatten().find(|&&j| j as usize >= n) {
+        // The largest id of each list (a loop that vectorises), then which one.
+        let out = |list: &Vec<u32>| list.iter().fold(0u32, |a, &j| a.max(j)) as usize >= n;
+        if let Some(list) = q.nodes.iter().find(|l| out(l)) {
+            let j = list.iter().max().copied().unwrap_or_default();
             return Err(AlignedError::Invalid(format!(
                 "map image {j} in a node list, the map has {n}"
             )));
@@ -300,39 +355,59 @@ impl Aligner {
         Ok(())
     }
 
-    /// s(m) for every map image m, then the best alignment per class.
-    fn best(&self, weights: &[f32], q: &RankedSequence, s: &mut Vec<f32>) -> Best {
+    /// s(m) for every map image m (`table`: [`Aligner::contributions`] of the weights), then
+    /// the best alignment per class: the first m of the highest score.
+    fn best<L: AsRef<[u32]>>(
+        &self,
+        table: &[f32],
+        nodes: &[L],
+        s: &mut Vec<f32>,
+        find: Find,
+    ) -> Best {
         let spec = &self.student.spec;
         let (k, d, n) = (
             spec.attributes.len(),
             spec.reach as isize,
             self.map_classes.len(),
         );
+        let (top_k, offsets) = (spec.top_k, spec.offsets());
         s.clear();
         s.resize(n, 0.0);
-        for (node, list) in q.nodes.iter().enumerate() {
-            let t = (node / k) as isize;
-            for (p, &j) in list.iter().take(spec.top_k).enumerate() {
-                let phi = basis(p, spec.top_k);
-                for o in 0..spec.offsets() {
-                    let m = j as isize - t - (o as isize - d);
-                    if m < 0 || m >= n as isize {
-                        continue;
+        let s = &mut s[..n];
+        for (node, list) in nodes.iter().enumerate() {
+            // m = j − t − (o − D) for offset o.
+            let shift = (node / k) as isize - d;
+            let row = &table[node * top_k * offsets..][..top_k * offsets];
+            for (&j, w) in list.as_ref().iter().zip(row.chunks_exact(offsets)) {
+                let first = j as isize - shift;
+                for (o, &v) in w.iter().enumerate() {
+                    // Negative m wraps to a huge index: one comparison for both ends.
+                    let m = (first - o as isize) as usize;
+                    if m < n {
+                        s[m] += v;
                     }
-                    let w = &weights[spec.index(node, o, 0)..][..BASES];
-                    s[m as usize] += w[0] * phi[0] + w[1] * phi[1] + w[2] * phi[2];
                 }
             }
         }
         let mut best = Best {
             score: vec![f32::NEG_INFINITY; self.classes],
-            at: vec![0; self.classes],
+            at: match find {
+                Find::Score => Vec::new(),
+                Find::ScoreAndPlace => vec![0; self.classes],
+            },
         };
-        for (m, (&v, &c)) in s.iter().zip(&self.map_classes).enumerate() {
+        for &(lo, hi, c) in &self.runs {
+            let run = &s[lo..hi];
+            let top = run_max(run);
             let c = c as usize;
-            if v > best.score[c] {
-                best.score[c] = v;
-                best.at[c] = m;
+            if top > best.score[c] {
+                best.score[c] = top;
+                if find == Find::ScoreAndPlace {
+                    // The first of the highest, and its own value (0 and −0 compare equal).
+                    let at = run.iter().position(|&x| x == top).unwrap_or(0);
+                    best.score[c] = run[at];
+                    best.at[c] = lo + at;
+                }
             }
         }
         best
@@ -358,7 +433,7 @@ impl Aligner {
     /// The calibrated class probabilities of one sequence (length C).
     pub fn probabilities_of(&self, q: &RankedSequence) -> Result<Vec<f32>, AlignedError> {
         self.validate(q)?;
-        let best = self.best(&self.student.weights, q, &mut Vec::new());
+        let best = self.best(&self.table, &q.nodes, &mut Vec::new(), Find::Score);
         Ok(self.probabilities(self.calibrated_log_scale(), &best))
     }
 
@@ -394,14 +469,15 @@ impl Aligner {
             .iter()
             .map(|(q, label)| {
                 self.validate(q)?;
-                Ok((self.best(&self.student.weights, q, &mut scratch), *label))
+                let best = self.best(&self.table, &q.nodes, &mut scratch, Find::Score);
+                Ok((best, *label))
             })
             .collect::<Result<_, AlignedError>>()?;
         let unknown_bests: Vec<Best> = unknown
             .iter()
             .map(|q| {
                 self.validate(q)?;
-                Ok(self.best(&self.student.weights, q, &mut scratch))
+                Ok(self.best(&self.table, &q.nodes, &mut scratch, Find::Score))
             })
             .collect::<Result<_, AlignedError>>()?;
         let top = |log_scale: f32, b: &Best| -> f64 {
@@ -488,40 +564,45 @@ impl Aligner {
     }
 
     pub fn classify(&self, q: &RankedSequence) -> Result<Prediction, AlignedError> {
-        let p = self.probabilities_of(q)?;
-        let mut order: Vec<usize> = (0..p.len()).collect();
-        order.sort_by(|&a, &b| p[b].total_cmp(&p[a]).then(a.cmp(&b)));
-        let top5: Vec<(u32, f32)> = order.iter().take(5).map(|&c| (c as u32, p[c])).collect();
-        Ok(Prediction {
-            class: top5[0].0,
-            probability: top5[0].1,
-            top5,
-        })
+        Ok(Prediction::of(&self.probabilities_of(q)?))
+    }
+
+    /// [`classify`](Self::classify) for many sequences, with one score buffer for all: the
+    /// same answers.
+    pub fn classify_many(&self, qs: &[RankedSequence]) -> Result<Vec<Prediction>, AlignedError> {
+        let mut s = Vec::new();
+        let log_scale = self.calibrated_log_scale();
+        qs.iter()
+            .map(|q| {
+                self.validate(q)?;
+                let best = self.best(&self.table, &q.nodes, &mut s, Find::Score);
+                Ok(Prediction::of(&self.probabilities(log_scale, &best)))
+            })
+            .collect()
     }
 
     /// Cross-entropy of one labelled sequence; adds its gradient (weights, then ln α) into
     /// `grad`. Returns (loss, whether the arg-max was right).
-    fn loss_and_gradient(
+    /// `table`: [`Aligner::contributions`] of the weights.
+    fn loss_and_gradient<L: AsRef<[u32]>>(
         &self,
-        params: &[f32],
-        q: &RankedSequence,
+        (table, log_scale): (&[f32], f32),
+        nodes: &[L],
         label: u32,
         scratch: &mut Scratch,
         grad: &mut [f32],
     ) -> (f32, bool) {
         let spec = &self.student.spec;
-        let (weights, log_scale) = params.split_at(params.len() - 1);
-        let log_scale = log_scale[0];
-        let best = self.best(weights, q, &mut scratch.s);
+        let best = self.best(table, nodes, &mut scratch.s, Find::ScoreAndPlace);
         let p = self.probabilities(log_scale, &best);
         let y = label as usize;
         let loss = -p[y].max(1e-12).ln();
         let right = (0..p.len()).all(|c| c == y || p[c] < p[y]);
         // Where each listed map image sits in each node's list.
         let n = self.map_classes.len();
-        scratch.position.resize(q.nodes.len() * n, u32::MAX);
-        for (node, list) in q.nodes.iter().enumerate() {
-            for (pos, &j) in list.iter().take(spec.top_k).enumerate() {
+        scratch.position.resize(nodes.len() * n, u32::MAX);
+        for (node, list) in nodes.iter().enumerate() {
+            for (pos, &j) in list.as_ref().iter().take(spec.top_k).enumerate() {
                 scratch.position[node * n + j as usize] = pos as u32;
             }
         }
@@ -539,7 +620,7 @@ impl Aligner {
             // z_c = α · best_c, measured from the top score (which cancels in softmax).
             g_log_scale += dz * a * best.score[c];
             let m = best.at[c] as isize;
-            for node in 0..q.nodes.len() {
+            for node in 0..nodes.len() {
                 let t = (node / k) as isize;
                 for o in 0..spec.offsets() {
                     let j = m + t + (o as isize - d);
@@ -550,7 +631,7 @@ impl Aligner {
                     if pos == u32::MAX {
                         continue;
                     }
-                    let phi = basis(pos as usize, spec.top_k);
+                    let phi = &self.phi[pos as usize];
                     let at = spec.index(node, o, 0);
                     for b in 0..BASES {
                         grad[at + b] += a * dz * phi[b];
@@ -559,13 +640,30 @@ impl Aligner {
             }
         }
         *grad.last_mut().expect("ln α") += g_log_scale;
-        for (node, list) in q.nodes.iter().enumerate() {
-            for &j in list.iter().take(spec.top_k) {
+        for (node, list) in nodes.iter().enumerate() {
+            for &j in list.as_ref().iter().take(spec.top_k) {
                 scratch.position[node * n + j as usize] = u32::MAX;
             }
         }
         (loss, right)
     }
+}
+
+/// The highest value of `v` (no NaN; −∞ when empty), in 8 lanes.
+fn run_max(v: &[f32]) -> f32 {
+    let mut lanes = [f32::NEG_INFINITY; 8];
+    let chunks = v.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for i in 0..8 {
+            // A select, so that it vectorises.
+            lanes[i] = if c[i] > lanes[i] { c[i] } else { lanes[i] };
+        }
+    }
+    lanes
+        .iter()
+        .chain(rest)
+        .fold(f32::NEG_INFINITY, |a, &b| if b > a { b } else { a })
 }
 
 #[derive(Default)]
@@ -632,19 +730,28 @@ impl TrainingSet {
     }
 
     fn draw(&self, i: usize, rng: &mut Rng) -> (RankedSequence, u32) {
-        let (frames, label) = &self.sequences[i];
-        let mut nodes = Vec::new();
-        for &j in frames {
-            let v = &self.versions[j];
-            nodes.extend(v[rng.below(v.len())].iter().cloned());
-        }
+        let mut lists = Vec::new();
+        let label = self.draw_lists(i, rng, &mut lists);
+        let nodes = lists.into_iter().map(<[u32]>::to_vec).collect();
         (
             RankedSequence {
                 nodes,
-                label: Some(*label),
+                label: Some(label),
             },
-            *label,
+            label,
         )
+    }
+
+    /// Sequence `i` with one version per frame drawn, as borrowed node lists into `nodes`;
+    /// returns its class.
+    fn draw_lists<'a>(&'a self, i: usize, rng: &mut Rng, nodes: &mut Vec<&'a [u32]>) -> u32 {
+        let (frames, label) = &self.sequences[i];
+        nodes.clear();
+        for &j in frames {
+            let v = &self.versions[j];
+            nodes.extend(v[rng.below(v.len())].iter().map(Vec::as_slice));
+        }
+        *label
     }
 }
 
@@ -675,6 +782,7 @@ pub fn train_aligned(
     let mut t = 0i32;
     let mut rng = Rng::new(opts.seed);
     let mut scratch = Scratch::default();
+    let mut lists: Vec<&[u32]> = Vec::new();
     let mut order: Vec<usize> = (0..set.sequences.len()).collect();
     let mut epochs = Vec::new();
     for epoch in 0..opts.epochs {
@@ -686,9 +794,17 @@ pub fn train_aligned(
         for chunk in order.chunks(opts.batch.max(1)) {
             let mut grad = vec![0f32; params.len()];
             let mut loss = 0f32;
+            let (weights, log_scale) = params.split_at(params.len() - 1);
+            let table = aligner.contributions(weights);
             for &i in chunk {
-                let (q, label) = set.draw(i, &mut rng);
-                let (l, r) = aligner.loss_and_gradient(&params, &q, label, &mut scratch, &mut grad);
+                let label = set.draw_lists(i, &mut rng, &mut lists);
+                let (l, r) = aligner.loss_and_gradient(
+                    (&table, log_scale[0]),
+                    &lists,
+                    label,
+                    &mut scratch,
+                    &mut grad,
+                );
                 loss += l;
                 right += r as usize;
             }
@@ -763,12 +879,99 @@ mod tests {
             nodes: vec![vec![4, 0], vec![1, 5], vec![6, 2]],
             label: None,
         };
-        let best = a.best(&a.student.weights, &q, &mut Vec::new());
+        let best = a.best(&a.table, &q.nodes, &mut Vec::new(), Find::ScoreAndPlace);
         // s(4) = 1 (frame 0 at 4) + ½ (frame 1 sees 5) + 1 (frame 2 sees 6) = 2.5.
         // s(0) = ½ + 1 + ½ = 2.
         assert_eq!(best.score, [2.0, 2.5]);
         assert_eq!(best.at, [0, 4]);
         assert_eq!(a.classify(&q).unwrap().class, 1);
+    }
+
+    /// s(m) and each class's first best alignment, by the definition (the module doc): one
+    /// image at a time, φ worked out each time, one scan of the map.
+    fn scores_by_definition(a: &Aligner, q: &RankedSequence) -> (Vec<f32>, Vec<usize>) {
+        let spec = &a.student.spec;
+        let n = a.map_classes.len() as isize;
+        let mut s = vec![0f32; n as usize];
+        for (node, list) in q.nodes.iter().enumerate() {
+            let t = (node / spec.attributes.len()) as isize;
+            for (p, &j) in list.iter().take(spec.top_k).enumerate() {
+                let phi = basis(p, spec.top_k);
+                for o in 0..spec.offsets() {
+                    let m = j as isize - t - (o as isize - spec.reach as isize);
+                    if (0..n).contains(&m) {
+                        let w = &a.student.weights[spec.index(node, o, 0)..];
+                        s[m as usize] += w[0] * phi[0] + w[1] * phi[1] + w[2] * phi[2];
+                    }
+                }
+            }
+        }
+        let (mut score, mut at) = (vec![f32::NEG_INFINITY; a.classes], vec![0; a.classes]);
+        for (m, (&v, &c)) in s.iter().zip(&a.map_classes).enumerate() {
+            if v > score[c as usize] {
+                (score[c as usize], at[c as usize]) = (v, m);
+            }
+        }
+        (score, at)
+    }
+
+    #[test]
+    fn scores_equal_the_definition_bit_for_bit() {
+        let n = 90u32;
+        // Classes in runs, one class coming back later, one without images.
+        let classes: Vec<u32> = (0..n)
+            .map(|j| if j % 17 == 3 { 5 } else { j / 20 })
+            .collect();
+        for reach in [0, 2] {
+            let mut student = spec(2, reach).aligned_sum();
+            let mut rng = Rng::new(8 + reach as u64);
+            student
+                .weights
+                .iter_mut()
+                .for_each(|w| *w += rng.unit() as f32 - 0.5);
+            let a = Aligner::new(student, classes.clone(), 7).unwrap();
+            for start in 0..40 {
+                let mut q = sequence(start * 2, 2, n);
+                q.nodes[1].push(rng.below(n as usize) as u32);
+                let (score, at) = scores_by_definition(&a, &q);
+                let best = a.best(&a.table, &q.nodes, &mut Vec::new(), Find::ScoreAndPlace);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&best.score),
+                    bits(&score),
+                    "reach {reach}, start {start}"
+                );
+                assert_eq!(best.at, at, "reach {reach}, start {start}");
+                let only = a.best(&a.table, &q.nodes, &mut Vec::new(), Find::Score);
+                assert_eq!(only.score, score);
+                assert!(score[6] == f32::NEG_INFINITY && score[5].is_finite());
+            }
+        }
+    }
+
+    #[test]
+    fn many_sequences_at_once_get_the_answers_of_one_at_a_time() {
+        let n = 30u32;
+        let mut student = spec(2, 1).aligned_sum();
+        let mut rng = Rng::new(4);
+        student
+            .weights
+            .iter_mut()
+            .for_each(|w| *w += rng.unit() as f32 - 0.5);
+        let a = Aligner::new(student, (0..n).map(|j| j / 6).collect(), 5).unwrap();
+        let qs: Vec<RankedSequence> = (0..12).map(|i| sequence(i * 2, 2, n)).collect();
+        let many = a.classify_many(&qs).unwrap();
+        let one: Vec<Prediction> = qs.iter().map(|q| a.classify(q).unwrap()).collect();
+        assert_eq!(many, one);
+        assert!(many.iter().any(|p| p.class != many[0].class), "{many:?}");
+        let mut bad = qs.clone();
+        bad[5].nodes.pop();
+        assert!(a
+            .classify_many(&bad)
+            .unwrap_err()
+            .to_string()
+            .contains("5 nodes"));
+        assert!(Aligner::new(spec(1, 0).aligned_sum(), vec![], 0).is_err());
     }
 
     #[test]
@@ -810,14 +1013,15 @@ mod tests {
             .copied()
             .chain([student.log_scale])
             .collect();
-        let mut grad = vec![0f32; params.len()];
-        let mut scratch = Scratch::default();
-        a.loss_and_gradient(&params, &q, 3, &mut scratch, &mut grad);
-        let loss = |p: &[f32]| {
-            let mut g = vec![0f32; p.len()];
-            a.loss_and_gradient(p, &q, 3, &mut Scratch::default(), &mut g)
-                .0 as f64
+        let loss_and_gradient = |p: &[f32], grad: &mut [f32]| {
+            let (w, log_scale) = p.split_at(p.len() - 1);
+            let table = a.contributions(w);
+            let scratch = &mut Scratch::default();
+            a.loss_and_gradient((&table, log_scale[0]), &q.nodes, 3, scratch, grad)
         };
+        let mut grad = vec![0f32; params.len()];
+        loss_and_gradient(&params, &mut grad);
+        let loss = |p: &[f32]| loss_and_gradient(p, &mut vec![0f32; p.len()]).0 as f64;
         let h = 1e-2f32;
         let mut checked = 0;
         for i in 0..params.len() {

@@ -40,7 +40,7 @@ fn main() -> ExitCode {
 /// The bundle's student, ready to answer.
 enum Answerer {
     /// The default student: node lists of map images, aligned along the map.
-    Aligned(Aligner),
+    Aligned(Box<Aligner>),
     /// The paper's GCN over class reciprocal-rank vectors (boxed: one per process, large).
     Gcn(Box<Classifier>),
 }
@@ -51,8 +51,8 @@ impl Answerer {
         match self {
             Answerer::Aligned(a) => (
                 GraphKind::Mvil,
-                a.student.spec.nodes(),
-                a.student.spec.top_k,
+                a.student().spec.nodes(),
+                a.student().spec.top_k,
             ),
             Answerer::Gcn(c) => (
                 c.student.graph.kind,
@@ -64,7 +64,7 @@ impl Answerer {
 
     fn attributes(&self) -> &[Attribute] {
         match self {
-            Answerer::Aligned(a) => &a.student.spec.attributes,
+            Answerer::Aligned(a) => &a.student().spec.attributes,
             Answerer::Gcn(c) => &c.student.graph.attributes,
         }
     }
@@ -81,7 +81,7 @@ impl Answerer {
     fn answer(&self, g: &gcnloc_shared::graph::SceneGraph) -> Result<(Prediction, bool), String> {
         match self {
             Answerer::Aligned(a) => {
-                let spec = &a.student.spec;
+                let spec = &a.student().spec;
                 let q = RankedSequence::from_mvil_graph(g, spec.window, spec.attributes.len())
                     .map_err(|e| e.to_string())?;
                 let p = a.classify(&q).map_err(|e| e.to_string())?;
@@ -152,9 +152,9 @@ fn run(args: Args) -> Result<(), Failure> {
     let bad =
         |e: &dyn std::fmt::Display| Failure::bad_input(format!("{}: {e}", args.map.display()));
     let answerer = match StoredStudent::from_bundled(bundled).map_err(|e| bad(&e))? {
-        StoredStudent::Aligned(a) => Answerer::Aligned(
+        StoredStudent::Aligned(a) => Answerer::Aligned(Box::new(
             Aligner::new(a, bundle.frame_classes(), bundle.classes.len()).map_err(|e| bad(&e))?,
-        ),
+        )),
         StoredStudent::Gcn(student) => {
             if student.config.classes != bundle.classes.len() {
                 return Err(bad(&format!(

@@ -34,6 +34,31 @@ pub struct Prediction {
     pub top5: Vec<(u32, f32)>,
 }
 
+impl Prediction {
+    /// From class probabilities (at least one): the most probable first, equal
+    /// probabilities by class id.
+    pub fn of(p: &[f32]) -> Self {
+        // One pass keeping the five best so far: a class goes before the first kept one it
+        // beats (so among equals the lower id stays first).
+        let mut top5: Vec<(u32, f32)> = Vec::with_capacity(6);
+        for (c, &v) in p.iter().enumerate() {
+            let at = top5
+                .iter()
+                .position(|&(_, w)| v.total_cmp(&w).is_gt())
+                .unwrap_or(top5.len());
+            if at < 5 {
+                top5.insert(at, (c as u32, v));
+                top5.truncate(5);
+            }
+        }
+        Self {
+            class: top5[0].0,
+            probability: top5[0].1,
+            top5,
+        }
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum StudentError {
     #[error(transparent)]
@@ -217,18 +242,26 @@ impl Classifier {
         );
         Ok(probs
             .column_iter()
-            .map(|col| {
-                let mut order: Vec<usize> = (0..col.len()).collect();
-                // Most probable first; equal probabilities by class id.
-                order.sort_by(|&a, &b| col[b].total_cmp(&col[a]).then(a.cmp(&b)));
-                let top5: Vec<(u32, f32)> =
-                    order.iter().take(5).map(|&k| (k as u32, col[k])).collect();
-                Prediction {
-                    class: top5[0].0,
-                    probability: top5[0].1,
-                    top5,
-                }
-            })
+            .map(|col| Prediction::of(col.as_slice()))
             .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Prediction;
+
+    #[test]
+    fn the_five_most_probable_in_order_equal_ones_by_class_id() {
+        let p = [0.1, 0.3, 0.05, 0.3, 0.0, 0.2, 0.05];
+        let got = Prediction::of(&p);
+        assert_eq!(got.class, 1);
+        assert_eq!(got.probability, 0.3);
+        assert_eq!(
+            got.top5,
+            [(1, 0.3), (3, 0.3), (5, 0.2), (0, 0.1), (2, 0.05)]
+        );
+        let few = Prediction::of(&[0.25, 0.75]);
+        assert_eq!(few.top5, [(1, 0.75), (0, 0.25)]);
     }
 }

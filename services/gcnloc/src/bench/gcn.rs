@@ -1,13 +1,27 @@
-//! `gcnloc bench gcn`: the student's inference time per graph (MVIL W = 10, K = 3: 30 nodes;
+//! `gcnloc bench gcn`: the students' inference and training times.
+//!
+//! The paper's student (a GCN): inference time per graph (MVIL W = 10, K = 3: 30 nodes;
 //! SVSL: 4 nodes), one graph at a time and in batches, and the training time of the paper's
 //! training-set size (31,835 graphs × 5 epochs) on 1 and on N threads. Features are random
 //! reciprocal-rank vectors of the right shape (values 1/(rank+1) of a random permutation),
 //! labels random: the cost does not depend on the values.
+//!
+//! The default student (the learned alignment, `gcnloc_gcn::aligned`) with its default
+//! settings (W = 10 frames × K = 2 attributes, top_k 64, reach 0) on a synthetic map of
+//! `--map-images` images in `--classes` runs: inference per sequence, one per call (what
+//! the gcn service does) and in calls of `--batch`; training on one sequence per map image
+//! (as `gcnloc train` makes them), 4 versions of each image's node lists, the default
+//! epochs and batch. A sequence's frame t lists map image m + t first most of the time, then
+//! random other images: the cost depends on the shapes, not on the values.
 
 use super::median;
+use gcnloc_gcn::aligned::{
+    train_aligned, AlignedSpec, AlignedTraining, Aligner, RankedSequence, TrainingSet,
+};
 use gcnloc_gcn::model::{predict, Batch, Config, Params, Rng};
 use gcnloc_gcn::train::{train, Progress, TrainOptions};
 use gcnloc_shared::graph::{mvil_edges, svsl_edges, SceneGraph};
+use gcnloc_shared::messages::Attribute;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -32,6 +46,10 @@ pub struct BenchArgs {
     /// Graphs timed one at a time (after a warm-up).
     #[arg(long, default_value_t = 2000)]
     graphs: usize,
+    /// Map images of the default student's synthetic map (the Nordland halves: 1788;
+    /// RobotCar: 30,000–50,000).
+    #[arg(long, default_value_t = 1788)]
+    map_images: usize,
     /// Skip the training runs (they take a while).
     #[arg(long)]
     no_train: bool,
@@ -58,6 +76,26 @@ struct Report {
     train_graphs: usize,
     epochs: usize,
     threads: usize,
+    /// The default student.
+    student: StudentReport,
+}
+
+#[derive(Serialize)]
+struct StudentReport {
+    map_images: usize,
+    window: usize,
+    slots: usize,
+    top_k: usize,
+    reach: usize,
+    /// One sequence per call, one thread: median.
+    infer_us_per_sequence: f64,
+    /// `batch` sequences per call (one after the other, one scratch), one thread: median
+    /// per sequence.
+    infer_batched_us_per_sequence: f64,
+    /// Training on one thread (it has no parallel path).
+    train_s: f64,
+    train_sequences: usize,
+    epochs: usize,
 }
 
 fn rr_vector(rng: &mut Rng, c: usize) -> Vec<f32> {
@@ -127,6 +165,119 @@ fn time_training(
     s.elapsed().as_secs_f64()
 }
 
+/// A synthetic sequence for the default student: frame t's lists hold `m + t` first three
+/// times in four, then other map images.
+fn ranked_sequence(rng: &mut Rng, spec: &AlignedSpec, n: usize) -> RankedSequence {
+    let m = rng.below(n - spec.window);
+    let nodes = (0..spec.nodes())
+        .map(|node| node_list(rng, m + node / spec.attributes.len(), spec.top_k, n))
+        .collect();
+    RankedSequence { nodes, label: None }
+}
+
+/// `top_k` distinct map images of `n`, `near` first three times in four.
+fn node_list(rng: &mut Rng, near: usize, top_k: usize, n: usize) -> Vec<u32> {
+    let mut list = Vec::with_capacity(top_k);
+    if rng.below(4) != 0 {
+        list.push(near as u32);
+    }
+    while list.len() < top_k.min(n) {
+        let j = rng.below(n) as u32;
+        if !list.contains(&j) {
+            list.push(j);
+        }
+    }
+    list
+}
+
+/// The default student: (one per call, batched) µs per sequence, and training seconds (NaN
+/// when skipped) with its sequence count and epochs.
+fn time_default_student(a: &BenchArgs) -> Result<StudentReport, BoxError> {
+    let n = a.map_images;
+    let spec = AlignedSpec {
+        attributes: vec![Attribute::Rgb, Attribute::Canny],
+        window: gcnloc_shared::sequences::WINDOW,
+        spacing_m: 0.0,
+        top_k: 64,
+        reach: 0,
+    };
+    if n < 2 * a.classes || n <= spec.window + spec.top_k {
+        return Err(format!(
+            "--map-images {n}: the default student's map needs at least 2 images per class and more than {}",
+            spec.window + spec.top_k
+        )
+        .into());
+    }
+    let map_classes: Vec<u32> = (0..n).map(|j| (j * a.classes / n) as u32).collect();
+    let mut rng = Rng::new(11);
+    // Trained-looking weights: the aligned sum moved a little everywhere.
+    let mut student = spec.aligned_sum();
+    student
+        .weights
+        .iter_mut()
+        .for_each(|w| *w += (rng.unit() as f32 - 0.5) * 0.1);
+    let aligner = Aligner::new(student, map_classes.clone(), a.classes)?;
+    let queries: Vec<RankedSequence> = (0..a.graphs)
+        .map(|_| ranked_sequence(&mut rng, &spec, n))
+        .collect();
+    let mut one = Vec::with_capacity(queries.len());
+    for (i, q) in queries.iter().enumerate() {
+        let s = Instant::now();
+        std::hint::black_box(aligner.classify(q)?);
+        if i >= 50 {
+            one.push(s.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    let mut batched = Vec::new();
+    for chunk in queries.chunks_exact(a.batch) {
+        let s = Instant::now();
+        std::hint::black_box(aligner.classify_many(chunk)?);
+        batched.push(s.elapsed().as_secs_f64() * 1e6 / chunk.len() as f64);
+    }
+    let opts = AlignedTraining::default();
+    let set = TrainingSet {
+        versions: (0..n)
+            .map(|j| {
+                (0..4)
+                    .map(|_| {
+                        (0..spec.attributes.len())
+                            .map(|_| node_list(&mut rng, j, spec.top_k, n))
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect(),
+        sequences: (0..n - spec.window)
+            .map(|j| ((j..j + spec.window).collect(), map_classes[j]))
+            .collect(),
+    };
+    let mut train_s = f64::NAN;
+    if !a.no_train {
+        let s = Instant::now();
+        train_aligned(&spec, map_classes, a.classes, &set, &opts, |r| {
+            if !a.json {
+                eprintln!(
+                    "bench gcn: default student, epoch {} of {}: {:.2} s",
+                    r.epoch, opts.epochs, r.seconds
+                );
+            }
+        })?;
+        train_s = s.elapsed().as_secs_f64();
+    }
+    Ok(StudentReport {
+        map_images: n,
+        window: spec.window,
+        slots: spec.attributes.len(),
+        top_k: spec.top_k,
+        reach: spec.reach,
+        infer_us_per_sequence: median(one),
+        infer_batched_us_per_sequence: median(batched),
+        train_s,
+        train_sequences: set.sequences.len(),
+        epochs: opts.epochs,
+    })
+}
+
 pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     if a.classes < 2 || a.graphs < 100 || a.batch == 0 {
         return Err("--classes ≥ 2, --graphs ≥ 100 and --batch ≥ 1, please".into());
@@ -159,6 +310,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         train_s = time_training(&cfg, &set, a.epochs, a.threads, a.json);
         train_one = time_training(&cfg, &set, a.epochs, 1, a.json);
     }
+    let student = time_default_student(a)?;
     let report = Report {
         machine: crate::host::machine(),
         classes: a.classes,
@@ -173,6 +325,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         train_graphs: a.train_graphs,
         epochs: a.epochs,
         threads: a.threads,
+        student,
     };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -190,6 +343,18 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             println!(
                 "train {} graphs × {} epochs: {:.1} s on {} threads, {:.1} s on 1",
                 a.train_graphs, a.epochs, train_s, a.threads, train_one
+            );
+        }
+        let st = &report.student;
+        println!(
+            "default student, {} map images, W {} × K {}, top_k {}: {:.1} µs/sequence one at a time, {:.1} µs/sequence in calls of {}",
+            st.map_images, st.window, st.slots, st.top_k, st.infer_us_per_sequence,
+            st.infer_batched_us_per_sequence, a.batch
+        );
+        if !a.no_train {
+            println!(
+                "default student: train {} sequences × {} epochs: {:.2} s on 1 thread",
+                st.train_sequences, st.epochs, st.train_s
             );
         }
     }
