@@ -17,7 +17,7 @@ it into (batch x C) class scores, autograd for the gradient.
 
 The synthetic map and sequences are the bench's: N map images in C = 86 runs of classes; a
 sequence starting at map image m lists m + t first three times in four for its frame t, then
-other random images; training draws, for every start j < N - W, one of 4 versions of each
+other random images (drawn at once: an id may repeat in a list, which costs the same); training draws, for every start j < N - W, one of 4 versions of each
 frame's node lists at random, 10 epochs.
 
 Inference: median over 2,000 sequences after 50 warm-up, one per call and per sequence in calls
@@ -71,13 +71,13 @@ class Aligned(torch.nn.Module):
         return self.log_scale.exp() * best
 
 
-def node_list(gen, near, n):
-    """TOP_K distinct map images, `near` first three times in four."""
-    others = torch.randperm(n, generator=gen)[: TOP_K + 1]
-    others = others[others != near][:TOP_K]
-    if torch.rand((), generator=gen) < 0.75:
-        others = torch.cat([torch.tensor([near]), others[: TOP_K - 1]])
-    return others
+def node_lists(gen, near, n):
+    """For each id of `near` (any shape), TOP_K map images: `near` first three times in four,
+    then random ones (drawn at once, so an id may repeat in a list: the work is the same)."""
+    lists = torch.randint(0, n, near.shape + (TOP_K,), generator=gen)
+    first = torch.rand(near.shape, generator=gen) < 0.75
+    lists[..., 0] = torch.where(first, near, lists[..., 0])
+    return lists
 
 
 def main():
@@ -92,9 +92,7 @@ def main():
     model = Aligned(map_classes)
 
     starts = torch.randint(0, n - W, (args.graphs + 50,), generator=gen)
-    queries = torch.stack(
-        [torch.stack([node_list(gen, int(m) + node // K, n) for node in range(NODES)]) for m in starts]
-    )
+    queries = node_lists(gen, starts[:, None] + torch.arange(NODES)[None] // K, n)
     torch.set_num_threads(1)
     with torch.no_grad():
         times = []
@@ -112,12 +110,7 @@ def main():
         batch32 = statistics.median(batched)
 
     # [map image][version][slot][position]
-    versions = torch.stack(
-        [
-            torch.stack([torch.stack([node_list(gen, j, n) for _ in range(K)]) for _ in range(4)])
-            for j in range(n)
-        ]
-    )
+    versions = node_lists(gen, torch.arange(n)[:, None, None].expand(n, 4, K), n)
     sequences = n - W
     labels_of = map_classes[:sequences]
     train = {}

@@ -430,6 +430,32 @@ mod tests {
         );
     }
 
+    /// An i8 bundle cut anywhere — in its header, its descriptors or its scales — is
+    /// refused naming the file and saying it is truncated; whole, it reads back.
+    #[test]
+    fn a_truncated_i8_bundle_is_refused_by_name() {
+        let dir = std::env::temp_dir().join(format!("gcnloc-map-cut-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("cut.gcnloc");
+        let mut m = small();
+        let values: Vec<f32> = (0..2 * 300).map(|i| (i % 7) as f32 - 3.0).collect();
+        m.attributes[0].dim = 300;
+        m.attributes[0].descriptors = Descriptors::store(values, 300, Storage::I8);
+        m.write(&p).unwrap();
+        let whole = std::fs::read(&p).unwrap();
+        assert_eq!(MapBundle::read(&p).unwrap(), m);
+        for keep in [10, 30, whole.len() / 2, whole.len() - 9, whole.len() - 1] {
+            std::fs::write(&p, &whole[..keep]).unwrap();
+            let e = MapBundle::read(&p).unwrap_err().to_string();
+            assert!(
+                e.contains("cut.gcnloc") && e.contains("truncated"),
+                "cut to {keep} of {} bytes: {e}",
+                whole.len()
+            );
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     /// i8 storage keeps each value within half a step (its image's largest |value| / 254)
     /// and a zero image stays zero.
     #[test]

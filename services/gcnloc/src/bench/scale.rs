@@ -26,8 +26,14 @@
 //! 5. **SeqSLAM**: the streaming search (`seqslam::Streaming`: memory n × ds) over 64 × 32
 //!    thumbnails, one query frame at a time: `seqslam_ms_per_query`, median.
 //!
-//! `eval_peak_rss_mb` is not measured (null): an eval needs a second traversal of the map's
-//! size, which this bench does not make.
+//! 6. **eval** (only with `--eval-queries Q`, long: it describes and ranks the whole map for
+//!    every student): a second traversal of Q frames — other changed copies of the map's
+//!    first Q frames, `images-NNNNN.png` numbered as theirs, so the ground truth is the map's
+//!    class at the same number — and the real `gcnloc eval` of it against the synthetic
+//!    season (`--no-depth --no-ablations --no-cache`, classes as the map's, segmentation at
+//!    `--eval-segment-size`: the bench measures memory, and ESPNet at its default size would
+//!    take hours over 50,000 frames here): `eval_peak_rss_mb`, the eval process's peak
+//!    resident memory (its `ru_maxrss`), and `eval_s`. Without it both are null.
 
 use crate::BoxError;
 use gcnloc_shared::map::{MapBundle, Storage};
@@ -59,6 +65,16 @@ pub struct BenchArgs {
     /// Query frames ranked and searched.
     #[arg(long, default_value_t = 100)]
     queries: usize,
+    /// Also run `gcnloc eval` of a second traversal of this many frames against the map and
+    /// report its peak memory (0: not run; the eval takes tens of minutes at 50,000).
+    #[arg(long, default_value_t = 0)]
+    eval_queries: usize,
+    /// The eval's segmentation working size (`gcnloc eval --segment-size`).
+    /// (At 64x32 the segmentation images of the synthetic season span fewer than the
+    /// projection's 256 directions and the eval refuses them; 128x64 is the smallest that
+    /// worked.)
+    #[arg(long, default_value = "128x64")]
+    eval_segment_size: String,
     /// Keep the synthetic season and its bundle in this folder (default: a temporary one,
     /// removed at the end).
     #[arg(long)]
@@ -91,6 +107,8 @@ struct Report {
     /// The streaming search's columns and map thumbnails.
     seqslam_memory_mb: f64,
     eval_peak_rss_mb: Option<f64>,
+    eval_s: Option<f64>,
+    eval_queries: usize,
     machine: String,
     method: &'static str,
 }
@@ -186,6 +204,61 @@ fn teacher_rss(bin_dir: &Path, bundle: &Path) -> Result<f64, BoxError> {
     Ok(rss)
 }
 
+/// Runs `command` to its end; returns its peak resident memory in MB (`ru_maxrss` of that
+/// process alone, from `wait4`) and its wall time, or its standard error when it fails.
+fn peak_rss_of(mut command: Command, log: &Path) -> Result<(f64, f64), BoxError> {
+    let started = Instant::now();
+    let child = command
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(log)?)
+        .spawn()?;
+    let pid = child.id() as libc::pid_t;
+    let mut status = 0;
+    // SAFETY: plain zero bytes are a valid rusage; wait4 writes it and the status.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: `pid` is our own child, not yet waited for (std's Child is never waited on:
+    // dropping it does not wait).
+    let got = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+    if got != pid {
+        return Err(format!("wait4: {}", std::io::Error::last_os_error()).into());
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    if !(libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0) {
+        let text = std::fs::read_to_string(log).unwrap_or_default();
+        let tail: Vec<&str> = text.lines().rev().take(5).collect();
+        return Err(format!(
+            "{:?} failed (status {status}): {}",
+            command.get_program(),
+            tail.into_iter().rev().collect::<Vec<_>>().join(" | ")
+        )
+        .into());
+    }
+    // Linux reports ru_maxrss in KiB.
+    Ok((usage.ru_maxrss as f64 / 1024.0, seconds))
+}
+
+/// Writes `count` changed copies of `base` frames (frame i from `base[i % len]`) as one
+/// Nordland season into `folder`; calls `each` with every frame's pixels.
+fn write_season(
+    folder: &Path,
+    base: &[Vec<u8>],
+    (w, h): (u32, u32),
+    count: usize,
+    seed: u64,
+    mut each: impl FnMut(usize, &[u8]) -> Result<(), BoxError>,
+) -> Result<(), BoxError> {
+    std::fs::create_dir_all(folder)?;
+    let mut rng = Rng::new(seed);
+    for i in 0..count {
+        let px = changed(&base[i % base.len()], w as usize, h as usize, &mut rng);
+        each(i, &px)?;
+        image::RgbImage::from_raw(w, h, px)
+            .ok_or("frame size")?
+            .save(folder.join(format!("images-{i:05}.png")))?;
+    }
+    Ok(())
+}
+
 pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     gcnloc_shared::map::parse_storage_option(&a.storage)?;
     if a.map_frames < 2 * a.frames_per_class.max(1) || a.queries == 0 {
@@ -199,7 +272,6 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     let temp = std::env::temp_dir().join(format!("gcnloc-bench-scale-{}", std::process::id()));
     let dir = a.keep.clone().unwrap_or(temp.clone());
     let season = dir.join("season");
-    std::fs::create_dir_all(&season)?;
     let (base, w, h) = bundled_frames()?;
     say(&format!(
         "writing {} changed copies of {} bundled frames to {}",
@@ -210,14 +282,9 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     let mut thumb = gcnloc_teacher::create("thumbnail")?;
     let tdim = thumb.dim();
     let mut map_thumbs = vec![0f32; a.map_frames * tdim];
-    let mut rng = Rng::new(1);
-    for i in 0..a.map_frames {
-        let px = changed(&base[i % base.len()], w as usize, h as usize, &mut rng);
-        thumb.describe(&px, w, h, &mut map_thumbs[i * tdim..(i + 1) * tdim])?;
-        image::RgbImage::from_raw(w, h, px)
-            .ok_or("frame size")?
-            .save(season.join(format!("images-{i:05}.png")))?;
-    }
+    write_season(&season, &base, (w, h), a.map_frames, 1, |i, px| {
+        Ok(thumb.describe(px, w, h, &mut map_thumbs[i * tdim..(i + 1) * tdim])?)
+    })?;
     let bundle_path = dir.join("map.gcnloc");
     say(&format!(
         "build-map --teacher {} --storage {} ...",
@@ -330,6 +397,36 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         seg_times.push(s.elapsed().as_secs_f64() * 1e3);
     }
     seg_times.remove(0);
+
+    let (mut eval_peak_rss_mb, mut eval_s, mut eval_failed) = (None, None, None);
+    if a.eval_queries > 0 {
+        let query = dir.join("query");
+        say(&format!(
+            "writing a second traversal of {} frames to {}",
+            a.eval_queries,
+            query.display()
+        ));
+        write_season(&query, &base, (w, h), a.eval_queries, 3, |_, _| Ok(()))?;
+        say("gcnloc eval of it against the map (peak memory) ...");
+        let mut eval = Command::new(std::env::current_exe()?);
+        eval.arg("eval")
+            .arg("--dataset")
+            .arg(format!("nordland:{}", season.display()))
+            .arg("--query")
+            .arg(format!("nordland:{}", query.display()))
+            .args(["--no-depth", "--no-ablations", "--no-cache"])
+            .args(["--teachers", &a.teacher, "--storage", &a.storage])
+            .args(["--segment-size", &a.eval_segment_size])
+            .args(["--classes", "runs", "--run-length"])
+            .arg(a.frames_per_class.to_string())
+            .arg("--json")
+            .arg(dir.join("eval.json"));
+        match peak_rss_of(eval, &dir.join("eval.log")) {
+            Ok((rss, seconds)) => (eval_peak_rss_mb, eval_s) = (Some(rss), Some(seconds)),
+            // The other figures took long to make: reported all the same, the run still fails.
+            Err(e) => eval_failed = Some(e),
+        }
+    }
     let report = Report {
         map_frames: a.map_frames,
         classes: bundle.classes.len(),
@@ -351,7 +448,9 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         segment_ms_per_frame: super::median(seg_times),
         seqslam_ms_per_query: seqslam_ms,
         seqslam_memory_mb,
-        eval_peak_rss_mb: None,
+        eval_peak_rss_mb,
+        eval_s,
+        eval_queries: a.eval_queries,
         machine: crate::host::machine(),
         method: METHOD,
     };
@@ -367,5 +466,8 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             }
         }
     }
-    Ok(())
+    match eval_failed {
+        Some(e) => Err(format!("the eval failed (eval_peak_rss_mb is null): {e}").into()),
+        None => Ok(()),
+    }
 }
