@@ -241,11 +241,21 @@ fn i8_dots_any(values: &[i8], scales: &[f32], queries: &[f32], dim: usize, out: 
         return;
     }
     let mut row = vec![0f32; dim];
+    let qs: Vec<&[f32]> = queries.chunks_exact(dim).collect();
+    let quads = qs.len() / 4 * 4;
     for (j, (x, s)) in values.chunks_exact(dim).zip(scales).enumerate() {
         for (r, &v) in row.iter_mut().zip(x) {
             *r = v as f32;
         }
-        for (i, q) in queries.chunks_exact(dim).enumerate() {
+        // Four queries at a time, each in its own lanes and order: row · q is q · row to the
+        // bit (the products commute, the sums are the same chains), so the same bits as alone.
+        for i in (0..quads).step_by(4) {
+            let d = dot_lanes_x4(&row, [qs[i], qs[i + 1], qs[i + 2], qs[i + 3]]);
+            for k in 0..4 {
+                out[(i + k) * n + j] = d[k] * s;
+            }
+        }
+        for (i, q) in qs.iter().enumerate().skip(quads) {
             out[i * n + j] = dot_lanes(q, &row) * s;
         }
     }
@@ -660,7 +670,8 @@ mod tests {
     /// follow, and a query alone and in a batch get the same bits.
     #[test]
     fn i8_storage_ranks_as_f32_within_each_images_rounding() {
-        let (n, dim, c) = (300, 256, 30);
+        // 250 values: not a multiple of the 16 lanes, so the tails count too.
+        let (n, dim, c) = (300, 250, 30);
         let values = Rng::new(21).uniform(n * dim);
         let classes: Vec<u32> = (0..n).map(|j| (j * c / n) as u32).collect();
         let f32_db = MapDatabase::new(dim, values.clone(), classes.clone(), c).unwrap();
@@ -673,7 +684,8 @@ mod tests {
             i8_db.bytes(),
             f32_db.bytes()
         );
-        let queries = Rng::new(22).uniform(8 * dim);
+        // Ten: two groups of four queries and two left over.
+        let queries = Rng::new(22).uniform(10 * dim);
         let batch = i8_db.image_distances_batch(&queries).unwrap();
         for (i, q) in queries.chunks_exact(dim).enumerate() {
             let exact = f32_db.image_distances(q, &Exclude::None).unwrap();
