@@ -245,7 +245,8 @@ impl AlignedStudent {
 
 /// A student bound to its map: ready to answer.
 pub struct Aligner {
-    pub student: AlignedStudent,
+    /// Private: the scoring table below is made from its weights ([`Aligner::student`]).
+    student: AlignedStudent,
     /// Class of each map image, route order.
     map_classes: Vec<u32>,
     classes: usize,
@@ -432,8 +433,13 @@ impl Aligner {
 
     /// The calibrated class probabilities of one sequence (length C).
     pub fn probabilities_of(&self, q: &RankedSequence) -> Result<Vec<f32>, AlignedError> {
+        self.calibrated(q, &mut Vec::new())
+    }
+
+    /// [`Aligner::probabilities_of`] with `s` as the score buffer.
+    fn calibrated(&self, q: &RankedSequence, s: &mut Vec<f32>) -> Result<Vec<f32>, AlignedError> {
         self.validate(q)?;
-        let best = self.best(&self.table, &q.nodes, &mut Vec::new(), Find::Score);
+        let best = self.best(&self.table, &q.nodes, s, Find::Score);
         Ok(self.probabilities(self.calibrated_log_scale(), &best))
     }
 
@@ -571,13 +577,8 @@ impl Aligner {
     /// same answers.
     pub fn classify_many(&self, qs: &[RankedSequence]) -> Result<Vec<Prediction>, AlignedError> {
         let mut s = Vec::new();
-        let log_scale = self.calibrated_log_scale();
         qs.iter()
-            .map(|q| {
-                self.validate(q)?;
-                let best = self.best(&self.table, &q.nodes, &mut s, Find::Score);
-                Ok(Prediction::of(&self.probabilities(log_scale, &best)))
-            })
+            .map(|q| Ok(Prediction::of(&self.calibrated(q, &mut s)?)))
             .collect()
     }
 

@@ -17,7 +17,7 @@ const NR: usize = 6;
 /// Columns of B per cache panel (60 × 256 floats = 60 KB).
 const PANEL: usize = 60;
 
-/// Which kernel this CPU runs, and its rows per block.
+/// Which kernel this CPU runs.
 #[derive(Clone, Copy, PartialEq, Debug)]
 enum Isa {
     Avx512,
@@ -39,18 +39,20 @@ fn isa() -> Isa {
     Isa::None
 }
 
-/// Rows of C per block on this CPU (0: no kernel).
-fn rows_per_block() -> usize {
-    match isa() {
-        Isa::Avx512 => 32,
-        Isa::Avx2 => 16,
-        Isa::None => 0,
+impl Isa {
+    /// Rows of C per block (0: no kernel).
+    fn rows_per_block(self) -> usize {
+        match self {
+            Isa::Avx512 => 32,
+            Isa::Avx2 => 16,
+            Isa::None => 0,
+        }
     }
 }
 
 /// Whether [`gemm`] takes an `m`-row product on this CPU.
 pub fn applies(m: usize) -> bool {
-    let mr = rows_per_block();
+    let mr = isa().rows_per_block();
     mr > 0 && m > 0 && m.is_multiple_of(mr)
 }
 
