@@ -22,6 +22,7 @@
 
 pub mod attributes;
 pub mod bundle;
+pub mod dataflow;
 pub mod dataset;
 pub mod geo;
 pub mod graph;

@@ -161,6 +161,11 @@ impl ServiceRuntime {
         FrameInput::open(&self.node, &self.ns, topic, self.wake)
     }
 
+    /// Opens the input `port` declares, with its policy toward writers.
+    pub fn input(&self, port: &crate::dataflow::Port) -> Result<FrameInput, TransportError> {
+        FrameInput::open_with(&self.node, &self.ns, port.topic, port.policy, self.wake)
+    }
+
     /// False once a stop was requested.
     pub fn keep_running(&self) -> bool {
         !termination_requested()

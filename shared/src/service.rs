@@ -24,6 +24,11 @@ pub struct ServiceArgs {
     /// when --rate paces it like a camera.
     #[arg(long, value_parser = parse_backpressure)]
     pub backpressure: Option<Backpressure>,
+    /// Print the ports these arguments open (JSON: topic, direction, what it carries, how it
+    /// is counted, its policy toward slow readers) and exit: what `gcnloc run` and `gcnloc
+    /// pipeline check` plan the dataflow from.
+    #[arg(long)]
+    pub ports: bool,
 }
 
 impl ServiceArgs {
@@ -35,6 +40,22 @@ impl ServiceArgs {
     /// Whether this instance processes frame `frame_id` (ids mod N).
     pub fn takes(&self, frame_id: u64) -> bool {
         frame_id % self.instances as u64 == self.instance as u64
+    }
+
+    /// The output policy of these options: `lossy` with `--backpressure discard`.
+    pub fn output_policy(&self) -> crate::dataflow::Policy {
+        match self.backpressure() {
+            Backpressure::Block => crate::dataflow::Policy::Block,
+            Backpressure::Discard => crate::dataflow::Policy::Lossy,
+        }
+    }
+
+    /// With `--ports`: prints `ports` and says the process is done (its `run` returns).
+    pub fn declared(&self, ports: &crate::dataflow::Ports) -> bool {
+        if self.ports {
+            ports.print();
+        }
+        self.ports
     }
 
     /// An instance number that exists.

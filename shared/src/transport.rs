@@ -331,6 +331,42 @@ pub fn expected_frame_bytes(topic: Topic) -> usize {
     }
 }
 
+/// The port name a lossy reader gives its subscriber ([`Policy::Lossy`]): blocking writers
+/// skip it when it is full instead of waiting (outside programs name theirs the same).
+///
+/// [`Policy::Lossy`]: crate::dataflow::Policy::Lossy
+pub const LOSSY_READER: &str = "lossy";
+
+/// Which readers of a topic are lossy, found by their port name when one is full (cached:
+/// a subscriber's id is never reused).
+struct LossyReaders {
+    ports: FramePorts,
+    known: std::sync::Mutex<Vec<(u128, bool)>>,
+}
+
+impl LossyReaders {
+    fn is_lossy(&self, subscriber: u128) -> bool {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        let Ok(mut known) = self.known.lock() else {
+            return false;
+        };
+        if let Some(&(_, lossy)) = known.iter().find(|(id, _)| *id == subscriber) {
+            return lossy;
+        }
+        let mut lossy = false;
+        self.ports.dynamic_config().list_subscribers(|d| {
+            let id = d.subscriber_id.value();
+            let is = d.subscriber_name.as_str() == LOSSY_READER;
+            if !known.iter().any(|(k, _)| *k == id) {
+                known.push((id, is));
+            }
+            lossy |= id == subscriber && is;
+            iceoryx2::prelude::CallbackProgression::Continue
+        });
+        lossy
+    }
+}
+
 /// Publishes image frames on one topic.
 pub struct FrameOutput {
     topic: String,
@@ -374,20 +410,29 @@ impl FrameOutput {
             Backpressure::Discard => builder
                 .backpressure_strategy(BackpressureStrategy::DiscardData)
                 .create(),
-            Backpressure::Block => builder
-                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-                // While a reader is full, keep retrying but let a stop request through, and
-                // stop burning the core after the first millisecond.
-                .set_backpressure_handler(|info: &iceoryx2::port::BackpressureInfo| {
-                    if crate::signals::termination_requested() {
-                        return BackpressureAction::DiscardData;
-                    }
-                    if info.elapsed_time > Duration::from_millis(1) {
-                        std::thread::sleep(Duration::from_micros(100));
-                    }
-                    BackpressureAction::Retry
-                })
-                .create(),
+            Backpressure::Block => {
+                let lossy = LossyReaders {
+                    ports: frame_ports(node, ns, topic)?.1,
+                    known: std::sync::Mutex::new(Vec::new()),
+                };
+                builder
+                    .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                    // While a reader is full, keep retrying but let a stop request through, and
+                    // stop burning the core after the first millisecond. A lossy reader (a
+                    // viewer) is skipped: it never holds the pipeline back.
+                    .set_backpressure_handler(move |info: &iceoryx2::port::BackpressureInfo| {
+                        if crate::signals::termination_requested()
+                            || lossy.is_lossy(info.receiver_port_id)
+                        {
+                            return BackpressureAction::DiscardData;
+                        }
+                        if info.elapsed_time > Duration::from_millis(1) {
+                            std::thread::sleep(Duration::from_micros(100));
+                        }
+                        BackpressureAction::Retry
+                    })
+                    .create()
+            }
         }
         .map_err(|e| port_err("publisher", reason(e)))?;
         let notifier = event
@@ -693,15 +738,33 @@ impl FrameInput {
         topic: Topic,
         wake: Wake,
     ) -> Result<Self, TransportError> {
+        Self::open_with(node, ns, topic, crate::dataflow::Policy::Block, wake)
+    }
+
+    /// Opens `topic` as a reader of `policy`: a lossy reader is skipped by writers while it
+    /// is full, and counts what it missed in [`FrameInput::dropped`].
+    pub fn open_with(
+        node: &Node<ipc::Service>,
+        ns: &Namespace,
+        topic: Topic,
+        policy: crate::dataflow::Policy,
+        wake: Wake,
+    ) -> Result<Self, TransportError> {
         let (name, data, event) = frame_ports(node, ns, topic)?;
         let port_err = |port, e| TransportError::Port {
             port,
             topic: name.clone(),
             reason: e,
         };
-        let subscriber = data
+        let mut builder = data
             .subscriber_builder()
-            .buffer_size(FRAME_LIMITS.subscriber_buffer)
+            .buffer_size(FRAME_LIMITS.subscriber_buffer);
+        if policy == crate::dataflow::Policy::Lossy {
+            let lossy = iceoryx2::port::port_name::PortName::new(LOSSY_READER)
+                .map_err(|e| port_err("subscriber", reason(e)))?;
+            builder = builder.name(&lossy);
+        }
+        let subscriber = builder
             .create()
             .map_err(|e| port_err("subscriber", reason(e)))?;
         let listener = event
@@ -822,6 +885,49 @@ impl FrameInput {
             })
     }
 
+    /// Waits until one of `inputs` is notified of a frame or `timeout` passed (false on a
+    /// time-out or a stop request), taking the notifications: a reader of many topics (a
+    /// viewer) sleeps on all of them at once instead of polling each in turn.
+    pub fn wait_any(inputs: &[&FrameInput], timeout: Duration) -> Result<bool, TransportError> {
+        let failed = |e: String| TransportError::Receive {
+            topic: inputs.first().map_or(String::new(), |i| i.topic.clone()),
+            reason: e,
+        };
+        if inputs
+            .iter()
+            .any(|i| i.subscriber.has_samples().unwrap_or(false))
+        {
+            return Ok(true);
+        }
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| failed(reason(e)))?;
+        let mut guards = Vec::with_capacity(inputs.len());
+        for i in inputs {
+            guards.push(
+                waitset
+                    .attach_notification(&i.listener)
+                    .map_err(|e| failed(reason(e)))?,
+            );
+        }
+        let mut woke = false;
+        waitset
+            .wait_and_process_once_with_timeout(
+                |_| {
+                    woke = true;
+                    CallbackProgression::Continue
+                },
+                timeout,
+            )
+            .map_err(|e| failed(reason(e)))?;
+        drop(guards);
+        for i in inputs {
+            let _ = i.listener.try_wait(|_| {});
+        }
+        Ok(woke && !crate::signals::termination_requested())
+    }
+
     /// Frames received but not yet handed out, plus one if more wait in the transport.
     pub fn queue_depth(&self) -> u32 {
         let more = self.subscriber.has_samples().unwrap_or(false) as usize;
@@ -889,6 +995,73 @@ mod tests {
         assert_eq!(gap(&mut last, 'w', 5000, 1), 4996);
         assert_eq!(gap(&mut last, 'w', 0, 1), 0);
         assert_eq!(gap(&mut last, 'w', 1, 1), 0);
+    }
+
+    /// A blocking writer skips a full lossy reader (a viewer that never reads) and still
+    /// waits for nothing else: every frame reaches the blocking reader, the lossy one gets
+    /// the first two and counts the rest as dropped once it reads again.
+    #[test]
+    fn a_blocking_writer_skips_a_full_lossy_reader() {
+        use crate::dataflow::Policy;
+        let ns = Namespace::new("t_lossy_reader").unwrap();
+        crate::nodes::release_namespace(&ns);
+        // In a thread of its own: a writer that waited on the full viewer would never finish,
+        // and the test fails on the time-out instead of hanging.
+        let (done, finished) = std::sync::mpsc::channel();
+        let run = ns.clone();
+        std::thread::spawn(move || {
+            let ns = run;
+            let node = crate::nodes::create_node("t", &ns).unwrap();
+            let open = |policy| {
+                FrameInput::open_with(&node, &ns, Topic::FrameCanny, policy, Wake::Park).unwrap()
+            };
+            let (mut reader, mut viewer) = (open(Policy::Block), open(Policy::Lossy));
+            let out = FrameOutput::open(
+                &node,
+                &ns,
+                Topic::FrameCanny,
+                16,
+                Backpressure::Block,
+                Wake::Park,
+            )
+            .unwrap();
+            // Both attached, as a reader that has received once is.
+            reader.attach().unwrap();
+            viewer.attach().unwrap();
+            let send = |id| {
+                out.loan_bytes(FrameHeader::bytes(id, 0, 4), 4)
+                    .unwrap()
+                    .send()
+            };
+            let mut got = Vec::new();
+            for id in 0..10u64 {
+                send(id).unwrap();
+                while let Some(f) = reader.next(Duration::ZERO).unwrap() {
+                    got.push(f.header().frame_id);
+                }
+            }
+            let mut seen = Vec::new();
+            while let Some(f) = viewer.next(Duration::ZERO).unwrap() {
+                seen.push(f.header().frame_id);
+            }
+            send(10).unwrap();
+            let next = viewer.next(Duration::from_secs(1)).unwrap();
+            let _ = done.send((
+                got,
+                seen,
+                next.map(|f| f.header().frame_id),
+                viewer.dropped(),
+            ));
+        });
+        let (got, seen, next, dropped) = finished
+            .recv_timeout(Duration::from_secs(20))
+            .expect("the writer waited for the full lossy reader");
+        // Every frame reached the blocking reader; the viewer took the two its buffer holds,
+        // and counts the eight it missed when the next one arrives.
+        assert_eq!(got, (0..10).collect::<Vec<_>>());
+        assert_eq!(seen, [0, 1]);
+        assert_eq!((next, dropped), (Some(10), 8));
+        crate::nodes::release_namespace(&ns);
     }
 
     #[test]

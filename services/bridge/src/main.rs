@@ -23,6 +23,7 @@
 //! docs/deployment.md shows two hosts; docs/protocol.md has the link's keys and bytes.
 
 use clap::{Parser, Subcommand};
+use gcnloc_shared::dataflow;
 use gcnloc_shared::messages::{FrameHeader, ServiceState};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, topics_option, Failure, ServiceArgs};
@@ -321,10 +322,15 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
         )));
     }
     let topics = topics_option(a.topics.as_deref())?.unwrap_or_else(|| MESSAGE_TOPICS.to_vec());
+    let ports = dataflow::bridge_out(&topics);
+    if a.service.declared(&ports) {
+        return Ok(());
+    }
     let session = open_session(&a.link)?;
     let mut rt = ServiceRuntime::start("bridge-out", a.service.instance, &a.service.namespace)?;
     let mut links = Vec::new();
-    for &topic in &topics {
+    for port in &ports.ports {
+        let topic = port.topic;
         let publisher = session
             .declare_publisher(topic_key(&a.link.key, topic))
             // A full link blocks the put rather than dropping.
@@ -333,7 +339,7 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
             .map_err(zenoh_failure("publisher"))?;
         links.push(Forward {
             topic,
-            input: rt.frame_input(topic)?,
+            input: rt.input(port)?,
             publisher,
         });
     }
@@ -658,6 +664,19 @@ impl Incoming {
 fn run_in(a: &InArgs) -> Result<(), Failure> {
     a.service.check()?;
     let wanted = topics_option(a.topics.as_deref())?;
+    let mut ports = dataflow::relay_in(
+        wanted.as_deref().unwrap_or(MESSAGE_TOPICS),
+        false,
+        "the far host's bridge out may send it",
+    );
+    for p in &mut ports.ports {
+        // The far source's frames are this pipeline's clock.
+        p.required |= p.topic == Topic::FrameRgb;
+        p.policy = a.service.output_policy();
+    }
+    if a.service.declared(&ports) {
+        return Ok(());
+    }
     let session = open_session(&a.link)?;
     let mut rt = ServiceRuntime::start("bridge-in", a.service.instance, &a.service.namespace)?;
     // A short queue: a full one holds the link (and so the far pipeline) back.

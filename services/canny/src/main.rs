@@ -2,10 +2,10 @@
 
 use clap::Parser;
 use gcnloc_canny::{CannyFilter, CannyParams};
+use gcnloc_shared::dataflow::{self, Makes, Ports};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
 use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
-use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use std::process::ExitCode;
 
@@ -48,14 +48,24 @@ fn run(args: Args) -> Result<(), Failure> {
         )));
     }
     args.service.check()?;
+    let ports = dataflow::canny();
+    let ports = Ports {
+        makes: Some(Makes::Canny(params)),
+        ..ports
+    };
+    if args.service.declared(&ports) {
+        return Ok(());
+    }
+    let [rgb] = ports.input_topics()[..] else {
+        unreachable!("canny reads one topic")
+    };
+    let [canny] = ports.output_topics()[..] else {
+        unreachable!("canny writes one topic")
+    };
     let mut rt = ServiceRuntime::start("canny", args.service.instance, &args.service.namespace)?;
-    let mut input = rt.frame_input(Topic::FrameRgb)?;
+    let mut input = rt.frame_input(rgb)?;
     let output = rt
-        .frame_output(
-            Topic::FrameCanny,
-            EXPECTED_FRAME_PIXELS,
-            args.service.backpressure(),
-        )?
+        .frame_output(canny, EXPECTED_FRAME_PIXELS, args.service.backpressure())?
         .with_id_stride(args.service.instances);
     let mut filter = CannyFilter::new(params);
     run_filter(

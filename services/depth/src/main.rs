@@ -2,10 +2,10 @@
 
 use clap::Parser;
 use gcnloc_depth::{MonoDepth, Percentiles, StereoDepth, StereoSettings};
+use gcnloc_shared::dataflow::{self, Makes, Ports};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, run_pair_filter, ServiceRuntime};
 use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
-use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -53,20 +53,31 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
-    if args.threads > 0 {
-        opencv::core::set_num_threads(args.threads).map_err(Failure::fatal)?;
-    }
     let pct = Percentiles {
         low: args.low_percentile,
         high: args.high_percentile,
     };
+    let ports = Ports {
+        // Stereo depth is another method than the map's: no settings to check.
+        makes: (!args.stereo).then_some(Makes::Depth(pct)),
+        ..dataflow::depth(args.stereo)
+    };
+    if args.service.declared(&ports) {
+        return Ok(());
+    }
+    if args.threads > 0 {
+        opencv::core::set_num_threads(args.threads).map_err(Failure::fatal)?;
+    }
     if args.stereo {
-        return run_stereo(&args, pct);
+        return run_stereo(&args, &ports, pct);
     }
     let mut depth = MonoDepth::load(args.model.as_deref(), pct).map_err(Failure::bad_input)?;
     let mut rt = ServiceRuntime::start("depth", args.service.instance, &args.service.namespace)?;
-    let mut input = rt.frame_input(Topic::FrameRgb)?;
-    let output = depth_output(&rt, &args)?;
+    let [rgb] = ports.input_topics()[..] else {
+        unreachable!("depth reads one topic")
+    };
+    let mut input = rt.frame_input(rgb)?;
+    let output = depth_output(&rt, &args, &ports)?;
     eprintln!("gcnloc-depth: {}", depth.model_path().display());
     run_filter(
         &mut rt,
@@ -88,17 +99,16 @@ fn estimate(frame: &Frame, depth: &mut MonoDepth, output: &FrameOutput) -> Resul
 }
 
 /// `frame/depth`, this instance's share of the frames.
-fn depth_output(rt: &ServiceRuntime, args: &Args) -> Result<FrameOutput, Failure> {
+fn depth_output(rt: &ServiceRuntime, args: &Args, ports: &Ports) -> Result<FrameOutput, Failure> {
+    let [depth] = ports.output_topics()[..] else {
+        unreachable!("depth writes one topic")
+    };
     Ok(rt
-        .frame_output(
-            Topic::FrameDepth,
-            EXPECTED_FRAME_PIXELS,
-            args.service.backpressure(),
-        )?
+        .frame_output(depth, EXPECTED_FRAME_PIXELS, args.service.backpressure())?
         .with_id_stride(args.service.instances))
 }
 
-fn run_stereo(args: &Args, pct: Percentiles) -> Result<(), Failure> {
+fn run_stereo(args: &Args, ports: &Ports, pct: Percentiles) -> Result<(), Failure> {
     let settings = StereoSettings {
         num_disparities: args.disparities,
         block_size: args.block_size,
@@ -106,9 +116,12 @@ fn run_stereo(args: &Args, pct: Percentiles) -> Result<(), Failure> {
     };
     let mut stereo = StereoDepth::new(settings, pct).map_err(Failure::bad_input)?;
     let mut rt = ServiceRuntime::start("depth", args.service.instance, &args.service.namespace)?;
-    let mut left = rt.frame_input(Topic::FrameStereoLeft)?;
-    let mut right = rt.frame_input(Topic::FrameStereoRight)?;
-    let output = depth_output(&rt, args)?;
+    let [l, r] = ports.input_topics()[..] else {
+        unreachable!("stereo reads a pair")
+    };
+    let mut left = rt.frame_input(l)?;
+    let mut right = rt.frame_input(r)?;
+    let output = depth_output(&rt, args, ports)?;
     eprintln!("gcnloc-depth: stereo, {settings:?}");
     run_pair_filter(
         &mut rt,

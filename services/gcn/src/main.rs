@@ -3,6 +3,7 @@
 use clap::Parser;
 use gcnloc_gcn::aligned::{Aligner, RankedSequence};
 use gcnloc_gcn::student::{Classifier, Prediction, StoredStudent};
+use gcnloc_shared::dataflow;
 use gcnloc_shared::graph::GraphKind;
 use gcnloc_shared::graph::{GraphMessage, Localization};
 use gcnloc_shared::map::MapBundle;
@@ -11,7 +12,6 @@ use gcnloc_shared::messages::{FrameHeader, PixelFormat};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
-use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Frame, FrameOutput};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -149,6 +149,10 @@ fn run(args: Args) -> Result<(), Failure> {
     let bundled = bundle
         .trained_student(&args.map)
         .map_err(Failure::bad_input)?;
+    let ports = dataflow::gcn();
+    if args.service.declared(&ports) {
+        return Ok(());
+    }
     let bad =
         |e: &dyn std::fmt::Display| Failure::bad_input(format!("{}: {e}", args.map.display()));
     let answerer = match StoredStudent::from_bundled(bundled).map_err(|e| bad(&e))? {
@@ -173,9 +177,9 @@ fn run(args: Args) -> Result<(), Failure> {
         answerer,
     };
     let mut rt = ServiceRuntime::start("gcn", args.service.instance, &args.service.namespace)?;
-    let mut input = rt.frame_input(Topic::Graph)?;
+    let mut input = rt.frame_input(ports.input_topics()[0])?;
     let output: FrameOutput = rt.frame_output(
-        Topic::Localization,
+        ports.output_topics()[0],
         Localization::BYTES,
         args.service.backpressure(),
     )?;

@@ -14,6 +14,7 @@
 //! Log time is the capture stamp (`stamp_ns`), publish time when the recorder received it.
 
 use base64::Engine as _;
+use gcnloc_shared::dataflow;
 use gcnloc_shared::graph::Localization;
 use gcnloc_shared::messages::{FrameHeader, PixelFormat};
 use gcnloc_shared::runtime::ServiceRuntime;
@@ -40,6 +41,11 @@ pub struct RecordArgs {
     /// Stop after this many seconds (default: at SIGINT or SIGTERM).
     #[arg(long)]
     pub seconds: Option<f64>,
+    /// Never hold the pipeline back: writers skip the recorder while it is full, and the
+    /// frames it missed are its own count (`dropped`), not the pipeline's loss. Without it a
+    /// recording is complete, and a recorder that cannot keep up slows the pipeline down.
+    #[arg(long)]
+    pub lossy: bool,
 }
 
 /// The JSON schema of a message kind.
@@ -139,6 +145,20 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
     a.service.check()?;
     let topics: Vec<Topic> = topics_option(a.topics.as_deref())?
         .unwrap_or_else(|| gcnloc_shared::topics::MESSAGE_TOPICS.to_vec());
+    let ports = dataflow::record(&topics, a.lossy);
+    if a.service.ports {
+        // The file is made only when the run starts; its folder must be there now.
+        let folder = a.out.parent().filter(|p| !p.as_os_str().is_empty());
+        if folder.is_some_and(|f| !f.is_dir()) {
+            return Err(Failure::bad_input(format!(
+                "--out {}: the folder {} does not exist",
+                a.out.display(),
+                folder.map_or(String::new(), |f| f.display().to_string())
+            )));
+        }
+        ports.print();
+        return Ok(());
+    }
     let file = std::fs::File::create(&a.out)
         .map_err(|e| Failure::bad_input(format!("{}: {e}", a.out.display())))?;
     let failed = |e: &dyn std::fmt::Display| Failure::fatal(format!("{}: {e}", a.out.display()));
@@ -150,7 +170,8 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
     let mut rt = ServiceRuntime::start("record", a.service.instance, &a.service.namespace)?;
     let mut inputs: Vec<(Topic, FrameInput, u16)> = Vec::new();
     let mut schemas: BTreeMap<&'static str, u16> = BTreeMap::new();
-    for &t in &topics {
+    for port in &ports.ports {
+        let t = port.topic;
         let kind = schema_of(t);
         let schema_id = match schemas.get(kind) {
             Some(&id) => id,
@@ -166,7 +187,7 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         let channel = writer
             .add_channel(schema_id, &t.name(), "json", &BTreeMap::new())
             .map_err(|e| failed(&e))?;
-        inputs.push((t, rt.frame_input(t)?, channel));
+        inputs.push((t, rt.input(port)?, channel));
     }
     eprintln!(
         "gcnloc record: {} topics of namespace {} into {}",

@@ -6,6 +6,7 @@
 //! recording is replayed.
 
 use base64::Engine as _;
+use gcnloc_shared::dataflow;
 use gcnloc_shared::graph::Localization;
 use gcnloc_shared::messages::{FrameHeader, ServiceState};
 use gcnloc_shared::runtime::ServiceRuntime;
@@ -117,6 +118,31 @@ fn decode(topic: Topic, v: &Value) -> Result<(FrameHeader, Vec<u8>), String> {
     Ok((header, payload))
 }
 
+/// The pipeline topics a recording holds (of `wanted`, when given), in dataflow order: from
+/// its summary, or from its messages when it has none (a recorder that was killed).
+fn recorded_topics(bytes: &[u8], wanted: Option<&[Topic]>) -> Result<Vec<Topic>, mcap::McapError> {
+    let mut names: Vec<String> = match mcap::Summary::read(bytes)? {
+        Some(summary) => summary.channels.values().map(|c| c.topic.clone()).collect(),
+        None => {
+            let mut names = Vec::new();
+            for m in mcap::MessageStream::new(bytes)? {
+                let topic = &m?.channel.topic;
+                if !names.contains(topic) {
+                    names.push(topic.clone());
+                }
+            }
+            names
+        }
+    };
+    names.sort();
+    Ok(gcnloc_shared::topics::MESSAGE_TOPICS
+        .iter()
+        .copied()
+        .filter(|t| names.contains(&t.name()))
+        .filter(|t| wanted.is_none_or(|w| w.contains(t)))
+        .collect())
+}
+
 pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
     a.service.check()?;
     if let Some(r) = a.rate {
@@ -129,6 +155,17 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
     let bad = |e: &dyn std::fmt::Display| Failure::bad_input(format!("{}: {e}", a.file.display()));
     let bytes = std::fs::read(&a.file).map_err(|e| bad(&e))?;
     let wanted: Option<Vec<Topic>> = topics_option(a.topics.as_deref())?;
+    if a.service.ports {
+        let topics = recorded_topics(&bytes, wanted.as_deref()).map_err(|e| bad(&e))?;
+        let why = format!("{} holds it", a.file.display());
+        let policy = a.service.output_policy();
+        let mut ports = dataflow::relay_in(&topics, true, &why);
+        for p in &mut ports.ports {
+            p.policy = policy;
+        }
+        ports.print();
+        return Ok(());
+    }
     // Every message first (a recording too damaged to read is refused before anything is
     // published), in the order they were written.
     let mut messages: Vec<(Topic, u64, FrameHeader, Vec<u8>)> = Vec::new();

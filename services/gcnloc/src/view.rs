@@ -10,6 +10,7 @@
 //! log time (u64, the capture stamp) and the JSON message.
 
 use crate::record::{message, schema, schema_of};
+use gcnloc_shared::dataflow;
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
@@ -19,7 +20,7 @@ use std::collections::HashMap;
 use std::net::{TcpListener, TcpStream};
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use tungstenite::handshake::server::{Request, Response};
 use tungstenite::Message;
 
@@ -130,10 +131,58 @@ fn serve(stream: TcpStream, advertise: String, messages: Receiver<Out>) {
     }
 }
 
+/// How often the viewer says what it missed, when it missed more.
+const STATUS_PERIOD: Duration = Duration::from_secs(5);
+
+/// The viewer's own count: what it took, and what its writers skipped while it was full.
+fn status(inputs: &[&FrameInput]) -> String {
+    let (got, missed): (u64, u64) = inputs
+        .iter()
+        .fold((0, 0), |(g, m), i| (g + i.received(), m + i.dropped()));
+    format!(
+        "gcnloc view: {got} messages taken, {missed} skipped while it was full (a viewer never \
+         holds the pipeline back: these are the viewer's, not the pipeline's)"
+    )
+}
+
+/// Sends one message to every connected client (converted only when one is connected).
+fn show(
+    frame: &gcnloc_shared::transport::Frame,
+    id: u32,
+    topic: Topic,
+    clients: &Mutex<Vec<Sender<Out>>>,
+    rt: &mut ServiceRuntime,
+) {
+    let started = Instant::now();
+    let h = *frame.header();
+    if clients.lock().is_ok_and(|c| c.is_empty()) {
+        rt.processed(started, h.frame_id);
+        return;
+    }
+    match message(topic, frame) {
+        Ok(v) => {
+            let data = Arc::new(serde_json::to_vec(&v).expect("plain data"));
+            if let Ok(mut c) = clients.lock() {
+                c.retain(|tx| tx.send((id, h.stamp_ns, data.clone())).is_ok());
+            }
+            rt.processed(started, h.frame_id);
+        }
+        Err(e) => {
+            let t = topic.name();
+            eprintln!("gcnloc view: skipping a {t} message {}: {e}", h.frame_id);
+            rt.skipped();
+        }
+    }
+}
+
 pub fn run(a: &ViewArgs) -> Result<(), Failure> {
     a.service.check()?;
     let topics: Vec<Topic> = topics_option(a.topics.as_deref())?
         .unwrap_or_else(|| gcnloc_shared::topics::MESSAGE_TOPICS.to_vec());
+    let ports = dataflow::view(&topics);
+    if a.service.declared(&ports) {
+        return Ok(());
+    }
     let listener = TcpListener::bind(&a.listen)
         .map_err(|e| Failure::bad_input(format!("--listen {}: {e}", a.listen)))?;
     listener.set_nonblocking(true).map_err(Failure::fatal)?;
@@ -150,8 +199,8 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
     let advertise = json!({"op": "advertise", "channels": channels}).to_string();
     let mut rt = ServiceRuntime::start("view", a.service.instance, &a.service.namespace)?;
     let mut inputs: Vec<(u32, Topic, FrameInput)> = Vec::new();
-    for (i, &t) in topics.iter().enumerate() {
-        inputs.push((i as u32 + 1, t, rt.frame_input(t)?));
+    for (i, port) in ports.ports.iter().enumerate() {
+        inputs.push((i as u32 + 1, port.topic, rt.input(port)?));
     }
     let clients: Arc<Mutex<Vec<Sender<Out>>>> = Arc::default();
     eprintln!(
@@ -161,6 +210,8 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
         a.listen
     );
     rt.ready()?;
+    let mut said = Instant::now();
+    let mut missed_said = 0;
     while rt.keep_running() {
         if let Ok((stream, _)) = listener.accept() {
             let _ = stream.set_nonblocking(false);
@@ -171,42 +222,26 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
             let advertise = advertise.clone();
             std::thread::spawn(move || serve(stream, advertise, rx));
         }
-        let mut idle = true;
+        // Sleep on every topic's events at once (short, for new clients), then take all that
+        // waits on each: the viewer's ports are lossy, so a writer never waits for it, and
+        // what it could not take is its own count.
+        let refs: Vec<&FrameInput> = inputs.iter().map(|(_, _, i)| i).collect();
+        FrameInput::wait_any(&refs, Duration::from_millis(50))?;
         for (id, topic, input) in inputs.iter_mut() {
-            let Some(frame) = input.next(Duration::from_millis(1))? else {
-                continue;
-            };
-            idle = false;
-            let started = std::time::Instant::now();
-            let h = *frame.header();
-            // Nobody connected: the frame is read (so the pipeline is never held back) but
-            // not converted.
-            if clients.lock().is_ok_and(|c| c.is_empty()) {
-                rt.processed(started, h.frame_id);
-                continue;
+            while let Some(frame) = input.next(Duration::ZERO)? {
+                show(&frame, *id, *topic, &clients, &mut rt);
             }
-            match message(*topic, &frame) {
-                Ok(v) => {
-                    let data = Arc::new(serde_json::to_vec(&v).expect("plain data"));
-                    if let Ok(mut c) = clients.lock() {
-                        c.retain(|tx| tx.send((*id, h.stamp_ns, data.clone())).is_ok());
-                    }
-                    rt.processed(started, h.frame_id);
-                }
-                Err(e) => {
-                    let t = topic.name();
-                    eprintln!("gcnloc view: skipping a {t} message {}: {e}", h.frame_id);
-                    rt.skipped();
-                }
-            }
-        }
-        if idle {
-            std::thread::sleep(Duration::from_millis(1));
         }
         let refs: Vec<&FrameInput> = inputs.iter().map(|(_, _, i)| i).collect();
         rt.tick(&refs)?;
+        let missed: u64 = refs.iter().map(|i| i.dropped()).sum();
+        if missed > missed_said && said.elapsed() > STATUS_PERIOD {
+            eprintln!("{}", status(&refs));
+            (said, missed_said) = (Instant::now(), missed);
+        }
     }
     let refs: Vec<&FrameInput> = inputs.iter().map(|(_, _, i)| i).collect();
+    eprintln!("{}", status(&refs));
     rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &refs)?;
     Ok(())
 }

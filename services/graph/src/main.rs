@@ -2,13 +2,13 @@
 
 use clap::Parser;
 use gcnloc_graph::{Assembled, Assembler, RankVector};
-use gcnloc_shared::graph::{GraphKind, GraphMessage, GraphSpec, SceneGraph, SVSL_BOX_IDS};
+use gcnloc_shared::dataflow;
+use gcnloc_shared::graph::{GraphKind, GraphMessage, GraphSpec, SceneGraph};
 use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::{Attribute, AttributeList, FrameHeader, VectorKind, NO_CLASS};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
-use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Frame, FrameInput, FrameOutput};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -138,23 +138,23 @@ fn run(args: Args) -> Result<(), Failure> {
     }
     let edges = spec.edges().len();
     let bytes = GraphMessage::PREFIX + SceneGraph::byte_len(spec.nodes(), dim, edges);
+    let why = match &args.map {
+        Some(map) => format!("the student of {} reads it", map.display()),
+        None => "--attributes".to_string(),
+    };
+    let ports = dataflow::graph(&spec, &why);
+    if args.service.declared(&ports) {
+        return Ok(());
+    }
     let mut rt = ServiceRuntime::start("graph", args.service.instance, &args.service.namespace)?;
     // One input per node slot of a frame.
-    let topics: Vec<Topic> = match spec.kind {
-        GraphKind::Mvil if spec.reads_images() => {
-            attributes.iter().map(|&a| Topic::Images(a)).collect()
-        }
-        GraphKind::Mvil => attributes.iter().map(|&a| Topic::Rank(a)).collect(),
-        GraphKind::Svsl | GraphKind::SvslNoEdges => std::iter::once(Topic::Rank(Attribute::Rgb))
-            .chain(SVSL_BOX_IDS.map(Topic::RankBox))
-            .collect(),
-    };
+    let topics = ports.input_topics();
     let mut inputs: Vec<FrameInput> = topics
         .iter()
         .map(|&t| rt.frame_input(t))
         .collect::<Result<_, _>>()?;
     let output: FrameOutput = rt
-        .frame_output(Topic::Graph, bytes, args.service.backpressure())?
+        .frame_output(ports.output_topics()[0], bytes, args.service.backpressure())?
         .with_sparse_ids();
     let timeout_ns = args.timeout_ms.saturating_mul(1_000_000);
     let mut assembler = match spec.kind {

@@ -3,10 +3,10 @@
 
 use clap::Parser;
 use gcnloc_segment::{Segmenter, WorkSize, DEFAULT_SIZE};
+use gcnloc_shared::dataflow::{self, Makes, Ports};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
 use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
-use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -44,23 +44,36 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
+    let ports = Ports {
+        makes: Some(Makes::Segment(args.size.to_string())),
+        ..dataflow::segment()
+    };
+    if args.service.declared(&ports) {
+        return Ok(());
+    }
+    let [rgb] = ports.input_topics()[..] else {
+        unreachable!("segment reads one topic")
+    };
+    let [colour_topic, ids_topic] = ports.output_topics()[..] else {
+        unreachable!("segment writes two topics")
+    };
     if args.threads > 0 {
         opencv::core::set_num_threads(args.threads).map_err(Failure::fatal)?;
     }
     let mut seg = Segmenter::load(args.model.as_deref(), args.size).map_err(Failure::bad_input)?;
     let mut rt = ServiceRuntime::start("segment", args.service.instance, &args.service.namespace)?;
-    let mut input = rt.frame_input(Topic::FrameRgb)?;
+    let mut input = rt.frame_input(rgb)?;
     let stride = args.service.instances;
     let colour = rt
         .frame_output(
-            Topic::FrameSegment,
+            colour_topic,
             EXPECTED_FRAME_PIXELS * 3,
             args.service.backpressure(),
         )?
         .with_id_stride(stride);
     let ids = rt
         .frame_output(
-            Topic::FrameSegmentIds,
+            ids_topic,
             EXPECTED_FRAME_PIXELS,
             args.service.backpressure(),
         )?

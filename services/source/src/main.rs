@@ -1,12 +1,12 @@
 //! gcnloc-source: replays a dataset folder as a live camera on `frame/rgb`.
 
 use clap::Parser;
+use gcnloc_shared::dataflow::{self, Policy};
 use gcnloc_shared::dataset::{FrameReader, FrameRecord, ImageError, PendingImage};
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState, NO_CLASS};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
 use gcnloc_shared::time::now_ns;
-use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::{Backpressure, FrameOutput, EXPECTED_FRAME_PIXELS};
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
 use gcnloc_source::{period, Pacer, Replay};
@@ -104,18 +104,27 @@ fn run(args: Args) -> Result<(), Failure> {
             reader.describe()
         )));
     }
+    let policy = match backpressure {
+        Backpressure::Block => Policy::Block,
+        Backpressure::Discard => Policy::Lossy,
+    };
+    let ports = dataflow::source(args.stereo, policy);
+    if args.service.declared(&ports) {
+        return Ok(());
+    }
+    let topics = ports.output_topics();
     let mut rt = ServiceRuntime::start("source", args.service.instance, &args.service.namespace)?;
     let bytes = reader
         .image(&frames[args.start])
         .map_or(EXPECTED_FRAME_PIXELS * 3, |i| i.rgb_bytes());
     let outputs = Outputs {
-        rgb: rt.frame_output(Topic::FrameRgb, bytes, backpressure)?,
-        stereo: match args.stereo {
-            true => Some((
-                rt.frame_output(Topic::FrameStereoLeft, bytes, backpressure)?,
-                rt.frame_output(Topic::FrameStereoRight, bytes, backpressure)?,
+        rgb: rt.frame_output(topics[0], bytes, backpressure)?,
+        stereo: match topics[1..] {
+            [left, right] => Some((
+                rt.frame_output(left, bytes, backpressure)?,
+                rt.frame_output(right, bytes, backpressure)?,
             )),
-            false => None,
+            _ => None,
         },
     };
     report_skipped(reader, &mut rt);

@@ -2,6 +2,7 @@
 //! vectors on `rank/<attribute>`.
 
 use clap::Parser;
+use gcnloc_shared::dataflow::{self, Ports};
 use gcnloc_shared::graph::{NodeFeature, SVSL_BOX_IDS};
 use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::{Attribute, AttributeList, PixelFormat, VectorKind};
@@ -85,6 +86,22 @@ fn run(args: Args) -> Result<(), Failure> {
     let images = args
         .images
         .unwrap_or(bundle.student.as_ref().map_or(0, |s| s.images_per_node));
+    for &a in &wanted {
+        bundle
+            .attribute(a)
+            .map_err(|e| Failure::bad_input(format!("{}: {e}", args.map.display())))?;
+    }
+    let why = match &args.attributes {
+        Some(_) => "--attributes".to_string(),
+        None => format!("the map {} has it", args.map.display()),
+    };
+    let ports = Ports {
+        map: Some(args.map.clone()),
+        ..dataflow::teacher(&wanted, images > 0, args.boxes, &why)
+    };
+    if args.service.declared(&ports) {
+        return Ok(());
+    }
     let mut rt = ServiceRuntime::start("teacher", args.service.instance, &args.service.namespace)?;
     let output = |topic: Topic, values: usize| -> Result<FrameOutput, Failure> {
         Ok(rt
@@ -93,26 +110,27 @@ fn run(args: Args) -> Result<(), Failure> {
     };
     let mut lanes = Vec::new();
     for attribute in wanted {
+        let declared = |t: Topic| ports.outputs().any(|p| p.topic == t);
         let teacher =
             bundle_teacher(&bundle, attribute, args.teacher.as_deref()).map_err(in_map)?;
         let ranker = Ranker::new(&bundle, attribute, args.feature).map_err(in_map)?;
         let len = ranker.vector_len();
-        let boxes = match args.boxes && attribute == Attribute::Rgb {
+        let boxes = match declared(Topic::RankBox(SVSL_BOX_IDS[0])) && attribute == Attribute::Rgb {
             true => SVSL_BOX_IDS
                 .iter()
                 .map(|&b| Ok((View::RgbBox(b), output(Topic::RankBox(b), len)?)))
                 .collect::<Result<Vec<_>, Failure>>()?,
             false => Vec::new(),
         };
-        let images = match images {
-            0 => None,
-            k => Some((output(Topic::Images(attribute), k)?, k)),
+        let images = match declared(Topic::Images(attribute)) {
+            false => None,
+            true => Some((output(Topic::Images(attribute), images)?, images)),
         };
         lanes.push(Lane {
             attribute,
             images,
             teacher,
-            input: rt.frame_input(Topic::frame(attribute))?,
+            input: rt.frame_input(ports.input_topics()[lanes.len()])?,
             output: output(Topic::Rank(attribute), len)?,
             boxes,
             ranker,

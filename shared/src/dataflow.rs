@@ -1,0 +1,496 @@
+//! The dataflow of a process, declared once: every port it opens, with the topic, which way
+//! it goes, what it carries, how the launcher counts it and how it treats slow readers.
+//!
+//! The same [`Ports`] value is what a service opens its ports from and what it prints with
+//! `--ports` (JSON), which is all `gcnloc run` and `gcnloc pipeline check` know of it: the
+//! launcher derives the wiring (who reads whom), the start order, the accounting and the
+//! checks from these declarations, and an outside program writes the same fields in its
+//! pipeline entry (docs/architecture.md, "Ports").
+//!
+//! ```
+//! use gcnloc_shared::dataflow::{self, Policy};
+//! use gcnloc_shared::topics::Topic;
+//!
+//! let canny = dataflow::canny();
+//! assert_eq!(canny.input_topics(), [Topic::FrameRgb]);
+//! assert_eq!(canny.output_topics(), [Topic::FrameCanny]);
+//! // A viewer never holds a writer back.
+//! let view = dataflow::view(&[Topic::FrameRgb]);
+//! assert_eq!(view.ports[0].policy, Policy::Lossy);
+//! ```
+
+use crate::attributes::{CannyParams, Percentiles};
+use crate::graph::{GraphKind, GraphSpec, SVSL_BOX_IDS};
+use crate::messages::Attribute;
+use crate::topics::Topic;
+use serde::{Deserialize, Serialize};
+
+/// Which way a port goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    Input,
+    Output,
+}
+
+/// What a topic carries (docs/protocol.md has the layouts).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Carries {
+    /// An image of a frame (`frame/*`).
+    Frame,
+    /// A teacher's vector of a frame (`rank/*`).
+    Vector,
+    /// The teacher's nearest map images of a frame (`images/*`).
+    Images,
+    /// A scene graph of a view sequence (`graph`).
+    Graph,
+    /// The student's answer for a view sequence (`localization`).
+    Localization,
+}
+
+impl Carries {
+    pub fn of(topic: Topic) -> Self {
+        match topic {
+            Topic::Rank(_) | Topic::RankBox(_) => Carries::Vector,
+            Topic::Images(_) => Carries::Images,
+            Topic::Graph => Carries::Graph,
+            Topic::Localization => Carries::Localization,
+            _ => Carries::Frame,
+        }
+    }
+}
+
+/// How the messages of a topic are counted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Counting {
+    /// One message per frame of the source, with the frame's id.
+    PerFrame,
+    /// One message per view sequence, known by the id of its newest frame.
+    PerSequence,
+}
+
+impl Counting {
+    pub fn of(topic: Topic) -> Self {
+        match topic {
+            Topic::Graph | Topic::Localization => Counting::PerSequence,
+            _ => Counting::PerFrame,
+        }
+    }
+}
+
+/// A port's policy toward slow readers.
+///
+/// On an input: `block` — its writers wait while it is full, so it loses nothing (a stage
+/// of the pipeline, a recorder); `lossy` — writers skip it while it is full, so it never
+/// holds the pipeline back, and it counts what it missed itself (a viewer). On an output:
+/// `block` — it waits for its blocking readers (an offline replay); `lossy` — it skips a
+/// full reader, which counts the gap (a live camera, `--backpressure discard`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Policy {
+    #[default]
+    Block,
+    Lossy,
+}
+
+impl Policy {
+    pub fn name(self) -> &'static str {
+        match self {
+            Policy::Block => "block",
+            Policy::Lossy => "lossy",
+        }
+    }
+}
+
+/// One port of a process.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Port {
+    #[serde(with = "topic_name")]
+    pub topic: Topic,
+    pub direction: Direction,
+    pub carries: Carries,
+    pub counting: Counting,
+    pub policy: Policy,
+    /// An input it cannot run without, or an output it publishes on every frame (or
+    /// sequence) it is given: a run where such an output carries nothing has lost it.
+    /// Not required: an input it takes when there is one (a recorder's topics), an output
+    /// it publishes when its input has it (a replay's topics).
+    pub required: bool,
+    /// Why the port is there when it depends on a file or an option (`the student of
+    /// maps/summer.gcnloc reads it`), for the launcher's messages.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub because: Option<String>,
+}
+
+impl Port {
+    fn new(topic: Topic, direction: Direction) -> Self {
+        Self {
+            topic,
+            direction,
+            carries: Carries::of(topic),
+            counting: Counting::of(topic),
+            policy: Policy::Block,
+            required: true,
+            because: None,
+        }
+    }
+
+    /// An input it cannot run without, blocking its writers while full.
+    pub fn input(topic: Topic) -> Self {
+        Self::new(topic, Direction::Input)
+    }
+
+    /// An output it publishes for every input.
+    pub fn output(topic: Topic) -> Self {
+        Self::new(topic, Direction::Output)
+    }
+
+    pub fn lossy(mut self) -> Self {
+        self.policy = Policy::Lossy;
+        self
+    }
+
+    pub fn with_policy(mut self, policy: Policy) -> Self {
+        self.policy = policy;
+        self
+    }
+
+    /// Taken or published when there is one (see [`Port::required`]).
+    pub fn optional(mut self) -> Self {
+        self.required = false;
+        self
+    }
+
+    pub fn because(mut self, why: impl Into<String>) -> Self {
+        self.because = Some(why.into());
+        self
+    }
+
+    /// The port's fields agree with its topic (an outside program's declaration).
+    pub fn check(&self) -> Result<(), String> {
+        let (carries, counting) = (Carries::of(self.topic), Counting::of(self.topic));
+        if self.carries != carries || self.counting != counting {
+            return Err(format!(
+                "{} carries {carries:?} counted {counting:?}, not {:?} counted {:?} \
+                 (`gcnloc protocol` lists the topics)",
+                self.topic.name(),
+                self.carries,
+                self.counting
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// An attribute image a filter makes, with the settings that change it (checked against the
+/// teacher's map before anything starts).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Makes {
+    Canny(CannyParams),
+    /// The segmentation's working size, `WxH`.
+    Segment(String),
+    /// Monocular depth and its percentiles (stereo depth is another method: not a map's).
+    Depth(Percentiles),
+}
+
+/// Every port of one process, and what the launcher checks against the map.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Ports {
+    pub ports: Vec<Port>,
+    /// The attribute image it makes and how (a filter).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub makes: Option<Makes>,
+    /// The map bundle it ranks against (a teacher): the filters' settings must be the map's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map: Option<std::path::PathBuf>,
+}
+
+impl Ports {
+    pub fn new(ports: Vec<Port>) -> Self {
+        Self {
+            ports,
+            ..Self::default()
+        }
+    }
+
+    pub fn inputs(&self) -> impl Iterator<Item = &Port> {
+        self.ports
+            .iter()
+            .filter(|p| p.direction == Direction::Input)
+    }
+
+    pub fn outputs(&self) -> impl Iterator<Item = &Port> {
+        self.ports
+            .iter()
+            .filter(|p| p.direction == Direction::Output)
+    }
+
+    pub fn input_topics(&self) -> Vec<Topic> {
+        self.inputs().map(|p| p.topic).collect()
+    }
+
+    pub fn output_topics(&self) -> Vec<Topic> {
+        self.outputs().map(|p| p.topic).collect()
+    }
+
+    /// The input port of `topic`, if it declares one.
+    pub fn input(&self, topic: Topic) -> Option<&Port> {
+        self.inputs().find(|p| p.topic == topic)
+    }
+
+    /// As JSON, what `--ports` prints.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("plain data")
+    }
+
+    /// Reads what `--ports` printed.
+    pub fn from_json(text: &str) -> Result<Self, String> {
+        serde_json::from_str(text).map_err(|e| e.to_string())
+    }
+
+    /// Prints the declaration for the launcher (`--ports`).
+    pub fn print(&self) {
+        println!("{}", self.to_json());
+    }
+}
+
+/// The dataset source: camera frames (and a stereo pair with --stereo).
+pub fn source(stereo: bool, policy: Policy) -> Ports {
+    let mut ports = vec![Port::output(Topic::FrameRgb).with_policy(policy)];
+    if stereo {
+        for t in [Topic::FrameStereoLeft, Topic::FrameStereoRight] {
+            ports.push(Port::output(t).with_policy(policy).because("--stereo"));
+        }
+    }
+    Ports::new(ports)
+}
+
+/// `gcnloc-canny`: `frame/rgb` → `frame/canny`.
+pub fn canny() -> Ports {
+    Ports::new(vec![
+        Port::input(Topic::FrameRgb),
+        Port::output(Topic::FrameCanny),
+    ])
+}
+
+/// `gcnloc-segment`: `frame/rgb` → `frame/segment` and its class ids.
+pub fn segment() -> Ports {
+    Ports::new(vec![
+        Port::input(Topic::FrameRgb),
+        Port::output(Topic::FrameSegment),
+        Port::output(Topic::FrameSegmentIds),
+    ])
+}
+
+/// `gcnloc-depth`: `frame/rgb` (or the stereo pair) → `frame/depth`.
+pub fn depth(stereo: bool) -> Ports {
+    let mut ports = match stereo {
+        true => vec![
+            Port::input(Topic::FrameStereoLeft).because("--stereo"),
+            Port::input(Topic::FrameStereoRight).because("--stereo"),
+        ],
+        false => vec![Port::input(Topic::FrameRgb)],
+    };
+    ports.push(Port::output(Topic::FrameDepth));
+    Ports::new(ports)
+}
+
+/// `gcnloc-teacher`: the attribute images of `attributes` → `rank/<attribute>`, with
+/// `images/<attribute>` when `images` (the nearest map images) and the SVSL boxes' vectors
+/// when `boxes`. `why` says where the attributes come from (the map, `--attributes`).
+pub fn teacher(attributes: &[Attribute], images: bool, boxes: bool, why: &str) -> Ports {
+    let mut ports = Vec::new();
+    for &a in attributes {
+        ports.push(Port::input(Topic::frame(a)).because(why));
+        ports.push(Port::output(Topic::Rank(a)).because(why));
+        if images {
+            ports.push(Port::output(Topic::Images(a)).because("--images"));
+        }
+        if boxes && a == Attribute::Rgb {
+            for b in SVSL_BOX_IDS {
+                ports.push(Port::output(Topic::RankBox(b)).because("--boxes"));
+            }
+        }
+    }
+    Ports::new(ports)
+}
+
+/// The topics a scene graph of `spec` is made of, one per node slot of a frame.
+pub fn graph_inputs(spec: &GraphSpec) -> Vec<Topic> {
+    match spec.kind {
+        GraphKind::Mvil if spec.reads_images() => {
+            spec.attributes.iter().map(|&a| Topic::Images(a)).collect()
+        }
+        GraphKind::Mvil => spec.attributes.iter().map(|&a| Topic::Rank(a)).collect(),
+        GraphKind::Svsl | GraphKind::SvslNoEdges => std::iter::once(Topic::Rank(Attribute::Rgb))
+            .chain(SVSL_BOX_IDS.map(Topic::RankBox))
+            .collect(),
+    }
+}
+
+/// `gcnloc-graph`: the node topics of `spec` → `graph`. `why` says where the spec comes
+/// from (the student of a map, the options).
+pub fn graph(spec: &GraphSpec, why: &str) -> Ports {
+    let mut ports: Vec<Port> = graph_inputs(spec)
+        .into_iter()
+        .map(|t| Port::input(t).because(why))
+        .collect();
+    ports.push(Port::output(Topic::Graph));
+    Ports::new(ports)
+}
+
+/// `gcnloc-gcn`: `graph` → `localization`, the pipeline's result.
+pub fn gcn() -> Ports {
+    Ports::new(vec![
+        Port::input(Topic::Graph),
+        Port::output(Topic::Localization),
+    ])
+}
+
+/// `gcnloc record`: every topic it is given that some process writes, blocking unless
+/// `lossy` (a recording must be complete).
+pub fn record(topics: &[Topic], lossy: bool) -> Ports {
+    let policy = if lossy { Policy::Lossy } else { Policy::Block };
+    Ports::new(
+        topics
+            .iter()
+            .map(|&t| Port::input(t).optional().with_policy(policy))
+            .collect(),
+    )
+}
+
+/// `gcnloc view`: every topic it is given, lossy: a viewer never holds the robot back.
+pub fn view(topics: &[Topic]) -> Ports {
+    Ports::new(
+        topics
+            .iter()
+            .map(|&t| Port::input(t).optional().lossy())
+            .collect(),
+    )
+}
+
+/// What a recording or a far host brings (`gcnloc replay`, `gcnloc-bridge in`): the topics it
+/// publishes, every one of them when `known` (a recording's channels), else each when its
+/// far side sends it.
+pub fn relay_in(topics: &[Topic], known: bool, why: &str) -> Ports {
+    Ports::new(
+        topics
+            .iter()
+            .map(|&t| {
+                let p = Port::output(t).because(why);
+                if known {
+                    p
+                } else {
+                    p.optional()
+                }
+            })
+            .collect(),
+    )
+}
+
+/// `gcnloc-bridge out`: the topics it forwards, lossless.
+pub fn bridge_out(topics: &[Topic]) -> Ports {
+    Ports::new(topics.iter().map(|&t| Port::input(t).optional()).collect())
+}
+
+/// Who can produce `topic`, for a message about an input nobody produces.
+pub fn producers_hint(topic: Topic) -> String {
+    match topic {
+        Topic::FrameRgb => "the source (or a replay, or a bridge in)".into(),
+        Topic::FrameStereoLeft | Topic::FrameStereoRight => "the source with --stereo".into(),
+        Topic::FrameCanny => "a canny entry".into(),
+        Topic::FrameSegment | Topic::FrameSegmentIds => "a segment entry".into(),
+        Topic::FrameDepth => "a depth entry".into(),
+        Topic::Rank(a) => format!(
+            "the teacher, with a map that has {} and {} images in the pipeline",
+            a.name(),
+            a.name()
+        ),
+        Topic::RankBox(_) => "the teacher with --boxes".into(),
+        Topic::Images(a) => format!(
+            "the teacher with --images K (the default when the map's student reads images), \
+             with a map that has {}",
+            a.name()
+        ),
+        Topic::Graph => "a graph entry".into(),
+        Topic::Localization => "a gcn entry".into(),
+        Topic::Stats | Topic::Bench(_) => "no pipeline entry".into(),
+    }
+}
+
+/// A topic as its name in JSON (`frame/rgb`).
+mod topic_name {
+    use crate::topics::Topic;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(t: &Topic, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&t.name())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Topic, D::Error> {
+        let name = String::deserialize(d)?;
+        Topic::parse(&name).ok_or_else(|| {
+            serde::de::Error::custom(format!(
+                "{name:?} is not a topic (`gcnloc protocol` lists them)"
+            ))
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_declaration_survives_its_json() {
+        let t = teacher(&[Attribute::Rgb, Attribute::Canny], true, false, "the map");
+        let back = Ports::from_json(&t.to_json()).unwrap();
+        assert_eq!(back, t);
+        assert_eq!(
+            back.output_topics(),
+            [
+                Topic::Rank(Attribute::Rgb),
+                Topic::Images(Attribute::Rgb),
+                Topic::Rank(Attribute::Canny),
+                Topic::Images(Attribute::Canny)
+            ]
+        );
+        let e = Ports::from_json(r#"{"ports":[{"topic":"rank/rbg","direction":"input","carries":"vector","counting":"per_frame","policy":"block","required":true}]}"#)
+            .unwrap_err();
+        assert!(e.contains("\"rank/rbg\" is not a topic"), "{e}");
+    }
+
+    #[test]
+    fn a_default_students_graph_reads_the_nearest_images() {
+        use crate::graph::NodeFeature;
+        let spec = GraphSpec {
+            feature: NodeFeature::NearestImages,
+            ..GraphSpec::mvil(vec![Attribute::Rgb, Attribute::Canny])
+        };
+        assert!(spec.reads_images());
+        assert_eq!(
+            graph(&spec, "x").input_topics(),
+            [
+                Topic::Images(Attribute::Rgb),
+                Topic::Images(Attribute::Canny)
+            ]
+        );
+        let paper = GraphSpec::mvil(vec![Attribute::Rgb, Attribute::Segment]);
+        assert_eq!(
+            graph(&paper, "x").input_topics(),
+            [Topic::Rank(Attribute::Rgb), Topic::Rank(Attribute::Segment)]
+        );
+    }
+
+    #[test]
+    fn a_port_that_disagrees_with_its_topic_is_named() {
+        let mut p = Port::input(Topic::Graph);
+        assert!(p.check().is_ok());
+        p.carries = Carries::Frame;
+        let e = p.check().unwrap_err();
+        assert!(e.contains("graph carries Graph"), "{e}");
+    }
+}
