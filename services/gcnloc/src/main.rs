@@ -83,6 +83,22 @@ enum Cmd {
         #[arg(long)]
         record: Option<PathBuf>,
     },
+    /// Check a pipeline file's dataflow without starting it: every entry with the ports it
+    /// declares (gcnloc's services answer `--ports` with their own argument parsers and the
+    /// map bundle they are given; outside programs declare theirs in the file), and every
+    /// edge, topic by topic, from writer to reader with the reader's policy (`block`: it
+    /// holds the writer back when full; `lossy`: the writer skips it). The same check
+    /// `gcnloc run` makes first.
+    ///
+    /// Exit codes: 0 the dataflow holds; 2 refused: an input an entry cannot run without that
+    /// nobody produces (named, with who could produce it), two writers of one topic, a
+    /// cycle, a topic over its limits, or a service refusing its arguments; 1 a binary
+    /// missing.
+    #[command(verbatim_doc_comment)]
+    Pipeline {
+        #[command(subcommand)]
+        which: PipelineCmd,
+    },
     /// Look at a dataset: frames, skips, distance, place classes and view sequences.
     Dataset {
         #[command(subcommand)]
@@ -159,6 +175,29 @@ enum DatasetCmd {
     /// the place classes (with map images per class) and the view sequences for the chosen
     /// settings. Skipped frames are listed on stderr with their reasons. See docs/datasets.md.
     Info(dataset_info::InfoArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum PipelineCmd {
+    /// The resolved dataflow as a table, JSON (--json) or a Graphviz digraph (--dot: `gcnloc
+    /// pipeline check FILE --dot | dot -Tsvg -o dataflow.svg`).
+    Check {
+        /// The pipeline file.
+        pipeline: PathBuf,
+        /// Folder of the service binaries (default: the folder of this gcnloc binary).
+        #[arg(long)]
+        bin_dir: Option<PathBuf>,
+        /// One JSON object: `nodes` (name, instances, source, ports), `edges` (topic, from,
+        /// to, policy), `depends` (the ports a map or an option decides, and why).
+        #[arg(long, conflicts_with = "dot")]
+        json: bool,
+        /// A Graphviz digraph: entries as boxes, topics as edges (dashed: a lossy reader).
+        #[arg(long)]
+        dot: bool,
+        /// Also with `gcnloc run --record FILE`'s recorder.
+        #[arg(long)]
+        record: Option<PathBuf>,
+    },
 }
 
 #[derive(Subcommand, Debug)]
@@ -305,6 +344,49 @@ fn main() -> ExitCode {
                 Ok(summary) => ExitCode::from(summary.exit_code()),
                 Err(e) => {
                     eprintln!("gcnloc run: {e}");
+                    ExitCode::from(e.exit_code())
+                }
+            }
+        }
+        Cmd::Pipeline {
+            which:
+                PipelineCmd::Check {
+                    pipeline,
+                    bin_dir,
+                    json,
+                    dot,
+                    record,
+                },
+        } => {
+            let mut pipeline = match launcher::pipeline::Pipeline::load(&pipeline) {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("gcnloc pipeline check: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            if let Some(file) = &record {
+                if let Err(e) = pipeline.record_to(file) {
+                    eprintln!("gcnloc pipeline check: {e}");
+                    return ExitCode::from(2);
+                }
+            }
+            match launcher::plan::resolve(&pipeline, &bin_dir.unwrap_or_else(host::bin_dir)) {
+                Ok(plan) if json => {
+                    let text = serde_json::to_string_pretty(&plan.json()).expect("plain data");
+                    println!("{text}");
+                    ExitCode::SUCCESS
+                }
+                Ok(plan) if dot => {
+                    print!("{}", plan.dot());
+                    ExitCode::SUCCESS
+                }
+                Ok(plan) => {
+                    print!("{}", plan.table());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("gcnloc pipeline check: {e}");
                     ExitCode::from(e.exit_code())
                 }
             }

@@ -5,6 +5,7 @@
 mod display;
 pub mod monitor;
 pub mod pipeline;
+pub mod plan;
 mod settings;
 mod summary;
 
@@ -19,11 +20,12 @@ use gcnloc_shared::EXIT_BAD_INPUT;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use monitor::Monitor;
 use pipeline::{counting, Counting, Kind, Pipeline, KINDS};
+use plan::{Plan, PlanError};
 use serde::Serialize;
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader, IsTerminal};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -97,14 +99,10 @@ pub enum RunError {
          one or pick another with --namespace"
     )]
     NamespaceInUse { namespace: String, who: String },
-    #[error(
-        "pipeline file {path}: the arguments of service {service:?} are refused:\n  {message}"
-    )]
-    BadArgs {
-        path: PathBuf,
-        service: String,
-        message: String,
-    },
+    #[error("{0}")]
+    Plan(#[from] PlanError),
+    #[error("--summary-json {path}: the folder {folder} does not exist")]
+    SummaryFolder { path: PathBuf, folder: PathBuf },
     #[error("{label} crashed {times} times in a row; giving up{log}")]
     GaveUp {
         label: String,
@@ -128,8 +126,9 @@ impl RunError {
         match self {
             RunError::BadInput { .. }
             | RunError::NamespaceInUse { .. }
-            | RunError::BadArgs { .. }
+            | RunError::SummaryFolder { .. }
             | RunError::Settings(_) => EXIT_BAD_INPUT as u8,
+            RunError::Plan(e) => e.exit_code(),
             _ => 1,
         }
     }
@@ -185,6 +184,8 @@ impl Incarnation {
 /// One instance of a service and its history of processes.
 struct Instance {
     kind: &'static Kind,
+    /// Its entry in the plan (and the pipeline file).
+    node: usize,
     instance: u32,
     /// How many instances the service has.
     of: u32,
@@ -252,8 +253,17 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     };
     let ns = &pipeline.namespace;
 
+    if let Some(path) = &opts.summary_json {
+        let folder = path.parent().filter(|p| !p.as_os_str().is_empty());
+        if let Some(folder) = folder.filter(|f| !f.is_dir()) {
+            return Err(RunError::SummaryFolder {
+                path: path.clone(),
+                folder: folder.to_path_buf(),
+            });
+        }
+    }
     let mut instances = Vec::new();
-    for spec in &pipeline.services {
+    for (node, spec) in pipeline.services.iter().enumerate() {
         let binary = opts.bin_dir.join(spec.kind.binary);
         if !spec.kind.is_outside() && !binary.is_file() {
             return Err(RunError::MissingBinary(binary));
@@ -261,6 +271,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
         for i in 0..spec.instances {
             instances.push(Instance {
                 kind: spec.kind,
+                node,
                 instance: i,
                 of: spec.instances,
                 label: format!("{}#{i}", spec.kind.name),
@@ -279,23 +290,22 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
         }
     }
 
-    check_service_args(pipeline, &opts.bin_dir)?;
-    settings::check_attribute_settings(pipeline)?;
+    // Every service's ports from its own arguments, and the dataflow checked, before
+    // anything starts.
+    let plan = plan::resolve(pipeline, &opts.bin_dir)?;
+    settings::check_attribute_settings(pipeline, &plan)?;
     refuse_a_namespace_in_use(ns)?;
     // The launcher's own node: creating it removes what dead processes of this pipeline left.
     let node = create_node("launcher", ns)?;
     let stats = StatsReader::open(&node, ns)?;
     let mut monitors = Vec::new();
-    for spec in &pipeline.services {
-        for &topic in spec.kind.outputs.iter().chain(spec.kind.optional_outputs) {
-            if !monitors.iter().any(|m: &Monitor| m.topic == topic) {
-                monitors.push(Monitor::start(ns, topic).map_err(RunError::Monitor)?);
-            }
-        }
+    for topic in plan.written_topics() {
+        monitors.push(Monitor::start(ns, topic).map_err(RunError::Monitor)?);
     }
 
     let mut ctx = Ctx {
         pipeline,
+        plan: &plan,
         opts,
         console: console.clone(),
         node,
@@ -326,38 +336,6 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     Ok(summary)
 }
 
-/// Lets each service binary parse its arguments before anything starts (with `--help` last,
-/// which it answers only when every argument before it is one it knows): an unknown or
-/// malformed argument is refused at once, with the service's whole message.
-fn check_service_args(pipeline: &Pipeline, bin_dir: &Path) -> Result<(), RunError> {
-    // An outside program's arguments are its own business.
-    for spec in pipeline.services.iter().filter(|s| !s.kind.is_outside()) {
-        let binary = bin_dir.join(spec.kind.binary);
-        let out = Command::new(&binary)
-            .args(spec.kind.subcommand)
-            .args(&spec.args)
-            .args(["--namespace", pipeline.namespace.as_str()])
-            .args(["--instances", &spec.instances.to_string(), "--help"])
-            .current_dir(&pipeline.workdir)
-            .stdin(Stdio::null())
-            .output()
-            .map_err(|source| RunError::Spawn {
-                label: spec.kind.name.to_string(),
-                binary: binary.clone(),
-                source,
-            })?;
-        if !out.status.success() {
-            let message = String::from_utf8_lossy(&out.stderr);
-            return Err(RunError::BadArgs {
-                path: pipeline.path.clone(),
-                service: spec.kind.name.to_string(),
-                message: message.trim_end().replace('\n', "\n  "),
-            });
-        }
-    }
-    Ok(())
-}
-
 /// Another launcher, or services of a pipeline, alive in `ns`: two runs in one namespace
 /// would read each other's frames. Other nodes (a user's tool, a test's reader) are fine.
 fn refuse_a_namespace_in_use(ns: &gcnloc_shared::topics::Namespace) -> Result<(), RunError> {
@@ -386,6 +364,7 @@ fn refuse_a_namespace_in_use(ns: &gcnloc_shared::topics::Namespace) -> Result<()
 
 struct Ctx<'a> {
     pipeline: &'a Pipeline,
+    plan: &'a Plan,
     opts: &'a RunOptions,
     console: Console,
     node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
@@ -444,28 +423,18 @@ impl Ctx<'_> {
         }
     }
 
-    /// The instances in groups to start one after the other: a service after every service
-    /// that reads its outputs.
+    /// The instances in groups to start one after the other: an entry after every entry
+    /// that reads it ([`Plan::start_order`]).
     fn start_order(&self) -> Vec<Vec<usize>> {
-        let kinds: Vec<&'static Kind> = self.pipeline.services.iter().map(|s| s.kind).collect();
-        fn depth(k: &Kind, kinds: &[&'static Kind], seen: usize) -> usize {
-            kinds
-                .iter()
-                .filter(|r| pipeline::reads(r, k) && seen < kinds.len())
-                .map(|r| 1 + depth(r, kinds, seen + 1))
-                .max()
-                .unwrap_or(0)
-        }
-        let mut groups: Vec<Vec<usize>> = Vec::new();
-        for (i, inst) in self.instances.iter().enumerate() {
-            let d = depth(inst.kind, &kinds, 0);
-            if groups.len() <= d {
-                groups.resize(d + 1, Vec::new());
-            }
-            groups[d].push(i);
-        }
-        groups.retain(|g| !g.is_empty());
-        groups
+        self.plan
+            .start_order()
+            .into_iter()
+            .map(|nodes| {
+                (0..self.instances.len())
+                    .filter(|&i| nodes.contains(&self.instances[i].node))
+                    .collect()
+            })
+            .collect()
     }
 
     /// True when every monitored topic has seen the source's last frame or stayed quiet.
@@ -538,7 +507,7 @@ impl Ctx<'_> {
             } else {
                 let n: u64 = monitors
                     .iter()
-                    .filter(|m| inst.kind.counted_on.contains(&m.topic))
+                    .filter(|m| self.plan.counted_on(inst.node).contains(&m.topic))
                     .map(|m| m.snapshot().sent_by(inc.pid))
                     .sum();
                 processed += n;
@@ -566,7 +535,7 @@ impl Ctx<'_> {
                 let n = self
                     .instances
                     .iter()
-                    .filter(|i| i.kind.outputs.contains(&topic))
+                    .filter(|i| Some(i.node) == self.plan.writer(topic))
                     .map(|i| self.counters(i, monitors).1)
                     .sum::<u64>();
                 (n.max(tally.received), Vec::new())
@@ -753,7 +722,9 @@ impl Ctx<'_> {
                 continue;
             }
             let ns = &self.pipeline.namespace;
-            let published = inst.kind.outputs.iter().all(|&t| {
+            // An observer (no outputs) is ready once started.
+            let outputs = self.plan.nodes[inst.node].ports.output_topics();
+            let published = outputs.iter().all(|&t| {
                 gcnloc_shared::transport::frame_publishers(&self.node, ns, t).is_ok_and(|n| n > 0)
             });
             if published {
@@ -808,9 +779,10 @@ impl Ctx<'_> {
             )
             .collect();
         for idx in 0..self.instances.len() {
-            let producer = self.instances[idx].kind;
+            // Only a blocking reader can hold it back: a lossy one is skipped when full.
+            let producer = self.instances[idx].node;
             let readers: Vec<usize> = (0..self.instances.len())
-                .filter(|&r| pipeline::reads(self.instances[r].kind, producer))
+                .filter(|&r| self.plan.holds_back(self.instances[r].node, producer))
                 .collect();
             // A reader that is starting or restarting holds its writers back: their silence
             // counts from when it is up again.

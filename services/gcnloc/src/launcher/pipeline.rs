@@ -17,46 +17,46 @@
 //! command = ["python3", "teachers/mine.py", "--map", "../maps/summer.gcnloc"]
 //! inputs = ["frame/rgb"]        # topics it cannot run without
 //! outputs = ["rank/rgb"]        # topics it publishes (counted, scored)
+//!
+//! [[service]]
+//! name = "logger"               # an observer: inputs only, a port as a table
+//! command = ["python3", "log.py"]
+//! inputs = [{ topic = "localization", policy = "lossy", required = false }]
 //! ```
 //!
-//! The launcher appends `--namespace NS --instance I --instances N` to every command line. An
-//! outside program is ready when it sends a Ready stats message under its entry's name, or
-//! when each of its outputs has a publisher; without stats it is counted from what arrives
-//! on its outputs and never judged stalled.
+//! gcnloc's services declare their own ports (`--ports`); an outside program declares its
+//! ports here, with the fields of `gcnloc_shared::dataflow::Port` (`topic`, and optionally
+//! `policy` = "block" | "lossy", `required`, `carries`, `counting`, which must agree with the
+//! topic). The launcher appends `--namespace NS --instance I --instances N` to every command
+//! line. An outside program is ready when it sends a Ready stats message under its entry's
+//! name, or when each of its outputs has a publisher (an observer without outputs: when it
+//! has started); without stats it is counted from what arrives on its outputs and never
+//! judged stalled.
 //!
 //! Services run in the pipeline file's folder, so relative paths in `args` are relative to
 //! the file, wherever `gcnloc run` is started from.
 
-use gcnloc_shared::messages::Attribute;
+use gcnloc_shared::dataflow::{
+    Carries, Counting as DeclaredCounting, Direction, Policy, Port, Ports,
+};
 use gcnloc_shared::topics::{Namespace, Topic};
-use gcnloc_shared::transport::{FRAME_LIMITS, STATS_LIMITS};
+use gcnloc_shared::transport::STATS_LIMITS;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
-/// A service the launcher knows how to start.
+/// A program the launcher knows how to start. What it reads and writes is not here: each
+/// process declares its ports (`--ports`, [`gcnloc_shared::dataflow`]), and the launcher plans
+/// from those ([`super::plan`]).
 #[derive(Debug)]
 pub struct Kind {
     pub name: &'static str,
     pub binary: &'static str,
-    /// Topics it publishes, which the launcher's monitor counts frame by frame.
-    pub outputs: &'static [Topic],
-    /// Topics it may publish, depending on its configuration (a teacher publishes the
-    /// attributes of its map): counted when they carry frames, left out when they carry none.
-    pub optional_outputs: &'static [Topic],
-    /// Topics on which each message is one input processed: the launcher counts the work of
-    /// a process that died before its last report from them.
-    pub counted_on: &'static [Topic],
-    /// The services whose outputs it may read (for the limits of each topic, and to tell a
-    /// stalled service from one held back by a full reader).
-    pub reads: &'static [&'static str],
     /// A source ends the pipeline when its replay is complete.
     pub is_source: bool,
     /// A restarted process of it goes on after the newest frame the pipeline saw
     /// (`--first-id`, `--resume-after`): the dataset source. A replay or a bridge in
     /// publishes the ids it is given.
     pub resumes: bool,
-    /// Topics it cannot run without: a pipeline in which nobody produces one is refused.
-    pub inputs: &'static [Topic],
     /// An outside program: its command line (program, then its own arguments), instead of
     /// a gcnloc binary. Empty for gcnloc's services.
     pub command: &'static [String],
@@ -71,25 +71,12 @@ impl Kind {
     }
 }
 
-const RANKS: &[Topic] = &[
-    Topic::Rank(Attribute::Rgb),
-    Topic::Rank(Attribute::Canny),
-    Topic::Rank(Attribute::Segment),
-    Topic::Rank(Attribute::Depth),
-];
-
-/// What a kind has unless it says otherwise: no topics, no readers, not a source, a gcnloc
-/// binary of its own.
+/// What a kind has unless it says otherwise: not a source, a gcnloc binary of its own.
 const SERVICE: Kind = Kind {
     name: "",
     binary: "",
-    outputs: &[],
-    optional_outputs: &[],
-    counted_on: &[],
-    reads: &[],
     is_source: false,
     resumes: false,
-    inputs: &[],
     command: &[],
     subcommand: &[],
 };
@@ -99,9 +86,6 @@ pub const KINDS: &[Kind] = &[
     Kind {
         name: "source",
         binary: "gcnloc-source",
-        outputs: &[Topic::FrameRgb],
-        optional_outputs: &[Topic::FrameStereoLeft, Topic::FrameStereoRight],
-        counted_on: &[Topic::FrameRgb],
         is_source: true,
         resumes: true,
         ..SERVICE
@@ -109,73 +93,37 @@ pub const KINDS: &[Kind] = &[
     Kind {
         name: "canny",
         binary: "gcnloc-canny",
-        outputs: &[Topic::FrameCanny],
-        counted_on: &[Topic::FrameCanny],
-        reads: &["source"],
-        inputs: &[Topic::FrameRgb],
         ..SERVICE
     },
     Kind {
         name: "segment",
         binary: "gcnloc-segment",
-        outputs: &[Topic::FrameSegment, Topic::FrameSegmentIds],
-        counted_on: &[Topic::FrameSegment],
-        reads: &["source"],
-        inputs: &[Topic::FrameRgb],
         ..SERVICE
     },
     Kind {
         name: "depth",
         binary: "gcnloc-depth",
-        outputs: &[Topic::FrameDepth],
-        counted_on: &[Topic::FrameDepth],
-        reads: &["source"],
         ..SERVICE
     },
     Kind {
         name: "teacher",
         binary: "gcnloc-teacher",
-        optional_outputs: &[
-            Topic::Rank(Attribute::Rgb),
-            Topic::Rank(Attribute::Canny),
-            Topic::Rank(Attribute::Segment),
-            Topic::Rank(Attribute::Depth),
-            Topic::RankBox(1),
-            Topic::RankBox(2),
-            Topic::RankBox(3),
-            Topic::Images(Attribute::Rgb),
-            Topic::Images(Attribute::Canny),
-            Topic::Images(Attribute::Segment),
-            Topic::Images(Attribute::Depth),
-        ],
-        counted_on: RANKS,
-        reads: &["source", "canny", "segment", "depth"],
         ..SERVICE
     },
     Kind {
         name: "graph",
         binary: "gcnloc-graph",
-        outputs: &[Topic::Graph],
-        counted_on: &[Topic::Graph],
-        reads: &["teacher"],
         ..SERVICE
     },
     Kind {
         name: "gcn",
         binary: "gcnloc-gcn",
-        outputs: &[Topic::Localization],
-        counted_on: &[Topic::Localization],
-        reads: &["graph"],
-        inputs: &[Topic::Graph],
         ..SERVICE
     },
     // `gcnloc replay`: a recording as the pipeline's source (its args: the file, --topics).
     Kind {
         name: "replay",
         binary: "gcnloc",
-        // Any topic a recording holds.
-        optional_outputs: gcnloc_shared::topics::MESSAGE_TOPICS,
-        counted_on: &[Topic::FrameRgb],
         is_source: true,
         subcommand: &["replay"],
         ..SERVICE
@@ -184,8 +132,14 @@ pub const KINDS: &[Kind] = &[
     Kind {
         name: "record",
         binary: "gcnloc",
-        reads: EVERY_STAGE,
         subcommand: &["record"],
+        ..SERVICE
+    },
+    // `gcnloc view`: the pipeline live in Foxglove (lossy: it never holds the pipeline back).
+    Kind {
+        name: "view",
+        binary: "gcnloc",
+        subcommand: &["view"],
         ..SERVICE
     },
     // `gcnloc-bridge in`: what a bridge out on another host forwards, as this pipeline's
@@ -193,8 +147,6 @@ pub const KINDS: &[Kind] = &[
     Kind {
         name: "bridge-in",
         binary: "gcnloc-bridge",
-        optional_outputs: gcnloc_shared::topics::MESSAGE_TOPICS,
-        counted_on: &[Topic::FrameRgb],
         is_source: true,
         subcommand: &["in"],
         ..SERVICE
@@ -203,15 +155,9 @@ pub const KINDS: &[Kind] = &[
     Kind {
         name: "bridge-out",
         binary: "gcnloc-bridge",
-        reads: EVERY_STAGE,
         subcommand: &["out"],
         ..SERVICE
     },
-];
-
-/// The services that may feed a reader of every topic (a recorder, a bridge out).
-const EVERY_STAGE: &[&str] = &[
-    "source", "canny", "segment", "depth", "teacher", "graph", "gcn",
 ];
 
 /// What the launcher counts a topic's messages against.
@@ -254,12 +200,31 @@ struct ServiceEntry {
     args: Vec<String>,
     #[serde(default = "one")]
     instances: u32,
-    /// An outside program: its command line (with `outputs`, and `inputs` when it reads).
+    /// An outside program: its command line, with its ports in `inputs` and `outputs`.
     command: Option<Vec<String>>,
     #[serde(default)]
-    inputs: Vec<String>,
+    inputs: Vec<PortEntry>,
     #[serde(default)]
-    outputs: Vec<String>,
+    outputs: Vec<PortEntry>,
+}
+
+/// An outside program's port: a topic name, or a table of the fields of a declared port
+/// ([`gcnloc_shared::dataflow::Port`]), of which `topic` is the one it must give.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum PortEntry {
+    Topic(String),
+    Port(PortTable),
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PortTable {
+    topic: String,
+    policy: Option<Policy>,
+    required: Option<bool>,
+    carries: Option<Carries>,
+    counting: Option<DeclaredCounting>,
 }
 
 fn one() -> u32 {
@@ -272,6 +237,9 @@ pub struct ServiceSpec {
     pub kind: &'static Kind,
     pub args: Vec<String>,
     pub instances: u32,
+    /// An outside program's ports, as its entry declares them (gcnloc's services declare
+    /// theirs with `--ports`).
+    pub declared: Option<Ports>,
 }
 
 /// A parsed, checked pipeline file.
@@ -319,6 +287,7 @@ impl Pipeline {
             kind,
             args: vec!["--out".into(), out.display().to_string()],
             instances: 1,
+            declared: None,
         });
         Ok(())
     }
@@ -344,8 +313,11 @@ impl Pipeline {
             .map_err(|e| invalid(e.to_string()))?;
         let mut services: Vec<ServiceSpec> = Vec::new();
         for (n, entry) in file.service.into_iter().enumerate() {
-            let kind = match &entry.command {
-                Some(command) => outside(&entry, command).map_err(&invalid)?,
+            let (kind, declared) = match &entry.command {
+                Some(command) => {
+                    let (kind, ports) = outside(&entry, command).map_err(&invalid)?;
+                    (kind, Some(ports))
+                }
                 None => {
                     if !entry.inputs.is_empty() || !entry.outputs.is_empty() {
                         return Err(invalid(format!(
@@ -354,11 +326,12 @@ impl Pipeline {
                             entry.name
                         )));
                     }
-                    kind(&entry.name).ok_or_else(|| PipelineError::UnknownService {
+                    let kind = kind(&entry.name).ok_or_else(|| PipelineError::UnknownService {
                         path: path.to_path_buf(),
                         name: entry.name.clone(),
                         known: KINDS.iter().map(|k| k.name).collect::<Vec<_>>().join(", "),
-                    })?
+                    })?;
+                    (kind, None)
                 }
             };
             if entry.instances == 0 {
@@ -393,9 +366,10 @@ impl Pipeline {
                 kind,
                 args: entry.args,
                 instances: entry.instances,
+                declared,
             });
         }
-        check_limits(&services).map_err(&invalid)?;
+        check_process_count(&services).map_err(&invalid)?;
         if services.is_empty() {
             return Err(invalid("no [[service]] entries".into()));
         }
@@ -415,7 +389,6 @@ impl Pipeline {
                 sources.join(" and ")
             )));
         }
-        check_inputs(&services).map_err(&invalid)?;
         let workdir = path
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
@@ -430,9 +403,9 @@ impl Pipeline {
     }
 }
 
-/// The kind of an outside program (a `command` entry). It lives as long as the process, like
-/// the built-in kinds: a pipeline is loaded once.
-fn outside(entry: &ServiceEntry, command: &[String]) -> Result<&'static Kind, String> {
+/// The kind of an outside program (a `command` entry) and its declared ports. The kind lives
+/// as long as the process, like the built-in kinds: a pipeline is loaded once.
+fn outside(entry: &ServiceEntry, command: &[String]) -> Result<(&'static Kind, Ports), String> {
     let what = |e: String| format!("service {:?}: {e}", entry.name);
     if command.is_empty() || command[0].is_empty() {
         return Err(what(
@@ -444,79 +417,61 @@ fn outside(entry: &ServiceEntry, command: &[String]) -> Result<&'static Kind, St
             "is the name of one of gcnloc's services; give an outside program another name".into(),
         ));
     }
-    let topics = |list: &[String], field: &str| -> Result<Vec<Topic>, String> {
-        list.iter()
-            .map(|t| {
-                Topic::parse(t).ok_or_else(|| {
-                    what(format!(
-                        "{field} has {t:?}, not a topic (`gcnloc protocol` lists them)"
-                    ))
-                })
-            })
-            .collect()
+    let port = |e: &PortEntry, field: &str, direction: Direction| -> Result<Port, String> {
+        let (name, table) = match e {
+            PortEntry::Topic(t) => (t, None),
+            PortEntry::Port(p) => (&p.topic, Some(p)),
+        };
+        let topic = Topic::parse(name).ok_or_else(|| {
+            what(format!(
+                "{field} has {name:?}, not a topic (`gcnloc protocol` lists them)"
+            ))
+        })?;
+        let mut port = match direction {
+            Direction::Input => Port::input(topic),
+            Direction::Output => Port::output(topic),
+        };
+        if let Some(t) = table {
+            port.policy = t.policy.unwrap_or_default();
+            port.required = t.required.unwrap_or(true);
+            port.carries = t.carries.unwrap_or(port.carries);
+            port.counting = t.counting.unwrap_or(port.counting);
+        }
+        port.check().map_err(|e| what(format!("{field}: {e}")))?;
+        Ok(port.because(format!("the entry {:?} declares it", entry.name)))
     };
-    let outputs = topics(&entry.outputs, "outputs")?;
-    if outputs.is_empty() {
+    let mut ports = Vec::new();
+    for e in &entry.inputs {
+        ports.push(port(e, "inputs", Direction::Input)?);
+    }
+    for e in &entry.outputs {
+        ports.push(port(e, "outputs", Direction::Output)?);
+    }
+    if ports.is_empty() {
         return Err(what(
-            "an outside program declares its `outputs` (the topics it publishes)".into(),
+            "an outside program declares its ports: `outputs` (the topics it publishes), \
+             `inputs` (the topics it reads), or both"
+                .into(),
         ));
     }
-    let inputs = topics(&entry.inputs, "inputs")?;
-    let leak = |v: Vec<Topic>| -> &'static [Topic] { Box::leak(v.into_boxed_slice()) };
-    let outputs = leak(outputs);
-    Ok(Box::leak(Box::new(Kind {
+    let kind = Box::leak(Box::new(Kind {
         name: Box::leak(entry.name.clone().into_boxed_str()),
         binary: "",
-        outputs,
-        optional_outputs: &[],
-        counted_on: outputs,
-        reads: &[],
         is_source: false,
         resumes: false,
-        inputs: leak(inputs),
         command: Box::leak(command.to_vec().into_boxed_slice()),
         subcommand: &[],
-    })))
-}
-
-/// Every input some entry cannot run without has a producer in the pipeline.
-fn check_inputs(services: &[ServiceSpec]) -> Result<(), String> {
-    for s in services {
-        for input in s.kind.inputs {
-            let produced = services
-                .iter()
-                .any(|p| p.kind.outputs.contains(input) || p.kind.optional_outputs.contains(input));
-            if !produced {
-                return Err(format!(
-                    "service {:?} reads {}, which no service of the pipeline produces",
-                    s.kind.name,
-                    input.name()
-                ));
-            }
-        }
-    }
-    Ok(())
-}
-
-/// Whether `reader` may read what `producer` publishes (for the limits of each topic, and
-/// to tell a stalled service from one held back by a full reader).
-pub fn reads(reader: &Kind, producer: &Kind) -> bool {
-    reader.reads.contains(&producer.name)
-        // A replay stands in for the source (and the stages it recorded).
-        || (producer.is_source && reader.reads.contains(&"source"))
-        || reader
-            .inputs
-            .iter()
-            .any(|t| producer.outputs.contains(t) || producer.optional_outputs.contains(t))
+    }));
+    Ok((kind, Ports::new(ports)))
 }
 
 /// Processes a pipeline may have: one stats publisher each (and room for a restarted one
 /// while the dead one is cleaned up).
 pub const MAX_PROCESSES: u32 = STATS_LIMITS.max_publishers as u32 - 1;
 
-/// The instance counts fit what the topics allow, checked before anything starts: readers
-/// per topic (the launcher's monitor is one), writers per topic, processes in all.
-fn check_limits(services: &[ServiceSpec]) -> Result<(), String> {
+/// The instance counts fit the stats topic: one publisher per process. The limits of each
+/// topic (its readers and writers) are checked on the planned dataflow ([`super::plan`]).
+fn check_process_count(services: &[ServiceSpec]) -> Result<(), String> {
     let total: u32 = services.iter().map(|s| s.instances).sum();
     if total > MAX_PROCESSES {
         return Err(format!(
@@ -528,42 +483,6 @@ fn check_limits(services: &[ServiceSpec]) -> Result<(), String> {
                 .join(", ")
         ));
     }
-    for producer in services {
-        let readers: Vec<&ServiceSpec> = services
-            .iter()
-            .filter(|s| reads(s.kind, producer.kind))
-            .collect();
-        let count = 1 + readers.iter().map(|s| s.instances).sum::<u32>();
-        if count as usize > FRAME_LIMITS.max_subscribers {
-            let topic = producer
-                .kind
-                .outputs
-                .first()
-                .map_or(format!("each output of {}", producer.kind.name), |t| {
-                    t.name()
-                });
-            return Err(format!(
-                "{topic} would have {count} readers ({}, the launcher's monitor), more than the \
-                 {} a topic allows: lower `instances`",
-                readers
-                    .iter()
-                    .map(|s| format!("{} × {}", s.kind.name, s.instances))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                FRAME_LIMITS.max_subscribers
-            ));
-        }
-    }
-    let max_writers = FRAME_LIMITS.max_publishers as u32 - 1;
-    for producer in services {
-        if producer.instances > max_writers {
-            return Err(format!(
-                "service {:?} has instances = {}, but at most {max_writers} processes can write \
-                 one topic",
-                producer.kind.name, producer.instances
-            ));
-        }
-    }
     Ok(())
 }
 
@@ -574,6 +493,8 @@ mod tests {
     fn parse(text: &str) -> Result<Pipeline, PipelineError> {
         Pipeline::parse(Path::new("pipes/p.toml"), text)
     }
+
+    use gcnloc_shared::messages::Attribute;
 
     #[test]
     fn a_good_file_parses() {
@@ -606,21 +527,31 @@ mod tests {
         .unwrap();
         let k = p.services[1].kind;
         assert!(k.is_outside() && k.command == ["python3", "t.py"]);
+        let ports = p.services[1].declared.as_ref().unwrap();
         assert_eq!(
-            (k.inputs, k.outputs),
-            (&[Topic::FrameRgb][..], &[Topic::Rank(Attribute::Rgb)][..])
+            (ports.input_topics(), ports.output_topics()),
+            (vec![Topic::FrameRgb], vec![Topic::Rank(Attribute::Rgb)])
         );
-        assert!(reads(k, p.services[0].kind));
+        // An observer: inputs only, one as a table with its policy.
+        let p = parse(&format!(
+            "{source}[[service]]\nname = \"log\"\ncommand = [\"x\"]\n\
+             inputs = [{{ topic = \"localization\", policy = \"lossy\", required = false }}]\n"
+        ))
+        .unwrap();
+        let port = &p.services[1].declared.as_ref().unwrap().ports[0];
+        assert_eq!(
+            (port.topic, port.policy, port.required),
+            (Topic::Localization, Policy::Lossy, false)
+        );
         for (entry, expect) in [
-            // Nobody produces frame/canny.
-            (
-                "name = \"mine\"\ncommand = [\"x\"]\ninputs = [\"frame/canny\"]\noutputs = [\"rank/rgb\"]",
-                "reads frame/canny, which no service of the pipeline produces",
-            ),
-            ("name = \"mine\"\ncommand = [\"x\"]", "declares its `outputs`"),
+            ("name = \"mine\"\ncommand = [\"x\"]", "declares its ports"),
             (
                 "name = \"mine\"\ncommand = [\"x\"]\noutputs = [\"rank/rbg\"]",
                 "\"rank/rbg\", not a topic",
+            ),
+            (
+                "name = \"mine\"\ncommand = [\"x\"]\ninputs = [{ topic = \"graph\", carries = \"frame\" }]",
+                "graph carries Graph",
             ),
             ("name = \"teacher\"\ncommand = [\"x\"]\noutputs = [\"rank/rgb\"]", "gcnloc's services"),
             ("name = \"canny\"\noutputs = [\"rank/rgb\"]", "are for a `command` entry"),
@@ -632,7 +563,7 @@ mod tests {
     }
 
     #[test]
-    fn a_bridge_in_is_the_pipelines_source_and_a_bridge_out_reads_every_stage() {
+    fn a_bridge_in_is_the_pipelines_source() {
         let p = parse(
             "[[service]]\nname = \"bridge-in\"\nargs = [\"--connect\", \"tcp/h:7447\"]\n\
              [[service]]\nname = \"teacher\"\n[[service]]\nname = \"graph\"\n\
@@ -645,17 +576,12 @@ mod tests {
             (bridge.binary, bridge.subcommand),
             ("gcnloc-bridge", &["in"][..])
         );
-        assert!(
-            reads(p.services[1].kind, bridge),
-            "the teacher reads what it brings"
-        );
         let e = parse("[[service]]\nname = \"source\"\n[[service]]\nname = \"bridge-in\"\n")
             .unwrap_err()
             .to_string();
         assert!(e.contains("source and bridge-in are both sources"), "{e}");
         let p =
             parse("[[service]]\nname = \"source\"\n[[service]]\nname = \"bridge-out\"\n").unwrap();
-        assert!(reads(p.services[1].kind, p.services[0].kind));
         assert!(p.services[0].kind.resumes);
     }
 
@@ -704,31 +630,14 @@ mod tests {
     }
 
     #[test]
-    fn instance_counts_beyond_the_topics_limits_are_refused_with_the_limit() {
-        let with = |n: u32| {
-            parse(&format!(
-                "[[service]]\nname = \"source\"\n[[service]]\nname = \"canny\"\ninstances = {n}"
-            ))
-        };
-        assert!(with(7).is_ok());
-        let e = with(8).unwrap_err().to_string();
-        assert!(
-            e.contains("frame/rgb would have 9 readers (canny × 8"),
-            "{e}"
-        );
-        let e = with(10000).unwrap_err().to_string();
-        assert!(
-            e.contains("10001 processes in all") && e.contains("at most 63"),
-            "{e}"
-        );
+    fn more_processes_than_the_stats_topic_takes_are_refused() {
         let e = parse(
-            "[[service]]\nname = \"source\"\n[[service]]\nname = \"canny\"\ninstances = 4\n\
-             [[service]]\nname = \"segment\"\ninstances = 4",
+            "[[service]]\nname = \"source\"\n[[service]]\nname = \"canny\"\ninstances = 10000",
         )
         .unwrap_err()
         .to_string();
         assert!(
-            e.contains("frame/rgb would have 9 readers") && e.contains("the 8 a topic allows"),
+            e.contains("10001 processes in all") && e.contains("at most 63"),
             "{e}"
         );
     }

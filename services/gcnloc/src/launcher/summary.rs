@@ -93,20 +93,23 @@ impl Ctx<'_> {
                 }
             })
             .collect();
-        let optional: Vec<Topic> = self
-            .pipeline
-            .services
-            .iter()
-            .flat_map(|s| s.kind.optional_outputs.iter().copied())
-            .collect();
+        let frames = self.source_frames(monitors);
+        let mut silent = Vec::new();
         let topics: Vec<TopicSummary> = monitors
             .iter()
             .filter_map(|m| {
                 let t = m.snapshot();
-                // A topic that depends on the service's configuration and carried nothing
-                // was not published at all: leave it out rather than call it lost.
-                if t.received == 0 && optional.contains(&m.topic) {
-                    return None;
+                // A topic written only when its input has it (a replay's, a bridge's) that
+                // carried nothing was not published at all: leave it out rather than call it
+                // lost. One declared for every input that carried nothing while the source
+                // published frames is a loss, whoever made it so.
+                if t.received == 0 {
+                    if !self.plan.always_written(m.topic) {
+                        return None;
+                    }
+                    if frames > 0 {
+                        silent.push(m.topic);
+                    }
                 }
                 let (expected, lost_ids) = self.expected(m.topic, &t, monitors);
                 let lost = match lost_ids.is_empty() {
@@ -129,6 +132,17 @@ impl Ctx<'_> {
             })
             .collect();
         let mut degraded = Vec::new();
+        for &topic in &silent {
+            let writer = self
+                .plan
+                .writer(topic)
+                .map_or("?", |w| self.plan.nodes[w].name.as_str());
+            degraded.push(format!(
+                "{} carried nothing from {frames} frames (its writer {writer} declares it for \
+                 every input)",
+                topic.name()
+            ));
+        }
         for t in &topics {
             if t.lost > 0 {
                 degraded.push(format!("{} lost {} of {}", t.topic, t.lost, t.expected));

@@ -1,0 +1,758 @@
+//! The planned dataflow of a pipeline: every entry with the ports it declares (gcnloc's
+//! services with `--ports`, outside programs in their entry), and every edge, topic by topic,
+//! from the entry that writes it to each entry that reads it. `gcnloc run` starts, counts and
+//! judges the pipeline from this plan alone, and `gcnloc pipeline check` shows it.
+//!
+//! A plan is refused, before anything starts, when an entry reads a topic it cannot run
+//! without and nobody produces (naming who could), when two entries write one topic, when
+//! the entries read each other in a cycle, or when a topic would have more readers or writers
+//! than its limits allow.
+
+use super::pipeline::{Pipeline, ServiceSpec};
+use gcnloc_shared::dataflow::{producers_hint, Policy, Ports};
+use gcnloc_shared::topics::Topic;
+use gcnloc_shared::transport::FRAME_LIMITS;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+/// One entry of the pipeline and the ports it declared.
+#[derive(Debug, Clone)]
+pub struct Node {
+    pub name: String,
+    pub instances: u32,
+    pub is_source: bool,
+    pub ports: Ports,
+}
+
+/// A topic from the entry that writes it to one that reads it (indices into the nodes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Edge {
+    pub topic: Topic,
+    pub from: usize,
+    pub to: usize,
+    /// The reader's policy: a `block` reader holds its writer back while it is full.
+    pub policy: Policy,
+}
+
+/// The resolved dataflow.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    pub path: PathBuf,
+    pub namespace: String,
+    pub nodes: Vec<Node>,
+    pub edges: Vec<Edge>,
+}
+
+/// Why a pipeline's dataflow is refused; every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    #[error("service binary {0} not found (build the workspace, or set --bin-dir)")]
+    MissingBinary(PathBuf),
+    #[error("cannot start {service} ({binary}) to read its ports: {source}")]
+    Spawn {
+        service: String,
+        binary: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(
+        "pipeline file {path}: the arguments of service {service:?} are refused:\n  {message}"
+    )]
+    BadArgs {
+        path: PathBuf,
+        service: String,
+        message: String,
+    },
+    #[error(
+        "pipeline file {path}: service {service:?} reads {topic}{because}, which no service of \
+         the pipeline produces: it could come from {hint}"
+    )]
+    NoProducer {
+        path: PathBuf,
+        service: String,
+        topic: String,
+        because: String,
+        hint: String,
+    },
+    #[error(
+        "pipeline file {path}: {topic} would have two writers, {first:?} and {second:?}: one \
+         entry writes a topic (with `instances = N` for N processes of it)"
+    )]
+    TwoWriters {
+        path: PathBuf,
+        topic: String,
+        first: String,
+        second: String,
+    },
+    #[error("pipeline file {path}: the services read each other in a cycle: {cycle}")]
+    Cycle { path: PathBuf, cycle: String },
+    #[error("pipeline file {path}: {message}")]
+    Limits { path: PathBuf, message: String },
+}
+
+impl PlanError {
+    /// Exit code of `gcnloc run` / `gcnloc pipeline check` for this error: 2 for a pipeline
+    /// that is wrong, 1 for a machine that cannot run it.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            PlanError::MissingBinary(_) | PlanError::Spawn { .. } => 1,
+            _ => gcnloc_shared::EXIT_BAD_INPUT as u8,
+        }
+    }
+}
+
+/// Asks every gcnloc service of `pipeline` for its ports (its own argument parser and, where
+/// its ports depend on a map, its reading of the bundle: `--ports`), takes an outside
+/// program's from its entry, and checks the dataflow.
+pub fn resolve(pipeline: &Pipeline, bin_dir: &Path) -> Result<Plan, PlanError> {
+    let mut nodes = Vec::new();
+    for spec in &pipeline.services {
+        let ports = match &spec.declared {
+            Some(p) => p.clone(),
+            None => declared_by(spec, pipeline, bin_dir)?,
+        };
+        nodes.push(Node {
+            name: spec.kind.name.to_string(),
+            instances: spec.instances,
+            is_source: spec.kind.is_source,
+            ports,
+        });
+    }
+    Plan::new(&pipeline.path, pipeline.namespace.as_str(), nodes)
+}
+
+/// What a gcnloc service prints with `--ports` after its own arguments: it parses them (an
+/// unknown or malformed one is refused with the service's whole message) and opens the files
+/// its ports depend on.
+fn declared_by(
+    spec: &ServiceSpec,
+    pipeline: &Pipeline,
+    bin_dir: &Path,
+) -> Result<Ports, PlanError> {
+    let binary = bin_dir.join(spec.kind.binary);
+    if !binary.is_file() {
+        return Err(PlanError::MissingBinary(binary));
+    }
+    let out = Command::new(&binary)
+        .args(spec.kind.subcommand)
+        .args(&spec.args)
+        .args(["--namespace", pipeline.namespace.as_str()])
+        .args(["--instances", &spec.instances.to_string(), "--ports"])
+        .current_dir(&pipeline.workdir)
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|source| PlanError::Spawn {
+            service: spec.kind.name.to_string(),
+            binary: binary.clone(),
+            source,
+        })?;
+    let refused = |message: String| PlanError::BadArgs {
+        path: pipeline.path.clone(),
+        service: spec.kind.name.to_string(),
+        message: message.trim_end().replace('\n', "\n  "),
+    };
+    if !out.status.success() {
+        return Err(refused(String::from_utf8_lossy(&out.stderr).into_owned()));
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let last = text
+        .lines()
+        .rev()
+        .find(|l| l.starts_with('{'))
+        .unwrap_or("");
+    Ports::from_json(last)
+        .map_err(|e| refused(format!("its --ports answer is not a declaration: {e}")))
+}
+
+impl Plan {
+    /// The edges between `nodes`, checked (see the module docs).
+    pub fn new(path: &Path, namespace: &str, nodes: Vec<Node>) -> Result<Self, PlanError> {
+        let path = path.to_path_buf();
+        let mut writer: Vec<(Topic, usize)> = Vec::new();
+        for (i, n) in nodes.iter().enumerate() {
+            for p in n.ports.outputs() {
+                match writer.iter().find(|(t, _)| *t == p.topic) {
+                    Some(&(_, first)) if first != i => {
+                        return Err(PlanError::TwoWriters {
+                            path,
+                            topic: p.topic.name(),
+                            first: nodes[first].name.clone(),
+                            second: n.name.clone(),
+                        })
+                    }
+                    Some(_) => {}
+                    None => writer.push((p.topic, i)),
+                }
+            }
+        }
+        let mut edges = Vec::new();
+        for (to, n) in nodes.iter().enumerate() {
+            for p in n.ports.inputs() {
+                match writer.iter().find(|(t, _)| *t == p.topic) {
+                    Some(&(_, from)) => edges.push(Edge {
+                        topic: p.topic,
+                        from,
+                        to,
+                        policy: p.policy,
+                    }),
+                    None if p.required => {
+                        return Err(PlanError::NoProducer {
+                            path,
+                            service: n.name.clone(),
+                            topic: p.topic.name(),
+                            because: p
+                                .because
+                                .as_ref()
+                                .map_or(String::new(), |b| format!(" ({b})")),
+                            hint: producers_hint(p.topic),
+                        })
+                    }
+                    None => {}
+                }
+            }
+        }
+        let plan = Self {
+            path,
+            namespace: namespace.to_string(),
+            nodes,
+            edges,
+        };
+        plan.check_cycles()?;
+        plan.check_limits()?;
+        Ok(plan)
+    }
+
+    /// Whether `reader` reads anything `writer` writes.
+    #[cfg(test)]
+    pub fn reads(&self, reader: usize, writer: usize) -> bool {
+        self.edges
+            .iter()
+            .any(|e| e.to == reader && e.from == writer)
+    }
+
+    /// Whether `reader` can hold `writer` back: it reads one of its topics as `block`.
+    pub fn holds_back(&self, reader: usize, writer: usize) -> bool {
+        self.edges
+            .iter()
+            .any(|e| e.to == reader && e.from == writer && e.policy == Policy::Block)
+    }
+
+    /// Every topic some entry writes, once, in the order of the entries.
+    pub fn written_topics(&self) -> Vec<Topic> {
+        let mut out = Vec::new();
+        for n in &self.nodes {
+            for t in n.ports.output_topics() {
+                if !out.contains(&t) {
+                    out.push(t);
+                }
+            }
+        }
+        out
+    }
+
+    /// The entry that writes `topic`.
+    pub fn writer(&self, topic: Topic) -> Option<usize> {
+        self.nodes
+            .iter()
+            .position(|n| n.ports.outputs().any(|p| p.topic == topic))
+    }
+
+    /// Whether the entry that writes `topic` publishes it for every input (a run in which it
+    /// carried nothing lost it), rather than when its input has it (a replay's topics).
+    pub fn always_written(&self, topic: Topic) -> bool {
+        self.nodes
+            .iter()
+            .flat_map(|n| n.ports.outputs())
+            .any(|p| p.topic == topic && p.required)
+    }
+
+    /// The topics on which each message of `node` is one input it processed: how the work of
+    /// a process that died before its last report is counted. A source's frames; a stage's
+    /// main outputs (not the side outputs it writes with them: class ids, image lists, boxes).
+    pub fn counted_on(&self, node: usize) -> Vec<Topic> {
+        let n = &self.nodes[node];
+        n.ports
+            .output_topics()
+            .into_iter()
+            .filter(|&t| match n.is_source {
+                true => t == Topic::FrameRgb,
+                false => !matches!(
+                    t,
+                    Topic::FrameSegmentIds
+                        | Topic::Images(_)
+                        | Topic::RankBox(_)
+                        | Topic::FrameStereoLeft
+                        | Topic::FrameStereoRight
+                ),
+            })
+            .collect()
+    }
+
+    /// The entries in groups to start one after the other: an entry after every entry that
+    /// reads it, so no frame is published to a reader that is not there yet.
+    pub fn start_order(&self) -> Vec<Vec<usize>> {
+        // The plan has no cycles: the depth of a node is the longest chain of readers below it.
+        fn depth(plan: &Plan, node: usize, memo: &mut Vec<Option<usize>>) -> usize {
+            if let Some(d) = memo[node] {
+                return d;
+            }
+            let readers: Vec<usize> = plan
+                .edges
+                .iter()
+                .filter(|e| e.from == node && e.to != node)
+                .map(|e| e.to)
+                .collect();
+            let d = readers
+                .into_iter()
+                .map(|r| 1 + depth(plan, r, memo))
+                .max()
+                .unwrap_or(0);
+            memo[node] = Some(d);
+            d
+        }
+        let mut memo = vec![None; self.nodes.len()];
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        for i in 0..self.nodes.len() {
+            let d = depth(self, i, &mut memo);
+            if groups.len() <= d {
+                groups.resize(d + 1, Vec::new());
+            }
+            groups[d].push(i);
+        }
+        groups.retain(|g| !g.is_empty());
+        groups
+    }
+
+    /// A cycle of entries reading each other, named in order.
+    fn check_cycles(&self) -> Result<(), PlanError> {
+        // 0 unvisited, 1 on the current path, 2 done.
+        fn visit(
+            plan: &Plan,
+            n: usize,
+            state: &mut [u8],
+            path: &mut Vec<usize>,
+        ) -> Option<Vec<usize>> {
+            state[n] = 1;
+            path.push(n);
+            for e in plan.edges.iter().filter(|e| e.from == n) {
+                match state[e.to] {
+                    1 => {
+                        let start = path.iter().position(|&p| p == e.to).unwrap_or(0);
+                        let mut cycle = path[start..].to_vec();
+                        cycle.push(e.to);
+                        return Some(cycle);
+                    }
+                    0 => {
+                        if let Some(c) = visit(plan, e.to, state, path) {
+                            return Some(c);
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            path.pop();
+            state[n] = 2;
+            None
+        }
+        let mut state = vec![0u8; self.nodes.len()];
+        for n in 0..self.nodes.len() {
+            if state[n] == 0 {
+                if let Some(cycle) = visit(self, n, &mut state, &mut Vec::new()) {
+                    let steps: Vec<String> = cycle
+                        .windows(2)
+                        .map(|w| {
+                            let topic = self
+                                .edges
+                                .iter()
+                                .find(|e| e.from == w[0] && e.to == w[1])
+                                .map_or(String::new(), |e| e.topic.name());
+                            format!("{} → ({topic}) → ", self.nodes[w[0]].name)
+                        })
+                        .collect();
+                    return Err(PlanError::Cycle {
+                        path: self.path.clone(),
+                        cycle: format!("{}{}", steps.concat(), self.nodes[cycle[0]].name),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Readers and writers per topic within the topics' limits (the launcher's monitor reads
+    /// every written topic too).
+    fn check_limits(&self) -> Result<(), PlanError> {
+        let limits = |message: String| PlanError::Limits {
+            path: self.path.clone(),
+            message,
+        };
+        for topic in self.written_topics() {
+            let readers: Vec<&Node> = self
+                .edges
+                .iter()
+                .filter(|e| e.topic == topic)
+                .map(|e| &self.nodes[e.to])
+                .collect();
+            let count = 1 + readers.iter().map(|n| n.instances).sum::<u32>();
+            if count as usize > FRAME_LIMITS.max_subscribers {
+                return Err(limits(format!(
+                    "{} would have {count} readers ({}, the launcher's monitor), more than the \
+                     {} a topic allows: lower `instances`",
+                    topic.name(),
+                    readers
+                        .iter()
+                        .map(|n| format!("{} × {}", n.name, n.instances))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    FRAME_LIMITS.max_subscribers
+                )));
+            }
+        }
+        let max_writers = FRAME_LIMITS.max_publishers as u32 - 1;
+        for n in &self.nodes {
+            if n.instances > max_writers && n.ports.outputs().next().is_some() {
+                return Err(limits(format!(
+                    "service {:?} has instances = {}, but at most {max_writers} processes can \
+                     write one topic",
+                    n.name, n.instances
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The ports that depend on a file or an option (a map's student, `--attributes`).
+    fn depends(&self) -> Vec<(usize, &gcnloc_shared::dataflow::Port)> {
+        self.nodes
+            .iter()
+            .enumerate()
+            .flat_map(|(i, n)| n.ports.ports.iter().map(move |p| (i, p)))
+            .filter(|(_, p)| p.because.is_some())
+            .collect()
+    }
+
+    /// The plan as a table, for people.
+    pub fn table(&self) -> String {
+        let mut s = String::new();
+        let processes: u32 = self.nodes.iter().map(|n| n.instances).sum();
+        let _ = writeln!(
+            s,
+            "pipeline {} (namespace {}): {} entries, {processes} processes",
+            self.path.display(),
+            self.namespace,
+            self.nodes.len()
+        );
+        let _ = writeln!(
+            s,
+            "\n{:<14} {:>9}  {:<40} writes",
+            "entry", "instances", "reads"
+        );
+        for n in &self.nodes {
+            let list = |ports: Vec<String>| match ports.is_empty() {
+                true => "-".to_string(),
+                false => ports.join(", "),
+            };
+            let reads = list(
+                n.ports
+                    .inputs()
+                    .map(|p| match p.policy {
+                        Policy::Lossy => format!("{} (lossy)", p.topic.name()),
+                        Policy::Block => p.topic.name(),
+                    })
+                    .collect(),
+            );
+            let writes = list(n.ports.outputs().map(|p| p.topic.name()).collect());
+            let _ = writeln!(s, "{:<14} {:>9}  {reads:<40} {writes}", n.name, n.instances);
+        }
+        let _ = writeln!(
+            s,
+            "\n{:<20} {:<14} {:<14} policy",
+            "topic", "writer", "reader"
+        );
+        for e in &self.edges {
+            let _ = writeln!(
+                s,
+                "{:<20} {:<14} {:<14} {}",
+                e.topic.name(),
+                self.nodes[e.from].name,
+                self.nodes[e.to].name,
+                e.policy.name()
+            );
+        }
+        let depends = self.depends();
+        if !depends.is_empty() {
+            let _ = writeln!(s, "\nports that depend on a file or an option:");
+            for (i, p) in depends {
+                let way = match p.direction {
+                    gcnloc_shared::dataflow::Direction::Input => "reads",
+                    gcnloc_shared::dataflow::Direction::Output => "writes",
+                };
+                let _ = writeln!(
+                    s,
+                    "  {} {way} {}: {}",
+                    self.nodes[i].name,
+                    p.topic.name(),
+                    p.because.as_deref().unwrap_or("")
+                );
+            }
+        }
+        s
+    }
+
+    /// The plan as JSON: the entries with their ports, the edges, and what depends on a file
+    /// or an option.
+    pub fn json(&self) -> serde_json::Value {
+        #[derive(Serialize)]
+        struct EdgeJson<'a> {
+            topic: String,
+            from: &'a str,
+            to: &'a str,
+            policy: Policy,
+        }
+        let nodes: Vec<serde_json::Value> = self
+            .nodes
+            .iter()
+            .map(|n| {
+                serde_json::json!({
+                    "name": n.name, "instances": n.instances, "source": n.is_source,
+                    "ports": n.ports.ports, "map": n.ports.map, "makes": n.ports.makes,
+                })
+            })
+            .collect();
+        let edges: Vec<EdgeJson> = self
+            .edges
+            .iter()
+            .map(|e| EdgeJson {
+                topic: e.topic.name(),
+                from: &self.nodes[e.from].name,
+                to: &self.nodes[e.to].name,
+                policy: e.policy,
+            })
+            .collect();
+        let depends: Vec<serde_json::Value> = self
+            .depends()
+            .into_iter()
+            .map(|(i, p)| {
+                serde_json::json!({"service": self.nodes[i].name, "topic": p.topic.name(),
+                    "direction": p.direction, "because": p.because})
+            })
+            .collect();
+        serde_json::json!({
+            "pipeline": self.path.display().to_string(),
+            "namespace": self.namespace,
+            "nodes": nodes,
+            "edges": edges,
+            "depends": depends,
+        })
+    }
+
+    /// The plan as a Graphviz digraph: an entry a box, an edge a topic (dashed: a lossy
+    /// reader), the topics nobody in the pipeline reads as plain text at the end.
+    pub fn dot(&self) -> String {
+        let q = |s: &str| format!("\"{}\"", s.replace('"', "\\\""));
+        let mut s = String::from(
+            "digraph gcnloc {\n  rankdir=LR;\n  node [shape=box, fontname=\"Helvetica\"];\n  \
+             edge [fontname=\"Helvetica\", fontsize=10];\n",
+        );
+        for n in &self.nodes {
+            let label = match n.instances {
+                1 => n.name.clone(),
+                k => format!("{} ×{k}", n.name),
+            };
+            let style = if n.is_source { ", style=bold" } else { "" };
+            let _ = writeln!(s, "  {} [label={}{style}];", q(&n.name), q(&label));
+        }
+        for e in &self.edges {
+            let dashed = match e.policy {
+                Policy::Lossy => ", style=dashed",
+                Policy::Block => "",
+            };
+            let _ = writeln!(
+                s,
+                "  {} -> {} [label={}{dashed}];",
+                q(&self.nodes[e.from].name),
+                q(&self.nodes[e.to].name),
+                q(&e.topic.name())
+            );
+        }
+        for (i, n) in self.nodes.iter().enumerate() {
+            for t in n.ports.output_topics() {
+                if !self.edges.iter().any(|e| e.topic == t) {
+                    let id = format!("out {}", t.name());
+                    let _ = writeln!(
+                        s,
+                        "  {} [shape=plaintext, label={}];\n  {} -> {};",
+                        q(&id),
+                        q(&t.name()),
+                        q(&self.nodes[i].name),
+                        q(&id)
+                    );
+                }
+            }
+        }
+        s.push_str("}\n");
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gcnloc_shared::dataflow;
+    use gcnloc_shared::messages::Attribute;
+
+    fn node(name: &str, instances: u32, ports: Ports) -> Node {
+        Node {
+            name: name.into(),
+            instances,
+            is_source: name == "source",
+            ports,
+        }
+    }
+
+    fn plan(nodes: Vec<Node>) -> Result<Plan, PlanError> {
+        Plan::new(Path::new("pipes/p.toml"), "ns", nodes)
+    }
+
+    fn localizer() -> Vec<Node> {
+        use gcnloc_shared::graph::{GraphSpec, NodeFeature};
+        let spec = GraphSpec {
+            feature: NodeFeature::NearestImages,
+            ..GraphSpec::mvil(vec![Attribute::Rgb, Attribute::Canny])
+        };
+        vec![
+            node("source", 1, dataflow::source(false, Policy::Block)),
+            node("canny", 1, dataflow::canny()),
+            node(
+                "teacher",
+                1,
+                dataflow::teacher(&[Attribute::Rgb, Attribute::Canny], true, false, "the map"),
+            ),
+            node(
+                "graph",
+                1,
+                dataflow::graph(&spec, "the student of m reads it"),
+            ),
+            node("gcn", 1, dataflow::gcn()),
+            node(
+                "view",
+                1,
+                dataflow::view(&[Topic::FrameRgb, Topic::Localization]),
+            ),
+        ]
+    }
+
+    #[test]
+    fn edges_go_topic_by_topic_from_writer_to_reader() {
+        let p = plan(localizer()).unwrap();
+        let edges: Vec<(String, &str, &str, Policy)> = p
+            .edges
+            .iter()
+            .map(|e| {
+                (
+                    e.topic.name(),
+                    p.nodes[e.from].name.as_str(),
+                    p.nodes[e.to].name.as_str(),
+                    e.policy,
+                )
+            })
+            .collect();
+        let want = |t: &str, f, r, pol| (t.to_string(), f, r, pol);
+        assert!(edges.contains(&want("frame/rgb", "source", "canny", Policy::Block)));
+        assert!(edges.contains(&want("images/canny", "teacher", "graph", Policy::Block)));
+        assert!(edges.contains(&want("localization", "gcn", "view", Policy::Lossy)));
+        assert_eq!(edges.len(), 8, "{edges:?}");
+        // The viewer reads the source but never holds it back.
+        assert!(p.reads(5, 0) && !p.holds_back(5, 0) && p.holds_back(1, 0));
+        // Readers first: the viewer (it reads gcn), gcn, graph, teacher, canny, the source.
+        assert_eq!(p.start_order(), [[5], [4], [3], [2], [1], [0]]);
+        assert_eq!(
+            p.counted_on(2),
+            [Topic::Rank(Attribute::Rgb), Topic::Rank(Attribute::Canny)]
+        );
+        let dot = p.dot();
+        assert!(
+            dot.contains("\"gcn\" -> \"view\" [label=\"localization\", style=dashed];"),
+            "{dot}"
+        );
+        let json = p.json();
+        assert_eq!(json["edges"].as_array().unwrap().len(), 8);
+        assert_eq!(json["depends"][0]["because"], "the map");
+    }
+
+    #[test]
+    fn an_input_nobody_produces_is_refused_naming_who_could() {
+        // The teacher without --images: the default student's graph has no node lists.
+        let mut nodes = localizer();
+        nodes[2].ports = dataflow::teacher(&[Attribute::Rgb, Attribute::Canny], false, false, "m");
+        let e = plan(nodes).unwrap_err().to_string();
+        assert!(
+            e.contains("pipes/p.toml")
+                && e.contains("service \"graph\" reads images/rgb (the student of m reads it)")
+                && e.contains("the teacher with --images K"),
+            "{e}"
+        );
+        // An observer's topics are taken when they are there.
+        let mut nodes = localizer();
+        nodes[5].ports = dataflow::view(&[Topic::Rank(Attribute::Depth)]);
+        assert!(plan(nodes).is_ok());
+    }
+
+    #[test]
+    fn two_writers_and_cycles_are_refused_by_name() {
+        let mut nodes = localizer();
+        nodes.push(node(
+            "mine",
+            1,
+            Ports::new(vec![dataflow::Port::output(Topic::FrameRgb)]),
+        ));
+        let e = plan(nodes).unwrap_err().to_string();
+        assert!(
+            e.contains("frame/rgb would have two writers, \"source\" and \"mine\""),
+            "{e}"
+        );
+        let nodes = vec![
+            node("source", 1, dataflow::source(false, Policy::Block)),
+            node(
+                "a",
+                1,
+                Ports::new(vec![
+                    dataflow::Port::input(Topic::FrameRgb),
+                    dataflow::Port::input(Topic::Graph),
+                    dataflow::Port::output(Topic::FrameCanny),
+                ]),
+            ),
+            node(
+                "b",
+                1,
+                Ports::new(vec![
+                    dataflow::Port::input(Topic::FrameCanny),
+                    dataflow::Port::output(Topic::Graph),
+                ]),
+            ),
+        ];
+        let e = plan(nodes).unwrap_err().to_string();
+        assert!(
+            e.contains("in a cycle: a → (frame/canny) → b → (graph) → a"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn readers_beyond_a_topics_limit_are_refused_with_the_limit() {
+        let with = |n: u32| {
+            plan(vec![
+                node("source", 1, dataflow::source(false, Policy::Block)),
+                node("canny", n, dataflow::canny()),
+            ])
+        };
+        assert!(with(7).is_ok());
+        let e = with(8).unwrap_err().to_string();
+        assert!(
+            e.contains("frame/rgb would have 9 readers (canny × 8, the launcher's monitor)")
+                && e.contains("the 8 a topic allows"),
+            "{e}"
+        );
+    }
+}
