@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # Installs the system packages gcnloc needs on Debian 12 (OpenCV 4.6 and the clang
-# that the opencv crate's binding generator uses; Python 3 for the Python client), and the
+# that the opencv crate's binding generator uses; Python 3 for the Python client; Graphviz,
+# whose `dot` draws `gcnloc pipeline check --dot`), and the
 # Python client's pinned packages (clients/python/requirements.txt: the iceoryx2 binding,
 # numpy, pillow) into .venv at the repository's root. Safe to run twice; prints nothing
 # when everything is already there.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 
-packages=(libopencv-dev clang libclang-dev pkg-config python3 python3-venv)
+packages=(libopencv-dev clang libclang-dev pkg-config python3 python3-venv graphviz)
 
 # The Python client's environment, made anew when its requirements change.
 python_env() {

@@ -7,11 +7,15 @@ cd "$(dirname "$0")/.."
 scripts/setup.sh
 # The multi-process tests run the service binaries from target/debug: build them first.
 cargo build --workspace --locked
-shm_before=$(ls /dev/shm | grep '^gcnloc_' | sort || true)
+# The suite's own namespaces all start with `t` (tests/support.rs `unique_namespace`, and
+# `t_…` in unit tests), so their files are `gcnloc_t…`: a pipeline running beside the tests
+# under another namespace (the default `gcnloc`, say) is not the suite's to clean up.
+suite_files() { ls /dev/shm | grep '^gcnloc_t' | sort || true; }
+shm_before=$(suite_files)
 cargo test --workspace --locked
 # The suite itself must leave nothing in /dev/shm: every pipeline's last process removes its
 # files, iceoryx2's management file included.
-shm_after=$(ls /dev/shm | grep '^gcnloc_' | sort || true)
+shm_after=$(suite_files)
 left=$(comm -13 <(echo "$shm_before") <(echo "$shm_after") | grep . || true)
 if [ -n "$left" ]; then
     echo "scripts/test.sh: the tests left these files in /dev/shm:" >&2

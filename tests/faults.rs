@@ -254,6 +254,69 @@ fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_sourc
     assert_no_shm_left(&nb);
 }
 
+/// Issue 25, point 3: host A's bridge out is killed with SIGKILL mid-run. Host A restarts it
+/// (its source does not wait for the dead one meanwhile: exit 3, restarted), and the new
+/// bridge out is told how many frames the source had published, so host B counts against all
+/// of host A's frames: the ones that went by while no bridge out was there are lost on host B,
+/// none twice, and host B's run is degraded (exit 3), not exact.
+#[test]
+fn a_killed_bridge_out_leaves_host_b_counting_host_as_frames_lost() {
+    let frames = 300;
+    let (na, nb) = (unique_namespace("boa"), unique_namespace("bob"));
+    let dir = temp_dir("bridge-out-kill");
+    let (dir_a, dir_b) = (dir.join("a"), dir.join("b"));
+    for d in [&dir_a, &dir_b] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    let endpoint = format!("tcp/127.0.0.1:{}", free_tcp_port());
+    let pa = pipeline(
+        &dir_a,
+        &na,
+        &[
+            (
+                "bridge-out",
+                strings(&["--listen", &endpoint, "--topics", "frame/rgb"]),
+                1,
+            ),
+            ("source", source(frames, 100, "block"), 1),
+        ],
+    );
+    let pb = pipeline(
+        &dir_b,
+        &nb,
+        &[
+            ("canny", vec![], 1),
+            ("bridge-in", strings(&["--connect", &endpoint]), 1),
+        ],
+    );
+    let watch = StatsWatch::open(&na);
+    let host_b = run(&pb, &[]);
+    let host_a = run(&pa, &[]);
+    let bridge = watch.wait_for("host A's bridge out at 30", Duration::from_secs(60), |m| {
+        m.service_name() == "bridge-out" && m.processed >= 30
+    });
+    signal(bridge.pid, libc::SIGKILL);
+    watch.wait_for("a restarted bridge out", Duration::from_secs(30), |m| {
+        m.service_name() == "bridge-out" && m.pid != bridge.pid
+    });
+    drop(watch);
+    let (out_a, out_b) = (
+        host_a.finish(Duration::from_secs(120)),
+        host_b.finish(Duration::from_secs(120)),
+    );
+    assert_eq!(out_a.status.code(), Some(3), "{}", out_text(&out_a));
+    assert_eq!(u(&service(&summary(&pa), "bridge-out")["restarts"]), 1);
+    assert_eq!(out_b.status.code(), Some(3), "{}", out_text(&out_b));
+    let s = summary(&pb);
+    let t = topic(&s, "frame/rgb");
+    assert_eq!(u(&t["expected"]), frames as u64, "{t}");
+    assert_eq!(u(&t["duplicates"]), 0, "{t}");
+    assert!(u(&t["lost"]) > 0, "{t}");
+    assert_eq!(u(&t["received"]) + u(&t["lost"]), frames as u64, "{t}");
+    assert_no_shm_left(&na);
+    assert_no_shm_left(&nb);
+}
+
 /// Case 3 for a filter: the counters of a killed canny come from what the launcher received
 /// from it, so its row adds up to the topic's.
 #[test]
@@ -278,11 +341,14 @@ fn a_killed_filters_counters_are_what_arrived_from_it() {
     assert_no_shm_left(&ns);
 }
 
-/// Case 2: a graph service killed with SIGKILL and restarted invents no losses: graphs are
-/// known by their newest frame, so the new process's ids never repeat the old one's, and
-/// every localization is counted against a graph that was seen.
+/// Case 2: a graph service killed with SIGKILL and restarted: graphs are known by their
+/// newest frame, so the new process's ids never repeat the old one's (no duplicates), and
+/// the graphs it never made (its window of frames died with it) are lost, counted against
+/// the sequences the graph service's rule makes of the frames (issue 25: they used to be
+/// counted against what the graph service itself published, 71 of 71 where a clean run
+/// makes 79); every localization is counted against the same sequences.
 #[test]
-fn a_killed_graph_service_invents_no_lost_graphs() {
+fn a_killed_graph_services_missing_graphs_are_lost_none_twice() {
     let tag = "fgraph";
     let summer = first_60("summer", tag);
     let winter = first_60("winter", tag);
@@ -332,10 +398,11 @@ fn a_killed_graph_service_invents_no_lost_graphs() {
     let v = summary(&p);
     let graph = topic(&v, "graph");
     assert_eq!(u(&graph["duplicates"]), 0, "{graph}");
+    assert!(u(&graph["lost"]) > 0, "the dead process's graphs: {graph}");
     assert_eq!(
-        u(&graph["lost"]),
-        0,
-        "graphs that never existed are not lost: {graph}"
+        u(&graph["received"]) + u(&graph["lost"]),
+        u(&graph["expected"]),
+        "{graph}"
     );
     assert!(
         u(&graph["received"]) > u(&first.published.into()),
@@ -345,8 +412,8 @@ fn a_killed_graph_service_invents_no_lost_graphs() {
     assert_eq!(u(&loc["duplicates"]), 0, "{loc}");
     assert_eq!(
         u(&loc["expected"]),
-        u(&graph["received"]),
-        "one per graph seen: {loc}"
+        u(&graph["expected"]),
+        "one per sequence: {loc}"
     );
     assert_eq!(
         u(&loc["received"]) + u(&loc["lost"]),

@@ -257,7 +257,13 @@ fn bad_pipeline_files_and_datasets_give_messages_that_name_the_file() {
         (
             "missing-data.toml",
             "[[service]]\nname = \"source\"\nargs = [\"--dataset\", \"nordland:/no/such/folder\"]\n".into(),
-            vec!["source#0 refused its input", "/no/such/folder", "does not exist"],
+            // Refused before anything starts: the source answers the launcher's --ports
+            // with its own message.
+            vec![
+                "the arguments of service \"source\" are refused",
+                "/no/such/folder",
+                "does not exist",
+            ],
         ),
         (
             "missing-file.toml",
@@ -279,7 +285,7 @@ fn bad_pipeline_files_and_datasets_give_messages_that_name_the_file() {
         let err = text(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{name}: {err}");
         assert!(
-            err.contains(path.to_str().unwrap()) || name == "missing-data.toml",
+            err.contains(path.to_str().unwrap()),
             "{name} not named: {err}"
         );
         for e in expect {
@@ -527,10 +533,30 @@ fn two_hosts_over_a_zenoh_bridge_localize_as_one() {
     assert_no_shm_left(&nb);
 }
 
+/// What `gcnloc view` says it took of `topic` and what its writers skipped (its last status
+/// line: `gcnloc view: frame/rgb 40 taken, 20 skipped; …`).
+fn viewer_count(said: &str, topic: &str) -> (u64, u64) {
+    let line = said
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("gcnloc view: ") && l.contains(" taken, "))
+        .unwrap_or_else(|| panic!("no status line: {said}"));
+    let part = line
+        .split([':', ';'])
+        .map(str::trim)
+        .find(|p| p.starts_with(&format!("{topic} ")))
+        .unwrap_or_else(|| panic!("no {topic} in {line}"));
+    let n: Vec<u64> = part
+        .split(' ')
+        .filter_map(|w| w.trim_end_matches(',').parse().ok())
+        .collect();
+    (n[0], n[1])
+}
+
 /// Issue 18, point 3: `gcnloc view` serves a running pipeline over Foxglove's WebSocket
 /// protocol. A client of that protocol written with the registry's `websockets` package (not
 /// by gcnloc) gets serverInfo and the advertised channels, subscribes, and receives every
-/// frame the run's table counts, each decodable.
+/// frame the viewer took, each decodable; the viewer's own count says what it skipped.
 #[test]
 fn the_live_view_speaks_foxglove_websocket_to_an_outside_client() {
     use std::io::BufRead;
@@ -552,7 +578,7 @@ fn the_live_view_speaks_foxglove_websocket_to_an_outside_client() {
     let mut client = Proc::spawn(
         Command::new(&python)
             .arg(repo().join("tests/python/foxglove_client.py"))
-            .args([&port.to_string(), "60", "60"]),
+            .args([&port.to_string(), "60", "90"]),
     );
     let err = client.0.as_mut().unwrap().stderr.take().unwrap();
     let mut line = String::new();
@@ -565,13 +591,22 @@ fn the_live_view_speaks_foxglove_websocket_to_an_outside_client() {
     assert_eq!(got["server"], "gcnloc");
     assert_eq!(got["subprotocol"], "foxglove.websocket.v1");
     assert_eq!(got["op"], serde_json::json!(["serverInfo", "advertise"]));
-    for topic in ["frame/rgb", "frame/canny"] {
-        let received = &summary_row(&v, "topics", "topic", topic)["received"];
-        assert_eq!(&got["counts"][topic], received, "{topic}: {got}");
-    }
     assert_eq!(got["bad"], 0, "{got}");
     let out = view.terminate(Duration::from_secs(30));
-    assert!(out.status.success(), "{}", text(&out.stderr));
+    let said = text(&out.stderr);
+    assert!(out.status.success(), "{said}");
+    // The viewer is lossy (issue 25): the run is exact whatever it took, and what it took
+    // and what its writers skipped add up, topic by topic, to what the run published; the
+    // client got every message the viewer took.
+    assert_eq!(v["outcome"], "exact", "{v}");
+    for topic in ["frame/rgb", "frame/canny"] {
+        let received = summary_row(&v, "topics", "topic", topic)["received"]
+            .as_u64()
+            .unwrap();
+        let (taken, skipped) = viewer_count(&said, topic);
+        assert_eq!(taken + skipped, received, "{topic}: {said}");
+        assert_eq!(got["counts"][topic], taken, "{topic}: {got}\n{said}");
+    }
     drop(watch);
     assert_no_shm_left(&ns);
 }

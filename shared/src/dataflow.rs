@@ -196,10 +196,23 @@ pub enum Makes {
     Depth(Percentiles),
 }
 
+/// How a graph service makes view sequences of the frames (its `per_sequence` output): W
+/// frames `spacing_m` apart by odometry (the next frame id without odometry), one class, as
+/// `gcnloc_graph::Assembler` does. The launcher applies the same rule to the source's frames
+/// to know which graphs, and so which localizations, a run should have.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SequenceRule {
+    pub window: usize,
+    pub spacing_m: f64,
+}
+
 /// Every port of one process, and what the launcher checks against the map.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct Ports {
     pub ports: Vec<Port>,
+    /// A graph service's rule for its sequences.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sequences: Option<SequenceRule>,
     /// The attribute image it makes and how (a filter).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub makes: Option<Makes>,
@@ -339,7 +352,17 @@ pub fn graph(spec: &GraphSpec, why: &str) -> Ports {
         .map(|t| Port::input(t).because(why))
         .collect();
     ports.push(Port::output(Topic::Graph));
-    Ports::new(ports)
+    let window = match spec.kind {
+        GraphKind::Mvil => spec.window.max(1),
+        GraphKind::Svsl | GraphKind::SvslNoEdges => 1,
+    };
+    Ports {
+        sequences: Some(SequenceRule {
+            window,
+            spacing_m: spec.spacing_m,
+        }),
+        ..Ports::new(ports)
+    }
 }
 
 /// `gcnloc-gcn`: `graph` → `localization`, the pipeline's result.

@@ -1009,7 +1009,7 @@ mod tests {
         // and the test fails on the time-out instead of hanging.
         let (done, finished) = std::sync::mpsc::channel();
         let run = ns.clone();
-        std::thread::spawn(move || {
+        let writer = std::thread::spawn(move || {
             let ns = run;
             let node = crate::nodes::create_node("t", &ns).unwrap();
             let open = |policy| {
@@ -1056,6 +1056,7 @@ mod tests {
         let (got, seen, next, dropped) = finished
             .recv_timeout(Duration::from_secs(20))
             .expect("the writer waited for the full lossy reader");
+        writer.join().unwrap();
         // Every frame reached the blocking reader; the viewer took the two its buffer holds,
         // and counts the eight it missed when the next one arrives.
         assert_eq!(got, (0..10).collect::<Vec<_>>());

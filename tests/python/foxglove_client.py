@@ -4,7 +4,7 @@ the server's name, the channels, and per topic how many messages arrived and whe
 decoded (JSON; images of the size they say).
 
 usage: foxglove_client.py PORT WANT TIMEOUT_S   (it stops once frame/rgb and frame/canny
-       each brought WANT messages, or at the timeout)
+       each brought WANT messages, 3 s after the last message, or at the timeout)
 """
 
 import base64
@@ -33,12 +33,15 @@ ws.send(json.dumps({"op": "subscribe",
                     "subscriptions": [{"id": 100 + c, "channelId": c} for c in channels]}))
 time.sleep(0.5)  # the server reads the subscription between its sends
 print("subscribed", file=sys.stderr, flush=True)
-counts, bad = collections.Counter(), 0
+counts, bad, last = collections.Counter(), 0, None
 while time.monotonic() < deadline and min(counts["frame/rgb"], counts["frame/canny"]) < want:
+    if last is not None and time.monotonic() - last > 3:
+        break
     try:
         data = ws.recv(timeout=0.5)
     except TimeoutError:
         continue
+    last = time.monotonic()
     if isinstance(data, str):
         continue
     op, sub, stamp = struct.unpack_from("<BIQ", data)

@@ -91,6 +91,11 @@ struct OutArgs {
     /// it, and how long to wait for its answer of what arrived, seconds.
     #[arg(long, default_value_t = 3.0)]
     end_timeout: f64,
+    /// Frames the source had published before this process started (the launcher sets it
+    /// when it restarts a bridge out): the far side counts against them all, so frames that
+    /// went by while no bridge out was there are lost there, not forgotten.
+    #[arg(long, default_value_t = 0)]
+    frames_before: u64,
 }
 
 #[derive(clap::Args, Debug)]
@@ -368,7 +373,9 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
     rt.ready()?;
     let mut window = Window {
         size: a.window,
-        sent: 0,
+        // Sequence numbers go on from the clock, so a restarted bridge out's are above its
+        // last incarnation's, which the bridge in may have acknowledged.
+        sent: gcnloc_shared::time::now_ns() / 1000,
         base: 0,
         acks,
         give_up_after: Duration::from_secs_f64(a.end_timeout),
@@ -450,6 +457,9 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
         eprintln!("gcnloc-bridge out: {unsent} messages not forwarded: no bridge in took them");
     }
     if far_side {
+        if topics.contains(&Topic::FrameRgb) && a.frames_before > 0 {
+            sent.frames = Some(sent.frames.unwrap_or(0).max(a.frames_before));
+        }
         end_of_stream(&session, a, &sent);
     }
     let refs: Vec<&FrameInput> = links.iter().map(|l| &l.input).collect();

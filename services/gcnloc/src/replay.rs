@@ -31,6 +31,11 @@ pub struct ReplayArgs {
     /// the messages).
     #[arg(long)]
     pub rate: Option<f64>,
+    /// Start after the recorded `frame/rgb` message of this frame id (and everything recorded
+    /// before it): the launcher sets it when it restarts a replay, so that nothing the
+    /// pipeline already saw is published twice.
+    #[arg(long)]
+    pub after_frame: Option<u64>,
 }
 
 /// One recorded message, decoded: its topic, header and payload bytes.
@@ -181,6 +186,17 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
         let (h, payload) =
             decode(topic, &v).map_err(|e| bad(&format!("a {} message: {e}", topic.name())))?;
         messages.push((topic, m.log_time, h, payload));
+    }
+    if let Some(id) = a.after_frame {
+        let at = messages
+            .iter()
+            .rposition(|m| m.0 == Topic::FrameRgb && m.2.frame_id == id)
+            .ok_or_else(|| {
+                bad(&format!(
+                    "--after-frame {id}: no frame/rgb message of that id"
+                ))
+            })?;
+        messages.drain(..=at);
     }
     let frames = messages.iter().filter(|m| m.0 == Topic::FrameRgb).count() as u64;
     let mut rt = ServiceRuntime::start("replay", a.service.instance, &a.service.namespace)?;

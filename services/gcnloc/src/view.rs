@@ -134,15 +134,26 @@ fn serve(stream: TcpStream, advertise: String, messages: Receiver<Out>) {
 /// How often the viewer says what it missed, when it missed more.
 const STATUS_PERIOD: Duration = Duration::from_secs(5);
 
-/// The viewer's own count: what it took, and what its writers skipped while it was full.
-fn status(inputs: &[&FrameInput]) -> String {
-    let (got, missed): (u64, u64) = inputs
+/// The viewer's own count, topic by topic: what it took, and what its writers skipped while
+/// it was full (`gcnloc view: frame/rgb 40 taken, 20 skipped; …`). A viewer never holds the
+/// pipeline back: what it skipped is the viewer's loss, not the pipeline's.
+fn status(inputs: &[(u32, Topic, FrameInput)]) -> String {
+    let parts: Vec<String> = inputs
         .iter()
-        .fold((0, 0), |(g, m), i| (g + i.received(), m + i.dropped()));
-    format!(
-        "gcnloc view: {got} messages taken, {missed} skipped while it was full (a viewer never \
-         holds the pipeline back: these are the viewer's, not the pipeline's)"
-    )
+        .filter(|(_, _, i)| i.received() + i.dropped() > 0)
+        .map(|(_, t, i)| {
+            format!(
+                "{} {} taken, {} skipped",
+                t.name(),
+                i.received(),
+                i.dropped()
+            )
+        })
+        .collect();
+    match parts.is_empty() {
+        true => "gcnloc view: nothing taken yet".into(),
+        false => format!("gcnloc view: {}", parts.join("; ")),
+    }
 }
 
 /// Sends one message to every connected client (converted only when one is connected).
@@ -236,12 +247,12 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
         rt.tick(&refs)?;
         let missed: u64 = refs.iter().map(|i| i.dropped()).sum();
         if missed > missed_said && said.elapsed() > STATUS_PERIOD {
-            eprintln!("{}", status(&refs));
+            eprintln!("{}", status(&inputs));
             (said, missed_said) = (Instant::now(), missed);
         }
     }
+    eprintln!("{}", status(&inputs));
     let refs: Vec<&FrameInput> = inputs.iter().map(|(_, _, i)| i).collect();
-    eprintln!("{}", status(&refs));
     rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &refs)?;
     Ok(())
 }

@@ -19,7 +19,7 @@ use gcnloc_shared::topics::Topic;
 use gcnloc_shared::EXIT_BAD_INPUT;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use monitor::Monitor;
-use pipeline::{counting, Counting, Kind, Pipeline, KINDS};
+use pipeline::{counting, Counting, Kind, OnRestart, Pipeline, KINDS};
 use plan::{Plan, PlanError};
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -342,8 +342,9 @@ fn refuse_a_namespace_in_use(ns: &gcnloc_shared::topics::Namespace) -> Result<()
     let ours = |name: &str| {
         name == "launcher"
             || name.starts_with("monitor-")
-            // A recorder is a reader like any tool: it may watch a run it did not start.
-            || KINDS.iter().filter(|k| k.name != "record").any(|k| {
+            // A recorder or a viewer is a reader like any tool: it may watch a run it did
+            // not start.
+            || KINDS.iter().filter(|k| !matches!(k.name, "record" | "view")).any(|k| {
                 name.strip_prefix(k.name)
                     .is_some_and(|r| r.starts_with('-'))
             })
@@ -526,6 +527,13 @@ impl Ctx<'_> {
         tally: &crate::launcher::monitor::Tally,
         monitors: &[Monitor],
     ) -> (u64, Vec<(u64, u64)>) {
+        // Graphs and their answers: the sequences the graph service's own rule makes of the
+        // frames that arrived, whatever the graph service itself did.
+        if let Some(ids) = self.expected_sequences(monitors) {
+            if matches!(counting(topic), Counting::Producer | Counting::Answers(_)) {
+                return (ids.len() as u64, tally.missing_among(&ids));
+            }
+        }
         match counting(topic) {
             Counting::Frames => {
                 let n = self.source_frames(monitors);
@@ -550,17 +558,26 @@ impl Ctx<'_> {
         }
     }
 
+    /// The ids of the graphs the run should have: the sequence rule the graph entry declared
+    /// over the camera frames that arrived (`None` without such an entry or frames topic).
+    fn expected_sequences(&self, monitors: &[Monitor]) -> Option<Vec<u64>> {
+        let rule = self
+            .plan
+            .writer(Topic::Graph)
+            .and_then(|w| self.plan.nodes[w].ports.sequences)?;
+        let frames = monitors.iter().find(|m| m.topic == Topic::FrameRgb)?;
+        Some(monitor::expected_sequences(&frames.snapshot().frames, rule))
+    }
+
     fn spawn(&mut self, idx: usize, monitors: &[Monitor]) -> Result<(), RunError> {
         let ns = self.pipeline.namespace.as_str().to_string();
-        // A restarted source goes on after the newest frame the pipeline saw, with the next id.
-        let resume = match self.instances[idx].kind.resumes
-            && !self.instances[idx].incarnations.is_empty()
-        {
-            true => monitors
+        // A restarted process is told of the newest frame the pipeline saw (see OnRestart).
+        let newest = match self.instances[idx].incarnations.is_empty() {
+            true => None,
+            false => monitors
                 .iter()
                 .find(|m| m.topic == Topic::FrameRgb)
                 .and_then(|m| m.snapshot().newest),
-            false => None,
         };
         let inst = &mut self.instances[idx];
         let workdir = &self.pipeline.workdir;
@@ -581,16 +598,25 @@ impl Ctx<'_> {
             .arg(inst.instance.to_string())
             .arg("--instances")
             .arg(inst.of.to_string());
-        let first_id = match resume {
-            Some((id, dataset_index)) => {
+        let restarted = !inst.incarnations.is_empty();
+        let mut first_id = 0;
+        match (inst.kind.on_restart, newest) {
+            (OnRestart::Resume, Some((id, dataset_index))) => {
                 cmd.arg("--first-id")
                     .arg((id + 1).to_string())
                     .arg("--resume-after")
                     .arg(dataset_index.to_string());
-                id + 1
+                first_id = id + 1;
             }
-            None => 0,
-        };
+            (OnRestart::AfterFrame, Some((id, _))) => {
+                cmd.arg("--after-frame").arg(id.to_string());
+            }
+            (OnRestart::FramesBefore, newest) if restarted => {
+                let frames = newest.map_or(0, |(id, _)| id + 1);
+                cmd.arg("--frames-before").arg(frames.to_string());
+            }
+            _ => {}
+        }
         cmd.current_dir(&self.pipeline.workdir)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())

@@ -35,6 +35,44 @@ pub struct Tally {
     /// The highest id seen and the dataset index its message carried (where a restarted
     /// source goes on from).
     pub newest: Option<(u64, u64)>,
+    /// Camera frames (`frame/rgb`): each frame's id, odometry and class, for the view
+    /// sequences a run should have.
+    pub frames: Vec<SeenFrame>,
+}
+
+/// A camera frame as the sequence rule sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct SeenFrame {
+    pub id: u64,
+    pub odometry_m: f64,
+    pub class: Option<u32>,
+}
+
+/// The ids of the graphs `rule` makes of `frames` (each known by its newest frame's id),
+/// with the graph service's own assembler: every view sequence of W frames of one class.
+pub fn expected_sequences(
+    frames: &[SeenFrame],
+    rule: gcnloc_shared::dataflow::SequenceRule,
+) -> Vec<u64> {
+    use gcnloc_graph::{Assembler, RankVector};
+    use gcnloc_shared::messages::Attribute;
+    let mut sorted = frames.to_vec();
+    sorted.sort_by_key(|f| f.id);
+    sorted.dedup_by_key(|f| f.id);
+    let mut a = Assembler::new(vec![Attribute::Rgb], rule.window, rule.spacing_m, u64::MAX);
+    let mut ids = Vec::new();
+    for f in sorted {
+        let v = RankVector {
+            frame_id: f.id,
+            stamp_ns: 0,
+            odometry_m: f.odometry_m,
+            class: f.class,
+            attribute: Attribute::Rgb,
+            values: vec![0.0],
+        };
+        ids.extend(a.push(v, 0).into_iter().map(|g| g.last_frame_id));
+    }
+    ids
 }
 
 impl Tally {
@@ -52,6 +90,7 @@ impl Tally {
             answered_correct: 0,
             per_pid: Vec::new(),
             newest: None,
+            frames: Vec::new(),
         }
     }
 
@@ -73,6 +112,18 @@ impl Tally {
         if self.newest.is_none_or(|(newest, _)| id > newest) {
             self.newest = Some((id, dataset_index));
         }
+    }
+
+    /// Ids of `expected` that never arrived here, as inclusive ranges of consecutive ones.
+    pub fn missing_among(&self, expected: &[u64]) -> Vec<(u64, u64)> {
+        let mut out: Vec<(u64, u64)> = Vec::new();
+        for &id in expected.iter().filter(|&&id| !self.contains(id)) {
+            match out.last_mut() {
+                Some((_, end)) if *end + 1 == id => *end = id,
+                _ => out.push((id, id)),
+            }
+        }
+        out
     }
 
     /// Ids seen in `other` that never arrived here, as inclusive ranges (a reply topic
@@ -224,6 +275,13 @@ impl Monitor {
                             let r = read_answer(&frame);
                             if let Ok(mut t) = tally.lock() {
                                 t.record_message(h.frame_id, h.publisher_pid, h.dataset_index);
+                                if topic == Topic::FrameRgb {
+                                    t.frames.push(SeenFrame {
+                                        id: h.frame_id,
+                                        odometry_m: h.odometry_m,
+                                        class: h.class(),
+                                    });
+                                }
                                 if let Some((predicted, truth)) = r.scored {
                                     t.score(predicted, truth);
                                 }
@@ -284,6 +342,29 @@ mod tests {
         assert_eq!(t.duplicates, 1);
         assert_eq!(t.missing(12), [(3, 4), (7, 8), (10, 11)]);
         assert_eq!(t.missing(3), []);
+    }
+
+    /// The graphs a run should have come from the graph service's own rule over the frames:
+    /// W = 3 without odometry, sequences across a class boundary none.
+    #[test]
+    fn expected_graphs_follow_the_sequence_rule_over_the_frames() {
+        let frame = |id, class| SeenFrame {
+            id,
+            odometry_m: f64::NAN,
+            class: Some(class),
+        };
+        let frames: Vec<SeenFrame> = (0..8).map(|id| frame(id, (id / 5) as u32)).collect();
+        let rule = gcnloc_shared::dataflow::SequenceRule {
+            window: 3,
+            spacing_m: 2.0,
+        };
+        // 0-1-2, 1-2-3, 2-3-4 in class 0; 5-6-7 in class 1; 3-4-5, 4-5-6 cross.
+        assert_eq!(expected_sequences(&frames, rule), [2, 3, 4, 7]);
+        let mut got = Tally::new();
+        for id in [2, 7] {
+            got.record(id);
+        }
+        assert_eq!(got.missing_among(&[2, 3, 4, 7]), [(3, 4)]);
     }
 
     #[test]

@@ -53,15 +53,30 @@ pub struct Kind {
     pub binary: &'static str,
     /// A source ends the pipeline when its replay is complete.
     pub is_source: bool,
-    /// A restarted process of it goes on after the newest frame the pipeline saw
-    /// (`--first-id`, `--resume-after`): the dataset source. A replay or a bridge in
-    /// publishes the ids it is given.
-    pub resumes: bool,
+    /// What a restarted process of it is told of the frames the pipeline saw before.
+    pub on_restart: OnRestart,
     /// An outside program: its command line (program, then its own arguments), instead of
     /// a gcnloc binary. Empty for gcnloc's services.
     pub command: &'static [String],
     /// Arguments of the binary before the entry's own (`gcnloc record`'s subcommand).
     pub subcommand: &'static [&'static str],
+}
+
+/// What a restarted process is told of the frames the pipeline saw before it, so that
+/// nothing is published twice or forgotten.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OnRestart {
+    /// Nothing: it takes what comes (a stage, a bridge in, which publishes the ids it is
+    /// given).
+    Nothing,
+    /// The dataset source goes on after the newest frame with the next id (`--first-id`,
+    /// `--resume-after`).
+    Resume,
+    /// A replay goes on after the newest frame the pipeline saw (`--after-frame ID`).
+    AfterFrame,
+    /// A bridge out is told how many frames the source had published (`--frames-before N`),
+    /// so that the far host counts against all of them.
+    FramesBefore,
 }
 
 impl Kind {
@@ -76,7 +91,7 @@ const SERVICE: Kind = Kind {
     name: "",
     binary: "",
     is_source: false,
-    resumes: false,
+    on_restart: OnRestart::Nothing,
     command: &[],
     subcommand: &[],
 };
@@ -87,7 +102,7 @@ pub const KINDS: &[Kind] = &[
         name: "source",
         binary: "gcnloc-source",
         is_source: true,
-        resumes: true,
+        on_restart: OnRestart::Resume,
         ..SERVICE
     },
     Kind {
@@ -125,6 +140,7 @@ pub const KINDS: &[Kind] = &[
         name: "replay",
         binary: "gcnloc",
         is_source: true,
+        on_restart: OnRestart::AfterFrame,
         subcommand: &["replay"],
         ..SERVICE
     },
@@ -155,6 +171,7 @@ pub const KINDS: &[Kind] = &[
     Kind {
         name: "bridge-out",
         binary: "gcnloc-bridge",
+        on_restart: OnRestart::FramesBefore,
         subcommand: &["out"],
         ..SERVICE
     },
@@ -458,7 +475,7 @@ fn outside(entry: &ServiceEntry, command: &[String]) -> Result<(&'static Kind, P
         name: Box::leak(entry.name.clone().into_boxed_str()),
         binary: "",
         is_source: false,
-        resumes: false,
+        on_restart: OnRestart::Nothing,
         command: Box::leak(command.to_vec().into_boxed_slice()),
         subcommand: &[],
     }));
@@ -571,7 +588,7 @@ mod tests {
         )
         .unwrap();
         let bridge = p.services[0].kind;
-        assert!(bridge.is_source && !bridge.resumes);
+        assert!(bridge.is_source && bridge.on_restart == OnRestart::Nothing);
         assert_eq!(
             (bridge.binary, bridge.subcommand),
             ("gcnloc-bridge", &["in"][..])
@@ -582,7 +599,7 @@ mod tests {
         assert!(e.contains("source and bridge-in are both sources"), "{e}");
         let p =
             parse("[[service]]\nname = \"source\"\n[[service]]\nname = \"bridge-out\"\n").unwrap();
-        assert!(p.services[0].kind.resumes);
+        assert_eq!(p.services[0].kind.on_restart, OnRestart::Resume);
     }
 
     /// The pipeline files we ship parse: the examples of the README and docs/deployment.md.

@@ -1,0 +1,289 @@
+//! The dataflow is data (issue 25): every process declares its ports, the launcher plans the
+//! pipeline from them, refuses a mis-wired one before anything starts, and an observer never
+//! holds the pipeline back. Real processes, the bundled frames, a map built and trained here.
+
+use gcnloc_tests::*;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::OnceLock;
+use std::time::Duration;
+
+/// A folder laid out like the repository for the shipped pipeline files (`pipelines/`,
+/// `maps/summer.gcnloc`, `data`, `clients`, `.venv`), with a map of the first 60 summer
+/// frames (RGB and Canny) and its default student: what `scripts/demo.sh` makes, smaller.
+fn demo_tree() -> &'static PathBuf {
+    static TREE: OnceLock<PathBuf> = OnceLock::new();
+    TREE.get_or_init(|| {
+        let root = temp_dir("dataflow-tree");
+        let summer = first_60("summer", "dataflow");
+        let s = format!("nordland:{}", summer.display());
+        std::fs::create_dir_all(root.join("maps")).unwrap();
+        std::fs::create_dir_all(root.join("pipelines")).unwrap();
+        let map = root.join("maps/summer.gcnloc");
+        let m = map.to_str().unwrap();
+        gcnloc(&["build-map", &s, "--attributes", "rgb,canny", "--out", m]);
+        gcnloc(&["train", &s, "--map", m, "--no-cache"]);
+        for link in ["data", "clients", ".venv"] {
+            std::os::unix::fs::symlink(repo().join(link), root.join(link)).unwrap();
+        }
+        for entry in std::fs::read_dir(repo().join("pipelines")).unwrap() {
+            let path = entry.unwrap().path();
+            std::fs::copy(
+                &path,
+                root.join("pipelines").join(path.file_name().unwrap()),
+            )
+            .unwrap();
+        }
+        root
+    })
+}
+
+fn check(pipeline: &Path, how: &[&str]) -> std::process::Output {
+    Command::new(bin("gcnloc"))
+        .args(["pipeline", "check"])
+        .arg(pipeline)
+        .args(how)
+        .output()
+        .unwrap()
+}
+
+/// Every shipped pipeline checks; its JSON lists the edges, each from the entry that
+/// declares the topic as an output to one that declares it as an input; its `--dot`
+/// renders with Graphviz.
+#[test]
+fn every_shipped_pipeline_checks_lists_its_edges_and_draws() {
+    let tree = demo_tree();
+    let mut checked = Vec::new();
+    for entry in std::fs::read_dir(tree.join("pipelines")).unwrap() {
+        let file = entry.unwrap().path();
+        let out = check(&file, &["--json"]);
+        assert!(
+            out.status.success(),
+            "{}: {}",
+            file.display(),
+            text(&out.stderr)
+        );
+        let plan: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let nodes = plan["nodes"].as_array().unwrap();
+        let declares = |name: &Value, topic: &Value, direction: &str| {
+            nodes.iter().any(|n| {
+                n["name"] == *name
+                    && n["ports"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .any(|p| p["topic"] == *topic && p["direction"] == direction)
+            })
+        };
+        let edges = plan["edges"].as_array().unwrap();
+        assert!(!edges.is_empty(), "{}: {plan}", file.display());
+        for e in edges {
+            assert!(declares(&e["from"], &e["topic"], "output"), "{e}");
+            assert!(declares(&e["to"], &e["topic"], "input"), "{e}");
+        }
+        let dot = check(&file, &["--dot"]);
+        assert!(dot.status.success(), "{}", text(&dot.stderr));
+        let mut render = Command::new("dot")
+            .arg("-Tsvg")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("Graphviz dot (scripts/setup.sh installs it)");
+        use std::io::Write as _;
+        render.stdin.take().unwrap().write_all(&dot.stdout).unwrap();
+        let svg = render.wait_with_output().unwrap();
+        assert!(svg.status.success(), "{}", text(&svg.stderr));
+        assert!(text(&svg.stdout).contains("<svg"), "{}", file.display());
+        checked.push((
+            file.file_name().unwrap().to_string_lossy().into_owned(),
+            plan,
+        ));
+    }
+    // The localizer: the map's default student reads the teacher's nearest images.
+    let (_, localize) = checked.iter().find(|(n, _)| n == "localize.toml").unwrap();
+    let edge = |topic: &str, from: &str, to: &str| {
+        localize["edges"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|e| e["topic"] == topic && e["from"] == from && e["to"] == to)
+    };
+    assert!(edge("images/rgb", "teacher", "graph"), "{localize}");
+    assert!(edge("images/canny", "teacher", "graph"), "{localize}");
+    assert!(edge("graph", "graph", "gcn"), "{localize}");
+    assert!(
+        checked.len() >= 6,
+        "{:?}",
+        checked.iter().map(|c| &c.0).collect::<Vec<_>>()
+    );
+}
+
+/// The outside-teacher pipeline of docs/clients.md, taken from the doc's own text, with the
+/// demo's map: its teacher publishes rank/rgb only, the map's student reads images/rgb and
+/// images/canny. It is refused before anything starts (it used to run to "every frame
+/// arrived once" with no localization and exit 0).
+#[test]
+fn the_documented_outside_teacher_with_the_demo_map_is_refused_naming_images_rgb() {
+    let tree = demo_tree();
+    let doc = std::fs::read_to_string(repo().join("docs/clients.md")).unwrap();
+    let start = doc
+        .find("```toml\n[[service]]\nname = \"py-teacher\"")
+        .expect("the outside teacher's pipeline in docs/clients.md");
+    let block = &doc[start + "```toml\n".len()..];
+    let block = &block[..block.find("```").unwrap()];
+    let file = tree.join("pipelines/outside-teacher.toml");
+    let ns = unique_namespace("docteacher");
+    std::fs::write(&file, format!("namespace = {:?}\n{block}", ns.as_str())).unwrap();
+    let out = Proc::spawn(Command::new(bin("gcnloc")).arg("run").arg(&file))
+        .finish(Duration::from_secs(60));
+    let err = refused_with(&out, "service \"graph\" reads images/rgb");
+    assert!(
+        err.contains("reads it") && err.contains("the teacher with --images K"),
+        "{err}"
+    );
+    // Nothing was started: no process of the pipeline left anything behind.
+    assert_no_shm_left(&ns);
+    let out = check(&file, &[]);
+    refused_with(&out, "which no service of the pipeline produces");
+}
+
+/// A pipeline whose producers publish nothing the readers need is refused at start, naming
+/// the entry, the topic and who could produce it: a teacher with `--images 0` under the
+/// default student, a graph of rank/depth nobody ranks.
+#[test]
+fn inputs_nobody_produces_are_refused_before_anything_starts() {
+    let tree = demo_tree();
+    let m = tree.join("maps/summer.gcnloc");
+    let m = m.to_str().unwrap();
+    let winter = format!("nordland:{}", nordland("winter").display());
+    let cases = [
+        (
+            format!("[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}, \"--images\", \"0\"]\n[[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n"),
+            "service \"graph\" reads images/rgb",
+        ),
+        (
+            format!("[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"graph\"\nargs = [\"--attributes\", \"rgb,depth\", \"--dim\", \"8\"]\n"),
+            "service \"graph\" reads rank/depth (--attributes)",
+        ),
+    ];
+    for (i, (services, expect)) in cases.iter().enumerate() {
+        let ns = unique_namespace(&format!("noproducer{i}"));
+        let file = tree.join(format!("pipelines/noproducer{i}.toml"));
+        std::fs::write(
+            &file,
+            format!(
+                "namespace = {:?}\n{services}[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {winter:?}, \"--end\", \"10\"]\n",
+                ns.as_str()
+            ),
+        )
+        .unwrap();
+        let out = Proc::spawn(Command::new(bin("gcnloc")).arg("run").arg(&file))
+            .finish(Duration::from_secs(60));
+        refused_with(&out, expect);
+        assert_no_shm_left(&ns);
+    }
+}
+
+/// An observer entry, an outside program with inputs and no outputs (here gcnloc's own
+/// recorder started as a `command`, reading lossy), runs under the launcher beside the
+/// pipeline: the run is exact and the observer saw the frames.
+#[test]
+fn an_observer_entry_with_no_outputs_runs() {
+    let dir = temp_dir("observer");
+    let ns = unique_namespace("observer");
+    let file = dir.join("seen.mcap");
+    let toml = format!(
+        "namespace = {:?}\n[[service]]\nname = \"logger\"\ncommand = [{:?}, \"record\", \"--out\", {:?}, \"--topics\", \"frame/canny\", \"--lossy\"]\ninputs = [{{ topic = \"frame/canny\", policy = \"lossy\", required = false }}]\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--end\", \"20\"]\n",
+        ns.as_str(),
+        bin("gcnloc"),
+        file,
+        format!("nordland:{}", nordland("summer").display())
+    );
+    let (summary, _) = run_pipeline(&dir, &toml, &[]);
+    assert_eq!(summary["outcome"], "exact", "{summary}");
+    assert_eq!(
+        summary_row(&summary, "topics", "topic", "frame/canny")["received"],
+        20,
+        "{summary}"
+    );
+    let size = std::fs::metadata(&file).map_or(0, |m| m.len());
+    assert!(size > 1000, "the observer recorded {size} bytes");
+    assert_no_shm_left(&ns);
+}
+
+/// A viewer that stops (SIGSTOP) while the pipeline runs, its buffers full: writers skip it,
+/// the run is exact and exits 0, and what the viewer missed is its own count (a blocking
+/// reader stopped so holds its writers back: `--stall-after 2` would call the source
+/// stalled and the run degraded).
+#[test]
+fn a_stopped_viewer_never_holds_the_pipeline_back() {
+    let dir = temp_dir("viewer");
+    let ns = unique_namespace("viewer");
+    let port = free_tcp_port();
+    let viewer = Proc::spawn(
+        Command::new(bin("gcnloc"))
+            .args([
+                "view",
+                "--namespace",
+                ns.as_str(),
+                "--topics",
+                "frame/rgb,frame/canny",
+            ])
+            .args(["--listen", &format!("127.0.0.1:{port}")]),
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let dataset = format!("nordland:{}", nordland("summer").display());
+    let toml = format!(
+        "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {dataset:?}, \"--end\", \"200\", \"--rate\", \"40\", \"--backpressure\", \"block\"]\n",
+        ns.as_str()
+    );
+    let pipeline = dir.join("p.toml");
+    std::fs::write(&pipeline, toml).unwrap();
+    let summary_file = dir.join("summary.json");
+    let run = Proc::spawn(
+        Command::new(bin("gcnloc"))
+            .arg("run")
+            .arg(&pipeline)
+            .arg("--summary-json")
+            .arg(&summary_file)
+            .args(["--stall-after", "2"]),
+    );
+    // The viewer takes the first second of frames (so it is attached to both writers), then
+    // stops with whatever fills its buffers.
+    std::thread::sleep(Duration::from_millis(3000));
+    // SAFETY: signals to a child this test started.
+    unsafe { libc::kill(viewer.pid() as i32, libc::SIGSTOP) };
+    let out = run.finish(Duration::from_secs(120));
+    unsafe { libc::kill(viewer.pid() as i32, libc::SIGCONT) };
+    let seen = viewer.terminate(Duration::from_secs(10));
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary_file).unwrap()).unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{summary}\n{}",
+        text(&out.stderr)
+    );
+    assert_eq!(summary["outcome"], "exact", "{summary}");
+    for topic in ["frame/rgb", "frame/canny"] {
+        assert_eq!(
+            summary_row(&summary, "topics", "topic", topic)["lost"],
+            0,
+            "{summary}"
+        );
+    }
+    let said = text(&seen.stderr);
+    let line = said
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("gcnloc view: ") && l.contains(" taken, "))
+        .unwrap_or_else(|| panic!("no status line: {said}"));
+    // `frame/rgb 40 taken, 20 skipped; frame/canny …`: the skipped counts.
+    let skipped: u64 = line
+        .split(" skipped")
+        .filter_map(|part| part.rsplit(' ').next()?.parse::<u64>().ok())
+        .sum();
+    assert!(skipped > 0, "{said}");
+    assert_no_shm_left(&ns);
+}
