@@ -212,10 +212,10 @@ fn an_observer_entry_with_no_outputs_runs() {
     assert_no_shm_left(&ns);
 }
 
-/// A viewer that stops (SIGSTOP) while the pipeline runs, its buffers full: writers skip it,
-/// the run is exact and exits 0, and what the viewer missed is its own count (a blocking
-/// reader stopped so holds its writers back: `--stall-after 2` would call the source
-/// stalled and the run degraded).
+/// A viewer that stops (SIGSTOP) for 2 s while the pipeline runs, its buffers full: writers
+/// skip it, the run is exact and exits 0, and what the viewer missed is its own count (a
+/// blocking reader stopped so would hold its writers back and miss nothing: `--stall-after
+/// 2` would call the source stalled and the run degraded).
 #[test]
 fn a_stopped_viewer_never_holds_the_pipeline_back() {
     let dir = temp_dir("viewer");
@@ -249,13 +249,15 @@ fn a_stopped_viewer_never_holds_the_pipeline_back() {
             .arg(&summary_file)
             .args(["--stall-after", "2"]),
     );
-    // The viewer takes the first second of frames (so it is attached to both writers), then
-    // stops with whatever fills its buffers.
-    std::thread::sleep(Duration::from_millis(3000));
+    // The viewer takes the first frames (so it is attached to both writers), then stops for
+    // 2 s with its buffers full (80 frames at 40 frames/s), then goes on: the frames after the
+    // pause tell it how many it missed.
+    std::thread::sleep(Duration::from_millis(2500));
     // SAFETY: signals to a child this test started.
     unsafe { libc::kill(viewer.pid() as i32, libc::SIGSTOP) };
-    let out = run.finish(Duration::from_secs(120));
+    std::thread::sleep(Duration::from_millis(2000));
     unsafe { libc::kill(viewer.pid() as i32, libc::SIGCONT) };
+    let out = run.finish(Duration::from_secs(120));
     let seen = viewer.terminate(Duration::from_secs(10));
     let summary: Value =
         serde_json::from_str(&std::fs::read_to_string(&summary_file).unwrap()).unwrap();

@@ -264,9 +264,11 @@ impl Ports {
         serde_json::from_str(text).map_err(|e| e.to_string())
     }
 
-    /// Prints the declaration for the launcher (`--ports`).
+    /// Prints the declaration for the launcher (`--ports`); a closed stdout is no error of
+    /// the process's.
     pub fn print(&self) {
-        println!("{}", self.to_json());
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), "{}", self.to_json());
     }
 }
 

@@ -169,23 +169,31 @@ impl Plan {
     /// The edges between `nodes`, checked (see the module docs).
     pub fn new(path: &Path, namespace: &str, nodes: Vec<Node>) -> Result<Self, PlanError> {
         let path = path.to_path_buf();
-        let mut writer: Vec<(Topic, usize)> = Vec::new();
+        // The writer of each topic: one entry that declares it for every input; an entry that
+        // only may write it (a bridge in without --topics: whatever the far side sends) yields
+        // to one that does.
+        let mut writer: Vec<(Topic, usize, bool)> = Vec::new();
         for (i, n) in nodes.iter().enumerate() {
             for p in n.ports.outputs() {
-                match writer.iter().find(|(t, _)| *t == p.topic) {
-                    Some(&(_, first)) if first != i => {
+                match writer.iter_mut().find(|(t, _, _)| *t == p.topic) {
+                    Some((_, first, required)) if *first != i && *required && p.required => {
                         return Err(PlanError::TwoWriters {
                             path,
                             topic: p.topic.name(),
-                            first: nodes[first].name.clone(),
+                            first: nodes[*first].name.clone(),
                             second: n.name.clone(),
-                        })
+                        });
                     }
-                    Some(_) => {}
-                    None => writer.push((p.topic, i)),
+                    Some((_, first, required)) => {
+                        if p.required && !*required {
+                            (*first, *required) = (i, true);
+                        }
+                    }
+                    None => writer.push((p.topic, i, p.required)),
                 }
             }
         }
+        let writer: Vec<(Topic, usize)> = writer.into_iter().map(|(t, w, _)| (t, w)).collect();
         let mut edges = Vec::new();
         for (to, n) in nodes.iter().enumerate() {
             for p in n.ports.inputs() {
@@ -251,11 +259,17 @@ impl Plan {
         out
     }
 
-    /// The entry that writes `topic`.
+    /// The entry that writes `topic` (one that declares it for every input before one that
+    /// only may write it).
     pub fn writer(&self, topic: Topic) -> Option<usize> {
-        self.nodes
-            .iter()
-            .position(|n| n.ports.outputs().any(|p| p.topic == topic))
+        let declares = |required: bool| {
+            self.nodes.iter().position(|n| {
+                n.ports
+                    .outputs()
+                    .any(|p| p.topic == topic && (p.required || !required))
+            })
+        };
+        declares(true).or_else(|| declares(false))
     }
 
     /// Whether the entry that writes `topic` publishes it for every input (a run in which it
@@ -712,6 +726,23 @@ mod tests {
             e.contains("frame/rgb would have two writers, \"source\" and \"mine\""),
             "{e}"
         );
+        // A bridge in that may bring any topic yields to the canny entry that makes one.
+        let nodes = vec![
+            node(
+                "bridge-in",
+                1,
+                dataflow::relay_in(&[Topic::FrameRgb, Topic::FrameCanny], false, "far"),
+            ),
+            node("canny", 1, dataflow::canny()),
+            node(
+                "mine",
+                1,
+                Ports::new(vec![dataflow::Port::input(Topic::FrameCanny)]),
+            ),
+        ];
+        let p = plan(nodes).unwrap();
+        assert_eq!(p.writer(Topic::FrameCanny), Some(1));
+        assert!(p.reads(2, 1) && !p.reads(2, 0));
         let nodes = vec![
             node("source", 1, dataflow::source(false, Policy::Block)),
             node(
