@@ -595,16 +595,17 @@ fn the_live_view_speaks_foxglove_websocket_to_an_outside_client() {
     let out = view.terminate(Duration::from_secs(30));
     let said = text(&out.stderr);
     assert!(out.status.success(), "{said}");
-    // The viewer is lossy (issue 25): the run is exact whatever it took, and what it took
-    // and what its writers skipped add up, topic by topic, to what the run published; the
-    // client got every message the viewer took.
+    // The viewer is lossy (issue 25): the run is exact whatever it took; what it took and
+    // the gaps it saw between them are at most what the run published, topic by topic (the
+    // frames skipped after the last one it took leave no gap it could see); the client got
+    // every message the viewer took.
     assert_eq!(v["outcome"], "exact", "{v}");
     for topic in ["frame/rgb", "frame/canny"] {
         let received = summary_row(&v, "topics", "topic", topic)["received"]
             .as_u64()
             .unwrap();
         let (taken, skipped) = viewer_count(&said, topic);
-        assert_eq!(taken + skipped, received, "{topic}: {said}");
+        assert!(taken > 0 && taken + skipped <= received, "{topic}: {said}");
         assert_eq!(got["counts"][topic], taken, "{topic}: {got}\n{said}");
     }
     drop(watch);

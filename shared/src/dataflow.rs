@@ -314,15 +314,16 @@ pub fn depth(stereo: bool) -> Ports {
 }
 
 /// `gcnloc-teacher`: the attribute images of `attributes` → `rank/<attribute>`, with
-/// `images/<attribute>` when `images` (the nearest map images) and the SVSL boxes' vectors
-/// when `boxes`. `why` says where the attributes come from (the map, `--attributes`).
-pub fn teacher(attributes: &[Attribute], images: bool, boxes: bool, why: &str) -> Ports {
+/// `images/<attribute>` when `images` says why (the nearest map images: `--images`, or the
+/// map's student reads them) and the SVSL boxes' vectors when `boxes`. `why` says where the
+/// attributes come from (the map, `--attributes`).
+pub fn teacher(attributes: &[Attribute], images: Option<&str>, boxes: bool, why: &str) -> Ports {
     let mut ports = Vec::new();
     for &a in attributes {
         ports.push(Port::input(Topic::frame(a)).because(why));
         ports.push(Port::output(Topic::Rank(a)).because(why));
-        if images {
-            ports.push(Port::output(Topic::Images(a)).because("--images"));
+        if let Some(images) = images {
+            ports.push(Port::output(Topic::Images(a)).because(images));
         }
         if boxes && a == Attribute::Rgb {
             for b in SVSL_BOX_IDS {
@@ -471,7 +472,12 @@ mod tests {
 
     #[test]
     fn a_declaration_survives_its_json() {
-        let t = teacher(&[Attribute::Rgb, Attribute::Canny], true, false, "the map");
+        let t = teacher(
+            &[Attribute::Rgb, Attribute::Canny],
+            Some("x"),
+            false,
+            "the map",
+        );
         let back = Ports::from_json(&t.to_json()).unwrap();
         assert_eq!(back, t);
         assert_eq!(

@@ -242,6 +242,11 @@ impl FromStr for Wake {
     }
 }
 
+/// How long a blocking publisher that was asked to stop still waits for a full reader: the
+/// launcher stops a pipeline once its monitor has seen the last frame, and a reader that is
+/// draining its input (a bridge out forwarding the end of a run) still takes it.
+const STOP_DELIVERY_GRACE: Duration = Duration::from_secs(1);
+
 /// How long a blocking publisher lets a new reader attach (once per new reader). 50 ms was
 /// too short on a loaded 2-core machine (a depth service busy with its model start lost its
 /// first frames in a test run); the cost is paid once per reader.
@@ -417,13 +422,14 @@ impl FrameOutput {
                 };
                 builder
                     .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-                    // While a reader is full, keep retrying but let a stop request through, and
-                    // stop burning the core after the first millisecond. A lossy reader (a
-                    // viewer) is skipped: it never holds the pipeline back.
+                    // While a reader is full, keep retrying, and stop burning the core after
+                    // the first millisecond. A stop request gives the reader a moment more (a
+                    // draining reader takes the last frames of a run) before the frame is let
+                    // go. A lossy reader (a viewer) is skipped: it never holds anyone back.
                     .set_backpressure_handler(move |info: &iceoryx2::port::BackpressureInfo| {
-                        if crate::signals::termination_requested()
-                            || lossy.is_lossy(info.receiver_port_id)
-                        {
+                        let stopping = crate::signals::termination_requested()
+                            && info.elapsed_time > STOP_DELIVERY_GRACE;
+                        if stopping || lossy.is_lossy(info.receiver_port_id) {
                             return BackpressureAction::DiscardData;
                         }
                         if info.elapsed_time > Duration::from_millis(1) {

@@ -95,9 +95,17 @@ fn run(args: Args) -> Result<(), Failure> {
         Some(_) => "--attributes".to_string(),
         None => format!("the map {} has it", args.map.display()),
     };
+    let images_why = match (args.images, images) {
+        (_, 0) => None,
+        (Some(_), _) => Some("--images".to_string()),
+        (None, k) => Some(format!(
+            "the student of {} reads the {k} nearest map images",
+            args.map.display()
+        )),
+    };
     let ports = Ports {
         map: Some(args.map.clone()),
-        ..dataflow::teacher(&wanted, images > 0, args.boxes, &why)
+        ..dataflow::teacher(&wanted, images_why.as_deref(), args.boxes, &why)
     };
     if args.service.declared(&ports) {
         return Ok(());

@@ -641,7 +641,12 @@ mod tests {
             node(
                 "teacher",
                 1,
-                dataflow::teacher(&[Attribute::Rgb, Attribute::Canny], true, false, "the map"),
+                dataflow::teacher(
+                    &[Attribute::Rgb, Attribute::Canny],
+                    Some("--images"),
+                    false,
+                    "the map",
+                ),
             ),
             node(
                 "graph",
@@ -699,7 +704,7 @@ mod tests {
     fn an_input_nobody_produces_is_refused_naming_who_could() {
         // The teacher without --images: the default student's graph has no node lists.
         let mut nodes = localizer();
-        nodes[2].ports = dataflow::teacher(&[Attribute::Rgb, Attribute::Canny], false, false, "m");
+        nodes[2].ports = dataflow::teacher(&[Attribute::Rgb, Attribute::Canny], None, false, "m");
         let e = plan(nodes).unwrap_err().to_string();
         assert!(
             e.contains("pipes/p.toml")
