@@ -11,7 +11,6 @@ mod dataset_info;
 /// The error of a command's work: anything that says what went wrong.
 pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
 mod host;
-mod launcher;
 mod map_info;
 mod offline;
 mod record;
@@ -19,6 +18,7 @@ mod replay;
 mod view;
 
 use clap::{Parser, Subcommand};
+use gcnloc_launcher as launcher;
 use gcnloc_shared::EXIT_BAD_INPUT;
 use std::path::PathBuf;
 use std::process::ExitCode;

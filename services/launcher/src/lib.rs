@@ -1,6 +1,9 @@
-//! `gcnloc run`: starts every service of a pipeline file, waits until each is ready, shows
-//! live progress, restarts crashed services with backoff, removes the shared memory of dead
-//! processes, and stops everything on Ctrl-C or when the source has finished.
+//! `gcnloc run`: plans a pipeline from the ports its entries declare ([`plan`]), starts every
+//! service of it, waits until each is ready, shows live progress, restarts crashed services
+//! with backoff, removes the shared memory of dead processes, stops everything on Ctrl-C or
+//! when the source has finished, and counts every topic against the source's frames
+//! ([`monitor`], `summary`). The `gcnloc` command's `run` and `pipeline check` are thin
+//! shells around [`run`] and [`plan::resolve`].
 
 mod display;
 pub mod monitor;
@@ -524,7 +527,7 @@ impl Ctx<'_> {
     fn expected(
         &self,
         topic: Topic,
-        tally: &crate::launcher::monitor::Tally,
+        tally: &crate::monitor::Tally,
         monitors: &[Monitor],
     ) -> (u64, Vec<(u64, u64)>) {
         // Graphs and their answers: the sequences the graph service's own rule makes of the
