@@ -289,3 +289,125 @@ fn a_stopped_viewer_never_holds_the_pipeline_back() {
     assert!(skipped > 0, "{said}");
     assert_no_shm_left(&ns);
 }
+
+/// Refused before anything starts, each naming what is wrong: a `--summary-json` into a
+/// folder that does not exist (it used to fail after the whole run), an outside entry that
+/// declares the source's `frame/rgb` as its output (a second writer), and outside entries
+/// that read each other in a cycle (it used to time out waiting for readiness, the cycle
+/// never named).
+#[test]
+fn a_missing_summary_folder_a_second_writer_and_a_cycle_are_refused_at_start() {
+    let dir = temp_dir("refused");
+    let dataset = format!("nordland:{}", nordland("summer").display());
+    let source = format!(
+        "[[service]]\nname = \"source\"\nargs = [\"--dataset\", {dataset:?}, \"--end\", \"5\"]\n"
+    );
+    let run = |name: &str, toml: String, extra: &[&str]| {
+        let ns = unique_namespace(name);
+        let file = dir.join(format!("{name}.toml"));
+        std::fs::write(&file, format!("namespace = {:?}\n{toml}", ns.as_str())).unwrap();
+        let out = Proc::spawn(
+            Command::new(bin("gcnloc"))
+                .arg("run")
+                .arg(&file)
+                .args(extra),
+        )
+        .finish(Duration::from_secs(60));
+        assert_no_shm_left(&ns);
+        out
+    };
+    let missing = dir.join("no/such/folder/summary.json");
+    let out = run(
+        "summary",
+        source.clone(),
+        &["--summary-json", missing.to_str().unwrap()],
+    );
+    refused_with(&out, "the folder");
+    assert!(
+        text(&out.stderr).contains("no/such/folder"),
+        "{}",
+        text(&out.stderr)
+    );
+    let out = run(
+        "writer",
+        format!("{source}[[service]]\nname = \"fake-camera\"\ncommand = [\"sleep\", \"30\"]\noutputs = [\"frame/rgb\"]\n"),
+        &[],
+    );
+    refused_with(
+        &out,
+        "frame/rgb would have two writers, \"source\" and \"fake-camera\"",
+    );
+    let out = run(
+        "cycle",
+        format!(
+            "{source}[[service]]\nname = \"a\"\ncommand = [\"sleep\", \"30\"]\ninputs = [\"frame/rgb\", \"graph\"]\noutputs = [\"rank/rgb\"]\n\
+             [[service]]\nname = \"b\"\ncommand = [\"sleep\", \"30\"]\ninputs = [\"rank/rgb\"]\noutputs = [\"graph\"]\n"
+        ),
+        &[],
+    );
+    refused_with(&out, "in a cycle: a → (rank/rgb) → b → (graph) → a");
+}
+
+/// A blocking reader outside the pipeline (`gcnloc record` started by hand) that stops
+/// (SIGSTOP) holds the pipeline back: the launcher says which reader it waits for and does
+/// not kill the healthy writer; once the recorder goes on, the run ends exact. A recorder
+/// killed with SIGKILL instead is released within a second (its ports cleaned up), and the
+/// run goes on, exact, no writer restarted.
+#[test]
+fn an_outside_reader_that_stops_or_dies_never_gets_a_healthy_writer_killed() {
+    let dataset = format!("nordland:{}", nordland("summer").display());
+    for (case, sig) in [("stop", libc::SIGSTOP), ("kill", libc::SIGKILL)] {
+        let dir = temp_dir(&format!("outside-{case}"));
+        let ns = unique_namespace(&format!("outside{case}"));
+        let recorder = Proc::spawn(
+            Command::new(bin("gcnloc"))
+                .args([
+                    "record",
+                    "--namespace",
+                    ns.as_str(),
+                    "--topics",
+                    "frame/rgb",
+                ])
+                .arg("--out")
+                .arg(dir.join("r.mcap")),
+        );
+        std::thread::sleep(Duration::from_millis(500));
+        let toml = format!(
+            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {dataset:?}, \"--end\", \"120\", \"--rate\", \"40\", \"--backpressure\", \"block\"]\n",
+            ns.as_str()
+        );
+        let pipeline = dir.join("p.toml");
+        std::fs::write(&pipeline, toml).unwrap();
+        let summary = dir.join("summary.json");
+        let run = Proc::spawn(
+            Command::new(bin("gcnloc"))
+                .arg("run")
+                .arg(&pipeline)
+                .arg("--summary-json")
+                .arg(&summary)
+                .args(["--stall-after", "2"]),
+        );
+        std::thread::sleep(Duration::from_millis(1500));
+        // SAFETY: signals to a child this test started.
+        unsafe { libc::kill(recorder.pid() as i32, sig) };
+        if sig == libc::SIGSTOP {
+            // Longer than --stall-after: the launcher has had the time to judge the source.
+            std::thread::sleep(Duration::from_secs(5));
+            unsafe { libc::kill(recorder.pid() as i32, libc::SIGCONT) };
+        }
+        let out = run.finish(Duration::from_secs(120));
+        let err = text(&out.stderr);
+        let v: Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+        assert_eq!(out.status.code(), Some(0), "{case}: {v}\n{err}");
+        assert_eq!(v["outcome"], "exact", "{case}: {v}");
+        if sig == libc::SIGSTOP {
+            assert!(
+                err.contains("for a reader outside the pipeline: frame/rgb")
+                    && err.contains("record-0 (pid"),
+                "{err}"
+            );
+        }
+        let _ = recorder.terminate(Duration::from_secs(10));
+        assert_no_shm_left(&ns);
+    }
+}

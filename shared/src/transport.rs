@@ -323,6 +323,23 @@ pub fn frame_publishers(
     Ok(data.dynamic_config().number_of_publishers())
 }
 
+/// How many readers of a frame topic can hold its writers back now: its subscribers but the
+/// lossy ones (the launcher's test for a reader outside the pipeline).
+pub fn blocking_readers(
+    node: &Node<ipc::Service>,
+    ns: &Namespace,
+    topic: Topic,
+) -> Result<usize, TransportError> {
+    use iceoryx2::service::port_factory::PortFactory as _;
+    let (_, data, _) = frame_ports(node, ns, topic)?;
+    let mut n = 0;
+    data.dynamic_config().list_subscribers(|d| {
+        n += (d.subscriber_name.as_str() != LOSSY_READER) as usize;
+        CallbackProgression::Continue
+    });
+    Ok(n)
+}
+
 /// Pixels of the frame size an image output is first sized for (the paper's 1080 × 800
 /// RobotCar frames); a larger frame grows the segment on demand.
 pub const EXPECTED_FRAME_PIXELS: usize = 1080 * 800;

@@ -401,6 +401,7 @@ impl Ctx<'_> {
         ));
 
         let mut last_plain = Instant::now();
+        let mut last_cleanup = Instant::now();
         let mut drain_since: Option<Instant> = None;
         loop {
             if termination_requested() {
@@ -410,6 +411,12 @@ impl Ctx<'_> {
             }
             self.collect_stats();
             self.supervise(monitors)?;
+            // What a dead reader outside the pipeline (a recorder killed by hand) holds is
+            // released within a second, so its writers go on.
+            if last_cleanup.elapsed() > Duration::from_secs(1) {
+                let _ = self.node.try_cleanup_dead_nodes();
+                last_cleanup = Instant::now();
+            }
             self.find_stalls();
             self.show(monitors, &mut last_plain);
             let sources_done = self
@@ -840,6 +847,35 @@ impl Ctx<'_> {
             if held_back {
                 continue;
             }
+            // A reader that died (outside the pipeline: a recorder started by hand) holds its
+            // writers back until its ports are released; then the writer goes on.
+            if self.node.try_cleanup_dead_nodes().cleanups > 0 {
+                inc.excused = now;
+                continue;
+            }
+            // A blocking reader outside the pipeline that takes nothing (stopped, or too
+            // slow) holds a healthy writer back: said once, and the writer is not killed for
+            // it (restarting it would not help).
+            if let Some(outside) = self.outside_reader(producer) {
+                let inst = &mut self.instances[idx];
+                let Some(inc) = inst.incarnations.last_mut() else {
+                    continue;
+                };
+                inc.stalled = true;
+                let what = format!(
+                    "gcnloc run: {} (pid {}) has waited {:.0} s for a reader outside the \
+                     pipeline: {outside}; it is not restarted (stop or resume that reader)",
+                    inst.label,
+                    inc.pid,
+                    quiet.as_secs_f64()
+                );
+                self.console.line(&what);
+                continue;
+            }
+            let inst = &mut self.instances[idx];
+            let Some(inc) = inst.incarnations.last_mut() else {
+                continue;
+            };
             inc.stalled = true;
             inst.stalls += 1;
             let what = format!(
@@ -859,6 +895,48 @@ impl Ctx<'_> {
                 OnStall::Report => self.console.line(&what),
             }
         }
+    }
+
+    /// A blocking reader of one of `node`'s topics that is none of the pipeline's (nor the
+    /// launcher's monitor), described with the processes outside the pipeline that could be
+    /// it; `None` when every blocking reader is the pipeline's.
+    fn outside_reader(&self, node: usize) -> Option<String> {
+        let ns = &self.pipeline.namespace;
+        let topic = self.plan.nodes[node]
+            .ports
+            .output_topics()
+            .into_iter()
+            .find(|&t| {
+                let ours = 1 + self
+                    .plan
+                    .edges
+                    .iter()
+                    .filter(|e| e.topic == t && e.policy == gcnloc_shared::dataflow::Policy::Block)
+                    .map(|e| self.plan.nodes[e.to].instances as usize)
+                    .sum::<usize>();
+                gcnloc_shared::transport::blocking_readers(&self.node, ns, t)
+                    .is_ok_and(|n| n > ours)
+            })?;
+        let ours: Vec<u32> = self
+            .instances
+            .iter()
+            .flat_map(|i| i.incarnations.iter().map(|c| c.pid))
+            .chain([std::process::id()])
+            .collect();
+        let others: Vec<String> = alive_nodes(ns)
+            .unwrap_or_default()
+            .into_iter()
+            .filter(|n| !ours.contains(&n.pid))
+            .map(|n| format!("{} (pid {})", n.name, n.pid))
+            .collect();
+        Some(format!(
+            "{} has a reader that is not in the pipeline file ({})",
+            topic.name(),
+            match others.is_empty() {
+                true => "no other process of the namespace is alive".to_string(),
+                false => others.join(", "),
+            }
+        ))
     }
 
     /// Reaps exited children: a finished source is done, bad input fails the run, anything
