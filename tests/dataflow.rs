@@ -212,6 +212,37 @@ fn an_observer_entry_with_no_outputs_runs() {
     assert_no_shm_left(&ns);
 }
 
+/// Starts `gcnloc run` on canny and the source (the first `frames` bundled summer frames at 40
+/// frames/s, blocking: a full blocking reader holds the source back) with `--stall-after 2`;
+/// returns the launcher and where its summary will be.
+fn paced_canny_run(
+    dir: &Path,
+    ns: &gcnloc_shared::topics::Namespace,
+    frames: usize,
+) -> (Proc, PathBuf) {
+    let dataset = format!("nordland:{}", nordland("summer").display());
+    let toml = format!(
+        "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {dataset:?}, \"--end\", \"{frames}\", \"--rate\", \"40\", \"--backpressure\", \"block\"]\n",
+        ns.as_str()
+    );
+    let pipeline = dir.join("p.toml");
+    std::fs::write(&pipeline, toml).unwrap();
+    let summary = dir.join("summary.json");
+    let run = Proc::spawn(
+        Command::new(bin("gcnloc"))
+            .arg("run")
+            .arg(&pipeline)
+            .arg("--summary-json")
+            .arg(&summary)
+            .args(["--stall-after", "2"]),
+    );
+    (run, summary)
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
 /// A viewer that stops (SIGSTOP) for 2 s while the pipeline runs, its buffers full: writers
 /// skip it, the run is exact and exits 0, and what the viewer missed is its own count (a
 /// blocking reader stopped so would hold its writers back and miss nothing: `--stall-after
@@ -233,22 +264,7 @@ fn a_stopped_viewer_never_holds_the_pipeline_back() {
             .args(["--listen", &format!("127.0.0.1:{port}")]),
     );
     std::thread::sleep(Duration::from_millis(500));
-    let dataset = format!("nordland:{}", nordland("summer").display());
-    let toml = format!(
-        "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {dataset:?}, \"--end\", \"200\", \"--rate\", \"40\", \"--backpressure\", \"block\"]\n",
-        ns.as_str()
-    );
-    let pipeline = dir.join("p.toml");
-    std::fs::write(&pipeline, toml).unwrap();
-    let summary_file = dir.join("summary.json");
-    let run = Proc::spawn(
-        Command::new(bin("gcnloc"))
-            .arg("run")
-            .arg(&pipeline)
-            .arg("--summary-json")
-            .arg(&summary_file)
-            .args(["--stall-after", "2"]),
-    );
+    let (run, summary_file) = paced_canny_run(&dir, &ns, 200);
     // The viewer takes the first frames (so it is attached to both writers), then stops for
     // 2 s with its buffers full (80 frames at 40 frames/s), then goes on: the frames after the
     // pause tell it how many it missed.
@@ -259,8 +275,7 @@ fn a_stopped_viewer_never_holds_the_pipeline_back() {
     unsafe { libc::kill(viewer.pid() as i32, libc::SIGCONT) };
     let out = run.finish(Duration::from_secs(120));
     let seen = viewer.terminate(Duration::from_secs(10));
-    let summary: Value =
-        serde_json::from_str(&std::fs::read_to_string(&summary_file).unwrap()).unwrap();
+    let summary = read_json(&summary_file);
     assert_eq!(
         out.status.code(),
         Some(0),
@@ -355,7 +370,6 @@ fn a_missing_summary_folder_a_second_writer_and_a_cycle_are_refused_at_start() {
 /// run goes on, exact, no writer restarted.
 #[test]
 fn an_outside_reader_that_stops_or_dies_never_gets_a_healthy_writer_killed() {
-    let dataset = format!("nordland:{}", nordland("summer").display());
     for (case, sig) in [("stop", libc::SIGSTOP), ("kill", libc::SIGKILL)] {
         let dir = temp_dir(&format!("outside-{case}"));
         let ns = unique_namespace(&format!("outside{case}"));
@@ -372,21 +386,7 @@ fn an_outside_reader_that_stops_or_dies_never_gets_a_healthy_writer_killed() {
                 .arg(dir.join("r.mcap")),
         );
         std::thread::sleep(Duration::from_millis(500));
-        let toml = format!(
-            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {dataset:?}, \"--end\", \"120\", \"--rate\", \"40\", \"--backpressure\", \"block\"]\n",
-            ns.as_str()
-        );
-        let pipeline = dir.join("p.toml");
-        std::fs::write(&pipeline, toml).unwrap();
-        let summary = dir.join("summary.json");
-        let run = Proc::spawn(
-            Command::new(bin("gcnloc"))
-                .arg("run")
-                .arg(&pipeline)
-                .arg("--summary-json")
-                .arg(&summary)
-                .args(["--stall-after", "2"]),
-        );
+        let (run, summary) = paced_canny_run(&dir, &ns, 120);
         std::thread::sleep(Duration::from_millis(1500));
         // SAFETY: signals to a child this test started.
         unsafe { libc::kill(recorder.pid() as i32, sig) };
@@ -397,7 +397,7 @@ fn an_outside_reader_that_stops_or_dies_never_gets_a_healthy_writer_killed() {
         }
         let out = run.finish(Duration::from_secs(120));
         let err = text(&out.stderr);
-        let v: Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+        let v = read_json(&summary);
         assert_eq!(out.status.code(), Some(0), "{case}: {v}\n{err}");
         assert_eq!(v["outcome"], "exact", "{case}: {v}");
         if sig == libc::SIGSTOP {

@@ -177,16 +177,15 @@ fn a_killed_source_resumes_where_it_stopped_and_nothing_is_counted_twice() {
     assert_no_shm_left(&ns);
 }
 
-/// Issue 18, point 4, under a fault: host B's bridge in is killed with SIGKILL mid-run (two
-/// launchers over loopback TCP). Host B's launcher restarts it; host A's bridge out finds the
-/// far side gone, waits for it and goes on. Host B still counts against host A's source:
-/// every frame is received or counted lost, none twice, and the run says degraded (exit 3);
-/// host A's own run is exact.
-#[test]
-fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_source() {
-    let frames = 120;
-    let (na, nb) = (unique_namespace("bra"), unique_namespace("brb"));
-    let dir = temp_dir("bridge-kill");
+/// Two pipelines over loopback TCP, in folders of their own: host A (a bridge out of
+/// frame/rgb and the source, `frames` of them at `rate` frames/s) and host B (canny and a
+/// bridge in). Returns the namespaces and pipeline files of A and B.
+fn two_hosts(tag: &str, frames: usize, rate: u32) -> (Namespace, Namespace, PathBuf, PathBuf) {
+    let (na, nb) = (
+        unique_namespace(&format!("{tag}a")),
+        unique_namespace(&format!("{tag}b")),
+    );
+    let dir = temp_dir(tag);
     let (dir_a, dir_b) = (dir.join("a"), dir.join("b"));
     for d in [&dir_a, &dir_b] {
         std::fs::create_dir_all(d).unwrap();
@@ -201,7 +200,7 @@ fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_sourc
                 strings(&["--listen", &endpoint, "--topics", "frame/rgb"]),
                 1,
             ),
-            ("source", source(frames, 40, "block"), 1),
+            ("source", source(frames, rate, "block"), 1),
         ],
     );
     let pb = pipeline(
@@ -212,6 +211,18 @@ fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_sourc
             ("bridge-in", strings(&["--connect", &endpoint]), 1),
         ],
     );
+    (na, nb, pa, pb)
+}
+
+/// Issue 18, point 4, under a fault: host B's bridge in is killed with SIGKILL mid-run (two
+/// launchers over loopback TCP). Host B's launcher restarts it; host A's bridge out finds the
+/// far side gone, waits for it and goes on. Host B still counts against host A's source:
+/// every frame is received or counted lost, none twice, and the run says degraded (exit 3);
+/// host A's own run is exact.
+#[test]
+fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_source() {
+    let frames = 120;
+    let (na, nb, pa, pb) = two_hosts("br", frames, 40);
     let watch = StatsWatch::open(&nb);
     let host_b = run(&pb, &[]);
     let host_a = run(&pa, &[]);
@@ -262,33 +273,7 @@ fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_sourc
 #[test]
 fn a_killed_bridge_out_leaves_host_b_counting_host_as_frames_lost() {
     let frames = 300;
-    let (na, nb) = (unique_namespace("boa"), unique_namespace("bob"));
-    let dir = temp_dir("bridge-out-kill");
-    let (dir_a, dir_b) = (dir.join("a"), dir.join("b"));
-    for d in [&dir_a, &dir_b] {
-        std::fs::create_dir_all(d).unwrap();
-    }
-    let endpoint = format!("tcp/127.0.0.1:{}", free_tcp_port());
-    let pa = pipeline(
-        &dir_a,
-        &na,
-        &[
-            (
-                "bridge-out",
-                strings(&["--listen", &endpoint, "--topics", "frame/rgb"]),
-                1,
-            ),
-            ("source", source(frames, 100, "block"), 1),
-        ],
-    );
-    let pb = pipeline(
-        &dir_b,
-        &nb,
-        &[
-            ("canny", vec![], 1),
-            ("bridge-in", strings(&["--connect", &endpoint]), 1),
-        ],
-    );
+    let (na, nb, pa, pb) = two_hosts("bo", frames, 100);
     let watch = StatsWatch::open(&na);
     let host_b = run(&pb, &[]);
     let host_a = run(&pa, &[]);

@@ -116,7 +116,10 @@ enum Cmd {
     /// Record the topics of a running pipeline (namespace) into an MCAP file until SIGINT,
     /// SIGTERM or --seconds: images as Foxglove RawImage, vectors, graphs and localizations
     /// as JSON with JSON schemas, each with its gcnloc header; zstd chunks, streamed to disk,
-    /// summary and index written at the end. Exit 2 on a file it cannot create.
+    /// summary and index written at the end. Exit 2 on a file it cannot create. Lossless by
+    /// default (a recording must be complete: a recorder that cannot keep up holds the
+    /// pipeline back); with --lossy it never holds the pipeline back and counts what it
+    /// missed itself.
     Record(record::RecordArgs),
     /// Publish a recording's messages (`gcnloc record`) back on their topics with their
     /// headers, as fast as the readers take them or at --rate times the recorded pace, so a
@@ -126,7 +129,9 @@ enum Cmd {
     /// Show a running pipeline live in Foxglove: a WebSocket server of Foxglove's protocol
     /// (foxglove.websocket.v1) with every topic as a channel — the frames and attribute images
     /// as RawImage, the localizations (predicted place, probability, top five, truth) and
-    /// the teacher's vectors as JSON. See docs/clients.md.
+    /// the teacher's vectors as JSON. See docs/clients.md. Its readers are lossy: writers skip
+    /// the viewer while it is full, so it never holds the pipeline back, and its status line
+    /// says, topic by topic, what it took and what it missed.
     View(view::ViewArgs),
     /// Look at a map bundle: its id, classes, teacher, attributes and settings, student, and
     /// every map frame with its file and class.
@@ -299,6 +304,18 @@ fn parse_namespace(s: &str) -> Result<gcnloc_shared::topics::Namespace, String> 
     gcnloc_shared::topics::Namespace::new(s).map_err(|e| e.to_string())
 }
 
+/// A pipeline file, with `gcnloc run --record FILE`'s recorder when given.
+fn load_pipeline(
+    path: &std::path::Path,
+    record: Option<&std::path::Path>,
+) -> Result<launcher::pipeline::Pipeline, launcher::pipeline::PipelineError> {
+    let mut pipeline = launcher::pipeline::Pipeline::load(path)?;
+    if let Some(file) = record {
+        pipeline.record_to(file)?;
+    }
+    Ok(pipeline)
+}
+
 fn main() -> ExitCode {
     keep_large_allocations_in_the_heap();
     let cli = Cli::parse();
@@ -313,7 +330,7 @@ fn main() -> ExitCode {
             on_stall,
             record,
         } => {
-            let mut pipeline = match launcher::pipeline::Pipeline::load(&pipeline) {
+            let mut pipeline = match load_pipeline(&pipeline, record.as_deref()) {
                 Ok(p) => p,
                 Err(e) => {
                     eprintln!("gcnloc run: {e}");
@@ -322,12 +339,6 @@ fn main() -> ExitCode {
             };
             if let Some(ns) = namespace {
                 pipeline.namespace = ns;
-            }
-            if let Some(file) = &record {
-                if let Err(e) = pipeline.record_to(file) {
-                    eprintln!("gcnloc run: {e}");
-                    return ExitCode::from(2);
-                }
             }
             if !(stall_after.is_finite() && stall_after >= 0.0) {
                 eprintln!("gcnloc run: --stall-after must be 0 or a positive number of seconds, not {stall_after}");
@@ -358,19 +369,13 @@ fn main() -> ExitCode {
                     record,
                 },
         } => {
-            let mut pipeline = match launcher::pipeline::Pipeline::load(&pipeline) {
+            let pipeline = match load_pipeline(&pipeline, record.as_deref()) {
                 Ok(p) => p,
                 Err(e) => {
                     eprintln!("gcnloc pipeline check: {e}");
                     return ExitCode::from(2);
                 }
             };
-            if let Some(file) = &record {
-                if let Err(e) = pipeline.record_to(file) {
-                    eprintln!("gcnloc pipeline check: {e}");
-                    return ExitCode::from(2);
-                }
-            }
             match launcher::plan::resolve(&pipeline, &bin_dir.unwrap_or_else(host::bin_dir)) {
                 Ok(plan) if json => {
                     let text = serde_json::to_string_pretty(&plan.json()).expect("plain data");
