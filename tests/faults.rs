@@ -302,6 +302,71 @@ fn a_killed_bridge_out_leaves_host_b_counting_host_as_frames_lost() {
     assert_no_shm_left(&nb);
 }
 
+/// Issue 25, point 5: a replay entry killed with SIGKILL mid-run is restarted after the
+/// newest frame the pipeline saw (`--after-frame`), not from the beginning of the recording
+/// (13–15 duplicates per topic before): no frame arrives twice, every recorded frame arrives
+/// or is counted lost.
+#[test]
+fn a_restarted_replay_goes_on_after_the_last_frame_nothing_twice() {
+    let frames = 80;
+    let dir = temp_dir("replay-kill");
+    let recording = dir.join("run.mcap");
+    let ns = unique_namespace("replayrec");
+    let p = pipeline(
+        &dir,
+        &ns,
+        &[
+            ("canny", vec![], 1),
+            ("source", source(frames, 20, "block"), 1),
+        ],
+    );
+    let out = run(&p, &["--record", recording.to_str().unwrap()]).finish(Duration::from_secs(120));
+    assert_eq!(out.status.code(), Some(0), "{}", out_text(&out));
+    let ns = unique_namespace("replaykill");
+    let replay_dir = dir.join("replay");
+    std::fs::create_dir_all(&replay_dir).unwrap();
+    let p = pipeline(
+        &replay_dir,
+        &ns,
+        &[
+            ("canny", vec![], 1),
+            (
+                "replay",
+                strings(&[
+                    recording.to_str().unwrap(),
+                    "--topics",
+                    "frame/rgb",
+                    "--rate",
+                    "1",
+                ]),
+                1,
+            ),
+        ],
+    );
+    let watch = StatsWatch::open(&ns);
+    let launcher = run(&p, &[]);
+    let first = watch.wait_for("the replay at frame 20", Duration::from_secs(60), |m| {
+        m.service_name() == "replay" && m.published >= 20
+    });
+    signal(first.pid, libc::SIGKILL);
+    drop(watch);
+    let out = launcher.finish(Duration::from_secs(120));
+    assert_eq!(out.status.code(), Some(3), "{}", out_text(&out));
+    let s = summary(&p);
+    assert_eq!(u(&service(&s, "replay")["restarts"]), 1, "{s}");
+    for name in ["frame/rgb", "frame/canny"] {
+        let t = topic(&s, name);
+        assert_eq!(u(&t["duplicates"]), 0, "{name}: {t}");
+        assert_eq!(u(&t["expected"]), frames as u64, "{name}: {t}");
+        assert_eq!(
+            u(&t["received"]) + u(&t["lost"]),
+            frames as u64,
+            "{name}: {t}"
+        );
+    }
+    assert_no_shm_left(&ns);
+}
+
 /// Case 3 for a filter: the counters of a killed canny come from what the launcher received
 /// from it, so its row adds up to the topic's.
 #[test]
