@@ -265,21 +265,45 @@ fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_sourc
     assert_no_shm_left(&nb);
 }
 
-/// Issue 25, point 3: host A's bridge out is killed with SIGKILL mid-run. Host A restarts it
-/// (its source does not wait for the dead one meanwhile: exit 3, restarted), and the new
-/// bridge out is told how many frames the source had published, so host B counts against all
-/// of host A's frames: the ones that went by while no bridge out was there are lost on host B,
-/// none twice, and host B's run is degraded (exit 3), not exact.
+/// Issue 25, point 3: host A's bridge out is killed with SIGKILL 20 frames before the end.
+/// Host A restarts it (its source does not wait for the dead one, and publishes its last
+/// frames before the new bridge out is up: exit 3, restarted), and the new bridge out is
+/// told how many frames the source had published, so host B counts against all of host A's
+/// frames: the ones that went by while no bridge out was there are lost on host B, none
+/// twice, and host B's run is degraded (exit 3). It used to be exact on host B, counted
+/// against the frames that had arrived.
 #[test]
 fn a_killed_bridge_out_leaves_host_b_counting_host_as_frames_lost() {
+    use gcnloc_shared::dataflow::Policy;
+    use gcnloc_shared::topics::Topic;
+    use gcnloc_shared::transport::{FrameInput, Wake};
     let frames = 300;
     let (na, nb, pa, pb) = two_hosts("bo", frames, 100);
     let watch = StatsWatch::open(&na);
     let host_b = run(&pb, &[]);
     let host_a = run(&pa, &[]);
-    let bridge = watch.wait_for("host A's bridge out at 30", Duration::from_secs(60), |m| {
-        m.service_name() == "bridge-out" && m.processed >= 30
+    let bridge = watch.wait_for("host A's bridge out", Duration::from_secs(60), |m| {
+        m.service_name() == "bridge-out"
     });
+    // The test's own lossy reader of host A's frames (it holds nobody back) says when the
+    // source is near its end: the bridge out dies with 20 frames to go, which the source
+    // publishes (0.2 s) before a new bridge out is up.
+    let node = test_node("test-frames", &na);
+    let mut seen =
+        FrameInput::open_with(&node, &na, Topic::FrameRgb, Policy::Lossy, Wake::Park).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while seen
+        .next(Duration::from_millis(100))
+        .unwrap()
+        .is_none_or(|f| f.header().frame_id < frames as u64 - 20)
+    {
+        assert!(
+            Instant::now() < deadline,
+            "host A's source never got near its end"
+        );
+    }
+    drop(seen);
+    drop(node);
     signal(bridge.pid, libc::SIGKILL);
     watch.wait_for("a restarted bridge out", Duration::from_secs(30), |m| {
         m.service_name() == "bridge-out" && m.pid != bridge.pid

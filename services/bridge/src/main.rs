@@ -456,6 +456,15 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
     if unsent > 0 {
         eprintln!("gcnloc-bridge out: {unsent} messages not forwarded: no bridge in took them");
     }
+    // A restarted bridge out stopped before it saw the far side (at the end of a run): the
+    // far side still has to hear how many frames the source published.
+    let until = Instant::now() + Duration::from_secs_f64(a.end_timeout);
+    while !far_side && a.frames_before > 0 && Instant::now() < until {
+        far_side = far_side_listens(&links[0].publisher)?;
+        if !far_side {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
     if far_side {
         if topics.contains(&Topic::FrameRgb) && a.frames_before > 0 {
             sent.frames = Some(sent.frames.unwrap_or(0).max(a.frames_before));

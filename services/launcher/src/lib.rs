@@ -453,6 +453,15 @@ impl Ctx<'_> {
         if since.elapsed() > DRAIN_MAX {
             return true;
         }
+        // A process being restarted gets to finish its work first (a bridge out tells the far
+        // host what the source published: stopped while starting, it would tell nothing).
+        let restarting = self
+            .instances
+            .iter()
+            .any(|i| !i.kind.is_source && matches!(i.phase, Phase::Backoff(_) | Phase::Starting));
+        if restarting {
+            return false;
+        }
         // The source's last message (Finished) gives the exact count; it was sent before the
         // process exited but may be read a moment after the exit was seen.
         let counted = self
