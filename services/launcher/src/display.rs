@@ -1,16 +1,20 @@
 //! What `gcnloc run` shows while it runs: a progress bar per service on a terminal, a plain
 //! line per service every 2 s otherwise.
 
-use super::*;
+use crate::monitor::Monitor;
+use crate::{Instance, Phase};
+use gcnloc_shared::messages::{ServiceState, StatsMessage};
+use indicatif::MultiProgress;
+use std::time::{Duration, Instant};
 
 /// Where output lines go: above the progress bars on a terminal, plain stderr otherwise.
 #[derive(Clone)]
-pub(super) struct Console {
-    pub(super) bars: Option<MultiProgress>,
+pub(crate) struct Console {
+    pub(crate) bars: Option<MultiProgress>,
 }
 
 impl Console {
-    pub(super) fn line(&self, s: &str) {
+    pub(crate) fn line(&self, s: &str) {
         match &self.bars {
             Some(mp) => {
                 let _ = mp.println(s);
@@ -20,48 +24,51 @@ impl Console {
     }
 }
 
-impl Ctx<'_> {
-    /// Live progress: bars on a terminal, a plain line per service every 2 s otherwise. The
-    /// source's line also carries the live top-1 of every scored topic (the teacher's
-    /// `rank/*`, the student's `localization`) when the ground truth is known.
-    pub(super) fn show(&self, monitors: &[Monitor], last_plain: &mut Instant) {
-        let plain = self.console.bars.is_none() && last_plain.elapsed() >= Duration::from_secs(2);
-        let accuracy: Vec<String> = monitors
-            .iter()
-            .filter_map(|m| {
-                let t = m.snapshot();
-                (t.scored > 0).then(|| {
-                    format!(
-                        "{} {:.3}",
-                        m.topic.name(),
-                        t.correct as f64 / t.scored as f64
-                    )
-                })
+/// Live progress: bars on a terminal, a plain line per service every 2 s otherwise. The
+/// source's line also carries the live top-1 of every scored topic (the teacher's
+/// `rank/*`, the student's `localization`) when the ground truth is known.
+pub(crate) fn show(
+    console: &Console,
+    instances: &[Instance],
+    monitors: &[Monitor],
+    last_plain: &mut Instant,
+) {
+    let plain = console.bars.is_none() && last_plain.elapsed() >= Duration::from_secs(2);
+    let accuracy: Vec<String> = monitors
+        .iter()
+        .filter_map(|m| {
+            let t = m.snapshot();
+            (t.scored > 0).then(|| {
+                format!(
+                    "{} {:.3}",
+                    m.topic.name(),
+                    t.correct as f64 / t.scored as f64
+                )
             })
-            .collect();
-        for inst in &self.instances {
-            let Some(s) = inst.current() else { continue };
-            let mut line = status_line(inst, s);
-            if inst.kind.is_source && !accuracy.is_empty() {
-                line.push_str(&format!("; live top-1: {}", accuracy.join(", ")));
-            }
-            if let Some(bar) = &inst.bar {
-                if inst.kind.is_source && s.progress_total > 0 {
-                    bar.set_length(s.progress_total);
-                    bar.set_position(s.progress_done);
-                }
-                bar.set_message(line);
-            } else if plain {
-                eprintln!("{:>10} {line}", inst.label);
-            }
+        })
+        .collect();
+    for inst in instances {
+        let Some(s) = inst.current() else { continue };
+        let mut line = status_line(inst, s);
+        if inst.kind.is_source && !accuracy.is_empty() {
+            line.push_str(&format!("; live top-1: {}", accuracy.join(", ")));
         }
-        if plain {
-            *last_plain = Instant::now();
+        if let Some(bar) = &inst.bar {
+            if inst.kind.is_source && s.progress_total > 0 {
+                bar.set_length(s.progress_total);
+                bar.set_position(s.progress_done);
+            }
+            bar.set_message(line);
+        } else if plain {
+            eprintln!("{:>10} {line}", inst.label);
         }
+    }
+    if plain {
+        *last_plain = Instant::now();
     }
 }
 
-pub(super) fn status_line(inst: &Instance, s: &StatsMessage) -> String {
+fn status_line(inst: &Instance, s: &StatsMessage) -> String {
     let quiet = inst
         .incarnations
         .last()

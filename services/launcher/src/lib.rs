@@ -5,6 +5,7 @@
 //! ([`monitor`], `summary`). The `gcnloc` command's `run` and `pipeline check` are thin
 //! shells around [`run`] and [`plan::resolve`].
 
+mod accounts;
 mod display;
 pub mod monitor;
 pub mod pipeline;
@@ -12,11 +13,12 @@ pub mod plan;
 mod settings;
 mod summary;
 
+use accounts::Accounts;
 use display::Console;
 use gcnloc_shared::messages::{ServiceState, StatsMessage};
 use gcnloc_shared::runtime::{
     alive_nodes, create_node, install_signal_handler, release_namespace, termination_requested,
-    termination_signal, StatsReader, STATS_PERIOD,
+    StatsReader, STATS_PERIOD,
 };
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::EXIT_BAD_INPUT;
@@ -323,7 +325,8 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
             b.finish_and_clear();
         }
     }
-    let summary = result.map(|finished| ctx.summary(&monitors, finished));
+    let summary =
+        result.map(|finished| summary::summary(&ctx.accounts(&monitors), pipeline, finished));
     drop(monitors);
     drop(ctx);
     release_namespace(ns);
@@ -418,7 +421,7 @@ impl Ctx<'_> {
                 last_cleanup = Instant::now();
             }
             self.find_stalls();
-            self.show(monitors, &mut last_plain);
+            display::show(&self.console, &self.instances, monitors, &mut last_plain);
             let sources_done = self
                 .instances
                 .iter()
@@ -472,7 +475,7 @@ impl Ctx<'_> {
         if !counted && since.elapsed() < DRAIN_QUIET {
             return false;
         }
-        let frames = self.source_frames(monitors);
+        let frames = self.accounts(monitors).source_frames();
         monitors.iter().all(|m| {
             let t = m.snapshot();
             let complete = match counting(m.topic) {
@@ -484,108 +487,13 @@ impl Ctx<'_> {
         })
     }
 
-    /// Frames the source published (ids 0..n): the newest id any reader saw, or what the
-    /// source's last process says it published after its first id (with, for a bridge in,
-    /// the far source's frames it knows were lost on the link), whichever is more.
-    fn source_frames(&self, monitors: &[Monitor]) -> u64 {
-        let seen = monitors
-            .iter()
-            .filter(|m| m.topic == Topic::FrameRgb)
-            .filter_map(|m| m.snapshot().newest)
-            .map(|(id, _)| id + 1)
-            .max()
-            .unwrap_or(0);
-        let reported = self
-            .instances
-            .iter()
-            .filter(|i| i.kind.is_source)
-            .flat_map(|i| &i.incarnations)
-            // A bridge in counts as dropped the far source's frames that never arrived.
-            .filter_map(|c| {
-                c.last
-                    .as_ref()
-                    .map(|s| c.first_id + s.published + s.dropped)
-            })
-            .max()
-            .unwrap_or(0);
-        seen.max(reported)
-    }
-
-    /// (processed, published) of an instance over all its processes: each process's own final
-    /// report, or for one that died before it, the messages the monitor got from it on the
-    /// topics that count its work (each one input processed). Also how many were counted so.
-    fn counters(&self, inst: &Instance, monitors: &[Monitor]) -> (u64, u64, u32) {
-        let (mut processed, mut published, mut by_launcher) = (0, 0, 0);
-        for inc in &inst.incarnations {
-            if inc.reported_to_the_end() {
-                let s = inc
-                    .last
-                    .as_ref()
-                    .map_or((0, 0), |s| (s.processed, s.published));
-                processed += s.0;
-                published += s.1;
-            } else {
-                let n: u64 = monitors
-                    .iter()
-                    .filter(|m| self.plan.counted_on(inst.node).contains(&m.topic))
-                    .map(|m| m.snapshot().sent_by(inc.pid))
-                    .sum();
-                processed += n;
-                published += n;
-                by_launcher += 1;
-            }
+    /// What the run counts, from the plan, the processes and the launcher's monitors.
+    fn accounts<'m>(&'m self, monitors: &'m [Monitor]) -> Accounts<'m> {
+        Accounts {
+            plan: self.plan,
+            instances: &self.instances,
+            monitors,
         }
-        (processed, published, by_launcher)
-    }
-
-    /// Messages a topic should carry (see [`TopicSummary::expected`]) and the ids that never
-    /// arrived, where they are known.
-    fn expected(
-        &self,
-        topic: Topic,
-        tally: &crate::monitor::Tally,
-        monitors: &[Monitor],
-    ) -> (u64, Vec<(u64, u64)>) {
-        // Graphs and their answers: the sequences the graph service's own rule makes of the
-        // frames that arrived, whatever the graph service itself did.
-        if let Some(ids) = self.expected_sequences(monitors) {
-            if matches!(counting(topic), Counting::Producer | Counting::Answers(_)) {
-                return (ids.len() as u64, tally.missing_among(&ids));
-            }
-        }
-        match counting(topic) {
-            Counting::Frames => {
-                let n = self.source_frames(monitors);
-                (n, tally.missing(n))
-            }
-            Counting::Producer => {
-                let n = self
-                    .instances
-                    .iter()
-                    .filter(|i| Some(i.node) == self.plan.writer(topic))
-                    .map(|i| self.counters(i, monitors).1)
-                    .sum::<u64>();
-                (n.max(tally.received), Vec::new())
-            }
-            Counting::Answers(asked) => match monitors.iter().find(|m| m.topic == asked) {
-                Some(m) => {
-                    let asked = m.snapshot();
-                    (asked.received, tally.missing_of(&asked))
-                }
-                None => (tally.received, Vec::new()),
-            },
-        }
-    }
-
-    /// The ids of the graphs the run should have: the sequence rule the graph entry declared
-    /// over the camera frames that arrived (`None` without such an entry or frames topic).
-    fn expected_sequences(&self, monitors: &[Monitor]) -> Option<Vec<u64>> {
-        let rule = self
-            .plan
-            .writer(Topic::Graph)
-            .and_then(|w| self.plan.nodes[w].ports.sequences)?;
-        let frames = monitors.iter().find(|m| m.topic == Topic::FrameRgb)?;
-        Some(monitor::expected_sequences(&frames.snapshot().frames, rule))
     }
 
     fn spawn(&mut self, idx: usize, monitors: &[Monitor]) -> Result<(), RunError> {

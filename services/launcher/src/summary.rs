@@ -1,7 +1,12 @@
 //! What `gcnloc run` prints at the end, and writes as JSON with `--summary-json`: a row per
 //! service and, for every topic, what arrived, what was lost and what came twice.
 
-use super::*;
+use crate::accounts::Accounts;
+use crate::pipeline::Pipeline;
+use crate::{Outcome, EXIT_DEGRADED};
+use gcnloc_shared::runtime::termination_signal;
+use gcnloc_shared::topics::Topic;
+use serde::Serialize;
 
 /// What `gcnloc run` prints at the end, also written as JSON with `--summary-json`.
 #[derive(Debug, Serialize)]
@@ -70,119 +75,119 @@ pub struct TopicSummary {
     pub precision_answered: Option<f64>,
 }
 
-impl Ctx<'_> {
-    pub(super) fn summary(&self, monitors: &[Monitor], finished: bool) -> Summary {
-        let services: Vec<ServiceSummary> = self
-            .instances
-            .iter()
-            .map(|i| {
-                let (processed, published, counted_by_launcher) = self.counters(i, monitors);
-                ServiceSummary {
-                    service: i.kind.name.to_string(),
-                    instance: i.instance,
-                    pids: i.incarnations.iter().map(|c| c.pid).collect(),
-                    restarts: i.restarts,
-                    stalls: i.stalls,
-                    processed,
-                    published,
-                    dropped: i.reported(|s| s.dropped),
-                    skipped: i.reported(|s| s.skipped),
-                    counted_by_launcher,
-                    p50_us: i.current().map_or(0.0, |s| s.total_p50_us),
-                    p99_us: i.current().map_or(0.0, |s| s.total_p99_us),
+/// The run's summary, from what it counted.
+pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Summary {
+    let services: Vec<ServiceSummary> = acc
+        .instances
+        .iter()
+        .map(|i| {
+            let (processed, published, counted_by_launcher) = acc.counters(i);
+            ServiceSummary {
+                service: i.kind.name.to_string(),
+                instance: i.instance,
+                pids: i.incarnations.iter().map(|c| c.pid).collect(),
+                restarts: i.restarts,
+                stalls: i.stalls,
+                processed,
+                published,
+                dropped: i.reported(|s| s.dropped),
+                skipped: i.reported(|s| s.skipped),
+                counted_by_launcher,
+                p50_us: i.current().map_or(0.0, |s| s.total_p50_us),
+                p99_us: i.current().map_or(0.0, |s| s.total_p99_us),
+            }
+        })
+        .collect();
+    let frames = acc.source_frames();
+    let mut silent = Vec::new();
+    let topics: Vec<TopicSummary> = acc
+        .monitors
+        .iter()
+        .filter_map(|m| {
+            let t = m.snapshot();
+            // A topic written only when its input has it (a replay's, a bridge's) that
+            // carried nothing was not published at all: leave it out rather than call it
+            // lost. One declared for every input that carried nothing while the source
+            // published frames is a loss, whoever made it so.
+            if t.received == 0 {
+                if !acc.plan.always_written(m.topic) {
+                    return None;
                 }
-            })
-            .collect();
-        let frames = self.source_frames(monitors);
-        let mut silent = Vec::new();
-        let topics: Vec<TopicSummary> = monitors
-            .iter()
-            .filter_map(|m| {
-                let t = m.snapshot();
-                // A topic written only when its input has it (a replay's, a bridge's) that
-                // carried nothing was not published at all: leave it out rather than call it
-                // lost. One declared for every input that carried nothing while the source
-                // published frames is a loss, whoever made it so.
-                if t.received == 0 {
-                    if !self.plan.always_written(m.topic) {
-                        return None;
-                    }
-                    if frames > 0 {
-                        silent.push(m.topic);
-                    }
+                if frames > 0 {
+                    silent.push(m.topic);
                 }
-                let (expected, lost_ids) = self.expected(m.topic, &t, monitors);
-                let lost = match lost_ids.is_empty() {
-                    true => expected.saturating_sub(t.received),
-                    false => lost_ids.iter().map(|(a, b)| b - a + 1).sum(),
-                };
-                Some(TopicSummary {
-                    topic: m.topic.name(),
-                    expected,
-                    received: t.received,
-                    duplicates: t.duplicates,
-                    lost,
-                    lost_ids,
-                    scored: t.scored,
-                    top1: (t.scored > 0).then(|| t.correct as f64 / t.scored as f64),
-                    abstained: (m.topic == Topic::Localization).then_some(t.abstained),
-                    precision_answered: (t.answered_scored > 0)
-                        .then(|| t.answered_correct as f64 / t.answered_scored as f64),
-                })
+            }
+            let (expected, lost_ids) = acc.expected(m.topic, &t);
+            let lost = match lost_ids.is_empty() {
+                true => expected.saturating_sub(t.received),
+                false => lost_ids.iter().map(|(a, b)| b - a + 1).sum(),
+            };
+            Some(TopicSummary {
+                topic: m.topic.name(),
+                expected,
+                received: t.received,
+                duplicates: t.duplicates,
+                lost,
+                lost_ids,
+                scored: t.scored,
+                top1: (t.scored > 0).then(|| t.correct as f64 / t.scored as f64),
+                abstained: (m.topic == Topic::Localization).then_some(t.abstained),
+                precision_answered: (t.answered_scored > 0)
+                    .then(|| t.answered_correct as f64 / t.answered_scored as f64),
             })
-            .collect();
-        let mut degraded = Vec::new();
-        for &topic in &silent {
-            let writer = self
-                .plan
-                .writer(topic)
-                .map_or("?", |w| self.plan.nodes[w].name.as_str());
+        })
+        .collect();
+    let mut degraded = Vec::new();
+    for &topic in &silent {
+        let writer = acc
+            .plan
+            .writer(topic)
+            .map_or("?", |w| acc.plan.nodes[w].name.as_str());
+        degraded.push(format!(
+            "{} carried nothing from {frames} frames (its writer {writer} declares it for \
+             every input)",
+            topic.name()
+        ));
+    }
+    for t in &topics {
+        if t.lost > 0 {
+            degraded.push(format!("{} lost {} of {}", t.topic, t.lost, t.expected));
+        }
+        if t.duplicates > 0 {
+            degraded.push(format!("{} had {} duplicates", t.topic, t.duplicates));
+        }
+    }
+    for s in &services {
+        if s.restarts > 0 {
             degraded.push(format!(
-                "{} carried nothing from {frames} frames (its writer {writer} declares it for \
-                 every input)",
-                topic.name()
+                "{}#{} restarted {} times",
+                s.service, s.instance, s.restarts
             ));
         }
-        for t in &topics {
-            if t.lost > 0 {
-                degraded.push(format!("{} lost {} of {}", t.topic, t.lost, t.expected));
-            }
-            if t.duplicates > 0 {
-                degraded.push(format!("{} had {} duplicates", t.topic, t.duplicates));
-            }
+        if s.stalls > 0 {
+            degraded.push(format!(
+                "{}#{} stalled {} times",
+                s.service, s.instance, s.stalls
+            ));
         }
-        for s in &services {
-            if s.restarts > 0 {
-                degraded.push(format!(
-                    "{}#{} restarted {} times",
-                    s.service, s.instance, s.restarts
-                ));
-            }
-            if s.stalls > 0 {
-                degraded.push(format!(
-                    "{}#{} stalled {} times",
-                    s.service, s.instance, s.stalls
-                ));
-            }
-        }
-        let outcome = match (finished, degraded.is_empty()) {
-            (false, _) => Outcome::Stopped,
-            (true, true) => Outcome::Exact,
-            (true, false) => Outcome::Degraded,
-        };
-        Summary {
-            pipeline: self.pipeline.path.display().to_string(),
-            namespace: self.pipeline.namespace.as_str().to_string(),
-            finished,
-            outcome,
-            degraded,
-            services,
-            topics,
-        }
+    }
+    let outcome = match (finished, degraded.is_empty()) {
+        (false, _) => Outcome::Stopped,
+        (true, true) => Outcome::Exact,
+        (true, false) => Outcome::Degraded,
+    };
+    Summary {
+        pipeline: pipeline.path.display().to_string(),
+        namespace: pipeline.namespace.as_str().to_string(),
+        finished,
+        outcome,
+        degraded,
+        services,
+        topics,
     }
 }
 
-pub(super) fn print_summary(s: &Summary) {
+pub(crate) fn print_summary(s: &Summary) {
     println!(
         "\n{:<12} {:>8} {:>9} {:>7} {:>10} {:>10} {:>8} {:>8} {:>9} {:>9}",
         "service",

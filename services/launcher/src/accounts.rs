@@ -1,0 +1,120 @@
+//! What a run counts: the frames the source published, each process's work, and what each
+//! topic should have carried (frames from the source's ids, graphs and localizations from the
+//! graph rule over those frames), all from the plan, the processes' reports and the
+//! launcher's own monitors.
+
+use crate::monitor::{self, Monitor, Tally};
+use crate::pipeline::{counting, Counting};
+use crate::plan::Plan;
+use crate::Instance;
+use gcnloc_shared::topics::Topic;
+
+/// The run's processes and monitors, read for counting.
+pub(crate) struct Accounts<'a> {
+    pub(crate) plan: &'a Plan,
+    pub(crate) instances: &'a [Instance],
+    pub(crate) monitors: &'a [Monitor],
+}
+
+impl Accounts<'_> {
+    /// Frames the source published (ids 0..n): the newest id any reader saw, or what the
+    /// source's last process says it published after its first id (with, for a bridge in,
+    /// the far source's frames it knows were lost on the link), whichever is more.
+    pub(crate) fn source_frames(&self) -> u64 {
+        let seen = self
+            .monitors
+            .iter()
+            .filter(|m| m.topic == Topic::FrameRgb)
+            .filter_map(|m| m.snapshot().newest)
+            .map(|(id, _)| id + 1)
+            .max()
+            .unwrap_or(0);
+        let reported = self
+            .instances
+            .iter()
+            .filter(|i| i.kind.is_source)
+            .flat_map(|i| &i.incarnations)
+            // A bridge in counts as dropped the far source's frames that never arrived.
+            .filter_map(|c| {
+                c.last
+                    .as_ref()
+                    .map(|s| c.first_id + s.published + s.dropped)
+            })
+            .max()
+            .unwrap_or(0);
+        seen.max(reported)
+    }
+
+    /// (processed, published) of an instance over all its processes: each process's own final
+    /// report, or for one that died before it, the messages the monitor got from it on the
+    /// topics that count its work (each one input processed). Also how many were counted so.
+    pub(crate) fn counters(&self, inst: &Instance) -> (u64, u64, u32) {
+        let (mut processed, mut published, mut by_launcher) = (0, 0, 0);
+        for inc in &inst.incarnations {
+            if inc.reported_to_the_end() {
+                let s = inc
+                    .last
+                    .as_ref()
+                    .map_or((0, 0), |s| (s.processed, s.published));
+                processed += s.0;
+                published += s.1;
+            } else {
+                let n: u64 = self
+                    .monitors
+                    .iter()
+                    .filter(|m| self.plan.counted_on(inst.node).contains(&m.topic))
+                    .map(|m| m.snapshot().sent_by(inc.pid))
+                    .sum();
+                processed += n;
+                published += n;
+                by_launcher += 1;
+            }
+        }
+        (processed, published, by_launcher)
+    }
+
+    /// Messages a topic should carry (see [`TopicSummary::expected`]) and the ids that never
+    /// arrived, where they are known.
+    pub(crate) fn expected(&self, topic: Topic, tally: &Tally) -> (u64, Vec<(u64, u64)>) {
+        // Graphs and their answers: the sequences the graph service's own rule makes of the
+        // frames that arrived, whatever the graph service itself did.
+        if let Some(ids) = self.expected_sequences() {
+            if matches!(counting(topic), Counting::Producer | Counting::Answers(_)) {
+                return (ids.len() as u64, tally.missing_among(&ids));
+            }
+        }
+        match counting(topic) {
+            Counting::Frames => {
+                let n = self.source_frames();
+                (n, tally.missing(n))
+            }
+            Counting::Producer => {
+                let n = self
+                    .instances
+                    .iter()
+                    .filter(|i| Some(i.node) == self.plan.writer(topic))
+                    .map(|i| self.counters(i).1)
+                    .sum::<u64>();
+                (n.max(tally.received), Vec::new())
+            }
+            Counting::Answers(asked) => match self.monitors.iter().find(|m| m.topic == asked) {
+                Some(m) => {
+                    let asked = m.snapshot();
+                    (asked.received, tally.missing_of(&asked))
+                }
+                None => (tally.received, Vec::new()),
+            },
+        }
+    }
+
+    /// The ids of the graphs the run should have: the sequence rule the graph entry declared
+    /// over the camera frames that arrived (`None` without such an entry or frames topic).
+    fn expected_sequences(&self) -> Option<Vec<u64>> {
+        let rule = self
+            .plan
+            .writer(Topic::Graph)
+            .and_then(|w| self.plan.nodes[w].ports.sequences)?;
+        let frames = self.monitors.iter().find(|m| m.topic == Topic::FrameRgb)?;
+        Some(monitor::expected_sequences(&frames.snapshot().frames, rule))
+    }
+}
