@@ -112,6 +112,24 @@ fn live_default_student_equals_the_offline_student_row() {
     assert_eq!(student.spec.attributes, [Attribute::Rgb, Attribute::Canny]);
     assert_eq!(bundled.images_per_node, student.spec.top_k);
     assert!(student.trained_sequences > 0 && !student.epochs.is_empty());
+    // `gcnloc map info` shows the abstention threshold the live student uses, in full in the
+    // JSON and to six decimals for people (issue 26: 0.999973 and 0.999969 both printed as
+    // 1.000).
+    let info = gcnloc(&["map", "info", map.to_str().unwrap(), "--json"]);
+    let info: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    let shown = info["student"]["calibration"]["abstain_below"]
+        .as_f64()
+        .unwrap();
+    assert_eq!(shown as f32, student.calibration.abstain_below, "{info}");
+    let text = gcnloc(&["map", "info", map.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&text.stdout).into_owned();
+    assert!(
+        text.contains(&format!(
+            "abstains below {:.6}",
+            student.calibration.abstain_below
+        )),
+        "{text}"
+    );
     // What train printed as the student's top-1 is what the predictions file says.
     let line = printed
         .lines()

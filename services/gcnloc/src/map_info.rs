@@ -4,6 +4,7 @@
 //! (docs/protocol.md).
 
 use crate::BoxError;
+use gcnloc_gcn::student::StoredStudent;
 use gcnloc_shared::attributes::AttributeSettings;
 use gcnloc_shared::graph::GraphSpec;
 use gcnloc_shared::map::MapBundle;
@@ -41,6 +42,10 @@ pub struct StudentInfo {
     /// CRC-32 of the model, the `producer_id` of the gcn service's localizations (8 hex
     /// digits).
     pub model_id: String,
+    /// The default student's calibration: temperature, and the probability below which it
+    /// answers "I don't know" (`abstain_below`, the live `localization`'s `unknown`), fitted on
+    /// held-out map sequences. None for the paper's GCN (it never abstains).
+    pub calibration: Option<gcnloc_gcn::aligned::Calibration>,
 }
 
 #[derive(Serialize, Debug)]
@@ -96,13 +101,22 @@ pub fn info(a: &MapInfoArgs) -> Result<MapInfo, BoxError> {
             })
             .collect(),
         settings: bundle.attribute_settings.clone(),
-        student: bundle.student.as_ref().map(|s| StudentInfo {
-            graph: s.graph.clone(),
-            images_per_node: s.images_per_node,
-            node_values: s.node_values,
-            model_bytes: s.model.len(),
-            model_id: format!("{:08x}", crc32fast::hash(&s.model)),
-        }),
+        student: match &bundle.student {
+            Some(s) => Some(StudentInfo {
+                graph: s.graph.clone(),
+                images_per_node: s.images_per_node,
+                node_values: s.node_values,
+                model_bytes: s.model.len(),
+                model_id: format!("{:08x}", crc32fast::hash(&s.model)),
+                calibration: match StoredStudent::from_bundled(s)
+                    .map_err(|e| format!("{}: {e}", a.bundle.display()))?
+                {
+                    StoredStudent::Aligned(a) => Some(a.calibration),
+                    StoredStudent::Gcn(_) => None,
+                },
+            }),
+            None => None,
+        },
         frames: bundle
             .frames
             .iter()
@@ -160,5 +174,17 @@ pub fn render(m: &MapInfo) -> String {
         ),
         None => "  student    none (gcnloc train)\n".to_string(),
     };
+    if let Some(c) = m.student.as_ref().and_then(|s| s.calibration.as_ref()) {
+        // Six decimals: calibrated probabilities near 1 differ in the fifth.
+        out += &format!(
+            "  calibrated temperature {:.4}, abstains below {:.6} (on {} held-out map sequences: \
+             precision {:.3}, {:.1} % of the known places answered right)\n",
+            c.temperature,
+            c.abstain_below,
+            c.held_out,
+            c.precision,
+            100.0 * c.answered
+        );
+    }
     out
 }
