@@ -322,6 +322,13 @@ fn a_killed_bridge_out_leaves_host_b_counting_host_as_frames_lost() {
     assert_eq!(u(&t["duplicates"]), 0, "{t}");
     assert!(u(&t["lost"]) > 0, "{t}");
     assert_eq!(u(&t["received"]) + u(&t["lost"]), frames as u64, "{t}");
+    // Host A says the same frames never reached host B, on its bridge out's row.
+    let sa = summary(&pa);
+    assert_eq!(
+        u(&service(&sa, "bridge-out")["dropped"]),
+        u(&t["lost"]),
+        "{sa}"
+    );
     assert_no_shm_left(&na);
     assert_no_shm_left(&nb);
 }

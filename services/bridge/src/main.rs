@@ -469,7 +469,7 @@ fn run_out(a: &OutArgs) -> Result<(), Failure> {
         if topics.contains(&Topic::FrameRgb) && a.frames_before > 0 {
             sent.frames = Some(sent.frames.unwrap_or(0).max(a.frames_before));
         }
-        end_of_stream(&session, a, &sent);
+        end_of_stream(&session, a, &sent, &mut rt);
     }
     let refs: Vec<&FrameInput> = links.iter().map(|l| &l.input).collect();
     rt.finish(ServiceState::Stopping, &refs)?;
@@ -501,8 +501,10 @@ fn far_side_listens(publisher: &zenoh::pubsub::Publisher<'static>) -> Result<boo
     Ok(status.matching())
 }
 
-/// Tells the far side what was sent and says what it answers arrived.
-fn end_of_stream(session: &zenoh::Session, a: &OutArgs, sent: &Tally) {
+/// Tells the far side what was sent and says what it answers arrived. A restarted bridge out
+/// counts the source's frames that never reached the far side (they went by while no bridge
+/// out was there) as dropped, so both hosts' tables say them.
+fn end_of_stream(session: &zenoh::Session, a: &OutArgs, sent: &Tally, rt: &mut ServiceRuntime) {
     let timeout = Duration::from_secs_f64(a.end_timeout);
     let asked = session
         .get(end_key(&a.link.key))
@@ -525,6 +527,20 @@ fn end_of_stream(session: &zenoh::Session, a: &OutArgs, sent: &Tally) {
         });
     match answer {
         Ok(arrived) => {
+            // A restarted bridge out knows the frames that went by before it was there; the
+            // bridge in that answers has taken every frame since this run's start when only
+            // this side restarted (a restarted bridge in counts only its own, so a bridge out
+            // that never restarted says nothing here: the far host counts those losses).
+            let far = arrived.messages.get("frame/rgb").copied().unwrap_or(0);
+            let never = sent.frames.unwrap_or(0).saturating_sub(far);
+            if never > 0 && a.frames_before > 0 {
+                eprintln!(
+                    "gcnloc-bridge out: {never} of the source's {} frames never reached the \
+                     far side",
+                    sent.frames.unwrap_or(0)
+                );
+                rt.dropped(never);
+            }
             let missing = sent.missing_from(&arrived);
             match missing.is_empty() {
                 true => eprintln!(

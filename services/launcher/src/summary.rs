@@ -4,6 +4,7 @@
 use crate::accounts::Accounts;
 use crate::pipeline::Pipeline;
 use crate::{Outcome, EXIT_DEGRADED};
+use gcnloc_shared::dataflow::Policy;
 use gcnloc_shared::runtime::termination_signal;
 use gcnloc_shared::topics::Topic;
 use serde::Serialize;
@@ -162,6 +163,20 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
             degraded.push(format!(
                 "{}#{} restarted {} times",
                 s.service, s.instance, s.restarts
+            ));
+        }
+        // A blocking reader that writes nothing here (a bridge out) has no topic to show
+        // what it missed: its own count is the pipeline's loss.
+        let node = acc.plan.nodes.iter().find(|n| n.name == s.service);
+        let sink = node.is_some_and(|n| {
+            n.ports.outputs().next().is_none()
+                && n.ports.inputs().next().is_some()
+                && n.ports.inputs().all(|p| p.policy == Policy::Block)
+        });
+        if sink && s.dropped > 0 {
+            degraded.push(format!(
+                "{}#{} missed {} frames (they never reached what it feeds)",
+                s.service, s.instance, s.dropped
             ));
         }
         if s.stalls > 0 {
