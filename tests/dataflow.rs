@@ -112,6 +112,8 @@ fn every_shipped_pipeline_checks_lists_its_edges_and_draws() {
     assert!(edge("images/rgb", "teacher", "graph"), "{localize}");
     assert!(edge("images/canny", "teacher", "graph"), "{localize}");
     assert!(edge("graph", "graph", "gcn"), "{localize}");
+    // Its segment entries feed nothing the default student reads (issue 29): said.
+    assert_eq!(localize["needless"], serde_json::json!(["segment"]), "{localize}");
     assert!(
         checked.len() >= 6,
         "{:?}",

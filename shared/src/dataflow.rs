@@ -122,6 +122,10 @@ pub struct Port {
     /// maps/summer.gcnloc reads it`), for the launcher's messages.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub because: Option<String>,
+    /// On an output: the inputs it is made of (empty: all the process's inputs). What lets the
+    /// launcher tell which entries feed the pipeline's result and which feed nothing it needs.
+    #[serde(default, with = "topic_names", skip_serializing_if = "Vec::is_empty")]
+    pub from: Vec<Topic>,
 }
 
 impl Port {
@@ -134,6 +138,7 @@ impl Port {
             policy: Policy::Block,
             required: true,
             because: None,
+            from: Vec::new(),
         }
     }
 
@@ -160,6 +165,12 @@ impl Port {
     /// Taken or published when there is one (see [`Port::required`]).
     pub fn optional(mut self) -> Self {
         self.required = false;
+        self
+    }
+
+    /// An output made of these inputs only.
+    pub fn from(mut self, inputs: &[Topic]) -> Self {
+        self.from = inputs.to_vec();
         self
     }
 
@@ -320,14 +331,19 @@ pub fn depth(stereo: bool) -> Ports {
 pub fn teacher(attributes: &[Attribute], images: Option<&str>, boxes: bool, why: &str) -> Ports {
     let mut ports = Vec::new();
     for &a in attributes {
-        ports.push(Port::input(Topic::frame(a)).because(why));
-        ports.push(Port::output(Topic::Rank(a)).because(why));
+        let image = [Topic::frame(a)];
+        ports.push(Port::input(image[0]).because(why));
+        ports.push(Port::output(Topic::Rank(a)).because(why).from(&image));
         if let Some(images) = images {
-            ports.push(Port::output(Topic::Images(a)).because(images));
+            ports.push(Port::output(Topic::Images(a)).because(images).from(&image));
         }
         if boxes && a == Attribute::Rgb {
             for b in SVSL_BOX_IDS {
-                ports.push(Port::output(Topic::RankBox(b)).because("--boxes"));
+                ports.push(
+                    Port::output(Topic::RankBox(b))
+                        .because("--boxes")
+                        .from(&image),
+                );
             }
         }
     }
@@ -447,6 +463,29 @@ pub fn producers_hint(topic: Topic) -> String {
     }
 }
 
+/// A list of topics as their names in JSON.
+mod topic_names {
+    use crate::topics::Topic;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(t: &[Topic], s: S) -> Result<S::Ok, S::Error> {
+        t.iter().map(|t| t.name()).collect::<Vec<_>>().serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Topic>, D::Error> {
+        Vec::<String>::deserialize(d)?
+            .into_iter()
+            .map(|name| {
+                Topic::parse(&name).ok_or_else(|| {
+                    serde::de::Error::custom(format!(
+                        "{name:?} is not a topic (`gcnloc protocol` lists them)"
+                    ))
+                })
+            })
+            .collect()
+    }
+}
+
 /// A topic as its name in JSON (`frame/rgb`).
 mod topic_name {
     use crate::topics::Topic;
@@ -480,6 +519,11 @@ mod tests {
         );
         let back = Ports::from_json(&t.to_json()).unwrap();
         assert_eq!(back, t);
+        assert_eq!(
+            back.ports[1].from,
+            [Topic::FrameRgb],
+            "rank/rgb of frame/rgb"
+        );
         assert_eq!(
             back.output_topics(),
             [

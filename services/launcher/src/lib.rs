@@ -299,6 +299,19 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     // anything starts.
     let plan = plan::resolve(pipeline, &opts.bin_dir)?;
     settings::check_attribute_settings(pipeline, &plan)?;
+    for (i, topics) in plan.needless() {
+        console.line(&format!(
+            "gcnloc run: {} feeds nothing localization needs (it writes {} for nobody on the way \
+             to it); leaving it out of {} would save its CPU",
+            plan.nodes[i].name,
+            topics
+                .iter()
+                .map(|t| t.name())
+                .collect::<Vec<_>>()
+                .join(", "),
+            pipeline.path.display()
+        ));
+    }
     refuse_a_namespace_in_use(ns)?;
     // The launcher's own node: creating it removes what dead processes of this pipeline left.
     let node = create_node("launcher", ns)?;

@@ -436,6 +436,45 @@ impl Plan {
         Ok(())
     }
 
+    /// The entries whose outputs feed nothing the pipeline's result (`localization`) needs,
+    /// each with the outputs it writes for nobody: following each needed topic back through
+    /// what it is made of (an output's `from`, else all its writer's inputs). Empty when no
+    /// entry writes the result. An observer (no outputs) is never one of them.
+    pub fn needless(&self) -> Vec<(usize, Vec<Topic>)> {
+        let Some(result) = self
+            .writer(Topic::Localization)
+            .map(|_| Topic::Localization)
+        else {
+            return Vec::new();
+        };
+        let mut needed = vec![result];
+        let mut i = 0;
+        while i < needed.len() {
+            let topic = needed[i];
+            i += 1;
+            let Some(w) = self.writer(topic) else {
+                continue;
+            };
+            let node = &self.nodes[w];
+            let made_of: Vec<Topic> = match node.ports.outputs().find(|p| p.topic == topic) {
+                Some(p) if !p.from.is_empty() => p.from.clone(),
+                _ => node.ports.input_topics(),
+            };
+            for t in made_of {
+                if !needed.contains(&t) {
+                    needed.push(t);
+                }
+            }
+        }
+        self.nodes
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| n.ports.outputs().next().is_some())
+            .filter(|(_, n)| n.ports.outputs().all(|p| !needed.contains(&p.topic)))
+            .map(|(i, n)| (i, n.ports.output_topics()))
+            .collect()
+    }
+
     /// The ports that depend on a file or an option (a map's student, `--attributes`).
     fn depends(&self) -> Vec<(usize, &gcnloc_shared::dataflow::Port)> {
         self.nodes
@@ -492,6 +531,19 @@ impl Plan {
                 self.nodes[e.from].name,
                 self.nodes[e.to].name,
                 e.policy.name()
+            );
+        }
+        for (i, topics) in self.needless() {
+            let _ = writeln!(
+                s,
+                "\n{} feeds nothing localization needs (it writes {} for nobody on the way to \
+                 it): leave it out to save its CPU",
+                self.nodes[i].name,
+                topics
+                    .iter()
+                    .map(|t| t.name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
         }
         let depends = self.depends();
@@ -552,12 +604,18 @@ impl Plan {
                     "direction": p.direction, "because": p.because})
             })
             .collect();
+        let needless: Vec<&str> = self
+            .needless()
+            .into_iter()
+            .map(|(i, _)| self.nodes[i].name.as_str())
+            .collect();
         serde_json::json!({
             "pipeline": self.path.display().to_string(),
             "namespace": self.namespace,
             "nodes": nodes,
             "edges": edges,
             "depends": depends,
+            "needless": needless,
         })
     }
 
@@ -698,6 +756,30 @@ mod tests {
         let json = p.json();
         assert_eq!(json["edges"].as_array().unwrap().len(), 8);
         assert_eq!(json["depends"][0]["because"], "the map");
+    }
+
+    /// A segment entry beside the default student's localizer: the teacher ranks its images,
+    /// but nothing on the way to `localization` reads them.
+    #[test]
+    fn an_entry_that_feeds_nothing_the_result_needs_is_named() {
+        let mut nodes = localizer();
+        assert!(plan(nodes.clone()).unwrap().needless().is_empty());
+        nodes.push(node("segment", 2, dataflow::segment()));
+        nodes[2].ports = dataflow::teacher(
+            &[Attribute::Rgb, Attribute::Canny, Attribute::Segment],
+            Some("--images"),
+            false,
+            "the map",
+        );
+        let p = plan(nodes).unwrap();
+        assert_eq!(
+            p.needless(),
+            [(6, vec![Topic::FrameSegment, Topic::FrameSegmentIds])]
+        );
+        assert!(p
+            .table()
+            .contains("segment feeds nothing localization needs"));
+        assert_eq!(p.json()["needless"], serde_json::json!(["segment"]));
     }
 
     #[test]
