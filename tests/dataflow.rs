@@ -64,19 +64,20 @@ fn every_shipped_pipeline_checks_lists_its_edges_and_draws() {
             file.display(),
             text(&out.stderr)
         );
-        let plan: Value = serde_json::from_slice(&out.stdout).unwrap();
-        let nodes = plan["nodes"].as_array().unwrap();
+        let plan = parse_json(
+            &format!("pipeline check {} --json", file.display()),
+            &out.stdout,
+        );
+        let nodes = array(&plan, "nodes");
         let declares = |name: &Value, topic: &Value, direction: &str| {
             nodes.iter().any(|n| {
                 n["name"] == *name
-                    && n["ports"]
-                        .as_array()
-                        .unwrap()
+                    && array(n, "ports")
                         .iter()
                         .any(|p| p["topic"] == *topic && p["direction"] == direction)
             })
         };
-        let edges = plan["edges"].as_array().unwrap();
+        let edges = array(&plan, "edges");
         assert!(!edges.is_empty(), "{}: {plan}", file.display());
         for e in edges {
             assert!(declares(&e["from"], &e["topic"], "output"), "{e}");
@@ -101,11 +102,12 @@ fn every_shipped_pipeline_checks_lists_its_edges_and_draws() {
         ));
     }
     // The localizer: the map's default student reads the teacher's nearest images.
-    let (_, localize) = checked.iter().find(|(n, _)| n == "localize.toml").unwrap();
+    let (_, localize) = checked
+        .iter()
+        .find(|(n, _)| n == "localize.toml")
+        .expect("pipelines/localize.toml among the shipped pipelines");
     let edge = |topic: &str, from: &str, to: &str| {
-        localize["edges"]
-            .as_array()
-            .unwrap()
+        array(localize, "edges")
             .iter()
             .any(|e| e["topic"] == topic && e["from"] == from && e["to"] == to)
     };
@@ -113,7 +115,11 @@ fn every_shipped_pipeline_checks_lists_its_edges_and_draws() {
     assert!(edge("images/canny", "teacher", "graph"), "{localize}");
     assert!(edge("graph", "graph", "gcn"), "{localize}");
     // Its segment entries feed nothing the default student reads (issue 29): said.
-    assert_eq!(localize["needless"], serde_json::json!(["segment"]), "{localize}");
+    assert_eq!(
+        localize["needless"],
+        serde_json::json!(["segment"]),
+        "{localize}"
+    );
     assert!(
         checked.len() >= 6,
         "{:?}",
@@ -133,7 +139,9 @@ fn the_documented_outside_teacher_with_the_demo_map_is_refused_naming_images_rgb
         .find("```toml\n[[service]]\nname = \"py-teacher\"")
         .expect("the outside teacher's pipeline in docs/clients.md");
     let block = &doc[start + "```toml\n".len()..];
-    let block = &block[..block.find("```").unwrap()];
+    let block = &block[..block
+        .find("```")
+        .expect("the end of the toml block in docs/clients.md")];
     let file = tree.join("pipelines/outside-teacher.toml");
     let ns = unique_namespace("docteacher");
     std::fs::write(&file, format!("namespace = {:?}\n{block}", ns.as_str())).unwrap();
@@ -239,10 +247,6 @@ fn paced_canny_run(
             .args(["--stall-after", "2"]),
     );
     (run, summary)
-}
-
-fn read_json(path: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
 /// A viewer that stops (SIGSTOP) for 2 s while the pipeline runs, its buffers full: writers

@@ -116,7 +116,7 @@ fn live_default_student_equals_the_offline_student_row() {
     // JSON and to six decimals for people (issue 26: 0.999973 and 0.999969 both printed as
     // 1.000).
     let info = gcnloc(&["map", "info", map.to_str().unwrap(), "--json"]);
-    let info: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    let info = parse_json("gcnloc map info --json", &info.stdout);
     let shown = info["student"]["calibration"]["abstain_below"]
         .as_f64()
         .unwrap();

@@ -240,8 +240,32 @@ pub fn run_pipeline(dir: &Path, toml: &str, extra: &[&str]) -> (serde_json::Valu
     .finish(Duration::from_secs(180));
     let err = text(&out.stderr);
     assert!(out.status.success(), "{err}\n{}", text(&out.stdout));
-    let v = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let v = read_json(&summary);
     (v, err)
+}
+
+/// JSON that a command printed or wrote (`what` names it), or a failure that shows it.
+pub fn parse_json(what: &str, bytes: &[u8]) -> serde_json::Value {
+    serde_json::from_slice(bytes).unwrap_or_else(|e| {
+        panic!(
+            "{what} is not JSON ({e}): {}",
+            String::from_utf8_lossy(bytes)
+        )
+    })
+}
+
+/// The JSON file at `path` (a `--summary-json`, say).
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let bytes =
+        std::fs::read(path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
+    parse_json(&path.display().to_string(), &bytes)
+}
+
+/// The array `key` of a JSON object, or a failure that shows the object.
+pub fn array<'a>(v: &'a serde_json::Value, key: &str) -> &'a [serde_json::Value] {
+    v[key]
+        .as_array()
+        .unwrap_or_else(|| panic!("no array {key:?} in {v}"))
 }
 
 /// The row of a summary's `list` (`topics`, `services`) whose `key` is `name`.
