@@ -224,7 +224,7 @@ fn an_observer_entry_with_no_outputs_runs() {
 
 /// Starts `gcnloc run` on canny and the source (the first `frames` bundled summer frames at 40
 /// frames/s, blocking: a full blocking reader holds the source back) with `--stall-after 2`;
-/// returns the launcher and where its summary will be.
+/// returns the launcher and its pipeline file ([`launch_summary`] reads its summary).
 fn paced_canny_run(
     dir: &Path,
     ns: &gcnloc_shared::topics::Namespace,
@@ -237,16 +237,7 @@ fn paced_canny_run(
     );
     let pipeline = dir.join("p.toml");
     std::fs::write(&pipeline, toml).unwrap();
-    let summary = dir.join("summary.json");
-    let run = Proc::spawn(
-        Command::new(bin("gcnloc"))
-            .arg("run")
-            .arg(&pipeline)
-            .arg("--summary-json")
-            .arg(&summary)
-            .args(["--stall-after", "2"]),
-    );
-    (run, summary)
+    (launch(&pipeline, &["--stall-after", "2"]), pipeline)
 }
 
 /// A viewer that stops (SIGSTOP) for 2 s while the pipeline runs, its buffers full: writers
@@ -270,7 +261,7 @@ fn a_stopped_viewer_never_holds_the_pipeline_back() {
             .args(["--listen", &format!("127.0.0.1:{port}")]),
     );
     std::thread::sleep(Duration::from_millis(500));
-    let (run, summary_file) = paced_canny_run(&dir, &ns, 200);
+    let (run, pipeline) = paced_canny_run(&dir, &ns, 200);
     // The viewer takes the first frames (so it is attached to both writers), then stops for
     // 2 s with its buffers full (80 frames at 40 frames/s), then goes on: the frames after the
     // pause tell it how many it missed.
@@ -281,7 +272,7 @@ fn a_stopped_viewer_never_holds_the_pipeline_back() {
     unsafe { libc::kill(viewer.pid() as i32, libc::SIGCONT) };
     let out = run.finish(Duration::from_secs(120));
     let seen = viewer.terminate(Duration::from_secs(10));
-    let summary = read_json(&summary_file);
+    let summary = launch_summary(&pipeline);
     assert_eq!(
         out.status.code(),
         Some(0),
@@ -392,7 +383,7 @@ fn an_outside_reader_that_stops_or_dies_never_gets_a_healthy_writer_killed() {
                 .arg(dir.join("r.mcap")),
         );
         std::thread::sleep(Duration::from_millis(500));
-        let (run, summary) = paced_canny_run(&dir, &ns, 120);
+        let (run, pipeline) = paced_canny_run(&dir, &ns, 120);
         std::thread::sleep(Duration::from_millis(1500));
         // SAFETY: signals to a child this test started.
         unsafe { libc::kill(recorder.pid() as i32, sig) };
@@ -403,7 +394,7 @@ fn an_outside_reader_that_stops_or_dies_never_gets_a_healthy_writer_killed() {
         }
         let out = run.finish(Duration::from_secs(120));
         let err = text(&out.stderr);
-        let v = read_json(&summary);
+        let v = launch_summary(&pipeline);
         assert_eq!(out.status.code(), Some(0), "{case}: {v}\n{err}");
         assert_eq!(v["outcome"], "exact", "{case}: {v}");
         if sig == libc::SIGSTOP {

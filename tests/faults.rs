@@ -48,23 +48,6 @@ fn source(end: usize, rate: u32, backpressure: &str) -> Vec<String> {
     ])
 }
 
-fn run(pipeline: &Path, extra: &[&str]) -> Proc {
-    let summary = pipeline.with_extension("json");
-    let _ = std::fs::remove_file(&summary);
-    Proc::spawn(
-        Command::new(bin("gcnloc"))
-            .args(["run", pipeline.to_str().unwrap(), "--summary-json"])
-            .arg(&summary)
-            .args(extra),
-    )
-}
-
-fn summary(pipeline: &Path) -> Value {
-    let path = pipeline.with_extension("json");
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap()
-}
-
 fn row<'a>(s: &'a Value, list: &str, key: &str, name: &str) -> &'a Value {
     s[list]
         .as_array()
@@ -121,7 +104,7 @@ fn canny_pipeline_running(
         &[("canny", vec![], 1), ("source", source_args, 1)],
     );
     let watch = StatsWatch::open(&ns);
-    let launcher = run(&p, extra);
+    let launcher = launch(&p, extra);
     let report = watch.wait_for(
         &format!("{who} to process {at_least} frames"),
         Duration::from_secs(60),
@@ -151,7 +134,7 @@ fn a_killed_source_resumes_where_it_stopped_and_nothing_is_counted_twice() {
         "a restart makes the run degraded:\n{all}"
     );
     assert!(all.contains("resuming after dataset index"), "{all}");
-    let s = summary(&p);
+    let s = launch_summary(&p);
     for name in ["frame/rgb", "frame/canny"] {
         let t = topic(&s, name);
         assert_eq!(u(&t["expected"]), frames as u64, "{name}: {t}");
@@ -224,8 +207,8 @@ fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_sourc
     let frames = 120;
     let (na, nb, pa, pb) = two_hosts("br", frames, 40);
     let watch = StatsWatch::open(&nb);
-    let host_b = run(&pb, &[]);
-    let host_a = run(&pa, &[]);
+    let host_b = launch(&pb, &[]);
+    let host_a = launch(&pa, &[]);
     watch.wait_for("host B's canny at frame 30", Duration::from_secs(60), |m| {
         m.service_name() == "canny" && m.processed >= 30
     });
@@ -248,7 +231,7 @@ fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_sourc
         out_text(&out_a)
     );
     assert_eq!(out_b.status.code(), Some(3), "{}", out_text(&out_b));
-    let s = summary(&pb);
+    let s = launch_summary(&pb);
     for name in ["frame/rgb", "frame/canny"] {
         let t = topic(&s, name);
         assert_eq!(u(&t["expected"]), frames as u64, "{name}: {t}");
@@ -260,7 +243,7 @@ fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_sourc
         );
     }
     assert_eq!(u(&service(&s, "bridge-in")["restarts"]), 1, "{s}");
-    assert_eq!(summary(&pa)["outcome"], "exact");
+    assert_eq!(launch_summary(&pa)["outcome"], "exact");
     assert_no_shm_left(&na);
     assert_no_shm_left(&nb);
 }
@@ -280,8 +263,8 @@ fn a_killed_bridge_out_leaves_host_b_counting_host_as_frames_lost() {
     let frames = 300;
     let (na, nb, pa, pb) = two_hosts("bo", frames, 100);
     let watch = StatsWatch::open(&na);
-    let host_b = run(&pb, &[]);
-    let host_a = run(&pa, &[]);
+    let host_b = launch(&pb, &[]);
+    let host_a = launch(&pa, &[]);
     let bridge = watch.wait_for("host A's bridge out", Duration::from_secs(60), |m| {
         m.service_name() == "bridge-out"
     });
@@ -314,16 +297,19 @@ fn a_killed_bridge_out_leaves_host_b_counting_host_as_frames_lost() {
         host_b.finish(Duration::from_secs(120)),
     );
     assert_eq!(out_a.status.code(), Some(3), "{}", out_text(&out_a));
-    assert_eq!(u(&service(&summary(&pa), "bridge-out")["restarts"]), 1);
+    assert_eq!(
+        u(&service(&launch_summary(&pa), "bridge-out")["restarts"]),
+        1
+    );
     assert_eq!(out_b.status.code(), Some(3), "{}", out_text(&out_b));
-    let s = summary(&pb);
+    let s = launch_summary(&pb);
     let t = topic(&s, "frame/rgb");
     assert_eq!(u(&t["expected"]), frames as u64, "{t}");
     assert_eq!(u(&t["duplicates"]), 0, "{t}");
     assert!(u(&t["lost"]) > 0, "{t}");
     assert_eq!(u(&t["received"]) + u(&t["lost"]), frames as u64, "{t}");
     // Host A says the same frames never reached host B, on its bridge out's row.
-    let sa = summary(&pa);
+    let sa = launch_summary(&pa);
     assert_eq!(
         u(&service(&sa, "bridge-out")["dropped"]),
         u(&t["lost"]),
@@ -351,7 +337,8 @@ fn a_restarted_replay_goes_on_after_the_last_frame_nothing_twice() {
             ("source", source(frames, 20, "block"), 1),
         ],
     );
-    let out = run(&p, &["--record", recording.to_str().unwrap()]).finish(Duration::from_secs(120));
+    let out =
+        launch(&p, &["--record", recording.to_str().unwrap()]).finish(Duration::from_secs(120));
     assert_eq!(out.status.code(), Some(0), "{}", out_text(&out));
     let ns = unique_namespace("replaykill");
     let replay_dir = dir.join("replay");
@@ -375,7 +362,7 @@ fn a_restarted_replay_goes_on_after_the_last_frame_nothing_twice() {
         ],
     );
     let watch = StatsWatch::open(&ns);
-    let launcher = run(&p, &[]);
+    let launcher = launch(&p, &[]);
     let first = watch.wait_for("the replay at frame 20", Duration::from_secs(60), |m| {
         m.service_name() == "replay" && m.published >= 20
     });
@@ -383,7 +370,7 @@ fn a_restarted_replay_goes_on_after_the_last_frame_nothing_twice() {
     drop(watch);
     let out = launcher.finish(Duration::from_secs(120));
     assert_eq!(out.status.code(), Some(3), "{}", out_text(&out));
-    let s = summary(&p);
+    let s = launch_summary(&p);
     assert_eq!(u(&service(&s, "replay")["restarts"]), 1, "{s}");
     for name in ["frame/rgb", "frame/canny"] {
         let t = topic(&s, name);
@@ -410,7 +397,7 @@ fn a_killed_filters_counters_are_what_arrived_from_it() {
     drop(watch);
     let out = launcher.finish(Duration::from_secs(120));
     assert_eq!(out.status.code(), Some(3), "{}", out_text(&out));
-    let s = summary(&p);
+    let s = launch_summary(&p);
     let canny = service(&s, "canny");
     let t = topic(&s, "frame/canny");
     assert_eq!(u(&canny["counted_by_launcher"]), 1, "{canny}");
@@ -467,7 +454,7 @@ fn a_killed_graph_services_missing_graphs_are_lost_none_twice() {
         ],
     );
     let watch = StatsWatch::open(&ns);
-    let launcher = run(&p, &[]);
+    let launcher = launch(&p, &[]);
     let first = watch.wait_for("graph to publish 10 graphs", Duration::from_secs(90), |m| {
         m.service_name() == "graph" && m.published >= 10
     });
@@ -476,7 +463,7 @@ fn a_killed_graph_services_missing_graphs_are_lost_none_twice() {
     let out = launcher.finish(Duration::from_secs(180));
     let all = out_text(&out);
     assert_eq!(out.status.code(), Some(3), "{all}");
-    let v = summary(&p);
+    let v = launch_summary(&p);
     let graph = topic(&v, "graph");
     assert_eq!(u(&graph["duplicates"]), 0, "{graph}");
     assert!(u(&graph["lost"]) > 0, "the dead process's graphs: {graph}");
@@ -569,7 +556,7 @@ fn a_sigint_during_start_up_starts_no_source() {
             ("source", source(50, 20, "discard"), 1),
         ],
     );
-    let launcher = run(&p, &[]);
+    let launcher = launch(&p, &[]);
     let pid = launcher.pid();
     let deadline = Instant::now() + Duration::from_secs(30);
     // Wait for the segment process (a child of the launcher) to exist, then interrupt.
@@ -629,7 +616,7 @@ fn pipeline_files_beyond_the_limits_are_refused_before_anything_starts() {
     for (services, expect) in cases {
         let p = pipeline(&dir, &ns, &services);
         let started = Instant::now();
-        let out = run(&p, &[]).finish(Duration::from_secs(30));
+        let out = launch(&p, &[]).finish(Duration::from_secs(30));
         let err = text(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{err}");
         for e in &expect {
@@ -672,7 +659,7 @@ fn a_service_over_a_topics_reader_limit_is_bad_input_not_a_crash() {
             ("source", source(10, 20, "discard"), 1),
         ],
     );
-    let out = run(&p, &[]).finish(Duration::from_secs(60));
+    let out = launch(&p, &[]).finish(Duration::from_secs(60));
     let err = text(&out.stderr);
     drop(extra);
     drop(node);
@@ -708,7 +695,7 @@ fn a_stalled_service_is_reported_and_restarted() {
         all.contains(&format!("canny#0 (pid {}) is stalled", first.pid)),
         "{all}"
     );
-    let s = summary(&p);
+    let s = launch_summary(&p);
     let canny = service(&s, "canny");
     assert_eq!(
         (u(&canny["stalls"]), u(&canny["restarts"])),
@@ -758,7 +745,7 @@ fn a_failed_services_whole_error_is_shown() {
     ];
     for (services, expect) in cases {
         let p = pipeline(&dir, &ns, &services);
-        let out = run(&p, &[]).finish(Duration::from_secs(60));
+        let out = launch(&p, &[]).finish(Duration::from_secs(60));
         let err = text(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{err}");
         let message = err
@@ -790,10 +777,10 @@ fn a_rate_run_loses_no_frame_at_start_up() {
             ("source", source(30, 20, "discard"), 1),
         ],
     );
-    let out = run(&p, &[]).finish(Duration::from_secs(60));
+    let out = launch(&p, &[]).finish(Duration::from_secs(60));
     let all = out_text(&out);
     assert_eq!(out.status.code(), Some(0), "{all}");
-    let s = summary(&p);
+    let s = launch_summary(&p);
     let t = topic(&s, "frame/canny");
     assert_eq!((u(&t["expected"]), u(&t["lost"])), (30, 0), "{t}");
     assert_eq!(s["outcome"], "exact");
@@ -1002,10 +989,10 @@ fn bad_and_odd_sized_images_are_skipped_counted_and_named_everywhere() {
             ("source", strings(&["--dataset", &spec]), 1),
         ],
     );
-    let out = run(&p, &[]).finish(Duration::from_secs(60));
+    let out = launch(&p, &[]).finish(Duration::from_secs(60));
     let all = out_text(&out);
     assert_eq!(out.status.code(), Some(0), "{all}");
-    let s = summary(&p);
+    let s = launch_summary(&p);
     let src = service(&s, "source");
     assert_eq!((u(&src["published"]), u(&src["skipped"])), (57, 3), "{src}");
     assert_eq!(u(&topic(&s, "frame/canny")["received"]), 57);
@@ -1044,7 +1031,7 @@ fn a_bit_flipped_model_is_refused_by_its_checksum() {
             ("source", source(10, 20, "discard"), 1),
         ],
     );
-    let out = run(&p, &[]).finish(Duration::from_secs(60));
+    let out = launch(&p, &[]).finish(Duration::from_secs(60));
     let err = text(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(

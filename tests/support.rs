@@ -244,6 +244,26 @@ pub fn run_pipeline(dir: &Path, toml: &str, extra: &[&str]) -> (serde_json::Valu
     (v, err)
 }
 
+/// Starts `gcnloc run PIPELINE --summary-json P.json EXTRA…` (the summary beside the file,
+/// [`launch_summary`] reads it).
+pub fn launch(pipeline: &Path, extra: &[&str]) -> Proc {
+    let summary = pipeline.with_extension("json");
+    let _ = std::fs::remove_file(&summary);
+    Proc::spawn(
+        Command::new(bin("gcnloc"))
+            .arg("run")
+            .arg(pipeline)
+            .arg("--summary-json")
+            .arg(&summary)
+            .args(extra),
+    )
+}
+
+/// The summary a [`launch`]ed run wrote.
+pub fn launch_summary(pipeline: &Path) -> serde_json::Value {
+    read_json(&pipeline.with_extension("json"))
+}
+
 /// JSON that a command printed or wrote (`what` names it), or a failure that shows it.
 pub fn parse_json(what: &str, bytes: &[u8]) -> serde_json::Value {
     serde_json::from_slice(bytes).unwrap_or_else(|e| {

@@ -227,9 +227,13 @@ pub struct Ports {
     /// The attribute image it makes and how (a filter).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub makes: Option<Makes>,
-    /// The map bundle it ranks against (a teacher): the filters' settings must be the map's.
+    /// The map bundle it ranks against (a teacher)...
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub map: Option<std::path::PathBuf>,
+    /// ...and how that map's attribute images were made: the filters' settings must be these
+    /// (the launcher checks them without reading the bundle again).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_settings: Option<crate::attributes::AttributeSettings>,
 }
 
 impl Ports {

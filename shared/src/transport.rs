@@ -908,10 +908,26 @@ impl FrameInput {
             })
     }
 
-    /// Waits until one of `inputs` is notified of a frame or `timeout` passed (false on a
-    /// time-out or a stop request), taking the notifications: a reader of many topics (a
-    /// viewer) sleeps on all of them at once instead of polling each in turn.
-    pub fn wait_any(inputs: &[&FrameInput], timeout: Duration) -> Result<bool, TransportError> {
+    /// The wait set a reader of many topics sleeps on ([`FrameInput::wait_any`]), made once.
+    pub fn waitset() -> Result<WaitSet<ipc::Service>, TransportError> {
+        WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| TransportError::Receive {
+                topic: "(wait set)".into(),
+                reason: reason(e),
+            })
+    }
+
+    /// Waits on `waitset` until one of `inputs` is notified of a frame or `timeout` passed
+    /// (false on a time-out or a stop request), taking the notifications: a reader of many
+    /// topics (a viewer) sleeps on all of them at once instead of polling each in turn. The
+    /// inputs are attached for the wait only (their listeners stay theirs between waits).
+    pub fn wait_any(
+        waitset: &WaitSet<ipc::Service>,
+        inputs: &[&FrameInput],
+        timeout: Duration,
+    ) -> Result<bool, TransportError> {
         let failed = |e: String| TransportError::Receive {
             topic: inputs.first().map_or(String::new(), |i| i.topic.clone()),
             reason: e,
@@ -922,10 +938,6 @@ impl FrameInput {
         {
             return Ok(true);
         }
-        let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(|e| failed(reason(e)))?;
         let mut guards = Vec::with_capacity(inputs.len());
         for i in inputs {
             guards.push(

@@ -220,6 +220,7 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
         a.service.namespace.as_str(),
         a.listen
     );
+    let waitset = FrameInput::waitset()?;
     rt.ready()?;
     let mut said = Instant::now();
     let mut missed_said = 0;
@@ -237,7 +238,7 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
         // waits on each: the viewer's ports are lossy, so a writer never waits for it, and
         // what it could not take is its own count.
         let refs: Vec<&FrameInput> = inputs.iter().map(|(_, _, i)| i).collect();
-        FrameInput::wait_any(&refs, Duration::from_millis(50))?;
+        FrameInput::wait_any(&waitset, &refs, Duration::from_millis(50))?;
         for (id, topic, input) in inputs.iter_mut() {
             while let Some(frame) = input.next(Duration::ZERO)? {
                 show(&frame, *id, *topic, &clients, &mut rt);

@@ -4,9 +4,9 @@
 //! launcher's own monitors.
 
 use crate::monitor::{self, Monitor, Tally};
-use crate::pipeline::{counting, Counting};
 use crate::plan::Plan;
 use crate::Instance;
+use gcnloc_shared::dataflow::Counting;
 use gcnloc_shared::topics::Topic;
 
 /// The run's processes and monitors, read for counting.
@@ -76,19 +76,24 @@ impl Accounts<'_> {
     /// Messages a topic should carry (see [`TopicSummary::expected`]) and the ids that never
     /// arrived, where they are known.
     pub(crate) fn expected(&self, topic: Topic, tally: &Tally) -> (u64, Vec<(u64, u64)>) {
+        if self.plan.counting(topic) == Counting::PerFrame {
+            let n = self.source_frames();
+            return (n, tally.missing(n));
+        }
         // Graphs and their answers: the sequences the graph service's own rule makes of the
         // frames that arrived, whatever the graph service itself did.
         if let Some(ids) = self.expected_sequences() {
-            if matches!(counting(topic), Counting::Producer | Counting::Answers(_)) {
-                return (ids.len() as u64, tally.missing_among(&ids));
-            }
+            return (ids.len() as u64, tally.missing_among(&ids));
         }
-        match counting(topic) {
-            Counting::Frames => {
-                let n = self.source_frames();
-                (n, tally.missing(n))
+        // No rule declared (graphs from an outside program): an answer per graph seen, and as
+        // many graphs as their writer published.
+        let graphs = self.monitors.iter().find(|m| m.topic == Topic::Graph);
+        match (topic, graphs) {
+            (Topic::Localization, Some(g)) => {
+                let asked = g.snapshot();
+                (asked.received, tally.missing_of(&asked))
             }
-            Counting::Producer => {
+            _ => {
                 let n = self
                     .instances
                     .iter()
@@ -97,13 +102,6 @@ impl Accounts<'_> {
                     .sum::<u64>();
                 (n.max(tally.received), Vec::new())
             }
-            Counting::Answers(asked) => match self.monitors.iter().find(|m| m.topic == asked) {
-                Some(m) => {
-                    let asked = m.snapshot();
-                    (asked.received, tally.missing_of(&asked))
-                }
-                None => (tally.received, Vec::new()),
-            },
         }
     }
 

@@ -24,7 +24,7 @@ use gcnloc_shared::topics::Topic;
 use gcnloc_shared::EXIT_BAD_INPUT;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use monitor::Monitor;
-use pipeline::{counting, Counting, Kind, OnRestart, Pipeline, KINDS};
+use pipeline::{Kind, OnRestart, Pipeline, KINDS};
 use plan::{Plan, PlanError};
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -491,10 +491,10 @@ impl Ctx<'_> {
         let frames = self.accounts(monitors).source_frames();
         monitors.iter().all(|m| {
             let t = m.snapshot();
-            let complete = match counting(m.topic) {
-                Counting::Frames => frames == 0 || t.contains(frames - 1),
-                Counting::Producer | Counting::Answers(_) => false,
-            };
+            // A topic counted per sequence has no last id known in advance: it must go quiet.
+            let complete = self.plan.counting(m.topic)
+                == gcnloc_shared::dataflow::Counting::PerFrame
+                && (frames == 0 || t.contains(frames - 1));
             let quiet = t.last_change.elapsed() > DRAIN_QUIET && since.elapsed() > DRAIN_QUIET;
             complete || quiet
         })

@@ -177,26 +177,6 @@ pub const KINDS: &[Kind] = &[
     },
 ];
 
-/// What the launcher counts a topic's messages against.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Counting {
-    /// One message per frame of the source, ids 0..n (frames, rank vectors, image lists).
-    Frames,
-    /// What its producer published (graphs: one per frame that completes a view sequence,
-    /// known by that frame's id).
-    Producer,
-    /// One message per message of another topic, with the same id (a localization per graph).
-    Answers(Topic),
-}
-
-pub fn counting(topic: Topic) -> Counting {
-    match topic {
-        Topic::Graph => Counting::Producer,
-        Topic::Localization => Counting::Answers(Topic::Graph),
-        _ => Counting::Frames,
-    }
-}
-
 pub fn kind(name: &str) -> Option<&'static Kind> {
     KINDS.iter().find(|k| k.name == name)
 }

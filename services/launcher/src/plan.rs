@@ -9,7 +9,7 @@
 //! than its limits allow.
 
 use super::pipeline::{Pipeline, ServiceSpec};
-use gcnloc_shared::dataflow::{producers_hint, Policy, Ports};
+use gcnloc_shared::dataflow::{producers_hint, Counting, Policy, Ports};
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::FRAME_LIMITS;
 use serde::Serialize;
@@ -270,6 +270,14 @@ impl Plan {
             })
         };
         declares(true).or_else(|| declares(false))
+    }
+
+    /// How `topic`'s messages are counted, as its writer declares it (per frame or per view
+    /// sequence).
+    pub fn counting(&self, topic: Topic) -> Counting {
+        self.writer(topic)
+            .and_then(|w| self.nodes[w].ports.outputs().find(|p| p.topic == topic))
+            .map_or(Counting::of(topic), |p| p.counting)
     }
 
     /// Whether the entry that writes `topic` publishes it for every input (a run in which it

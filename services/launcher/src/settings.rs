@@ -1,16 +1,16 @@
 //! A live query's attribute images must be made as its map's were: before anything starts,
 //! the settings the pipeline's filters declare (`--ports`: what their own argument parsers
-//! took, defaults included) are checked against the settings the teacher's map bundle
-//! records, and a pipeline that would make them otherwise is refused with both settings
-//! named.
+//! took, defaults included) are checked against the settings of the teacher's map bundle
+//! (which the teacher declares from the bundle it read), and a pipeline that would make them
+//! otherwise is refused with both settings named.
 
 use super::pipeline::Pipeline;
 use super::plan::Plan;
 use super::RunError;
 use gcnloc_shared::attributes::AttributeSettings;
 use gcnloc_shared::dataflow::Makes;
-use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::Attribute;
+use gcnloc_shared::topics::Topic;
 
 /// What the pipeline's filters make: the attributes and their settings, as each declared
 /// them (`--ports`: the settings its own argument parser took).
@@ -38,31 +38,29 @@ fn live_settings(plan: &Plan) -> (AttributeSettings, Vec<Attribute>) {
 }
 
 /// Refuses a pipeline whose filters make an attribute the teacher ranks otherwise than the
-/// teacher's map was made. A map that cannot be read is left to the teacher service, which
-/// says why.
+/// teacher's map was made (the settings the teacher declared from its bundle).
 pub(super) fn check_attribute_settings(pipeline: &Pipeline, plan: &Plan) -> Result<(), RunError> {
-    let Some(map) = plan.nodes.iter().find_map(|n| n.ports.map.as_ref()) else {
-        return Ok(());
-    };
-    let path = pipeline.workdir.join(map);
-    let Ok(bundle) = MapBundle::read(&path) else {
+    let Some((teacher, map_settings)) = plan
+        .nodes
+        .iter()
+        .find_map(|n| n.ports.map_settings.as_ref().map(|m| (n, m)))
+    else {
         return Ok(());
     };
     let (live, made) = live_settings(plan);
+    // The attributes the teacher ranks: those whose images it reads.
     let ranked: Vec<Attribute> = made
         .into_iter()
-        .filter(|a| bundle.attribute(*a).is_ok())
+        .filter(|&a| teacher.ports.input(Topic::frame(a)).is_some())
         .collect();
-    bundle
-        .attribute_settings
+    let map = teacher.ports.map.as_ref().map_or(String::new(), |m| {
+        format!(" (map {})", pipeline.workdir.join(m).display())
+    });
+    map_settings
         .check_query(
             &live,
             &ranked,
-            &format!(
-                "pipeline file {} (map {})",
-                pipeline.path.display(),
-                path.display()
-            ),
+            &format!("pipeline file {}{map}", pipeline.path.display()),
         )
         .map_err(RunError::Settings)
 }

@@ -105,6 +105,7 @@ fn run(args: Args) -> Result<(), Failure> {
     };
     let ports = Ports {
         map: Some(args.map.clone()),
+        map_settings: Some(bundle.attribute_settings.clone()),
         ..dataflow::teacher(&wanted, images_why.as_deref(), args.boxes, &why)
     };
     if args.service.declared(&ports) {
@@ -117,7 +118,8 @@ fn run(args: Args) -> Result<(), Failure> {
             .with_id_stride(args.service.instances))
     };
     let mut lanes = Vec::new();
-    for attribute in wanted {
+    // One lane per declared input, an attribute's images each.
+    for (&attribute, image) in wanted.iter().zip(ports.inputs()) {
         let declared = |t: Topic| ports.outputs().any(|p| p.topic == t);
         let teacher =
             bundle_teacher(&bundle, attribute, args.teacher.as_deref()).map_err(in_map)?;
@@ -138,7 +140,7 @@ fn run(args: Args) -> Result<(), Failure> {
             attribute,
             images,
             teacher,
-            input: rt.frame_input(ports.input_topics()[lanes.len()])?,
+            input: rt.input(image)?,
             output: output(Topic::Rank(attribute), len)?,
             boxes,
             ranker,
