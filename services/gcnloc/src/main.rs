@@ -6,16 +6,17 @@
 //! dataset info`) and `host` (the machine, the binaries' folder), which the others share.
 
 mod bench;
+mod build_map;
 mod dataset_info;
-
-/// The error of a command's work: anything that says what went wrong.
-pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
+mod eval;
 mod host;
 mod map_info;
-mod offline;
 mod record;
 mod replay;
+mod train;
 mod view;
+
+use gcnloc_offline::BoxError;
 
 use clap::{Parser, Subcommand};
 use gcnloc_launcher as launcher;
@@ -141,7 +142,7 @@ enum Cmd {
     },
     /// Describe every frame of a map traversal with the teacher, for each attribute, and
     /// write the map bundle (classes, one database per attribute) with a progress bar.
-    BuildMap(offline::build_map::BuildMapArgs),
+    BuildMap(build_map::BuildMapArgs),
     /// Train the student on the map and write it into the map bundle. By default the
     /// default student: a learned alignment of the teacher's nearest map images along the
     /// map, trained on the map's view sequences and changed copies of its frames
@@ -150,7 +151,7 @@ enum Cmd {
     /// live). With --paper, the paper's GCN on the map's own scene graphs, with a
     /// progress bar and a validation share. With --query, also score it beside the teacher
     /// (single view and vote) on a query traversal.
-    Train(offline::train::TrainArgs),
+    Train(train::TrainArgs),
     /// Every method on the same query sequences of a (map, query) pair — or of every
     /// ordered pair of --seasons: the teacher single view (teacher-nn) and its vote over the
     /// W frames (teacher-vote), SeqSLAM on thumbnails (seqslam) and on the teacher's
@@ -163,7 +164,7 @@ enum Cmd {
     /// often it says "I don't know" on places in the map and not; --plots adds the
     /// precision–recall curves and reliability diagrams. Descriptors are cached (--cache,
     /// --no-cache).
-    Eval(offline::eval::EvalArgs),
+    Eval(eval::EvalArgs),
     /// Benchmarks (run by hand; see docs/performance.md).
     Bench {
         #[command(subcommand)]
@@ -294,10 +295,14 @@ fn protocol_summary(p: &gcnloc_shared::protocol::Protocol) -> String {
 }
 
 /// [`finish`] for an offline command: exit 2 when its input is wrong, 1 when it failed
-/// otherwise ([`offline::Failed`]).
+/// otherwise ([`gcnloc_offline::Failed`]).
 fn finish_offline(name: &str, result: Result<(), BoxError>) -> ExitCode {
-    let code = result.as_ref().err().map_or(0, offline::exit_code);
-    finish(name, result, code as i32)
+    let code = match &result {
+        Ok(()) => 0,
+        Err(e) if e.downcast_ref::<gcnloc_offline::Failed>().is_some() => 1,
+        Err(_) => EXIT_BAD_INPUT,
+    };
+    finish(name, result, code)
 }
 
 fn parse_namespace(s: &str) -> Result<gcnloc_shared::topics::Namespace, String> {
@@ -439,10 +444,10 @@ fn main() -> ExitCode {
                 EXIT_BAD_INPUT,
             )
         }
-        Cmd::Eval(args) => finish_offline("eval", offline::eval::run(&args)),
+        Cmd::Eval(args) => finish_offline("eval", eval::run(&args)),
         Cmd::Train(args) if args.check().is_err() => finish("train", args.check(), EXIT_BAD_INPUT),
-        Cmd::Train(args) => finish_offline("train", offline::train::run(&args)),
-        Cmd::BuildMap(args) => finish_offline("build-map", offline::build_map::run(&args)),
+        Cmd::Train(args) => finish_offline("train", train::run(&args)),
+        Cmd::BuildMap(args) => finish_offline("build-map", build_map::run(&args)),
         Cmd::Bench {
             which: BenchCmd::Ipc(args),
         } => finish("bench ipc", bench::ipc::run(&args), 1),

@@ -85,7 +85,7 @@ pub enum Stepping {
 }
 
 /// A dataset that can be listed: its frames in order.
-pub trait FrameReader: Send {
+pub trait FrameReader: Send + Sync {
     /// The spec that reopens it, e.g. `nordland:data/nordland/summer`.
     fn describe(&self) -> String;
     fn frames(&self) -> &[FrameRecord];

@@ -1,25 +1,25 @@
 //! `gcnloc train`: trains the student on the map and writes it into the map bundle;
 //! optionally scores it on a query traversal beside the teacher. The default student is the
-//! learned alignment of image-level ranks ([`crate::offline::default_student`]); `--paper` trains the
-//! paper's GCN on the map's own scene graphs instead.
+//! learned alignment of image-level ranks ([`gcnloc_offline::student_data`]); `--paper` trains
+//! the paper's GCN on the map's own scene graphs instead ([`gcnloc_offline::paper`]).
 
-use crate::offline::default_student::{self, StudentArgs};
-use crate::offline::map_vectors::MapVectors;
-use crate::offline::query::{self, MapSide, QuerySet};
 use gcnloc_gcn::aligned::Aligner;
-use gcnloc_gcn::model::Config;
-use gcnloc_gcn::student::{Classifier, GraphSpec, Prediction, StoredStudent, Student};
-use gcnloc_gcn::train::{train, Progress, TrainOptions};
+use gcnloc_gcn::student::{Classifier, GraphSpec, Prediction, StoredStudent};
+use gcnloc_gcn::train::TrainOptions;
+use gcnloc_offline::cache::DescriptorCache;
+use gcnloc_offline::describe::View;
+use gcnloc_offline::map_vectors::MapVectors;
+use gcnloc_offline::paper::{fit_student, Fit};
+use gcnloc_offline::query::{self, MapSide, QuerySet};
+use gcnloc_offline::score::{score, student_ranked, teacher_ranked};
+use gcnloc_offline::student_data::{self, StudentArgs};
+use gcnloc_offline::{failed, BoxError};
 use gcnloc_shared::graph::{GraphKind, NodeFeature, SceneGraph, SelfFeatures};
 use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::{Attribute, AttributeList};
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
-use gcnloc_teacher::ranking::reciprocal_ranks;
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::time::Instant;
-
-use crate::BoxError;
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct TrainArgs {
@@ -38,7 +38,7 @@ pub struct TrainArgs {
     #[command(flatten)]
     pub student: StudentArgs,
     #[command(flatten)]
-    pub cache: crate::offline::cache::CacheArgs,
+    pub cache: gcnloc_offline::cache::CacheArgs,
     /// Graph kind: mvil (W frames × K attributes), svsl (whole image and three boxes, star
     /// edges), svsl-noedges.
     #[arg(long, default_value = "mvil", value_parser = GraphKind::from_name)]
@@ -94,110 +94,10 @@ pub struct TrainArgs {
     #[arg(long)]
     pub predictions: Option<PathBuf>,
     /// Threads describing images (SVSL boxes, query frames).
-    #[arg(long, default_value_t = super::WORKERS)]
+    #[arg(long, default_value_t = gcnloc_offline::workers())]
     pub workers: usize,
     #[command(flatten)]
     pub ground_truth: GroundTruthArgs,
-}
-
-/// Top-1, recall@5 and count of predictions against truths.
-#[derive(Debug, Clone, Copy, serde::Serialize)]
-pub struct Score {
-    pub top1: f64,
-    pub recall5: f64,
-    pub n: usize,
-}
-
-/// Scores `ranked` (per sequence: class ids, best first) against `truth`.
-pub fn score(ranked: &[Vec<u32>], truth: &[Option<u32>]) -> Score {
-    let (mut t1, mut t5) = (0, 0);
-    for (r, t) in ranked.iter().zip(truth) {
-        if let Some(t) = t {
-            t1 += (r.first() == Some(t)) as usize;
-            t5 += r.iter().take(5).any(|c| c == t) as usize;
-        }
-    }
-    let n = ranked.len().max(1) as f64;
-    Score {
-        top1: t1 as f64 / n,
-        recall5: t5 as f64 / n,
-        n: ranked.len(),
-    }
-}
-
-/// Class ids by decreasing value of `v` (ties by id).
-pub fn order_desc(v: &[f32]) -> Vec<u32> {
-    let mut o: Vec<u32> = (0..v.len() as u32).collect();
-    o.sort_by(|&a, &b| v[b as usize].total_cmp(&v[a as usize]).then(a.cmp(&b)));
-    o
-}
-
-/// The student's ranked classes for graphs.
-pub fn student_ranked(c: &Classifier, graphs: &[SceneGraph]) -> Result<Vec<Vec<u32>>, BoxError> {
-    let mut out = Vec::with_capacity(graphs.len());
-    for chunk in graphs.chunks(256) {
-        let refs: Vec<&SceneGraph> = chunk.iter().collect();
-        for p in c.classify(&refs)? {
-            out.push(p.top5.iter().map(|(k, _)| *k).collect());
-        }
-    }
-    Ok(out)
-}
-
-/// The student's ranked classes for graphs, and its probability of the first.
-pub fn student_ranked_with_confidence(
-    c: &Classifier,
-    graphs: &[SceneGraph],
-) -> Result<(Vec<Vec<u32>>, Vec<f64>), BoxError> {
-    let (mut ranked, mut sure) = (Vec::with_capacity(graphs.len()), Vec::new());
-    for chunk in graphs.chunks(256) {
-        let refs: Vec<&SceneGraph> = chunk.iter().collect();
-        for p in c.classify(&refs)? {
-            ranked.push(p.top5.iter().map(|(k, _)| *k).collect());
-            sure.push(p.probability as f64);
-        }
-    }
-    Ok((ranked, sure))
-}
-
-/// The confidences of [`teacher_ranked`]'s answers: for the single view, 1 − d₁/d₂ between
-/// its best and second class distances; for the vote, the winner's share of the summed
-/// reciprocal ranks.
-pub fn teacher_confidences(q: &QuerySet) -> (Vec<f64>, Vec<f64>) {
-    let mut nn = Vec::new();
-    let mut vote = Vec::new();
-    for (frames, _) in &q.sequences {
-        let (d1, d2) = gcnloc_gcn::confidence::two_lowest(&q.rgb_distances[&frames[0]]);
-        nn.push(gcnloc_gcn::confidence::ratio_confidence(d1, d2));
-        let mut sum = vec![0f64; q.classes];
-        for k in frames {
-            for (s, r) in sum.iter_mut().zip(reciprocal_ranks(&q.rgb_distances[k])) {
-                *s += r as f64;
-            }
-        }
-        let total: f64 = sum.iter().sum();
-        let top = sum.iter().copied().fold(0.0, f64::max);
-        vote.push(if total > 0.0 { top / total } else { 0.0 });
-    }
-    (nn, vote)
-}
-
-/// The teacher's single-view ranking (RGB, first frame) and its vote over the W RGB frames.
-pub fn teacher_ranked(q: &QuerySet) -> (Vec<Vec<u32>>, Vec<Vec<u32>>) {
-    let mut nn = Vec::new();
-    let mut vote = Vec::new();
-    for (frames, _) in &q.sequences {
-        let d = &q.rgb_distances[&frames[0]];
-        nn.push(order_desc(&reciprocal_ranks(d)));
-        let mut sum = vec![0f32; q.classes];
-        for k in frames {
-            for (s, r) in sum.iter_mut().zip(reciprocal_ranks(&q.rgb_distances[k])) {
-                *s += r;
-            }
-        }
-        vote.push(order_desc(&sum));
-    }
-    (nn, vote)
 }
 
 /// One graph at a time, as the live gcn service classifies. `last_frame` is the frame the
@@ -220,33 +120,6 @@ fn write_predictions(
         rows.push((frame, p, *truth, false));
     }
     write_answers(path, &rows)
-}
-
-/// Splits graphs into (train, validation): the last `share` of each class's graphs (in
-/// route order) are held out, when a class has at least two.
-fn split(graphs: Vec<SceneGraph>, share: f64) -> (Vec<SceneGraph>, Vec<SceneGraph>) {
-    let mut per_class: std::collections::BTreeMap<Option<u32>, usize> = Default::default();
-    for g in &graphs {
-        *per_class.entry(g.label).or_default() += 1;
-    }
-    let mut seen: std::collections::BTreeMap<Option<u32>, usize> = Default::default();
-    let (mut tr, mut va) = (Vec::new(), Vec::new());
-    for g in graphs {
-        let n = per_class[&g.label];
-        let hold = if n >= 2 {
-            ((n as f64 * share).ceil() as usize).min(n - 1)
-        } else {
-            0
-        };
-        let i = seen.entry(g.label).or_default();
-        *i += 1;
-        if *i > n - hold {
-            va.push(g);
-        } else {
-            tr.push(g);
-        }
-    }
-    (tr, va)
 }
 
 pub fn graph_spec(a: &TrainArgs, bundle: &MapBundle) -> Result<GraphSpec, BoxError> {
@@ -288,113 +161,6 @@ pub fn graph_spec(a: &TrainArgs, bundle: &MapBundle) -> Result<GraphSpec, BoxErr
     })
 }
 
-/// How to train, beyond the graphs.
-#[derive(Debug, Clone, Copy)]
-pub struct Fit {
-    pub options: TrainOptions,
-    pub hidden: usize,
-    pub self_loops: bool,
-    pub bias: bool,
-    pub normalise: bool,
-    /// Share of each class's graphs held out.
-    pub validation: f64,
-    /// Show a progress bar and a line per epoch.
-    pub verbose: bool,
-}
-
-impl Default for Fit {
-    /// The paper's student: 256-wide layers, self-loops, no graph-layer biases, raw inputs,
-    /// a tenth of each class held out; quiet.
-    fn default() -> Self {
-        Self {
-            options: TrainOptions::default(),
-            hidden: 256,
-            self_loops: true,
-            bias: false,
-            normalise: false,
-            validation: 0.1,
-            verbose: false,
-        }
-    }
-}
-
-/// Trains a student on the map's own graphs of `spec` (validation share held out).
-pub fn fit_student(side: &MapSide, spec: &GraphSpec, fit: &Fit) -> Result<Student, BoxError> {
-    let (bundle, map_spec) = (side.bundle, side.spec);
-    let graphs = query::map_graphs(side, spec)?;
-    if graphs.is_empty() {
-        return Err(format!(
-            "{map_spec}: no training graph (no {} sequence of {} frames inside a class)",
-            spec.kind.name(),
-            spec.window
-        )
-        .into());
-    }
-    let dim = graphs[0].dim;
-    let (train_set, validation) = split(graphs, fit.validation);
-    if fit.verbose {
-        eprintln!(
-            "train: {} {} graphs of {} nodes ({} attributes, feature {}, self-features {}), {} held out; {} classes",
-            train_set.len(),
-            spec.kind.name(),
-            spec.nodes(),
-            Attribute::list_name(&spec.attributes),
-            spec.feature.name(),
-            spec.self_features.name(),
-            validation.len(),
-            bundle.classes.len()
-        );
-    }
-    let cfg = Config {
-        input: dim,
-        hidden: fit.hidden.max(1),
-        classes: bundle.classes.len(),
-        self_loops: fit.self_loops,
-        bias: fit.bias,
-        normalise: fit.normalise,
-    };
-    let opts = fit.options;
-    let batches = train_set.len().div_ceil(opts.batch.max(1)) as u64;
-    let bar = if fit.verbose {
-        ProgressBar::new(batches * opts.epochs as u64)
-    } else {
-        ProgressBar::hidden()
-    };
-    bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] epoch {msg}").expect("template"),
-    );
-    let (params, epochs) = train(&cfg, &train_set, &opts, &mut |p| match p {
-        Progress::Batch { epoch, .. } => {
-            bar.inc(1);
-            bar.set_message(format!("{epoch}/{}", opts.epochs));
-        }
-        Progress::Epoch(r) if fit.verbose => bar.println(format!(
-            "train: epoch {}/{}: loss {:.4}, train accuracy {:.3} ({:.1} s)",
-            r.epoch, opts.epochs, r.loss, r.train_accuracy, r.seconds
-        )),
-        Progress::Epoch(_) => {}
-    });
-    bar.finish_and_clear();
-    let trained = Student::new(cfg, spec.clone(), &params, epochs, None, train_set.len());
-    let classifier = Classifier::new(trained)?;
-    let validation_accuracy = if validation.is_empty() {
-        None
-    } else {
-        let ranked = student_ranked(&classifier, &validation)?;
-        let truth: Vec<Option<u32>> = validation.iter().map(|g| g.label).collect();
-        Some(score(&ranked, &truth).top1 as f32)
-    };
-    if let (Some(v), true) = (validation_accuracy, fit.verbose) {
-        eprintln!(
-            "train: validation accuracy {v:.3} on {} held-out map graphs",
-            validation.len()
-        );
-    }
-    let mut student = classifier.student;
-    student.validation_accuracy = validation_accuracy;
-    Ok(student)
-}
-
 /// Writes one row per query sequence (JSON: last frame index, predicted class, probability,
 /// truth) — what the live gcn service answers for the graph that ends at that frame.
 /// (the frame the live pipeline answers at, the answer, the truth, "I don't know").
@@ -414,7 +180,7 @@ fn write_answers(path: &std::path::Path, answers: &[Answered]) -> Result<(), Box
         })
         .collect();
     std::fs::write(path, serde_json::to_string_pretty(&rows)?)
-        .map_err(|e| super::failed(format!("{}: {e}", path.display())))?;
+        .map_err(|e| failed(format!("{}: {e}", path.display())))?;
     Ok(())
 }
 
@@ -425,6 +191,7 @@ impl TrainArgs {
         bundle: &'a MapBundle,
         map: &'a Traversal,
         gt: &'a GroundTruthArgs,
+        cache: Option<&'a DescriptorCache>,
         vectors: Option<&'a MapVectors>,
     ) -> MapSide<'a> {
         MapSide {
@@ -433,6 +200,7 @@ impl TrainArgs {
             spec: &self.dataset,
             gt,
             workers: self.workers,
+            cache,
             vectors,
         }
     }
@@ -481,12 +249,12 @@ impl TrainArgs {
 }
 
 pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
-    a.cache.configure()?;
+    let cache = a.cache.open()?;
     let done = match a.paper {
-        true => run_paper(a),
-        false => run_default(a),
+        true => run_paper(a, cache.as_ref()),
+        false => run_default(a, cache.as_ref()),
     };
-    if let Some(c) = crate::offline::cache::get() {
+    if let Some(c) = &cache {
         eprintln!("train: cache: {}", c.summary());
     }
     done
@@ -502,7 +270,7 @@ fn store(
 ) -> Result<(), BoxError> {
     bundle.student = Some(student.to_bundled()?);
     let out = a.out.clone().unwrap_or_else(|| a.map.clone());
-    bundle.write(&out).map_err(super::failed)?;
+    bundle.write(&out).map_err(failed)?;
     eprintln!(
         "train: wrote the student into {} ({:.1} s)",
         out.display(),
@@ -513,7 +281,7 @@ fn store(
 
 /// The default student: trained, written, and scored on --query beside the unlearned
 /// aligned sum and the teacher.
-fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
+fn run_default(a: &TrainArgs, cache: Option<&DescriptorCache>) -> Result<(), BoxError> {
     let mut bundle = MapBundle::read(&a.map)?;
     let gt = a.ground_truth.clone();
     let map = Traversal::open(&a.dataset, &gt.class_settings())?;
@@ -532,8 +300,8 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
         spec.top_k,
         a.student.versions
     );
-    let side = a.map_side(&bundle, &map, &gt, None);
-    let student = default_student::fit(&side, &a.student, a.seed, true)?;
+    let side = a.map_side(&bundle, &map, &gt, cache, None);
+    let student = student_data::fit(&side, &a.student, a.seed, true)?;
     store(
         a,
         &mut bundle,
@@ -542,17 +310,13 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
     )?;
     let Some(q) = &a.query else { return Ok(()) };
     let query = Traversal::open(q, &gt.class_settings())?;
-    let mut views: Vec<crate::offline::build_map::View> = spec
-        .attributes
-        .iter()
-        .map(|&a| crate::offline::build_map::View::Whole(a))
-        .collect();
+    let mut views: Vec<View> = spec.attributes.iter().map(|&a| View::Whole(a)).collect();
     views.dedup();
-    let qd = query::describe_query(&bundle, &map, &query, q, &gt, &views, a.workers)?;
-    let nodes = default_student::query_nodes(&bundle, &qd, &spec)?;
-    let sequences = default_student::query_sequences(&qd, &nodes);
+    let qd = query::describe_query(&bundle, &map, &query, &gt, &views, a.workers, cache)?;
+    let nodes = student_data::query_nodes(&bundle, &qd, &spec)?;
+    let sequences = student_data::query_sequences(&qd, &nodes);
     let truth: Vec<Option<u32>> = qd.sequences.iter().map(|(_, t)| *t).collect();
-    let classes = default_student::map_classes(&bundle);
+    let classes = student_data::map_classes(&bundle);
     let answer = |s| -> Result<Vec<Prediction>, BoxError> {
         let c = Aligner::new(s, classes.clone(), bundle.classes.len())?;
         sequences
@@ -582,7 +346,7 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
     };
     let rgb = qd.vectors(
         &bundle,
-        &[crate::offline::build_map::View::Whole(Attribute::Rgb)],
+        &[View::Whole(Attribute::Rgb)],
         NodeFeature::ReciprocalRank,
     )?;
     let (nn, vote) = teacher_ranked(&rgb);
@@ -603,13 +367,13 @@ fn run_default(a: &TrainArgs) -> Result<(), BoxError> {
         println!("{:<28} {:>6.3} {:>9.3}", name, sc.top1, sc.recall5);
     }
     let sure: Vec<f64> = trained.iter().map(|p| p.probability as f64).collect();
-    let x = default_student::Abstention::of(&ranked(&trained), &sure, &truth, abstain_below);
+    let x = student_data::Abstention::of(&ranked(&trained), &sure, &truth, abstain_below);
     println!("{}", x.line("student"));
     Ok(())
 }
 
 /// The paper's student (`--paper`).
-fn run_paper(a: &TrainArgs) -> Result<(), BoxError> {
+fn run_paper(a: &TrainArgs, cache: Option<&DescriptorCache>) -> Result<(), BoxError> {
     let mut bundle = MapBundle::read(&a.map)?;
     let gt = a.ground_truth.clone();
     let spec = graph_spec(a, &bundle)?;
@@ -642,7 +406,7 @@ fn run_paper(a: &TrainArgs) -> Result<(), BoxError> {
         }
         None => None,
     };
-    let side = a.map_side(&bundle, &map, &gt, vectors.as_ref());
+    let side = a.map_side(&bundle, &map, &gt, cache, vectors.as_ref());
     let student = fit_student(&side, &spec, &fit)?;
     store(
         a,
@@ -653,7 +417,7 @@ fn run_paper(a: &TrainArgs) -> Result<(), BoxError> {
     if let Some(q) = &a.query {
         let query = Traversal::open(q, &gt.class_settings())?;
         let views = query::views(&spec);
-        let set = query::describe_query(&bundle, &map, &query, q, &gt, &views, a.workers)?
+        let set = query::describe_query(&bundle, &map, &query, &gt, &views, a.workers, cache)?
             .vectors(&bundle, &views, spec.feature)?;
         let classifier = Classifier::new(student)?;
         let graphs: Vec<SceneGraph> = (0..set.sequences.len())

@@ -1,5 +1,6 @@
-//! The default student offline (`gcnloc eval` row `student`, and `aligned-rr/<teacher>`):
-//! image-level node lists of the query sequences, the map's training set, and training.
+//! The default student's data (`gcnloc train`, and `gcnloc eval`'s rows `student` and
+//! `aligned-rr/<teacher>`): image-level node lists of the query sequences, the map's
+//! training set, training and calibration.
 //!
 //! Each node of a sequence is the teacher's `top_k` nearest map images for one attribute
 //! image of one frame ([`gcnloc_gcn::aligned`]). The map's training sequences draw, per
@@ -7,9 +8,9 @@
 //! itself first), left out of its own ranking (`out`), or changed ([`Augment`]) and ranked
 //! against the unchanged map — the last look most like a query from another traversal.
 
-use crate::offline::augment::Augment;
-use crate::offline::build_map::{describe, View};
-use crate::offline::query::{self, MapSide, QueryDescriptors};
+use crate::augment::Augment;
+use crate::describe::{Describer, View};
+use crate::query::{self, MapSide, QueryDescriptors};
 use gcnloc_gcn::aligned::{
     train_aligned, AlignedSpec, AlignedStudent, AlignedTraining, Aligner, RankedSequence,
     TrainingSet,
@@ -221,7 +222,6 @@ fn training_set_of(
     versions: &[Version],
 ) -> Result<TrainingSet, BoxError> {
     let (bundle, map, map_spec) = (side.bundle, side.traversal, side.spec);
-    let (gt, workers) = (side.gt, side.workers);
     let classes = map_classes(bundle);
     let views = views(spec);
     let dbs: Vec<MapDatabase> = views
@@ -268,18 +268,17 @@ fn training_set_of(
             });
         }
         if let Version::Changed(a) = version {
-            let described = describe(
-                map_spec,
-                gt,
-                &bundle.teacher,
-                &views,
-                &states,
-                &bundle.attribute_settings,
-                Some(*a),
-                &positions,
-                workers,
-                &format!("map frames ({})", a.name()),
-            )?;
+            let described = Describer {
+                traversal: map,
+                teacher: &bundle.teacher,
+                views: &views,
+                states: &states,
+                settings: &bundle.attribute_settings,
+                augment: Some(*a),
+                cache: side.cache,
+                workers: side.workers,
+            }
+            .describe(&positions, &format!("map frames ({})", a.name()))?;
             for (slot, db) in dbs.iter().enumerate() {
                 let flat: Vec<f32> = described
                     .iter()

@@ -19,14 +19,13 @@
 //! length for the teacher or a bad CRC is counted as bad, recomputed and overwritten —
 //! never used.
 //!
-//! The cache is set once per process ([`configure`]) by eval, train and build-map (`--cache
-//! DIR`, `--no-cache`): a build-map run again after an interruption describes only the frames
-//! it had not reached.
+//! Eval, train and build-map open it from their options (`--cache DIR`, `--no-cache`) and
+//! pass it to what describes frames: a build-map run again after an interruption describes
+//! only the frames it had not reached.
 
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::OnceLock;
 
 const MAGIC: &[u8; 8] = b"GCNLDSC1";
 
@@ -179,7 +178,7 @@ fn decode(bytes: &[u8], key: &Key, dim: usize) -> Option<Vec<f32>> {
 }
 
 /// The cache options of the commands that describe frames (eval, train).
-#[derive(clap::Args, Debug, Clone)]
+#[derive(clap::Args, Debug, Clone, Default)]
 pub struct CacheArgs {
     /// Keep the teacher's descriptor of every (frame, view) here and reuse it: a second
     /// run, and every pair and row of one, describes each frame once. Keyed by the frame's
@@ -193,8 +192,8 @@ pub struct CacheArgs {
 }
 
 impl CacheArgs {
-    /// Sets this process's cache as the options say.
-    pub fn configure(&self) -> Result<(), String> {
+    /// The cache the options say (`None` with --no-cache, or without a home folder).
+    pub fn open(&self) -> Result<Option<DescriptorCache>, String> {
         let dir = match (&self.cache, self.no_cache) {
             (_, true) => None,
             (Some(d), false) => Some(d.clone()),
@@ -206,21 +205,8 @@ impl CacheArgs {
                 d
             }
         };
-        configure(dir.map(|d| DescriptorCache::open(&d)).transpose()?);
-        Ok(())
+        dir.map(|d| DescriptorCache::open(&d)).transpose()
     }
-}
-
-static CACHE: OnceLock<Option<DescriptorCache>> = OnceLock::new();
-
-/// Sets this process's cache (once; later calls are ignored).
-pub fn configure(cache: Option<DescriptorCache>) {
-    let _ = CACHE.set(cache);
-}
-
-/// This process's cache, if one was configured.
-pub fn get() -> Option<&'static DescriptorCache> {
-    CACHE.get().and_then(Option::as_ref)
 }
 
 /// The default cache folder: `$XDG_CACHE_HOME/gcnloc/descriptors`, else

@@ -8,8 +8,9 @@
 //!   the services' code), ranked against the bundle's databases, and the scored view
 //!   sequences of the pair protocol become graphs.
 
-use crate::offline::build_map::{describe, View};
-use crate::offline::map_vectors::MapVectors;
+use crate::cache::DescriptorCache;
+use crate::describe::{Describer, View};
+use crate::map_vectors::MapVectors;
 use gcnloc_graph::{mvil_from_vectors, svsl_from_vectors};
 use gcnloc_shared::graph::{
     GraphKind, GraphSpec, NodeFeature, SceneGraph, SelfFeatures as GraphSelfFeatures,
@@ -131,8 +132,8 @@ pub fn states(bundle: &MapBundle, views: &[View]) -> Result<Vec<Vec<f32>>, BoxEr
 }
 
 /// The map side of the offline path: the bundle, the traversal it was built from (`spec`
-/// names it in messages and lets each worker open its own reader), the ground truth, and
-/// how many workers describe images.
+/// names it in messages), the ground truth, how many workers describe images and the
+/// descriptor cache.
 #[derive(Clone, Copy)]
 pub struct MapSide<'a> {
     pub bundle: &'a MapBundle,
@@ -140,6 +141,8 @@ pub struct MapSide<'a> {
     pub spec: &'a str,
     pub gt: &'a GroundTruthArgs,
     pub workers: usize,
+    /// The descriptor cache, if any.
+    pub cache: Option<&'a DescriptorCache>,
     /// An outside teacher's vectors of the map's frames, to train on instead of gcnloc's
     /// teacher's (`gcnloc train --map-vectors`).
     pub vectors: Option<&'a MapVectors>,
@@ -165,7 +168,6 @@ pub fn map_graphs(side: &MapSide, spec: &GraphSpec) -> Result<Vec<SceneGraph>, B
         });
     }
     let (bundle, map, map_spec) = (side.bundle, side.traversal, side.spec);
-    let (gt, workers) = (side.gt, side.workers);
     let views = views(spec);
     let rankers = rankers(bundle, &views, spec.feature)?;
     let mode = self_mode(spec.self_features, spec.window)?;
@@ -195,18 +197,17 @@ pub fn map_graphs(side: &MapSide, spec: &GraphSpec) -> Result<Vec<SceneGraph>, B
             .collect();
         let box_views: Vec<View> = box_slots.iter().map(|&i| views[i]).collect();
         let st = states(bundle, &box_views)?;
-        for (k, d) in describe(
-            map_spec,
-            gt,
-            &bundle.teacher,
-            &box_views,
-            &st,
-            &bundle.attribute_settings,
-            None,
-            &frames,
-            workers,
-            "map frames (SVSL boxes)",
-        )? {
+        let describer = Describer {
+            traversal: map,
+            teacher: &bundle.teacher,
+            views: &box_views,
+            states: &st,
+            settings: &bundle.attribute_settings,
+            augment: None,
+            cache: side.cache,
+            workers: side.workers,
+        };
+        for (k, d) in describer.describe(&frames, "map frames (SVSL boxes)")? {
             boxes.insert(pos[&map.frames()[k].index], d);
         }
     }
@@ -344,33 +345,31 @@ pub fn scored_sequences(
 
 /// Describes every frame of the scored sequences of `query` for `views` with the bundle's
 /// teacher.
-#[allow(clippy::too_many_arguments)]
 pub fn describe_query(
     bundle: &MapBundle,
     map: &Traversal,
     query: &Traversal,
-    query_spec: &str,
     gt: &GroundTruthArgs,
     views: &[View],
     workers: usize,
+    cache: Option<&DescriptorCache>,
 ) -> Result<QueryDescriptors, BoxError> {
     let sequences = scored_sequences(bundle, map, query, gt)?;
     let mut frames: Vec<usize> = sequences.iter().flat_map(|(f, _)| f.clone()).collect();
     frames.sort_unstable();
     frames.dedup();
     let st = states(bundle, views)?;
-    let described = describe(
-        query_spec,
-        gt,
-        &bundle.teacher,
+    let described = Describer {
+        traversal: query,
+        teacher: &bundle.teacher,
         views,
-        &st,
-        &bundle.attribute_settings,
-        None,
-        &frames,
+        states: &st,
+        settings: &bundle.attribute_settings,
+        augment: None,
+        cache,
         workers,
-        "query frames",
-    )?;
+    }
+    .describe(&frames, "query frames")?;
     Ok(QueryDescriptors {
         views: views.to_vec(),
         descriptors: described.into_iter().collect(),

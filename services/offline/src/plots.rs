@@ -7,9 +7,10 @@ use plotters::prelude::*;
 use std::path::Path;
 use std::sync::Once;
 
+use crate::score::{Detail, Row};
 use crate::BoxError;
 
-static FONT: &[u8] = include_bytes!("../../assets/DejaVuSansMono.ttf");
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSansMono.ttf");
 
 fn register_font() {
     static ONCE: Once = Once::new();
@@ -195,5 +196,167 @@ where
         .draw()
         .map_err(e)?;
     root.present().map_err(e)?;
+    Ok(())
+}
+
+/// A short name of a season for plots: the last folder of its spec.
+fn short(spec: &str) -> String {
+    let path = spec.split_once(':').map_or(spec, |(_, p)| p);
+    let path = path.split(',').next().unwrap_or(path);
+    let name = std::path::Path::new(path)
+        .file_name()
+        .map_or_else(|| path.to_string(), |f| f.to_string_lossy().into_owned());
+    // Safe in a file name (a dot would be taken for an extension).
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect()
+}
+
+/// The figures of an eval's rows in `dir` (PNG and SVG): fig_h (top-1 per season pair and
+/// method), fig_i (SVSL with and without edges), ablation_features (node features),
+/// per_class_<map>_<query> (top-1 per place class along the route), and per pair the
+/// precision–recall curves and reliability diagrams of the plotted methods.
+pub fn eval_plots(dir: &std::path::Path, rows: &[Row], details: &[Detail]) -> Result<(), BoxError> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut pairs: Vec<(String, String)> = Vec::new();
+    for r in rows {
+        let p = (r.map.clone(), r.query.clone());
+        if !pairs.contains(&p) {
+            pairs.push(p);
+        }
+    }
+    let groups: Vec<String> = pairs
+        .iter()
+        .map(|(m, q)| format!("{} → {}", short(m), short(q)))
+        .collect();
+    let top1 = |method: &str| -> Vec<f64> {
+        pairs
+            .iter()
+            .map(|(m, q)| {
+                rows.iter()
+                    .find(|r| &r.map == m && &r.query == q && r.method == method)
+                    .map_or(0.0, |r| r.top1)
+            })
+            .collect()
+    };
+    let mut methods: Vec<String> = Vec::new();
+    for r in rows {
+        if !methods.contains(&r.method) {
+            methods.push(r.method.clone());
+        }
+    }
+    let chart = |file: &str, title: &str, keep: &dyn Fn(&str) -> bool| -> Result<(), BoxError> {
+        bar_chart(
+            &dir.join(file),
+            &Bars {
+                title: title.into(),
+                y_label: "top-1 accuracy".into(),
+                groups: groups.clone(),
+                series: methods
+                    .iter()
+                    .filter(|m| keep(m))
+                    .map(|m| (m.clone(), top1(m)))
+                    .collect(),
+            },
+        )
+    };
+    chart("fig_h", "Top-1 per season pair (map → query)", &|m| {
+        !m.contains('+') && m != "gcn-svsl-noedges"
+    })?;
+    chart("fig_i", "SVSL graphs with and without edges", &|m| {
+        m.starts_with("gcn-svsl")
+    })?;
+    chart(
+        "ablation_features",
+        "Node features of the student (MVIL, K = 3)",
+        &|m| m == "gcn-mvil-k3" || m.starts_with("gcn-mvil-k3+feat="),
+    )?;
+    // The details of one (map, query) pair.
+    let of_pair = |m: &String, q: &String| -> Vec<&Detail> {
+        details
+            .iter()
+            .filter(|d| &d.map == m && &d.query == q)
+            .collect()
+    };
+    for (m, q) in &pairs {
+        let ds = of_pair(m, q);
+        let classes = ds.iter().map(|d| d.classes).max().unwrap_or(0);
+        let series = ds
+            .iter()
+            .map(|d| {
+                let mut hit = vec![(0usize, 0usize); classes];
+                for (t, p) in &d.answers {
+                    if let Some(t) = t {
+                        let h = &mut hit[*t as usize];
+                        h.1 += 1;
+                        h.0 += (p == t) as usize;
+                    }
+                }
+                let acc = hit
+                    .iter()
+                    .map(|(c, n)| if *n > 0 { *c as f64 / *n as f64 } else { 0.0 })
+                    .collect();
+                (d.method.clone(), acc)
+            })
+            .collect();
+        bar_chart(
+            &dir.join(format!("per_class_{}_{}", short(m), short(q))),
+            &Bars {
+                title: format!(
+                    "Top-1 per place class along the route, {} → {}",
+                    short(m),
+                    short(q)
+                ),
+                y_label: "top-1 accuracy".into(),
+                groups: (0..classes).map(|c| c.to_string()).collect(),
+                series,
+            },
+        )?;
+    }
+    // Precision–recall of every method on one figure, and how its confidence compares with
+    // its accuracy (reliability), per pair.
+    for (m, q) in &pairs {
+        let ds = of_pair(m, q);
+        let pr = |d: &Detail| {
+            let pts = d.confidence.curve.iter().map(|&(_, r, p)| (r, p)).collect();
+            (format!("{} (AP {:.3})", d.method, d.confidence.ap), pts)
+        };
+        let reliability = |d: &Detail| {
+            let b = &d.confidence.reliability;
+            let pts = b.iter().map(|b| (b.confidence, b.accuracy)).collect();
+            (format!("{} (ECE {:.3})", d.method, d.confidence.ece), pts)
+        };
+        type Series<'a> = &'a dyn Fn(&Detail) -> (String, Vec<(f64, f64)>);
+        let charts: [(&str, &str, &str, &str, Series, bool); 2] = [
+            ("pr", "Precision–recall", "recall", "precision", &pr, false),
+            (
+                "reliability",
+                "Reliability",
+                "confidence",
+                "accuracy",
+                &reliability,
+                true,
+            ),
+        ];
+        for (file, title, x, y, series, diagonal) in charts {
+            line_chart(
+                &dir.join(format!("{file}_{}_{}", short(m), short(q))),
+                &Lines {
+                    title: format!("{title}, {} → {}", short(m), short(q)),
+                    x_label: x.into(),
+                    y_label: y.into(),
+                    series: ds.iter().map(|d| series(d)).collect(),
+                    diagonal,
+                },
+            )?;
+        }
+    }
+    eprintln!("eval: plots in {}", dir.display());
     Ok(())
 }

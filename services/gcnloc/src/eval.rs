@@ -1,0 +1,263 @@
+//! `gcnloc eval`: every method on exactly the same query sequences of a (map, query) pair
+//! (docs/method.md), a step each of the engine ([`gcnloc_offline::methods`]): the teacher
+//! single view and its vote, SeqSLAM on thumbnails and on the teacher's distances, and
+//! students on each graph kind, with the node-feature and self-feature ablations. Several
+//! seasons give every ordered pair.
+
+use gcnloc_gcn::train::TrainOptions;
+use gcnloc_offline::cache::DescriptorCache;
+use gcnloc_offline::map::{build_bundle, MapRecipe};
+use gcnloc_offline::methods::{self, Pair, Scoring};
+use gcnloc_offline::query::{self, MapSide};
+use gcnloc_offline::score::Row;
+use gcnloc_offline::student_data::StudentArgs;
+use gcnloc_offline::{describe::View, BoxError};
+use gcnloc_shared::messages::Attribute;
+use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(clap::Args, Debug)]
+pub struct EvalArgs {
+    /// The map season (a dataset spec).
+    #[arg(long)]
+    pub dataset: Option<String>,
+    /// The query season.
+    #[arg(long)]
+    pub query: Option<String>,
+    /// Instead of --dataset/--query: several seasons, comma separated; every ordered pair
+    /// (map, query) of them is evaluated.
+    #[arg(long)]
+    pub seasons: Option<String>,
+    /// Teachers, comma separated (each builds its own map).
+    #[arg(long, default_value = gcnloc_teacher::DEFAULT_TEACHER)]
+    pub teachers: String,
+    /// How each map's descriptors are stored (see `gcnloc build-map --storage`).
+    #[arg(long, default_value = gcnloc_shared::map::Storage::DEFAULT, value_parser = gcnloc_shared::map::parse_storage_option)]
+    pub storage: gcnloc_shared::map::StorageChoice,
+    /// Leave out depth (and so gcn-mvil-k4): depth is the slowest attribute to compute.
+    #[arg(long)]
+    pub no_depth: bool,
+    /// Leave out the ablation rows (+feat=…, +self=…).
+    #[arg(long)]
+    pub no_ablations: bool,
+    /// Student training: epochs and seed (the rest as `gcnloc train`'s defaults).
+    #[arg(long, default_value_t = TrainOptions::default().epochs)]
+    pub epochs: usize,
+    #[arg(long, default_value_t = TrainOptions::default().seed)]
+    pub seed: u64,
+    /// How the attribute images are made, map and query alike.
+    #[command(flatten)]
+    pub attribute_options: gcnloc_offline::describe::AttributeOptions,
+    /// Threads for training and for describing images.
+    #[arg(long, default_value_t = gcnloc_offline::workers())]
+    pub workers: usize,
+    /// Write the results as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub cache: gcnloc_offline::cache::CacheArgs,
+    /// Write the plots (PNG and SVG) into this folder: fig_h (top-1 per season pair and
+    /// method), fig_i (SVSL with and without edges), ablation_features (node features),
+    /// per_class_<map>_<query> (top-1 per place class along the route).
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
+    #[command(flatten)]
+    pub ground_truth: GroundTruthArgs,
+    #[command(flatten)]
+    pub student: StudentArgs,
+}
+
+#[derive(Serialize)]
+struct Report {
+    protocol: serde_json::Value,
+    results: Vec<Row>,
+    /// Wall time per stage, summed over the pairs, in the order first met.
+    stages_s: Vec<(String, f64)>,
+    total_s: f64,
+}
+
+/// One (map, query) pair, every teacher and method.
+fn evaluate_pair(
+    a: &EvalArgs,
+    (map_spec, query_spec): (&str, &str),
+    cache: Option<&DescriptorCache>,
+    out: &mut Scoring,
+) -> Result<(), BoxError> {
+    let gt = &a.ground_truth;
+    let map = Traversal::open(map_spec, &gt.class_settings())?;
+    let query = Traversal::open(query_spec, &gt.class_settings())?;
+    let mut attributes = vec![Attribute::Rgb, Attribute::Canny, Attribute::Segment];
+    if !a.no_depth {
+        attributes.push(Attribute::Depth);
+    }
+    for (i, teacher) in a.teachers.split(',').map(str::trim).enumerate() {
+        eprintln!("eval: {map_spec} → {query_spec}, teacher {teacher}: building the map ...");
+        let recipe = MapRecipe {
+            teacher: teacher.into(),
+            attributes: attributes.clone(),
+            settings: a.attribute_options.settings()?,
+            workers: a.workers,
+            storage: a.storage.0,
+            ground_truth: gt.clone(),
+        };
+        let bundle = out
+            .stages
+            .time("describe map", || build_bundle(&map, &recipe, cache))?;
+        let side = MapSide {
+            bundle: &bundle,
+            traversal: &map,
+            spec: map_spec,
+            gt,
+            workers: a.workers,
+            cache,
+            vectors: None,
+        };
+        let mut views: Vec<View> = attributes.iter().map(|&x| View::Whole(x)).collect();
+        views.extend(&View::svsl()[1..]);
+        eprintln!("eval: describing the query frames ...");
+        let described = out.stages.time("describe query", || {
+            query::describe_query(&bundle, &map, &query, gt, &views, a.workers, cache)
+        })?;
+        let pair = Pair {
+            map_spec,
+            query_spec,
+            side,
+            query: &query,
+            described: &described,
+            teacher: gcnloc_teacher::project::short_id(&bundle.teacher),
+        };
+        methods::teacher(&pair, out)?;
+        methods::seqslam_teacher(&pair, out)?;
+        if i == 0 {
+            methods::seqslam_thumbnails(&pair, cache, out)?;
+        }
+        methods::aligned(&pair, &a.student, a.seed, out)?;
+        let options = TrainOptions {
+            epochs: a.epochs,
+            seed: a.seed,
+            threads: a.workers.max(1),
+            ..TrainOptions::default()
+        };
+        for variant in methods::variants(a.no_depth, !a.no_ablations, gt) {
+            methods::paper(&pair, &variant, options, out)?;
+        }
+    }
+    Ok(())
+}
+
+fn print_table(rows: &[Row], heading: bool) {
+    if heading {
+        println!(
+            "{:<26} {:<10} {:>6} {:>9} {:>6} {:>7} {:>8} {:>6} {:>5} {:>11}",
+            "method",
+            "teacher",
+            "top-1",
+            "recall@5",
+            "AP",
+            "R@P99",
+            "R@P100",
+            "ECE",
+            "n",
+            "ms/query"
+        );
+    }
+    let mut last = None;
+    for r in rows {
+        let pair = (r.map.as_str(), r.query.as_str());
+        if last != Some(pair) {
+            println!("-- map {} → query {}", r.map, r.query);
+            last = Some(pair);
+        }
+        println!(
+            "{:<26} {:<10} {:>6.3} {:>9.3} {:>6.3} {:>7.3} {:>8.3} {:>6.3} {:>5} {:>11.3}",
+            r.method,
+            r.teacher,
+            r.top1,
+            r.recall5,
+            r.ap,
+            r.recall_at_p99,
+            r.recall_at_p100,
+            r.ece,
+            r.n,
+            r.ms_per_query
+        );
+        if let Some(x) = &r.abstention {
+            println!("  {}", x.line(&r.method));
+        }
+    }
+}
+
+pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
+    let pairs: Vec<(String, String)> = match (&a.seasons, &a.dataset, &a.query) {
+        (Some(list), None, None) => {
+            let s: Vec<String> = list.split(',').map(|x| x.trim().to_string()).collect();
+            if s.len() < 2 {
+                return Err("--seasons needs at least two datasets".into());
+            }
+            s.iter()
+                .flat_map(|m| {
+                    s.iter()
+                        .filter(move |q| *q != m)
+                        .map(move |q| (m.clone(), q.clone()))
+                })
+                .collect()
+        }
+        (None, Some(m), Some(q)) => vec![(m.clone(), q.clone())],
+        _ => return Err("give --dataset and --query, or --seasons (not both)".into()),
+    };
+    let started = Instant::now();
+    let cache = a.cache.open()?;
+    let mut out = Scoring::default();
+    for (i, (m, q)) in pairs.iter().enumerate() {
+        let first = out.rows.len();
+        evaluate_pair(a, (m, q), cache.as_ref(), &mut out)?;
+        // Each pair's table as soon as it is done: a long eval shows its results as it goes.
+        print_table(&out.rows[first..], i == 0);
+    }
+    let Scoring {
+        rows,
+        details,
+        mut stages,
+    } = out;
+    if let Some(dir) = &a.plots {
+        stages.time("plots", || {
+            gcnloc_offline::plots::eval_plots(dir, &rows, &details).map_err(gcnloc_offline::failed)
+        })?;
+    }
+    let total_s = started.elapsed().as_secs_f64();
+    stages.print(total_s);
+    if let Some(c) = &cache {
+        eprintln!("eval: cache: {}", c.summary());
+    }
+    eprintln!("eval: {} rows in {total_s:.1} s", rows.len());
+    if let Some(path) = &a.json {
+        let gt = &a.ground_truth;
+        let report = Report {
+            protocol: serde_json::json!({
+                "pairs": pairs,
+                "classes": format!("{:?}", gt.class_settings()),
+                "window": gt.window,
+                "spacing_m": gt.spacing_m,
+                "min_map_images": gt.min_map_images,
+                "single_view_scored_on": "the first frame of each sequence",
+                "epochs": a.epochs,
+                "seed": a.seed,
+                "teachers": a.teachers,
+                "segment_size": a.attribute_options.segment_size,
+                "cache": cache.as_ref().map(|c| c.report()),
+                "student": format!("{:?}", a.student),
+                "machine": crate::host::machine(),
+            }),
+            results: rows,
+            stages_s: stages.0,
+            total_s,
+        };
+        std::fs::write(path, serde_json::to_string_pretty(&report)?)
+            .map_err(|e| gcnloc_offline::failed(format!("{}: {e}", path.display())))?;
+        eprintln!("eval: wrote {}", path.display());
+    }
+    Ok(())
+}
+

@@ -1,0 +1,156 @@
+//! A map bundle made in process: the map traversal's frames that are in a place class,
+//! the teacher fitted on them if it learns, every frame described for each attribute, and
+//! the classes and frames written beside the descriptors.
+
+use crate::cache::DescriptorCache;
+use crate::describe::{AttributeMaker, Describer, View};
+use crate::BoxError;
+use gcnloc_shared::attributes::AttributeSettings;
+use gcnloc_shared::dataset::decode_all;
+use gcnloc_shared::map::{AttributeDescriptors, Descriptors, MapBundle, MapClass, MapFrame, Storage};
+use gcnloc_shared::messages::Attribute;
+use gcnloc_shared::places::Label;
+use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_teacher::create;
+
+/// What a map bundle is made from, beside the map traversal: the teacher, the attributes and how
+/// their images are made.
+#[derive(Debug, Clone)]
+pub struct MapRecipe {
+    pub teacher: String,
+    pub attributes: Vec<Attribute>,
+    pub settings: AttributeSettings,
+    pub workers: usize,
+    /// `None`: by the map's size (`Storage::for_map`).
+    pub storage: Option<Storage>,
+    pub ground_truth: GroundTruthArgs,
+}
+
+/// Fits the teacher on each attribute's map images if it learns (NetVLAD); the states, one
+/// per attribute (empty for training-free teachers).
+fn fit_teacher(
+    map: &Traversal,
+    frames: &[usize],
+    teacher: &str,
+    attributes: &[Attribute],
+    settings: &AttributeSettings,
+) -> Result<Vec<Vec<f32>>, BoxError> {
+    let probe = create(teacher)?;
+    if !probe.needs_fit() {
+        return Ok(vec![Vec::new(); attributes.len()]);
+    }
+    let step = frames.len().div_ceil(probe.fit_images().max(1)).max(1);
+    let picked: Vec<usize> = frames.iter().copied().step_by(step).collect();
+    eprintln!(
+        "build-map: fitting {teacher} on {} map images per attribute ...",
+        picked.len()
+    );
+    let mut maker = AttributeMaker::new(attributes, settings)?;
+    let mut states = Vec::new();
+    for &attr in attributes {
+        let mut images = Vec::new();
+        for &k in &picked {
+            let (w, h, rgb) = decode_all(map.reader().image(&map.frames()[k])?)?;
+            images.push((maker.image(attr, &rgb, w, h)?, w, h));
+        }
+        let mut t = create(teacher)?;
+        t.fit(&images)?;
+        states.push(t.state());
+    }
+    Ok(states)
+}
+
+/// The map bundle of traversal `map` by recipe `a` (without a student), made in process.
+pub fn build_bundle(
+    map: &Traversal,
+    a: &MapRecipe,
+    cache: Option<&DescriptorCache>,
+) -> Result<MapBundle, BoxError> {
+    let attributes = &a.attributes;
+    let gt = &a.ground_truth;
+    let classes = map.own_classes(gt.min_map_images);
+    let frames: Vec<usize> = (0..map.frames().len())
+        .filter(|&k| matches!(classes.label(&map.keys[k]), Label::Class(_)))
+        .collect();
+    if frames.is_empty() {
+        return Err(format!(
+            "{}: no frame is in a class with {} or more map images",
+            map.reader().describe(),
+            gt.min_map_images
+        )
+        .into());
+    }
+    let teacher = gcnloc_teacher::for_map(&a.teacher, frames.len());
+    let storage = a.storage.unwrap_or(Storage::for_map(frames.len()));
+    let probe = create(teacher)?;
+    let workers = a.workers.clamp(1, 16);
+    eprintln!(
+        "build-map: {} — {} frames in {} classes, teacher {}, attributes {}, {} storage, \
+         {workers} workers",
+        map.reader().describe(),
+        frames.len(),
+        classes.len(),
+        probe.id(),
+        Attribute::list_name(attributes),
+        storage.name()
+    );
+    let states = fit_teacher(map, &frames, teacher, attributes, &a.settings)?;
+    let views: Vec<View> = attributes.iter().map(|&a| View::Whole(a)).collect();
+    let results = Describer {
+        traversal: map,
+        teacher,
+        views: &views,
+        states: &states,
+        settings: &a.settings,
+        augment: None,
+        cache,
+        workers,
+    }
+    .describe(&frames, "frames")?;
+    let dim = probe.dim();
+    let attrs = attributes
+        .iter()
+        .enumerate()
+        .map(|(i, attr)| AttributeDescriptors {
+            attribute: attr.name().to_string(),
+            dim,
+            descriptors: Descriptors::store(
+                results
+                    .iter()
+                    .flat_map(|(_, d)| d[i].iter().copied())
+                    .collect(),
+                dim,
+                storage,
+            ),
+            teacher_state: states[i].clone(),
+        })
+        .collect();
+    let bundle = MapBundle {
+        dataset: map.reader().describe(),
+        teacher: probe.id(),
+        attribute_settings: a.settings.clone(),
+        class_settings: format!(
+            "{:?} cell {}° runs {} min {}",
+            map.scheme, gt.cell_deg, gt.run_length, gt.min_map_images
+        ),
+        classes: classes
+            .classes()
+            .iter()
+            .map(|c| MapClass {
+                key: c.key,
+                map_images: c.map_images,
+            })
+            .collect(),
+        frames: results
+            .iter()
+            .map(|(k, _)| MapFrame {
+                dataset_index: map.frames()[*k].index,
+                path: map.frames()[*k].path.clone(),
+                class: classes.id(&map.keys[*k]).expect("kept frames have a class"),
+            })
+            .collect(),
+        attributes: attrs,
+        student: None,
+    };
+    Ok(bundle)
+}

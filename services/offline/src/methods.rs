@@ -1,0 +1,417 @@
+//! The methods of `gcnloc eval` on one (map, query) pair under one teacher, a step each, in
+//! the order of the table: the teacher alone (single view and vote), SeqSLAM over the
+//! teacher's distances and on thumbnails, the unlearned aligned sum and the default student
+//! that starts from it, and the paper's students on each graph kind. Every step adds its
+//! rows (and the details of the plotted methods) to a [`Scoring`] and its wall time to the
+//! stages.
+
+use crate::cache::DescriptorCache;
+use crate::describe::{Describer, View};
+use crate::paper::{fit_student, Fit};
+use crate::query::{self, MapSide, QueryDescriptors};
+use crate::score::{
+    score, student_ranked_with_confidence, teacher_confidences, teacher_ranked, Detail, Ranked,
+    Row, Stages, STRIP,
+};
+use crate::student_data::{self, Abstention, StudentArgs};
+use crate::BoxError;
+use gcnloc_gcn::aligned::{AlignedStudent, Aligner};
+use gcnloc_gcn::confidence::{ratio_confidence, two_lowest};
+use gcnloc_gcn::student::{Classifier, GraphSpec};
+use gcnloc_gcn::train::TrainOptions;
+use gcnloc_shared::graph::{GraphKind, NodeFeature, SceneGraph, SelfFeatures};
+use gcnloc_shared::map::MapBundle;
+use gcnloc_shared::messages::Attribute;
+use gcnloc_shared::traversal::GroundTruthArgs;
+use gcnloc_teacher::database::MapDatabase;
+use gcnloc_teacher::seqslam::{difference_matrix, ranked_classes, search_sequences, SeqSlam};
+use std::collections::HashMap;
+use std::time::Instant;
+
+/// One (map, query) pair under one teacher, ready to score: the map's bundle and side, the
+/// query described for every view the methods read, and the truth per scored sequence.
+pub struct Pair<'a> {
+    pub map_spec: &'a str,
+    pub query_spec: &'a str,
+    pub side: MapSide<'a>,
+    pub query: &'a gcnloc_shared::traversal::Traversal,
+    pub described: &'a QueryDescriptors,
+    /// The teacher's short id (the rows' `teacher`, `teacher-nn/<id>`).
+    pub teacher: String,
+}
+
+impl Pair<'_> {
+    fn bundle(&self) -> &MapBundle {
+        self.side.bundle
+    }
+
+    /// The truth of every scored sequence, in the map's class ids.
+    pub fn truth(&self) -> Vec<Option<u32>> {
+        self.described.sequences.iter().map(|(_, t)| *t).collect()
+    }
+}
+
+/// The rows of an eval so far, the details of the plotted methods, and the wall time per
+/// stage.
+#[derive(Default)]
+pub struct Scoring {
+    pub rows: Vec<Row>,
+    pub details: Vec<Detail>,
+    pub stages: Stages,
+}
+
+impl Scoring {
+    /// Scores one method's answers on `pair` into a row (and a detail when it is plotted);
+    /// `secs` is its inference time over all sequences.
+    fn add(&mut self, pair: &Pair, method: &str, teacher: &str, r: Ranked, secs: f64) -> &mut Row {
+        let s = score(r.ranked, r.truth);
+        let c = r.assessment();
+        if STRIP
+            .iter()
+            .any(|m| method == *m || (m.ends_with('/') && method.starts_with(m)))
+        {
+            self.details.push(Detail {
+                method: method.into(),
+                map: pair.map_spec.into(),
+                query: pair.query_spec.into(),
+                answers: r.answers(),
+                confidence: c.clone(),
+                classes: r.ranked.first().map_or(0, |r| r.len()),
+            });
+        }
+        self.rows.push(Row {
+            method: method.into(),
+            teacher: teacher.into(),
+            map: pair.map_spec.into(),
+            query: pair.query_spec.into(),
+            top1: s.top1,
+            recall5: s.recall5,
+            n: s.n,
+            ap: c.ap,
+            recall_at_p99: c.recall_at_p99,
+            recall_at_p100: c.recall_at_p100,
+            ece: c.ece,
+            abstention: None,
+            ms_per_query: secs * 1e3 / s.n.max(1) as f64,
+        });
+        self.rows.last_mut().expect("just pushed")
+    }
+}
+
+/// The teacher alone: its single view (RGB, the sequence's first frame) and its vote over
+/// the W frames.
+pub fn teacher(pair: &Pair, out: &mut Scoring) -> Result<(), BoxError> {
+    let truth = pair.truth();
+    let t0 = Instant::now();
+    let rgb = out.stages.time("rank (class vectors)", || {
+        pair.described.vectors(
+            pair.bundle(),
+            &[View::Whole(Attribute::Rgb)],
+            NodeFeature::ReciprocalRank,
+        )
+    })?;
+    let ((nn, vote), (nn_sure, vote_sure)) = out.stages.time("score", || {
+        (teacher_ranked(&rgb), teacher_confidences(&rgb))
+    });
+    let secs = t0.elapsed().as_secs_f64();
+    let tid = &pair.teacher;
+    let single = Ranked {
+        ranked: &nn,
+        sure: &nn_sure,
+        truth: &truth,
+    };
+    out.add(pair, &format!("teacher-nn/{tid}"), tid, single, secs);
+    let voted = Ranked {
+        ranked: &vote,
+        sure: &vote_sure,
+        truth: &truth,
+    };
+    out.add(pair, &format!("teacher-vote/{tid}"), tid, voted, secs);
+    Ok(())
+}
+
+/// SeqSLAM's answer for every query sequence, with its confidence (1 − s₁/s₂ between the
+/// best trajectory score of the best and of the second class). `column(k)` is query frame
+/// k's difference column against the n map images: columns are made as the sequences need
+/// them and dropped after (`seqslam::search_sequences`), so memory grows with the map, not
+/// with map × queries. Two threads, one half of the sequences each.
+fn seqslam_ranked(
+    n: usize,
+    sequences: &[query::Scored],
+    column: impl Fn(usize) -> Vec<f32> + Sync,
+    map_classes: &[u32],
+    classes: usize,
+) -> (Vec<Vec<u32>>, Vec<f64>) {
+    let s = SeqSlam::default();
+    let run = |part: &[query::Scored]| -> Vec<(Vec<u32>, f64)> {
+        let frames: Vec<&[usize]> = part.iter().map(|(f, _)| f.as_slice()).collect();
+        let mut out = Vec::with_capacity(part.len());
+        search_sequences(&s, n, &frames, &column, |_, starts| {
+            let mut best = vec![f32::INFINITY; classes];
+            for (v, &c) in starts.iter().zip(map_classes) {
+                best[c as usize] = best[c as usize].min(*v);
+            }
+            let (b1, b2) = two_lowest(&best);
+            out.push((
+                ranked_classes(starts, map_classes, classes),
+                ratio_confidence(b1, b2),
+            ));
+        });
+        out
+    };
+    let (first, second) = sequences.split_at(sequences.len().div_ceil(2));
+    let (a, b) = std::thread::scope(|scope| {
+        let a = scope.spawn(|| run(first));
+        let b = run(second);
+        (a.join().expect("the SeqSLAM thread panicked"), b)
+    });
+    a.into_iter().chain(b).unzip()
+}
+
+/// SeqSLAM over the teacher's distances (RGB descriptors, L2).
+pub fn seqslam_teacher(pair: &Pair, out: &mut Scoring) -> Result<(), BoxError> {
+    let (bundle, qd) = (pair.bundle(), pair.described);
+    let truth = pair.truth();
+    let map_classes = student_data::map_classes(bundle);
+    let db = MapDatabase::from_bundle(bundle, Attribute::Rgb)?;
+    let t0 = Instant::now();
+    let n = bundle.frames.len();
+    // Map image i against query frame k, by the difference itself summed in order (the
+    // sum ‖q‖² + ‖x‖² − 2 q·x, or even another summation order, moves this row by a
+    // point on the Nordland halves: the contrast enhancement magnifies the last bits
+    // where the local spread is near zero — docs/results.md).
+    let l2 = |q: &[f32], x: &[f32]| -> f32 {
+        x.iter()
+            .zip(q)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f32>()
+            .sqrt()
+    };
+    let map_rows = db.descriptors(0..n);
+    let column = |k: usize| -> Vec<f32> {
+        let q = &qd.descriptors[&k][0];
+        map_rows.chunks_exact(db.dim()).map(|x| l2(q, x)).collect()
+    };
+    let classes = bundle.classes.len();
+    let (ranked, sure) = seqslam_ranked(n, &qd.sequences, column, &map_classes, classes);
+    let secs = t0.elapsed().as_secs_f64();
+    out.stages.add("seqslam", secs);
+    let r = Ranked {
+        ranked: &ranked,
+        sure: &sure,
+        truth: &truth,
+    };
+    let tid = &pair.teacher;
+    out.add(pair, &format!("seqslam/{tid}"), tid, r, secs);
+    Ok(())
+}
+
+/// SeqSLAM proper: on thumbnails of the map and query frames (the same for every teacher).
+pub fn seqslam_thumbnails(
+    pair: &Pair,
+    cache: Option<&DescriptorCache>,
+    out: &mut Scoring,
+) -> Result<(), BoxError> {
+    let (bundle, qd, side) = (pair.bundle(), pair.described, &pair.side);
+    let truth = pair.truth();
+    let positions = query::map_positions(bundle, side.traversal, side.spec)?;
+    let mut columns: Vec<usize> = qd.descriptors.keys().copied().collect();
+    columns.sort_unstable();
+    let rgb_only = [View::Whole(Attribute::Rgb)];
+    let no_state = [Vec::new()];
+    let thumbs = |traversal, frames: &[usize]| -> Result<Vec<f32>, BoxError> {
+        let describer = Describer {
+            traversal,
+            teacher: "thumbnail",
+            views: &rgb_only,
+            states: &no_state,
+            settings: &bundle.attribute_settings,
+            augment: None,
+            cache,
+            workers: side.workers,
+        };
+        Ok(describer
+            .describe(frames, "thumbnails")?
+            .into_iter()
+            .flat_map(|(_, d)| d.into_iter().next().expect("one view"))
+            .collect())
+    };
+    let map_t = out.stages.time("describe (thumbnails)", || {
+        thumbs(side.traversal, &positions)
+    })?;
+    let query_t = out
+        .stages
+        .time("describe (thumbnails)", || thumbs(pair.query, &columns))?;
+    let t0 = Instant::now();
+    let dim = gcnloc_teacher::thumbnail::WIDTH * gcnloc_teacher::thumbnail::HEIGHT;
+    let at: HashMap<usize, usize> = columns.iter().enumerate().map(|(j, &k)| (k, j)).collect();
+    let column = |k: usize| difference_matrix(&map_t, &query_t[at[&k] * dim..][..dim], dim);
+    let map_classes = student_data::map_classes(bundle);
+    let n = bundle.frames.len();
+    let classes = bundle.classes.len();
+    let (ranked, sure) = seqslam_ranked(n, &qd.sequences, column, &map_classes, classes);
+    let secs = t0.elapsed().as_secs_f64();
+    out.stages.add("seqslam", secs);
+    let r = Ranked {
+        ranked: &ranked,
+        sure: &sure,
+        truth: &truth,
+    };
+    out.add(pair, "seqslam", "thumbnail", r, secs);
+    Ok(())
+}
+
+/// The unlearned aligned sum of image-level reciprocal ranks (`aligned-rr/<teacher>`), and
+/// the default student (`student`) that starts from it: trained on the map, calibrated on
+/// held-out map sequences, with how often it says "I don't know".
+pub fn aligned(
+    pair: &Pair,
+    args: &StudentArgs,
+    seed: u64,
+    out: &mut Scoring,
+) -> Result<(), BoxError> {
+    let (bundle, qd, side) = (pair.bundle(), pair.described, &pair.side);
+    let truth = pair.truth();
+    let spec = args.spec(side.gt)?;
+    let nodes = out.stages.time("rank (image lists)", || {
+        student_data::query_nodes(bundle, qd, &spec)
+    })?;
+    let sequences = student_data::query_sequences(qd, &nodes);
+    type Answers = (Vec<Vec<u32>>, Vec<f64>);
+    let answer = |student: AlignedStudent| -> Result<(Answers, f64), BoxError> {
+        let c = Aligner::new(
+            student,
+            student_data::map_classes(bundle),
+            bundle.classes.len(),
+        )?;
+        let t0 = Instant::now();
+        let (mut ranked, mut sure) = (Vec::new(), Vec::new());
+        for q in &sequences {
+            let p = c.classify(q)?;
+            ranked.push(p.top5.iter().map(|(k, _)| *k).collect());
+            sure.push(p.probability as f64);
+        }
+        Ok(((ranked, sure), t0.elapsed().as_secs_f64()))
+    };
+    let ((ranked, sure), secs) = out.stages.time("score", || answer(spec.aligned_sum()))?;
+    let tid = &pair.teacher;
+    let r = Ranked {
+        ranked: &ranked,
+        sure: &sure,
+        truth: &truth,
+    };
+    out.add(pair, &format!("aligned-rr/{tid}"), tid, r, secs);
+    eprintln!("eval: training student ...");
+    let set = out.stages.time("student training set", || {
+        student_data::training_set(side, &spec, args)
+    })?;
+    let mut student = out.stages.time("train student", || {
+        gcnloc_gcn::aligned::train_aligned(
+            &spec,
+            student_data::map_classes(bundle),
+            bundle.classes.len(),
+            &set,
+            &args.training(seed),
+            |_| {},
+        )
+    })?;
+    out.stages.time("calibrate student", || {
+        student_data::calibrate(&mut student, side, args, seed)
+    })?;
+    let abstain_below = student.calibration.abstain_below as f64;
+    let ((ranked, sure), secs) = out.stages.time("score", || answer(student))?;
+    let r = Ranked {
+        ranked: &ranked,
+        sure: &sure,
+        truth: &truth,
+    };
+    let row = out.add(pair, "student", tid, r, secs);
+    row.abstention = Some(Abstention::of(&ranked, &sure, &truth, abstain_below));
+    Ok(())
+}
+
+/// The paper's student variants: (method name, graph spec) — SVSL with and without edges,
+/// MVIL with K = 2, 3 (and 4 with depth), and with `ablations` the node-feature and
+/// self-feature ablations of K = 3.
+pub fn variants(no_depth: bool, ablations: bool, gt: &GroundTruthArgs) -> Vec<(String, GraphSpec)> {
+    use Attribute::{Canny, Depth, Rgb, Segment};
+    let mvil = |attributes: &[Attribute], feature: NodeFeature, selfs: SelfFeatures| GraphSpec {
+        kind: GraphKind::Mvil,
+        attributes: attributes.to_vec(),
+        window: gt.window,
+        spacing_m: gt.spacing_m,
+        feature,
+        self_features: selfs,
+    };
+    let svsl = |kind: GraphKind| GraphSpec {
+        kind,
+        attributes: vec![Rgb],
+        window: 1,
+        spacing_m: gt.spacing_m,
+        feature: NodeFeature::ReciprocalRank,
+        self_features: SelfFeatures::Kept,
+    };
+    let (rr, kept) = (NodeFeature::ReciprocalRank, SelfFeatures::Kept);
+    let k3 = Attribute::DEFAULT;
+    let mut v = vec![
+        ("gcn-svsl".to_string(), svsl(GraphKind::Svsl)),
+        ("gcn-svsl-noedges".to_string(), svsl(GraphKind::SvslNoEdges)),
+        ("gcn-mvil-k2".to_string(), mvil(&[Rgb, Canny], rr, kept)),
+        ("gcn-mvil-k3".to_string(), mvil(&k3, rr, kept)),
+    ];
+    if !no_depth {
+        v.push((
+            "gcn-mvil-k4".into(),
+            mvil(&[Rgb, Canny, Segment, Depth], rr, kept),
+        ));
+    }
+    if ablations {
+        for f in [NodeFeature::Raw, NodeFeature::Distance, NodeFeature::Rank] {
+            v.push((format!("gcn-mvil-k3+feat={}", f.name()), mvil(&k3, f, kept)));
+        }
+        v.push((
+            "gcn-mvil-k3+self=out".into(),
+            mvil(&k3, rr, SelfFeatures::Out),
+        ));
+    }
+    v
+}
+
+/// The paper's student `name` of graph `spec`: trained on the map's graphs (nothing held
+/// out) with `options`, and scored on the query's graphs.
+pub fn paper(
+    pair: &Pair,
+    (name, spec): &(String, GraphSpec),
+    options: TrainOptions,
+    out: &mut Scoring,
+) -> Result<(), BoxError> {
+    let (bundle, qd) = (pair.bundle(), pair.described);
+    let truth = pair.truth();
+    eprintln!("eval: training {name} ...");
+    let fit = Fit {
+        options,
+        validation: 0.0,
+        ..Fit::default()
+    };
+    let student = out
+        .stages
+        .time(&format!("train {name}"), || fit_student(&pair.side, spec, &fit))?;
+    let c = Classifier::new(student)?;
+    let set = out.stages.time("rank (class vectors)", || {
+        qd.vectors(bundle, &query::views(spec), spec.feature)
+    })?;
+    let t0 = Instant::now();
+    let graphs: Vec<SceneGraph> = (0..set.sequences.len())
+        .map(|i| set.graph(i, spec))
+        .collect();
+    let (ranked, sure) = student_ranked_with_confidence(&c, &graphs)?;
+    out.stages.add("score", t0.elapsed().as_secs_f64());
+    let r = Ranked {
+        ranked: &ranked,
+        sure: &sure,
+        truth: &truth,
+    };
+    let tid = &pair.teacher;
+    out.add(pair, name, tid, r, t0.elapsed().as_secs_f64());
+    Ok(())
+}
