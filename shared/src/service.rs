@@ -125,35 +125,59 @@ impl From<crate::transport::TransportError> for Failure {
     }
 }
 
-/// Runs a service's `run` and maps its result to an exit code: 0, [`crate::EXIT_BAD_INPUT`]
-/// for bad input, 1 for anything else; the error is printed as `<binary>: <message>`.
+impl Failure {
+    /// The exit code this failure means: [`crate::EXIT_BAD_INPUT`] for bad input and for a
+    /// topic that cannot be opened as asked (over its limits, or made by another program with
+    /// other types), 1 for anything else (the launcher restarts the service).
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Failure::BadInput(_) => crate::EXIT_BAD_INPUT as u8,
+            Failure::Fatal(_) if self.hint().is_some() => crate::EXIT_BAD_INPUT as u8,
+            Failure::Fatal(_) => 1,
+        }
+    }
+
+    /// What to do about a transport failure that restarting would not cure.
+    pub fn hint(&self) -> Option<&'static str> {
+        let Failure::Fatal(e) = self else { return None };
+        let transport = e.downcast_ref::<crate::transport::TransportError>()?;
+        if transport.is_over_a_limit() {
+            return Some(
+                "the topic's limits are in shared/src/transport.rs (FRAME_LIMITS); run fewer \
+                 instances",
+            );
+        }
+        if transport.is_incompatible() {
+            return Some(
+                "the topic exists with other types or limits than gcnloc's (did another program \
+                 create it first?); `gcnloc protocol --json` lists what every topic must be \
+                 opened with",
+            );
+        }
+        None
+    }
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Failure::BadInput(e) | Failure::Fatal(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+/// Runs a service's `run` and maps its result to an exit code ([`Failure::exit_code`]); the
+/// error is printed as `<binary>: <message>`, with what to do about it when that is known.
 pub fn exit_with(binary: &str, result: Result<(), Failure>) -> ExitCode {
     crate::nodes::release_service_namespace();
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(Failure::BadInput(e)) => {
-            eprintln!("{binary}: {e}");
-            ExitCode::from(crate::EXIT_BAD_INPUT as u8)
-        }
-        Err(Failure::Fatal(e)) => {
-            eprintln!("{binary}: {e}");
-            let transport = e.downcast_ref::<crate::transport::TransportError>();
-            if transport.is_some_and(|t| t.is_over_a_limit()) {
-                eprintln!(
-                    "{binary}: the topic's limits are in shared/src/transport.rs (FRAME_LIMITS); \
-                     run fewer instances"
-                );
-                return ExitCode::from(crate::EXIT_BAD_INPUT as u8);
+        Err(f) => {
+            eprintln!("{binary}: {f}");
+            if let Some(hint) = f.hint() {
+                eprintln!("{binary}: {hint}");
             }
-            if transport.is_some_and(|t| t.is_incompatible()) {
-                eprintln!(
-                    "{binary}: the topic exists with other types or limits than gcnloc's \
-                     (did another program create it first?); `gcnloc protocol --json` lists \
-                     what every topic must be opened with"
-                );
-                return ExitCode::from(crate::EXIT_BAD_INPUT as u8);
-            }
-            ExitCode::FAILURE
+            ExitCode::from(f.exit_code())
         }
     }
 }

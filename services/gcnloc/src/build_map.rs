@@ -83,4 +83,3 @@ pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
     );
     Ok(())
 }
-

@@ -260,4 +260,3 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
     }
     Ok(())
 }
-

@@ -1,26 +1,22 @@
-//! The `gcnloc` command: the launcher, the offline commands and the benchmarks.
-//!
-//! Its modules follow its jobs: `launcher` (`gcnloc run`: supervision, with the pipeline
-//! file, the monitor, the live display and the summary in modules of their own), `offline`
-//! (`build-map`, `train`, `eval`), `bench` (`gcnloc bench …`), `dataset_info` (`gcnloc
-//! dataset info`) and `host` (the machine, the binaries' folder), which the others share.
+//! The `gcnloc` command: a module per command over the libraries that do the work — `run`
+//! and `pipeline check` here over gcnloc-launcher; `build_map`, `train`, `eval` over the
+//! offline engine (gcnloc-offline); `tools` (record, replay, view, map info, dataset info,
+//! protocol); `bench` (`gcnloc bench …`); `host` (the machine, the binaries' folder); and
+//! `error`, the one place where a command's result becomes an exit code.
 
 mod bench;
 mod build_map;
-mod dataset_info;
+mod error;
 mod eval;
 mod host;
-mod map_info;
-mod record;
-mod replay;
+mod tools;
 mod train;
-mod view;
 
-use gcnloc_offline::BoxError;
+use error::{exit, CommandError, Finished};
+use tools::{dataset_info, map_info, record, replay, view};
 
 use clap::{Parser, Subcommand};
 use gcnloc_launcher as launcher;
-use gcnloc_shared::EXIT_BAD_INPUT;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -251,80 +247,83 @@ fn keep_large_allocations_in_the_heap() {
     }
 }
 
-/// The exit of a subcommand: 0, or its error printed as `gcnloc <name>: <error>` and `code`
-/// (2 where a failure means bad input, README).
-fn finish<E: std::fmt::Display>(name: &str, result: Result<(), E>, code: i32) -> ExitCode {
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("gcnloc {name}: {e}");
-            ExitCode::from(code as u8)
-        }
+/// A pipeline file, with `gcnloc run --record FILE`'s recorder when given.
+fn load_pipeline(
+    path: &std::path::Path,
+    record: Option<&std::path::Path>,
+) -> Result<launcher::pipeline::Pipeline, CommandError> {
+    let mut pipeline = launcher::pipeline::Pipeline::load(path).map_err(CommandError::bad_input)?;
+    if let Some(file) = record {
+        pipeline.record_to(file).map_err(CommandError::bad_input)?;
     }
-}
-
-/// `gcnloc protocol` for people: the topics and the layouts' sizes.
-fn protocol_summary(p: &gcnloc_shared::protocol::Protocol) -> String {
-    let mut out = format!(
-        "services {}, files {}*, nodes {}\n",
-        p.service_name, p.file_prefix, p.node_names
-    );
-    for l in [
-        &p.frame_header,
-        &p.stats_message,
-        &p.graph_prefix,
-        &p.localization,
-    ] {
-        out += &format!(
-            "{:<40} {:>4} bytes, {} fields\n",
-            l.type_name,
-            l.size,
-            l.fields.len()
-        );
-    }
-    for t in &p.topics {
-        out += &format!(
-            "{:<20} payload {}{}, header {}\n",
-            t.topic,
-            t.payload_type,
-            if t.payload_is_slice { " (slice)" } else { "" },
-            t.user_header_type.as_deref().unwrap_or("none")
-        );
-    }
-    out + "(gcnloc protocol --json for every field's offset, the limits and the event ids)\n"
-}
-
-/// [`finish`] for an offline command: exit 2 when its input is wrong, 1 when it failed
-/// otherwise ([`gcnloc_offline::Failed`]).
-fn finish_offline(name: &str, result: Result<(), BoxError>) -> ExitCode {
-    let code = match &result {
-        Ok(()) => 0,
-        Err(e) if e.downcast_ref::<gcnloc_offline::Failed>().is_some() => 1,
-        Err(_) => EXIT_BAD_INPUT,
-    };
-    finish(name, result, code)
+    Ok(pipeline)
 }
 
 fn parse_namespace(s: &str) -> Result<gcnloc_shared::topics::Namespace, String> {
     gcnloc_shared::topics::Namespace::new(s).map_err(|e| e.to_string())
 }
 
-/// A pipeline file, with `gcnloc run --record FILE`'s recorder when given.
-fn load_pipeline(
-    path: &std::path::Path,
-    record: Option<&std::path::Path>,
-) -> Result<launcher::pipeline::Pipeline, launcher::pipeline::PipelineError> {
-    let mut pipeline = launcher::pipeline::Pipeline::load(path)?;
-    if let Some(file) = record {
-        pipeline.record_to(file)?;
-    }
-    Ok(pipeline)
+/// Prints `value` as pretty JSON.
+fn print_json(value: &impl serde::Serialize) {
+    println!(
+        "{}",
+        serde_json::to_string_pretty(value).expect("plain data")
+    );
 }
 
-fn main() -> ExitCode {
-    keep_large_allocations_in_the_heap();
-    let cli = Cli::parse();
-    match cli.command {
+/// `gcnloc run`.
+fn run(
+    file: &std::path::Path,
+    bin_dir: Option<PathBuf>,
+    ready_timeout: u64,
+    summary_json: Option<PathBuf>,
+    namespace: Option<gcnloc_shared::topics::Namespace>,
+    (stall_after, on_stall): (f64, launcher::OnStall),
+    record: Option<&std::path::Path>,
+) -> Finished {
+    let mut pipeline = load_pipeline(file, record)?;
+    if let Some(ns) = namespace {
+        pipeline.namespace = ns;
+    }
+    if !(stall_after.is_finite() && stall_after >= 0.0) {
+        return Err(CommandError::bad_input(format!(
+            "--stall-after must be 0 or a positive number of seconds, not {stall_after}"
+        )));
+    }
+    let opts = launcher::RunOptions {
+        bin_dir: bin_dir.unwrap_or_else(host::bin_dir),
+        ready_timeout: Duration::from_secs(ready_timeout),
+        summary_json,
+        stall_after: (stall_after > 0.0).then(|| Duration::from_secs_f64(stall_after)),
+        on_stall,
+    };
+    Ok(launcher::run(&pipeline, &opts)?.exit_code())
+}
+
+/// `gcnloc pipeline check`.
+fn check(
+    file: &std::path::Path,
+    bin_dir: Option<PathBuf>,
+    (json, dot): (bool, bool),
+    record: Option<&std::path::Path>,
+) -> Finished {
+    let pipeline = load_pipeline(file, record)?;
+    let plan = launcher::plan::resolve(&pipeline, &bin_dir.unwrap_or_else(host::bin_dir))?;
+    match (json, dot) {
+        (true, _) => print_json(&plan.json()),
+        (_, true) => print!("{}", plan.dot()),
+        _ => print!("{}", plan.table()),
+    }
+    Ok(0)
+}
+
+/// The command's name in messages, and what it does.
+fn dispatch(command: Cmd) -> (&'static str, Finished) {
+    let offline = |r: Result<(), error::BoxError>| r.map(|()| 0).map_err(CommandError::offline);
+    let bench = |r: Result<(), error::BoxError>| r.map(|()| 0).map_err(CommandError::Failed);
+    let service =
+        |r: Result<(), gcnloc_shared::service::Failure>| r.map(|()| 0).map_err(Into::into);
+    match command {
         Cmd::Run {
             pipeline,
             bin_dir,
@@ -334,36 +333,18 @@ fn main() -> ExitCode {
             stall_after,
             on_stall,
             record,
-        } => {
-            let mut pipeline = match load_pipeline(&pipeline, record.as_deref()) {
-                Ok(p) => p,
-                Err(e) => {
-                    eprintln!("gcnloc run: {e}");
-                    return ExitCode::from(2);
-                }
-            };
-            if let Some(ns) = namespace {
-                pipeline.namespace = ns;
-            }
-            if !(stall_after.is_finite() && stall_after >= 0.0) {
-                eprintln!("gcnloc run: --stall-after must be 0 or a positive number of seconds, not {stall_after}");
-                return ExitCode::from(2);
-            }
-            let opts = launcher::RunOptions {
-                bin_dir: bin_dir.unwrap_or_else(host::bin_dir),
-                ready_timeout: Duration::from_secs(ready_timeout),
+        } => (
+            "run",
+            run(
+                &pipeline,
+                bin_dir,
+                ready_timeout,
                 summary_json,
-                stall_after: (stall_after > 0.0).then(|| Duration::from_secs_f64(stall_after)),
-                on_stall,
-            };
-            match launcher::run(&pipeline, &opts) {
-                Ok(summary) => ExitCode::from(summary.exit_code()),
-                Err(e) => {
-                    eprintln!("gcnloc run: {e}");
-                    ExitCode::from(e.exit_code())
-                }
-            }
-        }
+                namespace,
+                (stall_after, on_stall),
+                record.as_deref(),
+            ),
+        ),
         Cmd::Pipeline {
             which:
                 PipelineCmd::Check {
@@ -373,99 +354,67 @@ fn main() -> ExitCode {
                     dot,
                     record,
                 },
-        } => {
-            let pipeline = match load_pipeline(&pipeline, record.as_deref()) {
-                Ok(p) => p,
-                Err(e) => {
-                    eprintln!("gcnloc pipeline check: {e}");
-                    return ExitCode::from(2);
-                }
-            };
-            match launcher::plan::resolve(&pipeline, &bin_dir.unwrap_or_else(host::bin_dir)) {
-                Ok(plan) if json => {
-                    let text = serde_json::to_string_pretty(&plan.json()).expect("plain data");
-                    println!("{text}");
-                    ExitCode::SUCCESS
-                }
-                Ok(plan) if dot => {
-                    print!("{}", plan.dot());
-                    ExitCode::SUCCESS
-                }
-                Ok(plan) => {
-                    print!("{}", plan.table());
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("gcnloc pipeline check: {e}");
-                    ExitCode::from(e.exit_code())
-                }
-            }
-        }
+        } => (
+            "pipeline check",
+            check(&pipeline, bin_dir, (json, dot), record.as_deref()),
+        ),
         Cmd::Dataset {
             which: DatasetCmd::Info(args),
-        } => match dataset_info::info(&args) {
-            Ok(info) => {
-                if args.json {
-                    println!(
-                        "{}",
-                        serde_json::to_string_pretty(&info).expect("plain data")
-                    );
-                } else {
-                    print!("{}", dataset_info::render(&info));
-                }
-                ExitCode::SUCCESS
-            }
-            Err(e) => {
-                eprintln!("gcnloc dataset info: {e}");
-                ExitCode::from(2)
-            }
-        },
-        Cmd::View(args) => gcnloc_shared::service::exit_with("gcnloc view", view::run(&args)),
-        Cmd::Replay(args) => gcnloc_shared::service::exit_with("gcnloc replay", replay::run(&args)),
-        Cmd::Record(args) => gcnloc_shared::service::exit_with("gcnloc record", record::run(&args)),
+        } => (
+            "dataset info",
+            dataset_info::info(&args)
+                .map(|info| match args.json {
+                    true => print_json(&info),
+                    false => print!("{}", dataset_info::render(&info)),
+                })
+                .map(|()| 0)
+                .map_err(CommandError::bad_input),
+        ),
+        Cmd::Map {
+            which: MapCmd::Info(args),
+        } => (
+            "map info",
+            map_info::info(&args)
+                .map(|m| match args.json {
+                    true => print_json(&m),
+                    false => print!("{}", map_info::render(&m)),
+                })
+                .map(|()| 0)
+                .map_err(CommandError::BadInput),
+        ),
         Cmd::Protocol { json } => {
             let p = gcnloc_shared::protocol::protocol();
             match json {
-                true => println!("{}", serde_json::to_string_pretty(&p).expect("plain data")),
-                false => print!("{}", protocol_summary(&p)),
+                true => print_json(&p),
+                false => print!("{}", tools::protocol::summary(&p)),
             }
-            ExitCode::SUCCESS
+            ("protocol", Ok(0))
         }
-        Cmd::Map {
-            which: MapCmd::Info(args),
-        } => {
-            let shown = map_info::info(&args).map(|m| match args.json {
-                true => serde_json::to_string_pretty(&m).expect("plain data") + "\n",
-                false => map_info::render(&m),
-            });
-            finish(
-                "map info",
-                shown.map(|text| print!("{text}")),
-                EXIT_BAD_INPUT,
-            )
-        }
-        Cmd::Eval(args) => finish_offline("eval", eval::run(&args)),
-        Cmd::Train(args) if args.check().is_err() => finish("train", args.check(), EXIT_BAD_INPUT),
-        Cmd::Train(args) => finish_offline("train", train::run(&args)),
-        Cmd::BuildMap(args) => finish_offline("build-map", build_map::run(&args)),
-        Cmd::Bench {
-            which: BenchCmd::Ipc(args),
-        } => finish("bench ipc", bench::ipc::run(&args), 1),
-        Cmd::Bench {
-            which: BenchCmd::Filters(args),
-        } => finish("bench filters", bench::filters::run(&args), 1),
-        Cmd::Bench {
-            which: BenchCmd::Teacher(args),
-        } => finish("bench teacher", bench::teacher::run(&args), 1),
-        Cmd::Bench {
-            which: BenchCmd::Gcn(args),
-        } => finish("bench gcn", bench::gcn::run(&args), 1),
-        Cmd::Bench {
-            which: BenchCmd::Bridge(args),
-        } => finish("bench bridge", bench::bridge::run(&args), 1),
-        Cmd::Bench {
-            which: BenchCmd::Scale(args),
-        } => finish("bench scale", bench::scale::run(&args), 1),
-        Cmd::BenchIpcPeer(args) => finish("bench-ipc-peer", bench::ipc::peer(&args), 1),
+        Cmd::View(args) => ("view", service(view::run(&args))),
+        Cmd::Replay(args) => ("replay", service(replay::run(&args))),
+        Cmd::Record(args) => ("record", service(record::run(&args))),
+        Cmd::BuildMap(args) => ("build-map", offline(build_map::run(&args))),
+        Cmd::Train(args) => (
+            "train",
+            args.check()
+                .map_err(CommandError::bad_input)
+                .and_then(|()| offline(train::run(&args))),
+        ),
+        Cmd::Eval(args) => ("eval", offline(eval::run(&args))),
+        Cmd::Bench { which } => match which {
+            BenchCmd::Ipc(args) => ("bench ipc", bench(bench::ipc::run(&args))),
+            BenchCmd::Filters(args) => ("bench filters", bench(bench::filters::run(&args))),
+            BenchCmd::Teacher(args) => ("bench teacher", bench(bench::teacher::run(&args))),
+            BenchCmd::Gcn(args) => ("bench gcn", bench(bench::gcn::run(&args))),
+            BenchCmd::Bridge(args) => ("bench bridge", bench(bench::bridge::run(&args))),
+            BenchCmd::Scale(args) => ("bench scale", bench(bench::scale::run(&args))),
+        },
+        Cmd::BenchIpcPeer(args) => ("bench-ipc-peer", bench(bench::ipc::peer(&args))),
     }
+}
+
+fn main() -> ExitCode {
+    keep_large_allocations_in_the_heap();
+    let (command, result) = dispatch(Cli::parse().command);
+    exit(command, result)
 }

@@ -7,7 +7,9 @@ use crate::describe::{AttributeMaker, Describer, View};
 use crate::BoxError;
 use gcnloc_shared::attributes::AttributeSettings;
 use gcnloc_shared::dataset::decode_all;
-use gcnloc_shared::map::{AttributeDescriptors, Descriptors, MapBundle, MapClass, MapFrame, Storage};
+use gcnloc_shared::map::{
+    AttributeDescriptors, Descriptors, MapBundle, MapClass, MapFrame, Storage,
+};
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::places::Label;
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};

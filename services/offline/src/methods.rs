@@ -393,9 +393,9 @@ pub fn paper(
         validation: 0.0,
         ..Fit::default()
     };
-    let student = out
-        .stages
-        .time(&format!("train {name}"), || fit_student(&pair.side, spec, &fit))?;
+    let student = out.stages.time(&format!("train {name}"), || {
+        fit_student(&pair.side, spec, &fit)
+    })?;
     let c = Classifier::new(student)?;
     let set = out.stages.time("rank (class vectors)", || {
         qd.vectors(bundle, &query::views(spec), spec.feature)

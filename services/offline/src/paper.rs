@@ -144,4 +144,3 @@ fn split(graphs: Vec<SceneGraph>, share: f64) -> (Vec<SceneGraph>, Vec<SceneGrap
     }
     (tr, va)
 }
-

@@ -137,7 +137,6 @@ pub struct Row {
     pub ms_per_query: f64,
 }
 
-
 /// What a row is scored from: one method's ranked classes per query sequence, its
 /// confidence in each first answer, and the truths.
 pub struct Ranked<'a> {
@@ -225,4 +224,3 @@ impl Stages {
         eprintln!("  {:<28} {total:>8.1} s", "total");
     }
 }
-

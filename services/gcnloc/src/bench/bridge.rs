@@ -12,7 +12,7 @@
 //! bridge out, out of the bridge in) around the Zenoh link.
 
 use super::{wait_ready, Services};
-use crate::BoxError;
+use crate::error::BoxError;
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, VectorKind};
 use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
 use gcnloc_shared::stats::Histogram;

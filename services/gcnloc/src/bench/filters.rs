@@ -27,7 +27,7 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::BoxError;
+use crate::error::BoxError;
 
 const W: u32 = 1080;
 const H: u32 = 800;

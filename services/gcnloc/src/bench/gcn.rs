@@ -25,7 +25,7 @@ use gcnloc_shared::messages::Attribute;
 use serde::Serialize;
 use std::time::Instant;
 
-use crate::BoxError;
+use crate::error::BoxError;
 
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {

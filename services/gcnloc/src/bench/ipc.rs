@@ -125,7 +125,7 @@ struct Output {
     machine: String,
 }
 
-use crate::BoxError;
+use crate::error::BoxError;
 
 fn cpu_seconds() -> f64 {
     // SAFETY: getrusage fills the struct we pass.

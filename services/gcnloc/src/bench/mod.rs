@@ -8,7 +8,7 @@ pub mod ipc;
 pub mod scale;
 pub mod teacher;
 
-use crate::BoxError;
+use crate::error::BoxError;
 use gcnloc_shared::messages::{ServiceState, StatsMessage};
 use gcnloc_shared::runtime::StatsReader;
 use std::path::{Path, PathBuf};

@@ -35,7 +35,7 @@
 //!    take hours over 50,000 frames here): `eval_peak_rss_mb`, the eval process's peak
 //!    resident memory (its `ru_maxrss`), and `eval_s`. Without it both are null.
 
-use crate::BoxError;
+use crate::error::BoxError;
 use gcnloc_shared::map::{MapBundle, Storage};
 use gcnloc_shared::messages::{Attribute, VectorKind};
 use gcnloc_shared::rng::Rng;

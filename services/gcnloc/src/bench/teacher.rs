@@ -20,7 +20,7 @@ use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use crate::BoxError;
+use crate::error::BoxError;
 
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {

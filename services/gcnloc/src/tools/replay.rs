@@ -5,9 +5,8 @@
 //! As a pipeline entry (`name = "replay"`) it is the pipeline's source: the run ends when the
 //! recording is replayed.
 
-use base64::Engine as _;
+use super::foxglove::decode;
 use gcnloc_shared::dataflow;
-use gcnloc_shared::graph::Localization;
 use gcnloc_shared::messages::{FrameHeader, ServiceState};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
@@ -36,91 +35,6 @@ pub struct ReplayArgs {
     /// pipeline already saw is published twice.
     #[arg(long)]
     pub after_frame: Option<u64>,
-}
-
-/// One recorded message, decoded: its topic, header and payload bytes.
-fn decode(topic: Topic, v: &Value) -> Result<(FrameHeader, Vec<u8>), String> {
-    let b64 = base64::engine::general_purpose::STANDARD;
-    let h = v
-        .get("gcnloc_header")
-        .or_else(|| v.get("header"))
-        .ok_or("no gcnloc header")?;
-    let u = |k: &str| {
-        h[k].as_u64()
-            .ok_or_else(|| format!("header field {k} missing"))
-    };
-    let f = |k: &str| h[k].as_f64().unwrap_or(f64::NAN);
-    let header = FrameHeader {
-        frame_id: u("frame_id")?,
-        stamp_ns: u("stamp_ns")?,
-        dataset_index: u("dataset_index")?,
-        latitude: f("latitude"),
-        longitude: f("longitude"),
-        odometry_m: f("odometry_m"),
-        class_id: u("class_id")? as u32,
-        width: u("width")? as u32,
-        height: u("height")? as u32,
-        pixel_format: u("pixel_format")? as u32,
-        attribute: u("attribute")? as u32,
-        id_stride: 1,
-        producer_id: u("producer_id")? as u32,
-        feature: u("feature")? as u32,
-        publisher_pid: 0,
-        flags: u("flags")? as u32,
-    };
-    let payload = match topic {
-        Topic::Rank(_) | Topic::RankBox(_) | Topic::Images(_) => v["values"]
-            .as_array()
-            .ok_or("no values")?
-            .iter()
-            .map(|x| {
-                x.as_f64()
-                    .map(|x| x as f32)
-                    .ok_or("a value is not a number")
-            })
-            .collect::<Result<Vec<f32>, _>>()?
-            .iter()
-            .flat_map(|x| x.to_le_bytes())
-            .collect(),
-        Topic::Localization => {
-            let top5 = v["top5"]
-                .as_array()
-                .ok_or("no top5")?
-                .iter()
-                .map(|p| Some((p[0].as_u64()? as u32, p[1].as_f64()? as f32)))
-                .collect::<Option<Vec<_>>>()
-                .ok_or("top5 entries are (class, probability)")?;
-            let stamps: Vec<u64> = v["stamps_ns"]
-                .as_array()
-                .ok_or("no stamps_ns")?
-                .iter()
-                .filter_map(|s| s.as_u64())
-                .collect();
-            let l = Localization {
-                last_frame_id: v["last_frame_id"].as_u64().ok_or("no last_frame_id")?,
-                class: v["class"].as_u64().ok_or("no class")? as u32,
-                probability: v["probability"].as_f64().ok_or("no probability")? as f32,
-                top5,
-                stamps_ns: stamps
-                    .try_into()
-                    .map_err(|_| "stamps_ns is not five stamps")?,
-                unknown: v["unknown"].as_bool().ok_or("no unknown flag")?,
-            };
-            let mut out = Vec::new();
-            l.write(&mut out);
-            out
-        }
-        _ => {
-            let field = if v.get("data").is_some() {
-                "data"
-            } else {
-                "payload"
-            };
-            b64.decode(v[field].as_str().ok_or("no data")?)
-                .map_err(|e| e.to_string())?
-        }
-    };
-    Ok((header, payload))
 }
 
 /// The pipeline topics a recording holds (of `wanted`, when given), in dataflow order: from

@@ -2,27 +2,20 @@
 //! ROS 2 bags and Foxglove), streamed to disk in zstd-compressed chunks, with the summary
 //! and index written when it stops (SIGINT, SIGTERM or --seconds).
 //!
-//! Encodings, all JSON with a JSON schema, so any MCAP reader decodes them:
-//! - images (`frame/*`): Foxglove's `foxglove.RawImage` (rgb8 or mono8, the pixels in base64),
-//!   which Foxglove shows, plus the gcnloc header as `gcnloc_header`;
-//! - rank vectors and image lists (`rank/*`, `images/*`): `gcnloc.Vector`, the header and the
-//!   values;
-//! - `localization`: `gcnloc.Localization`, the header and the decoded answer;
-//! - `graph`: `gcnloc.Graph`, the header and the payload in base64 (layout in
-//!   docs/protocol.md).
+//! Encodings, all JSON with a JSON schema, so any MCAP reader decodes them: [`super::foxglove`]
+//! (Foxglove's `foxglove.RawImage` for images, which Foxglove shows).
 //!
 //! Log time is the capture stamp (`stamp_ns`), publish time when the recorder received it.
 
-use base64::Engine as _;
+use super::foxglove::{message, schema, schema_of};
 use gcnloc_shared::dataflow;
-use gcnloc_shared::graph::Localization;
-use gcnloc_shared::messages::{FrameHeader, PixelFormat};
+
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{Frame, FrameInput};
-use serde_json::{json, Value};
+use gcnloc_shared::transport::FrameInput;
+
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::PathBuf;
@@ -46,99 +39,6 @@ pub struct RecordArgs {
     /// recording is complete, and a recorder that cannot keep up slows the pipeline down.
     #[arg(long)]
     pub lossy: bool,
-}
-
-/// The JSON schema of a message kind.
-pub fn schema(kind: &str) -> Value {
-    let header =
-        json!({"type": "object", "description": "the gcnloc FrameHeader (docs/protocol.md)"});
-    match kind {
-        "foxglove.RawImage" => json!({
-            "title": "foxglove.RawImage",
-            "type": "object",
-            "properties": {
-                "timestamp": {"type": "object", "properties": {
-                    "sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
-                "frame_id": {"type": "string"},
-                "width": {"type": "integer"},
-                "height": {"type": "integer"},
-                "encoding": {"type": "string"},
-                "step": {"type": "integer"},
-                "data": {"type": "string", "contentEncoding": "base64"},
-                "gcnloc_header": header,
-            }
-        }),
-        "gcnloc.Vector" => json!({
-            "title": "gcnloc.Vector", "type": "object",
-            "properties": {"header": header, "values": {"type": "array", "items": {"type": "number"}}}
-        }),
-        "gcnloc.Localization" => json!({
-            "title": "gcnloc.Localization", "type": "object",
-            "properties": {"header": header, "last_frame_id": {"type": "integer"},
-                "class": {"type": "integer"}, "probability": {"type": "number"},
-                "top5": {"type": "array"}, "unknown": {"type": "boolean"},
-                "stamps_ns": {"type": "array", "items": {"type": "integer"}}}
-        }),
-        _ => json!({
-            "title": kind, "type": "object",
-            "properties": {"header": header, "payload": {"type": "string", "contentEncoding": "base64"}}
-        }),
-    }
-}
-
-pub fn schema_of(topic: Topic) -> &'static str {
-    match topic {
-        Topic::Rank(_) | Topic::RankBox(_) | Topic::Images(_) => "gcnloc.Vector",
-        Topic::Localization => "gcnloc.Localization",
-        Topic::Graph => "gcnloc.Graph",
-        _ => "foxglove.RawImage",
-    }
-}
-
-fn header_json(h: &FrameHeader) -> Value {
-    let num = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
-    json!({
-        "frame_id": h.frame_id, "stamp_ns": h.stamp_ns, "dataset_index": h.dataset_index,
-        "latitude": num(h.latitude), "longitude": num(h.longitude), "odometry_m": num(h.odometry_m),
-        "class_id": h.class_id, "width": h.width, "height": h.height,
-        "pixel_format": h.pixel_format, "attribute": h.attribute, "id_stride": h.id_stride,
-        "producer_id": h.producer_id, "feature": h.feature, "publisher_pid": h.publisher_pid,
-        "flags": h.flags,
-    })
-}
-
-/// One message as JSON, or why it cannot be recorded.
-pub fn message(topic: Topic, frame: &Frame) -> Result<Value, String> {
-    let h = frame.header();
-    let b64 = base64::engine::general_purpose::STANDARD;
-    let px = frame.pixels().map_err(|e| e.to_string())?;
-    Ok(match schema_of(topic) {
-        "foxglove.RawImage" => {
-            let (encoding, bpp) = match h.pixel_format().map_err(|e| e.to_string())? {
-                PixelFormat::Rgb8 => ("rgb8", 3),
-                PixelFormat::Gray8 | PixelFormat::ClassId8 => ("mono8", 1),
-                other => return Err(format!("{other:?} pixels on an image topic")),
-            };
-            json!({
-                "timestamp": {"sec": h.stamp_ns / 1_000_000_000, "nsec": h.stamp_ns % 1_000_000_000},
-                "frame_id": topic.name(),
-                "width": h.width, "height": h.height, "encoding": encoding,
-                "step": h.width * bpp, "data": b64.encode(px),
-                "gcnloc_header": header_json(h),
-            })
-        }
-        "gcnloc.Vector" => {
-            let values = frame.f32_values().map_err(|e| e.to_string())?;
-            json!({"header": header_json(h), "values": values})
-        }
-        "gcnloc.Localization" => {
-            let l = Localization::read(px).map_err(|e| e.to_string())?;
-            json!({"header": header_json(h), "last_frame_id": l.last_frame_id, "class": l.class,
-                "probability": l.probability, "top5": l.top5, "unknown": l.unknown,
-                "stamps_ns": l.stamps_ns})
-        }
-        _ => json!({"header": header_json(h), "payload": b64.encode(px)}),
-    })
 }
 
 pub fn run(a: &RecordArgs) -> Result<(), Failure> {

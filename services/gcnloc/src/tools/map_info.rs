@@ -3,7 +3,7 @@
 //! every map frame with its file and class — for people, or as JSON for an outside client
 //! (docs/protocol.md).
 
-use crate::BoxError;
+use crate::error::BoxError;
 use gcnloc_gcn::student::StoredStudent;
 use gcnloc_shared::attributes::AttributeSettings;
 use gcnloc_shared::graph::GraphSpec;

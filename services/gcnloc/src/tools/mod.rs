@@ -1,0 +1,11 @@
+//! The tools around a pipeline: `record`, `replay` and `view` (each a service of the
+//! pipeline it joins), with the JSON of a message both ways in `foxglove`; `map info`,
+//! `dataset info` and `protocol`, which read a bundle, a dataset or the code's own layouts.
+
+pub mod dataset_info;
+pub mod foxglove;
+pub mod map_info;
+pub mod protocol;
+pub mod record;
+pub mod replay;
+pub mod view;
