@@ -28,7 +28,6 @@ pub mod geo;
 pub mod graph;
 pub mod map;
 pub mod messages;
-pub mod model;
 pub mod nodes;
 pub mod places;
 pub mod protocol;

@@ -19,7 +19,7 @@
 //! # Ok(()) }
 //! ```
 
-use gcnloc_shared::model::{self, tensor_shape, tensor_values, ModelError, OnnxNet};
+use gcnloc_vision::{self as model, tensor_shape, tensor_values, ModelError, OnnxNet};
 use opencv::core::{Mat, Size};
 use opencv::imgproc;
 use opencv::prelude::*;

@@ -21,7 +21,7 @@
 //! # Ok(()) }
 //! ```
 
-use gcnloc_shared::model::{self, tensor_shape, tensor_values, ModelError, OnnxNet};
+use gcnloc_vision::{self as model, tensor_shape, tensor_values, ModelError, OnnxNet};
 use opencv::core::Mat;
 use opencv::prelude::*;
 use std::path::Path;

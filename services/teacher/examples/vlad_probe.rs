@@ -6,11 +6,11 @@
 
 use gcnloc_segment::{preprocess, WorkSize};
 use gcnloc_shared::dataset::decode_all;
-use gcnloc_shared::model::{locate, tensor_shape, tensor_values, OnnxNet};
 use gcnloc_shared::traversal::{GroundTruthArgs, PairProtocol, Traversal};
 use gcnloc_teacher::database::{Exclude, MapDatabase};
 use gcnloc_teacher::ranking::ranks;
 use gcnloc_teacher::vlad::{l2_normalise_rows, Vlad};
+use gcnloc_vision::{locate, tensor_shape, tensor_values, OnnxNet};
 use opencv::core::Mat;
 
 /// Local features (M × 256, L2-normalised) of every frame in `which`.

@@ -12,7 +12,7 @@ use crate::pca::Whitening;
 use crate::vlad::{l2_normalise_rows, Vlad};
 use crate::{RgbImage, Teacher, TeacherError};
 use gcnloc_segment::{preprocess, WorkSize};
-use gcnloc_shared::model::{locate, tensor_shape, tensor_values, OnnxNet};
+use gcnloc_vision::{locate, tensor_shape, tensor_values, OnnxNet};
 use opencv::core::Mat;
 
 const CHANNELS: usize = 256;

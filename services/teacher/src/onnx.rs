@@ -9,7 +9,7 @@
 //! a map is tied to the exact model file that described it.
 
 use crate::{RgbImage, Teacher, TeacherError};
-use gcnloc_shared::model::{resize_rgb, tensor_values, OnnxNet};
+use gcnloc_vision::{resize_rgb, tensor_values, OnnxNet};
 use opencv::core::Mat;
 use opencv::prelude::*;
 use std::path::{Path, PathBuf};

@@ -2,10 +2,8 @@
 //! with the conversion a dataset needs (grey or RGBA to RGB; RobotCar's raw Bayer mosaic
 //! demosaiced and cropped).
 
+use super::bayer::demosaic_gbrg;
 use image::{ColorType, ImageDecoder, ImageReader};
-use opencv::core::Mat;
-use opencv::imgproc;
-use opencv::prelude::*;
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
@@ -175,7 +173,7 @@ impl PendingImage {
         let decode = move |out: &mut [u8]| -> Result<(), String> {
             let mut mosaic = vec![0u8; full_w as usize * full_h as usize];
             decoder.read_image(&mut mosaic).map_err(|e| e.to_string())?;
-            let rgb = demosaic_gbrg(&mosaic, full_w, full_h).map_err(|e| e.to_string())?;
+            let rgb = demosaic_gbrg(&mosaic, full_w, full_h);
             copy_crop(&rgb, full_w, crop, width, height, out);
             Ok(())
         };
@@ -203,22 +201,6 @@ impl PendingImage {
         let path = self.path;
         (self.decoder)(out).map_err(|reason| ImageError { path, reason })
     }
-}
-
-/// Demosaics a GBRG mosaic (`width × height` bytes) to RGB8 (`width × height × 3` bytes)
-/// with OpenCV's bilinear Bayer conversion.
-///
-/// OpenCV names a Bayer pattern by the second and third pixels of its *second* row, so the
-/// GBRG layout (rows G B… / R G…) is its `BayerGR`; the unit test checks this on a mosaic of
-/// known colours, since the names are easy to get wrong.
-pub fn demosaic_gbrg(mosaic: &[u8], width: u32, height: u32) -> opencv::Result<Vec<u8>> {
-    let (w, h) = (width as i32, height as i32);
-    let src = Mat::new_rows_cols_with_data(h, w, mosaic)?;
-    let mut rgb = vec![0u8; mosaic.len() * 3];
-    let mut flat = Mat::new_rows_cols_with_data_mut(h, w * 3, &mut rgb)?;
-    let mut dst = flat.reshape_mut(3, h)?;
-    imgproc::cvt_color(&src, &mut dst, imgproc::COLOR_BayerGR2RGB, 0)?;
-    Ok(rgb)
 }
 
 fn copy_crop(rgb: &[u8], full_w: u32, crop: Crop, width: u32, height: u32, out: &mut [u8]) {
@@ -268,7 +250,7 @@ mod tests {
     fn gbrg_demosaics_to_the_colour_it_was_made_of() {
         for colour in [[200, 100, 30], [10, 240, 90], [0, 0, 255], [255, 0, 0]] {
             let (w, h) = (8, 6);
-            let rgb = demosaic_gbrg(&mosaic_of(colour, w, h), w as u32, h as u32).unwrap();
+            let rgb = demosaic_gbrg(&mosaic_of(colour, w, h), w as u32, h as u32);
             // Away from the border, bilinear interpolation of a flat colour is exact.
             for y in 1..h - 1 {
                 for x in 1..w - 1 {

@@ -18,12 +18,14 @@
 //! assert!(e.to_string().contains("/no/such/season"));
 //! ```
 
+mod bayer;
 mod folder;
 mod image;
 mod nordland;
 mod robotcar;
 
-pub use self::image::{decode_all, demosaic_gbrg, read_rgb, Crop, ImageError, PendingImage};
+pub use self::bayer::demosaic_gbrg;
+pub use self::image::{decode_all, read_rgb, Crop, ImageError, PendingImage};
 pub use folder::ImageFolder;
 pub use nordland::{nordland_number, Nordland, NORDLAND_SPACING_M};
 pub use robotcar::{parse_class_list, parse_ins, parse_stereo_timestamps, InsTrack, RobotCar};

@@ -10,10 +10,10 @@
 //! spawn threads.
 
 use super::median;
-use gcnloc_shared::model::resize_rgb;
 use gcnloc_shared::rng::Rng;
 use gcnloc_teacher::create;
 use gcnloc_teacher::database::{Exclude, MapDatabase};
+use gcnloc_vision::resize_rgb;
 use opencv::core::Mat;
 use opencv::prelude::*;
 use serde::Serialize;

@@ -1,4 +1,5 @@
-//! Model files (ONNX) run through OpenCV's dnn module: where to find them, and loading them
+//! What of gcnloc needs OpenCV beside the attribute filters: model files (ONNX) run through
+//! OpenCV's dnn module — where to find them, and loading them
 //! with errors that name the file.
 //!
 //! The repository ships its models in `models/` (see docs/models.md). A service finds a

@@ -1,0 +1,75 @@
+//! gcnloc-shared demosaics RobotCar's Bayer images without OpenCV; these tests hold it to
+//! OpenCV's own bilinear conversion, byte for byte.
+
+use gcnloc_shared::dataset::demosaic_gbrg;
+use opencv::core::Mat;
+use opencv::imgproc;
+use opencv::prelude::*;
+
+/// OpenCV's answer: a GBRG mosaic is OpenCV's `BayerGR` (it names a pattern by the second
+/// and third pixels of its second row).
+fn opencv_demosaic(mosaic: &[u8], w: i32, h: i32) -> Vec<u8> {
+    let src = Mat::new_rows_cols_with_data(h, w, mosaic).unwrap();
+    let mut rgb = vec![0u8; mosaic.len() * 3];
+    let mut flat = Mat::new_rows_cols_with_data_mut(h, w * 3, &mut rgb).unwrap();
+    let mut dst = flat.reshape_mut(3, h).unwrap();
+    imgproc::cvt_color(&src, &mut dst, imgproc::COLOR_BayerGR2RGB, 0).unwrap();
+    rgb
+}
+
+/// A mosaic of pseudo-random bytes (xorshift, fixed seed).
+fn noise(n: usize, mut seed: u64) -> Vec<u8> {
+    (0..n)
+        .map(|_| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 24) as u8
+        })
+        .collect()
+}
+
+#[test]
+fn bilinear_demosaic_equals_opencv_on_every_byte() {
+    // Even and odd sizes, the smallest with an inside, a camera-shaped one, and wide SIMD runs.
+    for (i, (w, h)) in [
+        (3, 3),
+        (4, 3),
+        (3, 4),
+        (5, 7),
+        (8, 6),
+        (17, 9),
+        (64, 33),
+        (1280, 10),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mosaic = noise(w * h, 0x9E37_79B9 + i as u64);
+        let ours = demosaic_gbrg(&mosaic, w as u32, h as u32);
+        let theirs = opencv_demosaic(&mosaic, w as i32, h as i32);
+        let first = ours.iter().zip(&theirs).position(|(a, b)| a != b);
+        assert!(
+            first.is_none(),
+            "{w}x{h}: byte {} (pixel {}, channel {}) is {} here, {} in OpenCV",
+            first.unwrap(),
+            first.unwrap() / 3,
+            first.unwrap() % 3,
+            ours[first.unwrap()],
+            theirs[first.unwrap()]
+        );
+    }
+}
+
+#[test]
+fn extreme_values_round_as_opencv_does() {
+    // All 0 / 255 stripes: the means round half up in both.
+    let (w, h) = (12usize, 8usize);
+    let mosaic: Vec<u8> = (0..w * h)
+        .map(|i| if (i / 3) % 2 == 0 { 255 } else { 0 })
+        .collect();
+    assert_eq!(
+        demosaic_gbrg(&mosaic, w as u32, h as u32),
+        opencv_demosaic(&mosaic, w as i32, h as i32)
+    );
+}
