@@ -17,5 +17,6 @@ pub mod aligned;
 pub mod confidence;
 pub mod kernel;
 pub mod model;
+pub mod prediction;
 pub mod student;
 pub mod train;

@@ -4,6 +4,7 @@
 
 use crate::aligned::AlignedStudent;
 use crate::model::{predict, Batch, Config, GraphConv, Linear, Params};
+pub use crate::prediction::Prediction;
 use crate::train::EpochReport;
 use gcnloc_shared::bundle::{self, BundleError};
 pub use gcnloc_shared::graph::GraphSpec;
@@ -23,40 +24,6 @@ pub struct Student {
     pub validation_accuracy: Option<f32>,
     /// Training graphs.
     pub trained_graphs: usize,
-}
-
-/// One graph's answer.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Prediction {
-    pub class: u32,
-    pub probability: f32,
-    /// The five most probable classes (fewer when C < 5), most probable first.
-    pub top5: Vec<(u32, f32)>,
-}
-
-impl Prediction {
-    /// From class probabilities (at least one): the most probable first, equal
-    /// probabilities by class id.
-    pub fn of(p: &[f32]) -> Self {
-        // One pass keeping the five best so far: a class goes before the first kept one it
-        // beats (so among equals the lower id stays first).
-        let mut top5: Vec<(u32, f32)> = Vec::with_capacity(6);
-        for (c, &v) in p.iter().enumerate() {
-            let at = top5
-                .iter()
-                .position(|&(_, w)| v.total_cmp(&w).is_gt())
-                .unwrap_or(top5.len());
-            if at < 5 {
-                top5.insert(at, (c as u32, v));
-                top5.truncate(5);
-            }
-        }
-        Self {
-            class: top5[0].0,
-            probability: top5[0].1,
-            top5,
-        }
-    }
 }
 
 #[derive(Debug, thiserror::Error)]

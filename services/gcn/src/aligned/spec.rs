@@ -1,0 +1,170 @@
+//! What the aligned student reads (its spec, a ranked sequence) and what it is (its weights,
+//! scale and calibration), with the checks that refuse a damaged one.
+
+use super::calibrate::Calibration;
+use crate::train::EpochReport;
+use gcnloc_shared::bundle::BundleError;
+use serde::{Deserialize, Serialize};
+
+/// The rank weighings φ_b.
+pub const BASES: usize = 3;
+
+/// φ(p) for a map image at position p (0 = nearest) of a `top_k` list.
+pub(super) fn basis(p: usize, top_k: usize) -> [f32; BASES] {
+    let q = p as f32 + 1.0;
+    [
+        1.0 / q,
+        1.0 / q.sqrt(),
+        1.0 - p as f32 / top_k.max(1) as f32,
+    ]
+}
+
+/// What the student reads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AlignedSpec {
+    /// The attribute of each node slot of a frame, RGB first (K of them).
+    pub attributes: Vec<gcnloc_shared::messages::Attribute>,
+    /// W frames.
+    pub window: usize,
+    /// Metres between the frames of a sequence (datasets with odometry).
+    pub spacing_m: f64,
+    /// Nearest map images per node.
+    pub top_k: usize,
+    /// D: how far (in map images) a frame's match may sit from the alignment.
+    pub reach: usize,
+}
+
+impl AlignedSpec {
+    pub fn nodes(&self) -> usize {
+        self.window * self.attributes.len()
+    }
+
+    pub(super) fn offsets(&self) -> usize {
+        2 * self.reach + 1
+    }
+
+    pub(super) fn weight_count(&self) -> usize {
+        self.nodes() * self.offsets() * BASES
+    }
+
+    pub(super) fn index(&self, node: usize, offset: usize, b: usize) -> usize {
+        (node * self.offsets() + offset) * BASES + b
+    }
+
+    /// The unlearned aligned sum of the RGB nodes' reciprocal ranks (`aligned-rr`), which is
+    /// also where training starts.
+    pub fn aligned_sum(&self) -> AlignedStudent {
+        let mut weights = vec![0f32; self.weight_count()];
+        let k = self.attributes.len();
+        for t in 0..self.window {
+            weights[self.index(t * k, self.reach, 0)] = 1.0;
+        }
+        AlignedStudent {
+            spec: self.clone(),
+            weights,
+            log_scale: 0.0,
+            epochs: Vec::new(),
+            trained_sequences: 0,
+            calibration: Calibration::default(),
+        }
+    }
+}
+
+/// One view sequence as the student reads it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RankedSequence {
+    /// W·K lists of map image ids, nearest first; node t·K + k is frame t, slot k.
+    pub nodes: Vec<Vec<u32>>,
+    pub label: Option<u32>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AlignedStudent {
+    pub spec: AlignedSpec,
+    /// W × K × (2D+1) × 3, see the module doc.
+    pub weights: Vec<f32>,
+    /// ln α.
+    pub log_scale: f32,
+    pub epochs: Vec<EpochReport>,
+    pub trained_sequences: usize,
+    pub calibration: Calibration,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum AlignedError {
+    #[error(transparent)]
+    Bundle(#[from] BundleError),
+    #[error("aligned student: {0}")]
+    Invalid(String),
+}
+
+impl RankedSequence {
+    /// The sequence an MVIL scene graph of node lists carries (the live `graph` topic): its
+    /// node order is RGB nodes t = 0..W first, then each frame's K − 1 other slots
+    /// (`gcnloc_shared::graph`); each value a map image id, −1 padding.
+    pub fn from_mvil_graph(
+        g: &gcnloc_shared::graph::SceneGraph,
+        window: usize,
+        slots: usize,
+    ) -> Result<Self, AlignedError> {
+        if g.nodes != window * slots {
+            return Err(AlignedError::Invalid(format!(
+                "a graph of {} nodes for W {window} × K {slots}",
+                g.nodes
+            )));
+        }
+        let list = |node: usize| -> Result<Vec<u32>, AlignedError> {
+            let mut out = Vec::with_capacity(g.dim);
+            for &v in &g.features[node * g.dim..(node + 1) * g.dim] {
+                if v == -1.0 {
+                    continue;
+                }
+                if !((0.0..16_777_216.0).contains(&v) && v.fract() == 0.0) {
+                    return Err(AlignedError::Invalid(format!(
+                        "node {node} holds {v}, not a map image id"
+                    )));
+                }
+                out.push(v as u32);
+            }
+            Ok(out)
+        };
+        let mut nodes = Vec::with_capacity(g.nodes);
+        for t in 0..window {
+            nodes.push(list(t)?);
+            for k in 1..slots {
+                nodes.push(list(window + t * (slots - 1) + (k - 1))?);
+            }
+        }
+        Ok(Self {
+            nodes,
+            label: g.label,
+        })
+    }
+}
+
+impl AlignedStudent {
+    /// Refuses weights of the wrong count or not finite, and an empty spec.
+    pub fn check(&self) -> Result<(), AlignedError> {
+        let spec = &self.spec;
+        if spec.window == 0 || spec.attributes.is_empty() || spec.top_k == 0 {
+            return Err(AlignedError::Invalid(format!(
+                "window {}, {} attributes, top_k {}: each must be at least 1",
+                spec.window,
+                spec.attributes.len(),
+                spec.top_k
+            )));
+        }
+        if self.weights.len() != spec.weight_count()
+            || self.weights.iter().any(|w| !w.is_finite())
+            || !self.log_scale.is_finite()
+            || !(self.calibration.temperature.is_finite() && self.calibration.temperature > 0.0)
+        {
+            return Err(AlignedError::Invalid(format!(
+                "{} weights, expected {} finite ones",
+                self.weights.len(),
+                spec.weight_count()
+            )));
+        }
+        Ok(())
+    }
+}
