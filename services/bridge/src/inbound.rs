@@ -1,0 +1,250 @@
+//! `gcnloc-bridge in`: what a `bridge out` forwards, published on this host's namespace with
+//! the headers as they were (a pipeline's source), acknowledged, and counted at the end.
+
+use crate::link::*;
+use gcnloc_shared::dataflow;
+use gcnloc_shared::messages::{FrameHeader, ServiceState};
+use gcnloc_shared::runtime::ServiceRuntime;
+use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
+use gcnloc_shared::topics::{Topic, MESSAGE_TOPICS};
+use gcnloc_shared::transport::{expected_frame_bytes, FrameOutput};
+use serde_json::Value;
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+#[derive(clap::Args, Debug)]
+pub struct InArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+    #[command(flatten)]
+    pub link: LinkArgs,
+    /// Topics to publish, comma separated (default: every topic that arrives).
+    #[arg(long)]
+    pub topics: Option<String>,
+}
+
+/// The outputs of a `bridge in`: one publisher per topic and producer lane (instance i of a
+/// stage scaled out to N publishes ids ≡ i mod N with stride N), so that each reader here
+/// counts gaps per publisher as it would on the far host.
+struct Outputs {
+    backpressure: gcnloc_shared::transport::Backpressure,
+    by_lane: HashMap<(Topic, u32, u64), FrameOutput>,
+}
+
+impl Outputs {
+    fn publish(
+        &mut self,
+        rt: &ServiceRuntime,
+        topic: Topic,
+        h: &FrameHeader,
+        payload: &[u8],
+    ) -> Result<(), Failure> {
+        let stride = h.id_stride.max(1);
+        let lane = (topic, stride, h.frame_id % stride as u64);
+        if !self.by_lane.contains_key(&lane) {
+            let output = rt
+                .frame_output(topic, expected_frame_bytes(topic), self.backpressure)?
+                .with_id_stride(stride);
+            self.by_lane.insert(lane, output);
+        }
+        let mut loan = self.by_lane[&lane].loan_bytes(*h, payload.len())?;
+        loan.pixels_mut().copy_from_slice(payload);
+        loan.send()?;
+        Ok(())
+    }
+}
+
+/// The state of a `bridge in`.
+struct Incoming {
+    /// The Zenoh key of every pipeline topic, made once: the topic, when it is published here
+    /// (`--topics`), or `None` when it is left out.
+    keys: HashMap<String, Option<Topic>>,
+    /// `<key>/bridge/`: what another bridge in on the same key acknowledges.
+    control: String,
+    outputs: Outputs,
+    received: Tally,
+    /// The sequence number after the last message taken from the link, whatever became of
+    /// it (acknowledged to the far side).
+    next: u64,
+}
+
+impl Incoming {
+    /// Publishes one message from the link here, or says why it cannot (and counts it
+    /// skipped).
+    fn take(
+        &mut self,
+        rt: &mut ServiceRuntime,
+        sample: zenoh::sample::Sample,
+    ) -> Result<(), Failure> {
+        let started = Instant::now();
+        let key = sample.key_expr().as_str();
+        // What another bridge in on the same key acknowledges is not for this one.
+        if key.starts_with(&self.control) {
+            return Ok(());
+        }
+        if let Some(seq) = sample
+            .attachment()
+            .and_then(|a| <[u8; 8]>::try_from(&*a.to_bytes()).ok())
+        {
+            self.next = self.next.max(u64::from_le_bytes(seq) + 1);
+        }
+        let topic = match self.keys.get(key) {
+            Some(Some(topic)) => Ok(*topic),
+            // A topic this bridge in does not publish (--topics).
+            Some(None) => return Ok(()),
+            None => Err(format!("{key:?} is not the key of a topic")),
+        };
+        let bytes = sample.payload().to_bytes();
+        let message = topic.and_then(|topic| decode(&bytes).map(|(h, p)| (topic, h, p)));
+        let (topic, h, payload) = match message {
+            Ok(m) => m,
+            Err(e) => {
+                eprintln!("gcnloc-bridge in: skipping a message on {key}: {e}");
+                rt.skipped();
+                return Ok(());
+            }
+        };
+        self.outputs.publish(rt, topic, &h, payload)?;
+        self.received.count(topic, h.frame_id);
+        rt.processed(started, h.frame_id);
+        // The pipeline counts frames: the far source's frames are frame/rgb.
+        if topic == Topic::FrameRgb {
+            rt.published(h.frame_id);
+        }
+        Ok(())
+    }
+
+    /// The far side's end: what it sent against what arrived. Frames of the far source that
+    /// never arrived are counted dropped (the launcher then expects them and counts them
+    /// lost). Answers with what arrived.
+    fn end(&self, rt: &mut ServiceRuntime, query: &zenoh::query::Query) -> Result<(), Failure> {
+        let sent = query
+            .payload()
+            .ok_or_else(|| "no payload".to_string())
+            .and_then(|p| serde_json::from_slice::<Value>(&p.to_bytes()).map_err(|e| e.to_string()))
+            .and_then(|v| Tally::from_json(&v));
+        match sent {
+            Ok(sent) => {
+                let missing = sent.missing_from(&self.received);
+                match missing.is_empty() {
+                    true => eprintln!(
+                        "gcnloc-bridge in: end of stream: {} messages, all arrived",
+                        sent.total()
+                    ),
+                    false => eprintln!(
+                        "gcnloc-bridge in: end of stream: {} messages sent; never arrived: \
+                         {missing:?}",
+                        sent.total()
+                    ),
+                }
+                // Frames ids 0..far left the far source; those not published here were lost.
+                let far = sent.frames.unwrap_or(0);
+                let here = self
+                    .received
+                    .messages
+                    .get("frame/rgb")
+                    .copied()
+                    .unwrap_or(0);
+                rt.dropped(far.saturating_sub(here));
+            }
+            Err(e) => eprintln!("gcnloc-bridge in: an end of stream that does not parse: {e}"),
+        }
+        query
+            .reply(
+                query.key_expr().clone(),
+                self.received.to_json().to_string(),
+            )
+            .wait()
+            .map_err(zenoh_failure("reply"))
+    }
+}
+
+pub fn run(a: &InArgs) -> Result<(), Failure> {
+    a.service.check()?;
+    let wanted = topics_option(a.topics.as_deref())?;
+    let mut ports = dataflow::relay_in(
+        wanted.as_deref().unwrap_or(MESSAGE_TOPICS),
+        false,
+        "the far host's bridge out may send it",
+    );
+    for p in &mut ports.ports {
+        // The far source's frames are this pipeline's clock.
+        p.required |= p.topic == Topic::FrameRgb;
+        p.policy = a.service.output_policy();
+    }
+    if a.service.declared(&ports) {
+        return Ok(());
+    }
+    let session = open_session(&a.link)?;
+    let mut rt = ServiceRuntime::start("bridge-in", a.service.instance, &a.service.namespace)?;
+    // A short queue: a full one holds the link (and so the far pipeline) back.
+    let subscriber = session
+        .declare_subscriber(format!("{}/**", a.link.key))
+        // Not its own acknowledgements (they are under the key too).
+        .allowed_origin(zenoh::sample::Locality::Remote)
+        .with(zenoh::handlers::FifoChannel::new(8))
+        .wait()
+        .map_err(zenoh_failure("subscriber"))?;
+    let queryable = session
+        .declare_queryable(end_key(&a.link.key))
+        .wait()
+        .map_err(zenoh_failure("queryable"))?;
+    let acks = session
+        .declare_publisher(ack_key(&a.link.key))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .wait()
+        .map_err(zenoh_failure("publisher"))?;
+    eprintln!(
+        "gcnloc-bridge in: Zenoh keys {}/<topic> to namespace {}",
+        a.link.key,
+        a.service.namespace.as_str()
+    );
+    rt.ready()?;
+    let keys = Topic::pipeline_topics()
+        .into_iter()
+        .map(|t| {
+            let published = wanted.as_ref().is_none_or(|w| w.contains(&t));
+            (topic_key(&a.link.key, t), published.then_some(t))
+        })
+        .collect();
+    let mut incoming = Incoming {
+        keys,
+        control: format!("{}/bridge/", a.link.key),
+        outputs: Outputs {
+            backpressure: a.service.backpressure(),
+            by_lane: HashMap::new(),
+        },
+        received: Tally::default(),
+        next: 0,
+    };
+    let finished = loop {
+        if !rt.keep_running() {
+            break false;
+        }
+        if let Some(sample) = subscriber
+            .recv_timeout(Duration::from_millis(50))
+            .map_err(zenoh_failure("receive"))?
+        {
+            incoming.take(&mut rt, sample)?;
+            acks.put(incoming.next.to_le_bytes().to_vec())
+                .wait()
+                .map_err(zenoh_failure("put"))?;
+        }
+        // The end comes after the last message: everything sent before it is queued here.
+        if let Some(query) = queryable.try_recv().map_err(zenoh_failure("query"))? {
+            while let Some(sample) = subscriber.try_recv().map_err(zenoh_failure("receive"))? {
+                incoming.take(&mut rt, sample)?;
+            }
+            incoming.end(&mut rt, &query)?;
+            break true;
+        }
+        rt.tick(&[])?;
+    };
+    let state = match finished {
+        true => ServiceState::Finished,
+        false => ServiceState::Stopping,
+    };
+    rt.finish(state, &[])?;
+    Ok(())
+}
