@@ -14,6 +14,7 @@
 //! assert_eq!(svsl_edges(true), [(0, 1), (0, 2), (0, 3)]);
 //! ```
 
+use crate::messages::{CAMERA_HEIGHT, CAMERA_WIDTH};
 use serde::{Deserialize, Serialize};
 
 /// Which graphs a student is trained on and served.
@@ -159,7 +160,7 @@ impl GraphSpec {
     }
 }
 
-/// The SVSL boxes on the paper's 1080 × 800 image, `[x0, y0, x1, y1]`: whole, CENTER, RIGHT,
+/// The SVSL boxes on the paper's 1080 × 800 image ([`CAMERA_WIDTH`] × [`CAMERA_HEIGHT`]), `[x0, y0, x1, y1]`: whole, CENTER, RIGHT,
 /// LEFT (docs/method.md §5). [`svsl_box`] scales them to another image size.
 pub const SVSL_BOXES: [[u32; 4]; 4] = [
     [0, 0, 1080, 800],
@@ -176,8 +177,10 @@ pub const SVSL_BOX_IDS: [u8; 3] = [1, 2, 3];
 /// one pixel each way, inside the image.
 pub fn svsl_box(i: usize, width: u32, height: u32) -> (u32, u32, u32, u32) {
     let [x0, y0, x1, y1] = SVSL_BOXES[i];
-    let sx = |v: u32| ((v as u64 * width as u64 + 540) / 1080) as u32;
-    let sy = |v: u32| ((v as u64 * height as u64 + 400) / 800) as u32;
+    // Rounded to the nearest pixel.
+    let (cw, ch) = (CAMERA_WIDTH as u64, CAMERA_HEIGHT as u64);
+    let sx = |v: u32| ((v as u64 * width as u64 + cw / 2) / cw) as u32;
+    let sy = |v: u32| ((v as u64 * height as u64 + ch / 2) / ch) as u32;
     let (x, y) = (sx(x0).min(width - 1), sy(y0).min(height - 1));
     let (w, h) = (
         (sx(x1).min(width) - x).max(1),

@@ -11,6 +11,12 @@ use std::fmt;
 /// Marks "no ground-truth class" in [`FrameHeader::class_id`].
 pub const NO_CLASS: u32 = u32::MAX;
 
+/// The camera frame of the paper (RobotCar's 1280 × 960 Bumblebee frames cropped to 1080 ×
+/// 800, `dataset::Crop::ROBOTCAR`): what image outputs are first sized for, what the SVSL
+/// boxes are given on, and the benchmarks' default frame.
+pub const CAMERA_WIDTH: u32 = 1080;
+pub const CAMERA_HEIGHT: u32 = 800;
+
 /// Layout of the pixel bytes that follow a [`FrameHeader`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u32)]

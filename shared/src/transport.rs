@@ -342,7 +342,8 @@ pub fn blocking_readers(
 
 /// Pixels of the frame size an image output is first sized for (the paper's 1080 × 800
 /// RobotCar frames); a larger frame grows the segment on demand.
-pub const EXPECTED_FRAME_PIXELS: usize = 1080 * 800;
+pub const EXPECTED_FRAME_PIXELS: usize =
+    crate::messages::CAMERA_WIDTH as usize * crate::messages::CAMERA_HEIGHT as usize;
 
 /// The payload size an output of `topic` is first sized for, when the frames are not known
 /// yet (a replay, a bridge): three bytes a pixel for colour images, one otherwise.

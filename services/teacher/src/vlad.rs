@@ -20,6 +20,8 @@
 //! assert!((norm - 1.0).abs() < 1e-5);
 //! ```
 
+use gcnloc_shared::rng::Rng;
+
 /// A VLAD layer: K centres of dimension D and the assignment sharpness α.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Vlad {
@@ -28,13 +30,6 @@ pub struct Vlad {
     /// K × D, row-major.
     pub centres: Vec<f32>,
     pub alpha: f32,
-}
-
-fn xorshift(state: &mut u64) -> u64 {
-    *state ^= *state << 13;
-    *state ^= *state >> 7;
-    *state ^= *state << 17;
-    *state
 }
 
 fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
@@ -63,10 +58,10 @@ impl Vlad {
         let n = features.len() / d;
         assert!(n >= k, "k-means needs at least k = {k} features, got {n}");
         let row = |i: usize| &features[i * d..(i + 1) * d];
-        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut rng = Rng::new(seed);
         let mut picked: Vec<usize> = Vec::with_capacity(k);
         while picked.len() < k {
-            let i = (xorshift(&mut state) % n as u64) as usize;
+            let i = rng.below(n);
             if !picked.contains(&i) {
                 picked.push(i);
             }
@@ -164,9 +159,9 @@ mod tests {
     use super::*;
 
     fn features(n: usize, d: usize, seed: u64) -> Vec<f32> {
-        let mut s = seed | 1;
+        let mut rng = Rng::new(seed);
         let mut f: Vec<f32> = (0..n * d)
-            .map(|_| (xorshift(&mut s) % 1000) as f32 / 500.0 - 1.0)
+            .map(|_| rng.below(1000) as f32 / 500.0 - 1.0)
             .collect();
         l2_normalise_rows(&mut f, d);
         f

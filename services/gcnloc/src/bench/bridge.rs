@@ -35,9 +35,9 @@ pub struct BenchArgs {
     /// Messages per second for the latency runs (a camera's rate).
     #[arg(long, default_value_t = 20.0)]
     rate: f64,
-    #[arg(long, default_value_t = 1080)]
+    #[arg(long, default_value_t = gcnloc_shared::messages::CAMERA_WIDTH)]
     width: u32,
-    #[arg(long, default_value_t = 800)]
+    #[arg(long, default_value_t = gcnloc_shared::messages::CAMERA_HEIGHT)]
     height: u32,
     /// Values of the rank vectors (place classes).
     #[arg(long, default_value_t = 100)]

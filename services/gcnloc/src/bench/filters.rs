@@ -29,8 +29,7 @@ use std::time::{Duration, Instant};
 
 use crate::error::BoxError;
 
-const W: u32 = 1080;
-const H: u32 = 800;
+use gcnloc_shared::messages::{CAMERA_HEIGHT as H, CAMERA_WIDTH as W};
 
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {

@@ -32,9 +32,9 @@ pub struct BenchArgs {
     /// Frames per second for the latency runs (a camera's rate: readers are idle in between).
     #[arg(long, default_value_t = 100.0)]
     rate: f64,
-    #[arg(long, default_value_t = 1080)]
+    #[arg(long, default_value_t = gcnloc_shared::messages::CAMERA_WIDTH)]
     width: u32,
-    #[arg(long, default_value_t = 800)]
+    #[arg(long, default_value_t = gcnloc_shared::messages::CAMERA_HEIGHT)]
     height: u32,
     /// Wake-up strategies to measure, comma separated: park, hybrid (or hybrid:<µs>), spin.
     #[arg(long, default_value = "park,hybrid,spin")]

@@ -10,6 +10,7 @@
 //! spawn threads.
 
 use super::median;
+use gcnloc_shared::messages::{CAMERA_HEIGHT as H, CAMERA_WIDTH as W};
 use gcnloc_shared::rng::Rng;
 use gcnloc_teacher::create;
 use gcnloc_teacher::database::{Exclude, MapDatabase};
@@ -91,7 +92,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     let path = super::find_image(a.image.as_deref())?;
     let (w, h, px) = gcnloc_shared::dataset::read_rgb(&path)?;
     let mut resized = Mat::default();
-    resize_rgb(&px, w, h, 1080, 800, &mut resized)?;
+    resize_rgb(&px, w, h, W, H, &mut resized)?;
     let rgb = resized.data_bytes()?.to_vec();
     let mut describe = Vec::new();
     let mut dims = Vec::new();
@@ -101,16 +102,16 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             // A learning teacher is fitted on the bench image itself, shifted sideways by a
             // few pixels per copy (a PCA needs more images than dimensions): enough to time it.
             let images: Vec<_> = (0..t.fit_images().max(1))
-                .map(|i| (shifted(&rgb, 1080, i * 5), 1080, 800))
+                .map(|i| (shifted(&rgb, W, i * 5), W, H))
                 .collect();
             t.fit(&images)?;
         }
         let mut out = vec![0f32; t.dim()];
-        t.describe(&rgb, 1080, 800, &mut out)?;
+        t.describe(&rgb, W, H, &mut out)?;
         let times = (0..a.frames.max(1))
             .map(|_| {
                 let s = Instant::now();
-                t.describe(&rgb, 1080, 800, &mut out)
+                t.describe(&rgb, W, H, &mut out)
                     .map(|_| s.elapsed().as_secs_f64() * 1e3)
             })
             .collect::<Result<Vec<_>, _>>()?;
