@@ -180,6 +180,114 @@ fn build_map_run_again_reuses_every_cached_descriptor() {
     assert_eq!(MapBundle::read(&a).unwrap(), MapBundle::read(&b).unwrap());
 }
 
+/// Issue 30: the cache only saves time. A cache folder that cannot be made, or an entry that
+/// cannot be written (here the teacher's folder is a file, as a full disk refuses a write),
+/// is a warning and the same map; the cache keeps to its size cap (least recently used
+/// entries removed first), and `gcnloc cache info` / `prune` say and trim what it holds.
+#[test]
+fn a_cache_that_cannot_be_written_is_a_warning_and_keeps_to_its_cap() {
+    let season = small_season("cachecap");
+    let dir = temp_dir("cachecap");
+    let build = |out: &std::path::Path, cache: &[&str]| {
+        let run = Command::new(bin("gcnloc"))
+            .args(["build-map", &format!("nordland:{}", season.display())])
+            .args(["--attributes", "rgb,canny", "--out", out.to_str().unwrap()])
+            .args(cache)
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{}", text(&run.stderr));
+        text(&run.stderr)
+    };
+    let plain = dir.join("plain.gcnloc");
+    build(&plain, &["--no-cache"]);
+    // A file where the cache folder should be.
+    let not_a_folder = dir.join("file");
+    std::fs::write(&not_a_folder, b"x").unwrap();
+    let a = dir.join("a.gcnloc");
+    let said = build(&a, &["--cache", not_a_folder.to_str().unwrap()]);
+    assert!(
+        said.contains("warning: describing without a cache"),
+        "{said}"
+    );
+    // A file where the teacher's folder of entries should be.
+    let cache = dir.join("cache");
+    std::fs::create_dir_all(&cache).unwrap();
+    std::fs::write(cache.join("hog"), b"x").unwrap();
+    let b = dir.join("b.gcnloc");
+    let said = build(&b, &["--cache", cache.to_str().unwrap()]);
+    assert_eq!(
+        said.matches("cache: warning: cannot write").count(),
+        1,
+        "{said}"
+    );
+    for m in [&a, &b] {
+        assert_eq!(
+            MapBundle::read(m).unwrap(),
+            MapBundle::read(&plain).unwrap()
+        );
+    }
+    // A working cache with a cap of a few entries: trimmed when build-map ends.
+    std::fs::remove_file(cache.join("hog")).unwrap();
+    let c = dir.join("c.gcnloc");
+    let said = build(
+        &c,
+        &[
+            "--cache",
+            cache.to_str().unwrap(),
+            "--cache-max-size",
+            "40K",
+        ],
+    );
+    assert!(said.contains("least recently used entries"), "{said}");
+    let info = Command::new(bin("gcnloc"))
+        .args([
+            "cache",
+            "info",
+            "--json",
+            "--cache",
+            cache.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(info.status.success(), "{}", text(&info.stderr));
+    let info = parse_json("cache info", &info.stdout);
+    let bytes = info["bytes"].as_u64().unwrap();
+    assert!(bytes <= 40 << 10 && bytes > 0, "{info}");
+    assert_eq!(info["groups"][0][0], "hog", "{info}");
+    let pruned = Command::new(bin("gcnloc"))
+        .args([
+            "cache",
+            "prune",
+            "--max-size",
+            "0",
+            "--cache",
+            cache.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(pruned.status.success(), "{}", text(&pruned.stderr));
+    assert!(
+        text(&pruned.stdout).contains("0 entries (0 kB) left"),
+        "{}",
+        text(&pruned.stdout)
+    );
+    let missing = Command::new(bin("gcnloc"))
+        .args([
+            "cache",
+            "info",
+            "--cache",
+            dir.join("nowhere").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(
+        text(&missing.stderr).contains("nowhere: no cache folder there"),
+        "{}",
+        text(&missing.stderr)
+    );
+}
+
 #[test]
 fn build_map_refuses_unknown_teachers_and_attributes() {
     let season = small_season("t2");

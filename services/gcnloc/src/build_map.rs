@@ -59,7 +59,7 @@ impl BuildMapArgs {
 
 pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
     let started = Instant::now();
-    let cache = a.cache.open()?;
+    let cache = a.cache.open();
     let recipe = a.recipe()?;
     // An unknown teacher is refused before the dataset is read.
     if recipe.teacher != "auto" {
@@ -68,9 +68,7 @@ pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
     let gt = &a.ground_truth;
     let map = Traversal::open(&a.dataset, &gt.class_settings())?;
     let bundle = build_bundle(&map, &recipe, cache.as_ref())?;
-    if let Some(c) = &cache {
-        eprintln!("build-map: cache: {}", c.summary());
-    }
+    a.cache.finish(cache.as_ref(), "build-map");
     bundle.write(&a.out).map_err(failed)?;
     eprintln!(
         "build-map: wrote {} ({} frames × {} attributes × {} values) in {:.1} s; map id {:08x}",

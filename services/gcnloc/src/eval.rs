@@ -208,7 +208,7 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
         _ => return Err("give --dataset and --query, or --seasons (not both)".into()),
     };
     let started = Instant::now();
-    let cache = a.cache.open()?;
+    let cache = a.cache.open();
     let mut out = Scoring::default();
     for (i, (m, q)) in pairs.iter().enumerate() {
         let first = out.rows.len();
@@ -228,9 +228,7 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
     }
     let total_s = started.elapsed().as_secs_f64();
     stages.print(total_s);
-    if let Some(c) = &cache {
-        eprintln!("eval: cache: {}", c.summary());
-    }
+    a.cache.finish(cache.as_ref(), "eval");
     eprintln!("eval: {} rows in {total_s:.1} s", rows.len());
     if let Some(path) = &a.json {
         let gt = &a.ground_truth;

@@ -161,6 +161,13 @@ enum Cmd {
     /// precision–recall curves and reliability diagrams. Descriptors are cached (--cache,
     /// --no-cache).
     Eval(eval::EvalArgs),
+    /// The descriptor cache of build-map, train and eval: what it holds per teacher (info),
+    /// and trimming it to a size, least recently used entries first (prune). Each of those
+    /// commands trims it to --cache-max-size (2G) when it ends.
+    Cache {
+        #[command(subcommand)]
+        which: CacheCmd,
+    },
     /// Benchmarks (run by hand; see docs/performance.md).
     Bench {
         #[command(subcommand)]
@@ -210,6 +217,14 @@ enum MapCmd {
     /// and `frames` (every map frame: `dataset_index`, `path`, `class`). See
     /// docs/protocol.md.
     Info(map_info::MapInfoArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum CacheCmd {
+    /// Its folder, entries and size, in all and per teacher.
+    Info(tools::cache::CacheDir),
+    /// Remove the least recently used entries until it is at most --max-size.
+    Prune(tools::cache::PruneArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -401,6 +416,22 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
                 .and_then(|()| offline(train::run(&args))),
         ),
         Cmd::Eval(args) => ("eval", offline(eval::run(&args))),
+        Cmd::Cache {
+            which: CacheCmd::Info(args),
+        } => (
+            "cache info",
+            tools::cache::info(&args)
+                .map(|()| 0)
+                .map_err(CommandError::bad_input),
+        ),
+        Cmd::Cache {
+            which: CacheCmd::Prune(args),
+        } => (
+            "cache prune",
+            tools::cache::prune(&args)
+                .map(|()| 0)
+                .map_err(CommandError::bad_input),
+        ),
         Cmd::Bench { which } => match which {
             BenchCmd::Ipc(args) => ("bench ipc", bench(bench::ipc::run(&args))),
             BenchCmd::Filters(args) => ("bench filters", bench(bench::filters::run(&args))),

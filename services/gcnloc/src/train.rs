@@ -249,14 +249,12 @@ impl TrainArgs {
 }
 
 pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
-    let cache = a.cache.open()?;
+    let cache = a.cache.open();
     let done = match a.paper {
         true => run_paper(a, cache.as_ref()),
         false => run_default(a, cache.as_ref()),
     };
-    if let Some(c) = &cache {
-        eprintln!("train: cache: {}", c.summary());
-    }
+    a.cache.finish(cache.as_ref(), "train");
     done
 }
 

@@ -8,7 +8,12 @@
 //! and its seed (the default student's augmented map frames), the view (attribute or SVSL box), the
 //! teacher's full id and its fitted state, and the settings of the attribute's maker (Canny
 //! thresholds; the segmentation's working size and a hash of its model file; the depth
-//! model's hash and percentiles). The file is
+//! model's hash and percentiles) — and the version of each step that makes it: the teacher's
+//! ([`gcnloc_teacher::Teacher::version`]), the attribute filter's (`gcnloc_canny::VERSION`,
+//! …) and the change chain's ([`crate::augment::VERSION`]), so a step changed under the same
+//! id never reuses stale descriptors (tests/golden.rs ties each version to its output). An
+//! entry lives at `<dir>/<teacher>/<2 hex digits>/<key>.desc` (`<teacher>` the short id:
+//! `hog`, `netvlad`, `hog+pca=256`). The file is
 //!
 //! ```text
 //! b"GCNLDSC1" | key (16 bytes) | n (u32 LE) | n × f32 LE | CRC-32 of all before (u32 LE)
@@ -19,9 +24,13 @@
 //! length for the teacher or a bad CRC is counted as bad, recomputed and overwritten —
 //! never used.
 //!
-//! Eval, train and build-map open it from their options (`--cache DIR`, `--no-cache`) and
-//! pass it to what describes frames: a build-map run again after an interruption describes
-//! only the frames it had not reached.
+//! Eval, train and build-map open it from their options (`--cache DIR`, `--no-cache`,
+//! `--cache-max-size`) and pass it to what describes frames: a build-map run again after an
+//! interruption describes only the frames it had not reached. A hit marks its entry used
+//! (its modification time); when a command ends, the least recently used entries are removed
+//! until the cache is under its size cap ([`DEFAULT_MAX_SIZE`]); `gcnloc cache info` and
+//! `gcnloc cache prune` look at and trim it by hand. The cache only saves time: a folder it
+//! cannot make or an entry it cannot write (a full disk) is a warning, never a failed command.
 
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
@@ -66,6 +75,8 @@ pub struct Counts {
 pub struct DescriptorCache {
     dir: PathBuf,
     pub counts: Counts,
+    /// Warned once that an entry could not be written.
+    write_warned: std::sync::Once,
 }
 
 impl DescriptorCache {
@@ -75,17 +86,24 @@ impl DescriptorCache {
         Ok(Self {
             dir: dir.to_path_buf(),
             counts: Counts::default(),
+            write_warned: std::sync::Once::new(),
         })
     }
 
-    fn path(&self, key: &Key) -> PathBuf {
-        let h = key.hex();
-        self.dir.join(&h[..2]).join(format!("{h}.desc"))
+    pub fn dir(&self) -> &Path {
+        &self.dir
     }
 
-    /// The descriptor under `key`, if a good entry of `dim` values is there.
-    pub fn get(&self, key: &Key, dim: usize) -> Option<Vec<f32>> {
-        let bytes = match std::fs::read(self.path(key)) {
+    fn path(&self, group: &str, key: &Key) -> PathBuf {
+        let h = key.hex();
+        self.dir.join(group).join(&h[..2]).join(format!("{h}.desc"))
+    }
+
+    /// The descriptor under `key` in `group` (the teacher's short id), if a good entry of
+    /// `dim` values is there; a hit marks the entry used.
+    pub fn get(&self, group: &str, key: &Key, dim: usize) -> Option<Vec<f32>> {
+        let path = self.path(group, key);
+        let bytes = match std::fs::read(&path) {
             Ok(b) => b,
             Err(_) => {
                 self.counts.misses.fetch_add(1, Ordering::Relaxed);
@@ -95,6 +113,11 @@ impl DescriptorCache {
         match decode(&bytes, key, dim) {
             Some(d) => {
                 self.counts.hits.fetch_add(1, Ordering::Relaxed);
+                // Least recently used goes first when the cache is trimmed.
+                let _ = std::fs::File::options()
+                    .write(true)
+                    .open(&path)
+                    .and_then(|f| f.set_modified(std::time::SystemTime::now()));
                 Some(d)
             }
             None => {
@@ -104,10 +127,10 @@ impl DescriptorCache {
         }
     }
 
-    /// Stores a descriptor (errors are reported once and otherwise ignored: the cache only
-    /// saves time).
-    pub fn put(&self, key: &Key, descriptor: &[f32]) {
-        let path = self.path(key);
+    /// Stores a descriptor. An entry that cannot be written (a full disk) is warned about
+    /// once and otherwise ignored: the cache only saves time.
+    pub fn put(&self, group: &str, key: &Key, descriptor: &[f32]) {
+        let path = self.path(group, key);
         let write = || -> std::io::Result<()> {
             std::fs::create_dir_all(path.parent().expect("entries sit in a sub-folder"))?;
             let tmp = path.with_extension(format!(
@@ -115,12 +138,21 @@ impl DescriptorCache {
                 std::process::id(),
                 std::thread::current().id()
             ));
-            std::fs::write(&tmp, encode(key, descriptor))?;
+            let written = std::fs::write(&tmp, encode(key, descriptor));
+            if written.is_err() {
+                let _ = std::fs::remove_file(&tmp);
+            }
+            written?;
             std::fs::rename(&tmp, &path)
         };
         if let Err(e) = write() {
-            static ONCE: std::sync::Once = std::sync::Once::new();
-            ONCE.call_once(|| eprintln!("cache: cannot write {}: {e}", path.display()));
+            self.write_warned.call_once(|| {
+                eprintln!(
+                    "cache: warning: cannot write {}: {e}; going on without caching what is \
+                     left (`gcnloc cache prune` frees space)",
+                    path.display()
+                )
+            });
         }
     }
 
@@ -142,6 +174,148 @@ impl DescriptorCache {
             self.counts.bad.load(Ordering::Relaxed),
             self.dir.display()
         )
+    }
+}
+
+/// What a cache folder holds: entries and bytes in all, and per group (teacher).
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct CacheInfo {
+    pub dir: PathBuf,
+    pub entries: usize,
+    pub bytes: u64,
+    /// (group, entries, bytes), by group name; `(other)` for files outside a group folder
+    /// (an older cache layout).
+    pub groups: Vec<(String, usize, u64)>,
+}
+
+/// One entry file found in a cache folder.
+struct Entry {
+    path: PathBuf,
+    group: String,
+    bytes: u64,
+    used: std::time::SystemTime,
+}
+
+/// Every entry file (`*.desc`) under `dir`, with its group: the first folder under `dir`
+/// when the entry sits two levels down (`<group>/<hh>/<key>.desc`), else `(other)`.
+fn entries(dir: &Path) -> Result<Vec<Entry>, String> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let list = std::fs::read_dir(&d).map_err(|e| format!("cache {}: {e}", d.display()))?;
+        for item in list.flatten() {
+            let Ok(meta) = item.metadata() else { continue };
+            let path = item.path();
+            if meta.is_dir() {
+                stack.push(path);
+            } else if path.extension().is_some_and(|x| x == "desc") {
+                let parts: Vec<_> = path
+                    .strip_prefix(dir)
+                    .map(|r| r.components().collect())
+                    .unwrap_or_default();
+                let group = match parts.len() {
+                    3 => parts[0].as_os_str().to_string_lossy().into_owned(),
+                    _ => "(other)".to_string(),
+                };
+                out.push(Entry {
+                    path,
+                    group,
+                    bytes: meta.len(),
+                    used: meta.modified().unwrap_or(std::time::UNIX_EPOCH),
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// What the cache folder `dir` holds.
+pub fn info(dir: &Path) -> Result<CacheInfo, String> {
+    let all = entries(dir)?;
+    let mut groups: std::collections::BTreeMap<String, (usize, u64)> = Default::default();
+    for e in &all {
+        let g = groups.entry(e.group.clone()).or_default();
+        g.0 += 1;
+        g.1 += e.bytes;
+    }
+    Ok(CacheInfo {
+        dir: dir.to_path_buf(),
+        entries: all.len(),
+        bytes: all.iter().map(|e| e.bytes).sum(),
+        groups: groups.into_iter().map(|(g, (n, b))| (g, n, b)).collect(),
+    })
+}
+
+/// What a prune removed and what is left.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct Pruned {
+    pub removed: usize,
+    pub removed_bytes: u64,
+    pub left: usize,
+    pub left_bytes: u64,
+}
+
+/// Removes the least recently used entries under `dir` until at most `max_bytes` are left.
+pub fn prune(dir: &Path, max_bytes: u64) -> Result<Pruned, String> {
+    let mut all = entries(dir)?;
+    let mut total: u64 = all.iter().map(|e| e.bytes).sum();
+    all.sort_by_key(|e| e.used);
+    let mut p = Pruned::default();
+    for e in &all {
+        if total <= max_bytes {
+            break;
+        }
+        if std::fs::remove_file(&e.path).is_ok() {
+            total -= e.bytes;
+            p.removed += 1;
+            p.removed_bytes += e.bytes;
+        }
+    }
+    p.left = all.len() - p.removed;
+    p.left_bytes = total;
+    Ok(p)
+}
+
+/// The size a cache is trimmed to when a command ends, unless `--cache-max-size` says: 2 GiB
+/// (the descriptors of the two Nordland halves with every attribute and teacher gcnloc eval
+/// runs are about 0.9 GB).
+pub const DEFAULT_MAX_SIZE: u64 = 2 << 30;
+
+/// Parses a size: bytes, or with K, M, G (powers of 1024; `2G`, `500M`).
+pub fn parse_size(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let (number, unit) = match t.char_indices().find(|(_, c)| c.is_ascii_alphabetic()) {
+        Some((i, _)) => (&t[..i], t[i..].to_ascii_uppercase()),
+        None => (t, String::new()),
+    };
+    let scale: u64 = match unit.trim_end_matches(['B', 'I']) {
+        "" => 1,
+        "K" => 1 << 10,
+        "M" => 1 << 20,
+        "G" => 1 << 30,
+        "T" => 1 << 40,
+        _ => {
+            return Err(format!(
+                "{s:?} is not a size (bytes, or with K, M, G: 500M, 2G)"
+            ))
+        }
+    };
+    let n: f64 = number
+        .trim()
+        .parse()
+        .ok()
+        .filter(|n: &f64| n.is_finite() && *n >= 0.0)
+        .ok_or_else(|| format!("{s:?} is not a size (bytes, or with K, M, G: 500M, 2G)"))?;
+    Ok((n * scale as f64) as u64)
+}
+
+/// A size for people: `1.2 GB`, `340 MB`.
+pub fn show_size(bytes: u64) -> String {
+    let b = bytes as f64;
+    match bytes {
+        0..1_000_000 => format!("{:.0} kB", b / 1e3),
+        1_000_000..1_000_000_000 => format!("{:.0} MB", b / 1e6),
+        _ => format!("{:.2} GB", b / 1e9),
     }
 }
 
@@ -189,11 +363,16 @@ pub struct CacheArgs {
     /// Describe everything afresh, reading and writing no cache.
     #[arg(long)]
     pub no_cache: bool,
+    /// When the command ends, the least recently used entries are removed until the cache
+    /// is at most this big (bytes, or 500M, 2G, …; default 2G).
+    #[arg(long, value_parser = parse_size)]
+    pub cache_max_size: Option<u64>,
 }
 
 impl CacheArgs {
-    /// The cache the options say (`None` with --no-cache, or without a home folder).
-    pub fn open(&self) -> Result<Option<DescriptorCache>, String> {
+    /// The cache the options say (`None` with --no-cache, without a home folder, or when
+    /// its folder cannot be made: then a warning says so and the command goes on without).
+    pub fn open(&self) -> Option<DescriptorCache> {
         let dir = match (&self.cache, self.no_cache) {
             (_, true) => None,
             (Some(d), false) => Some(d.clone()),
@@ -205,7 +384,36 @@ impl CacheArgs {
                 d
             }
         };
-        dir.map(|d| DescriptorCache::open(&d)).transpose()
+        match DescriptorCache::open(&dir?) {
+            Ok(c) => Some(c),
+            Err(e) => {
+                eprintln!("{e}: warning: describing without a cache");
+                None
+            }
+        }
+    }
+
+    /// The size cap (`--cache-max-size`, else [`DEFAULT_MAX_SIZE`]).
+    pub fn max_size(&self) -> u64 {
+        self.cache_max_size.unwrap_or(DEFAULT_MAX_SIZE)
+    }
+
+    /// At the end of a command: trims `cache` to the cap, saying what it removed (a failure
+    /// to read the folder is a warning).
+    pub fn finish(&self, cache: Option<&DescriptorCache>, command: &str) {
+        let Some(c) = cache else { return };
+        eprintln!("{command}: cache: {}", c.summary());
+        match prune(c.dir(), self.max_size()) {
+            Ok(p) if p.removed > 0 => eprintln!(
+                "{command}: cache: removed the {} least recently used entries ({}) to stay \
+                 under {}",
+                p.removed,
+                show_size(p.removed_bytes),
+                show_size(self.max_size())
+            ),
+            Ok(_) => {}
+            Err(e) => eprintln!("{command}: cache: warning: {e}"),
+        }
     }
 }
 
@@ -237,23 +445,78 @@ mod tests {
         let key = Key::of(&[b"frame", b"rgb"]);
         assert_ne!(key, Key::of(&[b"frame", b"canny"]));
         assert_ne!(Key::of(&[b"ab", b"c"]), Key::of(&[b"a", b"bc"]));
-        assert_eq!(c.get(&key, 3), None);
-        c.put(&key, &[1.0, 2.5, -3.0]);
-        assert_eq!(c.get(&key, 3), Some(vec![1.0, 2.5, -3.0]));
+        assert_eq!(c.get("hog", &key, 3), None);
+        c.put("hog", &key, &[1.0, 2.5, -3.0]);
+        assert_eq!(c.get("hog", &key, 3), Some(vec![1.0, 2.5, -3.0]));
         // Another teacher's length: bad.
-        assert_eq!(c.get(&key, 4), None);
+        assert_eq!(c.get("hog", &key, 4), None);
         // A flipped bit: bad.
-        let path = c.path(&key);
+        let path = c.path("hog", &key);
         let mut bytes = std::fs::read(&path).unwrap();
         bytes[30] ^= 1;
         std::fs::write(&path, &bytes).unwrap();
-        assert_eq!(c.get(&key, 3), None);
+        assert_eq!(c.get("hog", &key, 3), None);
         // Another key's entry under this name: bad.
         std::fs::write(&path, encode(&Key::of(&[b"other"]), &[1.0, 2.5, -3.0])).unwrap();
-        assert_eq!(c.get(&key, 3), None);
+        assert_eq!(c.get("hog", &key, 3), None);
         assert_eq!(c.counts.hits.load(Ordering::Relaxed), 1);
         assert_eq!(c.counts.misses.load(Ordering::Relaxed), 1);
         assert_eq!(c.counts.bad.load(Ordering::Relaxed), 3);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn info_counts_by_teacher_and_prune_removes_the_least_recently_used_first() {
+        let dir = std::env::temp_dir().join(format!("gcnloc-cache-prune-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let c = DescriptorCache::open(&dir).unwrap();
+        let keys: Vec<Key> = (0..4u8).map(|i| Key::of(&[&[i]])).collect();
+        let old = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+        for (i, k) in keys.iter().enumerate() {
+            c.put(if i < 3 { "hog" } else { "netvlad" }, k, &[i as f32; 10]);
+            // Entries 0..3 written an hour ago, in order; entry 3 now.
+            let when = old + std::time::Duration::from_secs(i as u64);
+            if i < 3 {
+                std::fs::File::options()
+                    .write(true)
+                    .open(c.path("hog", k))
+                    .unwrap()
+                    .set_modified(when)
+                    .unwrap();
+            }
+        }
+        // Reading entry 0 makes it the most recently used of the three.
+        assert!(c.get("hog", &keys[0], 10).is_some());
+        std::fs::write(dir.join("stray.desc"), b"x").unwrap();
+        let i = info(&dir).unwrap();
+        let entry = encode(&keys[0], &[0.0; 10]).len() as u64;
+        assert_eq!(i.entries, 5);
+        assert_eq!(
+            i.groups,
+            vec![
+                ("(other)".to_string(), 1, 1),
+                ("hog".to_string(), 3, 3 * entry),
+                ("netvlad".to_string(), 1, entry)
+            ]
+        );
+        // Room for three entries: the stray file (its time now, not old) stays with 0 and 3;
+        // 1 and 2, the least recently used, go.
+        let p = prune(&dir, 3 * entry + 1).unwrap();
+        assert_eq!((p.removed, p.left), (2, 3), "{p:?}");
+        assert!(!c.path("hog", &keys[1]).exists() && !c.path("hog", &keys[2]).exists());
+        assert!(c.path("hog", &keys[0]).exists() && c.path("netvlad", &keys[3]).exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn sizes_parse_with_units_and_bad_ones_are_named() {
+        assert_eq!(parse_size("2G").unwrap(), 2 << 30);
+        assert_eq!(parse_size("500M").unwrap(), 500 << 20);
+        assert_eq!(parse_size("1.5k").unwrap(), 1536);
+        assert_eq!(parse_size("123").unwrap(), 123);
+        assert_eq!(parse_size("2GiB").unwrap(), 2 << 30);
+        let e = parse_size("lots").unwrap_err();
+        assert!(e.contains("\"lots\" is not a size"), "{e}");
+        assert!(parse_size("-1G").is_err());
     }
 }

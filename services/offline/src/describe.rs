@@ -91,16 +91,19 @@ impl AttributeMaker {
     }
 
     /// What besides the frame changes `attribute`'s image (the descriptor cache's key): the
-    /// Canny settings; the segmentation's working size and model file; the depth model file
-    /// and its percentiles.
+    /// version of the code that makes it; the Canny settings; the segmentation's working size
+    /// and model file; the depth model file and its percentiles.
     pub fn settings(&self, attribute: Attribute) -> Result<String, BoxError> {
         Ok(match attribute {
             Attribute::Rgb => String::new(),
-            Attribute::Canny => format!("{:?}", self.canny.params()),
+            Attribute::Canny => {
+                format!("canny/{} {:?}", gcnloc_canny::VERSION, self.canny.params())
+            }
             Attribute::Segment => {
                 let s = self.segment.as_ref().ok_or("segmentation not loaded")?;
                 format!(
-                    "{:?} {}",
+                    "segment/{} {:?} {}",
+                    gcnloc_segment::VERSION,
                     s.work_size(),
                     crate::cache::file_hash(s.model_path())?
                 )
@@ -108,7 +111,8 @@ impl AttributeMaker {
             Attribute::Depth => {
                 let d = self.depth.as_ref().ok_or("depth not loaded")?;
                 format!(
-                    "{:?} {}",
+                    "depth/{} {:?} {}",
+                    gcnloc_depth::VERSION,
                     d.percentiles(),
                     crate::cache::file_hash(d.model_path())?
                 )
@@ -225,6 +229,8 @@ impl Describer<'_> {
         }
         let attributes: Vec<Attribute> = views.iter().map(|v| v.attribute()).collect();
         let mut maker = AttributeMaker::new(&attributes, self.settings)?;
+        // The cache folder of this teacher's entries.
+        let group = gcnloc_teacher::project::short_id(self.teacher);
         // Per view, what besides the frame goes into its cache key.
         let view_keys: Vec<String> = match cache {
             Some(_) => views
@@ -234,8 +240,9 @@ impl Describer<'_> {
                 .map(|((&v, t), state)| {
                     let state: Vec<u8> = state.iter().flat_map(|x| x.to_le_bytes()).collect();
                     Ok(format!(
-                        "{v:?}|{}|{}|{}|{}",
+                        "{v:?}|{}|{}|{}|{}|{}",
                         t.id(),
+                        t.version(),
                         Key::of(&[&state]).hex(),
                         maker.settings(v.attribute())?,
                         augment.map_or(String::new(), |a| a.name())
@@ -265,7 +272,7 @@ impl Describer<'_> {
                 Some(c) => keys
                     .iter()
                     .zip(&teachers)
-                    .map(|(key, t)| c.get(key, t.dim()))
+                    .map(|(key, t)| c.get(&group, key, t.dim()))
                     .collect(),
                 None => vec![None; views.len()],
             };
@@ -290,7 +297,7 @@ impl Describer<'_> {
                 };
                 v.describe(t.as_mut(), &image, w, h, &mut d)?;
                 if let (Some(c), Some(key)) = (cache, keys.get(i)) {
-                    c.put(key, &d);
+                    c.put(&group, key, &d);
                 }
                 per_view.push(d);
             }

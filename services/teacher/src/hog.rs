@@ -10,6 +10,8 @@ use opencv::core::{Mat, Point, Size, Vector};
 use opencv::objdetect::{HOGDescriptor, HOGDescriptor_HistogramNormType};
 use opencv::prelude::*;
 
+/// The version of the descriptor code ([`Teacher::version`]).
+pub const VERSION: u32 = 1;
 pub const WIDTH: i32 = 128;
 pub const HEIGHT: i32 = 64;
 
@@ -51,6 +53,10 @@ impl Hog {
 impl Teacher for Hog {
     fn id(&self) -> String {
         format!("hog:{WIDTH}x{HEIGHT},block=16,stride=8,cell=8,bins=9")
+    }
+
+    fn version(&self) -> String {
+        format!("hog/{VERSION}")
     }
 
     fn dim(&self) -> usize {

@@ -86,6 +86,11 @@ pub trait Teacher: Send {
     /// The name and the settings that identify it (stored with a map: a database is only
     /// valid for the teacher that built it).
     fn id(&self) -> String;
+    /// The version of the code that computes its descriptors (and of any model file it
+    /// reads that its id does not name), raised whenever a change alters them: the
+    /// descriptor cache keys on it, so a changed teacher never reuses stale descriptors, and
+    /// services/offline/tests/golden.rs fails when the output changes and this does not.
+    fn version(&self) -> String;
     /// Descriptor length D.
     fn dim(&self) -> usize;
     /// The descriptor of `image` into `out`, whose sizes [`Teacher::describe`] has checked

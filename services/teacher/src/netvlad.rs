@@ -15,6 +15,9 @@ use gcnloc_segment::{preprocess, WorkSize};
 use gcnloc_vision::{locate, tensor_shape, tensor_values, OnnxNet};
 use opencv::core::Mat;
 
+/// The version of the descriptor code ([`Teacher::version`]; the network file is named by
+/// its CRC there).
+pub const VERSION: u32 = 1;
 const CHANNELS: usize = 256;
 /// Local features kept per image for k-means (every n-th location).
 const SAMPLE_STEP: usize = 8;
@@ -23,6 +26,8 @@ const FIT_IMAGES: usize = 64;
 
 pub struct NetVlad {
     net: OnnxNet,
+    /// CRC-32 of the network file.
+    model_crc: u32,
     size: WorkSize,
     k: usize,
     /// PCA-whitening to this many dimensions (0: none).
@@ -74,8 +79,12 @@ impl NetVlad {
         }
         let path = locate(None, gcnloc_segment::MODEL_FILE).map_err(|e| bad(e.to_string()))?;
         let net = OnnxNet::load(&path, &["features"]).map_err(|e| bad(e.to_string()))?;
+        let model_crc = std::fs::read(&path)
+            .map(|bytes| crc32fast::hash(&bytes))
+            .map_err(|e| bad(format!("{}: {e}", path.display())))?;
         Ok(Self {
             net,
+            model_crc,
             size,
             k,
             pca,
@@ -133,6 +142,10 @@ impl Teacher for NetVlad {
             String::new()
         };
         format!("netvlad:k={},size={}{pca}", self.k, self.size)
+    }
+
+    fn version(&self) -> String {
+        format!("netvlad/{VERSION},model={:08x}", self.model_crc)
     }
 
     fn dim(&self) -> usize {

@@ -137,6 +137,10 @@ impl OnnxTeacher {
     }
 }
 
+/// The version of the descriptor code ([`Teacher::version`]; the model is named by its id's
+/// CRC).
+pub const VERSION: u32 = 1;
+
 impl Teacher for OnnxTeacher {
     fn id(&self) -> String {
         let name = self
@@ -156,6 +160,10 @@ impl Teacher for OnnxTeacher {
             if self.bgr { ",bgr" } else { "" },
             if self.l2 { ",l2" } else { "" }
         )
+    }
+
+    fn version(&self) -> String {
+        format!("onnx/{VERSION}")
     }
 
     fn dim(&self) -> usize {

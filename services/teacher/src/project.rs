@@ -15,6 +15,8 @@ use crate::pca::Whitening;
 use crate::{RgbImage, Teacher, TeacherError};
 
 /// The separator of the projection option in a teacher spec or id.
+/// The version of the projection code ([`Teacher::version`]).
+pub const VERSION: u32 = 1;
 const PCA: &str = "+pca=";
 
 /// Images the whitening is fitted on (at least 2 D + 1: D axes need more than D images).
@@ -72,6 +74,10 @@ impl Projected {
 impl Teacher for Projected {
     fn id(&self) -> String {
         format!("{}{PCA}{}", self.inner.id(), self.output)
+    }
+
+    fn version(&self) -> String {
+        format!("{}+pca/{VERSION}", self.inner.version())
     }
 
     fn dim(&self) -> usize {

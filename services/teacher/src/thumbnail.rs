@@ -9,6 +9,8 @@ use crate::{RgbImage, Teacher, TeacherError};
 use opencv::core::Mat;
 use opencv::prelude::*;
 
+/// The version of the descriptor code ([`Teacher::version`]).
+pub const VERSION: u32 = 1;
 pub const WIDTH: usize = 64;
 pub const HEIGHT: usize = 32;
 pub const PATCH: usize = 8;
@@ -22,6 +24,10 @@ pub struct Thumbnail {
 impl Teacher for Thumbnail {
     fn id(&self) -> String {
         format!("thumbnail:{WIDTH}x{HEIGHT},patch={PATCH}")
+    }
+
+    fn version(&self) -> String {
+        format!("thumbnail/{VERSION}")
     }
 
     fn dim(&self) -> usize {
