@@ -1,5 +1,5 @@
 """The default student's peer in PyTorch, for docs/performance.md (issue 16, point 6): the
-same learned alignment as gcnloc-gcn's default student (services/gcn/src/aligned.rs), timed
+same learned alignment as gcnloc-gcn's default student (services/gcn/src/aligned/), timed
 the way `gcnloc bench gcn` times it (its `student` part). Run by hand, not in CI:
 
     python3 -m venv /tmp/torchenv && /tmp/torchenv/bin/pip install torch numpy

@@ -1,0 +1,129 @@
+//! docs/architecture.md's crate table against the Cargo.toml files: every workspace crate is
+//! in it, at its folder, with exactly its gcnloc dependencies; and the crates the table says
+//! link no OpenCV do not, through any path.
+
+use gcnloc_tests::repo;
+use std::collections::{BTreeMap, BTreeSet};
+
+/// A crate's name and its normal gcnloc dependencies, read from its Cargo.toml, and whether
+/// it names opencv there.
+fn manifest(folder: &str) -> (String, BTreeSet<String>, bool) {
+    let path = repo().join(folder).join("Cargo.toml");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let (mut name, mut deps, mut opencv, mut section) = (String::new(), BTreeSet::new(), false, "");
+    for line in text.lines().map(str::trim) {
+        if line.starts_with('[') {
+            section = match line {
+                "[package]" => "package",
+                "[dependencies]" => "dependencies",
+                _ => "",
+            };
+            continue;
+        }
+        let key = line.split(['=', '.', ' ']).next().unwrap_or("");
+        match section {
+            "package" if key == "name" => {
+                name = line.split('"').nth(1).unwrap_or("").to_string();
+            }
+            "dependencies" if key.starts_with("gcnloc-") => {
+                deps.insert(key.to_string());
+            }
+            "dependencies" if key == "opencv" => opencv = true,
+            _ => {}
+        }
+    }
+    (name, deps, opencv)
+}
+
+/// The workspace's members, from the root Cargo.toml.
+fn members() -> Vec<String> {
+    let text = std::fs::read_to_string(repo().join("Cargo.toml")).unwrap();
+    let list = text
+        .split("members = [")
+        .nth(1)
+        .unwrap()
+        .split(']')
+        .next()
+        .unwrap();
+    list.split(',')
+        .map(|m| m.trim().trim_matches('"').to_string())
+        .filter(|m| !m.is_empty() && m != "tests")
+        .collect()
+}
+
+/// The table's rows: crate → (folder, dependencies).
+fn table() -> BTreeMap<String, (String, BTreeSet<String>)> {
+    let doc = std::fs::read_to_string(repo().join("docs/architecture.md")).unwrap();
+    let start = doc
+        .find("<!-- crates:")
+        .expect("docs/architecture.md has its crate table");
+    let ticked = |cell: &str| -> Vec<String> {
+        cell.split('`')
+            .skip(1)
+            .step_by(2)
+            .map(str::to_string)
+            .collect()
+    };
+    doc[start..]
+        .lines()
+        .skip(3)
+        .take_while(|l| l.starts_with('|'))
+        .map(|row| {
+            let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+            let name = ticked(cells[1]).remove(0);
+            let folder = ticked(cells[2]).remove(0).trim_end_matches('/').to_string();
+            (name, (folder, ticked(cells[3]).into_iter().collect()))
+        })
+        .collect()
+}
+
+#[test]
+fn the_crate_table_is_the_cargo_manifests() {
+    let table = table();
+    let mut seen = BTreeSet::new();
+    for folder in members() {
+        let (name, deps, _) = manifest(&folder);
+        let (doc_folder, doc_deps) = table.get(&name).unwrap_or_else(|| {
+            panic!("{name} ({folder}) is not in docs/architecture.md's crate table")
+        });
+        assert_eq!(doc_folder, &folder, "{name}'s folder");
+        assert_eq!(
+            doc_deps, &deps,
+            "{name}'s gcnloc dependencies (its Cargo.toml)"
+        );
+        seen.insert(name);
+    }
+    let extra: Vec<_> = table.keys().filter(|k| !seen.contains(*k)).collect();
+    assert!(
+        extra.is_empty(),
+        "crates in the table but not the workspace: {extra:?}"
+    );
+}
+
+#[test]
+fn the_core_and_the_services_that_need_no_images_link_no_opencv() {
+    let crates: BTreeMap<String, (BTreeSet<String>, bool)> = members()
+        .iter()
+        .map(|f| {
+            let (name, deps, opencv) = manifest(f);
+            (name, (deps, opencv))
+        })
+        .collect();
+    // Whether `name` reaches opencv through its gcnloc dependencies.
+    fn links(name: &str, crates: &BTreeMap<String, (BTreeSet<String>, bool)>) -> bool {
+        let (deps, opencv) = &crates[name];
+        *opencv || deps.iter().any(|d| links(d, crates))
+    }
+    for name in [
+        "gcnloc-shared",
+        "gcnloc-source",
+        "gcnloc-graph",
+        "gcnloc-gcn",
+        "gcnloc-bridge",
+        "gcnloc-launcher",
+    ] {
+        assert!(!links(name, &crates), "{name} links OpenCV");
+    }
+    // And the check can see it: the filters do.
+    assert!(links("gcnloc-canny", &crates) && links("gcnloc-offline", &crates));
+}
