@@ -12,6 +12,12 @@
 //! A second notification after `send()` wakes a subscriber whose spin ran out first. A
 //! subscriber spins only when it has seen more announcements than sends, so stale
 //! notifications of frames it already has never make it spin; while idle it is parked.
+//!
+//! Why one file of ~1,000 lines (and its tests): it is the only place that touches iceoryx2's
+//! ports, and what is in it must agree with itself — the limits each port is opened with, the
+//! backpressure of a writer and the lossy readers it skips, the wake-up protocol between a
+//! publisher's notifications and a subscriber's spin. Split, each half would hold the other's
+//! invariants.
 
 use crate::messages::FrameHeader;
 use crate::topics::{Namespace, Topic};

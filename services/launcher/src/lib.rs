@@ -4,6 +4,11 @@
 //! when the source has finished, and counts every topic against the source's frames
 //! ([`monitor`], `summary`). The `gcnloc` command's `run` and `pipeline check` are thin
 //! shells around [`run`] and [`plan::resolve`].
+//!
+//! Why one file of ~1,000 lines: it is the supervisor's state (`Ctx`) and everything that
+//! changes it — start, readiness, restart with what a restarted process is told, stalls, the
+//! stop and the drain. The other modules take what they read as arguments and change nothing,
+//! so one file holds every write to the supervisor's state.
 
 mod accounts;
 mod display;

@@ -7,6 +7,10 @@
 //! without and nobody produces (naming who could), when two entries write one topic, when
 //! the entries read each other in a cycle, or when a topic would have more readers or writers
 //! than its limits allow.
+//!
+//! Why one file of ~700 lines (and its tests): a plan and every check made of it (producers,
+//! writers, cycles, limits, what feeds the localization) read the same edge list, and its three
+//! renderings (table, JSON, Graphviz) must show the same plan.
 
 use super::pipeline::{Pipeline, ServiceSpec};
 use gcnloc_shared::dataflow::{producers_hint, Counting, Policy, Ports};

@@ -7,6 +7,11 @@
 //! one pass over its memory. Map images can be left out of a query (the map's own teacher
 //! vectors, "left out" mode): the image itself, or a window of the traversal around it.
 //!
+//! Why one file of ~600 lines (and its tests): every distance of the database — one query or
+//! a batch, f32 or i8 storage, with images left out or not, to classes or to images — goes
+//! through the same fixed-order dot-product kernels at the top of the file, so that they
+//! agree with one another bit for bit (the live teacher and the offline path rank alike).
+//!
 //! ```
 //! use gcnloc_teacher::database::{Exclude, MapDatabase};
 //! // Four 2-D map images: two in class 0, two in class 1.
