@@ -168,11 +168,34 @@ fn seqslam_ranked(
     a.into_iter().chain(b).unzip()
 }
 
+/// SeqSLAM over the difference columns `column` ([`seqslam_ranked`]) scored into the row
+/// `method` of `teacher`; its time (stage `seqslam`) counted from `t0`.
+fn seqslam_row(
+    pair: &Pair,
+    column: impl Fn(usize) -> Vec<f32> + Sync,
+    (method, teacher): (&str, &str),
+    t0: Instant,
+    out: &mut Scoring,
+) {
+    let bundle = pair.bundle();
+    let truth = pair.truth();
+    let map_classes = student_data::map_classes(bundle);
+    let (n, classes) = (bundle.frames.len(), bundle.classes.len());
+    let sequences = &pair.described.sequences;
+    let (ranked, sure) = seqslam_ranked(n, sequences, column, &map_classes, classes);
+    let secs = t0.elapsed().as_secs_f64();
+    out.stages.add("seqslam", secs);
+    let r = Ranked {
+        ranked: &ranked,
+        sure: &sure,
+        truth: &truth,
+    };
+    out.add(pair, method, teacher, r, secs);
+}
+
 /// SeqSLAM over the teacher's distances (RGB descriptors, L2).
 pub fn seqslam_teacher(pair: &Pair, out: &mut Scoring) -> Result<(), BoxError> {
     let (bundle, qd) = (pair.bundle(), pair.described);
-    let truth = pair.truth();
-    let map_classes = student_data::map_classes(bundle);
     let db = MapDatabase::from_bundle(bundle, Attribute::Rgb)?;
     let t0 = Instant::now();
     let n = bundle.frames.len();
@@ -192,17 +215,8 @@ pub fn seqslam_teacher(pair: &Pair, out: &mut Scoring) -> Result<(), BoxError> {
         let q = &qd.descriptors[&k][0];
         map_rows.chunks_exact(db.dim()).map(|x| l2(q, x)).collect()
     };
-    let classes = bundle.classes.len();
-    let (ranked, sure) = seqslam_ranked(n, &qd.sequences, column, &map_classes, classes);
-    let secs = t0.elapsed().as_secs_f64();
-    out.stages.add("seqslam", secs);
-    let r = Ranked {
-        ranked: &ranked,
-        sure: &sure,
-        truth: &truth,
-    };
     let tid = &pair.teacher;
-    out.add(pair, &format!("seqslam/{tid}"), tid, r, secs);
+    seqslam_row(pair, column, (&format!("seqslam/{tid}"), tid), t0, out);
     Ok(())
 }
 
@@ -213,7 +227,6 @@ pub fn seqslam_thumbnails(
     out: &mut Scoring,
 ) -> Result<(), BoxError> {
     let (bundle, qd, side) = (pair.bundle(), pair.described, &pair.side);
-    let truth = pair.truth();
     let positions = query::map_positions(bundle, side.traversal, side.spec)?;
     let mut columns: Vec<usize> = qd.descriptors.keys().copied().collect();
     columns.sort_unstable();
@@ -246,18 +259,7 @@ pub fn seqslam_thumbnails(
     let dim = gcnloc_teacher::thumbnail::WIDTH * gcnloc_teacher::thumbnail::HEIGHT;
     let at: HashMap<usize, usize> = columns.iter().enumerate().map(|(j, &k)| (k, j)).collect();
     let column = |k: usize| difference_matrix(&map_t, &query_t[at[&k] * dim..][..dim], dim);
-    let map_classes = student_data::map_classes(bundle);
-    let n = bundle.frames.len();
-    let classes = bundle.classes.len();
-    let (ranked, sure) = seqslam_ranked(n, &qd.sequences, column, &map_classes, classes);
-    let secs = t0.elapsed().as_secs_f64();
-    out.stages.add("seqslam", secs);
-    let r = Ranked {
-        ranked: &ranked,
-        sure: &sure,
-        truth: &truth,
-    };
-    out.add(pair, "seqslam", "thumbnail", r, secs);
+    seqslam_row(pair, column, ("seqslam", "thumbnail"), t0, out);
     Ok(())
 }
 
