@@ -124,6 +124,14 @@ fn the_core_and_the_services_that_need_no_images_link_no_opencv() {
     ] {
         assert!(!links(name, &crates), "{name} links OpenCV");
     }
+    // Nor clap, but for the command-line feature the services turn on.
+    let shared = std::fs::read_to_string(repo().join("shared/Cargo.toml")).unwrap();
+    let clap = shared.lines().find(|l| l.starts_with("clap"));
+    assert!(
+        clap.is_some_and(|l| l.contains("optional = true"))
+            && shared.contains("cli = [\"dep:clap\"]"),
+        "gcnloc-shared's clap is optional, behind the cli feature: {clap:?}"
+    );
     // And the check can see it: the filters do.
     assert!(links("gcnloc-canny", &crates) && links("gcnloc-offline", &crates));
 }

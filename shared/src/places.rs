@@ -56,7 +56,8 @@ impl std::fmt::Display for ClassKey {
 }
 
 /// How keys are made for a dataset.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Scheme {
     /// The latitude/longitude grid (needs positions).
     Grid,

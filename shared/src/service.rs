@@ -6,28 +6,29 @@ use crate::transport::Backpressure;
 use std::process::ExitCode;
 
 /// Options every service takes (the launcher passes them from the pipeline file).
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct ServiceArgs {
     /// Namespace of the pipeline: every topic name starts with it, so two pipelines with
     /// different namespaces run side by side without seeing each other.
-    #[arg(long, default_value = Namespace::DEFAULT, value_parser = parse_namespace)]
+    #[cfg_attr(feature = "cli", arg(long, default_value = Namespace::DEFAULT, value_parser = parse_namespace))]
     pub namespace: Namespace,
     /// Instance number, for a service scaled out to several processes: instance i of N
     /// takes the frames whose id mod N is i.
-    #[arg(long, default_value_t = 0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 0))]
     pub instance: u32,
     /// Number of instances of this service (the pipeline file's `instances`).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..)))]
     pub instances: u32,
     /// When a reader of an output is full: `block` (wait, lose nothing; the default) or
     /// `discard` (skip that reader, which counts the gap). The source's default is `discard`
     /// when --rate paces it like a camera.
-    #[arg(long, value_parser = parse_backpressure)]
+    #[cfg_attr(feature = "cli", arg(long, value_parser = parse_backpressure))]
     pub backpressure: Option<Backpressure>,
     /// Print the ports these arguments open (JSON: topic, direction, what it carries, how it
     /// is counted, its policy toward slow readers) and exit: what `gcnloc run` and `gcnloc
     /// pipeline check` plan the dataflow from.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub ports: bool,
 }
 
@@ -80,6 +81,7 @@ pub fn topics_option(list: Option<&str>) -> Result<Option<Vec<crate::topics::Top
     .transpose()
 }
 
+#[cfg(feature = "cli")]
 fn parse_namespace(s: &str) -> Result<Namespace, String> {
     Namespace::new(s).map_err(|e| e.to_string())
 }

@@ -20,31 +20,33 @@ use crate::sequences::{self, view_sequences, Sequences};
 
 /// Command-line settings of the ground truth: place classes and view sequences. Every
 /// command that labels frames flattens these, so the defaults live here only.
-#[derive(Debug, Clone, PartialEq, clap::Args)]
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct GroundTruthArgs {
     /// How places are cut: `grid` (GPS cells), `runs` (consecutive frames) or `listed`
     /// (a class-list file). Default: the class list if the dataset has one, else the grid
     /// if it has positions, else runs.
-    #[arg(long = "classes", value_enum)]
+    #[cfg_attr(feature = "cli", arg(long = "classes", value_enum))]
     pub scheme: Option<Scheme>,
     /// Grid cell size in degrees of latitude and longitude.
-    #[arg(long, default_value_t = places::CELL_DEG)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = places::CELL_DEG))]
     pub cell_deg: f64,
     /// Frames per class for the runs scheme.
-    #[arg(long, default_value_t = places::RUN_LENGTH)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = places::RUN_LENGTH))]
     pub run_length: usize,
     /// Classes with fewer map images are dropped.
-    #[arg(long, default_value_t = places::MIN_MAP_IMAGES)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = places::MIN_MAP_IMAGES))]
     pub min_map_images: usize,
     /// Frames per view sequence (W).
-    #[arg(long, default_value_t = sequences::WINDOW, value_parser = at_least_one)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = sequences::WINDOW, value_parser = at_least_one))]
     pub window: usize,
     /// Metres between the frames of a view sequence (datasets with odometry; Nordland steps
     /// frame by frame).
-    #[arg(long, default_value_t = sequences::SPACING_M)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = sequences::SPACING_M))]
     pub spacing_m: f64,
 }
 
+#[cfg(feature = "cli")]
 fn at_least_one(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
         Ok(n) if n >= 1 => Ok(n),
