@@ -197,10 +197,13 @@ fn the_eval_cache_is_reused_and_a_damaged_or_changed_entry_is_recomputed() {
     assert_eq!(top1s(&first), top1s(&second));
     // Damage one entry (a flipped bit) and put a foreign file under another's name: both are
     // found bad, recomputed, and the numbers stay the same.
+    // Entries sit at <cache>/<teacher>/<2 hex digits>/<key>.desc.
     let mut entries: Vec<std::path::PathBuf> = Vec::new();
-    for sub in std::fs::read_dir(&cache).unwrap() {
-        for e in std::fs::read_dir(sub.unwrap().path()).unwrap() {
-            entries.push(e.unwrap().path());
+    for teacher in std::fs::read_dir(&cache).unwrap() {
+        for sub in std::fs::read_dir(teacher.unwrap().path()).unwrap() {
+            for e in std::fs::read_dir(sub.unwrap().path()).unwrap() {
+                entries.push(e.unwrap().path());
+            }
         }
     }
     entries.sort();

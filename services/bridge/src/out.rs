@@ -65,9 +65,36 @@ struct Window {
     /// While stopping: how long a far side that takes nothing is waited for.
     give_up_after: Duration,
     publisher: String,
+    /// When the far side was last looked at ([`Window::far_side_still_there`]).
+    checked: Instant,
 }
 
 impl Window {
+    /// Whether the bridge in is still there, looked at every 100 ms while forwarding. A bridge
+    /// in that goes away while the window has room, and a new one that subscribes before the
+    /// window fills, would otherwise leave the window full of messages the dead one never
+    /// acknowledged: the new one would be waited for forever (a killed and restarted bridge
+    /// in).
+    fn far_side_still_there(&mut self, links: &[Forward]) -> Result<bool, Failure> {
+        if self.checked.elapsed() < Duration::from_millis(100) {
+            return Ok(true);
+        }
+        self.checked = Instant::now();
+        if far_side_listens(&links[0].publisher)? {
+            return Ok(true);
+        }
+        self.went_away();
+        Ok(false)
+    }
+
+    fn went_away(&self) {
+        eprintln!(
+            "gcnloc-bridge out: the bridge in on {} went away; {} messages in flight may be lost",
+            self.publisher,
+            self.in_flight()
+        );
+    }
+
     fn in_flight(&self) -> u64 {
         let taken = self.acks.next.load(Ordering::Relaxed).max(self.base);
         self.sent.saturating_sub(taken)
@@ -92,12 +119,7 @@ impl Window {
             if checked.elapsed() > Duration::from_millis(100) {
                 checked = Instant::now();
                 if !far_side_listens(&links[0].publisher)? {
-                    eprintln!(
-                        "gcnloc-bridge out: the bridge in on {} went away; {} messages in \
-                         flight may be lost",
-                        self.publisher,
-                        self.in_flight()
-                    );
+                    self.went_away();
                     return Ok(false);
                 }
             }
@@ -175,6 +197,7 @@ pub fn run(a: &OutArgs) -> Result<(), Failure> {
         acks,
         give_up_after: Duration::from_secs_f64(a.end_timeout),
         publisher: links[0].publisher.key_expr().to_string(),
+        checked: Instant::now(),
     };
     let mut sent = Tally::default();
     let (mut unsent, mut far_side, mut said_waiting) = (0u64, false, false);
@@ -204,6 +227,9 @@ pub fn run(a: &OutArgs) -> Result<(), Failure> {
         }
         let wait = Duration::from_millis(if draining { 0 } else { 1 });
         let mut idle = true;
+        if far_side && !draining {
+            far_side = window.far_side_still_there(&links)?;
+        }
         for i in 0..links.len() {
             if far_side {
                 far_side = window.wait_for_room(&mut rt, &links, draining)?;

@@ -499,9 +499,9 @@ mod tests {
                 ("netvlad".to_string(), 1, entry)
             ]
         );
-        // Room for three entries: the stray file (its time now, not old) stays with 0 and 3;
-        // 1 and 2, the least recently used, go.
-        let p = prune(&dir, 3 * entry + 1).unwrap();
+        // Room for two entries and the stray byte (its time now, not old): 1 and 2, the least
+        // recently used, go; 0 (just read), 3 and the stray file stay.
+        let p = prune(&dir, 2 * entry + 1).unwrap();
         assert_eq!((p.removed, p.left), (2, 3), "{p:?}");
         assert!(!c.path("hog", &keys[1]).exists() && !c.path("hog", &keys[2]).exists());
         assert!(c.path("hog", &keys[0]).exists() && c.path("netvlad", &keys[3]).exists());

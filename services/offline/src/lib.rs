@@ -28,7 +28,7 @@
 //!     storage: None,
 //!     ground_truth: gt,
 //! };
-//! let cache = CacheArgs::default().open()?;
+//! let cache = CacheArgs::default().open();
 //! let bundle = build_bundle(&map, &recipe, cache.as_ref())?;
 //! println!("{} map frames in {} classes", bundle.frames.len(), bundle.classes.len());
 //! # Ok(()) }
