@@ -288,6 +288,42 @@ fn a_cache_that_cannot_be_written_is_a_warning_and_keeps_to_its_cap() {
     );
 }
 
+/// Issue 26: a bundle's frame paths work from any folder. build-map given a dataset spec
+/// relative to where it runs stores every frame's path absolute, so `gcnloc map info` (and an
+/// outside teacher reading it, docs/clients.md) finds the files from anywhere else.
+#[test]
+fn a_bundle_built_from_a_relative_spec_names_its_frames_absolute() {
+    let season = small_season("relpath");
+    let (parent, name) = (season.parent().unwrap(), season.file_name().unwrap());
+    let map = temp_dir("relpath").join("map.gcnloc");
+    let run = Command::new(bin("gcnloc"))
+        .current_dir(parent)
+        .args(["build-map", &format!("nordland:{}", name.to_string_lossy())])
+        .args([
+            "--attributes",
+            "rgb",
+            "--no-cache",
+            "--out",
+            map.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let info = Command::new(bin("gcnloc"))
+        .current_dir("/")
+        .args(["map", "info", "--json", map.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let v = parse_json("map info", &info.stdout);
+    let frames = array(&v, "frames");
+    assert_eq!(frames.len(), 58, "{v}");
+    for f in frames {
+        let path = std::path::Path::new(f["path"].as_str().unwrap());
+        assert!(path.is_absolute() && path.is_file(), "{f}");
+        assert!(path.starts_with(&season), "{f}");
+    }
+}
+
 #[test]
 fn build_map_refuses_unknown_teachers_and_attributes() {
     let season = small_season("t2");

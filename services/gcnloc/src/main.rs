@@ -214,7 +214,8 @@ enum MapCmd {
     /// Print what the bundle holds; with --json one object with `map_id` (the `producer_id`
     /// its rank vectors carry, 8 hex digits), `classes` (the length of a rank vector),
     /// `teacher`, `attributes`, `settings` (how the attribute images were made), `student`
-    /// and `frames` (every map frame: `dataset_index`, `path`, `class`). See
+    /// and `frames` (every map frame: `dataset_index`, `path` — absolute, as build-map
+    /// found it —, `class`). See
     /// docs/protocol.md.
     Info(map_info::MapInfoArgs),
 }

@@ -147,7 +147,10 @@ pub fn build_bundle(
             .iter()
             .map(|(k, _)| MapFrame {
                 dataset_index: map.frames()[*k].index,
-                path: map.frames()[*k].path.clone(),
+                // Absolute, so that a reader of the bundle (`gcnloc map info`, an outside
+                // teacher) finds the frames from any folder.
+                path: std::path::absolute(&map.frames()[*k].path)
+                    .unwrap_or_else(|_| map.frames()[*k].path.clone()),
                 class: classes.id(&map.keys[*k]).expect("kept frames have a class"),
             })
             .collect(),
