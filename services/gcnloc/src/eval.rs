@@ -50,7 +50,9 @@ pub struct EvalArgs {
     /// How the attribute images are made, map and query alike.
     #[command(flatten)]
     pub attribute_options: gcnloc_offline::describe::AttributeOptions,
-    /// Threads for training and for describing images.
+    /// Threads describing images (default: the machine's cores). The paper's students train
+    /// on 2 threads whatever this is: a batch's gradient is summed in an order that depends
+    /// on the thread count, so a fixed count gives every machine the same rows.
     #[arg(long, default_value_t = gcnloc_offline::workers())]
     pub workers: usize,
     /// Write the results as JSON here.
@@ -137,7 +139,7 @@ fn evaluate_pair(
         let options = TrainOptions {
             epochs: a.epochs,
             seed: a.seed,
-            threads: a.workers.max(1),
+            threads: TrainOptions::default().threads,
             ..TrainOptions::default()
         };
         for variant in methods::variants(a.no_depth, !a.no_ablations, gt) {
