@@ -70,7 +70,8 @@ struct Window {
 }
 
 impl Window {
-    /// Whether the bridge in is still there, looked at every 100 ms while forwarding. A bridge
+    /// Whether the bridge in is still there, looked at every 100 ms while forwarding and while
+    /// waiting for room (one clock for both). A bridge
     /// in that goes away while the window has room, and a new one that subscribes before the
     /// window fills, would otherwise leave the window full of messages the dead one never
     /// acknowledged: the new one would be waited for forever (a killed and restarted bridge
@@ -83,16 +84,12 @@ impl Window {
         if far_side_listens(&links[0].publisher)? {
             return Ok(true);
         }
-        self.went_away();
-        Ok(false)
-    }
-
-    fn went_away(&self) {
         eprintln!(
             "gcnloc-bridge out: the bridge in on {} went away; {} messages in flight may be lost",
             self.publisher,
             self.in_flight()
         );
+        Ok(false)
     }
 
     fn in_flight(&self) -> u64 {
@@ -109,19 +106,14 @@ impl Window {
         stopping: bool,
     ) -> Result<bool, Failure> {
         let mut progress = (self.in_flight(), Instant::now());
-        let mut checked = Instant::now();
         while self.in_flight() >= self.size {
             idle_while_waiting(rt, links, Duration::from_micros(200))?;
             let now = self.in_flight();
             if now != progress.0 {
                 progress = (now, Instant::now());
             }
-            if checked.elapsed() > Duration::from_millis(100) {
-                checked = Instant::now();
-                if !far_side_listens(&links[0].publisher)? {
-                    self.went_away();
-                    return Ok(false);
-                }
+            if !self.far_side_still_there(links)? {
+                return Ok(false);
             }
             if (stopping || !rt.keep_running()) && progress.1.elapsed() > self.give_up_after {
                 eprintln!(

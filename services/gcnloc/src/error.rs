@@ -68,24 +68,25 @@ impl From<Failure> for CommandError {
     }
 }
 
-impl From<gcnloc_launcher::RunError> for CommandError {
-    fn from(e: gcnloc_launcher::RunError) -> Self {
-        CommandError::Coded {
-            code: e.exit_code(),
-            error: Box::new(e),
-            hint: None,
+/// The launcher's errors know their exit codes.
+macro_rules! coded {
+    ($($error:ty),*) => {$(
+        impl From<$error> for CommandError {
+            fn from(e: $error) -> Self {
+                CommandError::Coded {
+                    code: e.exit_code(),
+                    error: Box::new(e),
+                    hint: None,
+                }
+            }
         }
-    }
+    )*};
 }
+coded!(gcnloc_launcher::RunError, gcnloc_launcher::plan::PlanError);
 
-impl From<gcnloc_launcher::plan::PlanError> for CommandError {
-    fn from(e: gcnloc_launcher::plan::PlanError) -> Self {
-        CommandError::Coded {
-            code: e.exit_code(),
-            error: Box::new(e),
-            hint: None,
-        }
-    }
+/// A command's `Result<(), E>` as it finishes: 0, or its error as `err` says.
+pub fn done<E>(result: Result<(), E>, err: impl FnOnce(E) -> CommandError) -> Finished {
+    result.map(|()| 0).map_err(err)
 }
 
 /// The process's exit code for `command`'s result; an error is printed as `gcnloc <command>:

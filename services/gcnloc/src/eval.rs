@@ -94,12 +94,13 @@ fn evaluate_pair(
     if !a.no_depth {
         attributes.push(Attribute::Depth);
     }
+    let settings = a.attribute_options.settings()?;
     for (i, teacher) in a.teachers.split(',').map(str::trim).enumerate() {
         eprintln!("eval: {map_spec} → {query_spec}, teacher {teacher}: building the map ...");
         let recipe = MapRecipe {
             teacher: teacher.into(),
             attributes: attributes.clone(),
-            settings: a.attribute_options.settings()?,
+            settings: settings.clone(),
             workers: a.workers,
             storage: a.storage.0,
             ground_truth: gt.clone(),

@@ -12,7 +12,7 @@ mod host;
 mod tools;
 mod train;
 
-use error::{exit, CommandError, Finished};
+use error::{done, exit, CommandError, Finished};
 use tools::{dataset_info, map_info, record, replay, view};
 
 use clap::{Parser, Subcommand};
@@ -335,10 +335,10 @@ fn check(
 
 /// The command's name in messages, and what it does.
 fn dispatch(command: Cmd) -> (&'static str, Finished) {
-    let offline = |r: Result<(), error::BoxError>| r.map(|()| 0).map_err(CommandError::offline);
-    let bench = |r: Result<(), error::BoxError>| r.map(|()| 0).map_err(CommandError::Failed);
-    let service =
-        |r: Result<(), gcnloc_shared::service::Failure>| r.map(|()| 0).map_err(Into::into);
+    let offline = |r| done(r, CommandError::offline);
+    let bench = |r| done(r, CommandError::Failed);
+    let service = |r| done(r, CommandError::from);
+    let bad_input = |r: Result<(), String>| done(r, CommandError::bad_input);
     match command {
         Cmd::Run {
             pipeline,
@@ -378,25 +378,25 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
             which: DatasetCmd::Info(args),
         } => (
             "dataset info",
-            dataset_info::info(&args)
-                .map(|info| match args.json {
+            done(
+                dataset_info::info(&args).map(|info| match args.json {
                     true => print_json(&info),
                     false => print!("{}", dataset_info::render(&info)),
-                })
-                .map(|()| 0)
-                .map_err(CommandError::bad_input),
+                }),
+                CommandError::bad_input,
+            ),
         ),
         Cmd::Map {
             which: MapCmd::Info(args),
         } => (
             "map info",
-            map_info::info(&args)
-                .map(|m| match args.json {
+            done(
+                map_info::info(&args).map(|m| match args.json {
                     true => print_json(&m),
                     false => print!("{}", map_info::render(&m)),
-                })
-                .map(|()| 0)
-                .map_err(CommandError::BadInput),
+                }),
+                CommandError::BadInput,
+            ),
         ),
         Cmd::Protocol { json } => {
             let p = gcnloc_shared::protocol::protocol();
@@ -419,20 +419,10 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
         Cmd::Eval(args) => ("eval", offline(eval::run(&args))),
         Cmd::Cache {
             which: CacheCmd::Info(args),
-        } => (
-            "cache info",
-            tools::cache::info(&args)
-                .map(|()| 0)
-                .map_err(CommandError::bad_input),
-        ),
+        } => ("cache info", bad_input(tools::cache::info(&args))),
         Cmd::Cache {
             which: CacheCmd::Prune(args),
-        } => (
-            "cache prune",
-            tools::cache::prune(&args)
-                .map(|()| 0)
-                .map_err(CommandError::bad_input),
-        ),
+        } => ("cache prune", bad_input(tools::cache::prune(&args))),
         Cmd::Bench { which } => match which {
             BenchCmd::Ipc(args) => ("bench ipc", bench(bench::ipc::run(&args))),
             BenchCmd::Filters(args) => ("bench filters", bench(bench::filters::run(&args))),

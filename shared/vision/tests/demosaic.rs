@@ -2,6 +2,7 @@
 //! OpenCV's own bilinear conversion, byte for byte.
 
 use gcnloc_shared::dataset::demosaic_gbrg;
+use gcnloc_shared::rng::Rng;
 use opencv::core::Mat;
 use opencv::imgproc;
 use opencv::prelude::*;
@@ -17,16 +18,10 @@ fn opencv_demosaic(mosaic: &[u8], w: i32, h: i32) -> Vec<u8> {
     rgb
 }
 
-/// A mosaic of pseudo-random bytes (xorshift, fixed seed).
-fn noise(n: usize, mut seed: u64) -> Vec<u8> {
-    (0..n)
-        .map(|_| {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 24) as u8
-        })
-        .collect()
+/// A mosaic of pseudo-random bytes (the project's generator, a fixed seed).
+fn noise(n: usize, seed: u64) -> Vec<u8> {
+    let mut rng = Rng::new(seed);
+    (0..n).map(|_| rng.below(256) as u8).collect()
 }
 
 #[test]
