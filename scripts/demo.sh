@@ -19,7 +19,12 @@ step() { printf '\n== %s\n' "$*"; }
 
 step "1/5 system packages and release build"
 scripts/setup.sh
-cargo build --release --workspace --locked
+# Only what the demo runs: the gcnloc command and the services of pipelines/localize.toml
+# (not the bridge, whose Zenoh is a third of a full build, nor the depth service, whose stereo
+# matching needs three more OpenCV modules): 4 min instead of 8 on 2 cores
+# (docs/performance.md). `cargo build --release --workspace` builds everything.
+cargo build --release --locked -p gcnloc -p gcnloc-source -p gcnloc-canny -p gcnloc-segment \
+    -p gcnloc-teacher -p gcnloc-graph -p gcnloc-gcn
 bin=target/release
 
 mkdir -p maps

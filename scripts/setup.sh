@@ -2,25 +2,30 @@
 # Installs the system packages gcnloc needs on Debian 12 (OpenCV 4.6 and the clang
 # that the opencv crate's binding generator uses; Python 3 for the Python client; Graphviz,
 # whose `dot` draws `gcnloc pipeline check --dot`), and the
-# Python client's pinned packages (clients/python/requirements.txt: the iceoryx2 binding,
-# numpy, pillow) into .venv at the repository's root. Safe to run twice; prints nothing
-# when everything is already there.
+# Python environment .venv at the repository's root: the suite's pinned packages
+# (tests/requirements.txt: the iceoryx2 binding, numpy, pillow, the outside readers mcap and
+# websockets, pytest) and the Python client (clients/python, editable). Safe to run twice;
+# prints nothing when everything is already there.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 
 packages=(libopencv-dev clang libclang-dev pkg-config python3 python3-venv graphviz)
 
-# The Python client's environment, made anew when its requirements change.
+# The Python environment, made anew when the requirements or the client's pyproject change.
 python_env() {
-  local venv="$root/.venv" req="$root/clients/python/requirements.txt"
-  if [ -x "$venv/bin/python" ] && cmp -s "$req" "$venv/requirements.txt"; then
+  local venv="$root/.venv" req="$root/tests/requirements.txt"
+  local project="$root/clients/python/pyproject.toml"
+  local stamp
+  stamp="$(cat "$req" "$project" | sha256sum)"
+  if [ -x "$venv/bin/python" ] && [ "$(cat "$venv/gcnloc-setup" 2>/dev/null)" = "$stamp" ]; then
     return 0
   fi
-  echo "setup.sh: making $venv (pip: $(grep -v '^#' "$req" | tr '\n' ' '))" >&2
+  echo "setup.sh: making $venv (pip: $(grep -v '^#' "$req" | tr '\n' ' ')and clients/python)" >&2
   rm -rf "$venv"
   python3 -m venv "$venv"
   "$venv/bin/pip" install -q --disable-pip-version-check -r "$req"
-  cp "$req" "$venv/requirements.txt"
+  "$venv/bin/pip" install -q --disable-pip-version-check -e "$root/clients/python"
+  echo "$stamp" > "$venv/gcnloc-setup"
 }
 
 missing=()

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Sets up the system packages, builds every binary and runs all tests: unit tests, doc
-# tests and the multi-process tests in tests/ (which start the real service binaries).
+# tests and the multi-process tests in tests/ (which start the real service binaries), then
+# the Python client's tests (pytest).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -15,6 +16,10 @@ cargo check -p gcnloc-shared --no-default-features --locked
 suite_files() { ls /dev/shm | grep '^gcnloc_t' | sort || true; }
 shm_before=$(suite_files)
 cargo test --workspace --locked
+# The Python client's own tests (clients/python/tests), in the setup's venv, against the
+# binaries just built.
+GCNLOC_ROOT="$PWD" GCNLOC_BIN_DIR="$PWD/target/debug" \
+    .venv/bin/python -m pytest -q -p no:cacheprovider clients/python/tests
 # The suite itself must leave nothing in /dev/shm: every pipeline's last process removes its
 # files, iceoryx2's management file included.
 shm_after=$(suite_files)

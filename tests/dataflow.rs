@@ -127,12 +127,12 @@ fn every_shipped_pipeline_checks_lists_its_edges_and_draws() {
     );
 }
 
-/// The outside-teacher pipeline of docs/clients.md, taken from the doc's own text, with the
-/// demo's map: its teacher publishes rank/rgb only, the map's student reads images/rgb and
-/// images/canny. It is refused before anything starts (it used to run to "every frame
-/// arrived once" with no localization and exit 0).
+/// docs/clients.md's outside teacher (the pipeline block, read from the doc's own text) checks
+/// against a map like the demo's: it publishes what the default student reads. The same entry
+/// publishing only `rank/rgb` is refused before anything starts, naming images/rgb (the
+/// default student reads it) and who could produce it.
 #[test]
-fn the_documented_outside_teacher_with_the_demo_map_is_refused_naming_images_rgb() {
+fn the_documented_outside_teacher_checks_and_one_without_image_lists_is_refused() {
     let tree = demo_tree();
     let doc = std::fs::read_to_string(repo().join("docs/clients.md")).unwrap();
     let start = doc
@@ -142,9 +142,18 @@ fn the_documented_outside_teacher_with_the_demo_map_is_refused_naming_images_rgb
     let block = &block[..block
         .find("```")
         .expect("the end of the toml block in docs/clients.md")];
-    let file = tree.join("pipelines/outside-teacher.toml");
     let ns = unique_namespace("docteacher");
+    let file = tree.join("pipelines/outside-teacher.toml");
     std::fs::write(&file, format!("namespace = {:?}\n{block}", ns.as_str())).unwrap();
+    let out = check(&file, &[]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let outputs = "outputs = [\"rank/rgb\", \"rank/canny\", \"images/rgb\", \"images/canny\"]";
+    assert!(block.contains(outputs), "{block}");
+    let only_ranks = block
+        .replace(outputs, "outputs = [\"rank/rgb\"]")
+        .replace("inputs = [\"frame/rgb\", \"frame/canny\"]", "inputs = [\"frame/rgb\"]");
+    let file = tree.join("pipelines/ranks-only-teacher.toml");
+    std::fs::write(&file, format!("namespace = {:?}\n{only_ranks}", ns.as_str())).unwrap();
     let out = Proc::spawn(Command::new(bin("gcnloc")).arg("run").arg(&file))
         .finish(Duration::from_secs(60));
     let err = refused_with(&out, "service \"graph\" reads images/rgb");
@@ -154,8 +163,6 @@ fn the_documented_outside_teacher_with_the_demo_map_is_refused_naming_images_rgb
     );
     // Nothing was started: no process of the pipeline left anything behind.
     assert_no_shm_left(&ns);
-    let out = check(&file, &[]);
-    refused_with(&out, "which no service of the pipeline produces");
 }
 
 /// A pipeline whose producers publish nothing the readers need is refused at start, naming

@@ -136,3 +136,30 @@ fn the_protocol_page_says_what_the_code_does() {
         );
     }
 }
+
+/// The copies the Python client keeps of the code's protocol stay the code's: the package's
+/// `protocol.json` (what `check_protocol` compares its layouts with when no binary is at
+/// hand) is `gcnloc protocol --json`, and the decoders' test input
+/// `clients/python/tests/data/samples.json` is `gcnloc protocol --samples`. Refresh both with
+/// `gcnloc protocol --json > clients/python/gcnloc_client/protocol.json` and
+/// `gcnloc protocol --samples > clients/python/tests/data/samples.json`.
+#[test]
+fn the_python_clients_copies_of_the_protocol_are_the_codes() {
+    for (flag, copy) in [
+        ("--json", "clients/python/gcnloc_client/protocol.json"),
+        ("--samples", "clients/python/tests/data/samples.json"),
+    ] {
+        let out = std::process::Command::new(bin("gcnloc"))
+            .args(["protocol", flag])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "gcnloc protocol {flag}");
+        let code: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let kept: Value =
+            serde_json::from_str(&std::fs::read_to_string(repo().join(copy)).unwrap()).unwrap();
+        assert!(
+            code == kept,
+            "{copy} is not what `gcnloc protocol {flag}` prints now: refresh it"
+        );
+    }
+}

@@ -47,6 +47,48 @@ fn map_info(map: &std::path::Path) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// Issue 26: `gcnloc map images` writes each map frame and its attribute images as the live
+/// pipeline makes them, in the bundle's frame order: the RGB file is the frame as decoded,
+/// the Canny file is gcnloc-canny's edges of it with the bundle's settings. An unknown
+/// attribute is bad input (exit 2) naming it.
+#[test]
+fn map_images_writes_the_maps_frames_and_attribute_images_in_frame_order() {
+    let season = small_season("images");
+    let dir = temp_dir("images");
+    let map = dir.join("m.gcnloc");
+    build_map(&season, "thumbnail", "rgb,canny", &map);
+    let out_dir = dir.join("images");
+    let out = gcnloc(&["map", "images", map.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let info = map_info(&map);
+    assert_eq!(v["map_id"], info["map_id"], "{v}");
+    let frames = info["frames"].as_array().unwrap();
+    let files = |a: &str| v["attributes"][a].as_array().unwrap().clone();
+    assert_eq!(files("rgb").len(), frames.len(), "{v}");
+    assert_eq!(files("canny").len(), frames.len(), "{v}");
+    let bundle = MapBundle::read(&map).unwrap();
+    let mut canny = gcnloc_canny::CannyFilter::new(bundle.attribute_settings.canny);
+    for i in [0, frames.len() / 2, frames.len() - 1] {
+        let source = image::open(frames[i]["path"].as_str().unwrap()).unwrap().to_rgb8();
+        let rgb = image::open(files("rgb")[i].as_str().unwrap()).unwrap().to_rgb8();
+        assert_eq!(rgb.as_raw(), source.as_raw(), "map frame {i}");
+        let (w, h) = source.dimensions();
+        let mut edges = vec![0u8; (w * h) as usize];
+        canny.apply(source.as_raw(), w, h, &mut edges).unwrap();
+        let written = image::open(files("canny")[i].as_str().unwrap()).unwrap();
+        assert_eq!(written.color(), image::ColorType::L8);
+        assert_eq!(written.to_luma8().as_raw(), &edges, "map frame {i}'s canny");
+    }
+    let out = Command::new(bin("gcnloc"))
+        .args(["map", "images", map.to_str().unwrap(), "--out"])
+        .arg(&out_dir)
+        .args(["--attributes", "rgb,sonar"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("\"sonar\""), "{}", text(&out.stderr));
+}
+
 /// Issue 14: `gcnloc map info` says what an outside client needs: the map id, the class count,
 /// the teacher and attributes, the settings, and every map frame with its file and class.
 #[test]

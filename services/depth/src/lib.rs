@@ -224,12 +224,27 @@ impl Default for StereoSettings {
     }
 }
 
+/// OpenCV's semi-global block matcher (its calib3d module, the `stereo` feature: on by default;
+/// a build of only what the demo runs leaves it out, see docs/performance.md).
+#[cfg(feature = "stereo")]
+type Matcher = opencv::core::Ptr<opencv::calib3d::StereoSGBM>;
+#[cfg(not(feature = "stereo"))]
+type Matcher = ();
+
+/// Whether this build has stereo matching (`gcnloc-depth --stereo`).
+pub const HAS_STEREO: bool = cfg!(feature = "stereo");
+
+/// What a build without the `stereo` feature says when asked for stereo depth.
+pub const NO_STEREO: &str = "this build has no stereo matching: gcnloc-depth's `stereo` feature \
+     (OpenCV's calib3d) was left out — build gcnloc-depth itself (cargo build --release -p \
+     gcnloc-depth, or --workspace)";
+
 /// Depth from a rectified stereo pair: disparity by semi-global block matching, then
 /// 1 / disparity mapped to 0 (near) .. 255 (far) between the same percentiles as the
 /// monocular model. Pixels without a match (disparity ≤ 0: no texture, occlusions, sky) are
 /// drawn 255, far.
 pub struct StereoDepth {
-    sgbm: opencv::core::Ptr<opencv::calib3d::StereoSGBM>,
+    sgbm: Matcher,
     settings: StereoSettings,
     pct: Percentiles,
     scratch: Vec<f32>,
@@ -253,8 +268,16 @@ impl StereoDepth {
         if !(settings.scale > 0.0 && settings.scale <= 1.0) {
             return Err(bad(format!("scale {} is not in (0, 1]", settings.scale)));
         }
-        let b = settings.block_size;
+        if !HAS_STEREO {
+            return Err(bad(NO_STEREO.to_string()));
+        }
+        #[cfg(not(feature = "stereo"))]
+        #[allow(clippy::let_unit_value)]
+        let sgbm: Matcher = ();
         // The usual smoothness penalties for 3 channels: 8·3·b² and 32·3·b².
+        #[cfg(feature = "stereo")]
+        let b = settings.block_size;
+        #[cfg(feature = "stereo")]
         let sgbm = opencv::calib3d::StereoSGBM::create(
             0,
             settings.num_disparities,
@@ -276,6 +299,20 @@ impl StereoDepth {
         })
     }
 
+    /// The matcher's disparity of a pair at its resolution (16-bit fixed point).
+    #[cfg(feature = "stereo")]
+    fn match_pair(&mut self, l: &Mat, r: &Mat) -> Result<Mat, DepthError> {
+        let mut disp16 = Mat::default();
+        opencv::calib3d::StereoMatcherTrait::compute(&mut self.sgbm, l, r, &mut disp16)?;
+        Ok(disp16)
+    }
+
+    #[cfg(not(feature = "stereo"))]
+    fn match_pair(&mut self, _l: &Mat, _r: &Mat) -> Result<Mat, DepthError> {
+        let () = self.sgbm;
+        Err(DepthError::Stereo(NO_STEREO.to_string()))
+    }
+
     /// Disparity of the left image, pixels at the frame's resolution, row-major
     /// (`height × width`); NaN where there is no match.
     pub fn disparity(
@@ -285,14 +322,12 @@ impl StereoDepth {
         width: u32,
         height: u32,
     ) -> Result<Vec<f32>, DepthError> {
-        use opencv::calib3d::StereoMatcherTrait;
         let sw = ((width as f64 * self.settings.scale).round() as u32).max(1);
         let sh = ((height as f64 * self.settings.scale).round() as u32).max(1);
         let (mut l, mut r) = (Mat::default(), Mat::default());
         model::resize_rgb(left, width, height, sw, sh, &mut l)?;
         model::resize_rgb(right, width, height, sw, sh, &mut r)?;
-        let mut disp16 = Mat::default();
-        self.sgbm.compute(&l, &r, &mut disp16)?;
+        let disp16 = self.match_pair(&l, &r)?;
         // Fixed point with 4 fractional bits, at the matching resolution.
         let mut small = Mat::default();
         disp16.convert_to(
@@ -395,6 +430,7 @@ mod tests {
     }
 
     #[test]
+    #[cfg(feature = "stereo")]
     fn stereo_finds_the_shift_and_near_is_darker_than_far() {
         // SGBM leaves the leftmost num_disparities columns (at its resolution) unmatched:
         // the regions below keep clear of them.

@@ -109,6 +109,12 @@ enum Cmd {
         /// One JSON object (the default is a summary).
         #[arg(long)]
         json: bool,
+        /// Instead: one message of every kind (frames, rank vectors, image lists, a graph, a
+        /// localization, a stats report) as gcnloc lays it out in shared memory, header and
+        /// payload bytes in hex beside the values they were made from — to test a client's
+        /// decoders against (JSON).
+        #[arg(long, conflicts_with = "json")]
+        samples: bool,
     },
     /// Record the topics of a running pipeline (namespace) into an MCAP file until SIGINT,
     /// SIGTERM or --seconds: images as Foxglove RawImage, vectors, graphs and localizations
@@ -218,6 +224,12 @@ enum MapCmd {
     /// found it —, `class`). See
     /// docs/protocol.md.
     Info(map_info::MapInfoArgs),
+    /// Write the map's frames and attribute images as PNG files (`<out>/<attribute>/<position>.png`,
+    /// the position in `map info`'s `frames`), made as the live pipeline makes them: the
+    /// frame as the source publishes it, the attribute images by the filters' code with the
+    /// bundle's settings. An outside teacher describes these (docs/clients.md). Prints the
+    /// files as JSON.
+    Images(tools::map_images::MapImagesArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -387,6 +399,15 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
             ),
         ),
         Cmd::Map {
+            which: MapCmd::Images(args),
+        } => (
+            "map images",
+            done(
+                tools::map_images::run(&args).map(|m| print_json(&m)),
+                CommandError::BadInput,
+            ),
+        ),
+        Cmd::Map {
             which: MapCmd::Info(args),
         } => (
             "map info",
@@ -398,11 +419,12 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
                 CommandError::BadInput,
             ),
         ),
-        Cmd::Protocol { json } => {
+        Cmd::Protocol { json, samples } => {
             let p = gcnloc_shared::protocol::protocol();
-            match json {
-                true => print_json(&p),
-                false => print!("{}", tools::protocol::summary(&p)),
+            match (json, samples) {
+                (_, true) => print_json(&tools::protocol::samples()),
+                (true, false) => print_json(&p),
+                (false, false) => print!("{}", tools::protocol::summary(&p)),
             }
             ("protocol", Ok(0))
         }

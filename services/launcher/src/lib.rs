@@ -528,8 +528,14 @@ impl Ctx<'_> {
         let workdir = &self.pipeline.workdir;
         let (binary, own_args): (PathBuf, &[String]) = match inst.kind.command.split_first() {
             // A program given with a path runs from the pipeline file's folder, as its
-            // arguments do; a bare name is looked up on PATH.
-            Some((program, rest)) if program.contains('/') => (workdir.join(program), rest),
+            // arguments do; a bare name is looked up on PATH. Absolute: a relative program
+            // path is taken from the child's working folder, which is already `workdir`
+            // (`pipelines/../.venv/bin/python` from `pipelines/` was not found).
+            Some((program, rest)) if program.contains('/') => (
+                std::path::absolute(workdir.join(program))
+                    .unwrap_or_else(|_| workdir.join(program)),
+                rest,
+            ),
             Some((program, rest)) => (PathBuf::from(program), rest),
             None => (self.opts.bin_dir.join(inst.kind.binary), &[]),
         };

@@ -154,6 +154,17 @@ impl DatasetError {
     }
 }
 
+/// Opens the image file of one frame of the dataset `spec` as that dataset's reader does
+/// ([`FrameReader::image`]: a RobotCar frame is a Bayer mosaic, demosaiced and cropped),
+/// without opening the dataset itself — a map bundle names its frames by path, and its
+/// dataset spec may be relative to wherever the bundle was built.
+pub fn open_frame(spec: &str, path: &Path) -> Result<PendingImage, ImageError> {
+    match spec.split_once(':') {
+        Some(("robotcar", _)) => PendingImage::open_bayer_gbrg(path, Crop::ROBOTCAR),
+        _ => PendingImage::open(path),
+    }
+}
+
 /// Opens the dataset named by `spec` (see the module docs).
 pub fn open(spec: &str) -> Result<Box<dyn FrameReader>, DatasetError> {
     let (kind, rest) = match spec.split_once(':') {

@@ -149,6 +149,10 @@ fn in_process(a: &BenchArgs, rgb: &[u8], sizes: &[WorkSize]) -> Result<Vec<Row>,
         a.frames,
     ));
 
+    if !gcnloc_depth::HAS_STEREO {
+        say(gcnloc_depth::NO_STEREO);
+        return Ok(rows);
+    }
     say("stereo depth in process");
     // Cost only: the frame and a copy shifted by 8 px stand in for a rectified pair.
     let shifted: Vec<u8> = (0..(W * H) as usize)

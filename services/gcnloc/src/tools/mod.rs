@@ -6,6 +6,7 @@
 pub mod cache;
 pub mod dataset_info;
 pub mod foxglove;
+pub mod map_images;
 pub mod map_info;
 pub mod protocol;
 pub mod record;
