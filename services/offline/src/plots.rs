@@ -34,13 +34,27 @@ pub struct Bars {
 /// Size of every plot, pixels.
 pub const SIZE: (u32, u32) = (1200, 600);
 
+/// Draws into an RGB buffer and writes it as PNG with the `image` crate the rest of gcnloc
+/// uses (plotters' own encoder would build a second, older `image`).
+fn write_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<(), BoxError> {
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    draw(BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area())
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    image::save_buffer(path, &rgb, size.0, size.1, image::ColorType::Rgb8)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(())
+}
+
 /// Writes `<stem>.png` and `<stem>.svg`.
 pub fn bar_chart(stem: &Path, bars: &Bars) -> Result<(), BoxError> {
     register_font();
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
-    draw(BitMapBackend::new(&png, SIZE).into_drawing_area(), bars)
-        .map_err(|e| format!("{}: {e}", png.display()))?;
+    write_png(&png, SIZE, |area| draw(area, bars))?;
     draw(SVGBackend::new(&svg, SIZE).into_drawing_area(), bars)
         .map_err(|e| format!("{}: {e}", svg.display()))?;
     Ok(())
@@ -138,8 +152,7 @@ pub fn line_chart(stem: &Path, lines: &Lines) -> Result<(), BoxError> {
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
     let size = (800, 700);
-    draw_lines(BitMapBackend::new(&png, size).into_drawing_area(), lines)
-        .map_err(|e| format!("{}: {e}", png.display()))?;
+    write_png(&png, size, |area| draw_lines(area, lines))?;
     draw_lines(SVGBackend::new(&svg, size).into_drawing_area(), lines)
         .map_err(|e| format!("{}: {e}", svg.display()))?;
     Ok(())
