@@ -4,9 +4,9 @@
 #   2. builds the map of the bundled Nordland *summer* frames with the teacher (HOG on RGB,
 #      Canny and segmentation images) — gcnloc build-map;
 #   3. trains the default student on the map — gcnloc train;
-#   4. runs the whole multi-process pipeline (source, canny, segment ×2, teacher, graph,
-#      gcn) on the winter frames — gcnloc run pipelines/localize.toml — with live progress
-#      and the live accuracy table (teacher per attribute, student);
+#   4. runs the multi-process pipeline of the default student (source, canny, teacher on RGB
+#      and Canny, graph, gcn) on the winter frames — gcnloc run pipelines/localize.toml —
+#      with live progress and the live accuracy table (teacher per attribute, student);
 #   5. evaluates every method on the same winter sequences offline — gcnloc eval: the
 #      teacher (single view and its vote), SeqSLAM (thumbnails, and over the teacher's
 #      distances) and students on SVSL and MVIL graphs — ending with the accuracy table and
@@ -18,7 +18,7 @@ cd "$(dirname "$0")/.."
 step() { printf '\n== %s\n' "$*"; }
 
 step "1/5 system packages and release build"
-scripts/setup.sh
+scripts/setup.sh --system
 # Only what the demo runs: the gcnloc command and the services of pipelines/localize.toml
 # (not the bridge, whose Zenoh is a third of a full build, nor the depth service, whose stereo
 # matching needs three more OpenCV modules): 4 min instead of 8 on 2 cores

@@ -5,8 +5,11 @@
 # Python environment .venv at the repository's root: the suite's pinned packages
 # (tests/requirements.txt: the iceoryx2 binding, numpy, pillow, the outside readers mcap and
 # websockets, pytest) and the Python client (clients/python, editable). Safe to run twice;
-# prints nothing when everything is already there.
+# prints nothing when everything is already there. With --system, only the system packages
+# (scripts/demo.sh: the demo needs no Python).
 set -euo pipefail
+system_only=false
+[ "${1:-}" = "--system" ] && system_only=true
 root="$(cd "$(dirname "$0")/.." && pwd)"
 
 packages=(libopencv-dev clang libclang-dev pkg-config python3 python3-venv graphviz)
@@ -35,7 +38,7 @@ for p in "${packages[@]}"; do
   fi
 done
 if [ ${#missing[@]} -eq 0 ]; then
-  python_env
+  $system_only || python_env
   exit 0
 fi
 
@@ -49,5 +52,5 @@ echo "setup.sh: installing ${missing[*]} (apt)" >&2
 export DEBIAN_FRONTEND=noninteractive
 $sudo apt-get update -qq
 $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
-python_env
+$system_only || python_env
 echo "setup.sh: done" >&2

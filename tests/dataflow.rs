@@ -114,12 +114,15 @@ fn every_shipped_pipeline_checks_lists_its_edges_and_draws() {
     assert!(edge("images/rgb", "teacher", "graph"), "{localize}");
     assert!(edge("images/canny", "teacher", "graph"), "{localize}");
     assert!(edge("graph", "graph", "gcn"), "{localize}");
-    // Its segment entries feed nothing the default student reads (issue 29): said.
-    assert_eq!(
-        localize["needless"],
-        serde_json::json!(["segment"]),
-        "{localize}"
-    );
+    // It runs only what the default student reads (issue 29): nothing needless, no segment.
+    assert_eq!(localize["needless"], serde_json::json!([]), "{localize}");
+    assert!(!edge("frame/segment", "segment", "teacher"), "{localize}");
+    // The K = 3 localizer's segment entries feed nothing the default student reads: said.
+    let (_, k3) = checked
+        .iter()
+        .find(|(n, _)| n == "localize-k3.toml")
+        .expect("pipelines/localize-k3.toml among the shipped pipelines");
+    assert_eq!(k3["needless"], serde_json::json!(["segment"]), "{k3}");
     assert!(
         checked.len() >= 6,
         "{:?}",
