@@ -381,6 +381,142 @@ fn a_run_recorded_to_mcap_reads_back_with_the_mcap_package() {
     assert_no_shm_left(&ns);
 }
 
+/// A recorder on its own, beside a pipeline.
+fn recorder(ns: &gcnloc_shared::topics::Namespace, out: &Path) -> Proc {
+    Proc::spawn(
+        Command::new(bin("gcnloc"))
+            .args(["record", "--namespace", ns.as_str(), "--out"])
+            .arg(out),
+    )
+}
+
+fn paced_canny_pipeline(ns: &gcnloc_shared::topics::Namespace, frames: usize) -> String {
+    canny_pipeline(ns, frames).replace(
+        "\"--end\"",
+        "\"--rate\", \"10\", \"--end\"",
+    )
+}
+
+/// Issue 28, point 4: a recording keeps what it got. A recorder killed (SIGKILL) 3.5 s into
+/// a run at 10 frames/s has finished a chunk every second: `gcnloc record --recover` makes a
+/// complete file of every message of its complete chunks (which the registry's `mcap` package
+/// reads), and `gcnloc replay` reads the damaged file itself, saying what it recovered. A
+/// second recorder given the same --out writes `run.1.mcap` and leaves the first untouched.
+#[test]
+fn a_killed_recorder_keeps_all_but_its_last_second_and_nothing_is_truncated() {
+    let dir = temp_dir("killed-recorder");
+    let ns = unique_namespace("killrec");
+    let file = dir.join("run.mcap");
+    let watch = StatsWatch::open(&ns);
+    let rec = recorder(&ns, &file);
+    watch.wait_for("the recorder", Duration::from_secs(30), |m| {
+        m.service_name() == "record"
+    });
+    let pipeline = dir.join("paced.toml");
+    std::fs::write(&pipeline, paced_canny_pipeline(&ns, 60)).unwrap();
+    let run = launch(&pipeline, &[]);
+    std::thread::sleep(Duration::from_millis(3500));
+    unsafe {
+        libc::kill(rec.pid() as i32, libc::SIGKILL);
+    }
+    let out = rec.finish(Duration::from_secs(10));
+    assert_eq!(out.status.code(), None, "killed: {}", text(&out.stderr));
+    run.finish(Duration::from_secs(60));
+    drop(watch);
+    let kept = std::fs::read(&file).unwrap();
+    // What the killed recorder left: read by the replay, which says so.
+    let replay = Command::new(bin("gcnloc"))
+        .args(["replay", "--namespace", ns.as_str(), "--ports"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(replay.status.success(), "{}", text(&replay.stderr));
+    assert!(
+        text(&replay.stderr).contains("a recorder that was killed"),
+        "{}",
+        text(&replay.stderr)
+    );
+    let fixed = dir.join("fixed.mcap");
+    let out = Command::new(bin("gcnloc"))
+        .args(["record", "--recover"])
+        .arg(&file)
+        .arg("--out")
+        .arg(&fixed)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let got = read_mcap(&fixed);
+    let (rgb, canny) = (
+        got["counts"]["frame/rgb"].as_u64().unwrap_or(0),
+        got["counts"]["frame/canny"].as_u64().unwrap_or(0),
+    );
+    // 3.5 s at 10 frames/s, less at most the last second and the start: at least 15 frames.
+    assert!(rgb >= 15 && rgb <= 40, "{got}");
+    assert!(canny > 0, "{got}");
+    assert!(
+        text(&out.stderr).contains(&format!("recovered {} messages", rgb + canny)),
+        "{}",
+        text(&out.stderr)
+    );
+    // A second recorder with the same --out: a new file beside it, the first untouched.
+    let second = Command::new(bin("gcnloc"))
+        .args(["record", "--namespace", ns.as_str(), "--seconds", "0.3", "--out"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(second.status.success(), "{}", text(&second.stderr));
+    assert!(text(&second.stderr).contains("run.1.mcap"), "{}", text(&second.stderr));
+    assert!(dir.join("run.1.mcap").is_file());
+    assert_eq!(std::fs::read(&file).unwrap(), kept, "run.mcap was changed");
+    assert_no_shm_left(&ns);
+}
+
+/// Issue 28, point 4: a recorder that runs out of room (here its file-size limit,
+/// RLIMIT_FSIZE through util-linux's `prlimit`, as a full disk would) says "no space left on
+/// <file>", exits 2 and is not restarted into the same failure; the pipeline goes on without
+/// it and the run ends degraded (exit 3) naming it, every frame delivered.
+#[test]
+fn a_recorder_out_of_room_gives_up_and_the_run_goes_on_degraded() {
+    let dir = temp_dir("full-recorder");
+    let ns = unique_namespace("fullrec");
+    let file = dir.join("run.mcap");
+    let limit: u64 = 64 * 1024;
+    let recorder = format!(
+        "[[service]]\nname = \"small-disk-recorder\"\ncommand = [\"prlimit\", \"--fsize={limit}\", {:?}, \"record\", \"--out\", {:?}]\ninputs = [\"frame/rgb\", \"frame/canny\"]\n",
+        bin("gcnloc").to_str().unwrap(),
+        file.to_str().unwrap()
+    );
+    let pipeline = dir.join("paced.toml");
+    std::fs::write(&pipeline, canny_pipeline(&ns, 200) + &recorder).unwrap();
+    let summary = dir.join("summary.json");
+    let out = Proc::spawn(
+        Command::new(bin("gcnloc"))
+            .arg("run")
+            .arg(&pipeline)
+            .arg("--summary-json")
+            .arg(&summary),
+    )
+    .finish(Duration::from_secs(120));
+    let all = format!("{}{}", text(&out.stdout), text(&out.stderr));
+    assert_eq!(out.status.code(), Some(3), "{all}");
+    let v = read_json(&summary);
+    let row = summary_row(&v, "services", "service", "small-disk-recorder");
+    assert_eq!(row["restarts"], 0, "{v}");
+    let why = row["gave_up"].as_str().unwrap_or_default();
+    assert!(why.contains(&format!("no space left on {}", file.display())), "{v}");
+    assert!(
+        array(&v, "degraded")
+            .iter()
+            .any(|d| d.as_str().unwrap_or("").contains("small-disk-recorder#0 gave up")),
+        "{v}"
+    );
+    assert!(std::fs::metadata(&file).unwrap().len() <= limit);
+    for topic in ["frame/rgb", "frame/canny"] {
+        assert_eq!(summary_row(&v, "topics", "topic", topic)["received"], 200, "{v}");
+    }
+    assert_no_shm_left(&ns);
+}
+
 /// A one-host run the replay and bridge tests compare with: a map of the first 60 bundled
 /// summer frames (rgb, canny) with its student, and a recording of a live run of the first 60
 /// winter frames (source, canny, teacher, graph, student). Made once per test binary.
@@ -609,5 +745,60 @@ fn the_live_view_speaks_foxglove_websocket_to_an_outside_client() {
         assert_eq!(got["counts"][topic], taken, "{topic}: {got}\n{said}");
     }
     drop(watch);
+    assert_no_shm_left(&ns);
+}
+
+/// Issue 28, points 1 and 2: nothing listens unasked, and nothing asked for is ignored. A
+/// bridge or viewer told to listen beyond this host without `--insecure`, a bridge given no
+/// link at all, and a Zenoh configuration asking for what this build cannot apply
+/// (user/password, TLS) are refused with exit 2, saying why and what to do.
+#[test]
+fn listeners_beyond_the_host_and_settings_the_build_cannot_apply_are_refused() {
+    let ns = unique_namespace("insecure");
+    let dir = temp_dir("insecure");
+    let bridge = |args: &[&str]| {
+        Command::new(bin("gcnloc-bridge"))
+            .args(args)
+            .args(["--namespace", ns.as_str()])
+            .output()
+            .unwrap()
+    };
+    let refused = |out: std::process::Output, what: &str| {
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{what}: {err}");
+        assert!(err.contains(what), "{what}: {err}");
+    };
+    refused(
+        bridge(&["out", "--topics", "frame/rgb", "--listen", "tcp/0.0.0.0:0"]),
+        "--insecure",
+    );
+    refused(bridge(&["in", "--listen", "tcp/[::]:0"]), "--insecure");
+    refused(bridge(&["in"]), "give the link");
+    for (body, what) in [
+        (
+            r#"{connect: {endpoints: ["tcp/127.0.0.1:1"]}, transport: {auth: {usrpwd: {user: "robot", password: "secret"}}}}"#,
+            "transport/auth/usrpwd/user",
+        ),
+        (
+            r#"{listen: {endpoints: ["tls/127.0.0.1:0"]}}"#,
+            "the endpoint tls/127.0.0.1:0",
+        ),
+        (
+            r#"{connect: {endpoints: ["tcp/127.0.0.1:1"]}, transport: {link: {tls: {root_ca_certificate: "ca.pem"}}}}"#,
+            "transport/link/tls/root_ca_certificate",
+        ),
+    ] {
+        let config = dir.join("zenoh.json5");
+        std::fs::write(&config, body).unwrap();
+        refused(
+            bridge(&["in", "--zenoh-config", config.to_str().unwrap()]),
+            what,
+        );
+    }
+    let view = Command::new(bin("gcnloc"))
+        .args(["view", "--namespace", ns.as_str(), "--listen", "0.0.0.0:0"])
+        .output()
+        .unwrap();
+    refused(view, "--insecure");
     assert_no_shm_left(&ns);
 }

@@ -28,6 +28,7 @@ pub mod geo;
 pub mod graph;
 pub mod map;
 pub mod messages;
+pub mod net;
 pub mod nodes;
 pub mod places;
 pub mod protocol;

@@ -16,10 +16,19 @@ pub struct LinkArgs {
     /// A Zenoh endpoint to connect to, e.g. tcp/192.168.1.20:7447 (repeatable).
     #[arg(long)]
     pub connect: Vec<String>,
-    /// A Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
+    /// A Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable). Only on this
+    /// host (loopback) unless --insecure: this build authenticates no peer.
     #[arg(long)]
     pub listen: Vec<String>,
-    /// A Zenoh configuration file (JSON5); --connect and --listen add to it.
+    /// Listen beyond this host (tcp/0.0.0.0:7447, a LAN address) although this build has no
+    /// authentication or encryption (Zenoh's TCP transport only): anyone who reaches the port
+    /// can put frames into the pipeline. For a trusted network, or a link tunnelled
+    /// otherwise (an SSH tunnel, a VPN); docs/deployment.md, "Security".
+    #[arg(long)]
+    pub insecure: bool,
+    /// A Zenoh configuration file (JSON5); --connect and --listen add to it. Settings this
+    /// build cannot apply (TLS, QUIC or other transports, user/password or public-key
+    /// authentication) are refused, not ignored.
     #[arg(long)]
     pub zenoh_config: Option<PathBuf>,
     /// The first part of every Zenoh key, the same on both sides: two links on one Zenoh
@@ -52,12 +61,111 @@ pub fn open_session(link: &LinkArgs) -> Result<zenoh::Session, Failure> {
             set(key, json!(list).to_string(), option)?;
         }
     }
-    if !link.connect.is_empty() || !link.listen.is_empty() {
-        set("scouting/multicast/enabled", "false".into(), "scouting")?;
+    let endpoints = |key: &str| -> Vec<String> {
+        config
+            .get_json(key)
+            .ok()
+            .and_then(|j| serde_json::from_str::<Value>(&j).ok())
+            .map(|v| endpoint_strings(&v))
+            .unwrap_or_default()
+    };
+    // Zenoh's default (a peer listens on tcp/[::]:0, every interface) is not a listener
+    // anybody asked for: it is replaced by none below.
+    let defaults = zenoh::Config::default();
+    let given = |key: &str| config.get_json(key).ok() != defaults.get_json(key).ok();
+    let listen = match given("listen/endpoints") {
+        true => endpoints("listen/endpoints"),
+        false => Vec::new(),
+    };
+    let connect = endpoints("connect/endpoints");
+    if link.zenoh_config.is_none() && link.listen.is_empty() && link.connect.is_empty() {
+        return Err(Failure::bad_input(
+            "give the link: --connect tcp/HOST:PORT or --listen tcp/127.0.0.1:PORT (or \
+             --zenoh-config FILE); a bridge no longer listens on every interface and answers \
+             multicast scouting unasked",
+        ));
     }
+    refuse_what_this_build_cannot_apply(&config, &listen, &connect)?;
+    if let Some(open) = listen.iter().find(|e| !gcnloc_shared::net::stays_on_host(e)) {
+        if !link.insecure {
+            return Err(Failure::bad_input(format!(
+                "listening on {open} would let anyone who reaches it put frames into the \
+                 pipeline, and this build authenticates no peer (Zenoh's TCP transport only): \
+                 listen on loopback (tcp/127.0.0.1:PORT) and reach it through an SSH tunnel or \
+                 a VPN, or give --insecure on a network you trust (docs/deployment.md, \
+                 \"Security\")"
+            )));
+        }
+        eprintln!("gcnloc-bridge: listening on {open} without authentication (--insecure)");
+    }
+    // Nothing listens unasked: no listener but those given (a Zenoh peer otherwise listens
+    // on every interface at a random port), no multicast scouting.
+    let mut set = |key: &str, value: String, option: &str| {
+        config
+            .insert_json5(key, &value)
+            .map_err(|e| bad(&format!("{option} {value}"), &e))
+    };
+    if listen.is_empty() {
+        set("listen/endpoints", "[]".into(), "listen")?;
+    }
+    set("scouting/multicast/enabled", "false".into(), "scouting")?;
     zenoh::open(config)
         .wait()
         .map_err(|e| bad("cannot open the Zenoh session (--connect/--listen)", &e))
+}
+
+/// The endpoint strings of a Zenoh `endpoints` setting: a list, or a map of lists per mode.
+fn endpoint_strings(v: &Value) -> Vec<String> {
+    match v {
+        Value::String(s) => vec![s.clone()],
+        Value::Array(a) => a.iter().flat_map(endpoint_strings).collect(),
+        Value::Object(o) => o.values().flat_map(endpoint_strings).collect(),
+        _ => Vec::new(),
+    }
+}
+
+/// A configuration asking for what this build does not have is an error naming the setting,
+/// never a link silently weaker than asked: this build has Zenoh's TCP transport only, no TLS,
+/// QUIC or other links, no user/password or public-key authentication.
+fn refuse_what_this_build_cannot_apply(
+    config: &zenoh::Config,
+    listen: &[String],
+    connect: &[String],
+) -> Result<(), Failure> {
+    let refuse = |what: String| {
+        Failure::bad_input(format!(
+            "{what}: this build of gcnloc-bridge has Zenoh's TCP transport only, without TLS \
+             or authentication, and would not apply it (docs/deployment.md, \"Security\")"
+        ))
+    };
+    for e in listen.iter().chain(connect) {
+        if !e.starts_with("tcp/") {
+            return Err(refuse(format!("the endpoint {e}")));
+        }
+    }
+    for key in [
+        "transport/auth/usrpwd/user",
+        "transport/auth/usrpwd/password",
+        "transport/auth/usrpwd/dictionary_file",
+        "transport/auth/pubkey/public_key_pem",
+        "transport/auth/pubkey/private_key_pem",
+        "transport/auth/pubkey/public_key_file",
+        "transport/auth/pubkey/private_key_file",
+        "transport/link/tls/root_ca_certificate",
+        "transport/link/tls/listen_private_key",
+        "transport/link/tls/listen_certificate",
+        "transport/link/tls/connect_private_key",
+        "transport/link/tls/connect_certificate",
+        "transport/link/tls/enable_mtls",
+    ] {
+        let set = config
+            .get_json(key)
+            .is_ok_and(|j| !matches!(j.trim(), "null" | "false" | ""));
+        if set {
+            return Err(refuse(format!("the setting {key}")));
+        }
+    }
+    Ok(())
 }
 
 pub fn zenoh_failure(what: &str) -> impl Fn(zenoh::Error) -> Failure + '_ {

@@ -214,6 +214,9 @@ struct Instance {
     /// The current process's last lines of output.
     log: Arc<Mutex<VecDeque<String>>>,
     bar: Option<ProgressBar>,
+    /// Why an observer stopped for good during the run (a recorder whose disk is full): the
+    /// run went on without it, degraded.
+    gave_up: Option<String>,
 }
 
 impl Instance {
@@ -296,6 +299,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
                 incarnations: Vec::new(),
                 log: Arc::new(Mutex::new(VecDeque::new())),
                 bar: None,
+                gave_up: None,
             });
         }
     }
@@ -914,6 +918,23 @@ impl Ctx<'_> {
             }
             if status.code() == Some(EXIT_BAD_INPUT) {
                 let lines = inst.log_lines();
+                // An observer (it writes nothing the pipeline reads: a recorder, a viewer, a
+                // logger) that gives up on bad input it met while running — a recorder whose
+                // disk is full — is not restarted into the same failure and holds nobody
+                // back: the run goes on without it, and ends degraded naming it.
+                let writes_nothing = self.plan.nodes[inst.node].ports.outputs().next().is_none();
+                let observer = writes_nothing
+                    && (matches!(inst.kind.name, "record" | "view") || inst.kind.is_outside());
+                if observer && matches!(inst.phase, Phase::Ready) {
+                    let why = lines.last().cloned().unwrap_or_else(|| "(no message)".into());
+                    self.console.line(&format!(
+                        "gcnloc run: {} gave up (exit 2), not restarted; the run goes on: {why}",
+                        inst.label
+                    ));
+                    inst.gave_up = Some(why);
+                    inst.phase = Phase::Stopped;
+                    continue;
+                }
                 return Err(RunError::BadInput {
                     label: inst.label.clone(),
                     message: if lines.is_empty() {

@@ -50,6 +50,9 @@ pub struct ServiceSummary {
     pub counted_by_launcher: u32,
     pub p50_us: f32,
     pub p99_us: f32,
+    /// Why it stopped for good during the run (an observer that gave up: a full disk).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gave_up: Option<String>,
 }
 
 #[derive(Debug, Serialize)]
@@ -96,6 +99,7 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
                 counted_by_launcher,
                 p50_us: i.current().map_or(0.0, |s| s.total_p50_us),
                 p99_us: i.current().map_or(0.0, |s| s.total_p99_us),
+                gave_up: i.gave_up.clone(),
             }
         })
         .collect();
@@ -159,6 +163,9 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
         }
     }
     for s in &services {
+        if let Some(why) = &s.gave_up {
+            degraded.push(format!("{}#{} gave up: {why}", s.service, s.instance));
+        }
         if s.restarts > 0 {
             degraded.push(format!(
                 "{}#{} restarted {} times",

@@ -2,6 +2,14 @@
 //! ROS 2 bags and Foxglove), streamed to disk in zstd-compressed chunks, with the summary
 //! and index written when it stops (SIGINT, SIGTERM or --seconds).
 //!
+//! A recording keeps what it got: a chunk reaches the disk at least once a second (a
+//! recorder killed loses at most its last second, and `gcnloc replay` reads every complete
+//! chunk of a file without a summary); an existing file is never truncated — a recorder
+//! restarted with the same `--out` (or run twice) writes `run.1.mcap`, `run.2.mcap`, …
+//! beside it; a full disk (or file-size limit) stops the recording with "no space left on
+//! <file>", the summary written when it fits, exit 2 (not restarted into the same failure).
+//! `--recover FILE` rewrites what a killed recorder left as a complete file.
+//!
 //! Encodings, all JSON with a JSON schema, so any MCAP reader decodes them: [`super::foxglove`]
 //! (Foxglove's `foxglove.RawImage` for images, which Foxglove shows).
 //!
@@ -18,7 +26,7 @@ use gcnloc_shared::transport::FrameInput;
 
 use std::collections::BTreeMap;
 use std::io::BufWriter;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 #[derive(clap::Args, Debug)]
@@ -39,6 +47,48 @@ pub struct RecordArgs {
     /// recording is complete, and a recorder that cannot keep up slows the pipeline down.
     #[arg(long)]
     pub lossy: bool,
+    /// Instead of recording: read FILE, a recording whose recorder was killed (no summary,
+    /// an unfinished last chunk), and write every message of its complete chunks to --out as
+    /// a complete recording (summary and index), saying how many it recovered.
+    #[arg(long, value_name = "FILE")]
+    pub recover: Option<PathBuf>,
+}
+
+/// How often the chunk being written is finished and flushed to the disk.
+const FLUSH_EVERY: Duration = Duration::from_secs(1);
+
+/// `path`, or the first of `<stem>.1.<ext>`, `<stem>.2.<ext>`, … that does not exist when
+/// `path` does: a recording is never truncated.
+pub fn free_path(path: &Path) -> PathBuf {
+    if !path.exists() {
+        return path.to_path_buf();
+    }
+    let stem = path.file_stem().unwrap_or_default().to_string_lossy().into_owned();
+    let ext = path.extension().map(|e| e.to_string_lossy().into_owned());
+    (1..)
+        .map(|n| {
+            path.with_file_name(match &ext {
+                Some(ext) => format!("{stem}.{n}.{ext}"),
+                None => format!("{stem}.{n}"),
+            })
+        })
+        .find(|p| !p.exists())
+        .expect("a free name")
+}
+
+/// The write error `e` of `file` as a recorder says it: "no space left on <file>" for a full
+/// disk or the process's file-size limit (which is bad input: restarting cannot help), else
+/// the error itself (fatal: the launcher restarts the recorder, into a new file).
+fn write_failure(file: &Path, e: &mcap::McapError) -> Failure {
+    if let mcap::McapError::Io(io) = e {
+        if matches!(io.raw_os_error(), Some(libc::ENOSPC) | Some(libc::EFBIG)) {
+            return Failure::bad_input(format!(
+                "no space left on {} ({io}): recording stopped",
+                file.display()
+            ));
+        }
+    }
+    Failure::fatal(format!("{}: {e}", file.display()))
 }
 
 pub fn run(a: &RecordArgs) -> Result<(), Failure> {
@@ -59,9 +109,25 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         ports.print();
         return Ok(());
     }
-    let file = std::fs::File::create(&a.out)
-        .map_err(|e| Failure::bad_input(format!("{}: {e}", a.out.display())))?;
-    let failed = |e: &dyn std::fmt::Display| Failure::fatal(format!("{}: {e}", a.out.display()));
+    if let Some(damaged) = &a.recover {
+        return recover(damaged, &a.out);
+    }
+    // A file-size limit makes a write fail with EFBIG instead of killing the process.
+    // SAFETY: setting a signal's disposition to "ignore" has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
+    let out = free_path(&a.out);
+    if out != a.out {
+        eprintln!(
+            "gcnloc record: {} exists: recording into {} (a recording is never truncated)",
+            a.out.display(),
+            out.display()
+        );
+    }
+    let file = std::fs::File::create(&out)
+        .map_err(|e| Failure::bad_input(format!("{}: {e}", out.display())))?;
+    let failed = |e: &mcap::McapError| write_failure(&out, e);
     let mut writer = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .profile("")
@@ -93,13 +159,14 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         "gcnloc record: {} topics of namespace {} into {}",
         inputs.len(),
         a.service.namespace.as_str(),
-        a.out.display()
+        out.display()
     );
     rt.ready()?;
     let until = a
         .seconds
         .map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
     let mut sequence = 0u32;
+    let (mut last_flush, mut unflushed) = (Instant::now(), false);
     // After a stop request, what still waits on the topics is written too: passes over the
     // inputs go on until one finds them all empty.
     let mut draining = false;
@@ -123,9 +190,10 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
                         log_time: h.stamp_ns,
                         publish_time: now_ns(),
                     };
-                    writer
-                        .write_to_known_channel(&header, &data)
-                        .map_err(|e| failed(&e))?;
+                    if let Err(e) = writer.write_to_known_channel(&header, &data) {
+                        return Err(stop_on(writer, &out, &e, &mut rt, &inputs));
+                    }
+                    unflushed = true;
                     sequence = sequence.wrapping_add(1);
                     rt.processed(started, h.frame_id);
                     rt.published(h.frame_id);
@@ -140,19 +208,78 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         if draining && idle {
             break;
         }
+        if unflushed && last_flush.elapsed() >= FLUSH_EVERY {
+            if let Err(e) = writer.flush() {
+                return Err(stop_on(writer, &out, &e, &mut rt, &inputs));
+            }
+            (last_flush, unflushed) = (Instant::now(), false);
+        }
         if idle {
             std::thread::sleep(Duration::from_millis(1));
         }
         let refs: Vec<&FrameInput> = inputs.iter().map(|(_, i, _)| i).collect();
         rt.tick(&refs)?;
     }
-    writer.finish().map_err(|e| failed(&e))?;
+    if let Err(e) = writer.finish() {
+        return Err(stop_on(writer, &out, &e, &mut rt, &inputs));
+    }
     eprintln!(
         "gcnloc record: wrote {} messages to {}",
         sequence,
-        a.out.display()
+        out.display()
     );
     let refs: Vec<&FrameInput> = inputs.iter().map(|(_, i, _)| i).collect();
     rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &refs)?;
+    Ok(())
+}
+
+/// A write failed: the summary is written if it still fits (what was written stays readable
+/// either way: `gcnloc replay` reads the complete chunks), the last report sent, and the
+/// failure returned.
+fn stop_on(
+    mut writer: mcap::Writer<BufWriter<std::fs::File>>,
+    out: &Path,
+    e: &mcap::McapError,
+    rt: &mut ServiceRuntime,
+    inputs: &[(Topic, FrameInput, u16)],
+) -> Failure {
+    let failure = write_failure(out, e);
+    let summary = match writer.finish() {
+        Ok(_) => "its summary and index written",
+        Err(_) => "no room for its summary: gcnloc replay reads its complete chunks",
+    };
+    eprintln!("gcnloc record: {failure}; {} ({summary})", out.display());
+    let refs: Vec<&FrameInput> = inputs.iter().map(|(_, i, _)| i).collect();
+    let _ = rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &refs);
+    failure
+}
+
+/// `gcnloc record --recover`: the messages of `damaged`'s complete chunks, with their
+/// schemas and channels, into a complete recording at `out` (never over an existing file).
+fn recover(damaged: &Path, out: &Path) -> Result<(), Failure> {
+    let bytes = std::fs::read(damaged)
+        .map_err(|e| Failure::bad_input(format!("{}: {e}", damaged.display())))?;
+    let (messages, damage) = super::replay::readable_messages(&bytes)
+        .map_err(|e| Failure::bad_input(format!("{}: {e}", damaged.display())))?;
+    let out = free_path(out);
+    let failed = |e: &mcap::McapError| write_failure(&out, e);
+    let file = std::fs::File::create(&out)
+        .map_err(|e| Failure::bad_input(format!("{}: {e}", out.display())))?;
+    let mut writer = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .profile("")
+        .create(BufWriter::new(file))
+        .map_err(|e| failed(&e))?;
+    for m in &messages {
+        writer.write(m).map_err(|e| failed(&e))?;
+    }
+    writer.finish().map_err(|e| failed(&e))?;
+    eprintln!(
+        "gcnloc record: recovered {} messages of {} into {}{}",
+        messages.len(),
+        damaged.display(),
+        out.display(),
+        damage.map_or(String::new(), |d| format!(" ({d})"))
+    );
     Ok(())
 }

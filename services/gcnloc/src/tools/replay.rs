@@ -37,29 +37,43 @@ pub struct ReplayArgs {
     pub after_frame: Option<u64>,
 }
 
-/// The pipeline topics a recording holds (of `wanted`, when given), in dataflow order: from
-/// its summary, or from its messages when it has none (a recorder that was killed).
-fn recorded_topics(bytes: &[u8], wanted: Option<&[Topic]>) -> Result<Vec<Topic>, mcap::McapError> {
-    let mut names: Vec<String> = match mcap::Summary::read(bytes)? {
-        Some(summary) => summary.channels.values().map(|c| c.topic.clone()).collect(),
-        None => {
-            let mut names = Vec::new();
-            for m in mcap::MessageStream::new(bytes)? {
-                let topic = &m?.channel.topic;
-                if !names.contains(topic) {
-                    names.push(topic.clone());
-                }
+/// The messages of a recording in the order they were written, and what was wrong with its
+/// end if it was damaged: a file whose recorder was killed has no summary and an unfinished
+/// last chunk, and every message of the chunks before it is read (the recorder finishes a
+/// chunk at least once a second). A file that is not MCAP, or damaged before any message, is
+/// an error.
+pub fn readable_messages(
+    bytes: &[u8],
+) -> Result<(Vec<mcap::Message<'_>>, Option<String>), mcap::McapError> {
+    let mut messages = Vec::new();
+    for m in mcap::MessageStream::new(bytes)? {
+        match m {
+            Ok(m) => messages.push(m),
+            Err(e) if !messages.is_empty() => {
+                let damage = format!(
+                    "it ends after {} complete messages in a damaged or unfinished record: {e} \
+                     (a recorder that was killed)",
+                    messages.len()
+                );
+                return Ok((messages, Some(damage)));
             }
-            names
+            Err(e) => return Err(e),
         }
-    };
+    }
+    Ok((messages, None))
+}
+
+/// The pipeline topics of `messages` (of `wanted`, when given), in dataflow order.
+fn recorded_topics(messages: &[mcap::Message<'_>], wanted: Option<&[Topic]>) -> Vec<Topic> {
+    let mut names: Vec<&str> = messages.iter().map(|m| m.channel.topic.as_str()).collect();
     names.sort();
-    Ok(gcnloc_shared::topics::MESSAGE_TOPICS
+    names.dedup();
+    gcnloc_shared::topics::MESSAGE_TOPICS
         .iter()
         .copied()
-        .filter(|t| names.contains(&t.name()))
+        .filter(|t| names.contains(&t.name().as_str()))
         .filter(|t| wanted.is_none_or(|w| w.contains(t)))
-        .collect())
+        .collect()
 }
 
 pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
@@ -74,8 +88,16 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
     let bad = |e: &dyn std::fmt::Display| Failure::bad_input(format!("{}: {e}", a.file.display()));
     let bytes = std::fs::read(&a.file).map_err(|e| bad(&e))?;
     let wanted: Option<Vec<Topic>> = topics_option(a.topics.as_deref())?;
+    let (recorded, damage) = readable_messages(&bytes).map_err(|e| bad(&e))?;
+    if let Some(damage) = &damage {
+        eprintln!(
+            "gcnloc replay: {}: {damage}; replaying the {} messages recovered",
+            a.file.display(),
+            recorded.len()
+        );
+    }
     if a.service.ports {
-        let topics = recorded_topics(&bytes, wanted.as_deref()).map_err(|e| bad(&e))?;
+        let topics = recorded_topics(&recorded, wanted.as_deref());
         let why = format!("{} holds it", a.file.display());
         let policy = a.service.output_policy();
         let mut ports = dataflow::relay_in(&topics, true, &why);
@@ -88,8 +110,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
     // Every message first (a recording too damaged to read is refused before anything is
     // published), in the order they were written.
     let mut messages: Vec<(Topic, u64, FrameHeader, Vec<u8>)> = Vec::new();
-    for m in mcap::MessageStream::new(&bytes).map_err(|e| bad(&e))? {
-        let m = m.map_err(|e| bad(&e))?;
+    for m in &recorded {
         let Some(topic) = Topic::parse(&m.channel.topic) else {
             continue;
         };

@@ -30,9 +30,14 @@ const SUBPROTOCOL: &str = "foxglove.websocket.v1";
 pub struct ViewArgs {
     #[command(flatten)]
     pub service: ServiceArgs,
-    /// Where Foxglove connects (`ws://ADDRESS` in its "Foxglove WebSocket" connection).
+    /// Where Foxglove connects (`ws://ADDRESS` in its "Foxglove WebSocket" connection). Only
+    /// on this host (loopback) unless --insecure.
     #[arg(long, default_value = "127.0.0.1:8765")]
     pub listen: String,
+    /// Listen beyond this host (0.0.0.0, a LAN address) although the server has no
+    /// authentication or TLS: anyone who reaches the port sees every topic.
+    #[arg(long)]
+    pub insecure: bool,
     /// Topics to show, comma separated (default: every topic of a pipeline but `stats`).
     #[arg(long)]
     pub topics: Option<String>,
@@ -193,6 +198,14 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
     let ports = dataflow::view(&topics);
     if a.service.declared(&ports) {
         return Ok(());
+    }
+    if !gcnloc_shared::net::stays_on_host(&a.listen) && !a.insecure {
+        return Err(Failure::bad_input(format!(
+            "--listen {}: the viewer would serve every topic to anyone who reaches it, without \
+             authentication or TLS: listen on 127.0.0.1 and reach it through an SSH tunnel \
+             (ssh -L 8765:127.0.0.1:8765 robot), or give --insecure on a network you trust",
+            a.listen
+        )));
     }
     let listener = TcpListener::bind(&a.listen)
         .map_err(|e| Failure::bad_input(format!("--listen {}: {e}", a.listen)))?;
