@@ -172,7 +172,10 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
     let mut draining = false;
     loop {
         draining |= !rt.keep_running() || until.is_some_and(|u| Instant::now() >= u);
-        let wait = Duration::from_millis(if draining { 0 } else { 1 });
+        // No wait per topic: a pass over 20 topics each waiting 1 ms took up to 20 ms, and a
+        // blocking recorder that slow held a 10 frames/s camera's canny back (8 of 40 frames
+        // lost). An idle pass sleeps 1 ms below instead.
+        let wait = Duration::ZERO;
         let mut idle = true;
         for (topic, input, channel) in inputs.iter_mut() {
             let Some(frame) = input.next(wait)? else {
