@@ -18,13 +18,19 @@ cd "$(dirname "$0")/.."
 step() { printf '\n== %s\n' "$*"; }
 
 step "1/5 system packages and release build"
+# The crates download while apt installs the system packages (both mostly wait on the
+# network); a failed download is tried again, and reported, by the build.
+cargo fetch --locked --target "$(rustc -vV | sed -n 's/^host: //p')" >/dev/null 2>&1 &
+fetch=$!
 scripts/setup.sh --system
+wait "$fetch" || true
 # Only what the demo runs: the gcnloc command and the services of pipelines/localize.toml
 # (not the bridge, whose Zenoh is a third of a full build, nor the depth service, whose stereo
-# matching needs three more OpenCV modules): 4 min instead of 8 on 2 cores
+# matching needs three more OpenCV modules), and gcnloc without its default `zstd` feature
+# (reading old zstd recordings; the demo records nothing): 4 min instead of 8 on 2 cores
 # (docs/performance.md). `cargo build --release --workspace` builds everything.
 cargo build --release --locked -p gcnloc -p gcnloc-source -p gcnloc-canny -p gcnloc-segment \
-    -p gcnloc-teacher -p gcnloc-graph -p gcnloc-gcn
+    -p gcnloc-teacher -p gcnloc-graph -p gcnloc-gcn --no-default-features
 bin=target/release
 
 mkdir -p maps

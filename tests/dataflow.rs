@@ -152,11 +152,16 @@ fn the_documented_outside_teacher_checks_and_one_without_image_lists_is_refused(
     assert!(out.status.success(), "{}", text(&out.stderr));
     let outputs = "outputs = [\"rank/rgb\", \"rank/canny\", \"images/rgb\", \"images/canny\"]";
     assert!(block.contains(outputs), "{block}");
-    let only_ranks = block
-        .replace(outputs, "outputs = [\"rank/rgb\"]")
-        .replace("inputs = [\"frame/rgb\", \"frame/canny\"]", "inputs = [\"frame/rgb\"]");
+    let only_ranks = block.replace(outputs, "outputs = [\"rank/rgb\"]").replace(
+        "inputs = [\"frame/rgb\", \"frame/canny\"]",
+        "inputs = [\"frame/rgb\"]",
+    );
     let file = tree.join("pipelines/ranks-only-teacher.toml");
-    std::fs::write(&file, format!("namespace = {:?}\n{only_ranks}", ns.as_str())).unwrap();
+    std::fs::write(
+        &file,
+        format!("namespace = {:?}\n{only_ranks}", ns.as_str()),
+    )
+    .unwrap();
     let out = Proc::spawn(Command::new(bin("gcnloc")).arg("run").arg(&file))
         .finish(Duration::from_secs(60));
     let err = refused_with(&out, "service \"graph\" reads images/rgb");

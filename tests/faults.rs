@@ -4,12 +4,12 @@
 //! (README: 0 exact, 1 failure, 2 bad input, 3 degraded, 130/143 signals). One test per case
 //! of issue 12.
 
-use gcnloc_shared::messages::StatsMessage;
-use gcnloc_shared::topics::Namespace;
+use gcnloc_shared::messages::{FrameHeader, StatsMessage};
+use gcnloc_shared::topics::{Namespace, Topic};
 use gcnloc_tests::*;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 /// One `[[service]]` entry: name, args, instances.
@@ -76,14 +76,6 @@ fn signal(pid: u32, sig: i32) {
         0,
         "kill {pid}"
     );
-}
-
-fn out_text(out: &Output) -> String {
-    format!(
-        "stdout:\n{}\nstderr:\n{}",
-        text(&out.stdout),
-        text(&out.stderr)
-    )
 }
 
 /// A canny + source pipeline (`tag` names its namespace and folder) started under the
@@ -1144,5 +1136,51 @@ fn a_topic_created_elsewhere_with_other_limits_is_bad_input() {
     assert!(err.contains("rank/rgb"), "{err}");
     drop(service);
     drop(node);
+    assert_no_shm_left(&ns);
+}
+
+/// Issue 28, point 3: a process of the same user that is not a topic's declared writer (this
+/// test, not a child of the launcher) publishes frames into a running pipeline, as a probe did
+/// with the iceoryx2 binding and the names of docs/protocol.md. Canny and the launcher's own
+/// monitor refuse them, say so naming the process, and canny counts them as skipped; the
+/// run's counts are its own source's, none twice, and the run is exact.
+#[test]
+fn frames_from_a_process_that_is_not_the_declared_writer_are_refused_and_counted() {
+    let frames = 60;
+    let (ns, p, launcher, watch, _) =
+        canny_pipeline_running("fforeign", source(frames, 20, "block"), &[], "canny", 5);
+    let (w, h) = (64u32, 32u32);
+    let feeder = Feeder::open(&ns, Topic::FrameRgb, (w * h * 3) as usize);
+    let foreign: Vec<_> = (0..14u64)
+        .map(|i| {
+            let mut header = FrameHeader::rgb_frame(w, h);
+            header.frame_id = 1000 + i;
+            (header, vec![128u8; (w * h * 3) as usize])
+        })
+        .collect();
+    feeder.feed(foreign);
+    drop(watch);
+    let out = launcher.finish(Duration::from_secs(120));
+    feeder.finish();
+    let all = out_text(&out);
+    assert_eq!(out.status.code(), Some(0), "{all}");
+    let me = std::process::id();
+    let refusal = format!("refusing frames on frame/rgb from process {me}");
+    // Canny's (its output, prefixed by the launcher) and the monitor's own.
+    assert!(all.contains(&format!("[canny#0] {refusal}")), "{all}");
+    assert!(
+        all.lines().any(|l| l.starts_with(&refusal)),
+        "the launcher's monitor: {all}"
+    );
+    let s = launch_summary(&p);
+    assert_eq!(u(&service(&s, "canny")["skipped"]), 14, "{s}");
+    for name in ["frame/rgb", "frame/canny"] {
+        let t = topic(&s, name);
+        assert_eq!(
+            (u(&t["received"]), u(&t["lost"]), u(&t["duplicates"])),
+            (frames as u64, 0, 0),
+            "{name}: {t}"
+        );
+    }
     assert_no_shm_left(&ns);
 }

@@ -1,6 +1,7 @@
 //! `gcnloc run` with real processes: a killed service is restarted and its losses reported,
 //! two namespaces stay apart, and bad input gives messages that name the file.
 
+use gcnloc_shared::topics::Namespace;
 use gcnloc_tests::*;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -391,10 +392,7 @@ fn recorder(ns: &gcnloc_shared::topics::Namespace, out: &Path) -> Proc {
 }
 
 fn paced_canny_pipeline(ns: &gcnloc_shared::topics::Namespace, frames: usize) -> String {
-    canny_pipeline(ns, frames).replace(
-        "\"--end\"",
-        "\"--rate\", \"10\", \"--end\"",
-    )
+    canny_pipeline(ns, frames).replace("\"--end\"", "\"--rate\", \"10\", \"--end\"")
 }
 
 /// Issue 28, point 4: a recording keeps what it got. A recorder killed (SIGKILL) 3.5 s into
@@ -460,14 +458,118 @@ fn a_killed_recorder_keeps_all_but_its_last_second_and_nothing_is_truncated() {
     );
     // A second recorder with the same --out: a new file beside it, the first untouched.
     let second = Command::new(bin("gcnloc"))
-        .args(["record", "--namespace", ns.as_str(), "--seconds", "0.3", "--out"])
+        .args([
+            "record",
+            "--namespace",
+            ns.as_str(),
+            "--seconds",
+            "0.3",
+            "--out",
+        ])
         .arg(&file)
         .output()
         .unwrap();
     assert!(second.status.success(), "{}", text(&second.stderr));
-    assert!(text(&second.stderr).contains("run.1.mcap"), "{}", text(&second.stderr));
+    assert!(
+        text(&second.stderr).contains("run.1.mcap"),
+        "{}",
+        text(&second.stderr)
+    );
     assert!(dir.join("run.1.mcap").is_file());
     assert_eq!(std::fs::read(&file).unwrap(), kept, "run.mcap was changed");
+    assert_no_shm_left(&ns);
+}
+
+/// Issue 28, point 4: a run's recorder killed (SIGKILL) mid-run under `gcnloc run --record`
+/// is restarted by the launcher into `run.1.mcap` beside the first file, which keeps every
+/// frame but at most its last second; after the table the launcher says what each file
+/// holds, and the summary's `recordings` has the counts the registry's `mcap` package reads
+/// in the files (the killed one through `gcnloc record --recover`); no frame is in both.
+#[test]
+fn a_run_whose_recorder_is_killed_goes_on_in_a_second_file_and_counts_each() {
+    let dir = temp_dir("restarted-recorder");
+    let ns = unique_namespace("rerec");
+    let file = dir.join("run.mcap");
+    let pipeline = dir.join("paced.toml");
+    std::fs::write(&pipeline, paced_canny_pipeline(&ns, 60)).unwrap();
+    let watch = StatsWatch::open(&ns);
+    let run = launch(&pipeline, &["--record", file.to_str().unwrap()]);
+    // About 2.5 s in (10 frames/s, a frame/rgb and a frame/canny message each).
+    let before = watch.wait_for(
+        "the recorder at 50 messages",
+        Duration::from_secs(60),
+        |m| m.service_name() == "record" && m.processed >= 50,
+    );
+    unsafe {
+        libc::kill(before.pid as i32, libc::SIGKILL);
+    }
+    drop(watch);
+    let out = run.finish(Duration::from_secs(120));
+    let said = out_text(&out);
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "a restart degrades the run: {said}"
+    );
+    let second = dir.join("run.1.mcap");
+    let summary = read_summary(&pipeline.with_extension("json"));
+    let recordings = summary["recordings"]
+        .as_array()
+        .unwrap_or_else(|| panic!("{summary}"));
+    assert_eq!(recordings.len(), 2, "{summary}");
+    let fixed = dir.join("fixed.mcap");
+    let recovered = Command::new(bin("gcnloc"))
+        .args(["record", "--recover"])
+        .arg(&file)
+        .arg("--out")
+        .arg(&fixed)
+        .output()
+        .unwrap();
+    assert!(recovered.status.success(), "{}", text(&recovered.stderr));
+    let mut ids = Vec::new();
+    for (held, path, read) in [
+        (&recordings[0], &file, read_mcap(&fixed)),
+        (&recordings[1], &second, read_mcap(&second)),
+    ] {
+        assert_eq!(held["file"], path.to_str().unwrap(), "{summary}");
+        assert_eq!(held["frames"], read["counts"]["frame/rgb"], "{held} {read}");
+        let messages: u64 = read["counts"]
+            .as_object()
+            .unwrap()
+            .values()
+            .map(|n| n.as_u64().unwrap())
+            .sum();
+        assert_eq!(held["messages"], messages, "{held} {read}");
+        assert!(
+            said.contains(&format!(
+                "recording {}: {} messages, {} frames",
+                path.display(),
+                messages,
+                held["frames"]
+            )),
+            "{said}"
+        );
+        ids.extend(
+            read["rgb_headers"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|h| h[0].as_u64().unwrap()),
+        );
+    }
+    assert!(
+        recordings[0]["damage"].is_string(),
+        "the killed one: {summary}"
+    );
+    assert!(recordings[1]["damage"].is_null(), "{summary}");
+    // The killed recorder had 50 messages (25 frames): all but its last second (10 frames)
+    // reached the disk.
+    assert!(recordings[0]["frames"].as_u64().unwrap() >= 15, "{summary}");
+    assert!(recordings[1]["frames"].as_u64().unwrap() > 0, "{summary}");
+    let n = ids.len();
+    ids.sort();
+    ids.dedup();
+    assert_eq!(ids.len(), n, "a frame in both files: {ids:?}");
     assert_no_shm_left(&ns);
 }
 
@@ -503,16 +605,24 @@ fn a_recorder_out_of_room_gives_up_and_the_run_goes_on_degraded() {
     let row = summary_row(&v, "services", "service", "small-disk-recorder");
     assert_eq!(row["restarts"], 0, "{v}");
     let why = row["gave_up"].as_str().unwrap_or_default();
-    assert!(why.contains(&format!("no space left on {}", file.display())), "{v}");
     assert!(
-        array(&v, "degraded")
-            .iter()
-            .any(|d| d.as_str().unwrap_or("").contains("small-disk-recorder#0 gave up")),
+        why.contains(&format!("no space left on {}", file.display())),
+        "{v}"
+    );
+    assert!(
+        array(&v, "degraded").iter().any(|d| d
+            .as_str()
+            .unwrap_or("")
+            .contains("small-disk-recorder#0 gave up")),
         "{v}"
     );
     assert!(std::fs::metadata(&file).unwrap().len() <= limit);
     for topic in ["frame/rgb", "frame/canny"] {
-        assert_eq!(summary_row(&v, "topics", "topic", topic)["received"], 200, "{v}");
+        assert_eq!(
+            summary_row(&v, "topics", "topic", topic)["received"],
+            200,
+            "{v}"
+        );
     }
     assert_no_shm_left(&ns);
 }
@@ -611,32 +721,110 @@ fn services_against_a_replayed_recording_answer_as_the_live_run() {
     assert_no_shm_left(&ns);
 }
 
-/// Issue 18, point 4: two hosts, here two launchers over loopback TCP. Host A (source, canny,
-/// bridge out) sends frame/rgb and frame/canny over Zenoh to host B (bridge in, teacher,
-/// graph, student). Both runs are exact; host B receives every frame with its header as the
-/// source made it (id, dataset index, class, position), its teacher scores what the one-host
-/// run's teacher scored, and its student gives the one-host run's localizations.
+/// Issue 18, point 4, and issue 28, point 2: two hosts, here two launchers over loopback,
+/// linked as the shipped pipelines link them (pipelines/host-a.toml's bridge out and
+/// host-b.toml's bridge in, with their arguments: mutual TLS) and with the certificates that
+/// docs/deployment.md's own commands make. Host A (source, canny, bridge out) sends
+/// frame/rgb and frame/canny to host B (bridge in, teacher, graph, student). Both runs are
+/// exact; host B receives every frame with its header as the source made it (id, dataset
+/// index, class, position), its teacher scores what the one-host run's teacher scored, and
+/// its student gives the one-host run's localizations. All along, two strangers with their
+/// own sources try to send frames through host A's port: one that knows the authority's
+/// certificate (it is public) but has no certificate of it, and one that shows a certificate
+/// of another authority. Neither gets in: host B counts exactly host A's frames, none twice.
 #[test]
-fn two_hosts_over_a_zenoh_bridge_localize_as_one() {
+fn two_hosts_over_a_mutual_tls_bridge_localize_as_one_and_strangers_get_nothing_in() {
     let live = live_run();
     let dir = temp_dir("bridge");
+    std::os::unix::fs::symlink(repo().join("scripts"), dir.join("scripts")).unwrap();
+    let commands = doc_block("docs/deployment.md", "sh", "scripts/make-certs.sh");
+    let made = Command::new("bash")
+        .args(["-euc", &commands])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert!(made.status.success(), "{commands}\n{}", text(&made.stderr));
+    let certs = dir.join("certs");
+    let other = make_certs(&dir.join("other"), &["stranger"]);
     let port = free_tcp_port();
+    let endpoint = format!("tls/127.0.0.1:{port}");
+    // The shipped entries' arguments, with this test's port and certificates.
+    let link_args = |pipeline: &str, entry: &str| {
+        let args: Vec<String> = shipped_args(pipeline, entry)
+            .into_iter()
+            .map(|a| match a.strip_prefix("../certs/") {
+                Some(file) => certs.join(file).to_str().unwrap().to_string(),
+                None if a.starts_with("tls/") => endpoint.clone(),
+                None => a,
+            })
+            .collect();
+        assert!(args.contains(&endpoint), "{pipeline}: {args:?}");
+        serde_json::to_string(&args).unwrap()
+    };
     let (na, nb) = (unique_namespace("hosta"), unique_namespace("hostb"));
     let (dir_a, dir_b) = (dir.join("a"), dir.join("b"));
     for d in [&dir_a, &dir_b] {
         std::fs::create_dir_all(d).unwrap();
     }
+    let source = format!(
+        "[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {:?}]\n",
+        live.winter, live.summer
+    );
     let host_a = format!(
-        "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"bridge-out\"\nargs = [\"--listen\", \"tcp/127.0.0.1:{port}\", \"--topics\", \"frame/rgb,frame/canny\"]\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {:?}]\n",
+        "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"bridge-out\"\nargs = {}\n{source}",
         na.as_str(),
-        live.winter,
-        live.summer
+        link_args("pipelines/host-a.toml", "bridge-out"),
     );
     let host_b = format!(
-        "namespace = {:?}\n{}[[service]]\nname = \"bridge-in\"\nargs = [\"--connect\", \"tcp/127.0.0.1:{port}\"]\n",
+        "namespace = {:?}\n{}[[service]]\nname = \"bridge-in\"\nargs = {}\n",
         nb.as_str(),
-        live.services
+        live.services,
+        link_args("pipelines/host-b.toml", "bridge-in"),
     );
+    // The strangers: a source and a bridge out connecting to host A's port.
+    let quoted = |p: PathBuf| serde_json::to_string(p.to_str().unwrap()).unwrap();
+    let strangers: Vec<(Namespace, Proc, StatsWatch)> = [
+        format!("root_ca_certificate: {}", quoted(certs.join("ca.pem"))),
+        format!(
+            "root_ca_certificate: {}, connect_certificate: {}, connect_private_key: {}, \
+             enable_mtls: true",
+            quoted(certs.join("ca.pem")),
+            quoted(other.join("stranger.pem")),
+            quoted(other.join("stranger.key"))
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    .map(|(n, tls)| {
+        let ns = unique_namespace(&format!("rogue{n}"));
+        let d = dir.join(format!("rogue{n}"));
+        std::fs::create_dir_all(&d).unwrap();
+        let config = d.join("zenoh.json5");
+        std::fs::write(
+            &config,
+            format!(
+                "{{connect: {{endpoints: [{endpoint:?}]}}, transport: {{link: {{tls: {{{tls}}}}}}}}}"
+            ),
+        )
+        .unwrap();
+        let p = d.join("p.toml");
+        std::fs::write(
+            &p,
+            format!(
+                "namespace = {:?}\n[[service]]\nname = \"bridge-out\"\nargs = [\"--zenoh-config\", {:?}, \"--topics\", \"frame/rgb\"]\n{source}",
+                ns.as_str(),
+                config.to_str().unwrap()
+            ),
+        )
+        .unwrap();
+        let watch = StatsWatch::open(&ns);
+        let proc = launch(&p, &[]);
+        watch.wait_for("a stranger's bridge out", Duration::from_secs(60), |m| {
+            m.service_name() == "bridge-out"
+        });
+        (ns, proc, watch)
+    })
+    .collect();
     let far = dir.join("b.mcap");
     let far_arg = far.to_str().unwrap().to_string();
     // Host B first, as a user would start it; either order works (the bridge out waits).
@@ -650,8 +838,13 @@ fn two_hosts_over_a_zenoh_bridge_localize_as_one() {
     for topic in ["frame/rgb", "frame/canny"] {
         let row = summary_row(&vb, "topics", "topic", topic);
         assert_eq!(
-            (&row["expected"], &row["received"], &row["lost"]),
-            (&60.into(), &60.into(), &0.into()),
+            (
+                &row["expected"],
+                &row["received"],
+                &row["lost"],
+                &row["duplicates"]
+            ),
+            (&60.into(), &60.into(), &0.into(), &0.into()),
             "{vb}"
         );
     }
@@ -665,8 +858,122 @@ fn two_hosts_over_a_zenoh_bridge_localize_as_one() {
         );
     }
     assert_eq!(got["localizations"], live.read["localizations"]);
+    for (ns, proc, watch) in strangers {
+        drop(watch);
+        let out = proc.terminate(Duration::from_secs(60));
+        let said = out_text(&out);
+        assert!(said.contains("waiting for a bridge in"), "{said}");
+        assert!(!said.contains("a bridge in listens; forwarding"), "{said}");
+        assert_no_shm_left(&ns);
+    }
     assert_no_shm_left(&na);
     assert_no_shm_left(&nb);
+}
+
+/// Issue 28, point 2: Zenoh's user/password authentication, from a `--zenoh-config`, is
+/// applied (it used to be accepted and ignored). Host A's bridge out listens on loopback with
+/// a dictionary of who may connect; host B's bridge in logs in and gets every frame; a
+/// stranger's bridge out with host B's user name and a wrong password, with frames of its
+/// own, gets nothing in: host B counts exactly host A's frames, none twice.
+#[test]
+fn a_peer_with_a_wrong_password_is_refused_and_the_right_one_is_served() {
+    let dir = temp_dir("usrpwd");
+    let port = free_tcp_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let dictionary = dir.join("users.txt");
+    std::fs::write(&dictionary, "host-b:rightpassword\n").unwrap();
+    let config = |name: &str, body: String| {
+        let path = dir.join(name);
+        std::fs::write(&path, body).unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    let host_a_config = config(
+        "a.json5",
+        format!(
+            "{{listen: {{endpoints: [{endpoint:?}]}}, transport: {{auth: {{usrpwd: {{dictionary_file: {:?}}}}}}}}}",
+            dictionary.to_str().unwrap()
+        ),
+    );
+    let login = |name: &str, password: &str| {
+        config(
+            name,
+            format!(
+                "{{connect: {{endpoints: [{endpoint:?}]}}, transport: {{auth: {{usrpwd: {{user: \"host-b\", password: {password:?}}}}}}}}}"
+            ),
+        )
+    };
+    let (host_b_config, stranger_config) = (
+        login("b.json5", "rightpassword"),
+        login("s.json5", "wrongpassword"),
+    );
+    let source = |end: usize| {
+        format!(
+            "[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--end\", \"{end}\"]\n",
+            format!("nordland:{}", nordland("winter").display())
+        )
+    };
+    let bridge = |ns: &Namespace, mode: &str, config: &str| {
+        let topics = match mode {
+            "out" => "\"--topics\", \"frame/rgb\", ",
+            _ => "",
+        };
+        format!(
+            "namespace = {:?}\n[[service]]\nname = \"bridge-{mode}\"\nargs = [{topics}\"--zenoh-config\", {config:?}]\n",
+            ns.as_str()
+        )
+    };
+    let (na, nb, ns) = (
+        unique_namespace("pwa"),
+        unique_namespace("pwb"),
+        unique_namespace("pws"),
+    );
+    let stranger_dir = dir.join("s");
+    std::fs::create_dir_all(&stranger_dir).unwrap();
+    let stranger_file = stranger_dir.join("p.toml");
+    std::fs::write(
+        &stranger_file,
+        format!("{}{}", bridge(&ns, "out", &stranger_config), source(40)),
+    )
+    .unwrap();
+    let watch = StatsWatch::open(&ns);
+    let stranger = launch(&stranger_file, &[]);
+    watch.wait_for("the stranger's bridge out", Duration::from_secs(60), |m| {
+        m.service_name() == "bridge-out"
+    });
+    let (dir_a, dir_b) = (dir.join("a"), dir.join("b"));
+    for d in [&dir_a, &dir_b] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    let host_b = bridge(&nb, "in", &host_b_config);
+    let b = std::thread::spawn(move || run_pipeline(&dir_b, &host_b, &[]));
+    let (va, err_a) = run_pipeline(
+        &dir_a,
+        &format!("{}{}", bridge(&na, "out", &host_a_config), source(30)),
+        &[],
+    );
+    let (vb, err_b) = b.join().unwrap();
+    for (v, err) in [(&va, &err_a), (&vb, &err_b)] {
+        assert_eq!(v["outcome"], "exact", "{v}\n{err}");
+    }
+    assert!(err_a.contains("30 messages sent, all arrived"), "{err_a}");
+    let row = summary_row(&vb, "topics", "topic", "frame/rgb");
+    assert_eq!(
+        (
+            &row["expected"],
+            &row["received"],
+            &row["lost"],
+            &row["duplicates"]
+        ),
+        (&30.into(), &30.into(), &0.into(), &0.into()),
+        "{vb}"
+    );
+    drop(watch);
+    let said = out_text(&stranger.terminate(Duration::from_secs(60)));
+    assert!(said.contains("waiting for a bridge in"), "{said}");
+    assert!(!said.contains("a bridge in listens; forwarding"), "{said}");
+    for n in [&na, &nb, &ns] {
+        assert_no_shm_left(n);
+    }
 }
 
 /// What `gcnloc view` says it took of `topic` and what its writers skipped (its last status
@@ -749,13 +1056,30 @@ fn the_live_view_speaks_foxglove_websocket_to_an_outside_client() {
 }
 
 /// Issue 28, points 1 and 2: nothing listens unasked, and nothing asked for is ignored. A
-/// bridge or viewer told to listen beyond this host without `--insecure`, a bridge given no
-/// link at all, and a Zenoh configuration asking for what this build cannot apply
-/// (user/password, TLS) are refused with exit 2, saying why and what to do.
+/// bridge or viewer told to listen beyond this host without authentication (plain TCP, or TLS
+/// that does not check its peers) and without `--insecure`, a bridge given no link at all,
+/// TLS options half given or naming a file that holds no certificate, and a Zenoh
+/// configuration asking for what this build cannot apply (public-key authentication, QUIC,
+/// TLS settings with no TLS endpoint, a TCP endpoint beside TLS) are refused with exit 2,
+/// saying why and what to do.
 #[test]
 fn listeners_beyond_the_host_and_settings_the_build_cannot_apply_are_refused() {
     let ns = unique_namespace("insecure");
     let dir = temp_dir("insecure");
+    let certs = make_certs(&dir.join("certs"), &["host-a"]);
+    let (ca, cert, key) = (
+        certs.join("ca.pem"),
+        certs.join("host-a.pem"),
+        certs.join("host-a.key"),
+    );
+    let tls: Vec<&str> = vec![
+        "--tls-ca",
+        ca.to_str().unwrap(),
+        "--tls-cert",
+        cert.to_str().unwrap(),
+        "--tls-key",
+        key.to_str().unwrap(),
+    ];
     let bridge = |args: &[&str]| {
         Command::new(bin("gcnloc-bridge"))
             .args(args)
@@ -774,25 +1098,66 @@ fn listeners_beyond_the_host_and_settings_the_build_cannot_apply_are_refused() {
     );
     refused(bridge(&["in", "--listen", "tcp/[::]:0"]), "--insecure");
     refused(bridge(&["in"]), "give the link");
+    refused(
+        bridge(&[&["in", "--listen", "tcp/0.0.0.0:0"], &tls[..]].concat()),
+        "the endpoint tcp/0.0.0.0:0: with TLS configured every link is TLS",
+    );
+    refused(
+        bridge(&["in", "--connect", "tls/127.0.0.1:1", "--tls-ca", tls[1]]),
+        "--tls-cert",
+    );
+    refused(
+        bridge(&[
+            "in",
+            "--connect",
+            "tls/127.0.0.1:1",
+            "--tls-ca",
+            tls[5],
+            "--tls-cert",
+            tls[3],
+            "--tls-key",
+            tls[5],
+        ]),
+        &format!("--tls-ca {}: no PEM CERTIFICATE in it", tls[5]),
+    );
+    let quoted = |p: &Path| serde_json::to_string(p.to_str().unwrap()).unwrap();
     for (body, what) in [
         (
-            r#"{connect: {endpoints: ["tcp/127.0.0.1:1"]}, transport: {auth: {usrpwd: {user: "robot", password: "secret"}}}}"#,
-            "transport/auth/usrpwd/user",
+            r#"{connect: {endpoints: ["tcp/127.0.0.1:1"]}, transport: {auth: {pubkey: {public_key_file: "k.pem"}}}}"#.to_string(),
+            "transport/auth/pubkey/public_key_file".to_string(),
         ),
         (
-            r#"{listen: {endpoints: ["tls/127.0.0.1:0"]}}"#,
-            "the endpoint tls/127.0.0.1:0",
+            r#"{listen: {endpoints: ["quic/127.0.0.1:0"]}}"#.to_string(),
+            "the endpoint quic/127.0.0.1:0".to_string(),
         ),
         (
-            r#"{connect: {endpoints: ["tcp/127.0.0.1:1"]}, transport: {link: {tls: {root_ca_certificate: "ca.pem"}}}}"#,
-            "transport/link/tls/root_ca_certificate",
+            r#"{listen: {endpoints: ["tls/127.0.0.1:0"]}}"#.to_string(),
+            "the endpoint tls/127.0.0.1:0: listening on TLS needs".to_string(),
+        ),
+        (
+            format!(
+                r#"{{connect: {{endpoints: ["tcp/127.0.0.1:1"]}}, transport: {{link: {{tls: {{root_ca_certificate: {}}}}}}}}}"#,
+                quoted(&ca)
+            ),
+            "transport/link/tls/root_ca_certificate: TLS is configured but no endpoint is TLS"
+                .to_string(),
+        ),
+        // TLS that shows a certificate but asks none of its peers: encrypted, not
+        // authenticated, so not beyond loopback.
+        (
+            format!(
+                r#"{{listen: {{endpoints: ["tls/0.0.0.0:0"]}}, transport: {{link: {{tls: {{listen_certificate: {}, listen_private_key: {}}}}}}}}}"#,
+                quoted(&cert),
+                quoted(&key)
+            ),
+            "over TLS but without authenticating its peers".to_string(),
         ),
     ] {
         let config = dir.join("zenoh.json5");
-        std::fs::write(&config, body).unwrap();
+        std::fs::write(&config, &body).unwrap();
         refused(
             bridge(&["in", "--zenoh-config", config.to_str().unwrap()]),
-            what,
+            &what,
         );
     }
     let view = Command::new(bin("gcnloc"))

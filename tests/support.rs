@@ -403,3 +403,51 @@ pub fn venv_python() -> PathBuf {
     );
     python
 }
+
+/// The text of the first fenced block of `lang` in the repository's `doc` that contains
+/// `needle` (a doc's example is the test's input, so the doc cannot drift).
+pub fn doc_block(doc: &str, lang: &str, needle: &str) -> String {
+    let text = std::fs::read_to_string(repo().join(doc)).unwrap();
+    let fence = format!("```{lang}\n");
+    text.split(&fence)
+        .skip(1)
+        .map(|rest| &rest[..rest.find("```").expect("a closed block")])
+        .find(|block| block.contains(needle))
+        .unwrap_or_else(|| panic!("{doc} has no {lang} block with {needle:?}"))
+        .to_string()
+}
+
+/// Makes a test authority and certificates for `hosts` in `dir` with
+/// scripts/make-certs.sh, and returns `dir`.
+pub fn make_certs(dir: &Path, hosts: &[&str]) -> PathBuf {
+    let out = Command::new(repo().join("scripts/make-certs.sh"))
+        .arg(dir)
+        .args(hosts)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    dir.to_path_buf()
+}
+
+/// The `args` of the entry `name` in a shipped pipeline file (pipelines/…), as a list (a
+/// TOML array of plain strings reads as JSON).
+pub fn shipped_args(pipeline: &str, name: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(repo().join(pipeline)).unwrap();
+    let entry = &text[text
+        .find(&format!("name = {name:?}"))
+        .unwrap_or_else(|| panic!("{pipeline} has no entry {name:?}"))..];
+    let line = entry
+        .lines()
+        .find(|l| l.starts_with("args = "))
+        .unwrap_or_else(|| panic!("{pipeline}: {name} has no args"));
+    serde_json::from_str(&line["args = ".len()..]).unwrap()
+}
+
+/// A finished process's stdout and stderr, labelled (for assertion messages and searches).
+pub fn out_text(out: &Output) -> String {
+    format!(
+        "stdout:\n{}\nstderr:\n{}",
+        text(&out.stdout),
+        text(&out.stderr)
+    )
+}

@@ -58,7 +58,13 @@ fn map_images_writes_the_maps_frames_and_attribute_images_in_frame_order() {
     let map = dir.join("m.gcnloc");
     build_map(&season, "thumbnail", "rgb,canny", &map);
     let out_dir = dir.join("images");
-    let out = gcnloc(&["map", "images", map.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
+    let out = gcnloc(&[
+        "map",
+        "images",
+        map.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let info = map_info(&map);
     assert_eq!(v["map_id"], info["map_id"], "{v}");
@@ -69,8 +75,12 @@ fn map_images_writes_the_maps_frames_and_attribute_images_in_frame_order() {
     let bundle = MapBundle::read(&map).unwrap();
     let mut canny = gcnloc_canny::CannyFilter::new(bundle.attribute_settings.canny);
     for i in [0, frames.len() / 2, frames.len() - 1] {
-        let source = image::open(frames[i]["path"].as_str().unwrap()).unwrap().to_rgb8();
-        let rgb = image::open(files("rgb")[i].as_str().unwrap()).unwrap().to_rgb8();
+        let source = image::open(frames[i]["path"].as_str().unwrap())
+            .unwrap()
+            .to_rgb8();
+        let rgb = image::open(files("rgb")[i].as_str().unwrap())
+            .unwrap()
+            .to_rgb8();
         assert_eq!(rgb.as_raw(), source.as_raw(), "map frame {i}");
         let (w, h) = source.dimensions();
         let mut edges = vec![0u8; (w * h) as usize];
@@ -86,7 +96,11 @@ fn map_images_writes_the_maps_frames_and_attribute_images_in_frame_order() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("\"sonar\""), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("\"sonar\""),
+        "{}",
+        text(&out.stderr)
+    );
 }
 
 /// Issue 14: `gcnloc map info` says what an outside client needs: the map id, the class count,

@@ -42,6 +42,7 @@ pub mod time;
 pub mod topics;
 pub mod transport;
 pub mod traversal;
+pub mod writers;
 
 /// Exit code of a service whose input or arguments are wrong (missing dataset, bad option):
 /// the launcher does not restart such a service, it reports the message and stops.

@@ -33,12 +33,27 @@ mod tests {
 
     #[test]
     fn loopback_addresses_stay_on_the_host_and_others_do_not() {
-        for a in ["127.0.0.1:8765", "tcp/127.0.0.1:7447", "tcp/[::1]:7447", "localhost:1",
-                  "tcp/localhost:7447", "127.1.2.3:0", "tcp/127.0.0.1:7447#iface=lo"] {
+        for a in [
+            "127.0.0.1:8765",
+            "tcp/127.0.0.1:7447",
+            "tcp/[::1]:7447",
+            "localhost:1",
+            "tcp/localhost:7447",
+            "127.1.2.3:0",
+            "tcp/127.0.0.1:7447#iface=lo",
+        ] {
             assert!(stays_on_host(a), "{a}");
         }
-        for a in ["0.0.0.0:8765", "tcp/0.0.0.0:7447", "tcp/[::]:7447", "tcp/192.168.1.20:7447",
-                  "10.0.0.1:80", "tcp/robot.local:7447", "udp/0.0.0.0:7447", "[::]:1"] {
+        for a in [
+            "0.0.0.0:8765",
+            "tcp/0.0.0.0:7447",
+            "tcp/[::]:7447",
+            "tcp/192.168.1.20:7447",
+            "10.0.0.1:80",
+            "tcp/robot.local:7447",
+            "udp/0.0.0.0:7447",
+            "[::]:1",
+        ] {
             assert!(!stays_on_host(a), "{a}");
         }
         assert_eq!(host_of("tcp/[::1]:7447"), "::1");

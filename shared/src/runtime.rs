@@ -97,6 +97,9 @@ pub struct ServiceRuntime {
     window_start: Instant,
     window_processed: u64,
     own_dropped: u64,
+    /// Inputs this service itself found unusable (its inputs add the foreign frames they
+    /// refused).
+    own_skipped: u64,
 }
 
 impl ServiceRuntime {
@@ -130,6 +133,7 @@ impl ServiceRuntime {
             window_start: Instant::now(),
             window_processed: 0,
             own_dropped: 0,
+            own_skipped: 0,
         })
     }
 
@@ -194,6 +198,7 @@ impl ServiceRuntime {
 
     /// Records an input that was read but unusable (the caller logs why).
     pub fn skipped(&mut self) {
+        self.own_skipped += 1;
         self.msg.skipped += 1;
     }
 
@@ -245,6 +250,8 @@ impl ServiceRuntime {
         // Gaps counted by the inputs, plus what the service counted itself.
         m.dropped = self.own_dropped + inputs.iter().map(|i| i.dropped()).sum::<u64>();
         m.queue_depth = inputs.iter().map(|i| i.queue_depth()).sum();
+        // Frames refused as foreign are inputs read but unusable too.
+        m.skipped = self.own_skipped + inputs.iter().map(|i| i.foreign()).sum::<u64>();
         let secs = self.window_start.elapsed().as_secs_f64().max(1e-9);
         m.window_rate_hz = (self.window_processed as f64 / secs) as f32;
         m.window_p50_us = self.window.quantile_us(0.5) as f32;

@@ -36,6 +36,7 @@ use std::cell::Cell;
 use std::collections::VecDeque;
 use std::fmt::Debug;
 use std::mem::MaybeUninit;
+use std::path::PathBuf;
 use std::str::FromStr;
 use std::time::{Duration, Instant};
 
@@ -759,6 +760,17 @@ pub struct FrameInput {
     dropped: u64,
     received: u64,
     spun: u64,
+    /// The topic's name (`frame/rgb`), as the launcher's writers file has it.
+    topic_name: String,
+    /// The topic's ports, to find the process behind a publisher.
+    ports: FramePorts,
+    /// Under a launcher: who may write this topic ([`crate::writers`]).
+    writers: Option<crate::writers::Writers>,
+    /// Publishers looked up: whether their frames are taken, and when it was decided (a
+    /// refused one is looked up again a second later: a writer restarted that instant).
+    admitted: Vec<(UniquePublisherId, bool, Instant)>,
+    /// Frames refused: from a process that is not the topic's declared writer.
+    foreign: u64,
 }
 
 impl FrameInput {
@@ -814,7 +826,64 @@ impl FrameInput {
             dropped: 0,
             received: 0,
             spun: 0,
+            topic_name: topic.name(),
+            ports: data,
+            writers: crate::writers::Writers::from_env(),
+            admitted: Vec::new(),
+            foreign: 0,
         })
+    }
+
+    /// Takes frames only from the declared writers in the launcher's `writers` file (a
+    /// reader in the launcher itself, which has no [`crate::writers::ENV`]).
+    pub fn taking_from(mut self, writers: PathBuf) -> Self {
+        self.writers = Some(crate::writers::Writers::at(writers));
+        self
+    }
+
+    /// Whether frames of `origin` are taken: always outside a launcher; under one, when the
+    /// process that created the publisher's node is one the dataflow declares the topic's
+    /// writer (or its descendant). A publisher already gone cannot be looked up: its frames
+    /// are taken (the last frames of a source that finished).
+    fn admits(&mut self, origin: UniquePublisherId) -> bool {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        let Some(writers) = self.writers.as_mut() else {
+            return true;
+        };
+        let known = self.admitted.iter().position(|(o, _, _)| *o == origin);
+        if let Some(i) = known {
+            let (_, ok, at) = self.admitted[i];
+            if ok || at.elapsed() < Duration::from_secs(1) {
+                return ok;
+            }
+        }
+        let mut pid = None;
+        self.ports.dynamic_config().list_publishers(|d| {
+            if d.publisher_id == origin {
+                pid = d
+                    .node_id
+                    .pid::<ipc::Service>()
+                    .ok()
+                    .map(|p| p.value() as u32);
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        let ok = pid.is_none_or(|pid| writers.allows(&self.topic_name, pid));
+        if !ok && known.is_none() {
+            eprintln!(
+                "refusing frames on {} from process {}: not a declared writer of it (the \
+                 dataflow's are {:?}); they are counted as skipped",
+                self.topic_name,
+                pid.unwrap_or(0),
+                writers.of(&self.topic_name)
+            );
+        }
+        match known {
+            Some(i) => self.admitted[i] = (origin, ok, Instant::now()),
+            None => self.admitted.push((origin, ok, Instant::now())),
+        }
+        ok
     }
 
     /// Moves every sample waiting in the transport into the local queue (as far as the borrow
@@ -823,6 +892,10 @@ impl FrameInput {
         while self.pending.len() < self.max_pending {
             match self.subscriber.receive() {
                 Ok(Some(s)) => {
+                    if !self.admits(s.origin()) {
+                        self.foreign += 1;
+                        continue;
+                    }
                     let h = s.user_header();
                     if h.flags & FrameHeader::SPARSE_IDS == 0 {
                         let delta = gap(&mut self.last_ids, s.origin(), h.frame_id, h.id_stride);
@@ -974,6 +1047,12 @@ impl FrameInput {
     pub fn queue_depth(&self) -> u32 {
         let more = self.subscriber.has_samples().unwrap_or(false) as usize;
         (self.pending.len() + more) as u32
+    }
+
+    /// Frames refused: from a process that is not a declared writer of the topic
+    /// ([`crate::writers`]).
+    pub fn foreign(&self) -> u64 {
+        self.foreign
     }
 
     /// Frames the publisher sent that this reader never got (gaps in frame ids).

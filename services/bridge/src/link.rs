@@ -10,25 +10,40 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use zenoh::Wait;
 
-/// Where the link goes: Zenoh endpoints, or a Zenoh configuration file.
+/// Where the link goes: Zenoh endpoints, or a Zenoh configuration file; and how its ends know
+/// each other (mutual TLS, or Zenoh's user/password authentication in the file).
 #[derive(clap::Args, Debug)]
 pub struct LinkArgs {
-    /// A Zenoh endpoint to connect to, e.g. tcp/192.168.1.20:7447 (repeatable).
+    /// A Zenoh endpoint to connect to, e.g. tls/192.168.1.20:7447 (with --tls-*) or
+    /// tcp/127.0.0.1:7447 (repeatable).
     #[arg(long)]
     pub connect: Vec<String>,
-    /// A Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable). Only on this
-    /// host (loopback) unless --insecure: this build authenticates no peer.
+    /// A Zenoh endpoint to listen on, e.g. tls/0.0.0.0:7447 (with --tls-*) or
+    /// tcp/127.0.0.1:7447 (repeatable). Beyond this host (not loopback) only over TLS with the
+    /// peer authenticated (--tls-*, or user/password in --zenoh-config), or with --insecure.
     #[arg(long)]
     pub listen: Vec<String>,
-    /// Listen beyond this host (tcp/0.0.0.0:7447, a LAN address) although this build has no
-    /// authentication or encryption (Zenoh's TCP transport only): anyone who reaches the port
-    /// can put frames into the pipeline. For a trusted network, or a link tunnelled
-    /// otherwise (an SSH tunnel, a VPN); docs/deployment.md, "Security".
+    /// The certificate authority (PEM) that signed both ends' certificates: with --tls-cert and
+    /// --tls-key every link is TLS with both ends authenticated (mutual TLS), and a peer
+    /// without a certificate of this authority is refused. scripts/make-certs.sh makes a
+    /// test authority and host certificates (docs/deployment.md, "Security").
+    #[arg(long, requires_all = ["tls_cert", "tls_key"])]
+    pub tls_ca: Option<PathBuf>,
+    /// This host's certificate (PEM), signed by --tls-ca; it must name the address the other
+    /// side connects to (the connecting side checks it).
+    #[arg(long, requires_all = ["tls_ca", "tls_key"])]
+    pub tls_cert: Option<PathBuf>,
+    /// The private key (PEM, PKCS#8) of --tls-cert.
+    #[arg(long, requires_all = ["tls_ca", "tls_cert"])]
+    pub tls_key: Option<PathBuf>,
+    /// Listen beyond this host without authentication or encryption (plain tcp/0.0.0.0:7447,
+    /// a LAN address): anyone who reaches the port can put frames into the pipeline. Only for
+    /// a network you trust, or a link carried otherwise (an SSH tunnel, a VPN).
     #[arg(long)]
     pub insecure: bool,
-    /// A Zenoh configuration file (JSON5); --connect and --listen add to it. Settings this
-    /// build cannot apply (TLS, QUIC or other transports, user/password or public-key
-    /// authentication) are refused, not ignored.
+    /// A Zenoh configuration file (JSON5); --connect, --listen and --tls-* add to it. Its TLS
+    /// and user/password settings are applied; what this build cannot apply (QUIC or other
+    /// transports, public-key authentication) is refused, not ignored.
     #[arg(long)]
     pub zenoh_config: Option<PathBuf>,
     /// The first part of every Zenoh key, the same on both sides: two links on one Zenoh
@@ -36,6 +51,8 @@ pub struct LinkArgs {
     #[arg(long, default_value = "gcnloc")]
     pub key: String,
 }
+
+const TLS: &str = "transport/link/tls";
 
 /// A Zenoh session on the link's endpoints; a configuration Zenoh refuses is bad input.
 pub fn open_session(link: &LinkArgs) -> Result<zenoh::Session, Failure> {
@@ -48,7 +65,7 @@ pub fn open_session(link: &LinkArgs) -> Result<zenoh::Session, Failure> {
         }
         None => zenoh::Config::default(),
     };
-    let mut set = |key: &str, value: String, option: &str| {
+    let set = |config: &mut zenoh::Config, key: &str, value: String, option: &str| {
         config
             .insert_json5(key, &value)
             .map_err(|e| bad(&format!("{option} {value}"), &e))
@@ -58,7 +75,34 @@ pub fn open_session(link: &LinkArgs) -> Result<zenoh::Session, Failure> {
         (&link.listen, "listen/endpoints", "--listen"),
     ] {
         if !list.is_empty() {
-            set(key, json!(list).to_string(), option)?;
+            set(&mut config, key, json!(list).to_string(), option)?;
+        }
+    }
+    if let (Some(ca), Some(cert), Some(key)) = (&link.tls_ca, &link.tls_cert, &link.tls_key) {
+        let ca = pem_file(ca, "--tls-ca", "CERTIFICATE")?;
+        let cert = pem_file(cert, "--tls-cert", "CERTIFICATE")?;
+        let key = pem_file(key, "--tls-key", "PRIVATE KEY")?;
+        for (name, value) in [
+            ("root_ca_certificate", &ca),
+            ("listen_certificate", &cert),
+            ("listen_private_key", &key),
+            ("connect_certificate", &cert),
+            ("connect_private_key", &key),
+        ] {
+            set(
+                &mut config,
+                &format!("{TLS}/{name}"),
+                json!(value).to_string(),
+                "--tls-*",
+            )?;
+        }
+        for name in ["enable_mtls", "verify_name_on_connect"] {
+            set(
+                &mut config,
+                &format!("{TLS}/{name}"),
+                "true".into(),
+                "--tls-*",
+            )?;
         }
     }
     let endpoints = |key: &str| -> Vec<String> {
@@ -80,38 +124,54 @@ pub fn open_session(link: &LinkArgs) -> Result<zenoh::Session, Failure> {
     let connect = endpoints("connect/endpoints");
     if link.zenoh_config.is_none() && link.listen.is_empty() && link.connect.is_empty() {
         return Err(Failure::bad_input(
-            "give the link: --connect tcp/HOST:PORT or --listen tcp/127.0.0.1:PORT (or \
-             --zenoh-config FILE); a bridge no longer listens on every interface and answers \
-             multicast scouting unasked",
+            "give the link: --connect tls/HOST:PORT or --listen tls/ADDRESS:PORT with              --tls-ca, --tls-cert and --tls-key (or tcp/127.0.0.1:PORT on this host, or              --zenoh-config FILE); a bridge listens nowhere and answers no multicast              scouting unasked",
         ));
     }
-    refuse_what_this_build_cannot_apply(&config, &listen, &connect)?;
-    if let Some(open) = listen.iter().find(|e| !gcnloc_shared::net::stays_on_host(e)) {
-        if !link.insecure {
-            return Err(Failure::bad_input(format!(
-                "listening on {open} would let anyone who reaches it put frames into the \
-                 pipeline, and this build authenticates no peer (Zenoh's TCP transport only): \
-                 listen on loopback (tcp/127.0.0.1:PORT) and reach it through an SSH tunnel or \
-                 a VPN, or give --insecure on a network you trust (docs/deployment.md, \
-                 \"Security\")"
-            )));
+    let security = Security::of(&config, &listen, &connect)?;
+    if let Some(open) = listen
+        .iter()
+        .find(|e| !gcnloc_shared::net::stays_on_host(e))
+    {
+        let weakness = security.weakness(open);
+        if let Some(weakness) = weakness {
+            if !link.insecure {
+                return Err(Failure::bad_input(format!(
+                    "listening on {open} {weakness}, so anyone who reaches it could put frames                      into the pipeline: listen on tls/ADDRESS:PORT with --tls-ca, --tls-cert                      and --tls-key (scripts/make-certs.sh makes them), or on loopback                      (tcp/127.0.0.1:PORT) through an SSH tunnel or a VPN, or give --insecure                      on a network you trust (docs/deployment.md, \"Security\")"
+                )));
+            }
+            eprintln!("gcnloc-bridge: listening on {open} {weakness} (--insecure)");
         }
-        eprintln!("gcnloc-bridge: listening on {open} without authentication (--insecure)");
     }
     // Nothing listens unasked: no listener but those given (a Zenoh peer otherwise listens
     // on every interface at a random port), no multicast scouting.
-    let mut set = |key: &str, value: String, option: &str| {
-        config
-            .insert_json5(key, &value)
-            .map_err(|e| bad(&format!("{option} {value}"), &e))
-    };
     if listen.is_empty() {
-        set("listen/endpoints", "[]".into(), "listen")?;
+        set(&mut config, "listen/endpoints", "[]".into(), "listen")?;
     }
-    set("scouting/multicast/enabled", "false".into(), "scouting")?;
-    zenoh::open(config)
-        .wait()
-        .map_err(|e| bad("cannot open the Zenoh session (--connect/--listen)", &e))
+    set(
+        &mut config,
+        "scouting/multicast/enabled",
+        "false".into(),
+        "scouting",
+    )?;
+    zenoh::open(config).wait().map_err(|e| {
+        bad(
+            "cannot open the Zenoh session (--connect/--listen/--tls-*)",
+            &e,
+        )
+    })
+}
+
+/// The absolute path of a PEM file holding a `what` block, or bad input naming the option.
+fn pem_file(path: &std::path::Path, option: &str, what: &str) -> Result<String, Failure> {
+    let bad = |why: String| Failure::bad_input(format!("{option} {}: {why}", path.display()));
+    let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+    if !text.contains(&format!("-----BEGIN {what}-----"))
+        && !(what == "PRIVATE KEY" && text.contains(" PRIVATE KEY-----"))
+    {
+        return Err(bad(format!("no PEM {what} in it")));
+    }
+    let path = std::path::absolute(path).map_err(|e| bad(e.to_string()))?;
+    Ok(path.to_string_lossy().into_owned())
 }
 
 /// The endpoint strings of a Zenoh `endpoints` setting: a list, or a map of lists per mode.
@@ -124,48 +184,117 @@ fn endpoint_strings(v: &Value) -> Vec<String> {
     }
 }
 
-/// A configuration asking for what this build does not have is an error naming the setting,
-/// never a link silently weaker than asked: this build has Zenoh's TCP transport only, no TLS,
-/// QUIC or other links, no user/password or public-key authentication.
-fn refuse_what_this_build_cannot_apply(
-    config: &zenoh::Config,
-    listen: &[String],
-    connect: &[String],
-) -> Result<(), Failure> {
-    let refuse = |what: String| {
-        Failure::bad_input(format!(
-            "{what}: this build of gcnloc-bridge has Zenoh's TCP transport only, without TLS \
-             or authentication, and would not apply it (docs/deployment.md, \"Security\")"
-        ))
-    };
-    for e in listen.iter().chain(connect) {
-        if !e.starts_with("tcp/") {
-            return Err(refuse(format!("the endpoint {e}")));
+/// How a session's links are protected, from its final configuration.
+#[derive(Debug)]
+struct Security {
+    /// TLS links ask the peer for a certificate of the authority (mutual TLS).
+    mutual_tls: bool,
+    /// Incoming peers must log in (Zenoh's user/password, checked against a dictionary).
+    passwords: bool,
+}
+
+impl Security {
+    /// What the configuration asks for, once everything it asks for is known to be applied:
+    /// a configuration asking for what this build does not have (QUIC or other transports,
+    /// public-key authentication; TLS endpoints without certificates) is an error naming the
+    /// setting, never a link silently weaker than asked.
+    fn of(config: &zenoh::Config, listen: &[String], connect: &[String]) -> Result<Self, Failure> {
+        let refuse = |what: String, why: &str| Failure::bad_input(format!("{what}: {why}"));
+        let value = |key: &str| {
+            config
+                .get_json(key)
+                .ok()
+                .filter(|j| !matches!(j.trim(), "null" | "false" | "" | "[]" | "{}"))
+        };
+        for key in [
+            "transport/auth/pubkey/public_key_pem",
+            "transport/auth/pubkey/private_key_pem",
+            "transport/auth/pubkey/public_key_file",
+            "transport/auth/pubkey/private_key_file",
+            "transport/auth/pubkey/known_keys_file",
+        ] {
+            if value(key).is_some() {
+                return Err(refuse(
+                    format!("the setting {key}"),
+                    "this build of gcnloc-bridge has no public-key authentication and would \
+                     not apply it; use mutual TLS (--tls-*) or user/password",
+                ));
+            }
+        }
+        let has = |name: &str| value(&format!("{TLS}/{name}")).is_some();
+        let tls_endpoint = |e: &&String| e.starts_with("tls/");
+        for e in listen.iter().chain(connect) {
+            if !e.starts_with("tcp/") && !e.starts_with("tls/") {
+                return Err(refuse(
+                    format!("the endpoint {e}"),
+                    "this build of gcnloc-bridge has Zenoh's TCP and TLS transports only",
+                ));
+            }
+        }
+        let tls_given = has("root_ca_certificate") && has("connect_certificate");
+        if tls_given {
+            if let Some(e) = listen.iter().chain(connect).find(|e| !tls_endpoint(e)) {
+                return Err(refuse(
+                    format!("the endpoint {e}"),
+                    "with TLS configured every link is TLS (tls/HOST:PORT): a tcp/ one would \
+                     carry the frames unencrypted beside it",
+                ));
+            }
+        }
+        let tls_settings = [
+            "root_ca_certificate",
+            "listen_certificate",
+            "listen_private_key",
+            "connect_certificate",
+            "connect_private_key",
+            "enable_mtls",
+        ];
+        if let Some(name) = tls_settings.iter().find(|n| has(n)) {
+            if !listen.iter().chain(connect).any(|e| tls_endpoint(&e)) {
+                return Err(refuse(
+                    format!("the setting {TLS}/{name}"),
+                    "TLS is configured but no endpoint is TLS (tls/HOST:PORT), so it would \
+                     not be applied",
+                ));
+            }
+        }
+        if let Some(e) = listen.iter().find(tls_endpoint) {
+            if !(has("listen_certificate") && has("listen_private_key")) {
+                return Err(refuse(
+                    format!("the endpoint {e}"),
+                    "listening on TLS needs this host's certificate and key (--tls-ca, \
+                     --tls-cert, --tls-key)",
+                ));
+            }
+        }
+        if let Some(e) = connect.iter().find(tls_endpoint) {
+            if !has("root_ca_certificate") {
+                return Err(refuse(
+                    format!("the endpoint {e}"),
+                    "connecting over TLS needs the authority that signed the far side's \
+                     certificate (--tls-ca, --tls-cert, --tls-key)",
+                ));
+            }
+        }
+        Ok(Self {
+            mutual_tls: has("enable_mtls") && has("root_ca_certificate"),
+            passwords: value("transport/auth/usrpwd/dictionary_file").is_some(),
+        })
+    }
+
+    /// What is missing on a listener for strangers to be kept out: None when its peers must
+    /// authenticate over an encrypted link.
+    fn weakness(&self, endpoint: &str) -> Option<&'static str> {
+        match (
+            endpoint.starts_with("tls/"),
+            self.mutual_tls || self.passwords,
+        ) {
+            (true, true) => None,
+            (true, false) => Some("over TLS but without authenticating its peers"),
+            (false, true) => Some("with passwords but unencrypted (plain TCP)"),
+            (false, false) => Some("without authentication or encryption (plain TCP)"),
         }
     }
-    for key in [
-        "transport/auth/usrpwd/user",
-        "transport/auth/usrpwd/password",
-        "transport/auth/usrpwd/dictionary_file",
-        "transport/auth/pubkey/public_key_pem",
-        "transport/auth/pubkey/private_key_pem",
-        "transport/auth/pubkey/public_key_file",
-        "transport/auth/pubkey/private_key_file",
-        "transport/link/tls/root_ca_certificate",
-        "transport/link/tls/listen_private_key",
-        "transport/link/tls/listen_certificate",
-        "transport/link/tls/connect_private_key",
-        "transport/link/tls/connect_certificate",
-        "transport/link/tls/enable_mtls",
-    ] {
-        let set = config
-            .get_json(key)
-            .is_ok_and(|j| !matches!(j.trim(), "null" | "false" | ""));
-        if set {
-            return Err(refuse(format!("the setting {key}")));
-        }
-    }
-    Ok(())
 }
 
 pub fn zenoh_failure(what: &str) -> impl Fn(zenoh::Error) -> Failure + '_ {

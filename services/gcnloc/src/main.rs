@@ -118,7 +118,7 @@ enum Cmd {
     },
     /// Record the topics of a running pipeline (namespace) into an MCAP file until SIGINT,
     /// SIGTERM or --seconds: images as Foxglove RawImage, vectors, graphs and localizations
-    /// as JSON with JSON schemas, each with its gcnloc header; zstd chunks, streamed to disk,
+    /// as JSON with JSON schemas, each with its gcnloc header; LZ4 chunks, streamed to disk,
     /// summary and index written at the end. Exit 2 on a file it cannot create. Lossless by
     /// default (a recording must be complete: a recorder that cannot keep up holds the
     /// pipeline back); with --lossy it never holds the pipeline back and counts what it
@@ -321,11 +321,67 @@ fn run(
     let opts = launcher::RunOptions {
         bin_dir: bin_dir.unwrap_or_else(host::bin_dir),
         ready_timeout: Duration::from_secs(ready_timeout),
-        summary_json,
+        summary_json: summary_json.clone(),
         stall_after: (stall_after > 0.0).then(|| Duration::from_secs_f64(stall_after)),
         on_stall,
     };
-    Ok(launcher::run(&pipeline, &opts)?.exit_code())
+    let recording = recorder_out(&pipeline);
+    // A second of slack: a file's time stamp comes from a coarser clock.
+    let since = std::time::SystemTime::now() - Duration::from_secs(1);
+    let summary = launcher::run(&pipeline, &opts)?;
+    if let Some(out) = recording {
+        count_recordings(&out, since, summary_json.as_deref())?;
+    }
+    Ok(summary.exit_code())
+}
+
+/// Where the run's recorder writes (its `--out`, from the pipeline's folder), if it has one.
+fn recorder_out(pipeline: &launcher::pipeline::Pipeline) -> Option<PathBuf> {
+    let spec = pipeline.services.iter().find(|s| s.kind.name == "record")?;
+    let at = spec.args.iter().position(|a| a == "--out")?;
+    Some(pipeline.workdir.join(spec.args.get(at + 1)?))
+}
+
+/// What each recording of the run holds, said after the table and added to the summary JSON
+/// (`recordings`): a recorder the launcher restarted wrote on in a new file beside the first,
+/// and the one it replaced kept what reached the disk, so the table's count of what the
+/// recorder processed is not what the files hold.
+fn count_recordings(
+    out: &std::path::Path,
+    since: std::time::SystemTime,
+    summary_json: Option<&std::path::Path>,
+) -> Result<(), CommandError> {
+    let held = record::recordings_since(out, since);
+    for h in &held {
+        eprintln!(
+            "recording {}: {} messages, {} frames{}",
+            h.file.display(),
+            h.messages,
+            h.frames,
+            h.damage
+                .as_ref()
+                .map(|d| format!(" ({d}: its complete chunks)"))
+                .unwrap_or_default()
+        );
+    }
+    if held.len() > 1 {
+        eprintln!(
+            "recordings: {} files, {} messages, {} frames in all",
+            held.len(),
+            held.iter().map(|h| h.messages).sum::<usize>(),
+            held.iter().map(|h| h.frames).sum::<usize>()
+        );
+    }
+    let Some(path) = summary_json else {
+        return Ok(());
+    };
+    let failed = |e: String| CommandError::Failed(format!("{}: {e}", path.display()).into());
+    let text = std::fs::read_to_string(path).map_err(|e| failed(e.to_string()))?;
+    let mut v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| failed(e.to_string()))?;
+    v["recordings"] = serde_json::to_value(&held).expect("plain data");
+    let text = serde_json::to_string_pretty(&v).expect("plain data");
+    std::fs::write(path, text).map_err(|e| failed(e.to_string()))
 }
 
 /// `gcnloc pipeline check`.

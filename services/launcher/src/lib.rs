@@ -124,6 +124,11 @@ pub enum RunError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("cannot write the run's writers file {path}: {source}")]
+    Writers {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{0}")]
     Monitor(String),
     #[error("{0}")]
@@ -325,9 +330,16 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     // The launcher's own node: creating it removes what dead processes of this pipeline left.
     let node = create_node("launcher", ns)?;
     let stats = StatsReader::open(&node, ns)?;
+    // Who may write each topic (the current processes of its declared writers): the
+    // children and the monitors take frames from those only (gcnloc_shared::writers).
+    let writers_file = std::env::temp_dir().join(format!(
+        "gcnloc-{}-{}.writers.json",
+        ns.as_str(),
+        std::process::id()
+    ));
     let mut monitors = Vec::new();
     for topic in plan.written_topics() {
-        monitors.push(Monitor::start(ns, topic).map_err(RunError::Monitor)?);
+        monitors.push(Monitor::start(ns, topic, &writers_file).map_err(RunError::Monitor)?);
     }
 
     let mut ctx = Ctx {
@@ -338,6 +350,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
         node,
         stats,
         instances,
+        writers_file,
     };
     let result = ctx.run_all(&monitors);
     ctx.stop_all();
@@ -350,6 +363,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     let summary =
         result.map(|finished| summary::summary(&ctx.accounts(&monitors), pipeline, finished));
     drop(monitors);
+    let _ = std::fs::remove_file(&ctx.writers_file);
     drop(ctx);
     release_namespace(ns);
     let summary = summary?;
@@ -399,6 +413,8 @@ struct Ctx<'a> {
     node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
     stats: StatsReader,
     instances: Vec<Instance>,
+    /// The writers file of this run (gcnloc_shared::writers), named to every child.
+    writers_file: PathBuf,
 }
 
 impl Ctx<'_> {
@@ -518,6 +534,27 @@ impl Ctx<'_> {
         }
     }
 
+    /// Rewrites the writers file: every topic with the current process of each entry that
+    /// writes it (called whenever a process starts, before it can publish).
+    fn write_writers_file(&self) -> Result<(), RunError> {
+        let mut writers = gcnloc_shared::writers::WriterPids::new();
+        for topic in self.plan.written_topics() {
+            writers.entry(topic.name()).or_default();
+        }
+        for inst in &self.instances {
+            let Some(child) = &inst.child else { continue };
+            for topic in self.plan.nodes[inst.node].ports.output_topics() {
+                writers.entry(topic.name()).or_default().push(child.id());
+            }
+        }
+        gcnloc_shared::writers::write(&self.writers_file, &writers).map_err(|source| {
+            RunError::Writers {
+                path: self.writers_file.clone(),
+                source,
+            }
+        })
+    }
+
     fn spawn(&mut self, idx: usize, monitors: &[Monitor]) -> Result<(), RunError> {
         let ns = self.pipeline.namespace.as_str().to_string();
         // A restarted process is told of the newest frame the pipeline saw (see OnRestart).
@@ -573,6 +610,7 @@ impl Ctx<'_> {
             _ => {}
         }
         cmd.current_dir(&self.pipeline.workdir)
+            .env(gcnloc_shared::writers::ENV, &self.writers_file)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
@@ -658,7 +696,7 @@ impl Ctx<'_> {
                 inst.bar = Some(bar);
             }
         }
-        Ok(())
+        self.write_writers_file()
     }
 
     /// Waits until every instance in `group` published its first stats message.
@@ -926,7 +964,10 @@ impl Ctx<'_> {
                 let observer = writes_nothing
                     && (matches!(inst.kind.name, "record" | "view") || inst.kind.is_outside());
                 if observer && matches!(inst.phase, Phase::Ready) {
-                    let why = lines.last().cloned().unwrap_or_else(|| "(no message)".into());
+                    let why = lines
+                        .last()
+                        .cloned()
+                        .unwrap_or_else(|| "(no message)".into());
                     self.console.line(&format!(
                         "gcnloc run: {} gave up (exit 2), not restarted; the run goes on: {why}",
                         inst.label

@@ -248,16 +248,21 @@ pub struct Monitor {
 
 impl Monitor {
     /// Starts the thread and returns once it is subscribed (or failed to).
-    pub fn start(ns: &Namespace, topic: Topic) -> Result<Self, String> {
+    /// A monitor of `topic` taking frames only from the declared writers that the run's
+    /// `writers` file names (gcnloc_shared::writers).
+    pub fn start(ns: &Namespace, topic: Topic, writers: &std::path::Path) -> Result<Self, String> {
         let tally = Arc::new(Mutex::new(Tally::new()));
         let stop = Arc::new(AtomicBool::new(false));
         let (ready_tx, ready_rx) = mpsc::channel();
         let handle = {
             let (ns, tally, stop) = (ns.clone(), tally.clone(), stop.clone());
+            let writers = writers.to_path_buf();
             std::thread::spawn(move || {
                 let node_name = format!("monitor-{}", topic.name().replace('/', "-"));
-                let opened = create_node(&node_name, &ns)
-                    .and_then(|node| Ok((FrameInput::open(&node, &ns, topic, Wake::Park)?, node)));
+                let opened = create_node(&node_name, &ns).and_then(|node| {
+                    let input = FrameInput::open(&node, &ns, topic, Wake::Park)?;
+                    Ok((input.taking_from(writers), node))
+                });
                 let (mut input, _node) = match opened {
                     Ok(v) => {
                         let _ = ready_tx.send(Ok(()));

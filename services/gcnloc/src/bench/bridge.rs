@@ -1,5 +1,6 @@
 //! `gcnloc bench bridge`: latency and throughput of `gcnloc-bridge` between two namespaces of
-//! this host over loopback TCP (two hosts' worth of software on one machine).
+//! this host over loopback TCP, or mutual TLS with `--tls DIR` (two hosts' worth of software
+//! on one machine).
 //!
 //! Method: for each message kind (camera frames of --width × --height × 3 bytes on frame/rgb;
 //! reciprocal-rank vectors of --classes f32 on rank/rgb), this process publishes on namespace
@@ -42,6 +43,11 @@ pub struct BenchArgs {
     /// Values of the rank vectors (place classes).
     #[arg(long, default_value_t = 100)]
     classes: u32,
+    /// Run the link over mutual TLS with the certificates in DIR (DIR/ca.pem, and
+    /// host-a.pem/.key for the bridge out, host-b.pem/.key for the bridge in, as
+    /// `scripts/make-certs.sh DIR host-a host-b` makes them) instead of plain TCP.
+    #[arg(long, value_name = "DIR")]
+    tls: Option<PathBuf>,
     /// Where gcnloc-bridge is (default: next to this binary).
     #[arg(long)]
     bin_dir: Option<PathBuf>,
@@ -66,6 +72,8 @@ struct Row {
 #[derive(Debug, Serialize)]
 struct Output {
     method: &'static str,
+    /// The Zenoh transport: tcp, or tls (mutual TLS).
+    link: &'static str,
     frames: u64,
     rate_hz: f64,
     rows: Vec<Row>,
@@ -109,12 +117,30 @@ fn run_case(
         .unwrap_or_else(crate::host::bin_dir)
         .join("gcnloc-bridge");
     let port = free_port()?;
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = match a.tls {
+        Some(_) => format!("tls/127.0.0.1:{port}"),
+        None => format!("tcp/127.0.0.1:{port}"),
+    };
     let mut children = Services(Vec::new());
-    for (mode, ns, link) in [("in", &nb, "--connect"), ("out", &na, "--listen")] {
+    for (mode, ns, link, host) in [
+        ("in", &nb, "--connect", "host-b"),
+        ("out", &na, "--listen", "host-a"),
+    ] {
+        let mut tls = Vec::new();
+        if let Some(dir) = &a.tls {
+            for (option, file) in [
+                ("--tls-ca", "ca.pem".to_string()),
+                ("--tls-cert", format!("{host}.pem")),
+                ("--tls-key", format!("{host}.key")),
+            ] {
+                tls.push(option.into());
+                tls.push(dir.join(file).into_os_string());
+            }
+        }
         let child = Command::new(&bridge)
             .args([mode, "--namespace", ns.as_str(), "--topics", &topic.name()])
             .args([link, &endpoint])
+            .args(tls)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -217,6 +243,24 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     if a.classes == 0 {
         return Err("--classes must be positive".into());
     }
+    if let Some(dir) = &a.tls {
+        for file in [
+            "ca.pem",
+            "host-a.pem",
+            "host-a.key",
+            "host-b.pem",
+            "host-b.key",
+        ] {
+            if !dir.join(file).is_file() {
+                return Err(format!(
+                    "--tls {}: no {file} (make them with scripts/make-certs.sh {} host-a host-b)",
+                    dir.display(),
+                    dir.display()
+                )
+                .into());
+            }
+        }
+    }
     let frame = FrameHeader::rgb_frame(a.width, a.height);
     let vector = FrameHeader {
         width: a.classes,
@@ -240,9 +284,21 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         rows.push(run_case(a, topic, header, n)?);
     }
     let output = Output {
-        method: "one process publishes on namespace A, gcnloc-bridge out → Zenoh over loopback \
-                 TCP → gcnloc-bridge in publishes on namespace B, a thread of the same process \
-                 reads; latency = receive − stamp at --rate, throughput back to back",
+        method: match a.tls {
+            None => {
+                "one process publishes on namespace A, gcnloc-bridge out → Zenoh over \
+                 loopback TCP → gcnloc-bridge in publishes on namespace B, a thread of the \
+                 same process reads; latency = receive − stamp at --rate, throughput back to \
+                 back"
+            }
+            Some(_) => {
+                "one process publishes on namespace A, gcnloc-bridge out → Zenoh over \
+                 loopback mutual TLS (--tls) → gcnloc-bridge in publishes on namespace B, a \
+                 thread of the same process reads; latency = receive − stamp at --rate, \
+                 throughput back to back"
+            }
+        },
+        link: if a.tls.is_some() { "tls" } else { "tcp" },
         frames: a.frames,
         rate_hz: a.rate,
         rows,
@@ -256,6 +312,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         "{:<12} {:>10} {:>10} {:>10} {:>10} {:>10} {:>9} {:>5}",
         "topic", "bytes", "p50 µs", "p99 µs", "max µs", "msgs/s", "MB/s", "lost"
     );
+    println!("link: {}", output.link);
     for r in &output.rows {
         println!(
             "{:<12} {:>10} {:>10.0} {:>10.0} {:>10.0} {:>10.1} {:>9.1} {:>5}",

@@ -34,7 +34,8 @@ pub struct MapImages {
 
 /// The file of map frame `position`'s `attribute` image under `out`.
 pub fn image_path(out: &Path, attribute: Attribute, position: usize) -> PathBuf {
-    out.join(attribute.name()).join(format!("{position:05}.png"))
+    out.join(attribute.name())
+        .join(format!("{position:05}.png"))
 }
 
 pub fn run(a: &MapImagesArgs) -> Result<MapImages, BoxError> {

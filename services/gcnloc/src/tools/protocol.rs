@@ -93,13 +93,23 @@ pub fn samples() -> serde_json::Value {
         ..camera.derived(Attribute::Canny, PixelFormat::Gray8)
     };
     let edges = [0u8, 255, 0, 255, 255, 0];
-    out.push(sample("frame/canny", &canny, &edges, json!({ "pixels": edges })));
+    out.push(sample(
+        "frame/canny",
+        &canny,
+        &edges,
+        json!({ "pixels": edges }),
+    ));
     let ids = FrameHeader {
         width: 3,
         height: 1,
         ..camera.derived(Attribute::Segment, PixelFormat::ClassId8)
     };
-    out.push(sample("frame/segment-ids", &ids, &[0, 8, 19], json!({ "pixels": [0, 8, 19] })));
+    out.push(sample(
+        "frame/segment-ids",
+        &ids,
+        &[0, 8, 19],
+        json!({ "pixels": [0, 8, 19] }),
+    ));
 
     let map_id = 0x1abb_dc1b;
     let ranks = [1.0f32, 0.25, 0.5, 0.2, 1.0 / 3.0];
@@ -110,7 +120,12 @@ pub fn samples() -> serde_json::Value {
         feature: VectorKind::ReciprocalRank as u32,
         ..camera.derived(Attribute::Rgb, PixelFormat::F32)
     };
-    out.push(sample("rank/rgb", &rank, &f32_bytes(&ranks), json!({ "values": ranks })));
+    out.push(sample(
+        "rank/rgb",
+        &rank,
+        &f32_bytes(&ranks),
+        json!({ "values": ranks }),
+    ));
     let near = [12.0f32, 0.0, 7.0, -1.0];
     let images = FrameHeader {
         width: near.len() as u32,

@@ -1,5 +1,5 @@
 //! `gcnloc record`: every message of a pipeline's topics into an MCAP file (the format of
-//! ROS 2 bags and Foxglove), streamed to disk in zstd-compressed chunks, with the summary
+//! ROS 2 bags and Foxglove), streamed to disk in LZ4-compressed chunks, with the summary
 //! and index written when it stops (SIGINT, SIGTERM or --seconds).
 //!
 //! A recording keeps what it got: a chunk reaches the disk at least once a second (a
@@ -63,7 +63,11 @@ pub fn free_path(path: &Path) -> PathBuf {
     if !path.exists() {
         return path.to_path_buf();
     }
-    let stem = path.file_stem().unwrap_or_default().to_string_lossy().into_owned();
+    let stem = path
+        .file_stem()
+        .unwrap_or_default()
+        .to_string_lossy()
+        .into_owned();
     let ext = path.extension().map(|e| e.to_string_lossy().into_owned());
     (1..)
         .map(|n| {
@@ -74,6 +78,55 @@ pub fn free_path(path: &Path) -> PathBuf {
         })
         .find(|p| !p.exists())
         .expect("a free name")
+}
+
+/// What one recording of a run holds (`gcnloc run` counts it after the run).
+#[derive(Debug, serde::Serialize)]
+pub struct Held {
+    pub file: PathBuf,
+    pub messages: usize,
+    /// Its frame/rgb messages.
+    pub frames: usize,
+    /// What was wrong with its end (a recorder killed before it finished the file), if
+    /// anything: its complete chunks are counted.
+    pub damage: Option<String>,
+}
+
+/// The recordings of a recorder told to write `out` that were written since `since`: `out`
+/// and the files that restarted recorders continued in beside it (`run.1.mcap`, …), each with
+/// what it holds as `gcnloc replay` would read it.
+pub fn recordings_since(out: &Path, since: std::time::SystemTime) -> Vec<Held> {
+    let stem = out.file_stem().unwrap_or_default().to_string_lossy();
+    let named = |n: usize| match (n, out.extension()) {
+        (0, _) => out.to_path_buf(),
+        (n, Some(ext)) => out.with_file_name(format!("{stem}.{n}.{}", ext.to_string_lossy())),
+        (n, None) => out.with_file_name(format!("{stem}.{n}")),
+    };
+    // free_path gives the first free name: the files of a run are the first ones that exist.
+    (0..)
+        .map(named)
+        .map_while(|file| Some((std::fs::metadata(&file).ok()?, file)))
+        .filter(|(meta, _)| meta.modified().is_ok_and(|m| m >= since))
+        .map(|(_, file)| {
+            let (messages, frames, damage) = match std::fs::read(&file) {
+                Ok(bytes) => match super::replay::readable_messages(&bytes) {
+                    Ok((m, damage)) => {
+                        let rgb = Topic::FrameRgb.name();
+                        let frames = m.iter().filter(|m| m.channel.topic == rgb).count();
+                        (m.len(), frames, damage)
+                    }
+                    Err(e) => (0, 0, Some(format!("no message can be read: {e}"))),
+                },
+                Err(e) => (0, 0, Some(format!("cannot read it: {e}"))),
+            };
+            Held {
+                file,
+                messages,
+                frames,
+                damage,
+            }
+        })
+        .collect()
 }
 
 /// The write error `e` of `file` as a recorder says it: "no space left on <file>" for a full
@@ -129,7 +182,7 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         .map_err(|e| Failure::bad_input(format!("{}: {e}", out.display())))?;
     let failed = |e: &mcap::McapError| write_failure(&out, e);
     let mut writer = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
+        .compression(Some(mcap::Compression::Lz4))
         .profile("")
         .create(BufWriter::new(file))
         .map_err(|e| failed(&e))?;
@@ -269,7 +322,7 @@ fn recover(damaged: &Path, out: &Path) -> Result<(), Failure> {
     let file = std::fs::File::create(&out)
         .map_err(|e| Failure::bad_input(format!("{}: {e}", out.display())))?;
     let mut writer = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
+        .compression(Some(mcap::Compression::Lz4))
         .profile("")
         .create(BufWriter::new(file))
         .map_err(|e| failed(&e))?;

@@ -42,11 +42,17 @@ pub struct ReplayArgs {
 /// last chunk, and every message of the chunks before it is read (the recorder finishes a
 /// chunk at least once a second). A file that is not MCAP, or damaged before any message, is
 /// an error.
-pub fn readable_messages(
-    bytes: &[u8],
-) -> Result<(Vec<mcap::Message<'_>>, Option<String>), mcap::McapError> {
+pub fn readable_messages(bytes: &[u8]) -> Result<(Vec<mcap::Message<'_>>, Option<String>), String> {
+    let unreadable = |e: mcap::McapError| match e {
+        mcap::McapError::UnsupportedCompression(c) => format!(
+            "its chunks are {c}-compressed, which this build does not read (gcnloc records \
+             LZ4; zstd recordings of earlier versions are read with the gcnloc crate's \
+             default `zstd` feature: cargo build --release -p gcnloc)"
+        ),
+        e => e.to_string(),
+    };
     let mut messages = Vec::new();
-    for m in mcap::MessageStream::new(bytes)? {
+    for m in mcap::MessageStream::new(bytes).map_err(unreadable)? {
         match m {
             Ok(m) => messages.push(m),
             Err(e) if !messages.is_empty() => {
@@ -57,7 +63,7 @@ pub fn readable_messages(
                 );
                 return Ok((messages, Some(damage)));
             }
-            Err(e) => return Err(e),
+            Err(e) => return Err(unreadable(e)),
         }
     }
     Ok((messages, None))
