@@ -508,19 +508,53 @@ impl FrameOutput {
     /// Loans a sample of `header.payload_bytes()` bytes to be written in place, and announces
     /// it to parked readers (in [`Wake::Hybrid`]).
     pub fn loan(&self, header: FrameHeader) -> Result<FrameLoan<'_>, TransportError> {
-        let bytes = header.payload_bytes().map_err(|e| TransportError::Loan {
+        let bytes = self.payload_bytes(&header)?;
+        self.loan_filled(header, bytes, Fill::Zeroed)
+    }
+
+    /// A sample for `header`'s payload that the caller overwrites in full before it sends
+    /// it (a decoded image, a filter's output, a copy of a payload): it is not zeroed first,
+    /// which was a pass over every frame (65 µs per 1080×800×3 frame, release build, the
+    /// 2-core VM). Its bytes are an earlier sample's until written. In a debug build (the
+    /// tests) they are set to 0xA5 instead, so that a writer that leaves a byte alone shows
+    /// in what its readers get.
+    pub fn loan_overwrite(&self, header: FrameHeader) -> Result<FrameLoan<'_>, TransportError> {
+        let bytes = self.payload_bytes(&header)?;
+        self.loan_filled(header, bytes, Fill::Overwrite)
+    }
+
+    fn payload_bytes(&self, header: &FrameHeader) -> Result<usize, TransportError> {
+        header.payload_bytes().map_err(|e| TransportError::Loan {
             topic: self.topic.clone(),
             bytes: 0,
             reason: e.to_string(),
-        })?;
-        self.loan_bytes(header, bytes)
+        })
     }
 
-    /// Loans a sample of `bytes` bytes (for payloads that are not images).
+    /// A sample of `bytes` payload bytes, zeroed (see [`FrameOutput::loan`]).
     pub fn loan_bytes(
         &self,
         header: FrameHeader,
         bytes: usize,
+    ) -> Result<FrameLoan<'_>, TransportError> {
+        self.loan_filled(header, bytes, Fill::Zeroed)
+    }
+
+    /// A sample of `bytes` payload bytes that the caller overwrites in full (see
+    /// [`FrameOutput::loan_overwrite`]).
+    pub fn loan_bytes_overwrite(
+        &self,
+        header: FrameHeader,
+        bytes: usize,
+    ) -> Result<FrameLoan<'_>, TransportError> {
+        self.loan_filled(header, bytes, Fill::Overwrite)
+    }
+
+    fn loan_filled(
+        &self,
+        header: FrameHeader,
+        bytes: usize,
+        fill: Fill,
     ) -> Result<FrameLoan<'_>, TransportError> {
         if self.backpressure == Backpressure::Block {
             self.connect_new_readers();
@@ -533,11 +567,19 @@ impl FrameOutput {
                     bytes,
                     reason: reason(e),
                 })?;
-        // A loaned sample is uninitialised memory (a reused one holds an old frame): zero it,
-        // so that the bytes a writer leaves alone are defined (the zeroing loop alone, measured: 65 µs per 1080×800×3
-        // frame, release build, this 2-core VM).
-        for b in sample.payload_mut() {
-            b.write(0);
+        // The binding types a loaned payload as uninitialised; a reused one holds an old
+        // frame. A writer that may leave bytes alone gets zeros; one that overwrites every
+        // byte gets the memory as it is (see `FrameLoan::pixels_mut` for why its bytes are
+        // initialised), poisoned in debug builds.
+        let set = match fill {
+            Fill::Zeroed => Some(0u8),
+            Fill::Overwrite if cfg!(debug_assertions) => Some(0xA5),
+            Fill::Overwrite => None,
+        };
+        if let Some(v) = set {
+            for b in sample.payload_mut() {
+                b.write(v);
+            }
         }
         *sample.user_header_mut() = FrameHeader {
             id_stride: self.id_stride,
@@ -582,6 +624,13 @@ impl FrameOutput {
 
 /// A loaned sample: write the pixels with [`FrameLoan::pixels_mut`], then [`FrameLoan::send`].
 /// Dropping it without sending returns the memory to the publisher.
+/// How a loaned payload starts (see [`FrameOutput::loan_overwrite`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fill {
+    Zeroed,
+    Overwrite,
+}
+
 pub struct FrameLoan<'a> {
     sample: SampleMutUninit<ipc::Service, [MaybeUninit<u8>], FrameHeader>,
     output: &'a FrameOutput,
@@ -592,17 +641,24 @@ impl FrameLoan<'_> {
         self.sample.user_header_mut()
     }
 
-    /// The payload bytes, in shared memory (zeroed when loaned).
+    /// The payload bytes, in shared memory: zeros ([`FrameOutput::loan`]), or an earlier
+    /// sample's bytes that the writer overwrites ([`FrameOutput::loan_overwrite`]).
     pub fn pixels_mut(&mut self) -> &mut [u8] {
         let p = self.sample.payload_mut();
-        // SAFETY: `loan_bytes` wrote every byte (zeros), so they are initialised `u8`s.
+        // SAFETY: a zeroed loan's bytes were all written when it was loaned. An overwrite
+        // loan's were not, but they are still initialised `u8`s: the payload lies in the
+        // topic's data segment, a file mapped into this process (its pages zero-filled by the
+        // kernel when made), whose bytes are only ever written with whole bytes — by loans
+        // like this one, each zeroed or overwritten in full before it is sent — never made
+        // uninitialised by Rust code; the binding's MaybeUninit is its conservative type for
+        // memory it did not fill itself.
         unsafe { std::slice::from_raw_parts_mut(p.as_mut_ptr().cast::<u8>(), p.len()) }
     }
 
     /// Sends the sample to every reader and wakes parked readers. Returns how many readers got
     /// it.
     pub fn send(self) -> Result<usize, TransportError> {
-        // SAFETY: every byte was written when the sample was loaned (see `loan_bytes`).
+        // SAFETY: every byte is an initialised `u8` (see `pixels_mut`).
         let sample = unsafe { self.sample.assume_init() };
         let n = sample.send().map_err(|e| TransportError::Send {
             topic: self.output.topic.clone(),
@@ -1077,6 +1133,45 @@ impl FrameInput {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Issue 29, point 5: a writer that overwrites its sample in full (no zeroing first)
+    /// sends exactly what it wrote, nothing of the frames the same memory carried before; a
+    /// debug build (the tests) poisons what a writer leaves alone, so such a writer shows.
+    #[test]
+    fn an_overwritten_sample_holds_what_its_writer_wrote_and_nothing_of_an_earlier_one() {
+        let ns = Namespace::new(&format!("tover{}", std::process::id())).unwrap();
+        let node = crate::runtime::create_node("test", &ns).unwrap();
+        let mut input = FrameInput::open(&node, &ns, Topic::FrameRgb, Wake::Park).unwrap();
+        let out = FrameOutput::open(
+            &node,
+            &ns,
+            Topic::FrameRgb,
+            12,
+            Backpressure::Block,
+            Wake::Park,
+        )
+        .unwrap();
+        for (id, value) in [(0u64, 1u8), (1, 2), (2, 3), (3, 4)] {
+            let mut header = FrameHeader::rgb_frame(2, 2);
+            header.frame_id = id;
+            let mut loan = out.loan_overwrite(header).unwrap();
+            match id {
+                // A writer that leaves the second half alone.
+                3 => loan.pixels_mut()[..6].fill(value),
+                _ => loan.pixels_mut().fill(value),
+            }
+            loan.send().unwrap();
+            let frame = input.next(Duration::from_secs(10)).unwrap().unwrap();
+            let got = frame.pixels().unwrap().to_vec();
+            match id {
+                3 if cfg!(debug_assertions) => assert_eq!(got, [[4; 6], [0xA5; 6]].concat()),
+                3 => assert_eq!(&got[..6], &[4; 6]),
+                _ => assert_eq!(got, vec![value; 12], "frame {id}"),
+            }
+        }
+        drop((input, out, node));
+        crate::runtime::release_namespace(&ns);
+    }
 
     #[test]
     fn gaps_are_counted_per_publisher_with_its_stride() {

@@ -48,7 +48,7 @@ impl Outputs {
                 .with_id_stride(stride);
             self.by_lane.insert(lane, output);
         }
-        let mut loan = self.by_lane[&lane].loan_bytes(*h, payload.len())?;
+        let mut loan = self.by_lane[&lane].loan_bytes_overwrite(*h, payload.len())?;
         loan.pixels_mut().copy_from_slice(payload);
         loan.send()?;
         Ok(())

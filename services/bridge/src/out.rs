@@ -278,6 +278,12 @@ pub fn run(a: &OutArgs) -> Result<(), Failure> {
             std::thread::sleep(Duration::from_millis(10));
         }
     }
+    // Every message acknowledged before the end of stream is asked for: the query can
+    // overtake the last messages (Zenoh carries them apart), and the far side would answer
+    // before they arrive (seen under load: the last frame/canny "never arrived").
+    while far_side && window.in_flight() > 0 && Instant::now() < until {
+        idle_while_waiting(&mut rt, &links, Duration::from_millis(1))?;
+    }
     if far_side {
         if topics.contains(&Topic::FrameRgb) && a.frames_before > 0 {
             sent.frames = Some(sent.frames.unwrap_or(0).max(a.frames_before));

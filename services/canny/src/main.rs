@@ -81,7 +81,7 @@ fn run(args: Args) -> Result<(), Failure> {
 fn edges(frame: &Frame, output: &FrameOutput, filter: &mut CannyFilter) -> Result<(), FrameError> {
     let h = frame.header();
     let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
-    let mut loan = output.loan(h.derived(Attribute::Canny, PixelFormat::Gray8))?;
+    let mut loan = output.loan_overwrite(h.derived(Attribute::Canny, PixelFormat::Gray8))?;
     filter.apply(rgb, h.width, h.height, loan.pixels_mut())?;
     loan.send()?;
     Ok(())

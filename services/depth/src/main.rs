@@ -92,7 +92,7 @@ fn run(args: Args) -> Result<(), Failure> {
 fn estimate(frame: &Frame, depth: &mut MonoDepth, output: &FrameOutput) -> Result<(), FrameError> {
     let h = frame.header();
     let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
-    let mut loan = output.loan(h.derived(Attribute::Depth, PixelFormat::Gray8))?;
+    let mut loan = output.loan_overwrite(h.derived(Attribute::Depth, PixelFormat::Gray8))?;
     depth.depth_image(rgb, h.width, h.height, loan.pixels_mut())?;
     loan.send()?;
     Ok(())
@@ -138,7 +138,8 @@ fn run_stereo(args: &Args, ports: &Ports, pct: Percentiles) -> Result<(), Failur
             if (r.header().width, r.header().height) != (h.width, h.height) {
                 return Err("the stereo images differ in size".into());
             }
-            let mut loan = output.loan(h.derived(Attribute::Depth, PixelFormat::Gray8))?;
+            let mut loan =
+                output.loan_overwrite(h.derived(Attribute::Depth, PixelFormat::Gray8))?;
             stereo.depth_image(lp, rp, h.width, h.height, loan.pixels_mut())?;
             loan.send()?;
             Ok(())

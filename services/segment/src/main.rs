@@ -101,8 +101,8 @@ fn segment(
 ) -> Result<(), FrameError> {
     let h = frame.header();
     let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
-    let mut c = colour.loan(h.derived(Attribute::Segment, PixelFormat::Rgb8))?;
-    let mut i = ids.loan(h.derived(Attribute::Segment, PixelFormat::ClassId8))?;
+    let mut c = colour.loan_overwrite(h.derived(Attribute::Segment, PixelFormat::Rgb8))?;
+    let mut i = ids.loan_overwrite(h.derived(Attribute::Segment, PixelFormat::ClassId8))?;
     let (c_px, i_px) = (Some(c.pixels_mut()), Some(i.pixels_mut()));
     seg.segment_into(rgb, h.width, h.height, c_px, i_px)?;
     c.send()?;

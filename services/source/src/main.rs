@@ -287,7 +287,7 @@ fn publish(
 
 /// Decodes `image` into a loaned sample with `header` (its size set from the image).
 fn send(output: &FrameOutput, image: PendingImage, header: FrameHeader) -> Result<(), FrameError> {
-    let mut loan = output.loan(FrameHeader {
+    let mut loan = output.loan_overwrite(FrameHeader {
         width: image.width,
         height: image.height,
         ..header

@@ -173,7 +173,7 @@ pub fn peer(args: &PeerArgs) -> Result<(), BoxError> {
             last = Instant::now();
         }
         if let Some(out) = &output {
-            let mut loan = out.loan_bytes(h, frame.payload().len())?;
+            let mut loan = out.loan_bytes_overwrite(h, frame.payload().len())?;
             loan.pixels_mut().copy_from_slice(frame.payload());
             drop(frame);
             loan.header_mut().stamp_ns = now_ns();

@@ -174,7 +174,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
         }
         let started = Instant::now();
         let output = &outputs[topic];
-        let mut loan = output.loan_bytes(*header, payload.len())?;
+        let mut loan = output.loan_bytes_overwrite(*header, payload.len())?;
         loan.pixels_mut().copy_from_slice(payload);
         loan.send()?;
         rt.processed(started, header.frame_id);
