@@ -334,3 +334,85 @@ fn seqslam_on_bundled_frames_matches_a_loop_reference() {
         .unwrap();
     assert!((27..=33).contains(&best), "best start {best}");
 }
+
+/// Issue 27, point 1: route folds. With `--folds 3` on three place classes every row is
+/// scored per fold (3 values of top-1, AP and R@P99, and the sequences of each fold, which
+/// together are all of them); the row's top-1 is its folds' top-1 weighted by their
+/// sequences; the methods that fit nothing, and the paper's students (fitted on the whole
+/// map, marked in-sample), score what they score without folds; the default student is
+/// trained once per fold without the fold's place (held out). One fold, or more folds than
+/// the map has places, is refused.
+#[test]
+fn route_folds_score_every_row_per_stretch_and_train_the_student_without_it() {
+    let summer = first_60("summer", "folds");
+    let winter = first_60("winter", "folds");
+    let dir = temp_dir("folds");
+    let short = ["--no-depth", "--no-ablations"];
+    let folded = eval(
+        &summer,
+        &winter,
+        &dir.join("folds.json"),
+        &[&short[..], &["--folds", "3"]].concat(),
+    );
+    let plain = eval(&summer, &winter, &dir.join("plain.json"), &short);
+    assert_eq!(folded["protocol"]["folds"].as_u64(), Some(3));
+    let plain = top1s(&plain);
+    let rows = folded["results"].as_array().unwrap();
+    assert_eq!(rows.len(), 10);
+    for r in rows {
+        let f = &r["folds"];
+        let values = |k: &str| -> Vec<f64> {
+            let v: Vec<f64> = f[k]
+                .as_array()
+                .unwrap_or_else(|| panic!("{r}"))
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            assert_eq!(v.len(), 3, "{k}: {r}");
+            v
+        };
+        let (top1, n) = (values("top1"), values("n"));
+        values("ap");
+        values("recall_at_p99");
+        assert_eq!(n.iter().sum::<f64>(), r["n"].as_f64().unwrap(), "{r}");
+        assert!(n.iter().all(|&k| k > 0.0), "{r}");
+        let weighted: f64 =
+            top1.iter().zip(&n).map(|(t, k)| t * k).sum::<f64>() / n.iter().sum::<f64>();
+        assert!((weighted - r["top1"].as_f64().unwrap()).abs() < 1e-9, "{r}");
+        let method = r["method"].as_str().unwrap();
+        let held_out = f["held_out"].as_bool().unwrap();
+        assert_eq!(held_out, !method.starts_with("gcn-"), "{r}");
+        if method != "student" {
+            let before = plain.iter().find(|(m, _)| m == method).unwrap().1;
+            assert_eq!(
+                r["top1"].as_f64().unwrap(),
+                before,
+                "{method}: folds change nothing it fits"
+            );
+        }
+    }
+    for (folds, says) in [
+        ("1", "route folds"),
+        ("4", "the map has only 3 place classes"),
+    ] {
+        let out = Command::new(bin("gcnloc"))
+            .args([
+                "eval",
+                "--no-cache",
+                "--no-depth",
+                "--no-ablations",
+                "--folds",
+                folds,
+            ])
+            .args(["--dataset", &format!("nordland:{}", summer.display())])
+            .args(["--query", &format!("nordland:{}", winter.display())])
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "--folds {folds}");
+        assert!(
+            text(&out.stderr).contains(says),
+            "--folds {folds}: {}",
+            text(&out.stderr)
+        );
+    }
+}

@@ -69,6 +69,21 @@ pub struct EvalArgs {
     pub ground_truth: GroundTruthArgs,
     #[command(flatten)]
     pub student: StudentArgs,
+    /// Route folds: cut the route into K contiguous stretches of place classes and score
+    /// each row on each stretch (`folds` in the JSON; the table's fold min and mean), the
+    /// default student trained and calibrated K times, each without its fold's places. The
+    /// paper's students are fitted on the whole map (in-sample, marked so). 0: none.
+    #[arg(long, default_value_t = 0, value_parser = parse_folds)]
+    pub folds: usize,
+}
+
+fn parse_folds(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(k) if k != 1 && k <= 50 => Ok(k),
+        _ => Err(format!(
+            "{s:?}: a number of route folds from 2 to 50 (0 for none)"
+        )),
+    }
 }
 
 #[derive(Serialize)]
@@ -108,6 +123,14 @@ fn evaluate_pair(
         let bundle = out
             .stages
             .time("describe map", || build_bundle(&map, &recipe, cache))?;
+        if a.folds > bundle.classes.len() {
+            return Err(format!(
+                "--folds {}: the map has only {} place classes",
+                a.folds,
+                bundle.classes.len()
+            )
+            .into());
+        }
         let side = MapSide {
             bundle: &bundle,
             traversal: &map,
@@ -130,6 +153,7 @@ fn evaluate_pair(
             query: &query,
             described: &described,
             teacher: gcnloc_teacher::project::short_id(&bundle.teacher),
+            folds: a.folds,
         };
         methods::teacher(&pair, out)?;
         methods::seqslam_teacher(&pair, out)?;
@@ -151,9 +175,10 @@ fn evaluate_pair(
 }
 
 fn print_table(rows: &[Row], heading: bool) {
+    let folds = rows.iter().any(|r| r.folds.is_some());
     if heading {
         println!(
-            "{:<26} {:<10} {:>6} {:>9} {:>6} {:>7} {:>8} {:>6} {:>5} {:>11}",
+            "{:<26} {:<10} {:>6} {:>9} {:>6} {:>7} {:>8} {:>6} {:>5} {:>11}{}",
             "method",
             "teacher",
             "top-1",
@@ -163,7 +188,8 @@ fn print_table(rows: &[Row], heading: bool) {
             "R@P100",
             "ECE",
             "n",
-            "ms/query"
+            "ms/query",
+            if folds { "   fold min  mean" } else { "" }
         );
     }
     let mut last = None;
@@ -173,8 +199,16 @@ fn print_table(rows: &[Row], heading: bool) {
             println!("-- map {} → query {}", r.map, r.query);
             last = Some(pair);
         }
+        let fold = r.folds.as_ref().map_or(String::new(), |f| {
+            format!(
+                "   {:>8.3} {:>5.3}{}",
+                f.min_top1(),
+                f.mean_top1(),
+                if f.held_out { "" } else { " (in-sample)" }
+            )
+        });
         println!(
-            "{:<26} {:<10} {:>6.3} {:>9.3} {:>6.3} {:>7.3} {:>8.3} {:>6.3} {:>5} {:>11.3}",
+            "{:<26} {:<10} {:>6.3} {:>9.3} {:>6.3} {:>7.3} {:>8.3} {:>6.3} {:>5} {:>11.3}{fold}",
             r.method,
             r.teacher,
             r.top1,
@@ -245,6 +279,7 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
                 "single_view_scored_on": "the first frame of each sequence",
                 "epochs": a.epochs,
                 "seed": a.seed,
+                "folds": a.folds,
                 "teachers": a.teachers,
                 "segment_size": a.attribute_options.segment_size,
                 "cache": cache.as_ref().map(|c| c.report()),

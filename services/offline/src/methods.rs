@@ -10,8 +10,8 @@ use crate::describe::{Describer, View};
 use crate::paper::{fit_student, Fit};
 use crate::query::{self, MapSide, QueryDescriptors};
 use crate::score::{
-    score, student_ranked_with_confidence, teacher_confidences, teacher_ranked, Detail, Ranked,
-    Row, Stages, STRIP,
+    fold_of_class, fold_of_sequences, score, student_ranked_with_confidence, teacher_confidences,
+    teacher_ranked, Detail, Ranked, Row, Stages, STRIP,
 };
 use crate::student_data::{self, Abstention, StudentArgs};
 use crate::BoxError;
@@ -38,6 +38,8 @@ pub struct Pair<'a> {
     pub described: &'a QueryDescriptors,
     /// The teacher's short id (the rows' `teacher`, `teacher-nn/<id>`).
     pub teacher: String,
+    /// Route folds (`gcnloc eval --folds K`): 0 or 1 for none.
+    pub folds: usize,
 }
 
 impl Pair<'_> {
@@ -48,6 +50,12 @@ impl Pair<'_> {
     /// The truth of every scored sequence, in the map's class ids.
     pub fn truth(&self) -> Vec<Option<u32>> {
         self.described.sequences.iter().map(|(_, t)| *t).collect()
+    }
+
+    /// The route fold of every scored sequence (see [`fold_of_sequences`]), with `--folds`.
+    fn fold_of(&self) -> Option<Vec<usize>> {
+        (self.folds > 1)
+            .then(|| fold_of_sequences(&self.truth(), self.bundle().classes.len(), self.folds))
     }
 }
 
@@ -93,6 +101,7 @@ impl Scoring {
             ece: c.ece,
             abstention: None,
             ms_per_query: secs * 1e3 / s.n.max(1) as f64,
+            folds: pair.fold_of().map(|f| r.folds(&f, pair.folds)),
         });
         self.rows.last_mut().expect("just pushed")
     }
@@ -307,28 +316,66 @@ pub fn aligned(
     let set = out.stages.time("student training set", || {
         student_data::training_set(side, &spec, args)
     })?;
-    let mut student = out.stages.time("train student", || {
+    let train = |set: &gcnloc_gcn::aligned::TrainingSet| {
         gcnloc_gcn::aligned::train_aligned(
             &spec,
             student_data::map_classes(bundle),
             bundle.classes.len(),
-            &set,
+            set,
             &args.training(seed),
             |_| {},
         )
+    };
+    let Some(fold) = pair.fold_of() else {
+        let mut student = out.stages.time("train student", || train(&set))?;
+        out.stages.time("calibrate student", || {
+            student_data::calibrate(&mut student, side, args, seed)
+        })?;
+        let abstain_below = student.calibration.abstain_below as f64;
+        let ((ranked, sure), secs) = out.stages.time("score", || answer(student))?;
+        let r = Ranked {
+            ranked: &ranked,
+            sure: &sure,
+            truth: &truth,
+        };
+        let row = out.add(pair, "student", tid, r, secs);
+        row.abstention = Some(Abstention::of(&ranked, &sure, &truth, abstain_below));
+        return Ok(());
+    };
+    // Route folds: for each fold a student trained and calibrated without the fold's places
+    // (its map sequences out of the training and calibration sets; its map images stay in
+    // the map it ranks against, as the places of a route it drives), answering the fold's
+    // query sequences.
+    let calibration = out.stages.time("student training set", || {
+        student_data::calibration_set(side, &spec, args)
     })?;
-    out.stages.time("calibrate student", || {
-        student_data::calibrate(&mut student, side, args, seed)
-    })?;
-    let abstain_below = student.calibration.abstain_below as f64;
-    let ((ranked, sure), secs) = out.stages.time("score", || answer(student))?;
+    let classes = bundle.classes.len();
+    let (mut ranked, mut sure) = (vec![Vec::new(); truth.len()], vec![0.0; truth.len()]);
+    let mut secs = 0.0;
+    for k in 0..pair.folds {
+        let keep = |c: u32| fold_of_class(c, classes, pair.folds) != k;
+        let mut student = out
+            .stages
+            .time("train student", || train(&set.of_classes(keep)))?;
+        out.stages.time("calibrate student", || {
+            student_data::calibrate_on(&mut student, bundle, &calibration.of_classes(keep), seed)
+        })?;
+        let c = Aligner::new(student, student_data::map_classes(bundle), classes)?;
+        let t0 = Instant::now();
+        for (i, q) in sequences.iter().enumerate().filter(|(i, _)| fold[*i] == k) {
+            let p = c.classify(q)?;
+            ranked[i] = p.top5.iter().map(|(k, _)| *k).collect();
+            sure[i] = p.probability as f64;
+        }
+        secs += t0.elapsed().as_secs_f64();
+    }
     let r = Ranked {
         ranked: &ranked,
         sure: &sure,
         truth: &truth,
     };
-    let row = out.add(pair, "student", tid, r, secs);
-    row.abstention = Some(Abstention::of(&ranked, &sure, &truth, abstain_below));
+    // Each fold's answers came with its own abstention threshold: no single one to report.
+    out.add(pair, "student", tid, r, secs);
     Ok(())
 }
 
@@ -414,6 +461,11 @@ pub fn paper(
         truth: &truth,
     };
     let tid = &pair.teacher;
-    out.add(pair, name, tid, r, t0.elapsed().as_secs_f64());
+    let row = out.add(pair, name, tid, r, t0.elapsed().as_secs_f64());
+    // Its output layer has a unit per place, fitted on every place's map images: its fold
+    // scores are in-sample.
+    if let Some(f) = row.folds.as_mut() {
+        f.held_out = false;
+    }
     Ok(())
 }

@@ -135,6 +135,88 @@ pub struct Row {
     /// Inference per query sequence, from its frames' descriptors (describing the images is
     /// common to all methods and not counted).
     pub ms_per_query: f64,
+    /// With `--folds K`: the row's scores on each of the route's K stretches.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub folds: Option<Folds>,
+}
+
+/// A row's scores per route fold (`gcnloc eval --folds K`): the route cut into K contiguous
+/// stretches of place classes, each fold its stretch's query sequences.
+#[derive(Debug, Clone, Serialize)]
+pub struct Folds {
+    pub top1: Vec<f64>,
+    pub ap: Vec<f64>,
+    pub recall_at_p99: Vec<f64>,
+    /// Query sequences per fold.
+    pub n: Vec<usize>,
+    /// Whether what the method fits was fitted without each fold's frames (the default
+    /// student, and methods that fit nothing), or on the whole map (the paper's students,
+    /// whose output layer needs every place's map images: in-sample).
+    pub held_out: bool,
+}
+
+impl Folds {
+    pub fn mean_top1(&self) -> f64 {
+        self.top1.iter().sum::<f64>() / self.top1.len().max(1) as f64
+    }
+
+    pub fn min_top1(&self) -> f64 {
+        self.top1.iter().copied().fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// The fold of each query sequence when the route is cut into `k` contiguous stretches of
+/// its `classes` place classes (class ids run along the route; a class is never cut): the
+/// fold of its true class, or for a sequence of a place the map lacks, the fold of the
+/// sequence before it (they are in route order).
+pub fn fold_of_sequences(truth: &[Option<u32>], classes: usize, k: usize) -> Vec<usize> {
+    let mut last = 0;
+    truth
+        .iter()
+        .map(|t| {
+            if let Some(c) = t {
+                last = fold_of_class(*c, classes, k);
+            }
+            last
+        })
+        .collect()
+}
+
+/// The fold of place class `c` of `classes` when the route is cut into `k` stretches.
+pub fn fold_of_class(c: u32, classes: usize, k: usize) -> usize {
+    let k = k.max(1);
+    (c as usize * k / classes.max(1)).min(k - 1)
+}
+
+impl Ranked<'_> {
+    /// The scores of the sequences of each of `k` folds (`fold` per sequence).
+    pub fn folds(&self, fold: &[usize], k: usize) -> Folds {
+        let mut out = Folds {
+            top1: Vec::new(),
+            ap: Vec::new(),
+            recall_at_p99: Vec::new(),
+            n: Vec::new(),
+            held_out: true,
+        };
+        for f in 0..k {
+            let pick = |i: &usize| fold[*i] == f;
+            let idx: Vec<usize> = (0..self.ranked.len()).filter(pick).collect();
+            let ranked: Vec<Vec<u32>> = idx.iter().map(|&i| self.ranked[i].clone()).collect();
+            let sure: Vec<f64> = idx.iter().map(|&i| self.sure[i]).collect();
+            let truth: Vec<Option<u32>> = idx.iter().map(|&i| self.truth[i]).collect();
+            let part = Ranked {
+                ranked: &ranked,
+                sure: &sure,
+                truth: &truth,
+            };
+            let (s, c) = (score(&ranked, &truth), part.assessment());
+            out.top1.push(s.top1);
+            out.ap.push(c.ap);
+            out.recall_at_p99.push(c.recall_at_p99);
+            out.n.push(idx.len());
+        }
+        out
+    }
 }
 
 /// What a row is scored from: one method's ranked classes per query sequence, its
@@ -222,5 +304,32 @@ impl Stages {
         let rest = total - self.0.iter().map(|(_, s)| s).sum::<f64>();
         eprintln!("  {:<28} {:>8.1} s", "other", rest.max(0.0));
         eprintln!("  {:<28} {total:>8.1} s", "total");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn folds_are_contiguous_stretches_of_classes_and_score_their_own_sequences() {
+        // 6 classes in 3 folds: {0, 1}, {2, 3}, {4, 5}; an unseen place takes the fold of the
+        // sequence before it.
+        let truth = [Some(0), Some(1), None, Some(2), Some(3), Some(5), None];
+        let fold = fold_of_sequences(&truth, 6, 3);
+        assert_eq!(fold, [0, 0, 0, 1, 1, 2, 2]);
+        let ranked: Vec<Vec<u32>> = [0, 0, 4, 2, 1, 5, 5].iter().map(|&c| vec![c]).collect();
+        let sure = [0.9, 0.8, 0.7, 0.9, 0.6, 0.9, 0.5];
+        let r = Ranked {
+            ranked: &ranked,
+            sure: &sure,
+            truth: &truth,
+        };
+        let f = r.folds(&fold, 3);
+        assert_eq!(f.n, [3, 2, 2]);
+        // Fold 0: right, wrong, unseen (wrong); fold 1: right, wrong; fold 2: right, unseen.
+        assert_eq!(f.top1, [1.0 / 3.0, 0.5, 0.5]);
+        assert_eq!(f.min_top1(), 1.0 / 3.0);
+        assert!((f.mean_top1() - (1.0 / 3.0 + 1.0) / 3.0).abs() < 1e-12);
     }
 }

@@ -387,17 +387,34 @@ pub fn calibrate(
     args: &StudentArgs,
     seed: u64,
 ) -> Result<(), BoxError> {
-    let bundle = side.bundle;
+    let set = calibration_set(side, &student.spec.clone(), args)?;
+    calibrate_on(student, side.bundle, &set, seed)
+}
+
+/// The held-out map sequences [`calibrate`] fits on, in three versions: each frame left out
+/// of its own ranking, changed by a random chain of changes training never drew, and ranked
+/// without its class (made once, so that route folds can each take their part).
+pub fn calibration_set(
+    side: &MapSide,
+    spec: &AlignedSpec,
+    args: &StudentArgs,
+) -> Result<TrainingSet, BoxError> {
     let used = parse_versions(&args.versions)?;
     let fresh = (1..=u8::MAX)
         .map(|n| Version::Changed(Augment::Mix(n)))
         .find(|v| !used.contains(v))
         .ok_or("no random chain of changes left for the calibration")?;
-    // One pass over the map for the three versions; then the known places (versions 0, 1)
-    // and the unknown ones (version 2) apart.
-    let spec = student.spec.clone();
-    let all = [Version::Out, fresh, Version::ClassOut];
-    let set = training_set_of(side, &spec, &all)?;
+    training_set_of(side, spec, &[Version::Out, fresh, Version::ClassOut])
+}
+
+/// Calibrates `student` on `set` ([`calibration_set`], or a fold's part of it): the known
+/// places are its first two versions, the unknown ones its third.
+pub fn calibrate_on(
+    student: &mut AlignedStudent,
+    bundle: &MapBundle,
+    set: &TrainingSet,
+    seed: u64,
+) -> Result<(), BoxError> {
     let aligner = Aligner::new(student.clone(), map_classes(bundle), bundle.classes.len())?;
     let seed = seed ^ 0xCA11_B4A7E;
     let unknown: Vec<RankedSequence> = set

@@ -131,6 +131,20 @@ impl TrainingSet {
         }
     }
 
+    /// The same map images with only the sequences whose class `keep` keeps: a route fold's
+    /// training set, which never shows the student the fold's places.
+    pub fn of_classes(&self, keep: impl Fn(u32) -> bool) -> TrainingSet {
+        TrainingSet {
+            versions: self.versions.clone(),
+            sequences: self
+                .sequences
+                .iter()
+                .filter(|(_, c)| keep(*c))
+                .cloned()
+                .collect(),
+        }
+    }
+
     /// Every sequence drawn `copies` times (each frame from a random version, seeded): the
     /// held-out sequences a calibration is fitted on.
     pub fn drawn(&self, copies: usize, seed: u64) -> Vec<(RankedSequence, u32)> {
