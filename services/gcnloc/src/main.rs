@@ -258,6 +258,10 @@ enum BenchCmd {
     /// Latency and throughput of gcnloc-bridge between two namespaces over loopback TCP, for
     /// 1080×800×3-byte frames and for rank vectors.
     Bridge(bench::bridge::BenchArgs),
+    /// The live pipeline at a camera's size and rate under the launcher (map and student
+    /// from the bundled data, the winter frames resized): lost, frames/s, latency capture →
+    /// localization p50/p99, CPU cores, per service CPU and p50, with --record the recording.
+    Live(bench::live::BenchArgs),
     /// The teacher at RobotCar scale on a synthetic map (default 50,000 images): ranking time
     /// per query, the teacher's memory, the bundle's load time, build-map's rate, SeqSLAM.
     Scale(bench::scale::BenchArgs),
@@ -506,6 +510,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
             BenchCmd::Filters(args) => ("bench filters", bench(bench::filters::run(&args))),
             BenchCmd::Teacher(args) => ("bench teacher", bench(bench::teacher::run(&args))),
             BenchCmd::Gcn(args) => ("bench gcn", bench(bench::gcn::run(&args))),
+            BenchCmd::Live(args) => ("bench live", bench(bench::live::run(&args))),
             BenchCmd::Bridge(args) => ("bench bridge", bench(bench::bridge::run(&args))),
             BenchCmd::Scale(args) => ("bench scale", bench(bench::scale::run(&args))),
         },

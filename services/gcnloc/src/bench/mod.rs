@@ -5,6 +5,7 @@ pub mod bridge;
 pub mod filters;
 pub mod gcn;
 pub mod ipc;
+pub mod live;
 pub mod scale;
 pub mod teacher;
 

@@ -1,0 +1,443 @@
+//! `gcnloc bench live`: the whole live pipeline at a camera's size and rate, under the
+//! launcher, as a robot would run it.
+//!
+//! Method: a map and its default student are built from the bundled summer frames for the
+//! attributes asked (`gcnloc build-map`, `gcnloc train`; kept under the bench's folder and
+//! reused); the bundled winter frames are resized to --size and written once as PNG
+//! (looped by name up to --frames: frame i is winter frame i mod 500); `gcnloc run` runs the
+//! source at --rate (discard backpressure, as a camera: what the readers cannot take is
+//! dropped and counted), canny (and segment) per attribute, the teacher, the graphs and the
+//! student, with `--record` a recorder too. This process reads `localization` as a lossy
+//! observer: latency = arrival − the capture stamp of the sequence's last frame (one clock).
+//! CPU: each service's and the launcher's utime + stime from /proc, sampled every 100 ms;
+//! `cpu_cores` is the CPU they used between the first frame and the last localization over
+//! that wall time.
+
+use crate::error::BoxError;
+use gcnloc_shared::dataflow::Policy;
+use gcnloc_shared::messages::{Attribute, AttributeList};
+use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
+use gcnloc_shared::stats::Histogram;
+use gcnloc_shared::time::now_ns;
+use gcnloc_shared::topics::{Namespace, Topic};
+use gcnloc_shared::transport::{FrameInput, Wake};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// The camera's frame size, WxH.
+    #[arg(long, default_value = "1080x800", value_parser = parse_size)]
+    size: (u32, u32),
+    /// The camera's frames per second.
+    #[arg(long, default_value_t = 30.0)]
+    rate: f64,
+    /// Frames the camera sends.
+    #[arg(long, default_value_t = 600)]
+    frames: usize,
+    /// The attributes the teacher ranks and the student reads (default: the default
+    /// student's, rgb,canny; rgb,canny,segment is the paper's K = 3).
+    #[arg(long, default_value = "rgb,canny")]
+    attributes: AttributeList,
+    /// Segmentation instances when the attributes have segment.
+    #[arg(long, default_value_t = 2)]
+    segment_instances: u32,
+    /// Record the run too (`gcnloc run --record`): the file's bytes and the recorder's drops.
+    #[arg(long)]
+    record: bool,
+    /// Where the map, the resized frames and the runs are kept (reused between runs).
+    #[arg(long, default_value_os_t = std::env::temp_dir().join("gcnloc-bench-live"))]
+    dir: PathBuf,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("{s:?}: a size WxH, e.g. 1080x800");
+    let (w, h) = s.split_once('x').ok_or_else(bad)?;
+    let (w, h): (u32, u32) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
+    if w < 16 || h < 16 || w > 8192 || h > 8192 {
+        return Err(bad());
+    }
+    Ok((w, h))
+}
+
+#[derive(Debug, Serialize)]
+struct ServiceRow {
+    service: String,
+    processed: u64,
+    dropped: u64,
+    p50_us: f64,
+    cpu_s: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Output {
+    method: &'static str,
+    size: String,
+    rate_hz: f64,
+    frames: usize,
+    attributes: String,
+    record: bool,
+    /// The run's outcome and exit code (`gcnloc run`).
+    outcome: String,
+    /// Messages lost on every topic of the run (its table's `lost`, summed).
+    lost: u64,
+    /// Frames the camera could not send to a full reader (the source's `dropped`).
+    camera_dropped: u64,
+    /// Frames per second the camera sent, between the first and the last.
+    fps: f64,
+    localizations: usize,
+    latency_ms_p50: f64,
+    latency_ms_p99: f64,
+    cpu_cores: f64,
+    services: Vec<ServiceRow>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    recording_bytes: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    recorder_dropped: Option<u64>,
+    machine: String,
+}
+
+/// utime + stime of a process, seconds (None once it is gone).
+fn cpu_seconds(pid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    Some(ticks / hz)
+}
+
+/// The processes of a summary's service row.
+fn rows_pids(r: &serde_json::Value) -> Vec<u32> {
+    r["pids"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|p| p.as_u64())
+                .map(|p| p as u32)
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// The bench's map and student for `attributes`, built once.
+fn map_for(a: &BenchArgs, gcnloc: &Path, summer: &Path) -> Result<PathBuf, BoxError> {
+    let names: Vec<String> = a
+        .attributes
+        .0
+        .iter()
+        .map(|x| x.name().to_string())
+        .collect();
+    let map = a.dir.join(format!("map-{}.gcnloc", names.join("-")));
+    if map.is_file() {
+        return Ok(map);
+    }
+    let spec = format!("nordland:{}", summer.display());
+    let list = names.join(",");
+    let partial = map.with_extension("partial");
+    for args in [
+        vec!["build-map", &spec, "--attributes", &list, "--out"],
+        vec!["train", &spec, "--map"],
+    ] {
+        let out = Command::new(gcnloc)
+            .args(&args)
+            .arg(&partial)
+            .stdout(Stdio::null())
+            .output()?;
+        if !out.status.success() {
+            return Err(format!(
+                "gcnloc {}: {}",
+                args[0],
+                String::from_utf8_lossy(&out.stderr)
+            )
+            .into());
+        }
+    }
+    std::fs::rename(&partial, &map)?;
+    Ok(map)
+}
+
+/// The winter frames at `size`, `frames` of them (names looping over the 500), written once.
+fn frames_for(a: &BenchArgs, winter: &Path) -> Result<PathBuf, BoxError> {
+    let (w, h) = a.size;
+    let dir = a.dir.join(format!("winter-{w}x{h}-{}", a.frames));
+    let done = dir.join(".complete");
+    if done.is_file() {
+        return Ok(dir);
+    }
+    std::fs::create_dir_all(&dir)?;
+    let mut sources: Vec<PathBuf> = std::fs::read_dir(winter)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
+    sources.sort();
+    if sources.is_empty() {
+        return Err(format!("no PNG frames in {}", winter.display()).into());
+    }
+    let unique = sources.len().min(a.frames);
+    for (i, src) in sources.iter().take(unique).enumerate() {
+        let img = image::open(src).map_err(|e| format!("{}: {e}", src.display()))?;
+        let img = img
+            .resize_exact(w, h, image::imageops::FilterType::Triangle)
+            .to_rgb8();
+        let file = std::fs::File::create(dir.join(format!("u{i:05}.png")))?;
+        let encoder = image::codecs::png::PngEncoder::new_with_quality(
+            std::io::BufWriter::new(file),
+            image::codecs::png::CompressionType::Fast,
+            image::codecs::png::FilterType::Sub,
+        );
+        img.write_with_encoder(encoder)?;
+    }
+    for i in 0..a.frames {
+        let link = dir.join(format!("images-{i:05}.png"));
+        let _ = std::fs::remove_file(&link);
+        std::os::unix::fs::symlink(format!("u{:05}.png", i % unique), &link)?;
+    }
+    std::fs::write(&done, b"")?;
+    Ok(dir)
+}
+
+pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
+    if !(a.rate.is_finite() && a.rate > 0.0) || a.frames < 20 {
+        return Err("--rate must be positive and --frames at least 20".into());
+    }
+    if !a.attributes.0.contains(&Attribute::Rgb) || a.attributes.0.contains(&Attribute::Depth) {
+        return Err("--attributes: rgb and any of canny, segment (depth is not benched)".into());
+    }
+    std::fs::create_dir_all(&a.dir)?;
+    let gcnloc = std::env::current_exe()?;
+    let data = super::find_above("data/nordland")?;
+    eprintln!("bench live: the map and student for {} ...", a.attributes);
+    let map = map_for(a, &gcnloc, &data.join("summer"))?;
+    eprintln!(
+        "bench live: {} frames at {}x{} ...",
+        a.frames, a.size.0, a.size.1
+    );
+    let frames = frames_for(a, &data.join("winter"))?;
+
+    let ns = Namespace::new(&format!("benchlive{}", std::process::id()))?;
+    let _release = ReleaseOnDrop(ns.clone());
+    let node = create_node("bench-live", &ns)?;
+    let stats = StatsReader::open(&node, &ns)?;
+    let mut answers =
+        FrameInput::open_with(&node, &ns, Topic::Localization, Policy::Lossy, Wake::Park)?;
+    let mut camera = FrameInput::open_with(&node, &ns, Topic::FrameRgb, Policy::Lossy, Wake::Park)?;
+    let has = |x: Attribute| a.attributes.0.contains(&x);
+    let m = serde_json::to_string(&map.display().to_string())?;
+    let mut toml = format!("namespace = {:?}\n", ns.as_str());
+    if has(Attribute::Canny) {
+        toml.push_str("[[service]]\nname = \"canny\"\n");
+    }
+    if has(Attribute::Segment) {
+        toml.push_str(&format!(
+            "[[service]]\nname = \"segment\"\ninstances = {}\nargs = [\"--size\", \"512x256\", \"--threads\", \"1\"]\n",
+            a.segment_instances
+        ));
+    }
+    toml.push_str(&format!(
+        "[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m}, \"--attributes\", \"{}\"]\n\
+         [[service]]\nname = \"graph\"\nargs = [\"--map\", {m}]\n\
+         [[service]]\nname = \"gcn\"\nargs = [\"--map\", {m}]\n\
+         [[service]]\nname = \"source\"\nargs = [\"--dataset\", \"nordland:{}\", \"--rate\", \"{}\"]\n",
+        a.attributes,
+        frames.display(),
+        a.rate
+    ));
+    let run_dir = a.dir.join(format!("run-{}", std::process::id()));
+    std::fs::create_dir_all(&run_dir)?;
+    let (pipeline, summary) = (run_dir.join("p.toml"), run_dir.join("summary.json"));
+    std::fs::write(&pipeline, toml)?;
+    let recording = run_dir.join("run.mcap");
+    let mut cmd = Command::new(&gcnloc);
+    cmd.arg("run")
+        .arg(&pipeline)
+        .arg("--summary-json")
+        .arg(&summary);
+    if a.record {
+        cmd.arg("--record").arg(&recording);
+    }
+    let mut launcher = cmd.stdout(Stdio::null()).stderr(Stdio::piped()).spawn()?;
+    let said = {
+        let err = launcher.stderr.take().expect("piped");
+        std::thread::spawn(move || std::io::read_to_string(err).unwrap_or_default())
+    };
+    eprintln!("bench live: running ...");
+    let mut pids: BTreeMap<u32, String> = BTreeMap::new();
+    pids.insert(launcher.id(), "launcher".into());
+    let mut cpu: BTreeMap<u32, f64> = BTreeMap::new();
+    let mut latency = Histogram::default();
+    let (mut first_frame, mut last_frame, mut last_answer) = (None, None, None);
+    let (mut cpu_at_first, mut cpu_at_last_answer) = (0.0, 0.0);
+    let mut localizations = 0;
+    let mut sampled = Instant::now() - Duration::from_secs(1);
+    let status = loop {
+        while let Some(f) = camera.next(Duration::ZERO)? {
+            let _ = f;
+            last_frame = Some(Instant::now());
+            if first_frame.is_none() {
+                first_frame = last_frame;
+                cpu_at_first = cpu.values().sum();
+            }
+        }
+        while let Some(f) = answers.next(Duration::from_millis(2))? {
+            if let Ok(l) = f.pixels().map_err(|e| e.to_string()).and_then(|px| {
+                gcnloc_shared::graph::Localization::read(px).map_err(|e| e.to_string())
+            }) {
+                latency.record_ns(now_ns().saturating_sub(l.stamps_ns[0]));
+                localizations += 1;
+                last_answer = Some(Instant::now());
+                cpu_at_last_answer = cpu.values().sum();
+            }
+        }
+        for m in stats.drain()? {
+            pids.entry(m.pid)
+                .or_insert_with(|| format!("{}#{}", m.service_name(), m.instance));
+        }
+        if sampled.elapsed() >= Duration::from_millis(100) {
+            sampled = Instant::now();
+            for &pid in pids.keys() {
+                if let Some(s) = cpu_seconds(pid) {
+                    cpu.insert(pid, s);
+                }
+            }
+        }
+        if let Some(status) = launcher.try_wait()? {
+            break status;
+        }
+    };
+    let said = said.join().unwrap_or_default();
+    let s: serde_json::Value = std::fs::read_to_string(&summary)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or_else(|| format!("gcnloc run wrote no summary (exit {status}): {said}"))?;
+    let u = |v: &serde_json::Value| v.as_u64().unwrap_or(0);
+    let rows = |k: &str| s[k].as_array().cloned().unwrap_or_default();
+    let lost = rows("topics").iter().map(|t| u(&t["lost"])).sum();
+    let mut services = Vec::new();
+    for r in rows("services") {
+        let label = format!(
+            "{}#{}",
+            r["service"].as_str().unwrap_or("?"),
+            u(&r["instance"])
+        );
+        let cpu_s = rows_pids(&r).iter().filter_map(|p| cpu.get(p)).sum();
+        services.push(ServiceRow {
+            service: label,
+            processed: u(&r["processed"]),
+            dropped: u(&r["dropped"]),
+            p50_us: r["p50_us"].as_f64().unwrap_or(0.0),
+            cpu_s,
+        });
+    }
+    let camera_dropped = services
+        .iter()
+        .find(|r| r.service == "source#0")
+        .map_or(0, |r| r.dropped);
+    let span = |a: Option<Instant>, b: Option<Instant>| match (a, b) {
+        (Some(a), Some(b)) if b > a => (b - a).as_secs_f64(),
+        _ => 0.0,
+    };
+    let (camera_s, busy_s) = (
+        span(first_frame, last_frame),
+        span(first_frame, last_answer),
+    );
+    let output = Output {
+        method: "gcnloc run of source (--rate, discard), the attribute filters, teacher, graph \
+                 and gcn on the bundled winter frames resized to --size (PNG), map and student \
+                 from the bundled summer frames; latency = arrival at a lossy observer − the \
+                 capture stamp of the sequence's last frame; CPU from /proc every 100 ms, \
+                 cpu_cores = CPU of the services and the launcher between the first frame \
+                 and the last localization / that wall time",
+        size: format!("{}x{}", a.size.0, a.size.1),
+        rate_hz: a.rate,
+        frames: a.frames,
+        attributes: a.attributes.to_string(),
+        record: a.record,
+        outcome: format!(
+            "{} (exit {})",
+            s["outcome"].as_str().unwrap_or("?"),
+            status.code().unwrap_or(-1)
+        ),
+        lost,
+        camera_dropped,
+        fps: match camera_s > 0.0 {
+            true => {
+                (u(&rows("topics")
+                    .iter()
+                    .find(|t| t["topic"] == "frame/rgb")
+                    .cloned()
+                    .unwrap_or_default()["received"]) as f64
+                    - 1.0)
+                    / camera_s
+            }
+            false => 0.0,
+        },
+        localizations,
+        latency_ms_p50: latency.quantile_us(0.5) / 1e3,
+        latency_ms_p99: latency.quantile_us(0.99) / 1e3,
+        cpu_cores: match busy_s > 0.0 {
+            true => (cpu_at_last_answer - cpu_at_first) / busy_s,
+            false => 0.0,
+        },
+        services,
+        recording_bytes: a
+            .record
+            .then(|| std::fs::metadata(&recording).map_or(0, |m| m.len())),
+        recorder_dropped: a.record.then(|| {
+            rows("services")
+                .iter()
+                .find(|r| r["service"] == "record")
+                .map_or(0, |r| u(&r["dropped"]))
+        }),
+        machine: crate::host::machine(),
+    };
+    let _ = std::fs::remove_file(&recording);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&output)?);
+        return Ok(());
+    }
+    println!(
+        "{} at {} Hz, {} frames, {}{}: {}",
+        output.size,
+        output.rate_hz,
+        output.frames,
+        output.attributes,
+        if a.record { ", recorded" } else { "" },
+        output.outcome
+    );
+    println!(
+        "lost {} (camera dropped {}), {:.1} frames/s, {} localizations, latency p50 {:.1} ms p99 {:.1} ms, {:.2} cores",
+        output.lost,
+        output.camera_dropped,
+        output.fps,
+        output.localizations,
+        output.latency_ms_p50,
+        output.latency_ms_p99,
+        output.cpu_cores
+    );
+    println!(
+        "{:<12} {:>9} {:>8} {:>9} {:>7}",
+        "service", "processed", "dropped", "p50 µs", "CPU s"
+    );
+    for r in &output.services {
+        println!(
+            "{:<12} {:>9} {:>8} {:>9.0} {:>7.2}",
+            r.service, r.processed, r.dropped, r.p50_us, r.cpu_s
+        );
+    }
+    if let (Some(b), Some(d)) = (output.recording_bytes, output.recorder_dropped) {
+        println!(
+            "recording: {:.1} MB, the recorder dropped {d}",
+            b as f64 / 1e6
+        );
+    }
+    println!("{}", output.machine);
+    Ok(())
+}
