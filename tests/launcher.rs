@@ -723,7 +723,7 @@ fn services_against_a_replayed_recording_answer_as_the_live_run() {
 
 /// Issue 18, point 4, and issue 28, point 2: two hosts, here two launchers over loopback,
 /// linked as the shipped pipelines link them (pipelines/host-a.toml's bridge out and
-/// host-b.toml's bridge in, with their arguments: mutual TLS) and with the certificates that
+/// host-b.toml's bridge in, with their arguments: QUIC with mutual TLS) and with the certificates that
 /// docs/deployment.md's own commands make. Host A (source, canny, bridge out) sends
 /// frame/rgb and frame/canny to host B (bridge in, teacher, graph, student). Both runs are
 /// exact; host B receives every frame with its header as the source made it (id, dataset
@@ -747,14 +747,14 @@ fn two_hosts_over_a_mutual_tls_bridge_localize_as_one_and_strangers_get_nothing_
     let certs = dir.join("certs");
     let other = make_certs(&dir.join("other"), &["stranger"]);
     let port = free_tcp_port();
-    let endpoint = format!("tls/127.0.0.1:{port}");
+    let endpoint = format!("quic/127.0.0.1:{port}");
     // The shipped entries' arguments, with this test's port and certificates.
     let link_args = |pipeline: &str, entry: &str| {
         let args: Vec<String> = shipped_args(pipeline, entry)
             .into_iter()
             .map(|a| match a.strip_prefix("../certs/") {
                 Some(file) => certs.join(file).to_str().unwrap().to_string(),
-                None if a.starts_with("tls/") => endpoint.clone(),
+                None if a.starts_with("quic/") => endpoint.clone(),
                 None => a,
             })
             .collect();
@@ -1100,17 +1100,17 @@ fn listeners_beyond_the_host_and_settings_the_build_cannot_apply_are_refused() {
     refused(bridge(&["in"]), "give the link");
     refused(
         bridge(&[&["in", "--listen", "tcp/0.0.0.0:0"], &tls[..]].concat()),
-        "the endpoint tcp/0.0.0.0:0: with TLS configured every link is TLS",
+        "the endpoint tcp/0.0.0.0:0: with TLS configured every link is QUIC",
     );
     refused(
-        bridge(&["in", "--connect", "tls/127.0.0.1:1", "--tls-ca", tls[1]]),
+        bridge(&["in", "--connect", "quic/127.0.0.1:1", "--tls-ca", tls[1]]),
         "--tls-cert",
     );
     refused(
         bridge(&[
             "in",
             "--connect",
-            "tls/127.0.0.1:1",
+            "quic/127.0.0.1:1",
             "--tls-ca",
             tls[5],
             "--tls-cert",
@@ -1131,26 +1131,31 @@ fn listeners_beyond_the_host_and_settings_the_build_cannot_apply_are_refused() {
             "the endpoint quic/127.0.0.1:0".to_string(),
         ),
         (
+            r#"{listen: {endpoints: ["quic/127.0.0.1:0"]}}"#.to_string(),
+            "the endpoint quic/127.0.0.1:0: listening on QUIC needs".to_string(),
+        ),
+        // Zenoh's TLS-over-TCP link is unsound in 1.10 and left out.
+        (
             r#"{listen: {endpoints: ["tls/127.0.0.1:0"]}}"#.to_string(),
-            "the endpoint tls/127.0.0.1:0: listening on TLS needs".to_string(),
+            "eclipse-zenoh/zenoh#2557".to_string(),
         ),
         (
             format!(
                 r#"{{connect: {{endpoints: ["tcp/127.0.0.1:1"]}}, transport: {{link: {{tls: {{root_ca_certificate: {}}}}}}}}}"#,
                 quoted(&ca)
             ),
-            "transport/link/tls/root_ca_certificate: TLS is configured but no endpoint is TLS"
+            "transport/link/tls/root_ca_certificate: TLS is configured but no endpoint is QUIC"
                 .to_string(),
         ),
         // TLS that shows a certificate but asks none of its peers: encrypted, not
         // authenticated, so not beyond loopback.
         (
             format!(
-                r#"{{listen: {{endpoints: ["tls/0.0.0.0:0"]}}, transport: {{link: {{tls: {{listen_certificate: {}, listen_private_key: {}}}}}}}}}"#,
+                r#"{{listen: {{endpoints: ["quic/0.0.0.0:0"]}}, transport: {{link: {{tls: {{listen_certificate: {}, listen_private_key: {}}}}}}}}}"#,
                 quoted(&cert),
                 quoted(&key)
             ),
-            "over TLS but without authenticating its peers".to_string(),
+            "over QUIC (TLS) but without authenticating its peers".to_string(),
         ),
     ] {
         let config = dir.join("zenoh.json5");

@@ -218,18 +218,29 @@ pub fn run(a: &InArgs) -> Result<(), Failure> {
         received: Tally::default(),
         next: 0,
     };
+    let ack = |next: u64| {
+        acks.put(next.to_le_bytes().to_vec())
+            .wait()
+            .map_err(zenoh_failure("put"))
+    };
     let finished = loop {
         if !rt.keep_running() {
             break false;
         }
-        if let Some(sample) = subscriber
+        match subscriber
             .recv_timeout(Duration::from_millis(50))
             .map_err(zenoh_failure("receive"))?
         {
-            incoming.take(&mut rt, sample)?;
-            acks.put(incoming.next.to_le_bytes().to_vec())
-                .wait()
-                .map_err(zenoh_failure("put"))?;
+            Some(sample) => {
+                incoming.take(&mut rt, sample)?;
+                ack(incoming.next)?;
+            }
+            // Quiet: the acknowledgement again (it is cumulative). One put before Zenoh had
+            // learned of the bridge out's subscriber is dropped, and a window full of
+            // messages whose acknowledgements were all dropped would wait forever (seen over
+            // TLS: a link up, nothing moving).
+            None if incoming.next > 0 => ack(incoming.next)?,
+            None => {}
         }
         // The end comes after the last message: everything sent before it is queued here.
         if let Some(query) = queryable.try_recv().map_err(zenoh_failure("query"))? {

@@ -14,17 +14,17 @@ use zenoh::Wait;
 /// each other (mutual TLS, or Zenoh's user/password authentication in the file).
 #[derive(clap::Args, Debug)]
 pub struct LinkArgs {
-    /// A Zenoh endpoint to connect to, e.g. tls/192.168.1.20:7447 (with --tls-*) or
+    /// A Zenoh endpoint to connect to, e.g. quic/192.168.1.20:7447 (with --tls-*) or
     /// tcp/127.0.0.1:7447 (repeatable).
     #[arg(long)]
     pub connect: Vec<String>,
-    /// A Zenoh endpoint to listen on, e.g. tls/0.0.0.0:7447 (with --tls-*) or
-    /// tcp/127.0.0.1:7447 (repeatable). Beyond this host (not loopback) only over TLS with the
+    /// A Zenoh endpoint to listen on, e.g. quic/0.0.0.0:7447 (with --tls-*) or
+    /// tcp/127.0.0.1:7447 (repeatable). Beyond this host (not loopback) only over QUIC with the
     /// peer authenticated (--tls-*, or user/password in --zenoh-config), or with --insecure.
     #[arg(long)]
     pub listen: Vec<String>,
     /// The certificate authority (PEM) that signed both ends' certificates: with --tls-cert and
-    /// --tls-key every link is TLS with both ends authenticated (mutual TLS), and a peer
+    /// --tls-key every link is QUIC (TLS 1.3) with both ends authenticated (mutual TLS), and a peer
     /// without a certificate of this authority is refused. scripts/make-certs.sh makes a
     /// test authority and host certificates (docs/deployment.md, "Security").
     #[arg(long, requires_all = ["tls_cert", "tls_key"])]
@@ -124,7 +124,10 @@ pub fn open_session(link: &LinkArgs) -> Result<zenoh::Session, Failure> {
     let connect = endpoints("connect/endpoints");
     if link.zenoh_config.is_none() && link.listen.is_empty() && link.connect.is_empty() {
         return Err(Failure::bad_input(
-            "give the link: --connect tls/HOST:PORT or --listen tls/ADDRESS:PORT with              --tls-ca, --tls-cert and --tls-key (or tcp/127.0.0.1:PORT on this host, or              --zenoh-config FILE); a bridge listens nowhere and answers no multicast              scouting unasked",
+            "give the link: --connect quic/HOST:PORT or --listen quic/ADDRESS:PORT with \
+             --tls-ca, --tls-cert and --tls-key (or tcp/127.0.0.1:PORT on this host, or \
+             --zenoh-config FILE); a bridge listens nowhere and answers no multicast \
+             scouting unasked",
         ));
     }
     let security = Security::of(&config, &listen, &connect)?;
@@ -136,7 +139,11 @@ pub fn open_session(link: &LinkArgs) -> Result<zenoh::Session, Failure> {
         if let Some(weakness) = weakness {
             if !link.insecure {
                 return Err(Failure::bad_input(format!(
-                    "listening on {open} {weakness}, so anyone who reaches it could put frames                      into the pipeline: listen on tls/ADDRESS:PORT with --tls-ca, --tls-cert                      and --tls-key (scripts/make-certs.sh makes them), or on loopback                      (tcp/127.0.0.1:PORT) through an SSH tunnel or a VPN, or give --insecure                      on a network you trust (docs/deployment.md, \"Security\")"
+                    "listening on {open} {weakness}, so anyone who reaches it could put frames \
+                     into the pipeline: listen on quic/ADDRESS:PORT with --tls-ca, --tls-cert and \
+                     --tls-key (scripts/make-certs.sh makes them), or on loopback \
+                     (tcp/127.0.0.1:PORT) through an SSH tunnel or a VPN, or give --insecure on a \
+                     network you trust (docs/deployment.md, \"Security\")"
                 )));
             }
             eprintln!("gcnloc-bridge: listening on {open} {weakness} (--insecure)");
@@ -222,12 +229,22 @@ impl Security {
             }
         }
         let has = |name: &str| value(&format!("{TLS}/{name}")).is_some();
-        let tls_endpoint = |e: &&String| e.starts_with("tls/");
+        // Zenoh's mutual TLS runs over QUIC here: its TLS-over-TCP link is not compiled in.
+        let tls_endpoint = |e: &&String| e.starts_with("quic/");
         for e in listen.iter().chain(connect) {
-            if !e.starts_with("tcp/") && !e.starts_with("tls/") {
+            if e.starts_with("tls/") {
                 return Err(refuse(
                     format!("the endpoint {e}"),
-                    "this build of gcnloc-bridge has Zenoh's TCP and TLS transports only",
+                    "Zenoh 1.10's TLS-over-TCP link reads and writes one TLS stream from two \
+                     tasks at once, which is unsound (eclipse-zenoh/zenoh#2557; here it hung \
+                     and crashed a bridge under its two-way traffic), so this build leaves it \
+                     out: use quic/HOST:PORT, the same mutual TLS over QUIC",
+                ));
+            }
+            if !e.starts_with("tcp/") && !e.starts_with("quic/") {
+                return Err(refuse(
+                    format!("the endpoint {e}"),
+                    "this build of gcnloc-bridge has Zenoh's TCP and QUIC transports only",
                 ));
             }
         }
@@ -236,7 +253,7 @@ impl Security {
             if let Some(e) = listen.iter().chain(connect).find(|e| !tls_endpoint(e)) {
                 return Err(refuse(
                     format!("the endpoint {e}"),
-                    "with TLS configured every link is TLS (tls/HOST:PORT): a tcp/ one would \
+                    "with TLS configured every link is QUIC (quic/HOST:PORT): a tcp/ one would \
                      carry the frames unencrypted beside it",
                 ));
             }
@@ -253,7 +270,7 @@ impl Security {
             if !listen.iter().chain(connect).any(|e| tls_endpoint(&e)) {
                 return Err(refuse(
                     format!("the setting {TLS}/{name}"),
-                    "TLS is configured but no endpoint is TLS (tls/HOST:PORT), so it would \
+                    "TLS is configured but no endpoint is QUIC (quic/HOST:PORT), so it would \
                      not be applied",
                 ));
             }
@@ -262,7 +279,7 @@ impl Security {
             if !(has("listen_certificate") && has("listen_private_key")) {
                 return Err(refuse(
                     format!("the endpoint {e}"),
-                    "listening on TLS needs this host's certificate and key (--tls-ca, \
+                    "listening on QUIC needs this host's certificate and key (--tls-ca, \
                      --tls-cert, --tls-key)",
                 ));
             }
@@ -271,7 +288,7 @@ impl Security {
             if !has("root_ca_certificate") {
                 return Err(refuse(
                     format!("the endpoint {e}"),
-                    "connecting over TLS needs the authority that signed the far side's \
+                    "connecting over QUIC needs the authority that signed the far side's \
                      certificate (--tls-ca, --tls-cert, --tls-key)",
                 ));
             }
@@ -286,11 +303,11 @@ impl Security {
     /// authenticate over an encrypted link.
     fn weakness(&self, endpoint: &str) -> Option<&'static str> {
         match (
-            endpoint.starts_with("tls/"),
+            endpoint.starts_with("quic/"),
             self.mutual_tls || self.passwords,
         ) {
             (true, true) => None,
-            (true, false) => Some("over TLS but without authenticating its peers"),
+            (true, false) => Some("over QUIC (TLS) but without authenticating its peers"),
             (false, true) => Some("with passwords but unencrypted (plain TCP)"),
             (false, false) => Some("without authentication or encryption (plain TCP)"),
         }

@@ -26,6 +26,9 @@ enum Mode {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Zenoh's own log (links, handshakes, refused peers) on stderr: errors only, unless
+    // RUST_LOG asks for more (RUST_LOG=zenoh=debug).
+    zenoh::init_log_from_env_or("error");
     let result = match &cli.mode {
         Mode::Out(a) => out::run(a),
         Mode::In(a) => inbound::run(a),

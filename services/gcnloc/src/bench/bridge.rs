@@ -118,13 +118,13 @@ fn run_case(
         .join("gcnloc-bridge");
     let port = free_port()?;
     let endpoint = match a.tls {
-        Some(_) => format!("tls/127.0.0.1:{port}"),
+        Some(_) => format!("quic/127.0.0.1:{port}"),
         None => format!("tcp/127.0.0.1:{port}"),
     };
     let mut children = Services(Vec::new());
     for (mode, ns, link, host) in [
-        ("in", &nb, "--connect", "host-b"),
         ("out", &na, "--listen", "host-a"),
+        ("in", &nb, "--connect", "host-b"),
     ] {
         let mut tls = Vec::new();
         if let Some(dir) = &a.tls {
@@ -142,13 +142,18 @@ fn run_case(
             .args([link, &endpoint])
             .args(tls)
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(std::fs::File::create(
+                std::env::temp_dir().join(format!("gcnloc-bench-bridge-{mode}.log")),
+            )?)
             .spawn()
             .map_err(|e| format!("cannot start {}: {e}", bridge.display()))?;
         children.0.push(child);
+        // The listener first, then the side that connects to it.
+        if mode == "out" {
+            wait_ready(&stats_a, "bridge-out", 1)?;
+        }
     }
     wait_ready(&stats_b, "bridge-in", 1)?;
-    wait_ready(&stats_a, "bridge-out", 1)?;
     let total = a.warmup + 2 * a.frames;
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let nb2 = nb.clone();
@@ -293,7 +298,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             }
             Some(_) => {
                 "one process publishes on namespace A, gcnloc-bridge out → Zenoh over \
-                 loopback mutual TLS (--tls) → gcnloc-bridge in publishes on namespace B, a \
+                 loopback QUIC with mutual TLS (--tls) → gcnloc-bridge in publishes on namespace B, a \
                  thread of the same process reads; latency = receive − stamp at --rate, \
                  throughput back to back"
             }
