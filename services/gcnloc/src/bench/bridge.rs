@@ -72,7 +72,7 @@ struct Row {
 #[derive(Debug, Serialize)]
 struct Output {
     method: &'static str,
-    /// The Zenoh transport: tcp, or tls (mutual TLS).
+    /// The Zenoh transport: tcp, or quic (with mutual TLS, --tls).
     link: &'static str,
     frames: u64,
     rate_hz: f64,
@@ -303,7 +303,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
                  throughput back to back"
             }
         },
-        link: if a.tls.is_some() { "tls" } else { "tcp" },
+        link: if a.tls.is_some() { "quic" } else { "tcp" },
         frames: a.frames,
         rate_hz: a.rate,
         rows,
