@@ -257,5 +257,7 @@ pub fn run(a: &InArgs) -> Result<(), Failure> {
         false => ServiceState::Stopping,
     };
     rt.finish(state, &[])?;
+    drop((subscriber, queryable, acks));
+    close_session(session);
     Ok(())
 }

@@ -314,6 +314,25 @@ impl Security {
     }
 }
 
+/// Closes a bridge's Zenoh session, waiting for it at most `CLOSE_WAIT`, so that a bridge
+/// that has finished exits: over QUIC a close can wait on a peer that is already gone (seen
+/// under load: a bridge in that had said "end of stream … all arrived" was still there 10 s
+/// later, and its launcher took it for stalled and killed it).
+pub fn close_session(session: zenoh::Session) {
+    let (done, closed) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = session.close().wait();
+        let _ = done.send(());
+    });
+    if closed.recv_timeout(CLOSE_WAIT).is_err() {
+        eprintln!(
+            "gcnloc-bridge: the Zenoh session did not close within {CLOSE_WAIT:?}; leaving it"
+        );
+    }
+}
+
+const CLOSE_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
+
 pub fn zenoh_failure(what: &str) -> impl Fn(zenoh::Error) -> Failure + '_ {
     move |e| Failure::fatal(format!("zenoh {what}: {e}"))
 }

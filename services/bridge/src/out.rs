@@ -292,6 +292,9 @@ pub fn run(a: &OutArgs) -> Result<(), Failure> {
     }
     let refs: Vec<&FrameInput> = links.iter().map(|l| &l.input).collect();
     rt.finish(ServiceState::Stopping, &refs)?;
+    drop(refs);
+    drop(links);
+    close_session(session);
     Ok(())
 }
 
