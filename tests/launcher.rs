@@ -395,6 +395,19 @@ fn paced_canny_pipeline(ns: &gcnloc_shared::topics::Namespace, frames: usize) ->
     canny_pipeline(ns, frames).replace("\"--end\"", "\"--rate\", \"10\", \"--end\"")
 }
 
+/// `gcnloc record --recover DAMAGED --out FIXED`, asserted to succeed; its output.
+fn recover(damaged: &Path, fixed: &Path) -> std::process::Output {
+    let out = Command::new(bin("gcnloc"))
+        .args(["record", "--recover"])
+        .arg(damaged)
+        .arg("--out")
+        .arg(fixed)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    out
+}
+
 /// Issue 28, point 4: a recording keeps what it got. A recorder killed (SIGKILL) 3.5 s into
 /// a run at 10 frames/s has finished a chunk every second: `gcnloc record --recover` makes a
 /// complete file of every message of its complete chunks (which the registry's `mcap` package
@@ -435,14 +448,7 @@ fn a_killed_recorder_keeps_all_but_its_last_second_and_nothing_is_truncated() {
         text(&replay.stderr)
     );
     let fixed = dir.join("fixed.mcap");
-    let out = Command::new(bin("gcnloc"))
-        .args(["record", "--recover"])
-        .arg(&file)
-        .arg("--out")
-        .arg(&fixed)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", text(&out.stderr));
+    let out = recover(&file, &fixed);
     let got = read_mcap(&fixed);
     let (rgb, canny) = (
         got["counts"]["frame/rgb"].as_u64().unwrap_or(0),
@@ -518,14 +524,7 @@ fn a_run_whose_recorder_is_killed_goes_on_in_a_second_file_and_counts_each() {
         .unwrap_or_else(|| panic!("{summary}"));
     assert_eq!(recordings.len(), 2, "{summary}");
     let fixed = dir.join("fixed.mcap");
-    let recovered = Command::new(bin("gcnloc"))
-        .args(["record", "--recover"])
-        .arg(&file)
-        .arg("--out")
-        .arg(&fixed)
-        .output()
-        .unwrap();
-    assert!(recovered.status.success(), "{}", text(&recovered.stderr));
+    recover(&file, &fixed);
     let mut ids = Vec::new();
     for (held, path, read) in [
         (&recordings[0], &file, read_mcap(&fixed)),

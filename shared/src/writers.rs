@@ -96,12 +96,18 @@ fn ancestry(pid: u32) -> impl Iterator<Item = u32> {
     std::iter::successors(Some(pid), |&p| parent(p).filter(|&pp| pp > 1)).take(64)
 }
 
-/// The parent of a process, from the 4th field of /proc/PID/stat (after the command name,
-/// which may hold spaces and parentheses: the last ')' ends it).
+/// The parent of a process (the 4th field of /proc/PID/stat).
 fn parent(pid: u32) -> Option<u32> {
+    stat_fields(pid)?.get(1)?.parse().ok()
+}
+
+/// The fields of /proc/PID/stat after the command name (which may hold spaces and
+/// parentheses: the last ')' ends it), so field 3 of proc(5) is at 0; None once the process
+/// is gone.
+pub fn stat_fields(pid: u32) -> Option<Vec<String>> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     let rest = &stat[stat.rfind(')')? + 1..];
-    rest.split_whitespace().nth(1)?.parse().ok()
+    Some(rest.split_whitespace().map(str::to_string).collect())
 }
 
 #[cfg(test)]

@@ -289,20 +289,35 @@ pub fn aligned(
     })?;
     let sequences = student_data::query_sequences(qd, &nodes);
     type Answers = (Vec<Vec<u32>>, Vec<f64>);
-    let answer = |student: AlignedStudent| -> Result<(Answers, f64), BoxError> {
+    // A student's ranked classes and confidence for the sequences `pick` takes, into their
+    // slots of `answers`; the seconds it took.
+    let answer_into = |student: AlignedStudent,
+                       answers: &mut Answers,
+                       pick: &dyn Fn(usize) -> bool|
+     -> Result<f64, BoxError> {
         let c = Aligner::new(
             student,
             student_data::map_classes(bundle),
             bundle.classes.len(),
         )?;
         let t0 = Instant::now();
-        let (mut ranked, mut sure) = (Vec::new(), Vec::new());
-        for q in &sequences {
+        for (i, q) in sequences.iter().enumerate().filter(|(i, _)| pick(*i)) {
             let p = c.classify(q)?;
-            ranked.push(p.top5.iter().map(|(k, _)| *k).collect());
-            sure.push(p.probability as f64);
+            answers.0[i] = p.top5.iter().map(|(k, _)| *k).collect();
+            answers.1[i] = p.probability as f64;
         }
-        Ok(((ranked, sure), t0.elapsed().as_secs_f64()))
+        Ok(t0.elapsed().as_secs_f64())
+    };
+    let empty = || -> Answers {
+        (
+            vec![Vec::new(); sequences.len()],
+            vec![0.0; sequences.len()],
+        )
+    };
+    let answer = |student: AlignedStudent| -> Result<(Answers, f64), BoxError> {
+        let mut answers = empty();
+        let secs = answer_into(student, &mut answers, &|_| true)?;
+        Ok((answers, secs))
     };
     let ((ranked, sure), secs) = out.stages.time("score", || answer(spec.aligned_sum()))?;
     let tid = &pair.teacher;
@@ -350,7 +365,7 @@ pub fn aligned(
         student_data::calibration_set(side, &spec, args)
     })?;
     let classes = bundle.classes.len();
-    let (mut ranked, mut sure) = (vec![Vec::new(); truth.len()], vec![0.0; truth.len()]);
+    let mut answers = empty();
     let mut secs = 0.0;
     for k in 0..pair.folds {
         let keep = |c: u32| fold_of_class(c, classes, pair.folds) != k;
@@ -360,18 +375,11 @@ pub fn aligned(
         out.stages.time("calibrate student", || {
             student_data::calibrate_on(&mut student, bundle, &calibration.of_classes(keep), seed)
         })?;
-        let c = Aligner::new(student, student_data::map_classes(bundle), classes)?;
-        let t0 = Instant::now();
-        for (i, q) in sequences.iter().enumerate().filter(|(i, _)| fold[*i] == k) {
-            let p = c.classify(q)?;
-            ranked[i] = p.top5.iter().map(|(k, _)| *k).collect();
-            sure[i] = p.probability as f64;
-        }
-        secs += t0.elapsed().as_secs_f64();
+        secs += answer_into(student, &mut answers, &|i| fold[i] == k)?;
     }
     let r = Ranked {
-        ranked: &ranked,
-        sure: &sure,
+        ranked: &answers.0,
+        sure: &answers.1,
         truth: &truth,
     };
     // Each fold's answers came with its own abstention threshold: no single one to report.

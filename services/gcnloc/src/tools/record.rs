@@ -57,25 +57,24 @@ pub struct RecordArgs {
 /// How often the chunk being written is finished and flushed to the disk.
 const FLUSH_EVERY: Duration = Duration::from_secs(1);
 
+/// `path` (n = 0), or the n-th name beside it that a restarted recorder writes:
+/// `<stem>.<n>.<ext>`.
+fn numbered(path: &Path, n: usize) -> PathBuf {
+    if n == 0 {
+        return path.to_path_buf();
+    }
+    let stem = path.file_stem().unwrap_or_default().to_string_lossy();
+    path.with_file_name(match path.extension() {
+        Some(ext) => format!("{stem}.{n}.{}", ext.to_string_lossy()),
+        None => format!("{stem}.{n}"),
+    })
+}
+
 /// `path`, or the first of `<stem>.1.<ext>`, `<stem>.2.<ext>`, … that does not exist when
 /// `path` does: a recording is never truncated.
 pub fn free_path(path: &Path) -> PathBuf {
-    if !path.exists() {
-        return path.to_path_buf();
-    }
-    let stem = path
-        .file_stem()
-        .unwrap_or_default()
-        .to_string_lossy()
-        .into_owned();
-    let ext = path.extension().map(|e| e.to_string_lossy().into_owned());
-    (1..)
-        .map(|n| {
-            path.with_file_name(match &ext {
-                Some(ext) => format!("{stem}.{n}.{ext}"),
-                None => format!("{stem}.{n}"),
-            })
-        })
+    (0..)
+        .map(|n| numbered(path, n))
         .find(|p| !p.exists())
         .expect("a free name")
 }
@@ -96,15 +95,9 @@ pub struct Held {
 /// and the files that restarted recorders continued in beside it (`run.1.mcap`, …), each with
 /// what it holds as `gcnloc replay` would read it.
 pub fn recordings_since(out: &Path, since: std::time::SystemTime) -> Vec<Held> {
-    let stem = out.file_stem().unwrap_or_default().to_string_lossy();
-    let named = |n: usize| match (n, out.extension()) {
-        (0, _) => out.to_path_buf(),
-        (n, Some(ext)) => out.with_file_name(format!("{stem}.{n}.{}", ext.to_string_lossy())),
-        (n, None) => out.with_file_name(format!("{stem}.{n}")),
-    };
     // free_path gives the first free name: the files of a run are the first ones that exist.
     (0..)
-        .map(named)
+        .map(|n| numbered(out, n))
         .map_while(|file| Some((std::fs::metadata(&file).ok()?, file)))
         .filter(|(meta, _)| meta.modified().is_ok_and(|m| m >= since))
         .map(|(_, file)| {
