@@ -374,11 +374,16 @@ fn a_run_recorded_to_mcap_reads_back_with_the_mcap_package() {
         (got["images_ok"].as_u64(), got["images_bad"].as_u64()),
         (Some(120), Some(0))
     );
+    // Issue 29, point 6: images in binary, Foxglove's RawImage in protobuf, which
+    // Foxglove's own published classes read (tests/python/read_mcap.py); the small messages
+    // stay JSON.
     let raw = &got["schemas"]["foxglove.RawImage"];
     assert_eq!(
-        (raw["encoding"].as_str(), raw["title"].as_str()),
-        (Some("jsonschema"), Some("foxglove.RawImage"))
+        (raw["encoding"].as_str(), raw["message_encoding"].as_str()),
+        (Some("protobuf"), Some("protobuf")),
+        "{got}"
     );
+    assert_eq!(got["schema_matches_foxglove"], true, "{got}");
     assert_no_shm_left(&ns);
 }
 

@@ -1,6 +1,7 @@
-//! A gcnloc message as JSON, both ways: what `gcnloc record` writes into MCAP and `gcnloc view`
-//! sends to Foxglove ([`message`], with the JSON schema of each kind), and what `gcnloc
-//! replay` reads back ([`decode`]).
+//! A gcnloc message as JSON, both ways: what `gcnloc view` sends to Foxglove and `gcnloc
+//! record` writes into MCAP for everything but images ([`message`], with the JSON schema of
+//! each kind), and what `gcnloc replay` reads back ([`decode`]; also the JSON images of
+//! recordings made before images were recorded in protobuf, [`super::raw_image`]).
 //!
 //! - images (`frame/*`): Foxglove's `foxglove.RawImage` (rgb8 or mono8, the pixels in
 //!   base64), plus the gcnloc header as `gcnloc_header`;
@@ -77,6 +78,15 @@ fn header_json(h: &FrameHeader) -> Value {
     })
 }
 
+/// The Foxglove encoding of an image's pixels (`rgb8`, `mono8`) and its bytes per pixel.
+pub fn image_encoding(h: &FrameHeader) -> Result<(&'static str, u32), String> {
+    match h.pixel_format().map_err(|e| e.to_string())? {
+        PixelFormat::Rgb8 => Ok(("rgb8", 3)),
+        PixelFormat::Gray8 | PixelFormat::ClassId8 => Ok(("mono8", 1)),
+        other => Err(format!("{other:?} pixels on an image topic")),
+    }
+}
+
 /// One message as JSON, or why it cannot be recorded.
 pub fn message(topic: Topic, frame: &Frame) -> Result<Value, String> {
     let h = frame.header();
@@ -84,11 +94,7 @@ pub fn message(topic: Topic, frame: &Frame) -> Result<Value, String> {
     let px = frame.pixels().map_err(|e| e.to_string())?;
     Ok(match schema_of(topic) {
         "foxglove.RawImage" => {
-            let (encoding, bpp) = match h.pixel_format().map_err(|e| e.to_string())? {
-                PixelFormat::Rgb8 => ("rgb8", 3),
-                PixelFormat::Gray8 | PixelFormat::ClassId8 => ("mono8", 1),
-                other => return Err(format!("{other:?} pixels on an image topic")),
-            };
+            let (encoding, bpp) = image_encoding(h)?;
             json!({
                 "timestamp": {"sec": h.stamp_ns / 1_000_000_000, "nsec": h.stamp_ns % 1_000_000_000},
                 "frame_id": topic.name(),

@@ -9,6 +9,8 @@ pub mod foxglove;
 pub mod map_images;
 pub mod map_info;
 pub mod protocol;
+pub mod raw_image;
 pub mod record;
+pub mod recording;
 pub mod replay;
 pub mod view;

@@ -10,12 +10,15 @@
 //! <file>", the summary written when it fits, exit 2 (not restarted into the same failure).
 //! `--recover FILE` rewrites what a killed recorder left as a complete file.
 //!
-//! Encodings, all JSON with a JSON schema, so any MCAP reader decodes them: [`super::foxglove`]
-//! (Foxglove's `foxglove.RawImage` for images, which Foxglove shows).
+//! Encodings, each with its schema in the file, so any MCAP reader decodes them: images as
+//! Foxglove's `foxglove.RawImage` in protobuf ([`super::raw_image`], which Foxglove shows),
+//! the small messages (rank vectors, graphs, localizations) as JSON with a JSON schema
+//! ([`super::foxglove`]).
 //!
 //! Log time is the capture stamp (`stamp_ns`), publish time when the recorder received it.
 
-use super::foxglove::{message, schema, schema_of};
+use super::foxglove::{image_encoding, message, schema, schema_of};
+use super::raw_image;
 use gcnloc_shared::dataflow;
 
 use gcnloc_shared::runtime::ServiceRuntime;
@@ -101,16 +104,17 @@ pub fn recordings_since(out: &Path, since: std::time::SystemTime) -> Vec<Held> {
         .map_while(|file| Some((std::fs::metadata(&file).ok()?, file)))
         .filter(|(meta, _)| meta.modified().is_ok_and(|m| m >= since))
         .map(|(_, file)| {
-            let (messages, frames, damage) = match std::fs::read(&file) {
-                Ok(bytes) => match super::replay::readable_messages(&bytes) {
-                    Ok((m, damage)) => {
-                        let rgb = Topic::FrameRgb.name();
-                        let frames = m.iter().filter(|m| m.channel.topic == rgb).count();
-                        (m.len(), frames, damage)
-                    }
-                    Err(e) => (0, 0, Some(format!("no message can be read: {e}"))),
-                },
-                Err(e) => (0, 0, Some(format!("cannot read it: {e}"))),
+            let rgb = Topic::FrameRgb.name();
+            let (mut messages, mut frames) = (0, 0);
+            let read = super::recording::for_each(&file, |m| {
+                messages += 1;
+                frames += usize::from(m.channel.topic == rgb);
+                Ok(())
+            });
+            let damage = match read {
+                Ok(damage) => damage,
+                Err(e) if messages == 0 => Some(format!("no message can be read: {e}")),
+                Err(e) => Some(e),
             };
             Held {
                 file,
@@ -185,19 +189,30 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
     for port in &ports.ports {
         let t = port.topic;
         let kind = schema_of(t);
+        let binary = kind == raw_image::SCHEMA_NAME;
         let schema_id = match schemas.get(kind) {
             Some(&id) => id,
             None => {
-                let data = serde_json::to_vec(&schema(kind)).expect("plain data");
-                let id = writer
-                    .add_schema(kind, "jsonschema", &data)
-                    .map_err(|e| failed(&e))?;
+                let id = match binary {
+                    true => {
+                        writer.add_schema(kind, raw_image::SCHEMA_ENCODING, &raw_image::schema())
+                    }
+                    false => {
+                        let data = serde_json::to_vec(&schema(kind)).expect("plain data");
+                        writer.add_schema(kind, "jsonschema", &data)
+                    }
+                }
+                .map_err(|e| failed(&e))?;
                 schemas.insert(kind, id);
                 id
             }
         };
+        let encoding = match binary {
+            true => raw_image::MESSAGE_ENCODING,
+            false => "json",
+        };
         let channel = writer
-            .add_channel(schema_id, &t.name(), "json", &BTreeMap::new())
+            .add_channel(schema_id, &t.name(), encoding, &BTreeMap::new())
             .map_err(|e| failed(&e))?;
         inputs.push((t, rt.input(port)?, channel));
     }
@@ -230,9 +245,8 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
             idle = false;
             let started = Instant::now();
             let h = *frame.header();
-            match message(*topic, &frame) {
-                Ok(v) => {
-                    let data = serde_json::to_vec(&v).expect("plain data");
+            match encode(*topic, &frame) {
+                Ok(data) => {
                     let header = mcap::records::MessageHeader {
                         channel_id: *channel,
                         sequence,
@@ -282,6 +296,18 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// One message as a recording holds it: an image as `foxglove.RawImage` in protobuf, the
+/// rest as JSON.
+fn encode(topic: Topic, frame: &gcnloc_shared::transport::Frame) -> Result<Vec<u8>, String> {
+    if schema_of(topic) != raw_image::SCHEMA_NAME {
+        return message(topic, frame).map(|v| serde_json::to_vec(&v).expect("plain data"));
+    }
+    let h = frame.header();
+    let (encoding, bpp) = image_encoding(h)?;
+    let pixels = frame.pixels().map_err(|e| e.to_string())?;
+    Ok(raw_image::encode(&topic.name(), h, encoding, bpp, pixels))
+}
+
 /// A write failed: the summary is written if it still fits (what was written stays readable
 /// either way: `gcnloc replay` reads the complete chunks), the last report sent, and the
 /// failure returned.
@@ -306,26 +332,49 @@ fn stop_on(
 /// `gcnloc record --recover`: the messages of `damaged`'s complete chunks, with their
 /// schemas and channels, into a complete recording at `out` (never over an existing file).
 fn recover(damaged: &Path, out: &Path) -> Result<(), Failure> {
-    let bytes = std::fs::read(damaged)
-        .map_err(|e| Failure::bad_input(format!("{}: {e}", damaged.display())))?;
-    let (messages, damage) = super::replay::readable_messages(&bytes)
-        .map_err(|e| Failure::bad_input(format!("{}: {e}", damaged.display())))?;
     let out = free_path(out);
     let failed = |e: &mcap::McapError| write_failure(&out, e);
-    let file = std::fs::File::create(&out)
-        .map_err(|e| Failure::bad_input(format!("{}: {e}", out.display())))?;
-    let mut writer = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Lz4))
-        .profile("")
-        .create(BufWriter::new(file))
-        .map_err(|e| failed(&e))?;
-    for m in &messages {
-        writer.write(m).map_err(|e| failed(&e))?;
+    let create = || -> Result<mcap::Writer<BufWriter<std::fs::File>>, Failure> {
+        let file = std::fs::File::create(&out)
+            .map_err(|e| Failure::bad_input(format!("{}: {e}", out.display())))?;
+        mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Lz4))
+            .profile("")
+            .create(BufWriter::new(file))
+            .map_err(|e| failed(&e))
+    };
+    // The file is made at the first message read: nothing is written for a file that is not
+    // a recording at all.
+    let (mut writer, mut recovered, mut write_error) = (None, 0usize, None);
+    let damage = super::recording::for_each(damaged, |m| {
+        if writer.is_none() {
+            writer = Some(create().map_err(|f| {
+                let message = f.to_string();
+                write_error = Some(f);
+                message
+            })?);
+        }
+        let w = writer.as_mut().expect("made above");
+        w.write(&m).map_err(|e| {
+            let message = e.to_string();
+            write_error = Some(failed(&e));
+            message
+        })?;
+        recovered += 1;
+        Ok(())
+    });
+    if let Some(f) = write_error {
+        return Err(f);
     }
+    let damage = damage.map_err(|e| Failure::bad_input(format!("{}: {e}", damaged.display())))?;
+    let mut writer = match writer {
+        Some(w) => w,
+        None => create()?,
+    };
     writer.finish().map_err(|e| failed(&e))?;
     eprintln!(
         "gcnloc record: recovered {} messages of {} into {}{}",
-        messages.len(),
+        recovered,
         damaged.display(),
         out.display(),
         damage.map_or(String::new(), |d| format!(" ({d})"))
