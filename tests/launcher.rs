@@ -1176,3 +1176,68 @@ fn listeners_beyond_the_host_and_settings_the_build_cannot_apply_are_refused() {
     refused(view, "--insecure");
     assert_no_shm_left(&ns);
 }
+
+/// Waits for `child` and returns its exit code and its peak resident memory (the kernel's
+/// `ru_maxrss`, which wait4 reports for exactly this child), in bytes.
+fn wait_with_peak_memory(child: std::process::Child) -> (Option<i32>, u64) {
+    let (mut status, mut usage) = (0i32, unsafe { std::mem::zeroed::<libc::rusage>() });
+    // SAFETY: the child is ours and not yet waited for; status and usage are valid for writes.
+    let pid = unsafe { libc::wait4(child.id() as i32, &mut status, 0, &mut usage) };
+    assert_eq!(pid, child.id() as i32, "wait4");
+    std::mem::forget(child);
+    let code = libc::WIFEXITED(status).then(|| libc::WEXITSTATUS(status));
+    (code, usage.ru_maxrss as u64 * 1024)
+}
+
+/// Issue 29, point 6: replay streams a recording. A recording of 150 camera-sized frames
+/// (1080×800, 389 MB, written by the `mcap` package in the schema and header layout of a
+/// recording gcnloc made: tests/python/grow_mcap.py) replays to a canny service, every frame
+/// delivered, in less than a quarter of the file's size of memory (a replay that read the file
+/// whole, as before, needs more than the file).
+#[test]
+fn a_recording_four_times_the_memory_budget_replays_within_it() {
+    const FRAMES: u64 = 150;
+    const BUDGET: u64 = 80 << 20;
+    let dir = temp_dir("big-replay");
+    let ns = unique_namespace("bigrep");
+    let (small, big) = (dir.join("small.mcap"), dir.join("big.mcap"));
+    run_pipeline(
+        &dir,
+        &canny_pipeline(&ns, 3),
+        &["--record", small.to_str().unwrap()],
+    );
+    let grow = Command::new(venv_python())
+        .arg(repo().join("tests/python/grow_mcap.py"))
+        .args([&small, &big])
+        .args([FRAMES.to_string(), "1080".into(), "800".into()])
+        .output()
+        .unwrap();
+    assert!(grow.status.success(), "{}", text(&grow.stderr));
+    let size = std::fs::metadata(&big).unwrap().len();
+    assert!(size > 4 * BUDGET, "{size} bytes");
+    let watch = StatsWatch::open(&ns);
+    let canny = Proc::spawn(Command::new(bin("gcnloc-canny")).args(["--namespace", ns.as_str()]));
+    watch.wait_for("canny", Duration::from_secs(30), |m| {
+        m.service_name() == "canny"
+    });
+    let replay = Command::new(bin("gcnloc"))
+        .args(["replay", "--namespace", ns.as_str()])
+        .arg(&big)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (code, peak) = wait_with_peak_memory(replay);
+    assert_eq!(code, Some(0));
+    watch.wait_for("canny's last frame", Duration::from_secs(30), |m| {
+        m.service_name() == "canny" && m.processed == FRAMES
+    });
+    let out = canny.terminate(Duration::from_secs(30));
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    drop(watch);
+    assert!(
+        peak < BUDGET,
+        "replay's peak memory {peak} bytes, budget {BUDGET}"
+    );
+    std::fs::remove_file(&big).unwrap();
+    assert_no_shm_left(&ns);
+}
