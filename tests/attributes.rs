@@ -334,3 +334,74 @@ fn stereo_depth_pairs_frames_by_id_and_sees_near_and_far() {
     });
     drop(procs);
 }
+
+/// OpenCV's Canny (100/200, aperture 3, L1) of an RGB8 image, computed here.
+fn opencv_canny(rgb: &[u8], w: u32, h: u32) -> Vec<u8> {
+    use opencv::prelude::*;
+    let flat = opencv::core::Mat::new_rows_cols_with_data(h as i32, (w * 3) as i32, rgb).unwrap();
+    let mut grey = opencv::core::Mat::default();
+    let rgb = flat.reshape(3, h as i32).unwrap();
+    opencv::imgproc::cvt_color(&rgb, &mut grey, opencv::imgproc::COLOR_RGB2GRAY, 0).unwrap();
+    let mut edges = opencv::core::Mat::default();
+    opencv::imgproc::canny(&grey, &mut edges, 100.0, 200.0, 3, false).unwrap();
+    edges.data_bytes().unwrap().to_vec()
+}
+
+/// Issue 29, point 3: `gcnloc-canny --size 64x32` makes the Canny images of camera frames
+/// (the bundled 64×32 winter frames upscaled to 1080×800 by the image crate, as `gcnloc bench
+/// live` makes them) at the map's size: they equal OpenCV's Canny of the frames at the map's
+/// size but for the resize's rounding (measured: 98.7 % of pixels the same), where Canny at
+/// the camera's size is another image.
+#[test]
+fn canny_at_the_maps_size_from_a_camera_frame_equals_canny_of_the_small_frame() {
+    let (cw, ch, mw, mh) = (1080u32, 800u32, 64u32, 32u32);
+    let ns = unique_namespace("cannysize");
+    let feeder = Feeder::open(&ns, Topic::FrameRgb, (cw * ch * 3) as usize);
+    let procs = start(&ns, "gcnloc-canny", "canny", 1, &["--size", "64x32"]);
+    let node = test_node("test", &ns);
+    let mut inputs = [FrameInput::open(&node, &ns, Topic::FrameCanny, Wake::Park).unwrap()];
+    let mut files: Vec<_> = std::fs::read_dir(nordland("winter"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    let small: Vec<Vec<u8>> = files[100..120]
+        .iter()
+        .map(|p| image::open(p).unwrap().to_rgb8().into_raw())
+        .collect();
+    let frames = small
+        .iter()
+        .enumerate()
+        .map(|(id, px)| {
+            let img = image::RgbImage::from_raw(mw, mh, px.clone()).unwrap();
+            let big = image::imageops::resize(&img, cw, ch, image::imageops::FilterType::Triangle);
+            let h = FrameHeader {
+                width: cw,
+                height: ch,
+                ..header(id as u64, PixelFormat::Rgb8)
+            };
+            (h, big.into_raw())
+        })
+        .collect();
+    feeder.feed(frames);
+    let got = collect(&mut inputs, small.len());
+    feeder.finish();
+    drop(procs);
+    assert_eq!(got[0].len(), small.len());
+    let (mut same, mut total, mut edges) = (0usize, 0usize, 0usize);
+    for ((h, edge), px) in got[0].iter().zip(&small) {
+        assert_eq!((h.width, h.height), (mw, mh));
+        assert_eq!(h.pixel_format(), Ok(PixelFormat::Gray8));
+        let want = opencv_canny(px, mw, mh);
+        same += edge.iter().zip(&want).filter(|(a, b)| a == b).count();
+        edges += want.iter().filter(|&&e| e == 255).count();
+        total += want.len();
+    }
+    let agree = same as f64 / total as f64;
+    eprintln!("canny at 64x32 from 1080x800: {agree:.4} of pixels as at 64x32 ({edges} edges)");
+    assert!(
+        edges > total / 50,
+        "the frames have edges: {edges} of {total}"
+    );
+    assert!(agree > 0.97, "{agree}");
+}

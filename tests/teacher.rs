@@ -1,6 +1,7 @@
 //! The teacher's offline path: `gcnloc build-map` on bundled Nordland frames, the bundle it
 //! writes, and the teacher's ranking of map images against that map.
 
+use gcnloc_shared::attributes::CannySize;
 use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::Attribute;
 use gcnloc_teacher::database::{Exclude, MapDatabase};
@@ -926,6 +927,28 @@ fn a_pipeline_whose_filters_differ_from_the_maps_settings_is_refused_naming_both
         // Refused before anything started (no replay of 60 frames happened).
         assert!(!e.contains("replay finished"), "{e}");
     }
+    // Issue 29, point 3: the map records the size its Canny images were made at (its frames',
+    // by default); a canny told another size is refused naming both, and one told none is
+    // started at the map's (whatever the camera's size).
+    let mut pngs: Vec<_> = std::fs::read_dir(&summer)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
+    pngs.sort();
+    let (w, h) = image::image_dimensions(&pngs[0]).unwrap();
+    assert_eq!(bundle.attribute_settings.canny_size, CannySize::At(w, h));
+    let out = pipeline("\"--high\", \"150\", \"--size\", \"32x16\"");
+    let e = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains(&format!("at {w}x{h}")) && e.contains("at 32x16"),
+        "{e}"
+    );
+    let out = pipeline("\"--high\", \"150\"");
+    let e = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{e}");
+    assert!(e.contains(&format!("(--size {w}x{h})")), "{e}");
     assert_no_shm_left(&ns);
 }
 

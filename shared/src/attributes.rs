@@ -62,6 +62,60 @@ impl Percentiles {
     }
 }
 
+/// The size the Canny images are made at. Canny on a 1080×800 camera frame is another image
+/// than Canny on a map's 64×32 frame (the edges of detail the small frame does not have), and
+/// its descriptors do not match the map's: measured, `rank/canny` top-1 0.231 at the map's
+/// size and 0.040 at 1080×800. So a map records the size its Canny images were made at, and
+/// every frame, map or query, of any size, is resized to it (area-averaged) before Canny.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum CannySize {
+    /// Each frame at its own size (maps of frames of mixed sizes, and `gcnloc-canny` unless
+    /// the launcher or `--size` tells it the map's).
+    #[default]
+    Frame,
+    /// The size of the map's first frame (`gcnloc build-map --canny-size map`, the default):
+    /// resolved to [`CannySize::At`] when the map is built.
+    Map,
+    /// Width × height.
+    At(u32, u32),
+}
+
+impl CannySize {
+    /// `frame`, `map` or `WxH`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "frame" => return Ok(Self::Frame),
+            "map" => return Ok(Self::Map),
+            _ => {}
+        }
+        let bad = || format!("{s:?}: a size WxH (e.g. 64x32), `map` or `frame`");
+        let (w, h) = s.split_once('x').ok_or_else(bad)?;
+        let (w, h): (u32, u32) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
+        if !(8..=8192).contains(&w) || !(8..=8192).contains(&h) {
+            return Err(format!("{s:?}: width and height must be 8 to 8192"));
+        }
+        Ok(Self::At(w, h))
+    }
+
+    /// The size a `width × height` frame's Canny image is made at.
+    pub fn of(self, width: u32, height: u32) -> (u32, u32) {
+        match self {
+            Self::At(w, h) => (w, h),
+            Self::Frame | Self::Map => (width, height),
+        }
+    }
+}
+
+impl fmt::Display for CannySize {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Frame => write!(f, "each frame's own size"),
+            Self::Map => write!(f, "the map's size"),
+            Self::At(w, h) => write!(f, "{w}x{h}"),
+        }
+    }
+}
+
 /// The segmentation's working size every tool uses unless told otherwise (chosen by
 /// measurement, see docs/performance.md).
 pub const DEFAULT_SEGMENT_SIZE: &str = "512x256";
@@ -71,6 +125,8 @@ pub const DEFAULT_SEGMENT_SIZE: &str = "512x256";
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AttributeSettings {
     pub canny: CannyParams,
+    /// The size the Canny images are made at.
+    pub canny_size: CannySize,
     /// The segmentation's working size, `WxH` (`gcnloc-segment --size`).
     pub segment_size: String,
     pub depth: Percentiles,
@@ -80,6 +136,7 @@ impl Default for AttributeSettings {
     fn default() -> Self {
         Self {
             canny: CannyParams::default(),
+            canny_size: CannySize::Frame,
             segment_size: DEFAULT_SEGMENT_SIZE.to_string(),
             depth: Percentiles::default(),
         }
@@ -103,7 +160,7 @@ impl AttributeSettings {
         use crate::messages::Attribute;
         match attribute {
             Attribute::Rgb => String::new(),
-            Attribute::Canny => self.canny.to_string(),
+            Attribute::Canny => format!("{} at {}", self.canny, self.canny_size),
             Attribute::Segment => format!("segment size {}", self.segment_size),
             Attribute::Depth => self.depth.to_string(),
         }
@@ -174,6 +231,21 @@ mod tests {
         assert!(map
             .check_query(&q, &[Attribute::Rgb, Attribute::Segment], "x")
             .is_ok());
+        // The size Canny images are made at is a setting like the thresholds.
+        let mut q = map.clone();
+        q.canny_size = CannySize::At(64, 32);
+        let e = map
+            .check_query(&q, &Attribute::DEFAULT, "gcnloc-canny")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("at 64x32") && e.contains("each frame's own size"),
+            "{e}"
+        );
+        assert_eq!(CannySize::parse("64x32"), Ok(CannySize::At(64, 32)));
+        assert_eq!(CannySize::parse("map"), Ok(CannySize::Map));
+        assert!(CannySize::parse("64x3").unwrap_err().contains("8 to 8192"));
+        assert!(CannySize::parse("64").unwrap_err().contains("WxH"));
         assert!(Percentiles {
             low: 50.0,
             high: 10.0

@@ -19,7 +19,7 @@
 //! assert_eq!(view.ports[0].policy, Policy::Lossy);
 //! ```
 
-use crate::attributes::{CannyParams, Percentiles};
+use crate::attributes::{CannyParams, CannySize, Percentiles};
 use crate::graph::{GraphKind, GraphSpec, SVSL_BOX_IDS};
 use crate::messages::Attribute;
 use crate::topics::Topic;
@@ -200,7 +200,8 @@ impl Port {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Makes {
-    Canny(CannyParams),
+    /// Canny's settings and the size it makes its images at.
+    Canny(CannyParams, CannySize),
     /// The segmentation's working size, `WxH`.
     Segment(String),
     /// Monocular depth and its percentiles (stereo depth is another method: not a map's).

@@ -2,6 +2,7 @@
 
 use clap::Parser;
 use gcnloc_canny::{CannyFilter, CannyParams};
+use gcnloc_shared::attributes::CannySize;
 use gcnloc_shared::dataflow::{self, Makes, Ports};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
@@ -28,6 +29,18 @@ struct Args {
     /// Use the L2 norm of the gradient instead of L1.
     #[arg(long)]
     l2_gradient: bool,
+    /// Make the edge images at this size, WxH, whatever the camera's: each frame is resized
+    /// to it first. A map records the size its Canny images were made at, and `gcnloc run`
+    /// passes it when an entry does not (default: each frame at its own size).
+    #[arg(long, value_parser = parse_size)]
+    size: Option<CannySize>,
+}
+
+fn parse_size(s: &str) -> Result<CannySize, String> {
+    match CannySize::parse(s)? {
+        CannySize::At(w, h) => Ok(CannySize::At(w, h)),
+        _ => Err(format!("{s:?}: a size WxH, e.g. 64x32")),
+    }
 }
 
 fn main() -> ExitCode {
@@ -48,9 +61,10 @@ fn run(args: Args) -> Result<(), Failure> {
         )));
     }
     args.service.check()?;
+    let size = args.size.unwrap_or(CannySize::Frame);
     let ports = dataflow::canny();
     let ports = Ports {
-        makes: Some(Makes::Canny(params)),
+        makes: Some(Makes::Canny(params, size)),
         ..ports
     };
     if args.service.declared(&ports) {
@@ -73,16 +87,28 @@ fn run(args: Args) -> Result<(), Failure> {
         &mut input,
         &args.service,
         "gcnloc-canny",
-        |frame| edges(frame, &output, &mut filter),
+        |frame| edges(frame, &output, &mut filter, size),
     )?;
     Ok(())
 }
 
-fn edges(frame: &Frame, output: &FrameOutput, filter: &mut CannyFilter) -> Result<(), FrameError> {
+fn edges(
+    frame: &Frame,
+    output: &FrameOutput,
+    filter: &mut CannyFilter,
+    size: CannySize,
+) -> Result<(), FrameError> {
     let h = frame.header();
     let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
-    let mut loan = output.loan_overwrite(h.derived(Attribute::Canny, PixelFormat::Gray8))?;
-    filter.apply(rgb, h.width, h.height, loan.pixels_mut())?;
+    let mut out = h.derived(Attribute::Canny, PixelFormat::Gray8);
+    (out.width, out.height) = size.of(h.width, h.height);
+    let mut loan = output.loan_overwrite(out)?;
+    filter.apply_at(
+        rgb,
+        (h.width, h.height),
+        (out.width, out.height),
+        loan.pixels_mut(),
+    )?;
     loan.send()?;
     Ok(())
 }

@@ -7,7 +7,7 @@
 use super::pipeline::Pipeline;
 use super::plan::Plan;
 use super::RunError;
-use gcnloc_shared::attributes::AttributeSettings;
+use gcnloc_shared::attributes::{AttributeSettings, CannySize};
 use gcnloc_shared::dataflow::Makes;
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::topics::Topic;
@@ -19,9 +19,10 @@ fn live_settings(plan: &Plan) -> (AttributeSettings, Vec<Attribute>) {
     let mut made = vec![Attribute::Rgb];
     for n in &plan.nodes {
         match &n.ports.makes {
-            Some(Makes::Canny(params)) => {
+            Some(Makes::Canny(params, size)) => {
                 made.push(Attribute::Canny);
                 live.canny = *params;
+                live.canny_size = *size;
             }
             Some(Makes::Segment(size)) => {
                 made.push(Attribute::Segment);
@@ -38,16 +39,28 @@ fn live_settings(plan: &Plan) -> (AttributeSettings, Vec<Attribute>) {
 }
 
 /// Refuses a pipeline whose filters make an attribute the teacher ranks otherwise than the
-/// teacher's map was made (the settings the teacher declared from its bundle).
-pub(super) fn check_attribute_settings(pipeline: &Pipeline, plan: &Plan) -> Result<(), RunError> {
+/// teacher's map was made (the settings the teacher declared from its bundle). A canny entry
+/// that was not told a size follows the map: the returned size is what the launcher passes it
+/// (`--size`), so that Canny images of a camera frame of any size are made at the map's.
+pub(super) fn check_attribute_settings(
+    pipeline: &Pipeline,
+    plan: &Plan,
+) -> Result<Option<CannySize>, RunError> {
     let Some((teacher, map_settings)) = plan
         .nodes
         .iter()
         .find_map(|n| n.ports.map_settings.as_ref().map(|m| (n, m)))
     else {
-        return Ok(());
+        return Ok(None);
     };
-    let (live, made) = live_settings(plan);
+    let (mut live, made) = live_settings(plan);
+    let follow = match (map_settings.canny_size, live.canny_size) {
+        (CannySize::At(w, h), CannySize::Frame) if made.contains(&Attribute::Canny) => {
+            live.canny_size = CannySize::At(w, h);
+            Some(CannySize::At(w, h))
+        }
+        _ => None,
+    };
     // The attributes the teacher ranks: those whose images it reads.
     let ranked: Vec<Attribute> = made
         .into_iter()
@@ -62,5 +75,6 @@ pub(super) fn check_attribute_settings(pipeline: &Pipeline, plan: &Plan) -> Resu
             &ranked,
             &format!("pipeline file {}{map}", pipeline.path.display()),
         )
-        .map_err(RunError::Settings)
+        .map_err(RunError::Settings)?;
+    Ok(follow)
 }

@@ -11,7 +11,7 @@ use gcnloc_canny::CannyFilter;
 use gcnloc_depth::MonoDepth;
 use gcnloc_segment::{Segmenter, WorkSize};
 use gcnloc_shared::attributes::{
-    AttributeSettings, CannyParams, Percentiles, DEFAULT_SEGMENT_SIZE,
+    AttributeSettings, CannyParams, CannySize, Percentiles, DEFAULT_SEGMENT_SIZE,
 };
 use gcnloc_shared::dataset::decode_all;
 use gcnloc_shared::messages::Attribute;
@@ -35,6 +35,11 @@ pub struct AttributeOptions {
     /// Canny's upper hysteresis threshold (as `gcnloc-canny --high`).
     #[arg(long, default_value_t = CannyParams::default().high)]
     pub canny_high: f64,
+    /// The size Canny images are made at, every frame resized to it first: `map` (the map's
+    /// first frame's size, recorded in the bundle; live, `gcnloc run` makes canny follow it),
+    /// `frame` (each frame at its own size) or WxH.
+    #[arg(long, default_value = "map", value_parser = CannySize::parse)]
+    pub canny_size: CannySize,
     /// The depth percentile that becomes 0 (as `gcnloc-depth --low-percentile`).
     #[arg(long, default_value_t = Percentiles::default().low)]
     pub depth_low_percentile: f32,
@@ -58,6 +63,7 @@ impl AttributeOptions {
                 high: self.canny_high,
                 ..CannyParams::default()
             },
+            canny_size: self.canny_size,
             segment_size: self.segment_size.clone(),
             depth,
         })
@@ -67,6 +73,7 @@ impl AttributeOptions {
 /// Makes the attribute images of a frame, with the services' library code.
 pub struct AttributeMaker {
     canny: CannyFilter,
+    canny_size: CannySize,
     segment: Option<Segmenter>,
     depth: Option<MonoDepth>,
 }
@@ -76,6 +83,7 @@ impl AttributeMaker {
     pub fn new(attributes: &[Attribute], settings: &AttributeSettings) -> Result<Self, BoxError> {
         Ok(Self {
             canny: CannyFilter::new(settings.canny),
+            canny_size: settings.canny_size,
             segment: match attributes.contains(&Attribute::Segment) {
                 true => Some(Segmenter::load(
                     None,
@@ -120,7 +128,16 @@ impl AttributeMaker {
         })
     }
 
-    /// The attribute image of an RGB8 frame, as RGB8 (grey images with R = G = B).
+    /// The size `attribute`'s image of a `w × h` frame is made at (Canny's may be another).
+    pub fn size_of(&self, attribute: Attribute, w: u32, h: u32) -> (u32, u32) {
+        match attribute {
+            Attribute::Canny => self.canny_size.of(w, h),
+            _ => (w, h),
+        }
+    }
+
+    /// The attribute image of an RGB8 frame, as RGB8 (grey images with R = G = B), at
+    /// [`AttributeMaker::size_of`].
     pub fn image(
         &mut self,
         attribute: Attribute,
@@ -132,8 +149,9 @@ impl AttributeMaker {
         Ok(match attribute {
             Attribute::Rgb => rgb.to_vec(),
             Attribute::Canny => {
-                let mut edges = vec![0u8; n];
-                self.canny.apply(rgb, w, h, &mut edges)?;
+                let at = self.size_of(attribute, w, h);
+                let mut edges = vec![0u8; at.0 as usize * at.1 as usize];
+                self.canny.apply_at(rgb, (w, h), at, &mut edges)?;
                 grey_to_rgb(&edges)
             }
             Attribute::Segment => {
@@ -263,8 +281,16 @@ impl Describer<'_> {
             };
             let keys: Vec<Key> = view_keys
                 .iter()
-                .map(|vk| {
-                    let size = [w.to_le_bytes(), h.to_le_bytes()].concat();
+                .zip(views)
+                .map(|(vk, &v)| {
+                    let mut size = [w.to_le_bytes(), h.to_le_bytes()].concat();
+                    // A view made at another size than the frame's is another image.
+                    if let View::Whole(a) = v {
+                        let (aw, ah) = maker.size_of(a, w, h);
+                        if (aw, ah) != (w, h) {
+                            size.extend([aw.to_le_bytes(), ah.to_le_bytes()].concat());
+                        }
+                    }
                     Key::of(&[&size, &rgb, vk.as_bytes(), &seed])
                 })
                 .collect();
@@ -291,11 +317,11 @@ impl Describer<'_> {
                     continue;
                 }
                 let mut d = vec![0f32; t.dim()];
-                let image = match v {
-                    View::Whole(a) => maker.image(a, &rgb, w, h)?,
-                    View::RgbBox(_) => rgb.clone(),
+                let (image, (iw, ih)) = match v {
+                    View::Whole(a) => (maker.image(a, &rgb, w, h)?, maker.size_of(a, w, h)),
+                    View::RgbBox(_) => (rgb.clone(), (w, h)),
                 };
-                v.describe(t.as_mut(), &image, w, h, &mut d)?;
+                v.describe(t.as_mut(), &image, iw, ih, &mut d)?;
                 if let (Some(c), Some(key)) = (cache, keys.get(i)) {
                     c.put(&group, key, &d);
                 }

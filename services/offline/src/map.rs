@@ -5,7 +5,7 @@
 use crate::cache::DescriptorCache;
 use crate::describe::{AttributeMaker, Describer, View};
 use crate::BoxError;
-use gcnloc_shared::attributes::AttributeSettings;
+use gcnloc_shared::attributes::{AttributeSettings, CannySize};
 use gcnloc_shared::dataset::decode_all;
 use gcnloc_shared::map::{
     AttributeDescriptors, Descriptors, MapBundle, MapClass, MapFrame, Storage,
@@ -53,7 +53,8 @@ fn fit_teacher(
         let mut images = Vec::new();
         for &k in &picked {
             let (w, h, rgb) = decode_all(map.reader().image(&map.frames()[k])?)?;
-            images.push((maker.image(attr, &rgb, w, h)?, w, h));
+            let (iw, ih) = maker.size_of(attr, w, h);
+            images.push((maker.image(attr, &rgb, w, h)?, iw, ih));
         }
         let mut t = create(teacher)?;
         t.fit(&images)?;
@@ -96,14 +97,20 @@ pub fn build_bundle(
         Attribute::list_name(attributes),
         storage.name()
     );
-    let states = fit_teacher(map, &frames, teacher, attributes, &a.settings)?;
+    // `--canny-size map`: the size of the map's first frame, recorded in the bundle.
+    let mut settings = a.settings.clone();
+    if settings.canny_size == CannySize::Map {
+        let (w, h, _) = decode_all(map.reader().image(&map.frames()[frames[0]])?)?;
+        settings.canny_size = CannySize::At(w, h);
+    }
+    let states = fit_teacher(map, &frames, teacher, attributes, &settings)?;
     let views: Vec<View> = attributes.iter().map(|&a| View::Whole(a)).collect();
     let results = Describer {
         traversal: map,
         teacher,
         views: &views,
         states: &states,
-        settings: &a.settings,
+        settings: &settings,
         augment: None,
         cache,
         workers,
@@ -130,7 +137,7 @@ pub fn build_bundle(
     let bundle = MapBundle {
         dataset: map.reader().describe(),
         teacher: probe.id(),
-        attribute_settings: a.settings.clone(),
+        attribute_settings: settings,
         class_settings: format!(
             "{:?} cell {}° runs {} min {}",
             map.scheme, gt.cell_deg, gt.run_length, gt.min_map_images

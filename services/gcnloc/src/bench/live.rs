@@ -42,6 +42,11 @@ pub struct BenchArgs {
     /// student's, rgb,canny; rgb,canny,segment is the paper's K = 3).
     #[arg(long, default_value = "rgb,canny")]
     attributes: AttributeList,
+    /// The size the map's Canny images are made at (`gcnloc build-map --canny-size`): `map`,
+    /// the map frames' 64x32, which the live canny then follows; `frame`, each frame's own
+    /// (what gcnloc did before: Canny of the 1080x800 frame, another image than the map's).
+    #[arg(long, default_value = "map")]
+    canny_size: String,
     /// Segmentation instances when the attributes have segment.
     #[arg(long, default_value_t = 2)]
     segment_instances: u32,
@@ -92,6 +97,10 @@ struct Output {
     /// Frames per second the camera sent, between the first and the last.
     fps: f64,
     localizations: usize,
+    /// Top-1 against the frames' ground truth (the map's place classes): the localizations',
+    /// and each attribute's nearest map image's (`images/<attribute>`, read lossy: of the
+    /// messages this observer took).
+    top1: BTreeMap<String, f64>,
     latency_ms_p50: f64,
     latency_ms_p99: f64,
     cpu_cores: f64,
@@ -101,6 +110,26 @@ struct Output {
     #[serde(skip_serializing_if = "Option::is_none")]
     recorder_dropped: Option<u64>,
     machine: String,
+}
+
+/// Right answers of those with a ground truth.
+#[derive(Debug, Default)]
+struct Top1 {
+    right: u64,
+    of: u64,
+}
+
+impl Top1 {
+    fn count(&mut self, truth: Option<u32>, answer: u32) {
+        if let Some(t) = truth {
+            self.of += 1;
+            self.right += u64::from(t == answer);
+        }
+    }
+
+    fn value(&self) -> f64 {
+        self.right as f64 / self.of.max(1) as f64
+    }
 }
 
 /// utime + stime of a process, seconds (None once it is gone).
@@ -134,7 +163,11 @@ fn map_for(a: &BenchArgs, gcnloc: &Path, summer: &Path) -> Result<PathBuf, BoxEr
         .iter()
         .map(|x| x.name().to_string())
         .collect();
-    let map = a.dir.join(format!("map-{}.gcnloc", names.join("-")));
+    let sized = match a.canny_size.as_str() {
+        "map" => String::new(),
+        other => format!("-canny-{other}"),
+    };
+    let map = a.dir.join(format!("map-{}{sized}.gcnloc", names.join("-")));
     if map.is_file() {
         return Ok(map);
     }
@@ -142,7 +175,15 @@ fn map_for(a: &BenchArgs, gcnloc: &Path, summer: &Path) -> Result<PathBuf, BoxEr
     let list = names.join(",");
     let partial = map.with_extension("partial");
     for args in [
-        vec!["build-map", &spec, "--attributes", &list, "--out"],
+        vec![
+            "build-map",
+            &spec,
+            "--attributes",
+            &list,
+            "--canny-size",
+            &a.canny_size,
+            "--out",
+        ],
         vec!["train", &spec, "--map"],
     ] {
         let out = Command::new(gcnloc)
@@ -228,6 +269,20 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     let mut answers =
         FrameInput::open_with(&node, &ns, Topic::Localization, Policy::Lossy, Wake::Park)?;
     let mut camera = FrameInput::open_with(&node, &ns, Topic::FrameRgb, Policy::Lossy, Wake::Park)?;
+    // Each attribute's nearest map images (what the default student reads): the class of the
+    // nearest against the frame's ground truth is the attribute's top-1.
+    let map_classes: Vec<u32> = gcnloc_shared::map::MapBundle::read(&map)?
+        .frames
+        .iter()
+        .map(|f| f.class)
+        .collect();
+    let mut nearest = Vec::new();
+    for &x in &a.attributes.0 {
+        let topic = Topic::Images(x);
+        let input = FrameInput::open_with(&node, &ns, topic, Policy::Lossy, Wake::Park)?;
+        nearest.push((topic.name(), input, Top1::default()));
+    }
+    let mut answered = Top1::default();
     let has = |x: Attribute| a.attributes.0.contains(&x);
     let m = serde_json::to_string(&map.display().to_string())?;
     let mut toml = format!("namespace = {:?}\n", ns.as_str());
@@ -244,9 +299,10 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         "[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m}, \"--attributes\", \"{}\"]\n\
          [[service]]\nname = \"graph\"\nargs = [\"--map\", {m}]\n\
          [[service]]\nname = \"gcn\"\nargs = [\"--map\", {m}]\n\
-         [[service]]\nname = \"source\"\nargs = [\"--dataset\", \"nordland:{}\", \"--rate\", \"{}\"]\n",
+         [[service]]\nname = \"source\"\nargs = [\"--dataset\", \"nordland:{}\", \"--map\", \"nordland:{}\", \"--rate\", \"{}\"]\n",
         a.attributes,
         frames.display(),
+        data.join("summer").display(),
         a.rate
     ));
     let run_dir = a.dir.join(format!("run-{}", std::process::id()));
@@ -290,9 +346,19 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
                 gcnloc_shared::graph::Localization::read(px).map_err(|e| e.to_string())
             }) {
                 latency.record_ns(now_ns().saturating_sub(l.stamps_ns[0]));
+                answered.count(f.header().class(), l.class);
                 localizations += 1;
                 last_answer = Some(Instant::now());
                 cpu_at_last_answer = cpu.values().sum();
+            }
+        }
+        for (_, input, top1) in nearest.iter_mut() {
+            while let Some(f) = input.next(Duration::ZERO)? {
+                let first = f.f32_values().ok().and_then(|v| v.first().copied());
+                let class = first.and_then(|p| map_classes.get(p as usize).copied());
+                if let Some(class) = class {
+                    top1.count(f.header().class(), class);
+                }
             }
         }
         for m in stats.drain()? {
@@ -379,6 +445,9 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             false => 0.0,
         },
         localizations,
+        top1: std::iter::once(("localization".to_string(), answered.value()))
+            .chain(nearest.iter().map(|(t, _, top1)| (t.clone(), top1.value())))
+            .collect(),
         latency_ms_p50: latency.quantile_us(0.5) / 1e3,
         latency_ms_p99: latency.quantile_us(0.99) / 1e3,
         cpu_cores: match busy_s > 0.0 {
@@ -421,6 +490,12 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         output.latency_ms_p99,
         output.cpu_cores
     );
+    let top1: Vec<String> = output
+        .top1
+        .iter()
+        .map(|(k, v)| format!("{k} {v:.3}"))
+        .collect();
+    println!("top-1: {}", top1.join(", "));
     println!(
         "{:<12} {:>9} {:>8} {:>9} {:>7}",
         "service", "processed", "dropped", "p50 µs", "CPU s"

@@ -75,6 +75,7 @@ pub fn run(a: &MapImagesArgs) -> Result<MapImages, BoxError> {
             })?;
         for &attr in &attributes {
             let image = maker.image(attr, &rgb, w, h)?;
+            let (w, h) = maker.size_of(attr, w, h);
             let path = image_path(&out, attr, position);
             let saved = match attr {
                 // Edges and depth are grey: one channel of the R = G = B image.
