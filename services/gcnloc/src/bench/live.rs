@@ -15,6 +15,7 @@
 
 use crate::error::BoxError;
 use gcnloc_shared::dataflow::Policy;
+use gcnloc_shared::dataset::nordland_number;
 use gcnloc_shared::messages::{Attribute, AttributeList};
 use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
 use gcnloc_shared::stats::Histogram;
@@ -204,10 +205,10 @@ fn map_for(a: &BenchArgs, gcnloc: &Path, summer: &Path) -> Result<PathBuf, BoxEr
     Ok(map)
 }
 
-/// The winter frames at `size`, `frames` of them (names looping over the 500), written once.
+/// The winter frames at `size`, `frames` of them (looping over the 500), written once.
 fn frames_for(a: &BenchArgs, winter: &Path) -> Result<PathBuf, BoxError> {
     let (w, h) = a.size;
-    let dir = a.dir.join(format!("winter-{w}x{h}-{}", a.frames));
+    let dir = a.dir.join(format!("winter-{w}x{h}-{}-placed", a.frames));
     let done = dir.join(".complete");
     if done.is_file() {
         return Ok(dir);
@@ -235,8 +236,18 @@ fn frames_for(a: &BenchArgs, winter: &Path) -> Result<PathBuf, BoxError> {
         );
         img.write_with_encoder(encoder)?;
     }
+    // Named as the winter frame they are (its Nordland file number, which is its place: the
+    // ground truth), each loop after the first 100,000 numbers on (places no map has: not
+    // counted in top-1, localized all the same).
     for i in 0..a.frames {
-        let link = dir.join(format!("images-{i:05}.png"));
+        let number = nordland_number(&sources[i % unique]).ok_or_else(|| {
+            format!(
+                "{}: not a Nordland frame name",
+                sources[i % unique].display()
+            )
+        })?;
+        let number = number + 100_000 * (i / unique) as u64;
+        let link = dir.join(format!("images-{number:05}.png"));
         let _ = std::fs::remove_file(&link);
         std::os::unix::fs::symlink(format!("u{:05}.png", i % unique), &link)?;
     }
