@@ -347,7 +347,7 @@ fn opencv_canny(rgb: &[u8], w: u32, h: u32) -> Vec<u8> {
     edges.data_bytes().unwrap().to_vec()
 }
 
-/// Issue 29, point 3: `gcnloc-canny --size 64x32` makes the Canny images of camera frames
+/// Issue 29, point 3: `gcnloc-canny --attribute-size 64x32` makes the Canny images of camera frames
 /// (the bundled 64×32 winter frames upscaled to 1080×800 by the image crate, as `gcnloc bench
 /// live` makes them) at the map's size: they equal OpenCV's Canny of the frames at the map's
 /// size but for the resize's rounding (measured: 98.7 % of pixels the same), where Canny at
@@ -357,7 +357,13 @@ fn canny_at_the_maps_size_from_a_camera_frame_equals_canny_of_the_small_frame() 
     let (cw, ch, mw, mh) = (1080u32, 800u32, 64u32, 32u32);
     let ns = unique_namespace("cannysize");
     let feeder = Feeder::open(&ns, Topic::FrameRgb, (cw * ch * 3) as usize);
-    let procs = start(&ns, "gcnloc-canny", "canny", 1, &["--size", "64x32"]);
+    let procs = start(
+        &ns,
+        "gcnloc-canny",
+        "canny",
+        1,
+        &["--attribute-size", "64x32"],
+    );
     let node = test_node("test", &ns);
     let mut inputs = [FrameInput::open(&node, &ns, Topic::FrameCanny, Wake::Park).unwrap()];
     let mut files: Vec<_> = std::fs::read_dir(nordland("winter"))

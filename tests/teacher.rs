@@ -1,7 +1,7 @@
 //! The teacher's offline path: `gcnloc build-map` on bundled Nordland frames, the bundle it
 //! writes, and the teacher's ranking of map images against that map.
 
-use gcnloc_shared::attributes::CannySize;
+use gcnloc_shared::attributes::AttributeSize;
 use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::Attribute;
 use gcnloc_teacher::database::{Exclude, MapDatabase};
@@ -937,8 +937,11 @@ fn a_pipeline_whose_filters_differ_from_the_maps_settings_is_refused_naming_both
         .collect();
     pngs.sort();
     let (w, h) = image::image_dimensions(&pngs[0]).unwrap();
-    assert_eq!(bundle.attribute_settings.canny_size, CannySize::At(w, h));
-    let out = pipeline("\"--high\", \"150\", \"--size\", \"32x16\"");
+    assert_eq!(
+        bundle.attribute_settings.attribute_size,
+        AttributeSize::At(w, h)
+    );
+    let out = pipeline("\"--high\", \"150\", \"--attribute-size\", \"32x16\"");
     let e = text(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{e}");
     assert!(
@@ -948,7 +951,7 @@ fn a_pipeline_whose_filters_differ_from_the_maps_settings_is_refused_naming_both
     let out = pipeline("\"--high\", \"150\"");
     let e = text(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{e}");
-    assert!(e.contains(&format!("(--size {w}x{h})")), "{e}");
+    assert!(e.contains(&format!("(--attribute-size {w}x{h})")), "{e}");
     assert_no_shm_left(&ns);
 }
 

@@ -62,25 +62,28 @@ impl Percentiles {
     }
 }
 
-/// The size the Canny images are made at. Canny on a 1080×800 camera frame is another image
-/// than Canny on a map's 64×32 frame (the edges of detail the small frame does not have), and
-/// its descriptors do not match the map's: measured, `rank/canny` top-1 0.231 at the map's
-/// size and 0.040 at 1080×800. So a map records the size its Canny images were made at, and
-/// every frame, map or query, of any size, is resized to it (area-averaged) before Canny.
+/// The size the attribute images (Canny, segmentation, depth) are made at. An attribute of a
+/// 1080×800 camera frame is another image than the same attribute of a map's 64×32 frame (the
+/// edges and regions of detail the small frame does not have), and its descriptors do not
+/// match the map's: measured with `gcnloc bench live`, the nearest map image's top-1 for
+/// Canny 0.231 at the map's size and 0.040 at 1080×800, for segmentation 0.111 and 0.075. So a
+/// map records the size its attribute images were made at, and every frame, map or query, of
+/// any size, is resized to it first (area-averaged when it shrinks, bilinear when it grows;
+/// the segmentation and depth models then resize that to their own input as before).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub enum CannySize {
-    /// Each frame at its own size (maps of frames of mixed sizes, and `gcnloc-canny` unless
-    /// the launcher or `--size` tells it the map's).
+pub enum AttributeSize {
+    /// Each frame at its own size (maps of frames of mixed sizes, and the attribute services
+    /// unless the launcher or `--attribute-size` tells them the map's).
     #[default]
     Frame,
-    /// The size of the map's first frame (`gcnloc build-map --canny-size map`, the default):
-    /// resolved to [`CannySize::At`] when the map is built.
+    /// The size of the map's first frame (`gcnloc build-map --attribute-size map`, the default):
+    /// resolved to [`AttributeSize::At`] when the map is built.
     Map,
     /// Width × height.
     At(u32, u32),
 }
 
-impl CannySize {
+impl AttributeSize {
     /// `frame`, `map` or `WxH`.
     pub fn parse(s: &str) -> Result<Self, String> {
         match s {
@@ -97,7 +100,15 @@ impl CannySize {
         Ok(Self::At(w, h))
     }
 
-    /// The size a `width × height` frame's Canny image is made at.
+    /// An attribute service's `--attribute-size`: a size WxH only.
+    pub fn parse_size(s: &str) -> Result<Self, String> {
+        match Self::parse(s)? {
+            Self::At(w, h) => Ok(Self::At(w, h)),
+            _ => Err(format!("{s:?}: a size WxH, e.g. 64x32")),
+        }
+    }
+
+    /// The size a `width × height` frame's attribute images are made at.
     pub fn of(self, width: u32, height: u32) -> (u32, u32) {
         match self {
             Self::At(w, h) => (w, h),
@@ -106,7 +117,7 @@ impl CannySize {
     }
 }
 
-impl fmt::Display for CannySize {
+impl fmt::Display for AttributeSize {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Frame => write!(f, "each frame's own size"),
@@ -125,8 +136,8 @@ pub const DEFAULT_SEGMENT_SIZE: &str = "512x256";
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AttributeSettings {
     pub canny: CannyParams,
-    /// The size the Canny images are made at.
-    pub canny_size: CannySize,
+    /// The size the attribute images are made at.
+    pub attribute_size: AttributeSize,
     /// The segmentation's working size, `WxH` (`gcnloc-segment --size`).
     pub segment_size: String,
     pub depth: Percentiles,
@@ -136,7 +147,7 @@ impl Default for AttributeSettings {
     fn default() -> Self {
         Self {
             canny: CannyParams::default(),
-            canny_size: CannySize::Frame,
+            attribute_size: AttributeSize::Frame,
             segment_size: DEFAULT_SEGMENT_SIZE.to_string(),
             depth: Percentiles::default(),
         }
@@ -160,9 +171,12 @@ impl AttributeSettings {
         use crate::messages::Attribute;
         match attribute {
             Attribute::Rgb => String::new(),
-            Attribute::Canny => format!("{} at {}", self.canny, self.canny_size),
-            Attribute::Segment => format!("segment size {}", self.segment_size),
-            Attribute::Depth => self.depth.to_string(),
+            Attribute::Canny => format!("{} at {}", self.canny, self.attribute_size),
+            Attribute::Segment => format!(
+                "segment size {} at {}",
+                self.segment_size, self.attribute_size
+            ),
+            Attribute::Depth => format!("{} at {}", self.depth, self.attribute_size),
         }
     }
 
@@ -233,7 +247,7 @@ mod tests {
             .is_ok());
         // The size Canny images are made at is a setting like the thresholds.
         let mut q = map.clone();
-        q.canny_size = CannySize::At(64, 32);
+        q.attribute_size = AttributeSize::At(64, 32);
         let e = map
             .check_query(&q, &Attribute::DEFAULT, "gcnloc-canny")
             .unwrap_err()
@@ -242,10 +256,12 @@ mod tests {
             e.contains("at 64x32") && e.contains("each frame's own size"),
             "{e}"
         );
-        assert_eq!(CannySize::parse("64x32"), Ok(CannySize::At(64, 32)));
-        assert_eq!(CannySize::parse("map"), Ok(CannySize::Map));
-        assert!(CannySize::parse("64x3").unwrap_err().contains("8 to 8192"));
-        assert!(CannySize::parse("64").unwrap_err().contains("WxH"));
+        assert_eq!(AttributeSize::parse("64x32"), Ok(AttributeSize::At(64, 32)));
+        assert_eq!(AttributeSize::parse("map"), Ok(AttributeSize::Map));
+        assert!(AttributeSize::parse("64x3")
+            .unwrap_err()
+            .contains("8 to 8192"));
+        assert!(AttributeSize::parse("64").unwrap_err().contains("WxH"));
         assert!(Percentiles {
             low: 50.0,
             high: 10.0

@@ -19,7 +19,7 @@
 //! assert_eq!(view.ports[0].policy, Policy::Lossy);
 //! ```
 
-use crate::attributes::{CannyParams, CannySize, Percentiles};
+use crate::attributes::{AttributeSize, CannyParams, Percentiles};
 use crate::graph::{GraphKind, GraphSpec, SVSL_BOX_IDS};
 use crate::messages::Attribute;
 use crate::topics::Topic;
@@ -201,11 +201,12 @@ impl Port {
 #[serde(rename_all = "snake_case")]
 pub enum Makes {
     /// Canny's settings and the size it makes its images at.
-    Canny(CannyParams, CannySize),
-    /// The segmentation's working size, `WxH`.
-    Segment(String),
-    /// Monocular depth and its percentiles (stereo depth is another method: not a map's).
-    Depth(Percentiles),
+    Canny(CannyParams, AttributeSize),
+    /// The segmentation's working size, `WxH`, and the size it makes its images at.
+    Segment(String, AttributeSize),
+    /// Monocular depth, its percentiles and the size it makes its images at (stereo depth is
+    /// another method: not a map's).
+    Depth(Percentiles, AttributeSize),
 }
 
 /// How a graph service makes view sequences of the frames (its `per_sequence` output): W

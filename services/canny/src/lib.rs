@@ -47,8 +47,6 @@ pub enum CannyError {
 pub struct CannyFilter {
     params: CannyParams,
     gray: Mat,
-    /// The frame resized to the size the edges are made at ([`CannyFilter::apply_at`]).
-    resized: Mat,
 }
 
 impl CannyFilter {
@@ -56,7 +54,6 @@ impl CannyFilter {
         Self {
             params,
             gray: Mat::default(),
-            resized: Mat::default(),
         }
     }
 
@@ -97,51 +94,6 @@ impl CannyFilter {
         // OpenCV writes into the given buffer when size and type match, which they do.
         debug_assert_eq!(before, out.data());
         Ok(())
-    }
-}
-
-impl CannyFilter {
-    /// Edges of `rgb` (`width × height × 3` bytes) made at `out_width × out_height`, written
-    /// into `edges` (that many bytes): the frame is resized first (area-averaged when it
-    /// shrinks, bilinear when it grows), so a camera frame of any size gives the edges its
-    /// map's frames gave at the map's size ([`gcnloc_shared::attributes::CannySize`]). At the
-    /// frame's own size it is [`CannyFilter::apply`].
-    pub fn apply_at(
-        &mut self,
-        rgb: &[u8],
-        (width, height): (u32, u32),
-        (out_width, out_height): (u32, u32),
-        edges: &mut [u8],
-    ) -> Result<(), CannyError> {
-        if (width, height) == (out_width, out_height) {
-            return self.apply(rgb, width, height, edges);
-        }
-        check_size(
-            "RGB input",
-            rgb.len(),
-            width as usize * height as usize * 3,
-            width,
-            height,
-        )?;
-        let (w, h) = (width as i32, height as i32);
-        let flat = Mat::new_rows_cols_with_data(h, w * 3, rgb)?;
-        let shrinks = out_width <= width && out_height <= height;
-        imgproc::resize(
-            &flat.reshape(3, h)?,
-            &mut self.resized,
-            opencv::core::Size::new(out_width as i32, out_height as i32),
-            0.0,
-            0.0,
-            if shrinks {
-                imgproc::INTER_AREA
-            } else {
-                imgproc::INTER_LINEAR
-            },
-        )?;
-        let resized = std::mem::take(&mut self.resized);
-        let done = self.apply(resized.data_bytes()?, out_width, out_height, edges);
-        self.resized = resized;
-        done
     }
 }
 

@@ -2,12 +2,13 @@
 
 use clap::Parser;
 use gcnloc_canny::{CannyFilter, CannyParams};
-use gcnloc_shared::attributes::CannySize;
+use gcnloc_shared::attributes::AttributeSize;
 use gcnloc_shared::dataflow::{self, Makes, Ports};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
 use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
 use gcnloc_shared::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
+use gcnloc_vision::AtSize;
 use std::process::ExitCode;
 
 /// Reads RGB frames from `<namespace>/frame/rgb`, publishes their Canny edge images (one byte
@@ -30,17 +31,10 @@ struct Args {
     #[arg(long)]
     l2_gradient: bool,
     /// Make the edge images at this size, WxH, whatever the camera's: each frame is resized
-    /// to it first. A map records the size its Canny images were made at, and `gcnloc run`
+    /// to it first. A map records the size its attribute images were made at, and `gcnloc run`
     /// passes it when an entry does not (default: each frame at its own size).
-    #[arg(long, value_parser = parse_size)]
-    size: Option<CannySize>,
-}
-
-fn parse_size(s: &str) -> Result<CannySize, String> {
-    match CannySize::parse(s)? {
-        CannySize::At(w, h) => Ok(CannySize::At(w, h)),
-        _ => Err(format!("{s:?}: a size WxH, e.g. 64x32")),
-    }
+    #[arg(long, value_parser = AttributeSize::parse_size)]
+    attribute_size: Option<AttributeSize>,
 }
 
 fn main() -> ExitCode {
@@ -61,7 +55,7 @@ fn run(args: Args) -> Result<(), Failure> {
         )));
     }
     args.service.check()?;
-    let size = args.size.unwrap_or(CannySize::Frame);
+    let size = args.attribute_size.unwrap_or(AttributeSize::Frame);
     let ports = dataflow::canny();
     let ports = Ports {
         makes: Some(Makes::Canny(params, size)),
@@ -82,12 +76,13 @@ fn run(args: Args) -> Result<(), Failure> {
         .frame_output(canny, EXPECTED_FRAME_PIXELS, args.service.backpressure())?
         .with_id_stride(args.service.instances);
     let mut filter = CannyFilter::new(params);
+    let mut at_size = AtSize::default();
     run_filter(
         &mut rt,
         &mut input,
         &args.service,
         "gcnloc-canny",
-        |frame| edges(frame, &output, &mut filter, size),
+        |frame| edges(frame, &output, &mut filter, &mut at_size, size),
     )?;
     Ok(())
 }
@@ -96,19 +91,16 @@ fn edges(
     frame: &Frame,
     output: &FrameOutput,
     filter: &mut CannyFilter,
-    size: CannySize,
+    at_size: &mut AtSize,
+    size: AttributeSize,
 ) -> Result<(), FrameError> {
     let h = frame.header();
     let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
     let mut out = h.derived(Attribute::Canny, PixelFormat::Gray8);
     (out.width, out.height) = size.of(h.width, h.height);
     let mut loan = output.loan_overwrite(out)?;
-    filter.apply_at(
-        rgb,
-        (h.width, h.height),
-        (out.width, out.height),
-        loan.pixels_mut(),
-    )?;
+    let rgb = at_size.frame(rgb, (h.width, h.height), (out.width, out.height))?;
+    filter.apply(rgb, out.width, out.height, loan.pixels_mut())?;
     loan.send()?;
     Ok(())
 }

@@ -2,11 +2,13 @@
 
 use clap::Parser;
 use gcnloc_depth::{MonoDepth, Percentiles, StereoDepth, StereoSettings};
+use gcnloc_shared::attributes::AttributeSize;
 use gcnloc_shared::dataflow::{self, Makes, Ports};
 use gcnloc_shared::messages::{Attribute, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, run_pair_filter, ServiceRuntime};
 use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
 use gcnloc_shared::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
+use gcnloc_vision::AtSize;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -45,6 +47,12 @@ struct Args {
     /// OpenCV threads for the model (0: OpenCV's default, all cores).
     #[arg(long, default_value_t = 0)]
     threads: i32,
+    /// Make the depth images at this size, WxH, whatever the camera's: each frame is resized
+    /// to it first (then to the model's input). A map records the size its attribute images
+    /// were made at, and `gcnloc run` passes it when an entry does not (default: each frame at
+    /// its own size). Monocular depth only.
+    #[arg(long, value_parser = AttributeSize::parse_size)]
+    attribute_size: Option<AttributeSize>,
 }
 
 fn main() -> ExitCode {
@@ -53,13 +61,19 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
+    let size = args.attribute_size.unwrap_or(AttributeSize::Frame);
+    if args.stereo && args.attribute_size.is_some() {
+        return Err(Failure::bad_input(
+            "--attribute-size is for monocular depth (a map's attribute), not --stereo",
+        ));
+    }
     let pct = Percentiles {
         low: args.low_percentile,
         high: args.high_percentile,
     };
     let ports = Ports {
         // Stereo depth is another method than the map's: no settings to check.
-        makes: (!args.stereo).then_some(Makes::Depth(pct)),
+        makes: (!args.stereo).then_some(Makes::Depth(pct, size)),
         ..dataflow::depth(args.stereo)
     };
     if args.service.declared(&ports) {
@@ -79,21 +93,30 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut input = rt.frame_input(rgb)?;
     let output = depth_output(&rt, &args, &ports)?;
     eprintln!("gcnloc-depth: {}", depth.model_path().display());
+    let mut at_size = AtSize::default();
     run_filter(
         &mut rt,
         &mut input,
         &args.service,
         "gcnloc-depth",
-        |frame| estimate(frame, &mut depth, &output),
+        |frame| estimate(frame, &mut depth, &output, (&mut at_size, size)),
     )?;
     Ok(())
 }
 
-fn estimate(frame: &Frame, depth: &mut MonoDepth, output: &FrameOutput) -> Result<(), FrameError> {
+fn estimate(
+    frame: &Frame,
+    depth: &mut MonoDepth,
+    output: &FrameOutput,
+    (at_size, size): (&mut AtSize, AttributeSize),
+) -> Result<(), FrameError> {
     let h = frame.header();
     let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
-    let mut loan = output.loan_overwrite(h.derived(Attribute::Depth, PixelFormat::Gray8))?;
-    depth.depth_image(rgb, h.width, h.height, loan.pixels_mut())?;
+    let mut out = h.derived(Attribute::Depth, PixelFormat::Gray8);
+    (out.width, out.height) = size.of(h.width, h.height);
+    let mut loan = output.loan_overwrite(out)?;
+    let rgb = at_size.frame(rgb, (h.width, h.height), (out.width, out.height))?;
+    depth.depth_image(rgb, out.width, out.height, loan.pixels_mut())?;
     loan.send()?;
     Ok(())
 }

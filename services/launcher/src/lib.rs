@@ -312,13 +312,15 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     // Every service's ports from its own arguments, and the dataflow checked, before
     // anything starts.
     let plan = plan::resolve(pipeline, &opts.bin_dir)?;
-    if let Some(size) = settings::check_attribute_settings(pipeline, &plan)? {
-        for inst in instances.iter_mut().filter(|i| i.kind.name == "canny") {
-            inst.args.extend(["--size".to_string(), size.to_string()]);
+    for (node, size) in settings::check_attribute_settings(pipeline, &plan)? {
+        for inst in instances.iter_mut().filter(|i| i.node == node) {
+            inst.args
+                .extend(["--attribute-size".to_string(), size.to_string()]);
         }
         console.line(&format!(
-            "gcnloc run: canny makes its images at the map's size, {size}, whatever the \
-             camera's (--size {size})"
+            "gcnloc run: {} makes its images at the map's size, {size}, whatever the camera's \
+             (--attribute-size {size})",
+            plan.nodes[node].name
         ));
     }
     for (i, topics) in plan.needless() {

@@ -11,13 +11,14 @@ use gcnloc_canny::CannyFilter;
 use gcnloc_depth::MonoDepth;
 use gcnloc_segment::{Segmenter, WorkSize};
 use gcnloc_shared::attributes::{
-    AttributeSettings, CannyParams, CannySize, Percentiles, DEFAULT_SEGMENT_SIZE,
+    AttributeSettings, AttributeSize, CannyParams, Percentiles, DEFAULT_SEGMENT_SIZE,
 };
 use gcnloc_shared::dataset::decode_all;
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::traversal::Traversal;
 pub use gcnloc_teacher::ranker::View;
 use gcnloc_teacher::{grey_to_rgb, Teacher};
+use gcnloc_vision::AtSize;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
@@ -35,11 +36,12 @@ pub struct AttributeOptions {
     /// Canny's upper hysteresis threshold (as `gcnloc-canny --high`).
     #[arg(long, default_value_t = CannyParams::default().high)]
     pub canny_high: f64,
-    /// The size Canny images are made at, every frame resized to it first: `map` (the map's
-    /// first frame's size, recorded in the bundle; live, `gcnloc run` makes canny follow it),
-    /// `frame` (each frame at its own size) or WxH.
-    #[arg(long, default_value = "map", value_parser = CannySize::parse)]
-    pub canny_size: CannySize,
+    /// The size the attribute images (Canny, segmentation, depth) are made at, every frame
+    /// resized to it first: `map` (the map's first frame's size, recorded in the bundle; live,
+    /// `gcnloc run` makes the attribute services follow it), `frame` (each frame at its own
+    /// size) or WxH.
+    #[arg(long, default_value = "map", value_parser = AttributeSize::parse)]
+    pub attribute_size: AttributeSize,
     /// The depth percentile that becomes 0 (as `gcnloc-depth --low-percentile`).
     #[arg(long, default_value_t = Percentiles::default().low)]
     pub depth_low_percentile: f32,
@@ -63,7 +65,7 @@ impl AttributeOptions {
                 high: self.canny_high,
                 ..CannyParams::default()
             },
-            canny_size: self.canny_size,
+            attribute_size: self.attribute_size,
             segment_size: self.segment_size.clone(),
             depth,
         })
@@ -73,7 +75,8 @@ impl AttributeOptions {
 /// Makes the attribute images of a frame, with the services' library code.
 pub struct AttributeMaker {
     canny: CannyFilter,
-    canny_size: CannySize,
+    attribute_size: AttributeSize,
+    at_size: AtSize,
     segment: Option<Segmenter>,
     depth: Option<MonoDepth>,
 }
@@ -83,7 +86,8 @@ impl AttributeMaker {
     pub fn new(attributes: &[Attribute], settings: &AttributeSettings) -> Result<Self, BoxError> {
         Ok(Self {
             canny: CannyFilter::new(settings.canny),
-            canny_size: settings.canny_size,
+            attribute_size: settings.attribute_size,
+            at_size: AtSize::default(),
             segment: match attributes.contains(&Attribute::Segment) {
                 true => Some(Segmenter::load(
                     None,
@@ -128,16 +132,17 @@ impl AttributeMaker {
         })
     }
 
-    /// The size `attribute`'s image of a `w × h` frame is made at (Canny's may be another).
+    /// The size `attribute`'s image of a `w × h` frame is made at (the map's
+    /// [`AttributeSize`]; RGB stays the frame, which the teacher describes at its own size).
     pub fn size_of(&self, attribute: Attribute, w: u32, h: u32) -> (u32, u32) {
         match attribute {
-            Attribute::Canny => self.canny_size.of(w, h),
-            _ => (w, h),
+            Attribute::Rgb => (w, h),
+            _ => self.attribute_size.of(w, h),
         }
     }
 
     /// The attribute image of an RGB8 frame, as RGB8 (grey images with R = G = B), at
-    /// [`AttributeMaker::size_of`].
+    /// [`AttributeMaker::size_of`]: the frame is resized to it first.
     pub fn image(
         &mut self,
         attribute: Attribute,
@@ -145,13 +150,18 @@ impl AttributeMaker {
         w: u32,
         h: u32,
     ) -> Result<Vec<u8>, BoxError> {
+        if attribute == Attribute::Rgb {
+            return Ok(rgb.to_vec());
+        }
+        let (w0, h0) = (w, h);
+        let (w, h) = self.size_of(attribute, w, h);
+        let rgb = self.at_size.frame(rgb, (w0, h0), (w, h))?;
         let n = w as usize * h as usize;
         Ok(match attribute {
-            Attribute::Rgb => rgb.to_vec(),
+            Attribute::Rgb => unreachable!("returned above"),
             Attribute::Canny => {
-                let at = self.size_of(attribute, w, h);
-                let mut edges = vec![0u8; at.0 as usize * at.1 as usize];
-                self.canny.apply_at(rgb, (w, h), at, &mut edges)?;
+                let mut edges = vec![0u8; n];
+                self.canny.apply(rgb, w, h, &mut edges)?;
                 grey_to_rgb(&edges)
             }
             Attribute::Segment => {

@@ -5,7 +5,7 @@
 use crate::cache::DescriptorCache;
 use crate::describe::{AttributeMaker, Describer, View};
 use crate::BoxError;
-use gcnloc_shared::attributes::{AttributeSettings, CannySize};
+use gcnloc_shared::attributes::{AttributeSettings, AttributeSize};
 use gcnloc_shared::dataset::decode_all;
 use gcnloc_shared::map::{
     AttributeDescriptors, Descriptors, MapBundle, MapClass, MapFrame, Storage,
@@ -97,11 +97,11 @@ pub fn build_bundle(
         Attribute::list_name(attributes),
         storage.name()
     );
-    // `--canny-size map`: the size of the map's first frame, recorded in the bundle.
+    // `--attribute-size map`: the size of the map's first frame, recorded in the bundle.
     let mut settings = a.settings.clone();
-    if settings.canny_size == CannySize::Map {
+    if settings.attribute_size == AttributeSize::Map {
         let (w, h, _) = decode_all(map.reader().image(&map.frames()[frames[0]])?)?;
-        settings.canny_size = CannySize::At(w, h);
+        settings.attribute_size = AttributeSize::At(w, h);
     }
     let states = fit_teacher(map, &frames, teacher, attributes, &settings)?;
     let views: Vec<View> = attributes.iter().map(|&a| View::Whole(a)).collect();

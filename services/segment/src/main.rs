@@ -3,11 +3,13 @@
 
 use clap::Parser;
 use gcnloc_segment::{Segmenter, WorkSize, DEFAULT_SIZE};
+use gcnloc_shared::attributes::AttributeSize;
 use gcnloc_shared::dataflow::{self, Makes, Ports};
-use gcnloc_shared::messages::{Attribute, PixelFormat};
+use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
 use gcnloc_shared::runtime::{run_filter, ServiceRuntime};
 use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
 use gcnloc_shared::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
+use gcnloc_vision::AtSize;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -32,6 +34,12 @@ struct Args {
     /// instances on one machine, 1 each avoids oversubscription.
     #[arg(long, default_value_t = 0)]
     threads: i32,
+    /// Make the segmentation images at this size, WxH, whatever the camera's: each frame is
+    /// resized to it first (then to the working size). A map records the size its attribute
+    /// images were made at, and `gcnloc run` passes it when an entry does not (default: each
+    /// frame at its own size).
+    #[arg(long, value_parser = AttributeSize::parse_size)]
+    attribute_size: Option<AttributeSize>,
 }
 
 fn parse_size(s: &str) -> Result<WorkSize, String> {
@@ -44,8 +52,9 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
+    let size = args.attribute_size.unwrap_or(AttributeSize::Frame);
     let ports = Ports {
-        makes: Some(Makes::Segment(args.size.to_string())),
+        makes: Some(Makes::Segment(args.size.to_string(), size)),
         ..dataflow::segment()
     };
     if args.service.declared(&ports) {
@@ -83,12 +92,13 @@ fn run(args: Args) -> Result<(), Failure> {
         seg.model_path().display(),
         seg.work_size()
     );
+    let mut at_size = AtSize::default();
     run_filter(
         &mut rt,
         &mut input,
         &args.service,
         "gcnloc-segment",
-        |frame| segment(frame, &mut seg, &colour, &ids),
+        |frame| segment(frame, &mut seg, &colour, &ids, (&mut at_size, size)),
     )?;
     Ok(())
 }
@@ -98,13 +108,21 @@ fn segment(
     seg: &mut Segmenter,
     colour: &FrameOutput,
     ids: &FrameOutput,
+    (at_size, size): (&mut AtSize, AttributeSize),
 ) -> Result<(), FrameError> {
     let h = frame.header();
     let rgb = frame.pixels_as(PixelFormat::Rgb8)?;
-    let mut c = colour.loan_overwrite(h.derived(Attribute::Segment, PixelFormat::Rgb8))?;
-    let mut i = ids.loan_overwrite(h.derived(Attribute::Segment, PixelFormat::ClassId8))?;
+    let (w, ht) = size.of(h.width, h.height);
+    let sized = |format| FrameHeader {
+        width: w,
+        height: ht,
+        ..h.derived(Attribute::Segment, format)
+    };
+    let mut c = colour.loan_overwrite(sized(PixelFormat::Rgb8))?;
+    let mut i = ids.loan_overwrite(sized(PixelFormat::ClassId8))?;
     let (c_px, i_px) = (Some(c.pixels_mut()), Some(i.pixels_mut()));
-    seg.segment_into(rgb, h.width, h.height, c_px, i_px)?;
+    let rgb = at_size.frame(rgb, (h.width, h.height), (w, ht))?;
+    seg.segment_into(rgb, w, ht, c_px, i_px)?;
     c.send()?;
     i.send()?;
     Ok(())

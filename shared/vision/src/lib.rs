@@ -222,6 +222,37 @@ pub enum ImageInputError {
     OpenCv(#[from] opencv::Error),
 }
 
+/// An RGB8 frame at the size its attribute images are made at (a map's, whatever the
+/// camera's: `gcnloc_shared::attributes::AttributeSize`): the frame itself when it is that
+/// size, else a copy made by [`resize_rgb`], kept here and reused frame to frame.
+pub struct AtSize {
+    resized: Mat,
+}
+
+impl Default for AtSize {
+    fn default() -> Self {
+        Self {
+            resized: Mat::default(),
+        }
+    }
+}
+
+impl AtSize {
+    /// `rgb` (`width × height`) at `out_w × out_h`.
+    pub fn frame<'a>(
+        &'a mut self,
+        rgb: &'a [u8],
+        (width, height): (u32, u32),
+        (out_w, out_h): (u32, u32),
+    ) -> Result<&'a [u8], ImageInputError> {
+        if (width, height) == (out_w, out_h) {
+            return Ok(rgb);
+        }
+        resize_rgb(rgb, width, height, out_w, out_h, &mut self.resized)?;
+        Ok(self.resized.data_bytes()?)
+    }
+}
+
 /// Resizes an RGB8 frame (`height × width × 3`) to `out_w × out_h` into `resized` (CV_8UC3).
 /// Downscaling averages pixel areas (anti-aliased, like the PIL resize the reference
 /// inputs were made with); upscaling is bilinear.

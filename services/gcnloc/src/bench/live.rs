@@ -43,11 +43,14 @@ pub struct BenchArgs {
     /// student's, rgb,canny; rgb,canny,segment is the paper's K = 3).
     #[arg(long, default_value = "rgb,canny")]
     attributes: AttributeList,
-    /// The size the map's Canny images are made at (`gcnloc build-map --canny-size`): `map`,
-    /// the map frames' 64x32, which the live canny then follows; `frame`, each frame's own
-    /// (what gcnloc did before: Canny of the 1080x800 frame, another image than the map's).
+    /// The size the map's attribute images are made at (`gcnloc build-map --attribute-size`):
+    /// `map`, the map frames' 64x32, which the live filters then follow; `frame`, each frame's
+    /// own (what gcnloc did before: Canny of the 1080x800 frame, another image than the map's).
     #[arg(long, default_value = "map")]
-    canny_size: String,
+    attribute_size: String,
+    /// The segmentation's working size (`build-map --segment-size`, `gcnloc-segment --size`).
+    #[arg(long, default_value = gcnloc_shared::attributes::DEFAULT_SEGMENT_SIZE)]
+    segment_size: String,
     /// Segmentation instances when the attributes have segment.
     #[arg(long, default_value_t = 2)]
     segment_instances: u32,
@@ -164,10 +167,13 @@ fn map_for(a: &BenchArgs, gcnloc: &Path, summer: &Path) -> Result<PathBuf, BoxEr
         .iter()
         .map(|x| x.name().to_string())
         .collect();
-    let sized = match a.canny_size.as_str() {
+    let mut sized = match a.attribute_size.as_str() {
         "map" => String::new(),
-        other => format!("-canny-{other}"),
+        other => format!("-attributes-at-{other}"),
     };
+    if a.attributes.0.contains(&Attribute::Segment) {
+        sized.push_str(&format!("-segment-{}", a.segment_size));
+    }
     let map = a.dir.join(format!("map-{}{sized}.gcnloc", names.join("-")));
     if map.is_file() {
         return Ok(map);
@@ -181,8 +187,10 @@ fn map_for(a: &BenchArgs, gcnloc: &Path, summer: &Path) -> Result<PathBuf, BoxEr
             &spec,
             "--attributes",
             &list,
-            "--canny-size",
-            &a.canny_size,
+            "--attribute-size",
+            &a.attribute_size,
+            "--segment-size",
+            &a.segment_size,
             "--out",
         ],
         vec!["train", &spec, "--map"],
@@ -302,8 +310,8 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     }
     if has(Attribute::Segment) {
         toml.push_str(&format!(
-            "[[service]]\nname = \"segment\"\ninstances = {}\nargs = [\"--size\", \"512x256\", \"--threads\", \"1\"]\n",
-            a.segment_instances
+            "[[service]]\nname = \"segment\"\ninstances = {}\nargs = [\"--size\", \"{}\", \"--threads\", \"1\"]\n",
+            a.segment_instances, a.segment_size
         ));
     }
     toml.push_str(&format!(
