@@ -1075,3 +1075,59 @@ fn a_python_teacher_runs_under_the_launcher_with_the_student() {
     assert_eq!(graph_row["skipped"].as_u64(), Some(0), "{v}");
     assert_no_shm_left(&ns);
 }
+
+/// Issue 29, points 3 and 4: a segment entry not told its working size runs at its map's
+/// (a map built with `--segment-size 256x128`, the size that keeps up with a 16 Hz camera),
+/// and at the map's frame size; one told another working size is refused naming both.
+#[test]
+fn a_segment_entry_follows_its_maps_working_size_and_frame_size() {
+    let summer = small_season("segsize");
+    let dir = temp_dir("segsize");
+    let map = dir.join("m.gcnloc");
+    let run = Command::new(bin("gcnloc"))
+        .args(["build-map", &format!("nordland:{}", summer.display())])
+        .args(["--teacher", "thumbnail", "--attributes", "rgb,segment"])
+        .args(["--segment-size", "256x128", "--out", map.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    assert_eq!(
+        MapBundle::read(&map)
+            .unwrap()
+            .attribute_settings
+            .segment_size,
+        "256x128"
+    );
+    let ns = unique_namespace("segsize");
+    let pipeline = |segment_args: &str| {
+        let p = dir.join("p.toml");
+        std::fs::write(
+            &p,
+            format!(
+                "namespace = {:?}\n\n[[service]]\nname = \"segment\"\nargs = [{segment_args}]\n\n[[service]]\nname = \"teacher\"\nargs = [\"--map\", {:?}]\n\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--end\", \"8\"]\n",
+                ns.as_str(),
+                map.to_str().unwrap(),
+                format!("nordland:{}", summer.display()),
+            ),
+        )
+        .unwrap();
+        Proc::spawn(Command::new(bin("gcnloc")).args(["run", p.to_str().unwrap()]))
+            .finish(std::time::Duration::from_secs(120))
+    };
+    let out = pipeline("\"--size\", \"512x256\"");
+    let e = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("segment size 256x128") && e.contains("segment size 512x256"),
+        "{e}"
+    );
+    let out = pipeline("\"--threads\", \"1\"");
+    let e = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{e}");
+    assert!(
+        e.contains("segment makes its images as the map's were made (--size 256x128)"),
+        "{e}"
+    );
+    assert!(e.contains("(--attribute-size 64x32)"), "{e}");
+    assert_no_shm_left(&ns);
+}

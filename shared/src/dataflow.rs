@@ -202,8 +202,9 @@ impl Port {
 pub enum Makes {
     /// Canny's settings and the size it makes its images at.
     Canny(CannyParams, AttributeSize),
-    /// The segmentation's working size, `WxH`, and the size it makes its images at.
-    Segment(String, AttributeSize),
+    /// The segmentation's working size, `WxH` (`None`: not told, it follows the map's, the
+    /// default without one), and the size it makes its images at.
+    Segment(Option<String>, AttributeSize),
     /// Monocular depth, its percentiles and the size it makes its images at (stereo depth is
     /// another method: not a map's).
     Depth(Percentiles, AttributeSize),

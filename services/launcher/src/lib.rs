@@ -312,14 +312,12 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     // Every service's ports from its own arguments, and the dataflow checked, before
     // anything starts.
     let plan = plan::resolve(pipeline, &opts.bin_dir)?;
-    for (node, size) in settings::check_attribute_settings(pipeline, &plan)? {
+    for (node, [option, value]) in settings::check_attribute_settings(pipeline, &plan)? {
         for inst in instances.iter_mut().filter(|i| i.node == node) {
-            inst.args
-                .extend(["--attribute-size".to_string(), size.to_string()]);
+            inst.args.extend([option.clone(), value.clone()]);
         }
         console.line(&format!(
-            "gcnloc run: {} makes its images at the map's size, {size}, whatever the camera's \
-             (--attribute-size {size})",
+            "gcnloc run: {} makes its images as the map's were made ({option} {value})",
             plan.nodes[node].name
         ));
     }

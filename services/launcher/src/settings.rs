@@ -14,8 +14,8 @@ use gcnloc_shared::topics::Topic;
 
 /// What each of the pipeline's filters makes: the attribute, its entry and its settings, as
 /// the entry declared them (`--ports`: the settings its own argument parser took).
-fn live_settings(plan: &Plan) -> Vec<(Attribute, usize, AttributeSettings)> {
-    let mut made = Vec::new();
+fn live_settings(plan: &Plan) -> (Vec<(Attribute, usize, AttributeSettings)>, Vec<usize>) {
+    let (mut made, mut unsized_segment) = (Vec::new(), Vec::new());
     for (i, n) in plan.nodes.iter().enumerate() {
         let mut live = AttributeSettings::default();
         let attribute = match &n.ports.makes {
@@ -24,7 +24,11 @@ fn live_settings(plan: &Plan) -> Vec<(Attribute, usize, AttributeSettings)> {
                 Attribute::Canny
             }
             Some(Makes::Segment(work, size)) => {
-                (live.segment_size, live.attribute_size) = (work.clone(), *size);
+                live.attribute_size = *size;
+                match work {
+                    Some(w) => live.segment_size = w.clone(),
+                    None => unsized_segment.push(i),
+                }
                 Attribute::Segment
             }
             Some(Makes::Depth(pct, size)) => {
@@ -35,18 +39,19 @@ fn live_settings(plan: &Plan) -> Vec<(Attribute, usize, AttributeSettings)> {
         };
         made.push((attribute, i, live));
     }
-    made
+    (made, unsized_segment)
 }
 
 /// Refuses a pipeline whose filters make an attribute the teacher ranks otherwise than the
 /// teacher's map was made (the settings the teacher declared from its bundle). A filter entry
-/// that was not told the size it makes its images at follows the map: the returned entries
-/// (by plan node) and size are what the launcher passes them (`--attribute-size`), so that the
-/// attribute images of a camera frame of any size are made at the map's.
+/// that was not told the size it makes its images at follows the map, as does a segment
+/// entry not told its working size: the returned entries (by plan node) and arguments are
+/// what the launcher passes them (`--attribute-size`, `--size`), so that the attribute images
+/// of a camera frame of any size are made as the map's.
 pub(super) fn check_attribute_settings(
     pipeline: &Pipeline,
     plan: &Plan,
-) -> Result<Vec<(usize, AttributeSize)>, RunError> {
+) -> Result<Vec<(usize, [String; 2])>, RunError> {
     let Some((teacher, map_settings)) = plan
         .nodes
         .iter()
@@ -58,12 +63,18 @@ pub(super) fn check_attribute_settings(
         format!(" (map {})", pipeline.workdir.join(m).display())
     });
     let mut follow = Vec::new();
-    for (attribute, node, mut live) in live_settings(plan) {
+    let (made, unsized_segment) = live_settings(plan);
+    for (attribute, node, mut live) in made {
         if let (AttributeSize::At(..), AttributeSize::Frame) =
             (map_settings.attribute_size, live.attribute_size)
         {
             live.attribute_size = map_settings.attribute_size;
-            follow.push((node, map_settings.attribute_size));
+            let size = map_settings.attribute_size.to_string();
+            follow.push((node, ["--attribute-size".to_string(), size]));
+        }
+        if unsized_segment.contains(&node) {
+            live.segment_size = map_settings.segment_size.clone();
+            follow.push((node, ["--size".to_string(), live.segment_size.clone()]));
         }
         // The attributes the teacher ranks: those whose images it reads.
         if teacher.ports.input(Topic::frame(attribute)).is_none() {

@@ -27,9 +27,10 @@ struct Args {
     #[arg(long)]
     model: Option<PathBuf>,
     /// Working size WxH, multiples of 8. Cost grows with the pixel count; see
-    /// docs/performance.md for what each size costs and why this is the default.
-    #[arg(long, default_value = DEFAULT_SIZE, value_parser = parse_size)]
-    size: WorkSize,
+    /// docs/performance.md for what each size costs. Default: the map's (a map records the
+    /// size its segmentation was made at, and `gcnloc run` passes it), 512x256 without one.
+    #[arg(long, value_parser = parse_size)]
+    size: Option<WorkSize>,
     /// OpenCV threads for the model (0: OpenCV's default, all cores). With several
     /// instances on one machine, 1 each avoids oversubscription.
     #[arg(long, default_value_t = 0)]
@@ -54,7 +55,7 @@ fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
     let size = args.attribute_size.unwrap_or(AttributeSize::Frame);
     let ports = Ports {
-        makes: Some(Makes::Segment(args.size.to_string(), size)),
+        makes: Some(Makes::Segment(args.size.map(|s| s.to_string()), size)),
         ..dataflow::segment()
     };
     if args.service.declared(&ports) {
@@ -69,7 +70,11 @@ fn run(args: Args) -> Result<(), Failure> {
     if args.threads > 0 {
         opencv::core::set_num_threads(args.threads).map_err(Failure::fatal)?;
     }
-    let mut seg = Segmenter::load(args.model.as_deref(), args.size).map_err(Failure::bad_input)?;
+    let work = match args.size {
+        Some(w) => w,
+        None => parse_size(DEFAULT_SIZE).map_err(Failure::fatal)?,
+    };
+    let mut seg = Segmenter::load(args.model.as_deref(), work).map_err(Failure::bad_input)?;
     let mut rt = ServiceRuntime::start("segment", args.service.instance, &args.service.namespace)?;
     let mut input = rt.frame_input(rgb)?;
     let stride = args.service.instances;
