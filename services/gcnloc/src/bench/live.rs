@@ -113,6 +113,10 @@ struct Output {
     recording_bytes: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     recorder_dropped: Option<u64>,
+    /// The frame/rgb messages the recording holds, as `gcnloc run` counted them reading the
+    /// file back (every frame the camera sent, for a complete recording).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    recording_frames: Option<u64>,
     machine: String,
 }
 
@@ -483,6 +487,12 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
                 .find(|r| r["service"] == "record")
                 .map_or(0, |r| u(&r["dropped"]))
         }),
+        recording_frames: a.record.then(|| {
+            rows("recordings")
+                .iter()
+                .map(|r| u(&r["frames"]))
+                .sum()
+        }),
         machine: crate::host::machine(),
     };
     let _ = std::fs::remove_file(&recording);
@@ -525,9 +535,13 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             r.service, r.processed, r.dropped, r.p50_us, r.cpu_s
         );
     }
-    if let (Some(b), Some(d)) = (output.recording_bytes, output.recorder_dropped) {
+    if let (Some(b), Some(d), Some(f)) = (
+        output.recording_bytes,
+        output.recorder_dropped,
+        output.recording_frames,
+    ) {
         println!(
-            "recording: {:.1} MB, the recorder dropped {d}",
+            "recording: {:.1} MB, {f} frames, the recorder dropped {d}",
             b as f64 / 1e6
         );
     }
