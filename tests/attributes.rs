@@ -349,9 +349,9 @@ fn opencv_canny(rgb: &[u8], w: u32, h: u32) -> Vec<u8> {
 
 /// Issue 29, point 3: `gcnloc-canny --attribute-size 64x32` makes the Canny images of camera frames
 /// (the bundled 64×32 winter frames upscaled to 1080×800 by the image crate, as `gcnloc bench
-/// live` makes them) at the map's size: they equal OpenCV's Canny of the frames at the map's
-/// size but for the resize's rounding (measured: 98.7 % of pixels the same), where Canny at
-/// the camera's size is another image.
+/// live` makes them) at the map's size: each is OpenCV's Canny of the camera frame
+/// area-averaged to 64×32 (computed here), and that equals OpenCV's Canny of the frame at the
+/// map's size but for the resize's rounding (measured: 97.8 % of the pixels the same).
 #[test]
 fn canny_at_the_maps_size_from_a_camera_frame_equals_canny_of_the_small_frame() {
     let (cw, ch, mw, mh) = (1080u32, 800u32, 64u32, 32u32);
@@ -375,7 +375,7 @@ fn canny_at_the_maps_size_from_a_camera_frame_equals_canny_of_the_small_frame() 
         .iter()
         .map(|p| image::open(p).unwrap().to_rgb8().into_raw())
         .collect();
-    let frames = small
+    let frames: Vec<(FrameHeader, Vec<u8>)> = small
         .iter()
         .enumerate()
         .map(|(id, px)| {
@@ -389,15 +389,31 @@ fn canny_at_the_maps_size_from_a_camera_frame_equals_canny_of_the_small_frame() 
             (h, big.into_raw())
         })
         .collect();
-    feeder.feed(frames);
+    feeder.feed(frames.clone());
     let got = collect(&mut inputs, small.len());
     feeder.finish();
     drop(procs);
     assert_eq!(got[0].len(), small.len());
     let (mut same, mut total, mut edges) = (0usize, 0usize, 0usize);
-    for ((h, edge), px) in got[0].iter().zip(&small) {
+    for (((h, edge), px), (_, big)) in got[0].iter().zip(&small).zip(&frames) {
         assert_eq!((h.width, h.height), (mw, mh));
         assert_eq!(h.pixel_format(), Ok(PixelFormat::Gray8));
+        // Exactly OpenCV's Canny of the camera frame area-averaged to the map's size, here.
+        let flat =
+            opencv::core::Mat::new_rows_cols_with_data(ch as i32, (cw * 3) as i32, big).unwrap();
+        let mut down = opencv::core::Mat::default();
+        opencv::imgproc::resize(
+            &flat.reshape(3, ch as i32).unwrap(),
+            &mut down,
+            opencv::core::Size::new(mw as i32, mh as i32),
+            0.0,
+            0.0,
+            opencv::imgproc::INTER_AREA,
+        )
+        .unwrap();
+        use opencv::prelude::*;
+        assert_eq!(edge, &opencv_canny(down.data_bytes().unwrap(), mw, mh));
+        // And but for that resize's rounding the Canny of the small frame itself.
         let want = opencv_canny(px, mw, mh);
         same += edge.iter().zip(&want).filter(|(a, b)| a == b).count();
         edges += want.iter().filter(|&&e| e == 255).count();

@@ -487,12 +487,9 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
                 .find(|r| r["service"] == "record")
                 .map_or(0, |r| u(&r["dropped"]))
         }),
-        recording_frames: a.record.then(|| {
-            rows("recordings")
-                .iter()
-                .map(|r| u(&r["frames"]))
-                .sum()
-        }),
+        recording_frames: a
+            .record
+            .then(|| rows("recordings").iter().map(|r| u(&r["frames"])).sum()),
         machine: crate::host::machine(),
     };
     let _ = std::fs::remove_file(&recording);
