@@ -838,7 +838,10 @@ fn two_hosts_over_a_mutual_tls_bridge_localize_as_one_and_strangers_get_nothing_
     for (v, err) in [(&va, &err_a), (&vb, &err_b)] {
         assert_eq!(v["outcome"], "exact", "{v}\n{err}");
     }
-    assert!(err_a.contains("120 messages sent, all arrived"), "{err_a}");
+    assert!(
+        err_a.contains("120 messages sent, all arrived"),
+        "host A:\n{err_a}\nhost B:\n{err_b}"
+    );
     for topic in ["frame/rgb", "frame/canny"] {
         let row = summary_row(&vb, "topics", "topic", topic);
         assert_eq!(

@@ -257,7 +257,28 @@ pub fn run(a: &InArgs) -> Result<(), Failure> {
         false => ServiceState::Stopping,
     };
     rt.finish(state, &[])?;
+    if finished {
+        linger_until_the_far_side_leaves(&acks);
+    }
     drop((subscriber, queryable, acks));
     close_session(session);
     Ok(())
+}
+
+/// How long a bridge in that has answered the end of stream waits for the bridge out to go.
+const LINGER: Duration = Duration::from_secs(3);
+
+/// The answer to the end of stream is queued, not delivered: a session closed at once can
+/// drop it (seen over QUIC under load, 1 run in 7: the bridge in said "end of stream … all
+/// arrived" and the bridge out heard "channel is empty and closed", so host A's table could not
+/// say what arrived). The bridge out closes its session once it has the answer, so the
+/// session stays open until no bridge out takes the acknowledgements any more (at most
+/// [`LINGER`]).
+fn linger_until_the_far_side_leaves(acks: &zenoh::pubsub::Publisher<'_>) {
+    let until = std::time::Instant::now() + LINGER;
+    while std::time::Instant::now() < until
+        && acks.matching_status().wait().is_ok_and(|s| s.matching())
+    {
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }

@@ -24,7 +24,9 @@ use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::traversal::GroundTruthArgs;
 use gcnloc_teacher::database::MapDatabase;
-use gcnloc_teacher::seqslam::{difference_matrix, ranked_classes, search_sequences, SeqSlam};
+use gcnloc_teacher::seqslam::{
+    difference_matrix, ranked_classes, row_sums, search_sequences, SeqSlam,
+};
 use std::collections::HashMap;
 use std::time::Instant;
 
@@ -212,17 +214,12 @@ pub fn seqslam_teacher(pair: &Pair, out: &mut Scoring) -> Result<(), BoxError> {
     // sum ‖q‖² + ‖x‖² − 2 q·x, or even another summation order, moves this row by a
     // point on the Nordland halves: the contrast enhancement magnifies the last bits
     // where the local spread is near zero — docs/results.md).
-    let l2 = |q: &[f32], x: &[f32]| -> f32 {
-        x.iter()
-            .zip(q)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f32>()
-            .sqrt()
-    };
     let map_rows = db.descriptors(0..n);
     let column = |k: usize| -> Vec<f32> {
         let q = &qd.descriptors[&k][0];
-        map_rows.chunks_exact(db.dim()).map(|x| l2(q, x)).collect()
+        let mut d = row_sums(&map_rows, q, db.dim(), |a, b| (a - b) * (a - b));
+        d.iter_mut().for_each(|v| *v = v.sqrt());
+        d
     };
     let tid = &pair.teacher;
     seqslam_row(pair, column, (&format!("seqslam/{tid}"), tid), t0, out);

@@ -58,12 +58,39 @@ impl SeqSlam {
 pub fn difference_matrix(map: &[f32], query: &[f32], dim: usize) -> Vec<f32> {
     let (n, m) = (map.len() / dim, query.len() / dim);
     let mut d = vec![0f32; n * m];
-    for (i, a) in map.chunks_exact(dim).enumerate() {
-        for (j, b) in query.chunks_exact(dim).enumerate() {
-            d[i * m + j] = a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / dim as f32;
+    for (j, b) in query.chunks_exact(dim).enumerate() {
+        let sums = row_sums(map, b, dim, |x, y| (x - y).abs());
+        for (i, v) in sums.into_iter().enumerate() {
+            d[i * m + j] = v / dim as f32;
         }
     }
     d
+}
+
+/// `Σ_d term(row[d], q[d])` for every row of `map` (`dim` values each), each sum taken in
+/// order, d = 0, 1, … — the same bits as summing one row at a time, which matters: SeqSLAM's
+/// contrast enhancement magnifies the last bits (another summation order moves its row by a
+/// point, docs/results.md) — but eight rows side by side, eight independent additions in
+/// flight where one row's chain waits on each add.
+pub fn row_sums(map: &[f32], q: &[f32], dim: usize, term: impl Fn(f32, f32) -> f32) -> Vec<f32> {
+    const ROWS: usize = 8;
+    let q = &q[..dim];
+    let mut out = Vec::with_capacity(map.len() / dim.max(1));
+    let mut blocks = map.chunks_exact(dim * ROWS);
+    for block in &mut blocks {
+        let rows: [&[f32]; ROWS] = std::array::from_fn(|r| &block[r * dim..][..dim]);
+        let mut acc = [0f32; ROWS];
+        for (d, &qd) in q.iter().enumerate() {
+            for r in 0..ROWS {
+                acc[r] += term(rows[r][d], qd);
+            }
+        }
+        out.extend(acc);
+    }
+    for row in blocks.remainder().chunks_exact(dim) {
+        out.push(row.iter().zip(q).fold(0.0, |a, (&x, &y)| a + term(x, y)));
+    }
+    out
 }
 
 /// Local contrast enhancement (OpenSeqSLAM): each entry `D[i][j]` becomes
@@ -228,6 +255,26 @@ impl Streaming {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Eight rows side by side are the same bits as one row at a time, summed in order.
+    #[test]
+    fn row_sums_are_the_in_order_sums_bit_for_bit() {
+        let dim = 37;
+        let mut x = 0.1f32;
+        let mut next = || {
+            x = (x * 997.0 + 0.37).fract();
+            x * 2.0 - 1.0
+        };
+        let map: Vec<f32> = (0..dim * 19).map(|_| next()).collect();
+        let q: Vec<f32> = (0..dim).map(|_| next()).collect();
+        let sq = |a: f32, b: f32| (a - b) * (a - b);
+        let sums = row_sums(&map, &q, dim, sq);
+        assert_eq!(sums.len(), 19);
+        for (row, s) in map.chunks_exact(dim).zip(&sums) {
+            let want = row.iter().zip(&q).map(|(&a, &b)| sq(a, b)).sum::<f32>();
+            assert_eq!(s.to_bits(), want.to_bits());
+        }
+    }
 
     #[test]
     fn finds_a_known_alignment_at_another_speed() {
