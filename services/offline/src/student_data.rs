@@ -51,6 +51,10 @@ pub struct StudentArgs {
     /// Pull of the weights back to the aligned sum (λ of λ‖w − w₀‖²).
     #[arg(long, default_value_t = AlignedTraining::default().pull)]
     pub pull: f32,
+    /// Map-side normalisation: map images in many of the training lists (images that look
+    /// like everything) count (mean count / their count)^P where they are listed; 0: none.
+    #[arg(long, default_value_t = AlignedTraining::default().hub_power)]
+    pub hub_power: f32,
 }
 
 /// One version of the map's node lists.
@@ -89,6 +93,12 @@ impl StudentArgs {
             return Err(format!(
                 "--student-learning-rate must be a positive number, not {}",
                 self.student_learning_rate
+            ));
+        }
+        if !(self.hub_power.is_finite() && (0.0..=4.0).contains(&self.hub_power)) {
+            return Err(format!(
+                "--hub-power must be a number from 0 to 4, not {}",
+                self.hub_power
             ));
         }
         if !(self.pull.is_finite() && self.pull >= 0.0) {
@@ -130,6 +140,7 @@ impl StudentArgs {
             learning_rate: self.student_learning_rate,
             pull: self.pull,
             seed,
+            hub_power: self.hub_power,
             ..AlignedTraining::default()
         }
     }

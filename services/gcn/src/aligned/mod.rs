@@ -45,4 +45,4 @@ mod training;
 pub use calibrate::{Calibration, TARGET_PRECISION};
 pub use score::Aligner;
 pub use spec::{AlignedError, AlignedSpec, AlignedStudent, RankedSequence, BASES};
-pub use training::{train_aligned, AlignedTraining, TrainingSet};
+pub use training::{map_weights, train_aligned, AlignedTraining, TrainingSet};

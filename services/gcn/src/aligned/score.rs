@@ -18,6 +18,8 @@ pub struct Aligner {
     /// What a map image at position p of node `node`'s list adds to s at offset o, for the
     /// student's weights ([`Aligner::contributions`]).
     pub(super) table: Vec<f32>,
+    /// How much each map image counts (the student's `map_weights`, or 1 each).
+    pub(super) map_weight: Vec<f32>,
 }
 
 /// Per class: the best alignment's score and (when asked for: training needs it) where it
@@ -64,6 +66,20 @@ impl Aligner {
             runs,
             phi: (0..top_k).map(|p| basis(p, top_k)).collect(),
             table: Vec::new(),
+            map_weight: Vec::new(),
+        };
+        let (weights, n) = (&aligner.student.map_weights, aligner.map_classes.len());
+        if !(weights.is_empty() || weights.len() == n)
+            || weights.iter().any(|w| !(w.is_finite() && *w > 0.0))
+        {
+            return Err(AlignedError::Invalid(format!(
+                "{} map weights for a map of {n} images (positive and finite, or none)",
+                weights.len()
+            )));
+        }
+        aligner.map_weight = match weights.is_empty() {
+            true => vec![1.0; n],
+            false => weights.clone(),
         };
         aligner.table = aligner.contributions(&aligner.student.weights);
         Ok(aligner)
@@ -142,11 +158,12 @@ impl Aligner {
             let row = &table[node * top_k * offsets..][..top_k * offsets];
             for (&j, w) in list.as_ref().iter().zip(row.chunks_exact(offsets)) {
                 let first = j as isize - shift;
+                let weight = self.map_weight[j as usize];
                 for (o, &v) in w.iter().enumerate() {
                     // Negative m wraps to a huge index: one comparison for both ends.
                     let m = (first - o as isize) as usize;
                     if m < n {
-                        s[m] += v;
+                        s[m] += v * weight;
                     }
                 }
             }

@@ -66,6 +66,7 @@ impl AlignedSpec {
             epochs: Vec::new(),
             trained_sequences: 0,
             calibration: Calibration::default(),
+            map_weights: Vec::new(),
         }
     }
 }
@@ -88,6 +89,13 @@ pub struct AlignedStudent {
     pub epochs: Vec<EpochReport>,
     pub trained_sequences: usize,
     pub calibration: Calibration,
+    /// How much each map image counts where it is listed (one per map image; empty: all 1,
+    /// a student trained with `hub_power` 0): map-side normalisation of its hubness, the
+    /// map images that are in many of the training sequences' node lists (a tunnel, a
+    /// snowfield, the black run-in: images that look like everything) counting less —
+    /// `(mean count / its count)^hub_power`, counted on the training lists, which are the
+    /// map's own ([`super::training`]).
+    pub map_weights: Vec<f32>,
 }
 
 #[derive(Debug, thiserror::Error)]

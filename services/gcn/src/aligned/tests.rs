@@ -246,3 +246,54 @@ fn training_learns_an_attribute_the_sum_ignores() {
     let back = crate::student::StoredStudent::from_bytes(&stored.to_bytes().unwrap());
     assert_eq!(back.unwrap(), stored);
 }
+
+/// Map-side normalisation: a map image in every training list counts less, one in none more
+/// (a tenth of the mean count at most), power 0 changes nothing; a student's weights scale
+/// each listed image's contribution, and a student with weights of the wrong count is refused.
+#[test]
+fn map_weights_count_a_hub_less_and_scale_its_contributions() {
+    // Four map images; image 0 is in every list, image 3 in none.
+    let versions = (0..4u32)
+        .map(|j| vec![vec![vec![0, j.min(2)]]])
+        .collect::<Vec<_>>();
+    let set = TrainingSet {
+        versions,
+        sequences: vec![(vec![0], 0)],
+    };
+    let w = map_weights(&set, 4, 2, 0.5);
+    // Counts 5, 1, 2, 0 (mean 2): (2/5)^0.5, (2/1)^0.5, 1, (2/0.2)^0.5.
+    let want = [0.4f32.sqrt(), 2f32.sqrt(), 1.0, 10f32.sqrt()];
+    for (a, b) in w.iter().zip(want) {
+        assert!((a - b).abs() < 1e-6, "{w:?}");
+    }
+    assert!(map_weights(&set, 4, 2, 0.0).is_empty());
+    let s = AlignedSpec {
+        attributes: vec![gcnloc_shared::messages::Attribute::Rgb],
+        window: 1,
+        spacing_m: 0.0,
+        top_k: 2,
+        reach: 0,
+    };
+    let q = RankedSequence {
+        nodes: vec![vec![0, 1]],
+        label: None,
+    };
+    let plain = Aligner::new(s.aligned_sum(), vec![0, 1, 2, 3], 4).unwrap();
+    let mut weighted = s.aligned_sum();
+    weighted.map_weights = vec![0.5, 1.0, 1.0, 1.0];
+    let weighted = Aligner::new(weighted, vec![0, 1, 2, 3], 4).unwrap();
+    let mut buf = Vec::new();
+    let (a, b) = (
+        plain
+            .best(&plain.table, &q.nodes, &mut buf, Find::Score)
+            .score,
+        weighted
+            .best(&weighted.table, &q.nodes, &mut buf, Find::Score)
+            .score,
+    );
+    assert_eq!(b[0], a[0] * 0.5);
+    assert_eq!(b[1], a[1]);
+    let mut wrong = s.aligned_sum();
+    wrong.map_weights = vec![1.0; 3];
+    assert!(Aligner::new(wrong, vec![0, 1, 2, 3], 4).is_err());
+}

@@ -62,8 +62,9 @@ impl Aligner {
                     }
                     let phi = &self.phi[pos as usize];
                     let at = spec.index(node, o, 0);
+                    let weight = self.map_weight[j as usize];
                     for b in 0..BASES {
-                        grad[at + b] += a * dz * phi[b];
+                        grad[at + b] += a * dz * phi[b] * weight;
                     }
                 }
             }
@@ -93,6 +94,8 @@ pub struct AlignedTraining {
     /// λ of λ · ‖w − w₀‖² (w₀: the aligned sum), per batch.
     pub pull: f32,
     pub seed: u64,
+    /// The power of the map-side normalisation of hubness ([`map_weights`]; 0: none).
+    pub hub_power: f32,
 }
 
 impl Default for AlignedTraining {
@@ -103,6 +106,9 @@ impl Default for AlignedTraining {
             learning_rate: 0.01,
             pull: 1e-3,
             seed: 1,
+            // Chosen by route folds on the Nordland halves (docs/results.md): 0.25 of 0,
+            // 0.25, 0.5 and 1.
+            hub_power: 0.25,
         }
     }
 }
@@ -187,6 +193,30 @@ impl TrainingSet {
 }
 
 /// Trains from the aligned sum on `set`; `progress` sees each epoch.
+/// The student's [`AlignedStudent::map_weights`]: how often each of the `n` map images is in
+/// the training set's node lists (every version of every map image's lists, the first
+/// `top_k`: the map ranked against itself and its changed copies, nothing of a query),
+/// `(mean / count)^power`, a count below a tenth of the mean counted as a tenth. Power 0:
+/// none (all 1).
+pub fn map_weights(set: &TrainingSet, n: usize, top_k: usize, power: f32) -> Vec<f32> {
+    if power == 0.0 || n == 0 {
+        return Vec::new();
+    }
+    let mut count = vec![0f32; n];
+    for list in set.versions.iter().flatten().flatten() {
+        for &j in list.iter().take(top_k) {
+            if let Some(c) = count.get_mut(j as usize) {
+                *c += 1.0;
+            }
+        }
+    }
+    let mean = (count.iter().sum::<f32>() / n as f32).max(f32::MIN_POSITIVE);
+    count
+        .iter()
+        .map(|&c| (mean / c.max(mean * 0.1)).powf(power))
+        .collect()
+}
+
 pub fn train_aligned(
     spec: &AlignedSpec,
     map_classes: Vec<u32>,
@@ -205,7 +235,8 @@ pub fn train_aligned(
             spec.window
         )));
     }
-    let start = spec.aligned_sum();
+    let mut start = spec.aligned_sum();
+    start.map_weights = map_weights(set, map_classes.len(), spec.top_k, opts.hub_power);
     let w0 = start.weights.clone();
     let mut aligner = Aligner::new(start, map_classes, classes)?;
     let mut params: Vec<f32> = w0.iter().copied().chain([0.0]).collect();
