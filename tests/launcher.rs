@@ -460,7 +460,7 @@ fn a_killed_recorder_keeps_all_but_its_last_second_and_nothing_is_truncated() {
         got["counts"]["frame/canny"].as_u64().unwrap_or(0),
     );
     // 3.5 s at 10 frames/s, less at most the last second and the start: at least 15 frames.
-    assert!(rgb >= 15 && rgb <= 40, "{got}");
+    assert!((15..=40).contains(&rgb), "{got}");
     assert!(canny > 0, "{got}");
     assert!(
         text(&out.stderr).contains(&format!("recovered {} messages", rgb + canny)),

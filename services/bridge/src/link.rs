@@ -172,9 +172,10 @@ pub fn open_session(link: &LinkArgs) -> Result<zenoh::Session, Failure> {
 fn pem_file(path: &std::path::Path, option: &str, what: &str) -> Result<String, Failure> {
     let bad = |why: String| Failure::bad_input(format!("{option} {}: {why}", path.display()));
     let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
-    if !text.contains(&format!("-----BEGIN {what}-----"))
-        && !(what == "PRIVATE KEY" && text.contains(" PRIVATE KEY-----"))
-    {
+    // A private key may be of any kind: "BEGIN EC PRIVATE KEY", "BEGIN RSA PRIVATE KEY", ….
+    let found = text.contains(&format!("-----BEGIN {what}-----"))
+        || (what == "PRIVATE KEY" && text.contains(" PRIVATE KEY-----"));
+    if !found {
         return Err(bad(format!("no PEM {what} in it")));
     }
     let path = std::path::absolute(path).map_err(|e| bad(e.to_string()))?;

@@ -49,9 +49,12 @@ pub fn for_each(
     Ok(None)
 }
 
-/// A recorded message of a pipeline topic, decoded: its topic, header and payload bytes as a
-/// writer loans them. `None` for a channel that is not a pipeline topic.
-pub fn decode(m: &mcap::Message<'_>) -> Option<Result<(Topic, FrameHeader, Vec<u8>), String>> {
+/// A recorded message, decoded: its topic, header and payload bytes as a writer loans them.
+pub type Decoded = (Topic, FrameHeader, Vec<u8>);
+
+/// A recorded message of a pipeline topic, decoded. `None` for a channel that is not a
+/// pipeline topic.
+pub fn decode(m: &mcap::Message<'_>) -> Option<Result<Decoded, String>> {
     let topic = Topic::parse(&m.channel.topic)?;
     let bad = |e: String| format!("a {} message: {e}", topic.name());
     Some(
