@@ -5,8 +5,8 @@
 # Python environment .venv at the repository's root: the suite's pinned packages
 # (tests/requirements.txt: the iceoryx2 binding, numpy, pillow, the outside readers mcap,
 # websockets and Foxglove's protobuf schemas, pytest) and the Python client (clients/python,
-# editable). Safe to run twice; prints nothing when everything is already there. With --system, only the system packages
-# (scripts/demo.sh: the demo needs no Python).
+# editable). Safe to run twice; prints nothing when everything is already there. With
+# --system, only the system packages (scripts/demo.sh: the demo needs no Python).
 set -euo pipefail
 system_only=false
 [ "${1:-}" = "--system" ] && system_only=true
