@@ -176,9 +176,10 @@ fn read_varint(b: &[u8], at: &mut usize) -> Result<u64, String> {
     Err("a varint longer than 10 bytes".into())
 }
 
-/// A recorded `foxglove.RawImage` message back: its gcnloc header and pixels, checked to be
-/// the size the header says. Fields other than `data` and `gcnloc_header` are skipped.
-pub fn decode(b: &[u8]) -> Result<(FrameHeader, Vec<u8>), String> {
+/// A recorded `foxglove.RawImage` message back: its gcnloc header and pixels (borrowed from
+/// the message), checked to be the size the header says. Fields other than `data` and
+/// `gcnloc_header` are skipped.
+pub fn decode(b: &[u8]) -> Result<(FrameHeader, &[u8]), String> {
     let (mut header, mut data) = (None, None);
     let mut at = 0;
     while at < b.len() {
@@ -240,7 +241,7 @@ pub fn decode(b: &[u8]) -> Result<(FrameHeader, Vec<u8>), String> {
             h.height
         ));
     }
-    Ok((h, data.to_vec()))
+    Ok((h, data))
 }
 
 #[cfg(test)]

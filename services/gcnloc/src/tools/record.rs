@@ -105,17 +105,22 @@ pub fn recordings_since(out: &Path, since: std::time::SystemTime) -> Vec<Held> {
         .filter(|(meta, _)| meta.modified().is_ok_and(|m| m >= since))
         .map(|(_, file)| {
             let rgb = Topic::FrameRgb.name();
-            let (mut messages, mut frames) = (0, 0);
-            let read = super::recording::for_each(&file, |m| {
-                messages += 1;
-                frames += usize::from(m.channel.topic == rgb);
-                Ok(())
-            });
-            let damage = match read {
-                Ok(damage) => damage,
-                Err(e) if messages == 0 => Some(format!("no message can be read: {e}")),
-                Err(e) => Some(e),
-            };
+            let (mut messages, mut frames, mut damage) = (0, 0, None);
+            match super::recording::messages(&file) {
+                Ok(mut read) => {
+                    for m in &mut read {
+                        match m {
+                            Ok(m) => {
+                                messages += 1;
+                                frames += usize::from(m.channel.topic == rgb);
+                            }
+                            Err(e) => damage = Some(format!("no message can be read: {e}")),
+                        }
+                    }
+                    damage = damage.or(read.damage().map(str::to_string));
+                }
+                Err(e) => damage = Some(format!("cannot read it: {e}")),
+            }
             Held {
                 file,
                 messages,
@@ -343,30 +348,21 @@ fn recover(damaged: &Path, out: &Path) -> Result<(), Failure> {
             .create(BufWriter::new(file))
             .map_err(|e| failed(&e))
     };
+    let bad = |e: String| Failure::bad_input(format!("{}: {e}", damaged.display()));
+    let mut read = super::recording::messages(damaged).map_err(bad)?;
     // The file is made at the first message read: nothing is written for a file that is not
     // a recording at all.
-    let (mut writer, mut recovered, mut write_error) = (None, 0usize, None);
-    let damage = super::recording::for_each(damaged, |m| {
-        if writer.is_none() {
-            writer = Some(create().map_err(|f| {
-                let message = f.to_string();
-                write_error = Some(f);
-                message
-            })?);
-        }
-        let w = writer.as_mut().expect("made above");
-        w.write(&m).map_err(|e| {
-            let message = e.to_string();
-            write_error = Some(failed(&e));
-            message
-        })?;
+    let (mut writer, mut recovered) = (None, 0usize);
+    for m in &mut read {
+        let m = m.map_err(bad)?;
+        let w = match &mut writer {
+            Some(w) => w,
+            None => writer.insert(create()?),
+        };
+        w.write(&m).map_err(|e| failed(&e))?;
         recovered += 1;
-        Ok(())
-    });
-    if let Some(f) = write_error {
-        return Err(f);
     }
-    let damage = damage.map_err(|e| Failure::bad_input(format!("{}: {e}", damaged.display())))?;
+    let damage = read.damage();
     let mut writer = match writer {
         Some(w) => w,
         None => create()?,

@@ -5,6 +5,7 @@
 
 use gcnloc_shared::messages::FrameHeader;
 use gcnloc_shared::topics::Topic;
+use std::borrow::Cow;
 use std::io::BufReader;
 use std::path::Path;
 
@@ -20,54 +21,79 @@ fn unreadable(e: mcap::McapError) -> String {
     }
 }
 
-/// Calls `each` with every message of `file` in the order they were written, and returns
-/// what was wrong with the file's end, if anything: a file whose recorder was killed has no
-/// summary and an unfinished last chunk, and every message of the chunks before it is read
-/// (the recorder finishes a chunk at least once a second). A file that cannot be opened, is
-/// not MCAP, or is damaged before any message is an error, as is the first error of `each`.
-pub fn for_each(
-    file: &Path,
-    mut each: impl FnMut(mcap::Message<'static>) -> Result<(), String>,
-) -> Result<Option<String>, String> {
-    let f = std::fs::File::open(file).map_err(|e| e.to_string())?;
-    let mut read = 0usize;
-    for m in mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, f)) {
-        match m {
-            Ok(m) => {
-                each(m)?;
-                read += 1;
-            }
-            Err(e) if read > 0 => {
-                return Ok(Some(format!(
-                    "it ends after {read} complete messages in a damaged or unfinished record: \
-                     {e} (a recorder that was killed)"
-                )));
-            }
-            Err(e) => return Err(unreadable(e)),
-        }
-    }
-    Ok(None)
+/// The messages of a recording in the order they were written, read as a stream. A file
+/// whose recorder was killed has no summary and an unfinished last chunk: every message of
+/// the chunks before it is read, then the iteration ends and [`Messages::damage`] says what
+/// was wrong (the recorder finishes a chunk at least once a second). A file that is not MCAP,
+/// or damaged before any message, yields one error.
+pub struct Messages {
+    reader: mcap::io::MessageReader<BufReader<std::fs::File>>,
+    read: usize,
+    damage: Option<String>,
 }
 
-/// A recorded message, decoded: its topic, header and payload bytes as a writer loans them.
-pub type Decoded = (Topic, FrameHeader, Vec<u8>);
+/// [`Messages`] of `file`, or why it cannot be opened.
+pub fn messages(file: &Path) -> Result<Messages, String> {
+    let f = std::fs::File::open(file).map_err(|e| e.to_string())?;
+    Ok(Messages {
+        reader: mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, f)),
+        read: 0,
+        damage: None,
+    })
+}
 
-/// A recorded message of a pipeline topic, decoded. `None` for a channel that is not a
-/// pipeline topic.
-pub fn decode(m: &mcap::Message<'_>) -> Option<Result<Decoded, String>> {
-    let topic = Topic::parse(&m.channel.topic)?;
-    let bad = |e: String| format!("a {} message: {e}", topic.name());
-    Some(
-        match m.channel.message_encoding.as_str() {
-            super::raw_image::MESSAGE_ENCODING => super::raw_image::decode(&m.data),
-            "json" => serde_json::from_slice(&m.data)
-                .map_err(|e| e.to_string())
-                .and_then(|v| super::foxglove::decode(topic, &v)),
-            other => Err(format!(
-                "message encoding {other:?} (gcnloc records protobuf and json)"
-            )),
+impl Messages {
+    /// What was wrong with the end of the file, once the iteration has ended there.
+    pub fn damage(&self) -> Option<&str> {
+        self.damage.as_deref()
+    }
+}
+
+impl Iterator for Messages {
+    type Item = Result<mcap::Message<'static>, String>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        // The reader yields nothing after its first error.
+        match self.reader.next()? {
+            Ok(m) => {
+                self.read += 1;
+                Some(Ok(m))
+            }
+            Err(e) if self.read > 0 => {
+                self.damage = Some(format!(
+                    "it ends after {} complete messages in a damaged or unfinished record: {e} \
+                     (a recorder that was killed)",
+                    self.read
+                ));
+                None
+            }
+            Err(e) => Some(Err(unreadable(e))),
         }
-        .map(|(h, payload)| (topic, h, payload))
-        .map_err(bad),
-    )
+    }
+}
+
+/// The pipeline topic of a recorded message, `None` for a channel that is not one.
+pub fn topic(m: &mcap::Message<'_>) -> Option<Topic> {
+    Topic::parse(&m.channel.topic)
+}
+
+/// A recorded message of `topic`, decoded: its header and payload bytes as a writer loans
+/// them (an image's pixels borrowed from the message, not copied).
+pub fn decode<'m>(
+    topic: Topic,
+    m: &'m mcap::Message<'_>,
+) -> Result<(FrameHeader, Cow<'m, [u8]>), String> {
+    match m.channel.message_encoding.as_str() {
+        super::raw_image::MESSAGE_ENCODING => {
+            super::raw_image::decode(&m.data).map(|(h, px)| (h, Cow::Borrowed(px)))
+        }
+        "json" => serde_json::from_slice(&m.data)
+            .map_err(|e| e.to_string())
+            .and_then(|v| super::foxglove::decode(topic, &v))
+            .map(|(h, px)| (h, Cow::Owned(px))),
+        other => Err(format!(
+            "message encoding {other:?} (gcnloc records protobuf and json)"
+        )),
+    }
+    .map_err(|e| format!("a {} message: {e}", topic.name()))
 }

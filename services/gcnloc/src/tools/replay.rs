@@ -62,30 +62,30 @@ struct Scanned {
 /// before anything is published), nothing kept but where the frames are.
 fn scan(file: &std::path::Path, wanted: Option<&[Topic]>) -> Result<Scanned, String> {
     let (mut topics, mut messages, mut frames) = (Vec::new(), 0, Vec::new());
-    let damage = recording::for_each(file, |m| {
-        let Some(decoded) = recording::decode(&m) else {
-            return Ok(());
+    let mut read = recording::messages(file)?;
+    for m in &mut read {
+        let m = m?;
+        let Some(topic) = recording::topic(&m) else {
+            continue;
         };
-        let topic = Topic::parse(&m.channel.topic).expect("decoded");
         if !topics.contains(&topic) {
             topics.push(topic);
         }
         let replayed = gcnloc_shared::topics::MESSAGE_TOPICS.contains(&topic);
         if !replayed || wanted.is_some_and(|w| !w.contains(&topic)) {
-            return Ok(());
+            continue;
         }
-        let (_, h, _) = decoded?;
+        let (h, _) = recording::decode(topic, &m)?;
         if topic == Topic::FrameRgb {
             frames.push((messages, h.frame_id));
         }
         messages += 1;
-        Ok(())
-    })?;
+    }
     Ok(Scanned {
         topics,
         messages,
         frames,
-        damage,
+        damage: read.damage().map(str::to_string),
     })
 }
 
@@ -153,19 +153,21 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
     // The second pass: each message published as it is read.
     let (start, mut first_log) = (Instant::now(), None);
     let (mut index, mut done) = (0usize, 0u64);
-    let mut failure = None;
-    let read = recording::for_each(&a.file, |m| {
-        let Some(output) = Topic::parse(&m.channel.topic).and_then(|t| outputs.get(&t)) else {
-            return Ok(());
+    for m in recording::messages(&a.file).map_err(|e| bad(&e))? {
+        let m = m.map_err(|e| bad(&e))?;
+        let Some((topic, output)) =
+            recording::topic(&m).and_then(|t| outputs.get(&t).map(|o| (t, o)))
+        else {
+            continue;
         };
         index += 1;
         if index <= first {
-            return Ok(());
+            continue;
         }
         if !rt.keep_running() {
-            return Err(STOPPED.into());
+            break;
         }
-        let (topic, header, payload) = recording::decode(&m).expect("a pipeline topic")?;
+        let (header, payload) = recording::decode(topic, &m).map_err(|e| bad(&e))?;
         if let Some(r) = a.rate {
             let first_log = *first_log.get_or_insert(m.log_time);
             let due =
@@ -175,31 +177,17 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
             }
         }
         let started = Instant::now();
-        let published = (|| -> Result<(), Failure> {
-            let mut loan = output.loan_bytes_overwrite(header, payload.len())?;
-            loan.pixels_mut().copy_from_slice(&payload);
-            loan.send()?;
-            rt.processed(started, header.frame_id);
-            // The pipeline counts frames: the source's frames are the recording's frame/rgb.
-            if topic == Topic::FrameRgb {
-                rt.published(header.frame_id);
-                done += 1;
-                rt.set_progress(done, frames);
-            }
-            rt.tick(&[])?;
-            Ok(())
-        })();
-        published.map_err(|e| {
-            failure = Some(e);
-            STOPPED.to_string()
-        })
-    });
-    if let Some(f) = failure {
-        return Err(f);
-    }
-    match read {
-        Err(e) if e != STOPPED => return Err(bad(&e)),
-        _ => {}
+        let mut loan = output.loan_bytes_overwrite(header, payload.len())?;
+        loan.pixels_mut().copy_from_slice(&payload);
+        loan.send()?;
+        rt.processed(started, header.frame_id);
+        // The pipeline counts frames: the source's frames are the recording's frame/rgb.
+        if topic == Topic::FrameRgb {
+            rt.published(header.frame_id);
+            done += 1;
+            rt.set_progress(done, frames);
+        }
+        rt.tick(&[])?;
     }
     let state = match rt.keep_running() {
         true => ServiceState::Finished,
@@ -208,7 +196,3 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
     rt.finish(state, &[])?;
     Ok(())
 }
-
-/// What the second pass's callback returns to stop the read: the run was stopped, or a
-/// publish failed (kept aside).
-const STOPPED: &str = "stopped";
