@@ -83,6 +83,17 @@ pub enum AttributeSize {
     At(u32, u32),
 }
 
+/// A frame size `WxH`, width and height 8 to 8192 (a camera's, a map's).
+pub fn parse_wxh(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("{s:?}: a size WxH (e.g. 64x32)");
+    let (w, h) = s.split_once('x').ok_or_else(bad)?;
+    let (w, h): (u32, u32) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
+    if !(8..=8192).contains(&w) || !(8..=8192).contains(&h) {
+        return Err(format!("{s:?}: width and height must be 8 to 8192"));
+    }
+    Ok((w, h))
+}
+
 impl AttributeSize {
     /// `frame`, `map` or `WxH`.
     pub fn parse(s: &str) -> Result<Self, String> {
@@ -91,12 +102,7 @@ impl AttributeSize {
             "map" => return Ok(Self::Map),
             _ => {}
         }
-        let bad = || format!("{s:?}: a size WxH (e.g. 64x32), `map` or `frame`");
-        let (w, h) = s.split_once('x').ok_or_else(bad)?;
-        let (w, h): (u32, u32) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
-        if !(8..=8192).contains(&w) || !(8..=8192).contains(&h) {
-            return Err(format!("{s:?}: width and height must be 8 to 8192"));
-        }
+        let (w, h) = parse_wxh(s).map_err(|e| format!("{e}, `map` or `frame`"))?;
         Ok(Self::At(w, h))
     }
 
@@ -104,7 +110,7 @@ impl AttributeSize {
     pub fn parse_size(s: &str) -> Result<Self, String> {
         match Self::parse(s)? {
             Self::At(w, h) => Ok(Self::At(w, h)),
-            _ => Err(format!("{s:?}: a size WxH, e.g. 64x32")),
+            _ => Err(format!("{s:?}: a size WxH (e.g. 64x32)")),
         }
     }
 

@@ -31,7 +31,7 @@ use std::time::{Duration, Instant};
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
     /// The camera's frame size, WxH.
-    #[arg(long, default_value = "1080x800", value_parser = parse_size)]
+    #[arg(long, default_value = "1080x800", value_parser = gcnloc_shared::attributes::parse_wxh)]
     size: (u32, u32),
     /// The camera's frames per second.
     #[arg(long, default_value_t = 30.0)]
@@ -63,16 +63,6 @@ pub struct BenchArgs {
     /// Print one JSON object instead of the table.
     #[arg(long)]
     json: bool,
-}
-
-fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let bad = || format!("{s:?}: a size WxH, e.g. 1080x800");
-    let (w, h) = s.split_once('x').ok_or_else(bad)?;
-    let (w, h): (u32, u32) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
-    if w < 16 || h < 16 || w > 8192 || h > 8192 {
-        return Err(bad());
-    }
-    Ok((w, h))
 }
 
 #[derive(Debug, Serialize)]
