@@ -150,15 +150,13 @@ impl AttributeMaker {
         w: u32,
         h: u32,
     ) -> Result<Vec<u8>, BoxError> {
-        if attribute == Attribute::Rgb {
-            return Ok(rgb.to_vec());
-        }
+        // The frame itself where it is the size already (RGB always is).
         let (w0, h0) = (w, h);
         let (w, h) = self.size_of(attribute, w, h);
         let rgb = self.at_size.frame(rgb, (w0, h0), (w, h))?;
         let n = w as usize * h as usize;
         Ok(match attribute {
-            Attribute::Rgb => unreachable!("returned above"),
+            Attribute::Rgb => rgb.to_vec(),
             Attribute::Canny => {
                 let mut edges = vec![0u8; n];
                 self.canny.apply(rgb, w, h, &mut edges)?;
