@@ -392,7 +392,12 @@ fn canny_at_the_maps_size_from_a_camera_frame_equals_canny_of_the_small_frame() 
     feeder.feed(frames.clone());
     let got = collect(&mut inputs, small.len());
     feeder.finish();
-    drop(procs);
+    // Stopped, not killed: a killed service's files are the namespace's last process's to
+    // remove, and this test's node may not be that.
+    for p in procs {
+        let out = p.terminate(Duration::from_secs(10));
+        assert!(out.status.success(), "{}", text(&out.stderr));
+    }
     assert_eq!(got[0].len(), small.len());
     let (mut same, mut total, mut edges) = (0usize, 0usize, 0usize);
     for (((h, edge), px), (_, big)) in got[0].iter().zip(&small).zip(&frames) {

@@ -877,6 +877,31 @@ fn netvlad_map_checks(season: &std::path::Path, spec: &str, dim: usize, state: u
     drop(teacher_ready("nvl", &map, &[]));
 }
 
+/// `gcnloc run` in `dir` of a filter entry (its name and its `args` as TOML list items), a
+/// teacher on `map` and a source of the first `frames` frames of `season`; its output.
+fn run_filter_against(
+    dir: &std::path::Path,
+    ns: &gcnloc_shared::topics::Namespace,
+    (filter, args): (&str, &str),
+    map: &std::path::Path,
+    season: &std::path::Path,
+    frames: usize,
+) -> std::process::Output {
+    let p = dir.join("p.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "namespace = {:?}\n\n[[service]]\nname = {filter:?}\nargs = [{args}]\n\n[[service]]\nname = \"teacher\"\nargs = [\"--map\", {:?}]\n\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--end\", \"{frames}\"]\n",
+            ns.as_str(),
+            map.to_str().unwrap(),
+            format!("nordland:{}", season.display()),
+        ),
+    )
+    .unwrap();
+    Proc::spawn(Command::new(bin("gcnloc")).args(["run", p.to_str().unwrap()]))
+        .finish(std::time::Duration::from_secs(120))
+}
+
 /// Issue 13: the map records how its attribute images were made, and a pipeline whose
 /// filters would make the live ones otherwise is refused before anything starts, with both
 /// settings named (the teacher would otherwise compare edges of other thresholds, silently).
@@ -896,21 +921,8 @@ fn a_pipeline_whose_filters_differ_from_the_maps_settings_is_refused_naming_both
     assert_eq!(bundle.attribute_settings.canny.high, 150.0);
     assert_eq!(bundle.attribute_settings.canny.low, 100.0);
     let ns = unique_namespace("settings");
-    let pipeline = |canny_args: &str| {
-        let p = dir.join("p.toml");
-        std::fs::write(
-            &p,
-            format!(
-                "namespace = {:?}\n\n[[service]]\nname = \"canny\"\nargs = [{canny_args}]\n\n[[service]]\nname = \"teacher\"\nargs = [\"--map\", {:?}]\n\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}]\n",
-                ns.as_str(),
-                map.to_str().unwrap(),
-                format!("nordland:{}", summer.display()),
-            ),
-        )
-        .unwrap();
-        Proc::spawn(Command::new(bin("gcnloc")).args(["run", p.to_str().unwrap()]))
-            .finish(std::time::Duration::from_secs(60))
-    };
+    let pipeline =
+        |canny_args: &str| run_filter_against(&dir, &ns, ("canny", canny_args), &map, &summer, 60);
     // canny at its defaults (100/200) against a map made at 100/150; then an explicit 120.
     for args in ["", "\"--high\", \"150\", \"--low=120\""] {
         let out = pipeline(args);
@@ -1099,21 +1111,7 @@ fn a_segment_entry_follows_its_maps_working_size_and_frame_size() {
         "256x128"
     );
     let ns = unique_namespace("segsize");
-    let pipeline = |segment_args: &str| {
-        let p = dir.join("p.toml");
-        std::fs::write(
-            &p,
-            format!(
-                "namespace = {:?}\n\n[[service]]\nname = \"segment\"\nargs = [{segment_args}]\n\n[[service]]\nname = \"teacher\"\nargs = [\"--map\", {:?}]\n\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--end\", \"8\"]\n",
-                ns.as_str(),
-                map.to_str().unwrap(),
-                format!("nordland:{}", summer.display()),
-            ),
-        )
-        .unwrap();
-        Proc::spawn(Command::new(bin("gcnloc")).args(["run", p.to_str().unwrap()]))
-            .finish(std::time::Duration::from_secs(120))
-    };
+    let pipeline = |args: &str| run_filter_against(&dir, &ns, ("segment", args), &map, &summer, 8);
     let out = pipeline("\"--size\", \"512x256\"");
     let e = text(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{e}");
