@@ -10,13 +10,15 @@
 //! alignment m is scored:
 //!
 //! ```text
-//! s(m) = Σ_{t,k} Σ_{δ=−D..D} Σ_b w[t,k,δ,b] · φ_b(p_{t,k}(m + t + δ))
+//! s(m) = Σ_{t,k} Σ_{δ=−D..D} Σ_b w[t,k,δ,b] · φ_b(p_{t,k}(m + t + δ)) · g(m + t + δ)
 //! ```
 //!
-//! where p_{t,k}(j) is the position of map image j in node (t, k)'s list (not listed: φ = 0)
+//! where g(j) is how much map image j counts (`AlignedStudent::map_weights`, 1 when there
+//! are none: a map-side normalisation of hubness, [`map_weights`]), and
+//! p_{t,k}(j) is the position of map image j in node (t, k)'s list (not listed: φ = 0)
 //! and φ(p) = (1/(p+1), 1/√(p+1), 1 − p/top_k) are three ways of weighing a rank. The class
 //! logits are z_c = α · max_{m in class c} s(m) (the best alignment inside the class) and the
-//! probabilities softmax(z). With w = 1 on (δ = 0, b = reciprocal rank, k = RGB) and 0
+//! probabilities softmax(z). With g = 1 and w = 1 on (δ = 0, b = reciprocal rank, k = RGB), 0
 //! elsewhere, s(m) is the unlearned aligned sum of reciprocal ranks (the `aligned-rr`
 //! baseline, [`AlignedSpec::aligned_sum`]); training starts there and an L2 penalty pulls it
 //! back there, so the student learns what to change rather than everything.
