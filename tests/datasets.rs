@@ -343,6 +343,84 @@ fn dataset_info_of_the_bundled_nordland_seasons() {
     }
 }
 
+/// `gcnloc dataset folds` cuts the bundled seasons as `gcnloc eval --folds 4` does. As in
+/// the test above: positions 18..517, class c = run c + 1 (positions 20(c+1)..20(c+1)+19),
+/// 25 classes; 4 folds of 25 classes are classes 0–6, 7–12, 13–18 and 19–24 (class c in fold
+/// ⌊4c/25⌋), so positions 20..159, 160..279, 280..399 and 400..517; positions 18 and 19 are
+/// in no class and take the first fold (nothing before them). 142 + 120 + 120 + 118 = 500.
+#[test]
+fn dataset_folds_lists_every_frame_with_its_route_fold() {
+    let summer = format!("nordland:{}", nordland("summer").display());
+    let winter = format!("nordland:{}", nordland("winter").display());
+    for args in [
+        vec![summer.as_str()],
+        vec![winter.as_str(), "--map", &summer],
+    ] {
+        let out = Command::new(bin("gcnloc"))
+            .args(["dataset", "folds", "--folds", "4"])
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        let csv = text(&out.stdout);
+        let mut lines = csv.lines();
+        assert_eq!(lines.next(), Some("index,route_index,file,class,fold"));
+        let mut per_fold = [0usize; 4];
+        let mut count = 0;
+        for (i, line) in lines.enumerate() {
+            let f: Vec<&str> = line.split(',').collect();
+            assert_eq!(f.len(), 5, "{line}");
+            let position: u64 = f[1].parse().unwrap();
+            assert_eq!(f[0], i.to_string(), "{line}");
+            assert_eq!(position, 18 + i as u64, "{line}");
+            assert!(
+                f[2].ends_with(&format!("images-{:05}.png", position * 10)),
+                "{line}"
+            );
+            let (class, fold) = match position {
+                18 | 19 => (String::new(), 0),
+                p => (
+                    (p / 20 - 1).to_string(),
+                    [160, 280, 400, u64::MAX]
+                        .iter()
+                        .position(|&end| p < end)
+                        .unwrap(),
+                ),
+            };
+            assert_eq!(
+                (f[3], f[4]),
+                (class.as_str(), fold.to_string().as_str()),
+                "{line}"
+            );
+            per_fold[fold] += 1;
+            count += 1;
+        }
+        assert_eq!(count, 500);
+        assert_eq!(per_fold, [142, 120, 120, 118]);
+    }
+    let one = Command::new(bin("gcnloc"))
+        .args(["dataset", "folds", "--folds", "1", &summer])
+        .output()
+        .unwrap();
+    assert_eq!(one.status.code(), Some(2), "{}", text(&one.stderr));
+    let missing = Command::new(bin("gcnloc"))
+        .args([
+            "dataset",
+            "folds",
+            "--folds",
+            "4",
+            "nordland:/nonexistent/season",
+        ])
+        .output()
+        .unwrap();
+    assert!(!missing.status.success());
+    assert!(
+        text(&missing.stderr).contains("/nonexistent/season"),
+        "{}",
+        text(&missing.stderr)
+    );
+}
+
 #[test]
 fn the_source_labels_a_query_season_with_the_maps_classes() {
     let ns = unique_namespace("nq");

@@ -416,3 +416,104 @@ fn route_folds_score_every_row_per_stretch_and_train_the_student_without_it() {
         );
     }
 }
+
+/// A teacher per route fold (`{fold}` in its spec) is run once per fold and each fold is
+/// scored under its own model: with model A for fold 0 and model B for folds 1 and 2, every
+/// row's fold 0 is A's fold 0 and its folds 1 and 2 are B's, its top-1 their folds weighted
+/// by sequences; its rows are labelled `<teacher>-fold`. Without --folds such a spec is
+/// refused before anything is described. A and B are the learned teacher trained on all the
+/// shared halves and the one trained without their first fold (models/).
+#[test]
+fn a_teacher_per_route_fold_scores_each_fold_under_its_own_model() {
+    let summer = first_60("summer", "fold-teachers");
+    let winter = first_60("winter", "fold-teachers");
+    let dir = temp_dir("fold-teachers");
+    let (a, b) = (
+        repo().join("models/nordland-cnn.onnx"),
+        repo().join("models/nordland-cnn-fold0.onnx"),
+    );
+    for (k, model) in [&a, &b, &b].iter().enumerate() {
+        std::fs::copy(model, dir.join(format!("m{k}.onnx"))).unwrap();
+    }
+    let spec = |file: &std::path::Path| format!("onnx:{},size=64x32,l2", file.display());
+    let teachers = [spec(&a), spec(&b), spec(&dir.join("m{fold}.onnx"))].join(",");
+    let v = eval(
+        &summer,
+        &winter,
+        &dir.join("f.json"),
+        &[
+            "--no-depth",
+            "--no-ablations",
+            "--folds",
+            "3",
+            "--teachers",
+            &teachers,
+        ],
+    );
+    let rows = v["results"].as_array().unwrap();
+    let of = |teacher: &str, method: &str| -> &serde_json::Value {
+        rows.iter()
+            .find(|r| r["teacher"] == teacher && r["method"] == method)
+            .unwrap_or_else(|| panic!("no {method} row of teacher {teacher}: {rows:?}"))
+    };
+    let top1s = |r: &serde_json::Value| -> Vec<f64> {
+        let v = r["folds"]["top1"]
+            .as_array()
+            .unwrap_or_else(|| panic!("{r}"));
+        v.iter().map(|x| x.as_f64().unwrap()).collect()
+    };
+    // The plain rows of A and B (the paper's students and SeqSLAM on thumbnails come once
+    // per teacher, the latter only for the first).
+    let stitched: Vec<&serde_json::Value> = rows
+        .iter()
+        .filter(|r| r["teacher"] == "onnx-fold")
+        .collect();
+    assert_eq!(stitched.len(), 9, "{stitched:?}");
+    let mut differ = (0, 0);
+    for r in stitched {
+        let method = r["method"].as_str().unwrap();
+        let plain = method.replace("/onnx-fold", "/onnx");
+        let plains: Vec<&serde_json::Value> = rows
+            .iter()
+            .filter(|x| x["teacher"] == "onnx" && x["method"] == plain.as_str())
+            .collect();
+        let [ra, rb] = plains[..] else {
+            panic!("{plain}: not one row each for A and B: {plains:?}")
+        };
+        let (fa, fb, f) = (top1s(ra), top1s(rb), top1s(r));
+        assert_eq!(f, vec![fa[0], fb[1], fb[2]], "{method}");
+        let n: Vec<f64> = r["folds"]["n"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        let weighted = f.iter().zip(&n).map(|(t, k)| t * k).sum::<f64>() / n.iter().sum::<f64>();
+        assert!((weighted - r["top1"].as_f64().unwrap()).abs() < 1e-9, "{r}");
+        assert_eq!(r["n"], ra["n"], "{method}");
+        assert_eq!(r["folds"]["held_out"], ra["folds"]["held_out"], "{method}");
+        differ.0 += (fa[0] != fb[0]) as usize;
+        differ.1 += (fa[1..] != fb[1..]) as usize;
+    }
+    // The two models score differently on the first fold and on the others somewhere, or
+    // the test could not tell which model a fold was scored under.
+    assert!(
+        differ.0 > 0 && differ.1 > 0,
+        "A and B score alike: {differ:?}"
+    );
+    assert!(of("onnx-fold", "teacher-vote/onnx-fold")["n"].as_u64() > Some(0));
+    let refused = Command::new(bin("gcnloc"))
+        .args(["eval", "--no-cache", "--no-depth", "--no-ablations"])
+        .args(["--dataset", &format!("nordland:{}", summer.display())])
+        .args(["--query", &format!("nordland:{}", winter.display())])
+        .args(["--teachers", &spec(&dir.join("m{fold}.onnx"))])
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    let says = text(&refused.stderr);
+    assert!(
+        says.contains("{fold}") && says.contains("--folds"),
+        "{says}"
+    );
+    assert!(!says.contains("building the map"), "{says}");
+}

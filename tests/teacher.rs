@@ -1129,3 +1129,60 @@ fn a_segment_entry_follows_its_maps_working_size_and_frame_size() {
     assert!(e.contains("(--attribute-size 64x32)"), "{e}");
     assert_no_shm_left(&ns);
 }
+
+/// The learned teachers in models/ (scripts/train_teacher.py) through gcnloc's `onnx:`
+/// teacher (OpenCV's dnn) give, for the bundled frame their provenance names, the
+/// descriptor that the `onnx` package's reference evaluator computed from the same file when
+/// it was trained; each file is the one its provenance's SHA-256 names, listed in
+/// models/SHA256SUMS, and at most 5 MB.
+#[test]
+fn the_learned_teachers_describe_as_the_onnx_reference_evaluator_does() {
+    let models = repo().join("models");
+    let sums = std::fs::read_to_string(models.join("SHA256SUMS")).unwrap();
+    let mut checked = 0;
+    for k in ["", "-fold0", "-fold1", "-fold2", "-fold3"] {
+        let model = models.join(format!("nordland-cnn{k}.onnx"));
+        let meta: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(format!("{}.json", model.display())).unwrap(),
+        )
+        .unwrap();
+        let bytes = std::fs::read(&model).unwrap();
+        assert!(
+            bytes.len() <= 5_000_000,
+            "{}: {} bytes",
+            model.display(),
+            bytes.len()
+        );
+        let sha = meta["sha256"].as_str().unwrap();
+        let line = format!("{sha}  nordland-cnn{k}.onnx");
+        assert!(sums.lines().any(|l| l == line), "SHA256SUMS lacks {line:?}");
+        let reference = &meta["reference"];
+        let frame = repo().join(reference["frame"].as_str().unwrap());
+        let want: Vec<f32> = reference["descriptor"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap() as f32)
+            .collect();
+        let (w, h, rgb) = gcnloc_shared::dataset::read_rgb(&frame).unwrap();
+        assert_eq!((w, h), (64, 32), "{}", frame.display());
+        let spec = format!("onnx:{},size=64x32", model.display());
+        let mut teacher = gcnloc_teacher::create(&spec).unwrap();
+        assert_eq!(teacher.dim(), want.len(), "{spec}");
+        let mut got = vec![0f32; teacher.dim()];
+        teacher.describe(&rgb, w, h, &mut got).unwrap();
+        let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
+        let worst = got
+            .iter()
+            .zip(&want)
+            .map(|(g, w)| (g - w).abs())
+            .fold(0f32, f32::max);
+        assert!(scale > 0.0, "{spec}: a zero reference");
+        assert!(
+            worst <= 1e-4 * scale,
+            "{spec}: off by {worst} (largest value {scale})"
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 5);
+}

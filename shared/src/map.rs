@@ -231,6 +231,11 @@ pub struct MapBundle {
     pub attributes: Vec<AttributeDescriptors>,
     /// The trained student, when there is one (`gcnloc train`).
     pub student: Option<BundledStudent>,
+    /// The teacher spec the bundle was built with, when it was built in this process (not
+    /// stored): the offline paths make their teachers from it, since an `onnx:` teacher's
+    /// id names its model file but not where the file is. See [`MapBundle::teacher_spec`].
+    #[serde(skip)]
+    pub built_with: Option<String>,
 }
 
 /// A trained student as the bundle carries it: what the graph and teacher services need to
@@ -263,6 +268,12 @@ pub enum MapError {
 }
 
 impl MapBundle {
+    /// What to make this bundle's teacher from: the spec it was built with in this process,
+    /// else its stored id (enough for every teacher but `onnx:`, whose file must be given).
+    pub fn teacher_spec(&self) -> &str {
+        self.built_with.as_deref().unwrap_or(&self.teacher)
+    }
+
     pub fn write(&self, path: &Path) -> Result<(), MapError> {
         self.validate()?;
         Ok(bundle::write(path, self)?)
@@ -388,6 +399,7 @@ mod tests {
                 teacher_state: vec![],
             }],
             student: None,
+            built_with: None,
         }
     }
 

@@ -30,7 +30,11 @@ pub struct EvalArgs {
     /// (map, query) of them is evaluated.
     #[arg(long)]
     pub seasons: Option<String>,
-    /// Teachers, comma separated (each builds its own map).
+    /// Teachers, comma separated (each builds its own map; a spec's own options stay with
+    /// it: `hog,onnx:m.onnx,size=64x32,l2`). With --folds, a spec with `{fold}` in it is a
+    /// teacher per route fold: fold k is scored under the spec with k in its place (a model
+    /// trained without fold k's frames, scripts/train_teacher.py), its rows labelled
+    /// `<teacher>-fold`.
     #[arg(long, default_value = gcnloc_teacher::DEFAULT_TEACHER)]
     pub teachers: String,
     /// How each map's descriptors are stored (see `gcnloc build-map --storage`).
@@ -110,66 +114,119 @@ fn evaluate_pair(
         attributes.push(Attribute::Depth);
     }
     let settings = a.attribute_options.settings()?;
-    for (i, teacher) in a.teachers.split(',').map(str::trim).enumerate() {
-        eprintln!("eval: {map_spec} → {query_spec}, teacher {teacher}: building the map ...");
-        let recipe = MapRecipe {
-            teacher: teacher.into(),
-            attributes: attributes.clone(),
-            settings: settings.clone(),
-            workers: a.workers,
-            storage: a.storage.0,
-            ground_truth: gt.clone(),
-        };
-        let bundle = out
-            .stages
-            .time("describe map", || build_bundle(&map, &recipe, cache))?;
-        if a.folds > bundle.classes.len() {
-            return Err(format!(
-                "--folds {}: the map has only {} place classes",
-                a.folds,
-                bundle.classes.len()
-            )
-            .into());
+    let sides = Sides {
+        specs: (map_spec, query_spec),
+        traversals: (&map, &query),
+        attributes: &attributes,
+        settings: &settings,
+        cache,
+    };
+    for (i, teacher) in gcnloc_teacher::split_specs(&a.teachers).iter().enumerate() {
+        if !teacher.contains(FOLD) {
+            evaluate_teacher(a, &sides, teacher, None, i == 0, out)?;
+            continue;
         }
-        let side = MapSide {
-            bundle: &bundle,
-            traversal: &map,
-            spec: map_spec,
-            gt,
-            workers: a.workers,
-            cache,
-            vectors: None,
-        };
-        let mut views: Vec<View> = attributes.iter().map(|&x| View::Whole(x)).collect();
-        views.extend(&View::svsl()[1..]);
-        eprintln!("eval: describing the query frames ...");
-        let described = out.stages.time("describe query", || {
-            query::describe_query(&bundle, &map, &query, gt, &views, a.workers, cache)
-        })?;
-        let pair = Pair {
-            map_spec,
-            query_spec,
-            side,
-            query: &query,
-            described: &described,
-            teacher: gcnloc_teacher::project::short_id(&bundle.teacher),
-            folds: a.folds,
-        };
-        methods::teacher(&pair, out)?;
-        methods::seqslam_teacher(&pair, out)?;
-        if i == 0 {
-            methods::seqslam_thumbnails(&pair, cache, out)?;
+        // (run refused a per-fold spec without --folds.)
+        for k in 0..a.folds {
+            out.fold_teacher(k);
+            let spec = teacher.replace(FOLD, &k.to_string());
+            evaluate_teacher(a, &sides, &spec, Some(k), i == 0, out)?;
         }
-        methods::aligned(&pair, &a.student, a.seed, out)?;
-        let options = TrainOptions {
-            epochs: a.epochs,
-            seed: a.seed,
-            threads: TrainOptions::default().threads,
-            ..TrainOptions::default()
-        };
-        for variant in methods::variants(a.no_depth, !a.no_ablations, gt) {
-            methods::paper(&pair, &variant, options, out)?;
-        }
+        out.stitch_rows()?;
+    }
+    Ok(())
+}
+
+/// In a teacher spec, where the route fold's number goes: a teacher fitted per fold
+/// (`onnx:models/nordland-cnn-fold{fold}.onnx,…`, each trained without its fold's frames by
+/// scripts/train_teacher.py) is run once per fold, and each fold is scored under its own.
+const FOLD: &str = "{fold}";
+
+/// What every teacher of one (map, query) pair shares.
+struct Sides<'a> {
+    specs: (&'a str, &'a str),
+    traversals: (&'a Traversal, &'a Traversal),
+    attributes: &'a [Attribute],
+    settings: &'a gcnloc_shared::attributes::AttributeSettings,
+    cache: Option<&'a DescriptorCache>,
+}
+
+/// Every method of one pair under `teacher`; `fold` when it is the teacher of that route
+/// fold only (its rows are then labelled `<teacher>-fold`), `first` for the pair's first
+/// teacher (which also scores SeqSLAM on thumbnails, a method without a teacher).
+fn evaluate_teacher(
+    a: &EvalArgs,
+    sides: &Sides,
+    teacher: &str,
+    fold: Option<usize>,
+    first: bool,
+    out: &mut Scoring,
+) -> Result<(), BoxError> {
+    let ((map_spec, query_spec), (map, query)) = (sides.specs, sides.traversals);
+    let (gt, cache) = (&a.ground_truth, sides.cache);
+    let of_fold = fold.map_or(String::new(), |k| format!(" (route fold {k}'s)"));
+    eprintln!("eval: {map_spec} → {query_spec}, teacher {teacher}{of_fold}: building the map ...");
+    let recipe = MapRecipe {
+        teacher: teacher.into(),
+        attributes: sides.attributes.to_vec(),
+        settings: sides.settings.clone(),
+        workers: a.workers,
+        storage: a.storage.0,
+        ground_truth: gt.clone(),
+    };
+    let bundle = out
+        .stages
+        .time("describe map", || build_bundle(map, &recipe, cache))?;
+    if a.folds > bundle.classes.len() {
+        return Err(format!(
+            "--folds {}: the map has only {} place classes",
+            a.folds,
+            bundle.classes.len()
+        )
+        .into());
+    }
+    let side = MapSide {
+        bundle: &bundle,
+        traversal: map,
+        spec: map_spec,
+        gt,
+        workers: a.workers,
+        cache,
+        vectors: None,
+    };
+    let mut views: Vec<View> = sides.attributes.iter().map(|&x| View::Whole(x)).collect();
+    views.extend(&View::svsl()[1..]);
+    eprintln!("eval: describing the query frames ...");
+    let described = out.stages.time("describe query", || {
+        query::describe_query(&bundle, map, query, gt, &views, a.workers, cache)
+    })?;
+    let short = gcnloc_teacher::project::short_id(&bundle.teacher);
+    let pair = Pair {
+        map_spec,
+        query_spec,
+        side,
+        query,
+        described: &described,
+        teacher: match fold {
+            Some(_) => format!("{short}-fold"),
+            None => short,
+        },
+        folds: a.folds,
+    };
+    methods::teacher(&pair, out)?;
+    methods::seqslam_teacher(&pair, out)?;
+    if first {
+        methods::seqslam_thumbnails(&pair, cache, out)?;
+    }
+    methods::aligned(&pair, &a.student, a.seed, out)?;
+    let options = TrainOptions {
+        epochs: a.epochs,
+        seed: a.seed,
+        threads: TrainOptions::default().threads,
+        ..TrainOptions::default()
+    };
+    for variant in methods::variants(a.no_depth, !a.no_ablations, gt) {
+        methods::paper(&pair, &variant, options, out)?;
     }
     Ok(())
 }
@@ -247,6 +304,18 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
     let started = Instant::now();
     let cache = a.cache.open();
     let mut out = Scoring::default();
+    // A per-fold teacher spec without --folds is refused before anything is described.
+    if a.folds < 2 {
+        if let Some(t) = gcnloc_teacher::split_specs(&a.teachers)
+            .into_iter()
+            .find(|t| t.contains(FOLD))
+        {
+            return Err(format!(
+                "--teachers {t:?}: a teacher per route fold ({FOLD} in its spec) needs --folds K"
+            )
+            .into());
+        }
+    }
     for (i, (m, q)) in pairs.iter().enumerate() {
         let first = out.rows.len();
         evaluate_pair(a, (m, q), cache.as_ref(), &mut out)?;
@@ -257,6 +326,7 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
         rows,
         details,
         mut stages,
+        ..
     } = out;
     if let Some(dir) = &a.plots {
         stages.time("plots", || {

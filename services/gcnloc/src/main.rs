@@ -13,7 +13,7 @@ mod tools;
 mod train;
 
 use error::{done, exit, CommandError, Finished};
-use tools::{dataset_info, map_info, record, replay, view};
+use tools::{dataset_folds, dataset_info, map_info, record, replay, view};
 
 use clap::{Parser, Subcommand};
 use gcnloc_launcher as launcher;
@@ -190,6 +190,11 @@ enum DatasetCmd {
     /// the place classes (with map images per class) and the view sequences for the chosen
     /// settings. Skipped frames are listed on stderr with their reasons. See docs/datasets.md.
     Info(dataset_info::InfoArgs),
+    /// Print the route fold of every frame (CSV: index, route_index, file, class, fold) as
+    /// `gcnloc eval --folds K` cuts the route into K stretches of place classes: for fitting
+    /// something outside gcnloc (a learned teacher) without the frames of the fold it is
+    /// scored on (scripts/train_teacher.py reads it).
+    Folds(dataset_folds::FoldsArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -455,6 +460,15 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
                     true => print_json(&info),
                     false => print!("{}", dataset_info::render(&info)),
                 }),
+                CommandError::bad_input,
+            ),
+        ),
+        Cmd::Dataset {
+            which: DatasetCmd::Folds(args),
+        } => (
+            "dataset folds",
+            done(
+                dataset_folds::list(&args).map(|csv| print!("{csv}")),
                 CommandError::bad_input,
             ),
         ),

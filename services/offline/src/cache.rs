@@ -37,6 +37,11 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 const MAGIC: &[u8; 8] = b"GCNLDSC1";
+const IMAGE_MAGIC: &[u8; 8] = b"GCNLIMG1";
+
+/// The cache folder of the attribute images ([`DescriptorCache::get_image`]), beside the
+/// teachers' folders.
+pub const IMAGES: &str = "attribute-images";
 
 /// A 128-bit cache key.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -102,34 +107,51 @@ impl DescriptorCache {
     /// The descriptor under `key` in `group` (the teacher's short id), if a good entry of
     /// `dim` values is there; a hit marks the entry used.
     pub fn get(&self, group: &str, key: &Key, dim: usize) -> Option<Vec<f32>> {
-        let path = self.path(group, key);
-        let bytes = match std::fs::read(&path) {
-            Ok(b) => b,
-            Err(_) => {
-                self.counts.misses.fetch_add(1, Ordering::Relaxed);
-                return None;
-            }
+        let Some(bytes) = self.read(group, key) else {
+            self.counts.misses.fetch_add(1, Ordering::Relaxed);
+            return None;
         };
-        match decode(&bytes, key, dim) {
-            Some(d) => {
-                self.counts.hits.fetch_add(1, Ordering::Relaxed);
-                // Least recently used goes first when the cache is trimmed.
-                let _ = std::fs::File::options()
-                    .write(true)
-                    .open(&path)
-                    .and_then(|f| f.set_modified(std::time::SystemTime::now()));
-                Some(d)
-            }
-            None => {
-                self.counts.bad.fetch_add(1, Ordering::Relaxed);
-                None
-            }
-        }
+        let d = decode(&bytes, key, dim);
+        match d {
+            Some(_) => self.counts.hits.fetch_add(1, Ordering::Relaxed),
+            None => self.counts.bad.fetch_add(1, Ordering::Relaxed),
+        };
+        d
     }
 
     /// Stores a descriptor. An entry that cannot be written (a full disk) is warned about
     /// once and otherwise ignored: the cache only saves time.
     pub fn put(&self, group: &str, key: &Key, descriptor: &[f32]) {
+        self.write(group, key, &encode(key, descriptor));
+    }
+
+    /// An attribute image of `len` bytes under `key` (in [`IMAGES`]), if a good entry is
+    /// there: a segmentation or depth image, the slow part of describing, made once for
+    /// every teacher that describes it. Not counted in the hits and misses, which are the
+    /// descriptors'.
+    pub fn get_image(&self, key: &Key, len: usize) -> Option<Vec<u8>> {
+        let bytes = self.read(IMAGES, key)?;
+        unframe(&bytes, IMAGE_MAGIC, key, len, 1).map(<[u8]>::to_vec)
+    }
+
+    /// Stores an attribute image (as [`DescriptorCache::put`]).
+    pub fn put_image(&self, key: &Key, image: &[u8]) {
+        self.write(IMAGES, key, &frame(IMAGE_MAGIC, key, image.len(), image));
+    }
+
+    /// The entry under `key` in `group`, marked used (least recently used goes first when
+    /// the cache is trimmed).
+    fn read(&self, group: &str, key: &Key) -> Option<Vec<u8>> {
+        let path = self.path(group, key);
+        let bytes = std::fs::read(&path).ok()?;
+        let _ = std::fs::File::options()
+            .write(true)
+            .open(&path)
+            .and_then(|f| f.set_modified(std::time::SystemTime::now()));
+        Some(bytes)
+    }
+
+    fn write(&self, group: &str, key: &Key, entry: &[u8]) {
         let path = self.path(group, key);
         let write = || -> std::io::Result<()> {
             std::fs::create_dir_all(path.parent().expect("entries sit in a sub-folder"))?;
@@ -138,7 +160,7 @@ impl DescriptorCache {
                 std::process::id(),
                 std::thread::current().id()
             ));
-            let written = std::fs::write(&tmp, encode(key, descriptor));
+            let written = std::fs::write(&tmp, entry);
             if written.is_err() {
                 let _ = std::fs::remove_file(&tmp);
             }
@@ -320,31 +342,44 @@ pub fn show_size(bytes: u64) -> String {
 }
 
 pub fn encode(key: &Key, descriptor: &[f32]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(32 + descriptor.len() * 4);
-    out.extend_from_slice(MAGIC);
+    let payload: Vec<u8> = descriptor.iter().flat_map(|v| v.to_le_bytes()).collect();
+    frame(MAGIC, key, descriptor.len(), &payload)
+}
+
+/// `magic | key | n (u32 LE) | payload | CRC-32 of all before (u32 LE)`.
+fn frame(magic: &[u8; 8], key: &Key, n: usize, payload: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(32 + payload.len());
+    out.extend_from_slice(magic);
     out.extend_from_slice(&key.0);
-    out.extend_from_slice(&(descriptor.len() as u32).to_le_bytes());
-    for v in descriptor {
-        out.extend_from_slice(&v.to_le_bytes());
-    }
+    out.extend_from_slice(&(n as u32).to_le_bytes());
+    out.extend_from_slice(payload);
     let crc = crc32fast::hash(&out);
     out.extend_from_slice(&crc.to_le_bytes());
     out
 }
 
-fn decode(bytes: &[u8], key: &Key, dim: usize) -> Option<Vec<f32>> {
-    let body = 8 + 16 + 4 + dim * 4;
-    if bytes.len() != body + 4 || &bytes[..8] != MAGIC || bytes[8..24] != key.0 {
+/// The payload of an entry framed by [`frame`] with `magic` and `key`, holding `n` values of
+/// `width` bytes; None for anything else (short, foreign, damaged).
+fn unframe<'a>(
+    bytes: &'a [u8],
+    magic: &[u8; 8],
+    key: &Key,
+    n: usize,
+    width: usize,
+) -> Option<&'a [u8]> {
+    let body = 8 + 16 + 4 + n * width;
+    if bytes.len() != body + 4 || &bytes[..8] != magic || bytes[8..24] != key.0 {
         return None;
     }
-    if u32::from_le_bytes(bytes[24..28].try_into().ok()?) as usize != dim {
+    if u32::from_le_bytes(bytes[24..28].try_into().ok()?) as usize != n {
         return None;
     }
     let crc = u32::from_le_bytes(bytes[body..].try_into().ok()?);
-    if crc32fast::hash(&bytes[..body]) != crc {
-        return None;
-    }
-    let d: Vec<f32> = bytes[28..body]
+    (crc32fast::hash(&bytes[..body]) == crc).then_some(&bytes[28..body])
+}
+
+fn decode(bytes: &[u8], key: &Key, dim: usize) -> Option<Vec<f32>> {
+    let d: Vec<f32> = unframe(bytes, MAGIC, key, dim, 4)?
         .chunks_exact(4)
         .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
         .collect();

@@ -302,6 +302,31 @@ impl Describer<'_> {
                     Key::of(&[&size, &rgb, vk.as_bytes(), &seed])
                 })
                 .collect();
+            // The slow attribute images (segmentation, depth) are cached too, keyed like
+            // the descriptors but without the teacher: every teacher of an eval reads the
+            // same images, made once.
+            let image_keys: Vec<Option<Key>> = match cache {
+                Some(_) => views
+                    .iter()
+                    .map(|&v| match v {
+                        View::Whole(a @ (Attribute::Segment | Attribute::Depth)) => {
+                            let (aw, ah) = maker.size_of(a, w, h);
+                            let size = [w, h, aw, ah].map(u32::to_le_bytes).concat();
+                            let made = maker.settings(a)?;
+                            let change = augment.map_or(String::new(), |c| c.name());
+                            Ok(Some(Key::of(&[
+                                &size,
+                                &rgb,
+                                made.as_bytes(),
+                                change.as_bytes(),
+                                &seed,
+                            ])))
+                        }
+                        _ => Ok(None),
+                    })
+                    .collect::<Result<_, BoxError>>()?,
+                None => vec![None; views.len()],
+            };
             let cached: Vec<Option<Vec<f32>>> = match cache {
                 Some(c) => keys
                     .iter()
@@ -326,7 +351,22 @@ impl Describer<'_> {
                 }
                 let mut d = vec![0f32; t.dim()];
                 let (image, (iw, ih)) = match v {
-                    View::Whole(a) => (maker.image(a, &rgb, w, h)?, maker.size_of(a, w, h)),
+                    View::Whole(a) => {
+                        let (iw, ih) = maker.size_of(a, w, h);
+                        let len = iw as usize * ih as usize * 3;
+                        let image = match (cache, image_keys[i]) {
+                            (Some(c), Some(key)) => match c.get_image(&key, len) {
+                                Some(image) => image,
+                                None => {
+                                    let image = maker.image(a, &rgb, w, h)?;
+                                    c.put_image(&key, &image);
+                                    image
+                                }
+                            },
+                            _ => maker.image(a, &rgb, w, h)?,
+                        };
+                        (image, (iw, ih))
+                    }
                     View::RgbBox(_) => (rgb.clone(), (w, h)),
                 };
                 v.describe(t.as_mut(), &image, iw, ih, &mut d)?;

@@ -163,6 +163,7 @@ pub fn build_bundle(
             .collect(),
         attributes: attrs,
         student: None,
+        built_with: Some(teacher.to_string()),
     };
     Ok(bundle)
 }

@@ -68,45 +68,204 @@ pub struct Scoring {
     pub rows: Vec<Row>,
     pub details: Vec<Detail>,
     pub stages: Stages,
+    /// While a teacher fitted per route fold runs for one fold (see [`Scoring::fold_teacher`]).
+    stitch: Option<Stitch>,
+}
+
+/// The answers of a teacher fitted per route fold, gathered fold by fold: the run for fold
+/// k keeps only its answers to fold k's sequences, and each method's row is made once every
+/// fold has run ([`Scoring::stitch_rows`]).
+struct Stitch {
+    fold: usize,
+    /// `rows` and `details` before the first fold's run (its runs' own rows are dropped).
+    rows_before: usize,
+    details_before: usize,
+    parts: Vec<Stitched>,
+}
+
+/// One method's answers over the fold runs.
+struct Stitched {
+    method: String,
+    teacher: String,
+    map: String,
+    query: String,
+    ranked: Vec<Vec<u32>>,
+    sure: Vec<f64>,
+    truth: Vec<Option<u32>>,
+    fold_of: Vec<usize>,
+    folds: usize,
+    /// The folds whose answers are in.
+    filled: Vec<bool>,
+    secs: f64,
 }
 
 impl Scoring {
     /// Scores one method's answers on `pair` into a row (and a detail when it is plotted);
-    /// `secs` is its inference time over all sequences.
+    /// `secs` is its inference time over all sequences. While a per-fold teacher runs, the
+    /// fold's answers are also kept for [`Scoring::stitch_rows`].
     fn add(&mut self, pair: &Pair, method: &str, teacher: &str, r: Ranked, secs: f64) -> &mut Row {
-        let s = score(r.ranked, r.truth);
-        let c = r.assessment();
-        if STRIP
-            .iter()
-            .any(|m| method == *m || (m.ends_with('/') && method.starts_with(m)))
-        {
-            self.details.push(Detail {
-                method: method.into(),
-                map: pair.map_spec.into(),
-                query: pair.query_spec.into(),
-                answers: r.answers(),
-                confidence: c.clone(),
-                classes: r.ranked.first().map_or(0, |r| r.len()),
-            });
+        let fold_of = pair.fold_of();
+        if let (Some(st), Some(fold_of)) = (self.stitch.as_mut(), &fold_of) {
+            st.keep(pair, method, teacher, &r, fold_of, secs);
         }
-        self.rows.push(Row {
-            method: method.into(),
-            teacher: teacher.into(),
-            map: pair.map_spec.into(),
-            query: pair.query_spec.into(),
-            top1: s.top1,
-            recall5: s.recall5,
-            n: s.n,
-            ap: c.ap,
-            recall_at_p99: c.recall_at_p99,
-            recall_at_p100: c.recall_at_p100,
-            ece: c.ece,
-            abstention: None,
-            ms_per_query: secs * 1e3 / s.n.max(1) as f64,
-            folds: pair.fold_of().map(|f| r.folds(&f, pair.folds)),
-        });
+        let (row, detail) = row_of(
+            (method, teacher, pair.map_spec, pair.query_spec),
+            r,
+            secs,
+            fold_of.as_deref().map(|f| (f, pair.folds)),
+        );
+        self.details.extend(detail);
+        self.rows.push(row);
         self.rows.last_mut().expect("just pushed")
     }
+
+    /// The next methods run under a teacher fitted without route fold `fold`'s frames (a
+    /// `{fold}` teacher spec): only their answers to that fold's sequences count. The first
+    /// call starts the gathering; [`Scoring::stitch_rows`] ends it.
+    pub fn fold_teacher(&mut self, fold: usize) {
+        let (rows, details) = (self.rows.len(), self.details.len());
+        let st = self.stitch.get_or_insert_with(|| Stitch {
+            fold,
+            rows_before: rows,
+            details_before: details,
+            parts: Vec::new(),
+        });
+        st.fold = fold;
+    }
+
+    /// Ends a per-fold teacher: its fold runs' rows are replaced by one row per method, made
+    /// from each fold's answers to its own sequences. A method some fold did not run, or
+    /// fold runs that scored different sequences, is an error.
+    pub fn stitch_rows(&mut self) -> Result<(), BoxError> {
+        let Some(st) = self.stitch.take() else {
+            return Ok(());
+        };
+        let runs = self.rows.split_off(st.rows_before);
+        self.details.truncate(st.details_before);
+        for p in st.parts {
+            if let Some(k) = p.filled.iter().position(|f| !f) {
+                return Err(crate::failed(format!(
+                    "{} ({} → {}): fold {k}'s teacher gave no answers",
+                    p.method, p.map, p.query
+                )));
+            }
+            let same = |r: &&Row| (&r.method, &r.map, &r.query) == (&p.method, &p.map, &p.query);
+            let held_out = runs
+                .iter()
+                .filter(same)
+                .all(|r| r.folds.as_ref().is_none_or(|f| f.held_out));
+            let r = Ranked {
+                ranked: &p.ranked,
+                sure: &p.sure,
+                truth: &p.truth,
+            };
+            let (mut row, detail) = row_of(
+                (&p.method, &p.teacher, &p.map, &p.query),
+                r,
+                p.secs,
+                Some((&p.fold_of, p.folds)),
+            );
+            if let Some(f) = row.folds.as_mut() {
+                f.held_out = held_out;
+            }
+            self.rows.push(row);
+            self.details.extend(detail);
+        }
+        Ok(())
+    }
+}
+
+impl Stitch {
+    /// Keeps `r`'s answers to the sequences of this run's fold.
+    fn keep(
+        &mut self,
+        pair: &Pair,
+        method: &str,
+        teacher: &str,
+        r: &Ranked,
+        fold_of: &[usize],
+        secs: f64,
+    ) {
+        let key = (method, pair.map_spec, pair.query_spec);
+        let at = match self
+            .parts
+            .iter()
+            .position(|p| (p.method.as_str(), p.map.as_str(), p.query.as_str()) == key)
+        {
+            Some(i) => i,
+            None => {
+                let n = r.ranked.len();
+                self.parts.push(Stitched {
+                    method: method.into(),
+                    teacher: teacher.into(),
+                    map: pair.map_spec.into(),
+                    query: pair.query_spec.into(),
+                    ranked: vec![Vec::new(); n],
+                    sure: vec![0.0; n],
+                    truth: r.truth.to_vec(),
+                    fold_of: fold_of.to_vec(),
+                    folds: pair.folds,
+                    filled: vec![false; pair.folds],
+                    secs: 0.0,
+                });
+                self.parts.len() - 1
+            }
+        };
+        let p = &mut self.parts[at];
+        // Every fold's run must score the same sequences (the same query, cut the same way);
+        // a run that does not leaves its fold unfilled, which stitch_rows reports.
+        if p.truth != r.truth || p.fold_of != fold_of {
+            return;
+        }
+        for (i, _) in fold_of.iter().enumerate().filter(|(_, f)| **f == self.fold) {
+            p.ranked[i] = r.ranked[i].clone();
+            p.sure[i] = r.sure[i];
+        }
+        p.filled[self.fold] = true;
+        p.secs += secs * fold_of.iter().filter(|f| **f == self.fold).count() as f64
+            / fold_of.len().max(1) as f64;
+    }
+}
+
+/// A method's row (and its detail, when it is plotted) from its answers `r`: `what` is
+/// (method, teacher, map, query), `secs` its inference time over all sequences, `folds` the
+/// route fold of every sequence and the number of folds.
+fn row_of(
+    (method, teacher, map, query): (&str, &str, &str, &str),
+    r: Ranked,
+    secs: f64,
+    folds: Option<(&[usize], usize)>,
+) -> (Row, Option<Detail>) {
+    let s = score(r.ranked, r.truth);
+    let c = r.assessment();
+    let detail = STRIP
+        .iter()
+        .any(|m| method == *m || (m.ends_with('/') && method.starts_with(m)))
+        .then(|| Detail {
+            method: method.into(),
+            map: map.into(),
+            query: query.into(),
+            answers: r.answers(),
+            confidence: c.clone(),
+            classes: r.ranked.first().map_or(0, |r| r.len()),
+        });
+    let row = Row {
+        method: method.into(),
+        teacher: teacher.into(),
+        map: map.into(),
+        query: query.into(),
+        top1: s.top1,
+        recall5: s.recall5,
+        n: s.n,
+        ap: c.ap,
+        recall_at_p99: c.recall_at_p99,
+        recall_at_p100: c.recall_at_p100,
+        ece: c.ece,
+        abstention: None,
+        ms_per_query: secs * 1e3 / s.n.max(1) as f64,
+        folds: folds.map(|(f, k)| r.folds(f, k)),
+    };
+    (row, detail)
 }
 
 /// The teacher alone: its single view (RGB, the sequence's first frame) and its vote over

@@ -199,7 +199,7 @@ pub fn map_graphs(side: &MapSide, spec: &GraphSpec) -> Result<Vec<SceneGraph>, B
         let st = states(bundle, &box_views)?;
         let describer = Describer {
             traversal: map,
-            teacher: &bundle.teacher,
+            teacher: bundle.teacher_spec(),
             views: &box_views,
             states: &st,
             settings: &bundle.attribute_settings,
@@ -361,7 +361,7 @@ pub fn describe_query(
     let st = states(bundle, views)?;
     let described = Describer {
         traversal: query,
-        teacher: &bundle.teacher,
+        teacher: bundle.teacher_spec(),
         views,
         states: &st,
         settings: &bundle.attribute_settings,

@@ -281,7 +281,7 @@ fn training_set_of(
         if let Version::Changed(a) = version {
             let described = Describer {
                 traversal: map,
-                teacher: &bundle.teacher,
+                teacher: bundle.teacher_spec(),
                 views: &views,
                 states: &states,
                 settings: &bundle.attribute_settings,

@@ -73,6 +73,29 @@ pub fn for_map(spec: &str, images: usize) -> &str {
 pub const TEACHERS: &str =
     "hog, thumbnail, netvlad[:k=K,size=WxH,pca=D], onnx:<file>[,size=WxH][,scale=s][,mean=r/g/b][,bgr][,l2], and any of them +pca=D (PCA-whitened to D values, fitted on the map)";
 
+/// A comma-separated list of teacher specs (`gcnloc eval --teachers`, `gcnloc bench
+/// teacher`): a spec's own options also use commas (`onnx:m.onnx,size=64x32,l2`,
+/// `netvlad:k=16,size=256x128`), so a part starts a new spec only when it begins with a
+/// teacher's name (`hog`, `thumbnail`, `netvlad`, `onnx:`, `auto`, with any `+pca=D`);
+/// others belong to the spec before. Empty parts are dropped.
+pub fn split_specs(list: &str) -> Vec<String> {
+    let starts_spec = |p: &str| {
+        let name = p.split([':', '+']).next().unwrap_or(p);
+        matches!(name, "hog" | "thumbnail" | "netvlad" | "auto") || p.starts_with("onnx:")
+    };
+    let mut specs: Vec<String> = Vec::new();
+    for part in list.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        match specs.last_mut() {
+            Some(last) if !starts_spec(part) => {
+                last.push(',');
+                last.push_str(part);
+            }
+            _ => specs.push(part.to_string()),
+        }
+    }
+    specs
+}
+
 /// An RGB8 image a teacher describes: `height × width × 3` bytes, checked.
 #[derive(Debug, Clone, Copy)]
 pub struct RgbImage<'a> {
@@ -254,4 +277,24 @@ fn check_sizes(
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::split_specs;
+
+    #[test]
+    fn a_spec_list_keeps_each_specs_own_options() {
+        assert_eq!(
+            split_specs("hog, onnx:m.onnx,size=64x32,l2,netvlad:k=16,size=256x128,hog+pca=256,"),
+            [
+                "hog",
+                "onnx:m.onnx,size=64x32,l2",
+                "netvlad:k=16,size=256x128",
+                "hog+pca=256"
+            ]
+        );
+        assert_eq!(split_specs("thumbnail"), ["thumbnail"]);
+        assert!(split_specs(" , ").is_empty());
+    }
 }

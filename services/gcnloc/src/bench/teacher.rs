@@ -96,8 +96,8 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     let rgb = resized.data_bytes()?.to_vec();
     let mut describe = Vec::new();
     let mut dims = Vec::new();
-    for name in a.teachers.split(',').map(str::trim) {
-        let mut t = create(name)?;
+    for name in gcnloc_teacher::split_specs(&a.teachers) {
+        let mut t = create(&name)?;
         if t.needs_fit() {
             // A learning teacher is fitted on the bench image itself, shifted sideways by a
             // few pixels per copy (a PCA needs more images than dimensions): enough to time it.
