@@ -198,9 +198,14 @@ fn the_eval_cache_is_reused_and_a_damaged_or_changed_entry_is_recomputed() {
     // Damage one entry (a flipped bit) and put a foreign file under another's name: both are
     // found bad, recomputed, and the numbers stay the same.
     // Entries sit at <cache>/<teacher>/<2 hex digits>/<key>.desc.
+    // (The attribute images' folder beside them is not the descriptors'.)
     let mut entries: Vec<std::path::PathBuf> = Vec::new();
     for teacher in std::fs::read_dir(&cache).unwrap() {
-        for sub in std::fs::read_dir(teacher.unwrap().path()).unwrap() {
+        let teacher = teacher.unwrap();
+        if teacher.file_name() == "attribute-images" {
+            continue;
+        }
+        for sub in std::fs::read_dir(teacher.path()).unwrap() {
             for e in std::fs::read_dir(sub.unwrap().path()).unwrap() {
                 entries.push(e.unwrap().path());
             }
@@ -235,7 +240,34 @@ fn the_eval_cache_is_reused_and_a_damaged_or_changed_entry_is_recomputed() {
     let (h4, m4, b4) = cache_counts(&fourth);
     assert!(m4 > 0 && m4 < 10, "a changed frame: {m4} misses");
     assert_eq!((h4 + m4, b4), (hits + misses, 0));
-    // Another teacher: its descriptors are not the cached ones.
+    // Another teacher: its descriptors are not the cached ones, but the segmentation images
+    // are the ones the first teacher made: every entry read (marked used), none rewritten
+    // (a write renames a new file into place: a new inode).
+    let images = || -> Vec<(std::path::PathBuf, u64, std::time::SystemTime)> {
+        use std::os::unix::fs::MetadataExt;
+        let mut out = Vec::new();
+        for sub in std::fs::read_dir(cache.join("attribute-images")).unwrap() {
+            for e in std::fs::read_dir(sub.unwrap().path()).unwrap() {
+                let path = e.unwrap().path();
+                let meta = std::fs::metadata(&path).unwrap();
+                out.push((path, meta.ino(), meta.modified().unwrap()));
+            }
+        }
+        out.sort();
+        out
+    };
+    let long_ago = std::time::SystemTime::UNIX_EPOCH + std::time::Duration::from_secs(1 << 30);
+    for (path, _, _) in images() {
+        std::fs::File::options()
+            .write(true)
+            .open(&path)
+            .and_then(|f| f.set_modified(long_ago))
+            .unwrap();
+    }
+    let before = images();
+    // One per frame of the map and of the query's scored sequences, and of the student's
+    // changed map copies (fewer if two frames are pixel for pixel the same).
+    assert!(before.len() > 60, "{} attribute images", before.len());
     let other = eval(
         &summer,
         &winter,
@@ -244,6 +276,17 @@ fn the_eval_cache_is_reused_and_a_damaged_or_changed_entry_is_recomputed() {
     );
     let (_, m5, _) = cache_counts(&other);
     assert!(m5 > 100, "another teacher: {m5} misses");
+    let after = images();
+    assert_eq!(after.len(), before.len());
+    for ((p, ino, _), (q, ino2, _)) in before.iter().zip(&after) {
+        assert_eq!((p, ino), (q, ino2), "an attribute image was made again");
+    }
+    // Every one read but the changed frame's image from before its change.
+    let unread: Vec<_> = after
+        .iter()
+        .filter(|(_, _, used)| *used <= long_ago)
+        .collect();
+    assert_eq!(unread.len(), 1, "{unread:?}");
 }
 
 /// SeqSLAM's difference matrix, enhancement and trajectory search on the bundled frames,

@@ -19,7 +19,11 @@
 //! b"GCNLDSC1" | key (16 bytes) | n (u32 LE) | n × f32 LE | CRC-32 of all before (u32 LE)
 //! ```
 //!
-//! written to a temporary name and renamed, so a reader never sees half an entry. An entry
+//! written to a temporary name and renamed, so a reader never sees half an entry. The slow
+//! attribute images (segmentation, depth) are kept the same way in their own folder
+//! ([`IMAGES`], magic `GCNLIMG1`, n bytes of RGB8), keyed by everything above but the
+//! teacher: every teacher of an eval (a learned teacher's five models, say) reads the
+//! images the first one made. An entry
 //! that is short, has another magic, another key (a foreign file under this name), a wrong
 //! length for the teacher or a bad CRC is counted as bad, recomputed and overwritten —
 //! never used.
@@ -497,6 +501,22 @@ mod tests {
         assert_eq!(c.counts.hits.load(Ordering::Relaxed), 1);
         assert_eq!(c.counts.misses.load(Ordering::Relaxed), 1);
         assert_eq!(c.counts.bad.load(Ordering::Relaxed), 3);
+        // An attribute image: its own folder and magic, refused at another length, flipped
+        // or as a descriptor entry; not counted with the descriptors.
+        let image = [7u8, 0, 255, 9, 9, 9];
+        assert_eq!(c.get_image(&key, 6), None);
+        c.put_image(&key, &image);
+        assert_eq!(c.get_image(&key, 6).as_deref(), Some(&image[..]));
+        assert_eq!(c.get_image(&key, 3), None);
+        let path = c.path(IMAGES, &key);
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes[29] ^= 1;
+        std::fs::write(&path, &bytes).unwrap();
+        assert_eq!(c.get_image(&key, 6), None);
+        std::fs::write(&path, encode(&key, &[1.0, 2.0])).unwrap();
+        assert_eq!(c.get_image(&key, 8), None);
+        assert_eq!(c.counts.hits.load(Ordering::Relaxed), 1);
+        assert_eq!(c.counts.misses.load(Ordering::Relaxed), 1);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
