@@ -463,7 +463,7 @@ fn route_folds_score_every_row_per_stretch_and_train_the_student_without_it() {
 /// A teacher per route fold (`{fold}` in its spec) is run once per fold and each fold is
 /// scored under its own model: with model A for fold 0 and model B for folds 1 and 2, every
 /// row's fold 0 is A's fold 0 and its folds 1 and 2 are B's, its top-1 their folds weighted
-/// by sequences; its rows are labelled `<teacher>-fold`. Without --folds such a spec is
+/// by sequences; its rows are named by the spec (`onnx:m{fold}`). Without --folds such a spec is
 /// refused before anything is described. A and B are the learned teacher trained on all the
 /// shared halves and the one trained without their first fold (models/).
 #[test]
@@ -505,24 +505,20 @@ fn a_teacher_per_route_fold_scores_each_fold_under_its_own_model() {
             .unwrap_or_else(|| panic!("{r}"));
         v.iter().map(|x| x.as_f64().unwrap()).collect()
     };
-    // The plain rows of A and B (the paper's students and SeqSLAM on thumbnails come once
-    // per teacher, the latter only for the first).
-    let stitched: Vec<&serde_json::Value> = rows
-        .iter()
-        .filter(|r| r["teacher"] == "onnx-fold")
-        .collect();
+    // Each fold's rows under the spec's own name; A's and B's under their files' names.
+    // Nine methods a teacher (SeqSLAM on thumbnails comes only with the first).
+    let (la, lb, lf) = (
+        "onnx:nordland-cnn",
+        "onnx:nordland-cnn-fold0",
+        "onnx:m{fold}",
+    );
+    let stitched: Vec<&serde_json::Value> = rows.iter().filter(|r| r["teacher"] == lf).collect();
     assert_eq!(stitched.len(), 9, "{stitched:?}");
     let mut differ = (0, 0);
     for r in stitched {
         let method = r["method"].as_str().unwrap();
-        let plain = method.replace("/onnx-fold", "/onnx");
-        let plains: Vec<&serde_json::Value> = rows
-            .iter()
-            .filter(|x| x["teacher"] == "onnx" && x["method"] == plain.as_str())
-            .collect();
-        let [ra, rb] = plains[..] else {
-            panic!("{plain}: not one row each for A and B: {plains:?}")
-        };
+        let ra = of(la, &method.replace(lf, la));
+        let rb = of(lb, &method.replace(lf, lb));
         let (fa, fb, f) = (top1s(ra), top1s(rb), top1s(r));
         assert_eq!(f, vec![fa[0], fb[1], fb[2]], "{method}");
         let n: Vec<f64> = r["folds"]["n"]
@@ -544,7 +540,7 @@ fn a_teacher_per_route_fold_scores_each_fold_under_its_own_model() {
         differ.0 > 0 && differ.1 > 0,
         "A and B score alike: {differ:?}"
     );
-    assert!(of("onnx-fold", "teacher-vote/onnx-fold")["n"].as_u64() > Some(0));
+    assert!(of(lf, "teacher-vote/onnx:m{fold}")["n"].as_u64() > Some(0));
     let refused = Command::new(bin("gcnloc"))
         .args(["eval", "--no-cache", "--no-depth", "--no-ablations"])
         .args(["--dataset", &format!("nordland:{}", summer.display())])

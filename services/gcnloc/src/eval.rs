@@ -33,8 +33,8 @@ pub struct EvalArgs {
     /// Teachers, comma separated (each builds its own map; a spec's own options stay with
     /// it: `hog,onnx:m.onnx,size=64x32,l2`). With --folds, a spec with `{fold}` in it is a
     /// teacher per route fold: fold k is scored under the spec with k in its place (a model
-    /// trained without fold k's frames, scripts/train_teacher.py), its rows labelled
-    /// `<teacher>-fold`.
+    /// trained without fold k's frames, scripts/train_teacher.py). An `onnx:` teacher's rows
+    /// are named by its model's file (`onnx:nordland-cnn-fold{fold}`).
     #[arg(long, default_value = gcnloc_teacher::DEFAULT_TEACHER)]
     pub teachers: String,
     /// How each map's descriptors are stored (see `gcnloc build-map --storage`).
@@ -123,14 +123,14 @@ fn evaluate_pair(
     };
     for (i, teacher) in gcnloc_teacher::split_specs(&a.teachers).iter().enumerate() {
         if !teacher.contains(FOLD) {
-            evaluate_teacher(a, &sides, teacher, None, i == 0, out)?;
+            evaluate_teacher(a, &sides, (teacher, teacher), None, i == 0, out)?;
             continue;
         }
         // (run refused a per-fold spec without --folds.)
         for k in 0..a.folds {
             out.fold_teacher(k);
             let spec = teacher.replace(FOLD, &k.to_string());
-            evaluate_teacher(a, &sides, &spec, Some(k), i == 0, out)?;
+            evaluate_teacher(a, &sides, (&spec, teacher), Some(k), i == 0, out)?;
         }
         out.stitch_rows()?;
     }
@@ -151,13 +151,14 @@ struct Sides<'a> {
     cache: Option<&'a DescriptorCache>,
 }
 
-/// Every method of one pair under `teacher`; `fold` when it is the teacher of that route
-/// fold only (its rows are then labelled `<teacher>-fold`), `first` for the pair's first
-/// teacher (which also scores SeqSLAM on thumbnails, a method without a teacher).
+/// Every method of one pair under `teacher` (the spec, and the spec as given, which names
+/// its rows: see [`row_label`]); `fold` when it is the teacher of that route fold only,
+/// `first` for the pair's first teacher (which also scores SeqSLAM on thumbnails, a method
+/// without a teacher).
 fn evaluate_teacher(
     a: &EvalArgs,
     sides: &Sides,
-    teacher: &str,
+    (teacher, given): (&str, &str),
     fold: Option<usize>,
     first: bool,
     out: &mut Scoring,
@@ -200,17 +201,13 @@ fn evaluate_teacher(
     let described = out.stages.time("describe query", || {
         query::describe_query(&bundle, map, query, gt, &views, a.workers, cache)
     })?;
-    let short = gcnloc_teacher::project::short_id(&bundle.teacher);
     let pair = Pair {
         map_spec,
         query_spec,
         side,
         query,
         described: &described,
-        teacher: match fold {
-            Some(_) => format!("{short}-fold"),
-            None => short,
-        },
+        teacher: row_label(given, &bundle.teacher),
         folds: a.folds,
     };
     methods::teacher(&pair, out)?;
@@ -229,6 +226,22 @@ fn evaluate_teacher(
         methods::paper(&pair, &variant, options, out)?;
     }
     Ok(())
+}
+
+/// The name of a teacher's rows (and of its methods, `teacher-vote/<name>`): its short id
+/// (`hog`, `hog+pca=256`), and for an `onnx:` teacher its model's file stem too, since two
+/// models are two teachers — `onnx:nordland-cnn`, and for a teacher per route fold the spec's
+/// own `onnx:nordland-cnn-fold{fold}`.
+fn row_label(spec: &str, id: &str) -> String {
+    let short = gcnloc_teacher::project::short_id(id);
+    let Some(rest) = spec.strip_prefix("onnx:") else {
+        return short;
+    };
+    let file = rest.split([',', '+']).next().unwrap_or(rest);
+    let stem = std::path::Path::new(file)
+        .file_stem()
+        .map_or(file.into(), |s| s.to_string_lossy());
+    format!("onnx:{stem}{}", short.strip_prefix("onnx").unwrap_or(""))
 }
 
 fn print_table(rows: &[Row], heading: bool) {
