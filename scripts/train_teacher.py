@@ -47,12 +47,15 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-from PIL import Image
-
-import torch
-import torch.nn as nn
-import torch.nn.functional as F
+try:
+    import numpy as np
+    from PIL import Image
+    import torch
+    import torch.nn as nn
+    import torch.nn.functional as F
+except ImportError as e:
+    sys.exit(f"train_teacher: {e}: install its packages first, "
+             "pip install -r scripts/train-teacher-requirements.txt (in a venv of its own)")
 
 WIDTH, HEIGHT = 64, 32
 DIM = 256
@@ -64,7 +67,7 @@ def parse_args():
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--seasons", default="",
-                   help="comma-separated folders of frames, the same file name = the same place (at least two)")
+                   help="comma-separated folders of frames in the Nordland layout (images-NNNNN.png; the same file name = the same place), at least two")
     p.add_argument("--out", required=True, type=Path, help="the ONNX model to write")
     p.add_argument("--folds", type=int, default=0, help="route folds (as gcnloc eval --folds)")
     p.add_argument("--hold-out", type=int, default=None, help="the fold left out of training")

@@ -1186,3 +1186,53 @@ fn the_learned_teachers_describe_as_the_onnx_reference_evaluator_does() {
     }
     assert_eq!(checked, 5);
 }
+
+/// A map built with an `onnx:` teacher names its model file but not where it is: `gcnloc
+/// train` on it says to give the spec (--teacher), refuses a spec of another teacher naming
+/// both, and with the map's own spec trains the default student into it.
+#[test]
+fn train_takes_the_onnx_spec_a_map_was_built_with() {
+    let summer = first_60("summer", "train-onnx");
+    let s = format!("nordland:{}", summer.display());
+    let dir = temp_dir("train-onnx");
+    let map = dir.join("cnn.gcnloc");
+    let spec = format!(
+        "onnx:{},size=64x32,l2",
+        repo().join("models/nordland-cnn.onnx").display()
+    );
+    let m = map.to_str().unwrap();
+    gcnloc(&[
+        "build-map",
+        &s,
+        "--teacher",
+        &spec,
+        "--attributes",
+        "rgb,canny",
+        "--out",
+        m,
+    ]);
+    let train = |extra: &[&str]| {
+        Command::new(bin("gcnloc"))
+            .args(["train", &s, "--map", m, "--no-cache"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let bare = train(&[]);
+    assert!(!bare.status.success());
+    assert!(
+        text(&bare.stderr).contains("--teacher onnx:"),
+        "{}",
+        text(&bare.stderr)
+    );
+    let other = train(&["--teacher", "hog"]);
+    assert!(!other.status.success());
+    let says = text(&other.stderr);
+    assert!(
+        says.contains("nordland-cnn.onnx") && says.contains("hog"),
+        "{says}"
+    );
+    let right = train(&["--teacher", &spec]);
+    assert!(right.status.success(), "{}", text(&right.stderr));
+    assert!(map_info(&map)["student"].is_object(), "{}", map_info(&map));
+}

@@ -89,6 +89,11 @@ pub struct TrainArgs {
     /// Also score the student, the teacher and the teacher's vote on this query traversal.
     #[arg(long)]
     pub query: Option<String>,
+    /// The teacher spec the map was built with, needed for an `onnx:` teacher (its id in the
+    /// map names the model file, not where it is): `--teacher
+    /// onnx:models/nordland-cnn.onnx,size=64x32,l2`. Refused if it is not the map's teacher.
+    #[arg(long)]
+    pub teacher: Option<String>,
     /// With --query: write the student's prediction for every query sequence here (JSON:
     /// last frame index, predicted class, probability, truth).
     #[arg(long)]
@@ -277,10 +282,29 @@ fn store(
     Ok(())
 }
 
+/// The map bundle of --map, its teacher to be made from --teacher when given (checked to be
+/// the map's).
+fn read_map(a: &TrainArgs) -> Result<MapBundle, BoxError> {
+    let mut bundle = MapBundle::read(&a.map)?;
+    if let Some(spec) = &a.teacher {
+        let given = gcnloc_teacher::create(spec)?.id();
+        if given != bundle.teacher {
+            return Err(format!(
+                "{}: the map was built by teacher {:?}; --teacher gives {given:?}",
+                a.map.display(),
+                bundle.teacher
+            )
+            .into());
+        }
+        bundle.built_with = Some(spec.clone());
+    }
+    Ok(bundle)
+}
+
 /// The default student: trained, written, and scored on --query beside the unlearned
 /// aligned sum and the teacher.
 fn run_default(a: &TrainArgs, cache: Option<&DescriptorCache>) -> Result<(), BoxError> {
-    let mut bundle = MapBundle::read(&a.map)?;
+    let mut bundle = read_map(a)?;
     let gt = a.ground_truth.clone();
     let map = Traversal::open(&a.dataset, &gt.class_settings())?;
     let spec = a.student.spec(&gt)?;
@@ -372,7 +396,7 @@ fn run_default(a: &TrainArgs, cache: Option<&DescriptorCache>) -> Result<(), Box
 
 /// The paper's student (`--paper`).
 fn run_paper(a: &TrainArgs, cache: Option<&DescriptorCache>) -> Result<(), BoxError> {
-    let mut bundle = MapBundle::read(&a.map)?;
+    let mut bundle = read_map(a)?;
     let gt = a.ground_truth.clone();
     let spec = graph_spec(a, &bundle)?;
     let map = Traversal::open(&a.dataset, &gt.class_settings())?;

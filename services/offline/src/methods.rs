@@ -145,7 +145,8 @@ impl Scoring {
         for p in st.parts {
             if let Some(k) = p.filled.iter().position(|f| !f) {
                 return Err(crate::failed(format!(
-                    "{} ({} → {}): fold {k}'s teacher gave no answers",
+                    "{} ({} → {}): no answers under fold {k}'s teacher (not run, or it scored \
+                     other sequences than the other folds' teachers)",
                     p.method, p.map, p.query
                 )));
             }

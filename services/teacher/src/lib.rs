@@ -194,6 +194,12 @@ pub fn create_from_id(id: &str) -> Result<Box<dyn Teacher>, TeacherError> {
     if let Ok(t) = create(id) {
         return Ok(t);
     }
+    if id.starts_with("onnx:") {
+        return Err(TeacherError::Spec(format!(
+            "the map was built by teacher {id:?}, an ONNX model: its id names the file but \
+             not where it is, so give the spec it was built with (--teacher onnx:<file>,…)"
+        )));
+    }
     let name = id.split(':').next().unwrap_or_default();
     let t = create(name)?;
     if t.id() != id {
