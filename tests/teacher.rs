@@ -1236,3 +1236,61 @@ fn train_takes_the_onnx_spec_a_map_was_built_with() {
     assert!(right.status.success(), "{}", text(&right.stderr));
     assert!(map_info(&map)["student"].is_object(), "{}", map_info(&map));
 }
+
+/// docs/teachers.md's example of the learned teacher, its own text: a map of the bundled
+/// summer frames built with it, the default student trained into it (given the spec), and
+/// the teacher service started on it with the spec, until it says it is ready.
+#[test]
+fn the_learned_teachers_example_in_the_docs_runs() {
+    let block = doc_block("docs/teachers.md", "sh", "nordland-cnn.onnx");
+    let lines: Vec<&str> = block.lines().filter(|l| !l.trim().is_empty()).collect();
+    let (service, offline): (Vec<&str>, Vec<&str>) =
+        lines.iter().partition(|l| l.starts_with("gcnloc-teacher "));
+    assert_eq!(service.len(), 1, "{block}");
+    assert!(
+        offline.iter().any(|l| l.starts_with("gcnloc train ")),
+        "{block}"
+    );
+    let dir = temp_dir("learned-doc");
+    for link in ["data", "models"] {
+        std::os::unix::fs::symlink(repo().join(link), dir.join(link)).unwrap();
+    }
+    let path = format!(
+        "{}:{}",
+        bin("gcnloc").parent().unwrap().display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    // The test's own descriptor cache, not the user's.
+    let ran = Command::new("bash")
+        .args(["-euc", &offline.join("\n")])
+        .current_dir(&dir)
+        .env("PATH", &path)
+        .env("XDG_CACHE_HOME", dir.join("cache"))
+        .output()
+        .unwrap();
+    assert!(ran.status.success(), "{block}\n{}", text(&ran.stderr));
+    let map = dir.join("summer-cnn.gcnloc");
+    assert!(map_info(&map)["student"].is_object());
+    let ns = unique_namespace("learneddoc");
+    let watch = StatsWatch::open(&ns);
+    let assign: Vec<&str> = offline
+        .iter()
+        .copied()
+        .filter(|l| l.starts_with("T="))
+        .collect();
+    let start = format!(
+        "{}\nexec {} --namespace {}",
+        assign.join("\n"),
+        service[0],
+        ns.as_str()
+    );
+    let _svc = Proc::spawn(
+        Command::new("bash")
+            .args(["-euc", &start])
+            .current_dir(&dir)
+            .env("PATH", &path),
+    );
+    watch.wait_for("teacher ready", std::time::Duration::from_secs(60), |m| {
+        m.service_name() == "teacher"
+    });
+}
