@@ -370,7 +370,9 @@ fn dataset_folds_lists_every_frame_with_its_route_fold() {
         for (i, line) in lines.enumerate() {
             let f: Vec<&str> = line.split(',').collect();
             assert_eq!(f.len(), 5, "{line}");
-            let position: u64 = f[1].parse().unwrap();
+            let position: u64 = f[1]
+                .parse()
+                .unwrap_or_else(|e| panic!("route_index of {line:?}: {e}"));
             assert_eq!(f[0], i.to_string(), "{line}");
             assert_eq!(position, 18 + i as u64, "{line}");
             assert!(

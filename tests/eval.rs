@@ -476,7 +476,8 @@ fn a_teacher_per_route_fold_scores_each_fold_under_its_own_model() {
         repo().join("models/nordland-cnn-fold0.onnx"),
     );
     for (k, model) in [&a, &b, &b].iter().enumerate() {
-        std::fs::copy(model, dir.join(format!("m{k}.onnx"))).unwrap();
+        std::fs::copy(model, dir.join(format!("m{k}.onnx")))
+            .unwrap_or_else(|e| panic!("{}: {e}", model.display()));
     }
     let spec = |file: &std::path::Path| format!("onnx:{},size=64x32,l2", file.display());
     let teachers = [spec(&a), spec(&b), spec(&dir.join("m{fold}.onnx"))].join(",");

@@ -1138,39 +1138,49 @@ fn a_segment_entry_follows_its_maps_working_size_and_frame_size() {
 #[test]
 fn the_learned_teachers_describe_as_the_onnx_reference_evaluator_does() {
     let models = repo().join("models");
-    let sums = std::fs::read_to_string(models.join("SHA256SUMS")).unwrap();
+    let read =
+        |p: &std::path::Path| std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let sums = String::from_utf8(read(&models.join("SHA256SUMS"))).expect("SHA256SUMS: UTF-8");
     let mut checked = 0;
     for k in ["", "-fold0", "-fold1", "-fold2", "-fold3"] {
         let model = models.join(format!("nordland-cnn{k}.onnx"));
-        let meta: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(format!("{}.json", model.display())).unwrap(),
-        )
-        .unwrap();
-        let bytes = std::fs::read(&model).unwrap();
+        let provenance = std::path::PathBuf::from(format!("{}.json", model.display()));
+        let meta: serde_json::Value = serde_json::from_slice(&read(&provenance))
+            .unwrap_or_else(|e| panic!("{}: {e}", provenance.display()));
+        // A field of the provenance, named with the file when it is missing.
+        let field = |v: &serde_json::Value, key: &str| -> serde_json::Value {
+            v.get(key)
+                .cloned()
+                .unwrap_or_else(|| panic!("{}: no {key:?}", provenance.display()))
+        };
+        let bytes = read(&model);
         assert!(
             bytes.len() <= 5_000_000,
             "{}: {} bytes",
             model.display(),
             bytes.len()
         );
-        let sha = meta["sha256"].as_str().unwrap();
-        let line = format!("{sha}  nordland-cnn{k}.onnx");
+        let sha = field(&meta, "sha256");
+        let line = format!("{}  nordland-cnn{k}.onnx", sha.as_str().unwrap_or_default());
         assert!(sums.lines().any(|l| l == line), "SHA256SUMS lacks {line:?}");
-        let reference = &meta["reference"];
-        let frame = repo().join(reference["frame"].as_str().unwrap());
-        let want: Vec<f32> = reference["descriptor"]
+        let reference = field(&meta, "reference");
+        let frame = repo().join(field(&reference, "frame").as_str().unwrap_or_default());
+        let want: Vec<f32> = field(&reference, "descriptor")
             .as_array()
-            .unwrap()
+            .unwrap_or_else(|| panic!("{}: reference.descriptor is no list", provenance.display()))
             .iter()
-            .map(|v| v.as_f64().unwrap() as f32)
+            .map(|v| v.as_f64().expect("reference.descriptor: numbers") as f32)
             .collect();
-        let (w, h, rgb) = gcnloc_shared::dataset::read_rgb(&frame).unwrap();
+        let (w, h, rgb) = gcnloc_shared::dataset::read_rgb(&frame)
+            .unwrap_or_else(|e| panic!("{}: {e}", frame.display()));
         assert_eq!((w, h), (64, 32), "{}", frame.display());
         let spec = format!("onnx:{},size=64x32", model.display());
-        let mut teacher = gcnloc_teacher::create(&spec).unwrap();
+        let mut teacher = gcnloc_teacher::create(&spec).unwrap_or_else(|e| panic!("{spec}: {e}"));
         assert_eq!(teacher.dim(), want.len(), "{spec}");
         let mut got = vec![0f32; teacher.dim()];
-        teacher.describe(&rgb, w, h, &mut got).unwrap();
+        teacher
+            .describe(&rgb, w, h, &mut got)
+            .unwrap_or_else(|e| panic!("{spec} on {}: {e}", frame.display()));
         let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
         let worst = got
             .iter()

@@ -21,8 +21,8 @@
 //!
 //! written to a temporary name and renamed, so a reader never sees half an entry. The slow
 //! attribute images (segmentation, depth) are kept the same way in their own folder
-//! ([`IMAGES`], magic `GCNLIMG1`, n bytes of RGB8), keyed by everything above but the
-//! teacher: every teacher of an eval (a learned teacher's five models, say) reads the
+//! ([`IMAGES`], magic `GCNLIMG1`, n bytes of RGB8), keyed by the pixels they are made from
+//! (a changed copy's, changed), the sizes and the maker's settings, not the teacher: every teacher of an eval (a learned teacher's five models, say) reads the
 //! images the first one made. An entry
 //! that is short, has another magic, another key (a foreign file under this name), a wrong
 //! length for the teacher or a bad CRC is counted as bad, recomputed and overwritten —

@@ -277,6 +277,21 @@ impl Describer<'_> {
                 .collect::<Result<_, BoxError>>()?,
             None => Vec::new(),
         };
+        // The slow attribute images (segmentation, depth) are cached too, keyed by the
+        // pixels they are made from and how they are made but not the teacher: every teacher
+        // of an eval reads the images the first one made. Per view, how (None: not cached).
+        let image_keys: Vec<Option<String>> = match cache {
+            Some(_) => views
+                .iter()
+                .map(|&v| match v {
+                    View::Whole(a @ (Attribute::Segment | Attribute::Depth)) => {
+                        maker.settings(a).map(Some)
+                    }
+                    _ => Ok(None),
+                })
+                .collect::<Result<_, BoxError>>()?,
+            None => vec![None; views.len()],
+        };
         let mut out = Vec::with_capacity(positions.len());
         for k in positions {
             let record = &data.frames()[k];
@@ -302,31 +317,6 @@ impl Describer<'_> {
                     Key::of(&[&size, &rgb, vk.as_bytes(), &seed])
                 })
                 .collect();
-            // The slow attribute images (segmentation, depth) are cached too, keyed like
-            // the descriptors but without the teacher: every teacher of an eval reads the
-            // same images, made once.
-            let image_keys: Vec<Option<Key>> = match cache {
-                Some(_) => views
-                    .iter()
-                    .map(|&v| match v {
-                        View::Whole(a @ (Attribute::Segment | Attribute::Depth)) => {
-                            let (aw, ah) = maker.size_of(a, w, h);
-                            let size = [w, h, aw, ah].map(u32::to_le_bytes).concat();
-                            let made = maker.settings(a)?;
-                            let change = augment.map_or(String::new(), |c| c.name());
-                            Ok(Some(Key::of(&[
-                                &size,
-                                &rgb,
-                                made.as_bytes(),
-                                change.as_bytes(),
-                                &seed,
-                            ])))
-                        }
-                        _ => Ok(None),
-                    })
-                    .collect::<Result<_, BoxError>>()?,
-                None => vec![None; views.len()],
-            };
             let cached: Vec<Option<Vec<f32>>> = match cache {
                 Some(c) => keys
                     .iter()
@@ -353,16 +343,21 @@ impl Describer<'_> {
                 let (image, (iw, ih)) = match v {
                     View::Whole(a) => {
                         let (iw, ih) = maker.size_of(a, w, h);
-                        let len = iw as usize * ih as usize * 3;
-                        let image = match (cache, image_keys[i]) {
-                            (Some(c), Some(key)) => match c.get_image(&key, len) {
-                                Some(image) => image,
-                                None => {
-                                    let image = maker.image(a, &rgb, w, h)?;
-                                    c.put_image(&key, &image);
-                                    image
+                        let image = match (cache, &image_keys[i]) {
+                            (Some(c), Some(made)) => {
+                                // The frame as it is now (changed, for a changed copy).
+                                let size = [w, h, iw, ih].map(u32::to_le_bytes).concat();
+                                let key = Key::of(&[&size, &rgb, made.as_bytes()]);
+                                let len = iw as usize * ih as usize * 3;
+                                match c.get_image(&key, len) {
+                                    Some(image) => image,
+                                    None => {
+                                        let image = maker.image(a, &rgb, w, h)?;
+                                        c.put_image(&key, &image);
+                                        image
+                                    }
                                 }
-                            },
+                            }
                             _ => maker.image(a, &rgb, w, h)?,
                         };
                         (image, (iw, ih))

@@ -30,15 +30,15 @@ pub fn list(args: &FoldsArgs) -> Result<String, TraversalError> {
     let gt = &args.ground_truth;
     let settings = gt.class_settings();
     let data = Traversal::open(&args.dataset, &settings)?;
-    let map = match &args.map {
-        Some(spec) => Traversal::open(spec, &settings)?,
-        None => Traversal::open(&args.dataset, &settings)?,
+    let classes = match &args.map {
+        Some(spec) => {
+            let map = Traversal::open(spec, &settings)?;
+            // The refusal eval gives a map and a query that cut places differently.
+            map.classes_for_query(&data, gt.min_map_images)?;
+            map.own_classes(gt.min_map_images)
+        }
+        None => data.own_classes(gt.min_map_images),
     };
-    if map.scheme != data.scheme {
-        // The same refusal eval gives (classes_for_query checks the schemes).
-        map.classes_for_query(&data, gt.min_map_images)?;
-    }
-    let classes = map.own_classes(gt.min_map_images);
     let k = args.folds as usize;
     let mut out = String::from("index,route_index,file,class,fold\n");
     let mut fold = 0;
