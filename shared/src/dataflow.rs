@@ -47,6 +47,8 @@ pub enum Carries {
     Graph,
     /// The student's answer for a view sequence (`localization`).
     Localization,
+    /// That answer as a position (`pose`).
+    Pose,
 }
 
 impl Carries {
@@ -56,6 +58,7 @@ impl Carries {
             Topic::Images(_) => Carries::Images,
             Topic::Graph => Carries::Graph,
             Topic::Localization => Carries::Localization,
+            Topic::Pose => Carries::Pose,
             _ => Carries::Frame,
         }
     }
@@ -74,7 +77,7 @@ pub enum Counting {
 impl Counting {
     pub fn of(topic: Topic) -> Self {
         match topic {
-            Topic::Graph | Topic::Localization => Counting::PerSequence,
+            Topic::Graph | Topic::Localization | Topic::Pose => Counting::PerSequence,
             _ => Counting::PerFrame,
         }
     }
@@ -396,6 +399,7 @@ pub fn gcn() -> Ports {
     Ports::new(vec![
         Port::input(Topic::Graph),
         Port::output(Topic::Localization),
+        Port::output(Topic::Pose),
     ])
 }
 
@@ -465,7 +469,7 @@ pub fn producers_hint(topic: Topic) -> String {
             a.name()
         ),
         Topic::Graph => "a graph entry".into(),
-        Topic::Localization => "a gcn entry".into(),
+        Topic::Localization | Topic::Pose => "a gcn entry".into(),
         Topic::Stats | Topic::Bench(_) => "no pipeline entry".into(),
     }
 }

@@ -31,6 +31,7 @@ pub mod messages;
 pub mod net;
 pub mod nodes;
 pub mod places;
+pub mod pose;
 pub mod protocol;
 pub mod rng;
 pub mod runtime;

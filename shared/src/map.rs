@@ -10,6 +10,7 @@ use crate::bundle::{self, BundleError};
 use crate::graph::GraphSpec;
 use crate::messages::Attribute;
 use crate::places::ClassKey;
+use crate::pose::MapPlaces;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -228,6 +229,9 @@ pub struct MapBundle {
     pub attribute_settings: AttributeSettings,
     pub classes: Vec<MapClass>,
     pub frames: Vec<MapFrame>,
+    /// Where each class is (by class id), from its frames' positions: what the gcn service
+    /// turns an answer into a `pose` with.
+    pub places: MapPlaces,
     pub attributes: Vec<AttributeDescriptors>,
     /// The trained student, when there is one (`gcnloc train`).
     pub student: Option<BundledStudent>,
@@ -294,6 +298,12 @@ impl MapBundle {
             return Err(MapError::Invalid(format!(
                 "frame {} has class {}, the map has {c} classes",
                 f.dataset_index, f.class
+            )));
+        }
+        if self.places.places.len() != c {
+            return Err(MapError::Invalid(format!(
+                "{} places, the map has {c} classes",
+                self.places.places.len()
             )));
         }
         for a in &self.attributes {
@@ -392,6 +402,14 @@ mod tests {
                     class: 0,
                 },
             ],
+            places: crate::pose::MapPlaces::from_frames(
+                &[crate::pose::MapFramePosition {
+                    class: 0,
+                    position: None,
+                    odometry_m: 0.0,
+                }],
+                1,
+            ),
             attributes: vec![AttributeDescriptors {
                 attribute: "rgb".into(),
                 dim: 2,

@@ -465,9 +465,9 @@ pub struct StatsMessage {
     pub pid: u32,
     /// A [`ServiceState`] as `u32`.
     pub state: u32,
-    /// 0: the padding before the u64 counters, named so that a client's copy of the layout
-    /// has it too (`gcnloc protocol --json`).
-    pub _pad0: u32,
+    /// Times a source reopened its camera or stream after losing it (0 for every other
+    /// service). It sits where the u64 counters that follow need 4 bytes of alignment.
+    pub reopened: u32,
     /// Frames published by this service (its outputs).
     pub published: u64,
     /// Inputs processed.

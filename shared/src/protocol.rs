@@ -101,6 +101,7 @@ pub struct Protocol {
     /// The `graph` payload's fixed prefix (then N × F f32 features and E × 2 u32 edges).
     pub graph_prefix: Layout,
     pub localization: Layout,
+    pub pose: Layout,
     pub topics: Vec<TopicInfo>,
     /// Values of the header's enumerations.
     pub pixel_formats: Vec<(u32, &'static str)>,
@@ -161,6 +162,7 @@ fn payload_of(topic: Topic) -> &'static str {
         Topic::Images(_) => "F32 nearest map images (feature 5)",
         Topic::Graph => "Bytes: graph_prefix, then the node features and edges",
         Topic::Localization => "Bytes: localization",
+        Topic::Pose => "Bytes: pose",
         Topic::Stats => "stats_message",
         Topic::Bench(_) => "bench frames",
         _ => "pixels: width × height × bytes per pixel",
@@ -175,7 +177,7 @@ pub fn protocol() -> Protocol {
         flags: u32,
     ));
     let stats_message = layout::<StatsMessage>(fields!(StatsMessage;
-        service: [u8; 32], instance: u32, pid: u32, state: u32, _pad0: u32, published: u64,
+        service: [u8; 32], instance: u32, pid: u32, state: u32, reopened: u32, published: u64,
         processed: u64, dropped: u64, skipped: u64, queue_depth: u32, _pad: u32,
         window_p50_us: f32, window_p99_us: f32, total_p50_us: f32, total_p99_us: f32,
         window_rate_hz: f32, _pad2: u32, progress_done: u64, progress_total: u64,
@@ -221,6 +223,29 @@ pub fn protocol() -> Protocol {
     }
     loc.push(("flags", "u32", 4));
     let localization = packed("localization payload", &loc);
+    let mut pose = vec![
+        ("last_frame_id", "u64", 8),
+        ("class", "u32", 4),
+        ("probability", "f32", 4),
+        ("flags", "u32", 4),
+        ("_pad", "u32", 4),
+        ("x_m", "f64", 8),
+        ("y_m", "f64", 8),
+        ("heading_rad", "f64", 8),
+    ];
+    // The 3×3 covariance over (x, y, heading), row after row.
+    for name in [
+        "cov_xx", "cov_xy", "cov_xh", "cov_yx", "cov_yy", "cov_yh", "cov_hx", "cov_hy", "cov_hh",
+    ] {
+        pose.push((name, "f64", 8));
+    }
+    pose.extend([
+        ("latitude", "f64", 8),
+        ("longitude", "f64", 8),
+        ("route_m", "f64", 8),
+        ("capture_ns", "u64", 8),
+    ]);
+    let pose = packed("pose payload", &pose);
     let frames = FRAME_LIMITS;
     let topics = Topic::pipeline_topics()
         .into_iter()
@@ -262,6 +287,7 @@ pub fn protocol() -> Protocol {
         stats_message,
         graph_prefix,
         localization,
+        pose,
         topics,
         pixel_formats: [
             PixelFormat::Rgb8,
@@ -305,6 +331,7 @@ mod tests {
         assert_eq!(p.frame_header.size, 88);
         assert_eq!(p.graph_prefix.size, GraphMessage::PREFIX);
         assert_eq!(p.localization.size, Localization::BYTES);
+        assert_eq!(p.pose.size, crate::pose::Pose::BYTES);
         assert!(p.frame_header.type_name.ends_with("messages::FrameHeader"));
     }
 }

@@ -207,6 +207,11 @@ impl ServiceRuntime {
         self.own_dropped += n;
     }
 
+    /// How many times a source reopened its lost camera or stream.
+    pub fn set_reopened(&mut self, times: u32) {
+        self.msg.reopened = times;
+    }
+
     /// Progress of a finite job; `total` 0 when unknown or endless.
     pub fn set_progress(&mut self, done: u64, total: u64) {
         self.msg.progress_done = done;

@@ -84,6 +84,9 @@ pub enum Topic {
     Graph,
     /// The student's answer per graph ([`crate::graph::Localization`]).
     Localization,
+    /// The answer as a position: metres, heading, covariance, latitude/longitude
+    /// ([`crate::pose::Pose`]), one per localization.
+    Pose,
     /// Once-a-second statistics of every service, and their ready/finished signals.
     Stats,
     /// Topic used only by `gcnloc bench ipc`.
@@ -114,6 +117,7 @@ pub const PIPELINE_TOPICS: &[Topic] = {
         Topic::Images(Segment),
         Topic::Graph,
         Topic::Localization,
+        Topic::Pose,
         Topic::Stats,
     ]
 };
@@ -180,6 +184,7 @@ impl Topic {
             Topic::Images(a) => format!("images/{}", a.name()),
             Topic::Graph => "graph".into(),
             Topic::Localization => "localization".into(),
+            Topic::Pose => "pose".into(),
             Topic::Stats => "stats".into(),
             Topic::Bench(hop) => format!("bench/hop{hop}"),
         }

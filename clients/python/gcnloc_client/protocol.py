@@ -93,7 +93,7 @@ class StatsMessage(_Message):
         ("instance", ctypes.c_uint32),
         ("pid", ctypes.c_uint32),
         ("state", ctypes.c_uint32),
-        ("_pad0", ctypes.c_uint32),
+        ("reopened", ctypes.c_uint32),
         ("published", ctypes.c_uint64),
         ("processed", ctypes.c_uint64),
         ("dropped", ctypes.c_uint64),

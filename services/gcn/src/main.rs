@@ -1,4 +1,4 @@
-//! gcnloc-gcn: `graph` → `localization`.
+//! gcnloc-gcn: `graph` → `localization` and `pose`.
 
 use clap::Parser;
 use gcnloc_gcn::aligned::{Aligner, RankedSequence};
@@ -9,6 +9,7 @@ use gcnloc_shared::graph::{GraphMessage, Localization};
 use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::messages::{FrameHeader, PixelFormat};
+use gcnloc_shared::pose::{MapPlaces, Pose};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
@@ -20,7 +21,11 @@ use std::time::Instant;
 /// Classifies every scene graph on `graph` with the student of the map bundle and publishes
 /// on `localization`: the predicted place class, its probability, the five most probable
 /// classes, the model's id, and the stamps of the graph's way through the pipeline (capture,
-/// vectors joined, graph published, graph received here, result published). A graph from
+/// vectors joined, graph published, graph received here, result published); and on `pose`
+/// the same answer as a position: the place's centre in metres of the map's local frame and
+/// in latitude/longitude, the route's heading there and a covariance from the place's extent,
+/// widened as the probability falls (a map without positions: the distance along the
+/// route). A graph from
 /// another map, or whose node vectors do not fit the student (another class count), is
 /// refused with a message naming both, and counted as skipped.
 #[derive(Parser, Debug)]
@@ -98,6 +103,7 @@ impl Answerer {
 
 struct Model {
     answerer: Answerer,
+    places: MapPlaces,
     map_id: u32,
     model_id: u32,
     map: String,
@@ -171,6 +177,7 @@ fn run(args: Args) -> Result<(), Failure> {
         }
     };
     let model = Model {
+        places: bundle.places.clone(),
         model_id: crc32fast::hash(&bundled.model),
         map_id: bundle.map_id(),
         map: args.map.display().to_string(),
@@ -178,11 +185,16 @@ fn run(args: Args) -> Result<(), Failure> {
     };
     let mut rt = ServiceRuntime::start("gcn", args.service.instance, &args.service.namespace)?;
     let mut input = rt.frame_input(ports.input_topics()[0])?;
+    let [localization, pose] = ports.output_topics()[..] else {
+        unreachable!("the gcn service writes localization and pose")
+    };
     let output: FrameOutput = rt.frame_output(
-        ports.output_topics()[0],
+        localization,
         Localization::BYTES,
         args.service.backpressure(),
     )?;
+    let pose_output: FrameOutput =
+        rt.frame_output(pose, Pose::BYTES, args.service.backpressure())?;
     let (kind, nodes, _) = model.answerer.reads();
     eprintln!(
         "gcnloc-gcn: {} (map {:08x}), {} student {:08x}: {} graphs of {nodes} nodes ({}), {} classes",
@@ -197,8 +209,17 @@ fn run(args: Args) -> Result<(), Failure> {
         Attribute::list_name(model.answerer.attributes()),
         model.answerer.classes()
     );
+    match model.places.origin {
+        Some((lat, lon)) => eprintln!(
+            "gcnloc-gcn: poses in metres east and north of {lat:.7}, {lon:.7} (the map's first frame)"
+        ),
+        None => eprintln!(
+            "gcnloc-gcn: the map has no positions: poses give the distance along the route (x)"
+        ),
+    }
     rt.ready()?;
     let mut buf = Vec::with_capacity(Localization::BYTES);
+    let mut pose_buf = Vec::with_capacity(Pose::BYTES);
     // Capture → joined, → graph published, → received here, → result, per graph (ms).
     let mut latencies: Vec<[f64; 4]> = Vec::new();
     while rt.keep_running() {
@@ -217,6 +238,21 @@ fn run(args: Args) -> Result<(), Failure> {
                     };
                     let mut loan = output.loan(header)?;
                     loan.pixels_mut().copy_from_slice(&buf);
+                    loan.send()?;
+                    Pose {
+                        last_frame_id: loc.last_frame_id,
+                        class: loc.class,
+                        probability: loc.probability,
+                        unknown: loc.unknown,
+                        estimate: model.places.pose(loc.class, loc.probability),
+                        stamp_ns: h.stamp_ns,
+                    }
+                    .write(&mut pose_buf);
+                    let mut loan = pose_output.loan(FrameHeader {
+                        producer_id: model.model_id,
+                        ..h.with_bytes(pose_buf.len())
+                    })?;
+                    loan.pixels_mut().copy_from_slice(&pose_buf);
                     loan.send()?;
                     rt.processed(started, h.frame_id);
                     rt.published(h.frame_id);

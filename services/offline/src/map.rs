@@ -12,6 +12,7 @@ use gcnloc_shared::map::{
 };
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::places::Label;
+use gcnloc_shared::pose::{MapFramePosition, MapPlaces};
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
 use gcnloc_teacher::create;
 
@@ -161,6 +162,17 @@ pub fn build_bundle(
                 class: classes.id(&map.keys[*k]).expect("kept frames have a class"),
             })
             .collect(),
+        places: MapPlaces::from_frames(
+            &results
+                .iter()
+                .map(|(k, _)| MapFramePosition {
+                    class: classes.id(&map.keys[*k]).expect("kept frames have a class"),
+                    position: map.frames()[*k].position,
+                    odometry_m: map.frames()[*k].odometry_m,
+                })
+                .collect::<Vec<_>>(),
+            classes.len(),
+        ),
         attributes: attrs,
         student: None,
         built_with: Some(teacher.to_string()),

@@ -10,6 +10,9 @@
 //! assert_eq!(gcnloc_source::period(Some(20.0)), Some(Duration::from_millis(50)));
 //! ```
 
+pub mod camera;
+pub mod truth;
+
 use std::time::{Duration, Instant};
 
 /// A range of frames to replay, possibly looping.

@@ -1,4 +1,7 @@
-//! gcnloc-source: replays a dataset folder as a live camera on `frame/rgb`.
+//! gcnloc-source: a camera, a video, a stream, or a dataset folder replayed as a live
+//! camera, on `frame/rgb`.
+
+mod live;
 
 use clap::Parser;
 use gcnloc_shared::dataflow::{self, Policy};
@@ -13,18 +16,42 @@ use gcnloc_source::{period, Pacer, Replay};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-/// Publishes the frames of a dataset on `<namespace>/frame/rgb` (RGB8), in order, with frame
-/// id, capture stamp, position, odometry and ground-truth place class (when known). A frame
-/// that cannot be read is skipped, logged and counted; the replay goes on.
+/// Publishes the frames of a camera, video file or stream (`--camera`), or of a dataset
+/// (`--dataset`), on `<namespace>/frame/rgb` (RGB8), in order, with frame id, capture stamp,
+/// position, odometry and ground-truth place class (when known). A frame that cannot be read
+/// is skipped, logged and counted; the replay goes on. A camera or stream that stops giving
+/// frames is reopened with back-off, each loss and reopening logged and counted.
 #[derive(Parser, Debug)]
 #[command(version)]
-struct Args {
+pub(crate) struct Args {
     #[command(flatten)]
     service: ServiceArgs,
     /// The dataset: `nordland:<folder>[,spacing_m=<m>]`, `robotcar:<session>[,<class list>]`,
     /// `folder:<folder>[,<poses.csv>]`, or a folder whose layout is detected.
+    #[arg(long, required_unless_present = "camera", conflicts_with = "camera")]
+    dataset: Option<String>,
+    /// A camera, video or stream instead of a dataset: a V4L2 device (`/dev/video0`), a video
+    /// file (`drive.mp4`, `.avi`, `.mkv`: read with FFmpeg), a stream (`rtsp://…`,
+    /// `http://…`) or a GStreamer pipeline ending in appsink (`gst:videotestsrc ! appsink`).
+    /// Frames are stamped when grabbed. A file's end ends the run; a camera or stream that
+    /// stops is reopened.
     #[arg(long)]
-    dataset: String,
+    camera: Option<String>,
+    /// The size asked of a V4L2 device, WxH (the size it gives is logged and used).
+    #[arg(long, value_parser = gcnloc_shared::attributes::parse_wxh, requires = "camera")]
+    camera_size: Option<(u32, u32)>,
+    /// The frame rate asked of a V4L2 device (the rate it gives is logged).
+    #[arg(long, requires = "camera")]
+    camera_fps: Option<f64>,
+    /// Seconds a camera or stream may take to open or to give a frame before it counts as
+    /// not there (at start: exit 2) or lost (during the run: reopened).
+    #[arg(long, default_value_t = 3.0, requires = "camera")]
+    camera_timeout: f64,
+    /// The camera's ground truth, by frame number: a CSV of `frame,latitude,longitude`, or a
+    /// dataset whose n-th frame the camera's frame n is (a video made from its frames).
+    /// Without it frames go out with no position and no class.
+    #[arg(long, requires = "camera")]
+    truth: Option<String>,
     /// The map traversal whose place classes the ground truth uses (the dataset a map
     /// bundle was built from). Without it the dataset is its own map. Frames in places the
     /// map lacks go out with no class.
@@ -32,10 +59,11 @@ struct Args {
     map: Option<String>,
     #[command(flatten)]
     ground_truth: GroundTruthArgs,
-    /// Frames per second, like a camera. Without it, frames go out as fast as the slowest
-    /// reader takes them.
-    #[arg(long)]
-    rate: Option<f64>,
+    /// Frames per second, like a camera, or `native`: a video file at its own rate. Without
+    /// it, a dataset or a file goes out as fast as the slowest reader takes frames (a camera
+    /// or stream always at its own rate).
+    #[arg(long, value_parser = parse_rate)]
+    rate: Option<Rate>,
     /// First frame to replay (position in the dataset's order, from 0).
     #[arg(long, default_value_t = 0)]
     start: usize,
@@ -60,6 +88,25 @@ struct Args {
     stereo: bool,
 }
 
+/// `--rate`: frames per second, or a video file's own rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Rate {
+    Hz(f64),
+    Native,
+}
+
+fn parse_rate(s: &str) -> Result<Rate, String> {
+    match s {
+        "native" => Ok(Rate::Native),
+        _ => match s.parse::<f64>() {
+            Ok(r) if r.is_finite() && r > 0.0 => Ok(Rate::Hz(r)),
+            _ => Err(format!(
+                "{s:?}: a positive number of frames per second, or native"
+            )),
+        },
+    }
+}
+
 fn main() -> ExitCode {
     exit_with("gcnloc-source", run(Args::parse()))
 }
@@ -70,15 +117,20 @@ fn run(args: Args) -> Result<(), Failure> {
             "the source runs as one instance (it numbers the frames)",
         ));
     }
-    if let Some(r) = args.rate {
-        if !(r.is_finite() && r > 0.0) {
-            return Err(Failure::bad_input(format!(
-                "--rate must be a positive number, not {r}"
-            )));
-        }
-    }
+    let dataset = match (&args.dataset, &args.camera) {
+        (_, Some(camera)) => return live::run(&args, camera),
+        (Some(dataset), None) => dataset,
+        (None, None) => unreachable!("clap requires --dataset or --camera"),
+    };
+    let rate = match args.rate {
+        Some(Rate::Native) => return Err(Failure::bad_input(
+            "--rate native is a video file's own rate; a dataset's is given in frames per second",
+        )),
+        Some(Rate::Hz(r)) => Some(r),
+        None => None,
+    };
     let settings = args.ground_truth.class_settings();
-    let data = Traversal::open(&args.dataset, &settings).map_err(Failure::bad_input)?;
+    let data = Traversal::open(dataset, &settings).map_err(Failure::bad_input)?;
     let classes = match &args.map {
         Some(spec) => Traversal::open(spec, &settings)
             .map_err(Failure::bad_input)?
@@ -94,7 +146,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let frames = reader.frames();
     let replay = Replay::new(frames.len(), args.start, args.end, args.looping)
         .map_err(Failure::bad_input)?;
-    let backpressure = args.service.backpressure.unwrap_or(match args.rate {
+    let backpressure = args.service.backpressure.unwrap_or(match rate {
         Some(_) => Backpressure::Discard,
         None => Backpressure::Block,
     });
@@ -133,7 +185,7 @@ fn run(args: Args) -> Result<(), Failure> {
         reader.describe(),
         frames.len(),
         classes.len(),
-        match args.rate {
+        match rate {
             Some(r) => format!("{r} frames/s, {backpressure:?}"),
             None => "as fast as readers allow".into(),
         }
@@ -141,7 +193,7 @@ fn run(args: Args) -> Result<(), Failure> {
     rt.ready()?;
 
     let total = replay.total().unwrap_or(0);
-    let mut pacer = Pacer::new(period(args.rate));
+    let mut pacer = Pacer::new(period(rate));
     let (indices, mut done) = match args.resume_after {
         Some(after) => {
             let (rest, done) = replay.resume_after(after);
@@ -190,7 +242,7 @@ fn run(args: Args) -> Result<(), Failure> {
 }
 
 /// Waits for the pacer, in slices short enough to notice a stop request. False when stopping.
-fn sleep_until_due(pacer: &mut Pacer, rt: &ServiceRuntime) -> bool {
+pub(crate) fn sleep_until_due(pacer: &mut Pacer, rt: &ServiceRuntime) -> bool {
     loop {
         if !rt.keep_running() {
             return false;

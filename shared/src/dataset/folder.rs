@@ -93,8 +93,12 @@ impl ImageFolder {
     }
 }
 
-/// Parses `name,latitude,longitude` lines into positions by file name.
-fn parse_poses(path: &Path, text: &str) -> Result<HashMap<String, LatLon>, DatasetError> {
+/// Parses `name,latitude,longitude` lines into positions by name (a file name, or for a
+/// [`super::FrameTable`] a frame number).
+pub(crate) fn parse_poses(
+    path: &Path,
+    text: &str,
+) -> Result<HashMap<String, LatLon>, DatasetError> {
     let mut out = HashMap::new();
     for (n, line) in text.lines().enumerate() {
         let line = line.trim();

@@ -23,12 +23,14 @@ mod folder;
 mod image;
 mod nordland;
 mod robotcar;
+mod table;
 
 pub use self::bayer::demosaic_gbrg;
 pub use self::image::{decode_all, read_rgb, Crop, ImageError, PendingImage};
 pub use folder::ImageFolder;
 pub use nordland::{nordland_number, Nordland, NORDLAND_SPACING_M};
 pub use robotcar::{parse_class_list, parse_ins, parse_stereo_timestamps, InsTrack, RobotCar};
+pub use table::FrameTable;
 
 use crate::geo::{distance_m, LatLon};
 use std::path::{Path, PathBuf};

@@ -1,0 +1,311 @@
+//! The source's camera loop (`--camera`): grab, stamp, convert into a loaned sample, send;
+//! a file's end ends the run, a live source's is a loss, reopened with back-off.
+
+use crate::{sleep_until_due, Args, Rate};
+use gcnloc_shared::dataflow::{self, Policy};
+use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState};
+use gcnloc_shared::runtime::ServiceRuntime;
+use gcnloc_shared::service::{Failure, FrameError};
+use gcnloc_shared::transport::{Backpressure, FrameOutput};
+use gcnloc_source::camera::{Ask, Backoff, Camera, CameraSpec, Grabbed};
+use gcnloc_source::truth::{CameraTruth, Known};
+use gcnloc_source::{period, Pacer};
+use std::time::{Duration, Instant};
+
+/// The first wait before reopening a lost camera, and the longest.
+const REOPEN_FIRST: Duration = Duration::from_millis(100);
+const REOPEN_MOST: Duration = Duration::from_secs(5);
+
+pub(crate) fn run(args: &Args, camera: &str) -> Result<(), Failure> {
+    let spec = CameraSpec::parse(camera).map_err(Failure::bad_input)?;
+    refuse_dataset_options(args)?;
+    if !(args.camera_timeout.is_finite() && args.camera_timeout > 0.0) {
+        return Err(Failure::bad_input(format!(
+            "--camera-timeout must be a positive number of seconds, not {}",
+            args.camera_timeout
+        )));
+    }
+    if args.map.is_some() && args.truth.is_none() {
+        return Err(Failure::bad_input(
+            "--map labels the camera's frames with a map's classes: it needs --truth",
+        ));
+    }
+    let truth = args
+        .truth
+        .as_deref()
+        .map(|t| CameraTruth::open(t, args.map.as_deref(), &args.ground_truth))
+        .transpose()
+        .map_err(Failure::bad_input)?;
+    // A camera or stream gives frames at its own pace and cannot wait for a reader: a slow
+    // reader loses frames (counted). A file can wait, and does unless it is paced.
+    let paced = spec.is_live() || args.rate.is_some();
+    let backpressure = args.service.backpressure.unwrap_or(match paced {
+        true => Backpressure::Discard,
+        false => Backpressure::Block,
+    });
+    let policy = match backpressure {
+        Backpressure::Block => Policy::Block,
+        Backpressure::Discard => Policy::Lossy,
+    };
+    let ports = dataflow::source(false, policy);
+    if args.service.declared(&ports) {
+        return Ok(());
+    }
+    let ask = Ask {
+        size: args.camera_size,
+        fps: args.camera_fps,
+        timeout: Duration::from_secs_f64(args.camera_timeout),
+    };
+    eprintln!(
+        "gcnloc-source: OpenCV's video backends: {}",
+        gcnloc_source::camera::backends()
+    );
+    let mut cam = Camera::open(&spec, &ask).map_err(Failure::bad_input)?;
+    let rate_hz = match args.rate {
+        Some(Rate::Hz(r)) => Some(r),
+        Some(Rate::Native) if spec.is_live() => None,
+        Some(Rate::Native) => Some(cam.fps.ok_or_else(|| {
+            Failure::bad_input(format!(
+                "--rate native: {spec} does not say its frame rate; give one in frames per second"
+            ))
+        })?),
+        None => None,
+    };
+    eprintln!(
+        "gcnloc-source: {spec} ({}, OpenCV {}): {}, {}",
+        spec.kind().name(),
+        cam.backend,
+        gave(&cam, &ask),
+        match (rate_hz, spec.is_live()) {
+            (Some(r), _) => format!("{r} frames/s, {backpressure:?}"),
+            (None, true) => format!("at its own rate, {backpressure:?}"),
+            (None, false) => "as fast as readers allow".into(),
+        }
+    );
+    match &truth {
+        Some(t) => eprintln!("gcnloc-source: ground truth {}", t.describe()),
+        None => eprintln!(
+            "gcnloc-source: no ground truth (--truth): frames go out with no position and no class"
+        ),
+    }
+    let mut rt = ServiceRuntime::start("source", args.service.instance, &args.service.namespace)?;
+    let output = rt.frame_output(ports.output_topics()[0], cam.rgb_bytes(), backpressure)?;
+    rt.ready()?;
+
+    // Frame n of the file or stream (the truth's key, the header's dataset index).
+    let mut number = 0u64;
+    if let Some(after) = args.resume_after {
+        number = after as u64 + 1;
+        if spec.is_live() {
+            eprintln!(
+                "gcnloc-source: restarted on a live {}: going on with frame id {}",
+                spec.kind().name(),
+                args.first_id
+            );
+        } else {
+            cam.seek(number).map_err(Failure::fatal)?;
+            eprintln!(
+                "gcnloc-source: resuming after frame {after} of {spec} with frame id {}",
+                args.first_id
+            );
+        }
+    }
+    let total = match (spec.is_live() || args.looping, cam.frame_count()) {
+        (false, Some(n)) => n,
+        _ => 0,
+    };
+    let mut pacer = Pacer::new(period(rate_hz));
+    let mut reopened = 0u32;
+    loop {
+        if !sleep_until_due(&mut pacer, &rt) {
+            break;
+        }
+        let grabbed = cam.grab().map_err(Failure::fatal)?;
+        let Some(grabbed) = grabbed else {
+            if !spec.is_live() {
+                if args.looping && number > 0 {
+                    cam.seek_start().map_err(Failure::fatal)?;
+                    number = 0;
+                    continue;
+                }
+                break;
+            }
+            let Some(again) = reopen(&spec, &ask, &mut rt, &mut reopened, number)? else {
+                break;
+            };
+            cam = again;
+            continue;
+        };
+        let started = Instant::now();
+        let frame_id = args.first_id + output.published();
+        let known = truth.as_ref().map_or(Known::NOTHING, |t| t.get(number));
+        match publish(&output, &cam, grabbed, known, number, frame_id) {
+            Ok(()) => {
+                pacer.sent(Instant::now());
+                rt.processed(started, frame_id);
+                rt.published(frame_id);
+            }
+            Err(e) => {
+                eprintln!("gcnloc-source: skipping frame {number} of {spec}: {e}");
+                rt.skipped();
+            }
+        }
+        number += 1;
+        rt.set_progress(number, total);
+        rt.tick(&[])?;
+    }
+    let state = if rt.keep_running() {
+        ServiceState::Finished
+    } else {
+        ServiceState::Stopping
+    };
+    if pacer.late() > 0 {
+        eprintln!(
+            "gcnloc-source: {} frames were late by more than a period (grabbing them was slower than the rate)",
+            pacer.late()
+        );
+    }
+    if reopened > 0 {
+        eprintln!("gcnloc-source: {spec} was lost and reopened {reopened} times");
+    }
+    rt.finish(state, &[])?;
+    Ok(())
+}
+
+/// The options that only mean something for a dataset, refused with a camera.
+fn refuse_dataset_options(args: &Args) -> Result<(), Failure> {
+    let given = [
+        ("--stereo", args.stereo),
+        ("--start", args.start != 0),
+        ("--end", args.end.is_some()),
+    ];
+    match given.iter().find(|(_, on)| *on) {
+        Some((name, _)) => Err(Failure::bad_input(format!(
+            "{name} is an option of a dataset replay, not of --camera"
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// "W×H at F frames/s (asked …)": what the device or file actually gives.
+fn gave(cam: &Camera, ask: &Ask) -> String {
+    let fps = cam
+        .fps
+        .map_or("an unknown rate".into(), |f| format!("{f:.3} frames/s"));
+    let asked: Vec<String> = ask
+        .size
+        .map(|(w, h)| format!("{w}×{h}"))
+        .into_iter()
+        .chain(ask.fps.map(|f| format!("{f} frames/s")))
+        .collect();
+    let asked = match asked.is_empty() {
+        true => String::new(),
+        false => format!(" (asked {})", asked.join(" at ")),
+    };
+    format!("{}×{} at {fps}{asked}", cam.width, cam.height)
+}
+
+/// Reopens a lost live source, waiting longer after each failed try, until it gives a frame
+/// again or the service is asked to stop (`None`). Each loss and reopening is logged and
+/// counted (`reopened`, in the service's stats).
+fn reopen(
+    spec: &CameraSpec,
+    ask: &Ask,
+    rt: &mut ServiceRuntime,
+    reopened: &mut u32,
+    number: u64,
+) -> Result<Option<Camera>, Failure> {
+    let lost_at = Instant::now();
+    eprintln!(
+        "gcnloc-source: camera lost at {} (after frame {number} of {spec}); reopening",
+        utc_now()
+    );
+    let mut backoff = Backoff::new(REOPEN_FIRST, REOPEN_MOST);
+    let mut tries = 0u32;
+    loop {
+        let until = Instant::now() + backoff.next_wait();
+        while Instant::now() < until {
+            if !rt.keep_running() {
+                return Ok(None);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+            rt.tick(&[])?;
+        }
+        tries += 1;
+        match Camera::open(spec, ask) {
+            Ok(cam) => {
+                *reopened += 1;
+                rt.set_reopened(*reopened);
+                eprintln!(
+                    "gcnloc-source: camera lost at frame {number}, reopened after {:.1} s ({tries} tries): {}×{}",
+                    lost_at.elapsed().as_secs_f64(),
+                    cam.width,
+                    cam.height
+                );
+                return Ok(Some(cam));
+            }
+            // Said once, then every tenth try: a camera that stays away is not a log flood.
+            Err(e) if tries == 1 || tries % 10 == 0 => {
+                eprintln!("gcnloc-source: reopening, try {tries}: {e}")
+            }
+            Err(_) => {}
+        }
+    }
+}
+
+/// Now in UTC, `YYYY-MM-DDTHH:MM:SS.mmmZ`.
+fn utc_now() -> String {
+    let ns = gcnloc_shared::time::now_ns();
+    let (secs, ms) = (ns / 1_000_000_000, (ns / 1_000_000) % 1000);
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{ms:03}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+/// Converts the grabbed frame into a loaned sample and sends it.
+fn publish(
+    output: &FrameOutput,
+    cam: &Camera,
+    grabbed: Grabbed,
+    known: Known,
+    number: u64,
+    frame_id: u64,
+) -> Result<(), FrameError> {
+    let header = FrameHeader {
+        frame_id,
+        stamp_ns: grabbed.stamp_ns,
+        dataset_index: number,
+        latitude: known.position.map_or(f64::NAN, |p| p.latitude),
+        longitude: known.position.map_or(f64::NAN, |p| p.longitude),
+        odometry_m: known.odometry_m,
+        class_id: known.class_id,
+        width: cam.width,
+        height: cam.height,
+        pixel_format: PixelFormat::Rgb8 as u32,
+        attribute: Attribute::Rgb as u32,
+        id_stride: 1,
+        producer_id: 0,
+        feature: 0,
+        publisher_pid: 0,
+        flags: 0,
+    };
+    let mut loan = output.loan_overwrite(header)?;
+    // On an error the loan is dropped unsent: readers never see a half-written frame.
+    cam.write_rgb(loan.pixels_mut())?;
+    loan.send()?;
+    Ok(())
+}
