@@ -85,6 +85,16 @@ fn the_protocol_page_says_what_the_code_does() {
         flat.contains(&format!("Payload, {} bytes", p["localization"]["size"])),
         "the localization size"
     );
+    let pose = &p["pose"];
+    assert!(
+        flat.contains(&format!("Payload, {} bytes, little endian", pose["size"])),
+        "the pose size"
+    );
+    assert_eq!(
+        table_fields(section(&doc, "## `pose`")),
+        names(pose),
+        "pose fields"
+    );
     assert!(
         doc.contains(&format!(
             "| {}.. | N × F f32 node features",

@@ -11,7 +11,7 @@
 docs/clients.md in the gcnloc repository is the guide."""
 
 from . import decode
-from .decode import Graph, Localization, PayloadError, Stats
+from .decode import Graph, Localization, PayloadError, Pose, Stats
 from .pipeline import LOSSY_READER, Args, Input, Output, Pipeline, Received, release_namespace
 from .protocol import (
     ATTRIBUTE_NAMES, ATTRIBUTES, BYTES, CLASS_ID8, DISTANCE, EXIT_BAD_INPUT, F32, FINISHED,

@@ -12,7 +12,8 @@ import numpy as np
 
 from .protocol import (
     ATTRIBUTE_NAMES, BYTES, CLASS_ID8, F32, GRAPH_KINDS, GRAPH_PREFIX, GRAY8, LOCALIZATION,
-    NEAREST_IMAGES, NO_CLASS, RGB8, STATE_NAMES, StatsMessage, UNKNOWN,
+    NEAREST_IMAGES, NO_CLASS, POSE, POSE_POSITIONED, POSE_UNKNOWN, RGB8, STATE_NAMES,
+    StatsMessage, UNKNOWN,
 )
 
 
@@ -141,6 +142,44 @@ def localization(header, payload):
 
 
 @dataclass
+class Pose:
+    """A localization as a position (`pose`): metres east (x) and north (y) of the map's first
+    frame, the route's heading there (radians counter-clockwise from east), the covariance
+    over (x, y, heading) as a 3×3 array, latitude/longitude (NaN when the map has none; then
+    x is the distance along the route and `positioned` is False)."""
+
+    last_frame_id: int
+    place: int
+    probability: float
+    unknown: bool
+    positioned: bool
+    x_m: float
+    y_m: float
+    heading_rad: float
+    covariance: object  # numpy (3, 3)
+    latitude: float
+    longitude: float
+    route_m: float  # the place's distance along the route
+    capture_ns: int
+    model_id: int = 0
+
+
+def pose(header, payload):
+    """A `pose` payload (`POSE`, 152 bytes)."""
+    buf = memoryview(payload).cast("B")
+    if len(buf) != POSE.itemsize:
+        raise PayloadError(f"pose {header.frame_id}: {len(buf)} bytes, not {POSE.itemsize}")
+    m = np.frombuffer(buf, dtype=POSE, count=1)[0]
+    flags = int(m["flags"])
+    cov = np.array([float(m[f"cov_{r}{c}"]) for r in "xyh" for c in "xyh"]).reshape(3, 3)
+    return Pose(int(m["last_frame_id"]), int(m["class"]), float(m["probability"]),
+                bool(flags & POSE_UNKNOWN), bool(flags & POSE_POSITIONED), float(m["x_m"]),
+                float(m["y_m"]), float(m["heading_rad"]), cov, float(m["latitude"]),
+                float(m["longitude"]), float(m["route_m"]), int(m["capture_ns"]),
+                header.producer_id)
+
+
+@dataclass
 class Stats:
     """A service's stats report (`stats`)."""
 
@@ -176,7 +215,8 @@ def stats(payload):
 
 def decode(topic, header, payload):
     """The payload of `topic` decoded by its kind: `frame/*` → pixels, `rank/*` → vector,
-    `images/*` → image list, `graph` → Graph, `localization` → Localization, `stats` →
+    `images/*` → image list, `graph` → Graph, `localization` → Localization, `pose` → Pose,
+    `stats` →
     Stats (`header` None)."""
     if topic == "stats":
         return stats(payload)
@@ -190,6 +230,8 @@ def decode(topic, header, payload):
         return graph(header, payload)
     if topic == "localization":
         return localization(header, payload)
+    if topic == "pose":
+        return pose(header, payload)
     raise PayloadError(f"unknown topic {topic!r} (gcnloc protocol --json lists them)")
 
 
@@ -199,4 +241,4 @@ def attribute_name(header):
 
 
 __all__ = ["PayloadError", "frame", "vector", "image_list", "Graph", "graph", "Localization",
-           "localization", "Stats", "stats", "decode", "attribute_name", "NO_CLASS"]
+           "localization", "Pose", "pose", "Stats", "stats", "decode", "attribute_name", "NO_CLASS"]

@@ -125,6 +125,16 @@ LOCALIZATION = np.dtype(
     + [("capture_ns", "<u8"), ("joined_ns", "<u8"), ("graph_published_ns", "<u8"),
        ("graph_received_ns", "<u8"), ("published_ns", "<u8"), ("flags", "<u4")]
 )
+POSE = np.dtype(
+    [("last_frame_id", "<u8"), ("class", "<u4"), ("probability", "<f4"), ("flags", "<u4"),
+     ("_pad", "<u4"), ("x_m", "<f8"), ("y_m", "<f8"), ("heading_rad", "<f8")]
+    + [(f"cov_{r}{c}", "<f8") for r in "xyh" for c in "xyh"]
+    + [("latitude", "<f8"), ("longitude", "<f8"), ("route_m", "<f8"), ("capture_ns", "<u8")]
+)
+# Bits of a pose's flags: the student abstains; x, y, heading and latitude/longitude are a
+# position (else x is the distance along the route).
+POSE_UNKNOWN = 1
+POSE_POSITIONED = 2
 
 _CTYPE_NAMES = {
     ctypes.c_uint8: "u8", ctypes.c_uint32: "u32", ctypes.c_uint64: "u64",
@@ -171,6 +181,7 @@ def check_protocol(p):
          STATS_TYPE),
         ("graph_prefix", GRAPH_PREFIX.itemsize, _dtype_fields(GRAPH_PREFIX), None),
         ("localization", LOCALIZATION.itemsize, _dtype_fields(LOCALIZATION), None),
+        ("pose", POSE.itemsize, _dtype_fields(POSE), None),
     ):
         layout = p[key]
         if type_name is not None and layout["type_name"] != type_name:

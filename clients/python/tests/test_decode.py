@@ -74,6 +74,17 @@ def check(sample):
         assert got.stamps_ns == value["stamps_ns"]
         assert got.unknown == value["unknown"]
         assert got.truth == h.class_id and got.model_id == h.producer_id
+    elif topic == "pose":
+        assert (got.last_frame_id, got.place) == (value["last_frame_id"], value["class"])
+        assert (got.probability, got.unknown, got.positioned) == (
+            value["probability"], value["unknown"], value["positioned"])
+        assert (got.x_m, got.y_m, got.heading_rad) == (
+            value["x_m"], value["y_m"], value["heading_rad"])
+        assert got.covariance.ravel().tolist() == value["covariance"]
+        assert got.latitude == value["latitude"] and math.isnan(got.longitude)
+        assert value["longitude"] is None
+        assert (got.route_m, got.capture_ns) == (value["route_m"], value["capture_ns"])
+        assert got.model_id == h.producer_id
     else:
         raise AssertionError(f"a sample of topic {topic} the test does not know")
 
@@ -81,7 +92,7 @@ def check(sample):
 def test_every_kind_of_message_is_in_the_samples():
     topics = {s["topic"] for s in committed()}
     assert {"frame/rgb", "frame/canny", "frame/segment-ids", "rank/rgb", "images/canny",
-            "graph", "localization", "stats"} <= topics
+            "graph", "localization", "pose", "stats"} <= topics
 
 
 @pytest.mark.parametrize("sample", committed(), ids=lambda s: s["topic"])
@@ -104,7 +115,7 @@ def test_a_frame_view_is_over_the_payload_not_a_copy():
 
 
 @pytest.mark.parametrize("topic", ["frame/rgb", "rank/rgb", "images/canny", "graph",
-                                   "localization", "stats"])
+                                   "localization", "pose", "stats"])
 def test_a_payload_of_the_wrong_size_is_refused_naming_it(topic):
     s = next(s for s in committed() if s["topic"] == topic)
     payload = bytes.fromhex(s["payload_hex"])[:-4]

@@ -8,12 +8,18 @@
 //! - rank vectors and image lists (`rank/*`, `images/*`): `gcnloc.Vector`, the header and the
 //!   values;
 //! - `localization`: `gcnloc.Localization`, the header and the decoded answer;
+//! - `pose`: Foxglove's `foxglove.PoseInFrame` (position and heading as a quaternion about
+//!   z, in the frame `map`: the map's local east-north frame) with the header and the whole
+//!   pose as `gcnloc_header` and `gcnloc_pose`, and on a second channel, `pose/fix`,
+//!   Foxglove's `foxglove.LocationFix` (latitude, longitude and the covariance in east-north-up
+//!   metres; none when the map has no positions) for the Map panel;
 //! - `graph`: `gcnloc.Graph`, the header and the payload in base64 (layout in
 //!   docs/protocol.md).
 
 use base64::Engine as _;
 use gcnloc_shared::graph::Localization;
 use gcnloc_shared::messages::{FrameHeader, PixelFormat};
+use gcnloc_shared::pose::{Pose, PoseEstimate};
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::transport::Frame;
 use serde_json::{json, Value};
@@ -22,6 +28,8 @@ use serde_json::{json, Value};
 pub fn schema(kind: &str) -> Value {
     let header =
         json!({"type": "object", "description": "the gcnloc FrameHeader (docs/protocol.md)"});
+    let time = json!({"type": "object", "properties": {
+        "sec": {"type": "integer"}, "nsec": {"type": "integer"}}});
     match kind {
         "foxglove.RawImage" => json!({
             "title": "foxglove.RawImage",
@@ -49,10 +57,101 @@ pub fn schema(kind: &str) -> Value {
                 "top5": {"type": "array"}, "unknown": {"type": "boolean"},
                 "stamps_ns": {"type": "array", "items": {"type": "integer"}}}
         }),
+        "foxglove.PoseInFrame" => {
+            let xyz = json!({"type": "object", "properties": {
+                "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}});
+            json!({
+                "title": "foxglove.PoseInFrame", "type": "object",
+                "properties": {
+                    "timestamp": time,
+                    "frame_id": {"type": "string"},
+                    "pose": {"type": "object", "properties": {
+                        "position": xyz,
+                        "orientation": {"type": "object", "properties": {
+                            "x": {"type": "number"}, "y": {"type": "number"},
+                            "z": {"type": "number"}, "w": {"type": "number"}}}}},
+                    "gcnloc_header": header,
+                    "gcnloc_pose": {"type": "object", "description":
+                        "the gcnloc pose (docs/protocol.md): class, probability, unknown, positioned, heading_rad, covariance (x, y, heading; row-major), latitude, longitude, route_m, capture_ns"},
+                }
+            })
+        }
+        "foxglove.LocationFix" => json!({
+            "title": "foxglove.LocationFix", "type": "object",
+            "properties": {
+                "timestamp": time,
+                "frame_id": {"type": "string"},
+                "latitude": {"type": "number"},
+                "longitude": {"type": "number"},
+                "altitude": {"type": "number"},
+                "position_covariance": {"type": "array", "items": {"type": "number"},
+                    "minItems": 9, "maxItems": 9},
+                "position_covariance_type": {"type": "integer"},
+            }
+        }),
         _ => json!({
             "title": kind, "type": "object",
             "properties": {"header": header, "payload": {"type": "string", "contentEncoding": "base64"}}
         }),
+    }
+}
+
+/// The frame of a pose's x and y: the map's local east-north frame.
+pub const MAP_FRAME: &str = "map";
+/// The channel of a pose's latitude and longitude, beside `pose`.
+pub const FIX_CHANNEL: &str = "pose/fix";
+
+/// The channels a topic is shown and recorded on, with their message kinds: one per topic,
+/// but `pose`, which also has [`FIX_CHANNEL`] for Foxglove's Map panel.
+pub fn channels(topic: Topic) -> Vec<(String, &'static str)> {
+    let mut out = vec![(topic.name(), schema_of(topic))];
+    if topic == Topic::Pose {
+        out.push((FIX_CHANNEL.to_string(), "foxglove.LocationFix"));
+    }
+    out
+}
+
+/// One message as JSON on each of [`channels`] of its topic: `None` where it has nothing to
+/// say (the fix of a map without positions).
+pub fn messages(topic: Topic, frame: &Frame) -> Result<Vec<Option<Value>>, String> {
+    let first = message(topic, frame)?;
+    if topic != Topic::Pose {
+        return Ok(vec![Some(first)]);
+    }
+    let p = Pose::read(frame.pixels().map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
+    Ok(vec![Some(first), location_fix(frame.header(), &p.estimate)])
+}
+
+/// Foxglove's `LocationFix` of a pose, when it is a position: its covariance in east, north,
+/// up (the up axis unknown: a huge variance).
+fn location_fix(h: &FrameHeader, e: &PoseEstimate) -> Option<Value> {
+    if !e.positioned || !e.latitude.is_finite() || !e.longitude.is_finite() {
+        return None;
+    }
+    let c = &e.covariance;
+    let up = gcnloc_shared::pose::UNKNOWN_VARIANCE;
+    Some(json!({
+        "timestamp": stamp(h.stamp_ns),
+        "frame_id": MAP_FRAME,
+        "latitude": e.latitude,
+        "longitude": e.longitude,
+        "altitude": 0.0,
+        "position_covariance": [c[0], c[1], 0.0, c[3], c[4], 0.0, 0.0, 0.0, up],
+        // Foxglove's (and ROS's NavSatFix's) COVARIANCE_TYPE_APPROXIMATED.
+        "position_covariance_type": 1,
+    }))
+}
+
+fn stamp(ns: u64) -> Value {
+    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+}
+
+/// A finite number, or JSON's null (NaN has no JSON).
+fn num(v: f64) -> Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        Value::Null
     }
 }
 
@@ -61,13 +160,13 @@ pub fn schema_of(topic: Topic) -> &'static str {
     match topic {
         Topic::Rank(_) | Topic::RankBox(_) | Topic::Images(_) => "gcnloc.Vector",
         Topic::Localization => "gcnloc.Localization",
+        Topic::Pose => "foxglove.PoseInFrame",
         Topic::Graph => "gcnloc.Graph",
         _ => "foxglove.RawImage",
     }
 }
 
 fn header_json(h: &FrameHeader) -> Value {
-    let num = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
     json!({
         "frame_id": h.frame_id, "stamp_ns": h.stamp_ns, "dataset_index": h.dataset_index,
         "latitude": num(h.latitude), "longitude": num(h.longitude), "odometry_m": num(h.odometry_m),
@@ -96,7 +195,7 @@ pub fn message(topic: Topic, frame: &Frame) -> Result<Value, String> {
         "foxglove.RawImage" => {
             let (encoding, bpp) = image_encoding(h)?;
             json!({
-                "timestamp": {"sec": h.stamp_ns / 1_000_000_000, "nsec": h.stamp_ns % 1_000_000_000},
+                "timestamp": stamp(h.stamp_ns),
                 "frame_id": topic.name(),
                 "width": h.width, "height": h.height, "encoding": encoding,
                 "step": h.width * bpp, "data": b64.encode(px),
@@ -112,6 +211,26 @@ pub fn message(topic: Topic, frame: &Frame) -> Result<Value, String> {
             json!({"header": header_json(h), "last_frame_id": l.last_frame_id, "class": l.class,
                 "probability": l.probability, "top5": l.top5, "unknown": l.unknown,
                 "stamps_ns": l.stamps_ns})
+        }
+        "foxglove.PoseInFrame" => {
+            let p = Pose::read(px).map_err(|e| e.to_string())?;
+            let e = &p.estimate;
+            // The heading as a rotation about z (up): (0, 0, sin h/2, cos h/2).
+            let (s, c) = (e.heading_rad / 2.0).sin_cos();
+            json!({
+                "timestamp": stamp(h.stamp_ns),
+                "frame_id": MAP_FRAME,
+                "pose": {"position": {"x": num(e.x_m), "y": num(e.y_m), "z": 0.0},
+                    "orientation": {"x": 0.0, "y": 0.0, "z": num(s), "w": num(c)}},
+                "gcnloc_header": header_json(h),
+                "gcnloc_pose": {"last_frame_id": p.last_frame_id, "class": p.class,
+                    "probability": p.probability, "unknown": p.unknown,
+                    "positioned": e.positioned, "x_m": num(e.x_m), "y_m": num(e.y_m),
+                    "heading_rad": num(e.heading_rad),
+                    "covariance": e.covariance.map(num), "latitude": num(e.latitude),
+                    "longitude": num(e.longitude), "route_m": num(e.route_m),
+                    "capture_ns": p.stamp_ns},
+            })
         }
         _ => json!({"header": header_json(h), "payload": b64.encode(px)}),
     })
@@ -187,6 +306,39 @@ pub fn decode(topic: Topic, v: &Value) -> Result<(FrameHeader, Vec<u8>), String>
             };
             let mut out = Vec::new();
             l.write(&mut out);
+            out
+        }
+        Topic::Pose => {
+            let p = &v["gcnloc_pose"];
+            // null is NaN (what JSON cannot hold).
+            let f = |k: &str| p[k].as_f64().unwrap_or(f64::NAN);
+            let covariance: [f64; 9] = p["covariance"]
+                .as_array()
+                .ok_or("no covariance")?
+                .iter()
+                .map(|c| c.as_f64().unwrap_or(f64::NAN))
+                .collect::<Vec<_>>()
+                .try_into()
+                .map_err(|_| "the covariance is not 9 values")?;
+            let pose = Pose {
+                last_frame_id: p["last_frame_id"].as_u64().ok_or("no last_frame_id")?,
+                class: p["class"].as_u64().ok_or("no class")? as u32,
+                probability: p["probability"].as_f64().ok_or("no probability")? as f32,
+                unknown: p["unknown"].as_bool().ok_or("no unknown flag")?,
+                estimate: PoseEstimate {
+                    positioned: p["positioned"].as_bool().ok_or("no positioned flag")?,
+                    x_m: f("x_m"),
+                    y_m: f("y_m"),
+                    heading_rad: f("heading_rad"),
+                    covariance,
+                    latitude: f("latitude"),
+                    longitude: f("longitude"),
+                    route_m: f("route_m"),
+                },
+                stamp_ns: p["capture_ns"].as_u64().ok_or("no capture_ns")?,
+            };
+            let mut out = Vec::new();
+            pose.write(&mut out);
             out
         }
         _ => {

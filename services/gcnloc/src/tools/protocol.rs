@@ -14,6 +14,7 @@ pub fn summary(p: &Protocol) -> String {
         &p.stats_message,
         &p.graph_prefix,
         &p.localization,
+        &p.pose,
     ] {
         out += &format!(
             "{:<40} {:>4} bytes, {} fields\n",
@@ -207,6 +208,44 @@ pub fn samples() -> serde_json::Value {
             "last_frame_id": answer.last_frame_id, "class": answer.class,
             "probability": answer.probability, "top": answer.top5,
             "stamps_ns": answer.stamps_ns, "unknown": answer.unknown,
+        }),
+    ));
+
+    let pose = gcnloc_shared::pose::Pose {
+        last_frame_id: 41,
+        class: 3,
+        probability: 0.75,
+        unknown: true,
+        estimate: gcnloc_shared::pose::PoseEstimate {
+            positioned: true,
+            x_m: 125.5,
+            y_m: -40.25,
+            heading_rad: 0.5,
+            covariance: [12.0, 1.5, 0.0, 1.5, 3.0, 0.0, 0.0, 0.0, 0.0125],
+            latitude: 63.251,
+            longitude: f64::NAN,
+            route_m: 131.0,
+        },
+        stamp_ns: camera.stamp_ns,
+    };
+    pose.write(&mut payload);
+    let pose_header = FrameHeader {
+        producer_id: 0x5611_9388,
+        ..graph
+    }
+    .with_bytes(payload.len());
+    let e = &pose.estimate;
+    out.push(sample(
+        "pose",
+        &pose_header,
+        &payload,
+        json!({
+            "last_frame_id": pose.last_frame_id, "class": pose.class,
+            "probability": pose.probability, "unknown": pose.unknown,
+            "positioned": e.positioned, "x_m": e.x_m, "y_m": e.y_m,
+            "heading_rad": e.heading_rad, "covariance": e.covariance,
+            "latitude": e.latitude, "longitude": null, "route_m": e.route_m,
+            "capture_ns": pose.stamp_ns,
         }),
     ));
 

@@ -17,7 +17,7 @@
 //!
 //! Log time is the capture stamp (`stamp_ns`), publish time when the recorder received it.
 
-use super::foxglove::{image_encoding, message, schema, schema_of};
+use super::foxglove::{channels, image_encoding, messages, schema, schema_of};
 use super::raw_image;
 use gcnloc_shared::dataflow;
 
@@ -189,37 +189,44 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         .create(BufWriter::new(file))
         .map_err(|e| failed(&e))?;
     let mut rt = ServiceRuntime::start("record", a.service.instance, &a.service.namespace)?;
-    let mut inputs: Vec<(Topic, FrameInput, u16)> = Vec::new();
+    // Each input with its channels (one per topic; `pose` has its fix beside it).
+    let mut inputs: Vec<(Topic, FrameInput, Vec<u16>)> = Vec::new();
     let mut schemas: BTreeMap<&'static str, u16> = BTreeMap::new();
     for port in &ports.ports {
         let t = port.topic;
-        let kind = schema_of(t);
-        let binary = kind == raw_image::SCHEMA_NAME;
-        let schema_id = match schemas.get(kind) {
-            Some(&id) => id,
-            None => {
-                let id = match binary {
-                    true => {
-                        writer.add_schema(kind, raw_image::SCHEMA_ENCODING, &raw_image::schema())
+        let mut ids = Vec::new();
+        for (name, kind) in channels(t) {
+            let binary = kind == raw_image::SCHEMA_NAME;
+            let schema_id = match schemas.get(kind) {
+                Some(&id) => id,
+                None => {
+                    let id = match binary {
+                        true => writer.add_schema(
+                            kind,
+                            raw_image::SCHEMA_ENCODING,
+                            &raw_image::schema(),
+                        ),
+                        false => {
+                            let data = serde_json::to_vec(&schema(kind)).expect("plain data");
+                            writer.add_schema(kind, "jsonschema", &data)
+                        }
                     }
-                    false => {
-                        let data = serde_json::to_vec(&schema(kind)).expect("plain data");
-                        writer.add_schema(kind, "jsonschema", &data)
-                    }
+                    .map_err(|e| failed(&e))?;
+                    schemas.insert(kind, id);
+                    id
                 }
-                .map_err(|e| failed(&e))?;
-                schemas.insert(kind, id);
-                id
-            }
-        };
-        let encoding = match binary {
-            true => raw_image::MESSAGE_ENCODING,
-            false => "json",
-        };
-        let channel = writer
-            .add_channel(schema_id, &t.name(), encoding, &BTreeMap::new())
-            .map_err(|e| failed(&e))?;
-        inputs.push((t, rt.input(port)?, channel));
+            };
+            let encoding = match binary {
+                true => raw_image::MESSAGE_ENCODING,
+                false => "json",
+            };
+            ids.push(
+                writer
+                    .add_channel(schema_id, &name, encoding, &BTreeMap::new())
+                    .map_err(|e| failed(&e))?,
+            );
+        }
+        inputs.push((t, rt.input(port)?, ids));
     }
     eprintln!(
         "gcnloc record: {} topics of namespace {} into {}",
@@ -243,7 +250,7 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         // lost). An idle pass sleeps 1 ms below instead.
         let wait = Duration::ZERO;
         let mut idle = true;
-        for (topic, input, channel) in inputs.iter_mut() {
+        for (topic, input, ids) in inputs.iter_mut() {
             let Some(frame) = input.next(wait)? else {
                 continue;
             };
@@ -252,17 +259,20 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
             let h = *frame.header();
             match encode(*topic, &frame) {
                 Ok(data) => {
-                    let header = mcap::records::MessageHeader {
-                        channel_id: *channel,
-                        sequence,
-                        log_time: h.stamp_ns,
-                        publish_time: now_ns(),
-                    };
-                    if let Err(e) = writer.write_to_known_channel(&header, &data) {
-                        return Err(stop_on(writer, &out, &e, &mut rt, &inputs));
+                    for (&channel_id, data) in ids.iter().zip(data) {
+                        let Some(data) = data else { continue };
+                        let header = mcap::records::MessageHeader {
+                            channel_id,
+                            sequence,
+                            log_time: h.stamp_ns,
+                            publish_time: now_ns(),
+                        };
+                        if let Err(e) = writer.write_to_known_channel(&header, &data) {
+                            return Err(stop_on(writer, &out, &e, &mut rt, &inputs));
+                        }
+                        sequence = sequence.wrapping_add(1);
                     }
                     unflushed = true;
-                    sequence = sequence.wrapping_add(1);
                     rt.processed(started, h.frame_id);
                     rt.published(h.frame_id);
                 }
@@ -301,16 +311,29 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-/// One message as a recording holds it: an image as `foxglove.RawImage` in protobuf, the
-/// rest as JSON.
-fn encode(topic: Topic, frame: &gcnloc_shared::transport::Frame) -> Result<Vec<u8>, String> {
+/// One message as a recording holds it, on each of its topic's channels (`None`: nothing on
+/// that one): an image as `foxglove.RawImage` in protobuf, the rest as JSON.
+fn encode(
+    topic: Topic,
+    frame: &gcnloc_shared::transport::Frame,
+) -> Result<Vec<Option<Vec<u8>>>, String> {
     if schema_of(topic) != raw_image::SCHEMA_NAME {
-        return message(topic, frame).map(|v| serde_json::to_vec(&v).expect("plain data"));
+        let json = |v: serde_json::Value| serde_json::to_vec(&v).expect("plain data");
+        return Ok(messages(topic, frame)?
+            .into_iter()
+            .map(|v| v.map(json))
+            .collect());
     }
     let h = frame.header();
     let (encoding, bpp) = image_encoding(h)?;
     let pixels = frame.pixels().map_err(|e| e.to_string())?;
-    Ok(raw_image::encode(&topic.name(), h, encoding, bpp, pixels))
+    Ok(vec![Some(raw_image::encode(
+        &topic.name(),
+        h,
+        encoding,
+        bpp,
+        pixels,
+    ))])
 }
 
 /// A write failed: the summary is written if it still fits (what was written stays readable
@@ -321,7 +344,7 @@ fn stop_on(
     out: &Path,
     e: &mcap::McapError,
     rt: &mut ServiceRuntime,
-    inputs: &[(Topic, FrameInput, u16)],
+    inputs: &[(Topic, FrameInput, Vec<u16>)],
 ) -> Failure {
     let failure = write_failure(out, e);
     let summary = match writer.finish() {

@@ -9,7 +9,7 @@
 //! the channels it subscribes to: binary frames of opcode 1, the subscription id (u32), the
 //! log time (u64, the capture stamp) and the JSON message.
 
-use super::foxglove::{message, schema, schema_of};
+use super::foxglove::{channels, messages, schema};
 use gcnloc_shared::dataflow;
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
@@ -175,11 +175,15 @@ fn show(
         rt.processed(started, h.frame_id);
         return;
     }
-    match message(topic, frame) {
-        Ok(v) => {
-            let data = Arc::new(serde_json::to_vec(&v).expect("plain data"));
-            if let Ok(mut c) = clients.lock() {
-                c.retain(|tx| tx.send((id, h.stamp_ns, data.clone())).is_ok());
+    match messages(topic, frame) {
+        Ok(on_channels) => {
+            // The topic's channels have the ids from `id` on.
+            for (channel, v) in (id..).zip(on_channels) {
+                let Some(v) = v else { continue };
+                let data = Arc::new(serde_json::to_vec(&v).expect("plain data"));
+                if let Ok(mut c) = clients.lock() {
+                    c.retain(|tx| tx.send((channel, h.stamp_ns, data.clone())).is_ok());
+                }
             }
             rt.processed(started, h.frame_id);
         }
@@ -210,21 +214,23 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
     let listener = TcpListener::bind(&a.listen)
         .map_err(|e| Failure::bad_input(format!("--listen {}: {e}", a.listen)))?;
     listener.set_nonblocking(true).map_err(Failure::fatal)?;
-    let channels: Vec<Value> = topics
-        .iter()
-        .enumerate()
-        .map(|(i, &t)| {
-            let kind = schema_of(t);
-            json!({"id": i as u32 + 1, "topic": t.name(), "encoding": "json",
-                "schemaName": kind, "schema": schema(kind).to_string(),
-                "schemaEncoding": "jsonschema"})
-        })
-        .collect();
+    // Channel ids from 1, in topic order; a topic's channels (`pose` and its fix) in a row.
+    let mut advertised: Vec<Value> = Vec::new();
+    let mut first_ids: Vec<u32> = Vec::new();
+    for &t in &topics {
+        first_ids.push(advertised.len() as u32 + 1);
+        for (name, kind) in channels(t) {
+            advertised.push(json!({"id": advertised.len() as u32 + 1, "topic": name,
+                "encoding": "json", "schemaName": kind, "schema": schema(kind).to_string(),
+                "schemaEncoding": "jsonschema"}));
+        }
+    }
+    let channels = advertised;
     let advertise = json!({"op": "advertise", "channels": channels}).to_string();
     let mut rt = ServiceRuntime::start("view", a.service.instance, &a.service.namespace)?;
     let mut inputs: Vec<(u32, Topic, FrameInput)> = Vec::new();
     for (i, port) in ports.ports.iter().enumerate() {
-        inputs.push((i as u32 + 1, port.topic, rt.input(port)?));
+        inputs.push((first_ids[i], port.topic, rt.input(port)?));
     }
     let clients: Arc<Mutex<Vec<Sender<Out>>>> = Arc::default();
     eprintln!(
