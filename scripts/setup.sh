@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs the system packages gcnloc needs on Debian 12 (OpenCV 4.6 and the clang
 # that the opencv crate's binding generator uses; Python 3 for the Python client; Graphviz,
-# whose `dot` draws `gcnloc pipeline check --dot`), and the
+# whose `dot` draws `gcnloc pipeline check --dot`; for the tests, ffmpeg and GStreamer's base
+# and good plugins, which make the videos and streams a camera source is tested on), and the
 # Python environment .venv at the repository's root: the suite's pinned packages
 # (tests/requirements.txt: the iceoryx2 binding, numpy, pillow, the outside readers mcap,
 # websockets and Foxglove's protobuf schemas, pytest) and the Python client (clients/python,
@@ -13,6 +14,10 @@ system_only=false
 root="$(cd "$(dirname "$0")/.." && pwd)"
 
 packages=(libopencv-dev clang libclang-dev pkg-config python3 python3-venv graphviz)
+# The tests make videos and streams: ffmpeg (H.264 MP4), GStreamer's videotestsrc and appsink
+# (OpenCV 4.6's GStreamer backend reads them). Not for the demo (--system).
+test_packages=(ffmpeg gstreamer1.0-plugins-base gstreamer1.0-plugins-good)
+$system_only || packages+=("${test_packages[@]}")
 
 # The Python environment, made anew when the requirements or the client's pyproject change.
 python_env() {

@@ -114,9 +114,10 @@ fn the_core_and_the_services_that_need_no_images_link_no_opencv() {
         let (deps, opencv) = &crates[name];
         *opencv || deps.iter().any(|d| links(d, crates))
     }
+    // The source links OpenCV since it reads cameras and videos (videoio); the core, the
+    // services after the teacher and the supervisor do not.
     for name in [
         "gcnloc-shared",
-        "gcnloc-source",
         "gcnloc-graph",
         "gcnloc-gcn",
         "gcnloc-bridge",

@@ -304,19 +304,6 @@ fn canny_pipeline(ns: &gcnloc_shared::topics::Namespace, frames: usize) -> Strin
     )
 }
 
-/// What the registry's `mcap` package reads in an MCAP file (tests/python/read_mcap.py, in
-/// the environment scripts/setup.sh makes).
-fn read_mcap(file: &Path) -> Value {
-    let python = venv_python();
-    let read = Command::new(&python)
-        .arg(repo().join("tests/python/read_mcap.py"))
-        .arg(file)
-        .output()
-        .unwrap();
-    assert!(read.status.success(), "{}", text(&read.stderr));
-    serde_json::from_slice(&read.stdout).unwrap()
-}
-
 /// `gcnloc run --record FILE` records the whole run: the recorder starts before the source,
 /// is in the table, and the file has every frame the table counts.
 #[test]

@@ -404,6 +404,18 @@ pub fn venv_python() -> PathBuf {
     python
 }
 
+/// What the registry's `mcap` package reads in an MCAP file (tests/python/read_mcap.py, in
+/// the environment scripts/setup.sh makes), with Foxglove's classes where it has them.
+pub fn read_mcap(file: &Path) -> serde_json::Value {
+    let read = Command::new(venv_python())
+        .arg(repo().join("tests/python/read_mcap.py"))
+        .arg(file)
+        .output()
+        .unwrap();
+    assert!(read.status.success(), "{}", text(&read.stderr));
+    parse_json("read_mcap.py's output", &read.stdout)
+}
+
 /// The text of the first fenced block of `lang` in the repository's `doc` that contains
 /// `needle` (a doc's example is the test's input, so the doc cannot drift).
 pub fn doc_block(doc: &str, lang: &str, needle: &str) -> String {

@@ -3,6 +3,11 @@ messages per topic, the schemas, whether every image decodes to its size, and th
 localizations (last frame id, class, probability, unknown) and the frame/rgb headers (frame id,
 dataset index, class, latitude) in frame order.
 
+Poses (`foxglove.PoseInFrame`) and their fixes (`foxglove.LocationFix`) are read into
+Foxglove's published classes (`foxglove-schemas-protobuf`) with protobuf's JSON parser, which
+refuses a field Foxglove's message does not have (gcnloc's own `gcnloc_*` fields and the
+JSON timestamp aside): the position and heading printed are what Foxglove reads.
+
 Images in protobuf are decoded twice: with the recording's own schema (its FileDescriptorSet,
 loaded into a fresh descriptor pool, as Foxglove and mcap-protobuf-support do) and with
 Foxglove's published classes (the `foxglove-schemas-protobuf` package), which must read the
@@ -19,8 +24,10 @@ import math
 import struct
 import sys
 
+from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix as FoxgloveLocationFix
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame as FoxglovePoseInFrame
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage as FoxgloveRawImage
-from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from google.protobuf import descriptor_pb2, descriptor_pool, json_format, message_factory
 from mcap.reader import make_reader
 from PIL import Image
 
@@ -56,6 +63,18 @@ def raw_image(cls, data):
                                     "latitude": None if math.isnan(latitude) else latitude}}
 
 
+def as_foxglove(cls, body):
+    """The body as Foxglove's class reads it: every field but gcnloc's own and the timestamp
+    (JSON's {sec, nsec}, which protobuf's JSON form writes as a string) must be Foxglove's."""
+    fields = {k: v for k, v in body.items() if not k.startswith("gcnloc_") and k != "timestamp"}
+    return json_format.ParseDict(fields, cls())
+
+
+def yaw(q):
+    """The heading of a rotation about z (x, y = 0)."""
+    return 2 * math.atan2(q.z, q.w)
+
+
 def decodes(body):
     """Whether the pixels make an image of the size the message says."""
     mode = {"rgb8": "RGB", "mono8": "L"}.get(body["encoding"])
@@ -68,7 +87,7 @@ def decodes(body):
 counts = collections.Counter()
 images_ok, images_bad, schemas, classes = 0, 0, {}, {}
 schema_matches_foxglove = None
-localizations, rgb_headers = [], []
+localizations, rgb_headers, poses, fixes = [], [], [], []
 with open(sys.argv[1], "rb") as f:
     reader = make_reader(f)
     summary = reader.get_summary()
@@ -92,6 +111,22 @@ with open(sys.argv[1], "rb") as f:
         if schema.name == "gcnloc.Localization":
             localizations.append([body["last_frame_id"], body["class"], body["probability"],
                                   body["unknown"]])
+        if schema.name == "foxglove.PoseInFrame":
+            fox = as_foxglove(FoxglovePoseInFrame, body)
+            g = body["gcnloc_pose"]
+            poses.append({"last_frame_id": g["last_frame_id"], "class": g["class"],
+                          "x": fox.pose.position.x, "y": fox.pose.position.y,
+                          "heading": yaw(fox.pose.orientation), "frame": fox.frame_id,
+                          "positioned": g["positioned"], "latitude": g["latitude"],
+                          "longitude": g["longitude"], "route_m": g["route_m"],
+                          "probability": g["probability"], "covariance": g["covariance"],
+                          "stamp": [body["timestamp"]["sec"], body["timestamp"]["nsec"]]})
+        if schema.name == "foxglove.LocationFix":
+            fox = as_foxglove(FoxgloveLocationFix, body)
+            fixes.append({"latitude": fox.latitude, "longitude": fox.longitude,
+                          "covariance": list(fox.position_covariance),
+                          "covariance_type": fox.position_covariance_type,
+                          "stamp": [body["timestamp"]["sec"], body["timestamp"]["nsec"]]})
         if schema.name == "foxglove.RawImage":
             good = same and decodes(body) and body["gcnloc_header"]["frame_id"] >= 0
             if channel.topic == "frame/rgb":
@@ -110,4 +145,6 @@ print(json.dumps({
     "images_bad": images_bad,
     "localizations": sorted(localizations),
     "rgb_headers": sorted(rgb_headers),
+    "poses": sorted(poses, key=lambda p: p["last_frame_id"]),
+    "fixes": sorted(fixes, key=lambda f: f["stamp"]),
 }))

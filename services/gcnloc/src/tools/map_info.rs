@@ -8,6 +8,7 @@ use gcnloc_gcn::student::StoredStudent;
 use gcnloc_shared::attributes::AttributeSettings;
 use gcnloc_shared::graph::GraphSpec;
 use gcnloc_shared::map::MapBundle;
+use gcnloc_shared::pose::PlacePose;
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -72,6 +73,11 @@ pub struct MapInfo {
     /// How the attribute images were made.
     pub settings: AttributeSettings,
     pub student: Option<StudentInfo>,
+    /// The origin of the places' local frame (the first map frame's latitude, longitude); null
+    /// when the map has no positions (its poses then give the distance along the route).
+    pub origin: Option<(f64, f64)>,
+    /// Where each class is, by class id (the `pose` of an answer; docs/protocol.md).
+    pub places: Vec<PlacePose>,
     pub frames: Vec<FrameInfo>,
 }
 
@@ -117,6 +123,8 @@ pub fn info(a: &MapInfoArgs) -> Result<MapInfo, BoxError> {
             }),
             None => None,
         },
+        origin: bundle.places.origin,
+        places: bundle.places.places.clone(),
         frames: bundle
             .frames
             .iter()
@@ -161,6 +169,12 @@ pub fn render(m: &MapInfo) -> String {
         "  made with  {}, segment size {}, {}\n",
         s.canny, s.segment_size, s.depth
     );
+    out += &match m.origin {
+        Some((lat, lon)) => format!(
+            "  places     centres, headings and extents in metres east and north of {lat:.7}, {lon:.7}\n"
+        ),
+        None => "  places     no positions: poses give the distance along the route\n".into(),
+    };
     out += &match &m.student {
         Some(st) => format!(
             "  student    {} over {} (W {}, {} values per node, {} images per node), model {} ({} bytes)\n",

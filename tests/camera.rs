@@ -1,0 +1,482 @@
+//! Issue 37: real sensors in, a position out. Videos of the bundled winter frames (H.264 MP4
+//! written by ffmpeg, MJPG AVI by OpenCV's VideoWriter) as `--camera`, localized by the
+//! demo's map under `gcnloc run`; cameras and streams that cannot be opened; a GStreamer
+//! stream that ends and is reopened; the `pose` of every localization, on a map with
+//! positions and on one without, read from `gcnloc record`'s MCAP with Foxglove's classes.
+
+use gcnloc_shared::geo::{offset_m, LatLon};
+use gcnloc_tests::*;
+use opencv::core::Size;
+use opencv::prelude::*;
+use opencv::{imgcodecs, videoio};
+use serde_json::Value;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+/// The bundled season's frames in file order.
+fn season_files(season: &str) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(nordland(season))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    files
+}
+
+/// The demo's map (`gcnloc build-map` of the bundled summer frames, RGB and Canny, with its
+/// default student), and the folder run of the winter frames against it, recorded.
+struct Demo {
+    dir: PathBuf,
+    map: PathBuf,
+    summer: String,
+    winter: String,
+    folder: Value,
+    folder_summary: Value,
+}
+
+fn localize_pipeline(ns: &str, map: &Path, source: &[&str]) -> String {
+    let m = map.to_str().unwrap();
+    let args: Vec<String> = source.iter().map(|a| format!("{a:?}")).collect();
+    format!(
+        "namespace = {ns:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}, \"--attributes\", \"rgb,canny\"]\n[[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"source\"\nargs = [{}]\n",
+        args.join(", ")
+    )
+}
+
+fn demo() -> &'static Demo {
+    static DEMO: OnceLock<Demo> = OnceLock::new();
+    DEMO.get_or_init(|| {
+        let dir = temp_dir("camera-demo");
+        let map = dir.join("summer.gcnloc");
+        let m = map.to_str().unwrap();
+        let summer = format!("nordland:{}", nordland("summer").display());
+        let winter = format!("nordland:{}", nordland("winter").display());
+        gcnloc(&[
+            "build-map",
+            &summer,
+            "--attributes",
+            "rgb,canny",
+            "--out",
+            m,
+        ]);
+        gcnloc(&["train", &summer, "--map", m, "--no-cache"]);
+        let ns = unique_namespace("camfold");
+        let run_dir = dir.join("folder");
+        std::fs::create_dir_all(&run_dir).unwrap();
+        let recording = run_dir.join("run.mcap");
+        let (summary, _) = run_pipeline(
+            &run_dir,
+            &localize_pipeline(ns.as_str(), &map, &["--dataset", &winter, "--map", &summer]),
+            &["--record", recording.to_str().unwrap()],
+        );
+        assert_eq!(summary["outcome"], "exact", "{summary}");
+        assert_no_shm_left(&ns);
+        Demo {
+            folder: read_mcap(&recording),
+            folder_summary: summary,
+            dir,
+            map,
+            summer,
+            winter,
+        }
+    })
+}
+
+/// The bundled winter frames as an H.264 MP4 at 10 frames/s, written by ffmpeg.
+fn mp4_of_winter(dir: &Path) -> PathBuf {
+    let out = dir.join("winter.mp4");
+    let status = Command::new("ffmpeg")
+        .args([
+            "-loglevel",
+            "error",
+            "-y",
+            "-framerate",
+            "10",
+            "-pattern_type",
+            "glob",
+        ])
+        .arg("-i")
+        .arg(nordland("winter").join("*.png"))
+        .args(["-c:v", "libx264", "-crf", "10", "-pix_fmt", "yuv420p"])
+        .arg(&out)
+        .status()
+        .expect("ffmpeg (scripts/setup.sh installs it)");
+    assert!(status.success(), "ffmpeg failed");
+    out
+}
+
+/// The bundled winter frames as an MJPG AVI at 10 frames/s, written by OpenCV's VideoWriter
+/// (its own MJPEG writer, which takes a quality) at JPEG quality 100: at the default, 95, 14
+/// of 275 answers differed from the folder run's (0.949, measured), at 100 10 (0.964).
+fn avi_of_winter(dir: &Path) -> PathBuf {
+    let out = dir.join("winter.avi");
+    let files = season_files("winter");
+    let first = imgcodecs::imread(files[0].to_str().unwrap(), imgcodecs::IMREAD_COLOR).unwrap();
+    let fourcc = videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
+    let size = Size::new(first.cols(), first.rows());
+    let quality = opencv::core::Vector::from_slice(&[videoio::VIDEOWRITER_PROP_QUALITY, 100]);
+    let mut writer = videoio::VideoWriter::new_with_backend_params(
+        out.to_str().unwrap(),
+        videoio::CAP_OPENCV_MJPEG,
+        fourcc,
+        10.0,
+        size,
+        &quality,
+    )
+    .unwrap();
+    assert!(writer.is_opened().unwrap(), "OpenCV cannot write MJPG AVI");
+    for f in &files {
+        let bgr = imgcodecs::imread(f.to_str().unwrap(), imgcodecs::IMREAD_COLOR).unwrap();
+        writer.write(&bgr).unwrap();
+    }
+    writer.release().unwrap();
+    out
+}
+
+/// `localizations` of a read recording: last frame id → class.
+fn classes_by_frame(read: &Value) -> HashMap<u64, u64> {
+    array(read, "localizations")
+        .iter()
+        .map(|l| (l[0].as_u64().unwrap(), l[1].as_u64().unwrap()))
+        .collect()
+}
+
+/// Done when, point 1: a video made from the bundled winter frames, given as `--camera` with
+/// a frame-index ground truth (the winter dataset: video frame n is its n-th frame), localizes
+/// under `gcnloc run` with the demo's map: every frame counted (an exact run, as many frames
+/// and localizations as the folder run), its frames labelled as the folder run's, and at
+/// least 95 % of its localizations the folder run's class — for an H.264 MP4 and an MJPG AVI.
+#[test]
+fn videos_of_the_winter_frames_localize_as_the_folder_does() {
+    let d = demo();
+    let dir = d.dir.join("videos");
+    std::fs::create_dir_all(&dir).unwrap();
+    let folder = classes_by_frame(&d.folder);
+    let frames = summary_row(&d.folder_summary, "topics", "topic", "frame/rgb")["received"].clone();
+    assert_eq!(frames, 500, "{}", d.folder_summary);
+    for (tag, video) in [("mp4", mp4_of_winter(&dir)), ("avi", avi_of_winter(&dir))] {
+        let ns = unique_namespace(&format!("cam{tag}"));
+        let run_dir = dir.join(tag);
+        std::fs::create_dir_all(&run_dir).unwrap();
+        let recording = run_dir.join("run.mcap");
+        let (summary, err) = run_pipeline(
+            &run_dir,
+            &localize_pipeline(
+                ns.as_str(),
+                &d.map,
+                &[
+                    "--camera",
+                    video.to_str().unwrap(),
+                    "--truth",
+                    &d.winter,
+                    "--map",
+                    &d.summer,
+                ],
+            ),
+            &["--record", recording.to_str().unwrap()],
+        );
+        assert_eq!(summary["outcome"], "exact", "{tag}: {summary}");
+        assert!(err.contains("video file, OpenCV FFMPEG"), "{tag}: {err}");
+        for topic in ["frame/rgb", "localization", "pose"] {
+            assert_eq!(
+                summary_row(&summary, "topics", "topic", topic)["received"],
+                summary_row(&d.folder_summary, "topics", "topic", topic)["received"],
+                "{tag} {topic}: {summary}"
+            );
+        }
+        let read = read_mcap(&recording);
+        // The frames carry the folder run's truth: dataset index = frame number, its class.
+        let headers = |r: &Value| -> Vec<(u64, u64)> {
+            array(r, "rgb_headers")
+                .iter()
+                .map(|h| (h[1].as_u64().unwrap(), h[2].as_u64().unwrap()))
+                .collect()
+        };
+        assert_eq!(headers(&read), headers(&d.folder), "{tag}");
+        let video_classes = classes_by_frame(&read);
+        assert_eq!(video_classes.len(), folder.len(), "{tag}");
+        let same = folder
+            .iter()
+            .filter(|(id, class)| video_classes.get(id) == Some(class))
+            .count();
+        let share = same as f64 / folder.len() as f64;
+        eprintln!(
+            "{tag}: {same} of {} localizations the folder run's class ({share:.3})",
+            folder.len()
+        );
+        assert!(share >= 0.95, "{tag}: {same} of {} the same", folder.len());
+        assert_no_shm_left(&ns);
+    }
+}
+
+/// Done when, point 2: a camera or stream that cannot be opened is exit 2 in under 5 s,
+/// naming it and what was tried: a missing file, a file that is no video, a V4L2 device that
+/// is not there, a GStreamer pipeline with an element that does not exist, and an RTSP
+/// server that accepts the connection and never answers (the open time-out).
+#[test]
+fn a_camera_that_cannot_be_opened_is_exit_2_in_under_5_s_naming_it() {
+    let silent = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = silent.local_addr().unwrap().port();
+    // Accepts and holds every connection, saying nothing.
+    std::thread::spawn(move || {
+        let mut held = Vec::new();
+        for s in silent.incoming() {
+            held.push(s);
+        }
+    });
+    let readme = repo().join("README.md");
+    let rtsp = format!("rtsp://127.0.0.1:{port}/live");
+    let cases = [
+        ("/tmp/gcnloc-no-such-video.mp4", "no such file"),
+        (readme.to_str().unwrap(), "FFMPEG"),
+        ("/dev/video99", "V4L2"),
+        ("gst:nosuchelement ! appsink", "GSTREAMER"),
+        (rtsp.as_str(), "FFMPEG backend, 3 s to answer"),
+    ];
+    for (spec, tried) in cases {
+        let ns = unique_namespace("camfail");
+        let started = Instant::now();
+        let out = Command::new(bin("gcnloc-source"))
+            .args(["--camera", spec, "--namespace", ns.as_str()])
+            .output()
+            .unwrap();
+        let took = started.elapsed();
+        let err = refused_with(&out, spec);
+        assert!(err.contains(tried), "{spec}: {err}");
+        assert!(took < Duration::from_secs(5), "{spec}: {took:?}");
+        assert_no_shm_left(&ns);
+    }
+}
+
+/// Done when, point 2: a stream that stops mid-run — a GStreamer pipeline that ends after 8
+/// frames — is reopened with back-off, each loss and reopening logged and counted in the
+/// source's stats (`reopened`), and its frames go on with the next ids.
+#[test]
+fn a_gstreamer_stream_that_ends_is_reopened_and_counted() {
+    let ns = unique_namespace("camgst");
+    let watch = StatsWatch::open(&ns);
+    let source = Proc::spawn(Command::new(bin("gcnloc-source")).args([
+        "--camera",
+        "gst:videotestsrc num-buffers=8 ! video/x-raw,width=64,height=32,framerate=40/1 ! videoconvert ! appsink",
+        "--namespace",
+        ns.as_str(),
+    ]));
+    let seen = watch.wait_for("the stream reopened twice", Duration::from_secs(30), |m| {
+        m.service_name() == "source" && m.reopened >= 2
+    });
+    // Two losses after 8 frames each: 16 frames published before the second reopening.
+    assert!(seen.published >= 16, "{seen:?}");
+    let out = source.terminate(Duration::from_secs(10));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("GStreamer pipeline, OpenCV GSTREAMER"),
+        "{err}"
+    );
+    assert!(
+        err.contains("camera lost at ") && err.contains("(after frame 8 of gst:"),
+        "{err}"
+    );
+    assert!(
+        err.contains("camera lost at frame 16, reopened after "),
+        "{err}"
+    );
+    drop(watch);
+    assert_no_shm_left(&ns);
+}
+
+/// A frame's class on a read recording's poses: last frame id → pose.
+fn poses(read: &Value) -> Vec<Value> {
+    array(read, "poses").to_vec()
+}
+
+/// Done when, point 3 (a map without positions): the demo's Nordland map has no GPS, so every
+/// pose says it is not a position and gives the predicted place's distance along the route —
+/// the mean of its map frames' odometry, file number × 20 m, worked out here from `gcnloc map
+/// info`'s frames — and no fix goes on `pose/fix`.
+#[test]
+fn a_map_without_positions_publishes_the_distance_along_the_route() {
+    let d = demo();
+    let info = parse_json(
+        "map info",
+        &gcnloc(&["map", "info", d.map.to_str().unwrap(), "--json"]).stdout,
+    );
+    assert!(info["origin"].is_null(), "{}", info["origin"]);
+    let mut odometry: HashMap<u64, Vec<f64>> = HashMap::new();
+    for f in array(&info, "frames") {
+        let name = f["path"].as_str().unwrap();
+        let number: f64 = name[name.len() - 9..name.len() - 4].parse().unwrap();
+        odometry
+            .entry(f["class"].as_u64().unwrap())
+            .or_default()
+            .push(number * 20.0);
+    }
+    let poses = poses(&d.folder);
+    assert_eq!(poses.len(), classes_by_frame(&d.folder).len());
+    assert!(array(&d.folder, "fixes").is_empty());
+    for p in &poses {
+        let along = &odometry[&p["class"].as_u64().unwrap()];
+        let want = along.iter().sum::<f64>() / along.len() as f64;
+        assert_eq!(p["positioned"], false, "{p}");
+        assert!(
+            (p["x"].as_f64().unwrap() - want).abs() < 1e-6,
+            "{p}: {want}"
+        );
+        assert!((p["route_m"].as_f64().unwrap() - want).abs() < 1e-6, "{p}");
+        assert!(p["latitude"].is_null() && p["y"] == 0.0, "{p}");
+    }
+}
+
+/// Done when, point 3 (a map with positions): frames of known positions — the bundled summer
+/// and winter frames laid on a made-up curved road (a quarter circle of 400 m radius, 10 m
+/// between frames, as `folder:` datasets with their poses) — localized live: every pose is its
+/// predicted place's centre, the mean of its map frames' positions (to 1e-9°; in metres east
+/// and north of the first map frame, to 1e-6 m), heading along the road from the place's
+/// first frame to its last (to 1e-3 rad), in the frame `map` as Foxglove reads a
+/// `PoseInFrame`, with its `LocationFix` beside it.
+#[test]
+fn every_pose_is_its_places_centre_and_heading() {
+    let dir = temp_dir("camera-poses");
+    let frames = 150;
+    // 10 m steps along a circle of 400 m about (63.0, 10.0) + 400 m north: from due east, bending north.
+    let (lat0, lon0, r) = (63.0, 10.0, 400.0);
+    let (north_per_deg, east_per_deg) = gcnloc_shared::geo::metres_per_degree(lat0);
+    // As the CSV holds them (10 decimals), which is what the dataset reads.
+    let position = |i: usize| {
+        let a = i as f64 * 10.0 / r;
+        let (east, north) = (r * a.sin(), r * (1.0 - a.cos()));
+        let round = |v: f64| format!("{v:.10}").parse::<f64>().unwrap();
+        LatLon::new(
+            round(lat0 + north / north_per_deg),
+            round(lon0 + east / east_per_deg),
+        )
+    };
+    let mut specs = Vec::new();
+    for season in ["summer", "winter"] {
+        let folder = dir.join(season);
+        std::fs::create_dir_all(&folder).unwrap();
+        let mut csv = String::from("name,latitude,longitude\n");
+        for (i, f) in season_files(season).iter().take(frames).enumerate() {
+            let name = f.file_name().unwrap().to_str().unwrap();
+            std::fs::copy(f, folder.join(name)).unwrap();
+            let p = position(i);
+            csv += &format!("{name},{:.10},{:.10}\n", p.latitude, p.longitude);
+        }
+        std::fs::write(folder.join("poses.csv"), csv).unwrap();
+        specs.push(format!("folder:{},poses.csv", folder.display()));
+    }
+    let (summer, winter) = (&specs[0], &specs[1]);
+    let map = dir.join("curve.gcnloc");
+    let m = map.to_str().unwrap();
+    let cells = ["--cell-deg", "0.002"];
+    let mut build = vec!["build-map", summer, "--attributes", "rgb,canny", "--out", m];
+    build.extend(cells);
+    gcnloc(&build);
+    let mut train = vec!["train", summer, "--map", m, "--no-cache"];
+    train.extend(cells);
+    gcnloc(&train);
+    let ns = unique_namespace("campose");
+    let recording = dir.join("run.mcap");
+    let mut source = vec!["--dataset", winter, "--map", summer];
+    source.extend(cells);
+    let (summary, _) = run_pipeline(
+        &dir,
+        &localize_pipeline(ns.as_str(), &map, &source),
+        &["--record", recording.to_str().unwrap()],
+    );
+    assert_eq!(summary["outcome"], "exact", "{summary}");
+    assert_no_shm_left(&ns);
+
+    // Each class's map frames, from map info, placed by the positions written above.
+    let info = parse_json("map info", &gcnloc(&["map", "info", m, "--json"]).stdout);
+    let positions: HashMap<String, LatLon> = season_files("summer")
+        .iter()
+        .take(frames)
+        .enumerate()
+        .map(|(i, f)| {
+            (
+                f.file_name().unwrap().to_str().unwrap().to_string(),
+                position(i),
+            )
+        })
+        .collect();
+    let mut members: HashMap<u64, Vec<LatLon>> = HashMap::new();
+    for f in array(&info, "frames") {
+        let path = PathBuf::from(f["path"].as_str().unwrap());
+        let name = path.file_name().unwrap().to_str().unwrap();
+        members
+            .entry(f["class"].as_u64().unwrap())
+            .or_default()
+            .push(positions[name]);
+    }
+    let first = array(&info, "frames")[0]["path"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let origin = positions[Path::new(&first).file_name().unwrap().to_str().unwrap()];
+    assert_eq!(
+        (info["origin"][0].as_f64(), info["origin"][1].as_f64()),
+        (Some(origin.latitude), Some(origin.longitude)),
+        "{}",
+        info["origin"]
+    );
+    let read = read_mcap(&recording);
+    let poses = poses(&read);
+    assert_eq!(
+        poses.len() as u64,
+        summary_row(&summary, "topics", "topic", "localization")["received"]
+            .as_u64()
+            .unwrap()
+    );
+    assert!(poses.len() >= 20, "{} poses", poses.len());
+    let mut headings = Vec::new();
+    for p in &poses {
+        let place = &members[&p["class"].as_u64().unwrap()];
+        let n = place.len() as f64;
+        let lat = place.iter().map(|q| q.latitude).sum::<f64>() / n;
+        let lon = place.iter().map(|q| q.longitude).sum::<f64>() / n;
+        let xy: Vec<(f64, f64)> = place.iter().map(|&q| offset_m(origin, q)).collect();
+        let x = xy.iter().map(|q| q.0).sum::<f64>() / n;
+        let y = xy.iter().map(|q| q.1).sum::<f64>() / n;
+        let (a, b) = (xy[0], xy[xy.len() - 1]);
+        let heading = (b.1 - a.1).atan2(b.0 - a.0);
+        assert_eq!(
+            (&p["positioned"], &p["frame"]),
+            (&Value::Bool(true), &Value::from("map"))
+        );
+        assert!(
+            (p["latitude"].as_f64().unwrap() - lat).abs() < 1e-9,
+            "{p}: {lat}"
+        );
+        assert!(
+            (p["longitude"].as_f64().unwrap() - lon).abs() < 1e-9,
+            "{p}: {lon}"
+        );
+        assert!((p["x"].as_f64().unwrap() - x).abs() < 1e-6, "{p}: x {x}");
+        assert!((p["y"].as_f64().unwrap() - y).abs() < 1e-6, "{p}: y {y}");
+        assert!(
+            (p["heading"].as_f64().unwrap() - heading).abs() < 1e-3,
+            "{p}: {heading}"
+        );
+        headings.push(heading);
+    }
+    // The road bends: the places do not all face one way (a constant would pass otherwise).
+    let spread = headings.iter().cloned().fold(f64::MIN, f64::max)
+        - headings.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(spread > 0.5, "headings {headings:?}");
+    // Foxglove's Map panel gets the same centre as a LocationFix, stamped as its pose.
+    let fixes = array(&read, "fixes");
+    assert_eq!(fixes.len(), poses.len());
+    let by_stamp: HashMap<String, &Value> =
+        fixes.iter().map(|f| (f["stamp"].to_string(), f)).collect();
+    for p in &poses {
+        let f = by_stamp[&p["stamp"].to_string()];
+        assert_eq!(f["latitude"], p["latitude"], "{f} {p}");
+        assert_eq!(f["longitude"], p["longitude"], "{f} {p}");
+        let c = p["covariance"].as_array().unwrap();
+        assert_eq!(f["covariance"][0], c[0]);
+        assert_eq!(f["covariance"][4], c[4]);
+    }
+}
