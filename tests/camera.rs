@@ -480,3 +480,202 @@ fn every_pose_is_its_places_centre_and_heading() {
         assert_eq!(f["covariance"][4], c[4]);
     }
 }
+
+/// docs/sensors.md's example, its own text, in a tree laid out like the repository (`data`,
+/// `pipelines`, and the demo's map as `maps/summer.gcnloc`): ffmpeg makes the video, and the
+/// shipped pipelines/localize-video.toml localizes it, exactly (the run's summary is asked
+/// for, under the test's own namespace).
+#[test]
+fn the_video_example_in_the_docs_runs() {
+    let d = demo();
+    let block = doc_block("docs/sensors.md", "sh", "localize-video.toml");
+    let tree = d.dir.join("doc-tree");
+    std::fs::create_dir_all(tree.join("maps")).unwrap();
+    std::fs::create_dir_all(tree.join("pipelines")).unwrap();
+    std::os::unix::fs::symlink(repo().join("data"), tree.join("data")).unwrap();
+    // Copied, not linked: a pipeline's paths are from its own folder.
+    std::fs::copy(
+        repo().join("pipelines/localize-video.toml"),
+        tree.join("pipelines/localize-video.toml"),
+    )
+    .unwrap();
+    std::fs::copy(&d.map, tree.join("maps/summer.gcnloc")).unwrap();
+    let ns = unique_namespace("camdoc");
+    let summary = tree.join("summary.json");
+    let script: Vec<String> = block
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| match l.starts_with("gcnloc run ") {
+            true => format!(
+                "{l} --namespace {} --summary-json {}",
+                ns.as_str(),
+                summary.display()
+            ),
+            false => l.to_string(),
+        })
+        .collect();
+    assert!(script.iter().any(|l| l.starts_with("ffmpeg ")), "{block}");
+    let path = format!(
+        "{}:{}",
+        bin("gcnloc").parent().unwrap().display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let ran = Proc::spawn(
+        Command::new("bash")
+            .args(["-euc", &script.join("\n")])
+            .current_dir(&tree)
+            .env("PATH", &path),
+    )
+    .finish(Duration::from_secs(180));
+    assert!(ran.status.success(), "{block}\n{}", out_text(&ran));
+    let v = read_json(&summary);
+    assert_eq!(v["outcome"], "exact", "{v}");
+    assert_eq!(
+        summary_row(&v, "topics", "topic", "frame/rgb")["received"],
+        500,
+        "{v}"
+    );
+    assert_eq!(
+        summary_row(&v, "topics", "topic", "pose")["received"],
+        summary_row(&v, "topics", "topic", "localization")["received"],
+        "{v}"
+    );
+    assert_no_shm_left(&ns);
+}
+
+/// `frame/rgb` headers of a read recording: (dataset index, class, latitude).
+fn rgb_truth(read: &Value) -> Vec<(u64, u64, Option<f64>)> {
+    array(read, "rgb_headers")
+        .iter()
+        .map(|h| {
+            (
+                h[1].as_u64().unwrap(),
+                h[2].as_u64().unwrap(),
+                h[3].as_f64(),
+            )
+        })
+        .collect()
+}
+
+/// A source and canny under `gcnloc run`, recorded: the frames' headers as a reader sees them.
+fn record_source(dir: &Path, tag: &str, source: &[&str]) -> Value {
+    let ns = unique_namespace(tag);
+    let args: Vec<String> = source.iter().map(|a| format!("{a:?}")).collect();
+    let run = dir.join(tag);
+    std::fs::create_dir_all(&run).unwrap();
+    let recording = run.join("run.mcap");
+    let (summary, _) = run_pipeline(
+        &run,
+        &format!(
+            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [{}]\n",
+            ns.as_str(),
+            args.join(", ")
+        ),
+        &["--record", recording.to_str().unwrap()],
+    );
+    assert_eq!(summary["outcome"], "exact", "{tag}: {summary}");
+    assert_no_shm_left(&ns);
+    read_mcap(&recording)
+}
+
+/// Point 1's ground truth by time: a video of 150 winter frames (an MP4 whose creation time
+/// ffmpeg writes) and a GPX track of a made-up straight road north, one fix per frame, 10 m
+/// and 0.1 s apart; `--camera … --track drive.gpx --map <summer frames with the same
+/// positions>` gives every frame the position, travelled distance and grid class that the
+/// folder run of the same frames with those positions gives. A track of another day is exit
+/// 2 naming both; a video that says no start and no --track-start is exit 2 saying so.
+#[test]
+fn a_video_with_a_gps_track_is_placed_by_time() {
+    let dir = temp_dir("camera-track");
+    let frames = 150;
+    let (north_per_deg, _) = gcnloc_shared::geo::metres_per_degree(63.0);
+    let lat = |i: usize| format!("{:.9}", 63.0 + 10.0 * i as f64 / north_per_deg);
+    let mut specs = Vec::new();
+    for season in ["summer", "winter"] {
+        let folder = dir.join(season);
+        std::fs::create_dir_all(&folder).unwrap();
+        let mut csv = String::from("name,latitude,longitude\n");
+        for (i, f) in season_files(season).iter().take(frames).enumerate() {
+            let name = f.file_name().unwrap().to_str().unwrap();
+            std::fs::copy(f, folder.join(name)).unwrap();
+            csv += &format!("{name},{},10.0\n", lat(i));
+        }
+        std::fs::write(folder.join("poses.csv"), csv).unwrap();
+        specs.push(format!("folder:{},poses.csv", folder.display()));
+    }
+    let video = dir.join("winter.mp4");
+    let status = Command::new("ffmpeg")
+        .args([
+            "-loglevel",
+            "error",
+            "-y",
+            "-framerate",
+            "10",
+            "-pattern_type",
+            "glob",
+        ])
+        .arg("-i")
+        .arg(dir.join("winter/*.png"))
+        .args(["-c:v", "libx264", "-crf", "10", "-pix_fmt", "yuv420p"])
+        .args(["-metadata", "creation_time=2026-06-01T10:00:00Z"])
+        .arg(&video)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let gpx = |day: &str| {
+        let mut g = String::from("<?xml version=\"1.0\"?>\n<gpx version=\"1.1\"><trk><trkseg>\n");
+        for i in 0..frames {
+            g += &format!(
+                "<trkpt lat=\"{}\" lon=\"10.0\"><time>{day}T10:00:{:02}.{}Z</time></trkpt>\n",
+                lat(i),
+                i / 10,
+                i % 10
+            );
+        }
+        g + "</trkseg></trk></gpx>\n"
+    };
+    let track = dir.join("drive.gpx");
+    std::fs::write(&track, gpx("2026-06-01")).unwrap();
+    let v = video.to_str().unwrap();
+    let t = track.to_str().unwrap();
+    let folder = record_source(
+        &dir,
+        "trackfold",
+        &["--dataset", &specs[1], "--map", &specs[0]],
+    );
+    let timed = record_source(
+        &dir,
+        "tracktime",
+        &["--camera", v, "--track", t, "--map", &specs[0]],
+    );
+    let (want, got) = (rgb_truth(&folder), rgb_truth(&timed));
+    assert_eq!(got.len(), frames);
+    for (w, g) in want.iter().zip(&got) {
+        assert_eq!((w.0, w.1), (g.0, g.1), "dataset index, class: {w:?} {g:?}");
+        assert!((w.2.unwrap() - g.2.unwrap()).abs() < 1e-7, "{w:?} {g:?}");
+    }
+    assert!(
+        got.iter().any(|g| g.1 != got[0].1),
+        "one class only: {got:?}"
+    );
+
+    let other_day = dir.join("other-day.gpx");
+    std::fs::write(&other_day, gpx("2026-06-02")).unwrap();
+    let source = |args: &[&str]| {
+        let ns = unique_namespace("trackbad");
+        Command::new(bin("gcnloc-source"))
+            .args(args)
+            .args(["--namespace", ns.as_str()])
+            .output()
+            .unwrap()
+    };
+    let out = source(&["--camera", v, "--track", other_day.to_str().unwrap()]);
+    let err = refused_with(&out, "do not overlap");
+    assert!(
+        err.contains("other-day.gpx") && err.contains("winter.mp4"),
+        "{err}"
+    );
+    let avi = avi_of_winter(&dir);
+    let out = source(&["--camera", avi.to_str().unwrap(), "--track", t]);
+    refused_with(&out, "--track-start");
+}

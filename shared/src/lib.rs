@@ -41,6 +41,7 @@ pub mod signals;
 pub mod stats;
 pub mod time;
 pub mod topics;
+pub mod track;
 pub mod transport;
 pub mod traversal;
 pub mod writers;

@@ -402,11 +402,11 @@ mod tests {
                     class: 0,
                 },
             ],
-            // Positioned: no NaN in it, so that bundles compare equal.
+            // No positions: NaN fields, which must read back equal.
             places: crate::pose::MapPlaces::from_frames(
                 &[crate::pose::MapFramePosition {
                     class: 0,
-                    position: Some(crate::geo::LatLon::new(60.0, 10.0)),
+                    position: None,
                     odometry_m: 0.0,
                 }],
                 1,

@@ -48,8 +48,10 @@ pub const HEADING_SIGMA_RAD: f64 = 0.1;
 /// Probabilities below this widen a pose no further.
 pub const MIN_PROBABILITY: f64 = 0.01;
 
-/// Where one place class of the map is. Fields a map cannot give are NaN.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// Where one place class of the map is. Fields a map cannot give are NaN (and two places
+/// are equal when each field is the same number or unknown in both: a bundle read back is
+/// the bundle written).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 pub struct PlacePose {
     /// The centre, WGS84 degrees.
     pub latitude: f64,
@@ -65,6 +67,20 @@ pub struct PlacePose {
     pub across_half_m: f64,
     /// The centre's distance along the route, metres (the mean odometry of its frames).
     pub route_m: f64,
+}
+
+impl PartialEq for PlacePose {
+    fn eq(&self, o: &Self) -> bool {
+        let same = |a: f64, b: f64| a == b || (a.is_nan() && b.is_nan());
+        same(self.latitude, o.latitude)
+            && same(self.longitude, o.longitude)
+            && same(self.x_m, o.x_m)
+            && same(self.y_m, o.y_m)
+            && same(self.heading_rad, o.heading_rad)
+            && same(self.along_half_m, o.along_half_m)
+            && same(self.across_half_m, o.across_half_m)
+            && same(self.route_m, o.route_m)
+    }
 }
 
 /// The places of a map bundle, by class id, and the origin of their local frame.

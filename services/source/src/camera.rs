@@ -205,6 +205,8 @@ pub struct Camera {
     pub backend: String,
     /// A grabbed frame not yet handed out: `open` reads the first one to learn the size.
     pending: Option<Grabbed>,
+    /// The last frame's time in the file (see [`Camera::grab`]).
+    last_media_ms: Option<f64>,
 }
 
 /// One grabbed frame's stamps.
@@ -212,6 +214,9 @@ pub struct Camera {
 pub struct Grabbed {
     /// When the grab returned, ns since the Unix epoch (`CLOCK_REALTIME`).
     pub stamp_ns: u64,
+    /// When the work on this frame began: a file's before its grab (which decodes it), a live
+    /// source's when the grab returned (its grab waits for the camera, no work of ours).
+    pub started: std::time::Instant,
     /// The frame's own time in the file or stream, ms from its start, when it has one.
     pub media_ms: Option<f64>,
 }
@@ -283,6 +288,7 @@ impl Camera {
             fps: (fps.is_finite() && fps > 0.0).then_some(fps),
             backend,
             pending: None,
+            last_media_ms: None,
         };
         let first = camera
             .grab_frame()?
@@ -306,6 +312,7 @@ impl Camera {
             .set(videoio::CAP_PROP_POS_FRAMES, index as f64)
             .map_err(|e| CameraError::OpenCv(e, name))?;
         self.pending = None;
+        self.last_media_ms = None;
         Ok(())
     }
 
@@ -316,6 +323,7 @@ impl Camera {
             .set(videoio::CAP_PROP_POS_FRAMES, 0.0)
             .map_err(|e| CameraError::OpenCv(e, name))?;
         self.pending = None;
+        self.last_media_ms = None;
         Ok(())
     }
 
@@ -337,11 +345,16 @@ impl Camera {
 
     fn grab_frame(&mut self) -> Result<Option<Grabbed>, CameraError> {
         let name = || self.spec.to_string();
+        let before = std::time::Instant::now();
         // A backend error on read is a lost source too (a stream cut mid-frame).
         let Ok(true) = self.cap.grab() else {
             return Ok(None);
         };
         let stamp_ns = gcnloc_shared::time::now_ns();
+        let started = match self.spec.is_live() {
+            true => std::time::Instant::now(),
+            false => before,
+        };
         let Ok(true) = self.cap.retrieve(&mut self.frame, 0) else {
             return Ok(None);
         };
@@ -364,9 +377,20 @@ impl Camera {
         self.width = self.frame.cols() as u32;
         self.height = self.frame.rows() as u32;
         let ms = self.cap.get(videoio::CAP_PROP_POS_MSEC).unwrap_or(f64::NAN);
+        let said = (ms.is_finite() && ms >= 0.0).then_some(ms);
+        // FFmpeg's backend can say 0 for a file's last frames (seen here from the 149th of an
+        // H.264 MP4's 150): a time that does not move on is the last one plus a frame period.
+        let media_ms = match (said, self.last_media_ms, self.fps) {
+            (Some(ms), Some(last), _) if ms > last => Some(ms),
+            (Some(ms), None, _) => Some(ms),
+            (_, Some(last), Some(fps)) => Some(last + 1e3 / fps),
+            _ => said,
+        };
+        self.last_media_ms = media_ms;
         Ok(Some(Grabbed {
             stamp_ns,
-            media_ms: (ms.is_finite() && ms >= 0.0).then_some(ms),
+            started,
+            media_ms,
         }))
     }
 

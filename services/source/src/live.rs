@@ -6,9 +6,10 @@ use gcnloc_shared::dataflow::{self, Policy};
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{Failure, FrameError};
+use gcnloc_shared::track::parse_iso8601_ns;
 use gcnloc_shared::transport::{Backpressure, FrameOutput};
 use gcnloc_source::camera::{Ask, Backoff, Camera, CameraSpec, Grabbed};
-use gcnloc_source::truth::{CameraTruth, Known};
+use gcnloc_source::truth::{mp4_creation_ns, CameraTruth, Known, TrackTruth};
 use gcnloc_source::{period, Pacer};
 use std::time::{Duration, Instant};
 
@@ -25,17 +26,44 @@ pub(crate) fn run(args: &Args, camera: &str) -> Result<(), Failure> {
             args.camera_timeout
         )));
     }
-    if args.map.is_some() && args.truth.is_none() {
+    if args.map.is_some() && args.truth.is_none() && args.track.is_none() {
         return Err(Failure::bad_input(
-            "--map labels the camera's frames with a map's classes: it needs --truth",
+            "--map labels the camera's frames with a map's classes: it needs --truth or --track",
         ));
     }
-    let truth = args
-        .truth
-        .as_deref()
-        .map(|t| CameraTruth::open(t, args.map.as_deref(), &args.ground_truth))
-        .transpose()
-        .map_err(Failure::bad_input)?;
+    let mut truth = match (&args.truth, &args.track) {
+        (Some(t), _) => Truth::ByFrame(
+            CameraTruth::open(t, args.map.as_deref(), &args.ground_truth)
+                .map_err(Failure::bad_input)?,
+        ),
+        (None, Some(track)) => {
+            let start_ns = match (&args.track_start, spec.is_live()) {
+                (Some(_), true) => {
+                    return Err(Failure::bad_input(
+                        "--track-start is a video file's start; a live camera's frames are placed by their grab stamps",
+                    ))
+                }
+                (Some(iso), false) => Some(
+                    parse_iso8601_ns(iso)
+                        .map_err(|e| Failure::bad_input(format!("--track-start: {e}")))?,
+                ),
+                (None, false) => Some(mp4_creation_ns(std::path::Path::new(camera)).ok_or_else(
+                    || {
+                        Failure::bad_input(format!(
+                            "--track: {spec} says no creation time (an MP4's moov/mvhd): give \
+                             --track-start with when its first frame was taken"
+                        ))
+                    },
+                )?),
+                (None, true) => None,
+            };
+            Truth::ByTime(
+                TrackTruth::open(track, start_ns, args.map.as_deref(), &args.ground_truth)
+                    .map_err(Failure::bad_input)?,
+            )
+        }
+        (None, None) => Truth::Nothing,
+    };
     // A camera or stream gives frames at its own pace and cannot wait for a reader: a slow
     // reader loses frames (counted). A file can wait, and does unless it is paced.
     let paced = spec.is_live() || args.rate.is_some();
@@ -82,10 +110,20 @@ pub(crate) fn run(args: &Args, camera: &str) -> Result<(), Failure> {
             (None, false) => "as fast as readers allow".into(),
         }
     );
+    if let (Truth::ByTime(t), Some(frames), Some(fps)) = (&truth, cam.frame_count(), cam.fps) {
+        if !t.overlaps(frames as f64 / fps * 1e3) {
+            return Err(Failure::bad_input(format!(
+                "--track {}: its fixes do not overlap {spec} ({frames} frames at {fps} frames/s from {})",
+                t.describe(),
+                t.start_ns().map_or("?".into(), |s| format!("{:.3} s after the epoch", s as f64 / 1e9))
+            )));
+        }
+    }
     match &truth {
-        Some(t) => eprintln!("gcnloc-source: ground truth {}", t.describe()),
-        None => eprintln!(
-            "gcnloc-source: no ground truth (--truth): frames go out with no position and no class"
+        Truth::ByFrame(t) => eprintln!("gcnloc-source: ground truth {}", t.describe()),
+        Truth::ByTime(t) => eprintln!("gcnloc-source: ground truth by time, track {}", t.describe()),
+        Truth::Nothing => eprintln!(
+            "gcnloc-source: no ground truth (--truth, --track): frames go out with no position and no class"
         ),
     }
     let mut rt = ServiceRuntime::start("source", args.service.instance, &args.service.namespace)?;
@@ -136,9 +174,15 @@ pub(crate) fn run(args: &Args, camera: &str) -> Result<(), Failure> {
             cam = again;
             continue;
         };
-        let started = Instant::now();
+        // Processing time: a file's decode, conversion and send; a live source's without the
+        // wait for its next frame.
+        let started = grabbed.started;
         let frame_id = args.first_id + output.published();
-        let known = truth.as_ref().map_or(Known::NOTHING, |t| t.get(number));
+        let known = match &mut truth {
+            Truth::ByFrame(t) => t.get(number),
+            Truth::ByTime(t) => t.get(grabbed.stamp_ns, grabbed.media_ms),
+            Truth::Nothing => Known::NOTHING,
+        };
         match publish(&output, &cam, grabbed, known, number, frame_id) {
             Ok(()) => {
                 pacer.sent(Instant::now());
@@ -165,11 +209,26 @@ pub(crate) fn run(args: &Args, camera: &str) -> Result<(), Failure> {
             pacer.late()
         );
     }
+    if let Truth::ByTime(t) = &truth {
+        if t.outside > 0 {
+            eprintln!(
+                "gcnloc-source: {} frames were outside the track's time span: no position, no class",
+                t.outside
+            );
+        }
+    }
     if reopened > 0 {
         eprintln!("gcnloc-source: {spec} was lost and reopened {reopened} times");
     }
     rt.finish(state, &[])?;
     Ok(())
+}
+
+/// What is known of the camera's frames.
+enum Truth {
+    ByFrame(CameraTruth),
+    ByTime(TrackTruth),
+    Nothing,
 }
 
 /// The options that only mean something for a dataset, refused with a camera.

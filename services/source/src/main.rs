@@ -52,6 +52,18 @@ pub(crate) struct Args {
     /// Without it frames go out with no position and no class.
     #[arg(long, requires = "camera")]
     truth: Option<String>,
+    /// The camera's ground truth by time: a GPS track (GPX, NMEA RMC sentences, or a CSV of
+    /// `time,latitude,longitude`, time ISO 8601 or seconds since the epoch). A video file's
+    /// frame is placed at the file's start (--track-start, else an MP4's creation time) plus
+    /// its time in the file; a live camera's at its grab stamp. With --map (a dataset with
+    /// positions) frames get the map's grid classes; frames outside the track get nothing
+    /// and are counted.
+    #[arg(long, requires = "camera", conflicts_with = "truth")]
+    track: Option<std::path::PathBuf>,
+    /// When a video file's first frame was taken, ISO 8601 (`2026-06-01T10:00:00Z`), for
+    /// --track: what an MP4's creation time says otherwise.
+    #[arg(long, requires = "track")]
+    track_start: Option<String>,
     /// The map traversal whose place classes the ground truth uses (the dataset a map
     /// bundle was built from). Without it the dataset is its own map. Frames in places the
     /// map lacks go out with no class.

@@ -1,13 +1,19 @@
-//! The ground truth of a camera's frames (`--truth`): what is known of frame n of a camera,
-//! stream or video — its position, travelled distance and place class under the map's
-//! classes — from a table of positions by frame number (`positions.csv`, see
-//! [`gcnloc_shared::dataset::FrameTable`]) or from a dataset whose frame n it is (a video
-//! made from a dataset's frames: `nordland:winter` gives video frame n the n-th frame's
-//! truth).
+//! The ground truth of a camera's frames: what is known of frame n of a camera, stream or
+//! video — its position, travelled distance and place class under the map's classes.
+//!
+//! - By frame number (`--truth`): a table of positions (`positions.csv`, see
+//!   [`gcnloc_shared::dataset::FrameTable`]) or a dataset whose frame n it is (a video made
+//!   from a dataset's frames: `nordland:winter` gives video frame n the n-th frame's truth).
+//! - By time (`--track`, [`TrackTruth`]): a GPS track (GPX, NMEA, CSV), each frame placed at
+//!   its time — a file's own (its start, from `--track-start` or an MP4's creation time, plus
+//!   the frame's time in it), a live camera's grab stamp — and its class the map's grid cell
+//!   there; the travelled distance summed frame to frame.
 
 use gcnloc_shared::dataset::{FrameRecord, FrameTable};
-use gcnloc_shared::geo::LatLon;
+use gcnloc_shared::geo::{distance_m, LatLon};
 use gcnloc_shared::messages::NO_CLASS;
+use gcnloc_shared::places::{class_keys, ClassSettings, PlaceClasses, Scheme};
+use gcnloc_shared::track::Track;
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal, TraversalError};
 use std::collections::HashMap;
 use std::path::Path;
@@ -92,4 +98,171 @@ impl CameraTruth {
             self.classes
         )
     }
+}
+
+/// Frames placed on a GPS track by their time (see the module docs).
+pub struct TrackTruth {
+    spec: String,
+    track: Track,
+    /// A file's start, ns since the epoch: its frames' times are this + their time in it.
+    /// `None`: frames are placed by their grab stamps (a live camera).
+    start_ns: Option<u64>,
+    classes: Option<PlaceClasses>,
+    settings: ClassSettings,
+    last: Option<LatLon>,
+    travelled_m: f64,
+    /// Frames outside the track's span (no position), counted for the end.
+    pub outside: u64,
+}
+
+impl TrackTruth {
+    /// The track `file`, its frames labelled with the grid classes of `map` (a dataset with
+    /// positions; without it, frames get positions and no class).
+    pub fn open(
+        file: &Path,
+        start_ns: Option<u64>,
+        map: Option<&str>,
+        gt: &GroundTruthArgs,
+    ) -> Result<Self, String> {
+        let track = Track::read(file).map_err(|e| e.to_string())?;
+        let settings = ClassSettings {
+            scheme: Some(Scheme::Grid),
+            ..gt.class_settings()
+        };
+        let classes = match map {
+            Some(m) => {
+                let map = Traversal::open(m, &gt.class_settings()).map_err(|e| e.to_string())?;
+                if map.scheme != Scheme::Grid {
+                    return Err(format!(
+                        "--track places frames by position, but the map {m} cuts places by {} \
+                         (its frames have no positions): give --truth by frame number instead",
+                        map.scheme.name()
+                    ));
+                }
+                Some(map.own_classes(gt.min_map_images))
+            }
+            None => None,
+        };
+        Ok(Self {
+            spec: file.display().to_string(),
+            track,
+            start_ns,
+            classes,
+            settings,
+            last: None,
+            travelled_m: 0.0,
+            outside: 0,
+        })
+    }
+
+    /// A file's start (its media time 0), when the truth aligns by it.
+    pub fn start_ns(&self) -> Option<u64> {
+        self.start_ns
+    }
+
+    /// What is known of a frame grabbed at `stamp_ns`, `media_ms` into its file.
+    pub fn get(&mut self, stamp_ns: u64, media_ms: Option<f64>) -> Known {
+        let t = match (self.start_ns, media_ms) {
+            (Some(start), Some(ms)) => start + (ms * 1e6).round() as u64,
+            _ => stamp_ns,
+        };
+        let Some(p) = self.track.at(t) else {
+            self.outside += 1;
+            return Known::NOTHING;
+        };
+        if let Some(prev) = self.last {
+            self.travelled_m += distance_m(prev, p);
+        }
+        self.last = Some(p);
+        let record = FrameRecord {
+            position: Some(p),
+            ..FrameRecord::at(0, self.spec.clone().into())
+        };
+        let class_id = match (&self.classes, class_keys(&[record], &self.settings)) {
+            (Some(c), Ok((_, keys))) => c.id(&keys[0]).unwrap_or(NO_CLASS),
+            _ => NO_CLASS,
+        };
+        Known {
+            position: Some(p),
+            odometry_m: self.travelled_m,
+            class_id,
+        }
+    }
+
+    /// "<file> (N fixes over S s, from <time>)", for the source's first line.
+    pub fn describe(&self) -> String {
+        let (a, b) = self.track.span_ns();
+        format!(
+            "{} ({} fixes over {:.1} s{}; frames placed by {})",
+            self.spec,
+            self.track.fixes.len(),
+            (b - a) as f64 / 1e9,
+            self.classes
+                .as_ref()
+                .map_or(", no map: no classes".into(), |c| format!(
+                    ", {} place classes",
+                    c.len()
+                )),
+            match self.start_ns {
+                Some(_) => "the file's start + their time in it",
+                None => "their grab stamps",
+            }
+        )
+    }
+
+    /// Whether a file whose frames span `0..=duration_ms` overlaps the track at all.
+    pub fn overlaps(&self, duration_ms: f64) -> bool {
+        let (a, b) = self.track.span_ns();
+        match self.start_ns {
+            Some(s) => s <= b && s + (duration_ms.max(0.0) * 1e6) as u64 >= a,
+            None => true,
+        }
+    }
+}
+
+/// The creation time of an MP4 / QuickTime file (its `moov/mvhd` box), ns since the Unix
+/// epoch; `None` when the file is not one or says 0 (unset).
+pub fn mp4_creation_ns(path: &Path) -> Option<u64> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::fs::File::open(path).ok()?;
+    let end = f.metadata().ok()?.len();
+    // The boxes from `from` to `to`: (type, start of its content, end).
+    let mut find = |from: u64, to: u64, want: &[u8; 4]| -> Option<(u64, u64)> {
+        let mut at = from;
+        while at + 8 <= to {
+            f.seek(SeekFrom::Start(at)).ok()?;
+            let mut h = [0u8; 8];
+            f.read_exact(&mut h).ok()?;
+            let mut size = u64::from(u32::from_be_bytes(h[..4].try_into().ok()?));
+            let mut content = at + 8;
+            if size == 1 {
+                let mut large = [0u8; 8];
+                f.read_exact(&mut large).ok()?;
+                size = u64::from_be_bytes(large);
+                content += 8;
+            } else if size == 0 {
+                size = to - at;
+            }
+            if size < 8 || at + size > to {
+                return None;
+            }
+            if &h[4..] == want {
+                return Some((content, at + size));
+            }
+            at += size;
+        }
+        None
+    };
+    let (moov, moov_end) = find(0, end, b"moov")?;
+    let (mvhd, _) = find(moov, moov_end, b"mvhd")?;
+    f.seek(SeekFrom::Start(mvhd)).ok()?;
+    let mut v = [0u8; 12];
+    f.read_exact(&mut v).ok()?;
+    let secs_1904 = match v[0] {
+        0 => u64::from(u32::from_be_bytes(v[4..8].try_into().ok()?)),
+        _ => u64::from_be_bytes(v[4..12].try_into().ok()?),
+    };
+    // 1904-01-01 to 1970-01-01.
+    const TO_UNIX: u64 = 2_082_844_800;
+    (secs_1904 > TO_UNIX).then(|| (secs_1904 - TO_UNIX) * 1_000_000_000)
 }

@@ -57,6 +57,12 @@ pub struct BenchArgs {
     /// Record the run too (`gcnloc run --record`): the file's bytes and the recorder's drops.
     #[arg(long)]
     record: bool,
+    /// Feed the pipeline from a video instead of the PNG frames: the same frames written once
+    /// as `mjpg` (an AVI, OpenCV's MJPEG writer at quality 95) or `h264` (an MP4, OpenCV's
+    /// FFmpeg writer), played by `gcnloc-source --camera` at its own rate (`--rate native`,
+    /// the video's rate being --rate): what a camera's decode costs per frame.
+    #[arg(long, value_parser = ["mjpg", "h264"])]
+    video: Option<String>,
     /// Where the map, the resized frames and the runs are kept (reused between runs).
     #[arg(long, default_value_os_t = std::env::temp_dir().join("gcnloc-bench-live"))]
     dir: PathBuf,
@@ -77,6 +83,12 @@ struct ServiceRow {
 #[derive(Debug, Serialize)]
 struct Output {
     method: &'static str,
+    /// What fed the pipeline: the PNG frames (`dataset`), or a video (`video mjpg`, `video h264`).
+    source: String,
+    /// The source's processing time per frame (a video's: grab and decode, conversion to RGB
+    /// into the loaned sample, send), µs, from its stats.
+    source_p50_us: f64,
+    source_p99_us: f64,
     size: String,
     rate_hz: f64,
     frames: usize,
@@ -207,6 +219,77 @@ fn map_for(a: &BenchArgs, gcnloc: &Path, summer: &Path) -> Result<PathBuf, BoxEr
     Ok(map)
 }
 
+/// The frames of `dir` (`frames_for`'s, in file order) as a video of `codec` at `rate_hz`,
+/// written once with OpenCV's VideoWriter.
+fn video_for(a: &BenchArgs, dir: &Path, codec: &str) -> Result<PathBuf, BoxError> {
+    use opencv::core::{Mat, Size, Vector};
+    use opencv::prelude::*;
+    use opencv::{imgproc, videoio};
+    let (w, h) = a.size;
+    let (file, api, fourcc, params) = match codec {
+        "mjpg" => (
+            format!("video-{w}x{h}-{}-{}.avi", a.frames, a.rate),
+            videoio::CAP_OPENCV_MJPEG,
+            videoio::VideoWriter::fourcc('M', 'J', 'P', 'G')?,
+            vec![videoio::VIDEOWRITER_PROP_QUALITY, 95],
+        ),
+        _ => (
+            format!("video-{w}x{h}-{}-{}.mp4", a.frames, a.rate),
+            videoio::CAP_FFMPEG,
+            videoio::VideoWriter::fourcc('a', 'v', 'c', '1')?,
+            vec![],
+        ),
+    };
+    let out = a.dir.join(file);
+    if out.is_file() {
+        return Ok(out);
+    }
+    let partial = out.with_extension(format!(
+        "partial.{}",
+        out.extension().and_then(|e| e.to_str()).unwrap_or("avi")
+    ));
+    let mut writer = videoio::VideoWriter::new_with_backend_params(
+        partial.to_str().ok_or("a bench folder that is not UTF-8")?,
+        api,
+        fourcc,
+        a.rate,
+        Size::new(w as i32, h as i32),
+        &Vector::from_slice(&params),
+    )?;
+    if !writer.is_opened()? {
+        return Err(format!(
+            "OpenCV cannot write a {codec} video to {}",
+            partial.display()
+        )
+        .into());
+    }
+    let mut names: Vec<PathBuf> = std::fs::read_dir(dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("images-"))
+        })
+        .collect();
+    names.sort_by_key(|p| nordland_number(p));
+    let mut bgr = Mat::default();
+    for p in &names {
+        let rgb = image::open(p)
+            .map_err(|e| format!("{}: {e}", p.display()))?
+            .to_rgb8();
+        let flat = Mat::new_rows_cols_with_data(h as i32, w as i32 * 3, rgb.as_raw())?;
+        imgproc::cvt_color(
+            &flat.reshape(3, h as i32)?,
+            &mut bgr,
+            imgproc::COLOR_RGB2BGR,
+            0,
+        )?;
+        writer.write(&bgr)?;
+    }
+    writer.release()?;
+    std::fs::rename(&partial, &out)?;
+    Ok(out)
+}
+
 /// The winter frames at `size`, `frames` of them (looping over the 500), written once.
 fn frames_for(a: &BenchArgs, winter: &Path) -> Result<PathBuf, BoxError> {
     let (w, h) = a.size;
@@ -274,13 +357,20 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         a.frames, a.size.0, a.size.1
     );
     let frames = frames_for(a, &data.join("winter"))?;
+    let video = match &a.video {
+        Some(codec) => {
+            eprintln!("bench live: the frames as a {codec} video ...");
+            Some(video_for(a, &frames, codec)?)
+        }
+        None => None,
+    };
 
     let ns = Namespace::new(&format!("benchlive{}", std::process::id()))?;
     let _release = ReleaseOnDrop(ns.clone());
     let node = create_node("bench-live", &ns)?;
     let stats = StatsReader::open(&node, &ns)?;
-    let mut answers =
-        FrameInput::open_with(&node, &ns, Topic::Localization, Policy::Lossy, Wake::Park)?;
+    // The pose is the last answer out (after its localization): latency is grab to pose.
+    let mut answers = FrameInput::open_with(&node, &ns, Topic::Pose, Policy::Lossy, Wake::Park)?;
     let mut camera = FrameInput::open_with(&node, &ns, Topic::FrameRgb, Policy::Lossy, Wake::Park)?;
     // Each attribute's nearest map images (what the default student reads): the class of the
     // nearest against the frame's ground truth is the attribute's top-1.
@@ -308,15 +398,26 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             a.segment_instances, a.segment_size
         ));
     }
+    // The video's frame n is the frames folder's n-th: its ground truth.
+    let feed = match &video {
+        Some(v) => format!(
+            "\"--camera\", {:?}, \"--truth\", \"nordland:{}\", \"--rate\", \"native\"",
+            v.display().to_string(),
+            frames.display()
+        ),
+        None => format!(
+            "\"--dataset\", \"nordland:{}\", \"--rate\", \"{}\"",
+            frames.display(),
+            a.rate
+        ),
+    };
     toml.push_str(&format!(
         "[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m}, \"--attributes\", \"{}\"]\n\
          [[service]]\nname = \"graph\"\nargs = [\"--map\", {m}]\n\
          [[service]]\nname = \"gcn\"\nargs = [\"--map\", {m}]\n\
-         [[service]]\nname = \"source\"\nargs = [\"--dataset\", \"nordland:{}\", \"--map\", \"nordland:{}\", \"--rate\", \"{}\"]\n",
+         [[service]]\nname = \"source\"\nargs = [{feed}, \"--map\", \"nordland:{}\"]\n",
         a.attributes,
-        frames.display(),
         data.join("summer").display(),
-        a.rate
     ));
     let run_dir = a.dir.join(format!("run-{}", std::process::id()));
     std::fs::create_dir_all(&run_dir)?;
@@ -355,11 +456,13 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             }
         }
         while let Some(f) = answers.next(Duration::from_millis(2))? {
-            if let Ok(l) = f.pixels().map_err(|e| e.to_string()).and_then(|px| {
-                gcnloc_shared::graph::Localization::read(px).map_err(|e| e.to_string())
-            }) {
-                latency.record_ns(now_ns().saturating_sub(l.stamps_ns[0]));
-                answered.count(f.header().class(), l.class);
+            if let Ok(p) = f
+                .pixels()
+                .map_err(|e| e.to_string())
+                .and_then(|px| gcnloc_shared::pose::Pose::read(px).map_err(|e| e.to_string()))
+            {
+                latency.record_ns(now_ns().saturating_sub(p.stamp_ns));
+                answered.count(f.header().class(), p.class);
                 localizations += 1;
                 last_answer = Some(Instant::now());
                 cpu_at_last_answer = cpu.values().sum();
@@ -418,6 +521,10 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         .iter()
         .find(|r| r.service == "source#0")
         .map_or(0, |r| r.dropped);
+    let source_row = rows("services")
+        .into_iter()
+        .find(|r| r["service"] == "source")
+        .unwrap_or_default();
     let span = |a: Option<Instant>, b: Option<Instant>| match (a, b) {
         (Some(a), Some(b)) if b > a => (b - a).as_secs_f64(),
         _ => 0.0,
@@ -427,12 +534,19 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         span(first_frame, last_answer),
     );
     let output = Output {
-        method: "gcnloc run of source (--rate, discard), the attribute filters, teacher, graph \
+        method: "gcnloc run of source (--rate, discard; with --video a video of the same \
+                 frames at its own rate, --camera), the attribute filters, teacher, graph \
                  and gcn on the bundled winter frames resized to --size (PNG), map and student \
-                 from the bundled summer frames; latency = arrival at a lossy observer − the \
-                 capture stamp of the sequence's last frame; CPU from /proc every 100 ms, \
-                 cpu_cores = CPU of the services and the launcher between the first frame \
-                 and the last localization / that wall time",
+                 from the bundled summer frames; latency = arrival of the pose at a lossy \
+                 observer − the capture (grab) stamp of the sequence's last frame; CPU from \
+                 /proc every 100 ms, cpu_cores = CPU of the services and the launcher between \
+                 the first frame and the last pose / that wall time",
+        source: match &a.video {
+            Some(codec) => format!("video {codec}"),
+            None => "dataset (PNG)".into(),
+        },
+        source_p50_us: source_row["p50_us"].as_f64().unwrap_or(0.0),
+        source_p99_us: source_row["p99_us"].as_f64().unwrap_or(0.0),
         size: format!("{}x{}", a.size.0, a.size.1),
         rate_hz: a.rate,
         frames: a.frames,
@@ -488,13 +602,24 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         return Ok(());
     }
     println!(
-        "{} at {} Hz, {} frames, {}{}: {}",
+        "{} at {} Hz, {} frames, {}{}, from {}: {}",
         output.size,
         output.rate_hz,
         output.frames,
         output.attributes,
         if a.record { ", recorded" } else { "" },
+        output.source,
         output.outcome
+    );
+    println!(
+        "source per frame (read{}, RGB into the sample, send): p50 {:.0} µs, p99 {:.0} µs",
+        if a.video.is_some() {
+            " and decode"
+        } else {
+            " the PNG"
+        },
+        output.source_p50_us,
+        output.source_p99_us
     );
     println!(
         "lost {} (camera dropped {}), {:.1} frames/s, {} localizations, latency p50 {:.1} ms p99 {:.1} ms, {:.2} cores",
