@@ -679,3 +679,152 @@ fn a_video_with_a_gps_track_is_placed_by_time() {
     let out = source(&["--camera", avi.to_str().unwrap(), "--track", t]);
     refused_with(&out, "--track-start");
 }
+
+/// Point 3, your own drive as a map: the first 150 bundled summer and winter frames as videos
+/// of twice the frame rate (each frame shown twice: 20 frames/s, lossless RGB H.264 — the
+/// summer one an MP4 whose creation time ffmpeg writes, the winter one a Matroska file given
+/// `start=`) and GPX tracks of a made-up straight road, a fix every 10 m and 0.1 s. The
+/// `video:` datasets sampled `every=10` metres keep one frame of each pair, placed at the
+/// fixes; `dataset info` says so, and `gcnloc eval` on them gives every row of the `folder:`
+/// datasets of the same frames with the same positions, within 1 point.
+#[test]
+fn videos_with_gps_tracks_are_datasets_that_eval_as_their_folders() {
+    let dir = temp_dir("camera-videoset");
+    let frames = 150;
+    let (north_per_deg, _) = gcnloc_shared::geo::metres_per_degree(63.0);
+    let lat = |i: usize| format!("{:.9}", 63.0 + 10.0 * i as f64 / north_per_deg);
+    let (mut folders, mut videos) = (Vec::new(), Vec::new());
+    for (season, container, start) in [
+        ("summer", "mp4", "2026-06-01T10:00:00Z"),
+        ("winter", "mkv", "2026-12-01T09:00:00Z"),
+    ] {
+        let folder = dir.join(season);
+        std::fs::create_dir_all(&folder).unwrap();
+        let mut csv = String::from("name,latitude,longitude\n");
+        let mut gpx = String::from("<?xml version=\"1.0\"?>\n<gpx version=\"1.1\"><trk><trkseg>\n");
+        let day = &start[..10];
+        for (i, f) in season_files(season).iter().take(frames).enumerate() {
+            let name = f.file_name().unwrap().to_str().unwrap();
+            std::fs::copy(f, folder.join(name)).unwrap();
+            csv += &format!("{name},{},10.0\n", lat(i));
+            let (s, hour) = (i / 10, &start[11..13]);
+            gpx += &format!(
+                "<trkpt lat=\"{}\" lon=\"10.0\"><time>{day}T{hour}:00:{s:02}.{}Z</time></trkpt>\n",
+                lat(i),
+                i % 10
+            );
+        }
+        std::fs::write(folder.join("poses.csv"), csv).unwrap();
+        let track = dir.join(format!("{season}.gpx"));
+        std::fs::write(&track, gpx + "</trkseg></trk></gpx>\n").unwrap();
+        let video = dir.join(format!("{season}.{container}"));
+        let mut ffmpeg = Command::new("ffmpeg");
+        ffmpeg
+            .args([
+                "-loglevel",
+                "error",
+                "-y",
+                "-framerate",
+                "10",
+                "-pattern_type",
+                "glob",
+            ])
+            .arg("-i")
+            .arg(folder.join("*.png"))
+            .args(["-r", "20", "-c:v", "libx264rgb", "-qp", "0"]);
+        let mut spec = format!(
+            "video:{},track={},every=10",
+            video.display(),
+            track.display()
+        );
+        match container {
+            "mp4" => {
+                ffmpeg.args(["-metadata", &format!("creation_time={start}")]);
+            }
+            _ => spec += &format!(",start={start}"),
+        }
+        assert!(ffmpeg.arg(&video).status().unwrap().success());
+        folders.push(format!("folder:{},poses.csv", folder.display()));
+        videos.push(spec);
+    }
+    // Each test keeps its own cache of video frames.
+    let cache = dir.join("cache");
+    let run = |args: &[&str]| {
+        let out = Command::new(bin("gcnloc"))
+            .args(args)
+            .env("XDG_CACHE_HOME", &cache)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{args:?}: {}", out_text(&out));
+        out
+    };
+    for (video, folder) in videos.iter().zip(&folders) {
+        let info = |spec: &str| {
+            parse_json(
+                "dataset info",
+                &run(&["dataset", "info", spec, "--json"]).stdout,
+            )
+        };
+        let (v, f) = (info(video), info(folder));
+        for key in ["frames", "classes", "sequences", "distance_m"] {
+            assert_eq!(v[key], f[key], "{key}: {v} {f}");
+        }
+        // A second reading comes from the cache of extracted frames, the same.
+        assert_eq!(info(video)["frames"], v["frames"]);
+    }
+    let eval = |map: &str, query: &str, out: &Path| {
+        run(&[
+            "eval",
+            "--dataset",
+            map,
+            "--query",
+            query,
+            "--no-depth",
+            "--no-ablations",
+            "--seed",
+            "1",
+            "--no-cache",
+            "--json",
+            out.to_str().unwrap(),
+        ]);
+        read_json(out)
+    };
+    let by_video = eval(&videos[0], &videos[1], &dir.join("video.json"));
+    let by_folder = eval(&folders[0], &folders[1], &dir.join("folder.json"));
+    let rows = |v: &Value| -> Vec<(String, f64)> {
+        array(v, "results")
+            .iter()
+            .map(|r| {
+                (
+                    r["method"].as_str().unwrap().to_string(),
+                    r["top1"].as_f64().unwrap(),
+                )
+            })
+            .collect()
+    };
+    let (a, b) = (rows(&by_video), rows(&by_folder));
+    assert_eq!(a.len(), b.len(), "{a:?} {b:?}");
+    assert!(a.len() >= 5, "{a:?}");
+    for ((m1, t1), (m2, t2)) in a.iter().zip(&b) {
+        assert_eq!(m1, m2);
+        assert!((t1 - t2).abs() <= 0.01, "{m1}: video {t1}, folder {t2}");
+    }
+
+    // A track of another day, and a video that cannot be decoded: exit 2 naming them.
+    let far = videos[1].replace("2026-12-01", "2027-12-01");
+    let out = Command::new(bin("gcnloc"))
+        .args(["dataset", "info", &far])
+        .env("XDG_CACHE_HOME", &cache)
+        .output()
+        .unwrap();
+    let err = refused_with(&out, "winter.mkv");
+    assert!(err.contains("overlap"), "{err}");
+    let not_video = format!("video:{},step=2", repo().join("README.md").display());
+    let out = Command::new(bin("gcnloc"))
+        .args(["dataset", "info", &not_video])
+        .env("XDG_CACHE_HOME", &cache)
+        .output()
+        .unwrap();
+    let err = refused_with(&out, "README.md");
+    assert!(err.contains("cannot decode"), "{err}");
+}

@@ -372,6 +372,53 @@ fn parse_csv(name: &str, text: &str) -> Result<Vec<(u64, LatLon)>, TrackError> {
     Ok(out)
 }
 
+/// The creation time of an MP4 / QuickTime file (its `moov/mvhd` box), ns since the Unix
+/// epoch; `None` when the file is not one or says 0 (unset).
+pub fn mp4_creation_ns(path: &std::path::Path) -> Option<u64> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::fs::File::open(path).ok()?;
+    let end = f.metadata().ok()?.len();
+    // The boxes from `from` to `to`: (type, start of its content, end).
+    let mut find = |from: u64, to: u64, want: &[u8; 4]| -> Option<(u64, u64)> {
+        let mut at = from;
+        while at + 8 <= to {
+            f.seek(SeekFrom::Start(at)).ok()?;
+            let mut h = [0u8; 8];
+            f.read_exact(&mut h).ok()?;
+            let mut size = u64::from(u32::from_be_bytes(h[..4].try_into().ok()?));
+            let mut content = at + 8;
+            if size == 1 {
+                let mut large = [0u8; 8];
+                f.read_exact(&mut large).ok()?;
+                size = u64::from_be_bytes(large);
+                content += 8;
+            } else if size == 0 {
+                size = to - at;
+            }
+            if size < 8 || at + size > to {
+                return None;
+            }
+            if &h[4..] == want {
+                return Some((content, at + size));
+            }
+            at += size;
+        }
+        None
+    };
+    let (moov, moov_end) = find(0, end, b"moov")?;
+    let (mvhd, _) = find(moov, moov_end, b"mvhd")?;
+    f.seek(SeekFrom::Start(mvhd)).ok()?;
+    let mut v = [0u8; 12];
+    f.read_exact(&mut v).ok()?;
+    let secs_1904 = match v[0] {
+        0 => u64::from(u32::from_be_bytes(v[4..8].try_into().ok()?)),
+        _ => u64::from_be_bytes(v[4..12].try_into().ok()?),
+    };
+    // 1904-01-01 to 1970-01-01.
+    const TO_UNIX: u64 = 2_082_844_800;
+    (secs_1904 > TO_UNIX).then(|| (secs_1904 - TO_UNIX) * 1_000_000_000)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

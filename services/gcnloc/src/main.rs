@@ -534,6 +534,8 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
 
 fn main() -> ExitCode {
     keep_large_allocations_in_the_heap();
+    // `video:` datasets (build-map, train, eval, dataset info/folds) decode with OpenCV.
+    gcnloc_vision::video::install();
     let (command, result) = dispatch(Cli::parse().command);
     exit(command, result)
 }

@@ -6,10 +6,10 @@ use gcnloc_shared::dataflow::{self, Policy};
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{Failure, FrameError};
-use gcnloc_shared::track::parse_iso8601_ns;
+use gcnloc_shared::track::{mp4_creation_ns, parse_iso8601_ns};
 use gcnloc_shared::transport::{Backpressure, FrameOutput};
 use gcnloc_source::camera::{Ask, Backoff, Camera, CameraSpec, Grabbed};
-use gcnloc_source::truth::{mp4_creation_ns, CameraTruth, Known, TrackTruth};
+use gcnloc_source::truth::{CameraTruth, Known, TrackTruth};
 use gcnloc_source::{period, Pacer};
 use std::time::{Duration, Instant};
 

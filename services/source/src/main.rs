@@ -120,6 +120,8 @@ fn parse_rate(s: &str) -> Result<Rate, String> {
 }
 
 fn main() -> ExitCode {
+    // `--dataset video:…` decodes with OpenCV.
+    gcnloc_vision::video::install();
     exit_with("gcnloc-source", run(Args::parse()))
 }
 

@@ -7,6 +7,7 @@
 //! | `nordland:<season folder>[,spacing_m=<m>]` | `images-NNNNN.png`, aligned across seasons by file number; odometry = file number × spacing (default 20 m) |
 //! | `robotcar:<session folder>[,<class list>]` | Oxford RobotCar: `stereo/centre/<stamp>.png` (raw Bayer GBRG), `stereo.timestamps`, `gps/ins.csv`; optionally the authors' `<stamp>.png <class id>` list |
 //! | `folder:<folder>[,<poses.csv>]` | any images in name order; optional CSV `name,latitude,longitude` |
+//! | `video:<file>[,track=<gpx\|nmea\|csv>][,every=<m>][,step=<n>][,start=<ISO time>]` | a video's frames, sampled by distance along a GPS track or every n-th ([`VideoDataset`]) |
 //! | `<path>` | a folder whose layout is detected (RobotCar, Nordland, else plain folder) |
 //!
 //! Every reader gives the same thing: the usable frames in order, each with the path it came
@@ -24,6 +25,7 @@ mod image;
 mod nordland;
 mod robotcar;
 mod table;
+mod video;
 
 pub use self::bayer::demosaic_gbrg;
 pub use self::image::{decode_all, read_rgb, Crop, ImageError, PendingImage};
@@ -31,6 +33,9 @@ pub use folder::ImageFolder;
 pub use nordland::{nordland_number, Nordland, NORDLAND_SPACING_M};
 pub use robotcar::{parse_class_list, parse_ins, parse_stereo_timestamps, InsTrack, RobotCar};
 pub use table::FrameTable;
+pub use video::{
+    install_decoder, DecodedFrame, VideoDataset, VideoDecoder, VideoOptions, DEFAULT_EVERY_M,
+};
 
 use crate::geo::{distance_m, LatLon};
 use std::path::{Path, PathBuf};
@@ -132,7 +137,7 @@ pub enum DatasetError {
     #[error("dataset folder {path} holds no {what}")]
     Empty { path: PathBuf, what: &'static str },
     #[error(
-        "unknown dataset kind {kind:?} in spec {spec:?} (use nordland:, robotcar: or folder:)"
+        "unknown dataset kind {kind:?} in spec {spec:?} (use nordland:, robotcar:, folder: or video:)"
     )]
     UnknownKind { kind: String, spec: String },
     #[error("dataset spec {spec:?}: {reason}")]
@@ -213,6 +218,7 @@ pub fn open(spec: &str) -> Result<Box<dyn FrameReader>, DatasetError> {
             let poses = single_option(&options).map_err(&bad)?;
             Ok(Box::new(ImageFolder::open(path, poses.map(Path::new))?))
         }
+        Some("video") => Ok(Box::new(VideoDataset::open(spec, path, &options)?)),
         Some(kind) => Err(DatasetError::UnknownKind {
             kind: kind.to_string(),
             spec: spec.to_string(),

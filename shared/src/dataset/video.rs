@@ -1,0 +1,394 @@
+//! Your own drive as a dataset: `video:<file>[,track=<gpx|nmea|csv>][,every=<m>][,step=<n>][,start=<ISO time>]`.
+//!
+//! The frames of a video, sampled by distance along a GPS track (`every` metres, default
+//! [`DEFAULT_EVERY_M`]: a frame is kept when it is at least that far along the track from the
+//! last kept one) or, without a track, every `step`-th frame (default 1). With a track, each
+//! frame is placed at the video's start (`start=`, else the MP4's creation time) plus its own
+//! time in the file; frames outside the track's span are skipped and counted. The kept frames
+//! are written once as PNG into a cache folder (`$XDG_CACHE_HOME/gcnloc/video/<key>`, else
+//! `~/.cache/…`; the key hashes the video's path, size and modification time, the track's
+//! bytes and the options), so that every reader of a dataset — build-map's workers, the
+//! descriptor cache, an outside teacher that opens a map's frames — reads files as for any
+//! other dataset.
+//!
+//! This crate links no video decoder: a program that reads videos installs one at start
+//! ([`install_decoder`]; gcnloc's binaries install OpenCV's through `gcnloc-vision`). Without
+//! one a `video:` spec is refused saying so.
+
+use super::{odometry_from_positions, DatasetError, FrameReader, FrameRecord, Skipped};
+use crate::geo::{distance_m, LatLon};
+use crate::track::{mp4_creation_ns, parse_iso8601_ns, Track};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// Metres between kept frames along a track, by default.
+pub const DEFAULT_EVERY_M: f64 = 10.0;
+
+/// One decoded frame, as a [`VideoDecoder`] hands it over.
+pub struct DecodedFrame<'a> {
+    /// The frame's number in the file, from 0.
+    pub number: u64,
+    /// Its time in the file, ms from the start, when the decoder knows it.
+    pub media_ms: Option<f64>,
+    pub width: u32,
+    pub height: u32,
+    /// RGB8, rows top to bottom.
+    pub rgb: &'a [u8],
+}
+
+/// What decodes a video file, frame after frame.
+pub trait VideoDecoder: Send + Sync {
+    /// Calls `each` with every frame of `path` in order; `each` returns false to stop. An error
+    /// says why the file cannot be decoded (it names nothing: the caller names the file).
+    fn decode(
+        &self,
+        path: &Path,
+        each: &mut dyn FnMut(DecodedFrame<'_>) -> Result<bool, String>,
+    ) -> Result<(), String>;
+}
+
+static DECODER: OnceLock<Box<dyn VideoDecoder>> = OnceLock::new();
+
+/// Installs the decoder `video:` datasets are read with (once; later calls do nothing).
+pub fn install_decoder(decoder: Box<dyn VideoDecoder>) {
+    let _ = DECODER.set(decoder);
+}
+
+/// The options of a `video:` spec.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VideoOptions {
+    pub track: Option<PathBuf>,
+    pub every_m: f64,
+    pub step: u64,
+    pub start_ns: Option<u64>,
+}
+
+impl VideoOptions {
+    /// Parses the options after the file (`track=…`, `every=…`, `step=…`, `start=…`).
+    pub fn parse(options: &[&str]) -> Result<Self, String> {
+        let mut o = VideoOptions {
+            track: None,
+            every_m: DEFAULT_EVERY_M,
+            step: 1,
+            start_ns: None,
+        };
+        let (mut every, mut step) = (false, false);
+        for opt in options {
+            match opt.split_once('=') {
+                Some(("track", v)) => o.track = Some(PathBuf::from(v)),
+                Some(("every", v)) => {
+                    every = true;
+                    o.every_m = v
+                        .parse()
+                        .ok()
+                        .filter(|m: &f64| m.is_finite() && *m > 0.0)
+                        .ok_or_else(|| format!("every must be a positive number of metres, not {v:?}"))?;
+                }
+                Some(("step", v)) => {
+                    step = true;
+                    o.step = v
+                        .parse()
+                        .ok()
+                        .filter(|n: &u64| *n >= 1)
+                        .ok_or_else(|| format!("step must be a whole number of frames ≥ 1, not {v:?}"))?;
+                }
+                Some(("start", v)) => o.start_ns = Some(parse_iso8601_ns(v)?),
+                _ => {
+                    return Err(format!(
+                        "unknown video option {opt:?} (track=<gpx|nmea|csv>, every=<metres>, step=<frames>, start=<ISO time>)"
+                    ))
+                }
+            }
+        }
+        match (&o.track, every, step) {
+            (None, true, _) => Err("every= samples by distance along a track: give track=".into()),
+            (Some(_), _, true) => Err(
+                "step= is for a video without a track (with one, every= samples by distance)"
+                    .into(),
+            ),
+            _ => Ok(o),
+        }
+    }
+}
+
+pub struct VideoDataset {
+    spec: String,
+    frames: Vec<FrameRecord>,
+    skipped: Vec<Skipped>,
+}
+
+/// The cache folder for `video:` datasets.
+fn cache_root() -> Option<PathBuf> {
+    let base = std::env::var_os("XDG_CACHE_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
+    Some(base.join("gcnloc/video"))
+}
+
+/// The row of the cache's index of one kept frame: file, frame number, time (ns or empty),
+/// latitude, longitude (empty without a track).
+fn index_line(f: &FrameRecord, number: u64) -> String {
+    let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.10}"));
+    format!(
+        "{},{number},{},{},{}\n",
+        f.path.file_name().and_then(|n| n.to_str()).unwrap_or(""),
+        f.stamp_ns.map_or(String::new(), |s| s.to_string()),
+        opt(f.position.map(|p| p.latitude)),
+        opt(f.position.map(|p| p.longitude)),
+    )
+}
+
+impl VideoDataset {
+    pub fn open(spec: &str, file: &Path, options: &[&str]) -> Result<Self, DatasetError> {
+        let bad = |reason: String| DatasetError::BadOption {
+            spec: spec.to_string(),
+            reason,
+        };
+        let o = VideoOptions::parse(options).map_err(bad)?;
+        let meta = std::fs::metadata(file).map_err(DatasetError::read(file))?;
+        let track = match &o.track {
+            Some(t) => Some(Track::read(t).map_err(|e| DatasetError::Invalid {
+                path: t.clone(),
+                reason: e.reason.clone(),
+            })?),
+            None => None,
+        };
+        let start_ns = match (&track, o.start_ns) {
+            (None, _) => None,
+            (Some(_), Some(s)) => Some(s),
+            (Some(_), None) => Some(mp4_creation_ns(file).ok_or_else(|| DatasetError::Invalid {
+                path: file.to_path_buf(),
+                reason: "the video says no creation time (an MP4's moov/mvhd): give start=<ISO time> in the spec".into(),
+            })?),
+        };
+        // The cache key: the video as it is on disk, the track's bytes, the options.
+        let mut h = crc32fast::Hasher::new();
+        let absolute = std::path::absolute(file).unwrap_or_else(|_| file.to_path_buf());
+        h.update(absolute.to_string_lossy().as_bytes());
+        h.update(&meta.len().to_le_bytes());
+        let mtime = meta
+            .modified()
+            .ok()
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+            .map_or(0, |d| d.as_nanos());
+        h.update(&mtime.to_le_bytes());
+        if let Some(t) = &o.track {
+            h.update(&std::fs::read(t).map_err(DatasetError::read(t))?);
+        }
+        h.update(format!("{} {} {:?} v1", o.every_m, o.step, start_ns).as_bytes());
+        let root = cache_root().ok_or_else(|| DatasetError::Invalid {
+            path: file.to_path_buf(),
+            reason: "no $XDG_CACHE_HOME or $HOME for the video's frames".into(),
+        })?;
+        let name = file.file_stem().and_then(|n| n.to_str()).unwrap_or("video");
+        let dir = root.join(format!("{name}-{:08x}", h.finalize()));
+        let index = dir.join("frames.csv");
+        let (mut frames, skipped) = match std::fs::read_to_string(&index) {
+            Ok(text) => Self::read_index(&dir, &index, &text)?,
+            Err(_) => Self::extract(file, &dir, &index, track.as_ref(), start_ns, &o)?,
+        };
+        if frames.is_empty() {
+            return Err(DatasetError::Invalid {
+                path: file.to_path_buf(),
+                reason: match &o.track {
+                    Some(t) => format!(
+                        "no frame of the video is inside the track {}'s time span (the video starts at {}): do they overlap?",
+                        t.display(),
+                        start_ns.map_or("?".into(), |s| format!("{:.3} s after the epoch", s as f64 / 1e9))
+                    ),
+                    None => "no frames".into(),
+                },
+            });
+        }
+        odometry_from_positions(&mut frames);
+        Ok(Self {
+            spec: spec.to_string(),
+            frames,
+            skipped,
+        })
+    }
+
+    /// Decodes the video, keeps the sampled frames as PNG in `dir` and writes the index last
+    /// (a folder without one is an extraction cut short: done again).
+    fn extract(
+        file: &Path,
+        dir: &Path,
+        index: &Path,
+        track: Option<&Track>,
+        start_ns: Option<u64>,
+        o: &VideoOptions,
+    ) -> Result<(Vec<FrameRecord>, Vec<Skipped>), DatasetError> {
+        let decoder = DECODER.get().ok_or_else(|| DatasetError::Invalid {
+            path: file.to_path_buf(),
+            reason: "this program reads no videos (no video decoder is installed)".into(),
+        })?;
+        let _ = std::fs::remove_dir_all(dir);
+        std::fs::create_dir_all(dir).map_err(DatasetError::read(dir))?;
+        let (mut frames, mut skipped) = (Vec::new(), Vec::new());
+        let mut text = String::from("file,frame,stamp_ns,latitude,longitude\n");
+        let mut last: Option<LatLon> = None;
+        let mut outside = 0u64;
+        let mut failed: Option<String> = None;
+        let what = |n: u64| format!("{} frame {n}", file.display());
+        decoder
+            .decode(file, &mut |f| {
+                let (stamp_ns, position) = match (track, start_ns) {
+                    (Some(t), Some(start)) => {
+                        let Some(ms) = f.media_ms else {
+                            return Err(format!("frame {} has no time in the file", f.number));
+                        };
+                        let at = start + (ms * 1e6).round() as u64;
+                        match t.at(at) {
+                            Some(p) => (Some(at), Some(p)),
+                            None => {
+                                outside += 1;
+                                return Ok(true);
+                            }
+                        }
+                    }
+                    _ => (None, None),
+                };
+                let keep = match (position, last) {
+                    (Some(p), Some(prev)) => distance_m(prev, p) >= o.every_m - 1e-3,
+                    (Some(_), None) => true,
+                    (None, _) => f.number % o.step == 0,
+                };
+                if !keep {
+                    return Ok(true);
+                }
+                let png = dir.join(format!("{:07}.png", f.number));
+                let Some(img) = image::RgbImage::from_raw(f.width, f.height, f.rgb.to_vec()) else {
+                    failed = Some(format!(
+                        "frame {}: {} bytes for {}×{}",
+                        f.number,
+                        f.rgb.len(),
+                        f.width,
+                        f.height
+                    ));
+                    return Ok(false);
+                };
+                if let Err(e) = img.save(&png) {
+                    failed = Some(format!("{}: {e}", png.display()));
+                    return Ok(false);
+                }
+                last = position.or(last);
+                let record = FrameRecord {
+                    stamp_ns,
+                    position,
+                    ..FrameRecord::at(frames.len(), png)
+                };
+                text += &index_line(&record, f.number);
+                frames.push(record);
+                Ok(true)
+            })
+            .map_err(|reason| DatasetError::Invalid {
+                path: file.to_path_buf(),
+                reason: format!("cannot decode it: {reason}"),
+            })?;
+        if let Some(reason) = failed {
+            return Err(DatasetError::Invalid {
+                path: dir.to_path_buf(),
+                reason,
+            });
+        }
+        if outside > 0 {
+            skipped.push(Skipped {
+                what: what(0),
+                reason: format!("{outside} frames outside the track's time span, skipped"),
+            });
+        }
+        if !frames.is_empty() {
+            text += &format!("# outside {outside}\n");
+            std::fs::write(index, text).map_err(DatasetError::read(index))?;
+        }
+        Ok((frames, skipped))
+    }
+
+    /// The frames of an extraction done before, from its index.
+    fn read_index(
+        dir: &Path,
+        index: &Path,
+        text: &str,
+    ) -> Result<(Vec<FrameRecord>, Vec<Skipped>), DatasetError> {
+        let (mut frames, mut skipped) = (Vec::new(), Vec::new());
+        for (n, line) in text.lines().enumerate().skip(1) {
+            let bad = || DatasetError::Malformed {
+                path: index.to_path_buf(),
+                line: n + 1,
+                reason: "not file,frame,stamp_ns,latitude,longitude".into(),
+            };
+            if let Some(outside) = line.strip_prefix("# outside ") {
+                let outside: u64 = outside.trim().parse().map_err(|_| bad())?;
+                if outside > 0 {
+                    skipped.push(Skipped {
+                        what: dir.display().to_string(),
+                        reason: format!("{outside} frames outside the track's time span, skipped"),
+                    });
+                }
+                continue;
+            }
+            let f: Vec<&str> = line.split(',').collect();
+            let [name, _, stamp, lat, lon] = f[..] else {
+                return Err(bad());
+            };
+            let num = |v: &str| -> Result<Option<f64>, DatasetError> {
+                match v {
+                    "" => Ok(None),
+                    v => v.parse().map(Some).map_err(|_| bad()),
+                }
+            };
+            let position = match (num(lat)?, num(lon)?) {
+                (Some(a), Some(b)) => Some(LatLon::new(a, b)),
+                _ => None,
+            };
+            let stamp_ns = match stamp {
+                "" => None,
+                s => Some(s.parse().map_err(|_| bad())?),
+            };
+            frames.push(FrameRecord {
+                stamp_ns,
+                position,
+                ..FrameRecord::at(frames.len(), dir.join(name))
+            });
+        }
+        Ok((frames, skipped))
+    }
+}
+
+impl FrameReader for VideoDataset {
+    fn describe(&self) -> String {
+        self.spec.clone()
+    }
+    fn frames(&self) -> &[FrameRecord] {
+        &self.frames
+    }
+    fn skipped(&self) -> &[Skipped] {
+        &self.skipped
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn options_are_checked_and_name_what_is_wrong() {
+        assert_eq!(VideoOptions::parse(&[]).unwrap().step, 1);
+        let o =
+            VideoOptions::parse(&["track=a.gpx", "every=5", "start=2026-06-01T10:00:00Z"]).unwrap();
+        assert_eq!(
+            (o.every_m, o.start_ns),
+            (5.0, Some(1_780_308_000_000_000_000))
+        );
+        for (opts, want) in [
+            (vec!["every=5"], "track="),
+            (vec!["track=a.gpx", "step=2"], "without a track"),
+            (vec!["step=0"], "step"),
+            (vec!["track=a.gpx", "every=-1"], "every"),
+            (vec!["speed=3"], "speed=3"),
+        ] {
+            let e = VideoOptions::parse(&opts).unwrap_err();
+            assert!(e.contains(want), "{opts:?}: {e}");
+        }
+    }
+}
