@@ -828,3 +828,97 @@ fn videos_with_gps_tracks_are_datasets_that_eval_as_their_folders() {
     let err = refused_with(&out, "README.md");
     assert!(err.contains("cannot decode"), "{err}");
 }
+
+/// Done when, the last point: `pose` is in `gcnloc view` — advertised as Foxglove's
+/// `PoseInFrame` with its `LocationFix` on `pose/fix` — and a pose published on the topic
+/// reaches an outside Foxglove WebSocket client as Foxglove's classes read it: x, y, the
+/// heading as a rotation about z, latitude and longitude.
+#[test]
+fn the_live_view_shows_poses_as_foxglove_reads_them() {
+    use gcnloc_shared::messages::FrameHeader;
+    use gcnloc_shared::pose::{Pose, PoseEstimate};
+    use gcnloc_shared::topics::Topic;
+    use std::io::BufRead;
+    let ns = unique_namespace("camview");
+    let port = free_tcp_port();
+    let feeder = Feeder::open(&ns, Topic::Pose, Pose::BYTES);
+    let watch = StatsWatch::open(&ns);
+    let view = Proc::spawn(Command::new(bin("gcnloc")).args([
+        "view",
+        "--namespace",
+        ns.as_str(),
+        "--topics",
+        "pose",
+        "--listen",
+        &format!("127.0.0.1:{port}"),
+    ]));
+    watch.wait_for("the view", Duration::from_secs(30), |m| {
+        m.service_name() == "view"
+    });
+    let mut client = Proc::spawn(
+        Command::new(venv_python())
+            .arg(repo().join("tests/python/foxglove_client.py"))
+            .args([&port.to_string(), "3", "60", "pose,pose/fix"]),
+    );
+    let err = client.0.as_mut().unwrap().stderr.take().unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(err).read_line(&mut line).unwrap();
+    assert_eq!(line.trim(), "subscribed");
+    let messages: Vec<(FrameHeader, Vec<u8>)> = (0..3u64)
+        .map(|i| {
+            let pose = Pose {
+                last_frame_id: 10 + i,
+                class: i as u32,
+                probability: 0.9,
+                unknown: false,
+                estimate: PoseEstimate {
+                    positioned: true,
+                    x_m: 100.0 + i as f64,
+                    y_m: -20.5,
+                    heading_rad: 0.25 * i as f64,
+                    covariance: [4.0, 0.5, 0.0, 0.5, 2.0, 0.0, 0.0, 0.0, 0.01],
+                    latitude: 63.001 + 0.001 * i as f64,
+                    longitude: 10.5,
+                    route_m: 12.0,
+                },
+                stamp_ns: 1_700_000_000_000_000_000 + i,
+            };
+            let mut payload = Vec::new();
+            pose.write(&mut payload);
+            let header = FrameHeader::bytes(10 + i, pose.stamp_ns, payload.len());
+            (header, payload)
+        })
+        .collect();
+    // One at a time: the viewer is lossy (a burst past its buffer of 2 is skipped, counted).
+    for m in messages {
+        feeder.feed(vec![m]);
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let out = client.finish(Duration::from_secs(60));
+    assert!(out.status.success(), "{}", out_text(&out));
+    let got = parse_json("foxglove_client.py", &out.stdout);
+    assert_eq!(got["schemas"]["pose"], "foxglove.PoseInFrame", "{got}");
+    assert_eq!(got["schemas"]["pose/fix"], "foxglove.LocationFix", "{got}");
+    let poses = array(&got, "poses");
+    let fixes = array(&got, "fixes");
+    assert_eq!((poses.len(), fixes.len()), (3, 3), "{got}");
+    for (i, (p, f)) in poses.iter().zip(fixes).enumerate() {
+        assert_eq!(p["frame"], "map");
+        assert_eq!(p["x"].as_f64(), Some(100.0 + i as f64), "{p}");
+        assert_eq!(p["y"].as_f64(), Some(-20.5), "{p}");
+        assert!(
+            (p["heading"].as_f64().unwrap() - 0.25 * i as f64).abs() < 1e-9,
+            "{p}"
+        );
+        assert_eq!(
+            f["latitude"].as_f64(),
+            Some(63.001 + 0.001 * i as f64),
+            "{f}"
+        );
+        assert_eq!(f["covariance"][0].as_f64(), Some(4.0), "{f}");
+    }
+    let _ = view.terminate(Duration::from_secs(30));
+    feeder.finish();
+    drop(watch);
+    assert_no_shm_left(&ns);
+}

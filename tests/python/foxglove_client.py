@@ -3,8 +3,14 @@ to `gcnloc view`, subscribes to every advertised channel, and prints as JSON wha
 the server's name, the channels, and per topic how many messages arrived and whether each
 decoded (JSON; images of the size they say).
 
-usage: foxglove_client.py PORT WANT TIMEOUT_S   (it stops once frame/rgb and frame/canny
-       each brought WANT messages, 3 s after the last message, or at the timeout)
+usage: foxglove_client.py PORT WANT TIMEOUT_S [TOPICS]   (it stops once each of TOPICS,
+       default frame/rgb,frame/canny, brought WANT messages, 3 s after the last message, or
+       at the timeout)
+
+Poses (`foxglove.PoseInFrame`) and their fixes (`foxglove.LocationFix`) are read into
+Foxglove's published classes (`foxglove-schemas-protobuf`) with protobuf's JSON parser, which
+refuses a field Foxglove's message does not have (gcnloc's `gcnloc_*` fields and the JSON
+timestamp aside), and printed as Foxglove reads them.
 """
 
 import base64
@@ -14,9 +20,23 @@ import struct
 import sys
 import time
 
+import math
+
+from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from google.protobuf import json_format
 from websockets.sync.client import connect
 
 port, want, timeout = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+awaited = sys.argv[4].split(",") if len(sys.argv) > 4 else ["frame/rgb", "frame/canny"]
+
+
+def as_foxglove(cls, body):
+    fields = {k: v for k, v in body.items() if not k.startswith("gcnloc_") and k != "timestamp"}
+    return json_format.ParseDict(fields, cls())
+
+
+poses, fixes = [], []
 deadline = time.monotonic() + timeout
 ws = None
 while ws is None:
@@ -34,7 +54,7 @@ ws.send(json.dumps({"op": "subscribe",
 time.sleep(0.5)  # the server reads the subscription between its sends
 print("subscribed", file=sys.stderr, flush=True)
 counts, bad, last = collections.Counter(), 0, None
-while time.monotonic() < deadline and min(counts["frame/rgb"], counts["frame/canny"]) < want:
+while time.monotonic() < deadline and min(counts[t] for t in awaited) < want:
     if last is not None and time.monotonic() - last > 3:
         break
     try:
@@ -47,11 +67,23 @@ while time.monotonic() < deadline and min(counts["frame/rgb"], counts["frame/can
     op, sub, stamp = struct.unpack_from("<BIQ", data)
     topic = channels[sub - 100]["topic"]
     body = json.loads(data[13:])
-    if channels[sub - 100]["schemaName"] == "foxglove.RawImage":
+    schema = channels[sub - 100]["schemaName"]
+    if schema == "foxglove.RawImage":
         bad += len(base64.b64decode(body["data"])) != body["step"] * body["height"]
+    if schema == "foxglove.PoseInFrame":
+        m = as_foxglove(PoseInFrame, body)
+        q = m.pose.orientation
+        poses.append({"frame": m.frame_id, "x": m.pose.position.x, "y": m.pose.position.y,
+                      "heading": 2 * math.atan2(q.z, q.w),
+                      "class": body["gcnloc_pose"]["class"]})
+    if schema == "foxglove.LocationFix":
+        m = as_foxglove(LocationFix, body)
+        fixes.append({"latitude": m.latitude, "longitude": m.longitude,
+                      "covariance": list(m.position_covariance)})
     counts[topic] += 1
 ws.close()
 print(json.dumps({"server": info["name"], "op": [info["op"], advertise["op"]],
                   "subprotocol": ws.subprotocol,
                   "topics": sorted(c["topic"] for c in channels.values()),
-                  "counts": counts, "bad": bad}))
+                  "schemas": {c["topic"]: c["schemaName"] for c in channels.values()},
+                  "counts": counts, "bad": bad, "poses": poses, "fixes": fixes}))
