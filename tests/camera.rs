@@ -85,9 +85,8 @@ fn demo() -> &'static Demo {
     })
 }
 
-/// The bundled winter frames as an H.264 MP4 at 10 frames/s, written by ffmpeg.
-fn mp4_of_winter(dir: &Path) -> PathBuf {
-    let out = dir.join("winter.mp4");
+/// Runs ffmpeg on the PNG frames `glob` at 10 frames/s with `args` (codec, options) into `out`.
+fn ffmpeg(glob: &Path, args: &[&str], out: &Path) {
     let status = Command::new("ffmpeg")
         .args([
             "-loglevel",
@@ -99,14 +98,23 @@ fn mp4_of_winter(dir: &Path) -> PathBuf {
             "glob",
         ])
         .arg("-i")
-        .arg(nordland("winter").join("*.png"))
-        .args(["-c:v", "libx264", "-crf", "10", "-pix_fmt", "yuv420p"])
-        .arg(&out)
+        .arg(glob)
+        .args(args)
+        .arg(out)
         .status()
         .expect("ffmpeg (scripts/setup.sh installs it)");
-    assert!(status.success(), "ffmpeg failed");
+    assert!(status.success(), "ffmpeg {args:?} {} failed", out.display());
+}
+
+/// The bundled winter frames as an H.264 MP4 at 10 frames/s, written by ffmpeg.
+fn mp4_of_winter(dir: &Path) -> PathBuf {
+    let out = dir.join("winter.mp4");
+    ffmpeg(&nordland("winter").join("*.png"), H264, &out);
     out
 }
+
+/// ffmpeg's options for a lossy H.264 that any player reads.
+const H264: &[&str] = &["-c:v", "libx264", "-crf", "10", "-pix_fmt", "yuv420p"];
 
 /// The bundled winter frames as an MJPG AVI at 10 frames/s, written by OpenCV's VideoWriter
 /// (its own MJPEG writer, which takes a quality) at JPEG quality 100: at the default, 95, 14
@@ -604,24 +612,8 @@ fn a_video_with_a_gps_track_is_placed_by_time() {
         specs.push(format!("folder:{},poses.csv", folder.display()));
     }
     let video = dir.join("winter.mp4");
-    let status = Command::new("ffmpeg")
-        .args([
-            "-loglevel",
-            "error",
-            "-y",
-            "-framerate",
-            "10",
-            "-pattern_type",
-            "glob",
-        ])
-        .arg("-i")
-        .arg(dir.join("winter/*.png"))
-        .args(["-c:v", "libx264", "-crf", "10", "-pix_fmt", "yuv420p"])
-        .args(["-metadata", "creation_time=2026-06-01T10:00:00Z"])
-        .arg(&video)
-        .status()
-        .unwrap();
-    assert!(status.success());
+    let created = [H264, &["-metadata", "creation_time=2026-06-01T10:00:00Z"]].concat();
+    ffmpeg(&dir.join("winter/*.png"), &created, &video);
     let gpx = |day: &str| {
         let mut g = String::from("<?xml version=\"1.0\"?>\n<gpx version=\"1.1\"><trk><trkseg>\n");
         for i in 0..frames {
@@ -718,32 +710,19 @@ fn videos_with_gps_tracks_are_datasets_that_eval_as_their_folders() {
         let track = dir.join(format!("{season}.gpx"));
         std::fs::write(&track, gpx + "</trkseg></trk></gpx>\n").unwrap();
         let video = dir.join(format!("{season}.{container}"));
-        let mut ffmpeg = Command::new("ffmpeg");
-        ffmpeg
-            .args([
-                "-loglevel",
-                "error",
-                "-y",
-                "-framerate",
-                "10",
-                "-pattern_type",
-                "glob",
-            ])
-            .arg("-i")
-            .arg(folder.join("*.png"))
-            .args(["-r", "20", "-c:v", "libx264rgb", "-qp", "0"]);
+        // Each frame twice, losslessly (RGB H.264).
+        let mut args = vec!["-r", "20", "-c:v", "libx264rgb", "-qp", "0"];
         let mut spec = format!(
             "video:{},track={},every=10",
             video.display(),
             track.display()
         );
+        let created = format!("creation_time={start}");
         match container {
-            "mp4" => {
-                ffmpeg.args(["-metadata", &format!("creation_time={start}")]);
-            }
+            "mp4" => args.extend(["-metadata", created.as_str()]),
             _ => spec += &format!(",start={start}"),
         }
-        assert!(ffmpeg.arg(&video).status().unwrap().success());
+        ffmpeg(&folder.join("*.png"), &args, &video);
         folders.push(format!("folder:{},poses.csv", folder.display()));
         videos.push(spec);
     }

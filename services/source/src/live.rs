@@ -1,9 +1,9 @@
 //! The source's camera loop (`--camera`): grab, stamp, convert into a loaned sample, send;
 //! a file's end ends the run, a live source's is a loss, reopened with back-off.
 
-use crate::{sleep_until_due, Args, Rate};
+use crate::{count, finish, sleep_until_due, Args, Rate};
 use gcnloc_shared::dataflow::{self, Policy};
-use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState};
+use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{Failure, FrameError};
 use gcnloc_shared::track::{mp4_creation_ns, parse_iso8601_ns};
@@ -183,31 +183,13 @@ pub(crate) fn run(args: &Args, camera: &str) -> Result<(), Failure> {
             Truth::ByTime(t) => t.get(grabbed.stamp_ns, grabbed.media_ms),
             Truth::Nothing => Known::NOTHING,
         };
-        match publish(&output, &cam, grabbed, known, number, frame_id) {
-            Ok(()) => {
-                pacer.sent(Instant::now());
-                rt.processed(started, frame_id);
-                rt.published(frame_id);
-            }
-            Err(e) => {
-                eprintln!("gcnloc-source: skipping frame {number} of {spec}: {e}");
-                rt.skipped();
-            }
-        }
+        let sent = publish(&output, &cam, grabbed, known, number, frame_id);
+        count(&mut rt, &mut pacer, started, frame_id, sent, || {
+            format!("frame {number} of {spec}")
+        });
         number += 1;
         rt.set_progress(number, total);
         rt.tick(&[])?;
-    }
-    let state = if rt.keep_running() {
-        ServiceState::Finished
-    } else {
-        ServiceState::Stopping
-    };
-    if pacer.late() > 0 {
-        eprintln!(
-            "gcnloc-source: {} frames were late by more than a period (grabbing them was slower than the rate)",
-            pacer.late()
-        );
     }
     if let Truth::ByTime(t) = &truth {
         if t.outside > 0 {
@@ -220,8 +202,7 @@ pub(crate) fn run(args: &Args, camera: &str) -> Result<(), Failure> {
     if reopened > 0 {
         eprintln!("gcnloc-source: {spec} was lost and reopened {reopened} times");
     }
-    rt.finish(state, &[])?;
-    Ok(())
+    finish(&mut rt, &pacer, "grabbing")
 }
 
 /// What is known of the camera's frames.

@@ -225,21 +225,43 @@ fn run(args: Args) -> Result<(), Failure> {
         }
         let started = Instant::now();
         let frame_id = args.first_id + outputs.rgb.published();
-        match publish(&outputs, reader, &frames[index], class_ids[index], frame_id) {
-            Ok(()) => {
-                pacer.sent(Instant::now());
-                rt.processed(started, frame_id);
-                rt.published(frame_id);
-            }
-            Err(e) => {
-                eprintln!("gcnloc-source: skipping frame {index}: {e}");
-                rt.skipped();
-            }
-        }
+        let sent = publish(&outputs, reader, &frames[index], class_ids[index], frame_id);
+        count(&mut rt, &mut pacer, started, frame_id, sent, || {
+            format!("frame {index}")
+        });
         done += 1;
         rt.set_progress(done, total);
         rt.tick(&[])?;
     }
+    finish(&mut rt, &pacer, "reading")
+}
+
+/// Counts one frame: sent (the pacer's schedule, processed since `started`, published) or
+/// skipped, saying why.
+pub(crate) fn count(
+    rt: &mut ServiceRuntime,
+    pacer: &mut Pacer,
+    started: Instant,
+    frame_id: u64,
+    sent: Result<(), FrameError>,
+    which: impl FnOnce() -> String,
+) {
+    match sent {
+        Ok(()) => {
+            pacer.sent(Instant::now());
+            rt.processed(started, frame_id);
+            rt.published(frame_id);
+        }
+        Err(e) => {
+            eprintln!("gcnloc-source: skipping {}: {e}", which());
+            rt.skipped();
+        }
+    }
+}
+
+/// The last report: finished when the input ended, stopping when asked to; the frames that
+/// came late said (`doing`: what made them late).
+pub(crate) fn finish(rt: &mut ServiceRuntime, pacer: &Pacer, doing: &str) -> Result<(), Failure> {
     let state = if rt.keep_running() {
         ServiceState::Finished
     } else {
@@ -247,7 +269,7 @@ fn run(args: Args) -> Result<(), Failure> {
     };
     if pacer.late() > 0 {
         eprintln!(
-            "gcnloc-source: {} frames were late by more than a period (reading them was slower than the rate)",
+            "gcnloc-source: {} frames were late by more than a period ({doing} them was slower than the rate)",
             pacer.late()
         );
     }
