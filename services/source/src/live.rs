@@ -57,10 +57,10 @@ pub(crate) fn run(args: &Args, camera: &str) -> Result<(), Failure> {
                 )?),
                 (None, true) => None,
             };
-            Truth::ByTime(
+            Truth::ByTime(Box::new(
                 TrackTruth::open(track, start_ns, args.map.as_deref(), &args.ground_truth)
                     .map_err(Failure::bad_input)?,
-            )
+            ))
         }
         (None, None) => Truth::Nothing,
     };
@@ -208,7 +208,8 @@ pub(crate) fn run(args: &Args, camera: &str) -> Result<(), Failure> {
 /// What is known of the camera's frames.
 enum Truth {
     ByFrame(CameraTruth),
-    ByTime(TrackTruth),
+    // Boxed: a track and its place classes are large, and there is one per process.
+    ByTime(Box<TrackTruth>),
     Nothing,
 }
 
@@ -285,7 +286,7 @@ fn reopen(
                 return Ok(Some(cam));
             }
             // Said once, then every tenth try: a camera that stays away is not a log flood.
-            Err(e) if tries == 1 || tries % 10 == 0 => {
+            Err(e) if tries == 1 || tries.is_multiple_of(10) => {
                 eprintln!("gcnloc-source: reopening, try {tries}: {e}")
             }
             Err(_) => {}
