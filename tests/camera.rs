@@ -901,3 +901,38 @@ fn the_live_view_shows_poses_as_foxglove_reads_them() {
     drop(watch);
     assert_no_shm_left(&ns);
 }
+
+/// A live camera under `gcnloc run`: a GStreamer pipeline that ends after 8 frames, reopened
+/// again and again until the run is stopped (SIGTERM): the run's summary counts the
+/// reopenings on the source's row and calls the run degraded for them.
+#[test]
+fn a_camera_lost_under_gcnloc_run_is_in_the_summary() {
+    let dir = temp_dir("camera-run-lost");
+    let ns = unique_namespace("camrunlost");
+    let pipeline = dir.join("p.toml");
+    std::fs::write(
+        &pipeline,
+        format!(
+            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--camera\", \"gst:videotestsrc num-buffers=8 ! video/x-raw,width=64,height=32,framerate=40/1 ! videoconvert ! appsink\"]\n",
+            ns.as_str()
+        ),
+    )
+    .unwrap();
+    let watch = StatsWatch::open(&ns);
+    let run = launch(&pipeline, &[]);
+    watch.wait_for("the camera reopened twice", Duration::from_secs(60), |m| {
+        m.service_name() == "source" && m.reopened >= 2
+    });
+    let out = run.terminate(Duration::from_secs(30));
+    assert_eq!(out.status.code(), Some(143), "{}", out_text(&out));
+    let v = launch_summary(&pipeline);
+    let source = summary_row(&v, "services", "service", "source");
+    assert!(source["reopened"].as_u64().unwrap() >= 2, "{v}");
+    let said = v["degraded"].to_string();
+    assert!(
+        said.contains("source#0 lost its camera and reopened it"),
+        "{v}"
+    );
+    drop(watch);
+    assert_no_shm_left(&ns);
+}

@@ -534,8 +534,11 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
 
 fn main() -> ExitCode {
     keep_large_allocations_in_the_heap();
-    // `video:` datasets (build-map, train, eval, dataset info/folds) decode with OpenCV.
-    gcnloc_vision::video::install();
+    // `video:` datasets (build-map, train, eval, dataset info/folds) are decoded by
+    // gcnloc-source, so that OpenCV's video libraries stay out of this process.
+    gcnloc_shared::dataset::install_decoder(Box::new(gcnloc_shared::dataset::SubprocessDecoder {
+        program: host::bin_dir().join("gcnloc-source"),
+    }));
     let (command, result) = dispatch(Cli::parse().command);
     exit(command, result)
 }

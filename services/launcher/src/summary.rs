@@ -50,6 +50,9 @@ pub struct ServiceSummary {
     pub counted_by_launcher: u32,
     pub p50_us: f32,
     pub p99_us: f32,
+    /// Times a source lost its camera or stream and reopened it (`gcnloc-source --camera`).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub reopened: u64,
     /// Why it stopped for good during the run (an observer that gave up: a full disk).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gave_up: Option<String>,
@@ -79,6 +82,10 @@ pub struct TopicSummary {
     pub precision_answered: Option<f64>,
 }
 
+fn is_zero(n: &u64) -> bool {
+    *n == 0
+}
+
 /// The run's summary, from what it counted.
 pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Summary {
     let services: Vec<ServiceSummary> = acc
@@ -99,6 +106,7 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
                 counted_by_launcher,
                 p50_us: i.current().map_or(0.0, |s| s.total_p50_us),
                 p99_us: i.current().map_or(0.0, |s| s.total_p99_us),
+                reopened: i.reported(|s| u64::from(s.reopened)),
                 gave_up: i.gave_up.clone(),
             }
         })
@@ -170,6 +178,12 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
             degraded.push(format!(
                 "{}#{} restarted {} times",
                 s.service, s.instance, s.restarts
+            ));
+        }
+        if s.reopened > 0 {
+            degraded.push(format!(
+                "{}#{} lost its camera and reopened it {} times",
+                s.service, s.instance, s.reopened
             ));
         }
         // A blocking reader that writes nothing here (a bridge out) has no topic to show

@@ -28,8 +28,13 @@ pub(crate) struct Args {
     service: ServiceArgs,
     /// The dataset: `nordland:<folder>[,spacing_m=<m>]`, `robotcar:<session>[,<class list>]`,
     /// `folder:<folder>[,<poses.csv>]`, or a folder whose layout is detected.
-    #[arg(long, required_unless_present = "camera", conflicts_with = "camera")]
+    #[arg(long, required_unless_present_any = ["camera", "decode_video"], conflicts_with = "camera")]
     dataset: Option<String>,
+    /// Decode the video FILE and write its frames to stdout for another process (what the
+    /// `gcnloc` command reads `video:` datasets with), then exit: frame number, time in the
+    /// file (ms, NaN when unknown), width, height, RGB bytes (docs/sensors.md).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["dataset", "camera"])]
+    decode_video: Option<std::path::PathBuf>,
     /// A camera, video or stream instead of a dataset: a V4L2 device (`/dev/video0`), a video
     /// file (`drive.mp4`, `.avi`, `.mkv`: read with FFmpeg), a stream (`rtsp://…`,
     /// `http://…`) or a GStreamer pipeline ending in appsink (`gst:videotestsrc ! appsink`).
@@ -131,10 +136,13 @@ fn run(args: Args) -> Result<(), Failure> {
             "the source runs as one instance (it numbers the frames)",
         ));
     }
+    if let Some(video) = &args.decode_video {
+        return decode_video(video);
+    }
     let dataset = match (&args.dataset, &args.camera) {
         (_, Some(camera)) => return live::run(&args, camera),
         (Some(dataset), None) => dataset,
-        (None, None) => unreachable!("clap requires --dataset or --camera"),
+        (None, None) => unreachable!("clap requires --dataset, --camera or --decode-video"),
     };
     let rate = match args.rate {
         Some(Rate::Native) => return Err(Failure::bad_input(
@@ -234,6 +242,21 @@ fn run(args: Args) -> Result<(), Failure> {
         rt.tick(&[])?;
     }
     finish(&mut rt, &pacer, "reading")
+}
+
+/// `--decode-video`: every frame of `video` to stdout ([`gcnloc_shared::dataset::write_frame`]).
+fn decode_video(video: &std::path::Path) -> Result<(), Failure> {
+    use gcnloc_shared::dataset::{write_frame, VideoDecoder};
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    gcnloc_vision::video::OpenCvVideo
+        .decode(video, &mut |f| {
+            // A reader that has what it wants closes the pipe: stop, no error.
+            Ok(write_frame(&mut out, &f).is_ok())
+        })
+        .map_err(|e| Failure::bad_input(format!("{}: {e}", video.display())))?;
+    use std::io::Write as _;
+    let _ = out.flush();
+    Ok(())
 }
 
 /// Counts one frame: sent (the pacer's schedule, processed since `started`, published) or

@@ -34,7 +34,8 @@ pub use nordland::{nordland_number, Nordland, NORDLAND_SPACING_M};
 pub use robotcar::{parse_class_list, parse_ins, parse_stereo_timestamps, InsTrack, RobotCar};
 pub use table::FrameTable;
 pub use video::{
-    install_decoder, DecodedFrame, VideoDataset, VideoDecoder, VideoOptions, DEFAULT_EVERY_M,
+    install_decoder, write_frame, DecodedFrame, SubprocessDecoder, VideoDataset, VideoDecoder,
+    VideoOptions, DEFAULT_EVERY_M,
 };
 
 use crate::geo::{distance_m, LatLon};

@@ -12,8 +12,11 @@
 //! other dataset.
 //!
 //! This crate links no video decoder: a program that reads videos installs one at start
-//! ([`install_decoder`]; gcnloc's binaries install OpenCV's through `gcnloc-vision`). Without
-//! one a `video:` spec is refused saying so.
+//! ([`install_decoder`]). `gcnloc-source` installs OpenCV's (`gcnloc-vision`), in process;
+//! the `gcnloc` command installs a [`SubprocessDecoder`] that runs `gcnloc-source
+//! --decode-video` (OpenCV's video libraries — FFmpeg, GStreamer, some 250 shared libraries
+//! and ~40 MB of resident memory — stay out of every other command). Without one a `video:`
+//! spec is refused saying so.
 
 use super::{odometry_from_positions, DatasetError, FrameReader, FrameRecord, Skipped};
 use crate::geo::{distance_m, LatLon};
@@ -45,6 +48,100 @@ pub trait VideoDecoder: Send + Sync {
         path: &Path,
         each: &mut dyn FnMut(DecodedFrame<'_>) -> Result<bool, String>,
     ) -> Result<(), String>;
+}
+
+/// Writes one decoded frame as [`SubprocessDecoder`] reads it: frame number (u64), time in
+/// the file in ms (f64, NaN when unknown), width, height (u32), then the RGB bytes; little
+/// endian.
+pub fn write_frame(out: &mut impl std::io::Write, f: &DecodedFrame<'_>) -> std::io::Result<()> {
+    out.write_all(&f.number.to_le_bytes())?;
+    out.write_all(&f.media_ms.unwrap_or(f64::NAN).to_le_bytes())?;
+    out.write_all(&f.width.to_le_bytes())?;
+    out.write_all(&f.height.to_le_bytes())?;
+    out.write_all(f.rgb)
+}
+
+/// A decoder in another process: `program --decode-video FILE` writes every frame to its
+/// stdout ([`write_frame`]), and says on stderr, with a non-zero exit, why it cannot.
+pub struct SubprocessDecoder {
+    pub program: PathBuf,
+}
+
+impl VideoDecoder for SubprocessDecoder {
+    fn decode(
+        &self,
+        path: &Path,
+        each: &mut dyn FnMut(DecodedFrame<'_>) -> Result<bool, String>,
+    ) -> Result<(), String> {
+        use std::io::Read;
+        let mut child = std::process::Command::new(&self.program)
+            .arg("--decode-video")
+            .arg(path)
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("cannot run {}: {e}", self.program.display()))?;
+        let mut out = std::io::BufReader::new(child.stdout.take().expect("piped"));
+        let mut err_pipe = child.stderr.take().expect("piped");
+        let said = std::thread::spawn(move || {
+            let mut s = String::new();
+            let _ = err_pipe.read_to_string(&mut s);
+            s
+        });
+        let mut head = [0u8; 24];
+        let mut rgb = Vec::new();
+        let mut stopped = false;
+        let mut failed = None;
+        loop {
+            match out.read_exact(&mut head) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => break,
+                Err(e) => {
+                    failed = Some(e.to_string());
+                    break;
+                }
+            }
+            let u32_at = |o: usize| u32::from_le_bytes(head[o..o + 4].try_into().unwrap());
+            let number = u64::from_le_bytes(head[..8].try_into().unwrap());
+            let ms = f64::from_le_bytes(head[8..16].try_into().unwrap());
+            let (width, height) = (u32_at(16), u32_at(20));
+            rgb.resize(width as usize * height as usize * 3, 0);
+            if let Err(e) = out.read_exact(&mut rgb) {
+                failed = Some(format!("frame {number} cut short: {e}"));
+                break;
+            }
+            let frame = DecodedFrame {
+                number,
+                media_ms: ms.is_finite().then_some(ms),
+                width,
+                height,
+                rgb: &rgb,
+            };
+            if !each(frame)? {
+                stopped = true;
+                break;
+            }
+        }
+        drop(out);
+        if stopped {
+            let _ = child.kill();
+        }
+        let status = child.wait().map_err(|e| e.to_string())?;
+        let said = said.join().unwrap_or_default();
+        let said = said.lines().last().unwrap_or("").trim().to_string();
+        match (failed, status.success() || stopped) {
+            (Some(e), _) => Err(format!("{e} ({said})")),
+            (None, false) => Err(match said.is_empty() {
+                true => format!(
+                    "{} --decode-video failed ({status})",
+                    self.program.display()
+                ),
+                false => said,
+            }),
+            (None, true) => Ok(()),
+        }
+    }
 }
 
 static DECODER: OnceLock<Box<dyn VideoDecoder>> = OnceLock::new();

@@ -1,5 +1,6 @@
 //! OpenCV's FFmpeg backend as the decoder of `video:` datasets
-//! ([`gcnloc_shared::dataset::VideoDecoder`]): [`install`] at a program's start.
+//! ([`gcnloc_shared::dataset::VideoDecoder`]): [`install`] at a program's start, or run it
+//! for another process ([`OpenCvVideo`] behind `gcnloc-source --decode-video`).
 
 use gcnloc_shared::dataset::{DecodedFrame, VideoDecoder};
 use opencv::core::Mat;
@@ -7,7 +8,8 @@ use opencv::prelude::*;
 use opencv::{imgproc, videoio};
 use std::path::Path;
 
-struct OpenCvVideo;
+/// Decodes with OpenCV's FFmpeg backend.
+pub struct OpenCvVideo;
 
 impl VideoDecoder for OpenCvVideo {
     fn decode(

@@ -58,9 +58,9 @@ pub struct BenchArgs {
     #[arg(long)]
     record: bool,
     /// Feed the pipeline from a video instead of the PNG frames: the same frames written once
-    /// as `mjpg` (an AVI, OpenCV's MJPEG writer at quality 95) or `h264` (an MP4, OpenCV's
-    /// FFmpeg writer), played by `gcnloc-source --camera` at its own rate (`--rate native`,
-    /// the video's rate being --rate): what a camera's decode costs per frame.
+    /// by ffmpeg as `mjpg` (an AVI, `-q:v 3`) or `h264` (an MP4, libx264's defaults), played
+    /// by `gcnloc-source --camera` at its own rate (`--rate native`, the video's rate being
+    /// --rate): what a camera's decode costs per frame.
     #[arg(long, value_parser = ["mjpg", "h264"])]
     video: Option<String>,
     /// Where the map, the resized frames and the runs are kept (reused between runs).
@@ -219,25 +219,18 @@ fn map_for(a: &BenchArgs, gcnloc: &Path, summer: &Path) -> Result<PathBuf, BoxEr
     Ok(map)
 }
 
-/// The frames of `dir` (`frames_for`'s, in file order) as a video of `codec` at `rate_hz`,
-/// written once with OpenCV's VideoWriter.
+/// The frames of `dir` (`frames_for`'s, in file order) as a video of `codec` at --rate,
+/// written once by the `ffmpeg` program (this process links no video encoder).
 fn video_for(a: &BenchArgs, dir: &Path, codec: &str) -> Result<PathBuf, BoxError> {
-    use opencv::core::{Mat, Size, Vector};
-    use opencv::prelude::*;
-    use opencv::{imgproc, videoio};
     let (w, h) = a.size;
-    let (file, api, fourcc, params) = match codec {
+    let (file, options): (_, &[&str]) = match codec {
         "mjpg" => (
             format!("video-{w}x{h}-{}-{}.avi", a.frames, a.rate),
-            videoio::CAP_OPENCV_MJPEG,
-            videoio::VideoWriter::fourcc('M', 'J', 'P', 'G')?,
-            vec![videoio::VIDEOWRITER_PROP_QUALITY, 95],
+            &["-c:v", "mjpeg", "-q:v", "3"],
         ),
         _ => (
             format!("video-{w}x{h}-{}-{}.mp4", a.frames, a.rate),
-            videoio::CAP_FFMPEG,
-            videoio::VideoWriter::fourcc('a', 'v', 'c', '1')?,
-            vec![],
+            &["-c:v", "libx264", "-pix_fmt", "yuv420p"],
         ),
     };
     let out = a.dir.join(file);
@@ -248,44 +241,29 @@ fn video_for(a: &BenchArgs, dir: &Path, codec: &str) -> Result<PathBuf, BoxError
         "partial.{}",
         out.extension().and_then(|e| e.to_str()).unwrap_or("avi")
     ));
-    let mut writer = videoio::VideoWriter::new_with_backend_params(
-        partial.to_str().ok_or("a bench folder that is not UTF-8")?,
-        api,
-        fourcc,
-        a.rate,
-        Size::new(w as i32, h as i32),
-        &Vector::from_slice(&params),
-    )?;
-    if !writer.is_opened()? {
+    // The frames' names sort in their order (images-NNNNN, a loop's 100,000 numbers on).
+    let ran = Command::new("ffmpeg")
+        .args([
+            "-loglevel",
+            "error",
+            "-y",
+            "-framerate",
+            &a.rate.to_string(),
+        ])
+        .args(["-pattern_type", "glob", "-i"])
+        .arg(dir.join("images-*.png"))
+        .args(options)
+        .arg(&partial)
+        .output()
+        .map_err(|e| format!("bench live --video runs ffmpeg, which could not be started: {e}"))?;
+    if !ran.status.success() {
         return Err(format!(
-            "OpenCV cannot write a {codec} video to {}",
-            partial.display()
+            "ffmpeg could not write {}: {}",
+            partial.display(),
+            String::from_utf8_lossy(&ran.stderr)
         )
         .into());
     }
-    let mut names: Vec<PathBuf> = std::fs::read_dir(dir)?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.file_name()
-                .is_some_and(|n| n.to_string_lossy().starts_with("images-"))
-        })
-        .collect();
-    names.sort_by_key(|p| nordland_number(p));
-    let mut bgr = Mat::default();
-    for p in &names {
-        let rgb = image::open(p)
-            .map_err(|e| format!("{}: {e}", p.display()))?
-            .to_rgb8();
-        let flat = Mat::new_rows_cols_with_data(h as i32, w as i32 * 3, rgb.as_raw())?;
-        imgproc::cvt_color(
-            &flat.reshape(3, h as i32)?,
-            &mut bgr,
-            imgproc::COLOR_RGB2BGR,
-            0,
-        )?;
-        writer.write(&bgr)?;
-    }
-    writer.release()?;
     std::fs::rename(&partial, &out)?;
     Ok(out)
 }
