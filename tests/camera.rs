@@ -26,6 +26,27 @@ fn season_files(season: &str) -> Vec<PathBuf> {
     files
 }
 
+/// The first `frames` bundled frames of `season` as a `folder:` dataset in `dir/season`, frame
+/// i at `position(i)` (latitude, longitude as they are written in its poses CSV): its spec.
+fn placed_folder(
+    dir: &Path,
+    season: &str,
+    frames: usize,
+    position: impl Fn(usize) -> (String, String),
+) -> String {
+    let folder = dir.join(season);
+    std::fs::create_dir_all(&folder).unwrap();
+    let mut csv = String::from("name,latitude,longitude\n");
+    for (i, f) in season_files(season).iter().take(frames).enumerate() {
+        let name = f.file_name().unwrap().to_str().unwrap();
+        std::fs::copy(f, folder.join(name)).unwrap();
+        let (lat, lon) = position(i);
+        csv += &format!("{name},{lat},{lon}\n");
+    }
+    std::fs::write(folder.join("poses.csv"), csv).unwrap();
+    format!("folder:{},poses.csv", folder.display())
+}
+
 /// The demo's map (`gcnloc build-map` of the bundled summer frames, RGB and Canny, with its
 /// default student), and the folder run of the winter frames against it, recorded.
 struct Demo {
@@ -361,20 +382,17 @@ fn every_pose_is_its_places_centre_and_heading() {
             round(lon0 + east / east_per_deg),
         )
     };
-    let mut specs = Vec::new();
-    for season in ["summer", "winter"] {
-        let folder = dir.join(season);
-        std::fs::create_dir_all(&folder).unwrap();
-        let mut csv = String::from("name,latitude,longitude\n");
-        for (i, f) in season_files(season).iter().take(frames).enumerate() {
-            let name = f.file_name().unwrap().to_str().unwrap();
-            std::fs::copy(f, folder.join(name)).unwrap();
-            let p = position(i);
-            csv += &format!("{name},{:.10},{:.10}\n", p.latitude, p.longitude);
-        }
-        std::fs::write(folder.join("poses.csv"), csv).unwrap();
-        specs.push(format!("folder:{},poses.csv", folder.display()));
-    }
+    let written = |i: usize| {
+        let p = position(i);
+        (
+            format!("{:.10}", p.latitude),
+            format!("{:.10}", p.longitude),
+        )
+    };
+    let specs: Vec<String> = ["summer", "winter"]
+        .iter()
+        .map(|season| placed_folder(&dir, season, frames, written))
+        .collect();
     let (summer, winter) = (&specs[0], &specs[1]);
     let map = dir.join("curve.gcnloc");
     let m = map.to_str().unwrap();
@@ -598,19 +616,11 @@ fn a_video_with_a_gps_track_is_placed_by_time() {
     let frames = 150;
     let (north_per_deg, _) = gcnloc_shared::geo::metres_per_degree(63.0);
     let lat = |i: usize| format!("{:.9}", 63.0 + 10.0 * i as f64 / north_per_deg);
-    let mut specs = Vec::new();
-    for season in ["summer", "winter"] {
-        let folder = dir.join(season);
-        std::fs::create_dir_all(&folder).unwrap();
-        let mut csv = String::from("name,latitude,longitude\n");
-        for (i, f) in season_files(season).iter().take(frames).enumerate() {
-            let name = f.file_name().unwrap().to_str().unwrap();
-            std::fs::copy(f, folder.join(name)).unwrap();
-            csv += &format!("{name},{},10.0\n", lat(i));
-        }
-        std::fs::write(folder.join("poses.csv"), csv).unwrap();
-        specs.push(format!("folder:{},poses.csv", folder.display()));
-    }
+    let on_road = |i: usize| (lat(i), "10.0".to_string());
+    let specs: Vec<String> = ["summer", "winter"]
+        .iter()
+        .map(|season| placed_folder(&dir, season, frames, on_road))
+        .collect();
     let video = dir.join("winter.mp4");
     let created = [H264, &["-metadata", "creation_time=2026-06-01T10:00:00Z"]].concat();
     ffmpeg(&dir.join("winter/*.png"), &created, &video);
@@ -691,14 +701,12 @@ fn videos_with_gps_tracks_are_datasets_that_eval_as_their_folders() {
         ("winter", "mkv", "2026-12-01T09:00:00Z"),
     ] {
         let folder = dir.join(season);
-        std::fs::create_dir_all(&folder).unwrap();
-        let mut csv = String::from("name,latitude,longitude\n");
+        folders.push(placed_folder(&dir, season, frames, |i| {
+            (lat(i), "10.0".into())
+        }));
         let mut gpx = String::from("<?xml version=\"1.0\"?>\n<gpx version=\"1.1\"><trk><trkseg>\n");
         let day = &start[..10];
-        for (i, f) in season_files(season).iter().take(frames).enumerate() {
-            let name = f.file_name().unwrap().to_str().unwrap();
-            std::fs::copy(f, folder.join(name)).unwrap();
-            csv += &format!("{name},{},10.0\n", lat(i));
+        for i in 0..frames {
             let (s, hour) = (i / 10, &start[11..13]);
             gpx += &format!(
                 "<trkpt lat=\"{}\" lon=\"10.0\"><time>{day}T{hour}:00:{s:02}.{}Z</time></trkpt>\n",
@@ -706,7 +714,6 @@ fn videos_with_gps_tracks_are_datasets_that_eval_as_their_folders() {
                 i % 10
             );
         }
-        std::fs::write(folder.join("poses.csv"), csv).unwrap();
         let track = dir.join(format!("{season}.gpx"));
         std::fs::write(&track, gpx + "</trkseg></trk></gpx>\n").unwrap();
         let video = dir.join(format!("{season}.{container}"));
@@ -723,7 +730,6 @@ fn videos_with_gps_tracks_are_datasets_that_eval_as_their_folders() {
             _ => spec += &format!(",start={start}"),
         }
         ffmpeg(&folder.join("*.png"), &args, &video);
-        folders.push(format!("folder:{},poses.csv", folder.display()));
         videos.push(spec);
     }
     // Each test keeps its own cache of video frames.

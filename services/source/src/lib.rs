@@ -13,7 +13,45 @@
 pub mod camera;
 pub mod truth;
 
+use gcnloc_shared::geo::LatLon;
+use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
 use std::time::{Duration, Instant};
+
+/// What the source knows of one frame it publishes, beside its pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameFacts {
+    pub frame_id: u64,
+    pub stamp_ns: u64,
+    /// Its position in the dataset, or its number in the file or stream.
+    pub dataset_index: u64,
+    pub position: Option<LatLon>,
+    pub odometry_m: f64,
+    pub class_id: u32,
+}
+
+impl FrameFacts {
+    /// The `frame/rgb` header of a `width` × `height` RGB8 frame.
+    pub fn header(&self, width: u32, height: u32) -> FrameHeader {
+        FrameHeader {
+            frame_id: self.frame_id,
+            stamp_ns: self.stamp_ns,
+            dataset_index: self.dataset_index,
+            latitude: self.position.map_or(f64::NAN, |p| p.latitude),
+            longitude: self.position.map_or(f64::NAN, |p| p.longitude),
+            odometry_m: self.odometry_m,
+            class_id: self.class_id,
+            width,
+            height,
+            pixel_format: PixelFormat::Rgb8 as u32,
+            attribute: Attribute::Rgb as u32,
+            id_stride: 1,
+            producer_id: 0,
+            feature: 0,
+            publisher_pid: 0,
+            flags: 0,
+        }
+    }
+}
 
 /// A range of frames to replay, possibly looping.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

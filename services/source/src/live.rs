@@ -3,14 +3,13 @@
 
 use crate::{count, finish, sleep_until_due, Args, Rate};
 use gcnloc_shared::dataflow::{self, Policy};
-use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{Failure, FrameError};
 use gcnloc_shared::track::{mp4_creation_ns, parse_iso8601_ns};
 use gcnloc_shared::transport::{Backpressure, FrameOutput};
 use gcnloc_source::camera::{Ask, Backoff, Camera, CameraSpec, Grabbed};
 use gcnloc_source::truth::{CameraTruth, Known, TrackTruth};
-use gcnloc_source::{period, Pacer};
+use gcnloc_source::{period, FrameFacts, Pacer};
 use std::time::{Duration, Instant};
 
 /// The first wait before reopening a lost camera, and the longest.
@@ -326,24 +325,15 @@ fn publish(
     number: u64,
     frame_id: u64,
 ) -> Result<(), FrameError> {
-    let header = FrameHeader {
+    let header = FrameFacts {
         frame_id,
         stamp_ns: grabbed.stamp_ns,
         dataset_index: number,
-        latitude: known.position.map_or(f64::NAN, |p| p.latitude),
-        longitude: known.position.map_or(f64::NAN, |p| p.longitude),
+        position: known.position,
         odometry_m: known.odometry_m,
         class_id: known.class_id,
-        width: cam.width,
-        height: cam.height,
-        pixel_format: PixelFormat::Rgb8 as u32,
-        attribute: Attribute::Rgb as u32,
-        id_stride: 1,
-        producer_id: 0,
-        feature: 0,
-        publisher_pid: 0,
-        flags: 0,
-    };
+    }
+    .header(cam.width, cam.height);
     let mut loan = output.loan_overwrite(header)?;
     // On an error the loan is dropped unsent: readers never see a half-written frame.
     cam.write_rgb(loan.pixels_mut())?;

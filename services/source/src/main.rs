@@ -6,13 +6,13 @@ mod live;
 use clap::Parser;
 use gcnloc_shared::dataflow::{self, Policy};
 use gcnloc_shared::dataset::{FrameReader, FrameRecord, ImageError, PendingImage};
-use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, ServiceState, NO_CLASS};
+use gcnloc_shared::messages::{FrameHeader, ServiceState, NO_CLASS};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
 use gcnloc_shared::time::now_ns;
 use gcnloc_shared::transport::{Backpressure, FrameOutput, EXPECTED_FRAME_PIXELS};
 use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
-use gcnloc_source::{period, Pacer, Replay};
+use gcnloc_source::{period, FrameFacts, Pacer, Replay};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -356,24 +356,15 @@ fn publish(
     frame_id: u64,
 ) -> Result<(), FrameError> {
     let image = reader.image(record)?;
-    let header = FrameHeader {
+    let header = FrameFacts {
         frame_id,
         stamp_ns: now_ns(),
         dataset_index: record.index,
-        latitude: record.position.map_or(f64::NAN, |p| p.latitude),
-        longitude: record.position.map_or(f64::NAN, |p| p.longitude),
+        position: record.position,
         odometry_m: record.odometry_m,
         class_id,
-        width: image.width,
-        height: image.height,
-        pixel_format: PixelFormat::Rgb8 as u32,
-        attribute: Attribute::Rgb as u32,
-        id_stride: 1,
-        producer_id: 0,
-        feature: 0,
-        publisher_pid: 0,
-        flags: 0,
-    };
+    }
+    .header(image.width, image.height);
     send(&outputs.rgb, image, header)?;
     if let Some((left_out, right_out)) = &outputs.stereo {
         let pair = reader.stereo_images(record).unwrap_or_else(|| {
