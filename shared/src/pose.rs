@@ -39,6 +39,7 @@
 //! ```
 
 use crate::geo::{offset_m, LatLon};
+use crate::graph::{GraphError, Reader};
 use serde::{Deserialize, Serialize};
 
 /// The smallest half-extent a place is given, metres: no place is known to a point.
@@ -284,14 +285,6 @@ pub struct Pose {
     pub stamp_ns: u64,
 }
 
-/// A `pose` payload that is not one.
-#[derive(Debug, thiserror::Error, PartialEq)]
-#[error("a pose is {expected} bytes, not {got}")]
-pub struct PoseSizeError {
-    pub expected: usize,
-    pub got: usize,
-}
-
 impl Pose {
     /// Payload bytes: id, class, probability, flags, 4 padding, then 8-byte values:
     /// x, y, heading, 9 covariance entries, latitude, longitude, route distance, stamp.
@@ -322,37 +315,40 @@ impl Pose {
         out.extend_from_slice(&self.stamp_ns.to_le_bytes());
     }
 
-    pub fn read(bytes: &[u8]) -> Result<Self, PoseSizeError> {
+    pub fn read(bytes: &[u8]) -> Result<Self, GraphError> {
         if bytes.len() != Self::BYTES {
-            return Err(PoseSizeError {
+            return Err(GraphError::Payload {
+                what: "pose",
+                actual: bytes.len(),
                 expected: Self::BYTES,
-                got: bytes.len(),
             });
         }
-        let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
-        let u64_at = |o: usize| u64::from_le_bytes(bytes[o..o + 8].try_into().unwrap());
-        let f64_at = |k: usize| f64::from_bits(u64_at(24 + 8 * k));
-        let flags = u32_at(16);
+        let mut r = Reader(bytes);
+        let (last_frame_id, class, probability) = (r.u64(), r.u32(), r.f32());
+        let flags = r.u32();
+        let _pad = r.u32();
+        let (x_m, y_m, heading_rad) = (r.f64(), r.f64(), r.f64());
         let mut covariance = [0.0; 9];
-        for (k, c) in covariance.iter_mut().enumerate() {
-            *c = f64_at(3 + k);
+        for c in &mut covariance {
+            *c = r.f64();
         }
+        let (latitude, longitude, route_m) = (r.f64(), r.f64(), r.f64());
         Ok(Self {
-            last_frame_id: u64_at(0),
-            class: u32_at(8),
-            probability: f32::from_bits(u32_at(12)),
+            last_frame_id,
+            class,
+            probability,
             unknown: flags & Self::UNKNOWN != 0,
             estimate: PoseEstimate {
                 positioned: flags & Self::POSITIONED != 0,
-                x_m: f64_at(0),
-                y_m: f64_at(1),
-                heading_rad: f64_at(2),
+                x_m,
+                y_m,
+                heading_rad,
                 covariance,
-                latitude: f64_at(12),
-                longitude: f64_at(13),
-                route_m: f64_at(14),
+                latitude,
+                longitude,
+                route_m,
             },
-            stamp_ns: u64_at(24 + 8 * 15),
+            stamp_ns: r.u64(),
         })
     }
 }
@@ -429,13 +425,8 @@ mod tests {
         let mut buf = Vec::new();
         pose.write(&mut buf);
         assert_eq!(buf.len(), Pose::BYTES);
-        assert_eq!(Pose::read(&buf), Ok(pose));
-        assert_eq!(
-            Pose::read(&buf[1..]),
-            Err(PoseSizeError {
-                expected: Pose::BYTES,
-                got: Pose::BYTES - 1
-            })
-        );
+        assert_eq!(Pose::read(&buf).ok(), Some(pose));
+        let short = Pose::read(&buf[1..]).unwrap_err().to_string();
+        assert_eq!(short, "a pose payload of 151 bytes, expected 152");
     }
 }

@@ -102,10 +102,8 @@ impl VideoDecoder for SubprocessDecoder {
                     break;
                 }
             }
-            let u32_at = |o: usize| u32::from_le_bytes(head[o..o + 4].try_into().unwrap());
-            let number = u64::from_le_bytes(head[..8].try_into().unwrap());
-            let ms = f64::from_le_bytes(head[8..16].try_into().unwrap());
-            let (width, height) = (u32_at(16), u32_at(20));
+            let mut r = crate::graph::Reader(&head);
+            let (number, ms, width, height) = (r.u64(), r.f64(), r.u32(), r.u32());
             rgb.resize(width as usize * height as usize * 3, 0);
             if let Err(e) = out.read_exact(&mut rgb) {
                 failed = Some(format!("frame {number} cut short: {e}"));
