@@ -376,16 +376,8 @@ impl Camera {
         }
         self.width = self.frame.cols() as u32;
         self.height = self.frame.rows() as u32;
-        let ms = self.cap.get(videoio::CAP_PROP_POS_MSEC).unwrap_or(f64::NAN);
-        let said = (ms.is_finite() && ms >= 0.0).then_some(ms);
-        // FFmpeg's backend can say 0 for a file's last frames (seen here from the 149th of an
-        // H.264 MP4's 150): a time that does not move on is the last one plus a frame period.
-        let media_ms = match (said, self.last_media_ms, self.fps) {
-            (Some(ms), Some(last), _) if ms > last => Some(ms),
-            (Some(ms), None, _) => Some(ms),
-            (_, Some(last), Some(fps)) => Some(last + 1e3 / fps),
-            _ => said,
-        };
+        let said = self.cap.get(videoio::CAP_PROP_POS_MSEC).unwrap_or(f64::NAN);
+        let media_ms = gcnloc_vision::video::media_ms(said, self.last_media_ms, self.fps);
         self.last_media_ms = media_ms;
         Ok(Some(Grabbed {
             stamp_ns,
@@ -404,11 +396,7 @@ impl Camera {
     pub fn write_rgb(&self, out: &mut [u8]) -> Result<(), CameraError> {
         let name = || self.spec.to_string();
         let (w, h) = (self.width as i32, self.height as i32);
-        let code = match self.frame.channels() {
-            1 => imgproc::COLOR_GRAY2RGB,
-            4 => imgproc::COLOR_BGRA2RGB,
-            _ => imgproc::COLOR_BGR2RGB,
-        };
+        let code = gcnloc_vision::video::to_rgb_code(self.frame.channels());
         let mut flat = Mat::new_rows_cols_with_data_mut(h, w * 3, out)
             .map_err(|e| CameraError::OpenCv(e, name()))?;
         let mut rgb = flat

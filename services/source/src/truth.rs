@@ -111,6 +111,8 @@ pub struct TrackTruth {
     settings: ClassSettings,
     last: Option<LatLon>,
     travelled_m: f64,
+    /// The frame whose grid cell is asked of `class_keys`, made once (only its position changes).
+    probe: FrameRecord,
     /// Frames outside the track's span (no position), counted for the end.
     pub outside: u64,
 }
@@ -151,6 +153,7 @@ impl TrackTruth {
             settings,
             last: None,
             travelled_m: 0.0,
+            probe: FrameRecord::at(0, file.to_path_buf()),
             outside: 0,
         })
     }
@@ -174,11 +177,9 @@ impl TrackTruth {
             self.travelled_m += distance_m(prev, p);
         }
         self.last = Some(p);
-        let record = FrameRecord {
-            position: Some(p),
-            ..FrameRecord::at(0, self.spec.clone().into())
-        };
-        let class_id = match (&self.classes, class_keys(&[record], &self.settings)) {
+        self.probe.position = Some(p);
+        let keys = class_keys(std::slice::from_ref(&self.probe), &self.settings);
+        let class_id = match (&self.classes, keys) {
             (Some(c), Ok((_, keys))) => c.id(&keys[0]).unwrap_or(NO_CLASS),
             _ => NO_CLASS,
         };
