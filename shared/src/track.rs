@@ -33,6 +33,16 @@ pub struct TrackError {
     pub reason: String,
 }
 
+impl TrackError {
+    fn at(file: &str, line: usize, reason: String) -> Self {
+        Self {
+            file: file.into(),
+            line,
+            reason,
+        }
+    }
+}
+
 impl Track {
     /// Reads the track file `path`: GPX (`.gpx`), NMEA (`.nmea`, `.log`, or text of `$`
     /// sentences) or CSV (`time,latitude,longitude`; time in ISO 8601 or seconds since the
@@ -202,11 +212,7 @@ fn parse_gpx(name: &str, text: &str) -> Result<Vec<(u64, LatLon)>, TrackError> {
     let mut at = 0;
     while let Some(i) = text[at..].find("<trkpt") {
         let start = at + i;
-        let err = |reason: String| TrackError {
-            file: name.into(),
-            line: line_of(text, start),
-            reason,
-        };
+        let err = |reason: String| TrackError::at(name, line_of(text, start), reason);
         let tag_end = start
             + text[start..]
                 .find('>')
@@ -278,11 +284,7 @@ fn parse_nmea(name: &str, text: &str) -> Result<Vec<(u64, LatLon)>, TrackError> 
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let line = line.trim();
-        let err = |reason: String| TrackError {
-            file: name.into(),
-            line: n + 1,
-            reason,
-        };
+        let err = |reason: String| TrackError::at(name, n + 1, reason);
         let Some(sentence) = line.strip_prefix('$') else {
             continue;
         };
@@ -337,11 +339,7 @@ fn parse_csv(name: &str, text: &str) -> Result<Vec<(u64, LatLon)>, TrackError> {
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let line = line.trim();
-        let err = |reason: String| TrackError {
-            file: name.into(),
-            line: n + 1,
-            reason,
-        };
+        let err = |reason: String| TrackError::at(name, n + 1, reason);
         if line.is_empty() || line.starts_with('#') {
             continue;
         }

@@ -229,11 +229,8 @@ pub fn samples() -> serde_json::Value {
         stamp_ns: camera.stamp_ns,
     };
     pose.write(&mut payload);
-    let pose_header = FrameHeader {
-        producer_id: 0x5611_9388,
-        ..graph
-    }
-    .with_bytes(payload.len());
+    // The localization's header: the same ids and the student's id.
+    let pose_header = localization.with_bytes(payload.len());
     let e = &pose.estimate;
     out.push(sample(
         "pose",
