@@ -4,6 +4,7 @@
 //! stream that ends and is reopened; the `pose` of every localization, on a map with
 //! positions and on one without, read from `gcnloc record`'s MCAP with Foxglove's classes.
 
+use gcnloc_shared::dataset::nordland_number;
 use gcnloc_shared::geo::{offset_m, LatLon};
 use gcnloc_tests::*;
 use opencv::core::Size;
@@ -169,7 +170,7 @@ fn avi_of_winter(dir: &Path) -> PathBuf {
 fn classes_by_frame(read: &Value) -> HashMap<u64, u64> {
     array(read, "localizations")
         .iter()
-        .map(|l| (l[0].as_u64().unwrap(), l[1].as_u64().unwrap()))
+        .map(|l| (u64_of(l, 0), u64_of(l, 1)))
         .collect()
 }
 
@@ -221,7 +222,7 @@ fn videos_of_the_winter_frames_localize_as_the_folder_does() {
         let headers = |r: &Value| -> Vec<(u64, u64)> {
             array(r, "rgb_headers")
                 .iter()
-                .map(|h| (h[1].as_u64().unwrap(), h[2].as_u64().unwrap()))
+                .map(|h| (u64_of(h, 1), u64_of(h, 2)))
                 .collect()
         };
         assert_eq!(headers(&read), headers(&d.folder), "{tag}");
@@ -316,6 +317,15 @@ fn a_gstreamer_stream_that_ends_is_reopened_and_counted() {
     assert_no_shm_left(&ns);
 }
 
+/// The file name of a `map info` frame.
+fn file_name_of(frame: &Value) -> &str {
+    let path = str_of(frame, "path");
+    Path::new(path)
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or_else(|| panic!("map info frame {frame}: no file name"))
+}
+
 /// A frame's class on a read recording's poses: last frame id → pose.
 fn poses(read: &Value) -> Vec<Value> {
     array(read, "poses").to_vec()
@@ -335,10 +345,12 @@ fn a_map_without_positions_publishes_the_distance_along_the_route() {
     assert!(info["origin"].is_null(), "{}", info["origin"]);
     let mut odometry: HashMap<u64, Vec<f64>> = HashMap::new();
     for f in array(&info, "frames") {
-        let name = f["path"].as_str().unwrap();
-        let number: f64 = name[name.len() - 9..name.len() - 4].parse().unwrap();
+        let name = str_of(f, "path");
+        let number = nordland_number(Path::new(name))
+            .unwrap_or_else(|| panic!("map info names {name}, not a Nordland frame"))
+            as f64;
         odometry
-            .entry(f["class"].as_u64().unwrap())
+            .entry(u64_of(f, "class"))
             .or_default()
             .push(number * 20.0);
     }
@@ -346,14 +358,11 @@ fn a_map_without_positions_publishes_the_distance_along_the_route() {
     assert_eq!(poses.len(), classes_by_frame(&d.folder).len());
     assert!(array(&d.folder, "fixes").is_empty());
     for p in &poses {
-        let along = &odometry[&p["class"].as_u64().unwrap()];
+        let along = &odometry[&u64_of(p, "class")];
         let want = along.iter().sum::<f64>() / along.len() as f64;
         assert_eq!(p["positioned"], false, "{p}");
-        assert!(
-            (p["x"].as_f64().unwrap() - want).abs() < 1e-6,
-            "{p}: {want}"
-        );
-        assert!((p["route_m"].as_f64().unwrap() - want).abs() < 1e-6, "{p}");
+        assert!((f64_of(p, "x") - want).abs() < 1e-6, "{p}: {want}");
+        assert!((f64_of(p, "route_m") - want).abs() < 1e-6, "{p}");
         assert!(p["latitude"].is_null() && p["y"] == 0.0, "{p}");
     }
 }
@@ -430,18 +439,12 @@ fn every_pose_is_its_places_centre_and_heading() {
         .collect();
     let mut members: HashMap<u64, Vec<LatLon>> = HashMap::new();
     for f in array(&info, "frames") {
-        let path = PathBuf::from(f["path"].as_str().unwrap());
-        let name = path.file_name().unwrap().to_str().unwrap();
         members
-            .entry(f["class"].as_u64().unwrap())
+            .entry(u64_of(f, "class"))
             .or_default()
-            .push(positions[name]);
+            .push(positions[file_name_of(f)]);
     }
-    let first = array(&info, "frames")[0]["path"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    let origin = positions[Path::new(&first).file_name().unwrap().to_str().unwrap()];
+    let origin = positions[file_name_of(&array(&info, "frames")[0])];
     assert_eq!(
         (info["origin"][0].as_f64(), info["origin"][1].as_f64()),
         (Some(origin.latitude), Some(origin.longitude)),
@@ -452,14 +455,15 @@ fn every_pose_is_its_places_centre_and_heading() {
     let poses = poses(&read);
     assert_eq!(
         poses.len() as u64,
-        summary_row(&summary, "topics", "topic", "localization")["received"]
-            .as_u64()
-            .unwrap()
+        u64_of(
+            summary_row(&summary, "topics", "topic", "localization"),
+            "received"
+        )
     );
     assert!(poses.len() >= 20, "{} poses", poses.len());
     let mut headings = Vec::new();
     for p in &poses {
-        let place = &members[&p["class"].as_u64().unwrap()];
+        let place = &members[&u64_of(p, "class")];
         let n = place.len() as f64;
         let lat = place.iter().map(|q| q.latitude).sum::<f64>() / n;
         let lon = place.iter().map(|q| q.longitude).sum::<f64>() / n;
@@ -472,18 +476,12 @@ fn every_pose_is_its_places_centre_and_heading() {
             (&p["positioned"], &p["frame"]),
             (&Value::Bool(true), &Value::from("map"))
         );
+        assert!((f64_of(p, "latitude") - lat).abs() < 1e-9, "{p}: {lat}");
+        assert!((f64_of(p, "longitude") - lon).abs() < 1e-9, "{p}: {lon}");
+        assert!((f64_of(p, "x") - x).abs() < 1e-6, "{p}: x {x}");
+        assert!((f64_of(p, "y") - y).abs() < 1e-6, "{p}: y {y}");
         assert!(
-            (p["latitude"].as_f64().unwrap() - lat).abs() < 1e-9,
-            "{p}: {lat}"
-        );
-        assert!(
-            (p["longitude"].as_f64().unwrap() - lon).abs() < 1e-9,
-            "{p}: {lon}"
-        );
-        assert!((p["x"].as_f64().unwrap() - x).abs() < 1e-6, "{p}: x {x}");
-        assert!((p["y"].as_f64().unwrap() - y).abs() < 1e-6, "{p}: y {y}");
-        assert!(
-            (p["heading"].as_f64().unwrap() - heading).abs() < 1e-3,
+            (f64_of(p, "heading") - heading).abs() < 1e-3,
             "{p}: {heading}"
         );
         headings.push(heading);
@@ -501,7 +499,7 @@ fn every_pose_is_its_places_centre_and_heading() {
         let f = by_stamp[&p["stamp"].to_string()];
         assert_eq!(f["latitude"], p["latitude"], "{f} {p}");
         assert_eq!(f["longitude"], p["longitude"], "{f} {p}");
-        let c = p["covariance"].as_array().unwrap();
+        let c = array(p, "covariance");
         assert_eq!(f["covariance"][0], c[0]);
         assert_eq!(f["covariance"][4], c[4]);
     }
@@ -573,13 +571,7 @@ fn the_video_example_in_the_docs_runs() {
 fn rgb_truth(read: &Value) -> Vec<(u64, u64, Option<f64>)> {
     array(read, "rgb_headers")
         .iter()
-        .map(|h| {
-            (
-                h[1].as_u64().unwrap(),
-                h[2].as_u64().unwrap(),
-                h[3].as_f64(),
-            )
-        })
+        .map(|h| (u64_of(h, 1), u64_of(h, 2), h[3].as_f64()))
         .collect()
 }
 
@@ -654,7 +646,10 @@ fn a_video_with_a_gps_track_is_placed_by_time() {
     assert_eq!(got.len(), frames);
     for (w, g) in want.iter().zip(&got) {
         assert_eq!((w.0, w.1), (g.0, g.1), "dataset index, class: {w:?} {g:?}");
-        assert!((w.2.unwrap() - g.2.unwrap()).abs() < 1e-7, "{w:?} {g:?}");
+        let (Some(a), Some(b)) = (w.2, g.2) else {
+            panic!("a frame without a latitude: {w:?} {g:?}");
+        };
+        assert!((a - b).abs() < 1e-7, "{w:?} {g:?}");
     }
     assert!(
         got.iter().any(|g| g.1 != got[0].1),
@@ -779,12 +774,7 @@ fn videos_with_gps_tracks_are_datasets_that_eval_as_their_folders() {
     let rows = |v: &Value| -> Vec<(String, f64)> {
         array(v, "results")
             .iter()
-            .map(|r| {
-                (
-                    r["method"].as_str().unwrap().to_string(),
-                    r["top1"].as_f64().unwrap(),
-                )
-            })
+            .map(|r| (str_of(r, "method").to_string(), f64_of(r, "top1")))
             .collect()
     };
     let (a, b) = (rows(&by_video), rows(&by_folder));
@@ -796,21 +786,18 @@ fn videos_with_gps_tracks_are_datasets_that_eval_as_their_folders() {
     }
 
     // A track of another day, and a video that cannot be decoded: exit 2 naming them.
+    let info_of = |spec: &str| {
+        Command::new(bin("gcnloc"))
+            .args(["dataset", "info", spec])
+            .env("XDG_CACHE_HOME", &cache)
+            .output()
+            .unwrap()
+    };
     let far = videos[1].replace("2026-12-01", "2027-12-01");
-    let out = Command::new(bin("gcnloc"))
-        .args(["dataset", "info", &far])
-        .env("XDG_CACHE_HOME", &cache)
-        .output()
-        .unwrap();
-    let err = refused_with(&out, "winter.mkv");
+    let err = refused_with(&info_of(&far), "winter.mkv");
     assert!(err.contains("overlap"), "{err}");
     let not_video = format!("video:{},step=2", repo().join("README.md").display());
-    let out = Command::new(bin("gcnloc"))
-        .args(["dataset", "info", &not_video])
-        .env("XDG_CACHE_HOME", &cache)
-        .output()
-        .unwrap();
-    let err = refused_with(&out, "README.md");
+    let err = refused_with(&info_of(&not_video), "README.md");
     assert!(err.contains("cannot decode"), "{err}");
 }
 
@@ -891,10 +878,7 @@ fn the_live_view_shows_poses_as_foxglove_reads_them() {
         assert_eq!(p["frame"], "map");
         assert_eq!(p["x"].as_f64(), Some(100.0 + i as f64), "{p}");
         assert_eq!(p["y"].as_f64(), Some(-20.5), "{p}");
-        assert!(
-            (p["heading"].as_f64().unwrap() - 0.25 * i as f64).abs() < 1e-9,
-            "{p}"
-        );
+        assert!((f64_of(p, "heading") - 0.25 * i as f64).abs() < 1e-9, "{p}");
         assert_eq!(
             f["latitude"].as_f64(),
             Some(63.001 + 0.001 * i as f64),
@@ -933,7 +917,7 @@ fn a_camera_lost_under_gcnloc_run_is_in_the_summary() {
     assert_eq!(out.status.code(), Some(143), "{}", out_text(&out));
     let v = launch_summary(&pipeline);
     let source = summary_row(&v, "services", "service", "source");
-    assert!(source["reopened"].as_u64().unwrap() >= 2, "{v}");
+    assert!(u64_of(source, "reopened") >= 2, "{v}");
     let said = v["degraded"].to_string();
     assert!(
         said.contains("source#0 lost its camera and reopened it"),

@@ -288,6 +288,31 @@ pub fn array<'a>(v: &'a serde_json::Value, key: &str) -> &'a [serde_json::Value]
         .unwrap_or_else(|| panic!("no array {key:?} in {v}"))
 }
 
+/// `v[key]` as a whole number, or a failure that shows `v` (JSON another program wrote).
+pub fn u64_of(v: &serde_json::Value, key: impl serde_json::value::Index + std::fmt::Debug) -> u64 {
+    let what = format!("{key:?}");
+    v[key]
+        .as_u64()
+        .unwrap_or_else(|| panic!("no whole number {what} in {v}"))
+}
+
+/// `v[key]` as a number, or a failure that shows `v`.
+pub fn f64_of(v: &serde_json::Value, key: impl serde_json::value::Index + std::fmt::Debug) -> f64 {
+    let what = format!("{key:?}");
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("no number {what} in {v}"))
+}
+
+/// `v[key]` as a string, or a failure that shows `v`.
+pub fn str_of(v: &serde_json::Value, key: impl serde_json::value::Index + std::fmt::Debug) -> &str {
+    let what = format!("{key:?}");
+    match v[key].as_str() {
+        Some(s) => s,
+        None => panic!("no string {what} in {v}"),
+    }
+}
+
 /// The row of a summary's `list` (`topics`, `services`) whose `key` is `name`.
 pub fn summary_row<'a>(
     v: &'a serde_json::Value,
