@@ -256,7 +256,7 @@ impl ServiceRuntime {
         m.dropped = self.own_dropped + inputs.iter().map(|i| i.dropped()).sum::<u64>();
         m.queue_depth = inputs.iter().map(|i| i.queue_depth()).sum();
         // Frames refused as foreign are inputs read but unusable too.
-        m.skipped = self.own_skipped + inputs.iter().map(|i| i.foreign()).sum::<u64>();
+        m.skipped = self.own_skipped + inputs.iter().map(|i| i.refused()).sum::<u64>();
         let secs = self.window_start.elapsed().as_secs_f64().max(1e-9);
         m.window_rate_hz = (self.window_processed as f64 / secs) as f32;
         m.window_p50_us = self.window.quantile_us(0.5) as f32;

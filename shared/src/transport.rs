@@ -762,6 +762,13 @@ struct Seen {
 /// Skipped ids remembered per publisher for late arrivals.
 const LATE_WINDOW: usize = 1024;
 
+/// How many frames (times the id stride) a frame id may be ahead of a stream's newest one
+/// beside what the capture time since allows ([`FrameInput::plausible`]).
+const ID_WINDOW: u64 = 4096;
+/// The most frames per second of capture time any stream is taken to carry (for how far its
+/// ids can move in a while).
+const MAX_FRAME_RATE_HZ: u64 = 1000;
+
 /// The change in the count of frames a publisher sent that never arrived, given the
 /// publisher's id stride: positive for ids skipped over, −1 for a skipped id that arrives
 /// late. Ids far behind the last one mean the publisher restarted: nothing lost.
@@ -825,8 +832,15 @@ pub struct FrameInput {
     /// Publishers looked up: whether their frames are taken, and when it was decided (a
     /// refused one is looked up again a second later: a writer restarted that instant).
     admitted: Vec<(UniquePublisherId, bool, Instant)>,
-    /// Frames refused: from a process that is not the topic's declared writer.
-    foreign: u64,
+    /// Frames refused: from a process that is not the topic's declared writer, or with an
+    /// id the stream cannot have ([`FrameInput::plausible`]).
+    refused: u64,
+    /// Whether frames of a publisher gone before it was looked up were refused (said once).
+    unknown_refused: bool,
+    /// The newest frame id taken and its capture stamp.
+    newest: Option<(u64, u64)>,
+    /// Publishers whose far-future ids were refused (each said once).
+    far_ahead_from: Vec<UniquePublisherId>,
 }
 
 impl FrameInput {
@@ -886,7 +900,10 @@ impl FrameInput {
             ports: data,
             writers: crate::writers::Writers::from_env(),
             admitted: Vec::new(),
-            foreign: 0,
+            refused: 0,
+            unknown_refused: false,
+            newest: None,
+            far_ahead_from: Vec::new(),
         })
     }
 
@@ -897,62 +914,127 @@ impl FrameInput {
         self
     }
 
-    /// Whether frames of `origin` are taken: always outside a launcher; under one, when the
-    /// process that created the publisher's node is one the dataflow declares the topic's
-    /// writer (or its descendant). A publisher already gone cannot be looked up: its frames
-    /// are taken (the last frames of a source that finished).
-    fn admits(&mut self, origin: UniquePublisherId) -> bool {
+    /// Looks up the publishers the topic has now, and decides for each new one whether its
+    /// frames are taken: a publisher is judged while it (and its process) is there to be
+    /// looked up, before its first frame is taken — one that sends and is gone before this
+    /// reader ever saw it is refused ([`FrameInput::admits`]). Only under a launcher.
+    fn look_up_publishers(&mut self) {
         use iceoryx2::service::port_factory::PortFactory as _;
         let Some(writers) = self.writers.as_mut() else {
-            return true;
+            return;
         };
-        let known = self.admitted.iter().position(|(o, _, _)| *o == origin);
-        if let Some(i) = known {
-            let (_, ok, at) = self.admitted[i];
-            if ok || at.elapsed() < Duration::from_secs(1) {
-                return ok;
-            }
-        }
-        let mut pid = None;
+        let mut found: Vec<(UniquePublisherId, Option<u32>)> = Vec::new();
+        let known = &self.admitted;
         self.ports.dynamic_config().list_publishers(|d| {
-            if d.publisher_id == origin {
-                pid = d
-                    .node_id
-                    .pid::<ipc::Service>()
-                    .ok()
-                    .map(|p| p.value() as u32);
-                return CallbackProgression::Stop;
+            // A refused one is judged again a second later: a writer restarted that instant.
+            let judged = known.iter().any(|(o, ok, at)| {
+                *o == d.publisher_id && (*ok || at.elapsed() < Duration::from_secs(1))
+            });
+            if !judged {
+                let pid = d.node_id.pid::<ipc::Service>().ok().map(|p| p.value() as u32);
+                found.push((d.publisher_id, pid));
             }
             CallbackProgression::Continue
         });
-        let ok = pid.is_none_or(|pid| writers.allows(&self.topic_name, pid));
-        if !ok && known.is_none() {
+        for (origin, pid) in found {
+            let ok = pid.is_some_and(|pid| writers.allows(&self.topic_name, pid));
+            let seen = self.admitted.iter().position(|(o, _, _)| *o == origin);
+            if !ok && seen.is_none() {
+                eprintln!(
+                    "refusing frames on {} from process {}: not a declared writer of it (the \
+                     dataflow's are {:?}); they are counted as skipped",
+                    self.topic_name,
+                    pid.map_or("?".into(), |p| p.to_string()),
+                    writers.of(&self.topic_name)
+                );
+            }
+            match seen {
+                Some(i) => self.admitted[i] = (origin, ok, Instant::now()),
+                None => self.admitted.push((origin, ok, Instant::now())),
+            }
+        }
+    }
+
+    /// Whether frames of `origin` are taken: always outside a launcher; under one, when the
+    /// process that created the publisher's node is one the dataflow declares the topic's
+    /// writer (or its descendant), as judged when the publisher was looked up. A publisher
+    /// this reader never saw — one that sent and was deleted before it could be looked up —
+    /// is refused, whatever its timing: its process cannot be known.
+    fn admits(&mut self, origin: UniquePublisherId) -> bool {
+        if self.writers.is_none() {
+            return true;
+        }
+        if !self.admitted.iter().any(|(o, _, _)| *o == origin) {
+            // Frames of a publisher that appeared since the last look: look now.
+            self.look_up_publishers();
+        }
+        match self.admitted.iter().find(|(o, _, _)| *o == origin) {
+            Some(&(_, ok, _)) => ok,
+            None => {
+                if !self.unknown_refused {
+                    self.unknown_refused = true;
+                    eprintln!(
+                        "refusing frames on {} from a publisher already gone when they \
+                         arrived: its process cannot be checked against the declared writers \
+                         ({:?}); they are counted as skipped",
+                        self.topic_name,
+                        self.writers.as_ref().map_or(&[][..], |w| w.of(&self.topic_name))
+                    );
+                }
+                self.admitted.push((origin, false, Instant::now()));
+                false
+            }
+        }
+    }
+
+    /// Whether `header`'s id is one the stream can have: not further ahead of the newest id
+    /// taken than its id stride times [`ID_WINDOW`] frames, plus the frames its capture
+    /// stamps say could have been made since at [`MAX_FRAME_RATE_HZ`] (a bridge's link down
+    /// for a while skips many ids, and as much time). A far-future id (a bug, a damaged
+    /// recording) is refused, logged once per publisher, and moves nothing: no window, no
+    /// release point, no count of lost frames.
+    fn plausible(&mut self, origin: UniquePublisherId, header: &FrameHeader) -> bool {
+        let Some((newest, newest_stamp)) = self.newest else {
+            self.newest = Some((header.frame_id, header.stamp_ns));
+            return true;
+        };
+        if header.frame_id <= newest {
+            return true;
+        }
+        let ahead = (header.frame_id - newest) / header.id_stride.max(1) as u64;
+        let elapsed_ns = header.stamp_ns.saturating_sub(newest_stamp);
+        let possible = ID_WINDOW + elapsed_ns / (1_000_000_000 / MAX_FRAME_RATE_HZ);
+        if ahead <= possible {
+            self.newest = Some((header.frame_id, header.stamp_ns.max(newest_stamp)));
+            return true;
+        }
+        if !self.far_ahead_from.contains(&origin) {
+            self.far_ahead_from.push(origin);
             eprintln!(
-                "refusing frames on {} from process {}: not a declared writer of it (the \
-                 dataflow's are {:?}); they are counted as skipped",
+                "refusing frame {} on {} from process {}: {ahead} frames ahead of the newest \
+                 ({newest}), more than the stream can have moved ({possible} in {:.1} s of \
+                 capture time); such frames are counted as skipped",
+                header.frame_id,
                 self.topic_name,
-                pid.unwrap_or(0),
-                writers.of(&self.topic_name)
+                header.publisher_pid,
+                elapsed_ns as f64 / 1e9
             );
         }
-        match known {
-            Some(i) => self.admitted[i] = (origin, ok, Instant::now()),
-            None => self.admitted.push((origin, ok, Instant::now())),
-        }
-        ok
+        false
     }
 
     /// Moves every sample waiting in the transport into the local queue (as far as the borrow
     /// limit allows), counting gaps in frame ids.
     fn drain(&mut self) -> Result<(), TransportError> {
+        self.look_up_publishers();
         while self.pending.len() < self.max_pending {
             match self.subscriber.receive() {
                 Ok(Some(s)) => {
-                    if !self.admits(s.origin()) {
-                        self.foreign += 1;
+                    let h = *s.user_header();
+                    if !self.admits(s.origin()) || !self.plausible(s.origin(), &h) {
+                        self.refused += 1;
                         continue;
                     }
-                    let h = s.user_header();
                     if h.flags & FrameHeader::SPARSE_IDS == 0 {
                         let delta = gap(&mut self.last_ids, s.origin(), h.frame_id, h.id_stride);
                         self.dropped = self.dropped.saturating_add_signed(delta);
@@ -1106,9 +1188,9 @@ impl FrameInput {
     }
 
     /// Frames refused: from a process that is not a declared writer of the topic
-    /// ([`crate::writers`]).
-    pub fn foreign(&self) -> u64 {
-        self.foreign
+    /// ([`crate::writers`]), or with a frame id the stream cannot have.
+    pub fn refused(&self) -> u64 {
+        self.refused
     }
 
     /// Frames the publisher sent that this reader never got (gaps in frame ids).

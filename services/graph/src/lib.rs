@@ -11,7 +11,8 @@
 //!   id when odometry is unknown (a dropped frame then breaks the sequences across it). The
 //!   graph of a start is emitted when its W-th frame is released. A sequence whose frames do
 //!   not all have the start's ground-truth class is dropped and counted (as offline), unless
-//!   the classes are unknown.
+//!   the classes are unknown. Odometry that goes back starts a new traversal (a looping
+//!   source's next pass): no sequence spans it.
 //!
 //! ```
 //! use gcnloc_graph::{Assembler, RankVector};
@@ -87,6 +88,8 @@ pub struct AssemblyCounts {
     pub graphs: u64,
     /// Sequences dropped because they cross a class boundary.
     pub crossing: u64,
+    /// Times the odometry went back (a new pass of a looping source, a reset odometer).
+    pub passes: u64,
 }
 
 pub struct Assembler {
@@ -208,6 +211,12 @@ impl Assembler {
             }
             let f = self.complete.remove(&id).expect("first key");
             self.released_up_to = Some(self.released_up_to.map_or(id, |r| r.max(id)));
+            // Odometry that goes back is a new traversal (a looping source's next pass, an
+            // odometer reset): no sequence spans it, so the frames before it are let go.
+            if self.history.back().is_some_and(|b| f.odometry_m < b.odometry_m) {
+                self.history.clear();
+                self.counts.passes += 1;
+            }
             self.history.push_back(f);
             if self.history.len() > HISTORY {
                 self.history.pop_front();
@@ -439,6 +448,30 @@ mod tests {
         assert_eq!(chains, [(0, 4), (1, 5)]);
         let firsts: Vec<f32> = out[0].graph.features.chunks(2).map(|c| c[0]).collect();
         assert_eq!(firsts, [0.0, 2.0, 4.0]);
+    }
+
+    /// Issue 39, point 3: a looping source's ids go on while its odometry starts again;
+    /// every pass makes the graphs the first one made (the history held the previous pass's
+    /// far odometry, and no frame after the wrap was ever far enough from it).
+    #[test]
+    fn every_pass_of_a_looping_source_makes_its_graphs() {
+        let mut a = Assembler::new(vec![Attribute::Rgb], 3, 2.0, SEC);
+        let odo = [0.0, 1.0, 2.5, 3.5, 5.0, 6.0];
+        let mut per_pass = Vec::new();
+        for pass in 0..3u64 {
+            let mut chains = Vec::new();
+            for (i, &o) in odo.iter().enumerate() {
+                let id = pass * odo.len() as u64 + i as u64;
+                let out = a.push(v(id, Attribute::Rgb, 0, o), 0);
+                chains.extend(out.iter().map(|g| {
+                    let base = pass * odo.len() as u64;
+                    (g.first_frame_id - base, g.last_frame_id - base)
+                }));
+            }
+            per_pass.push(chains);
+        }
+        assert_eq!(per_pass, vec![vec![(0, 4), (1, 5)]; 3]);
+        assert_eq!(a.counts.passes, 2);
     }
 
     #[test]

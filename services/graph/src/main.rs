@@ -228,8 +228,15 @@ fn run(args: Args) -> Result<(), Failure> {
     let c = assembler.counts;
     eprintln!(
         "gcnloc-graph: {} vectors ({} refused), {} frames joined, {} dropped incomplete, \
-         {} graphs, {} sequences dropped at class boundaries",
-        c.vectors, c.vectors_refused, c.frames_joined, c.frames_dropped, c.graphs, c.crossing
+         {} graphs, {} sequences dropped at class boundaries, {} new passes (odometry went \
+         back)",
+        c.vectors,
+        c.vectors_refused,
+        c.frames_joined,
+        c.frames_dropped,
+        c.graphs,
+        c.crossing,
+        c.passes
     );
     let refs: Vec<&FrameInput> = inputs.iter().collect();
     rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &refs)?;
