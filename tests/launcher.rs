@@ -618,66 +618,6 @@ fn a_recorder_out_of_room_gives_up_and_the_run_goes_on_degraded() {
     assert_no_shm_left(&ns);
 }
 
-/// A one-host run the replay and bridge tests compare with: a map of the first 60 bundled
-/// summer frames (rgb, canny) with its student, and a recording of a live run of the first 60
-/// winter frames (source, canny, teacher, graph, student). Made once per test binary.
-struct LiveRun {
-    summer: String,
-    winter: String,
-    /// The teacher, graph and student entries of a pipeline file.
-    services: String,
-    summary: Value,
-    recording: PathBuf,
-    read: Value,
-}
-
-fn live_run() -> &'static LiveRun {
-    static RUN: std::sync::OnceLock<LiveRun> = std::sync::OnceLock::new();
-    RUN.get_or_init(|| {
-        let dir = temp_dir("live");
-        let (summer, winter) = (first_60("summer", "live"), first_60("winter", "live"));
-        let (s, w) = (
-            format!("nordland:{}", summer.display()),
-            format!("nordland:{}", winter.display()),
-        );
-        let map = dir.join("m.gcnloc");
-        let m = map.to_str().unwrap();
-        gcnloc(&["build-map", &s, "--attributes", "rgb,canny", "--out", m]);
-        gcnloc(&["train", &s, "--map", m, "--no-cache"]);
-        let ns = unique_namespace("live");
-        let services = format!(
-            "[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n"
-        );
-        let recording = dir.join("live.mcap");
-        let (summary, _) = run_pipeline(
-            &dir,
-            &format!(
-                "namespace = {:?}\n{services}[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {w:?}, \"--map\", {s:?}]\n",
-                ns.as_str()
-            ),
-            &["--record", recording.to_str().unwrap()],
-        );
-        assert_eq!(summary["outcome"], "exact", "{summary}");
-        let read = read_mcap(&recording);
-        let answers = read["localizations"].as_array().unwrap();
-        assert!(!answers.is_empty(), "{read}");
-        assert_eq!(
-            summary_row(&summary, "topics", "topic", "localization")["received"],
-            answers.len(),
-            "{summary}"
-        );
-        assert_no_shm_left(&ns);
-        LiveRun {
-            summer: s,
-            winter: w,
-            services,
-            summary,
-            recording,
-            read,
-        }
-    })
-}
-
 /// Issue 18, point 2: a recording replays into any service. A live run (source, canny,
 /// teacher, graph, student) is recorded; then teacher, graph and student run against the
 /// recording's frame/rgb and frame/canny (a `replay` entry as the source): they give the same

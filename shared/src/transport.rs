@@ -1363,6 +1363,59 @@ mod tests {
         crate::nodes::release_namespace(&ns);
     }
 
+    /// Opens a reader of `topic` under a writers file that declares this process its writer,
+    /// and a writer node; returns (node, reader, writers file's folder).
+    fn declared_reader(ns: &Namespace, topic: Topic) -> (Node<ipc::Service>, FrameInput, PathBuf) {
+        let dir = std::env::temp_dir().join(format!("gcnloc-{}-{}", ns.as_str(), std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("writers.json");
+        let pids = crate::writers::WriterPids::from([(topic.name(), vec![std::process::id()])]);
+        crate::writers::write(&file, &pids).unwrap();
+        let node = crate::nodes::create_node("t", ns).unwrap();
+        let reader = FrameInput::open(&node, ns, topic, Wake::Park)
+            .unwrap()
+            .taking_from(file);
+        (node, reader, dir)
+    }
+
+    /// Issue 39, point 2: a frame id far further ahead than the stream can have moved is
+    /// refused and counted and moves nothing (no frames counted lost, the next real id
+    /// taken); a jump its capture stamps account for (a link down for minutes) is taken.
+    #[test]
+    fn a_far_future_frame_id_is_refused_and_moves_nothing() {
+        let ns = Namespace::new("t_far_future").unwrap();
+        crate::nodes::release_namespace(&ns);
+        let (node, mut reader, dir) = declared_reader(&ns, Topic::FrameCanny);
+        let out =
+            FrameOutput::open(&node, &ns, Topic::FrameCanny, 16, Backpressure::Discard, Wake::Park)
+                .unwrap();
+        let t0 = 1_000_000_000_000u64;
+        let send = |id: u64, stamp_ns: u64| {
+            let mut h = FrameHeader::bytes(id, 0, 4);
+            h.stamp_ns = stamp_ns;
+            out.loan_bytes(h, 4).unwrap().send().unwrap();
+        };
+        let mut ids = Vec::new();
+        for (id, stamp) in [
+            (0, t0),
+            (1, t0 + 50_000_000),
+            (1_000_000_000, t0 + 100_000_000),
+            (2, t0 + 100_000_000),
+            // 10 minutes later, 18,000 frames on (30 Hz): a gap the time explains.
+            (18_002, t0 + 600_100_000_000),
+        ] {
+            send(id, stamp);
+            if let Some(f) = reader.next(Duration::from_secs(1)).unwrap() {
+                ids.push(f.header().frame_id);
+            }
+        }
+        assert_eq!(ids, [0, 1, 2, 18_002]);
+        assert_eq!((reader.refused(), reader.dropped()), (1, 17_999));
+        drop((out, reader, node));
+        crate::nodes::release_namespace(&ns);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
     #[test]
     fn wake_modes_parse() {
         assert_eq!("park".parse::<Wake>(), Ok(Wake::Park));

@@ -1,0 +1,124 @@
+//! Issue 39: nothing from outside or over time makes a number lie. Strangers' frames sent by
+//! a publisher that is gone before they are read, a far-future frame id from a declared
+//! writer, a looping source, observers that join a run, a bridge whose peer goes, bad
+//! credentials, the files left in /dev/shm and a killed recorder's file — each with real
+//! processes, the official iceoryx2 Python binding as the stranger and the registry's `mcap`
+//! package as the reader.
+
+use gcnloc_tests::*;
+use serde_json::Value;
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+/// Runs tests/python/`script` in the suite's venv with `args`; its stdout as JSON when it
+/// printed any.
+fn python(script: &str, args: &[&str]) -> Value {
+    let out = Command::new(venv_python())
+        .arg(repo().join("tests/python").join(script))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{script}: {}", text(&out.stderr));
+    if out.stdout.is_empty() {
+        return Value::Null;
+    }
+    parse_json(script, &out.stdout)
+}
+
+/// The live run's teacher, graph and student beside canny and a source of `source_args`.
+fn localizer(ns: &gcnloc_shared::topics::Namespace, source_args: &[&str]) -> String {
+    let args: Vec<String> = source_args.iter().map(|a| format!("{a:?}")).collect();
+    format!(
+        "namespace = {:?}\n{}[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [{}]\n",
+        ns.as_str(),
+        live_run().services,
+        args.join(", ")
+    )
+}
+
+/// (last frame id, class) of every localization a recording holds.
+fn answers(read: &Value) -> Vec<(u64, u64)> {
+    array(read, "localizations")
+        .iter()
+        .map(|l| (u64_of(l, 0), u64_of(l, 1)))
+        .collect()
+}
+
+fn topic_row<'a>(s: &'a Value, name: &str) -> &'a Value {
+    summary_row(s, "topics", "topic", name)
+}
+
+/// Point 1: a stranger on the official binding makes a publisher, sends 2 frames with ids
+/// near 10⁹ and deletes the publisher before any reader woke, 3 times, during a run. Every
+/// frame a reader got is refused and counted (its publisher is gone: its process cannot be
+/// checked), nothing reaches canny, the teacher or the student, and the run's localizations
+/// are a clean run's.
+#[test]
+fn frames_of_a_publisher_gone_before_they_are_read_are_refused_and_counted() {
+    let live = live_run();
+    let ns = unique_namespace("xgone");
+    let dir = temp_dir("xgone");
+    let p = dir.join("p.toml");
+    std::fs::write(
+        &p,
+        localizer(
+            &ns,
+            &[
+                "--dataset",
+                &live.winter,
+                "--map",
+                &live.summer,
+                "--rate",
+                "10",
+                "--backpressure",
+                "block",
+            ],
+        ),
+    )
+    .unwrap();
+    let rec = dir.join("run.mcap");
+    let watch = StatsWatch::open(&ns);
+    let launcher = launch(&p, &["--record", rec.to_str().unwrap()]);
+    watch.wait_for("canny to process 5 frames", Duration::from_secs(60), |m| {
+        m.service_name() == "canny" && m.processed >= 5
+    });
+    let sent = python("stranger.py", &[ns.as_str(), "3", "2", "64", "32"]);
+    drop(watch);
+    let out = launcher.finish(Duration::from_secs(120));
+    let all = out_text(&out);
+    assert_eq!(out.status.code(), Some(0), "{all}");
+    let delivered: u64 = sent
+        .as_array()
+        .unwrap_or_else(|| panic!("stranger.py printed {sent}"))
+        .iter()
+        .map(|s| u64_of(s, "readers"))
+        .sum();
+    assert!(delivered > 0, "the stranger's samples reached no reader: {sent}");
+    let s = launch_summary(&p);
+    // Every reader of frame/rgb refused and counted what it got of the stranger's (a reader
+    // takes a sample only while it can map its writer's memory: not always all six), and
+    // said so.
+    let mut refused = 0;
+    for reader in ["canny", "teacher", "record"] {
+        let skipped = u64_of(summary_row(&s, "services", "service", reader), "skipped");
+        assert!(skipped <= 6, "{reader} skipped {skipped}: {s}");
+        if skipped > 0 {
+            assert!(
+                all.contains(&format!("[{reader}#0] refusing frames on frame/rgb from")),
+                "{reader}: {all}"
+            );
+        }
+        refused += skipped;
+    }
+    assert!(refused > 0, "no reader got a stranger's frame: {all}");
+    for name in ["frame/rgb", "frame/canny", "localization"] {
+        let t = topic_row(&s, name);
+        assert_eq!(u64_of(t, "lost"), 0, "{name}: {t}");
+        assert_eq!(u64_of(t, "duplicates"), 0, "{name}: {t}");
+    }
+    assert_eq!(u64_of(topic_row(&s, "frame/rgb"), "expected"), 60, "{s}");
+    let read = read_mcap(&rec);
+    assert_eq!(answers(&read), answers(&live.read));
+    assert_no_shm_left(&ns);
+}
