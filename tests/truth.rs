@@ -122,3 +122,101 @@ fn frames_of_a_publisher_gone_before_they_are_read_are_refused_and_counted() {
     assert_eq!(answers(&read), answers(&live.read));
     assert_no_shm_left(&ns);
 }
+
+/// Point 2: a recording with one frame/rgb message of a far-future id (10⁹, inserted after
+/// frame 30 by the `mcap` package) replays into the teacher, graph and student: that message
+/// is skipped, named and counted, and the run is the live run's, localization for
+/// localization, with the frames expected what they were (not 10⁹).
+#[test]
+fn a_far_future_frame_id_in_a_replayed_recording_is_skipped_and_counted() {
+    let live = live_run();
+    let dir = temp_dir("xfar");
+    let ns = unique_namespace("xfar");
+    let bad = dir.join("bad.mcap");
+    python(
+        "bad_id_mcap.py",
+        &[
+            live.recording.to_str().unwrap(),
+            bad.to_str().unwrap(),
+            "30",
+            "1000000000",
+        ],
+    );
+    let again = dir.join("again.mcap");
+    let (s, err) = run_pipeline(
+        &dir,
+        &format!(
+            "namespace = {:?}\n{}[[service]]\nname = \"replay\"\nargs = [{:?}, \"--topics\", \"frame/rgb,frame/canny\"]\n",
+            ns.as_str(),
+            live.services,
+            bad.to_str().unwrap()
+        ),
+        &["--record", again.to_str().unwrap()],
+    );
+    assert!(
+        err.contains("skipping a frame/rgb message: frame 1000000000: 999999970 frames ahead"),
+        "{err}"
+    );
+    assert_eq!(
+        u64_of(summary_row(&s, "services", "service", "replay"), "skipped"),
+        1,
+        "{s}"
+    );
+    let rgb = topic_row(&s, "frame/rgb");
+    assert_eq!(
+        (u64_of(rgb, "expected"), u64_of(rgb, "received"), u64_of(rgb, "lost")),
+        (60, 60, 0),
+        "{s}"
+    );
+    assert_eq!(s["outcome"], "exact", "{s}");
+    assert_eq!(answers(&read_mcap(&again)), answers(&live.read));
+    assert_no_shm_left(&ns);
+}
+
+/// Point 3: a looping source (the live run's 60 frames, `--loop`) localizes on every pass:
+/// three passes give three times one pass's localizations, of the same frames (by their
+/// place in the pass) and the same classes. The launcher's table expects what the graph rule
+/// makes of every pass, so a run stopped after them has lost nothing it expected.
+#[test]
+fn a_looping_source_localizes_on_every_pass() {
+    let live = live_run();
+    let one_pass = answers(&live.read);
+    let ns = unique_namespace("xloop");
+    let dir = temp_dir("xloop");
+    let p = dir.join("p.toml");
+    std::fs::write(
+        &p,
+        localizer(
+            &ns,
+            &["--dataset", &live.winter, "--map", &live.summer, "--loop"],
+        ),
+    )
+    .unwrap();
+    let rec = dir.join("run.mcap");
+    let watch = StatsWatch::open(&ns);
+    let launcher = launch(&p, &["--record", rec.to_str().unwrap()]);
+    let want = 3 * one_pass.len() as u64;
+    watch.wait_for(
+        &format!("the student to answer {want} graphs"),
+        Duration::from_secs(150),
+        |m| m.service_name() == "gcn" && m.published >= want,
+    );
+    drop(watch);
+    let out = launcher.terminate(Duration::from_secs(60));
+    let all = out_text(&out);
+    let read = read_mcap(&rec);
+    let mut passes = vec![Vec::new(); 3];
+    for (id, class) in answers(&read) {
+        if let Some(pass) = passes.get_mut((id / 60) as usize) {
+            pass.push((id % 60, class));
+        }
+    }
+    for (n, pass) in passes.iter().enumerate() {
+        assert_eq!(pass, &one_pass, "pass {n}: {all}");
+    }
+    let s = launch_summary(&p);
+    let graphs = topic_row(&s, "graph");
+    assert!(u64_of(graphs, "expected") >= want, "{s}");
+    assert!(all.contains("new passes (odometry went back)"), "{all}");
+    assert_no_shm_left(&ns);
+}

@@ -763,7 +763,7 @@ struct Seen {
 const LATE_WINDOW: usize = 1024;
 
 /// How many frames (times the id stride) a frame id may be ahead of a stream's newest one
-/// beside what the capture time since allows ([`FrameInput::plausible`]).
+/// beside what the capture time since allows ([`IdReach`]).
 const ID_WINDOW: u64 = 4096;
 /// The most frames per second of capture time any stream is taken to carry (for how far its
 /// ids can move in a while).
@@ -809,6 +809,59 @@ fn gap<O: PartialEq>(seen: &mut Vec<(O, Seen)>, origin: O, id: u64, stride: u32)
     }
 }
 
+/// How far a stream's frame ids can move: not further ahead of the newest id taken than its
+/// id stride times [`ID_WINDOW`] frames, plus the frames its capture stamps say could have
+/// been made since at [`MAX_FRAME_RATE_HZ`] (a bridge's link down for a while skips many
+/// ids, and as much time). A far-future id (a bug, a damaged recording) is refused and moves
+/// nothing: no window, no release point, no count of lost frames. Ids behind the newest are
+/// the readers' to judge (a restarted writer, a late frame).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct IdReach {
+    /// The newest frame id taken and the newest capture stamp.
+    newest: Option<(u64, u64)>,
+}
+
+/// A frame id further ahead than its stream can have moved ([`IdReach`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "frame {id}: {ahead} frames ahead of the newest ({newest}), more than the stream can have \
+     moved ({possible} in {:.1} s of capture time)", *elapsed_ns as f64 / 1e9
+)]
+pub struct FarAhead {
+    pub id: u64,
+    pub newest: u64,
+    pub ahead: u64,
+    pub possible: u64,
+    pub elapsed_ns: u64,
+}
+
+impl IdReach {
+    /// Takes `header`'s id as the stream's newest, or refuses it (moving nothing).
+    pub fn check(&mut self, header: &FrameHeader) -> Result<(), FarAhead> {
+        let Some((newest, stamp)) = self.newest else {
+            self.newest = Some((header.frame_id, header.stamp_ns));
+            return Ok(());
+        };
+        if header.frame_id <= newest {
+            return Ok(());
+        }
+        let ahead = (header.frame_id - newest) / header.id_stride.max(1) as u64;
+        let elapsed_ns = header.stamp_ns.saturating_sub(stamp);
+        let possible = ID_WINDOW + elapsed_ns / (1_000_000_000 / MAX_FRAME_RATE_HZ);
+        if ahead > possible {
+            return Err(FarAhead {
+                id: header.frame_id,
+                newest,
+                ahead,
+                possible,
+                elapsed_ns,
+            });
+        }
+        self.newest = Some((header.frame_id, header.stamp_ns.max(stamp)));
+        Ok(())
+    }
+}
+
 /// Reads image frames from one topic, counting the frames it never saw.
 pub struct FrameInput {
     topic: String,
@@ -837,8 +890,8 @@ pub struct FrameInput {
     refused: u64,
     /// Whether frames of a publisher gone before it was looked up were refused (said once).
     unknown_refused: bool,
-    /// The newest frame id taken and its capture stamp.
-    newest: Option<(u64, u64)>,
+    /// How far the stream's ids can move.
+    reach: IdReach,
     /// Publishers whose far-future ids were refused (each said once).
     far_ahead_from: Vec<UniquePublisherId>,
 }
@@ -902,7 +955,7 @@ impl FrameInput {
             admitted: Vec::new(),
             refused: 0,
             unknown_refused: false,
-            newest: None,
+            reach: IdReach::default(),
             far_ahead_from: Vec::new(),
         })
     }
@@ -987,37 +1040,17 @@ impl FrameInput {
         }
     }
 
-    /// Whether `header`'s id is one the stream can have: not further ahead of the newest id
-    /// taken than its id stride times [`ID_WINDOW`] frames, plus the frames its capture
-    /// stamps say could have been made since at [`MAX_FRAME_RATE_HZ`] (a bridge's link down
-    /// for a while skips many ids, and as much time). A far-future id (a bug, a damaged
-    /// recording) is refused, logged once per publisher, and moves nothing: no window, no
-    /// release point, no count of lost frames.
+    /// Whether `header`'s id is one the stream can have ([`IdReach`]); a far-future id is
+    /// logged once per publisher.
     fn plausible(&mut self, origin: UniquePublisherId, header: &FrameHeader) -> bool {
-        let Some((newest, newest_stamp)) = self.newest else {
-            self.newest = Some((header.frame_id, header.stamp_ns));
+        let Err(far) = self.reach.check(header) else {
             return true;
         };
-        if header.frame_id <= newest {
-            return true;
-        }
-        let ahead = (header.frame_id - newest) / header.id_stride.max(1) as u64;
-        let elapsed_ns = header.stamp_ns.saturating_sub(newest_stamp);
-        let possible = ID_WINDOW + elapsed_ns / (1_000_000_000 / MAX_FRAME_RATE_HZ);
-        if ahead <= possible {
-            self.newest = Some((header.frame_id, header.stamp_ns.max(newest_stamp)));
-            return true;
-        }
         if !self.far_ahead_from.contains(&origin) {
             self.far_ahead_from.push(origin);
             eprintln!(
-                "refusing frame {} on {} from process {}: {ahead} frames ahead of the newest \
-                 ({newest}), more than the stream can have moved ({possible} in {:.1} s of \
-                 capture time); such frames are counted as skipped",
-                header.frame_id,
-                self.topic_name,
-                header.publisher_pid,
-                elapsed_ns as f64 / 1e9
+                "refusing {far} on {} from process {}; such frames are counted as skipped",
+                self.topic_name, header.publisher_pid
             );
         }
         false

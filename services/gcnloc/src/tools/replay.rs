@@ -11,7 +11,7 @@ use gcnloc_shared::messages::ServiceState;
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{expected_frame_bytes, FrameOutput};
+use gcnloc_shared::transport::{expected_frame_bytes, FrameOutput, IdReach};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -153,6 +153,8 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
     // The second pass: each message published as it is read.
     let (start, mut first_log) = (Instant::now(), None);
     let (mut index, mut done) = (0usize, 0u64);
+    // A message whose frame id its topic cannot have (a damaged recording) is skipped.
+    let mut reach: HashMap<Topic, IdReach> = HashMap::new();
     for m in recording::messages(&a.file).map_err(|e| bad(&e))? {
         let m = m.map_err(|e| bad(&e))?;
         let Some((topic, output)) =
@@ -168,6 +170,15 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
             break;
         }
         let (header, payload) = recording::decode(topic, &m).map_err(|e| bad(&e))?;
+        if let Err(far) = reach.entry(topic).or_default().check(&header) {
+            eprintln!(
+                "gcnloc replay: {}: skipping a {} message: {far}",
+                a.file.display(),
+                topic.name()
+            );
+            rt.skipped();
+            continue;
+        }
         if let Some(r) = a.rate {
             let first_log = *first_log.get_or_insert(m.log_time);
             let due =
