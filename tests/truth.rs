@@ -220,3 +220,72 @@ fn a_looping_source_localizes_on_every_pass() {
     assert!(all.contains("new passes (odometry went back)"), "{all}");
     assert_no_shm_left(&ns);
 }
+
+/// Point 4: a viewer and a recorder that join a paced run (`--rate 20`, the source lossy)
+/// 5 s in cost it nothing: the run is exact, exit 0; the recorder has every frame/rgb and
+/// frame/canny from the first it took to the run's end, none missing between.
+#[test]
+fn a_viewer_and_a_recorder_joining_a_paced_run_cost_it_nothing() {
+    let ns = unique_namespace("xjoin");
+    let dir = temp_dir("xjoin");
+    let summer = format!("nordland:{}", nordland("summer").display());
+    let p = dir.join("p.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {summer:?}, \"--rate\", \"20\", \"--end\", \"200\"]\n",
+            ns.as_str()
+        ),
+    )
+    .unwrap();
+    let watch = StatsWatch::open(&ns);
+    let launcher = launch(&p, &[]);
+    watch.wait_for("5 s of frames", Duration::from_secs(60), |m| {
+        m.service_name() == "canny" && m.processed >= 100
+    });
+    let view = Proc::spawn(Command::new(bin("gcnloc")).args([
+        "view",
+        "--namespace",
+        ns.as_str(),
+        "--listen",
+        &format!("127.0.0.1:{}", free_tcp_port()),
+    ]));
+    let rec = dir.join("late.mcap");
+    let recorder = Proc::spawn(
+        Command::new(bin("gcnloc"))
+            .args(["record", "--namespace", ns.as_str(), "--out"])
+            .arg(&rec),
+    );
+    drop(watch);
+    let out = launcher.finish(Duration::from_secs(60));
+    let all = out_text(&out);
+    let (view, recorder) = (
+        view.terminate(Duration::from_secs(30)),
+        recorder.terminate(Duration::from_secs(30)),
+    );
+    assert_eq!(out.status.code(), Some(0), "{all}\n{}", out_text(&view));
+    let s = launch_summary(&p);
+    for name in ["frame/rgb", "frame/canny"] {
+        let t = topic_row(&s, name);
+        assert_eq!(
+            (u64_of(t, "received"), u64_of(t, "lost")),
+            (200, 0),
+            "{name}: {t}"
+        );
+    }
+    assert!(recorder.status.success(), "{}", out_text(&recorder));
+    let read = read_mcap(&rec);
+    let ids: Vec<u64> = array(&read, "rgb_headers")
+        .iter()
+        .map(|h| u64_of(h, 0))
+        .collect();
+    let first = *ids.first().unwrap_or_else(|| panic!("nothing recorded: {read}"));
+    assert!(first >= 100, "joined at {first}");
+    assert_eq!(ids, (first..200).collect::<Vec<_>>(), "{}", out_text(&recorder));
+    assert_eq!(
+        u64_of(&read["counts"], "frame/canny"),
+        ids.len() as u64,
+        "{read}"
+    );
+    assert_no_shm_left(&ns);
+}

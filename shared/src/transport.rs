@@ -254,9 +254,9 @@ impl FromStr for Wake {
 /// draining its input (a bridge out forwarding the end of a run) still takes it.
 const STOP_DELIVERY_GRACE: Duration = Duration::from_secs(1);
 
-/// How long a blocking publisher lets a new reader attach (once per new reader). 50 ms was
-/// too short on a loaded 2-core machine (a depth service busy with its model start lost its
-/// first frames in a test run); the cost is paid once per reader.
+/// How long a blocking publisher lets the readers already there attach when it opens, before
+/// its first frame. 50 ms was too short on a loaded 2-core machine (a depth service busy with
+/// its model start lost its first frames in a test run).
 const READER_ATTACH_GRACE: Duration = Duration::from_millis(200);
 
 /// Event id of "a frame is being written" (sent at loan, in [`Wake::Hybrid`]).
@@ -486,7 +486,7 @@ impl FrameOutput {
         // rather than on its first frame (where the wait made a live source's next frames
         // overflow this service's input: frames 3–4 lost on every `--rate` run).
         if backpressure == Backpressure::Block {
-            output.connect_new_readers();
+            output.connect_new_readers(true);
         }
         Ok(output)
     }
@@ -557,7 +557,7 @@ impl FrameOutput {
         fill: Fill,
     ) -> Result<FrameLoan<'_>, TransportError> {
         if self.backpressure == Backpressure::Block {
-            self.connect_new_readers();
+            self.connect_new_readers(false);
         }
         let mut sample =
             self.publisher
@@ -597,17 +597,23 @@ impl FrameOutput {
         })
     }
 
-    /// Makes sure a reader that joined since the last frame is attached before it is sent a
-    /// frame. iceoryx2 0.10 delivers into a new connection before the reader has attached to
-    /// it, and once that buffer is full a *blocking* send drops the sample for the unattached
-    /// reader instead of waiting (measured: a parked canny lost frames 2–8 of a fast replay).
-    /// A reader attaches on its next receive, so: connect, wake it, give it time to receive.
-    fn connect_new_readers(&self) {
+    /// Connects readers that joined since the last frame and wakes them, so that they attach
+    /// (iceoryx2 0.10 delivers into a new connection before its reader has attached, and
+    /// once that buffer is full a *blocking* send drops the sample for the unattached reader
+    /// instead of waiting: measured, a parked canny lost frames 2–8 of a fast replay). Only
+    /// when the output opens does the writer wait for them ([`READER_ATTACH_GRACE`]), before
+    /// its first frame, for the pipeline's readers that opened first and attach on their next
+    /// receive. A reader that joins a running writer (a viewer, a recorder, a restarted
+    /// service) attaches itself as it opens ([`FrameInput::open_with`]): the writer never
+    /// sleeps for it (a 200 ms sleep per joining reader cost a paced run 11–18 frames a topic).
+    fn connect_new_readers(&self, grace: bool) {
         let readers = self.data.dynamic_config().number_of_subscribers();
         if readers > self.known_readers.get() {
             let _ = self.publisher.update_connections();
             let _ = self.notifier.notify_with_custom_event_id(SENT);
-            std::thread::sleep(READER_ATTACH_GRACE);
+            if grace {
+                std::thread::sleep(READER_ATTACH_GRACE);
+            }
         }
         self.known_readers.set(readers);
     }
@@ -931,6 +937,12 @@ impl FrameInput {
         }
         let subscriber = builder
             .create()
+            .map_err(|e| port_err("subscriber", reason(e)))?;
+        // Attached to the writers already there at once, so that none of them waits for this
+        // reader or drops a frame for it while it is not attached yet (a reader joining a
+        // running pipeline: a viewer, a recorder, a restarted service).
+        subscriber
+            .update_connections()
             .map_err(|e| port_err("subscriber", reason(e)))?;
         let listener = event
             .listener_builder()

@@ -329,8 +329,9 @@ class Input:
 class Output:
     """A writer of a frame topic: `send(header, payload)` loans a sample, announces it (event
     id 1), writes header and payload in place, sends it and wakes the readers (event id 2).
-    It sets `publisher_pid`; a reader that joined since the last send is given
-    READER_ATTACH_GRACE_S once to attach first, as gcnloc's writers do."""
+    It sets `publisher_pid`. The readers already there when it opens are woken and given
+    READER_ATTACH_GRACE_S to attach; one that joins later is woken before the next send and
+    never waited for, as gcnloc's writers do."""
 
     def __init__(self, pipeline, topic, max_bytes, block=True):
         data, events = pipeline._frame_service(topic)
@@ -348,14 +349,15 @@ class Output:
         self.sent = _event_id(info, "a sample was sent")
         self.pipeline, self.topic = pipeline, topic
         self.known_readers = 0
-        self.connect_new_readers()
+        self.connect_new_readers(grace=True)
 
-    def connect_new_readers(self):
+    def connect_new_readers(self, grace=False):
         readers = self.data.dynamic_config.number_of_subscribers
         if readers > self.known_readers:
             self.publisher.update_connections()
             self.notifier.notify_with_custom_event_id(self.sent)
-            time.sleep(READER_ATTACH_GRACE_S)
+            if grace:
+                time.sleep(READER_ATTACH_GRACE_S)
         self.known_readers = readers
 
     def send(self, header, payload):
