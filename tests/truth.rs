@@ -289,3 +289,111 @@ fn a_viewer_and_a_recorder_joining_a_paced_run_cost_it_nothing() {
     );
     assert_no_shm_left(&ns);
 }
+
+/// Point 6: bad credentials are refused at start on both ends of a link: a key that is not
+/// the certificate's, a certificate of another authority and an expired certificate make
+/// `gcnloc-bridge in` (which used to retry in silence) and `gcnloc-bridge out` exit 2 naming
+/// the file and saying what is wrong with it, before any link is tried.
+#[test]
+fn a_bridge_with_bad_credentials_is_refused_at_start_naming_the_file() {
+    let dir = temp_dir("xcreds");
+    let certs = make_certs(&dir.join("certs"), &["host-a", "host-b"]);
+    let other = make_certs(&dir.join("other"), &["host-b"]);
+    // Signed by the right authority, valid for no time at all: expired a second later.
+    let expired = certs.join("expired.pem");
+    let csr = certs.join("expired.csr");
+    let ext = certs.join("expired.ext");
+    std::fs::write(
+        &ext,
+        "basicConstraints=critical,CA:FALSE\nkeyUsage=critical,digitalSignature\nextendedKeyUsage=serverAuth,clientAuth\nsubjectAltName=DNS:localhost,IP:127.0.0.1\n",
+    )
+    .unwrap();
+    let openssl = |args: &[&std::ffi::OsStr]| {
+        let out = Command::new("openssl").args(args).output().unwrap();
+        assert!(out.status.success(), "openssl {args:?}: {}", text(&out.stderr));
+    };
+    let p = |path: &Path| path.as_os_str().to_owned();
+    openssl(&[
+        "req".as_ref(),
+        "-new".as_ref(),
+        "-key".as_ref(),
+        &p(&certs.join("host-b.key")),
+        "-subj".as_ref(),
+        "/CN=host-b".as_ref(),
+        "-out".as_ref(),
+        &p(&csr),
+    ]);
+    openssl(&[
+        "x509".as_ref(),
+        "-req".as_ref(),
+        "-in".as_ref(),
+        &p(&csr),
+        "-CA".as_ref(),
+        &p(&certs.join("ca.pem")),
+        "-CAkey".as_ref(),
+        &p(&certs.join("ca.key")),
+        "-CAcreateserial".as_ref(),
+        "-days".as_ref(),
+        "0".as_ref(),
+        "-sha256".as_ref(),
+        "-extfile".as_ref(),
+        &p(&ext),
+        "-out".as_ref(),
+        &p(&expired),
+    ]);
+    std::thread::sleep(Duration::from_millis(1100));
+    let ca = certs.join("ca.pem");
+    let cases = [
+        (
+            certs.join("host-b.pem"),
+            certs.join("host-a.key"),
+            "--tls-key",
+            "host-a.key: not the key of the certificate",
+        ),
+        (
+            other.join("host-b.pem"),
+            other.join("host-b.key"),
+            "--tls-cert",
+            "not signed by the authority --tls-ca",
+        ),
+        (
+            expired.clone(),
+            certs.join("host-b.key"),
+            "--tls-cert",
+            "expired.pem: expired",
+        ),
+    ];
+    let port = free_tcp_port().to_string();
+    let endpoint = format!("quic/127.0.0.1:{port}");
+    for side in ["in", "out"] {
+        let ns = unique_namespace("xcreds");
+        for (cert, key, option, why) in &cases {
+            let (way, topics): (&str, &[&str]) = match side {
+                "in" => ("--connect", &[]),
+                _ => ("--listen", &["--topics", "frame/rgb"]),
+            };
+            let started = std::time::Instant::now();
+            let out = Proc::spawn(
+                Command::new(bin("gcnloc-bridge"))
+                    .args([side, "--namespace", ns.as_str(), way, &endpoint])
+                    .args(topics)
+                    .arg("--tls-ca")
+                    .arg(&ca)
+                    .arg("--tls-cert")
+                    .arg(cert)
+                    .arg("--tls-key")
+                    .arg(key),
+            )
+            .finish(Duration::from_secs(20));
+            let said = out_text(&out);
+            eprintln!(
+                "bridge {side}, {why}: exit {:?} after {:.2} s",
+                out.status.code(),
+                started.elapsed().as_secs_f64()
+            );
+            assert_eq!(out.status.code(), Some(2), "{side}, {why}: {said}");
+            assert!(said.contains(option) && said.contains(why), "{side}: {said}");
+        }
+        assert_no_shm_left(&ns);
+    }
+}

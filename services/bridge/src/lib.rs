@@ -26,6 +26,7 @@
 //! The library holds the two ends (`out`, `inbound`) and the link between them (`link`); the
 //! binary is its command line.
 
+pub mod credentials;
 pub mod inbound;
 pub mod link;
 pub mod out;
