@@ -94,7 +94,10 @@ fn frames_of_a_publisher_gone_before_they_are_read_are_refused_and_counted() {
         .iter()
         .map(|s| u64_of(s, "readers"))
         .sum();
-    assert!(delivered > 0, "the stranger's samples reached no reader: {sent}");
+    assert!(
+        delivered > 0,
+        "the stranger's samples reached no reader: {sent}"
+    );
     let s = launch_summary(&p);
     // Every reader of frame/rgb refused and counted what it got of the stranger's (a reader
     // takes a sample only while it can map its writer's memory: not always all six), and
@@ -164,7 +167,11 @@ fn a_far_future_frame_id_in_a_replayed_recording_is_skipped_and_counted() {
     );
     let rgb = topic_row(&s, "frame/rgb");
     assert_eq!(
-        (u64_of(rgb, "expected"), u64_of(rgb, "received"), u64_of(rgb, "lost")),
+        (
+            u64_of(rgb, "expected"),
+            u64_of(rgb, "received"),
+            u64_of(rgb, "lost")
+        ),
         (60, 60, 0),
         "{s}"
     );
@@ -279,9 +286,16 @@ fn a_viewer_and_a_recorder_joining_a_paced_run_cost_it_nothing() {
         .iter()
         .map(|h| u64_of(h, 0))
         .collect();
-    let first = *ids.first().unwrap_or_else(|| panic!("nothing recorded: {read}"));
+    let first = *ids
+        .first()
+        .unwrap_or_else(|| panic!("nothing recorded: {read}"));
     assert!(first >= 100, "joined at {first}");
-    assert_eq!(ids, (first..200).collect::<Vec<_>>(), "{}", out_text(&recorder));
+    assert_eq!(
+        ids,
+        (first..200).collect::<Vec<_>>(),
+        "{}",
+        out_text(&recorder)
+    );
     assert_eq!(
         u64_of(&read["counts"], "frame/canny"),
         ids.len() as u64,
@@ -310,7 +324,11 @@ fn a_bridge_with_bad_credentials_is_refused_at_start_naming_the_file() {
     .unwrap();
     let openssl = |args: &[&std::ffi::OsStr]| {
         let out = Command::new("openssl").args(args).output().unwrap();
-        assert!(out.status.success(), "openssl {args:?}: {}", text(&out.stderr));
+        assert!(
+            out.status.success(),
+            "openssl {args:?}: {}",
+            text(&out.stderr)
+        );
     };
     let p = |path: &Path| path.as_os_str().to_owned();
     openssl(&[
@@ -392,8 +410,120 @@ fn a_bridge_with_bad_credentials_is_refused_at_start_naming_the_file() {
                 started.elapsed().as_secs_f64()
             );
             assert_eq!(out.status.code(), Some(2), "{side}, {why}: {said}");
-            assert!(said.contains(option) && said.contains(why), "{side}: {said}");
+            assert!(
+                said.contains(option) && said.contains(why),
+                "{side}: {said}"
+            );
         }
         assert_no_shm_left(&ns);
+    }
+}
+
+/// The modes of the namespace's files in /dev/shm, as `stat` prints them.
+fn shm_modes(ns: &gcnloc_shared::topics::Namespace) -> Vec<(String, String)> {
+    let files = shm_files(ns);
+    if files.is_empty() {
+        return Vec::new();
+    }
+    let out = Command::new("stat")
+        .args(["-c", "%a %n"])
+        .args(files.iter().map(|f| format!("/dev/shm/{f}")))
+        .output()
+        .unwrap();
+    text(&out.stdout)
+        .lines()
+        .filter_map(|l| l.split_once(' '))
+        .map(|(mode, name)| (mode.to_string(), name.to_string()))
+        .collect()
+}
+
+/// Starts a paced canny pipeline of `ns` in a process group of its own, and waits until
+/// canny has processed 20 frames.
+fn paced_run_in_its_own_group(ns: &gcnloc_shared::topics::Namespace, p: &Path) -> Proc {
+    use std::os::unix::process::CommandExt as _;
+    let summer = format!("nordland:{}", nordland("summer").display());
+    std::fs::write(
+        p,
+        format!(
+            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {summer:?}, \"--rate\", \"20\", \"--end\", \"400\"]\n",
+            ns.as_str()
+        ),
+    )
+    .unwrap();
+    let watch = StatsWatch::open(ns);
+    let launcher = Proc::spawn(
+        Command::new(bin("gcnloc"))
+            .arg("run")
+            .arg(p)
+            .process_group(0),
+    );
+    watch.wait_for("canny's 20th frame", Duration::from_secs(60), |m| {
+        m.service_name() == "canny" && m.processed >= 20
+    });
+    launcher
+}
+
+/// Point 7: every file a pipeline makes in /dev/shm is its user's only (0600, iceoryx2's
+/// world-writable management file included) while it runs; a launcher SIGKILLed with its
+/// whole process group leaves its files, which `gcnloc run --clean NAMESPACE` removes (and
+/// refuses to while the pipeline is alive), and so does the next run of the namespace.
+#[test]
+fn shared_memory_files_are_the_users_only_and_none_outlives_a_killed_pipeline() {
+    let ns = unique_namespace("xshm");
+    let dir = temp_dir("xshm");
+    let p = dir.join("p.toml");
+    let clean = || {
+        Command::new(bin("gcnloc"))
+            .args(["run", "--clean", ns.as_str()])
+            .output()
+            .unwrap()
+    };
+    for next in ["--clean", "the next run"] {
+        let launcher = paced_run_in_its_own_group(&ns, &p);
+        let modes = shm_modes(&ns);
+        assert!(
+            modes.iter().any(|(_, f)| f.ends_with(".global_mgmt")),
+            "{modes:?}"
+        );
+        let open: Vec<_> = modes.iter().filter(|(m, _)| m != "600").collect();
+        assert!(open.is_empty(), "not 0600: {open:?}");
+        let refused = clean();
+        assert_eq!(refused.status.code(), Some(2), "{}", text(&refused.stderr));
+        assert!(
+            text(&refused.stderr).contains("is in use by"),
+            "{}",
+            text(&refused.stderr)
+        );
+        // SAFETY: kill(2) of the test's own launcher's process group.
+        assert_eq!(
+            unsafe { libc::kill(-(launcher.pid() as libc::pid_t), libc::SIGKILL) },
+            0
+        );
+        let _ = launcher.finish(Duration::from_secs(30));
+        std::thread::sleep(Duration::from_millis(500));
+        assert!(
+            !shm_files(&ns).is_empty(),
+            "a killed pipeline left nothing to clean"
+        );
+        if next == "--clean" {
+            let out = clean();
+            assert!(out.status.success(), "{}", text(&out.stderr));
+            assert!(text(&out.stderr).contains("files left by killed processes removed"));
+        } else {
+            let (s, _) = run_pipeline(
+                &dir,
+                &std::fs::read_to_string(&p).unwrap().replace(
+                    "\"--rate\", \"20\", \"--end\", \"400\"",
+                    "\"--end\", \"20\"",
+                ),
+                &[],
+            );
+            assert_eq!(s["outcome"], "exact", "{s}");
+        }
+        assert_eq!(
+            shm_modes(&ns),
+            Vec::<(String, String)>::new(),
+            "after {next}"
+        );
     }
 }

@@ -100,11 +100,67 @@ pub fn create_node(name: &str, ns: &Namespace) -> Result<Node<ipc::Service>, Tra
         reason,
     };
     let node_name = NodeName::new(name).map_err(|e| node_err(format!("{e:?}")))?;
-    NodeBuilder::new()
+    let node = NodeBuilder::new()
         .name(&node_name)
         .config(&iceoryx_config(ns))
         // We handle the signals ourselves (see install_signal_handler).
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| node_err(format!("{e:?}")))
+        .map_err(|e| node_err(format!("{e:?}")))?;
+    owner_only_management_file(ns);
+    Ok(node)
+}
+
+/// The pipeline's files in /dev/shm: `(path, mode)` of each `gcnloc_<namespace>_…` file.
+pub fn shm_files(ns: &Namespace) -> Vec<(std::path::PathBuf, u32)> {
+    use std::os::unix::fs::PermissionsExt as _;
+    let prefix = crate::transport::file_prefix(ns);
+    let Ok(rd) = std::fs::read_dir("/dev/shm") else {
+        return Vec::new();
+    };
+    rd.flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .filter_map(|e| Some((e.path(), e.metadata().ok()?.permissions().mode() & 0o7777)))
+        .collect()
+}
+
+/// iceoryx2 0.10 makes its management file (`…node.0_10_0.global_mgmt`) readable and
+/// writable by every user (`enable_global_access(true)` in its node code, no setting); a
+/// pipeline's processes all run as one user (docs/deployment.md, "Security"), so it is made
+/// the owner's only, as every other file of the pipeline is.
+fn owner_only_management_file(ns: &Namespace) {
+    use std::os::unix::fs::PermissionsExt as _;
+    for (path, mode) in shm_files(ns) {
+        let is_mgmt = path.to_string_lossy().ends_with(".global_mgmt");
+        if is_mgmt && mode & 0o077 != 0 {
+            let _ = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600));
+        }
+    }
+}
+
+/// What `gcnloc run --clean` did: the files it removed, or the processes that still use the
+/// namespace.
+#[derive(Debug)]
+pub enum Cleaned {
+    Removed(Vec<std::path::PathBuf>),
+    InUse(Vec<AliveNode>),
+}
+
+/// Removes what the pipeline `ns` left behind when its processes were killed (SIGKILL to a
+/// whole process group leaves every file): dead nodes' resources through iceoryx2, then any
+/// `gcnloc_<namespace>_…` file left in /dev/shm. Refused while a process of it is alive.
+pub fn clean_namespace(ns: &Namespace) -> Result<Cleaned, TransportError> {
+    let alive = alive_nodes(ns)?;
+    if !alive.is_empty() {
+        return Ok(Cleaned::InUse(alive));
+    }
+    let before: Vec<_> = shm_files(ns).into_iter().map(|(p, _)| p).collect();
+    release_namespace(ns);
+    for (path, _) in shm_files(ns) {
+        let _ = std::fs::remove_file(path);
+    }
+    let left: Vec<_> = shm_files(ns).into_iter().map(|(p, _)| p).collect();
+    Ok(Cleaned::Removed(
+        before.into_iter().filter(|p| !left.contains(p)).collect(),
+    ))
 }

@@ -996,7 +996,11 @@ impl FrameInput {
                 *o == d.publisher_id && (*ok || at.elapsed() < Duration::from_secs(1))
             });
             if !judged {
-                let pid = d.node_id.pid::<ipc::Service>().ok().map(|p| p.value() as u32);
+                let pid = d
+                    .node_id
+                    .pid::<ipc::Service>()
+                    .ok()
+                    .map(|p| p.value() as u32);
                 found.push((d.publisher_id, pid));
             }
             CallbackProgression::Continue
@@ -1043,7 +1047,9 @@ impl FrameInput {
                          arrived: its process cannot be checked against the declared writers \
                          ({:?}); they are counted as skipped",
                         self.topic_name,
-                        self.writers.as_ref().map_or(&[][..], |w| w.of(&self.topic_name))
+                        self.writers
+                            .as_ref()
+                            .map_or(&[][..], |w| w.of(&self.topic_name))
                     );
                 }
                 self.admitted.push((origin, false, Instant::now()));
@@ -1411,7 +1417,8 @@ mod tests {
     /// Opens a reader of `topic` under a writers file that declares this process its writer,
     /// and a writer node; returns (node, reader, writers file's folder).
     fn declared_reader(ns: &Namespace, topic: Topic) -> (Node<ipc::Service>, FrameInput, PathBuf) {
-        let dir = std::env::temp_dir().join(format!("gcnloc-{}-{}", ns.as_str(), std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("gcnloc-{}-{}", ns.as_str(), std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let file = dir.join("writers.json");
         let pids = crate::writers::WriterPids::from([(topic.name(), vec![std::process::id()])]);
@@ -1431,9 +1438,15 @@ mod tests {
         let ns = Namespace::new("t_far_future").unwrap();
         crate::nodes::release_namespace(&ns);
         let (node, mut reader, dir) = declared_reader(&ns, Topic::FrameCanny);
-        let out =
-            FrameOutput::open(&node, &ns, Topic::FrameCanny, 16, Backpressure::Discard, Wake::Park)
-                .unwrap();
+        let out = FrameOutput::open(
+            &node,
+            &ns,
+            Topic::FrameCanny,
+            16,
+            Backpressure::Discard,
+            Wake::Park,
+        )
+        .unwrap();
         let t0 = 1_000_000_000_000u64;
         let send = |id: u64, stamp_ns: u64| {
             let mut h = FrameHeader::bytes(id, 0, 4);

@@ -38,8 +38,13 @@ fn bad(option: &str, path: &Path, why: impl std::fmt::Display) -> Failure {
 }
 
 fn certificate(option: &str, path: &Path) -> Result<CertificateDer<'static>, Failure> {
-    CertificateDer::from_pem_file(path)
-        .map_err(|e| bad(option, path, format!("no PEM certificate can be read of it ({e})")))
+    CertificateDer::from_pem_file(path).map_err(|e| {
+        bad(
+            option,
+            path,
+            format!("no PEM certificate can be read of it ({e})"),
+        )
+    })
 }
 
 impl TlsFiles<'_> {
@@ -65,8 +70,13 @@ impl TlsFiles<'_> {
             })?;
         let anchor = webpki::anchor_from_trusted_cert(&ca)
             .map_err(|e| bad("--tls-ca", self.ca, format!("not a usable authority ({e})")))?;
-        let host = webpki::EndEntityCert::try_from(&cert)
-            .map_err(|e| bad("--tls-cert", self.cert, format!("not a usable certificate ({e})")))?;
+        let host = webpki::EndEntityCert::try_from(&cert).map_err(|e| {
+            bad(
+                "--tls-cert",
+                self.cert,
+                format!("not a usable certificate ({e})"),
+            )
+        })?;
         for usage in [
             webpki::KeyUsage::server_auth(),
             webpki::KeyUsage::client_auth(),

@@ -79,8 +79,7 @@ pub fn open_session(link: &LinkArgs) -> Result<zenoh::Session, Failure> {
         }
     }
     if let (Some(ca), Some(cert), Some(key)) = (&link.tls_ca, &link.tls_cert, &link.tls_key) {
-        crate::credentials::TlsFiles { ca, cert, key }
-            .check(rustls::pki_types::UnixTime::now())?;
+        crate::credentials::TlsFiles { ca, cert, key }.check(rustls::pki_types::UnixTime::now())?;
         let ca = pem_file(ca, "--tls-ca", "CERTIFICATE")?;
         let cert = pem_file(cert, "--tls-cert", "CERTIFICATE")?;
         let key = pem_file(key, "--tls-key", "PRIVATE KEY")?;

@@ -55,7 +55,14 @@ enum Cmd {
     Run {
         /// The pipeline file (TOML): `namespace`, and one [[service]] table per service
         /// with `name`, `args` and optional `instances`. See pipelines/backbone.toml.
-        pipeline: PathBuf,
+        #[arg(required_unless_present = "clean")]
+        pipeline: Option<PathBuf>,
+        /// Start nothing: remove what a pipeline of this namespace left in /dev/shm when its
+        /// processes were killed (a launcher SIGKILLed with its whole process group), and
+        /// say what. Refused (exit 2, naming them) while a process of it is alive. The next
+        /// run of the namespace removes the same on its own.
+        #[arg(long, value_parser = parse_namespace, conflicts_with = "pipeline", value_name = "NAMESPACE")]
+        clean: Option<gcnloc_shared::topics::Namespace>,
         /// Folder of the service binaries (default: the folder of this gcnloc binary).
         #[arg(long)]
         bin_dir: Option<PathBuf>,
@@ -308,6 +315,35 @@ fn print_json(value: &impl serde::Serialize) {
     );
 }
 
+/// `gcnloc run --clean NAMESPACE`.
+fn clean(ns: &gcnloc_shared::topics::Namespace) -> Finished {
+    use gcnloc_shared::nodes::{clean_namespace, Cleaned};
+    match clean_namespace(ns).map_err(|e| CommandError::Failed(e.into()))? {
+        Cleaned::InUse(alive) => {
+            let who: Vec<String> = alive
+                .iter()
+                .map(|n| format!("{} (pid {})", n.name, n.pid))
+                .collect();
+            Err(CommandError::bad_input(format!(
+                "namespace {} is in use by {}: stop them first",
+                ns.as_str(),
+                who.join(", ")
+            )))
+        }
+        Cleaned::Removed(files) => {
+            for f in &files {
+                eprintln!("removed {}", f.display());
+            }
+            eprintln!(
+                "namespace {}: {} files left by killed processes removed",
+                ns.as_str(),
+                files.len()
+            );
+            Ok(0)
+        }
+    }
+}
+
 /// `gcnloc run`.
 fn run(
     file: &std::path::Path,
@@ -418,6 +454,9 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
     let bad_input = |r: Result<(), String>| done(r, CommandError::bad_input);
     match command {
         Cmd::Run {
+            clean: Some(ns), ..
+        } => ("run", clean(&ns)),
+        Cmd::Run {
             pipeline,
             bin_dir,
             ready_timeout,
@@ -426,10 +465,11 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
             stall_after,
             on_stall,
             record,
+            clean: None,
         } => (
             "run",
             run(
-                &pipeline,
+                &pipeline.expect("clap requires it without --clean"),
                 bin_dir,
                 ready_timeout,
                 summary_json,

@@ -213,7 +213,11 @@ impl Assembler {
             self.released_up_to = Some(self.released_up_to.map_or(id, |r| r.max(id)));
             // Odometry that goes back is a new traversal (a looping source's next pass, an
             // odometer reset): no sequence spans it, so the frames before it are let go.
-            if self.history.back().is_some_and(|b| f.odometry_m < b.odometry_m) {
+            if self
+                .history
+                .back()
+                .is_some_and(|b| f.odometry_m < b.odometry_m)
+            {
                 self.history.clear();
                 self.counts.passes += 1;
             }
