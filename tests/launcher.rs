@@ -435,7 +435,7 @@ fn a_killed_recorder_keeps_all_but_its_last_second_and_nothing_is_truncated() {
         .unwrap();
     assert!(replay.status.success(), "{}", text(&replay.stderr));
     assert!(
-        text(&replay.stderr).contains("a recorder that was killed"),
+        text(&replay.stderr).contains("its recorder stopped before it finished the file"),
         "{}",
         text(&replay.stderr)
     );
@@ -515,11 +515,11 @@ fn a_run_whose_recorder_is_killed_goes_on_in_a_second_file_and_counts_each() {
         .as_array()
         .unwrap_or_else(|| panic!("{summary}"));
     assert_eq!(recordings.len(), 2, "{summary}");
-    let fixed = dir.join("fixed.mcap");
-    recover(&file, &fixed);
+    // The killed recorder's file was made whole in place after the run (issue 39, point 8):
+    // the `mcap` package's default reader (make_reader(f).iter_messages()) reads it all.
     let mut ids = Vec::new();
     for (held, path, read) in [
-        (&recordings[0], &file, read_mcap(&fixed)),
+        (&recordings[0], &file, read_mcap(&file)),
         (&recordings[1], &second, read_mcap(&second)),
     ] {
         assert_eq!(held["file"], path.to_str().unwrap(), "{summary}");
@@ -553,6 +553,18 @@ fn a_run_whose_recorder_is_killed_goes_on_in_a_second_file_and_counts_each() {
         "the killed one: {summary}"
     );
     assert!(recordings[1]["damage"].is_null(), "{summary}");
+    assert_eq!(
+        (&recordings[0]["ended"], &recordings[1]["ended"]),
+        (&Value::from("killed"), &Value::from("finished")),
+        "{summary}"
+    );
+    let recovered = recordings[0]["recovered"].as_str().unwrap_or_default();
+    assert!(
+        recovered.starts_with("rewritten in place as a complete file of its"),
+        "{summary}"
+    );
+    assert!(said.contains("its recorder was killed"), "{said}");
+    assert!(recordings[1]["recovered"].is_null(), "{summary}");
     // The killed recorder had 50 messages (25 frames): all but its last second (10 frames)
     // reached the disk.
     assert!(recordings[0]["frames"].as_u64().unwrap() >= 15, "{summary}");

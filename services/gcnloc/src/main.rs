@@ -375,7 +375,12 @@ fn run(
     let since = std::time::SystemTime::now() - Duration::from_secs(1);
     let summary = launcher::run(&pipeline, &opts)?;
     if let Some(out) = recording {
-        count_recordings(&out, since, summary_json.as_deref())?;
+        let out_of_room = summary
+            .services
+            .iter()
+            .filter(|s| s.service == "record")
+            .any(|s| s.gave_up.as_deref().is_some_and(|g| g.contains("no space left")));
+        count_recordings(&out, since, summary_json.as_deref(), out_of_room)?;
     }
     Ok(summary.exit_code())
 }
@@ -390,22 +395,42 @@ fn recorder_out(pipeline: &launcher::pipeline::Pipeline) -> Option<PathBuf> {
 /// What each recording of the run holds, said after the table and added to the summary JSON
 /// (`recordings`): a recorder the launcher restarted wrote on in a new file beside the first,
 /// and the one it replaced kept what reached the disk, so the table's count of what the
-/// recorder processed is not what the files hold.
+/// recorder processed is not what the files hold. Each file says why its recorder stopped
+/// (finished, killed, out of disk: `out_of_room`), and one it did not finish is made whole in
+/// place (`record::recover_in_place`), so that every MCAP reader opens it.
 fn count_recordings(
     out: &std::path::Path,
     since: std::time::SystemTime,
     summary_json: Option<&std::path::Path>,
+    out_of_room: bool,
 ) -> Result<(), CommandError> {
-    let held = record::recordings_since(out, since);
-    for h in &held {
+    let mut held = record::recordings_since(out, since);
+    let n = held.len();
+    for (i, h) in held.iter_mut().enumerate() {
+        h.ended = h.ended(i + 1 == n, out_of_room);
+        if h.damage.is_some() && h.messages > 0 {
+            h.recovered = Some(match record::recover_in_place(&h.file) {
+                Ok(kept) => format!("rewritten in place as a complete file of its {kept} messages"),
+                Err(e) => format!("left as it is: it could not be rewritten ({e})"),
+            });
+        }
         eprintln!(
-            "recording {}: {} messages, {} frames{}",
+            "recording {}: {} messages, {} frames; its recorder {}{}{}",
             h.file.display(),
             h.messages,
             h.frames,
+            match h.ended {
+                "finished" => "finished it",
+                "out of disk" => "ran out of disk",
+                _ => "was killed",
+            },
             h.damage
                 .as_ref()
                 .map(|d| format!(" ({d}: its complete chunks)"))
+                .unwrap_or_default(),
+            h.recovered
+                .as_ref()
+                .map(|r| format!("; {r}"))
                 .unwrap_or_default()
         );
     }

@@ -92,6 +92,23 @@ pub struct Held {
     /// What was wrong with its end (a recorder killed before it finished the file), if
     /// anything: its complete chunks are counted.
     pub damage: Option<String>,
+    /// Why its recorder stopped writing it: "finished", "killed" (or restarted), "out of
+    /// disk" ([`Held::ended`]).
+    pub ended: &'static str,
+    /// What `gcnloc run` did about a damaged file ([`recover_in_place`]).
+    pub recovered: Option<String>,
+}
+
+impl Held {
+    /// Why the recorder of this file stopped, from the file and from whether its recorder
+    /// gave up for want of room (`out_of_room`: the run's last file only).
+    pub fn ended(&self, last: bool, out_of_room: bool) -> &'static str {
+        match (last && out_of_room, &self.damage) {
+            (true, _) => "out of disk",
+            (false, None) => "finished",
+            (false, Some(_)) => "killed",
+        }
+    }
 }
 
 /// The recordings of a recorder told to write `out` that were written since `since`: `out`
@@ -126,6 +143,8 @@ pub fn recordings_since(out: &Path, since: std::time::SystemTime) -> Vec<Held> {
                 messages,
                 frames,
                 damage,
+                ended: "finished",
+                recovered: None,
             }
         })
         .collect()
@@ -361,9 +380,24 @@ fn stop_on(
 /// schemas and channels, into a complete recording at `out` (never over an existing file).
 fn recover(damaged: &Path, out: &Path) -> Result<(), Failure> {
     let out = free_path(out);
-    let failed = |e: &mcap::McapError| write_failure(&out, e);
+    let (recovered, damage) = copy_complete(damaged, &out)?;
+    eprintln!(
+        "gcnloc record: recovered {} messages of {} into {}{}",
+        recovered,
+        damaged.display(),
+        out.display(),
+        damage.map_or(String::new(), |d| format!(" ({d})"))
+    );
+    Ok(())
+}
+
+/// Writes the messages of `damaged`'s complete chunks, with their schemas and channels, into
+/// a complete recording at `out` (made at the first message read: nothing is written for a
+/// file that is not a recording at all); how many, and what was wrong with the end.
+fn copy_complete(damaged: &Path, out: &Path) -> Result<(usize, Option<String>), Failure> {
+    let failed = |e: &mcap::McapError| write_failure(out, e);
     let create = || -> Result<mcap::Writer<BufWriter<std::fs::File>>, Failure> {
-        let file = std::fs::File::create(&out)
+        let file = std::fs::File::create(out)
             .map_err(|e| Failure::bad_input(format!("{}: {e}", out.display())))?;
         mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Lz4))
@@ -373,8 +407,6 @@ fn recover(damaged: &Path, out: &Path) -> Result<(), Failure> {
     };
     let bad = |e: String| Failure::bad_input(format!("{}: {e}", damaged.display()));
     let mut read = super::recording::messages(damaged).map_err(bad)?;
-    // The file is made at the first message read: nothing is written for a file that is not
-    // a recording at all.
     let (mut writer, mut recovered) = (None, 0usize);
     for m in &mut read {
         let m = m.map_err(bad)?;
@@ -385,18 +417,57 @@ fn recover(damaged: &Path, out: &Path) -> Result<(), Failure> {
         w.write(&m).map_err(|e| failed(&e))?;
         recovered += 1;
     }
-    let damage = read.damage();
+    let damage = read.damage().map(str::to_string);
     let mut writer = match writer {
         Some(w) => w,
         None => create()?,
     };
     writer.finish().map_err(|e| failed(&e))?;
-    eprintln!(
-        "gcnloc record: recovered {} messages of {} into {}{}",
-        recovered,
-        damaged.display(),
-        out.display(),
-        damage.map_or(String::new(), |d| format!(" ({d})"))
-    );
-    Ok(())
+    Ok((recovered, damage))
+}
+
+/// Makes a recording whose recorder stopped before finishing it (killed) a complete file in
+/// place: its complete chunks' messages rewritten beside it, then moved over it, so that any
+/// MCAP reader opens it (the registry's `mcap` reader reads none of an unfinished file's
+/// messages by default). The messages it keeps are what `gcnloc replay` and `gcnloc record
+/// --recover` read of the original. Returns how many.
+pub fn recover_in_place(file: &Path) -> Result<usize, Failure> {
+    let name = file.file_name().unwrap_or_default().to_string_lossy();
+    let tmp = file.with_file_name(format!(".{name}.recovering"));
+    let copied = copy_complete(file, &tmp);
+    let renamed = copied.and_then(|(n, _)| {
+        std::fs::rename(&tmp, file)
+            .map(|_| n)
+            .map_err(|e| Failure::fatal(format!("{}: {e}", file.display())))
+    });
+    if renamed.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    renamed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 39, point 8: why a run's recorder stopped writing each file — a whole file is
+    /// finished, a damaged one killed, and the last one of a recorder that gave up for want
+    /// of room is out of disk, whole or not (its summary may have fitted).
+    #[test]
+    fn a_recordings_end_is_named_by_the_file_and_the_recorders_fate() {
+        let held = |damage: Option<&str>| Held {
+            file: PathBuf::from("run.mcap"),
+            messages: 1,
+            frames: 1,
+            damage: damage.map(str::to_string),
+            ended: "finished",
+            recovered: None,
+        };
+        let (whole, cut) = (held(None), held(Some("it ends after 1 complete messages")));
+        assert_eq!(whole.ended(true, false), "finished");
+        assert_eq!(cut.ended(true, false), "killed");
+        assert_eq!(cut.ended(false, true), "killed", "an earlier file of a restarted one");
+        assert_eq!(cut.ended(true, true), "out of disk");
+        assert_eq!(whole.ended(true, true), "out of disk");
+    }
 }

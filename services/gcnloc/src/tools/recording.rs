@@ -62,7 +62,7 @@ impl Iterator for Messages {
             Err(e) if self.read > 0 => {
                 self.damage = Some(format!(
                     "it ends after {} complete messages in a damaged or unfinished record: {e} \
-                     (a recorder that was killed)",
+                     (its recorder stopped before it finished the file: killed, or out of room)",
                     self.read
                 ));
                 None
