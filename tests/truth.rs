@@ -527,3 +527,42 @@ fn shared_memory_files_are_the_users_only_and_none_outlives_a_killed_pipeline() 
         );
     }
 }
+
+/// Point 3: a graph service that stays up and reports but makes nothing of the frames that
+/// flow (here every vector is refused: it is told the vectors have 1000 values) is a loss in
+/// the table, not an exact run: the graphs the rule expects of the frames and their
+/// localizations are missing, and the run is degraded (exit 3).
+#[test]
+fn a_graph_service_that_stops_producing_while_frames_flow_is_a_loss() {
+    let live = live_run();
+    let ns = unique_namespace("xnograph");
+    let dir = temp_dir("xnograph");
+    let toml = localizer(&ns, &["--dataset", &live.winter, "--map", &live.summer])
+        .split("[[service]]")
+        .map(|entry| match entry.starts_with("\nname = \"graph\"") {
+            true => "\nname = \"graph\"\nargs = [\"--attributes\", \"rgb,canny\", \"--dim\", \"1000\"]\n",
+            false => entry,
+        })
+        .collect::<Vec<_>>()
+        .join("[[service]]");
+    let p = dir.join("p.toml");
+    std::fs::write(&p, &toml).unwrap();
+    let out = launch(&p, &[]).finish(Duration::from_secs(120));
+    let all = out_text(&out);
+    assert_eq!(out.status.code(), Some(3), "{toml}\n{all}");
+    let s = launch_summary(&p);
+    let (graphs, answers) = (topic_row(&s, "graph"), topic_row(&s, "localization"));
+    let one_pass = array(&live.read, "localizations").len() as u64;
+    for t in [graphs, answers] {
+        assert_eq!(
+            (
+                u64_of(t, "expected"),
+                u64_of(t, "received"),
+                u64_of(t, "lost")
+            ),
+            (one_pass, 0, one_pass),
+            "{s}"
+        );
+    }
+    assert_no_shm_left(&ns);
+}

@@ -379,7 +379,11 @@ fn run(
             .services
             .iter()
             .filter(|s| s.service == "record")
-            .any(|s| s.gave_up.as_deref().is_some_and(|g| g.contains("no space left")));
+            .any(|s| {
+                s.gave_up
+                    .as_deref()
+                    .is_some_and(|g| g.contains("no space left"))
+            });
         count_recordings(&out, since, summary_json.as_deref(), out_of_room)?;
     }
     Ok(summary.exit_code())

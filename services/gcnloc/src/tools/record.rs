@@ -466,7 +466,11 @@ mod tests {
         let (whole, cut) = (held(None), held(Some("it ends after 1 complete messages")));
         assert_eq!(whole.ended(true, false), "finished");
         assert_eq!(cut.ended(true, false), "killed");
-        assert_eq!(cut.ended(false, true), "killed", "an earlier file of a restarted one");
+        assert_eq!(
+            cut.ended(false, true),
+            "killed",
+            "an earlier file of a restarted one"
+        );
         assert_eq!(cut.ended(true, true), "out of disk");
         assert_eq!(whole.ended(true, true), "out of disk");
     }
