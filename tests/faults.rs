@@ -152,10 +152,35 @@ fn a_killed_source_resumes_where_it_stopped_and_nothing_is_counted_twice() {
     assert_no_shm_left(&ns);
 }
 
-/// Two pipelines over loopback TCP, in folders of their own: host A (a bridge out of
-/// frame/rgb and the source, `frames` of them at `rate` frames/s) and host B (canny and a
-/// bridge in). Returns the namespaces and pipeline files of A and B.
-fn two_hosts(tag: &str, frames: usize, rate: u32) -> (Namespace, Namespace, PathBuf, PathBuf) {
+/// No process of either host was called stalled for what the link did, and no transport
+/// warning flooded the logs (iceoryx2's "Lost chunk" dumps of several KB each).
+fn no_stalls_nor_floods(outs: &[&std::process::Output]) {
+    for out in outs {
+        let all = out_text(out);
+        assert!(!all.contains("stalled"), "{all}");
+        assert!(!all.contains("Lost chunk"), "{all}");
+    }
+}
+
+/// How two hosts' bridges are linked in a test.
+#[derive(Clone, Copy, PartialEq)]
+enum Link {
+    /// Loopback TCP, no TLS.
+    Tcp,
+    /// QUIC with mutual TLS, as the shipped pipelines/host-a.toml and host-b.toml link them
+    /// (certificates of scripts/make-certs.sh).
+    Quic,
+}
+
+/// Two pipelines over loopback, in folders of their own: host A (a bridge out of frame/rgb
+/// and the source, `frames` of them at `rate` frames/s) and host B (canny and a bridge in),
+/// linked by `link`. Returns the namespaces and pipeline files of A and B.
+fn two_hosts(
+    tag: &str,
+    frames: usize,
+    rate: u32,
+    link: Link,
+) -> (Namespace, Namespace, PathBuf, PathBuf) {
     let (na, nb) = (
         unique_namespace(&format!("{tag}a")),
         unique_namespace(&format!("{tag}b")),
@@ -165,26 +190,45 @@ fn two_hosts(tag: &str, frames: usize, rate: u32) -> (Namespace, Namespace, Path
     for d in [&dir_a, &dir_b] {
         std::fs::create_dir_all(d).unwrap();
     }
-    let endpoint = format!("tcp/127.0.0.1:{}", free_tcp_port());
+    let port = free_tcp_port();
+    let (endpoint, tls_a, tls_b) = match link {
+        Link::Tcp => (format!("tcp/127.0.0.1:{port}"), vec![], vec![]),
+        Link::Quic => {
+            let certs = make_certs(&dir.join("certs"), &["host-a", "host-b"]);
+            let tls = |host: &str| {
+                let file = |name: String| certs.join(name).to_str().unwrap().to_string();
+                vec![
+                    "--tls-ca".to_string(),
+                    file("ca.pem".into()),
+                    "--tls-cert".into(),
+                    file(format!("{host}.pem")),
+                    "--tls-key".into(),
+                    file(format!("{host}.key")),
+                ]
+            };
+            (
+                format!("quic/127.0.0.1:{port}"),
+                tls("host-a"),
+                tls("host-b"),
+            )
+        }
+    };
+    let mut out_args = strings(&["--listen", &endpoint, "--topics", "frame/rgb"]);
+    out_args.extend(tls_a);
+    let mut in_args = strings(&["--connect", &endpoint]);
+    in_args.extend(tls_b);
     let pa = pipeline(
         &dir_a,
         &na,
         &[
-            (
-                "bridge-out",
-                strings(&["--listen", &endpoint, "--topics", "frame/rgb"]),
-                1,
-            ),
+            ("bridge-out", out_args, 1),
             ("source", source(frames, rate, "block"), 1),
         ],
     );
     let pb = pipeline(
         &dir_b,
         &nb,
-        &[
-            ("canny", vec![], 1),
-            ("bridge-in", strings(&["--connect", &endpoint]), 1),
-        ],
+        &[("canny", vec![], 1), ("bridge-in", in_args, 1)],
     );
     (na, nb, pa, pb)
 }
@@ -196,8 +240,21 @@ fn two_hosts(tag: &str, frames: usize, rate: u32) -> (Namespace, Namespace, Path
 /// host A's own run is exact.
 #[test]
 fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_source() {
+    killed_bridge_in("br", Link::Tcp);
+}
+
+/// Issue 39, point 5: the same over the shipped link, QUIC with mutual TLS (it hung both
+/// hosts: host A's bridge out never noticed its peer went, its launcher killed its source
+/// and canny as stalled every 10 s, and the restarted bridge in got nothing).
+#[test]
+fn a_killed_bridge_in_over_quic_with_mutual_tls_is_survived_as_over_tcp() {
+    killed_bridge_in("bq", Link::Quic);
+}
+
+/// Host B's bridge in SIGKILLed at frame 30 of 120 (40 frames/s) and restarted.
+fn killed_bridge_in(tag: &str, link: Link) {
     let frames = 120;
-    let (na, nb, pa, pb) = two_hosts("br", frames, 40);
+    let (na, nb, pa, pb) = two_hosts(tag, frames, 40, link);
     let watch = StatsWatch::open(&nb);
     let host_b = launch(&pb, &[]);
     let host_a = launch(&pa, &[]);
@@ -223,6 +280,7 @@ fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_sourc
         out_text(&out_a)
     );
     assert_eq!(out_b.status.code(), Some(3), "{}", out_text(&out_b));
+    no_stalls_nor_floods(&[&out_a, &out_b]);
     let s = launch_summary(&pb);
     for name in ["frame/rgb", "frame/canny"] {
         let t = topic(&s, name);
@@ -249,11 +307,22 @@ fn a_killed_bridge_in_is_restarted_and_host_b_still_counts_against_host_as_sourc
 /// against the frames that had arrived.
 #[test]
 fn a_killed_bridge_out_leaves_host_b_counting_host_as_frames_lost() {
+    killed_bridge_out("bo", Link::Tcp);
+}
+
+/// Issue 39, point 5: the same over the shipped link, QUIC with mutual TLS.
+#[test]
+fn a_killed_bridge_out_over_quic_with_mutual_tls_is_survived_as_over_tcp() {
+    killed_bridge_out("bw", Link::Quic);
+}
+
+/// Host A's bridge out SIGKILLed 20 frames before the end of 300 (100 frames/s), restarted.
+fn killed_bridge_out(tag: &str, link: Link) {
     use gcnloc_shared::dataflow::Policy;
     use gcnloc_shared::topics::Topic;
     use gcnloc_shared::transport::{FrameInput, Wake};
     let frames = 300;
-    let (na, nb, pa, pb) = two_hosts("bo", frames, 100);
+    let (na, nb, pa, pb) = two_hosts(tag, frames, 100, link);
     let watch = StatsWatch::open(&na);
     let host_b = launch(&pb, &[]);
     let host_a = launch(&pa, &[]);
@@ -294,6 +363,20 @@ fn a_killed_bridge_out_leaves_host_b_counting_host_as_frames_lost() {
         1
     );
     assert_eq!(out_b.status.code(), Some(3), "{}", out_text(&out_b));
+    no_stalls_nor_floods(&[&out_a, &out_b]);
+    // Host B said that host A's bridge out went, and that another came (back, or taking
+    // over before the first one's going was known, as over QUIC).
+    let said_b = text(&out_b.stderr);
+    let said = |what: &str| said_b.contains(&format!("[bridge-in#0] gcnloc-bridge in: {what}"));
+    assert!(
+        said("the bridge out ") && said_b.contains("went away"),
+        "{said_b}"
+    );
+    assert!(
+        said("a bridge out on gcnloc/** is back")
+            || said("another bridge out on gcnloc/** is there"),
+        "{said_b}"
+    );
     let s = launch_summary(&pb);
     let t = topic(&s, "frame/rgb");
     assert_eq!(u(&t["expected"]), frames as u64, "{t}");

@@ -193,6 +193,9 @@ pub fn run(a: &InArgs) -> Result<(), Failure> {
     let acks = session
         .declare_publisher(ack_key(&a.link.key))
         .congestion_control(zenoh::qos::CongestionControl::Block)
+        // For the bridge out only: this session's own subscriber (`<key>/**`) would match
+        // it, and its matching status could never say the bridge out went.
+        .allowed_destination(zenoh::sample::Locality::Remote)
         .wait()
         .map_err(zenoh_failure("publisher"))?;
     eprintln!(
@@ -218,15 +221,19 @@ pub fn run(a: &InArgs) -> Result<(), Failure> {
         received: Tally::default(),
         next: 0,
     };
+    // Which bridge in this is: a restarted one is another (see `Ack`).
+    let bridge_in = gcnloc_shared::time::now_ns();
     let ack = |next: u64| {
-        acks.put(next.to_le_bytes().to_vec())
+        acks.put(Ack { next, bridge_in }.to_bytes().to_vec())
             .wait()
             .map_err(zenoh_failure("put"))
     };
+    let mut far = FarSide::watch(&session, &a.link.key)?;
     let finished = loop {
         if !rt.keep_running() {
             break false;
         }
+        far.look()?;
         match subscriber
             .recv_timeout(Duration::from_millis(50))
             .map_err(zenoh_failure("receive"))?
@@ -235,12 +242,12 @@ pub fn run(a: &InArgs) -> Result<(), Failure> {
                 incoming.take(&mut rt, sample)?;
                 ack(incoming.next)?;
             }
-            // Quiet: the acknowledgement again (it is cumulative). One put before Zenoh had
-            // learned of the bridge out's subscriber is dropped, and a window full of
-            // messages whose acknowledgements were all dropped would wait forever (seen over
-            // TLS: a link up, nothing moving).
-            None if incoming.next > 0 => ack(incoming.next)?,
-            None => {}
+            // Quiet: the acknowledgement again (it is cumulative), before anything arrived
+            // too (it says this bridge in is here). One put before Zenoh had learned of the
+            // bridge out's subscriber is dropped, and a window full of messages whose
+            // acknowledgements were all dropped would wait forever (seen over TLS: a link
+            // up, nothing moving).
+            None => ack(incoming.next)?,
         }
         // The end comes after the last message: everything sent before it is queued here.
         if let Some(query) = queryable.try_recv().map_err(zenoh_failure("query"))? {
@@ -263,6 +270,73 @@ pub fn run(a: &InArgs) -> Result<(), Failure> {
     drop((subscriber, queryable, acks));
     close_session(session);
     Ok(())
+}
+
+/// The bridges out there, by their liveliness tokens ([`bridge_out_token`]): one's going
+/// (killed, stopped, a host that lost power: Zenoh drops its token when its session closes,
+/// or after the link lease, [`LINK_LEASE_MS`], when it went silent) and one's coming are said
+/// once each, a restarted one that comes before its predecessor's token went as taking over.
+struct FarSide {
+    tokens: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    there: Vec<String>,
+    key: String,
+    /// Whether one was there once (the first is not "back").
+    seen: bool,
+}
+
+impl FarSide {
+    fn watch(session: &zenoh::Session, key: &str) -> Result<Self, Failure> {
+        let tokens = session
+            .liveliness()
+            .declare_subscriber(bridge_out_tokens(key))
+            .history(true)
+            .with(zenoh::handlers::FifoChannel::new(16))
+            .wait()
+            .map_err(zenoh_failure("liveliness subscriber"))?;
+        Ok(Self {
+            tokens,
+            there: Vec::new(),
+            key: key.to_string(),
+            seen: false,
+        })
+    }
+
+    fn look(&mut self) -> Result<(), Failure> {
+        while let Some(s) = self
+            .tokens
+            .try_recv()
+            .map_err(zenoh_failure("liveliness"))?
+        {
+            let token = s.key_expr().as_str().to_string();
+            let key = &self.key;
+            match s.kind() {
+                zenoh::sample::SampleKind::Put => {
+                    if !self.there.is_empty() {
+                        eprintln!(
+                            "gcnloc-bridge in: another bridge out on {key}/** is there ({token}): \
+                             a restarted one takes over"
+                        );
+                    } else if self.seen {
+                        eprintln!("gcnloc-bridge in: a bridge out on {key}/** is back ({token})");
+                    }
+                    self.seen = true;
+                    self.there.push(token);
+                }
+                zenoh::sample::SampleKind::Delete => {
+                    self.there.retain(|t| *t != token);
+                    eprintln!(
+                        "gcnloc-bridge in: the bridge out {token} went away (its session \
+                         closed, or its link was silent for {LINK_LEASE_MS} ms){}",
+                        match self.there.is_empty() {
+                            true => "; waiting for one",
+                            false => "",
+                        }
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 /// How long a bridge in that has answered the end of stream waits for the bridge out to go.

@@ -78,11 +78,21 @@ pub fn open_session(link: &LinkArgs) -> Result<zenoh::Session, Failure> {
             set(&mut config, key, json!(list).to_string(), option)?;
         }
     }
+    const LEASE: &str = "transport/link/tx/lease";
+    if config.get_json(LEASE).ok() == zenoh::Config::default().get_json(LEASE).ok() {
+        set(
+            &mut config,
+            LEASE,
+            LINK_LEASE_MS.to_string(),
+            "the link lease",
+        )?;
+    }
     if let (Some(ca), Some(cert), Some(key)) = (&link.tls_ca, &link.tls_cert, &link.tls_key) {
-        crate::credentials::TlsFiles { ca, cert, key }.check(rustls::pki_types::UnixTime::now())?;
+        let files = crate::credentials::TlsFiles { ca, cert, key };
         let ca = pem_file(ca, "--tls-ca", "CERTIFICATE")?;
         let cert = pem_file(cert, "--tls-cert", "CERTIFICATE")?;
         let key = pem_file(key, "--tls-key", "PRIVATE KEY")?;
+        files.check(rustls::pki_types::UnixTime::now())?;
         for (name, value) in [
             ("root_ca_certificate", &ca),
             ("listen_certificate", &cert),
@@ -422,11 +432,69 @@ impl Tally {
     }
 }
 
-/// The key on which a `bridge in` acknowledges the messages it has published (a count, u64
-/// little-endian).
+/// The Zenoh liveliness token of a `bridge out` started at `start_ns`: a bridge in sees it
+/// come and go (Zenoh removes it when the out's session closes, or after the link lease when
+/// its host went silent), and so tells a restarted bridge out from a lost one.
+pub fn bridge_out_token(key: &str, start_ns: u64) -> String {
+    format!("{key}/bridge/out/{start_ns}")
+}
+
+/// The key of every bridge out's liveliness token ([`bridge_out_token`]).
+pub fn bridge_out_tokens(key: &str) -> String {
+    format!("{key}/bridge/out/*")
+}
+
+/// The key on which a `bridge in` acknowledges the messages it has published ([`Ack`]).
 pub fn ack_key(key: &str) -> String {
     format!("{key}/bridge/ack")
 }
+
+/// An acknowledgement: the sequence number after the last message a bridge in took, and which
+/// bridge in it is (its start time, ns: a restarted one is another), 16 bytes little-endian.
+/// A bridge in says it even before it has taken anything (`next` 0), so that a bridge out
+/// knows at once that a new one took over from one that went — over QUIC a killed peer's
+/// session lingers for the lease, while its successor's subscriber already matches, and the
+/// window full of what the dead one never acknowledged held the new one off forever. An
+/// 8-byte payload (`next` alone, an older bridge in) is read as from an unknown one (0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Ack {
+    pub next: u64,
+    pub bridge_in: u64,
+}
+
+impl Ack {
+    pub fn to_bytes(self) -> [u8; 16] {
+        let mut b = [0u8; 16];
+        b[..8].copy_from_slice(&self.next.to_le_bytes());
+        b[8..].copy_from_slice(&self.bridge_in.to_le_bytes());
+        b
+    }
+
+    pub fn from_bytes(b: &[u8]) -> Option<Self> {
+        let word = |i: usize| {
+            <[u8; 8]>::try_from(b.get(i..i + 8)?)
+                .ok()
+                .map(u64::from_le_bytes)
+        };
+        match b.len() {
+            8 => Some(Self {
+                next: word(0)?,
+                bridge_in: 0,
+            }),
+            16 => Some(Self {
+                next: word(0)?,
+                bridge_in: word(8)?,
+            }),
+            _ => None,
+        }
+    }
+}
+
+/// The link lease both ends announce, ms (Zenoh's default is 10 s, keep-alives every fourth
+/// of it): a far end that goes silent — a host that lost power, a killed peer over QUIC,
+/// where no connection reset tells — is let go of after it, so its bridge is told within
+/// 5 s. A `--zenoh-config` that sets `transport/link/tx/lease` keeps its own.
+pub const LINK_LEASE_MS: u64 = 3000;
 
 #[cfg(test)]
 mod tests {

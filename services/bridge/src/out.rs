@@ -45,11 +45,26 @@ struct Forward {
     publisher: zenoh::pubsub::Publisher<'static>,
 }
 
-/// The messages a `bridge in` has taken, as it acknowledges them on [`ack_key`]: the
-/// sequence number after the last one it took.
+/// The messages a `bridge in` has taken, as it acknowledges them on [`ack_key`] ([`Ack`]):
+/// the sequence number after the last one it took, and which bridge in says so.
 #[derive(Default)]
 struct Acks {
     next: AtomicU64,
+    /// The bridge in that acknowledged last (its start time, ns; 0 for none yet).
+    bridge_in: AtomicU64,
+    /// Times another bridge in began acknowledging.
+    changes: AtomicU64,
+}
+
+impl Acks {
+    fn take(&self, ack: Ack) {
+        if ack.bridge_in != 0
+            && self.bridge_in.swap(ack.bridge_in, Ordering::Relaxed) != ack.bridge_in
+        {
+            self.changes.fetch_add(1, Ordering::Relaxed);
+        }
+        self.next.fetch_max(ack.next, Ordering::Relaxed);
+    }
 }
 
 /// Flow control of a `bridge out`: at most `size` messages on the link that the far side has
@@ -67,6 +82,8 @@ struct Window {
     publisher: String,
     /// When the far side was last looked at ([`Window::far_side_still_there`]).
     checked: Instant,
+    /// The bridges in seen acknowledging so far ([`Acks::changes`]).
+    bridges_in: u64,
 }
 
 impl Window {
@@ -77,6 +94,7 @@ impl Window {
     /// acknowledged: the new one would be waited for forever (a killed and restarted bridge
     /// in).
     fn far_side_still_there(&mut self, links: &[Forward]) -> Result<bool, Failure> {
+        self.take_over_by_a_new_bridge_in();
         if self.checked.elapsed() < Duration::from_millis(100) {
             return Ok(true);
         }
@@ -90,6 +108,26 @@ impl Window {
             self.in_flight()
         );
         Ok(false)
+    }
+
+    /// A bridge in that began acknowledging after another (one restarted before the link
+    /// noticed its predecessor went, as over QUIC): what was in flight to the one before is
+    /// not waited for, and it is said.
+    fn take_over_by_a_new_bridge_in(&mut self) {
+        let changes = self.acks.changes.load(Ordering::Relaxed);
+        if changes == self.bridges_in {
+            return;
+        }
+        if self.bridges_in > 0 {
+            eprintln!(
+                "gcnloc-bridge out: another bridge in took over on {}; the one before went \
+                 away, {} messages in flight to it may be lost",
+                self.publisher,
+                self.in_flight()
+            );
+            self.base = self.sent;
+        }
+        self.bridges_in = changes;
     }
 
     fn in_flight(&self) -> u64 {
@@ -157,15 +195,20 @@ pub fn run(a: &OutArgs) -> Result<(), Failure> {
             publisher,
         });
     }
+    // Says to the bridges in that this one is here, until its session goes.
+    let _token = session
+        .liveliness()
+        .declare_token(bridge_out_token(&a.link.key, gcnloc_shared::time::now_ns()))
+        .wait()
+        .map_err(zenoh_failure("liveliness token"))?;
     let acks = Arc::new(Acks::default());
     let _ack_subscriber = session
         .declare_subscriber(ack_key(&a.link.key))
         .callback({
             let acks = acks.clone();
             move |sample| {
-                if let Ok(b) = <[u8; 8]>::try_from(&*sample.payload().to_bytes()) {
-                    acks.next
-                        .fetch_max(u64::from_le_bytes(b), Ordering::Relaxed);
+                if let Some(ack) = Ack::from_bytes(&sample.payload().to_bytes()) {
+                    acks.take(ack);
                 }
             }
         })
@@ -190,6 +233,7 @@ pub fn run(a: &OutArgs) -> Result<(), Failure> {
         give_up_after: Duration::from_secs_f64(a.end_timeout),
         publisher: links[0].publisher.key_expr().to_string(),
         checked: Instant::now(),
+        bridges_in: 0,
     };
     let mut sent = Tally::default();
     let (mut unsent, mut far_side, mut said_waiting) = (0u64, false, false);
