@@ -170,6 +170,16 @@ impl ServiceRuntime {
         FrameInput::open_with(&self.node, &self.ns, port.topic, port.policy, self.wake)
     }
 
+    /// A reader of each of `ports`, their subscribers made one after the other
+    /// ([`FrameInput::open_many`]: a reader of many topics joining a running pipeline).
+    pub fn inputs(
+        &self,
+        ports: &[crate::dataflow::Port],
+    ) -> Result<Vec<FrameInput>, TransportError> {
+        let topics: Vec<_> = ports.iter().map(|p| (p.topic, p.policy)).collect();
+        FrameInput::open_many(&self.node, &self.ns, &topics, self.wake)
+    }
+
     /// False once a stop was requested.
     pub fn keep_running(&self) -> bool {
         !termination_requested()

@@ -921,7 +921,38 @@ impl FrameInput {
         policy: crate::dataflow::Policy,
         wake: Wake,
     ) -> Result<Self, TransportError> {
-        let (name, data, event) = frame_ports(node, ns, topic)?;
+        Self::subscribe(frame_ports(node, ns, topic)?, topic, policy, wake)
+    }
+
+    /// Opens a reader of each of `topics` (with its policy): every topic's services first,
+    /// then every subscriber, one after the other. A reader of many topics that joins a
+    /// running pipeline (a recorder) is connected to by each writer at its next frame, and
+    /// holds two frames of a topic until it first receives: opening the services of twenty
+    /// topics between two subscribers took longer than two frames of a 20 Hz camera, and the
+    /// first topics' frames were lost to it.
+    pub fn open_many(
+        node: &Node<ipc::Service>,
+        ns: &Namespace,
+        topics: &[(Topic, crate::dataflow::Policy)],
+        wake: Wake,
+    ) -> Result<Vec<Self>, TransportError> {
+        let ports = topics
+            .iter()
+            .map(|&(topic, _)| frame_ports(node, ns, topic))
+            .collect::<Result<Vec<_>, _>>()?;
+        ports
+            .into_iter()
+            .zip(topics)
+            .map(|(ports, &(topic, policy))| Self::subscribe(ports, topic, policy, wake))
+            .collect()
+    }
+
+    fn subscribe(
+        (name, data, event): (String, FramePorts, EventPorts),
+        topic: Topic,
+        policy: crate::dataflow::Policy,
+        wake: Wake,
+    ) -> Result<Self, TransportError> {
         let port_err = |port, e| TransportError::Port {
             port,
             topic: name.clone(),

@@ -208,8 +208,8 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         .create(BufWriter::new(file))
         .map_err(|e| failed(&e))?;
     let mut rt = ServiceRuntime::start("record", a.service.instance, &a.service.namespace)?;
-    // Each input with its channels (one per topic; `pose` has its fix beside it).
-    let mut inputs: Vec<(Topic, FrameInput, Vec<u16>)> = Vec::new();
+    // Each input's channels (one per topic; `pose` has its fix beside it).
+    let mut channel_ids: Vec<(Topic, Vec<u16>)> = Vec::new();
     let mut schemas: BTreeMap<&'static str, u16> = BTreeMap::new();
     for port in &ports.ports {
         let t = port.topic;
@@ -245,8 +245,17 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
                     .map_err(|e| failed(&e))?,
             );
         }
-        inputs.push((t, rt.input(port)?, ids));
+        channel_ids.push((t, ids));
     }
+    // Every channel is made before any topic is opened, and the topics' subscribers one
+    // after the other (a recorder that joins a running pipeline holds two frames of a
+    // topic until it first receives).
+    let readers = rt.inputs(&ports.ports)?;
+    let mut inputs: Vec<(Topic, FrameInput, Vec<u16>)> = channel_ids
+        .into_iter()
+        .zip(readers)
+        .map(|((t, ids), input)| (t, input, ids))
+        .collect();
     eprintln!(
         "gcnloc record: {} topics of namespace {} into {}",
         inputs.len(),

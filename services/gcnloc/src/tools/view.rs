@@ -228,10 +228,15 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
     let channels = advertised;
     let advertise = json!({"op": "advertise", "channels": channels}).to_string();
     let mut rt = ServiceRuntime::start("view", a.service.instance, &a.service.namespace)?;
-    let mut inputs: Vec<(u32, Topic, FrameInput)> = Vec::new();
-    for (i, port) in ports.ports.iter().enumerate() {
-        inputs.push((first_ids[i], port.topic, rt.input(port)?));
-    }
+    // Its subscribers made one after the other (FrameInput::open_many): a viewer joining a
+    // running pipeline takes its topics' frames from the first on.
+    let mut inputs: Vec<(u32, Topic, FrameInput)> = rt
+        .inputs(&ports.ports)?
+        .into_iter()
+        .zip(&ports.ports)
+        .enumerate()
+        .map(|(i, (input, port))| (first_ids[i], port.topic, input))
+        .collect();
     let clients: Arc<Mutex<Vec<Sender<Out>>>> = Arc::default();
     eprintln!(
         "gcnloc view: {} topics of namespace {} on ws://{} (Foxglove: open a Foxglove WebSocket connection to it)",
