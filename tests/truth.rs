@@ -508,7 +508,7 @@ fn shared_memory_files_are_the_users_only_and_none_outlives_a_killed_pipeline() 
         if next == "--clean" {
             let out = clean();
             assert!(out.status.success(), "{}", text(&out.stderr));
-            assert!(text(&out.stderr).contains("files left by killed processes removed"));
+            assert!(text(&out.stderr).contains("left by killed processes removed"));
         } else {
             let (s, _) = run_pipeline(
                 &dir,

@@ -335,9 +335,10 @@ fn clean(ns: &gcnloc_shared::topics::Namespace) -> Finished {
                 eprintln!("removed {}", f.display());
             }
             eprintln!(
-                "namespace {}: {} files left by killed processes removed",
+                "namespace {}: {} file{} left by killed processes removed",
                 ns.as_str(),
-                files.len()
+                files.len(),
+                if files.len() == 1 { "" } else { "s" }
             );
             Ok(0)
         }
