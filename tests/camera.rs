@@ -893,8 +893,8 @@ fn the_live_view_shows_poses_as_foxglove_reads_them() {
 }
 
 /// A live camera under `gcnloc run`: a GStreamer pipeline that ends after 8 frames, reopened
-/// again and again until the run is stopped (SIGTERM): the run's summary counts the
-/// reopenings on the source's row and calls the run degraded for them.
+/// again and again until the run is stopped (SIGTERM, a live source's normal stop): the run's
+/// summary counts the reopenings on the source's row and calls the run degraded for them.
 #[test]
 fn a_camera_lost_under_gcnloc_run_is_in_the_summary() {
     let dir = temp_dir("camera-run-lost");
@@ -914,8 +914,11 @@ fn a_camera_lost_under_gcnloc_run_is_in_the_summary() {
         m.service_name() == "source" && m.reopened >= 2
     });
     let out = run.terminate(Duration::from_secs(30));
-    assert_eq!(out.status.code(), Some(143), "{}", out_text(&out));
+    // SIGTERM is a live camera's normal stop (issue 38): the run is counted up to it, and
+    // degraded by the reopenings (exit 3).
+    assert_eq!(out.status.code(), Some(3), "{}", out_text(&out));
     let v = launch_summary(&pipeline);
+    assert_eq!(v["stopped_by"], "SIGTERM", "{v}");
     let source = summary_row(&v, "services", "service", "source");
     assert!(u64_of(source, "reopened") >= 2, "{v}");
     let said = v["degraded"].to_string();

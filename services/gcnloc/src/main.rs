@@ -50,7 +50,9 @@ enum Cmd {
     /// restarted; 1 the run failed (a service kept crashing, did not become ready); 2 bad
     /// input (the pipeline file, a service's options or data, a namespace in use); 3 the
     /// replay finished but degraded (frames lost or duplicated, services restarted or
-    /// stalled: the last line says which); 130 / 143 stopped by SIGINT / SIGTERM.
+    /// stalled: the last line says which); 130 / 143 stopped by SIGINT / SIGTERM. SIGTERM to
+    /// an unbounded run (every source a camera, a stream, --loop or a bridge in) stops its
+    /// sources, lets the rest take what they sent and ends 0 or 3, counted up to the stop.
     #[command(verbatim_doc_comment)]
     Run {
         /// The pipeline file (TOML): `namespace`, and one [[service]] table per service

@@ -23,7 +23,7 @@ use display::Console;
 use gcnloc_shared::messages::{ServiceState, StatsMessage};
 use gcnloc_shared::runtime::{
     alive_nodes, create_node, install_signal_handler, release_namespace, termination_requested,
-    StatsReader, STATS_PERIOD,
+    termination_signal, StatsReader, STATS_PERIOD,
 };
 use gcnloc_shared::topics::Topic;
 use gcnloc_shared::EXIT_BAD_INPUT;
@@ -359,6 +359,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
         stats,
         instances,
         writers_file,
+        ending: None,
     };
     let result = ctx.run_all(&monitors);
     ctx.stop_all();
@@ -368,8 +369,12 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
             b.finish_and_clear();
         }
     }
-    let summary =
-        result.map(|finished| summary::summary(&ctx.accounts(&monitors), pipeline, finished));
+    let stopped_by = ctx.ending.map(|_| "SIGTERM");
+    let summary = result.map(|finished| {
+        let mut s = summary::summary(&ctx.accounts(&monitors), pipeline, finished);
+        s.stopped_by = stopped_by;
+        s
+    });
     drop(monitors);
     let _ = std::fs::remove_file(&ctx.writers_file);
     drop(ctx);
@@ -423,6 +428,9 @@ struct Ctx<'a> {
     instances: Vec<Instance>,
     /// The writers file of this run (gcnloc_shared::writers), named to every child.
     writers_file: PathBuf,
+    /// Set when a SIGTERM ended an unbounded run: the sources were told to stop then, and
+    /// the rest finishes what they sent (a source that exits now is not restarted).
+    ending: Option<Instant>,
 }
 
 impl Ctx<'_> {
@@ -453,10 +461,22 @@ impl Ctx<'_> {
         let mut last_cleanup = Instant::now();
         let mut drain_since: Option<Instant> = None;
         loop {
-            if termination_requested() {
-                self.console
-                    .line("gcnloc run: stop requested, stopping all services");
-                return Ok(false);
+            if termination_requested() && self.ending.is_none() {
+                // SIGTERM (systemd's stop) ends an unbounded run as its source's end would:
+                // the sources stop, the rest takes what they sent, and the run is counted up
+                // to there. SIGINT, or a replay that has an end, stops it as it is.
+                let sigterm = termination_signal() == Some(libc::SIGTERM);
+                if !(sigterm && self.unbounded()) {
+                    self.console
+                        .line("gcnloc run: stop requested, stopping all services");
+                    return Ok(false);
+                }
+                self.console.line(
+                    "gcnloc run: SIGTERM: stopping the sources; the pipeline finishes what they \
+                     sent, and the run is counted up to there",
+                );
+                self.stop_sources();
+                self.ending = Some(Instant::now());
             }
             self.collect_stats();
             self.supervise(monitors)?;
@@ -480,6 +500,35 @@ impl Ctx<'_> {
                 }
             }
             std::thread::sleep(LOOP_PERIOD);
+        }
+    }
+
+    /// Whether no source says it has an end: a camera, a stream, a looping replay, a bridge
+    /// in (each reports a total of 0 frames), as far as their reports say.
+    fn unbounded(&self) -> bool {
+        let mut sources = self
+            .instances
+            .iter()
+            .filter(|i| i.kind.is_source)
+            .peekable();
+        sources.peek().is_some()
+            && sources.all(|i| i.current().is_some_and(|s| s.progress_total == 0))
+    }
+
+    /// SIGTERM to every source (an unbounded run's stop: [`Ctx::ending`]).
+    fn stop_sources(&mut self) {
+        for inst in self.instances.iter_mut().filter(|i| i.kind.is_source) {
+            match &inst.child {
+                // SAFETY: kill(2) on a pid we spawned and have not reaped.
+                Some(child) => unsafe {
+                    libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
+                },
+                // One waiting to be restarted is not.
+                None if matches!(inst.phase, Phase::Backoff(_) | Phase::Starting) => {
+                    inst.phase = Phase::Finished;
+                }
+                None => {}
+            }
         }
     }
 
@@ -937,6 +986,10 @@ impl Ctx<'_> {
         for idx in 0..self.instances.len() {
             let inst = &mut self.instances[idx];
             if let Phase::Backoff(at) = inst.phase {
+                if inst.kind.is_source && self.ending.is_some() {
+                    inst.phase = Phase::Finished;
+                    continue;
+                }
                 if now >= at {
                     inst.restarts += 1;
                     self.console
@@ -958,7 +1011,8 @@ impl Ctx<'_> {
             // its full buffer goes on and its files leave /dev/shm.
             let _ = self.node.try_cleanup_dead_nodes();
             let inst = &mut self.instances[idx];
-            if inst.kind.is_source && status.success() {
+            // A source told to stop at the end of an unbounded run is done, however it ended.
+            if inst.kind.is_source && (status.success() || self.ending.is_some()) {
                 inst.phase = Phase::Finished;
                 continue;
             }

@@ -15,6 +15,10 @@ pub struct Summary {
     pub pipeline: String,
     pub namespace: String,
     pub finished: bool,
+    /// The signal that ended an unbounded run (its sources stopped, the rest drained: the
+    /// run is counted up to there, `finished`), if one did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stopped_by: Option<&'static str>,
     pub outcome: Outcome,
     /// Why the run is degraded (empty when exact).
     pub degraded: Vec<String>,
@@ -216,6 +220,7 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
         pipeline: pipeline.path.display().to_string(),
         namespace: pipeline.namespace.as_str().to_string(),
         finished,
+        stopped_by: None,
         outcome,
         degraded,
         services,
@@ -303,12 +308,16 @@ pub(crate) fn print_summary(s: &Summary) {
             );
         }
     }
+    let ended = match s.stopped_by {
+        Some(signal) => format!("stopped by {signal}, the sources first"),
+        None => "replay finished".into(),
+    };
     match s.outcome {
         Outcome::Exact => {
-            println!("\nreplay finished: every frame arrived once, nothing restarted")
+            println!("\n{ended}: every frame arrived once, nothing restarted")
         }
         Outcome::Degraded => println!(
-            "\nreplay finished, degraded: {} (exit code {EXIT_DEGRADED})",
+            "\n{ended}, degraded: {} (exit code {EXIT_DEGRADED})",
             s.degraded.join("; ")
         ),
         Outcome::Stopped => println!("\nstopped before the end of the replay"),
