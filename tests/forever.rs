@@ -87,3 +87,164 @@ fn sigterm_ends_an_unbounded_run_that_lost_nothing_with_exit_0() {
         assert_no_shm_left(&ns);
     }
 }
+
+/// Point 1: systemd's notifications arrive in order on the test's own notify socket
+/// (`NOTIFY_SOCKET` a datagram socket it reads, `WATCHDOG_USEC` 1 s): READY=1 once every
+/// entry is ready, WATCHDOG=1 again and again while localizations come, none while a stopped
+/// teacher (SIGSTOP) holds the pipeline, again once it goes on (SIGCONT), and STOPPING=1 at
+/// the end (a SIGTERM).
+#[test]
+fn systemd_hears_ready_then_watchdog_while_answers_come_and_stopping() {
+    use std::os::unix::net::UnixDatagram;
+    use std::sync::{Arc, Mutex};
+    use std::time::Instant;
+    let live = live_run();
+    let ns = unique_namespace("ynotify");
+    let dir = temp_dir("ynotify");
+    let socket_path = dir.join("notify.sock");
+    let socket = UnixDatagram::bind(&socket_path).unwrap();
+    socket
+        .set_read_timeout(Some(Duration::from_millis(100)))
+        .unwrap();
+    // (message, when) as they arrive, read on a thread of their own.
+    let heard: Arc<Mutex<Vec<(String, Instant)>>> = Arc::default();
+    let reader = {
+        let heard = heard.clone();
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 512];
+            let until = Instant::now() + Duration::from_secs(120);
+            while Instant::now() < until {
+                if let Ok(n) = socket.recv(&mut buf) {
+                    let m = String::from_utf8_lossy(&buf[..n]).into_owned();
+                    let done = m == "STOPPING=1";
+                    heard.lock().unwrap().push((m, Instant::now()));
+                    if done {
+                        break;
+                    }
+                }
+            }
+        })
+    };
+    let p = dir.join("p.toml");
+    let services = &live.services;
+    std::fs::write(
+        &p,
+        format!(
+            "namespace = {:?}\n{services}[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {:?}, \"--loop\", \"--rate\", \"20\", \"--backpressure\", \"block\"]\n",
+            ns.as_str(),
+            live.winter,
+            live.summer
+        ),
+    )
+    .unwrap();
+    let watch = StatsWatch::open(&ns);
+    let launcher = Proc::spawn(
+        std::process::Command::new(bin("gcnloc"))
+            .arg("run")
+            .arg(&p)
+            .arg("--summary-json")
+            .arg(p.with_extension("json"))
+            .env("NOTIFY_SOCKET", &socket_path)
+            .env("WATCHDOG_USEC", "1000000"),
+    );
+    watch.wait_for("the student's 10th answer", Duration::from_secs(90), |m| {
+        m.service_name() == "gcn" && m.published >= 10
+    });
+    let teacher = watch
+        .wait_for("the teacher", Duration::from_secs(10), |m| {
+            m.service_name() == "teacher"
+        })
+        .pid;
+    std::thread::sleep(Duration::from_secs(2));
+    let pings = |from: Instant, to: Instant| {
+        heard
+            .lock()
+            .unwrap()
+            .iter()
+            .filter(|(m, at)| m == "WATCHDOG=1" && *at >= from && *at < to)
+            .count()
+    };
+    let before_stop = Instant::now();
+    let signal = |sig| {
+        // SAFETY: kill(2) of a process of this test's own pipeline.
+        assert_eq!(unsafe { libc::kill(teacher as libc::pid_t, sig) }, 0);
+    };
+    signal(libc::SIGSTOP);
+    // What was past the teacher when it stopped reaches the student within a second.
+    std::thread::sleep(Duration::from_secs(1));
+    let held = Instant::now();
+    std::thread::sleep(Duration::from_secs(3));
+    let held_until = Instant::now();
+    signal(libc::SIGCONT);
+    std::thread::sleep(Duration::from_secs(3));
+    let again = Instant::now();
+    drop(watch);
+    let out = launcher.terminate(Duration::from_secs(60));
+    reader.join().unwrap();
+    let all = out_text(&out);
+    let heard = heard.lock().unwrap().clone();
+    let said: Vec<&str> = heard.iter().map(|(m, _)| m.as_str()).collect();
+    assert_eq!(said.first(), Some(&"READY=1"), "{said:?}");
+    assert_eq!(said.last(), Some(&"STOPPING=1"), "{said:?}\n{all}");
+    assert!(
+        pings(heard[0].1, before_stop) >= 3,
+        "while answers came: {said:?}"
+    );
+    assert_eq!(
+        pings(held, held_until),
+        0,
+        "while the teacher was stopped: {said:?}"
+    );
+    assert!(pings(held_until, again) >= 2, "once it went on: {said:?}");
+    assert!(
+        said.iter().any(|m| m.starts_with("STATUS=running: ")),
+        "{said:?}"
+    );
+    assert_no_shm_left(&ns);
+}
+
+/// Point 1: the shipped unit (deploy/gcnloc.service) is a notify service whose stop is the
+/// launcher's SIGTERM, and runs the shipped robot pipeline (deploy/robot.toml), which
+/// `gcnloc pipeline check` accepts with a real map in the place of the robot's; the docs
+/// install both under the names the unit uses.
+#[test]
+fn the_shipped_unit_runs_the_shipped_robot_pipeline() {
+    let unit = std::fs::read_to_string(repo().join("deploy/gcnloc.service")).unwrap();
+    let setting = |key: &str| {
+        unit.lines()
+            .find_map(|l| l.strip_prefix(&format!("{key}=")))
+            .unwrap_or_else(|| panic!("no {key}= in deploy/gcnloc.service"))
+            .to_string()
+    };
+    assert_eq!(setting("Type"), "notify");
+    assert_eq!(setting("KillMode"), "mixed");
+    assert_eq!(setting("Restart"), "on-failure");
+    assert!(setting("WatchdogSec").parse::<u64>().is_ok());
+    let exec = setting("ExecStart");
+    let args: Vec<&str> = exec.split_whitespace().collect();
+    assert_eq!(
+        &args[..3],
+        ["/usr/local/bin/gcnloc", "run", "/etc/gcnloc/robot.toml"],
+        "{exec}"
+    );
+    let docs = std::fs::read_to_string(repo().join("docs/deployment.md")).unwrap();
+    for installed in [
+        "/etc/gcnloc/robot.toml",
+        "/etc/systemd/system/gcnloc.service",
+        "/var/lib/gcnloc/map.gcnloc",
+    ] {
+        assert!(
+            docs.contains(installed),
+            "docs/deployment.md does not install {installed}"
+        );
+    }
+    let live = live_run();
+    let robot = std::fs::read_to_string(repo().join("deploy/robot.toml"))
+        .unwrap()
+        .replace("/var/lib/gcnloc/map.gcnloc", live.map.to_str().unwrap());
+    let dir = temp_dir("yunit");
+    let p = dir.join("robot.toml");
+    std::fs::write(&p, robot).unwrap();
+    let out = gcnloc(&["pipeline", "check", p.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", out_text(&out));
+}

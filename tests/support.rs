@@ -493,6 +493,8 @@ pub fn out_text(out: &Output) -> String {
 /// summer frames (rgb, canny) with its student, and a recording of a live run of the first 60
 /// winter frames (source, canny, teacher, graph, student). Made once per test binary.
 pub struct LiveRun {
+    /// The map bundle (rgb, canny) with its trained student.
+    pub map: PathBuf,
     pub summer: String,
     pub winter: String,
     /// The teacher, graph and student entries of a pipeline file.
@@ -539,6 +541,7 @@ pub fn live_run() -> &'static LiveRun {
         );
         assert_no_shm_left(&ns);
         LiveRun {
+            map: map.clone(),
             summer: s,
             winter: w,
             services,

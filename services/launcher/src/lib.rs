@@ -13,6 +13,7 @@
 mod accounts;
 mod display;
 pub mod monitor;
+mod notify;
 pub mod pipeline;
 pub mod plan;
 mod settings;
@@ -360,8 +361,12 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
         instances,
         writers_file,
         ending: None,
+        notifier: notify::Notifier::from_env(),
     };
     let result = ctx.run_all(&monitors);
+    if let Some(n) = &ctx.notifier {
+        n.stopping();
+    }
     ctx.stop_all();
     ctx.collect_stats();
     for inst in &ctx.instances {
@@ -431,6 +436,8 @@ struct Ctx<'a> {
     /// Set when a SIGTERM ended an unbounded run: the sources were told to stop then, and
     /// the rest finishes what they sent (a source that exits now is not restarted).
     ending: Option<Instant>,
+    /// systemd's notify socket, when it gave one.
+    notifier: Option<notify::Notifier>,
 }
 
 impl Ctx<'_> {
@@ -456,6 +463,9 @@ impl Ctx<'_> {
             self.instances.len(),
             self.pipeline.namespace.as_str()
         ));
+        if let Some(n) = &mut self.notifier {
+            n.ready();
+        }
 
         let mut last_plain = Instant::now();
         let mut last_cleanup = Instant::now();
@@ -488,6 +498,9 @@ impl Ctx<'_> {
             }
             self.find_stalls();
             display::show(&self.console, &self.instances, monitors, &mut last_plain);
+            if let Some(n) = &mut self.notifier {
+                n.tick(monitors);
+            }
             let sources_done = self
                 .instances
                 .iter()
@@ -668,6 +681,10 @@ impl Ctx<'_> {
         }
         cmd.current_dir(&self.pipeline.workdir)
             .env(gcnloc_shared::writers::ENV, &self.writers_file)
+            // systemd's notifications are the launcher's to send, for the whole pipeline.
+            .env_remove("NOTIFY_SOCKET")
+            .env_remove("WATCHDOG_USEC")
+            .env_remove("WATCHDOG_PID")
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
