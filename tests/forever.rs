@@ -248,3 +248,68 @@ fn the_shipped_unit_runs_the_shipped_robot_pipeline() {
     let out = gcnloc(&["pipeline", "check", p.to_str().unwrap()]);
     assert!(out.status.success(), "{}", out_text(&out));
 }
+
+/// Point 1: an unbounded run (`--loop`) with `--summary-json` and `--summary-every 1` is read
+/// while it runs: every read parses (the file is replaced in one step), says `running`, its
+/// counts only grow, and the last minute's window moves; without a terminal a log line goes
+/// out per report; SIGTERM ends it exit 0 with the final summary (no longer running).
+#[test]
+fn a_run_that_never_ends_reports_while_it_runs() {
+    let ns = unique_namespace("yreport");
+    let dir = temp_dir("yreport");
+    let p = paced(&ns, &dir, 20, &["--loop", "--end", "30"]);
+    let summary = p.with_extension("json");
+    let launcher = Proc::spawn(
+        std::process::Command::new(bin("gcnloc"))
+            .arg("run")
+            .arg(&p)
+            .arg("--summary-json")
+            .arg(&summary)
+            .args(["--summary-every", "1"]),
+    );
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    let (mut reads, mut last_count, mut windows) = (0, 0u64, Vec::new());
+    while reads < 40 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "{reads} reads of {}",
+            summary.display()
+        );
+        std::thread::sleep(Duration::from_millis(150));
+        let Ok(text) = std::fs::read_to_string(&summary) else {
+            continue;
+        };
+        let v: Value =
+            serde_json::from_str(&text).unwrap_or_else(|e| panic!("read {reads}: {e}: {text}"));
+        reads += 1;
+        assert_eq!(v["running"], true, "{v}");
+        let received = u64_of(topic_row(&v, "frame/canny"), "received");
+        assert!(
+            received >= last_count,
+            "counts went back: {received} < {last_count}"
+        );
+        last_count = received;
+        assert_eq!(u64_of(topic_row(&v, "frame/canny"), "lost"), 0, "{v}");
+        windows.push(f64_of(&v, "elapsed_s"));
+    }
+    windows.dedup();
+    assert!(windows.len() >= 3, "the reports did not move: {windows:?}");
+    assert!(last_count > 40, "{last_count}");
+    let out = launcher.terminate(Duration::from_secs(60));
+    let all = out_text(&out);
+    assert_eq!(out.status.code(), Some(0), "{all}");
+    let v = read_json(&summary);
+    assert!(v.get("running").is_none(), "{v}");
+    assert_eq!(v["outcome"], "exact", "{v}");
+    let last = &v["last_minute"];
+    let canny = array(last, "topics")
+        .iter()
+        .find(|t| t["topic"] == "frame/canny")
+        .unwrap_or_else(|| panic!("{last}"));
+    assert!(u64_of(canny, "received") > 0, "{last}");
+    assert!(
+        all.contains("gcnloc run: ") && all.contains(" s, exact so far: frame/"),
+        "{all}"
+    );
+    assert_no_shm_left(&ns);
+}

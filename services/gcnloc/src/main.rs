@@ -71,9 +71,16 @@ enum Cmd {
         /// Seconds a service may take to report ready.
         #[arg(long, default_value_t = 30)]
         ready_timeout: u64,
-        /// Also write the final summary as JSON to this file.
+        /// Also write the summary as JSON to this file: at the end, and while the run goes
+        /// on every --summary-every (rewritten in one step; `running` true, counts since the
+        /// start and over the last minute).
         #[arg(long)]
         summary_json: Option<PathBuf>,
+        /// Seconds between the reports of a run that goes on: the --summary-json rewritten
+        /// and, when stderr is not a terminal (journald), a line of what the run did since
+        /// the start and in the last minute. 0: at the end only.
+        #[arg(long, default_value_t = 10.0)]
+        summary_every: f64,
         /// Run under this namespace instead of the pipeline file's.
         #[arg(long, value_parser = parse_namespace)]
         namespace: Option<gcnloc_shared::topics::Namespace>,
@@ -352,7 +359,7 @@ fn run(
     file: &std::path::Path,
     bin_dir: Option<PathBuf>,
     ready_timeout: u64,
-    summary_json: Option<PathBuf>,
+    (summary_json, summary_every): (Option<PathBuf>, f64),
     namespace: Option<gcnloc_shared::topics::Namespace>,
     (stall_after, on_stall): (f64, launcher::OnStall),
     record: Option<&std::path::Path>,
@@ -361,10 +368,15 @@ fn run(
     if let Some(ns) = namespace {
         pipeline.namespace = ns;
     }
-    if !(stall_after.is_finite() && stall_after >= 0.0) {
-        return Err(CommandError::bad_input(format!(
-            "--stall-after must be 0 or a positive number of seconds, not {stall_after}"
-        )));
+    for (option, value) in [
+        ("--stall-after", stall_after),
+        ("--summary-every", summary_every),
+    ] {
+        if !(value.is_finite() && value >= 0.0) {
+            return Err(CommandError::bad_input(format!(
+                "{option} must be 0 or a positive number of seconds, not {value}"
+            )));
+        }
     }
     let opts = launcher::RunOptions {
         bin_dir: bin_dir.unwrap_or_else(host::bin_dir),
@@ -372,6 +384,7 @@ fn run(
         summary_json: summary_json.clone(),
         stall_after: (stall_after > 0.0).then(|| Duration::from_secs_f64(stall_after)),
         on_stall,
+        summary_every: (summary_every > 0.0).then(|| Duration::from_secs_f64(summary_every)),
     };
     let recording = recorder_out(&pipeline);
     // A second of slack: a file's time stamp comes from a coarser clock.
@@ -493,6 +506,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
             bin_dir,
             ready_timeout,
             summary_json,
+            summary_every,
             namespace,
             stall_after,
             on_stall,
@@ -504,7 +518,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
                 &pipeline.expect("clap requires it without --clean"),
                 bin_dir,
                 ready_timeout,
-                summary_json,
+                (summary_json, summary_every),
                 namespace,
                 (stall_after, on_stall),
                 record.as_deref(),

@@ -3,7 +3,7 @@
 //! graph rule over those frames), all from the plan, the processes' reports and the
 //! launcher's own monitors.
 
-use crate::monitor::{self, Monitor, Tally};
+use crate::monitor::{Monitor, Tally};
 use crate::plan::Plan;
 use crate::Instance;
 use gcnloc_shared::dataflow::Counting;
@@ -14,6 +14,9 @@ pub(crate) struct Accounts<'a> {
     pub(crate) plan: &'a Plan,
     pub(crate) instances: &'a [Instance],
     pub(crate) monitors: &'a [Monitor],
+    /// While the run goes on: a message counts as lost only once a later one of its topic
+    /// arrived (what is younger may still be on its way).
+    pub(crate) running: bool,
 }
 
 impl Accounts<'_> {
@@ -25,7 +28,7 @@ impl Accounts<'_> {
             .monitors
             .iter()
             .filter(|m| m.topic == Topic::FrameRgb)
-            .filter_map(|m| m.snapshot().newest)
+            .filter_map(|m| m.read(|t| t.newest))
             .map(|(id, _)| id + 1)
             .max()
             .unwrap_or(0);
@@ -63,7 +66,7 @@ impl Accounts<'_> {
                     .monitors
                     .iter()
                     .filter(|m| self.plan.counted_on(inst.node).contains(&m.topic))
-                    .map(|m| m.snapshot().sent_by(inc.pid))
+                    .map(|m| m.read(|t| t.sent_by(inc.pid)))
                     .sum();
                 processed += n;
                 published += n;
@@ -76,13 +79,19 @@ impl Accounts<'_> {
     /// Messages a topic should carry (see [`TopicSummary::expected`]) and the ids that never
     /// arrived, where they are known.
     pub(crate) fn expected(&self, topic: Topic, tally: &Tally) -> (u64, Vec<(u64, u64)>) {
+        // While running: up to the topic's newest message.
+        let settled = |id: u64| !self.running || tally.newest.is_some_and(|(n, _)| id <= n);
         if self.plan.counting(topic) == Counting::PerFrame {
-            let n = self.source_frames();
+            let mut n = self.source_frames();
+            if self.running {
+                n = n.min(tally.newest.map_or(0, |(newest, _)| newest + 1));
+            }
             return (n, tally.missing(n));
         }
         // Graphs and their answers: the sequences the graph service's own rule makes of the
         // frames that arrived, whatever the graph service itself did.
-        if let Some(ids) = self.expected_sequences() {
+        if let Some(mut ids) = self.expected_sequences() {
+            ids.retain(|&id| settled(id));
             return (ids.len() as u64, tally.missing_among(&ids));
         }
         // No rule declared (graphs from an outside program): an answer per graph seen, and as
@@ -108,11 +117,8 @@ impl Accounts<'_> {
     /// The ids of the graphs the run should have: the sequence rule the graph entry declared
     /// over the camera frames that arrived (`None` without such an entry or frames topic).
     fn expected_sequences(&self) -> Option<Vec<u64>> {
-        let rule = self
-            .plan
-            .writer(Topic::Graph)
-            .and_then(|w| self.plan.nodes[w].ports.sequences)?;
+        self.plan.sequence_rule()?;
         let frames = self.monitors.iter().find(|m| m.topic == Topic::FrameRgb)?;
-        Some(monitor::expected_sequences(&frames.snapshot().frames, rule))
+        Some(frames.read(|t| t.expected_graphs.to_vec()))
     }
 }

@@ -37,14 +37,9 @@ pub(crate) fn show(
     let accuracy: Vec<String> = monitors
         .iter()
         .filter_map(|m| {
-            let t = m.snapshot();
-            (t.scored > 0).then(|| {
-                format!(
-                    "{} {:.3}",
-                    m.topic.name(),
-                    t.correct as f64 / t.scored as f64
-                )
-            })
+            let (scored, correct) = m.read(|t| (t.scored, t.correct));
+            (scored > 0)
+                .then(|| format!("{} {:.3}", m.topic.name(), correct as f64 / scored as f64))
         })
         .collect();
     for inst in instances {

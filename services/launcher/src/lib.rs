@@ -57,6 +57,9 @@ pub struct RunOptions {
     pub stall_after: Option<Duration>,
     /// What to do with a stalled service.
     pub on_stall: OnStall,
+    /// While the run goes on, rewrite the summary JSON and log a line this often (`None`:
+    /// at the end only).
+    pub summary_every: Option<Duration>,
 }
 
 /// What the launcher does with a stalled service.
@@ -348,7 +351,10 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     ));
     let mut monitors = Vec::new();
     for topic in plan.written_topics() {
-        monitors.push(Monitor::start(ns, topic, &writers_file).map_err(RunError::Monitor)?);
+        monitors.push(
+            Monitor::start(ns, topic, &writers_file, plan.sequence_rule())
+                .map_err(RunError::Monitor)?,
+        );
     }
 
     let mut ctx = Ctx {
@@ -362,6 +368,9 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
         writers_file,
         ending: None,
         notifier: notify::Notifier::from_env(),
+        history: summary::History::default(),
+        ready_at: None,
+        last_report: None,
     };
     let result = ctx.run_all(&monitors);
     if let Some(n) = &ctx.notifier {
@@ -376,7 +385,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     }
     let stopped_by = ctx.ending.map(|_| "SIGTERM");
     let summary = result.map(|finished| {
-        let mut s = summary::summary(&ctx.accounts(&monitors), pipeline, finished);
+        let mut s = ctx.summary_now(&monitors, finished, false);
         s.stopped_by = stopped_by;
         s
     });
@@ -387,8 +396,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     let summary = summary?;
     print_summary(&summary);
     if let Some(path) = &opts.summary_json {
-        let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
-        std::fs::write(path, text).map_err(|source| RunError::Summary {
+        summary::write_json(path, &summary).map_err(|source| RunError::Summary {
             path: path.clone(),
             source,
         })?;
@@ -438,6 +446,11 @@ struct Ctx<'a> {
     ending: Option<Instant>,
     /// systemd's notify socket, when it gave one.
     notifier: Option<notify::Notifier>,
+    /// The counts of the last minute's reports (`--summary-every`).
+    history: summary::History,
+    /// When every entry was ready, and when the run last reported while it went on.
+    ready_at: Option<Instant>,
+    last_report: Option<Instant>,
 }
 
 impl Ctx<'_> {
@@ -466,6 +479,7 @@ impl Ctx<'_> {
         if let Some(n) = &mut self.notifier {
             n.ready();
         }
+        self.ready_at = Some(Instant::now());
 
         let mut last_plain = Instant::now();
         let mut last_cleanup = Instant::now();
@@ -501,6 +515,7 @@ impl Ctx<'_> {
             if let Some(n) = &mut self.notifier {
                 n.tick(monitors);
             }
+            self.report_while_running(monitors)?;
             let sources_done = self
                 .instances
                 .iter()
@@ -514,6 +529,43 @@ impl Ctx<'_> {
             }
             std::thread::sleep(LOOP_PERIOD);
         }
+    }
+
+    /// The run's summary now: since the start, with the last minute's counts; `running`: a
+    /// report while it goes on (a message lost only once a later one of its topic arrived).
+    fn summary_now(&mut self, monitors: &[Monitor], finished: bool, running: bool) -> Summary {
+        let mut acc = self.accounts(monitors);
+        acc.running = running;
+        let mut s = summary::summary(&acc, self.pipeline, finished || running);
+        s.running = running;
+        s.finished = finished;
+        s.elapsed_s = self.ready_at.map_or(0.0, |t| t.elapsed().as_secs_f64());
+        s.last_minute = Some(self.history.window(&s, monitors));
+        s
+    }
+
+    /// Every `--summary-every`: the summary JSON rewritten (in one step) and, without a
+    /// terminal, a log line (journald's) of what the run did since the start and in the
+    /// last minute.
+    fn report_while_running(&mut self, monitors: &[Monitor]) -> Result<(), RunError> {
+        let Some(every) = self.opts.summary_every else {
+            return Ok(());
+        };
+        if self.last_report.is_some_and(|t| t.elapsed() < every) {
+            return Ok(());
+        }
+        self.last_report = Some(Instant::now());
+        let s = self.summary_now(monitors, false, true);
+        if let Some(path) = &self.opts.summary_json {
+            summary::write_json(path, &s).map_err(|source| RunError::Summary {
+                path: path.clone(),
+                source,
+            })?;
+        }
+        if self.console.bars.is_none() {
+            self.console.line(&summary::log_line(&s));
+        }
+        Ok(())
     }
 
     /// Whether no source says it has an end: a camera, a stream, a looping replay, a bridge
@@ -601,6 +653,7 @@ impl Ctx<'_> {
             plan: self.plan,
             instances: &self.instances,
             monitors,
+            running: false,
         }
     }
 
@@ -633,7 +686,7 @@ impl Ctx<'_> {
             false => monitors
                 .iter()
                 .find(|m| m.topic == Topic::FrameRgb)
-                .and_then(|m| m.snapshot().newest),
+                .and_then(|m| m.read(|t| t.newest)),
         };
         let inst = &mut self.instances[idx];
         let workdir = &self.pipeline.workdir;

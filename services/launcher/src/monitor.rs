@@ -35,9 +35,149 @@ pub struct Tally {
     /// The highest id seen and the dataset index its message carried (where a restarted
     /// source goes on from).
     pub newest: Option<(u64, u64)>,
-    /// Camera frames (`frame/rgb`): each frame's id, odometry and class, for the view
-    /// sequences a run should have.
-    pub frames: Vec<SeenFrame>,
+    /// Camera frames (`frame/rgb`), given a sequence rule: the ids of the graphs the rule
+    /// makes of the frames that arrived ([`SequenceCounter`]), as bits, kept as they come
+    /// (a run that never ends keeps no list of its frames).
+    pub expected_graphs: Ids,
+    /// Arrival − capture stamp of each message (a localization's: how late the answer is),
+    /// since the start and over the last minute.
+    pub latency: Latency,
+}
+
+/// A set of message ids, as bits.
+#[derive(Debug, Clone, Default)]
+pub struct Ids {
+    words: Vec<u64>,
+    pub len: u64,
+}
+
+impl Ids {
+    pub fn insert(&mut self, id: u64) {
+        let (word, bit) = ((id / 64) as usize, id % 64);
+        if word >= self.words.len() {
+            self.words.resize(word + 1, 0);
+        }
+        if self.words[word] & (1 << bit) == 0 {
+            self.words[word] |= 1 << bit;
+            self.len += 1;
+        }
+    }
+
+    /// The ids, in order.
+    pub fn to_vec(&self) -> Vec<u64> {
+        let mut out = Vec::with_capacity(self.len as usize);
+        for (w, &word) in self.words.iter().enumerate() {
+            let mut bits = word;
+            while bits != 0 {
+                out.push(w as u64 * 64 + bits.trailing_zeros() as u64);
+                bits &= bits - 1;
+            }
+        }
+        out
+    }
+}
+
+/// Latencies in µs: a histogram since the start (buckets 2 % apart) and the last minute's
+/// values.
+#[derive(Debug, Clone, Default)]
+pub struct Latency {
+    buckets: Vec<u64>,
+    count: u64,
+    recent: std::collections::VecDeque<(Instant, f64)>,
+}
+
+/// The span of [`Latency`]'s recent values.
+pub const RECENT: Duration = Duration::from_secs(60);
+
+impl Latency {
+    fn bucket(us: f64) -> usize {
+        (us.max(1.0).ln() / 1.02f64.ln()) as usize
+    }
+
+    pub fn record(&mut self, us: f64, now: Instant) {
+        let b = Self::bucket(us);
+        if b >= self.buckets.len() {
+            self.buckets.resize(b + 1, 0);
+        }
+        self.buckets[b] += 1;
+        self.count += 1;
+        self.recent.push_back((now, us));
+        while self
+            .recent
+            .front()
+            .is_some_and(|(t, _)| now.duration_since(*t) > RECENT)
+        {
+            self.recent.pop_front();
+        }
+    }
+
+    /// The `q` quantile since the start, ms (within 2 %), if anything was recorded.
+    pub fn since_start_ms(&self, q: f64) -> Option<f64> {
+        let rank = (q * self.count as f64).ceil().max(1.0) as u64;
+        let mut seen = 0;
+        for (b, &n) in self.buckets.iter().enumerate() {
+            seen += n;
+            if n > 0 && seen >= rank {
+                return Some(1.02f64.powi(b as i32 + 1) / 1000.0);
+            }
+        }
+        None
+    }
+
+    /// The `q` quantile of the last minute's values, ms.
+    pub fn last_minute_ms(&self, q: f64) -> Option<f64> {
+        let mut v: Vec<f64> = self.recent.iter().map(|(_, us)| *us).collect();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        let i = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
+        Some(v[i] / 1000.0)
+    }
+}
+
+/// The ids of the graphs a sequence rule makes of camera frames, as they arrive in id order
+/// (the graph service's own assembler; a frame at or below the newest one pushed — a
+/// repeat — is left out).
+pub struct SequenceCounter {
+    assembler: gcnloc_graph::Assembler,
+    newest: Option<u64>,
+}
+
+impl SequenceCounter {
+    pub fn new(rule: gcnloc_shared::dataflow::SequenceRule) -> Self {
+        use gcnloc_shared::messages::Attribute;
+        Self {
+            assembler: gcnloc_graph::Assembler::new(
+                vec![Attribute::Rgb],
+                rule.window,
+                rule.spacing_m,
+                u64::MAX,
+            ),
+            newest: None,
+        }
+    }
+
+    /// The graphs `f` completes.
+    pub fn push(&mut self, f: SeenFrame) -> Vec<u64> {
+        if self.newest.is_some_and(|n| f.id <= n) {
+            return Vec::new();
+        }
+        self.newest = Some(f.id);
+        let v = gcnloc_graph::RankVector {
+            frame_id: f.id,
+            stamp_ns: 0,
+            odometry_m: f.odometry_m,
+            class: f.class,
+            attribute: gcnloc_shared::messages::Attribute::Rgb,
+            values: vec![0.0],
+        };
+        self.assembler
+            .push(v, 0)
+            .into_iter()
+            .map(|g| g.last_frame_id)
+            .collect()
+    }
 }
 
 /// A camera frame as the sequence rule sees it.
@@ -54,25 +194,10 @@ pub fn expected_sequences(
     frames: &[SeenFrame],
     rule: gcnloc_shared::dataflow::SequenceRule,
 ) -> Vec<u64> {
-    use gcnloc_graph::{Assembler, RankVector};
-    use gcnloc_shared::messages::Attribute;
     let mut sorted = frames.to_vec();
     sorted.sort_by_key(|f| f.id);
-    sorted.dedup_by_key(|f| f.id);
-    let mut a = Assembler::new(vec![Attribute::Rgb], rule.window, rule.spacing_m, u64::MAX);
-    let mut ids = Vec::new();
-    for f in sorted {
-        let v = RankVector {
-            frame_id: f.id,
-            stamp_ns: 0,
-            odometry_m: f.odometry_m,
-            class: f.class,
-            attribute: Attribute::Rgb,
-            values: vec![0.0],
-        };
-        ids.extend(a.push(v, 0).into_iter().map(|g| g.last_frame_id));
-    }
-    ids
+    let mut counter = SequenceCounter::new(rule);
+    sorted.into_iter().flat_map(|f| counter.push(f)).collect()
 }
 
 impl Tally {
@@ -90,7 +215,8 @@ impl Tally {
             answered_correct: 0,
             per_pid: Vec::new(),
             newest: None,
-            frames: Vec::new(),
+            expected_graphs: Ids::default(),
+            latency: Latency::default(),
         }
     }
 
@@ -250,7 +376,16 @@ impl Monitor {
     /// Starts the thread and returns once it is subscribed (or failed to).
     /// A monitor of `topic` taking frames only from the declared writers that the run's
     /// `writers` file names (gcnloc_shared::writers).
-    pub fn start(ns: &Namespace, topic: Topic, writers: &std::path::Path) -> Result<Self, String> {
+    /// For `frame/rgb`, `rule` is the graph entry's sequence rule (the graphs to expect).
+    pub fn start(
+        ns: &Namespace,
+        topic: Topic,
+        writers: &std::path::Path,
+        rule: Option<gcnloc_shared::dataflow::SequenceRule>,
+    ) -> Result<Self, String> {
+        let mut sequences = rule
+            .filter(|_| topic == Topic::FrameRgb)
+            .map(SequenceCounter::new);
         let tally = Arc::new(Mutex::new(Tally::new()));
         let stop = Arc::new(AtomicBool::new(false));
         let (ready_tx, ready_rx) = mpsc::channel();
@@ -278,14 +413,23 @@ impl Monitor {
                         Ok(Some(frame)) => {
                             let h = *frame.header();
                             let r = read_answer(&frame);
+                            let graphs = sequences.as_mut().map(|c| {
+                                c.push(SeenFrame {
+                                    id: h.frame_id,
+                                    odometry_m: h.odometry_m,
+                                    class: h.class(),
+                                })
+                            });
+                            let late_us = gcnloc_shared::time::now_ns().saturating_sub(h.stamp_ns)
+                                as f64
+                                / 1e3;
                             if let Ok(mut t) = tally.lock() {
                                 t.record_message(h.frame_id, h.publisher_pid, h.dataset_index);
-                                if topic == Topic::FrameRgb {
-                                    t.frames.push(SeenFrame {
-                                        id: h.frame_id,
-                                        odometry_m: h.odometry_m,
-                                        class: h.class(),
-                                    });
+                                for id in graphs.into_iter().flatten() {
+                                    t.expected_graphs.insert(id);
+                                }
+                                if h.stamp_ns > 0 {
+                                    t.latency.record(late_us, Instant::now());
                                 }
                                 if let Some((predicted, truth)) = r.scored {
                                     t.score(predicted, truth);
@@ -316,6 +460,15 @@ impl Monitor {
         }
     }
 
+    /// `f` of the tally as it is now, without copying it (the launcher's loop looks every
+    /// 50 ms; a copy holds the last minute's latencies).
+    pub fn read<R>(&self, f: impl FnOnce(&Tally) -> R) -> R {
+        match self.tally.lock() {
+            Ok(t) => f(&t),
+            Err(p) => f(&p.into_inner()),
+        }
+    }
+
     pub fn snapshot(&self) -> Tally {
         self.tally
             .lock()
@@ -336,6 +489,33 @@ impl Drop for Monitor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Latency quantiles since the start come from 2 % buckets, the last minute's from the
+    /// values themselves, which leave the window after a minute.
+    #[test]
+    fn latency_quantiles_since_the_start_and_over_the_last_minute() {
+        let mut l = Latency::default();
+        let t0 = Instant::now();
+        for i in 1..=100u32 {
+            l.record(f64::from(i) * 1000.0, t0);
+        }
+        let near = |got: Option<f64>, want: f64| {
+            let got = got.unwrap();
+            assert!((got - want).abs() <= want * 0.021, "{got} vs {want}");
+        };
+        near(l.since_start_ms(0.5), 50.0);
+        near(l.since_start_ms(0.99), 99.0);
+        assert_eq!(l.last_minute_ms(0.5), Some(50.0));
+        // A value two minutes on: the old ones leave the last minute, not the start's.
+        l.record(7000.0, t0 + Duration::from_secs(120));
+        assert_eq!(l.last_minute_ms(0.99), Some(7.0));
+        near(l.since_start_ms(0.5), 50.0);
+        let mut ids = Ids::default();
+        for id in [3, 64, 3, 200] {
+            ids.insert(id);
+        }
+        assert_eq!((ids.to_vec(), ids.len), (vec![3, 64, 200], 3));
+    }
 
     #[test]
     fn missing_ids_come_as_ranges() {

@@ -82,7 +82,7 @@ impl Notifier {
         let count: u64 = monitors
             .iter()
             .filter(|m| !answers || m.topic == Topic::Localization)
-            .map(|m| m.snapshot().received)
+            .map(|m| m.read(|t| t.received))
             .sum();
         if let Some(every) = self.ping_every {
             let due = self.last_ping.is_none_or(|t| t.elapsed() >= every);

@@ -263,6 +263,12 @@ impl Plan {
         out
     }
 
+    /// The sequence rule the graph entry declared (the graphs a run should have), if any.
+    pub fn sequence_rule(&self) -> Option<gcnloc_shared::dataflow::SequenceRule> {
+        self.writer(Topic::Graph)
+            .and_then(|w| self.nodes[w].ports.sequences)
+    }
+
     /// The entry that writes `topic` (one that declares it for every input before one that
     /// only may write it).
     pub fn writer(&self, topic: Topic) -> Option<usize> {

@@ -24,6 +24,128 @@ pub struct Summary {
     pub degraded: Vec<String>,
     pub services: Vec<ServiceSummary>,
     pub topics: Vec<TopicSummary>,
+    /// A summary written while the run goes on (`--summary-every`): counts since the start,
+    /// a message lost only once a later one of its topic arrived; `outcome` is the run's so
+    /// far.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub running: bool,
+    /// Seconds since every entry was ready.
+    pub elapsed_s: f64,
+    /// The same counts over the last minute (or since the start, when shorter).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub last_minute: Option<Window>,
+}
+
+/// What a run did over a span of time (the last minute): per topic.
+#[derive(Debug, Clone, Serialize)]
+pub struct Window {
+    pub seconds: f64,
+    pub topics: Vec<WindowTopic>,
+    /// Restarts of any service in it.
+    pub restarts: u64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct WindowTopic {
+    pub topic: String,
+    pub received: u64,
+    pub lost: u64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub latency_ms_p50: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub latency_ms_p99: Option<f64>,
+    /// Localizations: "I don't know"s, and the share of the scored answers given that were
+    /// right.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub abstained: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub precision_answered: Option<f64>,
+}
+
+/// The counts of a run at some instant, to take the last minute's from.
+#[derive(Debug, Clone)]
+struct Point {
+    at: std::time::Instant,
+    /// (received, lost, abstained, answered scored, answered right) per topic.
+    topics: Vec<(String, [u64; 5])>,
+    restarts: u64,
+}
+
+/// The run's counts as they were, a minute back at most ([`Window`]).
+#[derive(Debug, Default)]
+pub(crate) struct History {
+    points: std::collections::VecDeque<Point>,
+}
+
+impl History {
+    /// The last minute of `s` (and of the monitors' latencies), keeping `s`'s counts.
+    pub(crate) fn window(&mut self, s: &Summary, monitors: &[crate::monitor::Monitor]) -> Window {
+        let now = std::time::Instant::now();
+        let point = Point {
+            at: now,
+            topics: s
+                .topics
+                .iter()
+                .map(|t| {
+                    (
+                        t.topic.clone(),
+                        [
+                            t.received,
+                            t.lost,
+                            t.abstained.unwrap_or(0),
+                            t.answered.0,
+                            t.answered.1,
+                        ],
+                    )
+                })
+                .collect(),
+            restarts: s.services.iter().map(|v| u64::from(v.restarts)).sum(),
+        };
+        // The oldest point kept is the newest one at least a minute old.
+        while self.points.len() > 1
+            && now.duration_since(self.points[1].at) >= crate::monitor::RECENT
+        {
+            self.points.pop_front();
+        }
+        let base = self.points.front().cloned();
+        self.points.push_back(point.clone());
+        let then = |topic: &str| {
+            base.as_ref()
+                .and_then(|b| b.topics.iter().find(|(t, _)| t == topic))
+                .map_or([0; 5], |(_, c)| *c)
+        };
+        let topics = point
+            .topics
+            .iter()
+            .map(|(topic, now_counts)| {
+                let was = then(topic);
+                let d = |i: usize| now_counts[i].saturating_sub(was[i]);
+                let latency = monitors
+                    .iter()
+                    .find(|m| m.topic.name() == *topic)
+                    .map(|m| m.read(|t| t.latency.clone()));
+                let localization = *topic == Topic::Localization.name();
+                WindowTopic {
+                    topic: topic.clone(),
+                    received: d(0),
+                    lost: d(1),
+                    latency_ms_p50: latency.as_ref().and_then(|l| l.last_minute_ms(0.5)),
+                    latency_ms_p99: latency.as_ref().and_then(|l| l.last_minute_ms(0.99)),
+                    abstained: localization.then(|| d(2)),
+                    precision_answered: (d(3) > 0).then(|| d(4) as f64 / d(3) as f64),
+                }
+            })
+            .collect();
+        Window {
+            seconds: base
+                .as_ref()
+                .map_or(0.0, |b| now.duration_since(b.at).as_secs_f64()),
+            topics,
+            restarts: point
+                .restarts
+                .saturating_sub(base.map_or(0, |b| b.restarts)),
+        }
+    }
 }
 
 impl Summary {
@@ -84,6 +206,14 @@ pub struct TopicSummary {
     pub abstained: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub precision_answered: Option<f64>,
+    /// Arrival − capture stamp of its messages since the start, ms (within 2 %).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub latency_ms_p50: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub latency_ms_p99: Option<f64>,
+    /// (scored answers given, right ones), for the last minute's precision.
+    #[serde(skip)]
+    pub answered: (u64, u64),
 }
 
 fn is_zero(n: &u64) -> bool {
@@ -151,6 +281,9 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
                 abstained: (m.topic == Topic::Localization).then_some(t.abstained),
                 precision_answered: (t.answered_scored > 0)
                     .then(|| t.answered_correct as f64 / t.answered_scored as f64),
+                latency_ms_p50: t.latency.since_start_ms(0.5),
+                latency_ms_p99: t.latency.since_start_ms(0.99),
+                answered: (t.answered_scored, t.answered_correct),
             })
         })
         .collect();
@@ -225,7 +358,54 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
         degraded,
         services,
         topics,
+        running: false,
+        elapsed_s: 0.0,
+        last_minute: None,
     }
+}
+
+/// One line of what the run did, for a log (journald) while it goes on: the topics' counts
+/// since the start and over the last minute, the answers' latency, the restarts.
+pub(crate) fn log_line(s: &Summary) -> String {
+    let Some(w) = &s.last_minute else {
+        return String::new();
+    };
+    let topics: Vec<String> = s
+        .topics
+        .iter()
+        .zip(&w.topics)
+        .map(|(t, m)| {
+            let latency = match (m.latency_ms_p50, m.latency_ms_p99) {
+                (Some(a), Some(b)) => format!(", latency p50 {a:.1} ms p99 {b:.1} ms"),
+                _ => String::new(),
+            };
+            format!(
+                "{} {} ({} lost; last {:.0} s: {}, {} lost{latency})",
+                t.topic, t.received, t.lost, w.seconds, m.received, m.lost
+            )
+        })
+        .collect();
+    let restarts: u32 = s.services.iter().map(|v| v.restarts).sum();
+    format!(
+        "gcnloc run: {:.0} s, {}: {}; restarts {restarts}",
+        s.elapsed_s,
+        match s.outcome {
+            Outcome::Exact => "exact so far",
+            _ if s.degraded.is_empty() => "so far",
+            _ => "degraded",
+        },
+        topics.join("; ")
+    )
+}
+
+/// Writes `s` to `path` as JSON in one step (a new file renamed over the old): a reader
+/// never sees half of it.
+pub(crate) fn write_json(path: &std::path::Path, s: &Summary) -> std::io::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let text = serde_json::to_string_pretty(s).unwrap_or_default();
+    std::fs::write(&tmp, text)?;
+    std::fs::rename(&tmp, path)
 }
 
 pub(crate) fn print_summary(s: &Summary) {
