@@ -1267,3 +1267,102 @@ fn frames_from_a_process_that_is_not_the_declared_writer_are_refused_and_counted
     }
     assert_no_shm_left(&ns);
 }
+
+/// Issue 38, point 3: a host that dies for good is noticed. Host A (source, bridge out) is
+/// SIGKILLed with its whole process group mid-run, as a power cut would, over the shipped
+/// QUIC + mutual TLS link (no connection reset tells host B): host B's bridge in says within
+/// the link lease that host A's bridge out went, and after `--peer-timeout` (5 s here) ends
+/// without its end of stream; host B's run ends degraded (exit 3), naming the far host, well
+/// within 40 s of the cut. With `--peer-lost wait` it says it waits instead, and takes host
+/// A's frames again once a new host A runs.
+#[test]
+fn a_host_that_dies_for_good_is_noticed_and_named_by_the_other() {
+    use std::os::unix::process::CommandExt as _;
+    for policy in ["fail", "wait"] {
+        let (na, nb, pa, pb) = two_hosts(&format!("pl{policy}"), 2000, 40, Link::Quic);
+        let text_b = std::fs::read_to_string(&pb).unwrap().replace(
+            "\"--connect\"",
+            &format!("\"--peer-lost\", \"{policy}\", \"--peer-timeout\", \"5\", \"--connect\""),
+        );
+        std::fs::write(&pb, text_b).unwrap();
+        let host_a = |pa: &Path| {
+            Proc::spawn(
+                Command::new(bin("gcnloc"))
+                    .arg("run")
+                    .arg(pa)
+                    .process_group(0),
+            )
+        };
+        let watch = StatsWatch::open(&nb);
+        let host_b = launch(&pb, &[]);
+        let a = host_a(&pa);
+        watch.wait_for("host B's canny at frame 40", Duration::from_secs(60), |m| {
+            m.service_name() == "canny" && m.processed >= 40
+        });
+        // SAFETY: kill(2) of the test's own host A's process group.
+        assert_eq!(
+            unsafe { libc::kill(-(a.pid() as libc::pid_t), libc::SIGKILL) },
+            0
+        );
+        let _ = a.finish(Duration::from_secs(30));
+        let cut = Instant::now();
+        if policy == "fail" {
+            drop(watch);
+            let out_b = host_b.finish(Duration::from_secs(60));
+            let said = out_text(&out_b);
+            assert!(cut.elapsed() < Duration::from_secs(40), "{said}");
+            assert_eq!(out_b.status.code(), Some(3), "{said}");
+            assert!(said.contains("went away"), "{said}");
+            assert!(
+                said.contains("gcnloc-bridge in: the far host (bridge out gcnloc/bridge/out/")
+                    && said.contains("gone since"),
+                "{said}"
+            );
+            let s = launch_summary(&pb);
+            assert!(
+                array(&s, "degraded")
+                    .iter()
+                    .any(|d| d.as_str().unwrap_or("").contains("bridge-in#0 gave up: ")),
+                "{s}"
+            );
+        } else {
+            // Gone for longer than the time-out: still waiting, and saying so.
+            std::thread::sleep(Duration::from_secs(10));
+            let before = watch.wait_for("host B's canny", Duration::from_secs(5), |m| {
+                m.service_name() == "canny"
+            });
+            // Host A again (its source from its first frame).
+            let _ = Command::new(bin("gcnloc"))
+                .args(["run", "--clean", na.as_str()])
+                .output();
+            let a = host_a(&pa);
+            watch.wait_for(
+                "host B's canny on host A's frames again",
+                Duration::from_secs(60),
+                |m| m.service_name() == "canny" && m.processed >= before.processed + 20,
+            );
+            drop(watch);
+            // SAFETY: as above.
+            assert_eq!(
+                unsafe { libc::kill(-(a.pid() as libc::pid_t), libc::SIGKILL) },
+                0
+            );
+            let _ = a.finish(Duration::from_secs(30));
+            let out_b = host_b.terminate(Duration::from_secs(60));
+            let said = out_text(&out_b);
+            assert!(
+                said.contains("gone since") && said.contains("waiting for it"),
+                "{said}"
+            );
+            assert!(
+                said.contains("gcnloc-bridge in: a bridge out on gcnloc/** is back"),
+                "{said}"
+            );
+        }
+        let _ = Command::new(bin("gcnloc"))
+            .args(["run", "--clean", na.as_str()])
+            .output();
+        assert_no_shm_left(&na);
+        assert_no_shm_left(&nb);
+    }
+}

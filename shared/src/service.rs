@@ -170,6 +170,11 @@ impl std::fmt::Display for Failure {
 
 /// Runs a service's `run` and maps its result to an exit code ([`Failure::exit_code`]); the
 /// error is printed as `<binary>: <message>`, with what to do about it when that is known.
+/// The exit code of a source whose input went away for good before its end (a bridge in
+/// whose far host is gone, `--peer-lost fail`): the launcher does not restart it, and counts
+/// the run degraded, naming why (its last line).
+pub const EXIT_INPUT_LOST: u8 = 3;
+
 pub fn exit_with(binary: &str, result: Result<(), Failure>) -> ExitCode {
     crate::nodes::release_service_namespace();
     match result {

@@ -22,6 +22,22 @@ pub struct InArgs {
     /// Topics to publish, comma separated (default: every topic that arrives).
     #[arg(long)]
     pub topics: Option<String>,
+    /// What to do when the far host's bridge out has been gone --peer-timeout seconds (its
+    /// host lost power, was killed, or its link broke; noticed within the link lease, 3 s):
+    /// `fail` ends this run without its end of stream (the launcher's table names the far
+    /// host and the run is degraded, exit 3), `wait` waits for it, saying so once a minute.
+    #[arg(long, value_enum, default_value_t = PeerLost::Fail)]
+    pub peer_lost: PeerLost,
+    /// Seconds the far host's bridge out may be gone before --peer-lost applies.
+    #[arg(long, default_value_t = 30.0)]
+    pub peer_timeout: f64,
+}
+
+/// What a bridge in does when its far side is gone for good ([`InArgs::peer_lost`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PeerLost {
+    Fail,
+    Wait,
 }
 
 /// The outputs of a `bridge in`: one publisher per topic and producer lane (instance i of a
@@ -160,8 +176,24 @@ impl Incoming {
     }
 }
 
-pub fn run(a: &InArgs) -> Result<(), Failure> {
+/// How a bridge in ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ended {
+    /// The far side's end of stream came (or a stop was asked).
+    Finished,
+    /// The far host went away for good (`--peer-lost fail`): exit
+    /// [`gcnloc_shared::service::EXIT_INPUT_LOST`].
+    PeerLost,
+}
+
+pub fn run(a: &InArgs) -> Result<Ended, Failure> {
     a.service.check()?;
+    if !(a.peer_timeout.is_finite() && a.peer_timeout >= 0.0) {
+        return Err(Failure::bad_input(format!(
+            "--peer-timeout must be a number of seconds, not {}",
+            a.peer_timeout
+        )));
+    }
     let wanted = topics_option(a.topics.as_deref())?;
     let mut ports = dataflow::relay_in(
         wanted.as_deref().unwrap_or(MESSAGE_TOPICS),
@@ -174,7 +206,7 @@ pub fn run(a: &InArgs) -> Result<(), Failure> {
         p.policy = a.service.output_policy();
     }
     if a.service.declared(&ports) {
-        return Ok(());
+        return Ok(Ended::Finished);
     }
     let session = open_session(&a.link)?;
     let mut rt = ServiceRuntime::start("bridge-in", a.service.instance, &a.service.namespace)?;
@@ -229,11 +261,17 @@ pub fn run(a: &InArgs) -> Result<(), Failure> {
             .map_err(zenoh_failure("put"))
     };
     let mut far = FarSide::watch(&session, &a.link.key)?;
+    let peer_timeout = Duration::from_secs_f64(a.peer_timeout);
+    let mut peer_lost = false;
     let finished = loop {
         if !rt.keep_running() {
             break false;
         }
         far.look()?;
+        if far.given_up(a.peer_lost, peer_timeout) {
+            peer_lost = true;
+            break false;
+        }
         match subscriber
             .recv_timeout(Duration::from_millis(50))
             .map_err(zenoh_failure("receive"))?
@@ -269,7 +307,10 @@ pub fn run(a: &InArgs) -> Result<(), Failure> {
     }
     drop((subscriber, queryable, acks));
     close_session(session);
-    Ok(())
+    Ok(match peer_lost {
+        true => Ended::PeerLost,
+        false => Ended::Finished,
+    })
 }
 
 /// The bridges out there, by their liveliness tokens ([`bridge_out_token`]): one's going
@@ -282,6 +323,12 @@ struct FarSide {
     key: String,
     /// Whether one was there once (the first is not "back").
     seen: bool,
+    /// Since when none has been there (from the start, or since the last went), and the
+    /// token of the last one, ns since the epoch.
+    gone_since: (Instant, u64),
+    last: Option<String>,
+    /// When the wait was last said.
+    said: Option<Instant>,
 }
 
 impl FarSide {
@@ -298,6 +345,9 @@ impl FarSide {
             there: Vec::new(),
             key: key.to_string(),
             seen: false,
+            gone_since: (Instant::now(), gcnloc_shared::time::now_ns()),
+            last: None,
+            said: None,
         })
     }
 
@@ -324,6 +374,11 @@ impl FarSide {
                 }
                 zenoh::sample::SampleKind::Delete => {
                     self.there.retain(|t| *t != token);
+                    if self.there.is_empty() {
+                        self.gone_since = (Instant::now(), gcnloc_shared::time::now_ns());
+                        self.said = None;
+                    }
+                    self.last = Some(token.clone());
                     eprintln!(
                         "gcnloc-bridge in: the bridge out {token} went away (its session \
                          closed, or its link was silent for {LINK_LEASE_MS} ms){}",
@@ -336,6 +391,50 @@ impl FarSide {
             }
         }
         Ok(())
+    }
+
+    /// Whether the run ends for want of its far side: once none has been there for
+    /// `timeout` after one was (`fail`), said once; while waiting, it says so once a
+    /// minute — from the start, too, before any bridge out came.
+    fn given_up(&mut self, policy: PeerLost, timeout: Duration) -> bool {
+        if !self.there.is_empty() {
+            return false;
+        }
+        let (since, since_ns) = self.gone_since;
+        let gone = since.elapsed();
+        let far = match &self.last {
+            Some(token) => format!("the far host (bridge out {token})"),
+            None => format!("no bridge out on {}/** yet", self.key),
+        };
+        if self.seen && policy == PeerLost::Fail && gone >= timeout {
+            eprintln!(
+                "gcnloc-bridge in: {far} gone since {} ({:.0} s): ending without its end of \
+                 stream (--peer-lost fail; --peer-lost wait waits for it)",
+                gcnloc_shared::time::utc(since_ns),
+                gone.as_secs_f64()
+            );
+            return true;
+        }
+        let first = self.said.is_none() && gone >= Duration::from_secs(5);
+        if first
+            || self
+                .said
+                .is_some_and(|t| t.elapsed() >= Duration::from_secs(60))
+        {
+            match self.seen {
+                true => eprintln!(
+                    "gcnloc-bridge in: {far} gone since {} ({:.0} s); waiting for it",
+                    gcnloc_shared::time::utc(since_ns),
+                    gone.as_secs_f64()
+                ),
+                false => eprintln!(
+                    "gcnloc-bridge in: {far} ({:.0} s since start); waiting for one",
+                    gone.as_secs_f64()
+                ),
+            }
+            self.said = Some(Instant::now());
+        }
+        false
     }
 }
 

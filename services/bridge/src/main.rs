@@ -30,8 +30,13 @@ fn main() -> ExitCode {
     // RUST_LOG asks for more (RUST_LOG=zenoh=debug).
     zenoh::init_log_from_env_or("error");
     let result = match &cli.mode {
-        Mode::Out(a) => out::run(a),
+        Mode::Out(a) => out::run(a).map(|()| inbound::Ended::Finished),
         Mode::In(a) => inbound::run(a),
     };
-    exit_with("gcnloc-bridge", result)
+    let lost = matches!(result, Ok(inbound::Ended::PeerLost));
+    let code = exit_with("gcnloc-bridge", result.map(|_| ()));
+    match lost {
+        true => ExitCode::from(gcnloc_shared::service::EXIT_INPUT_LOST),
+        false => code,
+    }
 }

@@ -1086,6 +1086,24 @@ impl Ctx<'_> {
                 inst.phase = Phase::Finished;
                 continue;
             }
+            // A source whose input went away for good (a bridge in whose far host is gone)
+            // ended before its input's end: not restarted, the run degraded for it.
+            if inst.kind.is_source
+                && status.code() == Some(i32::from(gcnloc_shared::service::EXIT_INPUT_LOST))
+            {
+                let why = inst
+                    .log_lines()
+                    .last()
+                    .cloned()
+                    .unwrap_or_else(|| "(no message)".into());
+                self.console.line(&format!(
+                    "gcnloc run: {} ended before its input's end: {why}",
+                    inst.label
+                ));
+                inst.gave_up = Some(why);
+                inst.phase = Phase::Finished;
+                continue;
+            }
             if status.code() == Some(EXIT_BAD_INPUT) {
                 let lines = inst.log_lines();
                 // An observer (it writes nothing the pipeline reads: a recorder, a viewer, a
