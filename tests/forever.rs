@@ -313,3 +313,106 @@ fn a_run_that_never_ends_reports_while_it_runs() {
     );
     assert_no_shm_left(&ns);
 }
+
+/// Whether this process may set SCHED_FIFO at `priority` (CAP_SYS_NICE, or RLIMIT_RTPRIO).
+fn may_run_real_time(priority: u64) -> bool {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let caps = status
+        .lines()
+        .find_map(|l| l.strip_prefix("CapEff:"))
+        .and_then(|h| u64::from_str_radix(h.trim(), 16).ok())
+        .unwrap_or(0);
+    let mut r = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit(2) writes the struct it is given.
+    unsafe { libc::getrlimit(libc::RLIMIT_RTPRIO, &mut r) };
+    caps & (1 << 23) != 0 || r.rlim_cur >= priority
+}
+
+/// Point 4: an entry with `cpus`, `priority` and `lock_memory` runs with that affinity, that
+/// policy and its memory locked (read back from /proc and sched_getscheduler); a priority the
+/// user may not give (CAP_SYS_NICE dropped with util-linux's `setpriv`, RLIMIT_RTPRIO 0) and
+/// a CPU the machine does not have are refused before anything starts, exit 2, naming the
+/// limit.
+#[test]
+fn an_entry_runs_on_its_cpus_at_its_priority_and_what_may_not_be_is_refused() {
+    let ns = unique_namespace("ysched");
+    let dir = temp_dir("ysched");
+    let p = paced(&ns, &dir, 20, &["--end", "120"]);
+    let text = std::fs::read_to_string(&p).unwrap().replace(
+        "name = \"canny\"\n",
+        "name = \"canny\"\ncpus = [0]\npriority = 10\nlock_memory = true\n",
+    );
+    std::fs::write(&p, &text).unwrap();
+    if may_run_real_time(10) {
+        let watch = StatsWatch::open(&ns);
+        let launcher = launch(&p, &[]);
+        let canny = watch
+            .wait_for("canny", Duration::from_secs(60), |m| {
+                m.service_name() == "canny" && m.processed > 0
+            })
+            .pid;
+        let status = std::fs::read_to_string(format!("/proc/{canny}/status")).unwrap();
+        let field = |name: &str| {
+            status
+                .lines()
+                .find_map(|l| l.strip_prefix(&format!("{name}:")))
+                .unwrap_or_else(|| panic!("no {name} in {status}"))
+                .trim()
+                .to_string()
+        };
+        assert_eq!(field("Cpus_allowed_list"), "0", "{status}");
+        let locked: u64 = field("VmLck")
+            .trim_end_matches(" kB")
+            .trim()
+            .parse()
+            .unwrap();
+        assert!(locked > 0, "{status}");
+        let pid = canny as libc::pid_t;
+        // SAFETY: sched_getscheduler(2) and sched_getparam(2) read a live process's policy.
+        let (policy, priority) = unsafe {
+            let mut param: libc::sched_param = std::mem::zeroed();
+            libc::sched_getparam(pid, &mut param);
+            (libc::sched_getscheduler(pid), param.sched_priority)
+        };
+        assert_eq!((policy, priority), (libc::SCHED_FIFO, 10));
+        drop(watch);
+        let out = launcher.finish(Duration::from_secs(60));
+        assert_eq!(out.status.code(), Some(0), "{}", out_text(&out));
+    }
+    // Without CAP_SYS_NICE and with RLIMIT_RTPRIO 0: refused, naming the limit.
+    let out = std::process::Command::new("setpriv")
+        .args([
+            "--inh-caps=-sys_nice",
+            "--bounding-set=-sys_nice",
+            "prlimit",
+            "--rtprio=0",
+        ])
+        .arg(bin("gcnloc"))
+        .arg("run")
+        .arg(&p)
+        .output()
+        .unwrap();
+    let said = out_text(&out);
+    assert_eq!(out.status.code(), Some(2), "{said}");
+    assert!(
+        said.contains("priority = 10") && said.contains("RLIMIT_RTPRIO"),
+        "{said}"
+    );
+    // A CPU this machine does not have, in `pipeline check` as in `run`.
+    std::fs::write(&p, text.replace("cpus = [0]", "cpus = [4096]")).unwrap();
+    let out = std::process::Command::new(bin("gcnloc"))
+        .args(["pipeline", "check"])
+        .arg(&p)
+        .output()
+        .unwrap();
+    let said = out_text(&out);
+    assert_eq!(out.status.code(), Some(2), "{said}");
+    assert!(
+        said.contains("cpus = [4096]: this machine has CPUs 0 to"),
+        "{said}"
+    );
+    assert_no_shm_left(&ns);
+}

@@ -102,11 +102,28 @@ pub struct ServiceRuntime {
     own_skipped: u64,
 }
 
+/// Set to `1` by the launcher for an entry with `lock_memory = true`: the service locks its
+/// memory in RAM (`mlockall`, current and future pages) as it starts.
+pub const LOCK_MEMORY_ENV: &str = "GCNLOC_LOCK_MEMORY";
+
 impl ServiceRuntime {
     /// Installs the signal handler, creates the node `<service>-<instance>` (cleaning up dead
     /// nodes of the pipeline) and the stats publisher.
     pub fn start(service: &str, instance: u32, ns: &Namespace) -> Result<Self, TransportError> {
         install_signal_handler();
+        if std::env::var_os(LOCK_MEMORY_ENV).is_some_and(|v| v == "1") {
+            // SAFETY: mlockall(2) has no memory-safety preconditions.
+            if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+                return Err(TransportError::Node {
+                    node: format!("{service}-{instance}"),
+                    reason: format!(
+                        "lock_memory: mlockall failed ({}): RLIMIT_MEMLOCK too small, no \
+                         CAP_IPC_LOCK",
+                        std::io::Error::last_os_error()
+                    ),
+                });
+            }
+        }
         crate::nodes::set_service_namespace(ns);
         let node = create_node(&format!("{service}-{instance}"), ns)?;
         let stats = stats_factory(&node, ns)?

@@ -16,6 +16,7 @@ pub mod monitor;
 mod notify;
 pub mod pipeline;
 pub mod plan;
+pub mod sched;
 mod settings;
 mod summary;
 
@@ -734,6 +735,15 @@ impl Ctx<'_> {
         }
         cmd.current_dir(&self.pipeline.workdir)
             .env(gcnloc_shared::writers::ENV, &self.writers_file)
+            // Its memory locked by the program itself (a lock does not survive exec).
+            .env(
+                sched::LOCK_MEMORY_ENV,
+                if self.pipeline.services[inst.node].sched.lock_memory {
+                    "1"
+                } else {
+                    ""
+                },
+            )
             // systemd's notifications are the launcher's to send, for the whole pipeline.
             .env_remove("NOTIFY_SOCKET")
             .env_remove("WATCHDOG_USEC")
@@ -744,9 +754,11 @@ impl Ctx<'_> {
         // SAFETY: prctl is async-signal-safe; it makes the child stop if the launcher dies, so
         // no service outlives a killed launcher.
         unsafe {
-            cmd.pre_exec(|| {
+            // Its entry's CPUs and real-time priority (crate::sched): they survive exec.
+            let sched = self.pipeline.services[inst.node].sched.clone();
+            cmd.pre_exec(move || {
                 libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-                Ok(())
+                sched.apply_in_child()
             });
         }
         let mut child = cmd.spawn().map_err(|source| RunError::Spawn {

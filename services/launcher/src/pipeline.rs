@@ -22,6 +22,12 @@
 //! name = "logger"               # an observer: inputs only, a port as a table
 //! command = ["python3", "log.py"]
 //! inputs = [{ topic = "localization", policy = "lossy", required = false }]
+//!
+//! [[service]]
+//! name = "teacher"
+//! cpus = [1]                    # optional: the CPUs its processes may run on
+//! priority = 50                 # optional: SCHED_FIFO at 50 (1–99), if this user may
+//! lock_memory = true            # optional: its memory locked in RAM (crate::sched)
 //! ```
 //!
 //! gcnloc's services declare their own ports (`--ports`); an outside program declares its
@@ -203,6 +209,12 @@ struct ServiceEntry {
     inputs: Vec<PortEntry>,
     #[serde(default)]
     outputs: Vec<PortEntry>,
+    /// How its processes are scheduled ([`crate::sched`]).
+    #[serde(default)]
+    cpus: Vec<usize>,
+    priority: Option<i32>,
+    #[serde(default)]
+    lock_memory: bool,
 }
 
 /// An outside program's port: a topic name, or a table of the fields of a declared port
@@ -237,6 +249,8 @@ pub struct ServiceSpec {
     /// An outside program's ports, as its entry declares them (gcnloc's services declare
     /// theirs with `--ports`).
     pub declared: Option<Ports>,
+    /// How its processes are scheduled (`cpus`, `priority`, `lock_memory`).
+    pub sched: crate::sched::Sched,
 }
 
 /// A parsed, checked pipeline file.
@@ -285,6 +299,7 @@ impl Pipeline {
             args: vec!["--out".into(), out.display().to_string()],
             instances: 1,
             declared: None,
+            sched: Default::default(),
         });
         Ok(())
     }
@@ -359,11 +374,20 @@ impl Pipeline {
                     n + 1
                 )));
             }
+            let sched = crate::sched::Sched {
+                cpus: entry.cpus,
+                priority: entry.priority,
+                lock_memory: entry.lock_memory,
+            };
+            sched
+                .check()
+                .map_err(|e| invalid(format!("service {:?}: {e}", entry.name)))?;
             services.push(ServiceSpec {
                 kind,
                 args: entry.args,
                 instances: entry.instances,
                 declared,
+                sched,
             });
         }
         check_process_count(&services).map_err(&invalid)?;
