@@ -241,6 +241,13 @@ impl Instance {
             .unwrap_or_default()
     }
 
+    /// The last line it wrote, or "(no message)": why it stopped, as it said it.
+    fn last_line(&self) -> String {
+        self.log_lines()
+            .pop()
+            .unwrap_or_else(|| "(no message)".into())
+    }
+
     fn log_tail(&self) -> String {
         let log = self.log_lines();
         if log.is_empty() {
@@ -733,17 +740,12 @@ impl Ctx<'_> {
             }
             _ => {}
         }
+        // Its memory locked by the program itself (a lock does not survive exec).
+        if self.pipeline.services[inst.node].sched.lock_memory {
+            cmd.env(gcnloc_shared::runtime::LOCK_MEMORY_ENV, "1");
+        }
         cmd.current_dir(&self.pipeline.workdir)
             .env(gcnloc_shared::writers::ENV, &self.writers_file)
-            // Its memory locked by the program itself (a lock does not survive exec).
-            .env(
-                sched::LOCK_MEMORY_ENV,
-                if self.pipeline.services[inst.node].sched.lock_memory {
-                    "1"
-                } else {
-                    ""
-                },
-            )
             // systemd's notifications are the launcher's to send, for the whole pipeline.
             .env_remove("NOTIFY_SOCKET")
             .env_remove("WATCHDOG_USEC")
@@ -1103,11 +1105,7 @@ impl Ctx<'_> {
             if inst.kind.is_source
                 && status.code() == Some(i32::from(gcnloc_shared::service::EXIT_INPUT_LOST))
             {
-                let why = inst
-                    .log_lines()
-                    .last()
-                    .cloned()
-                    .unwrap_or_else(|| "(no message)".into());
+                let why = inst.last_line();
                 self.console.line(&format!(
                     "gcnloc run: {} ended before its input's end: {why}",
                     inst.label
@@ -1126,10 +1124,7 @@ impl Ctx<'_> {
                 let observer = writes_nothing
                     && (matches!(inst.kind.name, "record" | "view") || inst.kind.is_outside());
                 if observer && matches!(inst.phase, Phase::Ready) {
-                    let why = lines
-                        .last()
-                        .cloned()
-                        .unwrap_or_else(|| "(no message)".into());
+                    let why = inst.last_line();
                     self.console.line(&format!(
                         "gcnloc run: {} gave up (exit 2), not restarted; the run goes on: {why}",
                         inst.label

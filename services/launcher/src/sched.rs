@@ -7,13 +7,11 @@
 //! user may not set (RLIMIT_RTPRIO without CAP_SYS_NICE), memory it may not lock
 //! (RLIMIT_MEMLOCK without CAP_IPC_LOCK), each named. Affinity and policy are set in the
 //! child before it runs the program (they survive exec); the lock is the program's own to
-//! take (it does not survive exec): the launcher names it in [`LOCK_MEMORY_ENV`] and the
-//! service's runtime locks before its first frame.
+//! take (it does not survive exec): the launcher sets
+//! [`gcnloc_shared::runtime::LOCK_MEMORY_ENV`] and the service's runtime locks before its
+//! first frame.
 
 use serde::Serialize;
-
-/// The environment variable that asks a service to lock its memory (set to `1`).
-pub const LOCK_MEMORY_ENV: &str = gcnloc_shared::runtime::LOCK_MEMORY_ENV;
 
 /// An entry's scheduling settings.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]

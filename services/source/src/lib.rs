@@ -14,7 +14,7 @@ pub mod camera;
 pub mod truth;
 
 use gcnloc_shared::geo::LatLon;
-use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
+use gcnloc_shared::messages::FrameHeader;
 use std::time::{Duration, Instant};
 
 /// What the source knows of one frame it publishes, beside its pixels.
@@ -40,15 +40,8 @@ impl FrameFacts {
             longitude: self.position.map_or(f64::NAN, |p| p.longitude),
             odometry_m: self.odometry_m,
             class_id: self.class_id,
-            width,
-            height,
-            pixel_format: PixelFormat::Rgb8 as u32,
-            attribute: Attribute::Rgb as u32,
             id_stride: 1,
-            producer_id: 0,
-            feature: 0,
-            publisher_pid: 0,
-            flags: 0,
+            ..FrameHeader::rgb_frame(width, height)
         }
     }
 }
