@@ -36,15 +36,20 @@ fn placed_folder(
     position: impl Fn(usize) -> (String, String),
 ) -> String {
     let folder = dir.join(season);
-    std::fs::create_dir_all(&folder).unwrap();
+    std::fs::create_dir_all(&folder)
+        .unwrap_or_else(|e| panic!("cannot make {}: {e}", folder.display()));
     let mut csv = String::from("name,latitude,longitude\n");
     for (i, f) in season_files(season).iter().take(frames).enumerate() {
-        let name = f.file_name().unwrap().to_str().unwrap();
-        std::fs::copy(f, folder.join(name)).unwrap();
+        let name = f
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_else(|| panic!("{}: not a UTF-8 file name", f.display()));
+        std::fs::copy(f, folder.join(name))
+            .unwrap_or_else(|e| panic!("cannot copy {}: {e}", f.display()));
         let (lat, lon) = position(i);
         csv += &format!("{name},{lat},{lon}\n");
     }
-    std::fs::write(folder.join("poses.csv"), csv).unwrap();
+    write_text(folder.join("poses.csv"), csv);
     format!("folder:{},poses.csv", folder.display())
 }
 

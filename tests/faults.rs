@@ -1280,11 +1280,11 @@ fn a_host_that_dies_for_good_is_noticed_and_named_by_the_other() {
     use std::os::unix::process::CommandExt as _;
     for policy in ["fail", "wait"] {
         let (na, nb, pa, pb) = two_hosts(&format!("pl{policy}"), 2000, 40, Link::Quic);
-        let text_b = std::fs::read_to_string(&pb).unwrap().replace(
+        let text_b = read_text(&pb).replace(
             "\"--connect\"",
             &format!("\"--peer-lost\", \"{policy}\", \"--peer-timeout\", \"5\", \"--connect\""),
         );
-        std::fs::write(&pb, text_b).unwrap();
+        write_text(&pb, text_b);
         let host_a = |pa: &Path| {
             Proc::spawn(
                 Command::new(bin("gcnloc"))

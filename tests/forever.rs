@@ -6,31 +6,14 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-/// A canny pipeline of the bundled summer frames at `rate` frames/s, the source lossless
-/// (`--backpressure block`), with `extra` source arguments (`--loop`, `--end N`), written to
-/// `dir/p.toml`.
+/// `dir/p.toml`: canny and the bundled summer frames at `rate` frames/s, the source lossless
+/// (`--backpressure block`), with `extra` source arguments (`--loop`, `--end N`).
 fn paced(ns: &gcnloc_shared::topics::Namespace, dir: &Path, rate: u32, extra: &[&str]) -> PathBuf {
-    let summer = format!("nordland:{}", nordland("summer").display());
-    let mut args = vec![
-        "--dataset".to_string(),
-        summer,
-        "--rate".into(),
-        rate.to_string(),
-        "--backpressure".into(),
-        "block".into(),
-    ];
-    args.extend(extra.iter().map(|s| s.to_string()));
-    let args: Vec<String> = args.iter().map(|a| format!("{a:?}")).collect();
+    let rate = rate.to_string();
+    let mut args = vec!["--rate", rate.as_str(), "--backpressure", "block"];
+    args.extend(extra);
     let p = dir.join("p.toml");
-    std::fs::write(
-        &p,
-        format!(
-            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [{}]\n",
-            ns.as_str(),
-            args.join(", ")
-        ),
-    )
-    .unwrap();
+    canny_on_summer(&p, ns, &args);
     p
 }
 
@@ -102,10 +85,11 @@ fn systemd_hears_ready_then_watchdog_while_answers_come_and_stopping() {
     let ns = unique_namespace("ynotify");
     let dir = temp_dir("ynotify");
     let socket_path = dir.join("notify.sock");
-    let socket = UnixDatagram::bind(&socket_path).unwrap();
+    let socket = UnixDatagram::bind(&socket_path)
+        .unwrap_or_else(|e| panic!("cannot bind {}: {e}", socket_path.display()));
     socket
         .set_read_timeout(Some(Duration::from_millis(100)))
-        .unwrap();
+        .unwrap_or_else(|e| panic!("{}: {e}", socket_path.display()));
     // (message, when) as they arrive, read on a thread of their own.
     let heard: Arc<Mutex<Vec<(String, Instant)>>> = Arc::default();
     let reader = {
@@ -127,7 +111,7 @@ fn systemd_hears_ready_then_watchdog_while_answers_come_and_stopping() {
     };
     let p = dir.join("p.toml");
     let services = &live.services;
-    std::fs::write(
+    write_text(
         &p,
         format!(
             "namespace = {:?}\n{services}[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {:?}, \"--loop\", \"--rate\", \"20\", \"--backpressure\", \"block\"]\n",
@@ -135,8 +119,7 @@ fn systemd_hears_ready_then_watchdog_while_answers_come_and_stopping() {
             live.winter,
             live.summer
         ),
-    )
-    .unwrap();
+    );
     let watch = StatsWatch::open(&ns);
     let launcher = Proc::spawn(
         std::process::Command::new(bin("gcnloc"))
@@ -209,7 +192,7 @@ fn systemd_hears_ready_then_watchdog_while_answers_come_and_stopping() {
 /// install both under the names the unit uses.
 #[test]
 fn the_shipped_unit_runs_the_shipped_robot_pipeline() {
-    let unit = std::fs::read_to_string(repo().join("deploy/gcnloc.service")).unwrap();
+    let unit = read_text(repo().join("deploy/gcnloc.service"));
     let setting = |key: &str| {
         unit.lines()
             .find_map(|l| l.strip_prefix(&format!("{key}=")))
@@ -227,7 +210,7 @@ fn the_shipped_unit_runs_the_shipped_robot_pipeline() {
         ["/usr/local/bin/gcnloc", "run", "/etc/gcnloc/robot.toml"],
         "{exec}"
     );
-    let docs = std::fs::read_to_string(repo().join("docs/deployment.md")).unwrap();
+    let docs = read_text(repo().join("docs/deployment.md"));
     for installed in [
         "/etc/gcnloc/robot.toml",
         "/etc/systemd/system/gcnloc.service",
@@ -239,12 +222,11 @@ fn the_shipped_unit_runs_the_shipped_robot_pipeline() {
         );
     }
     let live = live_run();
-    let robot = std::fs::read_to_string(repo().join("deploy/robot.toml"))
-        .unwrap()
+    let robot = read_text(repo().join("deploy/robot.toml"))
         .replace("/var/lib/gcnloc/map.gcnloc", live.map.to_str().unwrap());
     let dir = temp_dir("yunit");
     let p = dir.join("robot.toml");
-    std::fs::write(&p, robot).unwrap();
+    write_text(&p, robot);
     let out = gcnloc(&["pipeline", "check", p.to_str().unwrap()]);
     assert!(out.status.success(), "{}", out_text(&out));
 }
@@ -316,7 +298,7 @@ fn a_run_that_never_ends_reports_while_it_runs() {
 
 /// Whether this process may set SCHED_FIFO at `priority` (CAP_SYS_NICE, or RLIMIT_RTPRIO).
 fn may_run_real_time(priority: u64) -> bool {
-    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let status = read_text("/proc/self/status");
     let caps = status
         .lines()
         .find_map(|l| l.strip_prefix("CapEff:"))
@@ -341,11 +323,11 @@ fn an_entry_runs_on_its_cpus_at_its_priority_and_what_may_not_be_is_refused() {
     let ns = unique_namespace("ysched");
     let dir = temp_dir("ysched");
     let p = paced(&ns, &dir, 20, &["--end", "120"]);
-    let text = std::fs::read_to_string(&p).unwrap().replace(
+    let text = read_text(&p).replace(
         "name = \"canny\"\n",
         "name = \"canny\"\ncpus = [0]\npriority = 10\nlock_memory = true\n",
     );
-    std::fs::write(&p, &text).unwrap();
+    write_text(&p, &text);
     if may_run_real_time(10) {
         let watch = StatsWatch::open(&ns);
         let launcher = launch(&p, &[]);
@@ -354,7 +336,7 @@ fn an_entry_runs_on_its_cpus_at_its_priority_and_what_may_not_be_is_refused() {
                 m.service_name() == "canny" && m.processed > 0
             })
             .pid;
-        let status = std::fs::read_to_string(format!("/proc/{canny}/status")).unwrap();
+        let status = read_text(format!("/proc/{canny}/status"));
         let field = |name: &str| {
             status
                 .lines()
@@ -364,11 +346,12 @@ fn an_entry_runs_on_its_cpus_at_its_priority_and_what_may_not_be_is_refused() {
                 .to_string()
         };
         assert_eq!(field("Cpus_allowed_list"), "0", "{status}");
-        let locked: u64 = field("VmLck")
+        let locked = field("VmLck");
+        let locked: u64 = locked
             .trim_end_matches(" kB")
             .trim()
             .parse()
-            .unwrap();
+            .unwrap_or_else(|e| panic!("VmLck {locked:?} of process {canny}: {e}"));
         assert!(locked > 0, "{status}");
         let pid = canny as libc::pid_t;
         // SAFETY: sched_getscheduler(2) and sched_getparam(2) read a live process's policy.
@@ -383,18 +366,18 @@ fn an_entry_runs_on_its_cpus_at_its_priority_and_what_may_not_be_is_refused() {
         assert_eq!(out.status.code(), Some(0), "{}", out_text(&out));
     }
     // Without CAP_SYS_NICE and with RLIMIT_RTPRIO 0: refused, naming the limit.
-    let out = std::process::Command::new("setpriv")
-        .args([
-            "--inh-caps=-sys_nice",
-            "--bounding-set=-sys_nice",
-            "prlimit",
-            "--rtprio=0",
-        ])
-        .arg(bin("gcnloc"))
-        .arg("run")
-        .arg(&p)
-        .output()
-        .unwrap();
+    let out = output_of(
+        std::process::Command::new("setpriv")
+            .args([
+                "--inh-caps=-sys_nice",
+                "--bounding-set=-sys_nice",
+                "prlimit",
+                "--rtprio=0",
+            ])
+            .arg(bin("gcnloc"))
+            .arg("run")
+            .arg(&p),
+    );
     let said = out_text(&out);
     assert_eq!(out.status.code(), Some(2), "{said}");
     assert!(
@@ -402,12 +385,12 @@ fn an_entry_runs_on_its_cpus_at_its_priority_and_what_may_not_be_is_refused() {
         "{said}"
     );
     // A CPU this machine does not have, in `pipeline check` as in `run`.
-    std::fs::write(&p, text.replace("cpus = [0]", "cpus = [4096]")).unwrap();
-    let out = std::process::Command::new(bin("gcnloc"))
-        .args(["pipeline", "check"])
-        .arg(&p)
-        .output()
-        .unwrap();
+    write_text(&p, text.replace("cpus = [0]", "cpus = [4096]"));
+    let out = output_of(
+        std::process::Command::new(bin("gcnloc"))
+            .args(["pipeline", "check"])
+            .arg(&p),
+    );
     let said = out_text(&out);
     assert_eq!(out.status.code(), Some(2), "{said}");
     assert!(

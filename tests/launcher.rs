@@ -642,12 +642,7 @@ fn services_against_a_replayed_recording_answer_as_the_live_run() {
     let again = dir.join("again.mcap");
     let (v, _) = run_pipeline(
         &dir,
-        &format!(
-            "namespace = {:?}\n{}[[service]]\nname = \"replay\"\nargs = [{:?}, \"--topics\", \"frame/rgb,frame/canny\"]\n",
-            ns.as_str(),
-            live.services,
-            live.recording.to_str().unwrap()
-        ),
+        &live.replaying(&ns, &live.recording),
         &["--record", again.to_str().unwrap()],
     );
     for v in [&live.summary, &v] {

@@ -38,6 +38,44 @@ pub fn gcnloc(args: &[&str]) -> Output {
     out
 }
 
+/// Runs `cmd` to its end and returns its output, or a failure naming the program that could
+/// not be started.
+pub fn output_of(cmd: &mut Command) -> Output {
+    cmd.output()
+        .unwrap_or_else(|e| panic!("cannot run {:?}: {e}", cmd.get_program()))
+}
+
+/// The text of a file (a test's own, the repository's, /proc's), or a failure naming it.
+pub fn read_text(path: impl AsRef<Path>) -> String {
+    let path = path.as_ref();
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
+}
+
+/// Writes a test's file, or fails naming it.
+pub fn write_text(path: impl AsRef<Path>, text: impl AsRef<[u8]>) {
+    let path = path.as_ref();
+    std::fs::write(path, text).unwrap_or_else(|e| panic!("cannot write {}: {e}", path.display()));
+}
+
+/// Writes at `path` a pipeline of namespace `ns`: canny, and a source of the bundled summer
+/// frames with `source_args` beside the dataset (`--rate`, `--end`, `--loop`, …).
+pub fn canny_on_summer(path: &Path, ns: &Namespace, source_args: &[&str]) {
+    let summer = format!("nordland:{}", nordland("summer").display());
+    let args: Vec<String> = ["--dataset", summer.as_str()]
+        .iter()
+        .chain(source_args)
+        .map(|a| format!("{a:?}"))
+        .collect();
+    write_text(
+        path,
+        format!(
+            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [{}]\n",
+            ns.as_str(),
+            args.join(", ")
+        ),
+    );
+}
+
 /// The repository root.
 pub fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -504,6 +542,19 @@ pub struct LiveRun {
     pub read: serde_json::Value,
 }
 
+impl LiveRun {
+    /// A pipeline of namespace `ns`: the live run's teacher, graph and student against a
+    /// `replay` of `recording`'s frame/rgb and frame/canny.
+    pub fn replaying(&self, ns: &Namespace, recording: &Path) -> String {
+        format!(
+            "namespace = {:?}\n{}[[service]]\nname = \"replay\"\nargs = [{:?}, \"--topics\", \"frame/rgb,frame/canny\"]\n",
+            ns.as_str(),
+            self.services,
+            recording.display().to_string()
+        )
+    }
+}
+
 pub fn live_run() -> &'static LiveRun {
     static RUN: std::sync::OnceLock<LiveRun> = std::sync::OnceLock::new();
     RUN.get_or_init(|| {
@@ -532,7 +583,7 @@ pub fn live_run() -> &'static LiveRun {
         );
         assert_eq!(summary["outcome"], "exact", "{summary}");
         let read = read_mcap(&recording);
-        let answers = read["localizations"].as_array().unwrap();
+        let answers = array(&read, "localizations");
         assert!(!answers.is_empty(), "{read}");
         assert_eq!(
             summary_row(&summary, "topics", "topic", "localization")["received"],

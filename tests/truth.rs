@@ -7,23 +7,35 @@
 
 use gcnloc_tests::*;
 use serde_json::Value;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
 /// Runs tests/python/`script` in the suite's venv with `args`; its stdout as JSON when it
 /// printed any.
 fn python(script: &str, args: &[&str]) -> Value {
-    let out = Command::new(venv_python())
-        .arg(repo().join("tests/python").join(script))
-        .args(args)
-        .output()
-        .unwrap();
+    let out = output_of(
+        Command::new(venv_python())
+            .arg(repo().join("tests/python").join(script))
+            .args(args),
+    );
     assert!(out.status.success(), "{script}: {}", text(&out.stderr));
     if out.stdout.is_empty() {
         return Value::Null;
     }
     parse_json(script, &out.stdout)
+}
+
+/// `dir/p.toml`: the live run's teacher, graph and student beside canny and a source of
+/// `source_args`.
+fn localizer_file(
+    dir: &Path,
+    ns: &gcnloc_shared::topics::Namespace,
+    source_args: &[&str],
+) -> PathBuf {
+    let p = dir.join("p.toml");
+    write_text(&p, localizer(ns, source_args));
+    p
 }
 
 /// The live run's teacher, graph and student beside canny and a source of `source_args`.
@@ -59,24 +71,20 @@ fn frames_of_a_publisher_gone_before_they_are_read_are_refused_and_counted() {
     let live = live_run();
     let ns = unique_namespace("xgone");
     let dir = temp_dir("xgone");
-    let p = dir.join("p.toml");
-    std::fs::write(
-        &p,
-        localizer(
-            &ns,
-            &[
-                "--dataset",
-                &live.winter,
-                "--map",
-                &live.summer,
-                "--rate",
-                "10",
-                "--backpressure",
-                "block",
-            ],
-        ),
-    )
-    .unwrap();
+    let p = localizer_file(
+        &dir,
+        &ns,
+        &[
+            "--dataset",
+            &live.winter,
+            "--map",
+            &live.summer,
+            "--rate",
+            "10",
+            "--backpressure",
+            "block",
+        ],
+    );
     let rec = dir.join("run.mcap");
     let watch = StatsWatch::open(&ns);
     let launcher = launch(&p, &["--record", rec.to_str().unwrap()]);
@@ -148,12 +156,7 @@ fn a_far_future_frame_id_in_a_replayed_recording_is_skipped_and_counted() {
     let again = dir.join("again.mcap");
     let (s, err) = run_pipeline(
         &dir,
-        &format!(
-            "namespace = {:?}\n{}[[service]]\nname = \"replay\"\nargs = [{:?}, \"--topics\", \"frame/rgb,frame/canny\"]\n",
-            ns.as_str(),
-            live.services,
-            bad.to_str().unwrap()
-        ),
+        &live.replaying(&ns, &bad),
         &["--record", again.to_str().unwrap()],
     );
     assert!(
@@ -190,15 +193,11 @@ fn a_looping_source_localizes_on_every_pass() {
     let one_pass = answers(&live.read);
     let ns = unique_namespace("xloop");
     let dir = temp_dir("xloop");
-    let p = dir.join("p.toml");
-    std::fs::write(
-        &p,
-        localizer(
-            &ns,
-            &["--dataset", &live.winter, "--map", &live.summer, "--loop"],
-        ),
-    )
-    .unwrap();
+    let p = localizer_file(
+        &dir,
+        &ns,
+        &["--dataset", &live.winter, "--map", &live.summer, "--loop"],
+    );
     let rec = dir.join("run.mcap");
     let watch = StatsWatch::open(&ns);
     let launcher = launch(&p, &["--record", rec.to_str().unwrap()]);
@@ -236,16 +235,8 @@ fn a_looping_source_localizes_on_every_pass() {
 fn a_viewer_and_a_recorder_joining_a_paced_run_cost_it_nothing() {
     let ns = unique_namespace("xjoin");
     let dir = temp_dir("xjoin");
-    let summer = format!("nordland:{}", nordland("summer").display());
     let p = dir.join("p.toml");
-    std::fs::write(
-        &p,
-        format!(
-            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {summer:?}, \"--rate\", \"20\", \"--end\", \"200\"]\n",
-            ns.as_str()
-        ),
-    )
-    .unwrap();
+    canny_on_summer(&p, &ns, &["--rate", "20", "--end", "200"]);
     let watch = StatsWatch::open(&ns);
     let launcher = launch(&p, &[]);
     watch.wait_for("5 s of frames", Duration::from_secs(60), |m| {
@@ -318,13 +309,12 @@ fn a_bridge_with_bad_credentials_is_refused_at_start_naming_the_file() {
     let expired = certs.join("expired.pem");
     let csr = certs.join("expired.csr");
     let ext = certs.join("expired.ext");
-    std::fs::write(
+    write_text(
         &ext,
         "basicConstraints=critical,CA:FALSE\nkeyUsage=critical,digitalSignature\nextendedKeyUsage=serverAuth,clientAuth\nsubjectAltName=DNS:localhost,IP:127.0.0.1\n",
-    )
-    .unwrap();
+    );
     let openssl = |args: &[&std::ffi::OsStr]| {
-        let out = Command::new("openssl").args(args).output().unwrap();
+        let out = output_of(Command::new("openssl").args(args));
         assert!(
             out.status.success(),
             "openssl {args:?}: {}",
@@ -426,11 +416,11 @@ fn shm_modes(ns: &gcnloc_shared::topics::Namespace) -> Vec<(String, String)> {
     if files.is_empty() {
         return Vec::new();
     }
-    let out = Command::new("stat")
-        .args(["-c", "%a %n"])
-        .args(files.iter().map(|f| format!("/dev/shm/{f}")))
-        .output()
-        .unwrap();
+    let out = output_of(
+        Command::new("stat")
+            .args(["-c", "%a %n"])
+            .args(files.iter().map(|f| format!("/dev/shm/{f}"))),
+    );
     text(&out.stdout)
         .lines()
         .filter_map(|l| l.split_once(' '))
@@ -442,15 +432,7 @@ fn shm_modes(ns: &gcnloc_shared::topics::Namespace) -> Vec<(String, String)> {
 /// canny has processed 20 frames.
 fn paced_run_in_its_own_group(ns: &gcnloc_shared::topics::Namespace, p: &Path) -> Proc {
     use std::os::unix::process::CommandExt as _;
-    let summer = format!("nordland:{}", nordland("summer").display());
-    std::fs::write(
-        p,
-        format!(
-            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {summer:?}, \"--rate\", \"20\", \"--end\", \"400\"]\n",
-            ns.as_str()
-        ),
-    )
-    .unwrap();
+    canny_on_summer(p, ns, &["--rate", "20", "--end", "400"]);
     let watch = StatsWatch::open(ns);
     let launcher = Proc::spawn(
         Command::new(bin("gcnloc"))
@@ -473,12 +455,7 @@ fn shared_memory_files_are_the_users_only_and_none_outlives_a_killed_pipeline() 
     let ns = unique_namespace("xshm");
     let dir = temp_dir("xshm");
     let p = dir.join("p.toml");
-    let clean = || {
-        Command::new(bin("gcnloc"))
-            .args(["run", "--clean", ns.as_str()])
-            .output()
-            .unwrap()
-    };
+    let clean = || output_of(Command::new(bin("gcnloc")).args(["run", "--clean", ns.as_str()]));
     for next in ["--clean", "the next run"] {
         let launcher = paced_run_in_its_own_group(&ns, &p);
         let modes = shm_modes(&ns);
@@ -511,14 +488,8 @@ fn shared_memory_files_are_the_users_only_and_none_outlives_a_killed_pipeline() 
             assert!(out.status.success(), "{}", text(&out.stderr));
             assert!(text(&out.stderr).contains("left by killed processes removed"));
         } else {
-            let (s, _) = run_pipeline(
-                &dir,
-                &std::fs::read_to_string(&p).unwrap().replace(
-                    "\"--rate\", \"20\", \"--end\", \"400\"",
-                    "\"--end\", \"20\"",
-                ),
-                &[],
-            );
+            canny_on_summer(&p, &ns, &["--end", "20"]);
+            let (s, _) = run_pipeline(&dir, &read_text(&p), &[]);
             assert_eq!(s["outcome"], "exact", "{s}");
         }
         assert_eq!(
@@ -547,7 +518,7 @@ fn a_graph_service_that_stops_producing_while_frames_flow_is_a_loss() {
         .collect::<Vec<_>>()
         .join("[[service]]");
     let p = dir.join("p.toml");
-    std::fs::write(&p, &toml).unwrap();
+    write_text(&p, &toml);
     let out = launch(&p, &[]).finish(Duration::from_secs(120));
     let all = out_text(&out);
     assert_eq!(out.status.code(), Some(3), "{toml}\n{all}");
