@@ -894,6 +894,8 @@ pub struct FrameInput {
     /// Frames refused: from a process that is not the topic's declared writer, or with an
     /// id the stream cannot have ([`FrameInput::plausible`]).
     refused: u64,
+    /// How many publishers the topic had at the last look.
+    publishers_seen: usize,
     /// Whether frames of a publisher gone before it was looked up were refused (said once).
     unknown_refused: bool,
     /// How far the stream's ids can move.
@@ -997,6 +999,7 @@ impl FrameInput {
             writers: crate::writers::Writers::from_env(),
             admitted: Vec::new(),
             refused: 0,
+            publishers_seen: 0,
             unknown_refused: false,
             reach: IdReach::default(),
             far_ahead_from: Vec::new(),
@@ -1064,8 +1067,12 @@ impl FrameInput {
         if self.writers.is_none() {
             return true;
         }
-        if !self.admitted.iter().any(|(o, _, _)| *o == origin) {
-            // Frames of a publisher that appeared since the last look: look now.
+        // Frames of a publisher that appeared since the last look, or of one refused more
+        // than a second ago (a writer the launcher had just restarted): look now.
+        let judged = |&(o, ok, at): &(UniquePublisherId, bool, Instant)| {
+            o == origin && (ok || at.elapsed() < Duration::from_secs(1))
+        };
+        if !self.admitted.iter().any(judged) {
             self.look_up_publishers();
         }
         match self.admitted.iter().find(|(o, _, _)| *o == origin) {
@@ -1108,7 +1115,17 @@ impl FrameInput {
     /// Moves every sample waiting in the transport into the local queue (as far as the borrow
     /// limit allows), counting gaps in frame ids.
     fn drain(&mut self) -> Result<(), TransportError> {
-        self.look_up_publishers();
+        // The publishers are looked up when their number changed (one came or went), not
+        // on every frame; a publisher that replaced another between two drains is looked
+        // up at its first frame ([`FrameInput::admits`]).
+        if self.writers.is_some() {
+            use iceoryx2::service::port_factory::PortFactory as _;
+            let n = self.ports.dynamic_config().number_of_publishers();
+            if n != self.publishers_seen {
+                self.publishers_seen = n;
+                self.look_up_publishers();
+            }
+        }
         while self.pending.len() < self.max_pending {
             match self.subscriber.receive() {
                 Ok(Some(s)) => {
