@@ -4,7 +4,7 @@
 //! (README: 0 exact, 1 failure, 2 bad input, 3 degraded, 130/143 signals). One test per case
 //! of issue 12.
 
-use gcnloc_shared::messages::{FrameHeader, StatsMessage};
+use gcnloc_shared::messages::{FrameHeader, ServiceState, StatsMessage};
 use gcnloc_shared::topics::{Namespace, Topic};
 use gcnloc_tests::*;
 use serde_json::Value;
@@ -1365,4 +1365,98 @@ fn a_host_that_dies_for_good_is_noticed_and_named_by_the_other() {
         assert_no_shm_left(&na);
         assert_no_shm_left(&nb);
     }
+}
+
+/// Issue 38, point 3: host A stopped by SIGINT at frame 150 of 500 is not a host A that
+/// finished. Its bridge out's end of stream says how its source ended (its last reports on
+/// `stats`), and host B says at which frame host A's source stopped — the last frame host A's
+/// own table counted — and ends degraded (exit 3) naming it; it used to say "replay finished",
+/// exit 0, counted against the frames that were sent.
+#[test]
+fn a_host_stopped_mid_run_is_told_apart_from_one_that_finished() {
+    let frames = 500;
+    let (na, nb, pa, pb) = two_hosts("hs", frames, 40, Link::Tcp);
+    let watch = StatsWatch::open(&na);
+    let host_b = launch(&pb, &[]);
+    let host_a = launch(&pa, &[]);
+    watch.wait_for(
+        "host A's source at frame 150",
+        Duration::from_secs(60),
+        |m| m.service_name() == "source" && m.published >= 150,
+    );
+    drop(watch);
+    signal(host_a.pid(), libc::SIGINT);
+    let out_a = host_a.finish(Duration::from_secs(60));
+    let out_b = host_b.finish(Duration::from_secs(60));
+    assert_eq!(out_a.status.code(), Some(130), "{}", out_text(&out_a));
+    let said = out_text(&out_b);
+    assert_eq!(out_b.status.code(), Some(3), "{said}");
+    assert!(!said.contains("replay finished"), "{said}");
+    let sent = u(&topic(&launch_summary(&pa), "frame/rgb")["received"]);
+    assert!((150..frames as u64).contains(&sent), "{sent}");
+    let stopped = format!("stopped its source at frame {} of {frames}", sent - 1);
+    assert!(
+        said.contains("the far host (bridge out gcnloc/bridge/out/") && said.contains(&stopped),
+        "{stopped}: {said}"
+    );
+    let s = launch_summary(&pb);
+    assert!(
+        array(&s, "degraded").iter().any(|d| {
+            let d = d.as_str().unwrap_or("");
+            d.contains("bridge-in#0 gave up: ") && d.contains(&stopped)
+        }),
+        "{s}"
+    );
+    // Host B counts against what host A's source published, and took it all.
+    let rgb = topic(&s, "frame/rgb");
+    assert_eq!((u(&rgb["expected"]), u(&rgb["lost"])), (sent, 0), "{rgb}");
+    assert_no_shm_left(&na);
+    assert_no_shm_left(&nb);
+}
+
+/// Issue 38, point 3: host A started 30 s before host B. Its bridge out says it waits for a
+/// bridge in (its reports say `waiting`), so the source it holds back is waiting too, not
+/// stalled: nothing of host A is killed or restarted, every frame is forwarded once host B
+/// joins, and both runs are exact. Host A's source and canny used to be killed as stalled
+/// after 10 s, 3 frames lost, exit 3.
+#[test]
+fn a_host_started_first_waits_for_the_other_and_nothing_is_killed() {
+    let frames = 100;
+    let (na, nb, pa, pb) = two_hosts("hw", frames, 40, Link::Tcp);
+    let watch = StatsWatch::open(&na);
+    let host_a = launch(&pa, &[]);
+    let waiting = watch.wait_for(
+        "host A's bridge out waiting",
+        Duration::from_secs(60),
+        |m| m.service_name() == "bridge-out" && m.state() == Some(ServiceState::Waiting),
+    );
+    drop(watch);
+    std::thread::sleep(Duration::from_secs(30));
+    let host_b = launch(&pb, &[]);
+    let out_a = host_a.finish(Duration::from_secs(120));
+    let out_b = host_b.finish(Duration::from_secs(120));
+    for out in [&out_a, &out_b] {
+        assert_eq!(out.status.code(), Some(0), "{}", out_text(out));
+    }
+    no_stalls_nor_floods(&[&out_a, &out_b]);
+    let said = out_text(&out_a);
+    assert_eq!(said.matches("waiting for a bridge in").count(), 1, "{said}");
+    let (sa, sb) = (launch_summary(&pa), launch_summary(&pb));
+    for name in ["source", "bridge-out"] {
+        assert_eq!(u(&service(&sa, name)["restarts"]), 0, "{sa}");
+    }
+    // The bridge out that waited forwarded them all: the same process from the start.
+    assert!(!said.contains("killing"), "{said}");
+    let pids = &service(&sa, "bridge-out")["pids"];
+    assert_eq!(pids, &serde_json::json!([waiting.pid]), "{sa}");
+    assert_eq!(sa["outcome"], "exact", "{sa}");
+    assert_eq!(sb["outcome"], "exact", "{sb}");
+    let rgb = topic(&sb, "frame/rgb");
+    assert_eq!(
+        (u(&rgb["received"]), u(&rgb["lost"])),
+        (frames as u64, 0),
+        "{rgb}"
+    );
+    assert_no_shm_left(&na);
+    assert_no_shm_left(&nb);
 }

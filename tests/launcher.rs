@@ -585,7 +585,9 @@ fn a_recorder_out_of_room_gives_up_and_the_run_goes_on_degraded() {
     let dir = temp_dir("full-recorder");
     let ns = unique_namespace("fullrec");
     let file = dir.join("run.mcap");
-    let limit: u64 = 64 * 1024;
+    // Room for its shared-memory segments (the stats publisher's is 105 KiB), not for the
+    // recording (~1 MB).
+    let limit: u64 = 256 * 1024;
     let recorder = format!(
         "[[service]]\nname = \"small-disk-recorder\"\ncommand = [\"prlimit\", \"--fsize={limit}\", {:?}, \"record\", \"--out\", {:?}]\ninputs = [\"frame/rgb\", \"frame/canny\"]\n",
         bin("gcnloc").to_str().unwrap(),

@@ -429,6 +429,9 @@ pub enum ServiceState {
     Finished = 2,
     /// Stopping on request (SIGINT/SIGTERM).
     Stopping = 3,
+    /// Up, but held back by a peer that is not there yet or not taking (a bridge out whose
+    /// far host has not joined): the services that write to it wait, they are not stalled.
+    Waiting = 4,
 }
 
 impl ServiceState {
@@ -437,6 +440,7 @@ impl ServiceState {
             ServiceState::Ready => "ready",
             ServiceState::Finished => "finished",
             ServiceState::Stopping => "stopping",
+            ServiceState::Waiting => "waiting",
         }
     }
 
@@ -445,6 +449,7 @@ impl ServiceState {
             1 => Some(Self::Ready),
             2 => Some(Self::Finished),
             3 => Some(Self::Stopping),
+            4 => Some(Self::Waiting),
             _ => None,
         }
     }

@@ -304,6 +304,7 @@ pub fn protocol() -> Protocol {
             ServiceState::Ready,
             ServiceState::Finished,
             ServiceState::Stopping,
+            ServiceState::Waiting,
         ]
         .map(|s| (s as u32, s.name()))
         .to_vec(),

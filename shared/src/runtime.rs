@@ -100,6 +100,8 @@ pub struct ServiceRuntime {
     /// Inputs this service itself found unusable (its inputs add the foreign frames they
     /// refused).
     own_skipped: u64,
+    /// Held back by a peer ([`ServiceRuntime::set_waiting`]).
+    waiting: bool,
 }
 
 /// Set to `1` by the launcher for an entry with `lock_memory = true`: the service locks its
@@ -151,6 +153,7 @@ impl ServiceRuntime {
             window_processed: 0,
             own_dropped: 0,
             own_skipped: 0,
+            waiting: false,
         })
     }
 
@@ -250,10 +253,22 @@ impl ServiceRuntime {
         self.report(ServiceState::Ready, &[])
     }
 
+    /// Whether the service is held back by a peer that is not there or takes nothing (a
+    /// bridge out whose far host has not joined): its reports say `Waiting` instead of
+    /// `Ready` from the next one on, and the launcher does not call the services that write
+    /// to it stalled.
+    pub fn set_waiting(&mut self, waiting: bool) {
+        self.waiting = waiting;
+    }
+
     /// Publishes the stats message if a period has passed since the last one.
     pub fn tick(&mut self, inputs: &[&FrameInput]) -> Result<(), TransportError> {
         if self.window_start.elapsed() >= STATS_PERIOD {
-            self.report(ServiceState::Ready, inputs)?;
+            let state = match self.waiting {
+                true => ServiceState::Waiting,
+                false => ServiceState::Ready,
+            };
+            self.report(state, inputs)?;
         }
         Ok(())
     }

@@ -175,8 +175,9 @@ pub const FRAME_LIMITS: TopicLimits = TopicLimits {
 pub const STATS_LIMITS: TopicLimits = TopicLimits {
     // One publisher per service process.
     max_publishers: 64,
-    // The launcher and a monitoring tool or two.
-    max_subscribers: 4,
+    // The launcher, a bridge out or two (how their host's source ended) and a monitoring
+    // tool or two.
+    max_subscribers: 8,
     max_nodes: 72,
     // The launcher polls ten times a second; 64 services report once a second.
     subscriber_buffer: 64,

@@ -78,6 +78,13 @@ impl Writers {
         self.check(topic, pid)
     }
 
+    /// The declared writers of `topic` as the launcher's file has them now (read again: a
+    /// writer restarted since).
+    pub fn now(&mut self, topic: &str) -> &[u32] {
+        self.reload();
+        self.of(topic)
+    }
+
     /// The declared writers of `topic` (for the message that refuses another).
     pub fn of(&self, topic: &str) -> &[u32] {
         self.pids.get(topic).map_or(&[], Vec::as_slice)

@@ -26,8 +26,9 @@ SPARSE_IDS = 1
 # FrameHeader.class_id when the place is unknown or not in the map.
 NO_CLASS = 0xFFFFFFFF
 # StatsMessage.state values.
-READY, FINISHED, STOPPING = 1, 2, 3
-STATE_NAMES = {READY: "ready", FINISHED: "finished", STOPPING: "stopping"}
+READY, FINISHED, STOPPING, WAITING = 1, 2, 3, 4
+STATE_NAMES = {READY: "ready", FINISHED: "finished", STOPPING: "stopping",
+               WAITING: "waiting"}
 # StatsMessage.last_frame_id when nothing was processed yet.
 NO_FRAME = 0xFFFFFFFFFFFFFFFF
 # The exit code for bad input (the launcher does not restart a program that exits with it).

@@ -133,15 +133,36 @@ impl Incoming {
 
     /// The far side's end: what it sent against what arrived. Frames of the far source that
     /// never arrived are counted dropped (the launcher then expects them and counts them
-    /// lost). Answers with what arrived.
-    fn end(&self, rt: &mut ServiceRuntime, query: &zenoh::query::Query) -> Result<(), Failure> {
+    /// lost). Answers with what arrived; says (and returns) why the far host's source ended
+    /// before its input's end, when it did.
+    fn end(
+        &self,
+        rt: &mut ServiceRuntime,
+        query: &zenoh::query::Query,
+    ) -> Result<Option<String>, Failure> {
         let sent = query
             .payload()
             .ok_or_else(|| "no payload".to_string())
             .and_then(|p| serde_json::from_slice::<Value>(&p.to_bytes()).map_err(|e| e.to_string()))
             .and_then(|v| Tally::from_json(&v));
+        let mut stopped = None;
         match sent {
             Ok(sent) => {
+                stopped = sent.source.filter(|s| !s.finished).map(|s| {
+                    let far = sent.bridge_out.as_deref().unwrap_or("?");
+                    let of = match s.total {
+                        0 => String::new(),
+                        total => format!(" of {total}"),
+                    };
+                    format!(
+                        "the far host (bridge out {far}) stopped its source at frame {}{of}, \
+                         before the end of its input (stopped there by SIGINT or SIGTERM): \
+                         this host's input ends with it",
+                        // Its newest frame: the source's last report may be older than
+                        // the last frame it sent.
+                        s.frames.max(sent.frames.unwrap_or(0)).saturating_sub(1)
+                    )
+                });
                 let missing = sent.missing_from(&self.received);
                 match missing.is_empty() {
                     true => eprintln!(
@@ -172,7 +193,8 @@ impl Incoming {
                 self.received.to_json().to_string(),
             )
             .wait()
-            .map_err(zenoh_failure("reply"))
+            .map_err(zenoh_failure("reply"))?;
+        Ok(stopped)
     }
 }
 
@@ -181,9 +203,10 @@ impl Incoming {
 pub enum Ended {
     /// The far side's end of stream came (or a stop was asked).
     Finished,
-    /// The far host went away for good (`--peer-lost fail`): exit
-    /// [`gcnloc_shared::service::EXIT_INPUT_LOST`].
-    PeerLost,
+    /// The far host went away for good (`--peer-lost fail`), or its source was stopped
+    /// before the end of its input (its end of stream says so): exit
+    /// [`gcnloc_shared::service::EXIT_INPUT_LOST`], the reason its last line.
+    InputLost,
 }
 
 pub fn run(a: &InArgs) -> Result<Ended, Failure> {
@@ -262,7 +285,7 @@ pub fn run(a: &InArgs) -> Result<Ended, Failure> {
     };
     let mut far = FarSide::watch(&session, &a.link.key)?;
     let peer_timeout = Duration::from_secs_f64(a.peer_timeout);
-    let mut peer_lost = false;
+    let (mut peer_lost, mut far_stopped) = (false, None);
     let finished = loop {
         if !rt.keep_running() {
             break false;
@@ -292,12 +315,12 @@ pub fn run(a: &InArgs) -> Result<Ended, Failure> {
             while let Some(sample) = subscriber.try_recv().map_err(zenoh_failure("receive"))? {
                 incoming.take(&mut rt, sample)?;
             }
-            incoming.end(&mut rt, &query)?;
+            far_stopped = incoming.end(&mut rt, &query)?;
             break true;
         }
         rt.tick(&[])?;
     };
-    let state = match finished {
+    let state = match finished && far_stopped.is_none() {
         true => ServiceState::Finished,
         false => ServiceState::Stopping,
     };
@@ -307,8 +330,12 @@ pub fn run(a: &InArgs) -> Result<Ended, Failure> {
     }
     drop((subscriber, queryable, acks));
     close_session(session);
-    Ok(match peer_lost {
-        true => Ended::PeerLost,
+    // The reason last: the launcher names it in its table.
+    if let Some(why) = &far_stopped {
+        eprintln!("gcnloc-bridge in: {why}");
+    }
+    Ok(match peer_lost || far_stopped.is_some() {
+        true => Ended::InputLost,
         false => Ended::Finished,
     })
 }

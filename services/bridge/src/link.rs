@@ -386,6 +386,53 @@ pub struct Tally {
     pub messages: BTreeMap<String, u64>,
     /// Frames of the far source: the newest `frame/rgb` id + 1 (when frame/rgb is bridged).
     pub frames: Option<u64>,
+    /// In a bridge out's end of stream: how its host's source ended (`None` from a bridge
+    /// out that does not say, or in the answer).
+    pub source: Option<SourceEnd>,
+    /// In a bridge out's end of stream: its liveliness token ([`bridge_out_token`]), which
+    /// names the far host in what the bridge in says.
+    pub bridge_out: Option<String>,
+}
+
+/// How the source of a bridge out's host ended, by its last reports on `stats` when the
+/// bridge out stopped: a replay that reached its end, or one stopped before it (its host
+/// stopped by SIGINT or SIGTERM, a camera's host stopped) at a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SourceEnd {
+    /// Every source of that host said it finished its input.
+    pub finished: bool,
+    /// Frames its sources had published (the newest id + 1).
+    pub frames: u64,
+    /// Frames its finite replay has (0: unbounded or unknown).
+    pub total: u64,
+}
+
+impl SourceEnd {
+    fn to_json(self) -> Value {
+        json!({
+            "ended": if self.finished { "finished" } else { "stopped" },
+            "frames": self.frames,
+            "total": self.total,
+        })
+    }
+
+    fn from_json(v: &Value) -> Result<Self, String> {
+        let finished = match v["ended"].as_str() {
+            Some("finished") => true,
+            Some("stopped") => false,
+            other => {
+                return Err(format!(
+                    "source.ended: {other:?} is not finished or stopped"
+                ))
+            }
+        };
+        let count = |k: &str| v[k].as_u64().ok_or(format!("source.{k}: not a count"));
+        Ok(Self {
+            finished,
+            frames: count("frames")?,
+            total: count("total")?,
+        })
+    }
 }
 
 impl Tally {
@@ -397,7 +444,14 @@ impl Tally {
     }
 
     pub fn to_json(&self) -> Value {
-        json!({"messages": self.messages, "frames": self.frames})
+        let mut v = json!({"messages": self.messages, "frames": self.frames});
+        if let Some(source) = self.source {
+            v["source"] = source.to_json();
+        }
+        if let Some(token) = &self.bridge_out {
+            v["bridge_out"] = json!(token);
+        }
+        v
     }
 
     pub fn from_json(v: &Value) -> Result<Self, String> {
@@ -410,6 +464,11 @@ impl Tally {
         Ok(Self {
             messages,
             frames: v["frames"].as_u64(),
+            source: match &v["source"] {
+                Value::Null => None,
+                source => Some(SourceEnd::from_json(source)?),
+            },
+            bridge_out: v["bridge_out"].as_str().map(str::to_string),
         })
     }
 
@@ -541,5 +600,28 @@ mod tests {
         assert_eq!(Tally::from_json(&sent.to_json()).unwrap(), sent);
         let e = Tally::from_json(&json!({"messages": {"frame/rgb": "x"}})).unwrap_err();
         assert!(e.contains("frame/rgb: not a count"), "{e}");
+    }
+
+    /// An end of stream says how the far source ended and which bridge out sends it; one
+    /// without (an older bridge out) reads as before, one with a bad `source` is refused.
+    #[test]
+    fn an_end_of_stream_carries_how_the_far_source_ended() {
+        let mut sent = Tally::default();
+        sent.count(Topic::FrameRgb, 150);
+        sent.source = Some(SourceEnd {
+            finished: false,
+            frames: 151,
+            total: 500,
+        });
+        sent.bridge_out = Some(bridge_out_token("gcnloc", 7));
+        let v = sent.to_json();
+        assert_eq!(v["source"]["ended"], "stopped");
+        assert_eq!(v["bridge_out"], "gcnloc/bridge/out/7");
+        assert_eq!(Tally::from_json(&v).unwrap(), sent);
+        let old = Tally::from_json(&json!({"messages": {}, "frames": 3})).unwrap();
+        assert_eq!((old.source, old.bridge_out), (None, None));
+        let e =
+            Tally::from_json(&json!({"messages": {}, "source": {"ended": "gone"}})).unwrap_err();
+        assert!(e.contains("source.ended: Some(\"gone\")"), "{e}");
     }
 }

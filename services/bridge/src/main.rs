@@ -33,7 +33,7 @@ fn main() -> ExitCode {
         Mode::Out(a) => out::run(a).map(|()| inbound::Ended::Finished),
         Mode::In(a) => inbound::run(a),
     };
-    let lost = matches!(result, Ok(inbound::Ended::PeerLost));
+    let lost = matches!(result, Ok(inbound::Ended::InputLost));
     let code = exit_with("gcnloc-bridge", result.map(|_| ()));
     match lost {
         true => ExitCode::from(gcnloc_shared::service::EXIT_INPUT_LOST),

@@ -3,12 +3,14 @@
 
 use crate::link::*;
 use gcnloc_shared::dataflow;
-use gcnloc_shared::messages::ServiceState;
-use gcnloc_shared::runtime::ServiceRuntime;
+use gcnloc_shared::messages::{ServiceState, StatsMessage};
+use gcnloc_shared::runtime::{ServiceRuntime, StatsReader};
 use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
 use gcnloc_shared::topics::{Topic, MESSAGE_TOPICS};
 use gcnloc_shared::transport::FrameInput;
+use gcnloc_shared::writers::Writers;
 use serde_json::Value;
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -64,6 +66,76 @@ impl Acks {
             self.changes.fetch_add(1, Ordering::Relaxed);
         }
         self.next.fetch_max(ack.next, Ordering::Relaxed);
+    }
+}
+
+/// This host's sources, as their reports on `stats` say (under a launcher the declared
+/// writers of `frame/rgb`, outside one the services named `source`): how they ended goes in
+/// the end of stream, so that the far host tells a replay that finished from a host stopped
+/// at a frame.
+struct SourceWatch {
+    stats: StatsReader,
+    writers: Option<Writers>,
+    /// The last report of each source, by service and instance.
+    last: BTreeMap<(String, u32), StatsMessage>,
+    looked: Instant,
+}
+
+impl SourceWatch {
+    fn open(rt: &ServiceRuntime) -> Result<Self, Failure> {
+        Ok(Self {
+            stats: StatsReader::open(rt.node(), rt.namespace())?,
+            writers: Writers::from_env(),
+            last: BTreeMap::new(),
+            looked: Instant::now(),
+        })
+    }
+
+    /// Takes the reports waiting (at most every 100 ms: the reader keeps the newest 64).
+    fn look(&mut self) -> Result<(), Failure> {
+        if self.looked.elapsed() < Duration::from_millis(100) {
+            return Ok(());
+        }
+        self.looked = Instant::now();
+        let reports = self.stats.drain()?;
+        if reports.is_empty() {
+            return Ok(());
+        }
+        let sources = self
+            .writers
+            .as_mut()
+            .map(|w| w.now(Topic::FrameRgb.name().as_str()).to_vec());
+        for m in reports {
+            let source = match &sources {
+                Some(pids) => pids.contains(&m.pid),
+                None => m.service_name() == "source",
+            };
+            if source {
+                self.last
+                    .insert((m.service_name().to_string(), m.instance), m);
+            }
+        }
+        Ok(())
+    }
+
+    /// How the sources ended, as far as their reports said when this bridge out stopped:
+    /// finished only when every one said so (one still running was stopped with its host).
+    fn end(&mut self) -> Result<Option<SourceEnd>, Failure> {
+        self.looked = Instant::now() - Duration::from_secs(1);
+        self.look()?;
+        let last = self.last.values();
+        Ok((!self.last.is_empty()).then(|| SourceEnd {
+            finished: last
+                .clone()
+                .all(|m| m.state() == Some(ServiceState::Finished)),
+            frames: last
+                .clone()
+                .filter(|m| m.last_frame_id != u64::MAX)
+                .map(|m| m.last_frame_id + 1)
+                .max()
+                .unwrap_or(0),
+            total: last.map(|m| m.progress_total).max().unwrap_or(0),
+        }))
     }
 }
 
@@ -150,6 +222,9 @@ impl Window {
             if now != progress.0 {
                 progress = (now, Instant::now());
             }
+            // A far side that takes nothing for a second holds this host back: the writers
+            // here wait for it, they are not stalled.
+            rt.set_waiting(progress.1.elapsed() > Duration::from_secs(1));
             if !self.far_side_still_there(links)? {
                 return Ok(false);
             }
@@ -161,6 +236,7 @@ impl Window {
                 return Ok(false);
             }
         }
+        rt.set_waiting(false);
         Ok(true)
     }
 }
@@ -196,9 +272,10 @@ pub fn run(a: &OutArgs) -> Result<(), Failure> {
         });
     }
     // Says to the bridges in that this one is here, until its session goes.
+    let token = bridge_out_token(&a.link.key, gcnloc_shared::time::now_ns());
     let _token = session
         .liveliness()
-        .declare_token(bridge_out_token(&a.link.key, gcnloc_shared::time::now_ns()))
+        .declare_token(&token)
         .wait()
         .map_err(zenoh_failure("liveliness token"))?;
     let acks = Arc::new(Acks::default());
@@ -222,6 +299,7 @@ pub fn run(a: &OutArgs) -> Result<(), Failure> {
         a.link.key,
         a.window
     );
+    let mut sources = SourceWatch::open(&rt)?;
     rt.ready()?;
     let mut window = Window {
         size: a.window,
@@ -242,10 +320,12 @@ pub fn run(a: &OutArgs) -> Result<(), Failure> {
     let mut draining = false;
     loop {
         draining |= !rt.keep_running();
+        sources.look()?;
         // Nothing goes out before a `bridge in` listens (it would be lost): until then the
         // messages wait here, and blocking publishers hold the pipeline back.
         if !far_side && !draining {
             far_side = far_side_listens(&links[0].publisher)?;
+            rt.set_waiting(!far_side);
             if !far_side {
                 if !said_waiting {
                     eprintln!(
@@ -332,6 +412,8 @@ pub fn run(a: &OutArgs) -> Result<(), Failure> {
         if topics.contains(&Topic::FrameRgb) && a.frames_before > 0 {
             sent.frames = Some(sent.frames.unwrap_or(0).max(a.frames_before));
         }
+        sent.source = sources.end()?;
+        sent.bridge_out = Some(token.clone());
         end_of_stream(&session, a, &sent, &mut rt);
     }
     let refs: Vec<&FrameInput> = links.iter().map(|l| &l.input).collect();

@@ -72,6 +72,9 @@ fn status_line(inst: &Instance, s: &StatsMessage) -> String {
         (Phase::Backoff(_), _) => "restarting".to_string(),
         (Phase::Starting, _) => "starting".to_string(),
         (_, Some(ServiceState::Finished)) | (Phase::Finished, _) => "finished".to_string(),
+        (_, Some(ServiceState::Waiting)) if quiet <= Duration::from_secs(3) => {
+            "waiting for its peer".to_string()
+        }
         // A report is due every second: say how long this one has been silent rather than
         // repeat its last rate.
         _ if quiet > Duration::from_secs(3) => {

@@ -392,9 +392,17 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
         }
     }
     let stopped_by = ctx.ending.map(|_| "SIGTERM");
+    // A source whose input ended before its end (a far host lost or stopped).
+    let input_lost = ctx
+        .instances
+        .iter()
+        .filter(|i| i.kind.is_source && i.gave_up.is_some())
+        .map(|i| i.label.clone())
+        .collect::<Vec<_>>();
     let summary = result.map(|finished| {
         let mut s = ctx.summary_now(&monitors, finished, false);
         s.stopped_by = stopped_by;
+        s.input_lost = input_lost;
         s
     });
     drop(monitors);
@@ -938,6 +946,7 @@ impl Ctx<'_> {
                 },
             )
             .collect();
+        let waits = self.held_by_a_waiting_peer();
         for idx in 0..self.instances.len() {
             // Only a blocking reader can hold it back: a lossy one is skipped when full.
             let producer = self.instances[idx].node;
@@ -953,7 +962,9 @@ impl Ctx<'_> {
             let Some(inc) = inst.incarnations.last_mut() else {
                 continue;
             };
-            if restarting {
+            // A writer held back by a peer that is not there yet (a bridge out whose far
+            // host has not joined, through every blocking reader between) waits.
+            if restarting || waits[idx] {
                 inc.excused = now;
                 continue;
             }
@@ -1019,6 +1030,36 @@ impl Ctx<'_> {
                 OnStall::Report => self.console.line(&what),
             }
         }
+    }
+
+    /// Per instance: whether a blocking reader of its outputs says it waits for a peer
+    /// ([`ServiceState::Waiting`]), or is itself held back by one that does.
+    fn held_by_a_waiting_peer(&self) -> Vec<bool> {
+        let n = self.instances.len();
+        let mut held: Vec<bool> = vec![false; n];
+        let waiting: Vec<bool> = self
+            .instances
+            .iter()
+            .map(|i| i.current().and_then(|s| s.state()) == Some(ServiceState::Waiting))
+            .collect();
+        // Up the chain of blocking readers, one step per pass.
+        for _ in 0..n {
+            let next: Vec<bool> = (0..n)
+                .map(|w| {
+                    (0..n).any(|r| {
+                        (waiting[r] || held[r])
+                            && self
+                                .plan
+                                .holds_back(self.instances[r].node, self.instances[w].node)
+                    })
+                })
+                .collect();
+            if next == held {
+                break;
+            }
+            held = next;
+        }
+        held
     }
 
     /// A blocking reader of one of `node`'s topics that is none of the pipeline's (nor the

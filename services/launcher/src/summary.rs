@@ -19,6 +19,10 @@ pub struct Summary {
     /// run is counted up to there, `finished`), if one did.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stopped_by: Option<&'static str>,
+    /// The sources whose input ended before its end (a bridge in whose far host was lost or
+    /// stopped mid-run): the run is counted up to there, degraded for it.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub input_lost: Vec<String>,
     pub outcome: Outcome,
     /// Why the run is degraded (empty when exact).
     pub degraded: Vec<String>,
@@ -354,6 +358,7 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
         namespace: pipeline.namespace.as_str().to_string(),
         finished,
         stopped_by: None,
+        input_lost: Vec::new(),
         outcome,
         degraded,
         services,
@@ -488,9 +493,13 @@ pub(crate) fn print_summary(s: &Summary) {
             );
         }
     }
-    let ended = match s.stopped_by {
-        Some(signal) => format!("stopped by {signal}, the sources first"),
-        None => "replay finished".into(),
+    let ended = match (s.stopped_by, s.input_lost.as_slice()) {
+        (Some(signal), _) => format!("stopped by {signal}, the sources first"),
+        (None, []) => "replay finished".into(),
+        (None, sources) => format!(
+            "the input of {} ended before its end, counted up to there",
+            sources.join(", ")
+        ),
     };
     match s.outcome {
         Outcome::Exact => {
