@@ -399,3 +399,81 @@ fn an_entry_runs_on_its_cpus_at_its_priority_and_what_may_not_be_is_refused() {
     );
     assert_no_shm_left(&ns);
 }
+
+/// Point 2, the suite's short version of `gcnloc bench soak --minutes 30`: 20 s of the live
+/// pipeline (map and default student from the bundled summer frames, the winter frames looped
+/// at 10 Hz, their own 64x32) stopped by SIGTERM. Every process of the pipeline is sampled at
+/// the three marks, the run ends exact with exit 0, every minute row has poses, and nothing
+/// leaks that must not: each process's open fds and the namespace's /dev/shm are the same at
+/// the end as after the warm-up (memory growth is the bench's to report, not a test's).
+#[test]
+fn a_short_soak_stops_exact_and_its_fds_and_shared_memory_stay_flat() {
+    let dir = temp_dir("soak");
+    let out = gcnloc(&[
+        "bench",
+        "soak",
+        "--minutes",
+        "0.34",
+        "--size",
+        "64x32",
+        "--rate",
+        "10",
+        "--json",
+        "--dir",
+        dir.to_str().unwrap_or_default(),
+    ]);
+    assert!(out.status.success(), "{}", out_text(&out));
+    let v = parse_json("bench soak --json", &out.stdout);
+    assert_eq!(
+        (str_of(&v, "outcome"), v["exit_code"].as_i64()),
+        ("exact", Some(0)),
+        "{v}"
+    );
+    assert_eq!(u64_of(&v, "lost"), 0, "{v}");
+    assert!(
+        u64_of(&v, "frames") >= 150 && u64_of(&v, "poses") > 0,
+        "{v}"
+    );
+    let marks: Vec<f64> = array(&v, "marks_s")
+        .iter()
+        .filter_map(Value::as_f64)
+        .collect();
+    assert!(
+        marks.len() == 3 && marks[0] < marks[1] && marks[1] < marks[2],
+        "{v}"
+    );
+    assert!(marks[2] >= 20.0, "{v}");
+    let processes: Vec<&str> = array(&v, "processes")
+        .iter()
+        .map(|p| str_of(p, "process"))
+        .collect();
+    for p in [
+        "launcher",
+        "source#0",
+        "canny#0",
+        "teacher#0",
+        "graph#0",
+        "gcn#0",
+    ] {
+        assert!(processes.contains(&p), "{p} not sampled: {v}");
+    }
+    for p in array(&v, "processes") {
+        let rss: Vec<u64> = array(p, "rss_kb")
+            .iter()
+            .filter_map(Value::as_u64)
+            .collect();
+        assert!(rss.len() == 3 && rss.iter().all(|&kb| kb > 1000), "{p}");
+        let fds = array(p, "fds");
+        assert_eq!(fds[1], fds[2], "{p}");
+    }
+    assert_eq!(v["fds_flat"], true, "{v}");
+    let shm: Vec<u64> = array(&v, "shm_bytes")
+        .iter()
+        .filter_map(Value::as_u64)
+        .collect();
+    assert!(shm[0] > 0 && shm[1] == shm[2], "{v}");
+    assert_eq!(v["shm_flat"], true, "{v}");
+    let minutes = array(&v, "per_minute");
+    assert!(!minutes.is_empty(), "{v}");
+    assert!(minutes.iter().all(|m| u64_of(m, "poses") > 0), "{v}");
+}

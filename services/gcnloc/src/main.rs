@@ -286,6 +286,11 @@ enum BenchCmd {
     /// The teacher at RobotCar scale on a synthetic map (default 50,000 images): ranking time
     /// per query, the teacher's memory, the bundle's load time, build-map's rate, SeqSLAM.
     Scale(bench::scale::BenchArgs),
+    /// The live pipeline for --minutes on looped frames (default 30 at 1080×800, 30 Hz),
+    /// stopped by SIGTERM: each process's VmRSS and open fds and the namespace's /dev/shm at
+    /// the start, after the first minute and at the end, and per minute poses, top-1,
+    /// latency p50/p99 and lost.
+    Soak(bench::soak::BenchArgs),
 }
 
 /// Keeps large buffers (the student's per-batch activations, about 1 MB each) in the heap
@@ -613,6 +618,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
             BenchCmd::Live(args) => ("bench live", bench(bench::live::run(&args))),
             BenchCmd::Bridge(args) => ("bench bridge", bench(bench::bridge::run(&args))),
             BenchCmd::Scale(args) => ("bench scale", bench(bench::scale::run(&args))),
+            BenchCmd::Soak(args) => ("bench soak", bench(bench::soak::run(&args))),
         },
         Cmd::BenchIpcPeer(args) => ("bench-ipc-peer", bench(bench::ipc::peer(&args))),
     }

@@ -124,26 +124,95 @@ struct Output {
 
 /// Right answers of those with a ground truth.
 #[derive(Debug, Default)]
-struct Top1 {
+pub(super) struct Top1 {
     right: u64,
     of: u64,
 }
 
 impl Top1 {
-    fn count(&mut self, truth: Option<u32>, answer: u32) {
+    pub(super) fn count(&mut self, truth: Option<u32>, answer: u32) {
         if let Some(t) = truth {
             self.of += 1;
             self.right += u64::from(t == answer);
         }
     }
 
-    fn value(&self) -> f64 {
+    pub(super) fn value(&self) -> f64 {
         self.right as f64 / self.of.max(1) as f64
     }
 }
 
+/// What a live bench runs: the camera's size, the frames, the attributes and the map's
+/// settings, and where the map, frames and runs are kept.
+pub(super) struct Scene {
+    pub dir: PathBuf,
+    pub size: (u32, u32),
+    pub frames: usize,
+    pub attributes: AttributeList,
+    pub attribute_size: String,
+    pub segment_size: String,
+    pub segment_instances: u32,
+}
+
+impl Scene {
+    fn of(a: &BenchArgs) -> Self {
+        Self {
+            dir: a.dir.clone(),
+            size: a.size,
+            frames: a.frames,
+            attributes: a.attributes.clone(),
+            attribute_size: a.attribute_size.clone(),
+            segment_size: a.segment_size.clone(),
+            segment_instances: a.segment_instances,
+        }
+    }
+
+    /// Refuses attributes the live benches do not run.
+    pub fn check(&self) -> Result<(), BoxError> {
+        let x = &self.attributes.0;
+        if !x.contains(&Attribute::Rgb) || x.contains(&Attribute::Depth) {
+            return Err(
+                "--attributes: rgb and any of canny, segment (depth is not benched)".into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// The pipeline file's text: the attribute filters, teacher, graph and gcn over `map`,
+    /// and the source with `feed` (its arguments, TOML-quoted) and the summer frames' truth.
+    pub fn pipeline(
+        &self,
+        ns: &Namespace,
+        map: &Path,
+        feed: &str,
+        summer: &Path,
+    ) -> Result<String, BoxError> {
+        let has = |x: Attribute| self.attributes.0.contains(&x);
+        let m = serde_json::to_string(&map.display().to_string())?;
+        let mut toml = format!("namespace = {:?}\n", ns.as_str());
+        if has(Attribute::Canny) {
+            toml.push_str("[[service]]\nname = \"canny\"\n");
+        }
+        if has(Attribute::Segment) {
+            toml.push_str(&format!(
+                "[[service]]\nname = \"segment\"\ninstances = {}\nargs = [\"--size\", \"{}\", \"--threads\", \"1\"]\n",
+                self.segment_instances, self.segment_size
+            ));
+        }
+        toml.push_str(&format!(
+            "[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m}, \"--attributes\", \"{}\"]\n\
+             [[service]]\nname = \"graph\"\nargs = [\"--map\", {m}]\n\
+             [[service]]\nname = \"gcn\"\nargs = [\"--map\", {m}]\n\
+             [[service]]\nname = \"source\"\nargs = [{feed}, \"--map\", \"nordland:{}\"]\n",
+            self.attributes,
+            summer.display(),
+        ));
+        Ok(toml)
+    }
+}
+
 /// utime + stime of a process, seconds (None once it is gone).
-fn cpu_seconds(pid: u32) -> Option<f64> {
+pub(super) fn cpu_seconds(pid: u32) -> Option<f64> {
     // utime and stime: fields 14 and 15 of proc(5).
     let f = gcnloc_shared::writers::stat_fields(pid)?;
     let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
@@ -153,7 +222,7 @@ fn cpu_seconds(pid: u32) -> Option<f64> {
 }
 
 /// The processes of a summary's service row.
-fn rows_pids(r: &serde_json::Value) -> Vec<u32> {
+pub(super) fn rows_pids(r: &serde_json::Value) -> Vec<u32> {
     r["pids"]
         .as_array()
         .map(|a| {
@@ -166,7 +235,7 @@ fn rows_pids(r: &serde_json::Value) -> Vec<u32> {
 }
 
 /// The bench's map and student for `attributes`, built once.
-fn map_for(a: &BenchArgs, gcnloc: &Path, summer: &Path) -> Result<PathBuf, BoxError> {
+pub(super) fn map_for(a: &Scene, gcnloc: &Path, summer: &Path) -> Result<PathBuf, BoxError> {
     let names: Vec<String> = a
         .attributes
         .0
@@ -269,7 +338,7 @@ fn video_for(a: &BenchArgs, dir: &Path, codec: &str) -> Result<PathBuf, BoxError
 }
 
 /// The winter frames at `size`, `frames` of them (looping over the 500), written once.
-fn frames_for(a: &BenchArgs, winter: &Path) -> Result<PathBuf, BoxError> {
+pub(super) fn frames_for(a: &Scene, winter: &Path) -> Result<PathBuf, BoxError> {
     let (w, h) = a.size;
     let dir = a.dir.join(format!("winter-{w}x{h}-{}-placed", a.frames));
     let done = dir.join(".complete");
@@ -322,19 +391,18 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     if !(a.rate.is_finite() && a.rate > 0.0) || a.frames < 20 {
         return Err("--rate must be positive and --frames at least 20".into());
     }
-    if !a.attributes.0.contains(&Attribute::Rgb) || a.attributes.0.contains(&Attribute::Depth) {
-        return Err("--attributes: rgb and any of canny, segment (depth is not benched)".into());
-    }
+    let scene = Scene::of(a);
+    scene.check()?;
     std::fs::create_dir_all(&a.dir)?;
     let gcnloc = std::env::current_exe()?;
     let data = super::find_above("data/nordland")?;
     eprintln!("bench live: the map and student for {} ...", a.attributes);
-    let map = map_for(a, &gcnloc, &data.join("summer"))?;
+    let map = map_for(&scene, &gcnloc, &data.join("summer"))?;
     eprintln!(
         "bench live: {} frames at {}x{} ...",
         a.frames, a.size.0, a.size.1
     );
-    let frames = frames_for(a, &data.join("winter"))?;
+    let frames = frames_for(&scene, &data.join("winter"))?;
     let video = match &a.video {
         Some(codec) => {
             eprintln!("bench live: the frames as a {codec} video ...");
@@ -364,18 +432,6 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         nearest.push((topic.name(), input, Top1::default()));
     }
     let mut answered = Top1::default();
-    let has = |x: Attribute| a.attributes.0.contains(&x);
-    let m = serde_json::to_string(&map.display().to_string())?;
-    let mut toml = format!("namespace = {:?}\n", ns.as_str());
-    if has(Attribute::Canny) {
-        toml.push_str("[[service]]\nname = \"canny\"\n");
-    }
-    if has(Attribute::Segment) {
-        toml.push_str(&format!(
-            "[[service]]\nname = \"segment\"\ninstances = {}\nargs = [\"--size\", \"{}\", \"--threads\", \"1\"]\n",
-            a.segment_instances, a.segment_size
-        ));
-    }
     // The video's frame n is the frames folder's n-th: its ground truth.
     let feed = match &video {
         Some(v) => format!(
@@ -389,14 +445,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             a.rate
         ),
     };
-    toml.push_str(&format!(
-        "[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m}, \"--attributes\", \"{}\"]\n\
-         [[service]]\nname = \"graph\"\nargs = [\"--map\", {m}]\n\
-         [[service]]\nname = \"gcn\"\nargs = [\"--map\", {m}]\n\
-         [[service]]\nname = \"source\"\nargs = [{feed}, \"--map\", \"nordland:{}\"]\n",
-        a.attributes,
-        data.join("summer").display(),
-    ));
+    let toml = scene.pipeline(&ns, &map, &feed, &data.join("summer"))?;
     let run_dir = a.dir.join(format!("run-{}", std::process::id()));
     std::fs::create_dir_all(&run_dir)?;
     let (pipeline, summary) = (run_dir.join("p.toml"), run_dir.join("summary.json"));

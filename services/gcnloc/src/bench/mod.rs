@@ -1,4 +1,4 @@
-//! `gcnloc bench ipc|filters|teacher|gcn|bridge`: the measurements behind docs/performance.md, run
+//! `gcnloc bench ipc|filters|teacher|gcn|bridge|live|scale|soak`: the measurements behind docs/performance.md, run
 //! by hand (never timed asserts in tests).
 
 pub mod bridge;
@@ -7,6 +7,7 @@ pub mod gcn;
 pub mod ipc;
 pub mod live;
 pub mod scale;
+pub mod soak;
 pub mod teacher;
 
 use crate::error::BoxError;
