@@ -183,6 +183,30 @@ fn systemd_hears_ready_then_watchdog_while_answers_come_and_stopping() {
         said.iter().any(|m| m.starts_with("STATUS=running: ")),
         "{said:?}"
     );
+    // Point 1: top-1 over the last minute where a ground truth exists. The run was shorter
+    // than a minute and its first report came as it was ready: the window is (nearly) the
+    // whole run, so its top-1 is the whole run's.
+    let v = launch_summary(&p);
+    let last = array(&v["last_minute"], "topics");
+    let ranked: Vec<&Value> = array(&v, "topics")
+        .iter()
+        .filter(|t| t["scored"].as_u64().unwrap_or(0) > 0)
+        .collect();
+    assert!(!ranked.is_empty(), "no topic scored: {v}");
+    for t in ranked {
+        let name = str_of(t, "topic");
+        let w = last
+            .iter()
+            .find(|w| w["topic"] == name)
+            .unwrap_or_else(|| panic!("{name} not in the last minute: {v}"));
+        let (all, recent) = (u64_of(t, "scored"), u64_of(w, "scored"));
+        assert!(
+            recent > 0 && recent <= all && all - recent <= 5,
+            "{name}: {t} {w}"
+        );
+        let (top1, last_top1) = (f64_of(t, "top1"), f64_of(w, "top1"));
+        assert!((top1 - last_top1).abs() <= 0.05, "{name}: {t} {w}");
+    }
     assert_no_shm_left(&ns);
 }
 
@@ -363,7 +387,42 @@ fn an_entry_runs_on_its_cpus_at_its_priority_and_what_may_not_be_is_refused() {
         assert_eq!((policy, priority), (libc::SCHED_FIFO, 10));
         drop(watch);
         let out = launcher.finish(Duration::from_secs(60));
-        assert_eq!(out.status.code(), Some(0), "{}", out_text(&out));
+        let said = out_text(&out);
+        assert_eq!(out.status.code(), Some(0), "{said}");
+        // The launcher says how it runs, as the kernel has it.
+        assert!(
+            said.contains(&format!(
+                "canny#0 (pid {canny}) runs on CPUs 0, SCHED_FIFO 10, its memory locked as it \
+                 starts (asked: CPUs [0], SCHED_FIFO 10, memory locked)"
+            )),
+            "{said}"
+        );
+        // And `pipeline check` shows what the file asks, in its table and its JSON.
+        let check = |extra: &[&str]| {
+            let out = output_of(
+                std::process::Command::new(bin("gcnloc"))
+                    .args(["pipeline", "check"])
+                    .arg(&p)
+                    .args(extra),
+            );
+            assert!(out.status.success(), "{}", out_text(&out));
+            gcnloc_tests::text(&out.stdout)
+        };
+        let table = check(&[]);
+        assert!(
+            table.contains("scheduling:\n  canny: CPUs [0], SCHED_FIFO 10, memory locked\n"),
+            "{table}"
+        );
+        let json = parse_json("pipeline check --json", check(&["--json"]).as_bytes());
+        let canny = array(&json, "nodes")
+            .iter()
+            .find(|n| n["name"] == "canny")
+            .unwrap_or_else(|| panic!("no canny in {json}"));
+        assert_eq!(
+            canny["sched"],
+            serde_json::json!({"cpus": [0], "priority": 10, "lock_memory": true}),
+            "{json}"
+        );
     }
     // Without CAP_SYS_NICE and with RLIMIT_RTPRIO 0: refused, naming the limit.
     let out = output_of(

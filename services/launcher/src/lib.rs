@@ -814,6 +814,21 @@ impl Ctx<'_> {
                 })?;
             inst.readers.push(reader);
         }
+        // An entry scheduled its own way says how, as the kernel has it (its memory lock is
+        // the program's to take: it refuses to start without it).
+        let sched = &self.pipeline.services[inst.node].sched;
+        if !sched.is_default() {
+            let now = crate::sched::of_process(child.id()).unwrap_or_else(|| "gone".into());
+            self.console.line(&format!(
+                "gcnloc run: {} (pid {}) runs on {now}{} (asked: {sched})",
+                inst.label,
+                child.id(),
+                match sched.lock_memory {
+                    true => ", its memory locked as it starts",
+                    false => "",
+                }
+            ));
+        }
         inst.incarnations.push(Incarnation {
             pid: child.id(),
             last: None,

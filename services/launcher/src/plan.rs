@@ -28,6 +28,8 @@ pub struct Node {
     pub instances: u32,
     pub is_source: bool,
     pub ports: Ports,
+    /// How its processes are scheduled (`cpus`, `priority`, `lock_memory`).
+    pub sched: crate::sched::Sched,
 }
 
 /// A topic from the entry that writes it to one that reads it (indices into the nodes).
@@ -121,6 +123,7 @@ pub fn resolve(pipeline: &Pipeline, bin_dir: &Path) -> Result<Plan, PlanError> {
             instances: spec.instances,
             is_source: spec.kind.is_source,
             ports,
+            sched: spec.sched.clone(),
         });
     }
     Plan::new(&pipeline.path, pipeline.namespace.as_str(), nodes)
@@ -564,6 +567,17 @@ impl Plan {
                     .join(", ")
             );
         }
+        let scheduled: Vec<&Node> = self
+            .nodes
+            .iter()
+            .filter(|n| !n.sched.is_default())
+            .collect();
+        if !scheduled.is_empty() {
+            let _ = writeln!(s, "\nscheduling:");
+            for n in scheduled {
+                let _ = writeln!(s, "  {}: {}", n.name, n.sched);
+            }
+        }
         let depends = self.depends();
         if !depends.is_empty() {
             let _ = writeln!(s, "\nports that depend on a file or an option:");
@@ -601,6 +615,7 @@ impl Plan {
                 serde_json::json!({
                     "name": n.name, "instances": n.instances, "source": n.is_source,
                     "ports": n.ports.ports, "map": n.ports.map, "makes": n.ports.makes,
+                    "sched": n.sched,
                 })
             })
             .collect();
@@ -698,6 +713,7 @@ mod tests {
             instances,
             is_source: name == "source",
             ports,
+            sched: Default::default(),
         }
     }
 

@@ -52,6 +52,58 @@ fn soft_limit(resource: libc::__rlimit_resource_t) -> Option<u64> {
     ok.then_some(r.rlim_cur)
 }
 
+impl std::fmt::Display for Sched {
+    /// `CPUs [1], SCHED_FIFO 50, memory locked`, or `default` when nothing is asked.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut parts = Vec::new();
+        if !self.cpus.is_empty() {
+            parts.push(format!("CPUs {:?}", self.cpus));
+        }
+        if let Some(p) = self.priority {
+            parts.push(format!("SCHED_FIFO {p}"));
+        }
+        if self.lock_memory {
+            parts.push("memory locked".to_string());
+        }
+        match parts.is_empty() {
+            true => f.write_str("default"),
+            false => f.write_str(&parts.join(", ")),
+        }
+    }
+}
+
+/// How process `pid` is scheduled now, read back from the kernel: the CPUs it may run on
+/// (`Cpus_allowed_list` of /proc/PID/status), its policy and priority
+/// (`sched_getscheduler`, `sched_getparam`); `None` once it is gone.
+pub fn of_process(pid: u32) -> Option<String> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let cpus = status
+        .lines()
+        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))?
+        .trim()
+        .to_string();
+    let pid = pid as libc::pid_t;
+    // SAFETY: sched_getscheduler(2) and sched_getparam(2) on a pid, the param written by the
+    // kernel.
+    let (policy, priority) = unsafe {
+        let mut param = libc::sched_param { sched_priority: 0 };
+        let policy = libc::sched_getscheduler(pid);
+        if policy < 0 || libc::sched_getparam(pid, &mut param) != 0 {
+            return None;
+        }
+        (policy, param.sched_priority)
+    };
+    let policy = match policy {
+        libc::SCHED_FIFO => format!("SCHED_FIFO {priority}"),
+        libc::SCHED_RR => format!("SCHED_RR {priority}"),
+        libc::SCHED_OTHER => "SCHED_OTHER".to_string(),
+        libc::SCHED_BATCH => "SCHED_BATCH".to_string(),
+        libc::SCHED_IDLE => "SCHED_IDLE".to_string(),
+        other => format!("policy {other}"),
+    };
+    Some(format!("CPUs {cpus}, {policy}"))
+}
+
 impl Sched {
     /// Whether anything is asked.
     pub fn is_default(&self) -> bool {

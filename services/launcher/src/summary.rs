@@ -64,14 +64,21 @@ pub struct WindowTopic {
     pub abstained: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub precision_answered: Option<f64>,
+    /// Rank topics: vectors of frames with a ground truth in it, and the share whose best
+    /// class was right (single-view top-1).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub scored: u64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub top1: Option<f64>,
 }
 
 /// The counts of a run at some instant, to take the last minute's from.
 #[derive(Debug, Clone)]
 struct Point {
     at: std::time::Instant,
-    /// (received, lost, abstained, answered scored, answered right) per topic.
-    topics: Vec<(String, [u64; 5])>,
+    /// (received, lost, abstained, answered scored, answered right, scored, scored right)
+    /// per topic.
+    topics: Vec<(String, [u64; 7])>,
     restarts: u64,
 }
 
@@ -99,6 +106,8 @@ impl History {
                             t.abstained.unwrap_or(0),
                             t.answered.0,
                             t.answered.1,
+                            t.scored,
+                            t.correct,
                         ],
                     )
                 })
@@ -116,7 +125,7 @@ impl History {
         let then = |topic: &str| {
             base.as_ref()
                 .and_then(|b| b.topics.iter().find(|(t, _)| t == topic))
-                .map_or([0; 5], |(_, c)| *c)
+                .map_or([0; 7], |(_, c)| *c)
         };
         let topics = point
             .topics
@@ -137,6 +146,8 @@ impl History {
                     latency_ms_p99: latency.as_ref().and_then(|l| l.last_minute_ms(0.99)),
                     abstained: localization.then(|| d(2)),
                     precision_answered: (d(3) > 0).then(|| d(4) as f64 / d(3) as f64),
+                    scored: d(5),
+                    top1: (d(5) > 0).then(|| d(6) as f64 / d(5) as f64),
                 }
             })
             .collect();
@@ -218,6 +229,10 @@ pub struct TopicSummary {
     /// (scored answers given, right ones), for the last minute's precision.
     #[serde(skip)]
     pub answered: (u64, u64),
+    /// Rank topics: the scored vectors whose best class was right, for the last minute's
+    /// top-1.
+    #[serde(skip)]
+    pub correct: u64,
 }
 
 fn is_zero(n: &u64) -> bool {
@@ -288,6 +303,7 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
                 latency_ms_p50: t.latency.since_start_ms(0.5),
                 latency_ms_p99: t.latency.since_start_ms(0.99),
                 answered: (t.answered_scored, t.answered_correct),
+                correct: t.correct,
             })
         })
         .collect();
@@ -384,8 +400,15 @@ pub(crate) fn log_line(s: &Summary) -> String {
                 (Some(a), Some(b)) => format!(", latency p50 {a:.1} ms p99 {b:.1} ms"),
                 _ => String::new(),
             };
+            let top1 = match (t.top1, m.top1) {
+                (Some(all), Some(last)) => {
+                    format!(", top-1 {all:.3} (last {:.0} s: {last:.3})", w.seconds)
+                }
+                (Some(all), None) => format!(", top-1 {all:.3}"),
+                _ => String::new(),
+            };
             format!(
-                "{} {} ({} lost; last {:.0} s: {}, {} lost{latency})",
+                "{} {} ({} lost; last {:.0} s: {}, {} lost{latency}){top1}",
                 t.topic, t.received, t.lost, w.seconds, m.received, m.lost
             )
         })
