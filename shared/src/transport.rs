@@ -883,6 +883,9 @@ pub struct FrameInput {
     dropped: u64,
     received: u64,
     spun: u64,
+    /// When the last wait of [`FrameInput::next`] returned, in the call that returned a
+    /// frame (None: it was there without a wait). For the bench's account of a hop.
+    woke: Option<Instant>,
     /// The topic's name (`frame/rgb`), as the launcher's writers file has it.
     topic_name: String,
     /// The topic's ports, to find the process behind a publisher.
@@ -995,6 +998,7 @@ impl FrameInput {
             dropped: 0,
             received: 0,
             spun: 0,
+            woke: None,
             topic_name: topic.name(),
             ports: data,
             writers: crate::writers::Writers::from_env(),
@@ -1164,6 +1168,7 @@ impl FrameInput {
     /// The next frame, waiting at most `timeout` for it (see [`Wake`]).
     pub fn next(&mut self, timeout: Duration) -> Result<Option<Frame>, TransportError> {
         let deadline = Instant::now() + timeout;
+        self.woke = None;
         loop {
             if let Some(f) = self.pop()? {
                 self.spin_until = None;
@@ -1191,7 +1196,7 @@ impl FrameInput {
                         deadline - now,
                     );
                     match waited {
-                        Ok(_) => {}
+                        Ok(_) => self.woke = Some(Instant::now()),
                         // A signal (a stop request): return, so the caller's loop sees it.
                         Err(ListenerWaitError::InterruptSignal) => return Ok(None),
                         Err(e) => {
@@ -1305,6 +1310,13 @@ impl FrameInput {
     /// Wake-ups on an announcement, after which the reader spun for the frame.
     pub fn spin_wakeups(&self) -> u64 {
         self.spun
+    }
+
+    /// When the last wait of the [`FrameInput::next`] call that returned the current frame
+    /// woke up, if it waited at all (`gcnloc bench ipc`'s account of where a hop's time
+    /// goes).
+    pub fn woke_at(&self) -> Option<Instant> {
+        self.woke
     }
 
     pub fn topic(&self) -> &str {

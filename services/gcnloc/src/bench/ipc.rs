@@ -39,9 +39,31 @@ pub struct BenchArgs {
     /// Wake-up strategies to measure, comma separated: park, hybrid (or hybrid:<µs>), spin.
     #[arg(long, default_value = "park,hybrid,spin")]
     wake: String,
+    /// Pin the publisher (this process) to CPU 0 and every reader to CPU 1, as `cpus = [..]`
+    /// does for a pipeline entry.
+    #[arg(long)]
+    pin: bool,
+    /// Run the publisher and the readers under SCHED_FIFO at this priority, as `priority = N`
+    /// does for a pipeline entry (refused, naming the limit, when this user may not).
+    #[arg(long)]
+    priority: Option<i32>,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     json: bool,
+}
+
+impl BenchArgs {
+    /// How the publisher and the readers are scheduled (`--pin`, `--priority`).
+    fn sched(&self, cpu: usize) -> Sched {
+        Sched {
+            cpus: match self.pin {
+                true => vec![cpu],
+                false => Vec::new(),
+            },
+            priority: self.priority,
+            lock_memory: false,
+        }
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -76,6 +98,72 @@ struct PeerReport {
     fps: f64,
     /// Frames picked up by spinning after an announcement (hybrid), warm-up included.
     spin_wakeups: u64,
+    /// Where the hop's time went, over all measured frames and over the slowest 1 %.
+    account: Account,
+    tail: Account,
+}
+
+/// How a reader came by its frames: already waiting when it asked (it was busy), picked up
+/// while it spun after waking on the announcement (woken before the send), or woken after
+/// the send; for the last, how long after the send it woke (the kernel's and the
+/// hypervisor's wake-up) and how long it then took to have the frame.
+#[derive(Debug, Serialize, Deserialize, Clone, Copy, Default)]
+struct Account {
+    frames: u64,
+    there: u64,
+    spun: u64,
+    woken: u64,
+    /// Of the frames woken after the send: send → wake-up, and wake-up → frame, p50 µs.
+    wake_after_send_us: f64,
+    after_wake_us: f64,
+}
+
+/// One measured frame: its hop (ns), and when the reader woke relative to the send (ns;
+/// None: it did not wait).
+#[derive(Clone, Copy)]
+struct Hop {
+    ns: u64,
+    woke_after_send_ns: Option<i64>,
+}
+
+impl Account {
+    fn of(hops: &[Hop]) -> Self {
+        let median = |v: Vec<f64>| match v.is_empty() {
+            true => 0.0,
+            false => super::median(v),
+        };
+        let woken: Vec<(i64, u64)> = hops
+            .iter()
+            .filter_map(|h| h.woke_after_send_ns.filter(|&w| w >= 0).map(|w| (w, h.ns)))
+            .collect();
+        Self {
+            frames: hops.len() as u64,
+            there: hops
+                .iter()
+                .filter(|h| h.woke_after_send_ns.is_none())
+                .count() as u64,
+            spun: hops
+                .iter()
+                .filter(|h| h.woke_after_send_ns.is_some_and(|w| w < 0))
+                .count() as u64,
+            woken: woken.len() as u64,
+            wake_after_send_us: median(woken.iter().map(|&(w, _)| w as f64 / 1e3).collect()),
+            after_wake_us: median(
+                woken
+                    .iter()
+                    .map(|&(w, ns)| (ns as i64 - w) as f64 / 1e3)
+                    .collect(),
+            ),
+        }
+    }
+
+    /// The slowest 1 % of `hops` (at least one).
+    fn tail_of(hops: &[Hop]) -> Self {
+        let mut sorted = hops.to_vec();
+        sorted.sort_by_key(|h| std::cmp::Reverse(h.ns));
+        let n = (hops.len() / 100).max(1).min(hops.len());
+        Self::of(&sorted[..n])
+    }
 }
 
 #[derive(Debug, Serialize, Deserialize, Clone, Copy)]
@@ -106,6 +194,15 @@ struct HopResult {
     reader_cpu_percent: f64,
     /// Share of frames the reader spun for after an announcement (hybrid only).
     spin_share: f64,
+    /// Where the time went, over all frames and over the slowest 1 % ([`Account`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    account: Option<Account>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tail: Option<Account>,
+    /// The publisher's `send()` (stamp to return: the sample made visible and the readers
+    /// notified), one hop only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    send: Option<Stat>,
 }
 
 #[derive(Debug, Serialize)]
@@ -119,6 +216,10 @@ struct Output {
     p99_us: f64,
     max_us: f64,
     memcpy_us: f64,
+    /// A sleeping thread's wake-up lateness ([`timer_wake`]), µs.
+    timer_wake: Stat,
+    /// How the publisher and the readers were scheduled (`--pin`, `--priority`).
+    scheduling: String,
     hops: Vec<HopResult>,
     throughput_one_hop_fps: f64,
     throughput_chain_fps: f64,
@@ -126,6 +227,7 @@ struct Output {
 }
 
 use crate::error::BoxError;
+use gcnloc_launcher::sched::Sched;
 
 fn cpu_seconds() -> f64 {
     // SAFETY: getrusage fills the struct we pass.
@@ -155,6 +257,7 @@ pub fn peer(args: &PeerArgs) -> Result<(), BoxError> {
     println!("ready");
     let (cpu0, wall0) = (cpu_seconds(), Instant::now());
     let (mut hop, mut e2e) = (Histogram::default(), Histogram::default());
+    let mut hops: Vec<Hop> = Vec::new();
     let mut received = 0;
     let (mut first, mut last) = (None, Instant::now());
     let mut idle_since = Instant::now();
@@ -163,11 +266,17 @@ pub fn peer(args: &PeerArgs) -> Result<(), BoxError> {
             continue;
         };
         let now = now_ns();
+        let since_wake = input.woke_at().map(|w| w.elapsed().as_nanos() as i64);
         idle_since = Instant::now();
         let h = *frame.header();
         received += 1;
         if received > args.warmup {
-            hop.record_ns(now.saturating_sub(h.stamp_ns));
+            let ns = now.saturating_sub(h.stamp_ns);
+            hops.push(Hop {
+                ns,
+                woke_after_send_ns: since_wake.map(|s| ns as i64 - s),
+            });
+            hop.record_ns(ns);
             e2e.record_ns(now.saturating_sub(h.dataset_index));
             first.get_or_insert_with(Instant::now);
             last = Instant::now();
@@ -191,6 +300,8 @@ pub fn peer(args: &PeerArgs) -> Result<(), BoxError> {
             measured / last.duration_since(f).as_secs_f64().max(1e-9)
         }),
         spin_wakeups: input.spin_wakeups(),
+        account: Account::of(&hops),
+        tail: Account::tail_of(&hops),
     };
     println!("{}", serde_json::to_string(&report)?);
     Ok(())
@@ -204,13 +315,19 @@ struct Peer {
 impl Peer {
     fn spawn(
         ns: &str,
-        input: u8,
-        output: Option<u8>,
+        (input, output): (u8, Option<u8>),
         total: u64,
         warmup: u64,
         wake: &str,
+        sched: &Sched,
     ) -> Result<Self, BoxError> {
+        use std::os::unix::process::CommandExt as _;
         let mut cmd = Command::new(std::env::current_exe()?);
+        let sched = sched.clone();
+        // SAFETY: the closure only makes the async-signal-safe calls of `apply_in_child`.
+        unsafe {
+            cmd.pre_exec(move || sched.apply_in_child());
+        }
         cmd.arg("bench-ipc-peer")
             .args(["--namespace", ns, "--input", &input.to_string()])
             .args([
@@ -244,8 +361,14 @@ impl Peer {
     }
 }
 
+/// What the publisher measured: its loan-to-send time (writing the frame), p50 µs, and its
+/// `send()`.
+struct Published {
+    write_p50_us: f64,
+    send: Stat,
+}
+
 /// Publishes `total` frames on bench/hop1 at `rate` (0 = back to back).
-/// Returns the publisher's loan-to-send time (writing the frame), p50 in µs.
 fn publish(
     node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
     ns: &Namespace,
@@ -253,8 +376,8 @@ fn publish(
     wake: Wake,
     rate: f64,
     total: u64,
-) -> Result<f64, BoxError> {
-    let mut write = Histogram::default();
+) -> Result<Published, BoxError> {
+    let (mut write, mut send) = (Histogram::default(), Histogram::default());
     let out = FrameOutput::open(
         node,
         ns,
@@ -288,8 +411,27 @@ fn publish(
         h.stamp_ns = t;
         h.dataset_index = t; // origin stamp, carried through the chain
         loan.send()?;
+        if i >= a.warmup {
+            send.record_ns(now_ns().saturating_sub(t));
+        }
     }
-    Ok(write.quantile_us(0.5))
+    Ok(Published {
+        write_p50_us: write.quantile_us(0.5),
+        send: Stat::of(&send),
+    })
+}
+
+/// How late a sleeping thread of this process wakes on this machine: 500 sleeps of 1 ms,
+/// the overshoot of each (the kernel's timer and scheduler, and the hypervisor's, with
+/// nothing of iceoryx2 in between).
+fn timer_wake() -> Stat {
+    let mut late = Histogram::default();
+    for _ in 0..500 {
+        let t = Instant::now();
+        std::thread::sleep(Duration::from_millis(1));
+        late.record(t.elapsed().saturating_sub(Duration::from_millis(1)));
+    }
+    Stat::of(&late)
 }
 
 fn memcpy_us(bytes: usize) -> f64 {
@@ -313,6 +455,11 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     }
     let frame_bytes = a.width as usize * a.height as usize * 3;
     let total = a.frames + a.warmup;
+    // The publisher's scheduling is this process's, the readers' their own.
+    let (publisher, readers) = (a.sched(0), a.sched(1));
+    publisher.check()?;
+    readers.check()?;
+    publisher.apply_in_child()?;
     let modes: Vec<(String, Wake)> = a
         .wake
         .split(',')
@@ -334,10 +481,14 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         let ns = next_ns()?;
         let _release = ReleaseOnDrop(ns.clone());
         let node = create_node("bench", &ns)?;
-        let sink = Peer::spawn(ns.as_str(), 1, None, total, a.warmup, name)?;
-        let write_us = publish(&node, &ns, a, *wake, a.rate, total)?;
+        let sink = Peer::spawn(ns.as_str(), (1, None), total, a.warmup, name, &readers)?;
+        let published = publish(&node, &ns, a, *wake, a.rate, total)?;
         if !a.json {
-            eprintln!("bench ipc: {name}: publisher wrote each frame in {write_us:.0} µs (p50, loan to send)");
+            eprintln!(
+                "bench ipc: {name}: publisher wrote each frame in {:.0} µs (p50, loan to \
+                 send); send() p50 {:.1} µs, p99 {:.1} µs",
+                published.write_p50_us, published.send.p50_us, published.send.p99_us
+            );
         }
         let r = sink.report()?;
         hops.push(HopResult {
@@ -348,6 +499,9 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             max_us: r.hop.max_us,
             reader_cpu_percent: 100.0 * r.cpu_s / r.wall_s,
             spin_share: r.spin_wakeups as f64 / r.received.max(1) as f64,
+            account: Some(r.account),
+            tail: Some(r.tail),
+            send: Some(published.send),
         });
 
         if !a.json {
@@ -356,8 +510,8 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         let ns = next_ns()?;
         let _release = ReleaseOnDrop(ns.clone());
         let node = create_node("bench", &ns)?;
-        let sink = Peer::spawn(ns.as_str(), 2, None, total, a.warmup, name)?;
-        let relay = Peer::spawn(ns.as_str(), 1, Some(2), total, a.warmup, name)?;
+        let sink = Peer::spawn(ns.as_str(), (2, None), total, a.warmup, name, &readers)?;
+        let relay = Peer::spawn(ns.as_str(), (1, Some(2)), total, a.warmup, name, &readers)?;
         publish(&node, &ns, a, *wake, a.rate, total)?;
         let (rr, rs) = (relay.report()?, sink.report()?);
         let share = |r: &PeerReport| r.spin_wakeups as f64 / r.received.max(1) as f64;
@@ -384,6 +538,9 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
                 max_us: s.max_us,
                 reader_cpu_percent: cpu,
                 spin_share,
+                account: None,
+                tail: None,
+                send: None,
             });
         }
     }
@@ -392,14 +549,21 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     let ns = next_ns()?;
     let _release = ReleaseOnDrop(ns.clone());
     let node = create_node("bench", &ns)?;
-    let sink = Peer::spawn(ns.as_str(), 1, None, total, a.warmup, "hybrid")?;
+    let sink = Peer::spawn(ns.as_str(), (1, None), total, a.warmup, "hybrid", &readers)?;
     publish(&node, &ns, a, wake, 0.0, total)?;
     let one_hop_fps = sink.report()?.fps;
     let ns = next_ns()?;
     let _release = ReleaseOnDrop(ns.clone());
     let node = create_node("bench", &ns)?;
-    let sink = Peer::spawn(ns.as_str(), 2, None, total, a.warmup, "hybrid")?;
-    let relay = Peer::spawn(ns.as_str(), 1, Some(2), total, a.warmup, "hybrid")?;
+    let sink = Peer::spawn(ns.as_str(), (2, None), total, a.warmup, "hybrid", &readers)?;
+    let relay = Peer::spawn(
+        ns.as_str(),
+        (1, Some(2)),
+        total,
+        a.warmup,
+        "hybrid",
+        &readers,
+    )?;
     publish(&node, &ns, a, wake, 0.0, total)?;
     let _ = relay.report()?;
     let chain_fps = sink.report()?.fps;
@@ -418,6 +582,8 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         p99_us: headline.p99_us,
         max_us: headline.max_us,
         memcpy_us: memcpy_us(frame_bytes),
+        timer_wake: timer_wake(),
+        scheduling: format!("publisher {publisher}, readers {readers}"),
         throughput_one_hop_fps: one_hop_fps,
         throughput_chain_fps: chain_fps,
         machine: crate::host::machine(),
@@ -428,8 +594,8 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         return Ok(());
     }
     println!(
-        "frame {} bytes ({}x{}x3), {} frames at {} Hz, {}",
-        out.frame_bytes, a.width, a.height, a.frames, a.rate, out.machine
+        "frame {} bytes ({}x{}x3), {} frames at {} Hz, {}; {}",
+        out.frame_bytes, a.width, a.height, a.frames, a.rate, out.machine, out.scheduling
     );
     println!(
         "{:<12} {:<18} {:>9} {:>9} {:>9} {:>11} {:>11}",
@@ -459,5 +625,33 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         out.throughput_one_hop_fps, out.throughput_chain_fps
     );
     println!("memcpy of one frame: {:.1} µs (p50)", out.memcpy_us);
+    println!(
+        "a sleeping thread wakes late by p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs (1 ms sleeps)",
+        out.timer_wake.p50_us, out.timer_wake.p99_us, out.timer_wake.max_us
+    );
+    println!("\nwhere one hop's time goes (all frames / the slowest 1 %):");
+    for h in out.hops.iter().filter(|h| h.path == "one-hop") {
+        let (Some(all), Some(tail), Some(send)) = (h.account, h.tail, h.send) else {
+            continue;
+        };
+        for (what, a) in [("all", all), ("slowest 1 %", tail)] {
+            println!(
+                "{:<12} {:<12} {:>5} frames: {} already there, {} caught spinning, {} woken \
+                 after the send (send → wake p50 {:.1} µs, wake → frame p50 {:.1} µs)",
+                h.wake,
+                what,
+                a.frames,
+                a.there,
+                a.spun,
+                a.woken,
+                a.wake_after_send_us,
+                a.after_wake_us
+            );
+        }
+        println!(
+            "{:<12} send() p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+            h.wake, send.p50_us, send.p99_us, send.max_us
+        );
+    }
     Ok(())
 }
