@@ -211,6 +211,54 @@ impl Scene {
     }
 }
 
+/// A `gcnloc run` of a scene's pipeline, started by [`Scene::launch`].
+pub(super) struct Launched {
+    pub launcher: std::process::Child,
+    /// The launcher's stderr, read to its end.
+    pub said: std::thread::JoinHandle<String>,
+    pub dir: PathBuf,
+    pub summary: PathBuf,
+}
+
+impl Scene {
+    /// Writes the pipeline (see [`Scene::pipeline`]) into `dir/<tag>-<pid>/p.toml` and starts
+    /// `gcnloc run` of it with `--summary-json` beside it and `extra` arguments.
+    #[allow(clippy::too_many_arguments)]
+    pub fn launch(
+        &self,
+        gcnloc: &Path,
+        ns: &Namespace,
+        map: &Path,
+        feed: &str,
+        summer: &Path,
+        tag: &str,
+        extra: &[std::ffi::OsString],
+    ) -> Result<Launched, BoxError> {
+        let toml = self.pipeline(ns, map, feed, summer)?;
+        let dir = self.dir.join(format!("{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir)?;
+        let (pipeline, summary) = (dir.join("p.toml"), dir.join("summary.json"));
+        std::fs::write(&pipeline, toml)?;
+        let mut launcher = Command::new(gcnloc)
+            .arg("run")
+            .arg(&pipeline)
+            .arg("--summary-json")
+            .arg(&summary)
+            .args(extra)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()?;
+        let err = launcher.stderr.take().ok_or("the launcher's stderr")?;
+        let said = std::thread::spawn(move || std::io::read_to_string(err).unwrap_or_default());
+        Ok(Launched {
+            launcher,
+            said,
+            dir,
+            summary,
+        })
+    }
+}
+
 /// utime + stime of a process, seconds (None once it is gone).
 pub(super) fn cpu_seconds(pid: u32) -> Option<f64> {
     // utime and stime: fields 14 and 15 of proc(5).
@@ -445,25 +493,30 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             a.rate
         ),
     };
-    let toml = scene.pipeline(&ns, &map, &feed, &data.join("summer"))?;
-    let run_dir = a.dir.join(format!("run-{}", std::process::id()));
-    std::fs::create_dir_all(&run_dir)?;
-    let (pipeline, summary) = (run_dir.join("p.toml"), run_dir.join("summary.json"));
-    std::fs::write(&pipeline, toml)?;
-    let recording = run_dir.join("run.mcap");
-    let mut cmd = Command::new(&gcnloc);
-    cmd.arg("run")
-        .arg(&pipeline)
-        .arg("--summary-json")
-        .arg(&summary);
-    if a.record {
-        cmd.arg("--record").arg(&recording);
-    }
-    let mut launcher = cmd.stdout(Stdio::null()).stderr(Stdio::piped()).spawn()?;
-    let said = {
-        let err = launcher.stderr.take().expect("piped");
-        std::thread::spawn(move || std::io::read_to_string(err).unwrap_or_default())
+    let recording_in = |dir: &Path| dir.join("run.mcap");
+    let extra: Vec<std::ffi::OsString> = match a.record {
+        // The recording goes into the run's own folder (made by `launch`).
+        true => vec![
+            "--record".into(),
+            recording_in(&a.dir.join(format!("run-{}", std::process::id()))).into(),
+        ],
+        false => Vec::new(),
     };
+    let Launched {
+        mut launcher,
+        said,
+        dir: run_dir,
+        summary,
+    } = scene.launch(
+        &gcnloc,
+        &ns,
+        &map,
+        &feed,
+        &data.join("summer"),
+        "run",
+        &extra,
+    )?;
+    let recording = recording_in(&run_dir);
     eprintln!("bench live: running ...");
     let mut pids: BTreeMap<u32, String> = BTreeMap::new();
     pids.insert(launcher.id(), "launcher".into());

@@ -14,7 +14,7 @@
 //! observer − the capture stamp of its sequence's last frame) and the messages lost on every
 //! topic (the difference of the run's summary, rewritten every second, between minute marks).
 
-use super::live::{cpu_seconds, frames_for, map_for, Scene, Top1};
+use super::live::{cpu_seconds, frames_for, map_for, Launched, Scene, Top1};
 use crate::error::BoxError;
 use gcnloc_shared::dataflow::Policy;
 use gcnloc_shared::messages::AttributeList;
@@ -26,7 +26,6 @@ use gcnloc_shared::transport::{FrameInput, Wake};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 #[derive(clap::Args, Debug)]
@@ -221,24 +220,20 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         frames.display(),
         a.rate
     );
-    let toml = scene.pipeline(&ns, &map, &feed, &data.join("summer"))?;
-    let run_dir = a.dir.join(format!("soak-{}", std::process::id()));
-    std::fs::create_dir_all(&run_dir)?;
-    let (pipeline, summary) = (run_dir.join("p.toml"), run_dir.join("summary.json"));
-    std::fs::write(&pipeline, toml)?;
-    let mut launcher = Command::new(&gcnloc)
-        .arg("run")
-        .arg(&pipeline)
-        .arg("--summary-json")
-        .arg(&summary)
-        .args(["--summary-every", "1"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()?;
-    let said = {
-        let err = launcher.stderr.take().expect("piped");
-        std::thread::spawn(move || std::io::read_to_string(err).unwrap_or_default())
-    };
+    let Launched {
+        mut launcher,
+        said,
+        dir: run_dir,
+        summary,
+    } = scene.launch(
+        &gcnloc,
+        &ns,
+        &map,
+        &feed,
+        &data.join("summer"),
+        "soak",
+        &["--summary-every".into(), "1".into()],
+    )?;
     let total = Duration::from_secs_f64(a.minutes * 60.0);
     let warm = Duration::from_secs(60).min(total / 3);
     eprintln!(
