@@ -17,42 +17,6 @@ use std::process::Command;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-/// The bundled season's frames in file order.
-fn season_files(season: &str) -> Vec<PathBuf> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(nordland(season))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
-    files.sort();
-    files
-}
-
-/// The first `frames` bundled frames of `season` as a `folder:` dataset in `dir/season`, frame
-/// i at `position(i)` (latitude, longitude as they are written in its poses CSV): its spec.
-fn placed_folder(
-    dir: &Path,
-    season: &str,
-    frames: usize,
-    position: impl Fn(usize) -> (String, String),
-) -> String {
-    let folder = dir.join(season);
-    std::fs::create_dir_all(&folder)
-        .unwrap_or_else(|e| panic!("cannot make {}: {e}", folder.display()));
-    let mut csv = String::from("name,latitude,longitude\n");
-    for (i, f) in season_files(season).iter().take(frames).enumerate() {
-        let name = f
-            .file_name()
-            .and_then(|n| n.to_str())
-            .unwrap_or_else(|| panic!("{}: not a UTF-8 file name", f.display()));
-        std::fs::copy(f, folder.join(name))
-            .unwrap_or_else(|e| panic!("cannot copy {}: {e}", f.display()));
-        let (lat, lon) = position(i);
-        csv += &format!("{name},{lat},{lon}\n");
-    }
-    write_text(folder.join("poses.csv"), csv);
-    format!("folder:{},poses.csv", folder.display())
-}
-
 /// The demo's map (`gcnloc build-map` of the bundled summer frames, RGB and Canny, with its
 /// default student), and the folder run of the winter frames against it, recorded.
 struct Demo {

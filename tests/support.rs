@@ -51,6 +51,12 @@ pub fn read_text(path: impl AsRef<Path>) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
 }
 
+/// A test's file's bytes, or a failure that names it.
+pub fn read_bytes(path: impl AsRef<Path>) -> Vec<u8> {
+    let path = path.as_ref();
+    std::fs::read(path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
+}
+
 /// Writes a test's file, or fails naming it.
 pub fn write_text(path: impl AsRef<Path>, text: impl AsRef<[u8]>) {
     let path = path.as_ref();
@@ -601,4 +607,40 @@ pub fn live_run() -> &'static LiveRun {
             read,
         }
     })
+}
+
+/// The bundled season's frames in file order.
+pub fn season_files(season: &str) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(nordland(season))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    files
+}
+
+/// The first `frames` bundled frames of `season` as a `folder:` dataset in `dir/season`, frame
+/// i at `position(i)` (latitude, longitude as they are written in its poses CSV): its spec.
+pub fn placed_folder(
+    dir: &Path,
+    season: &str,
+    frames: usize,
+    position: impl Fn(usize) -> (String, String),
+) -> String {
+    let folder = dir.join(season);
+    std::fs::create_dir_all(&folder)
+        .unwrap_or_else(|e| panic!("cannot make {}: {e}", folder.display()));
+    let mut csv = String::from("name,latitude,longitude\n");
+    for (i, f) in season_files(season).iter().take(frames).enumerate() {
+        let name = f
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_else(|| panic!("{}: not a UTF-8 file name", f.display()));
+        std::fs::copy(f, folder.join(name))
+            .unwrap_or_else(|e| panic!("cannot copy {}: {e}", f.display()));
+        let (lat, lon) = position(i);
+        csv += &format!("{name},{lat},{lon}\n");
+    }
+    write_text(folder.join("poses.csv"), csv);
+    format!("folder:{},poses.csv", folder.display())
 }

@@ -8,6 +8,7 @@
 //! | `robotcar:<session folder>[,<class list>]` | Oxford RobotCar: `stereo/centre/<stamp>.png` (raw Bayer GBRG), `stereo.timestamps`, `gps/ins.csv`; optionally the authors' `<stamp>.png <class id>` list |
 //! | `folder:<folder>[,<poses.csv>]` | any images in name order; optional CSV `name,latitude,longitude` |
 //! | `video:<file>[,track=<gpx\|nmea\|csv>][,every=<m>][,step=<n>][,start=<ISO time>]` | a video's frames, sampled by distance along a GPS track or every n-th ([`VideoDataset`]) |
+//! | `rosbag2:<bag folder\|.mcap>[,image=<topic>][,gps=<topic>\|odom=<topic>]` | a ROS 2 bag's images (`sensor_msgs/msg/Image` or `CompressedImage`), placed on its `NavSatFix` or `Odometry` topic ([`Rosbag2Dataset`]) |
 //! | `<path>` | a folder whose layout is detected (RobotCar, Nordland, else plain folder) |
 //!
 //! Every reader gives the same thing: the usable frames in order, each with the path it came
@@ -24,6 +25,7 @@ mod folder;
 mod image;
 mod nordland;
 mod robotcar;
+pub mod rosbag2;
 mod table;
 mod video;
 
@@ -32,6 +34,7 @@ pub use self::image::{decode_all, read_rgb, Crop, ImageError, PendingImage};
 pub use folder::ImageFolder;
 pub use nordland::{nordland_number, Nordland, NORDLAND_SPACING_M};
 pub use robotcar::{parse_class_list, parse_ins, parse_stereo_timestamps, InsTrack, RobotCar};
+pub use rosbag2::Rosbag2Dataset;
 pub use table::FrameTable;
 pub use video::{
     install_decoder, write_frame, DecodedFrame, SubprocessDecoder, VideoDataset, VideoDecoder,
@@ -138,7 +141,7 @@ pub enum DatasetError {
     #[error("dataset folder {path} holds no {what}")]
     Empty { path: PathBuf, what: &'static str },
     #[error(
-        "unknown dataset kind {kind:?} in spec {spec:?} (use nordland:, robotcar:, folder: or video:)"
+        "unknown dataset kind {kind:?} in spec {spec:?} (use nordland:, robotcar:, folder:, video: or rosbag2:)"
     )]
     UnknownKind { kind: String, spec: String },
     #[error("dataset spec {spec:?}: {reason}")]
@@ -220,6 +223,7 @@ pub fn open(spec: &str) -> Result<Box<dyn FrameReader>, DatasetError> {
             Ok(Box::new(ImageFolder::open(path, poses.map(Path::new))?))
         }
         Some("video") => Ok(Box::new(VideoDataset::open(spec, path, &options)?)),
+        Some("rosbag2") => Ok(Box::new(Rosbag2Dataset::open(spec, path, &options)?)),
         Some(kind) => Err(DatasetError::UnknownKind {
             kind: kind.to_string(),
             spec: spec.to_string(),

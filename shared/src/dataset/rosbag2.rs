@@ -1,0 +1,776 @@
+//! A ROS 2 bag as a dataset: `rosbag2:<bag folder | .mcap>[,image=<topic>][,gps=<topic> |
+//! odom=<topic>]`.
+//!
+//! The images of one topic of a rosbag2 bag stored as MCAP (profile `ros2`, schemas
+//! `ros2msg`, messages `cdr`: what `ros2 bag record` writes since Iron): `sensor_msgs/msg/Image`
+//! (`rgb8`, `bgr8`, `rgba8`, `bgra8`, `mono8`, `bayer_gbrg8` demosaiced as RobotCar's are) or
+//! `sensor_msgs/msg/CompressedImage` (JPEG, PNG). Each frame is placed at its header's stamp
+//! (the message's log time when the stamp is zero) on the positions of a
+//! `sensor_msgs/msg/NavSatFix` topic (linear between the fixes around it; frames outside the
+//! fixes' span are skipped and counted) or travels along a `nav_msgs/msg/Odometry` topic (its
+//! distance along the odometry's path, no latitude/longitude). The topics are named by the
+//! options, or found when the bag has one of the kind; a bag with several image topics and
+//! none named is refused listing them with their types and counts.
+//!
+//! As for `video:`, the frames are written once as PNG into a cache folder
+//! (`$XDG_CACHE_HOME/gcnloc/rosbag2/<name>-<key>`, the key hashing the bag's files as they are
+//! on disk and the options), so that every reader of a dataset reads files. A truncated or
+//! damaged bag, a message that does not decode, an unknown encoding: an error naming the bag,
+//! the topic and the message, and nothing left in the cache. Bags stored as sqlite3 (`.db3`,
+//! Humble's default) are not read yet: refused, saying how to convert them.
+
+use super::{odometry_from_positions, DatasetError, FrameReader, FrameRecord, Skipped};
+use crate::geo::LatLon;
+use crate::track::Track;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The message types a bag's topics are read as.
+pub const IMAGE: &str = "sensor_msgs/msg/Image";
+pub const COMPRESSED_IMAGE: &str = "sensor_msgs/msg/CompressedImage";
+pub const NAV_SAT_FIX: &str = "sensor_msgs/msg/NavSatFix";
+pub const ODOMETRY: &str = "nav_msgs/msg/Odometry";
+
+/// The options of a `rosbag2:` spec.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Rosbag2Options {
+    pub image: Option<String>,
+    pub gps: Option<String>,
+    pub odom: Option<String>,
+}
+
+impl Rosbag2Options {
+    pub fn parse(options: &[&str]) -> Result<Self, String> {
+        let mut o = Self::default();
+        for opt in options {
+            let (key, value) = opt.split_once('=').unwrap_or((opt, ""));
+            let slot = match key {
+                "image" => &mut o.image,
+                "gps" => &mut o.gps,
+                "odom" => &mut o.odom,
+                _ => {
+                    return Err(format!(
+                        "unknown rosbag2 option {opt:?} (image=<topic>, gps=<topic>, odom=<topic>)"
+                    ))
+                }
+            };
+            if value.is_empty() {
+                return Err(format!("{key}= needs a topic name"));
+            }
+            *slot = Some(value.to_string());
+        }
+        if o.gps.is_some() && o.odom.is_some() {
+            return Err("gps= and odom= place the frames two ways: give one".into());
+        }
+        Ok(o)
+    }
+}
+
+/// A reader of CDR (XCDR1, the encoding rosbag2 stores ROS 2 messages in): the 4-byte
+/// encapsulation header, then each value aligned to its size from the end of the header.
+pub struct Cdr<'a> {
+    data: &'a [u8],
+    at: usize,
+    little: bool,
+}
+
+impl<'a> Cdr<'a> {
+    pub fn new(bytes: &'a [u8]) -> Result<Self, String> {
+        let little = match bytes.get(..2) {
+            Some([0, 1]) | Some([0, 3]) => true,
+            Some([0, 0]) | Some([0, 2]) => false,
+            _ => {
+                return Err(format!(
+                    "not CDR: the encapsulation header is {:02x?}",
+                    &bytes[..bytes.len().min(4)]
+                ))
+            }
+        };
+        let data = bytes.get(4..).ok_or("shorter than its CDR header")?;
+        Ok(Self {
+            data,
+            at: 0,
+            little,
+        })
+    }
+
+    fn take(&mut self, n: usize, align: usize) -> Result<&'a [u8], String> {
+        let start = self.at.next_multiple_of(align);
+        let end = start.checked_add(n).filter(|&e| e <= self.data.len());
+        let Some(end) = end else {
+            return Err(format!(
+                "it ends at byte {} where {n} more were due (truncated or of another type)",
+                self.data.len()
+            ));
+        };
+        self.at = end;
+        Ok(&self.data[start..end])
+    }
+
+    fn array<const N: usize>(&mut self) -> Result<[u8; N], String> {
+        let mut b: [u8; N] = self.take(N, N)?.try_into().map_err(|_| "length")?;
+        if !self.little {
+            b.reverse();
+        }
+        Ok(b)
+    }
+
+    pub fn u8(&mut self) -> Result<u8, String> {
+        Ok(self.take(1, 1)?[0])
+    }
+
+    pub fn u16(&mut self) -> Result<u16, String> {
+        self.array().map(u16::from_le_bytes)
+    }
+
+    pub fn u32(&mut self) -> Result<u32, String> {
+        self.array().map(u32::from_le_bytes)
+    }
+
+    pub fn i32(&mut self) -> Result<i32, String> {
+        self.array().map(i32::from_le_bytes)
+    }
+
+    pub fn f64(&mut self) -> Result<f64, String> {
+        self.array().map(f64::from_le_bytes)
+    }
+
+    /// A `string`: its length with the NUL, the bytes, the NUL.
+    pub fn string(&mut self) -> Result<String, String> {
+        let n = self.u32()? as usize;
+        let bytes = self.take(n, 1)?;
+        let text = bytes.strip_suffix(&[0]).unwrap_or(bytes);
+        String::from_utf8(text.to_vec()).map_err(|_| "a string that is not UTF-8".to_string())
+    }
+
+    /// A `uint8[]`: its length, then the bytes (not copied).
+    pub fn bytes(&mut self) -> Result<&'a [u8], String> {
+        let n = self.u32()? as usize;
+        self.take(n, 1)
+    }
+
+    /// A `std_msgs/msg/Header`: its stamp in ns since the epoch (`builtin_interfaces/Time`),
+    /// and its frame id.
+    pub fn header(&mut self) -> Result<(u64, String), String> {
+        let sec = self.i32()?;
+        let nanosec = self.u32()?;
+        let frame_id = self.string()?;
+        if sec < 0 || nanosec >= 1_000_000_000 {
+            return Err(format!("a stamp of {sec} s {nanosec} ns"));
+        }
+        Ok((sec as u64 * 1_000_000_000 + u64::from(nanosec), frame_id))
+    }
+}
+
+/// One image of the bag, decoded: its header stamp (ns; 0 when the camera set none) and RGB8
+/// pixels.
+pub struct BagImage {
+    pub stamp_ns: u64,
+    pub rgb: image::RgbImage,
+}
+
+/// Decodes a message of `type_name` (Image or CompressedImage) to RGB8.
+pub fn decode_image(type_name: &str, cdr: &[u8]) -> Result<BagImage, String> {
+    let mut c = Cdr::new(cdr)?;
+    let (stamp_ns, _) = c.header()?;
+    let rgb = match type_name {
+        IMAGE => {
+            let height = c.u32()?;
+            let width = c.u32()?;
+            let encoding = c.string()?;
+            let _big_endian = c.u8()?;
+            let step = c.u32()? as usize;
+            let data = c.bytes()?;
+            raw_to_rgb(&encoding, width, height, step, data)?
+        }
+        COMPRESSED_IMAGE => {
+            let format = c.string()?;
+            let data = c.bytes()?;
+            image::load_from_memory(data)
+                .map_err(|e| format!("a {format:?} CompressedImage that does not decode: {e}"))?
+                .to_rgb8()
+        }
+        other => return Err(format!("{other} is not an image type")),
+    };
+    Ok(BagImage { stamp_ns, rgb })
+}
+
+/// The pixels of a `sensor_msgs/msg/Image` as RGB8.
+fn raw_to_rgb(
+    encoding: &str,
+    width: u32,
+    height: u32,
+    step: usize,
+    data: &[u8],
+) -> Result<image::RgbImage, String> {
+    let channels = match encoding {
+        "rgb8" | "bgr8" => 3,
+        "rgba8" | "bgra8" => 4,
+        "mono8" | "bayer_gbrg8" => 1,
+        other => {
+            return Err(format!(
+            "image encoding {other:?} is not read (rgb8, bgr8, rgba8, bgra8, mono8, bayer_gbrg8)"
+        ))
+        }
+    };
+    let (w, h) = (width as usize, height as usize);
+    if w == 0 || h == 0 || step < w * channels || data.len() < step * (h - 1) + w * channels {
+        return Err(format!(
+            "a {width}×{height} {encoding} image with step {step} in {} bytes",
+            data.len()
+        ));
+    }
+    // The rows without their padding.
+    let mut packed = Vec::with_capacity(w * h * channels);
+    for y in 0..h {
+        packed.extend_from_slice(&data[y * step..y * step + w * channels]);
+    }
+    let rgb: Vec<u8> = match encoding {
+        "rgb8" => packed,
+        "bgr8" => packed
+            .chunks_exact(3)
+            .flat_map(|p| [p[2], p[1], p[0]])
+            .collect(),
+        "rgba8" => packed
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect(),
+        "bgra8" => packed
+            .chunks_exact(4)
+            .flat_map(|p| [p[2], p[1], p[0]])
+            .collect(),
+        "mono8" => packed.iter().flat_map(|&g| [g, g, g]).collect(),
+        _ => super::demosaic_gbrg(&packed, width, height),
+    };
+    image::RgbImage::from_raw(width, height, rgb).ok_or_else(|| "pixel count".to_string())
+}
+
+/// A `sensor_msgs/msg/NavSatFix`: its stamp and position, `None` when it says it has no fix
+/// (status −1).
+pub fn decode_fix(cdr: &[u8]) -> Result<Option<(u64, LatLon)>, String> {
+    let mut c = Cdr::new(cdr)?;
+    let (stamp, _) = c.header()?;
+    let status = c.u8()? as i8;
+    let _service = c.u16()?;
+    let (lat, lon) = (c.f64()?, c.f64()?);
+    if status < 0 || !(lat.is_finite() && lon.is_finite()) {
+        return Ok(None);
+    }
+    Ok(Some((stamp, LatLon::new(lat, lon))))
+}
+
+/// A `nav_msgs/msg/Odometry`: its stamp and position (x, y in its frame, metres).
+pub fn decode_odometry(cdr: &[u8]) -> Result<(u64, f64, f64), String> {
+    let mut c = Cdr::new(cdr)?;
+    let (stamp, _) = c.header()?;
+    let _child = c.string()?;
+    let (x, y) = (c.f64()?, c.f64()?);
+    Ok((stamp, x, y))
+}
+
+/// The MCAP files of a bag: the file itself, or a bag folder's `.mcap` files in name order.
+fn bag_files(path: &Path) -> Result<Vec<PathBuf>, DatasetError> {
+    let sqlite = |p: &Path| DatasetError::Invalid {
+        path: p.to_path_buf(),
+        reason: "a bag stored as sqlite3 (.db3) is not read yet: convert it to MCAP with \
+                 `ros2 bag convert` (storage_id: mcap), or give the bag's .mcap"
+            .into(),
+    };
+    if !path.exists() {
+        return Err(DatasetError::NotFound(path.to_path_buf()));
+    }
+    if path.is_file() {
+        return match path.extension().and_then(|e| e.to_str()) {
+            Some("mcap") => Ok(vec![path.to_path_buf()]),
+            Some("db3") => Err(sqlite(path)),
+            _ => Err(DatasetError::Invalid {
+                path: path.to_path_buf(),
+                reason: "not a bag: give its folder, or its .mcap".into(),
+            }),
+        };
+    }
+    let files = super::list_dir(path)?;
+    let of = |ext: &str| -> Vec<PathBuf> {
+        let mut v: Vec<PathBuf> = files
+            .iter()
+            .filter(|p| p.extension().is_some_and(|e| e == ext))
+            .cloned()
+            .collect();
+        v.sort();
+        v
+    };
+    let (mcap, db3) = (of("mcap"), of("db3"));
+    match (mcap.is_empty(), db3.first()) {
+        (false, _) => Ok(mcap),
+        (true, Some(db)) => Err(sqlite(db)),
+        (true, None) => Err(DatasetError::Empty {
+            path: path.to_path_buf(),
+            what: "bag files (.mcap)",
+        }),
+    }
+}
+
+/// Every message of the bag's files in order: (topic, type, log time ns, CDR bytes), to `each`.
+fn each_message(
+    files: &[PathBuf],
+    each: &mut dyn FnMut(&str, &str, u64, &[u8]) -> Result<(), String>,
+) -> Result<(), DatasetError> {
+    for file in files {
+        let f = std::fs::File::open(file).map_err(DatasetError::read(file))?;
+        let reader = mcap::io::MessageReader::new(std::io::BufReader::with_capacity(1 << 20, f));
+        for (n, m) in reader.enumerate() {
+            let invalid = |reason: String| DatasetError::Invalid {
+                path: file.clone(),
+                reason,
+            };
+            let m = m.map_err(|e| {
+                invalid(format!(
+                    "after {n} messages: {e} (a truncated or damaged bag; zstd-compressed \
+                     chunks are not read by this build)"
+                ))
+            })?;
+            let schema = m.channel.schema.as_ref();
+            let type_name = schema.map_or("", |s| s.name.as_str());
+            if m.channel.message_encoding != "cdr" {
+                continue;
+            }
+            each(&m.channel.topic, type_name, m.log_time, &m.data).map_err(|reason| {
+                invalid(format!("message {n} on {}: {reason}", m.channel.topic))
+            })?;
+        }
+    }
+    Ok(())
+}
+
+pub struct Rosbag2Dataset {
+    spec: String,
+    frames: Vec<FrameRecord>,
+    skipped: Vec<Skipped>,
+}
+
+/// The cache folder for `rosbag2:` datasets.
+fn cache_root() -> Option<PathBuf> {
+    let base = std::env::var_os("XDG_CACHE_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
+    Some(base.join("gcnloc/rosbag2"))
+}
+
+/// The topic of `kind` a spec names, or the bag's only topic of one of `types`.
+fn pick(
+    named: Option<&str>,
+    kind: &str,
+    types: &[&str],
+    topics: &BTreeMap<String, (String, u64)>,
+    bag: &Path,
+) -> Result<Option<String>, DatasetError> {
+    let invalid = |reason: String| DatasetError::Invalid {
+        path: bag.to_path_buf(),
+        reason,
+    };
+    let listed = |only: bool| -> String {
+        topics
+            .iter()
+            .filter(|(_, (t, _))| !only || types.contains(&t.as_str()))
+            .map(|(name, (t, n))| format!("{name} ({t}, {n} messages)"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if let Some(name) = named {
+        return match topics.get(name) {
+            Some((t, _)) if types.contains(&t.as_str()) => Ok(Some(name.to_string())),
+            Some((t, _)) => Err(invalid(format!(
+                "{kind} topic {name} is a {t}, not a {}",
+                types.join(" or ")
+            ))),
+            None => Err(invalid(format!(
+                "no topic {name} in the bag; it has: {}",
+                listed(false)
+            ))),
+        };
+    }
+    let found: Vec<&String> = topics
+        .iter()
+        .filter(|(_, (t, _))| types.contains(&t.as_str()))
+        .map(|(name, _)| name)
+        .collect();
+    match found.as_slice() {
+        [] => Ok(None),
+        [one] => Ok(Some(one.to_string())),
+        _ => Err(invalid(format!(
+            "{} {kind} topics and none named ({kind}=<topic>): {}",
+            found.len(),
+            listed(true)
+        ))),
+    }
+}
+
+impl Rosbag2Dataset {
+    pub fn open(spec: &str, bag: &Path, options: &[&str]) -> Result<Self, DatasetError> {
+        let o = Rosbag2Options::parse(options).map_err(|reason| DatasetError::BadOption {
+            spec: spec.to_string(),
+            reason,
+        })?;
+        let files = bag_files(bag)?;
+        // The cache key: the bag's files as they are on disk, and the options.
+        let mut h = crc32fast::Hasher::new();
+        for f in &files {
+            let meta = std::fs::metadata(f).map_err(DatasetError::read(f))?;
+            let absolute = std::path::absolute(f).unwrap_or_else(|_| f.clone());
+            h.update(absolute.to_string_lossy().as_bytes());
+            h.update(&meta.len().to_le_bytes());
+            let mtime = meta
+                .modified()
+                .ok()
+                .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                .map_or(0, |d| d.as_nanos());
+            h.update(&mtime.to_le_bytes());
+        }
+        h.update(format!("{o:?} v1").as_bytes());
+        let root = cache_root().ok_or_else(|| DatasetError::Invalid {
+            path: bag.to_path_buf(),
+            reason: "no $XDG_CACHE_HOME or $HOME for the bag's frames".into(),
+        })?;
+        let name = bag.file_stem().and_then(|n| n.to_str()).unwrap_or("bag");
+        let dir = root.join(format!("{name}-{:08x}", h.finalize()));
+        let index = dir.join("frames.csv");
+        let (frames, skipped) = match std::fs::read_to_string(&index) {
+            Ok(text) => read_index(&dir, &index, &text)?,
+            Err(_) => {
+                let extracted = extract(bag, &files, &o, &dir, &index);
+                if extracted.is_err() {
+                    let _ = std::fs::remove_dir_all(&dir);
+                }
+                extracted?
+            }
+        };
+        if frames.is_empty() {
+            return Err(DatasetError::Invalid {
+                path: bag.to_path_buf(),
+                reason: "no frame of the image topic is inside the positions' time span".into(),
+            });
+        }
+        Ok(Self {
+            spec: spec.to_string(),
+            frames,
+            skipped,
+        })
+    }
+}
+
+/// Where the frames are: a track of fixes, or odometry's (stamp, distance along its path).
+enum Placement {
+    Fixes(Track),
+    Odometry(Vec<(u64, f64)>),
+    None,
+}
+
+impl Placement {
+    /// The frame's position and distance along the route at `t` (None: outside the span).
+    fn at(&self, t: u64) -> Option<(Option<LatLon>, f64)> {
+        match self {
+            Placement::Fixes(track) => track.at(t).map(|p| (Some(p), f64::NAN)),
+            Placement::Odometry(path) => {
+                let (first, last) = (path.first()?.0, path.last()?.0);
+                if t < first || t > last {
+                    return None;
+                }
+                let i = path.partition_point(|p| p.0 <= t);
+                let (t1, d1) = path[i.saturating_sub(1)];
+                let Some(&(t2, d2)) = path.get(i) else {
+                    return Some((None, d1));
+                };
+                Some((None, d1 + (t - t1) as f64 / (t2 - t1) as f64 * (d2 - d1)))
+            }
+            Placement::None => Some((None, f64::NAN)),
+        }
+    }
+}
+
+/// Reads the bag twice: its topics and positions, then the images of the image topic, each
+/// written as PNG into `dir`; the index is written last (a folder without one is an
+/// extraction cut short: done again).
+fn extract(
+    bag: &Path,
+    files: &[PathBuf],
+    o: &Rosbag2Options,
+    dir: &Path,
+    index: &Path,
+) -> Result<(Vec<FrameRecord>, Vec<Skipped>), DatasetError> {
+    let mut topics: BTreeMap<String, (String, u64)> = BTreeMap::new();
+    each_message(files, &mut |topic, type_name, _, _| {
+        let entry = topics
+            .entry(topic.to_string())
+            .or_insert_with(|| (type_name.to_string(), 0));
+        entry.1 += 1;
+        Ok(())
+    })?;
+    let image = pick(
+        o.image.as_deref(),
+        "image",
+        &[IMAGE, COMPRESSED_IMAGE],
+        &topics,
+        bag,
+    )?
+    .ok_or_else(|| DatasetError::Invalid {
+        path: bag.to_path_buf(),
+        reason: format!(
+            "no {IMAGE} or {COMPRESSED_IMAGE} topic; the bag has: {}",
+            topics
+                .iter()
+                .map(|(n, (t, c))| format!("{n} ({t}, {c} messages)"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    })?;
+    let gps = match &o.odom {
+        Some(_) => None,
+        None => pick(o.gps.as_deref(), "gps", &[NAV_SAT_FIX], &topics, bag)?,
+    };
+    let odom = match &gps {
+        Some(_) => None,
+        None => pick(o.odom.as_deref(), "odom", &[ODOMETRY], &topics, bag)?,
+    };
+    // Pass 1: the positions.
+    let (mut fixes, mut odometry) = (Vec::new(), Vec::new());
+    each_message(files, &mut |topic, _, _, cdr| {
+        if Some(topic) == gps.as_deref() {
+            if let Some(fix) = decode_fix(cdr)? {
+                fixes.push(fix);
+            }
+        } else if Some(topic) == odom.as_deref() {
+            odometry.push(decode_odometry(cdr)?);
+        }
+        Ok(())
+    })?;
+    let placement = match (&gps, &odom) {
+        (Some(topic), _) => {
+            fixes.sort_by_key(|f| f.0);
+            fixes.dedup_by_key(|f| f.0);
+            if fixes.len() < 2 {
+                return Err(DatasetError::Invalid {
+                    path: bag.to_path_buf(),
+                    reason: format!("{topic} has {} fixes: not a route", fixes.len()),
+                });
+            }
+            Placement::Fixes(Track { fixes })
+        }
+        (None, Some(_)) => {
+            odometry.sort_by_key(|p| p.0);
+            odometry.dedup_by_key(|p| p.0);
+            let mut path = Vec::with_capacity(odometry.len());
+            let mut travelled = 0.0;
+            for (i, &(t, x, y)) in odometry.iter().enumerate() {
+                if i > 0 {
+                    let (_, px, py) = odometry[i - 1];
+                    travelled += ((x - px).powi(2) + (y - py).powi(2)).sqrt();
+                }
+                path.push((t, travelled));
+            }
+            Placement::Odometry(path)
+        }
+        (None, None) => Placement::None,
+    };
+    // Pass 2: the images.
+    let _ = std::fs::remove_dir_all(dir);
+    std::fs::create_dir_all(dir).map_err(DatasetError::read(dir))?;
+    let (mut frames, mut skipped) = (Vec::new(), Vec::new());
+    let mut text = String::from("file,stamp_ns,latitude,longitude,odometry_m\n");
+    let (mut outside, mut failed) = (0u64, None::<String>);
+    each_message(files, &mut |topic, type_name, log_time, cdr| {
+        if topic != image || failed.is_some() {
+            return Ok(());
+        }
+        let img = decode_image(type_name, cdr)?;
+        let stamp = match img.stamp_ns {
+            0 => log_time,
+            s => s,
+        };
+        let Some((position, odometry_m)) = placement.at(stamp) else {
+            outside += 1;
+            return Ok(());
+        };
+        let png = dir.join(format!("{:07}.png", frames.len()));
+        if let Err(e) = img.rgb.save(&png) {
+            failed = Some(format!("{}: {e}", png.display()));
+            return Ok(());
+        }
+        let record = FrameRecord {
+            stamp_ns: Some(stamp),
+            position,
+            odometry_m,
+            ..FrameRecord::at(frames.len(), png)
+        };
+        text += &index_line(&record);
+        frames.push(record);
+        Ok(())
+    })?;
+    if let Some(reason) = failed {
+        return Err(DatasetError::Invalid {
+            path: dir.to_path_buf(),
+            reason,
+        });
+    }
+    if matches!(placement, Placement::Fixes(_)) {
+        odometry_from_positions(&mut frames);
+    }
+    if outside > 0 {
+        skipped.push(Skipped {
+            what: format!("{} {image}", bag.display()),
+            reason: format!("{outside} frames outside the positions' time span, skipped"),
+        });
+    }
+    if !frames.is_empty() {
+        text += &format!("# outside {outside}\n");
+        std::fs::write(index, text).map_err(DatasetError::read(index))?;
+    }
+    Ok((frames, skipped))
+}
+
+/// The cache index's row of one frame.
+fn index_line(f: &FrameRecord) -> String {
+    let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.10}"));
+    format!(
+        "{},{},{},{},{}\n",
+        f.path.file_name().and_then(|n| n.to_str()).unwrap_or(""),
+        f.stamp_ns.map_or(String::new(), |s| s.to_string()),
+        opt(f.position.map(|p| p.latitude)),
+        opt(f.position.map(|p| p.longitude)),
+        opt(Some(f.odometry_m).filter(|m| m.is_finite())),
+    )
+}
+
+/// The frames of an extraction done before, from its index (odometry from the positions
+/// again, as when extracted).
+fn read_index(
+    dir: &Path,
+    index: &Path,
+    text: &str,
+) -> Result<(Vec<FrameRecord>, Vec<Skipped>), DatasetError> {
+    let (mut frames, mut skipped) = (Vec::new(), Vec::new());
+    for (n, line) in text.lines().enumerate().skip(1) {
+        let bad = || DatasetError::Malformed {
+            path: index.to_path_buf(),
+            line: n + 1,
+            reason: "not file,stamp_ns,latitude,longitude,odometry_m".into(),
+        };
+        if let Some(outside) = line.strip_prefix("# outside ") {
+            let outside: u64 = outside.trim().parse().map_err(|_| bad())?;
+            if outside > 0 {
+                skipped.push(Skipped {
+                    what: dir.display().to_string(),
+                    reason: format!("{outside} frames outside the positions' time span, skipped"),
+                });
+            }
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').collect();
+        let [name, stamp, lat, lon, odo] = f[..] else {
+            return Err(bad());
+        };
+        let num = |v: &str| -> Result<Option<f64>, DatasetError> {
+            match v {
+                "" => Ok(None),
+                v => v.parse().map(Some).map_err(|_| bad()),
+            }
+        };
+        let position = match (num(lat)?, num(lon)?) {
+            (Some(a), Some(b)) => Some(LatLon::new(a, b)),
+            _ => None,
+        };
+        frames.push(FrameRecord {
+            stamp_ns: Some(stamp.parse().map_err(|_| bad())?),
+            position,
+            odometry_m: num(odo)?.unwrap_or(f64::NAN),
+            ..FrameRecord::at(frames.len(), dir.join(name))
+        });
+    }
+    if frames.iter().any(|f| f.position.is_some()) {
+        odometry_from_positions(&mut frames);
+    }
+    Ok((frames, skipped))
+}
+
+impl FrameReader for Rosbag2Dataset {
+    fn describe(&self) -> String {
+        self.spec.clone()
+    }
+    fn frames(&self) -> &[FrameRecord] {
+        &self.frames
+    }
+    fn skipped(&self) -> &[Skipped] {
+        &self.skipped
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// CDR little-endian bytes of an Image, built by hand field by field (the alignment as
+    /// XCDR1 has it).
+    fn image_cdr(encoding: &str, width: u32, height: u32, step: u32, data: &[u8]) -> Vec<u8> {
+        fn put(b: &mut Vec<u8>, bytes: &[u8], align: usize) {
+            while (b.len() - 4) % align != 0 {
+                b.push(0);
+            }
+            b.extend_from_slice(bytes);
+        }
+        let mut b = vec![0, 1, 0, 0];
+        put(&mut b, &12i32.to_le_bytes(), 4);
+        put(&mut b, &34u32.to_le_bytes(), 4);
+        put(&mut b, &6u32.to_le_bytes(), 4);
+        put(&mut b, b"camera\0", 1);
+        put(&mut b, &height.to_le_bytes(), 4);
+        put(&mut b, &width.to_le_bytes(), 4);
+        put(&mut b, &(encoding.len() as u32 + 1).to_le_bytes(), 4);
+        put(&mut b, encoding.as_bytes(), 1);
+        put(&mut b, &[0], 1);
+        put(&mut b, &[0], 1);
+        put(&mut b, &step.to_le_bytes(), 4);
+        put(&mut b, &(data.len() as u32).to_le_bytes(), 4);
+        put(&mut b, data, 1);
+        b
+    }
+
+    #[test]
+    fn images_decode_from_cdr_in_each_encoding_and_padded_rows_are_cut() {
+        // 2×1 pixels, rows padded to 8 bytes.
+        let bgr = [3, 2, 1, 6, 5, 4, 0, 0];
+        let img = decode_image(IMAGE, &image_cdr("bgr8", 2, 1, 8, &bgr)).unwrap();
+        assert_eq!(img.stamp_ns, 12_000_000_034);
+        assert_eq!(img.rgb.as_raw(), &[1, 2, 3, 4, 5, 6]);
+        let mono = decode_image(IMAGE, &image_cdr("mono8", 2, 1, 2, &[7, 9])).unwrap();
+        assert_eq!(mono.rgb.as_raw(), &[7, 7, 7, 9, 9, 9]);
+        let e = decode_image(IMAGE, &image_cdr("16UC1", 2, 1, 4, &[0; 4]))
+            .err()
+            .unwrap();
+        assert!(e.contains("\"16UC1\" is not read"), "{e}");
+        let e = decode_image(IMAGE, &image_cdr("rgb8", 2, 2, 6, &[0; 6]))
+            .err()
+            .unwrap();
+        assert!(e.contains("2×2 rgb8 image with step 6 in 6 bytes"), "{e}");
+        let cut = image_cdr("rgb8", 2, 1, 6, &[0; 6]);
+        let e = decode_image(IMAGE, &cut[..cut.len() - 3]).err().unwrap();
+        assert!(e.contains("truncated"), "{e}");
+        let e = decode_image(IMAGE, b"\x07\x07\x00\x00").err().unwrap();
+        assert!(e.contains("not CDR"), "{e}");
+    }
+
+    #[test]
+    fn options_are_checked_and_name_what_is_wrong() {
+        let o = Rosbag2Options::parse(&["image=/cam", "gps=/fix"]).unwrap();
+        assert_eq!(
+            (o.image.as_deref(), o.gps.as_deref(), o.odom),
+            (Some("/cam"), Some("/fix"), None)
+        );
+        for (opts, want) in [
+            (vec!["gps=/a", "odom=/b"], "give one"),
+            (vec!["image="], "needs a topic"),
+            (vec!["speed=3"], "speed=3"),
+        ] {
+            let e = Rosbag2Options::parse(&opts).unwrap_err();
+            assert!(e.contains(want), "{opts:?}: {e}");
+        }
+    }
+}
