@@ -310,11 +310,11 @@ fn bag_files(path: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     }
 }
 
-/// Every message of the bag's files in order: (topic, type, log time ns, CDR bytes), to `each`.
-fn each_message(
-    files: &[PathBuf],
-    each: &mut dyn FnMut(&str, &str, u64, &[u8]) -> Result<(), String>,
-) -> Result<(), DatasetError> {
+/// What takes each message of a bag: its topic, type, log time (ns) and CDR bytes.
+type OnMessage<'f> = dyn FnMut(&str, &str, u64, &[u8]) -> Result<(), String> + 'f;
+
+/// Every message of the bag's files in order, to `each`.
+fn each_message(files: &[PathBuf], each: &mut OnMessage<'_>) -> Result<(), DatasetError> {
     for file in files {
         let f = std::fs::File::open(file).map_err(DatasetError::read(file))?;
         let reader = mcap::io::MessageReader::new(std::io::BufReader::with_capacity(1 << 20, f));
@@ -711,7 +711,7 @@ mod tests {
     /// XCDR1 has it).
     fn image_cdr(encoding: &str, width: u32, height: u32, step: u32, data: &[u8]) -> Vec<u8> {
         fn put(b: &mut Vec<u8>, bytes: &[u8], align: usize) {
-            while (b.len() - 4) % align != 0 {
+            while !(b.len() - 4).is_multiple_of(align) {
                 b.push(0);
             }
             b.extend_from_slice(bytes);
