@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs the system packages gcnloc needs on Debian 12 (OpenCV 4.6 and the clang
-# that the opencv crate's binding generator uses; Python 3 for the Python client; Graphviz,
+# that the opencv crate's binding generator uses; SQLite, which rosbag2's .db3 bags are read
+# with; Python 3 for the Python client; Graphviz,
 # whose `dot` draws `gcnloc pipeline check --dot`; for the tests, ffmpeg and GStreamer's base
 # and good plugins, which make the videos and streams a camera source is tested on), and the
 # Python environment .venv at the repository's root: the suite's pinned packages
@@ -13,7 +14,7 @@ system_only=false
 [ "${1:-}" = "--system" ] && system_only=true
 root="$(cd "$(dirname "$0")/.." && pwd)"
 
-packages=(libopencv-dev clang libclang-dev pkg-config python3 python3-venv graphviz)
+packages=(libopencv-dev clang libclang-dev pkg-config libsqlite3-dev python3 python3-venv graphviz)
 # The tests make videos and streams: ffmpeg (H.264 MP4), GStreamer's videotestsrc and appsink
 # (OpenCV 4.6's GStreamer backend reads them). Not for the demo (--system).
 test_packages=(ffmpeg gstreamer1.0-plugins-base gstreamer1.0-plugins-good)

@@ -129,7 +129,8 @@ fn bags_written_by_rosbags_are_datasets_that_eval_as_their_folders() {
 /// Bad bags are refused before anything is made, exit 2, naming the bag and what is wrong:
 /// two image topics and none named (listed with their types and counts; naming one works), a
 /// topic that is not an image, a truncated MCAP (and nothing of it is left in the cache), a
-/// bag stored as sqlite3 (not read yet: said, with how to convert it), an unknown option.
+/// `.db3` that is not sqlite, an unknown option. The same bag stored as sqlite3 reads as its
+/// MCAP.
 #[test]
 fn bad_bags_are_refused_naming_what_is_wrong() {
     let dir = temp_dir("ros2-bad");
@@ -179,8 +180,38 @@ fn bad_bags_are_refused_naming_what_is_wrong() {
         "{left_over:?}"
     );
 
+    // The same bag stored as sqlite3 reads as its MCAP; a .db3 that is not one is refused.
     let sqlite = dir.join("sqlite");
-    write_bag(&sqlite, &folder, &["--storage", "sqlite3"]);
-    let err = refused_with(&info(&format!("rosbag2:{}", sqlite.display())), "sqlite");
-    assert!(err.contains("sqlite3 (.db3) is not read yet"), "{err}");
+    write_bag(
+        &sqlite,
+        &folder,
+        &["--storage", "sqlite3", "--second-image-topic"],
+    );
+    let json = |out: Output| {
+        assert!(out.status.success(), "{}", out_text(&out));
+        parse_json("dataset info", &out.stdout)
+    };
+    let (from_db3, from_mcap) = (
+        json(info(&format!(
+            "rosbag2:{},image=/camera/left/image_raw",
+            sqlite.display()
+        ))),
+        json(info(&left)),
+    );
+    for key in [
+        "frames",
+        "classes",
+        "sequences",
+        "distance_m",
+        "time_span_s",
+    ] {
+        assert_eq!(
+            from_db3[key], from_mcap[key],
+            "{key}: {from_db3} {from_mcap}"
+        );
+    }
+    let not_db = dir.join("not.db3");
+    write_text(&not_db, "not sqlite");
+    let err = refused_with(&info(&format!("rosbag2:{}", not_db.display())), "not.db3");
+    assert!(err.contains("not a readable rosbag2 sqlite3 file"), "{err}");
 }

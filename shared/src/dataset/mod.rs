@@ -8,7 +8,7 @@
 //! | `robotcar:<session folder>[,<class list>]` | Oxford RobotCar: `stereo/centre/<stamp>.png` (raw Bayer GBRG), `stereo.timestamps`, `gps/ins.csv`; optionally the authors' `<stamp>.png <class id>` list |
 //! | `folder:<folder>[,<poses.csv>]` | any images in name order; optional CSV `name,latitude,longitude` |
 //! | `video:<file>[,track=<gpx\|nmea\|csv>][,every=<m>][,step=<n>][,start=<ISO time>]` | a video's frames, sampled by distance along a GPS track or every n-th ([`VideoDataset`]) |
-//! | `rosbag2:<bag folder\|.mcap>[,image=<topic>][,gps=<topic>\|odom=<topic>]` | a ROS 2 bag's images (`sensor_msgs/msg/Image` or `CompressedImage`), placed on its `NavSatFix` or `Odometry` topic ([`Rosbag2Dataset`]) |
+//! | `rosbag2:<bag folder\|.mcap\|.db3>[,image=<topic>][,gps=<topic>\|odom=<topic>]` | a ROS 2 bag's images (`sensor_msgs/msg/Image` or `CompressedImage`), placed on its `NavSatFix` or `Odometry` topic ([`Rosbag2Dataset`]) |
 //! | `<path>` | a folder whose layout is detected (RobotCar, Nordland, else plain folder) |
 //!
 //! Every reader gives the same thing: the usable frames in order, each with the path it came

@@ -1,8 +1,9 @@
-//! A ROS 2 bag as a dataset: `rosbag2:<bag folder | .mcap>[,image=<topic>][,gps=<topic> |
+//! A ROS 2 bag as a dataset: `rosbag2:<bag folder | .mcap | .db3>[,image=<topic>][,gps=<topic> |
 //! odom=<topic>]`.
 //!
 //! The images of one topic of a rosbag2 bag stored as MCAP (profile `ros2`, schemas
-//! `ros2msg`, messages `cdr`: what `ros2 bag record` writes since Iron): `sensor_msgs/msg/Image`
+//! `ros2msg`, messages `cdr`: what `ros2 bag record` writes since Iron) or sqlite3 (`.db3`,
+//! Humble's default; read through the system's libsqlite3): `sensor_msgs/msg/Image`
 //! (`rgb8`, `bgr8`, `rgba8`, `bgra8`, `mono8`, `bayer_gbrg8` demosaiced as RobotCar's are) or
 //! `sensor_msgs/msg/CompressedImage` (JPEG, PNG). Each frame is placed at its header's stamp
 //! (the message's log time when the stamp is zero) on the positions of a
@@ -16,8 +17,7 @@
 //! (`$XDG_CACHE_HOME/gcnloc/rosbag2/<name>-<key>`, the key hashing the bag's files as they are
 //! on disk and the options), so that every reader of a dataset reads files. A truncated or
 //! damaged bag, a message that does not decode, an unknown encoding: an error naming the bag,
-//! the topic and the message, and nothing left in the cache. Bags stored as sqlite3 (`.db3`,
-//! Humble's default) are not read yet: refused, saying how to convert them.
+//! the topic and the message, and nothing left in the cache.
 
 use super::{odometry_from_positions, DatasetError, FrameReader, FrameRecord, Skipped};
 use crate::geo::LatLon;
@@ -270,22 +270,15 @@ pub fn decode_odometry(cdr: &[u8]) -> Result<(u64, f64, f64), String> {
 
 /// The MCAP files of a bag: the file itself, or a bag folder's `.mcap` files in name order.
 fn bag_files(path: &Path) -> Result<Vec<PathBuf>, DatasetError> {
-    let sqlite = |p: &Path| DatasetError::Invalid {
-        path: p.to_path_buf(),
-        reason: "a bag stored as sqlite3 (.db3) is not read yet: convert it to MCAP with \
-                 `ros2 bag convert` (storage_id: mcap), or give the bag's .mcap"
-            .into(),
-    };
     if !path.exists() {
         return Err(DatasetError::NotFound(path.to_path_buf()));
     }
     if path.is_file() {
         return match path.extension().and_then(|e| e.to_str()) {
-            Some("mcap") => Ok(vec![path.to_path_buf()]),
-            Some("db3") => Err(sqlite(path)),
+            Some("mcap" | "db3") => Ok(vec![path.to_path_buf()]),
             _ => Err(DatasetError::Invalid {
                 path: path.to_path_buf(),
-                reason: "not a bag: give its folder, or its .mcap".into(),
+                reason: "not a bag: give its folder, its .mcap or its .db3".into(),
             }),
         };
     }
@@ -300,12 +293,16 @@ fn bag_files(path: &Path) -> Result<Vec<PathBuf>, DatasetError> {
         v
     };
     let (mcap, db3) = (of("mcap"), of("db3"));
-    match (mcap.is_empty(), db3.first()) {
-        (false, _) => Ok(mcap),
-        (true, Some(db)) => Err(sqlite(db)),
-        (true, None) => Err(DatasetError::Empty {
+    match (mcap.is_empty(), db3.is_empty()) {
+        (false, true) => Ok(mcap),
+        (true, false) => Ok(db3),
+        (false, false) => Err(DatasetError::Invalid {
             path: path.to_path_buf(),
-            what: "bag files (.mcap)",
+            reason: "the folder holds both .mcap and .db3 files: give the bag file to read".into(),
+        }),
+        (true, true) => Err(DatasetError::Empty {
+            path: path.to_path_buf(),
+            what: "bag files (.mcap, .db3)",
         }),
     }
 }
@@ -316,6 +313,10 @@ type OnMessage<'f> = dyn FnMut(&str, &str, u64, &[u8]) -> Result<(), String> + '
 /// Every message of the bag's files in order, to `each`.
 fn each_message(files: &[PathBuf], each: &mut OnMessage<'_>) -> Result<(), DatasetError> {
     for file in files {
+        if file.extension().is_some_and(|e| e == "db3") {
+            each_sqlite_message(file, each)?;
+            continue;
+        }
         let f = std::fs::File::open(file).map_err(DatasetError::read(file))?;
         let reader = mcap::io::MessageReader::new(std::io::BufReader::with_capacity(1 << 20, f));
         for (n, m) in reader.enumerate() {
@@ -338,6 +339,56 @@ fn each_message(files: &[PathBuf], each: &mut OnMessage<'_>) -> Result<(), Datas
                 invalid(format!("message {n} on {}: {reason}", m.channel.topic))
             })?;
         }
+    }
+    Ok(())
+}
+
+/// Every message of a bag file stored as sqlite3 (rosbag2's `topics` and `messages` tables,
+/// Humble's default storage), in time order, to `each`.
+fn each_sqlite_message(file: &Path, each: &mut OnMessage<'_>) -> Result<(), DatasetError> {
+    let invalid = |reason: String| DatasetError::Invalid {
+        path: file.to_path_buf(),
+        reason,
+    };
+    let sql = |e: rusqlite::Error| invalid(format!("not a readable rosbag2 sqlite3 file: {e}"));
+    let db =
+        rusqlite::Connection::open_with_flags(file, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+            .map_err(sql)?;
+    let mut topics: BTreeMap<i64, (String, String, String)> = BTreeMap::new();
+    let mut q = db
+        .prepare("SELECT id, name, type, serialization_format FROM topics")
+        .map_err(sql)?;
+    let rows = q
+        .query_map([], |r| {
+            Ok((r.get::<_, i64>(0)?, (r.get(1)?, r.get(2)?, r.get(3)?)))
+        })
+        .map_err(sql)?;
+    for row in rows {
+        let (id, topic) = row.map_err(sql)?;
+        topics.insert(id, topic);
+    }
+    let mut q = db
+        .prepare("SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id")
+        .map_err(sql)?;
+    let mut rows = q.query([]).map_err(sql)?;
+    let mut n = 0u64;
+    while let Some(row) = rows.next().map_err(sql)? {
+        let (id, stamp): (i64, i64) = (row.get(0).map_err(sql)?, row.get(1).map_err(sql)?);
+        let data = row
+            .get_ref(2)
+            .map_err(sql)?
+            .as_blob()
+            .map_err(|e| sql(e.into()))?;
+        let Some((topic, type_name, format)) = topics.get(&id) else {
+            return Err(invalid(format!(
+                "message {n} names topic id {id}, which is not in its topics table"
+            )));
+        };
+        if format == "cdr" {
+            each(topic, type_name, stamp.max(0) as u64, data)
+                .map_err(|reason| invalid(format!("message {n} on {topic}: {reason}")))?;
+        }
+        n += 1;
     }
     Ok(())
 }
