@@ -215,3 +215,47 @@ fn bad_bags_are_refused_naming_what_is_wrong() {
     let err = refused_with(&info(&format!("rosbag2:{}", not_db.display())), "not.db3");
     assert!(err.contains("not a readable rosbag2 sqlite3 file"), "{err}");
 }
+
+/// A bag played into a pipeline: `gcnloc-source --dataset rosbag2:…` feeds canny every frame
+/// of the bag's image topic, in order, exact (the launcher's table: 30 of 30 on both topics).
+#[test]
+fn a_bag_feeds_a_pipeline_every_frame() {
+    let dir = temp_dir("ros2-play");
+    let folder = placed_folder(&dir, "winter", 30, |i| {
+        (format!("{:.6}", 63.0 + 0.0001 * i as f64), "10.0".into())
+    });
+    let bag = dir.join("bag");
+    write_bag(&bag, &folder, &[]);
+    let ns = unique_namespace("rbplay");
+    let p = dir.join("p.toml");
+    let spec = format!("rosbag2:{}", bag.display());
+    write_text(
+        &p,
+        format!(
+            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {spec:?}]\n",
+            ns.as_str()
+        ),
+    );
+    let summary = dir.join("summary.json");
+    let out = Proc::spawn(
+        Command::new(bin("gcnloc"))
+            .arg("run")
+            .arg(&p)
+            .arg("--summary-json")
+            .arg(&summary)
+            .env("XDG_CACHE_HOME", dir.join("cache")),
+    )
+    .finish(std::time::Duration::from_secs(120));
+    assert!(out.status.success(), "{}", out_text(&out));
+    let v = read_json(&summary);
+    assert_eq!(v["outcome"], "exact", "{v}");
+    for topic in ["frame/rgb", "frame/canny"] {
+        let row = summary_row(&v, "topics", "topic", topic);
+        assert_eq!(
+            (u64_of(row, "received"), u64_of(row, "lost")),
+            (30, 0),
+            "{row}"
+        );
+    }
+    assert_no_shm_left(&ns);
+}
