@@ -324,11 +324,14 @@ fn each_message(files: &[PathBuf], each: &mut OnMessage<'_>) -> Result<(), Datas
                 path: file.clone(),
                 reason,
             };
-            let m = m.map_err(|e| {
-                invalid(format!(
-                    "after {n} messages: {e} (a truncated or damaged bag; zstd-compressed \
-                     chunks are not read by this build)"
-                ))
+            let m = m.map_err(|e| match e {
+                mcap::McapError::UnsupportedCompression(c) => invalid(format!(
+                    "its chunks are {c}-compressed, which this build does not read (the \
+                     `gcnloc` crate's default `zstd` feature reads zstd)"
+                )),
+                e => invalid(format!(
+                    "after {n} messages: {e} (a truncated or damaged bag)"
+                )),
             })?;
             let schema = m.channel.schema.as_ref();
             let type_name = schema.map_or("", |s| s.name.as_str());
