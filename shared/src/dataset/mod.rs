@@ -29,7 +29,7 @@ pub mod rosbag2;
 mod table;
 mod video;
 
-pub use self::bayer::demosaic_gbrg;
+pub use self::bayer::{demosaic, demosaic_gbrg, Bayer};
 pub use self::image::{decode_all, read_rgb, Crop, ImageError, PendingImage};
 pub use folder::ImageFolder;
 pub use nordland::{nordland_number, Nordland, NORDLAND_SPACING_M};

@@ -4,7 +4,8 @@
 //! The images of one topic of a rosbag2 bag stored as MCAP (profile `ros2`, schemas
 //! `ros2msg`, messages `cdr`: what `ros2 bag record` writes since Iron) or sqlite3 (`.db3`,
 //! Humble's default; read through the system's libsqlite3): `sensor_msgs/msg/Image`
-//! (`rgb8`, `bgr8`, `rgba8`, `bgra8`, `mono8`, `bayer_gbrg8` demosaiced as RobotCar's are) or
+//! (`rgb8`, `bgr8`, `rgba8`, `bgra8`, `mono8`, and the four `bayer_*8` demosaiced as RobotCar's
+//! are) or
 //! `sensor_msgs/msg/CompressedImage` (JPEG, PNG). Each frame is placed at its header's stamp
 //! (the message's log time when the stamp is zero) on the positions of a
 //! `sensor_msgs/msg/NavSatFix` topic (linear between the fixes around it; frames outside the
@@ -206,11 +207,12 @@ fn raw_to_rgb(
     let channels = match encoding {
         "rgb8" | "bgr8" => 3,
         "rgba8" | "bgra8" => 4,
-        "mono8" | "bayer_gbrg8" => 1,
+        "mono8" | "bayer_gbrg8" | "bayer_rggb8" | "bayer_bggr8" | "bayer_grbg8" => 1,
         other => {
             return Err(format!(
-            "image encoding {other:?} is not read (rgb8, bgr8, rgba8, bgra8, mono8, bayer_gbrg8)"
-        ))
+                "image encoding {other:?} is not read (rgb8, bgr8, rgba8, bgra8, mono8, \
+                 bayer_gbrg8, bayer_rggb8, bayer_bggr8, bayer_grbg8)"
+            ))
         }
     };
     let (w, h) = (width as usize, height as usize);
@@ -240,7 +242,15 @@ fn raw_to_rgb(
             .flat_map(|p| [p[2], p[1], p[0]])
             .collect(),
         "mono8" => packed.iter().flat_map(|&g| [g, g, g]).collect(),
-        _ => super::demosaic_gbrg(&packed, width, height),
+        bayer => {
+            let pattern = match bayer {
+                "bayer_rggb8" => super::Bayer::Rggb,
+                "bayer_bggr8" => super::Bayer::Bggr,
+                "bayer_grbg8" => super::Bayer::Grbg,
+                _ => super::Bayer::Gbrg,
+            };
+            super::demosaic(&packed, width, height, pattern)
+        }
     };
     image::RgbImage::from_raw(width, height, rgb).ok_or_else(|| "pixel count".to_string())
 }
