@@ -21,6 +21,7 @@
 //! ```
 
 mod bayer;
+mod extracted;
 mod folder;
 mod image;
 mod nordland;

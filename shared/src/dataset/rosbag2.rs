@@ -20,7 +20,7 @@
 //! damaged bag, a message that does not decode, an unknown encoding: an error naming the bag,
 //! the topic and the message, and nothing left in the cache.
 
-use super::{odometry_from_positions, DatasetError, FrameReader, FrameRecord, Skipped};
+use super::{extracted, odometry_from_positions, DatasetError, FrameReader, FrameRecord, Skipped};
 use crate::geo::LatLon;
 use crate::track::Track;
 use std::collections::BTreeMap;
@@ -412,14 +412,6 @@ pub struct Rosbag2Dataset {
     skipped: Vec<Skipped>,
 }
 
-/// The cache folder for `rosbag2:` datasets.
-fn cache_root() -> Option<PathBuf> {
-    let base = std::env::var_os("XDG_CACHE_HOME")
-        .map(PathBuf::from)
-        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
-    Some(base.join("gcnloc/rosbag2"))
-}
-
 /// The topic of `kind` a spec names, or the bag's only topic of one of `types`.
 fn pick(
     named: Option<&str>,
@@ -479,19 +471,10 @@ impl Rosbag2Dataset {
         // The cache key: the bag's files as they are on disk, and the options.
         let mut h = crc32fast::Hasher::new();
         for f in &files {
-            let meta = std::fs::metadata(f).map_err(DatasetError::read(f))?;
-            let absolute = std::path::absolute(f).unwrap_or_else(|_| f.clone());
-            h.update(absolute.to_string_lossy().as_bytes());
-            h.update(&meta.len().to_le_bytes());
-            let mtime = meta
-                .modified()
-                .ok()
-                .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-                .map_or(0, |d| d.as_nanos());
-            h.update(&mtime.to_le_bytes());
+            extracted::hash_file(&mut h, f)?;
         }
         h.update(format!("{o:?} v1").as_bytes());
-        let root = cache_root().ok_or_else(|| DatasetError::Invalid {
+        let root = extracted::cache_root("rosbag2").ok_or_else(|| DatasetError::Invalid {
             path: bag.to_path_buf(),
             reason: "no $XDG_CACHE_HOME or $HOME for the bag's frames".into(),
         })?;
@@ -499,7 +482,14 @@ impl Rosbag2Dataset {
         let dir = root.join(format!("{name}-{:08x}", h.finalize()));
         let index = dir.join("frames.csv");
         let (frames, skipped) = match std::fs::read_to_string(&index) {
-            Ok(text) => read_index(&dir, &index, &text)?,
+            Ok(text) => {
+                let (mut frames, skipped) =
+                    extracted::read_index(&dir, &index, &text, "the positions' time span")?;
+                if frames.iter().any(|f| f.position.is_some()) {
+                    odometry_from_positions(&mut frames);
+                }
+                (frames, skipped)
+            }
             Err(_) => {
                 let extracted = extract(bag, &files, &o, &dir, &index);
                 if extracted.is_err() {
@@ -639,12 +629,16 @@ fn extract(
     let _ = std::fs::remove_dir_all(dir);
     std::fs::create_dir_all(dir).map_err(DatasetError::read(dir))?;
     let (mut frames, mut skipped) = (Vec::new(), Vec::new());
-    let mut text = String::from("file,stamp_ns,latitude,longitude,odometry_m\n");
+    let mut text = String::from(extracted::INDEX_HEADER);
     let (mut outside, mut failed) = (0u64, None::<String>);
+    // The image's number among its topic's messages.
+    let mut number = 0u64;
     each_message(files, &mut |topic, type_name, log_time, cdr| {
         if topic != image || failed.is_some() {
             return Ok(());
         }
+        let n = number;
+        number += 1;
         let img = decode_image(type_name, cdr)?;
         let stamp = match img.stamp_ns {
             0 => log_time,
@@ -665,7 +659,7 @@ fn extract(
             odometry_m,
             ..FrameRecord::at(frames.len(), png)
         };
-        text += &index_line(&record);
+        text += &extracted::index_line(&record, n);
         frames.push(record);
         Ok(())
     })?;
@@ -685,72 +679,8 @@ fn extract(
         });
     }
     if !frames.is_empty() {
-        text += &format!("# outside {outside}\n");
+        text += &extracted::outside_line(outside);
         std::fs::write(index, text).map_err(DatasetError::read(index))?;
-    }
-    Ok((frames, skipped))
-}
-
-/// The cache index's row of one frame.
-fn index_line(f: &FrameRecord) -> String {
-    let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.10}"));
-    format!(
-        "{},{},{},{},{}\n",
-        f.path.file_name().and_then(|n| n.to_str()).unwrap_or(""),
-        f.stamp_ns.map_or(String::new(), |s| s.to_string()),
-        opt(f.position.map(|p| p.latitude)),
-        opt(f.position.map(|p| p.longitude)),
-        opt(Some(f.odometry_m).filter(|m| m.is_finite())),
-    )
-}
-
-/// The frames of an extraction done before, from its index (odometry from the positions
-/// again, as when extracted).
-fn read_index(
-    dir: &Path,
-    index: &Path,
-    text: &str,
-) -> Result<(Vec<FrameRecord>, Vec<Skipped>), DatasetError> {
-    let (mut frames, mut skipped) = (Vec::new(), Vec::new());
-    for (n, line) in text.lines().enumerate().skip(1) {
-        let bad = || DatasetError::Malformed {
-            path: index.to_path_buf(),
-            line: n + 1,
-            reason: "not file,stamp_ns,latitude,longitude,odometry_m".into(),
-        };
-        if let Some(outside) = line.strip_prefix("# outside ") {
-            let outside: u64 = outside.trim().parse().map_err(|_| bad())?;
-            if outside > 0 {
-                skipped.push(Skipped {
-                    what: dir.display().to_string(),
-                    reason: format!("{outside} frames outside the positions' time span, skipped"),
-                });
-            }
-            continue;
-        }
-        let f: Vec<&str> = line.split(',').collect();
-        let [name, stamp, lat, lon, odo] = f[..] else {
-            return Err(bad());
-        };
-        let num = |v: &str| -> Result<Option<f64>, DatasetError> {
-            match v {
-                "" => Ok(None),
-                v => v.parse().map(Some).map_err(|_| bad()),
-            }
-        };
-        let position = match (num(lat)?, num(lon)?) {
-            (Some(a), Some(b)) => Some(LatLon::new(a, b)),
-            _ => None,
-        };
-        frames.push(FrameRecord {
-            stamp_ns: Some(stamp.parse().map_err(|_| bad())?),
-            position,
-            odometry_m: num(odo)?.unwrap_or(f64::NAN),
-            ..FrameRecord::at(frames.len(), dir.join(name))
-        });
-    }
-    if frames.iter().any(|f| f.position.is_some()) {
-        odometry_from_positions(&mut frames);
     }
     Ok((frames, skipped))
 }

@@ -18,7 +18,7 @@
 //! and ~40 MB of resident memory — stay out of every other command). Without one a `video:`
 //! spec is refused saying so.
 
-use super::{odometry_from_positions, DatasetError, FrameReader, FrameRecord, Skipped};
+use super::{extracted, odometry_from_positions, DatasetError, FrameReader, FrameRecord, Skipped};
 use crate::geo::{distance_m, LatLon};
 use crate::track::{mp4_creation_ns, parse_iso8601_ns, Track};
 use std::path::{Path, PathBuf};
@@ -212,27 +212,6 @@ pub struct VideoDataset {
     skipped: Vec<Skipped>,
 }
 
-/// The cache folder for `video:` datasets.
-fn cache_root() -> Option<PathBuf> {
-    let base = std::env::var_os("XDG_CACHE_HOME")
-        .map(PathBuf::from)
-        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
-    Some(base.join("gcnloc/video"))
-}
-
-/// The row of the cache's index of one kept frame: file, frame number, time (ns or empty),
-/// latitude, longitude (empty without a track).
-fn index_line(f: &FrameRecord, number: u64) -> String {
-    let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.10}"));
-    format!(
-        "{},{number},{},{},{}\n",
-        f.path.file_name().and_then(|n| n.to_str()).unwrap_or(""),
-        f.stamp_ns.map_or(String::new(), |s| s.to_string()),
-        opt(f.position.map(|p| p.latitude)),
-        opt(f.position.map(|p| p.longitude)),
-    )
-}
-
 impl VideoDataset {
     pub fn open(spec: &str, file: &Path, options: &[&str]) -> Result<Self, DatasetError> {
         let bad = |reason: String| DatasetError::BadOption {
@@ -240,7 +219,8 @@ impl VideoDataset {
             reason,
         };
         let o = VideoOptions::parse(options).map_err(bad)?;
-        let meta = std::fs::metadata(file).map_err(DatasetError::read(file))?;
+        // The video is there (named if not) before its track is read.
+        std::fs::metadata(file).map_err(DatasetError::read(file))?;
         let track = match &o.track {
             Some(t) => Some(Track::read(t).map_err(|e| DatasetError::Invalid {
                 path: t.clone(),
@@ -258,20 +238,13 @@ impl VideoDataset {
         };
         // The cache key: the video as it is on disk, the track's bytes, the options.
         let mut h = crc32fast::Hasher::new();
-        let absolute = std::path::absolute(file).unwrap_or_else(|_| file.to_path_buf());
-        h.update(absolute.to_string_lossy().as_bytes());
-        h.update(&meta.len().to_le_bytes());
-        let mtime = meta
-            .modified()
-            .ok()
-            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-            .map_or(0, |d| d.as_nanos());
-        h.update(&mtime.to_le_bytes());
+        extracted::hash_file(&mut h, file)?;
         if let Some(t) = &o.track {
             h.update(&std::fs::read(t).map_err(DatasetError::read(t))?);
         }
-        h.update(format!("{} {} {:?} v1", o.every_m, o.step, start_ns).as_bytes());
-        let root = cache_root().ok_or_else(|| DatasetError::Invalid {
+        // v2: the index has an odometry column.
+        h.update(format!("{} {} {:?} v2", o.every_m, o.step, start_ns).as_bytes());
+        let root = extracted::cache_root("video").ok_or_else(|| DatasetError::Invalid {
             path: file.to_path_buf(),
             reason: "no $XDG_CACHE_HOME or $HOME for the video's frames".into(),
         })?;
@@ -279,7 +252,7 @@ impl VideoDataset {
         let dir = root.join(format!("{name}-{:08x}", h.finalize()));
         let index = dir.join("frames.csv");
         let (mut frames, skipped) = match std::fs::read_to_string(&index) {
-            Ok(text) => Self::read_index(&dir, &index, &text)?,
+            Ok(text) => extracted::read_index(&dir, &index, &text, "the track's time span")?,
             Err(_) => Self::extract(file, &dir, &index, track.as_ref(), start_ns, &o)?,
         };
         if frames.is_empty() {
@@ -320,7 +293,7 @@ impl VideoDataset {
         let _ = std::fs::remove_dir_all(dir);
         std::fs::create_dir_all(dir).map_err(DatasetError::read(dir))?;
         let (mut frames, mut skipped) = (Vec::new(), Vec::new());
-        let mut text = String::from("file,frame,stamp_ns,latitude,longitude\n");
+        let mut text = String::from(extracted::INDEX_HEADER);
         let mut last: Option<LatLon> = None;
         let mut outside = 0u64;
         let mut failed: Option<String> = None;
@@ -372,7 +345,7 @@ impl VideoDataset {
                     position,
                     ..FrameRecord::at(frames.len(), png)
                 };
-                text += &index_line(&record, f.number);
+                text += &extracted::index_line(&record, f.number);
                 frames.push(record);
                 Ok(true)
             })
@@ -393,58 +366,8 @@ impl VideoDataset {
             });
         }
         if !frames.is_empty() {
-            text += &format!("# outside {outside}\n");
+            text += &extracted::outside_line(outside);
             std::fs::write(index, text).map_err(DatasetError::read(index))?;
-        }
-        Ok((frames, skipped))
-    }
-
-    /// The frames of an extraction done before, from its index.
-    fn read_index(
-        dir: &Path,
-        index: &Path,
-        text: &str,
-    ) -> Result<(Vec<FrameRecord>, Vec<Skipped>), DatasetError> {
-        let (mut frames, mut skipped) = (Vec::new(), Vec::new());
-        for (n, line) in text.lines().enumerate().skip(1) {
-            let bad = || DatasetError::Malformed {
-                path: index.to_path_buf(),
-                line: n + 1,
-                reason: "not file,frame,stamp_ns,latitude,longitude".into(),
-            };
-            if let Some(outside) = line.strip_prefix("# outside ") {
-                let outside: u64 = outside.trim().parse().map_err(|_| bad())?;
-                if outside > 0 {
-                    skipped.push(Skipped {
-                        what: dir.display().to_string(),
-                        reason: format!("{outside} frames outside the track's time span, skipped"),
-                    });
-                }
-                continue;
-            }
-            let f: Vec<&str> = line.split(',').collect();
-            let [name, _, stamp, lat, lon] = f[..] else {
-                return Err(bad());
-            };
-            let num = |v: &str| -> Result<Option<f64>, DatasetError> {
-                match v {
-                    "" => Ok(None),
-                    v => v.parse().map(Some).map_err(|_| bad()),
-                }
-            };
-            let position = match (num(lat)?, num(lon)?) {
-                (Some(a), Some(b)) => Some(LatLon::new(a, b)),
-                _ => None,
-            };
-            let stamp_ns = match stamp {
-                "" => None,
-                s => Some(s.parse().map_err(|_| bad())?),
-            };
-            frames.push(FrameRecord {
-                stamp_ns,
-                position,
-                ..FrameRecord::at(frames.len(), dir.join(name))
-            });
         }
         Ok((frames, skipped))
     }
