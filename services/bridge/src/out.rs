@@ -78,6 +78,8 @@ struct SourceWatch {
     writers: Option<Writers>,
     /// The last report of each source, by service and instance.
     last: BTreeMap<(String, u32), StatsMessage>,
+    /// The processes judged so far: whether each is a declared writer of `frame/rgb`.
+    judged: Vec<(u32, bool)>,
     looked: Instant,
 }
 
@@ -87,6 +89,7 @@ impl SourceWatch {
             stats: StatsReader::open(rt.node(), rt.namespace())?,
             writers: Writers::from_env(),
             last: BTreeMap::new(),
+            judged: Vec::new(),
             looked: Instant::now(),
         })
     }
@@ -101,13 +104,19 @@ impl SourceWatch {
         if reports.is_empty() {
             return Ok(());
         }
-        let sources = self
-            .writers
-            .as_mut()
-            .map(|w| w.now(Topic::FrameRgb.name().as_str()).to_vec());
+        let topic = Topic::FrameRgb.name();
         for m in reports {
-            let source = match &sources {
-                Some(pids) => pids.contains(&m.pid),
+            let source = match self.writers.as_mut() {
+                // The launcher's file is read again only for a process not judged yet (a
+                // source it restarted), not for every report.
+                Some(w) => match self.judged.iter().find(|(pid, _)| *pid == m.pid) {
+                    Some(&(_, is)) => is,
+                    None => {
+                        let is = w.now(&topic).contains(&m.pid);
+                        self.judged.push((m.pid, is));
+                        is
+                    }
+                },
                 None => m.service_name() == "source",
             };
             if source {

@@ -22,6 +22,7 @@ mod summary;
 
 use accounts::Accounts;
 use display::Console;
+use gcnloc_shared::dataflow::Policy;
 use gcnloc_shared::messages::{ServiceState, StatsMessage};
 use gcnloc_shared::runtime::{
     alive_nodes, create_node, install_signal_handler, release_namespace, termination_requested,
@@ -1050,31 +1051,34 @@ impl Ctx<'_> {
     /// Per instance: whether a blocking reader of its outputs says it waits for a peer
     /// ([`ServiceState::Waiting`]), or is itself held back by one that does.
     fn held_by_a_waiting_peer(&self) -> Vec<bool> {
-        let n = self.instances.len();
-        let mut held: Vec<bool> = vec![false; n];
-        let waiting: Vec<bool> = self
-            .instances
-            .iter()
-            .map(|i| i.current().and_then(|s| s.state()) == Some(ServiceState::Waiting))
-            .collect();
-        // Up the chain of blocking readers, one step per pass.
-        for _ in 0..n {
-            let next: Vec<bool> = (0..n)
-                .map(|w| {
-                    (0..n).any(|r| {
-                        (waiting[r] || held[r])
-                            && self
-                                .plan
-                                .holds_back(self.instances[r].node, self.instances[w].node)
-                    })
-                })
-                .collect();
-            if next == held {
-                break;
-            }
-            held = next;
+        // Per pipeline entry: one of its processes waits, or a blocking reader of it is held.
+        let mut held = vec![false; self.plan.nodes.len()];
+        for i in &self.instances {
+            held[i.node] |= i.current().and_then(|s| s.state()) == Some(ServiceState::Waiting);
         }
-        held
+        if held.iter().any(|&h| h) {
+            // Up the chain of blocking readers, until nothing changes.
+            let mut changed = true;
+            while changed {
+                changed = false;
+                for e in self.plan.edges.iter().filter(|e| e.policy == Policy::Block) {
+                    if held[e.to] && !held[e.from] {
+                        held[e.from] = true;
+                        changed = true;
+                    }
+                }
+            }
+        }
+        // A waiting process itself is not held back (it reports).
+        self.instances
+            .iter()
+            .map(|i| {
+                self.plan
+                    .edges
+                    .iter()
+                    .any(|e| e.from == i.node && e.policy == Policy::Block && held[e.to])
+            })
+            .collect()
     }
 
     /// A blocking reader of one of `node`'s topics that is none of the pipeline's (nor the
