@@ -463,8 +463,9 @@ fn an_entry_runs_on_its_cpus_at_its_priority_and_what_may_not_be_is_refused() {
 /// pipeline (map and default student from the bundled summer frames, the winter frames looped
 /// at 10 Hz, their own 64x32) stopped by SIGTERM. Every process of the pipeline is sampled at
 /// the three marks, the run ends exact with exit 0, every minute row has poses, and nothing
-/// leaks that must not: each process's open fds and the namespace's /dev/shm are the same at
-/// the end as after the warm-up (memory growth is the bench's to report, not a test's).
+/// leaks that must not: each process's open fds and the namespace's /dev/shm files and their
+/// sizes are the same at the end as after the warm-up, and no file holds more than its size
+/// (memory growth is the bench's to report, not a test's).
 #[test]
 fn a_short_soak_stops_exact_and_its_fds_and_shared_memory_stay_flat() {
     let dir = temp_dir("soak");
@@ -530,7 +531,19 @@ fn a_short_soak_stops_exact_and_its_fds_and_shared_memory_stay_flat() {
         .iter()
         .filter_map(Value::as_u64)
         .collect();
-    assert!(shm[0] > 0 && shm[1] == shm[2], "{v}");
+    let reserved: Vec<u64> = array(&v, "shm_reserved_bytes")
+        .iter()
+        .filter_map(Value::as_u64)
+        .collect();
+    let files: Vec<u64> = array(&v, "shm_files")
+        .iter()
+        .filter_map(Value::as_u64)
+        .collect();
+    // Flat: no segment made or grown after the warm-up, and none holding more than it
+    // reserves (a pool's slot used for the first time may touch pages it had reserved).
+    assert!(shm[0] > 0 && files[1] == files[2], "{v}");
+    assert!(reserved[1] == reserved[2], "{v}");
+    assert!(shm.iter().zip(&reserved).all(|(held, r)| held <= r), "{v}");
     assert_eq!(v["shm_flat"], true, "{v}");
     let minutes = array(&v, "per_minute");
     assert!(!minutes.is_empty(), "{v}");

@@ -7,7 +7,9 @@
 //! --summary-every 1`, stopped with SIGTERM (systemd's stop) --minutes after its first pose.
 //! Every second this process samples each process's resident memory (VmRSS of
 //! /proc/PID/status), its open file descriptors (/proc/PID/fd) and the memory the namespace's
-//! files hold in /dev/shm (allocated blocks, and how many files); the samples at the start
+//! files hold in /dev/shm (allocated blocks, their sizes, and how many files: the shared
+//! memory is flat when the files and their sizes stay and no file holds more than its size —
+//! a pool's slot used for the first time touches pages it had reserved); the samples at the start
 //! (the first pose), after the first minute (a third of a shorter run) and at the end are
 //! reported, with each process's growth after the first minute. Per minute: poses, their
 //! top-1 against each frame's ground truth, latency p50/p99 (the pose's arrival at this lossy
@@ -58,8 +60,21 @@ struct Sample {
     at_s: f64,
     /// Per process (its service and instance, or `launcher`): pid, VmRSS kB, open fds.
     processes: BTreeMap<String, (u32, u64, u64)>,
-    shm_bytes: u64,
-    shm_files: usize,
+    /// The namespace's files in /dev/shm: each one's size and the memory it holds (allocated
+    /// blocks), bytes.
+    shm: BTreeMap<PathBuf, (u64, u64)>,
+}
+
+impl Sample {
+    /// Memory the namespace's files hold (allocated blocks), bytes.
+    fn shm_bytes(&self) -> u64 {
+        self.shm.values().map(|&(_, held)| held).sum()
+    }
+
+    /// The sizes of the namespace's files: what their segments reserve, bytes.
+    fn shm_reserved(&self) -> u64 {
+        self.shm.values().map(|&(size, _)| size).sum()
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -107,14 +122,18 @@ struct Output {
     /// Seconds after the first pose of the three marks: start, after the first minute, end.
     marks_s: [f64; 3],
     processes: Vec<ProcessRow>,
-    /// Memory the namespace's files hold in /dev/shm (allocated blocks) at the marks, bytes,
-    /// and how many files.
+    /// Memory the namespace's files hold in /dev/shm (allocated blocks) at the marks, bytes;
+    /// what they reserve (their sizes), bytes; and how many files.
     shm_bytes: [u64; 3],
+    shm_reserved_bytes: [u64; 3],
     shm_files: [usize; 3],
+    /// The files whose allocated blocks grew after the first minute: pages of a segment
+    /// touched for the first time (a slot of a pool first used), within what it reserves.
+    shm_touched: Vec<String>,
     /// The largest growth of a process's VmRSS after the first minute, kB.
     max_rss_growth_kb: i64,
-    /// Every process's open fds, and the shared memory, the same after the first minute as
-    /// at the end.
+    /// Every process's open fds the same after the first minute as at the end; the shared
+    /// memory too: the same files of the same sizes, and never more held than they reserve.
     fds_flat: bool,
     shm_flat: bool,
     per_minute: Vec<MinuteRow>,
@@ -133,16 +152,17 @@ fn open_fds(pid: u32) -> Option<u64> {
     Some(std::fs::read_dir(format!("/proc/{pid}/fd")).ok()?.count() as u64)
 }
 
-/// The memory the namespace's files hold in /dev/shm (allocated blocks), and their number.
-fn shm_use(ns: &Namespace) -> (u64, usize) {
+/// The namespace's files in /dev/shm: each one's size and the memory it holds (allocated
+/// blocks).
+fn shm_use(ns: &Namespace) -> BTreeMap<PathBuf, (u64, u64)> {
     use std::os::unix::fs::MetadataExt as _;
-    let files = gcnloc_shared::nodes::shm_files(ns);
-    let bytes = files
-        .iter()
-        .filter_map(|(p, _)| std::fs::metadata(p).ok())
-        .map(|m| m.blocks() * 512)
-        .sum();
-    (bytes, files.len())
+    gcnloc_shared::nodes::shm_files(ns)
+        .into_iter()
+        .filter_map(|(p, _)| {
+            let m = std::fs::metadata(&p).ok()?;
+            Some((p, (m.size(), m.blocks() * 512)))
+        })
+        .collect()
 }
 
 fn sample(pids: &BTreeMap<String, u32>, ns: &Namespace, at_s: f64) -> Sample {
@@ -150,12 +170,10 @@ fn sample(pids: &BTreeMap<String, u32>, ns: &Namespace, at_s: f64) -> Sample {
         .iter()
         .filter_map(|(label, &pid)| Some((label.clone(), (pid, rss_kb(pid)?, open_fds(pid)?))))
         .collect();
-    let (shm_bytes, shm_files) = shm_use(ns);
     Sample {
         at_s,
         processes,
-        shm_bytes,
-        shm_files,
+        shm: shm_use(ns),
     }
 }
 
@@ -309,7 +327,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
                     at.as_secs_f64(),
                     minute.poses,
                     minute.latency.quantile_us(0.99) / 1e3,
-                    samples.last().map_or(0, |s| s.shm_bytes) as f64 / 1e6
+                    samples.last().map_or(0, Sample::shm_bytes) as f64 / 1e6
                 );
                 minutes.push((seconds, std::mem::take(&mut minute), lost));
                 (minute_start, lost_at_minute) = (at.as_secs_f64(), lost_now);
@@ -374,7 +392,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
                  frames resized to --size, at --rate, discard; the attribute filters, teacher, \
                  graph, gcn; map and student from the bundled summer frames), stopped by \
                  SIGTERM --minutes after the first pose; VmRSS, open fds and the namespace's \
-                 /dev/shm blocks sampled every second, reported at the first pose, after the \
+                 /dev/shm (allocated blocks and sizes) sampled every second, reported at the first pose, after the \
                  first minute (a third of a shorter run) and at the end; latency = the pose's \
                  arrival at a lossy observer − the capture stamp of its sequence's last frame; \
                  lost per minute from the run's summary rewritten every second",
@@ -394,11 +412,19 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             .max()
             .unwrap_or(0),
         fds_flat: processes.iter().all(|p| p.fds[1] == p.fds[2]),
-        shm_flat: marks[1].shm_bytes == marks[2].shm_bytes
-            && marks[1].shm_files == marks[2].shm_files,
+        shm_flat: marks[1].shm.len() == marks[2].shm.len()
+            && marks[1].shm_reserved() == marks[2].shm_reserved()
+            && marks.iter().all(|m| m.shm_bytes() <= m.shm_reserved()),
+        shm_touched: marks[2]
+            .shm
+            .iter()
+            .filter(|(p, &(_, held))| marks[1].shm.get(*p).is_some_and(|&(_, was)| held > was))
+            .map(|(p, _)| p.file_name().unwrap_or_default().to_string_lossy().into_owned())
+            .collect(),
         processes,
-        shm_bytes: [marks[0].shm_bytes, marks[1].shm_bytes, marks[2].shm_bytes],
-        shm_files: [marks[0].shm_files, marks[1].shm_files, marks[2].shm_files],
+        shm_bytes: [0, 1, 2].map(|i| marks[i].shm_bytes()),
+        shm_reserved_bytes: [0, 1, 2].map(|i| marks[i].shm_reserved()),
+        shm_files: [0, 1, 2].map(|i| marks[i].shm.len()),
         per_minute: minutes
             .iter()
             .enumerate()
@@ -455,11 +481,14 @@ fn print_tables(o: &Output) {
         );
     }
     println!(
-        "/dev/shm: {:.2}/{:.2}/{:.2} MB in {}/{}/{} files; fds flat: {}, shm flat: {}, largest \
-         RSS growth after the first minute: {} kB",
+        "/dev/shm: {:.2}/{:.2}/{:.2} MB held of {:.2}/{:.2}/{:.2} MB reserved in {}/{}/{} \
+         files; fds flat: {}, shm flat: {}, largest RSS growth after the first minute: {} kB",
         o.shm_bytes[0] as f64 / 1e6,
         o.shm_bytes[1] as f64 / 1e6,
         o.shm_bytes[2] as f64 / 1e6,
+        o.shm_reserved_bytes[0] as f64 / 1e6,
+        o.shm_reserved_bytes[1] as f64 / 1e6,
+        o.shm_reserved_bytes[2] as f64 / 1e6,
         o.shm_files[0],
         o.shm_files[1],
         o.shm_files[2],
@@ -467,6 +496,13 @@ fn print_tables(o: &Output) {
         o.shm_flat,
         o.max_rss_growth_kb
     );
+    if !o.shm_touched.is_empty() {
+        println!(
+            "pages touched for the first time after the first minute, within what their \
+             segments reserve: {}",
+            o.shm_touched.join(", ")
+        );
+    }
     println!(
         "{:>6} {:>7} {:>7} {:>7} {:>8} {:>8} {:>6}",
         "minute", "seconds", "poses", "top-1", "p50 ms", "p99 ms", "lost"
