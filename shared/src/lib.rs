@@ -34,6 +34,7 @@ pub mod places;
 pub mod pose;
 pub mod protocol;
 pub mod rng;
+pub mod ros2;
 pub mod runtime;
 pub mod sequences;
 pub mod service;
