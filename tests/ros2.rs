@@ -3,6 +3,7 @@
 //! command that takes a dataset through `rosbag2:` specs.
 
 use gcnloc_tests::*;
+use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -258,4 +259,209 @@ fn a_bag_feeds_a_pipeline_every_frame() {
         );
     }
     assert_no_shm_left(&ns);
+}
+
+/// The localize pipeline (canny, teacher rgb,canny, graph, gcn) of `map` over `source`.
+fn localize_pipeline(ns: &str, map: &Path, source: &[&str]) -> String {
+    let m = map.to_str().unwrap();
+    let args: Vec<String> = source.iter().map(|a| format!("{a:?}")).collect();
+    format!(
+        "namespace = {ns:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}, \"--attributes\", \"rgb,canny\"]\n[[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"source\"\nargs = [{}]\n",
+        args.join(", ")
+    )
+}
+
+/// Done when, point 2: a `gcnloc run … --record BAG --format ros2` recording is read by
+/// `rosbags` (its rosbag2 reader and its own Jazzy type store) and by `mcap-ros2-support`
+/// (from the schemas in the file): every frame, its pixels equal to the PNG it came from,
+/// every pose — each one what the same run recorded as Foxglove's `PoseInFrame` has (class
+/// by the diagnostics, x, y, heading, covariance), its `NavSatFix` and its diagnostics beside
+/// it; each topic's type hash and definition those of rosbags' type store.
+#[test]
+fn a_ros2_recording_of_a_run_is_read_by_rosbags_and_foxglove_s_decoder() {
+    let dir = temp_dir("ros2-record");
+    let frames = 60;
+    let north = |i: usize| {
+        (
+            format!("{:.7}", 63.0 + 10.0 * i as f64 / 111_412.0),
+            "10.0".into(),
+        )
+    };
+    let summer = placed_folder(&dir, "summer", frames, north);
+    let winter = placed_folder(&dir, "winter", frames, north);
+    let map = dir.join("road.gcnloc");
+    let m = map.to_str().unwrap();
+    let cells = ["--cell-deg", "0.001"];
+    let mut build = vec![
+        "build-map",
+        &summer,
+        "--attributes",
+        "rgb,canny",
+        "--out",
+        m,
+    ];
+    build.extend(cells);
+    gcnloc(&build);
+    let mut train = vec!["train", &summer, "--map", m, "--no-cache"];
+    train.extend(cells);
+    gcnloc(&train);
+    let mut source = vec!["--dataset", &winter, "--map", &summer];
+    source.extend(cells);
+    // The same run twice: recorded as gcnloc's MCAP, and as a ROS 2 bag.
+    let mut runs = Vec::new();
+    for (tag, record) in [
+        ("fox", vec!["run.mcap"]),
+        ("ros", vec!["bag", "--format", "ros2"]),
+    ] {
+        let run_dir = dir.join(tag);
+        std::fs::create_dir_all(&run_dir).unwrap();
+        let ns = unique_namespace(&format!("rr{tag}"));
+        let out = run_dir.join(record[0]);
+        let mut extra = vec!["--record", out.to_str().unwrap()];
+        extra.extend(&record[1..]);
+        let (summary, err) = run_pipeline(
+            &run_dir,
+            &localize_pipeline(ns.as_str(), &map, &source),
+            &extra,
+        );
+        assert_eq!(summary["outcome"], "exact", "{tag}: {summary}");
+        assert_no_shm_left(&ns);
+        runs.push((summary, err, out));
+    }
+    let fox = read_mcap(&runs[0].2);
+    let (summary, err, bag) = &runs[1];
+    assert!(err.contains("(a ROS 2 bag)"), "{err}");
+    assert!(bag.join("metadata.yaml").is_file() && bag.join("bag_0.mcap").is_file());
+    let read = output_of(
+        Command::new(venv_python())
+            .arg(repo().join("tests/python/read_ros2_bag.py"))
+            .arg(bag)
+            .arg(
+                winter
+                    .trim_start_matches("folder:")
+                    .trim_end_matches(",poses.csv"),
+            ),
+    );
+    assert!(
+        read.status.success(),
+        "read_ros2_bag.py: {}",
+        out_text(&read)
+    );
+    let v = parse_json("read_ros2_bag.py", &read.stdout);
+    let received = |t: &str| u64_of(summary_row(summary, "topics", "topic", t), "received");
+    let (n_frames, n_poses) = (received("frame/rgb"), received("pose"));
+    assert_eq!(n_frames, frames as u64, "{summary}");
+    // Each topic: the type, the store's hash and definition, its count in the metadata.
+    let topics = &v["topics"];
+    for (topic, ty, count) in [
+        ("/gcnloc/frame/rgb", "sensor_msgs/msg/Image", n_frames),
+        ("/gcnloc/frame/canny", "sensor_msgs/msg/Image", n_frames),
+        (
+            "/gcnloc/pose",
+            "geometry_msgs/msg/PoseWithCovarianceStamped",
+            n_poses,
+        ),
+        ("/gcnloc/fix", "sensor_msgs/msg/NavSatFix", n_poses),
+        (
+            "/diagnostics",
+            "diagnostic_msgs/msg/DiagnosticArray",
+            n_poses,
+        ),
+    ] {
+        let t = &topics[topic];
+        assert_eq!(str_of(t, "type"), ty, "{topic}: {t}");
+        assert_eq!(t["hash"], t["store_hash"], "{topic}: {t}");
+        assert_eq!(t["definition_is_the_stores"], true, "{topic}: {t}");
+        assert_eq!(u64_of(t, "count"), count, "{topic}: {t}");
+        assert_eq!(
+            t["reliability"],
+            serde_json::json!(["reliable"]),
+            "{topic}: {t}"
+        );
+        assert_eq!(v["foxglove_counts"][topic].as_u64(), Some(count), "{topic}");
+    }
+    // Every frame, pixels equal to its PNG, in order.
+    let images: Vec<&Value> = array(&v, "images")
+        .iter()
+        .filter(|i| i["topic"] == "/gcnloc/frame/rgb")
+        .collect();
+    assert_eq!(images.len(), frames);
+    for i in &images {
+        assert_eq!(i["pixels_equal"], true, "{i}");
+        assert_eq!(
+            (str_of(i, "encoding"), str_of(i, "frame_id")),
+            ("rgb8", "camera")
+        );
+        assert_eq!(i["stamp"], i["log_time"], "{i}");
+    }
+    // Every pose: what the Foxglove recording of the same run holds, class by class.
+    let fox_poses = array(&fox, "poses");
+    let (poses, fixes, diags) = (
+        array(&v, "poses"),
+        array(&v, "fixes"),
+        array(&v, "diagnostics"),
+    );
+    assert!(n_poses >= 10, "{n_poses} poses");
+    assert_eq!(
+        (fox_poses.len(), poses.len(), fixes.len(), diags.len()),
+        (
+            n_poses as usize,
+            n_poses as usize,
+            n_poses as usize,
+            n_poses as usize
+        )
+    );
+    for (((f, p), fix), d) in fox_poses.iter().zip(poses).zip(fixes).zip(diags) {
+        let values = &d["values"];
+        assert_eq!(
+            (str_of(values, "class"), str_of(values, "last_frame_id")),
+            (
+                u64_of(f, "class").to_string().as_str(),
+                u64_of(f, "last_frame_id").to_string().as_str()
+            ),
+            "{d} {f}"
+        );
+        assert_eq!(str_of(p, "frame_id"), "map");
+        for k in ["x", "y", "heading"] {
+            assert!((f64_of(p, k) - f64_of(f, k)).abs() < 1e-9, "{k}: {p} {f}");
+        }
+        let (c3, c6) = (array(f, "covariance"), array(p, "covariance"));
+        for (i3, i6) in [(0, 0), (1, 1), (4, 7), (8, 35), (2, 5)] {
+            assert_eq!(c3[i3], c6[i6], "covariance {i3} → {i6}: {p} {f}");
+        }
+        assert_eq!(p["z"], 0.0);
+        assert_eq!(
+            (&fix["latitude"], &fix["longitude"]),
+            (&f["latitude"], &f["longitude"])
+        );
+        assert_eq!(
+            (fix["stamp"].clone(), d["stamp"].clone()),
+            (p["stamp"].clone(), p["stamp"].clone())
+        );
+        assert_eq!(fix["covariance_type"], 1);
+        let level = if str_of(values, "unknown") == "true" {
+            1
+        } else {
+            0
+        };
+        assert_eq!(
+            (d["level"].as_u64(), str_of(d, "name")),
+            (Some(level), "gcnloc: localization")
+        );
+    }
+    let decoded: Vec<Vec<f64>> = poses
+        .iter()
+        .map(|p| vec![f64_of(p, "x"), f64_of(p, "y")])
+        .collect();
+    let foxglove: Vec<Vec<f64>> = array(&v, "foxglove_poses")
+        .iter()
+        .map(|p| {
+            p.as_array()
+                .unwrap()
+                .iter()
+                .filter_map(Value::as_f64)
+                .collect()
+        })
+        .collect();
+    assert_eq!(decoded, foxglove);
 }

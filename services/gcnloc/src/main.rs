@@ -95,6 +95,10 @@ enum Cmd {
         /// before the source; the file is complete when the run ends).
         #[arg(long)]
         record: Option<PathBuf>,
+        /// What --record writes: gcnloc's MCAP (`foxglove`), or a ROS 2 bag folder (`ros2`:
+        /// the images and the pose in standard messages, `gcnloc record --format`).
+        #[arg(long, value_enum, default_value_t = record::Format::Foxglove, requires = "record")]
+        format: record::Format,
     },
     /// Check a pipeline file's dataflow without starting it: every entry with the ports it
     /// declares (gcnloc's services answer `--ports` with their own argument parsers and the
@@ -233,6 +237,9 @@ enum PipelineCmd {
         /// Also with `gcnloc run --record FILE`'s recorder.
         #[arg(long)]
         record: Option<PathBuf>,
+        /// What --record writes (as `gcnloc run --format`).
+        #[arg(long, value_enum, default_value_t = record::Format::Foxglove, requires = "record")]
+        format: record::Format,
     },
 }
 
@@ -305,14 +312,23 @@ fn keep_large_allocations_in_the_heap() {
     }
 }
 
+/// `gcnloc run --record FILE [--format F]`: where, and as what.
+type Recording<'a> = Option<(&'a std::path::Path, record::Format)>;
+
 /// A pipeline file, with `gcnloc run --record FILE`'s recorder when given.
 fn load_pipeline(
     path: &std::path::Path,
-    record: Option<&std::path::Path>,
+    record: Recording<'_>,
 ) -> Result<launcher::pipeline::Pipeline, CommandError> {
     let mut pipeline = launcher::pipeline::Pipeline::load(path).map_err(CommandError::bad_input)?;
-    if let Some(file) = record {
-        pipeline.record_to(file).map_err(CommandError::bad_input)?;
+    if let Some((file, format)) = record {
+        let args: &[&str] = match format {
+            record::Format::Foxglove => &[],
+            record::Format::Ros2 => &["--format", "ros2"],
+        };
+        pipeline
+            .record_to(file, args)
+            .map_err(CommandError::bad_input)?;
     }
     Ok(pipeline)
 }
@@ -367,7 +383,7 @@ fn run(
     (summary_json, summary_every): (Option<PathBuf>, f64),
     namespace: Option<gcnloc_shared::topics::Namespace>,
     (stall_after, on_stall): (f64, launcher::OnStall),
-    record: Option<&std::path::Path>,
+    record: Recording<'_>,
 ) -> Finished {
     let mut pipeline = load_pipeline(file, record)?;
     if let Some(ns) = namespace {
@@ -484,7 +500,7 @@ fn check(
     file: &std::path::Path,
     bin_dir: Option<PathBuf>,
     (json, dot): (bool, bool),
-    record: Option<&std::path::Path>,
+    record: Recording<'_>,
 ) -> Finished {
     let pipeline = load_pipeline(file, record)?;
     let plan = launcher::plan::resolve(&pipeline, &bin_dir.unwrap_or_else(host::bin_dir))?;
@@ -516,6 +532,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
             stall_after,
             on_stall,
             record,
+            format,
             clean: None,
         } => (
             "run",
@@ -526,7 +543,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
                 (summary_json, summary_every),
                 namespace,
                 (stall_after, on_stall),
-                record.as_deref(),
+                record.as_deref().map(|r| (r, format)),
             ),
         ),
         Cmd::Pipeline {
@@ -537,10 +554,16 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
                     json,
                     dot,
                     record,
+                    format,
                 },
         } => (
             "pipeline check",
-            check(&pipeline, bin_dir, (json, dot), record.as_deref()),
+            check(
+                &pipeline,
+                bin_dir,
+                (json, dot),
+                record.as_deref().map(|r| (r, format)),
+            ),
         ),
         Cmd::Dataset {
             which: DatasetCmd::Info(args),

@@ -284,8 +284,9 @@ pub enum PipelineError {
 }
 
 impl Pipeline {
-    /// Adds a `record` entry writing every topic to `file` (`gcnloc run --record`).
-    pub fn record_to(&mut self, file: &Path) -> Result<(), PipelineError> {
+    /// Adds a `record` entry writing every topic to `file` (`gcnloc run --record`), with
+    /// `args` after its `--out` (`--format ros2`).
+    pub fn record_to(&mut self, file: &Path, args: &[&str]) -> Result<(), PipelineError> {
         let kind = kind("record").expect("a known kind");
         if self.services.iter().any(|s| std::ptr::eq(s.kind, kind)) {
             return Err(PipelineError::Invalid {
@@ -296,7 +297,10 @@ impl Pipeline {
         let out = std::path::absolute(file).unwrap_or_else(|_| file.to_path_buf());
         self.services.push(ServiceSpec {
             kind,
-            args: vec!["--out".into(), out.display().to_string()],
+            args: ["--out".to_string(), out.display().to_string()]
+                .into_iter()
+                .chain(args.iter().map(|a| a.to_string()))
+                .collect(),
             instances: 1,
             declared: None,
             sched: Default::default(),

@@ -2,5 +2,7 @@
 //! writes ([`msg`]), for ROS 2 bags as datasets (`crate::dataset`'s `rosbag2:`), recordings
 //! ROS reads (`gcnloc record --format ros2`) and live topics (`gcnloc-ros`).
 
+pub mod bag;
 pub mod cdr;
 pub mod msg;
+pub mod topics;

@@ -16,11 +16,21 @@
 //! ([`super::foxglove`]).
 //!
 //! Log time is the capture stamp (`stamp_ns`), publish time when the recorder received it.
+//!
+//! `--format ros2` writes a rosbag2 bag instead, as Jazzy's `ros2 bag record -s mcap` does
+//! (`gcnloc_shared::ros2::bag`): `--out` is the bag's folder, holding `metadata.yaml`
+//! (rewritten at each flush, so a killed recorder's bag opens too) and `<folder>_0.mcap`
+//! with the `ros2` profile; the images as `sensor_msgs/msg/Image`, the pose as
+//! `geometry_msgs/msg/PoseWithCovarianceStamped`, `sensor_msgs/msg/NavSatFix` and
+//! `diagnostic_msgs/msg/DiagnosticArray` (`gcnloc_shared::ros2::topics`); the topics without
+//! a standard ROS 2 type are left out.
 
 use super::foxglove::{channels, image_encoding, messages, schema, schema_of};
 use super::raw_image;
 use gcnloc_shared::dataflow;
 
+use gcnloc_shared::ros2::bag::{self, BagInfo};
+use gcnloc_shared::ros2::topics::{ros_messages, ros_topics, with_ros_types};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
 use gcnloc_shared::time::now_ns;
@@ -36,10 +46,17 @@ use std::time::{Duration, Instant};
 pub struct RecordArgs {
     #[command(flatten)]
     pub service: ServiceArgs,
-    /// The MCAP file to write.
+    /// The MCAP file to write (with `--format ros2`: the bag folder, made).
     #[arg(long)]
     pub out: PathBuf,
-    /// Topics to record, comma separated (default: every topic of a pipeline but `stats`).
+    /// `foxglove`: gcnloc's MCAP, every topic (images as Foxglove's RawImage, the rest
+    /// JSON), which Foxglove shows and `gcnloc replay` plays. `ros2`: a rosbag2 bag (folder
+    /// with metadata.yaml and an MCAP file, CDR) that `ros2 bag play` and ROS 2's tools read:
+    /// the images and the pose in standard messages (docs/ros2.md).
+    #[arg(long, value_enum, default_value_t = Format::Foxglove)]
+    pub format: Format,
+    /// Topics to record, comma separated (default: every topic of a pipeline but `stats`;
+    /// with `--format ros2`, every image topic and `pose`).
     #[arg(long)]
     pub topics: Option<String>,
     /// Stop after this many seconds (default: at SIGINT or SIGTERM).
@@ -55,6 +72,13 @@ pub struct RecordArgs {
     /// a complete recording (summary and index), saying how many it recovered.
     #[arg(long, value_name = "FILE")]
     pub recover: Option<PathBuf>,
+}
+
+/// What a recording is written as.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Foxglove,
+    Ros2,
 }
 
 /// How often the chunk being written is finished and flushed to the disk.
@@ -122,14 +146,16 @@ pub fn recordings_since(out: &Path, since: std::time::SystemTime) -> Vec<Held> {
         .filter(|(meta, _)| meta.modified().is_ok_and(|m| m >= since))
         .map(|(_, file)| {
             let rgb = Topic::FrameRgb.name();
+            let ros_rgb = format!("/gcnloc/{rgb}");
             let (mut messages, mut frames, mut damage) = (0, 0, None);
-            match super::recording::messages(&file) {
+            match super::recording::messages(&recording_file(&file)) {
                 Ok(mut read) => {
                     for m in &mut read {
                         match m {
                             Ok(m) => {
                                 messages += 1;
-                                frames += usize::from(m.channel.topic == rgb);
+                                let t = &m.channel.topic;
+                                frames += usize::from(*t == rgb || *t == ros_rgb);
                             }
                             Err(e) => damage = Some(format!("no message can be read: {e}")),
                         }
@@ -165,10 +191,31 @@ fn write_failure(file: &Path, e: &mcap::McapError) -> Failure {
     Failure::fatal(format!("{}: {e}", file.display()))
 }
 
+/// The topics a recorder of `format` records: `--topics`, or its default.
+fn recorded_topics(a: &RecordArgs) -> Result<Vec<Topic>, Failure> {
+    let named = topics_option(a.topics.as_deref())?;
+    let all = gcnloc_shared::topics::MESSAGE_TOPICS;
+    Ok(match (a.format, named) {
+        (Format::Foxglove, named) => named.unwrap_or_else(|| all.to_vec()),
+        (Format::Ros2, Some(named)) => {
+            with_ros_types(&named).map_err(|e| Failure::bad_input(format!("--topics: {e}")))?
+        }
+        (Format::Ros2, None) => all
+            .iter()
+            .copied()
+            .filter(|t| ros_topics(*t).is_some())
+            .collect(),
+    })
+}
+
+/// An I/O error of `file` as a write failure ([`write_failure`]).
+fn io_failure(file: &Path, e: std::io::Error) -> Failure {
+    write_failure(file, &mcap::McapError::Io(e))
+}
+
 pub fn run(a: &RecordArgs) -> Result<(), Failure> {
     a.service.check()?;
-    let topics: Vec<Topic> = topics_option(a.topics.as_deref())?
-        .unwrap_or_else(|| gcnloc_shared::topics::MESSAGE_TOPICS.to_vec());
+    let topics = recorded_topics(a)?;
     let ports = dataflow::record(&topics, a.lossy);
     if a.service.ports {
         // The file is made only when the run starts; its folder must be there now.
@@ -199,21 +246,59 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
             out.display()
         );
     }
-    let file = std::fs::File::create(&out)
-        .map_err(|e| Failure::bad_input(format!("{}: {e}", out.display())))?;
-    let failed = |e: &mcap::McapError| write_failure(&out, e);
+    // A ROS 2 bag is a folder: its MCAP file inside, what its metadata says kept beside.
+    let (file_path, mut bag) = match a.format {
+        Format::Foxglove => (out.clone(), None),
+        Format::Ros2 => {
+            std::fs::create_dir(&out)
+                .map_err(|e| Failure::bad_input(format!("{}: {e}", out.display())))?;
+            let file = bag::mcap_file(&out);
+            let name = file.file_name().unwrap_or_default().to_string_lossy();
+            let info = BagInfo::new(name);
+            (file, Some(info))
+        }
+    };
+    let file = std::fs::File::create(&file_path)
+        .map_err(|e| Failure::bad_input(format!("{}: {e}", file_path.display())))?;
+    let failed = |e: &mcap::McapError| write_failure(&file_path, e);
     let mut writer = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Lz4))
-        .profile("")
+        .profile(if bag.is_some() { "ros2" } else { "" })
         .create(BufWriter::new(file))
         .map_err(|e| failed(&e))?;
     let mut rt = ServiceRuntime::start("record", a.service.instance, &a.service.namespace)?;
-    // Each input's channels (one per topic; `pose` has its fix beside it).
+    // Each input's channels (one per topic; `pose` has its fix beside it), and in a bag the
+    // bag topic of each channel.
     let mut channel_ids: Vec<(Topic, Vec<u16>)> = Vec::new();
+    let mut bag_topic: BTreeMap<u16, usize> = BTreeMap::new();
     let mut schemas: BTreeMap<&'static str, u16> = BTreeMap::new();
     for port in &ports.ports {
         let t = port.topic;
         let mut ids = Vec::new();
+        if let Some(bag) = &mut bag {
+            for (name, ty) in ros_topics(t).unwrap_or_default() {
+                let schema_id = match schemas.get(ty.name) {
+                    Some(&id) => id,
+                    None => {
+                        let definition = ty.definition.as_bytes();
+                        let id = writer
+                            .add_schema(ty.name, "ros2msg", definition)
+                            .map_err(|e| failed(&e))?;
+                        schemas.insert(ty.name, id);
+                        id
+                    }
+                };
+                let ix = bag.add_topic(&name, ty, true);
+                let metadata = bag::channel_metadata(&bag.topics[ix]);
+                let id = writer
+                    .add_channel(schema_id, &name, "cdr", &metadata)
+                    .map_err(|e| failed(&e))?;
+                bag_topic.insert(id, ix);
+                ids.push(id);
+            }
+            channel_ids.push((t, ids));
+            continue;
+        }
         for (name, kind) in channels(t) {
             let binary = kind == raw_image::SCHEMA_NAME;
             let schema_id = match schemas.get(kind) {
@@ -247,6 +332,9 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         }
         channel_ids.push((t, ids));
     }
+    if let Some(bag) = &bag {
+        bag.write_metadata(&out).map_err(|e| io_failure(&out, e))?;
+    }
     // Every channel is made before any topic is opened, and the topics' subscribers one
     // after the other (a recorder that joins a running pipeline holds two frames of a
     // topic until it first receives).
@@ -257,10 +345,11 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         .map(|((t, ids), input)| (t, input, ids))
         .collect();
     eprintln!(
-        "gcnloc record: {} topics of namespace {} into {}",
+        "gcnloc record: {} topics of namespace {} into {}{}",
         inputs.len(),
         a.service.namespace.as_str(),
-        out.display()
+        out.display(),
+        if bag.is_some() { " (a ROS 2 bag)" } else { "" }
     );
     rt.ready()?;
     let until = a
@@ -285,7 +374,7 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
             idle = false;
             let started = Instant::now();
             let h = *frame.header();
-            match encode(*topic, &frame) {
+            match encode(*topic, &frame, a.format) {
                 Ok(data) => {
                     for (&channel_id, data) in ids.iter().zip(data) {
                         let Some(data) = data else { continue };
@@ -296,7 +385,11 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
                             publish_time: now_ns(),
                         };
                         if let Err(e) = writer.write_to_known_channel(&header, &data) {
-                            return Err(stop_on(writer, &out, &e, &mut rt, &inputs));
+                            let bag = bag.as_ref().map(|b| (b, out.as_path()));
+                            return Err(stop_on(writer, &file_path, &e, &mut rt, &inputs, bag));
+                        }
+                        if let (Some(bag), Some(&ix)) = (&mut bag, bag_topic.get(&channel_id)) {
+                            bag.count(ix, h.stamp_ns);
                         }
                         sequence = sequence.wrapping_add(1);
                     }
@@ -316,7 +409,16 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         }
         if unflushed && last_flush.elapsed() >= FLUSH_EVERY {
             if let Err(e) = writer.flush() {
-                return Err(stop_on(writer, &out, &e, &mut rt, &inputs));
+                let bag = bag.as_ref().map(|b| (b, out.as_path()));
+                return Err(stop_on(writer, &file_path, &e, &mut rt, &inputs, bag));
+            }
+            // What the bag's metadata says is what its flushed chunks hold.
+            if let Some(bag) = &bag {
+                if let Err(e) = bag.write_metadata(&out) {
+                    let e = mcap::McapError::Io(e);
+                    let bag = Some((bag, out.as_path()));
+                    return Err(stop_on(writer, &file_path, &e, &mut rt, &inputs, bag));
+                }
             }
             (last_flush, unflushed) = (Instant::now(), false);
         }
@@ -326,8 +428,18 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         let refs: Vec<&FrameInput> = inputs.iter().map(|(_, i, _)| i).collect();
         rt.tick(&refs)?;
     }
-    if let Err(e) = writer.finish() {
-        return Err(stop_on(writer, &out, &e, &mut rt, &inputs));
+    let finished = match &bag {
+        Some(b) => writer
+            .write_metadata(&b.record())
+            .and_then(|_| writer.finish()),
+        None => writer.finish(),
+    };
+    if let Err(e) = finished {
+        let bag = bag.as_ref().map(|b| (b, out.as_path()));
+        return Err(stop_on(writer, &file_path, &e, &mut rt, &inputs, bag));
+    }
+    if let Some(bag) = &bag {
+        bag.write_metadata(&out).map_err(|e| io_failure(&out, e))?;
     }
     eprintln!(
         "gcnloc record: wrote {} messages to {}",
@@ -340,11 +452,17 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
 }
 
 /// One message as a recording holds it, on each of its topic's channels (`None`: nothing on
-/// that one): an image as `foxglove.RawImage` in protobuf, the rest as JSON.
+/// that one): an image as `foxglove.RawImage` in protobuf, the rest as JSON; in a ROS 2 bag,
+/// CDR.
 fn encode(
     topic: Topic,
     frame: &gcnloc_shared::transport::Frame,
+    format: Format,
 ) -> Result<Vec<Option<Vec<u8>>>, String> {
+    if format == Format::Ros2 {
+        let pixels = frame.pixels().map_err(|e| e.to_string())?;
+        return ros_messages(topic, frame.header(), pixels, &[]);
+    }
     if schema_of(topic) != raw_image::SCHEMA_NAME {
         let json = |v: serde_json::Value| serde_json::to_vec(&v).expect("plain data");
         return Ok(messages(topic, frame)?
@@ -365,31 +483,54 @@ fn encode(
 }
 
 /// A write failed: the summary is written if it still fits (what was written stays readable
-/// either way: `gcnloc replay` reads the complete chunks), the last report sent, and the
-/// failure returned.
+/// either way: `gcnloc replay` reads the complete chunks), a bag's metadata too, the last
+/// report sent, and the failure returned.
 fn stop_on(
     mut writer: mcap::Writer<BufWriter<std::fs::File>>,
     out: &Path,
     e: &mcap::McapError,
     rt: &mut ServiceRuntime,
     inputs: &[(Topic, FrameInput, Vec<u16>)],
+    bag: Option<(&BagInfo, &Path)>,
 ) -> Failure {
     let failure = write_failure(out, e);
     let summary = match writer.finish() {
         Ok(_) => "its summary and index written",
         Err(_) => "no room for its summary: gcnloc replay reads its complete chunks",
     };
+    if let Some((bag, folder)) = bag {
+        let _ = bag.write_metadata(folder);
+    }
     eprintln!("gcnloc record: {failure}; {} ({summary})", out.display());
     let refs: Vec<&FrameInput> = inputs.iter().map(|(_, i, _)| i).collect();
     let _ = rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &refs);
     failure
 }
 
+/// The MCAP file of a recording: the file, or a ROS 2 bag folder's.
+pub fn recording_file(path: &Path) -> PathBuf {
+    match path.is_dir() {
+        true => bag::mcap_file(path),
+        false => path.to_path_buf(),
+    }
+}
+
 /// `gcnloc record --recover`: the messages of `damaged`'s complete chunks, with their
-/// schemas and channels, into a complete recording at `out` (never over an existing file).
+/// schemas and channels, into a complete recording at `out` (never over an existing file);
+/// a ROS 2 bag's folder into a bag folder at `out`, its metadata rebuilt.
 fn recover(damaged: &Path, out: &Path) -> Result<(), Failure> {
     let out = free_path(out);
-    let (recovered, damage) = copy_complete(damaged, &out)?;
+    let ros2 = damaged.is_dir();
+    if ros2 {
+        std::fs::create_dir(&out)
+            .map_err(|e| Failure::bad_input(format!("{}: {e}", out.display())))?;
+    }
+    let (into, from) = (recording_file(&out), recording_file(damaged));
+    let name = into.file_name().unwrap_or_default().to_string_lossy();
+    let (recovered, damage, info) = copy_complete(&from, &into, ros2.then_some(&*name))?;
+    if let Some(info) = info {
+        info.write_metadata(&out).map_err(|e| io_failure(&out, e))?;
+    }
     eprintln!(
         "gcnloc record: recovered {} messages of {} into {}{}",
         recovered,
@@ -400,23 +541,32 @@ fn recover(damaged: &Path, out: &Path) -> Result<(), Failure> {
     Ok(())
 }
 
+/// What [`copy_complete`] copied: how many messages, what was wrong with the end, and in a
+/// ROS 2 bag what its metadata says.
+type Copied = (usize, Option<String>, Option<BagInfo>);
+
 /// Writes the messages of `damaged`'s complete chunks, with their schemas and channels, into
 /// a complete recording at `out` (made at the first message read: nothing is written for a
-/// file that is not a recording at all); how many, and what was wrong with the end.
-fn copy_complete(damaged: &Path, out: &Path) -> Result<(usize, Option<String>), Failure> {
+/// file that is not a recording at all); how many, and what was wrong with the end. With
+/// `bag` (the MCAP file's name in its bag folder), a ROS 2 bag's file: the `ros2` profile,
+/// and the bag's metadata rebuilt from what is copied (returned, and as its `rosbag2`
+/// record).
+fn copy_complete(damaged: &Path, out: &Path, bag: Option<&str>) -> Result<Copied, Failure> {
     let failed = |e: &mcap::McapError| write_failure(out, e);
     let create = || -> Result<mcap::Writer<BufWriter<std::fs::File>>, Failure> {
         let file = std::fs::File::create(out)
             .map_err(|e| Failure::bad_input(format!("{}: {e}", out.display())))?;
         mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Lz4))
-            .profile("")
+            .profile(if bag.is_some() { "ros2" } else { "" })
             .create(BufWriter::new(file))
             .map_err(|e| failed(&e))
     };
     let bad = |e: String| Failure::bad_input(format!("{}: {e}", damaged.display()));
     let mut read = super::recording::messages(damaged).map_err(bad)?;
     let (mut writer, mut recovered) = (None, 0usize);
+    let mut info = bag.map(BagInfo::new);
+    let mut topic_of: BTreeMap<u16, Option<usize>> = BTreeMap::new();
     for m in &mut read {
         let m = m.map_err(bad)?;
         let w = match &mut writer {
@@ -424,6 +574,14 @@ fn copy_complete(damaged: &Path, out: &Path) -> Result<(usize, Option<String>), 
             None => writer.insert(create()?),
         };
         w.write(&m).map_err(|e| failed(&e))?;
+        if let Some(info) = &mut info {
+            let ix = *topic_of
+                .entry(m.channel.id)
+                .or_insert_with(|| info.add_channel(&m.channel));
+            if let Some(ix) = ix {
+                info.count(ix, m.log_time);
+            }
+        }
         recovered += 1;
     }
     let damage = read.damage().map(str::to_string);
@@ -431,28 +589,39 @@ fn copy_complete(damaged: &Path, out: &Path) -> Result<(usize, Option<String>), 
         Some(w) => w,
         None => create()?,
     };
+    if let Some(info) = &info {
+        writer
+            .write_metadata(&info.record())
+            .map_err(|e| failed(&e))?;
+    }
     writer.finish().map_err(|e| failed(&e))?;
-    Ok((recovered, damage))
+    Ok((recovered, damage, info))
 }
 
 /// Makes a recording whose recorder stopped before finishing it (killed) a complete file in
 /// place: its complete chunks' messages rewritten beside it, then moved over it, so that any
 /// MCAP reader opens it (the registry's `mcap` reader reads none of an unfinished file's
 /// messages by default). The messages it keeps are what `gcnloc replay` and `gcnloc record
-/// --recover` read of the original. Returns how many.
-pub fn recover_in_place(file: &Path) -> Result<usize, Failure> {
+/// --recover` read of the original. A ROS 2 bag's folder: its MCAP file so, and its
+/// metadata.yaml rewritten to say what the file now holds. Returns how many.
+pub fn recover_in_place(path: &Path) -> Result<usize, Failure> {
+    let file = recording_file(path);
     let name = file.file_name().unwrap_or_default().to_string_lossy();
     let tmp = file.with_file_name(format!(".{name}.recovering"));
-    let copied = copy_complete(file, &tmp);
-    let renamed = copied.and_then(|(n, _)| {
-        std::fs::rename(&tmp, file)
-            .map(|_| n)
+    let copied = copy_complete(&file, &tmp, path.is_dir().then_some(&*name));
+    let renamed = copied.and_then(|(n, _, info)| {
+        std::fs::rename(&tmp, &file)
+            .map(|_| (n, info))
             .map_err(|e| Failure::fatal(format!("{}: {e}", file.display())))
     });
     if renamed.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
-    renamed
+    let (n, info) = renamed?;
+    if let Some(info) = info {
+        info.write_metadata(path).map_err(|e| io_failure(path, e))?;
+    }
+    Ok(n)
 }
 
 #[cfg(test)]
