@@ -465,3 +465,65 @@ fn a_ros2_recording_of_a_run_is_read_by_rosbags_and_foxglove_s_decoder() {
         .collect();
     assert_eq!(decoded, foxglove);
 }
+
+/// Done when, point 2: `gcnloc replay` of a `rosbags`-written bag feeds a canny service every
+/// frame — an MCAP bag folder of `Image`s and a sqlite3 bag of JPEG `CompressedImage`s on two
+/// image topics, the one named by `--image-topic` (none named: refused listing both, exit 2) —
+/// and a recording ROS reads (`--format ros2`) of the first replay is replayed in turn: every
+/// frame again.
+#[test]
+fn gcnloc_replay_plays_a_bags_images_into_a_pipeline() {
+    let dir = temp_dir("ros2-replay");
+    let folder = placed_folder(&dir, "winter", 25, |i| {
+        (format!("{:.6}", 63.0 + 0.0001 * i as f64), "10.0".into())
+    });
+    let (mcap_bag, db3_bag) = (dir.join("mcapbag"), dir.join("db3bag"));
+    write_bag(&mcap_bag, &folder, &[]);
+    write_bag(
+        &db3_bag,
+        &folder,
+        &["--jpeg", "--storage", "sqlite3", "--second-image-topic"],
+    );
+    // Two image topics and none named: refused, naming both.
+    let err = refused_with(
+        &output_of(Command::new(bin("gcnloc")).arg("replay").arg(&db3_bag)),
+        "2 image topics and none named (--image-topic <topic>)",
+    );
+    assert!(err.contains("/camera/left/image_raw"), "{err}");
+    let recorded = dir.join("replayed");
+    for (tag, bag, extra) in [
+        ("mcap", mcap_bag.clone(), vec![]),
+        (
+            "db3",
+            db3_bag.clone(),
+            vec!["--image-topic", "/camera/left/image_raw"],
+        ),
+        ("again", recorded.clone(), vec![]),
+    ] {
+        let ns = unique_namespace(&format!("rbr{tag}"));
+        let mut args = vec![format!("{:?}", bag.to_str().unwrap())];
+        args.extend(extra.iter().map(|a| format!("{a:?}")));
+        let toml = format!(
+            "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"replay\"\nargs = [{}]\n",
+            ns.as_str(),
+            args.join(", ")
+        );
+        let run_dir = dir.join(tag);
+        std::fs::create_dir_all(&run_dir).unwrap();
+        let record: Vec<&str> = match tag {
+            "mcap" => vec!["--record", recorded.to_str().unwrap(), "--format", "ros2"],
+            _ => vec![],
+        };
+        let (v, _) = run_pipeline(&run_dir, &toml, &record);
+        assert_eq!(v["outcome"], "exact", "{tag}: {v}");
+        for topic in ["frame/rgb", "frame/canny"] {
+            let row = summary_row(&v, "topics", "topic", topic);
+            assert_eq!(
+                (u64_of(row, "received"), u64_of(row, "lost")),
+                (25, 0),
+                "{tag}: {row}"
+            );
+        }
+        assert_no_shm_left(&ns);
+    }
+}

@@ -103,8 +103,9 @@ fn bag_files(path: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     }
 }
 
-/// What takes each message of a bag: its topic, type, log time (ns) and CDR bytes.
-type OnMessage<'f> = dyn FnMut(&str, &str, u64, &[u8]) -> Result<(), String> + 'f;
+/// What takes each message of a bag: its topic, type, log time (ns) and CDR bytes; whether
+/// to go on reading.
+pub type OnMessage<'f> = dyn FnMut(&str, &str, u64, &[u8]) -> Result<bool, String> + 'f;
 
 /// Every message of the bag's files in order, to `each`.
 fn each_message(files: &[PathBuf], each: &mut OnMessage<'_>) -> Result<(), DatasetError> {
@@ -134,9 +135,13 @@ fn each_message(files: &[PathBuf], each: &mut OnMessage<'_>) -> Result<(), Datas
             if m.channel.message_encoding != "cdr" {
                 continue;
             }
-            each(&m.channel.topic, type_name, m.log_time, &m.data).map_err(|reason| {
-                invalid(format!("message {n} on {}: {reason}", m.channel.topic))
-            })?;
+            let go_on =
+                each(&m.channel.topic, type_name, m.log_time, &m.data).map_err(|reason| {
+                    invalid(format!("message {n} on {}: {reason}", m.channel.topic))
+                })?;
+            if !go_on {
+                return Ok(());
+            }
         }
     }
     Ok(())
@@ -184,8 +189,11 @@ fn each_sqlite_message(file: &Path, each: &mut OnMessage<'_>) -> Result<(), Data
             )));
         };
         if format == "cdr" {
-            each(topic, type_name, stamp.max(0) as u64, data)
+            let go_on = each(topic, type_name, stamp.max(0) as u64, data)
                 .map_err(|reason| invalid(format!("message {n} on {topic}: {reason}")))?;
+            if !go_on {
+                return Ok(());
+            }
         }
         n += 1;
     }
@@ -198,10 +206,93 @@ pub struct Rosbag2Dataset {
     skipped: Vec<Skipped>,
 }
 
+/// A ROS 2 bag opened for reading its messages in order: its files, and its topics with
+/// their types and message counts (one pass over it).
+pub struct Bag {
+    path: PathBuf,
+    files: Vec<PathBuf>,
+    pub topics: BTreeMap<String, (String, u64)>,
+}
+
+impl Bag {
+    /// The bag at `path` (a folder, an `.mcap` or a `.db3`).
+    pub fn open(path: &Path) -> Result<Self, DatasetError> {
+        let files = bag_files(path)?;
+        let mut topics: BTreeMap<String, (String, u64)> = BTreeMap::new();
+        each_message(&files, &mut |topic, type_name, _, _| {
+            let entry = topics
+                .entry(topic.to_string())
+                .or_insert_with(|| (type_name.to_string(), 0));
+            entry.1 += 1;
+            Ok(true)
+        })?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            files,
+            topics,
+        })
+    }
+
+    /// Its image topic (`Image` or `CompressedImage`): `named` (`how` says how a user names
+    /// one), or its only one; an error listing them when there are several or none.
+    pub fn image_topic(&self, named: Option<&str>, how: &str) -> Result<String, DatasetError> {
+        image_topic(named, how, &self.topics, &self.path)
+    }
+
+    /// Every message in order, to `each` (topic, type, log time ns, CDR).
+    pub fn each_message(&self, each: &mut OnMessage<'_>) -> Result<(), DatasetError> {
+        each_message(&self.files, each)
+    }
+}
+
+/// The image topic `named`, or the bag's only one (a gcnloc recording's camera frames,
+/// `/gcnloc/frame/rgb`, among its attribute images), or an error listing them.
+fn image_topic(
+    named: Option<&str>,
+    how: &str,
+    topics: &BTreeMap<String, (String, u64)>,
+    bag: &Path,
+) -> Result<String, DatasetError> {
+    let types = [IMAGE, COMPRESSED_IMAGE];
+    // A gcnloc recording (`--format ros2`) holds its attribute images beside the camera's.
+    let camera = crate::ros2::topics::CAMERA_TOPIC;
+    if named.is_none() && topics.get(camera).is_some_and(|(t, _)| t == IMAGE) {
+        return Ok(camera.to_string());
+    }
+    pick_as(named, ("image", how), &types, topics, bag)?.ok_or_else(|| DatasetError::Invalid {
+        path: bag.to_path_buf(),
+        reason: format!(
+            "no {IMAGE} or {COMPRESSED_IMAGE} topic; the bag has: {}",
+            topics
+                .iter()
+                .map(|(n, (t, c))| format!("{n} ({t}, {c} messages)"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    })
+}
+
 /// The topic of `kind` a spec names, or the bag's only topic of one of `types`.
 fn pick(
     named: Option<&str>,
     kind: &str,
+    types: &[&str],
+    topics: &BTreeMap<String, (String, u64)>,
+    bag: &Path,
+) -> Result<Option<String>, DatasetError> {
+    pick_as(
+        named,
+        (kind, &format!("{kind}=<topic>")),
+        types,
+        topics,
+        bag,
+    )
+}
+
+/// [`pick`], the way to name a topic said as `how` (`image=<topic>`, `--image-topic T`).
+fn pick_as(
+    named: Option<&str>,
+    (kind, how): (&str, &str),
     types: &[&str],
     topics: &BTreeMap<String, (String, u64)>,
     bag: &Path,
@@ -240,7 +331,7 @@ fn pick(
         [] => Ok(None),
         [one] => Ok(Some(one.to_string())),
         _ => Err(invalid(format!(
-            "{} {kind} topics and none named ({kind}=<topic>): {}",
+            "{} {kind} topics and none named ({how}): {}",
             found.len(),
             listed(true)
         ))),
@@ -337,32 +428,8 @@ fn extract(
     dir: &Path,
     index: &Path,
 ) -> Result<(Vec<FrameRecord>, Vec<Skipped>), DatasetError> {
-    let mut topics: BTreeMap<String, (String, u64)> = BTreeMap::new();
-    each_message(files, &mut |topic, type_name, _, _| {
-        let entry = topics
-            .entry(topic.to_string())
-            .or_insert_with(|| (type_name.to_string(), 0));
-        entry.1 += 1;
-        Ok(())
-    })?;
-    let image = pick(
-        o.image.as_deref(),
-        "image",
-        &[IMAGE, COMPRESSED_IMAGE],
-        &topics,
-        bag,
-    )?
-    .ok_or_else(|| DatasetError::Invalid {
-        path: bag.to_path_buf(),
-        reason: format!(
-            "no {IMAGE} or {COMPRESSED_IMAGE} topic; the bag has: {}",
-            topics
-                .iter()
-                .map(|(n, (t, c))| format!("{n} ({t}, {c} messages)"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-    })?;
+    let topics = Bag::open(bag)?.topics;
+    let image = image_topic(o.image.as_deref(), "image=<topic>", &topics, bag)?;
     let gps = match &o.odom {
         Some(_) => None,
         None => pick(o.gps.as_deref(), "gps", &[NAV_SAT_FIX], &topics, bag)?,
@@ -381,7 +448,7 @@ fn extract(
         } else if Some(topic) == odom.as_deref() {
             odometry.push(decode_odometry(cdr)?);
         }
-        Ok(())
+        Ok(true)
     })?;
     let placement = match (&gps, &odom) {
         (Some(topic), _) => {
@@ -421,7 +488,7 @@ fn extract(
     let mut number = 0u64;
     each_message(files, &mut |topic, type_name, log_time, cdr| {
         if topic != image || failed.is_some() {
-            return Ok(());
+            return Ok(true);
         }
         let n = number;
         number += 1;
@@ -432,12 +499,12 @@ fn extract(
         };
         let Some((position, odometry_m)) = placement.at(stamp) else {
             outside += 1;
-            return Ok(());
+            return Ok(true);
         };
         let png = dir.join(format!("{:07}.png", frames.len()));
         if let Err(e) = img.rgb.save(&png) {
             failed = Some(format!("{}: {e}", png.display()));
-            return Ok(());
+            return Ok(true);
         }
         let record = FrameRecord {
             stamp_ns: Some(stamp),
@@ -447,7 +514,7 @@ fn extract(
         };
         text += &extracted::index_line(&record, n);
         frames.push(record);
-        Ok(())
+        Ok(true)
     })?;
     if let Some(reason) = failed {
         return Err(DatasetError::Invalid {

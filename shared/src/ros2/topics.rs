@@ -19,6 +19,8 @@ use crate::topics::Topic;
 
 /// The frame id of gcnloc's images: the camera's.
 pub const CAMERA_FRAME: &str = "camera";
+/// The camera's frames (`frame/rgb`) as a ROS 2 topic.
+pub const CAMERA_TOPIC: &str = "/gcnloc/frame/rgb";
 pub const POSE_TOPIC: &str = "/gcnloc/pose";
 pub const FIX_TOPIC: &str = "/gcnloc/fix";
 pub const DIAGNOSTICS_TOPIC: &str = "/diagnostics";

@@ -14,4 +14,5 @@ pub mod raw_image;
 pub mod record;
 pub mod recording;
 pub mod replay;
+pub mod replay_bag;
 pub mod view;

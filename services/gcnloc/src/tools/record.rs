@@ -146,7 +146,7 @@ pub fn recordings_since(out: &Path, since: std::time::SystemTime) -> Vec<Held> {
         .filter(|(meta, _)| meta.modified().is_ok_and(|m| m >= since))
         .map(|(_, file)| {
             let rgb = Topic::FrameRgb.name();
-            let ros_rgb = format!("/gcnloc/{rgb}");
+            let ros_rgb = gcnloc_shared::ros2::topics::CAMERA_TOPIC;
             let (mut messages, mut frames, mut damage) = (0, 0, None);
             match super::recording::messages(&recording_file(&file)) {
                 Ok(mut read) => {

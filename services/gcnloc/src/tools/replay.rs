@@ -3,7 +3,7 @@
 //! against a recording: as fast as the readers take them (blocking), or at `--rate` times the
 //! recorded pace. Frame ids are kept; each topic now has one publisher (id stride 1).
 //! As a pipeline entry (`name = "replay"`) it is the pipeline's source: the run ends when the
-//! recording is replayed.
+//! recording is replayed. A ROS 2 bag's images are replayed as frame/rgb ([`super::replay_bag`]).
 
 use super::recording;
 use gcnloc_shared::dataflow;
@@ -20,8 +20,13 @@ use std::time::{Duration, Instant};
 pub struct ReplayArgs {
     #[command(flatten)]
     pub service: ServiceArgs,
-    /// The recording (`gcnloc record`).
+    /// The recording (`gcnloc record`), or a ROS 2 bag (its folder, `.mcap` or `.db3`),
+    /// whose images are replayed as frame/rgb.
     pub file: PathBuf,
+    /// A ROS 2 bag's image topic to replay (`sensor_msgs/msg/Image` or `CompressedImage`;
+    /// default: its only one).
+    #[arg(long)]
+    pub image_topic: Option<String>,
     /// Topics to replay, comma separated (default: every topic of the recording).
     #[arg(long)]
     pub topics: Option<String>,
@@ -97,6 +102,15 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
                 "--rate must be a positive number, not {r}"
             )));
         }
+    }
+    if super::replay_bag::is_ros2_bag(&a.file) {
+        return super::replay_bag::run(a);
+    }
+    if a.image_topic.is_some() {
+        return Err(Failure::bad_input(format!(
+            "--image-topic: {} is a gcnloc recording, not a ROS 2 bag",
+            a.file.display()
+        )));
     }
     let bad = |e: &dyn std::fmt::Display| Failure::bad_input(format!("{}: {e}", a.file.display()));
     let wanted: Option<Vec<Topic>> = topics_option(a.topics.as_deref())?;
