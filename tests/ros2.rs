@@ -261,34 +261,40 @@ fn a_bag_feeds_a_pipeline_every_frame() {
     assert_no_shm_left(&ns);
 }
 
-/// The localize pipeline (canny, teacher rgb,canny, graph, gcn) of `map` over `source`.
-fn localize_pipeline(ns: &str, map: &Path, source: &[&str]) -> String {
+/// The localize pipeline (canny, teacher rgb,canny, graph, gcn) of `map` over a `source`
+/// with `source`'s arguments.
+fn localize_pipeline(ns: &str, map: &Path, source: &[impl AsRef<str>]) -> String {
+    localize_pipeline_from(ns, map, "source", source)
+}
+
+/// The localize pipeline of `map` fed by the entry `name` with `args`.
+fn localize_pipeline_from(ns: &str, map: &Path, name: &str, args: &[impl AsRef<str>]) -> String {
     let m = map.to_str().unwrap();
-    let args: Vec<String> = source.iter().map(|a| format!("{a:?}")).collect();
+    let args: Vec<String> = args.iter().map(|a| format!("{:?}", a.as_ref())).collect();
     format!(
-        "namespace = {ns:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}, \"--attributes\", \"rgb,canny\"]\n[[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"source\"\nargs = [{}]\n",
+        "namespace = {ns:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}, \"--attributes\", \"rgb,canny\"]\n[[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n[[service]]\nname = {name:?}\nargs = [{}]\n",
         args.join(", ")
     )
 }
 
-/// Done when, point 2: a `gcnloc run … --record BAG --format ros2` recording is read by
-/// `rosbags` (its rosbag2 reader and its own Jazzy type store) and by `mcap-ros2-support`
-/// (from the schemas in the file): every frame, its pixels equal to the PNG it came from,
-/// every pose — each one what the same run recorded as Foxglove's `PoseInFrame` has (class
-/// by the diagnostics, x, y, heading, covariance), its `NavSatFix` and its diagnostics beside
-/// it; each topic's type hash and definition those of rosbags' type store.
-#[test]
-fn a_ros2_recording_of_a_run_is_read_by_rosbags_and_foxglove_s_decoder() {
-    let dir = temp_dir("ros2-record");
-    let frames = 60;
+/// The first `frames` bundled frames along a made-up road north, 10 m apart, with a map of
+/// the summer ones (rgb and canny, cells of 0.001°) and its default student.
+struct Road {
+    winter: String,
+    map: std::path::PathBuf,
+    /// The source's arguments: the winter frames with the summer map's classes as truth.
+    source: Vec<String>,
+}
+
+fn road(dir: &Path, frames: usize) -> Road {
     let north = |i: usize| {
         (
             format!("{:.7}", 63.0 + 10.0 * i as f64 / 111_412.0),
             "10.0".into(),
         )
     };
-    let summer = placed_folder(&dir, "summer", frames, north);
-    let winter = placed_folder(&dir, "winter", frames, north);
+    let summer = placed_folder(dir, "summer", frames, north);
+    let winter = placed_folder(dir, "winter", frames, north);
     let map = dir.join("road.gcnloc");
     let m = map.to_str().unwrap();
     let cells = ["--cell-deg", "0.001"];
@@ -307,6 +313,30 @@ fn a_ros2_recording_of_a_run_is_read_by_rosbags_and_foxglove_s_decoder() {
     gcnloc(&train);
     let mut source = vec!["--dataset", &winter, "--map", &summer];
     source.extend(cells);
+    let source = source.iter().map(|a| a.to_string()).collect();
+    Road {
+        winter,
+        map,
+        source,
+    }
+}
+
+/// Done when, point 2: a `gcnloc run … --record BAG --format ros2` recording is read by
+/// `rosbags` (its rosbag2 reader and its own Jazzy type store) and by `mcap-ros2-support`
+/// (from the schemas in the file): every frame, its pixels equal to the PNG it came from,
+/// every pose — each one what the same run recorded as Foxglove's `PoseInFrame` has (class
+/// by the diagnostics, x, y, heading, covariance), its `NavSatFix` and its diagnostics beside
+/// it; each topic's type hash and definition those of rosbags' type store.
+#[test]
+fn a_ros2_recording_of_a_run_is_read_by_rosbags_and_foxglove_s_decoder() {
+    let dir = temp_dir("ros2-record");
+    let frames = 60;
+    let Road {
+        winter,
+        map,
+        source,
+        ..
+    } = road(&dir, frames);
     // The same run twice: recorded as gcnloc's MCAP, and as a ROS 2 bag.
     let mut runs = Vec::new();
     for (tag, record) in [
@@ -525,5 +555,155 @@ fn gcnloc_replay_plays_a_bags_images_into_a_pipeline() {
             );
         }
         assert_no_shm_left(&ns);
+    }
+}
+
+/// Done when, point 3 over rmw_zenoh: a robot's graph written with zenoh-ros2-sdk (its own
+/// implementation of rmw_zenoh's wire format) through a Zenoh router that eclipse-zenoh opens
+/// on loopback, as `rmw_zenohd` would, publishes the winter frames as `sensor_msgs/msg/Image`
+/// on `camera/image_raw` once gcnloc's subscription is in the graph; a `ros` entry with
+/// `--image-topic camera/image_raw` is the pipeline's source. The peer hears ≥ 95 % of the
+/// poses (measured: all of them), each with the class a folder run of the same frames gives
+/// that frame, its `NavSatFix` and its diagnostics; `ros2 node list` would see the node
+/// (its liveliness token) and its endpoints; SIGTERM ends the run with exit 0, nothing lost.
+#[test]
+fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
+    let dir = temp_dir("ros2-zenoh");
+    let frames = 40;
+    let Road { winter, map, .. } = road(&dir, frames);
+    let frames_dir = winter
+        .trim_start_matches("folder:")
+        .trim_end_matches(",poses.csv");
+    // The classes of a folder run of the same frames, by frame: without positions, so every
+    // view sequence is one of consecutive frames, as a camera's (the folder's runs of 20
+    // frames as its truth, a sequence across two is not localized there).
+    let folder_dir = dir.join("folder");
+    std::fs::create_dir_all(&folder_dir).unwrap();
+    let ns = unique_namespace("rzf");
+    let recording = folder_dir.join("run.mcap");
+    let (summary, _) = run_pipeline(
+        &folder_dir,
+        &localize_pipeline(
+            ns.as_str(),
+            &map,
+            &["--dataset".to_string(), format!("folder:{frames_dir}")],
+        ),
+        &["--record", recording.to_str().unwrap()],
+    );
+    assert_eq!(summary["outcome"], "exact", "{summary}");
+    let classes: std::collections::BTreeMap<u64, u64> = array(&read_mcap(&recording), "poses")
+        .iter()
+        .map(|p| (u64_of(p, "last_frame_id"), u64_of(p, "class")))
+        .collect();
+    assert!(classes.len() >= 20, "{classes:?}");
+
+    let port = free_tcp_port();
+    let (ready, peer_out) = (dir.join("router.ready"), dir.join("peer.json"));
+    let peer = Proc::spawn(
+        Command::new(venv_python())
+            .arg(repo().join("tests/python/ros2_zenoh_peer.py"))
+            .arg(port.to_string())
+            .arg(frames_dir)
+            .args(["--topic", "camera/image_raw", "--rate", "10", "--ready"])
+            .arg(&ready)
+            .arg("--out")
+            .arg(&peer_out),
+    );
+    let waited = std::time::Instant::now();
+    while !ready.exists() {
+        assert!(
+            waited.elapsed().as_secs() < 60,
+            "the peer's router did not open"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let ns = unique_namespace("rzr");
+    let router = format!("tcp/127.0.0.1:{port}");
+    let pipeline = dir.join("ros.toml");
+    write_text(
+        &pipeline,
+        localize_pipeline_from(
+            ns.as_str(),
+            &map,
+            "ros",
+            &[
+                "--rmw",
+                "zenoh",
+                "--router",
+                &router,
+                "--image-topic",
+                "camera/image_raw",
+            ],
+        ),
+    );
+    let run = launch(&pipeline, &[]);
+    let peer = peer.finish(std::time::Duration::from_secs(240));
+    let out = run.terminate(std::time::Duration::from_secs(60));
+    let err = text(&out.stderr);
+    assert!(peer.status.success(), "peer: {}\n{err}", out_text(&peer));
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    assert!(err.contains("on rmw_zenoh via"), "{err}");
+    let summary = launch_summary(&pipeline);
+    let rgb = summary_row(&summary, "topics", "topic", "frame/rgb");
+    assert_eq!(
+        (u64_of(rgb, "received"), u64_of(rgb, "lost")),
+        (frames as u64, 0),
+        "{rgb}"
+    );
+    assert_no_shm_left(&ns);
+
+    let v = read_json(&peer_out);
+    let sent: std::collections::HashMap<u64, u64> = array(&v, "sent")
+        .iter()
+        .map(|s| (u64_of(s, "stamp"), u64_of(s, "index")))
+        .collect();
+    assert_eq!(sent.len(), frames);
+    let (poses, fixes, diags) = (
+        array(&v, "poses"),
+        array(&v, "fixes"),
+        array(&v, "diagnostics"),
+    );
+    // A pose for every frame from the first view sequence's last on (W − 1, the folder
+    // run's first answer).
+    let expected = frames - *classes.keys().next().unwrap() as usize;
+    assert!(
+        poses.len() * 100 >= expected * 95,
+        "{} poses of {expected} heard",
+        poses.len()
+    );
+    assert_eq!((fixes.len(), diags.len()), (poses.len(), poses.len()));
+    let mut same = 0;
+    for ((p, fix), d) in poses.iter().zip(fixes).zip(diags) {
+        // Each pose stamped with its camera frame's stamp: the frame it answers.
+        let index = sent[&u64_of(p, "stamp")];
+        let values = &d["values"];
+        assert_eq!(str_of(values, "last_frame_id"), index.to_string(), "{d}");
+        if let Some(class) = classes.get(&index) {
+            assert_eq!(
+                str_of(values, "class"),
+                class.to_string(),
+                "frame {index}: {d}"
+            );
+            same += 1;
+        }
+        assert_eq!(str_of(p, "frame_id"), "map");
+        assert_eq!((&fix["stamp"], &d["stamp"]), (&p["stamp"], &p["stamp"]));
+        assert_eq!(str_of(d, "name"), "gcnloc: localization");
+    }
+    assert_eq!(same, classes.len(), "every frame the folder run localized");
+    // The graph saw gcnloc's node and its endpoints.
+    let graph: Vec<&str> = array(&v, "graph")
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    for needle in [
+        "/NN/%/%/gcnloc",
+        "/MS/%/%/gcnloc/%camera%image_raw/sensor_msgs::msg::dds_::Image_/",
+        "/MP/%/%/gcnloc/%gcnloc%pose/geometry_msgs::msg::dds_::PoseWithCovarianceStamped_/",
+    ] {
+        assert!(
+            graph.iter().any(|t| t.contains(needle)),
+            "{needle}: {graph:?}"
+        );
     }
 }

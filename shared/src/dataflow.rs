@@ -415,6 +415,19 @@ pub fn record(topics: &[Topic], lossy: bool) -> Ports {
     )
 }
 
+/// `gcnloc-ros`: a ROS 2 camera topic as `frame/rgb` (with `--image-topic`, at `policy`:
+/// a camera's, which skips a full reader), and the `pose` to ROS 2, lossy: a ROS graph never
+/// holds the robot back.
+pub fn ros(camera: bool, policy: Policy) -> Ports {
+    let mut ports = Vec::new();
+    if camera {
+        let p = Port::output(Topic::FrameRgb).with_policy(policy);
+        ports.push(p.because("--image-topic"));
+    }
+    ports.push(Port::input(Topic::Pose).optional().lossy());
+    Ports::new(ports)
+}
+
 /// `gcnloc view`: every topic it is given, lossy: a viewer never holds the robot back.
 pub fn view(topics: &[Topic]) -> Ports {
     Ports::new(

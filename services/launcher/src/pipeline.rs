@@ -181,10 +181,38 @@ pub const KINDS: &[Kind] = &[
         subcommand: &["out"],
         ..SERVICE
     },
+    // `gcnloc-ros`: the poses out to a ROS 2 graph (docs/ros2.md); with `--image-topic`, a
+    // ROS 2 camera in as well, and then the pipeline's source (`ROS_CAMERA`).
+    Kind {
+        name: "ros",
+        binary: "gcnloc-ros",
+        ..SERVICE
+    },
 ];
+
+/// `ros` with `--image-topic`: a ROS 2 camera, the pipeline's source (a camera has no end;
+/// a restarted one takes what comes).
+static ROS_CAMERA: Kind = Kind {
+    name: "ros",
+    binary: "gcnloc-ros",
+    is_source: true,
+    ..SERVICE
+};
 
 pub fn kind(name: &str) -> Option<&'static Kind> {
     KINDS.iter().find(|k| k.name == name)
+}
+
+/// The kind of a gcnloc service's entry, by its name and, for `ros`, whether its arguments
+/// give it a camera (`--image-topic`).
+fn entry_kind(name: &str, args: &[String]) -> Option<&'static Kind> {
+    let camera = args
+        .iter()
+        .any(|a| a == "--image-topic" || a.starts_with("--image-topic="));
+    match (name, camera) {
+        ("ros", true) => Some(&ROS_CAMERA),
+        _ => kind(name),
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -342,10 +370,12 @@ impl Pipeline {
                             entry.name
                         )));
                     }
-                    let kind = kind(&entry.name).ok_or_else(|| PipelineError::UnknownService {
-                        path: path.to_path_buf(),
-                        name: entry.name.clone(),
-                        known: KINDS.iter().map(|k| k.name).collect::<Vec<_>>().join(", "),
+                    let kind = entry_kind(&entry.name, &entry.args).ok_or_else(|| {
+                        PipelineError::UnknownService {
+                            path: path.to_path_buf(),
+                            name: entry.name.clone(),
+                            known: KINDS.iter().map(|k| k.name).collect::<Vec<_>>().join(", "),
+                        }
                     })?;
                     (kind, None)
                 }

@@ -327,7 +327,8 @@ impl Plan {
     /// The entries in groups to start one after the other: an entry after every entry that
     /// reads it, so no frame is published to a reader that is not there yet.
     pub fn start_order(&self) -> Vec<Vec<usize>> {
-        // The plan has no cycles: the depth of a node is the longest chain of readers below it.
+        // The plan has no cycles but through lossy readers (`check_cycles`), whose edges back
+        // are left out: the depth of a node is the longest chain of readers below it.
         fn depth(plan: &Plan, node: usize, memo: &mut Vec<Option<usize>>) -> usize {
             if let Some(d) = memo[node] {
                 return d;
@@ -335,7 +336,7 @@ impl Plan {
             let readers: Vec<usize> = plan
                 .edges
                 .iter()
-                .filter(|e| e.from == node && e.to != node)
+                .filter(|e| e.from == node && e.to != node && !plan.is_back_edge(e))
                 .map(|e| e.to)
                 .collect();
             let d = readers
@@ -359,7 +360,30 @@ impl Plan {
         groups
     }
 
-    /// A cycle of entries reading each other, named in order.
+    /// Whether `e` closes a cycle through a lossy reader (gcnloc-ros reads the poses of the
+    /// frames it publishes): such a reader never holds its writer back, so the cycle cannot
+    /// stall, and it is started with its writer's own readers, not before them.
+    fn is_back_edge(&self, e: &Edge) -> bool {
+        e.policy == Policy::Lossy && self.reaches(e.to, e.from)
+    }
+
+    /// Whether `to` reads, through any chain of readers, what `from` writes.
+    fn reaches(&self, from: usize, to: usize) -> bool {
+        let (mut seen, mut stack) = (vec![false; self.nodes.len()], vec![from]);
+        while let Some(n) = stack.pop() {
+            if n == to {
+                return true;
+            }
+            if std::mem::replace(&mut seen[n], true) {
+                continue;
+            }
+            stack.extend(self.edges.iter().filter(|e| e.from == n).map(|e| e.to));
+        }
+        false
+    }
+
+    /// A cycle of entries reading each other, named in order (a cycle that goes through a
+    /// lossy reader is not one: it never holds its writer back).
     fn check_cycles(&self) -> Result<(), PlanError> {
         // 0 unvisited, 1 on the current path, 2 done.
         fn visit(
@@ -370,7 +394,11 @@ impl Plan {
         ) -> Option<Vec<usize>> {
             state[n] = 1;
             path.push(n);
-            for e in plan.edges.iter().filter(|e| e.from == n) {
+            for e in plan
+                .edges
+                .iter()
+                .filter(|e| e.from == n && e.policy != Policy::Lossy)
+            {
                 match state[e.to] {
                     1 => {
                         let start = path.iter().position(|&p| p == e.to).unwrap_or(0);
@@ -889,6 +917,46 @@ mod tests {
             e.contains("in a cycle: a → (frame/canny) → b → (graph) → a"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_cycle_through_a_lossy_reader_is_planned_and_started_after_its_readers() {
+        // gcnloc-ros: its camera's frames through the localizer back to it as poses, lossy.
+        let nodes = vec![
+            node("ros", 1, dataflow::ros(true, Policy::Lossy)),
+            node(
+                "gcn",
+                1,
+                Ports::new(vec![
+                    dataflow::Port::input(Topic::FrameRgb),
+                    dataflow::Port::output(Topic::Pose),
+                ]),
+            ),
+        ];
+        let p = plan(nodes).unwrap();
+        assert!(p.reads(1, 0) && p.reads(0, 1));
+        assert_eq!(p.start_order(), vec![vec![1], vec![0]]);
+        // The same with a blocking reader of the poses is a cycle.
+        let nodes = vec![
+            node(
+                "mine",
+                1,
+                Ports::new(vec![
+                    dataflow::Port::input(Topic::Pose),
+                    dataflow::Port::output(Topic::FrameRgb),
+                ]),
+            ),
+            node(
+                "gcn",
+                1,
+                Ports::new(vec![
+                    dataflow::Port::input(Topic::FrameRgb),
+                    dataflow::Port::output(Topic::Pose),
+                ]),
+            ),
+        ];
+        let e = plan(nodes).unwrap_err().to_string();
+        assert!(e.contains("in a cycle"), "{e}");
     }
 
     #[test]

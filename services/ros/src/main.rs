@@ -1,0 +1,283 @@
+//! gcnloc-ros: gcnloc in a ROS 2 graph, with no ROS installed (docs/ros2.md). A camera topic
+//! in (`--image-topic`: `sensor_msgs/msg/Image` or `CompressedImage`) becomes `frame/rgb`, and
+//! each `pose` goes out as `/gcnloc/pose` (`geometry_msgs/msg/PoseWithCovarianceStamped`,
+//! frame `map`), `/gcnloc/fix` (`sensor_msgs/msg/NavSatFix`, a map with positions) and
+//! `/diagnostics` (`diagnostic_msgs/msg/DiagnosticArray`: class, probability, unknown, lost
+//! frames) — over rmw_zenoh (`--rmw zenoh`, [`zenoh_rmw`]).
+
+mod names;
+mod zenoh_rmw;
+
+use clap::Parser;
+use gcnloc_shared::dataflow;
+use gcnloc_shared::messages::{FrameHeader, ServiceState, NO_CLASS};
+use gcnloc_shared::ros2::msg::{decode_image, msg_type, COMPRESSED_IMAGE, IMAGE};
+use gcnloc_shared::ros2::topics::{ros_messages, ros_topics};
+use gcnloc_shared::runtime::ServiceRuntime;
+use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
+use gcnloc_shared::topics::Topic;
+use gcnloc_shared::transport::{expected_frame_bytes, Backpressure, FrameInput};
+use names::Reliability;
+use std::collections::HashMap;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// Joins a ROS 2 graph: a camera topic in as `frame/rgb` (with --image-topic; the pipeline's
+/// source then), the pipeline's poses out as standard ROS 2 messages. Only standard types:
+/// no package to build on the robot. Not supported: SROS2 security enclaves (refused),
+/// TRANSIENT_LOCAL durability, services, parameters.
+#[derive(Parser, Debug)]
+#[command(version)]
+struct Args {
+    #[command(flatten)]
+    service: ServiceArgs,
+    /// The ROS 2 middleware to speak: rmw_zenoh (`zenoh`: Jazzy ≥ 0.2.5 and Kilted's wire
+    /// format, through a Zenoh router).
+    #[arg(long, value_enum, default_value_t = Rmw::Zenoh)]
+    rmw: Rmw,
+    /// The camera topic to take frames from (`sensor_msgs/msg/Image`: rgb8, bgr8, rgba8,
+    /// bgra8, mono8, bayer_*8; or `CompressedImage`: JPEG, PNG), each becoming `frame/rgb`
+    /// stamped with its header's stamp. Without it, only the poses go out.
+    #[arg(long)]
+    image_topic: Option<String>,
+    /// The node's name in the ROS 2 graph.
+    #[arg(long, default_value = "gcnloc")]
+    node_name: String,
+    /// The ROS 2 domain, 0–232 [default: `ROS_DOMAIN_ID`, else 0].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=MAX_DOMAIN))]
+    domain_id: Option<u32>,
+    /// rmw_zenoh: the Zenoh router to connect to, in client mode (rmw_zenoh's default
+    /// router is on this host; another host's is your explicit choice).
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    router: String,
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum Rmw {
+    Zenoh,
+}
+
+/// One message from a subscription: its ROS type, its CDR, and its publisher's GID and
+/// sequence number when the middleware says them.
+pub struct Received {
+    pub ros_type: String,
+    pub cdr: Vec<u8>,
+    pub source: Option<(Vec<u8>, i64)>,
+}
+
+/// A publisher on a ROS 2 topic.
+pub trait RosPublisher {
+    fn publish(&mut self, cdr: Vec<u8>) -> Result<(), Failure>;
+}
+
+fn main() -> ExitCode {
+    exit_with("gcnloc-ros", run(Args::parse()))
+}
+
+/// The highest ROS 2 domain id (DDS's port arithmetic leaves room for 232 on Linux).
+const MAX_DOMAIN: i64 = 232;
+
+/// `--domain-id`, else `ROS_DOMAIN_ID` (as ROS 2 reads it), else 0.
+fn domain_id(given: Option<u32>) -> Result<u32, Failure> {
+    if let Some(d) = given {
+        return Ok(d);
+    }
+    match std::env::var("ROS_DOMAIN_ID") {
+        Ok(v) if !v.trim().is_empty() => match v.trim().parse::<u32>() {
+            Ok(d) if i64::from(d) <= MAX_DOMAIN => Ok(d),
+            _ => Err(Failure::bad_input(format!(
+                "ROS_DOMAIN_ID={v:?}: a ROS 2 domain is a number from 0 to {MAX_DOMAIN}"
+            ))),
+        },
+        _ => Ok(0),
+    }
+}
+
+/// Refuses what ROS 2's environment asks for that gcnloc-ros does not do.
+fn check_environment() -> Result<(), Failure> {
+    let on = |v: &str| std::env::var(v).is_ok_and(|s| s.eq_ignore_ascii_case("true"));
+    if on("ROS_SECURITY_ENABLE") || std::env::var_os("ROS_SECURITY_ENCLAVE_OVERRIDE").is_some() {
+        return Err(Failure::bad_input(
+            "ROS_SECURITY_ENABLE: SROS2 security enclaves are not supported by gcnloc-ros \
+             (docs/ros2.md): unset it for this process, or keep gcnloc's graph apart from \
+             the secured one",
+        ));
+    }
+    Ok(())
+}
+
+/// Per publisher (its GID), the last sequence number seen: the gaps between them are frames
+/// lost on the way.
+#[derive(Default)]
+struct Gaps {
+    last: HashMap<Vec<u8>, i64>,
+    lost: u64,
+}
+
+impl Gaps {
+    /// Counts `seq` of `gid`; how many were skipped before it.
+    fn see(&mut self, gid: &[u8], seq: i64) -> u64 {
+        let gap = match self.last.insert(gid.to_vec(), seq) {
+            Some(last) if seq > last + 1 => (seq - last - 1) as u64,
+            _ => 0,
+        };
+        self.lost += gap;
+        gap
+    }
+}
+
+fn run(args: Args) -> Result<(), Failure> {
+    args.service.check()?;
+    check_environment()?;
+    let backpressure = args.service.backpressure.unwrap_or(Backpressure::Discard);
+    let policy = match backpressure {
+        Backpressure::Block => dataflow::Policy::Block,
+        Backpressure::Discard => dataflow::Policy::Lossy,
+    };
+    let ports = dataflow::ros(args.image_topic.is_some(), policy);
+    if args.service.declared(&ports) {
+        return Ok(());
+    }
+    let domain = domain_id(args.domain_id)?;
+    let mut node = match args.rmw {
+        Rmw::Zenoh => zenoh_rmw::ZenohNode::open(&args.router, domain, &args.node_name)?,
+    };
+    let mut rt = ServiceRuntime::start("ros", args.service.instance, &args.service.namespace)?;
+    let image_type = msg_type(IMAGE).expect("a known type");
+    let mut camera = match &args.image_topic {
+        Some(topic) => Some(node.subscribe(topic, image_type)?),
+        None => None,
+    };
+    let output = match camera {
+        Some(_) => Some(rt.frame_output(
+            Topic::FrameRgb,
+            expected_frame_bytes(Topic::FrameRgb),
+            backpressure,
+        )?),
+        None => None,
+    };
+    let mut publishers = Vec::new();
+    for (name, ty) in ros_topics(Topic::Pose).expect("the pose has ROS types") {
+        publishers.push(node.publisher(&name, ty, Reliability::Reliable)?);
+    }
+    let mut poses: FrameInput = rt.frame_input(Topic::Pose)?;
+    eprintln!(
+        "gcnloc-ros: node /{} on rmw_zenoh via {} (domain {}){}; the pose on {}",
+        args.node_name,
+        args.router,
+        domain,
+        args.image_topic
+            .as_ref()
+            .map_or(String::new(), |t| format!(", camera {t} as frame/rgb")),
+        ros_topics(Topic::Pose)
+            .unwrap_or_default()
+            .iter()
+            .map(|(n, _)| n.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    rt.ready()?;
+    let (mut next_id, mut gaps) = (0u64, Gaps::default());
+    let mut wrong_types: HashMap<String, u64> = HashMap::new();
+    while rt.keep_running() {
+        if let (Some(cam), Some(output)) = (&mut camera, &output) {
+            while let Some(m) = cam.next(Duration::from_millis(5)) {
+                let started = Instant::now();
+                if let Some((gid, seq)) = &m.source {
+                    let gap = gaps.see(gid, *seq);
+                    if gap > 0 {
+                        eprintln!("gcnloc-ros: {gap} camera messages lost before sequence {seq}");
+                        rt.dropped(gap);
+                    }
+                }
+                if m.ros_type != IMAGE && m.ros_type != COMPRESSED_IMAGE {
+                    let n = wrong_types.entry(m.ros_type.clone()).or_default();
+                    *n += 1;
+                    if *n == 1 {
+                        eprintln!(
+                            "gcnloc-ros: a {} on {}, not an {IMAGE} or {COMPRESSED_IMAGE}: \
+                             skipped (and every other one, counted)",
+                            m.ros_type,
+                            args.image_topic.as_deref().unwrap_or_default()
+                        );
+                    }
+                    rt.skipped();
+                    continue;
+                }
+                let img = match decode_image(&m.ros_type, &m.cdr) {
+                    Ok(img) => img,
+                    Err(e) => {
+                        eprintln!("gcnloc-ros: skipping a camera message: {e}");
+                        rt.skipped();
+                        continue;
+                    }
+                };
+                let (w, h) = img.rgb.dimensions();
+                let id = next_id;
+                next_id += 1;
+                // A camera's frame: where it was and its place are what gcnloc finds out.
+                // Stamped as the image is (latencies are counted from it: a camera on
+                // another clock, or sim time, shows in them), or now when it is not.
+                let header = FrameHeader {
+                    frame_id: id,
+                    stamp_ns: match img.stamp_ns {
+                        0 => gcnloc_shared::time::now_ns(),
+                        s => s,
+                    },
+                    dataset_index: id,
+                    latitude: f64::NAN,
+                    longitude: f64::NAN,
+                    odometry_m: f64::NAN,
+                    class_id: NO_CLASS,
+                    id_stride: 1,
+                    ..FrameHeader::rgb_frame(w, h)
+                };
+                let mut loan = output.loan_bytes_overwrite(header, img.rgb.as_raw().len())?;
+                loan.pixels_mut().copy_from_slice(img.rgb.as_raw());
+                loan.send()?;
+                rt.processed(started, id);
+                rt.published(id);
+                rt.set_progress(next_id, 0);
+            }
+        } else {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        while let Some(pose) = poses.next(Duration::ZERO)? {
+            let extra = [("lost_frames", gaps.lost.to_string())];
+            let h = *pose.header();
+            let payload = pose.pixels().map_err(|e| Failure::fatal(e.to_string()))?;
+            match ros_messages(Topic::Pose, &h, payload, &extra) {
+                Ok(messages) => {
+                    for (p, m) in publishers.iter_mut().zip(messages) {
+                        if let Some(m) = m {
+                            p.publish(m)?;
+                        }
+                    }
+                }
+                Err(e) => {
+                    eprintln!("gcnloc-ros: skipping a pose: {e}");
+                    rt.skipped();
+                }
+            }
+        }
+        rt.tick(&[&poses])?;
+    }
+    rt.finish(ServiceState::Stopping, &[&poses])?;
+    node.close();
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gaps_are_counted_per_publisher() {
+        let mut g = Gaps::default();
+        assert_eq!(g.see(b"a", 1), 0);
+        assert_eq!(g.see(b"a", 2), 0);
+        assert_eq!(g.see(b"b", 9), 0, "another publisher starts where it is");
+        assert_eq!(g.see(b"a", 5), 2);
+        assert_eq!(g.lost, 2);
+    }
+}
