@@ -558,17 +558,20 @@ fn gcnloc_replay_plays_a_bags_images_into_a_pipeline() {
     }
 }
 
-/// Done when, point 3 over rmw_zenoh: a robot's graph written with zenoh-ros2-sdk (its own
-/// implementation of rmw_zenoh's wire format) through a Zenoh router that eclipse-zenoh opens
-/// on loopback, as `rmw_zenohd` would, publishes the winter frames as `sensor_msgs/msg/Image`
-/// on `camera/image_raw` once gcnloc's subscription is in the graph; a `ros` entry with
-/// `--image-topic camera/image_raw` is the pipeline's source. The peer hears ≥ 95 % of the
-/// poses (measured: all of them), each with the class a folder run of the same frames gives
-/// that frame, its `NavSatFix` and its diagnostics; `ros2 node list` would see the node
-/// (its liveliness token) and its endpoints; SIGTERM ends the run with exit 0, nothing lost.
-#[test]
-fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
-    let dir = temp_dir("ros2-zenoh");
+/// What a ROS 2 graph (tests/python/ros2_peer.py over `rmw`) heard of gcnloc: it published
+/// the first `frames` winter frames as `sensor_msgs/msg/Image` on `camera/image_raw` once
+/// gcnloc's subscription was in the graph, to a `ros` entry with `--image-topic
+/// camera/image_raw` and `ros_args`, the pipeline's source. Asserted here: the peer hears
+/// ≥ 95 % of the poses (measured: all of them), each stamped as the frame it answers, with
+/// the class a folder run of the same frames gives that frame, its `NavSatFix` and its
+/// diagnostics beside it; SIGTERM ends the run with exit 0, every frame in, nothing lost.
+/// Returns the peer's JSON and gcnloc's stderr.
+fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
+    rmw: &str,
+    tag: &str,
+    ros_args: impl Fn(&Path) -> Vec<String>,
+) -> (Value, String) {
+    let dir = temp_dir(&format!("ros2-{rmw}"));
     let frames = 40;
     let Road { winter, map, .. } = road(&dir, frames);
     let frames_dir = winter
@@ -579,7 +582,7 @@ fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
     // frames as its truth, a sequence across two is not localized there).
     let folder_dir = dir.join("folder");
     std::fs::create_dir_all(&folder_dir).unwrap();
-    let ns = unique_namespace("rzf");
+    let ns = unique_namespace(&format!("{tag}f"));
     let recording = folder_dir.join("run.mcap");
     let (summary, _) = run_pipeline(
         &folder_dir,
@@ -597,13 +600,20 @@ fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
         .collect();
     assert!(classes.len() >= 20, "{classes:?}");
 
+    let (ready, peer_out) = (dir.join("peer.ready"), dir.join("peer.json"));
+    let mut peer_args = vec!["--rmw".to_string(), rmw.to_string()];
     let port = free_tcp_port();
-    let (ready, peer_out) = (dir.join("router.ready"), dir.join("peer.json"));
+    // A domain of the test's own: another DDS graph on this host is not its business.
+    let domain = (1 + std::process::id() % 200).to_string();
+    match rmw {
+        "zenoh" => peer_args.extend(["--port".to_string(), port.to_string()]),
+        _ => peer_args.extend(["--domain".to_string(), domain.clone()]),
+    }
     let peer = Proc::spawn(
         Command::new(venv_python())
-            .arg(repo().join("tests/python/ros2_zenoh_peer.py"))
-            .arg(port.to_string())
+            .arg(repo().join("tests/python/ros2_peer.py"))
             .arg(frames_dir)
+            .args(&peer_args)
             .args(["--topic", "camera/image_raw", "--rate", "10", "--ready"])
             .arg(&ready)
             .arg("--out")
@@ -611,30 +621,21 @@ fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
     );
     let waited = std::time::Instant::now();
     while !ready.exists() {
-        assert!(
-            waited.elapsed().as_secs() < 60,
-            "the peer's router did not open"
-        );
+        assert!(waited.elapsed().as_secs() < 60, "the peer did not start");
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
-    let ns = unique_namespace("rzr");
-    let router = format!("tcp/127.0.0.1:{port}");
+    let ns = unique_namespace(&format!("{tag}r"));
     let pipeline = dir.join("ros.toml");
+    let mut args = vec!["--rmw".to_string(), rmw.to_string()];
+    match rmw {
+        "zenoh" => args.extend(["--router".to_string(), format!("tcp/127.0.0.1:{port}")]),
+        _ => args.extend(["--domain-id".to_string(), domain]),
+    }
+    args.extend(["--image-topic".to_string(), "camera/image_raw".to_string()]);
+    args.extend(ros_args(&dir));
     write_text(
         &pipeline,
-        localize_pipeline_from(
-            ns.as_str(),
-            &map,
-            "ros",
-            &[
-                "--rmw",
-                "zenoh",
-                "--router",
-                &router,
-                "--image-topic",
-                "camera/image_raw",
-            ],
-        ),
+        localize_pipeline_from(ns.as_str(), &map, "ros", &args),
     );
     let run = launch(&pipeline, &[]);
     let peer = peer.finish(std::time::Duration::from_secs(240));
@@ -642,7 +643,6 @@ fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
     let err = text(&out.stderr);
     assert!(peer.status.success(), "peer: {}\n{err}", out_text(&peer));
     assert_eq!(out.status.code(), Some(0), "{err}");
-    assert!(err.contains("on rmw_zenoh via"), "{err}");
     let summary = launch_summary(&pipeline);
     let rgb = summary_row(&summary, "topics", "topic", "frame/rgb");
     assert_eq!(
@@ -691,7 +691,17 @@ fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
         assert_eq!(str_of(d, "name"), "gcnloc: localization");
     }
     assert_eq!(same, classes.len(), "every frame the folder run localized");
-    // The graph saw gcnloc's node and its endpoints.
+    (v, err)
+}
+
+/// Done when, point 3 over rmw_zenoh: the graph written with zenoh-ros2-sdk (its own
+/// implementation of rmw_zenoh's wire format) through a Zenoh router that eclipse-zenoh opens
+/// on loopback, as `rmw_zenohd` would; `ros2 node list` would see gcnloc's node (its
+/// liveliness token) and its endpoints.
+#[test]
+fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
+    let (v, err) = a_ros2_graph_hears_a_pose_for_its_camera_s_frames("zenoh", "rz", |_| vec![]);
+    assert!(err.contains("on rmw_zenoh via tcp/127.0.0.1:"), "{err}");
     let graph: Vec<&str> = array(&v, "graph")
         .iter()
         .filter_map(Value::as_str)
@@ -706,4 +716,17 @@ fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
             "{needle}: {graph:?}"
         );
     }
+}
+
+/// Done when, point 3 over DDS: a Cyclone DDS participant (the `cyclonedds` package, a real
+/// DDS, with the types of the sensor_msgs / geometry_msgs / diagnostic_msgs IDL) on this
+/// host, configured as Jazzy's LOCALHOST discovery range configures Cyclone DDS (loopback,
+/// unicast discovery), with gcnloc-ros at its default reach.
+#[test]
+fn a_ros2_graph_over_dds_gets_a_pose_for_its_camera_s_frames() {
+    let (_, err) = a_ros2_graph_hears_a_pose_for_its_camera_s_frames("dds", "rd", |_| vec![]);
+    assert!(
+        err.contains("on dds (localhost discovery range) (domain "),
+        "{err}"
+    );
 }

@@ -5,6 +5,7 @@
 //! `/diagnostics` (`diagnostic_msgs/msg/DiagnosticArray`: class, probability, unknown, lost
 //! frames) — over rmw_zenoh (`--rmw zenoh`, [`zenoh_rmw`]).
 
+mod dds_rmw;
 mod names;
 mod zenoh_rmw;
 
@@ -31,10 +32,16 @@ use std::time::{Duration, Instant};
 struct Args {
     #[command(flatten)]
     service: ServiceArgs,
-    /// The ROS 2 middleware to speak: rmw_zenoh (`zenoh`: Jazzy ≥ 0.2.5 and Kilted's wire
+    /// The ROS 2 middleware to speak: `dds` (RTPS, what Humble and Jazzy speak by default:
+    /// rmw_fastrtps, rmw_cyclonedds) or `zenoh` (rmw_zenoh: Jazzy ≥ 0.2.5 and Kilted's wire
     /// format, through a Zenoh router).
-    #[arg(long, value_enum, default_value_t = Rmw::Zenoh)]
+    #[arg(long, value_enum, default_value_t = Rmw::Dds)]
     rmw: Rmw,
+    /// DDS: how far discovery and traffic reach — `localhost` (this host, over loopback) or
+    /// `subnet` (DDS multicast discovery on the local networks) [default: as
+    /// `ROS_AUTOMATIC_DISCOVERY_RANGE` says (LOCALHOST, SUBNET), else localhost].
+    #[arg(long, value_enum)]
+    discovery_range: Option<dds_rmw::Range>,
     /// The camera topic to take frames from (`sensor_msgs/msg/Image`: rgb8, bgr8, rgba8,
     /// bgra8, mono8, bayer_*8; or `CompressedImage`: JPEG, PNG), each becoming `frame/rgb`
     /// stamped with its header's stamp. Without it, only the poses go out.
@@ -54,6 +61,7 @@ struct Args {
 
 #[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 enum Rmw {
+    Dds,
     Zenoh,
 }
 
@@ -68,6 +76,72 @@ pub struct Received {
 /// A publisher on a ROS 2 topic.
 pub trait RosPublisher {
     fn publish(&mut self, cdr: Vec<u8>) -> Result<(), Failure>;
+}
+
+/// A subscription to a camera topic.
+pub trait RosCamera {
+    /// The next message, waiting at most `wait`.
+    fn next(&mut self, wait: Duration) -> Option<Received>;
+}
+
+/// The node in the ROS 2 graph, over either middleware.
+enum Node {
+    Dds(dds_rmw::DdsNode),
+    Zenoh(zenoh_rmw::ZenohNode),
+}
+
+impl Node {
+    fn publisher(
+        &mut self,
+        topic: &str,
+        ty: &'static gcnloc_shared::ros2::msg::MsgType,
+    ) -> Result<Box<dyn RosPublisher>, Failure> {
+        match self {
+            Node::Dds(n) => n.publisher(topic, ty, Reliability::Reliable),
+            Node::Zenoh(n) => n.publisher(topic, ty, Reliability::Reliable),
+        }
+    }
+
+    fn subscribe(
+        &mut self,
+        topic: &str,
+        ty: &'static gcnloc_shared::ros2::msg::MsgType,
+    ) -> Result<Box<dyn RosCamera>, Failure> {
+        match self {
+            Node::Dds(n) => n.subscribe(topic, ty),
+            Node::Zenoh(n) => Ok(Box::new(n.subscribe(topic, ty)?)),
+        }
+    }
+
+    fn close(self) {
+        match self {
+            Node::Dds(n) => drop(n),
+            Node::Zenoh(n) => n.close(),
+        }
+    }
+}
+
+/// `--discovery-range`, else `ROS_AUTOMATIC_DISCOVERY_RANGE` (or `ROS_LOCALHOST_ONLY=1`, as
+/// Humble reads it), else this host only.
+fn discovery_range(given: Option<dds_rmw::Range>) -> Result<dds_rmw::Range, Failure> {
+    use dds_rmw::Range;
+    if let Some(r) = given {
+        return Ok(r);
+    }
+    if std::env::var("ROS_LOCALHOST_ONLY").is_ok_and(|v| v.trim() == "1") {
+        return Ok(Range::Localhost);
+    }
+    match std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE") {
+        Ok(v) => match v.trim().to_ascii_uppercase().as_str() {
+            "" | "LOCALHOST" | "SYSTEM_DEFAULT" => Ok(Range::Localhost),
+            "SUBNET" => Ok(Range::Subnet),
+            _ => Err(Failure::bad_input(format!(
+                "ROS_AUTOMATIC_DISCOVERY_RANGE={v:?}: gcnloc-ros does LOCALHOST and SUBNET \
+                 (OFF and static peers are not supported; docs/ros2.md)"
+            ))),
+        },
+        Err(_) => Ok(Range::Localhost),
+    }
 }
 
 fn main() -> ExitCode {
@@ -139,8 +213,20 @@ fn run(args: Args) -> Result<(), Failure> {
         return Ok(());
     }
     let domain = domain_id(args.domain_id)?;
-    let mut node = match args.rmw {
-        Rmw::Zenoh => zenoh_rmw::ZenohNode::open(&args.router, domain, &args.node_name)?,
+    let range = discovery_range(args.discovery_range)?;
+    let (mut node, how) = match args.rmw {
+        Rmw::Dds => (
+            Node::Dds(dds_rmw::DdsNode::open(domain, range)?),
+            format!("DDS ({range:?} discovery range)").to_lowercase(),
+        ),
+        Rmw::Zenoh => (
+            Node::Zenoh(zenoh_rmw::ZenohNode::open(
+                &args.router,
+                domain,
+                &args.node_name,
+            )?),
+            format!("rmw_zenoh via {}", args.router),
+        ),
     };
     let mut rt = ServiceRuntime::start("ros", args.service.instance, &args.service.namespace)?;
     let image_type = msg_type(IMAGE).expect("a known type");
@@ -158,14 +244,12 @@ fn run(args: Args) -> Result<(), Failure> {
     };
     let mut publishers = Vec::new();
     for (name, ty) in ros_topics(Topic::Pose).expect("the pose has ROS types") {
-        publishers.push(node.publisher(&name, ty, Reliability::Reliable)?);
+        publishers.push(node.publisher(&name, ty)?);
     }
     let mut poses: FrameInput = rt.frame_input(Topic::Pose)?;
     eprintln!(
-        "gcnloc-ros: node /{} on rmw_zenoh via {} (domain {}){}; the pose on {}",
+        "gcnloc-ros: node /{} on {how} (domain {domain}){}; the pose on {}",
         args.node_name,
-        args.router,
-        domain,
         args.image_topic
             .as_ref()
             .map_or(String::new(), |t| format!(", camera {t} as frame/rgb")),

@@ -5,7 +5,7 @@
 //! them; messages as CDR with rmw_zenoh's attachment.
 
 use crate::names::{self, Endpoint, NodeId, Reliability};
-use crate::{Received, RosPublisher};
+use crate::{Received, RosCamera, RosPublisher};
 use gcnloc_shared::ros2::msg::MsgType;
 use gcnloc_shared::service::Failure;
 use std::time::Duration;
@@ -177,9 +177,8 @@ pub struct ZenohCamera {
         zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
 }
 
-impl ZenohCamera {
-    /// The next message, waiting at most `wait`.
-    pub fn next(&mut self, wait: Duration) -> Option<Received> {
+impl RosCamera for ZenohCamera {
+    fn next(&mut self, wait: Duration) -> Option<Received> {
         let sample = self.subscriber.recv_timeout(wait).ok().flatten()?;
         let key = sample.key_expr().as_str();
         // `<domain>/<topic…>/<DDS type>/<hash>`: the type is the last but one segment.
