@@ -16,8 +16,9 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 
 packages=(libopencv-dev clang libclang-dev pkg-config libsqlite3-dev python3 python3-venv graphviz)
 # The tests make videos and streams: ffmpeg (H.264 MP4), GStreamer's videotestsrc and appsink
-# (OpenCV 4.6's GStreamer backend reads them). Not for the demo (--system).
-test_packages=(ffmpeg gstreamer1.0-plugins-base gstreamer1.0-plugins-good)
+# (OpenCV 4.6's GStreamer backend reads them); iproute2's `ss` shows what gcnloc-ros binds.
+# Not for the demo (--system).
+test_packages=(ffmpeg gstreamer1.0-plugins-base gstreamer1.0-plugins-good iproute2)
 $system_only || packages+=("${test_packages[@]}")
 
 # The Python environment, made anew when the requirements or the client's pyproject change.

@@ -565,12 +565,9 @@ fn gcnloc_replay_plays_a_bags_images_into_a_pipeline() {
 /// ≥ 95 % of the poses (measured: all of them), each stamped as the frame it answers, with
 /// the class a folder run of the same frames gives that frame, its `NavSatFix` and its
 /// diagnostics beside it; SIGTERM ends the run with exit 0, every frame in, nothing lost.
+/// And at its default reach gcnloc-ros has no socket beyond loopback ([`sockets_of`]).
 /// Returns the peer's JSON and gcnloc's stderr.
-fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
-    rmw: &str,
-    tag: &str,
-    ros_args: impl Fn(&Path) -> Vec<String>,
-) -> (Value, String) {
+fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(rmw: &str, tag: &str) -> (Value, String) {
     let dir = temp_dir(&format!("ros2-{rmw}"));
     let frames = 40;
     let Road { winter, map, .. } = road(&dir, frames);
@@ -632,12 +629,12 @@ fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
         _ => args.extend(["--domain-id".to_string(), domain]),
     }
     args.extend(["--image-topic".to_string(), "camera/image_raw".to_string()]);
-    args.extend(ros_args(&dir));
     write_text(
         &pipeline,
         localize_pipeline_from(ns.as_str(), &map, "ros", &args),
     );
     let run = launch(&pipeline, &[]);
+    let sockets = sockets_of("gcnloc-ros", ns.as_str());
     let peer = peer.finish(std::time::Duration::from_secs(240));
     let out = run.terminate(std::time::Duration::from_secs(60));
     let err = text(&out.stderr);
@@ -691,7 +688,64 @@ fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
         assert_eq!(str_of(d, "name"), "gcnloc: localization");
     }
     assert_eq!(same, classes.len(), "every frame the folder run localized");
+    // Default reach: nothing bound beyond loopback, no listening TCP socket, and no
+    // multicast group joined on an interface other than loopback.
+    assert!(!sockets.is_empty(), "no sockets seen");
+    for s in &sockets {
+        let local = s.split_whitespace().nth(4).unwrap_or_default();
+        assert!(
+            local.starts_with("127.0.0.1:") || local.starts_with("[::1]:"),
+            "{s}\n{sockets:#?}"
+        );
+        assert!(!s.contains("LISTEN"), "{s}");
+    }
+    let igmp = read_text("/proc/net/igmp");
+    let mut interface = "";
+    for line in igmp.lines() {
+        if !line.starts_with(char::is_whitespace) {
+            interface = line.split_whitespace().nth(1).unwrap_or_default();
+        } else if line.trim_start().starts_with("0100FFEF") {
+            // 239.255.0.1, DDS's discovery group.
+            assert_eq!(
+                interface, "lo",
+                "DDS's multicast group joined on {interface}: {igmp}"
+            );
+        }
+    }
     (v, err)
+}
+
+/// The TCP and UDP sockets (`ss -tuanp` lines) of the process `program` of namespace `ns`,
+/// once it has some, and its discovery had a few seconds.
+fn sockets_of(program: &str, ns: &str) -> Vec<String> {
+    let started = std::time::Instant::now();
+    let pid = loop {
+        let found = std::fs::read_dir("/proc").unwrap().flatten().find_map(|e| {
+            let cmdline = std::fs::read(e.path().join("cmdline")).ok()?;
+            let args: Vec<&[u8]> = cmdline.split(|&b| b == 0).collect();
+            let ours = args.first()?.ends_with(program.as_bytes())
+                && args
+                    .windows(2)
+                    .any(|w| w[0] == b"--namespace" && w[1] == ns.as_bytes());
+            ours.then(|| e.file_name().to_string_lossy().into_owned())
+        });
+        if let Some(pid) = found {
+            break pid;
+        }
+        assert!(
+            started.elapsed().as_secs() < 120,
+            "{program} of {ns} did not start"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    };
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let ss = output_of(Command::new("ss").arg("-tuanp"));
+    assert!(ss.status.success(), "ss: {}", out_text(&ss));
+    text(&ss.stdout)
+        .lines()
+        .filter(|l| l.contains(&format!("pid={pid},")))
+        .map(str::to_string)
+        .collect()
 }
 
 /// Done when, point 3 over rmw_zenoh: the graph written with zenoh-ros2-sdk (its own
@@ -700,7 +754,7 @@ fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
 /// liveliness token) and its endpoints.
 #[test]
 fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
-    let (v, err) = a_ros2_graph_hears_a_pose_for_its_camera_s_frames("zenoh", "rz", |_| vec![]);
+    let (v, err) = a_ros2_graph_hears_a_pose_for_its_camera_s_frames("zenoh", "rz");
     assert!(err.contains("on rmw_zenoh via tcp/127.0.0.1:"), "{err}");
     let graph: Vec<&str> = array(&v, "graph")
         .iter()
@@ -724,7 +778,7 @@ fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
 /// unicast discovery), with gcnloc-ros at its default reach.
 #[test]
 fn a_ros2_graph_over_dds_gets_a_pose_for_its_camera_s_frames() {
-    let (_, err) = a_ros2_graph_hears_a_pose_for_its_camera_s_frames("dds", "rd", |_| vec![]);
+    let (_, err) = a_ros2_graph_hears_a_pose_for_its_camera_s_frames("dds", "rd");
     assert!(
         err.contains("on dds (localhost discovery range) (domain "),
         "{err}"

@@ -4,8 +4,9 @@
 //! (XCDR1, little-endian: what ROS 2's middlewares write by default).
 //!
 //! Reach ([`Range`]): on this host only unless asked — the participant advertises loopback
-//! locators only, joins multicast on no other interface, and finds its peers by unicast to
-//! the well-known discovery ports on 127.0.0.1 (what `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`
+//! locators only, joins multicast on no other interface, binds its sockets to loopback
+//! ([`crate::reach`]), and finds its peers by unicast to the well-known discovery ports on
+//! 127.0.0.1 (what `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`
 //! means to ROS 2); `subnet`, the user's choice, is DDS's own multicast discovery.
 
 use crate::names::{self, Reliability};
@@ -151,6 +152,7 @@ impl DdsNode {
         let mut builder = DomainParticipantBuilder::new(domain).same_host_loopback(true);
         if range == Range::Localhost {
             builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
+            crate::reach::loopback_only();
         }
         let participant = builder
             .build()

@@ -7,6 +7,7 @@
 
 mod dds_rmw;
 mod names;
+mod reach;
 mod zenoh_rmw;
 
 use clap::Parser;
