@@ -567,7 +567,11 @@ fn gcnloc_replay_plays_a_bags_images_into_a_pipeline() {
 /// diagnostics beside it; SIGTERM ends the run with exit 0, every frame in, nothing lost.
 /// And at its default reach gcnloc-ros has no socket beyond loopback ([`sockets_of`]).
 /// Returns the peer's JSON and gcnloc's stderr.
-fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(rmw: &str, tag: &str) -> (Value, String) {
+fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
+    rmw: &str,
+    tag: &str,
+    peer_extra: &[&str],
+) -> (Value, String, Value) {
     let dir = temp_dir(&format!("ros2-{rmw}"));
     let frames = 40;
     let Road { winter, map, .. } = road(&dir, frames);
@@ -611,6 +615,7 @@ fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(rmw: &str, tag: &str) -> (V
             .arg(repo().join("tests/python/ros2_peer.py"))
             .arg(frames_dir)
             .args(&peer_args)
+            .args(peer_extra)
             .args(["--topic", "camera/image_raw", "--rate", "10", "--ready"])
             .arg(&ready)
             .arg("--out")
@@ -712,7 +717,7 @@ fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(rmw: &str, tag: &str) -> (V
             );
         }
     }
-    (v, err)
+    (v, err, summary)
 }
 
 /// The TCP and UDP sockets (`ss -tuanp` lines) of the process `program` of namespace `ns`,
@@ -754,8 +759,24 @@ fn sockets_of(program: &str, ns: &str) -> Vec<String> {
 /// liveliness token) and its endpoints.
 #[test]
 fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
-    let (v, err) = a_ros2_graph_hears_a_pose_for_its_camera_s_frames("zenoh", "rz");
+    let (v, err, summary) = a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
+        "zenoh",
+        "rz",
+        &["--wrong-type", "3", "--bad-encoding", "2"],
+    );
     assert!(err.contains("on rmw_zenoh via tcp/127.0.0.1:"), "{err}");
+    // Bad input: three messages of another type on the camera topic and two images of an
+    // encoding gcnloc does not read, each skipped and counted (the type said once).
+    let ros = summary_row(&summary, "services", "service", "ros");
+    assert_eq!(u64_of(ros, "skipped"), 5, "{ros}");
+    assert_eq!(
+        err.matches("a std_msgs/msg/String on camera/image_raw, not an")
+            .count(),
+        1,
+        "{err}"
+    );
+    assert_eq!(err.matches("skipping a camera message").count(), 2, "{err}");
+    assert!(err.contains("yuv422"), "{err}");
     let graph: Vec<&str> = array(&v, "graph")
         .iter()
         .filter_map(Value::as_str)
@@ -778,7 +799,7 @@ fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
 /// unicast discovery), with gcnloc-ros at its default reach.
 #[test]
 fn a_ros2_graph_over_dds_gets_a_pose_for_its_camera_s_frames() {
-    let (_, err) = a_ros2_graph_hears_a_pose_for_its_camera_s_frames("dds", "rd");
+    let (_, err, _) = a_ros2_graph_hears_a_pose_for_its_camera_s_frames("dds", "rd", &[]);
     assert!(
         err.contains("on dds (localhost discovery range) (domain "),
         "{err}"

@@ -113,12 +113,22 @@ class Zenoh:
         types = self.pub.session_mgr.store.types
         self.Header, self.Time = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
 
-    def publish(self, rgb, ns):
+    def publish(self, rgb, ns, encoding="rgb8"):
         h, w, _ = rgb.shape
         self.pub.publish(header=self.Header(stamp=self.Time(sec=ns // 10**9, nanosec=ns % 10**9),
                                             frame_id="camera"),
-                         height=h, width=w, encoding="rgb8", is_bigendian=0, step=w * 3,
+                         height=h, width=w, encoding=encoding, is_bigendian=0, step=w * 3,
                          data=rgb.reshape(-1))
+
+    def publish_wrong_type(self, topic, n):
+        """`n` std_msgs/msg/String on the camera topic (a misremapped node, say)."""
+        t = "std_msgs/msg/String"
+        pub = self.Publisher(topic=topic, msg_type=t, node_name="wrong_node",
+                             **self.definition(t), **self.conn)
+        time.sleep(0.5)
+        for i in range(n):
+            pub.publish(data=f"not an image {i}")
+        pub.close()
 
     def close(self):
         for s in self.subs:
@@ -167,14 +177,17 @@ class Dds:
         self.writer = self.DataWriter(
             self.dp, self.Topic(self.dp, "rt/" + topic.strip("/"), self.t["Image"]), qos=sensor)
 
-    def publish(self, rgb, ns):
+    def publish(self, rgb, ns, encoding="rgb8"):
         h, w, _ = rgb.shape
         t = self.t
         self.writer.write(t["Image"](
             header=t["Header"](stamp=t["Time"](sec=ns // 10**9, nanosec=ns % 10**9),
                                frame_id="camera"),
-            height=h, width=w, encoding="rgb8", is_bigendian=0, step=w * 3,
+            height=h, width=w, encoding=encoding, is_bigendian=0, step=w * 3,
             data=rgb.tobytes()))
+
+    def publish_wrong_type(self, topic, n):
+        sys.exit("--wrong-type: DDS matches no reader of another type on the topic")
 
     def subscribed(self, topic):
         return len(self.writer.get_matched_subscriptions()) > 0
@@ -287,6 +300,10 @@ def main():
     ap.add_argument("--topic", default="camera/image_raw")
     ap.add_argument("--rate", type=float, default=10.0)
     ap.add_argument("--wait", type=float, default=120.0)
+    ap.add_argument("--bad-encoding", type=int, default=0,
+                    help="first send this many Images of an encoding gcnloc does not read")
+    ap.add_argument("--wrong-type", type=int, default=0,
+                    help="rmw_zenoh: first send this many std_msgs/msg/String on the topic")
     ap.add_argument("--ready", type=Path, required=True)
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
@@ -302,8 +319,15 @@ def main():
         if time.monotonic() > deadline:
             sys.exit(f"no subscription to {a.topic} in the graph after {a.wait} s: {rmw.graph()}")
         time.sleep(0.2)
+    files = sorted(a.frames.glob("*.png"))
+    if a.wrong_type:
+        rmw.publish_wrong_type(a.topic, a.wrong_type)
+    for _ in range(a.bad_encoding):
+        rgb = np.asarray(PilImage.open(files[0]).convert("RGB"), dtype=np.uint8)
+        rmw.publish(rgb, time.time_ns(), encoding="yuv422")
+        time.sleep(1.0 / a.rate)
     sent = []
-    for i, f in enumerate(sorted(a.frames.glob("*.png"))):
+    for i, f in enumerate(files):
         rgb = np.asarray(PilImage.open(f).convert("RGB"), dtype=np.uint8)
         ns = time.time_ns()
         rmw.publish(rgb, ns)
