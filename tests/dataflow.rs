@@ -24,6 +24,8 @@ fn demo_tree() -> &'static PathBuf {
         let m = map.to_str().unwrap();
         gcnloc(&["build-map", &s, "--attributes", "rgb,canny", "--out", m]);
         gcnloc(&["train", &s, "--map", m, "--no-cache"]);
+        // pipelines/ros.toml's map, a drive's bag's (docs/ros2.md): the same here.
+        std::os::unix::fs::symlink(&map, root.join("maps/route.gcnloc")).unwrap();
         for link in ["data", "clients", ".venv"] {
             std::os::unix::fs::symlink(repo().join(link), root.join(link)).unwrap();
         }

@@ -805,3 +805,137 @@ fn a_ros2_graph_over_dds_gets_a_pose_for_its_camera_s_frames() {
         "{err}"
     );
 }
+
+/// Done when, point 4: docs/ros2.md's setup, run as it is written — a drive's bag (written
+/// by rosbags: the first 60 summer frames on `/camera/image_raw`, a `NavSatFix` on
+/// `/gps/fix` at each) made into a map and student by the doc's commands — and the shipped
+/// `pipelines/ros.toml` (the doc's `ros` entry) checked over them; the doc's table of type
+/// hashes is the one gcnloc uses.
+#[test]
+fn docs_ros2_md_sets_a_robot_up_as_it_says() {
+    let doc = read_text(repo().join("docs/ros2.md"));
+    for t in gcnloc_shared::ros2::msg::TYPES {
+        let row = format!("| `{}` | `{}` |", t.name, t.hash);
+        assert!(doc.contains(&row), "docs/ros2.md lacks {row}");
+    }
+    let entry = doc_block("docs/ros2.md", "toml", "name = \"ros\"");
+    let shipped = read_text(repo().join("pipelines/ros.toml"));
+    assert!(
+        shipped.contains(entry.trim()),
+        "{entry}\nnot in pipelines/ros.toml"
+    );
+
+    let dir = temp_dir("ros2-doc");
+    let north = |i: usize| {
+        (
+            format!("{:.7}", 63.0 + 10.0 * i as f64 / 111_412.0),
+            "10.0".into(),
+        )
+    };
+    let summer = placed_folder(&dir, "summer", 60, north);
+    std::fs::create_dir_all(dir.join("drives")).unwrap();
+    write_bag(&dir.join("drives/summer"), &summer, &[]);
+    std::fs::create_dir_all(dir.join("pipelines")).unwrap();
+    std::fs::create_dir_all(dir.join("maps")).unwrap();
+    std::fs::copy(
+        repo().join("pipelines/ros.toml"),
+        dir.join("pipelines/ros.toml"),
+    )
+    .unwrap();
+    let block = doc_block("docs/ros2.md", "sh", "gcnloc build-map rosbag2:");
+    let mut ran = 0;
+    for line in block.lines().filter(|l| !l.trim().is_empty()) {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        assert_eq!(words[0], "gcnloc", "{line}");
+        let out = match words[1] {
+            // The camera is the source and never ends: the doc's run, checked.
+            "run" => output_of(
+                Command::new(bin("gcnloc"))
+                    .args(["pipeline", "check"])
+                    .args(&words[2..])
+                    .current_dir(&dir),
+            ),
+            _ => output_of(
+                Command::new(bin("gcnloc"))
+                    .args(&words[1..])
+                    .current_dir(&dir)
+                    .env("XDG_CACHE_HOME", dir.join("cache")),
+            ),
+        };
+        assert!(out.status.success(), "{line}: {}", out_text(&out));
+        ran += 1;
+    }
+    assert_eq!(ran, 3, "{block}");
+    let info = gcnloc(&[
+        "map",
+        "info",
+        dir.join("maps/route.gcnloc").to_str().unwrap(),
+    ]);
+    let said = text(&info.stdout);
+    assert!(
+        said.contains("rosbag2:drives/summer,image=/camera/image_raw,gps=/gps/fix")
+            && said.contains("student    mvil over rgb,canny"),
+        "{}",
+        out_text(&info)
+    );
+}
+
+/// Bad input and what is not supported, before anything starts: each an exit 2 naming it.
+#[test]
+fn gcnloc_ros_refuses_what_it_does_not_do_naming_it() {
+    let ns = unique_namespace("rbad");
+    for (env, value, said) in [
+        (
+            "ROS_SECURITY_ENABLE",
+            "true",
+            "SROS2 security enclaves are not supported",
+        ),
+        (
+            "ROS_AUTOMATIC_DISCOVERY_RANGE",
+            "OFF",
+            "ROS_AUTOMATIC_DISCOVERY_RANGE=\"OFF\"",
+        ),
+        (
+            "ROS_STATIC_PEERS",
+            "192.0.2.7",
+            "ROS_STATIC_PEERS: static DDS peers",
+        ),
+        (
+            "ROS_DOMAIN_ID",
+            "999",
+            "ROS_DOMAIN_ID=\"999\": a ROS 2 domain is a number from 0 to 232",
+        ),
+    ] {
+        let out = output_of(
+            Command::new(bin("gcnloc-ros"))
+                .args(["--namespace", ns.as_str()])
+                .env(env, value),
+        );
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{env}={value}: {}",
+            out_text(&out)
+        );
+        assert!(
+            text(&out.stderr).contains(said),
+            "{env}={value}: {}",
+            out_text(&out)
+        );
+    }
+    let out = output_of(Command::new(bin("gcnloc-ros")).args([
+        "--namespace",
+        ns.as_str(),
+        "--rmw",
+        "zenoh",
+        "--router",
+        "tcp/127.0.0.1:1",
+    ]));
+    assert_eq!(out.status.code(), Some(2), "{}", out_text(&out));
+    assert!(
+        text(&out.stderr).contains("cannot reach the Zenoh router at tcp/127.0.0.1:1"),
+        "{}",
+        out_text(&out)
+    );
+    assert_no_shm_left(&ns);
+}

@@ -126,6 +126,12 @@ impl Node {
 /// Humble reads it), else this host only.
 fn discovery_range(given: Option<dds_rmw::Range>) -> Result<dds_rmw::Range, Failure> {
     use dds_rmw::Range;
+    if std::env::var("ROS_STATIC_PEERS").is_ok_and(|v| !v.trim().is_empty()) {
+        return Err(Failure::bad_input(
+            "ROS_STATIC_PEERS: static DDS peers are not supported by gcnloc-ros \
+             (docs/ros2.md): unset it for this process",
+        ));
+    }
     if let Some(r) = given {
         return Ok(r);
     }
@@ -214,12 +220,14 @@ fn run(args: Args) -> Result<(), Failure> {
         return Ok(());
     }
     let domain = domain_id(args.domain_id)?;
-    let range = discovery_range(args.discovery_range)?;
     let (mut node, how) = match args.rmw {
-        Rmw::Dds => (
-            Node::Dds(dds_rmw::DdsNode::open(domain, range)?),
-            format!("DDS ({range:?} discovery range)").to_lowercase(),
-        ),
+        Rmw::Dds => {
+            let range = discovery_range(args.discovery_range)?;
+            (
+                Node::Dds(dds_rmw::DdsNode::open(domain, range)?),
+                format!("DDS ({range:?} discovery range)").to_lowercase(),
+            )
+        }
         Rmw::Zenoh => (
             Node::Zenoh(zenoh_rmw::ZenohNode::open(
                 &args.router,
