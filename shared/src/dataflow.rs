@@ -416,13 +416,16 @@ pub fn record(topics: &[Topic], lossy: bool) -> Ports {
 }
 
 /// `gcnloc-ros`: a ROS 2 camera topic as `frame/rgb` (with `--image-topic`, at `policy`:
-/// a camera's, which skips a full reader), and the `pose` to ROS 2, lossy: a ROS graph never
-/// holds the robot back.
-pub fn ros(camera: bool, policy: Policy) -> Ports {
+/// a camera's, which skips a full reader), or `frame/rgb` to ROS 2 (with `--frames-out`),
+/// and the `pose` to ROS 2, lossy: a ROS graph never holds the robot back.
+pub fn ros(camera: bool, frames_out: bool, policy: Policy) -> Ports {
     let mut ports = Vec::new();
     if camera {
         let p = Port::output(Topic::FrameRgb).with_policy(policy);
         ports.push(p.because("--image-topic"));
+    }
+    if frames_out {
+        ports.push(Port::input(Topic::FrameRgb).lossy().because("--frames-out"));
     }
     ports.push(Port::input(Topic::Pose).optional().lossy());
     Ports::new(ports)

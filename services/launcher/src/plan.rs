@@ -923,7 +923,7 @@ mod tests {
     fn a_cycle_through_a_lossy_reader_is_planned_and_started_after_its_readers() {
         // gcnloc-ros: its camera's frames through the localizer back to it as poses, lossy.
         let nodes = vec![
-            node("ros", 1, dataflow::ros(true, Policy::Lossy)),
+            node("ros", 1, dataflow::ros(true, false, Policy::Lossy)),
             node(
                 "gcn",
                 1,

@@ -3,7 +3,8 @@
 //! each `pose` goes out as `/gcnloc/pose` (`geometry_msgs/msg/PoseWithCovarianceStamped`,
 //! frame `map`), `/gcnloc/fix` (`sensor_msgs/msg/NavSatFix`, a map with positions) and
 //! `/diagnostics` (`diagnostic_msgs/msg/DiagnosticArray`: class, probability, unknown, lost
-//! frames) — over rmw_zenoh (`--rmw zenoh`, [`zenoh_rmw`]).
+//! frames); with `--frames-out`, `frame/rgb` goes out as an `Image` — over DDS (the default,
+//! [`dds_rmw`]) or rmw_zenoh (`--rmw zenoh`, [`zenoh_rmw`]).
 
 mod dds_rmw;
 mod names;
@@ -18,7 +19,7 @@ use gcnloc_shared::ros2::topics::{ros_messages, ros_topics};
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
 use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{expected_frame_bytes, Backpressure, FrameInput};
+use gcnloc_shared::transport::{expected_frame_bytes, Backpressure, FrameInput, FrameOutput};
 use names::Reliability;
 use std::collections::HashMap;
 use std::process::ExitCode;
@@ -48,6 +49,11 @@ struct Args {
     /// stamped with its header's stamp. Without it, only the poses go out.
     #[arg(long)]
     image_topic: Option<String>,
+    /// Publish the pipeline's `frame/rgb` as `sensor_msgs/msg/Image` (rgb8, best effort) on
+    /// this topic: the camera seen in rviz or Foxglove, or another host's localizer fed over
+    /// ROS 2 (`gcnloc bench live --via ros`). Not with --image-topic.
+    #[arg(long, conflicts_with = "image_topic")]
+    frames_out: Option<String>,
     /// The node's name in the ROS 2 graph.
     #[arg(long, default_value = "gcnloc")]
     node_name: String,
@@ -96,10 +102,11 @@ impl Node {
         &mut self,
         topic: &str,
         ty: &'static gcnloc_shared::ros2::msg::MsgType,
+        r: Reliability,
     ) -> Result<Box<dyn RosPublisher>, Failure> {
         match self {
-            Node::Dds(n) => n.publisher(topic, ty, Reliability::Reliable),
-            Node::Zenoh(n) => n.publisher(topic, ty, Reliability::Reliable),
+            Node::Dds(n) => n.publisher(topic, ty, r),
+            Node::Zenoh(n) => n.publisher(topic, ty, r),
         }
     }
 
@@ -215,7 +222,11 @@ fn run(args: Args) -> Result<(), Failure> {
         Backpressure::Block => dataflow::Policy::Block,
         Backpressure::Discard => dataflow::Policy::Lossy,
     };
-    let ports = dataflow::ros(args.image_topic.is_some(), policy);
+    let ports = dataflow::ros(
+        args.image_topic.is_some(),
+        args.frames_out.is_some(),
+        policy,
+    );
     if args.service.declared(&ports) {
         return Ok(());
     }
@@ -240,103 +251,78 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut rt = ServiceRuntime::start("ros", args.service.instance, &args.service.namespace)?;
     let image_type = msg_type(IMAGE).expect("a known type");
     let mut camera = match &args.image_topic {
-        Some(topic) => Some(node.subscribe(topic, image_type)?),
+        Some(topic) => Some(Camera {
+            topic: topic.clone(),
+            sub: node.subscribe(topic, image_type)?,
+            output: rt.frame_output(
+                Topic::FrameRgb,
+                expected_frame_bytes(Topic::FrameRgb),
+                backpressure,
+            )?,
+            next_id: 0,
+            gaps: Gaps::default(),
+            wrong_types: HashMap::new(),
+        }),
         None => None,
     };
-    let output = match camera {
-        Some(_) => Some(rt.frame_output(
-            Topic::FrameRgb,
-            expected_frame_bytes(Topic::FrameRgb),
-            backpressure,
-        )?),
+    let mut frames_out = match &args.frames_out {
+        Some(topic) => Some((
+            rt.frame_input(Topic::FrameRgb)?,
+            node.publisher(topic, image_type, Reliability::BestEffort)?,
+        )),
         None => None,
     };
     let mut publishers = Vec::new();
     for (name, ty) in ros_topics(Topic::Pose).expect("the pose has ROS types") {
-        publishers.push(node.publisher(&name, ty)?);
+        publishers.push(node.publisher(&name, ty, Reliability::Reliable)?);
     }
     let mut poses: FrameInput = rt.frame_input(Topic::Pose)?;
-    eprintln!(
-        "gcnloc-ros: node /{} on {how} (domain {domain}){}; the pose on {}",
-        args.node_name,
-        args.image_topic
-            .as_ref()
-            .map_or(String::new(), |t| format!(", camera {t} as frame/rgb")),
-        ros_topics(Topic::Pose)
-            .unwrap_or_default()
-            .iter()
-            .map(|(n, _)| n.as_str())
-            .collect::<Vec<_>>()
-            .join(", ")
+    let mut said = format!(
+        "gcnloc-ros: node /{} on {how} (domain {domain})",
+        args.node_name
     );
+    if let Some(t) = &args.image_topic {
+        said += &format!(", camera {t} as frame/rgb");
+    }
+    if let Some(t) = &args.frames_out {
+        said += &format!(", frame/rgb on {t}");
+    }
+    let names: Vec<String> = ros_topics(Topic::Pose)
+        .unwrap_or_default()
+        .into_iter()
+        .map(|(n, _)| n)
+        .collect();
+    eprintln!("{said}; the pose on {}", names.join(", "));
     rt.ready()?;
-    let (mut next_id, mut gaps) = (0u64, Gaps::default());
-    let mut wrong_types: HashMap<String, u64> = HashMap::new();
     while rt.keep_running() {
-        if let (Some(cam), Some(output)) = (&mut camera, &output) {
-            while let Some(m) = cam.next(Duration::from_millis(5)) {
-                let started = Instant::now();
-                if let Some((gid, seq)) = &m.source {
-                    let gap = gaps.see(gid, *seq);
-                    if gap > 0 {
-                        eprintln!("gcnloc-ros: {gap} camera messages lost before sequence {seq}");
-                        rt.dropped(gap);
+        let wait = Duration::from_millis(5);
+        match (&mut camera, &mut frames_out) {
+            (Some(cam), _) => cam.take(&mut rt, wait)?,
+            (None, Some((frames, publisher))) => {
+                while let Some(f) = frames.next(wait)? {
+                    let started = Instant::now();
+                    let h = *f.header();
+                    let pixels = f.pixels().map_err(|e| Failure::fatal(e.to_string()))?;
+                    match ros_messages(Topic::FrameRgb, &h, pixels, &[]) {
+                        Ok(mut m) => {
+                            if let Some(image) = m.pop().flatten() {
+                                publisher.publish(image)?;
+                            }
+                            rt.processed(started, h.frame_id);
+                            rt.published(h.frame_id);
+                        }
+                        Err(e) => {
+                            eprintln!("gcnloc-ros: skipping frame {}: {e}", h.frame_id);
+                            rt.skipped();
+                        }
                     }
                 }
-                if m.ros_type != IMAGE && m.ros_type != COMPRESSED_IMAGE {
-                    let n = wrong_types.entry(m.ros_type.clone()).or_default();
-                    *n += 1;
-                    if *n == 1 {
-                        eprintln!(
-                            "gcnloc-ros: a {} on {}, not an {IMAGE} or {COMPRESSED_IMAGE}: \
-                             skipped (and every other one, counted)",
-                            m.ros_type,
-                            args.image_topic.as_deref().unwrap_or_default()
-                        );
-                    }
-                    rt.skipped();
-                    continue;
-                }
-                let img = match decode_image(&m.ros_type, &m.cdr) {
-                    Ok(img) => img,
-                    Err(e) => {
-                        eprintln!("gcnloc-ros: skipping a camera message: {e}");
-                        rt.skipped();
-                        continue;
-                    }
-                };
-                let (w, h) = img.rgb.dimensions();
-                let id = next_id;
-                next_id += 1;
-                // A camera's frame: where it was and its place are what gcnloc finds out.
-                // Stamped as the image is (latencies are counted from it: a camera on
-                // another clock, or sim time, shows in them), or now when it is not.
-                let header = FrameHeader {
-                    frame_id: id,
-                    stamp_ns: match img.stamp_ns {
-                        0 => gcnloc_shared::time::now_ns(),
-                        s => s,
-                    },
-                    dataset_index: id,
-                    latitude: f64::NAN,
-                    longitude: f64::NAN,
-                    odometry_m: f64::NAN,
-                    class_id: NO_CLASS,
-                    id_stride: 1,
-                    ..FrameHeader::rgb_frame(w, h)
-                };
-                let mut loan = output.loan_bytes_overwrite(header, img.rgb.as_raw().len())?;
-                loan.pixels_mut().copy_from_slice(img.rgb.as_raw());
-                loan.send()?;
-                rt.processed(started, id);
-                rt.published(id);
-                rt.set_progress(next_id, 0);
             }
-        } else {
-            std::thread::sleep(Duration::from_millis(5));
+            (None, None) => std::thread::sleep(wait),
         }
+        let lost = camera.as_ref().map_or(0, |c| c.gaps.lost);
         while let Some(pose) = poses.next(Duration::ZERO)? {
-            let extra = [("lost_frames", gaps.lost.to_string())];
+            let extra = [("lost_frames", lost.to_string())];
             let h = *pose.header();
             let payload = pose.pixels().map_err(|e| Failure::fatal(e.to_string()))?;
             match ros_messages(Topic::Pose, &h, payload, &extra) {
@@ -353,11 +339,94 @@ fn run(args: Args) -> Result<(), Failure> {
                 }
             }
         }
-        rt.tick(&[&poses])?;
+        match &frames_out {
+            Some((frames, _)) => rt.tick(&[&poses, frames])?,
+            None => rt.tick(&[&poses])?,
+        }
     }
-    rt.finish(ServiceState::Stopping, &[&poses])?;
+    match &frames_out {
+        Some((frames, _)) => rt.finish(ServiceState::Stopping, &[&poses, frames])?,
+        None => rt.finish(ServiceState::Stopping, &[&poses])?,
+    }
     node.close();
     Ok(())
+}
+
+/// The camera topic in: each image as `frame/rgb`, counted as a source counts its frames.
+struct Camera {
+    topic: String,
+    sub: Box<dyn RosCamera>,
+    output: FrameOutput,
+    next_id: u64,
+    gaps: Gaps,
+    /// Messages of other types on the topic, by type (rmw_zenoh says each one's).
+    wrong_types: HashMap<String, u64>,
+}
+
+impl Camera {
+    /// Every message that came, waiting at most `wait` for the first.
+    fn take(&mut self, rt: &mut ServiceRuntime, wait: Duration) -> Result<(), Failure> {
+        while let Some(m) = self.sub.next(wait) {
+            let started = Instant::now();
+            if let Some((gid, seq)) = &m.source {
+                let gap = self.gaps.see(gid, *seq);
+                if gap > 0 {
+                    eprintln!("gcnloc-ros: {gap} camera messages lost before sequence {seq}");
+                    rt.dropped(gap);
+                }
+            }
+            if m.ros_type != IMAGE && m.ros_type != COMPRESSED_IMAGE {
+                let n = self.wrong_types.entry(m.ros_type.clone()).or_default();
+                *n += 1;
+                if *n == 1 {
+                    eprintln!(
+                        "gcnloc-ros: a {} on {}, not an {IMAGE} or {COMPRESSED_IMAGE}: \
+                         skipped (and every other one, counted)",
+                        m.ros_type, self.topic
+                    );
+                }
+                rt.skipped();
+                continue;
+            }
+            let img = match decode_image(&m.ros_type, &m.cdr) {
+                Ok(img) => img,
+                Err(e) => {
+                    eprintln!("gcnloc-ros: skipping a camera message: {e}");
+                    rt.skipped();
+                    continue;
+                }
+            };
+            let (w, h) = img.rgb.dimensions();
+            let id = self.next_id;
+            self.next_id += 1;
+            // A camera's frame: where it was and its place are what gcnloc finds out.
+            // Stamped as the image is (latencies are counted from it: a camera on another
+            // clock, or sim time, shows in them), or now when it is not.
+            let header = FrameHeader {
+                frame_id: id,
+                stamp_ns: match img.stamp_ns {
+                    0 => gcnloc_shared::time::now_ns(),
+                    s => s,
+                },
+                dataset_index: id,
+                latitude: f64::NAN,
+                longitude: f64::NAN,
+                odometry_m: f64::NAN,
+                class_id: NO_CLASS,
+                id_stride: 1,
+                ..FrameHeader::rgb_frame(w, h)
+            };
+            let mut loan = self
+                .output
+                .loan_bytes_overwrite(header, img.rgb.as_raw().len())?;
+            loan.pixels_mut().copy_from_slice(img.rgb.as_raw());
+            loan.send()?;
+            rt.processed(started, id);
+            rt.published(id);
+            rt.set_progress(self.next_id, 0);
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]
