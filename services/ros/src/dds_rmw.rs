@@ -194,7 +194,11 @@ impl DdsNode {
             .publisher
             .create_datawriter_no_key::<RawCdr, RawAdapter>(&t, Some(q))
             .map_err(|e| failed("writer")(&e))?;
-        Ok(Box::new(DdsPublisher { writer }))
+        Ok(Box::new(DdsPublisher {
+            writer,
+            participant: self.participant.clone(),
+            topic: dds_topic(topic),
+        }))
     }
 
     /// A best-effort reader of `ty` on `topic` (sensor data).
@@ -214,16 +218,25 @@ impl DdsNode {
 
 struct DdsPublisher {
     writer: DataWriter<RawCdr, RawAdapter>,
+    participant: DomainParticipant,
+    topic: String,
 }
 
 impl RosPublisher for DdsPublisher {
     fn publish(&mut self, cdr: Vec<u8>) -> Result<(), Failure> {
         // A reader that is slow to acknowledge does not hold the robot back: after
-        // max_blocking_time the write fails and the pose is dropped (said, not fatal).
+        // max_blocking_time the write fails and the message is dropped (said, not fatal).
         if let Err(e) = self.writer.write(RawCdr(cdr), None) {
-            eprintln!("gcnloc-ros: a pose not sent over DDS: {e:?}");
+            eprintln!("gcnloc-ros: a message not sent on {}: {e:?}", self.topic);
         }
         Ok(())
+    }
+
+    fn has_subscriber(&self) -> bool {
+        self.participant
+            .discovered_readers()
+            .iter()
+            .any(|r| r.subscription_topic_data.topic_name == self.topic)
     }
 }
 

@@ -54,6 +54,11 @@ struct Args {
     /// ROS 2 (`gcnloc bench live --via ros`). Not with --image-topic.
     #[arg(long, conflicts_with = "image_topic")]
     frames_out: Option<String>,
+    /// With --frames-out: be ready only once the topic has a subscriber, waiting at most
+    /// this many seconds (then said, and ready all the same), so that a camera's first
+    /// frames are not sent before anyone listens.
+    #[arg(long, requires = "frames_out", value_name = "SECONDS")]
+    wait_subscriber: Option<f64>,
     /// The node's name in the ROS 2 graph.
     #[arg(long, default_value = "gcnloc")]
     node_name: String,
@@ -83,6 +88,8 @@ pub struct Received {
 /// A publisher on a ROS 2 topic.
 pub trait RosPublisher {
     fn publish(&mut self, cdr: Vec<u8>) -> Result<(), Failure>;
+    /// Whether a subscriber of the topic is known.
+    fn has_subscriber(&self) -> bool;
 }
 
 /// A subscription to a camera topic.
@@ -293,6 +300,20 @@ fn run(args: Args) -> Result<(), Failure> {
         .map(|(n, _)| n)
         .collect();
     eprintln!("{said}; the pose on {}", names.join(", "));
+    if let (Some(seconds), Some((_, publisher))) = (args.wait_subscriber, &frames_out) {
+        let started = Instant::now();
+        while !publisher.has_subscriber() && started.elapsed().as_secs_f64() < seconds {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        match publisher.has_subscriber() {
+            // Discovery is done; the match a moment after it.
+            true => std::thread::sleep(Duration::from_millis(500)),
+            false => eprintln!(
+                "gcnloc-ros: no subscriber of {} after {seconds} s: ready all the same",
+                args.frames_out.as_deref().unwrap_or_default()
+            ),
+        }
+    }
     rt.ready()?;
     while rt.keep_running() {
         let wait = Duration::from_millis(5);

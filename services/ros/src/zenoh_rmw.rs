@@ -170,6 +170,13 @@ impl RosPublisher for ZenohPublisher {
             .wait()
             .map_err(failed("put"))
     }
+
+    fn has_subscriber(&self) -> bool {
+        self.publisher
+            .matching_status()
+            .wait()
+            .is_ok_and(|m| m.matching())
+    }
 }
 
 pub struct ZenohCamera {

@@ -63,6 +63,14 @@ pub struct BenchArgs {
     /// --rate): what a camera's decode costs per frame.
     #[arg(long, value_parser = ["mjpg", "h264"])]
     video: Option<String>,
+    /// Feed the localizer through ROS 2 (`ros`): the camera's frames go out of one
+    /// pipeline (the source and `gcnloc-ros --frames-out`) as `sensor_msgs/msg/Image` over
+    /// DDS on loopback, and into the localizer's (`gcnloc-ros --image-topic`, its source),
+    /// whose poses go out as ROS 2 messages too: the latency and losses of a robot's camera
+    /// driver to gcnloc's pose, against the same run without it. No ground truth crosses ROS:
+    /// no top-1.
+    #[arg(long, value_parser = ["ros"])]
+    via: Option<String>,
     /// Where the map, the resized frames and the runs are kept (reused between runs).
     #[arg(long, default_value_os_t = std::env::temp_dir().join("gcnloc-bench-live"))]
     dir: PathBuf,
@@ -187,6 +195,20 @@ impl Scene {
         feed: &str,
         summer: &Path,
     ) -> Result<String, BoxError> {
+        let source = format!(
+            "[[service]]\nname = \"source\"\nargs = [{feed}, \"--map\", \"nordland:{}\"]\n",
+            summer.display()
+        );
+        self.pipeline_from(ns, map, &source)
+    }
+
+    /// The same pipeline with `source` (its `[[service]]` entry) feeding it.
+    pub fn pipeline_from(
+        &self,
+        ns: &Namespace,
+        map: &Path,
+        source: &str,
+    ) -> Result<String, BoxError> {
         let has = |x: Attribute| self.attributes.0.contains(&x);
         let m = serde_json::to_string(&map.display().to_string())?;
         let mut toml = format!("namespace = {:?}\n", ns.as_str());
@@ -202,10 +224,8 @@ impl Scene {
         toml.push_str(&format!(
             "[[service]]\nname = \"teacher\"\nargs = [\"--map\", {m}, \"--attributes\", \"{}\"]\n\
              [[service]]\nname = \"graph\"\nargs = [\"--map\", {m}]\n\
-             [[service]]\nname = \"gcn\"\nargs = [\"--map\", {m}]\n\
-             [[service]]\nname = \"source\"\nargs = [{feed}, \"--map\", \"nordland:{}\"]\n",
+             [[service]]\nname = \"gcn\"\nargs = [\"--map\", {m}]\n{source}",
             self.attributes,
-            summer.display(),
         ));
         Ok(toml)
     }
@@ -235,6 +255,17 @@ impl Scene {
         extra: &[std::ffi::OsString],
     ) -> Result<Launched, BoxError> {
         let toml = self.pipeline(ns, map, feed, summer)?;
+        self.launch_text(gcnloc, &toml, tag, extra)
+    }
+
+    /// Starts `gcnloc run` of the pipeline `toml`, written into `dir/<tag>-<pid>/p.toml`.
+    pub fn launch_text(
+        &self,
+        gcnloc: &Path,
+        toml: &str,
+        tag: &str,
+        extra: &[std::ffi::OsString],
+    ) -> Result<Launched, BoxError> {
         let dir = self.dir.join(format!("{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&dir)?;
         let (pipeline, summary) = (dir.join("p.toml"), dir.join("summary.json"));
@@ -502,22 +533,45 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         ],
         false => Vec::new(),
     };
+    // Through ROS 2: the camera in a pipeline of its own, its frames to the localizer's
+    // `ros` entry over DDS on loopback, in a domain of this bench's.
+    let domain = 100 + std::process::id() % 100;
+    let ros_topic = "gcnloc_bench/image_raw";
+    let mut cam_stats = None;
+    let (toml, mut camera_run) = match a.via.as_deref() {
+        Some(_) => {
+            let entry = format!(
+                "[[service]]\nname = \"ros\"\nargs = [\"--image-topic\", \"{ros_topic}\", \"--domain-id\", \"{domain}\"]\n"
+            );
+            let cam_ns = Namespace::new(&format!("benchlivecam{}", std::process::id()))?;
+            // The camera pipeline's processes, for their CPU.
+            let cam_node = create_node("bench-live", &cam_ns)?;
+            let stats = StatsReader::open(&cam_node, &cam_ns)?;
+            cam_stats = Some((stats, cam_node, ReleaseOnDrop(cam_ns.clone())));
+            let cam = format!(
+                "namespace = {:?}\n[[service]]\nname = \"source\"\nargs = [{feed}]\n\
+                 [[service]]\nname = \"ros\"\nargs = [\"--frames-out\", \"{ros_topic}\", \"--domain-id\", \"{domain}\", \"--wait-subscriber\", \"30\"]\n",
+                cam_ns.as_str()
+            );
+            (
+                scene.pipeline_from(&ns, &map, &entry)?,
+                Some((cam_ns, cam, None)),
+            )
+        }
+        None => (
+            scene.pipeline(&ns, &map, &feed, &data.join("summer"))?,
+            None,
+        ),
+    };
     let Launched {
         mut launcher,
         said,
         dir: run_dir,
         summary,
-    } = scene.launch(
-        &gcnloc,
-        &ns,
-        &map,
-        &feed,
-        &data.join("summer"),
-        "run",
-        &extra,
-    )?;
+    } = scene.launch_text(&gcnloc, &toml, "run", &extra)?;
     let recording = recording_in(&run_dir);
     eprintln!("bench live: running ...");
+    let (mut sigterm_sent, mut camera_done) = (false, None);
     let mut pids: BTreeMap<u32, String> = BTreeMap::new();
     pids.insert(launcher.id(), "launcher".into());
     let mut cpu: BTreeMap<u32, f64> = BTreeMap::new();
@@ -558,8 +612,36 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             }
         }
         for m in stats.drain()? {
+            // The localizer's ROS 2 camera is up: the camera's pipeline starts.
+            if let Some((_, cam, started @ None)) = &mut camera_run {
+                if m.service_name() == "ros" {
+                    *started = Some(scene.launch_text(&gcnloc, cam, "camera", &[])?);
+                }
+            }
             pids.entry(m.pid)
                 .or_insert_with(|| format!("{}#{}", m.service_name(), m.instance));
+        }
+        if let Some((cam_stats, _, _)) = &cam_stats {
+            for m in cam_stats.drain()? {
+                pids.entry(m.pid)
+                    .or_insert_with(|| format!("camera:{}#{}", m.service_name(), m.instance));
+            }
+        }
+        // The camera's replay is over: the localizer finishes what it was sent, then stops
+        // as systemd stops it.
+        if let Some((_, _, Some(cam))) = &mut camera_run {
+            if camera_done.is_none() && cam.launcher.try_wait()?.is_some() {
+                camera_done = Some(Instant::now());
+            }
+            let quiet = |t: Option<Instant>, s: u64| t.is_some_and(|t| t.elapsed().as_secs() >= s);
+            let tail_done = quiet(last_answer, 3) || quiet(camera_done, 30);
+            if !sigterm_sent && camera_done.is_some() && tail_done {
+                // SAFETY: kill(2) on the launcher this process spawned and has not reaped.
+                unsafe {
+                    libc::kill(launcher.id() as libc::pid_t, libc::SIGTERM);
+                }
+                sigterm_sent = true;
+            }
         }
         if sampled.elapsed() >= Duration::from_millis(100) {
             sampled = Instant::now();
@@ -574,21 +656,48 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         }
     };
     let said = said.join().unwrap_or_default();
-    let s: serde_json::Value = std::fs::read_to_string(&summary)
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .ok_or_else(|| format!("gcnloc run wrote no summary (exit {status}): {said}"))?;
+    let read_summary = |summary: &Path, said: &str| -> Result<serde_json::Value, BoxError> {
+        Ok(std::fs::read_to_string(summary)
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .ok_or_else(|| format!("gcnloc run wrote no summary (exit {status}): {said}"))?)
+    };
+    let s = read_summary(&summary, &said)?;
     let u = |v: &serde_json::Value| v.as_u64().unwrap_or(0);
     let rows = |k: &str| s[k].as_array().cloned().unwrap_or_default();
-    let lost = rows("topics").iter().map(|t| u(&t["lost"])).sum();
+    let mut lost: u64 = rows("topics").iter().map(|t| u(&t["lost"])).sum();
+    // Through ROS 2: the camera's pipeline's own losses, and the frames its source sent that
+    // the localizer's ROS 2 camera did not get.
+    let mut camera_rows = Vec::new();
+    if let Some((_, _, cam)) = camera_run.take() {
+        let cam =
+            cam.ok_or("the localizer's ros entry never reported: the camera never started")?;
+        let cam_said = cam.said.join().unwrap_or_default();
+        let c = read_summary(&cam.summary, &cam_said)?;
+        let c_rows = |k: &str| c[k].as_array().cloned().unwrap_or_default();
+        lost += c_rows("topics").iter().map(|t| u(&t["lost"])).sum::<u64>();
+        let published = |rows: &[serde_json::Value], service: &str| {
+            rows.iter()
+                .find(|r| r["service"] == service)
+                .map_or(0, |r| u(&r["published"]))
+        };
+        let sent = published(&c_rows("services"), "source");
+        let got = published(&rows("services"), "ros");
+        lost += sent.saturating_sub(got);
+        camera_rows = c_rows("services");
+    }
     let mut services = Vec::new();
-    for r in rows("services") {
+    let tagged = camera_rows
+        .iter()
+        .map(|r| ("camera:", r.clone()))
+        .chain(rows("services").into_iter().map(|r| ("", r)));
+    for (tag, r) in tagged {
         let label = format!(
-            "{}#{}",
+            "{tag}{}#{}",
             r["service"].as_str().unwrap_or("?"),
             u(&r["instance"])
         );
-        let cpu_s = rows_pids(&r).iter().filter_map(|p| cpu.get(p)).sum();
+        let cpu_s = rows_pids(&r).iter().filter_map(|p| cpu.get(p)).sum::<f64>() + 0.0;
         services.push(ServiceRow {
             service: label,
             processed: u(&r["processed"]),
@@ -599,10 +708,11 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     }
     let camera_dropped = services
         .iter()
-        .find(|r| r.service == "source#0")
+        .find(|r| r.service == "source#0" || r.service == "camera:source#0")
         .map_or(0, |r| r.dropped);
     let source_row = rows("services")
         .into_iter()
+        .chain(camera_rows.iter().cloned())
         .find(|r| r["service"] == "source")
         .unwrap_or_default();
     let span = |a: Option<Instant>, b: Option<Instant>| match (a, b) {
@@ -617,13 +727,20 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         method: "gcnloc run of source (--rate, discard; with --video a video of the same \
                  frames at its own rate, --camera), the attribute filters, teacher, graph \
                  and gcn on the bundled winter frames resized to --size (PNG), map and student \
-                 from the bundled summer frames; latency = arrival of the pose at a lossy \
+                 from the bundled summer frames; with --via ros the source and gcnloc-ros \
+                 --frames-out in a pipeline of their own, the localizer's source gcnloc-ros \
+                 --image-topic, DDS on loopback between them, the localizer stopped by SIGTERM \
+                 3 s after its last pose; latency = arrival of the pose at a lossy \
                  observer − the capture (grab) stamp of the sequence's last frame; CPU from \
-                 /proc every 100 ms, cpu_cores = CPU of the services and the launcher between \
+                 /proc every 100 ms, cpu_cores = CPU of the services and the launchers between \
                  the first frame and the last pose / that wall time",
-        source: match &a.video {
-            Some(codec) => format!("video {codec}"),
-            None => "dataset (PNG)".into(),
+        source: match (&a.video, &a.via) {
+            (Some(codec), _) => format!("video {codec}"),
+            (None, Some(_)) => format!(
+                "dataset (PNG), through ROS 2: gcnloc-ros --frames-out, DDS on loopback \
+                 (domain {domain}), gcnloc-ros --image-topic"
+            ),
+            (None, None) => "dataset (PNG)".into(),
         },
         source_p50_us: source_row["p50_us"].as_f64().unwrap_or(0.0),
         source_p99_us: source_row["p99_us"].as_f64().unwrap_or(0.0),
@@ -652,9 +769,13 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             false => 0.0,
         },
         localizations,
-        top1: std::iter::once(("localization".to_string(), answered.value()))
-            .chain(nearest.iter().map(|(t, _, top1)| (t.clone(), top1.value())))
-            .collect(),
+        // No ground truth crosses ROS 2.
+        top1: match a.via {
+            Some(_) => BTreeMap::new(),
+            None => std::iter::once(("localization".to_string(), answered.value()))
+                .chain(nearest.iter().map(|(t, _, top1)| (t.clone(), top1.value())))
+                .collect(),
+        },
         latency_ms_p50: latency.quantile_us(0.5) / 1e3,
         latency_ms_p99: latency.quantile_us(0.99) / 1e3,
         cpu_cores: match busy_s > 0.0 {
@@ -716,14 +837,16 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         .iter()
         .map(|(k, v)| format!("{k} {v:.3}"))
         .collect();
-    println!("top-1: {}", top1.join(", "));
+    if !top1.is_empty() {
+        println!("top-1: {}", top1.join(", "));
+    }
     println!(
-        "{:<12} {:>9} {:>8} {:>9} {:>7}",
+        "{:<16} {:>9} {:>8} {:>9} {:>7}",
         "service", "processed", "dropped", "p50 µs", "CPU s"
     );
     for r in &output.services {
         println!(
-            "{:<12} {:>9} {:>8} {:>9.0} {:>7.2}",
+            "{:<16} {:>9} {:>8} {:>9.0} {:>7.2}",
             r.service, r.processed, r.dropped, r.p50_us, r.cpu_s
         );
     }
