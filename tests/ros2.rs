@@ -939,3 +939,75 @@ fn gcnloc_ros_refuses_what_it_does_not_do_naming_it() {
     );
     assert_no_shm_left(&ns);
 }
+
+/// `gcnloc-ros --frames-out`: a Cyclone DDS subscriber (the `cyclonedds` package) of
+/// `sensor_msgs/msg/Image` on this host gets every frame a source sends at 10 Hz, each the
+/// PNG it came from pixel for pixel (decoded by Pillow), rgb8 in frame `camera`, in order;
+/// the entry was ready only once the subscriber was there (`--wait-subscriber`), so none was
+/// sent to nobody.
+#[test]
+fn frames_out_gives_a_dds_subscriber_every_frame_pixels_equal() {
+    let dir = temp_dir("ros2-frames-out");
+    let frames = 20;
+    let folder = placed_folder(&dir, "winter", frames, |i| {
+        (format!("{:.7}", 63.0 + 0.0001 * i as f64), "10.0".into())
+    });
+    let frames_dir = folder
+        .trim_start_matches("folder:")
+        .trim_end_matches(",poses.csv")
+        .to_string();
+    let domain = (1 + (std::process::id() + 7) % 200).to_string();
+    let (ready, out) = (dir.join("listener.ready"), dir.join("images.json"));
+    let listener = Proc::spawn(
+        Command::new(venv_python())
+            .arg(repo().join("tests/python/ros2_listen_images.py"))
+            .args([
+                "gcnloc/frames",
+                &frames.to_string(),
+                "--frames",
+                &frames_dir,
+            ])
+            .args(["--domain", &domain, "--ready"])
+            .arg(&ready)
+            .arg("--out")
+            .arg(&out),
+    );
+    let waited = std::time::Instant::now();
+    while !ready.exists() {
+        assert!(
+            waited.elapsed().as_secs() < 60,
+            "the listener did not start"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let ns = unique_namespace("rfo");
+    let toml = format!(
+        "namespace = {:?}\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {folder:?}, \"--rate\", \"10\"]\n[[service]]\nname = \"ros\"\nargs = [\"--frames-out\", \"gcnloc/frames\", \"--wait-subscriber\", \"30\", \"--domain-id\", {domain:?}]\n",
+        ns.as_str()
+    );
+    let (summary, err) = run_pipeline(&dir, &toml, &[]);
+    assert_eq!(summary["outcome"], "exact", "{summary}\n{err}");
+    assert!(err.contains("frame/rgb on gcnloc/frames"), "{err}");
+    let listened = listener.finish(std::time::Duration::from_secs(60));
+    assert!(listened.status.success(), "{}", out_text(&listened));
+    assert_no_shm_left(&ns);
+    let v = read_json(&out);
+    let images = array(&v, "images");
+    let mut names: Vec<String> = std::fs::read_dir(&frames_dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".png"))
+        .collect();
+    names.sort();
+    let got: Vec<&str> = images.iter().map(|i| str_of(i, "file")).collect();
+    assert_eq!(got, names, "every frame, in order, pixels equal");
+    for i in images {
+        assert_eq!(
+            (str_of(i, "encoding"), str_of(i, "frame_id")),
+            ("rgb8", "camera"),
+            "{i}"
+        );
+        assert_eq!(u64_of(i, "step"), 3 * u64_of(i, "width"), "{i}");
+    }
+}

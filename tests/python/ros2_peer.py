@@ -141,14 +141,19 @@ class Dds:
     """DDS: a Cyclone DDS participant with ROS 2's names (`rt/<topic>`,
     `pkg::msg::dds_::Type_`) and QoS (sensor data best effort, the pose reliable)."""
 
-    def __init__(self, domain, got):
-        # Jazzy's LOCALHOST discovery range for Cyclone DDS: loopback, unicast discovery.
+    @staticmethod
+    def configure_localhost():
+        """Jazzy's LOCALHOST discovery range for Cyclone DDS: loopback, unicast discovery
+        (before the library is loaded)."""
         os.environ["CYCLONEDDS_URI"] = (
             "<CycloneDDS><Domain><General><Interfaces><NetworkInterface address=\"127.0.0.1\"/>"
             "</Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery>"
             "<ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>32"
             "</MaxAutoParticipantIndex><Peers><Peer address=\"127.0.0.1\"/></Peers>"
             "</Discovery></Domain></CycloneDDS>")
+
+    def __init__(self, domain, got):
+        self.configure_localhost()
         from cyclonedds.core import Listener, Policy, Qos
         from cyclonedds.domain import DomainParticipant
         from cyclonedds.pub import DataWriter

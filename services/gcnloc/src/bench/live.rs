@@ -615,7 +615,9 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             // The localizer's ROS 2 camera is up: the camera's pipeline starts.
             if let Some((_, cam, started @ None)) = &mut camera_run {
                 if m.service_name() == "ros" {
-                    *started = Some(scene.launch_text(&gcnloc, cam, "camera", &[])?);
+                    let cam = scene.launch_text(&gcnloc, cam, "camera", &[])?;
+                    pids.insert(cam.launcher.id(), "camera:launcher".into());
+                    *started = Some(cam);
                 }
             }
             pids.entry(m.pid)
