@@ -571,8 +571,11 @@ fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
     rmw: &str,
     tag: &str,
     peer_extra: &[&str],
+    camera_topic: &str,
 ) -> (Value, String, Value) {
-    let dir = temp_dir(&format!("ros2-{rmw}"));
+    // JPEG frames are not the PNGs: their classes are not held to the folder run's.
+    let jpeg = peer_extra.contains(&"--jpeg");
+    let dir = temp_dir(&format!("ros2-{rmw}-{tag}"));
     let frames = 40;
     let Road { winter, map, .. } = road(&dir, frames);
     let frames_dir = winter
@@ -604,8 +607,10 @@ fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
     let (ready, peer_out) = (dir.join("peer.ready"), dir.join("peer.json"));
     let mut peer_args = vec!["--rmw".to_string(), rmw.to_string()];
     let port = free_tcp_port();
-    // A domain of the test's own: another DDS graph on this host is not its business.
-    let domain = (1 + std::process::id() % 200).to_string();
+    // A domain of the test's own: another DDS graph on this host (another test of this
+    // binary, run beside it) is not its business.
+    let offset: u32 = tag.bytes().map(u32::from).sum();
+    let domain = (1 + (std::process::id() + offset) % 200).to_string();
     match rmw {
         "zenoh" => peer_args.extend(["--port".to_string(), port.to_string()]),
         _ => peer_args.extend(["--domain".to_string(), domain.clone()]),
@@ -616,7 +621,7 @@ fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
             .arg(frames_dir)
             .args(&peer_args)
             .args(peer_extra)
-            .args(["--topic", "camera/image_raw", "--rate", "10", "--ready"])
+            .args(["--topic", camera_topic, "--rate", "10", "--ready"])
             .arg(&ready)
             .arg("--out")
             .arg(&peer_out),
@@ -633,7 +638,7 @@ fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
         "zenoh" => args.extend(["--router".to_string(), format!("tcp/127.0.0.1:{port}")]),
         _ => args.extend(["--domain-id".to_string(), domain]),
     }
-    args.extend(["--image-topic".to_string(), "camera/image_raw".to_string()]);
+    args.extend(["--image-topic".to_string(), camera_topic.to_string()]);
     write_text(
         &pipeline,
         localize_pipeline_from(ns.as_str(), &map, "ros", &args),
@@ -680,7 +685,7 @@ fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
         let index = sent[&u64_of(p, "stamp")];
         let values = &d["values"];
         assert_eq!(str_of(values, "last_frame_id"), index.to_string(), "{d}");
-        if let Some(class) = classes.get(&index) {
+        if let Some(class) = classes.get(&index).filter(|_| !jpeg) {
             assert_eq!(
                 str_of(values, "class"),
                 class.to_string(),
@@ -692,7 +697,9 @@ fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
         assert_eq!((&fix["stamp"], &d["stamp"]), (&p["stamp"], &p["stamp"]));
         assert_eq!(str_of(d, "name"), "gcnloc: localization");
     }
-    assert_eq!(same, classes.len(), "every frame the folder run localized");
+    if !jpeg {
+        assert_eq!(same, classes.len(), "every frame the folder run localized");
+    }
     // Default reach: nothing bound beyond loopback, no listening TCP socket, and no
     // multicast group joined on an interface other than loopback.
     assert!(!sockets.is_empty(), "no sockets seen");
@@ -763,6 +770,7 @@ fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
         "zenoh",
         "rz",
         &["--wrong-type", "3", "--bad-encoding", "2"],
+        "camera/image_raw",
     );
     assert!(err.contains("on rmw_zenoh via tcp/127.0.0.1:"), "{err}");
     // Bad input: three messages of another type on the camera topic and two images of an
@@ -799,7 +807,8 @@ fn a_ros2_graph_over_rmw_zenoh_gets_a_pose_for_its_camera_s_frames() {
 /// unicast discovery), with gcnloc-ros at its default reach.
 #[test]
 fn a_ros2_graph_over_dds_gets_a_pose_for_its_camera_s_frames() {
-    let (_, err, _) = a_ros2_graph_hears_a_pose_for_its_camera_s_frames("dds", "rd", &[]);
+    let (_, err, _) =
+        a_ros2_graph_hears_a_pose_for_its_camera_s_frames("dds", "rd", &[], "camera/image_raw");
     assert!(
         err.contains("on dds (localhost discovery range) (domain "),
         "{err}"
@@ -1010,4 +1019,21 @@ fn frames_out_gives_a_dds_subscriber_every_frame_pixels_equal() {
         );
         assert_eq!(u64_of(i, "step"), 3 * u64_of(i, "width"), "{i}");
     }
+}
+
+/// The same over DDS from a camera that publishes `CompressedImage`s (JPEG, Pillow's quality
+/// 95) on `camera/image_raw/compressed`, as image_transport names it: gcnloc-ros subscribes
+/// with that type (`--image-type auto`), every frame arrives and is localized.
+#[test]
+fn a_compressed_camera_over_dds_gets_a_pose_for_its_frames() {
+    let (_, err, _) = a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
+        "dds",
+        "rc",
+        &["--jpeg"],
+        "camera/image_raw/compressed",
+    );
+    assert!(
+        err.contains("camera camera/image_raw/compressed (sensor_msgs/msg/CompressedImage)"),
+        "{err}"
+    );
 }

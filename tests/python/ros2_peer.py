@@ -18,6 +18,7 @@ rosbags' Jazzy type store: nothing is downloaded.
 """
 
 import argparse
+import io
 import json
 import os
 import sys
@@ -30,6 +31,7 @@ import numpy as np
 from PIL import Image as PilImage
 
 IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED = "sensor_msgs/msg/CompressedImage"
 POSE = "geometry_msgs/msg/PoseWithCovarianceStamped"
 FIX = "sensor_msgs/msg/NavSatFix"
 DIAGNOSTICS = "diagnostic_msgs/msg/DiagnosticArray"
@@ -107,9 +109,10 @@ class Zenoh:
         camera = topic.strip("/").replace("/", "%")
         return any("/MS/" in t and f"%{camera}/" in t for t in self.graph())
 
-    def open_camera(self, topic):
-        self.pub = self.Publisher(topic=topic, msg_type=IMAGE, node_name="camera_driver",
-                                  **self.definition(IMAGE), **self.conn)
+    def open_camera(self, topic, jpeg):
+        t = COMPRESSED if jpeg else IMAGE
+        self.pub = self.Publisher(topic=topic, msg_type=t, node_name="camera_driver",
+                                  **self.definition(t), **self.conn)
         types = self.pub.session_mgr.store.types
         self.Header, self.Time = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
 
@@ -119,6 +122,11 @@ class Zenoh:
                                             frame_id="camera"),
                          height=h, width=w, encoding=encoding, is_bigendian=0, step=w * 3,
                          data=rgb.reshape(-1))
+
+    def publish_jpeg(self, jpeg, ns):
+        self.pub.publish(header=self.Header(stamp=self.Time(sec=ns // 10**9, nanosec=ns % 10**9),
+                                            frame_id="camera"),
+                         format="jpeg", data=np.frombuffer(jpeg, dtype=np.uint8))
 
     def publish_wrong_type(self, topic, n):
         """`n` std_msgs/msg/String on the camera topic (a misremapped node, say)."""
@@ -176,11 +184,12 @@ class Dds:
             self.readers.append(DataReader(self.dp, Topic(self.dp, topic, t), qos=reliable,
                                            listener=Listener(on_data_available=on_data)))
 
-    def open_camera(self, topic):
+    def open_camera(self, topic, jpeg):
         sensor = self.Qos(self.Policy.Reliability.BestEffort, self.Policy.Durability.Volatile,
                           self.Policy.History.KeepLast(5))
+        t = self.t["CompressedImage" if jpeg else "Image"]
         self.writer = self.DataWriter(
-            self.dp, self.Topic(self.dp, "rt/" + topic.strip("/"), self.t["Image"]), qos=sensor)
+            self.dp, self.Topic(self.dp, "rt/" + topic.strip("/"), t), qos=sensor)
 
     def publish(self, rgb, ns, encoding="rgb8"):
         h, w, _ = rgb.shape
@@ -190,6 +199,13 @@ class Dds:
                                frame_id="camera"),
             height=h, width=w, encoding=encoding, is_bigendian=0, step=w * 3,
             data=rgb.tobytes()))
+
+    def publish_jpeg(self, jpeg, ns):
+        t = self.t
+        self.writer.write(t["CompressedImage"](
+            header=t["Header"](stamp=t["Time"](sec=ns // 10**9, nanosec=ns % 10**9),
+                               frame_id="camera"),
+            format="jpeg", data=jpeg))
 
     def publish_wrong_type(self, topic, n):
         sys.exit("--wrong-type: DDS matches no reader of another type on the topic")
@@ -229,6 +245,12 @@ def ros_idl_types():
         encoding: str
         is_bigendian: uint8
         step: uint32
+        data: sequence[uint8]
+
+    @dataclass
+    class CompressedImage(IdlStruct, typename="sensor_msgs::msg::dds_::CompressedImage_"):
+        header: Header
+        format: str
         data: sequence[uint8]
 
     @dataclass
@@ -305,6 +327,8 @@ def main():
     ap.add_argument("--topic", default="camera/image_raw")
     ap.add_argument("--rate", type=float, default=10.0)
     ap.add_argument("--wait", type=float, default=120.0)
+    ap.add_argument("--jpeg", action="store_true",
+                    help="the frames as CompressedImage, JPEG (Pillow, quality 95)")
     ap.add_argument("--bad-encoding", type=int, default=0,
                     help="first send this many Images of an encoding gcnloc does not read")
     ap.add_argument("--wrong-type", type=int, default=0,
@@ -318,7 +342,7 @@ def main():
     a.ready.write_text("up\n")
 
     # gcnloc's subscription to the camera, as `ros2 topic info` would find it.
-    rmw.open_camera(a.topic)
+    rmw.open_camera(a.topic, a.jpeg)
     deadline = time.monotonic() + a.wait
     while not rmw.subscribed(a.topic):
         if time.monotonic() > deadline:
@@ -333,9 +357,14 @@ def main():
         time.sleep(1.0 / a.rate)
     sent = []
     for i, f in enumerate(files):
-        rgb = np.asarray(PilImage.open(f).convert("RGB"), dtype=np.uint8)
         ns = time.time_ns()
-        rmw.publish(rgb, ns)
+        if a.jpeg:
+            buf = io.BytesIO()
+            PilImage.open(f).convert("RGB").save(buf, format="JPEG", quality=95)
+            rmw.publish_jpeg(buf.getvalue(), ns)
+        else:
+            rgb = np.asarray(PilImage.open(f).convert("RGB"), dtype=np.uint8)
+            rmw.publish(rgb, ns)
         sent.append({"index": i, "file": f.name, "stamp": ns})
         time.sleep(1.0 / a.rate)
 

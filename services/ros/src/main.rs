@@ -49,6 +49,12 @@ struct Args {
     /// stamped with its header's stamp. Without it, only the poses go out.
     #[arg(long)]
     image_topic: Option<String>,
+    /// The camera topic's type: `image` (`sensor_msgs/msg/Image`), `compressed`
+    /// (`CompressedImage`), or `auto`: compressed for a topic ending in `/compressed` (as
+    /// image_transport names it), else image. Over DDS a topic has one type, so this is the
+    /// one subscribed to; over rmw_zenoh each message says its own and both are read.
+    #[arg(long, value_enum, default_value_t = ImageType::Auto)]
+    image_type: ImageType,
     /// Publish the pipeline's `frame/rgb` as `sensor_msgs/msg/Image` (rgb8, best effort) on
     /// this topic: the camera seen in rviz or Foxglove, or another host's localizer fed over
     /// ROS 2 (`gcnloc bench live --via ros`). Not with --image-topic.
@@ -69,6 +75,27 @@ struct Args {
     /// router is on this host; another host's is your explicit choice).
     #[arg(long, default_value = "tcp/127.0.0.1:7447")]
     router: String,
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum ImageType {
+    Auto,
+    Image,
+    Compressed,
+}
+
+impl ImageType {
+    /// The ROS type of camera topic `topic`.
+    fn of(self, topic: &str) -> &'static str {
+        match self {
+            ImageType::Image => IMAGE,
+            ImageType::Compressed => COMPRESSED_IMAGE,
+            ImageType::Auto if topic.trim_end_matches('/').ends_with("/compressed") => {
+                COMPRESSED_IMAGE
+            }
+            ImageType::Auto => IMAGE,
+        }
+    }
 }
 
 #[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
@@ -260,7 +287,10 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut camera = match &args.image_topic {
         Some(topic) => Some(Camera {
             topic: topic.clone(),
-            sub: node.subscribe(topic, image_type)?,
+            sub: node.subscribe(
+                topic,
+                msg_type(args.image_type.of(topic)).expect("a known type"),
+            )?,
             output: rt.frame_output(
                 Topic::FrameRgb,
                 expected_frame_bytes(Topic::FrameRgb),
@@ -289,7 +319,7 @@ fn run(args: Args) -> Result<(), Failure> {
         args.node_name
     );
     if let Some(t) = &args.image_topic {
-        said += &format!(", camera {t} as frame/rgb");
+        said += &format!(", camera {t} ({}) as frame/rgb", args.image_type.of(t));
     }
     if let Some(t) = &args.frames_out {
         said += &format!(", frame/rgb on {t}");
