@@ -158,10 +158,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
         scanned.messages - first,
         outputs.len(),
         a.file.display(),
-        a.rate
-            .map_or(" as fast as the readers take them".into(), |r| format!(
-                " at {r}× the recorded pace"
-            ))
+        pace(a.rate)
     );
     rt.ready()?;
     // The second pass: each message published as it is read.
@@ -220,4 +217,11 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
     };
     rt.finish(state, &[])?;
     Ok(())
+}
+
+/// How a replay is paced, as its first line says it.
+pub(super) fn pace(rate: Option<f64>) -> String {
+    rate.map_or(" as fast as the readers take them".into(), |r| {
+        format!(" at {r}× the recorded pace")
+    })
 }

@@ -76,10 +76,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
         "gcnloc replay: {} images of {topic} from the ROS 2 bag {}{}",
         total - first,
         a.file.display(),
-        a.rate
-            .map_or(" as fast as the readers take them".into(), |r| format!(
-                " at {r}× the recorded pace"
-            ))
+        super::replay::pace(a.rate)
     );
     rt.ready()?;
     let (start, mut first_log) = (Instant::now(), None);
