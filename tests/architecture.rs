@@ -136,3 +136,28 @@ fn the_core_and_the_services_that_need_no_images_link_no_opencv() {
     // And the check can see it: the filters do.
     assert!(links("gcnloc-canny", &crates) && links("gcnloc-offline", &crates));
 }
+
+/// docs/architecture.md's "How a service is written" shows the canny service's `run` and
+/// `edges` as they are in services/canny/src/main.rs: the example cannot drift from code
+/// that compiles.
+#[test]
+fn the_service_example_is_the_canny_service_s_code() {
+    let doc = std::fs::read_to_string(repo().join("docs/architecture.md")).unwrap();
+    let section = &doc[doc
+        .find("## How a service is written")
+        .expect("the section")..];
+    let block = section
+        .split("```rust\n")
+        .nth(1)
+        .and_then(|b| b.split("```").next())
+        .expect("a rust block in the section");
+    let main = std::fs::read_to_string(repo().join("services/canny/src/main.rs")).unwrap();
+    assert!(
+        block.contains("fn run(") && block.contains("fn edges("),
+        "{block}"
+    );
+    assert!(
+        main.contains(block),
+        "docs/architecture.md's example is not services/canny/src/main.rs's code:\n{block}"
+    );
+}
