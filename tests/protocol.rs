@@ -173,3 +173,29 @@ fn the_python_clients_copies_of_the_protocol_are_the_codes() {
         );
     }
 }
+
+/// `gcnloc protocol --samples | head`: the reader stopped reading, and gcnloc ends quietly
+/// with 0, as `cat` would, not with a panic's backtrace (issue 41). The reader here has
+/// closed its end before gcnloc writes, so every write meets the closed pipe.
+#[test]
+fn protocol_output_into_a_reader_that_stopped_ends_quietly() {
+    use std::os::fd::FromRawFd as _;
+    for flag in ["--samples", "--json"] {
+        let mut fds = [0 as libc::c_int; 2];
+        // SAFETY: pipe(2) into a two-int array; the read end closed, the write end owned by
+        // the Stdio made of it (and closed with it).
+        let stdout = unsafe {
+            assert_eq!(libc::pipe(fds.as_mut_ptr()), 0);
+            libc::close(fds[0]);
+            std::process::Stdio::from_raw_fd(fds[1])
+        };
+        let out = std::process::Command::new(bin("gcnloc"))
+            .args(["protocol", flag])
+            .stdout(stdout)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{flag}: {err}");
+        assert!(!err.contains("panicked"), "{flag}: {err}");
+    }
+}

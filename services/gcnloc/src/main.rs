@@ -337,12 +337,17 @@ fn parse_namespace(s: &str) -> Result<gcnloc_shared::topics::Namespace, String> 
     gcnloc_shared::topics::Namespace::new(s).map_err(|e| e.to_string())
 }
 
-/// Prints `value` as pretty JSON.
+/// Prints `value` as pretty JSON. A reader that stopped reading (`| head`) ends the output
+/// there, quietly, as it would end `cat`'s; another write error is said.
 fn print_json(value: &impl serde::Serialize) {
-    println!(
-        "{}",
-        serde_json::to_string_pretty(value).expect("plain data")
-    );
+    use std::io::Write as _;
+    let text = serde_json::to_string_pretty(value).expect("plain data");
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{text}").and_then(|()| out.flush()) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
+        Err(e) => eprintln!("gcnloc: cannot write to stdout: {e}"),
+    }
 }
 
 /// `gcnloc run --clean NAMESPACE`.
