@@ -147,6 +147,12 @@ fn the_documented_outside_teacher_checks_and_one_without_image_lists_is_refused(
     let block = &block[..block
         .find("```")
         .expect("the end of the toml block in docs/clients.md")];
+    // The doc's pipeline is the one shipped.
+    let shipped = std::fs::read_to_string(repo().join("pipelines/outside-teacher.toml")).unwrap();
+    assert!(
+        shipped.contains(block),
+        "docs/clients.md's outside teacher is not pipelines/outside-teacher.toml's"
+    );
     let ns = unique_namespace("docteacher");
     let file = tree.join("pipelines/outside-teacher.toml");
     std::fs::write(&file, format!("namespace = {:?}\n{block}", ns.as_str())).unwrap();
