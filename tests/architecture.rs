@@ -161,3 +161,41 @@ fn the_service_example_is_the_canny_service_s_code() {
         "docs/architecture.md's example is not services/canny/src/main.rs's code:\n{block}"
     );
 }
+
+/// Every test a doc names with its file (`` `name` (tests/file.rs) ``) is a test of that file:
+/// a reader who looks for it finds it.
+#[test]
+fn the_tests_the_docs_name_exist() {
+    let mut named = 0;
+    for entry in std::fs::read_dir(repo().join("docs")).unwrap().flatten() {
+        let path = entry.path();
+        if path.extension().is_none_or(|x| x != "md") {
+            continue;
+        }
+        let doc = std::fs::read_to_string(&path).unwrap();
+        // Each "(tests/<file>.rs)" and the backticked name just before it.
+        for (at, _) in doc.match_indices("(tests/") {
+            let file = &doc[at + 1..];
+            let Some(end) = file.find(".rs)") else {
+                continue;
+            };
+            let file = &file[..end + 3];
+            let before = doc[..at].trim_end();
+            let Some(name) = before.strip_suffix('`').and_then(|b| b.rsplit('`').next()) else {
+                continue;
+            };
+            if name.contains(' ') || !name.contains('_') {
+                continue;
+            }
+            let tests = std::fs::read_to_string(repo().join(file))
+                .unwrap_or_else(|e| panic!("{}: names {file}: {e}", path.display()));
+            assert!(
+                tests.contains(&format!("fn {name}(")),
+                "{} names the test {name} in {file}, which has no such test",
+                path.display()
+            );
+            named += 1;
+        }
+    }
+    assert!(named > 0, "no doc names a test with its file");
+}

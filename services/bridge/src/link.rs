@@ -42,8 +42,9 @@ pub struct LinkArgs {
     #[arg(long)]
     pub insecure: bool,
     /// A Zenoh configuration file (JSON5); --connect, --listen and --tls-* add to it. Its TLS
-    /// and user/password settings are applied; what this build cannot apply (QUIC or other
-    /// transports, public-key authentication) is refused, not ignored.
+    /// (over QUIC) and user/password settings are applied; what this build cannot apply
+    /// (transports other than TCP and QUIC, TLS over TCP, public-key authentication) is
+    /// refused, not ignored.
     #[arg(long)]
     pub zenoh_config: Option<PathBuf>,
     /// The first part of every Zenoh key, the same on both sides: two links on one Zenoh
