@@ -51,9 +51,29 @@ pub(crate) fn index_line(f: &FrameRecord, number: u64) -> String {
     )
 }
 
-/// The index's last line: how many frames were outside the positions' span.
-pub(crate) fn outside_line(outside: u64) -> String {
-    format!("# outside {outside}\n")
+/// The end of an extraction: the frames left out for being `outside` `span` (the track's, the
+/// positions' time span) said in `skipped` as `what`, and the index `text` (its frames' lines)
+/// written with its last line, how many were outside — when any frame was extracted, so an
+/// extraction that made nothing is not taken for done.
+pub(crate) fn finish_index(
+    index: &Path,
+    mut text: String,
+    extracted: bool,
+    (outside, span): (u64, &str),
+    what: String,
+    skipped: &mut Vec<Skipped>,
+) -> Result<(), DatasetError> {
+    if outside > 0 {
+        skipped.push(Skipped {
+            what,
+            reason: format!("{outside} frames outside {span}, skipped"),
+        });
+    }
+    if extracted {
+        text += &format!("# outside {outside}\n");
+        std::fs::write(index, text).map_err(DatasetError::read(index))?;
+    }
+    Ok(())
 }
 
 /// The frames of an extraction done before, from its index; `outside` says what the frames

@@ -37,6 +37,9 @@ pub struct Rosbag2Options {
     pub odom: Option<String>,
 }
 
+/// What frames without a position were outside of.
+const POSITIONS_SPAN: &str = "the positions' time span";
+
 impl Rosbag2Options {
     pub fn parse(options: &[&str]) -> Result<Self, String> {
         let mut o = Self::default();
@@ -361,7 +364,7 @@ impl Rosbag2Dataset {
         let (frames, skipped) = match std::fs::read_to_string(&index) {
             Ok(text) => {
                 let (mut frames, skipped) =
-                    extracted::read_index(&dir, &index, &text, "the positions' time span")?;
+                    extracted::read_index(&dir, &index, &text, POSITIONS_SPAN)?;
                 if frames.iter().any(|f| f.position.is_some()) {
                     odometry_from_positions(&mut frames);
                 }
@@ -525,16 +528,14 @@ fn extract(
     if matches!(placement, Placement::Fixes(_)) {
         odometry_from_positions(&mut frames);
     }
-    if outside > 0 {
-        skipped.push(Skipped {
-            what: format!("{} {image}", bag.display()),
-            reason: format!("{outside} frames outside the positions' time span, skipped"),
-        });
-    }
-    if !frames.is_empty() {
-        text += &extracted::outside_line(outside);
-        std::fs::write(index, text).map_err(DatasetError::read(index))?;
-    }
+    extracted::finish_index(
+        index,
+        text,
+        !frames.is_empty(),
+        (outside, POSITIONS_SPAN),
+        format!("{} {image}", bag.display()),
+        &mut skipped,
+    )?;
     Ok((frames, skipped))
 }
 

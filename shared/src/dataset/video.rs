@@ -24,6 +24,9 @@ use crate::track::{mp4_creation_ns, parse_iso8601_ns, Track};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+/// What frames without a position were outside of.
+const TRACK_SPAN: &str = "the track's time span";
+
 /// Metres between kept frames along a track, by default.
 pub const DEFAULT_EVERY_M: f64 = 10.0;
 
@@ -252,7 +255,7 @@ impl VideoDataset {
         let dir = root.join(format!("{name}-{:08x}", h.finalize()));
         let index = dir.join("frames.csv");
         let (mut frames, skipped) = match std::fs::read_to_string(&index) {
-            Ok(text) => extracted::read_index(&dir, &index, &text, "the track's time span")?,
+            Ok(text) => extracted::read_index(&dir, &index, &text, TRACK_SPAN)?,
             Err(_) => Self::extract(file, &dir, &index, track.as_ref(), start_ns, &o)?,
         };
         if frames.is_empty() {
@@ -359,16 +362,14 @@ impl VideoDataset {
                 reason,
             });
         }
-        if outside > 0 {
-            skipped.push(Skipped {
-                what: what(0),
-                reason: format!("{outside} frames outside the track's time span, skipped"),
-            });
-        }
-        if !frames.is_empty() {
-            text += &extracted::outside_line(outside);
-            std::fs::write(index, text).map_err(DatasetError::read(index))?;
-        }
+        extracted::finish_index(
+            index,
+            text,
+            !frames.is_empty(),
+            (outside, TRACK_SPAN),
+            what(0),
+            &mut skipped,
+        )?;
         Ok((frames, skipped))
     }
 }
