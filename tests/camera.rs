@@ -721,32 +721,8 @@ fn videos_with_gps_tracks_are_datasets_that_eval_as_their_folders() {
         // A second reading comes from the cache of extracted frames, the same.
         assert_eq!(info(video)["frames"], v["frames"]);
     }
-    let eval = |map: &str, query: &str, out: &Path| {
-        run(&[
-            "eval",
-            "--dataset",
-            map,
-            "--query",
-            query,
-            "--no-depth",
-            "--no-ablations",
-            "--seed",
-            "1",
-            "--no-cache",
-            "--json",
-            out.to_str().unwrap(),
-        ]);
-        read_json(out)
-    };
-    let by_video = eval(&videos[0], &videos[1], &dir.join("video.json"));
-    let by_folder = eval(&folders[0], &folders[1], &dir.join("folder.json"));
-    let rows = |v: &Value| -> Vec<(String, f64)> {
-        array(v, "results")
-            .iter()
-            .map(|r| (str_of(r, "method").to_string(), f64_of(r, "top1")))
-            .collect()
-    };
-    let (a, b) = (rows(&by_video), rows(&by_folder));
+    let a = eval_top1(&videos[0], &videos[1], &dir.join("video.json"), &cache);
+    let b = eval_top1(&folders[0], &folders[1], &dir.join("folder.json"), &cache);
     assert_eq!(a.len(), b.len(), "{a:?} {b:?}");
     assert!(a.len() >= 5, "{a:?}");
     for ((m1, t1), (m2, t2)) in a.iter().zip(&b) {

@@ -93,27 +93,7 @@ fn bags_written_by_rosbags_are_datasets_that_eval_as_their_folders() {
         }
     }
     let eval = |map: &str, query: &str, name: &str| {
-        let out = dir.join(name);
-        run(&[
-            "eval",
-            "--dataset",
-            map,
-            "--query",
-            query,
-            "--no-depth",
-            "--no-ablations",
-            "--seed",
-            "1",
-            "--no-cache",
-            "--json",
-            out.to_str().unwrap_or_default(),
-        ]);
-        let v = read_json(&out);
-        let rows: Vec<(String, f64)> = array(&v, "results")
-            .iter()
-            .map(|r| (str_of(r, "method").to_string(), f64_of(r, "top1")))
-            .collect();
-        rows
+        eval_top1(map, query, &dir.join(name), &dir.join("cache"))
     };
     let by_folder = eval(&specs[0][0], &specs[1][0], "folder.json");
     assert!(by_folder.len() >= 5, "{by_folder:?}");

@@ -644,3 +644,33 @@ pub fn placed_folder(
     write_text(folder.join("poses.csv"), csv);
     format!("folder:{},poses.csv", folder.display())
 }
+
+/// `gcnloc eval` of `query` against `map` (no depth, no ablations, seed 1, no descriptor
+/// cache; extracted frames cached under `cache`), its JSON written to `out`: each row's
+/// method and top-1.
+pub fn eval_top1(map: &str, query: &str, out: &Path, cache: &Path) -> Vec<(String, f64)> {
+    let args = [
+        "eval",
+        "--dataset",
+        map,
+        "--query",
+        query,
+        "--no-depth",
+        "--no-ablations",
+        "--seed",
+        "1",
+        "--no-cache",
+        "--json",
+    ];
+    let ran = output_of(
+        Command::new(bin("gcnloc"))
+            .args(args)
+            .arg(out)
+            .env("XDG_CACHE_HOME", cache),
+    );
+    assert!(ran.status.success(), "{args:?}: {}", out_text(&ran));
+    array(&read_json(out), "results")
+        .iter()
+        .map(|r| (str_of(r, "method").to_string(), f64_of(r, "top1")))
+        .collect()
+}
