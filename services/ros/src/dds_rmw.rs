@@ -18,7 +18,7 @@ use rustdds::no_key::{
 };
 use rustdds::policy::{Durability, History, Reliability as DdsReliability};
 use rustdds::{
-    DomainParticipant, DomainParticipantBuilder, QosPolicies, QosPolicyBuilder,
+    mio1, DomainParticipant, DomainParticipantBuilder, QosPolicies, QosPolicyBuilder,
     RepresentationIdentifier, TopicKind,
 };
 use std::net::{IpAddr, Ipv4Addr};
@@ -33,8 +33,9 @@ pub enum Range {
     Subnet,
 }
 
-/// One CDR message as it travels: its encapsulation header and body.
-pub struct RawCdr(Vec<u8>);
+/// One CDR message as it travels: its encapsulation header and body (shared, not copied,
+/// between gcnloc's encoder and RustDDS's writer).
+pub struct RawCdr(rustdds::bytes::Bytes);
 
 impl std::fmt::Debug for RawCdr {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -67,9 +68,7 @@ impl SerializerAdapter<RawCdr> for RawAdapter {
     /// The body: RustDDS writes the encapsulation header itself (little-endian CDR, as the
     /// header gcnloc's writer put there says).
     fn to_bytes(value: &RawCdr) -> Result<rustdds::bytes::Bytes, NoError> {
-        Ok(rustdds::bytes::Bytes::copy_from_slice(
-            value.0.get(4..).unwrap_or_default(),
-        ))
+        Ok(value.0.slice(value.0.len().min(4)..))
     }
 }
 
@@ -89,7 +88,7 @@ impl<'de> Decode<'de, RawCdr> for RawDecoder {
         let mut cdr = Vec::with_capacity(input.len() + 4);
         cdr.extend_from_slice(&[0, u8::from(little), 0, 0]);
         cdr.extend_from_slice(input);
-        Ok(RawCdr(cdr))
+        Ok(RawCdr(cdr.into()))
     }
 }
 
@@ -205,12 +204,19 @@ impl DdsNode {
     pub fn subscribe(&mut self, topic: &str, ty: &MsgType) -> Result<Box<dyn RosCamera>, Failure> {
         let q = qos(Reliability::BestEffort, 5);
         let t = self.topic(topic, ty, &q)?;
-        let reader = self
+        let mut reader = self
             .subscriber
             .create_datareader_no_key::<RawCdr, RawAdapter>(&t, Some(q))
             .map_err(|e| failed("reader")(&e))?;
+        // Woken when a sample arrives, not polled.
+        let poll = mio1::Poll::new().map_err(|e| failed("poll")(&e))?;
+        poll.registry()
+            .register(&mut reader, mio1::Token(0), mio1::Interest::READABLE)
+            .map_err(|e| failed("poll")(&e))?;
         Ok(Box::new(DdsCamera {
             reader,
+            poll,
+            events: mio1::Events::with_capacity(4),
             ros_type: ty.name.to_string(),
         }))
     }
@@ -226,7 +232,7 @@ impl RosPublisher for DdsPublisher {
     fn publish(&mut self, cdr: Vec<u8>) -> Result<(), Failure> {
         // A reader that is slow to acknowledge does not hold the robot back: after
         // max_blocking_time the write fails and the message is dropped (said, not fatal).
-        if let Err(e) = self.writer.write(RawCdr(cdr), None) {
+        if let Err(e) = self.writer.write(RawCdr(cdr.into()), None) {
             eprintln!("gcnloc-ros: a message not sent on {}: {e:?}", self.topic);
         }
         Ok(())
@@ -242,6 +248,8 @@ impl RosPublisher for DdsPublisher {
 
 struct DdsCamera {
     reader: DataReader<RawCdr, RawAdapter>,
+    poll: mio1::Poll,
+    events: mio1::Events,
     /// DDS tells no type per message: the topic's.
     ros_type: String,
 }
@@ -259,17 +267,24 @@ impl RosCamera for DdsCamera {
                     );
                     return Some(Received {
                         ros_type: self.ros_type.clone(),
-                        cdr: sample.into_value().0,
+                        cdr: sample.into_value().0.into(),
                         source: Some(source),
                     });
                 }
                 Ok(None) => {}
                 Err(e) => eprintln!("gcnloc-ros: DDS read: {e:?}"),
             }
-            if Instant::now() >= deadline {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
                 return None;
             }
-            std::thread::sleep(Duration::from_millis(1));
+            // Until a sample arrives (or the wait is over); an interrupted wait is tried again.
+            if let Err(e) = self.poll.poll(&mut self.events, Some(left)) {
+                if e.kind() != std::io::ErrorKind::Interrupted {
+                    eprintln!("gcnloc-ros: DDS wait: {e}");
+                    return None;
+                }
+            }
         }
     }
 }
