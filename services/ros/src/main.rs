@@ -283,14 +283,15 @@ fn run(args: Args) -> Result<(), Failure> {
         ),
     };
     let mut rt = ServiceRuntime::start("ros", args.service.instance, &args.service.namespace)?;
-    let image_type = msg_type(IMAGE).expect("a known type");
+    let known = |name: &str| {
+        msg_type(name)
+            .ok_or_else(|| Failure::fatal(format!("{name}: not among gcnloc's ROS 2 types")))
+    };
+    let image_type = known(IMAGE)?;
     let mut camera = match &args.image_topic {
         Some(topic) => Some(Camera {
             topic: topic.clone(),
-            sub: node.subscribe(
-                topic,
-                msg_type(args.image_type.of(topic)).expect("a known type"),
-            )?,
+            sub: node.subscribe(topic, known(args.image_type.of(topic))?)?,
             output: rt.frame_output(
                 Topic::FrameRgb,
                 expected_frame_bytes(Topic::FrameRgb),
@@ -309,9 +310,11 @@ fn run(args: Args) -> Result<(), Failure> {
         )),
         None => None,
     };
+    let pose_topics = ros_topics(Topic::Pose)
+        .ok_or_else(|| Failure::fatal("the pose has no ROS 2 topics".to_string()))?;
     let mut publishers = Vec::new();
-    for (name, ty) in ros_topics(Topic::Pose).expect("the pose has ROS types") {
-        publishers.push(node.publisher(&name, ty, Reliability::Reliable)?);
+    for (name, ty) in &pose_topics {
+        publishers.push(node.publisher(name, ty, Reliability::Reliable)?);
     }
     let mut poses: FrameInput = rt.frame_input(Topic::Pose)?;
     let mut said = format!(
@@ -324,11 +327,7 @@ fn run(args: Args) -> Result<(), Failure> {
     if let Some(t) = &args.frames_out {
         said += &format!(", frame/rgb on {t}");
     }
-    let names: Vec<String> = ros_topics(Topic::Pose)
-        .unwrap_or_default()
-        .into_iter()
-        .map(|(n, _)| n)
-        .collect();
+    let names: Vec<&str> = pose_topics.iter().map(|(n, _)| n.as_str()).collect();
     eprintln!("{said}; the pose on {}", names.join(", "));
     if let (Some(seconds), Some((_, publisher))) = (args.wait_subscriber, &frames_out) {
         let started = Instant::now();
