@@ -121,7 +121,7 @@ pub struct DdsNode {
 
 /// ROS 2's QoS as DDS policies: reliable (a pose) or best effort (sensor data), volatile,
 /// keep last `depth`.
-fn qos(r: Reliability, depth: i32) -> QosPolicies {
+fn qos(r: Reliability, depth: u32) -> QosPolicies {
     let reliability = match r {
         Reliability::Reliable => DdsReliability::Reliable {
             max_blocking_time: rustdds::Duration::from_millis(100),
@@ -131,7 +131,9 @@ fn qos(r: Reliability, depth: i32) -> QosPolicies {
     QosPolicyBuilder::new()
         .reliability(reliability)
         .durability(Durability::Volatile)
-        .history(History::KeepLast { depth })
+        .history(History::KeepLast {
+            depth: depth as i32,
+        })
         .build()
 }
 
@@ -157,10 +159,10 @@ impl DdsNode {
             .build()
             .map_err(|e| Failure::fatal(format!("DDS participant in domain {domain}: {e:?}")))?;
         let publisher = participant
-            .create_publisher(&qos(Reliability::Reliable, 10))
+            .create_publisher(&qos(Reliability::Reliable, names::PUBLISHER_DEPTH))
             .map_err(|e| failed("publisher")(&e))?;
         let subscriber = participant
-            .create_subscriber(&qos(Reliability::BestEffort, 5))
+            .create_subscriber(&qos(Reliability::BestEffort, names::CAMERA_DEPTH))
             .map_err(|e| failed("subscriber")(&e))?;
         Ok(Self {
             participant,
@@ -187,7 +189,7 @@ impl DdsNode {
         ty: &'static MsgType,
         r: Reliability,
     ) -> Result<Box<dyn RosPublisher>, Failure> {
-        let q = qos(r, 10);
+        let q = qos(r, names::PUBLISHER_DEPTH);
         let t = self.topic(topic, ty, &q)?;
         let writer = self
             .publisher
@@ -202,7 +204,7 @@ impl DdsNode {
 
     /// A best-effort reader of `ty` on `topic` (sensor data).
     pub fn subscribe(&mut self, topic: &str, ty: &MsgType) -> Result<Box<dyn RosCamera>, Failure> {
-        let q = qos(Reliability::BestEffort, 5);
+        let q = qos(Reliability::BestEffort, names::CAMERA_DEPTH);
         let t = self.topic(topic, ty, &q)?;
         let mut reader = self
             .subscriber

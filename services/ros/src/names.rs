@@ -61,6 +61,11 @@ pub fn topic_key(domain: u32, topic: &str, ros_type: &str, hash: &str) -> String
     )
 }
 
+/// How many messages a publisher keeps (keep last), over either middleware.
+pub const PUBLISHER_DEPTH: u32 = 10;
+/// How many messages the camera's subscription keeps (sensor data).
+pub const CAMERA_DEPTH: u32 = 5;
+
 /// The reliability of an endpoint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Reliability {

@@ -97,7 +97,11 @@ impl ZenohNode {
     ) -> Result<(), Failure> {
         let entity = self.next_entity;
         self.next_entity += 1;
-        let depth = if r == Reliability::Reliable { 10 } else { 5 };
+        // As over DDS (docs/ros2.md): a publisher keeps the last 10, the camera's reader 5.
+        let depth = match kind {
+            Endpoint::Publisher => names::PUBLISHER_DEPTH,
+            Endpoint::Subscription => names::CAMERA_DEPTH,
+        };
         let token = names::endpoint_token(
             &self.id(),
             (entity, kind),
