@@ -708,36 +708,50 @@ fn a_ros2_graph_hears_a_pose_for_its_camera_s_frames(
 }
 
 /// The TCP and UDP sockets (`ss -tuanp` lines) of the process `program` of namespace `ns`,
-/// once it has some, and its discovery had a few seconds.
+/// once it has some, and its discovery had a few seconds. Not the launcher's `--ports` probe
+/// of the same program and namespace, which ends at once: a probe caught had no sockets.
 fn sockets_of(program: &str, ns: &str) -> Vec<String> {
     let started = std::time::Instant::now();
-    let pid = loop {
-        let found = std::fs::read_dir("/proc").unwrap().flatten().find_map(|e| {
+    let find = || {
+        std::fs::read_dir("/proc").unwrap().flatten().find_map(|e| {
             let cmdline = std::fs::read(e.path().join("cmdline")).ok()?;
             let args: Vec<&[u8]> = cmdline.split(|&b| b == 0).collect();
             let ours = args.first()?.ends_with(program.as_bytes())
                 && args
                     .windows(2)
-                    .any(|w| w[0] == b"--namespace" && w[1] == ns.as_bytes());
+                    .any(|w| w[0] == b"--namespace" && w[1] == ns.as_bytes())
+                && !args.iter().any(|a| *a == b"--ports");
             ours.then(|| e.file_name().to_string_lossy().into_owned())
-        });
-        if let Some(pid) = found {
-            break pid;
-        }
+        })
+    };
+    let mut settled = None;
+    loop {
         assert!(
             started.elapsed().as_secs() < 120,
-            "{program} of {ns} did not start"
+            "{program} of {ns} did not start, or had no sockets"
         );
-        std::thread::sleep(std::time::Duration::from_millis(100));
-    };
-    std::thread::sleep(std::time::Duration::from_secs(3));
-    let ss = output_of(Command::new("ss").arg("-tuanp"));
-    assert!(ss.status.success(), "ss: {}", out_text(&ss));
-    text(&ss.stdout)
-        .lines()
-        .filter(|l| l.contains(&format!("pid={pid},")))
-        .map(str::to_string)
-        .collect()
+        let Some(pid) = find() else {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            continue;
+        };
+        // Its discovery a few seconds from when it was first seen.
+        let since = *settled.get_or_insert_with(std::time::Instant::now);
+        if since.elapsed().as_secs() < 3 {
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            continue;
+        }
+        let ss = output_of(Command::new("ss").arg("-tuanp"));
+        assert!(ss.status.success(), "ss: {}", out_text(&ss));
+        let lines: Vec<String> = text(&ss.stdout)
+            .lines()
+            .filter(|l| l.contains(&format!("pid={pid},")))
+            .map(str::to_string)
+            .collect();
+        if !lines.is_empty() {
+            return lines;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(500));
+    }
 }
 
 /// Done when, point 3 over rmw_zenoh: the graph written with zenoh-ros2-sdk (its own
