@@ -17,7 +17,7 @@
 
 /// The version of the code that makes this attribute's images, raised whenever a change
 /// alters them: gcnloc's descriptor cache keys on it (with the settings and the model file),
-/// and services/offline/tests/golden.rs fails when the images change and this does not.
+/// and shared/offline/tests/golden.rs fails when the images change and this does not.
 pub const VERSION: u32 = 1;
 
 use opencv::core::{Mat, CV_8UC1};

@@ -112,7 +112,7 @@ pub trait Teacher: Send {
     /// The version of the code that computes its descriptors (and of any model file it
     /// reads that its id does not name), raised whenever a change alters them: the
     /// descriptor cache keys on it, so a changed teacher never reuses stale descriptors, and
-    /// services/offline/tests/golden.rs fails when the output changes and this does not.
+    /// shared/offline/tests/golden.rs fails when the output changes and this does not.
     fn version(&self) -> String;
     /// Descriptor length D.
     fn dim(&self) -> usize;

@@ -151,7 +151,7 @@ fn each_step_that_changes_its_output_changes_its_version() {
             })
             .collect();
         let file = json!({
-            "about": "services/offline/tests/golden.rs: each describing step's version and its output on three bundled frames",
+            "about": "shared/offline/tests/golden.rs: each describing step's version and its output on three bundled frames",
             "frames": FRAMES,
             "steps": steps,
         });
