@@ -11,7 +11,7 @@
 use crate::pca::Whitening;
 use crate::vlad::{l2_normalise_rows, Vlad};
 use crate::{RgbImage, Teacher, TeacherError};
-use gcnloc_segment::{preprocess, WorkSize};
+use gcnloc_vision::espnet::{preprocess, WorkSize};
 use gcnloc_vision::{locate, tensor_shape, tensor_values, OnnxNet};
 use opencv::core::Mat;
 
@@ -77,7 +77,8 @@ impl NetVlad {
                 k * CHANNELS
             )));
         }
-        let path = locate(None, gcnloc_segment::MODEL_FILE).map_err(|e| bad(e.to_string()))?;
+        let path =
+            locate(None, gcnloc_vision::espnet::MODEL_FILE).map_err(|e| bad(e.to_string()))?;
         let net = OnnxNet::load(&path, &["features"]).map_err(|e| bad(e.to_string()))?;
         let model_crc = std::fs::read(&path)
             .map(|bytes| crc32fast::hash(&bytes))

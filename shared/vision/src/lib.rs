@@ -6,6 +6,7 @@
 //! model given by name in, in order: `$GCNLOC_MODELS`, a `models/` folder beside the binary
 //! or up to four folders above it (so the checkout a binary was built in), and `./models`.
 
+pub mod espnet;
 pub mod video;
 
 use opencv::core::{Mat, Vector};
