@@ -9,7 +9,9 @@ digraph=$(cargo metadata --no-deps --format-version 1 | python3 -c '
 import json, sys
 m = json.load(sys.stdin)
 names = {p["name"] for p in m["packages"]}
-lib = {"gcnloc-shared", "gcnloc-vision", "gcnloc-offline", "gcnloc-launcher"}
+root = m["workspace_root"]
+# The libraries are the crates under shared/, the processes those under services/.
+lib = {p["name"] for p in m["packages"] if p["manifest_path"].startswith(root + "/shared/")}
 print("digraph crates {")
 print("  rankdir=BT; node [shape=box, fontname=\"DejaVu Sans\", fontsize=11];")
 for p in sorted(m["packages"], key=lambda p: p["name"]):

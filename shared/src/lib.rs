@@ -26,6 +26,7 @@ pub mod dataflow;
 pub mod dataset;
 pub mod geo;
 pub mod graph;
+pub mod host;
 pub mod map;
 pub mod messages;
 pub mod net;

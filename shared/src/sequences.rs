@@ -160,3 +160,128 @@ mod tests {
         );
     }
 }
+
+/// A frame as the live sequence rule sees it: its id, odometry (NaN: unknown) and
+/// ground-truth class (None: unknown).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeenFrame {
+    pub id: u64,
+    pub odometry_m: f64,
+    pub class: Option<u32>,
+}
+
+/// Frames kept for sequences that are still growing.
+const LIVE_HISTORY: usize = 4096;
+
+/// The sequence rule over frames that arrive one by one in id order, as the graph service
+/// releases them — and as the launcher counts the graphs it expects, with the same code.
+/// From every start frame the next frame is the first one more than `spacing_m` further by
+/// odometry ([`next_frames`]), or the next frame id when any odometry is unknown (a missing
+/// frame then breaks the sequences across it). A sequence whose frames do not all have the
+/// start's class is dropped and counted, unless the classes are unknown. Odometry that goes
+/// back starts a new traversal (a looping source's next pass): no sequence spans it.
+///
+/// ```
+/// use gcnloc_shared::sequences::{LiveSequences, SeenFrame};
+/// let mut s = LiveSequences::new(2, 2.0);
+/// let f = |id: u64, odometry_m: f64| SeenFrame { id, odometry_m, class: Some(0) };
+/// assert!(s.release(f(0, 0.0), ()).is_empty());
+/// assert!(s.release(f(1, 1.0), ()).is_empty()); // 1 m is not more than 2 m on
+/// assert_eq!(s.release(f(2, 2.5), ()), [vec![0, 2]]);
+/// assert!(s.release(f(3, 0.0), ()).is_empty()); // odometry went back: a new pass
+/// assert_eq!(s.passes(), 1);
+/// ```
+pub struct LiveSequences<T> {
+    window: usize,
+    spacing_m: f64,
+    /// Released frames, oldest first (bounded), each with what its caller keeps of it.
+    history: std::collections::VecDeque<(SeenFrame, T)>,
+    passes: u64,
+    crossing: u64,
+}
+
+impl<T> LiveSequences<T> {
+    /// Sequences of `window` (≥ 1) frames `spacing_m` apart.
+    pub fn new(window: usize, spacing_m: f64) -> Self {
+        Self {
+            window: window.max(1),
+            spacing_m,
+            history: std::collections::VecDeque::new(),
+            passes: 0,
+            crossing: 0,
+        }
+    }
+
+    /// Takes the next frame (its id above every earlier one's) with `item`; returns the
+    /// sequences whose W-th frame it is, each as the positions of its frames for
+    /// [`Self::item`], oldest first.
+    pub fn release(&mut self, frame: SeenFrame, item: T) -> Vec<Vec<usize>> {
+        if self
+            .history
+            .back()
+            .is_some_and(|(b, _)| frame.odometry_m < b.odometry_m)
+        {
+            self.history.clear();
+            self.passes += 1;
+        }
+        self.history.push_back((frame, item));
+        if self.history.len() > LIVE_HISTORY {
+            self.history.pop_front();
+        }
+        let (n, w) = (self.history.len(), self.window);
+        if n < w {
+            return Vec::new();
+        }
+        let last = n - 1;
+        let mut chains: Vec<Vec<usize>> = Vec::new();
+        if self.history.iter().all(|(f, _)| f.odometry_m.is_finite()) {
+            let odometry: Vec<f64> = self.history.iter().map(|(f, _)| f.odometry_m).collect();
+            let next = next_frames(
+                &odometry,
+                n,
+                Stepping::Distance {
+                    spacing_m: self.spacing_m,
+                },
+            );
+            chains.extend(
+                (0..n)
+                    .filter_map(|start| sequence_from(&next, start, w))
+                    .filter(|chain| chain[w - 1] == last),
+            );
+        } else {
+            let start = n - w;
+            let consecutive =
+                (start + 1..n).all(|j| self.history[j].0.id == self.history[j - 1].0.id + 1);
+            if consecutive {
+                chains.push((start..n).collect());
+            }
+        }
+        chains.retain(|chain| {
+            let class = self.history[chain[0]].0.class;
+            let crossing = class.is_some() && chain.iter().any(|&i| self.history[i].0.class != class);
+            self.crossing += u64::from(crossing);
+            !crossing
+        });
+        chains
+    }
+
+    /// What was released with the frame at `position` of a sequence [`Self::release`] gave.
+    pub fn item(&self, position: usize) -> &T {
+        &self.history[position].1
+    }
+
+    /// The newest frame's item.
+    pub fn newest(&self) -> Option<&T> {
+        self.history.back().map(|(_, item)| item)
+    }
+
+    /// New traversals begun (odometry that went back).
+    pub fn passes(&self) -> u64 {
+        self.passes
+    }
+
+    /// Sequences dropped because they crossed a class boundary.
+    pub fn crossing(&self) -> u64 {
+        self.crossing
+    }
+}

@@ -367,7 +367,7 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
                 "segment_size": a.attribute_options.segment_size,
                 "cache": cache.as_ref().map(|c| c.report()),
                 "student": format!("{:?}", a.student),
-                "machine": crate::host::machine(),
+                "machine": gcnloc_shared::host::machine(),
             }),
             results: rows,
             stages_s: stages.0,

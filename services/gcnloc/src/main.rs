@@ -1,14 +1,12 @@
 //! The `gcnloc` command: a module per command over the libraries that do the work — `run`
 //! and `pipeline check` here over gcnloc-launcher; `build_map`, `train`, `eval` over the
 //! offline engine (gcnloc-offline); `tools` (record, replay, view, map info, dataset info,
-//! protocol); `bench` (`gcnloc bench …`); `host` (the machine, the binaries' folder); and
-//! `error`, the one place where a command's result becomes an exit code.
+//! protocol); `gcnloc bench …` over gcnloc-bench; and `error`, the one place where a
+//! command's result becomes an exit code.
 
-mod bench;
 mod build_map;
 mod error;
 mod eval;
-mod host;
 mod tools;
 mod train;
 
@@ -201,7 +199,7 @@ enum Cmd {
     },
     /// Internal: one process of `gcnloc bench ipc`.
     #[command(hide = true)]
-    BenchIpcPeer(bench::ipc::PeerArgs),
+    BenchIpcPeer(gcnloc_bench::ipc::PeerArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -272,32 +270,32 @@ enum CacheCmd {
 enum BenchCmd {
     /// One-way latency of 1080×800×3-byte frames through one hop and through a chain of three
     /// processes (p50/p99/max per hop), throughput, and a memcpy of the same frame.
-    Ipc(bench::ipc::BenchArgs),
+    Ipc(gcnloc_bench::ipc::BenchArgs),
     /// Per-frame cost of the attribute filters (Canny, segmentation at each working size,
     /// depth) on 1080×800 frames in process, and frames/s between real processes with 1 and
     /// N instances of each service.
-    Filters(bench::filters::BenchArgs),
+    Filters(gcnloc_bench::filters::BenchArgs),
     /// Descriptor time per image for each teacher, and ranking time per query against maps of
     /// 1k, 10k and 50k images.
-    Teacher(bench::teacher::BenchArgs),
+    Teacher(gcnloc_bench::teacher::BenchArgs),
     /// The student's inference time per graph (MVIL 30 nodes and SVSL, one at a time and
     /// batched) and its training time for 31,835 graphs × 5 epochs on 1 and N threads.
-    Gcn(bench::gcn::BenchArgs),
+    Gcn(gcnloc_bench::gcn::BenchArgs),
     /// Latency and throughput of gcnloc-bridge between two namespaces over loopback TCP, for
     /// 1080×800×3-byte frames and for rank vectors.
-    Bridge(bench::bridge::BenchArgs),
+    Bridge(gcnloc_bench::bridge::BenchArgs),
     /// The live pipeline at a camera's size and rate under the launcher (map and student
     /// from the bundled data, the winter frames resized): lost, frames/s, latency capture →
     /// localization p50/p99, CPU cores, per service CPU and p50, with --record the recording.
-    Live(bench::live::BenchArgs),
+    Live(gcnloc_bench::live::BenchArgs),
     /// The teacher at RobotCar scale on a synthetic map (default 50,000 images): ranking time
     /// per query, the teacher's memory, the bundle's load time, build-map's rate, SeqSLAM.
-    Scale(bench::scale::BenchArgs),
+    Scale(gcnloc_bench::scale::BenchArgs),
     /// The live pipeline for --minutes on looped frames (default 30 at 1080×800, 30 Hz),
     /// stopped by SIGTERM: each process's VmRSS and open fds and the namespace's /dev/shm at
     /// the start, after the first minute and at the end, and per minute poses, top-1,
     /// latency p50/p99 and lost.
-    Soak(bench::soak::BenchArgs),
+    Soak(gcnloc_bench::soak::BenchArgs),
 }
 
 /// Keeps large buffers (the student's per-batch activations, about 1 MB each) in the heap
@@ -405,7 +403,7 @@ fn run(
         }
     }
     let opts = launcher::RunOptions {
-        bin_dir: bin_dir.unwrap_or_else(host::bin_dir),
+        bin_dir: bin_dir.unwrap_or_else(gcnloc_shared::host::bin_dir),
         ready_timeout: Duration::from_secs(ready_timeout),
         summary_json: summary_json.clone(),
         stall_after: (stall_after > 0.0).then(|| Duration::from_secs_f64(stall_after)),
@@ -508,7 +506,7 @@ fn check(
     record: Recording<'_>,
 ) -> Finished {
     let pipeline = load_pipeline(file, record)?;
-    let plan = launcher::plan::resolve(&pipeline, &bin_dir.unwrap_or_else(host::bin_dir))?;
+    let plan = launcher::plan::resolve(&pipeline, &bin_dir.unwrap_or_else(gcnloc_shared::host::bin_dir))?;
     match (json, dot) {
         (true, _) => print_json(&plan.json()),
         (_, true) => print!("{}", plan.dot()),
@@ -639,16 +637,16 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
             which: CacheCmd::Prune(args),
         } => ("cache prune", bad_input(tools::cache::prune(&args))),
         Cmd::Bench { which } => match which {
-            BenchCmd::Ipc(args) => ("bench ipc", bench(bench::ipc::run(&args))),
-            BenchCmd::Filters(args) => ("bench filters", bench(bench::filters::run(&args))),
-            BenchCmd::Teacher(args) => ("bench teacher", bench(bench::teacher::run(&args))),
-            BenchCmd::Gcn(args) => ("bench gcn", bench(bench::gcn::run(&args))),
-            BenchCmd::Live(args) => ("bench live", bench(bench::live::run(&args))),
-            BenchCmd::Bridge(args) => ("bench bridge", bench(bench::bridge::run(&args))),
-            BenchCmd::Scale(args) => ("bench scale", bench(bench::scale::run(&args))),
-            BenchCmd::Soak(args) => ("bench soak", bench(bench::soak::run(&args))),
+            BenchCmd::Ipc(args) => ("bench ipc", bench(gcnloc_bench::ipc::run(&args))),
+            BenchCmd::Filters(args) => ("bench filters", bench(gcnloc_bench::filters::run(&args))),
+            BenchCmd::Teacher(args) => ("bench teacher", bench(gcnloc_bench::teacher::run(&args))),
+            BenchCmd::Gcn(args) => ("bench gcn", bench(gcnloc_bench::gcn::run(&args))),
+            BenchCmd::Live(args) => ("bench live", bench(gcnloc_bench::live::run(&args))),
+            BenchCmd::Bridge(args) => ("bench bridge", bench(gcnloc_bench::bridge::run(&args))),
+            BenchCmd::Scale(args) => ("bench scale", bench(gcnloc_bench::scale::run(&args))),
+            BenchCmd::Soak(args) => ("bench soak", bench(gcnloc_bench::soak::run(&args))),
         },
-        Cmd::BenchIpcPeer(args) => ("bench-ipc-peer", bench(bench::ipc::peer(&args))),
+        Cmd::BenchIpcPeer(args) => ("bench-ipc-peer", bench(gcnloc_bench::ipc::peer(&args))),
     }
 }
 
@@ -657,7 +655,7 @@ fn main() -> ExitCode {
     // `video:` datasets (build-map, train, eval, dataset info/folds) are decoded by
     // gcnloc-source, so that OpenCV's video libraries stay out of this process.
     gcnloc_shared::dataset::install_decoder(Box::new(gcnloc_shared::dataset::SubprocessDecoder {
-        program: host::bin_dir().join("gcnloc-source"),
+        program: gcnloc_shared::host::bin_dir().join("gcnloc-source"),
     }));
     let (command, result) = dispatch(Cli::parse().command);
     exit(command, result)

@@ -26,11 +26,10 @@
 //! assert_eq!((out[0].graph.nodes, out[0].graph.edges.clone()), (2, vec![(0, 1)]));
 //! ```
 
-use gcnloc_shared::dataset::Stepping;
 use gcnloc_shared::graph::{mvil_edges, GraphKind, SceneGraph};
 use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::sequences::{next_frames, sequence_from};
-use std::collections::{BTreeMap, VecDeque};
+use gcnloc_shared::sequences::{LiveSequences, SeenFrame};
+use std::collections::BTreeMap;
 
 /// One teacher vector of one attribute image.
 #[derive(Debug, Clone, PartialEq)]
@@ -95,21 +94,16 @@ pub struct AssemblyCounts {
 pub struct Assembler {
     kind: GraphKind,
     attributes: Vec<Attribute>,
-    window: usize,
-    spacing_m: f64,
     timeout_ns: u64,
     dim: Option<usize>,
     pending: BTreeMap<u64, Partial>,
     complete: BTreeMap<u64, Frame>,
-    /// Released frames, oldest first (bounded).
-    history: VecDeque<Frame>,
+    /// Released frames and the sequence rule over them.
+    sequences: LiveSequences<Frame>,
     /// Frame ids at or below this were released or dropped.
     released_up_to: Option<u64>,
     pub counts: AssemblyCounts,
 }
-
-/// Frames kept for sequences that are still growing.
-const HISTORY: usize = 4096;
 
 impl Assembler {
     /// SVSL graphs, one per frame: slot 0 the whole RGB image, slots 1–3 the CENTER, RIGHT
@@ -129,13 +123,11 @@ impl Assembler {
         Self {
             kind: GraphKind::Mvil,
             attributes,
-            window: window.max(1),
-            spacing_m,
             timeout_ns,
             dim: None,
             pending: BTreeMap::new(),
             complete: BTreeMap::new(),
-            history: VecDeque::new(),
+            sequences: LiveSequences::new(window, spacing_m),
             released_up_to: None,
             counts: AssemblyCounts::default(),
         }
@@ -211,29 +203,24 @@ impl Assembler {
             }
             let f = self.complete.remove(&id).expect("first key");
             self.released_up_to = Some(self.released_up_to.map_or(id, |r| r.max(id)));
-            // Odometry that goes back is a new traversal (a looping source's next pass, an
-            // odometer reset): no sequence spans it, so the frames before it are let go.
-            if self
-                .history
-                .back()
-                .is_some_and(|b| f.odometry_m < b.odometry_m)
-            {
-                self.history.clear();
-                self.counts.passes += 1;
-            }
-            self.history.push_back(f);
-            if self.history.len() > HISTORY {
-                self.history.pop_front();
-            }
-            self.sequences_ending_now(&mut out);
+            let seen = SeenFrame {
+                id: f.id,
+                odometry_m: f.odometry_m,
+                class: f.class,
+            };
+            let chains = self.sequences.release(seen, f);
+            self.counts.passes = self.sequences.passes();
+            self.counts.crossing = self.sequences.crossing();
+            self.sequences_ending_now(chains, &mut out);
         }
         out
     }
 
-    /// The graphs whose W-th frame is the newest released frame.
-    fn sequences_ending_now(&mut self, out: &mut Vec<Assembled>) {
+    /// The graphs whose W-th frame is the newest released frame: `chains`, the sequences
+    /// the rule gives ending there.
+    fn sequences_ending_now(&mut self, chains: Vec<Vec<usize>>, out: &mut Vec<Assembled>) {
         if self.kind != GraphKind::Mvil {
-            let f = self.history.back().expect("just released");
+            let f = self.sequences.newest().expect("just released");
             let v: Vec<&[f32]> = f.vectors.iter().map(|v| v.as_slice()).collect();
             out.push(Assembled {
                 graph: svsl_from_vectors(
@@ -249,40 +236,9 @@ impl Assembler {
             self.counts.graphs += 1;
             return;
         }
-        let n = self.history.len();
-        let w = self.window;
-        if n < w {
-            return;
-        }
-        let last = n - 1;
-        let by_odometry = self.history.iter().all(|f| f.odometry_m.is_finite());
-        let mut chains: Vec<Vec<usize>> = Vec::new();
-        if by_odometry {
-            let odometry: Vec<f64> = self.history.iter().map(|f| f.odometry_m).collect();
-            let stepping = Stepping::Distance {
-                spacing_m: self.spacing_m,
-            };
-            let next = next_frames(&odometry, n, stepping);
-            chains.extend(
-                (0..n)
-                    .filter_map(|start| sequence_from(&next, start, w))
-                    .filter(|chain| chain[w - 1] == last),
-            );
-        } else {
-            let start = n - w;
-            let consecutive =
-                (start + 1..n).all(|j| self.history[j].id == self.history[j - 1].id + 1);
-            if consecutive {
-                chains.push((start..n).collect());
-            }
-        }
         for chain in chains {
-            let frames: Vec<&Frame> = chain.iter().map(|&i| &self.history[i]).collect();
+            let frames: Vec<&Frame> = chain.iter().map(|&i| self.sequences.item(i)).collect();
             let class = frames[0].class;
-            if class.is_some() && frames.iter().any(|f| f.class != class) {
-                self.counts.crossing += 1;
-                continue;
-            }
             out.push(mvil_graph(&frames, class, self.dim.unwrap_or(0)));
             self.counts.graphs += 1;
         }

@@ -4,6 +4,8 @@
 
 use gcnloc_shared::messages::{PixelFormat, VectorKind};
 use gcnloc_shared::runtime::create_node;
+pub use gcnloc_shared::sequences::SeenFrame;
+use gcnloc_shared::sequences::LiveSequences;
 use gcnloc_shared::topics::{Namespace, Topic};
 use gcnloc_shared::transport::{Frame, FrameInput, Wake};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -137,23 +139,17 @@ impl Latency {
 }
 
 /// The ids of the graphs a sequence rule makes of camera frames, as they arrive in id order
-/// (the graph service's own assembler; a frame at or below the newest one pushed — a
-/// repeat — is left out).
+/// (the graph service's own rule, [`LiveSequences`]; a frame at or below the newest one
+/// pushed — a repeat — is left out).
 pub struct SequenceCounter {
-    assembler: gcnloc_graph::Assembler,
+    sequences: LiveSequences<()>,
     newest: Option<u64>,
 }
 
 impl SequenceCounter {
     pub fn new(rule: gcnloc_shared::dataflow::SequenceRule) -> Self {
-        use gcnloc_shared::messages::Attribute;
         Self {
-            assembler: gcnloc_graph::Assembler::new(
-                vec![Attribute::Rgb],
-                rule.window,
-                rule.spacing_m,
-                u64::MAX,
-            ),
+            sequences: LiveSequences::new(rule.window, rule.spacing_m),
             newest: None,
         }
     }
@@ -164,28 +160,10 @@ impl SequenceCounter {
             return Vec::new();
         }
         self.newest = Some(f.id);
-        let v = gcnloc_graph::RankVector {
-            frame_id: f.id,
-            stamp_ns: 0,
-            odometry_m: f.odometry_m,
-            class: f.class,
-            attribute: gcnloc_shared::messages::Attribute::Rgb,
-            values: vec![0.0],
-        };
-        self.assembler
-            .push(v, 0)
-            .into_iter()
-            .map(|g| g.last_frame_id)
-            .collect()
+        // Each sequence is known by its newest frame, this one.
+        let ending = self.sequences.release(f, ()).len();
+        vec![f.id; ending]
     }
-}
-
-/// A camera frame as the sequence rule sees it.
-#[derive(Debug, Clone, Copy)]
-pub struct SeenFrame {
-    pub id: u64,
-    pub odometry_m: f64,
-    pub class: Option<u32>,
 }
 
 /// The ids of the graphs `rule` makes of `frames` (each known by its newest frame's id),

@@ -1,5 +1,7 @@
-//! `gcnloc bench ipc|filters|teacher|gcn|bridge|live|scale|soak`: the measurements behind docs/performance.md, run
-//! by hand (never timed asserts in tests).
+//! `gcnloc bench ipc|filters|teacher|gcn|bridge|live|scale|soak`: the measurements behind
+//! docs/performance.md, run by hand (never timed asserts in tests). A library the `gcnloc`
+//! command calls, so that the command's own crate is its commands and the filters, models
+//! and students the benches run are linked here.
 
 pub mod bridge;
 pub mod filters;
@@ -10,7 +12,9 @@ pub mod scale;
 pub mod soak;
 pub mod teacher;
 
-use crate::error::BoxError;
+/// The error of a measurement that could not be made, said to its user as it is.
+pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
 use gcnloc_shared::messages::{ServiceState, StatsMessage};
 use gcnloc_shared::runtime::StatsReader;
 use std::path::{Path, PathBuf};

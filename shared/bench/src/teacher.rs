@@ -21,7 +21,7 @@ use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use crate::error::BoxError;
+use crate::BoxError;
 
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
@@ -178,7 +178,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         }
     }
     let report = Report {
-        machine: crate::host::machine(),
+        machine: gcnloc_shared::host::machine(),
         describe,
         rank,
     };

@@ -13,7 +13,7 @@
 //! bridge out, out of the bridge in) around the Zenoh link.
 
 use super::{wait_ready, Services};
-use crate::error::BoxError;
+use crate::BoxError;
 use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, VectorKind};
 use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
 use gcnloc_shared::stats::Histogram;
@@ -114,7 +114,7 @@ fn run_case(
     let bridge = a
         .bin_dir
         .clone()
-        .unwrap_or_else(crate::host::bin_dir)
+        .unwrap_or_else(gcnloc_shared::host::bin_dir)
         .join("gcnloc-bridge");
     let port = free_port()?;
     let endpoint = match a.tls {
@@ -307,7 +307,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         frames: a.frames,
         rate_hz: a.rate,
         rows,
-        machine: crate::host::machine(),
+        machine: gcnloc_shared::host::machine(),
     };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&output)?);

@@ -13,7 +13,7 @@
 //! `cpu_cores` is the CPU they used between the first frame and the last localization over
 //! that wall time.
 
-use crate::error::BoxError;
+use crate::BoxError;
 use gcnloc_shared::dataflow::Policy;
 use gcnloc_shared::dataset::nordland_number;
 use gcnloc_shared::messages::{Attribute, AttributeList};
@@ -797,7 +797,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         recording_frames: a
             .record
             .then(|| rows("recordings").iter().map(|r| u(&r["frames"])).sum()),
-        machine: crate::host::machine(),
+        machine: gcnloc_shared::host::machine(),
     };
     let _ = std::fs::remove_file(&recording);
     if a.json {

@@ -17,7 +17,7 @@
 //! topic (the difference of the run's summary, rewritten every second, between minute marks).
 
 use super::live::{cpu_seconds, frames_for, map_for, Launched, Scene, Top1};
-use crate::error::BoxError;
+use crate::BoxError;
 use gcnloc_shared::dataflow::Policy;
 use gcnloc_shared::messages::AttributeList;
 use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
@@ -438,7 +438,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
                 lost: *lost,
             })
             .collect(),
-        machine: crate::host::machine(),
+        machine: gcnloc_shared::host::machine(),
     };
     let _ = std::fs::remove_dir_all(&run_dir);
     if a.json {

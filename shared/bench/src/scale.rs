@@ -35,7 +35,7 @@
 //!    take hours over 50,000 frames here): `eval_peak_rss_mb`, the eval process's peak
 //!    resident memory (its `ru_maxrss`), and `eval_s`. Without it both are null.
 
-use crate::error::BoxError;
+use crate::BoxError;
 use gcnloc_shared::map::{MapBundle, Storage};
 use gcnloc_shared::messages::{Attribute, VectorKind};
 use gcnloc_shared::rng::Rng;
@@ -329,7 +329,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         loads.push(s.elapsed().as_secs_f64());
     }
     let bundle_load_s = super::median(loads);
-    let bin_dir = a.bin_dir.clone().unwrap_or_else(crate::host::bin_dir);
+    let bin_dir = a.bin_dir.clone().unwrap_or_else(gcnloc_shared::host::bin_dir);
     say("starting gcnloc-teacher on it ...");
     let teacher_rss_mb = teacher_rss(&bin_dir, &bundle_path)?;
 
@@ -451,7 +451,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         eval_peak_rss_mb,
         eval_s,
         eval_queries: a.eval_queries,
-        machine: crate::host::machine(),
+        machine: gcnloc_shared::host::machine(),
         method: METHOD,
     };
     if a.keep.is_none() {

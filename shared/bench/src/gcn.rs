@@ -25,7 +25,7 @@ use gcnloc_shared::messages::Attribute;
 use serde::Serialize;
 use std::time::Instant;
 
-use crate::error::BoxError;
+use crate::BoxError;
 
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
@@ -312,7 +312,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     }
     let student = time_default_student(a)?;
     let report = Report {
-        machine: crate::host::machine(),
+        machine: gcnloc_shared::host::machine(),
         classes: a.classes,
         hidden: cfg.hidden,
         infer_us_per_graph: one,

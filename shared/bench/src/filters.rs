@@ -27,7 +27,7 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::error::BoxError;
+use crate::BoxError;
 
 use gcnloc_shared::messages::{CAMERA_HEIGHT as H, CAMERA_WIDTH as W};
 
@@ -190,7 +190,7 @@ fn pipeline(
     let node = create_node("bench-filters", &ns)?;
     let stats = StatsReader::open(&node, &ns)?;
     let mut input = FrameInput::open(&node, &ns, output, Wake::DEFAULT)?;
-    let bin_dir = a.bin_dir.clone().unwrap_or_else(crate::host::bin_dir);
+    let bin_dir = a.bin_dir.clone().unwrap_or_else(gcnloc_shared::host::bin_dir);
     let mut children = Services(Vec::new());
     for i in 0..instances {
         let mut cmd = Command::new(bin_dir.join(format!("gcnloc-{service}")));
@@ -337,7 +337,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     } else {
         println!(
             "machine: {}; input {} resized to {W}x{H}",
-            crate::host::machine(),
+            gcnloc_shared::host::machine(),
             path.display()
         );
         println!(

@@ -226,7 +226,7 @@ struct Output {
     machine: String,
 }
 
-use crate::error::BoxError;
+use crate::BoxError;
 use gcnloc_launcher::sched::Sched;
 
 fn cpu_seconds() -> f64 {
@@ -586,7 +586,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         scheduling: format!("publisher {publisher}, readers {readers}"),
         throughput_one_hop_fps: one_hop_fps,
         throughput_chain_fps: chain_fps,
-        machine: crate::host::machine(),
+        machine: gcnloc_shared::host::machine(),
         hops,
     };
     if a.json {

@@ -1,4 +1,4 @@
-//! What the `gcnloc` tool knows of the machine it runs on: its processor (reported with every
+//! What gcnloc's tools know of the machine they run on: its processor (reported with every
 //! measurement) and where the service binaries are.
 
 use std::path::{Path, PathBuf};
