@@ -100,6 +100,44 @@ fn the_crate_table_is_the_cargo_manifests() {
     );
 }
 
+/// The tree says what runs and what is reused: every crate is a process under `services/`
+/// or a library under `shared/`; no process depends on another process, and the launcher on
+/// none (what two processes share, or what the launcher needs of one, is a library's or the
+/// contract's).
+#[test]
+fn processes_and_libraries_are_apart_and_no_process_depends_on_another() {
+    let mut processes = BTreeSet::new();
+    let mut crates = BTreeMap::new();
+    for folder in members() {
+        let (name, deps, _) = manifest(&folder);
+        assert!(
+            folder.starts_with("services/") || folder == "shared" || folder.starts_with("shared/"),
+            "{name} ({folder}) is neither a process under services/ nor a library under shared/"
+        );
+        // A process is a binary: services/<name>/src/main.rs.
+        let binary = repo().join(&folder).join("src/main.rs").is_file();
+        assert_eq!(
+            binary,
+            folder.starts_with("services/"),
+            "{name} ({folder}): processes and only processes live in services/"
+        );
+        if binary {
+            processes.insert(name.clone());
+        }
+        crates.insert(name, deps);
+    }
+    for (name, deps) in &crates {
+        let on: Vec<_> = deps.iter().filter(|d| processes.contains(*d)).collect();
+        if processes.contains(name) || name == "gcnloc-launcher" {
+            assert!(on.is_empty(), "{name} depends on the processes {on:?}");
+        }
+    }
+    assert!(
+        processes.len() >= 10 && processes.contains("gcnloc"),
+        "{processes:?}"
+    );
+}
+
 #[test]
 fn the_core_and_the_services_that_need_no_images_link_no_opencv() {
     let crates: BTreeMap<String, (BTreeSet<String>, bool)> = members()

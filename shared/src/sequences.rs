@@ -258,7 +258,8 @@ impl<T> LiveSequences<T> {
         }
         chains.retain(|chain| {
             let class = self.history[chain[0]].0.class;
-            let crossing = class.is_some() && chain.iter().any(|&i| self.history[i].0.class != class);
+            let crossing =
+                class.is_some() && chain.iter().any(|&i| self.history[i].0.class != class);
             self.crossing += u64::from(crossing);
             !crossing
         });

@@ -18,7 +18,7 @@ pub struct BuildMapArgs {
     /// The teacher: hog, thumbnail, netvlad[:k=K,size=WxH] or onnx:<file>[,options], any of
     /// them +pca=D (docs/teachers.md), or auto: hog, and hog+pca=256 for a map of 10,000
     /// images or more. A teacher that learns (netvlad, +pca) is fitted on the map first.
-    #[arg(long, default_value = gcnloc_teacher::DEFAULT_TEACHER)]
+    #[arg(long, default_value = gcnloc_offline::DEFAULT_TEACHER)]
     pub teacher: String,
     /// Attribute images to describe, comma separated: rgb, canny, segment, depth.
     #[arg(long, default_value = Attribute::DEFAULT_LIST)]
@@ -62,9 +62,7 @@ pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
     let cache = a.cache.open();
     let recipe = a.recipe()?;
     // An unknown teacher is refused before the dataset is read.
-    if recipe.teacher != "auto" {
-        gcnloc_teacher::create(&recipe.teacher)?;
-    }
+    recipe.check_teacher()?;
     let gt = &a.ground_truth;
     let map = Traversal::open(&a.dataset, &gt.class_settings())?;
     let bundle = build_bundle(&map, &recipe, cache.as_ref())?;

@@ -1,19 +1,14 @@
 //! `gcnloc eval`: every method on exactly the same query sequences of a (map, query) pair
-//! (docs/method.md), a step each of the engine ([`gcnloc_offline::methods`]): the teacher
-//! single view and its vote, SeqSLAM on thumbnails and on the teacher's distances, and
-//! students on each graph kind, with the node-feature and self-feature ablations. Several
-//! seasons give every ordered pair.
+//! (docs/method.md), by the engine's driver ([`gcnloc_offline::eval`]): the options made
+//! into its plan, the pairs (several seasons give every ordered pair), the table as each pair
+//! is done, the plots and the JSON.
 
-use gcnloc_gcn::train::TrainOptions;
-use gcnloc_offline::cache::DescriptorCache;
-use gcnloc_offline::map::{build_bundle, MapRecipe};
-use gcnloc_offline::methods::{self, Pair, Scoring};
-use gcnloc_offline::query::{self, MapSide};
+use gcnloc_offline::eval::{self, EvalPlan};
+use gcnloc_offline::methods::Scoring;
 use gcnloc_offline::score::Row;
 use gcnloc_offline::student_data::StudentArgs;
-use gcnloc_offline::{describe::View, BoxError};
-use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_offline::{BoxError, TrainOptions};
+use gcnloc_shared::traversal::GroundTruthArgs;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -35,7 +30,7 @@ pub struct EvalArgs {
     /// teacher per route fold: fold k is scored under the spec with k in its place (a model
     /// trained without fold k's frames, scripts/train_teacher.py). An `onnx:` teacher's rows
     /// are named by its model's file (`onnx:nordland-cnn-fold{fold}`).
-    #[arg(long, default_value = gcnloc_teacher::DEFAULT_TEACHER)]
+    #[arg(long, default_value = gcnloc_offline::DEFAULT_TEACHER)]
     pub teachers: String,
     /// How each map's descriptors are stored (see `gcnloc build-map --storage`).
     #[arg(long, default_value = gcnloc_shared::map::Storage::DEFAULT, value_parser = gcnloc_shared::map::parse_storage_option)]
@@ -99,149 +94,23 @@ struct Report {
     total_s: f64,
 }
 
-/// One (map, query) pair, every teacher and method.
-fn evaluate_pair(
-    a: &EvalArgs,
-    (map_spec, query_spec): (&str, &str),
-    cache: Option<&DescriptorCache>,
-    out: &mut Scoring,
-) -> Result<(), BoxError> {
-    let gt = &a.ground_truth;
-    let map = Traversal::open(map_spec, &gt.class_settings())?;
-    let query = Traversal::open(query_spec, &gt.class_settings())?;
-    let mut attributes = vec![Attribute::Rgb, Attribute::Canny, Attribute::Segment];
-    if !a.no_depth {
-        attributes.push(Attribute::Depth);
+impl EvalArgs {
+    /// The engine's plan of what to evaluate on each pair.
+    fn plan(&self) -> Result<EvalPlan, BoxError> {
+        Ok(EvalPlan {
+            teachers: eval::split_teachers(&self.teachers),
+            storage: self.storage.0,
+            no_depth: self.no_depth,
+            ablations: !self.no_ablations,
+            epochs: self.epochs,
+            seed: self.seed,
+            settings: self.attribute_options.settings()?,
+            workers: self.workers,
+            ground_truth: self.ground_truth.clone(),
+            student: self.student.clone(),
+            folds: self.folds,
+        })
     }
-    let settings = a.attribute_options.settings()?;
-    let sides = Sides {
-        specs: (map_spec, query_spec),
-        traversals: (&map, &query),
-        attributes: &attributes,
-        settings: &settings,
-        cache,
-    };
-    for (i, teacher) in gcnloc_teacher::split_specs(&a.teachers).iter().enumerate() {
-        if !teacher.contains(FOLD) {
-            evaluate_teacher(a, &sides, (teacher, teacher), None, i == 0, out)?;
-            continue;
-        }
-        // (run refused a per-fold spec without --folds.)
-        for k in 0..a.folds {
-            out.fold_teacher(k);
-            let spec = teacher.replace(FOLD, &k.to_string());
-            evaluate_teacher(a, &sides, (&spec, teacher), Some(k), i == 0, out)?;
-        }
-        out.stitch_rows()?;
-    }
-    Ok(())
-}
-
-/// In a teacher spec, where the route fold's number goes: a teacher fitted per fold
-/// (`onnx:models/nordland-cnn-fold{fold}.onnx,…`, each trained without its fold's frames by
-/// scripts/train_teacher.py) is run once per fold, and each fold is scored under its own.
-const FOLD: &str = "{fold}";
-
-/// What every teacher of one (map, query) pair shares.
-struct Sides<'a> {
-    specs: (&'a str, &'a str),
-    traversals: (&'a Traversal, &'a Traversal),
-    attributes: &'a [Attribute],
-    settings: &'a gcnloc_shared::attributes::AttributeSettings,
-    cache: Option<&'a DescriptorCache>,
-}
-
-/// Every method of one pair under `teacher` (the spec, and the spec as given, which names
-/// its rows: see [`row_label`]); `fold` when it is the teacher of that route fold only,
-/// `first` for the pair's first teacher (which also scores SeqSLAM on thumbnails, a method
-/// without a teacher).
-fn evaluate_teacher(
-    a: &EvalArgs,
-    sides: &Sides,
-    (teacher, given): (&str, &str),
-    fold: Option<usize>,
-    first: bool,
-    out: &mut Scoring,
-) -> Result<(), BoxError> {
-    let ((map_spec, query_spec), (map, query)) = (sides.specs, sides.traversals);
-    let (gt, cache) = (&a.ground_truth, sides.cache);
-    let of_fold = fold.map_or(String::new(), |k| format!(" (route fold {k}'s)"));
-    eprintln!("eval: {map_spec} → {query_spec}, teacher {teacher}{of_fold}: building the map ...");
-    let recipe = MapRecipe {
-        teacher: teacher.into(),
-        attributes: sides.attributes.to_vec(),
-        settings: sides.settings.clone(),
-        workers: a.workers,
-        storage: a.storage.0,
-        ground_truth: gt.clone(),
-    };
-    let bundle = out
-        .stages
-        .time("describe map", || build_bundle(map, &recipe, cache))?;
-    if a.folds > bundle.classes.len() {
-        return Err(format!(
-            "--folds {}: the map has only {} place classes",
-            a.folds,
-            bundle.classes.len()
-        )
-        .into());
-    }
-    let side = MapSide {
-        bundle: &bundle,
-        traversal: map,
-        spec: map_spec,
-        gt,
-        workers: a.workers,
-        cache,
-        vectors: None,
-    };
-    let mut views: Vec<View> = sides.attributes.iter().map(|&x| View::Whole(x)).collect();
-    views.extend(&View::svsl()[1..]);
-    eprintln!("eval: describing the query frames ...");
-    let described = out.stages.time("describe query", || {
-        query::describe_query(&bundle, map, query, gt, &views, a.workers, cache)
-    })?;
-    let pair = Pair {
-        map_spec,
-        query_spec,
-        side,
-        query,
-        described: &described,
-        teacher: row_label(given, &bundle.teacher),
-        folds: a.folds,
-    };
-    methods::teacher(&pair, out)?;
-    methods::seqslam_teacher(&pair, out)?;
-    if first {
-        methods::seqslam_thumbnails(&pair, cache, out)?;
-    }
-    methods::aligned(&pair, &a.student, a.seed, out)?;
-    let options = TrainOptions {
-        epochs: a.epochs,
-        seed: a.seed,
-        threads: TrainOptions::default().threads,
-        ..TrainOptions::default()
-    };
-    for variant in methods::variants(a.no_depth, !a.no_ablations, gt) {
-        methods::paper(&pair, &variant, options, out)?;
-    }
-    Ok(())
-}
-
-/// The name of a teacher's rows (and of its methods, `teacher-vote/<name>`): its short id
-/// (`hog`, `hog+pca=256`), and for an `onnx:` teacher its model's file stem too, since two
-/// models are two teachers — `onnx:nordland-cnn`, and for a teacher per route fold the spec's
-/// own `onnx:nordland-cnn-fold{fold}`.
-fn row_label(spec: &str, id: &str) -> String {
-    let short = gcnloc_teacher::project::short_id(id);
-    let Some(rest) = spec.strip_prefix("onnx:") else {
-        return short;
-    };
-    let file = rest.split([',', '+']).next().unwrap_or(rest);
-    let stem = std::path::Path::new(file)
-        .file_stem()
-        .map_or(file.into(), |s| s.to_string_lossy());
-    format!("onnx:{stem}{}", short.strip_prefix("onnx").unwrap_or(""))
 }
 
 fn print_table(rows: &[Row], heading: bool) {
@@ -314,24 +183,15 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
         (None, Some(m), Some(q)) => vec![(m.clone(), q.clone())],
         _ => return Err("give --dataset and --query, or --seasons (not both)".into()),
     };
+    let plan = a.plan()?;
+    // A per-fold teacher spec without --folds is refused before anything is described.
+    plan.check()?;
     let started = Instant::now();
     let cache = a.cache.open();
     let mut out = Scoring::default();
-    // A per-fold teacher spec without --folds is refused before anything is described.
-    if a.folds < 2 {
-        if let Some(t) = gcnloc_teacher::split_specs(&a.teachers)
-            .into_iter()
-            .find(|t| t.contains(FOLD))
-        {
-            return Err(format!(
-                "--teachers {t:?}: a teacher per route fold ({FOLD} in its spec) needs --folds K"
-            )
-            .into());
-        }
-    }
     for (i, (m, q)) in pairs.iter().enumerate() {
         let first = out.rows.len();
-        evaluate_pair(a, (m, q), cache.as_ref(), &mut out)?;
+        eval::evaluate_pair(&plan, (m, q), cache.as_ref(), &mut out)?;
         // Each pair's table as soon as it is done: a long eval shows its results as it goes.
         print_table(&out.rows[first..], i == 0);
     }

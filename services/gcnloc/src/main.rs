@@ -506,7 +506,10 @@ fn check(
     record: Recording<'_>,
 ) -> Finished {
     let pipeline = load_pipeline(file, record)?;
-    let plan = launcher::plan::resolve(&pipeline, &bin_dir.unwrap_or_else(gcnloc_shared::host::bin_dir))?;
+    let plan = launcher::plan::resolve(
+        &pipeline,
+        &bin_dir.unwrap_or_else(gcnloc_shared::host::bin_dir),
+    )?;
     match (json, dot) {
         (true, _) => print_json(&plan.json()),
         (_, true) => print!("{}", plan.dot()),

@@ -1,25 +1,17 @@
 //! `gcnloc train`: trains the student on the map and writes it into the map bundle;
-//! optionally scores it on a query traversal beside the teacher. The default student is the
-//! learned alignment of image-level ranks ([`gcnloc_offline::student_data`]); `--paper` trains
-//! the paper's GCN on the map's own scene graphs instead ([`gcnloc_offline::paper`]).
+//! optionally scores it on a query traversal beside the teacher. The options, checked, become
+//! the engine's plan ([`gcnloc_offline::train`]). The default student is the learned
+//! alignment of image-level ranks; `--paper` trains the paper's GCN on the map's own scene
+//! graphs instead.
 
-use gcnloc_gcn::aligned::Aligner;
-use gcnloc_gcn::student::{Classifier, GraphSpec, Prediction, StoredStudent};
-use gcnloc_gcn::train::TrainOptions;
-use gcnloc_offline::cache::DescriptorCache;
-use gcnloc_offline::describe::View;
-use gcnloc_offline::map_vectors::MapVectors;
-use gcnloc_offline::paper::{fit_student, Fit};
-use gcnloc_offline::query::{self, MapSide, QuerySet};
-use gcnloc_offline::score::{score, student_ranked, teacher_ranked};
-use gcnloc_offline::student_data::{self, StudentArgs};
-use gcnloc_offline::{failed, BoxError};
-use gcnloc_shared::graph::{GraphKind, NodeFeature, SceneGraph, SelfFeatures};
-use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::messages::{Attribute, AttributeList};
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_offline::paper::Fit;
+use gcnloc_offline::student_data::StudentArgs;
+use gcnloc_offline::train::{train, GraphChoice, Student, TrainPlan};
+use gcnloc_offline::{BoxError, TrainOptions};
+use gcnloc_shared::graph::{GraphKind, NodeFeature, SelfFeatures};
+use gcnloc_shared::messages::AttributeList;
+use gcnloc_shared::traversal::GroundTruthArgs;
 use std::path::PathBuf;
-use std::time::Instant;
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct TrainArgs {
@@ -105,108 +97,47 @@ pub struct TrainArgs {
     pub ground_truth: GroundTruthArgs,
 }
 
-/// One graph at a time, as the live gcn service classifies. `last_frame` is the frame the
-/// live graph service would make the graph at: the sequence's last (MVIL) or the single
-/// frame (SVSL: the sequence's first, where single-view methods are scored).
-fn write_predictions(
-    path: &std::path::Path,
-    c: &Classifier,
-    graphs: &[SceneGraph],
-    set: &QuerySet,
-    kind: GraphKind,
-) -> Result<(), BoxError> {
-    let mut rows = Vec::with_capacity(graphs.len());
-    for (g, (frames, truth)) in graphs.iter().zip(&set.sequences) {
-        let p = c.classify(&[g])?.remove(0);
-        let frame = match kind {
-            GraphKind::Mvil => frames[frames.len() - 1],
-            _ => frames[0],
-        };
-        rows.push((frame, p, *truth, false));
-    }
-    write_answers(path, &rows)
-}
-
-pub fn graph_spec(a: &TrainArgs, bundle: &MapBundle) -> Result<GraphSpec, BoxError> {
-    let kind = a.kind;
-    let attributes: Vec<Attribute> = match &a.attributes {
-        Some(list) => list.0.clone(),
-        None => {
-            let mut names: Vec<Attribute> = bundle
-                .attribute_names()
-                .iter()
-                .filter_map(|s| Attribute::parse(s))
-                .collect();
-            names.sort_by_key(|&n| n != Attribute::Rgb);
-            names
-        }
-    };
-    if attributes.first() != Some(&Attribute::Rgb) {
-        return Err(format!(
-            "--attributes must start with rgb (got {})",
-            Attribute::list_name(&attributes)
-        )
-        .into());
-    }
-    query::check_attributes(bundle, &attributes, &a.map, "")?;
-    query::self_mode(a.self_features, 0)?;
-    Ok(GraphSpec {
-        kind,
-        attributes: match kind {
-            GraphKind::Mvil => attributes,
-            _ => vec![Attribute::Rgb],
-        },
-        window: match kind {
-            GraphKind::Mvil => a.ground_truth.window,
-            _ => 1,
-        },
-        spacing_m: a.ground_truth.spacing_m,
-        feature: a.feature,
-        self_features: a.self_features,
-    })
-}
-
-/// Writes one row per query sequence (JSON: last frame index, predicted class, probability,
-/// truth) — what the live gcn service answers for the graph that ends at that frame.
-/// (the frame the live pipeline answers at, the answer, the truth, "I don't know").
-type Answered = (usize, Prediction, Option<u32>, bool);
-
-fn write_answers(path: &std::path::Path, answers: &[Answered]) -> Result<(), BoxError> {
-    let rows: Vec<serde_json::Value> = answers
-        .iter()
-        .map(|(frame, p, truth, unknown)| {
-            serde_json::json!({
-                "last_frame": frame,
-                "class": p.class,
-                "probability": p.probability,
-                "truth": truth,
-                "unknown": unknown,
-            })
-        })
-        .collect();
-    std::fs::write(path, serde_json::to_string_pretty(&rows)?)
-        .map_err(|e| failed(format!("{}: {e}", path.display())))?;
-    Ok(())
-}
-
 impl TrainArgs {
-    /// The map side of training: `bundle` of the traversal `map` (the dataset argument).
-    fn map_side<'a>(
-        &'a self,
-        bundle: &'a MapBundle,
-        map: &'a Traversal,
-        gt: &'a GroundTruthArgs,
-        cache: Option<&'a DescriptorCache>,
-        vectors: Option<&'a MapVectors>,
-    ) -> MapSide<'a> {
-        MapSide {
-            bundle,
-            traversal: map,
-            spec: &self.dataset,
-            gt,
+    /// The engine's plan of this training.
+    fn plan(&self) -> TrainPlan {
+        let student = match self.paper {
+            false => Student::Aligned(self.student.clone()),
+            true => Student::Paper {
+                graphs: GraphChoice {
+                    kind: self.kind,
+                    attributes: self.attributes.as_ref().map(|list| list.0.clone()),
+                    feature: self.feature,
+                    self_features: self.self_features,
+                },
+                fit: Fit {
+                    options: TrainOptions {
+                        epochs: self.epochs,
+                        batch: self.batch.max(1),
+                        learning_rate: self.learning_rate,
+                        seed: self.seed,
+                        threads: self.threads.max(1),
+                    },
+                    hidden: self.hidden,
+                    self_loops: !self.no_self_loops,
+                    bias: self.bias,
+                    normalise: self.normalise,
+                    validation: self.validation,
+                    verbose: true,
+                },
+                map_vectors: self.map_vectors.clone(),
+            },
+        };
+        TrainPlan {
+            dataset: self.dataset.clone(),
+            map: self.map.clone(),
+            out: self.out.clone().unwrap_or_else(|| self.map.clone()),
+            teacher: self.teacher.clone(),
+            student,
+            seed: self.seed,
+            query: self.query.clone(),
+            predictions: self.predictions.clone(),
             workers: self.workers,
-            cache,
-            vectors,
+            ground_truth: self.ground_truth.clone(),
         }
     }
 
@@ -255,212 +186,7 @@ impl TrainArgs {
 
 pub fn run(a: &TrainArgs) -> Result<(), BoxError> {
     let cache = a.cache.open();
-    let done = match a.paper {
-        true => run_paper(a, cache.as_ref()),
-        false => run_default(a, cache.as_ref()),
-    };
+    let done = train(&a.plan(), cache.as_ref());
     a.cache.finish(cache.as_ref(), "train");
     done
-}
-
-/// Writes `student` into the bundle (with what the teacher must publish for it) at --out,
-/// else over --map.
-fn store(
-    a: &TrainArgs,
-    bundle: &mut MapBundle,
-    student: &StoredStudent,
-    started: Instant,
-) -> Result<(), BoxError> {
-    bundle.student = Some(student.to_bundled()?);
-    let out = a.out.clone().unwrap_or_else(|| a.map.clone());
-    bundle.write(&out).map_err(failed)?;
-    eprintln!(
-        "train: wrote the student into {} ({:.1} s)",
-        out.display(),
-        started.elapsed().as_secs_f64()
-    );
-    Ok(())
-}
-
-/// The map bundle of --map, its teacher to be made from --teacher when given (checked to be
-/// the map's).
-fn read_map(a: &TrainArgs) -> Result<MapBundle, BoxError> {
-    let mut bundle = MapBundle::read(&a.map)?;
-    if let Some(spec) = &a.teacher {
-        let given = gcnloc_teacher::create(spec)?.id();
-        if given != bundle.teacher {
-            return Err(format!(
-                "{}: the map was built by teacher {:?}; --teacher gives {given:?}",
-                a.map.display(),
-                bundle.teacher
-            )
-            .into());
-        }
-        bundle.built_with = Some(spec.clone());
-    }
-    Ok(bundle)
-}
-
-/// The default student: trained, written, and scored on --query beside the unlearned
-/// aligned sum and the teacher.
-fn run_default(a: &TrainArgs, cache: Option<&DescriptorCache>) -> Result<(), BoxError> {
-    let mut bundle = read_map(a)?;
-    let gt = a.ground_truth.clone();
-    let map = Traversal::open(&a.dataset, &gt.class_settings())?;
-    let spec = a.student.spec(&gt)?;
-    query::check_attributes(
-        &bundle,
-        &spec.attributes,
-        &a.map,
-        "; give --student-attributes",
-    )?;
-    let started = Instant::now();
-    eprintln!(
-        "train: the default student ({} × W {}, {} nearest map images per node, versions {})",
-        Attribute::list_name(&spec.attributes),
-        spec.window,
-        spec.top_k,
-        a.student.versions
-    );
-    let side = a.map_side(&bundle, &map, &gt, cache, None);
-    let student = student_data::fit(&side, &a.student, a.seed, true)?;
-    store(
-        a,
-        &mut bundle,
-        &StoredStudent::Aligned(student.clone()),
-        started,
-    )?;
-    let Some(q) = &a.query else { return Ok(()) };
-    let query = Traversal::open(q, &gt.class_settings())?;
-    let mut views: Vec<View> = spec.attributes.iter().map(|&a| View::Whole(a)).collect();
-    views.dedup();
-    let qd = query::describe_query(&bundle, &map, &query, &gt, &views, a.workers, cache)?;
-    let nodes = student_data::query_nodes(&bundle, &qd, &spec)?;
-    let sequences = student_data::query_sequences(&qd, &nodes);
-    let truth: Vec<Option<u32>> = qd.sequences.iter().map(|(_, t)| *t).collect();
-    let classes = student_data::map_classes(&bundle);
-    let answer = |s| -> Result<Vec<Prediction>, BoxError> {
-        let c = Aligner::new(s, classes.clone(), bundle.classes.len())?;
-        sequences
-            .iter()
-            .map(|q| Ok(c.classify(q)?))
-            .collect::<Result<_, BoxError>>()
-    };
-    let abstain_below = student.calibration.abstain_below as f64;
-    let trained = answer(student)?;
-    let summed = answer(spec.aligned_sum())?;
-    if let Some(path) = &a.predictions {
-        let rows: Vec<Answered> = qd
-            .sequences
-            .iter()
-            .zip(&trained)
-            .map(|((frames, t), p)| {
-                let unknown = (p.probability as f64) < abstain_below;
-                (frames[frames.len() - 1], p.clone(), *t, unknown)
-            })
-            .collect();
-        write_answers(path, &rows)?;
-    }
-    let ranked = |ps: &[Prediction]| -> Vec<Vec<u32>> {
-        ps.iter()
-            .map(|p| p.top5.iter().map(|(k, _)| *k).collect())
-            .collect()
-    };
-    let rgb = qd.vectors(
-        &bundle,
-        &[View::Whole(Attribute::Rgb)],
-        NodeFeature::ReciprocalRank,
-    )?;
-    let (nn, vote) = teacher_ranked(&rgb);
-    println!("{} → {}: {} query sequences", a.dataset, q, truth.len());
-    println!("{:<28} {:>6} {:>9}", "method", "top-1", "recall@5");
-    for (name, sc) in [
-        ("student".to_string(), score(&ranked(&trained), &truth)),
-        (
-            format!("aligned-rr/{}", bundle.teacher),
-            score(&ranked(&summed), &truth),
-        ),
-        (format!("teacher-nn/{}", bundle.teacher), score(&nn, &truth)),
-        (
-            format!("teacher-vote/{}", bundle.teacher),
-            score(&vote, &truth),
-        ),
-    ] {
-        println!("{:<28} {:>6.3} {:>9.3}", name, sc.top1, sc.recall5);
-    }
-    let sure: Vec<f64> = trained.iter().map(|p| p.probability as f64).collect();
-    let x = student_data::Abstention::of(&ranked(&trained), &sure, &truth, abstain_below);
-    println!("{}", x.line("student"));
-    Ok(())
-}
-
-/// The paper's student (`--paper`).
-fn run_paper(a: &TrainArgs, cache: Option<&DescriptorCache>) -> Result<(), BoxError> {
-    let mut bundle = read_map(a)?;
-    let gt = a.ground_truth.clone();
-    let spec = graph_spec(a, &bundle)?;
-    let map = Traversal::open(&a.dataset, &gt.class_settings())?;
-    let started = Instant::now();
-    let fit = Fit {
-        options: TrainOptions {
-            epochs: a.epochs,
-            batch: a.batch.max(1),
-            learning_rate: a.learning_rate,
-            seed: a.seed,
-            threads: a.threads.max(1),
-        },
-        hidden: a.hidden,
-        self_loops: !a.no_self_loops,
-        bias: a.bias,
-        normalise: a.normalise,
-        validation: a.validation,
-        verbose: true,
-    };
-    let vectors = match &a.map_vectors {
-        Some(path) => {
-            let v = MapVectors::read(path, &bundle)?;
-            eprintln!(
-                "train: the map's vectors from {} (feature {})",
-                path.display(),
-                v.feature.name()
-            );
-            Some(v)
-        }
-        None => None,
-    };
-    let side = a.map_side(&bundle, &map, &gt, cache, vectors.as_ref());
-    let student = fit_student(&side, &spec, &fit)?;
-    store(
-        a,
-        &mut bundle,
-        &StoredStudent::Gcn(student.clone()),
-        started,
-    )?;
-    if let Some(q) = &a.query {
-        let query = Traversal::open(q, &gt.class_settings())?;
-        let views = query::views(&spec);
-        let set = query::describe_query(&bundle, &map, &query, &gt, &views, a.workers, cache)?
-            .vectors(&bundle, &views, spec.feature)?;
-        let classifier = Classifier::new(student)?;
-        let graphs: Vec<SceneGraph> = (0..set.sequences.len())
-            .map(|i| set.graph(i, &spec))
-            .collect();
-        let truth: Vec<Option<u32>> = set.sequences.iter().map(|(_, t)| *t).collect();
-        if let Some(path) = &a.predictions {
-            write_predictions(path, &classifier, &graphs, &set, spec.kind)?;
-        }
-        let s = score(&student_ranked(&classifier, &graphs)?, &truth);
-        let (nn, vote) = teacher_ranked(&set);
-        let (nn, vote) = (score(&nn, &truth), score(&vote, &truth));
-        println!("{} → {}: {} query sequences", a.dataset, q, s.n);
-        println!("{:<28} {:>6} {:>9}", "method", "top-1", "recall@5");
-        for (name, sc) in [
-            (format!("gcn-{}", spec.kind.name()), s),
-            (format!("teacher-nn/{}", bundle.teacher), nn),
-            (format!("teacher-vote/{}", bundle.teacher), vote),
-        ] {
-            println!("{:<28} {:>6.3} {:>9.3}", name, sc.top1, sc.recall5);
-        }
-    }
-    Ok(())
 }

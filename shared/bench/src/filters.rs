@@ -190,7 +190,10 @@ fn pipeline(
     let node = create_node("bench-filters", &ns)?;
     let stats = StatsReader::open(&node, &ns)?;
     let mut input = FrameInput::open(&node, &ns, output, Wake::DEFAULT)?;
-    let bin_dir = a.bin_dir.clone().unwrap_or_else(gcnloc_shared::host::bin_dir);
+    let bin_dir = a
+        .bin_dir
+        .clone()
+        .unwrap_or_else(gcnloc_shared::host::bin_dir);
     let mut children = Services(Vec::new());
     for i in 0..instances {
         let mut cmd = Command::new(bin_dir.join(format!("gcnloc-{service}")));

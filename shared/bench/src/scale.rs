@@ -329,7 +329,10 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         loads.push(s.elapsed().as_secs_f64());
     }
     let bundle_load_s = super::median(loads);
-    let bin_dir = a.bin_dir.clone().unwrap_or_else(gcnloc_shared::host::bin_dir);
+    let bin_dir = a
+        .bin_dir
+        .clone()
+        .unwrap_or_else(gcnloc_shared::host::bin_dir);
     say("starting gcnloc-teacher on it ...");
     let teacher_rss_mb = teacher_rss(&bin_dir, &bundle_path)?;
 

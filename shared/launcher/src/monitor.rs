@@ -4,8 +4,8 @@
 
 use gcnloc_shared::messages::{PixelFormat, VectorKind};
 use gcnloc_shared::runtime::create_node;
-pub use gcnloc_shared::sequences::SeenFrame;
 use gcnloc_shared::sequences::LiveSequences;
+pub use gcnloc_shared::sequences::SeenFrame;
 use gcnloc_shared::topics::{Namespace, Topic};
 use gcnloc_shared::transport::{Frame, FrameInput, Wake};
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -9,9 +9,11 @@
 //!   the live pipeline makes), and the map's own training graphs;
 //! - [`student_data`]: the default student's training set (the map's node lists and those of
 //!   changed copies, [`augment`]), training and calibration;
-//! - [`paper`]: the paper's student fitted on the map's graphs;
+//! - [`paper`]: the paper's student fitted on the map's graphs; [`train`]: `gcnloc train`'s
+//!   work, a student trained, written and scored on a query;
 //! - [`score`]: every method's answers scored into rows (top-1, confidence), [`methods`]:
-//!   the methods of `gcnloc eval`, one step each, and [`plots`]: the figures of the rows.
+//!   the methods of `gcnloc eval`, one step each, [`eval`]: its driver over every pair,
+//!   teacher and fold, and [`plots`]: the figures of the rows.
 //!
 //! ```no_run
 //! use gcnloc_offline::{cache::CacheArgs, map::{build_bundle, MapRecipe}};
@@ -37,6 +39,7 @@
 pub mod augment;
 pub mod cache;
 pub mod describe;
+pub mod eval;
 pub mod map;
 pub mod map_vectors;
 pub mod methods;
@@ -45,6 +48,12 @@ pub mod plots;
 pub mod query;
 pub mod score;
 pub mod student_data;
+pub mod train;
+
+/// How the students train and which teacher a map gets unless told: the engine's inputs,
+/// named here so that its callers need not know the crates that do the work.
+pub use gcnloc_gcn::train::TrainOptions;
+pub use gcnloc_teacher::DEFAULT_TEACHER;
 
 /// The error of the engine's work: anything that says what went wrong. A [`Failed`] inside
 /// is not the input's fault; anything else is.

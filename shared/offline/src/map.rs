@@ -29,6 +29,22 @@ pub struct MapRecipe {
     pub ground_truth: GroundTruthArgs,
 }
 
+impl MapRecipe {
+    /// Refuses a teacher spec no teacher answers to (`auto`, chosen by the map, aside)
+    /// before anything is read.
+    pub fn check_teacher(&self) -> Result<(), BoxError> {
+        if self.teacher != "auto" {
+            create(&self.teacher)?;
+        }
+        Ok(())
+    }
+}
+
+/// The id of the teacher `spec` makes (what a bundle records as its teacher).
+pub fn teacher_id(spec: &str) -> Result<String, BoxError> {
+    Ok(create(spec)?.id())
+}
+
 /// Fits the teacher on each attribute's map images if it learns (NetVLAD); the states, one
 /// per attribute (empty for training-free teachers).
 fn fit_teacher(

@@ -15,7 +15,8 @@ use gcnloc_gcn::aligned::{
     train_aligned, AlignedSpec, AlignedStudent, AlignedTraining, Aligner, RankedSequence,
     TrainingSet,
 };
-use gcnloc_shared::map::MapBundle;
+use gcnloc_gcn::student::StoredStudent;
+use gcnloc_shared::map::{BundledStudent, MapBundle};
 use gcnloc_shared::messages::{Attribute, AttributeList};
 use gcnloc_shared::traversal::GroundTruthArgs;
 use gcnloc_teacher::database::MapDatabase;
@@ -23,6 +24,19 @@ use gcnloc_teacher::ranking::nearest_images;
 use std::collections::HashMap;
 
 use crate::BoxError;
+
+/// A default student's calibration: its temperature and the probability below which it
+/// answers "I don't know".
+pub use gcnloc_gcn::aligned::Calibration;
+
+/// The calibration of the student a bundle holds: None for the paper's student, which has
+/// none; an error when the student cannot be decoded.
+pub fn calibration(student: &BundledStudent) -> Result<Option<Calibration>, BoxError> {
+    Ok(match StoredStudent::from_bundled(student)? {
+        StoredStudent::Aligned(a) => Some(a.calibration),
+        StoredStudent::Gcn(_) => None,
+    })
+}
 
 /// The default student's settings (shared by `gcnloc train` and `gcnloc eval`).
 #[derive(clap::Args, Debug, Clone)]

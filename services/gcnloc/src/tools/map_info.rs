@@ -4,7 +4,7 @@
 //! (docs/protocol.md).
 
 use crate::error::BoxError;
-use gcnloc_gcn::student::StoredStudent;
+use gcnloc_offline::student_data;
 use gcnloc_shared::attributes::AttributeSettings;
 use gcnloc_shared::graph::GraphSpec;
 use gcnloc_shared::map::MapBundle;
@@ -46,7 +46,7 @@ pub struct StudentInfo {
     /// The default student's calibration: temperature, and the probability below which it
     /// answers "I don't know" (`abstain_below`, the live `localization`'s `unknown`), fitted on
     /// held-out map sequences. None for the paper's GCN (it never abstains).
-    pub calibration: Option<gcnloc_gcn::aligned::Calibration>,
+    pub calibration: Option<student_data::Calibration>,
 }
 
 #[derive(Serialize, Debug)]
@@ -114,12 +114,8 @@ pub fn info(a: &MapInfoArgs) -> Result<MapInfo, BoxError> {
                 node_values: s.node_values,
                 model_bytes: s.model.len(),
                 model_id: format!("{:08x}", crc32fast::hash(&s.model)),
-                calibration: match StoredStudent::from_bundled(s)
-                    .map_err(|e| format!("{}: {e}", a.bundle.display()))?
-                {
-                    StoredStudent::Aligned(a) => Some(a.calibration),
-                    StoredStudent::Gcn(_) => None,
-                },
+                calibration: student_data::calibration(s)
+                    .map_err(|e| format!("{}: {e}", a.bundle.display()))?,
             }),
             None => None,
         },
