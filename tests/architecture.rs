@@ -237,3 +237,75 @@ fn the_tests_the_docs_name_exist() {
     }
     assert!(named > 0, "no doc names a test with its file");
 }
+
+/// Every file or folder of the repository a doc names (a backticked path or a link under one
+/// of the top-level folders, a doc's link to another doc) exists: a move that leaves a doc
+/// pointing at nothing fails here. Paths with a placeholder (`services/<name>/`, `{fold}`,
+/// `*`) are patterns, and a file the doc tells you to create ("one new file, `…`") is not yet.
+#[test]
+fn every_path_the_docs_name_exists() {
+    const TOPS: [&str; 10] = [
+        "pipelines/",
+        "deploy/",
+        "scripts/",
+        "tests/",
+        "services/",
+        "shared/",
+        "docs/",
+        "models/",
+        "clients/",
+        "data/",
+    ];
+    let mut docs: Vec<std::path::PathBuf> = std::fs::read_dir(repo().join("docs"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "md"))
+        .collect();
+    docs.extend(
+        ["README.md", "clients/python/README.md", "data/README.md"].map(|f| repo().join(f)),
+    );
+    let (mut named, mut missing) = (0, Vec::new());
+    for doc in &docs {
+        let text = std::fs::read_to_string(doc).unwrap();
+        let in_docs = doc.parent().is_some_and(|d| d.ends_with("docs"));
+        // `path` spans and ](target) links.
+        let ticked = text.split('`').skip(1).step_by(2);
+        let linked = text.split("](").skip(1).filter_map(|s| s.split(')').next());
+        for (span, link) in ticked.map(|s| (s, false)).chain(linked.map(|s| (s, true))) {
+            if span.contains(char::is_whitespace) || span.contains("://") {
+                continue;
+            }
+            let path = span.split(['#', ':']).next().unwrap_or_default();
+            let path = path.trim_end_matches([',', '.']);
+            if ["<", "*", "{", "…", "$", "|"]
+                .iter()
+                .any(|c| path.contains(c))
+            {
+                continue;
+            }
+            let file = if TOPS.iter().any(|t| path.starts_with(t)) {
+                repo().join(path)
+            } else if link && in_docs && (path.ends_with(".md") || path.ends_with(".svg")) {
+                repo().join("docs").join(path)
+            } else {
+                continue;
+            };
+            let at = text.find(span).unwrap_or(0);
+            let before = &text[text.floor_char_boundary(at.saturating_sub(40))..at];
+            if before.contains("new file") {
+                continue;
+            }
+            named += 1;
+            if !file.exists() {
+                missing.push(format!("{}: {span}", doc.display()));
+            }
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "docs name paths that do not exist:\n{}",
+        missing.join("\n")
+    );
+    assert!(named > 100, "only {named} paths found in the docs");
+}
