@@ -1,7 +1,7 @@
 //! `gcnloc eval` on 60 bundled frames per season, and SeqSLAM on the bundled frames against
 //! a reference written here with plain loops.
 
-use gcnloc_teacher::seqslam::{best_starts, difference_matrix, enhance, SeqSlam};
+use gcnloc_offline::seqslam::{best_starts, difference_matrix, enhance, SeqSlam};
 use gcnloc_teacher::Teacher;
 use gcnloc_tests::*;
 use std::process::Command;

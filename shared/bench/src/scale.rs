@@ -36,13 +36,13 @@
 //!    resident memory (its `ru_maxrss`), and `eval_s`. Without it both are null.
 
 use crate::BoxError;
+use gcnloc_offline::seqslam::{SeqSlam, Streaming};
 use gcnloc_shared::map::{MapBundle, Storage};
 use gcnloc_shared::messages::{Attribute, VectorKind};
 use gcnloc_shared::rng::Rng;
 use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
 use gcnloc_shared::topics::Namespace;
 use gcnloc_teacher::ranker::{bundle_teacher, Ranker};
-use gcnloc_teacher::seqslam::{SeqSlam, Streaming};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

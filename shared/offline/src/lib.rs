@@ -47,6 +47,7 @@ pub mod paper;
 pub mod plots;
 pub mod query;
 pub mod score;
+pub mod seqslam;
 pub mod student_data;
 pub mod train;
 

@@ -13,6 +13,7 @@ use crate::score::{
     fold_of_class, fold_of_sequences, score, student_ranked_with_confidence, teacher_confidences,
     teacher_ranked, Detail, Ranked, Row, Stages, STRIP,
 };
+use crate::seqslam::{difference_matrix, ranked_classes, row_sums, search_sequences, SeqSlam};
 use crate::student_data::{self, Abstention, StudentArgs};
 use crate::BoxError;
 use gcnloc_gcn::aligned::{AlignedStudent, Aligner};
@@ -24,9 +25,6 @@ use gcnloc_shared::map::MapBundle;
 use gcnloc_shared::messages::Attribute;
 use gcnloc_shared::traversal::GroundTruthArgs;
 use gcnloc_teacher::database::MapDatabase;
-use gcnloc_teacher::seqslam::{
-    difference_matrix, ranked_classes, row_sums, search_sequences, SeqSlam,
-};
 use std::collections::HashMap;
 use std::time::Instant;
 

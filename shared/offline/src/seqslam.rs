@@ -1,5 +1,5 @@
 //! SeqSLAM (Milford & Wyeth), with OpenSeqSLAM's published defaults: images as 64 × 32 grey
-//! thumbnails, patch-normalised in 8 × 8 patches (the [`crate::thumbnail`] descriptor), the
+//! thumbnails, patch-normalised in 8 × 8 patches (the `gcnloc_teacher::thumbnail` descriptor), the
 //! difference matrix of mean absolute differences, local contrast enhancement along the map
 //! over a window of 10 images, and a search for the straight trajectory of ds = 10 query
 //! frames through the map with velocities 0.8 to 1.2 map images per query frame (steps of
@@ -9,7 +9,7 @@
 //! distances (`seqslam/<teacher>` in the evaluation).
 //!
 //! ```
-//! use gcnloc_teacher::seqslam::{best_starts, SeqSlam};
+//! use gcnloc_offline::seqslam::{best_starts, SeqSlam};
 //! // A map of 6 "images" and a query that is map images 2, 3, 4: distance 0 on the diagonal.
 //! let (n, m) = (6, 3);
 //! let d: Vec<f32> = (0..n * m).map(|x| { let (i, j) = (x / m, x % m);
