@@ -309,3 +309,22 @@ fn every_path_the_docs_name_exists() {
     );
     assert!(named > 100, "only {named} paths found in the docs");
 }
+
+/// The launcher's types live in modules of their own: its `lib.rs` declares modules and
+/// re-exports, and defines nothing another module could reach back up for.
+#[test]
+fn the_launcher_s_lib_rs_defines_nothing() {
+    let lib = std::fs::read_to_string(repo().join("shared/launcher/src/lib.rs")).unwrap();
+    let items: Vec<&str> = lib
+        .lines()
+        .filter(|l| !l.starts_with("//") && !l.trim().is_empty())
+        .filter(|l| {
+            let l = l.trim_start_matches("pub ");
+            !(l.starts_with("mod ") || l.starts_with("use ") || l.starts_with("pub use "))
+        })
+        .collect();
+    assert!(
+        items.is_empty(),
+        "shared/launcher/src/lib.rs defines {items:#?}"
+    );
+}

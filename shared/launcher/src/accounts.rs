@@ -3,9 +3,9 @@
 //! graph rule over those frames), all from the plan, the processes' reports and the
 //! launcher's own monitors.
 
+use crate::instance::Instance;
 use crate::monitor::{Monitor, Tally};
 use crate::plan::Plan;
-use crate::Instance;
 use gcnloc_shared::dataflow::Counting;
 use gcnloc_shared::topics::Topic;
 

@@ -1,8 +1,8 @@
 //! What `gcnloc run` shows while it runs: a progress bar per service on a terminal, a plain
 //! line per service every 2 s otherwise.
 
+use crate::instance::{Instance, Phase};
 use crate::monitor::Monitor;
-use crate::{Instance, Phase};
 use gcnloc_shared::messages::{ServiceState, StatsMessage};
 use indicatif::MultiProgress;
 use std::time::{Duration, Instant};

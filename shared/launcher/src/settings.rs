@@ -6,7 +6,7 @@
 
 use super::pipeline::Pipeline;
 use super::plan::Plan;
-use super::RunError;
+use crate::error::RunError;
 use gcnloc_shared::attributes::{AttributeSettings, AttributeSize};
 use gcnloc_shared::dataflow::Makes;
 use gcnloc_shared::messages::Attribute;

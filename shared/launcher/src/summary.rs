@@ -2,8 +2,8 @@
 //! service and, for every topic, what arrived, what was lost and what came twice.
 
 use crate::accounts::Accounts;
+use crate::error::{Outcome, EXIT_DEGRADED};
 use crate::pipeline::Pipeline;
-use crate::{Outcome, EXIT_DEGRADED};
 use gcnloc_shared::dataflow::Policy;
 use gcnloc_shared::runtime::termination_signal;
 use gcnloc_shared::topics::Topic;
