@@ -175,12 +175,29 @@ fn the_python_clients_copies_of_the_protocol_are_the_codes() {
 }
 
 /// `gcnloc protocol --samples | head`: the reader stopped reading, and gcnloc ends quietly
-/// with 0, as `cat` would, not with a panic's backtrace (issue 41). The reader here has
-/// closed its end before gcnloc writes, so every write meets the closed pipe.
+/// with 0, as `cat` would, not with a panic's backtrace (issue 41) — every command that
+/// prints, whichever crate prints. The reader here has closed its end before gcnloc writes,
+/// so every write meets the closed pipe.
 #[test]
-fn protocol_output_into_a_reader_that_stopped_ends_quietly() {
+fn output_into_a_reader_that_stopped_ends_quietly() {
     use std::os::fd::FromRawFd as _;
-    for flag in ["--samples", "--json"] {
+    let data = repo().join("data/nordland/summer");
+    let summer = format!("nordland:{}", data.display());
+    let cache = std::env::temp_dir().join(format!("gcnloc-quiet-cache-{}", std::process::id()));
+    std::fs::create_dir_all(&cache).unwrap();
+    let commands: Vec<Vec<String>> = [
+        vec!["protocol", "--samples"],
+        vec!["protocol", "--json"],
+        vec!["protocol"],
+        vec!["dataset", "info", &summer],
+        vec!["dataset", "folds", &summer, "--folds", "4"],
+        vec!["cache", "info", "--cache", cache.to_str().unwrap()],
+        vec!["eval", "--help"],
+    ]
+    .into_iter()
+    .map(|c| c.into_iter().map(str::to_string).collect())
+    .collect();
+    for args in &commands {
         let mut fds = [0 as libc::c_int; 2];
         // SAFETY: pipe(2) into a two-int array; the read end closed, the write end owned by
         // the Stdio made of it (and closed with it).
@@ -190,12 +207,13 @@ fn protocol_output_into_a_reader_that_stopped_ends_quietly() {
             std::process::Stdio::from_raw_fd(fds[1])
         };
         let out = std::process::Command::new(bin("gcnloc"))
-            .args(["protocol", flag])
+            .args(args)
             .stdout(stdout)
             .output()
             .unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(0), "{flag}: {err}");
-        assert!(!err.contains("panicked"), "{flag}: {err}");
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
+    let _ = std::fs::remove_dir_all(&cache);
 }

@@ -653,8 +653,29 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
     }
 }
 
+/// A reader that stopped reading (`gcnloc dataset info … | head`) ends any command quietly
+/// with 0 instead of a panic's backtrace: std's print macros panic on a closed stdout, and
+/// this hook turns exactly that panic, from whichever crate printed, into the exit. Every
+/// other panic is reported as before.
+fn quiet_on_a_closed_stdout() {
+    let report = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let message = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or_default();
+        if message.starts_with("failed printing to stdout") && message.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        report(info);
+    }));
+}
+
 fn main() -> ExitCode {
     keep_large_allocations_in_the_heap();
+    quiet_on_a_closed_stdout();
     // `video:` datasets (build-map, train, eval, dataset info/folds) are decoded by
     // gcnloc-source, so that OpenCV's video libraries stay out of this process.
     gcnloc_shared::dataset::install_decoder(Box::new(gcnloc_shared::dataset::SubprocessDecoder {
