@@ -202,7 +202,7 @@ fn store(
 ) -> Result<(), BoxError> {
     bundle.student = Some(student.to_bundled()?);
     let out = &plan.out;
-    bundle.write(&out).map_err(failed)?;
+    bundle.write(out).map_err(failed)?;
     eprintln!(
         "train: wrote the student into {} ({:.1} s)",
         out.display(),
