@@ -223,10 +223,75 @@ pub struct SequenceRule {
     pub spacing_m: f64,
 }
 
+/// What a restarted process is told of the frames the pipeline saw before it, so that
+/// nothing is published twice or forgotten.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum OnRestart {
+    /// Nothing: it takes what comes (a stage, a bridge in, which publishes the ids it is
+    /// given).
+    #[default]
+    Nothing,
+    /// The dataset source goes on after the newest frame with the next id (`--first-id`,
+    /// `--resume-after`).
+    Resume,
+    /// A replay goes on after the newest frame the pipeline saw (`--after-frame ID`).
+    AfterFrame,
+    /// A bridge out is told how many frames the source had published (`--frames-before N`),
+    /// so that the far host counts against all of them.
+    FramesBefore,
+}
+
+/// What a process is to the launcher, as it declares it with its ports: the launcher keeps
+/// no table of programs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct Role {
+    /// The pipeline's frames start here (a pipeline has one), and its end ends a finite run.
+    #[serde(default)]
+    pub source: bool,
+    /// What a restarted process of it is told.
+    #[serde(default)]
+    pub on_restart: OnRestart,
+    /// A reader that watches (a recorder, a viewer): it may watch a run it did not start,
+    /// and a run goes on, degraded, without one that gave up.
+    #[serde(default)]
+    pub observer: bool,
+}
+
+impl Role {
+    /// A source, told `on_restart` when it is started again.
+    pub fn source(on_restart: OnRestart) -> Self {
+        Self {
+            source: true,
+            on_restart,
+            observer: false,
+        }
+    }
+
+    /// A reader that watches.
+    pub fn observer() -> Self {
+        Self {
+            observer: true,
+            ..Self::default()
+        }
+    }
+
+    /// A stage: not a source, not an observer, told nothing when restarted.
+    pub fn is_stage(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
 /// Every port of one process, and what the launcher checks against the map.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct Ports {
     pub ports: Vec<Port>,
+    /// What the process is to the launcher.
+    #[serde(default, skip_serializing_if = "Role::is_stage")]
+    pub role: Role,
+    /// The file it writes (a recorder's), as it will open it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub writes: Option<std::path::PathBuf>,
     /// A graph service's rule for its sequences.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sequences: Option<SequenceRule>,
@@ -301,7 +366,10 @@ pub fn source(stereo: bool, policy: Policy) -> Ports {
             ports.push(Port::output(t).with_policy(policy).because("--stereo"));
         }
     }
-    Ports::new(ports)
+    Ports {
+        role: Role::source(OnRestart::Resume),
+        ..Ports::new(ports)
+    }
 }
 
 /// `gcnloc-canny`: `frame/rgb` → `frame/canny`.
@@ -407,12 +475,15 @@ pub fn gcn() -> Ports {
 /// `lossy` (a recording must be complete).
 pub fn record(topics: &[Topic], lossy: bool) -> Ports {
     let policy = if lossy { Policy::Lossy } else { Policy::Block };
-    Ports::new(
-        topics
-            .iter()
-            .map(|&t| Port::input(t).optional().with_policy(policy))
-            .collect(),
-    )
+    Ports {
+        role: Role::observer(),
+        ..Ports::new(
+            topics
+                .iter()
+                .map(|&t| Port::input(t).optional().with_policy(policy))
+                .collect(),
+        )
+    }
 }
 
 /// `gcnloc-ros`: a ROS 2 camera topic as `frame/rgb` (with `--image-topic`, at `policy`:
@@ -428,24 +499,35 @@ pub fn ros(camera: bool, frames_out: bool, policy: Policy) -> Ports {
         ports.push(Port::input(Topic::FrameRgb).lossy().because("--frames-out"));
     }
     ports.push(Port::input(Topic::Pose).optional().lossy());
-    Ports::new(ports)
+    Ports {
+        // A ROS 2 camera is the pipeline's source; restarted, it takes what comes.
+        role: Role {
+            source: camera,
+            ..Role::default()
+        },
+        ..Ports::new(ports)
+    }
 }
 
 /// `gcnloc view`: every topic it is given, lossy: a viewer never holds the robot back.
 pub fn view(topics: &[Topic]) -> Ports {
-    Ports::new(
-        topics
-            .iter()
-            .map(|&t| Port::input(t).optional().lossy())
-            .collect(),
-    )
+    Ports {
+        role: Role::observer(),
+        ..Ports::new(
+            topics
+                .iter()
+                .map(|&t| Port::input(t).optional().lossy())
+                .collect(),
+        )
+    }
 }
 
-/// What a recording or a far host brings (`gcnloc replay`, `gcnloc-bridge in`): the topics it
-/// publishes, every one of them when `known` (a recording's channels), else each when its
-/// far side sends it.
-pub fn relay_in(topics: &[Topic], known: bool, why: &str) -> Ports {
-    Ports::new(
+/// What a recording or a far host brings (`gcnloc replay`, `gcnloc-bridge in`), the
+/// pipeline's source: the topics it publishes, every one of them when `known` (a recording's
+/// channels), else each when its far side sends it. `on_restart`: a replay goes on after the
+/// newest frame the pipeline saw, a bridge in takes what comes.
+pub fn relay_in(topics: &[Topic], known: bool, why: &str, on_restart: OnRestart) -> Ports {
+    let ports = Ports::new(
         topics
             .iter()
             .map(|&t| {
@@ -457,12 +539,23 @@ pub fn relay_in(topics: &[Topic], known: bool, why: &str) -> Ports {
                 }
             })
             .collect(),
-    )
+    );
+    Ports {
+        role: Role::source(on_restart),
+        ..ports
+    }
 }
 
-/// `gcnloc-bridge out`: the topics it forwards, lossless.
+/// `gcnloc-bridge out`: the topics it forwards, lossless; restarted, it is told how many
+/// frames the source had published, so that the far host counts against all of them.
 pub fn bridge_out(topics: &[Topic]) -> Ports {
-    Ports::new(topics.iter().map(|&t| Port::input(t).optional()).collect())
+    Ports {
+        role: Role {
+            on_restart: OnRestart::FramesBefore,
+            ..Role::default()
+        },
+        ..Ports::new(topics.iter().map(|&t| Port::input(t).optional()).collect())
+    }
 }
 
 /// Who can produce `topic`, for a message about an input nobody produces.

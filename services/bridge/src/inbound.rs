@@ -222,6 +222,7 @@ pub fn run(a: &InArgs) -> Result<Ended, Failure> {
         wanted.as_deref().unwrap_or(MESSAGE_TOPICS),
         false,
         "the far host's bridge out may send it",
+        dataflow::OnRestart::Nothing,
     );
     for p in &mut ports.ports {
         // The far source's frames are this pipeline's clock.

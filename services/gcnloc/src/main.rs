@@ -410,15 +410,16 @@ fn run(
         on_stall,
         summary_every: (summary_every > 0.0).then(|| Duration::from_secs_f64(summary_every)),
     };
-    let recording = recorder_out(&pipeline);
     // A second of slack: a file's time stamp comes from a coarser clock.
     let since = std::time::SystemTime::now() - Duration::from_secs(1);
     let summary = launcher::run(&pipeline, &opts)?;
-    if let Some(out) = recording {
+    // The run's recorder, and the file it said it writes.
+    let recorder = summary.services.iter().find(|s| s.writes.is_some());
+    if let Some(out) = recorder.and_then(|s| s.writes.clone()) {
         let out_of_room = summary
             .services
             .iter()
-            .filter(|s| s.service == "record")
+            .filter(|s| s.writes.is_some())
             .any(|s| {
                 s.gave_up
                     .as_deref()
@@ -427,13 +428,6 @@ fn run(
         count_recordings(&out, since, summary_json.as_deref(), out_of_room)?;
     }
     Ok(summary.exit_code())
-}
-
-/// Where the run's recorder writes (its `--out`, from the pipeline's folder), if it has one.
-fn recorder_out(pipeline: &launcher::pipeline::Pipeline) -> Option<PathBuf> {
-    let spec = pipeline.services.iter().find(|s| s.kind.name == "record")?;
-    let at = spec.args.iter().position(|a| a == "--out")?;
-    Some(pipeline.workdir.join(spec.args.get(at + 1)?))
 }
 
 /// What each recording of the run holds, said after the table and added to the summary JSON

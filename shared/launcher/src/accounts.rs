@@ -35,7 +35,7 @@ impl Accounts<'_> {
         let reported = self
             .instances
             .iter()
-            .filter(|i| i.kind.is_source)
+            .filter(|i| i.role.source)
             .flat_map(|i| &i.incarnations)
             // A bridge in counts as dropped the far source's frames that never arrived.
             .filter_map(|c| {

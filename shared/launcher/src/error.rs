@@ -25,8 +25,6 @@ pub enum Outcome {
 /// Why a run failed.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
-    #[error("service binary {0} not found (build the workspace, or set --bin-dir)")]
-    MissingBinary(PathBuf),
     #[error("cannot start {label} ({binary}): {source}")]
     Spawn {
         label: String,

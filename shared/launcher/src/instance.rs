@@ -1,7 +1,8 @@
 //! One instance of a pipeline's service and its history of processes ([`Instance`], each
 //! process an [`Incarnation`]), in its [`Phase`]: what the supervisor keeps of each.
 
-use crate::pipeline::Kind;
+use crate::plan::Program;
+use gcnloc_shared::dataflow::Role;
 use gcnloc_shared::messages::{ServiceState, StatsMessage};
 use indicatif::ProgressBar;
 use std::collections::VecDeque;
@@ -47,7 +48,13 @@ impl Incarnation {
 
 /// One instance of a service and its history of processes.
 pub(crate) struct Instance {
-    pub(crate) kind: &'static Kind,
+    /// Its entry's name.
+    pub(crate) name: String,
+    pub(crate) program: Program,
+    /// What it declared itself to be.
+    pub(crate) role: Role,
+    /// The file it said it writes (a recorder's).
+    pub(crate) writes: Option<std::path::PathBuf>,
     /// Its entry in the plan (and the pipeline file).
     pub(crate) node: usize,
     pub(crate) instance: u32,
@@ -74,6 +81,11 @@ pub(crate) struct Instance {
 }
 
 impl Instance {
+    /// Whether it is an outside program.
+    pub(crate) fn is_outside(&self) -> bool {
+        matches!(self.program, Program::Outside(_))
+    }
+
     pub(crate) fn current(&self) -> Option<&StatsMessage> {
         self.incarnations.last().and_then(|i| i.last.as_ref())
     }

@@ -5,7 +5,7 @@
 //! namespace = "gcnloc"          # optional, default "gcnloc"
 //!
 //! [[service]]
-//! name = "source"               # one of the known services (see `KINDS`)
+//! name = "source"               # a gcnloc service: the program gcnloc-source
 //! args = ["--dataset", "nordland:../data/nordland/summer"]
 //!
 //! [[service]]
@@ -30,7 +30,11 @@
 //! lock_memory = true            # optional: its memory locked in RAM (crate::sched)
 //! ```
 //!
-//! gcnloc's services declare their own ports (`--ports`); an outside program declares its
+//! An entry's name says which of gcnloc's programs it runs (the planner finds it, [`super::plan::Program`]):
+//! `gcnloc-<name>`, or for `<a>-<b>` the command `<b>` of `gcnloc-<a>` (`bridge-in`), or
+//! else `gcnloc <name>` (`record`, `replay`, `view`). What a program is — its ports, whether
+//! it is the source, what a restarted one is told — it declares itself (`--ports`): the
+//! launcher keeps no table of programs. gcnloc's services declare their own ports; an outside program declares its
 //! ports here, with the fields of `gcnloc_shared::dataflow::Port` (`topic`, and optionally
 //! `policy` = "block" | "lossy", `required`, `carries`, `counting`, which must agree with the
 //! topic). The launcher appends `--namespace NS --instance I --instances N` to every command
@@ -49,171 +53,6 @@ use gcnloc_shared::topics::{Namespace, Topic};
 use gcnloc_shared::transport::STATS_LIMITS;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-
-/// A program the launcher knows how to start. What it reads and writes is not here: each
-/// process declares its ports (`--ports`, [`gcnloc_shared::dataflow`]), and the launcher plans
-/// from those ([`super::plan`]).
-#[derive(Debug)]
-pub struct Kind {
-    pub name: &'static str,
-    pub binary: &'static str,
-    /// A source ends the pipeline when its replay is complete.
-    pub is_source: bool,
-    /// What a restarted process of it is told of the frames the pipeline saw before.
-    pub on_restart: OnRestart,
-    /// An outside program: its command line (program, then its own arguments), instead of
-    /// a gcnloc binary. Empty for gcnloc's services.
-    pub command: &'static [String],
-    /// Arguments of the binary before the entry's own (`gcnloc record`'s subcommand).
-    pub subcommand: &'static [&'static str],
-}
-
-/// What a restarted process is told of the frames the pipeline saw before it, so that
-/// nothing is published twice or forgotten.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum OnRestart {
-    /// Nothing: it takes what comes (a stage, a bridge in, which publishes the ids it is
-    /// given).
-    Nothing,
-    /// The dataset source goes on after the newest frame with the next id (`--first-id`,
-    /// `--resume-after`).
-    Resume,
-    /// A replay goes on after the newest frame the pipeline saw (`--after-frame ID`).
-    AfterFrame,
-    /// A bridge out is told how many frames the source had published (`--frames-before N`),
-    /// so that the far host counts against all of them.
-    FramesBefore,
-}
-
-impl Kind {
-    /// Whether this is an outside program (a pipeline entry with `command`).
-    pub fn is_outside(&self) -> bool {
-        !self.command.is_empty()
-    }
-}
-
-/// What a kind has unless it says otherwise: not a source, a gcnloc binary of its own.
-const SERVICE: Kind = Kind {
-    name: "",
-    binary: "",
-    is_source: false,
-    on_restart: OnRestart::Nothing,
-    command: &[],
-    subcommand: &[],
-};
-
-/// Every service `gcnloc run` can start.
-pub const KINDS: &[Kind] = &[
-    Kind {
-        name: "source",
-        binary: "gcnloc-source",
-        is_source: true,
-        on_restart: OnRestart::Resume,
-        ..SERVICE
-    },
-    Kind {
-        name: "canny",
-        binary: "gcnloc-canny",
-        ..SERVICE
-    },
-    Kind {
-        name: "segment",
-        binary: "gcnloc-segment",
-        ..SERVICE
-    },
-    Kind {
-        name: "depth",
-        binary: "gcnloc-depth",
-        ..SERVICE
-    },
-    Kind {
-        name: "teacher",
-        binary: "gcnloc-teacher",
-        ..SERVICE
-    },
-    Kind {
-        name: "graph",
-        binary: "gcnloc-graph",
-        ..SERVICE
-    },
-    Kind {
-        name: "gcn",
-        binary: "gcnloc-gcn",
-        ..SERVICE
-    },
-    // `gcnloc replay`: a recording as the pipeline's source (its args: the file, --topics).
-    Kind {
-        name: "replay",
-        binary: "gcnloc",
-        is_source: true,
-        on_restart: OnRestart::AfterFrame,
-        subcommand: &["replay"],
-        ..SERVICE
-    },
-    // `gcnloc record`: every topic into an MCAP file (`gcnloc run --record FILE` adds it).
-    Kind {
-        name: "record",
-        binary: "gcnloc",
-        subcommand: &["record"],
-        ..SERVICE
-    },
-    // `gcnloc view`: the pipeline live in Foxglove (lossy: it never holds the pipeline back).
-    Kind {
-        name: "view",
-        binary: "gcnloc",
-        subcommand: &["view"],
-        ..SERVICE
-    },
-    // `gcnloc-bridge in`: what a bridge out on another host forwards, as this pipeline's
-    // source (docs/deployment.md).
-    Kind {
-        name: "bridge-in",
-        binary: "gcnloc-bridge",
-        is_source: true,
-        subcommand: &["in"],
-        ..SERVICE
-    },
-    // `gcnloc-bridge out`: the chosen topics to a bridge in on another host.
-    Kind {
-        name: "bridge-out",
-        binary: "gcnloc-bridge",
-        on_restart: OnRestart::FramesBefore,
-        subcommand: &["out"],
-        ..SERVICE
-    },
-    // `gcnloc-ros`: the poses out to a ROS 2 graph (docs/ros2.md); with `--image-topic`, a
-    // ROS 2 camera in as well, and then the pipeline's source (`ROS_CAMERA`).
-    Kind {
-        name: "ros",
-        binary: "gcnloc-ros",
-        ..SERVICE
-    },
-];
-
-/// `ros` with `--image-topic`: a ROS 2 camera, the pipeline's source (a camera has no end;
-/// a restarted one takes what comes).
-static ROS_CAMERA: Kind = Kind {
-    name: "ros",
-    binary: "gcnloc-ros",
-    is_source: true,
-    ..SERVICE
-};
-
-pub fn kind(name: &str) -> Option<&'static Kind> {
-    KINDS.iter().find(|k| k.name == name)
-}
-
-/// The kind of a gcnloc service's entry, by its name and, for `ros`, whether its arguments
-/// give it a camera (`--image-topic`).
-fn entry_kind(name: &str, args: &[String]) -> Option<&'static Kind> {
-    let camera = args
-        .iter()
-        .any(|a| a == "--image-topic" || a.starts_with("--image-topic="));
-    match (name, camera) {
-        ("ros", true) => Some(&ROS_CAMERA),
-        _ => kind(name),
-    }
-}
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -271,7 +110,11 @@ fn one() -> u32 {
 /// One service of a pipeline.
 #[derive(Debug)]
 pub struct ServiceSpec {
-    pub kind: &'static Kind,
+    /// Its entry's name: which gcnloc program it runs, or an outside program's own name.
+    pub name: String,
+    /// An outside program's command line (program, then its own arguments); empty for
+    /// gcnloc's programs.
+    pub command: Vec<String>,
     pub args: Vec<String>,
     pub instances: u32,
     /// An outside program's ports, as its entry declares them (gcnloc's services declare
@@ -301,22 +144,22 @@ pub enum PipelineError {
     },
     #[error("pipeline file {path} is not valid: {message}")]
     Syntax { path: PathBuf, message: String },
-    #[error("pipeline file {path}: unknown service {name:?} (known: {known})")]
-    UnknownService {
-        path: PathBuf,
-        name: String,
-        known: String,
-    },
     #[error("pipeline file {path}: {message}")]
     Invalid { path: PathBuf, message: String },
+}
+
+impl ServiceSpec {
+    /// Whether this is an outside program (an entry with `command`).
+    pub fn is_outside(&self) -> bool {
+        !self.command.is_empty()
+    }
 }
 
 impl Pipeline {
     /// Adds a `record` entry writing every topic to `file` (`gcnloc run --record`), with
     /// `args` after its `--out` (`--format ros2`).
     pub fn record_to(&mut self, file: &Path, args: &[&str]) -> Result<(), PipelineError> {
-        let kind = kind("record").expect("a known kind");
-        if self.services.iter().any(|s| std::ptr::eq(s.kind, kind)) {
+        if self.services.iter().any(|s| s.name == "record") {
             return Err(PipelineError::Invalid {
                 path: self.path.clone(),
                 message: "--record and a record entry: give one of them".into(),
@@ -324,7 +167,8 @@ impl Pipeline {
         }
         let out = std::path::absolute(file).unwrap_or_else(|_| file.to_path_buf());
         self.services.push(ServiceSpec {
-            kind,
+            name: "record".into(),
+            command: Vec::new(),
             args: ["--out".to_string(), out.display().to_string()]
                 .into_iter()
                 .chain(args.iter().map(|a| a.to_string()))
@@ -357,11 +201,8 @@ impl Pipeline {
             .map_err(|e| invalid(e.to_string()))?;
         let mut services: Vec<ServiceSpec> = Vec::new();
         for (n, entry) in file.service.into_iter().enumerate() {
-            let (kind, declared) = match &entry.command {
-                Some(command) => {
-                    let (kind, ports) = outside(&entry, command).map_err(&invalid)?;
-                    (kind, Some(ports))
-                }
+            let declared = match &entry.command {
+                Some(command) => Some(outside(&entry, command).map_err(&invalid)?),
                 None => {
                     if !entry.inputs.is_empty() || !entry.outputs.is_empty() {
                         return Err(invalid(format!(
@@ -370,14 +211,14 @@ impl Pipeline {
                             entry.name
                         )));
                     }
-                    let kind = entry_kind(&entry.name, &entry.args).ok_or_else(|| {
-                        PipelineError::UnknownService {
-                            path: path.to_path_buf(),
-                            name: entry.name.clone(),
-                            known: KINDS.iter().map(|k| k.name).collect::<Vec<_>>().join(", "),
-                        }
-                    })?;
-                    (kind, None)
+                    if entry.name.is_empty() || entry.name.contains(['/', '.', ' ']) {
+                        return Err(invalid(format!(
+                            "service {:?}: a name of a gcnloc program (source, canny, …) or, \
+                             with `command`, of your own",
+                            entry.name
+                        )));
+                    }
+                    None
                 }
             };
             if entry.instances == 0 {
@@ -396,10 +237,7 @@ impl Pipeline {
                     entry.name
                 )));
             }
-            if let Some(first) = services
-                .iter()
-                .position(|s| std::ptr::eq(s.kind, kind) || s.kind.name == kind.name)
-            {
+            if let Some(first) = services.iter().position(|s| s.name == entry.name) {
                 return Err(invalid(format!(
                     "service {:?} appears twice ([[service]] entries {} and {}): one entry per \
                      service, with `instances = N` for N processes",
@@ -417,7 +255,8 @@ impl Pipeline {
                 .check()
                 .map_err(|e| invalid(format!("service {:?}: {e}", entry.name)))?;
             services.push(ServiceSpec {
-                kind,
+                name: entry.name,
+                command: entry.command.unwrap_or_default(),
                 args: entry.args,
                 instances: entry.instances,
                 declared,
@@ -427,22 +266,6 @@ impl Pipeline {
         check_process_count(&services).map_err(&invalid)?;
         if services.is_empty() {
             return Err(invalid("no [[service]] entries".into()));
-        }
-        if !services.iter().any(|s| s.kind.is_source) {
-            return Err(invalid(
-                "no source service: nothing would feed the pipeline".into(),
-            ));
-        }
-        let sources: Vec<&str> = services
-            .iter()
-            .filter(|s| s.kind.is_source)
-            .map(|s| s.kind.name)
-            .collect();
-        if sources.len() > 1 {
-            return Err(invalid(format!(
-                "{} are both sources: a pipeline has one",
-                sources.join(" and ")
-            )));
         }
         let workdir = path
             .parent()
@@ -458,18 +281,12 @@ impl Pipeline {
     }
 }
 
-/// The kind of an outside program (a `command` entry) and its declared ports. The kind lives
-/// as long as the process, like the built-in kinds: a pipeline is loaded once.
-fn outside(entry: &ServiceEntry, command: &[String]) -> Result<(&'static Kind, Ports), String> {
+/// The ports an outside program (a `command` entry) declares in its entry.
+fn outside(entry: &ServiceEntry, command: &[String]) -> Result<Ports, String> {
     let what = |e: String| format!("service {:?}: {e}", entry.name);
     if command.is_empty() || command[0].is_empty() {
         return Err(what(
             "`command` is empty: give the program and its arguments".into(),
-        ));
-    }
-    if kind(&entry.name).is_some() {
-        return Err(what(
-            "is the name of one of gcnloc's services; give an outside program another name".into(),
         ));
     }
     let port = |e: &PortEntry, field: &str, direction: Direction| -> Result<Port, String> {
@@ -509,15 +326,7 @@ fn outside(entry: &ServiceEntry, command: &[String]) -> Result<(&'static Kind, P
                 .into(),
         ));
     }
-    let kind = Box::leak(Box::new(Kind {
-        name: Box::leak(entry.name.clone().into_boxed_str()),
-        binary: "",
-        is_source: false,
-        on_restart: OnRestart::Nothing,
-        command: Box::leak(command.to_vec().into_boxed_slice()),
-        subcommand: &[],
-    }));
-    Ok((kind, Ports::new(ports)))
+    Ok(Ports::new(ports))
 }
 
 /// Processes a pipeline may have: one stats publisher each (and room for a restarted one
@@ -533,7 +342,7 @@ fn check_process_count(services: &[ServiceSpec]) -> Result<(), String> {
             "{total} processes in all ({}); a pipeline runs at most {MAX_PROCESSES}",
             services
                 .iter()
-                .map(|s| format!("{} × {}", s.kind.name, s.instances))
+                .map(|s| format!("{} × {}", s.name, s.instances))
                 .collect::<Vec<_>>()
                 .join(", ")
         ));
@@ -567,7 +376,7 @@ mod tests {
         assert_eq!(p.workdir, Path::new("pipes"));
         assert_eq!(p.services[0].args, ["--dataset", "x"]);
         assert_eq!(
-            (p.services[1].kind.name, p.services[1].instances),
+            (p.services[1].name.as_str(), p.services[1].instances),
             ("canny", 2)
         );
     }
@@ -580,7 +389,7 @@ mod tests {
              inputs = [\"frame/rgb\"]\noutputs = [\"rank/rgb\"]\n"
         ))
         .unwrap();
-        let k = p.services[1].kind;
+        let k = &p.services[1];
         assert!(k.is_outside() && k.command == ["python3", "t.py"]);
         let ports = p.services[1].declared.as_ref().unwrap();
         assert_eq!(
@@ -608,36 +417,12 @@ mod tests {
                 "name = \"mine\"\ncommand = [\"x\"]\ninputs = [{ topic = \"graph\", carries = \"frame\" }]",
                 "graph carries Graph",
             ),
-            ("name = \"teacher\"\ncommand = [\"x\"]\noutputs = [\"rank/rgb\"]", "gcnloc's services"),
             ("name = \"canny\"\noutputs = [\"rank/rgb\"]", "are for a `command` entry"),
             ("name = \"mine\"\ncommand = []\noutputs = [\"rank/rgb\"]", "`command` is empty"),
         ] {
             let e = parse(&format!("{source}[[service]]\n{entry}\n")).unwrap_err().to_string();
             assert!(e.contains(expect) && e.contains("pipes/p.toml"), "{entry}: {e}");
         }
-    }
-
-    #[test]
-    fn a_bridge_in_is_the_pipelines_source() {
-        let p = parse(
-            "[[service]]\nname = \"bridge-in\"\nargs = [\"--connect\", \"tcp/h:7447\"]\n\
-             [[service]]\nname = \"teacher\"\n[[service]]\nname = \"graph\"\n\
-             [[service]]\nname = \"gcn\"\n",
-        )
-        .unwrap();
-        let bridge = p.services[0].kind;
-        assert!(bridge.is_source && bridge.on_restart == OnRestart::Nothing);
-        assert_eq!(
-            (bridge.binary, bridge.subcommand),
-            ("gcnloc-bridge", &["in"][..])
-        );
-        let e = parse("[[service]]\nname = \"source\"\n[[service]]\nname = \"bridge-in\"\n")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("source and bridge-in are both sources"), "{e}");
-        let p =
-            parse("[[service]]\nname = \"source\"\n[[service]]\nname = \"bridge-out\"\n").unwrap();
-        assert_eq!(p.services[0].kind.on_restart, OnRestart::Resume);
     }
 
     /// The pipeline files we ship parse: the examples of the README and docs/deployment.md.
@@ -648,11 +433,7 @@ mod tests {
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
             let p = Pipeline::load(&path).unwrap_or_else(|e| panic!("{e}"));
-            assert!(
-                p.services.iter().any(|s| s.kind.is_source),
-                "{}",
-                path.display()
-            );
+            assert!(!p.services.is_empty(), "{}", path.display());
             names.push(path.file_name().unwrap().to_string_lossy().into_owned());
         }
         names.sort();
@@ -661,19 +442,11 @@ mod tests {
 
     #[test]
     fn errors_name_the_file_and_the_problem() {
-        let e = parse("[[service]]\nname = \"sorce\"\n").unwrap_err();
-        let msg = e.to_string();
-        assert!(
-            msg.contains("pipes/p.toml") && msg.contains("\"sorce\"") && msg.contains("canny"),
-            "{msg}"
-        );
         let e = parse("[[service]\nname = 1").unwrap_err();
         assert!(matches!(e, PipelineError::Syntax { .. }), "{e}");
         assert!(e.to_string().contains("line 1"), "{e}");
         let e = parse("[[service]]\nname = \"canny\"\nargz = []").unwrap_err();
         assert!(e.to_string().contains("argz"), "{e}");
-        let e = parse("[[service]]\nname = \"canny\"").unwrap_err();
-        assert!(e.to_string().contains("no source"), "{e}");
         let e = parse("namespace = \"a b\"\n[[service]]\nname = \"source\"").unwrap_err();
         assert!(e.to_string().contains("invalid namespace"), "{e}");
         let e =

@@ -21,15 +21,82 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-/// One entry of the pipeline and the ports it declared.
+/// One entry of the pipeline, the program it runs and the ports it declared.
 #[derive(Debug, Clone)]
 pub struct Node {
     pub name: String,
+    pub program: Program,
     pub instances: u32,
-    pub is_source: bool,
     pub ports: Ports,
     /// How its processes are scheduled (`cpus`, `priority`, `lock_memory`).
     pub sched: crate::sched::Sched,
+}
+
+impl Node {
+    /// The pipeline's source, as it declares itself.
+    pub fn is_source(&self) -> bool {
+        self.ports.role.source
+    }
+}
+
+/// How the launcher starts an entry's processes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Program {
+    /// One of gcnloc's programs, found by the entry's name in the binaries' folder
+    /// ([`program`]), and the command of it the entry runs (`gcnloc record`, `gcnloc-bridge
+    /// in`).
+    Gcnloc {
+        binary: PathBuf,
+        command: Option<String>,
+    },
+    /// An outside program's command line, as its entry gives it.
+    Outside(Vec<String>),
+}
+
+/// The gcnloc program an entry's name runs, from the programs in `bin_dir`: `gcnloc-<name>`
+/// (the services: `canny` is `gcnloc-canny`), or for `<a>-<b>` the command `<b>` of
+/// `gcnloc-<a>` (`bridge-in` is `gcnloc-bridge in`), or else the command `<name>` of
+/// `gcnloc` itself (`record`, `replay`, `view`). No table of names: what the program is, it
+/// says itself when asked for its ports.
+pub fn program(spec: &ServiceSpec, bin_dir: &Path) -> Program {
+    if spec.is_outside() {
+        return Program::Outside(spec.command.clone());
+    }
+    let (binary, command) = service_program(&spec.name, bin_dir)
+        .unwrap_or_else(|| (bin_dir.join("gcnloc"), Some(spec.name.clone())));
+    Program::Gcnloc { binary, command }
+}
+
+/// The `gcnloc-…` program in `bin_dir` that `name` names, and its command: `gcnloc-<name>`,
+/// or `gcnloc-<a>` with `<b>` for `<a>-<b>`.
+fn service_program(name: &str, bin_dir: &Path) -> Option<(PathBuf, Option<String>)> {
+    let own = |name: &str| bin_dir.join(format!("gcnloc-{name}"));
+    if own(name).is_file() {
+        return Some((own(name), None));
+    }
+    let (program, command) = name.split_once('-')?;
+    own(program)
+        .is_file()
+        .then(|| (own(program), Some(command.to_string())))
+}
+
+/// gcnloc's programs in `bin_dir` (`gcnloc-<name>`), by name, for a message about a name
+/// that is none of them.
+fn programs_in(bin_dir: &Path) -> String {
+    let mut names: Vec<String> = std::fs::read_dir(bin_dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.path().is_file())
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let rest = name.strip_prefix("gcnloc-")?;
+            // cargo's hashed copies (`gcnloc-canny-0123abcd`) and its .d files are not programs.
+            (!rest.contains('.') && !rest.contains('-')).then(|| rest.to_string())
+        })
+        .collect();
+    names.sort();
+    names.join(", ")
 }
 
 /// A topic from the entry that writes it to one that reads it (indices into the nodes).
@@ -95,6 +162,19 @@ pub enum PlanError {
     Cycle { path: PathBuf, cycle: String },
     #[error("pipeline file {path}: {message}")]
     Limits { path: PathBuf, message: String },
+    #[error(
+        "pipeline file {path}: unknown service {name:?}: no program gcnloc-{name} in {bin_dir} \
+         and no command {name} of gcnloc (its programs there: {known}; its own commands in a \
+         pipeline: `gcnloc help`)"
+    )]
+    UnknownService {
+        path: PathBuf,
+        name: String,
+        bin_dir: PathBuf,
+        known: String,
+    },
+    #[error("pipeline file {path}: {message}")]
+    Invalid { path: PathBuf, message: String },
 }
 
 impl PlanError {
@@ -112,19 +192,56 @@ impl PlanError {
 /// its ports depend on a map, its reading of the bundle: `--ports`), takes an outside
 /// program's from its entry, and checks the dataflow.
 pub fn resolve(pipeline: &Pipeline, bin_dir: &Path) -> Result<Plan, PlanError> {
+    let invalid = |message: String| PlanError::Invalid {
+        path: pipeline.path.clone(),
+        message,
+    };
     let mut nodes = Vec::new();
     for spec in &pipeline.services {
-        let ports = match &spec.declared {
-            Some(p) => p.clone(),
-            None => declared_by(spec, pipeline, bin_dir)?,
+        let program = program(spec, bin_dir);
+        let ports = match &program {
+            Program::Outside(_) => {
+                // (Only the exact name: `teacher-py` is no gcnloc program's.)
+                if bin_dir.join(format!("gcnloc-{}", spec.name)).is_file() {
+                    return Err(invalid(format!(
+                        "service {:?} is the name of one of gcnloc's services; give an outside \
+                         program another name",
+                        spec.name
+                    )));
+                }
+                // (The entry's own ports: the file refuses an outside entry without any.)
+                spec.declared.clone().unwrap_or_default()
+            }
+            Program::Gcnloc { binary, command } => {
+                declared_by(spec, (binary, command.as_deref()), pipeline, bin_dir)?
+            }
         };
         nodes.push(Node {
-            name: spec.kind.name.to_string(),
+            name: spec.name.clone(),
+            program,
             instances: spec.instances,
-            is_source: spec.kind.is_source,
             ports,
             sched: spec.sched.clone(),
         });
+    }
+    let sources: Vec<&str> = nodes
+        .iter()
+        .filter(|n| n.is_source())
+        .map(|n| n.name.as_str())
+        .collect();
+    match sources[..] {
+        [] => {
+            return Err(invalid(
+                "no source service: nothing would feed the pipeline".into(),
+            ))
+        }
+        [_] => {}
+        _ => {
+            return Err(invalid(format!(
+                "{} are both sources: a pipeline has one",
+                sources.join(" and ")
+            )))
+        }
     }
     Plan::new(&pipeline.path, pipeline.namespace.as_str(), nodes)
 }
@@ -134,15 +251,15 @@ pub fn resolve(pipeline: &Pipeline, bin_dir: &Path) -> Result<Plan, PlanError> {
 /// its ports depend on.
 fn declared_by(
     spec: &ServiceSpec,
+    (binary, command): (&Path, Option<&str>),
     pipeline: &Pipeline,
     bin_dir: &Path,
 ) -> Result<Ports, PlanError> {
-    let binary = bin_dir.join(spec.kind.binary);
     if !binary.is_file() {
-        return Err(PlanError::MissingBinary(binary));
+        return Err(PlanError::MissingBinary(binary.to_path_buf()));
     }
-    let out = Command::new(&binary)
-        .args(spec.kind.subcommand)
+    let out = Command::new(binary)
+        .args(command)
         .args(&spec.args)
         .args(["--namespace", pipeline.namespace.as_str()])
         .args(["--instances", &spec.instances.to_string(), "--ports"])
@@ -150,17 +267,28 @@ fn declared_by(
         .stdin(Stdio::null())
         .output()
         .map_err(|source| PlanError::Spawn {
-            service: spec.kind.name.to_string(),
-            binary: binary.clone(),
+            service: spec.name.clone(),
+            binary: binary.to_path_buf(),
             source,
         })?;
     let refused = |message: String| PlanError::BadArgs {
         path: pipeline.path.clone(),
-        service: spec.kind.name.to_string(),
+        service: spec.name.clone(),
         message: message.trim_end().replace('\n', "\n  "),
     };
     if !out.status.success() {
-        return Err(refused(String::from_utf8_lossy(&out.stderr).into_owned()));
+        let err = String::from_utf8_lossy(&out.stderr);
+        // `gcnloc <name>` for a name that is none of gcnloc's programs or commands.
+        if binary.file_name() == Some("gcnloc".as_ref()) && err.contains("unrecognized subcommand")
+        {
+            return Err(PlanError::UnknownService {
+                path: pipeline.path.clone(),
+                name: spec.name.clone(),
+                bin_dir: bin_dir.to_path_buf(),
+                known: programs_in(bin_dir),
+            });
+        }
+        return Err(refused(err.into_owned()));
     }
     let text = String::from_utf8_lossy(&out.stdout);
     let last = text
@@ -310,7 +438,7 @@ impl Plan {
         n.ports
             .output_topics()
             .into_iter()
-            .filter(|&t| match n.is_source {
+            .filter(|&t| match n.is_source() {
                 true => t == Topic::FrameRgb,
                 false => !matches!(
                     t,
@@ -641,7 +769,7 @@ impl Plan {
             .iter()
             .map(|n| {
                 serde_json::json!({
-                    "name": n.name, "instances": n.instances, "source": n.is_source,
+                    "name": n.name, "instances": n.instances, "source": n.is_source(),
                     "ports": n.ports.ports, "map": n.ports.map, "makes": n.ports.makes,
                     "sched": n.sched,
                 })
@@ -693,7 +821,7 @@ impl Plan {
                 1 => n.name.clone(),
                 k => format!("{} ×{k}", n.name),
             };
-            let style = if n.is_source { ", style=bold" } else { "" };
+            let style = if n.is_source() { ", style=bold" } else { "" };
             let _ = writeln!(s, "  {} [label={}{style}];", q(&n.name), q(&label));
         }
         for e in &self.edges {
@@ -738,11 +866,166 @@ mod tests {
     fn node(name: &str, instances: u32, ports: Ports) -> Node {
         Node {
             name: name.into(),
+            program: Program::Outside(vec![name.into()]),
             instances,
-            is_source: name == "source",
             ports,
             sched: Default::default(),
         }
+    }
+
+    /// A folder of programs that answer `--ports` as gcnloc's do, each with the declaration
+    /// given for it (`gcnloc-<name>`, or `gcnloc-<a>` per command; `gcnloc` per command,
+    /// refusing others as clap does).
+    fn fake_bin(tag: &str, programs: &[(&str, &[(&str, Ports)])]) -> PathBuf {
+        use std::os::unix::fs::PermissionsExt as _;
+        let dir = std::env::temp_dir().join(format!("gcnloc-plan-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        for (file, answers) in programs {
+            let mut script = String::from("#!/bin/sh\ncase \"$1\" in\n");
+            for (command, ports) in answers.iter() {
+                let pattern = if command.is_empty() { "*" } else { command };
+                script += &format!("{pattern}) echo '{}' ;;\n", ports.to_json());
+            }
+            script += "*) echo \"error: unrecognized subcommand '$1'\" >&2; exit 2 ;;\nesac\n";
+            let path = dir.join(file);
+            std::fs::write(&path, script).unwrap();
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
+        }
+        dir
+    }
+
+    /// A pipeline file in `dir` (where its programs run).
+    fn pipeline(dir: &Path, text: &str) -> Pipeline {
+        Pipeline::parse(&dir.join("p.toml"), text).unwrap()
+    }
+
+    /// An entry's name finds its program by the rule, with no table, and what the program is
+    /// — the source, an observer, what a restarted one is told, the file it writes — comes
+    /// from its own declaration.
+    #[test]
+    fn names_find_their_programs_and_programs_say_what_they_are() {
+        use gcnloc_shared::dataflow::{OnRestart, Role};
+        let topics = [Topic::FrameRgb];
+        let recorder = Ports {
+            writes: Some(PathBuf::from("/tmp/run.mcap")),
+            ..dataflow::record(&topics, false)
+        };
+        let canny = dataflow::canny();
+        let bin = fake_bin(
+            "rule",
+            &[
+                (
+                    "gcnloc-bridge",
+                    &[
+                        (
+                            "in",
+                            dataflow::relay_in(&topics, false, "far", OnRestart::Nothing),
+                        ),
+                        ("out", dataflow::bridge_out(&topics)),
+                    ],
+                ),
+                ("gcnloc-canny", &[("", canny)]),
+                ("gcnloc", &[("record", recorder)]),
+            ],
+        );
+        let p = pipeline(
+            &bin,
+            "[[service]]\nname = \"bridge-in\"\n[[service]]\nname = \"canny\"\n\
+             [[service]]\nname = \"record\"\n[[service]]\nname = \"bridge-out\"\n",
+        );
+        let plan = resolve(&p, &bin).unwrap();
+        let at = |name: &str| plan.nodes.iter().find(|n| n.name == name).unwrap();
+        assert_eq!(
+            at("bridge-in").program,
+            Program::Gcnloc {
+                binary: bin.join("gcnloc-bridge"),
+                command: Some("in".into())
+            }
+        );
+        assert_eq!(at("bridge-in").ports.role, Role::source(OnRestart::Nothing));
+        assert_eq!(
+            at("canny").program,
+            Program::Gcnloc {
+                binary: bin.join("gcnloc-canny"),
+                command: None
+            }
+        );
+        assert!(at("canny").ports.role.is_stage());
+        let record = at("record");
+        assert_eq!(
+            record.program,
+            Program::Gcnloc {
+                binary: bin.join("gcnloc"),
+                command: Some("record".into())
+            }
+        );
+        assert!(record.ports.role.observer && !record.is_source());
+        assert_eq!(
+            record.ports.writes.as_deref(),
+            Some(Path::new("/tmp/run.mcap"))
+        );
+        assert_eq!(
+            at("bridge-out").ports.role.on_restart,
+            OnRestart::FramesBefore
+        );
+        let _ = std::fs::remove_dir_all(&bin);
+    }
+
+    /// Names that are no program, pipelines without a source or with two, and an outside
+    /// program under a service's name are refused when planned, naming the file.
+    #[test]
+    fn what_the_programs_declare_is_checked_when_planned() {
+        use gcnloc_shared::dataflow::OnRestart;
+        let topics = [Topic::FrameRgb];
+        let source = dataflow::source(false, Policy::Block);
+        let bin = fake_bin(
+            "refused",
+            &[
+                ("gcnloc-source", &[("", source)]),
+                ("gcnloc-canny", &[("", dataflow::canny())]),
+                (
+                    "gcnloc-bridge",
+                    &[(
+                        "in",
+                        dataflow::relay_in(&topics, false, "far", OnRestart::Nothing),
+                    )],
+                ),
+                ("gcnloc", &[("view", dataflow::view(&topics))]),
+            ],
+        );
+        for (text, expect) in [
+            (
+                "[[service]]\nname = \"sorce\"\n",
+                vec!["unknown service \"sorce\"", "canny, source", "p.toml"],
+            ),
+            (
+                "[[service]]\nname = \"canny\"\n",
+                vec!["no source service", "p.toml"],
+            ),
+            (
+                "[[service]]\nname = \"source\"\n[[service]]\nname = \"bridge-in\"\n",
+                vec!["source and bridge-in are both sources"],
+            ),
+            (
+                "[[service]]\nname = \"source\"\n[[service]]\nname = \"canny\"\n\
+                 command = [\"x\"]\noutputs = [\"rank/rgb\"]\n",
+                vec!["\"canny\" is the name of one of gcnloc's services"],
+            ),
+        ] {
+            let e = resolve(&pipeline(&bin, text), &bin)
+                .unwrap_err()
+                .to_string();
+            assert!(expect.iter().all(|x| e.contains(x)), "{text}: {e}");
+        }
+        // A viewer of it and the source plan.
+        let p = pipeline(
+            &bin,
+            "[[service]]\nname = \"source\"\n[[service]]\nname = \"view\"\n",
+        );
+        let plan = resolve(&p, &bin).unwrap();
+        assert!(plan.nodes[0].is_source() && plan.nodes[1].ports.role.observer);
+        let _ = std::fs::remove_dir_all(&bin);
     }
 
     fn plan(nodes: Vec<Node>) -> Result<Plan, PlanError> {
@@ -880,7 +1163,12 @@ mod tests {
             node(
                 "bridge-in",
                 1,
-                dataflow::relay_in(&[Topic::FrameRgb, Topic::FrameCanny], false, "far"),
+                dataflow::relay_in(
+                    &[Topic::FrameRgb, Topic::FrameCanny],
+                    false,
+                    "far",
+                    dataflow::OnRestart::Nothing,
+                ),
             ),
             node("canny", 1, dataflow::canny()),
             node(

@@ -197,6 +197,9 @@ pub struct ServiceSummary {
     /// Why it stopped for good during the run (an observer that gave up: a full disk).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gave_up: Option<String>,
+    /// The file it writes, as it declared it (a recorder's recording).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub writes: Option<std::path::PathBuf>,
 }
 
 #[derive(Debug, Serialize)]
@@ -247,7 +250,7 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
         .map(|i| {
             let (processed, published, counted_by_launcher) = acc.counters(i);
             ServiceSummary {
-                service: i.kind.name.to_string(),
+                service: i.name.clone(),
                 instance: i.instance,
                 pids: i.incarnations.iter().map(|c| c.pid).collect(),
                 restarts: i.restarts,
@@ -261,6 +264,7 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
                 p99_us: i.current().map_or(0.0, |s| s.total_p99_us),
                 reopened: i.reported(|s| u64::from(s.reopened)),
                 gave_up: i.gave_up.clone(),
+                writes: i.writes.clone(),
             }
         })
         .collect();

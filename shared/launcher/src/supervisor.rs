@@ -10,11 +10,12 @@ use crate::error::RunError;
 use crate::instance::{describe_exit, Incarnation, Instance, Phase};
 use crate::monitor::Monitor;
 use crate::options::{OnStall, RunOptions};
-use crate::pipeline::{OnRestart, Pipeline, KINDS};
+use crate::pipeline::Pipeline;
 use crate::plan::Plan;
+use crate::plan::Program;
 use crate::summary::{print_summary, Summary};
 use crate::{display, notify, plan, settings, summary};
-use gcnloc_shared::dataflow::Policy;
+use gcnloc_shared::dataflow::{OnRestart, Policy};
 use gcnloc_shared::messages::ServiceState;
 use gcnloc_shared::runtime::{
     alive_nodes, create_node, install_signal_handler, release_namespace, termination_requested,
@@ -61,19 +62,21 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
             });
         }
     }
+    // Every service's ports from its own arguments, and the dataflow checked, before
+    // anything starts.
+    let plan = plan::resolve(pipeline, &opts.bin_dir)?;
     let mut instances = Vec::new();
-    for (node, spec) in pipeline.services.iter().enumerate() {
-        let binary = opts.bin_dir.join(spec.kind.binary);
-        if !spec.kind.is_outside() && !binary.is_file() {
-            return Err(RunError::MissingBinary(binary));
-        }
+    for (node, (spec, planned)) in pipeline.services.iter().zip(&plan.nodes).enumerate() {
         for i in 0..spec.instances {
             instances.push(Instance {
-                kind: spec.kind,
+                name: planned.name.clone(),
+                program: planned.program.clone(),
+                role: planned.ports.role,
+                writes: planned.ports.writes.clone(),
                 node,
                 instance: i,
                 of: spec.instances,
-                label: format!("{}#{i}", spec.kind.name),
+                label: format!("{}#{i}", planned.name),
                 args: spec.args.clone(),
                 child: None,
                 readers: Vec::new(),
@@ -89,10 +92,6 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
             });
         }
     }
-
-    // Every service's ports from its own arguments, and the dataflow checked, before
-    // anything starts.
-    let plan = plan::resolve(pipeline, &opts.bin_dir)?;
     for (node, [option, value]) in settings::check_attribute_settings(pipeline, &plan)? {
         for inst in instances.iter_mut().filter(|i| i.node == node) {
             inst.args.extend([option.clone(), value.clone()]);
@@ -115,7 +114,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
             pipeline.path.display()
         ));
     }
-    refuse_a_namespace_in_use(ns)?;
+    refuse_a_namespace_in_use(ns, &plan)?;
     // The launcher's own node: creating it removes what dead processes of this pipeline left.
     let node = create_node("launcher", ns)?;
     let stats = StatsReader::open(&node, ns)?;
@@ -165,7 +164,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     let input_lost = ctx
         .instances
         .iter()
-        .filter(|i| i.kind.is_source && i.gave_up.is_some())
+        .filter(|i| i.role.source && i.gave_up.is_some())
         .map(|i| i.label.clone())
         .collect::<Vec<_>>();
     let summary = result.map(|finished| {
@@ -189,18 +188,25 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     Ok(summary)
 }
 
-/// Another launcher, or services of a pipeline, alive in `ns`: two runs in one namespace
-/// would read each other's frames. Other nodes (a user's tool, a test's reader) are fine.
-fn refuse_a_namespace_in_use(ns: &gcnloc_shared::topics::Namespace) -> Result<(), RunError> {
+/// Another launcher, or processes of this pipeline's services, alive in `ns`: two runs in one
+/// namespace would read each other's frames. Other nodes (a user's tool, a test's reader, a
+/// recorder or a viewer, which may watch a run they did not start) are fine.
+fn refuse_a_namespace_in_use(
+    ns: &gcnloc_shared::topics::Namespace,
+    plan: &Plan,
+) -> Result<(), RunError> {
     let ours = |name: &str| {
         name == "launcher"
             || name.starts_with("monitor-")
-            // A recorder or a viewer is a reader like any tool: it may watch a run it did
-            // not start.
-            || KINDS.iter().filter(|k| !matches!(k.name, "record" | "view")).any(|k| {
-                name.strip_prefix(k.name)
-                    .is_some_and(|r| r.starts_with('-'))
-            })
+            || plan
+                .nodes
+                .iter()
+                .filter(|n| !n.ports.role.observer)
+                .any(|n| {
+                    name.strip_prefix(n.name.as_str())
+                        .and_then(|r| r.strip_prefix('-'))
+                        .is_some_and(|i| i.parse::<u32>().is_ok())
+                })
     };
     let busy: Vec<String> = alive_nodes(ns)?
         .into_iter()
@@ -304,7 +310,7 @@ impl Ctx<'_> {
             let sources_done = self
                 .instances
                 .iter()
-                .filter(|i| i.kind.is_source)
+                .filter(|i| i.role.source)
                 .all(|i| i.phase == Phase::Finished);
             if sources_done {
                 let since = *drain_since.get_or_insert_with(Instant::now);
@@ -356,18 +362,14 @@ impl Ctx<'_> {
     /// Whether no source says it has an end: a camera, a stream, a looping replay, a bridge
     /// in (each reports a total of 0 frames), as far as their reports say.
     fn unbounded(&self) -> bool {
-        let mut sources = self
-            .instances
-            .iter()
-            .filter(|i| i.kind.is_source)
-            .peekable();
+        let mut sources = self.instances.iter().filter(|i| i.role.source).peekable();
         sources.peek().is_some()
             && sources.all(|i| i.current().is_some_and(|s| s.progress_total == 0))
     }
 
     /// SIGTERM to every source (an unbounded run's stop: [`Ctx::ending`]).
     fn stop_sources(&mut self) {
-        for inst in self.instances.iter_mut().filter(|i| i.kind.is_source) {
+        for inst in self.instances.iter_mut().filter(|i| i.role.source) {
             match &inst.child {
                 // SAFETY: kill(2) on a pid we spawned and have not reaped.
                 Some(child) => unsafe {
@@ -406,7 +408,7 @@ impl Ctx<'_> {
         let restarting = self
             .instances
             .iter()
-            .any(|i| !i.kind.is_source && matches!(i.phase, Phase::Backoff(_) | Phase::Starting));
+            .any(|i| !i.role.source && matches!(i.phase, Phase::Backoff(_) | Phase::Starting));
         if restarting {
             return false;
         }
@@ -415,7 +417,7 @@ impl Ctx<'_> {
         let counted = self
             .instances
             .iter()
-            .filter(|i| i.kind.is_source)
+            .filter(|i| i.role.source)
             .all(|i| i.current().and_then(|s| s.state()) == Some(ServiceState::Finished));
         if !counted && since.elapsed() < DRAIN_QUIET {
             return false;
@@ -475,22 +477,24 @@ impl Ctx<'_> {
         };
         let inst = &mut self.instances[idx];
         let workdir = &self.pipeline.workdir;
-        let (binary, own_args): (PathBuf, &[String]) = match inst.kind.command.split_first() {
+        let (binary, own_args): (PathBuf, &[String]) = match &inst.program {
             // A program given with a path runs from the pipeline file's folder, as its
             // arguments do; a bare name is looked up on PATH. Absolute: a relative program
             // path is taken from the child's working folder, which is already `workdir`
             // (`pipelines/../.venv/bin/python` from `pipelines/` was not found).
-            Some((program, rest)) if program.contains('/') => (
-                std::path::absolute(workdir.join(program))
-                    .unwrap_or_else(|_| workdir.join(program)),
-                rest,
-            ),
-            Some((program, rest)) => (PathBuf::from(program), rest),
-            None => (self.opts.bin_dir.join(inst.kind.binary), &[]),
+            Program::Outside(command) => match command.split_first() {
+                Some((program, rest)) if program.contains('/') => (
+                    std::path::absolute(workdir.join(program))
+                        .unwrap_or_else(|_| workdir.join(program)),
+                    rest,
+                ),
+                Some((program, rest)) => (PathBuf::from(program), rest),
+                None => (PathBuf::new(), &[]),
+            },
+            Program::Gcnloc { binary, command } => (binary.clone(), command.as_slice()),
         };
         let mut cmd = Command::new(&binary);
-        cmd.args(inst.kind.subcommand)
-            .args(own_args)
+        cmd.args(own_args)
             .args(&inst.args)
             .arg("--namespace")
             .arg(&ns)
@@ -500,7 +504,7 @@ impl Ctx<'_> {
             .arg(inst.of.to_string());
         let restarted = !inst.incarnations.is_empty();
         let mut first_id = 0;
-        match (inst.kind.on_restart, newest) {
+        match (inst.role.on_restart, newest) {
             (OnRestart::Resume, Some((id, dataset_index))) => {
                 cmd.arg("--first-id")
                     .arg((id + 1).to_string())
@@ -611,7 +615,7 @@ impl Ctx<'_> {
         inst.phase = Phase::Starting;
         if inst.bar.is_none() {
             if let Some(mp) = &self.console.bars {
-                let bar = if inst.kind.is_source {
+                let bar = if inst.role.source {
                     mp.add(ProgressBar::new(0)).with_style(
                         ProgressStyle::with_template(
                             "{prefix:>10} [{bar:30}] {pos}/{len} frames {msg}",
@@ -670,7 +674,7 @@ impl Ctx<'_> {
     fn ready_by_outputs(&mut self, group: &[usize]) {
         for &i in group {
             let inst = &self.instances[i];
-            if !inst.kind.is_outside() || inst.phase != Phase::Starting || inst.child.is_none() {
+            if !inst.is_outside() || inst.phase != Phase::Starting || inst.child.is_none() {
                 continue;
             }
             let ns = &self.pipeline.namespace;
@@ -692,7 +696,7 @@ impl Ctx<'_> {
             let Some(inst) = self
                 .instances
                 .iter_mut()
-                .find(|i| i.kind.name == m.service_name() && i.instance == m.instance)
+                .find(|i| i.name == m.service_name() && i.instance == m.instance)
             else {
                 continue;
             };
@@ -898,7 +902,7 @@ impl Ctx<'_> {
         for idx in 0..self.instances.len() {
             let inst = &mut self.instances[idx];
             if let Phase::Backoff(at) = inst.phase {
-                if inst.kind.is_source && self.ending.is_some() {
+                if inst.role.source && self.ending.is_some() {
                     inst.phase = Phase::Finished;
                     continue;
                 }
@@ -924,13 +928,13 @@ impl Ctx<'_> {
             let _ = self.node.try_cleanup_dead_nodes();
             let inst = &mut self.instances[idx];
             // A source told to stop at the end of an unbounded run is done, however it ended.
-            if inst.kind.is_source && (status.success() || self.ending.is_some()) {
+            if inst.role.source && (status.success() || self.ending.is_some()) {
                 inst.phase = Phase::Finished;
                 continue;
             }
             // A source whose input went away for good (a bridge in whose far host is gone)
             // ended before its input's end: not restarted, the run degraded for it.
-            if inst.kind.is_source
+            if inst.role.source
                 && status.code() == Some(i32::from(gcnloc_shared::service::EXIT_INPUT_LOST))
             {
                 let why = inst.last_line();
@@ -949,8 +953,7 @@ impl Ctx<'_> {
                 // disk is full — is not restarted into the same failure and holds nobody
                 // back: the run goes on without it, and ends degraded naming it.
                 let writes_nothing = self.plan.nodes[inst.node].ports.outputs().next().is_none();
-                let observer = writes_nothing
-                    && (matches!(inst.kind.name, "record" | "view") || inst.kind.is_outside());
+                let observer = writes_nothing && (inst.role.observer || inst.is_outside());
                 if observer && matches!(inst.phase, Phase::Ready) {
                     let why = inst.last_line();
                     self.console.line(&format!(

@@ -216,7 +216,12 @@ fn io_failure(file: &Path, e: std::io::Error) -> Failure {
 pub fn run(a: &RecordArgs) -> Result<(), Failure> {
     a.service.check()?;
     let topics = recorded_topics(a)?;
-    let ports = dataflow::record(&topics, a.lossy);
+    let ports = dataflow::Ports {
+        // Where the launcher finds the recording after the run (the recorder runs in the
+        // pipeline's folder).
+        writes: Some(std::path::absolute(&a.out).unwrap_or_else(|_| a.out.clone())),
+        ..dataflow::record(&topics, a.lossy)
+    };
     if a.service.ports {
         // The file is made only when the run starts; its folder must be there now.
         let folder = a.out.parent().filter(|p| !p.as_os_str().is_empty());

@@ -126,7 +126,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
     if a.service.ports {
         let why = format!("{} holds it", a.file.display());
         let policy = a.service.output_policy();
-        let mut ports = dataflow::relay_in(&topics, true, &why);
+        let mut ports = dataflow::relay_in(&topics, true, &why, dataflow::OnRestart::AfterFrame);
         for p in &mut ports.ports {
             p.policy = policy;
         }

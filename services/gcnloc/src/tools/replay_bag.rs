@@ -49,7 +49,12 @@ pub fn run(a: &ReplayArgs) -> Result<(), Failure> {
     }
     if a.service.ports {
         let why = format!("the images of {}", a.file.display());
-        let mut ports = dataflow::relay_in(&[Topic::FrameRgb], true, &why);
+        let mut ports = dataflow::relay_in(
+            &[Topic::FrameRgb],
+            true,
+            &why,
+            dataflow::OnRestart::AfterFrame,
+        );
         for p in &mut ports.ports {
             p.policy = a.service.output_policy();
         }
