@@ -328,3 +328,62 @@ fn the_launcher_s_lib_rs_defines_nothing() {
         "shared/launcher/src/lib.rs defines {items:#?}"
     );
 }
+
+/// The `gcnloc` command's crate is its commands: no command module reaches into another
+/// command's or into main.rs (the dispatcher). They share only the error type (`error.rs`)
+/// and the JSON printer of `tools/mod.rs`; `replay` and `replay_bag` are one command's two
+/// files (a recording, a bag).
+#[test]
+fn no_command_module_imports_another() {
+    let root = repo().join("services/gcnloc/src");
+    let mut files = vec![];
+    for dir in [root.clone(), root.join("tools")] {
+        for e in std::fs::read_dir(&dir).unwrap().flatten() {
+            let p = e.path();
+            if p.extension().is_some_and(|x| x == "rs") {
+                files.push(p);
+            }
+        }
+    }
+    let allowed = [
+        "crate::error",
+        "super::print_json",
+        "super::replay",
+        "super::replay_bag",
+        "super::*",
+    ];
+    let mut reaches = Vec::new();
+    for f in &files {
+        let name = f.file_name().unwrap().to_string_lossy();
+        if name == "main.rs" || (name == "mod.rs") {
+            continue;
+        }
+        let text = std::fs::read_to_string(f).unwrap();
+        for line in text.lines().map(str::trim_start) {
+            if line.starts_with("//") {
+                continue;
+            }
+            for start in ["crate::", "super::"] {
+                for (at, _) in line.match_indices(start) {
+                    let path: String = line[at..]
+                        .chars()
+                        .take_while(|c| c.is_alphanumeric() || *c == '_' || *c == ':' || *c == '*')
+                        .collect();
+                    let path = path.trim_end_matches(':');
+                    if !allowed
+                        .iter()
+                        .any(|a| path == *a || path.starts_with(&format!("{a}::")))
+                    {
+                        reaches.push(format!("{}: {path}", f.display()));
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        reaches.is_empty(),
+        "command modules reaching into others:\n{}",
+        reaches.join("\n")
+    );
+    assert!(files.len() > 10, "{files:?}");
+}

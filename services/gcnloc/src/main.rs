@@ -335,19 +335,6 @@ fn parse_namespace(s: &str) -> Result<gcnloc_shared::topics::Namespace, String> 
     gcnloc_shared::topics::Namespace::new(s).map_err(|e| e.to_string())
 }
 
-/// Prints `value` as pretty JSON. A reader that stopped reading (`| head`) ends the output
-/// there, quietly, as it would end `cat`'s; another write error is said.
-fn print_json(value: &impl serde::Serialize) {
-    use std::io::Write as _;
-    let text = serde_json::to_string_pretty(value).expect("plain data");
-    let mut out = std::io::stdout().lock();
-    match writeln!(out, "{text}").and_then(|()| out.flush()) {
-        Ok(()) => {}
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
-        Err(e) => eprintln!("gcnloc: cannot write to stdout: {e}"),
-    }
-}
-
 /// `gcnloc run --clean NAMESPACE`.
 fn clean(ns: &gcnloc_shared::topics::Namespace) -> Finished {
     use gcnloc_shared::nodes::{clean_namespace, Cleaned};
@@ -505,7 +492,7 @@ fn check(
         &bin_dir.unwrap_or_else(gcnloc_shared::host::bin_dir),
     )?;
     match (json, dot) {
-        (true, _) => print_json(&plan.json()),
+        (true, _) => tools::print_json(&plan.json()),
         (_, true) => print!("{}", plan.dot()),
         _ => print!("{}", plan.table()),
     }
@@ -571,7 +558,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
             "dataset info",
             done(
                 dataset_info::info(&args).map(|info| match args.json {
-                    true => print_json(&info),
+                    true => tools::print_json(&info),
                     false => print!("{}", dataset_info::render(&info)),
                 }),
                 CommandError::bad_input,
@@ -591,7 +578,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
         } => (
             "map images",
             done(
-                tools::map_images::run(&args).map(|m| print_json(&m)),
+                tools::map_images::run(&args).map(|m| tools::print_json(&m)),
                 CommandError::BadInput,
             ),
         ),
@@ -601,7 +588,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
             "map info",
             done(
                 map_info::info(&args).map(|m| match args.json {
-                    true => print_json(&m),
+                    true => tools::print_json(&m),
                     false => print!("{}", map_info::render(&m)),
                 }),
                 CommandError::BadInput,
@@ -610,8 +597,8 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
         Cmd::Protocol { json, samples } => {
             let p = gcnloc_shared::protocol::protocol();
             match (json, samples) {
-                (_, true) => print_json(&tools::protocol::samples()),
-                (true, false) => print_json(&p),
+                (_, true) => tools::print_json(&tools::protocol::samples()),
+                (true, false) => tools::print_json(&p),
                 (false, false) => print!("{}", tools::protocol::summary(&p)),
             }
             ("protocol", Ok(0))

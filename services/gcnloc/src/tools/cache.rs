@@ -56,7 +56,7 @@ pub fn render(i: &CacheInfo) -> String {
 pub fn info(a: &CacheDir) -> Result<(), String> {
     let i = cache::info(&a.folder()?)?;
     match a.json {
-        true => crate::print_json(&i),
+        true => super::print_json(&i),
         false => print!("{}", render(&i)),
     }
     Ok(())
@@ -66,7 +66,7 @@ pub fn prune(a: &PruneArgs) -> Result<(), String> {
     let dir = a.dir.folder()?;
     let p = cache::prune(&dir, a.max_size)?;
     match a.dir.json {
-        true => crate::print_json(&p),
+        true => super::print_json(&p),
         false => println!(
             "{}: removed {} entries ({}); {} entries ({}) left",
             dir.display(),

@@ -11,9 +11,9 @@
 //! `--recover FILE` rewrites what a killed recorder left as a complete file.
 //!
 //! Encodings, each with its schema in the file, so any MCAP reader decodes them: images as
-//! Foxglove's `foxglove.RawImage` in protobuf ([`super::raw_image`], which Foxglove shows),
+//! Foxglove's `foxglove.RawImage` in protobuf ([`gcnloc_recording::raw_image`], which Foxglove shows),
 //! the small messages (rank vectors, graphs, localizations) as JSON with a JSON schema
-//! ([`super::foxglove`]).
+//! ([`gcnloc_recording::foxglove`]).
 //!
 //! Log time is the capture stamp (`stamp_ns`), publish time when the recorder received it.
 //!
@@ -25,8 +25,8 @@
 //! `diagnostic_msgs/msg/DiagnosticArray` (`gcnloc_shared::ros2::topics`); the topics without
 //! a standard ROS 2 type are left out.
 
-use super::foxglove::{channels, image_encoding, messages, schema, schema_of};
-use super::raw_image;
+use gcnloc_recording::foxglove::{channels, image_encoding, messages, schema, schema_of};
+use gcnloc_recording::raw_image;
 use gcnloc_shared::dataflow;
 
 use gcnloc_shared::ros2::bag::{self, BagInfo};
@@ -148,7 +148,7 @@ pub fn recordings_since(out: &Path, since: std::time::SystemTime) -> Vec<Held> {
             let rgb = Topic::FrameRgb.name();
             let ros_rgb = gcnloc_shared::ros2::topics::CAMERA_TOPIC;
             let (mut messages, mut frames, mut damage) = (0, 0, None);
-            match super::recording::messages(&recording_file(&file)) {
+            match gcnloc_recording::messages(&recording_file(&file)) {
                 Ok(mut read) => {
                     for m in &mut read {
                         match m {
@@ -568,7 +568,7 @@ fn copy_complete(damaged: &Path, out: &Path, bag: Option<&str>) -> Result<Copied
             .map_err(|e| failed(&e))
     };
     let bad = |e: String| Failure::bad_input(format!("{}: {e}", damaged.display()));
-    let mut read = super::recording::messages(damaged).map_err(bad)?;
+    let mut read = gcnloc_recording::messages(damaged).map_err(bad)?;
     let (mut writer, mut recovered) = (None, 0usize);
     let mut info = bag.map(BagInfo::new);
     let mut topic_of: BTreeMap<u16, Option<usize>> = BTreeMap::new();

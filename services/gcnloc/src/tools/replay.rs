@@ -5,7 +5,7 @@
 //! As a pipeline entry (`name = "replay"`) it is the pipeline's source: the run ends when the
 //! recording is replayed. A ROS 2 bag's images are replayed as frame/rgb ([`super::replay_bag`]).
 
-use super::recording;
+use gcnloc_recording as recording;
 use gcnloc_shared::dataflow;
 use gcnloc_shared::messages::ServiceState;
 use gcnloc_shared::runtime::ServiceRuntime;

@@ -9,7 +9,7 @@
 //! the channels it subscribes to: binary frames of opcode 1, the subscription id (u32), the
 //! log time (u64, the capture stamp) and the JSON message.
 
-use super::foxglove::{channels, messages, schema};
+use gcnloc_recording::foxglove::{channels, messages, schema};
 use gcnloc_shared::dataflow;
 use gcnloc_shared::runtime::ServiceRuntime;
 use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};

@@ -1,7 +1,7 @@
 //! A gcnloc message as JSON, both ways: what `gcnloc view` sends to Foxglove and `gcnloc
 //! record` writes into MCAP for everything but images ([`message`], with the JSON schema of
 //! each kind), and what `gcnloc replay` reads back ([`decode`]; also the JSON images of
-//! recordings made before images were recorded in protobuf, [`super::raw_image`]).
+//! recordings made before images were recorded in protobuf, [`crate::raw_image`]).
 //!
 //! - images (`frame/*`): Foxglove's `foxglove.RawImage` (rgb8 or mono8, the pixels in
 //!   base64), plus the gcnloc header as `gcnloc_header`;

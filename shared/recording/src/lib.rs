@@ -1,7 +1,12 @@
-//! Reading a recording (`gcnloc record`'s MCAP) as a stream: one chunk in memory at a time,
-//! not the file, so a recording of any length is replayed, recovered or counted in bounded
-//! memory. Images are `foxglove.RawImage` in protobuf ([`super::raw_image`]); everything
-//! else, and the images of recordings made before, JSON ([`super::foxglove`]).
+//! gcnloc's recordings (`gcnloc record`'s MCAP), both ways, for the tools that write, play
+//! and show them (record, replay, view): each topic's channels and their JSON in Foxglove's
+//! schemas ([`foxglove`]), images as `foxglove.RawImage` in protobuf ([`raw_image`]), and a
+//! recording read as a stream: one chunk in memory at a time, not the file, so a recording of
+//! any length is replayed, recovered or counted in bounded memory ([`messages`]). Everything
+//! but images, and the images of recordings made before, is JSON.
+
+pub mod foxglove;
+pub mod raw_image;
 
 use gcnloc_shared::messages::FrameHeader;
 use gcnloc_shared::topics::Topic;
@@ -84,12 +89,12 @@ pub fn decode<'m>(
     m: &'m mcap::Message<'_>,
 ) -> Result<(FrameHeader, Cow<'m, [u8]>), String> {
     match m.channel.message_encoding.as_str() {
-        super::raw_image::MESSAGE_ENCODING => {
-            super::raw_image::decode(&m.data).map(|(h, px)| (h, Cow::Borrowed(px)))
+        crate::raw_image::MESSAGE_ENCODING => {
+            crate::raw_image::decode(&m.data).map(|(h, px)| (h, Cow::Borrowed(px)))
         }
         "json" => serde_json::from_slice(&m.data)
             .map_err(|e| e.to_string())
-            .and_then(|v| super::foxglove::decode(topic, &v))
+            .and_then(|v| crate::foxglove::decode(topic, &v))
             .map(|(h, px)| (h, Cow::Owned(px))),
         other => Err(format!(
             "message encoding {other:?} (gcnloc records protobuf and json)"
