@@ -387,3 +387,93 @@ fn no_command_module_imports_another() {
     );
     assert!(files.len() > 10, "{files:?}");
 }
+
+/// The modules of each crate (and of the default student's folder) read each other without a
+/// loop: for every file, the sibling modules its code names (`crate::<module>`, or
+/// `super::<module>` inside a folder), tests left out, form no cycle.
+#[test]
+fn no_crate_s_modules_read_each_other_in_a_loop() {
+    fn modules(folder: &std::path::Path, prefix: &str) -> BTreeMap<String, BTreeSet<String>> {
+        let files: BTreeMap<String, String> = std::fs::read_dir(folder)
+            .unwrap()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "rs"))
+            .map(|p| {
+                let text = std::fs::read_to_string(&p).unwrap();
+                // Its code: not the tests at its end, not comments.
+                let code = text
+                    .split("#[cfg(test)]\nmod tests")
+                    .next()
+                    .unwrap_or_default();
+                let code: String = code
+                    .lines()
+                    .filter(|l| !l.trim_start().starts_with("//"))
+                    .collect::<Vec<_>>()
+                    .join("\n");
+                (p.file_stem().unwrap().to_string_lossy().into_owned(), code)
+            })
+            .collect();
+        files
+            .iter()
+            .map(|(name, code)| {
+                let named: BTreeSet<String> = code
+                    .match_indices(prefix)
+                    .map(|(at, _)| {
+                        code[at + prefix.len()..]
+                            .chars()
+                            .take_while(|c| c.is_alphanumeric() || *c == '_')
+                            .collect::<String>()
+                    })
+                    .filter(|m| m != name && files.contains_key(m))
+                    .collect();
+                (name.clone(), named)
+            })
+            .collect()
+    }
+    fn a_loop(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
+        fn visit(
+            at: &str,
+            graph: &BTreeMap<String, BTreeSet<String>>,
+            path: &mut Vec<String>,
+            done: &mut BTreeSet<String>,
+        ) -> Option<Vec<String>> {
+            if let Some(i) = path.iter().position(|p| p == at) {
+                let mut cycle = path[i..].to_vec();
+                cycle.push(at.to_string());
+                return Some(cycle);
+            }
+            if !done.insert(at.to_string()) {
+                return None;
+            }
+            path.push(at.to_string());
+            for next in &graph[at] {
+                if let Some(c) = visit(next, graph, path, done) {
+                    return Some(c);
+                }
+            }
+            path.pop();
+            None
+        }
+        let mut done = BTreeSet::new();
+        graph
+            .keys()
+            .find_map(|m| visit(m, graph, &mut Vec::new(), &mut done))
+    }
+    let mut folders: Vec<(std::path::PathBuf, &str)> = members()
+        .iter()
+        .map(|m| (repo().join(m).join("src"), "crate::"))
+        .collect();
+    folders.push((repo().join("services/gcn/src/aligned"), "super::"));
+    for (folder, prefix) in &folders {
+        let graph = modules(folder, prefix);
+        if let Some(cycle) = a_loop(&graph) {
+            panic!(
+                "{}: its modules read each other in a loop: {}",
+                folder.display(),
+                cycle.join(" → ")
+            );
+        }
+    }
+    assert!(folders.len() > 15, "{folders:?}");
+}

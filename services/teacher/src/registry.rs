@@ -62,7 +62,7 @@ pub fn create(spec: &str) -> Result<Box<dyn Teacher>, TeacherError> {
             } else if let Some(rest) = other.strip_prefix("netvlad:") {
                 Ok(Box::new(netvlad::NetVlad::open(rest)?))
             } else {
-                Err(TeacherError::Unknown(other.to_string()))
+                Err(TeacherError::Unknown(other.to_string(), TEACHERS))
             }
         }
     }

@@ -1,13 +1,12 @@
 //! What a teacher is: an image → global descriptor function ([`Teacher`]), the image it
 //! takes ([`RgbImage`]) and why it cannot describe one ([`TeacherError`]).
 
-use crate::registry::TEACHERS;
-
 /// Why a teacher cannot describe an image.
 #[derive(Debug, thiserror::Error)]
 pub enum TeacherError {
-    #[error("unknown teacher {0:?} (available: {TEACHERS})")]
-    Unknown(String),
+    /// A spec no teacher answers to, and the specs the registry knows.
+    #[error("unknown teacher {0:?} (available: {1})")]
+    Unknown(String, &'static str),
     #[error("image of {actual} bytes, expected {expected} for {width}x{height} RGB")]
     Image {
         width: u32,

@@ -1,6 +1,7 @@
 //! The default student (row `student` of `gcnloc eval`): a learned alignment of image-level
-//! reciprocal ranks along the map — what it reads and is (`spec`), how it scores a sequence
-//! (`score`), how it is trained (`training`) and calibrated (`calibrate`), a file each.
+//! reciprocal ranks along the map — what it reads and is (`spec`, its calibration with it),
+//! how it scores a sequence (`score`), how it is trained (`training`) and calibrated
+//! (`calibrate`), a file each, in that order: each reads only the files before it.
 //!
 //! Input, one view sequence of W frames × K attribute images: for each node (t, k) the
 //! teacher's `top_k` nearest map images, nearest first
@@ -44,7 +45,7 @@ mod spec;
 mod tests;
 mod training;
 
-pub use calibrate::{Calibration, TARGET_PRECISION};
+pub use calibrate::TARGET_PRECISION;
 pub use score::Aligner;
-pub use spec::{AlignedError, AlignedSpec, AlignedStudent, RankedSequence, BASES};
+pub use spec::{AlignedError, AlignedSpec, AlignedStudent, Calibration, RankedSequence, BASES};
 pub use training::{map_weights, train_aligned, AlignedTraining, TrainingSet};

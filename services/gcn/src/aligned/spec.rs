@@ -1,7 +1,6 @@
 //! What the aligned student reads (its spec, a ranked sequence) and what it is (its weights,
 //! scale and calibration), with the checks that refuse a damaged one.
 
-use super::calibrate::Calibration;
 use crate::train::EpochReport;
 use gcnloc_shared::bundle::BundleError;
 use serde::{Deserialize, Serialize};
@@ -174,5 +173,40 @@ impl AlignedStudent {
             )));
         }
         Ok(())
+    }
+}
+
+/// How the student's probability is made to mean what it says, and below which it answers
+/// "I don't know". Fitted on held-out map sequences only (never the query season): the map's
+/// sequences drawn from changed copies of its frames that training did not use.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    /// Temperature scaling: the logits are divided by it (the NLL minimum on the held-out).
+    pub temperature: f32,
+    /// Below this calibrated probability the student abstains: the lowest threshold at which
+    /// its held-out answers are [`super::TARGET_PRECISION`] precise (1 when none is).
+    pub abstain_below: f32,
+    /// Held-out sequences it was fitted on (0: not calibrated, temperature 1, never abstains).
+    pub held_out: usize,
+    /// Expected calibration error on the held-out sequences of known places, before and after.
+    pub ece_before: f32,
+    pub ece_after: f32,
+    /// Held-out precision of the answers kept at `abstain_below` (known and unknown places),
+    /// and the share of the known places answered right there.
+    pub precision: f32,
+    pub answered: f32,
+}
+
+impl Default for Calibration {
+    fn default() -> Self {
+        Self {
+            temperature: 1.0,
+            abstain_below: 0.0,
+            held_out: 0,
+            ece_before: 0.0,
+            ece_after: 0.0,
+            precision: 0.0,
+            answered: 1.0,
+        }
     }
 }
