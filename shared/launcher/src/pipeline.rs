@@ -30,12 +30,12 @@
 //! lock_memory = true            # optional: its memory locked in RAM (crate::sched)
 //! ```
 //!
-//! An entry's name says which of gcnloc's programs it runs (the planner finds it, [`super::plan::Program`]):
-//! `gcnloc-<name>`, or for `<a>-<b>` the command `<b>` of `gcnloc-<a>` (`bridge-in`), or
-//! else `gcnloc <name>` (`record`, `replay`, `view`). What a program is — its ports, whether
-//! it is the source, what a restarted one is told — it declares itself (`--ports`): the
-//! launcher keeps no table of programs. gcnloc's services declare their own ports; an outside program declares its
-//! ports here, with the fields of `gcnloc_shared::dataflow::Port` (`topic`, and optionally
+//! An entry's name says which of gcnloc's programs it runs (the planner finds it,
+//! [`super::plan::program`]): `gcnloc-<name>`, or for `<a>-<b>` the command `<b>` of
+//! `gcnloc-<a>` (`bridge-in`), or else `gcnloc <name>` (`record`, `replay`, `view`). What a
+//! program is — its ports, whether it is the source, what a restarted one is told — it
+//! declares itself (`--ports`): the launcher keeps no table of programs. An outside program
+//! declares its ports here, with the fields of `gcnloc_shared::dataflow::Port` (`topic`, and optionally
 //! `policy` = "block" | "lossy", `required`, `carries`, `counting`, which must agree with the
 //! topic). The launcher appends `--namespace NS --instance I --instances N` to every command
 //! line. An outside program is ready when it sends a Ready stats message under its entry's
