@@ -292,7 +292,11 @@ fn every_path_the_docs_name_exists() {
                 continue;
             };
             let at = text.find(span).unwrap_or(0);
-            let before = &text[text.floor_char_boundary(at.saturating_sub(40))..at];
+            let mut from = at.saturating_sub(40);
+            while !text.is_char_boundary(from) {
+                from -= 1;
+            }
+            let before = &text[from..at];
             if before.contains("new file") {
                 continue;
             }
