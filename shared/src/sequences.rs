@@ -114,6 +114,31 @@ mod tests {
     use super::*;
     use ClassKey::Run;
 
+    /// A window of one frame is that frame, whatever the odometry (known, unknown, going
+    /// back) or the classes: the same answer the stepping gives, without the stepping.
+    #[test]
+    fn a_window_of_one_is_each_frame_alone() {
+        let mut s = LiveSequences::new(1, 2.0);
+        let f = |id: u64, odometry_m: f64, class: Option<u32>| SeenFrame {
+            id,
+            odometry_m,
+            class,
+        };
+        for (frame, at) in [
+            (f(0, 0.0, Some(0)), 0),
+            (f(1, 0.5, Some(1)), 1),
+            (f(3, f64::NAN, None), 2),
+            (f(4, 1.0, Some(1)), 3),
+            // Odometry back: a new pass.
+            (f(5, 0.0, Some(2)), 0),
+        ] {
+            let id = frame.id;
+            assert_eq!(s.release(frame, id), [vec![at]], "frame {id}");
+            assert_eq!(s.item(at), &id);
+        }
+        assert_eq!((s.passes(), s.crossing()), (1, 0));
+    }
+
     #[test]
     fn distance_stepping_worked_out_on_paper() {
         // 8 frames: a stop at 4 m (frames 3, 4, 5), class boundary before frame 6.
@@ -233,6 +258,10 @@ impl<T> LiveSequences<T> {
             return Vec::new();
         }
         let last = n - 1;
+        if w == 1 {
+            // The frame alone (SVSL's single views): nothing to step through or cross.
+            return vec![vec![last]];
+        }
         let mut chains: Vec<Vec<usize>> = Vec::new();
         if self.history.iter().all(|(f, _)| f.odometry_m.is_finite()) {
             let odometry: Vec<f64> = self.history.iter().map(|(f, _)| f.odometry_m).collect();

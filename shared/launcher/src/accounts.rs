@@ -12,7 +12,7 @@ use gcnloc_shared::topics::Topic;
 /// The run's processes and monitors, read for counting.
 pub(crate) struct Accounts<'a> {
     pub(crate) plan: &'a Plan,
-    pub(crate) instances: &'a [Instance],
+    pub(crate) instances: &'a [Instance<'a>],
     pub(crate) monitors: &'a [Monitor],
     /// While the run goes on: a message counts as lost only once a later one of its topic
     /// arrived (what is younger may still be on its way).
@@ -35,7 +35,7 @@ impl Accounts<'_> {
         let reported = self
             .instances
             .iter()
-            .filter(|i| i.role.source)
+            .filter(|i| i.role().source)
             .flat_map(|i| &i.incarnations)
             // A bridge in counts as dropped the far source's frames that never arrived.
             .filter_map(|c| {

@@ -45,11 +45,11 @@ pub(crate) fn show(
     for inst in instances {
         let Some(s) = inst.current() else { continue };
         let mut line = status_line(inst, s);
-        if inst.role.source && !accuracy.is_empty() {
+        if inst.role().source && !accuracy.is_empty() {
             line.push_str(&format!("; live top-1: {}", accuracy.join(", ")));
         }
         if let Some(bar) = &inst.bar {
-            if inst.role.source && s.progress_total > 0 {
+            if inst.role().source && s.progress_total > 0 {
                 bar.set_length(s.progress_total);
                 bar.set_position(s.progress_done);
             }

@@ -1,7 +1,7 @@
 //! One instance of a pipeline's service and its history of processes ([`Instance`], each
 //! process an [`Incarnation`]), in its [`Phase`]: what the supervisor keeps of each.
 
-use crate::plan::Program;
+use crate::plan::{Node, Program};
 use gcnloc_shared::dataflow::Role;
 use gcnloc_shared::messages::{ServiceState, StatsMessage};
 use indicatif::ProgressBar;
@@ -47,15 +47,10 @@ impl Incarnation {
 }
 
 /// One instance of a service and its history of processes.
-pub(crate) struct Instance {
-    /// Its entry's name.
-    pub(crate) name: String,
-    pub(crate) program: Program,
-    /// What it declared itself to be.
-    pub(crate) role: Role,
-    /// The file it said it writes (a recorder's).
-    pub(crate) writes: Option<std::path::PathBuf>,
-    /// Its entry in the plan (and the pipeline file).
+pub(crate) struct Instance<'a> {
+    /// Its entry in the plan: its name, its program and what it declared itself to be.
+    pub(crate) planned: &'a Node,
+    /// The index of that entry (and of the pipeline file's).
     pub(crate) node: usize,
     pub(crate) instance: u32,
     /// How many instances the service has.
@@ -80,10 +75,20 @@ pub(crate) struct Instance {
     pub(crate) gave_up: Option<String>,
 }
 
-impl Instance {
+impl Instance<'_> {
+    /// Its entry's name.
+    pub(crate) fn name(&self) -> &str {
+        &self.planned.name
+    }
+
+    /// What it declared itself to be (source, observer, what a restarted one is told).
+    pub(crate) fn role(&self) -> Role {
+        self.planned.ports.role
+    }
+
     /// Whether it is an outside program.
     pub(crate) fn is_outside(&self) -> bool {
-        matches!(self.program, Program::Outside(_))
+        matches!(self.planned.program, Program::Outside(_))
     }
 
     pub(crate) fn current(&self) -> Option<&StatsMessage> {

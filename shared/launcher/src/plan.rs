@@ -70,14 +70,16 @@ pub fn program(spec: &ServiceSpec, bin_dir: &Path) -> Program {
 /// The `gcnloc-…` program in `bin_dir` that `name` names, and its command: `gcnloc-<name>`,
 /// or `gcnloc-<a>` with `<b>` for `<a>-<b>`.
 fn service_program(name: &str, bin_dir: &Path) -> Option<(PathBuf, Option<String>)> {
-    let own = |name: &str| bin_dir.join(format!("gcnloc-{name}"));
-    if own(name).is_file() {
-        return Some((own(name), None));
+    if let Some(program) = own_program(name, bin_dir) {
+        return Some((program, None));
     }
     let (program, command) = name.split_once('-')?;
-    own(program)
-        .is_file()
-        .then(|| (own(program), Some(command.to_string())))
+    own_program(program, bin_dir).map(|p| (p, Some(command.to_string())))
+}
+
+/// `gcnloc-<name>` in `bin_dir`, when there is one.
+fn own_program(name: &str, bin_dir: &Path) -> Option<PathBuf> {
+    Some(bin_dir.join(format!("gcnloc-{name}"))).filter(|p| p.is_file())
 }
 
 /// gcnloc's programs in `bin_dir` (`gcnloc-<name>`), by name, for a message about a name
@@ -202,7 +204,7 @@ pub fn resolve(pipeline: &Pipeline, bin_dir: &Path) -> Result<Plan, PlanError> {
         let ports = match &program {
             Program::Outside(_) => {
                 // (Only the exact name: `teacher-py` is no gcnloc program's.)
-                if bin_dir.join(format!("gcnloc-{}", spec.name)).is_file() {
+                if own_program(&spec.name, bin_dir).is_some() {
                     return Err(invalid(format!(
                         "service {:?} is the name of one of gcnloc's services; give an outside \
                          program another name",

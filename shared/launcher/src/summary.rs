@@ -250,7 +250,7 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
         .map(|i| {
             let (processed, published, counted_by_launcher) = acc.counters(i);
             ServiceSummary {
-                service: i.name.clone(),
+                service: i.name().to_string(),
                 instance: i.instance,
                 pids: i.incarnations.iter().map(|c| c.pid).collect(),
                 restarts: i.restarts,
@@ -264,7 +264,7 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
                 p99_us: i.current().map_or(0.0, |s| s.total_p99_us),
                 reopened: i.reported(|s| u64::from(s.reopened)),
                 gave_up: i.gave_up.clone(),
-                writes: i.writes.clone(),
+                writes: i.planned.ports.writes.clone(),
             }
         })
         .collect();

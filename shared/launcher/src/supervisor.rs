@@ -69,10 +69,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     for (node, (spec, planned)) in pipeline.services.iter().zip(&plan.nodes).enumerate() {
         for i in 0..spec.instances {
             instances.push(Instance {
-                name: planned.name.clone(),
-                program: planned.program.clone(),
-                role: planned.ports.role,
-                writes: planned.ports.writes.clone(),
+                planned,
                 node,
                 instance: i,
                 of: spec.instances,
@@ -164,7 +161,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     let input_lost = ctx
         .instances
         .iter()
-        .filter(|i| i.role.source && i.gave_up.is_some())
+        .filter(|i| i.role().source && i.gave_up.is_some())
         .map(|i| i.label.clone())
         .collect::<Vec<_>>();
     let summary = result.map(|finished| {
@@ -229,7 +226,7 @@ struct Ctx<'a> {
     console: Console,
     node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
     stats: StatsReader,
-    instances: Vec<Instance>,
+    instances: Vec<Instance<'a>>,
     /// The writers file of this run (gcnloc_shared::writers), named to every child.
     writers_file: PathBuf,
     /// Set when a SIGTERM ended an unbounded run: the sources were told to stop then, and
@@ -310,7 +307,7 @@ impl Ctx<'_> {
             let sources_done = self
                 .instances
                 .iter()
-                .filter(|i| i.role.source)
+                .filter(|i| i.role().source)
                 .all(|i| i.phase == Phase::Finished);
             if sources_done {
                 let since = *drain_since.get_or_insert_with(Instant::now);
@@ -362,14 +359,14 @@ impl Ctx<'_> {
     /// Whether no source says it has an end: a camera, a stream, a looping replay, a bridge
     /// in (each reports a total of 0 frames), as far as their reports say.
     fn unbounded(&self) -> bool {
-        let mut sources = self.instances.iter().filter(|i| i.role.source).peekable();
+        let mut sources = self.instances.iter().filter(|i| i.role().source).peekable();
         sources.peek().is_some()
             && sources.all(|i| i.current().is_some_and(|s| s.progress_total == 0))
     }
 
     /// SIGTERM to every source (an unbounded run's stop: [`Ctx::ending`]).
     fn stop_sources(&mut self) {
-        for inst in self.instances.iter_mut().filter(|i| i.role.source) {
+        for inst in self.instances.iter_mut().filter(|i| i.role().source) {
             match &inst.child {
                 // SAFETY: kill(2) on a pid we spawned and have not reaped.
                 Some(child) => unsafe {
@@ -408,7 +405,7 @@ impl Ctx<'_> {
         let restarting = self
             .instances
             .iter()
-            .any(|i| !i.role.source && matches!(i.phase, Phase::Backoff(_) | Phase::Starting));
+            .any(|i| !i.role().source && matches!(i.phase, Phase::Backoff(_) | Phase::Starting));
         if restarting {
             return false;
         }
@@ -417,7 +414,7 @@ impl Ctx<'_> {
         let counted = self
             .instances
             .iter()
-            .filter(|i| i.role.source)
+            .filter(|i| i.role().source)
             .all(|i| i.current().and_then(|s| s.state()) == Some(ServiceState::Finished));
         if !counted && since.elapsed() < DRAIN_QUIET {
             return false;
@@ -477,7 +474,7 @@ impl Ctx<'_> {
         };
         let inst = &mut self.instances[idx];
         let workdir = &self.pipeline.workdir;
-        let (binary, own_args): (PathBuf, &[String]) = match &inst.program {
+        let (binary, own_args): (PathBuf, &[String]) = match &inst.planned.program {
             // A program given with a path runs from the pipeline file's folder, as its
             // arguments do; a bare name is looked up on PATH. Absolute: a relative program
             // path is taken from the child's working folder, which is already `workdir`
@@ -504,7 +501,7 @@ impl Ctx<'_> {
             .arg(inst.of.to_string());
         let restarted = !inst.incarnations.is_empty();
         let mut first_id = 0;
-        match (inst.role.on_restart, newest) {
+        match (inst.role().on_restart, newest) {
             (OnRestart::Resume, Some((id, dataset_index))) => {
                 cmd.arg("--first-id")
                     .arg((id + 1).to_string())
@@ -615,7 +612,7 @@ impl Ctx<'_> {
         inst.phase = Phase::Starting;
         if inst.bar.is_none() {
             if let Some(mp) = &self.console.bars {
-                let bar = if inst.role.source {
+                let bar = if inst.role().source {
                     mp.add(ProgressBar::new(0)).with_style(
                         ProgressStyle::with_template(
                             "{prefix:>10} [{bar:30}] {pos}/{len} frames {msg}",
@@ -696,7 +693,7 @@ impl Ctx<'_> {
             let Some(inst) = self
                 .instances
                 .iter_mut()
-                .find(|i| i.name == m.service_name() && i.instance == m.instance)
+                .find(|i| i.name() == m.service_name() && i.instance == m.instance)
             else {
                 continue;
             };
@@ -902,7 +899,7 @@ impl Ctx<'_> {
         for idx in 0..self.instances.len() {
             let inst = &mut self.instances[idx];
             if let Phase::Backoff(at) = inst.phase {
-                if inst.role.source && self.ending.is_some() {
+                if inst.role().source && self.ending.is_some() {
                     inst.phase = Phase::Finished;
                     continue;
                 }
@@ -928,13 +925,13 @@ impl Ctx<'_> {
             let _ = self.node.try_cleanup_dead_nodes();
             let inst = &mut self.instances[idx];
             // A source told to stop at the end of an unbounded run is done, however it ended.
-            if inst.role.source && (status.success() || self.ending.is_some()) {
+            if inst.role().source && (status.success() || self.ending.is_some()) {
                 inst.phase = Phase::Finished;
                 continue;
             }
             // A source whose input went away for good (a bridge in whose far host is gone)
             // ended before its input's end: not restarted, the run degraded for it.
-            if inst.role.source
+            if inst.role().source
                 && status.code() == Some(i32::from(gcnloc_shared::service::EXIT_INPUT_LOST))
             {
                 let why = inst.last_line();
@@ -953,7 +950,7 @@ impl Ctx<'_> {
                 // disk is full — is not restarted into the same failure and holds nobody
                 // back: the run goes on without it, and ends degraded naming it.
                 let writes_nothing = self.plan.nodes[inst.node].ports.outputs().next().is_none();
-                let observer = writes_nothing && (inst.role.observer || inst.is_outside());
+                let observer = writes_nothing && (inst.role().observer || inst.is_outside());
                 if observer && matches!(inst.phase, Phase::Ready) {
                     let why = inst.last_line();
                     self.console.line(&format!(

@@ -74,9 +74,7 @@ impl EvalPlan {
 
 /// The teacher specs of a comma-separated list, each keeping its own options
 /// (`hog,onnx:m.onnx,size=64x32,l2`).
-pub fn split_teachers(list: &str) -> Vec<String> {
-    gcnloc_teacher::split_specs(list)
-}
+pub use gcnloc_teacher::split_specs as split_teachers;
 
 /// One (map, query) pair, every teacher and method, into `out`.
 pub fn evaluate_pair(
