@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # The picture of the workspace's crates and their gcnloc dependencies (normal dependencies
-# only), made from the Cargo.toml files through `cargo metadata`: docs/crates.svg.
+# only), made from the Cargo.toml files through `cargo metadata`: docs/crates.svg. An edge
+# that a path through other crates already implies is left out of the picture (Graphviz's
+# `tred`), so each crate shows what it adds; `--dot` prints every edge.
 #   scripts/crates.sh            # writes docs/crates.svg (needs Graphviz's dot)
 #   scripts/crates.sh --dot      # prints the digraph
 set -euo pipefail
@@ -32,6 +34,6 @@ print("}")
 if [[ "${1:-}" == "--dot" ]]; then
     echo "$digraph"
 else
-    echo "$digraph" | dot -Tsvg -o docs/crates.svg
+    echo "$digraph" | tred | dot -Tsvg -o docs/crates.svg
     echo "wrote docs/crates.svg"
 fi

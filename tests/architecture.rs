@@ -111,7 +111,7 @@ fn processes_and_libraries_are_apart_and_no_process_depends_on_another() {
     for folder in members() {
         let (name, deps, _) = manifest(&folder);
         assert!(
-            folder.starts_with("services/") || folder == "shared" || folder.starts_with("shared/"),
+            folder.starts_with("services/") || folder.starts_with("shared/"),
             "{name} ({folder}) is neither a process under services/ nor a library under shared/"
         );
         // A process is a binary: services/<name>/src/main.rs.
@@ -155,7 +155,9 @@ fn the_core_and_the_services_that_need_no_images_link_no_opencv() {
     // The source links OpenCV since it reads cameras and videos (videoio); the core, the
     // services after the teacher and the supervisor do not.
     for name in [
-        "gcnloc-shared",
+        "gcnloc-truth",
+        "gcnloc-contract",
+        "gcnloc-transport",
         "gcnloc-graph",
         "gcnloc-gcn",
         "gcnloc-bridge",
@@ -164,15 +166,76 @@ fn the_core_and_the_services_that_need_no_images_link_no_opencv() {
         assert!(!links(name, &crates), "{name} links OpenCV");
     }
     // Nor clap, but for the command-line feature the services turn on.
-    let shared = std::fs::read_to_string(repo().join("shared/Cargo.toml")).unwrap();
-    let clap = shared.lines().find(|l| l.starts_with("clap"));
-    assert!(
-        clap.is_some_and(|l| l.contains("optional = true"))
-            && shared.contains("cli = [\"dep:clap\"]"),
-        "gcnloc-shared's clap is optional, behind the cli feature: {clap:?}"
-    );
+    for folder in ["shared/truth", "shared/transport"] {
+        let text = std::fs::read_to_string(repo().join(folder).join("Cargo.toml")).unwrap();
+        let clap = text.lines().find(|l| l.starts_with("clap"));
+        assert!(
+            clap.is_some_and(|l| l.contains("optional = true"))
+                && text.contains("cli = [\"dep:clap\"]"),
+            "{folder}'s clap is optional, behind the cli feature: {clap:?}"
+        );
+    }
+    let contract = std::fs::read_to_string(repo().join("shared/contract/Cargo.toml")).unwrap();
+    assert!(!contract.contains("clap"), "the contract names clap");
     // And the check can see it: the filters do.
     assert!(links("gcnloc-canny", &crates) && links("gcnloc-offline", &crates));
+}
+
+/// The core is three crates by job, each over the one below: the ground truth (datasets,
+/// places: files in, no shared memory), the contract (message layouts, topics, dataflow: plain
+/// data over the ground truth) and the transport (iceoryx2 ports and the service runtime, over
+/// the contract). Each names only the outside crates its job needs.
+#[test]
+fn the_core_is_ground_truth_contract_and_transport_each_with_its_job_s_dependencies() {
+    // A crate's [dependencies] keys, outside crates included.
+    let dependencies = |folder: &str| -> BTreeSet<String> {
+        let text = std::fs::read_to_string(repo().join(folder).join("Cargo.toml")).unwrap();
+        let section = text.split("[dependencies]").nth(1).unwrap_or("");
+        let section = section.split("\n[").next().unwrap_or("");
+        section
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty() && !l.starts_with('#'))
+            .filter_map(|l| l.split(['=', '.', ' ']).next().map(str::to_string))
+            .collect()
+    };
+    let truth = dependencies("shared/truth");
+    let contract = dependencies("shared/contract");
+    let transport = dependencies("shared/transport");
+    assert!(
+        !truth.iter().any(|d| d.starts_with("gcnloc-")),
+        "the ground truth depends on {truth:?}"
+    );
+    assert!(
+        contract.contains("gcnloc-truth") && !contract.contains("gcnloc-transport"),
+        "the contract depends on {contract:?}"
+    );
+    assert!(
+        transport.contains("gcnloc-contract") && !transport.contains("gcnloc-truth"),
+        "the transport depends on {transport:?}"
+    );
+    // Shared memory is the transport's (the contract only marks its header a zero-copy
+    // type); decoding images and reading bags is the ground truth's.
+    for (folder, deps, never) in [
+        (
+            "shared/truth",
+            &truth,
+            &["iceoryx2", "bincode", "serde_json", "libc"][..],
+        ),
+        (
+            "shared/contract",
+            &contract,
+            &["image", "rusqlite", "libc", "clap"][..],
+        ),
+        (
+            "shared/transport",
+            &transport,
+            &["image", "rusqlite", "mcap", "bincode"][..],
+        ),
+    ] {
+        let wrong: Vec<_> = never.iter().filter(|d| deps.contains(**d)).collect();
+        assert!(wrong.is_empty(), "{folder} depends on {wrong:?}");
+    }
 }
 
 /// docs/architecture.md's "How a service is written" shows the canny service's `run` and

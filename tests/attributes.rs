@@ -1,10 +1,10 @@
 //! The attribute services alone between real processes: this test publishes frames on
 //! `frame/rgb` and reads what `gcnloc-segment` and `gcnloc-depth` make of them.
 
-use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat};
-use gcnloc_shared::topics::{Namespace, Topic};
-use gcnloc_shared::transport::{Frame, FrameInput, Wake};
+use gcnloc_contract::messages::{Attribute, FrameHeader, PixelFormat};
+use gcnloc_contract::topics::{Namespace, Topic};
 use gcnloc_tests::*;
+use gcnloc_transport::transport::{Frame, FrameInput, Wake};
 use std::collections::BTreeSet;
 use std::process::Command;
 use std::time::{Duration, Instant};

@@ -4,9 +4,9 @@
 //! stream that ends and is reopened; the `pose` of every localization, on a map with
 //! positions and on one without, read from `gcnloc record`'s MCAP with Foxglove's classes.
 
-use gcnloc_shared::dataset::nordland_number;
-use gcnloc_shared::geo::{offset_m, LatLon};
 use gcnloc_tests::*;
+use gcnloc_truth::dataset::nordland_number;
+use gcnloc_truth::geo::{offset_m, LatLon};
 use opencv::core::Size;
 use opencv::prelude::*;
 use opencv::{imgcodecs, videoio};
@@ -349,7 +349,7 @@ fn every_pose_is_its_places_centre_and_heading() {
     let frames = 150;
     // 10 m steps along a circle of 400 m about (63.0, 10.0) + 400 m north: from due east, bending north.
     let (lat0, lon0, r) = (63.0, 10.0, 400.0);
-    let (north_per_deg, east_per_deg) = gcnloc_shared::geo::metres_per_degree(lat0);
+    let (north_per_deg, east_per_deg) = gcnloc_truth::geo::metres_per_degree(lat0);
     // As the CSV holds them (10 decimals), which is what the dataset reads.
     let position = |i: usize| {
         let a = i as f64 * 10.0 / r;
@@ -575,7 +575,7 @@ fn record_source(dir: &Path, tag: &str, source: &[&str]) -> Value {
 fn a_video_with_a_gps_track_is_placed_by_time() {
     let dir = temp_dir("camera-track");
     let frames = 150;
-    let (north_per_deg, _) = gcnloc_shared::geo::metres_per_degree(63.0);
+    let (north_per_deg, _) = gcnloc_truth::geo::metres_per_degree(63.0);
     let lat = |i: usize| format!("{:.9}", 63.0 + 10.0 * i as f64 / north_per_deg);
     let on_road = |i: usize| (lat(i), "10.0".to_string());
     let specs: Vec<String> = ["summer", "winter"]
@@ -657,7 +657,7 @@ fn a_video_with_a_gps_track_is_placed_by_time() {
 fn videos_with_gps_tracks_are_datasets_that_eval_as_their_folders() {
     let dir = temp_dir("camera-videoset");
     let frames = 150;
-    let (north_per_deg, _) = gcnloc_shared::geo::metres_per_degree(63.0);
+    let (north_per_deg, _) = gcnloc_truth::geo::metres_per_degree(63.0);
     let lat = |i: usize| format!("{:.9}", 63.0 + 10.0 * i as f64 / north_per_deg);
     let (mut folders, mut videos) = (Vec::new(), Vec::new());
     for (season, container, start) in [
@@ -752,9 +752,9 @@ fn videos_with_gps_tracks_are_datasets_that_eval_as_their_folders() {
 /// heading as a rotation about z, latitude and longitude.
 #[test]
 fn the_live_view_shows_poses_as_foxglove_reads_them() {
-    use gcnloc_shared::messages::FrameHeader;
-    use gcnloc_shared::pose::{Pose, PoseEstimate};
-    use gcnloc_shared::topics::Topic;
+    use gcnloc_contract::messages::FrameHeader;
+    use gcnloc_contract::pose::{Pose, PoseEstimate};
+    use gcnloc_contract::topics::Topic;
     use std::io::BufRead;
     let ns = unique_namespace("camview");
     let port = free_tcp_port();

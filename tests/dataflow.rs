@@ -250,7 +250,7 @@ fn an_observer_entry_with_no_outputs_runs() {
 /// returns the launcher and its pipeline file ([`launch_summary`] reads its summary).
 fn paced_canny_run(
     dir: &Path,
-    ns: &gcnloc_shared::topics::Namespace,
+    ns: &gcnloc_contract::topics::Namespace,
     frames: usize,
 ) -> (Proc, PathBuf) {
     let dataset = format!("nordland:{}", nordland("summer").display());

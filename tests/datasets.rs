@@ -5,10 +5,10 @@
 //! Every expected number below is worked out from the fixture's construction, in the
 //! comments, not taken from the code's output.
 
-use gcnloc_shared::messages::{PixelFormat, NO_CLASS};
-use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{FrameInput, Wake};
+use gcnloc_contract::messages::{PixelFormat, NO_CLASS};
+use gcnloc_contract::topics::Topic;
 use gcnloc_tests::*;
+use gcnloc_transport::transport::{FrameInput, Wake};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;

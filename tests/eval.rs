@@ -230,7 +230,7 @@ fn the_eval_cache_is_reused_and_a_damaged_or_changed_entry_is_recomputed() {
     frames.sort();
     // Frame 30: inside a scored sequence (frames 0 and 1 are in no class).
     let frame = frames[30].clone();
-    let (w, h, mut px) = gcnloc_shared::dataset::read_rgb(&frame).unwrap();
+    let (w, h, mut px) = gcnloc_truth::dataset::read_rgb(&frame).unwrap();
     px.iter_mut().for_each(|p| *p = p.saturating_add(9));
     image::RgbImage::from_raw(w, h, px)
         .unwrap()
@@ -306,7 +306,7 @@ fn seqslam_on_bundled_frames_matches_a_loop_reference() {
     let thumbs = |paths: &[std::path::PathBuf], t: &mut Box<dyn Teacher>| -> Vec<f32> {
         let mut out = vec![0f32; paths.len() * dim];
         for (p, o) in paths.iter().zip(out.chunks_exact_mut(dim)) {
-            let (w, h, px) = gcnloc_shared::dataset::read_rgb(p).unwrap();
+            let (w, h, px) = gcnloc_truth::dataset::read_rgb(p).unwrap();
             t.describe(&px, w, h, o).unwrap();
         }
         out

@@ -4,8 +4,8 @@
 //! (README: 0 exact, 1 failure, 2 bad input, 3 degraded, 130/143 signals). One test per case
 //! of issue 12.
 
-use gcnloc_shared::messages::{FrameHeader, ServiceState, StatsMessage};
-use gcnloc_shared::topics::{Namespace, Topic};
+use gcnloc_contract::messages::{FrameHeader, ServiceState, StatsMessage};
+use gcnloc_contract::topics::{Namespace, Topic};
 use gcnloc_tests::*;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -318,9 +318,9 @@ fn a_killed_bridge_out_over_quic_with_mutual_tls_is_survived_as_over_tcp() {
 
 /// Host A's bridge out SIGKILLed 20 frames before the end of 300 (100 frames/s), restarted.
 fn killed_bridge_out(tag: &str, link: Link) {
-    use gcnloc_shared::dataflow::Policy;
-    use gcnloc_shared::topics::Topic;
-    use gcnloc_shared::transport::{FrameInput, Wake};
+    use gcnloc_contract::dataflow::Policy;
+    use gcnloc_contract::topics::Topic;
+    use gcnloc_transport::transport::{FrameInput, Wake};
     let frames = 300;
     let (na, nb, pa, pb) = two_hosts(tag, frames, 100, link);
     let watch = StatsWatch::open(&na);
@@ -719,11 +719,11 @@ fn a_service_over_a_topics_reader_limit_is_bad_input_not_a_crash() {
     // 7 canny instances and the launcher's monitor fill frame/rgb's 8 readers; this test
     // holds one more.
     let node = test_node("test-extra-reader", &ns);
-    let extra = gcnloc_shared::transport::FrameInput::open(
+    let extra = gcnloc_transport::transport::FrameInput::open(
         &node,
         &ns,
-        gcnloc_shared::topics::Topic::FrameRgb,
-        gcnloc_shared::transport::Wake::Park,
+        gcnloc_contract::topics::Topic::FrameRgb,
+        gcnloc_transport::transport::Wake::Park,
     )
     .unwrap();
     let p = pipeline(
@@ -1124,8 +1124,8 @@ fn a_bit_flipped_model_is_refused_by_its_checksum() {
 /// of and of one map; others are refused, named and counted as skipped (they were joined).
 #[test]
 fn the_graph_service_refuses_vectors_of_another_feature_or_map() {
-    use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, VectorKind};
-    use gcnloc_shared::topics::Topic;
+    use gcnloc_contract::messages::{Attribute, FrameHeader, PixelFormat, VectorKind};
+    use gcnloc_contract::topics::Topic;
     let ns = unique_namespace("gfeat");
     let feed = Feeder::open(&ns, Topic::Rank(Attribute::Rgb), 3 * 4);
     let watch = StatsWatch::open(&ns);
@@ -1192,8 +1192,8 @@ fn the_graph_service_refuses_vectors_of_another_feature_or_map() {
 /// that says so, not 1.
 #[test]
 fn a_topic_created_elsewhere_with_other_limits_is_bad_input() {
-    use gcnloc_shared::messages::{Attribute, FrameHeader};
-    use gcnloc_shared::topics::Topic;
+    use gcnloc_contract::messages::{Attribute, FrameHeader};
+    use gcnloc_contract::topics::Topic;
     use iceoryx2::prelude::*;
     let ns = unique_namespace("fforeign");
     let node = test_node("foreign-client", &ns);

@@ -8,7 +8,12 @@ use std::time::Duration;
 
 /// `dir/p.toml`: canny and the bundled summer frames at `rate` frames/s, the source lossless
 /// (`--backpressure block`), with `extra` source arguments (`--loop`, `--end N`).
-fn paced(ns: &gcnloc_shared::topics::Namespace, dir: &Path, rate: u32, extra: &[&str]) -> PathBuf {
+fn paced(
+    ns: &gcnloc_contract::topics::Namespace,
+    dir: &Path,
+    rate: u32,
+    extra: &[&str],
+) -> PathBuf {
     let rate = rate.to_string();
     let mut args = vec!["--rate", rate.as_str(), "--backpressure", "block"];
     args.extend(extra);

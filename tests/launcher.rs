@@ -1,7 +1,7 @@
 //! `gcnloc run` with real processes: a killed service is restarted and its losses reported,
 //! two namespaces stay apart, and bad input gives messages that name the file.
 
-use gcnloc_shared::topics::Namespace;
+use gcnloc_contract::topics::Namespace;
 use gcnloc_tests::*;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -296,7 +296,7 @@ fn bad_pipeline_files_and_datasets_give_messages_that_name_the_file() {
 }
 
 /// A pipeline of canny and the source, replaying the first `frames` bundled winter frames.
-fn canny_pipeline(ns: &gcnloc_shared::topics::Namespace, frames: usize) -> String {
+fn canny_pipeline(ns: &gcnloc_contract::topics::Namespace, frames: usize) -> String {
     format!(
         "namespace = {:?}\n[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--end\", \"{frames}\"]\n",
         ns.as_str(),
@@ -375,7 +375,7 @@ fn a_run_recorded_to_mcap_reads_back_with_the_mcap_package() {
 }
 
 /// A recorder on its own, beside a pipeline.
-fn recorder(ns: &gcnloc_shared::topics::Namespace, out: &Path) -> Proc {
+fn recorder(ns: &gcnloc_contract::topics::Namespace, out: &Path) -> Proc {
     Proc::spawn(
         Command::new(bin("gcnloc"))
             .args(["record", "--namespace", ns.as_str(), "--out"])
@@ -383,7 +383,7 @@ fn recorder(ns: &gcnloc_shared::topics::Namespace, out: &Path) -> Proc {
     )
 }
 
-fn paced_canny_pipeline(ns: &gcnloc_shared::topics::Namespace, frames: usize) -> String {
+fn paced_canny_pipeline(ns: &gcnloc_contract::topics::Namespace, frames: usize) -> String {
     canny_pipeline(ns, frames).replace("\"--end\"", "\"--rate\", \"10\", \"--end\"")
 }
 

@@ -45,7 +45,7 @@ fn gcnloc_in(dir: &Path, args: &[&str]) -> Output {
 fn bags_written_by_rosbags_are_datasets_that_eval_as_their_folders() {
     let dir = temp_dir("ros2-bags");
     let frames = 100;
-    let (north_per_deg, _) = gcnloc_shared::geo::metres_per_degree(63.0);
+    let (north_per_deg, _) = gcnloc_truth::geo::metres_per_degree(63.0);
     let lat = |i: usize| format!("{:.9}", 63.0 + 10.0 * i as f64 / north_per_deg);
     let mut specs: Vec<[String; 4]> = Vec::new();
     for season in ["summer", "winter"] {
@@ -817,7 +817,7 @@ fn a_ros2_graph_over_dds_gets_a_pose_for_its_camera_s_frames() {
 #[test]
 fn docs_ros2_md_sets_a_robot_up_as_it_says() {
     let doc = read_text(repo().join("docs/ros2.md"));
-    for t in gcnloc_shared::ros2::msg::TYPES {
+    for t in gcnloc_contract::ros2::msg::TYPES {
         let row = format!("| `{}` | `{}` |", t.name, t.hash);
         assert!(doc.contains(&row), "docs/ros2.md lacks {row}");
     }

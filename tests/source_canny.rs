@@ -1,10 +1,10 @@
 //! source → canny across real processes: the edge images that arrive are OpenCV's Canny of
 //! the dataset frames, byte for byte, with frame ids and stamps carried.
 
-use gcnloc_shared::messages::{Attribute, PixelFormat};
-use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{FrameInput, Wake};
+use gcnloc_contract::messages::{Attribute, PixelFormat};
+use gcnloc_contract::topics::Topic;
 use gcnloc_tests::*;
+use gcnloc_transport::transport::{FrameInput, Wake};
 use opencv::core::Mat;
 use opencv::prelude::*;
 use opencv::{imgcodecs, imgproc};

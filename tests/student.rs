@@ -3,14 +3,14 @@
 //! graph, gcn as processes) on 60 winter frames, against the offline path; the bundle's
 //! student round trip; a bundle the gcn service must refuse.
 
+use gcnloc_contract::graph::{GraphKind, Localization, NodeFeature, SceneGraph, SelfFeatures};
+use gcnloc_contract::map::MapBundle;
+use gcnloc_contract::messages::Attribute;
+use gcnloc_contract::topics::Topic;
 use gcnloc_gcn::model::{Config, Params};
 use gcnloc_gcn::student::{Classifier, GraphSpec, StoredStudent, Student};
-use gcnloc_shared::graph::{GraphKind, Localization, NodeFeature, SceneGraph, SelfFeatures};
-use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{FrameInput, Wake};
 use gcnloc_tests::*;
+use gcnloc_transport::transport::{FrameInput, Wake};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -279,7 +279,7 @@ fn live_pipeline_and_offline_path_give_the_same_predictions() {
 /// (subscribed before anything starts); returns the localizations by last frame id and the
 /// launcher's summary.
 fn run_collecting(
-    ns: &gcnloc_shared::topics::Namespace,
+    ns: &gcnloc_contract::topics::Namespace,
     pipeline: &Path,
     summary: &Path,
 ) -> (HashMap<u64, Localization>, serde_json::Value) {

@@ -1,10 +1,10 @@
 //! Helpers for the multi-process tests: where the binaries are, unique namespaces, the
 //! pipeline's files in /dev/shm, and children that are killed when a test fails.
 
-use gcnloc_shared::messages::{FrameHeader, StatsMessage};
-use gcnloc_shared::runtime::{create_node, StatsReader};
-use gcnloc_shared::topics::{Namespace, Topic};
-use gcnloc_shared::transport::{file_prefix, Backpressure, FrameOutput, Wake};
+use gcnloc_contract::messages::{FrameHeader, StatsMessage};
+use gcnloc_contract::topics::{Namespace, Topic};
+use gcnloc_transport::runtime::{create_node, StatsReader};
+use gcnloc_transport::transport::{file_prefix, Backpressure, FrameOutput, Wake};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -210,7 +210,7 @@ impl std::ops::Deref for TestNode {
 impl Drop for TestNode {
     fn drop(&mut self) {
         drop(self.node.take());
-        gcnloc_shared::runtime::release_namespace(&self.ns);
+        gcnloc_transport::runtime::release_namespace(&self.ns);
     }
 }
 
@@ -232,7 +232,7 @@ impl Drop for StatsWatch {
     fn drop(&mut self) {
         drop(self.reader.take());
         drop(self.node.take());
-        gcnloc_shared::runtime::release_namespace(&self.ns);
+        gcnloc_transport::runtime::release_namespace(&self.ns);
     }
 }
 
@@ -421,7 +421,7 @@ impl Feeder {
             }
             drop(out);
             drop(node);
-            gcnloc_shared::runtime::release_namespace(&ns);
+            gcnloc_transport::runtime::release_namespace(&ns);
         });
         opened.recv().unwrap();
         Self { frames, thread }

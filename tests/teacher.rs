@@ -1,9 +1,9 @@
 //! The teacher's offline path: `gcnloc build-map` on bundled Nordland frames, the bundle it
 //! writes, and the teacher's ranking of map images against that map.
 
-use gcnloc_shared::attributes::AttributeSize;
-use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::messages::Attribute;
+use gcnloc_contract::attributes::AttributeSize;
+use gcnloc_contract::map::MapBundle;
+use gcnloc_contract::messages::Attribute;
 use gcnloc_teacher::database::{Exclude, MapDatabase};
 use gcnloc_teacher::ranking::ranks;
 use gcnloc_tests::*;
@@ -416,7 +416,7 @@ fn winter_frames() -> Vec<(u32, u32, Vec<u8>, Vec<u8>)> {
     files[100..106]
         .iter()
         .map(|f| {
-            let (w, h, rgb) = gcnloc_shared::dataset::read_rgb(f).unwrap();
+            let (w, h, rgb) = gcnloc_truth::dataset::read_rgb(f).unwrap();
             let mut edges = vec![0u8; (w * h) as usize];
             canny.apply(&rgb, w, h, &mut edges).unwrap();
             (w, h, rgb, edges)
@@ -438,10 +438,10 @@ fn a_projected_i8_map_is_served_as_the_library_ranks_it() {
 }
 
 fn service_matches_library(teacher_spec: &str, storage: &str, tag: &str) {
-    use gcnloc_shared::messages::{FrameHeader, PixelFormat};
-    use gcnloc_shared::topics::Topic;
-    use gcnloc_shared::transport::{FrameInput, Wake};
+    use gcnloc_contract::messages::{FrameHeader, PixelFormat};
+    use gcnloc_contract::topics::Topic;
     use gcnloc_teacher::ranking::reciprocal_ranks;
+    use gcnloc_transport::transport::{FrameInput, Wake};
     use std::time::{Duration, Instant};
 
     let season = small_season(tag);
@@ -785,7 +785,7 @@ fn gcnloc_run_swaps_teachers_and_reports_their_live_accuracy() {
         files.sort();
         let mut correct = 0;
         for (k, f) in files.iter().enumerate().skip(2) {
-            let (w, h, px) = gcnloc_shared::dataset::read_rgb(f).unwrap();
+            let (w, h, px) = gcnloc_truth::dataset::read_rgb(f).unwrap();
             let mut d = vec![0f32; t.dim()];
             t.describe(&px, w, h, &mut d).unwrap();
             let r = ranks(&db.class_distances(&d, Exclude::None).unwrap());
@@ -857,7 +857,7 @@ fn netvlad_map_checks(season: &std::path::Path, spec: &str, dim: usize, state: u
         .map(|e| e.unwrap().path())
         .collect();
     files.sort();
-    let (w, h, px) = gcnloc_shared::dataset::read_rgb(&files[2]).unwrap();
+    let (w, h, px) = gcnloc_truth::dataset::read_rgb(&files[2]).unwrap();
     let mut d = vec![0f32; t.dim()];
     t.describe(&px, w, h, &mut d).unwrap();
     assert!(
@@ -881,7 +881,7 @@ fn netvlad_map_checks(season: &std::path::Path, spec: &str, dim: usize, state: u
 /// teacher on `map` and a source of the first `frames` frames of `season`; its output.
 fn run_filter_against(
     dir: &std::path::Path,
-    ns: &gcnloc_shared::topics::Namespace,
+    ns: &gcnloc_contract::topics::Namespace,
     (filter, args): (&str, &str),
     map: &std::path::Path,
     season: &std::path::Path,
@@ -1171,7 +1171,7 @@ fn the_learned_teachers_describe_as_the_onnx_reference_evaluator_does() {
             .iter()
             .map(|v| v.as_f64().expect("reference.descriptor: numbers") as f32)
             .collect();
-        let (w, h, rgb) = gcnloc_shared::dataset::read_rgb(&frame)
+        let (w, h, rgb) = gcnloc_truth::dataset::read_rgb(&frame)
             .unwrap_or_else(|e| panic!("{}: {e}", frame.display()));
         assert_eq!((w, h), (64, 32), "{}", frame.display());
         let spec = format!("onnx:{},size=64x32", model.display());

@@ -30,7 +30,7 @@ fn python(script: &str, args: &[&str]) -> Value {
 /// `source_args`.
 fn localizer_file(
     dir: &Path,
-    ns: &gcnloc_shared::topics::Namespace,
+    ns: &gcnloc_contract::topics::Namespace,
     source_args: &[&str],
 ) -> PathBuf {
     let p = dir.join("p.toml");
@@ -39,7 +39,7 @@ fn localizer_file(
 }
 
 /// The live run's teacher, graph and student beside canny and a source of `source_args`.
-fn localizer(ns: &gcnloc_shared::topics::Namespace, source_args: &[&str]) -> String {
+fn localizer(ns: &gcnloc_contract::topics::Namespace, source_args: &[&str]) -> String {
     let args: Vec<String> = source_args.iter().map(|a| format!("{a:?}")).collect();
     format!(
         "namespace = {:?}\n{}[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [{}]\n",
@@ -411,7 +411,7 @@ fn a_bridge_with_bad_credentials_is_refused_at_start_naming_the_file() {
 }
 
 /// The modes of the namespace's files in /dev/shm, as `stat` prints them.
-fn shm_modes(ns: &gcnloc_shared::topics::Namespace) -> Vec<(String, String)> {
+fn shm_modes(ns: &gcnloc_contract::topics::Namespace) -> Vec<(String, String)> {
     let files = shm_files(ns);
     if files.is_empty() {
         return Vec::new();
@@ -430,7 +430,7 @@ fn shm_modes(ns: &gcnloc_shared::topics::Namespace) -> Vec<(String, String)> {
 
 /// Starts a paced canny pipeline of `ns` in a process group of its own, and waits until
 /// canny has processed 20 frames.
-fn paced_run_in_its_own_group(ns: &gcnloc_shared::topics::Namespace, p: &Path) -> Proc {
+fn paced_run_in_its_own_group(ns: &gcnloc_contract::topics::Namespace, p: &Path) -> Proc {
     use std::os::unix::process::CommandExt as _;
     canny_on_summer(p, ns, &["--rate", "20", "--end", "400"]);
     let watch = StatsWatch::open(ns);

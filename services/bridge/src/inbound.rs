@@ -2,12 +2,12 @@
 //! the headers as they were (a pipeline's source), acknowledged, and counted at the end.
 
 use crate::link::*;
-use gcnloc_shared::dataflow;
-use gcnloc_shared::messages::{FrameHeader, ServiceState};
-use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
-use gcnloc_shared::topics::{Topic, MESSAGE_TOPICS};
-use gcnloc_shared::transport::{expected_frame_bytes, FrameOutput};
+use gcnloc_contract::dataflow;
+use gcnloc_contract::messages::{FrameHeader, ServiceState};
+use gcnloc_contract::topics::{Topic, MESSAGE_TOPICS};
+use gcnloc_transport::runtime::ServiceRuntime;
+use gcnloc_transport::service::{topics_option, Failure, ServiceArgs};
+use gcnloc_transport::transport::{expected_frame_bytes, FrameOutput};
 use serde_json::Value;
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
@@ -44,7 +44,7 @@ pub enum PeerLost {
 /// stage scaled out to N publishes ids ≡ i mod N with stride N), so that each reader here
 /// counts gaps per publisher as it would on the far host.
 struct Outputs {
-    backpressure: gcnloc_shared::transport::Backpressure,
+    backpressure: gcnloc_transport::transport::Backpressure,
     by_lane: HashMap<(Topic, u32, u64), FrameOutput>,
 }
 
@@ -205,7 +205,7 @@ pub enum Ended {
     Finished,
     /// The far host went away for good (`--peer-lost fail`), or its source was stopped
     /// before the end of its input (its end of stream says so): exit
-    /// [`gcnloc_shared::service::EXIT_INPUT_LOST`], the reason its last line.
+    /// [`gcnloc_transport::service::EXIT_INPUT_LOST`], the reason its last line.
     InputLost,
 }
 
@@ -278,7 +278,7 @@ pub fn run(a: &InArgs) -> Result<Ended, Failure> {
         next: 0,
     };
     // Which bridge in this is: a restarted one is another (see `Ack`).
-    let bridge_in = gcnloc_shared::time::now_ns();
+    let bridge_in = gcnloc_transport::time::now_ns();
     let ack = |next: u64| {
         acks.put(Ack { next, bridge_in }.to_bytes().to_vec())
             .wait()
@@ -373,7 +373,7 @@ impl FarSide {
             there: Vec::new(),
             key: key.to_string(),
             seen: false,
-            gone_since: (Instant::now(), gcnloc_shared::time::now_ns()),
+            gone_since: (Instant::now(), gcnloc_transport::time::now_ns()),
             last: None,
             said: None,
         })
@@ -403,7 +403,7 @@ impl FarSide {
                 zenoh::sample::SampleKind::Delete => {
                     self.there.retain(|t| *t != token);
                     if self.there.is_empty() {
-                        self.gone_since = (Instant::now(), gcnloc_shared::time::now_ns());
+                        self.gone_since = (Instant::now(), gcnloc_transport::time::now_ns());
                         self.said = None;
                     }
                     self.last = Some(token.clone());
@@ -438,7 +438,7 @@ impl FarSide {
             eprintln!(
                 "gcnloc-bridge in: {far} gone since {} ({:.0} s): ending without its end of \
                  stream (--peer-lost fail; --peer-lost wait waits for it)",
-                gcnloc_shared::time::utc(since_ns),
+                gcnloc_transport::time::utc(since_ns),
                 gone.as_secs_f64()
             );
             return true;
@@ -452,7 +452,7 @@ impl FarSide {
             match self.seen {
                 true => eprintln!(
                     "gcnloc-bridge in: {far} gone since {} ({:.0} s); waiting for it",
-                    gcnloc_shared::time::utc(since_ns),
+                    gcnloc_transport::time::utc(since_ns),
                     gone.as_secs_f64()
                 ),
                 false => eprintln!(

@@ -2,9 +2,9 @@
 //! configuration file), its keys, the bytes of a message on it (the 88 header bytes, then the
 //! payload) and the tally both ends keep of what went over it.
 
-use gcnloc_shared::messages::FrameHeader;
-use gcnloc_shared::service::Failure;
-use gcnloc_shared::topics::Topic;
+use gcnloc_contract::messages::FrameHeader;
+use gcnloc_contract::topics::Topic;
+use gcnloc_transport::service::Failure;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -145,7 +145,7 @@ pub fn open_session(link: &LinkArgs) -> Result<zenoh::Session, Failure> {
     let security = Security::of(&config, &listen, &connect)?;
     if let Some(open) = listen
         .iter()
-        .find(|e| !gcnloc_shared::net::stays_on_host(e))
+        .find(|e| !gcnloc_transport::net::stays_on_host(e))
     {
         let weakness = security.weakness(open);
         if let Some(weakness) = weakness {

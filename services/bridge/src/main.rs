@@ -3,7 +3,7 @@
 
 use clap::{Parser, Subcommand};
 use gcnloc_bridge::{inbound, out};
-use gcnloc_shared::service::exit_with;
+use gcnloc_transport::service::exit_with;
 use std::process::ExitCode;
 
 #[derive(Parser, Debug)]
@@ -36,7 +36,7 @@ fn main() -> ExitCode {
     let lost = matches!(result, Ok(inbound::Ended::InputLost));
     let code = exit_with("gcnloc-bridge", result.map(|_| ()));
     match lost {
-        true => ExitCode::from(gcnloc_shared::service::EXIT_INPUT_LOST),
+        true => ExitCode::from(gcnloc_transport::service::EXIT_INPUT_LOST),
         false => code,
     }
 }

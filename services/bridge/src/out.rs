@@ -2,13 +2,13 @@
 //! messages ahead of what the far side took, and at its end the answer of what arrived.
 
 use crate::link::*;
-use gcnloc_shared::dataflow;
-use gcnloc_shared::messages::{ServiceState, StatsMessage};
-use gcnloc_shared::runtime::{ServiceRuntime, StatsReader};
-use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
-use gcnloc_shared::topics::{Topic, MESSAGE_TOPICS};
-use gcnloc_shared::transport::FrameInput;
-use gcnloc_shared::writers::Writers;
+use gcnloc_contract::dataflow;
+use gcnloc_contract::messages::{ServiceState, StatsMessage};
+use gcnloc_contract::topics::{Topic, MESSAGE_TOPICS};
+use gcnloc_transport::runtime::{ServiceRuntime, StatsReader};
+use gcnloc_transport::service::{topics_option, Failure, ServiceArgs};
+use gcnloc_transport::transport::FrameInput;
+use gcnloc_transport::writers::Writers;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -281,7 +281,7 @@ pub fn run(a: &OutArgs) -> Result<(), Failure> {
         });
     }
     // Says to the bridges in that this one is here, until its session goes.
-    let token = bridge_out_token(&a.link.key, gcnloc_shared::time::now_ns());
+    let token = bridge_out_token(&a.link.key, gcnloc_transport::time::now_ns());
     let _token = session
         .liveliness()
         .declare_token(&token)
@@ -314,7 +314,7 @@ pub fn run(a: &OutArgs) -> Result<(), Failure> {
         size: a.window,
         // Sequence numbers go on from the clock, so a restarted bridge out's are above its
         // last incarnation's, which the bridge in may have acknowledged.
-        sent: gcnloc_shared::time::now_ns() / 1000,
+        sent: gcnloc_transport::time::now_ns() / 1000,
         base: 0,
         acks,
         give_up_after: Duration::from_secs_f64(a.end_timeout),

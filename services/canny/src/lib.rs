@@ -24,7 +24,7 @@ use opencv::core::{Mat, CV_8UC1};
 use opencv::imgproc;
 use opencv::prelude::*;
 
-pub use gcnloc_shared::attributes::CannyParams;
+pub use gcnloc_contract::attributes::CannyParams;
 
 /// Why a frame could not be filtered.
 #[derive(Debug, thiserror::Error)]

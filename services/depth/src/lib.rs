@@ -46,7 +46,7 @@ pub enum DepthError {
     #[error("the model gave `out0` of shape {0:?}, expected [1, 448, 640, 1]")]
     Shape(Vec<i32>),
     #[error(transparent)]
-    Percentiles(#[from] gcnloc_shared::attributes::BadPercentiles),
+    Percentiles(#[from] gcnloc_contract::attributes::BadPercentiles),
     #[error("stereo: {0}")]
     Stereo(String),
     #[error("depth output has {actual} bytes, expected {expected}")]
@@ -116,7 +116,7 @@ fn check_output(out: &[u8], width: u32, height: u32) -> Result<(), DepthError> {
     Ok(())
 }
 
-pub use gcnloc_shared::attributes::Percentiles;
+pub use gcnloc_contract::attributes::Percentiles;
 
 /// The value below which `pct` percent of `values` lie (nearest rank), NaN ignored;
 /// `scratch` is reused.

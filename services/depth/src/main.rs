@@ -1,13 +1,13 @@
 //! gcnloc-depth: `frame/rgb` → `frame/depth`, monocular PyDNet through OpenCV dnn.
 
 use clap::Parser;
+use gcnloc_contract::attributes::AttributeSize;
+use gcnloc_contract::dataflow::{self, Makes, Ports};
+use gcnloc_contract::messages::{Attribute, PixelFormat};
 use gcnloc_depth::{MonoDepth, Percentiles, StereoDepth, StereoSettings};
-use gcnloc_shared::attributes::AttributeSize;
-use gcnloc_shared::dataflow::{self, Makes, Ports};
-use gcnloc_shared::messages::{Attribute, PixelFormat};
-use gcnloc_shared::runtime::{run_filter, run_pair_filter, ServiceRuntime};
-use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
-use gcnloc_shared::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
+use gcnloc_transport::runtime::{run_filter, run_pair_filter, ServiceRuntime};
+use gcnloc_transport::service::{exit_with, Failure, FrameError, ServiceArgs};
+use gcnloc_transport::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use gcnloc_vision::AtSize;
 use std::path::PathBuf;
 use std::process::ExitCode;

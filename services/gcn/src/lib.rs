@@ -4,7 +4,7 @@
 //!
 //! ```
 //! use gcnloc_gcn::model::{predict, Batch, Config, Params};
-//! use gcnloc_shared::graph::SceneGraph;
+//! use gcnloc_contract::graph::SceneGraph;
 //! let cfg = Config { input: 3, hidden: 8, classes: 3, self_loops: true, bias: false, normalise: false };
 //! let p = Params::<f32>::init(&cfg, 1);
 //! let g = SceneGraph { nodes: 2, dim: 3, features: vec![1.0, 0.5, 0.33, 0.5, 1.0, 0.33],

@@ -1,19 +1,19 @@
 //! gcnloc-gcn: `graph` → `localization` and `pose`.
 
 use clap::Parser;
+use gcnloc_contract::dataflow;
+use gcnloc_contract::graph::GraphKind;
+use gcnloc_contract::graph::{GraphMessage, Localization};
+use gcnloc_contract::map::MapBundle;
+use gcnloc_contract::messages::Attribute;
+use gcnloc_contract::messages::{FrameHeader, PixelFormat};
+use gcnloc_contract::pose::{MapPlaces, Pose};
 use gcnloc_gcn::aligned::{Aligner, RankedSequence};
 use gcnloc_gcn::student::{Classifier, Prediction, StoredStudent};
-use gcnloc_shared::dataflow;
-use gcnloc_shared::graph::GraphKind;
-use gcnloc_shared::graph::{GraphMessage, Localization};
-use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::messages::{FrameHeader, PixelFormat};
-use gcnloc_shared::pose::{MapPlaces, Pose};
-use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
-use gcnloc_shared::time::now_ns;
-use gcnloc_shared::transport::{Frame, FrameOutput};
+use gcnloc_transport::runtime::ServiceRuntime;
+use gcnloc_transport::service::{exit_with, Failure, ServiceArgs};
+use gcnloc_transport::time::now_ns;
+use gcnloc_transport::transport::{Frame, FrameOutput};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -83,7 +83,7 @@ impl Answerer {
 
     /// The answer, and whether the student abstains from it ("I don't know": only a
     /// calibrated student has a threshold).
-    fn answer(&self, g: &gcnloc_shared::graph::SceneGraph) -> Result<(Prediction, bool), String> {
+    fn answer(&self, g: &gcnloc_contract::graph::SceneGraph) -> Result<(Prediction, bool), String> {
         match self {
             Answerer::Aligned(a) => {
                 let spec = &a.student().spec;
@@ -265,7 +265,7 @@ fn run(args: Args) -> Result<(), Failure> {
         }
         rt.tick(&[&input])?;
     }
-    rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &[&input])?;
+    rt.finish(gcnloc_contract::messages::ServiceState::Stopping, &[&input])?;
     if !latencies.is_empty() {
         let median = |i: usize| {
             let mut v: Vec<f64> = latencies.iter().map(|l| l[i]).collect();

@@ -16,7 +16,7 @@
 //!
 //! Generic over the float type: the gradient check runs in f64, training and inference in f32.
 
-use gcnloc_shared::graph::SceneGraph;
+use gcnloc_contract::graph::SceneGraph;
 use nalgebra::{DMatrix, DVector, RealField};
 use serde::{Deserialize, Serialize};
 
@@ -124,7 +124,7 @@ pub struct Params<T: RealField + Copy> {
     pub out: Linear<T>,
 }
 
-pub use gcnloc_shared::rng::Rng;
+pub use gcnloc_truth::rng::Rng;
 
 fn c<T: RealField + Copy>(v: f64) -> T {
     nalgebra::convert(v)

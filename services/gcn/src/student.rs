@@ -6,10 +6,10 @@ use crate::aligned::AlignedStudent;
 use crate::model::{predict, Batch, Config, GraphConv, Linear, Params};
 pub use crate::prediction::Prediction;
 use crate::train::EpochReport;
-use gcnloc_shared::bundle::{self, BundleError};
-pub use gcnloc_shared::graph::GraphSpec;
-use gcnloc_shared::graph::{GraphKind, NodeFeature, SceneGraph, SelfFeatures};
-use gcnloc_shared::map::BundledStudent;
+use gcnloc_contract::bundle::{self, BundleError};
+pub use gcnloc_contract::graph::GraphSpec;
+use gcnloc_contract::graph::{GraphKind, NodeFeature, SceneGraph, SelfFeatures};
+use gcnloc_contract::map::BundledStudent;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 

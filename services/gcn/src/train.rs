@@ -4,7 +4,7 @@
 //! deterministic for a (seed, threads) pair.
 
 use crate::model::{loss_and_gradient, Batch, Config, Params, Rng};
-use gcnloc_shared::graph::SceneGraph;
+use gcnloc_contract::graph::SceneGraph;
 use std::time::Instant;
 
 #[derive(Debug, Clone, Copy, PartialEq)]

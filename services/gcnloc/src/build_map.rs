@@ -1,13 +1,13 @@
 //! `gcnloc build-map`: describes every map frame with the teacher, for each attribute, and
 //! writes the map bundle ([`gcnloc_offline::map`]).
 
+use gcnloc_contract::map::{parse_storage_option, Storage, StorageChoice};
+use gcnloc_contract::messages::{Attribute, AttributeList};
 use gcnloc_offline::cache::CacheArgs;
 use gcnloc_offline::describe::AttributeOptions;
 use gcnloc_offline::map::{build_bundle, MapRecipe};
 use gcnloc_offline::{failed, BoxError};
-use gcnloc_shared::map::{parse_storage_option, Storage, StorageChoice};
-use gcnloc_shared::messages::{Attribute, AttributeList};
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_truth::traversal::{GroundTruthArgs, Traversal};
 use std::path::PathBuf;
 use std::time::Instant;
 

@@ -7,8 +7,8 @@
 //! written); 2 bad input (a file, a field, an option — named in the message); 3 a run finished
 //! degraded; 130 / 143 stopped by SIGINT / SIGTERM.
 
-use gcnloc_shared::service::Failure;
-use gcnloc_shared::EXIT_BAD_INPUT;
+use gcnloc_contract::EXIT_BAD_INPUT;
+use gcnloc_transport::service::Failure;
 use std::process::ExitCode;
 
 /// The error of a command's work: anything that says what went wrong.
@@ -93,7 +93,7 @@ pub fn done<E>(result: Result<(), E>, err: impl FnOnce(E) -> CommandError) -> Fi
 /// <error>` (and what to do about it, when known). The namespace of a command that ran as a
 /// service (record, replay, view) is released first.
 pub fn exit(command: &str, result: Finished) -> ExitCode {
-    gcnloc_shared::nodes::release_service_namespace();
+    gcnloc_transport::nodes::release_service_namespace();
     match result {
         Ok(code) => ExitCode::from(code),
         Err(e) => {

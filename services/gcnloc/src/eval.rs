@@ -8,7 +8,7 @@ use gcnloc_offline::methods::Scoring;
 use gcnloc_offline::score::Row;
 use gcnloc_offline::student_data::StudentArgs;
 use gcnloc_offline::{BoxError, TrainOptions};
-use gcnloc_shared::traversal::GroundTruthArgs;
+use gcnloc_truth::traversal::GroundTruthArgs;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -33,8 +33,8 @@ pub struct EvalArgs {
     #[arg(long, default_value = gcnloc_offline::DEFAULT_TEACHER)]
     pub teachers: String,
     /// How each map's descriptors are stored (see `gcnloc build-map --storage`).
-    #[arg(long, default_value = gcnloc_shared::map::Storage::DEFAULT, value_parser = gcnloc_shared::map::parse_storage_option)]
-    pub storage: gcnloc_shared::map::StorageChoice,
+    #[arg(long, default_value = gcnloc_contract::map::Storage::DEFAULT, value_parser = gcnloc_contract::map::parse_storage_option)]
+    pub storage: gcnloc_contract::map::StorageChoice,
     /// Leave out depth (and so gcn-mvil-k4): depth is the slowest attribute to compute.
     #[arg(long)]
     pub no_depth: bool,
@@ -227,7 +227,7 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
                 "segment_size": a.attribute_options.segment_size,
                 "cache": cache.as_ref().map(|c| c.report()),
                 "student": format!("{:?}", a.student),
-                "machine": gcnloc_shared::host::machine(),
+                "machine": gcnloc_transport::host::machine(),
             }),
             results: rows,
             stages_s: stages.0,

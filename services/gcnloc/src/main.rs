@@ -62,7 +62,7 @@ enum Cmd {
         /// say what. Refused (exit 2, naming them) while a process of it is alive. The next
         /// run of the namespace removes the same on its own.
         #[arg(long, value_parser = parse_namespace, conflicts_with = "pipeline", value_name = "NAMESPACE")]
-        clean: Option<gcnloc_shared::topics::Namespace>,
+        clean: Option<gcnloc_contract::topics::Namespace>,
         /// Folder of the service binaries (default: the folder of this gcnloc binary).
         #[arg(long)]
         bin_dir: Option<PathBuf>,
@@ -81,7 +81,7 @@ enum Cmd {
         summary_every: f64,
         /// Run under this namespace instead of the pipeline file's.
         #[arg(long, value_parser = parse_namespace)]
-        namespace: Option<gcnloc_shared::topics::Namespace>,
+        namespace: Option<gcnloc_contract::topics::Namespace>,
         /// Seconds without a report after which a running service whose readers are fine is
         /// stalled; 0 turns the check off.
         #[arg(long, default_value_t = 10.0)]
@@ -331,13 +331,13 @@ fn load_pipeline(
     Ok(pipeline)
 }
 
-fn parse_namespace(s: &str) -> Result<gcnloc_shared::topics::Namespace, String> {
-    gcnloc_shared::topics::Namespace::new(s).map_err(|e| e.to_string())
+fn parse_namespace(s: &str) -> Result<gcnloc_contract::topics::Namespace, String> {
+    gcnloc_contract::topics::Namespace::new(s).map_err(|e| e.to_string())
 }
 
 /// `gcnloc run --clean NAMESPACE`.
-fn clean(ns: &gcnloc_shared::topics::Namespace) -> Finished {
-    use gcnloc_shared::nodes::{clean_namespace, Cleaned};
+fn clean(ns: &gcnloc_contract::topics::Namespace) -> Finished {
+    use gcnloc_transport::nodes::{clean_namespace, Cleaned};
     match clean_namespace(ns).map_err(|e| CommandError::Failed(e.into()))? {
         Cleaned::InUse(alive) => {
             let who: Vec<String> = alive
@@ -371,7 +371,7 @@ fn run(
     bin_dir: Option<PathBuf>,
     ready_timeout: u64,
     (summary_json, summary_every): (Option<PathBuf>, f64),
-    namespace: Option<gcnloc_shared::topics::Namespace>,
+    namespace: Option<gcnloc_contract::topics::Namespace>,
     (stall_after, on_stall): (f64, launcher::OnStall),
     record: Recording<'_>,
 ) -> Finished {
@@ -390,7 +390,7 @@ fn run(
         }
     }
     let opts = launcher::RunOptions {
-        bin_dir: bin_dir.unwrap_or_else(gcnloc_shared::host::bin_dir),
+        bin_dir: bin_dir.unwrap_or_else(gcnloc_transport::host::bin_dir),
         ready_timeout: Duration::from_secs(ready_timeout),
         summary_json: summary_json.clone(),
         stall_after: (stall_after > 0.0).then(|| Duration::from_secs_f64(stall_after)),
@@ -489,7 +489,7 @@ fn check(
     let pipeline = load_pipeline(file, record)?;
     let plan = launcher::plan::resolve(
         &pipeline,
-        &bin_dir.unwrap_or_else(gcnloc_shared::host::bin_dir),
+        &bin_dir.unwrap_or_else(gcnloc_transport::host::bin_dir),
     )?;
     match (json, dot) {
         (true, _) => tools::print_json(&plan.json()),
@@ -595,7 +595,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
             ),
         ),
         Cmd::Protocol { json, samples } => {
-            let p = gcnloc_shared::protocol::protocol();
+            let p = gcnloc_contract::protocol::protocol();
             match (json, samples) {
                 (_, true) => tools::print_json(&tools::protocol::samples()),
                 (true, false) => tools::print_json(&p),
@@ -659,8 +659,8 @@ fn main() -> ExitCode {
     quiet_on_a_closed_stdout();
     // `video:` datasets (build-map, train, eval, dataset info/folds) are decoded by
     // gcnloc-source, so that OpenCV's video libraries stay out of this process.
-    gcnloc_shared::dataset::install_decoder(Box::new(gcnloc_shared::dataset::SubprocessDecoder {
-        program: gcnloc_shared::host::bin_dir().join("gcnloc-source"),
+    gcnloc_truth::dataset::install_decoder(Box::new(gcnloc_truth::dataset::SubprocessDecoder {
+        program: gcnloc_transport::host::bin_dir().join("gcnloc-source"),
     }));
     let (command, result) = dispatch(Cli::parse().command);
     exit(command, result)

@@ -4,13 +4,13 @@
 //! alignment of image-level ranks; `--paper` trains the paper's GCN on the map's own scene
 //! graphs instead.
 
+use gcnloc_contract::graph::{GraphKind, NodeFeature, SelfFeatures};
+use gcnloc_contract::messages::AttributeList;
 use gcnloc_offline::paper::Fit;
 use gcnloc_offline::student_data::StudentArgs;
 use gcnloc_offline::train::{train, GraphChoice, Student, TrainPlan};
 use gcnloc_offline::{BoxError, TrainOptions};
-use gcnloc_shared::graph::{GraphKind, NodeFeature, SelfFeatures};
-use gcnloc_shared::messages::AttributeList;
-use gcnloc_shared::traversal::GroundTruthArgs;
+use gcnloc_truth::traversal::GroundTruthArgs;
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug, Clone)]

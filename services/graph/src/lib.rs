@@ -6,7 +6,7 @@
 //!   still incomplete `timeout` after its first vector is dropped and counted.
 //! - **Order**: frames are released to the window in frame-id order; a complete frame waits
 //!   for earlier incomplete ones (scaled-out stages can finish frames out of order).
-//! - **Sequences**, as offline ([`gcnloc_shared::sequences`]): from every start frame, the
+//! - **Sequences**, as offline ([`gcnloc_truth::sequences`]): from every start frame, the
 //!   next frame is the first one more than `spacing_m` further by odometry, or the next frame
 //!   id when odometry is unknown (a dropped frame then breaks the sequences across it). The
 //!   graph of a start is emitted when its W-th frame is released. A sequence whose frames do
@@ -16,7 +16,7 @@
 //!
 //! ```
 //! use gcnloc_graph::{Assembler, RankVector};
-//! use gcnloc_shared::messages::Attribute;
+//! use gcnloc_contract::messages::Attribute;
 //! let mut a = Assembler::new(vec![Attribute::Rgb], 2, 2.0, 1_000_000_000);
 //! let v = |id: u64| RankVector { frame_id: id, stamp_ns: id, odometry_m: f64::NAN,
 //!     class: Some(0), attribute: Attribute::Rgb, values: vec![1.0, 0.5] };
@@ -26,9 +26,9 @@
 //! assert_eq!((out[0].graph.nodes, out[0].graph.edges.clone()), (2, vec![(0, 1)]));
 //! ```
 
-use gcnloc_shared::graph::{mvil_edges, GraphKind, SceneGraph};
-use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::sequences::{LiveSequences, SeenFrame};
+use gcnloc_contract::graph::{mvil_edges, GraphKind, SceneGraph};
+use gcnloc_contract::messages::Attribute;
+use gcnloc_truth::sequences::{LiveSequences, SeenFrame};
 use std::collections::BTreeMap;
 
 /// One teacher vector of one attribute image.
@@ -246,7 +246,7 @@ impl Assembler {
 }
 
 /// The MVIL graph of `frames` (each with K vectors of `dim` values): RGB nodes first, then
-/// each frame's K − 1 attribute nodes ([`gcnloc_shared::graph`]).
+/// each frame's K − 1 attribute nodes ([`gcnloc_contract::graph`]).
 fn mvil_graph(frames: &[&Frame], class: Option<u32>, dim: usize) -> Assembled {
     let w = frames.len();
     let k = frames[0].vectors.len();
@@ -303,7 +303,7 @@ pub fn svsl_from_vectors(boxes: [&[f32]; 4], star: bool, label: Option<u32>) -> 
         nodes: 4,
         dim: boxes[0].len(),
         features: boxes.iter().flat_map(|b| b.iter().copied()).collect(),
-        edges: gcnloc_shared::graph::svsl_edges(star),
+        edges: gcnloc_contract::graph::svsl_edges(star),
         label,
     }
 }

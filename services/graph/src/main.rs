@@ -1,15 +1,15 @@
 //! gcnloc-graph: `rank/<attr>` → `graph`.
 
 use clap::Parser;
+use gcnloc_contract::dataflow;
+use gcnloc_contract::graph::{GraphKind, GraphMessage, GraphSpec, SceneGraph};
+use gcnloc_contract::map::MapBundle;
+use gcnloc_contract::messages::{Attribute, AttributeList, FrameHeader, VectorKind, NO_CLASS};
 use gcnloc_graph::{Assembled, Assembler, RankVector};
-use gcnloc_shared::dataflow;
-use gcnloc_shared::graph::{GraphKind, GraphMessage, GraphSpec, SceneGraph};
-use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::messages::{Attribute, AttributeList, FrameHeader, VectorKind, NO_CLASS};
-use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
-use gcnloc_shared::time::now_ns;
-use gcnloc_shared::transport::{Frame, FrameInput, FrameOutput};
+use gcnloc_transport::runtime::ServiceRuntime;
+use gcnloc_transport::service::{exit_with, Failure, ServiceArgs};
+use gcnloc_transport::time::now_ns;
+use gcnloc_transport::transport::{Frame, FrameInput, FrameOutput};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -39,10 +39,10 @@ struct Args {
     #[arg(long, default_value = Attribute::DEFAULT_LIST)]
     attributes: AttributeList,
     /// Without --map: frames per sequence (W).
-    #[arg(long, default_value_t = gcnloc_shared::sequences::WINDOW)]
+    #[arg(long, default_value_t = gcnloc_truth::sequences::WINDOW)]
     window: usize,
     /// Without --map: metres between the frames of a sequence (datasets with odometry).
-    #[arg(long, default_value_t = gcnloc_shared::sequences::SPACING_M)]
+    #[arg(long, default_value_t = gcnloc_truth::sequences::SPACING_M)]
     spacing_m: f64,
     /// Without --map: values per node vector (the map's class count for rank vectors).
     #[arg(long)]
@@ -239,6 +239,6 @@ fn run(args: Args) -> Result<(), Failure> {
         c.passes
     );
     let refs: Vec<&FrameInput> = inputs.iter().collect();
-    rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &refs)?;
+    rt.finish(gcnloc_contract::messages::ServiceState::Stopping, &refs)?;
     Ok(())
 }

@@ -11,8 +11,8 @@
 
 use crate::names::{self, Reliability};
 use crate::{Received, RosCamera, RosPublisher};
-use gcnloc_shared::ros2::msg::MsgType;
-use gcnloc_shared::service::Failure;
+use gcnloc_contract::ros2::msg::MsgType;
+use gcnloc_transport::service::Failure;
 use rustdds::no_key::{
     DataReader, DataWriter, Decode, DefaultDecoder, DeserializerAdapter, SerializerAdapter,
 };
@@ -44,7 +44,7 @@ impl std::fmt::Debug for RawCdr {
 }
 
 /// The message's bytes as they are, no serde: gcnloc's encoders write the CDR, its
-/// decoders read it (`gcnloc_shared::ros2`).
+/// decoders read it (`gcnloc_contract::ros2`).
 pub struct RawAdapter;
 
 #[derive(Debug)]

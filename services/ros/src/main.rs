@@ -12,14 +12,14 @@ mod reach;
 mod zenoh_rmw;
 
 use clap::Parser;
-use gcnloc_shared::dataflow;
-use gcnloc_shared::messages::{FrameHeader, ServiceState, NO_CLASS};
-use gcnloc_shared::ros2::msg::{decode_image, msg_type, COMPRESSED_IMAGE, IMAGE};
-use gcnloc_shared::ros2::topics::{ros_messages, ros_topics};
-use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{exit_with, Failure, ServiceArgs};
-use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{expected_frame_bytes, Backpressure, FrameInput, FrameOutput};
+use gcnloc_contract::dataflow;
+use gcnloc_contract::messages::{FrameHeader, ServiceState, NO_CLASS};
+use gcnloc_contract::ros2::msg::{decode_image, msg_type, COMPRESSED_IMAGE, IMAGE};
+use gcnloc_contract::ros2::topics::{ros_messages, ros_topics};
+use gcnloc_contract::topics::Topic;
+use gcnloc_transport::runtime::ServiceRuntime;
+use gcnloc_transport::service::{exit_with, Failure, ServiceArgs};
+use gcnloc_transport::transport::{expected_frame_bytes, Backpressure, FrameInput, FrameOutput};
 use names::Reliability;
 use std::collections::HashMap;
 use std::process::ExitCode;
@@ -135,7 +135,7 @@ impl Node {
     fn publisher(
         &mut self,
         topic: &str,
-        ty: &'static gcnloc_shared::ros2::msg::MsgType,
+        ty: &'static gcnloc_contract::ros2::msg::MsgType,
         r: Reliability,
     ) -> Result<Box<dyn RosPublisher>, Failure> {
         match self {
@@ -147,7 +147,7 @@ impl Node {
     fn subscribe(
         &mut self,
         topic: &str,
-        ty: &'static gcnloc_shared::ros2::msg::MsgType,
+        ty: &'static gcnloc_contract::ros2::msg::MsgType,
     ) -> Result<Box<dyn RosCamera>, Failure> {
         match self {
             Node::Dds(n) => n.subscribe(topic, ty),
@@ -455,7 +455,7 @@ impl Camera {
             let header = FrameHeader {
                 frame_id: id,
                 stamp_ns: match img.stamp_ns {
-                    0 => gcnloc_shared::time::now_ns(),
+                    0 => gcnloc_transport::time::now_ns(),
                     s => s,
                 },
                 dataset_index: id,

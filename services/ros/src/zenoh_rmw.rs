@@ -6,8 +6,8 @@
 
 use crate::names::{self, Endpoint, NodeId, Reliability};
 use crate::{Received, RosCamera, RosPublisher};
-use gcnloc_shared::ros2::msg::MsgType;
-use gcnloc_shared::service::Failure;
+use gcnloc_contract::ros2::msg::MsgType;
+use gcnloc_transport::service::Failure;
 use std::time::Duration;
 use zenoh::Wait;
 
@@ -27,8 +27,8 @@ fn failed(what: &str) -> impl Fn(zenoh::Error) -> Failure + '_ {
 /// A random GID for an endpoint (rmw_zenoh's are random too).
 fn gid() -> [u8; 16] {
     let mut g = [0u8; 16];
-    let seed = gcnloc_shared::time::now_ns() ^ (u64::from(std::process::id()) << 32);
-    let mut rng = gcnloc_shared::rng::Rng::new(seed);
+    let seed = gcnloc_transport::time::now_ns() ^ (u64::from(std::process::id()) << 32);
+    let mut rng = gcnloc_truth::rng::Rng::new(seed);
     for b in &mut g {
         *b = (rng.next_u64() & 0xff) as u8;
     }
@@ -166,7 +166,7 @@ struct ZenohPublisher {
 impl RosPublisher for ZenohPublisher {
     fn publish(&mut self, cdr: Vec<u8>) -> Result<(), Failure> {
         self.sequence += 1;
-        let now = gcnloc_shared::time::now_ns() as i64;
+        let now = gcnloc_transport::time::now_ns() as i64;
         let attachment = names::attachment(self.sequence, now, &self.gid);
         self.publisher
             .put(cdr)

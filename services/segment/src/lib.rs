@@ -34,7 +34,7 @@ use std::path::Path;
 /// The working size every tool uses unless told otherwise (chosen by measurement, see
 /// docs/performance.md): the service, build-map and the offline paths must agree, or a
 /// map's segmentation descriptors would not match the live ones (the bundle records it).
-pub const DEFAULT_SIZE: &str = gcnloc_shared::attributes::DEFAULT_SEGMENT_SIZE;
+pub const DEFAULT_SIZE: &str = gcnloc_contract::attributes::DEFAULT_SEGMENT_SIZE;
 /// Classes: 19 Cityscapes classes and 19 = unlabelled.
 pub const CLASSES: usize = 20;
 

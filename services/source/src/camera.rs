@@ -350,7 +350,7 @@ impl Camera {
         let Ok(true) = self.cap.grab() else {
             return Ok(None);
         };
-        let stamp_ns = gcnloc_shared::time::now_ns();
+        let stamp_ns = gcnloc_transport::time::now_ns();
         let started = match self.spec.is_live() {
             true => std::time::Instant::now(),
             false => before,

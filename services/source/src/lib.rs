@@ -13,8 +13,8 @@
 pub mod camera;
 pub mod truth;
 
-use gcnloc_shared::geo::LatLon;
-use gcnloc_shared::messages::FrameHeader;
+use gcnloc_contract::messages::FrameHeader;
+use gcnloc_truth::geo::LatLon;
 use std::time::{Duration, Instant};
 
 /// What the source knows of one frame it publishes, beside its pixels.

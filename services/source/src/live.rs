@@ -2,14 +2,14 @@
 //! a file's end ends the run, a live source's is a loss, reopened with back-off.
 
 use crate::{count, finish, sleep_until_due, Args, Rate};
-use gcnloc_shared::dataflow::{self, Policy};
-use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{Failure, FrameError};
-use gcnloc_shared::track::{mp4_creation_ns, parse_iso8601_ns};
-use gcnloc_shared::transport::{Backpressure, FrameOutput};
+use gcnloc_contract::dataflow::{self, Policy};
 use gcnloc_source::camera::{Ask, Backoff, Camera, CameraSpec, Grabbed};
 use gcnloc_source::truth::{CameraTruth, Known, TrackTruth};
 use gcnloc_source::{period, FrameFacts, Pacer};
+use gcnloc_transport::runtime::ServiceRuntime;
+use gcnloc_transport::service::{Failure, FrameError};
+use gcnloc_transport::transport::{Backpressure, FrameOutput};
+use gcnloc_truth::track::{mp4_creation_ns, parse_iso8601_ns};
 use std::time::{Duration, Instant};
 
 /// The first wait before reopening a lost camera, and the longest.
@@ -295,7 +295,7 @@ fn reopen(
 
 /// Now in UTC, `YYYY-MM-DDTHH:MM:SS.mmmZ`.
 fn utc_now() -> String {
-    gcnloc_shared::time::utc(gcnloc_shared::time::now_ns())
+    gcnloc_transport::time::utc(gcnloc_transport::time::now_ns())
 }
 
 /// Converts the grabbed frame into a loaned sample and sends it.

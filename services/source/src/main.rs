@@ -4,15 +4,15 @@
 mod live;
 
 use clap::Parser;
-use gcnloc_shared::dataflow::{self, Policy};
-use gcnloc_shared::dataset::{FrameReader, FrameRecord, ImageError, PendingImage};
-use gcnloc_shared::messages::{FrameHeader, ServiceState, NO_CLASS};
-use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
-use gcnloc_shared::time::now_ns;
-use gcnloc_shared::transport::{Backpressure, FrameOutput, EXPECTED_FRAME_PIXELS};
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_contract::dataflow::{self, Policy};
+use gcnloc_contract::messages::{FrameHeader, ServiceState, NO_CLASS};
 use gcnloc_source::{period, FrameFacts, Pacer, Replay};
+use gcnloc_transport::runtime::ServiceRuntime;
+use gcnloc_transport::service::{exit_with, Failure, FrameError, ServiceArgs};
+use gcnloc_transport::time::now_ns;
+use gcnloc_transport::transport::{Backpressure, FrameOutput, EXPECTED_FRAME_PIXELS};
+use gcnloc_truth::dataset::{FrameReader, FrameRecord, ImageError, PendingImage};
+use gcnloc_truth::traversal::{GroundTruthArgs, Traversal};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -43,7 +43,7 @@ pub(crate) struct Args {
     #[arg(long)]
     camera: Option<String>,
     /// The size asked of a V4L2 device, WxH (the size it gives is logged and used).
-    #[arg(long, value_parser = gcnloc_shared::attributes::parse_wxh, requires = "camera")]
+    #[arg(long, value_parser = gcnloc_contract::attributes::parse_wxh, requires = "camera")]
     camera_size: Option<(u32, u32)>,
     /// The frame rate asked of a V4L2 device (the rate it gives is logged).
     #[arg(long, requires = "camera")]
@@ -244,9 +244,9 @@ fn run(args: Args) -> Result<(), Failure> {
     finish(&mut rt, &pacer, "reading")
 }
 
-/// `--decode-video`: every frame of `video` to stdout ([`gcnloc_shared::dataset::write_frame`]).
+/// `--decode-video`: every frame of `video` to stdout ([`gcnloc_truth::dataset::write_frame`]).
 fn decode_video(video: &std::path::Path) -> Result<(), Failure> {
-    use gcnloc_shared::dataset::{write_frame, VideoDecoder};
+    use gcnloc_truth::dataset::{write_frame, VideoDecoder};
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     gcnloc_vision::video::OpenCvVideo
         .decode(video, &mut |f| {

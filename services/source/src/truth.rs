@@ -2,19 +2,19 @@
 //! video — its position, travelled distance and place class under the map's classes.
 //!
 //! - By frame number (`--truth`): a table of positions (`positions.csv`, see
-//!   [`gcnloc_shared::dataset::FrameTable`]) or a dataset whose frame n it is (a video made
+//!   [`gcnloc_truth::dataset::FrameTable`]) or a dataset whose frame n it is (a video made
 //!   from a dataset's frames: `nordland:winter` gives video frame n the n-th frame's truth).
 //! - By time (`--track`, [`TrackTruth`]): a GPS track (GPX, NMEA, CSV), each frame placed at
 //!   its time — a file's own (its start, from `--track-start` or an MP4's creation time, plus
 //!   the frame's time in it), a live camera's grab stamp — and its class the map's grid cell
 //!   there; the travelled distance summed frame to frame.
 
-use gcnloc_shared::dataset::{FrameRecord, FrameTable};
-use gcnloc_shared::geo::{distance_m, LatLon};
-use gcnloc_shared::messages::NO_CLASS;
-use gcnloc_shared::places::{class_keys, ClassSettings, PlaceClasses, Scheme};
-use gcnloc_shared::track::Track;
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal, TraversalError};
+use gcnloc_contract::messages::NO_CLASS;
+use gcnloc_truth::dataset::{FrameRecord, FrameTable};
+use gcnloc_truth::geo::{distance_m, LatLon};
+use gcnloc_truth::places::{class_keys, ClassSettings, PlaceClasses, Scheme};
+use gcnloc_truth::track::Track;
+use gcnloc_truth::traversal::{GroundTruthArgs, Traversal, TraversalError};
 use std::collections::HashMap;
 use std::path::Path;
 

@@ -1,9 +1,9 @@
 //! Where one query's time goes against a large i8 map (by hand: `cargo run --release -p
 //! gcnloc-teacher --example rank_probe [N] [D]`): the product, the distances, the nearest
 //! images, the class distances.
-use gcnloc_shared::rng::Rng;
 use gcnloc_teacher::database::{Descriptors, Exclude, MapDatabase, Storage};
 use gcnloc_teacher::ranking::nearest_images;
+use gcnloc_truth::rng::Rng;
 use std::time::Instant;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

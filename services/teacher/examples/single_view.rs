@@ -4,10 +4,10 @@
 //!
 //! `cargo run --release -p gcnloc-teacher --example single_view -- <map spec> <query spec> [teacher…]`
 
-use gcnloc_shared::dataset::decode_all;
-use gcnloc_shared::traversal::{GroundTruthArgs, PairProtocol, Traversal};
 use gcnloc_teacher::database::{Exclude, MapDatabase};
 use gcnloc_teacher::ranking::ranks;
+use gcnloc_truth::dataset::decode_all;
+use gcnloc_truth::traversal::{GroundTruthArgs, PairProtocol, Traversal};
 use std::time::Instant;
 
 fn describe_all(

@@ -4,11 +4,11 @@
 //!
 //! `cargo run --release -p gcnloc-teacher --example vlad_probe -- <map spec> <query spec>`
 
-use gcnloc_shared::dataset::decode_all;
-use gcnloc_shared::traversal::{GroundTruthArgs, PairProtocol, Traversal};
 use gcnloc_teacher::database::{Exclude, MapDatabase};
 use gcnloc_teacher::ranking::ranks;
 use gcnloc_teacher::vlad::{l2_normalise_rows, Vlad};
+use gcnloc_truth::dataset::decode_all;
+use gcnloc_truth::traversal::{GroundTruthArgs, PairProtocol, Traversal};
 use gcnloc_vision::espnet::{preprocess, WorkSize};
 use gcnloc_vision::{locate, tensor_shape, tensor_values, OnnxNet};
 use opencv::core::Mat;

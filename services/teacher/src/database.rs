@@ -23,7 +23,7 @@
 //! assert_eq!(d[0], 1.0);                         // left out: image 0 is the nearest
 //! ```
 
-pub use gcnloc_shared::map::{Descriptors, Storage};
+pub use gcnloc_contract::map::{Descriptors, Storage};
 use nalgebra::DMatrix;
 use std::borrow::Cow;
 use std::ops::Range;
@@ -288,8 +288,8 @@ pub struct MapDatabase {
 impl MapDatabase {
     /// The database of one attribute of a map bundle.
     pub fn from_bundle(
-        bundle: &gcnloc_shared::map::MapBundle,
-        attribute: gcnloc_shared::messages::Attribute,
+        bundle: &gcnloc_contract::map::MapBundle,
+        attribute: gcnloc_contract::messages::Attribute,
     ) -> Result<Self, DatabaseError> {
         let a = bundle
             .attribute(attribute)
@@ -619,7 +619,7 @@ impl MapDatabase {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use gcnloc_shared::rng::Rng;
+    use gcnloc_truth::rng::Rng;
 
     fn naive(
         db_values: &[f32],

@@ -2,16 +2,16 @@
 //! vectors on `rank/<attribute>`.
 
 use clap::Parser;
-use gcnloc_shared::dataflow::{self, Ports};
-use gcnloc_shared::graph::{NodeFeature, SVSL_BOX_IDS};
-use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::messages::{Attribute, AttributeList, PixelFormat, VectorKind};
-use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{exit_with, Failure, FrameError, ServiceArgs};
-use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{Frame, FrameInput, FrameOutput};
+use gcnloc_contract::dataflow::{self, Ports};
+use gcnloc_contract::graph::{NodeFeature, SVSL_BOX_IDS};
+use gcnloc_contract::map::MapBundle;
+use gcnloc_contract::messages::{Attribute, AttributeList, PixelFormat, VectorKind};
+use gcnloc_contract::topics::Topic;
 use gcnloc_teacher::ranker::{bundle_teacher, Ranker, RankerError, View};
 use gcnloc_teacher::{grey_to_rgb, Teacher};
+use gcnloc_transport::runtime::ServiceRuntime;
+use gcnloc_transport::service::{exit_with, Failure, FrameError, ServiceArgs};
+use gcnloc_transport::transport::{Frame, FrameInput, FrameOutput};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -191,7 +191,7 @@ fn run(args: Args) -> Result<(), Failure> {
         rt.tick(&inputs)?;
     }
     let inputs: Vec<&FrameInput> = lanes.iter().map(|l| &l.input).collect();
-    rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &inputs)?;
+    rt.finish(gcnloc_contract::messages::ServiceState::Stopping, &inputs)?;
     Ok(())
 }
 
@@ -241,7 +241,7 @@ fn rank(
 }
 fn publish(
     output: &FrameOutput,
-    header: gcnloc_shared::messages::FrameHeader,
+    header: gcnloc_contract::messages::FrameHeader,
     v: &[f32],
 ) -> Result<(), FrameError> {
     let mut loan = output.loan(header)?;

@@ -124,7 +124,7 @@ impl Whitening {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use gcnloc_shared::rng::Rng;
+    use gcnloc_truth::rng::Rng;
 
     #[test]
     fn whitened_map_has_unit_variance_and_uncorrelated_axes() {

@@ -11,9 +11,9 @@
 use crate::database::{DatabaseError, Exclude, MapDatabase};
 use crate::ranking::{nearest_images, node_feature};
 use crate::{create, create_from_id, crop_rgb, Teacher, TeacherError};
-use gcnloc_shared::graph::{svsl_box, NodeFeature, SVSL_BOXES, SVSL_BOX_IDS};
-use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::messages::Attribute;
+use gcnloc_contract::graph::{svsl_box, NodeFeature, SVSL_BOXES, SVSL_BOX_IDS};
+use gcnloc_contract::map::MapBundle;
+use gcnloc_contract::messages::Attribute;
 
 /// Why a bundle's teacher or database cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -23,7 +23,7 @@ pub enum RankerError {
     #[error(transparent)]
     Database(#[from] DatabaseError),
     #[error(transparent)]
-    Map(#[from] gcnloc_shared::map::MapError),
+    Map(#[from] gcnloc_contract::map::MapError),
     #[error("the map was built by teacher {built:?}; --teacher gives {given:?}: rebuild the map")]
     OtherTeacher { built: String, given: String },
     #[error("the map's {attribute} descriptors have {map} values, the teacher gives {teacher}")]

@@ -13,7 +13,7 @@
 //! assert_eq!(reciprocal_ranks(&d), [1.0 / 3.0, 1.0, 0.25, 0.5]);
 //! ```
 
-use gcnloc_shared::graph::NodeFeature;
+use gcnloc_contract::graph::NodeFeature;
 
 /// The rank of every class (0 = nearest; ties by class id). NaN distances rank last.
 pub fn ranks(distances: &[f32]) -> Vec<u32> {

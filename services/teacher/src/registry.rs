@@ -9,11 +9,11 @@ use crate::{hog, netvlad, onnx, project, thumbnail};
 pub const DEFAULT_TEACHER: &str = "auto";
 
 /// The teacher spec `spec` stands for on a map of `images` images: `auto` is `hog`, or
-/// `hog+pca=256` for a large map ([`gcnloc_shared::map::LARGE_MAP_IMAGES`]); any other spec
+/// `hog+pca=256` for a large map ([`gcnloc_contract::map::LARGE_MAP_IMAGES`]); any other spec
 /// is itself.
 pub fn for_map(spec: &str, images: usize) -> &str {
     match spec {
-        "auto" if images >= gcnloc_shared::map::LARGE_MAP_IMAGES => "hog+pca=256",
+        "auto" if images >= gcnloc_contract::map::LARGE_MAP_IMAGES => "hog+pca=256",
         "auto" => "hog",
         other => other,
     }

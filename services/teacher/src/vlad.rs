@@ -20,7 +20,7 @@
 //! assert!((norm - 1.0).abs() < 1e-5);
 //! ```
 
-use gcnloc_shared::rng::Rng;
+use gcnloc_truth::rng::Rng;
 
 /// A VLAD layer: K centres of dimension D and the assignment sharpness α.
 #[derive(Debug, Clone, PartialEq)]

@@ -14,12 +14,12 @@
 
 use super::{wait_ready, Services};
 use crate::BoxError;
-use gcnloc_shared::messages::{Attribute, FrameHeader, PixelFormat, VectorKind};
-use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
-use gcnloc_shared::stats::Histogram;
-use gcnloc_shared::time::now_ns;
-use gcnloc_shared::topics::{Namespace, Topic};
-use gcnloc_shared::transport::{Backpressure, FrameInput, FrameOutput, Wake};
+use gcnloc_contract::messages::{Attribute, FrameHeader, PixelFormat, VectorKind};
+use gcnloc_contract::topics::{Namespace, Topic};
+use gcnloc_transport::runtime::{create_node, ReleaseOnDrop, StatsReader};
+use gcnloc_transport::stats::Histogram;
+use gcnloc_transport::time::now_ns;
+use gcnloc_transport::transport::{Backpressure, FrameInput, FrameOutput, Wake};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
@@ -36,9 +36,9 @@ pub struct BenchArgs {
     /// Messages per second for the latency runs (a camera's rate).
     #[arg(long, default_value_t = 20.0)]
     rate: f64,
-    #[arg(long, default_value_t = gcnloc_shared::messages::CAMERA_WIDTH)]
+    #[arg(long, default_value_t = gcnloc_contract::messages::CAMERA_WIDTH)]
     width: u32,
-    #[arg(long, default_value_t = gcnloc_shared::messages::CAMERA_HEIGHT)]
+    #[arg(long, default_value_t = gcnloc_contract::messages::CAMERA_HEIGHT)]
     height: u32,
     /// Values of the rank vectors (place classes).
     #[arg(long, default_value_t = 100)]
@@ -114,7 +114,7 @@ fn run_case(
     let bridge = a
         .bin_dir
         .clone()
-        .unwrap_or_else(gcnloc_shared::host::bin_dir)
+        .unwrap_or_else(gcnloc_transport::host::bin_dir)
         .join("gcnloc-bridge");
     let port = free_port()?;
     let endpoint = match a.tls {
@@ -307,7 +307,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         frames: a.frames,
         rate_hz: a.rate,
         rows,
-        machine: gcnloc_shared::host::machine(),
+        machine: gcnloc_transport::host::machine(),
     };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&output)?);

@@ -13,12 +13,12 @@
 
 use super::{find_image, median, wait_ready, Services};
 use gcnloc_canny::{CannyFilter, CannyParams};
+use gcnloc_contract::messages::FrameHeader;
+use gcnloc_contract::topics::{Namespace, Topic};
 use gcnloc_depth::{MonoDepth, StereoDepth, StereoSettings};
 use gcnloc_segment::{render, Segmenter, WorkSize};
-use gcnloc_shared::messages::FrameHeader;
-use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
-use gcnloc_shared::topics::{Namespace, Topic};
-use gcnloc_shared::transport::{Backpressure, FrameInput, FrameOutput, Wake};
+use gcnloc_transport::runtime::{create_node, ReleaseOnDrop, StatsReader};
+use gcnloc_transport::transport::{Backpressure, FrameInput, FrameOutput, Wake};
 use gcnloc_vision::resize_rgb;
 use opencv::core::Mat;
 use opencv::prelude::*;
@@ -29,7 +29,7 @@ use std::time::{Duration, Instant};
 
 use crate::BoxError;
 
-use gcnloc_shared::messages::{CAMERA_HEIGHT as H, CAMERA_WIDTH as W};
+use gcnloc_contract::messages::{CAMERA_HEIGHT as H, CAMERA_WIDTH as W};
 
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
@@ -193,7 +193,7 @@ fn pipeline(
     let bin_dir = a
         .bin_dir
         .clone()
-        .unwrap_or_else(gcnloc_shared::host::bin_dir);
+        .unwrap_or_else(gcnloc_transport::host::bin_dir);
     let mut children = Services(Vec::new());
     for i in 0..instances {
         let mut cmd = Command::new(bin_dir.join(format!("gcnloc-{service}")));
@@ -308,7 +308,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             )
         })?;
     let path = find_image(a.image.as_deref())?;
-    let (w, h, px) = gcnloc_shared::dataset::read_rgb(&path)?;
+    let (w, h, px) = gcnloc_truth::dataset::read_rgb(&path)?;
     let mut resized = Mat::default();
     resize_rgb(&px, w, h, W, H, &mut resized)?;
     let rgb = resized.data_bytes()?.to_vec();
@@ -340,7 +340,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     } else {
         println!(
             "machine: {}; input {} resized to {W}x{H}",
-            gcnloc_shared::host::machine(),
+            gcnloc_transport::host::machine(),
             path.display()
         );
         println!(

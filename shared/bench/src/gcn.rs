@@ -15,13 +15,13 @@
 //! random other images: the cost depends on the shapes, not on the values.
 
 use super::median;
+use gcnloc_contract::graph::{mvil_edges, svsl_edges, SceneGraph};
+use gcnloc_contract::messages::Attribute;
 use gcnloc_gcn::aligned::{
     train_aligned, AlignedSpec, AlignedTraining, Aligner, RankedSequence, TrainingSet,
 };
 use gcnloc_gcn::model::{predict, Batch, Config, Params, Rng};
 use gcnloc_gcn::train::{train, Progress, TrainOptions};
-use gcnloc_shared::graph::{mvil_edges, svsl_edges, SceneGraph};
-use gcnloc_shared::messages::Attribute;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -196,7 +196,7 @@ fn time_default_student(a: &BenchArgs) -> Result<StudentReport, BoxError> {
     let n = a.map_images;
     let spec = AlignedSpec {
         attributes: vec![Attribute::Rgb, Attribute::Canny],
-        window: gcnloc_shared::sequences::WINDOW,
+        window: gcnloc_truth::sequences::WINDOW,
         spacing_m: 0.0,
         top_k: 64,
         reach: 0,
@@ -312,7 +312,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     }
     let student = time_default_student(a)?;
     let report = Report {
-        machine: gcnloc_shared::host::machine(),
+        machine: gcnloc_transport::host::machine(),
         classes: a.classes,
         hidden: cfg.hidden,
         infer_us_per_graph: one,

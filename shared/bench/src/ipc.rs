@@ -10,12 +10,12 @@
 //! Throughput is measured with `--rate 0`-style back-to-back publishing (blocking
 //! backpressure, nothing lost).
 
-use gcnloc_shared::messages::FrameHeader;
-use gcnloc_shared::runtime::{create_node, ReleaseOnDrop};
-use gcnloc_shared::stats::Histogram;
-use gcnloc_shared::time::now_ns;
-use gcnloc_shared::topics::{Namespace, Topic};
-use gcnloc_shared::transport::{Backpressure, FrameInput, FrameOutput, Wake};
+use gcnloc_contract::messages::FrameHeader;
+use gcnloc_contract::topics::{Namespace, Topic};
+use gcnloc_transport::runtime::{create_node, ReleaseOnDrop};
+use gcnloc_transport::stats::Histogram;
+use gcnloc_transport::time::now_ns;
+use gcnloc_transport::transport::{Backpressure, FrameInput, FrameOutput, Wake};
 use serde::{Deserialize, Serialize};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -32,9 +32,9 @@ pub struct BenchArgs {
     /// Frames per second for the latency runs (a camera's rate: readers are idle in between).
     #[arg(long, default_value_t = 100.0)]
     rate: f64,
-    #[arg(long, default_value_t = gcnloc_shared::messages::CAMERA_WIDTH)]
+    #[arg(long, default_value_t = gcnloc_contract::messages::CAMERA_WIDTH)]
     width: u32,
-    #[arg(long, default_value_t = gcnloc_shared::messages::CAMERA_HEIGHT)]
+    #[arg(long, default_value_t = gcnloc_contract::messages::CAMERA_HEIGHT)]
     height: u32,
     /// Wake-up strategies to measure, comma separated: park, hybrid (or hybrid:<µs>), spin.
     #[arg(long, default_value = "park,hybrid,spin")]
@@ -586,7 +586,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         scheduling: format!("publisher {publisher}, readers {readers}"),
         throughput_one_hop_fps: one_hop_fps,
         throughput_chain_fps: chain_fps,
-        machine: gcnloc_shared::host::machine(),
+        machine: gcnloc_transport::host::machine(),
         hops,
     };
     if a.json {

@@ -15,8 +15,8 @@ pub mod teacher;
 /// The error of a measurement that could not be made, said to its user as it is.
 pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
 
-use gcnloc_shared::messages::{ServiceState, StatsMessage};
-use gcnloc_shared::runtime::StatsReader;
+use gcnloc_contract::messages::{ServiceState, StatsMessage};
+use gcnloc_transport::runtime::StatsReader;
 use std::path::{Path, PathBuf};
 use std::process::Child;
 use std::time::{Duration, Instant};

@@ -14,14 +14,14 @@
 //! that wall time.
 
 use crate::BoxError;
-use gcnloc_shared::dataflow::Policy;
-use gcnloc_shared::dataset::nordland_number;
-use gcnloc_shared::messages::{Attribute, AttributeList};
-use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
-use gcnloc_shared::stats::Histogram;
-use gcnloc_shared::time::now_ns;
-use gcnloc_shared::topics::{Namespace, Topic};
-use gcnloc_shared::transport::{FrameInput, Wake};
+use gcnloc_contract::dataflow::Policy;
+use gcnloc_contract::messages::{Attribute, AttributeList};
+use gcnloc_contract::topics::{Namespace, Topic};
+use gcnloc_transport::runtime::{create_node, ReleaseOnDrop, StatsReader};
+use gcnloc_transport::stats::Histogram;
+use gcnloc_transport::time::now_ns;
+use gcnloc_transport::transport::{FrameInput, Wake};
+use gcnloc_truth::dataset::nordland_number;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -31,7 +31,7 @@ use std::time::{Duration, Instant};
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
     /// The camera's frame size, WxH.
-    #[arg(long, default_value = "1080x800", value_parser = gcnloc_shared::attributes::parse_wxh)]
+    #[arg(long, default_value = "1080x800", value_parser = gcnloc_contract::attributes::parse_wxh)]
     size: (u32, u32),
     /// The camera's frames per second.
     #[arg(long, default_value_t = 30.0)]
@@ -49,7 +49,7 @@ pub struct BenchArgs {
     #[arg(long, default_value = "map")]
     attribute_size: String,
     /// The segmentation's working size (`build-map --segment-size`, `gcnloc-segment --size`).
-    #[arg(long, default_value = gcnloc_shared::attributes::DEFAULT_SEGMENT_SIZE)]
+    #[arg(long, default_value = gcnloc_contract::attributes::DEFAULT_SEGMENT_SIZE)]
     segment_size: String,
     /// Segmentation instances when the attributes have segment.
     #[arg(long, default_value_t = 2)]
@@ -293,7 +293,7 @@ impl Scene {
 /// utime + stime of a process, seconds (None once it is gone).
 pub(super) fn cpu_seconds(pid: u32) -> Option<f64> {
     // utime and stime: fields 14 and 15 of proc(5).
-    let f = gcnloc_shared::writers::stat_fields(pid)?;
+    let f = gcnloc_transport::writers::stat_fields(pid)?;
     let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
     // SAFETY: sysconf has no preconditions.
     let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
@@ -499,7 +499,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     let mut camera = FrameInput::open_with(&node, &ns, Topic::FrameRgb, Policy::Lossy, Wake::Park)?;
     // Each attribute's nearest map images (what the default student reads): the class of the
     // nearest against the frame's ground truth is the attribute's top-1.
-    let map_classes: Vec<u32> = gcnloc_shared::map::MapBundle::read(&map)?
+    let map_classes: Vec<u32> = gcnloc_contract::map::MapBundle::read(&map)?
         .frames
         .iter()
         .map(|f| f.class)
@@ -593,7 +593,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
             if let Ok(p) = f
                 .pixels()
                 .map_err(|e| e.to_string())
-                .and_then(|px| gcnloc_shared::pose::Pose::read(px).map_err(|e| e.to_string()))
+                .and_then(|px| gcnloc_contract::pose::Pose::read(px).map_err(|e| e.to_string()))
             {
                 latency.record_ns(now_ns().saturating_sub(p.stamp_ns));
                 answered.count(f.header().class(), p.class);
@@ -797,7 +797,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         recording_frames: a
             .record
             .then(|| rows("recordings").iter().map(|r| u(&r["frames"])).sum()),
-        machine: gcnloc_shared::host::machine(),
+        machine: gcnloc_transport::host::machine(),
     };
     let _ = std::fs::remove_file(&recording);
     if a.json {

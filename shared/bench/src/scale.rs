@@ -36,13 +36,13 @@
 //!    resident memory (its `ru_maxrss`), and `eval_s`. Without it both are null.
 
 use crate::BoxError;
+use gcnloc_contract::map::{MapBundle, Storage};
+use gcnloc_contract::messages::{Attribute, VectorKind};
+use gcnloc_contract::topics::Namespace;
 use gcnloc_offline::seqslam::{SeqSlam, Streaming};
-use gcnloc_shared::map::{MapBundle, Storage};
-use gcnloc_shared::messages::{Attribute, VectorKind};
-use gcnloc_shared::rng::Rng;
-use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
-use gcnloc_shared::topics::Namespace;
 use gcnloc_teacher::ranker::{bundle_teacher, Ranker};
+use gcnloc_transport::runtime::{create_node, ReleaseOnDrop, StatsReader};
+use gcnloc_truth::rng::Rng;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -152,7 +152,7 @@ fn bundled_frames() -> Result<(Vec<Vec<u8>>, u32, u32), BoxError> {
         .iter()
         .filter(|f| f.extension().is_some_and(|e| e == "png"))
     {
-        let (w, h, px) = gcnloc_shared::dataset::read_rgb(f)?;
+        let (w, h, px) = gcnloc_truth::dataset::read_rgb(f)?;
         if size == (0, 0) {
             size = (w, h);
         }
@@ -260,7 +260,7 @@ fn write_season(
 }
 
 pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
-    gcnloc_shared::map::parse_storage_option(&a.storage)?;
+    gcnloc_contract::map::parse_storage_option(&a.storage)?;
     if a.map_frames < 2 * a.frames_per_class.max(1) || a.queries == 0 {
         return Err("--map-frames must hold two classes or more, --queries at least 1".into());
     }
@@ -332,7 +332,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     let bin_dir = a
         .bin_dir
         .clone()
-        .unwrap_or_else(gcnloc_shared::host::bin_dir);
+        .unwrap_or_else(gcnloc_transport::host::bin_dir);
     say("starting gcnloc-teacher on it ...");
     let teacher_rss_mb = teacher_rss(&bin_dir, &bundle_path)?;
 
@@ -454,7 +454,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         eval_peak_rss_mb,
         eval_s,
         eval_queries: a.eval_queries,
-        machine: gcnloc_shared::host::machine(),
+        machine: gcnloc_transport::host::machine(),
         method: METHOD,
     };
     if a.keep.is_none() {

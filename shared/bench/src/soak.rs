@@ -18,13 +18,13 @@
 
 use super::live::{cpu_seconds, frames_for, map_for, Launched, Scene, Top1};
 use crate::BoxError;
-use gcnloc_shared::dataflow::Policy;
-use gcnloc_shared::messages::AttributeList;
-use gcnloc_shared::runtime::{create_node, ReleaseOnDrop, StatsReader};
-use gcnloc_shared::stats::Histogram;
-use gcnloc_shared::time::now_ns;
-use gcnloc_shared::topics::{Namespace, Topic};
-use gcnloc_shared::transport::{FrameInput, Wake};
+use gcnloc_contract::dataflow::Policy;
+use gcnloc_contract::messages::AttributeList;
+use gcnloc_contract::topics::{Namespace, Topic};
+use gcnloc_transport::runtime::{create_node, ReleaseOnDrop, StatsReader};
+use gcnloc_transport::stats::Histogram;
+use gcnloc_transport::time::now_ns;
+use gcnloc_transport::transport::{FrameInput, Wake};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -37,7 +37,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 30.0)]
     minutes: f64,
     /// The camera's frame size, WxH.
-    #[arg(long, default_value = "1080x800", value_parser = gcnloc_shared::attributes::parse_wxh)]
+    #[arg(long, default_value = "1080x800", value_parser = gcnloc_contract::attributes::parse_wxh)]
     size: (u32, u32),
     /// The camera's frames per second.
     #[arg(long, default_value_t = 30.0)]
@@ -156,7 +156,7 @@ fn open_fds(pid: u32) -> Option<u64> {
 /// blocks).
 fn shm_use(ns: &Namespace) -> BTreeMap<PathBuf, (u64, u64)> {
     use std::os::unix::fs::MetadataExt as _;
-    gcnloc_shared::nodes::shm_files(ns)
+    gcnloc_transport::nodes::shm_files(ns)
         .into_iter()
         .filter_map(|(p, _)| {
             let m = std::fs::metadata(&p).ok()?;
@@ -216,7 +216,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         frames: 500,
         attributes: a.attributes.clone(),
         attribute_size: "map".into(),
-        segment_size: gcnloc_shared::attributes::DEFAULT_SEGMENT_SIZE.into(),
+        segment_size: gcnloc_contract::attributes::DEFAULT_SEGMENT_SIZE.into(),
         segment_instances: 2,
     };
     scene.check()?;
@@ -268,59 +268,58 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     let (mut minute_start, mut lost_at_minute) = (0.0, 0u64);
     let mut sampled = Instant::now() - Duration::from_secs(1);
     let mut stopped = false;
-    let status = loop {
-        while let Some(f) = answers.next(Duration::from_millis(5))? {
-            let Ok(p) = f
-                .pixels()
-                .map_err(|e| e.to_string())
-                .and_then(|px| gcnloc_shared::pose::Pose::read(px).map_err(|e| e.to_string()))
-            else {
-                continue;
-            };
-            if first_pose.is_none() {
-                first_pose = Some(Instant::now());
-            }
-            if !stopped {
-                poses += 1;
-                minute.poses += 1;
-                minute.top1.count(f.header().class(), p.class);
-                minute
-                    .latency
-                    .record_ns(now_ns().saturating_sub(p.stamp_ns));
-            }
-        }
-        for m in stats.drain()? {
-            let label = format!("{}#{}", m.service_name(), m.instance);
-            pids.insert(label, m.pid);
-        }
-        if let Some(status) = launcher.try_wait()? {
-            break status;
-        }
-        let Some(first) = first_pose else {
-            continue;
-        };
-        let at = first.elapsed();
-        if sampled.elapsed() >= Duration::from_secs(1) || marks.is_empty() {
-            sampled = Instant::now();
-            for &pid in pids.values() {
-                if let Some(s) = cpu_seconds(pid) {
-                    cpu.insert(pid, s);
+    let status =
+        loop {
+            while let Some(f) = answers.next(Duration::from_millis(5))? {
+                let Ok(p) = f.pixels().map_err(|e| e.to_string()).and_then(|px| {
+                    gcnloc_contract::pose::Pose::read(px).map_err(|e| e.to_string())
+                }) else {
+                    continue;
+                };
+                if first_pose.is_none() {
+                    first_pose = Some(Instant::now());
+                }
+                if !stopped {
+                    poses += 1;
+                    minute.poses += 1;
+                    minute.top1.count(f.header().class(), p.class);
+                    minute
+                        .latency
+                        .record_ns(now_ns().saturating_sub(p.stamp_ns));
                 }
             }
-            if stopped {
+            for m in stats.drain()? {
+                let label = format!("{}#{}", m.service_name(), m.instance);
+                pids.insert(label, m.pid);
+            }
+            if let Some(status) = launcher.try_wait()? {
+                break status;
+            }
+            let Some(first) = first_pose else {
                 continue;
-            }
-            let s = sample(&pids, &ns, at.as_secs_f64());
-            // The marks: the first look, the first after `warm`, the last before the stop.
-            if marks.is_empty() || (marks.len() == 1 && at >= warm) {
-                marks.push(s.clone());
-            }
-            samples.push(s);
-            let seconds = at.as_secs_f64() - minute_start;
-            if seconds >= 60.0 || at >= total {
-                let lost_now = lost_so_far(&summary).unwrap_or(lost_at_minute);
-                let lost = lost_now.saturating_sub(lost_at_minute);
-                eprintln!(
+            };
+            let at = first.elapsed();
+            if sampled.elapsed() >= Duration::from_secs(1) || marks.is_empty() {
+                sampled = Instant::now();
+                for &pid in pids.values() {
+                    if let Some(s) = cpu_seconds(pid) {
+                        cpu.insert(pid, s);
+                    }
+                }
+                if stopped {
+                    continue;
+                }
+                let s = sample(&pids, &ns, at.as_secs_f64());
+                // The marks: the first look, the first after `warm`, the last before the stop.
+                if marks.is_empty() || (marks.len() == 1 && at >= warm) {
+                    marks.push(s.clone());
+                }
+                samples.push(s);
+                let seconds = at.as_secs_f64() - minute_start;
+                if seconds >= 60.0 || at >= total {
+                    let lost_now = lost_so_far(&summary).unwrap_or(lost_at_minute);
+                    let lost = lost_now.saturating_sub(lost_at_minute);
+                    eprintln!(
                     "bench soak: minute {} ({:.0} s): {} poses, lost {lost}, latency p99 {:.1} \
                      ms, /dev/shm {:.1} MB",
                     minutes.len() + 1,
@@ -329,20 +328,20 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
                     minute.latency.quantile_us(0.99) / 1e3,
                     samples.last().map_or(0, Sample::shm_bytes) as f64 / 1e6
                 );
-                minutes.push((seconds, std::mem::take(&mut minute), lost));
-                (minute_start, lost_at_minute) = (at.as_secs_f64(), lost_now);
-            }
-            if at >= total {
-                if let Some(last) = samples.last() {
-                    marks.push(last.clone());
+                    minutes.push((seconds, std::mem::take(&mut minute), lost));
+                    (minute_start, lost_at_minute) = (at.as_secs_f64(), lost_now);
                 }
-                // systemd's stop: an unbounded run ends 0 when it lost nothing.
-                // SAFETY: kill(2) on the launcher this bench started.
-                unsafe { libc::kill(launcher.id() as libc::pid_t, libc::SIGTERM) };
-                stopped = true;
+                if at >= total {
+                    if let Some(last) = samples.last() {
+                        marks.push(last.clone());
+                    }
+                    // systemd's stop: an unbounded run ends 0 when it lost nothing.
+                    // SAFETY: kill(2) on the launcher this bench started.
+                    unsafe { libc::kill(launcher.id() as libc::pid_t, libc::SIGTERM) };
+                    stopped = true;
+                }
             }
-        }
-    };
+        };
     let said = said.join().unwrap_or_default();
     let s: serde_json::Value = std::fs::read_to_string(&summary)
         .ok()
@@ -438,7 +437,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
                 lost: *lost,
             })
             .collect(),
-        machine: gcnloc_shared::host::machine(),
+        machine: gcnloc_transport::host::machine(),
     };
     let _ = std::fs::remove_dir_all(&run_dir);
     if a.json {

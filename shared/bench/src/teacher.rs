@@ -10,10 +10,10 @@
 //! spawn threads.
 
 use super::median;
-use gcnloc_shared::messages::{CAMERA_HEIGHT as H, CAMERA_WIDTH as W};
-use gcnloc_shared::rng::Rng;
+use gcnloc_contract::messages::{CAMERA_HEIGHT as H, CAMERA_WIDTH as W};
 use gcnloc_teacher::create;
 use gcnloc_teacher::database::{Exclude, MapDatabase};
+use gcnloc_truth::rng::Rng;
 use gcnloc_vision::resize_rgb;
 use opencv::core::Mat;
 use opencv::prelude::*;
@@ -90,7 +90,7 @@ fn shifted(rgb: &[u8], width: u32, by: usize) -> Vec<u8> {
 
 pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     let path = super::find_image(a.image.as_deref())?;
-    let (w, h, px) = gcnloc_shared::dataset::read_rgb(&path)?;
+    let (w, h, px) = gcnloc_truth::dataset::read_rgb(&path)?;
     let mut resized = Mat::default();
     resize_rgb(&px, w, h, W, H, &mut resized)?;
     let rgb = resized.data_bytes()?.to_vec();
@@ -178,7 +178,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         }
     }
     let report = Report {
-        machine: gcnloc_shared::host::machine(),
+        machine: gcnloc_transport::host::machine(),
         describe,
         rank,
     };

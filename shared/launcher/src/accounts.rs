@@ -6,8 +6,8 @@
 use crate::instance::Instance;
 use crate::monitor::{Monitor, Tally};
 use crate::plan::Plan;
-use gcnloc_shared::dataflow::Counting;
-use gcnloc_shared::topics::Topic;
+use gcnloc_contract::dataflow::Counting;
+use gcnloc_contract::topics::Topic;
 
 /// The run's processes and monitors, read for counting.
 pub(crate) struct Accounts<'a> {

@@ -3,7 +3,7 @@
 
 use crate::instance::{Instance, Phase};
 use crate::monitor::Monitor;
-use gcnloc_shared::messages::{ServiceState, StatsMessage};
+use gcnloc_contract::messages::{ServiceState, StatsMessage};
 use indicatif::MultiProgress;
 use std::time::{Duration, Instant};
 

@@ -2,7 +2,7 @@
 //! ([`RunError`], each with its exit code).
 
 use crate::plan::PlanError;
-use gcnloc_shared::EXIT_BAD_INPUT;
+use gcnloc_contract::EXIT_BAD_INPUT;
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -32,7 +32,7 @@ pub enum RunError {
         source: std::io::Error,
     },
     #[error("{0}")]
-    Transport(#[from] gcnloc_shared::transport::TransportError),
+    Transport(#[from] gcnloc_transport::transport::TransportError),
     #[error("{label} did not become ready within {secs} s{log}")]
     NotReady {
         label: String,
@@ -69,7 +69,7 @@ pub enum RunError {
     #[error("{0}")]
     Monitor(String),
     #[error("{0}")]
-    Settings(gcnloc_shared::attributes::SettingsMismatch),
+    Settings(gcnloc_contract::attributes::SettingsMismatch),
 }
 
 impl RunError {

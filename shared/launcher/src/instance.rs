@@ -2,8 +2,8 @@
 //! process an [`Incarnation`]), in its [`Phase`]: what the supervisor keeps of each.
 
 use crate::plan::{Node, Program};
-use gcnloc_shared::dataflow::Role;
-use gcnloc_shared::messages::{ServiceState, StatsMessage};
+use gcnloc_contract::dataflow::Role;
+use gcnloc_contract::messages::{ServiceState, StatsMessage};
 use indicatif::ProgressBar;
 use std::collections::VecDeque;
 use std::os::unix::process::ExitStatusExt;

@@ -2,12 +2,12 @@
 //! which frame ids arrived, so frames lost anywhere (a crashed service, a full reader) are
 //! counted exactly, not inferred from the services' own reports.
 
-use gcnloc_shared::messages::{PixelFormat, VectorKind};
-use gcnloc_shared::runtime::create_node;
-use gcnloc_shared::sequences::LiveSequences;
-pub use gcnloc_shared::sequences::SeenFrame;
-use gcnloc_shared::topics::{Namespace, Topic};
-use gcnloc_shared::transport::{Frame, FrameInput, Wake};
+use gcnloc_contract::messages::{PixelFormat, VectorKind};
+use gcnloc_contract::topics::{Namespace, Topic};
+use gcnloc_transport::runtime::create_node;
+use gcnloc_transport::transport::{Frame, FrameInput, Wake};
+use gcnloc_truth::sequences::LiveSequences;
+pub use gcnloc_truth::sequences::SeenFrame;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
@@ -147,7 +147,7 @@ pub struct SequenceCounter {
 }
 
 impl SequenceCounter {
-    pub fn new(rule: gcnloc_shared::dataflow::SequenceRule) -> Self {
+    pub fn new(rule: gcnloc_contract::dataflow::SequenceRule) -> Self {
         Self {
             sequences: LiveSequences::new(rule.window, rule.spacing_m),
             newest: None,
@@ -170,7 +170,7 @@ impl SequenceCounter {
 /// with the graph service's own assembler: every view sequence of W frames of one class.
 pub fn expected_sequences(
     frames: &[SeenFrame],
-    rule: gcnloc_shared::dataflow::SequenceRule,
+    rule: gcnloc_contract::dataflow::SequenceRule,
 ) -> Vec<u64> {
     let mut sorted = frames.to_vec();
     sorted.sort_by_key(|f| f.id);
@@ -316,7 +316,7 @@ fn read_answer(frame: &Frame) -> Reading {
             let loc = frame
                 .pixels()
                 .ok()
-                .and_then(|px| gcnloc_shared::graph::Localization::read(px).ok());
+                .and_then(|px| gcnloc_contract::graph::Localization::read(px).ok());
             Reading {
                 scored: loc.as_ref().zip(truth).map(|(l, t)| (l.class, t)),
                 unknown: loc.map(|l| l.unknown),
@@ -353,13 +353,13 @@ pub struct Monitor {
 impl Monitor {
     /// Starts the thread and returns once it is subscribed (or failed to).
     /// A monitor of `topic` taking frames only from the declared writers that the run's
-    /// `writers` file names (gcnloc_shared::writers).
+    /// `writers` file names (gcnloc_transport::writers).
     /// For `frame/rgb`, `rule` is the graph entry's sequence rule (the graphs to expect).
     pub fn start(
         ns: &Namespace,
         topic: Topic,
         writers: &std::path::Path,
-        rule: Option<gcnloc_shared::dataflow::SequenceRule>,
+        rule: Option<gcnloc_contract::dataflow::SequenceRule>,
     ) -> Result<Self, String> {
         let mut sequences = rule
             .filter(|_| topic == Topic::FrameRgb)
@@ -398,9 +398,9 @@ impl Monitor {
                                     class: h.class(),
                                 })
                             });
-                            let late_us = gcnloc_shared::time::now_ns().saturating_sub(h.stamp_ns)
-                                as f64
-                                / 1e3;
+                            let late_us =
+                                gcnloc_transport::time::now_ns().saturating_sub(h.stamp_ns) as f64
+                                    / 1e3;
                             if let Ok(mut t) = tally.lock() {
                                 t.record_message(h.frame_id, h.publisher_pid, h.dataset_index);
                                 for id in graphs.into_iter().flatten() {
@@ -517,7 +517,7 @@ mod tests {
             class: Some(class),
         };
         let frames: Vec<SeenFrame> = (0..8).map(|id| frame(id, (id / 5) as u32)).collect();
-        let rule = gcnloc_shared::dataflow::SequenceRule {
+        let rule = gcnloc_contract::dataflow::SequenceRule {
             window: 3,
             spacing_m: 2.0,
         };

@@ -6,7 +6,7 @@
 //! message, to a socket path or, for a name starting with `@`, an abstract socket.
 
 use crate::monitor::Monitor;
-use gcnloc_shared::topics::Topic;
+use gcnloc_contract::topics::Topic;
 use std::os::unix::net::{SocketAddr, UnixDatagram};
 use std::time::{Duration, Instant};
 

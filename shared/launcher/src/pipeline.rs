@@ -35,7 +35,7 @@
 //! `gcnloc-<a>` (`bridge-in`), or else `gcnloc <name>` (`record`, `replay`, `view`). What a
 //! program is — its ports, whether it is the source, what a restarted one is told — it
 //! declares itself (`--ports`): the launcher keeps no table of programs. An outside program
-//! declares its ports here, with the fields of `gcnloc_shared::dataflow::Port` (`topic`, and optionally
+//! declares its ports here, with the fields of `gcnloc_contract::dataflow::Port` (`topic`, and optionally
 //! `policy` = "block" | "lossy", `required`, `carries`, `counting`, which must agree with the
 //! topic). The launcher appends `--namespace NS --instance I --instances N` to every command
 //! line. An outside program is ready when it sends a Ready stats message under its entry's
@@ -46,11 +46,11 @@
 //! Services run in the pipeline file's folder, so relative paths in `args` are relative to
 //! the file, wherever `gcnloc run` is started from.
 
-use gcnloc_shared::dataflow::{
+use gcnloc_contract::dataflow::{
     Carries, Counting as DeclaredCounting, Direction, Policy, Port, Ports,
 };
-use gcnloc_shared::topics::{Namespace, Topic};
-use gcnloc_shared::transport::STATS_LIMITS;
+use gcnloc_contract::topics::{Namespace, Topic};
+use gcnloc_transport::transport::STATS_LIMITS;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -85,7 +85,7 @@ struct ServiceEntry {
 }
 
 /// An outside program's port: a topic name, or a table of the fields of a declared port
-/// ([`gcnloc_shared::dataflow::Port`]), of which `topic` is the one it must give.
+/// ([`gcnloc_contract::dataflow::Port`]), of which `topic` is the one it must give.
 #[derive(Debug, Deserialize)]
 #[serde(untagged)]
 enum PortEntry {
@@ -358,7 +358,7 @@ mod tests {
         Pipeline::parse(Path::new("pipes/p.toml"), text)
     }
 
-    use gcnloc_shared::messages::Attribute;
+    use gcnloc_contract::messages::Attribute;
 
     #[test]
     fn a_good_file_parses() {

@@ -13,9 +13,9 @@
 //! renderings (table, JSON, Graphviz) must show the same plan.
 
 use super::pipeline::{Pipeline, ServiceSpec};
-use gcnloc_shared::dataflow::{producers_hint, Counting, Policy, Ports};
-use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::FRAME_LIMITS;
+use gcnloc_contract::dataflow::{producers_hint, Counting, Policy, Ports};
+use gcnloc_contract::topics::Topic;
+use gcnloc_transport::transport::FRAME_LIMITS;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -185,7 +185,7 @@ impl PlanError {
     pub fn exit_code(&self) -> u8 {
         match self {
             PlanError::MissingBinary(_) | PlanError::Spawn { .. } => 1,
-            _ => gcnloc_shared::EXIT_BAD_INPUT as u8,
+            _ => gcnloc_contract::EXIT_BAD_INPUT as u8,
         }
     }
 }
@@ -397,7 +397,7 @@ impl Plan {
     }
 
     /// The sequence rule the graph entry declared (the graphs a run should have), if any.
-    pub fn sequence_rule(&self) -> Option<gcnloc_shared::dataflow::SequenceRule> {
+    pub fn sequence_rule(&self) -> Option<gcnloc_contract::dataflow::SequenceRule> {
         self.writer(Topic::Graph)
             .and_then(|w| self.nodes[w].ports.sequences)
     }
@@ -655,7 +655,7 @@ impl Plan {
     }
 
     /// The ports that depend on a file or an option (a map's student, `--attributes`).
-    fn depends(&self) -> Vec<(usize, &gcnloc_shared::dataflow::Port)> {
+    fn depends(&self) -> Vec<(usize, &gcnloc_contract::dataflow::Port)> {
         self.nodes
             .iter()
             .enumerate()
@@ -741,8 +741,8 @@ impl Plan {
             let _ = writeln!(s, "\nports that depend on a file or an option:");
             for (i, p) in depends {
                 let way = match p.direction {
-                    gcnloc_shared::dataflow::Direction::Input => "reads",
-                    gcnloc_shared::dataflow::Direction::Output => "writes",
+                    gcnloc_contract::dataflow::Direction::Input => "reads",
+                    gcnloc_contract::dataflow::Direction::Output => "writes",
                 };
                 let _ = writeln!(
                     s,
@@ -862,8 +862,8 @@ impl Plan {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use gcnloc_shared::dataflow;
-    use gcnloc_shared::messages::Attribute;
+    use gcnloc_contract::dataflow;
+    use gcnloc_contract::messages::Attribute;
 
     fn node(name: &str, instances: u32, ports: Ports) -> Node {
         Node {
@@ -907,7 +907,7 @@ mod tests {
     /// from its own declaration.
     #[test]
     fn names_find_their_programs_and_programs_say_what_they_are() {
-        use gcnloc_shared::dataflow::{OnRestart, Role};
+        use gcnloc_contract::dataflow::{OnRestart, Role};
         let topics = [Topic::FrameRgb];
         let recorder = Ports {
             writes: Some(PathBuf::from("/tmp/run.mcap")),
@@ -978,7 +978,7 @@ mod tests {
     /// program under a service's name are refused when planned, naming the file.
     #[test]
     fn what_the_programs_declare_is_checked_when_planned() {
-        use gcnloc_shared::dataflow::OnRestart;
+        use gcnloc_contract::dataflow::OnRestart;
         let topics = [Topic::FrameRgb];
         let source = dataflow::source(false, Policy::Block);
         let bin = fake_bin(
@@ -1035,7 +1035,7 @@ mod tests {
     }
 
     fn localizer() -> Vec<Node> {
-        use gcnloc_shared::graph::{GraphSpec, NodeFeature};
+        use gcnloc_contract::graph::{GraphSpec, NodeFeature};
         let spec = GraphSpec {
             feature: NodeFeature::NearestImages,
             ..GraphSpec::mvil(vec![Attribute::Rgb, Attribute::Canny])

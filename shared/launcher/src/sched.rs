@@ -8,7 +8,7 @@
 //! (RLIMIT_MEMLOCK without CAP_IPC_LOCK), each named. Affinity and policy are set in the
 //! child before it runs the program (they survive exec); the lock is the program's own to
 //! take (it does not survive exec): the launcher sets
-//! [`gcnloc_shared::runtime::LOCK_MEMORY_ENV`] and the service's runtime locks before its
+//! [`gcnloc_transport::runtime::LOCK_MEMORY_ENV`] and the service's runtime locks before its
 //! first frame.
 
 use serde::Serialize;

@@ -7,10 +7,10 @@
 use super::pipeline::Pipeline;
 use super::plan::Plan;
 use crate::error::RunError;
-use gcnloc_shared::attributes::{AttributeSettings, AttributeSize};
-use gcnloc_shared::dataflow::Makes;
-use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::topics::Topic;
+use gcnloc_contract::attributes::{AttributeSettings, AttributeSize};
+use gcnloc_contract::dataflow::Makes;
+use gcnloc_contract::messages::Attribute;
+use gcnloc_contract::topics::Topic;
 
 /// What each of the pipeline's filters makes: the attribute, its entry and its settings, as
 /// the entry declared them (`--ports`: the settings its own argument parser took).

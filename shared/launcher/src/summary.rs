@@ -4,9 +4,9 @@
 use crate::accounts::Accounts;
 use crate::error::{Outcome, EXIT_DEGRADED};
 use crate::pipeline::Pipeline;
-use gcnloc_shared::dataflow::Policy;
-use gcnloc_shared::runtime::termination_signal;
-use gcnloc_shared::topics::Topic;
+use gcnloc_contract::dataflow::Policy;
+use gcnloc_contract::topics::Topic;
+use gcnloc_transport::runtime::termination_signal;
 use serde::Serialize;
 
 /// What `gcnloc run` prints at the end, also written as JSON with `--summary-json`.

@@ -15,14 +15,14 @@ use crate::plan::Plan;
 use crate::plan::Program;
 use crate::summary::{print_summary, Summary};
 use crate::{display, notify, plan, settings, summary};
-use gcnloc_shared::dataflow::{OnRestart, Policy};
-use gcnloc_shared::messages::ServiceState;
-use gcnloc_shared::runtime::{
+use gcnloc_contract::dataflow::{OnRestart, Policy};
+use gcnloc_contract::messages::ServiceState;
+use gcnloc_contract::topics::Topic;
+use gcnloc_contract::EXIT_BAD_INPUT;
+use gcnloc_transport::runtime::{
     alive_nodes, create_node, install_signal_handler, release_namespace, termination_requested,
     termination_signal, StatsReader, STATS_PERIOD,
 };
-use gcnloc_shared::topics::Topic;
-use gcnloc_shared::EXIT_BAD_INPUT;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader, IsTerminal};
@@ -116,7 +116,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
     let node = create_node("launcher", ns)?;
     let stats = StatsReader::open(&node, ns)?;
     // Who may write each topic (the current processes of its declared writers): the
-    // children and the monitors take frames from those only (gcnloc_shared::writers).
+    // children and the monitors take frames from those only (gcnloc_transport::writers).
     let writers_file = std::env::temp_dir().join(format!(
         "gcnloc-{}-{}.writers.json",
         ns.as_str(),
@@ -189,7 +189,7 @@ pub fn run(pipeline: &Pipeline, opts: &RunOptions) -> Result<Summary, RunError> 
 /// namespace would read each other's frames. Other nodes (a user's tool, a test's reader, a
 /// recorder or a viewer, which may watch a run they did not start) are fine.
 fn refuse_a_namespace_in_use(
-    ns: &gcnloc_shared::topics::Namespace,
+    ns: &gcnloc_contract::topics::Namespace,
     plan: &Plan,
 ) -> Result<(), RunError> {
     let ours = |name: &str| {
@@ -227,7 +227,7 @@ struct Ctx<'a> {
     node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
     stats: StatsReader,
     instances: Vec<Instance<'a>>,
-    /// The writers file of this run (gcnloc_shared::writers), named to every child.
+    /// The writers file of this run (gcnloc_transport::writers), named to every child.
     writers_file: PathBuf,
     /// Set when a SIGTERM ended an unbounded run: the sources were told to stop then, and
     /// the rest finishes what they sent (a source that exits now is not restarted).
@@ -424,7 +424,7 @@ impl Ctx<'_> {
             let t = m.snapshot();
             // A topic counted per sequence has no last id known in advance: it must go quiet.
             let complete = self.plan.counting(m.topic)
-                == gcnloc_shared::dataflow::Counting::PerFrame
+                == gcnloc_contract::dataflow::Counting::PerFrame
                 && (frames == 0 || t.contains(frames - 1));
             let quiet = t.last_change.elapsed() > DRAIN_QUIET && since.elapsed() > DRAIN_QUIET;
             complete || quiet
@@ -444,7 +444,7 @@ impl Ctx<'_> {
     /// Rewrites the writers file: every topic with the current process of each entry that
     /// writes it (called whenever a process starts, before it can publish).
     fn write_writers_file(&self) -> Result<(), RunError> {
-        let mut writers = gcnloc_shared::writers::WriterPids::new();
+        let mut writers = gcnloc_transport::writers::WriterPids::new();
         for topic in self.plan.written_topics() {
             writers.entry(topic.name()).or_default();
         }
@@ -454,7 +454,7 @@ impl Ctx<'_> {
                 writers.entry(topic.name()).or_default().push(child.id());
             }
         }
-        gcnloc_shared::writers::write(&self.writers_file, &writers).map_err(|source| {
+        gcnloc_transport::writers::write(&self.writers_file, &writers).map_err(|source| {
             RunError::Writers {
                 path: self.writers_file.clone(),
                 source,
@@ -520,10 +520,10 @@ impl Ctx<'_> {
         }
         // Its memory locked by the program itself (a lock does not survive exec).
         if self.pipeline.services[inst.node].sched.lock_memory {
-            cmd.env(gcnloc_shared::runtime::LOCK_MEMORY_ENV, "1");
+            cmd.env(gcnloc_transport::runtime::LOCK_MEMORY_ENV, "1");
         }
         cmd.current_dir(&self.pipeline.workdir)
-            .env(gcnloc_shared::writers::ENV, &self.writers_file)
+            .env(gcnloc_transport::writers::ENV, &self.writers_file)
             // systemd's notifications are the launcher's to send, for the whole pipeline.
             .env_remove("NOTIFY_SOCKET")
             .env_remove("WATCHDOG_USEC")
@@ -678,7 +678,8 @@ impl Ctx<'_> {
             // An observer (no outputs) is ready once started.
             let outputs = self.plan.nodes[inst.node].ports.output_topics();
             let published = outputs.iter().all(|&t| {
-                gcnloc_shared::transport::frame_publishers(&self.node, ns, t).is_ok_and(|n| n > 0)
+                gcnloc_transport::transport::frame_publishers(&self.node, ns, t)
+                    .is_ok_and(|n| n > 0)
             });
             if published {
                 self.instances[i].phase = Phase::Ready;
@@ -864,10 +865,12 @@ impl Ctx<'_> {
                     .plan
                     .edges
                     .iter()
-                    .filter(|e| e.topic == t && e.policy == gcnloc_shared::dataflow::Policy::Block)
+                    .filter(|e| {
+                        e.topic == t && e.policy == gcnloc_contract::dataflow::Policy::Block
+                    })
                     .map(|e| self.plan.nodes[e.to].instances as usize)
                     .sum::<usize>();
-                gcnloc_shared::transport::blocking_readers(&self.node, ns, t)
+                gcnloc_transport::transport::blocking_readers(&self.node, ns, t)
                     .is_ok_and(|n| n > ours)
             })?;
         let ours: Vec<u32> = self
@@ -932,7 +935,7 @@ impl Ctx<'_> {
             // A source whose input went away for good (a bridge in whose far host is gone)
             // ended before its input's end: not restarted, the run degraded for it.
             if inst.role().source
-                && status.code() == Some(i32::from(gcnloc_shared::service::EXIT_INPUT_LOST))
+                && status.code() == Some(i32::from(gcnloc_transport::service::EXIT_INPUT_LOST))
             {
                 let why = inst.last_line();
                 self.console.line(&format!(

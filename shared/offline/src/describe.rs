@@ -8,16 +8,16 @@ use crate::augment::{Augment, VERSION};
 use crate::cache::{DescriptorCache, Key};
 use crate::BoxError;
 use gcnloc_canny::CannyFilter;
-use gcnloc_depth::MonoDepth;
-use gcnloc_segment::{Segmenter, WorkSize};
-use gcnloc_shared::attributes::{
+use gcnloc_contract::attributes::{
     AttributeSettings, AttributeSize, CannyParams, Percentiles, DEFAULT_SEGMENT_SIZE,
 };
-use gcnloc_shared::dataset::decode_all;
-use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::traversal::Traversal;
+use gcnloc_contract::messages::Attribute;
+use gcnloc_depth::MonoDepth;
+use gcnloc_segment::{Segmenter, WorkSize};
 pub use gcnloc_teacher::ranker::View;
 use gcnloc_teacher::{grey_to_rgb, Teacher};
+use gcnloc_truth::dataset::decode_all;
+use gcnloc_truth::traversal::Traversal;
 use gcnloc_vision::AtSize;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -12,11 +12,11 @@ use crate::methods::{self, Pair, Scoring};
 use crate::query::{self, MapSide};
 use crate::student_data::StudentArgs;
 use crate::BoxError;
+use gcnloc_contract::attributes::AttributeSettings;
+use gcnloc_contract::map::Storage;
+use gcnloc_contract::messages::Attribute;
 use gcnloc_gcn::train::TrainOptions;
-use gcnloc_shared::attributes::AttributeSettings;
-use gcnloc_shared::map::Storage;
-use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_truth::traversal::{GroundTruthArgs, Traversal};
 
 /// In a teacher spec, where the route fold's number goes: a teacher fitted per fold
 /// (`onnx:models/nordland-cnn-fold{fold}.onnx,…`, each trained without its fold's frames by

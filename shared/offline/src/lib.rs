@@ -17,8 +17,8 @@
 //!
 //! ```no_run
 //! use gcnloc_offline::{cache::CacheArgs, map::{build_bundle, MapRecipe}};
-//! use gcnloc_shared::{attributes::AttributeSettings, messages::Attribute};
-//! use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+//! use gcnloc_contract::{attributes::AttributeSettings, messages::Attribute};
+//! use gcnloc_truth::traversal::{GroundTruthArgs, Traversal};
 //! # fn main() -> Result<(), gcnloc_offline::BoxError> {
 //! let gt = GroundTruthArgs::default();
 //! let map = Traversal::open("nordland:data/nordland/summer", &gt.class_settings())?;

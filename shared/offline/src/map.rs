@@ -5,16 +5,16 @@
 use crate::cache::DescriptorCache;
 use crate::describe::{AttributeMaker, Describer, View};
 use crate::BoxError;
-use gcnloc_shared::attributes::{AttributeSettings, AttributeSize};
-use gcnloc_shared::dataset::decode_all;
-use gcnloc_shared::map::{
+use gcnloc_contract::attributes::{AttributeSettings, AttributeSize};
+use gcnloc_contract::map::{
     AttributeDescriptors, Descriptors, MapBundle, MapClass, MapFrame, Storage,
 };
-use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::places::Label;
-use gcnloc_shared::pose::{MapFramePosition, MapPlaces};
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_contract::messages::Attribute;
+use gcnloc_contract::pose::{MapFramePosition, MapPlaces};
 use gcnloc_teacher::create;
+use gcnloc_truth::dataset::decode_all;
+use gcnloc_truth::places::Label;
+use gcnloc_truth::traversal::{GroundTruthArgs, Traversal};
 
 /// What a map bundle is made from, beside the map traversal: the teacher, the attributes and how
 /// their images are made.

@@ -15,9 +15,9 @@
 //! ranked a map frame against its own map (the frame kept or left out) is its choice.
 
 use crate::BoxError;
-use gcnloc_shared::graph::NodeFeature;
-use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::messages::Attribute;
+use gcnloc_contract::graph::NodeFeature;
+use gcnloc_contract::map::MapBundle;
+use gcnloc_contract::messages::Attribute;
 use serde::Deserialize;
 use std::collections::HashMap;
 use std::path::Path;

@@ -16,15 +16,15 @@ use crate::score::{
 use crate::seqslam::{difference_matrix, ranked_classes, row_sums, search_sequences, SeqSlam};
 use crate::student_data::{self, Abstention, StudentArgs};
 use crate::BoxError;
+use gcnloc_contract::graph::{GraphKind, NodeFeature, SceneGraph, SelfFeatures};
+use gcnloc_contract::map::MapBundle;
+use gcnloc_contract::messages::Attribute;
 use gcnloc_gcn::aligned::{AlignedStudent, Aligner};
 use gcnloc_gcn::confidence::{ratio_confidence, two_lowest};
 use gcnloc_gcn::student::{Classifier, GraphSpec};
 use gcnloc_gcn::train::TrainOptions;
-use gcnloc_shared::graph::{GraphKind, NodeFeature, SceneGraph, SelfFeatures};
-use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::traversal::GroundTruthArgs;
 use gcnloc_teacher::database::MapDatabase;
+use gcnloc_truth::traversal::GroundTruthArgs;
 use std::collections::HashMap;
 use std::time::Instant;
 
@@ -34,7 +34,7 @@ pub struct Pair<'a> {
     pub map_spec: &'a str,
     pub query_spec: &'a str,
     pub side: MapSide<'a>,
-    pub query: &'a gcnloc_shared::traversal::Traversal,
+    pub query: &'a gcnloc_truth::traversal::Traversal,
     pub described: &'a QueryDescriptors,
     /// The teacher's short id (the rows' `teacher`, `teacher-nn/<id>`).
     pub teacher: String,

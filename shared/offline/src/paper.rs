@@ -4,11 +4,11 @@
 use crate::query::{self, MapSide};
 use crate::score::{score, student_ranked};
 use crate::BoxError;
+use gcnloc_contract::graph::SceneGraph;
+use gcnloc_contract::messages::Attribute;
 use gcnloc_gcn::model::Config;
 use gcnloc_gcn::student::{Classifier, GraphSpec, Student};
 use gcnloc_gcn::train::{train, Progress, TrainOptions};
-use gcnloc_shared::graph::SceneGraph;
-use gcnloc_shared::messages::Attribute;
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// How to train, beyond the graphs.

@@ -11,15 +11,15 @@
 use crate::cache::DescriptorCache;
 use crate::describe::{Describer, View};
 use crate::map_vectors::MapVectors;
-use gcnloc_graph::{mvil_from_vectors, svsl_from_vectors};
-use gcnloc_shared::graph::{
+use gcnloc_contract::graph::{
     GraphKind, GraphSpec, NodeFeature, SceneGraph, SelfFeatures as GraphSelfFeatures,
 };
-use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::traversal::{GroundTruthArgs, PairProtocol, Traversal};
+use gcnloc_contract::map::MapBundle;
+use gcnloc_contract::messages::Attribute;
+use gcnloc_graph::{mvil_from_vectors, svsl_from_vectors};
 use gcnloc_teacher::database::{Exclude, SelfFeatures};
 use gcnloc_teacher::ranker::Ranker;
+use gcnloc_truth::traversal::{GroundTruthArgs, PairProtocol, Traversal};
 use std::collections::HashMap;
 
 use crate::BoxError;

@@ -5,9 +5,9 @@
 
 use crate::query::QuerySet;
 use crate::BoxError;
+use gcnloc_contract::graph::SceneGraph;
 use gcnloc_gcn::confidence::{assess, Answer, Assessment};
 use gcnloc_gcn::student::Classifier;
-use gcnloc_shared::graph::SceneGraph;
 use gcnloc_teacher::ranking::reciprocal_ranks;
 use serde::Serialize;
 use std::time::Instant;

@@ -302,8 +302,8 @@ mod tests {
     #[test]
     fn sequences_searched_column_by_column_answer_as_the_whole_matrix() {
         let (n, m, dim) = (70usize, 30usize, 5usize);
-        let map = gcnloc_shared::rng::Rng::new(5).uniform(n * dim);
-        let query = gcnloc_shared::rng::Rng::new(6).uniform(m * dim);
+        let map = gcnloc_truth::rng::Rng::new(5).uniform(n * dim);
+        let query = gcnloc_truth::rng::Rng::new(6).uniform(m * dim);
         let s = SeqSlam::default();
         let e = enhance(
             &difference_matrix(&map, &query, dim),
@@ -344,8 +344,8 @@ mod tests {
     #[test]
     fn the_stream_gives_the_whole_matrixs_answer_for_every_sequence() {
         let (n, m, dim) = (80usize, 25usize, 6usize);
-        let map = gcnloc_shared::rng::Rng::new(3).uniform(n * dim);
-        let query = gcnloc_shared::rng::Rng::new(4).uniform(m * dim);
+        let map = gcnloc_truth::rng::Rng::new(3).uniform(n * dim);
+        let query = gcnloc_truth::rng::Rng::new(4).uniform(m * dim);
         let s = SeqSlam::default();
         let e = enhance(
             &difference_matrix(&map, &query, dim),

@@ -11,16 +11,16 @@
 use crate::augment::Augment;
 use crate::describe::{Describer, View};
 use crate::query::{self, MapSide, QueryDescriptors};
+use gcnloc_contract::map::{BundledStudent, MapBundle};
+use gcnloc_contract::messages::{Attribute, AttributeList};
 use gcnloc_gcn::aligned::{
     train_aligned, AlignedSpec, AlignedStudent, AlignedTraining, Aligner, RankedSequence,
     TrainingSet,
 };
 use gcnloc_gcn::student::StoredStudent;
-use gcnloc_shared::map::{BundledStudent, MapBundle};
-use gcnloc_shared::messages::{Attribute, AttributeList};
-use gcnloc_shared::traversal::GroundTruthArgs;
 use gcnloc_teacher::database::MapDatabase;
 use gcnloc_teacher::ranking::nearest_images;
+use gcnloc_truth::traversal::GroundTruthArgs;
 use std::collections::HashMap;
 
 use crate::BoxError;

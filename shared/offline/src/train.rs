@@ -12,12 +12,12 @@ use crate::query::{self, MapSide, QuerySet};
 use crate::score::{score, student_ranked, teacher_ranked};
 use crate::student_data::{self, StudentArgs};
 use crate::{failed, BoxError};
+use gcnloc_contract::graph::{GraphKind, NodeFeature, SceneGraph, SelfFeatures};
+use gcnloc_contract::map::MapBundle;
+use gcnloc_contract::messages::Attribute;
 use gcnloc_gcn::aligned::Aligner;
 use gcnloc_gcn::student::{Classifier, GraphSpec, Prediction, StoredStudent};
-use gcnloc_shared::graph::{GraphKind, NodeFeature, SceneGraph, SelfFeatures};
-use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_truth::traversal::{GroundTruthArgs, Traversal};
 use std::path::PathBuf;
 use std::time::Instant;
 

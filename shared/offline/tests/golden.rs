@@ -12,13 +12,13 @@
 //! relative L2 distance: float noise from another CPU's SIMD path (1e-6) passes, a changed
 //! step (1e-2 and up) does not.
 
+use gcnloc_contract::attributes::AttributeSettings;
+use gcnloc_contract::messages::Attribute;
 use gcnloc_offline::augment::{self, Augment};
 use gcnloc_offline::describe::{AttributeMaker, Describer, View};
-use gcnloc_shared::attributes::AttributeSettings;
-use gcnloc_shared::dataset::decode_all;
-use gcnloc_shared::messages::Attribute;
-use gcnloc_shared::rng::Rng;
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal};
+use gcnloc_truth::dataset::decode_all;
+use gcnloc_truth::rng::Rng;
+use gcnloc_truth::traversal::{GroundTruthArgs, Traversal};
 use serde_json::{json, Value};
 
 /// Frames of the bundled summer traversal: a field, a station, a forest.

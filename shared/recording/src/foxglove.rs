@@ -17,11 +17,11 @@
 //!   docs/protocol.md).
 
 use base64::Engine as _;
-use gcnloc_shared::graph::Localization;
-use gcnloc_shared::messages::{FrameHeader, PixelFormat};
-use gcnloc_shared::pose::{Pose, PoseEstimate};
-use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::Frame;
+use gcnloc_contract::graph::Localization;
+use gcnloc_contract::messages::{FrameHeader, PixelFormat};
+use gcnloc_contract::pose::{Pose, PoseEstimate};
+use gcnloc_contract::topics::Topic;
+use gcnloc_transport::transport::Frame;
 use serde_json::{json, Value};
 
 /// The JSON schema of a message kind.
@@ -129,7 +129,7 @@ fn location_fix(h: &FrameHeader, e: &PoseEstimate) -> Option<Value> {
         return None;
     }
     let c = &e.covariance;
-    let up = gcnloc_shared::pose::UNKNOWN_VARIANCE;
+    let up = gcnloc_contract::pose::UNKNOWN_VARIANCE;
     Some(json!({
         "timestamp": stamp(h.stamp_ns),
         "frame_id": MAP_FRAME,

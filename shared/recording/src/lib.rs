@@ -8,8 +8,8 @@
 pub mod foxglove;
 pub mod raw_image;
 
-use gcnloc_shared::messages::FrameHeader;
-use gcnloc_shared::topics::Topic;
+use gcnloc_contract::messages::FrameHeader;
+use gcnloc_contract::topics::Topic;
 use std::borrow::Cow;
 use std::io::BufReader;
 use std::path::Path;

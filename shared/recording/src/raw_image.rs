@@ -14,7 +14,7 @@
 //! `foxglove.CompressedImage`: JPEG loses the bit-exact replay, and PNG costs more per frame
 //! than the camera's period allows on two cores (docs/performance.md, "Recordings").
 
-use gcnloc_shared::messages::FrameHeader;
+use gcnloc_contract::messages::FrameHeader;
 
 /// The schema name (Foxglove matches on it) and MCAP's encodings of schema and messages.
 pub const SCHEMA_NAME: &str = "foxglove.RawImage";
@@ -247,7 +247,7 @@ pub fn decode(b: &[u8]) -> Result<(FrameHeader, &[u8]), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use gcnloc_shared::messages::PixelFormat;
+    use gcnloc_contract::messages::PixelFormat;
 
     fn header() -> FrameHeader {
         FrameHeader {

@@ -226,7 +226,7 @@ pub enum ImageInputError {
 }
 
 /// An RGB8 frame at the size its attribute images are made at (a map's, whatever the
-/// camera's: `gcnloc_shared::attributes::AttributeSize`): the frame itself when it is that
+/// camera's: `gcnloc_contract::attributes::AttributeSize`): the frame itself when it is that
 /// size, else a copy made by [`resize_rgb`], kept here and reused frame to frame.
 pub struct AtSize {
     resized: Mat,

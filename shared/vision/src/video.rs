@@ -1,8 +1,8 @@
 //! OpenCV's FFmpeg backend as the decoder of `video:` datasets
-//! ([`gcnloc_shared::dataset::VideoDecoder`]): [`install`] at a program's start, or run it
+//! ([`gcnloc_truth::dataset::VideoDecoder`]): [`install`] at a program's start, or run it
 //! for another process ([`OpenCvVideo`] behind `gcnloc-source --decode-video`).
 
-use gcnloc_shared::dataset::{DecodedFrame, VideoDecoder};
+use gcnloc_truth::dataset::{DecodedFrame, VideoDecoder};
 use opencv::core::Mat;
 use opencv::prelude::*;
 use opencv::{imgproc, videoio};
@@ -86,5 +86,5 @@ impl VideoDecoder for OpenCvVideo {
 
 /// Makes `video:` datasets readable in this process (OpenCV's FFmpeg backend).
 pub fn install() {
-    gcnloc_shared::dataset::install_decoder(Box::new(OpenCvVideo));
+    gcnloc_truth::dataset::install_decoder(Box::new(OpenCvVideo));
 }

@@ -1,8 +1,8 @@
-//! gcnloc-shared demosaics RobotCar's Bayer images without OpenCV; these tests hold it to
+//! gcnloc-truth demosaics RobotCar's Bayer images without OpenCV; these tests hold it to
 //! OpenCV's own bilinear conversion, byte for byte.
 
-use gcnloc_shared::dataset::{demosaic, demosaic_gbrg, Bayer};
-use gcnloc_shared::rng::Rng;
+use gcnloc_truth::dataset::{demosaic, demosaic_gbrg, Bayer};
+use gcnloc_truth::rng::Rng;
 use opencv::core::Mat;
 use opencv::imgproc;
 use opencv::prelude::*;

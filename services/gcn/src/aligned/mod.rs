@@ -29,7 +29,7 @@
 //!
 //! ```
 //! use gcnloc_gcn::aligned::{AlignedSpec, Aligner, RankedSequence};
-//! use gcnloc_shared::messages::Attribute;
+//! use gcnloc_contract::messages::Attribute;
 //! let spec = AlignedSpec { attributes: vec![Attribute::Rgb], window: 2, spacing_m: 0.0, top_k: 2, reach: 0 };
 //! // Six map images in route order, classes 0 0 1 1 2 2.
 //! let a = Aligner::new(spec.aligned_sum(), vec![0, 0, 1, 1, 2, 2], 3).unwrap();

@@ -2,7 +2,7 @@
 //! scale and calibration), with the checks that refuse a damaged one.
 
 use crate::train::EpochReport;
-use gcnloc_shared::bundle::BundleError;
+use gcnloc_contract::bundle::BundleError;
 use serde::{Deserialize, Serialize};
 
 /// The rank weighings φ_b.
@@ -22,7 +22,7 @@ pub(super) fn basis(p: usize, top_k: usize) -> [f32; BASES] {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AlignedSpec {
     /// The attribute of each node slot of a frame, RGB first (K of them).
-    pub attributes: Vec<gcnloc_shared::messages::Attribute>,
+    pub attributes: Vec<gcnloc_contract::messages::Attribute>,
     /// W frames.
     pub window: usize,
     /// Metres between the frames of a sequence (datasets with odometry).
@@ -108,9 +108,9 @@ pub enum AlignedError {
 impl RankedSequence {
     /// The sequence an MVIL scene graph of node lists carries (the live `graph` topic): its
     /// node order is RGB nodes t = 0..W first, then each frame's K − 1 other slots
-    /// (`gcnloc_shared::graph`); each value a map image id, −1 padding.
+    /// (`gcnloc_contract::graph`); each value a map image id, −1 padding.
     pub fn from_mvil_graph(
-        g: &gcnloc_shared::graph::SceneGraph,
+        g: &gcnloc_contract::graph::SceneGraph,
         window: usize,
         slots: usize,
     ) -> Result<Self, AlignedError> {

@@ -9,7 +9,7 @@ use crate::prediction::Prediction;
 
 fn spec(k: usize, reach: usize) -> AlignedSpec {
     AlignedSpec {
-        attributes: gcnloc_shared::messages::Attribute::ALL[..k].to_vec(),
+        attributes: gcnloc_contract::messages::Attribute::ALL[..k].to_vec(),
         window: 3,
         spacing_m: 0.0,
         top_k: 4,
@@ -268,7 +268,7 @@ fn map_weights_count_a_hub_less_and_scale_its_contributions() {
     }
     assert!(map_weights(&set, 4, 2, 0.0).is_empty());
     let s = AlignedSpec {
-        attributes: vec![gcnloc_shared::messages::Attribute::Rgb],
+        attributes: vec![gcnloc_contract::messages::Attribute::Rgb],
         window: 1,
         spacing_m: 0.0,
         top_k: 2,

@@ -4,8 +4,8 @@
 //! frames of the fold it will be scored on.
 
 use gcnloc_offline::score::fold_of_class;
-use gcnloc_shared::places::Label;
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal, TraversalError};
+use gcnloc_truth::places::Label;
+use gcnloc_truth::traversal::{GroundTruthArgs, Traversal, TraversalError};
 use std::fmt::Write;
 
 #[derive(clap::Args, Debug)]

@@ -1,9 +1,9 @@
 //! `gcnloc dataset info`: what a dataset gives for the ground truth — frames, skips, time
 //! span, distance, place classes and view sequences — alone or as a query against a map.
 
-use gcnloc_shared::dataset::Stepping;
-use gcnloc_shared::places::{Label, PlaceClasses};
-use gcnloc_shared::traversal::{GroundTruthArgs, Traversal, TraversalError};
+use gcnloc_truth::dataset::Stepping;
+use gcnloc_truth::places::{Label, PlaceClasses};
+use gcnloc_truth::traversal::{GroundTruthArgs, Traversal, TraversalError};
 use serde::Serialize;
 
 #[derive(clap::Args, Debug)]

@@ -6,9 +6,9 @@
 //! `frame/<attribute>` is made the same way.
 
 use crate::error::BoxError;
+use gcnloc_contract::map::MapBundle;
+use gcnloc_contract::messages::Attribute;
 use gcnloc_offline::describe::AttributeMaker;
-use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::messages::Attribute;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -64,8 +64,8 @@ pub fn run(a: &MapImagesArgs) -> Result<MapImages, BoxError> {
         .collect();
     let total = bundle.frames.len();
     for (position, frame) in bundle.frames.iter().enumerate() {
-        let (w, h, rgb) = gcnloc_shared::dataset::open_frame(&bundle.dataset, &frame.path)
-            .and_then(gcnloc_shared::dataset::decode_all)
+        let (w, h, rgb) = gcnloc_truth::dataset::open_frame(&bundle.dataset, &frame.path)
+            .and_then(gcnloc_truth::dataset::decode_all)
             .map_err(|e| {
                 format!(
                     "{}: map frame {position} ({}): {e}",

@@ -4,11 +4,11 @@
 //! (docs/protocol.md).
 
 use crate::error::BoxError;
+use gcnloc_contract::attributes::AttributeSettings;
+use gcnloc_contract::graph::GraphSpec;
+use gcnloc_contract::map::MapBundle;
+use gcnloc_contract::pose::PlacePose;
 use gcnloc_offline::student_data;
-use gcnloc_shared::attributes::AttributeSettings;
-use gcnloc_shared::graph::GraphSpec;
-use gcnloc_shared::map::MapBundle;
-use gcnloc_shared::pose::PlacePose;
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -89,7 +89,7 @@ pub fn info(a: &MapInfoArgs) -> Result<MapInfo, BoxError> {
     Ok(MapInfo {
         file: a.bundle.clone(),
         bytes,
-        format_version: gcnloc_shared::bundle::FORMAT_VERSION,
+        format_version: gcnloc_contract::bundle::FORMAT_VERSION,
         map_id: format!("{:08x}", bundle.map_id()),
         dataset: bundle.dataset.clone(),
         teacher: bundle.teacher.clone(),
@@ -175,7 +175,7 @@ pub fn render(m: &MapInfo) -> String {
         Some(st) => format!(
             "  student    {} over {} (W {}, {} values per node, {} images per node), model {} ({} bytes)\n",
             st.graph.kind.name(),
-            gcnloc_shared::messages::Attribute::list_name(&st.graph.attributes),
+            gcnloc_contract::messages::Attribute::list_name(&st.graph.attributes),
             st.graph.window,
             st.node_values,
             st.images_per_node,

@@ -1,7 +1,7 @@
 //! `gcnloc protocol`: the message protocol, generated from the code (`--json` for every
 //! field's offset, the limits and the event ids; this summary for people).
 
-use gcnloc_shared::protocol::Protocol;
+use gcnloc_contract::protocol::Protocol;
 
 /// The topics and the layouts' sizes.
 pub fn summary(p: &Protocol) -> String {
@@ -43,8 +43,8 @@ pub fn summary(p: &Protocol) -> String {
 /// `clients/python/tests/data/samples.json`, which tests/protocol_samples.rs keeps equal to
 /// this output).
 pub fn samples() -> serde_json::Value {
-    use gcnloc_shared::graph::{GraphKind, GraphMessage, Localization, SceneGraph};
-    use gcnloc_shared::messages::{
+    use gcnloc_contract::graph::{GraphKind, GraphMessage, Localization, SceneGraph};
+    use gcnloc_contract::messages::{
         Attribute, FrameHeader, PixelFormat, ServiceState, StatsMessage, VectorKind,
     };
     use serde_json::json;
@@ -211,12 +211,12 @@ pub fn samples() -> serde_json::Value {
         }),
     ));
 
-    let pose = gcnloc_shared::pose::Pose {
+    let pose = gcnloc_contract::pose::Pose {
         last_frame_id: 41,
         class: 3,
         probability: 0.75,
         unknown: true,
-        estimate: gcnloc_shared::pose::PoseEstimate {
+        estimate: gcnloc_contract::pose::PoseEstimate {
             positioned: true,
             x_m: 125.5,
             y_m: -40.25,

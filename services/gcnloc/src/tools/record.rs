@@ -18,24 +18,24 @@
 //! Log time is the capture stamp (`stamp_ns`), publish time when the recorder received it.
 //!
 //! `--format ros2` writes a rosbag2 bag instead, as Jazzy's `ros2 bag record -s mcap` does
-//! (`gcnloc_shared::ros2::bag`): `--out` is the bag's folder, holding `metadata.yaml`
+//! (`gcnloc_contract::ros2::bag`): `--out` is the bag's folder, holding `metadata.yaml`
 //! (rewritten at each flush, so a killed recorder's bag opens too) and `<folder>_0.mcap`
 //! with the `ros2` profile; the images as `sensor_msgs/msg/Image`, the pose as
 //! `geometry_msgs/msg/PoseWithCovarianceStamped`, `sensor_msgs/msg/NavSatFix` and
-//! `diagnostic_msgs/msg/DiagnosticArray` (`gcnloc_shared::ros2::topics`); the topics without
+//! `diagnostic_msgs/msg/DiagnosticArray` (`gcnloc_contract::ros2::topics`); the topics without
 //! a standard ROS 2 type are left out.
 
+use gcnloc_contract::dataflow;
 use gcnloc_recording::foxglove::{channels, image_encoding, messages, schema, schema_of};
 use gcnloc_recording::raw_image;
-use gcnloc_shared::dataflow;
 
-use gcnloc_shared::ros2::bag::{self, BagInfo};
-use gcnloc_shared::ros2::topics::{ros_messages, ros_topics, with_ros_types};
-use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
-use gcnloc_shared::time::now_ns;
-use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::FrameInput;
+use gcnloc_contract::ros2::bag::{self, BagInfo};
+use gcnloc_contract::ros2::topics::{ros_messages, ros_topics, with_ros_types};
+use gcnloc_contract::topics::Topic;
+use gcnloc_transport::runtime::ServiceRuntime;
+use gcnloc_transport::service::{topics_option, Failure, ServiceArgs};
+use gcnloc_transport::time::now_ns;
+use gcnloc_transport::transport::FrameInput;
 
 use std::collections::BTreeMap;
 use std::io::BufWriter;
@@ -146,7 +146,7 @@ pub fn recordings_since(out: &Path, since: std::time::SystemTime) -> Vec<Held> {
         .filter(|(meta, _)| meta.modified().is_ok_and(|m| m >= since))
         .map(|(_, file)| {
             let rgb = Topic::FrameRgb.name();
-            let ros_rgb = gcnloc_shared::ros2::topics::CAMERA_TOPIC;
+            let ros_rgb = gcnloc_contract::ros2::topics::CAMERA_TOPIC;
             let (mut messages, mut frames, mut damage) = (0, 0, None);
             match gcnloc_recording::messages(&recording_file(&file)) {
                 Ok(mut read) => {
@@ -194,7 +194,7 @@ fn write_failure(file: &Path, e: &mcap::McapError) -> Failure {
 /// The topics a recorder of `format` records: `--topics`, or its default.
 fn recorded_topics(a: &RecordArgs) -> Result<Vec<Topic>, Failure> {
     let named = topics_option(a.topics.as_deref())?;
-    let all = gcnloc_shared::topics::MESSAGE_TOPICS;
+    let all = gcnloc_contract::topics::MESSAGE_TOPICS;
     Ok(match (a.format, named) {
         (Format::Foxglove, named) => named.unwrap_or_else(|| all.to_vec()),
         (Format::Ros2, Some(named)) => {
@@ -452,7 +452,7 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         out.display()
     );
     let refs: Vec<&FrameInput> = inputs.iter().map(|(_, i, _)| i).collect();
-    rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &refs)?;
+    rt.finish(gcnloc_contract::messages::ServiceState::Stopping, &refs)?;
     Ok(())
 }
 
@@ -461,7 +461,7 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
 /// CDR.
 fn encode(
     topic: Topic,
-    frame: &gcnloc_shared::transport::Frame,
+    frame: &gcnloc_transport::transport::Frame,
     format: Format,
 ) -> Result<Vec<Option<Vec<u8>>>, String> {
     if format == Format::Ros2 {
@@ -508,7 +508,7 @@ fn stop_on(
     }
     eprintln!("gcnloc record: {failure}; {} ({summary})", out.display());
     let refs: Vec<&FrameInput> = inputs.iter().map(|(_, i, _)| i).collect();
-    let _ = rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &refs);
+    let _ = rt.finish(gcnloc_contract::messages::ServiceState::Stopping, &refs);
     failure
 }
 

@@ -5,13 +5,13 @@
 //! As a pipeline entry (`name = "replay"`) it is the pipeline's source: the run ends when the
 //! recording is replayed. A ROS 2 bag's images are replayed as frame/rgb ([`super::replay_bag`]).
 
+use gcnloc_contract::dataflow;
+use gcnloc_contract::messages::ServiceState;
+use gcnloc_contract::topics::Topic;
 use gcnloc_recording as recording;
-use gcnloc_shared::dataflow;
-use gcnloc_shared::messages::ServiceState;
-use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
-use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::{expected_frame_bytes, FrameOutput, IdReach};
+use gcnloc_transport::runtime::ServiceRuntime;
+use gcnloc_transport::service::{topics_option, Failure, ServiceArgs};
+use gcnloc_transport::transport::{expected_frame_bytes, FrameOutput, IdReach};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -43,7 +43,7 @@ pub struct ReplayArgs {
 
 /// `topics` (of `wanted`, when given) in dataflow order.
 fn in_dataflow_order(topics: &[Topic], wanted: Option<&[Topic]>) -> Vec<Topic> {
-    gcnloc_shared::topics::MESSAGE_TOPICS
+    gcnloc_contract::topics::MESSAGE_TOPICS
         .iter()
         .copied()
         .filter(|t| topics.contains(t))
@@ -76,7 +76,7 @@ fn scan(file: &std::path::Path, wanted: Option<&[Topic]>) -> Result<Scanned, Str
         if !topics.contains(&topic) {
             topics.push(topic);
         }
-        let replayed = gcnloc_shared::topics::MESSAGE_TOPICS.contains(&topic);
+        let replayed = gcnloc_contract::topics::MESSAGE_TOPICS.contains(&topic);
         if !replayed || wanted.is_some_and(|w| !w.contains(&topic)) {
             continue;
         }

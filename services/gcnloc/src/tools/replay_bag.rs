@@ -8,14 +8,14 @@
 //! service's `skipped`), never the end of the replay.
 
 use super::replay::ReplayArgs;
-use gcnloc_shared::dataflow;
-use gcnloc_shared::dataset::rosbag2::Bag;
-use gcnloc_shared::messages::{FrameHeader, ServiceState};
-use gcnloc_shared::ros2::msg::decode_image;
-use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::Failure;
-use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::expected_frame_bytes;
+use gcnloc_contract::dataflow;
+use gcnloc_contract::messages::{FrameHeader, ServiceState};
+use gcnloc_contract::ros2::msg::decode_image;
+use gcnloc_contract::topics::Topic;
+use gcnloc_transport::runtime::ServiceRuntime;
+use gcnloc_transport::service::Failure;
+use gcnloc_transport::transport::expected_frame_bytes;
+use gcnloc_truth::dataset::rosbag2::Bag;
 use std::io::Read as _;
 use std::path::Path;
 use std::time::{Duration, Instant};

@@ -9,12 +9,12 @@
 //! the channels it subscribes to: binary frames of opcode 1, the subscription id (u32), the
 //! log time (u64, the capture stamp) and the JSON message.
 
+use gcnloc_contract::dataflow;
+use gcnloc_contract::topics::Topic;
 use gcnloc_recording::foxglove::{channels, messages, schema};
-use gcnloc_shared::dataflow;
-use gcnloc_shared::runtime::ServiceRuntime;
-use gcnloc_shared::service::{topics_option, Failure, ServiceArgs};
-use gcnloc_shared::topics::Topic;
-use gcnloc_shared::transport::FrameInput;
+use gcnloc_transport::runtime::ServiceRuntime;
+use gcnloc_transport::service::{topics_option, Failure, ServiceArgs};
+use gcnloc_transport::transport::FrameInput;
 use serde_json::{json, Value};
 use std::collections::HashMap;
 use std::net::{TcpListener, TcpStream};
@@ -163,7 +163,7 @@ fn status(inputs: &[(u32, Topic, FrameInput)]) -> String {
 
 /// Sends one message to every connected client (converted only when one is connected).
 fn show(
-    frame: &gcnloc_shared::transport::Frame,
+    frame: &gcnloc_transport::transport::Frame,
     id: u32,
     topic: Topic,
     clients: &Mutex<Vec<Sender<Out>>>,
@@ -198,12 +198,12 @@ fn show(
 pub fn run(a: &ViewArgs) -> Result<(), Failure> {
     a.service.check()?;
     let topics: Vec<Topic> = topics_option(a.topics.as_deref())?
-        .unwrap_or_else(|| gcnloc_shared::topics::MESSAGE_TOPICS.to_vec());
+        .unwrap_or_else(|| gcnloc_contract::topics::MESSAGE_TOPICS.to_vec());
     let ports = dataflow::view(&topics);
     if a.service.declared(&ports) {
         return Ok(());
     }
-    if !gcnloc_shared::net::stays_on_host(&a.listen) && !a.insecure {
+    if !gcnloc_transport::net::stays_on_host(&a.listen) && !a.insecure {
         return Err(Failure::bad_input(format!(
             "--listen {}: the viewer would serve every topic to anyone who reaches it, without \
              authentication or TLS: listen on 127.0.0.1 and reach it through an SSH tunnel \
@@ -278,6 +278,6 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
     }
     eprintln!("{}", status(&inputs));
     let refs: Vec<&FrameInput> = inputs.iter().map(|(_, _, i)| i).collect();
-    rt.finish(gcnloc_shared::messages::ServiceState::Stopping, &refs)?;
+    rt.finish(gcnloc_contract::messages::ServiceState::Stopping, &refs)?;
     Ok(())
 }
