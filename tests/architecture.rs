@@ -544,3 +544,72 @@ fn no_crate_s_modules_read_each_other_in_a_loop() {
     }
     assert!(folders.len() > 15, "{folders:?}");
 }
+
+/// Every `.rs` file under `folder` (recursively), relative to the repository.
+fn rust_files(folder: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+    for e in std::fs::read_dir(folder).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            rust_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+/// One way to fail: whose fault an error is (bad input, exit 2; failed, exit 1) is decided by
+/// `gcnloc_contract::fail` — an operation's error type classifies itself, a process or command
+/// ends with the one `Failure` — and only the two places that end a process (a service's
+/// `exit_with`, the command's `error::exit`) turn it into an exit code. No crate keeps an
+/// error type of its own for that (the command's `CommandError`, the engine's `Failed`
+/// marker, the transport's `Failure` enum are gone).
+#[test]
+fn an_error_s_exit_code_is_decided_in_one_place() {
+    let mut files = vec![];
+    for top in ["services", "shared"] {
+        rust_files(&repo().join(top), &mut files);
+    }
+    let code_of = |f: &std::path::Path| {
+        f.strip_prefix(repo())
+            .unwrap()
+            .to_string_lossy()
+            .into_owned()
+    };
+    let mut wrong = vec![];
+    for f in &files {
+        let path = code_of(f);
+        if path.contains("/tests/") {
+            continue;
+        }
+        let text = std::fs::read_to_string(f).unwrap();
+        for (n, line) in text.lines().enumerate() {
+            let line = line.trim_start();
+            if line.starts_with("//") {
+                continue;
+            }
+            let mapping =
+                line.contains("EXIT_BAD_INPUT as u8") && path != "shared/contract/src/fail.rs";
+            let ending = line.contains("ExitCode::from(e.exit_code())")
+                || line.contains("ExitCode::from(f.exit_code())");
+            let ends_here = ending
+                && ![
+                    "shared/transport/src/service.rs",
+                    "services/gcnloc/src/error.rs",
+                ]
+                .contains(&path.as_str());
+            let own_type = line.contains("enum CommandError")
+                || line.contains("struct Failed")
+                || line.contains("enum Failure");
+            if mapping || ends_here || own_type {
+                wrong.push(format!("{path}:{}: {line}", n + 1));
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "exit codes decided outside gcnloc_contract::fail:\n{}",
+        wrong.join("\n")
+    );
+    let fail = std::fs::read_to_string(repo().join("shared/contract/src/fail.rs")).unwrap();
+    assert!(fail.contains("pub trait Classify") && fail.contains("pub struct Failure"));
+}

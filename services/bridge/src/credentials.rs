@@ -5,7 +5,7 @@
 //! listens; a connecting end tried again and again in silence (issue 39: a bridge in with a
 //! key of another certificate waited forever). Each refusal is bad input naming the file.
 
-use gcnloc_transport::service::Failure;
+use gcnloc_contract::fail::Failure;
 use rustls::pki_types::pem::PemObject;
 use rustls::pki_types::{CertificateDer, PrivateKeyDer, UnixTime};
 use std::path::Path;

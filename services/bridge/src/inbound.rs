@@ -3,10 +3,11 @@
 
 use crate::link::*;
 use gcnloc_contract::dataflow;
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::messages::{FrameHeader, ServiceState};
 use gcnloc_contract::topics::{Topic, MESSAGE_TOPICS};
 use gcnloc_transport::runtime::ServiceRuntime;
-use gcnloc_transport::service::{topics_option, Failure, ServiceArgs};
+use gcnloc_transport::service::{topics_option, ServiceArgs};
 use gcnloc_transport::transport::{expected_frame_bytes, FrameOutput};
 use serde_json::Value;
 use std::collections::HashMap;

@@ -2,9 +2,9 @@
 //! configuration file), its keys, the bytes of a message on it (the 88 header bytes, then the
 //! payload) and the tally both ends keep of what went over it.
 
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::messages::FrameHeader;
 use gcnloc_contract::topics::Topic;
-use gcnloc_transport::service::Failure;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -347,7 +347,7 @@ pub fn close_session(session: zenoh::Session) {
 const CLOSE_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
 
 pub fn zenoh_failure(what: &str) -> impl Fn(zenoh::Error) -> Failure + '_ {
-    move |e| Failure::fatal(format!("zenoh {what}: {e}"))
+    move |e| Failure::failed(format!("zenoh {what}: {e}"))
 }
 
 /// The Zenoh key of a topic on the link.

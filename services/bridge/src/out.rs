@@ -3,10 +3,11 @@
 
 use crate::link::*;
 use gcnloc_contract::dataflow;
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::messages::{ServiceState, StatsMessage};
 use gcnloc_contract::topics::{Topic, MESSAGE_TOPICS};
 use gcnloc_transport::runtime::{ServiceRuntime, StatsReader};
-use gcnloc_transport::service::{topics_option, Failure, ServiceArgs};
+use gcnloc_transport::service::{topics_option, ServiceArgs};
 use gcnloc_transport::transport::FrameInput;
 use gcnloc_transport::writers::Writers;
 use serde_json::Value;

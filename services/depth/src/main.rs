@@ -3,10 +3,11 @@
 use clap::Parser;
 use gcnloc_contract::attributes::AttributeSize;
 use gcnloc_contract::dataflow::{self, Makes, Ports};
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::messages::{Attribute, PixelFormat};
 use gcnloc_depth::{MonoDepth, Percentiles, StereoDepth, StereoSettings};
 use gcnloc_transport::runtime::{run_filter, run_pair_filter, ServiceRuntime};
-use gcnloc_transport::service::{exit_with, Failure, FrameError, ServiceArgs};
+use gcnloc_transport::service::{exit_with, FrameError, ServiceArgs};
 use gcnloc_transport::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use gcnloc_vision::AtSize;
 use std::path::PathBuf;
@@ -80,7 +81,7 @@ fn run(args: Args) -> Result<(), Failure> {
         return Ok(());
     }
     if args.threads > 0 {
-        opencv::core::set_num_threads(args.threads).map_err(Failure::fatal)?;
+        opencv::core::set_num_threads(args.threads).map_err(Failure::failed)?;
     }
     if args.stereo {
         return run_stereo(&args, &ports, pct);

@@ -2,6 +2,7 @@
 
 use clap::Parser;
 use gcnloc_contract::dataflow;
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::graph::GraphKind;
 use gcnloc_contract::graph::{GraphMessage, Localization};
 use gcnloc_contract::map::MapBundle;
@@ -11,7 +12,7 @@ use gcnloc_contract::pose::{MapPlaces, Pose};
 use gcnloc_gcn::aligned::{Aligner, RankedSequence};
 use gcnloc_gcn::student::{Classifier, Prediction, StoredStudent};
 use gcnloc_transport::runtime::ServiceRuntime;
-use gcnloc_transport::service::{exit_with, Failure, ServiceArgs};
+use gcnloc_transport::service::{exit_with, ServiceArgs};
 use gcnloc_transport::time::now_ns;
 use gcnloc_transport::transport::{Frame, FrameOutput};
 use std::path::PathBuf;

@@ -10,7 +10,8 @@ mod eval;
 mod tools;
 mod train;
 
-use error::{done, exit, CommandError, Finished};
+use error::{done, exit, Finished};
+use gcnloc_contract::fail::Failure;
 use tools::{dataset_folds, dataset_info, map_info, record, replay, view};
 
 use clap::{Parser, Subcommand};
@@ -317,16 +318,14 @@ type Recording<'a> = Option<(&'a std::path::Path, record::Format)>;
 fn load_pipeline(
     path: &std::path::Path,
     record: Recording<'_>,
-) -> Result<launcher::pipeline::Pipeline, CommandError> {
-    let mut pipeline = launcher::pipeline::Pipeline::load(path).map_err(CommandError::bad_input)?;
+) -> Result<launcher::pipeline::Pipeline, Failure> {
+    let mut pipeline = launcher::pipeline::Pipeline::load(path).map_err(Failure::bad_input)?;
     if let Some((file, format)) = record {
         let args: &[&str] = match format {
             record::Format::Foxglove => &[],
             record::Format::Ros2 => &["--format", "ros2"],
         };
-        pipeline
-            .record_to(file, args)
-            .map_err(CommandError::bad_input)?;
+        pipeline.record_to(file, args).map_err(Failure::bad_input)?;
     }
     Ok(pipeline)
 }
@@ -338,13 +337,13 @@ fn parse_namespace(s: &str) -> Result<gcnloc_contract::topics::Namespace, String
 /// `gcnloc run --clean NAMESPACE`.
 fn clean(ns: &gcnloc_contract::topics::Namespace) -> Finished {
     use gcnloc_transport::nodes::{clean_namespace, Cleaned};
-    match clean_namespace(ns).map_err(|e| CommandError::Failed(e.into()))? {
+    match clean_namespace(ns).map_err(Failure::failed)? {
         Cleaned::InUse(alive) => {
             let who: Vec<String> = alive
                 .iter()
                 .map(|n| format!("{} (pid {})", n.name, n.pid))
                 .collect();
-            Err(CommandError::bad_input(format!(
+            Err(Failure::bad_input(format!(
                 "namespace {} is in use by {}: stop them first",
                 ns.as_str(),
                 who.join(", ")
@@ -384,7 +383,7 @@ fn run(
         ("--summary-every", summary_every),
     ] {
         if !(value.is_finite() && value >= 0.0) {
-            return Err(CommandError::bad_input(format!(
+            return Err(Failure::bad_input(format!(
                 "{option} must be 0 or a positive number of seconds, not {value}"
             )));
         }
@@ -428,7 +427,7 @@ fn count_recordings(
     since: std::time::SystemTime,
     summary_json: Option<&std::path::Path>,
     out_of_room: bool,
-) -> Result<(), CommandError> {
+) -> Result<(), Failure> {
     let mut held = record::recordings_since(out, since);
     let n = held.len();
     for (i, h) in held.iter_mut().enumerate() {
@@ -470,7 +469,7 @@ fn count_recordings(
     let Some(path) = summary_json else {
         return Ok(());
     };
-    let failed = |e: String| CommandError::Failed(format!("{}: {e}", path.display()).into());
+    let failed = |e: String| Failure::failed(format!("{}: {e}", path.display()));
     let text = std::fs::read_to_string(path).map_err(|e| failed(e.to_string()))?;
     let mut v: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| failed(e.to_string()))?;
@@ -501,10 +500,10 @@ fn check(
 
 /// The command's name in messages, and what it does.
 fn dispatch(command: Cmd) -> (&'static str, Finished) {
-    let offline = |r| done(r, CommandError::offline);
-    let bench = |r| done(r, CommandError::Failed);
-    let service = |r| done(r, CommandError::from);
-    let bad_input = |r: Result<(), String>| done(r, CommandError::bad_input);
+    let offline = |r| done(r, error::offline);
+    let bench = |r| done(r, Failure::failed);
+    let service = |r| done(r, |f: Failure| f);
+    let bad_input = |r: Result<(), String>| done(r, Failure::bad_input);
     match command {
         Cmd::Run {
             clean: Some(ns), ..
@@ -561,7 +560,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
                     true => tools::print_json(&info),
                     false => print!("{}", dataset_info::render(&info)),
                 }),
-                CommandError::bad_input,
+                Failure::bad_input,
             ),
         ),
         Cmd::Dataset {
@@ -570,7 +569,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
             "dataset folds",
             done(
                 dataset_folds::list(&args).map(|csv| print!("{csv}")),
-                CommandError::bad_input,
+                Failure::bad_input,
             ),
         ),
         Cmd::Map {
@@ -579,7 +578,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
             "map images",
             done(
                 tools::map_images::run(&args).map(|m| tools::print_json(&m)),
-                CommandError::BadInput,
+                Failure::bad_input,
             ),
         ),
         Cmd::Map {
@@ -591,7 +590,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
                     true => tools::print_json(&m),
                     false => print!("{}", map_info::render(&m)),
                 }),
-                CommandError::BadInput,
+                Failure::bad_input,
             ),
         ),
         Cmd::Protocol { json, samples } => {
@@ -610,7 +609,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
         Cmd::Train(args) => (
             "train",
             args.check()
-                .map_err(CommandError::bad_input)
+                .map_err(Failure::bad_input)
                 .and_then(|()| offline(train::run(&args))),
         ),
         Cmd::Eval(args) => ("eval", offline(eval::run(&args))),

@@ -2,12 +2,13 @@
 
 use clap::Parser;
 use gcnloc_contract::dataflow;
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::graph::{GraphKind, GraphMessage, GraphSpec, SceneGraph};
 use gcnloc_contract::map::MapBundle;
 use gcnloc_contract::messages::{Attribute, AttributeList, FrameHeader, VectorKind, NO_CLASS};
 use gcnloc_graph::{Assembled, Assembler, RankVector};
 use gcnloc_transport::runtime::ServiceRuntime;
-use gcnloc_transport::service::{exit_with, Failure, ServiceArgs};
+use gcnloc_transport::service::{exit_with, ServiceArgs};
 use gcnloc_transport::time::now_ns;
 use gcnloc_transport::transport::{Frame, FrameInput, FrameOutput};
 use std::path::PathBuf;

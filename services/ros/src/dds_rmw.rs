@@ -11,8 +11,8 @@
 
 use crate::names::{self, Reliability};
 use crate::{Received, RosCamera, RosPublisher};
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::ros2::msg::MsgType;
-use gcnloc_transport::service::Failure;
 use rustdds::no_key::{
     DataReader, DataWriter, Decode, DefaultDecoder, DeserializerAdapter, SerializerAdapter,
 };
@@ -143,7 +143,7 @@ pub fn dds_topic(topic: &str) -> String {
 }
 
 fn failed(what: &str) -> impl Fn(&dyn std::fmt::Debug) -> Failure + '_ {
-    move |e| Failure::fatal(format!("DDS {what}: {e:?}"))
+    move |e| Failure::failed(format!("DDS {what}: {e:?}"))
 }
 
 impl DdsNode {
@@ -157,7 +157,7 @@ impl DdsNode {
         }
         let participant = builder
             .build()
-            .map_err(|e| Failure::fatal(format!("DDS participant in domain {domain}: {e:?}")))?;
+            .map_err(|e| Failure::failed(format!("DDS participant in domain {domain}: {e:?}")))?;
         let publisher = participant
             .create_publisher(&qos(Reliability::Reliable, names::PUBLISHER_DEPTH))
             .map_err(|e| failed("publisher")(&e))?;

@@ -13,12 +13,13 @@ mod zenoh_rmw;
 
 use clap::Parser;
 use gcnloc_contract::dataflow;
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::messages::{FrameHeader, ServiceState, NO_CLASS};
 use gcnloc_contract::ros2::msg::{decode_image, msg_type, COMPRESSED_IMAGE, IMAGE};
 use gcnloc_contract::ros2::topics::{ros_messages, ros_topics};
 use gcnloc_contract::topics::Topic;
 use gcnloc_transport::runtime::ServiceRuntime;
-use gcnloc_transport::service::{exit_with, Failure, ServiceArgs};
+use gcnloc_transport::service::{exit_with, ServiceArgs};
 use gcnloc_transport::transport::{expected_frame_bytes, Backpressure, FrameInput, FrameOutput};
 use names::Reliability;
 use std::collections::HashMap;
@@ -285,7 +286,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut rt = ServiceRuntime::start("ros", args.service.instance, &args.service.namespace)?;
     let known = |name: &str| {
         msg_type(name)
-            .ok_or_else(|| Failure::fatal(format!("{name}: not among gcnloc's ROS 2 types")))
+            .ok_or_else(|| Failure::failed(format!("{name}: not among gcnloc's ROS 2 types")))
     };
     let image_type = known(IMAGE)?;
     let mut camera = match &args.image_topic {
@@ -311,7 +312,7 @@ fn run(args: Args) -> Result<(), Failure> {
         None => None,
     };
     let pose_topics = ros_topics(Topic::Pose)
-        .ok_or_else(|| Failure::fatal("the pose has no ROS 2 topics".to_string()))?;
+        .ok_or_else(|| Failure::failed("the pose has no ROS 2 topics".to_string()))?;
     let mut publishers = Vec::new();
     for (name, ty) in &pose_topics {
         publishers.push(node.publisher(name, ty, Reliability::Reliable)?);
@@ -352,7 +353,7 @@ fn run(args: Args) -> Result<(), Failure> {
                 while let Some(f) = frames.next(wait)? {
                     let started = Instant::now();
                     let h = *f.header();
-                    let pixels = f.pixels().map_err(|e| Failure::fatal(e.to_string()))?;
+                    let pixels = f.pixels().map_err(|e| Failure::failed(e.to_string()))?;
                     match ros_messages(Topic::FrameRgb, &h, pixels, &[]) {
                         Ok(mut m) => {
                             if let Some(image) = m.pop().flatten() {
@@ -374,7 +375,7 @@ fn run(args: Args) -> Result<(), Failure> {
         while let Some(pose) = poses.next(Duration::ZERO)? {
             let extra = [("lost_frames", lost.to_string())];
             let h = *pose.header();
-            let payload = pose.pixels().map_err(|e| Failure::fatal(e.to_string()))?;
+            let payload = pose.pixels().map_err(|e| Failure::failed(e.to_string()))?;
             match ros_messages(Topic::Pose, &h, payload, &extra) {
                 Ok(messages) => {
                     for (p, m) in publishers.iter_mut().zip(messages) {

@@ -6,8 +6,8 @@
 
 use crate::names::{self, Endpoint, NodeId, Reliability};
 use crate::{Received, RosCamera, RosPublisher};
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::ros2::msg::MsgType;
-use gcnloc_transport::service::Failure;
 use std::time::Duration;
 use zenoh::Wait;
 
@@ -21,7 +21,7 @@ pub struct ZenohNode {
 }
 
 fn failed(what: &str) -> impl Fn(zenoh::Error) -> Failure + '_ {
-    move |e| Failure::fatal(format!("rmw_zenoh {what}: {e}"))
+    move |e| Failure::failed(format!("rmw_zenoh {what}: {e}"))
 }
 
 /// A random GID for an endpoint (rmw_zenoh's are random too).

@@ -4,10 +4,11 @@
 use clap::Parser;
 use gcnloc_contract::attributes::AttributeSize;
 use gcnloc_contract::dataflow::{self, Makes, Ports};
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::messages::{Attribute, FrameHeader, PixelFormat};
 use gcnloc_segment::{Segmenter, WorkSize, DEFAULT_SIZE};
 use gcnloc_transport::runtime::{run_filter, ServiceRuntime};
-use gcnloc_transport::service::{exit_with, Failure, FrameError, ServiceArgs};
+use gcnloc_transport::service::{exit_with, FrameError, ServiceArgs};
 use gcnloc_transport::transport::{Frame, FrameOutput, EXPECTED_FRAME_PIXELS};
 use gcnloc_vision::AtSize;
 use std::path::PathBuf;
@@ -68,11 +69,11 @@ fn run(args: Args) -> Result<(), Failure> {
         unreachable!("segment writes two topics")
     };
     if args.threads > 0 {
-        opencv::core::set_num_threads(args.threads).map_err(Failure::fatal)?;
+        opencv::core::set_num_threads(args.threads).map_err(Failure::failed)?;
     }
     let work = match args.size {
         Some(w) => w,
-        None => parse_size(DEFAULT_SIZE).map_err(Failure::fatal)?,
+        None => parse_size(DEFAULT_SIZE).map_err(Failure::failed)?,
     };
     let mut seg = Segmenter::load(args.model.as_deref(), work).map_err(Failure::bad_input)?;
     let mut rt = ServiceRuntime::start("segment", args.service.instance, &args.service.namespace)?;

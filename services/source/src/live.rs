@@ -3,11 +3,12 @@
 
 use crate::{count, finish, sleep_until_due, Args, Rate};
 use gcnloc_contract::dataflow::{self, Policy};
+use gcnloc_contract::fail::Failure;
 use gcnloc_source::camera::{Ask, Backoff, Camera, CameraSpec, Grabbed};
 use gcnloc_source::truth::{CameraTruth, Known, TrackTruth};
 use gcnloc_source::{period, FrameFacts, Pacer};
 use gcnloc_transport::runtime::ServiceRuntime;
-use gcnloc_transport::service::{Failure, FrameError};
+use gcnloc_transport::service::FrameError;
 use gcnloc_transport::transport::{Backpressure, FrameOutput};
 use gcnloc_truth::track::{mp4_creation_ns, parse_iso8601_ns};
 use std::time::{Duration, Instant};
@@ -140,7 +141,7 @@ pub(crate) fn run(args: &Args, camera: &str) -> Result<(), Failure> {
                 args.first_id
             );
         } else {
-            cam.seek(number).map_err(Failure::fatal)?;
+            cam.seek(number).map_err(Failure::failed)?;
             eprintln!(
                 "gcnloc-source: resuming after frame {after} of {spec} with frame id {}",
                 args.first_id
@@ -157,11 +158,11 @@ pub(crate) fn run(args: &Args, camera: &str) -> Result<(), Failure> {
         if !sleep_until_due(&mut pacer, &rt) {
             break;
         }
-        let grabbed = cam.grab().map_err(Failure::fatal)?;
+        let grabbed = cam.grab().map_err(Failure::failed)?;
         let Some(grabbed) = grabbed else {
             if !spec.is_live() {
                 if args.looping && number > 0 {
-                    cam.seek_start().map_err(Failure::fatal)?;
+                    cam.seek_start().map_err(Failure::failed)?;
                     number = 0;
                     continue;
                 }

@@ -5,10 +5,11 @@ mod live;
 
 use clap::Parser;
 use gcnloc_contract::dataflow::{self, Policy};
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::messages::{FrameHeader, ServiceState, NO_CLASS};
 use gcnloc_source::{period, FrameFacts, Pacer, Replay};
 use gcnloc_transport::runtime::ServiceRuntime;
-use gcnloc_transport::service::{exit_with, Failure, FrameError, ServiceArgs};
+use gcnloc_transport::service::{exit_with, FrameError, ServiceArgs};
 use gcnloc_transport::time::now_ns;
 use gcnloc_transport::transport::{Backpressure, FrameOutput, EXPECTED_FRAME_PIXELS};
 use gcnloc_truth::dataset::{FrameReader, FrameRecord, ImageError, PendingImage};

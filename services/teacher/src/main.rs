@@ -3,6 +3,7 @@
 
 use clap::Parser;
 use gcnloc_contract::dataflow::{self, Ports};
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::graph::{NodeFeature, SVSL_BOX_IDS};
 use gcnloc_contract::map::MapBundle;
 use gcnloc_contract::messages::{Attribute, AttributeList, PixelFormat, VectorKind};
@@ -10,7 +11,7 @@ use gcnloc_contract::topics::Topic;
 use gcnloc_teacher::ranker::{bundle_teacher, Ranker, RankerError, View};
 use gcnloc_teacher::{grey_to_rgb, Teacher};
 use gcnloc_transport::runtime::ServiceRuntime;
-use gcnloc_transport::service::{exit_with, Failure, FrameError, ServiceArgs};
+use gcnloc_transport::service::{exit_with, FrameError, ServiceArgs};
 use gcnloc_transport::transport::{Frame, FrameInput, FrameOutput};
 use std::path::PathBuf;
 use std::process::ExitCode;

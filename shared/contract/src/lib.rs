@@ -9,6 +9,7 @@
 pub mod attributes;
 pub mod bundle;
 pub mod dataflow;
+pub mod fail;
 pub mod graph;
 pub mod limits;
 pub mod map;
@@ -19,5 +20,6 @@ pub mod ros2;
 pub mod topics;
 
 /// Exit code of a service whose input or arguments are wrong (missing dataset, bad option):
-/// the launcher does not restart such a service, it reports the message and stops.
+/// the launcher does not restart such a service, it reports the message and stops
+/// ([`fail::Kind::BadInput`]).
 pub const EXIT_BAD_INPUT: i32 = 2;

@@ -1,8 +1,8 @@
 //! How a run ends: [`Outcome`] and its exit code ([`EXIT_DEGRADED`]), or why it failed
-//! ([`RunError`], each with its exit code).
+//! ([`RunError`], each classified as the contract's bad input or failure).
 
 use crate::plan::PlanError;
-use gcnloc_contract::EXIT_BAD_INPUT;
+use gcnloc_contract::fail::{Classify, Kind};
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -72,16 +72,25 @@ pub enum RunError {
     Settings(gcnloc_contract::attributes::SettingsMismatch),
 }
 
-impl RunError {
-    /// Exit code of `gcnloc run` for this error.
-    pub fn exit_code(&self) -> u8 {
+/// Whose fault a failed run is: a wrong pipeline, namespace, summary folder or map is the
+/// input's (exit 2); a service that cannot start or keeps failing is not (exit 1).
+impl Classify for RunError {
+    fn kind(&self) -> Kind {
         match self {
             RunError::BadInput { .. }
             | RunError::NamespaceInUse { .. }
             | RunError::SummaryFolder { .. }
-            | RunError::Settings(_) => EXIT_BAD_INPUT as u8,
-            RunError::Plan(e) => e.exit_code(),
-            _ => 1,
+            | RunError::Settings(_) => Kind::BadInput,
+            RunError::Plan(e) => e.kind(),
+            RunError::Transport(e) => e.kind(),
+            _ => Kind::Failed,
+        }
+    }
+
+    fn hint(&self) -> Option<&'static str> {
+        match self {
+            RunError::Transport(e) => e.hint(),
+            _ => None,
         }
     }
 }

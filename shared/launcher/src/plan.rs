@@ -179,13 +179,15 @@ pub enum PlanError {
     Invalid { path: PathBuf, message: String },
 }
 
-impl PlanError {
-    /// Exit code of `gcnloc run` / `gcnloc pipeline check` for this error: 2 for a pipeline
-    /// that is wrong, 1 for a machine that cannot run it.
-    pub fn exit_code(&self) -> u8 {
+/// A pipeline that is wrong is the input's fault (exit 2 from `gcnloc run` / `gcnloc pipeline
+/// check`); a machine that cannot run it (a program missing or not starting) is not (1).
+impl gcnloc_contract::fail::Classify for PlanError {
+    fn kind(&self) -> gcnloc_contract::fail::Kind {
         match self {
-            PlanError::MissingBinary(_) | PlanError::Spawn { .. } => 1,
-            _ => gcnloc_contract::EXIT_BAD_INPUT as u8,
+            PlanError::MissingBinary(_) | PlanError::Spawn { .. } => {
+                gcnloc_contract::fail::Kind::Failed
+            }
+            _ => gcnloc_contract::fail::Kind::BadInput,
         }
     }
 }

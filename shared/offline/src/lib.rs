@@ -56,9 +56,10 @@ pub mod train;
 pub use gcnloc_gcn::train::TrainOptions;
 pub use gcnloc_teacher::DEFAULT_TEACHER;
 
-/// The error of the engine's work: anything that says what went wrong. A [`Failed`] inside
-/// is not the input's fault; anything else is.
-pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
+/// The error of the engine's work: anything that says what went wrong. A
+/// [`Failure`](gcnloc_contract::fail::Failure) inside (made by [`failed`]) is not the input's
+/// fault; anything else is.
+pub use gcnloc_contract::fail::BoxError;
 
 /// Worker threads describing images and training, by default: the machine's cores (each
 /// worker with its own models; OpenCV then uses one thread each).
@@ -67,13 +68,9 @@ pub fn workers() -> usize {
 }
 
 /// A failure of the engine that is not its input's fault — a worker that crashed, an output
-/// that cannot be written. Every other error of build-map, train and eval is its input's (a
-/// dataset, a map bundle, an option).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct Failed(pub String);
-
-/// `e` as a [`Failed`].
+/// that cannot be written — as the contract's [`Failure`](gcnloc_contract::fail::Failure).
+/// Every other error of build-map, train and eval is its input's (a dataset, a map bundle,
+/// an option).
 pub fn failed(e: impl std::fmt::Display) -> BoxError {
-    Box::new(Failed(e.to_string()))
+    Box::new(gcnloc_contract::fail::Failure::failed(e.to_string()))
 }

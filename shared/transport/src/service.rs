@@ -1,7 +1,9 @@
 //! What every service binary has in common: its command-line options for the pipeline, and
-//! how its `main` turns a failure into a message and an exit code.
+//! how its `main` turns a failure (the contract's one [`Failure`]) into a message and an exit
+//! code.
 
 use crate::transport::Backpressure;
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::topics::Namespace;
 use std::process::ExitCode;
 
@@ -100,83 +102,13 @@ pub fn parse_backpressure(s: &str) -> Result<Backpressure, String> {
 /// Why one input could not be used: the service logs it and counts the input as skipped.
 pub type FrameError = Box<dyn std::error::Error>;
 
-/// Why a service stopped with an error.
-#[derive(Debug)]
-pub enum Failure {
-    /// Its input or options are wrong (a missing dataset, a bad model file): restarting it
-    /// would fail the same way, so the launcher does not.
-    BadInput(Box<dyn std::error::Error + Send + Sync>),
-    /// Anything else (shared memory, the OS): the launcher restarts the service.
-    Fatal(Box<dyn std::error::Error + Send + Sync>),
-}
-
-impl Failure {
-    pub fn bad_input(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
-        Failure::BadInput(e.into())
-    }
-
-    /// A failure of the machine, not of the input (the launcher restarts the service).
-    pub fn fatal(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
-        Failure::Fatal(e.into())
-    }
-}
-
-/// A transport failure (shared memory, the OS) is worth a restart; one over a topic's limits
-/// is said as bad input by [`exit_with`].
-impl From<crate::transport::TransportError> for Failure {
-    fn from(e: crate::transport::TransportError) -> Self {
-        Failure::Fatal(Box::new(e))
-    }
-}
-
-impl Failure {
-    /// The exit code this failure means: [`gcnloc_contract::EXIT_BAD_INPUT`] for bad input and for a
-    /// topic that cannot be opened as asked (over its limits, or made by another program with
-    /// other types), 1 for anything else (the launcher restarts the service).
-    pub fn exit_code(&self) -> u8 {
-        match self {
-            Failure::BadInput(_) => gcnloc_contract::EXIT_BAD_INPUT as u8,
-            Failure::Fatal(_) if self.hint().is_some() => gcnloc_contract::EXIT_BAD_INPUT as u8,
-            Failure::Fatal(_) => 1,
-        }
-    }
-
-    /// What to do about a transport failure that restarting would not cure.
-    pub fn hint(&self) -> Option<&'static str> {
-        let Failure::Fatal(e) = self else { return None };
-        let transport = e.downcast_ref::<crate::transport::TransportError>()?;
-        if transport.is_over_a_limit() {
-            return Some(
-                "the topic's limits are in shared/contract/src/limits.rs (FRAME_LIMITS); run fewer \
-                 instances",
-            );
-        }
-        if transport.is_incompatible() {
-            return Some(
-                "the topic exists with other types or limits than gcnloc's (did another program \
-                 create it first?); `gcnloc protocol --json` lists what every topic must be \
-                 opened with",
-            );
-        }
-        None
-    }
-}
-
-impl std::fmt::Display for Failure {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Failure::BadInput(e) | Failure::Fatal(e) => write!(f, "{e}"),
-        }
-    }
-}
-
-/// Runs a service's `run` and maps its result to an exit code ([`Failure::exit_code`]); the
-/// error is printed as `<binary>: <message>`, with what to do about it when that is known.
 /// The exit code of a source whose input went away for good before its end (a bridge in
 /// whose far host is gone, `--peer-lost fail`): the launcher does not restart it, and counts
 /// the run degraded, naming why (its last line).
 pub const EXIT_INPUT_LOST: u8 = 3;
 
+/// Runs a service's `run` and maps its result to an exit code ([`Failure::exit_code`]); the
+/// error is printed as `<binary>: <message>`, with what to do about it when that is known.
 pub fn exit_with(binary: &str, result: Result<(), Failure>) -> ExitCode {
     crate::nodes::release_service_namespace();
     match result {

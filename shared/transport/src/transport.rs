@@ -19,6 +19,7 @@
 //! publisher's notifications and a subscriber's spin. Split, each half would hold the other's
 //! invariants.
 
+use gcnloc_contract::fail::{Classify, Kind};
 pub use gcnloc_contract::limits::{
     TopicLimits, EVENT_ANNOUNCE, EVENT_SENT, FRAME_LIMITS, STATS_LIMITS,
 };
@@ -90,6 +91,35 @@ impl TransportError {
             }
             _ => false,
         }
+    }
+}
+
+/// A transport failure (shared memory, the OS) is worth a restart; a topic that cannot be
+/// opened as asked (over its limits, or made by another program with other types) is not:
+/// it is said as bad input, with what to do.
+impl Classify for TransportError {
+    fn kind(&self) -> Kind {
+        match self.hint() {
+            Some(_) => Kind::BadInput,
+            None => Kind::Failed,
+        }
+    }
+
+    fn hint(&self) -> Option<&'static str> {
+        if self.is_over_a_limit() {
+            return Some(
+                "the topic's limits are in shared/contract/src/limits.rs (FRAME_LIMITS); run \
+                 fewer instances",
+            );
+        }
+        if self.is_incompatible() {
+            return Some(
+                "the topic exists with other types or limits than gcnloc's (did another \
+                 program create it first?); `gcnloc protocol --json` lists what every topic \
+                 must be opened with",
+            );
+        }
+        None
     }
 }
 

@@ -29,11 +29,12 @@ use gcnloc_contract::dataflow;
 use gcnloc_recording::foxglove::{channels, image_encoding, messages, schema, schema_of};
 use gcnloc_recording::raw_image;
 
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::ros2::bag::{self, BagInfo};
 use gcnloc_contract::ros2::topics::{ros_messages, ros_topics, with_ros_types};
 use gcnloc_contract::topics::Topic;
 use gcnloc_transport::runtime::ServiceRuntime;
-use gcnloc_transport::service::{topics_option, Failure, ServiceArgs};
+use gcnloc_transport::service::{topics_option, ServiceArgs};
 use gcnloc_transport::time::now_ns;
 use gcnloc_transport::transport::FrameInput;
 
@@ -188,7 +189,7 @@ fn write_failure(file: &Path, e: &mcap::McapError) -> Failure {
             ));
         }
     }
-    Failure::fatal(format!("{}: {e}", file.display()))
+    Failure::failed(format!("{}: {e}", file.display()))
 }
 
 /// The topics a recorder of `format` records: `--topics`, or its default.
@@ -617,7 +618,7 @@ pub fn recover_in_place(path: &Path) -> Result<usize, Failure> {
     let renamed = copied.and_then(|(n, _, info)| {
         std::fs::rename(&tmp, &file)
             .map(|_| (n, info))
-            .map_err(|e| Failure::fatal(format!("{}: {e}", file.display())))
+            .map_err(|e| Failure::failed(format!("{}: {e}", file.display())))
     });
     if renamed.is_err() {
         let _ = std::fs::remove_file(&tmp);

@@ -6,11 +6,12 @@
 //! recording is replayed. A ROS 2 bag's images are replayed as frame/rgb ([`super::replay_bag`]).
 
 use gcnloc_contract::dataflow;
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::messages::ServiceState;
 use gcnloc_contract::topics::Topic;
 use gcnloc_recording as recording;
 use gcnloc_transport::runtime::ServiceRuntime;
-use gcnloc_transport::service::{topics_option, Failure, ServiceArgs};
+use gcnloc_transport::service::{topics_option, ServiceArgs};
 use gcnloc_transport::transport::{expected_frame_bytes, FrameOutput, IdReach};
 use std::collections::HashMap;
 use std::path::PathBuf;

@@ -9,11 +9,11 @@
 
 use super::replay::ReplayArgs;
 use gcnloc_contract::dataflow;
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::messages::{FrameHeader, ServiceState};
 use gcnloc_contract::ros2::msg::decode_image;
 use gcnloc_contract::topics::Topic;
 use gcnloc_transport::runtime::ServiceRuntime;
-use gcnloc_transport::service::Failure;
 use gcnloc_transport::transport::expected_frame_bytes;
 use gcnloc_truth::dataset::rosbag2::Bag;
 use std::io::Read as _;

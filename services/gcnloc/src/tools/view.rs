@@ -10,10 +10,11 @@
 //! log time (u64, the capture stamp) and the JSON message.
 
 use gcnloc_contract::dataflow;
+use gcnloc_contract::fail::Failure;
 use gcnloc_contract::topics::Topic;
 use gcnloc_recording::foxglove::{channels, messages, schema};
 use gcnloc_transport::runtime::ServiceRuntime;
-use gcnloc_transport::service::{topics_option, Failure, ServiceArgs};
+use gcnloc_transport::service::{topics_option, ServiceArgs};
 use gcnloc_transport::transport::FrameInput;
 use serde_json::{json, Value};
 use std::collections::HashMap;
@@ -213,7 +214,7 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
     }
     let listener = TcpListener::bind(&a.listen)
         .map_err(|e| Failure::bad_input(format!("--listen {}: {e}", a.listen)))?;
-    listener.set_nonblocking(true).map_err(Failure::fatal)?;
+    listener.set_nonblocking(true).map_err(Failure::failed)?;
     // Channel ids from 1, in topic order; a topic's channels (`pose` and its fix) in a row.
     let mut advertised: Vec<Value> = Vec::new();
     let mut first_ids: Vec<u32> = Vec::new();
