@@ -143,7 +143,7 @@ pub fn read<T: DeserializeOwned>(path: &Path) -> Result<T, BundleError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use proptest::prelude::*;
+    use gcnloc_truth::rng::Rng;
 
     #[derive(serde::Serialize, serde::Deserialize, Debug, PartialEq, Clone)]
     struct Sample {
@@ -209,27 +209,43 @@ mod tests {
         assert!(e.contains("map.gcnloc") && e.contains("truncated"), "{e}");
     }
 
-    proptest! {
-        #![proptest_config(ProptestConfig::with_cases(2000))]
-
-        /// Any bytes at all: an error or a value, never a panic.
-        #[test]
-        fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..200)) {
-            let _ = decode::<Sample>(&bytes);
+    /// Runs `case` on `n` seeded draws; a panic names the case (its seed), to run it again.
+    fn cases(n: u64, case: impl Fn(&mut Rng) + std::panic::RefUnwindSafe) {
+        for seed in 0..n {
+            let run = std::panic::catch_unwind(|| case(&mut Rng::new(seed)));
+            assert!(
+                run.is_ok(),
+                "case {seed} panicked: Rng::new({seed}) repeats it"
+            );
         }
+    }
 
-        /// A real bundle with its payload damaged and the checksum fixed up, so the bytes
-        /// reach the decoder: an error or a value, never a panic or a runaway allocation.
-        #[test]
-        fn damaged_payloads_behind_a_valid_frame_never_panic(
-            flips in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..8),
-            cut in 0usize..64,
-        ) {
+    /// Any bytes at all: an error or a value, never a panic.
+    #[test]
+    fn arbitrary_bytes_never_panic() {
+        cases(2000, |rng| {
+            let len = rng.below(200);
+            let bytes: Vec<u8> = (0..len).map(|_| rng.next_u64() as u8).collect();
+            let _ = decode::<Sample>(&bytes);
+        });
+        // And the beginnings of a real bundle, cut at every length.
+        let good = encode(&sample()).unwrap();
+        for n in 0..good.len() {
+            let _ = decode::<Sample>(&good[..n]);
+        }
+    }
+
+    /// A real bundle with its payload damaged and the checksum fixed up, so the bytes reach
+    /// the decoder: an error or a value, never a panic or a runaway allocation.
+    #[test]
+    fn damaged_payloads_behind_a_valid_frame_never_panic() {
+        cases(2000, |rng| {
             let mut bytes = encode(&sample()).unwrap();
-            for (at, x) in flips {
-                let i = HEADER + at % (bytes.len() - HEADER);
-                bytes[i] ^= x;
+            for _ in 0..1 + rng.below(7) {
+                let i = HEADER + rng.below(bytes.len() - HEADER);
+                bytes[i] ^= rng.next_u64() as u8;
             }
+            let cut = rng.below(64);
             let keep = bytes.len().saturating_sub(cut).max(HEADER);
             bytes.truncate(keep);
             let len = (bytes.len() - HEADER) as u64;
@@ -237,6 +253,6 @@ mod tests {
             let crc = crc32fast::hash(&bytes[HEADER..]);
             bytes[20..24].copy_from_slice(&crc.to_le_bytes());
             let _ = decode::<Sample>(&bytes);
-        }
+        });
     }
 }
