@@ -24,7 +24,8 @@ pub struct RunOptions {
 }
 
 /// What the launcher does with a stalled service.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum OnStall {
     /// Say so, kill it and start it again (counted as a stall and a restart).
     Restart,

@@ -391,20 +391,21 @@ fn decode(bytes: &[u8], key: &Key, dim: usize) -> Option<Vec<f32>> {
 }
 
 /// The cache options of the commands that describe frames (eval, train).
-#[derive(clap::Args, Debug, Clone, Default)]
+#[derive(Debug, Clone, Default)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct CacheArgs {
     /// Keep the teacher's descriptor of every (frame, view) here and reuse it: a second
     /// run, and every pair and row of one, describes each frame once. Keyed by the frame's
     /// pixels and every setting that changes a descriptor; a damaged or foreign entry is
     /// recomputed. Default: $XDG_CACHE_HOME/gcnloc/descriptors (else ~/.cache/…).
-    #[arg(long, conflicts_with = "no_cache")]
+    #[cfg_attr(feature = "cli", arg(long, conflicts_with = "no_cache"))]
     pub cache: Option<PathBuf>,
     /// Describe everything afresh, reading and writing no cache.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub no_cache: bool,
     /// When the command ends, the least recently used entries are removed until the cache
     /// is at most this big (bytes, or 500M, 2G, …; default 2G).
-    #[arg(long, value_parser = parse_size)]
+    #[cfg_attr(feature = "cli", arg(long, value_parser = parse_size))]
     pub cache_max_size: Option<u64>,
 }
 

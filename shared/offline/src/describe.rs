@@ -8,9 +8,7 @@ use crate::augment::{Augment, VERSION};
 use crate::cache::{DescriptorCache, Key};
 use crate::BoxError;
 use gcnloc_canny::CannyFilter;
-use gcnloc_contract::attributes::{
-    AttributeSettings, AttributeSize, CannyParams, Percentiles, DEFAULT_SEGMENT_SIZE,
-};
+use gcnloc_contract::attributes::{AttributeSettings, AttributeSize, CannyParams, Percentiles};
 use gcnloc_contract::messages::Attribute;
 use gcnloc_depth::MonoDepth;
 use gcnloc_segment::{Segmenter, WorkSize};
@@ -25,28 +23,29 @@ use std::time::Duration;
 
 /// How the attribute images of a map are made (recorded in the bundle; the live filter
 /// services must be started with the same settings, which the launcher checks).
-#[derive(clap::Args, Debug, Clone)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct AttributeOptions {
     /// Working size of the segmentation (as `gcnloc-segment --size`).
-    #[arg(long, default_value = DEFAULT_SEGMENT_SIZE)]
+    #[cfg_attr(feature = "cli", arg(long, default_value = gcnloc_contract::attributes::DEFAULT_SEGMENT_SIZE))]
     pub segment_size: String,
     /// Canny's lower hysteresis threshold (as `gcnloc-canny --low`).
-    #[arg(long, default_value_t = CannyParams::default().low)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = CannyParams::default().low))]
     pub canny_low: f64,
     /// Canny's upper hysteresis threshold (as `gcnloc-canny --high`).
-    #[arg(long, default_value_t = CannyParams::default().high)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = CannyParams::default().high))]
     pub canny_high: f64,
     /// The size the attribute images (Canny, segmentation, depth) are made at, every frame
     /// resized to it first: `map` (the map's first frame's size, recorded in the bundle; live,
     /// `gcnloc run` makes the attribute services follow it), `frame` (each frame at its own
     /// size) or WxH.
-    #[arg(long, default_value = "map", value_parser = AttributeSize::parse)]
+    #[cfg_attr(feature = "cli", arg(long, default_value = "map", value_parser = AttributeSize::parse))]
     pub attribute_size: AttributeSize,
     /// The depth percentile that becomes 0 (as `gcnloc-depth --low-percentile`).
-    #[arg(long, default_value_t = Percentiles::default().low)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = Percentiles::default().low))]
     pub depth_low_percentile: f32,
     /// The depth percentile that becomes 255 (as `gcnloc-depth --high-percentile`).
-    #[arg(long, default_value_t = Percentiles::default().high)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = Percentiles::default().high))]
     pub depth_high_percentile: f32,
 }
 

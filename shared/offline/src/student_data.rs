@@ -39,35 +39,36 @@ pub fn calibration(student: &BundledStudent) -> Result<Option<Calibration>, BoxE
 }
 
 /// The default student's settings (shared by `gcnloc train` and `gcnloc eval`).
-#[derive(clap::Args, Debug, Clone)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct StudentArgs {
     /// The default student's node attributes, RGB first, comma separated.
-    #[arg(long, default_value = "rgb,canny")]
+    #[cfg_attr(feature = "cli", arg(long, default_value = "rgb,canny"))]
     pub student_attributes: AttributeList,
     /// Nearest map images per node.
-    #[arg(long, default_value_t = 64)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 64))]
     pub top_k: usize,
     /// How far (in map images) a frame's match may sit from the sequence's alignment: 0
     /// where query and map frames are spaced alike (Nordland; docs/results.md measures 1
     /// and 3 as worse there), more where speeds differ.
-    #[arg(long, default_value_t = 0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 0))]
     pub reach: usize,
     /// Versions of each map image's node lists that training sequences draw from: kept
     /// (the image as it is), out (left out of its own ranking), and changed copies ranked
     /// against the unchanged map: dark, bright, flat, noise, shift, or mix<N> (a random
     /// chain of changes per frame, the N-th draw).
-    #[arg(long, default_value = "kept,mix1,mix2,mix3")]
+    #[cfg_attr(feature = "cli", arg(long, default_value = "kept,mix1,mix2,mix3"))]
     pub versions: String,
-    #[arg(long, default_value_t = AlignedTraining::default().epochs)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = AlignedTraining::default().epochs))]
     pub student_epochs: usize,
-    #[arg(long, default_value_t = AlignedTraining::default().learning_rate)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = AlignedTraining::default().learning_rate))]
     pub student_learning_rate: f32,
     /// Pull of the weights back to the aligned sum (λ of λ‖w − w₀‖²).
-    #[arg(long, default_value_t = AlignedTraining::default().pull)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = AlignedTraining::default().pull))]
     pub pull: f32,
     /// Map-side normalisation: map images in many of the training lists (images that look
     /// like everything) count (mean count / their count)^P where they are listed; 0: none.
-    #[arg(long, default_value_t = AlignedTraining::default().hub_power)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = AlignedTraining::default().hub_power))]
     pub hub_power: f32,
 }
 
