@@ -26,9 +26,10 @@ scripts/setup.sh --system
 wait "$fetch" || true
 # Only what the demo runs: the gcnloc command and the services of pipelines/localize.toml
 # (not the bridge, whose Zenoh is a third of a full build, nor the depth service, whose stereo
-# matching needs three more OpenCV modules), and gcnloc without its default `zstd` feature
-# (reading old zstd recordings; the demo records nothing): 4 min instead of 8 on 2 cores
-# (docs/performance.md). `cargo build --release --workspace` builds everything.
+# matching needs three more OpenCV modules), and gcnloc without its default features `zstd`
+# (reading old zstd recordings; the demo records nothing) and `bench` (the benchmarks; the
+# demo runs none): 4 min instead of 8 on 2 cores (docs/performance.md).
+# `cargo build --release --workspace` builds everything.
 cargo build --release --locked -p gcnloc -p gcnloc-source -p gcnloc-canny -p gcnloc-segment \
     -p gcnloc-teacher -p gcnloc-graph -p gcnloc-gcn --no-default-features
 bin=target/release

@@ -4,6 +4,8 @@
 //! protocol); `gcnloc bench …` over gcnloc-bench; and `error`, the one place where a
 //! command's result becomes an exit code.
 
+#[cfg(feature = "bench")]
+mod bench;
 mod build_map;
 mod error;
 mod eval;
@@ -194,13 +196,22 @@ enum Cmd {
         which: CacheCmd,
     },
     /// Benchmarks (run by hand; see docs/performance.md).
+    #[cfg(feature = "bench")]
     Bench {
         #[command(subcommand)]
-        which: BenchCmd,
+        which: bench::BenchCmd,
     },
     /// Internal: one process of `gcnloc bench ipc`.
+    #[cfg(feature = "bench")]
     #[command(hide = true)]
     BenchIpcPeer(gcnloc_bench::ipc::PeerArgs),
+    /// Benchmarks: not in this build, which was made without the `bench` feature (as
+    /// scripts/demo.sh builds it); `cargo build --release -p gcnloc` has them.
+    #[cfg(not(feature = "bench"))]
+    Bench {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+        rest: Vec<String>,
+    },
 }
 
 #[derive(Subcommand, Debug)]
@@ -265,38 +276,6 @@ enum CacheCmd {
     Info(tools::cache::CacheDir),
     /// Remove the least recently used entries until it is at most --max-size.
     Prune(tools::cache::PruneArgs),
-}
-
-#[derive(Subcommand, Debug)]
-enum BenchCmd {
-    /// One-way latency of 1080×800×3-byte frames through one hop and through a chain of three
-    /// processes (p50/p99/max per hop), throughput, and a memcpy of the same frame.
-    Ipc(gcnloc_bench::ipc::BenchArgs),
-    /// Per-frame cost of the attribute filters (Canny, segmentation at each working size,
-    /// depth) on 1080×800 frames in process, and frames/s between real processes with 1 and
-    /// N instances of each service.
-    Filters(gcnloc_bench::filters::BenchArgs),
-    /// Descriptor time per image for each teacher, and ranking time per query against maps of
-    /// 1k, 10k and 50k images.
-    Teacher(gcnloc_bench::teacher::BenchArgs),
-    /// The student's inference time per graph (MVIL 30 nodes and SVSL, one at a time and
-    /// batched) and its training time for 31,835 graphs × 5 epochs on 1 and N threads.
-    Gcn(gcnloc_bench::gcn::BenchArgs),
-    /// Latency and throughput of gcnloc-bridge between two namespaces over loopback TCP, for
-    /// 1080×800×3-byte frames and for rank vectors.
-    Bridge(gcnloc_bench::bridge::BenchArgs),
-    /// The live pipeline at a camera's size and rate under the launcher (map and student
-    /// from the bundled data, the winter frames resized): lost, frames/s, latency capture →
-    /// localization p50/p99, CPU cores, per service CPU and p50, with --record the recording.
-    Live(gcnloc_bench::live::BenchArgs),
-    /// The teacher at RobotCar scale on a synthetic map (default 50,000 images): ranking time
-    /// per query, the teacher's memory, the bundle's load time, build-map's rate, SeqSLAM.
-    Scale(gcnloc_bench::scale::BenchArgs),
-    /// The live pipeline for --minutes on looped frames (default 30 at 1080×800, 30 Hz),
-    /// stopped by SIGTERM: each process's VmRSS and open fds and the namespace's /dev/shm at
-    /// the start, after the first minute and at the end, and per minute poses, top-1,
-    /// latency p50/p99 and lost.
-    Soak(gcnloc_bench::soak::BenchArgs),
 }
 
 /// Keeps large buffers (the student's per-batch activations, about 1 MB each) in the heap
@@ -498,10 +477,17 @@ fn check(
     Ok(0)
 }
 
+/// What `gcnloc bench` says in a build without the `bench` feature.
+#[cfg(not(feature = "bench"))]
+fn bench_not_built() -> String {
+    "this gcnloc was built without its `bench` feature (scripts/demo.sh builds it so, to \
+     build faster); `cargo build --release -p gcnloc` builds it with the benchmarks"
+        .to_string()
+}
+
 /// The command's name in messages, and what it does.
 fn dispatch(command: Cmd) -> (&'static str, Finished) {
     let offline = |r| done(r, error::offline);
-    let bench = |r| done(r, Failure::failed);
     let service = |r| done(r, |f: Failure| f);
     let bad_input = |r: Result<(), String>| done(r, Failure::bad_input);
     match command {
@@ -619,17 +605,12 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
         Cmd::Cache {
             which: CacheCmd::Prune(args),
         } => ("cache prune", bad_input(tools::cache::prune(&args))),
-        Cmd::Bench { which } => match which {
-            BenchCmd::Ipc(args) => ("bench ipc", bench(gcnloc_bench::ipc::run(&args))),
-            BenchCmd::Filters(args) => ("bench filters", bench(gcnloc_bench::filters::run(&args))),
-            BenchCmd::Teacher(args) => ("bench teacher", bench(gcnloc_bench::teacher::run(&args))),
-            BenchCmd::Gcn(args) => ("bench gcn", bench(gcnloc_bench::gcn::run(&args))),
-            BenchCmd::Live(args) => ("bench live", bench(gcnloc_bench::live::run(&args))),
-            BenchCmd::Bridge(args) => ("bench bridge", bench(gcnloc_bench::bridge::run(&args))),
-            BenchCmd::Scale(args) => ("bench scale", bench(gcnloc_bench::scale::run(&args))),
-            BenchCmd::Soak(args) => ("bench soak", bench(gcnloc_bench::soak::run(&args))),
-        },
-        Cmd::BenchIpcPeer(args) => ("bench-ipc-peer", bench(gcnloc_bench::ipc::peer(&args))),
+        #[cfg(feature = "bench")]
+        Cmd::Bench { which } => bench::dispatch(which),
+        #[cfg(feature = "bench")]
+        Cmd::BenchIpcPeer(args) => bench::peer(&args),
+        #[cfg(not(feature = "bench"))]
+        Cmd::Bench { .. } => ("bench", Err(Failure::bad_input(bench_not_built()))),
     }
 }
 
