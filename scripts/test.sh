@@ -9,9 +9,10 @@ scripts/setup.sh
 # The multi-process tests run the service binaries from target/debug: build them first.
 cargo build --workspace --locked
 # The libraries build without their command-line feature (no clap types in their API): a
-# library user's build.
-cargo check -p gcnloc-truth -p gcnloc-contract -p gcnloc-transport -p gcnloc-offline \
-    -p gcnloc-launcher --no-default-features --locked
+# library user's build. (The offline engine is held to it by tests/architecture.rs: checking
+# it here would generate OpenCV's bindings a second time.)
+cargo check -p gcnloc-truth -p gcnloc-contract -p gcnloc-transport -p gcnloc-launcher \
+    --no-default-features --locked
 # The suite's own namespaces all start with `t` (tests/support.rs `unique_namespace`, and
 # `t_…` in unit tests), so their files are `gcnloc_t…`: a pipeline running beside the tests
 # under another namespace (the default `gcnloc`, say) is not the suite's to clean up.

@@ -613,3 +613,64 @@ fn an_error_s_exit_code_is_decided_in_one_place() {
     let fail = std::fs::read_to_string(repo().join("shared/contract/src/fail.rs")).unwrap();
     assert!(fail.contains("pub trait Classify") && fail.contains("pub struct Failure"));
 }
+
+/// No clap types below the CLI: the libraries the `gcnloc` command is made of (the offline
+/// engine, the launcher, the ground truth) take plain structs, with clap's derives only behind
+/// their `cli` feature (clap an optional dependency that the feature turns on), so a library
+/// user builds them without clap's types in their API. scripts/test.sh compile-checks the
+/// launcher and the core without the feature; the offline engine, whose check would generate
+/// OpenCV's bindings a second time (61 s on 2 cores), is held to it here.
+#[test]
+fn the_libraries_under_the_command_take_no_clap_types_without_their_cli_feature() {
+    let mut wrong = vec![];
+    for lib in ["shared/offline", "shared/launcher", "shared/truth"] {
+        let manifest = std::fs::read_to_string(repo().join(lib).join("Cargo.toml")).unwrap();
+        let optional = manifest
+            .lines()
+            .any(|l| l.starts_with("clap = ") && l.contains("optional = true"));
+        let feature = manifest
+            .lines()
+            .any(|l| l.starts_with("cli = ") && l.contains("\"dep:clap\""));
+        if !(optional && feature) {
+            wrong.push(format!(
+                "{lib}/Cargo.toml: clap is not an optional dependency behind `cli = [\"dep:clap\"]`"
+            ));
+        }
+        let mut files = vec![];
+        rust_files(&repo().join(lib).join("src"), &mut files);
+        for f in &files {
+            let text = std::fs::read_to_string(f).unwrap();
+            for (n, line) in text.lines().enumerate() {
+                let code = line.trim_start();
+                // clap by name, or one of its derives' attributes (which without the derive
+                // would not compile).
+                let clap_attribute = ["#[arg(", "#[command(", "#[value(", "#[group("]
+                    .iter()
+                    .any(|a| code.starts_with(a));
+                if code.starts_with("//") || !(code.contains("clap") || clap_attribute) {
+                    continue;
+                }
+                let gated = code.starts_with("#[cfg_attr(feature = \"cli\"")
+                    || code.starts_with("#[cfg(feature = \"cli\")]");
+                // A gated item's own line (`#[cfg(feature = "cli")]` above it).
+                let under_gate = n > 0
+                    && text.lines().nth(n - 1).is_some_and(|above| {
+                        above.trim_start().starts_with("#[cfg(feature = \"cli\")]")
+                    });
+                if !gated && !under_gate {
+                    wrong.push(format!(
+                        "{}:{}: {}",
+                        f.strip_prefix(repo()).unwrap().display(),
+                        n + 1,
+                        code
+                    ));
+                }
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "clap outside the `cli` feature:\n{}",
+        wrong.join("\n")
+    );
+}
