@@ -98,12 +98,41 @@ pub fn unique_namespace(tag: &str) -> Namespace {
     Namespace::new(&n).expect("valid test namespace")
 }
 
-/// A fresh temporary folder for one test.
+/// A fresh temporary folder for one test, `gcnloc-test-<pid>-<tag>` in the system's temporary
+/// folder. It is left when the test ends (a failed test's files are there to look at); the
+/// first call in a test process removes those of test processes that are gone
+/// ([`remove_dead_runs_folders`]), so the suite keeps one run's folders (about 500 MB), not
+/// every run's.
 pub fn temp_dir(tag: &str) -> PathBuf {
+    static SWEPT: std::sync::Once = std::sync::Once::new();
+    SWEPT.call_once(|| remove_dead_runs_folders(&std::env::temp_dir()));
     let d = std::env::temp_dir().join(format!("gcnloc-test-{}-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).expect("create temp dir");
     d
+}
+
+/// Removes the `gcnloc-test-<pid>-…` folders in `tmp` whose process is no longer running
+/// (no `/proc/<pid>`); those of running test processes (another suite at the same time) stay.
+pub fn remove_dead_runs_folders(tmp: &Path) {
+    let Ok(entries) = std::fs::read_dir(tmp) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(pid) = name
+            .to_str()
+            .and_then(|n| n.strip_prefix("gcnloc-test-"))
+            .and_then(|rest| rest.split('-').next())
+            .and_then(|pid| pid.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        let alive = Path::new("/proc").join(pid.to_string()).exists();
+        if !alive && e.path().is_dir() {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
 }
 
 /// Names of the pipeline's files in /dev/shm.
@@ -673,4 +702,32 @@ pub fn eval_top1(map: &str, query: &str, out: &Path, cache: &Path) -> Vec<(Strin
         .iter()
         .map(|r| (str_of(r, "method").to_string(), f64_of(r, "top1")))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_folders_of_gone_test_processes_are_removed_and_no_other() {
+        let tmp = temp_dir("sweep");
+        // A process that has ended: its pid names no running process (until reused).
+        let mut gone = Command::new("true").spawn().expect("spawn true");
+        let gone_pid = gone.id();
+        gone.wait().expect("wait true");
+        let own = std::process::id();
+        let names = [
+            format!("gcnloc-test-{gone_pid}-old"),
+            format!("gcnloc-test-{own}-mine"),
+            "gcnloc-test-notapid-x".to_string(),
+            "something-else".to_string(),
+        ];
+        for n in &names {
+            std::fs::create_dir_all(tmp.join(n).join("inner")).unwrap();
+        }
+        remove_dead_runs_folders(&tmp);
+        let left: Vec<bool> = names.iter().map(|n| tmp.join(n).exists()).collect();
+        assert_eq!(left, [false, true, true, true], "{names:?}");
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
 }
