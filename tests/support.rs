@@ -99,10 +99,11 @@ pub fn unique_namespace(tag: &str) -> Namespace {
 }
 
 /// A fresh temporary folder for one test, `gcnloc-test-<pid>-<tag>` in the system's temporary
-/// folder. It is left when the test ends (a failed test's files are there to look at); the
-/// first call in a test process removes those of test processes that are gone
-/// ([`remove_dead_runs_folders`]), so the suite keeps one run's folders (about 500 MB), not
-/// every run's.
+/// folder. It is left when the test ends (a failed test's files are there to look at) until
+/// the next test process starts: the first call in a test process removes the folders of test
+/// processes that are gone ([`remove_dead_runs_folders`]), so /tmp keeps the folders of the
+/// last test binary that made any, not every run's (two runs had left 988 MB). Run one test
+/// binary alone to keep its folders.
 pub fn temp_dir(tag: &str) -> PathBuf {
     static SWEPT: std::sync::Once = std::sync::Once::new();
     SWEPT.call_once(|| remove_dead_runs_folders(&std::env::temp_dir()));
