@@ -325,6 +325,51 @@ fn a_run_that_never_ends_reports_while_it_runs() {
     assert_no_shm_left(&ns);
 }
 
+/// The reports while a run goes on do not call a topic silent before its first message could
+/// have come: the graph of a W = 10 view sequence waits for ten frames (two seconds at
+/// 5 frames/s), and until the stall window (10 s) has passed a topic that carried nothing yet
+/// is on its way, not lost. Every report of a run that ends exact says "exact so far", those
+/// made before the first graph too (there is at least one: frames without a graph).
+#[test]
+fn reports_before_the_first_graph_do_not_call_the_run_degraded() {
+    let live = live_run();
+    let ns = unique_namespace("ysettle");
+    let dir = temp_dir("ysettle");
+    let services = &live.services;
+    let (v, err) = run_pipeline(
+        &dir,
+        &format!(
+            "namespace = {:?}\n{services}[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {:?}, \"--rate\", \"5\", \"--end\", \"30\"]\n",
+            ns.as_str(),
+            live.winter,
+            live.summer
+        ),
+        &["--summary-every", "0.5"],
+    );
+    assert_eq!(v["outcome"], "exact", "{v}\n{err}");
+    // `gcnloc run: 1 s, exact so far: frame/canny 5 (0 lost; …); …; graph 0 (0 lost; …)`
+    let count = |line: &str, topic: &str| -> Option<u64> {
+        let at = line.find(&format!(" {topic} "))? + topic.len() + 2;
+        line[at..].split(' ').next()?.parse().ok()
+    };
+    let reports: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("gcnloc run: ") && l.contains(" s, "))
+        .collect();
+    let before_graphs = reports
+        .iter()
+        .filter(|l| count(l, "frame/rgb").is_some_and(|n| n > 0) && count(l, "graph") == Some(0))
+        .count();
+    assert!(
+        before_graphs > 0,
+        "no report between the first frame and the first graph:\n{err}"
+    );
+    for l in &reports {
+        assert!(l.contains(" s, exact so far: "), "{l}\n{err}");
+    }
+    assert_no_shm_left(&ns);
+}
+
 /// Whether this process may set SCHED_FIFO at `priority` (CAP_SYS_NICE, or RLIMIT_RTPRIO).
 fn may_run_real_time(priority: u64) -> bool {
     let status = read_text("/proc/self/status");

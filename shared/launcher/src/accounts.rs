@@ -17,6 +17,11 @@ pub(crate) struct Accounts<'a> {
     /// While the run goes on: a message counts as lost only once a later one of its topic
     /// arrived (what is younger may still be on its way).
     pub(crate) running: bool,
+    /// While the run goes on: it is younger than its stall window, so a topic that has
+    /// carried nothing yet is not called silent — its first message may be on its way (a
+    /// graph waits for W frames, a model's first frame takes seconds), and a writer that
+    /// says nothing for longer is the stall check's to judge.
+    pub(crate) settling: bool,
 }
 
 impl Accounts<'_> {

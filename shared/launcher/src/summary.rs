@@ -283,7 +283,7 @@ pub(crate) fn summary(acc: &Accounts, pipeline: &Pipeline, finished: bool) -> Su
                 if !acc.plan.always_written(m.topic) {
                     return None;
                 }
-                if frames > 0 {
+                if frames > 0 && !acc.settling {
                     silent.push(m.topic);
                 }
             }
