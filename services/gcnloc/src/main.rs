@@ -87,7 +87,7 @@ enum Cmd {
         namespace: Option<gcnloc_contract::topics::Namespace>,
         /// Seconds without a report after which a running service whose readers are fine is
         /// stalled; 0 turns the check off.
-        #[arg(long, default_value_t = 10.0)]
+        #[arg(long, default_value_t = launcher::DEFAULT_STALL_AFTER.as_secs_f64())]
         stall_after: f64,
         /// What to do with a stalled service.
         #[arg(long, value_enum, default_value_t = launcher::OnStall::Restart)]
@@ -479,11 +479,9 @@ fn check(
 
 /// What `gcnloc bench` says in a build without the `bench` feature.
 #[cfg(not(feature = "bench"))]
-fn bench_not_built() -> String {
-    "this gcnloc was built without its `bench` feature (scripts/demo.sh builds it so, to \
-     build faster); `cargo build --release -p gcnloc` builds it with the benchmarks"
-        .to_string()
-}
+const BENCH_NOT_BUILT: &str = "this gcnloc was built without its `bench` feature \
+    (scripts/demo.sh builds it so, to build faster); `cargo build --release -p gcnloc` builds \
+    it with the benchmarks";
 
 /// The command's name in messages, and what it does.
 fn dispatch(command: Cmd) -> (&'static str, Finished) {
@@ -610,7 +608,7 @@ fn dispatch(command: Cmd) -> (&'static str, Finished) {
         #[cfg(feature = "bench")]
         Cmd::BenchIpcPeer(args) => bench::peer(&args),
         #[cfg(not(feature = "bench"))]
-        Cmd::Bench { .. } => ("bench", Err(Failure::bad_input(bench_not_built()))),
+        Cmd::Bench { .. } => ("bench", Err(Failure::bad_input(BENCH_NOT_BUILT))),
     }
 }
 

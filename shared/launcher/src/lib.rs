@@ -25,6 +25,6 @@ mod summary;
 mod supervisor;
 
 pub use error::{Outcome, RunError, EXIT_DEGRADED};
-pub use options::{OnStall, RunOptions};
+pub use options::{OnStall, RunOptions, DEFAULT_STALL_AFTER};
 pub use summary::Summary;
 pub use supervisor::run;

@@ -23,6 +23,10 @@ pub struct RunOptions {
     pub summary_every: Option<Duration>,
 }
 
+/// The stall window `gcnloc run` uses unless told (`--stall-after`); also how long a run
+/// settles before a topic that carried nothing is called silent when the stall check is off.
+pub const DEFAULT_STALL_AFTER: Duration = Duration::from_secs(10);
+
 /// What the launcher does with a stalled service.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "cli", derive(clap::ValueEnum))]

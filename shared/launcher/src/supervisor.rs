@@ -38,10 +38,6 @@ const RESTART_BACKOFF_MAX: Duration = Duration::from_secs(5);
 const HEALTHY_AFTER: Duration = Duration::from_secs(10);
 const MAX_CONSECUTIVE_CRASHES: u32 = 8;
 const LOOP_PERIOD: Duration = Duration::from_millis(50);
-
-/// How long a run settles before a topic that carried nothing is called silent
-/// ([`Accounts::settling`]) when the stall check is off; otherwise the stall window.
-const SETTLING_WITHOUT_STALL_CHECK: Duration = Duration::from_secs(10);
 /// After the source finished: how long the outputs may stay unchanged before we stop.
 const DRAIN_QUIET: Duration = Duration::from_millis(1500);
 const DRAIN_MAX: Duration = Duration::from_secs(15);
@@ -331,7 +327,7 @@ impl Ctx<'_> {
         let window = self
             .opts
             .stall_after
-            .unwrap_or(SETTLING_WITHOUT_STALL_CHECK);
+            .unwrap_or(crate::options::DEFAULT_STALL_AFTER);
         acc.settling = running && self.ready_at.is_none_or(|t| t.elapsed() < window);
         let mut s = summary::summary(&acc, self.pipeline, finished || running);
         s.running = running;
