@@ -998,6 +998,54 @@ fn the_live_view_speaks_foxglove_websocket_to_an_outside_client() {
     assert_no_shm_left(&ns);
 }
 
+/// Issue 41, point 6: the viewer counts what it missed of the topics carried once per view
+/// sequence by the dataflow's expectation (their ids have gaps by design). Given the map
+/// the graph service reads (`--map`), it expects a graph, a localization and a pose for every
+/// sequence the graph service's rule makes of the frames it took: beside a live run (source
+/// at 20 frames/s, canny, teacher, graph, student) that it never falls behind, it took every
+/// message the run published on each, and calls none skipped (a rule other than the graph
+/// service's, or a miscount, would call graphs skipped that were never made, or miss some).
+/// The counting itself, frames and sequences missed, is the unit tests' of `view::gaps`.
+#[test]
+fn the_viewer_expects_every_graph_localization_and_pose_the_run_makes() {
+    let live = live_run();
+    let dir = temp_dir("view-graphs");
+    let ns = unique_namespace("viewgr");
+    let watch = StatsWatch::open(&ns);
+    let view = Proc::spawn(
+        Command::new(bin("gcnloc"))
+            .args(["view", "--namespace", ns.as_str(), "--map"])
+            .arg(&live.map)
+            .args(["--listen", &format!("127.0.0.1:{}", free_tcp_port())]),
+    );
+    watch.wait_for("the view", Duration::from_secs(30), |m| {
+        m.service_name() == "view"
+    });
+    drop(watch);
+    let toml = format!(
+        "namespace = {:?}\n{}[[service]]\nname = \"canny\"\n[[service]]\nname = \"source\"\nargs = [\"--dataset\", {:?}, \"--map\", {:?}, \"--rate\", \"20\"]\n",
+        ns.as_str(),
+        live.services,
+        live.winter,
+        live.summer
+    );
+    let (v, _) = run_pipeline(&dir, &toml, &[]);
+    let out = view.terminate(Duration::from_secs(30));
+    let said = text(&out.stderr);
+    assert!(out.status.success(), "{said}");
+    assert_eq!(v["outcome"], "exact", "{v}");
+    for topic in ["frame/rgb", "graph", "localization", "pose"] {
+        let received = u64_of(summary_row(&v, "topics", "topic", topic), "received");
+        assert!(received > 0, "{topic}: {v}");
+        assert_eq!(
+            viewer_count(&said, topic),
+            (received, 0),
+            "{topic}: {said}\n{v}"
+        );
+    }
+    assert_no_shm_left(&ns);
+}
+
 /// Issue 28, points 1 and 2: nothing listens unasked, and nothing asked for is ignored. A
 /// bridge or viewer told to listen beyond this host without authentication (plain TCP, or TLS
 /// that does not check its peers) and without `--insecure`, a bridge given no link at all,

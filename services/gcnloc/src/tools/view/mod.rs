@@ -8,9 +8,18 @@
 //! Each client gets `serverInfo` and `advertise` when it connects and then the messages of
 //! the channels it subscribes to: binary frames of opcode 1, the subscription id (u32), the
 //! log time (u64, the capture stamp) and the JSON message.
+//!
+//! What the viewer could not take is its own count: gaps in frame ids on the topics carried
+//! once per frame, and on those carried once per view sequence what the dataflow expected
+//! and it did not get ([`gaps`]).
 
-use gcnloc_contract::dataflow;
+mod gaps;
+
+use gaps::Gaps;
+use gcnloc_contract::dataflow::{self, SequenceRule};
 use gcnloc_contract::fail::Failure;
+use gcnloc_contract::graph::GraphSpec;
+use gcnloc_contract::map::MapBundle;
 use gcnloc_contract::topics::Topic;
 use gcnloc_recording::foxglove::{channels, messages, schema};
 use gcnloc_transport::runtime::ServiceRuntime;
@@ -19,6 +28,7 @@ use gcnloc_transport::transport::FrameInput;
 use serde_json::{json, Value};
 use std::collections::HashMap;
 use std::net::{TcpListener, TcpStream};
+use std::path::PathBuf;
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -42,6 +52,41 @@ pub struct ViewArgs {
     /// Topics to show, comma separated (default: every topic of a pipeline but `stats`).
     #[arg(long)]
     pub topics: Option<String>,
+    /// The map bundle the graph service reads (`gcnloc-graph --map`): with its student's
+    /// sequence rule the viewer expects a graph for every view sequence of the frames it
+    /// took, and counts the graphs it missed. Without it (or --window), graphs, localizations
+    /// and poses are counted against each other only (each sequence has all three).
+    #[arg(long, conflicts_with = "window")]
+    pub map: Option<PathBuf>,
+    /// Without --map: the graph service's frames per sequence (`gcnloc-graph --window`), for
+    /// the same count.
+    #[arg(long)]
+    pub window: Option<usize>,
+    /// With --window: the graph service's metres between the frames of a sequence
+    /// (`gcnloc-graph --spacing-m`).
+    #[arg(long, requires = "window", default_value_t = gcnloc_truth::sequences::SPACING_M)]
+    pub spacing_m: f64,
+}
+
+impl ViewArgs {
+    /// The graph service's sequence rule, as --map or --window gives it.
+    fn sequence_rule(&self) -> Result<Option<SequenceRule>, Failure> {
+        let spec = match (&self.map, self.window) {
+            (Some(path), _) => {
+                let bundle = MapBundle::read(path).map_err(Failure::bad_input)?;
+                let student = bundle.trained_student(path).map_err(Failure::bad_input)?;
+                student.graph.clone()
+            }
+            (None, Some(0)) => return Err(Failure::bad_input("--window 0: a sequence has frames")),
+            (None, Some(window)) => GraphSpec {
+                window,
+                spacing_m: self.spacing_m,
+                ..GraphSpec::mvil(gcnloc_contract::messages::Attribute::DEFAULT.to_vec())
+            },
+            (None, None) => return Ok(None),
+        };
+        Ok(dataflow::graph(&spec, "").sequences)
+    }
 }
 
 /// A message for the clients: channel id, log time, JSON bytes.
@@ -143,18 +188,12 @@ const STATUS_PERIOD: Duration = Duration::from_secs(5);
 /// The viewer's own count, topic by topic: what it took, and what its writers skipped while
 /// it was full (`gcnloc view: frame/rgb 40 taken, 20 skipped; …`). A viewer never holds the
 /// pipeline back: what it skipped is the viewer's loss, not the pipeline's.
-fn status(inputs: &[(u32, Topic, FrameInput)]) -> String {
+fn status(inputs: &[(u32, Topic, FrameInput)], gaps: &Gaps) -> String {
     let parts: Vec<String> = inputs
         .iter()
-        .filter(|(_, _, i)| i.received() + i.dropped() > 0)
-        .map(|(_, t, i)| {
-            format!(
-                "{} {} taken, {} skipped",
-                t.name(),
-                i.received(),
-                i.dropped()
-            )
-        })
+        .map(|(_, t, i)| (t, i.received(), gaps.skipped(*t).unwrap_or(i.dropped())))
+        .filter(|(_, taken, skipped)| taken + skipped > 0)
+        .map(|(t, taken, skipped)| format!("{} {taken} taken, {skipped} skipped", t.name()))
         .collect();
     match parts.is_empty() {
         true => "gcnloc view: nothing taken yet".into(),
@@ -204,6 +243,7 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
     if a.service.declared(&ports) {
         return Ok(());
     }
+    let mut gaps = Gaps::new(&topics, a.sequence_rule()?);
     if !gcnloc_transport::net::stays_on_host(&a.listen) && !a.insecure {
         return Err(Failure::bad_input(format!(
             "--listen {}: the viewer would serve every topic to anyone who reaches it, without \
@@ -266,18 +306,19 @@ pub fn run(a: &ViewArgs) -> Result<(), Failure> {
         FrameInput::wait_any(&waitset, &refs, Duration::from_millis(50))?;
         for (id, topic, input) in inputs.iter_mut() {
             while let Some(frame) = input.next(Duration::ZERO)? {
+                gaps.take(*topic, frame.header());
                 show(&frame, *id, *topic, &clients, &mut rt);
             }
         }
         let refs: Vec<&FrameInput> = inputs.iter().map(|(_, _, i)| i).collect();
         rt.tick(&refs)?;
-        let missed: u64 = refs.iter().map(|i| i.dropped()).sum();
+        let missed: u64 = refs.iter().map(|i| i.dropped()).sum::<u64>() + gaps.total_skipped();
         if missed > missed_said && said.elapsed() > STATUS_PERIOD {
-            eprintln!("{}", status(&inputs));
+            eprintln!("{}", status(&inputs, &gaps));
             (said, missed_said) = (Instant::now(), missed);
         }
     }
-    eprintln!("{}", status(&inputs));
+    eprintln!("{}", status(&inputs, &gaps));
     let refs: Vec<&FrameInput> = inputs.iter().map(|(_, _, i)| i).collect();
     rt.finish(gcnloc_contract::messages::ServiceState::Stopping, &refs)?;
     Ok(())
