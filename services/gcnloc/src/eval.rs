@@ -29,7 +29,10 @@ pub struct EvalArgs {
     /// it: `hog,onnx:m.onnx,size=64x32,l2`). With --folds, a spec with `{fold}` in it is a
     /// teacher per route fold: fold k is scored under the spec with k in its place (a model
     /// trained without fold k's frames, scripts/train_teacher.py). An `onnx:` teacher's rows
-    /// are named by its model's file (`onnx:nordland-cnn-fold{fold}`).
+    /// are named by its model's file (`onnx:nordland-cnn-fold{fold}`). Teachers joined by
+    /// `&` (`hog&onnx:m.onnx,size=64x32,l2`) are read together by one default student: that
+    /// entry scores only it and its aligned sum (`student` and `aligned-rr/hog&onnx:m`),
+    /// over every teacher's node lists side by side.
     #[arg(long, default_value = gcnloc_offline::DEFAULT_TEACHER)]
     pub teachers: String,
     /// How each map's descriptors are stored (see `gcnloc build-map --storage`).

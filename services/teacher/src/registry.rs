@@ -27,9 +27,11 @@ pub const TEACHERS: &str =
 /// teacher`): a spec's own options also use commas (`onnx:m.onnx,size=64x32,l2`,
 /// `netvlad:k=16,size=256x128`), so a part starts a new spec only when it begins with a
 /// teacher's name (`hog`, `thumbnail`, `netvlad`, `onnx:`, `auto`, with any `+pca=D`);
-/// others belong to the spec before. Empty parts are dropped.
+/// others belong to the spec before. Empty parts are dropped. Teachers joined by `&`
+/// (`hog&onnx:m.onnx,size=64x32,l2`, read together by one student) stay one entry.
 pub fn split_specs(list: &str) -> Vec<String> {
     let starts_spec = |p: &str| {
+        let p = p.split('&').next().unwrap_or(p);
         let name = p.split([':', '+']).next().unwrap_or(p);
         matches!(name, "hog" | "thumbnail" | "netvlad" | "auto") || p.starts_with("onnx:")
     };
@@ -115,6 +117,10 @@ mod tests {
             ]
         );
         assert_eq!(split_specs("thumbnail"), ["thumbnail"]);
+        assert_eq!(
+            split_specs("hog,hog&onnx:m.onnx,size=64x32,l2,onnx:a.onnx,l2&hog"),
+            ["hog", "hog&onnx:m.onnx,size=64x32,l2", "onnx:a.onnx,l2&hog"]
+        );
         assert!(split_specs(" , ").is_empty());
     }
 }

@@ -76,6 +76,11 @@ impl EvalPlan {
 /// (`hog,onnx:m.onnx,size=64x32,l2`).
 pub use gcnloc_teacher::split_specs as split_teachers;
 
+/// In a `--teachers` entry, what joins teachers whose node lists one default student reads
+/// together (`hog&onnx:models/nordland-cnn.onnx,size=64x32,l2`): the entry's rows are that
+/// student's and its aligned sum's, each teacher's own rows its own entry's.
+pub const TOGETHER: char = '&';
+
 /// One (map, query) pair, every teacher and method, into `out`.
 pub fn evaluate_pair(
     plan: &EvalPlan,
@@ -91,6 +96,7 @@ pub fn evaluate_pair(
         specs: (map_spec, query_spec),
         traversals: (&map, &query),
         attributes: &attributes,
+        paper: true,
         cache,
     };
     for (i, teacher) in plan.teachers.iter().enumerate() {
@@ -110,25 +116,33 @@ pub fn evaluate_pair(
 }
 
 /// What every teacher of one (map, query) pair shares.
+#[derive(Clone, Copy)]
 struct Sides<'a> {
     specs: (&'a str, &'a str),
     traversals: (&'a Traversal, &'a Traversal),
     attributes: &'a [Attribute],
+    /// The paper's students are scored: the query's SVSL boxes are described too.
+    paper: bool,
     cache: Option<&'a DescriptorCache>,
 }
 
-/// Every method of one pair under `teacher` (the spec, and the spec as given, which names
-/// its rows: see [`row_label`]); `fold` when it is the teacher of that route fold only,
-/// `first` for the pair's first teacher (which also scores SeqSLAM on thumbnails, a method
-/// without a teacher).
-fn evaluate_teacher(
+/// One teacher's map of a pair and its query described: what a [`Pair`] borrows.
+struct Described {
+    bundle: gcnloc_contract::map::MapBundle,
+    query: query::QueryDescriptors,
+    /// Its rows' teacher name.
+    label: String,
+}
+
+/// The map of `teacher` built and the query described under it (`given`: the spec as
+/// given, which names its rows; `fold` when it is the teacher of that route fold only).
+fn describe(
     plan: &EvalPlan,
     sides: &Sides,
     (teacher, given): (&str, &str),
     fold: Option<usize>,
-    first: bool,
     out: &mut Scoring,
-) -> Result<(), BoxError> {
+) -> Result<Described, BoxError> {
     let ((map_spec, query_spec), (map, query)) = (sides.specs, sides.traversals);
     let (gt, cache) = (&plan.ground_truth, sides.cache);
     let of_fold = fold.map_or(String::new(), |k| format!(" (route fold {k}'s)"));
@@ -152,46 +166,99 @@ fn evaluate_teacher(
         )
         .into());
     }
-    let side = MapSide {
-        bundle: &bundle,
-        traversal: map,
-        spec: map_spec,
-        gt,
-        workers: plan.workers,
-        cache,
-        vectors: None,
-    };
     let mut views: Vec<View> = sides.attributes.iter().map(|&x| View::Whole(x)).collect();
-    views.extend(&View::svsl()[1..]);
+    if sides.paper {
+        views.extend(&View::svsl()[1..]);
+    }
     eprintln!("eval: describing the query frames ...");
     let described = out.stages.time("describe query", || {
         query::describe_query(&bundle, map, query, gt, &views, plan.workers, cache)
     })?;
-    let pair = Pair {
-        map_spec,
-        query_spec,
-        side,
-        query,
-        described: &described,
-        teacher: row_label(given, &bundle.teacher),
-        folds: plan.folds,
+    let label = row_label(given, &bundle.teacher);
+    Ok(Described {
+        bundle,
+        query: described,
+        label,
+    })
+}
+
+/// Every method of one pair under the entry `teacher` (the spec, and the spec as given: see
+/// [`describe`]); for teachers joined by [`TOGETHER`], the default student and its aligned
+/// sum over all of them. `first` for the pair's first entry (which also scores SeqSLAM on
+/// thumbnails, a method without a teacher).
+fn evaluate_teacher(
+    plan: &EvalPlan,
+    sides: &Sides,
+    (teacher, given): (&str, &str),
+    fold: Option<usize>,
+    first: bool,
+    out: &mut Scoring,
+) -> Result<(), BoxError> {
+    let (specs, givens) = (together(teacher), together(given));
+    // Teachers read together make only the default student's rows: their maps carry its
+    // attributes alone (no segmentation or depth to make for the paper's students).
+    let student_only = Sides {
+        attributes: &plan.student.student_attributes.0,
+        paper: false,
+        ..*sides
     };
-    methods::teacher(&pair, out)?;
-    methods::seqslam_teacher(&pair, out)?;
-    if first {
-        methods::seqslam_thumbnails(&pair, cache, out)?;
+    let sides = if specs.len() > 1 {
+        &student_only
+    } else {
+        sides
+    };
+    let mut described = Vec::with_capacity(specs.len());
+    for (spec, given) in specs.iter().zip(&givens) {
+        described.push(describe(plan, sides, (spec, given), fold, out)?);
     }
-    methods::aligned(&pair, &plan.student, plan.seed, out)?;
-    let options = TrainOptions {
-        epochs: plan.epochs,
-        seed: plan.seed,
-        threads: TrainOptions::default().threads,
-        ..TrainOptions::default()
-    };
-    for variant in methods::variants(plan.no_depth, plan.ablations, gt) {
-        methods::paper(&pair, &variant, options, out)?;
+    let ((map_spec, query_spec), (map, query)) = (sides.specs, sides.traversals);
+    let gt = &plan.ground_truth;
+    let pairs: Vec<Pair> = described
+        .iter()
+        .map(|d| Pair {
+            map_spec,
+            query_spec,
+            side: MapSide {
+                bundle: &d.bundle,
+                traversal: map,
+                spec: map_spec,
+                gt,
+                workers: plan.workers,
+                cache: sides.cache,
+                vectors: None,
+            },
+            query,
+            described: &d.query,
+            teacher: d.label.clone(),
+            folds: plan.folds,
+        })
+        .collect();
+    let refs: Vec<&Pair> = pairs.iter().collect();
+    if let [pair] = &refs[..] {
+        methods::teacher(pair, out)?;
+        methods::seqslam_teacher(pair, out)?;
+        if first {
+            methods::seqslam_thumbnails(pair, sides.cache, out)?;
+        }
+    }
+    methods::aligned(&refs, &plan.student, plan.seed, out)?;
+    if let [pair] = &refs[..] {
+        let options = TrainOptions {
+            epochs: plan.epochs,
+            seed: plan.seed,
+            threads: TrainOptions::default().threads,
+            ..TrainOptions::default()
+        };
+        for variant in methods::variants(plan.no_depth, plan.ablations, gt) {
+            methods::paper(pair, &variant, options, out)?;
+        }
     }
     Ok(())
+}
+
+/// The teachers of one `--teachers` entry ([`TOGETHER`]).
+fn together(entry: &str) -> Vec<&str> {
+    entry.split(TOGETHER).map(str::trim).collect()
 }
 
 /// The name of a teacher's rows (and of its methods, `teacher-vote/<name>`): its short id

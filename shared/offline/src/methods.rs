@@ -19,7 +19,7 @@ use crate::BoxError;
 use gcnloc_contract::graph::{GraphKind, NodeFeature, SceneGraph, SelfFeatures};
 use gcnloc_contract::map::MapBundle;
 use gcnloc_contract::messages::Attribute;
-use gcnloc_gcn::aligned::{AlignedStudent, Aligner};
+use gcnloc_gcn::aligned::{AlignedStudent, Aligner, TrainingSet};
 use gcnloc_gcn::confidence::{ratio_confidence, two_lowest};
 use gcnloc_gcn::student::{Classifier, GraphSpec};
 use gcnloc_gcn::train::TrainOptions;
@@ -429,20 +429,42 @@ pub fn seqslam_thumbnails(
 
 /// The unlearned aligned sum of image-level reciprocal ranks (`aligned-rr/<teacher>`), and
 /// the default student (`student`) that starts from it: trained on the map, calibrated on
-/// held-out map sequences, with how often it says "I don't know".
+/// held-out map sequences, with how often it says "I don't know". Given several pairs — the
+/// same map and query under several teachers (`hog&onnx:…`) — it reads every teacher's node
+/// lists side by side (the slots of the first teacher's attributes, then the next's), and
+/// the rows are the teachers' together (`aligned-rr/hog&onnx:…`).
 pub fn aligned(
-    pair: &Pair,
+    pairs: &[&Pair],
     args: &StudentArgs,
     seed: u64,
     out: &mut Scoring,
 ) -> Result<(), BoxError> {
-    let (bundle, qd, side) = (pair.bundle(), pair.described, &pair.side);
+    let Some(&pair) = pairs.first() else {
+        return Err("the default student needs a teacher".into());
+    };
+    let bundle = pair.bundle();
     let truth = pair.truth();
-    let spec = args.spec(side.gt)?;
-    let nodes = out.stages.time("rank (image lists)", || {
-        student_data::query_nodes(bundle, qd, &spec)
-    })?;
-    let sequences = student_data::query_sequences(qd, &nodes);
+    let one = args.spec(pair.side.gt)?;
+    let spec = student_data::side_by_side(&one, pairs.len());
+    for p in &pairs[1..] {
+        if p.truth() != truth
+            || student_data::map_classes(p.bundle()) != student_data::map_classes(bundle)
+        {
+            return Err(format!(
+                "teachers {} and {}: their maps or query sequences differ (one student cannot read both)",
+                pair.teacher, p.teacher
+            )
+            .into());
+        }
+    }
+    let mut per_teacher = Vec::with_capacity(pairs.len());
+    for p in pairs {
+        let nodes = out.stages.time("rank (image lists)", || {
+            student_data::query_nodes(p.bundle(), p.described, &one)
+        })?;
+        per_teacher.push(student_data::query_sequences(p.described, &nodes));
+    }
+    let sequences = student_data::sequences_beside(per_teacher, one.window)?;
     type Answers = (Vec<Vec<u32>>, Vec<f64>);
     // A student's ranked classes and confidence for the sequences `pick` takes, into their
     // slots of `answers`; the seconds it took.
@@ -475,7 +497,11 @@ pub fn aligned(
         Ok((answers, secs))
     };
     let ((ranked, sure), secs) = out.stages.time("score", || answer(spec.aligned_sum()))?;
-    let tid = &pair.teacher;
+    let tid = &pairs
+        .iter()
+        .map(|p| p.teacher.as_str())
+        .collect::<Vec<_>>()
+        .join("&");
     let r = Ranked {
         ranked: &ranked,
         sure: &sure,
@@ -483,10 +509,18 @@ pub fn aligned(
     };
     out.add(pair, &format!("aligned-rr/{tid}"), tid, r, secs);
     eprintln!("eval: training student ...");
+    // The map's training (and calibration) lists under every teacher, side by side.
+    let lists = |make: &dyn Fn(&Pair) -> Result<TrainingSet, BoxError>| {
+        let sets = pairs
+            .iter()
+            .map(|p| make(p))
+            .collect::<Result<Vec<_>, _>>()?;
+        student_data::sets_beside(sets)
+    };
     let set = out.stages.time("student training set", || {
-        student_data::training_set(side, &spec, args)
+        lists(&|p| student_data::training_set(&p.side, &one, args))
     })?;
-    let train = |set: &gcnloc_gcn::aligned::TrainingSet| {
+    let train = |set: &TrainingSet| {
         gcnloc_gcn::aligned::train_aligned(
             &spec,
             student_data::map_classes(bundle),
@@ -499,7 +533,8 @@ pub fn aligned(
     let Some(fold) = pair.fold_of() else {
         let mut student = out.stages.time("train student", || train(&set))?;
         out.stages.time("calibrate student", || {
-            student_data::calibrate(&mut student, side, args, seed)
+            let calibration = lists(&|p| student_data::calibration_set(&p.side, &one, args))?;
+            student_data::calibrate_on(&mut student, bundle, &calibration, seed)
         })?;
         let abstain_below = student.calibration.abstain_below as f64;
         let ((ranked, sure), secs) = out.stages.time("score", || answer(student))?;
@@ -517,7 +552,7 @@ pub fn aligned(
     // the map it ranks against, as the places of a route it drives), answering the fold's
     // query sequences.
     let calibration = out.stages.time("student training set", || {
-        student_data::calibration_set(side, &spec, args)
+        lists(&|p| student_data::calibration_set(&p.side, &one, args))
     })?;
     let classes = bundle.classes.len();
     let mut answers = empty();

@@ -137,6 +137,18 @@ impl StudentArgs {
             )
             .into());
         }
+        if let Some(twice) = attributes
+            .iter()
+            .enumerate()
+            .find(|(i, a)| attributes[..*i].contains(a))
+        {
+            return Err(format!(
+                "--student-attributes {}: {} twice",
+                self.student_attributes,
+                twice.1.name()
+            )
+            .into());
+        }
         if self.top_k == 0 {
             return Err("--top-k must be at least 1".into());
         }
@@ -230,6 +242,74 @@ pub fn query_sequences(
             label: *truth,
         })
         .collect()
+}
+
+/// The spec of a student that reads `teachers` teachers' node lists side by side: each
+/// frame's slots are `one`'s attributes under the first teacher, then under the next (its
+/// aligned sum, where training starts, sums every teacher's RGB lists).
+pub fn side_by_side(one: &AlignedSpec, teachers: usize) -> AlignedSpec {
+    AlignedSpec {
+        attributes: one.attributes.repeat(teachers.max(1)),
+        ..one.clone()
+    }
+}
+
+/// The same sequences under several teachers, one sequence whose frames carry every
+/// teacher's slots in turn ([`side_by_side`]); `window` frames each.
+pub fn sequences_beside(
+    per_teacher: Vec<Vec<RankedSequence>>,
+    window: usize,
+) -> Result<Vec<RankedSequence>, BoxError> {
+    let mut teachers = per_teacher.into_iter();
+    let Some(mut out) = teachers.next() else {
+        return Ok(Vec::new());
+    };
+    for other in teachers {
+        if other.len() != out.len() {
+            return Err(format!(
+                "{} query sequences under one teacher, {} under another",
+                out.len(),
+                other.len()
+            )
+            .into());
+        }
+        for (a, b) in out.iter_mut().zip(other) {
+            let (ka, kb) = (a.nodes.len() / window.max(1), b.nodes.len() / window.max(1));
+            if a.label != b.label || a.nodes.len() != ka * window || b.nodes.len() != kb * window {
+                return Err("the teachers' query sequences differ".into());
+            }
+            let mut nodes = Vec::with_capacity(a.nodes.len() + b.nodes.len());
+            for t in 0..window {
+                nodes.extend(a.nodes[t * ka..(t + 1) * ka].iter().cloned());
+                nodes.extend(b.nodes[t * kb..(t + 1) * kb].iter().cloned());
+            }
+            a.nodes = nodes;
+        }
+    }
+    Ok(out)
+}
+
+/// The map's training (or calibration) lists under several teachers side by side: every map
+/// image's version carries each teacher's slots in turn; the sequences must be the same.
+pub fn sets_beside(sets: Vec<TrainingSet>) -> Result<TrainingSet, BoxError> {
+    let mut sets = sets.into_iter();
+    let Some(mut out) = sets.next() else {
+        return Err("no training lists".into());
+    };
+    for other in sets {
+        if other.sequences != out.sequences || other.versions.len() != out.versions.len() {
+            return Err("the teachers' map training sequences differ".into());
+        }
+        for (mine, theirs) in out.versions.iter_mut().zip(other.versions) {
+            if mine.len() != theirs.len() {
+                return Err("the teachers' map training lists differ in versions".into());
+            }
+            for (m, t) in mine.iter_mut().zip(theirs) {
+                m.extend(t);
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// The map's training set for `spec` (the map traversal `map` is the bundle's dataset).
@@ -494,4 +574,49 @@ pub fn fit(
         );
     }
     Ok(student)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn seq(nodes: &[u32], label: u32) -> RankedSequence {
+        RankedSequence {
+            nodes: nodes.iter().map(|&n| vec![n]).collect(),
+            label: Some(label),
+        }
+    }
+
+    #[test]
+    fn two_teachers_lists_go_side_by_side_frame_by_frame() {
+        // W = 2; teacher A has two slots a frame (rgb, canny), B one.
+        let a = vec![seq(&[1, 2, 3, 4], 7)];
+        let b = vec![seq(&[10, 30], 7)];
+        let both = sequences_beside(vec![a, b], 2).unwrap();
+        assert_eq!(both, [seq(&[1, 2, 10, 3, 4, 30], 7)]);
+        assert!(sequences_beside(vec![vec![seq(&[1, 2], 7)], vec![seq(&[1, 2], 8)]], 2).is_err());
+        let set = |slot: u32| TrainingSet {
+            versions: vec![vec![vec![vec![slot], vec![slot + 1]]]],
+            sequences: vec![(vec![0], 3)],
+        };
+        let both = sets_beside(vec![set(1), set(5)]).unwrap();
+        assert_eq!(both.versions, [[[[1], [2], [5], [6]]]]);
+        let mut other = set(5);
+        other.sequences[0].1 = 4;
+        assert!(sets_beside(vec![set(1), other]).is_err());
+        // The aligned sum of two teachers' rgb, canny slots sums both RGB slots.
+        let one = AlignedSpec {
+            attributes: vec![Attribute::Rgb, Attribute::Canny],
+            window: 2,
+            spacing_m: 0.0,
+            top_k: 4,
+            reach: 0,
+        };
+        let two = side_by_side(&one, 2);
+        assert_eq!(two.nodes(), 8);
+        let w = two.aligned_sum().weights;
+        let on: Vec<usize> = (0..8).filter(|&n| w[n * 3] == 1.0).collect();
+        assert_eq!(on, [0, 2, 4, 6]);
+        assert_eq!(w.iter().filter(|&&x| x != 0.0).count(), 4);
+    }
 }

@@ -21,7 +21,8 @@ pub(super) fn basis(p: usize, top_k: usize) -> [f32; BASES] {
 /// What the student reads.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AlignedSpec {
-    /// The attribute of each node slot of a frame, RGB first (K of them).
+    /// The attribute of each node slot of a frame, RGB first (K of them); a student of
+    /// several teachers has each teacher's slots in turn, the attributes repeated.
     pub attributes: Vec<gcnloc_contract::messages::Attribute>,
     /// W frames.
     pub window: usize,
@@ -51,12 +52,20 @@ impl AlignedSpec {
     }
 
     /// The unlearned aligned sum of the RGB nodes' reciprocal ranks (`aligned-rr`), which is
-    /// also where training starts.
+    /// also where training starts (with several teachers' slots side by side, every
+    /// teacher's RGB nodes).
     pub fn aligned_sum(&self) -> AlignedStudent {
         let mut weights = vec![0f32; self.weight_count()];
         let k = self.attributes.len();
         for t in 0..self.window {
-            weights[self.index(t * k, self.reach, 0)] = 1.0;
+            for (slot, _) in self
+                .attributes
+                .iter()
+                .enumerate()
+                .filter(|(_, &a)| a == gcnloc_contract::messages::Attribute::Rgb)
+            {
+                weights[self.index(t * k + slot, self.reach, 0)] = 1.0;
+            }
         }
         AlignedStudent {
             spec: self.clone(),
