@@ -564,3 +564,135 @@ fn places_removed_from_the_map_are_answered_i_dont_know() {
     );
     assert!(printed.contains("student abstains below"), "{printed}");
 }
+
+/// Issue 42, point 1 (and 3, offline): a map of two teachers (`build-map --teacher hog
+/// --teacher onnx:…`) holds each teacher's descriptors bit for bit as the map of that teacher
+/// alone does, and `map info` lists both; `train` trains on it the default student of both
+/// teachers' nearest images, whose top-1 on the winter frames is `gcnloc eval`'s for the
+/// entry `hog&onnx:…` (one procedure); and the live graph service, which ranks with one
+/// teacher so far, refuses it at start, saying why.
+#[test]
+fn a_map_of_two_teachers_holds_each_ones_map_and_trains_the_students_eval_scores() {
+    let dir = temp_dir("two-teachers");
+    let (summer, winter) = (first_60("summer", "two"), first_60("winter", "two"));
+    let (s, w) = (
+        format!("nordland:{}", summer.display()),
+        format!("nordland:{}", winter.display()),
+    );
+    let cnn = format!(
+        "onnx:{},size=64x32,l2",
+        repo().join("models/nordland-cnn.onnx").display()
+    );
+    let build = |out: &Path, teachers: &[&str]| {
+        let mut args = vec!["build-map", &s, "--attributes", "rgb,canny", "--no-cache"];
+        for t in teachers {
+            args.extend(["--teacher", t]);
+        }
+        args.extend(["--out", out.to_str().unwrap()]);
+        gcnloc(&args);
+        MapBundle::read(out).unwrap()
+    };
+    let two_file = dir.join("two.gcnloc");
+    let two = build(&two_file, &["hog", &cnn]);
+    let hog = build(&dir.join("hog.gcnloc"), &["hog"]);
+    let alone = build(&dir.join("cnn.gcnloc"), &[&cnn]);
+    assert_eq!(
+        two.teachers(),
+        [hog.teacher.as_str(), alone.teacher.as_str()]
+    );
+    for (i, one) in [&hog, &alone].into_iter().enumerate() {
+        let mine = two.of_teacher(i).unwrap();
+        assert_eq!(mine.attributes, one.attributes, "teacher {}", one.teacher);
+        assert_eq!(mine.map_id(), one.map_id());
+    }
+    let info = gcnloc(&["map", "info", two_file.to_str().unwrap(), "--json"]);
+    let info = parse_json("gcnloc map info --json", &info.stdout);
+    assert_eq!(info["teacher"], hog.teacher.as_str(), "{info}");
+    assert_eq!(
+        info["more_teachers"][0]["teacher"],
+        alone.teacher.as_str(),
+        "{info}"
+    );
+    assert_eq!(
+        info["more_teachers"][0]["attributes"][1]["attribute"],
+        "canny"
+    );
+    // The student of both, trained and scored on the winter frames.
+    let m = two_file.to_str().unwrap();
+    let trained = gcnloc(&[
+        "train",
+        &s,
+        "--map",
+        m,
+        "--teacher",
+        &cnn,
+        "--query",
+        &w,
+        "--no-cache",
+    ]);
+    let printed = text(&trained.stdout);
+    let top1 = |line_start: &str| -> f64 {
+        let line = printed
+            .lines()
+            .find(|l| l.starts_with(line_start))
+            .unwrap_or_else(|| panic!("no {line_start:?} in {printed}"));
+        line.split_whitespace().nth(1).unwrap().parse().unwrap()
+    };
+    let student_top1 = top1("student ");
+    let summed = format!("aligned-rr/{}&{}", hog.teacher, alone.teacher);
+    let summed_top1 = top1(&summed);
+    let bundle = MapBundle::read(&two_file).unwrap();
+    let bundled = bundle.student.as_ref().unwrap();
+    assert_eq!(bundled.teachers, 2);
+    let StoredStudent::Aligned(student) = StoredStudent::from_bundled(bundled).unwrap() else {
+        panic!("not the default student")
+    };
+    assert_eq!(
+        (student.spec.teachers, student.spec.slots()),
+        (2, 4),
+        "{:?}",
+        student.spec
+    );
+    // eval's entry of the two teachers together: the same student, the same top-1s.
+    let json = dir.join("eval.json");
+    gcnloc(&[
+        "eval",
+        "--dataset",
+        &s,
+        "--query",
+        &w,
+        "--no-depth",
+        "--no-ablations",
+        "--no-cache",
+        "--teachers",
+        &format!("hog&{cnn}"),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let rows = read_json(&json);
+    let row = |method: &str| -> f64 {
+        array(&rows, "results")
+            .iter()
+            .find(|r| str_of(r, "method").starts_with(method))
+            .unwrap_or_else(|| panic!("no {method} row: {rows}"))["top1"]
+            .as_f64()
+            .unwrap()
+    };
+    assert_eq!(array(&rows, "results").len(), 2, "{rows}");
+    assert!(
+        (row("student") - student_top1).abs() < 5e-4,
+        "{printed}\n{rows}"
+    );
+    assert!(
+        (row("aligned-rr/") - summed_top1).abs() < 5e-4,
+        "{printed}\n{rows}"
+    );
+    // The live pipeline ranks with one teacher so far: its graph service says so.
+    let out = Command::new(bin("gcnloc-graph"))
+        .args(["--map", m, "--namespace", unique_namespace("twog").as_str()])
+        .output()
+        .unwrap();
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("2 teachers") && err.contains(m), "{err}");
+}

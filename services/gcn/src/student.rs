@@ -110,6 +110,14 @@ impl StoredStudent {
         }
     }
 
+    /// How many of the map's teachers' nearest images it reads (1: the first's).
+    pub fn teachers(&self) -> usize {
+        match self {
+            StoredStudent::Aligned(a) => a.spec.teachers,
+            StoredStudent::Gcn(_) => 1,
+        }
+    }
+
     /// The graphs it reads.
     pub fn graph(&self) -> GraphSpec {
         match self {
@@ -131,6 +139,7 @@ impl StoredStudent {
             graph: self.graph(),
             images_per_node: self.images_per_node(),
             node_values: self.node_values(),
+            teachers: self.teachers(),
             model: self.to_bytes()?,
         })
     }
@@ -139,12 +148,17 @@ impl StoredStudent {
     /// the open (the graphs it reads, the images per node) is what it is.
     pub fn from_bundled(b: &BundledStudent) -> Result<Self, StudentError> {
         let s = Self::from_bytes(&b.model)?;
-        let said = (&b.graph, b.images_per_node, b.node_values);
-        if said != (&s.graph(), s.images_per_node(), s.node_values()) {
+        let said = (&b.graph, b.images_per_node, b.node_values, b.teachers);
+        let is = (
+            &s.graph(),
+            s.images_per_node(),
+            s.node_values(),
+            s.teachers(),
+        );
+        if said != is {
             return Err(StudentError::Invalid(format!(
-                "the bundle says it reads {said:?} (graphs, images and values per node); the \
-                 model reads {:?}",
-                (s.graph(), s.images_per_node(), s.node_values())
+                "the bundle says it reads {said:?} (graphs, images and values per node, \
+                 teachers); the model reads {is:?}"
             )));
         }
         Ok(s)

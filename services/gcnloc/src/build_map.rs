@@ -5,7 +5,7 @@ use gcnloc_contract::map::{parse_storage_option, Storage, StorageChoice};
 use gcnloc_contract::messages::{Attribute, AttributeList};
 use gcnloc_offline::cache::CacheArgs;
 use gcnloc_offline::describe::AttributeOptions;
-use gcnloc_offline::map::{build_bundle, MapRecipe};
+use gcnloc_offline::map::{build_bundle_of_teachers, MapRecipe};
 use gcnloc_offline::{failed, BoxError};
 use gcnloc_truth::traversal::{GroundTruthArgs, Traversal};
 use std::path::PathBuf;
@@ -18,8 +18,11 @@ pub struct BuildMapArgs {
     /// The teacher: hog, thumbnail, netvlad[:k=K,size=WxH] or onnx:<file>[,options], any of
     /// them +pca=D (docs/teachers.md), or auto: hog, and hog+pca=256 for a map of 10,000
     /// images or more. A teacher that learns (netvlad, +pca) is fitted on the map first.
+    /// Given again (`--teacher hog --teacher onnx:models/nordland-cnn.onnx,size=64x32,l2`),
+    /// every teacher describes the map images and the bundle keeps each one's descriptors,
+    /// for a default student that reads all their nearest images (`gcnloc train`).
     #[arg(long, default_value = gcnloc_offline::DEFAULT_TEACHER)]
-    pub teacher: String,
+    pub teacher: Vec<String>,
     /// Attribute images to describe, comma separated: rgb, canny, segment, depth.
     #[arg(long, default_value = Attribute::DEFAULT_LIST)]
     pub attributes: AttributeList,
@@ -45,9 +48,21 @@ pub struct BuildMapArgs {
 }
 
 impl BuildMapArgs {
+    /// The teachers after the first, each given once (the same teacher twice would be the
+    /// same lists twice).
+    pub fn more_teachers(&self) -> Result<Vec<String>, BoxError> {
+        for (i, t) in self.teacher.iter().enumerate() {
+            if self.teacher[..i].contains(t) {
+                return Err(format!("--teacher {t} is given twice").into());
+            }
+        }
+        Ok(self.teacher.iter().skip(1).cloned().collect())
+    }
+
+    /// The recipe of the first teacher (the others are [`BuildMapArgs::more_teachers`]).
     pub fn recipe(&self) -> Result<MapRecipe, BoxError> {
         Ok(MapRecipe {
-            teacher: self.teacher.clone(),
+            teacher: self.teacher.first().cloned().unwrap_or_default(),
             attributes: self.attributes.0.clone(),
             settings: self.attribute_options.settings()?,
             workers: self.workers,
@@ -61,15 +76,26 @@ pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
     let started = Instant::now();
     let cache = a.cache.open();
     let recipe = a.recipe()?;
+    let more = a.more_teachers()?;
     // An unknown teacher is refused before the dataset is read.
-    recipe.check_teacher()?;
+    for teacher in &a.teacher {
+        MapRecipe {
+            teacher: teacher.clone(),
+            ..recipe.clone()
+        }
+        .check_teacher()?;
+    }
     let gt = &a.ground_truth;
     let map = Traversal::open(&a.dataset, &gt.class_settings())?;
-    let bundle = build_bundle(&map, &recipe, cache.as_ref())?;
+    let bundle = build_bundle_of_teachers(&map, &recipe, &more, cache.as_ref())?;
     a.cache.finish(cache.as_ref(), "build-map");
     bundle.write(&a.out).map_err(failed)?;
+    let teachers = match bundle.more_teachers.len() {
+        0 => String::new(),
+        n => format!(", {} teachers", n + 1),
+    };
     eprintln!(
-        "build-map: wrote {} ({} frames × {} attributes × {} values) in {:.1} s; map id {:08x}",
+        "build-map: wrote {} ({} frames × {} attributes × {} values{teachers}) in {:.1} s; map id {:08x}",
         a.out.display(),
         bundle.frames.len(),
         bundle.attributes.len(),

@@ -83,9 +83,11 @@ pub struct TrainArgs {
     pub query: Option<String>,
     /// The teacher spec the map was built with, needed for an `onnx:` teacher (its id in the
     /// map names the model file, not where it is): `--teacher
-    /// onnx:models/nordland-cnn.onnx,size=64x32,l2`. Refused if it is not the map's teacher.
+    /// onnx:models/nordland-cnn.onnx,size=64x32,l2`; once per such teacher of a map of
+    /// several. Refused if it is not one of the map's teachers. The default student reads
+    /// every teacher of the map.
     #[arg(long)]
-    pub teacher: Option<String>,
+    pub teacher: Vec<String>,
     /// With --query: write the student's prediction for every query sequence here (JSON:
     /// last frame index, predicted class, probability, truth).
     #[arg(long)]
@@ -131,7 +133,7 @@ impl TrainArgs {
             dataset: self.dataset.clone(),
             map: self.map.clone(),
             out: self.out.clone().unwrap_or_else(|| self.map.clone()),
-            teacher: self.teacher.clone(),
+            teachers: self.teacher.clone(),
             student,
             seed: self.seed,
             query: self.query.clone(),

@@ -195,6 +195,7 @@ fn node_list(rng: &mut Rng, near: usize, top_k: usize, n: usize) -> Vec<u32> {
 fn time_default_student(a: &BenchArgs) -> Result<StudentReport, BoxError> {
     let n = a.map_images;
     let spec = AlignedSpec {
+        teachers: 1,
         attributes: vec![Attribute::Rgb, Attribute::Canny],
         window: gcnloc_truth::sequences::WINDOW,
         spacing_m: 0.0,

@@ -26,7 +26,7 @@ use std::path::Path;
 
 pub const MAGIC: &[u8; 8] = b"GCNLOCMB";
 /// Bumped whenever the payload's layout changes; older files are refused, not misread.
-pub const FORMAT_VERSION: u32 = 7;
+pub const FORMAT_VERSION: u32 = 8;
 const HEADER: usize = 24;
 /// The most the decoder will allocate for one file (a 50,000-image map of 3780-value
 /// descriptors in three attributes is about 2.3 GB).

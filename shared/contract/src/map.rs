@@ -207,6 +207,17 @@ pub struct AttributeDescriptors {
     pub teacher_state: Vec<f32>,
 }
 
+/// One more teacher's descriptors of a bundle's map images ([`MapBundle::more_teachers`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TeacherDescriptors {
+    /// Its id (name and settings), as [`MapBundle::teacher`].
+    pub teacher: String,
+    pub attributes: Vec<AttributeDescriptors>,
+    /// The spec it was built with in this process (see [`MapBundle::built_with`]).
+    #[serde(skip)]
+    pub built_with: Option<String>,
+}
+
 /// One map image: where it is in the dataset, and its class.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MapFrame {
@@ -233,6 +244,10 @@ pub struct MapBundle {
     /// turns an answer into a `pose` with.
     pub places: MapPlaces,
     pub attributes: Vec<AttributeDescriptors>,
+    /// Further teachers' descriptors of the same map images (`gcnloc build-map --teacher A
+    /// --teacher B`), for a default student that reads every teacher's nearest map images;
+    /// empty for a map of one teacher. `teacher` and `attributes` above are the first's.
+    pub more_teachers: Vec<TeacherDescriptors>,
     /// The trained student, when there is one (`gcnloc train`).
     pub student: Option<BundledStudent>,
     /// The teacher spec the bundle was built with, when it was built in this process (not
@@ -255,6 +270,9 @@ pub struct BundledStudent {
     /// Values per node vector of its graphs (the class count for rank vectors, the
     /// descriptor's size for raw ones, the images per node for the default student).
     pub node_values: usize,
+    /// How many of the bundle's teachers' nearest images it reads side by side (1: the
+    /// first's). The live pipeline serves students of one teacher ([`MapBundle::trained_student`]).
+    pub teachers: usize,
     /// The model (gcnloc-gcn's `StoredStudent`, framed by [`crate::bundle::encode`]).
     pub model: Vec<u8>,
 }
@@ -306,7 +324,15 @@ impl MapBundle {
                 self.places.places.len()
             )));
         }
-        for a in &self.attributes {
+        let every = std::iter::once(&self.attributes)
+            .chain(self.more_teachers.iter().map(|t| &t.attributes));
+        if let Some(t) = self.more_teachers.iter().find(|t| t.attributes.is_empty()) {
+            return Err(MapError::Invalid(format!(
+                "teacher {} has no attribute",
+                t.teacher
+            )));
+        }
+        for a in every.flatten() {
             if a.dim == 0 || a.descriptors.len() != a.dim * self.frames.len() {
                 return Err(MapError::Invalid(format!(
                     "{} holds {} values, not {} frames × {}",
@@ -343,7 +369,93 @@ impl MapBundle {
             h.update(a.attribute.as_bytes());
             a.descriptors.hash_into(&mut h);
         }
+        // (A map of one teacher keeps the id it had before bundles could hold several.)
+        for t in &self.more_teachers {
+            h.update(t.teacher.as_bytes());
+            for a in &t.attributes {
+                h.update(a.attribute.as_bytes());
+                a.descriptors.hash_into(&mut h);
+            }
+        }
         h.finalize()
+    }
+
+    /// Every teacher's id, the first one's first.
+    pub fn teachers(&self) -> Vec<&str> {
+        std::iter::once(self.teacher.as_str())
+            .chain(self.more_teachers.iter().map(|t| t.teacher.as_str()))
+            .collect()
+    }
+
+    /// The map as teacher `i` alone made it (0: the first): the bundle of one teacher that
+    /// `gcnloc build-map --teacher` of that teacher alone writes, without a student.
+    pub fn of_teacher(&self, i: usize) -> Option<MapBundle> {
+        let (teacher, attributes, built_with) = match i {
+            0 => (
+                self.teacher.clone(),
+                self.attributes.clone(),
+                self.built_with.clone(),
+            ),
+            _ => {
+                let t = self.more_teachers.get(i - 1)?;
+                (
+                    t.teacher.clone(),
+                    t.attributes.clone(),
+                    t.built_with.clone(),
+                )
+            }
+        };
+        Some(MapBundle {
+            teacher,
+            attributes,
+            built_with,
+            more_teachers: Vec::new(),
+            student: None,
+            ..self.clone_without_descriptors()
+        })
+    }
+
+    /// This bundle with teachers `others` (one-teacher bundles of the same map images, as
+    /// [`MapBundle::of_teacher`] gives them) after its own.
+    pub fn with_teachers(mut self, others: Vec<MapBundle>) -> Result<MapBundle, MapError> {
+        for o in others {
+            if o.frames != self.frames || o.classes != self.classes {
+                return Err(MapError::Invalid(format!(
+                    "teacher {}'s map images or classes are not teacher {}'s",
+                    o.teacher, self.teacher
+                )));
+            }
+            if o.attribute_settings != self.attribute_settings {
+                return Err(MapError::Invalid(format!(
+                    "teacher {}'s attribute images were made otherwise than teacher {}'s",
+                    o.teacher, self.teacher
+                )));
+            }
+            self.more_teachers.push(TeacherDescriptors {
+                teacher: o.teacher,
+                attributes: o.attributes,
+                built_with: o.built_with,
+            });
+        }
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// Everything but the teachers' descriptors and the student (cheap to clone).
+    fn clone_without_descriptors(&self) -> MapBundle {
+        MapBundle {
+            dataset: self.dataset.clone(),
+            teacher: self.teacher.clone(),
+            class_settings: self.class_settings.clone(),
+            attribute_settings: self.attribute_settings.clone(),
+            classes: self.classes.clone(),
+            frames: self.frames.clone(),
+            places: self.places.clone(),
+            attributes: Vec::new(),
+            more_teachers: Vec::new(),
+            student: None,
+            built_with: self.built_with.clone(),
+        }
     }
 
     pub fn attribute_names(&self) -> Vec<&str> {
@@ -368,11 +480,25 @@ impl MapBundle {
         self.frames.iter().map(|f| f.class).collect()
     }
 
-    /// The trained student, or an error naming the bundle (`path`) that has none.
+    /// The trained student the live pipeline serves, or an error naming the bundle (`path`)
+    /// that has none, or whose student reads several teachers' nearest images (the teacher
+    /// service ranks with the first teacher only, so far).
     pub fn trained_student(&self, path: &Path) -> Result<&BundledStudent, MapError> {
-        self.student
+        let student = self
+            .student
             .as_ref()
-            .ok_or_else(|| MapError::NoStudent(path.display().to_string()))
+            .ok_or_else(|| MapError::NoStudent(path.display().to_string()))?;
+        if student.teachers > 1 {
+            return Err(MapError::Invalid(format!(
+                "{}: its student reads the nearest map images of {} teachers ({}); the live \
+                 pipeline serves a student of one teacher so far (gcnloc eval and gcnloc train \
+                 --query score this one)",
+                path.display(),
+                student.teachers,
+                self.teachers().join(", ")
+            )));
+        }
+        Ok(student)
     }
 }
 
@@ -417,9 +543,44 @@ mod tests {
                 descriptors: Descriptors::F32(vec![1.0, 2.0, 3.0, 4.0]),
                 teacher_state: vec![],
             }],
+            more_teachers: Vec::new(),
             student: None,
             built_with: None,
         }
+    }
+
+    /// A bundle of two teachers round-trips; each teacher's map alone is what the bundle of
+    /// that teacher alone is, descriptors and all; its id is not either one's; a teacher of
+    /// other map images, or with descriptors missing, is refused.
+    #[test]
+    fn a_bundle_of_two_teachers_holds_each_ones_map() {
+        let dir = std::env::temp_dir().join(format!("gcnloc-map-two-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("two.gcnloc");
+        let mut cnn = small();
+        cnn.teacher = "onnx:cnn".into();
+        cnn.attributes[0].descriptors = Descriptors::F32(vec![5.0, 6.0, 7.0, 8.0]);
+        let two = small().with_teachers(vec![cnn.clone()]).unwrap();
+        assert_eq!(two.teachers(), ["hog", "onnx:cnn"]);
+        two.write(&p).unwrap();
+        let back = MapBundle::read(&p).unwrap();
+        assert_eq!(back, two);
+        assert_eq!(back.of_teacher(0).unwrap(), small());
+        assert_eq!(back.of_teacher(1).unwrap(), cnn);
+        assert!(back.of_teacher(2).is_none());
+        assert_ne!(back.map_id(), small().map_id());
+        assert_ne!(back.map_id(), cnn.map_id());
+        let mut elsewhere = cnn.clone();
+        elsewhere.frames[1].dataset_index = 7;
+        let e = small()
+            .with_teachers(vec![elsewhere])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("onnx:cnn's map images"), "{e}");
+        let mut short = two.clone();
+        short.more_teachers[0].attributes[0].descriptors = Descriptors::F32(vec![1.0]);
+        assert!(short.validate().is_err());
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

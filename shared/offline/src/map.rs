@@ -80,6 +80,29 @@ fn fit_teacher(
     Ok(states)
 }
 
+/// The map bundle of traversal `map` by recipe `a` and every teacher of `more` after the
+/// recipe's own, each describing the same map images with the same attribute images (a
+/// bundle of several teachers, for a student that reads them all).
+pub fn build_bundle_of_teachers(
+    map: &Traversal,
+    a: &MapRecipe,
+    more: &[String],
+    cache: Option<&DescriptorCache>,
+) -> Result<MapBundle, BoxError> {
+    let first = build_bundle(map, a, cache)?;
+    let others = more
+        .iter()
+        .map(|t| {
+            let recipe = MapRecipe {
+                teacher: t.clone(),
+                ..a.clone()
+            };
+            build_bundle(map, &recipe, cache)
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(first.with_teachers(others)?)
+}
+
 /// The map bundle of traversal `map` by recipe `a` (without a student), made in process.
 pub fn build_bundle(
     map: &Traversal,
@@ -190,6 +213,7 @@ pub fn build_bundle(
             classes.len(),
         ),
         attributes: attrs,
+        more_teachers: Vec::new(),
         student: None,
         built_with: Some(teacher.to_string()),
     };

@@ -154,6 +154,7 @@ impl StudentArgs {
         }
         Ok(AlignedSpec {
             attributes,
+            teachers: 1,
             window: gt.window,
             spacing_m: gt.spacing_m,
             top_k: self.top_k,
@@ -249,7 +250,7 @@ pub fn query_sequences(
 /// aligned sum, where training starts, sums every teacher's RGB lists).
 pub fn side_by_side(one: &AlignedSpec, teachers: usize) -> AlignedSpec {
     AlignedSpec {
-        attributes: one.attributes.repeat(teachers.max(1)),
+        teachers: one.teachers * teachers.max(1),
         ..one.clone()
     }
 }
@@ -482,22 +483,12 @@ impl Abstention {
     }
 }
 
-/// Calibrates `student` on held-out map sequences only (see
-/// [`gcnloc_gcn::aligned::Calibration`]): places it knows are the map's sequences with each
-/// frame left out of its own ranking, or changed by a random chain training never drew;
-/// places it does not know are the same sequences ranked against the map without their own
-/// class (leave-one-class-out), which it must abstain on.
-pub fn calibrate(
-    student: &mut AlignedStudent,
-    side: &MapSide,
-    args: &StudentArgs,
-    seed: u64,
-) -> Result<(), BoxError> {
-    let set = calibration_set(side, &student.spec.clone(), args)?;
-    calibrate_on(student, side.bundle, &set, seed)
-}
-
-/// The held-out map sequences [`calibrate`] fits on, in three versions: each frame left out
+/// The held-out map sequences [`calibrate_on`] fits on (see
+/// [`gcnloc_gcn::aligned::Calibration`]): places the student knows are the map's sequences
+/// with each frame left out of its own ranking, or changed by a random chain of changes
+/// training never drew; places it does not know are the same sequences ranked against the
+/// map without their own class (leave-one-class-out), which it must abstain on. In three
+/// versions, in that order: each frame left out
 /// of its own ranking, changed by a random chain of changes training never drew, and ranked
 /// without its class (made once, so that route folds can each take their part).
 pub fn calibration_set(
@@ -533,16 +524,25 @@ pub fn calibrate_on(
     Ok(())
 }
 
-/// Trains the default student on the map (printing a line per epoch when `verbose`).
+/// Trains the default student on the map (printing a line per epoch when `verbose`): on
+/// the node lists of every teacher of `sides` side by side (the same map under each; one
+/// side: the map's first teacher alone).
 pub fn fit(
-    side: &MapSide,
+    sides: &[MapSide],
     args: &StudentArgs,
     seed: u64,
     verbose: bool,
 ) -> Result<AlignedStudent, BoxError> {
+    let Some(side) = sides.first() else {
+        return Err("the default student needs a teacher".into());
+    };
     let bundle = side.bundle;
-    let spec = args.spec(side.gt)?;
-    let set = training_set(side, &spec, args)?;
+    let one = args.spec(side.gt)?;
+    let spec = side_by_side(&one, sides.len());
+    let lists = |make: &dyn Fn(&MapSide) -> Result<TrainingSet, BoxError>| {
+        sets_beside(sides.iter().map(make).collect::<Result<Vec<_>, _>>()?)
+    };
+    let set = lists(&|s| training_set(s, &one, args))?;
     let mut student = train_aligned(
         &spec,
         map_classes(bundle),
@@ -558,7 +558,8 @@ pub fn fit(
             }
         },
     )?;
-    calibrate(&mut student, side, args, seed)?;
+    let calibration = lists(&|s| calibration_set(s, &one, args))?;
+    calibrate_on(&mut student, bundle, &calibration, seed)?;
     if verbose {
         let c = &student.calibration;
         eprintln!(
@@ -607,6 +608,7 @@ mod tests {
         // The aligned sum of two teachers' rgb, canny slots sums both RGB slots.
         let one = AlignedSpec {
             attributes: vec![Attribute::Rgb, Attribute::Canny],
+            teachers: 1,
             window: 2,
             spacing_m: 0.0,
             top_k: 4,

@@ -29,9 +29,9 @@ pub struct TrainPlan {
     /// The map bundle, and where the bundle with the student is written (it, by default).
     pub map: PathBuf,
     pub out: PathBuf,
-    /// The teacher spec the map was built with, checked to be the map's (an `onnx:`
-    /// teacher's id names the model file, not where it is).
-    pub teacher: Option<String>,
+    /// The teacher specs the map was built with, each checked to be one of the map's (an
+    /// `onnx:` teacher's id names the model file, not where it is).
+    pub teachers: Vec<String>,
     /// Which student, and how it is trained.
     pub student: Student,
     pub seed: u64,
@@ -211,21 +211,30 @@ fn store(
     Ok(())
 }
 
-/// The plan's map bundle, its teacher to be made from the plan's teacher spec when given
-/// (checked to be the map's).
+/// The plan's map bundle, each of its teachers to be made from the plan's teacher spec of
+/// it when given (each checked to be one of the map's).
 fn read_map(plan: &TrainPlan) -> Result<MapBundle, BoxError> {
     let mut bundle = MapBundle::read(&plan.map)?;
-    if let Some(spec) = &plan.teacher {
+    for spec in &plan.teachers {
         let given = crate::map::teacher_id(spec)?;
-        if given != bundle.teacher {
-            return Err(format!(
-                "{}: the map was built by teacher {:?}; --teacher gives {given:?}",
-                plan.map.display(),
-                bundle.teacher
-            )
-            .into());
-        }
-        bundle.built_with = Some(spec.clone());
+        let built_with = match bundle.teachers().iter().position(|&t| t == given) {
+            Some(0) => &mut bundle.built_with,
+            Some(i) => &mut bundle.more_teachers[i - 1].built_with,
+            None => {
+                return Err(format!(
+                    "{}: the map was built by teacher {}; --teacher gives {given:?}",
+                    plan.map.display(),
+                    bundle
+                        .teachers()
+                        .iter()
+                        .map(|t| format!("{t:?}"))
+                        .collect::<Vec<_>>()
+                        .join(" and ")
+                )
+                .into())
+            }
+        };
+        *built_with = Some(spec.clone());
     }
     Ok(bundle)
 }
@@ -240,23 +249,32 @@ fn run_default(
     let mut bundle = read_map(plan)?;
     let gt = plan.ground_truth.clone();
     let map = Traversal::open(&plan.dataset, &gt.class_settings())?;
-    let spec = args.spec(&gt)?;
-    query::check_attributes(
-        &bundle,
-        &spec.attributes,
-        &plan.map,
-        "; give --student-attributes",
-    )?;
+    let one = args.spec(&gt)?;
+    // The map under each of its teachers: the student reads them all side by side.
+    let teachers: Vec<MapBundle> = (0..bundle.teachers().len())
+        .filter_map(|i| bundle.of_teacher(i))
+        .collect();
+    for t in &teachers {
+        query::check_attributes(t, &one.attributes, &plan.map, "; give --student-attributes")?;
+    }
+    let spec = student_data::side_by_side(&one, teachers.len());
     let started = Instant::now();
     eprintln!(
-        "train: the default student ({} × W {}, {} nearest map images per node, versions {})",
+        "train: the default student ({} × W {}{}, {} nearest map images per node, versions {})",
         Attribute::list_name(&spec.attributes),
         spec.window,
+        match teachers.len() {
+            1 => String::new(),
+            n => format!(" × {n} teachers ({})", bundle.teachers().join(", ")),
+        },
         spec.top_k,
         args.versions
     );
-    let side = map_side(plan, &bundle, &map, &gt, cache, None);
-    let student = student_data::fit(&side, args, plan.seed, true)?;
+    let sides: Vec<MapSide> = teachers
+        .iter()
+        .map(|t| map_side(plan, t, &map, &gt, cache, None))
+        .collect();
+    let student = student_data::fit(&sides, args, plan.seed, true)?;
     store(
         plan,
         &mut bundle,
@@ -267,9 +285,16 @@ fn run_default(
     let query = Traversal::open(q, &gt.class_settings())?;
     let mut views: Vec<View> = spec.attributes.iter().map(|&a| View::Whole(a)).collect();
     views.dedup();
-    let qd = query::describe_query(&bundle, &map, &query, &gt, &views, plan.workers, cache)?;
-    let nodes = student_data::query_nodes(&bundle, &qd, &spec)?;
-    let sequences = student_data::query_sequences(&qd, &nodes);
+    let mut described = Vec::with_capacity(teachers.len());
+    let mut per_teacher = Vec::with_capacity(teachers.len());
+    for t in &teachers {
+        let qd = query::describe_query(t, &map, &query, &gt, &views, plan.workers, cache)?;
+        let nodes = student_data::query_nodes(t, &qd, &one)?;
+        per_teacher.push(student_data::query_sequences(&qd, &nodes));
+        described.push(qd);
+    }
+    let sequences = student_data::sequences_beside(per_teacher, spec.window)?;
+    let qd = &described[0];
     let truth: Vec<Option<u32>> = qd.sequences.iter().map(|(_, t)| *t).collect();
     let classes = student_data::map_classes(&bundle);
     let answer = |s| -> Result<Vec<Prediction>, BoxError> {
@@ -300,7 +325,7 @@ fn run_default(
             .collect()
     };
     let rgb = qd.vectors(
-        &bundle,
+        &teachers[0],
         &[View::Whole(Attribute::Rgb)],
         NodeFeature::ReciprocalRank,
     )?;
@@ -310,7 +335,7 @@ fn run_default(
     for (name, sc) in [
         ("student".to_string(), score(&ranked(&trained), &truth)),
         (
-            format!("aligned-rr/{}", bundle.teacher),
+            format!("aligned-rr/{}", bundle.teachers().join("&")),
             score(&ranked(&summed), &truth),
         ),
         (format!("teacher-nn/{}", bundle.teacher), score(&nn, &truth)),

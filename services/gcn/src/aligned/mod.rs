@@ -30,7 +30,7 @@
 //! ```
 //! use gcnloc_gcn::aligned::{AlignedSpec, Aligner, RankedSequence};
 //! use gcnloc_contract::messages::Attribute;
-//! let spec = AlignedSpec { attributes: vec![Attribute::Rgb], window: 2, spacing_m: 0.0, top_k: 2, reach: 0 };
+//! let spec = AlignedSpec { attributes: vec![Attribute::Rgb], teachers: 1, window: 2, spacing_m: 0.0, top_k: 2, reach: 0 };
 //! // Six map images in route order, classes 0 0 1 1 2 2.
 //! let a = Aligner::new(spec.aligned_sum(), vec![0, 0, 1, 1, 2, 2], 3).unwrap();
 //! // Frame 0 looks most like image 2, frame 1 like image 3: the alignment m = 2, class 1.

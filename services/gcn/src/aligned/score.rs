@@ -118,7 +118,7 @@ impl Aligner {
                 q.nodes.len(),
                 spec.nodes(),
                 spec.window,
-                spec.attributes.len()
+                spec.slots()
             )));
         }
         let n = self.map_classes.len();
@@ -143,11 +143,7 @@ impl Aligner {
         find: Find,
     ) -> Best {
         let spec = &self.student.spec;
-        let (k, d, n) = (
-            spec.attributes.len(),
-            spec.reach as isize,
-            self.map_classes.len(),
-        );
+        let (k, d, n) = (spec.slots(), spec.reach as isize, self.map_classes.len());
         let (top_k, offsets) = (spec.top_k, spec.offsets());
         s.clear();
         s.resize(n, 0.0);

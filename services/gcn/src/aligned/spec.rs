@@ -21,9 +21,11 @@ pub(super) fn basis(p: usize, top_k: usize) -> [f32; BASES] {
 /// What the student reads.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AlignedSpec {
-    /// The attribute of each node slot of a frame, RGB first (K of them); a student of
-    /// several teachers has each teacher's slots in turn, the attributes repeated.
+    /// The attributes of each teacher's node slots of a frame, RGB first.
     pub attributes: Vec<gcnloc_contract::messages::Attribute>,
+    /// Teachers whose node lists it reads side by side (1: the map's first only): a frame's
+    /// K slots are the attributes under the map's first teacher, then under the next.
+    pub teachers: usize,
     /// W frames.
     pub window: usize,
     /// Metres between the frames of a sequence (datasets with odometry).
@@ -35,8 +37,13 @@ pub struct AlignedSpec {
 }
 
 impl AlignedSpec {
+    /// K: node slots per frame, every teacher's attributes.
+    pub fn slots(&self) -> usize {
+        self.attributes.len() * self.teachers
+    }
+
     pub fn nodes(&self) -> usize {
-        self.window * self.attributes.len()
+        self.window * self.slots()
     }
 
     pub(super) fn offsets(&self) -> usize {
@@ -52,19 +59,13 @@ impl AlignedSpec {
     }
 
     /// The unlearned aligned sum of the RGB nodes' reciprocal ranks (`aligned-rr`), which is
-    /// also where training starts (with several teachers' slots side by side, every
-    /// teacher's RGB nodes).
+    /// also where training starts (of every teacher's RGB nodes, for a student of several).
     pub fn aligned_sum(&self) -> AlignedStudent {
         let mut weights = vec![0f32; self.weight_count()];
-        let k = self.attributes.len();
+        let (a, k) = (self.attributes.len(), self.slots());
         for t in 0..self.window {
-            for (slot, _) in self
-                .attributes
-                .iter()
-                .enumerate()
-                .filter(|(_, &a)| a == gcnloc_contract::messages::Attribute::Rgb)
-            {
-                weights[self.index(t * k + slot, self.reach, 0)] = 1.0;
+            for teacher in 0..self.teachers {
+                weights[self.index(t * k + teacher * a, self.reach, 0)] = 1.0;
             }
         }
         AlignedStudent {
@@ -162,12 +163,13 @@ impl AlignedStudent {
     /// Refuses weights of the wrong count or not finite, and an empty spec.
     pub fn check(&self) -> Result<(), AlignedError> {
         let spec = &self.spec;
-        if spec.window == 0 || spec.attributes.is_empty() || spec.top_k == 0 {
+        if spec.window == 0 || spec.attributes.is_empty() || spec.top_k == 0 || spec.teachers == 0 {
             return Err(AlignedError::Invalid(format!(
-                "window {}, {} attributes, top_k {}: each must be at least 1",
+                "window {}, {} attributes, top_k {}, {} teachers: each must be at least 1",
                 spec.window,
                 spec.attributes.len(),
-                spec.top_k
+                spec.top_k,
+                spec.teachers
             )));
         }
         if self.weights.len() != spec.weight_count()

@@ -9,6 +9,7 @@ use crate::prediction::Prediction;
 
 fn spec(k: usize, reach: usize) -> AlignedSpec {
     AlignedSpec {
+        teachers: 1,
         attributes: gcnloc_contract::messages::Attribute::ALL[..k].to_vec(),
         window: 3,
         spacing_m: 0.0,
@@ -268,6 +269,7 @@ fn map_weights_count_a_hub_less_and_scale_its_contributions() {
     }
     assert!(map_weights(&set, 4, 2, 0.0).is_empty());
     let s = AlignedSpec {
+        teachers: 1,
         attributes: vec![gcnloc_contract::messages::Attribute::Rgb],
         window: 1,
         spacing_m: 0.0,

@@ -36,7 +36,7 @@ impl Aligner {
             }
         }
         let a = log_scale.exp();
-        let (k, d) = (spec.attributes.len(), spec.reach as isize);
+        let (k, d) = (spec.slots(), spec.reach as isize);
         let mut g_log_scale = 0.0;
         for (c, &pc) in p.iter().enumerate() {
             if !best.score[c].is_finite() {

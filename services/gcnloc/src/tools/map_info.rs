@@ -35,6 +35,27 @@ pub struct AttributeInfo {
 }
 
 #[derive(Serialize, Debug)]
+pub struct TeacherInfo {
+    pub teacher: String,
+    pub attributes: Vec<AttributeInfo>,
+}
+
+fn attribute_infos(
+    attributes: &[gcnloc_contract::map::AttributeDescriptors],
+) -> Vec<AttributeInfo> {
+    attributes
+        .iter()
+        .map(|x| AttributeInfo {
+            attribute: x.attribute.clone(),
+            dim: x.dim,
+            storage: x.descriptors.storage().name(),
+            descriptor_bytes: x.descriptors.bytes(),
+            teacher_state_values: x.teacher_state.len(),
+        })
+        .collect()
+}
+
+#[derive(Serialize, Debug)]
 pub struct StudentInfo {
     pub graph: GraphSpec,
     pub images_per_node: usize,
@@ -70,6 +91,9 @@ pub struct MapInfo {
     /// Place classes: the length of a class rank vector.
     pub classes: usize,
     pub attributes: Vec<AttributeInfo>,
+    /// The further teachers of a map of several (`build-map --teacher A --teacher B`), each
+    /// with its descriptors; empty for a map of one.
+    pub more_teachers: Vec<TeacherInfo>,
     /// How the attribute images were made.
     pub settings: AttributeSettings,
     pub student: Option<StudentInfo>,
@@ -95,15 +119,13 @@ pub fn info(a: &MapInfoArgs) -> Result<MapInfo, BoxError> {
         teacher: bundle.teacher.clone(),
         class_settings: bundle.class_settings.clone(),
         classes: bundle.classes.len(),
-        attributes: bundle
-            .attributes
+        attributes: attribute_infos(&bundle.attributes),
+        more_teachers: bundle
+            .more_teachers
             .iter()
-            .map(|x| AttributeInfo {
-                attribute: x.attribute.clone(),
-                dim: x.dim,
-                storage: x.descriptors.storage().name(),
-                descriptor_bytes: x.descriptors.bytes(),
-                teacher_state_values: x.teacher_state.len(),
+            .map(|t| TeacherInfo {
+                teacher: t.teacher.clone(),
+                attributes: attribute_infos(&t.attributes),
             })
             .collect(),
         settings: bundle.attribute_settings.clone(),
@@ -147,18 +169,25 @@ pub fn render(m: &MapInfo) -> String {
         m.class_settings,
         m.frames.len()
     );
-    for a in &m.attributes {
-        out += &format!(
-            "  attribute  {} ({} values per descriptor, {}, {} bytes{})\n",
-            a.attribute,
-            a.dim,
-            a.storage,
-            a.descriptor_bytes,
-            match a.teacher_state_values {
-                0 => String::new(),
-                n => format!(", teacher state of {n} values"),
-            }
-        );
+    let attribute_lines = |out: &mut String, attributes: &[AttributeInfo]| {
+        for a in attributes {
+            *out += &format!(
+                "  attribute  {} ({} values per descriptor, {}, {} bytes{})\n",
+                a.attribute,
+                a.dim,
+                a.storage,
+                a.descriptor_bytes,
+                match a.teacher_state_values {
+                    0 => String::new(),
+                    n => format!(", teacher state of {n} values"),
+                }
+            );
+        }
+    };
+    attribute_lines(&mut out, &m.attributes);
+    for (i, t) in m.more_teachers.iter().enumerate() {
+        out += &format!("  teacher {}  {}\n", i + 2, t.teacher);
+        attribute_lines(&mut out, &t.attributes);
     }
     let s = &m.settings;
     out += &format!(
