@@ -565,12 +565,13 @@ fn places_removed_from_the_map_are_answered_i_dont_know() {
     assert!(printed.contains("student abstains below"), "{printed}");
 }
 
-/// Issue 42, point 1 (and 3, offline): a map of two teachers (`build-map --teacher hog
-/// --teacher onnx:…`) holds each teacher's descriptors bit for bit as the map of that teacher
-/// alone does, and `map info` lists both; `train` trains on it the default student of both
+/// Issue 42, points 1 to 3: a map of two teachers (`build-map --teacher hog --teacher
+/// onnx:…`) holds each teacher's descriptors bit for bit as the map of that teacher alone
+/// does, and `map info` lists both; `train` trains on it the default student of both
 /// teachers' nearest images, whose top-1 on the winter frames is `gcnloc eval`'s for the
-/// entry `hog&onnx:…` (one procedure); and the live graph service, which ranks with one
-/// teacher so far, refuses it at start, saying why.
+/// entry `hog&onnx:…` (one procedure); and the live pipeline (source, canny, the teacher
+/// ranking with both on `images/<attribute>` and `images/<attribute>@2`, graph, gcn) gives
+/// the offline student's answer for every sequence, class and probability.
 #[test]
 fn a_map_of_two_teachers_holds_each_ones_map_and_trains_the_students_eval_scores() {
     let dir = temp_dir("two-teachers");
@@ -619,6 +620,7 @@ fn a_map_of_two_teachers_holds_each_ones_map_and_trains_the_students_eval_scores
     );
     // The student of both, trained and scored on the winter frames.
     let m = two_file.to_str().unwrap();
+    let predictions = dir.join("offline.json");
     let trained = gcnloc(&[
         "train",
         &s,
@@ -629,6 +631,8 @@ fn a_map_of_two_teachers_holds_each_ones_map_and_trains_the_students_eval_scores
         "--query",
         &w,
         "--no-cache",
+        "--predictions",
+        predictions.to_str().unwrap(),
     ]);
     let printed = text(&trained.stdout);
     let top1 = |line_start: &str| -> f64 {
@@ -687,12 +691,34 @@ fn a_map_of_two_teachers_holds_each_ones_map_and_trains_the_students_eval_scores
         (row("aligned-rr/") - summed_top1).abs() < 5e-4,
         "{printed}\n{rows}"
     );
-    // The live pipeline ranks with one teacher so far: its graph service says so.
-    let out = Command::new(bin("gcnloc-graph"))
-        .args(["--map", m, "--namespace", unique_namespace("twog").as_str()])
-        .output()
-        .unwrap();
-    let err = text(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("2 teachers") && err.contains(m), "{err}");
+    // Live: every offline answer, the same class and probability.
+    let ns = unique_namespace("twolive");
+    let pipeline = dir.join("two.toml");
+    std::fs::write(
+        &pipeline,
+        format!(
+            "namespace = {:?}\n\
+             [[service]]\nname = \"canny\"\n\
+             [[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}, \"--teacher\", {cnn:?}]\n\
+             [[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n\
+             [[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n\
+             [[service]]\nname = \"source\"\nargs = [\"--dataset\", {w:?}, \"--map\", {s:?}]\n",
+            ns.as_str()
+        ),
+    )
+    .unwrap();
+    let checked = gcnloc(&["pipeline", "check", pipeline.to_str().unwrap(), "--json"]);
+    let checked = text(&checked.stdout);
+    assert!(
+        checked.contains("images/rgb@2") && checked.contains("images/canny@2"),
+        "{checked}"
+    );
+    let (live, v) = run_collecting(&ns, &pipeline, &dir.join("summary.json"));
+    let (correct, n) = compare(&predictions, &live);
+    assert_eq!(n, 31);
+    check_live_row(&v, correct);
+    assert!(
+        (correct as f64 / 31.0 - student_top1).abs() < 5e-4,
+        "{correct}/31, {printed}"
+    );
 }

@@ -88,7 +88,7 @@ impl Answerer {
         match self {
             Answerer::Aligned(a) => {
                 let spec = &a.student().spec;
-                let q = RankedSequence::from_mvil_graph(g, spec.window, spec.attributes.len())
+                let q = RankedSequence::from_mvil_graph(g, spec.window, spec.slots())
                     .map_err(|e| e.to_string())?;
                 let p = a.classify(&q).map_err(|e| e.to_string())?;
                 let unknown = a.abstains(&p);

@@ -57,17 +57,28 @@ fn main() -> ExitCode {
     exit_with("gcnloc-graph", run(Args::parse()))
 }
 
-/// The graph settings and the node-vector size: the bundle's student's with --map, else
-/// the paper's MVIL graphs of the options'.
-fn settings(args: &Args) -> Result<(GraphSpec, usize, Option<u32>), Failure> {
+/// What the graphs are made of: the graph settings, the node-vector size, the map's id,
+/// and how many teachers' vectors each attribute has (the student of several teachers reads
+/// each one's nearest images).
+struct Settings {
+    spec: GraphSpec,
+    dim: usize,
+    map_id: Option<u32>,
+    teachers: usize,
+}
+
+/// The graph settings: the bundle's student's with --map, else the paper's MVIL graphs of
+/// the options'.
+fn settings(args: &Args) -> Result<Settings, Failure> {
     if let Some(path) = &args.map {
         let bundle = MapBundle::read(path).map_err(Failure::bad_input)?;
         let student = bundle.trained_student(path).map_err(Failure::bad_input)?;
-        return Ok((
-            student.graph.clone(),
-            student.node_values,
-            Some(bundle.map_id()),
-        ));
+        return Ok(Settings {
+            spec: student.graph.clone(),
+            dim: student.node_values,
+            map_id: Some(bundle.map_id()),
+            teachers: student.teachers.max(1),
+        });
     }
     let dim = args
         .dim
@@ -77,7 +88,12 @@ fn settings(args: &Args) -> Result<(GraphSpec, usize, Option<u32>), Failure> {
         spacing_m: args.spacing_m,
         ..GraphSpec::mvil(args.attributes.0.clone())
     };
-    Ok((spec, dim, None))
+    Ok(Settings {
+        spec,
+        dim,
+        map_id: None,
+        teachers: 1,
+    })
 }
 
 /// What every vector must carry: the node feature the graphs are made of, and one map's id
@@ -126,24 +142,34 @@ fn rank_vector(frame: &Frame, dim: usize, expected: &mut Expected) -> Result<Ran
 
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
-    let (spec, dim, map_id) = settings(&args)?;
+    let Settings {
+        spec: read,
+        dim,
+        map_id,
+        teachers,
+    } = settings(&args)?;
     let mut expected = Expected {
-        feature: spec.feature,
+        feature: read.feature,
         map_id,
     };
-    let attributes = spec.attributes.clone();
-    if attributes.first() != Some(&Attribute::Rgb) {
+    if read.attributes.first() != Some(&Attribute::Rgb) {
         return Err(Failure::bad_input(
             "the graph's attributes must start with rgb",
         ));
     }
+    // A frame's node slots: every attribute under the first teacher, then under the next.
+    let attributes = read.attributes.repeat(teachers);
+    let spec = GraphSpec {
+        attributes: attributes.clone(),
+        ..read.clone()
+    };
     let edges = spec.edges().len();
     let bytes = GraphMessage::PREFIX + SceneGraph::byte_len(spec.nodes(), dim, edges);
     let why = match &args.map {
         Some(map) => format!("the student of {} reads it", map.display()),
         None => "--attributes".to_string(),
     };
-    let ports = dataflow::graph(&spec, &why);
+    let ports = dataflow::graph(&read, teachers, &why);
     if args.service.declared(&ports) {
         return Ok(());
     }

@@ -32,9 +32,10 @@ struct Args {
     #[arg(long)]
     map: PathBuf,
     /// The teacher, as given to `gcnloc build-map` (default: the bundle's, by name; an
-    /// `onnx:` teacher needs its file here). It must be the one that built the map.
+    /// `onnx:` teacher needs its file here). It must be one that built the map; once per
+    /// `onnx:` teacher of a map of several.
     #[arg(long)]
-    teacher: Option<String>,
+    teacher: Vec<String>,
     /// Attributes to rank, comma separated (default: every attribute of the bundle).
     #[arg(long)]
     attributes: Option<AttributeList>,
@@ -47,8 +48,9 @@ struct Args {
     #[arg(long)]
     boxes: bool,
     /// Also publish each attribute image's K nearest map images on `images/<attribute>`
-    /// (the default student's input). Default: as many as the bundle's student reads (none
-    /// for the paper's GCN or no student); 0 turns it off.
+    /// (the default student's input), and under the map's second teacher on
+    /// `images/<attribute>@2` when its student reads both. Default: as many as the bundle's
+    /// student reads (none for the paper's GCN or no student); 0 turns it off.
     #[arg(long)]
     images: Option<usize>,
 }
@@ -69,6 +71,26 @@ struct Lane {
     boxes: Vec<(View, FrameOutput)>,
     /// With --images K: the output of the K nearest map images.
     images: Option<(FrameOutput, usize)>,
+    /// The map's further teachers whose nearest images the student reads: each with its
+    /// ranker over its own descriptors and its `images/<attribute>@N` output.
+    more: Vec<MoreTeacher>,
+}
+
+/// One more teacher of a lane ([`Lane::more`]).
+struct MoreTeacher {
+    teacher: Box<dyn Teacher>,
+    ranker: Ranker,
+    images: FrameOutput,
+    descriptor: Vec<f32>,
+}
+
+/// The spec to make the bundle's teacher `map` (one teacher's map) from: the one of
+/// `given` whose id is its teacher's, else none (made from its id).
+fn spec_of<'a>(map: &MapBundle, given: &'a [(String, String)]) -> Option<&'a str> {
+    given
+        .iter()
+        .find(|(_, id)| *id == map.teacher)
+        .map(|(spec, _)| spec.as_str())
 }
 
 fn run(args: Args) -> Result<(), Failure> {
@@ -87,6 +109,40 @@ fn run(args: Args) -> Result<(), Failure> {
     let images = args
         .images
         .unwrap_or(bundle.student.as_ref().map_or(0, |s| s.images_per_node));
+    // The teachers whose nearest images are published: the student's (the first alone for
+    // --images without one of several).
+    let teachers = match images {
+        0 => 1,
+        _ => bundle.student.as_ref().map_or(1, |s| s.teachers.max(1)),
+    };
+    if teachers > gcnloc_contract::topics::LIVE_TEACHERS || teachers > bundle.teachers().len() {
+        return Err(Failure::bad_input(format!(
+            "{}: its student reads {teachers} teachers' nearest images; the map has {} and a \
+             pipeline carries {} at most",
+            args.map.display(),
+            bundle.teachers().len(),
+            gcnloc_contract::topics::LIVE_TEACHERS
+        )));
+    }
+    // Each --teacher spec with the id it makes, checked to be one of the map's.
+    let mut given = Vec::new();
+    for spec in &args.teacher {
+        let id = gcnloc_teacher::create(spec)
+            .map_err(|e| Failure::bad_input(format!("--teacher {spec}: {e}")))?
+            .id();
+        if !bundle.teachers().contains(&id.as_str()) {
+            return Err(Failure::bad_input(format!(
+                "{}: {}",
+                args.map.display(),
+                RankerError::OtherTeacher {
+                    built: bundle.teachers().join(" and "),
+                    given: id,
+                }
+            )));
+        }
+        given.push((spec.clone(), id));
+    }
+    let maps: Vec<MapBundle> = (0..teachers).filter_map(|i| bundle.of_teacher(i)).collect();
     for &a in &wanted {
         bundle
             .attribute(a)
@@ -107,7 +163,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let ports = Ports {
         map: Some(args.map.clone()),
         map_settings: Some(bundle.attribute_settings.clone()),
-        ..dataflow::teacher(&wanted, images_why.as_deref(), args.boxes, &why)
+        ..dataflow::teacher(&wanted, images_why.as_deref(), teachers, args.boxes, &why)
     };
     if args.service.declared(&ports) {
         return Ok(());
@@ -123,7 +179,7 @@ fn run(args: Args) -> Result<(), Failure> {
     for (&attribute, image) in wanted.iter().zip(ports.inputs()) {
         let declared = |t: Topic| ports.outputs().any(|p| p.topic == t);
         let teacher =
-            bundle_teacher(&bundle, attribute, args.teacher.as_deref()).map_err(in_map)?;
+            bundle_teacher(&bundle, attribute, spec_of(&maps[0], &given)).map_err(in_map)?;
         let ranker = Ranker::new(&bundle, attribute, args.feature).map_err(in_map)?;
         let len = ranker.vector_len();
         let boxes = match declared(Topic::RankBox(SVSL_BOX_IDS[0])) && attribute == Attribute::Rgb {
@@ -133,13 +189,32 @@ fn run(args: Args) -> Result<(), Failure> {
                 .collect::<Result<Vec<_>, Failure>>()?,
             false => Vec::new(),
         };
-        let images = match declared(Topic::Images(attribute)) {
+        let more = match declared(Topic::images(attribute, 1)) {
+            false => Vec::new(),
+            true => maps[1..]
+                .iter()
+                .enumerate()
+                .map(|(i, map)| {
+                    let teacher =
+                        bundle_teacher(map, attribute, spec_of(map, &given)).map_err(in_map)?;
+                    let ranker = Ranker::new(map, attribute, args.feature).map_err(in_map)?;
+                    Ok(MoreTeacher {
+                        descriptor: vec![0f32; teacher.dim()],
+                        teacher,
+                        ranker,
+                        images: output(Topic::images(attribute, i + 1), images)?,
+                    })
+                })
+                .collect::<Result<Vec<_>, Failure>>()?,
+        };
+        let images = match declared(Topic::images(attribute, 0)) {
             false => None,
-            true => Some((output(Topic::Images(attribute), images)?, images)),
+            true => Some((output(Topic::images(attribute, 0), images)?, images)),
         };
         lanes.push(Lane {
             attribute,
             images,
+            more,
             teacher,
             input: rt.input(image)?,
             output: output(Topic::Rank(attribute), len)?,
@@ -152,7 +227,10 @@ fn run(args: Args) -> Result<(), Failure> {
         args.map.display(),
         bundle.classes.len(),
         bundle.frames.len(),
-        bundle.teacher,
+        maps.iter()
+            .map(|m| m.teacher.as_str())
+            .collect::<Vec<_>>()
+            .join(" and "),
         args.feature.name(),
         lanes
             .iter()
@@ -237,6 +315,23 @@ fn rank(
     for (view, out) in &lane.boxes {
         view.describe(lane.teacher.as_mut(), rgb, h.width, h.height, descriptor)?;
         publish(out, header, &lane.ranker.rank(descriptor)?)?;
+    }
+    // The same image's nearest map images under each further teacher.
+    if let Some((_, k)) = &lane.images {
+        for m in &mut lane.more {
+            whole.describe(
+                m.teacher.as_mut(),
+                rgb,
+                h.width,
+                h.height,
+                &mut m.descriptor,
+            )?;
+            let (ids, _) = m.ranker.nearest(&m.descriptor, *k)?;
+            let mut h = header;
+            h.width = *k as u32;
+            h.feature = VectorKind::NearestImages as u32;
+            publish(&m.images, h, &ids)?;
+        }
     }
     Ok(())
 }

@@ -506,7 +506,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         .collect();
     let mut nearest = Vec::new();
     for &x in &a.attributes.0 {
-        let topic = Topic::Images(x);
+        let topic = Topic::Images(x, 0);
         let input = FrameInput::open_with(&node, &ns, topic, Policy::Lossy, Wake::Park)?;
         nearest.push((topic.name(), input, Top1::default()));
     }

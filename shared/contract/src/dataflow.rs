@@ -55,7 +55,7 @@ impl Carries {
     pub fn of(topic: Topic) -> Self {
         match topic {
             Topic::Rank(_) | Topic::RankBox(_) => Carries::Vector,
-            Topic::Images(_) => Carries::Images,
+            Topic::Images(..) => Carries::Images,
             Topic::Graph => Carries::Graph,
             Topic::Localization => Carries::Localization,
             Topic::Pose => Carries::Pose,
@@ -404,16 +404,29 @@ pub fn depth(stereo: bool) -> Ports {
 
 /// `gcnloc-teacher`: the attribute images of `attributes` → `rank/<attribute>`, with
 /// `images/<attribute>` when `images` says why (the nearest map images: `--images`, or the
-/// map's student reads them) and the SVSL boxes' vectors when `boxes`. `why` says where the
-/// attributes come from (the map, `--attributes`).
-pub fn teacher(attributes: &[Attribute], images: Option<&str>, boxes: bool, why: &str) -> Ports {
+/// map's student reads them) — under each of the map's first `teachers` teachers
+/// (`images/<attribute>@2` the second's) — and the SVSL boxes' vectors when `boxes`. `why`
+/// says where the attributes come from (the map, `--attributes`).
+pub fn teacher(
+    attributes: &[Attribute],
+    images: Option<&str>,
+    teachers: usize,
+    boxes: bool,
+    why: &str,
+) -> Ports {
     let mut ports = Vec::new();
     for &a in attributes {
         let image = [Topic::frame(a)];
         ports.push(Port::input(image[0]).because(why));
         ports.push(Port::output(Topic::Rank(a)).because(why).from(&image));
         if let Some(images) = images {
-            ports.push(Port::output(Topic::Images(a)).because(images).from(&image));
+            for t in 0..teachers.max(1) {
+                ports.push(
+                    Port::output(Topic::images(a, t))
+                        .because(images)
+                        .from(&image),
+                );
+            }
         }
         if boxes && a == Attribute::Rgb {
             for b in SVSL_BOX_IDS {
@@ -428,12 +441,14 @@ pub fn teacher(attributes: &[Attribute], images: Option<&str>, boxes: bool, why:
     Ports::new(ports)
 }
 
-/// The topics a scene graph of `spec` is made of, one per node slot of a frame.
-pub fn graph_inputs(spec: &GraphSpec) -> Vec<Topic> {
+/// The topics a scene graph of `spec` is made of, one per node slot of a frame: for a
+/// student of the nearest images of `teachers` teachers, each attribute's under the first,
+/// then under the next.
+pub fn graph_inputs(spec: &GraphSpec, teachers: usize) -> Vec<Topic> {
     match spec.kind {
-        GraphKind::Mvil if spec.reads_images() => {
-            spec.attributes.iter().map(|&a| Topic::Images(a)).collect()
-        }
+        GraphKind::Mvil if spec.reads_images() => (0..teachers.max(1))
+            .flat_map(|t| spec.attributes.iter().map(move |&a| Topic::images(a, t)))
+            .collect(),
         GraphKind::Mvil => spec.attributes.iter().map(|&a| Topic::Rank(a)).collect(),
         GraphKind::Svsl | GraphKind::SvslNoEdges => std::iter::once(Topic::Rank(Attribute::Rgb))
             .chain(SVSL_BOX_IDS.map(Topic::RankBox))
@@ -441,10 +456,11 @@ pub fn graph_inputs(spec: &GraphSpec) -> Vec<Topic> {
     }
 }
 
-/// `gcnloc-graph`: the node topics of `spec` → `graph`. `why` says where the spec comes
-/// from (the student of a map, the options).
-pub fn graph(spec: &GraphSpec, why: &str) -> Ports {
-    let mut ports: Vec<Port> = graph_inputs(spec)
+/// `gcnloc-graph`: the node topics of `spec` (under `teachers` teachers, see
+/// [`graph_inputs`]) → `graph`. `why` says where the spec comes from (the student of a map,
+/// the options).
+pub fn graph(spec: &GraphSpec, teachers: usize, why: &str) -> Ports {
+    let mut ports: Vec<Port> = graph_inputs(spec, teachers)
         .into_iter()
         .map(|t| Port::input(t).because(why))
         .collect();
@@ -572,9 +588,15 @@ pub fn producers_hint(topic: Topic) -> String {
             a.name()
         ),
         Topic::RankBox(_) => "the teacher with --boxes".into(),
-        Topic::Images(a) => format!(
+        Topic::Images(a, 0) => format!(
             "the teacher with --images K (the default when the map's student reads images), \
              with a map that has {}",
+            a.name()
+        ),
+        Topic::Images(a, t) => format!(
+            "the teacher with a map of {} teachers or more whose student reads them, with {} \
+             images in the pipeline",
+            t as usize + 1,
             a.name()
         ),
         Topic::Graph => "a graph entry".into(),
@@ -634,6 +656,7 @@ mod tests {
         let t = teacher(
             &[Attribute::Rgb, Attribute::Canny],
             Some("x"),
+            1,
             false,
             "the map",
         );
@@ -648,9 +671,9 @@ mod tests {
             back.output_topics(),
             [
                 Topic::Rank(Attribute::Rgb),
-                Topic::Images(Attribute::Rgb),
+                Topic::Images(Attribute::Rgb, 0),
                 Topic::Rank(Attribute::Canny),
-                Topic::Images(Attribute::Canny)
+                Topic::Images(Attribute::Canny, 0)
             ]
         );
         let e = Ports::from_json(r#"{"ports":[{"topic":"rank/rbg","direction":"input","carries":"vector","counting":"per_frame","policy":"block","required":true}]}"#)
@@ -667,15 +690,37 @@ mod tests {
         };
         assert!(spec.reads_images());
         assert_eq!(
-            graph(&spec, "x").input_topics(),
+            graph(&spec, 1, "x").input_topics(),
             [
-                Topic::Images(Attribute::Rgb),
-                Topic::Images(Attribute::Canny)
+                Topic::Images(Attribute::Rgb, 0),
+                Topic::Images(Attribute::Canny, 0)
+            ]
+        );
+        // A student of two teachers: every attribute under the first, then the second
+        // (`images/rgb@2`), the slots of its frames.
+        let two = graph(&spec, 2, "x").input_topics();
+        assert_eq!(
+            two.iter().map(|t| t.name()).collect::<Vec<_>>(),
+            [
+                "images/rgb",
+                "images/canny",
+                "images/rgb@2",
+                "images/canny@2"
+            ]
+        );
+        assert!(two.iter().all(|&t| Topic::parse(&t.name()) == Some(t)));
+        let both = teacher(&[Attribute::Rgb], Some("x"), 2, false, "the map");
+        assert_eq!(
+            both.output_topics(),
+            [
+                Topic::Rank(Attribute::Rgb),
+                Topic::Images(Attribute::Rgb, 0),
+                Topic::Images(Attribute::Rgb, 1)
             ]
         );
         let paper = GraphSpec::mvil(vec![Attribute::Rgb, Attribute::Segment]);
         assert_eq!(
-            graph(&paper, "x").input_topics(),
+            graph(&paper, 1, "x").input_topics(),
             [Topic::Rank(Attribute::Rgb), Topic::Rank(Attribute::Segment)]
         );
     }

@@ -481,21 +481,20 @@ impl MapBundle {
     }
 
     /// The trained student the live pipeline serves, or an error naming the bundle (`path`)
-    /// that has none, or whose student reads several teachers' nearest images (the teacher
-    /// service ranks with the first teacher only, so far).
+    /// that has none, or whose student reads more teachers than the map has or a pipeline
+    /// carries ([`crate::topics::LIVE_TEACHERS`]).
     pub fn trained_student(&self, path: &Path) -> Result<&BundledStudent, MapError> {
         let student = self
             .student
             .as_ref()
             .ok_or_else(|| MapError::NoStudent(path.display().to_string()))?;
-        if student.teachers > 1 {
+        let (reads, has) = (student.teachers, self.teachers().len());
+        if reads == 0 || reads > has || reads > crate::topics::LIVE_TEACHERS {
             return Err(MapError::Invalid(format!(
-                "{}: its student reads the nearest map images of {} teachers ({}); the live \
-                 pipeline serves a student of one teacher so far (gcnloc eval and gcnloc train \
-                 --query score this one)",
+                "{}: its student reads the nearest map images of {reads} teachers; the map has \
+                 {has} and a pipeline carries {} at most",
                 path.display(),
-                student.teachers,
-                self.teachers().join(", ")
+                crate::topics::LIVE_TEACHERS
             )));
         }
         Ok(student)

@@ -166,7 +166,7 @@ fn packed(type_name: &str, fields: &[(&'static str, &'static str, usize)]) -> La
 fn payload_of(topic: Topic) -> &'static str {
     match topic {
         Topic::Rank(_) | Topic::RankBox(_) => "F32 class vector of the teacher (feature 1-4)",
-        Topic::Images(_) => "F32 nearest map images (feature 5)",
+        Topic::Images(..) => "F32 nearest map images (feature 5)",
         Topic::Graph => "Bytes: graph_prefix, then the node features and edges",
         Topic::Localization => "Bytes: localization",
         Topic::Pose => "Bytes: pose",

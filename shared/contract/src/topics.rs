@@ -78,8 +78,10 @@ pub enum Topic {
     /// 3 LEFT; `gcnloc-teacher --boxes`): `rank/rgb-center`, `rank/rgb-right`, `rank/rgb-left`.
     RankBox(u8),
     /// The teacher's nearest map images for one attribute (`images/rgb`, …; `gcnloc-teacher
-    /// --images K`): the default student's node lists.
-    Images(crate::messages::Attribute),
+    /// --images K`): the default student's node lists. The second field is which of the map's
+    /// teachers ranked them (0 the first, `images/rgb`; 1 the second, `images/rgb@2`), for a
+    /// student that reads several ([`LIVE_TEACHERS`] at most).
+    Images(crate::messages::Attribute, u8),
     /// Scene graphs (`gcnloc-graph` → `gcnloc-gcn`; layout in [`crate::graph::GraphMessage`]).
     Graph,
     /// The student's answer per graph ([`crate::graph::Localization`]).
@@ -92,6 +94,10 @@ pub enum Topic {
     /// Topic used only by `gcnloc bench ipc`.
     Bench(u8),
 }
+
+/// The most teachers whose nearest map images a live pipeline carries (`images/<attribute>`,
+/// `images/<attribute>@2`).
+pub const LIVE_TEACHERS: usize = 2;
 
 /// The topics a pipeline uses, in dataflow order; `stats` last.
 pub const PIPELINE_TOPICS: &[Topic] = {
@@ -111,10 +117,14 @@ pub const PIPELINE_TOPICS: &[Topic] = {
         Topic::RankBox(1),
         Topic::RankBox(2),
         Topic::RankBox(3),
-        Topic::Images(Rgb),
-        Topic::Images(Canny),
-        Topic::Images(Depth),
-        Topic::Images(Segment),
+        Topic::Images(Rgb, 0),
+        Topic::Images(Canny, 0),
+        Topic::Images(Depth, 0),
+        Topic::Images(Segment, 0),
+        Topic::Images(Rgb, 1),
+        Topic::Images(Canny, 1),
+        Topic::Images(Depth, 1),
+        Topic::Images(Segment, 1),
         Topic::Graph,
         Topic::Localization,
         Topic::Pose,
@@ -151,6 +161,12 @@ impl Topic {
             .find(|t| t.name() == name)
     }
 
+    /// The nearest map images of `attribute` under the map's teacher `teacher` (0: the
+    /// first).
+    pub fn images(attribute: crate::messages::Attribute, teacher: usize) -> Topic {
+        Topic::Images(attribute, teacher.min(u8::MAX as usize) as u8)
+    }
+
     /// The topic that carries the images of `attribute` (`frame/<attribute>`).
     pub fn frame(attribute: crate::messages::Attribute) -> Topic {
         use crate::messages::Attribute;
@@ -181,7 +197,8 @@ impl Topic {
                     _ => "box",
                 }
             ),
-            Topic::Images(a) => format!("images/{}", a.name()),
+            Topic::Images(a, 0) => format!("images/{}", a.name()),
+            Topic::Images(a, t) => format!("images/{}@{}", a.name(), t as usize + 1),
             Topic::Graph => "graph".into(),
             Topic::Localization => "localization".into(),
             Topic::Pose => "pose".into(),

@@ -447,7 +447,7 @@ impl Plan {
                 false => !matches!(
                     t,
                     Topic::FrameSegmentIds
-                        | Topic::Images(_)
+                        | Topic::Images(..)
                         | Topic::RankBox(_)
                         | Topic::FrameStereoLeft
                         | Topic::FrameStereoRight
@@ -1051,6 +1051,7 @@ mod tests {
                 dataflow::teacher(
                     &[Attribute::Rgb, Attribute::Canny],
                     Some("--images"),
+                    1,
                     false,
                     "the map",
                 ),
@@ -1058,7 +1059,7 @@ mod tests {
             node(
                 "graph",
                 1,
-                dataflow::graph(&spec, "the student of m reads it"),
+                dataflow::graph(&spec, 1, "the student of m reads it"),
             ),
             node("gcn", 1, dataflow::gcn()),
             node(
@@ -1117,6 +1118,7 @@ mod tests {
         nodes[2].ports = dataflow::teacher(
             &[Attribute::Rgb, Attribute::Canny, Attribute::Segment],
             Some("--images"),
+            1,
             false,
             "the map",
         );
@@ -1135,7 +1137,8 @@ mod tests {
     fn an_input_nobody_produces_is_refused_naming_who_could() {
         // The teacher without --images: the default student's graph has no node lists.
         let mut nodes = localizer();
-        nodes[2].ports = dataflow::teacher(&[Attribute::Rgb, Attribute::Canny], None, false, "m");
+        nodes[2].ports =
+            dataflow::teacher(&[Attribute::Rgb, Attribute::Canny], None, 1, false, "m");
         let e = plan(nodes).unwrap_err().to_string();
         assert!(
             e.contains("pipes/p.toml")

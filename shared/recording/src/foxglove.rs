@@ -158,7 +158,7 @@ fn num(v: f64) -> Value {
 /// The message kind (schema title) of a topic.
 pub fn schema_of(topic: Topic) -> &'static str {
     match topic {
-        Topic::Rank(_) | Topic::RankBox(_) | Topic::Images(_) => "gcnloc.Vector",
+        Topic::Rank(_) | Topic::RankBox(_) | Topic::Images(..) => "gcnloc.Vector",
         Topic::Localization => "gcnloc.Localization",
         Topic::Pose => "foxglove.PoseInFrame",
         Topic::Graph => "gcnloc.Graph",
@@ -267,7 +267,7 @@ pub fn decode(topic: Topic, v: &Value) -> Result<(FrameHeader, Vec<u8>), String>
         flags: u("flags")? as u32,
     };
     let payload = match topic {
-        Topic::Rank(_) | Topic::RankBox(_) | Topic::Images(_) => v["values"]
+        Topic::Rank(_) | Topic::RankBox(_) | Topic::Images(..) => v["values"]
             .as_array()
             .ok_or("no values")?
             .iter()

@@ -85,7 +85,7 @@ impl ViewArgs {
             },
             (None, None) => return Ok(None),
         };
-        Ok(dataflow::graph(&spec, "").sequences)
+        Ok(dataflow::graph(&spec, 1, "").sequences)
     }
 }
 
