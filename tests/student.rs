@@ -691,7 +691,8 @@ fn a_map_of_two_teachers_holds_each_ones_map_and_trains_the_students_eval_scores
         (row("aligned-rr/") - summed_top1).abs() < 5e-4,
         "{printed}\n{rows}"
     );
-    // Live: every offline answer, the same class and probability.
+    // Live: every offline answer, the same class and probability. The teacher service is
+    // not given the CNN's spec: the map has the one it was built with.
     let ns = unique_namespace("twolive");
     let pipeline = dir.join("two.toml");
     std::fs::write(
@@ -699,7 +700,7 @@ fn a_map_of_two_teachers_holds_each_ones_map_and_trains_the_students_eval_scores
         format!(
             "namespace = {:?}\n\
              [[service]]\nname = \"canny\"\n\
-             [[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}, \"--teacher\", {cnn:?}]\n\
+             [[service]]\nname = \"teacher\"\nargs = [\"--map\", {m:?}]\n\
              [[service]]\nname = \"graph\"\nargs = [\"--map\", {m:?}]\n\
              [[service]]\nname = \"gcn\"\nargs = [\"--map\", {m:?}]\n\
              [[service]]\nname = \"source\"\nargs = [\"--dataset\", {w:?}, \"--map\", {s:?}]\n",

@@ -81,10 +81,10 @@ pub struct TrainArgs {
     /// Also score the student, the teacher and the teacher's vote on this query traversal.
     #[arg(long)]
     pub query: Option<String>,
-    /// The teacher spec the map was built with, needed for an `onnx:` teacher (its id in the
-    /// map names the model file, not where it is): `--teacher
-    /// onnx:models/nordland-cnn.onnx,size=64x32,l2`; once per such teacher of a map of
-    /// several. Refused if it is not one of the map's teachers. The default student reads
+    /// The teacher spec the map was built with, for an `onnx:` teacher whose model is no
+    /// longer where the map records it (its id names the model file, not where it is):
+    /// `--teacher onnx:models/nordland-cnn.onnx,size=64x32,l2`; once per such teacher of a map
+    /// of several. Refused if it is not one of the map's teachers. The default student reads
     /// every teacher of the map.
     #[arg(long)]
     pub teacher: Vec<String>,

@@ -31,9 +31,9 @@ struct Args {
     /// The map bundle (`gcnloc build-map`).
     #[arg(long)]
     map: PathBuf,
-    /// The teacher, as given to `gcnloc build-map` (default: the bundle's, by name; an
-    /// `onnx:` teacher needs its file here). It must be one that built the map; once per
-    /// `onnx:` teacher of a map of several.
+    /// The teacher, as given to `gcnloc build-map` (default: the spec the bundle records, an
+    /// `onnx:` model by the absolute path it had; give it here if the model moved). It must
+    /// be one that built the map; once per such teacher of a map of several.
     #[arg(long)]
     teacher: Vec<String>,
     /// Attributes to rank, comma separated (default: every attribute of the bundle).

@@ -43,9 +43,13 @@ pub fn bundle_teacher(
     attribute: Attribute,
     spec: Option<&str>,
 ) -> Result<Box<dyn Teacher>, RankerError> {
+    // Given, the spec it was built with (whose model may have moved), else its id.
     let mut teacher = match spec {
         Some(s) => create(s)?,
-        None => create_from_id(&bundle.teacher)?,
+        None => match bundle.built_with.as_deref().map(create) {
+            Some(Ok(t)) if t.id() == bundle.teacher => t,
+            _ => create_from_id(&bundle.teacher)?,
+        },
     };
     if teacher.id() != bundle.teacher {
         return Err(RankerError::OtherTeacher {

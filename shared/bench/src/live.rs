@@ -43,6 +43,15 @@ pub struct BenchArgs {
     /// student's, rgb,canny; rgb,canny,segment is the paper's K = 3).
     #[arg(long, default_value = "rgb,canny")]
     attributes: AttributeList,
+    /// The map's teachers (`gcnloc build-map --teacher`, given again for each): two make a
+    /// map whose student reads both teachers' nearest images of the attributes, the teacher
+    /// service ranking every frame with both (`--teacher hog --teacher
+    /// onnx:models/nordland-cnn.onnx,size=64x32,l2`).
+    #[arg(long, default_value = "hog")]
+    teacher: Vec<String>,
+    /// The attributes the map's student reads (`gcnloc train --student-attributes`).
+    #[arg(long, default_value = "rgb,canny")]
+    student_attributes: AttributeList,
     /// The size the map's attribute images are made at (`gcnloc build-map --attribute-size`):
     /// `map`, the map frames' 64x32, which the live filters then follow; `frame`, each frame's
     /// own (what gcnloc did before: Canny of the 1080x800 frame, another image than the map's).
@@ -157,6 +166,9 @@ pub(super) struct Scene {
     pub size: (u32, u32),
     pub frames: usize,
     pub attributes: AttributeList,
+    /// The map's teachers, the first first, and what its student reads.
+    pub teachers: Vec<String>,
+    pub student_attributes: AttributeList,
     pub attribute_size: String,
     pub segment_size: String,
     pub segment_instances: u32,
@@ -169,6 +181,8 @@ impl Scene {
             size: a.size,
             frames: a.frames,
             attributes: a.attributes.clone(),
+            teachers: a.teacher.clone(),
+            student_attributes: a.student_attributes.clone(),
             attribute_size: a.attribute_size.clone(),
             segment_size: a.segment_size.clone(),
             segment_instances: a.segment_instances,
@@ -328,6 +342,24 @@ pub(super) fn map_for(a: &Scene, gcnloc: &Path, summer: &Path) -> Result<PathBuf
     if a.attributes.0.contains(&Attribute::Segment) {
         sized.push_str(&format!("-segment-{}", a.segment_size));
     }
+    // Another map per set of teachers beside the default (its file's name says which).
+    let student = Attribute::list_name(&a.student_attributes.0);
+    if student != "rgb,canny" {
+        sized.push_str(&format!("-student-{}", student.replace(',', "-")));
+    }
+    if a.teachers != ["hog"] {
+        let tag: String = a
+            .teachers
+            .iter()
+            .map(|t| {
+                let stem = std::path::Path::new(t.split(',').next().unwrap_or(t))
+                    .file_stem()
+                    .map_or(t.clone(), |s| s.to_string_lossy().into_owned());
+                format!("-{}", stem.trim_start_matches("onnx:"))
+            })
+            .collect();
+        sized.push_str(&format!("-teachers{tag}"));
+    }
     let map = a.dir.join(format!("map-{}{sized}.gcnloc", names.join("-")));
     if map.is_file() {
         return Ok(map);
@@ -335,19 +367,23 @@ pub(super) fn map_for(a: &Scene, gcnloc: &Path, summer: &Path) -> Result<PathBuf
     let spec = format!("nordland:{}", summer.display());
     let list = names.join(",");
     let partial = map.with_extension("partial");
+    let mut build = vec![
+        "build-map",
+        &spec,
+        "--attributes",
+        &list,
+        "--attribute-size",
+        &a.attribute_size,
+        "--segment-size",
+        &a.segment_size,
+    ];
+    for t in &a.teachers {
+        build.extend(["--teacher", t]);
+    }
+    build.push("--out");
     for args in [
-        vec![
-            "build-map",
-            &spec,
-            "--attributes",
-            &list,
-            "--attribute-size",
-            &a.attribute_size,
-            "--segment-size",
-            &a.segment_size,
-            "--out",
-        ],
-        vec!["train", &spec, "--map"],
+        build,
+        vec!["train", &spec, "--student-attributes", &student, "--map"],
     ] {
         let out = Command::new(gcnloc)
             .args(&args)

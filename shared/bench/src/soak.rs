@@ -215,6 +215,8 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         // The bundled winter frames once: the source loops over them.
         frames: 500,
         attributes: a.attributes.clone(),
+        teachers: vec!["hog".into()],
+        student_attributes: "rgb,canny".parse().expect("attributes"),
         attribute_size: "map".into(),
         segment_size: gcnloc_contract::attributes::DEFAULT_SEGMENT_SIZE.into(),
         segment_instances: 2,

@@ -213,8 +213,7 @@ pub struct TeacherDescriptors {
     /// Its id (name and settings), as [`MapBundle::teacher`].
     pub teacher: String,
     pub attributes: Vec<AttributeDescriptors>,
-    /// The spec it was built with in this process (see [`MapBundle::built_with`]).
-    #[serde(skip)]
+    /// The spec it was built with (see [`MapBundle::built_with`]).
     pub built_with: Option<String>,
 }
 
@@ -250,10 +249,11 @@ pub struct MapBundle {
     pub more_teachers: Vec<TeacherDescriptors>,
     /// The trained student, when there is one (`gcnloc train`).
     pub student: Option<BundledStudent>,
-    /// The teacher spec the bundle was built with, when it was built in this process (not
-    /// stored): the offline paths make their teachers from it, since an `onnx:` teacher's
-    /// id names its model file but not where the file is. See [`MapBundle::teacher_spec`].
-    #[serde(skip)]
+    /// The teacher spec the bundle was built with, an `onnx:` model's file as an absolute
+    /// path (`gcnloc build-map` writes it so): the offline paths and the teacher service make
+    /// the teacher from it, since an `onnx:` teacher's id names its model file but not where
+    /// the file is; a `--teacher` given replaces it (a model that moved). See
+    /// [`MapBundle::teacher_spec`].
     pub built_with: Option<String>,
 }
 
@@ -290,8 +290,8 @@ pub enum MapError {
 }
 
 impl MapBundle {
-    /// What to make this bundle's teacher from: the spec it was built with in this process,
-    /// else its stored id (enough for every teacher but `onnx:`, whose file must be given).
+    /// What to make this bundle's teacher from: the spec it was built with (or given again),
+    /// else its id (enough for every teacher but `onnx:`, whose file must be given).
     pub fn teacher_spec(&self) -> &str {
         self.built_with.as_deref().unwrap_or(&self.teacher)
     }

@@ -40,6 +40,20 @@ impl MapRecipe {
     }
 }
 
+/// `spec` with an `onnx:` model's file as an absolute path (what a bundle records as the spec
+/// it was built with, so that a reader in another folder finds the model).
+pub fn absolute_spec(spec: &str) -> String {
+    let Some(rest) = spec.strip_prefix("onnx:") else {
+        return spec.to_string();
+    };
+    let end = rest.find([',', '+']).unwrap_or(rest.len());
+    let (file, options) = rest.split_at(end);
+    match std::path::absolute(file) {
+        Ok(abs) => format!("onnx:{}{options}", abs.display()),
+        Err(_) => spec.to_string(),
+    }
+}
+
 /// The id of the teacher `spec` makes (what a bundle records as its teacher).
 pub fn teacher_id(spec: &str) -> Result<String, BoxError> {
     Ok(create(spec)?.id())
@@ -215,7 +229,25 @@ pub fn build_bundle(
         attributes: attrs,
         more_teachers: Vec::new(),
         student: None,
-        built_with: Some(teacher.to_string()),
+        built_with: Some(absolute_spec(teacher)),
     };
     Ok(bundle)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn an_onnx_models_file_is_recorded_as_an_absolute_path() {
+        let abs = super::absolute_spec("onnx:models/m.onnx,size=64x32,l2");
+        let cwd = std::env::current_dir().unwrap();
+        assert_eq!(
+            abs,
+            format!("onnx:{},size=64x32,l2", cwd.join("models/m.onnx").display())
+        );
+        assert_eq!(
+            super::absolute_spec("onnx:/a/m.onnx+pca=8"),
+            "onnx:/a/m.onnx+pca=8"
+        );
+        assert_eq!(super::absolute_spec("hog+pca=256"), "hog+pca=256");
+    }
 }
