@@ -7,6 +7,7 @@ use gcnloc_contract::messages::Attribute;
 use gcnloc_teacher::database::{Exclude, MapDatabase};
 use gcnloc_teacher::ranking::ranks;
 use gcnloc_tests::*;
+use std::path::Path;
 use std::process::Command;
 
 /// The first 60 summer frames (routes 18..77: runs 0..3, run 0 has 2 frames and is
@@ -1197,19 +1198,21 @@ fn the_learned_teachers_describe_as_the_onnx_reference_evaluator_does() {
     assert_eq!(checked, 5);
 }
 
-/// A map built with an `onnx:` teacher names its model file but not where it is: `gcnloc
-/// train` on it says to give the spec (--teacher), refuses a spec of another teacher naming
-/// both, and with the map's own spec trains the default student into it.
+/// A map built with an `onnx:` teacher records the spec it was built with, the model's file
+/// as an absolute path: `gcnloc train` on it needs no `--teacher` while the model is there.
+/// Once the model moved, its id names the file but not where it is: train says to give the
+/// spec (--teacher), refuses a spec of another teacher naming both, and with the map's own
+/// spec at the model's new place trains the default student into it.
 #[test]
 fn train_takes_the_onnx_spec_a_map_was_built_with() {
     let summer = first_60("summer", "train-onnx");
     let s = format!("nordland:{}", summer.display());
     let dir = temp_dir("train-onnx");
     let map = dir.join("cnn.gcnloc");
-    let spec = format!(
-        "onnx:{},size=64x32,l2",
-        repo().join("models/nordland-cnn.onnx").display()
-    );
+    let model = dir.join("nordland-cnn.onnx");
+    std::fs::copy(repo().join("models/nordland-cnn.onnx"), &model).unwrap();
+    let spec_at = |model: &Path| format!("onnx:{},size=64x32,l2", model.display());
+    let spec = spec_at(&model);
     let m = map.to_str().unwrap();
     gcnloc(&[
         "build-map",
@@ -1228,6 +1231,12 @@ fn train_takes_the_onnx_spec_a_map_was_built_with() {
             .output()
             .unwrap()
     };
+    let remembered = train(&[]);
+    assert!(remembered.status.success(), "{}", text(&remembered.stderr));
+    let moved = dir.join("moved");
+    std::fs::create_dir_all(&moved).unwrap();
+    std::fs::rename(&model, moved.join("nordland-cnn.onnx")).unwrap();
+    let spec = spec_at(&moved.join("nordland-cnn.onnx"));
     let bare = train(&[]);
     assert!(!bare.status.success());
     assert!(

@@ -548,14 +548,20 @@ mod tests {
         }
     }
 
+    /// A fresh folder of this test process for `tag`, and the bundle file `name` in it.
+    fn bundle_file(tag: &str, name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+        let dir = std::env::temp_dir().join(format!("gcnloc-map-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join(name);
+        (dir, file)
+    }
+
     /// A bundle of two teachers round-trips; each teacher's map alone is what the bundle of
     /// that teacher alone is, descriptors and all; its id is not either one's; a teacher of
     /// other map images, or with descriptors missing, is refused.
     #[test]
     fn a_bundle_of_two_teachers_holds_each_ones_map() {
-        let dir = std::env::temp_dir().join(format!("gcnloc-map-two-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("two.gcnloc");
+        let (dir, p) = bundle_file("two", "two.gcnloc");
         let mut cnn = small();
         cnn.teacher = "onnx:cnn".into();
         cnn.attributes[0].descriptors = Descriptors::F32(vec![5.0, 6.0, 7.0, 8.0]);
@@ -584,9 +590,7 @@ mod tests {
 
     #[test]
     fn bundles_round_trip_and_inconsistent_ones_are_refused() {
-        let dir = std::env::temp_dir().join(format!("gcnloc-map-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("m.gcnloc");
+        let (dir, p) = bundle_file("one", "m.gcnloc");
         small().write(&p).unwrap();
         let back = MapBundle::read(&p).unwrap();
         assert_eq!(back, small());
@@ -619,15 +623,14 @@ mod tests {
             e.contains("1 finite i8 scales, not one per frame (2)"),
             "{e}"
         );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// An i8 bundle cut anywhere — in its header, its descriptors or its scales — is
     /// refused naming the file and saying it is truncated; whole, it reads back.
     #[test]
     fn a_truncated_i8_bundle_is_refused_by_name() {
-        let dir = std::env::temp_dir().join(format!("gcnloc-map-cut-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("cut.gcnloc");
+        let (dir, p) = bundle_file("cut", "cut.gcnloc");
         let mut m = small();
         let values: Vec<f32> = (0..2 * 300).map(|i| (i % 7) as f32 - 3.0).collect();
         m.attributes[0].dim = 300;

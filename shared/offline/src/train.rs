@@ -215,6 +215,7 @@ fn store(
 /// it when given (each checked to be one of the map's).
 fn read_map(plan: &TrainPlan) -> Result<MapBundle, BoxError> {
     let mut bundle = MapBundle::read(&plan.map)?;
+    crate::map::forget_stale_specs(&mut bundle);
     for spec in &plan.teachers {
         let given = crate::map::teacher_id(spec)?;
         let built_with = match bundle.teachers().iter().position(|&t| t == given) {
