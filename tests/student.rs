@@ -714,6 +714,12 @@ fn a_map_of_two_teachers_holds_each_ones_map_and_trains_the_students_eval_scores
         checked.contains("images/rgb@2") && checked.contains("images/canny@2"),
         "{checked}"
     );
+    let dot = gcnloc(&["pipeline", "check", pipeline.to_str().unwrap(), "--dot"]);
+    assert!(
+        text(&dot.stdout).contains("images/rgb@2"),
+        "{}",
+        text(&dot.stdout)
+    );
     let (live, v) = run_collecting(&ns, &pipeline, &dir.join("summary.json"));
     let (correct, n) = compare(&predictions, &live);
     assert_eq!(n, 31);
