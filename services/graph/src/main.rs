@@ -77,7 +77,7 @@ fn settings(args: &Args) -> Result<Settings, Failure> {
             spec: student.graph.clone(),
             dim: student.node_values,
             map_id: Some(bundle.map_id()),
-            teachers: student.teachers.max(1),
+            teachers: student.teachers,
         });
     }
     let dim = args

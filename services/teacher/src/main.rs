@@ -8,7 +8,7 @@ use gcnloc_contract::graph::{NodeFeature, SVSL_BOX_IDS};
 use gcnloc_contract::map::MapBundle;
 use gcnloc_contract::messages::{Attribute, AttributeList, PixelFormat, VectorKind};
 use gcnloc_contract::topics::Topic;
-use gcnloc_teacher::ranker::{bundle_teacher, Ranker, RankerError, View};
+use gcnloc_teacher::ranker::{bundle_teacher, settle_specs, Ranker, RankerError, View};
 use gcnloc_teacher::{grey_to_rgb, Teacher};
 use gcnloc_transport::runtime::ServiceRuntime;
 use gcnloc_transport::service::{exit_with, FrameError, ServiceArgs};
@@ -84,19 +84,11 @@ struct MoreTeacher {
     descriptor: Vec<f32>,
 }
 
-/// The spec to make the bundle's teacher `map` (one teacher's map) from: the one of
-/// `given` whose id is its teacher's, else none (made from its id).
-fn spec_of<'a>(map: &MapBundle, given: &'a [(String, String)]) -> Option<&'a str> {
-    given
-        .iter()
-        .find(|(_, id)| *id == map.teacher)
-        .map(|(spec, _)| spec.as_str())
-}
-
 fn run(args: Args) -> Result<(), Failure> {
     args.service.check()?;
-    let bundle = MapBundle::read(&args.map).map_err(Failure::bad_input)?;
+    let mut bundle = MapBundle::read(&args.map).map_err(Failure::bad_input)?;
     let in_map = |e: RankerError| Failure::bad_input(format!("{}: {e}", args.map.display()));
+    settle_specs(&mut bundle, &args.teacher).map_err(in_map)?;
     let wanted: Vec<Attribute> = match &args.attributes {
         Some(list) => list.0.clone(),
         None => bundle
@@ -109,40 +101,19 @@ fn run(args: Args) -> Result<(), Failure> {
     let images = args
         .images
         .unwrap_or(bundle.student.as_ref().map_or(0, |s| s.images_per_node));
-    // The teachers whose nearest images are published: the student's (the first alone for
-    // --images without one of several).
-    let teachers = match images {
-        0 => 1,
-        _ => bundle.student.as_ref().map_or(1, |s| s.teachers.max(1)),
-    };
-    if teachers > gcnloc_contract::topics::LIVE_TEACHERS || teachers > bundle.teachers().len() {
-        return Err(Failure::bad_input(format!(
-            "{}: its student reads {teachers} teachers' nearest images; the map has {} and a \
-             pipeline carries {} at most",
-            args.map.display(),
-            bundle.teachers().len(),
-            gcnloc_contract::topics::LIVE_TEACHERS
-        )));
-    }
-    // Each --teacher spec with the id it makes, checked to be one of the map's.
-    let mut given = Vec::new();
-    for spec in &args.teacher {
-        let id = gcnloc_teacher::create(spec)
-            .map_err(|e| Failure::bad_input(format!("--teacher {spec}: {e}")))?
-            .id();
-        if !bundle.teachers().contains(&id.as_str()) {
-            return Err(Failure::bad_input(format!(
-                "{}: {}",
-                args.map.display(),
-                RankerError::OtherTeacher {
-                    built: bundle.teachers().join(" and "),
-                    given: id,
-                }
-            )));
+    // The teachers whose nearest images are published: the student's, checked to be the
+    // map's (the first alone for --images without a student).
+    let teachers = match (images, &bundle.student) {
+        (0, _) | (_, None) => 1,
+        (_, Some(_)) => {
+            bundle
+                .trained_student(&args.map)
+                .map_err(Failure::bad_input)?
+                .teachers
         }
-        given.push((spec.clone(), id));
-    }
-    let maps: Vec<MapBundle> = (0..teachers).filter_map(|i| bundle.of_teacher(i)).collect();
+    };
+    // The further teachers' maps, each its own descriptors.
+    let more_maps: Vec<MapBundle> = (1..teachers).filter_map(|i| bundle.of_teacher(i)).collect();
     for &a in &wanted {
         bundle
             .attribute(a)
@@ -178,8 +149,7 @@ fn run(args: Args) -> Result<(), Failure> {
     // One lane per declared input, an attribute's images each.
     for (&attribute, image) in wanted.iter().zip(ports.inputs()) {
         let declared = |t: Topic| ports.outputs().any(|p| p.topic == t);
-        let teacher =
-            bundle_teacher(&bundle, attribute, spec_of(&maps[0], &given)).map_err(in_map)?;
+        let teacher = bundle_teacher(&bundle, attribute, None).map_err(in_map)?;
         let ranker = Ranker::new(&bundle, attribute, args.feature).map_err(in_map)?;
         let len = ranker.vector_len();
         let boxes = match declared(Topic::RankBox(SVSL_BOX_IDS[0])) && attribute == Attribute::Rgb {
@@ -191,12 +161,11 @@ fn run(args: Args) -> Result<(), Failure> {
         };
         let more = match declared(Topic::images(attribute, 1)) {
             false => Vec::new(),
-            true => maps[1..]
+            true => more_maps
                 .iter()
                 .enumerate()
                 .map(|(i, map)| {
-                    let teacher =
-                        bundle_teacher(map, attribute, spec_of(map, &given)).map_err(in_map)?;
+                    let teacher = bundle_teacher(map, attribute, None).map_err(in_map)?;
                     let ranker = Ranker::new(map, attribute, args.feature).map_err(in_map)?;
                     Ok(MoreTeacher {
                         descriptor: vec![0f32; teacher.dim()],
@@ -227,10 +196,7 @@ fn run(args: Args) -> Result<(), Failure> {
         args.map.display(),
         bundle.classes.len(),
         bundle.frames.len(),
-        maps.iter()
-            .map(|m| m.teacher.as_str())
-            .collect::<Vec<_>>()
-            .join(" and "),
+        bundle.teachers()[..teachers].join(" and "),
         args.feature.name(),
         lanes
             .iter()
@@ -326,7 +292,7 @@ fn rank(
                 h.height,
                 &mut m.descriptor,
             )?;
-            let (ids, _) = m.ranker.nearest(&m.descriptor, *k)?;
+            let ids = m.ranker.nearest_only(&m.descriptor, *k)?;
             let mut h = header;
             h.width = *k as u32;
             h.feature = VectorKind::NearestImages as u32;

@@ -24,7 +24,10 @@ pub enum RankerError {
     Database(#[from] DatabaseError),
     #[error(transparent)]
     Map(#[from] gcnloc_contract::map::MapError),
-    #[error("the map was built by teacher {built:?}; --teacher gives {given:?}: rebuild the map")]
+    #[error(
+        "the map was built by teacher {built:?}; --teacher gives {given:?} (give the spec of \
+         one of the map's teachers, or rebuild the map with this one)"
+    )]
     OtherTeacher { built: String, given: String },
     #[error("the map's {attribute} descriptors have {map} values, the teacher gives {teacher}")]
     Dim {
@@ -32,6 +35,46 @@ pub enum RankerError {
         map: usize,
         teacher: usize,
     },
+}
+
+/// Settles what each of `bundle`'s teachers is made from: a spec of `given` (`--teacher`,
+/// each refused unless it makes one of the map's teachers), else the spec it was built with
+/// while that still makes its teacher; a recorded spec that no longer does (an `onnx:` model
+/// that moved or changed) is forgotten, so that making the teacher from its id says to give
+/// the spec. The one place train and the teacher service take `--teacher`.
+pub fn settle_specs(bundle: &mut MapBundle, given: &[String]) -> Result<(), RankerError> {
+    let makes = |spec: &str, id: &str| create(spec).is_ok_and(|t| t.id() == id);
+    if !bundle
+        .built_with
+        .as_deref()
+        .is_some_and(|s| makes(s, &bundle.teacher))
+    {
+        bundle.built_with = None;
+    }
+    for t in &mut bundle.more_teachers {
+        if !t
+            .built_with
+            .as_deref()
+            .is_some_and(|s| makes(s, &t.teacher))
+        {
+            t.built_with = None;
+        }
+    }
+    for spec in given {
+        let id = create(spec)?.id();
+        let built_with = match bundle.teachers().iter().position(|&t| t == id) {
+            Some(0) => &mut bundle.built_with,
+            Some(i) => &mut bundle.more_teachers[i - 1].built_with,
+            None => {
+                return Err(RankerError::OtherTeacher {
+                    built: bundle.teachers().join(" and "),
+                    given: id,
+                })
+            }
+        };
+        *built_with = Some(spec.clone());
+    }
+    Ok(())
 }
 
 /// The teacher that described `attribute` of `bundle`, restored with what it learned from
@@ -43,13 +86,10 @@ pub fn bundle_teacher(
     attribute: Attribute,
     spec: Option<&str>,
 ) -> Result<Box<dyn Teacher>, RankerError> {
-    // Given, the spec it was built with (whose model may have moved), else its id.
-    let mut teacher = match spec {
+    // Given, else the spec it was built with ([`settle_specs`]), else its id.
+    let mut teacher = match spec.or(bundle.built_with.as_deref()) {
         Some(s) => create(s)?,
-        None => match bundle.built_with.as_deref().map(create) {
-            Some(Ok(t)) if t.id() == bundle.teacher => t,
-            _ => create_from_id(&bundle.teacher)?,
-        },
+        None => create_from_id(&bundle.teacher)?,
     };
     if teacher.id() != bundle.teacher {
         return Err(RankerError::OtherTeacher {
@@ -190,12 +230,27 @@ impl Ranker {
         k: usize,
     ) -> Result<(Vec<f32>, Vec<f32>), DatabaseError> {
         let all = self.db.image_distances(descriptor, &Exclude::None)?;
-        let mut ids: Vec<f32> = nearest_images(&all, k)
-            .into_iter()
-            .map(|j| j as f32)
-            .collect();
-        ids.resize(k, -1.0);
         let d = self.db.class_distances_of_images(&all);
-        Ok((ids, self.vector(descriptor, &d)))
+        Ok((positions(&all, k), self.vector(descriptor, &d)))
     }
+
+    /// The `k` nearest map images of a query alone, as [`Ranker::nearest`] gives them (a
+    /// further teacher's lists, whose class vector nobody reads).
+    pub fn nearest_only(&self, descriptor: &[f32], k: usize) -> Result<Vec<f32>, DatabaseError> {
+        Ok(positions(
+            &self.db.image_distances(descriptor, &Exclude::None)?,
+            k,
+        ))
+    }
+}
+
+/// The `k` nearest of the map images at distances `all`, their positions as f32, −1 past the
+/// map's end.
+fn positions(all: &[f32], k: usize) -> Vec<f32> {
+    let mut ids: Vec<f32> = nearest_images(all, k)
+        .into_iter()
+        .map(|j| j as f32)
+        .collect();
+    ids.resize(k, -1.0);
+    ids
 }

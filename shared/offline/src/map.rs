@@ -54,29 +54,6 @@ pub fn absolute_spec(spec: &str) -> String {
     }
 }
 
-/// Forgets each recorded spec of `bundle`'s teachers that no longer makes its teacher (an
-/// `onnx:` model that moved or changed), so that making the teacher from its id says to give
-/// the spec (`--teacher`).
-pub fn forget_stale_specs(bundle: &mut MapBundle) {
-    let stale = |id: &str, spec: &Option<String>| {
-        spec.as_deref()
-            .is_some_and(|s| create(s).map_or(true, |t| t.id() != id))
-    };
-    if stale(&bundle.teacher, &bundle.built_with) {
-        bundle.built_with = None;
-    }
-    for t in &mut bundle.more_teachers {
-        if stale(&t.teacher, &t.built_with) {
-            t.built_with = None;
-        }
-    }
-}
-
-/// The id of the teacher `spec` makes (what a bundle records as its teacher).
-pub fn teacher_id(spec: &str) -> Result<String, BoxError> {
-    Ok(create(spec)?.id())
-}
-
 /// Fits the teacher on each attribute's map images if it learns (NetVLAD); the states, one
 /// per attribute (empty for training-free teachers).
 fn fit_teacher(

@@ -457,14 +457,9 @@ pub fn aligned(
             .into());
         }
     }
-    let mut per_teacher = Vec::with_capacity(pairs.len());
-    for p in pairs {
-        let nodes = out.stages.time("rank (image lists)", || {
-            student_data::query_nodes(p.bundle(), p.described, &one)
-        })?;
-        per_teacher.push(student_data::query_sequences(p.described, &nodes));
-    }
-    let sequences = student_data::sequences_beside(per_teacher, one.window)?;
+    let sequences = out.stages.time("rank (image lists)", || {
+        student_data::query_sequences_beside(pairs.iter().map(|p| (p.bundle(), p.described)), &one)
+    })?;
     type Answers = (Vec<Vec<u32>>, Vec<f64>);
     // A student's ranked classes and confidence for the sequences `pick` takes, into their
     // slots of `answers`; the seconds it took.
@@ -510,16 +505,10 @@ pub fn aligned(
     out.add(pair, &format!("aligned-rr/{tid}"), tid, r, secs);
     eprintln!("eval: training student ...");
     // The map's training (and calibration) lists under every teacher, side by side.
-    let lists = |make: &dyn Fn(&Pair) -> Result<TrainingSet, BoxError>| {
-        let sets = pairs
-            .iter()
-            .map(|p| make(p))
-            .collect::<Result<Vec<_>, _>>()?;
-        student_data::sets_beside(sets)
+    let lists = |calibration: bool| {
+        student_data::sets_of_teachers(pairs.iter().map(|p| &p.side), &one, args, calibration)
     };
-    let set = out.stages.time("student training set", || {
-        lists(&|p| student_data::training_set(&p.side, &one, args))
-    })?;
+    let set = out.stages.time("student training set", || lists(false))?;
     let train = |set: &TrainingSet| {
         gcnloc_gcn::aligned::train_aligned(
             &spec,
@@ -533,7 +522,7 @@ pub fn aligned(
     let Some(fold) = pair.fold_of() else {
         let mut student = out.stages.time("train student", || train(&set))?;
         out.stages.time("calibrate student", || {
-            let calibration = lists(&|p| student_data::calibration_set(&p.side, &one, args))?;
+            let calibration = lists(true)?;
             student_data::calibrate_on(&mut student, bundle, &calibration, seed)
         })?;
         let abstain_below = student.calibration.abstain_below as f64;
@@ -551,9 +540,7 @@ pub fn aligned(
     // (its map sequences out of the training and calibration sets; its map images stay in
     // the map it ranks against, as the places of a route it drives), answering the fold's
     // query sequences.
-    let calibration = out.stages.time("student training set", || {
-        lists(&|p| student_data::calibration_set(&p.side, &one, args))
-    })?;
+    let calibration = out.stages.time("student training set", || lists(true))?;
     let classes = bundle.classes.len();
     let mut answers = empty();
     let mut secs = 0.0;

@@ -313,6 +313,38 @@ pub fn sets_beside(sets: Vec<TrainingSet>) -> Result<TrainingSet, BoxError> {
     Ok(out)
 }
 
+/// The scored query sequences under every teacher of `described` (each teacher's map and the
+/// query described under it), side by side ([`sequences_beside`]), for `one` teacher's spec.
+pub fn query_sequences_beside<'a>(
+    described: impl IntoIterator<Item = (&'a MapBundle, &'a QueryDescriptors)>,
+    one: &AlignedSpec,
+) -> Result<Vec<RankedSequence>, BoxError> {
+    let per_teacher = described
+        .into_iter()
+        .map(|(bundle, qd)| Ok(query_sequences(qd, &query_nodes(bundle, qd, one)?)))
+        .collect::<Result<Vec<_>, BoxError>>()?;
+    sequences_beside(per_teacher, one.window)
+}
+
+/// The map's training set ([`training_set`]) or calibration set ([`calibration_set`], with
+/// `calibration`) for `one` teacher's spec under every teacher of `sides`, side by side
+/// ([`sets_beside`]).
+pub fn sets_of_teachers<'a, 'm: 'a>(
+    sides: impl IntoIterator<Item = &'a MapSide<'m>>,
+    one: &AlignedSpec,
+    args: &StudentArgs,
+    calibration: bool,
+) -> Result<TrainingSet, BoxError> {
+    let sets = sides
+        .into_iter()
+        .map(|side| match calibration {
+            false => training_set(side, one, args),
+            true => calibration_set(side, one, args),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    sets_beside(sets)
+}
+
 /// The map's training set for `spec` (the map traversal `map` is the bundle's dataset).
 pub fn training_set(
     side: &MapSide,
@@ -539,10 +571,7 @@ pub fn fit(
     let bundle = side.bundle;
     let one = args.spec(side.gt)?;
     let spec = side_by_side(&one, sides.len());
-    let lists = |make: &dyn Fn(&MapSide) -> Result<TrainingSet, BoxError>| {
-        sets_beside(sides.iter().map(make).collect::<Result<Vec<_>, _>>()?)
-    };
-    let set = lists(&|s| training_set(s, &one, args))?;
+    let set = sets_of_teachers(sides, &one, args, false)?;
     let mut student = train_aligned(
         &spec,
         map_classes(bundle),
@@ -558,7 +587,7 @@ pub fn fit(
             }
         },
     )?;
-    let calibration = lists(&|s| calibration_set(s, &one, args))?;
+    let calibration = sets_of_teachers(sides, &one, args, true)?;
     calibrate_on(&mut student, bundle, &calibration, seed)?;
     if verbose {
         let c = &student.calibration;

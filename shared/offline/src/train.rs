@@ -215,28 +215,8 @@ fn store(
 /// it when given (each checked to be one of the map's).
 fn read_map(plan: &TrainPlan) -> Result<MapBundle, BoxError> {
     let mut bundle = MapBundle::read(&plan.map)?;
-    crate::map::forget_stale_specs(&mut bundle);
-    for spec in &plan.teachers {
-        let given = crate::map::teacher_id(spec)?;
-        let built_with = match bundle.teachers().iter().position(|&t| t == given) {
-            Some(0) => &mut bundle.built_with,
-            Some(i) => &mut bundle.more_teachers[i - 1].built_with,
-            None => {
-                return Err(format!(
-                    "{}: the map was built by teacher {}; --teacher gives {given:?}",
-                    plan.map.display(),
-                    bundle
-                        .teachers()
-                        .iter()
-                        .map(|t| format!("{t:?}"))
-                        .collect::<Vec<_>>()
-                        .join(" and ")
-                )
-                .into())
-            }
-        };
-        *built_with = Some(spec.clone());
-    }
+    gcnloc_teacher::ranker::settle_specs(&mut bundle, &plan.teachers)
+        .map_err(|e| format!("{}: {e}", plan.map.display()))?;
     Ok(bundle)
 }
 
@@ -286,15 +266,11 @@ fn run_default(
     let query = Traversal::open(q, &gt.class_settings())?;
     let mut views: Vec<View> = spec.attributes.iter().map(|&a| View::Whole(a)).collect();
     views.dedup();
-    let mut described = Vec::with_capacity(teachers.len());
-    let mut per_teacher = Vec::with_capacity(teachers.len());
-    for t in &teachers {
-        let qd = query::describe_query(t, &map, &query, &gt, &views, plan.workers, cache)?;
-        let nodes = student_data::query_nodes(t, &qd, &one)?;
-        per_teacher.push(student_data::query_sequences(&qd, &nodes));
-        described.push(qd);
-    }
-    let sequences = student_data::sequences_beside(per_teacher, spec.window)?;
+    let described = teachers
+        .iter()
+        .map(|t| query::describe_query(t, &map, &query, &gt, &views, plan.workers, cache))
+        .collect::<Result<Vec<_>, _>>()?;
+    let sequences = student_data::query_sequences_beside(teachers.iter().zip(&described), &one)?;
     let qd = &described[0];
     let truth: Vec<Option<u32>> = qd.sequences.iter().map(|(_, t)| *t).collect();
     let classes = student_data::map_classes(&bundle);
