@@ -203,6 +203,16 @@ impl ServiceRuntime {
         FrameInput::open_many(&self.node, &self.ns, &topics, self.wake)
     }
 
+    /// The services of each of `ports`, opened, their readers not made yet
+    /// ([`FrameInput::open_services`]).
+    pub fn input_services(
+        &self,
+        ports: &[gcnloc_contract::dataflow::Port],
+    ) -> Result<Vec<crate::transport::TopicServices>, TransportError> {
+        let topics: Vec<_> = ports.iter().map(|p| (p.topic, p.policy)).collect();
+        FrameInput::open_services(&self.node, &self.ns, &topics, self.wake)
+    }
+
     /// False once a stop was requested.
     pub fn keep_running(&self) -> bool {
         !termination_requested()

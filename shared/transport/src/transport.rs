@@ -897,6 +897,21 @@ pub struct FrameInput {
     far_ahead_from: Vec<UniquePublisherId>,
 }
 
+/// One topic's services, opened, with no reader yet ([`FrameInput::open_services`]).
+pub struct TopicServices {
+    ports: (String, FramePorts, EventPorts),
+    topic: Topic,
+    policy: gcnloc_contract::dataflow::Policy,
+    wake: Wake,
+}
+
+impl TopicServices {
+    /// The topic's reader, attached to the writers there now: from here on its buffer fills.
+    pub fn reader(self) -> Result<FrameInput, TransportError> {
+        FrameInput::subscribe(self.ports, self.topic, self.policy, self.wake)
+    }
+}
+
 impl FrameInput {
     pub fn open(
         node: &Node<ipc::Service>,
@@ -937,14 +952,34 @@ impl FrameInput {
         topics: &[(Topic, gcnloc_contract::dataflow::Policy)],
         wake: Wake,
     ) -> Result<Vec<Self>, TransportError> {
-        let ports = topics
-            .iter()
-            .map(|&(topic, _)| frame_ports(node, ns, topic))
-            .collect::<Result<Vec<_>, _>>()?;
-        ports
+        Self::open_services(node, ns, topics, wake)?
             .into_iter()
-            .zip(topics)
-            .map(|(ports, &(topic, policy))| Self::subscribe(ports, topic, policy, wake))
+            .map(TopicServices::reader)
+            .collect()
+    }
+
+    /// The first step of [`FrameInput::open_many`]: every topic's services opened, no reader
+    /// made yet. A reader that must not lose its first frames while it makes the others (a
+    /// recorder: a topic's two buffered frames last 100 ms at 20 Hz, and making twenty
+    /// subscribers on a loaded 2-core machine took longer) takes what each opened reader
+    /// holds before it makes the next ([`TopicServices::reader`]).
+    pub fn open_services(
+        node: &Node<ipc::Service>,
+        ns: &Namespace,
+        topics: &[(Topic, gcnloc_contract::dataflow::Policy)],
+        wake: Wake,
+    ) -> Result<Vec<TopicServices>, TransportError> {
+        topics
+            .iter()
+            .map(|&(topic, policy)| {
+                let ports = frame_ports(node, ns, topic)?;
+                Ok(TopicServices {
+                    ports,
+                    topic,
+                    policy,
+                    wake,
+                })
+            })
             .collect()
     }
 

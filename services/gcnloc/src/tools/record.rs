@@ -341,92 +341,60 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
     if let Some(bag) = &bag {
         bag.write_metadata(&out).map_err(|e| io_failure(&out, e))?;
     }
-    // Every channel is made before any topic is opened, and the topics' subscribers one
-    // after the other (a recorder that joins a running pipeline holds two frames of a
-    // topic until it first receives).
-    let readers = rt.inputs(&ports.ports)?;
-    let mut inputs: Vec<(Topic, FrameInput, Vec<u16>)> = channel_ids
-        .into_iter()
-        .zip(readers)
-        .map(|((t, ids), input)| (t, input, ids))
-        .collect();
+    let mut sink = Sink {
+        writer,
+        format: a.format,
+        sequence: 0,
+        bag,
+        bag_topic,
+        unflushed: false,
+    };
+    // Every channel is made before any topic is opened, every topic's services before any
+    // reader, and what the readers made so far hold is taken before the next is made: a
+    // recorder that joins a running pipeline loses none of a topic's first frames while it
+    // makes the others' readers (a reader holds two; with twenty topics on a loaded 2-core
+    // machine, frame/rgb lost its third).
+    let services = rt.input_services(&ports.ports)?;
+    let mut inputs: Vec<(Topic, FrameInput, Vec<u16>)> = Vec::with_capacity(services.len());
+    for ((t, ids), topic) in channel_ids.into_iter().zip(services) {
+        inputs.push((t, topic.reader()?, ids));
+        if let Err(stop) = sink.drain(&mut inputs, &mut rt) {
+            return Err(sink.stop(stop, &file_path, &out, &mut rt, &inputs));
+        }
+    }
     eprintln!(
         "gcnloc record: {} topics of namespace {} into {}{}",
         inputs.len(),
         a.service.namespace.as_str(),
         out.display(),
-        if bag.is_some() { " (a ROS 2 bag)" } else { "" }
+        if sink.bag.is_some() {
+            " (a ROS 2 bag)"
+        } else {
+            ""
+        }
     );
     rt.ready()?;
     let until = a
         .seconds
         .map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
-    let mut sequence = 0u32;
-    let (mut last_flush, mut unflushed) = (Instant::now(), false);
+    let mut last_flush = Instant::now();
     // After a stop request, what still waits on the topics is written too: passes over the
     // inputs go on until one finds them all empty.
     let mut draining = false;
     loop {
         draining |= !rt.keep_running() || until.is_some_and(|u| Instant::now() >= u);
-        // No wait per topic: a pass over 20 topics each waiting 1 ms took up to 20 ms, and a
-        // blocking recorder that slow held a 10 frames/s camera's canny back (8 of 40 frames
-        // lost). An idle pass sleeps 1 ms below instead.
-        let wait = Duration::ZERO;
-        let mut idle = true;
-        for (topic, input, ids) in inputs.iter_mut() {
-            let Some(frame) = input.next(wait)? else {
-                continue;
-            };
-            idle = false;
-            let started = Instant::now();
-            let h = *frame.header();
-            match encode(*topic, &frame, a.format) {
-                Ok(data) => {
-                    for (&channel_id, data) in ids.iter().zip(data) {
-                        let Some(data) = data else { continue };
-                        let header = mcap::records::MessageHeader {
-                            channel_id,
-                            sequence,
-                            log_time: h.stamp_ns,
-                            publish_time: now_ns(),
-                        };
-                        if let Err(e) = writer.write_to_known_channel(&header, &data) {
-                            let bag = bag.as_ref().map(|b| (b, out.as_path()));
-                            return Err(stop_on(writer, &file_path, &e, &mut rt, &inputs, bag));
-                        }
-                        if let (Some(bag), Some(&ix)) = (&mut bag, bag_topic.get(&channel_id)) {
-                            bag.count(ix, h.stamp_ns);
-                        }
-                        sequence = sequence.wrapping_add(1);
-                    }
-                    unflushed = true;
-                    rt.processed(started, h.frame_id);
-                    rt.published(h.frame_id);
-                }
-                Err(e) => {
-                    let t = topic.name();
-                    eprintln!("gcnloc record: skipping a {t} message {}: {e}", h.frame_id);
-                    rt.skipped();
-                }
-            }
-        }
+        let idle = match sink.pass(&mut inputs, &mut rt) {
+            Ok(idle) => idle,
+            Err(stop) => return Err(sink.stop(stop, &file_path, &out, &mut rt, &inputs)),
+        };
         if draining && idle {
             break;
         }
-        if unflushed && last_flush.elapsed() >= FLUSH_EVERY {
-            if let Err(e) = writer.flush() {
-                let bag = bag.as_ref().map(|b| (b, out.as_path()));
-                return Err(stop_on(writer, &file_path, &e, &mut rt, &inputs, bag));
+        if sink.unflushed && last_flush.elapsed() >= FLUSH_EVERY {
+            if let Err(stop) = sink.flush(&out) {
+                return Err(sink.stop(stop, &file_path, &out, &mut rt, &inputs));
             }
-            // What the bag's metadata says is what its flushed chunks hold.
-            if let Some(bag) = &bag {
-                if let Err(e) = bag.write_metadata(&out) {
-                    let e = mcap::McapError::Io(e);
-                    let bag = Some((bag, out.as_path()));
-                    return Err(stop_on(writer, &file_path, &e, &mut rt, &inputs, bag));
-                }
-            }
-            (last_flush, unflushed) = (Instant::now(), false);
+            last_flush = Instant::now();
         }
         if idle {
             std::thread::sleep(Duration::from_millis(1));
@@ -434,27 +402,144 @@ pub fn run(a: &RecordArgs) -> Result<(), Failure> {
         let refs: Vec<&FrameInput> = inputs.iter().map(|(_, i, _)| i).collect();
         rt.tick(&refs)?;
     }
-    let finished = match &bag {
-        Some(b) => writer
+    let finished = match &sink.bag {
+        Some(b) => sink
+            .writer
             .write_metadata(&b.record())
-            .and_then(|_| writer.finish()),
-        None => writer.finish(),
+            .and_then(|_| sink.writer.finish()),
+        None => sink.writer.finish(),
     };
     if let Err(e) = finished {
-        let bag = bag.as_ref().map(|b| (b, out.as_path()));
-        return Err(stop_on(writer, &file_path, &e, &mut rt, &inputs, bag));
+        return Err(sink.stop(Stop::Write(e), &file_path, &out, &mut rt, &inputs));
     }
-    if let Some(bag) = &bag {
+    if let Some(bag) = &sink.bag {
         bag.write_metadata(&out).map_err(|e| io_failure(&out, e))?;
     }
     eprintln!(
         "gcnloc record: wrote {} messages to {}",
-        sequence,
+        sink.sequence,
         out.display()
     );
     let refs: Vec<&FrameInput> = inputs.iter().map(|(_, i, _)| i).collect();
     rt.finish(gcnloc_contract::messages::ServiceState::Stopping, &refs)?;
     Ok(())
+}
+
+/// Why a recording stops before it is asked to.
+enum Stop {
+    /// A topic could not be read.
+    Read(gcnloc_transport::transport::TransportError),
+    /// The file could not be written (a full disk, a file-size limit).
+    Write(mcap::McapError),
+}
+
+/// What a recording writes into: the MCAP writer, and a bag's topics and counts.
+struct Sink {
+    writer: mcap::Writer<BufWriter<std::fs::File>>,
+    format: Format,
+    /// The next message's sequence number, and so the count of messages written.
+    sequence: u32,
+    bag: Option<BagInfo>,
+    /// The bag topic of each channel.
+    bag_topic: BTreeMap<u16, usize>,
+    /// Whether messages were written since the last flush.
+    unflushed: bool,
+}
+
+impl Sink {
+    /// One pass over `inputs` (topic, reader, its channels), each one's next message, if it
+    /// has one, written: whether all were empty. No wait per topic: a pass over 20 topics
+    /// each waiting 1 ms took up to 20 ms, and a blocking recorder that slow held a
+    /// 10 frames/s camera's canny back (8 of 40 frames lost); an idle caller sleeps instead.
+    fn pass(
+        &mut self,
+        inputs: &mut [(Topic, FrameInput, Vec<u16>)],
+        rt: &mut ServiceRuntime,
+    ) -> Result<bool, Stop> {
+        let mut idle = true;
+        for (topic, input, ids) in inputs.iter_mut() {
+            let Some(frame) = input.next(Duration::ZERO).map_err(Stop::Read)? else {
+                continue;
+            };
+            idle = false;
+            let started = Instant::now();
+            let h = *frame.header();
+            let data = match encode(*topic, &frame, self.format) {
+                Ok(data) => data,
+                Err(e) => {
+                    let t = topic.name();
+                    eprintln!("gcnloc record: skipping a {t} message {}: {e}", h.frame_id);
+                    rt.skipped();
+                    continue;
+                }
+            };
+            for (&channel_id, data) in ids.iter().zip(data) {
+                let Some(data) = data else { continue };
+                let header = mcap::records::MessageHeader {
+                    channel_id,
+                    sequence: self.sequence,
+                    log_time: h.stamp_ns,
+                    publish_time: now_ns(),
+                };
+                self.writer
+                    .write_to_known_channel(&header, &data)
+                    .map_err(Stop::Write)?;
+                if let (Some(bag), Some(&ix)) = (&mut self.bag, self.bag_topic.get(&channel_id)) {
+                    bag.count(ix, h.stamp_ns);
+                }
+                self.sequence = self.sequence.wrapping_add(1);
+            }
+            self.unflushed = true;
+            rt.processed(started, h.frame_id);
+            rt.published(h.frame_id);
+        }
+        Ok(idle)
+    }
+
+    /// Passes over `inputs` until one finds them all empty.
+    fn drain(
+        &mut self,
+        inputs: &mut [(Topic, FrameInput, Vec<u16>)],
+        rt: &mut ServiceRuntime,
+    ) -> Result<(), Stop> {
+        while !self.pass(inputs, rt)? {}
+        Ok(())
+    }
+
+    /// Writes the chunk so far to the disk, and a bag's metadata to say what its flushed
+    /// chunks hold (`out`: the bag's folder).
+    fn flush(&mut self, out: &Path) -> Result<(), Stop> {
+        self.writer.flush().map_err(Stop::Write)?;
+        if let Some(bag) = &self.bag {
+            bag.write_metadata(out)
+                .map_err(|e| Stop::Write(mcap::McapError::Io(e)))?;
+        }
+        self.unflushed = false;
+        Ok(())
+    }
+
+    /// The recording stopped by `stop`: a write failure ends the file as [`stop_on`] does;
+    /// a read failure ends it so too, and is returned as itself.
+    fn stop(
+        mut self,
+        stop: Stop,
+        file: &Path,
+        out: &Path,
+        rt: &mut ServiceRuntime,
+        inputs: &[(Topic, FrameInput, Vec<u16>)],
+    ) -> Failure {
+        let bag = self.bag.as_ref().map(|b| (b, out));
+        match stop {
+            Stop::Write(e) => stop_on(self.writer, file, &e, rt, inputs, bag),
+            Stop::Read(e) => {
+                let _ = self.writer.finish();
+                if let Some((bag, folder)) = bag {
+                    let _ = bag.write_metadata(folder);
+                }
+                e.into()
+            }
+        }
+    }
 }
 
 /// One message as a recording holds it, on each of its topic's channels (`None`: nothing on
