@@ -475,9 +475,10 @@ fn every_pose_is_its_places_centre_and_heading() {
 }
 
 /// docs/sensors.md's example, its own text, in a tree laid out like the repository (`data`,
-/// `pipelines`, and the demo's map as `maps/summer.gcnloc`): ffmpeg makes the video, and the
-/// shipped pipelines/localize-video.toml localizes it, exactly (the run's summary is asked
-/// for, under the test's own namespace).
+/// `pipelines`, and the demo's map as `maps/summer.gcnloc`: the summer frames' RGB described
+/// by HOG and the shipped CNN, the default student reading both): ffmpeg makes the video,
+/// and the shipped pipelines/localize-video.toml localizes it, exactly (the run's summary is
+/// asked for, under the test's own namespace).
 #[test]
 fn the_video_example_in_the_docs_runs() {
     let d = demo();
@@ -492,7 +493,16 @@ fn the_video_example_in_the_docs_runs() {
         tree.join("pipelines/localize-video.toml"),
     )
     .unwrap();
-    std::fs::copy(&d.map, tree.join("maps/summer.gcnloc")).unwrap();
+    let map = tree.join("maps/summer.gcnloc");
+    let m = map.to_str().unwrap();
+    let cnn = format!(
+        "onnx:{},size=64x32,l2",
+        repo().join("models/nordland-cnn.onnx").display()
+    );
+    let summer = d.summer.as_str();
+    let teachers = ["--teacher", "hog", "--teacher", &cnn];
+    gcnloc(&[&["build-map", summer, "--attributes", "rgb", "--out", m], &teachers[..]].concat());
+    gcnloc(&["train", summer, "--map", m, "--student-attributes", "rgb", "--no-cache"]);
     let ns = unique_namespace("camdoc");
     let summary = tree.join("summary.json");
     let script: Vec<String> = block

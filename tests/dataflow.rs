@@ -10,8 +10,11 @@ use std::sync::OnceLock;
 use std::time::Duration;
 
 /// A folder laid out like the repository for the shipped pipeline files (`pipelines/`,
-/// `maps/summer.gcnloc`, `data`, `clients`, `.venv`), with a map of the first 60 summer
-/// frames (RGB and Canny) and its default student: what `scripts/demo.sh` makes, smaller.
+/// `maps/`, `data`, `clients`, `.venv`), with maps of the first 60 summer frames (RGB and
+/// Canny) and their default students: `maps/summer.gcnloc` described by HOG and the shipped
+/// CNN, its student reading each one's RGB lists (what `scripts/demo.sh` makes, smaller),
+/// and `maps/summer-hog.gcnloc` by HOG alone, its student reading RGB and Canny (the outside
+/// teacher's of docs/clients.md).
 fn demo_tree() -> &'static PathBuf {
     static TREE: OnceLock<PathBuf> = OnceLock::new();
     TREE.get_or_init(|| {
@@ -22,10 +25,37 @@ fn demo_tree() -> &'static PathBuf {
         std::fs::create_dir_all(root.join("pipelines")).unwrap();
         let map = root.join("maps/summer.gcnloc");
         let m = map.to_str().unwrap();
-        gcnloc(&["build-map", &s, "--attributes", "rgb,canny", "--out", m]);
-        gcnloc(&["train", &s, "--map", m, "--no-cache"]);
-        // pipelines/ros.toml's map, a drive's bag's (docs/ros2.md): the same here.
-        std::os::unix::fs::symlink(&map, root.join("maps/route.gcnloc")).unwrap();
+        let cnn = format!(
+            "onnx:{},size=64x32,l2",
+            repo().join("models/nordland-cnn.onnx").display()
+        );
+        gcnloc(&[
+            "build-map",
+            &s,
+            "--attributes",
+            "rgb,canny",
+            "--teacher",
+            "hog",
+            "--teacher",
+            &cnn,
+            "--out",
+            m,
+        ]);
+        gcnloc(&[
+            "train",
+            &s,
+            "--map",
+            m,
+            "--student-attributes",
+            "rgb",
+            "--no-cache",
+        ]);
+        let hog = root.join("maps/summer-hog.gcnloc");
+        let h = hog.to_str().unwrap();
+        gcnloc(&["build-map", &s, "--attributes", "rgb,canny", "--out", h]);
+        gcnloc(&["train", &s, "--map", h, "--no-cache"]);
+        // pipelines/ros.toml's map, a drive's bag's (docs/ros2.md), built by HOG alone.
+        std::os::unix::fs::symlink(&hog, root.join("maps/route.gcnloc")).unwrap();
         for link in ["data", "clients", ".venv"] {
             std::os::unix::fs::symlink(repo().join(link), root.join(link)).unwrap();
         }
@@ -113,18 +143,22 @@ fn every_shipped_pipeline_checks_lists_its_edges_and_draws() {
             .iter()
             .any(|e| e["topic"] == topic && e["from"] == from && e["to"] == to)
     };
+    // One teacher process publishes both teachers' RGB lists, which the student reads.
     assert!(edge("images/rgb", "teacher", "graph"), "{localize}");
-    assert!(edge("images/canny", "teacher", "graph"), "{localize}");
+    assert!(edge("images/rgb@2", "teacher", "graph"), "{localize}");
     assert!(edge("graph", "graph", "gcn"), "{localize}");
-    // It runs only what the default student reads (issue 29): nothing needless, no segment.
+    // It runs only what the default student reads (issue 29): nothing needless, no Canny,
+    // no segment.
     assert_eq!(localize["needless"], serde_json::json!([]), "{localize}");
+    assert!(!edge("images/canny", "teacher", "graph"), "{localize}");
     assert!(!edge("frame/segment", "segment", "teacher"), "{localize}");
-    // The K = 3 localizer's segment entries feed nothing the default student reads: said.
+    // The K = 3 localizer's canny and segment entries feed nothing the default student
+    // reads: said.
     let (_, k3) = checked
         .iter()
         .find(|(n, _)| n == "localize-k3.toml")
         .expect("pipelines/localize-k3.toml among the shipped pipelines");
-    assert_eq!(k3["needless"], serde_json::json!(["segment"]), "{k3}");
+    assert_eq!(k3["needless"], serde_json::json!(["canny", "segment"]), "{k3}");
     assert!(
         checked.len() >= 6,
         "{:?}",

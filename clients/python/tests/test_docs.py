@@ -1,7 +1,7 @@
 """docs/clients.md run as written: its outside teacher (the Python block, which must be
 clients/python/examples/thumbnail_teacher.py), its pipeline (the TOML block) and its command,
-in a folder laid out like a checkout with a map like the demo's (the summer frames, RGB and
-Canny, the default student), on the winter frames. Needs GCNLOC_ROOT."""
+in a folder laid out like a checkout with the map its commands make (the summer frames, HOG,
+RGB and Canny, the default student), on the winter frames. Needs GCNLOC_ROOT."""
 
 import json
 import os
@@ -30,11 +30,23 @@ def test_the_documented_teacher_is_the_example_file(doc, gcnloc_root):
     assert python == example, "docs/clients.md's teacher differs from the example file"
 
 
+RUN = "target/release/gcnloc run pipelines/outside-teacher.toml"
+
+
+def commands(doc):
+    """The doc's commands that make the outside teacher's map and run it, one per line."""
+    opening = "target/release/gcnloc build-map"
+    lines = block(doc, opening).strip().splitlines()
+    assert lines[-1] == RUN, lines
+    return lines
+
+
 @pytest.fixture(scope="module")
-def demo_tree(tmp_path_factory, gcnloc_root, gcnloc, bin_dir):
+def demo_tree(tmp_path_factory, gcnloc_root, bin_dir, doc):
     """A folder laid out like a checkout: data, .venv (this Python's), target/release (the
-    binaries under test), maps/summer.gcnloc (RGB and Canny of the summer frames, the
-    default student), pipelines/."""
+    binaries under test), pipelines/, and the map the doc's own commands make before the
+    run (maps/summer-hog.gcnloc: HOG, RGB and Canny of the summer frames, the default
+    student)."""
     tree = tmp_path_factory.mktemp("demo-tree")
     (tree / "maps").mkdir()
     (tree / "pipelines").mkdir()
@@ -42,18 +54,18 @@ def demo_tree(tmp_path_factory, gcnloc_root, gcnloc, bin_dir):
     os.symlink(gcnloc_root / "data", tree / "data")
     os.symlink(bin_dir, tree / "target/release")
     os.symlink(os.path.dirname(os.path.dirname(os.path.abspath(sys.executable))), tree / ".venv")
-    summer = "nordland:data/nordland/summer"
-    for cmd in (["build-map", summer, "--attributes", "rgb,canny", "--out", "maps/summer.gcnloc"],
-                ["train", summer, "--map", "maps/summer.gcnloc"]):
-        out = subprocess.run([gcnloc, *cmd], cwd=tree, capture_output=True, text=True)
-        assert out.returncode == 0, out.stderr
+    made = commands(doc)[:-1]
+    assert [c.split()[1] for c in made] == ["build-map", "train"], made
+    for cmd in made:
+        out = subprocess.run(cmd.split(), cwd=tree, capture_output=True, text=True)
+        assert out.returncode == 0, cmd + "\n" + out.stderr
     return tree
 
 
 def test_the_documented_outside_teacher_localizes_with_the_default_student(doc, demo_tree):
     python = block(doc, '"""An outside teacher in Python')
     toml = block(doc, '[[service]]\nname = "py-teacher"')
-    command = block(doc, "target/release/gcnloc run pipelines/outside-teacher.toml").split()
+    command = commands(doc)[-1].split()
     example = demo_tree / "clients/python/examples/thumbnail_teacher.py"
     example.parent.mkdir(parents=True)
     example.write_text(python)
