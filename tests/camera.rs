@@ -501,8 +501,22 @@ fn the_video_example_in_the_docs_runs() {
     );
     let summer = d.summer.as_str();
     let teachers = ["--teacher", "hog", "--teacher", &cnn];
-    gcnloc(&[&["build-map", summer, "--attributes", "rgb", "--out", m], &teachers[..]].concat());
-    gcnloc(&["train", summer, "--map", m, "--student-attributes", "rgb", "--no-cache"]);
+    gcnloc(
+        &[
+            &["build-map", summer, "--attributes", "rgb", "--out", m],
+            &teachers[..],
+        ]
+        .concat(),
+    );
+    gcnloc(&[
+        "train",
+        summer,
+        "--map",
+        m,
+        "--student-attributes",
+        "rgb",
+        "--no-cache",
+    ]);
     let ns = unique_namespace("camdoc");
     let summary = tree.join("summary.json");
     let script: Vec<String> = block

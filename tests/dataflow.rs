@@ -158,7 +158,11 @@ fn every_shipped_pipeline_checks_lists_its_edges_and_draws() {
         .iter()
         .find(|(n, _)| n == "localize-k3.toml")
         .expect("pipelines/localize-k3.toml among the shipped pipelines");
-    assert_eq!(k3["needless"], serde_json::json!(["canny", "segment"]), "{k3}");
+    assert_eq!(
+        k3["needless"],
+        serde_json::json!(["canny", "segment"]),
+        "{k3}"
+    );
     assert!(
         checked.len() >= 6,
         "{:?}",

@@ -403,6 +403,34 @@ fn build_map_refuses_unknown_teachers_and_attributes() {
         assert_eq!(run.status.code(), Some(2));
         assert!(text(&run.stderr).contains(want), "{}", text(&run.stderr));
     }
+    // An --out whose folder is not there is refused before anything is described (it used
+    // to be said after the whole build), and eval's --json likewise.
+    let missing = temp_dir("t2out").join("no-such-folder");
+    for (command, flag) in [("build-map", "--out"), ("eval", "--json")] {
+        let file = missing.join("x");
+        let data = format!("nordland:{}", season.display());
+        let mut args = vec![command, "--dataset", &data, "--query", &data];
+        if command == "build-map" {
+            args = vec![command, &data];
+        }
+        let run = Command::new(bin("gcnloc"))
+            .args(&args)
+            .args([flag, file.to_str().unwrap(), "--no-cache"])
+            .output()
+            .unwrap();
+        let err = text(&run.stderr);
+        assert_eq!(run.status.code(), Some(2), "{command}: {err}");
+        let said = format!(
+            "{flag} {}: the folder {} does not exist",
+            file.display(),
+            missing.display()
+        );
+        assert!(err.contains(&said), "{command}: {err}");
+        assert!(
+            !err.contains("frames in"),
+            "{command} described before refusing: {err}"
+        );
+    }
 }
 
 /// Frames 100..106 of the winter season, as RGB, with their Canny images (the canny

@@ -74,6 +74,7 @@ impl BuildMapArgs {
 
 pub fn run(a: &BuildMapArgs) -> Result<(), BoxError> {
     let started = Instant::now();
+    crate::error::out_folder("--out", &a.out)?;
     let cache = a.cache.open();
     let recipe = a.recipe()?;
     let more = a.more_teachers()?;

@@ -23,6 +23,20 @@ pub fn offline(e: BoxError) -> Failure {
     Failure::from_boxed(e, Kind::BadInput)
 }
 
+/// Refuses an output file whose folder is not there (bad input, naming the option), before the
+/// work that makes it: a map build or an eval that ran for minutes then failed to write.
+pub fn out_folder(option: &str, file: &std::path::Path) -> Result<(), BoxError> {
+    match file.parent().filter(|f| !f.as_os_str().is_empty()) {
+        Some(folder) if !folder.is_dir() => Err(format!(
+            "{option} {}: the folder {} does not exist",
+            file.display(),
+            folder.display()
+        )
+        .into()),
+        _ => Ok(()),
+    }
+}
+
 /// A command's `Result<(), E>` as it finishes: 0, or its error as `err` says.
 pub fn done<E>(result: Result<(), E>, err: impl FnOnce(E) -> Failure) -> Finished {
     result.map(|()| 0).map_err(err)

@@ -187,8 +187,12 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
         _ => return Err("give --dataset and --query, or --seasons (not both)".into()),
     };
     let plan = a.plan()?;
-    // A per-fold teacher spec without --folds is refused before anything is described.
+    // A per-fold teacher spec without --folds is refused before anything is described, and
+    // so is a --json file that could not be written at the end.
     plan.check()?;
+    if let Some(path) = &a.json {
+        crate::error::out_folder("--json", path)?;
+    }
     let started = Instant::now();
     let cache = a.cache.open();
     let mut out = Scoring::default();
