@@ -729,3 +729,57 @@ fn a_map_of_two_teachers_holds_each_ones_map_and_trains_the_students_eval_scores
         "{correct}/31, {printed}"
     );
 }
+
+/// docs/teachers.md's "Two teachers in one map", its own text, in a tree laid out like the
+/// repository (`models`, and `data/nordland/{summer,winter}` the first 60 frames of each, so
+/// the block runs in seconds): the map of two teachers is built, `map info` names both, the
+/// student of both RGB lists is trained, the teacher service declares both lists, and eval
+/// scores the same student.
+#[test]
+fn the_two_teacher_commands_in_the_docs_run() {
+    let block = doc_block("docs/teachers.md", "sh", "--teacher hog --teacher $T");
+    let tree = temp_dir("doc-two-teachers");
+    std::fs::create_dir_all(tree.join("data/nordland")).unwrap();
+    for season in ["summer", "winter"] {
+        let frames = first_60(season, "doc-two-teachers");
+        std::os::unix::fs::symlink(&frames, tree.join("data/nordland").join(season)).unwrap();
+    }
+    std::os::unix::fs::symlink(repo().join("models"), tree.join("models")).unwrap();
+    let path = format!(
+        "{}:{}",
+        bin("gcnloc").parent().unwrap().display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let ran = Proc::spawn(
+        Command::new("bash")
+            .args(["-euc", &block])
+            .current_dir(&tree)
+            .env("PATH", &path),
+    )
+    .finish(Duration::from_secs(300));
+    let out = out_text(&ran);
+    assert!(ran.status.success(), "{block}\n{out}");
+    // map info lists the second teacher; --ports declares both teachers' RGB lists.
+    assert!(out.contains("teacher 2  onnx:nordland-cnn.onnx"), "{out}");
+    for topic in ["\"images/rgb\"", "\"images/rgb@2\""] {
+        assert!(
+            out.contains(&format!("\"topic\":{topic}")),
+            "{topic}: {out}"
+        );
+    }
+    // eval's entry of both teachers scores the student and its aligned sum.
+    let rows: Vec<&str> = out
+        .lines()
+        .filter(|l| l.contains("hog&onnx:nordland-cnn"))
+        .collect();
+    assert!(
+        rows.iter().any(|l| l.starts_with("student ")),
+        "no student row: {out}"
+    );
+    assert!(
+        rows.iter().any(|l| l.starts_with("aligned-rr/")),
+        "no aligned sum row: {out}"
+    );
+    let bundle = MapBundle::read(&tree.join("two.gcnloc")).unwrap();
+    assert_eq!(bundle.teachers().len(), 2);
+}
