@@ -163,6 +163,24 @@ fn every_shipped_pipeline_checks_lists_its_edges_and_draws() {
         serde_json::json!(["canny", "segment"]),
         "{k3}"
     );
+    // Its teacher ranks Canny (the tree's map has no segmentation) for the table, and
+    // publishes the nearest map images of what the student reads only: RGB, under each
+    // teacher.
+    let teacher = array(k3, "nodes")
+        .iter()
+        .find(|n| n["name"] == "teacher")
+        .expect("a teacher node");
+    let outputs: Vec<&str> = array(teacher, "ports")
+        .iter()
+        .filter(|p| p["direction"] == "output")
+        .filter_map(|p| p["topic"].as_str())
+        .collect();
+    for topic in ["rank/rgb", "rank/canny", "images/rgb", "images/rgb@2"] {
+        assert!(outputs.contains(&topic), "{topic}: {outputs:?}");
+    }
+    for topic in ["images/canny", "images/canny@2"] {
+        assert!(!outputs.contains(&topic), "{topic}: {outputs:?}");
+    }
     assert!(
         checked.len() >= 6,
         "{:?}",

@@ -131,10 +131,22 @@ fn run(args: Args) -> Result<(), Failure> {
             args.map.display()
         )),
     };
+    // Nearest images of what reads them: with --images, every attribute ranked; for the map's
+    // student, the attributes it reads (another attribute's lists, a further teacher's above
+    // all, would be work for nobody).
+    let imaged: Vec<Attribute> = match (&args.images, &bundle.student) {
+        (None, Some(s)) => wanted
+            .iter()
+            .copied()
+            .filter(|a| s.graph.attributes.contains(a))
+            .collect(),
+        _ => wanted.clone(),
+    };
+    let imaging = images_why.as_deref().map(|why| (why, &imaged[..]));
     let ports = Ports {
         map: Some(args.map.clone()),
         map_settings: Some(bundle.attribute_settings.clone()),
-        ..dataflow::teacher(&wanted, images_why.as_deref(), teachers, args.boxes, &why)
+        ..dataflow::teacher(&wanted, imaging, teachers, args.boxes, &why)
     };
     if args.service.declared(&ports) {
         return Ok(());

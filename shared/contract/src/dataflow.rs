@@ -403,13 +403,13 @@ pub fn depth(stereo: bool) -> Ports {
 }
 
 /// `gcnloc-teacher`: the attribute images of `attributes` → `rank/<attribute>`, with
-/// `images/<attribute>` when `images` says why (the nearest map images: `--images`, or the
-/// map's student reads them) — under each of the map's first `teachers` teachers
-/// (`images/<attribute>@2` the second's) — and the SVSL boxes' vectors when `boxes`. `why`
-/// says where the attributes come from (the map, `--attributes`).
+/// `images/<attribute>` for the attributes `images` lists, and why (the nearest map images:
+/// `--images`, or the map's student reads them) — under each of the map's first `teachers`
+/// teachers (`images/<attribute>@2` the second's) — and the SVSL boxes' vectors when `boxes`.
+/// `why` says where the attributes come from (the map, `--attributes`).
 pub fn teacher(
     attributes: &[Attribute],
-    images: Option<&str>,
+    images: Option<(&str, &[Attribute])>,
     teachers: usize,
     boxes: bool,
     why: &str,
@@ -419,7 +419,7 @@ pub fn teacher(
         let image = [Topic::frame(a)];
         ports.push(Port::input(image[0]).because(why));
         ports.push(Port::output(Topic::Rank(a)).because(why).from(&image));
-        if let Some(images) = images {
+        if let Some((images, _)) = images.filter(|(_, listed)| listed.contains(&a)) {
             for t in 0..teachers.max(1) {
                 ports.push(
                     Port::output(Topic::images(a, t))
@@ -655,7 +655,7 @@ mod tests {
     fn a_declaration_survives_its_json() {
         let t = teacher(
             &[Attribute::Rgb, Attribute::Canny],
-            Some("x"),
+            Some(("x", &[Attribute::Rgb, Attribute::Canny])),
             1,
             false,
             "the map",
@@ -709,7 +709,13 @@ mod tests {
             ]
         );
         assert!(two.iter().all(|&t| Topic::parse(&t.name()) == Some(t)));
-        let both = teacher(&[Attribute::Rgb], Some("x"), 2, false, "the map");
+        let both = teacher(
+            &[Attribute::Rgb],
+            Some(("x", &[Attribute::Rgb])),
+            2,
+            false,
+            "the map",
+        );
         assert_eq!(
             both.output_topics(),
             [

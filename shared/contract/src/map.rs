@@ -271,7 +271,8 @@ pub struct BundledStudent {
     /// descriptor's size for raw ones, the images per node for the default student).
     pub node_values: usize,
     /// How many of the bundle's teachers' nearest images it reads side by side (1: the
-    /// first's). The live pipeline serves students of one teacher ([`MapBundle::trained_student`]).
+    /// first's). The live pipeline serves students of at most `topics::LIVE_TEACHERS`
+    /// ([`MapBundle::trained_student`]).
     pub teachers: usize,
     /// The model (gcnloc-gcn's `StoredStudent`, framed by [`crate::bundle::encode`]).
     pub model: Vec<u8>,

@@ -1050,7 +1050,7 @@ mod tests {
                 1,
                 dataflow::teacher(
                     &[Attribute::Rgb, Attribute::Canny],
-                    Some("--images"),
+                    Some(("--images", &[Attribute::Rgb, Attribute::Canny])),
                     1,
                     false,
                     "the map",
@@ -1117,7 +1117,10 @@ mod tests {
         nodes.push(node("segment", 2, dataflow::segment()));
         nodes[2].ports = dataflow::teacher(
             &[Attribute::Rgb, Attribute::Canny, Attribute::Segment],
-            Some("--images"),
+            Some((
+                "--images",
+                &[Attribute::Rgb, Attribute::Canny, Attribute::Segment],
+            )),
             1,
             false,
             "the map",
