@@ -82,6 +82,10 @@ def parse_args():
     p.add_argument("--weight-decay", type=float, default=1e-3)
     p.add_argument("--head", choices=["linear", "none"], default="none",
                    help="a linear layer to 256 values, or the 8x4x32 convolution features themselves")
+    p.add_argument("--augment", choices=sorted(AUGMENT), default="standard",
+                   help="how hard each view is changed: standard (shifts up to 3 px, contrast "
+                        "0.6-1.4, brightness ±0.15, noise 0.02; the shipped models) or strong "
+                        "(6 px, 0.4-1.6, ±0.3, 0.04)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--threads", type=int, default=os.cpu_count() or 1)
     p.add_argument("--reference-only", action="store_true",
@@ -178,20 +182,30 @@ class Net(nn.Module):
         return self.head(torch.flatten(x, 1))
 
 
-def augment(batch, rng):
-    """Random shift (up to 3 px, edges replicated), brightness, contrast and noise of a batch
-    of grey images N x 32 x 64 (0..255) → N x 3 x 32 x 64 in 0..1."""
+# How hard `augment` changes a view: the largest shift (px), the contrast and brightness
+# ranges, the noise's standard deviation. `standard` trained the shipped models.
+AUGMENT = {
+    "standard": {"shift": 3, "contrast": (0.6, 1.4), "bright": 0.15, "noise": 0.02},
+    "strong": {"shift": 6, "contrast": (0.4, 1.6), "bright": 0.3, "noise": 0.04},
+}
+
+
+def augment(batch, rng, how=AUGMENT["standard"]):
+    """Random shift (up to `shift` px, edges replicated), brightness, contrast and noise of a
+    batch of grey images N x 32 x 64 (0..255) → N x 3 x 32 x 64 in 0..1."""
     n = batch.shape[0]
+    m = how["shift"]
     x = torch.from_numpy(batch).unsqueeze(1) / 255.0
-    x = F.pad(x, (3, 3, 3, 3), mode="replicate")
-    dx = rng.integers(0, 7, n)
-    dy = rng.integers(0, 7, n)
+    x = F.pad(x, (m, m, m, m), mode="replicate")
+    dx = rng.integers(0, 2 * m + 1, n)
+    dy = rng.integers(0, 2 * m + 1, n)
     rows = torch.from_numpy(dy)[:, None] + torch.arange(HEIGHT)[None, :]  # N x H
     cols = torch.from_numpy(dx)[:, None] + torch.arange(WIDTH)[None, :]  # N x W
     x = x[torch.arange(n)[:, None, None], 0, rows[:, :, None], cols[:, None, :]].unsqueeze(1)
-    contrast = torch.from_numpy(rng.uniform(0.6, 1.4, (n, 1, 1, 1)).astype(np.float32))
-    bright = torch.from_numpy(rng.uniform(-0.15, 0.15, (n, 1, 1, 1)).astype(np.float32))
-    noise = torch.from_numpy(rng.normal(0, 0.02, x.shape).astype(np.float32))
+    contrast = torch.from_numpy(rng.uniform(*how["contrast"], (n, 1, 1, 1)).astype(np.float32))
+    b = how["bright"]
+    bright = torch.from_numpy(rng.uniform(-b, b, (n, 1, 1, 1)).astype(np.float32))
+    noise = torch.from_numpy(rng.normal(0, how["noise"], x.shape).astype(np.float32))
     x = ((x - 0.5) * contrast + 0.5 + bright + noise).clamp(0, 1)
     return x.expand(-1, 3, -1, -1).contiguous()
 
@@ -280,8 +294,8 @@ def main():
         for s in range(steps_per_epoch):
             idx = order[s * a.batch:(s + 1) * a.batch]
             pair = np.array([rng.choice(len(seasons), 2, replace=False) for _ in idx])
-            v1 = augment(images[idx, pair[:, 0]], rng)
-            v2 = augment(images[idx, pair[:, 1]], rng)
+            v1 = augment(images[idx, pair[:, 0]], rng, AUGMENT[a.augment])
+            v2 = augment(images[idx, pair[:, 1]], rng, AUGMENT[a.augment])
             z = F.normalize(net(torch.cat([v1, v2])), dim=1)
             z1, z2 = z[: len(idx)], z[len(idx):]
             logits = z1 @ z2.T / a.temperature
@@ -322,7 +336,7 @@ def main():
         "held_out": {"folds": a.folds, "fold": a.hold_out, "places": len(held)},
         "constant_left_out": len(constant),
         "settings": {k: getattr(a, k) for k in ("epochs", "batch", "lr", "weight_decay", "temperature",
-                                                 "neighbours", "head", "seed")},
+                                                 "neighbours", "head", "seed", "augment")},
         "loss_per_epoch": [round(x, 4) for x in losses],
         "train_seconds": round(time.time() - t0, 1),
         "nearest_neighbour": report,
