@@ -10,10 +10,15 @@ use iceoryx2::prelude::*;
 /// it is alive any more (it outlives every node otherwise, world-writable). The last process
 /// of a pipeline calls it as it ends: the launcher, or a service run on its own.
 pub fn release_namespace(ns: &Namespace) {
-    // What killed processes left behind goes first (as a new node would remove it).
+    // What killed processes left behind goes first (as a new node would remove it). A dead
+    // node whose details cannot be read (another process removing them this moment) is left:
+    // iceoryx2 would clean it under its global configuration — the default file prefix, not
+    // the pipeline's, and a "No config file was loaded" warning on the service's stderr.
     let _ = Node::<ipc::Service>::list(&iceoryx_config(ns), |state| {
         if let NodeState::Dead(view) = state {
-            let _ = view.try_remove_stale_resources();
+            if view.details().is_some() {
+                let _ = view.try_remove_stale_resources();
+            }
         }
         CallbackProgression::Continue
     });
