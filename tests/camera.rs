@@ -532,18 +532,8 @@ fn the_video_example_in_the_docs_runs() {
         })
         .collect();
     assert!(script.iter().any(|l| l.starts_with("ffmpeg ")), "{block}");
-    let path = format!(
-        "{}:{}",
-        bin("gcnloc").parent().unwrap().display(),
-        std::env::var("PATH").unwrap_or_default()
-    );
-    let ran = Proc::spawn(
-        Command::new("bash")
-            .args(["-euc", &script.join("\n")])
-            .current_dir(&tree)
-            .env("PATH", &path),
-    )
-    .finish(Duration::from_secs(180));
+    let ran =
+        Proc::spawn(&mut doc_script(&script.join("\n"), &tree)).finish(Duration::from_secs(180));
     assert!(ran.status.success(), "{block}\n{}", out_text(&ran));
     let v = read_json(&summary);
     assert_eq!(v["outcome"], "exact", "{v}");

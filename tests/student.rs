@@ -745,18 +745,9 @@ fn the_two_teacher_commands_in_the_docs_run() {
         std::os::unix::fs::symlink(&frames, tree.join("data/nordland").join(season)).unwrap();
     }
     std::os::unix::fs::symlink(repo().join("models"), tree.join("models")).unwrap();
-    let path = format!(
-        "{}:{}",
-        bin("gcnloc").parent().unwrap().display(),
-        std::env::var("PATH").unwrap_or_default()
-    );
-    let ran = Proc::spawn(
-        Command::new("bash")
-            .args(["-euc", &block])
-            .current_dir(&tree)
-            .env("PATH", &path),
-    )
-    .finish(Duration::from_secs(300));
+    // The test's own descriptor cache, not the user's.
+    let ran = Proc::spawn(doc_script(&block, &tree).env("XDG_CACHE_HOME", tree.join("cache")))
+        .finish(Duration::from_secs(300));
     let out = out_text(&ran);
     assert!(ran.status.success(), "{block}\n{out}");
     // map info lists the second teacher; --ports declares both teachers' RGB lists.

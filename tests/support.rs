@@ -528,6 +528,19 @@ pub fn doc_block(doc: &str, lang: &str, needle: &str) -> String {
         .to_string()
 }
 
+/// `bash -euc script` in `dir` with the binaries under test first on the PATH: a doc's own
+/// commands (`gcnloc …`, `gcnloc-teacher …`) run as a user would type them.
+pub fn doc_script(script: &str, dir: &Path) -> Command {
+    let path = format!(
+        "{}:{}",
+        bin("gcnloc").parent().unwrap().display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let mut c = Command::new("bash");
+    c.args(["-euc", script]).current_dir(dir).env("PATH", path);
+    c
+}
+
 /// Makes a test authority and certificates for `hosts` in `dir` with
 /// scripts/make-certs.sh, and returns `dir`.
 pub fn make_certs(dir: &Path, hosts: &[&str]) -> PathBuf {

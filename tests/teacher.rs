@@ -1302,16 +1302,8 @@ fn the_learned_teachers_example_in_the_docs_runs() {
     for link in ["data", "models"] {
         std::os::unix::fs::symlink(repo().join(link), dir.join(link)).unwrap();
     }
-    let path = format!(
-        "{}:{}",
-        bin("gcnloc").parent().unwrap().display(),
-        std::env::var("PATH").unwrap_or_default()
-    );
     // The test's own descriptor cache, not the user's.
-    let ran = Command::new("bash")
-        .args(["-euc", &offline.join("\n")])
-        .current_dir(&dir)
-        .env("PATH", &path)
+    let ran = doc_script(&offline.join("\n"), &dir)
         .env("XDG_CACHE_HOME", dir.join("cache"))
         .output()
         .unwrap();
@@ -1331,12 +1323,7 @@ fn the_learned_teachers_example_in_the_docs_runs() {
         service[0],
         ns.as_str()
     );
-    let _svc = Proc::spawn(
-        Command::new("bash")
-            .args(["-euc", &start])
-            .current_dir(&dir)
-            .env("PATH", &path),
-    );
+    let _svc = Proc::spawn(&mut doc_script(&start, &dir));
     watch.wait_for("teacher ready", std::time::Duration::from_secs(60), |m| {
         m.service_name() == "teacher"
     });
