@@ -118,9 +118,23 @@ impl EvalArgs {
 
 fn print_table(rows: &[Row], heading: bool) {
     let folds = rows.iter().any(|r| r.folds.is_some());
+    // Columns as wide as their longest name (two teachers read together are long:
+    // `aligned-rr/hog&onnx:nordland-cnn`).
+    let mw = rows
+        .iter()
+        .map(|r| r.method.len())
+        .max()
+        .unwrap_or(0)
+        .max(26);
+    let tw = rows
+        .iter()
+        .map(|r| r.teacher.len())
+        .max()
+        .unwrap_or(0)
+        .max(10);
     if heading {
         println!(
-            "{:<26} {:<10} {:>6} {:>9} {:>6} {:>7} {:>8} {:>6} {:>5} {:>11}{}",
+            "{:<mw$} {:<tw$} {:>6} {:>9} {:>6} {:>7} {:>8} {:>6} {:>5} {:>11}{}",
             "method",
             "teacher",
             "top-1",
@@ -150,7 +164,7 @@ fn print_table(rows: &[Row], heading: bool) {
             )
         });
         println!(
-            "{:<26} {:<10} {:>6.3} {:>9.3} {:>6.3} {:>7.3} {:>8.3} {:>6.3} {:>5} {:>11.3}{fold}",
+            "{:<mw$} {:<tw$} {:>6.3} {:>9.3} {:>6.3} {:>7.3} {:>8.3} {:>6.3} {:>5} {:>11.3}{fold}",
             r.method,
             r.teacher,
             r.top1,
