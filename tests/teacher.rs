@@ -557,7 +557,7 @@ fn service_matches_library(teacher_spec: &str, storage: &str, tag: &str) {
         assert_eq!(a["storage"], storage, "{info}");
     }
     for (lane, attribute) in [Attribute::Rgb, Attribute::Canny].into_iter().enumerate() {
-        let mut t = gcnloc_teacher::ranker::bundle_teacher(&bundle, attribute, None).unwrap();
+        let mut t = gcnloc_teacher::ranker::bundle_teacher(&bundle, attribute).unwrap();
         let db = MapDatabase::from_bundle(&bundle, attribute).unwrap();
         assert_eq!(got[lane].len(), frames.len(), "{attribute:?} vectors");
         for (hd, v) in &got[lane] {

@@ -120,18 +120,10 @@ fn print_table(rows: &[Row], heading: bool) {
     let folds = rows.iter().any(|r| r.folds.is_some());
     // Columns as wide as their longest name (two teachers read together are long:
     // `aligned-rr/hog&onnx:nordland-cnn`).
-    let mw = rows
-        .iter()
-        .map(|r| r.method.len())
-        .max()
-        .unwrap_or(0)
-        .max(26);
-    let tw = rows
-        .iter()
-        .map(|r| r.teacher.len())
-        .max()
-        .unwrap_or(0)
-        .max(10);
+    let width = |name: fn(&Row) -> &str, least: usize| {
+        rows.iter().map(|r| name(r).len()).fold(least, usize::max)
+    };
+    let (mw, tw) = (width(|r| &r.method, 26), width(|r| &r.teacher, 10));
     if heading {
         println!(
             "{:<mw$} {:<tw$} {:>6} {:>9} {:>6} {:>7} {:>8} {:>6} {:>5} {:>11}{}",

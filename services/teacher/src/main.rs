@@ -6,7 +6,7 @@ use gcnloc_contract::dataflow::{self, Ports};
 use gcnloc_contract::fail::Failure;
 use gcnloc_contract::graph::{NodeFeature, SVSL_BOX_IDS};
 use gcnloc_contract::map::MapBundle;
-use gcnloc_contract::messages::{Attribute, AttributeList, PixelFormat, VectorKind};
+use gcnloc_contract::messages::{Attribute, AttributeList, FrameHeader, PixelFormat, VectorKind};
 use gcnloc_contract::topics::Topic;
 use gcnloc_teacher::ranker::{bundle_teacher, settle_specs, Ranker, RankerError, View};
 use gcnloc_teacher::{grey_to_rgb, Teacher};
@@ -161,7 +161,7 @@ fn run(args: Args) -> Result<(), Failure> {
     // One lane per declared input, an attribute's images each.
     for (&attribute, image) in wanted.iter().zip(ports.inputs()) {
         let declared = |t: Topic| ports.outputs().any(|p| p.topic == t);
-        let teacher = bundle_teacher(&bundle, attribute, None).map_err(in_map)?;
+        let teacher = bundle_teacher(&bundle, attribute).map_err(in_map)?;
         let ranker = Ranker::new(&bundle, attribute, args.feature).map_err(in_map)?;
         let len = ranker.vector_len();
         let boxes = match declared(Topic::RankBox(SVSL_BOX_IDS[0])) && attribute == Attribute::Rgb {
@@ -177,7 +177,7 @@ fn run(args: Args) -> Result<(), Failure> {
                 .iter()
                 .enumerate()
                 .map(|(i, map)| {
-                    let teacher = bundle_teacher(map, attribute, None).map_err(in_map)?;
+                    let teacher = bundle_teacher(map, attribute).map_err(in_map)?;
                     let ranker = Ranker::new(map, attribute, args.feature).map_err(in_map)?;
                     Ok(MoreTeacher {
                         descriptor: vec![0f32; teacher.dim()],
@@ -279,10 +279,7 @@ fn rank(
     let v = match &lane.images {
         Some((out, k)) => {
             let (ids, v) = lane.ranker.nearest(descriptor, *k)?;
-            let mut h = header;
-            h.width = *k as u32;
-            h.feature = VectorKind::NearestImages as u32;
-            publish(out, h, &ids)?;
+            publish(out, nearest_images(header, *k), &ids)?;
             v
         }
         None => lane.ranker.rank(descriptor)?,
@@ -305,19 +302,21 @@ fn rank(
                 &mut m.descriptor,
             )?;
             let ids = m.ranker.nearest_only(&m.descriptor, *k)?;
-            let mut h = header;
-            h.width = *k as u32;
-            h.feature = VectorKind::NearestImages as u32;
-            publish(&m.images, h, &ids)?;
+            publish(&m.images, nearest_images(header, *k), &ids)?;
         }
     }
     Ok(())
 }
-fn publish(
-    output: &FrameOutput,
-    header: gcnloc_contract::messages::FrameHeader,
-    v: &[f32],
-) -> Result<(), FrameError> {
+/// The header of `k` nearest map images of the image `header` describes.
+fn nearest_images(header: FrameHeader, k: usize) -> FrameHeader {
+    FrameHeader {
+        width: k as u32,
+        feature: VectorKind::NearestImages as u32,
+        ..header
+    }
+}
+
+fn publish(output: &FrameOutput, header: FrameHeader, v: &[f32]) -> Result<(), FrameError> {
     let mut loan = output.loan(header)?;
     for (dst, x) in loan.pixels_mut().chunks_exact_mut(4).zip(v) {
         dst.copy_from_slice(&x.to_le_bytes());

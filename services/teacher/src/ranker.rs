@@ -43,51 +43,40 @@ pub enum RankerError {
 /// that moved or changed) is forgotten, so that making the teacher from its id says to give
 /// the spec. The one place train and the teacher service take `--teacher`.
 pub fn settle_specs(bundle: &mut MapBundle, given: &[String]) -> Result<(), RankerError> {
-    let makes = |spec: &str, id: &str| create(spec).is_ok_and(|t| t.id() == id);
-    if !bundle
-        .built_with
-        .as_deref()
-        .is_some_and(|s| makes(s, &bundle.teacher))
-    {
-        bundle.built_with = None;
-    }
-    for t in &mut bundle.more_teachers {
-        if !t
-            .built_with
+    let mut specs = bundle.specs_mut();
+    for (id, built_with) in specs.iter_mut() {
+        if !built_with
             .as_deref()
-            .is_some_and(|s| makes(s, &t.teacher))
+            .is_some_and(|s| create(s).is_ok_and(|t| t.id() == *id))
         {
-            t.built_with = None;
+            **built_with = None;
         }
     }
     for spec in given {
         let id = create(spec)?.id();
-        let built_with = match bundle.teachers().iter().position(|&t| t == id) {
-            Some(0) => &mut bundle.built_with,
-            Some(i) => &mut bundle.more_teachers[i - 1].built_with,
+        match specs.iter_mut().find(|(t, _)| *t == id) {
+            Some((_, built_with)) => **built_with = Some(spec.clone()),
             None => {
+                let built: Vec<&str> = specs.iter().map(|(t, _)| *t).collect();
                 return Err(RankerError::OtherTeacher {
-                    built: bundle.teachers().join(" and "),
+                    built: built.join(" and "),
                     given: id,
-                })
+                });
             }
-        };
-        *built_with = Some(spec.clone());
+        }
     }
     Ok(())
 }
 
 /// The teacher that described `attribute` of `bundle`, restored with what it learned from
-/// that attribute's map images. `spec`: a teacher spec as build-map took it (needed for an
-/// `onnx:` teacher's file), else the bundle's teacher id. Refused when it is not the teacher
-/// that built the map, or gives descriptors of another size.
+/// that attribute's map images, made from the spec the bundle records (or was given,
+/// [`settle_specs`]), else from its id (an `onnx:` id says to give the spec). Refused when it
+/// is not the teacher that built the map, or gives descriptors of another size.
 pub fn bundle_teacher(
     bundle: &MapBundle,
     attribute: Attribute,
-    spec: Option<&str>,
 ) -> Result<Box<dyn Teacher>, RankerError> {
-    // Given, else the spec it was built with ([`settle_specs`]), else its id.
-    let mut teacher = match spec.or(bundle.built_with.as_deref()) {
+    let mut teacher = match bundle.built_with.as_deref() {
         Some(s) => create(s)?,
         None => create_from_id(&bundle.teacher)?,
     };

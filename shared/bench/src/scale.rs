@@ -341,8 +341,8 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         .iter()
         .map(|&at| Ranker::new(&bundle, at, VectorKind::ReciprocalRank))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut rgb_teacher = bundle_teacher(&bundle, Attribute::Rgb, None)?;
-    let mut canny_teacher = bundle_teacher(&bundle, Attribute::Canny, None)?;
+    let mut rgb_teacher = bundle_teacher(&bundle, Attribute::Rgb)?;
+    let mut canny_teacher = bundle_teacher(&bundle, Attribute::Canny)?;
     let mut canny = gcnloc_canny::CannyFilter::new(bundle.attribute_settings.canny);
     let dim = rgb_teacher.dim();
     let mut qrng = Rng::new(2);

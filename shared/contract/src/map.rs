@@ -381,6 +381,18 @@ impl MapBundle {
         h.finalize()
     }
 
+    /// Every teacher's id with the spec it was built with ([`MapBundle::built_with`], each of
+    /// [`MapBundle::more_teachers`]'s), the first one's first, the specs to settle.
+    pub fn specs_mut(&mut self) -> Vec<(&str, &mut Option<String>)> {
+        std::iter::once((self.teacher.as_str(), &mut self.built_with))
+            .chain(
+                self.more_teachers
+                    .iter_mut()
+                    .map(|t| (t.teacher.as_str(), &mut t.built_with)),
+            )
+            .collect()
+    }
+
     /// Every teacher's id, the first one's first.
     pub fn teachers(&self) -> Vec<&str> {
         std::iter::once(self.teacher.as_str())
