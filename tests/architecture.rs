@@ -545,6 +545,41 @@ fn no_crate_s_modules_read_each_other_in_a_loop() {
     assert!(folders.len() > 15, "{folders:?}");
 }
 
+/// The `gcnloc` command's own source is its commands (issue 41): at most 4,000 lines, what
+/// is not a command (the benchmarks, eval's driver, the launcher's accounting, the viewer's
+/// expectation) in the libraries; and no product code keeps a table of programs or leaks
+/// memory to make one.
+#[test]
+fn the_gcnloc_command_is_its_commands() {
+    let mut files = vec![];
+    rust_files(&repo().join("services/gcnloc/src"), &mut files);
+    let lines: usize = files
+        .iter()
+        .map(|f| std::fs::read_to_string(f).unwrap().lines().count())
+        .sum();
+    assert!(files.len() > 10, "{files:?}");
+    assert!(
+        lines <= 4_000,
+        "services/gcnloc/src has {lines} lines (at most 4,000: move what is not a command into a library)"
+    );
+    let mut product = vec![];
+    for top in ["services", "shared"] {
+        rust_files(&repo().join(top), &mut product);
+    }
+    let found: Vec<String> = product
+        .iter()
+        .flat_map(|f| {
+            let text = std::fs::read_to_string(f).unwrap();
+            ["KINDS", "Box::leak"]
+                .into_iter()
+                .filter(|w| text.contains(w))
+                .map(|w| format!("{}: {w}", f.display()))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    assert!(found.is_empty(), "{found:?}");
+}
+
 /// Every `.rs` file under `folder` (recursively), relative to the repository.
 fn rust_files(folder: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
     for e in std::fs::read_dir(folder).unwrap().flatten() {

@@ -2,7 +2,8 @@
 //! service of it, waits until each is ready, shows live progress, restarts crashed services
 //! with backoff, removes the shared memory of dead processes, stops everything on Ctrl-C or
 //! when the source has finished, and counts every topic against the source's frames
-//! ([`monitor`], `summary`). The `gcnloc` command's `run` and `pipeline check` are thin
+//! ([`monitor`], `summary`); [`gaps`] is the same expectation for a reader that joins a
+//! run (`gcnloc view`). The `gcnloc` command's `run` and `pipeline check` are thin
 //! shells around [`run`] and [`plan::resolve`].
 //!
 //! The supervisor (`supervisor.rs`) holds the run's state and every write to it; the other
@@ -13,6 +14,7 @@
 mod accounts;
 mod display;
 mod error;
+pub mod gaps;
 mod instance;
 pub mod monitor;
 mod notify;

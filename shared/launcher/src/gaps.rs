@@ -14,10 +14,10 @@
 //! before, so that it expects only sequences of frames it saw, all of which the graph
 //! service made too.
 
+use crate::monitor::{SeenFrame, SequenceCounter};
 use gcnloc_contract::dataflow::{Counting, SequenceRule};
 use gcnloc_contract::messages::FrameHeader;
 use gcnloc_contract::topics::Topic;
-use gcnloc_launcher::monitor::{SeenFrame, SequenceCounter};
 use std::collections::BTreeSet;
 
 /// Sequence ids remembered per topic (and known ones), for late messages and for the

@@ -11,16 +11,14 @@
 //!
 //! What the viewer could not take is its own count: gaps in frame ids on the topics carried
 //! once per frame, and on those carried once per view sequence what the dataflow expected
-//! and it did not get ([`gaps`]).
+//! and it did not get ([`gcnloc_launcher::gaps`]).
 
-mod gaps;
-
-use gaps::Gaps;
 use gcnloc_contract::dataflow::{self, SequenceRule};
 use gcnloc_contract::fail::Failure;
 use gcnloc_contract::graph::GraphSpec;
 use gcnloc_contract::map::MapBundle;
 use gcnloc_contract::topics::Topic;
+use gcnloc_launcher::gaps::Gaps;
 use gcnloc_recording::foxglove::{channels, messages, schema};
 use gcnloc_transport::runtime::ServiceRuntime;
 use gcnloc_transport::service::{topics_option, ServiceArgs};
