@@ -39,18 +39,20 @@ pub struct BenchArgs {
     /// Frames the camera sends.
     #[arg(long, default_value_t = 600)]
     frames: usize,
-    /// The attributes the teacher ranks and the student reads (default: the default
-    /// student's, rgb,canny; rgb,canny,segment is the paper's K = 3).
-    #[arg(long, default_value = "rgb,canny")]
+    /// The attributes the teacher ranks (default: the shipped pipeline's, rgb, as
+    /// pipelines/localize.toml; rgb,canny was the default before two teachers,
+    /// rgb,canny,segment is the paper's K = 3).
+    #[arg(long, default_value = "rgb")]
     attributes: AttributeList,
-    /// The map's teachers (`gcnloc build-map --teacher`, given again for each): two make a
-    /// map whose student reads both teachers' nearest images of the attributes, the teacher
-    /// service ranking every frame with both (`--teacher hog --teacher
-    /// onnx:models/nordland-cnn.onnx,size=64x32,l2`).
-    #[arg(long, default_value = "hog")]
+    /// The map's teachers (`gcnloc build-map --teacher`, given again for each; default: the
+    /// shipped map's, `--teacher hog --teacher onnx:models/nordland-cnn.onnx,size=64x32,l2`,
+    /// the model found above this binary): two make a map whose student reads both
+    /// teachers' nearest images, the teacher service ranking every frame with both.
+    #[arg(long)]
     teacher: Vec<String>,
-    /// The attributes the map's student reads (`gcnloc train --student-attributes`).
-    #[arg(long, default_value = "rgb,canny")]
+    /// The attributes the map's student reads (`gcnloc train --student-attributes`; default:
+    /// the shipped student's, rgb).
+    #[arg(long, default_value = "rgb")]
     student_attributes: AttributeList,
     /// The size the map's attribute images are made at (`gcnloc build-map --attribute-size`):
     /// `map`, the map frames' 64x32, which the live filters then follow; `frame`, each frame's
@@ -174,19 +176,32 @@ pub(super) struct Scene {
     pub segment_instances: u32,
 }
 
+/// The shipped map's teachers (scripts/demo.sh, pipelines/localize.toml): HOG and the
+/// learned CNN, `models/nordland-cnn.onnx` found above this binary.
+pub(super) fn shipped_teachers() -> Result<Vec<String>, BoxError> {
+    let cnn = super::find_above("models/nordland-cnn.onnx")?;
+    Ok(vec![
+        "hog".into(),
+        format!("onnx:{},size=64x32,l2", cnn.display()),
+    ])
+}
+
 impl Scene {
-    fn of(a: &BenchArgs) -> Self {
-        Self {
+    fn of(a: &BenchArgs) -> Result<Self, BoxError> {
+        Ok(Self {
             dir: a.dir.clone(),
             size: a.size,
             frames: a.frames,
             attributes: a.attributes.clone(),
-            teachers: a.teacher.clone(),
+            teachers: match a.teacher.as_slice() {
+                [] => shipped_teachers()?,
+                given => given.to_vec(),
+            },
             student_attributes: a.student_attributes.clone(),
             attribute_size: a.attribute_size.clone(),
             segment_size: a.segment_size.clone(),
             segment_instances: a.segment_instances,
-        }
+        })
     }
 
     /// Refuses attributes the live benches do not run.
@@ -342,24 +357,20 @@ pub(super) fn map_for(a: &Scene, gcnloc: &Path, summer: &Path) -> Result<PathBuf
     if a.attributes.0.contains(&Attribute::Segment) {
         sized.push_str(&format!("-segment-{}", a.segment_size));
     }
-    // Another map per set of teachers beside the default (its file's name says which).
+    // A map per student and set of teachers (its file's name says which).
     let student = Attribute::list_name(&a.student_attributes.0);
-    if student != "rgb,canny" {
-        sized.push_str(&format!("-student-{}", student.replace(',', "-")));
-    }
-    if a.teachers != ["hog"] {
-        let tag: String = a
-            .teachers
-            .iter()
-            .map(|t| {
-                let stem = std::path::Path::new(t.split(',').next().unwrap_or(t))
-                    .file_stem()
-                    .map_or(t.clone(), |s| s.to_string_lossy().into_owned());
-                format!("-{}", stem.trim_start_matches("onnx:"))
-            })
-            .collect();
-        sized.push_str(&format!("-teachers{tag}"));
-    }
+    sized.push_str(&format!("-student-{}", student.replace(',', "-")));
+    let tag: String = a
+        .teachers
+        .iter()
+        .map(|t| {
+            let stem = std::path::Path::new(t.split(',').next().unwrap_or(t))
+                .file_stem()
+                .map_or(t.clone(), |s| s.to_string_lossy().into_owned());
+            format!("-{}", stem.trim_start_matches("onnx:"))
+        })
+        .collect();
+    sized.push_str(&format!("-teachers{tag}"));
     let map = a.dir.join(format!("map-{}{sized}.gcnloc", names.join("-")));
     if map.is_file() {
         return Ok(map);
@@ -506,7 +517,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
     if !(a.rate.is_finite() && a.rate > 0.0) || a.frames < 20 {
         return Err("--rate must be positive and --frames at least 20".into());
     }
-    let scene = Scene::of(a);
+    let scene = Scene::of(a)?;
     scene.check()?;
     std::fs::create_dir_all(&a.dir)?;
     let gcnloc = std::env::current_exe()?;

@@ -42,8 +42,9 @@ pub struct BenchArgs {
     /// The camera's frames per second.
     #[arg(long, default_value_t = 30.0)]
     rate: f64,
-    /// The attributes the teacher ranks and the student reads (the default student's).
-    #[arg(long, default_value = "rgb,canny")]
+    /// The attributes the teacher ranks (the shipped pipeline's, rgb; the student, over the
+    /// shipped map's two teachers, reads rgb).
+    #[arg(long, default_value = "rgb")]
     attributes: AttributeList,
     /// Where the map, the resized frames and the runs are kept (`bench live`'s, reused).
     #[arg(long, default_value_os_t = std::env::temp_dir().join("gcnloc-bench-live"))]
@@ -215,8 +216,8 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         // The bundled winter frames once: the source loops over them.
         frames: 500,
         attributes: a.attributes.clone(),
-        teachers: vec!["hog".into()],
-        student_attributes: "rgb,canny".parse().expect("attributes"),
+        teachers: super::live::shipped_teachers()?,
+        student_attributes: "rgb".parse().expect("attributes"),
         attribute_size: "map".into(),
         segment_size: gcnloc_contract::attributes::DEFAULT_SEGMENT_SIZE.into(),
         segment_instances: 2,
