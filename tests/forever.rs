@@ -557,16 +557,12 @@ fn a_short_soak_stops_exact_and_its_fds_and_shared_memory_stay_flat() {
         .iter()
         .map(|p| str_of(p, "process"))
         .collect();
-    for p in [
-        "launcher",
-        "source#0",
-        "canny#0",
-        "teacher#0",
-        "graph#0",
-        "gcn#0",
-    ] {
+    // The shipped pipeline's processes (pipelines/localize.toml: the student reads HOG's and
+    // the CNN's RGB lists, so no canny runs).
+    for p in ["launcher", "source#0", "teacher#0", "graph#0", "gcn#0"] {
         assert!(processes.contains(&p), "{p} not sampled: {v}");
     }
+    assert!(!processes.contains(&"canny#0"), "{v}");
     for p in array(&v, "processes") {
         let rss: Vec<u64> = array(p, "rss_kb")
             .iter()
