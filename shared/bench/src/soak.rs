@@ -42,8 +42,8 @@ pub struct BenchArgs {
     /// The camera's frames per second.
     #[arg(long, default_value_t = 30.0)]
     rate: f64,
-    /// The attributes the teacher ranks (the shipped pipeline's, rgb; the student, over the
-    /// shipped map's two teachers, reads rgb).
+    /// The attributes the teacher ranks and the student reads, over the shipped map's two
+    /// teachers (the shipped pipeline's: rgb).
     #[arg(long, default_value = "rgb")]
     attributes: AttributeList,
     /// Where the map, the resized frames and the runs are kept (`bench live`'s, reused).
@@ -217,7 +217,7 @@ pub fn run(a: &BenchArgs) -> Result<(), BoxError> {
         frames: 500,
         attributes: a.attributes.clone(),
         teachers: super::live::shipped_teachers()?,
-        student_attributes: "rgb".parse().expect("attributes"),
+        student_attributes: a.attributes.clone(),
         attribute_size: "map".into(),
         segment_size: gcnloc_contract::attributes::DEFAULT_SEGMENT_SIZE.into(),
         segment_instances: 2,
