@@ -391,11 +391,16 @@ fn route_folds_score_every_row_per_stretch_and_train_the_student_without_it() {
     let winter = first_60("winter", "folds");
     let dir = temp_dir("folds");
     let short = ["--no-depth", "--no-ablations"];
+    let answers = dir.join("answers.csv");
     let folded = eval(
         &summer,
         &winter,
         &dir.join("folds.json"),
-        &[&short[..], &["--folds", "3"]].concat(),
+        &[
+            &short[..],
+            &["--folds", "3", "--answers", answers.to_str().unwrap()],
+        ]
+        .concat(),
     );
     let plain = eval(&summer, &winter, &dir.join("plain.json"), &short);
     assert_eq!(folded["protocol"]["folds"].as_u64(), Some(3));
@@ -434,6 +439,7 @@ fn route_folds_score_every_row_per_stretch_and_train_the_student_without_it() {
             );
         }
     }
+    answers_agree_with_the_rows(&answers, rows, &winter);
     for (folds, says) in [
         ("1", "route folds"),
         ("4", "the map has only 3 place classes"),
@@ -458,6 +464,87 @@ fn route_folds_score_every_row_per_stretch_and_train_the_student_without_it() {
             text(&out.stderr)
         );
     }
+}
+
+/// `--answers`: one line per query sequence of each plotted method, whose right answers are,
+/// fold by fold, the row's top-1 × n in the JSON; each method answers the same sequences (the
+/// same first frames, truths and folds), the first frames are frames of the query, and a
+/// sequence's fold is that of its true place (the folds cut the route in order).
+fn answers_agree_with_the_rows(
+    csv: &std::path::Path,
+    rows: &[serde_json::Value],
+    query: &std::path::Path,
+) {
+    let text = std::fs::read_to_string(csv).unwrap_or_else(|e| panic!("{}: {e}", csv.display()));
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("map,query,method,teacher,sequence,first_frame,fold,truth,answer,right,confidence")
+    );
+    let frames = std::fs::read_dir(query).unwrap().count();
+    let mut by_method: std::collections::BTreeMap<String, Vec<Vec<String>>> = Default::default();
+    for line in lines {
+        let f: Vec<String> = line.split(',').map(String::from).collect();
+        assert_eq!(f.len(), 11, "{line}");
+        by_method.entry(f[2].clone()).or_default().push(f);
+    }
+    for m in [
+        "teacher-nn/hog",
+        "teacher-vote/hog",
+        "seqslam/hog",
+        "aligned-rr/hog",
+        "student",
+        "gcn-mvil-k3",
+    ] {
+        assert!(
+            by_method.contains_key(m),
+            "no answers of {m}: {:?}",
+            by_method.keys()
+        );
+    }
+    let key = |l: &Vec<String>| (l[4].clone(), l[5].clone(), l[6].clone(), l[7].clone());
+    let first: Vec<_> = by_method.values().next().unwrap().iter().map(key).collect();
+    for (method, lines) in &by_method {
+        let row = rows
+            .iter()
+            .find(|r| r["method"] == method.as_str())
+            .unwrap_or_else(|| panic!("answers of {method}, no row"));
+        assert_eq!(lines.iter().map(key).collect::<Vec<_>>(), first, "{method}");
+        let n = row["folds"]["n"].as_array().unwrap();
+        let top1 = row["folds"]["top1"].as_array().unwrap();
+        for (k, (n, t)) in n.iter().zip(top1).enumerate() {
+            let of_fold: Vec<_> = lines.iter().filter(|l| l[6] == k.to_string()).collect();
+            assert_eq!(
+                of_fold.len() as u64,
+                n.as_u64().unwrap(),
+                "{method} fold {k}"
+            );
+            let right = of_fold.iter().filter(|l| l[9] == "1").count() as f64;
+            assert!(
+                (right - t.as_f64().unwrap() * n.as_f64().unwrap()).abs() < 1e-6,
+                "{method} fold {k}"
+            );
+            for l in of_fold {
+                assert_eq!(l[9] == "1", l[7] == l[8] && !l[7].is_empty(), "{l:?}");
+                let c: f64 = l[10].parse().unwrap_or_else(|_| panic!("{l:?}"));
+                assert!(c.is_finite(), "{l:?}");
+            }
+        }
+    }
+    let mut placed = Vec::new();
+    for l in by_method.values().next().unwrap() {
+        let frame: usize = l[5].parse().unwrap();
+        assert!(frame < frames, "{l:?}: the query has {frames} frames");
+        if let (Ok(truth), Ok(fold)) = (l[7].parse::<usize>(), l[6].parse::<usize>()) {
+            placed.push((truth, fold));
+        }
+    }
+    placed.sort();
+    assert!(
+        placed.windows(2).all(|w| w[0].1 <= w[1].1),
+        "folds out of the route's order: {placed:?}"
+    );
+    assert!(placed.last().unwrap().1 > 0, "{placed:?}");
 }
 
 /// A teacher per route fold (`{fold}` in its spec) is run once per fold and each fold is

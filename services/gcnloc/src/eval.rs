@@ -5,7 +5,7 @@
 
 use gcnloc_offline::eval::{self, EvalPlan};
 use gcnloc_offline::methods::Scoring;
-use gcnloc_offline::score::Row;
+use gcnloc_offline::score::{Detail, Row};
 use gcnloc_offline::student_data::StudentArgs;
 use gcnloc_offline::{BoxError, TrainOptions};
 use gcnloc_truth::traversal::GroundTruthArgs;
@@ -60,6 +60,14 @@ pub struct EvalArgs {
     /// Write the results as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Write every query sequence's answer here as CSV, for the methods the plots draw
+    /// (teacher-nn, teacher-vote, SeqSLAM, the aligned sum, the student, gcn-mvil-k3): map,
+    /// query, method, teacher, sequence, first_frame (its first query frame, as `dataset
+    /// info` counts them), fold (with --folds), truth and answer (place class ids; truth
+    /// empty for a place the map lacks), right (1 or 0), confidence. Which places a method
+    /// misses, and whether another gets them.
+    #[arg(long)]
+    pub answers: Option<PathBuf>,
     #[command(flatten)]
     pub cache: gcnloc_offline::cache::CacheArgs,
     /// Write the plots (PNG and SVG) into this folder: fig_h (top-1 per season pair and
@@ -199,6 +207,9 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
     if let Some(path) = &a.json {
         crate::error::out_folder("--json", path)?;
     }
+    if let Some(path) = &a.answers {
+        crate::error::out_folder("--answers", path)?;
+    }
     let started = Instant::now();
     let cache = a.cache.open();
     let mut out = Scoring::default();
@@ -218,6 +229,9 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
         stages.time("plots", || {
             gcnloc_offline::plots::eval_plots(dir, &rows, &details).map_err(gcnloc_offline::failed)
         })?;
+    }
+    if let Some(path) = &a.answers {
+        write_answers(path, &details)?;
     }
     let total_s = started.elapsed().as_secs_f64();
     stages.print(total_s);
@@ -250,5 +264,19 @@ pub fn run(a: &EvalArgs) -> Result<(), BoxError> {
             .map_err(|e| gcnloc_offline::failed(format!("{}: {e}", path.display())))?;
         eprintln!("eval: wrote {}", path.display());
     }
+    Ok(())
+}
+
+/// `--answers`: every detailed method's answer per query sequence, as CSV.
+fn write_answers(path: &std::path::Path, details: &[Detail]) -> Result<(), BoxError> {
+    use std::io::Write;
+    let failed = |e: std::io::Error| gcnloc_offline::failed(format!("{}: {e}", path.display()));
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path).map_err(failed)?);
+    writeln!(out, "{}", Detail::CSV_HEADER).map_err(failed)?;
+    for d in details {
+        d.write_csv(&mut out).map_err(failed)?;
+    }
+    out.flush().map_err(failed)?;
+    eprintln!("eval: wrote {}", path.display());
     Ok(())
 }

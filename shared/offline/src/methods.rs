@@ -52,6 +52,11 @@ impl Pair<'_> {
         self.described.sequences.iter().map(|(_, t)| *t).collect()
     }
 
+    /// The first query frame of every scored sequence.
+    fn first_frames(&self) -> Vec<usize> {
+        self.described.sequences.iter().map(|(f, _)| f[0]).collect()
+    }
+
     /// The route fold of every scored sequence (see [`fold_of_sequences`]), with `--folds`.
     fn fold_of(&self) -> Option<Vec<usize>> {
         (self.folds > 1)
@@ -90,6 +95,7 @@ struct Stitched {
     ranked: Vec<Vec<u32>>,
     sure: Vec<f64>,
     truth: Vec<Option<u32>>,
+    first_frames: Vec<usize>,
     fold_of: Vec<usize>,
     folds: usize,
     /// The folds whose answers are in.
@@ -112,7 +118,10 @@ impl Scoring {
             secs,
             fold_of.as_deref().map(|f| (f, pair.folds)),
         );
-        self.details.extend(detail);
+        self.details.extend(detail.map(|d| Detail {
+            first_frames: pair.first_frames(),
+            ..d
+        }));
         self.rows.push(row);
         self.rows.last_mut().expect("just pushed")
     }
@@ -168,7 +177,10 @@ impl Scoring {
                 f.held_out = held_out;
             }
             self.rows.push(row);
-            self.details.extend(detail);
+            self.details.extend(detail.map(|d| Detail {
+                first_frames: p.first_frames,
+                ..d
+            }));
         }
         Ok(())
     }
@@ -202,6 +214,7 @@ impl Stitch {
                     ranked: vec![Vec::new(); n],
                     sure: vec![0.0; n],
                     truth: r.truth.to_vec(),
+                    first_frames: pair.first_frames(),
                     fold_of: fold_of.to_vec(),
                     folds: pair.folds,
                     filled: vec![false; pair.folds],
@@ -242,9 +255,13 @@ fn row_of(
         .any(|m| method == *m || (m.ends_with('/') && method.starts_with(m)))
         .then(|| Detail {
             method: method.into(),
+            teacher: teacher.into(),
             map: map.into(),
             query: query.into(),
             answers: r.answers(),
+            sure: r.sure.to_vec(),
+            first_frames: Vec::new(),
+            fold_of: folds.map(|(f, _)| f.to_vec()),
             confidence: c.clone(),
             classes: r.ranked.first().map_or(0, |r| r.len()),
         });

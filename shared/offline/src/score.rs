@@ -257,11 +257,65 @@ impl Ranked<'_> {
 /// Per query sequence of one method: (truth, predicted class), and its confidence.
 pub struct Detail {
     pub method: String,
+    pub teacher: String,
     pub map: String,
     pub query: String,
     pub answers: Vec<(Option<u32>, u32)>,
+    /// Per query sequence: the method's confidence in its answer.
+    pub sure: Vec<f64>,
+    /// Per query sequence: its first query frame (an index into the query's frames).
+    pub first_frames: Vec<usize>,
+    /// Per query sequence, with `--folds`: its route fold.
+    pub fold_of: Option<Vec<usize>>,
     pub confidence: gcnloc_gcn::confidence::Assessment,
     pub classes: usize,
+}
+
+impl Detail {
+    /// The header of [`Detail::write_csv`]'s lines.
+    pub const CSV_HEADER: &'static str =
+        "map,query,method,teacher,sequence,first_frame,fold,truth,answer,right,confidence";
+
+    /// One line per query sequence (after [`Detail::CSV_HEADER`]): the sequence's index and
+    /// first query frame, its route fold (empty without folds), the true place class (empty
+    /// for a place the map lacks), the method's answer (empty for none), whether it is right
+    /// (1 or 0), its confidence. Fields holding a comma or a quote are quoted.
+    pub fn write_csv(&self, out: &mut impl std::io::Write) -> std::io::Result<()> {
+        let field = |s: &str| {
+            if s.contains([',', '"', '\n']) {
+                format!("\"{}\"", s.replace('"', "\"\""))
+            } else {
+                s.to_string()
+            }
+        };
+        let (map, query, method, teacher) = (
+            field(&self.map),
+            field(&self.query),
+            field(&self.method),
+            field(&self.teacher),
+        );
+        let some = |v: Option<u32>| v.map_or(String::new(), |v| v.to_string());
+        for (i, &(truth, answer)) in self.answers.iter().enumerate() {
+            let answer = (answer != u32::MAX).then_some(answer);
+            let fold = self
+                .fold_of
+                .as_ref()
+                .map_or(String::new(), |f| f[i].to_string());
+            let first = self
+                .first_frames
+                .get(i)
+                .map_or(String::new(), |f| f.to_string());
+            writeln!(
+                out,
+                "{map},{query},{method},{teacher},{i},{first},{fold},{},{},{},{}",
+                some(truth),
+                some(answer),
+                (truth.is_some() && truth == answer) as u8,
+                self.sure[i],
+            )?;
+        }
+        Ok(())
+    }
 }
 
 /// Methods whose per-class accuracy is plotted along the route, and whose precision–recall
