@@ -644,3 +644,92 @@ fn a_teacher_per_route_fold_scores_each_fold_under_its_own_model() {
     );
     assert!(!says.contains("building the map"), "{says}");
 }
+
+/// scripts/misses.py sorts each wrong answer of `gcnloc eval --answers` by what the images
+/// show. Two made-up seasons of 80 frames, four places of 20 frames: place 1 black in the map,
+/// places 2 and 3 one view (the vehicle standing still), the query's frame 0 black; one wrong
+/// answer of each kind, written here, and one right one.
+#[test]
+fn misses_sorts_each_wrong_answer_by_what_the_images_show() {
+    let dir = temp_dir("misses");
+    let season = |name: &str, query: bool| {
+        let folder = dir.join(name);
+        std::fs::create_dir_all(&folder).unwrap();
+        let mut state = if query { 7u32 } else { 1u32 };
+        let mut noise = move || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 24) as u8
+        };
+        let still = image::GrayImage::from_fn(64, 32, |x, y| {
+            image::Luma([((x * 3 + y * 5) % 200) as u8 + 40])
+        });
+        for i in 0..80u32 {
+            let img = match i {
+                0 if query => image::GrayImage::new(64, 32),
+                20..=39 if !query => image::GrayImage::new(64, 32),
+                40..=79 => still.clone(),
+                _ => image::GrayImage::from_fn(64, 32, |_, _| image::Luma([noise()])),
+            };
+            img.save(folder.join(format!("images-{:05}.png", i)))
+                .unwrap();
+        }
+        format!("nordland:{}", folder.display())
+    };
+    let (map, query) = (season("map", false), season("query", true));
+    // sequence, first frame, truth, answer: query frame black; map place 1 black; places 2
+    // and 3 one view; next place; other; a query-only place; right.
+    let answers = [
+        (0, 0, "0", "3"),
+        (1, 21, "1", "0"),
+        (2, 61, "3", "2"),
+        (3, 5, "0", "1"),
+        (4, 6, "0", "3"),
+        (5, 7, "", "2"),
+        (6, 8, "0", "0"),
+    ];
+    let mut csv = String::from(
+        "map,query,method,teacher,sequence,first_frame,fold,truth,answer,right,confidence\n",
+    );
+    for (s, f, t, a) in answers {
+        let right = (t == a) as u8;
+        csv += &format!("{map},{query},student,hog,{s},{f},,{t},{a},{right},0.5\n");
+    }
+    let file = dir.join("answers.csv");
+    std::fs::write(&file, csv).unwrap();
+    let run = Command::new(venv_python())
+        .arg(repo().join("scripts/misses.py"))
+        .arg(&file)
+        .args(["--gcnloc", bin("gcnloc").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let out = text(&run.stdout);
+    assert!(out.contains("1 of 7 right, 6 wrong"), "{out}");
+    for kind in [
+        "query frame black",
+        "map place black",
+        "same view as the answer (standing still)",
+        "next place",
+        "query-only place",
+        "other",
+    ] {
+        let line = out
+            .lines()
+            .find(|l| l.trim_start().starts_with(kind))
+            .unwrap_or_else(|| panic!("no {kind:?}: {out}"));
+        assert_eq!(line.split_whitespace().last(), Some("1"), "{line}");
+    }
+    // A file that is not an eval's answers is refused, naming it.
+    std::fs::write(&file, "a,b\n1,2\n").unwrap();
+    let bad = Command::new(venv_python())
+        .arg(repo().join("scripts/misses.py"))
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2), "{}", text(&bad.stderr));
+    assert!(
+        text(&bad.stderr).contains("answers.csv"),
+        "{}",
+        text(&bad.stderr)
+    );
+}
