@@ -115,13 +115,11 @@ impl Scoring {
         let (row, detail) = row_of(
             (method, teacher, pair.map_spec, pair.query_spec),
             r,
+            &pair.first_frames(),
             secs,
             fold_of.as_deref().map(|f| (f, pair.folds)),
         );
-        self.details.extend(detail.map(|d| Detail {
-            first_frames: pair.first_frames(),
-            ..d
-        }));
+        self.details.extend(detail);
         self.rows.push(row);
         self.rows.last_mut().expect("just pushed")
     }
@@ -170,6 +168,7 @@ impl Scoring {
             let (mut row, detail) = row_of(
                 (&p.method, &p.teacher, &p.map, &p.query),
                 r,
+                &p.first_frames,
                 p.secs,
                 Some((&p.fold_of, p.folds)),
             );
@@ -177,10 +176,7 @@ impl Scoring {
                 f.held_out = held_out;
             }
             self.rows.push(row);
-            self.details.extend(detail.map(|d| Detail {
-                first_frames: p.first_frames,
-                ..d
-            }));
+            self.details.extend(detail);
         }
         Ok(())
     }
@@ -240,11 +236,13 @@ impl Stitch {
 }
 
 /// A method's row (and its detail, when it is plotted) from its answers `r`: `what` is
-/// (method, teacher, map, query), `secs` its inference time over all sequences, `folds` the
-/// route fold of every sequence and the number of folds.
+/// (method, teacher, map, query), `first_frames` every sequence's first query frame, `secs`
+/// its inference time over all sequences, `folds` the route fold of every sequence and the
+/// number of folds.
 fn row_of(
     (method, teacher, map, query): (&str, &str, &str, &str),
     r: Ranked,
+    first_frames: &[usize],
     secs: f64,
     folds: Option<(&[usize], usize)>,
 ) -> (Row, Option<Detail>) {
@@ -260,7 +258,7 @@ fn row_of(
             query: query.into(),
             answers: r.answers(),
             sure: r.sure.to_vec(),
-            first_frames: Vec::new(),
+            first_frames: first_frames.to_vec(),
             fold_of: folds.map(|(f, _)| f.to_vec()),
             confidence: c.clone(),
             classes: r.ranked.first().map_or(0, |r| r.len()),

@@ -281,13 +281,7 @@ impl Detail {
     /// for a place the map lacks), the method's answer (empty for none), whether it is right
     /// (1 or 0), its confidence. Fields holding a comma or a quote are quoted.
     pub fn write_csv(&self, out: &mut impl std::io::Write) -> std::io::Result<()> {
-        let field = |s: &str| {
-            if s.contains([',', '"', '\n']) {
-                format!("\"{}\"", s.replace('"', "\"\""))
-            } else {
-                s.to_string()
-            }
-        };
+        let field = gcnloc_truth::dataset::csv_field;
         let (map, query, method, teacher) = (
             field(&self.map),
             field(&self.query),
@@ -301,13 +295,10 @@ impl Detail {
                 .fold_of
                 .as_ref()
                 .map_or(String::new(), |f| f[i].to_string());
-            let first = self
-                .first_frames
-                .get(i)
-                .map_or(String::new(), |f| f.to_string());
             writeln!(
                 out,
-                "{map},{query},{method},{teacher},{i},{first},{fold},{},{},{},{}",
+                "{map},{query},{method},{teacher},{i},{},{fold},{},{},{},{}",
+                self.first_frames[i],
                 some(truth),
                 some(answer),
                 (truth.is_some() && truth == answer) as u8,

@@ -56,16 +56,8 @@ pub fn list(args: &FoldsArgs) -> Result<String, TraversalError> {
             "{},{},{},{class},{fold}",
             frame.index,
             frame.route_index,
-            csv_field(&file)
+            gcnloc_truth::dataset::csv_field(&file)
         );
     }
     Ok(out)
-}
-
-/// A CSV field, quoted where it holds a comma, a quote or a line break.
-fn csv_field(s: &str) -> String {
-    match s.contains([',', '"', '\n', '\r']) {
-        true => format!("\"{}\"", s.replace('"', "\"\"")),
-        false => s.to_string(),
-    }
 }

@@ -166,6 +166,15 @@ impl DatasetError {
     }
 }
 
+/// A field of the CSV tables gcnloc writes (`gcnloc dataset folds`, `gcnloc eval
+/// --answers`): quoted where it holds a comma, a quote or a line break.
+pub fn csv_field(s: &str) -> String {
+    match s.contains([',', '"', '\n', '\r']) {
+        true => format!("\"{}\"", s.replace('"', "\"\"")),
+        false => s.to_string(),
+    }
+}
+
 /// Opens the image file of one frame of the dataset `spec` as that dataset's reader does
 /// ([`FrameReader::image`]: a RobotCar frame is a Bayer mosaic, demosaiced and cropped),
 /// without opening the dataset itself — a map bundle names its frames by path, and its
